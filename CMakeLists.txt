@@ -1,0 +1,89 @@
+cmake_minimum_required(VERSION 3.25)
+project(bstune VERSION 0.1.0 LANGUAGES CXX
+        DESCRIPTION "Sliding-mode backstepping with DOB and super-twisting: identify, tune, bench, deploy")
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+
+option(BSTUNE_BUILD_TESTS "Build the GoogleTest suite" ON)
+option(BSTUNE_BUILD_BENCHMARKS "Build the Google Benchmark suite" ON)
+option(BSTUNE_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
+
+include(GNUInstallDirs)
+
+find_package(Eigen3 3.4 REQUIRED NO_MODULE)
+find_package(Ceres 2.1 REQUIRED)
+find_package(nlohmann_json 3.10 REQUIRED)
+find_package(CLI11 REQUIRED)
+
+set(BSTUNE_WARNINGS -Wall -Wextra -Wpedantic)
+if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU" AND CMAKE_CXX_COMPILER_VERSION VERSION_LESS 13)
+  # GCC 12 reports std::string concatenation as overlapping memcpy (GCC bug 105329).
+  list(APPEND BSTUNE_WARNINGS -Wno-restrict)
+endif()
+if(BSTUNE_SANITIZE)
+  add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
+  add_link_options(-fsanitize=address,undefined)
+endif()
+
+add_library(bstune
+  src/model/polynomial.cc
+  src/model/coupled_model.cc
+  src/model/plants.cc
+  src/control/gains.cc
+  src/control/backstepping_controller.cc
+  src/sim/signals.cc
+  src/sim/plant.cc
+  src/sim/trace.cc
+  src/sim/metrics.cc
+  src/sim/simulator.cc
+  src/io/atomic_file.cc
+  src/io/json_config.cc
+  src/io/scenario_io.cc
+  src/io/trace_io.cc
+  src/io/plot.cc
+)
+add_library(bstune::bstune ALIAS bstune)
+target_include_directories(bstune PUBLIC
+  $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
+  $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
+target_compile_features(bstune PUBLIC cxx_std_20)
+target_compile_options(bstune PRIVATE ${BSTUNE_WARNINGS})
+target_link_libraries(bstune PUBLIC Eigen3::Eigen Ceres::ceres PRIVATE nlohmann_json::nlohmann_json)
+set_target_properties(bstune PROPERTIES POSITION_INDEPENDENT_CODE ON)
+
+add_executable(bstune_cli src/cli/main.cc)
+set_target_properties(bstune_cli PROPERTIES OUTPUT_NAME bstune)
+target_compile_options(bstune_cli PRIVATE ${BSTUNE_WARNINGS})
+target_link_libraries(bstune_cli PRIVATE bstune CLI11::CLI11 nlohmann_json::nlohmann_json)
+
+# Installation and package config: find_package(bstune) then link bstune::bstune.
+include(CMakePackageConfigHelpers)
+install(TARGETS bstune bstune_cli EXPORT bstuneTargets
+        ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR}
+        LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR}
+        RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+install(DIRECTORY include/bstune DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+install(EXPORT bstuneTargets NAMESPACE bstune:: DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/bstune)
+configure_package_config_file(cmake/bstuneConfig.cmake.in
+  ${CMAKE_CURRENT_BINARY_DIR}/bstuneConfig.cmake
+  INSTALL_DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/bstune)
+write_basic_package_version_file(${CMAKE_CURRENT_BINARY_DIR}/bstuneConfigVersion.cmake
+  COMPATIBILITY SameMinorVersion)
+install(FILES ${CMAKE_CURRENT_BINARY_DIR}/bstuneConfig.cmake
+              ${CMAKE_CURRENT_BINARY_DIR}/bstuneConfigVersion.cmake
+        DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/bstune)
+install(DIRECTORY tuning/ DESTINATION ${CMAKE_INSTALL_DATADIR}/bstune/tuning)
+
+if(BSTUNE_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(tests)
+endif()
+if(BSTUNE_BUILD_BENCHMARKS)
+  add_subdirectory(benchmarks)
+endif()

@@ -1,0 +1,132 @@
+// Sliding-mode backstepping controller with disturbance observer and super-twisting input,
+// eqs. (7)–(8), (13)–(20) and (45), for a coupled-normal-form model of any n > r ≥ 1.
+//
+// This is the deployable part of bstune. The controller object is a const description (model,
+// gains, period); everything that changes lives in a ControllerState the caller owns. Step() is
+// allocation-free, exception-free and runs on fixed-size storage, so a real-time task can call it
+// at its sample rate:
+//
+//   bstune::BacksteppingController controller(model, gains, {.period_s = 1e-3});
+//   bstune::BacksteppingController::State state;
+//   controller.Reset(&state);
+//   ...every period:  controller.Step(input, &state, &output);  apply output.u
+//
+// Discretisation (sampled-data, period T; see README "Discretisation"):
+//  * e₀ = ∫e₁ by the trapezoidal rule.
+//  * DOB, eqs. (7)–(8), in auxiliary-state form ξ_i = d̂_i − β_i x_j with β_i = (1 − α_i)/T and
+//    α_i = exp(−T/ε_i) (β_i → 1/ε_i as T → 0). Over one period the model drift is integrated by
+//    the trapezoidal rule with u held (zero-order hold), giving
+//      d̂_i(k) = α_i d̂_i(k−1) + (1 − α_i) [ (x_j(k) − x_j(k−1))/T − F̄_i ],
+//    i.e. the exact discrete pole exp(−T/ε_i) of the error dynamics (10), stable for any ε_i, T.
+//  * φ₂ of the super-twisting input by forward Euler: φ₂(k+1) = φ₂(k) − T k_z2 sgn z₂(k).
+//  * ṡ₂d: see S2dSource; the Levant differentiator by forward Euler at period T.
+// A continuous-time form (ContinuousDerivatives) exists for checking the theory.
+#pragma once
+
+#include <array>
+#include <limits>
+
+#include "bstune/common.h"
+#include "bstune/control/gains.h"
+#include "bstune/model/coupled_model.h"
+
+namespace bstune {
+
+struct ControllerOptions {
+  double period_s = 1e-3;  ///< controller period T [s], > 0
+  /// Known actuator limits; the controller clamps its own output (and its observer uses the
+  /// clamped value). Infinite = none.
+  double u_min = -std::numeric_limits<double>::infinity();
+  double u_max = std::numeric_limits<double>::infinity();
+  /// Initial disturbance estimates d̂₁(0), d̂₂(0).
+  double d1_hat0 = 0.0;
+  double d2_hat0 = 0.0;
+};
+
+class BacksteppingController {
+ public:
+  /// Everything that changes between steps. Plain data; copyable.
+  struct State {
+    bool started = false;
+    double e0 = 0.0;     ///< ∫e₁, eq. (14)
+    double xi1 = 0.0;    ///< auxiliary DOB state ξ₁, eq. (7)
+    double xi2 = 0.0;    ///< auxiliary DOB state ξ₂, eq. (7)
+    double phi2 = 0.0;   ///< integral state of the super-twisting input, φ̇₂ = −k_z2 sgn z₂
+    double src0 = 0.0;   ///< ṡ₂d source: previous s₂d (difference) / z₀ (levant)
+    double src1 = 0.0;   ///< ṡ₂d source: filter output (difference) / z₁ (levant)
+    // Values of the previous sample, for the trapezoidal integrals.
+    double e1_prev = 0.0;
+    double xr_prev = 0.0;
+    double xn_prev = 0.0;
+    double drift1_prev = 0.0;  ///< f_r + Σ a_i x_i at the previous sample
+    double fn_prev = 0.0;
+    double g_prev = 0.0;
+    double u_prev = 0.0;
+  };
+
+  struct Input {
+    double t = 0.0;
+    const double* x = nullptr;      ///< measured state x₁ … x_n (n entries)
+    const double* w = nullptr;      ///< exogenous signals (num_w entries; may be null if 0)
+    const double* w_dot = nullptr;  ///< their time derivatives (null = 0), used by `model`
+    const double* y_d = nullptr;    ///< y_d, ẏ_d, …, y_d^(r+1) (r + 2 entries)
+  };
+
+  struct Output {
+    double u = 0.0;  ///< the input to apply, eq. (45)
+    std::array<double, kMaxStates + 1> e{};  ///< e₀ … e_r, eqs. (13)–(14)
+    double s1 = 0.0;       ///< eq. (16)
+    double s2 = 0.0;       ///< eq. (18)
+    double s2d = 0.0;      ///< eq. (45)
+    double s2d_dot = 0.0;  ///< from the selected source
+    double z2 = 0.0;       ///< s₂ − s₂d
+    double phi1 = 0.0;
+    double phi2 = 0.0;
+    double d1_hat = 0.0;
+    double d2_hat = 0.0;
+    bool finite = true;  ///< false if any input or result was not finite (u is then 0)
+  };
+
+  /// Number of controller states in the continuous-time form:
+  /// [e₀, ξ₁, ξ₂, φ₂, source₀, source₁].
+  static constexpr int kNumContinuousStates = 6;
+
+  /// Validates everything (throws ConfigError naming the field): gains for r, Assumption 2 of
+  /// the model, period and limits. The model must outlive the controller.
+  BacksteppingController(const CoupledModel& model, const Gains& gains,
+                         const ControllerOptions& options);
+
+  const CoupledModel& model() const { return *model_; }
+  const Gains& gains() const { return gains_; }
+  const ControllerOptions& options() const { return options_; }
+
+  void Reset(State* state) const;
+
+  /// One sample: observer update, then eq. (45). Allocation-free, exception-free.
+  void Step(const Input& input, State* state, Output* output) const noexcept;
+
+  /// Continuous-time form for checking the theory: initial controller state for the first
+  /// input, then u and the controller state derivative at (input, z).
+  void ContinuousInitialState(const Input& input, double* z) const noexcept;
+  void ContinuousDerivatives(const Input& input, const double* z, Output* output,
+                             double* z_dot) const noexcept;
+
+ private:
+  struct Work;
+  void Surfaces(const Input& input, double e0, double d1_hat, Work* work,
+                Output* output) const noexcept;
+  double ModelS2dDot(const Input& input, const Work& work, const Output& output) const noexcept;
+  double ControlInput(const Input& input, const Work& work, Output* output) const noexcept;
+
+  const CoupledModel* model_;
+  Gains gains_;
+  ControllerOptions options_;
+  int n_;
+  int r_;
+  std::array<double, kMaxStates> sigma_{};
+  std::array<double, kMaxStates> a_{};  // a_{r+1} … a_n
+  double alpha1_, alpha2_, beta1_, beta2_;  // discrete DOB, see the header comment
+  double alpha_tau_;                        // exp(−T/τ) of the difference low-pass
+};
+
+}  // namespace bstune

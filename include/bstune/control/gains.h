@@ -1,0 +1,58 @@
+// Gains of the sliding-mode backstepping controller with DOB and super-twisting input, eq. (45),
+// and the source of ṡ₂d (ERRATA, "Open point: ṡ₂d").
+#pragma once
+
+#include <string>
+#include <vector>
+
+namespace bstune {
+
+/// How the controller obtains ṡ₂d, the time derivative of the desired virtual input (45).
+enum class S2dSourceKind {
+  /// Differentiate s₂d along the nominal model (AD gradient of f_r), with d₁ replaced by d̂₁ and
+  /// the derivative of d̂₁ predicted as 0. No derivative of a measurement.
+  kModel,
+  /// Backward difference over one controller period, optionally low-pass filtered (τ).
+  kDifference,
+  /// Levant's first-order robust exact differentiator with Lipschitz constant L.
+  kLevant,
+};
+
+const char* ToString(S2dSourceKind kind);
+/// Parses "model", "difference", "levant"; throws ConfigError otherwise.
+S2dSourceKind S2dSourceFromString(const std::string& name);
+
+struct S2dSource {
+  S2dSourceKind kind = S2dSourceKind::kModel;
+  /// difference: time constant of the first-order low-pass on the difference [s]; 0 = none.
+  /// In continuous mode the difference becomes the filtered derivative s/(τs + 1) and needs τ > 0.
+  double tau = 0.0;
+  /// levant: Lipschitz constant L of ṡ₂d, i.e. a bound on |s̈₂d| [units of s₂ / s²].
+  double L = 1000.0;
+  /// levant: gain of the sign term, ż₁ = −λ₀ L sgn(z₀ − s₂d) (λ₀ = 1.1).
+  double lambda0 = 1.1;
+  /// levant: gain of the square-root term, ż₀ = z₁ − λ₁ √L |z₀ − s₂d|^½ sgn(z₀ − s₂d) (λ₁ = 1.5).
+  double lambda1 = 1.5;
+  /// levant: forward-Euler sub-steps of the differentiator per controller period (input held).
+  int substeps = 1;
+};
+
+struct Gains {
+  /// σ₀ … σ_{r−1} of s₁ = e_r + Σ σ_i e_i, eq. (16): s^r + σ_{r−1}s^{r−1} + … + σ₀ Hurwitz.
+  std::vector<double> sigma;
+  double k_s1 = 0.0;  ///< rate of s₁, eq. (20), > 0
+  double k_z1 = 0.0;  ///< super-twisting φ₁ = k_z1 |z₂|^½ sgn z₂, > 0
+  double k_z2 = 0.0;  ///< super-twisting φ̇₂ = −k_z2 sgn z₂, > 0
+  double eps1 = 0.0;  ///< DOB time constant of d̂₁ [s], eq. (8), > 0
+  double eps2 = 0.0;  ///< DOB time constant of d̂₂ [s], eq. (8), > 0
+  S2dSource s2d;
+
+  /// Checks the gains for a first subsystem of order r. On failure writes a message that starts
+  /// with the field name (e.g. "k_s1: must be > 0 (got -1)") and returns false.
+  bool IsValid(int r, std::string* error) const;
+};
+
+/// The gains of Section 5.1 (k_s1 = 1000, k_z1 = 20, k_z2 = 10, σ = (100, 20), ε = (0.1, 0.05)).
+Gains PaperExampleGains();
+
+}  // namespace bstune

@@ -1,0 +1,33 @@
+// Writing a run's results: trace.csv, summary.json and the paper-style figures.
+#pragma once
+
+#include <cstdint>
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include "bstune/sim/simulator.h"
+#include "bstune/sim/trace.h"
+
+namespace bstune {
+
+inline constexpr const char* kVersion = "0.1.0";
+
+/// CSV with a header row; numbers with 17 significant digits (round-trips doubles exactly).
+std::string TraceToCsv(const Trace& trace);
+
+/// summary.json: status, timing, gains, Assumption 2 and the metrics (NaN written as null).
+std::string SummaryJson(const Simulator& simulator, const RunResult& result, uint64_t seed);
+
+/// Draws Figures 1–5 of the paper from `dir`/trace.csv into `dir` with gnuplot:
+/// fig1_disturbances.png, fig2_s1_s2.png, fig3_tracking.png, fig4_states.png, fig5_input.png.
+/// Returns the files written. Throws std::runtime_error if gnuplot is missing or fails.
+std::vector<std::string> PlotPaperFigures(const std::filesystem::path& dir, const Trace& trace,
+                                          int n, int r, const std::string& title);
+
+/// Runs gnuplot on `script` with `dir` as the working directory, then renames every
+/// "NAME.png.tmp" it produced to "NAME.png" (atomic outputs). Throws on failure.
+void RunGnuplot(const std::filesystem::path& dir, const std::string& script,
+                const std::vector<std::string>& outputs);
+
+}  // namespace bstune

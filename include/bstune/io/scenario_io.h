@@ -1,0 +1,26 @@
+// SCENARIO.json and GAINS.json: reading (with errors naming file and field) and writing.
+// The formats are documented in the README ("File formats").
+#pragma once
+
+#include <string>
+
+#include "bstune/control/gains.h"
+#include "bstune/sim/scenario.h"
+
+namespace bstune {
+
+/// Reads a scenario file. Throws ConfigError "FILE: field.path: message" (or FILE:LINE:COL for
+/// JSON syntax errors).
+Scenario LoadScenario(const std::string& path);
+/// The same from text; `origin` names the source in messages.
+Scenario ParseScenario(const std::string& text, const std::string& origin);
+
+/// Reads gains: a file whose top level is a gains object, or has one under "gains" (as written
+/// by `bstune tune`).
+Gains LoadGains(const std::string& path);
+Gains ParseGains(const std::string& text, const std::string& origin);
+
+/// Gains as a JSON object (pretty-printed), the format LoadGains reads.
+std::string GainsToJson(const Gains& gains, int indent = 2);
+
+}  // namespace bstune

@@ -1,0 +1,75 @@
+// Metrics of a closed-loop run. The simulator feeds a MetricsAccumulator at every controller
+// sample (so a cost evaluation needs no trace), and ComputeMetrics() feeds the same accumulator
+// from a recorded trace: one code path for `simulate`, `tune` and `bench`.
+#pragma once
+
+#include <limits>
+#include <string>
+
+namespace bstune {
+
+class Trace;
+
+struct MetricsOptions {
+  /// Window of the tracking, effort and DOB metrics [s]: samples with start ≤ t ≤ end.
+  double window_start_s = 0.0;
+  double window_end_s = std::numeric_limits<double>::infinity();
+  /// max |z₂| is taken over t ≥ z2_after_s.
+  double z2_after_s = 1.0;
+};
+
+/// One controller sample, true values.
+struct MetricsSample {
+  double t = 0.0;
+  double e1 = 0.0;   ///< x₁ − y_d (true)
+  double u = 0.0;    ///< commanded input
+  double hold_s = 0.0;  ///< how long u is held (T, or 0 for the final sample)
+  double z2 = 0.0;
+  double d1 = 0.0, d1_hat = 0.0;
+  double d2 = 0.0, d2_hat = 0.0;
+};
+
+struct Metrics {
+  static constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+  int samples = 0;             ///< samples in the window
+  double e1_max_abs = kNaN;    ///< max |e₁| over the window
+  double e1_rms = kNaN;        ///< RMS e₁ over the window
+  double u_integral_sq = kNaN; ///< ∫u² dt over the window (zero-order hold)
+  double u_rms = kNaN;
+  double u_max_abs = kNaN;
+  double u_total_variation = kNaN;  ///< Σ |u_k − u_{k−1}| over the window
+  double z2_max_abs_after = kNaN;   ///< max |z₂| for t ≥ z2_after_s
+  double d1_error_max_abs = kNaN;   ///< max |d₁ − d̂₁| over the window
+  double d1_error_rms = kNaN;
+  double d2_error_max_abs = kNaN;
+  double d2_error_rms = kNaN;
+  /// RMS(u_noisy − u_clean) / RMS(noise), from the same scenario with and without measurement
+  /// noise (common random numbers); NaN when the scenario has no noise.
+  double noise_amplification = kNaN;
+  double noise_rms = kNaN;  ///< RMS of the injected noise samples (all noisy channels)
+  double du_rms = kNaN;     ///< RMS(u_noisy − u_clean)
+};
+
+class MetricsAccumulator {
+ public:
+  explicit MetricsAccumulator(const MetricsOptions& options = {}) : options_(options) {}
+  void Add(const MetricsSample& s);
+  /// Metrics of the samples added so far (the noise fields are left NaN).
+  Metrics Finish() const;
+
+ private:
+  MetricsOptions options_;
+  int n_ = 0;
+  double e1_max_ = 0.0, e1_sq_ = 0.0, u_sq_int_ = 0.0, u_sq_ = 0.0, u_max_ = 0.0, u_tv_ = 0.0;
+  double u_last_ = 0.0;
+  bool have_last_ = false;
+  int n_z2_ = 0;
+  double z2_max_ = 0.0;
+  int n_d1_ = 0, n_d2_ = 0;
+  double d1_max_ = 0.0, d1_sq_ = 0.0, d2_max_ = 0.0, d2_sq_ = 0.0;
+};
+
+/// The same metrics from a recorded trace (columns t, e1, u, z2, d1, d1_hat, d2, d2_hat).
+Metrics ComputeMetrics(const Trace& trace, const MetricsOptions& options, double period_s);
+
+}  // namespace bstune

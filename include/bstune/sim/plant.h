@@ -1,0 +1,58 @@
+// Truth plants for the simulator. The controller sees a coupled-normal-form model; the plant the
+// simulator integrates may be that model plus disturbances (CoupledTruthPlant) or a richer
+// system (the vehicle truth plant) whose Output() maps its state to the model's coordinates.
+#pragma once
+
+#include <memory>
+#include <string>
+
+#include "bstune/model/coupled_model.h"
+#include "bstune/sim/signals.h"
+
+namespace bstune {
+
+class Plant {
+ public:
+  virtual ~Plant() = default;
+  /// Dimension of the integrated state.
+  virtual int num_states() const = 0;
+  /// Dimension of the model coordinates x₁ … x_n that Output() returns.
+  virtual int num_outputs() const = 0;
+  /// Number of exogenous signals w the plant reads.
+  virtual int num_w() const = 0;
+  /// ẋ = F(t, x, u, w). Must not allocate.
+  virtual void Derivative(double t, const double* x, double u, const double* w,
+                          double* x_dot) const = 0;
+  /// The model coordinates (for the vehicle: e₁ … e₄ of eq. (83)).
+  virtual void Output(double t, const double* x, double* y) const = 0;
+  /// The true disturbances d₁, d₂ of eq. (1) at (t, x), if the plant defines them; NaN otherwise.
+  virtual void Disturbances(double t, const double* x, double* d1, double* d2) const = 0;
+  virtual std::string Describe() const = 0;
+};
+
+/// eq. (1) with the disturbances d₁(t, x), d₂(t, x) added to rows r and n.
+class CoupledTruthPlant final : public Plant {
+ public:
+  /// Throws ConfigError if a disturbance refers to a state beyond n.
+  CoupledTruthPlant(std::shared_ptr<const CoupledModel> model, Disturbance d1, Disturbance d2);
+
+  int num_states() const override { return model_->n(); }
+  int num_outputs() const override { return model_->n(); }
+  int num_w() const override { return model_->num_w(); }
+  void Derivative(double t, const double* x, double u, const double* w,
+                  double* x_dot) const override;
+  void Output(double t, const double* x, double* y) const override;
+  void Disturbances(double t, const double* x, double* d1, double* d2) const override;
+  std::string Describe() const override { return model_->Describe(); }
+
+  const CoupledModel& model() const { return *model_; }
+  const Disturbance& d1() const { return d1_; }
+  const Disturbance& d2() const { return d2_; }
+
+ private:
+  std::shared_ptr<const CoupledModel> model_;
+  Disturbance d1_;
+  Disturbance d2_;
+};
+
+}  // namespace bstune

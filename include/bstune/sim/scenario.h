@@ -1,0 +1,89 @@
+// A closed-loop scenario: what `bstune simulate` reads from SCENARIO.json, and what the tuner
+// builds its cost evaluations from.
+#pragma once
+
+#include <cstdint>
+#include <limits>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "bstune/control/backstepping_controller.h"
+#include "bstune/control/gains.h"
+#include "bstune/model/coupled_model.h"
+#include "bstune/sim/metrics.h"
+#include "bstune/sim/plant.h"
+#include "bstune/sim/signals.h"
+
+namespace bstune {
+
+enum class SimulationMode {
+  /// Plant by fixed-step RK4 at a sub-step of the controller period; controller and observer at
+  /// their own period with zero-order hold (the default, and what a real controller does).
+  kSampled,
+  /// Controller and observer inside the integrator's stages (checking the theory).
+  kContinuous,
+};
+
+struct TimingConfig {
+  double duration_s = 20.0;
+  double controller_period_s = 1e-3;
+  int plant_substeps = 10;  ///< RK4 steps per controller period (h = T / substeps)
+  SimulationMode mode = SimulationMode::kSampled;
+};
+
+struct SensorConfig {
+  /// Standard deviation of the Gaussian noise on each measured model state x₁ … x_n (empty or
+  /// zeros = none).
+  std::vector<double> noise_std;
+  /// Measurement latency [s], rounded to the plant sub-step.
+  double latency_s = 0.0;
+  /// Sensor sample period [s] (0 = the controller period); rounded to a multiple of it; the
+  /// controller sees the latest sample (zero-order hold).
+  double period_s = 0.0;
+  uint64_t seed = 1;
+};
+
+struct ActuatorConfig {
+  double u_min = -std::numeric_limits<double>::infinity();
+  double u_max = std::numeric_limits<double>::infinity();
+  /// First-order lag time constant [s] between the (saturated) command and the plant input.
+  double lag_s = 0.0;
+  /// Whether the controller knows the limits and clamps its own output (anti-windup of the DOB).
+  bool controller_knows_limits = true;
+};
+
+struct DivergenceConfig {
+  /// A run stops as diverged when any |state| exceeds this, or anything is not finite.
+  double state_limit = 1e6;
+};
+
+struct Scenario {
+  std::string name;
+  std::string description;
+  std::shared_ptr<const Plant> plant;
+  /// The controller's model (its f_r, f_n, g and a_i); for a coupled truth plant usually the
+  /// plant's own model (a consistent model, ERRATA 4).
+  std::shared_ptr<const CoupledModel> model;
+  Gains gains;
+  double d1_hat0 = 0.0;
+  double d2_hat0 = 0.0;
+  /// Reference y_d with its derivatives.
+  TimeSignal reference;
+  /// Exogenous signals w (model().num_w() of them) with their derivatives.
+  std::vector<TimeSignal> w;
+  std::vector<std::string> w_names;
+  std::vector<double> x0;  ///< initial plant state
+  TimingConfig timing;
+  SensorConfig sensors;
+  ActuatorConfig actuator;
+  DivergenceConfig divergence;
+  MetricsOptions metrics;
+
+  bool HasNoise() const;
+  /// Checks consistency (dimensions, timing, continuous-mode restrictions). Throws ConfigError
+  /// naming the field.
+  void Validate() const;
+};
+
+}  // namespace bstune

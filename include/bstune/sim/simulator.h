@@ -1,0 +1,113 @@
+// The closed-loop simulator: plant, sensors, controller with DOB, actuator; the cost evaluator
+// of the tuner.
+//
+// A Simulator is a const description built once from a Scenario (validated, controller
+// constructed). All mutable data lives in a Workspace (MakeWorkspace allocates it, once); Run()
+// allocates nothing, so many threads can run one Simulator with a Workspace each.
+//
+// Sampled-data loop (TimingConfig::mode = kSampled), at every controller sample t_k = kT:
+//   1. the sensors sample the model coordinates (latency, sample-and-hold, seeded noise);
+//   2. the controller steps (observer update, eq. (45)) → u_k;
+//   3. the sample is recorded (trace row, metrics) with the true state;
+//   4. the actuator saturates u_k and, with a first-order lag, drives the plant input; the
+//      plant is integrated to t_{k+1} by `plant_substeps` classical RK4 steps (the lag is
+//      solved exactly inside the stages);
+//   5. divergence (non-finite or |x_i| > state_limit) stops the run.
+#pragma once
+
+#include <memory>
+#include <span>
+#include <string>
+#include <vector>
+
+#include "bstune/control/backstepping_controller.h"
+#include "bstune/sim/metrics.h"
+#include "bstune/sim/rng.h"
+#include "bstune/sim/scenario.h"
+#include "bstune/sim/trace.h"
+
+namespace bstune {
+
+enum class RunStatus {
+  kCompleted,
+  kDiverged,  ///< state non-finite or beyond the limit, or the controller output non-finite
+};
+const char* ToString(RunStatus status);
+
+struct RunOptions {
+  bool record_trace = true;
+  /// Measurement noise on (the scenario's) or off (a clean run for noise amplification).
+  bool noise = true;
+  /// Overrides the scenario's noise seed when nonzero.
+  uint64_t seed = 0;
+  /// If not empty: u of a clean run of the same scenario, sample by sample; the run then
+  /// accumulates RMS(u − u_clean) and RMS(noise) for the noise amplification.
+  std::span<const double> u_clean;
+  /// If true, the run stores its u samples in Workspace::u_samples (for a later noisy run).
+  bool store_u = false;
+};
+
+struct RunResult {
+  RunStatus status = RunStatus::kCompleted;
+  /// Time reached: the duration, or the last finite sample before divergence [s].
+  double t_end = 0.0;
+  int samples = 0;  ///< controller samples taken
+  /// Why the run stopped early (a static string; empty if completed). The run diverged between
+  /// t_end and t_end + T.
+  const char* reason = "";
+  Metrics metrics;
+};
+
+class Simulator {
+ public:
+  struct Workspace {
+    // Layout of `state`: plant states [0, N), then in continuous mode the controller's
+    // kNumContinuousStates states.
+    std::vector<double> state, k1, k2, k3, k4, tmp;
+    std::vector<double> y_true, y_meas, y_sampled, noise;
+    std::vector<double> latency_ring;  // (latency_steps + 1) × n model outputs
+    std::vector<double> w, w_dot;
+    std::vector<double> u_samples;
+    Trace trace;
+    Rng rng;
+  };
+
+  /// Validates the scenario and builds the controller; throws ConfigError naming the field.
+  explicit Simulator(Scenario scenario);
+
+  const Scenario& scenario() const { return scenario_; }
+  const BacksteppingController& controller() const { return *controller_; }
+  int num_samples() const { return num_samples_; }
+
+  /// Allocates a workspace for this simulator (the only allocation).
+  Workspace MakeWorkspace() const;
+
+  /// One closed-loop run. Allocation-free and exception-free given a workspace from
+  /// MakeWorkspace().
+  RunResult Run(Workspace* ws, const RunOptions& options = {}) const;
+
+  /// The scenario's full evaluation: a run with the scenario's noise and, when the scenario has
+  /// noise, a clean run first for the noise amplification (common random numbers).
+  RunResult Evaluate(Workspace* ws, bool record_trace, uint64_t seed = 0) const;
+
+  /// Trace column names for this scenario (DESIGN "trace.csv", then extra columns).
+  std::vector<std::string> TraceColumns() const;
+
+ private:
+  RunResult RunSampled(Workspace* ws, const RunOptions& options) const;
+  RunResult RunContinuous(Workspace* ws, const RunOptions& options) const;
+  void EvaluateW(double t, Workspace* ws) const;
+  void EvaluateReference(double t, double* y) const;
+
+  Scenario scenario_;
+  std::unique_ptr<BacksteppingController> controller_;
+  int n_ = 0;            // model dimension
+  int r_ = 0;
+  int num_states_ = 0;   // plant states
+  int num_samples_ = 0;  // controller samples including t = 0 and t = duration
+  int latency_steps_ = 0;
+  int sensor_every_ = 1;
+  bool has_noise_ = false;
+};
+
+}  // namespace bstune

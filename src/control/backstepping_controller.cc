@@ -1,0 +1,256 @@
+#include "bstune/control/backstepping_controller.h"
+
+#include <cmath>
+#include <string>
+
+namespace bstune {
+
+struct BacksteppingController::Work {
+  double f_r = 0.0;
+  double f_n = 0.0;
+  double g = 0.0;
+  double drift1 = 0.0;  // f_r + s₂: the model's ẋ_r without d₁
+};
+
+BacksteppingController::BacksteppingController(const CoupledModel& model, const Gains& gains,
+                                               const ControllerOptions& options)
+    : model_(&model), gains_(gains), options_(options), n_(model.n()), r_(model.r()) {
+  std::string error;
+  if (!gains.IsValid(r_, &error)) throw ConfigError(error);
+  const HurwitzResult a2 = model.Assumption2();
+  if (!a2.hurwitz) {
+    throw ConfigError("a: Assumption 2 fails: a_n s^(n-r-1) + ... + a_(r+1) = " +
+                      PolynomialToString(model.a_coefficients()) +
+                      " is not Hurwitz (root with real part " + std::to_string(a2.worst_root_re) +
+                      "); the internal dynamics x_b would not be bounded");
+  }
+  if (!std::isfinite(options.period_s) || options.period_s <= 0.0) {
+    throw ConfigError("period_s: the controller period must be finite and > 0");
+  }
+  if (std::isnan(options.u_min) || std::isnan(options.u_max) || !(options.u_min < options.u_max)) {
+    throw ConfigError("u_min/u_max: need u_min < u_max");
+  }
+  if (!std::isfinite(options.d1_hat0) || !std::isfinite(options.d2_hat0)) {
+    throw ConfigError("d_hat0: initial disturbance estimates must be finite");
+  }
+  for (int i = 0; i < r_; ++i) sigma_[i] = gains.sigma[static_cast<size_t>(i)];
+  for (int i = 0; i < n_ - r_; ++i) a_[i] = model.a_coefficients()[static_cast<size_t>(i)];
+  const double T = options.period_s;
+  alpha1_ = std::exp(-T / gains.eps1);
+  alpha2_ = std::exp(-T / gains.eps2);
+  beta1_ = -std::expm1(-T / gains.eps1) / T;
+  beta2_ = -std::expm1(-T / gains.eps2) / T;
+  alpha_tau_ = gains.s2d.tau > 0.0 ? std::exp(-T / gains.s2d.tau) : 0.0;
+}
+
+void BacksteppingController::Reset(State* state) const { *state = State{}; }
+
+// e₀…e_r, s₁, s₂, s₂d at the input, for given e₀ and d̂₁; work holds f_r, f_n, g there.
+void BacksteppingController::Surfaces(const Input& in, double e0, double d1_hat, Work* work,
+                                      Output* out) const noexcept {
+  const double* x = in.x;
+  const double* y = in.y_d;
+  out->e[0] = e0;
+  for (int i = 1; i <= r_; ++i) out->e[i] = x[i - 1] - y[i - 1];  // eq. (13)
+  double s1 = out->e[r_];
+  for (int i = 0; i < r_; ++i) s1 += sigma_[i] * out->e[i];  // eq. (16)
+  out->s1 = s1;
+  out->s2 = model_->VirtualInput(x);  // eq. (18)
+  work->drift1 = work->f_r + out->s2;
+  double sigma_e = 0.0;
+  for (int i = 0; i < r_; ++i) sigma_e += sigma_[i] * out->e[i + 1];
+  out->s2d = -work->f_r + y[r_] - d1_hat - sigma_e - gains_.k_s1 * s1;  // eq. (45)
+  out->z2 = out->s2 - out->s2d;
+  out->d1_hat = d1_hat;
+}
+
+// ṡ₂d along the nominal model with d̂̇₁ = 0 (ERRATA, source `model`).
+double BacksteppingController::ModelS2dDot(const Input& in, const Work& work,
+                                           const Output& out) const noexcept {
+  const double* x = in.x;
+  const double* y = in.y_d;
+  // Model velocity of x_a: ẋ_i = x_{i+1} (i < r), ẋ_r = f_r + s₂ + d̂₁.
+  std::array<double, kMaxStates> dx_a;
+  for (int i = 0; i < r_ - 1; ++i) dx_a[i] = x[i + 1];
+  const double xr_dot = work.drift1 + out.d1_hat;
+  dx_a[r_ - 1] = xr_dot;
+  // ė_j = e_{j+1} (j < r), ė_r = ẋ_r − y_d^(r).
+  std::array<double, kMaxStates + 1> e_dot;
+  for (int j = 1; j < r_; ++j) e_dot[j] = out.e[j + 1];
+  e_dot[r_] = xr_dot - y[r_];
+  double sigma_e_dot = 0.0;  // d/dt Σ σ_i e_{i+1}
+  double s1_dot = e_dot[r_];
+  for (int i = 0; i < r_; ++i) {
+    sigma_e_dot += sigma_[i] * e_dot[i + 1];
+    s1_dot += sigma_[i] * out.e[i + 1];
+  }
+  std::array<double, kMaxExogenous> zero_w{};
+  const double* w_dot = in.w_dot ? in.w_dot : zero_w.data();
+  double f_r_dot = 0.0;
+  model_->f_r_directional(x, in.w, in.t, dx_a.data(), w_dot, 1.0, &f_r_dot);
+  return -f_r_dot + y[r_ + 1] - sigma_e_dot - gains_.k_s1 * s1_dot;
+}
+
+// eq. (45): u from ṡ₂d, φ₁(z₂), φ₂ and d̂₂; clamps to the known limits.
+double BacksteppingController::ControlInput(const Input& in, const Work& work,
+                                            Output* out) const noexcept {
+  const double* x = in.x;
+  out->phi1 = gains_.k_z1 * SqrtSgn(out->z2);
+  double chain = 0.0;  // Σ_{i=r+1}^{n−1} a_i x_{i+1}
+  for (int i = r_ + 1; i <= n_ - 1; ++i) chain += a_[i - r_ - 1] * x[i];
+  const double a_n = a_[n_ - r_ - 1];
+  double u = -(chain - out->s2d_dot + out->phi1 - out->phi2) / (a_n * work.g) -
+             (work.f_n + out->d2_hat) / work.g;
+  if (!std::isfinite(u)) {
+    out->finite = false;
+    u = 0.0;
+  }
+  if (u < options_.u_min) u = options_.u_min;
+  if (u > options_.u_max) u = options_.u_max;
+  out->u = u;
+  return u;
+}
+
+void BacksteppingController::Step(const Input& in, State* st, Output* out) const noexcept {
+  const double T = options_.period_s;
+  const double* x = in.x;
+  out->finite = true;
+  for (int i = 0; i < n_; ++i) {
+    if (!std::isfinite(x[i])) out->finite = false;
+  }
+  const double xr = x[r_ - 1];
+  const double xn = x[n_ - 1];
+  const double e1 = x[0] - in.y_d[0];
+
+  // e₀ = ∫e₁, eq. (14), trapezoidal.
+  if (st->started) st->e0 += 0.5 * T * (st->e1_prev + e1);
+
+  Work work;
+  model_->Evaluate(x, in.w, in.t, &work.f_r, &work.f_n, &work.g);
+  const double drift1 = work.f_r + model_->VirtualInput(x);
+
+  // DOB with auxiliary states, eqs. (7)–(8), discretised exactly in the error dynamics.
+  if (!st->started) {
+    st->xi1 = options_.d1_hat0 - beta1_ * xr;
+    st->xi2 = options_.d2_hat0 - beta2_ * xn;
+  } else {
+    const double drift1_mean = 0.5 * (st->drift1_prev + drift1);
+    const double drift2_mean =
+        0.5 * (st->fn_prev + work.f_n) + 0.5 * (st->g_prev + work.g) * st->u_prev;
+    st->xi1 = alpha1_ * st->xi1 - (1.0 - alpha1_) * (beta1_ * st->xr_prev + drift1_mean);
+    st->xi2 = alpha2_ * st->xi2 - (1.0 - alpha2_) * (beta2_ * st->xn_prev + drift2_mean);
+  }
+  const double d1_hat = st->xi1 + beta1_ * xr;  // eq. (7)
+  const double d2_hat = st->xi2 + beta2_ * xn;
+
+  Surfaces(in, st->e0, d1_hat, &work, out);
+  out->d2_hat = d2_hat;
+
+  // ṡ₂d from the selected source.
+  switch (gains_.s2d.kind) {
+    case S2dSourceKind::kModel:
+      out->s2d_dot = ModelS2dDot(in, work, *out);
+      break;
+    case S2dSourceKind::kDifference: {
+      const double raw = st->started ? (out->s2d - st->src0) / T : 0.0;
+      st->src1 = st->started ? alpha_tau_ * st->src1 + (1.0 - alpha_tau_) * raw : 0.0;
+      st->src0 = out->s2d;
+      out->s2d_dot = st->src1;
+      break;
+    }
+    case S2dSourceKind::kLevant: {
+      const S2dSource& lv = gains_.s2d;
+      if (!st->started) {
+        st->src0 = out->s2d;
+        st->src1 = 0.0;
+      }
+      const int m = lv.substeps;
+      const double dt = T / m;
+      for (int j = 0; j < m; ++j) {
+        const double err = st->src0 - out->s2d;
+        st->src0 += dt * (st->src1 - lv.lambda1 * std::sqrt(lv.L) * SqrtSgn(err));
+        st->src1 += -dt * lv.lambda0 * lv.L * Sgn(err);
+      }
+      out->s2d_dot = st->src1;
+      break;
+    }
+  }
+
+  out->phi2 = st->phi2;
+  const double u = ControlInput(in, work, out);
+  st->phi2 -= T * gains_.k_z2 * Sgn(out->z2);  // φ̇₂ = −k_z2 sgn z₂
+
+  st->e1_prev = e1;
+  st->xr_prev = xr;
+  st->xn_prev = xn;
+  st->drift1_prev = drift1;
+  st->fn_prev = work.f_n;
+  st->g_prev = work.g;
+  st->u_prev = u;
+  st->started = true;
+  if (!std::isfinite(out->s2d) || !std::isfinite(out->s2d_dot) || !std::isfinite(d1_hat) ||
+      !std::isfinite(d2_hat)) {
+    out->finite = false;
+  }
+  if (!out->finite) out->u = 0.0;
+}
+
+void BacksteppingController::ContinuousInitialState(const Input& in, double* z) const noexcept {
+  z[0] = 0.0;                                                  // e₀
+  z[1] = options_.d1_hat0 - in.x[r_ - 1] / gains_.eps1;        // ξ₁, eq. (7)
+  z[2] = options_.d2_hat0 - in.x[n_ - 1] / gains_.eps2;        // ξ₂
+  z[3] = 0.0;                                                  // φ₂
+  Work work;
+  Output out;
+  model_->Evaluate(in.x, in.w, in.t, &work.f_r, &work.f_n, &work.g);
+  Surfaces(in, 0.0, options_.d1_hat0, &work, &out);
+  z[4] = out.s2d;  // difference: filter state; levant: z₀
+  z[5] = 0.0;      // levant: z₁
+}
+
+void BacksteppingController::ContinuousDerivatives(const Input& in, const double* z,
+                                                   Output* out, double* z_dot) const noexcept {
+  const double* x = in.x;
+  const double e0 = z[0];
+  const double xi1 = z[1];
+  const double xi2 = z[2];
+  out->finite = true;
+  const double d1_hat = xi1 + x[r_ - 1] / gains_.eps1;  // eq. (7)
+  const double d2_hat = xi2 + x[n_ - 1] / gains_.eps2;
+  Work work;
+  model_->Evaluate(x, in.w, in.t, &work.f_r, &work.f_n, &work.g);
+  Surfaces(in, e0, d1_hat, &work, out);
+  out->d2_hat = d2_hat;
+  out->phi2 = z[3];
+  z_dot[4] = 0.0;
+  z_dot[5] = 0.0;
+  switch (gains_.s2d.kind) {
+    case S2dSourceKind::kModel:
+      out->s2d_dot = ModelS2dDot(in, work, *out);
+      break;
+    case S2dSourceKind::kDifference: {
+      // Filtered derivative s/(τs + 1): ẏ = (s₂d − y)/τ, output ẏ.
+      const double tau = gains_.s2d.tau > 0.0 ? gains_.s2d.tau : options_.period_s;
+      out->s2d_dot = (out->s2d - z[4]) / tau;
+      z_dot[4] = out->s2d_dot;
+      break;
+    }
+    case S2dSourceKind::kLevant: {
+      const S2dSource& lv = gains_.s2d;
+      const double err = z[4] - out->s2d;
+      z_dot[4] = z[5] - lv.lambda1 * std::sqrt(lv.L) * SqrtSgn(err);
+      z_dot[5] = -lv.lambda0 * lv.L * Sgn(err);
+      out->s2d_dot = z[5];
+      break;
+    }
+  }
+  const double u = ControlInput(in, work, out);
+  z_dot[0] = x[0] - in.y_d[0];  // ė₀ = e₁
+  // eq. (8)
+  z_dot[1] = -(xi1 + x[r_ - 1] / gains_.eps1) / gains_.eps1 - work.drift1 / gains_.eps1;
+  z_dot[2] = -(xi2 + x[n_ - 1] / gains_.eps2) / gains_.eps2 -
+             (work.f_n + work.g * u) / gains_.eps2;
+  z_dot[3] = -gains_.k_z2 * Sgn(out->z2);
+}
+
+}  // namespace bstune

@@ -1,0 +1,68 @@
+// Internal: reading JSON configs with errors that name the file and the field, and that reject
+// unknown keys (a typo like "k_s2" must not silently fall back to a default).
+#pragma once
+
+#include <nlohmann/json.hpp>
+
+#include <cstdint>
+#include <optional>
+#include <set>
+#include <string>
+#include <vector>
+
+#include "bstune/common.h"
+
+namespace bstune::io {
+
+using Json = nlohmann::json;
+
+/// Parses JSON text; a syntax error names file:line:column.
+Json ParseJson(const std::string& text, const std::string& origin);
+/// Reads a file; a failure is a ConfigError naming it.
+std::string ReadConfigText(const std::string& path);
+/// Reads and parses a file.
+Json LoadJsonFile(const std::string& path);
+
+/// A view of one JSON object at a path (e.g. "controller.gains") in a file.
+class Node {
+ public:
+  Node(const Json& value, std::string origin, std::string path);
+
+  const Json& json() const { return *value_; }
+  const std::string& path() const { return path_; }
+  const std::string& origin() const { return origin_; }
+
+  /// "file: path.key: message"
+  [[noreturn]] void Fail(const std::string& key, const std::string& message) const;
+  std::string FieldName(const std::string& key) const;
+
+  bool Has(const std::string& key) const;
+  /// Sub-object (must be an object).
+  Node Object(const std::string& key) const;
+  /// Element i of an array value at `key` as a node.
+  Node Element(const std::string& key, size_t i) const;
+  size_t ArraySize(const std::string& key) const;
+
+  double Number(const std::string& key) const;
+  double Number(const std::string& key, double fallback) const;
+  /// A number, or null / absent for ±infinity given as fallback.
+  double NumberOrInfinity(const std::string& key, double fallback) const;
+  int Integer(const std::string& key, int fallback) const;
+  uint64_t Unsigned(const std::string& key, uint64_t fallback) const;
+  bool Bool(const std::string& key, bool fallback) const;
+  std::string String(const std::string& key) const;
+  std::string String(const std::string& key, const std::string& fallback) const;
+  std::vector<double> Numbers(const std::string& key) const;
+  std::vector<double> Numbers(const std::string& key, std::vector<double> fallback) const;
+
+  /// Fails on any key not in `allowed` (keys starting with '_' and "description"/"comment" are
+  /// always allowed).
+  void RejectUnknownKeys(const std::set<std::string>& allowed) const;
+
+ private:
+  const Json* value_;
+  std::string origin_;
+  std::string path_;
+};
+
+}  // namespace bstune::io

@@ -1,0 +1,110 @@
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <filesystem>
+#include <sstream>
+#include <stdexcept>
+
+#include "bstune/io/atomic_file.h"
+#include "bstune/io/output.h"
+
+namespace bstune {
+
+void RunGnuplot(const std::filesystem::path& dir, const std::string& script,
+                const std::vector<std::string>& outputs) {
+  const std::filesystem::path script_path = dir / ".plot.gp";
+  WriteFileAtomic(script_path, script);
+  const pid_t pid = ::fork();
+  if (pid < 0) throw std::runtime_error("gnuplot: fork failed");
+  if (pid == 0) {
+    if (::chdir(dir.c_str()) != 0) ::_exit(126);
+    const char* argv[] = {"gnuplot", ".plot.gp", nullptr};
+    ::execvp("gnuplot", const_cast<char* const*>(argv));
+    ::_exit(127);
+  }
+  int status = 0;
+  ::waitpid(pid, &status, 0);
+  std::filesystem::remove(script_path);
+  if (!WIFEXITED(status) || WEXITSTATUS(status) != 0) {
+    for (const std::string& o : outputs) std::filesystem::remove(dir / (o + ".tmp"));
+    if (WIFEXITED(status) && WEXITSTATUS(status) == 127) {
+      throw std::runtime_error("gnuplot not found (install the Debian package gnuplot-nox)");
+    }
+    throw std::runtime_error("gnuplot failed while drawing into " + dir.string());
+  }
+  for (const std::string& o : outputs) {
+    std::error_code ec;
+    std::filesystem::rename(dir / (o + ".tmp"), dir / o, ec);
+    if (ec) throw std::runtime_error((dir / o).string() + ": gnuplot did not write it");
+  }
+}
+
+namespace {
+
+std::string Quote(const std::string& s) {
+  std::string q = "\"";
+  for (char c : s) {
+    if (c == '"' || c == '\\') q += '\\';
+    q += c;
+  }
+  return q + "\"";
+}
+
+}  // namespace
+
+std::vector<std::string> PlotPaperFigures(const std::filesystem::path& dir, const Trace& trace,
+                                          int n, int r, const std::string& title) {
+  auto col = [&](const std::string& name) { return std::to_string(trace.Column(name) + 1); };
+  std::ostringstream gp;
+  gp << "set datafile separator ','\n"
+        "set terminal pngcairo size 900,650 enhanced font 'DejaVu Sans,10'\n"
+        "set grid\nset key top right\nset xlabel 'time [s]'\n"
+        "f = 'trace.csv'\n";
+  const std::string head = Quote(title);
+  std::vector<std::string> files;
+  auto begin = [&](const std::string& file, int panels, const std::string& caption) {
+    files.push_back(file);
+    gp << "set output '" << file << ".tmp'\n"
+       << "set multiplot layout " << panels << ",1 title " << Quote(title + " — " + caption)
+       << "\n";
+  };
+  auto line = [&](const std::string& y, const std::string& label, const std::string& style) {
+    return "f every ::1 using " + col("t") + ":" + col(y) + " with lines " + style + " title " +
+           Quote(label);
+  };
+  (void)head;
+  // Figure 1: disturbances and their estimates.
+  begin("fig1_disturbances.png", 2, "Fig. 1: estimated disturbances");
+  gp << "set ylabel 'd_1'\nplot " << line("d1", "d_1", "lw 2") << ", "
+     << line("d1_hat", "d̂_1 (DOB)", "dt 2 lw 2") << "\n";
+  gp << "set ylabel 'd_2'\nplot " << line("d2", "d_2", "lw 2") << ", "
+     << line("d2_hat", "d̂_2 (DOB)", "dt 2 lw 2") << "\nunset multiplot\n";
+  // Figure 2: s1, and s2 against s2d.
+  begin("fig2_s1_s2.png", 2, "Fig. 2: s_1, and s_2 against s_{2d}");
+  gp << "set ylabel 's_1'\nplot " << line("s1", "s_1", "lw 2") << "\n";
+  gp << "set ylabel 's_2'\nplot " << line("s2", "s_2", "lw 2") << ", "
+     << line("s2d", "s_{2d}", "dt 2 lw 2") << "\nunset multiplot\n";
+  // Figure 3: x1 against y_d, with e1 and e2.
+  begin("fig3_tracking.png", 2, "Fig. 3: x_1 tracking and errors");
+  gp << "set ylabel 'x_1'\nplot " << line("x1", "x_1", "lw 2") << ", "
+     << line("y_d", "y_d", "dt 2 lw 2") << "\n";
+  gp << "set ylabel 'error'\nplot " << line("e1", "e_1", "lw 2");
+  if (r >= 2) gp << ", " << line("e2", "e_2", "lw 2");
+  gp << "\nunset multiplot\n";
+  // Figure 4: the second subsystem's states.
+  begin("fig4_states.png", n - r, "Fig. 4: states of the second subsystem");
+  for (int i = r + 1; i <= n; ++i) {
+    const std::string x = "x" + std::to_string(i);
+    gp << "set ylabel 'x_" << i << "'\nplot " << line(x, "x_" + std::to_string(i), "lw 2") << "\n";
+  }
+  gp << "unset multiplot\n";
+  // Figure 5: the input.
+  begin("fig5_input.png", 1, "Fig. 5: control input");
+  gp << "set ylabel 'u'\nplot " << line("u", "u", "lw 2");
+  if (trace.HasColumn("u_applied")) gp << ", " << line("u_applied", "u applied", "dt 2 lw 1");
+  gp << "\nunset multiplot\nunset output\n";
+  RunGnuplot(dir, gp.str(), files);
+  return files;
+}
+
+}  // namespace bstune

@@ -1,0 +1,79 @@
+#include <nlohmann/json.hpp>
+
+#include <cmath>
+#include <cstdio>
+
+#include "bstune/io/output.h"
+#include "bstune/io/scenario_io.h"
+
+namespace bstune {
+
+std::string TraceToCsv(const Trace& trace) {
+  std::string out;
+  out.reserve(static_cast<size_t>(trace.rows() + 1) * trace.cols() * 24);
+  for (int c = 0; c < trace.cols(); ++c) {
+    if (c) out += ',';
+    out += trace.columns()[static_cast<size_t>(c)];
+  }
+  out += '\n';
+  char buffer[32];
+  for (int k = 0; k < trace.rows(); ++k) {
+    for (int c = 0; c < trace.cols(); ++c) {
+      if (c) out += ',';
+      const int len = std::snprintf(buffer, sizeof buffer, "%.17g", trace(k, c));
+      out.append(buffer, static_cast<size_t>(len));
+    }
+    out += '\n';
+  }
+  return out;
+}
+
+namespace {
+nlohmann::json Num(double v) { return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(); }
+}  // namespace
+
+std::string SummaryJson(const Simulator& sim, const RunResult& result, uint64_t seed) {
+  const Scenario& sc = sim.scenario();
+  using nlohmann::json;
+  json j;
+  j["bstune_version"] = kVersion;
+  j["scenario"] = sc.name;
+  if (!sc.description.empty()) j["description"] = sc.description;
+  j["status"] = ToString(result.status);
+  if (result.status != RunStatus::kCompleted) j["reason"] = result.reason;
+  j["t_end_s"] = result.t_end;
+  j["samples"] = result.samples;
+  j["seed"] = seed;
+  j["mode"] = sc.timing.mode == SimulationMode::kSampled ? "sampled" : "continuous";
+  j["controller_period_s"] = sc.timing.controller_period_s;
+  j["plant_substeps"] = sc.timing.plant_substeps;
+  j["plant"] = sc.plant->Describe();
+  j["model"] = sc.model->Describe();
+  j["gains"] = json::parse(GainsToJson(sc.gains));
+  const HurwitzResult a2 = sc.model->Assumption2();
+  j["assumption2"] = {{"hurwitz", a2.hurwitz}, {"margin", Num(a2.margin)}};
+  const Metrics& m = result.metrics;
+  j["metrics"] = {
+      {"window_start_s", sc.metrics.window_start_s},
+      {"window_end_s", Num(sc.metrics.window_end_s)},
+      {"samples_in_window", m.samples},
+      {"e1_max_abs", Num(m.e1_max_abs)},
+      {"e1_rms", Num(m.e1_rms)},
+      {"u_integral_sq", Num(m.u_integral_sq)},
+      {"u_rms", Num(m.u_rms)},
+      {"u_max_abs", Num(m.u_max_abs)},
+      {"u_total_variation", Num(m.u_total_variation)},
+      {"z2_after_s", sc.metrics.z2_after_s},
+      {"z2_max_abs_after", Num(m.z2_max_abs_after)},
+      {"d1_error_max_abs", Num(m.d1_error_max_abs)},
+      {"d1_error_rms", Num(m.d1_error_rms)},
+      {"d2_error_max_abs", Num(m.d2_error_max_abs)},
+      {"d2_error_rms", Num(m.d2_error_rms)},
+      {"noise_amplification", Num(m.noise_amplification)},
+      {"noise_rms", Num(m.noise_rms)},
+      {"du_rms", Num(m.du_rms)},
+  };
+  return j.dump(2) + "\n";
+}
+
+}  // namespace bstune

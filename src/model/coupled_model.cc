@@ -1,0 +1,43 @@
+#include "bstune/model/coupled_model.h"
+
+#include <cmath>
+#include <string>
+
+namespace bstune {
+
+CoupledModel::CoupledModel(int n, int r, int num_w, std::vector<double> a)
+    : n_(n), r_(r), num_w_(num_w), a_(std::move(a)) {
+  if (r < 1) throw ConfigError("r: must be >= 1 (got " + std::to_string(r) + ")");
+  if (n <= r) {
+    throw ConfigError("n: must be > r = " + std::to_string(r) + " (got " + std::to_string(n) +
+                      ")");
+  }
+  if (n > kMaxStates) {
+    throw ConfigError("n: at most " + std::to_string(kMaxStates) + " states are supported (got " +
+                      std::to_string(n) + ")");
+  }
+  if (num_w < 0 || num_w > kMaxExogenous) {
+    throw ConfigError("w: at most " + std::to_string(kMaxExogenous) +
+                      " exogenous signals are supported (got " + std::to_string(num_w) + ")");
+  }
+  if (static_cast<int>(a_.size()) != n - r) {
+    throw ConfigError("a: needs n - r = " + std::to_string(n - r) +
+                      " coefficients a_{r+1}..a_n (got " + std::to_string(a_.size()) + ")");
+  }
+  for (size_t i = 0; i < a_.size(); ++i) {
+    if (!std::isfinite(a_[i])) {
+      throw ConfigError("a: a_" + std::to_string(r + 1 + static_cast<int>(i)) + " is not finite");
+    }
+  }
+  if (a_.back() == 0.0) {
+    throw ConfigError("a: a_n = a_" + std::to_string(n) + " must be nonzero (eq. (1))");
+  }
+}
+
+double CoupledModel::VirtualInput(const double* x) const {
+  double s2 = 0.0;
+  for (int i = r_; i < n_; ++i) s2 += a_[static_cast<size_t>(i - r_)] * x[i];  // eq. (18)
+  return s2;
+}
+
+}  // namespace bstune

@@ -1,0 +1,83 @@
+#include "bstune/sim/metrics.h"
+
+#include <algorithm>
+#include <cmath>
+
+#include "bstune/sim/trace.h"
+
+namespace bstune {
+
+void MetricsAccumulator::Add(const MetricsSample& s) {
+  if (s.t >= options_.z2_after_s) {
+    ++n_z2_;
+    z2_max_ = std::max(z2_max_, std::abs(s.z2));
+  }
+  if (s.t < options_.window_start_s || s.t > options_.window_end_s) return;
+  ++n_;
+  e1_max_ = std::max(e1_max_, std::abs(s.e1));
+  e1_sq_ += s.e1 * s.e1;
+  u_sq_int_ += s.u * s.u * s.hold_s;
+  u_sq_ += s.u * s.u;
+  u_max_ = std::max(u_max_, std::abs(s.u));
+  if (have_last_) u_tv_ += std::abs(s.u - u_last_);
+  u_last_ = s.u;
+  have_last_ = true;
+  if (std::isfinite(s.d1)) {
+    const double e = s.d1 - s.d1_hat;
+    ++n_d1_;
+    d1_max_ = std::max(d1_max_, std::abs(e));
+    d1_sq_ += e * e;
+  }
+  if (std::isfinite(s.d2)) {
+    const double e = s.d2 - s.d2_hat;
+    ++n_d2_;
+    d2_max_ = std::max(d2_max_, std::abs(e));
+    d2_sq_ += e * e;
+  }
+}
+
+Metrics MetricsAccumulator::Finish() const {
+  Metrics m;
+  m.samples = n_;
+  if (n_ > 0) {
+    m.e1_max_abs = e1_max_;
+    m.e1_rms = std::sqrt(e1_sq_ / n_);
+    m.u_integral_sq = u_sq_int_;
+    m.u_rms = std::sqrt(u_sq_ / n_);
+    m.u_max_abs = u_max_;
+    m.u_total_variation = u_tv_;
+  }
+  if (n_z2_ > 0) m.z2_max_abs_after = z2_max_;
+  if (n_d1_ > 0) {
+    m.d1_error_max_abs = d1_max_;
+    m.d1_error_rms = std::sqrt(d1_sq_ / n_d1_);
+  }
+  if (n_d2_ > 0) {
+    m.d2_error_max_abs = d2_max_;
+    m.d2_error_rms = std::sqrt(d2_sq_ / n_d2_);
+  }
+  return m;
+}
+
+Metrics ComputeMetrics(const Trace& trace, const MetricsOptions& options, double period_s) {
+  MetricsAccumulator acc(options);
+  const int t = trace.Column("t"), e1 = trace.Column("e1"), u = trace.Column("u"),
+            z2 = trace.Column("z2"), d1 = trace.Column("d1"), d1h = trace.Column("d1_hat"),
+            d2 = trace.Column("d2"), d2h = trace.Column("d2_hat");
+  for (int k = 0; k < trace.rows(); ++k) {
+    MetricsSample s;
+    s.t = trace(k, t);
+    s.e1 = trace(k, e1);
+    s.u = trace(k, u);
+    s.hold_s = k + 1 < trace.rows() ? period_s : 0.0;
+    s.z2 = trace(k, z2);
+    s.d1 = trace(k, d1);
+    s.d1_hat = trace(k, d1h);
+    s.d2 = trace(k, d2);
+    s.d2_hat = trace(k, d2h);
+    acc.Add(s);
+  }
+  return acc.Finish();
+}
+
+}  // namespace bstune

@@ -1,0 +1,145 @@
+#include "bstune/sim/signals.h"
+
+#include <algorithm>
+#include <cmath>
+#include <numbers>
+
+namespace bstune {
+
+namespace {
+
+// Smooth step 0 → 1 on s ∈ [0, 1]: p(s) = 35s⁴ − 84s⁵ + 70s⁶ − 20s⁷ (zero 1st–3rd derivatives
+// at both ends). Coefficients in ascending powers.
+constexpr double kSmooth[8] = {0, 0, 0, 0, 35, -84, 70, -20};
+
+// k-th derivative of Σ c_i s^i at s.
+double PolyDerivative(const double* c, int size, int k, double s) {
+  double value = 0.0;
+  double power = 1.0;
+  for (int i = k; i < size; ++i) {
+    double falling = 1.0;  // i (i−1) … (i−k+1)
+    for (int j = 0; j < k; ++j) falling *= static_cast<double>(i - j);
+    value += c[i] * falling * power;
+    power *= s;
+  }
+  return value;
+}
+
+}  // namespace
+
+void TimeTerm::Evaluate(double t, int order, double* out) const {
+  for (int k = 0; k <= order; ++k) out[k] = 0.0;
+  switch (kind) {
+    case Kind::kConstant:
+      out[0] = value;
+      return;
+    case Kind::kStep:
+      out[0] = t >= t0 ? value : 0.0;
+      return;
+    case Kind::kExpSin: {
+      // d^k/dt^k e^{λt} sin(ωt + φ) = ρ^k e^{λt} sin(ωt + φ + kθ), λ + iω = ρ e^{iθ}.
+      const double rho = std::hypot(lambda, omega);
+      const double theta = std::atan2(omega, lambda);
+      const double envelope = amplitude * (lambda == 0.0 ? 1.0 : std::exp(lambda * t));
+      double rho_k = 1.0;
+      for (int k = 0; k <= order; ++k) {
+        out[k] = rho_k * envelope * std::sin(omega * t + phase + k * theta);
+        rho_k *= rho;
+      }
+      return;
+    }
+    case Kind::kPolynomial: {
+      const int size = static_cast<int>(coefficients.size());
+      for (int k = 0; k <= order; ++k) out[k] = PolyDerivative(coefficients.data(), size, k, t);
+      return;
+    }
+    case Kind::kSmoothStep: {
+      if (t <= t0) return;
+      if (t >= t1) {
+        out[0] = value;
+        return;
+      }
+      const double duration = t1 - t0;
+      const double s = (t - t0) / duration;
+      double scale = value;
+      for (int k = 0; k <= order; ++k) {
+        out[k] = scale * PolyDerivative(kSmooth, 8, k, s);
+        scale /= duration;
+      }
+      return;
+    }
+  }
+}
+
+double TimeTerm::Value(double t) const {
+  switch (kind) {
+    case Kind::kConstant:
+      return value;
+    case Kind::kStep:
+      return t >= t0 ? value : 0.0;
+    case Kind::kExpSin:
+      return amplitude * (lambda == 0.0 ? 1.0 : std::exp(lambda * t)) *
+             std::sin(omega * t + phase);
+    default: {
+      double v = 0.0;
+      Evaluate(t, 0, &v);
+      return v;
+    }
+  }
+}
+
+TimeSignal TimeSignal::PaperReference(double a, double omega, double amplitude) {
+  // (1 − e^{−at}) A sin ωt = A sin ωt − A e^{−at} sin ωt
+  TimeTerm steady;
+  steady.kind = TimeTerm::Kind::kExpSin;
+  steady.amplitude = amplitude;
+  steady.omega = omega;
+  TimeTerm transient = steady;
+  transient.amplitude = -amplitude;
+  transient.lambda = -a;
+  return TimeSignal({steady, transient});
+}
+
+TimeSignal TimeSignal::Constant(double value) {
+  TimeTerm term;
+  term.kind = TimeTerm::Kind::kConstant;
+  term.value = value;
+  return TimeSignal({term});
+}
+
+void TimeSignal::Evaluate(double t, int order, double* out) const {
+  constexpr int kMaxOrder = 32;
+  double buffer[kMaxOrder + 1];
+  order = std::min(order, kMaxOrder);
+  for (int k = 0; k <= order; ++k) out[k] = 0.0;
+  for (const TimeTerm& term : terms_) {
+    term.Evaluate(t, order, buffer);
+    for (int k = 0; k <= order; ++k) out[k] += buffer[k];
+  }
+}
+
+double TimeSignal::Value(double t) const {
+  double v = 0.0;
+  for (const TimeTerm& term : terms_) v += term.Value(t);
+  return v;
+}
+
+double StateTerm::Value(const double* x) const {
+  switch (kind) {
+    case Kind::kSin:
+      return amplitude * std::sin(omega * x[state] + phase);
+    case Kind::kCos:
+      return amplitude * std::cos(omega * x[state] + phase);
+    case Kind::kLinear:
+      return amplitude * x[state];
+  }
+  return 0.0;
+}
+
+int Disturbance::MaxStateIndex() const {
+  int m = -1;
+  for (const StateTerm& term : state_terms_) m = std::max(m, term.state);
+  return m;
+}
+
+}  // namespace bstune
