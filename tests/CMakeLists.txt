@@ -1,1 +1,38 @@
+find_package(GTest REQUIRED)
+include(GoogleTest)
 
+add_library(bstune_test_support STATIC test_support.cc)
+target_link_libraries(bstune_test_support PUBLIC bstune GTest::gtest nlohmann_json::nlohmann_json)
+target_compile_definitions(bstune_test_support PUBLIC
+  BSTUNE_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+  BSTUNE_CLI="$<TARGET_FILE:bstune_cli>")
+target_compile_options(bstune_test_support PRIVATE ${BSTUNE_WARNINGS})
+
+set(BSTUNE_UNIT_TESTS
+  polynomial_test
+  signals_test
+  model_test
+  controller_test
+  simulator_test
+  theory_test
+  config_test
+)
+foreach(name IN LISTS BSTUNE_UNIT_TESTS)
+  add_executable(${name} ${name}.cc)
+  target_link_libraries(${name} PRIVATE bstune_test_support GTest::gtest_main)
+  target_compile_options(${name} PRIVATE ${BSTUNE_WARNINGS})
+  gtest_discover_tests(${name} PROPERTIES LABELS unit DISCOVERY_TIMEOUT 60)
+endforeach()
+
+# The counting allocator replaces the global operator new of its own binary only.
+add_executable(allocation_test allocation_test.cc)
+target_link_libraries(allocation_test PRIVATE bstune_test_support GTest::gtest_main)
+target_compile_options(allocation_test PRIVATE ${BSTUNE_WARNINGS})
+gtest_discover_tests(allocation_test PROPERTIES LABELS unit DISCOVERY_TIMEOUT 60)
+
+# End-to-end tests of the command line and the repository's own set-up files.
+add_executable(cli_test cli_test.cc)
+target_link_libraries(cli_test PRIVATE bstune_test_support GTest::gtest_main)
+target_compile_options(cli_test PRIVATE ${BSTUNE_WARNINGS})
+add_dependencies(cli_test bstune_cli)
+gtest_discover_tests(cli_test PROPERTIES LABELS cli DISCOVERY_TIMEOUT 60)

@@ -1,5 +1,7 @@
 #include "bstune/control/backstepping_controller.h"
 
+#include "bstune/control/levant_differentiator.h"
+
 #include <cmath>
 #include <string>
 
@@ -160,18 +162,11 @@ void BacksteppingController::Step(const Input& in, State* st, Output* out) const
     }
     case S2dSourceKind::kLevant: {
       const S2dSource& lv = gains_.s2d;
-      if (!st->started) {
-        st->src0 = out->s2d;
-        st->src1 = 0.0;
-      }
-      const int m = lv.substeps;
-      const double dt = T / m;
-      for (int j = 0; j < m; ++j) {
-        const double err = st->src0 - out->s2d;
-        st->src0 += dt * (st->src1 - lv.lambda1 * std::sqrt(lv.L) * SqrtSgn(err));
-        st->src1 += -dt * lv.lambda0 * lv.L * Sgn(err);
-      }
-      out->s2d_dot = st->src1;
+      const LevantDifferentiator diff{lv.L, lv.lambda0, lv.lambda1};
+      LevantDifferentiator::State ds{st->started, st->src0, st->src1};
+      out->s2d_dot = diff.Step(out->s2d, T, lv.substeps, &ds);
+      st->src0 = ds.z0;
+      st->src1 = ds.z1;
       break;
     }
   }
@@ -237,9 +232,8 @@ void BacksteppingController::ContinuousDerivatives(const Input& in, const double
     }
     case S2dSourceKind::kLevant: {
       const S2dSource& lv = gains_.s2d;
-      const double err = z[4] - out->s2d;
-      z_dot[4] = z[5] - lv.lambda1 * std::sqrt(lv.L) * SqrtSgn(err);
-      z_dot[5] = -lv.lambda0 * lv.L * Sgn(err);
+      const LevantDifferentiator diff{lv.L, lv.lambda0, lv.lambda1};
+      diff.Derivatives(out->s2d, {true, z[4], z[5]}, &z_dot[4], &z_dot[5]);
       out->s2d_dot = z[5];
       break;
     }

@@ -245,7 +245,7 @@ Scenario ParseScenario(const std::string& text, const std::string& origin) {
     d1 = ParseDisturbance(d, "d1", n);
     d2 = ParseDisturbance(d, "d2", n);
   }
-  sc.plant = std::make_shared<CoupledTruthPlant>(plant_model, std::move(d1), std::move(d2));
+  sc.plant = MakeCoupledTruthPlant(plant_model, std::move(d1), std::move(d2));
 
   sc.reference = ParseTimeSignal(root, "reference");
 

@@ -1,5 +1,9 @@
 #include "bstune/sim/plant.h"
 
+#include <limits>
+
+#include "bstune/model/plants.h"
+
 namespace bstune {
 
 CoupledTruthPlant::CoupledTruthPlant(std::shared_ptr<const CoupledModel> model, Disturbance d1,
@@ -34,6 +38,74 @@ void CoupledTruthPlant::Output(double /*t*/, const double* x, double* y) const {
 void CoupledTruthPlant::Disturbances(double t, const double* x, double* d1, double* d2) const {
   *d1 = d1_.Value(t, x);
   *d2 = d2_.Value(t, x);
+}
+
+void Plant::Integrate(const Rk4Segment& segment, double* x, Rk4Scratch* scratch) const {
+  Rk4Integrate(segment, num_states(), x, scratch,
+               [this](double t, const double* xs, double u, const double* w, double* x_dot) {
+                 Derivative(t, xs, u, w, x_dot);
+               });
+}
+
+namespace {
+
+// The coupled plant with the model's functions known at compile time.
+template <class Functions>
+class CoupledTruthPlantT final : public CoupledTruthPlant {
+ public:
+  CoupledTruthPlantT(std::shared_ptr<const CoupledModel> model, const Functions& functions,
+                     Disturbance d1, Disturbance d2)
+      : CoupledTruthPlant(std::move(model), std::move(d1), std::move(d2)),
+        functions_(functions) {
+    const auto a = model_->a_coefficients();
+    for (size_t i = 0; i < a.size(); ++i) a_[i] = a[i];
+  }
+
+  void Integrate(const Rk4Segment& segment, double* x, Rk4Scratch* scratch) const override {
+    const int n = model_->n();
+    const int r = model_->r();
+    // The time-only parts of d₁, d₂ depend on the stage time alone: RK4's two midpoint stages
+    // share one, and a step's end is the next step's start, so cache the last time.
+    double cached_t = std::numeric_limits<double>::quiet_NaN();
+    double d1_time = 0.0, d2_time = 0.0;
+    Rk4Integrate(segment, n, x, scratch,
+                 [&](double t, const double* xs, double u, const double* w, double* x_dot) {
+                   if (t != cached_t) {
+                     cached_t = t;
+                     d1_time = d1_.time_part().Value(t);
+                     d2_time = d2_.time_part().Value(t);
+                   }
+                   for (int i = 0; i < n - 1; ++i) x_dot[i] = xs[i + 1];
+                   double s2 = 0.0;  // eq. (18)
+                   for (int i = r; i < n; ++i) s2 += a_[i - r] * xs[i];
+                   x_dot[r - 1] = functions_.f_r(xs, w, t) + s2 + d1_time + d1_.StateValue(xs);
+                   x_dot[n - 1] = functions_.f_n(xs, w, t) + functions_.g(xs, w, t) * u +
+                                  d2_time + d2_.StateValue(xs);
+                 });
+  }
+
+ private:
+  Functions functions_;
+  std::array<double, kMaxStates> a_{};
+};
+
+template <class Functions>
+std::shared_ptr<const CoupledTruthPlant> TryInlined(const std::shared_ptr<const CoupledModel>& m,
+                                                    Disturbance* d1, Disturbance* d2) {
+  if (const auto* typed = dynamic_cast<const CoupledModelT<Functions>*>(m.get())) {
+    return std::make_shared<CoupledTruthPlantT<Functions>>(m, typed->functions(), std::move(*d1),
+                                                           std::move(*d2));
+  }
+  return nullptr;
+}
+
+}  // namespace
+
+std::shared_ptr<const CoupledTruthPlant> MakeCoupledTruthPlant(
+    std::shared_ptr<const CoupledModel> model, Disturbance d1, Disturbance d2) {
+  if (auto p = TryInlined<PaperExample81Functions>(model, &d1, &d2)) return p;
+  if (auto p = TryInlined<LinearCoupledFunctions>(model, &d1, &d2)) return p;
+  return std::make_shared<CoupledTruthPlant>(std::move(model), std::move(d1), std::move(d2));
 }
 
 }  // namespace bstune

@@ -37,14 +37,15 @@ void TimeTerm::Evaluate(double t, int order, double* out) const {
       out[0] = t >= t0 ? value : 0.0;
       return;
     case Kind::kExpSin: {
-      // d^k/dt^k e^{λt} sin(ωt + φ) = ρ^k e^{λt} sin(ωt + φ + kθ), λ + iω = ρ e^{iθ}.
-      const double rho = std::hypot(lambda, omega);
-      const double theta = std::atan2(omega, lambda);
+      // d^k/dt^k e^{λt} sin(ωt + φ) = e^{λt} Im( e^{i(ωt + φ)} (λ + iω)^k ): rotate by λ + iω.
       const double envelope = amplitude * (lambda == 0.0 ? 1.0 : std::exp(lambda * t));
-      double rho_k = 1.0;
+      double re = std::cos(omega * t + phase) * envelope;
+      double im = std::sin(omega * t + phase) * envelope;
       for (int k = 0; k <= order; ++k) {
-        out[k] = rho_k * envelope * std::sin(omega * t + phase + k * theta);
-        rho_k *= rho;
+        out[k] = im;
+        const double next_re = re * lambda - im * omega;
+        im = re * omega + im * lambda;
+        re = next_re;
       }
       return;
     }

@@ -167,6 +167,7 @@ Simulator::Workspace Simulator::MakeWorkspace() const {
   ws.w.assign(std::max<size_t>(1, scenario_.w.size()), 0.0);
   ws.w_dot.assign(std::max<size_t>(1, scenario_.w.size()), 0.0);
   ws.u_samples.assign(static_cast<size_t>(num_samples_), 0.0);
+  ws.rk4.Resize(num_states_, static_cast<int>(scenario_.w.size()));
   ws.trace.Reset(TraceColumns(), num_samples_);
   return ws;
 }
@@ -249,11 +250,6 @@ RunResult Simulator::RunSampled(Workspace* ws, const RunOptions& options) const 
   if (options.record_trace) ws->trace.Clear();
 
   double* x = ws->state.data();
-  double* k1 = ws->k1.data();
-  double* k2 = ws->k2.data();
-  double* k3 = ws->k3.data();
-  double* k4 = ws->k4.data();
-  double* tmp = ws->tmp.data();
   double* w = ws->w.data();
   for (int i = 0; i < N; ++i) x[i] = sc.x0[i];
 
@@ -348,34 +344,31 @@ RunResult Simulator::RunSampled(Workspace* ws, const RunOptions& options) const 
     result.t_end = t;
     if (k + 1 == num_samples_) break;
 
-    // 4. Actuator and plant, RK4 sub-steps.
-    const double u_target = std::clamp(u_cmd, sc.actuator.u_min, sc.actuator.u_max);
-    const double u_start = u_act;
-    auto actuator = [&](double tau) {  // exact first-order lag under a held command
-      return lag > 0.0 ? u_target + (u_start - u_target) * std::exp(-tau / lag) : u_target;
-    };
-    for (int j = 0; j < substeps; ++j) {
-      const double ts = t + j * h;
-      const double ua = actuator(j * h);
-      const double um = actuator((j + 0.5) * h);
-      const double ub = actuator((j + 1) * h);
-      if (num_w > 0) EvaluateW(ts, ws);
-      plant.Derivative(ts, x, ua, w, k1);
-      for (int i = 0; i < N; ++i) tmp[i] = x[i] + 0.5 * h * k1[i];
-      if (num_w > 0) EvaluateW(ts + 0.5 * h, ws);
-      plant.Derivative(ts + 0.5 * h, tmp, um, w, k2);
-      for (int i = 0; i < N; ++i) tmp[i] = x[i] + 0.5 * h * k2[i];
-      plant.Derivative(ts + 0.5 * h, tmp, um, w, k3);
-      for (int i = 0; i < N; ++i) tmp[i] = x[i] + h * k3[i];
-      if (num_w > 0) EvaluateW(ts + h, ws);
-      plant.Derivative(ts + h, tmp, ub, w, k4);
-      for (int i = 0; i < N; ++i) x[i] += (h / 6.0) * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i]);
-      ++substep_index;
-      if (latency_steps_ > 0) {
-        plant.Output(ts + h, x, &ws->latency_ring[static_cast<size_t>(substep_index % ring) * n]);
+    // 4. Actuator and plant, RK4 sub-steps (one call per period unless the latency buffer
+    //    needs every sub-step's output).
+    Rk4Segment seg;
+    seg.h = h;
+    seg.input.u_target = std::clamp(u_cmd, sc.actuator.u_min, sc.actuator.u_max);
+    seg.input.u_start = u_act;
+    seg.input.lag_s = lag;
+    seg.w = num_w > 0 ? &sc.w : nullptr;
+    if (latency_steps_ == 0) {
+      seg.t0 = t;
+      seg.steps = substeps;
+      plant.Integrate(seg, x, &ws->rk4);
+      substep_index += substeps;
+    } else {
+      seg.steps = 1;
+      for (int j = 0; j < substeps; ++j) {
+        seg.t0 = t + j * h;
+        seg.tau0 = j * h;
+        plant.Integrate(seg, x, &ws->rk4);
+        ++substep_index;
+        plant.Output(t + (j + 1) * h, x,
+                     &ws->latency_ring[static_cast<size_t>(substep_index % ring) * n]);
       }
     }
-    u_act = actuator(T);
+    u_act = seg.input.At(T);
 
     // 5. Divergence.
     if (!AllFiniteWithin(x, N, limit)) {

@@ -42,9 +42,15 @@ class CoupledModelT final : public CoupledModel {
     using Jet = ceres::Jet<double, 1>;
     std::array<Jet, kMaxStates> xj;
     std::array<Jet, kMaxExogenous> wj;
-    for (int i = 0; i < n(); ++i) xj[i] = Jet(x[i], i < r() ? dx_a[i] : 0.0);
-    for (int i = 0; i < num_w(); ++i) wj[i] = Jet(w[i], dw[i]);
-    const Jet tj(t, dt);
+    // Jet(a, k) would seed the k-th infinitesimal; set the tangent explicitly instead.
+    auto seeded = [](double value, double tangent) {
+      Jet j(value);
+      j.v[0] = tangent;
+      return j;
+    };
+    for (int i = 0; i < n(); ++i) xj[i] = seeded(x[i], i < r() ? dx_a[i] : 0.0);
+    for (int i = 0; i < num_w(); ++i) wj[i] = seeded(w[i], dw[i]);
+    const Jet tj = seeded(t, dt);
     const Jet f = functions_.f_r(xj.data(), wj.data(), tj);
     *derivative = f.v[0];
     return f.a;

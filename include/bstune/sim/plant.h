@@ -7,6 +7,7 @@
 #include <string>
 
 #include "bstune/model/coupled_model.h"
+#include "bstune/sim/rk4.h"
 #include "bstune/sim/signals.h"
 
 namespace bstune {
@@ -28,10 +29,15 @@ class Plant {
   /// The true disturbances d₁, d₂ of eq. (1) at (t, x), if the plant defines them; NaN otherwise.
   virtual void Disturbances(double t, const double* x, double* d1, double* d2) const = 0;
   virtual std::string Describe() const = 0;
+
+  /// RK4 over a segment (see rk4.h). The default calls Derivative() at every stage; plant types
+  /// override it to inline their right-hand side, which is where the simulator spends its time.
+  virtual void Integrate(const Rk4Segment& segment, double* x, Rk4Scratch* scratch) const;
 };
 
-/// eq. (1) with the disturbances d₁(t, x), d₂(t, x) added to rows r and n.
-class CoupledTruthPlant final : public Plant {
+/// eq. (1) with the disturbances d₁(t, x), d₂(t, x) added to rows r and n. Use
+/// MakeCoupledTruthPlant, which picks an inlined integrator for the built-in model types.
+class CoupledTruthPlant : public Plant {
  public:
   /// Throws ConfigError if a disturbance refers to a state beyond n.
   CoupledTruthPlant(std::shared_ptr<const CoupledModel> model, Disturbance d1, Disturbance d2);
@@ -49,10 +55,15 @@ class CoupledTruthPlant final : public Plant {
   const Disturbance& d1() const { return d1_; }
   const Disturbance& d2() const { return d2_; }
 
- private:
+ protected:
   std::shared_ptr<const CoupledModel> model_;
   Disturbance d1_;
   Disturbance d2_;
 };
+
+/// A CoupledTruthPlant for the model; for the built-in model types (paper_81, linear) one whose
+/// Integrate() inlines f_r, f_n and g.
+std::shared_ptr<const CoupledTruthPlant> MakeCoupledTruthPlant(
+    std::shared_ptr<const CoupledModel> model, Disturbance d1, Disturbance d2);
 
 }  // namespace bstune

@@ -77,8 +77,10 @@ class Disturbance {
   Disturbance(TimeSignal time_part, std::vector<StateTerm> state_terms)
       : time_part_(std::move(time_part)), state_terms_(std::move(state_terms)) {}
 
-  double Value(double t, const double* x) const {
-    double d = time_part_.Value(t);
+  double Value(double t, const double* x) const { return time_part_.Value(t) + StateValue(x); }
+  /// The state-dependent terms alone.
+  double StateValue(const double* x) const {
+    double d = 0.0;
     for (const StateTerm& term : state_terms_) d += term.Value(x);
     return d;
   }

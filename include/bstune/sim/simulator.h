@@ -68,6 +68,7 @@ class Simulator {
     std::vector<double> latency_ring;  // (latency_steps + 1) × n model outputs
     std::vector<double> w, w_dot;
     std::vector<double> u_samples;
+    Rk4Scratch rk4;
     Trace trace;
     Rng rng;
   };

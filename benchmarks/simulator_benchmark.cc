@@ -1,0 +1,97 @@
+// Speed of the simulator, the tuner's cost evaluator. Inputs are built outside the timed loops.
+//   BM_Rk4PlantStep        one RK4 step of the paper plant (81) with its disturbances (4 RHS)
+//   BM_ControllerStep      one controller sample (DOB update, eq. (45), ṡ₂d source)
+//   BM_PaperExampleRun     a whole 20 s paper-example run, trace off (a cost evaluation)
+//   BM_PaperExampleRunWithTrace  the same, recording the trace
+#include <benchmark/benchmark.h>
+
+#include <string>
+
+#include "bstune/io/scenario_io.h"
+#include "bstune/sim/simulator.h"
+
+namespace {
+
+using namespace bstune;
+
+Scenario Load(const std::string& name) {
+  return LoadScenario(std::string(BSTUNE_SOURCE_DIR) + "/tuning/" + name);
+}
+
+void BM_Rk4PlantStep(benchmark::State& state) {
+  // One classical RK4 step of the simulator's (inlined) plant integrator: 4 RHS evaluations.
+  const Scenario sc = Load("paper_example.json");
+  const Plant& plant = *sc.plant;
+  Rk4Scratch scratch;
+  scratch.Resize(4, 0);
+  double x[4] = {0.1, 0.2, 0.3, 0.4};
+  Rk4Segment seg;
+  seg.h = 1e-4;
+  seg.steps = 1;
+  seg.input.u_target = 1.0;
+  for (auto _ : state) {
+    plant.Integrate(seg, x, &scratch);
+    seg.t0 += seg.h;
+    if (seg.t0 > 20) {  // keep the state in the paper's range
+      seg.t0 = 0;
+      x[0] = 0.1;
+    }
+    benchmark::DoNotOptimize(x);
+  }
+  state.counters["rhs/s"] = benchmark::Counter(4.0 * state.iterations(), benchmark::Counter::kIsRate);
+}
+BENCHMARK(BM_Rk4PlantStep);
+
+void BM_ControllerStep(benchmark::State& state, const char* name) {
+  const Scenario sc = Load(name);
+  const BacksteppingController c(*sc.model, sc.gains, {});
+  BacksteppingController::State st;
+  c.Reset(&st);
+  BacksteppingController::Output out;
+  double x[4] = {0.01, 0.02, 0.0, 0.0};
+  double y[4];
+  double t = 0.0;
+  for (auto _ : state) {
+    sc.reference.Evaluate(t, 3, y);
+    c.Step({t, x, nullptr, nullptr, y}, &st, &out);
+    x[0] = 0.01 * std::sin(t);
+    t += 1e-3;
+    benchmark::DoNotOptimize(out);
+  }
+}
+BENCHMARK_CAPTURE(BM_ControllerStep, model, "paper_example.json");
+BENCHMARK_CAPTURE(BM_ControllerStep, difference, "paper_example_difference.json");
+BENCHMARK_CAPTURE(BM_ControllerStep, levant, "paper_example_levant_ks30.json");
+
+void BM_PaperExampleRun(benchmark::State& state, const char* name, bool trace) {
+  const Simulator sim(Load(name));
+  Simulator::Workspace ws = sim.MakeWorkspace();
+  RunOptions o;
+  o.record_trace = trace;
+  for (auto _ : state) {
+    const RunResult r = sim.Run(&ws, o);
+    benchmark::DoNotOptimize(r.metrics.e1_rms);
+  }
+  state.SetLabel("20 s, 1 kHz controller, 10 RK4 sub-steps");
+  state.counters["runs/s"] = benchmark::Counter(state.iterations(), benchmark::Counter::kIsRate);
+}
+BENCHMARK_CAPTURE(BM_PaperExampleRun, model, "paper_example.json", false)->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(BM_PaperExampleRun, difference, "paper_example_difference.json", false)
+    ->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(BM_PaperExampleRun, model_with_trace, "paper_example.json", true)
+    ->Unit(benchmark::kMillisecond);
+
+void BM_PaperExampleNoiseEvaluation(benchmark::State& state) {
+  // Clean + noisy run (noise amplification with common random numbers).
+  const Simulator sim(Load("paper_example_noise.json"));
+  Simulator::Workspace ws = sim.MakeWorkspace();
+  for (auto _ : state) {
+    const RunResult r = sim.Evaluate(&ws, false);
+    benchmark::DoNotOptimize(r.metrics.noise_amplification);
+  }
+}
+BENCHMARK(BM_PaperExampleNoiseEvaluation)->Unit(benchmark::kMillisecond);
+
+}  // namespace
+
+BENCHMARK_MAIN();

@@ -1,0 +1,81 @@
+// Fixed-step classical Runge–Kutta (RK4) integration of a plant over part of a controller period.
+//
+// Contract (as Drake's integrators): on return x holds the state at t0 + steps·h. The plant input
+// over the segment is the actuator's exact first-order lag response to a held command,
+// u(τ) = u_target + (u_start − u_target) e^{−τ/lag} (τ since the period's start; lag = 0: held),
+// and the exogenous signals w are evaluated at each stage time.
+#pragma once
+
+#include <cmath>
+#include <vector>
+
+#include "bstune/sim/signals.h"
+
+namespace bstune {
+
+struct HeldInput {
+  double u_target = 0.0;
+  double u_start = 0.0;
+  double lag_s = 0.0;
+  double At(double tau) const {
+    return lag_s > 0.0 ? u_target + (u_start - u_target) * std::exp(-tau / lag_s) : u_target;
+  }
+};
+
+struct Rk4Segment {
+  double t0 = 0.0;    ///< start time [s]
+  double tau0 = 0.0;  ///< time since the start of the controller period [s]
+  double h = 0.0;     ///< step [s]
+  int steps = 1;
+  HeldInput input;
+  const std::vector<TimeSignal>* w = nullptr;  ///< exogenous signals (may be null or empty)
+};
+
+/// Scratch vectors, sized once by Resize (no allocation while integrating).
+struct Rk4Scratch {
+  std::vector<double> k1, k2, k3, k4, tmp, w;
+  void Resize(int num_states, int num_w) {
+    for (auto* v : {&k1, &k2, &k3, &k4, &tmp}) v->assign(static_cast<size_t>(num_states), 0.0);
+    w.assign(static_cast<size_t>(num_w > 0 ? num_w : 1), 0.0);
+  }
+};
+
+/// RK4 over the segment for rhs(t, x, u, w, x_dot); n states. Inlined into each plant type.
+template <class Rhs>
+inline void Rk4Integrate(const Rk4Segment& seg, int n, double* x, Rk4Scratch* s, Rhs&& rhs) {
+  double* k1 = s->k1.data();
+  double* k2 = s->k2.data();
+  double* k3 = s->k3.data();
+  double* k4 = s->k4.data();
+  double* tmp = s->tmp.data();
+  double* w = s->w.data();
+  const int num_w = seg.w ? static_cast<int>(seg.w->size()) : 0;
+  auto eval_w = [&](double t) {
+    for (int i = 0; i < num_w; ++i) w[i] = (*seg.w)[static_cast<size_t>(i)].Value(t);
+  };
+  const double h = seg.h;
+  for (int j = 0; j < seg.steps; ++j) {
+    // Stage times are computed so that a step's end time is bitwise the next step's start
+    // (plants cache time-only terms on it).
+    const double t = seg.t0 + j * h;
+    const double t_end = seg.t0 + (j + 1) * h;
+    const double t_mid = t + 0.5 * h;
+    const double tau = seg.tau0 + j * h;
+    const double ua = seg.input.At(tau);
+    const double um = seg.input.At(tau + 0.5 * h);
+    const double ub = seg.input.At(tau + h);
+    eval_w(t);
+    rhs(t, x, ua, w, k1);
+    for (int i = 0; i < n; ++i) tmp[i] = x[i] + 0.5 * h * k1[i];
+    eval_w(t_mid);
+    rhs(t_mid, tmp, um, w, k2);
+    for (int i = 0; i < n; ++i) tmp[i] = x[i] + 0.5 * h * k2[i];
+    rhs(t_mid, tmp, um, w, k3);
+    for (int i = 0; i < n; ++i) tmp[i] = x[i] + h * k3[i];
+    eval_w(t_end);
+    rhs(t_end, tmp, ub, w, k4);
+    for (int i = 0; i < n; ++i) x[i] += (h / 6.0) * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i]);
+  }
+}
+
+}  // namespace bstune

@@ -1,0 +1,149 @@
+// End-to-end tests of the `bstune` binary and of the repository's set-up files.
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <fstream>
+#include <regex>
+#include <sstream>
+
+#include "test_support.h"
+
+namespace bstune {
+namespace {
+
+using namespace bstune::testing;
+namespace fs = std::filesystem;
+
+std::string Cli() { return BSTUNE_CLI; }
+
+fs::path TempDir(const std::string& name) {
+  const fs::path dir = fs::temp_directory_path() / ("bstune_cli_test_" + name + "_" +
+                                                    std::to_string(::getpid()));
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  return dir;
+}
+
+std::string Slurp(const fs::path& p) {
+  std::ifstream in(p);
+  std::stringstream s;
+  s << in.rdbuf();
+  return s.str();
+}
+
+TEST(Cli, SimulateWritesTraceSummaryAndFigures) {
+  const fs::path out = TempDir("simulate") / "paper";
+  std::string log;
+  const int rc = RunCommand(Cli() + " simulate " + Source("tuning/paper_example.json") +
+                                " --out " + out.string(),
+                            &log);
+  ASSERT_EQ(rc, 0) << log;
+  const std::string csv = Slurp(out / "trace.csv");
+  EXPECT_EQ(csv.rfind("t,x1,x2,x3,x4,y_d,e1,u,d1,d1_hat,d2,d2_hat,s1,s2,s2d,z2", 0), 0u);
+  EXPECT_EQ(std::count(csv.begin(), csv.end(), '\n'), 20002);
+  const auto summary = nlohmann::json::parse(Slurp(out / "summary.json"));
+  EXPECT_EQ(summary["status"], "completed");
+  EXPECT_EQ(summary["samples"], 20001);
+  EXPECT_LT(summary["metrics"]["e1_max_abs"].get<double>(), 0.01);
+  EXPECT_TRUE(summary["assumption2"]["hurwitz"].get<bool>());
+  for (const char* png : {"fig1_disturbances.png", "fig2_s1_s2.png", "fig3_tracking.png",
+                          "fig4_states.png", "fig5_input.png"}) {
+    ASSERT_TRUE(fs::exists(out / png)) << png << "\n" << log;
+    EXPECT_GT(fs::file_size(out / png), 5000u) << png;
+    std::ifstream in(out / png, std::ios::binary);
+    char magic[4];
+    in.read(magic, 4);
+    EXPECT_EQ(std::string(magic + 1, 3), "PNG");
+  }
+  for (const auto& entry : fs::directory_iterator(out)) {
+    EXPECT_EQ(entry.path().string().find(".tmp"), std::string::npos) << entry.path();
+  }
+}
+
+TEST(Cli, GainsAndSeedOverrideTheScenario) {
+  const fs::path dir = TempDir("override");
+  {
+    std::ofstream g(dir / "gains.json");
+    g << R"({"gains": {"sigma": [50, 15], "k_s1": 200, "k_z1": 20, "k_z2": 10,
+             "eps1": 0.1, "eps2": 0.05, "s2d": {"source": "difference", "tau": 0.002}}})";
+  }
+  std::string log;
+  ASSERT_EQ(RunCommand(Cli() + " simulate " + Source("tuning/paper_example_noise.json") +
+                           " --out " + (dir / "a").string() + " --gains " +
+                           (dir / "gains.json").string() + " --seed 5 --no-plots",
+                       &log),
+            0)
+      << log;
+  const auto s = nlohmann::json::parse(Slurp(dir / "a" / "summary.json"));
+  EXPECT_EQ(s["gains"]["k_s1"], 200.0);
+  EXPECT_EQ(s["gains"]["s2d"]["source"], "difference");
+  EXPECT_EQ(s["seed"], 5);
+  EXPECT_FALSE(fs::exists(dir / "a" / "fig1_disturbances.png"));
+  ASSERT_EQ(RunCommand(Cli() + " simulate " + Source("tuning/paper_example_noise.json") +
+                           " --out " + (dir / "b").string() + " --gains " +
+                           (dir / "gains.json").string() + " --seed 6 --no-plots",
+                       &log),
+            0);
+  EXPECT_NE(Slurp(dir / "a" / "trace.csv"), Slurp(dir / "b" / "trace.csv"));
+}
+
+TEST(Cli, InvalidConfigExitsWithTheFieldNamed) {
+  const fs::path dir = TempDir("invalid");
+  auto j = ShippedJson("paper_example.json");
+  j["controller"]["gains"]["k_z1"] = -3;
+  { std::ofstream(dir / "bad.json") << j.dump(2); }
+  std::string log;
+  const int rc = RunCommand(Cli() + " simulate " + (dir / "bad.json").string() + " --out " +
+                                (dir / "out").string(),
+                            &log);
+  EXPECT_EQ(rc, 2);
+  EXPECT_NE(log.find("bad.json: controller.gains.k_z1: must be finite and > 0"), std::string::npos)
+      << log;
+  EXPECT_FALSE(fs::exists(dir / "out" / "trace.csv"));
+}
+
+TEST(Cli, DivergingRunIsReportedWithExitCode3) {
+  const fs::path dir = TempDir("diverge");
+  auto j = ShippedJson("paper_example_levant.json");
+  j["controller"]["gains"]["s2d"]["L"] = 100;
+  j["controller"]["gains"]["s2d"]["substeps"] = 1;
+  { std::ofstream(dir / "div.json") << j.dump(2); }
+  std::string log;
+  const int rc = RunCommand(Cli() + " simulate " + (dir / "div.json").string() + " --out " +
+                                (dir / "out").string() + " --no-plots",
+                            &log);
+  EXPECT_EQ(rc, 3) << log;
+  EXPECT_NE(log.find("diverged"), std::string::npos);
+  const auto s = nlohmann::json::parse(Slurp(dir / "out" / "summary.json"));
+  EXPECT_EQ(s["status"], "diverged");
+  EXPECT_LT(s["t_end_s"].get<double>(), 20.0);
+}
+
+TEST(Cli, HelpDescribesSimulate) {
+  std::string log;
+  EXPECT_EQ(RunCommand(Cli() + " --help", &log), 0);
+  EXPECT_NE(log.find("simulate"), std::string::npos);
+  EXPECT_EQ(RunCommand(Cli() + " simulate --help", &log), 0);
+  EXPECT_NE(log.find("--gains"), std::string::npos);
+  EXPECT_NE(log.find("--seed"), std::string::npos);
+  EXPECT_NE(RunCommand(Cli() + " simulate", &log), 0);  // missing arguments
+}
+
+// The README's second set-up command is what CI runs (.ci/run), unchanged.
+TEST(Repository, CiRunsTheReadmeTestCommand) {
+  const std::string readme = Slurp(Source("README.md"));
+  std::regex block("```(?:sh|bash)\\n([^`]*)```");
+  std::vector<std::string> commands;
+  for (std::sregex_iterator it(readme.begin(), readme.end(), block), end; it != end; ++it) {
+    commands.push_back((*it)[1].str());
+  }
+  ASSERT_GE(commands.size(), 2u);
+  std::string test_command = commands[1];
+  while (!test_command.empty() && test_command.back() == '\n') test_command.pop_back();
+  const std::string ci = Slurp(Source(".ci/run"));
+  EXPECT_NE(ci.find("\n" + test_command + "\n"), std::string::npos)
+      << "README test command:\n" << test_command << "\n.ci/run:\n" << ci;
+}
+
+}  // namespace
+}  // namespace bstune

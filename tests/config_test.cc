@@ -1,0 +1,151 @@
+// Invalid configs give errors that name the file and the field.
+#include <gtest/gtest.h>
+
+#include "test_support.h"
+
+namespace bstune {
+namespace {
+
+using namespace bstune::testing;
+using nlohmann::json;
+
+std::string ErrorOf(const std::string& text) {
+  try {
+    Simulator sim(ParseScenario(text, "bad.json"));
+  } catch (const ConfigError& e) {
+    return e.what();
+  }
+  return "no error";
+}
+
+std::string ErrorOf(const json& j) { return ErrorOf(j.dump(2)); }
+
+struct Case {
+  const char* what;
+  std::function<void(json&)> mutate;
+  const char* expected;  // must appear in the message
+};
+
+TEST(ConfigErrors, NameTheFileAndTheField) {
+  const std::vector<Case> cases = {
+      {"negative k_s1", [](json& j) { j["controller"]["gains"]["k_s1"] = -1; },
+       "bad.json: controller.gains.k_s1: must be finite and > 0"},
+      {"sigma not Hurwitz", [](json& j) { j["controller"]["gains"]["sigma"] = {-1, 20}; },
+       "bad.json: controller.gains.sigma: the polynomial"},
+      {"sigma wrong size", [](json& j) { j["controller"]["gains"]["sigma"] = {1}; },
+       "controller.gains.sigma: needs r = 2"},
+      {"eps1 zero", [](json& j) { j["controller"]["gains"]["eps1"] = 0; },
+       "controller.gains.eps1"},
+      {"missing k_z1", [](json& j) { j["controller"]["gains"].erase("k_z1"); },
+       "bad.json: controller.gains.k_z1: missing"},
+      {"typo in a gain", [](json& j) { j["controller"]["gains"]["k_s2"] = 3; },
+       "bad.json: controller.gains.k_s2: unknown field"},
+      {"gain not a number", [](json& j) { j["controller"]["gains"]["k_z2"] = "ten"; },
+       "controller.gains.k_z2: must be a number"},
+      {"unknown s2d source", [](json& j) { j["controller"]["gains"]["s2d"]["source"] = "magic"; },
+       "bad.json: controller.gains.s2d.source: unknown s2d source 'magic'"},
+      {"levant L", [](json& j) { j["controller"]["gains"]["s2d"] = {{"source", "levant"}, {"L", -2}}; },
+       "controller.gains.s2d.L"},
+      {"Assumption 2", [](json& j) { j["plant"]["a3"] = -20; }, "model.a: Assumption 2 fails"},
+      {"a_n zero", [](json& j) { j["plant"]["a4"] = 0; }, "bad.json: plant.a: a_n = a_4 must be nonzero"},
+      {"unknown plant", [](json& j) { j["plant"]["type"] = "segway"; }, "bad.json: plant.type: unknown plant type"},
+      {"noise size", [](json& j) { j["sensors"] = {{"noise_std", {0.1, 0.1}}}; },
+       "sensors.noise_std: needs n = 4"},
+      {"negative noise", [](json& j) { j["sensors"] = {{"noise_std", {0.1, -0.1, 0, 0}}}; },
+       "sensors.noise_std[1]"},
+      {"mode", [](json& j) { j["timing"]["mode"] = "fast"; }, "bad.json: timing.mode: must be"},
+      {"period", [](json& j) { j["timing"]["controller_period_s"] = -1e-3; },
+       "timing.controller_period_s"},
+      {"substeps", [](json& j) { j["timing"]["plant_substeps"] = 0; }, "timing.plant_substeps"},
+      {"initial state", [](json& j) { j["initial_state"] = {0, 0}; }, "bad.json: initial_state: needs n = 4"},
+      {"disturbance state", [](json& j) { j["disturbances"]["d2"] = {{{"type", "cos"}, {"omega", 1}, {"of", "x9"}}}; },
+       "disturbances.d2: refers to x9"},
+      {"disturbance arg", [](json& j) { j["disturbances"]["d1"] = {{{"type", "sin"}, {"omega", 1}, {"of", "y"}}}; },
+       "disturbances.d1[0].of"},
+      {"reference of state", [](json& j) { j["reference"] = {{{"type", "sin"}, {"omega", 1}, {"of", "x1"}}}; },
+       "reference[0].of: must be \"t\""},
+      {"term type", [](json& j) { j["reference"] = {{{"type", "square"}}}; }, "reference[0].type: unknown term type"},
+      {"unknown top-level", [](json& j) { j["gains"] = json::object(); }, "bad.json: gains: unknown field"},
+      {"actuator limits", [](json& j) { j["actuator"] = {{"u_min", 5}, {"u_max", 1}}; }, "actuator"},
+      {"continuous with noise",
+       [](json& j) {
+         j["timing"]["mode"] = "continuous";
+         j["sensors"] = {{"noise_std", {0.1, 0, 0, 0}}};
+       },
+       "sensors.noise_std: not available in continuous mode"},
+      {"continuous difference without tau",
+       [](json& j) {
+         j["timing"]["mode"] = "continuous";
+         j["controller"]["gains"]["s2d"] = {{"source", "difference"}};
+       },
+       "controller.gains.s2d.tau"},
+      {"missing controller", [](json& j) { j.erase("controller"); }, "bad.json: controller: missing"},
+  };
+  for (const Case& c : cases) {
+    json j = ShippedJson("paper_example.json");
+    c.mutate(j);
+    const std::string error = ErrorOf(j);
+    EXPECT_NE(error.find(c.expected), std::string::npos)
+        << c.what << "\n  expected: " << c.expected << "\n  got:      " << error;
+  }
+}
+
+TEST(ConfigErrors, SyntaxErrorNamesLineAndColumn) {
+  const std::string text = "{\n  \"name\": \"x\",\n  \"plant\": {\"type\": \"paper_81\",,}\n}\n";
+  const std::string error = ErrorOf(text);
+  EXPECT_EQ(error.rfind("bad.json:3:", 0), 0u) << error;
+  EXPECT_NE(error.find("invalid JSON"), std::string::npos) << error;
+}
+
+TEST(ConfigErrors, MissingFileIsNamed) {
+  try {
+    LoadScenario("/nonexistent/scenario.json");
+    FAIL();
+  } catch (const ConfigError& e) {
+    EXPECT_NE(std::string(e.what()).find("/nonexistent/scenario.json"), std::string::npos);
+  }
+}
+
+TEST(Gains, RoundTripThroughJson) {
+  Gains g = PaperExampleGains();
+  g.s2d.kind = S2dSourceKind::kLevant;
+  g.s2d.L = 1234.5;
+  g.s2d.substeps = 7;
+  const Gains back = ParseGains(GainsToJson(g), "gains.json");
+  EXPECT_EQ(back.sigma, g.sigma);
+  EXPECT_EQ(back.k_s1, g.k_s1);
+  EXPECT_EQ(back.eps2, g.eps2);
+  EXPECT_EQ(back.s2d.kind, S2dSourceKind::kLevant);
+  EXPECT_EQ(back.s2d.L, 1234.5);
+  EXPECT_EQ(back.s2d.substeps, 7);
+  // Also accepted under "gains", as `bstune tune` writes it.
+  const Gains nested = ParseGains("{\"gains\": " + GainsToJson(g) + ", \"seed\": 3}", "g.json");
+  EXPECT_EQ(nested.k_z1, g.k_z1);
+}
+
+TEST(ShippedScenarios, AllLoadAndMatchThePaper) {
+  for (const char* name : {"paper_example.json", "paper_example_difference.json",
+                           "paper_example_levant.json", "paper_example_noise.json"}) {
+    const Scenario sc = Shipped(name);
+    EXPECT_EQ(sc.model->n(), 4) << name;
+    EXPECT_EQ(sc.model->a(3), 20.0);
+    EXPECT_EQ(sc.model->a(4), 4.0);
+    EXPECT_EQ(sc.gains.k_s1, 1000.0);
+    EXPECT_EQ(sc.gains.k_z1, 20.0);
+    EXPECT_EQ(sc.gains.k_z2, 10.0);
+    EXPECT_EQ(sc.gains.sigma, (std::vector<double>{100.0, 20.0}));
+    EXPECT_EQ(sc.gains.eps1, 0.1);
+    EXPECT_EQ(sc.gains.eps2, 0.05);
+    EXPECT_EQ(sc.timing.controller_period_s, 1e-3);
+    EXPECT_EQ(sc.timing.plant_substeps, 10);
+    EXPECT_EQ(sc.timing.duration_s, 20.0);
+    for (double x : sc.x0) EXPECT_EQ(x, 0.0);
+  }
+  EXPECT_EQ(Shipped("paper_example.json").gains.s2d.kind, S2dSourceKind::kModel);
+  EXPECT_EQ(Shipped("paper_example_difference.json").gains.s2d.kind, S2dSourceKind::kDifference);
+  EXPECT_EQ(Shipped("paper_example_levant.json").gains.s2d.kind, S2dSourceKind::kLevant);
+  EXPECT_TRUE(Shipped("paper_example_noise.json").HasNoise());
+}
+
+}  // namespace
+}  // namespace bstune

@@ -1,0 +1,168 @@
+#include "bstune/control/backstepping_controller.h"
+#include "bstune/control/levant_differentiator.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+#include "bstune/model/plants.h"
+#include "bstune/sim/signals.h"
+
+namespace bstune {
+namespace {
+
+std::string ErrorOf(const CoupledModel& model, const Gains& gains,
+                    const ControllerOptions& options = {}) {
+  try {
+    BacksteppingController c(model, gains, options);
+  } catch (const ConfigError& e) {
+    return e.what();
+  }
+  return "no error";
+}
+
+TEST(ControllerValidation, ErrorsNameTheField) {
+  const auto model = MakePaperExample81(20, 4);
+  Gains g = PaperExampleGains();
+  EXPECT_EQ(ErrorOf(*model, g), "no error");
+  g.k_s1 = -1;
+  EXPECT_EQ(ErrorOf(*model, g).rfind("k_s1:", 0), 0u) << ErrorOf(*model, g);
+  g = PaperExampleGains();
+  g.sigma = {100, -20};
+  EXPECT_EQ(ErrorOf(*model, g).rfind("sigma:", 0), 0u);
+  EXPECT_NE(ErrorOf(*model, g).find("not Hurwitz"), std::string::npos);
+  g.sigma = {100};
+  EXPECT_EQ(ErrorOf(*model, g).rfind("sigma:", 0), 0u);
+  g = PaperExampleGains();
+  g.eps2 = 0;
+  EXPECT_EQ(ErrorOf(*model, g).rfind("eps2:", 0), 0u);
+  g = PaperExampleGains();
+  g.k_z2 = NAN;
+  EXPECT_EQ(ErrorOf(*model, g).rfind("k_z2:", 0), 0u);
+  g = PaperExampleGains();
+  g.s2d.kind = S2dSourceKind::kLevant;
+  g.s2d.L = 0;
+  EXPECT_EQ(ErrorOf(*model, g).rfind("s2d.L:", 0), 0u);
+  g = PaperExampleGains();
+  g.s2d.kind = S2dSourceKind::kDifference;
+  g.s2d.tau = -1;
+  EXPECT_EQ(ErrorOf(*model, g).rfind("s2d.tau:", 0), 0u);
+  ControllerOptions o;
+  o.period_s = 0;
+  EXPECT_EQ(ErrorOf(*model, PaperExampleGains(), o).rfind("period_s:", 0), 0u);
+  // Assumption 2 fails for a₃ = −20, a₄ = 4.
+  const auto bad = MakePaperExample81(-20, 4);
+  const std::string e = ErrorOf(*bad, PaperExampleGains());
+  EXPECT_EQ(e.rfind("a:", 0), 0u) << e;
+  EXPECT_NE(e.find("Assumption 2"), std::string::npos);
+}
+
+// eq. (45) makes ż₂ = −φ₁ + φ₂ along the model when d₂ = d̂₂ and ṡ₂d is the source's value.
+TEST(Controller, InputSatisfiesEquation45) {
+  const auto model = MakePaperExample81(20, 4);
+  const BacksteppingController c(*model, PaperExampleGains(), {});
+  BacksteppingController::State st;
+  c.Reset(&st);
+  const TimeSignal yd = TimeSignal::PaperReference();
+  double x[4] = {0.1, -0.2, 0.05, 0.3};
+  double y[4];
+  BacksteppingController::Output out;
+  for (int k = 0; k < 5; ++k) {  // a few steps so that φ₂ and e₀ are nonzero
+    const double t = 0.3 + k * 1e-3;
+    x[0] += 1e-4;
+    yd.Evaluate(t, 3, y);
+    BacksteppingController::Input in{t, x, nullptr, nullptr, y};
+    c.Step(in, &st, &out);
+  }
+  ASSERT_TRUE(out.finite);
+  ASSERT_NE(out.phi2, 0.0);
+  double fr, fn, g;
+  model->Evaluate(x, nullptr, 0.0, &fr, &fn, &g);
+  const double a3 = 20, a4 = 4;
+  const double z2_dot = a3 * x[3] + a4 * (fn + g * out.u + out.d2_hat) - out.s2d_dot;  // eq. (21)
+  EXPECT_NEAR(z2_dot, -out.phi1 + out.phi2, 1e-9 * (1 + std::abs(out.u)));
+  EXPECT_NEAR(out.phi1, 20 * std::sqrt(std::abs(out.z2)) * (out.z2 > 0 ? 1 : -1), 1e-12);
+  EXPECT_NEAR(out.s2, a3 * x[2] + a4 * x[3], 1e-15);
+  EXPECT_NEAR(out.z2, out.s2 - out.s2d, 1e-12);
+}
+
+TEST(Controller, FirstSampleAgreesWithContinuousForm) {
+  const auto model = MakePaperExample81(20, 4);
+  const BacksteppingController c(*model, PaperExampleGains(), {});
+  const TimeSignal yd = TimeSignal::PaperReference();
+  double y[4];
+  yd.Evaluate(0.0, 3, y);
+  const double x[4] = {0.05, 0.1, -0.02, 0.01};
+  BacksteppingController::Input in{0.0, x, nullptr, nullptr, y};
+  BacksteppingController::State st;
+  c.Reset(&st);
+  BacksteppingController::Output discrete, continuous;
+  c.Step(in, &st, &discrete);
+  double z[BacksteppingController::kNumContinuousStates], z_dot[BacksteppingController::kNumContinuousStates];
+  c.ContinuousInitialState(in, z);
+  c.ContinuousDerivatives(in, z, &continuous, z_dot);
+  EXPECT_DOUBLE_EQ(discrete.s2d, continuous.s2d);
+  EXPECT_NEAR(discrete.u, continuous.u, 1e-12 * std::abs(discrete.u));
+  EXPECT_NEAR(discrete.d1_hat, 0.0, 1e-12);
+  EXPECT_NEAR(continuous.d1_hat, 0.0, 1e-12);
+}
+
+TEST(Controller, NonFiniteMeasurementGivesZeroAndFlag) {
+  const auto model = MakePaperExample81(20, 4);
+  const BacksteppingController c(*model, PaperExampleGains(), {});
+  BacksteppingController::State st;
+  c.Reset(&st);
+  const double x[4] = {NAN, 0, 0, 0};
+  const double y[4] = {0, 0, 0, 0};
+  BacksteppingController::Output out;
+  c.Step({0.0, x, nullptr, nullptr, y}, &st, &out);
+  EXPECT_FALSE(out.finite);
+  EXPECT_EQ(out.u, 0.0);
+}
+
+TEST(Controller, ClampsToKnownLimits) {
+  const auto model = MakePaperExample81(20, 4);
+  ControllerOptions o;
+  o.u_min = -1;
+  o.u_max = 2;
+  const BacksteppingController c(*model, PaperExampleGains(), o);
+  BacksteppingController::State st;
+  c.Reset(&st);
+  const double x[4] = {1, 1, 1, 1};  // far from the reference: a large input
+  const double y[4] = {0, 0, 0, 0};
+  BacksteppingController::Output out;
+  c.Step({0.0, x, nullptr, nullptr, y}, &st, &out);
+  EXPECT_GE(out.u, -1.0);
+  EXPECT_LE(out.u, 2.0);
+  EXPECT_TRUE(out.u == -1.0 || out.u == 2.0);
+}
+
+// Levant's differentiator on f = 3 sin 2t (|f̈| ≤ 12 = L) at 1 kHz: after convergence the
+// derivative error is of order λ₀ L T, far below the derivative's amplitude 6.
+TEST(LevantDifferentiator, DifferentiatesASinusoidToOrderLT) {
+  const LevantDifferentiator d{12.0, 1.1, 1.5};
+  LevantDifferentiator::State s;
+  const double T = 1e-3;
+  double worst = 0;
+  for (int k = 0; k <= 10000; ++k) {
+    const double t = k * T;
+    const double estimate = d.Step(3 * std::sin(2 * t), T, 1, &s);
+    // The estimate after the update refers to the end of the period (t + T).
+    if (t > 3.0) worst = std::max(worst, std::abs(estimate - 6 * std::cos(2 * (t + T))));
+  }
+  EXPECT_LT(worst, 10 * 1.1 * 12.0 * T);
+  EXPECT_LT(worst, 0.02 * 6);
+}
+
+TEST(LevantDifferentiator, ExactForARampAfterFiniteTime) {
+  // f = 5t: ḟ = 5 exactly; once converged, z₁ stays within λ₀ L T of it.
+  const LevantDifferentiator d{1.0, 1.1, 1.5};
+  LevantDifferentiator::State s;
+  const double T = 1e-3;
+  double estimate = 0;
+  for (int k = 0; k <= 20000; ++k) estimate = d.Step(5 * k * T, T, 1, &s);
+  EXPECT_NEAR(estimate, 5.0, 2 * 1.1 * 1.0 * T);
+}
+
+}  // namespace
+}  // namespace bstune

@@ -1,0 +1,186 @@
+#include "bstune/sim/simulator.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstring>
+
+#include "test_support.h"
+
+namespace bstune {
+namespace {
+
+using namespace bstune::testing;
+
+TEST(Trace, HasTheDesignColumnsInOrder) {
+  const Simulator sim(Shipped("paper_example.json"));
+  const std::vector<std::string> design = {"t",  "x1", "x2", "x3", "x4", "y_d", "e1", "u", "d1",
+                                           "d1_hat", "d2", "d2_hat", "s1", "s2", "s2d", "z2"};
+  const auto columns = sim.TraceColumns();
+  ASSERT_GE(columns.size(), design.size());
+  for (size_t i = 0; i < design.size(); ++i) EXPECT_EQ(columns[i], design[i]);
+  // Noise adds the measured states.
+  const Simulator noisy(Shipped("paper_example_noise.json"));
+  const auto nc = noisy.TraceColumns();
+  EXPECT_NE(std::find(nc.begin(), nc.end(), "x4_meas"), nc.end());
+}
+
+TEST(Trace, OneRowPerControllerSampleAndTrueErrors) {
+  const SimRun run = Simulate(Shipped("paper_example.json"));
+  EXPECT_EQ(run.trace().rows(), 20001);
+  const auto t = run.Col("t"), x1 = run.Col("x1"), yd = run.Col("y_d"), e1 = run.Col("e1");
+  EXPECT_DOUBLE_EQ(t.back(), 20.0);
+  for (size_t k = 0; k < t.size(); k += 997) {
+    EXPECT_DOUBLE_EQ(e1[k], x1[k] - yd[k]);
+    EXPECT_NEAR(yd[k], (1 - std::exp(-2 * t[k])) * std::sin(0.2 * t[k]), 1e-15);
+  }
+}
+
+TEST(Determinism, SameSeedSameTraceBitForBit) {
+  const Simulator sim(Shipped("paper_example_noise.json"));
+  auto a = sim.MakeWorkspace();
+  auto b = sim.MakeWorkspace();
+  const RunResult ra = sim.Evaluate(&a, true);
+  sim.Evaluate(&b, true);  // a different workspace
+  const RunResult rb = sim.Evaluate(&b, true);  // and a reused one
+  ASSERT_EQ(a.trace.rows(), b.trace.rows());
+  for (int k = 0; k < a.trace.rows(); ++k) {
+    for (int c = 0; c < a.trace.cols(); ++c) {
+      const double va = a.trace(k, c), vb = b.trace(k, c);
+      ASSERT_EQ(std::memcmp(&va, &vb, sizeof va), 0) << "row " << k << " col " << c;
+    }
+  }
+  EXPECT_EQ(std::memcmp(&ra.metrics.noise_amplification, &rb.metrics.noise_amplification,
+                        sizeof(double)),
+            0);
+  // Another seed gives another trace.
+  auto c = sim.MakeWorkspace();
+  sim.Evaluate(&c, true, /*seed=*/7);
+  const int x1m = c.trace.Column("x1_meas");
+  EXPECT_NE(c.trace(10, x1m), a.trace(10, x1m));
+}
+
+TEST(Metrics, OnlineEqualsRecomputedFromTrace) {
+  const SimRun run = Simulate(Shipped("paper_example.json"));
+  const Scenario& sc = run.sim->scenario();
+  const Metrics m = ComputeMetrics(run.trace(), sc.metrics, sc.timing.controller_period_s);
+  const Metrics& o = run.result.metrics;
+  EXPECT_EQ(m.samples, o.samples);
+  EXPECT_DOUBLE_EQ(m.e1_max_abs, o.e1_max_abs);
+  EXPECT_DOUBLE_EQ(m.e1_rms, o.e1_rms);
+  EXPECT_DOUBLE_EQ(m.u_integral_sq, o.u_integral_sq);
+  EXPECT_DOUBLE_EQ(m.u_total_variation, o.u_total_variation);
+  EXPECT_DOUBLE_EQ(m.z2_max_abs_after, o.z2_max_abs_after);
+  EXPECT_DOUBLE_EQ(m.d2_error_rms, o.d2_error_rms);
+  // And against a direct computation.
+  const auto e1 = run.Col("e1"), u = run.Col("u");
+  double sq = 0, usq = 0, tv = 0;
+  for (size_t k = 0; k < e1.size(); ++k) {
+    sq += e1[k] * e1[k];
+    if (k + 1 < e1.size()) usq += u[k] * u[k] * 1e-3;
+    if (k) tv += std::abs(u[k] - u[k - 1]);
+  }
+  EXPECT_NEAR(o.e1_rms, std::sqrt(sq / e1.size()), 1e-15);
+  EXPECT_NEAR(o.u_integral_sq, usq, 1e-9 * usq);
+  EXPECT_NEAR(o.u_total_variation, tv, 1e-9 * tv);
+}
+
+TEST(Metrics, WindowRestrictsTheSamples) {
+  auto j = ShippedJson("paper_example.json");
+  j["metrics"] = {{"window_start_s", 5.0}, {"window_end_s", 10.0}};
+  const SimRun run = Simulate(FromJson(j));
+  EXPECT_EQ(run.result.metrics.samples, 5001);
+}
+
+TEST(NoiseAmplification, DefinedWithCommonRandomNumbers) {
+  const SimRun noisy = Simulate(Shipped("paper_example_noise.json"));
+  const Metrics& m = noisy.result.metrics;
+  ASSERT_TRUE(std::isfinite(m.noise_amplification));
+  EXPECT_NEAR(m.noise_amplification, m.du_rms / m.noise_rms, 1e-12 * m.noise_amplification);
+  // RMS of the injected noise: std (1e-3, 1e-2, 1e-3, 1e-2) → sqrt(mean of squares).
+  EXPECT_NEAR(m.noise_rms, std::sqrt((2e-6 + 2e-4) / 4), 0.02 * std::sqrt((2e-6 + 2e-4) / 4));
+  // Without noise there is nothing to amplify.
+  const SimRun clean = Simulate(Shipped("paper_example.json"));
+  EXPECT_TRUE(std::isnan(clean.result.metrics.noise_amplification));
+  // The difference source amplifies more than `model` (≈ 1/T, ERRATA).
+  auto j = ShippedJson("paper_example_noise.json");
+  j["controller"]["gains"]["s2d"] = {{"source", "difference"}};
+  const SimRun diff = Simulate(FromJson(j));
+  EXPECT_GT(diff.result.metrics.noise_amplification, m.noise_amplification);
+}
+
+TEST(Sensors, LatencyDelaysTheMeasurement) {
+  // (The paper's gains tolerate less than one period of latency; k_s1 = 30 tolerates 2 ms.)
+  auto j = ShippedJson("paper_example_levant_ks30.json");
+  j["sensors"] = {{"latency_s", 0.002}};
+  const SimRun run = Simulate(FromJson(j));
+  ASSERT_EQ(run.result.status, RunStatus::kCompleted);
+  const auto x2 = run.Col("x2"), x2m = run.Col("x2_meas");
+  for (size_t k = 2; k < x2.size(); k += 1013) EXPECT_DOUBLE_EQ(x2m[k], x2[k - 2]);
+  EXPECT_DOUBLE_EQ(x2m[1], x2[0]);  // before the first delayed sample: the initial state
+}
+
+TEST(Sensors, SamplePeriodHoldsTheMeasurement) {
+  auto j = ShippedJson("paper_example_difference.json");
+  j["sensors"] = {{"period_s", 0.002}};
+  const SimRun run = Simulate(FromJson(j));
+  const auto x1 = run.Col("x1"), x1m = run.Col("x1_meas");
+  EXPECT_DOUBLE_EQ(x1m[101], x1[100]);
+  EXPECT_DOUBLE_EQ(x1m[100], x1[100]);
+}
+
+TEST(Actuator, SaturationAndFirstOrderLag) {
+  auto j = ShippedJson("paper_example_difference.json");
+  j["actuator"] = {{"u_min", -20.0}, {"u_max", 20.0}, {"lag_s", 0.01}};
+  j["timing"]["duration_s"] = 2;
+  const SimRun run = Simulate(FromJson(j));
+  const auto u = run.Col("u"), ua = run.Col("u_applied");
+  for (size_t k = 0; k < u.size(); ++k) {
+    ASSERT_LE(std::abs(u[k]), 20.0);
+    ASSERT_LE(std::abs(ua[k]), 20.0);
+  }
+  // u_applied(t_{k+1}) = u_k + (u_applied(t_k) − u_k) e^{−T/τ}.
+  const double a = std::exp(-1e-3 / 0.01);
+  for (size_t k = 0; k + 1 < u.size(); k += 37) {
+    EXPECT_NEAR(ua[k + 1], u[k] + (ua[k] - u[k]) * a, 1e-9 * (1 + std::abs(u[k])));
+  }
+}
+
+TEST(Divergence, ADivergingRunEndsAndIsReported) {
+  auto j = ShippedJson("paper_example_levant.json");
+  j["controller"]["gains"]["s2d"] = {{"source", "levant"}, {"L", 100.0}};
+  const SimRun run = Simulate(FromJson(j));
+  EXPECT_EQ(run.result.status, RunStatus::kDiverged);
+  EXPECT_LT(run.result.t_end, 20.0);
+  EXPECT_GT(run.result.t_end, 0.0);
+  EXPECT_STRNE(run.result.reason, "");
+  EXPECT_EQ(run.trace().rows(), run.result.samples);
+  // Everything recorded is finite.
+  for (int k = 0; k < run.trace().rows(); ++k) {
+    for (int c = 0; c < run.trace().cols(); ++c) ASSERT_TRUE(std::isfinite(run.trace()(k, c)));
+  }
+  EXPECT_TRUE(std::isfinite(run.result.metrics.e1_rms));
+}
+
+TEST(Divergence, NonFiniteControllerOutputStopsTheRun) {
+  auto j = ShippedJson("paper_example.json");
+  j["divergence"] = {{"state_limit", 1e300}};
+  j["controller"]["gains"]["k_s1"] = 1e200;  // overflows to inf in the controller
+  const SimRun run = Simulate(FromJson(j));
+  EXPECT_EQ(run.result.status, RunStatus::kDiverged);
+}
+
+TEST(Simulator, ContinuousAndSampledAgreeAtOneKilohertz) {
+  // Sampling at 1 kHz changes the paper example's tracking by far less than its size.
+  const SimRun sampled = Simulate(Shipped("paper_example.json"));
+  auto j = ShippedJson("paper_example.json");
+  j["timing"]["mode"] = "continuous";
+  const SimRun continuous = Simulate(FromJson(j));
+  EXPECT_NEAR(sampled.result.metrics.e1_rms, continuous.result.metrics.e1_rms,
+              0.02 * continuous.result.metrics.e1_rms);
+  EXPECT_NEAR(sampled.result.metrics.d1_error_rms, continuous.result.metrics.d1_error_rms,
+              0.01 * continuous.result.metrics.d1_error_rms);
+}
+
+}  // namespace
+}  // namespace bstune

@@ -1,0 +1,64 @@
+#include "test_support.h"
+
+#include <sys/wait.h>
+
+#include <array>
+#include <cstdio>
+
+namespace bstune::testing {
+
+std::string Source(const std::string& relative) {
+  return std::string(BSTUNE_SOURCE_DIR) + "/" + relative;
+}
+
+Scenario Shipped(const std::string& name) { return LoadScenario(Source("tuning/" + name)); }
+
+SimRun Simulate(Scenario scenario, bool noise) {
+  SimRun run;
+  run.sim = std::make_unique<Simulator>(std::move(scenario));
+  run.ws = run.sim->MakeWorkspace();
+  if (noise) {
+    run.result = run.sim->Evaluate(&run.ws, /*record_trace=*/true);
+  } else {
+    RunOptions o;
+    o.noise = false;
+    run.result = run.sim->Run(&run.ws, o);
+  }
+  return run;
+}
+
+int RunCommand(const std::string& command, std::string* output) {
+  FILE* pipe = ::popen((command + " 2>&1").c_str(), "r");
+  if (!pipe) return -1;
+  std::array<char, 4096> buffer;
+  output->clear();
+  size_t got;
+  while ((got = std::fread(buffer.data(), 1, buffer.size(), pipe)) > 0) output->append(buffer.data(), got);
+  const int status = ::pclose(pipe);
+  return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+}
+
+}  // namespace bstune::testing
+
+#include <algorithm>
+#include <cmath>
+#include <fstream>
+
+namespace bstune::testing {
+
+nlohmann::json ShippedJson(const std::string& name) {
+  std::ifstream in(Source("tuning/" + name));
+  return nlohmann::json::parse(in);
+}
+
+Scenario FromJson(const nlohmann::json& j) { return ParseScenario(j.dump(), "test-scenario"); }
+
+double MaxAbsAfter(const std::vector<double>& t, const std::vector<double>& v, double t_from) {
+  double m = 0.0;
+  for (size_t i = 0; i < t.size(); ++i) {
+    if (t[i] >= t_from) m = std::max(m, std::abs(v[i]));
+  }
+  return m;
+}
+
+}  // namespace bstune::testing

@@ -1,0 +1,41 @@
+// Helpers shared by the tests.
+#pragma once
+
+#include <string>
+
+#include "bstune/io/scenario_io.h"
+#include "bstune/sim/simulator.h"
+
+namespace bstune::testing {
+
+/// Path of a file in the source tree, e.g. Source("tuning/paper_example.json").
+std::string Source(const std::string& relative);
+
+/// Loads a shipped scenario from tuning/.
+Scenario Shipped(const std::string& name);
+
+/// Runs a scenario once with a trace.
+struct SimRun {
+  std::unique_ptr<Simulator> sim;
+  Simulator::Workspace ws;
+  RunResult result;
+  const Trace& trace() const { return ws.trace; }
+  std::vector<double> Col(const std::string& name) const { return ws.trace.ColumnValues(name); }
+};
+SimRun Simulate(Scenario scenario, bool noise = true);
+
+/// Runs a shell command, returns its exit status; stdout+stderr into *output.
+int RunCommand(const std::string& command, std::string* output);
+
+}  // namespace bstune::testing
+
+#include <nlohmann/json.hpp>
+
+namespace bstune::testing {
+/// The JSON of a shipped scenario, to modify in a test.
+nlohmann::json ShippedJson(const std::string& name);
+/// Parses a scenario from JSON.
+Scenario FromJson(const nlohmann::json& j);
+/// Maximum of |v| over indices where t ≥ t_from.
+double MaxAbsAfter(const std::vector<double>& t, const std::vector<double>& v, double t_from);
+}  // namespace bstune::testing
