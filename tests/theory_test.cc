@@ -86,11 +86,14 @@ void ExpectA3Invariance(const std::string& mode, double tol_e1, double tol_s1, d
   }
 }
 
-TEST(Errata4, TrackingDoesNotDependOnA3Continuous) { ExpectA3Invariance("continuous", 1e-9, 1e-7, 1e-4); }
+TEST(Errata4, TrackingDoesNotDependOnA3Continuous) {
+  // The closed-loop error dynamics (46) are identical: equal to rounding.
+  ExpectA3Invariance("continuous", 1e-12, 1e-12, 1e-10);
+}
 
 TEST(Errata4, TrackingDoesNotDependOnA3SampledData) {
   // Sampled-data: the zero-order hold leaves a₃ (x₄(t) − x₄(t_k)) inside a period, O(T).
-  ExpectA3Invariance("sampled", 1e-5, 1e-3, 1.0);
+  ExpectA3Invariance("sampled", 1e-6, 1e-4, 0.05);
 }
 
 // With d₁ = 0, d₂ constant and d̂(0) = d(0), the DOB errors vanish and `model` gives the exact

@@ -58,34 +58,32 @@ std::vector<std::string> PlotPaperFigures(const std::filesystem::path& dir, cons
   std::ostringstream gp;
   gp << "set datafile separator ','\n"
         "set terminal pngcairo size 900,650 enhanced font 'DejaVu Sans,10'\n"
-        "set grid\nset key top right\nset xlabel 'time [s]'\n"
+        "set grid\nset key top right opaque box\nset xlabel 'time [s]'\n"
         "f = 'trace.csv'\n";
-  const std::string head = Quote(title);
   std::vector<std::string> files;
   auto begin = [&](const std::string& file, int panels, const std::string& caption) {
     files.push_back(file);
     gp << "set output '" << file << ".tmp'\n"
        << "set multiplot layout " << panels << ",1 title " << Quote(title + " — " + caption)
-       << "\n";
+       << " noenhanced\n";
   };
   auto line = [&](const std::string& y, const std::string& label, const std::string& style) {
     return "f every ::1 using " + col("t") + ":" + col(y) + " with lines " + style + " title " +
            Quote(label);
   };
-  (void)head;
   // Figure 1: disturbances and their estimates.
   begin("fig1_disturbances.png", 2, "Fig. 1: estimated disturbances");
   gp << "set ylabel 'd_1'\nplot " << line("d1", "d_1", "lw 2") << ", "
-     << line("d1_hat", "d̂_1 (DOB)", "dt 2 lw 2") << "\n";
+     << line("d1_hat", "DOB estimate of d_1", "dt 2 lw 2") << "\n";
   gp << "set ylabel 'd_2'\nplot " << line("d2", "d_2", "lw 2") << ", "
-     << line("d2_hat", "d̂_2 (DOB)", "dt 2 lw 2") << "\nunset multiplot\n";
+     << line("d2_hat", "DOB estimate of d_2", "dt 2 lw 2") << "\nunset multiplot\n";
   // Figure 2: s1, and s2 against s2d.
-  begin("fig2_s1_s2.png", 2, "Fig. 2: s_1, and s_2 against s_{2d}");
+  begin("fig2_s1_s2.png", 2, "Fig. 2: s1, and s2 against s2d");
   gp << "set ylabel 's_1'\nplot " << line("s1", "s_1", "lw 2") << "\n";
   gp << "set ylabel 's_2'\nplot " << line("s2", "s_2", "lw 2") << ", "
      << line("s2d", "s_{2d}", "dt 2 lw 2") << "\nunset multiplot\n";
   // Figure 3: x1 against y_d, with e1 and e2.
-  begin("fig3_tracking.png", 2, "Fig. 3: x_1 tracking and errors");
+  begin("fig3_tracking.png", 2, "Fig. 3: x1 tracking and errors");
   gp << "set ylabel 'x_1'\nplot " << line("x1", "x_1", "lw 2") << ", "
      << line("y_d", "y_d", "dt 2 lw 2") << "\n";
   gp << "set ylabel 'error'\nplot " << line("e1", "e_1", "lw 2");

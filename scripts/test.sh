@@ -1,0 +1,31 @@
+#!/usr/bin/env bash
+# Builds bstune and runs the whole test suite:
+#   1. Release build (library, CLI, tests, benchmarks) and every ctest test;
+#   2. an AddressSanitizer + UndefinedBehaviorSanitizer build and the unit tests under it.
+# Options: --no-sanitize (skip 2), --sanitize-only (skip 1). Env: JOBS (default: nproc).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+jobs="${JOBS:-$(nproc)}"
+release=1
+sanitize=1
+for arg in "$@"; do
+  case "$arg" in
+    --no-sanitize) sanitize=0 ;;
+    --sanitize-only) release=0 ;;
+    *) echo "usage: $0 [--no-sanitize|--sanitize-only]" >&2; exit 2 ;;
+  esac
+done
+generator=()
+command -v ninja >/dev/null && generator=(-G Ninja)
+if ((release)); then
+  cmake -S . -B build "${generator[@]}" -DCMAKE_BUILD_TYPE=Release
+  cmake --build build -j "$jobs"
+  ctest --test-dir build --output-on-failure -j "$jobs"
+fi
+if ((sanitize)); then
+  cmake -S . -B build-asan "${generator[@]}" -DCMAKE_BUILD_TYPE=RelWithDebInfo \
+    -DBSTUNE_SANITIZE=ON -DBSTUNE_BUILD_BENCHMARKS=OFF
+  cmake --build build-asan -j "$jobs"
+  ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1 \
+    ctest --test-dir build-asan --output-on-failure -j "$jobs" -L unit
+fi
