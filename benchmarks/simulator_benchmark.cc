@@ -38,7 +38,8 @@ void BM_Rk4PlantStep(benchmark::State& state) {
     }
     benchmark::DoNotOptimize(x);
   }
-  state.counters["rhs/s"] = benchmark::Counter(4.0 * state.iterations(), benchmark::Counter::kIsRate);
+  state.counters["rhs/s"] =
+      benchmark::Counter(4.0 * state.iterations(), benchmark::Counter::kIsRate);
 }
 BENCHMARK(BM_Rk4PlantStep);
 
@@ -75,7 +76,8 @@ void BM_PaperExampleRun(benchmark::State& state, const char* name, bool trace) {
   state.SetLabel("20 s, 1 kHz controller, 10 RK4 sub-steps");
   state.counters["runs/s"] = benchmark::Counter(state.iterations(), benchmark::Counter::kIsRate);
 }
-BENCHMARK_CAPTURE(BM_PaperExampleRun, model, "paper_example.json", false)->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(BM_PaperExampleRun, model, "paper_example.json", false)
+    ->Unit(benchmark::kMillisecond);
 BENCHMARK_CAPTURE(BM_PaperExampleRun, difference, "paper_example_difference.json", false)
     ->Unit(benchmark::kMillisecond);
 BENCHMARK_CAPTURE(BM_PaperExampleRun, model_with_trace, "paper_example.json", true)

@@ -36,3 +36,13 @@ target_link_libraries(cli_test PRIVATE bstune_test_support GTest::gtest_main)
 target_compile_options(cli_test PRIVATE ${BSTUNE_WARNINGS})
 add_dependencies(cli_test bstune_cli)
 gtest_discover_tests(cli_test PROPERTIES LABELS cli DISCOVERY_TIMEOUT 60)
+
+# find_package(bstune) from an install: install into a scratch prefix, build a consumer, run it.
+add_test(NAME Install.FindPackageFromAnInstall
+  COMMAND ${CMAKE_COMMAND}
+    -DBUILD_DIR=${PROJECT_BINARY_DIR}
+    -DSOURCE_DIR=${CMAKE_CURRENT_SOURCE_DIR}/install_consumer
+    -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/install_check
+    -DGENERATOR=${CMAKE_GENERATOR}
+    -P ${CMAKE_CURRENT_SOURCE_DIR}/install_check.cmake)
+set_tests_properties(Install.FindPackageFromAnInstall PROPERTIES LABELS install TIMEOUT 600)

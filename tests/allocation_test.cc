@@ -8,6 +8,9 @@
 
 #include "test_support.h"
 
+// The replacement operators pair malloc with free; GCC cannot see that and warns.
+#pragma GCC diagnostic ignored "-Wmismatched-new-delete"
+
 namespace {
 std::atomic<long> g_allocations{0};
 std::atomic<bool> g_counting{false};
@@ -47,8 +50,8 @@ TEST(Allocation, CounterWorks) {
 }
 
 TEST(Allocation, ControllerStepAllocatesNothing) {
-  for (const char* name : {"paper_example.json", "paper_example_difference.json",
-                           "paper_example_levant_ks30.json"}) {
+  for (const char* name :
+       {"paper_example.json", "paper_example_difference.json", "paper_example_levant_ks30.json"}) {
     const Scenario sc = Shipped(name);
     const BacksteppingController c(*sc.model, sc.gains, {});
     BacksteppingController::State st;
@@ -66,8 +69,8 @@ TEST(Allocation, ControllerStepAllocatesNothing) {
 }
 
 TEST(Allocation, SimulatorRunAllocatesNothingAfterSetup) {
-  for (const char* name : {"paper_example.json", "paper_example_levant_ks30.json",
-                           "paper_example_noise.json"}) {
+  for (const char* name :
+       {"paper_example.json", "paper_example_levant_ks30.json", "paper_example_noise.json"}) {
     auto j = ShippedJson(name);
     j["timing"]["duration_s"] = 2;
     if (std::string(name).find("levant") != std::string::npos) j["sensors"]["latency_s"] = 0.002;

@@ -17,8 +17,8 @@ namespace fs = std::filesystem;
 std::string Cli() { return BSTUNE_CLI; }
 
 fs::path TempDir(const std::string& name) {
-  const fs::path dir = fs::temp_directory_path() / ("bstune_cli_test_" + name + "_" +
-                                                    std::to_string(::getpid()));
+  const fs::path dir =
+      fs::temp_directory_path() / ("bstune_cli_test_" + name + "_" + std::to_string(::getpid()));
   fs::remove_all(dir);
   fs::create_directories(dir);
   return dir;
@@ -34,9 +34,8 @@ std::string Slurp(const fs::path& p) {
 TEST(Cli, SimulateWritesTraceSummaryAndFigures) {
   const fs::path out = TempDir("simulate") / "paper";
   std::string log;
-  const int rc = RunCommand(Cli() + " simulate " + Source("tuning/paper_example.json") +
-                                " --out " + out.string(),
-                            &log);
+  const int rc = RunCommand(
+      Cli() + " simulate " + Source("tuning/paper_example.json") + " --out " + out.string(), &log);
   ASSERT_EQ(rc, 0) << log;
   const std::string csv = Slurp(out / "trace.csv");
   EXPECT_EQ(csv.rfind("t,x1,x2,x3,x4,y_d,e1,u,d1,d1_hat,d2,d2_hat,s1,s2,s2d,z2", 0), 0u);
@@ -93,9 +92,9 @@ TEST(Cli, InvalidConfigExitsWithTheFieldNamed) {
   j["controller"]["gains"]["k_z1"] = -3;
   { std::ofstream(dir / "bad.json") << j.dump(2); }
   std::string log;
-  const int rc = RunCommand(Cli() + " simulate " + (dir / "bad.json").string() + " --out " +
-                                (dir / "out").string(),
-                            &log);
+  const int rc = RunCommand(
+      Cli() + " simulate " + (dir / "bad.json").string() + " --out " + (dir / "out").string(),
+      &log);
   EXPECT_EQ(rc, 2);
   EXPECT_NE(log.find("bad.json: controller.gains.k_z1: must be finite and > 0"), std::string::npos)
       << log;
@@ -142,7 +141,9 @@ TEST(Repository, CiRunsTheReadmeTestCommand) {
   while (!test_command.empty() && test_command.back() == '\n') test_command.pop_back();
   const std::string ci = Slurp(Source(".ci/run"));
   EXPECT_NE(ci.find("\n" + test_command + "\n"), std::string::npos)
-      << "README test command:\n" << test_command << "\n.ci/run:\n" << ci;
+      << "README test command:\n"
+      << test_command << "\n.ci/run:\n"
+      << ci;
 }
 
 }  // namespace

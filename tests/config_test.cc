@@ -30,12 +30,14 @@ TEST(ConfigErrors, NameTheFileAndTheField) {
   const std::vector<Case> cases = {
       {"negative k_s1", [](json& j) { j["controller"]["gains"]["k_s1"] = -1; },
        "bad.json: controller.gains.k_s1: must be finite and > 0"},
-      {"sigma not Hurwitz", [](json& j) { j["controller"]["gains"]["sigma"] = {-1, 20}; },
+      {"sigma not Hurwitz",
+       [](json& j) {
+         j["controller"]["gains"]["sigma"] = {-1, 20};
+       },
        "bad.json: controller.gains.sigma: the polynomial"},
       {"sigma wrong size", [](json& j) { j["controller"]["gains"]["sigma"] = {1}; },
        "controller.gains.sigma: needs r = 2"},
-      {"eps1 zero", [](json& j) { j["controller"]["gains"]["eps1"] = 0; },
-       "controller.gains.eps1"},
+      {"eps1 zero", [](json& j) { j["controller"]["gains"]["eps1"] = 0; }, "controller.gains.eps1"},
       {"missing k_z1", [](json& j) { j["controller"]["gains"].erase("k_z1"); },
        "bad.json: controller.gains.k_z1: missing"},
       {"typo in a gain", [](json& j) { j["controller"]["gains"]["k_s2"] = 3; },
@@ -44,29 +46,62 @@ TEST(ConfigErrors, NameTheFileAndTheField) {
        "controller.gains.k_z2: must be a number"},
       {"unknown s2d source", [](json& j) { j["controller"]["gains"]["s2d"]["source"] = "magic"; },
        "bad.json: controller.gains.s2d.source: unknown s2d source 'magic'"},
-      {"levant L", [](json& j) { j["controller"]["gains"]["s2d"] = {{"source", "levant"}, {"L", -2}}; },
+      {"levant L",
+       [](json& j) {
+         j["controller"]["gains"]["s2d"] = {{"source", "levant"}, {"L", -2}};
+       },
        "controller.gains.s2d.L"},
       {"Assumption 2", [](json& j) { j["plant"]["a3"] = -20; }, "model.a: Assumption 2 fails"},
-      {"a_n zero", [](json& j) { j["plant"]["a4"] = 0; }, "bad.json: plant.a: a_n = a_4 must be nonzero"},
-      {"unknown plant", [](json& j) { j["plant"]["type"] = "segway"; }, "bad.json: plant.type: unknown plant type"},
-      {"noise size", [](json& j) { j["sensors"] = {{"noise_std", {0.1, 0.1}}}; },
+      {"a_n zero", [](json& j) { j["plant"]["a4"] = 0; },
+       "bad.json: plant.a: a_n = a_4 must be nonzero"},
+      {"unknown plant", [](json& j) { j["plant"]["type"] = "segway"; },
+       "bad.json: plant.type: unknown plant type"},
+      {"noise size",
+       [](json& j) {
+         j["sensors"] = {{"noise_std", {0.1, 0.1}}};
+       },
        "sensors.noise_std: needs n = 4"},
-      {"negative noise", [](json& j) { j["sensors"] = {{"noise_std", {0.1, -0.1, 0, 0}}}; },
+      {"negative noise",
+       [](json& j) {
+         j["sensors"] = {{"noise_std", {0.1, -0.1, 0, 0}}};
+       },
        "sensors.noise_std[1]"},
       {"mode", [](json& j) { j["timing"]["mode"] = "fast"; }, "bad.json: timing.mode: must be"},
       {"period", [](json& j) { j["timing"]["controller_period_s"] = -1e-3; },
        "timing.controller_period_s"},
       {"substeps", [](json& j) { j["timing"]["plant_substeps"] = 0; }, "timing.plant_substeps"},
-      {"initial state", [](json& j) { j["initial_state"] = {0, 0}; }, "bad.json: initial_state: needs n = 4"},
-      {"disturbance state", [](json& j) { j["disturbances"]["d2"] = {{{"type", "cos"}, {"omega", 1}, {"of", "x9"}}}; },
+      {"initial state",
+       [](json& j) {
+         j["initial_state"] = {0, 0};
+       },
+       "bad.json: initial_state: needs n = 4"},
+      {"disturbance state",
+       [](json& j) {
+         j["disturbances"]["d2"] = {{{"type", "cos"}, {"omega", 1}, {"of", "x9"}}};
+       },
        "disturbances.d2: refers to x9"},
-      {"disturbance arg", [](json& j) { j["disturbances"]["d1"] = {{{"type", "sin"}, {"omega", 1}, {"of", "y"}}}; },
+      {"disturbance arg",
+       [](json& j) {
+         j["disturbances"]["d1"] = {{{"type", "sin"}, {"omega", 1}, {"of", "y"}}};
+       },
        "disturbances.d1[0].of"},
-      {"reference of state", [](json& j) { j["reference"] = {{{"type", "sin"}, {"omega", 1}, {"of", "x1"}}}; },
+      {"reference of state",
+       [](json& j) {
+         j["reference"] = {{{"type", "sin"}, {"omega", 1}, {"of", "x1"}}};
+       },
        "reference[0].of: must be \"t\""},
-      {"term type", [](json& j) { j["reference"] = {{{"type", "square"}}}; }, "reference[0].type: unknown term type"},
-      {"unknown top-level", [](json& j) { j["gains"] = json::object(); }, "bad.json: gains: unknown field"},
-      {"actuator limits", [](json& j) { j["actuator"] = {{"u_min", 5}, {"u_max", 1}}; }, "actuator"},
+      {"term type",
+       [](json& j) {
+         j["reference"] = {{{"type", "square"}}};
+       },
+       "reference[0].type: unknown term type"},
+      {"unknown top-level", [](json& j) { j["gains"] = json::object(); },
+       "bad.json: gains: unknown field"},
+      {"actuator limits",
+       [](json& j) {
+         j["actuator"] = {{"u_min", 5}, {"u_max", 1}};
+       },
+       "actuator"},
       {"continuous with noise",
        [](json& j) {
          j["timing"]["mode"] = "continuous";
@@ -79,7 +114,8 @@ TEST(ConfigErrors, NameTheFileAndTheField) {
          j["controller"]["gains"]["s2d"] = {{"source", "difference"}};
        },
        "controller.gains.s2d.tau"},
-      {"missing controller", [](json& j) { j.erase("controller"); }, "bad.json: controller: missing"},
+      {"missing controller", [](json& j) { j.erase("controller"); },
+       "bad.json: controller: missing"},
   };
   for (const Case& c : cases) {
     json j = ShippedJson("paper_example.json");

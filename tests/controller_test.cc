@@ -98,7 +98,8 @@ TEST(Controller, FirstSampleAgreesWithContinuousForm) {
   c.Reset(&st);
   BacksteppingController::Output discrete, continuous;
   c.Step(in, &st, &discrete);
-  double z[BacksteppingController::kNumContinuousStates], z_dot[BacksteppingController::kNumContinuousStates];
+  double z[BacksteppingController::kNumContinuousStates],
+      z_dot[BacksteppingController::kNumContinuousStates];
   c.ContinuousInitialState(in, z);
   c.ContinuousDerivatives(in, z, &continuous, z_dot);
   EXPECT_DOUBLE_EQ(discrete.s2d, continuous.s2d);

@@ -38,8 +38,8 @@ TEST(PaperExample81, DirectionalDerivativeByAutodiffMatchesFiniteDifference) {
 
 TEST(LinearCoupled, ExogenousDirectionalDerivative) {
   // Vehicle-like: n = 4, r = 2, w = (δ, ψ̇_des).
-  const auto m = MakeLinearCoupled(4, 2, 2, {30, 2}, {0, -5}, {0, 1, -2, -3}, {10, -20},
-                                   {7, 0.5}, 0.1, 0, 0.01);
+  const auto m = MakeLinearCoupled(4, 2, 2, {30, 2}, {0, -5}, {0, 1, -2, -3}, {10, -20}, {7, 0.5},
+                                   0.1, 0, 0.01);
   const double x[4] = {1, 2, 3, 4};
   const double w[2] = {0.1, 0.2};
   const double dx[2] = {2, 0.5};
@@ -60,14 +60,17 @@ TEST(CoupledModel, StructuralErrorsNameTheField) {
     return std::string("no error");
   };
   EXPECT_EQ(message([] { MakePaperExample81(20, 0); }).rfind("a:", 0), 0u);
-  EXPECT_EQ(message([] { MakeLinearCoupled(2, 2, 0, {}, {0, 0}, {0, 0}, {}, {}, 0, 0, 1); })
-                .rfind("n:", 0),
+  EXPECT_EQ(message([] {
+              MakeLinearCoupled(2, 2, 0, {}, {0, 0}, {0, 0}, {}, {}, 0, 0, 1);
+            }).rfind("n:", 0),
             0u);
-  EXPECT_EQ(message([] { MakeLinearCoupled(3, 1, 0, {1, 1}, {0}, {0, 0}, {}, {}, 0, 0, 1); })
-                .rfind("c_n:", 0),
+  EXPECT_EQ(message([] {
+              MakeLinearCoupled(3, 1, 0, {1, 1}, {0}, {0, 0}, {}, {}, 0, 0, 1);
+            }).rfind("c_n:", 0),
             0u);
-  EXPECT_EQ(message([] { MakeLinearCoupled(2, 1, 0, {1}, {0}, {0, 0}, {}, {}, 0, 0, 0); })
-                .rfind("g0:", 0),
+  EXPECT_EQ(message([] {
+              MakeLinearCoupled(2, 1, 0, {1}, {0}, {0, 0}, {}, {}, 0, 0, 0);
+            }).rfind("g0:", 0),
             0u);
 }
 

@@ -26,8 +26,8 @@ TEST(TimeSignal, PaperReferenceClosedForm) {
     double v[4];
     yd.Evaluate(t, 3, v);
     EXPECT_NEAR(v[0], (1 - std::exp(-2 * t)) * std::sin(0.2 * t), 1e-15);
-    const double d1 = 2 * std::exp(-2 * t) * std::sin(0.2 * t) +
-                      (1 - std::exp(-2 * t)) * 0.2 * std::cos(0.2 * t);
+    const double d1 =
+        2 * std::exp(-2 * t) * std::sin(0.2 * t) + (1 - std::exp(-2 * t)) * 0.2 * std::cos(0.2 * t);
     EXPECT_NEAR(v[1], d1, 1e-14);
   }
   double v0[3];

@@ -14,8 +14,9 @@ using namespace bstune::testing;
 
 TEST(Trace, HasTheDesignColumnsInOrder) {
   const Simulator sim(Shipped("paper_example.json"));
-  const std::vector<std::string> design = {"t",  "x1", "x2", "x3", "x4", "y_d", "e1", "u", "d1",
-                                           "d1_hat", "d2", "d2_hat", "s1", "s2", "s2d", "z2"};
+  const std::vector<std::string> design = {"t",  "x1", "x2",  "x3",     "x4", "y_d",
+                                           "e1", "u",  "d1",  "d1_hat", "d2", "d2_hat",
+                                           "s1", "s2", "s2d", "z2"};
   const auto columns = sim.TraceColumns();
   ASSERT_GE(columns.size(), design.size());
   for (size_t i = 0; i < design.size(); ++i) EXPECT_EQ(columns[i], design[i]);
@@ -41,7 +42,7 @@ TEST(Determinism, SameSeedSameTraceBitForBit) {
   auto a = sim.MakeWorkspace();
   auto b = sim.MakeWorkspace();
   const RunResult ra = sim.Evaluate(&a, true);
-  sim.Evaluate(&b, true);  // a different workspace
+  sim.Evaluate(&b, true);                       // a different workspace
   const RunResult rb = sim.Evaluate(&b, true);  // and a reused one
   ASSERT_EQ(a.trace.rows(), b.trace.rows());
   for (int k = 0; k < a.trace.rows(); ++k) {
@@ -50,9 +51,9 @@ TEST(Determinism, SameSeedSameTraceBitForBit) {
       ASSERT_EQ(std::memcmp(&va, &vb, sizeof va), 0) << "row " << k << " col " << c;
     }
   }
-  EXPECT_EQ(std::memcmp(&ra.metrics.noise_amplification, &rb.metrics.noise_amplification,
-                        sizeof(double)),
-            0);
+  EXPECT_EQ(
+      std::memcmp(&ra.metrics.noise_amplification, &rb.metrics.noise_amplification, sizeof(double)),
+      0);
   // Another seed gives another trace.
   auto c = sim.MakeWorkspace();
   sim.Evaluate(&c, true, /*seed=*/7);

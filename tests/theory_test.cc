@@ -25,7 +25,7 @@ void ExpectTheorem3(const SimRun& run, double tolerance) {
     d2dot_max = std::max(d2dot_max, std::abs(5 * std::sin(5 * x1[k]) * x2[k]));
   }
   const double e1_0 = std::abs(d1[0] - d1h[0]), e2_0 = std::abs(d2[0] - d2h[0]);
-  EXPECT_NEAR(e2_0, 3.0, 1e-12);  // d₂(0) = 3, d̂₂(0) = 0
+  EXPECT_NEAR(e2_0, 3.0, 1e-12);        // d₂(0) = 3, d̂₂(0) = 0
   double worst1 = -1e9, worst2 = -1e9;  // max of (|d̃| − bound)
   for (size_t k = 0; k < t.size(); ++k) {
     const double b1 = std::exp(-t[k] / (2 * eps1)) * e1_0 + 2 * eps1 * d1dot_max;
@@ -36,12 +36,14 @@ void ExpectTheorem3(const SimRun& run, double tolerance) {
   EXPECT_LE(worst1, tolerance);
   EXPECT_LE(worst2, tolerance);
   // The bound is not vacuous: the steady error of d̃₁ is ε₁π/√(1+(ε₁π)²) ≈ 0.30 of 0.63.
-  EXPECT_GT(MaxAbsAfter(t, [&] {
-              std::vector<double> e(t.size());
-              for (size_t k = 0; k < t.size(); ++k) e[k] = d1[k] - d1h[k];
-              return e;
-            }(),
-                        5.0),
+  EXPECT_GT(MaxAbsAfter(
+                t,
+                [&] {
+                  std::vector<double> e(t.size());
+                  for (size_t k = 0; k < t.size(); ++k) e[k] = d1[k] - d1h[k];
+                  return e;
+                }(),
+                5.0),
             0.25);
 }
 
@@ -182,7 +184,8 @@ TEST(Remark10, ConstantDisturbancesAreRejected) {
   const SimRun run = Simulate(FromJson(j));
   const auto t = run.Col("t");
   std::vector<double> e1d(t.size()), e2d(t.size());
-  const auto d1 = run.Col("d1"), d1h = run.Col("d1_hat"), d2 = run.Col("d2"), d2h = run.Col("d2_hat");
+  const auto d1 = run.Col("d1"), d1h = run.Col("d1_hat"), d2 = run.Col("d2"),
+             d2h = run.Col("d2_hat");
   for (size_t k = 0; k < t.size(); ++k) {
     e1d[k] = d1[k] - d1h[k];
     e2d[k] = d2[k] - d2h[k];
@@ -198,17 +201,27 @@ nlohmann::json LinearScenario(int r) {
   j["name"] = "linear_r" + std::to_string(r);
   if (r == 1) {
     // ẋ₁ = −x₁ + 2x₂ + 4x₃ + d₁, ẋ₂ = x₃, ẋ₃ = x₁ − x₂ + 0.5x₃ + 1.5u + d₂; 4s + 2 Hurwitz.
-    j["plant"] = {{"type", "linear"}, {"n", 3}, {"r", 1}, {"a", {2.0, 4.0}}, {"c_r", {-1.0}},
-                  {"c_n", {1.0, -1.0, 0.5}}, {"g0", 1.5}};
-    j["controller"]["gains"] = {{"sigma", {5.0}}, {"k_s1", 20.0}, {"k_z1", 10.0}, {"k_z2", 5.0},
-                                {"eps1", 0.05}, {"eps2", 0.05}};
+    j["plant"] = {{"type", "linear"}, {"n", 3},        {"r", 1},
+                  {"a", {2.0, 4.0}},  {"c_r", {-1.0}}, {"c_n", {1.0, -1.0, 0.5}},
+                  {"g0", 1.5}};
+    j["controller"]["gains"] = {{"sigma", {5.0}}, {"k_s1", 20.0}, {"k_z1", 10.0},
+                                {"k_z2", 5.0},    {"eps1", 0.05}, {"eps2", 0.05}};
   } else {
     // x₁…x₃ a chain, ẋ₃ = 0.2x₁ − x₃ + 3x₄ + x₅ + d₁; ẋ₄ = x₅, ẋ₅ = −x₄ + 2u + d₂.
-    j["plant"] = {{"type", "linear"}, {"n", 5}, {"r", 3}, {"a", {3.0, 1.0}},
-                  {"c_r", {0.2, 0.0, -1.0}}, {"c_n", {0.0, 0.0, 0.0, -1.0, 0.0}}, {"g0", 2.0}};
+    j["plant"] = {{"type", "linear"},
+                  {"n", 5},
+                  {"r", 3},
+                  {"a", {3.0, 1.0}},
+                  {"c_r", {0.2, 0.0, -1.0}},
+                  {"c_n", {0.0, 0.0, 0.0, -1.0, 0.0}},
+                  {"g0", 2.0}};
     // s³ + 30s² + 300s + 1000 = (s + 10)³.
-    j["controller"]["gains"] = {{"sigma", {1000.0, 300.0, 30.0}}, {"k_s1", 20.0}, {"k_z1", 10.0},
-                                {"k_z2", 5.0}, {"eps1", 0.05}, {"eps2", 0.05}};
+    j["controller"]["gains"] = {{"sigma", {1000.0, 300.0, 30.0}},
+                                {"k_s1", 20.0},
+                                {"k_z1", 10.0},
+                                {"k_z2", 5.0},
+                                {"eps1", 0.05},
+                                {"eps2", 0.05}};
   }
   j["disturbances"]["d1"] = {{{"type", "sin"}, {"amplitude", 0.3}, {"omega", 1.0}}};
   j["disturbances"]["d2"] = 0.5;

@@ -43,7 +43,8 @@ int RunSimulate(const SimulateArgs& args) {
   try {
     sim = std::make_unique<Simulator>(scenario);
   } catch (const ConfigError& e) {
-    const std::string origin = args.gains.empty() ? args.scenario : args.gains + " / " + args.scenario;
+    const std::string origin =
+        args.gains.empty() ? args.scenario : args.gains + " / " + args.scenario;
     throw ConfigError(origin + ": " + e.what());
   }
   Simulator::Workspace ws = sim->MakeWorkspace();
@@ -59,8 +60,8 @@ int RunSimulate(const SimulateArgs& args) {
   std::string plot_error;
   if (!args.no_plots) {
     try {
-      plots = PlotPaperFigures(out, ws.trace, scenario.model->n(), scenario.model->r(),
-                               scenario.name);
+      plots =
+          PlotPaperFigures(out, ws.trace, scenario.model->n(), scenario.model->r(), scenario.name);
     } catch (const std::exception& e) {
       plot_error = e.what();
     }
@@ -87,7 +88,8 @@ int RunSimulate(const SimulateArgs& args) {
     for (const std::string& p : plots) std::printf(", %s", p.c_str());
     std::printf("\n");
   }
-  if (!plot_error.empty()) std::fprintf(stderr, "bstune: warning: plots skipped: %s\n", plot_error.c_str());
+  if (!plot_error.empty())
+    std::fprintf(stderr, "bstune: warning: plots skipped: %s\n", plot_error.c_str());
   if (result.status != RunStatus::kCompleted) {
     std::fprintf(stderr, "bstune: the run diverged after t = %.6g s: %s\n", result.t_end,
                  result.reason);
@@ -110,7 +112,9 @@ int main(int argc, char** argv) {
       "simulate",
       "Closed-loop simulation of a scenario: writes DIR/trace.csv, DIR/summary.json and the\n"
       "paper-style figures DIR/fig1..fig5*.png. Exit code 3 if the run diverged.");
-  simulate->add_option("scenario", sim.scenario, "SCENARIO.json")->required()->check(CLI::ExistingFile);
+  simulate->add_option("scenario", sim.scenario, "SCENARIO.json")
+      ->required()
+      ->check(CLI::ExistingFile);
   simulate->add_option("--out", sim.out, "output directory")->required();
   simulate->add_option("--gains", sim.gains, "GAINS.json replacing the scenario's gains")
       ->check(CLI::ExistingFile);

@@ -191,10 +191,10 @@ void BacksteppingController::Step(const Input& in, State* st, Output* out) const
 }
 
 void BacksteppingController::ContinuousInitialState(const Input& in, double* z) const noexcept {
-  z[0] = 0.0;                                                  // e₀
-  z[1] = options_.d1_hat0 - in.x[r_ - 1] / gains_.eps1;        // ξ₁, eq. (7)
-  z[2] = options_.d2_hat0 - in.x[n_ - 1] / gains_.eps2;        // ξ₂
-  z[3] = 0.0;                                                  // φ₂
+  z[0] = 0.0;                                            // e₀
+  z[1] = options_.d1_hat0 - in.x[r_ - 1] / gains_.eps1;  // ξ₁, eq. (7)
+  z[2] = options_.d2_hat0 - in.x[n_ - 1] / gains_.eps2;  // ξ₂
+  z[3] = 0.0;                                            // φ₂
   Work work;
   Output out;
   model_->Evaluate(in.x, in.w, in.t, &work.f_r, &work.f_n, &work.g);
@@ -203,8 +203,8 @@ void BacksteppingController::ContinuousInitialState(const Input& in, double* z) 
   z[5] = 0.0;      // levant: z₁
 }
 
-void BacksteppingController::ContinuousDerivatives(const Input& in, const double* z,
-                                                   Output* out, double* z_dot) const noexcept {
+void BacksteppingController::ContinuousDerivatives(const Input& in, const double* z, Output* out,
+                                                   double* z_dot) const noexcept {
   const double* x = in.x;
   const double e0 = z[0];
   const double xi1 = z[1];
@@ -242,8 +242,7 @@ void BacksteppingController::ContinuousDerivatives(const Input& in, const double
   z_dot[0] = x[0] - in.y_d[0];  // ė₀ = e₁
   // eq. (8)
   z_dot[1] = -(xi1 + x[r_ - 1] / gains_.eps1) / gains_.eps1 - work.drift1 / gains_.eps1;
-  z_dot[2] = -(xi2 + x[n_ - 1] / gains_.eps2) / gains_.eps2 -
-             (work.f_n + work.g * u) / gains_.eps2;
+  z_dot[2] = -(xi2 + x[n_ - 1] / gains_.eps2) / gains_.eps2 - (work.f_n + work.g * u) / gains_.eps2;
   z_dot[3] = -gains_.k_z2 * Sgn(out->z2);
 }
 

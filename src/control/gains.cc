@@ -82,8 +82,8 @@ bool Gains::IsValid(int r, std::string* error) const {
       if (!Positive(s2d.lambda0, "s2d.lambda0", error)) return false;
       if (!Positive(s2d.lambda1, "s2d.lambda1", error)) return false;
       if (s2d.substeps < 1 || s2d.substeps > 1000) {
-        return Fail(error, "s2d.substeps: must be in [1, 1000] (got " +
-                               std::to_string(s2d.substeps) + ")");
+        return Fail(
+            error, "s2d.substeps: must be in [1, 1000] (got " + std::to_string(s2d.substeps) + ")");
       }
       break;
   }

@@ -30,7 +30,8 @@ void WriteFileAtomic(const std::filesystem::path& path, const std::string& conte
   const std::filesystem::path tmp = TemporaryPathFor(path);
   {
     std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
-    if (!out) throw std::runtime_error(tmp.string() + ": cannot open for writing: " + std::strerror(errno));
+    if (!out)
+      throw std::runtime_error(tmp.string() + ": cannot open for writing: " + std::strerror(errno));
     out.write(contents.data(), static_cast<std::streamsize>(contents.size()));
     out.flush();
     if (!out) {

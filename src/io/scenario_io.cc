@@ -155,8 +155,8 @@ Disturbance ParseDisturbance(const Node& parent, const std::string& key, int n) 
   ParseTerms(parent, key, /*allow_state=*/true, &terms, &state_terms);
   for (const StateTerm& s : state_terms) {
     if (s.state >= n) {
-      parent.Fail(key, "refers to x" + std::to_string(s.state + 1) + " but the plant has n = " +
-                           std::to_string(n));
+      parent.Fail(key, "refers to x" + std::to_string(s.state + 1) +
+                           " but the plant has n = " + std::to_string(n));
     }
   }
   return Disturbance(TimeSignal(std::move(terms)), std::move(state_terms));

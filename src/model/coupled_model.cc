@@ -9,8 +9,7 @@ CoupledModel::CoupledModel(int n, int r, int num_w, std::vector<double> a)
     : n_(n), r_(r), num_w_(num_w), a_(std::move(a)) {
   if (r < 1) throw ConfigError("r: must be >= 1 (got " + std::to_string(r) + ")");
   if (n <= r) {
-    throw ConfigError("n: must be > r = " + std::to_string(r) + " (got " + std::to_string(n) +
-                      ")");
+    throw ConfigError("n: must be > r = " + std::to_string(r) + " (got " + std::to_string(n) + ")");
   }
   if (n > kMaxStates) {
     throw ConfigError("n: at most " + std::to_string(kMaxStates) + " states are supported (got " +

@@ -10,8 +10,7 @@ std::unique_ptr<CoupledModel> MakePaperExample81(double a3, double a4) {
 }
 
 namespace {
-void CopyChecked(const std::vector<double>& from, size_t expected, const char* field,
-                 double* to) {
+void CopyChecked(const std::vector<double>& from, size_t expected, const char* field, double* to) {
   if (from.size() != expected) {
     throw ConfigError(std::string(field) + ": needs " + std::to_string(expected) +
                       " entries (got " + std::to_string(from.size()) + ")");

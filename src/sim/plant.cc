@@ -55,8 +55,7 @@ class CoupledTruthPlantT final : public CoupledTruthPlant {
  public:
   CoupledTruthPlantT(std::shared_ptr<const CoupledModel> model, const Functions& functions,
                      Disturbance d1, Disturbance d2)
-      : CoupledTruthPlant(std::move(model), std::move(d1), std::move(d2)),
-        functions_(functions) {
+      : CoupledTruthPlant(std::move(model), std::move(d1), std::move(d2)), functions_(functions) {
     const auto a = model_->a_coefficients();
     for (size_t i = 0; i < a.size(); ++i) a_[i] = a[i];
   }
@@ -79,8 +78,8 @@ class CoupledTruthPlantT final : public CoupledTruthPlant {
                    double s2 = 0.0;  // eq. (18)
                    for (int i = r; i < n; ++i) s2 += a_[i - r] * xs[i];
                    x_dot[r - 1] = functions_.f_r(xs, w, t) + s2 + d1_time + d1_.StateValue(xs);
-                   x_dot[n - 1] = functions_.f_n(xs, w, t) + functions_.g(xs, w, t) * u +
-                                  d2_time + d2_.StateValue(xs);
+                   x_dot[n - 1] = functions_.f_n(xs, w, t) + functions_.g(xs, w, t) * u + d2_time +
+                                  d2_.StateValue(xs);
                  });
   }
 

@@ -79,8 +79,7 @@ double TimeTerm::Value(double t) const {
     case Kind::kStep:
       return t >= t0 ? value : 0.0;
     case Kind::kExpSin:
-      return amplitude * (lambda == 0.0 ? 1.0 : std::exp(lambda * t)) *
-             std::sin(omega * t + phase);
+      return amplitude * (lambda == 0.0 ? 1.0 : std::exp(lambda * t)) * std::sin(omega * t + phase);
     default: {
       double v = 0.0;
       Evaluate(t, 0, &v);

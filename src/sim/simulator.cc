@@ -72,8 +72,7 @@ void Scenario::Validate() const {
       throw ConfigError("sensors.noise_std[" + std::to_string(i) + "]: must be finite and >= 0");
     }
   }
-  if (!std::isfinite(sensors.latency_s) || sensors.latency_s < 0.0 ||
-      sensors.latency_s > 10.0) {
+  if (!std::isfinite(sensors.latency_s) || sensors.latency_s < 0.0 || sensors.latency_s > 10.0) {
     throw ConfigError("sensors.latency_s: must be in [0, 10] s");
   }
   if (!std::isfinite(sensors.period_s) || sensors.period_s < 0.0) {
@@ -157,10 +156,9 @@ std::vector<std::string> Simulator::TraceColumns() const {
 
 Simulator::Workspace Simulator::MakeWorkspace() const {
   Workspace ws;
-  const int total =
-      num_states_ + (scenario_.timing.mode == SimulationMode::kContinuous
-                         ? BacksteppingController::kNumContinuousStates
-                         : 0);
+  const int total = num_states_ + (scenario_.timing.mode == SimulationMode::kContinuous
+                                       ? BacksteppingController::kNumContinuousStates
+                                       : 0);
   for (auto* v : {&ws.state, &ws.k1, &ws.k2, &ws.k3, &ws.k4, &ws.tmp}) v->assign(total, 0.0);
   for (auto* v : {&ws.y_true, &ws.y_meas, &ws.y_sampled, &ws.noise}) v->assign(n_, 0.0);
   ws.latency_ring.assign(static_cast<size_t>(latency_steps_ + 1) * n_, 0.0);
@@ -505,8 +503,8 @@ RunResult Simulator::Evaluate(Workspace* ws, bool record_trace, uint64_t seed) c
   RunOptions noisy;
   noisy.record_trace = record_trace;
   noisy.seed = seed;
-  noisy.u_clean = std::span<const double>(ws->u_samples.data(),
-                                          static_cast<size_t>(clean_result.samples));
+  noisy.u_clean =
+      std::span<const double>(ws->u_samples.data(), static_cast<size_t>(clean_result.samples));
   return Run(ws, noisy);
 }
 

@@ -48,12 +48,12 @@ class BacksteppingController {
   /// Everything that changes between steps. Plain data; copyable.
   struct State {
     bool started = false;
-    double e0 = 0.0;     ///< ∫e₁, eq. (14)
-    double xi1 = 0.0;    ///< auxiliary DOB state ξ₁, eq. (7)
-    double xi2 = 0.0;    ///< auxiliary DOB state ξ₂, eq. (7)
-    double phi2 = 0.0;   ///< integral state of the super-twisting input, φ̇₂ = −k_z2 sgn z₂
-    double src0 = 0.0;   ///< ṡ₂d source: previous s₂d (difference) / z₀ (levant)
-    double src1 = 0.0;   ///< ṡ₂d source: filter output (difference) / z₁ (levant)
+    double e0 = 0.0;    ///< ∫e₁, eq. (14)
+    double xi1 = 0.0;   ///< auxiliary DOB state ξ₁, eq. (7)
+    double xi2 = 0.0;   ///< auxiliary DOB state ξ₂, eq. (7)
+    double phi2 = 0.0;  ///< integral state of the super-twisting input, φ̇₂ = −k_z2 sgn z₂
+    double src0 = 0.0;  ///< ṡ₂d source: previous s₂d (difference) / z₀ (levant)
+    double src1 = 0.0;  ///< ṡ₂d source: filter output (difference) / z₁ (levant)
     // Values of the previous sample, for the trapezoidal integrals.
     double e1_prev = 0.0;
     double xr_prev = 0.0;
@@ -73,13 +73,13 @@ class BacksteppingController {
   };
 
   struct Output {
-    double u = 0.0;  ///< the input to apply, eq. (45)
+    double u = 0.0;                          ///< the input to apply, eq. (45)
     std::array<double, kMaxStates + 1> e{};  ///< e₀ … e_r, eqs. (13)–(14)
-    double s1 = 0.0;       ///< eq. (16)
-    double s2 = 0.0;       ///< eq. (18)
-    double s2d = 0.0;      ///< eq. (45)
-    double s2d_dot = 0.0;  ///< from the selected source
-    double z2 = 0.0;       ///< s₂ − s₂d
+    double s1 = 0.0;                         ///< eq. (16)
+    double s2 = 0.0;                         ///< eq. (18)
+    double s2d = 0.0;                        ///< eq. (45)
+    double s2d_dot = 0.0;                    ///< from the selected source
+    double z2 = 0.0;                         ///< s₂ − s₂d
     double phi1 = 0.0;
     double phi2 = 0.0;
     double d1_hat = 0.0;
@@ -124,7 +124,7 @@ class BacksteppingController {
   int n_;
   int r_;
   std::array<double, kMaxStates> sigma_{};
-  std::array<double, kMaxStates> a_{};  // a_{r+1} … a_n
+  std::array<double, kMaxStates> a_{};      // a_{r+1} … a_n
   double alpha1_, alpha2_, beta1_, beta2_;  // discrete DOB, see the header comment
   double alpha_tau_;                        // exp(−T/τ) of the difference low-pass
 };

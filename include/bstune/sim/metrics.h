@@ -21,8 +21,8 @@ struct MetricsOptions {
 /// One controller sample, true values.
 struct MetricsSample {
   double t = 0.0;
-  double e1 = 0.0;   ///< x₁ − y_d (true)
-  double u = 0.0;    ///< commanded input
+  double e1 = 0.0;      ///< x₁ − y_d (true)
+  double u = 0.0;       ///< commanded input
   double hold_s = 0.0;  ///< how long u is held (T, or 0 for the final sample)
   double z2 = 0.0;
   double d1 = 0.0, d1_hat = 0.0;
@@ -31,10 +31,10 @@ struct MetricsSample {
 
 struct Metrics {
   static constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
-  int samples = 0;             ///< samples in the window
-  double e1_max_abs = kNaN;    ///< max |e₁| over the window
-  double e1_rms = kNaN;        ///< RMS e₁ over the window
-  double u_integral_sq = kNaN; ///< ∫u² dt over the window (zero-order hold)
+  int samples = 0;              ///< samples in the window
+  double e1_max_abs = kNaN;     ///< max |e₁| over the window
+  double e1_rms = kNaN;         ///< RMS e₁ over the window
+  double u_integral_sq = kNaN;  ///< ∫u² dt over the window (zero-order hold)
   double u_rms = kNaN;
   double u_max_abs = kNaN;
   double u_total_variation = kNaN;  ///< Σ |u_k − u_{k−1}| over the window

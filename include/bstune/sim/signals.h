@@ -19,13 +19,13 @@ struct TimeTerm {
     kSmoothStep,  ///< from 0 to value over [t0, t1], 7th-order polynomial (C³), then value
   };
   Kind kind = Kind::kConstant;
-  double value = 0.0;      // constant, step, smooth step
-  double amplitude = 0.0;  // exp_sin
-  double lambda = 0.0;     // exp_sin: exponent [1/s]
-  double omega = 0.0;      // exp_sin: angular frequency [rad/s]
-  double phase = 0.0;      // exp_sin: [rad]
-  double t0 = 0.0;         // step, smooth step start [s]
-  double t1 = 0.0;         // smooth step end [s]
+  double value = 0.0;                // constant, step, smooth step
+  double amplitude = 0.0;            // exp_sin
+  double lambda = 0.0;               // exp_sin: exponent [1/s]
+  double omega = 0.0;                // exp_sin: angular frequency [rad/s]
+  double phase = 0.0;                // exp_sin: [rad]
+  double t0 = 0.0;                   // step, smooth step start [s]
+  double t1 = 0.0;                   // smooth step end [s]
   std::vector<double> coefficients;  // polynomial, ascending powers of t
 
   /// Value and derivatives 0..order at t into out[0..order].

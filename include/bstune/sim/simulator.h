@@ -102,7 +102,7 @@ class Simulator {
 
   Scenario scenario_;
   std::unique_ptr<BacksteppingController> controller_;
-  int n_ = 0;            // model dimension
+  int n_ = 0;  // model dimension
   int r_ = 0;
   int num_states_ = 0;   // plant states
   int num_samples_ = 0;  // controller samples including t = 0 and t = duration

@@ -22,7 +22,9 @@ class Trace {
   int Column(const std::string& name) const;
   bool HasColumn(const std::string& name) const;
 
-  double operator()(int row, int col) const { return data_[static_cast<size_t>(row) * cols() + col]; }
+  double operator()(int row, int col) const {
+    return data_[static_cast<size_t>(row) * cols() + col];
+  }
   /// Appends a row and returns a pointer to its cols() entries, or nullptr when full.
   double* AppendRow() {
     if (rows_ >= capacity_) return nullptr;
