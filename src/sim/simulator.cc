@@ -154,7 +154,7 @@ std::vector<std::string> Simulator::TraceColumns() const {
   return c;
 }
 
-Simulator::Workspace Simulator::MakeWorkspace() const {
+Simulator::Workspace Simulator::MakeWorkspace(bool with_trace) const {
   Workspace ws;
   const int total = num_states_ + (scenario_.timing.mode == SimulationMode::kContinuous
                                        ? BacksteppingController::kNumContinuousStates
@@ -166,7 +166,14 @@ Simulator::Workspace Simulator::MakeWorkspace() const {
   ws.w_dot.assign(std::max<size_t>(1, scenario_.w.size()), 0.0);
   ws.u_samples.assign(static_cast<size_t>(num_samples_), 0.0);
   ws.rk4.Resize(num_states_, static_cast<int>(scenario_.w.size()));
-  ws.trace.Reset(TraceColumns(), num_samples_);
+  std::vector<std::string> columns = TraceColumns();
+  const double bytes = static_cast<double>(num_samples_) * columns.size() * sizeof(double);
+  if (with_trace && bytes > 4.0 * (1 << 30)) {
+    throw ConfigError("timing.duration_s: the trace would need " +
+                      std::to_string(bytes / (1 << 30)) +
+                      " GiB; shorten the run or raise controller_period_s");
+  }
+  ws.trace.Reset(std::move(columns), with_trace ? num_samples_ : 0);
   return ws;
 }
 

@@ -80,8 +80,10 @@ class Simulator {
   const BacksteppingController& controller() const { return *controller_; }
   int num_samples() const { return num_samples_; }
 
-  /// Allocates a workspace for this simulator (the only allocation).
-  Workspace MakeWorkspace() const;
+  /// Allocates a workspace for this simulator (the only allocation). Without `with_trace` no
+  /// room is made for a trace (a cost evaluation), and runs then record no rows. Throws
+  /// ConfigError if the trace would need more than 4 GiB.
+  Workspace MakeWorkspace(bool with_trace = true) const;
 
   /// One closed-loop run. Allocation-free and exception-free given a workspace from
   /// MakeWorkspace().
