@@ -47,6 +47,8 @@ add_library(bstune
   src/io/scenario_io.cc
   src/io/trace_io.cc
   src/io/plot.cc
+  src/vehicle/vehicle.cc
+  src/vehicle/truth_plant.cc
 )
 add_library(bstune::bstune ALIAS bstune)
 target_include_directories(bstune PUBLIC

@@ -9,6 +9,7 @@
 
 #include "bstune/io/scenario_io.h"
 #include "bstune/sim/simulator.h"
+#include "bstune/vehicle/truth_plant.h"
 
 namespace {
 
@@ -93,6 +94,38 @@ void BM_PaperExampleNoiseEvaluation(benchmark::State& state) {
   }
 }
 BENCHMARK(BM_PaperExampleNoiseEvaluation)->Unit(benchmark::kMillisecond);
+
+void BM_VehicleTruthPlantRk4Step(benchmark::State& state) {
+  // The nonlinear double-track vehicle (20 states, 4 magic-formula tyres with combined slip):
+  // one controller period of 10 RK4 steps at 0.1 ms per iteration, cornering and braking.
+  const VehicleParams v =
+      LoadVehicle(std::string(BSTUNE_SOURCE_DIR) + "/tuning/vehicles/c_class_sedan.json");
+  RoadConfig road;
+  road.curvature = TimeSignal::Constant(1.0 / 800.0);
+  const VehicleTruthPlant plant(v, road);
+  double x[VehicleTruthPlant::kNumStates];
+  plant.InitialState(80 / 3.6, x);
+  Rk4Scratch scratch;
+  scratch.Resize(VehicleTruthPlant::kNumStates, 1);
+  const std::vector<TimeSignal> w = {TimeSignal::Constant(0.1)};
+  Rk4Segment seg;
+  seg.h = 1e-4;
+  seg.steps = 10;
+  seg.w = &w;
+  seg.input.u_target = 300.0;
+  for (auto _ : state) {
+    plant.Integrate(seg, x, &scratch);
+    seg.t0 += 1e-3;
+    if (seg.t0 > 20) {
+      seg.t0 = 0;
+      plant.InitialState(80 / 3.6, x);
+    }
+    benchmark::DoNotOptimize(x);
+  }
+  state.counters["rk4_steps/s"] =
+      benchmark::Counter(10.0 * state.iterations(), benchmark::Counter::kIsRate);
+}
+BENCHMARK(BM_VehicleTruthPlantRk4Step);
 
 }  // namespace
 

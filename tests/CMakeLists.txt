@@ -16,6 +16,7 @@ set(BSTUNE_UNIT_TESTS
   simulator_test
   theory_test
   config_test
+  vehicle_test
 )
 foreach(name IN LISTS BSTUNE_UNIT_TESTS)
   add_executable(${name} ${name}.cc)

@@ -1,0 +1,104 @@
+// The nonlinear "truth" vehicle: a double-track model with magic-formula tyres (combined slip),
+// static and dynamic load transfer, per-wheel brake torques with first-order lag, steering
+// through a ratio with lag, drag and rolling resistance, driving on a lane whose centreline has a
+// curvature profile κ(s), with bank angle and crosswind.
+//
+// Frames: ISO 8855 (x forward, y left, z up). Wheels 0..3 = front-left, front-right, rear-left,
+// rear-right at (l_f, ±t_w/2), (−l_r, ±t_w/2).
+//
+// State layout (kNumStates = 20):
+//   0 X, 1 Y, 2 ψ            global pose [m, m, rad]
+//   3 v_x, 4 v_y, 5 r        body velocities [m/s] and yaw rate [rad/s]
+//   6..9 ω_i                 wheel speeds [rad/s]
+//   10..13 T_b,i             actual brake torques [N m] (first-order lag on the commands)
+//   14 δ                     actual road-wheel angle [rad] (first-order lag)
+//   15 a_x,f, 16 a_y,f       accelerations seen by the load transfer (suspension lag) [m/s²]
+//   17 s, 18 e_y, 19 e_ψ     lane coordinates: arc length, lateral offset, heading error
+// Input u = F_bs [N]: > 0 brakes the left wheels, < 0 the right (brake torque |F_bs| R split by
+// brake_front_share). Exogenous w[0] = steering-wheel angle [rad] (road-wheel command
+// δ_cmd = w[0]/steering_ratio). Output: e₁ … e₄ of eq. (83), e₁ = e_y, e₂ = ė_y, e₃ = e_ψ,
+// e₄ = ė_ψ = r − κ ṡ.
+#pragma once
+
+#include <memory>
+#include <string>
+
+#include "bstune/sim/plant.h"
+#include "bstune/sim/signals.h"
+#include "bstune/vehicle/tyre.h"
+#include "bstune/vehicle/vehicle.h"
+
+namespace bstune {
+
+struct RoadConfig {
+  /// Lane-centre curvature κ(s) [1/m] as a function of arc length s (TimeSignal with s as its
+  /// argument; derivatives give dκ/ds). Empty = straight.
+  TimeSignal curvature;
+  /// Road bank angle [rad] as a function of time (> 0 lowers the right side: gravity pulls the
+  /// car to the right). Empty = flat.
+  TimeSignal bank;
+  /// Crosswind lateral force [N] as a function of time (> 0 pushes to the left), acting at
+  /// crosswind_arm_m ahead of the c.g.
+  TimeSignal crosswind;
+  double crosswind_arm_m = 0.3;
+  double mu_scale = 1.0;  ///< road friction relative to the tyre's μ
+};
+
+class VehicleTruthPlant final : public Plant {
+ public:
+  static constexpr int kNumStates = 20;
+  enum Index {
+    kX = 0,
+    kY,
+    kPsi,
+    kVx,
+    kVy,
+    kR,
+    kOmega0,
+    kBrake0 = 10,
+    kDelta = 14,
+    kAx,
+    kAy,
+    kS,
+    kEy,
+    kEpsi
+  };
+
+  VehicleTruthPlant(VehicleParams vehicle, RoadConfig road);
+
+  int num_states() const override { return kNumStates; }
+  int num_outputs() const override { return 4; }
+  int num_w() const override { return 1; }
+  void Derivative(double t, const double* x, double u, const double* w,
+                  double* x_dot) const override;
+  void Output(double t, const double* x, double* y) const override;
+  void Disturbances(double t, const double* x, double* d1, double* d2) const override;
+  std::string Describe() const override { return "vehicle truth plant (" + vehicle_.name + ")"; }
+  void Integrate(const Rk4Segment& segment, double* x, Rk4Scratch* scratch) const override;
+
+  const VehicleParams& vehicle() const { return vehicle_; }
+  const RoadConfig& road() const { return road_; }
+  const MagicFormulaTyre& tyre(int axle) const { return tyres_[axle]; }
+
+  /// Straight-line state at speed vx on the lane centre (wheels free rolling, actuators idle).
+  void InitialState(double vx, double* x) const;
+
+  /// Diagnostics of one evaluation: tyre loads and forces (wheel frame), for tests and logs.
+  struct Forces {
+    double Fz[4], Fx[4], Fy[4], kappa[4], alpha[4];
+    double sum_Fx, sum_Fy, Mz;  ///< body frame
+  };
+  void EvaluateForces(double t, const double* x, Forces* f) const;
+
+ private:
+  template <bool kWithForces>
+  void Rhs(double t, const double* x, double u, const double* w, double* x_dot, Forces* f) const;
+
+  VehicleParams vehicle_;
+  RoadConfig road_;
+  MagicFormulaTyre tyres_[2];  // front, rear
+  double static_fz_[2];        // per wheel
+  int drive_axle_ = 1;         // 0 front, 1 rear, −1 none
+};
+
+}  // namespace bstune
