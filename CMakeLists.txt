@@ -49,6 +49,7 @@ add_library(bstune
   src/io/plot.cc
   src/vehicle/vehicle.cc
   src/vehicle/truth_plant.cc
+  src/vehicle/sensors.cc
 )
 add_library(bstune::bstune ALIAS bstune)
 target_include_directories(bstune PUBLIC

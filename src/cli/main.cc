@@ -12,6 +12,7 @@
 #include "bstune/io/output.h"
 #include "bstune/io/scenario_io.h"
 #include "bstune/sim/simulator.h"
+#include "bstune/vehicle/truth_plant.h"
 
 namespace {
 
@@ -56,12 +57,25 @@ int RunSimulate(const SimulateArgs& args) {
   const std::filesystem::path out(args.out);
   WriteFileAtomic(out / "trace.csv", TraceToCsv(ws.trace));
   WriteFileAtomic(out / "summary.json", SummaryJson(*sim, result, scenario.sensors.seed));
+  // On the vehicle, the same run without DBC (the paper's case 2) for Fig. 8.
+  const bool vehicle = dynamic_cast<const VehicleTruthPlant*>(scenario.plant.get()) != nullptr;
+  bool twin = false;
+  if (vehicle && scenario.controller_enabled) {
+    Scenario open_loop = scenario;
+    open_loop.controller_enabled = false;
+    const Simulator twin_sim(open_loop);
+    Simulator::Workspace twin_ws = twin_sim.MakeWorkspace();
+    twin_sim.Run(&twin_ws, RunOptions{});
+    WriteFileAtomic(out / "trace_no_dbc.csv", TraceToCsv(twin_ws.trace));
+    twin = true;
+  }
   std::vector<std::string> plots;
   std::string plot_error;
   if (!args.no_plots) {
     try {
-      plots =
-          PlotPaperFigures(out, ws.trace, scenario.model->n(), scenario.model->r(), scenario.name);
+      plots = vehicle ? PlotVehicleFigures(out, ws.trace, twin, scenario.name)
+                      : PlotPaperFigures(out, ws.trace, scenario.model->n(), scenario.model->r(),
+                                         scenario.name);
     } catch (const std::exception& e) {
       plot_error = e.what();
     }
@@ -85,6 +99,7 @@ int RunSimulate(const SimulateArgs& args) {
                   Fmt(m.noise_amplification).c_str());
     }
     std::printf("  wrote %s, %s", (out / "trace.csv").c_str(), (out / "summary.json").c_str());
+    if (twin) std::printf(", trace_no_dbc.csv");
     for (const std::string& p : plots) std::printf(", %s", p.c_str());
     std::printf("\n");
   }
@@ -111,7 +126,8 @@ int main(int argc, char** argv) {
   CLI::App* simulate = app.add_subcommand(
       "simulate",
       "Closed-loop simulation of a scenario: writes DIR/trace.csv, DIR/summary.json and the\n"
-      "paper-style figures DIR/fig1..fig5*.png. Exit code 3 if the run diverged.");
+      "paper-style figures (fig1..fig5*.png; on the vehicle fig7..fig9*.png and the same run\n"
+      "without DBC in trace_no_dbc.csv). Exit code 3 if the run diverged.");
   simulate->add_option("scenario", sim.scenario, "SCENARIO.json")
       ->required()
       ->check(CLI::ExistingFile);

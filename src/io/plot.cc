@@ -105,4 +105,49 @@ std::vector<std::string> PlotPaperFigures(const std::filesystem::path& dir, cons
   return files;
 }
 
+std::vector<std::string> PlotVehicleFigures(const std::filesystem::path& dir, const Trace& trace,
+                                            bool with_no_dbc, const std::string& title) {
+  auto col = [&](const std::string& name) { return std::to_string(trace.Column(name) + 1); };
+  std::ostringstream gp;
+  gp << "set datafile separator ','\n"
+        "set terminal pngcairo size 900,650 enhanced font 'DejaVu Sans,10'\n"
+        "set grid\nset key top right opaque box\nset xlabel 'time [s]'\n"
+        "f = 'trace.csv'\ng = 'trace_no_dbc.csv'\n";
+  std::vector<std::string> files;
+  auto begin = [&](const std::string& file, int panels, const std::string& caption) {
+    files.push_back(file);
+    gp << "set output '" << file << ".tmp'\n"
+       << "set multiplot layout " << panels << ",1 title " << Quote(title + " — " + caption)
+       << " noenhanced\n";
+  };
+  auto line = [&](const std::string& file, const std::string& x, const std::string& y,
+                  const std::string& scale, const std::string& label, const std::string& style) {
+    return file + " every ::1 using " + x + ":($" + y + scale + ") with lines " + style +
+           " title " + Quote(label);
+  };
+  const std::string t = col("t");
+  const bool has_sw = trace.HasColumn("steering_wheel");
+  begin("fig7_steering.png", 1, "Fig. 7: steering-wheel angle");
+  gp << "set ylabel 'steering-wheel angle [deg]'\nplot ";
+  if (has_sw) {
+    gp << line("f", t, col("steering_wheel"), "*180/pi", "steering wheel (driver)", "lw 2");
+  } else {
+    gp << "0 title 'no steering input'";
+  }
+  gp << "\nunset multiplot\n";
+  begin("fig8_offset_and_input.png", 2, "Fig. 8: lateral offset and differential braking force");
+  gp << "set ylabel 'e_1 [m]'\nplot " << line("f", t, col("e1"), "", "with DBC", "lw 2");
+  if (with_no_dbc) gp << ", " << line("g", t, col("e1"), "", "without DBC", "dt 2 lw 2");
+  gp << "\nset ylabel 'F_{bs} [N]'\nplot " << line("f", t, col("u"), "", "F_{bs} command", "lw 2")
+     << "\nunset multiplot\n";
+  begin("fig9_disturbances.png", 2, "Fig. 9: estimated disturbances");
+  gp << "set ylabel 'd_1 estimate'\nplot "
+     << line("f", t, col("d1_hat"), "", "DOB estimate of d_1", "lw 2")
+     << "\nset ylabel 'd_2 estimate'\nplot "
+     << line("f", t, col("d2_hat"), "", "DOB estimate of d_2", "lw 2")
+     << "\nunset multiplot\nunset output\n";
+  RunGnuplot(dir, gp.str(), files);
+  return files;
+}
+
 }  // namespace bstune

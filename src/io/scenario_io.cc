@@ -1,10 +1,14 @@
 #include "bstune/io/scenario_io.h"
 
 #include <cmath>
+#include <filesystem>
 #include <limits>
 #include <numbers>
 
 #include "bstune/model/plants.h"
+#include "bstune/vehicle/sensors.h"
+#include "bstune/vehicle/truth_plant.h"
+#include "bstune/vehicle/vehicle.h"
 #include "json_config.h"
 
 namespace bstune {
@@ -33,9 +37,17 @@ int ParseArgument(const Node& node, const std::string& key, bool allow_state) {
 }
 
 // One signal term; appends to time or state terms.
-void ParseTerm(const Node& node, bool allow_state, std::vector<TimeTerm>* time_terms,
+enum TermFlags : int { kAllowState = 1, kAllowInputOnly = 2 };
+
+void ParseTerm(const Node& node, int flags, std::vector<TimeTerm>* time_terms,
                std::vector<StateTerm>* state_terms) {
+  const bool allow_state = (flags & kAllowState) != 0;
   const std::string type = node.String("type");
+  if ((type == "chirp" || type == "prbs") && !(flags & kAllowInputOnly)) {
+    node.Fail("type", "\"" + type +
+                          "\" is an input-only term (no derivatives); it is allowed in plant "
+                          "inputs (w, open_loop_input, maneuver inputs), not here");
+  }
   if (type == "constant") {
     node.RejectUnknownKeys({"type", "value"});
     TimeTerm t;
@@ -110,6 +122,38 @@ void ParseTerm(const Node& node, bool allow_state, std::vector<TimeTerm>* time_t
     t.value = node.Number("value");
     if (!(t.t1 > t.t0)) node.Fail("end", "must be after start");
     time_terms->push_back(t);
+  } else if (type == "sine_pulse") {
+    node.RejectUnknownKeys({"type", "amplitude", "start", "end"});
+    TimeTerm t;
+    t.kind = TimeTerm::Kind::kSinePulse;
+    t.amplitude = node.Number("amplitude");
+    t.t0 = node.Number("start");
+    t.t1 = node.Number("end");
+    if (!(t.t1 > t.t0)) node.Fail("end", "must be after start");
+    time_terms->push_back(t);
+  } else if (type == "chirp") {
+    node.RejectUnknownKeys({"type", "amplitude", "start", "end", "f0_hz", "f1_hz"});
+    TimeTerm t;
+    t.kind = TimeTerm::Kind::kChirp;
+    t.amplitude = node.Number("amplitude");
+    t.t0 = node.Number("start");
+    t.t1 = node.Number("end");
+    t.f0 = node.Number("f0_hz");
+    t.f1 = node.Number("f1_hz");
+    if (!(t.t1 > t.t0)) node.Fail("end", "must be after start");
+    if (t.f0 < 0 || t.f1 < 0) node.Fail("f0_hz", "frequencies must be >= 0");
+    time_terms->push_back(t);
+  } else if (type == "prbs") {
+    node.RejectUnknownKeys(
+        {"type", "amplitude", "start", "end", "min_dwell_s", "max_dwell_s", "seed"});
+    const double t0 = node.Number("start"), t1 = node.Number("end");
+    const double dmin = node.Number("min_dwell_s"), dmax = node.Number("max_dwell_s");
+    if (!(t1 > t0)) node.Fail("end", "must be after start");
+    if (!(dmin > 0.0)) node.Fail("min_dwell_s", "must be > 0");
+    if (!(dmax >= dmin)) node.Fail("max_dwell_s", "must be >= min_dwell_s");
+    if ((t1 - t0) / dmin > 1e6) node.Fail("min_dwell_s", "more than 1e6 switches");
+    time_terms->push_back(
+        TimeTerm::Prbs(node.Number("amplitude"), t0, t1, dmin, dmax, node.Unsigned("seed", 1)));
   } else if (type == "paper") {
     node.RejectUnknownKeys({"type", "a", "omega", "amplitude"});
     const TimeSignal s = TimeSignal::PaperReference(
@@ -118,11 +162,11 @@ void ParseTerm(const Node& node, bool allow_state, std::vector<TimeTerm>* time_t
   } else {
     node.Fail("type", "unknown term type \"" + type +
                           "\" (expected constant, sin, cos, linear, exp_sin, polynomial, step, "
-                          "smooth_step, paper)");
+                          "smooth_step, sine_pulse, chirp, prbs, paper)");
   }
 }
 
-void ParseTerms(const Node& parent, const std::string& key, bool allow_state,
+void ParseTerms(const Node& parent, const std::string& key, int flags,
                 std::vector<TimeTerm>* time_terms, std::vector<StateTerm>* state_terms) {
   if (!parent.Has(key)) return;
   const Json& v = parent.json()[key];
@@ -134,25 +178,25 @@ void ParseTerms(const Node& parent, const std::string& key, bool allow_state,
     return;
   }
   if (v.is_object()) {  // a single term
-    ParseTerm(parent.Object(key), allow_state, time_terms, state_terms);
+    ParseTerm(parent.Object(key), flags, time_terms, state_terms);
     return;
   }
   const size_t count = parent.ArraySize(key);
   for (size_t i = 0; i < count; ++i) {
-    ParseTerm(parent.Element(key, i), allow_state, time_terms, state_terms);
+    ParseTerm(parent.Element(key, i), flags, time_terms, state_terms);
   }
 }
 
-TimeSignal ParseTimeSignal(const Node& parent, const std::string& key) {
+TimeSignal ParseTimeSignal(const Node& parent, const std::string& key, bool input = false) {
   std::vector<TimeTerm> terms;
-  ParseTerms(parent, key, /*allow_state=*/false, &terms, nullptr);
+  ParseTerms(parent, key, input ? kAllowInputOnly : 0, &terms, nullptr);
   return TimeSignal(std::move(terms));
 }
 
 Disturbance ParseDisturbance(const Node& parent, const std::string& key, int n) {
   std::vector<TimeTerm> terms;
   std::vector<StateTerm> state_terms;
-  ParseTerms(parent, key, /*allow_state=*/true, &terms, &state_terms);
+  ParseTerms(parent, key, kAllowState, &terms, &state_terms);
   for (const StateTerm& s : state_terms) {
     if (s.state >= n) {
       parent.Fail(key, "refers to x" + std::to_string(s.state + 1) +
@@ -162,9 +206,49 @@ Disturbance ParseDisturbance(const Node& parent, const std::string& key, int n) 
   return Disturbance(TimeSignal(std::move(terms)), std::move(state_terms));
 }
 
-std::shared_ptr<const CoupledModel> ParseModel(const Node& node) {
+// A path in a config, relative to the config file's directory.
+std::string ResolvePath(const std::string& origin, const std::string& path) {
+  const std::filesystem::path p(path);
+  if (p.is_absolute()) return path;
+  return (std::filesystem::path(origin).parent_path() / p).string();
+}
+
+VehicleParams ParseVehicleRef(const Node& node, const std::string& key) {
+  return LoadVehicle(ResolvePath(node.origin(), node.String(key)));
+}
+
+LateralCoefficients ParseCoefficients(const Node& node) {
+  node.RejectUnknownKeys(
+      {"a22", "a23", "a24", "a42", "a43", "a44", "b_d2", "b_d4", "b_w2", "b_w4", "b_F4"});
+  LateralCoefficients c;
+  c.a22 = node.Number("a22");
+  c.a23 = node.Number("a23");
+  c.a24 = node.Number("a24");
+  c.a42 = node.Number("a42");
+  c.a43 = node.Number("a43");
+  c.a44 = node.Number("a44");
+  c.b_d2 = node.Number("b_d2");
+  c.b_d4 = node.Number("b_d4");
+  c.b_w2 = node.Number("b_w2");
+  c.b_w4 = node.Number("b_w4");
+  c.b_F4 = node.Number("b_F4");
+  return c;
+}
+
+std::shared_ptr<const CoupledModel> ParseModel(const Node& node, double default_speed_mps = 0.0) {
   const std::string type = node.String("type");
   try {
+    if (type == "lateral_error") {
+      node.RejectUnknownKeys({"type", "vehicle", "speed_kmh", "coefficients"});
+      if (node.Has("coefficients")) {
+        return MakeLateralErrorModel(ParseCoefficients(node.Object("coefficients")));
+      }
+      const double speed =
+          node.Has("speed_kmh") ? node.Number("speed_kmh") / 3.6 : default_speed_mps;
+      if (!(speed > 0.0)) node.Fail("speed_kmh", "missing (the speed the model holds at)");
+      return MakeLateralErrorModel(
+          LateralErrorCoefficients(ParseVehicleRef(node, "vehicle"), speed));
+    }
     if (type == "paper_81") {
       node.RejectUnknownKeys({"type", "a3", "a4"});
       return MakePaperExample81(node.Number("a3", 20.0), node.Number("a4", 4.0));
@@ -192,7 +276,70 @@ std::shared_ptr<const CoupledModel> ParseModel(const Node& node) {
     node.Fail(colon == std::string::npos ? "" : what.substr(0, colon),
               colon == std::string::npos ? what : what.substr(colon + 2));
   }
-  node.Fail("type", "unknown plant type \"" + type + "\" (expected paper_81 or linear)");
+  node.Fail("type", "unknown model type \"" + type +
+                        "\" (expected paper_81, linear, lateral_error, or for a plant vehicle)");
+}
+
+RoadConfig ParseRoad(const Node& node) {
+  node.RejectUnknownKeys({"curvature", "bank", "crosswind", "crosswind_arm_m", "mu_scale"});
+  RoadConfig road;
+  road.curvature = ParseTimeSignal(node, "curvature");  // the terms' argument is s [m]
+  road.bank = ParseTimeSignal(node, "bank", /*input=*/true);
+  road.crosswind = ParseTimeSignal(node, "crosswind", /*input=*/true);
+  road.crosswind_arm_m = node.Number("crosswind_arm_m", road.crosswind_arm_m);
+  road.mu_scale = node.Number("mu_scale", road.mu_scale);
+  return road;
+}
+
+VehicleSensorConfig ParseVehicleSensors(const Node& node) {
+  node.RejectUnknownKeys({"type", "camera", "gyro_noise_std", "speed_noise_std",
+                          "steering_noise_std", "ay_noise_std", "observer_bandwidth_rad_s",
+                          "observer_damping", "seed", "noise"});
+  VehicleSensorConfig c;
+  if (node.Has("camera")) {
+    const Node cam = node.Object("camera");
+    cam.RejectUnknownKeys({"rate_hz", "latency_s", "noise_std", "dropout_probability"});
+    c.camera_rate_hz = cam.Number("rate_hz", c.camera_rate_hz);
+    c.camera_latency_s = cam.Number("latency_s", c.camera_latency_s);
+    if (cam.Has("noise_std")) {
+      const std::vector<double> v = cam.Numbers("noise_std");
+      if (v.size() != 4) cam.Fail("noise_std", "needs 4 entries (c0, c1, c2, c3)");
+      for (int i = 0; i < 4; ++i) c.camera_noise_std[i] = v[i];
+    }
+    c.camera_dropout_probability = cam.Number("dropout_probability", c.camera_dropout_probability);
+  }
+  c.gyro_noise_std = node.Number("gyro_noise_std", c.gyro_noise_std);
+  c.speed_noise_std = node.Number("speed_noise_std", c.speed_noise_std);
+  c.steering_noise_std = node.Number("steering_noise_std", c.steering_noise_std);
+  c.ay_noise_std = node.Number("ay_noise_std", c.ay_noise_std);
+  c.observer_bandwidth_rad_s = node.Number("observer_bandwidth_rad_s", c.observer_bandwidth_rad_s);
+  c.observer_damping = node.Number("observer_damping", c.observer_damping);
+  c.seed = node.Unsigned("seed", c.seed);
+  if (!node.Bool("noise", true)) {
+    const VehicleSensorConfig quiet = VehicleSensorConfig::Noiseless();
+    c.camera_noise_std = quiet.camera_noise_std;
+    c.gyro_noise_std = c.speed_noise_std = c.steering_noise_std = c.ay_noise_std = 0.0;
+  }
+  try {
+    c.Validate();
+  } catch (const ConfigError& e) {
+    node.Fail("", e.what());
+  }
+  return c;
+}
+
+// Valid gains for a controller that never acts (controller type "none").
+Gains PlaceholderGains(int r) {
+  Gains g;
+  // (s + 1)^r: binomial coefficients, σ₀ first.
+  g.sigma.assign(static_cast<size_t>(r), 0.0);
+  for (int i = 0; i < r; ++i) {
+    double c = 1.0;
+    for (int j = 0; j < i; ++j) c = c * (r - j) / (j + 1);
+    g.sigma[static_cast<size_t>(i)] = c;
+  }
+  g.k_s1 = g.k_z1 = g.k_z2 = g.eps1 = g.eps2 = 1.0;
+  return g;
 }
 
 Gains ParseGainsNode(const Node& node) {
@@ -228,24 +375,49 @@ Scenario ParseScenario(const std::string& text, const std::string& origin) {
   const Json json = io::ParseJson(text, origin);
   const Node root(json, origin, "");
   root.RejectUnknownKeys({"name", "plant", "model", "disturbances", "reference", "w",
-                          "initial_state", "controller", "timing", "sensors", "actuator",
-                          "divergence", "metrics"});
+                          "initial_state", "controller", "open_loop_input", "timing", "sensors",
+                          "actuator", "divergence", "metrics"});
   Scenario sc;
   sc.name = root.String("name", "scenario");
   sc.description = root.String("description", "");
 
-  const std::shared_ptr<const CoupledModel> plant_model = ParseModel(root.Object("plant"));
-  sc.model = root.Has("model") ? ParseModel(root.Object("model")) : plant_model;
-  const int n = plant_model->n();
-
-  Disturbance d1, d2;
-  if (root.Has("disturbances")) {
-    const Node d = root.Object("disturbances");
-    d.RejectUnknownKeys({"d1", "d2"});
-    d1 = ParseDisturbance(d, "d1", n);
-    d2 = ParseDisturbance(d, "d2", n);
+  const Node plant_node = root.Object("plant");
+  const bool is_vehicle = plant_node.String("type") == "vehicle";
+  std::shared_ptr<const VehicleTruthPlant> vehicle_plant;
+  std::shared_ptr<const CoupledModel> plant_model;
+  double speed = 0.0;
+  if (is_vehicle) {
+    plant_node.RejectUnknownKeys({"type", "vehicle", "speed_kmh", "road"});
+    const VehicleParams vehicle = ParseVehicleRef(plant_node, "vehicle");
+    speed = plant_node.Number("speed_kmh") / 3.6;
+    if (!(speed > 0.0)) plant_node.Fail("speed_kmh", "must be > 0");
+    RoadConfig road;
+    if (plant_node.Has("road")) road = ParseRoad(plant_node.Object("road"));
+    try {
+      vehicle_plant = std::make_shared<VehicleTruthPlant>(vehicle, std::move(road));
+    } catch (const ConfigError& e) {
+      plant_node.Fail("", e.what());
+    }
+    sc.plant = vehicle_plant;
+    if (root.Has("disturbances")) {
+      root.Fail("disturbances", "not for the vehicle plant (use plant.road.bank and crosswind)");
+    }
+    sc.model = root.Has("model") ? ParseModel(root.Object("model"), speed)
+                                 : std::shared_ptr<const CoupledModel>(MakeLateralErrorModel(
+                                       LateralErrorCoefficients(vehicle, speed)));
+  } else {
+    plant_model = ParseModel(plant_node);
+    sc.model = root.Has("model") ? ParseModel(root.Object("model")) : plant_model;
+    Disturbance d1, d2;
+    if (root.Has("disturbances")) {
+      const Node d = root.Object("disturbances");
+      d.RejectUnknownKeys({"d1", "d2"});
+      d1 = ParseDisturbance(d, "d1", plant_model->n());
+      d2 = ParseDisturbance(d, "d2", plant_model->n());
+    }
+    sc.plant = MakeCoupledTruthPlant(plant_model, std::move(d1), std::move(d2));
   }
-  sc.plant = MakeCoupledTruthPlant(plant_model, std::move(d1), std::move(d2));
+  const int n = sc.plant->num_states();
 
   sc.reference = ParseTimeSignal(root, "reference");
 
@@ -255,27 +427,38 @@ Scenario ParseScenario(const std::string& text, const std::string& origin) {
       const Node w = root.Element("w", i);
       w.RejectUnknownKeys({"name", "signal"});
       sc.w_names.push_back(w.String("name", "w" + std::to_string(i + 1)));
-      sc.w.push_back(ParseTimeSignal(w, "signal"));
+      sc.w.push_back(ParseTimeSignal(w, "signal", /*input=*/is_vehicle));
     }
   }
-  if (static_cast<int>(sc.w.size()) != plant_model->num_w()) {
-    root.Fail("w", "the plant needs " + std::to_string(plant_model->num_w()) +
-                       " exogenous signals (got " + std::to_string(sc.w.size()) + ")");
+  if (static_cast<int>(sc.w.size()) != sc.plant->num_w()) {
+    root.Fail("w", "the plant needs " + std::to_string(sc.plant->num_w()) +
+                       " exogenous signals (got " + std::to_string(sc.w.size()) + ")" +
+                       (is_vehicle ? ": the steering-wheel angle [rad]" : ""));
   }
+  sc.open_loop_u = ParseTimeSignal(root, "open_loop_input", /*input=*/true);
 
-  sc.x0 = root.Numbers("initial_state", std::vector<double>(static_cast<size_t>(n), 0.0));
+  std::vector<double> x0_default(static_cast<size_t>(n), 0.0);
+  if (vehicle_plant) vehicle_plant->InitialState(speed, x0_default.data());
+  sc.x0 = root.Numbers("initial_state", x0_default);
   if (static_cast<int>(sc.x0.size()) != n) {
     root.Fail("initial_state", "needs n = " + std::to_string(n) + " entries (got " +
                                    std::to_string(sc.x0.size()) + ")");
   }
 
   const Node controller = root.Object("controller");
-  controller.RejectUnknownKeys({"type", "gains", "d_hat0"});
+  controller.RejectUnknownKeys({"type", "gains", "d_hat0", "start_s"});
   const std::string ctype = controller.String("type", "backstepping_dob_sta");
-  if (ctype != "backstepping_dob_sta") {
-    controller.Fail("type", "unknown controller \"" + ctype + "\" (expected backstepping_dob_sta)");
+  if (ctype != "backstepping_dob_sta" && ctype != "none") {
+    controller.Fail("type",
+                    "unknown controller \"" + ctype + "\" (expected backstepping_dob_sta or none)");
   }
-  sc.gains = ParseGainsNode(controller.Object("gains"));
+  sc.controller_enabled = ctype != "none";
+  sc.controller_start_s = controller.Number("start_s", 0.0);
+  if (controller.Has("gains") || sc.controller_enabled) {
+    sc.gains = ParseGainsNode(controller.Object("gains"));
+  } else {
+    sc.gains = PlaceholderGains(sc.model->r());
+  }
   {
     std::string error;
     if (!sc.gains.IsValid(sc.model->r(), &error)) {
@@ -302,7 +485,19 @@ Scenario ParseScenario(const std::string& text, const std::string& origin) {
       t.Fail("mode", "must be \"sampled\" or \"continuous\" (got \"" + mode + "\")");
     }
   }
-  if (root.Has("sensors")) {
+  if (vehicle_plant) {
+    VehicleSensorConfig config = VehicleSensorConfig::Noiseless();
+    if (root.Has("sensors")) {
+      const Node s = root.Object("sensors");
+      if (s.String("type", "vehicle") != "vehicle") {
+        s.Fail("type", "the vehicle plant is measured by the \"vehicle\" sensors");
+      }
+      config = ParseVehicleSensors(s);
+    }
+    sc.sensors.seed = config.seed;
+    sc.measurement =
+        std::make_shared<VehicleSensors>(vehicle_plant, config, sc.timing.controller_period_s);
+  } else if (root.Has("sensors")) {
     const Node s = root.Object("sensors");
     s.RejectUnknownKeys({"noise_std", "latency_s", "period_s", "seed"});
     sc.sensors.noise_std = s.Numbers("noise_std", {});

@@ -8,7 +8,7 @@
 namespace bstune {
 
 void MetricsAccumulator::Add(const MetricsSample& s) {
-  if (s.t >= options_.z2_after_s) {
+  if (s.t >= options_.z2_after_s && std::isfinite(s.z2)) {
     ++n_z2_;
     z2_max_ = std::max(z2_max_, std::abs(s.z2));
   }
@@ -22,13 +22,13 @@ void MetricsAccumulator::Add(const MetricsSample& s) {
   if (have_last_) u_tv_ += std::abs(s.u - u_last_);
   u_last_ = s.u;
   have_last_ = true;
-  if (std::isfinite(s.d1)) {
+  if (std::isfinite(s.d1) && std::isfinite(s.d1_hat)) {
     const double e = s.d1 - s.d1_hat;
     ++n_d1_;
     d1_max_ = std::max(d1_max_, std::abs(e));
     d1_sq_ += e * e;
   }
-  if (std::isfinite(s.d2)) {
+  if (std::isfinite(s.d2) && std::isfinite(s.d2_hat)) {
     const double e = s.d2 - s.d2_hat;
     ++n_d2_;
     d2_max_ = std::max(d2_max_, std::abs(e));

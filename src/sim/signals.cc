@@ -54,6 +54,20 @@ void TimeTerm::Evaluate(double t, int order, double* out) const {
       for (int k = 0; k <= order; ++k) out[k] = PolyDerivative(coefficients.data(), size, k, t);
       return;
     }
+    case Kind::kSinePulse: {
+      if (t < t0 || t > t1) return;
+      const double w = 2.0 * std::numbers::pi / (t1 - t0);
+      double wk = amplitude;
+      for (int k = 0; k <= order; ++k) {
+        out[k] = wk * std::sin(w * (t - t0) + k * std::numbers::pi / 2);
+        wk *= w;
+      }
+      return;
+    }
+    case Kind::kChirp:
+    case Kind::kPrbs:
+      out[0] = Value(t);
+      return;
     case Kind::kSmoothStep: {
       if (t <= t0) return;
       if (t >= t1) {
@@ -80,12 +94,55 @@ double TimeTerm::Value(double t) const {
       return t >= t0 ? value : 0.0;
     case Kind::kExpSin:
       return amplitude * (lambda == 0.0 ? 1.0 : std::exp(lambda * t)) * std::sin(omega * t + phase);
+    case Kind::kChirp: {
+      if (t < t0 || t > t1) return 0.0;
+      const double tau = t - t0;
+      return amplitude * std::sin(2.0 * std::numbers::pi *
+                                  (f0 * tau + (f1 - f0) * tau * tau / (2.0 * (t1 - t0))));
+    }
+    case Kind::kPrbs: {
+      if (t < t0 || t > t1 || table.empty()) return 0.0;
+      // Last switching time ≤ t (pairs: time, level).
+      size_t lo = 0, hi = table.size() / 2;
+      while (hi - lo > 1) {
+        const size_t mid = (lo + hi) / 2;
+        if (table[2 * mid] <= t)
+          lo = mid;
+        else
+          hi = mid;
+      }
+      return table[2 * lo + 1];
+    }
     default: {
       double v = 0.0;
       Evaluate(t, 0, &v);
       return v;
     }
   }
+}
+
+TimeTerm TimeTerm::Prbs(double amplitude, double t0, double t1, double min_dwell, double max_dwell,
+                        uint64_t seed) {
+  TimeTerm term;
+  term.kind = Kind::kPrbs;
+  term.amplitude = amplitude;
+  term.t0 = t0;
+  term.t1 = t1;
+  uint64_t state = seed * 0x9e3779b97f4a7c15ULL + 0x632be59bd9b4e019ULL;
+  auto uniform = [&state]() {  // splitmix64 → (0, 1)
+    uint64_t z = (state += 0x9e3779b97f4a7c15ULL);
+    z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ULL;
+    z = (z ^ (z >> 27)) * 0x94d049bb133111ebULL;
+    z ^= z >> 31;
+    return (static_cast<double>(z >> 11) + 0.5) * 0x1.0p-53;
+  };
+  double t = t0;
+  while (t < t1) {
+    term.table.push_back(t);
+    term.table.push_back(uniform() < 0.5 ? -amplitude : amplitude);
+    t += min_dwell + (max_dwell - min_dwell) * uniform();
+  }
+  return term;
 }
 
 TimeSignal TimeSignal::PaperReference(double a, double omega, double amplitude) {

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <string>
 
 namespace bstune {
@@ -17,6 +18,7 @@ const char* ToString(RunStatus status) {
 }
 
 bool Scenario::HasNoise() const {
+  if (measurement) return measurement->HasNoise();
   return std::any_of(sensors.noise_std.begin(), sensors.noise_std.end(),
                      [](double s) { return s > 0.0; });
 }
@@ -30,13 +32,25 @@ void Scenario::Validate() const {
                       " but the plant outputs " + std::to_string(plant->num_outputs()) +
                       " model coordinates");
   }
-  if (plant->num_w() != model->num_w()) {
+  if (static_cast<int>(w.size()) != plant->num_w()) {
+    throw ConfigError("w: the plant reads " + std::to_string(plant->num_w()) +
+                      " exogenous signals (got " + std::to_string(w.size()) + ")");
+  }
+  if (measurement) {
+    if (measurement->num_x() != n) {
+      throw ConfigError("sensors: measure " + std::to_string(measurement->num_x()) +
+                        " states but the model has n = " + std::to_string(n));
+    }
+    if (measurement->num_w() != model->num_w()) {
+      throw ConfigError("sensors: measure " + std::to_string(measurement->num_w()) +
+                        " exogenous signals but the model reads " + std::to_string(model->num_w()));
+    }
+  } else if (plant->num_w() != model->num_w()) {
     throw ConfigError("w: the plant reads " + std::to_string(plant->num_w()) +
                       " exogenous signals, the model " + std::to_string(model->num_w()));
   }
-  if (static_cast<int>(w.size()) != model->num_w()) {
-    throw ConfigError("w: needs " + std::to_string(model->num_w()) + " signals (got " +
-                      std::to_string(w.size()) + ")");
+  if (!std::isfinite(controller_start_s) || controller_start_s < 0.0) {
+    throw ConfigError("controller.start_s: must be finite and >= 0");
   }
   if (static_cast<int>(x0.size()) != plant->num_states()) {
     throw ConfigError("initial_state: needs " + std::to_string(plant->num_states()) +
@@ -89,6 +103,10 @@ void Scenario::Validate() const {
     throw ConfigError("divergence.state_limit: must be > 0");
   }
   if (tm.mode == SimulationMode::kContinuous) {
+    if (measurement) throw ConfigError("sensors: a sensor model needs the sampled mode");
+    if (!controller_enabled || controller_start_s > 0.0) {
+      throw ConfigError("controller: continuous mode needs the controller active from t = 0");
+    }
     if (HasNoise()) throw ConfigError("sensors.noise_std: not available in continuous mode");
     if (sensors.latency_s > 0.0) {
       throw ConfigError("sensors.latency_s: not available in continuous mode");
@@ -133,6 +151,12 @@ Simulator::Simulator(Scenario scenario) : scenario_(std::move(scenario)) {
                       ? std::max(1, static_cast<int>(std::llround(scenario_.sensors.period_s / T)))
                       : 1;
   has_noise_ = scenario_.HasNoise();
+  num_plant_columns_ = static_cast<int>(scenario_.plant->StateNames().size());
+  if (num_plant_columns_ != 0 && num_plant_columns_ != num_states_) {
+    throw ConfigError("plant: StateNames() must name every state or none");
+  }
+  num_extra_columns_ =
+      scenario_.measurement ? static_cast<int>(scenario_.measurement->TraceColumns().size()) : 0;
 }
 
 std::vector<std::string> Simulator::TraceColumns() const {
@@ -147,10 +171,17 @@ std::vector<std::string> Simulator::TraceColumns() const {
   for (size_t i = 0; i < scenario_.w.size(); ++i) {
     c.push_back(i < scenario_.w_names.size() ? scenario_.w_names[i] : "w" + std::to_string(i + 1));
   }
-  const bool measured = has_noise_ || latency_steps_ > 0 || sensor_every_ > 1;
-  if (measured) {
+  const MeasurementModel* m = scenario_.measurement.get();
+  if (m) {
+    for (const std::string& name : m->w_names()) c.push_back(name);
+  }
+  if (m || has_noise_ || latency_steps_ > 0 || sensor_every_ > 1) {
     for (int i = 1; i <= n_; ++i) c.push_back("x" + std::to_string(i) + "_meas");
   }
+  if (m) {
+    for (const std::string& name : m->TraceColumns()) c.push_back(name);
+  }
+  for (const std::string& name : scenario_.plant->StateNames()) c.push_back(name);
   return c;
 }
 
@@ -164,6 +195,14 @@ Simulator::Workspace Simulator::MakeWorkspace(bool with_trace) const {
   ws.latency_ring.assign(static_cast<size_t>(latency_steps_ + 1) * n_, 0.0);
   ws.w.assign(std::max<size_t>(1, scenario_.w.size()), 0.0);
   ws.w_dot.assign(std::max<size_t>(1, scenario_.w.size()), 0.0);
+  const int cw = scenario_.model->num_w();
+  ws.cw.assign(static_cast<size_t>(std::max(1, cw)), 0.0);
+  ws.cw_dot.assign(static_cast<size_t>(std::max(1, cw)), 0.0);
+  if (scenario_.measurement) {
+    ws.meas_state.assign(static_cast<size_t>(std::max(1, scenario_.measurement->state_size())),
+                         0.0);
+    ws.meas_columns.assign(static_cast<size_t>(std::max(1, num_extra_columns_)), 0.0);
+  }
   ws.u_samples.assign(static_cast<size_t>(num_samples_), 0.0);
   ws.rk4.Resize(num_states_, static_cast<int>(scenario_.w.size()));
   std::vector<std::string> columns = TraceColumns();
@@ -199,34 +238,65 @@ bool AllFiniteWithin(const double* x, int size, double limit) {
   return true;
 }
 
-// Fills one trace row from the current sample.
-void WriteRow(double* row, double t, const double* x_true, int n, int r, const double* y_d,
-              double u_applied, const BacksteppingController::Output& out, double d1, double d2,
-              const double* w, int num_w, const double* y_meas, bool measured) {
+// What one trace row holds besides the controller's output.
+struct RowData {
+  double t;
+  const double* x_true;  // model coordinates
+  int n, r;
+  const double* y_d;
+  double u_applied;
+  double d1, d2;
+  const double* w;  // the plant's exogenous signals
+  int num_w;
+  const double* cw;  // the controller's measured w (sensor model only)
+  int num_cw;
+  const double* y_meas;
+  bool measured;
+  const double* extra;  // sensor model columns
+  int num_extra;
+  const double* plant_x;  // the plant's own states
+  int num_plant;
+};
+
+void WriteRow(double* row, const RowData& d, const BacksteppingController::Output& out) {
   int c = 0;
-  row[c++] = t;
-  for (int i = 0; i < n; ++i) row[c++] = x_true[i];
-  row[c++] = y_d[0];
-  row[c++] = x_true[0] - y_d[0];
+  row[c++] = d.t;
+  for (int i = 0; i < d.n; ++i) row[c++] = d.x_true[i];
+  row[c++] = d.y_d[0];
+  row[c++] = d.x_true[0] - d.y_d[0];
   row[c++] = out.u;
-  row[c++] = d1;
+  row[c++] = d.d1;
   row[c++] = out.d1_hat;
-  row[c++] = d2;
+  row[c++] = d.d2;
   row[c++] = out.d2_hat;
   row[c++] = out.s1;
   row[c++] = out.s2;
   row[c++] = out.s2d;
   row[c++] = out.z2;
   row[c++] = out.e[0];
-  for (int i = 2; i <= r; ++i) row[c++] = out.e[i];
+  for (int i = 2; i <= d.r; ++i) row[c++] = out.e[i];
   row[c++] = out.s2d_dot;
   row[c++] = out.phi1;
   row[c++] = out.phi2;
-  row[c++] = u_applied;
-  for (int i = 0; i < num_w; ++i) row[c++] = w[i];
-  if (measured) {
-    for (int i = 0; i < n; ++i) row[c++] = y_meas[i];
+  row[c++] = d.u_applied;
+  for (int i = 0; i < d.num_w; ++i) row[c++] = d.w[i];
+  for (int i = 0; i < d.num_cw; ++i) row[c++] = d.cw[i];
+  if (d.measured) {
+    for (int i = 0; i < d.n; ++i) row[c++] = d.y_meas[i];
   }
+  for (int i = 0; i < d.num_extra; ++i) row[c++] = d.extra[i];
+  for (int i = 0; i < d.num_plant; ++i) row[c++] = d.plant_x[i];
+}
+
+// The controller's output while it is not acting: input from the open-loop signal, the rest NaN.
+void InactiveOutput(double u, int r, BacksteppingController::Output* out) {
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  *out = BacksteppingController::Output{};
+  for (int i = 0; i <= r; ++i) out->e[i] = nan;
+  out->s1 = out->s2 = out->s2d = out->s2d_dot = out->z2 = nan;
+  out->phi1 = out->phi2 = out->d1_hat = out->d2_hat = nan;
+  out->u = u;
+  out->finite = true;
 }
 
 }  // namespace
@@ -271,49 +341,66 @@ RunResult Simulator::RunSampled(Workspace* ws, const RunOptions& options) const 
   BacksteppingController::Output out;
   std::array<double, kMaxStates + 2> y_d{};
   MetricsAccumulator metrics(sc.metrics);
-  double du_sq = 0.0, noise_sq = 0.0;
-  long noise_count = 0;
+  double du_sq = 0.0;
 
   RunResult result;
   double u_act = 0.0;  // actuator output (plant input)
   long substep_index = 0;
 
+  const MeasurementModel* meas = sc.measurement.get();
+  if (meas) meas->Reset(ws->meas_state.data());
+  const int num_cw = meas ? meas->num_w() : 0;
+  const int num_extra = num_extra_columns_;
+  const int num_plant_names = num_plant_columns_;
+  MeasurementModel::NoiseTally tally;
+
   for (int k = 0; k < num_samples_; ++k) {
     const double t = k * T;
     plant.Output(t, x, ws->y_true.data());
+    EvaluateW(t, ws);  // the plant's exogenous signals at t
     // 1. Sensors.
-    if (k % sensor_every_ == 0) {
-      const double* source = ws->y_true.data();
-      if (latency_steps_ > 0) {
-        const long idx = std::max<long>(0, substep_index - latency_steps_);
-        source = &ws->latency_ring[static_cast<size_t>(idx % ring) * n];
-      }
-      for (int i = 0; i < n; ++i) ws->y_sampled[i] = source[i];
-      if (noisy) {
-        for (int i = 0; i < n; ++i) {
-          const double sd = sc.sensors.noise_std[i];
-          const double v = sd * ws->rng.Normal();
-          ws->y_sampled[i] += v;
-          if (sd > 0.0) {
-            noise_sq += v * v;
-            ++noise_count;
+    if (meas) {
+      meas->Sample(t, T, x, w, noisy, &ws->rng, ws->meas_state.data(), ws->y_meas.data(),
+                   ws->cw.data(), ws->cw_dot.data(), &tally);
+      if (num_extra > 0) meas->TraceValues(ws->meas_state.data(), ws->meas_columns.data());
+    } else {
+      if (k % sensor_every_ == 0) {
+        const double* source = ws->y_true.data();
+        if (latency_steps_ > 0) {
+          const long idx = std::max<long>(0, substep_index - latency_steps_);
+          source = &ws->latency_ring[static_cast<size_t>(idx % ring) * n];
+        }
+        for (int i = 0; i < n; ++i) ws->y_sampled[i] = source[i];
+        if (noisy) {
+          for (int i = 0; i < n; ++i) {
+            const double sd = sc.sensors.noise_std[i];
+            const double v = sd * ws->rng.Normal();
+            ws->y_sampled[i] += v;
+            if (sd > 0.0) {
+              tally.sum_sq += v * v;
+              ++tally.count;
+            }
           }
         }
       }
+      for (int i = 0; i < n; ++i) ws->y_meas[i] = ws->y_sampled[i];
     }
-    for (int i = 0; i < n; ++i) ws->y_meas[i] = ws->y_sampled[i];
 
-    // 2. Controller.
-    EvaluateW(t, ws);
+    // 2. Controller (or the open-loop input while it is not acting).
     EvaluateReference(t, y_d.data());
-    BacksteppingController::Input in;
-    in.t = t;
-    in.x = ws->y_meas.data();
-    in.w = w;
-    in.w_dot = ws->w_dot.data();
-    in.y_d = y_d.data();
-    ctrl.Step(in, &cstate, &out);
-    if (!out.finite) {
+    const bool active = sc.controller_enabled && t >= sc.controller_start_s - 1e-9 * T;
+    if (active) {
+      BacksteppingController::Input in;
+      in.t = t;
+      in.x = ws->y_meas.data();
+      in.w = meas ? ws->cw.data() : w;
+      in.w_dot = meas ? ws->cw_dot.data() : ws->w_dot.data();
+      in.y_d = y_d.data();
+      ctrl.Step(in, &cstate, &out);
+    } else {
+      InactiveOutput(sc.open_loop_u.empty() ? 0.0 : sc.open_loop_u.Value(t), r_, &out);
+    }
+    if (!out.finite || !std::isfinite(out.u)) {
       result.status = RunStatus::kDiverged;
       result.reason = "controller output not finite";
       break;
@@ -330,8 +417,25 @@ RunResult Simulator::RunSampled(Workspace* ws, const RunOptions& options) const 
     plant.Disturbances(t, x, &d1, &d2);
     if (options.record_trace) {
       if (double* row = ws->trace.AppendRow()) {
-        WriteRow(row, t, ws->y_true.data(), n, r_, y_d.data(), u_act, out, d1, d2, w, num_w,
-                 ws->y_meas.data(), measured);
+        const RowData rd{t,
+                         ws->y_true.data(),
+                         n,
+                         r_,
+                         y_d.data(),
+                         u_act,
+                         d1,
+                         d2,
+                         w,
+                         num_w,
+                         ws->cw.data(),
+                         num_cw,
+                         ws->y_meas.data(),
+                         measured || meas != nullptr,
+                         ws->meas_columns.data(),
+                         num_extra,
+                         x,
+                         num_plant_names};
+        WriteRow(row, rd, out);
       }
     }
     MetricsSample sample;
@@ -383,9 +487,9 @@ RunResult Simulator::RunSampled(Workspace* ws, const RunOptions& options) const 
     }
   }
   result.metrics = metrics.Finish();
-  if (amplification && noise_count > 0 && result.samples > 0) {
+  if (amplification && tally.count > 0 && result.samples > 0) {
     result.metrics.du_rms = std::sqrt(du_sq / result.samples);
-    result.metrics.noise_rms = std::sqrt(noise_sq / static_cast<double>(noise_count));
+    result.metrics.noise_rms = std::sqrt(tally.sum_sq / static_cast<double>(tally.count));
     result.metrics.noise_amplification = result.metrics.du_rms / result.metrics.noise_rms;
   }
   return result;
@@ -451,8 +555,10 @@ RunResult Simulator::RunContinuous(Workspace* ws, const RunOptions& options) con
     if (options.store_u) ws->u_samples[static_cast<size_t>(k)] = out.u;
     if (options.record_trace) {
       if (double* row = ws->trace.AppendRow()) {
-        WriteRow(row, t, y.data(), n, r_, y_d.data(), u_applied, out, d1, d2, w, num_w, y.data(),
-                 false);
+        const RowData rd{t,        y.data(), n,       r_,    y_d.data(), u_applied,
+                         d1,       d2,       w,       num_w, nullptr,    0,
+                         y.data(), false,    nullptr, 0,     s,          num_plant_columns_};
+        WriteRow(row, rd, out);
       }
     }
     MetricsSample sample;

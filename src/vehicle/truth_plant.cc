@@ -160,6 +160,12 @@ void VehicleTruthPlant::Output(double /*t*/, const double* x, double* y) const {
   y[3] = x[kR] - kappa_road * s_dot;
 }
 
+std::vector<std::string> VehicleTruthPlant::StateNames() const {
+  return {"X",        "Y",        "psi",      "vx",    "vy",    "r",     "omega_fl",
+          "omega_fr", "omega_rl", "omega_rr", "Tb_fl", "Tb_fr", "Tb_rl", "Tb_rr",
+          "delta",    "ax_f",     "ay_f",     "s",     "e_y",   "e_psi"};
+}
+
 void VehicleTruthPlant::Disturbances(double, const double*, double* d1, double* d2) const {
   // The truth plant has no d₁, d₂ of its own: they are whatever eq. (83) leaves unexplained.
   *d1 = std::numeric_limits<double>::quiet_NaN();

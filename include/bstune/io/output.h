@@ -25,6 +25,12 @@ std::string SummaryJson(const Simulator& simulator, const RunResult& result, uin
 std::vector<std::string> PlotPaperFigures(const std::filesystem::path& dir, const Trace& trace,
                                           int n, int r, const std::string& title);
 
+/// Draws Figures 7–9 of the paper from `dir`/trace.csv (and `dir`/trace_no_dbc.csv when
+/// `with_no_dbc`): fig7_steering.png (steering-wheel angle), fig8_offset_and_input.png (e₁ with
+/// and without DBC, and F_bs), fig9_disturbances.png (the DOB estimates). Returns the files.
+std::vector<std::string> PlotVehicleFigures(const std::filesystem::path& dir, const Trace& trace,
+                                            bool with_no_dbc, const std::string& title);
+
 /// Runs gnuplot on `script` with `dir` as the working directory, then renames every
 /// "NAME.png.tmp" it produced to "NAME.png" (atomic outputs). Throws on failure.
 void RunGnuplot(const std::filesystem::path& dir, const std::string& script,

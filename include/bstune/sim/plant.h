@@ -5,6 +5,7 @@
 
 #include <memory>
 #include <string>
+#include <vector>
 
 #include "bstune/model/coupled_model.h"
 #include "bstune/sim/rk4.h"
@@ -29,6 +30,9 @@ class Plant {
   /// The true disturbances d₁, d₂ of eq. (1) at (t, x), if the plant defines them; NaN otherwise.
   virtual void Disturbances(double t, const double* x, double* d1, double* d2) const = 0;
   virtual std::string Describe() const = 0;
+  /// Names of the plant's own states, written to the trace after the model coordinates when the
+  /// plant has more states than outputs (empty: none).
+  virtual std::vector<std::string> StateNames() const { return {}; }
 
   /// RK4 over a segment (see rk4.h). The default calls Derivative() at every stage; plant types
   /// override it to inline their right-hand side, which is where the simulator spends its time.

@@ -11,6 +11,7 @@
 #include "bstune/control/backstepping_controller.h"
 #include "bstune/control/gains.h"
 #include "bstune/model/coupled_model.h"
+#include "bstune/sim/measurement.h"
 #include "bstune/sim/metrics.h"
 #include "bstune/sim/plant.h"
 #include "bstune/sim/signals.h"
@@ -68,11 +69,21 @@ struct Scenario {
   Gains gains;
   double d1_hat0 = 0.0;
   double d2_hat0 = 0.0;
+  /// Whether the controller acts at all (false: the open-loop input below), and from when: before
+  /// controller_start_s the plant gets the open-loop input and the controller does not run (its
+  /// observer and integrators start fresh at the first active sample).
+  bool controller_enabled = true;
+  double controller_start_s = 0.0;
+  /// Input while the controller is not acting (zero when empty).
+  TimeSignal open_loop_u;
   /// Reference y_d with its derivatives.
   TimeSignal reference;
-  /// Exogenous signals w (model().num_w() of them) with their derivatives.
+  /// Exogenous signals the plant reads (plant->num_w() of them). Without a measurement model the
+  /// controller gets the same signals (then model->num_w() must match) with their derivatives.
   std::vector<TimeSignal> w;
   std::vector<std::string> w_names;
+  /// Optional sensor model producing the controller's x and w from the plant state.
+  std::shared_ptr<const MeasurementModel> measurement;
   std::vector<double> x0;  ///< initial plant state
   TimingConfig timing;
   SensorConfig sensors;

@@ -5,6 +5,7 @@
 // controller gets y_d, ẏ_d, …, y_d^(r+1) exactly (Section 3 needs derivatives up to order r+1).
 #pragma once
 
+#include <cstdint>
 #include <string>
 #include <vector>
 
@@ -17,6 +18,10 @@ struct TimeTerm {
     kPolynomial,  ///< Σ c_k t^k
     kStep,        ///< value · H(t − t0) (derivatives taken as 0)
     kSmoothStep,  ///< from 0 to value over [t0, t1], 7th-order polynomial (C³), then value
+    kSinePulse,   ///< amplitude · sin(2π (t − t0)/(t1 − t0)) on [t0, t1], 0 elsewhere
+    // Input-only terms (maneuver inputs): exact values, derivatives reported as 0.
+    kChirp,  ///< amplitude · sin(2π (f0 τ + (f1 − f0) τ²/(2 (t1 − t0)))), τ = t − t0 on [t0, t1]
+    kPrbs,  ///< amplitude · (±1), switching at seeded random times (table), on [t0, t1]
   };
   Kind kind = Kind::kConstant;
   double value = 0.0;                // constant, step, smooth step
@@ -27,6 +32,15 @@ struct TimeTerm {
   double t0 = 0.0;                   // step, smooth step start [s]
   double t1 = 0.0;                   // smooth step end [s]
   std::vector<double> coefficients;  // polynomial, ascending powers of t
+  double f0 = 0.0, f1 = 0.0;         // chirp start and end frequency [Hz]
+  /// prbs: switching times (ascending) and the level after each, as (time, level) pairs.
+  std::vector<double> table;
+
+  /// True for the input-only kinds (no derivatives).
+  bool InputOnly() const { return kind == Kind::kChirp || kind == Kind::kPrbs; }
+  /// A PRBS term: levels ±amplitude held for seeded random durations in [min_dwell, max_dwell].
+  static TimeTerm Prbs(double amplitude, double t0, double t1, double min_dwell, double max_dwell,
+                       uint64_t seed);
 
   /// Value and derivatives 0..order at t into out[0..order].
   void Evaluate(double t, int order, double* out) const;

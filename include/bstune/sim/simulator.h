@@ -66,7 +66,9 @@ class Simulator {
     std::vector<double> state, k1, k2, k3, k4, tmp;
     std::vector<double> y_true, y_meas, y_sampled, noise;
     std::vector<double> latency_ring;  // (latency_steps + 1) × n model outputs
-    std::vector<double> w, w_dot;
+    std::vector<double> w, w_dot;      // the plant's exogenous signals (and derivatives)
+    std::vector<double> cw, cw_dot;    // the controller's measured w (sensor model)
+    std::vector<double> meas_state, meas_columns;  // sensor model state and trace values
     std::vector<double> u_samples;
     Rk4Scratch rk4;
     Trace trace;
@@ -111,6 +113,8 @@ class Simulator {
   int latency_steps_ = 0;
   int sensor_every_ = 1;
   bool has_noise_ = false;
+  int num_plant_columns_ = 0;  // plant state columns in the trace
+  int num_extra_columns_ = 0;  // sensor-model columns in the trace
 };
 
 }  // namespace bstune

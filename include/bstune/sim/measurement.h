@@ -1,0 +1,45 @@
+// A measurement model: turns the plant's state into what the controller measures — the model
+// coordinates x₁ … x_n and the exogenous signals w of the controller's model (for the vehicle:
+// e₁ … e₄ derived from a lane camera and inertial sensors, and w = (δ, ψ̇_des)).
+//
+// Without one, the simulator's built-in sensors add latency, sample-and-hold and noise to the
+// plant's Output() and pass the scenario's w through.
+#pragma once
+
+#include <string>
+#include <vector>
+
+#include "bstune/sim/rng.h"
+
+namespace bstune {
+
+class MeasurementModel {
+ public:
+  virtual ~MeasurementModel() = default;
+  /// Dimension of x_meas (the model's n).
+  virtual int num_x() const = 0;
+  /// Number of exogenous signals it measures for the controller (the model's num_w).
+  virtual int num_w() const = 0;
+  virtual std::vector<std::string> w_names() const = 0;
+  /// Size of the per-run state (filters, queues, held samples), in doubles.
+  virtual int state_size() const = 0;
+  virtual void Reset(double* state) const = 0;
+  /// Whether any noise is configured (for the noise amplification's clean twin run).
+  virtual bool HasNoise() const = 0;
+
+  struct NoiseTally {
+    double sum_sq = 0.0;  ///< Σ of squared injected noise samples
+    long count = 0;
+  };
+  /// One controller sample at time t (period T). With `noise` false no noise is injected (the
+  /// clean run of the noise amplification) but every other effect stays. Allocation-free.
+  virtual void Sample(double t, double period_s, const double* plant_x, const double* plant_w,
+                      bool noise, Rng* rng, double* state, double* x_meas, double* w_meas,
+                      double* w_dot_meas, NoiseTally* tally) const = 0;
+
+  /// Extra trace columns (e.g. the raw sensor readings) and their values for the last sample.
+  virtual std::vector<std::string> TraceColumns() const { return {}; }
+  virtual void TraceValues(const double* /*state*/, double* /*out*/) const {}
+};
+
+}  // namespace bstune

@@ -1,0 +1,79 @@
+// Vehicle sensors: a lane camera (c₀ … c₃ at its own rate, with latency, noise and dropouts), a
+// yaw-rate gyro, a speed sensor, a steering-angle sensor and a lateral accelerometer, and how the
+// controller's measured e₁ … e₄ and w = (δ, ψ̇_des) are derived from them.
+//
+// Camera: the lane centre in the vehicle frame as y(x) = c₀ + c₁x + c₂x² + c₃x³ (x forward, y
+// left, at the c.g.): c₀ = −e_y / cos e_ψ, c₁ = −tan e_ψ, c₂ = κ / (2 cos³ e_ψ),
+// c₃ = κ'(s) / 6 (to first order in e_y κ).
+//
+// Derivation of the measurements, at every controller sample:
+//   κ̂ = 2 c₂ (latest frame), ψ̇_des = v̂_x κ̂, e₄ = r̂ − ψ̇_des, δ = the steering sensor;
+//   e₁, e₂, e₃ from a kinematic observer: prediction ê₁' = ê₂, ê₂' = â_y − v̂_x ψ̇_des, ê₃' = e₄
+//   (forward Euler at the controller period), corrected when a frame arrives with
+//   e₁,cam = −c₀ cos e₃,cam and e₃,cam = −atan c₁ against the estimate at the frame's capture
+//   time (so the camera's latency adds no lag), with α–β gains for the observer bandwidth.
+//   ẇ for the `model` ṡ₂d source: filtered differences of δ and ψ̇_des (20 ms).
+#pragma once
+
+#include <array>
+#include <memory>
+
+#include "bstune/sim/measurement.h"
+#include "bstune/vehicle/truth_plant.h"
+
+namespace bstune {
+
+struct VehicleSensorConfig {
+  double camera_rate_hz = 20.0;
+  double camera_latency_s = 0.05;
+  /// Noise of c₀ [m], c₁ [rad], c₂ [1/m], c₃ [1/m²].
+  std::array<double, 4> camera_noise_std = {0.02, 0.002, 2e-5, 1e-7};
+  double camera_dropout_probability = 0.0;
+  double gyro_noise_std = 0.002;     ///< [rad/s]
+  double speed_noise_std = 0.05;     ///< [m/s]
+  double steering_noise_std = 2e-4;  ///< road-wheel angle [rad]
+  double ay_noise_std = 0.05;        ///< [m/s²]
+  double observer_bandwidth_rad_s = 4.0;
+  double observer_damping = 0.8;
+  uint64_t seed = 1;
+
+  void Validate() const;  ///< throws ConfigError naming the field
+  /// All noise off.
+  static VehicleSensorConfig Noiseless();
+};
+
+/// Camera model: c₀ … c₃ for a pose (e_y, e_ψ) on a lane of curvature κ with dκ/ds.
+std::array<double, 4> LaneCameraCoefficients(double e_y, double e_psi, double kappa,
+                                             double kappa_rate);
+
+class VehicleSensors final : public MeasurementModel {
+ public:
+  VehicleSensors(std::shared_ptr<const VehicleTruthPlant> plant, VehicleSensorConfig config,
+                 double controller_period_s);
+
+  int num_x() const override { return 4; }
+  int num_w() const override { return 2; }
+  std::vector<std::string> w_names() const override { return {"delta_meas", "psi_dot_des_meas"}; }
+  int state_size() const override { return state_size_; }
+  void Reset(double* state) const override;
+  bool HasNoise() const override;
+  void Sample(double t, double period_s, const double* plant_x, const double* plant_w, bool noise,
+              Rng* rng, double* state, double* x_meas, double* w_meas, double* w_dot_meas,
+              NoiseTally* tally) const override;
+  std::vector<std::string> TraceColumns() const override;
+  void TraceValues(const double* state, double* out) const override;
+
+  const VehicleSensorConfig& config() const { return config_; }
+
+ private:
+  std::shared_ptr<const VehicleTruthPlant> plant_;
+  VehicleSensorConfig config_;
+  int camera_every_ = 50;    // controller samples per camera frame
+  int latency_samples_ = 0;  // camera latency in controller samples
+  int history_ = 1;          // observer history length (latency + 1)
+  int queue_ = 4;            // frame slots
+  int state_size_ = 0;
+  double alpha_ = 0.0, beta_ = 0.0, gamma_ = 0.0;  // observer gains per frame
+};
+
+}  // namespace bstune

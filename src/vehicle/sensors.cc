@@ -1,0 +1,225 @@
+#include "bstune/vehicle/sensors.h"
+
+#include <cmath>
+#include <limits>
+
+namespace bstune {
+
+namespace {
+
+// Per-run state layout (doubles).
+enum : int {
+  kCount = 0,  // controller samples taken
+  kHaveFrame,  // a frame has been delivered
+  kC0,         // last delivered c0 … c3
+  kE1 = kC0 + 4,
+  kE2,
+  kE3,
+  kDeltaPrev,
+  kDeltaDot,
+  kPsiDesPrev,
+  kPsiDesDot,
+  kRawR,
+  kRawVx,
+  kRawAy,
+  kKappa,
+  kPsiDes,
+  kE4,
+  kHistory  // then history_ × (ê₁, ê₃), then queue_ × (c₀ … c₃)
+};
+
+uint64_t Mix(uint64_t z) {
+  z += 0x9e3779b97f4a7c15ULL;
+  z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ULL;
+  z = (z ^ (z >> 27)) * 0x94d049bb133111ebULL;
+  return z ^ (z >> 31);
+}
+
+}  // namespace
+
+void VehicleSensorConfig::Validate() const {
+  auto nonneg = [](double v, const char* field) {
+    if (!std::isfinite(v) || v < 0.0) {
+      throw ConfigError(std::string(field) + ": must be finite and >= 0");
+    }
+  };
+  if (!std::isfinite(camera_rate_hz) || camera_rate_hz <= 0.0) {
+    throw ConfigError("camera.rate_hz: must be finite and > 0");
+  }
+  nonneg(camera_latency_s, "camera.latency_s");
+  for (double v : camera_noise_std) nonneg(v, "camera.noise_std");
+  if (!(camera_dropout_probability >= 0.0 && camera_dropout_probability < 1.0)) {
+    throw ConfigError("camera.dropout_probability: must be in [0, 1)");
+  }
+  nonneg(gyro_noise_std, "gyro_noise_std");
+  nonneg(speed_noise_std, "speed_noise_std");
+  nonneg(steering_noise_std, "steering_noise_std");
+  nonneg(ay_noise_std, "ay_noise_std");
+  if (!std::isfinite(observer_bandwidth_rad_s) || observer_bandwidth_rad_s <= 0.0) {
+    throw ConfigError("observer_bandwidth_rad_s: must be finite and > 0");
+  }
+  if (!std::isfinite(observer_damping) || observer_damping <= 0.0) {
+    throw ConfigError("observer_damping: must be finite and > 0");
+  }
+}
+
+VehicleSensorConfig VehicleSensorConfig::Noiseless() {
+  VehicleSensorConfig c;
+  c.camera_noise_std = {0, 0, 0, 0};
+  c.gyro_noise_std = c.speed_noise_std = c.steering_noise_std = c.ay_noise_std = 0.0;
+  return c;
+}
+
+std::array<double, 4> LaneCameraCoefficients(double e_y, double e_psi, double kappa,
+                                             double kappa_rate) {
+  const double c = std::cos(e_psi);
+  return {-e_y / c, -std::tan(e_psi), kappa / (2.0 * c * c * c), kappa_rate / 6.0};
+}
+
+VehicleSensors::VehicleSensors(std::shared_ptr<const VehicleTruthPlant> plant,
+                               VehicleSensorConfig config, double controller_period_s)
+    : plant_(std::move(plant)), config_(config) {
+  if (!plant_) throw ConfigError("sensors: no vehicle plant");
+  config_.Validate();
+  const double T = controller_period_s;
+  camera_every_ = std::max(1, static_cast<int>(std::lround(1.0 / (config_.camera_rate_hz * T))));
+  latency_samples_ = static_cast<int>(std::lround(config_.camera_latency_s / T));
+  history_ = latency_samples_ + 1;
+  queue_ = latency_samples_ / camera_every_ + 2;
+  state_size_ = kHistory + 2 * history_ + 4 * queue_;
+  const double Tc = camera_every_ * T;
+  const double w = config_.observer_bandwidth_rad_s, z = config_.observer_damping;
+  alpha_ = 1.0 - std::exp(-2.0 * z * w * Tc);
+  beta_ = w * w * Tc * Tc;
+  gamma_ = 1.0 - std::exp(-w * Tc);
+}
+
+bool VehicleSensors::HasNoise() const {
+  const VehicleSensorConfig& c = config_;
+  bool any = c.gyro_noise_std > 0 || c.speed_noise_std > 0 || c.steering_noise_std > 0 ||
+             c.ay_noise_std > 0;
+  for (double v : c.camera_noise_std) any = any || v > 0;
+  return any;
+}
+
+void VehicleSensors::Reset(double* state) const {
+  for (int i = 0; i < state_size_; ++i) state[i] = 0.0;
+  for (int i = 0; i < 4; ++i) state[kC0 + i] = std::numeric_limits<double>::quiet_NaN();
+}
+
+void VehicleSensors::Sample(double t, double period_s, const double* x, const double* /*w*/,
+                            bool noise, Rng* rng, double* st, double* x_meas, double* w_meas,
+                            double* w_dot_meas, NoiseTally* tally) const {
+  using P = VehicleTruthPlant;
+  const VehicleSensorConfig& c = config_;
+  const double T = period_s;
+  const long k = static_cast<long>(st[kCount]);
+  auto noisy = [&](double value, double sd) {
+    const double n = rng->Normal();  // drawn always, so streams stay aligned across configs
+    if (!noise || sd <= 0.0) return value;
+    tally->sum_sq += sd * sd * n * n;
+    ++tally->count;
+    return value + sd * n;
+  };
+
+  // Camera capture.
+  if (k % camera_every_ == 0) {
+    const RoadConfig& road = plant_->road();
+    double kappa[2] = {0.0, 0.0};
+    if (!road.curvature.empty()) road.curvature.Evaluate(x[P::kS], 1, kappa);
+    const std::array<double, 4> coeffs =
+        LaneCameraCoefficients(x[P::kEy], x[P::kEpsi], kappa[0], kappa[1]);
+    double* slot = st + kHistory + 2 * history_ + 4 * ((k / camera_every_) % queue_);
+    for (int i = 0; i < 4; ++i) slot[i] = noisy(coeffs[i], c.camera_noise_std[i]);
+  }
+
+  // Inertial sensors.
+  VehicleTruthPlant::Forces forces;
+  plant_->EvaluateForces(t, x, &forces);
+  const double bank = plant_->road().bank.empty() ? 0.0 : plant_->road().bank.Value(t);
+  const double r_m = noisy(x[P::kR], c.gyro_noise_std);
+  const double vx_m = noisy(x[P::kVx], c.speed_noise_std);
+  const double ay_true = forces.sum_Fy / plant_->vehicle().m + 9.81 * std::sin(bank);
+  const double ay_m = noisy(ay_true, c.ay_noise_std);
+  const double delta_m = noisy(x[P::kDelta], c.steering_noise_std);
+
+  // Observer prediction from the previous sample.
+  if (k > 0) {
+    st[kE1] += T * st[kE2];
+    st[kE2] += T * (st[kRawAy] - st[kRawVx] * st[kPsiDes]);
+    st[kE3] += T * st[kE4];
+  }
+
+  // Frame delivery and correction against the estimate at its capture time.
+  const long captured = k - latency_samples_;
+  if (captured >= 0 && captured % camera_every_ == 0) {
+    const long frame = captured / camera_every_;
+    const bool dropped =
+        c.camera_dropout_probability > 0.0 &&
+        (Mix(c.seed ^ (0x5bd1e995ULL * static_cast<uint64_t>(frame + 1))) >> 11) * 0x1.0p-53 <
+            c.camera_dropout_probability;
+    if (!dropped) {
+      const double* slot = st + kHistory + 2 * history_ + 4 * (frame % queue_);
+      for (int i = 0; i < 4; ++i) st[kC0 + i] = slot[i];
+      const double e3_cam = -std::atan(slot[1]);
+      const double e1_cam = -slot[0] * std::cos(e3_cam);
+      const double* hist = st + kHistory + 2 * (captured % history_);
+      if (st[kHaveFrame] == 0.0) {  // the first frame: take it
+        st[kE1] += e1_cam - hist[0];
+        st[kE3] += e3_cam - hist[1];
+        st[kHaveFrame] = 1.0;
+      } else {
+        const double i1 = e1_cam - hist[0], i3 = e3_cam - hist[1];
+        const double Tc = camera_every_ * T;
+        st[kE1] += alpha_ * i1;
+        st[kE2] += beta_ / Tc * i1;
+        st[kE3] += gamma_ * i3;
+      }
+    }
+  }
+
+  const double kappa_hat = st[kHaveFrame] != 0.0 ? 2.0 * st[kC0 + 2] : 0.0;
+  const double psi_des = vx_m * kappa_hat;
+  const double e4 = r_m - psi_des;
+  // ẇ: filtered differences (20 ms).
+  const double a = std::exp(-T / 0.02);
+  if (k > 0) {
+    st[kDeltaDot] = a * st[kDeltaDot] + (1 - a) * (delta_m - st[kDeltaPrev]) / T;
+    st[kPsiDesDot] = a * st[kPsiDesDot] + (1 - a) * (psi_des - st[kPsiDesPrev]) / T;
+  }
+  st[kDeltaPrev] = delta_m;
+  st[kPsiDesPrev] = psi_des;
+  st[kRawR] = r_m;
+  st[kRawVx] = vx_m;
+  st[kRawAy] = ay_m;
+  st[kKappa] = kappa_hat;
+  st[kPsiDes] = psi_des;
+  st[kE4] = e4;
+  double* hist = st + kHistory + 2 * (k % history_);
+  hist[0] = st[kE1];
+  hist[1] = st[kE3];
+  st[kCount] = static_cast<double>(k + 1);
+
+  x_meas[0] = st[kE1];
+  x_meas[1] = st[kE2];
+  x_meas[2] = st[kE3];
+  x_meas[3] = e4;
+  w_meas[0] = delta_m;
+  w_meas[1] = psi_des;
+  w_dot_meas[0] = st[kDeltaDot];
+  w_dot_meas[1] = st[kPsiDesDot];
+}
+
+std::vector<std::string> VehicleSensors::TraceColumns() const {
+  return {"c0", "c1", "c2", "c3", "yaw_rate_meas", "vx_meas", "ay_meas", "kappa_meas"};
+}
+
+void VehicleSensors::TraceValues(const double* st, double* out) const {
+  for (int i = 0; i < 4; ++i) out[i] = st[kC0 + i];
+  out[4] = st[kRawR];
+  out[5] = st[kRawVx];
+  out[6] = st[kRawAy];
+  out[7] = st[kKappa];
+}
+
+}  // namespace bstune
