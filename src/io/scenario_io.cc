@@ -235,7 +235,8 @@ LateralCoefficients ParseCoefficients(const Node& node) {
   return c;
 }
 
-std::shared_ptr<const CoupledModel> ParseModel(const Node& node, double default_speed_mps = 0.0) {
+std::shared_ptr<const CoupledModel> ParseModel(const Node& node, double default_speed_mps = 0.0,
+                                               bool is_plant = false) {
   const std::string type = node.String("type");
   try {
     if (type == "lateral_error") {
@@ -276,8 +277,10 @@ std::shared_ptr<const CoupledModel> ParseModel(const Node& node, double default_
     node.Fail(colon == std::string::npos ? "" : what.substr(0, colon),
               colon == std::string::npos ? what : what.substr(colon + 2));
   }
-  node.Fail("type", "unknown model type \"" + type +
-                        "\" (expected paper_81, linear, lateral_error, or for a plant vehicle)");
+  node.Fail("type", is_plant ? "unknown plant type \"" + type +
+                                  "\" (expected paper_81, linear or vehicle)"
+                            : "unknown model type \"" + type +
+                                  "\" (expected paper_81, linear or lateral_error)");
 }
 
 RoadConfig ParseRoad(const Node& node) {
@@ -406,7 +409,7 @@ Scenario ParseScenario(const std::string& text, const std::string& origin) {
                                  : std::shared_ptr<const CoupledModel>(MakeLateralErrorModel(
                                        LateralErrorCoefficients(vehicle, speed)));
   } else {
-    plant_model = ParseModel(plant_node);
+    plant_model = ParseModel(plant_node, 0.0, /*is_plant=*/true);
     sc.model = root.Has("model") ? ParseModel(root.Object("model")) : plant_model;
     Disturbance d1, d2;
     if (root.Has("disturbances")) {
