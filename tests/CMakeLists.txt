@@ -17,6 +17,7 @@ set(BSTUNE_UNIT_TESTS
   theory_test
   config_test
   vehicle_test
+  vehicle_loop_test
 )
 foreach(name IN LISTS BSTUNE_UNIT_TESTS)
   add_executable(${name} ${name}.cc)

@@ -118,6 +118,46 @@ TEST(Cli, DivergingRunIsReportedWithExitCode3) {
   EXPECT_LT(s["t_end_s"].get<double>(), 20.0);
 }
 
+TEST(Cli, VehicleScenarioWritesFigures7To9AndTheNoDbcTwin) {
+  const fs::path out = TempDir("vehicle") / "lk";
+  std::string log;
+  ASSERT_EQ(RunCommand(Cli() + " simulate " + Source("tuning/lane_keeping_80kph.json") + " --out " +
+                           out.string(),
+                       &log),
+            0)
+      << log;
+  for (const char* f : {"trace.csv", "trace_no_dbc.csv", "summary.json", "fig7_steering.png",
+                        "fig8_offset_and_input.png", "fig9_disturbances.png"}) {
+    EXPECT_TRUE(fs::exists(out / f)) << f << "\n" << log;
+  }
+  const std::string csv = Slurp(out / "trace.csv");
+  const std::string header = csv.substr(0, csv.find('\n'));
+  EXPECT_EQ(header.rfind("t,x1,x2,x3,x4,y_d,e1,u,d1,d1_hat,d2,d2_hat,s1,s2,s2d,z2", 0), 0u);
+  for (const char* c : {",steering_wheel", ",delta_meas", ",x1_meas", ",c0", ",vx", ",e_psi"}) {
+    EXPECT_NE(header.find(c), std::string::npos) << c;
+  }
+}
+
+TEST(Cli, LogWritesTheDesignSchema) {
+  const fs::path dir = TempDir("log");
+  std::string out;
+  ASSERT_EQ(RunCommand(Cli() + " log " + Source("tuning/maneuvers/paper_lane_change_80kph.json") +
+                           " --out " + (dir / "a.csv").string(),
+                       &out),
+            0)
+      << out;
+  ASSERT_EQ(RunCommand(Cli() + " log " + Source("tuning/maneuvers/paper_lane_change_80kph.json") +
+                           " --out " + (dir / "b.csv").string() + " --seed 9 -q",
+                       &out),
+            0);
+  const std::string a = Slurp(dir / "a.csv"), b = Slurp(dir / "b.csv");
+  EXPECT_NE(a.find("\nt,vx,delta,psi_dot_des,F_bs,e1,e2,e3,e4,"), std::string::npos);
+  EXPECT_NE(a, b);  // another noise seed
+  EXPECT_NE(RunCommand(Cli() + " log /nonexistent.json --out " + (dir / "c.csv").string(), &out),
+            0);
+  EXPECT_FALSE(fs::exists(dir / "c.csv"));
+}
+
 TEST(Cli, HelpDescribesSimulate) {
   std::string log;
   EXPECT_EQ(RunCommand(Cli() + " --help", &log), 0);

@@ -1,6 +1,7 @@
 // bstune — command-line entry point. One binary, git-style subcommands.
 #include <CLI/CLI.hpp>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -113,6 +114,37 @@ int RunSimulate(const SimulateArgs& args) {
   return 0;
 }
 
+struct LogArgs {
+  std::string maneuver;
+  std::string out;
+  uint64_t seed = 0;
+  bool quiet = false;
+};
+
+int RunLog(const LogArgs& args) {
+  using namespace bstune;
+  Maneuver maneuver = LoadManeuver(args.maneuver);
+  if (args.seed != 0) maneuver.scenario.sensors.seed = args.seed;
+  const Simulator sim(maneuver.scenario);
+  Simulator::Workspace ws = sim.MakeWorkspace();
+  const RunResult result = sim.Run(&ws, RunOptions{});
+  if (result.status != RunStatus::kCompleted) {
+    throw std::runtime_error(args.maneuver + ": the vehicle left the valid range at t = " +
+                             std::to_string(result.t_end) + " s (" + result.reason +
+                             "); no log written");
+  }
+  const std::string csv = ManeuverLogCsv(maneuver, ws.trace);
+  WriteFileAtomic(args.out, csv);
+  if (!args.quiet) {
+    const long lines = std::count(csv.begin(), csv.end(), '\n');
+    std::printf("%s: %.4g s of %s at %.4g km/h, logged at %.4g Hz to %s (%ld lines)\n",
+                maneuver.scenario.name.c_str(), maneuver.scenario.timing.duration_s,
+                maneuver.vehicle_name.c_str(), maneuver.speed_kmh, maneuver.log_rate_hz,
+                args.out.c_str(), lines);
+  }
+  return 0;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -140,6 +172,18 @@ int main(int argc, char** argv) {
   simulate->add_flag("--no-plots", sim.no_plots, "skip the PNG figures");
   simulate->add_flag("--quiet,-q", sim.quiet, "print nothing on success");
 
+  LogArgs log;
+  CLI::App* log_cmd = app.add_subcommand(
+      "log",
+      "Drives the truth vehicle through a maneuver (open loop) and writes what its sensors\n"
+      "measured in the DESIGN log schema (measured e1..e4, e*_true, c0..c3, ...).");
+  log_cmd->add_option("maneuver", log.maneuver, "MANEUVER.json")
+      ->required()
+      ->check(CLI::ExistingFile);
+  log_cmd->add_option("--out", log.out, "LOG.csv")->required();
+  log_cmd->add_option("--seed", log.seed, "sensor-noise seed replacing the maneuver's (> 0)");
+  log_cmd->add_flag("--quiet,-q", log.quiet, "print nothing on success");
+
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
@@ -147,6 +191,7 @@ int main(int argc, char** argv) {
   }
   try {
     if (*simulate) return RunSimulate(sim);
+    if (*log_cmd) return RunLog(log);
   } catch (const bstune::ConfigError& e) {
     std::fprintf(stderr, "bstune: error: %s\n", e.what());
     return 2;

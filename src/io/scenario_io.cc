@@ -277,10 +277,10 @@ std::shared_ptr<const CoupledModel> ParseModel(const Node& node, double default_
     node.Fail(colon == std::string::npos ? "" : what.substr(0, colon),
               colon == std::string::npos ? what : what.substr(colon + 2));
   }
-  node.Fail("type", is_plant ? "unknown plant type \"" + type +
-                                  "\" (expected paper_81, linear or vehicle)"
-                            : "unknown model type \"" + type +
-                                  "\" (expected paper_81, linear or lateral_error)");
+  node.Fail("type",
+            is_plant ? "unknown plant type \"" + type + "\" (expected paper_81, linear or vehicle)"
+                     : "unknown model type \"" + type +
+                           "\" (expected paper_81, linear or lateral_error)");
 }
 
 RoadConfig ParseRoad(const Node& node) {
@@ -292,6 +292,16 @@ RoadConfig ParseRoad(const Node& node) {
   road.crosswind_arm_m = node.Number("crosswind_arm_m", road.crosswind_arm_m);
   road.mu_scale = node.Number("mu_scale", road.mu_scale);
   return road;
+}
+
+DriverConfig ParseDriver(const Node& node, double speed_mps) {
+  node.RejectUnknownKeys({"k_e1", "k_e3", "hold_speed", "speed_gain"});
+  DriverConfig d;
+  d.k_e1 = node.Number("k_e1", 0.0);
+  d.k_e3 = node.Number("k_e3", 0.0);
+  if (node.Bool("hold_speed", false)) d.target_speed_mps = speed_mps;
+  d.speed_gain = node.Number("speed_gain", d.speed_gain);
+  return d;
 }
 
 VehicleSensorConfig ParseVehicleSensors(const Node& node) {
@@ -390,14 +400,16 @@ Scenario ParseScenario(const std::string& text, const std::string& origin) {
   std::shared_ptr<const CoupledModel> plant_model;
   double speed = 0.0;
   if (is_vehicle) {
-    plant_node.RejectUnknownKeys({"type", "vehicle", "speed_kmh", "road"});
+    plant_node.RejectUnknownKeys({"type", "vehicle", "speed_kmh", "road", "driver"});
     const VehicleParams vehicle = ParseVehicleRef(plant_node, "vehicle");
     speed = plant_node.Number("speed_kmh") / 3.6;
     if (!(speed > 0.0)) plant_node.Fail("speed_kmh", "must be > 0");
     RoadConfig road;
     if (plant_node.Has("road")) road = ParseRoad(plant_node.Object("road"));
+    DriverConfig driver;
+    if (plant_node.Has("driver")) driver = ParseDriver(plant_node.Object("driver"), speed);
     try {
-      vehicle_plant = std::make_shared<VehicleTruthPlant>(vehicle, std::move(road));
+      vehicle_plant = std::make_shared<VehicleTruthPlant>(vehicle, std::move(road), driver);
     } catch (const ConfigError& e) {
       plant_node.Fail("", e.what());
     }
@@ -534,6 +546,67 @@ Scenario ParseScenario(const std::string& text, const std::string& origin) {
     throw ConfigError(origin + ": " + e.what());
   }
   return sc;
+}
+
+Maneuver ParseManeuver(const std::string& text, const std::string& origin) {
+  const Json json = io::ParseJson(text, origin);
+  const Node root(json, origin, "");
+  root.RejectUnknownKeys({"name", "vehicle", "speed_kmh", "road", "driver", "duration_s",
+                          "steering_wheel", "brake_force", "sensors", "log_rate_hz", "timing"});
+  Maneuver m;
+  Scenario& sc = m.scenario;
+  sc.name = root.String("name", "maneuver");
+  sc.description = root.String("description", "");
+  const VehicleParams vehicle = ParseVehicleRef(root, "vehicle");
+  m.vehicle_name = vehicle.name;
+  m.speed_kmh = root.Number("speed_kmh");
+  if (!(m.speed_kmh > 0.0)) root.Fail("speed_kmh", "must be > 0");
+  RoadConfig road;
+  if (root.Has("road")) road = ParseRoad(root.Object("road"));
+  DriverConfig driver;
+  if (root.Has("driver")) driver = ParseDriver(root.Object("driver"), m.speed_kmh / 3.6);
+  std::shared_ptr<const VehicleTruthPlant> plant;
+  try {
+    plant = std::make_shared<VehicleTruthPlant>(vehicle, std::move(road), driver);
+  } catch (const ConfigError& e) {
+    root.Fail("vehicle", e.what());
+  }
+  sc.plant = plant;
+  sc.model = MakeLateralErrorModel(LateralErrorCoefficients(vehicle, m.speed_kmh / 3.6));
+  sc.controller_enabled = false;
+  sc.gains = PlaceholderGains(2);
+  sc.w = {ParseTimeSignal(root, "steering_wheel", /*input=*/true)};
+  sc.w_names = {"steering_wheel"};
+  sc.open_loop_u = ParseTimeSignal(root, "brake_force", /*input=*/true);
+  sc.timing.duration_s = root.Number("duration_s");
+  sc.timing.controller_period_s = 1e-3;
+  sc.timing.plant_substeps = 2;
+  if (root.Has("timing")) {
+    const Node t = root.Object("timing");
+    t.RejectUnknownKeys({"controller_period_s", "plant_substeps"});
+    sc.timing.controller_period_s = t.Number("controller_period_s", sc.timing.controller_period_s);
+    sc.timing.plant_substeps = t.Integer("plant_substeps", sc.timing.plant_substeps);
+  }
+  m.log_rate_hz = root.Number("log_rate_hz", m.log_rate_hz);
+  if (!(m.log_rate_hz > 0.0) || m.log_rate_hz > 1.0 / sc.timing.controller_period_s) {
+    root.Fail("log_rate_hz", "must be in (0, 1/controller_period_s]");
+  }
+  VehicleSensorConfig config;  // default noise
+  if (root.Has("sensors")) config = ParseVehicleSensors(root.Object("sensors"));
+  sc.sensors.seed = config.seed;
+  sc.x0.assign(VehicleTruthPlant::kNumStates, 0.0);
+  plant->InitialState(m.speed_kmh / 3.6, sc.x0.data());
+  try {
+    sc.measurement = std::make_shared<VehicleSensors>(plant, config, sc.timing.controller_period_s);
+    sc.Validate();
+  } catch (const ConfigError& e) {
+    throw ConfigError(origin + ": " + e.what());
+  }
+  return m;
+}
+
+Maneuver LoadManeuver(const std::string& path) {
+  return ParseManeuver(io::ReadConfigText(path), path);
 }
 
 Scenario LoadScenario(const std::string& path) {

@@ -5,6 +5,7 @@
 
 #include "bstune/io/output.h"
 #include "bstune/io/scenario_io.h"
+#include "bstune/vehicle/truth_plant.h"
 
 namespace bstune {
 
@@ -22,6 +23,75 @@ std::string TraceToCsv(const Trace& trace) {
       if (c) out += ',';
       const int len = std::snprintf(buffer, sizeof buffer, "%.17g", trace(k, c));
       out.append(buffer, static_cast<size_t>(len));
+    }
+    out += '\n';
+  }
+  return out;
+}
+
+std::string ManeuverLogCsv(const Maneuver& m, const Trace& trace) {
+  const Scenario& sc = m.scenario;
+  const double T = sc.timing.controller_period_s;
+  const int every = std::max(1, static_cast<int>(std::lround(1.0 / (m.log_rate_hz * T))));
+  std::string out;
+  out += "# bstune " + std::string(kVersion) + " log\n";
+  out += "# maneuver: " + sc.name + "\n";
+  out += "# vehicle: " + m.vehicle_name + "\n";
+  char line[256];
+  std::snprintf(line, sizeof line, "# speed_kmh: %.6g\n# seed: %llu\n# log_rate_hz: %.6g\n",
+                m.speed_kmh, static_cast<unsigned long long>(sc.sensors.seed), m.log_rate_hz);
+  out += line;
+  out += "# e1..e4 are what the controller measures (camera + inertial sensors, see README);\n";
+  out += "# e*_true are the truth plant's lane coordinates.\n";
+  struct Col {
+    const char* name;
+    const char* source;
+  };
+  const Col cols[] = {{"t", "t"},
+                      {"vx", "vx_meas"},
+                      {"delta", "delta_meas"},
+                      {"psi_dot_des", "psi_dot_des_meas"},
+                      {"F_bs", "u"},
+                      {"e1", "x1_meas"},
+                      {"e2", "x2_meas"},
+                      {"e3", "x3_meas"},
+                      {"e4", "x4_meas"},
+                      {"e1_true", "x1"},
+                      {"e2_true", "x2"},
+                      {"e3_true", "x3"},
+                      {"e4_true", "x4"},
+                      {"yaw_rate", "yaw_rate_meas"},
+                      {"ay", "ay_meas"},
+                      {"c0", "c0"},
+                      {"c1", "c1"},
+                      {"c2", "c2"},
+                      {"c3", "c3"},
+                      {"steering_wheel", "steering_wheel"}};
+  std::vector<int> index;
+  for (const Col& c : cols) {
+    if (&c != &cols[0]) out += ',';
+    out += c.name;
+    index.push_back(trace.Column(c.source));
+  }
+  const auto* vehicle = dynamic_cast<const VehicleTruthPlant*>(sc.plant.get());
+  const bool has_bank = vehicle && !vehicle->road().bank.empty();
+  if (has_bank) out += ",bank";
+  out += '\n';
+  for (int k = 0; k < trace.rows(); k += every) {
+    bool skip = false;
+    for (size_t i = 0; i < index.size(); ++i) {
+      if (!std::isfinite(trace(k, index[i]))) skip = true;  // before the first camera frame
+    }
+    if (skip) continue;
+    for (size_t i = 0; i < index.size(); ++i) {
+      if (i) out += ',';
+      const int len = std::snprintf(line, sizeof line, "%.10g", trace(k, index[i]));
+      out.append(line, static_cast<size_t>(len));
+    }
+    if (has_bank) {
+      const int len =
+          std::snprintf(line, sizeof line, ",%.10g", vehicle->road().bank.Value(trace(k, 0)));
+      out.append(line, static_cast<size_t>(len));
     }
     out += '\n';
   }

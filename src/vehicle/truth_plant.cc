@@ -9,8 +9,13 @@ namespace {
 constexpr double kGravity = 9.81;  // [m/s²]
 }  // namespace
 
-VehicleTruthPlant::VehicleTruthPlant(VehicleParams vehicle, RoadConfig road)
-    : vehicle_(std::move(vehicle)), road_(std::move(road)) {
+VehicleTruthPlant::VehicleTruthPlant(VehicleParams vehicle, RoadConfig road, DriverConfig driver)
+    : vehicle_(std::move(vehicle)), road_(std::move(road)), driver_(driver) {
+  if (!std::isfinite(driver_.k_e1) || !std::isfinite(driver_.k_e3) ||
+      !std::isfinite(driver_.target_speed_mps) || driver_.target_speed_mps < 0.0 ||
+      !std::isfinite(driver_.speed_gain) || driver_.speed_gain < 0.0) {
+    throw ConfigError("driver: gains and target speed must be finite and >= 0");
+  }
   vehicle_.Validate();
   if (!std::isfinite(road_.mu_scale) || road_.mu_scale <= 0.0) {
     throw ConfigError("road.mu_scale: must be finite and > 0");
@@ -66,7 +71,10 @@ void VehicleTruthPlant::Rhs(double t, const double* x, double u, const double* w
 
   // Drive torque compensating drag and rolling resistance; differential brake commands.
   const double drag = 0.5 * v.rho_air * v.CdA * vx * std::abs(vx);
-  const double drive_total = R * (drag + v.rolling_resistance * weight);
+  double drive_total = R * (drag + v.rolling_resistance * weight);
+  if (driver_.target_speed_mps > 0.0) {
+    drive_total += R * v.m * driver_.speed_gain * (driver_.target_speed_mps - vx);
+  }
   double drive[4] = {0, 0, 0, 0};
   if (drive_axle_ >= 0) drive[2 * drive_axle_] = drive[2 * drive_axle_ + 1] = 0.5 * drive_total;
   double brake_cmd[4] = {0, 0, 0, 0};
@@ -121,7 +129,8 @@ void VehicleTruthPlant::Rhs(double t, const double* x, double u, const double* w
   x_dot[kVx] = sum_fx / v.m + r * vy;
   x_dot[kVy] = sum_fy / v.m - r * vx;
   x_dot[kR] = mz / v.Iz;
-  x_dot[kDelta] = (w[0] / v.steering_ratio - delta) / v.steering_lag_s;
+  const double steering_wheel = w[0] - driver_.k_e1 * x[kEy] - driver_.k_e3 * x[kEpsi];
+  x_dot[kDelta] = (steering_wheel / v.steering_ratio - delta) / v.steering_lag_s;
   x_dot[kAx] = (sum_fx / v.m - ax) / v.load_transfer_lag_s;
   x_dot[kAy] = (sum_fy / v.m - ay) / v.load_transfer_lag_s;
   // Lane (Frenet) coordinates.

@@ -15,6 +15,17 @@ Scenario LoadScenario(const std::string& path);
 /// The same from text; `origin` names the source in messages.
 Scenario ParseScenario(const std::string& text, const std::string& origin);
 
+/// MANEUVER.json: an open-loop drive of the truth vehicle (no controller) whose sensor readings
+/// `bstune log` writes in the DESIGN log schema.
+struct Maneuver {
+  Scenario scenario;  ///< vehicle plant, driver inputs, sensors, timing
+  double log_rate_hz = 100.0;
+  std::string vehicle_name;
+  double speed_kmh = 0.0;
+};
+Maneuver LoadManeuver(const std::string& path);
+Maneuver ParseManeuver(const std::string& text, const std::string& origin);
+
 /// Reads gains: a file whose top level is a gains object, or has one under "gains" (as written
 /// by `bstune tune`).
 Gains LoadGains(const std::string& path);

@@ -44,6 +44,16 @@ struct RoadConfig {
   double mu_scale = 1.0;  ///< road friction relative to the tyre's μ
 };
 
+/// A simple human driver on top of the steering-wheel input w[0]: a slow lane-keeping loop
+/// (steering-wheel angle −k_e1 e_y − k_e3 e_ψ) and a speed hold (extra drive force
+/// m · speed_gain · (target − v_x) on the driven axle, both wheels alike). Off by default.
+struct DriverConfig {
+  double k_e1 = 0.0;              ///< [rad/m]
+  double k_e3 = 0.0;              ///< [rad/rad]
+  double target_speed_mps = 0.0;  ///< 0: no speed hold
+  double speed_gain = 0.5;        ///< [1/s]
+};
+
 class VehicleTruthPlant final : public Plant {
  public:
   static constexpr int kNumStates = 20;
@@ -64,7 +74,7 @@ class VehicleTruthPlant final : public Plant {
     kEpsi
   };
 
-  VehicleTruthPlant(VehicleParams vehicle, RoadConfig road);
+  VehicleTruthPlant(VehicleParams vehicle, RoadConfig road, DriverConfig driver = {});
 
   int num_states() const override { return kNumStates; }
   int num_outputs() const override { return 4; }
@@ -79,6 +89,7 @@ class VehicleTruthPlant final : public Plant {
 
   const VehicleParams& vehicle() const { return vehicle_; }
   const RoadConfig& road() const { return road_; }
+  const DriverConfig& driver() const { return driver_; }
   const MagicFormulaTyre& tyre(int axle) const { return tyres_[axle]; }
 
   /// Straight-line state at speed vx on the lane centre (wheels free rolling, actuators idle).
@@ -97,6 +108,7 @@ class VehicleTruthPlant final : public Plant {
 
   VehicleParams vehicle_;
   RoadConfig road_;
+  DriverConfig driver_;
   MagicFormulaTyre tyres_[2];  // front, rear
   double static_fz_[2];        // per wheel
   int drive_axle_ = 1;         // 0 front, 1 rear, −1 none

@@ -1,0 +1,184 @@
+// The vehicle in the loop: camera geometry, derived measurements, the paper's lane-keeping
+// scenario with and without DBC, and maneuver logs.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <numbers>
+
+#include "bstune/io/output.h"
+#include "bstune/vehicle/sensors.h"
+#include "test_support.h"
+
+namespace bstune {
+namespace {
+
+using namespace bstune::testing;
+
+TEST(Camera, StraightLaneIsExact) {
+  // The lane centre seen from a car 0.4 m left of it, yawed 3° to the left: a straight line
+  // through (0, −0.4/cos 3°) with slope −tan 3°.
+  const double e_psi = 3 * std::numbers::pi / 180;
+  const auto c = LaneCameraCoefficients(0.4, e_psi, 0.0, 0.0);
+  EXPECT_NEAR(c[0], -0.4 / std::cos(e_psi), 1e-15);
+  EXPECT_NEAR(c[1], -std::tan(e_psi), 1e-15);
+  EXPECT_EQ(c[2], 0.0);
+  EXPECT_EQ(c[3], 0.0);
+  // Check against geometry: a lane point at arc length σ is at (σ, −0.4) in the lane frame;
+  // in the vehicle frame (rotated by e_ψ) it lies on y = c0 + c1 x.
+  for (double sigma : {-5.0, 10.0, 40.0}) {
+    const double px = sigma, py = -0.4;
+    const double vx = std::cos(e_psi) * px + std::sin(e_psi) * py;
+    const double vy = -std::sin(e_psi) * px + std::cos(e_psi) * py;
+    EXPECT_NEAR(vy, c[0] + c[1] * vx, 1e-12);
+  }
+}
+
+TEST(Camera, CircularLaneCurvatureAndRate) {
+  // On the centre of a circle of radius 250 m, aligned: y = R − sqrt(R² − x²) = x²/(2R) + O(x⁴).
+  const double R = 250;
+  const auto c = LaneCameraCoefficients(0.0, 0.0, 1 / R, 0.0);
+  EXPECT_DOUBLE_EQ(c[0], 0.0);
+  EXPECT_DOUBLE_EQ(c[1], 0.0);
+  EXPECT_DOUBLE_EQ(c[2], 1 / (2 * R));
+  for (double x : {5.0, 15.0}) {
+    // The cubic fit misses the quartic term x⁴/(8R³) of the circle, nothing else.
+    const double quartic = x * x * x * x / (8 * R * R * R);
+    EXPECT_NEAR(c[2] * x * x + quartic, R - std::sqrt(R * R - x * x), 0.1 * quartic);
+  }
+  // A clothoid (κ = κ' s): y ≈ κ' x³/6.
+  EXPECT_DOUBLE_EQ(LaneCameraCoefficients(0.0, 0.0, 0.0, 1e-4)[3], 1e-4 / 6);
+}
+
+// The paper's scenario: DBC holds the car in its lane, without it the car leaves by ~1.1 m.
+TEST(LaneKeeping, DbcKeepsTheCarNearTheLaneCentre) {
+  const SimRun without = Simulate(Shipped("lane_keeping_80kph_no_dbc.json"));
+  const SimRun with = Simulate(Shipped("lane_keeping_80kph.json"));
+  ASSERT_EQ(without.result.status, RunStatus::kCompleted);
+  ASSERT_EQ(with.result.status, RunStatus::kCompleted);
+  EXPECT_NEAR(without.result.metrics.e1_max_abs, 1.1, 0.1);  // Fig. 8, case 2
+  EXPECT_LT(with.result.metrics.e1_max_abs, 0.05 * without.result.metrics.e1_max_abs);
+  EXPECT_LT(with.result.metrics.e1_max_abs, 0.02);
+  // Yaw-rate error e₄ stays near zero as well (the paper's remark on e₄).
+  EXPECT_LT(MaxAbsAfter(with.Col("t"), with.Col("x4"), 5.0), 0.05);
+  // Differential braking slows the car; without it the speed holds.
+  const auto vx = with.Col("vx"), vx0 = without.Col("vx");
+  EXPECT_LT(vx.back(), vx0.back() - 0.2);
+  EXPECT_NEAR(vx0.back(), 80 / 3.6, 0.05);
+  // Before the DBC switches on at 5 s the input is zero.
+  const auto t = with.Col("t"), u = with.Col("u");
+  for (size_t k = 0; k < t.size() && t[k] < 5.0 - 1e-9; ++k) ASSERT_EQ(u[k], 0.0);
+}
+
+TEST(LaneKeeping, ThePrintedVehicleGainsSaturateTheBrakes) {
+  // ERRATA 9 and README: σ₀ = 1e6, σ₁ = 200 as printed cannot be what the paper ran.
+  const SimRun run = Simulate(Shipped("lane_keeping_80kph_paper_gains.json"));
+  EXPECT_GT(run.result.metrics.e1_max_abs, 1.0);
+  EXPECT_GT(run.result.metrics.u_rms, 0.99 * 4000);
+}
+
+TEST(Sensors, NoiselessMeasurementsFollowTheTruth) {
+  const SimRun run = Simulate(Shipped("lane_keeping_80kph_no_dbc.json"));
+  const auto t = run.Col("t");
+  for (int i = 1; i <= 4; ++i) {
+    const auto truth = run.Col("x" + std::to_string(i));
+    const auto meas = run.Col("x" + std::to_string(i) + "_meas");
+    double worst = 0, scale = 0;
+    for (size_t k = 0; k < t.size(); ++k) {
+      if (t[k] < 1.0) continue;  // the observer's first frames
+      worst = std::max(worst, std::abs(truth[k] - meas[k]));
+      scale = std::max(scale, std::abs(truth[k]));
+    }
+    // The observer reproduces e₁ … e₄ to a few percent of their range through the camera's
+    // 20 Hz frames and 50 ms latency.
+    EXPECT_LT(worst, 0.05 * scale + 1e-3) << "e" << i;
+  }
+  // The camera's c₀ is −e₁ (on a straight lane, to first order).
+  const auto c0 = run.Col("c0");
+  const auto e1 = run.Col("x1");
+  EXPECT_NEAR(c0.back(), -e1[e1.size() - 51], 0.01);  // delivered 50 ms late
+}
+
+TEST(Sensors, NoiseAndDropoutsAreSeededAndBounded) {
+  auto j = ShippedJson("lane_keeping_80kph_no_dbc.json");
+  j["plant"]["vehicle"] = Source("tuning/vehicles/c_class_sedan.json");
+  j["sensors"] = {{"type", "vehicle"}, {"seed", 4}, {"camera", {{"dropout_probability", 0.2}}}};
+  const SimRun a = Simulate(FromJson(j));
+  const SimRun b = Simulate(FromJson(j));
+  ASSERT_EQ(a.trace().rows(), b.trace().rows());
+  for (int k = 0; k < a.trace().rows(); k += 7) {
+    for (int c = 0; c < a.trace().cols(); ++c) {
+      const double va = a.trace()(k, c), vb = b.trace()(k, c);
+      ASSERT_TRUE(va == vb || (std::isnan(va) && std::isnan(vb))) << k << " " << c;
+    }
+  }
+  const auto e1 = a.Col("x1"), e1m = a.Col("x1_meas");
+  double worst = 0;
+  for (size_t k = 1000; k < e1.size(); ++k) worst = std::max(worst, std::abs(e1[k] - e1m[k]));
+  EXPECT_LT(worst, 0.15);  // camera noise 2 cm, dropouts 20 %
+  EXPECT_GT(worst, 0.005);
+  j["sensors"]["seed"] = 5;
+  const SimRun c = Simulate(FromJson(j));
+  EXPECT_NE(c.Col("x1_meas")[5000], e1m[5000]);
+}
+
+TEST(Maneuver, LogHasTheSchemaAndIsReproducible) {
+  const Maneuver m = LoadManeuver(Source("tuning/maneuvers/paper_lane_change_80kph.json"));
+  const Simulator sim(m.scenario);
+  auto ws = sim.MakeWorkspace();
+  ASSERT_EQ(sim.Run(&ws, {}).status, RunStatus::kCompleted);
+  const std::string log = ManeuverLogCsv(m, ws.trace);
+  auto ws2 = sim.MakeWorkspace();
+  sim.Run(&ws2, {});
+  EXPECT_EQ(log, ManeuverLogCsv(m, ws2.trace));
+  // Header: comments, then the DESIGN columns.
+  const size_t header = log.find("\nt,");
+  ASSERT_NE(header, std::string::npos);
+  const std::string columns = log.substr(header + 1, log.find('\n', header + 1) - header - 1);
+  EXPECT_EQ(
+      columns.rfind("t,vx,delta,psi_dot_des,F_bs,e1,e2,e3,e4,e1_true,e2_true,e3_true,e4_true", 0),
+      0u);
+  EXPECT_EQ(log.rfind("# bstune", 0), 0u);
+  // 100 Hz over 15 s (less the first 50 ms before the first camera frame).
+  EXPECT_NEAR(static_cast<double>(std::count(log.begin(), log.end(), '\n')), 1505, 3);
+}
+
+TEST(Maneuver, IdentificationDrivesHoldSpeedAndLane) {
+  for (const char* name : {"ident_60kph.json", "ident_120kph.json"}) {
+    const Maneuver m = LoadManeuver(Source(std::string("tuning/maneuvers/") + name));
+    const Simulator sim(m.scenario);
+    auto ws = sim.MakeWorkspace();
+    ASSERT_EQ(sim.Run(&ws, {}).status, RunStatus::kCompleted) << name;
+    const auto vx = ws.trace.ColumnValues("vx");
+    const auto e1 = ws.trace.ColumnValues("x1");
+    const auto u = ws.trace.ColumnValues("u");
+    const double v0 = m.speed_kmh / 3.6;
+    for (double v : vx) ASSERT_NEAR(v, v0, 0.1 * v0) << name;
+    for (double e : e1) ASSERT_LT(std::abs(e), 8.0) << name;
+    EXPECT_GT(*std::max_element(u.begin(), u.end()), 500.0) << "brake pulses";
+    EXPECT_LT(*std::min_element(u.begin(), u.end()), -500.0);
+  }
+}
+
+TEST(Maneuver, BadFileNamesTheField) {
+  try {
+    ParseManeuver(R"({"vehicle": "x.json", "speed_kmh": 80, "duration_s": 5})", "m.json");
+    FAIL();
+  } catch (const ConfigError& e) {
+    EXPECT_NE(std::string(e.what()).find("x.json"), std::string::npos) << e.what();
+  }
+  const std::string vehicle = Source("tuning/vehicles/c_class_sedan.json");
+  try {
+    ParseManeuver(
+        R"({"vehicle": ")" + vehicle +
+            R"(", "speed_kmh": 80, "duration_s": 5, "steering_wheel": [{"type": "chirp", "amplitude": 1, "start": 0, "end": 5, "f0_hz": 1}]})",
+        "m.json");
+    FAIL();
+  } catch (const ConfigError& e) {
+    EXPECT_NE(std::string(e.what()).find("m.json: steering_wheel[0].f1_hz: missing"),
+              std::string::npos)
+        << e.what();
+  }
+}
+
+}  // namespace
+}  // namespace bstune
