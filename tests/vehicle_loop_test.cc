@@ -69,6 +69,28 @@ TEST(LaneKeeping, DbcKeepsTheCarNearTheLaneCentre) {
   for (size_t k = 0; k < t.size() && t[k] < 5.0 - 1e-9; ++k) ASSERT_EQ(u[k], 0.0);
 }
 
+// A banked road pushes the car down-slope; the DOB sees it as a disturbance and the DBC holds the
+// lane (the paper's Fig. 9 remark on the bank angle).
+TEST(LaneKeeping, BankAngleIsEstimatedAndRejected) {
+  auto j = ShippedJson("lane_keeping_80kph.json");
+  j["plant"]["vehicle"] = Source("tuning/vehicles/c_class_sedan.json");
+  j["model"]["vehicle"] = Source("tuning/vehicles/c_class_sedan.json");
+  j["plant"]["road"] = {
+      {"bank", {{{"type", "smooth_step"}, {"start", 6.0}, {"end", 7.0}, {"value", 0.03}}}}};
+  j["w"][0]["signal"] = 0.0;
+  const SimRun with = Simulate(FromJson(j));
+  j["controller"] = {{"type", "none"}};
+  const SimRun without = Simulate(FromJson(j));
+  const auto t = with.Col("t");
+  EXPECT_LT(without.Col("x1").back(), -1.0);  // drifts to the right (down-slope)
+  // A transient of ~8 cm while the bank comes in, then the integral action removes it.
+  EXPECT_LT(MaxAbsAfter(t, with.Col("x1"), 5.0), 0.12);
+  EXPECT_LT(MaxAbsAfter(t, with.Col("x1"), 14.0), 0.02);
+  // The observers take the bank's lateral pull as a steady disturbance.
+  const auto d1 = with.Col("d1_hat"), d2 = with.Col("d2_hat");
+  EXPECT_GT(std::abs(d1.back()) + std::abs(d2.back()), 0.05);
+}
+
 TEST(LaneKeeping, ThePrintedVehicleGainsSaturateTheBrakes) {
   // ERRATA 9 and README: σ₀ = 1e6, σ₁ = 200 as printed cannot be what the paper ran.
   const SimRun run = Simulate(Shipped("lane_keeping_80kph_paper_gains.json"));
