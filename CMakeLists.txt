@@ -50,6 +50,7 @@ add_library(bstune
   src/vehicle/vehicle.cc
   src/vehicle/truth_plant.cc
   src/vehicle/sensors.cc
+  src/identify/log.cc
 )
 add_library(bstune::bstune ALIAS bstune)
 target_include_directories(bstune PUBLIC

@@ -18,6 +18,7 @@ set(BSTUNE_UNIT_TESTS
   config_test
   vehicle_test
   vehicle_loop_test
+  log_test
 )
 foreach(name IN LISTS BSTUNE_UNIT_TESTS)
   add_executable(${name} ${name}.cc)
