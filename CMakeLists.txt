@@ -51,6 +51,7 @@ add_library(bstune
   src/vehicle/truth_plant.cc
   src/vehicle/sensors.cc
   src/identify/log.cc
+  src/identify/identify.cc
 )
 add_library(bstune::bstune ALIAS bstune)
 target_include_directories(bstune PUBLIC

@@ -19,6 +19,7 @@ set(BSTUNE_UNIT_TESTS
   vehicle_test
   vehicle_loop_test
   log_test
+  identify_test
 )
 foreach(name IN LISTS BSTUNE_UNIT_TESTS)
   add_executable(${name} ${name}.cc)

@@ -1,0 +1,94 @@
+// Identification of the lateral error model, eq. (83), from logs (Ceres).
+//
+// Method: simulation (output) error with multiple shooting. Each log is cut into segments of
+// `segment_s`; every segment's initial state is a parameter, the model is integrated between the
+// log's samples by RK4 written on the Ceres scalar type (automatic differentiation), residuals are
+// the weighted differences to the measured e₁ … e₄, and continuity residuals tie each segment's
+// end to the next segment's start. Inputs between samples: δ and ψ̇_des by cubic interpolation,
+// F_bs held (zero-order hold). Optional per-log constant offsets on the e₂ and e₄ rows (bank,
+// crosswind) and a Huber loss against outliers. The initial guess comes from an equation-error
+// least-squares fit, so no user guess is needed.
+//
+// Modes: `free` estimates the 11 coefficients at one speed; `grey-box` estimates C_f, C_r, I_z
+// with m, l_f, l_r, t_w known, jointly over logs at different speeds (the coefficients follow at
+// any speed).
+#pragma once
+
+#include <array>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "bstune/identify/log.h"
+#include "bstune/vehicle/vehicle.h"
+
+namespace bstune {
+
+enum class IdentifyMode { kFree, kGreyBox };
+
+struct IdentifyOptions {
+  IdentifyMode mode = IdentifyMode::kFree;
+  /// Grey-box needs the vehicle's m, lf, lr, tw; free mode uses it (if given) for the value of
+  /// coefficients the data cannot identify.
+  std::optional<VehicleParams> vehicle;
+  bool estimate_offsets = true;
+  bool huber = false;
+  double huber_scale = 3.0;  ///< in units of the measurement noise std
+  double segment_s = 2.0;    ///< multiple-shooting segment length [s]
+  double continuity_weight = 100.0;
+  int max_iterations = 200;
+  int num_threads = 1;
+  bool IsValid(std::string* error) const;
+};
+
+struct LogFit {
+  std::string path;
+  bool validation = false;
+  std::array<double, 4> fit_percent{};  ///< NRMSE fit per output, pure simulation
+  double mean_fit_percent = 0.0;
+  std::array<double, 2> offsets{};  ///< estimated e₂, e₄ offsets (estimation logs)
+  double mean_speed = 0.0;
+};
+
+struct IdentifiedModel {
+  IdentifyMode mode = IdentifyMode::kFree;
+  double vx = 0.0;  ///< the speed the coefficients hold at (mean over the estimation logs)
+  LateralCoefficients coefficients;
+  /// Standard deviations; NaN where the coefficient is not identifiable from the data.
+  std::array<double, 11> std{};
+  std::array<bool, 11> identifiable{};
+  // Grey-box: C_f, C_r, I_z with standard deviations and correlation.
+  std::array<double, 3> physical{};
+  std::array<double, 3> physical_std{};
+  std::array<std::array<double, 3>, 3> physical_correlation{};
+  std::array<double, 4> noise_std{};  ///< measurement noise estimated per output
+  std::vector<LogFit> fits;
+  double aic = 0.0;
+  double final_cost = 0.0;
+  int residuals = 0;
+  int parameters = 0;
+  bool assumption2_holds = false;
+  bool assumption2_confident = false;  ///< a24 − 3 std(a24) > 0
+  double assumption2_margin = 0.0;
+  std::vector<std::string> warnings;
+  std::string ceres_report;
+  bool covariance_rank_deficient = false;
+  double time_s = 0.0;
+};
+
+/// Identifies eq. (83) from the estimation logs; fit % also on the validation logs. Throws
+/// ConfigError for unusable input (no logs, grey-box without a vehicle, nothing excited …).
+IdentifiedModel Identify(const std::vector<VehicleLog>& logs,
+                         const std::vector<VehicleLog>& validation, const IdentifyOptions& options);
+
+/// Pure simulation of eq. (83) over a log from its first measured state (for fit % and plots);
+/// returns e₁ … e₄ per sample.
+std::array<std::vector<double>, 4> SimulateLateralModel(const LateralCoefficients& c,
+                                                        const VehicleLog& log,
+                                                        std::array<double, 2> offsets,
+                                                        const std::array<double, 4>& x0);
+
+/// NRMSE fit [%] of `simulated` against `measured` (100 = perfect, as MATLAB's compare).
+double FitPercent(const std::vector<double>& measured, const std::vector<double>& simulated);
+
+}  // namespace bstune

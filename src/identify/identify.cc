@@ -1,0 +1,616 @@
+#include "bstune/identify/identify.h"
+
+#include <ceres/ceres.h>
+
+#include <Eigen/Dense>
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <limits>
+#include <memory>
+#include <numeric>
+
+#include "bstune/common.h"
+
+namespace bstune {
+
+namespace {
+
+constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+constexpr int kNumCoefficients = 11;
+// Coefficient order: a22 a23 a24 a42 a43 a44 b_d2 b_d4 b_w2 b_w4 b_F4.
+enum : int { kA22 = 0, kA23, kA24, kA42, kA43, kA44, kBd2, kBd4, kBw2, kBw4, kBF4 };
+
+LateralCoefficients FromArray(const double* c, double vx) {
+  LateralCoefficients l;
+  l.a22 = c[kA22], l.a23 = c[kA23], l.a24 = c[kA24], l.a42 = c[kA42], l.a43 = c[kA43];
+  l.a44 = c[kA44], l.b_d2 = c[kBd2], l.b_d4 = c[kBd4], l.b_w2 = c[kBw2], l.b_w4 = c[kBw4];
+  l.b_F4 = c[kBF4];
+  l.vx = vx;
+  return l;
+}
+
+// eq. (83) coefficients from (C_f, C_r, I_z) at speed vx, on any scalar type.
+template <class T>
+void PhysicalCoefficients(const T* p, const VehicleParams& v, double vx, T* c) {
+  const T& Cf = p[0];
+  const T& Cr = p[1];
+  const T& Iz = p[2];
+  const double m = v.m, lf = v.lf, lr = v.lr;
+  c[kA22] = -(Cf + Cr) / (m * vx);
+  c[kA23] = (Cf + Cr) / m;
+  c[kA24] = (Cr * lr - Cf * lf) / (m * vx);
+  c[kA42] = (Cr * lr - Cf * lf) / (Iz * vx);
+  c[kA43] = (Cf * lf - Cr * lr) / Iz;
+  c[kA44] = -(Cf * lf * lf + Cr * lr * lr) / (Iz * vx);
+  c[kBd2] = Cf / m;
+  c[kBd4] = Cf * lf / Iz;
+  c[kBw2] = (Cr * lr - Cf * lf) / (m * vx) - T(vx);
+  c[kBw4] = -(Cf * lf * lf + Cr * lr * lr) / (Iz * vx);
+  c[kBF4] = T(v.tw) / (2.0 * Iz);
+}
+
+// eq. (83) right-hand side with per-log offsets on rows 2 and 4.
+template <class T>
+void Rhs(const T* c, const T* x, double delta, double psid, double F, const T* off, T* dx) {
+  dx[0] = x[1];
+  dx[1] =
+      c[kA22] * x[1] + c[kA23] * x[2] + c[kA24] * x[3] + c[kBd2] * delta + c[kBw2] * psid + off[0];
+  dx[2] = x[3];
+  dx[3] = c[kA42] * x[1] + c[kA43] * x[2] + c[kA44] * x[3] + c[kBd4] * delta + c[kBw4] * psid +
+          c[kBF4] * F + off[1];
+}
+
+// A log prepared for integration: inputs at the samples and at the interval midpoints.
+struct Prepared {
+  const VehicleLog* log;
+  std::vector<double> dt, delta_mid, psid_mid, vx_mid;
+};
+
+// Cubic (4-point) midpoint interpolation, 4th-order accurate for smooth signals.
+double Midpoint(const std::vector<double>& u, size_t k) {
+  const size_t n = u.size();
+  if (k >= 1 && k + 2 < n) return (-u[k - 1] + 9.0 * u[k] + 9.0 * u[k + 1] - u[k + 2]) / 16.0;
+  return 0.5 * (u[k] + u[k + 1]);
+}
+
+Prepared Prepare(const VehicleLog& log) {
+  Prepared p;
+  p.log = &log;
+  const size_t n = log.size();
+  for (size_t k = 0; k + 1 < n; ++k) {
+    p.dt.push_back(log.t[k + 1] - log.t[k]);
+    p.delta_mid.push_back(Midpoint(log.delta, k));
+    p.psid_mid.push_back(Midpoint(log.psi_dot_des, k));
+    p.vx_mid.push_back(0.5 * (log.vx[k] + log.vx[k + 1]));
+  }
+  return p;
+}
+
+// One RK4 step of eq. (83) from sample k to k + 1.
+template <class T>
+void Step(const Prepared& p, size_t k, const T* c, const T* off, T* x) {
+  const VehicleLog& L = *p.log;
+  const double h = p.dt[k];
+  const double F = L.F_bs[k];  // held over the interval
+  T k1[4], k2[4], k3[4], k4[4], tmp[4];
+  Rhs(c, x, L.delta[k], L.psi_dot_des[k], F, off, k1);
+  for (int i = 0; i < 4; ++i) tmp[i] = x[i] + 0.5 * h * k1[i];
+  Rhs(c, tmp, p.delta_mid[k], p.psid_mid[k], F, off, k2);
+  for (int i = 0; i < 4; ++i) tmp[i] = x[i] + 0.5 * h * k2[i];
+  Rhs(c, tmp, p.delta_mid[k], p.psid_mid[k], F, off, k3);
+  for (int i = 0; i < 4; ++i) tmp[i] = x[i] + h * k3[i];
+  Rhs(c, tmp, L.delta[k + 1], L.psi_dot_des[k + 1], F, off, k4);
+  for (int i = 0; i < 4; ++i) x[i] += (h / 6.0) * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i]);
+}
+
+struct SegmentSpec {
+  const Prepared* log;
+  size_t k0, k1;  // samples k0 … k1 (k1 is the next segment's k0, or the log's last sample)
+  bool has_next;
+  IdentifyMode mode;
+  const VehicleParams* vehicle;
+  std::array<double, 4> inv_sigma;
+  double continuity_weight;
+  double huber;  // 0 = none, else the threshold in σ units
+};
+
+// Huber-weighted residual: r in the quadratic region, sign(r) √(2δ|r| − δ²) beyond δ.
+template <class T>
+T Robust(const T& r, double delta) {
+  if (delta <= 0.0) return r;
+  using std::abs;
+  using std::sqrt;
+  if (abs(r) <= delta) return r;
+  const T s = sqrt(2.0 * delta * abs(r) - delta * delta);
+  return r > 0.0 ? s : -s;
+}
+
+// Simulates a segment and writes its residuals; shared by the two cost functors.
+template <int P, class T>
+void SegmentResiduals(const SegmentSpec& s, const T* theta, const T* x0, const T* off,
+                      const T* x_next, T* r) {
+  const Prepared& p = *s.log;
+  const VehicleLog& L = *p.log;
+  T c[kNumCoefficients];
+  if (s.mode == IdentifyMode::kFree) {
+    for (int i = 0; i < kNumCoefficients; ++i) c[i] = theta[i];
+  }
+  T x[4] = {x0[0], x0[1], x0[2], x0[3]};
+  int j = 0;
+  const size_t last = s.has_next ? s.k1 : s.k1 + 1;  // samples with a measurement residual
+  for (size_t k = s.k0; k < last; ++k) {
+    for (int i = 0; i < 4; ++i) r[j++] = Robust(T((x[i] - L.e[i][k]) * s.inv_sigma[i]), s.huber);
+    if (k < s.k1) {
+      if (s.mode == IdentifyMode::kGreyBox) PhysicalCoefficients(theta, *s.vehicle, p.vx_mid[k], c);
+      Step(p, k, c, off, x);
+    }
+  }
+  if (s.has_next) {
+    for (int i = 0; i < 4; ++i)
+      r[j++] = (x[i] - x_next[i]) * (s.inv_sigma[i] * s.continuity_weight);
+  }
+}
+
+template <int P>
+struct SegmentCostWithNext {
+  SegmentSpec s;
+  template <class T>
+  bool operator()(const T* theta, const T* x0, const T* off, const T* x_next, T* r) const {
+    SegmentResiduals<P>(s, theta, x0, off, x_next, r);
+    return true;
+  }
+};
+
+template <int P>
+struct SegmentCostLast {
+  SegmentSpec s;
+  template <class T>
+  bool operator()(const T* theta, const T* x0, const T* off, T* r) const {
+    SegmentResiduals<P>(s, theta, x0, off, static_cast<const T*>(nullptr), r);
+    return true;
+  }
+};
+
+int NumResiduals(const SegmentSpec& s) { return 4 * static_cast<int>(s.k1 - s.k0) + 4; }
+
+// Robust noise estimate from second differences: σ ≈ MAD(Δ²y)/(0.6745 √6).
+double NoiseStd(const std::vector<const std::vector<double>*>& series) {
+  std::vector<double> d2;
+  double scale = 0.0;
+  for (const auto* y : series) {
+    for (size_t k = 1; k + 1 < y->size(); ++k) {
+      d2.push_back(std::abs((*y)[k + 1] - 2.0 * (*y)[k] + (*y)[k - 1]));
+      scale = std::max(scale, std::abs((*y)[k]));
+    }
+  }
+  if (d2.empty()) return 1.0;
+  std::nth_element(d2.begin(), d2.begin() + d2.size() / 2, d2.end());
+  const double mad = d2[d2.size() / 2];
+  return std::max(mad / (0.6745 * std::sqrt(6.0)), 1e-9 * (scale + 1e-9));
+}
+
+double StdOf(const std::vector<const std::vector<double>*>& series) {
+  double sum = 0, sq = 0;
+  size_t n = 0;
+  for (const auto* y : series) {
+    for (double v : *y) {
+      sum += v;
+      sq += v * v;
+      ++n;
+    }
+  }
+  if (n < 2) return 0.0;
+  const double mean = sum / n;
+  return std::sqrt(std::max(0.0, sq / n - mean * mean));
+}
+
+}  // namespace
+
+bool IdentifyOptions::IsValid(std::string* error) const {
+  auto fail = [&](const std::string& m) {
+    if (error) *error = m;
+    return false;
+  };
+  if (mode == IdentifyMode::kGreyBox && !vehicle) {
+    return fail("--vehicle: grey-box mode needs the vehicle's m, lf, lr, tw");
+  }
+  if (!(segment_s > 0.0)) return fail("segment_s: must be > 0");
+  if (!(continuity_weight > 0.0)) return fail("continuity_weight: must be > 0");
+  if (huber && !(huber_scale > 0.0)) return fail("huber_scale: must be > 0");
+  if (max_iterations < 1) return fail("max_iterations: must be >= 1");
+  return true;
+}
+
+double FitPercent(const std::vector<double>& measured, const std::vector<double>& simulated) {
+  const size_t n = std::min(measured.size(), simulated.size());
+  if (n == 0) return kNaN;
+  double mean = 0;
+  for (size_t k = 0; k < n; ++k) mean += measured[k];
+  mean /= n;
+  double err = 0, var = 0;
+  for (size_t k = 0; k < n; ++k) {
+    err += (measured[k] - simulated[k]) * (measured[k] - simulated[k]);
+    var += (measured[k] - mean) * (measured[k] - mean);
+  }
+  if (var <= 0) return kNaN;
+  return 100.0 * (1.0 - std::sqrt(err / var));
+}
+
+std::array<std::vector<double>, 4> SimulateLateralModel(const LateralCoefficients& lc,
+                                                        const VehicleLog& log,
+                                                        std::array<double, 2> offsets,
+                                                        const std::array<double, 4>& x0) {
+  const Prepared p = Prepare(log);
+  const std::array<double, 11> c = lc.Values();
+  std::array<std::vector<double>, 4> out;
+  double x[4] = {x0[0], x0[1], x0[2], x0[3]};
+  for (size_t k = 0; k < log.size(); ++k) {
+    for (int i = 0; i < 4; ++i) out[i].push_back(x[i]);
+    if (k + 1 < log.size()) Step(p, k, c.data(), offsets.data(), x);
+  }
+  return out;
+}
+
+IdentifiedModel Identify(const std::vector<VehicleLog>& logs,
+                         const std::vector<VehicleLog>& validation, const IdentifyOptions& opt) {
+  const auto start = std::chrono::steady_clock::now();
+  std::string error;
+  if (!opt.IsValid(&error)) throw ConfigError(error);
+  if (logs.empty()) throw ConfigError("identify: no estimation logs");
+  for (const VehicleLog& l : logs) {
+    if (l.size() < 10) throw ConfigError(l.path + ": fewer than 10 samples");
+  }
+  IdentifiedModel result;
+  result.mode = opt.mode;
+  const bool grey = opt.mode == IdentifyMode::kGreyBox;
+
+  // Speeds, noise, excitation.
+  double vx_sum = 0;
+  for (const VehicleLog& l : logs) vx_sum += l.MeanSpeed();
+  result.vx = vx_sum / logs.size();
+  for (int i = 0; i < 4; ++i) {
+    std::vector<const std::vector<double>*> s;
+    for (const VehicleLog& l : logs) s.push_back(&l.e[i]);
+    result.noise_std[i] = NoiseStd(s);
+  }
+  std::vector<const std::vector<double>*> deltas, psids, forces, speeds;
+  for (const VehicleLog& l : logs) {
+    deltas.push_back(&l.delta);
+    psids.push_back(&l.psi_dot_des);
+    forces.push_back(&l.F_bs);
+    speeds.push_back(&l.vx);
+  }
+  const bool delta_excited = StdOf(deltas) > 1e-5;
+  const bool psid_excited = StdOf(psids) > 1e-5;
+  const bool force_excited = StdOf(forces) > 1.0;
+  if (!grey && StdOf(speeds) > 0.05 * result.vx) {
+    result.warnings.push_back(
+        "the estimation logs' speeds vary by more than 5 % (free mode "
+        "fits one set of coefficients; use grey-box across speeds)");
+  }
+  if (!delta_excited && !force_excited) {
+    result.warnings.push_back(
+        "not identifiable: the steering angle and the braking force are constant in every "
+        "estimation log (no excitation); nothing was estimated");
+    result.coefficients = FromArray(
+        std::array<double, 11>{kNaN, kNaN, kNaN, kNaN, kNaN, kNaN, kNaN, kNaN, kNaN, kNaN, kNaN}
+            .data(),
+        result.vx);
+    result.std.fill(kNaN);
+    result.identifiable.fill(false);
+    result.physical.fill(kNaN);
+    result.physical_std.fill(kNaN);
+    return result;
+  }
+  if (!delta_excited) result.warnings.push_back("the steering angle delta is not excited");
+  if (!psid_excited) {
+    result.warnings.push_back(
+        "psi_dot_des is not excited (straight road): b_w2 and b_w4 are not identifiable" +
+        std::string(grey ? " from the data (they follow from Cf, Cr, Iz)" : ""));
+  }
+  if (!force_excited) result.warnings.push_back("F_bs is not excited: b_F4 is not identifiable");
+
+  // Equation-error initial guess: ė₂, ė₄ by central differences regressed on states and inputs.
+  std::array<double, 11> theta_free{};
+  std::vector<std::array<double, 2>> offsets(logs.size(), {0.0, 0.0});
+  {
+    std::vector<int> cols2 = {kA22, kA23, kA24}, cols4 = {kA42, kA43, kA44};
+    if (delta_excited) cols2.push_back(kBd2), cols4.push_back(kBd4);
+    if (psid_excited) cols2.push_back(kBw2), cols4.push_back(kBw4);
+    if (force_excited) cols4.push_back(kBF4);
+    const int n_off = opt.estimate_offsets ? static_cast<int>(logs.size()) : 0;
+    std::vector<std::array<double, 8>> rows;
+    size_t total = 0;
+    for (const VehicleLog& l : logs) total += l.size() - 2;
+    Eigen::MatrixXd X2(total, cols2.size() + n_off), X4(total, cols4.size() + n_off);
+    Eigen::VectorXd y2(total), y4(total);
+    X2.setZero();
+    X4.setZero();
+    size_t row = 0;
+    for (size_t li = 0; li < logs.size(); ++li) {
+      const VehicleLog& l = logs[li];
+      for (size_t k = 1; k + 1 < l.size(); ++k, ++row) {
+        const double h = l.t[k + 1] - l.t[k - 1];
+        y2(row) = (l.e[1][k + 1] - l.e[1][k - 1]) / h;
+        y4(row) = (l.e[3][k + 1] - l.e[3][k - 1]) / h;
+        auto value = [&](int coefficient) {
+          switch (coefficient) {
+            case kA22:
+            case kA42:
+              return l.e[1][k];
+            case kA23:
+            case kA43:
+              return l.e[2][k];
+            case kA24:
+            case kA44:
+              return l.e[3][k];
+            case kBd2:
+            case kBd4:
+              return l.delta[k];
+            case kBw2:
+            case kBw4:
+              return l.psi_dot_des[k];
+            default:
+              return l.F_bs[k];
+          }
+        };
+        for (size_t c = 0; c < cols2.size(); ++c) X2(row, c) = value(cols2[c]);
+        for (size_t c = 0; c < cols4.size(); ++c) X4(row, c) = value(cols4[c]);
+        if (n_off) {
+          X2(row, cols2.size() + li) = 1.0;
+          X4(row, cols4.size() + li) = 1.0;
+        }
+      }
+    }
+    const Eigen::VectorXd b2 = X2.colPivHouseholderQr().solve(y2);
+    const Eigen::VectorXd b4 = X4.colPivHouseholderQr().solve(y4);
+    for (size_t c = 0; c < cols2.size(); ++c) theta_free[cols2[c]] = b2(c);
+    for (size_t c = 0; c < cols4.size(); ++c) theta_free[cols4[c]] = b4(c);
+    for (int li = 0; li < n_off; ++li) {
+      offsets[li] = {b2(cols2.size() + li), b4(cols4.size() + li)};
+    }
+  }
+  // Prior values for what the data cannot identify (free mode).
+  if (!grey) {
+    std::array<double, 11> prior{};
+    if (opt.vehicle) prior = LateralErrorCoefficients(*opt.vehicle, result.vx).Values();
+    if (!delta_excited) theta_free[kBd2] = prior[kBd2], theta_free[kBd4] = prior[kBd4];
+    if (!psid_excited) theta_free[kBw2] = prior[kBw2], theta_free[kBw4] = prior[kBw4];
+    if (!force_excited) theta_free[kBF4] = prior[kBF4];
+  }
+  std::array<double, 3> theta_grey{};
+  if (grey) {
+    const VehicleParams& v = *opt.vehicle;
+    double Cf = v.m * theta_free[kBd2];
+    double Cr = v.m * theta_free[kA23] - Cf;
+    double Iz = force_excited ? v.tw / (2.0 * theta_free[kBF4]) : Cf * v.lf / theta_free[kBd4];
+    if (!(Cf > 0 && Cf < 1e7)) Cf = 80.0 * v.m;
+    if (!(Cr > 0 && Cr < 1e7)) Cr = 80.0 * v.m;
+    if (!(Iz > 0 && Iz < 1e6)) Iz = v.m * v.lf * v.lr;
+    theta_grey = {Cf, Cr, Iz};
+  }
+
+  // Multiple shooting.
+  ceres::Problem::Options problem_options;
+  ceres::Problem problem(problem_options);
+  double* theta = grey ? theta_grey.data() : theta_free.data();
+  const int P = grey ? 3 : kNumCoefficients;
+  std::vector<Prepared> prepared;
+  prepared.reserve(logs.size());
+  for (const VehicleLog& l : logs) prepared.push_back(Prepare(l));
+  std::vector<std::vector<std::array<double, 4>>> x0s(logs.size());
+  std::array<double, 4> inv_sigma;
+  for (int i = 0; i < 4; ++i) inv_sigma[i] = 1.0 / result.noise_std[i];
+  int num_residuals = 0;
+  for (size_t li = 0; li < logs.size(); ++li) {
+    const VehicleLog& l = logs[li];
+    const double dt = (l.t.back() - l.t.front()) / (l.size() - 1);
+    const size_t M = std::max<size_t>(2, static_cast<size_t>(std::llround(opt.segment_s / dt)));
+    std::vector<size_t> starts;
+    for (size_t k = 0; k + 1 < l.size(); k += M) starts.push_back(k);
+    if (l.size() - 1 - starts.back() < 2 && starts.size() > 1) starts.pop_back();
+    x0s[li].resize(starts.size());
+    for (size_t j = 0; j < starts.size(); ++j) {
+      for (int i = 0; i < 4; ++i) x0s[li][j][i] = l.e[i][starts[j]];
+    }
+    for (size_t j = 0; j < starts.size(); ++j) {
+      SegmentSpec s;
+      s.log = &prepared[li];
+      s.k0 = starts[j];
+      s.has_next = j + 1 < starts.size();
+      s.k1 = s.has_next ? starts[j + 1] : l.size() - 1;
+      s.mode = opt.mode;
+      s.vehicle = opt.vehicle ? &*opt.vehicle : nullptr;
+      s.inv_sigma = inv_sigma;
+      s.continuity_weight = opt.continuity_weight;
+      s.huber = opt.huber ? opt.huber_scale : 0.0;
+      const int nr = NumResiduals(s);
+      num_residuals += nr;
+      if (grey) {
+        if (s.has_next) {
+          problem.AddResidualBlock(
+              new ceres::AutoDiffCostFunction<SegmentCostWithNext<3>, ceres::DYNAMIC, 3, 4, 2, 4>(
+                  new SegmentCostWithNext<3>{s}, nr),
+              nullptr, theta, x0s[li][j].data(), offsets[li].data(), x0s[li][j + 1].data());
+        } else {
+          problem.AddResidualBlock(
+              new ceres::AutoDiffCostFunction<SegmentCostLast<3>, ceres::DYNAMIC, 3, 4, 2>(
+                  new SegmentCostLast<3>{s}, nr),
+              nullptr, theta, x0s[li][j].data(), offsets[li].data());
+        }
+      } else {
+        if (s.has_next) {
+          problem.AddResidualBlock(
+              new ceres::AutoDiffCostFunction<SegmentCostWithNext<11>, ceres::DYNAMIC, 11, 4, 2, 4>(
+                  new SegmentCostWithNext<11>{s}, nr),
+              nullptr, theta, x0s[li][j].data(), offsets[li].data(), x0s[li][j + 1].data());
+        } else {
+          problem.AddResidualBlock(
+              new ceres::AutoDiffCostFunction<SegmentCostLast<11>, ceres::DYNAMIC, 11, 4, 2>(
+                  new SegmentCostLast<11>{s}, nr),
+              nullptr, theta, x0s[li][j].data(), offsets[li].data());
+        }
+      }
+    }
+    if (!opt.estimate_offsets) {
+      offsets[li] = {0.0, 0.0};
+      problem.SetParameterBlockConstant(offsets[li].data());
+    }
+  }
+  // Fixed coefficients (free mode) and physical bounds (grey-box).
+  std::array<bool, 11> fixed{};
+  if (!grey) {
+    fixed[kBd2] = fixed[kBd4] = !delta_excited;
+    fixed[kBw2] = fixed[kBw4] = !psid_excited;
+    fixed[kBF4] = !force_excited;
+    std::vector<int> constant;
+    for (int i = 0; i < kNumCoefficients; ++i) {
+      if (fixed[i]) constant.push_back(i);
+    }
+    if (!constant.empty()) {
+      problem.SetManifold(theta, new ceres::SubsetManifold(kNumCoefficients, constant));
+    }
+  } else {
+    for (int i = 0; i < 3; ++i) {
+      problem.SetParameterLowerBound(theta, i, 1e-3 * theta_grey[i]);
+      problem.SetParameterUpperBound(theta, i, 1e3 * theta_grey[i]);
+    }
+  }
+
+  ceres::Solver::Options so;
+  so.linear_solver_type = ceres::SPARSE_NORMAL_CHOLESKY;
+  so.max_num_iterations = opt.max_iterations;
+  so.num_threads = opt.num_threads;
+  so.function_tolerance = 1e-14;
+  so.gradient_tolerance = 1e-14;
+  so.parameter_tolerance = 1e-14;
+  so.logging_type = ceres::SILENT;
+  ceres::Solver::Summary summary;
+  ceres::Solve(so, &problem, &summary);
+  result.ceres_report = summary.BriefReport();
+  result.final_cost = summary.final_cost;
+  result.residuals = num_residuals;
+  result.parameters = static_cast<int>(summary.num_effective_parameters);
+  if (!summary.IsSolutionUsable()) {
+    result.warnings.push_back("the solver did not converge: " + summary.message);
+  }
+
+  // Covariance of θ, scaled by the residual variance.
+  const double dof = std::max(1, num_residuals - result.parameters);
+  const double s2 = 2.0 * summary.final_cost / dof;
+  std::vector<double> cov(static_cast<size_t>(P * P), kNaN);
+  {
+    ceres::Covariance::Options co;
+    co.num_threads = opt.num_threads;
+    co.algorithm_type = ceres::SPARSE_QR;
+    ceres::Covariance covariance(co);
+    std::vector<std::pair<const double*, const double*>> blocks = {{theta, theta}};
+    bool ok = covariance.Compute(blocks, &problem);
+    if (!ok) {
+      result.covariance_rank_deficient = true;
+      co.algorithm_type = ceres::DENSE_SVD;
+      co.null_space_rank = -1;
+      co.min_reciprocal_condition_number = 1e-14;
+      ceres::Covariance dense(co);
+      ok = dense.Compute(blocks, &problem) && dense.GetCovarianceBlock(theta, theta, cov.data());
+      result.warnings.push_back(
+          "the Jacobian is rank-deficient: some parameters are not identifiable from these logs "
+          "(covariance by SVD with the null space removed)");
+    } else {
+      covariance.GetCovarianceBlock(theta, theta, cov.data());
+    }
+    for (double& v : cov) v *= s2;
+  }
+
+  // Coefficients at the mean speed, with standard deviations.
+  if (grey) {
+    using Jet = ceres::Jet<double, 3>;
+    Jet p[3], c[kNumCoefficients];
+    for (int i = 0; i < 3; ++i) p[i] = Jet(theta_grey[i], i);
+    PhysicalCoefficients(p, *opt.vehicle, result.vx, c);
+    std::array<double, 11> values;
+    for (int i = 0; i < kNumCoefficients; ++i) {
+      values[i] = c[i].a;
+      double var = 0;
+      for (int a = 0; a < 3; ++a) {
+        for (int b = 0; b < 3; ++b) var += c[i].v[a] * cov[a * 3 + b] * c[i].v[b];
+      }
+      result.std[i] = std::sqrt(std::max(0.0, var));
+      result.identifiable[i] = std::isfinite(result.std[i]);
+    }
+    result.coefficients = FromArray(values.data(), result.vx);
+    for (int i = 0; i < 3; ++i) {
+      result.physical[i] = theta_grey[i];
+      result.physical_std[i] = std::sqrt(std::max(0.0, cov[i * 3 + i]));
+      for (int j = 0; j < 3; ++j) {
+        result.physical_correlation[i][j] =
+            cov[i * 3 + j] / std::sqrt(cov[i * 3 + i] * cov[j * 3 + j]);
+      }
+    }
+    const char* names[] = {"Cf", "Cr", "Iz"};
+    for (int i = 0; i < 3; ++i) {
+      if (!(result.physical_std[i] < 0.2 * std::abs(result.physical[i]))) {
+        result.warnings.push_back(std::string(names[i]) +
+                                  " is poorly identified (relative standard deviation above 20 %)");
+      }
+    }
+  } else {
+    result.coefficients = FromArray(theta_free.data(), result.vx);
+    for (int i = 0; i < kNumCoefficients; ++i) {
+      result.identifiable[i] = !fixed[i] && std::isfinite(cov[i * P + i]);
+      result.std[i] = result.identifiable[i] ? std::sqrt(std::max(0.0, cov[i * P + i])) : kNaN;
+      if (result.identifiable[i] && !(result.std[i] < 0.2 * std::abs(theta_free[i]))) {
+        result.warnings.push_back(std::string(LateralCoefficients::kNames[i]) +
+                                  " is poorly identified (relative standard deviation above 20 %)");
+      }
+    }
+  }
+  const Assumption2Report a2 = CheckAssumption2(result.coefficients);
+  result.assumption2_holds = a2.holds;
+  result.assumption2_margin = a2.margin;
+  const double a24_std = result.std[kA24];
+  result.assumption2_confident =
+      a2.holds && std::isfinite(a24_std) && result.coefficients.a24 - 3.0 * a24_std > 0.0;
+  if (!a2.holds) {
+    result.warnings.push_back(a2.message);
+  } else if (!result.assumption2_confident) {
+    result.warnings.push_back(
+        "Assumption 2 (a24 > 0) holds at the estimate but not with "
+        "confidence: a24 - 3 std <= 0");
+  }
+
+  // Fit % by pure simulation, per log.
+  auto fit = [&](const VehicleLog& l, bool is_validation, std::array<double, 2> off) {
+    LogFit f;
+    f.path = l.path;
+    f.validation = is_validation;
+    f.offsets = off;
+    f.mean_speed = l.MeanSpeed();
+    LateralCoefficients c = result.coefficients;
+    if (grey) {
+      double values[kNumCoefficients];
+      PhysicalCoefficients(theta_grey.data(), *opt.vehicle, f.mean_speed, values);
+      c = FromArray(values, f.mean_speed);
+    }
+    const auto sim = SimulateLateralModel(c, l, off, {l.e[0][0], l.e[1][0], l.e[2][0], l.e[3][0]});
+    double mean = 0;
+    for (int i = 0; i < 4; ++i) {
+      f.fit_percent[i] = FitPercent(l.e[i], sim[i]);
+      mean += f.fit_percent[i];
+    }
+    f.mean_fit_percent = mean / 4;
+    return f;
+  };
+  for (size_t li = 0; li < logs.size(); ++li)
+    result.fits.push_back(fit(logs[li], false, offsets[li]));
+  for (const VehicleLog& l : validation) result.fits.push_back(fit(l, true, {0.0, 0.0}));
+
+  // AIC of the weighted least-squares fit.
+  result.aic =
+      num_residuals * std::log(2.0 * summary.final_cost / num_residuals) + 2.0 * result.parameters;
+  result.time_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  return result;
+}
+
+}  // namespace bstune

@@ -1,0 +1,128 @@
+// Identification of eq. (83): exact recovery on noise-free logs of the linear model, grey-box
+// across speeds, honest uncertainty and "not identifiable" reports.
+#include "bstune/identify/identify.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+#include "bstune/io/output.h"
+#include "test_support.h"
+
+namespace bstune {
+namespace {
+
+using namespace bstune::testing;
+using nlohmann::json;
+
+// A log of the linear lateral model itself (the sedan's eq. (83) at `kmh`), noise-free, logged at
+// the simulator's 1 kHz: δ and ψ̇_des are sums of sines, F_bs pseudo-random pulses.
+VehicleLog LinearModelLog(double kmh, double duration_s, uint64_t seed, bool excite_psid = true,
+                          bool excite_force = true) {
+  json j;
+  j["name"] = "linear_model_log";
+  j["plant"] = {{"type", "lateral_error"},
+                {"vehicle", Source("tuning/vehicles/c_class_sedan.json")},
+                {"speed_kmh", kmh}};
+  json delta = json::array({{{"type", "sin"}, {"amplitude", 0.01}, {"omega", 2.1}},
+                            {{"type", "sin"}, {"amplitude", 0.006}, {"omega", 7.3}, {"phase", 1.0}},
+                            {{"type", "sin"}, {"amplitude", 0.004}, {"omega", 0.9}}});
+  json psid = excite_psid ? json::array({{{"type", "sin"}, {"amplitude", 0.02}, {"omega", 0.7}},
+                                         {{"type", "sin"}, {"amplitude", 0.01}, {"omega", 3.1}}})
+                          : json(0.0);
+  j["w"] = {{{"name", "delta"}, {"signal", delta}}, {{"name", "psi_dot_des"}, {"signal", psid}}};
+  j["controller"] = {{"type", "none"}};
+  if (excite_force) {
+    j["open_loop_input"] = {{{"type", "prbs"},
+                             {"amplitude", 400.0},
+                             {"start", 0.0},
+                             {"end", duration_s},
+                             {"min_dwell_s", 0.2},
+                             {"max_dwell_s", 0.8},
+                             {"seed", seed}}};
+  }
+  j["timing"] = {{"duration_s", duration_s}, {"controller_period_s", 1e-3}, {"plant_substeps", 10}};
+  const SimRun run = Simulate(FromJson(j));
+  EXPECT_EQ(run.result.status, RunStatus::kCompleted);
+  VehicleLog log;
+  log.path = "linear_" + std::to_string(static_cast<int>(kmh)) + "kph";
+  log.t = run.Col("t");
+  log.delta = run.Col("delta");
+  log.psi_dot_des = run.Col("psi_dot_des");
+  log.F_bs = run.Col("u");
+  for (int i = 0; i < 4; ++i) log.e[i] = run.Col("x" + std::to_string(i + 1));
+  log.vx.assign(log.t.size(), kmh / 3.6);
+  return log;
+}
+
+VehicleParams Sedan() { return LoadVehicle(Source("tuning/vehicles/c_class_sedan.json")); }
+
+TEST(Identify, FreeModeRecoversTheLinearModelExactly) {
+  const VehicleLog log = LinearModelLog(80, 20, 3);
+  IdentifyOptions o;
+  o.mode = IdentifyMode::kFree;
+  o.estimate_offsets = false;
+  const IdentifiedModel m = Identify({log}, {}, o);
+  const auto truth = LateralErrorCoefficients(Sedan(), 80 / 3.6).Values();
+  const auto got = m.coefficients.Values();
+  for (int i = 0; i < 11; ++i) {
+    EXPECT_NEAR(got[i], truth[i], 1e-6 * std::abs(truth[i]))
+        << LateralCoefficients::kNames[i] << "\n"
+        << m.ceres_report;
+    EXPECT_TRUE(m.identifiable[i]);
+  }
+  EXPECT_GT(m.fits[0].mean_fit_percent, 99.9);
+  EXPECT_TRUE(m.assumption2_holds);
+  EXPECT_TRUE(m.assumption2_confident);
+}
+
+TEST(Identify, GreyBoxAcrossSpeedsRecoversThePhysicalParameters) {
+  const VehicleLog slow = LinearModelLog(60, 15, 4), fast = LinearModelLog(120, 15, 5);
+  IdentifyOptions o;
+  o.mode = IdentifyMode::kGreyBox;
+  o.vehicle = Sedan();
+  o.estimate_offsets = false;
+  const IdentifiedModel m = Identify({slow, fast}, {}, o);
+  const VehicleParams v = Sedan();
+  EXPECT_NEAR(m.physical[0], v.Cf, 1e-6 * v.Cf) << m.ceres_report;
+  EXPECT_NEAR(m.physical[1], v.Cr, 1e-6 * v.Cr);
+  EXPECT_NEAR(m.physical[2], v.Iz, 1e-6 * v.Iz);
+  EXPECT_NEAR(m.vx, 90 / 3.6, 1e-9);
+}
+
+TEST(Identify, StraightRoadLeavesBw2Bw4Unidentifiable) {
+  const VehicleLog log = LinearModelLog(80, 15, 6, /*excite_psid=*/false);
+  IdentifyOptions o;
+  o.estimate_offsets = false;
+  const IdentifiedModel m = Identify({log}, {}, o);
+  EXPECT_FALSE(m.identifiable[8]);
+  EXPECT_FALSE(m.identifiable[9]);
+  EXPECT_TRUE(std::isnan(m.std[8]));
+  EXPECT_TRUE(m.identifiable[0]);
+  bool warned = false;
+  for (const std::string& w : m.warnings) warned = warned || w.find("b_w2") != std::string::npos;
+  EXPECT_TRUE(warned);
+}
+
+TEST(Identify, ConstantInputsAreReportedNotIdentifiable) {
+  VehicleLog log = LinearModelLog(80, 5, 7);
+  std::fill(log.delta.begin(), log.delta.end(), 0.0);
+  std::fill(log.psi_dot_des.begin(), log.psi_dot_des.end(), 0.0);
+  std::fill(log.F_bs.begin(), log.F_bs.end(), 0.0);
+  const IdentifiedModel m = Identify({log}, {}, IdentifyOptions{});
+  for (int i = 0; i < 11; ++i) EXPECT_FALSE(m.identifiable[i]);
+  ASSERT_FALSE(m.warnings.empty());
+  EXPECT_NE(m.warnings[0].find("not identifiable"), std::string::npos);
+}
+
+TEST(Identify, OptionsAreValidated) {
+  IdentifyOptions o;
+  o.mode = IdentifyMode::kGreyBox;
+  std::string error;
+  EXPECT_FALSE(o.IsValid(&error));
+  EXPECT_NE(error.find("--vehicle"), std::string::npos);
+  EXPECT_THROW(Identify({}, {}, IdentifyOptions{}), ConfigError);
+}
+
+}  // namespace
+}  // namespace bstune
