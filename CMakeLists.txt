@@ -52,6 +52,7 @@ add_library(bstune
   src/vehicle/sensors.cc
   src/identify/log.cc
   src/identify/identify.cc
+  src/identify/model_io.cc
 )
 add_library(bstune::bstune ALIAS bstune)
 target_include_directories(bstune PUBLIC

@@ -158,6 +158,67 @@ TEST(Cli, LogWritesTheDesignSchema) {
   EXPECT_FALSE(fs::exists(dir / "c.csv"));
 }
 
+TEST(Cli, IdentifyWritesModelReportAndPlots) {
+  const fs::path dir = TempDir("identify");
+  std::string out;
+  ASSERT_EQ(RunCommand(Cli() + " log " + Source("tuning/maneuvers/paper_lane_change_80kph.json") +
+                           " --out " + (dir / "lane.csv").string() + " -q",
+                       &out),
+            0)
+      << out;
+  ASSERT_EQ(RunCommand(
+                Cli() + " identify " + (dir / "lane.csv").string() + " --mode grey-box --vehicle " +
+                    Source("tuning/vehicles/c_class_sedan.json") + " --out " +
+                    (dir / "model.json").string() + " --validate " + (dir / "lane.csv").string(),
+                &out),
+            0)
+      << out;
+  const auto m = nlohmann::json::parse(Slurp(dir / "model.json"));
+  EXPECT_EQ(m["mode"], "grey-box");
+  for (const char* k :
+       {"a22", "a23", "a24", "a42", "a43", "a44", "b_d2", "b_d4", "b_w2", "b_w4", "b_F4"}) {
+    EXPECT_TRUE(m["coefficients"].contains(k)) << k;
+    EXPECT_TRUE(m["std"].contains(k)) << k;
+  }
+  EXPECT_TRUE(m["physical"].contains("Cf"));
+  EXPECT_EQ(m["fit_percent"].size(), 2u);
+  EXPECT_TRUE(m["assumption2"]["holds"].get<bool>());
+  EXPECT_TRUE(fs::exists(dir / "model_report.md"));
+  EXPECT_TRUE(fs::exists(dir / "model_lane.png"));
+  // The log has no braking: b_F4's Iz comes from the steering response alone, and the report
+  // says F_bs was not excited.
+  EXPECT_NE(out.find("F_bs is not excited"), std::string::npos) << out;
+}
+
+TEST(Cli, IdentifyReportsConstantInputsAsNotIdentifiable) {
+  const fs::path dir = TempDir("identify_flat");
+  {
+    std::ofstream f(dir / "flat.csv");
+    f << "t,vx,delta,psi_dot_des,F_bs,e1,e2,e3,e4\n";
+    for (int k = 0; k < 200; ++k) f << k * 0.01 << ",22,0,0,0,0.1,0,0,0\n";
+  }
+  std::string out;
+  EXPECT_EQ(RunCommand(Cli() + " identify " + (dir / "flat.csv").string() + " --out " +
+                           (dir / "m.json").string() + " --no-plots",
+                       &out),
+            4)
+      << out;
+  const auto m = nlohmann::json::parse(Slurp(dir / "m.json"));
+  EXPECT_TRUE(m["std"]["a22"].is_null());
+  EXPECT_NE(out.find("not identifiable"), std::string::npos);
+  // A malformed log names file, line and column.
+  {
+    std::ofstream(dir / "bad.csv")
+        << "t,vx,delta,psi_dot_des,F_bs,e1,e2,e3,e4\n0,22,0,0,0,x,0,0,0\n";
+  }
+  EXPECT_EQ(RunCommand(Cli() + " identify " + (dir / "bad.csv").string() + " --out " +
+                           (dir / "b.json").string(),
+                       &out),
+            2);
+  EXPECT_NE(out.find("bad.csv:2: column 'e1' (field 6): not a number"), std::string::npos) << out;
+  EXPECT_FALSE(fs::exists(dir / "b.json"));
+}
+
 TEST(Cli, HelpDescribesSimulate) {
   std::string log;
   EXPECT_EQ(RunCommand(Cli() + " --help", &log), 0);

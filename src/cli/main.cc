@@ -9,6 +9,8 @@
 #include <iostream>
 #include <string>
 
+#include "bstune/identify/identify.h"
+#include "bstune/identify/model_io.h"
 #include "bstune/io/atomic_file.h"
 #include "bstune/io/output.h"
 #include "bstune/io/scenario_io.h"
@@ -145,6 +147,77 @@ int RunLog(const LogArgs& args) {
   return 0;
 }
 
+struct IdentifyArgs {
+  std::vector<std::string> logs;
+  std::vector<std::string> validate;
+  std::string mode = "free";
+  std::string vehicle;
+  std::string out;
+  bool no_offsets = false;
+  bool huber = false;
+  double segment_s = 2.0;
+  int threads = 1;
+  bool no_plots = false;
+  bool quiet = false;
+};
+
+int RunIdentify(const IdentifyArgs& args) {
+  using namespace bstune;
+  IdentifyOptions o;
+  o.mode = args.mode == "grey-box" ? IdentifyMode::kGreyBox : IdentifyMode::kFree;
+  if (!args.vehicle.empty()) o.vehicle = LoadVehicle(args.vehicle);
+  o.estimate_offsets = !args.no_offsets;
+  o.huber = args.huber;
+  o.segment_s = args.segment_s;
+  o.num_threads = args.threads;
+  std::vector<VehicleLog> logs, validation;
+  for (const std::string& p : args.logs) logs.push_back(ReadVehicleLog(p));
+  for (const std::string& p : args.validate) validation.push_back(ReadVehicleLog(p));
+  if (!args.quiet) {
+    std::fprintf(stderr, "identify: %zu estimation log(s), %zu validation log(s), %s mode ...\n",
+                 logs.size(), validation.size(), args.mode.c_str());
+  }
+  const IdentifiedModel model = Identify(logs, validation, o);
+  const std::filesystem::path out(args.out);
+  const std::filesystem::path dir = out.has_parent_path() ? out.parent_path() : ".";
+  WriteFileAtomic(out, ModelToJson(model, o));
+  std::vector<std::string> plots;
+  if (!args.no_plots) {
+    std::vector<const VehicleLog*> shown;
+    for (const VehicleLog& l : validation.empty() ? logs : validation) shown.push_back(&l);
+    try {
+      plots = PlotModelFits(dir, out.stem().string(), model, shown);
+    } catch (const std::exception& e) {
+      std::fprintf(stderr, "bstune: warning: plots skipped: %s\n", e.what());
+    }
+  }
+  const std::filesystem::path report = dir / (out.stem().string() + "_report.md");
+  WriteFileAtomic(report, ModelReportMarkdown(model, o, plots));
+  for (const std::string& w : model.warnings)
+    std::fprintf(stderr, "bstune: warning: %s\n", w.c_str());
+  bool any = false;
+  for (bool b : model.identifiable) any = any || b;
+  if (!args.quiet) {
+    const auto v = model.coefficients.Values();
+    std::printf("identified at %.4g km/h in %.2f s (%s)\n", model.vx * 3.6, model.time_s,
+                model.ceres_report.c_str());
+    for (int i = 0; i < 11; ++i) {
+      std::printf("  %-5s %12.6g  +- %s\n", LateralCoefficients::kNames[i], v[i],
+                  model.identifiable[i] ? Fmt(model.std[i]).c_str() : "not identifiable");
+    }
+    for (const LogFit& f : model.fits) {
+      std::printf("  fit %-11s %s: e1 %.1f%% e2 %.1f%% e3 %.1f%% e4 %.1f%%\n",
+                  f.validation ? "validation" : "estimation", f.path.c_str(), f.fit_percent[0],
+                  f.fit_percent[1], f.fit_percent[2], f.fit_percent[3]);
+    }
+    std::printf("  Assumption 2 %s (margin %.4g 1/s%s)\n  wrote %s, %s\n",
+                model.assumption2_holds ? "holds" : "FAILS", model.assumption2_margin,
+                model.assumption2_confident ? ", with confidence" : ", not with confidence",
+                out.c_str(), report.c_str());
+  }
+  return any ? 0 : 4;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -184,6 +257,33 @@ int main(int argc, char** argv) {
   log_cmd->add_option("--seed", log.seed, "sensor-noise seed replacing the maneuver's (> 0)");
   log_cmd->add_flag("--quiet,-q", log.quiet, "print nothing on success");
 
+  IdentifyArgs ident;
+  CLI::App* identify = app.add_subcommand(
+      "identify",
+      "Identifies the lateral error model (83) from logs with Ceres (output error, multiple\n"
+      "shooting): MODEL.json with standard deviations, a markdown report and fit plots.\n"
+      "Exit code 4 if nothing is identifiable.");
+  identify->add_option("logs", ident.logs, "estimation LOG.csv files")
+      ->required()
+      ->check(CLI::ExistingFile);
+  identify->add_option("--out", ident.out, "MODEL.json")->required();
+  identify
+      ->add_option("--mode", ident.mode,
+                   "free (11 coefficients at one speed) or grey-box (Cf, Cr, Iz)")
+      ->check(CLI::IsMember({"free", "grey-box"}));
+  identify
+      ->add_option("--vehicle", ident.vehicle, "VEHICLE.json (m, lf, lr, tw; grey-box needs it)")
+      ->check(CLI::ExistingFile);
+  identify->add_option("--validate", ident.validate, "validation LOG.csv files")
+      ->check(CLI::ExistingFile);
+  identify->add_flag("--no-offsets", ident.no_offsets,
+                     "no per-log constant offsets on the e2, e4 rows");
+  identify->add_flag("--huber", ident.huber, "Huber loss against outliers (3 sigma)");
+  identify->add_option("--segment-s", ident.segment_s, "multiple-shooting segment length [s]");
+  identify->add_option("--threads", ident.threads, "threads for Ceres");
+  identify->add_flag("--no-plots", ident.no_plots, "skip the PNG plots");
+  identify->add_flag("--quiet,-q", ident.quiet, "print nothing on success");
+
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
@@ -192,6 +292,7 @@ int main(int argc, char** argv) {
   try {
     if (*simulate) return RunSimulate(sim);
     if (*log_cmd) return RunLog(log);
+    if (*identify) return RunIdentify(ident);
   } catch (const bstune::ConfigError& e) {
     std::fprintf(stderr, "bstune: error: %s\n", e.what());
     return 2;

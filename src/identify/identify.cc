@@ -110,7 +110,7 @@ struct SegmentSpec {
   bool has_next;
   IdentifyMode mode;
   const VehicleParams* vehicle;
-  std::array<double, 4> inv_sigma;
+  const std::array<double, 4>* inv_sigma;  // shared; updated between the two passes
   double continuity_weight;
   double huber;  // 0 = none, else the threshold in σ units
 };
@@ -140,15 +140,18 @@ void SegmentResiduals(const SegmentSpec& s, const T* theta, const T* x0, const T
   int j = 0;
   const size_t last = s.has_next ? s.k1 : s.k1 + 1;  // samples with a measurement residual
   for (size_t k = s.k0; k < last; ++k) {
-    for (int i = 0; i < 4; ++i) r[j++] = Robust(T((x[i] - L.e[i][k]) * s.inv_sigma[i]), s.huber);
+    for (int i = 0; i < 4; ++i) {
+      r[j++] = Robust(T((x[i] - L.e[i][k]) * (*s.inv_sigma)[i]), s.huber);
+    }
     if (k < s.k1) {
       if (s.mode == IdentifyMode::kGreyBox) PhysicalCoefficients(theta, *s.vehicle, p.vx_mid[k], c);
       Step(p, k, c, off, x);
     }
   }
   if (s.has_next) {
-    for (int i = 0; i < 4; ++i)
-      r[j++] = (x[i] - x_next[i]) * (s.inv_sigma[i] * s.continuity_weight);
+    for (int i = 0; i < 4; ++i) {
+      r[j++] = (x[i] - x_next[i]) * ((*s.inv_sigma)[i] * s.continuity_weight);
+    }
   }
 }
 
@@ -281,9 +284,25 @@ IdentifiedModel Identify(const std::vector<VehicleLog>& logs,
     forces.push_back(&l.F_bs);
     speeds.push_back(&l.vx);
   }
-  const bool delta_excited = StdOf(deltas) > 1e-5;
-  const bool psid_excited = StdOf(psids) > 1e-5;
-  const bool force_excited = StdOf(forces) > 1.0;
+  // An input is excited when it varies clearly above its own sample-to-sample noise (a signal
+  // that is only sensor noise, like ψ̇_des on a straight road, does not count).
+  // Measured inputs: held samples (a 20 Hz camera logged at 100 Hz) are dropped before the noise
+  // estimate.
+  auto excited = [](const std::vector<const std::vector<double>*>& u, double floor) {
+    const double spread = StdOf(u);
+    std::vector<std::vector<double>> distinct(u.size());
+    std::vector<const std::vector<double>*> views;
+    for (size_t i = 0; i < u.size(); ++i) {
+      for (size_t k = 0; k < u[i]->size(); ++k) {
+        if (k == 0 || (*u[i])[k] != (*u[i])[k - 1]) distinct[i].push_back((*u[i])[k]);
+      }
+      views.push_back(&distinct[i]);
+    }
+    return spread > floor && spread > 5.0 * NoiseStd(views);
+  };
+  const bool delta_excited = excited(deltas, 1e-5);
+  const bool psid_excited = excited(psids, 1e-5);
+  const bool force_excited = StdOf(forces) > 1.0;  // a command: no sensor noise
   if (!grey && StdOf(speeds) > 0.05 * result.vx) {
     result.warnings.push_back(
         "the estimation logs' speeds vary by more than 5 % (free mode "
@@ -400,8 +419,17 @@ IdentifiedModel Identify(const std::vector<VehicleLog>& logs,
   prepared.reserve(logs.size());
   for (const VehicleLog& l : logs) prepared.push_back(Prepare(l));
   std::vector<std::vector<std::array<double, 4>>> x0s(logs.size());
+  // Weights: pass 1 scales each output by its spread over the logs; pass 2 by the RMS of its own
+  // residuals after pass 1 (maximum likelihood with an unknown variance per output), which also
+  // covers correlated sensor errors and model mismatch that a noise estimate would miss.
   std::array<double, 4> inv_sigma;
-  for (int i = 0; i < 4; ++i) inv_sigma[i] = 1.0 / result.noise_std[i];
+  for (int i = 0; i < 4; ++i) {
+    std::vector<const std::vector<double>*> s;
+    for (const VehicleLog& l : logs) s.push_back(&l.e[i]);
+    inv_sigma[i] = 1.0 / std::max(StdOf(s), 1e-12);
+  }
+  std::vector<SegmentSpec> specs;
+  std::vector<std::pair<size_t, size_t>> spec_blocks;  // (log, segment)
   int num_residuals = 0;
   for (size_t li = 0; li < logs.size(); ++li) {
     const VehicleLog& l = logs[li];
@@ -422,11 +450,13 @@ IdentifiedModel Identify(const std::vector<VehicleLog>& logs,
       s.k1 = s.has_next ? starts[j + 1] : l.size() - 1;
       s.mode = opt.mode;
       s.vehicle = opt.vehicle ? &*opt.vehicle : nullptr;
-      s.inv_sigma = inv_sigma;
+      s.inv_sigma = &inv_sigma;
       s.continuity_weight = opt.continuity_weight;
       s.huber = opt.huber ? opt.huber_scale : 0.0;
       const int nr = NumResiduals(s);
       num_residuals += nr;
+      specs.push_back(s);
+      spec_blocks.push_back({li, j});
       if (grey) {
         if (s.has_next) {
           problem.AddResidualBlock(
@@ -488,6 +518,32 @@ IdentifiedModel Identify(const std::vector<VehicleLog>& logs,
   so.logging_type = ceres::SILENT;
   ceres::Solver::Summary summary;
   ceres::Solve(so, &problem, &summary);
+  {
+    // Pass 2: per-output residual RMS after pass 1.
+    std::array<double, 4> sq{}, count{};
+    for (size_t b = 0; b < specs.size(); ++b) {
+      SegmentSpec one = specs[b];
+      std::array<double, 4> unit = {1.0, 1.0, 1.0, 1.0};
+      one.inv_sigma = &unit;
+      one.huber = 0.0;
+      one.has_next = false;  // measurement residuals only
+      const auto [li, j] = spec_blocks[b];
+      one.k1 = specs[b].has_next ? specs[b].k1 - 1 : specs[b].k1;
+      std::vector<double> r(static_cast<size_t>(4 * (one.k1 - one.k0 + 1)));
+      SegmentResiduals<0>(one, theta, x0s[li][j].data(), offsets[li].data(),
+                          static_cast<const double*>(nullptr), r.data());
+      for (size_t k = 0; k < r.size(); ++k) {
+        sq[k % 4] += r[k] * r[k];
+        count[k % 4] += 1;
+      }
+    }
+    for (int i = 0; i < 4; ++i) {
+      const double rms = std::sqrt(sq[i] / std::max(1.0, count[i]));
+      result.noise_std[i] = std::max(rms, 1e-6 / inv_sigma[i]);
+      inv_sigma[i] = 1.0 / result.noise_std[i];
+    }
+    ceres::Solve(so, &problem, &summary);
+  }
   result.ceres_report = summary.BriefReport();
   result.final_cost = summary.final_cost;
   result.residuals = num_residuals;

@@ -5,6 +5,7 @@
 #include <limits>
 #include <numbers>
 
+#include "bstune/identify/model_io.h"
 #include "bstune/model/plants.h"
 #include "bstune/vehicle/sensors.h"
 #include "bstune/vehicle/truth_plant.h"
@@ -240,7 +241,11 @@ std::shared_ptr<const CoupledModel> ParseModel(const Node& node, double default_
   const std::string type = node.String("type");
   try {
     if (type == "lateral_error") {
-      node.RejectUnknownKeys({"type", "vehicle", "speed_kmh", "coefficients"});
+      node.RejectUnknownKeys({"type", "vehicle", "speed_kmh", "coefficients", "file"});
+      if (node.Has("file")) {
+        return MakeLateralErrorModel(
+            LoadModelCoefficients(ResolvePath(node.origin(), node.String("file"))));
+      }
       if (node.Has("coefficients")) {
         return MakeLateralErrorModel(ParseCoefficients(node.Object("coefficients")));
       }

@@ -1,0 +1,203 @@
+#include "bstune/identify/model_io.h"
+
+#include <nlohmann/json.hpp>
+
+#include <cmath>
+#include <cstdio>
+#include <sstream>
+
+#include "../io/json_config.h"
+#include "bstune/io/atomic_file.h"
+#include "bstune/io/output.h"
+
+namespace bstune {
+
+namespace {
+using nlohmann::json;
+json Num(double v) { return std::isfinite(v) ? json(v) : json(); }
+std::string Fmt(double v, const char* f = "%.6g") {
+  if (!std::isfinite(v)) return "—";
+  char b[64];
+  std::snprintf(b, sizeof b, f, v);
+  return b;
+}
+std::string Stem(const std::string& path) { return std::filesystem::path(path).stem().string(); }
+}  // namespace
+
+std::string ModelToJson(const IdentifiedModel& m, const IdentifyOptions& o) {
+  json j;
+  j["bstune_version"] = kVersion;
+  j["mode"] = m.mode == IdentifyMode::kFree ? "free" : "grey-box";
+  j["vx"] = m.vx;
+  const auto values = m.coefficients.Values();
+  json c, s;
+  for (int i = 0; i < 11; ++i) {
+    c[LateralCoefficients::kNames[i]] = Num(values[i]);
+    s[LateralCoefficients::kNames[i]] = m.identifiable[i] ? Num(m.std[i]) : json();
+  }
+  j["coefficients"] = c;
+  j["std"] = s;
+  if (m.mode == IdentifyMode::kGreyBox) {
+    const char* names[] = {"Cf", "Cr", "Iz"};
+    json p, ps;
+    for (int i = 0; i < 3; ++i) {
+      p[names[i]] = Num(m.physical[i]);
+      ps[names[i]] = Num(m.physical_std[i]);
+    }
+    j["physical"] = p;
+    j["physical_std"] = ps;
+    json corr = json::array();
+    for (int i = 0; i < 3; ++i) {
+      json row = json::array();
+      for (int k = 0; k < 3; ++k) row.push_back(Num(m.physical_correlation[i][k]));
+      corr.push_back(row);
+    }
+    j["correlation"] = {{"order", {"Cf", "Cr", "Iz"}}, {"matrix", corr}};
+    if (o.vehicle) {
+      j["known"] = {{"vehicle", o.vehicle->name}, {"m", o.vehicle->m}, {"lf", o.vehicle->lf},
+                    {"lr", o.vehicle->lr}, {"tw", o.vehicle->tw}};
+    }
+  }
+  j["noise_std"] = {m.noise_std[0], m.noise_std[1], m.noise_std[2], m.noise_std[3]};
+  json fits = json::array();
+  for (const LogFit& f : m.fits) {
+    json e = {{"log", f.path},
+              {"role", f.validation ? "validation" : "estimation"},
+              {"mean_speed", f.mean_speed},
+              {"e1", Num(f.fit_percent[0])},
+              {"e2", Num(f.fit_percent[1])},
+              {"e3", Num(f.fit_percent[2])},
+              {"e4", Num(f.fit_percent[3])},
+              {"mean", Num(f.mean_fit_percent)}};
+    if (!f.validation) e["offsets"] = {{"e2", f.offsets[0]}, {"e4", f.offsets[1]}};
+    fits.push_back(e);
+  }
+  j["fit_percent"] = fits;
+  j["aic"] = Num(m.aic);
+  j["assumption2"] = {{"holds", m.assumption2_holds},
+                      {"margin", Num(m.assumption2_margin)},
+                      {"confident", m.assumption2_confident}};
+  j["warnings"] = m.warnings;
+  j["ceres"] = {{"report", m.ceres_report}, {"final_cost", m.final_cost},
+                {"residuals", m.residuals},  {"parameters", m.parameters},
+                {"rank_deficient", m.covariance_rank_deficient}, {"time_s", m.time_s}};
+  return j.dump(2) + "\n";
+}
+
+std::string ModelReportMarkdown(const IdentifiedModel& m, const IdentifyOptions& o,
+                                const std::vector<std::string>& plots) {
+  std::ostringstream r;
+  r << "# Identified lateral error model (eq. (83))\n\n";
+  r << "Mode: " << (m.mode == IdentifyMode::kFree ? "free (11 coefficients)" : "grey-box (Cf, Cr, Iz)")
+    << "; coefficients at v_x = " << Fmt(m.vx, "%.4g") << " m/s (" << Fmt(m.vx * 3.6, "%.4g")
+    << " km/h); " << m.residuals << " residuals, " << m.parameters << " parameters; "
+    << Fmt(m.time_s, "%.3g") << " s.\n\n";
+  if (!m.warnings.empty()) {
+    r << "## Warnings\n\n";
+    for (const std::string& w : m.warnings) r << "- " << w << "\n";
+    r << "\n";
+  }
+  r << "## Coefficients\n\n| coefficient | value | std | relative std |\n|---|---|---|---|\n";
+  const auto values = m.coefficients.Values();
+  for (int i = 0; i < 11; ++i) {
+    r << "| " << LateralCoefficients::kNames[i] << " | " << Fmt(values[i]) << " | "
+      << (m.identifiable[i] ? Fmt(m.std[i], "%.3g") : "not identifiable") << " | "
+      << (m.identifiable[i] ? Fmt(100 * m.std[i] / std::abs(values[i]), "%.3g %%") : "—")
+      << " |\n";
+  }
+  if (m.mode == IdentifyMode::kGreyBox) {
+    r << "\n## Physical parameters\n\n| | value | std |\n|---|---|---|\n";
+    const char* names[] = {"Cf [N/rad]", "Cr [N/rad]", "Iz [kg m²]"};
+    for (int i = 0; i < 3; ++i) {
+      r << "| " << names[i] << " | " << Fmt(m.physical[i]) << " | "
+        << Fmt(m.physical_std[i], "%.3g") << " |\n";
+    }
+    r << "\nCorrelation (Cf, Cr, Iz):\n\n";
+    for (int i = 0; i < 3; ++i) {
+      r << "    ";
+      for (int k = 0; k < 3; ++k) r << Fmt(m.physical_correlation[i][k], "%+.3f") << " ";
+      r << "\n";
+    }
+  }
+  r << "\n## Assumption 2\n\n"
+    << (m.assumption2_holds ? "Holds" : "**Fails**") << " (a24 s + a23: margin "
+    << Fmt(m.assumption2_margin, "%.4g") << " 1/s)"
+    << (m.assumption2_confident ? ", with confidence (a24 − 3 std > 0)." : ", **not with confidence**.")
+    << "\n\n## Fit (NRMSE, pure simulation from the first sample)\n\n"
+    << "| log | role | speed [km/h] | e1 | e2 | e3 | e4 | mean |\n|---|---|---|---|---|---|---|---|\n";
+  for (const LogFit& f : m.fits) {
+    r << "| " << f.path << " | " << (f.validation ? "validation" : "estimation") << " | "
+      << Fmt(f.mean_speed * 3.6, "%.4g");
+    for (double p : f.fit_percent) r << " | " << Fmt(p, "%.1f %%");
+    r << " | " << Fmt(f.mean_fit_percent, "%.1f %%") << " |\n";
+  }
+  r << "\nAIC " << Fmt(m.aic) << ". Ceres: " << m.ceres_report << "\n";
+  if (!plots.empty()) {
+    r << "\n## Measured against simulated\n\n";
+    for (const std::string& p : plots) r << "![" << p << "](" << p << ")\n";
+  }
+  return r.str();
+}
+
+std::vector<std::string> PlotModelFits(const std::filesystem::path& dir, const std::string& stem,
+                                       const IdentifiedModel& m,
+                                       const std::vector<const VehicleLog*>& logs) {
+  std::vector<std::string> pngs;
+  std::ostringstream gp;
+  gp << "set datafile separator ','\nset terminal pngcairo size 900,800 enhanced font 'DejaVu Sans,10'\n"
+        "set grid\nset key top right opaque box\nset xlabel 'time [s]'\n";
+  for (const VehicleLog* log : logs) {
+    LateralCoefficients c = m.coefficients;
+    std::array<double, 2> off = {0.0, 0.0};
+    for (const LogFit& f : m.fits) {
+      if (f.path == log->path && !f.validation) off = f.offsets;
+    }
+    const auto sim =
+        SimulateLateralModel(c, *log, off, {log->e[0][0], log->e[1][0], log->e[2][0], log->e[3][0]});
+    const std::string name = stem + "_" + Stem(log->path);
+    std::string csv = "t,e1,e2,e3,e4,e1_sim,e2_sim,e3_sim,e4_sim\n";
+    char b[64];
+    for (size_t k = 0; k < log->size(); ++k) {
+      std::snprintf(b, sizeof b, "%.10g", log->t[k]);
+      csv += b;
+      for (int i = 0; i < 4; ++i) {
+        std::snprintf(b, sizeof b, ",%.10g", log->e[i][k]);
+        csv += b;
+      }
+      for (int i = 0; i < 4; ++i) {
+        std::snprintf(b, sizeof b, ",%.10g", sim[i][k]);
+        csv += b;
+      }
+      csv += '\n';
+    }
+    WriteFileAtomic(dir / (name + ".csv"), csv);
+    const std::string png = name + ".png";
+    gp << "set output '" << png << ".tmp'\nset multiplot layout 4,1 title '" << name
+       << ": measured against simulated' noenhanced\n";
+    const char* units[] = {"e_1 [m]", "e_2 [m/s]", "e_3 [rad]", "e_4 [rad/s]"};
+    for (int i = 0; i < 4; ++i) {
+      gp << "set ylabel '" << units[i] << "'\nplot '" << name << ".csv' every ::1 using 1:"
+         << i + 2 << " with lines lw 1 title 'measured', '' every ::1 using 1:" << i + 6
+         << " with lines lw 2 dt 2 title 'simulated'\n";
+    }
+    gp << "unset multiplot\n";
+    pngs.push_back(png);
+  }
+  gp << "unset output\n";
+  RunGnuplot(dir, gp.str(), pngs);
+  return pngs;
+}
+
+LateralCoefficients LoadModelCoefficients(const std::string& path) {
+  const io::Json j = io::LoadJsonFile(path);
+  const io::Node root(j, path, "");
+  const io::Node c = root.Object("coefficients");
+  LateralCoefficients l;
+  double* fields[] = {&l.a22, &l.a23, &l.a24, &l.a42, &l.a43, &l.a44,
+                      &l.b_d2, &l.b_d4, &l.b_w2, &l.b_w4, &l.b_F4};
+  for (int i = 0; i < 11; ++i) *fields[i] = c.Number(LateralCoefficients::kNames[i]);
+  l.vx = root.Number("vx", 0.0);
+  return l;
+}
+
+}  // namespace bstune
