@@ -100,6 +100,20 @@ TEST(Allocation, SimulatorRunAllocatesNothingAfterSetup) {
   EXPECT_EQ(counter.count(), 0) << "continuous";
 }
 
+TEST(Allocation, VehicleRunWithSensorsAllocatesNothing) {
+  auto j = ShippedJson("lane_keeping_80kph.json");
+  j["plant"]["vehicle"] = Source("tuning/vehicles/c_class_sedan.json");
+  j["model"]["vehicle"] = Source("tuning/vehicles/c_class_sedan.json");
+  j["sensors"] = {{"type", "vehicle"}, {"seed", 2}, {"camera", {{"dropout_probability", 0.1}}}};
+  j["timing"]["duration_s"] = 7;
+  const Simulator sim(FromJson(j));
+  Simulator::Workspace ws = sim.MakeWorkspace();
+  CountAllocations counter;
+  const RunResult r = sim.Evaluate(&ws, /*record_trace=*/true);
+  EXPECT_EQ(counter.count(), 0);
+  EXPECT_EQ(r.status, RunStatus::kCompleted);
+}
+
 TEST(Allocation, DivergingRunAllocatesNothing) {
   auto j = ShippedJson("paper_example_levant.json");
   j["controller"]["gains"]["s2d"] = {{"source", "levant"}, {"L", 100.0}};
