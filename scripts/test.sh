@@ -15,15 +15,18 @@ for arg in "$@"; do
     *) echo "usage: $0 [--no-sanitize|--sanitize-only]" >&2; exit 2 ;;
   esac
 done
-generator=()
-command -v ninja >/dev/null && generator=(-G Ninja)
+# Ninja when available, unless a build directory already chose its generator (the README's main
+# command configures build/ with CMake's default).
+generator_for() {
+  if [[ ! -f "$1/CMakeCache.txt" ]] && command -v ninja >/dev/null; then echo "-GNinja"; fi
+}
 if ((release)); then
-  cmake -S . -B build "${generator[@]}" -DCMAKE_BUILD_TYPE=Release
+  cmake -S . -B build $(generator_for build) -DCMAKE_BUILD_TYPE=Release
   cmake --build build -j "$jobs"
   ctest --test-dir build --output-on-failure -j "$jobs"
 fi
 if ((sanitize)); then
-  cmake -S . -B build-asan "${generator[@]}" -DCMAKE_BUILD_TYPE=RelWithDebInfo \
+  cmake -S . -B build-asan $(generator_for build-asan) -DCMAKE_BUILD_TYPE=RelWithDebInfo \
     -DBSTUNE_SANITIZE=ON -DBSTUNE_BUILD_BENCHMARKS=OFF
   cmake --build build-asan -j "$jobs"
   ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1 \
