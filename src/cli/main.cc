@@ -165,7 +165,10 @@ int RunIdentify(const IdentifyArgs& args) {
   using namespace bstune;
   IdentifyOptions o;
   o.mode = args.mode == "grey-box" ? IdentifyMode::kGreyBox : IdentifyMode::kFree;
-  if (!args.vehicle.empty()) o.vehicle = LoadVehicle(args.vehicle);
+  if (!args.vehicle.empty()) {
+    o.vehicle = LoadVehicle(args.vehicle);
+    o.brake_lag_s = o.vehicle->brake_lag_s;
+  }
   o.estimate_offsets = !args.no_offsets;
   o.huber = args.huber;
   o.segment_s = args.segment_s;

@@ -65,6 +65,9 @@ void Rhs(const T* c, const T* x, double delta, double psid, double F, const T* o
 struct Prepared {
   const VehicleLog* log;
   std::vector<double> dt, delta_mid, psid_mid, vx_mid;
+  // F_bs as applied: the held command through the known brake lag, at each interval's start,
+  // midpoint and end.
+  std::vector<double> F_start, F_mid, F_end;
 };
 
 // Cubic (4-point) midpoint interpolation, 4th-order accurate for smooth signals.
@@ -74,15 +77,28 @@ double Midpoint(const std::vector<double>& u, size_t k) {
   return 0.5 * (u[k] + u[k + 1]);
 }
 
-Prepared Prepare(const VehicleLog& log) {
+Prepared Prepare(const VehicleLog& log, double brake_lag_s = 0.0) {
   Prepared p;
   p.log = &log;
   const size_t n = log.size();
+  double applied = n > 0 ? log.F_bs[0] : 0.0;
   for (size_t k = 0; k + 1 < n; ++k) {
-    p.dt.push_back(log.t[k + 1] - log.t[k]);
+    const double h = log.t[k + 1] - log.t[k];
+    p.dt.push_back(h);
     p.delta_mid.push_back(Midpoint(log.delta, k));
     p.psid_mid.push_back(Midpoint(log.psi_dot_des, k));
     p.vx_mid.push_back(0.5 * (log.vx[k] + log.vx[k + 1]));
+    const double cmd = log.F_bs[k];
+    if (brake_lag_s > 0.0) {
+      p.F_start.push_back(applied);
+      p.F_mid.push_back(cmd + (applied - cmd) * std::exp(-0.5 * h / brake_lag_s));
+      applied = cmd + (applied - cmd) * std::exp(-h / brake_lag_s);
+      p.F_end.push_back(applied);
+    } else {
+      p.F_start.push_back(cmd);
+      p.F_mid.push_back(cmd);
+      p.F_end.push_back(cmd);
+    }
   }
   return p;
 }
@@ -92,15 +108,14 @@ template <class T>
 void Step(const Prepared& p, size_t k, const T* c, const T* off, T* x) {
   const VehicleLog& L = *p.log;
   const double h = p.dt[k];
-  const double F = L.F_bs[k];  // held over the interval
   T k1[4], k2[4], k3[4], k4[4], tmp[4];
-  Rhs(c, x, L.delta[k], L.psi_dot_des[k], F, off, k1);
+  Rhs(c, x, L.delta[k], L.psi_dot_des[k], p.F_start[k], off, k1);
   for (int i = 0; i < 4; ++i) tmp[i] = x[i] + 0.5 * h * k1[i];
-  Rhs(c, tmp, p.delta_mid[k], p.psid_mid[k], F, off, k2);
+  Rhs(c, tmp, p.delta_mid[k], p.psid_mid[k], p.F_mid[k], off, k2);
   for (int i = 0; i < 4; ++i) tmp[i] = x[i] + 0.5 * h * k2[i];
-  Rhs(c, tmp, p.delta_mid[k], p.psid_mid[k], F, off, k3);
+  Rhs(c, tmp, p.delta_mid[k], p.psid_mid[k], p.F_mid[k], off, k3);
   for (int i = 0; i < 4; ++i) tmp[i] = x[i] + h * k3[i];
-  Rhs(c, tmp, L.delta[k + 1], L.psi_dot_des[k + 1], F, off, k4);
+  Rhs(c, tmp, L.delta[k + 1], L.psi_dot_des[k + 1], p.F_end[k], off, k4);
   for (int i = 0; i < 4; ++i) x[i] += (h / 6.0) * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i]);
 }
 
@@ -301,7 +316,26 @@ IdentifiedModel Identify(const std::vector<VehicleLog>& logs,
     return spread > floor && spread > 5.0 * NoiseStd(views);
   };
   const bool delta_excited = excited(deltas, 1e-5);
-  const bool psid_excited = excited(psids, 1e-5);
+  // ψ̇_des comes from the camera's curvature: count it as excited only if its 1 s moving average
+  // keeps most of its spread (real curvature), not if it is frame-to-frame noise.
+  auto low_frequency = [&](const std::vector<const std::vector<double>*>& u) {
+    std::vector<std::vector<double>> smooth(u.size());
+    std::vector<const std::vector<double>*> views;
+    for (size_t i = 0; i < u.size(); ++i) {
+      const VehicleLog& l = logs[i];
+      const double dt = (l.t.back() - l.t.front()) / std::max<size_t>(1, l.size() - 1);
+      const size_t w = std::max<size_t>(1, static_cast<size_t>(1.0 / dt));
+      double acc = 0.0;
+      for (size_t k = 0; k < u[i]->size(); ++k) {
+        acc += (*u[i])[k];
+        if (k >= w) acc -= (*u[i])[k - w];
+        if (k + 1 >= w) smooth[i].push_back(acc / w);
+      }
+      views.push_back(&smooth[i]);
+    }
+    return StdOf(views) > 0.5 * StdOf(u);
+  };
+  const bool psid_excited = excited(psids, 1e-5) && low_frequency(psids);
   const bool force_excited = StdOf(forces) > 1.0;  // a command: no sensor noise
   if (!grey && StdOf(speeds) > 0.05 * result.vx) {
     result.warnings.push_back(
@@ -398,6 +432,19 @@ IdentifiedModel Identify(const std::vector<VehicleLog>& logs,
     if (!psid_excited) theta_free[kBw2] = prior[kBw2], theta_free[kBw4] = prior[kBw4];
     if (!force_excited) theta_free[kBF4] = prior[kBF4];
   }
+  // With the vehicle known, free mode starts from the (better conditioned) grey-box estimate.
+  if (!grey && opt.vehicle) {
+    IdentifyOptions g = opt;
+    g.mode = IdentifyMode::kGreyBox;
+    const IdentifiedModel start_model = Identify(logs, {}, g);
+    const std::array<double, 11> v = start_model.coefficients.Values();
+    for (int i = 0; i < kNumCoefficients; ++i) {
+      if (std::isfinite(v[i])) theta_free[i] = v[i];
+    }
+    for (size_t li = 0; li < logs.size() && li < start_model.fits.size(); ++li) {
+      offsets[li] = start_model.fits[li].offsets;
+    }
+  }
   std::array<double, 3> theta_grey{};
   if (grey) {
     const VehicleParams& v = *opt.vehicle;
@@ -417,7 +464,7 @@ IdentifiedModel Identify(const std::vector<VehicleLog>& logs,
   const int P = grey ? 3 : kNumCoefficients;
   std::vector<Prepared> prepared;
   prepared.reserve(logs.size());
-  for (const VehicleLog& l : logs) prepared.push_back(Prepare(l));
+  for (const VehicleLog& l : logs) prepared.push_back(Prepare(l, opt.brake_lag_s));
   std::vector<std::vector<std::array<double, 4>>> x0s(logs.size());
   // Weights: pass 1 scales each output by its spread over the logs; pass 2 by the RMS of its own
   // residuals after pass 1 (maximum likelihood with an unknown variance per output), which also

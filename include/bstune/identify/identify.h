@@ -32,6 +32,9 @@ struct IdentifyOptions {
   /// coefficients the data cannot identify.
   std::optional<VehicleParams> vehicle;
   bool estimate_offsets = true;
+  /// Known first-order lag of the brake actuator [s] between the logged F_bs command and the
+  /// force; 0 = none. `bstune identify` takes it from the vehicle's brakes.lag_s.
+  double brake_lag_s = 0.0;
   bool huber = false;
   double huber_scale = 3.0;  ///< in units of the measurement noise std
   double segment_s = 2.0;    ///< multiple-shooting segment length [s]
