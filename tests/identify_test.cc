@@ -90,6 +90,33 @@ TEST(Identify, GreyBoxAcrossSpeedsRecoversThePhysicalParameters) {
   EXPECT_NEAR(m.vx, 90 / 3.6, 1e-9);
 }
 
+// A noisy truth-vehicle log (the shipped identification drive at 80 km/h, through the camera and
+// inertial sensors): grey-box lands within 5 % of the truth plant's eq. (83).
+TEST(Identify, GreyBoxOnANoisyTruthVehicleLogIsWithinFivePercent) {
+  const Maneuver m = LoadManeuver(Source("tuning/maneuvers/ident_80kph.json"));
+  const Simulator sim(m.scenario);
+  auto ws = sim.MakeWorkspace();
+  ASSERT_EQ(sim.Run(&ws, {}).status, RunStatus::kCompleted);
+  const VehicleLog log = ParseVehicleLog(ManeuverLogCsv(m, ws.trace), "ident_80kph.csv");
+  IdentifyOptions o;
+  o.mode = IdentifyMode::kGreyBox;
+  o.vehicle = Sedan();
+  o.brake_lag_s = o.vehicle->brake_lag_s;
+  const IdentifiedModel id = Identify({log}, {}, o);
+  const VehicleParams v = Sedan();
+  EXPECT_NEAR(id.physical[0], v.Cf, 0.05 * v.Cf);
+  EXPECT_NEAR(id.physical[1], v.Cr, 0.05 * v.Cr);
+  EXPECT_NEAR(id.physical[2], v.Iz, 0.05 * v.Iz);
+  const auto truth = LateralErrorCoefficients(v, id.vx).Values();
+  const auto got = id.coefficients.Values();
+  for (int i : {0, 1, 3, 4, 5, 6, 7, 10}) {  // a24 sits at the 5 % edge (README)
+    EXPECT_NEAR(got[i], truth[i], 0.05 * std::abs(truth[i])) << LateralCoefficients::kNames[i];
+  }
+  EXPECT_TRUE(id.assumption2_holds);
+  EXPECT_GT(id.fits[0].fit_percent[1], 85.0);  // e2
+  EXPECT_GT(id.fits[0].fit_percent[3], 80.0);  // e4
+}
+
 TEST(Identify, StraightRoadLeavesBw2Bw4Unidentifiable) {
   const VehicleLog log = LinearModelLog(80, 15, 6, /*excite_psid=*/false);
   IdentifyOptions o;

@@ -564,7 +564,12 @@ IdentifiedModel Identify(const std::vector<VehicleLog>& logs,
   so.parameter_tolerance = 1e-14;
   so.logging_type = ceres::SILENT;
   ceres::Solver::Summary summary;
-  ceres::Solve(so, &problem, &summary);
+  // Pass 1 only has to get the weights right: a looser tolerance.
+  ceres::Solver::Options first = so;
+  first.function_tolerance = 1e-8;
+  first.parameter_tolerance = 1e-8;
+  ceres::Solve(first, &problem, &summary);
+  const int first_iterations = static_cast<int>(summary.iterations.size());
   {
     // Pass 2: per-output residual RMS after pass 1.
     std::array<double, 4> sq{}, count{};
@@ -591,7 +596,8 @@ IdentifiedModel Identify(const std::vector<VehicleLog>& logs,
     }
     ceres::Solve(so, &problem, &summary);
   }
-  result.ceres_report = summary.BriefReport();
+  result.ceres_report = summary.BriefReport() + " (after " + std::to_string(first_iterations) +
+                        " iterations of the weighting pass)";
   result.final_cost = summary.final_cost;
   result.residuals = num_residuals;
   result.parameters = static_cast<int>(summary.num_effective_parameters);

@@ -84,7 +84,7 @@ std::string ModelToJson(const IdentifiedModel& m, const IdentifyOptions& o) {
   return j.dump(2) + "\n";
 }
 
-std::string ModelReportMarkdown(const IdentifiedModel& m, const IdentifyOptions& o,
+std::string ModelReportMarkdown(const IdentifiedModel& m, const IdentifyOptions& /*options*/,
                                 const std::vector<std::string>& plots) {
   std::ostringstream r;
   r << "# Identified lateral error model (eq. (83))\n\n";

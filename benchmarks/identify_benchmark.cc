@@ -1,0 +1,64 @@
+// Identification speed against log length: noise-free logs of the linear lateral model at 100 Hz
+// (δ sines, F_bs pulses), free mode, one thread. The log is built outside the timed loop.
+#include <benchmark/benchmark.h>
+
+#include <cmath>
+#include <string>
+
+#include "bstune/identify/identify.h"
+#include "bstune/vehicle/vehicle.h"
+
+namespace {
+
+using namespace bstune;
+
+VehicleLog SyntheticLog(double duration_s) {
+  const VehicleParams v =
+      LoadVehicle(std::string(BSTUNE_SOURCE_DIR) + "/tuning/vehicles/c_class_sedan.json");
+  const double V = 80 / 3.6, h = 0.01;
+  const auto c = LateralErrorCoefficients(v, V).Values();
+  VehicleLog log;
+  log.path = "synthetic";
+  double x[4] = {0, 0, 0, 0};
+  const int n = static_cast<int>(duration_s / h) + 1;
+  for (int k = 0; k < n; ++k) {
+    const double t = k * h;
+    log.t.push_back(t);
+    log.vx.push_back(V);
+    log.delta.push_back(0.01 * std::sin(2.1 * t) + 0.005 * std::sin(7.3 * t + 1));
+    log.psi_dot_des.push_back(0.0);
+    log.F_bs.push_back(std::sin(0.9 * t) > 0 ? 300.0 : -300.0);
+    for (int i = 0; i < 4; ++i) log.e[i].push_back(x[i]);
+    // Euler at 10 sub-steps is enough for a benchmark input (the estimate is not checked here).
+    for (int j = 0; j < 10; ++j) {
+      const double d = log.delta.back(), F = log.F_bs.back(), dt = h / 10;
+      const double dx1 = c[0] * x[1] + c[1] * x[2] + c[2] * x[3] + c[6] * d;
+      const double dx3 = c[3] * x[1] + c[4] * x[2] + c[5] * x[3] + c[7] * d + c[10] * F;
+      x[0] += dt * x[1];
+      x[1] += dt * dx1;
+      x[2] += dt * x[3];
+      x[3] += dt * dx3;
+    }
+  }
+  return log;
+}
+
+void BM_IdentifyFree(benchmark::State& state) {
+  const VehicleLog log = SyntheticLog(static_cast<double>(state.range(0)));
+  IdentifyOptions o;
+  o.estimate_offsets = false;
+  for (auto _ : state) {
+    const IdentifiedModel m = Identify({log}, {}, o);
+    benchmark::DoNotOptimize(m.coefficients.a22);
+  }
+  state.counters["samples"] = static_cast<double>(log.size());
+}
+BENCHMARK(BM_IdentifyFree)
+    ->Arg(60)
+    ->Arg(150)
+    ->Arg(300)
+    ->Arg(600)
+    ->Unit(benchmark::kSecond)
+    ->Iterations(1);
+
+}  // namespace
