@@ -3,7 +3,6 @@
 
 #include <filesystem>
 #include <fstream>
-#include <regex>
 #include <sstream>
 
 #include "test_support.h"
@@ -232,10 +231,15 @@ TEST(Cli, HelpDescribesSimulate) {
 // The README's second set-up command is what CI runs (.ci/run), unchanged.
 TEST(Repository, CiRunsTheReadmeTestCommand) {
   const std::string readme = Slurp(Source("README.md"));
-  std::regex block("```(?:sh|bash)\\n([^`]*)```");
+  // The ```sh blocks, in order.
   std::vector<std::string> commands;
-  for (std::sregex_iterator it(readme.begin(), readme.end(), block), end; it != end; ++it) {
-    commands.push_back((*it)[1].str());
+  for (size_t pos = readme.find("```sh\n"); pos != std::string::npos;
+       pos = readme.find("```sh\n", pos)) {
+    const size_t begin = pos + 6;
+    const size_t end = readme.find("```", begin);
+    if (end == std::string::npos) break;
+    commands.push_back(readme.substr(begin, end - begin));
+    pos = end + 3;
   }
   ASSERT_GE(commands.size(), 2u);
   std::string test_command = commands[1];
