@@ -29,6 +29,10 @@ endif()
 if(BSTUNE_SANITIZE)
   add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
   add_link_options(-fsanitize=address,undefined)
+  # Eigen switches to its own aligned allocator under ASan, while Debian's prebuilt libceres.a uses
+  # malloc/free directly: mixing the two instantiations frees a pointer malloc never returned.
+  # ASan's malloc is 16-byte aligned on x86-64, so keep Eigen on malloc like libceres.a.
+  add_compile_definitions(EIGEN_MALLOC_ALREADY_ALIGNED=1)
 endif()
 
 add_library(bstune
