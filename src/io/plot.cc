@@ -50,22 +50,35 @@ std::string Quote(const std::string& s) {
   return q + "\"";
 }
 
+// A gnuplot script of multi-panel PNG figures over trace.csv: the common prelude, and one
+// `Begin` per figure (its file is written as NAME.png.tmp and renamed by RunGnuplot).
+struct FigureScript {
+  explicit FigureScript(const std::string& title) : title(title) {
+    gp << "set datafile separator ','\n"
+          "set terminal pngcairo size 900,650 enhanced font 'DejaVu Sans,10'\n"
+          "set grid\nset key top right opaque box\nset xlabel 'time [s]'\n"
+          "f = 'trace.csv'\n";
+  }
+  void Begin(const std::string& file, int panels, const std::string& caption) {
+    files.push_back(file);
+    gp << "set output '" << file << ".tmp'\n"
+       << "set multiplot layout " << panels << ",1 title " << Quote(title + " — " + caption)
+       << " noenhanced\n";
+  }
+  std::string title;
+  std::ostringstream gp;
+  std::vector<std::string> files;
+};
+
 }  // namespace
 
 std::vector<std::string> PlotPaperFigures(const std::filesystem::path& dir, const Trace& trace,
                                           int n, int r, const std::string& title) {
   auto col = [&](const std::string& name) { return std::to_string(trace.Column(name) + 1); };
-  std::ostringstream gp;
-  gp << "set datafile separator ','\n"
-        "set terminal pngcairo size 900,650 enhanced font 'DejaVu Sans,10'\n"
-        "set grid\nset key top right opaque box\nset xlabel 'time [s]'\n"
-        "f = 'trace.csv'\n";
-  std::vector<std::string> files;
+  FigureScript script(title);
+  std::ostringstream& gp = script.gp;
   auto begin = [&](const std::string& file, int panels, const std::string& caption) {
-    files.push_back(file);
-    gp << "set output '" << file << ".tmp'\n"
-       << "set multiplot layout " << panels << ",1 title " << Quote(title + " — " + caption)
-       << " noenhanced\n";
+    script.Begin(file, panels, caption);
   };
   auto line = [&](const std::string& y, const std::string& label, const std::string& style) {
     return "f every ::1 using " + col("t") + ":" + col(y) + " with lines " + style + " title " +
@@ -101,24 +114,18 @@ std::vector<std::string> PlotPaperFigures(const std::filesystem::path& dir, cons
   gp << "set ylabel 'u'\nplot " << line("u", "u", "lw 2");
   if (trace.HasColumn("u_applied")) gp << ", " << line("u_applied", "u applied", "dt 2 lw 1");
   gp << "\nunset multiplot\nunset output\n";
-  RunGnuplot(dir, gp.str(), files);
-  return files;
+  RunGnuplot(dir, gp.str(), script.files);
+  return script.files;
 }
 
 std::vector<std::string> PlotVehicleFigures(const std::filesystem::path& dir, const Trace& trace,
                                             bool with_no_dbc, const std::string& title) {
   auto col = [&](const std::string& name) { return std::to_string(trace.Column(name) + 1); };
-  std::ostringstream gp;
-  gp << "set datafile separator ','\n"
-        "set terminal pngcairo size 900,650 enhanced font 'DejaVu Sans,10'\n"
-        "set grid\nset key top right opaque box\nset xlabel 'time [s]'\n"
-        "f = 'trace.csv'\ng = 'trace_no_dbc.csv'\n";
-  std::vector<std::string> files;
+  FigureScript script(title);
+  std::ostringstream& gp = script.gp;
+  gp << "g = 'trace_no_dbc.csv'\n";
   auto begin = [&](const std::string& file, int panels, const std::string& caption) {
-    files.push_back(file);
-    gp << "set output '" << file << ".tmp'\n"
-       << "set multiplot layout " << panels << ",1 title " << Quote(title + " — " + caption)
-       << " noenhanced\n";
+    script.Begin(file, panels, caption);
   };
   auto line = [&](const std::string& file, const std::string& x, const std::string& y,
                   const std::string& scale, const std::string& label, const std::string& style) {
@@ -146,8 +153,8 @@ std::vector<std::string> PlotVehicleFigures(const std::filesystem::path& dir, co
      << "\nset ylabel 'd_2 estimate'\nplot "
      << line("f", t, col("d2_hat"), "", "DOB estimate of d_2", "lw 2")
      << "\nunset multiplot\nunset output\n";
-  RunGnuplot(dir, gp.str(), files);
-  return files;
+  RunGnuplot(dir, gp.str(), script.files);
+  return script.files;
 }
 
 }  // namespace bstune
