@@ -1,7 +1,5 @@
 #include "bstune/control/backstepping_controller.h"
 
-#include "bstune/control/levant_differentiator.h"
-
 #include <cmath>
 #include <string>
 
@@ -11,8 +9,15 @@ struct BacksteppingController::Work {
   double f_r = 0.0;
   double f_n = 0.0;
   double g = 0.0;
+  double s2 = 0.0;      // eq. (18)
   double drift1 = 0.0;  // f_r + s₂: the model's ẋ_r without d₁
 };
+
+void BacksteppingController::EvaluateModel(const Input& in, Work* work) const noexcept {
+  model_->Evaluate(in.x, in.w, in.t, &work->f_r, &work->f_n, &work->g);
+  work->s2 = model_->VirtualInput(in.x);
+  work->drift1 = work->f_r + work->s2;
+}
 
 BacksteppingController::BacksteppingController(const CoupledModel& model, const Gains& gains,
                                                const ControllerOptions& options)
@@ -47,7 +52,7 @@ BacksteppingController::BacksteppingController(const CoupledModel& model, const 
 
 void BacksteppingController::Reset(State* state) const { *state = State{}; }
 
-// e₀…e_r, s₁, s₂, s₂d at the input, for given e₀ and d̂₁; work holds f_r, f_n, g there.
+// e₀…e_r, s₁, s₂, s₂d at the input, for given e₀ and d̂₁; work is EvaluateModel's.
 void BacksteppingController::Surfaces(const Input& in, double e0, double d1_hat, Work* work,
                                       Output* out) const noexcept {
   const double* x = in.x;
@@ -57,8 +62,7 @@ void BacksteppingController::Surfaces(const Input& in, double e0, double d1_hat,
   double s1 = out->e[r_];
   for (int i = 0; i < r_; ++i) s1 += sigma_[i] * out->e[i];  // eq. (16)
   out->s1 = s1;
-  out->s2 = model_->VirtualInput(x);  // eq. (18)
-  work->drift1 = work->f_r + out->s2;
+  out->s2 = work->s2;
   double sigma_e = 0.0;
   for (int i = 0; i < r_; ++i) sigma_e += sigma_[i] * out->e[i + 1];
   out->s2d = -work->f_r + y[r_] - d1_hat - sigma_e - gains_.k_s1 * s1;  // eq. (45)
@@ -128,8 +132,8 @@ void BacksteppingController::Step(const Input& in, State* st, Output* out) const
   if (st->started) st->e0 += 0.5 * T * (st->e1_prev + e1);
 
   Work work;
-  model_->Evaluate(x, in.w, in.t, &work.f_r, &work.f_n, &work.g);
-  const double drift1 = work.f_r + model_->VirtualInput(x);
+  EvaluateModel(in, &work);
+  const double drift1 = work.drift1;
 
   // DOB with auxiliary states, eqs. (7)–(8), discretised exactly in the error dynamics.
   if (!st->started) {
@@ -154,19 +158,17 @@ void BacksteppingController::Step(const Input& in, State* st, Output* out) const
       out->s2d_dot = ModelS2dDot(in, work, *out);
       break;
     case S2dSourceKind::kDifference: {
-      const double raw = st->started ? (out->s2d - st->src0) / T : 0.0;
-      st->src1 = st->started ? alpha_tau_ * st->src1 + (1.0 - alpha_tau_) * raw : 0.0;
-      st->src0 = out->s2d;
-      out->s2d_dot = st->src1;
+      const double raw = st->started ? (out->s2d - st->s2d_prev) / T : 0.0;
+      st->s2d_dot_filtered =
+          st->started ? alpha_tau_ * st->s2d_dot_filtered + (1.0 - alpha_tau_) * raw : 0.0;
+      st->s2d_prev = out->s2d;
+      out->s2d_dot = st->s2d_dot_filtered;
       break;
     }
     case S2dSourceKind::kLevant: {
       const S2dSource& lv = gains_.s2d;
       const LevantDifferentiator diff{lv.L, lv.lambda0, lv.lambda1};
-      LevantDifferentiator::State ds{st->started, st->src0, st->src1};
-      out->s2d_dot = diff.Step(out->s2d, T, lv.substeps, &ds);
-      st->src0 = ds.z0;
-      st->src1 = ds.z1;
+      out->s2d_dot = diff.Step(out->s2d, T, lv.substeps, &st->levant);
       break;
     }
   }
@@ -197,7 +199,7 @@ void BacksteppingController::ContinuousInitialState(const Input& in, double* z) 
   z[3] = 0.0;                                            // φ₂
   Work work;
   Output out;
-  model_->Evaluate(in.x, in.w, in.t, &work.f_r, &work.f_n, &work.g);
+  EvaluateModel(in, &work);
   Surfaces(in, 0.0, options_.d1_hat0, &work, &out);
   z[4] = out.s2d;  // difference: filter state; levant: z₀
   z[5] = 0.0;      // levant: z₁
@@ -213,7 +215,7 @@ void BacksteppingController::ContinuousDerivatives(const Input& in, const double
   const double d1_hat = xi1 + x[r_ - 1] / gains_.eps1;  // eq. (7)
   const double d2_hat = xi2 + x[n_ - 1] / gains_.eps2;
   Work work;
-  model_->Evaluate(x, in.w, in.t, &work.f_r, &work.f_n, &work.g);
+  EvaluateModel(in, &work);
   Surfaces(in, e0, d1_hat, &work, out);
   out->d2_hat = d2_hat;
   out->phi2 = z[3];

@@ -142,7 +142,7 @@ T Robust(const T& r, double delta) {
 }
 
 // Simulates a segment and writes its residuals; shared by the two cost functors.
-template <int P, class T>
+template <class T>
 void SegmentResiduals(const SegmentSpec& s, const T* theta, const T* x0, const T* off,
                       const T* x_next, T* r) {
   const Prepared& p = *s.log;
@@ -170,25 +170,40 @@ void SegmentResiduals(const SegmentSpec& s, const T* theta, const T* x0, const T
   }
 }
 
-template <int P>
 struct SegmentCostWithNext {
   SegmentSpec s;
   template <class T>
   bool operator()(const T* theta, const T* x0, const T* off, const T* x_next, T* r) const {
-    SegmentResiduals<P>(s, theta, x0, off, x_next, r);
+    SegmentResiduals(s, theta, x0, off, x_next, r);
     return true;
   }
 };
 
-template <int P>
 struct SegmentCostLast {
   SegmentSpec s;
   template <class T>
   bool operator()(const T* theta, const T* x0, const T* off, T* r) const {
-    SegmentResiduals<P>(s, theta, x0, off, static_cast<const T*>(nullptr), r);
+    SegmentResiduals(s, theta, x0, off, static_cast<const T*>(nullptr), r);
     return true;
   }
 };
+
+// Adds one segment's residual block; P is the size of θ (11 free, 3 grey-box).
+template <int P>
+void AddSegment(ceres::Problem* problem, const SegmentSpec& s, int num_residuals, double* theta,
+                double* x0, double* offsets, double* x_next) {
+  if (s.has_next) {
+    problem->AddResidualBlock(
+        new ceres::AutoDiffCostFunction<SegmentCostWithNext, ceres::DYNAMIC, P, 4, 2, 4>(
+            new SegmentCostWithNext{s}, num_residuals),
+        nullptr, theta, x0, offsets, x_next);
+  } else {
+    problem->AddResidualBlock(
+        new ceres::AutoDiffCostFunction<SegmentCostLast, ceres::DYNAMIC, P, 4, 2>(
+            new SegmentCostLast{s}, num_residuals),
+        nullptr, theta, x0, offsets);
+  }
+}
 
 int NumResiduals(const SegmentSpec& s) { return 4 * static_cast<int>(s.k1 - s.k0) + 4; }
 
@@ -258,8 +273,9 @@ double FitPercent(const std::vector<double>& measured, const std::vector<double>
 std::array<std::vector<double>, 4> SimulateLateralModel(const LateralCoefficients& lc,
                                                         const VehicleLog& log,
                                                         std::array<double, 2> offsets,
-                                                        const std::array<double, 4>& x0) {
-  const Prepared p = Prepare(log);
+                                                        const std::array<double, 4>& x0,
+                                                        double brake_lag_s) {
+  const Prepared p = Prepare(log, brake_lag_s);
   const std::array<double, 11> c = lc.Values();
   std::array<std::vector<double>, 4> out;
   double x[4] = {x0[0], x0[1], x0[2], x0[3]};
@@ -281,17 +297,14 @@ IdentifiedModel Identify(const std::vector<VehicleLog>& logs,
   }
   IdentifiedModel result;
   result.mode = opt.mode;
+  result.brake_lag_s = opt.brake_lag_s;
   const bool grey = opt.mode == IdentifyMode::kGreyBox;
 
   // Speeds, noise, excitation.
   double vx_sum = 0;
   for (const VehicleLog& l : logs) vx_sum += l.MeanSpeed();
   result.vx = vx_sum / logs.size();
-  for (int i = 0; i < 4; ++i) {
-    std::vector<const std::vector<double>*> s;
-    for (const VehicleLog& l : logs) s.push_back(&l.e[i]);
-    result.noise_std[i] = NoiseStd(s);
-  }
+  result.noise_std.fill(kNaN);  // set from the residuals after the weighting pass
   std::vector<const std::vector<double>*> deltas, psids, forces, speeds;
   for (const VehicleLog& l : logs) {
     deltas.push_back(&l.delta);
@@ -373,7 +386,6 @@ IdentifiedModel Identify(const std::vector<VehicleLog>& logs,
     if (psid_excited) cols2.push_back(kBw2), cols4.push_back(kBw4);
     if (force_excited) cols4.push_back(kBF4);
     const int n_off = opt.estimate_offsets ? static_cast<int>(logs.size()) : 0;
-    std::vector<std::array<double, 8>> rows;
     size_t total = 0;
     for (const VehicleLog& l : logs) total += l.size() - 2;
     Eigen::MatrixXd X2(total, cols2.size() + n_off), X4(total, cols4.size() + n_off);
@@ -504,30 +516,12 @@ IdentifiedModel Identify(const std::vector<VehicleLog>& logs,
       num_residuals += nr;
       specs.push_back(s);
       spec_blocks.push_back({li, j});
+      double* x_next = s.has_next ? x0s[li][j + 1].data() : nullptr;
       if (grey) {
-        if (s.has_next) {
-          problem.AddResidualBlock(
-              new ceres::AutoDiffCostFunction<SegmentCostWithNext<3>, ceres::DYNAMIC, 3, 4, 2, 4>(
-                  new SegmentCostWithNext<3>{s}, nr),
-              nullptr, theta, x0s[li][j].data(), offsets[li].data(), x0s[li][j + 1].data());
-        } else {
-          problem.AddResidualBlock(
-              new ceres::AutoDiffCostFunction<SegmentCostLast<3>, ceres::DYNAMIC, 3, 4, 2>(
-                  new SegmentCostLast<3>{s}, nr),
-              nullptr, theta, x0s[li][j].data(), offsets[li].data());
-        }
+        AddSegment<3>(&problem, s, nr, theta, x0s[li][j].data(), offsets[li].data(), x_next);
       } else {
-        if (s.has_next) {
-          problem.AddResidualBlock(
-              new ceres::AutoDiffCostFunction<SegmentCostWithNext<11>, ceres::DYNAMIC, 11, 4, 2, 4>(
-                  new SegmentCostWithNext<11>{s}, nr),
-              nullptr, theta, x0s[li][j].data(), offsets[li].data(), x0s[li][j + 1].data());
-        } else {
-          problem.AddResidualBlock(
-              new ceres::AutoDiffCostFunction<SegmentCostLast<11>, ceres::DYNAMIC, 11, 4, 2>(
-                  new SegmentCostLast<11>{s}, nr),
-              nullptr, theta, x0s[li][j].data(), offsets[li].data());
-        }
+        AddSegment<kNumCoefficients>(&problem, s, nr, theta, x0s[li][j].data(), offsets[li].data(),
+                                     x_next);
       }
     }
     if (!opt.estimate_offsets) {
@@ -582,8 +576,8 @@ IdentifiedModel Identify(const std::vector<VehicleLog>& logs,
       const auto [li, j] = spec_blocks[b];
       one.k1 = specs[b].has_next ? specs[b].k1 - 1 : specs[b].k1;
       std::vector<double> r(static_cast<size_t>(4 * (one.k1 - one.k0 + 1)));
-      SegmentResiduals<0>(one, theta, x0s[li][j].data(), offsets[li].data(),
-                          static_cast<const double*>(nullptr), r.data());
+      SegmentResiduals(one, theta, x0s[li][j].data(), offsets[li].data(),
+                       static_cast<const double*>(nullptr), r.data());
       for (size_t k = 0; k < r.size(); ++k) {
         sq[k % 4] += r[k] * r[k];
         count[k % 4] += 1;
@@ -702,7 +696,8 @@ IdentifiedModel Identify(const std::vector<VehicleLog>& logs,
       PhysicalCoefficients(theta_grey.data(), *opt.vehicle, f.mean_speed, values);
       c = FromArray(values, f.mean_speed);
     }
-    const auto sim = SimulateLateralModel(c, l, off, {l.e[0][0], l.e[1][0], l.e[2][0], l.e[3][0]});
+    const auto sim = SimulateLateralModel(c, l, off, {l.e[0][0], l.e[1][0], l.e[2][0], l.e[3][0]},
+                                          opt.brake_lag_s);
     double mean = 0;
     for (int i = 0; i < 4; ++i) {
       f.fit_percent[i] = FitPercent(l.e[i], sim[i]);

@@ -14,7 +14,7 @@ namespace bstune {
 
 namespace {
 using nlohmann::json;
-json Num(double v) { return std::isfinite(v) ? json(v) : json(); }
+const auto Num = io::JsonNumber;
 std::string Fmt(double v, const char* f = "%.6g") {
   if (!std::isfinite(v)) return "—";
   char b[64];
@@ -29,6 +29,7 @@ std::string ModelToJson(const IdentifiedModel& m, const IdentifyOptions& o) {
   j["bstune_version"] = kVersion;
   j["mode"] = m.mode == IdentifyMode::kFree ? "free" : "grey-box";
   j["vx"] = m.vx;
+  j["brake_lag_s"] = m.brake_lag_s;
   const auto values = m.coefficients.Values();
   json c, s;
   for (int i = 0; i < 11; ++i) {
@@ -54,8 +55,11 @@ std::string ModelToJson(const IdentifiedModel& m, const IdentifyOptions& o) {
     }
     j["correlation"] = {{"order", {"Cf", "Cr", "Iz"}}, {"matrix", corr}};
     if (o.vehicle) {
-      j["known"] = {{"vehicle", o.vehicle->name}, {"m", o.vehicle->m}, {"lf", o.vehicle->lf},
-                    {"lr", o.vehicle->lr}, {"tw", o.vehicle->tw}};
+      j["known"] = {{"vehicle", o.vehicle->name},
+                    {"m", o.vehicle->m},
+                    {"lf", o.vehicle->lf},
+                    {"lr", o.vehicle->lr},
+                    {"tw", o.vehicle->tw}};
     }
   }
   j["noise_std"] = {m.noise_std[0], m.noise_std[1], m.noise_std[2], m.noise_std[3]};
@@ -78,9 +82,12 @@ std::string ModelToJson(const IdentifiedModel& m, const IdentifyOptions& o) {
                       {"margin", Num(m.assumption2_margin)},
                       {"confident", m.assumption2_confident}};
   j["warnings"] = m.warnings;
-  j["ceres"] = {{"report", m.ceres_report}, {"final_cost", m.final_cost},
-                {"residuals", m.residuals},  {"parameters", m.parameters},
-                {"rank_deficient", m.covariance_rank_deficient}, {"time_s", m.time_s}};
+  j["ceres"] = {{"report", m.ceres_report},
+                {"final_cost", m.final_cost},
+                {"residuals", m.residuals},
+                {"parameters", m.parameters},
+                {"rank_deficient", m.covariance_rank_deficient},
+                {"time_s", m.time_s}};
   return j.dump(2) + "\n";
 }
 
@@ -88,7 +95,8 @@ std::string ModelReportMarkdown(const IdentifiedModel& m, const IdentifyOptions&
                                 const std::vector<std::string>& plots) {
   std::ostringstream r;
   r << "# Identified lateral error model (eq. (83))\n\n";
-  r << "Mode: " << (m.mode == IdentifyMode::kFree ? "free (11 coefficients)" : "grey-box (Cf, Cr, Iz)")
+  r << "Mode: "
+    << (m.mode == IdentifyMode::kFree ? "free (11 coefficients)" : "grey-box (Cf, Cr, Iz)")
     << "; coefficients at v_x = " << Fmt(m.vx, "%.4g") << " m/s (" << Fmt(m.vx * 3.6, "%.4g")
     << " km/h); " << m.residuals << " residuals, " << m.parameters << " parameters; "
     << Fmt(m.time_s, "%.3g") << " s.\n\n";
@@ -102,8 +110,7 @@ std::string ModelReportMarkdown(const IdentifiedModel& m, const IdentifyOptions&
   for (int i = 0; i < 11; ++i) {
     r << "| " << LateralCoefficients::kNames[i] << " | " << Fmt(values[i]) << " | "
       << (m.identifiable[i] ? Fmt(m.std[i], "%.3g") : "not identifiable") << " | "
-      << (m.identifiable[i] ? Fmt(100 * m.std[i] / std::abs(values[i]), "%.3g %%") : "—")
-      << " |\n";
+      << (m.identifiable[i] ? Fmt(100 * m.std[i] / std::abs(values[i]), "%.3g %%") : "—") << " |\n";
   }
   if (m.mode == IdentifyMode::kGreyBox) {
     r << "\n## Physical parameters\n\n| | value | std |\n|---|---|---|\n";
@@ -122,9 +129,11 @@ std::string ModelReportMarkdown(const IdentifiedModel& m, const IdentifyOptions&
   r << "\n## Assumption 2\n\n"
     << (m.assumption2_holds ? "Holds" : "**Fails**") << " (a24 s + a23: margin "
     << Fmt(m.assumption2_margin, "%.4g") << " 1/s)"
-    << (m.assumption2_confident ? ", with confidence (a24 − 3 std > 0)." : ", **not with confidence**.")
+    << (m.assumption2_confident ? ", with confidence (a24 − 3 std > 0)."
+                                : ", **not with confidence**.")
     << "\n\n## Fit (NRMSE, pure simulation from the first sample)\n\n"
-    << "| log | role | speed [km/h] | e1 | e2 | e3 | e4 | mean |\n|---|---|---|---|---|---|---|---|\n";
+    << "| log | role | speed [km/h] | e1 | e2 | e3 | e4 | mean "
+       "|\n|---|---|---|---|---|---|---|---|\n";
   for (const LogFit& f : m.fits) {
     r << "| " << f.path << " | " << (f.validation ? "validation" : "estimation") << " | "
       << Fmt(f.mean_speed * 3.6, "%.4g");
@@ -144,7 +153,8 @@ std::vector<std::string> PlotModelFits(const std::filesystem::path& dir, const s
                                        const std::vector<const VehicleLog*>& logs) {
   std::vector<std::string> pngs;
   std::ostringstream gp;
-  gp << "set datafile separator ','\nset terminal pngcairo size 900,800 enhanced font 'DejaVu Sans,10'\n"
+  gp << "set datafile separator ','\nset terminal pngcairo size 900,800 enhanced font 'DejaVu "
+        "Sans,10'\n"
         "set grid\nset key top right opaque box\nset xlabel 'time [s]'\n";
   for (const VehicleLog* log : logs) {
     LateralCoefficients c = m.coefficients;
@@ -152,8 +162,8 @@ std::vector<std::string> PlotModelFits(const std::filesystem::path& dir, const s
     for (const LogFit& f : m.fits) {
       if (f.path == log->path && !f.validation) off = f.offsets;
     }
-    const auto sim =
-        SimulateLateralModel(c, *log, off, {log->e[0][0], log->e[1][0], log->e[2][0], log->e[3][0]});
+    const auto sim = SimulateLateralModel(
+        c, *log, off, {log->e[0][0], log->e[1][0], log->e[2][0], log->e[3][0]}, m.brake_lag_s);
     const std::string name = stem + "_" + Stem(log->path);
     std::string csv = "t,e1,e2,e3,e4,e1_sim,e2_sim,e3_sim,e4_sim\n";
     char b[64];
@@ -176,8 +186,8 @@ std::vector<std::string> PlotModelFits(const std::filesystem::path& dir, const s
        << ": measured against simulated' noenhanced\n";
     const char* units[] = {"e_1 [m]", "e_2 [m/s]", "e_3 [rad]", "e_4 [rad/s]"};
     for (int i = 0; i < 4; ++i) {
-      gp << "set ylabel '" << units[i] << "'\nplot '" << name << ".csv' every ::1 using 1:"
-         << i + 2 << " with lines lw 1 title 'measured', '' every ::1 using 1:" << i + 6
+      gp << "set ylabel '" << units[i] << "'\nplot '" << name << ".csv' every ::1 using 1:" << i + 2
+         << " with lines lw 1 title 'measured', '' every ::1 using 1:" << i + 6
          << " with lines lw 2 dt 2 title 'simulated'\n";
     }
     gp << "unset multiplot\n";
@@ -193,7 +203,7 @@ LateralCoefficients LoadModelCoefficients(const std::string& path) {
   const io::Node root(j, path, "");
   const io::Node c = root.Object("coefficients");
   LateralCoefficients l;
-  double* fields[] = {&l.a22, &l.a23, &l.a24, &l.a42, &l.a43, &l.a44,
+  double* fields[] = {&l.a22,  &l.a23,  &l.a24,  &l.a42,  &l.a43, &l.a44,
                       &l.b_d2, &l.b_d4, &l.b_w2, &l.b_w4, &l.b_F4};
   for (int i = 0; i < 11; ++i) *fields[i] = c.Number(LateralCoefficients::kNames[i]);
   l.vx = root.Number("vx", 0.0);

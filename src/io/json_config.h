@@ -4,6 +4,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include <cmath>
 #include <cstdint>
 #include <optional>
 #include <set>
@@ -15,6 +16,9 @@
 namespace bstune::io {
 
 using Json = nlohmann::json;
+
+/// A number for output, or null when it is not finite (JSON has no NaN or infinity).
+inline Json JsonNumber(double v) { return std::isfinite(v) ? Json(v) : Json(); }
 
 /// Parses JSON text; a syntax error names file:line:column.
 Json ParseJson(const std::string& text, const std::string& origin);

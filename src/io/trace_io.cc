@@ -6,6 +6,7 @@
 #include "bstune/io/output.h"
 #include "bstune/io/scenario_io.h"
 #include "bstune/vehicle/truth_plant.h"
+#include "json_config.h"
 
 namespace bstune {
 
@@ -99,7 +100,7 @@ std::string ManeuverLogCsv(const Maneuver& m, const Trace& trace) {
 }
 
 namespace {
-nlohmann::json Num(double v) { return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(); }
+const auto Num = io::JsonNumber;
 }  // namespace
 
 std::string SummaryJson(const Simulator& sim, const RunResult& result, uint64_t seed) {

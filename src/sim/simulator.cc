@@ -151,6 +151,10 @@ Simulator::Simulator(Scenario scenario) : scenario_(std::move(scenario)) {
                       ? std::max(1, static_cast<int>(std::llround(scenario_.sensors.period_s / T)))
                       : 1;
   has_noise_ = scenario_.HasNoise();
+  // The measured states differ from the true ones (and are written to the trace) with a sensor
+  // model, noise, latency or a slower sensor.
+  has_measured_columns_ =
+      scenario_.measurement || has_noise_ || latency_steps_ > 0 || sensor_every_ > 1;
   num_plant_columns_ = static_cast<int>(scenario_.plant->StateNames().size());
   if (num_plant_columns_ != 0 && num_plant_columns_ != num_states_) {
     throw ConfigError("plant: StateNames() must name every state or none");
@@ -175,7 +179,7 @@ std::vector<std::string> Simulator::TraceColumns() const {
   if (m) {
     for (const std::string& name : m->w_names()) c.push_back(name);
   }
-  if (m || has_noise_ || latency_steps_ > 0 || sensor_every_ > 1) {
+  if (has_measured_columns_) {
     for (int i = 1; i <= n_; ++i) c.push_back("x" + std::to_string(i) + "_meas");
   }
   if (m) {
@@ -319,7 +323,6 @@ RunResult Simulator::RunSampled(Workspace* ws, const RunOptions& options) const 
   const double limit = sc.divergence.state_limit;
   const double lag = sc.actuator.lag_s;
   const bool noisy = options.noise && has_noise_;
-  const bool measured = has_noise_ || latency_steps_ > 0 || sensor_every_ > 1;
   const bool amplification = noisy && !options.u_clean.empty();
   ws->rng.Seed(options.seed != 0 ? options.seed : sc.sensors.seed);
   if (options.record_trace) ws->trace.Clear();
@@ -430,7 +433,7 @@ RunResult Simulator::RunSampled(Workspace* ws, const RunOptions& options) const 
                          ws->cw.data(),
                          num_cw,
                          ws->y_meas.data(),
-                         measured || meas != nullptr,
+                         has_measured_columns_,
                          ws->meas_columns.data(),
                          num_extra,
                          x,

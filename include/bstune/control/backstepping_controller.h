@@ -28,6 +28,7 @@
 
 #include "bstune/common.h"
 #include "bstune/control/gains.h"
+#include "bstune/control/levant_differentiator.h"
 #include "bstune/model/coupled_model.h"
 
 namespace bstune {
@@ -52,8 +53,9 @@ class BacksteppingController {
     double xi1 = 0.0;   ///< auxiliary DOB state ξ₁, eq. (7)
     double xi2 = 0.0;   ///< auxiliary DOB state ξ₂, eq. (7)
     double phi2 = 0.0;  ///< integral state of the super-twisting input, φ̇₂ = −k_z2 sgn z₂
-    double src0 = 0.0;  ///< ṡ₂d source: previous s₂d (difference) / z₀ (levant)
-    double src1 = 0.0;  ///< ṡ₂d source: filter output (difference) / z₁ (levant)
+    double s2d_prev = 0.0;               ///< `difference`: s₂d of the previous sample
+    double s2d_dot_filtered = 0.0;       ///< `difference`: the low-passed difference
+    LevantDifferentiator::State levant;  ///< `levant`
     // Values of the previous sample, for the trapezoidal integrals.
     double e1_prev = 0.0;
     double xr_prev = 0.0;
@@ -113,6 +115,8 @@ class BacksteppingController {
 
  private:
   struct Work;
+  /// f_r, f_n, g, s₂ and the drift f_r + s₂ at the input, once per evaluation.
+  void EvaluateModel(const Input& input, Work* work) const noexcept;
   void Surfaces(const Input& input, double e0, double d1_hat, Work* work,
                 Output* output) const noexcept;
   double ModelS2dDot(const Input& input, const Work& work, const Output& output) const noexcept;

@@ -64,7 +64,10 @@ struct IdentifiedModel {
   std::array<double, 3> physical{};
   std::array<double, 3> physical_std{};
   std::array<std::array<double, 3>, 3> physical_correlation{};
-  std::array<double, 4> noise_std{};  ///< measurement noise estimated per output
+  /// RMS of each output's residual after the weighting pass (measurement noise and model
+  /// mismatch together): the weights of the final solve. NaN when nothing was estimated.
+  std::array<double, 4> noise_std{};
+  double brake_lag_s = 0.0;  ///< the brake lag the fit applied to F_bs (for simulating it)
   std::vector<LogFit> fits;
   double aic = 0.0;
   double final_cost = 0.0;
@@ -84,12 +87,13 @@ struct IdentifiedModel {
 IdentifiedModel Identify(const std::vector<VehicleLog>& logs,
                          const std::vector<VehicleLog>& validation, const IdentifyOptions& options);
 
-/// Pure simulation of eq. (83) over a log from its first measured state (for fit % and plots);
-/// returns e₁ … e₄ per sample.
+/// Pure simulation of eq. (83) over a log from x0 (for fit % and plots), with the logged F_bs
+/// passed through a first-order brake lag (0 = none); returns e₁ … e₄ per sample.
 std::array<std::vector<double>, 4> SimulateLateralModel(const LateralCoefficients& c,
                                                         const VehicleLog& log,
                                                         std::array<double, 2> offsets,
-                                                        const std::array<double, 4>& x0);
+                                                        const std::array<double, 4>& x0,
+                                                        double brake_lag_s = 0.0);
 
 /// NRMSE fit [%] of `simulated` against `measured` (100 = perfect, as MATLAB's compare).
 double FitPercent(const std::vector<double>& measured, const std::vector<double>& simulated);

@@ -113,8 +113,9 @@ class Simulator {
   int latency_steps_ = 0;
   int sensor_every_ = 1;
   bool has_noise_ = false;
-  int num_plant_columns_ = 0;  // plant state columns in the trace
-  int num_extra_columns_ = 0;  // sensor-model columns in the trace
+  bool has_measured_columns_ = false;  // x1_meas … in the trace
+  int num_plant_columns_ = 0;          // plant state columns in the trace
+  int num_extra_columns_ = 0;          // sensor-model columns in the trace
 };
 
 }  // namespace bstune
