@@ -20,6 +20,8 @@ find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 find_package(Ceres 2.1 REQUIRED)
 find_package(nlohmann_json 3.10 REQUIRED)
 find_package(CLI11 REQUIRED)
+find_package(NLopt 2.7 REQUIRED)
+find_package(Threads REQUIRED)
 
 set(BSTUNE_WARNINGS -Wall -Wextra -Wpedantic)
 if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU" AND CMAKE_CXX_COMPILER_VERSION VERSION_LESS 13)
@@ -57,6 +59,11 @@ add_library(bstune
   src/identify/log.cc
   src/identify/identify.cc
   src/identify/model_io.cc
+  src/io/tune_io.cc
+  src/io/tune_run.cc
+  src/tune/parallel.cc
+  src/tune/cost.cc
+  src/tune/tune.cc
 )
 add_library(bstune::bstune ALIAS bstune)
 target_include_directories(bstune PUBLIC
@@ -64,7 +71,8 @@ target_include_directories(bstune PUBLIC
   $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
 target_compile_features(bstune PUBLIC cxx_std_20)
 target_compile_options(bstune PRIVATE ${BSTUNE_WARNINGS})
-target_link_libraries(bstune PUBLIC Eigen3::Eigen Ceres::ceres PRIVATE nlohmann_json::nlohmann_json)
+target_link_libraries(bstune PUBLIC Eigen3::Eigen Ceres::ceres Threads::Threads
+                             PRIVATE nlohmann_json::nlohmann_json NLopt::nlopt)
 set_target_properties(bstune PROPERTIES POSITION_INDEPENDENT_CODE ON)
 
 add_executable(bstune_cli src/cli/main.cc)

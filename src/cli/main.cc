@@ -1,9 +1,12 @@
 // bstune — command-line entry point. One binary, git-style subcommands.
+#include <unistd.h>
 #include <CLI/CLI.hpp>
 
 #include <algorithm>
+#include <atomic>
 #include <chrono>
 #include <cmath>
+#include <csignal>
 #include <cstdio>
 #include <filesystem>
 #include <iostream>
@@ -14,6 +17,7 @@
 #include "bstune/io/atomic_file.h"
 #include "bstune/io/output.h"
 #include "bstune/io/scenario_io.h"
+#include "bstune/io/tune_io.h"
 #include "bstune/sim/simulator.h"
 #include "bstune/vehicle/truth_plant.h"
 
@@ -221,6 +225,109 @@ int RunIdentify(const IdentifyArgs& args) {
   return any ? 0 : 4;
 }
 
+// Ctrl-C during `tune`: the first stops the run cleanly (best gains so far are written), a
+// second one kills the process as usual.
+std::atomic<bool> g_stop{false};
+extern "C" void OnInterrupt(int) {
+  g_stop.store(true);
+  std::signal(SIGINT, SIG_DFL);
+}
+
+struct TuneArgs {
+  std::string job;
+  std::string out;
+  int threads = 0;
+  uint64_t seed = 0;
+  int max_evals = -1;
+  double max_time_s = -1.0;
+  bool validate = false;
+  bool pareto = false;
+  bool no_plots = false;
+  bool quiet = false;
+};
+
+std::string Duration(double s) {
+  char b[32];
+  if (s < 120) {
+    std::snprintf(b, sizeof b, "%.0f s", s);
+  } else {
+    std::snprintf(b, sizeof b, "%.1f min", s / 60);
+  }
+  return b;
+}
+
+int RunTune(const TuneArgs& args) {
+  using namespace bstune;
+  const TuneJob job = LoadTuneJob(args.job);
+  for (const std::string& w : job.warnings)
+    std::fprintf(stderr, "bstune: warning: %s\n", w.c_str());
+  TuneRunOptions o;
+  o.threads = args.threads;
+  o.seed = args.seed;
+  o.max_evaluations = args.max_evals;
+  o.max_time_s = args.max_time_s;
+  o.validate = args.validate;
+  o.pareto = args.pareto;
+  o.plots = !args.no_plots;
+  o.stop = &g_stop;
+  const bool tty = ::isatty(STDERR_FILENO) != 0;
+  double last_print = -1e9;
+  bool open_line = false;
+  if (!args.quiet) {
+    o.message = [&](const std::string& m) {
+      if (open_line) std::fputc('\n', stderr);
+      open_line = false;
+      std::fprintf(stderr, "%s\n", m.c_str());
+    };
+    // Live progress: a rewritten line on a terminal (5 per second), a line every 5 s otherwise.
+    o.progress = [&](const TuneProgress& p) {
+      const bool last = p.evaluations >= p.budget;
+      if (p.elapsed_s - last_print < (tty ? 0.2 : 5.0) && !last) return;
+      last_print = p.elapsed_s;
+      const CostBreakdown& b = *p.best;
+      std::fprintf(stderr,
+                   "%s[%s] eval %d/%d  best %.4g (track %s effort %s noise %s sat %s)  "
+                   "%s elapsed, ETA %s%s",
+                   tty ? "\r" : "", p.phase, p.evaluations, p.budget, b.total,
+                   Fmt(b.tracking).c_str(), Fmt(b.effort).c_str(), Fmt(b.noise).c_str(),
+                   Fmt(b.saturation).c_str(), Duration(p.elapsed_s).c_str(),
+                   Duration(p.eta_s).c_str(), tty ? "   " : "\n");
+      open_line = tty;
+    };
+  }
+  std::signal(SIGINT, OnInterrupt);
+  const TuneRunResult r = RunTuneJob(job, args.out, o);
+  std::signal(SIGINT, SIG_DFL);
+  if (open_line) std::fputc('\n', stderr);
+  for (const std::string& w : r.warnings) std::fprintf(stderr, "bstune: warning: %s\n", w.c_str());
+  if (!args.quiet) {
+    std::printf("%s\n", r.summary.BriefReport().c_str());
+    std::printf("  %-10s %10s %10s %10s %10s %10s  %s\n", "gains", "cost", "tracking", "effort",
+                "noise", "saturation", "diverged runs");
+    for (const NamedCost& c : r.compare) {
+      std::printf("  %-10s %10.4g %10s %10s %10s %10s  %d\n", c.name.c_str(), c.cost.total,
+                  Fmt(c.cost.tracking).c_str(), Fmt(c.cost.effort).c_str(),
+                  Fmt(c.cost.noise).c_str(), Fmt(c.cost.saturation).c_str(), c.cost.diverged);
+    }
+    if (!r.validation.empty()) {
+      std::printf("  validation set:\n");
+      for (const NamedCost& c : r.validation) {
+        std::printf("  %-10s %10.4g %10s %10s %10s %10s  %d\n", c.name.c_str(), c.cost.total,
+                    Fmt(c.cost.tracking).c_str(), Fmt(c.cost.effort).c_str(),
+                    Fmt(c.cost.noise).c_str(), Fmt(c.cost.saturation).c_str(), c.cost.diverged);
+      }
+    }
+    std::printf("  wrote");
+    for (const std::string& f : r.files) std::printf(" %s", f.c_str());
+    std::printf("\n");
+  }
+  if (r.interrupted) {
+    std::fprintf(stderr, "bstune: interrupted; %s holds the best gains so far\n", args.out.c_str());
+    return 130;
+  }
+  return r.summary.termination.rfind("error", 0) == 0 ? 1 : 0;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -287,6 +394,28 @@ int main(int argc, char** argv) {
   identify->add_flag("--no-plots", ident.no_plots, "skip the PNG plots");
   identify->add_flag("--quiet,-q", ident.quiet, "print nothing on success");
 
+  TuneArgs tune;
+  CLI::App* tune_cmd = app.add_subcommand(
+      "tune",
+      "Tunes the controller's gains with NLopt against tracking, effort and noise\n"
+      "amplification over the job's scenario set: writes GAINS.json (gains, cost breakdown\n"
+      "per term and scenario, what is needed to repeat the run), GAINS_history.csv and plots.\n"
+      "Ctrl-C stops cleanly and writes the best gains so far (exit code 130).");
+  tune_cmd->add_option("job", tune.job, "JOB.json")->required()->check(CLI::ExistingFile);
+  tune_cmd->add_option("--out", tune.out, "GAINS.json")->required();
+  tune_cmd->add_option("--threads", tune.threads,
+                       "threads (0 = all cores); any count gives the "
+                       "same result");
+  tune_cmd->add_option("--seed", tune.seed, "NLopt seed replacing the job's (> 0)");
+  tune_cmd->add_option("--max-evals", tune.max_evals,
+                       "cap on the evaluations (split between the phases as in the job)");
+  tune_cmd->add_option("--max-time", tune.max_time_s, "wall-clock budget [s] replacing the job's");
+  tune_cmd->add_flag("--validate", tune.validate,
+                     "also evaluate start, compare and tuned gains on the job's validation set");
+  tune_cmd->add_flag("--pareto", tune.pareto, "also sweep the job's Pareto front");
+  tune_cmd->add_flag("--no-plots", tune.no_plots, "skip the PNG plots");
+  tune_cmd->add_flag("--quiet,-q", tune.quiet, "print nothing on success");
+
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
@@ -296,6 +425,7 @@ int main(int argc, char** argv) {
     if (*simulate) return RunSimulate(sim);
     if (*log_cmd) return RunLog(log);
     if (*identify) return RunIdentify(ident);
+    if (*tune_cmd) return RunTune(tune);
   } catch (const bstune::ConfigError& e) {
     std::fprintf(stderr, "bstune: error: %s\n", e.what());
     return 2;

@@ -2,8 +2,10 @@
 
 #include <nlohmann/json.hpp>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <limits>
 #include <sstream>
 
 #include "../io/json_config.h"
@@ -199,15 +201,76 @@ std::vector<std::string> PlotModelFits(const std::filesystem::path& dir, const s
 }
 
 LateralCoefficients LoadModelCoefficients(const std::string& path) {
+  return LoadModelFile(path).coefficients;
+}
+
+ModelFile LoadModelFile(const std::string& path) {
   const io::Json j = io::LoadJsonFile(path);
   const io::Node root(j, path, "");
+  ModelFile f;
+  f.path = path;
   const io::Node c = root.Object("coefficients");
-  LateralCoefficients l;
+  LateralCoefficients& l = f.coefficients;
   double* fields[] = {&l.a22,  &l.a23,  &l.a24,  &l.a42,  &l.a43, &l.a44,
                       &l.b_d2, &l.b_d4, &l.b_w2, &l.b_w4, &l.b_F4};
   for (int i = 0; i < 11; ++i) *fields[i] = c.Number(LateralCoefficients::kNames[i]);
   l.vx = root.Number("vx", 0.0);
-  return l;
+  f.std.fill(std::numeric_limits<double>::quiet_NaN());
+  if (root.Has("std")) {
+    const io::Json& s = j.at("std");
+    for (int i = 0; i < 11; ++i) {
+      const char* name = LateralCoefficients::kNames[i];
+      if (s.contains(name) && s.at(name).is_number()) f.std[i] = s.at(name).get<double>();
+    }
+  }
+  f.brake_lag_s = root.Number("brake_lag_s", 0.0);
+  f.grey_box = root.String("mode", "free") == "grey-box";
+  if (f.grey_box) {
+    const io::Node known = root.Object("known");
+    const io::Node phys = root.Object("physical");
+    const io::Node phys_std = root.Object("physical_std");
+    f.vehicle.name = known.String("vehicle", "identified");
+    f.vehicle.m = known.Number("m");
+    f.vehicle.lf = known.Number("lf");
+    f.vehicle.lr = known.Number("lr");
+    f.vehicle.tw = known.Number("tw");
+    const char* names[] = {"Cf", "Cr", "Iz"};
+    std::array<double, 3> sd{};
+    for (int i = 0; i < 3; ++i) {
+      f.physical[i] = phys.Number(names[i]);
+      sd[i] = phys_std.Number(names[i], 0.0);
+    }
+    f.vehicle.Cf = f.physical[0];
+    f.vehicle.Cr = f.physical[1];
+    f.vehicle.Iz = f.physical[2];
+    const io::Node corr = root.Object("correlation");
+    for (int i = 0; i < 3; ++i) {
+      std::vector<double> row;
+      try {
+        row = j.at("correlation").at("matrix").at(i).get<std::vector<double>>();
+      } catch (const std::exception&) {
+        corr.Fail("matrix", "needs 3 rows of 3 numbers");
+      }
+      if (row.size() != 3) corr.Fail("matrix", "needs 3 rows of 3 numbers");
+      for (int k = 0; k < 3; ++k) f.physical_covariance[i][k] = row[k] * sd[i] * sd[k];
+    }
+    try {
+      f.vehicle.Validate();
+    } catch (const ConfigError& e) {
+      root.Fail("known", e.what());
+    }
+  }
+  return f;
+}
+
+LateralCoefficients ModelFile::AtSpeed(double vx) const {
+  if (grey_box) return LateralErrorCoefficients(vehicle, vx);
+  if (std::abs(vx - coefficients.vx) > 1e-6 * std::max(1.0, coefficients.vx)) {
+    throw ConfigError(path + ": a free model holds at its own speed only (vx = " +
+                      std::to_string(coefficients.vx) + " m/s, asked for " + std::to_string(vx) +
+                      " m/s); identify in grey-box mode to change the speed");
+  }
+  return coefficients;
 }
 
 }  // namespace bstune

@@ -39,9 +39,7 @@ void RunGnuplot(const std::filesystem::path& dir, const std::string& script,
   }
 }
 
-namespace {
-
-std::string Quote(const std::string& s) {
+std::string GnuplotQuote(const std::string& s) {
   std::string q = "\"";
   for (char c : s) {
     if (c == '"' || c == '\\') q += '\\';
@@ -49,6 +47,8 @@ std::string Quote(const std::string& s) {
   }
   return q + "\"";
 }
+
+namespace {
 
 // A gnuplot script of multi-panel PNG figures over trace.csv: the common prelude, and one
 // `Begin` per figure (its file is written as NAME.png.tmp and renamed by RunGnuplot).
@@ -62,7 +62,7 @@ struct FigureScript {
   void Begin(const std::string& file, int panels, const std::string& caption) {
     files.push_back(file);
     gp << "set output '" << file << ".tmp'\n"
-       << "set multiplot layout " << panels << ",1 title " << Quote(title + " — " + caption)
+       << "set multiplot layout " << panels << ",1 title " << GnuplotQuote(title + " — " + caption)
        << " noenhanced\n";
   }
   std::string title;
@@ -82,7 +82,7 @@ std::vector<std::string> PlotPaperFigures(const std::filesystem::path& dir, cons
   };
   auto line = [&](const std::string& y, const std::string& label, const std::string& style) {
     return "f every ::1 using " + col("t") + ":" + col(y) + " with lines " + style + " title " +
-           Quote(label);
+           GnuplotQuote(label);
   };
   // Figure 1: disturbances and their estimates.
   begin("fig1_disturbances.png", 2, "Fig. 1: estimated disturbances");
@@ -130,7 +130,7 @@ std::vector<std::string> PlotVehicleFigures(const std::filesystem::path& dir, co
   auto line = [&](const std::string& file, const std::string& x, const std::string& y,
                   const std::string& scale, const std::string& label, const std::string& style) {
     return file + " every ::1 using " + x + ":($" + y + scale + ") with lines " + style +
-           " title " + Quote(label);
+           " title " + GnuplotQuote(label);
   };
   const std::string t = col("t");
   const bool has_sw = trace.HasColumn("steering_wheel");

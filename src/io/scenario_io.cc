@@ -214,7 +214,12 @@ std::string ResolvePath(const std::string& origin, const std::string& path) {
   return (std::filesystem::path(origin).parent_path() / p).string();
 }
 
+// A vehicle: a VEHICLE.json path, or the same object inline (as a tuning job's model
+// variations write it).
 VehicleParams ParseVehicleRef(const Node& node, const std::string& key) {
+  if (node.Has(key) && node.json().at(key).is_object()) {
+    return ParseVehicle(node.json().at(key).dump(), node.origin() + ": " + node.FieldName(key));
+  }
   return LoadVehicle(ResolvePath(node.origin(), node.String(key)));
 }
 
@@ -243,8 +248,18 @@ std::shared_ptr<const CoupledModel> ParseModel(const Node& node, double default_
     if (type == "lateral_error") {
       node.RejectUnknownKeys({"type", "vehicle", "speed_kmh", "coefficients", "file"});
       if (node.Has("file")) {
-        return MakeLateralErrorModel(
-            LoadModelCoefficients(ResolvePath(node.origin(), node.String("file"))));
+        const ModelFile file = LoadModelFile(ResolvePath(node.origin(), node.String("file")));
+        double speed = file.coefficients.vx;
+        if (node.Has("speed_kmh")) {
+          speed = node.Number("speed_kmh") / 3.6;
+        } else if (default_speed_mps > 0.0 && file.grey_box) {
+          speed = default_speed_mps;
+        }
+        try {
+          return MakeLateralErrorModel(file.AtSpeed(speed));
+        } catch (const ConfigError& e) {
+          node.Fail("speed_kmh", e.what());
+        }
       }
       if (node.Has("coefficients")) {
         return MakeLateralErrorModel(ParseCoefficients(node.Object("coefficients")));

@@ -134,6 +134,7 @@ std::string SummaryJson(const Simulator& sim, const RunResult& result, uint64_t 
       {"u_rms", Num(m.u_rms)},
       {"u_max_abs", Num(m.u_max_abs)},
       {"u_total_variation", Num(m.u_total_variation)},
+      {"u_saturated_fraction", Num(m.u_saturated_fraction)},
       {"z2_after_s", sc.metrics.z2_after_s},
       {"z2_max_abs_after", Num(m.z2_max_abs_after)},
       {"d1_error_max_abs", Num(m.d1_error_max_abs)},

@@ -1,6 +1,7 @@
 #include "bstune/model/polynomial.h"
 
 #include <Eigen/Eigenvalues>
+#include <algorithm>
 #include <cmath>
 #include <limits>
 #include <sstream>
@@ -39,6 +40,9 @@ HurwitzResult TestHurwitz(std::span<const double> c) {
   int worst = 0;
   for (int i = 1; i < m; ++i) {
     if (roots[i].real() > roots[worst].real()) worst = i;
+  }
+  for (int i = 0; i < m; ++i) {
+    result.max_root_modulus = std::max(result.max_root_modulus, std::abs(roots[i]));
   }
   result.worst_root_re = roots[worst].real();
   result.worst_root_im = roots[worst].imag();

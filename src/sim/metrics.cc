@@ -22,6 +22,7 @@ void MetricsAccumulator::Add(const MetricsSample& s) {
   if (have_last_) u_tv_ += std::abs(s.u - u_last_);
   u_last_ = s.u;
   have_last_ = true;
+  if (s.u <= options_.u_min || s.u >= options_.u_max) ++n_sat_;
   if (std::isfinite(s.d1) && std::isfinite(s.d1_hat)) {
     const double e = s.d1 - s.d1_hat;
     ++n_d1_;
@@ -46,6 +47,7 @@ Metrics MetricsAccumulator::Finish() const {
     m.u_rms = std::sqrt(u_sq_ / n_);
     m.u_max_abs = u_max_;
     m.u_total_variation = u_tv_;
+    m.u_saturated_fraction = static_cast<double>(n_sat_) / n_;
   }
   if (n_z2_ > 0) m.z2_max_abs_after = z2_max_;
   if (n_d1_ > 0) {
@@ -57,6 +59,19 @@ Metrics MetricsAccumulator::Finish() const {
     m.d2_error_rms = std::sqrt(d2_sq_ / n_d2_);
   }
   return m;
+}
+
+void SetNoiseAmplification(std::span<const double> u_noisy, std::span<const double> u_clean,
+                           Metrics* m) {
+  if (u_noisy.empty() || !(m->noise_rms > 0.0)) return;
+  double du_sq = 0.0;
+  const size_t n = std::min(u_noisy.size(), u_clean.size());
+  for (size_t k = 0; k < n; ++k) {
+    const double du = u_noisy[k] - u_clean[k];
+    du_sq += du * du;
+  }
+  m->du_rms = std::sqrt(du_sq / static_cast<double>(u_noisy.size()));
+  m->noise_amplification = m->du_rms / m->noise_rms;
 }
 
 Metrics ComputeMetrics(const Trace& trace, const MetricsOptions& options, double period_s) {

@@ -125,24 +125,9 @@ Simulator::Simulator(Scenario scenario) : scenario_(std::move(scenario)) {
   n_ = scenario_.model->n();
   r_ = scenario_.model->r();
   num_states_ = scenario_.plant->num_states();
-  ControllerOptions co;
-  co.period_s = scenario_.timing.controller_period_s;
-  if (scenario_.actuator.controller_knows_limits) {
-    co.u_min = scenario_.actuator.u_min;
-    co.u_max = scenario_.actuator.u_max;
-  }
-  co.d1_hat0 = scenario_.d1_hat0;
-  co.d2_hat0 = scenario_.d2_hat0;
-  try {
-    controller_ = std::make_unique<BacksteppingController>(*scenario_.model, scenario_.gains, co);
-  } catch (const ConfigError& e) {
-    const std::string what = e.what();
-    // Gain errors start with the gain's name; model errors with "a:".
-    if (what.rfind("a:", 0) == 0) throw ConfigError("model." + what);
-    if (what.rfind("period_s", 0) == 0) throw ConfigError("timing.controller_" + what);
-    if (what.rfind("u_min", 0) == 0) throw ConfigError("actuator." + what);
-    throw ConfigError("controller.gains." + what);
-  }
+  scenario_.metrics.u_min = scenario_.actuator.u_min;
+  scenario_.metrics.u_max = scenario_.actuator.u_max;
+  controller_ = MakeController(scenario_.gains);
   const double T = scenario_.timing.controller_period_s;
   num_samples_ = static_cast<int>(std::llround(scenario_.timing.duration_s / T)) + 1;
   const double h = T / scenario_.timing.plant_substeps;
@@ -305,6 +290,27 @@ void InactiveOutput(double u, int r, BacksteppingController::Output* out) {
 
 }  // namespace
 
+std::unique_ptr<BacksteppingController> Simulator::MakeController(const Gains& gains) const {
+  ControllerOptions co;
+  co.period_s = scenario_.timing.controller_period_s;
+  if (scenario_.actuator.controller_knows_limits) {
+    co.u_min = scenario_.actuator.u_min;
+    co.u_max = scenario_.actuator.u_max;
+  }
+  co.d1_hat0 = scenario_.d1_hat0;
+  co.d2_hat0 = scenario_.d2_hat0;
+  try {
+    return std::make_unique<BacksteppingController>(*scenario_.model, gains, co);
+  } catch (const ConfigError& e) {
+    const std::string what = e.what();
+    // Gain errors start with the gain's name; model errors with "a:".
+    if (what.rfind("a:", 0) == 0) throw ConfigError("model." + what);
+    if (what.rfind("period_s", 0) == 0) throw ConfigError("timing.controller_" + what);
+    if (what.rfind("u_min", 0) == 0) throw ConfigError("actuator." + what);
+    throw ConfigError("controller.gains." + what);
+  }
+}
+
 RunResult Simulator::Run(Workspace* ws, const RunOptions& options) const {
   if (scenario_.timing.mode == SimulationMode::kContinuous) return RunContinuous(ws, options);
   return RunSampled(ws, options);
@@ -313,7 +319,7 @@ RunResult Simulator::Run(Workspace* ws, const RunOptions& options) const {
 RunResult Simulator::RunSampled(Workspace* ws, const RunOptions& options) const {
   const Scenario& sc = scenario_;
   const Plant& plant = *sc.plant;
-  const BacksteppingController& ctrl = *controller_;
+  const BacksteppingController& ctrl = options.controller ? *options.controller : *controller_;
   const double T = sc.timing.controller_period_s;
   const int substeps = sc.timing.plant_substeps;
   const double h = T / substeps;
@@ -490,9 +496,11 @@ RunResult Simulator::RunSampled(Workspace* ws, const RunOptions& options) const 
     }
   }
   result.metrics = metrics.Finish();
+  if (noisy && tally.count > 0) {
+    result.metrics.noise_rms = std::sqrt(tally.sum_sq / static_cast<double>(tally.count));
+  }
   if (amplification && tally.count > 0 && result.samples > 0) {
     result.metrics.du_rms = std::sqrt(du_sq / result.samples);
-    result.metrics.noise_rms = std::sqrt(tally.sum_sq / static_cast<double>(tally.count));
     result.metrics.noise_amplification = result.metrics.du_rms / result.metrics.noise_rms;
   }
   return result;
@@ -501,7 +509,7 @@ RunResult Simulator::RunSampled(Workspace* ws, const RunOptions& options) const 
 RunResult Simulator::RunContinuous(Workspace* ws, const RunOptions& options) const {
   const Scenario& sc = scenario_;
   const Plant& plant = *sc.plant;
-  const BacksteppingController& ctrl = *controller_;
+  const BacksteppingController& ctrl = options.controller ? *options.controller : *controller_;
   const double T = sc.timing.controller_period_s;
   const int substeps = sc.timing.plant_substeps;
   const double h = T / substeps;
@@ -604,21 +612,19 @@ RunResult Simulator::RunContinuous(Workspace* ws, const RunOptions& options) con
   return result;
 }
 
-RunResult Simulator::Evaluate(Workspace* ws, bool record_trace, uint64_t seed) const {
-  if (!has_noise_) {
-    RunOptions o;
-    o.record_trace = record_trace;
-    o.seed = seed;
-    return Run(ws, o);
-  }
+RunResult Simulator::Evaluate(Workspace* ws, bool record_trace, uint64_t seed,
+                              const BacksteppingController* controller) const {
+  RunOptions noisy;
+  noisy.record_trace = record_trace;
+  noisy.seed = seed;
+  noisy.controller = controller;
+  if (!has_noise_) return Run(ws, noisy);
   RunOptions clean;
   clean.record_trace = false;
   clean.noise = false;
   clean.store_u = true;
+  clean.controller = controller;
   const RunResult clean_result = Run(ws, clean);
-  RunOptions noisy;
-  noisy.record_trace = record_trace;
-  noisy.seed = seed;
   noisy.u_clean =
       std::span<const double>(ws->u_samples.data(), static_cast<size_t>(clean_result.samples));
   return Run(ws, noisy);

@@ -2,6 +2,7 @@
 // the plots of measured against simulated e₁ … e₄.
 #pragma once
 
+#include <array>
 #include <filesystem>
 #include <string>
 #include <vector>
@@ -21,5 +22,27 @@ std::vector<std::string> PlotModelFits(const std::filesystem::path& dir, const s
 
 /// Reads the coefficients of a MODEL.json (null entries are an error).
 LateralCoefficients LoadModelCoefficients(const std::string& path);
+
+/// What a scenario or a tuning job needs of a MODEL.json: the coefficients with their standard
+/// deviations and, for a grey-box model, the vehicle (known m, l_f, l_r, t_w with the identified
+/// C_f, C_r, I_z) and the covariance of (C_f, C_r, I_z), so the model follows at any speed and
+/// can be moved along its uncertainty.
+struct ModelFile {
+  std::string path;
+  bool grey_box = false;
+  LateralCoefficients coefficients;  ///< at coefficients.vx
+  /// Standard deviation of each coefficient (kNames order); NaN where not identifiable.
+  std::array<double, 11> std{};
+  VehicleParams vehicle;                                       ///< grey-box only
+  std::array<double, 3> physical{};                            ///< C_f, C_r, I_z (grey-box)
+  std::array<std::array<double, 3>, 3> physical_covariance{};  ///< of C_f, C_r, I_z
+  double brake_lag_s = 0.0;
+
+  /// The coefficients at speed vx [m/s]: grey-box from the vehicle; a free model only at its
+  /// own speed (ConfigError otherwise).
+  LateralCoefficients AtSpeed(double vx) const;
+};
+/// Reads a MODEL.json; errors name the file and field.
+ModelFile LoadModelFile(const std::string& path);
 
 }  // namespace bstune

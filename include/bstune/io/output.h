@@ -37,6 +37,9 @@ std::vector<std::string> PlotPaperFigures(const std::filesystem::path& dir, cons
 std::vector<std::string> PlotVehicleFigures(const std::filesystem::path& dir, const Trace& trace,
                                             bool with_no_dbc, const std::string& title);
 
+/// A gnuplot string literal ("…" with quotes and backslashes escaped).
+std::string GnuplotQuote(const std::string& s);
+
 /// Runs gnuplot on `script` with `dir` as the working directory, then renames every
 /// "NAME.png.tmp" it produced to "NAME.png" (atomic outputs). Throws on failure.
 void RunGnuplot(const std::filesystem::path& dir, const std::string& script,

@@ -15,6 +15,8 @@ struct HurwitzResult {
   /// The root whose real part is largest (real and imaginary part).
   double worst_root_re = 0.0;
   double worst_root_im = 0.0;
+  /// max |root| (0 for a constant): the fastest mode, e.g. against a sample period.
+  double max_root_modulus = 0.0;
 };
 
 /// Roots of the polynomial with coefficients in ascending powers (c[0] + c[1] s + ...),

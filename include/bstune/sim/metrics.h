@@ -4,6 +4,7 @@
 #pragma once
 
 #include <limits>
+#include <span>
 #include <string>
 
 namespace bstune {
@@ -16,6 +17,10 @@ struct MetricsOptions {
   double window_end_s = std::numeric_limits<double>::infinity();
   /// max |z₂| is taken over t ≥ z2_after_s.
   double z2_after_s = 1.0;
+  /// Actuator limits: a sample whose commanded u is at or beyond one counts as saturated. Not
+  /// read from SCENARIO.json; the Simulator copies them from the scenario's actuator.
+  double u_min = -std::numeric_limits<double>::infinity();
+  double u_max = std::numeric_limits<double>::infinity();
 };
 
 /// One controller sample, true values.
@@ -37,9 +42,10 @@ struct Metrics {
   double u_integral_sq = kNaN;  ///< ∫u² dt over the window (zero-order hold)
   double u_rms = kNaN;
   double u_max_abs = kNaN;
-  double u_total_variation = kNaN;  ///< Σ |u_k − u_{k−1}| over the window
-  double z2_max_abs_after = kNaN;   ///< max |z₂| for t ≥ z2_after_s
-  double d1_error_max_abs = kNaN;   ///< max |d₁ − d̂₁| over the window
+  double u_total_variation = kNaN;     ///< Σ |u_k − u_{k−1}| over the window
+  double u_saturated_fraction = kNaN;  ///< share of window samples with u at a limit
+  double z2_max_abs_after = kNaN;      ///< max |z₂| for t ≥ z2_after_s
+  double d1_error_max_abs = kNaN;      ///< max |d₁ − d̂₁| over the window
   double d1_error_rms = kNaN;
   double d2_error_max_abs = kNaN;
   double d2_error_rms = kNaN;
@@ -63,11 +69,19 @@ class MetricsAccumulator {
   double e1_max_ = 0.0, e1_sq_ = 0.0, u_sq_int_ = 0.0, u_sq_ = 0.0, u_max_ = 0.0, u_tv_ = 0.0;
   double u_last_ = 0.0;
   bool have_last_ = false;
+  int n_sat_ = 0;
   int n_z2_ = 0;
   double z2_max_ = 0.0;
   int n_d1_ = 0, n_d2_ = 0;
   double d1_max_ = 0.0, d1_sq_ = 0.0, d2_max_ = 0.0, d2_sq_ = 0.0;
 };
+
+/// The noise amplification of a noisy run from its u samples and those of the clean run of the
+/// same scenario, as the simulator computes it online: du_rms = RMS over the noisy run's samples
+/// of u_noisy − u_clean (samples the clean run lacks count as zero), then du_rms / noise_rms.
+/// Needs m->noise_rms (set by every noisy run).
+void SetNoiseAmplification(std::span<const double> u_noisy, std::span<const double> u_clean,
+                           Metrics* m);
 
 /// The same metrics from a recorded trace (columns t, e1, u, z2, d1, d1_hat, d2, d2_hat).
 Metrics ComputeMetrics(const Trace& trace, const MetricsOptions& options, double period_s);

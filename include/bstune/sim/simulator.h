@@ -45,6 +45,9 @@ struct RunOptions {
   std::span<const double> u_clean;
   /// If true, the run stores its u samples in Workspace::u_samples (for a later noisy run).
   bool store_u = false;
+  /// Runs this controller instead of the scenario's (from MakeController(), e.g. the tuner's
+  /// candidate gains); null = the scenario's. Must have been made by this simulator.
+  const BacksteppingController* controller = nullptr;
 };
 
 struct RunResult {
@@ -82,6 +85,11 @@ class Simulator {
   const BacksteppingController& controller() const { return *controller_; }
   int num_samples() const { return num_samples_; }
 
+  /// A controller for this scenario (model, period, limits, d̂(0)) with other gains. Throws
+  /// ConfigError naming the field ("controller.gains.k_s1: …") when they are invalid. Pass it to
+  /// Run/Evaluate through RunOptions::controller; the Simulator is not modified.
+  std::unique_ptr<BacksteppingController> MakeController(const Gains& gains) const;
+
   /// Allocates a workspace for this simulator (the only allocation). Without `with_trace` no
   /// room is made for a trace (a cost evaluation), and runs then record no rows. Throws
   /// ConfigError if the trace would need more than 4 GiB.
@@ -93,7 +101,8 @@ class Simulator {
 
   /// The scenario's full evaluation: a run with the scenario's noise and, when the scenario has
   /// noise, a clean run first for the noise amplification (common random numbers).
-  RunResult Evaluate(Workspace* ws, bool record_trace, uint64_t seed = 0) const;
+  RunResult Evaluate(Workspace* ws, bool record_trace, uint64_t seed = 0,
+                     const BacksteppingController* controller = nullptr) const;
 
   /// Trace column names for this scenario (DESIGN "trace.csv", then extra columns).
   std::vector<std::string> TraceColumns() const;

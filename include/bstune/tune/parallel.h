@@ -1,0 +1,47 @@
+// A small fixed pool of worker threads for the tuner's cost evaluations: Run(count, fn) calls
+// fn(task, worker) for every task in [0, count) on the pool and the calling thread, and returns
+// when all are done. Tasks are handed out dynamically, so which worker runs which task varies;
+// callers make the result independent of that by writing each task's result to its own slot
+// (the tuner's determinism across thread counts rests on this).
+#pragma once
+
+#include <atomic>
+#include <condition_variable>
+#include <functional>
+#include <mutex>
+#include <thread>
+#include <vector>
+
+namespace bstune {
+
+class ParallelFor {
+ public:
+  /// `threads` workers in all, the caller included (>= 1; 0 = the hardware's thread count).
+  explicit ParallelFor(int threads);
+  ~ParallelFor();
+  ParallelFor(const ParallelFor&) = delete;
+  ParallelFor& operator=(const ParallelFor&) = delete;
+
+  int threads() const { return threads_; }
+
+  /// Runs fn(task, worker) for task = 0 … count−1, worker in [0, threads()). fn must not throw
+  /// (wrap its body); Run is not reentrant.
+  void Run(int count, const std::function<void(int task, int worker)>& fn);
+
+ private:
+  void WorkerLoop(int worker);
+  void Drain(int worker);
+
+  int threads_ = 1;
+  std::vector<std::thread> pool_;
+  std::mutex mutex_;
+  std::condition_variable start_, done_;
+  const std::function<void(int, int)>* fn_ = nullptr;
+  int count_ = 0;
+  std::atomic<int> next_{0};
+  int busy_ = 0;
+  long generation_ = 0;
+  bool quit_ = false;
+};
+
+}  // namespace bstune

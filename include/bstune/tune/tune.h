@@ -1,0 +1,255 @@
+// Gain tuning: the closed-loop simulator as the cost evaluator of NLopt, over a scenario set.
+//
+// A TuneJob (JOB.json, read by LoadTuneJob in bstune/io/tune_io.h) names a nominal scenario, the
+// free gains with their bounds, a scenario set (plant variations × noise seeds), the cost weights
+// and the algorithm. The cost of gains g is
+//
+//   J(g) = aggregate over the set's runs j of  J_j(g),
+//   J_j  = w_track · tracking_j / S_track + w_effort · effort_j / S_effort
+//          + w_noise · noise_j / S_noise + w_sat · (share of samples at an actuator limit),
+//
+// with S_k the mean of term k over the set at the job's starting gains (so the weights are
+// dimensionless and J(start) = w_track + w_effort + w_noise + w_sat · saturation(start) under the
+// mean). A run that diverges costs P (2 − t_end / duration) — finite, above every completed run,
+// and lower the longer the run survived; a completed run's J_j is softly capped below P
+// (P tanh(J_j / P)). Gains that are infeasible (σ polynomial not Hurwitz, a rate beyond the sample
+// period, invalid for the controller) cost 3P plus their violation, without simulating.
+//
+// The free variables are searched in normalised coordinates ∈ [0, 1], linear or logarithmic
+// between their bounds, so every algorithm sees a unit box.
+#pragma once
+
+#include <atomic>
+#include <cstdint>
+#include <functional>
+#include <limits>
+#include <memory>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "bstune/control/gains.h"
+#include "bstune/sim/simulator.h"
+#include "bstune/tune/parallel.h"
+
+namespace bstune {
+
+/// One tunable gain. Names: sigma0 … sigma{r−1}, k_s1, k_z1, k_z2, eps1, eps2, tau (ṡ₂d source
+/// `difference`), L (source `levant`).
+struct TuneVariable {
+  std::string name;
+  double start = 0.0;  ///< from the job's starting gains
+  double min = 0.0;
+  double max = 0.0;
+  bool log = true;  ///< search log(value) (needs min > 0)
+  bool fixed = false;
+};
+
+/// The names of the tunable gains for a first subsystem of order r.
+std::vector<std::string> TunableGainNames(int r);
+/// Reads / writes a tunable gain by name; throws ConfigError for an unknown name.
+double GetGain(const Gains& gains, const std::string& name);
+void SetGain(Gains* gains, const std::string& name, double value);
+
+enum class Aggregate { kMean, kWorst };
+enum class TrackingMetric { kE1Rms, kE1MaxAbs };
+enum class EffortMetric { kURms, kUIntegralSq };
+
+struct CostOptions {
+  double w_track = 1.0;
+  double w_effort = 0.0;
+  double w_noise = 0.0;
+  double w_saturation = 1.0;  ///< per unit share of samples at a limit
+  TrackingMetric tracking = TrackingMetric::kE1Rms;
+  EffortMetric effort = EffortMetric::kURms;
+  Aggregate aggregate = Aggregate::kMean;
+  /// P: the cost of a run that diverged at t = 0 is 2P, of one that diverged at the end P.
+  double divergence_penalty = 1000.0;
+  /// Feasibility at the sample period T: k_s1 T and |λ|T for every root λ of the σ polynomial
+  /// must not exceed this (the Euler map of ṡ₁ = −k_s1 s₁ is unstable beyond k_s1 T = 2).
+  double max_rate_times_period = 2.0;
+  /// Normalisers S_k when the starting gains cannot give one (diverged, zero); NaN = none
+  /// (see CostEvaluator::Normalise).
+  double tracking_scale = std::numeric_limits<double>::quiet_NaN();
+  double effort_scale = std::numeric_limits<double>::quiet_NaN();
+  double noise_scale = std::numeric_limits<double>::quiet_NaN();
+};
+
+/// One member of a scenario set: a plant variation, run with every seed of the set.
+struct TuneCase {
+  std::string label;  ///< e.g. "speed=60 model=+2σ[1]"
+  std::shared_ptr<const Simulator> simulator;
+  double weight = 1.0;
+};
+
+struct ScenarioSet {
+  std::vector<TuneCase> cases;
+  /// Noise seeds; each case runs once per seed (its clean run for the noise amplification is
+  /// shared by the seeds). Empty = the scenario's own seed.
+  std::vector<uint64_t> seeds;
+  int runs() const;  ///< cases × max(1, seeds)
+};
+
+/// The value of one cost evaluation, with its breakdown.
+struct CostBreakdown {
+  double total = std::numeric_limits<double>::quiet_NaN();
+  // Aggregated normalised terms (weights not applied) and raw (SI) means over completed runs.
+  double tracking = std::numeric_limits<double>::quiet_NaN();
+  double effort = std::numeric_limits<double>::quiet_NaN();
+  double noise = std::numeric_limits<double>::quiet_NaN();
+  double saturation = std::numeric_limits<double>::quiet_NaN();
+  double tracking_raw = std::numeric_limits<double>::quiet_NaN();
+  double effort_raw = std::numeric_limits<double>::quiet_NaN();
+  double noise_raw = std::numeric_limits<double>::quiet_NaN();
+  int diverged = 0;  ///< runs that diverged
+  bool feasible = true;
+  std::string infeasible_reason;
+  struct Run {
+    int case_index = 0;
+    uint64_t seed = 0;
+    RunStatus status = RunStatus::kCompleted;
+    double t_end = 0.0;
+    double cost = 0.0;
+    double tracking = 0.0, effort = 0.0, noise = 0.0, saturation = 0.0;  ///< raw (SI)
+  };
+  std::vector<Run> runs;  ///< case-major, then seed
+};
+
+/// Evaluates J(g) over a scenario set on a thread pool. Deterministic: the result does not depend
+/// on the number of threads. Evaluate() never throws and never returns a non-finite total.
+class CostEvaluator {
+ public:
+  /// Normalisers are set by SetScales or Normalise(); until then S_k = 1.
+  CostEvaluator(ScenarioSet set, CostOptions options, int threads);
+
+  const ScenarioSet& set() const { return set_; }
+  const CostOptions& options() const { return options_; }
+  CostOptions* mutable_options() { return &options_; }
+  int threads() const { return pool_.threads(); }
+
+  /// Sets S_k from the breakdown of the starting gains (mean raw values over completed runs).
+  /// A term the start cannot give (all runs diverged, infeasible) comes from the options' scale,
+  /// else from the first of `fallbacks` that gives it, else 1. Returns a warning per fallback.
+  std::vector<std::string> Normalise(
+      const Gains& start, const std::vector<std::pair<std::string, Gains>>& fallbacks = {});
+  void SetScales(double tracking, double effort, double noise);
+  double tracking_scale() const { return s_track_; }
+  double effort_scale() const { return s_effort_; }
+  double noise_scale() const { return s_noise_; }
+
+  /// Whether the gains are feasible (without simulating); the reason otherwise, and a positive
+  /// violation measure.
+  bool Feasible(const Gains& gains, std::string* reason, double* violation) const;
+
+  CostBreakdown Evaluate(const Gains& gains);
+
+ private:
+  void RunTask(int task);
+  void Combine(CostBreakdown* b) const;
+
+  ScenarioSet set_;
+  CostOptions options_;
+  ParallelFor pool_;
+  double s_track_ = 1.0, s_effort_ = 1.0, s_noise_ = 1.0;
+  // Tasks of one evaluation: runs_ (case × seed, each with its workspace work_[j] and result
+  // results_[j]), then the clean run of every noisy case (workspace clean_[i] of case
+  // noisy_cases_[i]). Every task writes only its own slots, so any thread count gives the same
+  // result.
+  std::vector<CostBreakdown::Run> runs_;
+  std::vector<Simulator::Workspace> work_;
+  std::vector<RunResult> results_;
+  std::vector<int> noisy_cases_;
+  std::vector<int> clean_of_case_;  // index into clean_, or −1
+  std::vector<Simulator::Workspace> clean_;
+  std::vector<int> clean_samples_;
+  std::vector<std::unique_ptr<BacksteppingController>> controllers_;  // per case
+};
+
+enum class Algorithm {
+  kNone,
+  // global
+  kDirectL,
+  kCrs2Lm,
+  kMlslLds,
+  kIsres,
+  // local
+  kSbplx,
+  kBobyqa,
+  kCobyla,
+  kNelderMead,
+};
+const char* ToString(Algorithm a);
+/// "DIRECT_L", "CRS2_LM", "MLSL_LDS", "ISRES", "SBPLX", "BOBYQA", "COBYLA", "NELDERMEAD",
+/// "none"; throws ConfigError otherwise.
+Algorithm AlgorithmFromString(const std::string& name);
+bool IsGlobal(Algorithm a);
+
+struct TuneOptions {
+  Algorithm global = Algorithm::kDirectL;
+  Algorithm local = Algorithm::kSbplx;
+  int global_evaluations = 600;
+  int local_evaluations = 400;
+  /// Wall-clock budget for the whole run [s] (0 = none); split between the phases in
+  /// proportion to their evaluation budgets.
+  double max_time_s = 0.0;
+  /// Stop as soon as J ≤ stop_value.
+  double stop_value = -std::numeric_limits<double>::infinity();
+  /// Relative tolerance on the normalised coordinates for the local phase.
+  double x_tolerance = 1e-4;
+  /// Initial step of the local phase in normalised coordinates.
+  double local_step = 0.05;
+  uint64_t seed = 1;  ///< NLopt's random seed (CRS2, MLSL, ISRES)
+  /// Set from outside (Ctrl-C): the run stops at the next evaluation and returns its best.
+  const std::atomic<bool>* stop = nullptr;
+  /// Called after every evaluation with the latest and the best breakdown (may be empty).
+  std::function<void(const struct TuneProgress&)> progress;
+
+  bool IsValid(std::string* error) const;
+};
+
+struct TuneProgress {
+  int evaluations = 0;
+  int budget = 0;
+  const char* phase = "";
+  double elapsed_s = 0.0;
+  double eta_s = 0.0;
+  const CostBreakdown* latest = nullptr;
+  const CostBreakdown* best = nullptr;
+};
+
+struct TuneHistoryRow {
+  int evaluation = 0;
+  std::string phase;
+  double elapsed_s = 0.0;
+  CostBreakdown cost;  ///< without the per-run breakdown
+  Gains gains;         ///< the gains evaluated
+  bool best_so_far = false;
+};
+
+struct TuneSummary {
+  bool ran = false;
+  /// "budget" (evaluations or time used up), "converged", "stop_value", "interrupted",
+  /// "error: …" (an exception in the evaluator, recorded and re-raised by nobody).
+  std::string termination = "not run";
+  int evaluations = 0;
+  double time_in_seconds = 0.0;
+  Gains start, best;
+  CostBreakdown start_cost, best_cost;
+  std::vector<std::string> warnings;
+  std::vector<TuneHistoryRow> history;
+  std::vector<std::string> free_names;  ///< the variables searched (history CSV columns)
+
+  std::string BriefReport() const;
+};
+
+/// Tunes the free variables of `variables` from the starting gains `start` (whose fixed values
+/// and ṡ₂d source are kept). The evaluator must already be normalised. The result is the best
+/// evaluated point, so it is never worse than the start.
+void Tune(const TuneOptions& options, const std::vector<TuneVariable>& variables,
+          const Gains& start, CostEvaluator* evaluator, TuneSummary* summary);
+
+/// Maps normalised coordinates u ∈ [0, 1] of the free variables to gains, and back.
+Gains GainsFromUnit(const Gains& start, const std::vector<TuneVariable>& free, const double* u);
+std::vector<double> UnitFromGains(const Gains& gains, const std::vector<TuneVariable>& free);
+
+}  // namespace bstune

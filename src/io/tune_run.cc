@@ -1,0 +1,213 @@
+// `bstune tune` as a library call: the job's whole run and its outputs.
+#include <algorithm>
+#include <cmath>
+#include <exception>
+
+#include "bstune/io/atomic_file.h"
+#include "bstune/io/tune_io.h"
+
+namespace bstune {
+
+namespace {
+
+std::string Percent(double better, double worse) {
+  if (!(worse > 0.0) || !std::isfinite(better) || !std::isfinite(worse)) return "n/a";
+  char b[32];
+  std::snprintf(b, sizeof b, "%.1f %%", 100.0 * (1.0 - better / worse));
+  return b;
+}
+
+}  // namespace
+
+TuneRunResult RunTuneJob(const TuneJob& job, const std::filesystem::path& gains_path,
+                         const TuneRunOptions& run) {
+  TuneRunResult result;
+  auto message = [&](const std::string& m) {
+    if (run.message) run.message(m);
+  };
+  TuneOptions options = job.algorithm;
+  if (run.seed != 0) options.seed = run.seed;
+  if (run.max_time_s >= 0.0) options.max_time_s = run.max_time_s;
+  if (run.max_evaluations >= 0) {
+    const int total = std::max(1, options.global_evaluations + options.local_evaluations);
+    const int g = static_cast<int>(std::llround(static_cast<double>(run.max_evaluations) *
+                                                options.global_evaluations / total));
+    options.global_evaluations = g;
+    options.local_evaluations = std::max(0, run.max_evaluations - g);
+  }
+  options.stop = run.stop;
+  options.progress = run.progress;
+
+  CostEvaluator evaluator(job.set, job.cost, run.threads);
+  message("tuning " + job.name + ": " + std::to_string(job.set.cases.size()) + " case(s) x " +
+          std::to_string(std::max<size_t>(1, job.set.seeds.size())) +
+          " seed(s) = " + std::to_string(job.set.runs()) + " run(s) per evaluation on " +
+          std::to_string(evaluator.threads()) + " thread(s); " + ToString(options.global) + " (" +
+          std::to_string(options.global_evaluations) + ") then " + ToString(options.local) + " (" +
+          std::to_string(options.local_evaluations) + ")");
+  result.warnings = job.warnings;
+  for (const std::string& w : evaluator.Normalise(job.start, job.compare))
+    result.warnings.push_back(w);
+
+  // One tuning per ṡ₂d source (the start's first); the lowest cost wins.
+  TuneSummary& s = result.summary;
+  for (size_t i = 0; i < job.sources.size(); ++i) {
+    const S2dSourceKind kind = job.sources[i];
+    if (i > 0 && ((run.stop && run.stop->load()) || s.termination.rfind("error", 0) == 0)) break;
+    Gains start = job.start;
+    start.s2d.kind = kind;
+    std::vector<TuneVariable> variables = job.variables;
+    for (TuneVariable& v : variables) {
+      if ((v.name == "tau" && kind != S2dSourceKind::kDifference) ||
+          (v.name == "L" && kind != S2dSourceKind::kLevant)) {
+        v.fixed = true;
+      }
+    }
+    if (job.sources.size() > 1) {
+      message(std::string("  s2d source ") + ToString(kind) + " (" + std::to_string(i + 1) + "/" +
+              std::to_string(job.sources.size()) + ")");
+    }
+    TuneSummary one;
+    Tune(options, variables, start, &evaluator, &one);
+    result.per_source.push_back({ToString(kind), one.best, one.best_cost});
+    if (i == 0) {
+      s = std::move(one);
+      continue;
+    }
+    // Merge: the history continues the numbering; the start stays the job's start.
+    for (TuneHistoryRow& row : one.history) {
+      row.evaluation += s.evaluations;
+      row.phase = std::string(ToString(kind)) + ":" + row.phase;
+      row.best_so_far = row.best_so_far && row.cost.total < s.best_cost.total;
+      s.history.push_back(std::move(row));
+    }
+    for (const std::string& n : one.free_names) {
+      if (std::find(s.free_names.begin(), s.free_names.end(), n) == s.free_names.end()) {
+        s.free_names.push_back(n);
+      }
+    }
+    s.evaluations += one.evaluations;
+    s.time_in_seconds += one.time_in_seconds;
+    for (const std::string& w : one.warnings) s.warnings.push_back(w);
+    if (one.termination != "budget" && one.termination != "converged") {
+      s.termination = one.termination;
+    }
+    if (one.best_cost.total < s.best_cost.total) {
+      s.best = one.best;
+      s.best_cost = one.best_cost;
+    }
+  }
+  for (const std::string& w : s.warnings) result.warnings.push_back(w);
+  result.interrupted = s.termination == "interrupted";
+  message(s.BriefReport());
+
+  // The start, the job's reference gains and the tuned gains on the tuning set.
+  result.compare.push_back({"start", s.start, s.start_cost});
+  for (const auto& [name, g] : job.compare) {
+    if (run.stop && run.stop->load()) break;
+    result.compare.push_back({name, g, evaluator.Evaluate(g)});
+  }
+  result.compare.push_back({"tuned", s.best, s.best_cost});
+  for (size_t i = 1; i + 1 < result.compare.size(); ++i) {
+    message("  tuned vs " + result.compare[i].name + ": cost " +
+            std::to_string(result.compare[i].cost.total) + " -> " +
+            std::to_string(s.best_cost.total) + " (" +
+            Percent(s.best_cost.total, result.compare[i].cost.total) + " lower)");
+  }
+
+  // Pareto sweep: a local tuning per weight of the traded term, warm-started from the previous.
+  if (run.pareto && job.pareto.enabled && !result.interrupted) {
+    TuneOptions po = options;
+    po.global = Algorithm::kNone;
+    po.local_evaluations = job.pareto.evaluations_per_point;
+    po.max_time_s = 0.0;
+    po.progress = nullptr;
+    Gains from = s.best;
+    std::vector<TuneHistoryRow> evaluated = s.history;
+    for (double w : job.pareto.weights) {
+      if (run.stop && run.stop->load()) break;
+      CostOptions* co = evaluator.mutable_options();
+      const double saved = job.pareto.between == "noise" ? co->w_noise : co->w_effort;
+      (job.pareto.between == "noise" ? co->w_noise : co->w_effort) = w;
+      TuneSummary ps;
+      Tune(po, job.variables, from, &evaluator, &ps);
+      (job.pareto.between == "noise" ? co->w_noise : co->w_effort) = saved;
+      result.pareto.push_back({w, ps.best, ps.best_cost});
+      from = ps.best;
+      evaluated.insert(evaluated.end(), ps.history.begin(), ps.history.end());
+      message(
+          "  pareto: " + job.pareto.between + " weight " + std::to_string(w) + ": tracking " +
+          std::to_string(ps.best_cost.tracking) + ", " + job.pareto.between + " " +
+          std::to_string(job.pareto.between == "noise" ? ps.best_cost.noise : ps.best_cost.effort));
+    }
+    if (run.plots) {
+      const std::vector<NamedCost> marked(result.compare.begin(), result.compare.end());
+      try {
+        for (const std::string& f :
+             WritePareto(gains_path.has_parent_path() ? gains_path.parent_path() : ".",
+                         gains_path.stem().string(), job.pareto.between, result.pareto, evaluated,
+                         marked)) {
+          result.files.push_back(f);
+        }
+      } catch (const std::exception& e) {
+        result.warnings.push_back(std::string("pareto plot skipped: ") + e.what());
+      }
+    }
+  }
+
+  // Validation on cases and seeds the tuning did not see, normalised as the tuning set.
+  std::vector<std::string> validation_labels;
+  if (run.validate && job.has_validation && !(run.stop && run.stop->load())) {
+    CostEvaluator v(job.validation, job.cost, run.threads);
+    v.SetScales(evaluator.tracking_scale(), evaluator.effort_scale(), evaluator.noise_scale());
+    for (const NamedCost& c : result.compare) {
+      result.validation.push_back({c.name, c.gains, v.Evaluate(c.gains)});
+    }
+    for (const TuneCase& c : job.validation.cases) validation_labels.push_back(c.label);
+    const double tuned = result.validation.back().cost.total;
+    for (size_t i = 0; i + 1 < result.validation.size(); ++i) {
+      message("  validation (" + std::to_string(job.validation.runs()) + " runs): " +
+              result.validation[i].name + " " + std::to_string(result.validation[i].cost.total) +
+              " -> tuned " + std::to_string(tuned) + " (" +
+              Percent(tuned, result.validation[i].cost.total) + " lower)");
+    }
+  }
+
+  const std::filesystem::path dir = gains_path.has_parent_path() ? gains_path.parent_path() : ".";
+  const std::string stem = gains_path.stem().string();
+  std::vector<std::string> files;
+  WriteFileAtomic(dir / (stem + "_history.csv"), TuneHistoryCsv(s));
+  files.push_back(stem + "_history.csv");
+  if (run.plots) {
+    try {
+      for (const std::string& f : PlotConvergence(dir, stem, s)) files.push_back(f);
+      std::vector<std::pair<std::string, Gains>> shown;
+      for (const NamedCost& c : result.compare) {
+        if (c.name != "start" || job.compare.empty()) shown.emplace_back(c.name, c.gains);
+      }
+      for (const std::string& f : PlotBeforeAfter(dir, stem, NominalScenario(job), shown)) {
+        files.push_back(f);
+      }
+    } catch (const std::exception& e) {
+      result.warnings.push_back(std::string("plots skipped: ") + e.what());
+    }
+  }
+  files.insert(files.end(), result.files.begin(), result.files.end());
+  TuneReport report;
+  report.job = &job;
+  report.summary = &s;
+  report.evaluator = &evaluator;
+  report.threads = evaluator.threads();
+  report.compare = result.compare;
+  report.per_source = result.per_source;
+  report.validation = result.validation;
+  report.validation_labels = validation_labels;
+  report.files = files;
+  s.warnings = result.warnings;
+  WriteFileAtomic(gains_path, TuneResultJson(report));
+  result.files = {gains_path.string()};
+  for (const std::string& f : files) result.files.push_back((dir / f).string());
+  return result;
+}
+
+}  // namespace bstune

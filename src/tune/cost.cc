@@ -1,0 +1,295 @@
+// The tuner's cost evaluator (see tune.h for the cost).
+#include <algorithm>
+#include <cmath>
+#include <exception>
+
+#include "bstune/model/polynomial.h"
+#include "bstune/tune/tune.h"
+
+namespace bstune {
+
+std::vector<std::string> TunableGainNames(int r) {
+  std::vector<std::string> names;
+  for (int i = 0; i < r; ++i) names.push_back("sigma" + std::to_string(i));
+  for (const char* n : {"k_s1", "k_z1", "k_z2", "eps1", "eps2", "tau", "L"}) names.push_back(n);
+  return names;
+}
+
+namespace {
+
+double* GainField(Gains* g, const std::string& name) {
+  if (name.rfind("sigma", 0) == 0 && name.size() > 5) {
+    const std::string index = name.substr(5);
+    if (index.find_first_not_of("0123456789") == std::string::npos) {
+      const size_t i = std::stoul(index);
+      if (i < g->sigma.size()) return &g->sigma[i];
+    }
+    throw ConfigError(name + ": no such sigma (r = " + std::to_string(g->sigma.size()) + ")");
+  }
+  if (name == "k_s1") return &g->k_s1;
+  if (name == "k_z1") return &g->k_z1;
+  if (name == "k_z2") return &g->k_z2;
+  if (name == "eps1") return &g->eps1;
+  if (name == "eps2") return &g->eps2;
+  if (name == "tau") return &g->s2d.tau;
+  if (name == "L") return &g->s2d.L;
+  throw ConfigError(name + ": not a tunable gain (sigma0 …, k_s1, k_z1, k_z2, eps1, eps2, tau, L)");
+}
+
+}  // namespace
+
+double GetGain(const Gains& gains, const std::string& name) {
+  Gains copy = gains;
+  return *GainField(&copy, name);
+}
+
+void SetGain(Gains* gains, const std::string& name, double value) {
+  *GainField(gains, name) = value;
+}
+
+int ScenarioSet::runs() const {
+  int total = 0;
+  for (const TuneCase& c : cases) {
+    total +=
+        c.simulator->scenario().HasNoise() ? std::max<int>(1, static_cast<int>(seeds.size())) : 1;
+  }
+  return total;
+}
+
+CostEvaluator::CostEvaluator(ScenarioSet set, CostOptions options, int threads)
+    : set_(std::move(set)), options_(options), pool_(threads) {
+  if (set_.cases.empty()) throw ConfigError("scenario set: no scenarios");
+  const size_t C = set_.cases.size();
+  for (size_t c = 0; c < C; ++c) {
+    const Simulator& sim = *set_.cases[c].simulator;
+    const bool noisy = sim.scenario().HasNoise();
+    const size_t seeds = noisy ? std::max<size_t>(1, set_.seeds.size()) : 1;
+    for (size_t s = 0; s < seeds; ++s) {
+      CostBreakdown::Run run;
+      run.case_index = static_cast<int>(c);
+      run.seed = noisy && !set_.seeds.empty() ? set_.seeds[s] : 0;
+      runs_.push_back(run);
+      work_.push_back(sim.MakeWorkspace(false));
+    }
+    if (noisy) noisy_cases_.push_back(static_cast<int>(c));
+  }
+  clean_.reserve(noisy_cases_.size());
+  for (int c : noisy_cases_)
+    clean_.push_back(set_.cases[static_cast<size_t>(c)].simulator->MakeWorkspace(false));
+  clean_of_case_.assign(C, -1);
+  for (size_t i = 0; i < noisy_cases_.size(); ++i)
+    clean_of_case_[static_cast<size_t>(noisy_cases_[i])] = static_cast<int>(i);
+  clean_samples_.assign(noisy_cases_.size(), 0);
+  results_.resize(runs_.size());
+  controllers_.resize(C);
+}
+
+void CostEvaluator::SetScales(double tracking, double effort, double noise) {
+  s_track_ = tracking;
+  s_effort_ = effort;
+  s_noise_ = noise;
+}
+
+std::vector<std::string> CostEvaluator::Normalise(
+    const Gains& start, const std::vector<std::pair<std::string, Gains>>& fallbacks) {
+  SetScales(1.0, 1.0, 1.0);
+  std::vector<CostBreakdown> evaluated = {Evaluate(start)};
+  std::vector<std::string> warnings;
+  bool any_noise = false;
+  for (const TuneCase& c : set_.cases) any_noise |= c.simulator->scenario().HasNoise();
+  auto valid = [](double v) { return std::isfinite(v) && v > 0.0; };
+  // Each term from the start, else from the first fallback gains that give it, else from the
+  // job's explicit scale, else 1.
+  auto pick = [&](double CostBreakdown::*term, double scale, const char* name, bool needed) {
+    if (valid(evaluated[0].*term)) return evaluated[0].*term;
+    std::string why = evaluated[0].feasible
+                          ? std::to_string(evaluated[0].diverged) + " of " +
+                                std::to_string(evaluated[0].runs.size()) + " runs diverged"
+                          : "infeasible: " + evaluated[0].infeasible_reason;
+    double value = 1.0;
+    std::string from = "1 (SI units; set cost." + std::string(name) + ".scale)";
+    if (valid(scale)) {
+      value = scale;
+      from = "cost." + std::string(name) + ".scale = " + std::to_string(scale);
+    } else {
+      for (size_t i = 0; i < fallbacks.size(); ++i) {
+        if (evaluated.size() < i + 2) evaluated.push_back(Evaluate(fallbacks[i].second));
+        if (valid(evaluated[i + 1].*term)) {
+          value = evaluated[i + 1].*term;
+          from =
+              "its value " + std::to_string(value) + " at the \"" + fallbacks[i].first + "\" gains";
+          break;
+        }
+      }
+    }
+    if (needed) {
+      warnings.push_back(std::string(name) + ": the starting gains give no value (" + why +
+                         "); normalised by " + from);
+    }
+    return value;
+  };
+  const double st =
+      pick(&CostBreakdown::tracking_raw, options_.tracking_scale, "tracking", options_.w_track > 0);
+  const double se =
+      pick(&CostBreakdown::effort_raw, options_.effort_scale, "effort", options_.w_effort > 0);
+  const double sn = pick(&CostBreakdown::noise_raw, options_.noise_scale, "noise",
+                         options_.w_noise > 0.0 && any_noise);
+  if (options_.w_noise > 0.0 && !any_noise) {
+    warnings.push_back("noise: no scenario of the set has measurement noise; the term is 0");
+  }
+  SetScales(st, se, sn);
+  return warnings;
+}
+
+bool CostEvaluator::Feasible(const Gains& g, std::string* reason, double* violation) const {
+  const Scenario& sc = set_.cases.front().simulator->scenario();
+  const int r = sc.model->r();
+  const double T = sc.timing.controller_period_s;
+  *violation = 0.0;
+  std::string error;
+  if (!g.IsValid(r, &error)) {
+    *reason = error;
+    double v = 0.0;
+    for (double s : g.sigma) v += std::isfinite(s) ? std::max(0.0, -s) : 1.0;
+    *violation = 1.0 + v;
+    return false;
+  }
+  std::vector<double> poly(g.sigma);
+  poly.push_back(1.0);
+  const double rate_sigma = TestHurwitz(poly).max_root_modulus * T;
+  const double rate_k = g.k_s1 * T;
+  const double limit = options_.max_rate_times_period;
+  if (rate_sigma > limit || rate_k > limit) {
+    *violation = std::max(0.0, rate_sigma - limit) + std::max(0.0, rate_k - limit);
+    *reason = rate_k > limit
+                  ? "k_s1 T = " + std::to_string(rate_k) + " > " + std::to_string(limit)
+                  : "fastest root of the sigma polynomial |λ| T = " + std::to_string(rate_sigma) +
+                        " > " + std::to_string(limit);
+    return false;
+  }
+  return true;
+}
+
+void CostEvaluator::RunTask(int task) {
+  const int num_runs = static_cast<int>(runs_.size());
+  RunOptions o;
+  o.record_trace = false;
+  o.store_u = true;
+  if (task >= num_runs) {  // the clean run of a noisy case
+    const size_t i = static_cast<size_t>(task - num_runs);
+    const size_t c = static_cast<size_t>(noisy_cases_[i]);
+    o.noise = false;
+    o.controller = controllers_[c].get();
+    clean_samples_[i] = set_.cases[c].simulator->Run(&clean_[i], o).samples;
+    return;
+  }
+  const CostBreakdown::Run& run = runs_[static_cast<size_t>(task)];
+  const size_t c = static_cast<size_t>(run.case_index);
+  o.seed = run.seed;
+  o.controller = controllers_[c].get();
+  results_[static_cast<size_t>(task)] =
+      set_.cases[c].simulator->Run(&work_[static_cast<size_t>(task)], o);
+}
+
+CostBreakdown CostEvaluator::Evaluate(const Gains& gains) {
+  CostBreakdown b;
+  double violation = 0.0;
+  if (!Feasible(gains, &b.infeasible_reason, &violation)) {
+    b.feasible = false;
+    b.total = 3.0 * options_.divergence_penalty + std::min(violation, 1e6);
+    return b;
+  }
+  // The controller of every case for these gains (cheap; validates against the case's model).
+  for (size_t c = 0; c < set_.cases.size(); ++c) {
+    try {
+      controllers_[c] = set_.cases[c].simulator->MakeController(gains);
+    } catch (const std::exception& e) {
+      b.feasible = false;
+      b.infeasible_reason = set_.cases[c].label + ": " + e.what();
+      b.total = 3.0 * options_.divergence_penalty + 1.0;
+      return b;
+    }
+  }
+  // Every run and, for the noisy cases, the clean run, all at once: each noisy run stores its u
+  // and the noise amplification is formed afterwards (common random numbers).
+  const int tasks = static_cast<int>(runs_.size() + noisy_cases_.size());
+  pool_.Run(tasks, [&](int task, int /*worker*/) { RunTask(task); });
+  b.runs = runs_;
+  for (size_t j = 0; j < runs_.size(); ++j) {
+    CostBreakdown::Run& run = b.runs[j];
+    RunResult& r = results_[j];
+    const int clean = clean_of_case_[static_cast<size_t>(run.case_index)];
+    if (clean >= 0) {
+      SetNoiseAmplification(
+          std::span<const double>(work_[j].u_samples.data(), static_cast<size_t>(r.samples)),
+          std::span<const double>(clean_[static_cast<size_t>(clean)].u_samples.data(),
+                                  static_cast<size_t>(clean_samples_[static_cast<size_t>(clean)])),
+          &r.metrics);
+    }
+    run.status = r.status;
+    run.t_end = r.t_end;
+    const Metrics& m = r.metrics;
+    run.tracking = options_.tracking == TrackingMetric::kE1Rms ? m.e1_rms : m.e1_max_abs;
+    run.effort = options_.effort == EffortMetric::kURms ? m.u_rms : m.u_integral_sq;
+    run.noise = m.noise_amplification;
+    run.saturation = m.u_saturated_fraction;
+  }
+  Combine(&b);
+  return b;
+}
+
+void CostEvaluator::Combine(CostBreakdown* b) const {
+  const double P = options_.divergence_penalty;
+  // Runs per case, for the weights (a case's seeds share its weight).
+  std::vector<int> per_case(set_.cases.size(), 0);
+  for (const CostBreakdown::Run& r : b->runs) ++per_case[static_cast<size_t>(r.case_index)];
+  double total_w = 0.0, total = 0.0, worst = 0.0;
+  double wt = 0.0, t = 0.0, e = 0.0, sat = 0.0, traw = 0.0, eraw = 0.0;
+  double wn = 0.0, n = 0.0, nraw = 0.0;
+  for (CostBreakdown::Run& r : b->runs) {
+    const TuneCase& tc = set_.cases[static_cast<size_t>(r.case_index)];
+    const double w = tc.weight / per_case[static_cast<size_t>(r.case_index)];
+    const double duration = tc.simulator->scenario().timing.duration_s;
+    bool finite =
+        std::isfinite(r.tracking) && std::isfinite(r.effort) && std::isfinite(r.saturation);
+    if (r.status == RunStatus::kDiverged || !finite) {
+      ++b->diverged;
+      const double survived = std::clamp(r.t_end / duration, 0.0, 1.0);
+      r.cost = P * (2.0 - (std::isfinite(survived) ? survived : 0.0));
+    } else {
+      double j = options_.w_track * r.tracking / s_track_ +
+                 options_.w_effort * r.effort / s_effort_ + options_.w_saturation * r.saturation;
+      if (std::isfinite(r.noise)) j += options_.w_noise * r.noise / s_noise_;
+      r.cost = P * std::tanh(j / P);
+      wt += w;
+      t += w * r.tracking / s_track_;
+      e += w * r.effort / s_effort_;
+      sat += w * r.saturation;
+      traw += w * r.tracking;
+      eraw += w * r.effort;
+      if (std::isfinite(r.noise)) {
+        wn += w;
+        n += w * r.noise / s_noise_;
+        nraw += w * r.noise;
+      }
+    }
+    total_w += w;
+    total += w * r.cost;
+    worst = std::max(worst, r.cost);
+  }
+  b->total = options_.aggregate == Aggregate::kMean ? total / total_w : worst;
+  if (wt > 0.0) {
+    b->tracking = t / wt;
+    b->effort = e / wt;
+    b->saturation = sat / wt;
+    b->tracking_raw = traw / wt;
+    b->effort_raw = eraw / wt;
+  }
+  if (wn > 0.0) {
+    b->noise = n / wn;
+    b->noise_raw = nraw / wn;
+  }
+  if (!std::isfinite(b->total)) b->total = 2.0 * P;  // never hand NLopt a NaN
+}
+
+}  // namespace bstune

@@ -1,0 +1,327 @@
+// The tuning loop: NLopt (C API, so no exception ever crosses its callback) over the normalised
+// free variables, a global phase then a local polish from the best point so far.
+#include <nlopt.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <exception>
+#include <sstream>
+
+#include "bstune/tune/tune.h"
+
+namespace bstune {
+
+const char* ToString(Algorithm a) {
+  switch (a) {
+    case Algorithm::kNone:
+      return "none";
+    case Algorithm::kDirectL:
+      return "DIRECT_L";
+    case Algorithm::kCrs2Lm:
+      return "CRS2_LM";
+    case Algorithm::kMlslLds:
+      return "MLSL_LDS";
+    case Algorithm::kIsres:
+      return "ISRES";
+    case Algorithm::kSbplx:
+      return "SBPLX";
+    case Algorithm::kBobyqa:
+      return "BOBYQA";
+    case Algorithm::kCobyla:
+      return "COBYLA";
+    case Algorithm::kNelderMead:
+      return "NELDERMEAD";
+  }
+  return "?";
+}
+
+Algorithm AlgorithmFromString(const std::string& name) {
+  for (Algorithm a : {Algorithm::kNone, Algorithm::kDirectL, Algorithm::kCrs2Lm,
+                      Algorithm::kMlslLds, Algorithm::kIsres, Algorithm::kSbplx, Algorithm::kBobyqa,
+                      Algorithm::kCobyla, Algorithm::kNelderMead}) {
+    if (name == ToString(a)) return a;
+  }
+  throw ConfigError("\"" + name +
+                    "\" is not an algorithm (global: DIRECT_L, CRS2_LM, MLSL_LDS, ISRES; local: "
+                    "SBPLX, BOBYQA, COBYLA, NELDERMEAD; or none)");
+}
+
+bool IsGlobal(Algorithm a) {
+  return a == Algorithm::kDirectL || a == Algorithm::kCrs2Lm || a == Algorithm::kMlslLds ||
+         a == Algorithm::kIsres;
+}
+
+bool TuneOptions::IsValid(std::string* error) const {
+  auto fail = [&](const std::string& m) {
+    if (error) *error = m;
+    return false;
+  };
+  if (global != Algorithm::kNone && !IsGlobal(global)) {
+    return fail(std::string("global: ") + ToString(global) + " is a local algorithm");
+  }
+  if (local != Algorithm::kNone && IsGlobal(local)) {
+    return fail(std::string("local: ") + ToString(local) + " is a global algorithm");
+  }
+  if (global_evaluations < 0 || local_evaluations < 0) {
+    return fail("evaluations: must be >= 0");
+  }
+  if (!(max_time_s >= 0.0)) return fail("max_time_s: must be >= 0");
+  if (!(local_step > 0.0 && local_step <= 1.0)) return fail("local_step: must be in (0, 1]");
+  return true;
+}
+
+namespace {
+
+double ToUnit(const TuneVariable& v, double value) {
+  if (v.log) return (std::log(value) - std::log(v.min)) / (std::log(v.max) - std::log(v.min));
+  return (value - v.min) / (v.max - v.min);
+}
+
+double FromUnit(const TuneVariable& v, double u) {
+  u = std::clamp(u, 0.0, 1.0);
+  if (v.log) return std::exp(std::log(v.min) + u * (std::log(v.max) - std::log(v.min)));
+  return v.min + u * (v.max - v.min);
+}
+
+nlopt_algorithm NloptAlgorithm(Algorithm a) {
+  switch (a) {
+    case Algorithm::kDirectL:
+      return NLOPT_GN_DIRECT_L;
+    case Algorithm::kCrs2Lm:
+      return NLOPT_GN_CRS2_LM;
+    case Algorithm::kMlslLds:
+      return NLOPT_G_MLSL_LDS;
+    case Algorithm::kIsres:
+      return NLOPT_GN_ISRES;
+    case Algorithm::kSbplx:
+      return NLOPT_LN_SBPLX;
+    case Algorithm::kBobyqa:
+      return NLOPT_LN_BOBYQA;
+    case Algorithm::kCobyla:
+      return NLOPT_LN_COBYLA;
+    case Algorithm::kNelderMead:
+    case Algorithm::kNone:
+      break;
+  }
+  return NLOPT_LN_NELDERMEAD;
+}
+
+using Clock = std::chrono::steady_clock;
+
+struct Context {
+  const TuneOptions* options = nullptr;
+  const std::vector<TuneVariable>* free = nullptr;
+  const Gains* start = nullptr;
+  CostEvaluator* evaluator = nullptr;
+  TuneSummary* summary = nullptr;
+  nlopt_opt opt = nullptr;
+  Clock::time_point t0;
+  const char* phase = "";
+  int budget = 0;
+  std::vector<double> best_u;
+  bool interrupted = false;
+  bool reached_stop_value = false;
+  std::string error;
+};
+
+double Objective(unsigned n, const double* u, double* grad, void* data) {
+  auto* ctx = static_cast<Context*>(data);
+  if (grad) std::fill(grad, grad + n, 0.0);  // derivative-free algorithms only
+  try {
+    if (ctx->options->stop && ctx->options->stop->load()) {
+      ctx->interrupted = true;
+      nlopt_force_stop(ctx->opt);
+      return ctx->summary->best_cost.total;
+    }
+    const Gains g = GainsFromUnit(*ctx->start, *ctx->free, u);
+    CostBreakdown b = ctx->evaluator->Evaluate(g);
+    TuneSummary& s = *ctx->summary;
+    ++s.evaluations;
+    const bool best = b.total < s.best_cost.total;
+    TuneHistoryRow row;
+    row.evaluation = s.evaluations;
+    row.phase = ctx->phase;
+    row.elapsed_s = std::chrono::duration<double>(Clock::now() - ctx->t0).count();
+    row.gains = g;
+    row.best_so_far = best;
+    if (best) {
+      s.best = g;
+      s.best_cost = b;
+      ctx->best_u.assign(u, u + n);
+    }
+    row.cost = std::move(b);
+    row.cost.runs.clear();
+    s.history.push_back(std::move(row));
+    if (ctx->options->progress) {
+      TuneProgress p;
+      p.evaluations = s.evaluations;
+      p.budget = ctx->budget;
+      p.phase = ctx->phase;
+      p.elapsed_s = s.history.back().elapsed_s;
+      p.eta_s = s.evaluations > 0
+                    ? p.elapsed_s / s.evaluations * std::max(0, ctx->budget - s.evaluations)
+                    : 0.0;
+      p.latest = &s.history.back().cost;
+      p.best = &s.best_cost;
+      ctx->options->progress(p);
+    }
+    if (s.best_cost.total <= ctx->options->stop_value) {
+      ctx->reached_stop_value = true;
+      nlopt_force_stop(ctx->opt);
+    }
+    return s.history.back().cost.total;
+  } catch (const std::exception& e) {
+    ctx->error = e.what();
+  } catch (...) {
+    ctx->error = "unknown exception";
+  }
+  nlopt_force_stop(ctx->opt);
+  return 1e300;
+}
+
+// One NLopt phase from ctx->best_u; returns the NLopt result.
+nlopt_result RunPhase(Context* ctx, Algorithm algorithm, int evaluations, double time_s) {
+  const unsigned n = static_cast<unsigned>(ctx->free->size());
+  nlopt_opt opt = nlopt_create(NloptAlgorithm(algorithm), n);
+  nlopt_opt local = nullptr;
+  std::vector<double> lb(n, 0.0), ub(n, 1.0);
+  nlopt_set_lower_bounds(opt, lb.data());
+  nlopt_set_upper_bounds(opt, ub.data());
+  nlopt_set_min_objective(opt, Objective, ctx);
+  nlopt_set_maxeval(opt, evaluations);
+  if (time_s > 0.0) nlopt_set_maxtime(opt, time_s);
+  if (!IsGlobal(algorithm)) {
+    nlopt_set_xtol_rel(opt, ctx->options->x_tolerance);
+    std::vector<double> step(n, ctx->options->local_step);
+    nlopt_set_initial_step(opt, step.data());
+  }
+  if (algorithm == Algorithm::kMlslLds) {
+    local = nlopt_create(NLOPT_LN_SBPLX, n);
+    nlopt_set_xtol_rel(local, 1e-3);
+    nlopt_set_maxeval(local, std::max(20, evaluations / 10));
+    nlopt_set_local_optimizer(opt, local);
+  }
+  if (algorithm == Algorithm::kIsres || algorithm == Algorithm::kCrs2Lm) {
+    nlopt_set_population(opt, 0);  // NLopt's default population size
+  }
+  ctx->opt = opt;
+  std::vector<double> u = ctx->best_u;
+  double f = 0.0;
+  const nlopt_result result = nlopt_optimize(opt, u.data(), &f);
+  ctx->opt = nullptr;
+  nlopt_destroy(opt);
+  if (local) nlopt_destroy(local);
+  return result;
+}
+
+}  // namespace
+
+Gains GainsFromUnit(const Gains& start, const std::vector<TuneVariable>& free, const double* u) {
+  Gains g = start;
+  for (size_t i = 0; i < free.size(); ++i) SetGain(&g, free[i].name, FromUnit(free[i], u[i]));
+  return g;
+}
+
+std::vector<double> UnitFromGains(const Gains& gains, const std::vector<TuneVariable>& free) {
+  std::vector<double> u;
+  for (const TuneVariable& v : free) {
+    u.push_back(std::clamp(ToUnit(v, GetGain(gains, v.name)), 0.0, 1.0));
+  }
+  return u;
+}
+
+std::string TuneSummary::BriefReport() const {
+  std::ostringstream o;
+  o.precision(4);
+  o << "termination: " << termination << ", " << evaluations << " evaluations in "
+    << time_in_seconds << " s; cost " << start_cost.total << " (start) -> " << best_cost.total;
+  if (start_cost.total > 0.0 && std::isfinite(start_cost.total)) {
+    o << " (" << 100.0 * (1.0 - best_cost.total / start_cost.total) << " % lower)";
+  }
+  return o.str();
+}
+
+void Tune(const TuneOptions& options, const std::vector<TuneVariable>& variables,
+          const Gains& start, CostEvaluator* evaluator, TuneSummary* summary) {
+  *summary = TuneSummary{};
+  std::string error;
+  if (!options.IsValid(&error)) throw ConfigError("algorithm." + error);
+  std::vector<TuneVariable> free;
+  for (const TuneVariable& v : variables) {
+    if (v.fixed) continue;
+    if (!(v.min < v.max) || !std::isfinite(v.min) || !std::isfinite(v.max)) {
+      throw ConfigError("variables." + v.name + ": needs finite min < max");
+    }
+    if (v.log && !(v.min > 0.0)) {
+      throw ConfigError("variables." + v.name + ": a log-scaled variable needs min > 0");
+    }
+    free.push_back(v);
+    summary->free_names.push_back(v.name);
+  }
+  Context ctx;
+  ctx.options = &options;
+  ctx.free = &free;
+  ctx.start = &start;
+  ctx.evaluator = evaluator;
+  ctx.summary = summary;
+  ctx.t0 = Clock::now();
+  summary->ran = true;
+  summary->start = start;
+
+  // The start itself is the first evaluation: the result can never be worse.
+  summary->best_cost.total = std::numeric_limits<double>::infinity();
+  ctx.best_u = UnitFromGains(start, free);
+  ctx.phase = "start";
+  const int budget = 1 + (options.global != Algorithm::kNone ? options.global_evaluations : 0) +
+                     (options.local != Algorithm::kNone ? options.local_evaluations : 0);
+  ctx.budget = budget;
+  {
+    // Evaluate the start exactly (not its projection onto the bounds).
+    CostBreakdown b = evaluator->Evaluate(start);
+    ++summary->evaluations;
+    summary->start_cost = b;
+    summary->best_cost = b;
+    summary->best = start;
+    TuneHistoryRow row;
+    row.evaluation = 1;
+    row.phase = "start";
+    row.gains = start;
+    row.best_so_far = true;
+    row.cost = b;
+    row.cost.runs.clear();
+    summary->history.push_back(std::move(row));
+  }
+
+  const double total_evals = std::max(1, options.global_evaluations + options.local_evaluations);
+  std::string termination = "budget";
+  auto run = [&](Algorithm a, int evals, const char* phase) {
+    if (a == Algorithm::kNone || evals <= 0 || free.empty()) return;
+    if (ctx.interrupted || ctx.reached_stop_value || !ctx.error.empty()) return;
+    double time_s = 0.0;
+    if (options.max_time_s > 0.0) {
+      const double used = std::chrono::duration<double>(Clock::now() - ctx.t0).count();
+      const double share = options.max_time_s * evals / total_evals;
+      time_s = std::max(0.05, std::min(share, options.max_time_s - used));
+      if (used >= options.max_time_s) return;
+    }
+    ctx.phase = phase;
+    nlopt_srand(options.seed);
+    const nlopt_result r = RunPhase(&ctx, a, evals, time_s);
+    if (r == NLOPT_XTOL_REACHED || r == NLOPT_FTOL_REACHED) termination = "converged";
+    if (r == NLOPT_MAXEVAL_REACHED || r == NLOPT_MAXTIME_REACHED) termination = "budget";
+    if (r < 0 && r != NLOPT_FORCED_STOP && r != NLOPT_ROUNDOFF_LIMITED) {
+      summary->warnings.push_back(std::string(phase) + " phase: NLopt returned " +
+                                  nlopt_result_to_string(r));
+    }
+  };
+  run(options.global, options.global_evaluations, "global");
+  run(options.local, options.local_evaluations, "local");
+  if (ctx.interrupted) termination = "interrupted";
+  if (ctx.reached_stop_value) termination = "stop_value";
+  if (!ctx.error.empty()) termination = "error: " + ctx.error;
+  summary->termination = termination;
+  summary->time_in_seconds = std::chrono::duration<double>(Clock::now() - ctx.t0).count();
+}
+
+}  // namespace bstune
