@@ -20,6 +20,7 @@ set(BSTUNE_UNIT_TESTS
   vehicle_loop_test
   log_test
   identify_test
+  tune_test
 )
 foreach(name IN LISTS BSTUNE_UNIT_TESTS)
   add_executable(${name} ${name}.cc)

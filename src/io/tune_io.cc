@@ -37,15 +37,23 @@ std::string Short(double v) {
   return b;
 }
 
-// A merge patch that sets `value` at the dotted path ("plant.speed_kmh"; "" = the root).
-Json PatchAt(const std::string& dotted, const Json& value) {
-  if (dotted.empty()) return value;
-  Json patch = value;
-  std::vector<std::string> keys;
+// Puts `value` at the dotted path ("plant.speed_kmh"; "" = the root) of the merge patch
+// `patch`, keeping its nulls (they delete keys when the patch is applied).
+void SetAt(Json* patch, const std::string& dotted, const Json& value) {
+  if (dotted.empty()) {
+    *patch = value;
+    return;
+  }
+  Json* node = patch;
   std::stringstream ss(dotted);
+  std::vector<std::string> keys;
   for (std::string k; std::getline(ss, k, '.');) keys.push_back(k);
-  for (auto it = keys.rbegin(); it != keys.rend(); ++it) patch = Json{{*it, patch}};
-  return patch;
+  for (size_t i = 0; i + 1 < keys.size(); ++i) {
+    if (!node->is_object()) *node = Json::object();
+    node = &(*node)[keys[i]];
+  }
+  if (!node->is_object()) *node = Json::object();
+  (*node)[keys.back()] = value;
 }
 
 // The model-uncertainty values of an axis: the nominal model and ±k standard deviations along
@@ -126,8 +134,9 @@ void ModelUncertaintyValues(const Node& node, const std::string& job_origin,
 }
 
 ScenarioSetSpec ParseSetSpec(const Node& node, const std::string& job_origin) {
-  node.RejectUnknownKeys({"seeds", "axes"});
+  node.RejectUnknownKeys({"seeds", "seed_per_case", "axes"});
   ScenarioSetSpec spec;
+  spec.seed_per_case = node.Bool("seed_per_case", false);
   if (node.Has("seeds")) {
     const size_t count = node.ArraySize("seeds");
     for (size_t i = 0; i < count; ++i) {
@@ -137,6 +146,9 @@ ScenarioSetSpec ParseSetSpec(const Node& node, const std::string& job_origin) {
       }
       spec.seeds.push_back(v.get<uint64_t>());
     }
+  }
+  if (spec.seed_per_case && spec.seeds.size() > 1) {
+    node.Fail("seeds", "with seed_per_case, give at most one (the first case's) seed");
   }
   if (node.Has("axes")) {
     const size_t count = node.ArraySize("axes");
@@ -177,7 +189,7 @@ ScenarioSetSpec ParseSetSpec(const Node& node, const std::string& job_origin) {
       }
       for (size_t i = 0; i < values.size(); ++i) {
         Json patch = Json::object();
-        for (const std::string& p : paths) patch.merge_patch(PatchAt(p, values[i]));
+        for (const std::string& p : paths) SetAt(&patch, p, values[i]);
         ax.patches.push_back(patch.dump());
         ax.labels.push_back(ax.name + "=" + labels[i]);
       }
@@ -454,7 +466,8 @@ Scenario NominalScenario(const TuneJob& job) {
 
 ScenarioSet BuildScenarioSet(const TuneJob& job, const ScenarioSetSpec& spec) {
   ScenarioSet set;
-  set.seeds = spec.seeds;
+  if (!spec.seed_per_case) set.seeds = spec.seeds;
+  const uint64_t first_seed = spec.seeds.empty() ? 1 : spec.seeds.front();
   const Json base = Json::parse(job.scenario_text);
   // Odometer over the axes' values.
   std::vector<size_t> index(spec.axes.size(), 0);
@@ -466,6 +479,11 @@ ScenarioSet BuildScenarioSet(const TuneJob& job, const ScenarioSetSpec& spec) {
       label += (label.empty() ? "" : " ") + spec.axes[a].labels[index[a]];
     }
     if (label.empty()) label = "nominal";
+    if (spec.seed_per_case) {
+      const uint64_t seed = first_seed + set.cases.size();
+      scenario.merge_patch(Json{{"sensors", {{"seed", seed}}}});
+      label += " seed=" + std::to_string(seed);
+    }
     TuneCase c;
     c.label = label;
     Scenario sc;

@@ -182,9 +182,7 @@ TuneRunResult RunTuneJob(const TuneJob& job, const std::filesystem::path& gains_
     try {
       for (const std::string& f : PlotConvergence(dir, stem, s)) files.push_back(f);
       std::vector<std::pair<std::string, Gains>> shown;
-      for (const NamedCost& c : result.compare) {
-        if (c.name != "start" || job.compare.empty()) shown.emplace_back(c.name, c.gains);
-      }
+      for (const NamedCost& c : result.compare) shown.emplace_back(c.name, c.gains);
       for (const std::string& f : PlotBeforeAfter(dir, stem, NominalScenario(job), shown)) {
         files.push_back(f);
       }

@@ -260,7 +260,8 @@ void CostEvaluator::Combine(CostBreakdown* b) const {
       double j = options_.w_track * r.tracking / s_track_ +
                  options_.w_effort * r.effort / s_effort_ + options_.w_saturation * r.saturation;
       if (std::isfinite(r.noise)) j += options_.w_noise * r.noise / s_noise_;
-      r.cost = P * std::tanh(j / P);
+      // Exact up to P/2, then bent smoothly (C¹) towards P: below every diverged run.
+      r.cost = j <= 0.5 * P ? j : 0.5 * P * (1.0 + std::tanh((j - 0.5 * P) / (0.5 * P)));
       wt += w;
       t += w * r.tracking / s_track_;
       e += w * r.effort / s_effort_;

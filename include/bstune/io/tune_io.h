@@ -24,7 +24,9 @@ struct ScenarioSetSpec {
   };
   std::vector<Axis> axes;  ///< cases = the Cartesian product of the axes' values
   std::vector<uint64_t> seeds;
-  bool empty() const { return axes.empty() && seeds.empty(); }
+  /// Instead of every case running every seed: case c runs with the noise seed first_seed + c
+  /// (first_seed = seeds[0], or 1), so a large set sees many noise realisations at the cost of one.
+  bool seed_per_case = false;
 };
 
 struct ParetoSpec {

@@ -11,9 +11,10 @@
 // with S_k the mean of term k over the set at the job's starting gains (so the weights are
 // dimensionless and J(start) = w_track + w_effort + w_noise + w_sat · saturation(start) under the
 // mean). A run that diverges costs P (2 − t_end / duration) — finite, above every completed run,
-// and lower the longer the run survived; a completed run's J_j is softly capped below P
-// (P tanh(J_j / P)). Gains that are infeasible (σ polynomial not Hurwitz, a rate beyond the sample
-// period, invalid for the controller) cost 3P plus their violation, without simulating.
+// and lower the longer the run survived; a completed run's J_j is kept up to P/2 and bent
+// smoothly below P beyond (P/2 (1 + tanh((J_j − P/2) / (P/2))). Gains that are infeasible (σ
+// polynomial not Hurwitz, a rate beyond the sample period, invalid for the controller) cost 3P plus
+// their violation, without simulating.
 //
 // The free variables are searched in normalised coordinates ∈ [0, 1], linear or logarithmic
 // between their bounds, so every algorithm sees a unit box.

@@ -1,0 +1,430 @@
+// The tuner: its cost, its penalties, its determinism, and that it finds what it should.
+#include <gtest/gtest.h>
+
+#include <Eigen/Dense>
+#include <atomic>
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <set>
+#include <sstream>
+
+#include "bstune/identify/model_io.h"
+#include "bstune/io/tune_io.h"
+#include "bstune/tune/parallel.h"
+#include "bstune/tune/tune.h"
+#include "test_support.h"
+
+namespace bstune {
+namespace {
+
+using namespace bstune::testing;
+using nlohmann::json;
+namespace fs = std::filesystem;
+
+fs::path TempDir(const std::string& name) {
+  const fs::path dir =
+      fs::temp_directory_path() / ("bstune_tune_test_" + name + "_" + std::to_string(::getpid()));
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  return dir;
+}
+
+// A small job on the paper example with measurement noise: 2 s, RK4 at the controller period.
+json SmallJob() {
+  return json{{"name", "small"},
+              {"scenario", Source("tuning/paper_example_noise.json")},
+              {"patch", {{"timing", {{"duration_s", 2.0}, {"plant_substeps", 1}}}}},
+              {"variables",
+               {{{"name", "k_s1"}, {"min", 1.0}, {"max", 1500.0}},
+                {{"name", "k_z2"}, {"min", 0.1}, {"max", 1000.0}},
+                {{"name", "eps1"}, {"min", 0.005}, {"max", 1.0}}}},
+              {"set", {{"seeds", {1, 2}}}},
+              {"cost",
+               {{"tracking", {{"weight", 1.0}}},
+                {"effort", {{"weight", 0.1}}},
+                {"noise", {{"weight", 0.5}}}}},
+              {"algorithm",
+               {{"global", "DIRECT_L"},
+                {"local", "SBPLX"},
+                {"global_evaluations", 30},
+                {"local_evaluations", 20}}}};
+}
+
+TuneJob Job(const json& j) { return ParseTuneJob(j.dump(), Source("tests/small_job.json")); }
+
+TuneSummary RunTune(const TuneJob& job, int threads, CostEvaluator** keep = nullptr) {
+  static std::vector<std::unique_ptr<CostEvaluator>> evaluators;
+  evaluators.push_back(std::make_unique<CostEvaluator>(job.set, job.cost, threads));
+  CostEvaluator* ev = evaluators.back().get();
+  ev->Normalise(job.start, job.compare);
+  TuneSummary s;
+  Tune(job.algorithm, job.variables, job.start, ev, &s);
+  if (keep) *keep = ev;
+  return s;
+}
+
+TEST(ParallelFor, RunsEveryTaskExactlyOnceOnAnyThreadCount) {
+  for (int threads : {1, 2, 3, 5}) {
+    ParallelFor pool(threads);
+    EXPECT_EQ(pool.threads(), threads);
+    for (int round = 0; round < 20; ++round) {
+      const int count = 1 + round * 7;
+      std::vector<std::atomic<int>> hits(static_cast<size_t>(count));
+      std::atomic<int> bad_worker{0};
+      pool.Run(count, [&](int task, int worker) {
+        hits[static_cast<size_t>(task)].fetch_add(1);
+        if (worker < 0 || worker >= threads) bad_worker.fetch_add(1);
+      });
+      for (int i = 0; i < count; ++i) EXPECT_EQ(hits[static_cast<size_t>(i)].load(), 1);
+      EXPECT_EQ(bad_worker.load(), 0);
+    }
+  }
+}
+
+TEST(Gains, GetAndSetByName) {
+  Gains g = PaperExampleGains();
+  SetGain(&g, "sigma1", 7.0);
+  SetGain(&g, "k_z2", 3.0);
+  SetGain(&g, "tau", 0.01);
+  EXPECT_EQ(g.sigma[1], 7.0);
+  EXPECT_EQ(GetGain(g, "k_z2"), 3.0);
+  EXPECT_EQ(g.s2d.tau, 0.01);
+  EXPECT_THROW(GetGain(g, "sigma2"), ConfigError);
+  EXPECT_THROW(SetGain(&g, "k_s2", 1.0), ConfigError);
+  EXPECT_EQ(TunableGainNames(2).size(), 9u);
+}
+
+TEST(Cost, NormalisedAtTheStartTheTermsAreOneAndTheCostIsTheWeightSum) {
+  const TuneJob job = Job(SmallJob());
+  CostEvaluator ev(job.set, job.cost, 2);
+  EXPECT_TRUE(ev.Normalise(job.start).empty());
+  const CostBreakdown b = ev.Evaluate(job.start);
+  EXPECT_NEAR(b.tracking, 1.0, 1e-12);
+  EXPECT_NEAR(b.effort, 1.0, 1e-12);
+  EXPECT_NEAR(b.noise, 1.0, 1e-12);
+  EXPECT_EQ(b.saturation, 0.0);  // no actuator limits
+  EXPECT_NEAR(b.total, 1.0 + 0.1 + 0.5, 1e-9);
+  ASSERT_EQ(b.runs.size(), 2u);  // one case, two seeds
+  EXPECT_NE(b.runs[0].noise, b.runs[1].noise);
+  // The normalisers are the raw means at the start: the paper's gains amplify noise ~1e4 times.
+  EXPECT_GT(ev.noise_scale(), 1e3);
+  EXPECT_GT(ev.tracking_scale(), 1e-4);
+  EXPECT_LT(ev.tracking_scale(), 1e-2);
+}
+
+TEST(Cost, NoiseAmplificationEqualsTheSimulatorsOwnEvaluation) {
+  const TuneJob job = Job(SmallJob());
+  CostEvaluator ev(job.set, job.cost, 2);
+  const CostBreakdown b = ev.Evaluate(job.start);
+  const Simulator& sim = *job.set.cases[0].simulator;
+  Simulator::Workspace ws = sim.MakeWorkspace(false);
+  for (const CostBreakdown::Run& r : b.runs) {
+    const RunResult ref = sim.Evaluate(&ws, false, r.seed);
+    EXPECT_DOUBLE_EQ(r.noise, ref.metrics.noise_amplification);
+    EXPECT_DOUBLE_EQ(r.tracking, ref.metrics.e1_rms);
+    EXPECT_DOUBLE_EQ(r.effort, ref.metrics.u_rms);
+  }
+}
+
+TEST(Cost, DivergedRunsCostAFinitePenaltyThatShrinksTheLongerTheySurvived) {
+  json j = SmallJob();
+  j["patch"]["timing"]["duration_s"] = 3.0;
+  const TuneJob job = Job(j);
+  CostEvaluator ev(job.set, job.cost, 1);
+  ev.Normalise(job.start);
+  const double P = job.cost.divergence_penalty;
+  // The Levant source with k_s1 = 1000 diverges (README errata); smaller L diverges later.
+  std::vector<double> t_end, cost;
+  for (double L : {1e6, 1e3}) {
+    Gains g = job.start;
+    g.s2d.kind = S2dSourceKind::kLevant;
+    g.s2d.L = L;
+    const CostBreakdown b = ev.Evaluate(g);
+    ASSERT_TRUE(b.feasible);
+    ASSERT_EQ(b.diverged, 2);
+    EXPECT_TRUE(std::isfinite(b.total));
+    for (const CostBreakdown::Run& r : b.runs) {
+      EXPECT_EQ(r.status, RunStatus::kDiverged);
+      EXPECT_NEAR(r.cost, P * (2.0 - r.t_end / 3.0), 1e-9);
+    }
+    t_end.push_back(b.runs[0].t_end);
+    cost.push_back(b.total);
+  }
+  // Any completed run costs less than P.
+  const CostBreakdown ok = ev.Evaluate(job.start);
+  EXPECT_LT(ok.total, P);
+  for (size_t i = 0; i < cost.size(); ++i) {
+    EXPECT_GT(cost[i], P);
+    EXPECT_LE(cost[i], 2 * P);
+  }
+  if (t_end[0] != t_end[1]) {
+    EXPECT_EQ(t_end[0]<t_end[1], cost[0]> cost[1]);
+  }
+}
+
+TEST(Cost, InfeasibleGainsAreAFinitePenaltyAboveDivergenceWithoutSimulating) {
+  const TuneJob job = Job(SmallJob());
+  CostEvaluator ev(job.set, job.cost, 1);
+  const double P = job.cost.divergence_penalty;
+  Gains fast = job.start;
+  fast.k_s1 = 2500.0;  // k_s1 T = 2.5 > 2
+  std::string why;
+  double violation = 0;
+  EXPECT_FALSE(ev.Feasible(fast, &why, &violation));
+  EXPECT_NE(why.find("k_s1"), std::string::npos);
+  const CostBreakdown b = ev.Evaluate(fast);
+  EXPECT_FALSE(b.feasible);
+  EXPECT_GE(b.total, 3 * P);
+  EXPECT_TRUE(std::isfinite(b.total));
+  EXPECT_TRUE(b.runs.empty());
+  Gains fast_sigma = job.start;
+  fast_sigma.sigma = {4e6, 4000};  // (s + 2000)^2: |λ| T = 2
+  fast_sigma.sigma = {9e6, 6000};  // (s + 3000)^2: |λ| T = 3
+  EXPECT_FALSE(ev.Feasible(fast_sigma, &why, &violation));
+  EXPECT_NEAR(violation, 1.0, 1e-6);
+  Gains nan_gain = job.start;
+  nan_gain.eps1 = std::nan("");
+  EXPECT_GE(ev.Evaluate(nan_gain).total, 3 * P);
+}
+
+TEST(Tune, NeverWorseThanTheStartAndTheReportedBestIsReproducible) {
+  const TuneJob job = Job(SmallJob());
+  CostEvaluator* ev = nullptr;
+  const TuneSummary s = RunTune(job, 2, &ev);
+  EXPECT_EQ(s.evaluations, 51);
+  EXPECT_EQ(s.history.size(), 51u);
+  EXPECT_LE(s.best_cost.total, s.start_cost.total);
+  EXPECT_LT(s.best_cost.total, 0.7 * s.start_cost.total);  // the paper's gains are far off
+  EXPECT_EQ(ev->Evaluate(s.best).total, s.best_cost.total);
+  // Every history entry is finite, and best_so_far marks a decreasing sequence.
+  double best = std::numeric_limits<double>::infinity();
+  for (const TuneHistoryRow& r : s.history) {
+    EXPECT_TRUE(std::isfinite(r.cost.total));
+    if (r.best_so_far) {
+      EXPECT_LE(r.cost.total, best);
+      best = r.cost.total;
+    }
+  }
+  EXPECT_EQ(best, s.best_cost.total);
+  // The fixed gains are the start's.
+  EXPECT_EQ(s.best.sigma, job.start.sigma);
+  EXPECT_EQ(s.best.k_z1, job.start.k_z1);
+}
+
+TEST(Tune, TheResultIsIdenticalForAnyThreadCount) {
+  const TuneJob job = Job(SmallJob());
+  const TuneSummary one = RunTune(job, 1);
+  for (int threads : {2, 3}) {
+    const TuneSummary many = RunTune(job, threads);
+    EXPECT_EQ(many.best_cost.total, one.best_cost.total) << threads;
+    EXPECT_EQ(many.best.k_s1, one.best.k_s1) << threads;
+    EXPECT_EQ(many.best.k_z2, one.best.k_z2) << threads;
+    EXPECT_EQ(many.best.eps1, one.best.eps1) << threads;
+    ASSERT_EQ(many.history.size(), one.history.size());
+    for (size_t i = 0; i < one.history.size(); ++i) {
+      EXPECT_EQ(many.history[i].cost.total, one.history[i].cost.total);
+    }
+  }
+}
+
+TEST(Tune, FindsTheOptimumOfAOneDimensionalJobKnownByExhaustiveSearch) {
+  json j = SmallJob();
+  j["variables"] = {{{"name", "k_s1"}, {"min", 1.0}, {"max", 1500.0}}};
+  j["algorithm"]["global_evaluations"] = 40;
+  j["algorithm"]["local_evaluations"] = 40;
+  const TuneJob job = Job(j);
+  CostEvaluator* ev = nullptr;
+  const TuneSummary s = RunTune(job, 2, &ev);
+  // The cost over a fine log grid of k_s1.
+  double grid_best = std::numeric_limits<double>::infinity(), grid_arg = 0;
+  for (int i = 0; i <= 200; ++i) {
+    Gains g = job.start;
+    g.k_s1 = std::exp(std::log(1.0) + i / 200.0 * std::log(1500.0));
+    const double c = ev->Evaluate(g).total;
+    if (c < grid_best) {
+      grid_best = c;
+      grid_arg = g.k_s1;
+    }
+  }
+  EXPECT_LE(s.best_cost.total, grid_best * (1 + 1e-3));
+  EXPECT_NEAR(std::log(s.best.k_s1), std::log(grid_arg), 0.1);
+}
+
+TEST(Tune, ADivergingStartStillGivesFiniteCostsAndAUsableResult) {
+  json j = SmallJob();
+  j["start"] = {{"sigma", {100, 20}},
+                {"k_s1", 1000},
+                {"k_z1", 20},
+                {"k_z2", 10},
+                {"eps1", 0.1},
+                {"eps2", 0.05},
+                {"s2d", {{"source", "levant"}, {"L", 1e6}}}};
+  j["compare"] = {{{"name", "paper"}, {"gains", json::parse(GainsToJson(PaperExampleGains()))}}};
+  const TuneJob job = Job(j);
+  CostEvaluator ev(job.set, job.cost, 2);
+  const std::vector<std::string> warnings = ev.Normalise(job.start, job.compare);
+  ASSERT_EQ(warnings.size(), 3u);  // tracking, effort, noise from the "paper" gains
+  EXPECT_NE(warnings[0].find("paper"), std::string::npos);
+  TuneSummary s;
+  Tune(job.algorithm, job.variables, job.start, &ev, &s);
+  EXPECT_EQ(s.start_cost.diverged, 2);
+  EXPECT_GT(s.start_cost.total, job.cost.divergence_penalty);
+  for (const TuneHistoryRow& r : s.history) EXPECT_TRUE(std::isfinite(r.cost.total));
+  EXPECT_EQ(s.best_cost.diverged, 0);
+  EXPECT_LT(s.best_cost.total, 10.0);
+}
+
+TEST(Tune, AnInterruptedRunStopsAndWritesValidGains) {
+  const TuneJob job = Job(SmallJob());
+  std::atomic<bool> stop{false};
+  TuneRunOptions o;
+  o.threads = 2;
+  o.plots = false;
+  o.stop = &stop;
+  o.progress = [&](const TuneProgress& p) {
+    if (p.evaluations >= 10) stop.store(true);
+  };
+  const fs::path out = TempDir("interrupt") / "gains.json";
+  const TuneRunResult r = RunTuneJob(job, out, o);
+  EXPECT_TRUE(r.interrupted);
+  EXPECT_EQ(r.summary.termination, "interrupted");
+  EXPECT_LE(r.summary.evaluations, 11);
+  const Gains g = LoadGains(out.string());
+  EXPECT_EQ(g.k_s1, r.summary.best.k_s1);
+  std::ifstream in(out);
+  const json j = json::parse(in);
+  EXPECT_EQ(j["termination"], "interrupted");
+  EXPECT_LE(j["cost"]["tuned"]["total"].get<double>(), j["cost"]["start"]["total"].get<double>());
+  EXPECT_TRUE(fs::exists(out.parent_path() / "gains_history.csv"));
+  for (const auto& e : fs::directory_iterator(out.parent_path())) {
+    EXPECT_EQ(e.path().string().find(".tmp"), std::string::npos);
+  }
+}
+
+TEST(Tune, SourcesAreTunedEachAndTheBestKept) {
+  json j = SmallJob();
+  j["s2d_sources"] = {"model", "difference"};
+  j["variables"].push_back({{"name", "tau"}, {"min", 1e-3}, {"max", 0.3}, {"start", 0.01}});
+  j["algorithm"]["global_evaluations"] = 10;
+  j["algorithm"]["local_evaluations"] = 10;
+  const TuneJob job = Job(j);
+  TuneRunOptions o;
+  o.threads = 2;
+  o.plots = false;
+  const fs::path out = TempDir("sources") / "gains.json";
+  const TuneRunResult r = RunTuneJob(job, out, o);
+  ASSERT_EQ(r.per_source.size(), 2u);
+  EXPECT_EQ(r.per_source[0].name, "model");
+  EXPECT_EQ(r.per_source[1].name, "difference");
+  EXPECT_EQ(r.per_source[1].gains.s2d.kind, S2dSourceKind::kDifference);
+  EXPECT_EQ(r.summary.best_cost.total,
+            std::min(r.per_source[0].cost.total, r.per_source[1].cost.total));
+  EXPECT_EQ(r.summary.evaluations, 42);
+}
+
+TEST(Job, ErrorsNameTheFileAndTheField) {
+  auto message = [](const json& j) {
+    try {
+      Job(j);
+    } catch (const ConfigError& e) {
+      return std::string(e.what());
+    }
+    return std::string("no error");
+  };
+  json j = SmallJob();
+  j["variables"][0]["name"] = "k_s2";
+  EXPECT_NE(message(j).find("small_job.json: variables[0].name"), std::string::npos) << message(j);
+  j = SmallJob();
+  j["variables"].push_back({{"name", "tau"}, {"min", 1e-3}, {"max", 1}});
+  EXPECT_NE(message(j).find("difference"), std::string::npos) << message(j);
+  j = SmallJob();
+  j["variables"][1]["min"] = -1;
+  EXPECT_NE(message(j).find("variables[1].min"), std::string::npos) << message(j);
+  j = SmallJob();
+  j["set"]["axes"] = {{{"name", "a3"}, {"set", "plant.a33"}, {"values", {16, 24}}}};
+  EXPECT_NE(message(j).find("case \"a3=16\""), std::string::npos) << message(j);
+  EXPECT_NE(message(j).find("a33"), std::string::npos) << message(j);
+  j = SmallJob();
+  j["cost"]["aggregate"] = "median";
+  EXPECT_NE(message(j).find("cost.aggregate"), std::string::npos) << message(j);
+  j = SmallJob();
+  j["algorithm"]["global"] = "SBPLX";
+  EXPECT_NE(message(j).find("algorithm"), std::string::npos) << message(j);
+  j = SmallJob();
+  j["colour"] = 1;
+  EXPECT_NE(message(j).find("colour"), std::string::npos) << message(j);
+}
+
+TEST(Job, AxesMakeTheCartesianProductAndSeedsPerCaseDiffer) {
+  json j = SmallJob();
+  j["patch"]["model"] = {{"type", "paper_81"}, {"a3", 20}, {"a4", 4}};
+  j["set"] = {{"seeds", {5}},
+              {"seed_per_case", true},
+              {"axes",
+               {{{"name", "a3"}, {"set", "plant.a3"}, {"values", {16, 20, 24}}},
+                {{"name", "a4"}, {"set", "plant.a4"}, {"values", {3, 5}}}}}};
+  const TuneJob job = Job(j);
+  ASSERT_EQ(job.set.cases.size(), 6u);
+  EXPECT_EQ(job.set.runs(), 6);
+  std::set<uint64_t> seeds;
+  std::set<std::string> labels;
+  for (const TuneCase& c : job.set.cases) {
+    seeds.insert(c.simulator->scenario().sensors.seed);
+    labels.insert(c.label);
+  }
+  EXPECT_EQ(seeds, (std::set<uint64_t>{5, 6, 7, 8, 9, 10}));
+  EXPECT_TRUE(labels.count("a3=16 a4=3 seed=5"));
+  EXPECT_TRUE(labels.count("a3=24 a4=5 seed=10"));
+  // The plant moved, the controller's model did not.
+  const Scenario& last = job.set.cases.back().simulator->scenario();
+  EXPECT_EQ(dynamic_cast<const CoupledTruthPlant&>(*last.plant).model().a(3), 24.0);
+  EXPECT_EQ(dynamic_cast<const CoupledTruthPlant&>(*last.plant).model().a(4), 5.0);
+  EXPECT_EQ(last.model->a(3), 20.0);
+}
+
+TEST(Job, ModelUncertaintyMovesThePlantByKSigmaAlongThePrincipalAxes) {
+  const ModelFile f = LoadModelFile(Source("data/c_class_sedan_model.json"));
+  ASSERT_TRUE(f.grey_box);
+  const json j = {{"name", "mu"},
+                  {"scenario", Source("tuning/lane_keeping_model_80kph.json")},
+                  {"variables", {{{"name", "k_s1"}, {"min", 1.0}, {"max", 100.0}}}},
+                  {"set",
+                   {{"axes",
+                     {{{"name", "model"},
+                       {"set", "plant"},
+                       {"model_uncertainty",
+                        {{"file", Source("data/c_class_sedan_model.json")}, {"k_sigma", 2}}}}}}}}};
+  const TuneJob job = Job(j);
+  ASSERT_EQ(job.set.cases.size(), 7u);
+  Eigen::Matrix3d cov;
+  for (int a = 0; a < 3; ++a) {
+    for (int b = 0; b < 3; ++b) cov(a, b) = f.physical_covariance[a][b];
+  }
+  const Eigen::Matrix3d inv = cov.inverse();
+  const double vx = 80 / 3.6;
+  const LateralCoefficients nominal = f.AtSpeed(vx);
+  EXPECT_EQ(job.set.cases[0].label, "model=nominal");
+  for (size_t c = 0; c < job.set.cases.size(); ++c) {
+    const Scenario& sc = job.set.cases[c].simulator->scenario();
+    SCOPED_TRACE(job.set.cases[c].label);
+    const double a23 = dynamic_cast<const CoupledTruthPlant&>(*sc.plant).model().a(3);
+    EXPECT_NEAR(sc.model->a(3), nominal.a23, 1e-9 * nominal.a23);  // the controller: nominal
+    if (c == 0) {
+      EXPECT_NEAR(a23, nominal.a23, 1e-9 * nominal.a23);
+    } else {
+      EXPECT_NE(a23, nominal.a23);
+    }
+  }
+  // The Mahalanobis distance of each moved (Cf, Cr, Iz) is k = 2: read back from the job's axis.
+  const ScenarioSetSpec::Axis& axis = job.set_spec.axes[0];
+  for (size_t i = 1; i < axis.patches.size(); ++i) {
+    const json v = json::parse(axis.patches[i])["plant"]["vehicle"];
+    Eigen::Vector3d d(v["Cf"].get<double>() - f.physical[0], v["Cr"].get<double>() - f.physical[1],
+                      v["Iz"].get<double>() - f.physical[2]);
+    EXPECT_NEAR(std::sqrt(d.dot(inv * d)), 2.0, 1e-6) << axis.labels[i];
+  }
+}
+
+}  // namespace
+}  // namespace bstune
