@@ -218,6 +218,90 @@ TEST(Cli, IdentifyReportsConstantInputsAsNotIdentifiable) {
   EXPECT_FALSE(fs::exists(dir / "b.json"));
 }
 
+// A small tuning job on the paper example (2 s runs) in `dir`.
+fs::path WriteSmallJob(const fs::path& dir, int global, int local) {
+  const nlohmann::json j = {
+      {"name", "small"},
+      {"scenario", Source("tuning/paper_example_noise.json")},
+      {"patch", {{"timing", {{"duration_s", 2.0}, {"plant_substeps", 1}}}}},
+      {"variables",
+       {{{"name", "k_s1"}, {"min", 1.0}, {"max", 1500.0}},
+        {{"name", "k_z2"}, {"min", 0.1}, {"max", 1000.0}}}},
+      {"set", {{"seeds", {1, 2}}}},
+      {"validation", {{"seeds", {7}}}},
+      {"cost", {{"tracking", {{"weight", 1.0}}}, {"noise", {{"weight", 0.5}}}}},
+      {"algorithm",
+       {{"global", "DIRECT_L"},
+        {"local", "SBPLX"},
+        {"global_evaluations", global},
+        {"local_evaluations", local}}},
+      {"pareto", {{"weights", {0.1, 1.0}}, {"evaluations_per_point", 5}}}};
+  const fs::path path = dir / "job.json";
+  std::ofstream(path) << j.dump(2);
+  return path;
+}
+
+TEST(Cli, TuneWritesGainsHistoryAndPlotsThatSimulateReads) {
+  const fs::path dir = TempDir("tune");
+  const fs::path job = WriteSmallJob(dir, 12, 8);
+  std::string log;
+  const int rc = RunCommand(Cli() + " tune " + job.string() + " --out " +
+                                (dir / "g.json").string() + " --threads 2 --validate --pareto",
+                            &log);
+  ASSERT_EQ(rc, 0) << log;
+  const auto g = nlohmann::json::parse(Slurp(dir / "g.json"));
+  EXPECT_EQ(g["evaluations"], 21);
+  EXPECT_LE(g["cost"]["tuned"]["total"].get<double>(), g["cost"]["start"]["total"].get<double>());
+  EXPECT_EQ(g["cost"]["tuned"]["per_scenario"].size(), 2u);
+  EXPECT_EQ(g["versions"]["nlopt"].get<std::string>().rfind("2.", 0), 0u);
+  EXPECT_EQ(g["validation"]["results"].size(), 2u);  // start, tuned
+  EXPECT_EQ(g["seed"], 1);
+  const std::string history = Slurp(dir / "g_history.csv");
+  EXPECT_EQ(std::count(history.begin(), history.end(), '\n'), 22);
+  EXPECT_EQ(history.rfind("evaluation,phase,elapsed_s,cost,", 0), 0u);
+  for (const char* png : {"g_convergence.png", "g_before_after.png", "g_pareto.png"}) {
+    EXPECT_GT(fs::exists(dir / png) ? fs::file_size(dir / png) : 0u, 5000u) << png << log;
+  }
+  EXPECT_NE(log.find("eval 21/21"), std::string::npos) << log;  // the progress line
+  // The tuned gains are a GAINS.json that `simulate --gains` reads.
+  ASSERT_EQ(
+      RunCommand(Cli() + " simulate " + Source("tuning/paper_example_noise.json") + " --gains " +
+                     (dir / "g.json").string() + " --no-plots -q --out " + (dir / "sim").string(),
+                 &log),
+      0)
+      << log;
+  const auto summary = nlohmann::json::parse(Slurp(dir / "sim" / "summary.json"));
+  EXPECT_DOUBLE_EQ(summary["gains"]["k_s1"].get<double>(), g["gains"]["k_s1"].get<double>());
+}
+
+TEST(Cli, TuneStoppedByCtrlCWritesTheBestGainsSoFar) {
+  const fs::path dir = TempDir("tune_int");
+  const fs::path job = WriteSmallJob(dir, 100000, 0);
+  std::string log;
+  const int rc = RunCommand("timeout --preserve-status -s INT 2 " + Cli() + " tune " +
+                                job.string() + " --out " + (dir / "g.json").string(),
+                            &log);
+  EXPECT_EQ(rc, 130) << log;
+  const auto g = nlohmann::json::parse(Slurp(dir / "g.json"));
+  EXPECT_EQ(g["termination"], "interrupted");
+  EXPECT_GT(g["evaluations"].get<int>(), 1);
+  EXPECT_LE(g["cost"]["tuned"]["total"].get<double>(), g["cost"]["start"]["total"].get<double>());
+  EXPECT_NE(log.find("best gains so far"), std::string::npos) << log;
+}
+
+TEST(Cli, TuneRejectsABadJobNamingTheField) {
+  const fs::path dir = TempDir("tune_bad");
+  std::ofstream(dir / "job.json") << R"({"scenario": ")" << Source("tuning/paper_example.json")
+                                  << R"(", "variables": [{"name": "k_s1", "min": 10, "max": 1}]})";
+  std::string log;
+  EXPECT_EQ(RunCommand(Cli() + " tune " + (dir / "job.json").string() + " --out " +
+                           (dir / "g.json").string(),
+                       &log),
+            2);
+  EXPECT_NE(log.find("job.json: variables[0].max: must be > min"), std::string::npos) << log;
+  EXPECT_FALSE(fs::exists(dir / "g.json"));
+}
+
 TEST(Cli, HelpDescribesSimulate) {
   std::string log;
   EXPECT_EQ(RunCommand(Cli() + " --help", &log), 0);

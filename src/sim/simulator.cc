@@ -179,20 +179,24 @@ Simulator::Workspace Simulator::MakeWorkspace(bool with_trace) const {
   const int total = num_states_ + (scenario_.timing.mode == SimulationMode::kContinuous
                                        ? BacksteppingController::kNumContinuousStates
                                        : 0);
-  for (auto* v : {&ws.state, &ws.k1, &ws.k2, &ws.k3, &ws.k4, &ws.tmp}) v->assign(total, 0.0);
-  for (auto* v : {&ws.y_true, &ws.y_meas, &ws.y_sampled, &ws.noise}) v->assign(n_, 0.0);
-  ws.latency_ring.assign(static_cast<size_t>(latency_steps_ + 1) * n_, 0.0);
-  ws.w.assign(std::max<size_t>(1, scenario_.w.size()), 0.0);
-  ws.w_dot.assign(std::max<size_t>(1, scenario_.w.size()), 0.0);
-  const int cw = scenario_.model->num_w();
-  ws.cw.assign(static_cast<size_t>(std::max(1, cw)), 0.0);
-  ws.cw_dot.assign(static_cast<size_t>(std::max(1, cw)), 0.0);
-  if (scenario_.measurement) {
-    ws.meas_state.assign(static_cast<size_t>(std::max(1, scenario_.measurement->state_size())),
-                         0.0);
-    ws.meas_columns.assign(static_cast<size_t>(std::max(1, num_extra_columns_)), 0.0);
+  for (auto* v : {&ws.state, &ws.k1, &ws.k2, &ws.k3, &ws.k4, &ws.tmp}) {
+    AssignPadded(v, static_cast<size_t>(total));
   }
-  ws.u_samples.assign(static_cast<size_t>(num_samples_), 0.0);
+  for (auto* v : {&ws.y_true, &ws.y_meas, &ws.y_sampled, &ws.noise}) {
+    AssignPadded(v, static_cast<size_t>(n_));
+  }
+  AssignPadded(&ws.latency_ring, static_cast<size_t>(latency_steps_ + 1) * n_);
+  AssignPadded(&ws.w, std::max<size_t>(1, scenario_.w.size()));
+  AssignPadded(&ws.w_dot, std::max<size_t>(1, scenario_.w.size()));
+  const size_t cw = static_cast<size_t>(std::max(1, scenario_.model->num_w()));
+  AssignPadded(&ws.cw, cw);
+  AssignPadded(&ws.cw_dot, cw);
+  if (scenario_.measurement) {
+    AssignPadded(&ws.meas_state,
+                 static_cast<size_t>(std::max(1, scenario_.measurement->state_size())));
+    AssignPadded(&ws.meas_columns, static_cast<size_t>(std::max(1, num_extra_columns_)));
+  }
+  AssignPadded(&ws.u_samples, static_cast<size_t>(num_samples_));
   ws.rk4.Resize(num_states_, static_cast<int>(scenario_.w.size()));
   std::vector<std::string> columns = TraceColumns();
   const double bytes = static_cast<double>(num_samples_) * columns.size() * sizeof(double);

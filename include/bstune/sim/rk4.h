@@ -32,11 +32,20 @@ struct Rk4Segment {
 };
 
 /// Scratch vectors, sized once by Resize (no allocation while integrating).
+/// Sets v to n zeros with room for a cache line more: the small scratch buffers of workspaces
+/// that different threads write are then never in one cache line (no false sharing).
+inline void AssignPadded(std::vector<double>* v, size_t n) {
+  constexpr size_t kCacheLineDoubles = 64 / sizeof(double);
+  v->clear();
+  v->reserve(n + kCacheLineDoubles);
+  v->assign(n, 0.0);
+}
+
 struct Rk4Scratch {
   std::vector<double> k1, k2, k3, k4, tmp, w;
   void Resize(int num_states, int num_w) {
-    for (auto* v : {&k1, &k2, &k3, &k4, &tmp}) v->assign(static_cast<size_t>(num_states), 0.0);
-    w.assign(static_cast<size_t>(num_w > 0 ? num_w : 1), 0.0);
+    for (auto* v : {&k1, &k2, &k3, &k4, &tmp}) AssignPadded(v, static_cast<size_t>(num_states));
+    AssignPadded(&w, static_cast<size_t>(num_w > 0 ? num_w : 1));
   }
 };
 

@@ -63,7 +63,9 @@ struct RunResult {
 
 class Simulator {
  public:
-  struct Workspace {
+  // Cache-line aligned, so workspaces side by side in a vector (one per thread or run) do not
+  // share a line that their runs write (the RNG state lives in the struct).
+  struct alignas(64) Workspace {
     // Layout of `state`: plant states [0, N), then in continuous mode the controller's
     // kNumContinuousStates states.
     std::vector<double> state, k1, k2, k3, k4, tmp;
