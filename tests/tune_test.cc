@@ -426,5 +426,23 @@ TEST(Job, ModelUncertaintyMovesThePlantByKSigmaAlongThePrincipalAxes) {
   }
 }
 
+TEST(Job, MassScaleMovesTheMassAndInertiaOfAGreyBoxPlant) {
+  const json j = {
+      {"name", "mass"},
+      {"scenario", Source("tuning/lane_keeping_model_80kph.json")},
+      {"variables", {{{"name", "k_s1"}, {"min", 1.0}, {"max", 100.0}}}},
+      {"set",
+       {{"axes", {{{"name", "mass"}, {"set", "plant.mass_scale"}, {"values", {0.8, 1.2}}}}}}}};
+  const TuneJob job = Job(j);
+  ASSERT_EQ(job.set.cases.size(), 2u);
+  const double a23_nominal = job.set.cases[0].simulator->scenario().model->a(3);
+  for (size_t c = 0; c < 2; ++c) {
+    const double scale = c == 0 ? 0.8 : 1.2;
+    const auto& plant =
+        dynamic_cast<const CoupledTruthPlant&>(*job.set.cases[c].simulator->scenario().plant);
+    EXPECT_NEAR(plant.model().a(3), a23_nominal / scale, 1e-9 * a23_nominal);  // (Cf + Cr)/m
+  }
+}
+
 }  // namespace
 }  // namespace bstune

@@ -309,6 +309,20 @@ int RunTune(const TuneArgs& args) {
                   Fmt(c.cost.tracking).c_str(), Fmt(c.cost.effort).c_str(),
                   Fmt(c.cost.noise).c_str(), Fmt(c.cost.saturation).c_str(), c.cost.diverged);
     }
+    // Per scenario run, tuned gains (raw metrics, SI units).
+    const auto& runs = r.summary.best_cost.runs;
+    std::printf("  tuned, per scenario run:  %-28s %8s %11s %10s %11s %6s\n", "case", "cost",
+                "RMS e1", "RMS u", "noise ampl.", "sat.");
+    for (size_t i = 0; i < runs.size() && i < 40; ++i) {
+      const auto& run = runs[i];
+      std::string label = job.set.cases[static_cast<size_t>(run.case_index)].label;
+      if (run.seed != 0) label += " seed=" + std::to_string(run.seed);
+      std::printf("  %-52s %8.4g %11s %10s %11s %6s%s\n", label.c_str(), run.cost,
+                  Fmt(run.tracking).c_str(), Fmt(run.effort).c_str(), Fmt(run.noise).c_str(),
+                  Fmt(run.saturation).c_str(),
+                  run.status == RunStatus::kDiverged ? "  DIVERGED" : "");
+    }
+    if (runs.size() > 40) std::printf("  … %zu more in %s\n", runs.size() - 40, args.out.c_str());
     if (!r.validation.empty()) {
       std::printf("  validation set:\n");
       for (const NamedCost& c : r.validation) {

@@ -215,12 +215,20 @@ std::string ResolvePath(const std::string& origin, const std::string& path) {
 }
 
 // A vehicle: a VEHICLE.json path, or the same object inline (as a tuning job's model
-// variations write it).
+// variations write it); an optional "mass_scale" beside it scales the mass and the yaw inertia
+// together (a loaded car: same radius of gyration).
 VehicleParams ParseVehicleRef(const Node& node, const std::string& key) {
+  VehicleParams v;
   if (node.Has(key) && node.json().at(key).is_object()) {
-    return ParseVehicle(node.json().at(key).dump(), node.origin() + ": " + node.FieldName(key));
+    v = ParseVehicle(node.json().at(key).dump(), node.origin() + ": " + node.FieldName(key));
+  } else {
+    v = LoadVehicle(ResolvePath(node.origin(), node.String(key)));
   }
-  return LoadVehicle(ResolvePath(node.origin(), node.String(key)));
+  const double scale = node.Number("mass_scale", 1.0);
+  if (!(scale > 0.0) || !std::isfinite(scale)) node.Fail("mass_scale", "must be finite and > 0");
+  v.m *= scale;
+  v.Iz *= scale;
+  return v;
 }
 
 LateralCoefficients ParseCoefficients(const Node& node) {
@@ -246,9 +254,20 @@ std::shared_ptr<const CoupledModel> ParseModel(const Node& node, double default_
   const std::string type = node.String("type");
   try {
     if (type == "lateral_error") {
-      node.RejectUnknownKeys({"type", "vehicle", "speed_kmh", "coefficients", "file"});
+      node.RejectUnknownKeys(
+          {"type", "vehicle", "mass_scale", "speed_kmh", "coefficients", "file"});
+      if (node.Has("mass_scale") && node.Has("coefficients")) {
+        node.Fail("mass_scale", "needs a vehicle or a grey-box MODEL.json, not coefficients");
+      }
       if (node.Has("file")) {
-        const ModelFile file = LoadModelFile(ResolvePath(node.origin(), node.String("file")));
+        ModelFile file = LoadModelFile(ResolvePath(node.origin(), node.String("file")));
+        if (node.Has("mass_scale")) {
+          const double scale = node.Number("mass_scale");
+          if (!file.grey_box) node.Fail("mass_scale", "needs a grey-box MODEL.json");
+          if (!(scale > 0.0) || !std::isfinite(scale)) node.Fail("mass_scale", "must be > 0");
+          file.vehicle.m *= scale;
+          file.vehicle.Iz *= scale;
+        }
         double speed = file.coefficients.vx;
         if (node.Has("speed_kmh")) {
           speed = node.Number("speed_kmh") / 3.6;
@@ -420,7 +439,7 @@ Scenario ParseScenario(const std::string& text, const std::string& origin) {
   std::shared_ptr<const CoupledModel> plant_model;
   double speed = 0.0;
   if (is_vehicle) {
-    plant_node.RejectUnknownKeys({"type", "vehicle", "speed_kmh", "road", "driver"});
+    plant_node.RejectUnknownKeys({"type", "vehicle", "mass_scale", "speed_kmh", "road", "driver"});
     const VehicleParams vehicle = ParseVehicleRef(plant_node, "vehicle");
     speed = plant_node.Number("speed_kmh") / 3.6;
     if (!(speed > 0.0)) plant_node.Fail("speed_kmh", "must be > 0");
