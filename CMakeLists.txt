@@ -43,6 +43,7 @@ add_library(bstune
   src/model/plants.cc
   src/control/gains.cc
   src/control/backstepping_controller.cc
+  src/control/control_law.cc
   src/sim/signals.cc
   src/sim/plant.cc
   src/sim/trace.cc

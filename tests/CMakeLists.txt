@@ -21,6 +21,7 @@ set(BSTUNE_UNIT_TESTS
   log_test
   identify_test
   tune_test
+  baselines_test
 )
 foreach(name IN LISTS BSTUNE_UNIT_TESTS)
   add_executable(${name} ${name}.cc)

@@ -258,6 +258,7 @@ std::string Duration(double s) {
 
 int RunTune(const TuneArgs& args) {
   using namespace bstune;
+  std::signal(SIGINT, OnInterrupt);  // from the start: a Ctrl-C while loading stops at once
   const TuneJob job = LoadTuneJob(args.job);
   for (const std::string& w : job.warnings)
     std::fprintf(stderr, "bstune: warning: %s\n", w.c_str());
@@ -295,7 +296,6 @@ int RunTune(const TuneArgs& args) {
       open_line = tty;
     };
   }
-  std::signal(SIGINT, OnInterrupt);
   const TuneRunResult r = RunTuneJob(job, args.out, o);
   std::signal(SIGINT, SIG_DFL);
   if (open_line) std::fputc('\n', stderr);

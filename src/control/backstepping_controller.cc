@@ -146,8 +146,8 @@ void BacksteppingController::Step(const Input& in, State* st, Output* out) const
     st->xi1 = alpha1_ * st->xi1 - (1.0 - alpha1_) * (beta1_ * st->xr_prev + drift1_mean);
     st->xi2 = alpha2_ * st->xi2 - (1.0 - alpha2_) * (beta2_ * st->xn_prev + drift2_mean);
   }
-  const double d1_hat = st->xi1 + beta1_ * xr;  // eq. (7)
-  const double d2_hat = st->xi2 + beta2_ * xn;
+  const double d1_hat = options_.observer ? st->xi1 + beta1_ * xr : 0.0;  // eq. (7)
+  const double d2_hat = options_.observer ? st->xi2 + beta2_ * xn : 0.0;
 
   Surfaces(in, st->e0, d1_hat, &work, out);
   out->d2_hat = d2_hat;
@@ -200,7 +200,7 @@ void BacksteppingController::ContinuousInitialState(const Input& in, double* z) 
   Work work;
   Output out;
   EvaluateModel(in, &work);
-  Surfaces(in, 0.0, options_.d1_hat0, &work, &out);
+  Surfaces(in, 0.0, options_.observer ? options_.d1_hat0 : 0.0, &work, &out);
   z[4] = out.s2d;  // difference: filter state; levant: z₀
   z[5] = 0.0;      // levant: z₁
 }
@@ -212,8 +212,8 @@ void BacksteppingController::ContinuousDerivatives(const Input& in, const double
   const double xi1 = z[1];
   const double xi2 = z[2];
   out->finite = true;
-  const double d1_hat = xi1 + x[r_ - 1] / gains_.eps1;  // eq. (7)
-  const double d2_hat = xi2 + x[n_ - 1] / gains_.eps2;
+  const double d1_hat = options_.observer ? xi1 + x[r_ - 1] / gains_.eps1 : 0.0;  // eq. (7)
+  const double d2_hat = options_.observer ? xi2 + x[n_ - 1] / gains_.eps2 : 0.0;
   Work work;
   EvaluateModel(in, &work);
   Surfaces(in, e0, d1_hat, &work, out);

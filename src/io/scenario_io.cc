@@ -394,6 +394,42 @@ Gains PlaceholderGains(int r) {
   return g;
 }
 
+// The baselines' parameters (control_law.h); arrays have n (lqr q) or n − 1 (smc c) entries.
+BaselineParams ParseBaselineParams(const Node& node, ControllerKind kind, int n) {
+  BaselineParams p;
+  auto array = [&](const std::string& key, int size, std::array<double, kMaxStates>* out) {
+    const std::vector<double> v = node.Numbers(key);
+    if (static_cast<int>(v.size()) != size) {
+      node.Fail(
+          key, "needs " + std::to_string(size) + " entries (got " + std::to_string(v.size()) + ")");
+    }
+    for (int i = 0; i < size; ++i) (*out)[static_cast<size_t>(i)] = v[static_cast<size_t>(i)];
+  };
+  switch (kind) {
+    case ControllerKind::kLqr:
+      node.RejectUnknownKeys({"q_int", "q", "r"});
+      p.lqr_q_int = node.Number("q_int", p.lqr_q_int);
+      if (node.Has("q")) array("q", n, &p.lqr_q);
+      p.lqr_r = node.Number("r", p.lqr_r);
+      break;
+    case ControllerKind::kPid:
+      node.RejectUnknownKeys({"kp", "ki", "kd"});
+      p.pid_kp = node.Number("kp", p.pid_kp);
+      p.pid_ki = node.Number("ki", p.pid_ki);
+      p.pid_kd = node.Number("kd", p.pid_kd);
+      break;
+    case ControllerKind::kSmc:
+      node.RejectUnknownKeys({"c", "k", "phi"});
+      array("c", n - 1, &p.smc_c);
+      p.smc_k = node.Number("k", p.smc_k);
+      p.smc_phi = node.Number("phi", p.smc_phi);
+      break;
+    case ControllerKind::kBackstepping:
+      break;
+  }
+  return p;
+}
+
 Gains ParseGainsNode(const Node& node) {
   node.RejectUnknownKeys({"sigma", "k_s1", "k_z1", "k_z2", "eps1", "eps2", "s2d"});
   Gains g;
@@ -500,15 +536,27 @@ Scenario ParseScenario(const std::string& text, const std::string& origin) {
   }
 
   const Node controller = root.Object("controller");
-  controller.RejectUnknownKeys({"type", "gains", "d_hat0", "start_s"});
+  controller.RejectUnknownKeys({"type", "gains", "params", "d_hat0", "start_s"});
   const std::string ctype = controller.String("type", "backstepping_dob_sta");
-  if (ctype != "backstepping_dob_sta" && ctype != "none") {
-    controller.Fail("type",
-                    "unknown controller \"" + ctype + "\" (expected backstepping_dob_sta or none)");
+  const bool backstepping = ctype == "backstepping_dob_sta" || ctype == "backstepping_no_dob";
+  if (!backstepping && ctype != "none" && ctype != "lqr" && ctype != "pid" && ctype != "smc") {
+    controller.Fail("type", "unknown controller \"" + ctype +
+                                "\" (expected backstepping_dob_sta, backstepping_no_dob, lqr, pid, "
+                                "smc or none)");
   }
   sc.controller_enabled = ctype != "none";
   sc.controller_start_s = controller.Number("start_s", 0.0);
-  if (controller.Has("gains") || sc.controller_enabled) {
+  sc.observer = ctype != "backstepping_no_dob";
+  if (!backstepping && sc.controller_enabled) {
+    sc.controller_kind = ControllerKindFromString(ctype);
+    if (!controller.Has("params"))
+      controller.Fail("params", "missing (the " + ctype + " parameters)");
+    sc.baseline =
+        ParseBaselineParams(controller.Object("params"), sc.controller_kind, sc.model->n());
+  } else if (controller.Has("params")) {
+    controller.Fail("params", "only for the baselines lqr, pid and smc");
+  }
+  if (controller.Has("gains") || (sc.controller_enabled && backstepping)) {
     sc.gains = ParseGainsNode(controller.Object("gains"));
   } else {
     sc.gains = PlaceholderGains(sc.model->r());

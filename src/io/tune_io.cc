@@ -687,7 +687,7 @@ std::vector<std::string> PlotBeforeAfter(const std::filesystem::path& dir, const
   std::vector<std::string> names;
   for (const auto& [name, g] : gains) {
     Simulator::Workspace ws = sim.MakeWorkspace(true);
-    std::unique_ptr<BacksteppingController> ctrl;
+    std::unique_ptr<ControlLaw> ctrl;
     try {
       ctrl = sim.MakeController(g);
     } catch (const ConfigError&) {

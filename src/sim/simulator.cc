@@ -23,6 +23,15 @@ bool Scenario::HasNoise() const {
                      [](double s) { return s > 0.0; });
 }
 
+ControllerSpec Scenario::Controller() const {
+  ControllerSpec spec;
+  spec.kind = controller_kind;
+  spec.observer = observer;
+  spec.gains = gains;
+  spec.baseline = baseline;
+  return spec;
+}
+
 void Scenario::Validate() const {
   if (!plant) throw ConfigError("plant: missing");
   if (!model) throw ConfigError("model: missing");
@@ -127,7 +136,7 @@ Simulator::Simulator(Scenario scenario) : scenario_(std::move(scenario)) {
   num_states_ = scenario_.plant->num_states();
   scenario_.metrics.u_min = scenario_.actuator.u_min;
   scenario_.metrics.u_max = scenario_.actuator.u_max;
-  controller_ = MakeController(scenario_.gains);
+  controller_ = MakeController(scenario_.Controller());
   const double T = scenario_.timing.controller_period_s;
   num_samples_ = static_cast<int>(std::llround(scenario_.timing.duration_s / T)) + 1;
   const double h = T / scenario_.timing.plant_substeps;
@@ -294,7 +303,13 @@ void InactiveOutput(double u, int r, BacksteppingController::Output* out) {
 
 }  // namespace
 
-std::unique_ptr<BacksteppingController> Simulator::MakeController(const Gains& gains) const {
+std::unique_ptr<ControlLaw> Simulator::MakeController(const Gains& gains) const {
+  ControllerSpec spec = scenario_.Controller();
+  spec.gains = gains;
+  return MakeController(spec);
+}
+
+std::unique_ptr<ControlLaw> Simulator::MakeController(const ControllerSpec& spec) const {
   ControllerOptions co;
   co.period_s = scenario_.timing.controller_period_s;
   if (scenario_.actuator.controller_knows_limits) {
@@ -303,14 +318,20 @@ std::unique_ptr<BacksteppingController> Simulator::MakeController(const Gains& g
   }
   co.d1_hat0 = scenario_.d1_hat0;
   co.d2_hat0 = scenario_.d2_hat0;
+  if (spec.kind != ControllerKind::kBackstepping &&
+      scenario_.timing.mode == SimulationMode::kContinuous) {
+    throw ConfigError("timing.mode: the continuous mode runs only the proposed controller (not " +
+                      spec.Name() + ")");
+  }
   try {
-    return std::make_unique<BacksteppingController>(*scenario_.model, gains, co);
+    return MakeControlLaw(*scenario_.model, spec, co);
   } catch (const ConfigError& e) {
     const std::string what = e.what();
     // Gain errors start with the gain's name; model errors with "a:".
     if (what.rfind("a:", 0) == 0) throw ConfigError("model." + what);
     if (what.rfind("period_s", 0) == 0) throw ConfigError("timing.controller_" + what);
     if (what.rfind("u_min", 0) == 0) throw ConfigError("actuator." + what);
+    if (spec.kind != ControllerKind::kBackstepping) throw ConfigError("controller." + what);
     throw ConfigError("controller.gains." + what);
   }
 }
@@ -323,7 +344,7 @@ RunResult Simulator::Run(Workspace* ws, const RunOptions& options) const {
 RunResult Simulator::RunSampled(Workspace* ws, const RunOptions& options) const {
   const Scenario& sc = scenario_;
   const Plant& plant = *sc.plant;
-  const BacksteppingController& ctrl = options.controller ? *options.controller : *controller_;
+  const ControlLaw& ctrl = options.controller ? *options.controller : *controller_;
   const double T = sc.timing.controller_period_s;
   const int substeps = sc.timing.plant_substeps;
   const double h = T / substeps;
@@ -349,7 +370,7 @@ RunResult Simulator::RunSampled(Workspace* ws, const RunOptions& options) const 
     }
   }
 
-  BacksteppingController::State cstate;
+  ControlLawState cstate;
   ctrl.Reset(&cstate);
   BacksteppingController::Output out;
   std::array<double, kMaxStates + 2> y_d{};
@@ -513,7 +534,9 @@ RunResult Simulator::RunSampled(Workspace* ws, const RunOptions& options) const 
 RunResult Simulator::RunContinuous(Workspace* ws, const RunOptions& options) const {
   const Scenario& sc = scenario_;
   const Plant& plant = *sc.plant;
-  const BacksteppingController& ctrl = options.controller ? *options.controller : *controller_;
+  // The continuous mode runs only the proposed controller (MakeController checks it).
+  const BacksteppingController& ctrl =
+      *(options.controller ? *options.controller : *controller_).backstepping();
   const double T = sc.timing.controller_period_s;
   const int substeps = sc.timing.plant_substeps;
   const double h = T / substeps;
@@ -617,7 +640,7 @@ RunResult Simulator::RunContinuous(Workspace* ws, const RunOptions& options) con
 }
 
 RunResult Simulator::Evaluate(Workspace* ws, bool record_trace, uint64_t seed,
-                              const BacksteppingController* controller) const {
+                              const ControlLaw* controller) const {
   RunOptions noisy;
   noisy.record_trace = record_trace;
   noisy.seed = seed;

@@ -42,6 +42,8 @@ struct ControllerOptions {
   /// Initial disturbance estimates d̂₁(0), d̂₂(0).
   double d1_hat0 = 0.0;
   double d2_hat0 = 0.0;
+  /// false: the controller without its observer, d̂₁ = d̂₂ = 0 (a baseline for comparisons).
+  bool observer = true;
 };
 
 class BacksteppingController {

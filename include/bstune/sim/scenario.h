@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "bstune/control/backstepping_controller.h"
+#include "bstune/control/control_law.h"
 #include "bstune/control/gains.h"
 #include "bstune/model/coupled_model.h"
 #include "bstune/sim/measurement.h"
@@ -67,6 +68,11 @@ struct Scenario {
   /// plant's own model (a consistent model, ERRATA 4).
   std::shared_ptr<const CoupledModel> model;
   Gains gains;
+  /// Which controller runs: the proposed one (with or without its observer) or a baseline with
+  /// its parameters (see control_law.h).
+  ControllerKind controller_kind = ControllerKind::kBackstepping;
+  bool observer = true;
+  BaselineParams baseline;
   double d1_hat0 = 0.0;
   double d2_hat0 = 0.0;
   /// Whether the controller acts at all (false: the open-loop input below), and from when: before
@@ -92,6 +98,8 @@ struct Scenario {
   MetricsOptions metrics;
 
   bool HasNoise() const;
+  /// The controller this scenario runs (kind, observer, gains, baseline parameters).
+  ControllerSpec Controller() const;
   /// Checks consistency (dimensions, timing, continuous-mode restrictions). Throws ConfigError
   /// naming the field.
   void Validate() const;

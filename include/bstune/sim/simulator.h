@@ -21,6 +21,7 @@
 #include <vector>
 
 #include "bstune/control/backstepping_controller.h"
+#include "bstune/control/control_law.h"
 #include "bstune/sim/metrics.h"
 #include "bstune/sim/rng.h"
 #include "bstune/sim/scenario.h"
@@ -47,7 +48,7 @@ struct RunOptions {
   bool store_u = false;
   /// Runs this controller instead of the scenario's (from MakeController(), e.g. the tuner's
   /// candidate gains); null = the scenario's. Must have been made by this simulator.
-  const BacksteppingController* controller = nullptr;
+  const ControlLaw* controller = nullptr;
 };
 
 struct RunResult {
@@ -84,13 +85,15 @@ class Simulator {
   explicit Simulator(Scenario scenario);
 
   const Scenario& scenario() const { return scenario_; }
-  const BacksteppingController& controller() const { return *controller_; }
+  const ControlLaw& controller() const { return *controller_; }
   int num_samples() const { return num_samples_; }
 
   /// A controller for this scenario (model, period, limits, d̂(0)) with other gains. Throws
   /// ConfigError naming the field ("controller.gains.k_s1: …") when they are invalid. Pass it to
   /// Run/Evaluate through RunOptions::controller; the Simulator is not modified.
-  std::unique_ptr<BacksteppingController> MakeController(const Gains& gains) const;
+  std::unique_ptr<ControlLaw> MakeController(const Gains& gains) const;
+  /// Any controller (the proposed one or a baseline) for this scenario.
+  std::unique_ptr<ControlLaw> MakeController(const ControllerSpec& spec) const;
 
   /// Allocates a workspace for this simulator (the only allocation). Without `with_trace` no
   /// room is made for a trace (a cost evaluation), and runs then record no rows. Throws
@@ -104,7 +107,7 @@ class Simulator {
   /// The scenario's full evaluation: a run with the scenario's noise and, when the scenario has
   /// noise, a clean run first for the noise amplification (common random numbers).
   RunResult Evaluate(Workspace* ws, bool record_trace, uint64_t seed = 0,
-                     const BacksteppingController* controller = nullptr) const;
+                     const ControlLaw* controller = nullptr) const;
 
   /// Trace column names for this scenario (DESIGN "trace.csv", then extra columns).
   std::vector<std::string> TraceColumns() const;
@@ -116,7 +119,7 @@ class Simulator {
   void EvaluateReference(double t, double* y) const;
 
   Scenario scenario_;
-  std::unique_ptr<BacksteppingController> controller_;
+  std::unique_ptr<ControlLaw> controller_;
   int n_ = 0;  // model dimension
   int r_ = 0;
   int num_states_ = 0;   // plant states

@@ -163,7 +163,7 @@ class CostEvaluator {
   std::vector<int> clean_of_case_;  // index into clean_, or −1
   std::vector<Simulator::Workspace> clean_;
   std::vector<int> clean_samples_;
-  std::vector<std::unique_ptr<BacksteppingController>> controllers_;  // per case
+  std::vector<std::unique_ptr<ControlLaw>> controllers_;  // per case
 };
 
 enum class Algorithm {
