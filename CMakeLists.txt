@@ -62,6 +62,7 @@ add_library(bstune
   src/identify/model_io.cc
   src/io/tune_io.cc
   src/io/tune_run.cc
+  src/io/bench.cc
   src/tune/parallel.cc
   src/tune/cost.cc
   src/tune/tune.cc

@@ -22,6 +22,7 @@ set(BSTUNE_UNIT_TESTS
   identify_test
   tune_test
   baselines_test
+  bench_test
 )
 foreach(name IN LISTS BSTUNE_UNIT_TESTS)
   add_executable(${name} ${name}.cc)

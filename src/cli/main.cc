@@ -15,6 +15,7 @@
 #include "bstune/identify/identify.h"
 #include "bstune/identify/model_io.h"
 #include "bstune/io/atomic_file.h"
+#include "bstune/io/bench_io.h"
 #include "bstune/io/output.h"
 #include "bstune/io/scenario_io.h"
 #include "bstune/io/tune_io.h"
@@ -342,6 +343,64 @@ int RunTune(const TuneArgs& args) {
   return r.summary.termination.rfind("error", 0) == 0 ? 1 : 0;
 }
 
+struct BenchArgs {
+  std::string bench;
+  std::string out;
+  int threads = 0;
+  std::vector<std::string> gains;
+  bool no_plots = false;
+  bool quiet = false;
+};
+
+int RunBenchCommand(const BenchArgs& args) {
+  using namespace bstune;
+  const BenchJob job = LoadBenchJob(args.bench);
+  BenchOptions o;
+  o.threads = args.threads;
+  o.plots = !args.no_plots;
+  for (const std::string& g : args.gains) {
+    const size_t eq = g.find('=');
+    if (eq == std::string::npos || eq == 0) {
+      throw ConfigError("--gains " + g + ": expected NAME=GAINS.json");
+    }
+    o.gains_override.emplace_back(g.substr(0, eq), g.substr(eq + 1));
+  }
+  if (!args.quiet)
+    o.message = [](const std::string& m) { std::fprintf(stderr, "%s\n", m.c_str()); };
+  const BenchResult r = RunBench(job, args.out, o);
+  if (!args.quiet) {
+    std::printf("%s: %zu runs in %.1f s\n  %-22s %10s %10s %10s %12s %10s %9s\n", job.name.c_str(),
+                r.rows.size(), r.time_s, "controller", "e1_max", "e1_rms", "F_rms", "noise ampl.",
+                "speed lost", "diverged");
+    for (const std::string& c : r.controllers) {
+      double e1 = 0, e1r = 0, f = 0, na = 0, sl = 0;
+      int n = 0, nn = 0, div = 0;
+      for (const BenchRow& row : r.rows) {
+        if (row.controller != c) continue;
+        if (row.status == RunStatus::kDiverged) ++div;
+        if (!std::isfinite(row.metrics.e1_max_abs)) continue;
+        e1 = std::max(e1, row.metrics.e1_max_abs);
+        e1r += row.metrics.e1_rms;
+        f += row.metrics.u_rms;
+        sl += std::isfinite(row.metrics.speed_lost) ? row.metrics.speed_lost : 0.0;
+        if (std::isfinite(row.metrics.noise_amplification)) {
+          na += row.metrics.noise_amplification;
+          ++nn;
+        }
+        ++n;
+      }
+      std::printf("  %-22s %10s %10s %10s %12s %10s %9d\n", c.c_str(), Fmt(e1).c_str(),
+                  Fmt(n ? e1r / n : NAN).c_str(), Fmt(n ? f / n : NAN).c_str(),
+                  Fmt(nn ? na / nn : NAN).c_str(), Fmt(n ? sl / n : NAN).c_str(), div);
+    }
+    std::printf("  (e1_max: worst case; the others: means)\n  wrote");
+    for (const std::string& f : r.files)
+      std::printf(" %s", (std::filesystem::path(args.out) / f).c_str());
+    std::printf("\n");
+  }
+  return 0;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -430,6 +489,20 @@ int main(int argc, char** argv) {
   tune_cmd->add_flag("--no-plots", tune.no_plots, "skip the PNG plots");
   tune_cmd->add_flag("--quiet,-q", tune.quiet, "print nothing on success");
 
+  BenchArgs bench;
+  CLI::App* bench_cmd = app.add_subcommand(
+      "bench",
+      "Runs the proposed controller and the baselines (LQR, PID, SMC, backstepping without DOB,\n"
+      "no DBC, ...) on a scenario swept over speed, friction, mass, noise, bank and seeds: writes\n"
+      "DIR/metrics.csv (one row per controller and run), DIR/report.md and the plots.");
+  bench_cmd->add_option("bench", bench.bench, "BENCH.json")->required()->check(CLI::ExistingFile);
+  bench_cmd->add_option("--out", bench.out, "output directory")->required();
+  bench_cmd->add_option("--threads", bench.threads, "threads (0 = all cores)");
+  bench_cmd->add_option("--gains", bench.gains,
+                        "NAME=GAINS.json: replace the gains of the controller NAME");
+  bench_cmd->add_flag("--no-plots", bench.no_plots, "skip the PNG plots");
+  bench_cmd->add_flag("--quiet,-q", bench.quiet, "print nothing on success");
+
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
@@ -440,6 +513,7 @@ int main(int argc, char** argv) {
     if (*log_cmd) return RunLog(log);
     if (*identify) return RunIdentify(ident);
     if (*tune_cmd) return RunTune(tune);
+    if (*bench_cmd) return RunBenchCommand(bench);
   } catch (const bstune::ConfigError& e) {
     std::fprintf(stderr, "bstune: error: %s\n", e.what());
     return 2;

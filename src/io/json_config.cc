@@ -1,5 +1,7 @@
 #include "json_config.h"
 
+#include <filesystem>
+
 #include <cmath>
 #include <limits>
 
@@ -36,6 +38,12 @@ std::string ReadConfigText(const std::string& path) {
   } catch (const std::exception& e) {
     throw ConfigError(e.what());
   }
+}
+
+std::string ResolvePath(const std::string& origin, const std::string& path) {
+  const std::filesystem::path p(path);
+  if (p.is_absolute()) return path;
+  return (std::filesystem::path(origin).parent_path() / p).lexically_normal().string();
 }
 
 Json LoadJsonFile(const std::string& path) { return ParseJson(ReadConfigText(path), path); }

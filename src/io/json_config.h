@@ -20,6 +20,10 @@ using Json = nlohmann::json;
 /// A number for output, or null when it is not finite (JSON has no NaN or infinity).
 inline Json JsonNumber(double v) { return std::isfinite(v) ? Json(v) : Json(); }
 
+/// A path in a config, relative to the directory of the config file `origin` (absolute paths are
+/// kept).
+std::string ResolvePath(const std::string& origin, const std::string& path);
+
 /// Parses JSON text; a syntax error names file:line:column.
 Json ParseJson(const std::string& text, const std::string& origin);
 /// Reads a file; a failure is a ConfigError naming it.

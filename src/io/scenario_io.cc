@@ -207,12 +207,7 @@ Disturbance ParseDisturbance(const Node& parent, const std::string& key, int n) 
   return Disturbance(TimeSignal(std::move(terms)), std::move(state_terms));
 }
 
-// A path in a config, relative to the config file's directory.
-std::string ResolvePath(const std::string& origin, const std::string& path) {
-  const std::filesystem::path p(path);
-  if (p.is_absolute()) return path;
-  return (std::filesystem::path(origin).parent_path() / p).string();
-}
+using io::ResolvePath;
 
 // A vehicle: a VEHICLE.json path, or the same object inline (as a tuning job's model
 // variations write it); an optional "mass_scale" beside it scales the mass and the yaw inertia
@@ -346,7 +341,7 @@ DriverConfig ParseDriver(const Node& node, double speed_mps) {
 VehicleSensorConfig ParseVehicleSensors(const Node& node) {
   node.RejectUnknownKeys({"type", "camera", "gyro_noise_std", "speed_noise_std",
                           "steering_noise_std", "ay_noise_std", "observer_bandwidth_rad_s",
-                          "observer_damping", "seed", "noise"});
+                          "observer_damping", "seed", "noise", "noise_scale"});
   VehicleSensorConfig c;
   if (node.Has("camera")) {
     const Node cam = node.Object("camera");
@@ -367,6 +362,14 @@ VehicleSensorConfig ParseVehicleSensors(const Node& node) {
   c.observer_bandwidth_rad_s = node.Number("observer_bandwidth_rad_s", c.observer_bandwidth_rad_s);
   c.observer_damping = node.Number("observer_damping", c.observer_damping);
   c.seed = node.Unsigned("seed", c.seed);
+  // noise_scale multiplies every noise standard deviation (a sweep axis: × 0.5 … × 2).
+  const double scale = node.Number("noise_scale", 1.0);
+  if (!(scale >= 0.0) || !std::isfinite(scale)) node.Fail("noise_scale", "must be >= 0");
+  for (double& v : c.camera_noise_std) v *= scale;
+  c.gyro_noise_std *= scale;
+  c.speed_noise_std *= scale;
+  c.steering_noise_std *= scale;
+  c.ay_noise_std *= scale;
   if (!node.Bool("noise", true)) {
     const VehicleSensorConfig quiet = VehicleSensorConfig::Noiseless();
     c.camera_noise_std = quiet.camera_noise_std;

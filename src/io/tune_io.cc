@@ -16,6 +16,7 @@
 #include "bstune/io/output.h"
 #include "bstune/io/scenario_io.h"
 #include "json_config.h"
+#include "set_spec.h"
 
 namespace bstune {
 
@@ -24,12 +25,6 @@ using io::JsonNumber;
 using io::Node;
 
 namespace {
-
-std::string ResolveRelative(const std::string& origin, const std::string& path) {
-  const std::filesystem::path p(path);
-  if (p.is_absolute()) return path;
-  return (std::filesystem::path(origin).parent_path() / p).lexically_normal().string();
-}
 
 std::string Short(double v) {
   char b[32];
@@ -62,7 +57,7 @@ void SetAt(Json* patch, const std::string& dotted, const Json& value) {
 void ModelUncertaintyValues(const Node& node, const std::string& job_origin,
                             std::vector<Json>* values, std::vector<std::string>* labels) {
   node.RejectUnknownKeys({"file", "k_sigma", "nominal"});
-  const ModelFile f = LoadModelFile(ResolveRelative(job_origin, node.String("file")));
+  const ModelFile f = LoadModelFile(io::ResolvePath(job_origin, node.String("file")));
   const double k = node.Number("k_sigma", 2.0);
   if (!(k >= 0.0)) node.Fail("k_sigma", "must be >= 0");
   auto coefficients_json = [](const LateralCoefficients& c) {
@@ -133,6 +128,8 @@ void ModelUncertaintyValues(const Node& node, const std::string& job_origin,
   }
 }
 
+}  // namespace
+
 ScenarioSetSpec ParseSetSpec(const Node& node, const std::string& job_origin) {
   node.RejectUnknownKeys({"seeds", "seed_per_case", "axes"});
   ScenarioSetSpec spec;
@@ -199,6 +196,8 @@ ScenarioSetSpec ParseSetSpec(const Node& node, const std::string& job_origin) {
   return spec;
 }
 
+namespace {
+
 TuneVariable ParseVariable(const Node& v, const Gains& start, int r,
                            const std::vector<S2dSourceKind>& sources) {
   v.RejectUnknownKeys({"name", "min", "max", "log", "fixed", "value", "start"});
@@ -242,7 +241,7 @@ TuneVariable ParseVariable(const Node& v, const Gains& start, int r,
 
 Gains ParseGainsValue(const Node& parent, const std::string& key) {
   const Json& v = parent.json().at(key);
-  if (v.is_string()) return LoadGains(ResolveRelative(parent.origin(), v.get<std::string>()));
+  if (v.is_string()) return LoadGains(io::ResolvePath(parent.origin(), v.get<std::string>()));
   if (!v.is_object()) parent.Fail(key, "must be a gains object or a GAINS.json path");
   return ParseGains(v.dump(), parent.origin() + ": " + parent.FieldName(key));
 }
@@ -258,7 +257,7 @@ TuneJob ParseTuneJob(const std::string& text, const std::string& origin) {
   job.path = origin;
   job.name = root.String("name", std::filesystem::path(origin).stem().string());
   job.description = root.String("description", "");
-  job.scenario_path = ResolveRelative(origin, root.String("scenario"));
+  job.scenario_path = io::ResolvePath(origin, root.String("scenario"));
   Json scenario = io::LoadJsonFile(job.scenario_path);
   if (root.Has("patch")) {
     if (!json.at("patch").is_object()) root.Fail("patch", "must be an object (a merge patch)");
@@ -465,34 +464,39 @@ Scenario NominalScenario(const TuneJob& job) {
 }
 
 ScenarioSet BuildScenarioSet(const TuneJob& job, const ScenarioSetSpec& spec) {
+  return BuildScenarioSet(job.scenario_text, job.scenario_path, job.path, spec, &job.start);
+}
+
+ScenarioSet BuildScenarioSet(const std::string& scenario_text, const std::string& scenario_path,
+                             const std::string& job_path, const ScenarioSetSpec& spec,
+                             const Gains* gains) {
   ScenarioSet set;
   if (!spec.seed_per_case) set.seeds = spec.seeds;
   const uint64_t first_seed = spec.seeds.empty() ? 1 : spec.seeds.front();
-  const Json base = Json::parse(job.scenario_text);
+  const Json base = Json::parse(scenario_text);
   // Odometer over the axes' values.
   std::vector<size_t> index(spec.axes.size(), 0);
   for (;;) {
     Json scenario = base;
-    std::string label;
+    TuneCase c;
     for (size_t a = 0; a < spec.axes.size(); ++a) {
       scenario.merge_patch(Json::parse(spec.axes[a].patches[index[a]]));
-      label += (label.empty() ? "" : " ") + spec.axes[a].labels[index[a]];
+      const std::string& l = spec.axes[a].labels[index[a]];
+      c.label += (c.label.empty() ? "" : " ") + l;
+      c.axis_values.push_back(l.substr(l.find('=') + 1));
     }
-    if (label.empty()) label = "nominal";
+    if (c.label.empty()) c.label = "nominal";
     if (spec.seed_per_case) {
       const uint64_t seed = first_seed + set.cases.size();
       scenario.merge_patch(Json{{"sensors", {{"seed", seed}}}});
-      label += " seed=" + std::to_string(seed);
+      c.label += " seed=" + std::to_string(seed);
     }
-    TuneCase c;
-    c.label = label;
-    Scenario sc;
     try {
-      sc = ParseScenario(scenario.dump(), job.scenario_path);
-      sc.gains = job.start;
+      Scenario sc = ParseScenario(scenario.dump(), scenario_path);
+      if (gains) sc.gains = *gains;
       c.simulator = std::make_shared<const Simulator>(std::move(sc));
     } catch (const ConfigError& e) {
-      throw ConfigError(job.path + ": scenario case \"" + label + "\": " + e.what());
+      throw ConfigError(job_path + ": scenario case \"" + c.label + "\": " + e.what());
     }
     set.cases.push_back(std::move(c));
     size_t a = 0;

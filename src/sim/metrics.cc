@@ -23,6 +23,15 @@ void MetricsAccumulator::Add(const MetricsSample& s) {
   u_last_ = s.u;
   have_last_ = true;
   if (s.u <= options_.u_min || s.u >= options_.u_max) ++n_sat_;
+  if (std::isfinite(s.x3)) {
+    ++n_x3_;
+    x3_max_ = std::max(x3_max_, std::abs(s.x3));
+  }
+  if (std::abs(s.e1) > options_.offset_limit) beyond_s_ += s.hold_s;
+  if (std::isfinite(s.speed)) {
+    if (!std::isfinite(speed_first_)) speed_first_ = s.speed;
+    speed_last_ = s.speed;
+  }
   if (std::isfinite(s.d1) && std::isfinite(s.d1_hat)) {
     const double e = s.d1 - s.d1_hat;
     ++n_d1_;
@@ -48,7 +57,10 @@ Metrics MetricsAccumulator::Finish() const {
     m.u_max_abs = u_max_;
     m.u_total_variation = u_tv_;
     m.u_saturated_fraction = static_cast<double>(n_sat_) / n_;
+    m.time_beyond_offset_s = beyond_s_;
   }
+  if (n_x3_ > 0) m.x3_max_abs = x3_max_;
+  m.speed_lost = speed_first_ - speed_last_;
   if (n_z2_ > 0) m.z2_max_abs_after = z2_max_;
   if (n_d1_ > 0) {
     m.d1_error_max_abs = d1_max_;
@@ -79,6 +91,8 @@ Metrics ComputeMetrics(const Trace& trace, const MetricsOptions& options, double
   const int t = trace.Column("t"), e1 = trace.Column("e1"), u = trace.Column("u"),
             z2 = trace.Column("z2"), d1 = trace.Column("d1"), d1h = trace.Column("d1_hat"),
             d2 = trace.Column("d2"), d2h = trace.Column("d2_hat");
+  const int x3 = trace.HasColumn("x3") ? trace.Column("x3") : -1;
+  const int vx = trace.HasColumn("vx") ? trace.Column("vx") : -1;
   for (int k = 0; k < trace.rows(); ++k) {
     MetricsSample s;
     s.t = trace(k, t);
@@ -90,6 +104,8 @@ Metrics ComputeMetrics(const Trace& trace, const MetricsOptions& options, double
     s.d1_hat = trace(k, d1h);
     s.d2 = trace(k, d2);
     s.d2_hat = trace(k, d2h);
+    if (x3 >= 0) s.x3 = trace(k, x3);
+    if (vx >= 0) s.speed = trace(k, vx);
     acc.Add(s);
   }
   return acc.Finish();

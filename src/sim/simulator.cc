@@ -482,6 +482,8 @@ RunResult Simulator::RunSampled(Workspace* ws, const RunOptions& options) const 
     sample.d1_hat = out.d1_hat;
     sample.d2 = d2;
     sample.d2_hat = out.d2_hat;
+    if (n >= 3) sample.x3 = ws->y_true[2];
+    sample.speed = plant.ForwardSpeed(x);
     metrics.Add(sample);
     result.samples = k + 1;
     result.t_end = t;
@@ -609,6 +611,8 @@ RunResult Simulator::RunContinuous(Workspace* ws, const RunOptions& options) con
     sample.d1_hat = out.d1_hat;
     sample.d2 = d2;
     sample.d2_hat = out.d2_hat;
+    if (n >= 3) sample.x3 = y[2];
+    sample.speed = plant.ForwardSpeed(s);
     metrics.Add(sample);
     result.samples = k + 1;
     result.t_end = t;

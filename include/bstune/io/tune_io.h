@@ -71,6 +71,11 @@ TuneJob ParseTuneJob(const std::string& text, const std::string& origin);
 /// Builds the scenario set of a spec (one Simulator per case). Throws ConfigError naming the job,
 /// the case and the field.
 ScenarioSet BuildScenarioSet(const TuneJob& job, const ScenarioSetSpec& spec);
+/// The same over any scenario's JSON text (paths in it relative to `scenario_path`); `job_path`
+/// names the source in errors; `gains`, if given, replace every case's gains.
+ScenarioSet BuildScenarioSet(const std::string& scenario_text, const std::string& scenario_path,
+                             const std::string& job_path, const ScenarioSetSpec& spec,
+                             const Gains* gains = nullptr);
 
 /// The nominal scenario of the job (its scenario file after the job's patch).
 Scenario NominalScenario(const TuneJob& job);

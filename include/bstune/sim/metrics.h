@@ -21,6 +21,8 @@ struct MetricsOptions {
   /// read from SCENARIO.json; the Simulator copies them from the scenario's actuator.
   double u_min = -std::numeric_limits<double>::infinity();
   double u_max = std::numeric_limits<double>::infinity();
+  /// |e₁| beyond this counts as time out of the lane's tolerance [m of e₁].
+  double offset_limit = 0.5;
 };
 
 /// One controller sample, true values.
@@ -32,6 +34,8 @@ struct MetricsSample {
   double z2 = 0.0;
   double d1 = 0.0, d1_hat = 0.0;
   double d2 = 0.0, d2_hat = 0.0;
+  double x3 = std::numeric_limits<double>::quiet_NaN();     ///< third model state (e₃), if n ≥ 3
+  double speed = std::numeric_limits<double>::quiet_NaN();  ///< plant forward speed, if any
 };
 
 struct Metrics {
@@ -44,6 +48,9 @@ struct Metrics {
   double u_max_abs = kNaN;
   double u_total_variation = kNaN;     ///< Σ |u_k − u_{k−1}| over the window
   double u_saturated_fraction = kNaN;  ///< share of window samples with u at a limit
+  double x3_max_abs = kNaN;            ///< max |x₃| over the window (the vehicle's yaw error e₃)
+  double time_beyond_offset_s = kNaN;  ///< time with |e₁| > offset_limit in the window [s]
+  double speed_lost = kNaN;  ///< forward speed at the window's start minus at its end [m/s]
   double z2_max_abs_after = kNaN;      ///< max |z₂| for t ≥ z2_after_s
   double d1_error_max_abs = kNaN;      ///< max |d₁ − d̂₁| over the window
   double d1_error_rms = kNaN;
@@ -70,6 +77,11 @@ class MetricsAccumulator {
   double u_last_ = 0.0;
   bool have_last_ = false;
   int n_sat_ = 0;
+  int n_x3_ = 0;
+  double x3_max_ = 0.0;
+  double beyond_s_ = 0.0;
+  double speed_first_ = std::numeric_limits<double>::quiet_NaN();
+  double speed_last_ = std::numeric_limits<double>::quiet_NaN();
   int n_z2_ = 0;
   double z2_max_ = 0.0;
   int n_d1_ = 0, n_d2_ = 0;

@@ -3,6 +3,7 @@
 // system (the vehicle truth plant) whose Output() maps its state to the model's coordinates.
 #pragma once
 
+#include <limits>
 #include <memory>
 #include <string>
 #include <vector>
@@ -33,6 +34,11 @@ class Plant {
   /// Names of the plant's own states, written to the trace after the model coordinates when the
   /// plant has more states than outputs (empty: none).
   virtual std::vector<std::string> StateNames() const { return {}; }
+  /// Forward speed [m/s] where the plant has one (the vehicle), NaN otherwise; for the speed lost
+  /// to braking.
+  virtual double ForwardSpeed(const double* /*x*/) const {
+    return std::numeric_limits<double>::quiet_NaN();
+  }
 
   /// RK4 over a segment (see rk4.h). The default calls Derivative() at every stage; plant types
   /// override it to inline their right-hand side, which is where the simulator spends its time.

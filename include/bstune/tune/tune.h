@@ -79,6 +79,7 @@ struct CostOptions {
 /// One member of a scenario set: a plant variation, run with every seed of the set.
 struct TuneCase {
   std::string label;  ///< e.g. "speed=60 model=+2σ[1]"
+  std::vector<std::string> axis_values;  ///< the value label of each axis ("60", "+2σ[1]")
   std::shared_ptr<const Simulator> simulator;
   double weight = 1.0;
 };

@@ -85,6 +85,7 @@ class VehicleTruthPlant final : public Plant {
   void Disturbances(double t, const double* x, double* d1, double* d2) const override;
   std::string Describe() const override { return "vehicle truth plant (" + vehicle_.name + ")"; }
   std::vector<std::string> StateNames() const override;
+  double ForwardSpeed(const double* x) const override { return x[kVx]; }
   void Integrate(const Rk4Segment& segment, double* x, Rk4Scratch* scratch) const override;
 
   const VehicleParams& vehicle() const { return vehicle_; }

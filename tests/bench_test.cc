@@ -1,0 +1,165 @@
+// `bstune bench`: rows, report numbers against metrics.csv, determinism, missing gains.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <sstream>
+
+#include "bstune/io/bench_io.h"
+#include "test_support.h"
+
+namespace bstune {
+namespace {
+
+using namespace bstune::testing;
+using nlohmann::json;
+namespace fs = std::filesystem;
+
+fs::path TempDir(const std::string& name) {
+  const fs::path dir =
+      fs::temp_directory_path() / ("bstune_bench_test_" + name + "_" + std::to_string(::getpid()));
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  return dir;
+}
+
+std::string Slurp(const fs::path& p) {
+  std::ifstream in(p);
+  std::stringstream s;
+  s << in.rdbuf();
+  return s.str();
+}
+
+// A short bench: lane keeping on the truth vehicle, 9 s, two friction values, four controllers.
+json SmallBench() {
+  return json{
+      {"name", "small_bench"},
+      {"scenario", Source("tuning/lane_keeping_80kph.json")},
+      {"patch", {{"timing", {{"duration_s", 9.0}}}}},
+      {"controllers",
+       {{{"name", "no_dbc"}, {"controller", {{"type", "none"}}}},
+        {{"name", "lqr"},
+         {"controller",
+          {{"type", "lqr"},
+           {"params", {{"q_int", 1000}, {"q", {1e4, 0, 1e4, 0}}, {"r", 6.25e-8}}}}}},
+        {{"name", "no_dob"}, {"controller", {{"type", "backstepping_no_dob"}}}},
+        {{"name", "proposed"}, {"controller", {{"type", "backstepping_dob_sta"}}}},
+        {{"name", "tuned"}, {"gains", "does_not_exist.json"}, {"optional", true}}}},
+      {"sweep",
+       {{"axes", {{{"name", "mu"}, {"set", "plant.road.mu_scale"}, {"values", {0.7, 1.0}}}}}}}};
+}
+
+std::vector<std::map<std::string, std::string>> ReadCsv(const std::string& text) {
+  std::vector<std::map<std::string, std::string>> rows;
+  std::stringstream in(text);
+  std::string line;
+  std::getline(in, line);
+  std::vector<std::string> header;
+  std::stringstream h(line);
+  for (std::string c; std::getline(h, c, ',');) header.push_back(c);
+  while (std::getline(in, line)) {
+    std::map<std::string, std::string> row;
+    std::vector<std::string> cells;
+    std::string cell;
+    bool quoted = false;
+    for (char ch : line) {
+      if (ch == '"') {
+        quoted = !quoted;
+      } else if (ch == ',' && !quoted) {
+        cells.push_back(cell);
+        cell.clear();
+      } else {
+        cell += ch;
+      }
+    }
+    cells.push_back(cell);
+    for (size_t i = 0; i < header.size() && i < cells.size(); ++i) row[header[i]] = cells[i];
+    rows.push_back(row);
+  }
+  return rows;
+}
+
+std::string Cell(double v) {
+  char b[40];
+  std::snprintf(b, sizeof b, "%.4g", v);
+  return b;
+}
+
+TEST(Bench, ReportNumbersAreRecomputedFromMetricsCsv) {
+  const fs::path dir = TempDir("report");
+  const BenchJob job = ParseBenchJob(SmallBench().dump(), Source("tests/small_bench.json"));
+  BenchOptions o;
+  o.threads = 2;
+  o.plots = false;
+  const BenchResult r = RunBench(job, dir, o);
+  ASSERT_EQ(r.controllers.size(), 4u);  // the optional "tuned" is skipped, with a note
+  ASSERT_EQ(r.notes.size(), 1u);
+  EXPECT_NE(r.notes[0].find("tuned"), std::string::npos);
+  EXPECT_EQ(r.rows.size(), 8u);  // 4 controllers × 2 friction values (noise off: one seed)
+  const auto rows = ReadCsv(Slurp(dir / "metrics.csv"));
+  ASSERT_EQ(rows.size(), 8u);
+  const std::string report = Slurp(dir / "report.md");
+  // The mean table: recompute every controller's mean e1_max and F_rms from the CSV.
+  for (const std::string& c : r.controllers) {
+    double e1 = 0, f = 0, worst = 0;
+    int n = 0;
+    for (const auto& row : rows) {
+      if (row.at("controller") != c) continue;
+      e1 += std::stod(row.at("e1_max"));
+      f += std::stod(row.at("F_rms"));
+      worst = std::max(worst, std::stod(row.at("e1_max")));
+      ++n;
+    }
+    ASSERT_EQ(n, 2) << c;
+    const std::string mean_row = "| " + c + " | " + Cell(e1 / n) + " |";
+    EXPECT_NE(report.find(mean_row), std::string::npos) << mean_row << "\n" << report;
+    const std::string worst_row = "| " + c + " | " + Cell(worst) + " |";
+    EXPECT_NE(report.find(worst_row), std::string::npos) << worst_row;
+    EXPECT_NE(report.find(Cell(f / n)), std::string::npos) << c;
+  }
+  // The baselines behave as they should on the nominal friction.
+  auto e1_max = [&](const std::string& c, const std::string& mu) {
+    for (const auto& row : rows) {
+      if (row.at("controller") == c && row.at("mu") == mu) return std::stod(row.at("e1_max"));
+    }
+    return std::nan("");
+  };
+  EXPECT_GT(e1_max("no_dbc", "1"), 0.3);
+  EXPECT_LT(e1_max("lqr", "1"), 0.2 * e1_max("no_dbc", "1"));
+  EXPECT_LT(e1_max("proposed", "1"), 0.05 * e1_max("no_dbc", "1"));
+  for (const auto& row : rows) EXPECT_EQ(row.at("status"), "completed");
+}
+
+TEST(Bench, TheResultDoesNotDependOnTheThreadCount) {
+  const BenchJob job = ParseBenchJob(SmallBench().dump(), Source("tests/small_bench.json"));
+  BenchOptions o;
+  o.plots = false;
+  o.threads = 1;
+  const fs::path a = TempDir("t1"), b = TempDir("t3");
+  RunBench(job, a, o);
+  o.threads = 3;
+  RunBench(job, b, o);
+  EXPECT_EQ(Slurp(a / "metrics.csv"), Slurp(b / "metrics.csv"));
+}
+
+TEST(Bench, MissingGainsAreAnErrorUnlessOptional) {
+  json j = SmallBench();
+  j["controllers"][4]["optional"] = false;
+  const BenchJob job = ParseBenchJob(j.dump(), Source("tests/small_bench.json"));
+  BenchOptions o;
+  o.plots = false;
+  try {
+    RunBench(job, TempDir("missing"), o);
+    FAIL() << "no error";
+  } catch (const ConfigError& e) {
+    EXPECT_NE(std::string(e.what()).find("controllers.tuned.gains"), std::string::npos) << e.what();
+  }
+  j["controllers"][1]["name"] = "no_dbc";
+  EXPECT_THROW(ParseBenchJob(j.dump(), Source("tests/small_bench.json")), ConfigError);
+}
+
+}  // namespace
+}  // namespace bstune
