@@ -63,6 +63,7 @@ add_library(bstune
   src/io/tune_io.cc
   src/io/tune_run.cc
   src/io/bench.cc
+  src/io/pipeline.cc
   src/tune/parallel.cc
   src/tune/cost.cc
   src/tune/tune.cc
@@ -80,6 +81,9 @@ set_target_properties(bstune PROPERTIES POSITION_INDEPENDENT_CODE ON)
 add_executable(bstune_cli src/cli/main.cc)
 set_target_properties(bstune_cli PROPERTIES OUTPUT_NAME bstune)
 target_compile_options(bstune_cli PRIVATE ${BSTUNE_WARNINGS})
+# Where `bstune pipeline` finds the shipped tuning/ directory when run outside the source tree.
+target_compile_definitions(bstune_cli PRIVATE
+  BSTUNE_INSTALLED_TUNING_DIR="${CMAKE_INSTALL_FULL_DATADIR}/bstune/tuning")
 target_link_libraries(bstune_cli PRIVATE bstune CLI11::CLI11 nlohmann_json::nlohmann_json)
 
 # Installation and package config: find_package(bstune) then link bstune::bstune.

@@ -302,6 +302,54 @@ TEST(Cli, TuneRejectsABadJobNamingTheField) {
   EXPECT_FALSE(fs::exists(dir / "g.json"));
 }
 
+TEST(Cli, PipelineRunsEndToEndOnTheShortenedConfiguration) {
+  const fs::path out = TempDir("pipeline") / "run";
+  std::string log;
+  const int rc = RunCommand(
+      "cd " + Source("") + " && " + Cli() + " pipeline --quick --out " + out.string(), &log);
+  ASSERT_EQ(rc, 0) << log;
+  for (const char* stage : {"[1/4] logs", "[2/4] identify", "[3/4] tune", "[4/4] bench"}) {
+    EXPECT_NE(log.find(stage), std::string::npos) << stage << "\n" << log;
+  }
+  for (const char* f : {"logs/ident_60kph.csv", "model/model.json", "model/model_report.md",
+                        "tune/lane_keeping_gains.json", "bench/metrics.csv", "bench/report.md",
+                        "bench/nominal.png", "report.md"}) {
+    EXPECT_TRUE(fs::exists(out / f)) << f;
+  }
+  const std::string report = Slurp(out / "report.md");
+  EXPECT_NE(report.find("## 4. Benchmark on the truth vehicle"), std::string::npos);
+  EXPECT_NE(report.find("| proposed_tuned |"), std::string::npos) << report;
+  // The tuned gains of stage 3 are the ones the bench ran.
+  const std::string metrics = Slurp(out / "bench" / "metrics.csv");
+  EXPECT_NE(metrics.find("proposed_tuned,"), std::string::npos);
+  const auto model = nlohmann::json::parse(Slurp(out / "model" / "model.json"));
+  EXPECT_NEAR(model["physical"]["Cf"].get<double>(), 160000.0, 0.05 * 160000.0);
+}
+
+TEST(Cli, BenchWritesMetricsReportAndPlots) {
+  const fs::path dir = TempDir("bench");
+  const nlohmann::json j = {
+      {"scenario", Source("tuning/lane_keeping_80kph.json")},
+      {"patch", {{"timing", {{"duration_s", 8.0}}}}},
+      {"controllers",
+       {{{"name", "none"}, {"controller", {{"type", "none"}}}},
+        {{"name", "pid"},
+         {"controller", {{"type", "pid"}, {"params", {{"kp", 2e4}, {"ki", 0}, {"kd", 3e4}}}}}}}}};
+  std::ofstream(dir / "bench.json") << j.dump();
+  std::string log;
+  ASSERT_EQ(RunCommand(Cli() + " bench " + (dir / "bench.json").string() + " --out " +
+                           (dir / "out").string(),
+                       &log),
+            0)
+      << log;
+  const std::string csv = Slurp(dir / "out" / "metrics.csv");
+  EXPECT_EQ(std::count(csv.begin(), csv.end(), '\n'), 3);
+  EXPECT_EQ(csv.rfind("controller,case,seed,status,t_end,e1_max,", 0), 0u) << csv;
+  for (const char* f : {"report.md", "nominal.png", "distribution.png"}) {
+    EXPECT_TRUE(fs::exists(dir / "out" / f)) << f << log;
+  }
+}
+
 TEST(Cli, HelpDescribesSimulate) {
   std::string log;
   EXPECT_EQ(RunCommand(Cli() + " --help", &log), 0);

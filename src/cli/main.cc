@@ -17,6 +17,7 @@
 #include "bstune/io/atomic_file.h"
 #include "bstune/io/bench_io.h"
 #include "bstune/io/output.h"
+#include "bstune/io/pipeline.h"
 #include "bstune/io/scenario_io.h"
 #include "bstune/io/tune_io.h"
 #include "bstune/sim/simulator.h"
@@ -401,6 +402,37 @@ int RunBenchCommand(const BenchArgs& args) {
   return 0;
 }
 
+struct PipelineArgs {
+  std::string out;
+  std::string tuning;
+  int threads = 0;
+  bool quick = false;
+  bool no_plots = false;
+  bool quiet = false;
+};
+
+int RunPipelineCommand(const PipelineArgs& args) {
+  bstune::PipelineOptions o;
+  if (!args.tuning.empty()) {
+    o.tuning_dir = args.tuning;
+  } else if (!std::filesystem::exists("tuning/lane_keeping_tune.json")) {
+    o.tuning_dir = BSTUNE_INSTALLED_TUNING_DIR;
+  }
+  o.threads = args.threads;
+  o.quick = args.quick;
+  o.plots = !args.no_plots;
+  const auto t0 = std::chrono::steady_clock::now();
+  if (!args.quiet) {
+    o.message = [t0](const std::string& m) {
+      const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+      std::fprintf(stderr, "%6.1f s  %s\n", s, m.c_str());
+    };
+  }
+  const bstune::PipelineResult r = bstune::RunPipeline(args.out, o);
+  if (!args.quiet) std::printf("pipeline done in %.0f s: %s\n", r.time_s, r.report.c_str());
+  return 0;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -503,6 +535,23 @@ int main(int argc, char** argv) {
   bench_cmd->add_flag("--no-plots", bench.no_plots, "skip the PNG plots");
   bench_cmd->add_flag("--quiet,-q", bench.quiet, "print nothing on success");
 
+  PipelineArgs pipe;
+  CLI::App* pipeline_cmd = app.add_subcommand(
+      "pipeline",
+      "The whole workflow on the shipped defaults: identification logs from the truth vehicle\n"
+      "(DIR/logs), grey-box identification (DIR/model), robust tuning on the identified model\n"
+      "(DIR/tune), the benchmark against the baselines on the truth vehicle (DIR/bench), and\n"
+      "DIR/report.md linking every table and plot.");
+  pipeline_cmd->add_option("--out", pipe.out, "output directory")->required();
+  pipeline_cmd->add_option("--tuning", pipe.tuning,
+                           "the shipped tuning/ directory (default: ./tuning, else the installed "
+                           "one)");
+  pipeline_cmd->add_option("--threads", pipe.threads, "threads (0 = all cores)");
+  pipeline_cmd->add_flag("--quick", pipe.quick,
+                         "a shortened configuration (small tuning budget, 2-case bench)");
+  pipeline_cmd->add_flag("--no-plots", pipe.no_plots, "skip the PNG plots");
+  pipeline_cmd->add_flag("--quiet,-q", pipe.quiet, "print nothing on success");
+
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
@@ -514,6 +563,7 @@ int main(int argc, char** argv) {
     if (*identify) return RunIdentify(ident);
     if (*tune_cmd) return RunTune(tune);
     if (*bench_cmd) return RunBenchCommand(bench);
+    if (*pipeline_cmd) return RunPipelineCommand(pipe);
   } catch (const bstune::ConfigError& e) {
     std::fprintf(stderr, "bstune: error: %s\n", e.what());
     return 2;

@@ -1,0 +1,32 @@
+// `bstune pipeline`: the whole workflow on the shipped defaults — identification logs from the
+// truth vehicle, grey-box identification, robust tuning on the identified model, and the
+// benchmark against the baselines on the truth vehicle — with one DIR/report.md.
+#pragma once
+
+#include <filesystem>
+#include <functional>
+#include <string>
+
+namespace bstune {
+
+struct PipelineOptions {
+  /// The shipped defaults: maneuvers/, vehicles/, lane_keeping_tune.json, bench_lane_keeping.json.
+  std::filesystem::path tuning_dir = "tuning";
+  int threads = 0;  ///< 0 = all cores
+  /// A shortened configuration (a small tuning budget on 4 s runs, a two-case bench): for tests
+  /// and a first look; the full run is the default.
+  bool quick = false;
+  bool plots = true;
+  std::function<void(const std::string&)> message;  ///< one line per stage and step
+};
+
+struct PipelineResult {
+  std::string report;  ///< DIR/report.md
+  double time_s = 0.0;
+};
+
+/// Runs the four stages into DIR/logs, DIR/model, DIR/tune, DIR/bench and writes DIR/report.md.
+/// Throws ConfigError / std::runtime_error naming the stage on failure.
+PipelineResult RunPipeline(const std::filesystem::path& dir, const PipelineOptions& options);
+
+}  // namespace bstune
