@@ -175,6 +175,8 @@ std::vector<std::string> PlotBench(const std::filesystem::path& dir, const Bench
                                              "speed_lost"};
   std::ostringstream csv;
   csv << "controller_index,controller,metric,min,q1,median,q3,max\n";
+  std::map<std::string, int> rows_of_metric;     // panels only for metrics with data
+  std::map<std::string, bool> positive_metric;  // log scale only when every value is > 0
   for (size_t ci = 0; ci < result.controllers.size(); ++ci) {
     for (const BenchMetric& m : BenchMetrics()) {
       if (std::find(headline.begin(), headline.end(), m.name) == headline.end()) continue;
@@ -186,6 +188,9 @@ std::vector<std::string> PlotBench(const std::filesystem::path& dir, const Bench
       }
       if (v.empty()) continue;
       std::sort(v.begin(), v.end());
+      ++rows_of_metric[m.name];
+      if (!positive_metric.count(m.name)) positive_metric[m.name] = true;
+      if (!(v.front() > 0.0)) positive_metric[m.name] = false;
       auto q = [&](double p) { return v[static_cast<size_t>(std::lround(p * (v.size() - 1)))]; };
       csv << ci << "," << result.controllers[ci] << "," << m.name << "," << Num(v.front()) << ","
           << Num(q(0.25)) << "," << Num(q(0.5)) << "," << Num(q(0.75)) << "," << Num(v.back())
@@ -206,7 +211,11 @@ std::vector<std::string> PlotBench(const std::filesystem::path& dir, const Bench
      << GnuplotQuote(job.name + " — spread over the sweep (min, quartiles, median, max)")
      << " noenhanced\n";
   for (const std::string& m : headline) {
-    const bool log = m == "noise_amplification" || m == "e1_max";
+    if (!rows_of_metric.count(m)) {
+      gp << "set title '" << m << ": no data' noenhanced\nunset logscale y\nplot 0 notitle\n";
+      continue;
+    }
+    const bool log = (m == "noise_amplification" || m == "e1_max") && positive_metric[m];
     gp << (log ? "set logscale y\n" : "unset logscale y\n") << "set title '" << m
        << "' noenhanced\n"
        << "plot 'distribution.csv' every ::1 using (strcol(3) eq '" << m
