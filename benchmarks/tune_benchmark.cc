@@ -18,8 +18,8 @@ void BM_CostEvaluation(benchmark::State& state, const std::string& job_name) {
   CostEvaluator ev(job.set, job.cost, static_cast<int>(state.range(0)));
   ev.Normalise(job.start);
   // Alternate two gains sets so nothing is cached between evaluations.
-  Gains a = job.start, b = job.start;
-  b.k_s1 *= 0.5;
+  ControllerSpec a = job.start, b = job.start;
+  b.gains.k_s1 *= 0.5;
   bool flip = false;
   for (auto _ : state) {
     const CostBreakdown c = ev.Evaluate(flip ? a : b);

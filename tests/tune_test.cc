@@ -137,7 +137,7 @@ TEST(Cost, DivergedRunsCostAFinitePenaltyThatShrinksTheLongerTheySurvived) {
   // The Levant source with k_s1 = 1000 diverges (README errata); smaller L diverges later.
   std::vector<double> t_end, cost;
   for (double L : {1e6, 1e3}) {
-    Gains g = job.start;
+    Gains g = job.start.gains;
     g.s2d.kind = S2dSourceKind::kLevant;
     g.s2d.L = L;
     const CostBreakdown b = ev.Evaluate(g);
@@ -167,8 +167,8 @@ TEST(Cost, InfeasibleGainsAreAFinitePenaltyAboveDivergenceWithoutSimulating) {
   const TuneJob job = Job(SmallJob());
   CostEvaluator ev(job.set, job.cost, 1);
   const double P = job.cost.divergence_penalty;
-  Gains fast = job.start;
-  fast.k_s1 = 2500.0;  // k_s1 T = 2.5 > 2
+  ControllerSpec fast = job.start;
+  fast.gains.k_s1 = 2500.0;  // k_s1 T = 2.5 > 2
   std::string why;
   double violation = 0;
   EXPECT_FALSE(ev.Feasible(fast, &why, &violation));
@@ -178,13 +178,13 @@ TEST(Cost, InfeasibleGainsAreAFinitePenaltyAboveDivergenceWithoutSimulating) {
   EXPECT_GE(b.total, 3 * P);
   EXPECT_TRUE(std::isfinite(b.total));
   EXPECT_TRUE(b.runs.empty());
-  Gains fast_sigma = job.start;
-  fast_sigma.sigma = {4e6, 4000};  // (s + 2000)^2: |λ| T = 2
-  fast_sigma.sigma = {9e6, 6000};  // (s + 3000)^2: |λ| T = 3
+  ControllerSpec fast_sigma = job.start;
+  fast_sigma.gains.sigma = {4e6, 4000};  // (s + 2000)^2: |λ| T = 2
+  fast_sigma.gains.sigma = {9e6, 6000};  // (s + 3000)^2: |λ| T = 3
   EXPECT_FALSE(ev.Feasible(fast_sigma, &why, &violation));
   EXPECT_NEAR(violation, 1.0, 1e-6);
-  Gains nan_gain = job.start;
-  nan_gain.eps1 = std::nan("");
+  ControllerSpec nan_gain = job.start;
+  nan_gain.gains.eps1 = std::nan("");
   EXPECT_GE(ev.Evaluate(nan_gain).total, 3 * P);
 }
 
@@ -208,8 +208,8 @@ TEST(Tune, NeverWorseThanTheStartAndTheReportedBestIsReproducible) {
   }
   EXPECT_EQ(best, s.best_cost.total);
   // The fixed gains are the start's.
-  EXPECT_EQ(s.best.sigma, job.start.sigma);
-  EXPECT_EQ(s.best.k_z1, job.start.k_z1);
+  EXPECT_EQ(s.best.gains.sigma, job.start.gains.sigma);
+  EXPECT_EQ(s.best.gains.k_z1, job.start.gains.k_z1);
 }
 
 TEST(Tune, TheResultIsIdenticalForAnyThreadCount) {
@@ -218,9 +218,9 @@ TEST(Tune, TheResultIsIdenticalForAnyThreadCount) {
   for (int threads : {2, 3}) {
     const TuneSummary many = RunTune(job, threads);
     EXPECT_EQ(many.best_cost.total, one.best_cost.total) << threads;
-    EXPECT_EQ(many.best.k_s1, one.best.k_s1) << threads;
-    EXPECT_EQ(many.best.k_z2, one.best.k_z2) << threads;
-    EXPECT_EQ(many.best.eps1, one.best.eps1) << threads;
+    EXPECT_EQ(many.best.gains.k_s1, one.best.gains.k_s1) << threads;
+    EXPECT_EQ(many.best.gains.k_z2, one.best.gains.k_z2) << threads;
+    EXPECT_EQ(many.best.gains.eps1, one.best.gains.eps1) << threads;
     ASSERT_EQ(many.history.size(), one.history.size());
     for (size_t i = 0; i < one.history.size(); ++i) {
       EXPECT_EQ(many.history[i].cost.total, one.history[i].cost.total);
@@ -239,7 +239,7 @@ TEST(Tune, FindsTheOptimumOfAOneDimensionalJobKnownByExhaustiveSearch) {
   // The cost over a fine log grid of k_s1.
   double grid_best = std::numeric_limits<double>::infinity(), grid_arg = 0;
   for (int i = 0; i <= 200; ++i) {
-    Gains g = job.start;
+    Gains g = job.start.gains;
     g.k_s1 = std::exp(std::log(1.0) + i / 200.0 * std::log(1500.0));
     const double c = ev->Evaluate(g).total;
     if (c < grid_best) {
@@ -248,7 +248,7 @@ TEST(Tune, FindsTheOptimumOfAOneDimensionalJobKnownByExhaustiveSearch) {
     }
   }
   EXPECT_LE(s.best_cost.total, grid_best * (1 + 1e-3));
-  EXPECT_NEAR(std::log(s.best.k_s1), std::log(grid_arg), 0.1);
+  EXPECT_NEAR(std::log(s.best.gains.k_s1), std::log(grid_arg), 0.1);
 }
 
 TEST(Tune, ADivergingStartStillGivesFiniteCostsAndAUsableResult) {
@@ -291,7 +291,7 @@ TEST(Tune, AnInterruptedRunStopsAndWritesValidGains) {
   EXPECT_EQ(r.summary.termination, "interrupted");
   EXPECT_LE(r.summary.evaluations, 11);
   const Gains g = LoadGains(out.string());
-  EXPECT_EQ(g.k_s1, r.summary.best.k_s1);
+  EXPECT_EQ(g.k_s1, r.summary.best.gains.k_s1);
   std::ifstream in(out);
   const json j = json::parse(in);
   EXPECT_EQ(j["termination"], "interrupted");
@@ -317,7 +317,7 @@ TEST(Tune, SourcesAreTunedEachAndTheBestKept) {
   ASSERT_EQ(r.per_source.size(), 2u);
   EXPECT_EQ(r.per_source[0].name, "model");
   EXPECT_EQ(r.per_source[1].name, "difference");
-  EXPECT_EQ(r.per_source[1].gains.s2d.kind, S2dSourceKind::kDifference);
+  EXPECT_EQ(r.per_source[1].spec.gains.s2d.kind, S2dSourceKind::kDifference);
   EXPECT_EQ(r.summary.best_cost.total,
             std::min(r.per_source[0].cost.total, r.per_source[1].cost.total));
   EXPECT_EQ(r.summary.evaluations, 42);
@@ -442,6 +442,42 @@ TEST(Job, MassScaleMovesTheMassAndInertiaOfAGreyBoxPlant) {
         dynamic_cast<const CoupledTruthPlant&>(*job.set.cases[c].simulator->scenario().plant);
     EXPECT_NEAR(plant.model().a(3), a23_nominal / scale, 1e-9 * a23_nominal);  // (Cf + Cr)/m
   }
+}
+
+TEST(Tune, ABaselineIsTunedByTheSameMachineryAndItsControllerIsWritten) {
+  json j = SmallJob();
+  j["scenario"] = Source("tuning/lane_keeping_model_80kph.json");
+  j["patch"] = {
+      {"timing", {{"duration_s", 3.0}}},
+      {"controller", {{"type", "smc"}, {"params", {{"c", {1, 2, 3}}, {"k", 1}, {"phi", 0.1}}}}}};
+  j["variables"] = {{{"name", "smc_c1"}, {"min", 0.01}, {"max", 100}},
+                    {{"name", "smc_k"}, {"min", 0.01}, {"max", 100}}};
+  j["compare"] = {{{"name", "proposed"}, {"gains", json::parse(GainsToJson(PaperExampleGains()))}}};
+  j["compare"][0]["gains"]["sigma"] = {4, 2.8};
+  j["compare"][0]["gains"]["k_s1"] = 5;
+  j["cost"]["normalise_with"] = "proposed";
+  j["set"] = {{"seeds", {1}}};
+  const TuneJob job = Job(j);
+  EXPECT_EQ(job.start.kind, ControllerKind::kSmc);
+  TuneRunOptions o;
+  o.threads = 2;
+  o.plots = false;
+  const fs::path out = TempDir("smc") / "smc_gains.json";
+  const TuneRunResult r = RunTuneJob(job, out, o);
+  EXPECT_LE(r.summary.best_cost.total, r.summary.start_cost.total);
+  EXPECT_NE(r.summary.best.baseline.smc_k, 1.0);
+  EXPECT_EQ(r.summary.best.baseline.smc_c[1], 2.0);  // fixed
+  // Normalised at the "proposed" gains: their terms are 1.
+  ASSERT_EQ(r.compare.size(), 3u);
+  EXPECT_EQ(r.compare[1].name, "proposed");
+  EXPECT_NEAR(r.compare[1].cost.tracking, 1.0, 1e-12);
+  std::ifstream in(out);
+  const json g = json::parse(in);
+  EXPECT_EQ(g["controller"]["type"], "smc");
+  EXPECT_DOUBLE_EQ(g["controller"]["params"]["k"].get<double>(), r.summary.best.baseline.smc_k);
+  // A name of another controller is rejected.
+  j["variables"][0]["name"] = "k_s1";
+  EXPECT_THROW(Job(j), ConfigError);
 }
 
 }  // namespace

@@ -23,7 +23,7 @@ using io::Node;
 BenchJob ParseBenchJob(const std::string& text, const std::string& origin) {
   const Json json = io::ParseJson(text, origin);
   const Node root(json, origin, "");
-  root.RejectUnknownKeys({"name", "scenario", "patch", "controllers", "sweep"});
+  root.RejectUnknownKeys({"name", "scenario", "patch", "nominal", "controllers", "sweep"});
   BenchJob job;
   job.path = origin;
   job.name = root.String("name", std::filesystem::path(origin).stem().string());
@@ -35,6 +35,10 @@ BenchJob ParseBenchJob(const std::string& text, const std::string& origin) {
     scenario.merge_patch(json.at("patch"));
   }
   job.scenario_text = scenario.dump();
+  if (root.Has("nominal")) {
+    if (!json.at("nominal").is_object()) root.Fail("nominal", "must be an object (a merge patch)");
+    job.nominal_patch = json.at("nominal").dump();
+  }
   const size_t count = root.ArraySize("controllers");
   if (count == 0) root.Fail("controllers", "needs at least one controller");
   for (size_t i = 0; i < count; ++i) {
@@ -175,7 +179,7 @@ std::vector<std::string> PlotBench(const std::filesystem::path& dir, const Bench
                                              "speed_lost"};
   std::ostringstream csv;
   csv << "controller_index,controller,metric,min,q1,median,q3,max\n";
-  std::map<std::string, int> rows_of_metric;     // panels only for metrics with data
+  std::map<std::string, int> rows_of_metric;    // panels only for metrics with data
   std::map<std::string, bool> positive_metric;  // log scale only when every value is > 0
   for (size_t ci = 0; ci < result.controllers.size(); ++ci) {
     for (const BenchMetric& m : BenchMetrics()) {
@@ -253,7 +257,8 @@ BenchResult RunBench(const BenchJob& job, const std::filesystem::path& dir,
       if (name == c.name) gains_path = path;
     }
     Gains gains;
-    const bool has_gains = !gains_path.empty();
+    bool has_gains = !gains_path.empty();
+    BenchController patched = c;
     if (has_gains) {
       if (!std::filesystem::exists(gains_path)) {
         if (c.optional) {
@@ -265,9 +270,20 @@ BenchResult RunBench(const BenchJob& job, const std::filesystem::path& dir,
         throw ConfigError(job.path + ": controllers." + c.name + ".gains: " + gains_path +
                           " does not exist");
       }
-      gains = LoadGains(gains_path);
+      // A tuned baseline (GAINS.json from a job that tuned one) carries its whole controller
+      // block; the proposed controller's carries gains.
+      const Json file = io::LoadJsonFile(gains_path);
+      if (file.contains("controller") && file["controller"].value("type", "") != "" &&
+          file["controller"]["type"] != "backstepping_dob_sta") {
+        Json patch = Json::parse(c.controller_patch);
+        patch.merge_patch(file["controller"]);
+        patched.controller_patch = patch.dump();
+        has_gains = false;
+      } else {
+        gains = LoadGains(gains_path);
+      }
     }
-    const std::string text = ControllerScenario(job, c);
+    const std::string text = ControllerScenario(job, patched);
     sets.push_back(BuildScenarioSet(text, job.scenario_path, job.path + " (" + c.name + ")",
                                     job.sweep, has_gains ? &gains : nullptr));
     texts.push_back(text);
@@ -311,7 +327,9 @@ BenchResult RunBench(const BenchJob& job, const std::filesystem::path& dir,
   if (options.plots) {
     std::vector<std::pair<std::string, Trace>> nominal;
     for (size_t i = 0; i < texts.size(); ++i) {
-      const Simulator sim(ParseScenario(texts[i], job.scenario_path));
+      Json nominal_json = Json::parse(texts[i]);
+      nominal_json.merge_patch(Json::parse(job.nominal_patch));
+      const Simulator sim(ParseScenario(nominal_json.dump(), job.scenario_path));
       Simulator::Workspace ws = sim.MakeWorkspace(true);
       sim.Evaluate(&ws, true);
       nominal.emplace_back(result.controllers[i], ws.trace);

@@ -124,57 +124,76 @@ PipelineResult RunPipeline(const std::filesystem::path& dir, const PipelineOptio
   for (const std::string& w : model.warnings) report << "\n- warning: " << w;
   report << "\n";
 
-  // 3. Tuning on the identified model, robust over speed and its uncertainty.
+  // 3. Tuning on the identified model, robust over speed and its uncertainty: the proposed
+  //    controller, then the baselines with the same cost, set and budget.
   stage = Clock::now();
-  message("[3/4] tune: lane keeping on the identified model (lane_keeping_tune.json)");
-  Json job = io::LoadJsonFile((tuning / "lane_keeping_tune.json").string());
-  job["scenario"] = (tuning / job["scenario"].get<std::string>()).string();
-  job["patch"]["plant"]["file"] = model_path.string();
-  job["patch"]["model"]["file"] = model_path.string();
-  for (const char* set : {"set", "validation"}) {
-    for (Json& axis : job[set]["axes"]) {
-      if (axis.contains("model_uncertainty"))
-        axis["model_uncertainty"]["file"] = model_path.string();
+  message(
+      "[3/4] tune: lane keeping on the identified model, the proposed controller and the "
+      "baselines (lane_keeping_tune*.json)");
+  std::vector<std::pair<std::string, std::string>> tuned_gains;  // bench name → GAINS.json
+  std::vector<std::pair<std::string, TuneRunResult>> tuned_runs;
+  for (const auto& [suffix, bench_name] :
+       std::vector<std::pair<std::string, std::string>>{{"", "proposed_tuned"},
+                                                        {"_lqr", "lqr_tuned"},
+                                                        {"_pid", "pid_tuned"},
+                                                        {"_smc", "smc_tuned"}}) {
+    const fs::path job_path = tuning / ("lane_keeping_tune" + suffix + ".json");
+    Json job = io::LoadJsonFile(job_path.string());
+    job["scenario"] = (tuning / job["scenario"].get<std::string>()).string();
+    job["patch"]["plant"]["file"] = model_path.string();
+    job["patch"]["model"]["file"] = model_path.string();
+    for (const char* set : {"set", "validation"}) {
+      for (Json& axis : job[set]["axes"]) {
+        if (axis.contains("model_uncertainty")) {
+          axis["model_uncertainty"]["file"] = model_path.string();
+        }
+      }
     }
-  }
-  if (o.quick) {
-    job["algorithm"]["global_evaluations"] = 40;
-    job["algorithm"]["local_evaluations"] = 20;
-    job["algorithm"]["max_time_s"] = 0;
-    job["s2d_sources"] = {"model"};
-    Json vars = Json::array();
-    for (const Json& v : job["variables"]) {
-      if (v["name"] != "tau") vars.push_back(v);
+    if (o.quick) {
+      job["algorithm"]["global_evaluations"] = 40;
+      job["algorithm"]["local_evaluations"] = 20;
+      job["algorithm"]["max_time_s"] = 0;
+      job["s2d_sources"] = {"model"};
+      Json vars = Json::array();
+      for (const Json& v : job["variables"]) {
+        if (v["name"] != "tau") vars.push_back(v);
+      }
+      job["variables"] = vars;
+      job["patch"]["timing"]["duration_s"] = 4.0;
     }
-    job["variables"] = vars;
-    job["patch"]["timing"]["duration_s"] = 4.0;
+    const TuneJob tune_job = ParseTuneJob(job.dump(), job_path.string());
+    message("      " + tune_job.name);
+    TuneRunOptions to;
+    to.threads = o.threads;
+    to.validate = true;
+    to.pareto = !o.quick && suffix.empty();
+    to.plots = o.plots;
+    to.message = [&](const std::string& m) { message("        " + m); };
+    const fs::path gains_path = out / "tune" / ("lane_keeping" + suffix + "_gains.json");
+    fs::create_directories(gains_path.parent_path());
+    tuned_runs.emplace_back(tune_job.name, RunTuneJob(tune_job, gains_path, to));
+    tuned_gains.emplace_back(bench_name, gains_path.string());
   }
-  const TuneJob tune_job = ParseTuneJob(job.dump(), (tuning / "lane_keeping_tune.json").string());
-  TuneRunOptions to;
-  to.threads = o.threads;
-  to.validate = true;
-  to.pareto = !o.quick;
-  to.plots = o.plots;
-  to.message = [&](const std::string& m) { message("      " + m); };
-  const fs::path gains_path = out / "tune" / "lane_keeping_gains.json";
-  fs::create_directories(gains_path.parent_path());
-  const TuneRunResult tuned = RunTuneJob(tune_job, gains_path, to);
   const double t_tune = Since(stage);
   report << "\n## 3. Tuned gains (" << Fixed(t_tune) << " s)\n\n"
-         << "[lane_keeping_gains.json](tune/lane_keeping_gains.json): "
-         << tuned.summary.BriefReport()
-         << ".\n\n| gains | cost (tuning set) | cost (validation) |\n"
-         << "|---|---|---|\n";
-  for (size_t i = 0; i < tuned.compare.size(); ++i) {
-    report << "| " << tuned.compare[i].name << " | " << Fixed(tuned.compare[i].cost.total, "%.4g")
-           << " | "
-           << (i < tuned.validation.size() ? Fixed(tuned.validation[i].cost.total, "%.4g") : "—")
-           << " |\n";
+         << "Every job on the identified model with the same scenario set, cost (normalised at "
+            "the proposed controller's starting gains) and evaluation budget.\n\n"
+         << "| job | gains | cost (tuning set) | cost (validation) |\n|---|---|---|---|\n";
+  for (const auto& [name, tuned] : tuned_runs) {
+    for (size_t i = 0; i < tuned.compare.size(); ++i) {
+      report << "| " << name << " | " << tuned.compare[i].name << " | "
+             << Fixed(tuned.compare[i].cost.total, "%.4g") << " | "
+             << (i < tuned.validation.size() ? Fixed(tuned.validation[i].cost.total, "%.4g") : "—")
+             << " |\n";
+    }
   }
-  for (const std::string& f : tuned.files) {
-    const std::string name = fs::path(f).filename().string();
-    if (name.size() > 4 && name.substr(name.size() - 4) == ".png") {
-      report << "\n![" << name << "](tune/" << name << ")\n";
+  for (const auto& [name, tuned] : tuned_runs) {
+    report << "\n" << name << ": " << tuned.summary.BriefReport() << ".\n";
+    for (const std::string& f : tuned.files) {
+      const std::string file = fs::path(f).filename().string();
+      if (file.size() > 4 && file.substr(file.size() - 4) == ".png") {
+        report << "\n![" << file << "](tune/" << file << ")\n";
+      }
     }
   }
 
@@ -195,7 +214,7 @@ PipelineResult RunPipeline(const std::filesystem::path& dir, const PipelineOptio
   BenchOptions bo;
   bo.threads = o.threads;
   bo.plots = o.plots;
-  bo.gains_override = {{"proposed_tuned", gains_path.string()}};
+  bo.gains_override = tuned_gains;
   bo.message = [&](const std::string& m) { message("      " + m); };
   const BenchResult bench_result = RunBench(bench_job, out / "bench", bo);
   const double t_bench = Since(stage);

@@ -712,6 +712,31 @@ Gains ParseGains(const std::string& text, const std::string& origin) {
 
 Gains LoadGains(const std::string& path) { return ParseGains(io::ReadConfigText(path), path); }
 
+std::string ControllerToJson(const ControllerSpec& spec, int n) {
+  Json j;
+  j["type"] = spec.Name();
+  const BaselineParams& p = spec.baseline;
+  switch (spec.kind) {
+    case ControllerKind::kBackstepping:
+      j["gains"] = Json::parse(GainsToJson(spec.gains));
+      break;
+    case ControllerKind::kLqr:
+      j["params"] = {{"q_int", p.lqr_q_int},
+                     {"q", std::vector<double>(p.lqr_q.begin(), p.lqr_q.begin() + n)},
+                     {"r", p.lqr_r}};
+      break;
+    case ControllerKind::kPid:
+      j["params"] = {{"kp", p.pid_kp}, {"ki", p.pid_ki}, {"kd", p.pid_kd}};
+      break;
+    case ControllerKind::kSmc:
+      j["params"] = {{"c", std::vector<double>(p.smc_c.begin(), p.smc_c.begin() + (n - 1))},
+                     {"k", p.smc_k},
+                     {"phi", p.smc_phi}};
+      break;
+  }
+  return j.dump(2);
+}
+
 std::string GainsToJson(const Gains& g, int indent) {
   Json j;
   j["sigma"] = g.sigma;

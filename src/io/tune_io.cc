@@ -198,16 +198,17 @@ ScenarioSetSpec ParseSetSpec(const Node& node, const std::string& job_origin) {
 
 namespace {
 
-TuneVariable ParseVariable(const Node& v, const Gains& start, int r,
+TuneVariable ParseVariable(const Node& v, const ControllerSpec& start, int n, int r,
                            const std::vector<S2dSourceKind>& sources) {
   v.RejectUnknownKeys({"name", "min", "max", "log", "fixed", "value", "start"});
   TuneVariable t;
   t.name = v.String("name");
-  const auto names = TunableGainNames(r);
+  const auto names = TunableNames(start.kind, n, r);
   if (std::find(names.begin(), names.end(), t.name) == names.end()) {
     std::string list;
-    for (const std::string& n : names) list += (list.empty() ? "" : ", ") + n;
-    v.Fail("name", "\"" + t.name + "\" is not a tunable gain for r = " + std::to_string(r) + " (" +
+    for (const std::string& name : names) list += (list.empty() ? "" : ", ") + name;
+    v.Fail("name", "\"" + t.name + "\" is not a tunable parameter of " + start.Name() +
+                       " for n = " + std::to_string(n) + ", r = " + std::to_string(r) + " (" +
                        list + ")");
   }
   auto uses = [&](S2dSourceKind k) {
@@ -266,10 +267,14 @@ TuneJob ParseTuneJob(const std::string& text, const std::string& origin) {
   job.scenario_text = scenario.dump();
   const Scenario nominal = NominalScenario(job);
   const int r = nominal.model->r();
-  job.start = root.Has("start") ? ParseGainsValue(root, "start") : nominal.gains;
+  const int n = nominal.model->n();
+  // The controller to tune is the scenario's (the proposed one, or a baseline with its params);
+  // "start" replaces its gains.
+  job.start = nominal.Controller();
+  if (root.Has("start")) job.start.gains = ParseGainsValue(root, "start");
   {
     std::string error;
-    if (!job.start.IsValid(r, &error)) root.Fail("start", error);
+    if (!job.start.gains.IsValid(r, &error)) root.Fail("start", error);
   }
   if (root.Has("compare")) {
     const size_t count = root.ArraySize("compare");
@@ -277,12 +282,13 @@ TuneJob ParseTuneJob(const std::string& text, const std::string& origin) {
       const Node c = root.Element("compare", i);
       c.RejectUnknownKeys({"name", "gains"});
       if (!c.Has("gains")) c.Fail("gains", "missing");
-      job.compare.emplace_back(c.String("name", "compare" + std::to_string(i + 1)),
-                               ParseGainsValue(c, "gains"));
+      ControllerSpec spec;  // the proposed controller with these gains
+      spec.gains = ParseGainsValue(c, "gains");
+      job.compare.emplace_back(c.String("name", "compare" + std::to_string(i + 1)), spec);
     }
   }
   // Every tunable gain, fixed at the start unless the job frees it.
-  for (const std::string& name : TunableGainNames(r)) {
+  for (const std::string& name : TunableNames(job.start.kind, n, r)) {
     TuneVariable v;
     v.name = name;
     v.start = GetGain(job.start, name);
@@ -290,7 +296,7 @@ TuneJob ParseTuneJob(const std::string& text, const std::string& origin) {
     job.variables.push_back(v);
   }
   // The ṡ₂d sources to tune (each on its own, the best kept); the start's source first.
-  job.sources = {job.start.s2d.kind};
+  job.sources = {job.start.gains.s2d.kind};
   if (root.Has("s2d_sources")) {
     const size_t count = root.ArraySize("s2d_sources");
     for (size_t i = 0; i < count; ++i) {
@@ -311,7 +317,7 @@ TuneJob ParseTuneJob(const std::string& text, const std::string& origin) {
   const size_t nv = root.ArraySize("variables");
   for (size_t i = 0; i < nv; ++i) {
     const Node v = root.Element("variables", i);
-    TuneVariable t = ParseVariable(v, job.start, r, job.sources);
+    TuneVariable t = ParseVariable(v, job.start, n, r, job.sources);
     for (TuneVariable& existing : job.variables) {
       if (existing.name == t.name) existing = t;
     }
@@ -345,7 +351,7 @@ TuneJob ParseTuneJob(const std::string& text, const std::string& origin) {
   if (root.Has("cost")) {
     const Node c = root.Object("cost");
     c.RejectUnknownKeys({"aggregate", "tracking", "effort", "noise", "saturation",
-                         "divergence_penalty", "max_rate_times_period"});
+                         "divergence_penalty", "max_rate_times_period", "normalise_with"});
     CostOptions& o = job.cost;
     const std::string agg = c.String("aggregate", "mean");
     if (agg == "mean") {
@@ -393,6 +399,12 @@ TuneJob ParseTuneJob(const std::string& text, const std::string& origin) {
       const Node s = c.Object("saturation");
       s.RejectUnknownKeys({"weight"});
       o.w_saturation = s.Number("weight", o.w_saturation);
+    }
+    o.normalise_with = c.String("normalise_with", "");
+    if (!o.normalise_with.empty()) {
+      bool found = false;
+      for (const auto& [name, spec] : job.compare) found = found || name == o.normalise_with;
+      if (!found) c.Fail("normalise_with", "\"" + o.normalise_with + "\" is not a compare entry");
     }
     o.divergence_penalty = c.Number("divergence_penalty", o.divergence_penalty);
     o.max_rate_times_period = c.Number("max_rate_times_period", o.max_rate_times_period);
@@ -464,7 +476,7 @@ Scenario NominalScenario(const TuneJob& job) {
 }
 
 ScenarioSet BuildScenarioSet(const TuneJob& job, const ScenarioSetSpec& spec) {
-  return BuildScenarioSet(job.scenario_text, job.scenario_path, job.path, spec, &job.start);
+  return BuildScenarioSet(job.scenario_text, job.scenario_path, job.path, spec, &job.start.gains);
 }
 
 ScenarioSet BuildScenarioSet(const std::string& scenario_text, const std::string& scenario_path,
@@ -561,7 +573,9 @@ std::string TuneResultJson(const TuneReport& rep) {
   const TuneSummary& s = *rep.summary;
   const CostOptions& c = rep.evaluator->options();
   Json j;
-  j["gains"] = Json::parse(GainsToJson(s.best));
+  j["gains"] = Json::parse(GainsToJson(s.best.gains));
+  const int n = rep.evaluator->set().cases.front().simulator->scenario().model->n();
+  j["controller"] = Json::parse(ControllerToJson(s.best, n));
   j["job"] = {{"path", job.path}, {"name", job.name}, {"scenario", job.scenario_path}};
   j["seed"] = job.algorithm.seed;
   j["threads"] = rep.threads;
@@ -605,16 +619,17 @@ std::string TuneResultJson(const TuneReport& rep) {
     j["cost"]["improvement_percent"] = 100.0 * (1.0 - s.best_cost.total / s.start_cost.total);
   }
   Json compare = Json::array();
+  const int n_states = n;
   for (const NamedCost& n : rep.compare) {
     compare.push_back({{"name", n.name},
-                       {"gains", Json::parse(GainsToJson(n.gains))},
+                       {"controller", Json::parse(ControllerToJson(n.spec, n_states))},
                        {"cost", BreakdownJson(n.cost, rep.evaluator, false)}});
   }
   j["compare"] = compare;
   Json sources = Json::array();
   for (const NamedCost& n : rep.per_source) {
     sources.push_back({{"source", n.name},
-                       {"gains", Json::parse(GainsToJson(n.gains))},
+                       {"gains", Json::parse(GainsToJson(n.spec.gains))},
                        {"cost", BreakdownJson(n.cost, rep.evaluator, false)}});
   }
   j["s2d_sources"] = sources;
@@ -649,7 +664,7 @@ std::string TuneHistoryCsv(const TuneSummary& s) {
       << num(r.cost.tracking) << num(r.cost.effort) << num(r.cost.noise) << num(r.cost.saturation)
       << num(r.cost.tracking_raw) << num(r.cost.effort_raw) << num(r.cost.noise_raw) << ","
       << r.cost.diverged << "," << (r.cost.feasible ? 1 : 0) << "," << (r.best_so_far ? 1 : 0);
-    for (const std::string& n : s.free_names) o << num(GetGain(r.gains, n));
+    for (const std::string& n : s.free_names) o << num(GetGain(r.spec, n));
     o << "\n";
   }
   return o.str();
@@ -683,9 +698,9 @@ std::vector<std::string> PlotConvergence(const std::filesystem::path& dir, const
   return {csv, png};
 }
 
-std::vector<std::string> PlotBeforeAfter(const std::filesystem::path& dir, const std::string& stem,
-                                         const Scenario& nominal,
-                                         const std::vector<std::pair<std::string, Gains>>& gains) {
+std::vector<std::string> PlotBeforeAfter(
+    const std::filesystem::path& dir, const std::string& stem, const Scenario& nominal,
+    const std::vector<std::pair<std::string, ControllerSpec>>& gains) {
   const Simulator sim(nominal);
   std::vector<Trace> traces;
   std::vector<std::string> names;

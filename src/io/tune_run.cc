@@ -46,16 +46,22 @@ TuneRunResult RunTuneJob(const TuneJob& job, const std::filesystem::path& gains_
           std::to_string(options.global_evaluations) + ") then " + ToString(options.local) + " (" +
           std::to_string(options.local_evaluations) + ")");
   result.warnings = job.warnings;
-  for (const std::string& w : evaluator.Normalise(job.start, job.compare))
+  // Normalise at the start, or at the job's named compare gains (a shared cost across jobs).
+  ControllerSpec normaliser = job.start;
+  for (const auto& [name, spec] : job.compare) {
+    if (name == job.cost.normalise_with) normaliser = spec;
+  }
+  for (const std::string& w : evaluator.Normalise(normaliser, job.compare)) {
     result.warnings.push_back(w);
+  }
 
   // One tuning per ṡ₂d source (the start's first); the lowest cost wins.
   TuneSummary& s = result.summary;
   for (size_t i = 0; i < job.sources.size(); ++i) {
     const S2dSourceKind kind = job.sources[i];
     if (i > 0 && ((run.stop && run.stop->load()) || s.termination.rfind("error", 0) == 0)) break;
-    Gains start = job.start;
-    start.s2d.kind = kind;
+    ControllerSpec start = job.start;
+    start.gains.s2d.kind = kind;
     std::vector<TuneVariable> variables = job.variables;
     for (TuneVariable& v : variables) {
       if ((v.name == "tau" && kind != S2dSourceKind::kDifference) ||
@@ -69,7 +75,11 @@ TuneRunResult RunTuneJob(const TuneJob& job, const std::filesystem::path& gains_
     }
     TuneSummary one;
     Tune(options, variables, start, &evaluator, &one);
-    result.per_source.push_back({ToString(kind), one.best, one.best_cost});
+    result.per_source.push_back(
+        {job.sources.size() > 1 || job.start.kind == ControllerKind::kBackstepping
+             ? ToString(kind)
+             : job.start.Name(),
+         one.best, one.best_cost});
     if (i == 0) {
       s = std::move(one);
       continue;
@@ -122,7 +132,7 @@ TuneRunResult RunTuneJob(const TuneJob& job, const std::filesystem::path& gains_
     po.local_evaluations = job.pareto.evaluations_per_point;
     po.max_time_s = 0.0;
     po.progress = nullptr;
-    Gains from = s.best;
+    ControllerSpec from = s.best;
     std::vector<TuneHistoryRow> evaluated = s.history;
     for (double w : job.pareto.weights) {
       if (run.stop && run.stop->load()) break;
@@ -161,7 +171,7 @@ TuneRunResult RunTuneJob(const TuneJob& job, const std::filesystem::path& gains_
     CostEvaluator v(job.validation, job.cost, run.threads);
     v.SetScales(evaluator.tracking_scale(), evaluator.effort_scale(), evaluator.noise_scale());
     for (const NamedCost& c : result.compare) {
-      result.validation.push_back({c.name, c.gains, v.Evaluate(c.gains)});
+      result.validation.push_back({c.name, c.spec, v.Evaluate(c.spec)});
     }
     for (const TuneCase& c : job.validation.cases) validation_labels.push_back(c.label);
     const double tuned = result.validation.back().cost.total;
@@ -181,8 +191,8 @@ TuneRunResult RunTuneJob(const TuneJob& job, const std::filesystem::path& gains_
   if (run.plots) {
     try {
       for (const std::string& f : PlotConvergence(dir, stem, s)) files.push_back(f);
-      std::vector<std::pair<std::string, Gains>> shown;
-      for (const NamedCost& c : result.compare) shown.emplace_back(c.name, c.gains);
+      std::vector<std::pair<std::string, ControllerSpec>> shown;
+      for (const NamedCost& c : result.compare) shown.emplace_back(c.name, c.spec);
       for (const std::string& f : PlotBeforeAfter(dir, stem, NominalScenario(job), shown)) {
         files.push_back(f);
       }

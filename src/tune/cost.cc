@@ -47,6 +47,68 @@ void SetGain(Gains* gains, const std::string& name, double value) {
   *GainField(gains, name) = value;
 }
 
+std::vector<std::string> TunableNames(ControllerKind kind, int n, int r) {
+  std::vector<std::string> names;
+  switch (kind) {
+    case ControllerKind::kBackstepping:
+      return TunableGainNames(r);
+    case ControllerKind::kLqr:
+      names.push_back("lqr_q_int");
+      for (int i = 1; i <= n; ++i) names.push_back("lqr_q" + std::to_string(i));
+      names.push_back("lqr_r");
+      break;
+    case ControllerKind::kPid:
+      names = {"pid_kp", "pid_ki", "pid_kd"};
+      break;
+    case ControllerKind::kSmc:
+      for (int i = 1; i < n; ++i) names.push_back("smc_c" + std::to_string(i));
+      names.push_back("smc_k");
+      names.push_back("smc_phi");
+      break;
+  }
+  return names;
+}
+
+namespace {
+
+// A baseline parameter by name ("lqr_q2" is lqr_q[1]); null if the name is not one.
+double* BaselineField(BaselineParams* p, const std::string& name) {
+  auto indexed = [&](const std::string& prefix, std::array<double, kMaxStates>* a) -> double* {
+    if (name.rfind(prefix, 0) != 0 || name.size() == prefix.size()) return nullptr;
+    const std::string index = name.substr(prefix.size());
+    if (index.find_first_not_of("0123456789") != std::string::npos) return nullptr;
+    const size_t i = std::stoul(index);
+    if (i < 1 || i > a->size()) return nullptr;
+    return &(*a)[i - 1];
+  };
+  if (name == "lqr_q_int") return &p->lqr_q_int;
+  if (name == "lqr_r") return &p->lqr_r;
+  if (name == "pid_kp") return &p->pid_kp;
+  if (name == "pid_ki") return &p->pid_ki;
+  if (name == "pid_kd") return &p->pid_kd;
+  if (name == "smc_k") return &p->smc_k;
+  if (name == "smc_phi") return &p->smc_phi;
+  if (double* v = indexed("lqr_q", &p->lqr_q)) return v;
+  if (double* v = indexed("smc_c", &p->smc_c)) return v;
+  return nullptr;
+}
+
+}  // namespace
+
+double GetGain(const ControllerSpec& spec, const std::string& name) {
+  ControllerSpec copy = spec;
+  if (double* v = BaselineField(&copy.baseline, name)) return *v;
+  return GetGain(spec.gains, name);
+}
+
+void SetGain(ControllerSpec* spec, const std::string& name, double value) {
+  if (double* v = BaselineField(&spec->baseline, name)) {
+    *v = value;
+    return;
+  }
+  SetGain(&spec->gains, name, value);
+}
+
 int ScenarioSet::runs() const {
   int total = 0;
   for (const TuneCase& c : cases) {
@@ -91,7 +153,8 @@ void CostEvaluator::SetScales(double tracking, double effort, double noise) {
 }
 
 std::vector<std::string> CostEvaluator::Normalise(
-    const Gains& start, const std::vector<std::pair<std::string, Gains>>& fallbacks) {
+    const ControllerSpec& start,
+    const std::vector<std::pair<std::string, ControllerSpec>>& fallbacks) {
   SetScales(1.0, 1.0, 1.0);
   std::vector<CostBreakdown> evaluated = {Evaluate(start)};
   std::vector<std::string> warnings;
@@ -141,11 +204,15 @@ std::vector<std::string> CostEvaluator::Normalise(
   return warnings;
 }
 
-bool CostEvaluator::Feasible(const Gains& g, std::string* reason, double* violation) const {
+bool CostEvaluator::Feasible(const ControllerSpec& spec, std::string* reason,
+                             double* violation) const {
   const Scenario& sc = set_.cases.front().simulator->scenario();
   const int r = sc.model->r();
   const double T = sc.timing.controller_period_s;
   *violation = 0.0;
+  // A baseline's parameters are checked when its controller is built (Evaluate).
+  if (spec.kind != ControllerKind::kBackstepping) return true;
+  const Gains& g = spec.gains;
   std::string error;
   if (!g.IsValid(r, &error)) {
     *reason = error;
@@ -192,9 +259,15 @@ void CostEvaluator::RunTask(int task) {
 }
 
 CostBreakdown CostEvaluator::Evaluate(const Gains& gains) {
+  ControllerSpec spec = set_.cases.front().simulator->scenario().Controller();
+  spec.gains = gains;
+  return Evaluate(spec);
+}
+
+CostBreakdown CostEvaluator::Evaluate(const ControllerSpec& spec) {
   CostBreakdown b;
   double violation = 0.0;
-  if (!Feasible(gains, &b.infeasible_reason, &violation)) {
+  if (!Feasible(spec, &b.infeasible_reason, &violation)) {
     b.feasible = false;
     b.total = 3.0 * options_.divergence_penalty + std::min(violation, 1e6);
     return b;
@@ -202,7 +275,7 @@ CostBreakdown CostEvaluator::Evaluate(const Gains& gains) {
   // The controller of every case for these gains (cheap; validates against the case's model).
   for (size_t c = 0; c < set_.cases.size(); ++c) {
     try {
-      controllers_[c] = set_.cases[c].simulator->MakeController(gains);
+      controllers_[c] = set_.cases[c].simulator->MakeController(spec);
     } catch (const std::exception& e) {
       b.feasible = false;
       b.infeasible_reason = set_.cases[c].label + ": " + e.what();

@@ -112,7 +112,7 @@ using Clock = std::chrono::steady_clock;
 struct Context {
   const TuneOptions* options = nullptr;
   const std::vector<TuneVariable>* free = nullptr;
-  const Gains* start = nullptr;
+  const ControllerSpec* start = nullptr;
   CostEvaluator* evaluator = nullptr;
   TuneSummary* summary = nullptr;
   nlopt_opt opt = nullptr;
@@ -134,7 +134,7 @@ double Objective(unsigned n, const double* u, double* grad, void* data) {
       nlopt_force_stop(ctx->opt);
       return ctx->summary->best_cost.total;
     }
-    const Gains g = GainsFromUnit(*ctx->start, *ctx->free, u);
+    const ControllerSpec g = SpecFromUnit(*ctx->start, *ctx->free, u);
     CostBreakdown b = ctx->evaluator->Evaluate(g);
     TuneSummary& s = *ctx->summary;
     ++s.evaluations;
@@ -143,7 +143,7 @@ double Objective(unsigned n, const double* u, double* grad, void* data) {
     row.evaluation = s.evaluations;
     row.phase = ctx->phase;
     row.elapsed_s = std::chrono::duration<double>(Clock::now() - ctx->t0).count();
-    row.gains = g;
+    row.spec = g;
     row.best_so_far = best;
     if (best) {
       s.best = g;
@@ -217,13 +217,15 @@ nlopt_result RunPhase(Context* ctx, Algorithm algorithm, int evaluations, double
 
 }  // namespace
 
-Gains GainsFromUnit(const Gains& start, const std::vector<TuneVariable>& free, const double* u) {
-  Gains g = start;
+ControllerSpec SpecFromUnit(const ControllerSpec& start, const std::vector<TuneVariable>& free,
+                            const double* u) {
+  ControllerSpec g = start;
   for (size_t i = 0; i < free.size(); ++i) SetGain(&g, free[i].name, FromUnit(free[i], u[i]));
   return g;
 }
 
-std::vector<double> UnitFromGains(const Gains& gains, const std::vector<TuneVariable>& free) {
+std::vector<double> UnitFromSpec(const ControllerSpec& gains,
+                                 const std::vector<TuneVariable>& free) {
   std::vector<double> u;
   for (const TuneVariable& v : free) {
     u.push_back(std::clamp(ToUnit(v, GetGain(gains, v.name)), 0.0, 1.0));
@@ -243,7 +245,7 @@ std::string TuneSummary::BriefReport() const {
 }
 
 void Tune(const TuneOptions& options, const std::vector<TuneVariable>& variables,
-          const Gains& start, CostEvaluator* evaluator, TuneSummary* summary) {
+          const ControllerSpec& start, CostEvaluator* evaluator, TuneSummary* summary) {
   *summary = TuneSummary{};
   std::string error;
   if (!options.IsValid(&error)) throw ConfigError("algorithm." + error);
@@ -271,7 +273,7 @@ void Tune(const TuneOptions& options, const std::vector<TuneVariable>& variables
 
   // The start itself is the first evaluation: the result can never be worse.
   summary->best_cost.total = std::numeric_limits<double>::infinity();
-  ctx.best_u = UnitFromGains(start, free);
+  ctx.best_u = UnitFromSpec(start, free);
   ctx.phase = "start";
   const int budget = 1 + (options.global != Algorithm::kNone ? options.global_evaluations : 0) +
                      (options.local != Algorithm::kNone ? options.local_evaluations : 0);
@@ -286,7 +288,7 @@ void Tune(const TuneOptions& options, const std::vector<TuneVariable>& variables
     TuneHistoryRow row;
     row.evaluation = 1;
     row.phase = "start";
-    row.gains = start;
+    row.spec = start;
     row.best_so_far = true;
     row.cost = b;
     row.cost.runs.clear();

@@ -28,7 +28,9 @@ struct BenchJob {
   std::string name;
   std::string description;
   std::string scenario_path;
-  std::string scenario_text;  ///< the nominal scenario after the job's "patch"
+  std::string scenario_text;  ///< the scenario after the job's "patch"
+  /// A merge patch making the scenario the nominal point of the Fig. 8-style plot ("{}" = none).
+  std::string nominal_patch = "{}";
   std::vector<BenchController> controllers;
   ScenarioSetSpec sweep;
   std::vector<std::string> axis_names;

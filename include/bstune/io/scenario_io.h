@@ -31,6 +31,10 @@ Maneuver ParseManeuver(const std::string& text, const std::string& origin);
 Gains LoadGains(const std::string& path);
 Gains ParseGains(const std::string& text, const std::string& origin);
 
+/// A controller as SCENARIO.json's "controller" block: {"type", "params" (baselines), "gains"},
+/// for a model with n states.
+std::string ControllerToJson(const ControllerSpec& spec, int n);
+
 /// Gains as a JSON object (pretty-printed), the format LoadGains reads.
 std::string GainsToJson(const Gains& gains, int indent = 2);
 

@@ -44,9 +44,10 @@ struct TuneJob {
   std::string description;
   std::string scenario_path;
   std::string scenario_text;  ///< the nominal scenario after the job's "patch"
-  Gains start;
-  /// Further gains to report the cost of (e.g. the paper's), by name.
-  std::vector<std::pair<std::string, Gains>> compare;
+  /// The controller tuned: the scenario's (proposed or baseline), its gains from "start".
+  ControllerSpec start;
+  /// Further controllers to report the cost of (e.g. the paper's gains), by name.
+  std::vector<std::pair<std::string, ControllerSpec>> compare;
   /// Every tunable gain of the controller; those the job does not free are fixed at the start.
   std::vector<TuneVariable> variables;
   /// The ṡ₂d sources to tune, the start's first: each is tuned on its own (tau free only with
@@ -83,7 +84,7 @@ Scenario NominalScenario(const TuneJob& job);
 /// A named cost evaluation for the outputs.
 struct NamedCost {
   std::string name;
-  Gains gains;
+  ControllerSpec spec;
   CostBreakdown cost;
 };
 
@@ -99,8 +100,9 @@ struct TuneReport {
   std::vector<std::string> files;  ///< the other outputs written (history, plots)
 };
 
-/// GAINS.json: {"gains": …, "job", "seed", "algorithm", "cost" (breakdown per term and
-/// scenario), "compare", "validation", "versions", …}; `bstune simulate --gains` reads it.
+/// GAINS.json: {"gains": …, "controller": {"type", "params"} …, "job", "seed", "algorithm", "cost"
+/// (breakdown per term and scenario), "compare", "validation", "versions", …}; `bstune simulate
+/// --gains` reads it.
 std::string TuneResultJson(const TuneReport& report);
 
 /// The history as CSV: evaluation, phase, elapsed_s, cost and its terms, the free variables.
@@ -116,14 +118,14 @@ std::vector<std::string> PlotConvergence(const std::filesystem::path& dir, const
 
 /// Simulates the nominal scenario with each gains set and draws STEM_before_after.png (e₁, u, z₂
 /// against time); writes STEM_before_after.csv with the traces. Returns the files written.
-std::vector<std::string> PlotBeforeAfter(const std::filesystem::path& dir, const std::string& stem,
-                                         const Scenario& nominal,
-                                         const std::vector<std::pair<std::string, Gains>>& gains);
+std::vector<std::string> PlotBeforeAfter(
+    const std::filesystem::path& dir, const std::string& stem, const Scenario& nominal,
+    const std::vector<std::pair<std::string, ControllerSpec>>& gains);
 
 /// One point of a Pareto front: the tuned gains for one weight of the traded term.
 struct ParetoPoint {
   double weight = 0.0;
-  Gains gains;
+  ControllerSpec spec;
   CostBreakdown cost;
 };
 

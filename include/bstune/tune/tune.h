@@ -35,8 +35,9 @@
 
 namespace bstune {
 
-/// One tunable gain. Names: sigma0 … sigma{r−1}, k_s1, k_z1, k_z2, eps1, eps2, tau (ṡ₂d source
-/// `difference`), L (source `levant`).
+/// One tunable parameter. The proposed controller's: sigma0 … sigma{r−1}, k_s1, k_z1, k_z2, eps1,
+/// eps2, tau (ṡ₂d source `difference`), L (source `levant`); the baselines': lqr_q_int,
+/// lqr_q1 … lqr_q{n}, lqr_r; pid_kp, pid_ki, pid_kd; smc_c1 … smc_c{n−1}, smc_k, smc_phi.
 struct TuneVariable {
   std::string name;
   double start = 0.0;  ///< from the job's starting gains
@@ -46,11 +47,16 @@ struct TuneVariable {
   bool fixed = false;
 };
 
-/// The names of the tunable gains for a first subsystem of order r.
+/// The names of the tunable gains of the proposed controller for a first subsystem of order r.
 std::vector<std::string> TunableGainNames(int r);
-/// Reads / writes a tunable gain by name; throws ConfigError for an unknown name.
+/// The tunable parameters of a controller kind on a model with n states, r in the first
+/// subsystem.
+std::vector<std::string> TunableNames(ControllerKind kind, int n, int r);
+/// Reads / writes a tunable parameter by name; throws ConfigError for an unknown name.
 double GetGain(const Gains& gains, const std::string& name);
 void SetGain(Gains* gains, const std::string& name, double value);
+double GetGain(const ControllerSpec& spec, const std::string& name);
+void SetGain(ControllerSpec* spec, const std::string& name, double value);
 
 enum class Aggregate { kMean, kWorst };
 enum class TrackingMetric { kE1Rms, kE1MaxAbs };
@@ -74,11 +80,14 @@ struct CostOptions {
   double tracking_scale = std::numeric_limits<double>::quiet_NaN();
   double effort_scale = std::numeric_limits<double>::quiet_NaN();
   double noise_scale = std::numeric_limits<double>::quiet_NaN();
+  /// Normalise at these "compare" gains of the job instead of the start (by name; "" = the
+  /// start): jobs that tune different controllers then share one cost.
+  std::string normalise_with;
 };
 
 /// One member of a scenario set: a plant variation, run with every seed of the set.
 struct TuneCase {
-  std::string label;  ///< e.g. "speed=60 model=+2σ[1]"
+  std::string label;                     ///< e.g. "speed=60 model=+2σ[1]"
   std::vector<std::string> axis_values;  ///< the value label of each axis ("60", "+2σ[1]")
   std::shared_ptr<const Simulator> simulator;
   double weight = 1.0;
@@ -133,7 +142,8 @@ class CostEvaluator {
   /// A term the start cannot give (all runs diverged, infeasible) comes from the options' scale,
   /// else from the first of `fallbacks` that gives it, else 1. Returns a warning per fallback.
   std::vector<std::string> Normalise(
-      const Gains& start, const std::vector<std::pair<std::string, Gains>>& fallbacks = {});
+      const ControllerSpec& start,
+      const std::vector<std::pair<std::string, ControllerSpec>>& fallbacks = {});
   void SetScales(double tracking, double effort, double noise);
   double tracking_scale() const { return s_track_; }
   double effort_scale() const { return s_effort_; }
@@ -141,8 +151,10 @@ class CostEvaluator {
 
   /// Whether the gains are feasible (without simulating); the reason otherwise, and a positive
   /// violation measure.
-  bool Feasible(const Gains& gains, std::string* reason, double* violation) const;
+  bool Feasible(const ControllerSpec& spec, std::string* reason, double* violation) const;
 
+  CostBreakdown Evaluate(const ControllerSpec& spec);
+  /// The scenarios' own controller kind with these gains.
   CostBreakdown Evaluate(const Gains& gains);
 
  private:
@@ -223,8 +235,8 @@ struct TuneHistoryRow {
   int evaluation = 0;
   std::string phase;
   double elapsed_s = 0.0;
-  CostBreakdown cost;  ///< without the per-run breakdown
-  Gains gains;         ///< the gains evaluated
+  CostBreakdown cost;   ///< without the per-run breakdown
+  ControllerSpec spec;  ///< the controller evaluated
   bool best_so_far = false;
 };
 
@@ -235,7 +247,7 @@ struct TuneSummary {
   std::string termination = "not run";
   int evaluations = 0;
   double time_in_seconds = 0.0;
-  Gains start, best;
+  ControllerSpec start, best;
   CostBreakdown start_cost, best_cost;
   std::vector<std::string> warnings;
   std::vector<TuneHistoryRow> history;
@@ -248,10 +260,11 @@ struct TuneSummary {
 /// and ṡ₂d source are kept). The evaluator must already be normalised. The result is the best
 /// evaluated point, so it is never worse than the start.
 void Tune(const TuneOptions& options, const std::vector<TuneVariable>& variables,
-          const Gains& start, CostEvaluator* evaluator, TuneSummary* summary);
+          const ControllerSpec& start, CostEvaluator* evaluator, TuneSummary* summary);
 
-/// Maps normalised coordinates u ∈ [0, 1] of the free variables to gains, and back.
-Gains GainsFromUnit(const Gains& start, const std::vector<TuneVariable>& free, const double* u);
-std::vector<double> UnitFromGains(const Gains& gains, const std::vector<TuneVariable>& free);
+/// Maps normalised coordinates u ∈ [0, 1] of the free variables to a controller, and back.
+ControllerSpec SpecFromUnit(const ControllerSpec& start, const std::vector<TuneVariable>& free,
+                            const double* u);
+std::vector<double> UnitFromSpec(const ControllerSpec& spec, const std::vector<TuneVariable>& free);
 
 }  // namespace bstune
