@@ -162,12 +162,14 @@ std::vector<std::string> PlotBench(const std::filesystem::path& dir, const Bench
        << "set ylabel 'e_1 [m]'\nplot ";
     for (size_t i = 0; i < nominal.size(); ++i) {
       gp << (i ? ", " : "") << "'nominal.csv' every ::1 using 1:" << 2 + 2 * i
-         << " with lines lw 2 title " << GnuplotQuote(nominal[i].first) << " noenhanced";
+         << " with lines lw 2 dt " << 1 + i / 8 << " title " << GnuplotQuote(nominal[i].first)
+         << " noenhanced";
     }
     gp << "\nset xlabel 'time [s]'\nset ylabel 'F_{bs} [N]'\nplot ";
     for (size_t i = 0; i < nominal.size(); ++i) {
       gp << (i ? ", " : "") << "'nominal.csv' every ::1 using 1:" << 3 + 2 * i
-         << " with lines lw 1 title " << GnuplotQuote(nominal[i].first) << " noenhanced";
+         << " with lines lw 1 dt " << 1 + i / 8 << " title " << GnuplotQuote(nominal[i].first)
+         << " noenhanced";
     }
     gp << "\nunset multiplot\n";
     RunGnuplot(dir, gp.str(), {"nominal.png"});
