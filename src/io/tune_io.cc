@@ -660,7 +660,7 @@ std::string TuneHistoryCsv(const TuneSummary& s) {
     return std::string(std::isfinite(v) ? b : ",");
   };
   for (const TuneHistoryRow& r : s.history) {
-    o << r.evaluation << "," << r.phase << num(r.elapsed_s).substr(0) << num(r.cost.total)
+    o << r.evaluation << "," << r.phase << num(r.elapsed_s) << num(r.cost.total)
       << num(r.cost.tracking) << num(r.cost.effort) << num(r.cost.noise) << num(r.cost.saturation)
       << num(r.cost.tracking_raw) << num(r.cost.effort_raw) << num(r.cost.noise_raw) << ","
       << r.cost.diverged << "," << (r.cost.feasible ? 1 : 0) << "," << (r.best_so_far ? 1 : 0);
