@@ -475,6 +475,11 @@ TEST(Tune, ABaselineIsTunedByTheSameMachineryAndItsControllerIsWritten) {
   const json g = json::parse(in);
   EXPECT_EQ(g["controller"]["type"], "smc");
   EXPECT_DOUBLE_EQ(g["controller"]["params"]["k"].get<double>(), r.summary.best.baseline.smc_k);
+  // `simulate --gains` on the scenario runs the tuned SMC.
+  Scenario sc = LoadScenario(Source("tuning/lane_keeping_model_80kph.json"));
+  ApplyGainsFile(out.string(), &sc);
+  EXPECT_EQ(sc.controller_kind, ControllerKind::kSmc);
+  EXPECT_EQ(sc.baseline.smc_k, r.summary.best.baseline.smc_k);
   // A name of another controller is rejected.
   j["variables"][0]["name"] = "k_s1";
   EXPECT_THROW(Job(j), ConfigError);

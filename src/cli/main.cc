@@ -45,7 +45,7 @@ std::string Fmt(double v) {
 int RunSimulate(const SimulateArgs& args) {
   using namespace bstune;
   Scenario scenario = LoadScenario(args.scenario);
-  if (!args.gains.empty()) scenario.gains = LoadGains(args.gains);
+  if (!args.gains.empty()) ApplyGainsFile(args.gains, &scenario);
   if (args.seed != 0) scenario.sensors.seed = args.seed;
   if (args.mode == "sampled") scenario.timing.mode = SimulationMode::kSampled;
   if (args.mode == "continuous") scenario.timing.mode = SimulationMode::kContinuous;
@@ -91,11 +91,16 @@ int RunSimulate(const SimulateArgs& args) {
   }
   if (!args.quiet) {
     const Metrics& m = result.metrics;
-    std::printf("%s: %s, %d samples to t = %.4g s in %.1f ms (%s, s2d source %s)\n",
-                scenario.name.c_str(), ToString(result.status), result.samples, result.t_end,
-                elapsed * 1e3,
+    const ControllerSpec spec = scenario.Controller();
+    const std::string controller =
+        !scenario.controller_enabled ? "no controller"
+        : spec.kind == ControllerKind::kBackstepping
+            ? spec.Name() + ", s2d source " + ToString(scenario.gains.s2d.kind)
+            : spec.Name();
+    std::printf("%s: %s, %d samples to t = %.4g s in %.1f ms (%s, %s)\n", scenario.name.c_str(),
+                ToString(result.status), result.samples, result.t_end, elapsed * 1e3,
                 scenario.timing.mode == SimulationMode::kSampled ? "sampled" : "continuous",
-                ToString(scenario.gains.s2d.kind));
+                controller.c_str());
     std::printf("  e1: max %s, rms %s   u: max %s, rms %s, int u^2 %s, TV %s\n",
                 Fmt(m.e1_max_abs).c_str(), Fmt(m.e1_rms).c_str(), Fmt(m.u_max_abs).c_str(),
                 Fmt(m.u_rms).c_str(), Fmt(m.u_integral_sq).c_str(),
@@ -452,7 +457,10 @@ int main(int argc, char** argv) {
       ->required()
       ->check(CLI::ExistingFile);
   simulate->add_option("--out", sim.out, "output directory")->required();
-  simulate->add_option("--gains", sim.gains, "GAINS.json replacing the scenario's gains")
+  simulate
+      ->add_option("--gains", sim.gains,
+                   "GAINS.json replacing the scenario's gains (or its controller, for a tuned "
+                   "baseline)")
       ->check(CLI::ExistingFile);
   simulate->add_option("--seed", sim.seed, "measurement-noise seed replacing the scenario's (> 0)");
   simulate->add_option("--mode", sim.mode, "override timing.mode")

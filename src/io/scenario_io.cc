@@ -712,6 +712,25 @@ Gains ParseGains(const std::string& text, const std::string& origin) {
 
 Gains LoadGains(const std::string& path) { return ParseGains(io::ReadConfigText(path), path); }
 
+void ApplyGainsFile(const std::string& path, Scenario* scenario) {
+  const Json json = io::LoadJsonFile(path);
+  const Node root(json, path, "");
+  if (root.Has("controller")) {
+    const Node c = root.Object("controller");
+    const std::string type = c.String("type", "backstepping_dob_sta");
+    if (type == "lqr" || type == "pid" || type == "smc") {
+      scenario->controller_kind = ControllerKindFromString(type);
+      scenario->controller_enabled = true;
+      scenario->baseline =
+          ParseBaselineParams(c.Object("params"), scenario->controller_kind, scenario->model->n());
+      return;
+    }
+    scenario->controller_kind = ControllerKind::kBackstepping;
+    scenario->observer = type != "backstepping_no_dob";
+  }
+  scenario->gains = root.Has("gains") ? ParseGainsNode(root.Object("gains")) : ParseGainsNode(root);
+}
+
 std::string ControllerToJson(const ControllerSpec& spec, int n) {
   Json j;
   j["type"] = spec.Name();

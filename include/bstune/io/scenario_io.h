@@ -31,6 +31,11 @@ Maneuver ParseManeuver(const std::string& text, const std::string& origin);
 Gains LoadGains(const std::string& path);
 Gains ParseGains(const std::string& text, const std::string& origin);
 
+/// Applies a GAINS.json to a scenario, as `simulate --gains` does: a file whose "controller" block
+/// names a baseline (as `tune` writes for a baseline job) sets that controller and its params;
+/// otherwise its gains replace the scenario's (and a "controller" type picks the observer).
+void ApplyGainsFile(const std::string& path, Scenario* scenario);
+
 /// A controller as SCENARIO.json's "controller" block: {"type", "params" (baselines), "gains"},
 /// for a model with n states.
 std::string ControllerToJson(const ControllerSpec& spec, int n);
