@@ -278,7 +278,9 @@ TEST(Cli, TuneStoppedByCtrlCWritesTheBestGainsSoFar) {
   const fs::path dir = TempDir("tune_int");
   const fs::path job = WriteSmallJob(dir, 100000, 0);
   std::string log;
-  const int rc = RunCommand("timeout --preserve-status -s INT 2 " + Cli() + " tune " +
+  // One SIGINT, as a terminal's Ctrl-C sends. (Without --foreground, timeout signals the child
+  // and then its whole process group: two SIGINTs, and the second one kills by design.)
+  const int rc = RunCommand("timeout --foreground --preserve-status -s INT 2 " + Cli() + " tune " +
                                 job.string() + " --out " + (dir / "g.json").string(),
                             &log);
   EXPECT_EQ(rc, 130) << log;

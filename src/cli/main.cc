@@ -8,6 +8,8 @@
 #include <cmath>
 #include <csignal>
 #include <cstdio>
+#include <cstdlib>
+#include <ctime>
 #include <filesystem>
 #include <iostream>
 #include <string>
@@ -233,11 +235,21 @@ int RunIdentify(const IdentifyArgs& args) {
 }
 
 // Ctrl-C during `tune`: the first stops the run cleanly (best gains so far are written), a
-// second one kills the process as usual.
+// second one, later than 0.5 s, kills the process.
 std::atomic<bool> g_stop{false};
+std::atomic<long long> g_first_interrupt_ns{0};
 extern "C" void OnInterrupt(int) {
-  g_stop.store(true);
-  std::signal(SIGINT, SIG_DFL);
+  // Only async-signal-safe calls here (clock_gettime, _Exit, lock-free atomics).
+  timespec ts;
+  ::clock_gettime(CLOCK_MONOTONIC, &ts);
+  const long long now = ts.tv_sec * 1000000000LL + ts.tv_nsec;
+  if (!g_stop.exchange(true)) {
+    g_first_interrupt_ns.store(now);
+    return;
+  }
+  // A second Ctrl-C kills; one within 0.5 s of the first is the same one delivered twice (as
+  // `timeout` does: to the process, then to its group).
+  if (now - g_first_interrupt_ns.load() > 500000000LL) std::_Exit(130);
 }
 
 struct TuneArgs {
