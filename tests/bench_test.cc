@@ -8,6 +8,7 @@
 #include <map>
 #include <sstream>
 
+#include "bstune/io/atomic_file.h"
 #include "bstune/io/bench_io.h"
 #include "test_support.h"
 
@@ -17,21 +18,6 @@ namespace {
 using namespace bstune::testing;
 using nlohmann::json;
 namespace fs = std::filesystem;
-
-fs::path TempDir(const std::string& name) {
-  const fs::path dir =
-      fs::temp_directory_path() / ("bstune_bench_test_" + name + "_" + std::to_string(::getpid()));
-  fs::remove_all(dir);
-  fs::create_directories(dir);
-  return dir;
-}
-
-std::string Slurp(const fs::path& p) {
-  std::ifstream in(p);
-  std::stringstream s;
-  s << in.rdbuf();
-  return s.str();
-}
 
 // A short bench: lane keeping on the truth vehicle, 9 s, two friction values, four controllers.
 json SmallBench() {
@@ -99,9 +85,9 @@ TEST(Bench, ReportNumbersAreRecomputedFromMetricsCsv) {
   ASSERT_EQ(r.notes.size(), 1u);
   EXPECT_NE(r.notes[0].find("tuned"), std::string::npos);
   EXPECT_EQ(r.rows.size(), 8u);  // 4 controllers × 2 friction values (noise off: one seed)
-  const auto rows = ReadCsv(Slurp(dir / "metrics.csv"));
+  const auto rows = ReadCsv(ReadFile(dir / "metrics.csv"));
   ASSERT_EQ(rows.size(), 8u);
-  const std::string report = Slurp(dir / "report.md");
+  const std::string report = ReadFile(dir / "report.md");
   // The mean table: recompute every controller's mean e1_max and F_rms from the CSV.
   for (const std::string& c : r.controllers) {
     double e1 = 0, f = 0, worst = 0;
@@ -142,7 +128,7 @@ TEST(Bench, TheResultDoesNotDependOnTheThreadCount) {
   RunBench(job, a, o);
   o.threads = 3;
   RunBench(job, b, o);
-  EXPECT_EQ(Slurp(a / "metrics.csv"), Slurp(b / "metrics.csv"));
+  EXPECT_EQ(ReadFile(a / "metrics.csv"), ReadFile(b / "metrics.csv"));
 }
 
 TEST(Bench, MissingGainsAreAnErrorUnlessOptional) {

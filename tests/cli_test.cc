@@ -5,6 +5,7 @@
 #include <fstream>
 #include <sstream>
 
+#include "bstune/io/atomic_file.h"
 #include "test_support.h"
 
 namespace bstune {
@@ -15,31 +16,16 @@ namespace fs = std::filesystem;
 
 std::string Cli() { return BSTUNE_CLI; }
 
-fs::path TempDir(const std::string& name) {
-  const fs::path dir =
-      fs::temp_directory_path() / ("bstune_cli_test_" + name + "_" + std::to_string(::getpid()));
-  fs::remove_all(dir);
-  fs::create_directories(dir);
-  return dir;
-}
-
-std::string Slurp(const fs::path& p) {
-  std::ifstream in(p);
-  std::stringstream s;
-  s << in.rdbuf();
-  return s.str();
-}
-
 TEST(Cli, SimulateWritesTraceSummaryAndFigures) {
   const fs::path out = TempDir("simulate") / "paper";
   std::string log;
   const int rc = RunCommand(
       Cli() + " simulate " + Source("tuning/paper_example.json") + " --out " + out.string(), &log);
   ASSERT_EQ(rc, 0) << log;
-  const std::string csv = Slurp(out / "trace.csv");
+  const std::string csv = ReadFile(out / "trace.csv");
   EXPECT_EQ(csv.rfind("t,x1,x2,x3,x4,y_d,e1,u,d1,d1_hat,d2,d2_hat,s1,s2,s2d,z2", 0), 0u);
   EXPECT_EQ(std::count(csv.begin(), csv.end(), '\n'), 20002);
-  const auto summary = nlohmann::json::parse(Slurp(out / "summary.json"));
+  const auto summary = nlohmann::json::parse(ReadFile(out / "summary.json"));
   EXPECT_EQ(summary["status"], "completed");
   EXPECT_EQ(summary["samples"], 20001);
   EXPECT_LT(summary["metrics"]["e1_max_abs"].get<double>(), 0.01);
@@ -72,7 +58,7 @@ TEST(Cli, GainsAndSeedOverrideTheScenario) {
                        &log),
             0)
       << log;
-  const auto s = nlohmann::json::parse(Slurp(dir / "a" / "summary.json"));
+  const auto s = nlohmann::json::parse(ReadFile(dir / "a" / "summary.json"));
   EXPECT_EQ(s["gains"]["k_s1"], 200.0);
   EXPECT_EQ(s["gains"]["s2d"]["source"], "difference");
   EXPECT_EQ(s["seed"], 5);
@@ -82,7 +68,7 @@ TEST(Cli, GainsAndSeedOverrideTheScenario) {
                            (dir / "gains.json").string() + " --seed 6 --no-plots",
                        &log),
             0);
-  EXPECT_NE(Slurp(dir / "a" / "trace.csv"), Slurp(dir / "b" / "trace.csv"));
+  EXPECT_NE(ReadFile(dir / "a" / "trace.csv"), ReadFile(dir / "b" / "trace.csv"));
 }
 
 TEST(Cli, InvalidConfigExitsWithTheFieldNamed) {
@@ -112,7 +98,7 @@ TEST(Cli, DivergingRunIsReportedWithExitCode3) {
                             &log);
   EXPECT_EQ(rc, 3) << log;
   EXPECT_NE(log.find("diverged"), std::string::npos);
-  const auto s = nlohmann::json::parse(Slurp(dir / "out" / "summary.json"));
+  const auto s = nlohmann::json::parse(ReadFile(dir / "out" / "summary.json"));
   EXPECT_EQ(s["status"], "diverged");
   EXPECT_LT(s["t_end_s"].get<double>(), 20.0);
 }
@@ -129,7 +115,7 @@ TEST(Cli, VehicleScenarioWritesFigures7To9AndTheNoDbcTwin) {
                         "fig8_offset_and_input.png", "fig9_disturbances.png"}) {
     EXPECT_TRUE(fs::exists(out / f)) << f << "\n" << log;
   }
-  const std::string csv = Slurp(out / "trace.csv");
+  const std::string csv = ReadFile(out / "trace.csv");
   const std::string header = csv.substr(0, csv.find('\n'));
   EXPECT_EQ(header.rfind("t,x1,x2,x3,x4,y_d,e1,u,d1,d1_hat,d2,d2_hat,s1,s2,s2d,z2", 0), 0u);
   for (const char* c : {",steering_wheel", ",delta_meas", ",x1_meas", ",c0", ",vx", ",e_psi"}) {
@@ -149,7 +135,7 @@ TEST(Cli, LogWritesTheDesignSchema) {
                            " --out " + (dir / "b.csv").string() + " --seed 9 -q",
                        &out),
             0);
-  const std::string a = Slurp(dir / "a.csv"), b = Slurp(dir / "b.csv");
+  const std::string a = ReadFile(dir / "a.csv"), b = ReadFile(dir / "b.csv");
   EXPECT_NE(a.find("\nt,vx,delta,psi_dot_des,F_bs,e1,e2,e3,e4,"), std::string::npos);
   EXPECT_NE(a, b);  // another noise seed
   EXPECT_NE(RunCommand(Cli() + " log /nonexistent.json --out " + (dir / "c.csv").string(), &out),
@@ -172,7 +158,7 @@ TEST(Cli, IdentifyWritesModelReportAndPlots) {
                 &out),
             0)
       << out;
-  const auto m = nlohmann::json::parse(Slurp(dir / "model.json"));
+  const auto m = nlohmann::json::parse(ReadFile(dir / "model.json"));
   EXPECT_EQ(m["mode"], "grey-box");
   for (const char* k :
        {"a22", "a23", "a24", "a42", "a43", "a44", "b_d2", "b_d4", "b_w2", "b_w4", "b_F4"}) {
@@ -202,7 +188,7 @@ TEST(Cli, IdentifyReportsConstantInputsAsNotIdentifiable) {
                        &out),
             4)
       << out;
-  const auto m = nlohmann::json::parse(Slurp(dir / "m.json"));
+  const auto m = nlohmann::json::parse(ReadFile(dir / "m.json"));
   EXPECT_TRUE(m["std"]["a22"].is_null());
   EXPECT_NE(out.find("not identifiable"), std::string::npos);
   // A malformed log names file, line and column.
@@ -249,14 +235,14 @@ TEST(Cli, TuneWritesGainsHistoryAndPlotsThatSimulateReads) {
                                 (dir / "g.json").string() + " --threads 2 --validate --pareto",
                             &log);
   ASSERT_EQ(rc, 0) << log;
-  const auto g = nlohmann::json::parse(Slurp(dir / "g.json"));
+  const auto g = nlohmann::json::parse(ReadFile(dir / "g.json"));
   EXPECT_EQ(g["evaluations"], 21);
   EXPECT_LE(g["cost"]["tuned"]["total"].get<double>(), g["cost"]["start"]["total"].get<double>());
   EXPECT_EQ(g["cost"]["tuned"]["per_scenario"].size(), 2u);
   EXPECT_EQ(g["versions"]["nlopt"].get<std::string>().rfind("2.", 0), 0u);
   EXPECT_EQ(g["validation"]["results"].size(), 2u);  // start, tuned
   EXPECT_EQ(g["seed"], 1);
-  const std::string history = Slurp(dir / "g_history.csv");
+  const std::string history = ReadFile(dir / "g_history.csv");
   EXPECT_EQ(std::count(history.begin(), history.end(), '\n'), 22);
   EXPECT_EQ(history.rfind("evaluation,phase,elapsed_s,cost,", 0), 0u);
   for (const char* png : {"g_convergence.png", "g_before_after.png", "g_pareto.png"}) {
@@ -270,7 +256,7 @@ TEST(Cli, TuneWritesGainsHistoryAndPlotsThatSimulateReads) {
                  &log),
       0)
       << log;
-  const auto summary = nlohmann::json::parse(Slurp(dir / "sim" / "summary.json"));
+  const auto summary = nlohmann::json::parse(ReadFile(dir / "sim" / "summary.json"));
   EXPECT_DOUBLE_EQ(summary["gains"]["k_s1"].get<double>(), g["gains"]["k_s1"].get<double>());
 }
 
@@ -284,7 +270,7 @@ TEST(Cli, TuneStoppedByCtrlCWritesTheBestGainsSoFar) {
                                 job.string() + " --out " + (dir / "g.json").string(),
                             &log);
   EXPECT_EQ(rc, 130) << log;
-  const auto g = nlohmann::json::parse(Slurp(dir / "g.json"));
+  const auto g = nlohmann::json::parse(ReadFile(dir / "g.json"));
   EXPECT_EQ(g["termination"], "interrupted");
   EXPECT_GT(g["evaluations"].get<int>(), 1);
   EXPECT_LE(g["cost"]["tuned"]["total"].get<double>(), g["cost"]["start"]["total"].get<double>());
@@ -318,13 +304,13 @@ TEST(Cli, PipelineRunsEndToEndOnTheShortenedConfiguration) {
                         "bench/nominal.png", "report.md"}) {
     EXPECT_TRUE(fs::exists(out / f)) << f;
   }
-  const std::string report = Slurp(out / "report.md");
+  const std::string report = ReadFile(out / "report.md");
   EXPECT_NE(report.find("## 4. Benchmark on the truth vehicle"), std::string::npos);
   EXPECT_NE(report.find("| proposed_tuned |"), std::string::npos) << report;
   // The tuned gains of stage 3 are the ones the bench ran.
-  const std::string metrics = Slurp(out / "bench" / "metrics.csv");
+  const std::string metrics = ReadFile(out / "bench" / "metrics.csv");
   EXPECT_NE(metrics.find("proposed_tuned,"), std::string::npos);
-  const auto model = nlohmann::json::parse(Slurp(out / "model" / "model.json"));
+  const auto model = nlohmann::json::parse(ReadFile(out / "model" / "model.json"));
   EXPECT_NEAR(model["physical"]["Cf"].get<double>(), 160000.0, 0.05 * 160000.0);
 }
 
@@ -344,7 +330,7 @@ TEST(Cli, BenchWritesMetricsReportAndPlots) {
                        &log),
             0)
       << log;
-  const std::string csv = Slurp(dir / "out" / "metrics.csv");
+  const std::string csv = ReadFile(dir / "out" / "metrics.csv");
   EXPECT_EQ(std::count(csv.begin(), csv.end(), '\n'), 3);
   EXPECT_EQ(csv.rfind("controller,case,seed,status,t_end,e1_max,", 0), 0u) << csv;
   for (const char* f : {"report.md", "nominal.png", "distribution.png"}) {
@@ -364,7 +350,7 @@ TEST(Cli, HelpDescribesSimulate) {
 
 // The README's second set-up command is what CI runs (.ci/run), unchanged.
 TEST(Repository, CiRunsTheReadmeTestCommand) {
-  const std::string readme = Slurp(Source("README.md"));
+  const std::string readme = ReadFile(Source("README.md"));
   // The ```sh blocks, in order.
   std::vector<std::string> commands;
   for (size_t pos = readme.find("```sh\n"); pos != std::string::npos;
@@ -378,7 +364,7 @@ TEST(Repository, CiRunsTheReadmeTestCommand) {
   ASSERT_GE(commands.size(), 2u);
   std::string test_command = commands[1];
   while (!test_command.empty() && test_command.back() == '\n') test_command.pop_back();
-  const std::string ci = Slurp(Source(".ci/run"));
+  const std::string ci = ReadFile(Source(".ci/run"));
   EXPECT_NE(ci.find("\n" + test_command + "\n"), std::string::npos)
       << "README test command:\n"
       << test_command << "\n.ci/run:\n"

@@ -1,5 +1,7 @@
 #include "test_support.h"
 
+#include <unistd.h>
+
 #include <sys/wait.h>
 
 #include <array>
@@ -25,6 +27,14 @@ SimRun Simulate(Scenario scenario, bool noise) {
     run.result = run.sim->Run(&run.ws, o);
   }
   return run;
+}
+
+std::filesystem::path TempDir(const std::string& name) {
+  const std::filesystem::path dir = std::filesystem::temp_directory_path() /
+                                    ("bstune_test_" + name + "_" + std::to_string(::getpid()));
+  std::filesystem::remove_all(dir);
+  std::filesystem::create_directories(dir);
+  return dir;
 }
 
 int RunCommand(const std::string& command, std::string* output) {

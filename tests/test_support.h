@@ -1,6 +1,7 @@
 // Helpers shared by the tests.
 #pragma once
 
+#include <filesystem>
 #include <string>
 
 #include "bstune/io/scenario_io.h"
@@ -23,6 +24,9 @@ struct SimRun {
   std::vector<double> Col(const std::string& name) const { return ws.trace.ColumnValues(name); }
 };
 SimRun Simulate(Scenario scenario, bool noise = true);
+
+/// A fresh, empty scratch directory for one test process: TMP/bstune_test_NAME_PID.
+std::filesystem::path TempDir(const std::string& name);
 
 /// Runs a shell command, returns its exit status; stdout+stderr into *output.
 int RunCommand(const std::string& command, std::string* output);

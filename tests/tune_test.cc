@@ -10,6 +10,7 @@
 #include <sstream>
 
 #include "bstune/identify/model_io.h"
+#include "bstune/io/atomic_file.h"
 #include "bstune/io/tune_io.h"
 #include "bstune/tune/parallel.h"
 #include "bstune/tune/tune.h"
@@ -21,14 +22,6 @@ namespace {
 using namespace bstune::testing;
 using nlohmann::json;
 namespace fs = std::filesystem;
-
-fs::path TempDir(const std::string& name) {
-  const fs::path dir =
-      fs::temp_directory_path() / ("bstune_tune_test_" + name + "_" + std::to_string(::getpid()));
-  fs::remove_all(dir);
-  fs::create_directories(dir);
-  return dir;
-}
 
 // A small job on the paper example with measurement noise: 2 s, RK4 at the controller period.
 json SmallJob() {

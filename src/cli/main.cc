@@ -391,25 +391,16 @@ int RunBenchCommand(const BenchArgs& args) {
                 r.rows.size(), r.time_s, "controller", "e1_max", "e1_rms", "F_rms", "noise ampl.",
                 "speed lost", "diverged");
     for (const std::string& c : r.controllers) {
-      double e1 = 0, e1r = 0, f = 0, na = 0, sl = 0;
-      int n = 0, nn = 0, div = 0;
-      for (const BenchRow& row : r.rows) {
-        if (row.controller != c) continue;
-        if (row.status == RunStatus::kDiverged) ++div;
-        if (!std::isfinite(row.metrics.e1_max_abs)) continue;
-        e1 = std::max(e1, row.metrics.e1_max_abs);
-        e1r += row.metrics.e1_rms;
-        f += row.metrics.u_rms;
-        sl += std::isfinite(row.metrics.speed_lost) ? row.metrics.speed_lost : 0.0;
-        if (std::isfinite(row.metrics.noise_amplification)) {
-          na += row.metrics.noise_amplification;
-          ++nn;
-        }
-        ++n;
-      }
-      std::printf("  %-22s %10s %10s %10s %12s %10s %9d\n", c.c_str(), Fmt(e1).c_str(),
-                  Fmt(n ? e1r / n : NAN).c_str(), Fmt(n ? f / n : NAN).c_str(),
-                  Fmt(nn ? na / nn : NAN).c_str(), Fmt(n ? sl / n : NAN).c_str(), div);
+      const auto diverged = std::count_if(r.rows.begin(), r.rows.end(), [&](const BenchRow& row) {
+        return row.controller == c && row.status == RunStatus::kDiverged;
+      });
+      std::printf("  %-22s %10s %10s %10s %12s %10s %9ld\n", c.c_str(),
+                  Fmt(AggregateMetric(r, c, "e1_max").worst).c_str(),
+                  Fmt(AggregateMetric(r, c, "e1_rms").mean).c_str(),
+                  Fmt(AggregateMetric(r, c, "F_rms").mean).c_str(),
+                  Fmt(AggregateMetric(r, c, "noise_amplification").mean).c_str(),
+                  Fmt(AggregateMetric(r, c, "speed_lost").mean).c_str(),
+                  static_cast<long>(diverged));
     }
     std::printf("  (e1_max: worst case; the others: means)\n  wrote");
     for (const std::string& f : r.files)

@@ -6,6 +6,7 @@
 #include <filesystem>
 #include <map>
 #include <sstream>
+#include <stdexcept>
 
 #include "bstune/io/atomic_file.h"
 #include "bstune/io/bench_io.h"
@@ -28,17 +29,8 @@ BenchJob ParseBenchJob(const std::string& text, const std::string& origin) {
   job.path = origin;
   job.name = root.String("name", std::filesystem::path(origin).stem().string());
   job.description = root.String("description", "");
-  job.scenario_path = io::ResolvePath(origin, root.String("scenario"));
-  Json scenario = io::LoadJsonFile(job.scenario_path);
-  if (root.Has("patch")) {
-    if (!json.at("patch").is_object()) root.Fail("patch", "must be an object (a merge patch)");
-    scenario.merge_patch(json.at("patch"));
-  }
-  job.scenario_text = scenario.dump();
-  if (root.Has("nominal")) {
-    if (!json.at("nominal").is_object()) root.Fail("nominal", "must be an object (a merge patch)");
-    job.nominal_patch = json.at("nominal").dump();
-  }
+  job.scenario_text = PatchedScenarioText(root, &job.scenario_path);
+  if (root.Has("nominal")) job.nominal_patch = MergePatch(root, "nominal").dump();
   const size_t count = root.ArraySize("controllers");
   if (count == 0) root.Fail("controllers", "needs at least one controller");
   for (size_t i = 0; i < count; ++i) {
@@ -100,21 +92,13 @@ std::string Cell(double v) {
 // The scenario text of one controller: the nominal scenario with its controller block patched.
 std::string ControllerScenario(const BenchJob& job, const BenchController& c) {
   Json scenario = Json::parse(job.scenario_text);
-  Json patch = Json::parse(c.controller_patch);
-  // A baseline needs no gains; a backstepping controller keeps the scenario's unless given.
-  if (patch.contains("params") && !patch.contains("gains")) patch["gains"] = nullptr;
-  if (patch.contains("type") && patch["type"] == "none") patch["gains"] = nullptr;
-  scenario["controller"].merge_patch(patch);
+  // Any controller type keeps the scenario's gains (a baseline ignores them).
+  scenario["controller"].merge_patch(Json::parse(c.controller_patch));
   return scenario.dump();
 }
 
-struct MeanWorst {
-  double mean = std::numeric_limits<double>::quiet_NaN();
-  double worst = std::numeric_limits<double>::quiet_NaN();
-};
-
 // Mean and maximum of a metric over rows (non-finite values left out).
-MeanWorst MeanAndWorst(const std::vector<const BenchRow*>& rows, const BenchMetric& m) {
+BenchAggregate MeanAndWorst(const std::vector<const BenchRow*>& rows, const BenchMetric& m) {
   double sum = 0, worst = -std::numeric_limits<double>::infinity();
   int n = 0;
   for (const BenchRow* r : rows) {
@@ -124,7 +108,7 @@ MeanWorst MeanAndWorst(const std::vector<const BenchRow*>& rows, const BenchMetr
     worst = std::max(worst, v);
     ++n;
   }
-  MeanWorst a;
+  BenchAggregate a;
   if (n > 0) {
     a.mean = sum / n;
     a.worst = worst;
@@ -347,6 +331,18 @@ BenchResult RunBench(const BenchJob& job, const std::filesystem::path& dir,
   return result;
 }
 
+BenchAggregate AggregateMetric(const BenchResult& result, const std::string& controller,
+                               const std::string& metric) {
+  std::vector<const BenchRow*> rows;
+  for (const BenchRow& r : result.rows) {
+    if (r.controller == controller) rows.push_back(&r);
+  }
+  for (const BenchMetric& m : BenchMetrics()) {
+    if (metric == m.name) return MeanAndWorst(rows, m);
+  }
+  throw std::invalid_argument("no bench metric \"" + metric + "\"");
+}
+
 std::string BenchMetricsCsv(const BenchJob& job, const BenchResult& result) {
   std::ostringstream o;
   o << "controller,case";
@@ -395,7 +391,7 @@ std::string BenchReportMarkdown(const BenchJob& job, const BenchResult& result) 
       r << "| " << c << " |";
       const auto rows = rows_of(c, -1, "");
       for (const BenchMetric& m : BenchMetrics()) {
-        const MeanWorst a = MeanAndWorst(rows, m);
+        const BenchAggregate a = MeanAndWorst(rows, m);
         r << " " << Cell(kind[0] == 'm' ? a.mean : a.worst) << " |";
       }
       r << "\n";

@@ -224,19 +224,10 @@ PipelineResult RunPipeline(const std::filesystem::path& dir, const PipelineOptio
          << "| controller | mean e1_max [m] | worst e1_max [m] | mean F_rms [N] | mean speed lost "
             "[m/s] |\n|---|---|---|---|---|\n";
   for (const std::string& c : bench_result.controllers) {
-    double sum = 0, worst = 0, f = 0, sl = 0;
-    int n = 0;
-    for (const BenchRow& r : bench_result.rows) {
-      if (r.controller != c || !std::isfinite(r.metrics.e1_max_abs)) continue;
-      sum += r.metrics.e1_max_abs;
-      worst = std::max(worst, r.metrics.e1_max_abs);
-      f += r.metrics.u_rms;
-      sl += std::isfinite(r.metrics.speed_lost) ? r.metrics.speed_lost : 0.0;
-      ++n;
-    }
-    report << "| " << c << " | " << Fixed(n ? sum / n : NAN, "%.4g") << " | "
-           << Fixed(worst, "%.4g") << " | " << Fixed(n ? f / n : NAN, "%.4g") << " | "
-           << Fixed(n ? sl / n : NAN, "%.4g") << " |\n";
+    const BenchAggregate e1 = AggregateMetric(bench_result, c, "e1_max");
+    report << "| " << c << " | " << Fixed(e1.mean, "%.4g") << " | " << Fixed(e1.worst, "%.4g")
+           << " | " << Fixed(AggregateMetric(bench_result, c, "F_rms").mean, "%.4g") << " | "
+           << Fixed(AggregateMetric(bench_result, c, "speed_lost").mean, "%.4g") << " |\n";
   }
   for (const std::string& f : bench_result.files) {
     if (f.size() > 4 && f.substr(f.size() - 4) == ".png") {

@@ -130,6 +130,19 @@ void ModelUncertaintyValues(const Node& node, const std::string& job_origin,
 
 }  // namespace
 
+Json MergePatch(const Node& root, const std::string& key) {
+  const Json& v = root.json().at(key);
+  if (!v.is_object()) root.Fail(key, "must be an object (a merge patch)");
+  return v;
+}
+
+std::string PatchedScenarioText(const Node& root, std::string* scenario_path) {
+  *scenario_path = io::ResolvePath(root.origin(), root.String("scenario"));
+  Json scenario = io::LoadJsonFile(*scenario_path);
+  if (root.Has("patch")) scenario.merge_patch(MergePatch(root, "patch"));
+  return scenario.dump();
+}
+
 ScenarioSetSpec ParseSetSpec(const Node& node, const std::string& job_origin) {
   node.RejectUnknownKeys({"seeds", "seed_per_case", "axes"});
   ScenarioSetSpec spec;
@@ -258,13 +271,8 @@ TuneJob ParseTuneJob(const std::string& text, const std::string& origin) {
   job.path = origin;
   job.name = root.String("name", std::filesystem::path(origin).stem().string());
   job.description = root.String("description", "");
-  job.scenario_path = io::ResolvePath(origin, root.String("scenario"));
-  Json scenario = io::LoadJsonFile(job.scenario_path);
-  if (root.Has("patch")) {
-    if (!json.at("patch").is_object()) root.Fail("patch", "must be an object (a merge patch)");
-    scenario.merge_patch(json.at("patch"));
-  }
-  job.scenario_text = scenario.dump();
+  job.scenario_text = PatchedScenarioText(root, &job.scenario_path);
+  const Json scenario = Json::parse(job.scenario_text);
   const Scenario nominal = NominalScenario(job);
   const int r = nominal.model->r();
   const int n = nominal.model->n();

@@ -5,6 +5,7 @@
 
 #include <filesystem>
 #include <functional>
+#include <limits>
 #include <string>
 #include <vector>
 
@@ -79,6 +80,15 @@ struct BenchResult {
 /// writes DIR/metrics.csv, DIR/report.md and the plots (each atomically).
 BenchResult RunBench(const BenchJob& job, const std::filesystem::path& dir,
                      const BenchOptions& options);
+
+/// Mean and maximum of a BenchMetrics() metric (by name) over a controller's runs, non-finite
+/// values left out (NaN when none): what report.md, the CLI and the pipeline report show.
+struct BenchAggregate {
+  double mean = std::numeric_limits<double>::quiet_NaN();
+  double worst = std::numeric_limits<double>::quiet_NaN();
+};
+BenchAggregate AggregateMetric(const BenchResult& result, const std::string& controller,
+                               const std::string& metric);
 
 /// metrics.csv: controller, case, the axes, seed, status, t_end, then BenchMetrics().
 std::string BenchMetricsCsv(const BenchJob& job, const BenchResult& result);
