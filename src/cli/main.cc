@@ -169,6 +169,7 @@ struct IdentifyArgs {
   bool no_offsets = false;
   bool huber = false;
   double segment_s = 2.0;
+  double cluster_s = 5.0;
   int threads = 1;
   bool no_plots = false;
   bool quiet = false;
@@ -185,6 +186,7 @@ int RunIdentify(const IdentifyArgs& args) {
   o.estimate_offsets = !args.no_offsets;
   o.huber = args.huber;
   o.segment_s = args.segment_s;
+  o.cluster_s = args.cluster_s;
   o.num_threads = args.threads;
   std::vector<VehicleLog> logs, validation;
   for (const std::string& p : args.logs) logs.push_back(ReadVehicleLog(p));
@@ -506,6 +508,8 @@ int main(int argc, char** argv) {
                      "no per-log constant offsets on the e2, e4 rows");
   identify->add_flag("--huber", ident.huber, "Huber loss against outliers (3 sigma)");
   identify->add_option("--segment-s", ident.segment_s, "multiple-shooting segment length [s]");
+  identify->add_option("--cluster-s", ident.cluster_s,
+                       "length of the residual clusters of the robust uncertainty [s]");
   identify->add_option("--threads", ident.threads, "threads for Ceres");
   identify->add_flag("--no-plots", ident.no_plots, "skip the PNG plots");
   identify->add_flag("--quiet,-q", ident.quiet, "print nothing on success");

@@ -3,9 +3,12 @@
 #include <ceres/ceres.h>
 
 #include <Eigen/Dense>
+#include <Eigen/Sparse>
+#include <Eigen/SparseCholesky>
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <cstdio>
 #include <limits>
 #include <memory>
 #include <numeric>
@@ -141,10 +144,11 @@ T Robust(const T& r, double delta) {
   return r > 0.0 ? s : -s;
 }
 
-// Simulates a segment and writes its residuals; shared by the two cost functors.
+// Simulates a segment and writes its residuals: the weighted measurement residuals, then (when
+// the segment has a successor) the weighted end state. The successor's start is subtracted by
+// WithNextStart, so automatic differentiation only carries θ, x0 and the offsets.
 template <class T>
-void SegmentResiduals(const SegmentSpec& s, const T* theta, const T* x0, const T* off,
-                      const T* x_next, T* r) {
+void SegmentResiduals(const SegmentSpec& s, const T* theta, const T* x0, const T* off, T* r) {
   const Prepared& p = *s.log;
   const VehicleLog& L = *p.log;
   T c[kNumCoefficients];
@@ -164,48 +168,241 @@ void SegmentResiduals(const SegmentSpec& s, const T* theta, const T* x0, const T
     }
   }
   if (s.has_next) {
-    for (int i = 0; i < 4; ++i) {
-      r[j++] = (x[i] - x_next[i]) * ((*s.inv_sigma)[i] * s.continuity_weight);
-    }
+    for (int i = 0; i < 4; ++i) r[j++] = x[i] * ((*s.inv_sigma)[i] * s.continuity_weight);
   }
 }
 
-struct SegmentCostWithNext {
+struct SegmentCost {
   SegmentSpec s;
   template <class T>
-  bool operator()(const T* theta, const T* x0, const T* off, const T* x_next, T* r) const {
-    SegmentResiduals(s, theta, x0, off, x_next, r);
+  bool operator()(const T* theta, const T* x0, const T* off, T* r) const {
+    SegmentResiduals(s, theta, x0, off, r);
     return true;
   }
 };
 
-struct SegmentCostLast {
-  SegmentSpec s;
-  template <class T>
-  bool operator()(const T* theta, const T* x0, const T* off, T* r) const {
-    SegmentResiduals(s, theta, x0, off, static_cast<const T*>(nullptr), r);
+// Continuity (eq. of multiple shooting): the segment's weighted end state minus the next
+// segment's weighted start. Wraps the automatically differentiated segment cost (θ, x0, offsets)
+// and adds the fourth parameter block, the next start, whose Jacobian is a constant diagonal.
+class WithNextStart final : public ceres::CostFunction {
+ public:
+  WithNextStart(ceres::CostFunction* inner, const SegmentSpec& s) : inner_(inner), s_(s) {
+    set_num_residuals(inner->num_residuals());
+    *mutable_parameter_block_sizes() = inner->parameter_block_sizes();
+    mutable_parameter_block_sizes()->push_back(4);
+  }
+  bool Evaluate(double const* const* parameters, double* residuals,
+                double** jacobians) const override {
+    double* inner_jacobians[3] = {nullptr, nullptr, nullptr};
+    if (jacobians) {
+      for (int b = 0; b < 3; ++b) inner_jacobians[b] = jacobians[b];
+    }
+    if (!inner_->Evaluate(parameters, residuals, jacobians ? inner_jacobians : nullptr)) {
+      return false;
+    }
+    const int n = num_residuals(), tail = n - 4;
+    for (int i = 0; i < 4; ++i) {
+      residuals[tail + i] -= Weight(i) * parameters[3][i];
+    }
+    if (jacobians && jacobians[3]) {
+      std::fill(jacobians[3], jacobians[3] + 4 * n, 0.0);
+      for (int i = 0; i < 4; ++i) jacobians[3][(tail + i) * 4 + i] = -Weight(i);
+    }
     return true;
   }
+
+ private:
+  double Weight(int i) const { return (*s_.inv_sigma)[i] * s_.continuity_weight; }
+  std::unique_ptr<ceres::CostFunction> inner_;
+  SegmentSpec s_;
 };
 
 // Adds one segment's residual block; P is the size of θ (11 free, 3 grey-box).
 template <int P>
-void AddSegment(ceres::Problem* problem, const SegmentSpec& s, int num_residuals, double* theta,
-                double* x0, double* offsets, double* x_next) {
+ceres::ResidualBlockId AddSegment(ceres::Problem* problem, const SegmentSpec& s, int num_residuals,
+                                  double* theta, double* x0, double* offsets, double* x_next) {
+  auto* cost = new ceres::AutoDiffCostFunction<SegmentCost, ceres::DYNAMIC, P, 4, 2>(
+      new SegmentCost{s}, num_residuals);
   if (s.has_next) {
-    problem->AddResidualBlock(
-        new ceres::AutoDiffCostFunction<SegmentCostWithNext, ceres::DYNAMIC, P, 4, 2, 4>(
-            new SegmentCostWithNext{s}, num_residuals),
-        nullptr, theta, x0, offsets, x_next);
-  } else {
-    problem->AddResidualBlock(
-        new ceres::AutoDiffCostFunction<SegmentCostLast, ceres::DYNAMIC, P, 4, 2>(
-            new SegmentCostLast{s}, num_residuals),
-        nullptr, theta, x0, offsets);
+    return problem->AddResidualBlock(new WithNextStart(cost, s), nullptr, theta, x0, offsets,
+                                     x_next);
   }
+  return problem->AddResidualBlock(cost, nullptr, theta, x0, offsets);
 }
 
 int NumResiduals(const SegmentSpec& s) { return 4 * static_cast<int>(s.k1 - s.k0) + 4; }
+
+std::string FormatG(double v) {
+  char b[32];
+  std::snprintf(b, sizeof b, "%.3g", v);
+  return b;
+}
+
+// Covariance of θ (in its tangent coordinates) with the segment initial states and offsets
+// (`locals`) marginalised: the Schur complement S = H_θθ − H_θL H_LL⁻¹ H_Lθ of H = JᵀJ, whose
+// inverse is the θ block of H⁻¹. H_LL is block-banded (each segment's start couples to its
+// neighbour's, the offsets to their log) and is factored sparsely. Rank-revealing: S is
+// eigen-decomposed after scaling to a unit diagonal; directions with an eigenvalue below 1e-10
+// of the largest are the null space, and the coordinates that take part in them are marked.
+struct ThetaCovariance {
+  bool ok = false;
+  std::string message;
+  bool rank_deficient = false;
+  bool robust_available = false;
+  int clusters = 0;
+  Eigen::MatrixXd white, robust, stated;
+  std::vector<bool> null;
+};
+
+ThetaCovariance ComputeThetaCovariance(ceres::Problem* problem, double* theta, int Pt,
+                                       const std::vector<double*>& locals,
+                                       const std::vector<ceres::ResidualBlockId>& blocks,
+                                       const std::vector<int>& block_cluster, int num_clusters,
+                                       double s2, int threads) {
+  ThetaCovariance out;
+  out.null.assign(static_cast<size_t>(Pt), false);
+  ceres::Problem::EvaluateOptions eo;
+  eo.parameter_blocks.push_back(theta);
+  eo.parameter_blocks.insert(eo.parameter_blocks.end(), locals.begin(), locals.end());
+  eo.residual_blocks = blocks;
+  eo.num_threads = threads;
+  double cost = 0.0;
+  std::vector<double> res;
+  ceres::CRSMatrix J;
+  if (!problem->Evaluate(eo, &cost, &res, nullptr, &J)) {
+    out.message = "the Jacobian could not be evaluated";
+    return out;
+  }
+  const int nL = J.num_cols - Pt;
+  Eigen::MatrixXd Htt = Eigen::MatrixXd::Zero(Pt, Pt), HLt = Eigen::MatrixXd::Zero(nL, Pt);
+  std::vector<Eigen::Triplet<double>> triplets;
+  const int G = std::max(1, num_clusters);
+  std::vector<Eigen::VectorXd> g_theta(static_cast<size_t>(G), Eigen::VectorXd::Zero(Pt));
+  std::vector<std::vector<std::pair<int, double>>> g_local(static_cast<size_t>(G));
+  std::vector<bool> used(static_cast<size_t>(G), false);
+  int row = 0;
+  std::vector<int> cols;
+  for (size_t b = 0; b < blocks.size(); ++b) {
+    const int nr = problem->GetCostFunctionForResidualBlock(blocks[b])->num_residuals();
+    cols.clear();
+    for (int r = row; r < row + nr; ++r) {
+      for (int k = J.rows[r]; k < J.rows[r + 1]; ++k) cols.push_back(J.cols[k]);
+    }
+    std::sort(cols.begin(), cols.end());
+    cols.erase(std::unique(cols.begin(), cols.end()), cols.end());
+    const int nc = static_cast<int>(cols.size());
+    Eigen::MatrixXd Jb = Eigen::MatrixXd::Zero(nr, nc);
+    for (int r = 0; r < nr; ++r) {
+      for (int k = J.rows[row + r]; k < J.rows[row + r + 1]; ++k) {
+        const int slot =
+            static_cast<int>(std::lower_bound(cols.begin(), cols.end(), J.cols[k]) - cols.begin());
+        Jb(r, slot) = J.values[k];
+      }
+    }
+    const Eigen::Map<const Eigen::VectorXd> rb(res.data() + row, nr);
+    const Eigen::MatrixXd Hb = Jb.transpose() * Jb;
+    const Eigen::VectorXd gb = Jb.transpose() * rb;
+    const int c = std::clamp(block_cluster[b], 0, G - 1);
+    used[static_cast<size_t>(c)] = true;
+    for (int a = 0; a < nc; ++a) {
+      const int ca = cols[a];
+      if (ca < Pt) {
+        g_theta[c](ca) += gb(a);
+      } else {
+        g_local[c].push_back({ca - Pt, gb(a)});
+      }
+      for (int d = 0; d < nc; ++d) {
+        const int cd = cols[d];
+        if (ca < Pt && cd < Pt) {
+          Htt(ca, cd) += Hb(a, d);
+        } else if (ca >= Pt && cd < Pt) {
+          HLt(ca - Pt, cd) += Hb(a, d);
+        } else if (ca >= Pt && cd >= Pt) {
+          triplets.emplace_back(ca - Pt, cd - Pt, Hb(a, d));
+        }
+      }
+    }
+    row += nr;
+  }
+  Eigen::MatrixXd K(nL, Pt);
+  if (nL > 0) {
+    Eigen::SparseMatrix<double> HLL(nL, nL);
+    HLL.setFromTriplets(triplets.begin(), triplets.end());
+    Eigen::SimplicialLDLT<Eigen::SparseMatrix<double>> ldlt(HLL);
+    if (ldlt.info() != Eigen::Success) {
+      out.message = "the segment states are not determined by the data";
+      return out;
+    }
+    K = ldlt.solve(HLt);
+    if (ldlt.info() != Eigen::Success || !K.allFinite()) {
+      out.message = "the segment states are not determined by the data";
+      return out;
+    }
+  }
+  Eigen::MatrixXd S = Htt - HLt.transpose() * K;
+  S = 0.5 * (S + S.transpose());
+  Eigen::VectorXd scale(Pt);
+  for (int i = 0; i < Pt; ++i) scale(i) = S(i, i) > 0.0 ? 1.0 / std::sqrt(S(i, i)) : 0.0;
+  const Eigen::MatrixXd Sn = scale.asDiagonal() * S * scale.asDiagonal();
+  Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(Sn);
+  const Eigen::VectorXd& lambda = eig.eigenvalues();
+  const double tol = 1e-10 * std::max(lambda.maxCoeff(), 1e-300);
+  Eigen::VectorXd inv = Eigen::VectorXd::Zero(Pt);
+  for (int i = 0; i < Pt; ++i) {
+    if (scale(i) == 0.0) out.null[i] = true;
+  }
+  for (int k = 0; k < Pt; ++k) {
+    if (lambda(k) > tol) {
+      inv(k) = 1.0 / lambda(k);
+      continue;
+    }
+    out.rank_deficient = true;
+    for (int i = 0; i < Pt; ++i) {
+      if (std::abs(eig.eigenvectors()(i, k)) > 0.05) out.null[i] = true;
+    }
+  }
+  for (int i = 0; i < Pt; ++i) out.rank_deficient = out.rank_deficient || out.null[i];
+  const Eigen::MatrixXd Sinv = scale.asDiagonal() * eig.eigenvectors() * inv.asDiagonal() *
+                               eig.eigenvectors().transpose() * scale.asDiagonal();
+  out.white = s2 * Sinv;
+  // Cluster scores with the locals eliminated: h_c = g_θ,c − Kᵀ g_L,c.
+  Eigen::MatrixXd B = Eigen::MatrixXd::Zero(Pt, Pt);
+  int clusters = 0;
+  for (int c = 0; c < G; ++c) {
+    if (!used[static_cast<size_t>(c)]) continue;
+    ++clusters;
+    Eigen::VectorXd h = g_theta[c];
+    for (const auto& [col, v] : g_local[c]) h -= v * K.row(col).transpose();
+    B += h * h.transpose();
+  }
+  out.clusters = clusters;
+  out.robust_available = clusters >= 4;
+  out.stated = out.white;
+  if (out.robust_available) {
+    out.robust = Sinv * B * Sinv * (static_cast<double>(clusters) / (clusters - 1));
+    // Never below the white covariance: scale each coordinate up where it would be (a
+    // congruence with a diagonal, so the result stays positive semi-definite).
+    Eigen::VectorXd up = Eigen::VectorXd::Ones(Pt);
+    for (int i = 0; i < Pt; ++i) {
+      if (out.robust(i, i) > 0.0 && out.white(i, i) > out.robust(i, i)) {
+        up(i) = std::sqrt(out.white(i, i) / out.robust(i, i));
+      } else if (!(out.robust(i, i) > 0.0)) {
+        up(i) = 0.0;
+      }
+    }
+    out.stated = up.asDiagonal() * out.robust * up.asDiagonal();
+    for (int i = 0; i < Pt; ++i) {
+      if (up(i) == 0.0) {
+        out.stated.row(i) = out.white.row(i);
+        out.stated.col(i) = out.white.col(i);
+      }
+    }
+  } else {
+    out.robust = out.white;
+  }
+  out.ok = true;
+  return out;
+}
 
 // Robust noise estimate from second differences: σ ≈ MAD(Δ²y)/(0.6745 √6).
 double NoiseStd(const std::vector<const std::vector<double>*>& series) {
@@ -238,6 +435,19 @@ double StdOf(const std::vector<const std::vector<double>*>& series) {
   return std::sqrt(std::max(0.0, sq / n - mean * mean));
 }
 
+// NoiseStd of the distinct samples only (a 20 Hz camera logged at 100 Hz holds its samples).
+double DistinctNoiseStd(const std::vector<const std::vector<double>*>& u) {
+  std::vector<std::vector<double>> distinct(u.size());
+  std::vector<const std::vector<double>*> views;
+  for (size_t i = 0; i < u.size(); ++i) {
+    for (size_t k = 0; k < u[i]->size(); ++k) {
+      if (k == 0 || (*u[i])[k] != (*u[i])[k - 1]) distinct[i].push_back((*u[i])[k]);
+    }
+    views.push_back(&distinct[i]);
+  }
+  return NoiseStd(views);
+}
+
 }  // namespace
 
 bool IdentifyOptions::IsValid(std::string* error) const {
@@ -249,6 +459,7 @@ bool IdentifyOptions::IsValid(std::string* error) const {
     return fail("--vehicle: grey-box mode needs the vehicle's m, lf, lr, tw");
   }
   if (!(segment_s > 0.0)) return fail("segment_s: must be > 0");
+  if (!(cluster_s > 0.0)) return fail("cluster_s: must be > 0");
   if (!(continuity_weight > 0.0)) return fail("continuity_weight: must be > 0");
   if (huber && !(huber_scale > 0.0)) return fail("huber_scale: must be > 0");
   if (max_iterations < 1) return fail("max_iterations: must be >= 1");
@@ -286,6 +497,51 @@ std::array<std::vector<double>, 4> SimulateLateralModel(const LateralCoefficient
   return out;
 }
 
+InitialFit FitInitialState(const LateralCoefficients& c, const VehicleLog& log,
+                           std::array<double, 2> offsets, double brake_lag_s, bool fit_offsets) {
+  // The simulation is affine in x0 and the offsets: y = y(0) + Σ_j p_j (y(unit_j) − y(0)).
+  // Least squares with each output scaled by its spread (the NRMSE denominators), so every
+  // output counts alike.
+  const int n = fit_offsets ? 6 : 4;
+  const std::array<double, 4> zero = {0.0, 0.0, 0.0, 0.0};
+  const std::array<double, 2> base_offsets =
+      fit_offsets ? std::array<double, 2>{0.0, 0.0} : offsets;
+  const auto base = SimulateLateralModel(c, log, base_offsets, zero, brake_lag_s);
+  std::vector<std::array<std::vector<double>, 4>> unit(static_cast<size_t>(n));
+  for (int j = 0; j < n; ++j) {
+    std::array<double, 4> e = zero;
+    std::array<double, 2> o = base_offsets;
+    if (j < 4) {
+      e[j] = 1.0;
+    } else {
+      o[j - 4] += 1.0;
+    }
+    unit[j] = SimulateLateralModel(c, log, o, e, brake_lag_s);
+  }
+  Eigen::MatrixXd A = Eigen::MatrixXd::Zero(n, n);
+  Eigen::VectorXd b = Eigen::VectorXd::Zero(n), phi(n);
+  for (int i = 0; i < 4; ++i) {
+    const double spread = StdOf({&log.e[i]});
+    if (!(spread > 0.0)) continue;
+    const double w = 1.0 / (spread * spread);
+    for (size_t k = 0; k < log.size(); ++k) {
+      for (int j = 0; j < n; ++j) phi(j) = unit[j][i][k] - base[i][k];
+      A.selfadjointView<Eigen::Lower>().rankUpdate(phi, w);
+      b += w * phi * (log.e[i][k] - base[i][k]);
+    }
+  }
+  A = A.selfadjointView<Eigen::Lower>();
+  const Eigen::VectorXd p = A.completeOrthogonalDecomposition().solve(b);
+  InitialFit out;
+  out.x0 = {log.e[0][0], log.e[1][0], log.e[2][0], log.e[3][0]};
+  out.offsets = offsets;
+  if (p.allFinite()) {
+    for (int j = 0; j < 4; ++j) out.x0[j] = p(j);
+    if (fit_offsets) out.offsets = {p(4), p(5)};
+  }
+  return out;
+}
+
 IdentifiedModel Identify(const std::vector<VehicleLog>& logs,
                          const std::vector<VehicleLog>& validation, const IdentifyOptions& opt) {
   const auto start = std::chrono::steady_clock::now();
@@ -305,6 +561,8 @@ IdentifiedModel Identify(const std::vector<VehicleLog>& logs,
   for (const VehicleLog& l : logs) vx_sum += l.MeanSpeed();
   result.vx = vx_sum / logs.size();
   result.noise_std.fill(kNaN);  // set from the residuals after the weighting pass
+  result.std_white.fill(kNaN);
+  result.physical_std_white.fill(kNaN);
   std::vector<const std::vector<double>*> deltas, psids, forces, speeds;
   for (const VehicleLog& l : logs) {
     deltas.push_back(&l.delta);
@@ -318,15 +576,7 @@ IdentifiedModel Identify(const std::vector<VehicleLog>& logs,
   // estimate.
   auto excited = [](const std::vector<const std::vector<double>*>& u, double floor) {
     const double spread = StdOf(u);
-    std::vector<std::vector<double>> distinct(u.size());
-    std::vector<const std::vector<double>*> views;
-    for (size_t i = 0; i < u.size(); ++i) {
-      for (size_t k = 0; k < u[i]->size(); ++k) {
-        if (k == 0 || (*u[i])[k] != (*u[i])[k - 1]) distinct[i].push_back((*u[i])[k]);
-      }
-      views.push_back(&distinct[i]);
-    }
-    return spread > floor && spread > 5.0 * NoiseStd(views);
+    return spread > floor && spread > 5.0 * DistinctNoiseStd(u);
   };
   const bool delta_excited = excited(deltas, 1e-5);
   // ψ̇_des comes from the camera's curvature: count it as excited only if its 1 s moving average
@@ -470,8 +720,6 @@ IdentifiedModel Identify(const std::vector<VehicleLog>& logs,
   }
 
   // Multiple shooting.
-  ceres::Problem::Options problem_options;
-  ceres::Problem problem(problem_options);
   double* theta = grey ? theta_grey.data() : theta_free.data();
   const int P = grey ? 3 : kNumCoefficients;
   std::vector<Prepared> prepared;
@@ -487,11 +735,17 @@ IdentifiedModel Identify(const std::vector<VehicleLog>& logs,
     for (const VehicleLog& l : logs) s.push_back(&l.e[i]);
     inv_sigma[i] = 1.0 / std::max(StdOf(s), 1e-12);
   }
-  std::vector<SegmentSpec> specs;
-  std::vector<std::pair<size_t, size_t>> spec_blocks;  // (log, segment)
-  int num_residuals = 0;
+  struct Segment {
+    SegmentSpec spec;
+    size_t log, index;
+    int cluster;  // uncertainty cluster: consecutive segments spanning >= cluster_s
+  };
+  std::vector<Segment> segments;
+  int num_clusters = 0;
+  size_t total_samples = 0;
   for (size_t li = 0; li < logs.size(); ++li) {
     const VehicleLog& l = logs[li];
+    total_samples += l.size();
     const double dt = (l.t.back() - l.t.front()) / (l.size() - 1);
     const size_t M = std::max<size_t>(2, static_cast<size_t>(std::llround(opt.segment_s / dt)));
     std::vector<size_t> starts;
@@ -501,8 +755,10 @@ IdentifiedModel Identify(const std::vector<VehicleLog>& logs,
     for (size_t j = 0; j < starts.size(); ++j) {
       for (int i = 0; i < 4; ++i) x0s[li][j][i] = l.e[i][starts[j]];
     }
+    const int first_cluster = num_clusters;
     for (size_t j = 0; j < starts.size(); ++j) {
-      SegmentSpec s;
+      Segment seg;
+      SegmentSpec& s = seg.spec;
       s.log = &prepared[li];
       s.k0 = starts[j];
       s.has_next = j + 1 < starts.size();
@@ -512,41 +768,64 @@ IdentifiedModel Identify(const std::vector<VehicleLog>& logs,
       s.inv_sigma = &inv_sigma;
       s.continuity_weight = opt.continuity_weight;
       s.huber = opt.huber ? opt.huber_scale : 0.0;
-      const int nr = NumResiduals(s);
-      num_residuals += nr;
-      specs.push_back(s);
-      spec_blocks.push_back({li, j});
-      double* x_next = s.has_next ? x0s[li][j + 1].data() : nullptr;
-      if (grey) {
-        AddSegment<3>(&problem, s, nr, theta, x0s[li][j].data(), offsets[li].data(), x_next);
-      } else {
-        AddSegment<kNumCoefficients>(&problem, s, nr, theta, x0s[li][j].data(), offsets[li].data(),
-                                     x_next);
-      }
-    }
-    if (!opt.estimate_offsets) {
-      offsets[li] = {0.0, 0.0};
-      problem.SetParameterBlockConstant(offsets[li].data());
+      seg.log = li;
+      seg.index = j;
+      seg.cluster =
+          first_cluster + static_cast<int>((l.t[starts[j]] - l.t.front()) / opt.cluster_s);
+      num_clusters = std::max(num_clusters, seg.cluster + 1);
+      segments.push_back(seg);
     }
   }
-  // Fixed coefficients (free mode) and physical bounds (grey-box).
   std::array<bool, 11> fixed{};
   if (!grey) {
     fixed[kBd2] = fixed[kBd4] = !delta_excited;
     fixed[kBw2] = fixed[kBw4] = !psid_excited;
     fixed[kBF4] = !force_excited;
-    std::vector<int> constant;
-    for (int i = 0; i < kNumCoefficients; ++i) {
-      if (fixed[i]) constant.push_back(i);
+  }
+  // Builds the problem over the segments `use` selects; `linked` = false cuts every segment
+  // loose from its successor (the weighting pass on a subset).
+  auto build = [&](ceres::Problem* problem, const std::vector<bool>& use, bool linked,
+                   std::vector<ceres::ResidualBlockId>* ids, std::vector<const Segment*>* order) {
+    int n = 0;
+    for (size_t b = 0; b < segments.size(); ++b) {
+      if (!use[b]) continue;
+      Segment seg = segments[b];
+      if (!linked) seg.spec.has_next = false;
+      const int nr = NumResiduals(seg.spec);
+      n += nr;
+      double* x_next = seg.spec.has_next ? x0s[seg.log][seg.index + 1].data() : nullptr;
+      double* x0 = x0s[seg.log][seg.index].data();
+      double* off = offsets[seg.log].data();
+      const ceres::ResidualBlockId id =
+          grey ? AddSegment<3>(problem, seg.spec, nr, theta, x0, off, x_next)
+               : AddSegment<kNumCoefficients>(problem, seg.spec, nr, theta, x0, off, x_next);
+      if (ids) ids->push_back(id);
+      if (order) order->push_back(&segments[b]);
     }
-    if (!constant.empty()) {
-      problem.SetManifold(theta, new ceres::SubsetManifold(kNumCoefficients, constant));
+    for (size_t li = 0; li < logs.size(); ++li) {
+      if (!opt.estimate_offsets && problem->HasParameterBlock(offsets[li].data())) {
+        problem->SetParameterBlockConstant(offsets[li].data());
+      }
     }
-  } else {
-    for (int i = 0; i < 3; ++i) {
-      problem.SetParameterLowerBound(theta, i, 1e-3 * theta_grey[i]);
-      problem.SetParameterUpperBound(theta, i, 1e3 * theta_grey[i]);
+    // Fixed coefficients (free mode) and physical bounds (grey-box).
+    if (!grey) {
+      std::vector<int> constant;
+      for (int i = 0; i < kNumCoefficients; ++i) {
+        if (fixed[i]) constant.push_back(i);
+      }
+      if (!constant.empty()) {
+        problem->SetManifold(theta, new ceres::SubsetManifold(kNumCoefficients, constant));
+      }
+    } else {
+      for (int i = 0; i < 3; ++i) {
+        problem->SetParameterLowerBound(theta, i, 1e-3 * theta_grey[i]);
+        problem->SetParameterUpperBound(theta, i, 1e3 * theta_grey[i]);
+      }
     }
+    return n;
+  };
+  if (!opt.estimate_offsets) {
+    for (auto& o : offsets) o = {0.0, 0.0};
   }
 
   ceres::Solver::Options so;
@@ -558,26 +837,36 @@ IdentifiedModel Identify(const std::vector<VehicleLog>& logs,
   so.parameter_tolerance = 1e-14;
   so.logging_type = ceres::SILENT;
   ceres::Solver::Summary summary;
-  // Pass 1 only has to get the weights right: a looser tolerance.
-  ceres::Solver::Options first = so;
-  first.function_tolerance = 1e-8;
-  first.parameter_tolerance = 1e-8;
-  ceres::Solve(first, &problem, &summary);
-  const int first_iterations = static_cast<int>(summary.iterations.size());
+  int first_iterations = 0;
   {
-    // Pass 2: per-output residual RMS after pass 1.
+    // Pass 1 only has to get the weights right: a looser tolerance, and on long logs a subset of
+    // the segments spread over every log (at most kWeightingSamples samples), each on its own.
+    constexpr size_t kWeightingSamples = 12000;
+    const size_t stride =
+        std::max<size_t>(1, (total_samples + kWeightingSamples - 1) / kWeightingSamples);
+    std::vector<bool> use(segments.size());
+    for (size_t b = 0; b < segments.size(); ++b) use[b] = b % stride == 0;
+    ceres::Problem problem;
+    std::vector<const Segment*> order;
+    build(&problem, use, stride == 1, nullptr, &order);
+    ceres::Solver::Options first = so;
+    first.function_tolerance = 1e-8;
+    first.parameter_tolerance = 1e-8;
+    ceres::Solve(first, &problem, &summary);
+    first_iterations = static_cast<int>(summary.iterations.size());
+
+    // Per-output residual RMS of the used segments.
     std::array<double, 4> sq{}, count{};
-    for (size_t b = 0; b < specs.size(); ++b) {
-      SegmentSpec one = specs[b];
+    for (const Segment* seg : order) {
+      SegmentSpec one = seg->spec;
       std::array<double, 4> unit = {1.0, 1.0, 1.0, 1.0};
       one.inv_sigma = &unit;
       one.huber = 0.0;
       one.has_next = false;  // measurement residuals only
-      const auto [li, j] = spec_blocks[b];
-      one.k1 = specs[b].has_next ? specs[b].k1 - 1 : specs[b].k1;
+      one.k1 = seg->spec.has_next ? seg->spec.k1 - 1 : seg->spec.k1;
       std::vector<double> r(static_cast<size_t>(4 * (one.k1 - one.k0 + 1)));
-      SegmentResiduals(one, theta, x0s[li][j].data(), offsets[li].data(),
-                       static_cast<const double*>(nullptr), r.data());
+      SegmentResiduals(one, theta, x0s[seg->log][seg->index].data(), offsets[seg->log].data(),
+                       r.data());
       for (size_t k = 0; k < r.size(); ++k) {
         sq[k % 4] += r[k] * r[k];
         count[k % 4] += 1;
@@ -588,8 +877,14 @@ IdentifiedModel Identify(const std::vector<VehicleLog>& logs,
       result.noise_std[i] = std::max(rms, 1e-6 / inv_sigma[i]);
       inv_sigma[i] = 1.0 / result.noise_std[i];
     }
-    ceres::Solve(so, &problem, &summary);
   }
+  // Pass 2: every segment, linked, with the weights of pass 1.
+  ceres::Problem problem;
+  std::vector<ceres::ResidualBlockId> block_ids;
+  std::vector<const Segment*> block_order;
+  const int num_residuals =
+      build(&problem, std::vector<bool>(segments.size(), true), true, &block_ids, &block_order);
+  ceres::Solve(so, &problem, &summary);
   result.ceres_report = summary.BriefReport() + " (after " + std::to_string(first_iterations) +
                         " iterations of the weighting pass)";
   result.final_cost = summary.final_cost;
@@ -599,31 +894,78 @@ IdentifiedModel Identify(const std::vector<VehicleLog>& logs,
     result.warnings.push_back("the solver did not converge: " + summary.message);
   }
 
-  // Covariance of θ, scaled by the residual variance.
+  // Covariance of θ. White: s²·(JᵀJ)⁻¹ restricted to θ, with s² the residual variance.
+  // Robust: the cluster sandwich (JᵀJ)⁻¹ (Σ_c g_c g_cᵀ) (JᵀJ)⁻¹ over clusters of consecutive
+  // segments (>= cluster_s), which holds for correlated residuals and model mismatch too. The
+  // stated uncertainty is the robust one, never below the white one.
   const double dof = std::max(1, num_residuals - result.parameters);
   const double s2 = 2.0 * summary.final_cost / dof;
-  std::vector<double> cov(static_cast<size_t>(P * P), kNaN);
-  {
-    ceres::Covariance::Options co;
-    co.num_threads = opt.num_threads;
-    co.algorithm_type = ceres::SPARSE_QR;
-    ceres::Covariance covariance(co);
-    std::vector<std::pair<const double*, const double*>> blocks = {{theta, theta}};
-    bool ok = covariance.Compute(blocks, &problem);
-    if (!ok) {
-      result.covariance_rank_deficient = true;
-      co.algorithm_type = ceres::DENSE_SVD;
-      co.null_space_rank = -1;
-      co.min_reciprocal_condition_number = 1e-14;
-      ceres::Covariance dense(co);
-      ok = dense.Compute(blocks, &problem) && dense.GetCovarianceBlock(theta, theta, cov.data());
+  std::vector<int> tangent;  // θ index of each tangent coordinate
+  for (int i = 0; i < P; ++i) {
+    if (grey || !fixed[i]) tangent.push_back(i);
+  }
+  std::vector<double*> locals;
+  for (size_t li = 0; li < logs.size(); ++li) {
+    if (opt.estimate_offsets) locals.push_back(offsets[li].data());
+    for (auto& x0 : x0s[li]) locals.push_back(x0.data());
+  }
+  std::vector<int> block_cluster;
+  for (const Segment* seg : block_order) block_cluster.push_back(seg->cluster);
+  const ThetaCovariance tc =
+      ComputeThetaCovariance(&problem, theta, static_cast<int>(tangent.size()), locals, block_ids,
+                             block_cluster, num_clusters, s2, opt.num_threads);
+  std::vector<double> cov(static_cast<size_t>(P * P), kNaN), cov_white = cov;
+  result.uncertainty_clusters = tc.clusters;
+  if (!tc.ok) {
+    result.warnings.push_back("the covariance could not be computed: " + tc.message);
+  } else {
+    result.covariance_rank_deficient = tc.rank_deficient;
+    if (tc.rank_deficient) {
       result.warnings.push_back(
           "the Jacobian is rank-deficient: some parameters are not identifiable from these logs "
-          "(covariance by SVD with the null space removed)");
-    } else {
-      covariance.GetCovarianceBlock(theta, theta, cov.data());
+          "(their std is null; the others' covariance is the pseudo-inverse with the null space "
+          "removed)");
     }
-    for (double& v : cov) v *= s2;
+    if (!tc.robust_available) {
+      result.warnings.push_back("the logs are too short for the cluster-robust uncertainty (" +
+                                std::to_string(tc.clusters) + " cluster(s) of " +
+                                FormatG(opt.cluster_s) +
+                                " s): the stated std assumes white residuals and a correct model");
+    }
+    const int Pt = static_cast<int>(tangent.size());
+    for (int a = 0; a < Pt; ++a) {
+      for (int b = 0; b < Pt; ++b) {
+        if (tc.null[a] || tc.null[b]) continue;
+        cov[tangent[a] * P + tangent[b]] = tc.stated(a, b);
+        cov_white[tangent[a] * P + tangent[b]] = tc.white(a, b);
+      }
+    }
+    if (opt.ceres_covariance) {
+      // The reference path: the white covariance by ceres::Covariance (sparse QR, SVD fallback).
+      std::vector<double> ref(static_cast<size_t>(P * P), kNaN);
+      ceres::Covariance::Options co;
+      co.num_threads = opt.num_threads;
+      co.algorithm_type = ceres::SPARSE_QR;
+      std::vector<std::pair<const double*, const double*>> blocks = {{theta, theta}};
+      ceres::Covariance covariance(co);
+      bool ok = covariance.Compute(blocks, &problem) &&
+                covariance.GetCovarianceBlock(theta, theta, ref.data());
+      if (!ok) {
+        co.algorithm_type = ceres::DENSE_SVD;
+        co.null_space_rank = -1;
+        co.min_reciprocal_condition_number = 1e-14;
+        ceres::Covariance dense(co);
+        ok = dense.Compute(blocks, &problem) && dense.GetCovarianceBlock(theta, theta, ref.data());
+      }
+      for (size_t i = 0; i < ref.size(); ++i) {
+        cov_white[i] = ok && std::isfinite(cov_white[i]) ? ref[i] * s2 : kNaN;
+      }
+    }
+  }
+  for (int i = 0; i < P; ++i) {
+    const double w = cov_white[i * P + i];
+    (grey ? result.physical_std_white[i] : result.std_white[i]) =
+        std::isfinite(w) ? std::sqrt(std::max(0.0, w)) : kNaN;
   }
 
   // Coefficients at the mean speed, with standard deviations.
@@ -641,6 +983,11 @@ IdentifiedModel Identify(const std::vector<VehicleLog>& logs,
       }
       result.std[i] = std::sqrt(std::max(0.0, var));
       result.identifiable[i] = std::isfinite(result.std[i]);
+      double var_white = 0;
+      for (int a = 0; a < 3; ++a) {
+        for (int b = 0; b < 3; ++b) var_white += c[i].v[a] * cov_white[a * 3 + b] * c[i].v[b];
+      }
+      result.std_white[i] = std::sqrt(std::max(0.0, var_white));
     }
     result.coefficients = FromArray(values.data(), result.vx);
     for (int i = 0; i < 3; ++i) {
@@ -653,7 +1000,9 @@ IdentifiedModel Identify(const std::vector<VehicleLog>& logs,
     }
     const char* names[] = {"Cf", "Cr", "Iz"};
     for (int i = 0; i < 3; ++i) {
-      if (!(result.physical_std[i] < 0.2 * std::abs(result.physical[i]))) {
+      if (!std::isfinite(result.physical_std[i])) {
+        result.warnings.push_back(std::string(names[i]) + " is not identifiable from these logs");
+      } else if (!(result.physical_std[i] < 0.2 * std::abs(result.physical[i]))) {
         result.warnings.push_back(std::string(names[i]) +
                                   " is poorly identified (relative standard deviation above 20 %)");
       }
@@ -663,10 +1012,39 @@ IdentifiedModel Identify(const std::vector<VehicleLog>& logs,
     for (int i = 0; i < kNumCoefficients; ++i) {
       result.identifiable[i] = !fixed[i] && std::isfinite(cov[i * P + i]);
       result.std[i] = result.identifiable[i] ? std::sqrt(std::max(0.0, cov[i * P + i])) : kNaN;
+      if (!fixed[i] && !result.identifiable[i]) {
+        result.warnings.push_back(std::string(LateralCoefficients::kNames[i]) +
+                                  " is not identifiable from these logs (rank deficiency)");
+      }
       if (result.identifiable[i] && !(result.std[i] < 0.2 * std::abs(theta_free[i]))) {
         result.warnings.push_back(std::string(LateralCoefficients::kNames[i]) +
                                   " is poorly identified (relative standard deviation above 20 %)");
       }
+    }
+  }
+  // Model adequacy: residuals far above the measurement's own sample-to-sample noise are
+  // structured error the model leaves (unmodelled dynamics, or filtered sensors).
+  {
+    std::string structured;
+    for (int i = 0; i < 4; ++i) {
+      std::vector<const std::vector<double>*> y;
+      for (const VehicleLog& l : logs) y.push_back(&l.e[i]);
+      const double floor = DistinctNoiseStd(y), spread = StdOf(y);
+      result.residual_to_noise[i] = result.noise_std[i] / floor;
+      if (result.residual_to_noise[i] > 3.0 && result.noise_std[i] > 1e-3 * spread) {
+        structured += std::string(structured.empty() ? "" : ", ") + "e" + std::to_string(i + 1) +
+                      " " + FormatG(result.residual_to_noise[i]) + "x";
+      }
+    }
+    if (!structured.empty()) {
+      result.warnings.push_back(
+          "model mismatch: the residuals are well above the measurements' sample-to-sample "
+          "noise (" +
+          structured +
+          "), so the model does not explain everything in these logs (unmodelled dynamics or "
+          "filtered sensors); the stated std covers the part of the mismatch that varies over "
+          "the logs, not a bias common to all of them: check the model with --validate on other "
+          "logs");
     }
   }
   const Assumption2Report a2 = CheckAssumption2(result.coefficients);
@@ -675,7 +1053,11 @@ IdentifiedModel Identify(const std::vector<VehicleLog>& logs,
   const double a24_std = result.std[kA24];
   result.assumption2_confident =
       a2.holds && std::isfinite(a24_std) && result.coefficients.a24 - 3.0 * a24_std > 0.0;
-  if (!a2.holds) {
+  if (!a2.holds && std::isfinite(a24_std) && result.coefficients.a24 + 2.0 * a24_std > 0.0) {
+    result.warnings.push_back(
+        "Assumption 2 is not established: a24 = " + FormatG(result.coefficients.a24) + " +- " +
+        FormatG(a24_std) + ", its sign is not determined by these logs");
+  } else if (!a2.holds) {
     result.warnings.push_back(a2.message);
   } else if (!result.assumption2_confident) {
     result.warnings.push_back(
@@ -696,8 +1078,14 @@ IdentifiedModel Identify(const std::vector<VehicleLog>& logs,
       PhysicalCoefficients(theta_grey.data(), *opt.vehicle, f.mean_speed, values);
       c = FromArray(values, f.mean_speed);
     }
-    const auto sim = SimulateLateralModel(c, l, off, {l.e[0][0], l.e[1][0], l.e[2][0], l.e[3][0]},
-                                          opt.brake_lag_s);
+    f.coefficients = c;
+    // Estimation logs keep their estimated offsets; a validation log's own offsets (its bank,
+    // crosswind) are unknown and fitted with its initial state.
+    const InitialFit start =
+        FitInitialState(c, l, off, opt.brake_lag_s, is_validation && opt.estimate_offsets);
+    f.x0 = start.x0;
+    f.offsets = start.offsets;
+    const auto sim = SimulateLateralModel(c, l, f.offsets, f.x0, opt.brake_lag_s);
     double mean = 0;
     for (int i = 0; i < 4; ++i) {
       f.fit_percent[i] = FitPercent(l.e[i], sim[i]);

@@ -40,6 +40,18 @@ std::string ModelToJson(const IdentifiedModel& m, const IdentifyOptions& o) {
   }
   j["coefficients"] = c;
   j["std"] = s;
+  json sw;
+  for (int i = 0; i < 11; ++i) {
+    sw[LateralCoefficients::kNames[i]] = m.identifiable[i] ? Num(m.std_white[i]) : json();
+  }
+  j["std_white"] = sw;
+  j["uncertainty"] = {
+      {"method", m.uncertainty_clusters >= 4 ? "cluster-robust sandwich" : "white residuals"},
+      {"clusters", m.uncertainty_clusters},
+      {"cluster_s", o.cluster_s},
+      {"note",
+       "std: the cluster-robust (sandwich) standard deviation over clusters of consecutive "
+       "segments, never below std_white, the white-residual s^2 (J^T J)^-1 one"}};
   if (m.mode == IdentifyMode::kGreyBox) {
     const char* names[] = {"Cf", "Cr", "Iz"};
     json p, ps;
@@ -49,6 +61,9 @@ std::string ModelToJson(const IdentifiedModel& m, const IdentifyOptions& o) {
     }
     j["physical"] = p;
     j["physical_std"] = ps;
+    json pw;
+    for (int i = 0; i < 3; ++i) pw[names[i]] = Num(m.physical_std_white[i]);
+    j["physical_std_white"] = pw;
     json corr = json::array();
     for (int i = 0; i < 3; ++i) {
       json row = json::array();
@@ -65,6 +80,8 @@ std::string ModelToJson(const IdentifiedModel& m, const IdentifyOptions& o) {
     }
   }
   j["noise_std"] = {m.noise_std[0], m.noise_std[1], m.noise_std[2], m.noise_std[3]};
+  j["residual_to_noise"] = {Num(m.residual_to_noise[0]), Num(m.residual_to_noise[1]),
+                            Num(m.residual_to_noise[2]), Num(m.residual_to_noise[3])};
   json fits = json::array();
   for (const LogFit& f : m.fits) {
     json e = {{"log", f.path},
@@ -75,7 +92,8 @@ std::string ModelToJson(const IdentifiedModel& m, const IdentifyOptions& o) {
               {"e3", Num(f.fit_percent[2])},
               {"e4", Num(f.fit_percent[3])},
               {"mean", Num(f.mean_fit_percent)}};
-    if (!f.validation) e["offsets"] = {{"e2", f.offsets[0]}, {"e4", f.offsets[1]}};
+    e["offsets"] = {{"e2", f.offsets[0]}, {"e4", f.offsets[1]}};
+    e["x0"] = {f.x0[0], f.x0[1], f.x0[2], f.x0[3]};
     fits.push_back(e);
   }
   j["fit_percent"] = fits;
@@ -107,19 +125,28 @@ std::string ModelReportMarkdown(const IdentifiedModel& m, const IdentifyOptions&
     for (const std::string& w : m.warnings) r << "- " << w << "\n";
     r << "\n";
   }
-  r << "## Coefficients\n\n| coefficient | value | std | relative std |\n|---|---|---|---|\n";
+  r << "## Coefficients\n\n"
+    << (m.uncertainty_clusters >= 4
+            ? "std: cluster-robust over " + std::to_string(m.uncertainty_clusters) +
+                  " clusters of consecutive segments (holds for correlated residuals and "
+                  "mismatch that varies over the logs); white: what white residuals and a "
+                  "correct model would give.\n\n"
+            : "std: white residuals (too few clusters for the robust one).\n\n")
+    << "| coefficient | value | std | relative std | std (white) |\n|---|---|---|---|---|\n";
   const auto values = m.coefficients.Values();
   for (int i = 0; i < 11; ++i) {
     r << "| " << LateralCoefficients::kNames[i] << " | " << Fmt(values[i]) << " | "
       << (m.identifiable[i] ? Fmt(m.std[i], "%.3g") : "not identifiable") << " | "
-      << (m.identifiable[i] ? Fmt(100 * m.std[i] / std::abs(values[i]), "%.3g %%") : "—") << " |\n";
+      << (m.identifiable[i] ? Fmt(100 * m.std[i] / std::abs(values[i]), "%.3g %%") : "—") << " | "
+      << (m.identifiable[i] ? Fmt(m.std_white[i], "%.3g") : "—") << " |\n";
   }
   if (m.mode == IdentifyMode::kGreyBox) {
-    r << "\n## Physical parameters\n\n| | value | std |\n|---|---|---|\n";
+    r << "\n## Physical parameters\n\n| | value | std | std (white) |\n|---|---|---|---|\n";
     const char* names[] = {"Cf [N/rad]", "Cr [N/rad]", "Iz [kg m²]"};
     for (int i = 0; i < 3; ++i) {
       r << "| " << names[i] << " | " << Fmt(m.physical[i]) << " | "
-        << Fmt(m.physical_std[i], "%.3g") << " |\n";
+        << Fmt(m.physical_std[i], "%.3g") << " | " << Fmt(m.physical_std_white[i], "%.3g")
+        << " |\n";
     }
     r << "\nCorrelation (Cf, Cr, Iz):\n\n";
     for (int i = 0; i < 3; ++i) {
@@ -133,7 +160,8 @@ std::string ModelReportMarkdown(const IdentifiedModel& m, const IdentifyOptions&
     << Fmt(m.assumption2_margin, "%.4g") << " 1/s)"
     << (m.assumption2_confident ? ", with confidence (a24 − 3 std > 0)."
                                 : ", **not with confidence**.")
-    << "\n\n## Fit (NRMSE, pure simulation from the first sample)\n\n"
+    << "\n\n## Fit (NRMSE, pure simulation from the least-squares initial state; validation logs "
+       "also fit their own e2/e4 offsets)\n\n"
     << "| log | role | speed [km/h] | e1 | e2 | e3 | e4 | mean "
        "|\n|---|---|---|---|---|---|---|---|\n";
   for (const LogFit& f : m.fits) {
@@ -161,11 +189,14 @@ std::vector<std::string> PlotModelFits(const std::filesystem::path& dir, const s
   for (const VehicleLog* log : logs) {
     LateralCoefficients c = m.coefficients;
     std::array<double, 2> off = {0.0, 0.0};
+    std::array<double, 4> x0 = {log->e[0][0], log->e[1][0], log->e[2][0], log->e[3][0]};
     for (const LogFit& f : m.fits) {
-      if (f.path == log->path && !f.validation) off = f.offsets;
+      if (f.path != log->path) continue;
+      x0 = f.x0;
+      c = f.coefficients;
+      off = f.offsets;
     }
-    const auto sim = SimulateLateralModel(
-        c, *log, off, {log->e[0][0], log->e[1][0], log->e[2][0], log->e[3][0]}, m.brake_lag_s);
+    const auto sim = SimulateLateralModel(c, *log, off, x0, m.brake_lag_s);
     const std::string name = stem + "_" + Stem(log->path);
     std::string csv = "t,e1,e2,e3,e4,e1_sim,e2_sim,e3_sim,e4_sim\n";
     char b[64];

@@ -39,6 +39,12 @@ struct IdentifyOptions {
   double huber_scale = 3.0;  ///< in units of the measurement noise std
   double segment_s = 2.0;    ///< multiple-shooting segment length [s]
   double continuity_weight = 100.0;
+  /// Length of the clusters of consecutive segments for the cluster-robust uncertainty [s]:
+  /// residuals further apart than this are taken as independent.
+  double cluster_s = 5.0;
+  /// Also compute the white-residual covariance with ceres::Covariance (sparse QR, SVD
+  /// fallback) instead of the Schur complement; slower, the reference for the fast path.
+  bool ceres_covariance = false;
   int max_iterations = 200;
   int num_threads = 1;
   bool IsValid(std::string* error) const;
@@ -47,9 +53,14 @@ struct IdentifyOptions {
 struct LogFit {
   std::string path;
   bool validation = false;
-  std::array<double, 4> fit_percent{};  ///< NRMSE fit per output, pure simulation
+  /// NRMSE fit per output, pure simulation from the least-squares initial state `x0` (as
+  /// MATLAB's compare, whose default estimates the initial condition).
+  std::array<double, 4> fit_percent{};
+  std::array<double, 4> x0{};
+  LateralCoefficients coefficients;  ///< the model simulated (grey-box: at the log's speed)
   double mean_fit_percent = 0.0;
-  std::array<double, 2> offsets{};  ///< estimated e₂, e₄ offsets (estimation logs)
+  /// e₂, e₄ offsets: estimated with the model (estimation logs) or fitted with x0 (validation)
+  std::array<double, 2> offsets{};
   double mean_speed = 0.0;
 };
 
@@ -60,6 +71,11 @@ struct IdentifiedModel {
   /// Standard deviations; NaN where the coefficient is not identifiable from the data.
   std::array<double, 11> std{};
   std::array<bool, 11> identifiable{};
+  /// The standard deviations a white-residual, correct-model analysis gives (s²(JᵀJ)⁻¹); `std`
+  /// is the cluster-robust one, never below these. NaN where not identifiable.
+  std::array<double, 11> std_white{};
+  std::array<double, 3> physical_std_white{};
+  int uncertainty_clusters = 0;  ///< clusters behind the robust uncertainty
   // Grey-box: C_f, C_r, I_z with standard deviations and correlation.
   std::array<double, 3> physical{};
   std::array<double, 3> physical_std{};
@@ -67,6 +83,9 @@ struct IdentifiedModel {
   /// RMS of each output's residual after the weighting pass (measurement noise and model
   /// mismatch together): the weights of the final solve. NaN when nothing was estimated.
   std::array<double, 4> noise_std{};
+  /// noise_std over each measurement's sample-to-sample noise: ≈ 1 when the residuals are
+  /// white sensor noise, ≫ 1 when the model leaves structured error (warned above 3).
+  std::array<double, 4> residual_to_noise{};
   double brake_lag_s = 0.0;  ///< the brake lag the fit applied to F_bs (for simulating it)
   std::vector<LogFit> fits;
   double aic = 0.0;
@@ -94,6 +113,18 @@ std::array<std::vector<double>, 4> SimulateLateralModel(const LateralCoefficient
                                                         std::array<double, 2> offsets,
                                                         const std::array<double, 4>& x0,
                                                         double brake_lag_s = 0.0);
+
+/// The initial state (and, with `fit_offsets`, the e₂/e₄ offsets) that make the pure
+/// simulation of `c` over `log` fit the measured e₁ … e₄ best (least squares, each output
+/// scaled by its spread), as MATLAB's compare estimates the initial condition by default; the
+/// first sample (and `offsets`) where that is not determined.
+struct InitialFit {
+  std::array<double, 4> x0{};
+  std::array<double, 2> offsets{};
+};
+InitialFit FitInitialState(const LateralCoefficients& c, const VehicleLog& log,
+                           std::array<double, 2> offsets, double brake_lag_s = 0.0,
+                           bool fit_offsets = false);
 
 /// NRMSE fit [%] of `simulated` against `measured` (100 = perfect, as MATLAB's compare).
 double FitPercent(const std::vector<double>& measured, const std::vector<double>& simulated);
