@@ -5,6 +5,9 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstdio>
+
+#include "bstune/sim/rng.h"
 
 #include "bstune/io/output.h"
 #include "test_support.h"
@@ -18,7 +21,7 @@ using nlohmann::json;
 // A log of the linear lateral model itself (the sedan's eq. (83) at `kmh`), noise-free, logged at
 // the simulator's 1 kHz: δ and ψ̇_des are sums of sines, F_bs pseudo-random pulses.
 VehicleLog LinearModelLog(double kmh, double duration_s, uint64_t seed, bool excite_psid = true,
-                          bool excite_force = true) {
+                          bool excite_force = true, double period_s = 1e-3) {
   json j;
   j["name"] = "linear_model_log";
   j["plant"] = {{"type", "lateral_error"},
@@ -41,7 +44,8 @@ VehicleLog LinearModelLog(double kmh, double duration_s, uint64_t seed, bool exc
                              {"max_dwell_s", 0.8},
                              {"seed", seed}}};
   }
-  j["timing"] = {{"duration_s", duration_s}, {"controller_period_s", 1e-3}, {"plant_substeps", 10}};
+  j["timing"] = {
+      {"duration_s", duration_s}, {"controller_period_s", period_s}, {"plant_substeps", 10}};
   const SimRun run = Simulate(FromJson(j));
   EXPECT_EQ(run.result.status, RunStatus::kCompleted);
   VehicleLog log;
@@ -115,6 +119,89 @@ TEST(Identify, GreyBoxOnANoisyTruthVehicleLogIsWithinFivePercent) {
   EXPECT_TRUE(id.assumption2_holds);
   EXPECT_GT(id.fits[0].fit_percent[1], 85.0);  // e2
   EXPECT_GT(id.fits[0].fit_percent[3], 80.0);  // e4
+}
+
+// Adds measurement noise to e₁ … e₄: white, or first-order coloured with correlation time tau_s.
+void AddNoise(VehicleLog* log, uint64_t seed, double tau_s) {
+  const std::array<double, 4> sd = {0.01, 0.005, 5e-4, 1e-3};
+  Rng rng(seed);
+  const double dt = log->t[1] - log->t[0];
+  const double rho = tau_s > 0 ? std::exp(-dt / tau_s) : 0.0;
+  std::array<double, 4> n{};
+  for (size_t k = 0; k < log->size(); ++k) {
+    for (int i = 0; i < 4; ++i) {
+      n[i] = rho * n[i] + std::sqrt(1 - rho * rho) * sd[i] * rng.Normal();
+      log->e[i][k] += n[i];
+    }
+  }
+}
+
+// The fast covariance path (Schur complement of JᵀJ) is the white-residual covariance that
+// ceres::Covariance computes.
+TEST(Identify, WhiteCovarianceMatchesCeresCovariance) {
+  VehicleLog log = LinearModelLog(80, 20, 8, true, true, 0.01);
+  AddNoise(&log, 8, 0.0);
+  for (const IdentifyMode mode : {IdentifyMode::kFree, IdentifyMode::kGreyBox}) {
+    IdentifyOptions o;
+    o.mode = mode;
+    o.vehicle = Sedan();
+    const IdentifiedModel fast = Identify({log}, {}, o);
+    o.ceres_covariance = true;
+    const IdentifiedModel ref = Identify({log}, {}, o);
+    for (int i = 0; i < 11; ++i) {
+      ASSERT_TRUE(fast.identifiable[i]) << LateralCoefficients::kNames[i];
+      EXPECT_GT(fast.std_white[i], 0.0);
+      EXPECT_NEAR(fast.std_white[i], ref.std_white[i], 1e-6 * ref.std_white[i])
+          << LateralCoefficients::kNames[i];
+      EXPECT_GE(fast.std[i], fast.std_white[i] * (1 - 1e-12));
+    }
+  }
+}
+
+// Coloured measurement noise (correlation time 0.3 s) breaks the white-residual covariance; the
+// cluster-robust std still describes the error. Over 20 logs (30 s, 100 Hz) and 11 coefficients
+// the mean squared z-score (error over stated std; 1 is ideal) is 1.8 for the robust std and 19
+// for the white one.
+TEST(Identify, RobustStdCoversColouredNoise) {
+  const auto truth = LateralErrorCoefficients(Sedan(), 80 / 3.6).Values();
+  double z2_robust = 0, z2_white = 0;
+  int n = 0;
+  for (uint64_t seed = 11; seed <= 30; ++seed) {
+    VehicleLog log = LinearModelLog(80, 30, seed, true, true, 0.01);
+    AddNoise(&log, seed, 0.3);
+    const IdentifiedModel m = Identify({log}, {}, IdentifyOptions{});
+    const auto got = m.coefficients.Values();
+    for (int i = 0; i < 11; ++i) {
+      ASSERT_TRUE(m.identifiable[i]);
+      const double e = got[i] - truth[i];
+      z2_robust += e * e / (m.std[i] * m.std[i]);
+      z2_white += e * e / (m.std_white[i] * m.std_white[i]);
+      ++n;
+    }
+  }
+  z2_robust /= n;
+  z2_white /= n;
+  std::printf("mean squared z-score: robust %.2f, white %.2f\n", z2_robust, z2_white);
+  EXPECT_LT(z2_robust, 2.5);
+  EXPECT_GT(z2_white, 5.0 * z2_robust);
+}
+
+// Fit % starts the pure simulation from the least-squares initial state and, for a validation
+// log, its own offsets: both are recovered exactly from a log of the model itself.
+TEST(Identify, FitInitialStateRecoversTheStartAndOffsets) {
+  VehicleLog log = LinearModelLog(80, 10, 9, true, true, 0.01);
+  const LateralCoefficients c = LateralErrorCoefficients(Sedan(), 80 / 3.6);
+  const std::array<double, 4> x0 = {0.3, -0.1, 0.02, 0.01};
+  const std::array<double, 2> off = {0.05, -0.02};
+  const auto sim = SimulateLateralModel(c, log, off, x0, 0.08);
+  for (int i = 0; i < 4; ++i) log.e[i] = sim[i];
+  const InitialFit f = FitInitialState(c, log, {0.0, 0.0}, 0.08, true);
+  for (int i = 0; i < 4; ++i) EXPECT_NEAR(f.x0[i], x0[i], 1e-8) << i;
+  EXPECT_NEAR(f.offsets[0], off[0], 1e-8);
+  EXPECT_NEAR(f.offsets[1], off[1], 1e-8);
+  const InitialFit g = FitInitialState(c, log, off, 0.08, false);
+  for (int i = 0; i < 4; ++i) EXPECT_NEAR(g.x0[i], x0[i], 1e-8) << i;
+  EXPECT_EQ(g.offsets, off);
 }
 
 TEST(Identify, StraightRoadLeavesBw2Bw4Unidentifiable) {

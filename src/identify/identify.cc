@@ -277,8 +277,6 @@ ThetaCovariance ComputeThetaCovariance(ceres::Problem* problem, double* theta, i
   Eigen::MatrixXd Htt = Eigen::MatrixXd::Zero(Pt, Pt), HLt = Eigen::MatrixXd::Zero(nL, Pt);
   std::vector<Eigen::Triplet<double>> triplets;
   const int G = std::max(1, num_clusters);
-  std::vector<Eigen::VectorXd> g_theta(static_cast<size_t>(G), Eigen::VectorXd::Zero(Pt));
-  std::vector<std::vector<std::pair<int, double>>> g_local(static_cast<size_t>(G));
   std::vector<bool> used(static_cast<size_t>(G), false);
   int row = 0;
   std::vector<int> cols;
@@ -299,18 +297,10 @@ ThetaCovariance ComputeThetaCovariance(ceres::Problem* problem, double* theta, i
         Jb(r, slot) = J.values[k];
       }
     }
-    const Eigen::Map<const Eigen::VectorXd> rb(res.data() + row, nr);
     const Eigen::MatrixXd Hb = Jb.transpose() * Jb;
-    const Eigen::VectorXd gb = Jb.transpose() * rb;
-    const int c = std::clamp(block_cluster[b], 0, G - 1);
-    used[static_cast<size_t>(c)] = true;
+    used[static_cast<size_t>(std::clamp(block_cluster[b], 0, G - 1))] = true;
     for (int a = 0; a < nc; ++a) {
       const int ca = cols[a];
-      if (ca < Pt) {
-        g_theta[c](ca) += gb(a);
-      } else {
-        g_local[c].push_back({ca - Pt, gb(a)});
-      }
       for (int d = 0; d < nc; ++d) {
         const int cd = cols[d];
         if (ca < Pt && cd < Pt) {
@@ -365,21 +355,64 @@ ThetaCovariance ComputeThetaCovariance(ceres::Problem* problem, double* theta, i
   const Eigen::MatrixXd Sinv = scale.asDiagonal() * eig.eigenvectors() * inv.asDiagonal() *
                                eig.eigenvectors().transpose() * scale.asDiagonal();
   out.white = s2 * Sinv;
-  // Cluster scores with the locals eliminated: h_c = g_θ,c − Kᵀ g_L,c.
+  // Per block, θ's Jacobian with the locals eliminated, X̃_b = J_bθ − J_bL K: then
+  // S = Σ_c S_c with S_c = Σ_{b∈c} X̃_bᵀX̃_b, and the cluster scores are h_c = Σ_{b∈c} X̃_bᵀ r_b.
+  std::vector<Eigen::MatrixXd> S_c(static_cast<size_t>(G), Eigen::MatrixXd::Zero(Pt, Pt));
+  std::vector<Eigen::VectorXd> h_c(static_cast<size_t>(G), Eigen::VectorXd::Zero(Pt));
+  row = 0;
+  for (size_t b = 0; b < blocks.size(); ++b) {
+    const int nr = problem->GetCostFunctionForResidualBlock(blocks[b])->num_residuals();
+    Eigen::MatrixXd X = Eigen::MatrixXd::Zero(nr, Pt);
+    for (int r = 0; r < nr; ++r) {
+      for (int k = J.rows[row + r]; k < J.rows[row + r + 1]; ++k) {
+        const int col = J.cols[k];
+        if (col < Pt) {
+          X(r, col) += J.values[k];
+        } else {
+          X.row(r) -= J.values[k] * K.row(col - Pt);
+        }
+      }
+    }
+    const int c = std::clamp(block_cluster[b], 0, G - 1);
+    S_c[c] += X.transpose() * X;
+    h_c[c] += X.transpose() * Eigen::Map<const Eigen::VectorXd>(res.data() + row, nr);
+    row += nr;
+  }
+  // Cluster-robust covariance, jackknife form (CR3): Σ_c (S − S_c)⁻¹ h_c h_cᵀ (S − S_c)⁻¹ ·
+  // (G − 1)/G, the linearised leave-one-cluster-out spread of θ. It corrects the downward bias
+  // of the plain sandwich with few clusters; a cluster that alone informs a direction (S − S_c
+  // singular there) counts with S⁻¹.
+  auto pseudo_inverse = [&](const Eigen::MatrixXd& M, bool* singular) {
+    const Eigen::MatrixXd Mn = scale.asDiagonal() * M * scale.asDiagonal();
+    Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> e(0.5 * (Mn + Mn.transpose()));
+    Eigen::VectorXd d = Eigen::VectorXd::Zero(Pt);
+    *singular = false;
+    for (int k = 0; k < Pt; ++k) {
+      if (e.eigenvalues()(k) > 1e-8 * std::max(lambda.maxCoeff(), 1e-300)) {
+        d(k) = 1.0 / e.eigenvalues()(k);
+      } else if (inv(k) != 0.0) {
+        *singular = true;
+      }
+    }
+    return Eigen::MatrixXd(scale.asDiagonal() * e.eigenvectors() * d.asDiagonal() *
+                           e.eigenvectors().transpose() * scale.asDiagonal());
+  };
   Eigen::MatrixXd B = Eigen::MatrixXd::Zero(Pt, Pt);
   int clusters = 0;
   for (int c = 0; c < G; ++c) {
     if (!used[static_cast<size_t>(c)]) continue;
     ++clusters;
-    Eigen::VectorXd h = g_theta[c];
-    for (const auto& [col, v] : g_local[c]) h -= v * K.row(col).transpose();
-    B += h * h.transpose();
+    bool singular = false;
+    const Eigen::MatrixXd Minv = pseudo_inverse(S - S_c[c], &singular);
+    const Eigen::VectorXd d =
+        singular ? Eigen::VectorXd(Sinv * h_c[c]) : Eigen::VectorXd(Minv * h_c[c]);
+    B += d * d.transpose();
   }
   out.clusters = clusters;
   out.robust_available = clusters >= 4;
   out.stated = out.white;
   if (out.robust_available) {
-    out.robust = Sinv * B * Sinv * (static_cast<double>(clusters) / (clusters - 1));
+    out.robust = B * (static_cast<double>(clusters - 1) / clusters);
     // Never below the white covariance: scale each coordinate up where it would be (a
     // congruence with a diagonal, so the result stays positive semi-definite).
     Eigen::VectorXd up = Eigen::VectorXd::Ones(Pt);
@@ -988,6 +1021,8 @@ IdentifiedModel Identify(const std::vector<VehicleLog>& logs,
         for (int b = 0; b < 3; ++b) var_white += c[i].v[a] * cov_white[a * 3 + b] * c[i].v[b];
       }
       result.std_white[i] = std::sqrt(std::max(0.0, var_white));
+      // Never below the white std, for the derived coefficients too.
+      if (result.std_white[i] > result.std[i]) result.std[i] = result.std_white[i];
     }
     result.coefficients = FromArray(values.data(), result.vx);
     for (int i = 0; i < 3; ++i) {
