@@ -170,6 +170,7 @@ struct IdentifyArgs {
   bool huber = false;
   double segment_s = 2.0;
   double cluster_s = 5.0;
+  bool ceres_covariance = false;
   int threads = 1;
   bool no_plots = false;
   bool quiet = false;
@@ -187,6 +188,7 @@ int RunIdentify(const IdentifyArgs& args) {
   o.huber = args.huber;
   o.segment_s = args.segment_s;
   o.cluster_s = args.cluster_s;
+  o.ceres_covariance = args.ceres_covariance;
   o.num_threads = args.threads;
   std::vector<VehicleLog> logs, validation;
   for (const std::string& p : args.logs) logs.push_back(ReadVehicleLog(p));
@@ -510,6 +512,8 @@ int main(int argc, char** argv) {
   identify->add_option("--segment-s", ident.segment_s, "multiple-shooting segment length [s]");
   identify->add_option("--cluster-s", ident.cluster_s,
                        "length of the residual clusters of the robust uncertainty [s]");
+  identify->add_flag("--ceres-covariance", ident.ceres_covariance,
+                     "std_white by ceres::Covariance (sparse QR) instead of the Schur complement");
   identify->add_option("--threads", ident.threads, "threads for Ceres");
   identify->add_flag("--no-plots", ident.no_plots, "skip the PNG plots");
   identify->add_flag("--quiet,-q", ident.quiet, "print nothing on success");
