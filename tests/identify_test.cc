@@ -94,31 +94,77 @@ TEST(Identify, GreyBoxAcrossSpeedsRecoversThePhysicalParameters) {
   EXPECT_NEAR(m.vx, 90 / 3.6, 1e-9);
 }
 
-// A noisy truth-vehicle log (the shipped identification drive at 80 km/h, through the camera and
-// inertial sensors): grey-box lands within 5 % of the truth plant's eq. (83).
-TEST(Identify, GreyBoxOnANoisyTruthVehicleLogIsWithinFivePercent) {
-  const Maneuver m = LoadManeuver(Source("tuning/maneuvers/ident_80kph.json"));
+VehicleLog TruthVehicleLog(const std::string& maneuver) {
+  const Maneuver m = LoadManeuver(Source("tuning/maneuvers/" + maneuver + ".json"));
   const Simulator sim(m.scenario);
   auto ws = sim.MakeWorkspace();
-  ASSERT_EQ(sim.Run(&ws, {}).status, RunStatus::kCompleted);
-  const VehicleLog log = ParseVehicleLog(ManeuverLogCsv(m, ws.trace), "ident_80kph.csv");
+  EXPECT_EQ(sim.Run(&ws, {}).status, RunStatus::kCompleted);
+  return ParseVehicleLog(ManeuverLogCsv(m, ws.trace), maneuver + ".csv");
+}
+
+// Noisy truth-vehicle logs (the shipped identification drives, through the camera and inertial
+// sensors), grey-box from 60 and 120 km/h as the pipeline does: C_f, C_r, I_z and every
+// coefficient at the unseen 80 km/h within 5 % of the truth plant's eq. (83), and the fit on the
+// 80 km/h log ≥ 90 % (mean over e₁ … e₄).
+TEST(Identify, GreyBoxOnNoisyTruthVehicleLogsIsWithinFivePercent) {
+  const VehicleLog slow = TruthVehicleLog("ident_60kph"), fast = TruthVehicleLog("ident_120kph");
+  const VehicleLog validation = TruthVehicleLog("ident_80kph");
   IdentifyOptions o;
   o.mode = IdentifyMode::kGreyBox;
   o.vehicle = Sedan();
   o.brake_lag_s = o.vehicle->brake_lag_s;
-  const IdentifiedModel id = Identify({log}, {}, o);
+  const IdentifiedModel id = Identify({slow, fast}, {validation}, o);
   const VehicleParams v = Sedan();
   EXPECT_NEAR(id.physical[0], v.Cf, 0.05 * v.Cf);
   EXPECT_NEAR(id.physical[1], v.Cr, 0.05 * v.Cr);
   EXPECT_NEAR(id.physical[2], v.Iz, 0.05 * v.Iz);
-  const auto truth = LateralErrorCoefficients(v, id.vx).Values();
-  const auto got = id.coefficients.Values();
-  for (int i : {0, 1, 3, 4, 5, 6, 7, 10}) {  // a24 sits at the 5 % edge (README)
+  VehicleParams identified = v;
+  identified.Cf = id.physical[0];
+  identified.Cr = id.physical[1];
+  identified.Iz = id.physical[2];
+  const double vx = validation.MeanSpeed();
+  const auto truth = LateralErrorCoefficients(v, vx).Values();
+  const auto got = LateralErrorCoefficients(identified, vx).Values();
+  for (int i = 0; i < 11; ++i) {
     EXPECT_NEAR(got[i], truth[i], 0.05 * std::abs(truth[i])) << LateralCoefficients::kNames[i];
   }
   EXPECT_TRUE(id.assumption2_holds);
-  EXPECT_GT(id.fits[0].fit_percent[1], 85.0);  // e2
-  EXPECT_GT(id.fits[0].fit_percent[3], 80.0);  // e4
+  ASSERT_EQ(id.fits.size(), 3u);
+  EXPECT_TRUE(id.fits[2].validation);
+  EXPECT_GE(id.fits[2].mean_fit_percent, 90.0);
+}
+
+// Free mode on the noisy 80 km/h truth-vehicle log: the e₂ row is weakly determined there (the
+// lane observer's e₂), but the stated (robust) std says so — every coefficient within 2.5 std of
+// the truth plant's eq. (83), every coefficient identified to better than 5 % within 5 % — and
+// a24's sign is reported as not established rather than as an oversteering car.
+TEST(Identify, FreeModeOnANoisyTruthVehicleLogStatesItsUncertainty) {
+  const VehicleLog log = TruthVehicleLog("ident_80kph");
+  IdentifyOptions o;
+  o.vehicle = Sedan();
+  o.brake_lag_s = o.vehicle->brake_lag_s;
+  const IdentifiedModel id = Identify({log}, {}, o);
+  const auto truth = LateralErrorCoefficients(Sedan(), id.vx).Values();
+  const auto got = id.coefficients.Values();
+  for (int i = 0; i < 11; ++i) {
+    if (!id.identifiable[i]) continue;  // b_w2, b_w4 on the straight road
+    const double err = std::abs(got[i] - truth[i]);
+    EXPECT_LT(err, 2.5 * id.std[i]) << LateralCoefficients::kNames[i];
+    if (id.std[i] < 0.05 * std::abs(got[i])) {
+      EXPECT_LT(err, 0.05 * std::abs(truth[i])) << LateralCoefficients::kNames[i];
+    }
+  }
+  EXPECT_FALSE(id.identifiable[8]);
+  EXPECT_FALSE(id.identifiable[9]);
+  bool not_established = false, oversteer = false;
+  for (const std::string& w : id.warnings) {
+    not_established = not_established || w.find("not established") != std::string::npos;
+    oversteer = oversteer || w.find("oversteer") != std::string::npos;
+  }
+  EXPECT_FALSE(oversteer);
+  if (!id.assumption2_holds) {
+    EXPECT_TRUE(not_established);
+  }
 }
 
 // Adds measurement noise to e₁ … e₄: white, or first-order coloured with correlation time tau_s.
@@ -193,13 +239,15 @@ TEST(Identify, FitInitialStateRecoversTheStartAndOffsets) {
   const LateralCoefficients c = LateralErrorCoefficients(Sedan(), 80 / 3.6);
   const std::array<double, 4> x0 = {0.3, -0.1, 0.02, 0.01};
   const std::array<double, 2> off = {0.05, -0.02};
-  const auto sim = SimulateLateralModel(c, log, off, x0, 0.08);
+  ModelInputs in;
+  in.brake_lag_s = 0.08;
+  const auto sim = SimulateLateralModel(c, log, off, x0, in);
   for (int i = 0; i < 4; ++i) log.e[i] = sim[i];
-  const InitialFit f = FitInitialState(c, log, {0.0, 0.0}, 0.08, true);
+  const InitialFit f = FitInitialState(c, log, {0.0, 0.0}, in, true);
   for (int i = 0; i < 4; ++i) EXPECT_NEAR(f.x0[i], x0[i], 1e-8) << i;
   EXPECT_NEAR(f.offsets[0], off[0], 1e-8);
   EXPECT_NEAR(f.offsets[1], off[1], 1e-8);
-  const InitialFit g = FitInitialState(c, log, off, 0.08, false);
+  const InitialFit g = FitInitialState(c, log, off, in, false);
   for (int i = 0; i < 4; ++i) EXPECT_NEAR(g.x0[i], x0[i], 1e-8) << i;
   EXPECT_EQ(g.offsets, off);
 }

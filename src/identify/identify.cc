@@ -64,10 +64,21 @@ void Rhs(const T* c, const T* x, double delta, double psid, double F, const T* o
           c[kBF4] * F + off[1];
 }
 
+// eq. (83)'s dependence on the speed: the coefficients at vx from those at vx_ref (a22, a24, a42,
+// a44, b_w4 ∝ 1/vx; b_w2 + vx ∝ 1/vx; a23, a43, b_d2, b_d4, b_F4 do not depend on vx).
+template <class T>
+void AtSpeed(const T* ref, double vx_ref, double vx, T* c) {
+  const double s = vx_ref / vx;
+  for (int i = 0; i < kNumCoefficients; ++i) c[i] = ref[i];
+  for (int i : {kA22, kA24, kA42, kA44, kBw4}) c[i] = ref[i] * s;
+  c[kBw2] = (ref[kBw2] + vx_ref) * s - vx;
+}
+
 // A log prepared for integration: inputs at the samples and at the interval midpoints.
 struct Prepared {
   const VehicleLog* log;
-  std::vector<double> dt, delta_mid, psid_mid, vx_mid;
+  // psid: ψ̇_des as the model sees it (see ModelInputs)
+  std::vector<double> dt, delta_mid, psid, psid_mid, vx_mid;
   // F_bs as applied: the held command through the known brake lag, at each interval's start,
   // midpoint and end.
   std::vector<double> F_start, F_mid, F_end;
@@ -80,16 +91,38 @@ double Midpoint(const std::vector<double>& u, size_t k) {
   return 0.5 * (u[k] + u[k + 1]);
 }
 
-Prepared Prepare(const VehicleLog& log, double brake_lag_s = 0.0) {
+// Centred moving average over `window_s` (the low-frequency part of a noisy input).
+std::vector<double> MovingAverage(const std::vector<double>& t, const std::vector<double>& u,
+                                  double window_s) {
+  const size_t n = u.size();
+  std::vector<double> out(n);
+  size_t lo = 0, hi = 0;
+  double sum = 0.0;
+  for (size_t k = 0; k < n; ++k) {
+    while (hi < n && t[hi] <= t[k] + 0.5 * window_s) sum += u[hi++];
+    while (t[lo] < t[k] - 0.5 * window_s) sum -= u[lo++];
+    out[k] = sum / static_cast<double>(hi - lo);
+  }
+  return out;
+}
+
+// psid_average_s > 0: ψ̇_des enters as its moving average over that window (infinite: the log's
+// mean) (a straight road's
+// logged ψ̇_des is camera noise; fed to the model as it is, it would drive e₂ and e₄ through
+// b_w2, b_w4 with an input the vehicle never had — an errors-in-variables bias).
+Prepared Prepare(const VehicleLog& log, const ModelInputs& in) {
   Prepared p;
   p.log = &log;
   const size_t n = log.size();
+  const double brake_lag_s = in.brake_lag_s;
+  p.psid = in.psid_average_s > 0.0 ? MovingAverage(log.t, log.psi_dot_des, in.psid_average_s)
+                                   : log.psi_dot_des;
   double applied = n > 0 ? log.F_bs[0] : 0.0;
   for (size_t k = 0; k + 1 < n; ++k) {
     const double h = log.t[k + 1] - log.t[k];
     p.dt.push_back(h);
     p.delta_mid.push_back(Midpoint(log.delta, k));
-    p.psid_mid.push_back(Midpoint(log.psi_dot_des, k));
+    p.psid_mid.push_back(Midpoint(p.psid, k));
     p.vx_mid.push_back(0.5 * (log.vx[k] + log.vx[k + 1]));
     const double cmd = log.F_bs[k];
     if (brake_lag_s > 0.0) {
@@ -109,16 +142,15 @@ Prepared Prepare(const VehicleLog& log, double brake_lag_s = 0.0) {
 // One RK4 step of eq. (83) from sample k to k + 1.
 template <class T>
 void Step(const Prepared& p, size_t k, const T* c, const T* off, T* x) {
-  const VehicleLog& L = *p.log;
   const double h = p.dt[k];
   T k1[4], k2[4], k3[4], k4[4], tmp[4];
-  Rhs(c, x, L.delta[k], L.psi_dot_des[k], p.F_start[k], off, k1);
+  Rhs(c, x, p.log->delta[k], p.psid[k], p.F_start[k], off, k1);
   for (int i = 0; i < 4; ++i) tmp[i] = x[i] + 0.5 * h * k1[i];
   Rhs(c, tmp, p.delta_mid[k], p.psid_mid[k], p.F_mid[k], off, k2);
   for (int i = 0; i < 4; ++i) tmp[i] = x[i] + 0.5 * h * k2[i];
   Rhs(c, tmp, p.delta_mid[k], p.psid_mid[k], p.F_mid[k], off, k3);
   for (int i = 0; i < 4; ++i) tmp[i] = x[i] + h * k3[i];
-  Rhs(c, tmp, L.delta[k + 1], L.psi_dot_des[k + 1], p.F_end[k], off, k4);
+  Rhs(c, tmp, p.log->delta[k + 1], p.psid[k + 1], p.F_end[k], off, k4);
   for (int i = 0; i < 4; ++i) x[i] += (h / 6.0) * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i]);
 }
 
@@ -130,7 +162,8 @@ struct SegmentSpec {
   const VehicleParams* vehicle;
   const std::array<double, 4>* inv_sigma;  // shared; updated between the two passes
   double continuity_weight;
-  double huber;  // 0 = none, else the threshold in σ units
+  double huber;         // 0 = none, else the threshold in σ units
+  double vx_ref = 0.0;  // free mode: θ holds at vx_ref and follows eq. (83) to the logged speed
 };
 
 // Huber-weighted residual: r in the quadratic region, sign(r) √(2δ|r| − δ²) beyond δ.
@@ -151,9 +184,9 @@ template <class T>
 void SegmentResiduals(const SegmentSpec& s, const T* theta, const T* x0, const T* off, T* r) {
   const Prepared& p = *s.log;
   const VehicleLog& L = *p.log;
-  T c[kNumCoefficients];
+  T c[kNumCoefficients], ref[kNumCoefficients];
   if (s.mode == IdentifyMode::kFree) {
-    for (int i = 0; i < kNumCoefficients; ++i) c[i] = theta[i];
+    for (int i = 0; i < kNumCoefficients; ++i) c[i] = ref[i] = theta[i];
   }
   T x[4] = {x0[0], x0[1], x0[2], x0[3]};
   int j = 0;
@@ -163,7 +196,11 @@ void SegmentResiduals(const SegmentSpec& s, const T* theta, const T* x0, const T
       r[j++] = Robust(T((x[i] - L.e[i][k]) * (*s.inv_sigma)[i]), s.huber);
     }
     if (k < s.k1) {
-      if (s.mode == IdentifyMode::kGreyBox) PhysicalCoefficients(theta, *s.vehicle, p.vx_mid[k], c);
+      if (s.mode == IdentifyMode::kGreyBox) {
+        PhysicalCoefficients(theta, *s.vehicle, p.vx_mid[k], c);
+      } else if (s.vx_ref > 0.0) {
+        AtSpeed(ref, s.vx_ref, p.vx_mid[k], c);
+      }
       Step(p, k, c, off, x);
     }
   }
@@ -518,20 +555,25 @@ std::array<std::vector<double>, 4> SimulateLateralModel(const LateralCoefficient
                                                         const VehicleLog& log,
                                                         std::array<double, 2> offsets,
                                                         const std::array<double, 4>& x0,
-                                                        double brake_lag_s) {
-  const Prepared p = Prepare(log, brake_lag_s);
-  const std::array<double, 11> c = lc.Values();
+                                                        const ModelInputs& in) {
+  const Prepared p = Prepare(log, in);
+  const std::array<double, 11> ref = lc.Values();
+  std::array<double, 11> c = ref;
+  const bool follow_speed = in.follow_speed && lc.vx > 0.0;
   std::array<std::vector<double>, 4> out;
   double x[4] = {x0[0], x0[1], x0[2], x0[3]};
   for (size_t k = 0; k < log.size(); ++k) {
     for (int i = 0; i < 4; ++i) out[i].push_back(x[i]);
-    if (k + 1 < log.size()) Step(p, k, c.data(), offsets.data(), x);
+    if (k + 1 < log.size()) {
+      if (follow_speed) AtSpeed(ref.data(), lc.vx, p.vx_mid[k], c.data());
+      Step(p, k, c.data(), offsets.data(), x);
+    }
   }
   return out;
 }
 
 InitialFit FitInitialState(const LateralCoefficients& c, const VehicleLog& log,
-                           std::array<double, 2> offsets, double brake_lag_s, bool fit_offsets) {
+                           std::array<double, 2> offsets, const ModelInputs& in, bool fit_offsets) {
   // The simulation is affine in x0 and the offsets: y = y(0) + Σ_j p_j (y(unit_j) − y(0)).
   // Least squares with each output scaled by its spread (the NRMSE denominators), so every
   // output counts alike.
@@ -539,7 +581,7 @@ InitialFit FitInitialState(const LateralCoefficients& c, const VehicleLog& log,
   const std::array<double, 4> zero = {0.0, 0.0, 0.0, 0.0};
   const std::array<double, 2> base_offsets =
       fit_offsets ? std::array<double, 2>{0.0, 0.0} : offsets;
-  const auto base = SimulateLateralModel(c, log, base_offsets, zero, brake_lag_s);
+  const auto base = SimulateLateralModel(c, log, base_offsets, zero, in);
   std::vector<std::array<std::vector<double>, 4>> unit(static_cast<size_t>(n));
   for (int j = 0; j < n; ++j) {
     std::array<double, 4> e = zero;
@@ -549,7 +591,7 @@ InitialFit FitInitialState(const LateralCoefficients& c, const VehicleLog& log,
     } else {
       o[j - 4] += 1.0;
     }
-    unit[j] = SimulateLateralModel(c, log, o, e, brake_lag_s);
+    unit[j] = SimulateLateralModel(c, log, o, e, in);
   }
   Eigen::MatrixXd A = Eigen::MatrixXd::Zero(n, n);
   Eigen::VectorXd b = Eigen::VectorXd::Zero(n), phi(n);
@@ -586,8 +628,9 @@ IdentifiedModel Identify(const std::vector<VehicleLog>& logs,
   }
   IdentifiedModel result;
   result.mode = opt.mode;
-  result.brake_lag_s = opt.brake_lag_s;
+  result.inputs.brake_lag_s = opt.brake_lag_s;
   const bool grey = opt.mode == IdentifyMode::kGreyBox;
+  result.inputs.follow_speed = grey || opt.follow_speed;
 
   // Speeds, noise, excitation.
   double vx_sum = 0;
@@ -757,7 +800,13 @@ IdentifiedModel Identify(const std::vector<VehicleLog>& logs,
   const int P = grey ? 3 : kNumCoefficients;
   std::vector<Prepared> prepared;
   prepared.reserve(logs.size());
-  for (const VehicleLog& l : logs) prepared.push_back(Prepare(l, opt.brake_lag_s));
+  // A ψ̇_des that is not excited is camera noise around a constant curvature (or none): the
+  // model gets each log's mean. (A moving average keeps a slowly varying share of the noise,
+  // in the vehicle's passband, and biases as much.)
+  result.inputs.psid_average_s = psid_excited ? 0.0 : std::numeric_limits<double>::infinity();
+  for (const VehicleLog& l : logs) {
+    prepared.push_back(Prepare(l, result.inputs));
+  }
   std::vector<std::vector<std::array<double, 4>>> x0s(logs.size());
   // Weights: pass 1 scales each output by its spread over the logs; pass 2 by the RMS of its own
   // residuals after pass 1 (maximum likelihood with an unknown variance per output), which also
@@ -801,6 +850,7 @@ IdentifiedModel Identify(const std::vector<VehicleLog>& logs,
       s.inv_sigma = &inv_sigma;
       s.continuity_weight = opt.continuity_weight;
       s.huber = opt.huber ? opt.huber_scale : 0.0;
+      s.vx_ref = !grey && opt.follow_speed ? result.vx : 0.0;
       seg.log = li;
       seg.index = j;
       seg.cluster =
@@ -1100,7 +1150,8 @@ IdentifiedModel Identify(const std::vector<VehicleLog>& logs,
         "confidence: a24 - 3 std <= 0");
   }
 
-  // Fit % by pure simulation, per log.
+  // Fit % by pure simulation, per log (coefficients following the logged speed as in the fit).
+
   auto fit = [&](const VehicleLog& l, bool is_validation, std::array<double, 2> off) {
     LogFit f;
     f.path = l.path;
@@ -1117,10 +1168,10 @@ IdentifiedModel Identify(const std::vector<VehicleLog>& logs,
     // Estimation logs keep their estimated offsets; a validation log's own offsets (its bank,
     // crosswind) are unknown and fitted with its initial state.
     const InitialFit start =
-        FitInitialState(c, l, off, opt.brake_lag_s, is_validation && opt.estimate_offsets);
+        FitInitialState(c, l, off, result.inputs, is_validation && opt.estimate_offsets);
     f.x0 = start.x0;
     f.offsets = start.offsets;
-    const auto sim = SimulateLateralModel(c, l, f.offsets, f.x0, opt.brake_lag_s);
+    const auto sim = SimulateLateralModel(c, l, f.offsets, f.x0, result.inputs);
     double mean = 0;
     for (int i = 0; i < 4; ++i) {
       f.fit_percent[i] = FitPercent(l.e[i], sim[i]);

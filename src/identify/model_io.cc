@@ -31,7 +31,11 @@ std::string ModelToJson(const IdentifiedModel& m, const IdentifyOptions& o) {
   j["bstune_version"] = kVersion;
   j["mode"] = m.mode == IdentifyMode::kFree ? "free" : "grey-box";
   j["vx"] = m.vx;
-  j["brake_lag_s"] = m.brake_lag_s;
+  j["brake_lag_s"] = m.inputs.brake_lag_s;
+  j["inputs"] = {{"follow_speed", m.inputs.follow_speed},
+                 {"psi_dot_des", m.inputs.psid_average_s == 0.0        ? "logged"
+                                 : std::isinf(m.inputs.psid_average_s) ? "log mean"
+                                                                       : "moving average"}};
   const auto values = m.coefficients.Values();
   json c, s;
   for (int i = 0; i < 11; ++i) {
@@ -196,7 +200,7 @@ std::vector<std::string> PlotModelFits(const std::filesystem::path& dir, const s
       c = f.coefficients;
       off = f.offsets;
     }
-    const auto sim = SimulateLateralModel(c, *log, off, x0, m.brake_lag_s);
+    const auto sim = SimulateLateralModel(c, *log, off, x0, m.inputs);
     const std::string name = stem + "_" + Stem(log->path);
     std::string csv = "t,e1,e2,e3,e4,e1_sim,e2_sim,e3_sim,e4_sim\n";
     char b[64];

@@ -32,6 +32,11 @@ struct IdentifyOptions {
   /// coefficients the data cannot identify.
   std::optional<VehicleParams> vehicle;
   bool estimate_offsets = true;
+  /// Free mode: the 11 coefficients hold at the logs' mean speed and follow eq. (83)'s speed
+  /// dependence (a22, a24, a42, a44, b_w4 ∝ 1/v_x, b_w2 + v_x ∝ 1/v_x) to the logged speed of
+  /// each step, so a speed that drifts during the drive (brake pulses) does not bias them. With
+  /// a constant speed it changes nothing. (Grey-box mode always follows the speed.)
+  bool follow_speed = true;
   /// Known first-order lag of the brake actuator [s] between the logged F_bs command and the
   /// force; 0 = none. `bstune identify` takes it from the vehicle's brakes.lag_s.
   double brake_lag_s = 0.0;
@@ -48,6 +53,17 @@ struct IdentifyOptions {
   int max_iterations = 200;
   int num_threads = 1;
   bool IsValid(std::string* error) const;
+};
+
+/// How the logged inputs enter eq. (83): the identification's choices, reused to simulate.
+struct ModelInputs {
+  /// First-order lag of the brakes between the logged F_bs command and the force [s].
+  double brake_lag_s = 0.0;
+  /// The coefficients go from c.vx to the logged speed of each step (eq. (83)'s 1/v_x).
+  bool follow_speed = false;
+  /// > 0: ψ̇_des enters as its moving average over this window [s]; infinite: as each log's
+  /// mean (a ψ̇_des that is not excited is camera noise around a constant curvature).
+  double psid_average_s = 0.0;
 };
 
 struct LogFit {
@@ -86,7 +102,7 @@ struct IdentifiedModel {
   /// noise_std over each measurement's sample-to-sample noise: ≈ 1 when the residuals are
   /// white sensor noise, ≫ 1 when the model leaves structured error (warned above 3).
   std::array<double, 4> residual_to_noise{};
-  double brake_lag_s = 0.0;  ///< the brake lag the fit applied to F_bs (for simulating it)
+  ModelInputs inputs;  ///< how the logged inputs entered the model (for simulating it again)
   std::vector<LogFit> fits;
   double aic = 0.0;
   double final_cost = 0.0;
@@ -106,13 +122,13 @@ struct IdentifiedModel {
 IdentifiedModel Identify(const std::vector<VehicleLog>& logs,
                          const std::vector<VehicleLog>& validation, const IdentifyOptions& options);
 
-/// Pure simulation of eq. (83) over a log from x0 (for fit % and plots), with the logged F_bs
-/// passed through a first-order brake lag (0 = none); returns e₁ … e₄ per sample.
+/// Pure simulation of eq. (83) over a log from x0 (for fit % and plots), with the logged inputs
+/// entering as `in` says; returns e₁ … e₄ per sample.
 std::array<std::vector<double>, 4> SimulateLateralModel(const LateralCoefficients& c,
                                                         const VehicleLog& log,
                                                         std::array<double, 2> offsets,
                                                         const std::array<double, 4>& x0,
-                                                        double brake_lag_s = 0.0);
+                                                        const ModelInputs& in = {});
 
 /// The initial state (and, with `fit_offsets`, the e₂/e₄ offsets) that make the pure
 /// simulation of `c` over `log` fit the measured e₁ … e₄ best (least squares, each output
@@ -123,7 +139,7 @@ struct InitialFit {
   std::array<double, 2> offsets{};
 };
 InitialFit FitInitialState(const LateralCoefficients& c, const VehicleLog& log,
-                           std::array<double, 2> offsets, double brake_lag_s = 0.0,
+                           std::array<double, 2> offsets, const ModelInputs& in = {},
                            bool fit_offsets = false);
 
 /// NRMSE fit [%] of `simulated` against `measured` (100 = perfect, as MATLAB's compare).
