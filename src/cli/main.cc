@@ -171,6 +171,7 @@ struct IdentifyArgs {
   double segment_s = 2.0;
   double cluster_s = 5.0;
   bool ceres_covariance = false;
+  bool constant_coefficients = false;
   int threads = 1;
   bool no_plots = false;
   bool quiet = false;
@@ -189,6 +190,7 @@ int RunIdentify(const IdentifyArgs& args) {
   o.segment_s = args.segment_s;
   o.cluster_s = args.cluster_s;
   o.ceres_covariance = args.ceres_covariance;
+  o.follow_speed = !args.constant_coefficients;
   o.num_threads = args.threads;
   std::vector<VehicleLog> logs, validation;
   for (const std::string& p : args.logs) logs.push_back(ReadVehicleLog(p));
@@ -514,6 +516,10 @@ int main(int argc, char** argv) {
                        "length of the residual clusters of the robust uncertainty [s]");
   identify->add_flag("--ceres-covariance", ident.ceres_covariance,
                      "std_white by ceres::Covariance (sparse QR) instead of the Schur complement");
+  identify->add_flag(
+      "--constant-coefficients", ident.constant_coefficients,
+      "free mode: hold the coefficients constant instead of following eq. (83)'s 1/vx "
+      "to the logged speed");
   identify->add_option("--threads", ident.threads, "threads for Ceres");
   identify->add_flag("--no-plots", ident.no_plots, "skip the PNG plots");
   identify->add_flag("--quiet,-q", ident.quiet, "print nothing on success");
