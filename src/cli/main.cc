@@ -172,6 +172,7 @@ struct IdentifyArgs {
   double cluster_s = 5.0;
   bool ceres_covariance = false;
   bool constant_coefficients = false;
+  int input_noise_replicates = 4;
   int threads = 1;
   bool no_plots = false;
   bool quiet = false;
@@ -191,6 +192,7 @@ int RunIdentify(const IdentifyArgs& args) {
   o.cluster_s = args.cluster_s;
   o.ceres_covariance = args.ceres_covariance;
   o.follow_speed = !args.constant_coefficients;
+  o.input_noise_replicates = args.input_noise_replicates;
   o.num_threads = args.threads;
   std::vector<VehicleLog> logs, validation;
   for (const std::string& p : args.logs) logs.push_back(ReadVehicleLog(p));
@@ -520,6 +522,11 @@ int main(int argc, char** argv) {
       "--constant-coefficients", ident.constant_coefficients,
       "free mode: hold the coefficients constant instead of following eq. (83)'s 1/vx "
       "to the logged speed");
+  identify
+      ->add_option("--input-noise-replicates", ident.input_noise_replicates,
+                   "repeat with a second realisation of the steering noise N times for the "
+                   "errors-in-variables share of the std (0 = off)")
+      ->check(CLI::NonNegativeNumber);
   identify->add_option("--threads", ident.threads, "threads for Ceres");
   identify->add_flag("--no-plots", ident.no_plots, "skip the PNG plots");
   identify->add_flag("--quiet,-q", ident.quiet, "print nothing on success");

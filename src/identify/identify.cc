@@ -14,6 +14,7 @@
 #include <numeric>
 
 #include "bstune/common.h"
+#include "bstune/sim/rng.h"
 
 namespace bstune {
 
@@ -774,6 +775,7 @@ IdentifiedModel Identify(const std::vector<VehicleLog>& logs,
   if (!grey && opt.vehicle) {
     IdentifyOptions g = opt;
     g.mode = IdentifyMode::kGreyBox;
+    g.input_noise_replicates = 0;
     const IdentifiedModel start_model = Identify(logs, {}, g);
     const std::array<double, 11> v = start_model.coefficients.Values();
     for (int i = 0; i < kNumCoefficients; ++i) {
@@ -1049,6 +1051,59 @@ IdentifiedModel Identify(const std::vector<VehicleLog>& logs,
     const double w = cov_white[i * P + i];
     (grey ? result.physical_std_white[i] : result.std_white[i]) =
         std::isfinite(w) ? std::sqrt(std::max(0.0, w)) : kNaN;
+  }
+
+  // Input noise (errors in variables). The covariance above holds for noise on the outputs; noise
+  // on a logged input enters the model itself, and its realisation moves the estimate more than
+  // the residuals show (measured: ±1.5 % on C_f from the steering sensor's 2e-4 rad on the
+  // truth-vehicle logs, against 0.35 % stated). So, when δ's sample-to-sample noise is above 1 %
+  // of its spread, the identification is repeated with a second, synthetic realisation of that
+  // noise added to δ (as in SIMEX): the replicates' covariance, plus their mean shift squared
+  // (the bias of one more unit of noise), is added to the stated covariance.
+  if (opt.input_noise_replicates >= 2 && delta_excited) {
+    std::vector<double> delta_noise(logs.size(), 0.0);
+    double worst = 0.0;
+    for (size_t li = 0; li < logs.size(); ++li) {
+      const double spread = StdOf({&logs[li].delta});
+      delta_noise[li] = DistinctNoiseStd({&logs[li].delta});
+      if (spread > 0.0) worst = std::max(worst, delta_noise[li] / spread);
+    }
+    if (worst > 0.01) {
+      IdentifyOptions ro = opt;
+      ro.input_noise_replicates = 0;
+      ro.ceres_covariance = false;
+      const int K = opt.input_noise_replicates;
+      std::vector<Eigen::VectorXd> reps;
+      for (int r = 0; r < K; ++r) {
+        std::vector<VehicleLog> noisy = logs;
+        Rng rng(0x51e7ULL + static_cast<uint64_t>(r));
+        for (size_t li = 0; li < noisy.size(); ++li) {
+          for (double& d : noisy[li].delta) d += delta_noise[li] * rng.Normal();
+        }
+        const IdentifiedModel m = Identify(noisy, {}, ro);
+        Eigen::VectorXd v(P);
+        const std::array<double, 11> c = m.coefficients.Values();
+        for (int i = 0; i < P; ++i) v(i) = grey ? m.physical[i] : c[i];
+        if (v.allFinite()) reps.push_back(v);
+      }
+      if (reps.size() >= 2) {
+        Eigen::VectorXd mean = Eigen::VectorXd::Zero(P), hat(P);
+        for (int i = 0; i < P; ++i) hat(i) = theta[i];
+        for (const auto& v : reps) mean += v / static_cast<double>(reps.size());
+        Eigen::MatrixXd add = (mean - hat) * (mean - hat).transpose();
+        for (const auto& v : reps) {
+          add += (v - mean) * (v - mean).transpose() / static_cast<double>(reps.size() - 1);
+        }
+        for (int a = 0; a < P; ++a) {
+          for (int b = 0; b < P; ++b) {
+            double& c = cov[a * P + b];
+            if (std::isfinite(c)) c += add(a, b);
+          }
+        }
+        result.input_noise_replicates = static_cast<int>(reps.size());
+        result.delta_noise_std = *std::max_element(delta_noise.begin(), delta_noise.end());
+      }
+    }
   }
 
   // Coefficients at the mean speed, with standard deviations.

@@ -53,9 +53,13 @@ std::string ModelToJson(const IdentifiedModel& m, const IdentifyOptions& o) {
       {"method", m.uncertainty_clusters >= 4 ? "cluster-robust sandwich" : "white residuals"},
       {"clusters", m.uncertainty_clusters},
       {"cluster_s", o.cluster_s},
+      {"input_noise_replicates", m.input_noise_replicates},
+      {"delta_noise_std", m.delta_noise_std},
       {"note",
-       "std: the cluster-robust (sandwich) standard deviation over clusters of consecutive "
-       "segments, never below std_white, the white-residual s^2 (J^T J)^-1 one"}};
+       "std: the cluster-robust (sandwich, CR3) standard deviation over clusters of "
+       "consecutive segments, never below std_white, the white-residual s^2 (J^T J)^-1 one; "
+       "with input_noise_replicates > 0 it also holds the spread of identifications repeated "
+       "with a second realisation of the steering sensor's noise"}};
   if (m.mode == IdentifyMode::kGreyBox) {
     const char* names[] = {"Cf", "Cr", "Iz"};
     json p, ps;
@@ -136,6 +140,12 @@ std::string ModelReportMarkdown(const IdentifiedModel& m, const IdentifyOptions&
                   "mismatch that varies over the logs); white: what white residuals and a "
                   "correct model would give.\n\n"
             : "std: white residuals (too few clusters for the robust one).\n\n")
+    << (m.input_noise_replicates > 0
+            ? "It includes the spread of " + std::to_string(m.input_noise_replicates) +
+                  " identifications repeated with a second realisation of the steering "
+                  "sensor's noise (δ noise std " +
+                  Fmt(m.delta_noise_std, "%.3g") + " rad; errors in variables).\n\n"
+            : std::string())
     << "| coefficient | value | std | relative std | std (white) |\n|---|---|---|---|---|\n";
   const auto values = m.coefficients.Values();
   for (int i = 0; i < 11; ++i) {

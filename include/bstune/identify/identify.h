@@ -50,6 +50,10 @@ struct IdentifyOptions {
   /// Also compute the white-residual covariance with ceres::Covariance (sparse QR, SVD
   /// fallback) instead of the Schur complement; slower, the reference for the fast path.
   bool ceres_covariance = false;
+  /// Replicates of the identification with a second realisation of the steering sensor's noise
+  /// added to δ, whose spread (and mean shift) joins the stated covariance when that noise is
+  /// above 1 % of δ's spread (errors in variables); 0 or 1 = off.
+  int input_noise_replicates = 4;
   int max_iterations = 200;
   int num_threads = 1;
   bool IsValid(std::string* error) const;
@@ -92,6 +96,10 @@ struct IdentifiedModel {
   std::array<double, 11> std_white{};
   std::array<double, 3> physical_std_white{};
   int uncertainty_clusters = 0;  ///< clusters behind the robust uncertainty
+  /// Input-noise replicates behind the stated covariance (0: δ's noise was negligible) and the
+  /// estimated noise std of δ [rad] they used.
+  int input_noise_replicates = 0;
+  double delta_noise_std = 0.0;
   // Grey-box: C_f, C_r, I_z with standard deviations and correlation.
   std::array<double, 3> physical{};
   std::array<double, 3> physical_std{};
