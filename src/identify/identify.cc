@@ -429,6 +429,8 @@ ThetaCovariance ComputeThetaCovariance(ceres::Problem* problem, double* theta, i
       if (e.eigenvalues()(k) > 1e-8 * std::max(lambda.maxCoeff(), 1e-300)) {
         d(k) = 1.0 / e.eigenvalues()(k);
       } else if (inv(k) != 0.0) {
+        // Both spectra are sorted ascending: S − S_c has more small eigenvalues than S, i.e.
+        // leaving cluster c out loses a direction only that cluster informs.
         *singular = true;
       }
     }
