@@ -1061,14 +1061,22 @@ IdentifiedModel Identify(const std::vector<VehicleLog>& logs,
   // truth-vehicle logs, against 0.35 % stated). So, when δ's sample-to-sample noise is above 1 %
   // of its spread, the identification is repeated with a second, synthetic realisation of that
   // noise added to δ (as in SIMEX): the replicates' covariance, plus their mean shift squared
-  // (the bias of one more unit of noise), is added to the stated covariance.
-  if (opt.input_noise_replicates >= 2 && delta_excited) {
-    std::vector<double> delta_noise(logs.size(), 0.0);
+  // (the bias of one more unit of noise), is added to the stated covariance. The same for an
+  // excited ψ̇_des (camera noise on a curving road; added once per camera frame, as logged).
+  if (opt.input_noise_replicates >= 2 && (delta_excited || psid_excited)) {
+    std::vector<double> delta_noise(logs.size(), 0.0), psid_noise(logs.size(), 0.0);
     double worst = 0.0;
     for (size_t li = 0; li < logs.size(); ++li) {
-      const double spread = StdOf({&logs[li].delta});
-      delta_noise[li] = DistinctNoiseStd({&logs[li].delta});
-      if (spread > 0.0) worst = std::max(worst, delta_noise[li] / spread);
+      if (delta_excited) {
+        const double spread = StdOf({&logs[li].delta});
+        delta_noise[li] = DistinctNoiseStd({&logs[li].delta});
+        if (spread > 0.0) worst = std::max(worst, delta_noise[li] / spread);
+      }
+      if (psid_excited) {
+        const double spread = StdOf({&logs[li].psi_dot_des});
+        psid_noise[li] = DistinctNoiseStd({&logs[li].psi_dot_des});
+        if (spread > 0.0) worst = std::max(worst, psid_noise[li] / spread);
+      }
     }
     if (worst > 0.01) {
       IdentifyOptions ro = opt;
@@ -1080,7 +1088,17 @@ IdentifiedModel Identify(const std::vector<VehicleLog>& logs,
         std::vector<VehicleLog> noisy = logs;
         Rng rng(0x51e7ULL + static_cast<uint64_t>(r));
         for (size_t li = 0; li < noisy.size(); ++li) {
-          for (double& d : noisy[li].delta) d += delta_noise[li] * rng.Normal();
+          if (delta_noise[li] > 0.0) {
+            for (double& d : noisy[li].delta) d += delta_noise[li] * rng.Normal();
+          }
+          if (psid_noise[li] > 0.0) {
+            const std::vector<double>& logged = logs[li].psi_dot_des;
+            double n = 0.0;
+            for (size_t k = 0; k < logged.size(); ++k) {
+              if (k == 0 || logged[k] != logged[k - 1]) n = psid_noise[li] * rng.Normal();
+              noisy[li].psi_dot_des[k] += n;
+            }
+          }
         }
         const IdentifiedModel m = Identify(noisy, {}, ro);
         Eigen::VectorXd v(P);
@@ -1104,6 +1122,7 @@ IdentifiedModel Identify(const std::vector<VehicleLog>& logs,
         }
         result.input_noise_replicates = static_cast<int>(reps.size());
         result.delta_noise_std = *std::max_element(delta_noise.begin(), delta_noise.end());
+        result.psid_noise_std = *std::max_element(psid_noise.begin(), psid_noise.end());
       }
     }
   }

@@ -55,6 +55,7 @@ std::string ModelToJson(const IdentifiedModel& m, const IdentifyOptions& o) {
       {"cluster_s", o.cluster_s},
       {"input_noise_replicates", m.input_noise_replicates},
       {"delta_noise_std", m.delta_noise_std},
+      {"psi_dot_des_noise_std", m.psid_noise_std},
       {"note",
        "std: the cluster-robust (sandwich, CR3) standard deviation over clusters of "
        "consecutive segments, never below std_white, the white-residual s^2 (J^T J)^-1 one; "

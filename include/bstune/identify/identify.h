@@ -51,8 +51,9 @@ struct IdentifyOptions {
   /// fallback) instead of the Schur complement; slower, the reference for the fast path.
   bool ceres_covariance = false;
   /// Replicates of the identification with a second realisation of the steering sensor's noise
-  /// added to δ, whose spread (and mean shift) joins the stated covariance when that noise is
-  /// above 1 % of δ's spread (errors in variables); 0 or 1 = off.
+  /// added to δ (and of the camera's to an excited ψ̇_des), whose spread (and mean shift) joins
+  /// the stated covariance when that noise is above 1 % of the input's spread (errors in
+  /// variables); 0 or 1 = off.
   int input_noise_replicates = 4;
   int max_iterations = 200;
   int num_threads = 1;
@@ -100,6 +101,7 @@ struct IdentifiedModel {
   /// estimated noise std of δ [rad] they used.
   int input_noise_replicates = 0;
   double delta_noise_std = 0.0;
+  double psid_noise_std = 0.0;  ///< the same for an excited ψ̇_des [rad/s] (0: not used)
   // Grey-box: C_f, C_r, I_z with standard deviations and correlation.
   std::array<double, 3> physical{};
   std::array<double, 3> physical_std{};
