@@ -107,10 +107,10 @@ std::vector<double> MovingAverage(const std::vector<double>& t, const std::vecto
   return out;
 }
 
-// psid_average_s > 0: ψ̇_des enters as its moving average over that window (infinite: the log's
-// mean) (a straight road's
-// logged ψ̇_des is camera noise; fed to the model as it is, it would drive e₂ and e₄ through
-// b_w2, b_w4 with an input the vehicle never had — an errors-in-variables bias).
+// in.psid_average_s > 0: ψ̇_des enters as its moving average over that window, infinite: as the
+// log's mean. (A straight road's logged ψ̇_des is camera noise; fed to the model as it is, it
+// would drive e₂ and e₄ through b_w2, b_w4 with an input the vehicle never had — an
+// errors-in-variables bias.)
 Prepared Prepare(const VehicleLog& log, const ModelInputs& in) {
   Prepared p;
   p.log = &log;
