@@ -182,6 +182,24 @@ void AddNoise(VehicleLog* log, uint64_t seed, double tau_s) {
   }
 }
 
+// Mean squared z-score, (error / std)², over a set of identified coefficients.
+struct MeanSquaredZ {
+  double sum = 0.0;
+  int n = 0;
+  void Add(double got, double truth, double std) {
+    sum += (got - truth) * (got - truth) / (std * std);
+    ++n;
+  }
+  double Mean() const { return sum / n; }
+};
+
+double Spread(const std::vector<double>& u) {
+  double m = 0, q = 0;
+  for (double v : u) m += v, q += v * v;
+  m /= u.size();
+  return std::sqrt(q / u.size() - m * m);
+}
+
 // The fast covariance path (Schur complement of JᵀJ) is the white-residual covariance that
 // ceres::Covariance computes.
 TEST(Identify, WhiteCovarianceMatchesCeresCovariance) {
@@ -210,8 +228,7 @@ TEST(Identify, WhiteCovarianceMatchesCeresCovariance) {
 // for the white one.
 TEST(Identify, RobustStdCoversColouredNoise) {
   const auto truth = LateralErrorCoefficients(Sedan(), 80 / 3.6).Values();
-  double z2_robust = 0, z2_white = 0;
-  int n = 0;
+  MeanSquaredZ robust, white;
   for (uint64_t seed = 11; seed <= 30; ++seed) {
     VehicleLog log = LinearModelLog(80, 30, seed, true, true, 0.01);
     AddNoise(&log, seed, 0.3);
@@ -219,14 +236,11 @@ TEST(Identify, RobustStdCoversColouredNoise) {
     const auto got = m.coefficients.Values();
     for (int i = 0; i < 11; ++i) {
       ASSERT_TRUE(m.identifiable[i]);
-      const double e = got[i] - truth[i];
-      z2_robust += e * e / (m.std[i] * m.std[i]);
-      z2_white += e * e / (m.std_white[i] * m.std_white[i]);
-      ++n;
+      robust.Add(got[i], truth[i], m.std[i]);
+      white.Add(got[i], truth[i], m.std_white[i]);
     }
   }
-  z2_robust /= n;
-  z2_white /= n;
+  const double z2_robust = robust.Mean(), z2_white = white.Mean();
   std::printf("mean squared z-score: robust %.2f, white %.2f\n", z2_robust, z2_white);
   EXPECT_LT(z2_robust, 2.5);
   EXPECT_GT(z2_white, 5.0 * z2_robust);
@@ -238,17 +252,11 @@ TEST(Identify, RobustStdCoversColouredNoise) {
 // the replicates and 3.4 without them. The δ noise level is estimated to 10 %.
 TEST(Identify, InputNoiseReplicatesCoverSteeringSensorNoise) {
   const auto truth = LateralErrorCoefficients(Sedan(), 80 / 3.6).Values();
-  double z2_with = 0, z2_without = 0;
-  int n = 0;
+  MeanSquaredZ with_replicates, without_replicates;
   for (uint64_t seed = 41; seed <= 46; ++seed) {
     VehicleLog log = LinearModelLog(80, 20, seed, true, true, 0.01);
     AddNoise(&log, seed, 0.0);
-    const double sd = 0.04 * std::sqrt([&] {
-                        double m = 0, q = 0;
-                        for (double d : log.delta) m += d, q += d * d;
-                        m /= log.delta.size();
-                        return q / log.delta.size() - m * m;
-                      }());
+    const double sd = 0.04 * Spread(log.delta);
     Rng rng(seed + 1000);
     for (double& d : log.delta) d += sd * rng.Normal();
     IdentifyOptions o;
@@ -261,15 +269,12 @@ TEST(Identify, InputNoiseReplicatesCoverSteeringSensorNoise) {
     const auto got = with.coefficients.Values();
     for (int i = 0; i < 11; ++i) {
       if (!with.identifiable[i]) continue;
-      const double e = got[i] - truth[i];
       EXPECT_GE(with.std[i], without.std[i]);
-      z2_with += e * e / (with.std[i] * with.std[i]);
-      z2_without += e * e / (without.std[i] * without.std[i]);
-      ++n;
+      with_replicates.Add(got[i], truth[i], with.std[i]);
+      without_replicates.Add(got[i], truth[i], without.std[i]);
     }
   }
-  z2_with /= n;
-  z2_without /= n;
+  const double z2_with = with_replicates.Mean(), z2_without = without_replicates.Mean();
   std::printf("mean squared z-score with input-noise replicates %.2f, without %.2f\n", z2_with,
               z2_without);
   EXPECT_LT(z2_with, 1.5);

@@ -288,7 +288,7 @@ struct ThetaCovariance {
   bool rank_deficient = false;
   bool robust_available = false;
   int clusters = 0;
-  Eigen::MatrixXd white, robust, stated;
+  Eigen::MatrixXd white, stated;  // stated: the cluster-robust one, never below white
   std::vector<bool> null;
 };
 
@@ -452,26 +452,24 @@ ThetaCovariance ComputeThetaCovariance(ceres::Problem* problem, double* theta, i
   out.robust_available = clusters >= 4;
   out.stated = out.white;
   if (out.robust_available) {
-    out.robust = B * (static_cast<double>(clusters - 1) / clusters);
+    const Eigen::MatrixXd robust = B * (static_cast<double>(clusters - 1) / clusters);
     // Never below the white covariance: scale each coordinate up where it would be (a
     // congruence with a diagonal, so the result stays positive semi-definite).
     Eigen::VectorXd up = Eigen::VectorXd::Ones(Pt);
     for (int i = 0; i < Pt; ++i) {
-      if (out.robust(i, i) > 0.0 && out.white(i, i) > out.robust(i, i)) {
-        up(i) = std::sqrt(out.white(i, i) / out.robust(i, i));
-      } else if (!(out.robust(i, i) > 0.0)) {
+      if (robust(i, i) > 0.0 && out.white(i, i) > robust(i, i)) {
+        up(i) = std::sqrt(out.white(i, i) / robust(i, i));
+      } else if (!(robust(i, i) > 0.0)) {
         up(i) = 0.0;
       }
     }
-    out.stated = up.asDiagonal() * out.robust * up.asDiagonal();
+    out.stated = up.asDiagonal() * robust * up.asDiagonal();
     for (int i = 0; i < Pt; ++i) {
       if (up(i) == 0.0) {
         out.stated.row(i) = out.white.row(i);
         out.stated.col(i) = out.white.col(i);
       }
     }
-  } else {
-    out.robust = out.white;
   }
   out.ok = true;
   return out;
@@ -554,25 +552,39 @@ double FitPercent(const std::vector<double>& measured, const std::vector<double>
   return 100.0 * (1.0 - std::sqrt(err / var));
 }
 
-std::array<std::vector<double>, 4> SimulateLateralModel(const LateralCoefficients& lc,
-                                                        const VehicleLog& log,
-                                                        std::array<double, 2> offsets,
-                                                        const std::array<double, 4>& x0,
-                                                        const ModelInputs& in) {
-  const Prepared p = Prepare(log, in);
+namespace {
+
+// Pure simulation over a prepared log (SimulateLateralModel without preparing the log again).
+std::array<std::vector<double>, 4> SimulatePrepared(const Prepared& p,
+                                                    const LateralCoefficients& lc,
+                                                    std::array<double, 2> offsets,
+                                                    const std::array<double, 4>& x0,
+                                                    bool follow_speed) {
+  const size_t n = p.log->size();
   const std::array<double, 11> ref = lc.Values();
   std::array<double, 11> c = ref;
-  const bool follow_speed = in.follow_speed && lc.vx > 0.0;
+  follow_speed = follow_speed && lc.vx > 0.0;
   std::array<std::vector<double>, 4> out;
+  for (auto& o : out) o.reserve(n);
   double x[4] = {x0[0], x0[1], x0[2], x0[3]};
-  for (size_t k = 0; k < log.size(); ++k) {
+  for (size_t k = 0; k < n; ++k) {
     for (int i = 0; i < 4; ++i) out[i].push_back(x[i]);
-    if (k + 1 < log.size()) {
+    if (k + 1 < n) {
       if (follow_speed) AtSpeed(ref.data(), lc.vx, p.vx_mid[k], c.data());
       Step(p, k, c.data(), offsets.data(), x);
     }
   }
   return out;
+}
+
+}  // namespace
+
+std::array<std::vector<double>, 4> SimulateLateralModel(const LateralCoefficients& lc,
+                                                        const VehicleLog& log,
+                                                        std::array<double, 2> offsets,
+                                                        const std::array<double, 4>& x0,
+                                                        const ModelInputs& in) {
+  return SimulatePrepared(Prepare(log, in), lc, offsets, x0, in.follow_speed);
 }
 
 InitialFit FitInitialState(const LateralCoefficients& c, const VehicleLog& log,
@@ -584,7 +596,8 @@ InitialFit FitInitialState(const LateralCoefficients& c, const VehicleLog& log,
   const std::array<double, 4> zero = {0.0, 0.0, 0.0, 0.0};
   const std::array<double, 2> base_offsets =
       fit_offsets ? std::array<double, 2>{0.0, 0.0} : offsets;
-  const auto base = SimulateLateralModel(c, log, base_offsets, zero, in);
+  const Prepared prepared = Prepare(log, in);  // once for the 1 + n simulations
+  const auto base = SimulatePrepared(prepared, c, base_offsets, zero, in.follow_speed);
   std::vector<std::array<std::vector<double>, 4>> unit(static_cast<size_t>(n));
   for (int j = 0; j < n; ++j) {
     std::array<double, 4> e = zero;
@@ -594,7 +607,7 @@ InitialFit FitInitialState(const LateralCoefficients& c, const VehicleLog& log,
     } else {
       o[j - 4] += 1.0;
     }
-    unit[j] = SimulateLateralModel(c, log, o, e, in);
+    unit[j] = SimulatePrepared(prepared, c, o, e, in.follow_speed);
   }
   Eigen::MatrixXd A = Eigen::MatrixXd::Zero(n, n);
   Eigen::VectorXd b = Eigen::VectorXd::Zero(n), phi(n);
