@@ -383,6 +383,32 @@ VehicleSensorConfig ParseVehicleSensors(const Node& node) {
   return c;
 }
 
+// A controller block's "type": whether a controller acts, which law, and (backstepping) whether
+// its disturbance observer runs. Unknown types are an error naming the field.
+struct ControllerType {
+  std::string name;
+  bool enabled = true;
+  ControllerKind kind = ControllerKind::kBackstepping;
+  bool observer = true;
+};
+
+ControllerType ParseControllerType(const Node& controller) {
+  ControllerType t;
+  t.name = controller.String("type", "backstepping_dob_sta");
+  if (t.name == "none") {
+    t.enabled = false;
+  } else if (t.name == "backstepping_no_dob") {
+    t.observer = false;
+  } else if (t.name == "lqr" || t.name == "pid" || t.name == "smc") {
+    t.kind = ControllerKindFromString(t.name);
+  } else if (t.name != "backstepping_dob_sta") {
+    controller.Fail("type", "unknown controller \"" + t.name +
+                                "\" (expected backstepping_dob_sta, backstepping_no_dob, lqr, pid, "
+                                "smc or none)");
+  }
+  return t;
+}
+
 // Valid gains for a controller that never acts (controller type "none").
 Gains PlaceholderGains(int r) {
   Gains g;
@@ -540,20 +566,15 @@ Scenario ParseScenario(const std::string& text, const std::string& origin) {
 
   const Node controller = root.Object("controller");
   controller.RejectUnknownKeys({"type", "gains", "params", "d_hat0", "start_s"});
-  const std::string ctype = controller.String("type", "backstepping_dob_sta");
-  const bool backstepping = ctype == "backstepping_dob_sta" || ctype == "backstepping_no_dob";
-  if (!backstepping && ctype != "none" && ctype != "lqr" && ctype != "pid" && ctype != "smc") {
-    controller.Fail("type", "unknown controller \"" + ctype +
-                                "\" (expected backstepping_dob_sta, backstepping_no_dob, lqr, pid, "
-                                "smc or none)");
-  }
-  sc.controller_enabled = ctype != "none";
+  const ControllerType ctype = ParseControllerType(controller);
+  const bool backstepping = ctype.enabled && ctype.kind == ControllerKind::kBackstepping;
+  sc.controller_enabled = ctype.enabled;
   sc.controller_start_s = controller.Number("start_s", 0.0);
-  sc.observer = ctype != "backstepping_no_dob";
+  sc.observer = ctype.observer;
   if (!backstepping && sc.controller_enabled) {
-    sc.controller_kind = ControllerKindFromString(ctype);
+    sc.controller_kind = ctype.kind;
     if (!controller.Has("params"))
-      controller.Fail("params", "missing (the " + ctype + " parameters)");
+      controller.Fail("params", "missing (the " + ctype.name + " parameters)");
     sc.baseline =
         ParseBaselineParams(controller.Object("params"), sc.controller_kind, sc.model->n());
   } else if (controller.Has("params")) {
@@ -717,16 +738,16 @@ void ApplyGainsFile(const std::string& path, Scenario* scenario) {
   const Node root(json, path, "");
   if (root.Has("controller")) {
     const Node c = root.Object("controller");
-    const std::string type = c.String("type", "backstepping_dob_sta");
-    if (type == "lqr" || type == "pid" || type == "smc") {
-      scenario->controller_kind = ControllerKindFromString(type);
+    const ControllerType type = ParseControllerType(c);
+    if (type.kind != ControllerKind::kBackstepping) {
+      scenario->controller_kind = type.kind;
       scenario->controller_enabled = true;
       scenario->baseline =
           ParseBaselineParams(c.Object("params"), scenario->controller_kind, scenario->model->n());
       return;
     }
     scenario->controller_kind = ControllerKind::kBackstepping;
-    scenario->observer = type != "backstepping_no_dob";
+    scenario->observer = type.observer;
   }
   scenario->gains = root.Has("gains") ? ParseGainsNode(root.Object("gains")) : ParseGainsNode(root);
 }
