@@ -1,5 +1,7 @@
 // Identification speed against log length: noise-free logs of the linear lateral model at 100 Hz
-// (δ sines, F_bs pulses), free mode, one thread. The log is built outside the timed loop.
+// (δ sines, F_bs pulses), free mode, one thread; BM_IdentifyFreeBrakeLag also estimates the
+// brake lag (`bstune identify`'s default) on logs whose brakes lag by 80 ms. The log is built
+// outside the timed loop.
 #include <benchmark/benchmark.h>
 
 #include <cmath>
@@ -12,14 +14,14 @@ namespace {
 
 using namespace bstune;
 
-VehicleLog SyntheticLog(double duration_s) {
+VehicleLog SyntheticLog(double duration_s, double brake_lag_s = 0.0) {
   const VehicleParams v =
       LoadVehicle(std::string(BSTUNE_SOURCE_DIR) + "/tuning/vehicles/c_class_sedan.json");
   const double V = 80 / 3.6, h = 0.01;
   const auto c = LateralErrorCoefficients(v, V).Values();
   VehicleLog log;
   log.path = "synthetic";
-  double x[4] = {0, 0, 0, 0};
+  double x[4] = {0, 0, 0, 0}, applied = 0.0;
   const int n = static_cast<int>(duration_s / h) + 1;
   for (int k = 0; k < n; ++k) {
     const double t = k * h;
@@ -31,7 +33,10 @@ VehicleLog SyntheticLog(double duration_s) {
     for (int i = 0; i < 4; ++i) log.e[i].push_back(x[i]);
     // Euler at 10 sub-steps is enough for a benchmark input (the estimate is not checked here).
     for (int j = 0; j < 10; ++j) {
-      const double d = log.delta.back(), F = log.F_bs.back(), dt = h / 10;
+      const double d = log.delta.back(), dt = h / 10;
+      applied += brake_lag_s > 0.0 ? dt / brake_lag_s * (log.F_bs.back() - applied)
+                                   : log.F_bs.back() - applied;
+      const double F = applied;
       const double dx1 = c[0] * x[1] + c[1] * x[2] + c[2] * x[3] + c[6] * d;
       const double dx3 = c[3] * x[1] + c[4] * x[2] + c[5] * x[3] + c[7] * d + c[10] * F;
       x[0] += dt * x[1];
@@ -60,5 +65,18 @@ BENCHMARK(BM_IdentifyFree)
     ->Arg(600)
     ->Unit(benchmark::kSecond)
     ->Iterations(1);
+
+void BM_IdentifyFreeBrakeLag(benchmark::State& state) {
+  const VehicleLog log = SyntheticLog(static_cast<double>(state.range(0)), 0.08);
+  IdentifyOptions o;
+  o.estimate_offsets = false;
+  o.estimate_brake_lag = true;
+  for (auto _ : state) {
+    const IdentifiedModel m = Identify({log}, {}, o);
+    benchmark::DoNotOptimize(m.coefficients.a22);
+  }
+  state.counters["samples"] = static_cast<double>(log.size());
+}
+BENCHMARK(BM_IdentifyFreeBrakeLag)->Arg(60)->Arg(600)->Unit(benchmark::kSecond)->Iterations(1);
 
 }  // namespace

@@ -175,6 +175,31 @@ TEST(Cli, IdentifyWritesModelReportAndPlots) {
   EXPECT_NE(out.find("F_bs is not excited"), std::string::npos) << out;
 }
 
+// The brake lag: estimated by default (the truth vehicle's is 80 ms), fixed with a number, and a
+// value that is neither is an error naming the option.
+TEST(Cli, IdentifyEstimatesTheBrakeLagUnlessGiven) {
+  const fs::path dir = TempDir("identify_lag");
+  const std::string base = Cli() + " identify " + Source("data/ident_80kph.csv") +
+                           " --mode grey-box --vehicle " +
+                           Source("tuning/vehicles/c_class_sedan.json") +
+                           " --no-plots --input-noise-replicates 0 -q --out ";
+  std::string out;
+  ASSERT_EQ(RunCommand(base + (dir / "est.json").string(), &out), 0) << out;
+  const auto est = nlohmann::json::parse(ReadFile(dir / "est.json"));
+  EXPECT_TRUE(est["brake_lag"]["estimated"].get<bool>());
+  EXPECT_NEAR(est["brake_lag_s"].get<double>(), 0.08, 0.016);
+  EXPECT_GT(est["brake_lag"]["std"].get<double>(), 0.0);
+  EXPECT_NE(ReadFile(dir / "est_report.md").find("## Brake lag"), std::string::npos);
+  ASSERT_EQ(RunCommand(base + (dir / "fixed.json").string() + " --brake-lag 0.05", &out), 0) << out;
+  const auto fixed = nlohmann::json::parse(ReadFile(dir / "fixed.json"));
+  EXPECT_FALSE(fixed["brake_lag"]["estimated"].get<bool>());
+  EXPECT_EQ(fixed["brake_lag_s"].get<double>(), 0.05);
+  EXPECT_TRUE(fixed["brake_lag"]["std"].is_null());
+  EXPECT_EQ(RunCommand(base + (dir / "bad.json").string() + " --brake-lag fast", &out), 2);
+  EXPECT_NE(out.find("--brake-lag: 'fast'"), std::string::npos) << out;
+  EXPECT_FALSE(fs::exists(dir / "bad.json"));
+}
+
 TEST(Cli, IdentifyReportsConstantInputsAsNotIdentifiable) {
   const fs::path dir = TempDir("identify_flat");
   {

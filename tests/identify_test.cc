@@ -19,9 +19,11 @@ using namespace bstune::testing;
 using nlohmann::json;
 
 // A log of the linear lateral model itself (the sedan's eq. (83) at `kmh`), noise-free, logged at
-// the simulator's 1 kHz: δ and ψ̇_des are sums of sines, F_bs pseudo-random pulses.
+// the simulator's 1 kHz: δ and ψ̇_des are sums of sines, F_bs pseudo-random pulses (the logged
+// command; with brake_lag_s > 0 the model sees it through that first-order lag).
 VehicleLog LinearModelLog(double kmh, double duration_s, uint64_t seed, bool excite_psid = true,
-                          bool excite_force = true, double period_s = 1e-3) {
+                          bool excite_force = true, double period_s = 1e-3,
+                          double brake_lag_s = 0.0) {
   json j;
   j["name"] = "linear_model_log";
   j["plant"] = {{"type", "lateral_error"},
@@ -38,7 +40,7 @@ VehicleLog LinearModelLog(double kmh, double duration_s, uint64_t seed, bool exc
   if (excite_force) {
     j["open_loop_input"] = {{{"type", "prbs"},
                              {"amplitude", 400.0},
-                             {"start", 0.0},
+                             {"start", brake_lag_s > 0.0 ? 0.5 : 0.0},  // from rest when it lags
                              {"end", duration_s},
                              {"min_dwell_s", 0.2},
                              {"max_dwell_s", 0.8},
@@ -46,6 +48,7 @@ VehicleLog LinearModelLog(double kmh, double duration_s, uint64_t seed, bool exc
   }
   j["timing"] = {
       {"duration_s", duration_s}, {"controller_period_s", period_s}, {"plant_substeps", 10}};
+  if (brake_lag_s > 0.0) j["actuator"] = {{"lag_s", brake_lag_s}};
   const SimRun run = Simulate(FromJson(j));
   EXPECT_EQ(run.result.status, RunStatus::kCompleted);
   VehicleLog log;
@@ -80,6 +83,49 @@ TEST(Identify, FreeModeRecoversTheLinearModelExactly) {
   EXPECT_TRUE(m.assumption2_confident);
 }
 
+// The brake lag estimated with the coefficients: recovered exactly from noise-free logs of the
+// linear model whose brakes lag by 0.15 s (from the default initial guess of 0.1 s), and a lag
+// of 0 is recovered as the model without lag (the RK4 model with a vanishing lag is not it).
+TEST(Identify, EstimatesTheBrakeLagWithTheCoefficients) {
+  const auto truth = LateralErrorCoefficients(Sedan(), 80 / 3.6).Values();
+  for (const double lag : {0.15, 0.0}) {
+    const VehicleLog log = LinearModelLog(80, 20, 3, true, true, 1e-3, lag);
+    IdentifyOptions o;
+    o.estimate_offsets = false;
+    o.estimate_brake_lag = true;
+    const IdentifiedModel m = Identify({log}, {}, o);
+    const auto got = m.coefficients.Values();
+    for (int i = 0; i < 11; ++i) {
+      EXPECT_NEAR(got[i], truth[i], 1e-6 * std::abs(truth[i]))
+          << "lag " << lag << ": " << LateralCoefficients::kNames[i] << "\n"
+          << m.ceres_report;
+    }
+    EXPECT_NEAR(m.inputs.brake_lag_s, lag, 1e-6 * std::max(lag, 0.01)) << m.ceres_report;
+    if (lag > 0.0) {
+      EXPECT_TRUE(m.brake_lag_estimated);
+      EXPECT_GT(m.brake_lag_std, 0.0);
+      EXPECT_LT(m.brake_lag_std, 1e-3 * lag);
+    } else {
+      EXPECT_FALSE(m.brake_lag_estimated);
+      EXPECT_NE(m.brake_lag_note.find("without lag"), std::string::npos);
+    }
+    EXPECT_GT(m.fits[0].mean_fit_percent, 99.9);
+  }
+}
+
+// A wrong fixed lag biases the estimate (I_z by ~14 % on the truth-vehicle logs for 0.08 s);
+// an unexcited F_bs leaves the lag fixed, not "estimated".
+TEST(Identify, BrakeLagIsOnlyEstimatedWhenTheBrakesAreExcited) {
+  const VehicleLog log = LinearModelLog(80, 10, 3, true, false, 0.01);
+  IdentifyOptions o;
+  o.estimate_brake_lag = true;
+  o.brake_lag_s = 0.08;
+  const IdentifiedModel m = Identify({log}, {}, o);
+  EXPECT_FALSE(m.brake_lag_estimated);
+  EXPECT_EQ(m.inputs.brake_lag_s, 0.08);
+  EXPECT_FALSE(m.identifiable[10]);  // b_F4
+}
+
 TEST(Identify, GreyBoxAcrossSpeedsRecoversThePhysicalParameters) {
   const VehicleLog slow = LinearModelLog(60, 15, 4), fast = LinearModelLog(120, 15, 5);
   IdentifyOptions o;
@@ -103,18 +149,22 @@ VehicleLog TruthVehicleLog(const std::string& maneuver) {
 }
 
 // Noisy truth-vehicle logs (the shipped identification drives, through the camera and inertial
-// sensors), grey-box from 60 and 120 km/h as the pipeline does: C_f, C_r, I_z and every
-// coefficient at the unseen 80 km/h within 5 % of the truth plant's eq. (83), and the fit on the
-// 80 km/h log ≥ 90 % (mean over e₁ … e₄).
+// sensors), grey-box from 60 and 120 km/h as the pipeline does (brake lag estimated too): C_f,
+// C_r, I_z and every coefficient at the unseen 80 km/h within 5 % of the truth plant's eq. (83),
+// the truth plant's 80 ms brake lag within 2 std and 10 %, and the fit on the 80 km/h log ≥ 90 %
+// (mean over e₁ … e₄).
 TEST(Identify, GreyBoxOnNoisyTruthVehicleLogsIsWithinFivePercent) {
   const VehicleLog slow = TruthVehicleLog("ident_60kph"), fast = TruthVehicleLog("ident_120kph");
   const VehicleLog validation = TruthVehicleLog("ident_80kph");
   IdentifyOptions o;
   o.mode = IdentifyMode::kGreyBox;
   o.vehicle = Sedan();
-  o.brake_lag_s = o.vehicle->brake_lag_s;
+  o.estimate_brake_lag = true;  // from the default guess, not the vehicle's
   const IdentifiedModel id = Identify({slow, fast}, {validation}, o);
   const VehicleParams v = Sedan();
+  ASSERT_TRUE(id.brake_lag_estimated);
+  EXPECT_NEAR(id.inputs.brake_lag_s, v.brake_lag_s, 2.0 * id.brake_lag_std);
+  EXPECT_NEAR(id.inputs.brake_lag_s, v.brake_lag_s, 0.1 * v.brake_lag_s);
   EXPECT_NEAR(id.physical[0], v.Cf, 0.05 * v.Cf);
   EXPECT_NEAR(id.physical[1], v.Cr, 0.05 * v.Cr);
   EXPECT_NEAR(id.physical[2], v.Iz, 0.05 * v.Iz);
@@ -201,23 +251,29 @@ double Spread(const std::vector<double>& u) {
 }
 
 // The fast covariance path (Schur complement of JᵀJ) is the white-residual covariance that
-// ceres::Covariance computes.
+// ceres::Covariance computes; also with the brake lag estimated (its row and column marginalised
+// out of the coefficients' covariance).
 TEST(Identify, WhiteCovarianceMatchesCeresCovariance) {
-  VehicleLog log = LinearModelLog(80, 20, 8, true, true, 0.01);
+  VehicleLog log = LinearModelLog(80, 20, 8, true, true, 0.01, 0.12);
   AddNoise(&log, 8, 0.0);
   for (const IdentifyMode mode : {IdentifyMode::kFree, IdentifyMode::kGreyBox}) {
-    IdentifyOptions o;
-    o.mode = mode;
-    o.vehicle = Sedan();
-    const IdentifiedModel fast = Identify({log}, {}, o);
-    o.ceres_covariance = true;
-    const IdentifiedModel ref = Identify({log}, {}, o);
-    for (int i = 0; i < 11; ++i) {
-      ASSERT_TRUE(fast.identifiable[i]) << LateralCoefficients::kNames[i];
-      EXPECT_GT(fast.std_white[i], 0.0);
-      EXPECT_NEAR(fast.std_white[i], ref.std_white[i], 1e-6 * ref.std_white[i])
-          << LateralCoefficients::kNames[i];
-      EXPECT_GE(fast.std[i], fast.std_white[i] * (1 - 1e-12));
+    for (const bool estimate_lag : {false, true}) {
+      IdentifyOptions o;
+      o.mode = mode;
+      o.vehicle = Sedan();
+      o.brake_lag_s = 0.12;
+      o.estimate_brake_lag = estimate_lag;
+      const IdentifiedModel fast = Identify({log}, {}, o);
+      EXPECT_EQ(fast.brake_lag_estimated, estimate_lag);
+      o.ceres_covariance = true;
+      const IdentifiedModel ref = Identify({log}, {}, o);
+      for (int i = 0; i < 11; ++i) {
+        ASSERT_TRUE(fast.identifiable[i]) << LateralCoefficients::kNames[i];
+        EXPECT_GT(fast.std_white[i], 0.0);
+        EXPECT_NEAR(fast.std_white[i], ref.std_white[i], 1e-6 * ref.std_white[i])
+            << LateralCoefficients::kNames[i];
+        EXPECT_GE(fast.std[i], fast.std_white[i] * (1 - 1e-12));
+      }
     }
   }
 }

@@ -173,6 +173,7 @@ struct IdentifyArgs {
   bool ceres_covariance = false;
   bool constant_coefficients = false;
   int input_noise_replicates = 4;
+  std::string brake_lag = "estimate";
   int threads = 1;
   bool no_plots = false;
   bool quiet = false;
@@ -184,7 +185,20 @@ int RunIdentify(const IdentifyArgs& args) {
   o.mode = args.mode == "grey-box" ? IdentifyMode::kGreyBox : IdentifyMode::kFree;
   if (!args.vehicle.empty()) {
     o.vehicle = LoadVehicle(args.vehicle);
-    o.brake_lag_s = o.vehicle->brake_lag_s;
+    o.brake_lag_s = o.vehicle->brake_lag_s;  // the initial guess, or the known lag
+  }
+  if (args.brake_lag == "estimate") {
+    o.estimate_brake_lag = true;
+  } else if (args.brake_lag == "vehicle") {
+    if (!o.vehicle) throw ConfigError("--brake-lag vehicle: needs --vehicle");
+  } else {
+    char* end = nullptr;
+    const double lag = std::strtod(args.brake_lag.c_str(), &end);
+    if (end == args.brake_lag.c_str() || *end != '\0' || !(lag >= 0.0) || !std::isfinite(lag)) {
+      throw ConfigError("--brake-lag: '" + args.brake_lag +
+                        "' is not 'estimate', 'vehicle' or a lag >= 0 in seconds");
+    }
+    o.brake_lag_s = lag;
   }
   o.estimate_offsets = !args.no_offsets;
   o.huber = args.huber;
@@ -229,6 +243,11 @@ int RunIdentify(const IdentifyArgs& args) {
       std::printf("  %-5s %12.6g  +- %s\n", LateralCoefficients::kNames[i], v[i],
                   model.identifiable[i] ? Fmt(model.std[i]).c_str() : "not identifiable");
     }
+    std::printf("  brake lag %.4g s%s\n", model.inputs.brake_lag_s,
+                !model.brake_lag_estimated
+                    ? (model.brake_lag_note.empty() ? " (fixed)"
+                                                    : (" (" + model.brake_lag_note + ")").c_str())
+                    : ("  +- " + Fmt(model.brake_lag_std) + " (estimated)").c_str());
     for (const LogFit& f : model.fits) {
       std::printf("  fit %-11s %s: e1 %.1f%% e2 %.1f%% e3 %.1f%% e4 %.1f%%\n",
                   f.validation ? "validation" : "estimation", f.path.c_str(), f.fit_percent[0],
@@ -527,6 +546,11 @@ int main(int argc, char** argv) {
                    "repeat with a second realisation of the steering noise N times for the "
                    "errors-in-variables share of the std (0 = off)")
       ->check(CLI::NonNegativeNumber);
+  identify->add_option(
+      "--brake-lag", ident.brake_lag,
+      "first-order lag between the logged F_bs and the force: 'estimate' (with the "
+      "coefficients; from the vehicle's brakes.lag_s or 0.1 s), 'vehicle' (the vehicle's, "
+      "fixed) or seconds (fixed; 0 = none); default: estimate");
   identify->add_option("--threads", ident.threads, "threads for Ceres");
   identify->add_flag("--no-plots", ident.no_plots, "skip the PNG plots");
   identify->add_flag("--quiet,-q", ident.quiet, "print nothing on success");

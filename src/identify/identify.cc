@@ -22,6 +22,8 @@ namespace {
 
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 constexpr int kNumCoefficients = 11;
+constexpr double kDefaultBrakeLag = 0.1;  // initial guess of an estimated brake lag [s]
+constexpr double kMaxBrakeLag = 2.0;      // upper bound of an estimated brake lag [s]
 // Coefficient order: a22 a23 a24 a42 a43 a44 b_d2 b_d4 b_w2 b_w4 b_F4.
 enum : int { kA22 = 0, kA23, kA24, kA42, kA43, kA44, kBd2, kBd4, kBw2, kBw4, kBF4 };
 
@@ -55,8 +57,8 @@ void PhysicalCoefficients(const T* p, const VehicleParams& v, double vx, T* c) {
 }
 
 // eq. (83) right-hand side with per-log offsets on rows 2 and 4.
-template <class T>
-void Rhs(const T* c, const T* x, double delta, double psid, double F, const T* off, T* dx) {
+template <class T, class U>
+void Rhs(const T* c, const T* x, double delta, double psid, const U& F, const T* off, T* dx) {
   dx[0] = x[1];
   dx[1] =
       c[kA22] * x[1] + c[kA23] * x[2] + c[kA24] * x[3] + c[kBd2] * delta + c[kBw2] * psid + off[0];
@@ -80,10 +82,42 @@ struct Prepared {
   const VehicleLog* log;
   // psid: ψ̇_des as the model sees it (see ModelInputs)
   std::vector<double> dt, delta_mid, psid, psid_mid, vx_mid;
-  // F_bs as applied: the held command through the known brake lag, at each interval's start,
-  // midpoint and end.
+  // F_bs as applied: the held command through the brake lag, at each interval's start,
+  // midpoint and end; dF_*: their derivatives with respect to the lag (when it is estimated).
   std::vector<double> F_start, F_mid, F_end;
+  std::vector<double> dF_start, dF_mid, dF_end;
 };
+
+// The applied brake force for a first-order lag tau [s] (exact for the held command): over half
+// of step k the force's distance to the command decays by g = exp(−h/(2 tau)). tau = 0: the
+// held command itself. With `derivative`, also d/d tau of each value.
+void ApplyBrakeLag(Prepared* p, double tau, bool derivative) {
+  const std::vector<double>& cmd = p->log->F_bs;
+  const size_t steps = p->dt.size();
+  for (auto* v : {&p->F_start, &p->F_mid, &p->F_end}) v->resize(steps);
+  for (auto* v : {&p->dF_start, &p->dF_mid, &p->dF_end}) v->assign(derivative ? steps : 0, 0.0);
+  double applied = steps > 0 ? cmd[0] : 0.0, d_applied = 0.0;
+  for (size_t k = 0; k < steps; ++k) {
+    const double c = cmd[k];
+    if (!(tau > 0.0)) {
+      p->F_start[k] = p->F_mid[k] = p->F_end[k] = applied = c;
+      continue;
+    }
+    const double h = p->dt[k];
+    const double g = std::exp(-0.5 * h / tau), dg = g * 0.5 * h / (tau * tau);
+    const double e = applied - c;
+    p->F_start[k] = applied;
+    p->F_mid[k] = c + e * g;
+    const double next = c + e * g * g;
+    if (derivative) {
+      p->dF_start[k] = d_applied;
+      p->dF_mid[k] = d_applied * g + e * dg;
+      d_applied = d_applied * g * g + 2.0 * e * g * dg;
+      p->dF_end[k] = d_applied;
+    }
+    p->F_end[k] = applied = next;
+  }
+}
 
 // Cubic (4-point) midpoint interpolation, 4th-order accurate for smooth signals.
 double Midpoint(const std::vector<double>& u, size_t k) {
@@ -115,43 +149,31 @@ Prepared Prepare(const VehicleLog& log, const ModelInputs& in) {
   Prepared p;
   p.log = &log;
   const size_t n = log.size();
-  const double brake_lag_s = in.brake_lag_s;
   p.psid = in.psid_average_s > 0.0 ? MovingAverage(log.t, log.psi_dot_des, in.psid_average_s)
                                    : log.psi_dot_des;
-  double applied = n > 0 ? log.F_bs[0] : 0.0;
   for (size_t k = 0; k + 1 < n; ++k) {
-    const double h = log.t[k + 1] - log.t[k];
-    p.dt.push_back(h);
+    p.dt.push_back(log.t[k + 1] - log.t[k]);
     p.delta_mid.push_back(Midpoint(log.delta, k));
     p.psid_mid.push_back(Midpoint(p.psid, k));
     p.vx_mid.push_back(0.5 * (log.vx[k] + log.vx[k + 1]));
-    const double cmd = log.F_bs[k];
-    if (brake_lag_s > 0.0) {
-      p.F_start.push_back(applied);
-      p.F_mid.push_back(cmd + (applied - cmd) * std::exp(-0.5 * h / brake_lag_s));
-      applied = cmd + (applied - cmd) * std::exp(-h / brake_lag_s);
-      p.F_end.push_back(applied);
-    } else {
-      p.F_start.push_back(cmd);
-      p.F_mid.push_back(cmd);
-      p.F_end.push_back(cmd);
-    }
   }
+  ApplyBrakeLag(&p, in.brake_lag_s, false);
   return p;
 }
 
-// One RK4 step of eq. (83) from sample k to k + 1.
-template <class T>
-void Step(const Prepared& p, size_t k, const T* c, const T* off, T* x) {
+// One RK4 step of eq. (83) from sample k to k + 1; F: the applied brake force at the step's
+// start, midpoint and end.
+template <class T, class U>
+void Step(const Prepared& p, size_t k, const T* c, const T* off, const U (&F)[3], T* x) {
   const double h = p.dt[k];
   T k1[4], k2[4], k3[4], k4[4], tmp[4];
-  Rhs(c, x, p.log->delta[k], p.psid[k], p.F_start[k], off, k1);
+  Rhs(c, x, p.log->delta[k], p.psid[k], F[0], off, k1);
   for (int i = 0; i < 4; ++i) tmp[i] = x[i] + 0.5 * h * k1[i];
-  Rhs(c, tmp, p.delta_mid[k], p.psid_mid[k], p.F_mid[k], off, k2);
+  Rhs(c, tmp, p.delta_mid[k], p.psid_mid[k], F[1], off, k2);
   for (int i = 0; i < 4; ++i) tmp[i] = x[i] + 0.5 * h * k2[i];
-  Rhs(c, tmp, p.delta_mid[k], p.psid_mid[k], p.F_mid[k], off, k3);
+  Rhs(c, tmp, p.delta_mid[k], p.psid_mid[k], F[1], off, k3);
   for (int i = 0; i < 4; ++i) tmp[i] = x[i] + h * k3[i];
-  Rhs(c, tmp, p.log->delta[k + 1], p.psid[k + 1], p.F_end[k], off, k4);
+  Rhs(c, tmp, p.log->delta[k + 1], p.psid[k + 1], F[2], off, k4);
   for (int i = 0; i < 4; ++i) x[i] += (h / 6.0) * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i]);
 }
 
@@ -167,6 +189,12 @@ struct SegmentSpec {
   double vx_ref = 0.0;  // free mode: θ holds at vx_ref and follows eq. (83) to the logged speed
 };
 
+double Scalar(double v) { return v; }
+template <int N>
+double Scalar(const ceres::Jet<double, N>& v) {
+  return v.a;
+}
+
 // Huber-weighted residual: r in the quadratic region, sign(r) √(2δ|r| − δ²) beyond δ.
 template <class T>
 T Robust(const T& r, double delta) {
@@ -180,9 +208,12 @@ T Robust(const T& r, double delta) {
 
 // Simulates a segment and writes its residuals: the weighted measurement residuals, then (when
 // the segment has a successor) the weighted end state. The successor's start is subtracted by
-// WithNextStart, so automatic differentiation only carries θ, x0 and the offsets.
+// WithNextStart, so automatic differentiation only carries θ, x0 and the offsets. `lag`: the
+// estimated brake lag when its derivative is wanted (WithBrakeLag), else nullptr (the applied
+// force at the current lag, as BrakeLagForces computed it).
 template <class T>
-void SegmentResiduals(const SegmentSpec& s, const T* theta, const T* x0, const T* off, T* r) {
+void SegmentResiduals(const SegmentSpec& s, const T* theta, const T* x0, const T* off, const T* lag,
+                      T* r) {
   const Prepared& p = *s.log;
   const VehicleLog& L = *p.log;
   T c[kNumCoefficients], ref[kNumCoefficients];
@@ -202,7 +233,17 @@ void SegmentResiduals(const SegmentSpec& s, const T* theta, const T* x0, const T
       } else if (s.vx_ref > 0.0) {
         AtSpeed(ref, s.vx_ref, p.vx_mid[k], c);
       }
-      Step(p, k, c, off, x);
+      if (lag) {
+        // The applied force as a first-order expansion in the lag about its current value (the
+        // values and derivatives come from BrakeLagForces at this evaluation point).
+        const T dtau = *lag - Scalar(*lag);
+        const T F[3] = {p.F_start[k] + p.dF_start[k] * dtau, p.F_mid[k] + p.dF_mid[k] * dtau,
+                        p.F_end[k] + p.dF_end[k] * dtau};
+        Step(p, k, c, off, F, x);
+      } else {
+        const double F[3] = {p.F_start[k], p.F_mid[k], p.F_end[k]};
+        Step(p, k, c, off, F, x);
+      }
     }
   }
   if (s.has_next) {
@@ -214,7 +255,7 @@ struct SegmentCost {
   SegmentSpec s;
   template <class T>
   bool operator()(const T* theta, const T* x0, const T* off, T* r) const {
-    SegmentResiduals(s, theta, x0, off, r);
+    SegmentResiduals<T>(s, theta, x0, off, nullptr, r);
     return true;
   }
 };
@@ -255,17 +296,81 @@ class WithNextStart final : public ceres::CostFunction {
   SegmentSpec s_;
 };
 
-// Adds one segment's residual block; P is the size of θ (11 free, 3 grey-box).
+// Every log's applied brake force, and its derivative with respect to the lag, recomputed at
+// each new evaluation point: the force depends on the whole command history, so it is computed
+// once per evaluation for all logs (Ceres calls this before evaluating any residual block), not
+// in every segment.
+class BrakeLagForces final : public ceres::EvaluationCallback {
+ public:
+  BrakeLagForces(std::vector<Prepared>* logs, const double* tau) : logs_(logs), tau_(tau) {}
+  void PrepareForEvaluation(bool /*evaluate_jacobians*/, bool new_evaluation_point) override {
+    if (new_evaluation_point) Update();
+  }
+  /// For evaluations outside Ceres (the residual RMS) and after a solve, whose last evaluation
+  /// may have been a rejected step.
+  void Update() const {
+    for (Prepared& p : *logs_) ApplyBrakeLag(&p, *tau_, true);
+  }
+
+ private:
+  std::vector<Prepared>* logs_;
+  const double* tau_;
+};
+
+// The estimated brake lag as one more parameter block (the last): wraps the segment's cost
+// (θ, x0, offsets and perhaps the next start, automatically differentiated with the applied
+// force held at the current lag) and adds the derivative with respect to the lag by a second,
+// one-dimensional pass of automatic differentiation. (Inside the main pass the lag would grow
+// the Jets by one and cost twice the time: 18 is a poor size for Eigen's unrolling.)
+class WithBrakeLag final : public ceres::CostFunction {
+ public:
+  WithBrakeLag(ceres::CostFunction* inner, const SegmentSpec& s) : inner_(inner), s_(s) {
+    set_num_residuals(inner->num_residuals());
+    *mutable_parameter_block_sizes() = inner->parameter_block_sizes();
+    mutable_parameter_block_sizes()->push_back(1);
+  }
+  bool Evaluate(double const* const* parameters, double* residuals,
+                double** jacobians) const override {
+    const int nb = static_cast<int>(parameter_block_sizes().size()) - 1;  // τ is block nb
+    if (!inner_->Evaluate(parameters, residuals, jacobians)) return false;
+    if (!jacobians || !jacobians[nb]) return true;
+    using J1 = ceres::Jet<double, 1>;
+    const int P = parameter_block_sizes()[0];
+    std::vector<J1> theta(static_cast<size_t>(P)), r(static_cast<size_t>(num_residuals()));
+    for (int i = 0; i < P; ++i) theta[i] = J1(parameters[0][i]);
+    const J1 x0[4] = {J1(parameters[1][0]), J1(parameters[1][1]), J1(parameters[1][2]),
+                      J1(parameters[1][3])};
+    const J1 off[2] = {J1(parameters[2][0]), J1(parameters[2][1])};
+    const J1 lag(parameters[nb][0], 0);
+    SegmentResiduals<J1>(s_, theta.data(), x0, off, &lag, r.data());
+    for (int i = 0; i < num_residuals(); ++i) jacobians[nb][i] = r[i].v[0];
+    return true;
+  }
+
+ private:
+  std::unique_ptr<ceres::CostFunction> inner_;
+  SegmentSpec s_;
+};
+
+// Adds one segment's residual block; P is the size of θ (11 free, 3 grey-box); `lag`: the
+// estimated brake lag's parameter block (BrakeLagForces keeps the logs' forces at its value),
+// or nullptr.
 template <int P>
 ceres::ResidualBlockId AddSegment(ceres::Problem* problem, const SegmentSpec& s, int num_residuals,
-                                  double* theta, double* x0, double* offsets, double* x_next) {
-  auto* cost = new ceres::AutoDiffCostFunction<SegmentCost, ceres::DYNAMIC, P, 4, 2>(
+                                  double* theta, double* x0, double* offsets, double* x_next,
+                                  double* lag) {
+  ceres::CostFunction* cost = new ceres::AutoDiffCostFunction<SegmentCost, ceres::DYNAMIC, P, 4, 2>(
       new SegmentCost{s}, num_residuals);
+  std::vector<double*> blocks = {theta, x0, offsets};
   if (s.has_next) {
-    return problem->AddResidualBlock(new WithNextStart(cost, s), nullptr, theta, x0, offsets,
-                                     x_next);
+    cost = new WithNextStart(cost, s);
+    blocks.push_back(x_next);
   }
-  return problem->AddResidualBlock(cost, nullptr, theta, x0, offsets);
+  if (lag) {
+    cost = new WithBrakeLag(cost, s);
+    blocks.push_back(lag);
+  }
+  return problem->AddResidualBlock(cost, nullptr, blocks);
 }
 
 int NumResiduals(const SegmentSpec& s) { return 4 * static_cast<int>(s.k1 - s.k0) + 4; }
@@ -292,15 +397,15 @@ struct ThetaCovariance {
   std::vector<bool> null;
 };
 
-ThetaCovariance ComputeThetaCovariance(ceres::Problem* problem, double* theta, int Pt,
-                                       const std::vector<double*>& locals,
+ThetaCovariance ComputeThetaCovariance(ceres::Problem* problem, const std::vector<double*>& thetas,
+                                       int Pt, const std::vector<double*>& locals,
                                        const std::vector<ceres::ResidualBlockId>& blocks,
                                        const std::vector<int>& block_cluster, int num_clusters,
                                        double s2, int threads) {
   ThetaCovariance out;
   out.null.assign(static_cast<size_t>(Pt), false);
   ceres::Problem::EvaluateOptions eo;
-  eo.parameter_blocks.push_back(theta);
+  eo.parameter_blocks = thetas;
   eo.parameter_blocks.insert(eo.parameter_blocks.end(), locals.begin(), locals.end());
   eo.residual_blocks = blocks;
   eo.num_threads = threads;
@@ -571,7 +676,8 @@ std::array<std::vector<double>, 4> SimulatePrepared(const Prepared& p,
     for (int i = 0; i < 4; ++i) out[i].push_back(x[i]);
     if (k + 1 < n) {
       if (follow_speed) AtSpeed(ref.data(), lc.vx, p.vx_mid[k], c.data());
-      Step(p, k, c.data(), offsets.data(), x);
+      const double F[3] = {p.F_start[k], p.F_mid[k], p.F_end[k]};
+      Step(p, k, c.data(), offsets.data(), F, x);
     }
   }
   return out;
@@ -645,6 +751,7 @@ IdentifiedModel Identify(const std::vector<VehicleLog>& logs,
   IdentifiedModel result;
   result.mode = opt.mode;
   result.inputs.brake_lag_s = opt.brake_lag_s;
+  result.brake_lag_std = kNaN;
   const bool grey = opt.mode == IdentifyMode::kGreyBox;
   result.inputs.follow_speed = grey || opt.follow_speed;
 
@@ -718,9 +825,14 @@ IdentifiedModel Identify(const std::vector<VehicleLog>& logs,
         std::string(grey ? " from the data (they follow from Cf, Cr, Iz)" : ""));
   }
   if (!force_excited) result.warnings.push_back("F_bs is not excited: b_F4 is not identifiable");
+  // The brake lag is estimated only where the braking force moves; otherwise it is kept fixed.
+  bool estimate_lag = opt.estimate_brake_lag && force_excited;
+  if (estimate_lag) {
+    result.inputs.brake_lag_s = opt.brake_lag_s > 0.0 ? opt.brake_lag_s : kDefaultBrakeLag;
+  }
 
   // Equation-error initial guess: ė₂, ė₄ by central differences regressed on states and inputs.
-  std::array<double, 11> theta_free{};
+  std::array<double, kNumCoefficients> theta_free{};
   std::vector<std::array<double, 2>> offsets(logs.size(), {0.0, 0.0});
   {
     std::vector<int> cols2 = {kA22, kA23, kA24}, cols4 = {kA42, kA43, kA44};
@@ -799,6 +911,9 @@ IdentifiedModel Identify(const std::vector<VehicleLog>& logs,
     for (size_t li = 0; li < logs.size() && li < start_model.fits.size(); ++li) {
       offsets[li] = start_model.fits[li].offsets;
     }
+    if (estimate_lag && start_model.brake_lag_estimated) {
+      result.inputs.brake_lag_s = start_model.inputs.brake_lag_s;
+    }
   }
   std::array<double, 3> theta_grey{};
   if (grey) {
@@ -814,16 +929,27 @@ IdentifiedModel Identify(const std::vector<VehicleLog>& logs,
 
   // Multiple shooting.
   double* theta = grey ? theta_grey.data() : theta_free.data();
-  const int P = grey ? 3 : kNumCoefficients;
+  const int Pc = grey ? 3 : kNumCoefficients;    // coefficients in θ
+  int P = Pc + (estimate_lag ? 1 : 0);           // all of θ
+  double lag_param = result.inputs.brake_lag_s;  // θ[Pc] in the covariance when estimated
   std::vector<Prepared> prepared;
   prepared.reserve(logs.size());
   // A ψ̇_des that is not excited is camera noise around a constant curvature (or none): the
   // model gets each log's mean. (A moving average keeps a slowly varying share of the noise,
   // in the vehicle's passband, and biases as much.)
   result.inputs.psid_average_s = psid_excited ? 0.0 : std::numeric_limits<double>::infinity();
+  double max_step = 0.0;  // the longest mean sample period of the logs
   for (const VehicleLog& l : logs) {
     prepared.push_back(Prepare(l, result.inputs));
+    max_step = std::max(max_step, (l.t.back() - l.t.front()) / (l.size() - 1));
   }
+  BrakeLagForces lag_forces(&prepared, &lag_param);
+  // The problems: with the lag estimated, Ceres updates the forces before each evaluation.
+  auto problem_options = [&] {
+    ceres::Problem::Options po;
+    po.evaluation_callback = estimate_lag ? &lag_forces : nullptr;
+    return po;
+  };
   std::vector<std::vector<std::array<double, 4>>> x0s(logs.size());
   // Weights: pass 1 scales each output by its spread over the logs; pass 2 by the RMS of its own
   // residuals after pass 1 (maximum likelihood with an unknown variance per output), which also
@@ -876,7 +1002,7 @@ IdentifiedModel Identify(const std::vector<VehicleLog>& logs,
       segments.push_back(seg);
     }
   }
-  std::array<bool, 11> fixed{};
+  std::array<bool, kNumCoefficients> fixed{};
   if (!grey) {
     fixed[kBd2] = fixed[kBd4] = !delta_excited;
     fixed[kBw2] = fixed[kBw4] = !psid_excited;
@@ -891,14 +1017,18 @@ IdentifiedModel Identify(const std::vector<VehicleLog>& logs,
       if (!use[b]) continue;
       Segment seg = segments[b];
       if (!linked) seg.spec.has_next = false;
+      double* lag = estimate_lag ? &lag_param : nullptr;
       const int nr = NumResiduals(seg.spec);
       n += nr;
       double* x_next = seg.spec.has_next ? x0s[seg.log][seg.index + 1].data() : nullptr;
       double* x0 = x0s[seg.log][seg.index].data();
       double* off = offsets[seg.log].data();
-      const ceres::ResidualBlockId id =
-          grey ? AddSegment<3>(problem, seg.spec, nr, theta, x0, off, x_next)
-               : AddSegment<kNumCoefficients>(problem, seg.spec, nr, theta, x0, off, x_next);
+      ceres::ResidualBlockId id;
+      if (grey) {
+        id = AddSegment<3>(problem, seg.spec, nr, theta, x0, off, x_next, lag);
+      } else {
+        id = AddSegment<kNumCoefficients>(problem, seg.spec, nr, theta, x0, off, x_next, lag);
+      }
       if (ids) ids->push_back(id);
       if (order) order->push_back(&segments[b]);
     }
@@ -922,6 +1052,10 @@ IdentifiedModel Identify(const std::vector<VehicleLog>& logs,
         problem->SetParameterUpperBound(theta, i, 1e3 * theta_grey[i]);
       }
     }
+    if (estimate_lag) {
+      problem->SetParameterLowerBound(&lag_param, 0, 0.0);
+      problem->SetParameterUpperBound(&lag_param, 0, kMaxBrakeLag);
+    }
     return n;
   };
   if (!opt.estimate_offsets) {
@@ -935,6 +1069,10 @@ IdentifiedModel Identify(const std::vector<VehicleLog>& logs,
   so.function_tolerance = 1e-14;
   so.gradient_tolerance = 1e-14;
   so.parameter_tolerance = 1e-14;
+  // Bounds (grey-box, the brake lag) make Ceres search along the projected step, with a
+  // Jacobian at every trial point (three times the evaluations); the trust region alone keeps
+  // the projected step safe.
+  so.max_num_line_search_step_size_iterations = 0;
   so.logging_type = ceres::SILENT;
   ceres::Solver::Summary summary;
   int first_iterations = 0;
@@ -946,14 +1084,52 @@ IdentifiedModel Identify(const std::vector<VehicleLog>& logs,
         std::max<size_t>(1, (total_samples + kWeightingSamples - 1) / kWeightingSamples);
     std::vector<bool> use(segments.size());
     for (size_t b = 0; b < segments.size(); ++b) use[b] = b % stride == 0;
-    ceres::Problem problem;
     std::vector<const Segment*> order;
-    build(&problem, use, stride == 1, nullptr, &order);
     ceres::Solver::Options first = so;
     first.function_tolerance = 1e-8;
     first.parameter_tolerance = 1e-8;
-    ceres::Solve(first, &problem, &summary);
-    first_iterations = static_cast<int>(summary.iterations.size());
+    {
+      ceres::Problem problem(problem_options());
+      build(&problem, use, stride == 1, nullptr, &order);
+      ceres::Solve(first, &problem, &summary);
+      first_iterations = static_cast<int>(summary.iterations.size());
+    }
+    // A lag below the sample period: RK4 cannot resolve it (the model with a vanishing lag is
+    // not the model without one), so the model without lag is fitted too, from the same point
+    // and with the same weights, and kept when it fits at least as well.
+    if (estimate_lag && lag_param < max_step) {
+      const auto saved_free = theta_free;
+      const auto saved_grey = theta_grey;
+      const auto saved_x0s = x0s;
+      const auto saved_offsets = offsets;
+      const double saved_lag = lag_param;
+      const double lag_cost = summary.final_cost;
+      estimate_lag = false;
+      P = Pc;
+      result.inputs.brake_lag_s = 0.0;
+      for (Prepared& p : prepared) ApplyBrakeLag(&p, 0.0, false);
+      ceres::Problem problem(problem_options());
+      order.clear();
+      build(&problem, use, stride == 1, nullptr, &order);
+      ceres::Solver::Summary without;
+      ceres::Solve(first, &problem, &without);
+      if (without.final_cost <= lag_cost) {
+        summary = without;
+        first_iterations += static_cast<int>(without.iterations.size());
+        result.brake_lag_note =
+            "estimated below the sample period; the model without lag fits at least as well "
+            "and was kept";
+      } else {
+        theta_free = saved_free;
+        theta_grey = saved_grey;
+        x0s = saved_x0s;
+        offsets = saved_offsets;
+        lag_param = saved_lag;
+        estimate_lag = true;
+        P = Pc + 1;
+      }
+    }
+    if (estimate_lag) lag_forces.Update();  // the forces at the solution, for the RMS below
 
     // Per-output residual RMS of the used segments.
     std::array<double, 4> sq{}, count{};
@@ -965,8 +1141,8 @@ IdentifiedModel Identify(const std::vector<VehicleLog>& logs,
       one.has_next = false;  // measurement residuals only
       one.k1 = seg->spec.has_next ? seg->spec.k1 - 1 : seg->spec.k1;
       std::vector<double> r(static_cast<size_t>(4 * (one.k1 - one.k0 + 1)));
-      SegmentResiduals(one, theta, x0s[seg->log][seg->index].data(), offsets[seg->log].data(),
-                       r.data());
+      SegmentResiduals<double>(one, theta, x0s[seg->log][seg->index].data(),
+                               offsets[seg->log].data(), nullptr, r.data());
       for (size_t k = 0; k < r.size(); ++k) {
         sq[k % 4] += r[k] * r[k];
         count[k % 4] += 1;
@@ -979,12 +1155,17 @@ IdentifiedModel Identify(const std::vector<VehicleLog>& logs,
     }
   }
   // Pass 2: every segment, linked, with the weights of pass 1.
-  ceres::Problem problem;
+  ceres::Problem problem(problem_options());
   std::vector<ceres::ResidualBlockId> block_ids;
   std::vector<const Segment*> block_order;
   const int num_residuals =
       build(&problem, std::vector<bool>(segments.size(), true), true, &block_ids, &block_order);
   ceres::Solve(so, &problem, &summary);
+  if (estimate_lag) {
+    lag_forces.Update();
+    result.inputs.brake_lag_s = lag_param;
+    result.brake_lag_estimated = true;
+  }
   result.ceres_report = summary.BriefReport() + " (after " + std::to_string(first_iterations) +
                         " iterations of the weighting pass)";
   result.final_cost = summary.final_cost;
@@ -1001,8 +1182,13 @@ IdentifiedModel Identify(const std::vector<VehicleLog>& logs,
   const double dof = std::max(1, num_residuals - result.parameters);
   const double s2 = 2.0 * summary.final_cost / dof;
   std::vector<int> tangent;  // θ index of each tangent coordinate
-  for (int i = 0; i < P; ++i) {
+  for (int i = 0; i < Pc; ++i) {
     if (grey || !fixed[i]) tangent.push_back(i);
+  }
+  std::vector<double*> thetas = {theta};
+  if (estimate_lag) {
+    tangent.push_back(Pc);  // the brake lag: θ[Pc] of the covariance
+    thetas.push_back(&lag_param);
   }
   std::vector<double*> locals;
   for (size_t li = 0; li < logs.size(); ++li) {
@@ -1012,7 +1198,7 @@ IdentifiedModel Identify(const std::vector<VehicleLog>& logs,
   std::vector<int> block_cluster;
   for (const Segment* seg : block_order) block_cluster.push_back(seg->cluster);
   const ThetaCovariance tc =
-      ComputeThetaCovariance(&problem, theta, static_cast<int>(tangent.size()), locals, block_ids,
+      ComputeThetaCovariance(&problem, thetas, static_cast<int>(tangent.size()), locals, block_ids,
                              block_cluster, num_clusters, s2, opt.num_threads);
   std::vector<double> cov(static_cast<size_t>(P * P), kNaN), cov_white = cov;
   result.uncertainty_clusters = tc.clusters;
@@ -1047,22 +1233,38 @@ IdentifiedModel Identify(const std::vector<VehicleLog>& logs,
       co.num_threads = opt.num_threads;
       co.algorithm_type = ceres::SPARSE_QR;
       std::vector<std::pair<const double*, const double*>> blocks = {{theta, theta}};
+      if (estimate_lag)
+        blocks.insert(blocks.end(), {{theta, &lag_param}, {&lag_param, &lag_param}});
+      // θ's block, and the lag's row and column when it is estimated, into ref (P × P).
+      auto fetch = [&](const ceres::Covariance& c) {
+        std::vector<double> tt(static_cast<size_t>(Pc * Pc)), tl(static_cast<size_t>(Pc));
+        if (!c.GetCovarianceBlock(theta, theta, tt.data())) return false;
+        for (int i = 0; i < Pc; ++i) {
+          for (int j = 0; j < Pc; ++j) ref[i * P + j] = tt[i * Pc + j];
+        }
+        if (!estimate_lag) return true;
+        if (!c.GetCovarianceBlock(theta, &lag_param, tl.data()) ||
+            !c.GetCovarianceBlock(&lag_param, &lag_param, &ref[Pc * P + Pc])) {
+          return false;
+        }
+        for (int i = 0; i < Pc; ++i) ref[i * P + Pc] = ref[Pc * P + i] = tl[i];
+        return true;
+      };
       ceres::Covariance covariance(co);
-      bool ok = covariance.Compute(blocks, &problem) &&
-                covariance.GetCovarianceBlock(theta, theta, ref.data());
+      bool ok = covariance.Compute(blocks, &problem) && fetch(covariance);
       if (!ok) {
         co.algorithm_type = ceres::DENSE_SVD;
         co.null_space_rank = -1;
         co.min_reciprocal_condition_number = 1e-14;
         ceres::Covariance dense(co);
-        ok = dense.Compute(blocks, &problem) && dense.GetCovarianceBlock(theta, theta, ref.data());
+        ok = dense.Compute(blocks, &problem) && fetch(dense);
       }
       for (size_t i = 0; i < ref.size(); ++i) {
         cov_white[i] = ok && std::isfinite(cov_white[i]) ? ref[i] * s2 : kNaN;
       }
     }
   }
-  for (int i = 0; i < P; ++i) {
+  for (int i = 0; i < Pc; ++i) {
     const double w = cov_white[i * P + i];
     (grey ? result.physical_std_white[i] : result.std_white[i]) =
         std::isfinite(w) ? std::sqrt(std::max(0.0, w)) : kNaN;
@@ -1116,12 +1318,14 @@ IdentifiedModel Identify(const std::vector<VehicleLog>& logs,
         const IdentifiedModel m = Identify(noisy, {}, ro);
         Eigen::VectorXd v(P);
         const std::array<double, 11> c = m.coefficients.Values();
-        for (int i = 0; i < P; ++i) v(i) = grey ? m.physical[i] : c[i];
+        for (int i = 0; i < Pc; ++i) v(i) = grey ? m.physical[i] : c[i];
+        if (P > Pc) v(Pc) = m.inputs.brake_lag_s;
         if (v.allFinite()) reps.push_back(v);
       }
       if (reps.size() >= 2) {
         Eigen::VectorXd mean = Eigen::VectorXd::Zero(P), hat(P);
-        for (int i = 0; i < P; ++i) hat(i) = theta[i];
+        for (int i = 0; i < Pc; ++i) hat(i) = theta[i];
+        if (P > Pc) hat(Pc) = lag_param;
         for (const auto& v : reps) mean += v / static_cast<double>(reps.size());
         Eigen::MatrixXd add = (mean - hat) * (mean - hat).transpose();
         for (const auto& v : reps) {
@@ -1151,13 +1355,13 @@ IdentifiedModel Identify(const std::vector<VehicleLog>& logs,
       values[i] = c[i].a;
       double var = 0;
       for (int a = 0; a < 3; ++a) {
-        for (int b = 0; b < 3; ++b) var += c[i].v[a] * cov[a * 3 + b] * c[i].v[b];
+        for (int b = 0; b < 3; ++b) var += c[i].v[a] * cov[a * P + b] * c[i].v[b];
       }
       result.std[i] = std::sqrt(std::max(0.0, var));
       result.identifiable[i] = std::isfinite(result.std[i]);
       double var_white = 0;
       for (int a = 0; a < 3; ++a) {
-        for (int b = 0; b < 3; ++b) var_white += c[i].v[a] * cov_white[a * 3 + b] * c[i].v[b];
+        for (int b = 0; b < 3; ++b) var_white += c[i].v[a] * cov_white[a * P + b] * c[i].v[b];
       }
       result.std_white[i] = std::sqrt(std::max(0.0, var_white));
       // Never below the white std, for the derived coefficients too.
@@ -1166,10 +1370,10 @@ IdentifiedModel Identify(const std::vector<VehicleLog>& logs,
     result.coefficients = FromArray(values.data(), result.vx);
     for (int i = 0; i < 3; ++i) {
       result.physical[i] = theta_grey[i];
-      result.physical_std[i] = std::sqrt(std::max(0.0, cov[i * 3 + i]));
+      result.physical_std[i] = std::sqrt(std::max(0.0, cov[i * P + i]));
       for (int j = 0; j < 3; ++j) {
         result.physical_correlation[i][j] =
-            cov[i * 3 + j] / std::sqrt(cov[i * 3 + i] * cov[j * 3 + j]);
+            cov[i * P + j] / std::sqrt(cov[i * P + i] * cov[j * P + j]);
       }
     }
     const char* names[] = {"Cf", "Cr", "Iz"};
@@ -1194,6 +1398,20 @@ IdentifiedModel Identify(const std::vector<VehicleLog>& logs,
         result.warnings.push_back(std::string(LateralCoefficients::kNames[i]) +
                                   " is poorly identified (relative standard deviation above 20 %)");
       }
+    }
+  }
+  if (result.brake_lag_estimated) {
+    const double var = cov[Pc * P + Pc], lag = result.inputs.brake_lag_s;
+    result.brake_lag_std = std::isfinite(var) ? std::sqrt(std::max(0.0, var)) : kNaN;
+    if (!std::isfinite(result.brake_lag_std)) {
+      result.warnings.push_back("the brake lag is not identifiable from these logs");
+    } else if (!(result.brake_lag_std < 0.2 * lag)) {
+      result.warnings.push_back("the brake lag is poorly identified (" + FormatG(lag) + " +- " +
+                                FormatG(result.brake_lag_std) + " s)");
+    }
+    if (lag >= 0.999 * kMaxBrakeLag) {
+      result.warnings.push_back("the brake lag is at its upper bound (" + FormatG(kMaxBrakeLag) +
+                                " s): F_bs may not be the force the car sees");
     }
   }
   // Model adequacy: residuals far above the measurement's own sample-to-sample noise are

@@ -32,6 +32,9 @@ std::string ModelToJson(const IdentifiedModel& m, const IdentifyOptions& o) {
   j["mode"] = m.mode == IdentifyMode::kFree ? "free" : "grey-box";
   j["vx"] = m.vx;
   j["brake_lag_s"] = m.inputs.brake_lag_s;
+  j["brake_lag"] = {{"estimated", m.brake_lag_estimated},
+                    {"std", m.brake_lag_estimated ? Num(m.brake_lag_std) : json()}};
+  if (!m.brake_lag_note.empty()) j["brake_lag"]["note"] = m.brake_lag_note;
   j["inputs"] = {{"follow_speed", m.inputs.follow_speed},
                  {"psi_dot_des", m.inputs.psid_average_s == 0.0        ? "logged"
                                  : std::isinf(m.inputs.psid_average_s) ? "log mean"
@@ -170,6 +173,14 @@ std::string ModelReportMarkdown(const IdentifiedModel& m, const IdentifyOptions&
       r << "\n";
     }
   }
+  r << "\n## Brake lag\n\n"
+    << Fmt(m.inputs.brake_lag_s * 1e3, "%.4g") << " ms between the logged F_bs and the force: "
+    << (m.brake_lag_estimated
+            ? "estimated with the coefficients, std " + Fmt(m.brake_lag_std * 1e3, "%.3g") +
+                  " ms (the coefficients' std include its uncertainty)."
+        : m.brake_lag_note.empty() ? std::string("fixed (not estimated).")
+                                   : "the model without lag (" + m.brake_lag_note + ").")
+    << "\n";
   r << "\n## Assumption 2\n\n"
     << (m.assumption2_holds ? "Holds" : "**Fails**") << " (a24 s + a23: margin "
     << Fmt(m.assumption2_margin, "%.4g") << " 1/s)"

@@ -89,7 +89,8 @@ PipelineResult RunPipeline(const std::filesystem::path& dir, const PipelineOptio
   IdentifyOptions io;
   io.mode = IdentifyMode::kGreyBox;
   io.vehicle = LoadVehicle((tuning / "vehicles" / "c_class_sedan.json").string());
-  io.brake_lag_s = io.vehicle->brake_lag_s;
+  io.brake_lag_s = io.vehicle->brake_lag_s;  // the initial guess
+  io.estimate_brake_lag = true;
   io.num_threads = o.threads > 0 ? o.threads : 1;
   const std::vector<VehicleLog> logs = {ReadVehicleLog(log_paths[0]), ReadVehicleLog(log_paths[2])};
   const std::vector<VehicleLog> validation = {ReadVehicleLog(log_paths[1])};

@@ -37,9 +37,14 @@ struct IdentifyOptions {
   /// each step, so a speed that drifts during the drive (brake pulses) does not bias them. With
   /// a constant speed it changes nothing. (Grey-box mode always follows the speed.)
   bool follow_speed = true;
-  /// Known first-order lag of the brake actuator [s] between the logged F_bs command and the
-  /// force; 0 = none. `bstune identify` takes it from the vehicle's brakes.lag_s.
+  /// First-order lag of the brake actuator [s] between the logged F_bs command and the force;
+  /// 0 = none. Known (fixed) unless `estimate_brake_lag`, where it is the initial guess (0: 0.1 s).
   double brake_lag_s = 0.0;
+  /// Estimate the brake lag with the coefficients (when F_bs is excited; bounds 0 … 2 s): one
+  /// more parameter, in the coefficients' covariance. A lag below the logs' sample period is
+  /// compared with the model without lag, which is kept when it fits at least as well.
+  /// `bstune identify` and the pipeline estimate it by default (--brake-lag).
+  bool estimate_brake_lag = false;
   bool huber = false;
   double huber_scale = 3.0;  ///< in units of the measurement noise std
   double segment_s = 2.0;    ///< multiple-shooting segment length [s]
@@ -113,6 +118,11 @@ struct IdentifiedModel {
   /// white sensor noise, ≫ 1 when the model leaves structured error (warned above 3).
   std::array<double, 4> residual_to_noise{};
   ModelInputs inputs;  ///< how the logged inputs entered the model (for simulating it again)
+  /// The brake lag (inputs.brake_lag_s) was estimated; its std [s] (NaN: fixed, not
+  /// identifiable, or the model without lag was kept).
+  bool brake_lag_estimated = false;
+  double brake_lag_std = 0.0;
+  std::string brake_lag_note;  ///< why an estimated lag is 0 (the model without lag was kept)
   std::vector<LogFit> fits;
   double aic = 0.0;
   double final_cost = 0.0;
