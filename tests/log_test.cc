@@ -34,6 +34,22 @@ TEST(Log, ReadsRequiredAndOptionalColumns) {
   EXPECT_NEAR(log.MeanSpeed(), 22.05, 1e-12);
 }
 
+// What other tools write: a byte-order mark, quoted header names, CRLF line ends, blanks around
+// the fields and the columns in another order.
+TEST(Log, ReadsSpreadsheetStyleCsv) {
+  const std::string text =
+      "\xEF\xBB\xBF\"e4\",\"e3\",\"e2\",\"e1\",\"F_bs\",\"psi_dot_des\",\"delta\",\"vx\",\"t\"\r\n"
+      "0.4, 0.3, 0.2, 0.1, 0, 0, 0.01, 22, 0\r\n"
+      "0.41, 0.31, 0.21, 0.11, 10, 0, 0.02, 22.1, 0.01\r\n";
+  const VehicleLog log = ParseVehicleLog(text, "export.csv");
+  ASSERT_EQ(log.size(), 2u);
+  EXPECT_EQ(log.t[1], 0.01);
+  EXPECT_EQ(log.e[0][0], 0.1);
+  EXPECT_EQ(log.e[3][1], 0.41);
+  EXPECT_EQ(log.F_bs[1], 10.0);
+  EXPECT_EQ(log.vx[1], 22.1);
+}
+
 TEST(Log, DefectsNameFileLineAndColumn) {
   const std::string ok_row = "0,22,0,0,0,0,0,0,0,0,x\n";
   struct Case {

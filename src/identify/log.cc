@@ -58,6 +58,7 @@ VehicleLog ParseVehicleLog(const std::string& text, const std::string& origin) {
   std::vector<int> role;  // per column: 0..8 required index, 100 optional, -1 ignored
   std::vector<std::vector<double>*> target;
   size_t line_no = 0, pos = 0;
+  if (text.rfind("\xEF\xBB\xBF", 0) == 0) pos = 3;  // a UTF-8 byte-order mark (spreadsheets)
   double t_prev = 0.0;
   size_t t_prev_line = 0;
   while (pos <= text.size()) {
@@ -75,7 +76,10 @@ VehicleLog ParseVehicleLog(const std::string& text, const std::string& origin) {
     }
     const std::vector<std::string_view> fields = SplitFields(trimmed);
     if (header.empty()) {  // the header row
-      for (std::string_view f : fields) header.emplace_back(f);
+      for (std::string_view f : fields) {
+        if (f.size() >= 2 && f.front() == '"' && f.back() == '"') f = f.substr(1, f.size() - 2);
+        header.emplace_back(f);  // a quoted name ("t", as spreadsheets write it) is the name
+      }
       for (size_t c = 0; c < header.size(); ++c) {
         for (size_t d = 0; d < c; ++d) {
           if (header[c] == header[d]) fail(line_no, "column '" + header[c] + "' appears twice");
