@@ -31,6 +31,13 @@ foreach(name IN LISTS BSTUNE_UNIT_TESTS)
   gtest_discover_tests(${name} PROPERTIES LABELS unit DISCOVERY_TIMEOUT 60)
 endforeach()
 
+# Monte Carlo coverage of the stated uncertainty on the truth vehicle: Release only (label
+# `coverage`, not `unit`), the sanitizer run covers the same code through identify_test.
+add_executable(identify_coverage_test identify_coverage_test.cc)
+target_link_libraries(identify_coverage_test PRIVATE bstune_test_support GTest::gtest_main)
+target_compile_options(identify_coverage_test PRIVATE ${BSTUNE_WARNINGS})
+gtest_discover_tests(identify_coverage_test PROPERTIES LABELS coverage DISCOVERY_TIMEOUT 60)
+
 # The counting allocator replaces the global operator new of its own binary only.
 add_executable(allocation_test allocation_test.cc)
 target_link_libraries(allocation_test PRIVATE bstune_test_support GTest::gtest_main)

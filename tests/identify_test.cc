@@ -140,14 +140,6 @@ TEST(Identify, GreyBoxAcrossSpeedsRecoversThePhysicalParameters) {
   EXPECT_NEAR(m.vx, 90 / 3.6, 1e-9);
 }
 
-VehicleLog TruthVehicleLog(const std::string& maneuver) {
-  const Maneuver m = LoadManeuver(Source("tuning/maneuvers/" + maneuver + ".json"));
-  const Simulator sim(m.scenario);
-  auto ws = sim.MakeWorkspace();
-  EXPECT_EQ(sim.Run(&ws, {}).status, RunStatus::kCompleted);
-  return ParseVehicleLog(ManeuverLogCsv(m, ws.trace), maneuver + ".csv");
-}
-
 // Noisy truth-vehicle logs (the shipped identification drives, through the camera and inertial
 // sensors), grey-box from 60 and 120 km/h as the pipeline does (brake lag estimated too): C_f,
 // C_r, I_z and every coefficient at the unseen 80 km/h within 5 % of the truth plant's eq. (83),
@@ -303,9 +295,9 @@ TEST(Identify, RobustStdCoversColouredNoise) {
 }
 
 // Noise on an input (δ, 4 % of its spread, white) moves the estimate through the model itself;
-// the identifications repeated with a second realisation of that noise widen the stated std to
-// cover it. Over 6 logs of the linear model (20 s, 100 Hz) the mean squared z-score is 0.6 with
-// the replicates and 3.4 without them. The δ noise level is estimated to 10 %.
+// the solves repeated with a second realisation of that noise widen the stated std to cover it.
+// Over 6 logs of the linear model (20 s, 100 Hz) the mean squared z-score is 0.7 with the
+// (16) replicates and 3.4 without them. The δ noise level is estimated to 10 %.
 TEST(Identify, InputNoiseReplicatesCoverSteeringSensorNoise) {
   const auto truth = LateralErrorCoefficients(Sedan(), 80 / 3.6).Values();
   MeanSquaredZ with_replicates, without_replicates;
@@ -319,7 +311,7 @@ TEST(Identify, InputNoiseReplicatesCoverSteeringSensorNoise) {
     const IdentifiedModel with = Identify({log}, {}, o);
     o.input_noise_replicates = 0;
     const IdentifiedModel without = Identify({log}, {}, o);
-    ASSERT_EQ(with.input_noise_replicates, 4);
+    ASSERT_EQ(with.input_noise_replicates, 16);
     EXPECT_EQ(without.input_noise_replicates, 0);
     EXPECT_NEAR(with.delta_noise_std, sd, 0.1 * sd);
     const auto got = with.coefficients.Values();

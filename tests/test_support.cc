@@ -1,11 +1,14 @@
 #include "test_support.h"
 
+#include "bstune/io/output.h"
+
 #include <unistd.h>
 
 #include <sys/wait.h>
 
 #include <array>
 #include <cstdio>
+#include <stdexcept>
 
 namespace bstune::testing {
 
@@ -27,6 +30,19 @@ SimRun Simulate(Scenario scenario, bool noise) {
     run.result = run.sim->Run(&run.ws, o);
   }
   return run;
+}
+
+VehicleLog TruthVehicleLog(const std::string& maneuver, uint64_t seed, bool noise) {
+  const Maneuver m = LoadManeuver(Source("tuning/maneuvers/" + maneuver + ".json"));
+  const Simulator sim(m.scenario);
+  auto ws = sim.MakeWorkspace();
+  RunOptions o;
+  o.seed = seed;
+  o.noise = noise;
+  if (sim.Run(&ws, o).status != RunStatus::kCompleted) {
+    throw std::runtime_error(maneuver + ": the truth-vehicle run did not complete");
+  }
+  return ParseVehicleLog(ManeuverLogCsv(m, ws.trace), maneuver + ".csv");
 }
 
 std::filesystem::path TempDir(const std::string& name) {

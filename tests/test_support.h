@@ -4,6 +4,7 @@
 #include <filesystem>
 #include <string>
 
+#include "bstune/identify/log.h"
 #include "bstune/io/scenario_io.h"
 #include "bstune/sim/simulator.h"
 
@@ -24,6 +25,11 @@ struct SimRun {
   std::vector<double> Col(const std::string& name) const { return ws.trace.ColumnValues(name); }
 };
 SimRun Simulate(Scenario scenario, bool noise = true);
+
+/// A log of a shipped identification drive (tuning/maneuvers/NAME.json) on the truth vehicle, as
+/// `bstune log` writes it; a nonzero `seed` replaces the sensors' noise seed, `noise` = false
+/// turns every sensor's noise off.
+VehicleLog TruthVehicleLog(const std::string& maneuver, uint64_t seed = 0, bool noise = true);
 
 /// A fresh, empty scratch directory for one test process: TMP/bstune_test_NAME_PID.
 std::filesystem::path TempDir(const std::string& name);

@@ -172,7 +172,7 @@ struct IdentifyArgs {
   double cluster_s = 5.0;
   bool ceres_covariance = false;
   bool constant_coefficients = false;
-  int input_noise_replicates = 4;
+  int input_noise_replicates = 16;
   std::string brake_lag = "estimate";
   int threads = 1;
   bool no_plots = false;
@@ -543,8 +543,8 @@ int main(int argc, char** argv) {
       "to the logged speed");
   identify
       ->add_option("--input-noise-replicates", ident.input_noise_replicates,
-                   "repeat with a second realisation of the steering noise N times for the "
-                   "errors-in-variables share of the std (0 = off)")
+                   "re-solve N times with a second realisation of the steering noise for the "
+                   "errors-in-variables share of the std (0 = off; default 16)")
       ->check(CLI::NonNegativeNumber);
   identify->add_option(
       "--brake-lag", ident.brake_lag,

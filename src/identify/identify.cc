@@ -1272,12 +1272,16 @@ IdentifiedModel Identify(const std::vector<VehicleLog>& logs,
 
   // Input noise (errors in variables). The covariance above holds for noise on the outputs; noise
   // on a logged input enters the model itself, and its realisation moves the estimate more than
-  // the residuals show (measured: ±1.5 % on C_f from the steering sensor's 2e-4 rad on the
-  // truth-vehicle logs, against 0.35 % stated). So, when δ's sample-to-sample noise is above 1 %
-  // of its spread, the identification is repeated with a second, synthetic realisation of that
-  // noise added to δ (as in SIMEX): the replicates' covariance, plus their mean shift squared
-  // (the bias of one more unit of noise), is added to the stated covariance. The same for an
-  // excited ψ̇_des (camera noise on a curving road; added once per camera frame, as logged).
+  // the residuals show (on one truth-vehicle drive the sensors' noise moves C_f by 1.3 % std
+  // over realisations, against 0.8 % from the residuals alone). So, when δ's sample-to-sample noise
+  // is above 1 % of its spread, the final problem is solved again with a second, synthetic
+  // realisation of that noise added to δ (as in SIMEX): the replicates' covariance, plus their mean
+  // shift squared (the bias of one more unit of noise), is added to the stated covariance. The same
+  // for an excited ψ̇_des (camera noise on a curving road; added once per camera frame, as
+  // logged). 16 replicates by default: the replicates' covariance is itself an estimate, with
+  // K − 1 degrees of freedom, and with 4 the stated std was too small on average (Monte Carlo
+  // over 24 realisations of every sensor's noise on one drive: mean squared z-score 1.6; 1.1
+  // with 16).
   if (opt.input_noise_replicates >= 2 && (delta_excited || psid_excited)) {
     std::vector<double> delta_noise(logs.size(), 0.0), psid_noise(logs.size(), 0.0);
     double worst = 0.0;
@@ -1294,10 +1298,28 @@ IdentifiedModel Identify(const std::vector<VehicleLog>& logs,
       }
     }
     if (worst > 0.01) {
-      IdentifyOptions ro = opt;
-      ro.input_noise_replicates = 0;
-      ro.ceres_covariance = false;
+      // Each replicate re-solves the final problem (same segments, weights and structure) on the
+      // noisy inputs, from the main solution: the segments read the logs through `prepared`.
+      const auto main_free = theta_free;
+      const auto main_grey = theta_grey;
+      const auto main_x0s = x0s;
+      const auto main_offsets = offsets;
+      const double main_lag = lag_param;
+      auto restore = [&] {
+        theta_free = main_free;
+        theta_grey = main_grey;
+        x0s = main_x0s;
+        offsets = main_offsets;
+        lag_param = main_lag;
+      };
       const int K = opt.input_noise_replicates;
+      // A replicate starts at the main solution, a small perturbation away from its own: a few
+      // (nearly) Gauss–Newton steps reach it (measured: two steps agree with the converged
+      // replicate to 1e-3 of the replicates' spread; the trust region at its default radius
+      // took 5–16 steps).
+      ceres::Solver::Options replicate_options = so;
+      replicate_options.max_num_iterations = 2;
+      replicate_options.initial_trust_region_radius = 1e12;
       std::vector<Eigen::VectorXd> reps;
       for (int r = 0; r < K; ++r) {
         std::vector<VehicleLog> noisy = logs;
@@ -1315,17 +1337,25 @@ IdentifiedModel Identify(const std::vector<VehicleLog>& logs,
             }
           }
         }
-        const IdentifiedModel m = Identify(noisy, {}, ro);
+        for (size_t li = 0; li < noisy.size(); ++li) {
+          prepared[li] = Prepare(noisy[li], result.inputs);
+        }
+        restore();
+        ceres::Solver::Summary replicate;
+        ceres::Solve(replicate_options, &problem, &replicate);
+        if (!replicate.IsSolutionUsable()) continue;
         Eigen::VectorXd v(P);
-        const std::array<double, 11> c = m.coefficients.Values();
-        for (int i = 0; i < Pc; ++i) v(i) = grey ? m.physical[i] : c[i];
-        if (P > Pc) v(Pc) = m.inputs.brake_lag_s;
+        for (int i = 0; i < Pc; ++i) v(i) = theta[i];
+        if (P > Pc) v(Pc) = lag_param;
         if (v.allFinite()) reps.push_back(v);
       }
+      for (size_t li = 0; li < logs.size(); ++li) prepared[li] = Prepare(logs[li], result.inputs);
+      restore();
+      if (estimate_lag) lag_forces.Update();
       if (reps.size() >= 2) {
         Eigen::VectorXd mean = Eigen::VectorXd::Zero(P), hat(P);
         for (int i = 0; i < Pc; ++i) hat(i) = theta[i];
-        if (P > Pc) hat(Pc) = lag_param;
+        if (P > Pc) hat(Pc) = main_lag;
         for (const auto& v : reps) mean += v / static_cast<double>(reps.size());
         Eigen::MatrixXd add = (mean - hat) * (mean - hat).transpose();
         for (const auto& v : reps) {

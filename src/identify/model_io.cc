@@ -62,7 +62,7 @@ std::string ModelToJson(const IdentifiedModel& m, const IdentifyOptions& o) {
       {"note",
        "std: the cluster-robust (sandwich, CR3) standard deviation over clusters of "
        "consecutive segments, never below std_white, the white-residual s^2 (J^T J)^-1 one; "
-       "with input_noise_replicates > 0 it also holds the spread of identifications repeated "
+       "with input_noise_replicates > 0 it also holds the spread of the final solve repeated "
        "with a second realisation of the steering sensor's noise"}};
   if (m.mode == IdentifyMode::kGreyBox) {
     const char* names[] = {"Cf", "Cr", "Iz"};
@@ -146,8 +146,8 @@ std::string ModelReportMarkdown(const IdentifiedModel& m, const IdentifyOptions&
             : "std: white residuals (too few clusters for the robust one).\n\n")
     << (m.input_noise_replicates > 0
             ? "It includes the spread of " + std::to_string(m.input_noise_replicates) +
-                  " identifications repeated with a second realisation of the steering "
-                  "sensor's noise (δ noise std " +
+                  " re-solves with a second realisation of the steering sensor's noise "
+                  "added (δ noise std " +
                   Fmt(m.delta_noise_std, "%.3g") + " rad; errors in variables).\n\n"
             : std::string())
     << "| coefficient | value | std | relative std | std (white) |\n|---|---|---|---|---|\n";

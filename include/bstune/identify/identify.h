@@ -55,11 +55,11 @@ struct IdentifyOptions {
   /// Also compute the white-residual covariance with ceres::Covariance (sparse QR, SVD
   /// fallback) instead of the Schur complement; slower, the reference for the fast path.
   bool ceres_covariance = false;
-  /// Replicates of the identification with a second realisation of the steering sensor's noise
-  /// added to δ (and of the camera's to an excited ψ̇_des), whose spread (and mean shift) joins
-  /// the stated covariance when that noise is above 1 % of the input's spread (errors in
-  /// variables); 0 or 1 = off.
-  int input_noise_replicates = 4;
+  /// Replicates of the final solve (two Gauss–Newton steps from the solution) with a second
+  /// realisation of the steering sensor's noise added to δ (and of the camera's to an excited
+  /// ψ̇_des), whose spread (and mean shift) joins the stated covariance when that noise is above
+  /// 1 % of the input's spread (errors in variables); 0 or 1 = off.
+  int input_noise_replicates = 16;
   int max_iterations = 200;
   int num_threads = 1;
   bool IsValid(std::string* error) const;
