@@ -1,13 +1,15 @@
 // Identification speed against log length: noise-free logs of the linear lateral model at 100 Hz
 // (δ sines, F_bs pulses), free mode, one thread; BM_IdentifyFreeBrakeLag also estimates the
-// brake lag (`bstune identify`'s default) on logs whose brakes lag by 80 ms. The log is built
-// outside the timed loop.
+// brake lag (`bstune identify`'s default) on logs whose brakes lag by 80 ms;
+// BM_IdentifyFreeNoisy adds white sensor noise (δ 2e-4 rad, e₁ … e₄ 0.01 m, 0.005 m/s, 0.5 mrad,
+// 1 mrad/s), so the 16 input-noise replicates run too. The log is built outside the timed loop.
 #include <benchmark/benchmark.h>
 
 #include <cmath>
 #include <string>
 
 #include "bstune/identify/identify.h"
+#include "bstune/sim/rng.h"
 #include "bstune/vehicle/vehicle.h"
 
 namespace {
@@ -78,5 +80,25 @@ void BM_IdentifyFreeBrakeLag(benchmark::State& state) {
   state.counters["samples"] = static_cast<double>(log.size());
 }
 BENCHMARK(BM_IdentifyFreeBrakeLag)->Arg(60)->Arg(600)->Unit(benchmark::kSecond)->Iterations(1);
+
+void BM_IdentifyFreeNoisy(benchmark::State& state) {
+  VehicleLog log = SyntheticLog(static_cast<double>(state.range(0)), 0.08);
+  Rng rng(7);
+  for (double& d : log.delta) d += 2e-4 * rng.Normal();
+  const double sd[4] = {0.01, 0.005, 5e-4, 1e-3};
+  for (int i = 0; i < 4; ++i) {
+    for (double& e : log.e[i]) e += sd[i] * rng.Normal();
+  }
+  IdentifyOptions o;
+  o.estimate_offsets = false;
+  o.estimate_brake_lag = true;
+  for (auto _ : state) {
+    const IdentifiedModel m = Identify({log}, {}, o);
+    benchmark::DoNotOptimize(m.coefficients.a22);
+    state.counters["replicates"] = m.input_noise_replicates;
+  }
+  state.counters["samples"] = static_cast<double>(log.size());
+}
+BENCHMARK(BM_IdentifyFreeNoisy)->Arg(60)->Arg(600)->Unit(benchmark::kSecond)->Iterations(1);
 
 }  // namespace

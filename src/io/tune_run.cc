@@ -13,7 +13,8 @@ namespace {
 std::string Percent(double better, double worse) {
   if (!(worse > 0.0) || !std::isfinite(better) || !std::isfinite(worse)) return "n/a";
   char b[32];
-  std::snprintf(b, sizeof b, "%.1f %%", 100.0 * (1.0 - better / worse));
+  const double change = 100.0 * (1.0 - better / worse);
+  std::snprintf(b, sizeof b, "%.1f %% %s", std::abs(change), change >= 0.0 ? "lower" : "higher");
   return b;
 }
 
@@ -122,7 +123,7 @@ TuneRunResult RunTuneJob(const TuneJob& job, const std::filesystem::path& gains_
     message("  tuned vs " + result.compare[i].name + ": cost " +
             std::to_string(result.compare[i].cost.total) + " -> " +
             std::to_string(s.best_cost.total) + " (" +
-            Percent(s.best_cost.total, result.compare[i].cost.total) + " lower)");
+            Percent(s.best_cost.total, result.compare[i].cost.total) + ")");
   }
 
   // Pareto sweep: a local tuning per weight of the traded term, warm-started from the previous.
@@ -179,7 +180,7 @@ TuneRunResult RunTuneJob(const TuneJob& job, const std::filesystem::path& gains_
       message("  validation (" + std::to_string(job.validation.runs()) + " runs): " +
               result.validation[i].name + " " + std::to_string(result.validation[i].cost.total) +
               " -> tuned " + std::to_string(tuned) + " (" +
-              Percent(tuned, result.validation[i].cost.total) + " lower)");
+              Percent(tuned, result.validation[i].cost.total) + ")");
     }
   }
 

@@ -239,7 +239,8 @@ std::string TuneSummary::BriefReport() const {
   o << "termination: " << termination << ", " << evaluations << " evaluations in "
     << time_in_seconds << " s; cost " << start_cost.total << " (start) -> " << best_cost.total;
   if (start_cost.total > 0.0 && std::isfinite(start_cost.total)) {
-    o << " (" << 100.0 * (1.0 - best_cost.total / start_cost.total) << " % lower)";
+    const double change = 100.0 * (1.0 - best_cost.total / start_cost.total);
+    o << " (" << std::abs(change) << (change >= 0.0 ? " % lower)" : " % higher)");
   }
   return o.str();
 }
