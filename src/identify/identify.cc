@@ -951,6 +951,23 @@ IdentifiedModel Identify(const std::vector<VehicleLog>& logs,
     return po;
   };
   std::vector<std::vector<std::array<double, 4>>> x0s(logs.size());
+  // Everything a solve changes, to try something (the model without lag, a replicate) and go
+  // back.
+  struct Solution {
+    std::array<double, kNumCoefficients> free;
+    std::array<double, 3> grey;
+    std::vector<std::vector<std::array<double, 4>>> x0s;
+    std::vector<std::array<double, 2>> offsets;
+    double lag;
+  };
+  auto save = [&] { return Solution{theta_free, theta_grey, x0s, offsets, lag_param}; };
+  auto restore = [&](const Solution& s) {
+    theta_free = s.free;
+    theta_grey = s.grey;
+    x0s = s.x0s;
+    offsets = s.offsets;
+    lag_param = s.lag;
+  };
   // Weights: pass 1 scales each output by its spread over the logs; pass 2 by the RMS of its own
   // residuals after pass 1 (maximum likelihood with an unknown variance per output), which also
   // covers correlated sensor errors and model mismatch that a noise estimate would miss.
@@ -1098,11 +1115,7 @@ IdentifiedModel Identify(const std::vector<VehicleLog>& logs,
     // not the model without one), so the model without lag is fitted too, from the same point
     // and with the same weights, and kept when it fits at least as well.
     if (estimate_lag && lag_param < max_step) {
-      const auto saved_free = theta_free;
-      const auto saved_grey = theta_grey;
-      const auto saved_x0s = x0s;
-      const auto saved_offsets = offsets;
-      const double saved_lag = lag_param;
+      const Solution with_lag = save();
       const double lag_cost = summary.final_cost;
       estimate_lag = false;
       P = Pc;
@@ -1120,11 +1133,8 @@ IdentifiedModel Identify(const std::vector<VehicleLog>& logs,
             "estimated below the sample period; the model without lag fits at least as well "
             "and was kept";
       } else {
-        theta_free = saved_free;
-        theta_grey = saved_grey;
-        x0s = saved_x0s;
-        offsets = saved_offsets;
-        lag_param = saved_lag;
+        restore(with_lag);
+        result.inputs.brake_lag_s = lag_param;
         estimate_lag = true;
         P = Pc + 1;
       }
@@ -1300,18 +1310,7 @@ IdentifiedModel Identify(const std::vector<VehicleLog>& logs,
     if (worst > 0.01) {
       // Each replicate re-solves the final problem (same segments, weights and structure) on the
       // noisy inputs, from the main solution: the segments read the logs through `prepared`.
-      const auto main_free = theta_free;
-      const auto main_grey = theta_grey;
-      const auto main_x0s = x0s;
-      const auto main_offsets = offsets;
-      const double main_lag = lag_param;
-      auto restore = [&] {
-        theta_free = main_free;
-        theta_grey = main_grey;
-        x0s = main_x0s;
-        offsets = main_offsets;
-        lag_param = main_lag;
-      };
+      const Solution main = save();
       const int K = opt.input_noise_replicates;
       // A replicate starts at the main solution, a small perturbation away from its own: a few
       // (nearly) Gauss–Newton steps reach it (measured: two steps agree with the converged
@@ -1340,7 +1339,7 @@ IdentifiedModel Identify(const std::vector<VehicleLog>& logs,
         for (size_t li = 0; li < noisy.size(); ++li) {
           prepared[li] = Prepare(noisy[li], result.inputs);
         }
-        restore();
+        restore(main);
         ceres::Solver::Summary replicate;
         ceres::Solve(replicate_options, &problem, &replicate);
         if (!replicate.IsSolutionUsable()) continue;
@@ -1350,12 +1349,12 @@ IdentifiedModel Identify(const std::vector<VehicleLog>& logs,
         if (v.allFinite()) reps.push_back(v);
       }
       for (size_t li = 0; li < logs.size(); ++li) prepared[li] = Prepare(logs[li], result.inputs);
-      restore();
+      restore(main);
       if (estimate_lag) lag_forces.Update();
       if (reps.size() >= 2) {
         Eigen::VectorXd mean = Eigen::VectorXd::Zero(P), hat(P);
         for (int i = 0; i < Pc; ++i) hat(i) = theta[i];
-        if (P > Pc) hat(Pc) = main_lag;
+        if (P > Pc) hat(Pc) = main.lag;
         for (const auto& v : reps) mean += v / static_cast<double>(reps.size());
         Eigen::MatrixXd add = (mean - hat) * (mean - hat).transpose();
         for (const auto& v : reps) {
