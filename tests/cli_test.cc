@@ -337,6 +337,10 @@ TEST(Cli, PipelineRunsEndToEndOnTheShortenedConfiguration) {
   EXPECT_NE(metrics.find("proposed_tuned,"), std::string::npos);
   const auto model = nlohmann::json::parse(ReadFile(out / "model" / "model.json"));
   EXPECT_NEAR(model["physical"]["Cf"].get<double>(), 160000.0, 0.05 * 160000.0);
+  // The pipeline estimates the brake lag (the truth vehicle's is 80 ms) and reports it.
+  EXPECT_TRUE(model["brake_lag"]["estimated"].get<bool>());
+  EXPECT_NEAR(model["brake_lag_s"].get<double>(), 0.08, 0.016);
+  EXPECT_NE(report.find("| brake lag [ms] |"), std::string::npos) << report;
 }
 
 TEST(Cli, BenchWritesMetricsReportAndPlots) {

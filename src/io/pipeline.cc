@@ -121,6 +121,11 @@ PipelineResult RunPipeline(const std::filesystem::path& dir, const PipelineOptio
            << Fixed(model.physical_std[i]) << " | " << Fixed(truth[i], "%.6g") << " | "
            << Fixed(100 * (model.physical[i] / truth[i] - 1), "%+.2f %%") << " |\n";
   }
+  const double lag = model.inputs.brake_lag_s, lag_truth = io.vehicle->brake_lag_s;
+  report << "| brake lag [ms] | " << Fixed(1e3 * lag, "%.4g") << " | "
+         << (model.brake_lag_estimated ? Fixed(1e3 * model.brake_lag_std) : std::string("fixed"))
+         << " | " << Fixed(1e3 * lag_truth, "%.4g") << " | "
+         << Fixed(100 * (lag / lag_truth - 1), "%+.2f %%") << " |\n";
   for (const std::string& p : fit_plots) report << "\n![" << p << "](model/" << p << ")\n";
   for (const std::string& w : model.warnings) report << "\n- warning: " << w;
   report << "\n";
