@@ -1317,7 +1317,7 @@ IdentifiedModel Identify(const std::vector<VehicleLog>& logs,
     if (worst > 0.01) {
       // Each replicate re-solves the final problem (same segments, weights and structure) on the
       // noisy inputs, from the main solution: the segments read the logs through `prepared`.
-      const Solution main = save();
+      const Solution estimate = save();
       const int K = opt.input_noise_replicates;
       // A replicate starts at the main solution, a small perturbation away from its own: a few
       // (nearly) Gauss–Newton steps reach it (measured: two steps agree with the converged
@@ -1346,7 +1346,7 @@ IdentifiedModel Identify(const std::vector<VehicleLog>& logs,
         for (size_t li = 0; li < noisy.size(); ++li) {
           prepared[li] = Prepare(noisy[li], result.inputs);
         }
-        restore(main);
+        restore(estimate);
         ceres::Solver::Summary replicate;
         ceres::Solve(replicate_options, &problem, &replicate);
         if (!replicate.IsSolutionUsable()) continue;
@@ -1356,12 +1356,12 @@ IdentifiedModel Identify(const std::vector<VehicleLog>& logs,
         if (v.allFinite()) reps.push_back(v);
       }
       for (size_t li = 0; li < logs.size(); ++li) prepared[li] = Prepare(logs[li], result.inputs);
-      restore(main);
+      restore(estimate);
       if (estimate_lag) lag_forces.Update();
       if (reps.size() >= 2) {
         Eigen::VectorXd mean = Eigen::VectorXd::Zero(P), hat(P);
         for (int i = 0; i < Pc; ++i) hat(i) = theta[i];
-        if (P > Pc) hat(Pc) = main.lag;
+        if (P > Pc) hat(Pc) = estimate.lag;
         for (const auto& v : reps) mean += v / static_cast<double>(reps.size());
         Eigen::MatrixXd add = (mean - hat) * (mean - hat).transpose();
         for (const auto& v : reps) {
