@@ -50,15 +50,21 @@ VehicleLog SyntheticLog(double duration_s, double brake_lag_s = 0.0) {
   return log;
 }
 
-void BM_IdentifyFree(benchmark::State& state) {
-  const VehicleLog log = SyntheticLog(static_cast<double>(state.range(0)));
+// The timed loop: one free-mode identification of `log` (no offsets) per iteration.
+void TimeIdentify(benchmark::State& state, const VehicleLog& log, bool estimate_brake_lag) {
   IdentifyOptions o;
   o.estimate_offsets = false;
+  o.estimate_brake_lag = estimate_brake_lag;
   for (auto _ : state) {
     const IdentifiedModel m = Identify({log}, {}, o);
     benchmark::DoNotOptimize(m.coefficients.a22);
+    state.counters["replicates"] = m.input_noise_replicates;
   }
   state.counters["samples"] = static_cast<double>(log.size());
+}
+
+void BM_IdentifyFree(benchmark::State& state) {
+  TimeIdentify(state, SyntheticLog(static_cast<double>(state.range(0))), false);
 }
 BENCHMARK(BM_IdentifyFree)
     ->Arg(60)
@@ -69,15 +75,7 @@ BENCHMARK(BM_IdentifyFree)
     ->Iterations(1);
 
 void BM_IdentifyFreeBrakeLag(benchmark::State& state) {
-  const VehicleLog log = SyntheticLog(static_cast<double>(state.range(0)), 0.08);
-  IdentifyOptions o;
-  o.estimate_offsets = false;
-  o.estimate_brake_lag = true;
-  for (auto _ : state) {
-    const IdentifiedModel m = Identify({log}, {}, o);
-    benchmark::DoNotOptimize(m.coefficients.a22);
-  }
-  state.counters["samples"] = static_cast<double>(log.size());
+  TimeIdentify(state, SyntheticLog(static_cast<double>(state.range(0)), 0.08), true);
 }
 BENCHMARK(BM_IdentifyFreeBrakeLag)->Arg(60)->Arg(600)->Unit(benchmark::kSecond)->Iterations(1);
 
@@ -89,15 +87,7 @@ void BM_IdentifyFreeNoisy(benchmark::State& state) {
   for (int i = 0; i < 4; ++i) {
     for (double& e : log.e[i]) e += sd[i] * rng.Normal();
   }
-  IdentifyOptions o;
-  o.estimate_offsets = false;
-  o.estimate_brake_lag = true;
-  for (auto _ : state) {
-    const IdentifiedModel m = Identify({log}, {}, o);
-    benchmark::DoNotOptimize(m.coefficients.a22);
-    state.counters["replicates"] = m.input_noise_replicates;
-  }
-  state.counters["samples"] = static_cast<double>(log.size());
+  TimeIdentify(state, log, true);
 }
 BENCHMARK(BM_IdentifyFreeNoisy)->Arg(60)->Arg(600)->Unit(benchmark::kSecond)->Iterations(1);
 

@@ -243,11 +243,11 @@ int RunIdentify(const IdentifyArgs& args) {
       std::printf("  %-5s %12.6g  +- %s\n", LateralCoefficients::kNames[i], v[i],
                   model.identifiable[i] ? Fmt(model.std[i]).c_str() : "not identifiable");
     }
-    std::printf("  brake lag %.4g s%s\n", model.inputs.brake_lag_s,
-                !model.brake_lag_estimated
-                    ? (model.brake_lag_note.empty() ? " (fixed)"
-                                                    : (" (" + model.brake_lag_note + ")").c_str())
-                    : ("  +- " + Fmt(model.brake_lag_std) + " (estimated)").c_str());
+    const std::string lag_how = model.brake_lag_estimated
+                                    ? "  +- " + Fmt(model.brake_lag_std) + " (estimated)"
+                                : model.brake_lag_note.empty() ? std::string(" (fixed)")
+                                                               : " (" + model.brake_lag_note + ")";
+    std::printf("  brake lag %.4g s%s\n", model.inputs.brake_lag_s, lag_how.c_str());
     for (const LogFit& f : model.fits) {
       std::printf("  fit %-11s %s: e1 %.1f%% e2 %.1f%% e3 %.1f%% e4 %.1f%%\n",
                   f.validation ? "validation" : "estimation", f.path.c_str(), f.fit_percent[0],

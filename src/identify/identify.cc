@@ -813,7 +813,6 @@ IdentifiedModel Identify(const std::vector<VehicleLog>& logs,
   IdentifiedModel result;
   result.mode = opt.mode;
   result.inputs.brake_lag_s = opt.brake_lag_s;
-  result.brake_lag_std = kNaN;
   const bool grey = opt.mode == IdentifyMode::kGreyBox;
   result.inputs.follow_speed = grey || opt.follow_speed;
 
@@ -1327,19 +1326,22 @@ IdentifiedModel Identify(const std::vector<VehicleLog>& logs,
       replicate_options.max_num_iterations = 2;
       replicate_options.initial_trust_region_radius = 1e12;
       std::vector<Eigen::VectorXd> reps;
+      std::vector<VehicleLog> noisy = logs;  // each replicate rewrites only δ and ψ̇_des
       for (int r = 0; r < K; ++r) {
-        std::vector<VehicleLog> noisy = logs;
         Rng rng(0x51e7ULL + static_cast<uint64_t>(r));
         for (size_t li = 0; li < noisy.size(); ++li) {
           if (delta_noise[li] > 0.0) {
-            for (double& d : noisy[li].delta) d += delta_noise[li] * rng.Normal();
+            const std::vector<double>& logged = logs[li].delta;
+            for (size_t k = 0; k < logged.size(); ++k) {
+              noisy[li].delta[k] = logged[k] + delta_noise[li] * rng.Normal();
+            }
           }
           if (psid_noise[li] > 0.0) {
             const std::vector<double>& logged = logs[li].psi_dot_des;
             double n = 0.0;
             for (size_t k = 0; k < logged.size(); ++k) {
               if (k == 0 || logged[k] != logged[k - 1]) n = psid_noise[li] * rng.Normal();
-              noisy[li].psi_dot_des[k] += n;
+              noisy[li].psi_dot_des[k] = logged[k] + n;
             }
           }
         }

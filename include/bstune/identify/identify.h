@@ -15,6 +15,7 @@
 #pragma once
 
 #include <array>
+#include <limits>
 #include <optional>
 #include <string>
 #include <vector>
@@ -121,7 +122,7 @@ struct IdentifiedModel {
   /// The brake lag (inputs.brake_lag_s) was estimated; its std [s] (NaN: fixed, not
   /// identifiable, or the model without lag was kept).
   bool brake_lag_estimated = false;
-  double brake_lag_std = 0.0;
+  double brake_lag_std = std::numeric_limits<double>::quiet_NaN();
   std::string brake_lag_note;  ///< why an estimated lag is 0 (the model without lag was kept)
   std::vector<LogFit> fits;
   double aic = 0.0;
