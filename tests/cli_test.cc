@@ -1,6 +1,7 @@
 // End-to-end tests of the `bstune` binary and of the repository's set-up files.
 #include <gtest/gtest.h>
 
+#include <chrono>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
@@ -365,6 +366,100 @@ TEST(Cli, BenchWritesMetricsReportAndPlots) {
   for (const char* f : {"report.md", "nominal.png", "distribution.png"}) {
     EXPECT_TRUE(fs::exists(dir / "out" / f)) << f << log;
   }
+}
+
+// A word for the test's own shell: single-quoted, with ' written as '\''.
+std::string ShellQuote(const std::string& s) {
+  std::string q = "'";
+  for (char c : s) q += c == '\'' ? std::string("'\\''") : std::string(1, c);
+  return q + "'";
+}
+
+// A file name never reaches gnuplot or a shell as code: a name built to break out of a quoted
+// string and run a command runs nothing, and an ordinary name with a quote gets its plots.
+TEST(Cli, FileNamesCannotRunCommandsThroughGnuplot) {
+  const fs::path dir = TempDir("injection");
+  const std::string hostile = "x';system 'touch PWNED';print '`touch PWNED2`$(touch PWNED3)";
+  const std::vector<std::string> names = {hostile + ".csv", "bob's drive.csv"};
+  for (const std::string& name : names) {
+    fs::copy_file(Source("data/ident_80kph.csv"), dir / name);
+  }
+  std::string log;
+  for (const std::string& name : names) {
+    const fs::path model = dir / (name.substr(0, name.size() - 4) + " model.json");
+    ASSERT_EQ(RunCommand("cd " + ShellQuote(dir.string()) + " && " + Cli() + " identify " +
+                             ShellQuote((dir / name).string()) + " --mode grey-box --vehicle " +
+                             Source("tuning/vehicles/c_class_sedan.json") +
+                             " --input-noise-replicates 0 -q --out " + ShellQuote(model.string()),
+                         &log),
+              0)
+        << log;
+    EXPECT_EQ(log.find("plots skipped"), std::string::npos) << log;
+    const std::string stem = model.stem().string() + "_" + fs::path(name).stem().string();
+    EXPECT_GT(fs::exists(dir / (stem + ".png")) ? fs::file_size(dir / (stem + ".png")) : 0u, 5000u)
+        << stem;
+  }
+  for (const char* pwned : {"PWNED", "PWNED2", "PWNED3"}) {
+    EXPECT_FALSE(fs::exists(dir / pwned)) << pwned;
+    EXPECT_FALSE(fs::exists(fs::current_path() / pwned)) << pwned;
+  }
+  for (const auto& entry : fs::directory_iterator(dir)) {
+    EXPECT_EQ(entry.path().string().find(".tmp"), std::string::npos) << entry.path();
+  }
+}
+
+// Outputs go to regular files only: a device or a FIFO at the output path is refused before any
+// work and stays what it was; a symbolic link is written through (the link stays, its target
+// gets the file); an output path that is a directory or lies under a file is refused at once.
+TEST(Cli, OutputsAreWrittenOnlyToRegularFiles) {
+  const fs::path dir = TempDir("outputs");
+  std::string log;
+  const std::string log_cmd =
+      Cli() + " log " + Source("tuning/maneuvers/paper_lane_change_80kph.json") + " -q --out ";
+  // A character device (as root, rename would have replaced /dev/null with a regular file).
+  EXPECT_EQ(RunCommand(log_cmd + "/dev/null", &log), 2) << log;
+  EXPECT_NE(log.find("/dev/null: is a character device"), std::string::npos) << log;
+  EXPECT_TRUE(fs::is_character_file("/dev/null"));
+  // A FIFO.
+  const fs::path fifo = dir / "fifo.csv";
+  ASSERT_EQ(RunCommand("mkfifo '" + fifo.string() + "'", &log), 0) << log;
+  EXPECT_EQ(RunCommand(log_cmd + fifo.string(), &log), 2) << log;
+  EXPECT_NE(log.find("is a FIFO"), std::string::npos) << log;
+  EXPECT_TRUE(fs::is_fifo(fifo));
+  // A symbolic link: written through to its target.
+  const fs::path target = dir / "target.csv", link = dir / "link.csv";
+  std::ofstream(target) << "old\n";
+  fs::create_symlink(target, link);
+  ASSERT_EQ(RunCommand(log_cmd + link.string(), &log), 0) << log;
+  EXPECT_TRUE(fs::is_symlink(link));
+  EXPECT_NE(ReadFile(target).find("t,vx,delta"), std::string::npos);
+  // A directory, and a path under a regular file.
+  fs::create_directories(dir / "adir");
+  EXPECT_EQ(RunCommand(log_cmd + (dir / "adir").string(), &log), 2) << log;
+  EXPECT_NE(log.find("is a directory"), std::string::npos) << log;
+  EXPECT_EQ(RunCommand(log_cmd + (target / "x.csv").string(), &log), 2) << log;
+  EXPECT_NE(log.find("is not a directory"), std::string::npos) << log;
+}
+
+// An unwritable output is found before the work, not after it: a long tuning job whose GAINS.json
+// path is a directory fails at once, and writes nothing beside it.
+TEST(Cli, TuneChecksItsOutputsBeforeTheFirstEvaluation) {
+  const fs::path dir = TempDir("tune_out");
+  const fs::path job = WriteSmallJob(dir, 100000, 0);
+  fs::create_directories(dir / "g.json");
+  std::string log;
+  const auto t0 = std::chrono::steady_clock::now();
+  EXPECT_EQ(
+      RunCommand(Cli() + " tune " + job.string() + " --out " + (dir / "g.json").string(), &log), 2)
+      << log;
+  EXPECT_LT(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(), 60.0);
+  EXPECT_NE(log.find("g.json: is a directory"), std::string::npos) << log;
+  EXPECT_EQ(log.find("eval "), std::string::npos) << log;
+  EXPECT_FALSE(fs::exists(dir / "g_history.csv"));
+  // Under a read-only file system (root writes through directory permissions).
+  EXPECT_EQ(RunCommand(Cli() + " tune " + job.string() + " --out /proc/bstune_gains.json", &log), 2)
+      << log;
+  EXPECT_NE(log.find("/proc"), std::string::npos) << log;
 }
 
 TEST(Cli, HelpDescribesSimulate) {

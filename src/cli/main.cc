@@ -59,13 +59,21 @@ int RunSimulate(const SimulateArgs& args) {
         args.gains.empty() ? args.scenario : args.gains + " / " + args.scenario;
     throw ConfigError(origin + ": " + e.what());
   }
+  // Every output location, before the run.
+  const std::filesystem::path out(args.out);
+  CheckOutputDirectory(out);
+  for (const char* f :
+       {"trace.csv", "summary.json", "trace_no_dbc.csv", "fig1_disturbances.png", "fig2_s1_s2.png",
+        "fig3_tracking.png", "fig4_states.png", "fig5_input.png", "fig7_steering.png",
+        "fig8_offset_and_input.png", "fig9_disturbances.png"}) {
+    CheckOutputFile(out / f);
+  }
   Simulator::Workspace ws = sim->MakeWorkspace();
   const auto start = std::chrono::steady_clock::now();
   const RunResult result = sim->Evaluate(&ws, /*record_trace=*/true);
   const double elapsed =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
 
-  const std::filesystem::path out(args.out);
   WriteFileAtomic(out / "trace.csv", TraceToCsv(ws.trace));
   WriteFileAtomic(out / "summary.json", SummaryJson(*sim, result, scenario.sensors.seed));
   // On the vehicle, the same run without DBC (the paper's case 2) for Fig. 8.
@@ -140,6 +148,7 @@ int RunLog(const LogArgs& args) {
   using namespace bstune;
   Maneuver maneuver = LoadManeuver(args.maneuver);
   if (args.seed != 0) maneuver.scenario.sensors.seed = args.seed;
+  CheckOutputFile(args.out);
   const Simulator sim(maneuver.scenario);
   Simulator::Workspace ws = sim.MakeWorkspace();
   const RunResult result = sim.Run(&ws, RunOptions{});
@@ -211,6 +220,21 @@ int RunIdentify(const IdentifyArgs& args) {
   std::vector<VehicleLog> logs, validation;
   for (const std::string& p : args.logs) logs.push_back(ReadVehicleLog(p));
   for (const std::string& p : args.validate) validation.push_back(ReadVehicleLog(p));
+  // Every output location, before the work.
+  {
+    const std::filesystem::path out(args.out);
+    const std::filesystem::path dir = out.has_parent_path() ? out.parent_path() : ".";
+    CheckOutputFile(out);
+    CheckOutputFile(dir / (out.stem().string() + "_report.md"));
+    if (!args.no_plots) {
+      for (const VehicleLog& l : validation.empty() ? logs : validation) {
+        const std::string name =
+            out.stem().string() + "_" + std::filesystem::path(l.path).stem().string();
+        CheckOutputFile(dir / (name + ".csv"));
+        CheckOutputFile(dir / (name + ".png"));
+      }
+    }
+  }
   if (!args.quiet) {
     std::fprintf(stderr, "identify: %zu estimation log(s), %zu validation log(s), %s mode ...\n",
                  logs.size(), validation.size(), args.mode.c_str());

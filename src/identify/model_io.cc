@@ -241,11 +241,12 @@ std::vector<std::string> PlotModelFits(const std::filesystem::path& dir, const s
     }
     WriteFileAtomic(dir / (name + ".csv"), csv);
     const std::string png = name + ".png";
-    gp << "set output '" << png << ".tmp'\nset multiplot layout 4,1 title '" << name
-       << ": measured against simulated' noenhanced\n";
+    gp << "set output " << GnuplotQuote(png + ".tmp") << "\nset multiplot layout 4,1 title "
+       << GnuplotQuote(name + ": measured against simulated") << " noenhanced\n";
     const char* units[] = {"e_1 [m]", "e_2 [m/s]", "e_3 [rad]", "e_4 [rad/s]"};
     for (int i = 0; i < 4; ++i) {
-      gp << "set ylabel '" << units[i] << "'\nplot '" << name << ".csv' every ::1 using 1:" << i + 2
+      gp << "set ylabel '" << units[i] << "'\nplot " << GnuplotQuote(name + ".csv")
+         << " every ::1 using 1:" << i + 2
          << " with lines lw 1 title 'measured', '' every ::1 using 1:" << i + 6
          << " with lines lw 2 dt 2 title 'simulated'\n";
     }

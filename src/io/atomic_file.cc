@@ -1,5 +1,7 @@
 #include "bstune/io/atomic_file.h"
 
+#include <fcntl.h>
+#include <sys/stat.h>
 #include <unistd.h>
 
 #include <atomic>
@@ -9,45 +11,189 @@
 #include <sstream>
 #include <stdexcept>
 
+#include "bstune/common.h"
+
 namespace bstune {
 
-std::filesystem::path TemporaryPathFor(const std::filesystem::path& path) {
+namespace fs = std::filesystem;
+
+namespace {
+
+[[noreturn]] void Fail(const fs::path& path, const std::string& why) {
+  throw std::runtime_error(path.string() + ": " + why);
+}
+
+// The pre-flight checks report user input (an output path) as such.
+template <class F>
+void AsConfigError(F&& check) {
+  try {
+    check();
+  } catch (const ConfigError&) {
+    throw;
+  } catch (const std::exception& e) {
+    throw ConfigError(e.what());
+  }
+}
+
+// What stands at a path, for messages; empty for a regular file or nothing.
+std::string NotRegular(const fs::file_status& s) {
+  switch (s.type()) {
+    case fs::file_type::not_found:
+    case fs::file_type::regular:
+      return "";
+    case fs::file_type::directory:
+      return "is a directory";
+    case fs::file_type::character:
+      return "is a character device";
+    case fs::file_type::block:
+      return "is a block device";
+    case fs::file_type::fifo:
+      return "is a FIFO";
+    case fs::file_type::socket:
+      return "is a socket";
+    default:
+      return "is not a regular file";
+  }
+}
+
+// Refuses an output path where a directory, device, FIFO or socket stands (`target` is what a
+// link at `path` points to).
+void RequireRegularOrAbsent(const fs::path& path, const fs::path& target,
+                            const fs::file_status& status) {
+  const std::string what = NotRegular(status);
+  if (what.empty()) return;
+  Fail(path, what + (target == path ? "" : " (the link's target " + target.string() + ")") +
+                 "; bstune writes outputs only to regular files");
+}
+
+// A writable directory: creates and removes a probe file in it (access() says yes to root on a
+// read-only file system).
+void ProbeWritable(const fs::path& dir) {
+  const fs::path probe = TemporaryPathFor(dir / ".bstune_probe");
+  const int fd = ::open(probe.c_str(), O_WRONLY | O_CREAT | O_EXCL | O_NOFOLLOW | O_CLOEXEC, 0600);
+  if (fd < 0) Fail(dir, std::string("cannot write in this directory: ") + std::strerror(errno));
+  ::close(fd);
+  ::unlink(probe.c_str());
+}
+
+// The nearest existing ancestor of a directory that does not exist yet (which must be a
+// directory, or creating `dir` fails).
+void CheckCreatable(const fs::path& dir) {
+  fs::path existing = dir;
+  std::error_code ec;
+  while (!existing.empty() && !fs::exists(fs::symlink_status(existing, ec))) {
+    existing = existing.parent_path();
+  }
+  if (existing.empty()) existing = ".";
+  if (!fs::is_directory(existing, ec)) {
+    Fail(dir, "cannot be created: " + existing.string() + " is not a directory");
+  }
+  ProbeWritable(existing);
+}
+
+}  // namespace
+
+fs::path TemporaryPathFor(const fs::path& path) {
   static std::atomic<unsigned> counter{0};
-  std::filesystem::path tmp = path;
+  fs::path tmp = path;
   tmp += ".tmp." + std::to_string(::getpid()) + "." + std::to_string(counter++);
   return tmp;
 }
 
-void WriteFileAtomic(const std::filesystem::path& path, const std::string& contents) {
-  if (path.has_parent_path()) {
-    std::error_code ec;
-    std::filesystem::create_directories(path.parent_path(), ec);
-    if (ec) {
-      throw std::runtime_error(path.parent_path().string() +
-                               ": cannot create directory: " + ec.message());
-    }
-  }
-  const std::filesystem::path tmp = TemporaryPathFor(path);
-  {
-    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
-    if (!out)
-      throw std::runtime_error(tmp.string() + ": cannot open for writing: " + std::strerror(errno));
-    out.write(contents.data(), static_cast<std::streamsize>(contents.size()));
-    out.flush();
-    if (!out) {
-      std::filesystem::remove(tmp);
-      throw std::runtime_error(path.string() + ": write failed");
-    }
-  }
+fs::path ResolveOutputPath(const fs::path& path) {
+  fs::path target = path;
   std::error_code ec;
-  std::filesystem::rename(tmp, path, ec);
-  if (ec) {
-    std::filesystem::remove(tmp);
-    throw std::runtime_error(path.string() + ": cannot rename into place: " + ec.message());
+  // Follow a chain of links (bounded: a loop is an error).
+  for (int depth = 0; fs::is_symlink(fs::symlink_status(target, ec)); ++depth) {
+    if (depth >= 40) Fail(path, "too many levels of symbolic links");
+    const fs::path link = fs::read_symlink(target, ec);
+    if (ec) Fail(path, "cannot read the symbolic link: " + ec.message());
+    target = link.is_absolute() ? link : target.parent_path() / link;
+  }
+  return target;
+}
+
+namespace {
+
+void CheckOutputFileOrThrow(const fs::path& path) {
+  if (path.empty()) throw std::runtime_error("an output path is empty");
+  const fs::path target = ResolveOutputPath(path);
+  std::error_code ec;
+  RequireRegularOrAbsent(path, target, fs::status(target, ec));
+  const fs::path dir = target.has_parent_path() ? target.parent_path() : fs::path(".");
+  if (fs::is_directory(dir, ec)) {
+    ProbeWritable(dir);
+  } else {
+    CheckCreatable(dir);
   }
 }
 
-std::string ReadFile(const std::filesystem::path& path) {
+void CheckOutputDirectoryOrThrow(const fs::path& dir) {
+  if (dir.empty()) throw std::runtime_error("an output directory is empty");
+  std::error_code ec;
+  const fs::file_status s = fs::status(dir, ec);
+  if (fs::is_directory(s)) {
+    ProbeWritable(dir);
+    return;
+  }
+  if (fs::exists(s)) Fail(dir, "is not a directory");
+  CheckCreatable(dir);
+  fs::create_directories(dir, ec);
+  if (ec) Fail(dir, "cannot create the directory: " + ec.message());
+}
+
+}  // namespace
+
+void CheckOutputFile(const fs::path& path) {
+  AsConfigError([&] { CheckOutputFileOrThrow(path); });
+}
+
+void CheckOutputDirectory(const fs::path& dir) {
+  AsConfigError([&] { CheckOutputDirectoryOrThrow(dir); });
+}
+
+void WriteFileAtomic(const fs::path& path, const std::string& contents) {
+  const fs::path target = ResolveOutputPath(path);
+  std::error_code ec;
+  const fs::file_status existing = fs::status(target, ec);
+  RequireRegularOrAbsent(path, target, existing);
+  if (target.has_parent_path()) {
+    fs::create_directories(target.parent_path(), ec);
+    if (ec) Fail(target.parent_path(), "cannot create directory: " + ec.message());
+  }
+  const fs::path tmp = TemporaryPathFor(target);
+  const int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_EXCL | O_NOFOLLOW | O_CLOEXEC, 0666);
+  if (fd < 0) Fail(tmp, std::string("cannot open for writing: ") + std::strerror(errno));
+  if (fs::is_regular_file(existing)) {
+    struct stat st;
+    if (::stat(target.c_str(), &st) == 0) ::fchmod(fd, st.st_mode & 07777);
+  }
+  const char* data = contents.data();
+  size_t left = contents.size();
+  while (left > 0) {
+    const ssize_t n = ::write(fd, data, left);
+    if (n < 0 && errno == EINTR) continue;
+    if (n <= 0) {
+      const std::string why = std::strerror(errno);
+      ::close(fd);
+      ::unlink(tmp.c_str());
+      Fail(path, "write failed: " + why);
+    }
+    data += n;
+    left -= static_cast<size_t>(n);
+  }
+  if (::close(fd) != 0) {
+    ::unlink(tmp.c_str());
+    Fail(path, std::string("write failed: ") + std::strerror(errno));
+  }
+  fs::rename(tmp, target, ec);
+  if (ec) {
+    ::unlink(tmp.c_str());
+    Fail(path, "cannot rename into place: " + ec.message());
+  }
+}
+
+std::string ReadFile(const fs::path& path) {
   std::ifstream in(path, std::ios::binary);
   if (!in) throw std::runtime_error(path.string() + ": cannot open: " + std::strerror(errno));
   std::ostringstream buffer;

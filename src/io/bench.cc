@@ -224,6 +224,12 @@ std::vector<std::string> PlotBench(const std::filesystem::path& dir, const Bench
 BenchResult RunBench(const BenchJob& job, const std::filesystem::path& dir,
                      const BenchOptions& options) {
   const auto t0 = std::chrono::steady_clock::now();
+  // Every output location, before the first run.
+  CheckOutputDirectory(dir);
+  for (const char* file : {"metrics.csv", "report.md", "nominal.csv", "nominal.png",
+                           "distribution.csv", "distribution.png"}) {
+    CheckOutputFile(dir / file);
+  }
   BenchResult result;
   auto message = [&](const std::string& m) {
     if (options.message) options.message(m);

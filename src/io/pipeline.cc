@@ -48,7 +48,9 @@ PipelineResult RunPipeline(const std::filesystem::path& dir, const PipelineOptio
                       ": not bstune's tuning directory (no lane_keeping_tune.json); pass "
                       "--tuning DIR");
   }
-  fs::create_directories(dir);
+  CheckOutputDirectory(dir);
+  CheckOutputFile(dir / "report.md");
+  for (const char* stage : {"logs", "model", "tune", "bench"}) CheckOutputDirectory(dir / stage);
   const fs::path out = fs::absolute(dir);
   std::ostringstream report;
   report << "# bstune pipeline\n\nThe whole workflow on the shipped defaults"
@@ -176,7 +178,6 @@ PipelineResult RunPipeline(const std::filesystem::path& dir, const PipelineOptio
     to.plots = o.plots;
     to.message = [&](const std::string& m) { message("        " + m); };
     const fs::path gains_path = out / "tune" / ("lane_keeping" + suffix + "_gains.json");
-    fs::create_directories(gains_path.parent_path());
     tuned_runs.emplace_back(tune_job.name, RunTuneJob(tune_job, gains_path, to));
     tuned_gains.emplace_back(bench_name, gains_path.string());
   }

@@ -1,6 +1,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <cstdio>
 #include <filesystem>
 #include <sstream>
 #include <stdexcept>
@@ -12,6 +13,8 @@ namespace bstune {
 
 void RunGnuplot(const std::filesystem::path& dir, const std::string& script,
                 const std::vector<std::string>& outputs) {
+  // Every figure goes where WriteFileAtomic would write it: a regular file (or a link's target).
+  for (const std::string& o : outputs) CheckOutputFile(dir / o);
   const std::filesystem::path script_path = dir / ".plot.gp";
   WriteFileAtomic(script_path, script);
   const pid_t pid = ::fork();
@@ -34,16 +37,29 @@ void RunGnuplot(const std::filesystem::path& dir, const std::string& script,
   }
   for (const std::string& o : outputs) {
     std::error_code ec;
-    std::filesystem::rename(dir / (o + ".tmp"), dir / o, ec);
+    std::filesystem::rename(dir / (o + ".tmp"), ResolveOutputPath(dir / o), ec);
     if (ec) throw std::runtime_error((dir / o).string() + ": gnuplot did not write it");
   }
 }
 
 std::string GnuplotQuote(const std::string& s) {
+  // gnuplot substitutes `command` even inside double-quoted strings, and a single quote ends a
+  // single-quoted one: every byte outside a small safe set is written as an octal escape, which
+  // gnuplot turns back into the byte after that substitution. No name can run anything.
   std::string q = "\"";
-  for (char c : s) {
-    if (c == '"' || c == '\\') q += '\\';
-    q += c;
+  for (const char c : s) {
+    const auto u = static_cast<unsigned char>(c);
+    const bool safe = (u >= 'a' && u <= 'z') || (u >= 'A' && u <= 'Z') || (u >= '0' && u <= '9') ||
+                      u == ' ' || u == '.' || u == '_' || u == '-' || u == '+' || u == '/' ||
+                      u == ',' || u == ':' || u == '=' || u == '(' || u == ')' || u == '[' ||
+                      u == ']';
+    if (safe) {
+      q += c;
+    } else {
+      char octal[5];
+      std::snprintf(octal, sizeof octal, "\\%03o", u);
+      q += octal;
+    }
   }
   return q + "\"";
 }
@@ -61,7 +77,7 @@ struct FigureScript {
   }
   void Begin(const std::string& file, int panels, const std::string& caption) {
     files.push_back(file);
-    gp << "set output '" << file << ".tmp'\n"
+    gp << "set output " << GnuplotQuote(file + ".tmp") << "\n"
        << "set multiplot layout " << panels << ",1 title " << GnuplotQuote(title + " — " + caption)
        << " noenhanced\n";
   }

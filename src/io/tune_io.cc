@@ -695,11 +695,12 @@ std::vector<std::string> PlotConvergence(const std::filesystem::path& dir, const
         "set terminal pngcairo size 900,500 enhanced font 'DejaVu Sans,10'\n"
         "set grid\nset logscale y\nset key top right opaque box\n"
         "set xlabel 'evaluation'\nset ylabel 'cost J (normalised)'\n"
-     << "set output '" << png << ".tmp'\n"
+     << "set output " << GnuplotQuote(png + ".tmp") << "\n"
      << "set title "
      << GnuplotQuote("tuning: cost per evaluation and best so far (" + s.termination + ")")
      << " noenhanced\n"
-     << "plot '" << csv << "' every ::1 using 1:2 with points pt 7 ps 0.3 lc rgb '#999999' "
+     << "plot " << GnuplotQuote(csv)
+     << " every ::1 using 1:2 with points pt 7 ps 0.3 lc rgb '#999999' "
      << "title 'evaluation', '' every ::1 using 1:3 with lines lw 2 lc rgb '#0060ad' "
         "title 'best so far'\n";
   RunGnuplot(dir, gp.str(), {png});
@@ -750,7 +751,7 @@ std::vector<std::string> PlotBeforeAfter(
   gp << "set datafile separator ','\n"
         "set terminal pngcairo size 900,800 enhanced font 'DejaVu Sans,10'\n"
         "set grid\nset key top right opaque box\n"
-     << "set output '" << png << ".tmp'\n"
+     << "set output " << GnuplotQuote(png + ".tmp") << "\n"
      << "set multiplot layout 3,1 title "
      << GnuplotQuote(nominal.name + " — before and after tuning") << " noenhanced\n";
   const char* ylabels[] = {"e_1", "u", "z_2"};
@@ -758,7 +759,7 @@ std::vector<std::string> PlotBeforeAfter(
     if (panel == 2) gp << "set xlabel 'time [s]'\n";
     gp << "set ylabel '" << ylabels[panel] << "'\nplot ";
     for (size_t i = 0; i < names.size(); ++i) {
-      gp << (i ? ", " : "") << "'" << csv << "' every ::1 using 1:" << 2 + 3 * i + panel
+      gp << (i ? ", " : "") << GnuplotQuote(csv) << " every ::1 using 1:" << 2 + 3 * i + panel
          << " with lines lw " << (i + 1 == names.size() ? 2 : 1) << " title "
          << GnuplotQuote(names[i]) << " noenhanced";
     }
@@ -813,18 +814,18 @@ std::vector<std::string> WritePareto(const std::filesystem::path& dir, const std
         "set grid\nset logscale xy\nset key top right opaque box\n"
      << "set xlabel 'tracking (normalised by the start)'\n"
      << "set ylabel '" << between << " (normalised by the start)'\n"
-     << "set output '" << png << ".tmp'\n"
+     << "set output " << GnuplotQuote(png + ".tmp") << "\n"
      << "set title 'Pareto front: tracking against " << between << "'\n"
-     << "plot '" << csv
-     << "' using (strcol(1) eq 'evaluated' ? $3 : 1/0):4 with points pt 7 "
+     << "plot " << GnuplotQuote(csv)
+     << " using (strcol(1) eq 'evaluated' ? $3 : 1/0):4 with points pt 7 "
         "ps 0.3 lc rgb '#bbbbbb' title 'evaluated', '' using (strcol(1) eq 'front' ? $3 : 1/0):4 "
         "with linespoints lw 2 pt 7 ps 0.6 lc rgb '#0060ad' title 'non-dominated', '' using "
         "(strcol(1) eq 'tuned' ? $3 : 1/0):4 with points pt 9 ps 2 lc rgb '#dd181f' title "
         "'tuned per weight'";
   for (size_t i = 0; i < marked.size(); ++i) {
-    gp << ", '' using (strcol(1) eq 'marked:" << marked[i].name << "' ? $3 : 1/0):4 with points pt "
-       << 5 + 2 * static_cast<int>(i) << " ps 2.5 title " << GnuplotQuote(marked[i].name)
-       << " noenhanced";
+    gp << ", '' using (strcol(1) eq " << GnuplotQuote("marked:" + marked[i].name)
+       << " ? $3 : 1/0):4 with points pt " << 5 + 2 * static_cast<int>(i) << " ps 2.5 title "
+       << GnuplotQuote(marked[i].name) << " noenhanced";
   }
   gp << "\n";
   RunGnuplot(dir, gp.str(), {png});

@@ -20,12 +20,29 @@ std::string Percent(double better, double worse) {
 
 }  // namespace
 
+std::vector<std::string> TuneOutputFiles(const std::filesystem::path& gains_path,
+                                         const TuneRunOptions& run) {
+  const std::filesystem::path dir = gains_path.has_parent_path() ? gains_path.parent_path() : ".";
+  const std::string stem = gains_path.stem().string();
+  std::vector<std::string> files = {(dir / (stem + "_history.csv")).string()};
+  if (run.plots) {
+    for (const char* suffix : {"_convergence.csv", "_convergence.png", "_before_after.csv",
+                               "_before_after.png", "_pareto.csv", "_pareto.png"}) {
+      files.push_back((dir / (stem + suffix)).string());
+    }
+  }
+  return files;
+}
+
 TuneRunResult RunTuneJob(const TuneJob& job, const std::filesystem::path& gains_path,
                          const TuneRunOptions& run) {
   TuneRunResult result;
   auto message = [&](const std::string& m) {
     if (run.message) run.message(m);
   };
+  // Every output location, before the first evaluation.
+  CheckOutputFile(gains_path);
+  for (const std::string& file : TuneOutputFiles(gains_path, run)) CheckOutputFile(file);
   TuneOptions options = job.algorithm;
   if (run.seed != 0) options.seed = run.seed;
   if (run.max_time_s >= 0.0) options.max_time_s = run.max_time_s;
@@ -177,10 +194,10 @@ TuneRunResult RunTuneJob(const TuneJob& job, const std::filesystem::path& gains_
     for (const TuneCase& c : job.validation.cases) validation_labels.push_back(c.label);
     const double tuned = result.validation.back().cost.total;
     for (size_t i = 0; i + 1 < result.validation.size(); ++i) {
-      message("  validation (" + std::to_string(job.validation.runs()) + " runs): " +
-              result.validation[i].name + " " + std::to_string(result.validation[i].cost.total) +
-              " -> tuned " + std::to_string(tuned) + " (" +
-              Percent(tuned, result.validation[i].cost.total) + ")");
+      message("  validation (" + std::to_string(job.validation.runs()) +
+              " runs): " + result.validation[i].name + " " +
+              std::to_string(result.validation[i].cost.total) + " -> tuned " +
+              std::to_string(tuned) + " (" + Percent(tuned, result.validation[i].cost.total) + ")");
     }
   }
 

@@ -1,5 +1,13 @@
-// Atomic output files: write to a temporary file beside the target, then rename, so a reader
-// never sees a half-written file (DESIGN: "Every output file is written atomically").
+// Output files: written atomically (a temporary file beside the target, then rename, so a reader
+// never sees a half-written file) and only ever to regular files.
+//
+// Rules for a path that already exists:
+//  * a regular file is replaced atomically (its permission bits are kept);
+//  * a symbolic link is followed: the file it points to is replaced atomically and the link stays
+//    (a dangling link creates its target);
+//  * anything else (a directory, a character or block device such as /dev/null, a FIFO, a socket)
+//    is refused with an error that names the path and what stands there, before anything is
+//    written.
 #pragma once
 
 #include <filesystem>
@@ -7,9 +15,22 @@
 
 namespace bstune {
 
-/// Writes `contents` to `path` atomically. Creates missing parent directories. Throws
-/// std::runtime_error naming the file on failure.
+/// Writes `contents` to `path` atomically, by the rules above. Creates missing parent
+/// directories. Throws std::runtime_error naming the file on failure.
 void WriteFileAtomic(const std::filesystem::path& path, const std::string& contents);
+
+/// Checks, before any work, that `path` can be written by WriteFileAtomic: what stands there is a
+/// regular file, a link to one, or nothing; its directory exists and is writable or can be
+/// created (tested by creating and removing a probe file). Throws ConfigError naming the path
+/// and the reason (an output path is user input: `bstune` exits with code 2).
+void CheckOutputFile(const std::filesystem::path& path);
+
+/// The same for an output directory: a directory (or a link to one) that is writable, or a path
+/// that can be created as one (it is created). Throws ConfigError.
+void CheckOutputDirectory(const std::filesystem::path& dir);
+
+/// The path WriteFileAtomic writes to: `path`, or the file a symbolic link at `path` points to.
+std::filesystem::path ResolveOutputPath(const std::filesystem::path& path);
 
 /// A temporary path beside `path` (same directory, so rename is atomic).
 std::filesystem::path TemporaryPathFor(const std::filesystem::path& path);

@@ -37,7 +37,9 @@ std::vector<std::string> PlotPaperFigures(const std::filesystem::path& dir, cons
 std::vector<std::string> PlotVehicleFigures(const std::filesystem::path& dir, const Trace& trace,
                                             bool with_no_dbc, const std::string& title);
 
-/// A gnuplot string literal ("…" with quotes and backslashes escaped).
+/// A gnuplot string literal that holds `s` exactly and that gnuplot cannot execute: a
+/// double-quoted string with every byte outside [A-Za-z0-9 ._+-/,:=()[]] as an octal escape
+/// (gnuplot runs `...` even inside double quotes). Every name in a script goes through it.
 std::string GnuplotQuote(const std::string& s);
 
 /// Runs gnuplot on `script` with `dir` as the working directory, then renames every

@@ -163,9 +163,15 @@ struct TuneRunResult {
   bool interrupted = false;
 };
 
+/// The files RunTuneJob writes beside GAINS.json (history, and with plots the figures and their
+/// data), each checked before the first evaluation.
+std::vector<std::string> TuneOutputFiles(const std::filesystem::path& gains_path,
+                                         const TuneRunOptions& options);
+
 /// Runs a job end to end: normalise at the start, tune, compare, optionally validate and sweep
 /// the Pareto front, and write GAINS.json (atomically; also when interrupted, with the best
-/// gains so far), STEM_history.csv and the plots beside it.
+/// gains so far), STEM_history.csv and the plots beside it. Every output location is checked
+/// before the first evaluation (ConfigError naming the path).
 TuneRunResult RunTuneJob(const TuneJob& job, const std::filesystem::path& gains_path,
                          const TuneRunOptions& options);
 
