@@ -37,62 +37,62 @@ if(BSTUNE_SANITIZE)
   add_compile_definitions(EIGEN_MALLOC_ALREADY_ALIGNED=1)
 endif()
 
-add_library(bstune
-  src/model/polynomial.cc
-  src/model/coupled_model.cc
-  src/model/plants.cc
-  src/control/gains.cc
-  src/control/backstepping_controller.cc
-  src/control/control_law.cc
-  src/sim/signals.cc
-  src/sim/plant.cc
-  src/sim/trace.cc
-  src/sim/metrics.cc
-  src/sim/simulator.cc
-  src/io/atomic_file.cc
-  src/io/json_config.cc
-  src/io/scenario_io.cc
-  src/io/trace_io.cc
-  src/io/plot.cc
-  src/vehicle/vehicle.cc
-  src/vehicle/truth_plant.cc
-  src/vehicle/sensors.cc
-  src/identify/log.cc
-  src/identify/identify.cc
-  src/identify/model_io.cc
-  src/io/tune_io.cc
-  src/io/tune_run.cc
-  src/io/bench.cc
-  src/io/pipeline.cc
-  src/tune/parallel.cc
-  src/tune/cost.cc
-  src/tune/tune.cc
-)
-add_library(bstune::bstune ALIAS bstune)
-target_include_directories(bstune PUBLIC
+# The layers, one folder each; imports only downward (tests/layering_test.cc holds the order):
+#   model -> control -> sim -> vehicle -> {identify, tune} -> io -> app -> cli
+# bstune::control is what an embedded user links: the model and the controllers, with Eigen and
+# the header-only ceres/jet.h, and no solver library, JSON or threads.
+configure_file(cmake/version.h.in ${CMAKE_CURRENT_BINARY_DIR}/include/bstune/version.h @ONLY)
+file(GLOB BSTUNE_CONTROL_SOURCES CONFIGURE_DEPENDS
+     src/common.cc src/format.cc src/model/*.cc src/control/*.cc)
+add_library(bstune_control ${BSTUNE_CONTROL_SOURCES})
+add_library(bstune::control ALIAS bstune_control)
+set_target_properties(bstune_control PROPERTIES EXPORT_NAME control POSITION_INDEPENDENT_CODE ON)
+target_include_directories(bstune_control PUBLIC
   $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
+  $<BUILD_INTERFACE:${CMAKE_CURRENT_BINARY_DIR}/include>
   $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
-target_compile_features(bstune PUBLIC cxx_std_20)
-target_compile_options(bstune PRIVATE ${BSTUNE_WARNINGS})
-target_link_libraries(bstune PUBLIC Eigen3::Eigen Ceres::ceres Threads::Threads
-                             PRIVATE nlohmann_json::nlohmann_json NLopt::nlopt)
-set_target_properties(bstune PROPERTIES POSITION_INDEPENDENT_CODE ON)
+# ceres/jet.h only: Ceres's include directories (not its library), the compiler's own left out.
+get_target_property(BSTUNE_CERES_INCLUDES Ceres::ceres INTERFACE_INCLUDE_DIRECTORIES)
+if(BSTUNE_CERES_INCLUDES)
+  list(REMOVE_ITEM BSTUNE_CERES_INCLUDES ${CMAKE_CXX_IMPLICIT_INCLUDE_DIRECTORIES})
+  if(BSTUNE_CERES_INCLUDES)
+    target_include_directories(bstune_control SYSTEM PUBLIC ${BSTUNE_CERES_INCLUDES})
+  endif()
+endif()
+target_compile_features(bstune_control PUBLIC cxx_std_20)
+target_compile_options(bstune_control PRIVATE ${BSTUNE_WARNINGS})
+target_link_libraries(bstune_control PUBLIC Eigen3::Eigen)
 
-add_executable(bstune_cli src/cli/main.cc)
+# bstune::bstune: simulation, the vehicle, identification (Ceres), tuning (NLopt), file formats
+# (nlohmann-json) and the workflows.
+file(GLOB BSTUNE_SOURCES CONFIGURE_DEPENDS
+     src/sim/*.cc src/vehicle/*.cc src/identify/*.cc src/tune/*.cc src/io/*.cc src/app/*.cc)
+add_library(bstune ${BSTUNE_SOURCES})
+add_library(bstune::bstune ALIAS bstune)
+set_target_properties(bstune PROPERTIES EXPORT_NAME bstune POSITION_INDEPENDENT_CODE ON)
+target_compile_options(bstune PRIVATE ${BSTUNE_WARNINGS})
+target_link_libraries(bstune PUBLIC bstune_control Threads::Threads
+                             PRIVATE Ceres::ceres nlohmann_json::nlohmann_json NLopt::nlopt)
+
+file(GLOB BSTUNE_CLI_SOURCES CONFIGURE_DEPENDS src/cli/*.cc)
+add_executable(bstune_cli ${BSTUNE_CLI_SOURCES})
 set_target_properties(bstune_cli PROPERTIES OUTPUT_NAME bstune)
 target_compile_options(bstune_cli PRIVATE ${BSTUNE_WARNINGS})
 # Where `bstune pipeline` finds the shipped tuning/ directory when run outside the source tree.
 target_compile_definitions(bstune_cli PRIVATE
   BSTUNE_INSTALLED_TUNING_DIR="${CMAKE_INSTALL_FULL_DATADIR}/bstune/tuning")
-target_link_libraries(bstune_cli PRIVATE bstune CLI11::CLI11 nlohmann_json::nlohmann_json)
+target_link_libraries(bstune_cli PRIVATE bstune CLI11::CLI11)
 
-# Installation and package config: find_package(bstune) then link bstune::bstune.
+# Installation and package config: find_package(bstune), then link bstune::control (the
+# controllers alone) or bstune::bstune (everything).
 include(CMakePackageConfigHelpers)
-install(TARGETS bstune bstune_cli EXPORT bstuneTargets
+install(TARGETS bstune_control bstune bstune_cli EXPORT bstuneTargets
         ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR}
         LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR}
         RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
 install(DIRECTORY include/bstune DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+install(FILES ${CMAKE_CURRENT_BINARY_DIR}/include/bstune/version.h
+        DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/bstune)
 install(EXPORT bstuneTargets NAMESPACE bstune:: DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/bstune)
 configure_package_config_file(cmake/bstuneConfig.cmake.in
   ${CMAKE_CURRENT_BINARY_DIR}/bstuneConfig.cmake

@@ -9,6 +9,7 @@
 #include <string>
 
 #include "bstune/identify/identify.h"
+#include "bstune/io/vehicle_io.h"
 #include "bstune/sim/rng.h"
 #include "bstune/vehicle/vehicle.h"
 
@@ -56,7 +57,9 @@ void TimeIdentify(benchmark::State& state, const VehicleLog& log, bool estimate_
   o.estimate_offsets = false;
   o.estimate_brake_lag = estimate_brake_lag;
   for (auto _ : state) {
-    const IdentifiedModel m = Identify({log}, {}, o);
+    IdentifiedModel m;
+    IdentifySummary summary;
+    Identify(o, {log}, {}, &m, &summary);
     benchmark::DoNotOptimize(m.coefficients.a22);
     state.counters["replicates"] = m.input_noise_replicates;
   }

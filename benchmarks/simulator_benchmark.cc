@@ -7,7 +7,9 @@
 
 #include <string>
 
+#include "bstune/control/backstepping_controller.h"
 #include "bstune/io/scenario_io.h"
+#include "bstune/io/vehicle_io.h"
 #include "bstune/sim/simulator.h"
 #include "bstune/vehicle/truth_plant.h"
 
@@ -46,7 +48,7 @@ BENCHMARK(BM_Rk4PlantStep);
 
 void BM_ControllerStep(benchmark::State& state, const char* name) {
   const Scenario sc = Load(name);
-  const BacksteppingController c(*sc.model, sc.gains, {});
+  const BacksteppingController c(*sc.model, sc.controller.gains, {});
   BacksteppingController::State st;
   c.Reset(&st);
   BacksteppingController::Output out;

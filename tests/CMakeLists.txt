@@ -23,6 +23,7 @@ set(BSTUNE_UNIT_TESTS
   tune_test
   baselines_test
   bench_test
+  layering_test
 )
 foreach(name IN LISTS BSTUNE_UNIT_TESTS)
   add_executable(${name} ${name}.cc)
@@ -51,11 +52,13 @@ target_compile_options(cli_test PRIVATE ${BSTUNE_WARNINGS})
 add_dependencies(cli_test bstune_cli)
 gtest_discover_tests(cli_test PROPERTIES LABELS cli DISCOVERY_TIMEOUT 60)
 
-# find_package(bstune) from an install: install into a scratch prefix, build a consumer, run it.
+# find_package(bstune) from an install: install into a scratch prefix, build a consumer of
+# bstune::bstune and one of bstune::control alone (its link line checked), run them.
 add_test(NAME Install.FindPackageFromAnInstall
   COMMAND ${CMAKE_COMMAND}
     -DBUILD_DIR=${PROJECT_BINARY_DIR}
     -DSOURCE_DIR=${CMAKE_CURRENT_SOURCE_DIR}/install_consumer
+    -DCONTROL_SOURCE_DIR=${CMAKE_CURRENT_SOURCE_DIR}/install_consumer_control
     -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/install_check
     -DGENERATOR=${CMAKE_GENERATOR}
     -P ${CMAKE_CURRENT_SOURCE_DIR}/install_check.cmake)

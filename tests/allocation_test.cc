@@ -6,6 +6,7 @@
 #include <cstdlib>
 #include <new>
 
+#include "bstune/control/backstepping_controller.h"
 #include "test_support.h"
 
 // The replacement operators pair malloc with free; GCC cannot see that and warns.
@@ -53,7 +54,7 @@ TEST(Allocation, ControllerStepAllocatesNothing) {
   for (const char* name :
        {"paper_example.json", "paper_example_difference.json", "paper_example_levant_ks30.json"}) {
     const Scenario sc = Shipped(name);
-    const BacksteppingController c(*sc.model, sc.gains, {});
+    const BacksteppingController c(*sc.model, sc.controller.gains, {});
     BacksteppingController::State st;
     c.Reset(&st);
     BacksteppingController::Output out;

@@ -4,6 +4,7 @@
 #include <cmath>
 
 #include "bstune/control/control_law.h"
+#include "bstune/io/vehicle_io.h"
 #include "bstune/vehicle/vehicle.h"
 #include "test_support.h"
 
@@ -88,8 +89,10 @@ TEST(Baselines, SmcReachesItsBoundaryLayer) {
   json c = kSmc;
   const SimRun run = Simulate(FromJson(LinearWithDisturbance(c)));
   ASSERT_EQ(run.result.status, RunStatus::kCompleted);
-  // s is in the trace's s1 column; with k = 1 > |d₂| = 0.5 it enters |s| ≤ φ and stays.
-  EXPECT_LE(MaxAbsAfter(run.Col("t"), run.Col("s1"), 2.0), 0.1);
+  // s is the SMC's own diagnostic, the trace's column "s" (its s1 column is the proposed
+  // controller's and NaN here); with k = 1 > |d₂| = 0.5 it enters |s| ≤ φ and stays.
+  EXPECT_LE(MaxAbsAfter(run.Col("t"), run.Col("s"), 2.0), 0.1);
+  EXPECT_TRUE(std::isnan(run.Col("s1").back()));
 }
 
 TEST(Baselines, ErrorsNameTheField) {
@@ -107,7 +110,9 @@ TEST(Baselines, ErrorsNameTheField) {
       << message(LaneKeeping(c));
   c = kSmc;
   c["params"]["k"] = -1;
-  EXPECT_NE(message(LaneKeeping(c)).find("smc_k"), std::string::npos) << message(LaneKeeping(c));
+  EXPECT_NE(message(LaneKeeping(c)).find("controller.params.k: must be finite and > 0"),
+            std::string::npos)
+      << message(LaneKeeping(c));
   c = {{"type", "lqr"}};
   EXPECT_NE(message(LaneKeeping(c)).find("controller.params: missing"), std::string::npos)
       << message(LaneKeeping(c));

@@ -8,8 +8,8 @@
 #include <map>
 #include <sstream>
 
+#include "bstune/app/bench.h"
 #include "bstune/io/atomic_file.h"
-#include "bstune/io/bench_io.h"
 #include "test_support.h"
 
 namespace bstune {

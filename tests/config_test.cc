@@ -166,20 +166,21 @@ TEST(ShippedScenarios, AllLoadAndMatchThePaper) {
     EXPECT_EQ(sc.model->n(), 4) << name;
     EXPECT_EQ(sc.model->a(3), 20.0);
     EXPECT_EQ(sc.model->a(4), 4.0);
-    EXPECT_EQ(sc.gains.k_s1, 1000.0);
-    EXPECT_EQ(sc.gains.k_z1, 20.0);
-    EXPECT_EQ(sc.gains.k_z2, 10.0);
-    EXPECT_EQ(sc.gains.sigma, (std::vector<double>{100.0, 20.0}));
-    EXPECT_EQ(sc.gains.eps1, 0.1);
-    EXPECT_EQ(sc.gains.eps2, 0.05);
+    EXPECT_EQ(sc.controller.gains.k_s1, 1000.0);
+    EXPECT_EQ(sc.controller.gains.k_z1, 20.0);
+    EXPECT_EQ(sc.controller.gains.k_z2, 10.0);
+    EXPECT_EQ(sc.controller.gains.sigma, (std::vector<double>{100.0, 20.0}));
+    EXPECT_EQ(sc.controller.gains.eps1, 0.1);
+    EXPECT_EQ(sc.controller.gains.eps2, 0.05);
     EXPECT_EQ(sc.timing.controller_period_s, 1e-3);
     EXPECT_EQ(sc.timing.plant_substeps, 10);
     EXPECT_EQ(sc.timing.duration_s, 20.0);
     for (double x : sc.x0) EXPECT_EQ(x, 0.0);
   }
-  EXPECT_EQ(Shipped("paper_example.json").gains.s2d.kind, S2dSourceKind::kModel);
-  EXPECT_EQ(Shipped("paper_example_difference.json").gains.s2d.kind, S2dSourceKind::kDifference);
-  EXPECT_EQ(Shipped("paper_example_levant.json").gains.s2d.kind, S2dSourceKind::kLevant);
+  EXPECT_EQ(Shipped("paper_example.json").controller.gains.s2d.kind, S2dSourceKind::kModel);
+  EXPECT_EQ(Shipped("paper_example_difference.json").controller.gains.s2d.kind,
+            S2dSourceKind::kDifference);
+  EXPECT_EQ(Shipped("paper_example_levant.json").controller.gains.s2d.kind, S2dSourceKind::kLevant);
   EXPECT_TRUE(Shipped("paper_example_noise.json").HasNoise());
 }
 

@@ -13,6 +13,7 @@
 #include <cstdio>
 
 #include "bstune/identify/identify.h"
+#include "bstune/io/vehicle_io.h"
 #include "test_support.h"
 
 namespace bstune {
@@ -26,8 +27,8 @@ TEST(IdentifyCoverage, StatedStdCoversTheSensorNoiseOnTheTruthVehicle) {
   o.mode = IdentifyMode::kGreyBox;
   o.vehicle = sedan;
   o.estimate_brake_lag = true;
-  const IdentifiedModel reference =
-      Identify({TruthVehicleLog("ident_80kph", 0, /*noise=*/false)}, {}, o);
+  const Identification reference =
+      RunIdentification({TruthVehicleLog("ident_80kph", 0, /*noise=*/false)}, {}, o);
   ASSERT_TRUE(reference.brake_lag_estimated);
   // The common bias, for the record (what no std from the logs can contain).
   EXPECT_NEAR(reference.physical[0], sedan.Cf, 0.02 * sedan.Cf);
@@ -38,7 +39,7 @@ TEST(IdentifyCoverage, StatedStdCoversTheSensorNoiseOnTheTruthVehicle) {
   double z2 = 0.0, z2_white = 0.0, z2_lag = 0.0;
   int n = 0;
   for (uint64_t seed = 1; seed <= kRealisations; ++seed) {
-    const IdentifiedModel m = Identify({TruthVehicleLog("ident_80kph", 100 + seed)}, {}, o);
+    const Identification m = RunIdentification({TruthVehicleLog("ident_80kph", 100 + seed)}, {}, o);
     ASSERT_TRUE(m.brake_lag_estimated) << seed;
     for (int i = 0; i < 3; ++i) {
       const double err = m.physical[i] - reference.physical[i];

@@ -1,6 +1,7 @@
 // Identification of eq. (83): exact recovery on noise-free logs of the linear model, grey-box
 // across speeds, honest uncertainty and "not identifiable" reports.
 #include "bstune/identify/identify.h"
+#include "bstune/io/vehicle_io.h"
 
 #include <gtest/gtest.h>
 
@@ -9,7 +10,7 @@
 
 #include "bstune/sim/rng.h"
 
-#include "bstune/io/output.h"
+#include "bstune/io/trace_io.h"
 #include "test_support.h"
 
 namespace bstune {
@@ -69,13 +70,13 @@ TEST(Identify, FreeModeRecoversTheLinearModelExactly) {
   IdentifyOptions o;
   o.mode = IdentifyMode::kFree;
   o.estimate_offsets = false;
-  const IdentifiedModel m = Identify({log}, {}, o);
+  const Identification m = RunIdentification({log}, {}, o);
   const auto truth = LateralErrorCoefficients(Sedan(), 80 / 3.6).Values();
   const auto got = m.coefficients.Values();
   for (int i = 0; i < 11; ++i) {
     EXPECT_NEAR(got[i], truth[i], 1e-6 * std::abs(truth[i]))
         << LateralCoefficients::kNames[i] << "\n"
-        << m.ceres_report;
+        << m.summary.ceres_report;
     EXPECT_TRUE(m.identifiable[i]);
   }
   EXPECT_GT(m.fits[0].mean_fit_percent, 99.9);
@@ -93,14 +94,14 @@ TEST(Identify, EstimatesTheBrakeLagWithTheCoefficients) {
     IdentifyOptions o;
     o.estimate_offsets = false;
     o.estimate_brake_lag = true;
-    const IdentifiedModel m = Identify({log}, {}, o);
+    const Identification m = RunIdentification({log}, {}, o);
     const auto got = m.coefficients.Values();
     for (int i = 0; i < 11; ++i) {
       EXPECT_NEAR(got[i], truth[i], 1e-6 * std::abs(truth[i]))
           << "lag " << lag << ": " << LateralCoefficients::kNames[i] << "\n"
-          << m.ceres_report;
+          << m.summary.ceres_report;
     }
-    EXPECT_NEAR(m.inputs.brake_lag_s, lag, 1e-6 * std::max(lag, 0.01)) << m.ceres_report;
+    EXPECT_NEAR(m.inputs.brake_lag_s, lag, 1e-6 * std::max(lag, 0.01)) << m.summary.ceres_report;
     if (lag > 0.0) {
       EXPECT_TRUE(m.brake_lag_estimated);
       EXPECT_GT(m.brake_lag_std, 0.0);
@@ -120,7 +121,7 @@ TEST(Identify, BrakeLagIsOnlyEstimatedWhenTheBrakesAreExcited) {
   IdentifyOptions o;
   o.estimate_brake_lag = true;
   o.brake_lag_s = 0.08;
-  const IdentifiedModel m = Identify({log}, {}, o);
+  const Identification m = RunIdentification({log}, {}, o);
   EXPECT_FALSE(m.brake_lag_estimated);
   EXPECT_EQ(m.inputs.brake_lag_s, 0.08);
   EXPECT_FALSE(m.identifiable[10]);  // b_F4
@@ -132,9 +133,9 @@ TEST(Identify, GreyBoxAcrossSpeedsRecoversThePhysicalParameters) {
   o.mode = IdentifyMode::kGreyBox;
   o.vehicle = Sedan();
   o.estimate_offsets = false;
-  const IdentifiedModel m = Identify({slow, fast}, {}, o);
+  const Identification m = RunIdentification({slow, fast}, {}, o);
   const VehicleParams v = Sedan();
-  EXPECT_NEAR(m.physical[0], v.Cf, 1e-6 * v.Cf) << m.ceres_report;
+  EXPECT_NEAR(m.physical[0], v.Cf, 1e-6 * v.Cf) << m.summary.ceres_report;
   EXPECT_NEAR(m.physical[1], v.Cr, 1e-6 * v.Cr);
   EXPECT_NEAR(m.physical[2], v.Iz, 1e-6 * v.Iz);
   EXPECT_NEAR(m.vx, 90 / 3.6, 1e-9);
@@ -152,7 +153,7 @@ TEST(Identify, GreyBoxOnNoisyTruthVehicleLogsIsWithinFivePercent) {
   o.mode = IdentifyMode::kGreyBox;
   o.vehicle = Sedan();
   o.estimate_brake_lag = true;  // from the default guess, not the vehicle's
-  const IdentifiedModel id = Identify({slow, fast}, {validation}, o);
+  const Identification id = RunIdentification({slow, fast}, {validation}, o);
   const VehicleParams v = Sedan();
   ASSERT_TRUE(id.brake_lag_estimated);
   EXPECT_NEAR(id.inputs.brake_lag_s, v.brake_lag_s, 2.0 * id.brake_lag_std);
@@ -185,7 +186,7 @@ TEST(Identify, FreeModeOnANoisyTruthVehicleLogStatesItsUncertainty) {
   IdentifyOptions o;
   o.vehicle = Sedan();
   o.brake_lag_s = o.vehicle->brake_lag_s;
-  const IdentifiedModel id = Identify({log}, {}, o);
+  const Identification id = RunIdentification({log}, {}, o);
   const auto truth = LateralErrorCoefficients(Sedan(), id.vx).Values();
   const auto got = id.coefficients.Values();
   for (int i = 0; i < 11; ++i) {
@@ -199,7 +200,7 @@ TEST(Identify, FreeModeOnANoisyTruthVehicleLogStatesItsUncertainty) {
   EXPECT_FALSE(id.identifiable[8]);
   EXPECT_FALSE(id.identifiable[9]);
   bool not_established = false, oversteer = false;
-  for (const std::string& w : id.warnings) {
+  for (const std::string& w : id.summary.warnings) {
     not_established = not_established || w.find("not established") != std::string::npos;
     oversteer = oversteer || w.find("oversteer") != std::string::npos;
   }
@@ -255,10 +256,10 @@ TEST(Identify, WhiteCovarianceMatchesCeresCovariance) {
       o.vehicle = Sedan();
       o.brake_lag_s = 0.12;
       o.estimate_brake_lag = estimate_lag;
-      const IdentifiedModel fast = Identify({log}, {}, o);
+      const Identification fast = RunIdentification({log}, {}, o);
       EXPECT_EQ(fast.brake_lag_estimated, estimate_lag);
       o.ceres_covariance = true;
-      const IdentifiedModel ref = Identify({log}, {}, o);
+      const Identification ref = RunIdentification({log}, {}, o);
       for (int i = 0; i < 11; ++i) {
         ASSERT_TRUE(fast.identifiable[i]) << LateralCoefficients::kNames[i];
         EXPECT_GT(fast.std_white[i], 0.0);
@@ -280,7 +281,7 @@ TEST(Identify, RobustStdCoversColouredNoise) {
   for (uint64_t seed = 11; seed <= 30; ++seed) {
     VehicleLog log = LinearModelLog(80, 30, seed, true, true, 0.01);
     AddNoise(&log, seed, 0.3);
-    const IdentifiedModel m = Identify({log}, {}, IdentifyOptions{});
+    const Identification m = RunIdentification({log}, {}, IdentifyOptions{});
     const auto got = m.coefficients.Values();
     for (int i = 0; i < 11; ++i) {
       ASSERT_TRUE(m.identifiable[i]);
@@ -308,9 +309,9 @@ TEST(Identify, InputNoiseReplicatesCoverSteeringSensorNoise) {
     Rng rng(seed + 1000);
     for (double& d : log.delta) d += sd * rng.Normal();
     IdentifyOptions o;
-    const IdentifiedModel with = Identify({log}, {}, o);
+    const Identification with = RunIdentification({log}, {}, o);
     o.input_noise_replicates = 0;
-    const IdentifiedModel without = Identify({log}, {}, o);
+    const Identification without = RunIdentification({log}, {}, o);
     ASSERT_EQ(with.input_noise_replicates, 16);
     EXPECT_EQ(without.input_noise_replicates, 0);
     EXPECT_NEAR(with.delta_noise_std, sd, 0.1 * sd);
@@ -353,13 +354,14 @@ TEST(Identify, StraightRoadLeavesBw2Bw4Unidentifiable) {
   const VehicleLog log = LinearModelLog(80, 15, 6, /*excite_psid=*/false);
   IdentifyOptions o;
   o.estimate_offsets = false;
-  const IdentifiedModel m = Identify({log}, {}, o);
+  const Identification m = RunIdentification({log}, {}, o);
   EXPECT_FALSE(m.identifiable[8]);
   EXPECT_FALSE(m.identifiable[9]);
   EXPECT_TRUE(std::isnan(m.std[8]));
   EXPECT_TRUE(m.identifiable[0]);
   bool warned = false;
-  for (const std::string& w : m.warnings) warned = warned || w.find("b_w2") != std::string::npos;
+  for (const std::string& w : m.summary.warnings)
+    warned = warned || w.find("b_w2") != std::string::npos;
   EXPECT_TRUE(warned);
 }
 
@@ -368,10 +370,10 @@ TEST(Identify, ConstantInputsAreReportedNotIdentifiable) {
   std::fill(log.delta.begin(), log.delta.end(), 0.0);
   std::fill(log.psi_dot_des.begin(), log.psi_dot_des.end(), 0.0);
   std::fill(log.F_bs.begin(), log.F_bs.end(), 0.0);
-  const IdentifiedModel m = Identify({log}, {}, IdentifyOptions{});
+  const Identification m = RunIdentification({log}, {}, IdentifyOptions{});
   for (int i = 0; i < 11; ++i) EXPECT_FALSE(m.identifiable[i]);
-  ASSERT_FALSE(m.warnings.empty());
-  EXPECT_NE(m.warnings[0].find("not identifiable"), std::string::npos);
+  ASSERT_FALSE(m.summary.warnings.empty());
+  EXPECT_NE(m.summary.warnings[0].find("not identifiable"), std::string::npos);
 }
 
 TEST(Identify, OptionsAreValidated) {
@@ -380,7 +382,7 @@ TEST(Identify, OptionsAreValidated) {
   std::string error;
   EXPECT_FALSE(o.IsValid(&error));
   EXPECT_NE(error.find("--vehicle"), std::string::npos);
-  EXPECT_THROW(Identify({}, {}, IdentifyOptions{}), ConfigError);
+  EXPECT_THROW(RunIdentification({}, {}, IdentifyOptions{}), ConfigError);
 }
 
 }  // namespace

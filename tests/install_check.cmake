@@ -1,22 +1,54 @@
 # Installs the build at BUILD_DIR into WORK_DIR/prefix, then configures, builds and runs the
-# consumer project at SOURCE_DIR against it.
+# consumer projects against it: SOURCE_DIR (bstune::bstune) and CONTROL_SOURCE_DIR (bstune::control
+# alone, whose link line must name no Ceres or NLopt library).
 file(REMOVE_RECURSE ${WORK_DIR})
 execute_process(COMMAND ${CMAKE_COMMAND} --install ${BUILD_DIR} --prefix ${WORK_DIR}/prefix
                 RESULT_VARIABLE rc OUTPUT_QUIET)
 if(rc)
   message(FATAL_ERROR "install failed")
 endif()
-execute_process(COMMAND ${CMAKE_COMMAND} -S ${SOURCE_DIR} -B ${WORK_DIR}/build -G ${GENERATOR}
-                        -DCMAKE_PREFIX_PATH=${WORK_DIR}/prefix -DCMAKE_BUILD_TYPE=Release
-                RESULT_VARIABLE rc)
-if(rc)
-  message(FATAL_ERROR "configuring the consumer failed")
+foreach(project IN ITEMS full control)
+  if(project STREQUAL "full")
+    set(source ${SOURCE_DIR})
+  else()
+    set(source ${CONTROL_SOURCE_DIR})
+  endif()
+  set(build ${WORK_DIR}/build_${project})
+  execute_process(COMMAND ${CMAKE_COMMAND} -S ${source} -B ${build} -G ${GENERATOR}
+                          -DCMAKE_PREFIX_PATH=${WORK_DIR}/prefix -DCMAKE_BUILD_TYPE=Release
+                  RESULT_VARIABLE rc)
+  if(rc)
+    message(FATAL_ERROR "configuring the ${project} consumer failed")
+  endif()
+  execute_process(COMMAND ${CMAKE_COMMAND} --build ${build} RESULT_VARIABLE rc)
+  if(rc)
+    message(FATAL_ERROR "building the ${project} consumer failed")
+  endif()
+  file(GLOB_RECURSE executables LIST_DIRECTORIES false ${build}/consumer ${build}/controller_only)
+  if(NOT executables)
+    message(FATAL_ERROR "the ${project} consumer was not built")
+  endif()
+  foreach(exe IN LISTS executables)
+    execute_process(COMMAND ${exe} RESULT_VARIABLE rc)
+    if(rc)
+      message(FATAL_ERROR "the ${project} consumer (${exe}) did not track")
+    endif()
+  endforeach()
+endforeach()
+# The embedded user links no solver: every link command of the control consumer (Ninja's
+# build.ninja, or Makefiles' link.txt) is free of Ceres and NLopt.
+file(GLOB_RECURSE link_files ${WORK_DIR}/build_control/build.ninja
+     ${WORK_DIR}/build_control/link.txt)
+if(NOT link_files)
+  message(FATAL_ERROR "no link command of the control consumer found")
 endif()
-execute_process(COMMAND ${CMAKE_COMMAND} --build ${WORK_DIR}/build RESULT_VARIABLE rc)
-if(rc)
-  message(FATAL_ERROR "building the consumer failed")
-endif()
-execute_process(COMMAND ${WORK_DIR}/build/consumer RESULT_VARIABLE rc)
-if(rc)
-  message(FATAL_ERROR "the consumer did not track")
-endif()
+foreach(f IN LISTS link_files)
+  file(STRINGS ${f} lines REGEX "LINK_LIBRARIES|controller_only")
+  foreach(line IN LISTS lines)
+    string(TOLOWER "${line}" lower)
+    if(lower MATCHES "ceres|nlopt|glog|nlohmann")
+      message(FATAL_ERROR "bstune::control pulls a solver library into the link line: ${line}")
+    endif()
+  endforeach()
+endforeach()
+message(STATUS "bstune::control links alone: ${link_files}")

@@ -1,10 +1,11 @@
 // Reading logs: every defect is an error naming the file, the line and the column.
-#include "bstune/identify/log.h"
+#include "bstune/io/log_io.h"
+#include "bstune/io/vehicle_io.h"
 
 #include <gtest/gtest.h>
 
 #include "bstune/common.h"
-#include "bstune/io/output.h"
+#include "bstune/io/trace_io.h"
 #include "test_support.h"
 
 namespace bstune {

@@ -1,4 +1,5 @@
 #include "bstune/sim/simulator.h"
+#include "bstune/control/backstepping_controller.h"
 
 #include <gtest/gtest.h>
 

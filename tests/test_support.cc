@@ -1,6 +1,7 @@
 #include "test_support.h"
 
-#include "bstune/io/output.h"
+#include "bstune/io/trace_io.h"
+#include "bstune/io/vehicle_io.h"
 
 #include <unistd.h>
 
@@ -53,6 +54,14 @@ std::filesystem::path TempDir(const std::string& name) {
   return dir;
 }
 
+Identification RunIdentification(const std::vector<VehicleLog>& logs,
+                                 const std::vector<VehicleLog>& validation,
+                                 const IdentifyOptions& options) {
+  Identification id;
+  Identify(options, logs, validation, &id, &id.summary);
+  return id;
+}
+
 int RunCommand(const std::string& command, std::string* output) {
   FILE* pipe = ::popen((command + " 2>&1").c_str(), "r");
   if (!pipe) return -1;
@@ -83,7 +92,9 @@ Scenario FromJson(const nlohmann::json& j) { return ParseScenario(j.dump(), "tes
 double MaxAbsAfter(const std::vector<double>& t, const std::vector<double>& v, double t_from) {
   double m = 0.0;
   for (size_t i = 0; i < t.size(); ++i) {
-    if (t[i] >= t_from) m = std::max(m, std::abs(v[i]));
+    if (t[i] < t_from) continue;
+    if (std::isnan(v[i])) return v[i];  // a missing signal is no bound on anything
+    m = std::max(m, std::abs(v[i]));
   }
   return m;
 }

@@ -4,7 +4,8 @@
 #include <filesystem>
 #include <string>
 
-#include "bstune/identify/log.h"
+#include "bstune/identify/identify.h"
+#include "bstune/io/log_io.h"
 #include "bstune/io/scenario_io.h"
 #include "bstune/sim/simulator.h"
 
@@ -31,6 +32,15 @@ SimRun Simulate(Scenario scenario, bool noise = true);
 /// turns every sensor's noise off.
 VehicleLog TruthVehicleLog(const std::string& maneuver, uint64_t seed = 0, bool noise = true);
 
+/// Identify() (the Ceres shape: options in, estimate and report out) as one value: the estimate
+/// with the solver's report beside it.
+struct Identification : IdentifiedModel {
+  IdentifySummary summary;
+};
+Identification RunIdentification(const std::vector<VehicleLog>& logs,
+                                 const std::vector<VehicleLog>& validation,
+                                 const IdentifyOptions& options);
+
 /// A fresh, empty scratch directory for one test process: TMP/bstune_test_NAME_PID.
 std::filesystem::path TempDir(const std::string& name);
 
@@ -46,6 +56,6 @@ namespace bstune::testing {
 nlohmann::json ShippedJson(const std::string& name);
 /// Parses a scenario from JSON.
 Scenario FromJson(const nlohmann::json& j);
-/// Maximum of |v| over indices where t ≥ t_from.
+/// Maximum of |v| over indices where t ≥ t_from; NaN if any of those values is NaN.
 double MaxAbsAfter(const std::vector<double>& t, const std::vector<double>& v, double t_from);
 }  // namespace bstune::testing

@@ -17,7 +17,8 @@ void ExpectTheorem3(const SimRun& run, double tolerance) {
   const auto x1 = run.Col("x1"), x2 = run.Col("x2");
   const auto d1 = run.Col("d1"), d1h = run.Col("d1_hat");
   const auto d2 = run.Col("d2"), d2h = run.Col("d2_hat");
-  const double eps1 = run.sim->scenario().gains.eps1, eps2 = run.sim->scenario().gains.eps2;
+  const double eps1 = run.sim->scenario().controller.gains.eps1,
+               eps2 = run.sim->scenario().controller.gains.eps2;
   // d₁ = sin(πt): sup|ḋ₁| = π. d₂ = 2 + cos(5x₁): ḋ₂ = −5 sin(5x₁) x₂ along the run.
   const double d1dot_max = std::numbers::pi;
   double d2dot_max = 0.0;

@@ -9,10 +9,10 @@
 #include <set>
 #include <sstream>
 
-#include "bstune/identify/model_io.h"
+#include "bstune/app/tune.h"
 #include "bstune/io/atomic_file.h"
-#include "bstune/io/tune_io.h"
-#include "bstune/tune/parallel.h"
+#include "bstune/io/model_io.h"
+#include "bstune/sim/parallel.h"
 #include "bstune/tune/tune.h"
 #include "test_support.h"
 
@@ -85,7 +85,7 @@ TEST(Gains, GetAndSetByName) {
   EXPECT_EQ(g.s2d.tau, 0.01);
   EXPECT_THROW(GetGain(g, "sigma2"), ConfigError);
   EXPECT_THROW(SetGain(&g, "k_s2", 1.0), ConfigError);
-  EXPECT_EQ(TunableGainNames(2).size(), 9u);
+  EXPECT_EQ(TunableNames(ControllerKind::kBackstepping, 3, 2).size(), 9u);
 }
 
 TEST(Cost, NormalisedAtTheStartTheTermsAreOneAndTheCostIsTheWeightSum) {
@@ -279,9 +279,9 @@ TEST(Tune, AnInterruptedRunStopsAndWritesValidGains) {
     if (p.evaluations >= 10) stop.store(true);
   };
   const fs::path out = TempDir("interrupt") / "gains.json";
-  const TuneRunResult r = RunTuneJob(job, out, o);
+  const TuneRunSummary r = RunTuneJob(job, out, o);
   EXPECT_TRUE(r.interrupted);
-  EXPECT_EQ(r.summary.termination, "interrupted");
+  EXPECT_EQ(r.summary.termination, Termination::kInterrupted);
   EXPECT_LE(r.summary.evaluations, 11);
   const Gains g = LoadGains(out.string());
   EXPECT_EQ(g.k_s1, r.summary.best.gains.k_s1);
@@ -306,7 +306,7 @@ TEST(Tune, SourcesAreTunedEachAndTheBestKept) {
   o.threads = 2;
   o.plots = false;
   const fs::path out = TempDir("sources") / "gains.json";
-  const TuneRunResult r = RunTuneJob(job, out, o);
+  const TuneRunSummary r = RunTuneJob(job, out, o);
   ASSERT_EQ(r.per_source.size(), 2u);
   EXPECT_EQ(r.per_source[0].name, "model");
   EXPECT_EQ(r.per_source[1].name, "difference");
@@ -362,7 +362,7 @@ TEST(Job, AxesMakeTheCartesianProductAndSeedsPerCaseDiffer) {
   EXPECT_EQ(job.set.runs(), 6);
   std::set<uint64_t> seeds;
   std::set<std::string> labels;
-  for (const TuneCase& c : job.set.cases) {
+  for (const ScenarioCase& c : job.set.cases) {
     seeds.insert(c.simulator->scenario().sensors.seed);
     labels.insert(c.label);
   }
@@ -443,8 +443,8 @@ TEST(Tune, ABaselineIsTunedByTheSameMachineryAndItsControllerIsWritten) {
   j["patch"] = {
       {"timing", {{"duration_s", 3.0}}},
       {"controller", {{"type", "smc"}, {"params", {{"c", {1, 2, 3}}, {"k", 1}, {"phi", 0.1}}}}}};
-  j["variables"] = {{{"name", "smc_c1"}, {"min", 0.01}, {"max", 100}},
-                    {{"name", "smc_k"}, {"min", 0.01}, {"max", 100}}};
+  j["variables"] = {{{"name", "c1"}, {"min", 0.01}, {"max", 100}},
+                    {{"name", "k"}, {"min", 0.01}, {"max", 100}}};
   j["compare"] = {{{"name", "proposed"}, {"gains", json::parse(GainsToJson(PaperExampleGains()))}}};
   j["compare"][0]["gains"]["sigma"] = {4, 2.8};
   j["compare"][0]["gains"]["k_s1"] = 5;
@@ -456,7 +456,7 @@ TEST(Tune, ABaselineIsTunedByTheSameMachineryAndItsControllerIsWritten) {
   o.threads = 2;
   o.plots = false;
   const fs::path out = TempDir("smc") / "smc_gains.json";
-  const TuneRunResult r = RunTuneJob(job, out, o);
+  const TuneRunSummary r = RunTuneJob(job, out, o);
   EXPECT_LE(r.summary.best_cost.total, r.summary.start_cost.total);
   EXPECT_NE(r.summary.best.baseline.smc_k, 1.0);
   EXPECT_EQ(r.summary.best.baseline.smc_c[1], 2.0);  // fixed
@@ -471,8 +471,8 @@ TEST(Tune, ABaselineIsTunedByTheSameMachineryAndItsControllerIsWritten) {
   // `simulate --gains` on the scenario runs the tuned SMC.
   Scenario sc = LoadScenario(Source("tuning/lane_keeping_model_80kph.json"));
   ApplyGainsFile(out.string(), &sc);
-  EXPECT_EQ(sc.controller_kind, ControllerKind::kSmc);
-  EXPECT_EQ(sc.baseline.smc_k, r.summary.best.baseline.smc_k);
+  EXPECT_EQ(sc.controller.kind, ControllerKind::kSmc);
+  EXPECT_EQ(sc.controller.baseline.smc_k, r.summary.best.baseline.smc_k);
   // A name of another controller is rejected.
   j["variables"][0]["name"] = "k_s1";
   EXPECT_THROW(Job(j), ConfigError);

@@ -5,7 +5,7 @@
 #include <cmath>
 #include <numbers>
 
-#include "bstune/io/output.h"
+#include "bstune/io/trace_io.h"
 #include "bstune/vehicle/sensors.h"
 #include "test_support.h"
 

@@ -4,6 +4,7 @@
 
 #include <cmath>
 
+#include "bstune/io/vehicle_io.h"
 #include "bstune/vehicle/truth_plant.h"
 #include "bstune/vehicle/tyre.h"
 #include "bstune/vehicle/vehicle.h"

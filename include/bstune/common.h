@@ -4,6 +4,7 @@
 #include <cmath>
 #include <stdexcept>
 #include <string>
+#include <string_view>
 
 namespace bstune {
 
@@ -13,10 +14,32 @@ namespace bstune {
 inline constexpr int kMaxStates = 16;
 inline constexpr int kMaxExogenous = 8;
 
-/// Thrown for invalid user input (configs, gains, models). The message names the field.
+/// Thrown for invalid user input (configs, gains, models, options, output paths). It carries the
+/// file (`origin`), the dotted path of the field inside it (`field`, e.g. "controller.gains.k_s1";
+/// empty for the file as a whole) and the message; what() is "origin: field: message" with the
+/// empty parts left out. A library function throws with the field relative to its own argument
+/// ("k_s1" from the gains); callers put it in scope with Within() and In(), never by editing the
+/// text.
 class ConfigError : public std::runtime_error {
  public:
-  using std::runtime_error::runtime_error;
+  /// A message that names everything itself.
+  explicit ConfigError(const std::string& message);
+  ConfigError(std::string origin, std::string field, std::string message);
+
+  const std::string& origin() const { return origin_; }
+  const std::string& field() const { return field_; }
+  const std::string& message() const { return message_; }
+
+  /// The same error one level down: field "k_s1" Within("controller.gains") is
+  /// "controller.gains.k_s1" ("[2]" joins as "scope[2]").
+  [[nodiscard]] ConfigError Within(std::string_view scope) const;
+  /// The same error in a file (kept when it already names one, e.g. a nested VEHICLE.json).
+  [[nodiscard]] ConfigError In(std::string_view origin) const;
+
+ private:
+  std::string origin_;
+  std::string field_;
+  std::string message_;
 };
 
 /// sgn with sgn(0) = 0 (ERRATA 10).

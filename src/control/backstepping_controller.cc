@@ -22,23 +22,16 @@ void BacksteppingController::EvaluateModel(const Input& in, Work* work) const no
 BacksteppingController::BacksteppingController(const CoupledModel& model, const Gains& gains,
                                                const ControllerOptions& options)
     : model_(&model), gains_(gains), options_(options), n_(model.n()), r_(model.r()) {
-  std::string error;
-  if (!gains.IsValid(r_, &error)) throw ConfigError(error);
-  const HurwitzResult a2 = model.Assumption2();
-  if (!a2.hurwitz) {
-    throw ConfigError("a: Assumption 2 fails: a_n s^(n-r-1) + ... + a_(r+1) = " +
-                      PolynomialToString(model.a_coefficients()) +
-                      " is not Hurwitz (root with real part " + std::to_string(a2.worst_root_re) +
-                      "); the internal dynamics x_b would not be bounded");
-  }
+  if (auto e = gains.Check(r_)) throw *e;
+  if (auto e = model.CheckAssumption2()) throw *e;
   if (!std::isfinite(options.period_s) || options.period_s <= 0.0) {
-    throw ConfigError("period_s: the controller period must be finite and > 0");
+    throw ConfigError("", "period_s", "the controller period must be finite and > 0");
   }
   if (std::isnan(options.u_min) || std::isnan(options.u_max) || !(options.u_min < options.u_max)) {
-    throw ConfigError("u_min/u_max: need u_min < u_max");
+    throw ConfigError("", "u_min/u_max", "need u_min < u_max");
   }
   if (!std::isfinite(options.d1_hat0) || !std::isfinite(options.d2_hat0)) {
-    throw ConfigError("d_hat0: initial disturbance estimates must be finite");
+    throw ConfigError("", "d_hat0", "initial disturbance estimates must be finite");
   }
   for (int i = 0; i < r_; ++i) sigma_[i] = gains.sigma[static_cast<size_t>(i)];
   for (int i = 0; i < n_ - r_; ++i) a_[i] = model.a_coefficients()[static_cast<size_t>(i)];
@@ -98,7 +91,7 @@ double BacksteppingController::ModelS2dDot(const Input& in, const Work& work,
 }
 
 // eq. (45): u from ṡ₂d, φ₁(z₂), φ₂ and d̂₂; clamps to the known limits.
-double BacksteppingController::ControlInput(const Input& in, const Work& work,
+double BacksteppingController::ComputeInput(const Input& in, const Work& work,
                                             Output* out) const noexcept {
   const double* x = in.x;
   out->phi1 = gains_.k_z1 * SqrtSgn(out->z2);
@@ -174,7 +167,7 @@ void BacksteppingController::Step(const Input& in, State* st, Output* out) const
   }
 
   out->phi2 = st->phi2;
-  const double u = ControlInput(in, work, out);
+  const double u = ComputeInput(in, work, out);
   st->phi2 -= T * gains_.k_z2 * Sgn(out->z2);  // φ̇₂ = −k_z2 sgn z₂
 
   st->e1_prev = e1;
@@ -240,7 +233,7 @@ void BacksteppingController::ContinuousDerivatives(const Input& in, const double
       break;
     }
   }
-  const double u = ControlInput(in, work, out);
+  const double u = ComputeInput(in, work, out);
   z_dot[0] = x[0] - in.y_d[0];  // ė₀ = e₁
   // eq. (8)
   z_dot[1] = -(xi1 + x[r_ - 1] / gains_.eps1) / gains_.eps1 - work.drift1 / gains_.eps1;

@@ -27,8 +27,8 @@ Json ParseJson(const std::string& text, const std::string& origin) {
     std::string what = e.what();
     const size_t colon = what.find("syntax error");
     if (colon != std::string::npos) what = what.substr(colon);
-    throw ConfigError(origin + ":" + std::to_string(line) + ":" + std::to_string(column) +
-                      ": invalid JSON: " + what);
+    throw ConfigError(origin + ":" + std::to_string(line) + ":" + std::to_string(column), "",
+                      "invalid JSON: " + what);
   }
 }
 
@@ -51,8 +51,8 @@ Json LoadJsonFile(const std::string& path) { return ParseJson(ReadConfigText(pat
 Node::Node(const Json& value, std::string origin, std::string path)
     : value_(&value), origin_(std::move(origin)), path_(std::move(path)) {
   if (!value.is_object()) {
-    throw ConfigError(origin_ + ": " + (path_.empty() ? std::string("top level") : path_) +
-                      ": must be a JSON object");
+    throw ConfigError(origin_, path_.empty() ? std::string("top level") : path_,
+                      "must be a JSON object");
   }
 }
 
@@ -64,7 +64,7 @@ std::string Node::FieldName(const std::string& key) const {
 }
 
 void Node::Fail(const std::string& key, const std::string& message) const {
-  throw ConfigError(origin_ + ": " + FieldName(key) + ": " + message);
+  throw ConfigError(origin_, FieldName(key), message);
 }
 
 bool Node::Has(const std::string& key) const {
@@ -90,7 +90,7 @@ Node Node::Element(const std::string& key, size_t i) const {
   if (i >= size) Fail(key, "index out of range");
   const Json& v = (*value_)[key][i];
   const std::string name = FieldName(key) + "[" + std::to_string(i) + "]";
-  if (!v.is_object()) throw ConfigError(origin_ + ": " + name + ": must be an object");
+  if (!v.is_object()) throw ConfigError(origin_, name, "must be an object");
   return Node(v, origin_, name);
 }
 

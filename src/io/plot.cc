@@ -7,7 +7,7 @@
 #include <stdexcept>
 
 #include "bstune/io/atomic_file.h"
-#include "bstune/io/output.h"
+#include "bstune/io/plot.h"
 
 namespace bstune {
 

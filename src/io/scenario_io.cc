@@ -3,211 +3,29 @@
 #include <cmath>
 #include <filesystem>
 #include <limits>
-#include <numbers>
+#include <set>
 
-#include "bstune/identify/model_io.h"
+#include "bstune/io/model_io.h"
+#include "bstune/io/vehicle_io.h"
 #include "bstune/model/plants.h"
 #include "bstune/vehicle/sensors.h"
 #include "bstune/vehicle/truth_plant.h"
 #include "bstune/vehicle/vehicle.h"
+#include "controller_io.h"
 #include "json_config.h"
+#include "signals_io.h"
 
 namespace bstune {
 
 using io::Json;
 using io::Node;
+using io::ParseDisturbance;
+using io::ParseTimeSignal;
+using io::ResolvePath;
 
 namespace {
 
 constexpr double kInf = std::numeric_limits<double>::infinity();
-
-// "t" → −1, "x3" → 2.
-int ParseArgument(const Node& node, const std::string& key, bool allow_state) {
-  const std::string of = node.String(key, "t");
-  if (of == "t") return -1;
-  if (allow_state && of.size() >= 2 && of[0] == 'x') {
-    try {
-      size_t used = 0;
-      const int j = std::stoi(of.substr(1), &used);
-      if (used + 1 == of.size() && j >= 1) return j - 1;
-    } catch (const std::exception&) {
-    }
-  }
-  node.Fail(key, allow_state ? "must be \"t\" or a state \"x1\", \"x2\", ... (got \"" + of + "\")"
-                             : "must be \"t\" (got \"" + of + "\")");
-}
-
-// One signal term; appends to time or state terms.
-enum TermFlags : int { kAllowState = 1, kAllowInputOnly = 2 };
-
-void ParseTerm(const Node& node, int flags, std::vector<TimeTerm>* time_terms,
-               std::vector<StateTerm>* state_terms) {
-  const bool allow_state = (flags & kAllowState) != 0;
-  const std::string type = node.String("type");
-  if ((type == "chirp" || type == "prbs") && !(flags & kAllowInputOnly)) {
-    node.Fail("type", "\"" + type +
-                          "\" is an input-only term (no derivatives); it is allowed in plant "
-                          "inputs (w, open_loop_input, maneuver inputs), not here");
-  }
-  if (type == "constant") {
-    node.RejectUnknownKeys({"type", "value"});
-    TimeTerm t;
-    t.kind = TimeTerm::Kind::kConstant;
-    t.value = node.Number("value");
-    time_terms->push_back(t);
-  } else if (type == "sin" || type == "cos") {
-    node.RejectUnknownKeys({"type", "amplitude", "omega", "phase", "of"});
-    const int arg = ParseArgument(node, "of", allow_state);
-    const double amplitude = node.Number("amplitude", 1.0);
-    const double omega = node.Number("omega");
-    const double phase = node.Number("phase", 0.0);
-    if (arg < 0) {
-      TimeTerm t;
-      t.kind = TimeTerm::Kind::kExpSin;
-      t.amplitude = amplitude;
-      t.omega = omega;
-      t.phase = phase + (type == "cos" ? std::numbers::pi / 2 : 0.0);
-      time_terms->push_back(t);
-    } else {
-      StateTerm s;
-      s.kind = type == "sin" ? StateTerm::Kind::kSin : StateTerm::Kind::kCos;
-      s.state = arg;
-      s.amplitude = amplitude;
-      s.omega = omega;
-      s.phase = phase;
-      state_terms->push_back(s);
-    }
-  } else if (type == "linear") {
-    node.RejectUnknownKeys({"type", "gain", "of"});
-    const int arg = ParseArgument(node, "of", allow_state);
-    if (arg < 0) {
-      TimeTerm t;
-      t.kind = TimeTerm::Kind::kPolynomial;
-      t.coefficients = {0.0, node.Number("gain")};
-      time_terms->push_back(t);
-    } else {
-      StateTerm s;
-      s.kind = StateTerm::Kind::kLinear;
-      s.state = arg;
-      s.amplitude = node.Number("gain");
-      state_terms->push_back(s);
-    }
-  } else if (type == "exp_sin") {
-    node.RejectUnknownKeys({"type", "amplitude", "lambda", "omega", "phase"});
-    TimeTerm t;
-    t.kind = TimeTerm::Kind::kExpSin;
-    t.amplitude = node.Number("amplitude", 1.0);
-    t.lambda = node.Number("lambda", 0.0);
-    t.omega = node.Number("omega", 0.0);
-    t.phase = node.Number("phase", 0.0);
-    time_terms->push_back(t);
-  } else if (type == "polynomial") {
-    node.RejectUnknownKeys({"type", "coefficients"});
-    TimeTerm t;
-    t.kind = TimeTerm::Kind::kPolynomial;
-    t.coefficients = node.Numbers("coefficients");
-    time_terms->push_back(t);
-  } else if (type == "step") {
-    node.RejectUnknownKeys({"type", "time", "value"});
-    TimeTerm t;
-    t.kind = TimeTerm::Kind::kStep;
-    t.t0 = node.Number("time");
-    t.value = node.Number("value");
-    time_terms->push_back(t);
-  } else if (type == "smooth_step") {
-    node.RejectUnknownKeys({"type", "start", "end", "value"});
-    TimeTerm t;
-    t.kind = TimeTerm::Kind::kSmoothStep;
-    t.t0 = node.Number("start");
-    t.t1 = node.Number("end");
-    t.value = node.Number("value");
-    if (!(t.t1 > t.t0)) node.Fail("end", "must be after start");
-    time_terms->push_back(t);
-  } else if (type == "sine_pulse") {
-    node.RejectUnknownKeys({"type", "amplitude", "start", "end"});
-    TimeTerm t;
-    t.kind = TimeTerm::Kind::kSinePulse;
-    t.amplitude = node.Number("amplitude");
-    t.t0 = node.Number("start");
-    t.t1 = node.Number("end");
-    if (!(t.t1 > t.t0)) node.Fail("end", "must be after start");
-    time_terms->push_back(t);
-  } else if (type == "chirp") {
-    node.RejectUnknownKeys({"type", "amplitude", "start", "end", "f0_hz", "f1_hz"});
-    TimeTerm t;
-    t.kind = TimeTerm::Kind::kChirp;
-    t.amplitude = node.Number("amplitude");
-    t.t0 = node.Number("start");
-    t.t1 = node.Number("end");
-    t.f0 = node.Number("f0_hz");
-    t.f1 = node.Number("f1_hz");
-    if (!(t.t1 > t.t0)) node.Fail("end", "must be after start");
-    if (t.f0 < 0 || t.f1 < 0) node.Fail("f0_hz", "frequencies must be >= 0");
-    time_terms->push_back(t);
-  } else if (type == "prbs") {
-    node.RejectUnknownKeys(
-        {"type", "amplitude", "start", "end", "min_dwell_s", "max_dwell_s", "seed"});
-    const double t0 = node.Number("start"), t1 = node.Number("end");
-    const double dmin = node.Number("min_dwell_s"), dmax = node.Number("max_dwell_s");
-    if (!(t1 > t0)) node.Fail("end", "must be after start");
-    if (!(dmin > 0.0)) node.Fail("min_dwell_s", "must be > 0");
-    if (!(dmax >= dmin)) node.Fail("max_dwell_s", "must be >= min_dwell_s");
-    if ((t1 - t0) / dmin > 1e6) node.Fail("min_dwell_s", "more than 1e6 switches");
-    time_terms->push_back(
-        TimeTerm::Prbs(node.Number("amplitude"), t0, t1, dmin, dmax, node.Unsigned("seed", 1)));
-  } else if (type == "paper") {
-    node.RejectUnknownKeys({"type", "a", "omega", "amplitude"});
-    const TimeSignal s = TimeSignal::PaperReference(
-        node.Number("a", 2.0), node.Number("omega", 0.2), node.Number("amplitude", 1.0));
-    for (const TimeTerm& t : s.terms()) time_terms->push_back(t);
-  } else {
-    node.Fail("type", "unknown term type \"" + type +
-                          "\" (expected constant, sin, cos, linear, exp_sin, polynomial, step, "
-                          "smooth_step, sine_pulse, chirp, prbs, paper)");
-  }
-}
-
-void ParseTerms(const Node& parent, const std::string& key, int flags,
-                std::vector<TimeTerm>* time_terms, std::vector<StateTerm>* state_terms) {
-  if (!parent.Has(key)) return;
-  const Json& v = parent.json()[key];
-  if (v.is_number()) {  // shorthand: a constant
-    TimeTerm t;
-    t.kind = TimeTerm::Kind::kConstant;
-    t.value = parent.Number(key);
-    time_terms->push_back(t);
-    return;
-  }
-  if (v.is_object()) {  // a single term
-    ParseTerm(parent.Object(key), flags, time_terms, state_terms);
-    return;
-  }
-  const size_t count = parent.ArraySize(key);
-  for (size_t i = 0; i < count; ++i) {
-    ParseTerm(parent.Element(key, i), flags, time_terms, state_terms);
-  }
-}
-
-TimeSignal ParseTimeSignal(const Node& parent, const std::string& key, bool input = false) {
-  std::vector<TimeTerm> terms;
-  ParseTerms(parent, key, input ? kAllowInputOnly : 0, &terms, nullptr);
-  return TimeSignal(std::move(terms));
-}
-
-Disturbance ParseDisturbance(const Node& parent, const std::string& key, int n) {
-  std::vector<TimeTerm> terms;
-  std::vector<StateTerm> state_terms;
-  ParseTerms(parent, key, kAllowState, &terms, &state_terms);
-  for (const StateTerm& s : state_terms) {
-    if (s.state >= n) {
-      parent.Fail(key, "refers to x" + std::to_string(s.state + 1) +
-                           " but the plant has n = " + std::to_string(n));
-    }
-  }
-  return Disturbance(TimeSignal(std::move(terms)), std::move(state_terms));
-}
-
-using io::ResolvePath;
 
 // A vehicle: a VEHICLE.json path, or the same object inline (as a tuning job's model
 // variations write it); an optional "mass_scale" beside it scales the mass and the yaw inertia
@@ -227,21 +45,14 @@ VehicleParams ParseVehicleRef(const Node& node, const std::string& key) {
 }
 
 LateralCoefficients ParseCoefficients(const Node& node) {
-  node.RejectUnknownKeys(
-      {"a22", "a23", "a24", "a42", "a43", "a44", "b_d2", "b_d4", "b_w2", "b_w4", "b_F4"});
-  LateralCoefficients c;
-  c.a22 = node.Number("a22");
-  c.a23 = node.Number("a23");
-  c.a24 = node.Number("a24");
-  c.a42 = node.Number("a42");
-  c.a43 = node.Number("a43");
-  c.a44 = node.Number("a44");
-  c.b_d2 = node.Number("b_d2");
-  c.b_d4 = node.Number("b_d4");
-  c.b_w2 = node.Number("b_w2");
-  c.b_w4 = node.Number("b_w4");
-  c.b_F4 = node.Number("b_F4");
-  return c;
+  const std::set<std::string> names(LateralCoefficients::kNames.begin(),
+                                    LateralCoefficients::kNames.end());
+  node.RejectUnknownKeys(names);
+  double c[LateralCoefficients::kCount];
+  for (int i = 0; i < LateralCoefficients::kCount; ++i) {
+    c[i] = node.Number(LateralCoefficients::kNames[i]);
+  }
+  return LateralCoefficients::FromValues(c, 0.0);
 }
 
 std::shared_ptr<const CoupledModel> ParseModel(const Node& node, double default_speed_mps = 0.0,
@@ -304,12 +115,10 @@ std::shared_ptr<const CoupledModel> ParseModel(const Node& node, double default_
           node.Number("k_n", 0.0), node.Number("g0", 1.0));
     }
   } catch (const ConfigError& e) {
-    const std::string what = e.what();
-    if (what.find(node.origin() + ": ") == 0) throw;
-    // Messages from the model start with the field name.
-    const size_t colon = what.find(':');
-    node.Fail(colon == std::string::npos ? "" : what.substr(0, colon),
-              colon == std::string::npos ? what : what.substr(colon + 2));
+    // A nested file (VEHICLE.json, MODEL.json) names itself; the model's own errors name the
+    // field within this node.
+    if (!e.origin().empty()) throw;
+    throw e.Within(node.path()).In(node.origin());
   }
   node.Fail("type",
             is_plant ? "unknown plant type \"" + type + "\" (expected paper_81, linear or vehicle)"
@@ -381,109 +190,6 @@ VehicleSensorConfig ParseVehicleSensors(const Node& node) {
     node.Fail("", e.what());
   }
   return c;
-}
-
-// A controller block's "type": whether a controller acts, which law, and (backstepping) whether
-// its disturbance observer runs. Unknown types are an error naming the field.
-struct ControllerType {
-  std::string name;
-  bool enabled = true;
-  ControllerKind kind = ControllerKind::kBackstepping;
-  bool observer = true;
-};
-
-ControllerType ParseControllerType(const Node& controller) {
-  ControllerType t;
-  t.name = controller.String("type", "backstepping_dob_sta");
-  if (t.name == "none") {
-    t.enabled = false;
-  } else if (t.name == "backstepping_no_dob") {
-    t.observer = false;
-  } else if (t.name == "lqr" || t.name == "pid" || t.name == "smc") {
-    t.kind = ControllerKindFromString(t.name);
-  } else if (t.name != "backstepping_dob_sta") {
-    controller.Fail("type", "unknown controller \"" + t.name +
-                                "\" (expected backstepping_dob_sta, backstepping_no_dob, lqr, pid, "
-                                "smc or none)");
-  }
-  return t;
-}
-
-// Valid gains for a controller that never acts (controller type "none").
-Gains PlaceholderGains(int r) {
-  Gains g;
-  // (s + 1)^r: binomial coefficients, σ₀ first.
-  g.sigma.assign(static_cast<size_t>(r), 0.0);
-  for (int i = 0; i < r; ++i) {
-    double c = 1.0;
-    for (int j = 0; j < i; ++j) c = c * (r - j) / (j + 1);
-    g.sigma[static_cast<size_t>(i)] = c;
-  }
-  g.k_s1 = g.k_z1 = g.k_z2 = g.eps1 = g.eps2 = 1.0;
-  return g;
-}
-
-// The baselines' parameters (control_law.h); arrays have n (lqr q) or n − 1 (smc c) entries.
-BaselineParams ParseBaselineParams(const Node& node, ControllerKind kind, int n) {
-  BaselineParams p;
-  auto array = [&](const std::string& key, int size, std::array<double, kMaxStates>* out) {
-    const std::vector<double> v = node.Numbers(key);
-    if (static_cast<int>(v.size()) != size) {
-      node.Fail(
-          key, "needs " + std::to_string(size) + " entries (got " + std::to_string(v.size()) + ")");
-    }
-    for (int i = 0; i < size; ++i) (*out)[static_cast<size_t>(i)] = v[static_cast<size_t>(i)];
-  };
-  switch (kind) {
-    case ControllerKind::kLqr:
-      node.RejectUnknownKeys({"q_int", "q", "r"});
-      p.lqr_q_int = node.Number("q_int", p.lqr_q_int);
-      if (node.Has("q")) array("q", n, &p.lqr_q);
-      p.lqr_r = node.Number("r", p.lqr_r);
-      break;
-    case ControllerKind::kPid:
-      node.RejectUnknownKeys({"kp", "ki", "kd"});
-      p.pid_kp = node.Number("kp", p.pid_kp);
-      p.pid_ki = node.Number("ki", p.pid_ki);
-      p.pid_kd = node.Number("kd", p.pid_kd);
-      break;
-    case ControllerKind::kSmc:
-      node.RejectUnknownKeys({"c", "k", "phi"});
-      array("c", n - 1, &p.smc_c);
-      p.smc_k = node.Number("k", p.smc_k);
-      p.smc_phi = node.Number("phi", p.smc_phi);
-      break;
-    case ControllerKind::kBackstepping:
-      break;
-  }
-  return p;
-}
-
-Gains ParseGainsNode(const Node& node) {
-  node.RejectUnknownKeys({"sigma", "k_s1", "k_z1", "k_z2", "eps1", "eps2", "s2d"});
-  Gains g;
-  g.sigma = node.Numbers("sigma");
-  g.k_s1 = node.Number("k_s1");
-  g.k_z1 = node.Number("k_z1");
-  g.k_z2 = node.Number("k_z2");
-  g.eps1 = node.Number("eps1");
-  g.eps2 = node.Number("eps2");
-  if (node.Has("s2d")) {
-    const Node s = node.Object("s2d");
-    s.RejectUnknownKeys({"source", "tau", "L", "lambda0", "lambda1", "substeps"});
-    try {
-      g.s2d.kind = S2dSourceFromString(s.String("source", "model"));
-    } catch (const ConfigError& e) {
-      const std::string what = e.what();
-      s.Fail("source", what.substr(what.find(':') + 2));
-    }
-    g.s2d.tau = s.Number("tau", g.s2d.tau);
-    g.s2d.L = s.Number("L", g.s2d.L);
-    g.s2d.lambda0 = s.Number("lambda0", g.s2d.lambda0);
-    g.s2d.lambda1 = s.Number("lambda1", g.s2d.lambda1);
-    g.s2d.substeps = s.Integer("substeps", g.s2d.substeps);
-  }
-  return g;
 }
 
 }  // namespace
@@ -564,37 +270,12 @@ Scenario ParseScenario(const std::string& text, const std::string& origin) {
                                    std::to_string(sc.x0.size()) + ")");
   }
 
-  const Node controller = root.Object("controller");
-  controller.RejectUnknownKeys({"type", "gains", "params", "d_hat0", "start_s"});
-  const ControllerType ctype = ParseControllerType(controller);
-  const bool backstepping = ctype.enabled && ctype.kind == ControllerKind::kBackstepping;
-  sc.controller_enabled = ctype.enabled;
-  sc.controller_start_s = controller.Number("start_s", 0.0);
-  sc.observer = ctype.observer;
-  if (!backstepping && sc.controller_enabled) {
-    sc.controller_kind = ctype.kind;
-    if (!controller.Has("params"))
-      controller.Fail("params", "missing (the " + ctype.name + " parameters)");
-    sc.baseline =
-        ParseBaselineParams(controller.Object("params"), sc.controller_kind, sc.model->n());
-  } else if (controller.Has("params")) {
-    controller.Fail("params", "only for the baselines lqr, pid and smc");
-  }
-  if (controller.Has("gains") || (sc.controller_enabled && backstepping)) {
-    sc.gains = ParseGainsNode(controller.Object("gains"));
-  } else {
-    sc.gains = PlaceholderGains(sc.model->r());
-  }
-  {
-    std::string error;
-    if (!sc.gains.IsValid(sc.model->r(), &error)) {
-      throw ConfigError(origin + ": controller.gains." + error);
-    }
-  }
-  const std::vector<double> d_hat0 = controller.Numbers("d_hat0", {0.0, 0.0});
-  if (d_hat0.size() != 2) controller.Fail("d_hat0", "needs 2 entries [d1_hat(0), d2_hat(0)]");
-  sc.d1_hat0 = d_hat0[0];
-  sc.d2_hat0 = d_hat0[1];
+  const io::ControllerBlock block =
+      io::ParseControllerBlock(root.Object("controller"), sc.model->n(), sc.model->r());
+  sc.controller = block.spec;
+  sc.controller_start_s = block.start_s;
+  sc.d1_hat0 = block.d1_hat0;
+  sc.d2_hat0 = block.d2_hat0;
 
   if (root.Has("timing")) {
     const Node t = root.Object("timing");
@@ -654,7 +335,7 @@ Scenario ParseScenario(const std::string& text, const std::string& origin) {
   try {
     sc.Validate();
   } catch (const ConfigError& e) {
-    throw ConfigError(origin + ": " + e.what());
+    throw e.In(origin);
   }
   return sc;
 }
@@ -684,8 +365,7 @@ Maneuver ParseManeuver(const std::string& text, const std::string& origin) {
   }
   sc.plant = plant;
   sc.model = MakeLateralErrorModel(LateralErrorCoefficients(vehicle, m.speed_kmh / 3.6));
-  sc.controller_enabled = false;
-  sc.gains = PlaceholderGains(2);
+  sc.controller.kind = ControllerKind::kNone;
   sc.w = {ParseTimeSignal(root, "steering_wheel", /*input=*/true)};
   sc.w_names = {"steering_wheel"};
   sc.open_loop_u = ParseTimeSignal(root, "brake_force", /*input=*/true);
@@ -711,7 +391,7 @@ Maneuver ParseManeuver(const std::string& text, const std::string& origin) {
     sc.measurement = std::make_shared<VehicleSensors>(plant, config, sc.timing.controller_period_s);
     sc.Validate();
   } catch (const ConfigError& e) {
-    throw ConfigError(origin + ": " + e.what());
+    throw e.In(origin);
   }
   return m;
 }
@@ -727,8 +407,8 @@ Scenario LoadScenario(const std::string& path) {
 Gains ParseGains(const std::string& text, const std::string& origin) {
   const Json json = io::ParseJson(text, origin);
   const Node root(json, origin, "");
-  if (root.Has("gains")) return ParseGainsNode(root.Object("gains"));
-  return ParseGainsNode(root);
+  if (root.Has("gains")) return io::ParseGainsNode(root.Object("gains"));
+  return io::ParseGainsNode(root);
 }
 
 Gains LoadGains(const std::string& path) { return ParseGains(io::ReadConfigText(path), path); }
@@ -736,66 +416,17 @@ Gains LoadGains(const std::string& path) { return ParseGains(io::ReadConfigText(
 void ApplyGainsFile(const std::string& path, Scenario* scenario) {
   const Json json = io::LoadJsonFile(path);
   const Node root(json, path, "");
+  ControllerSpec& spec = scenario->controller;
   if (root.Has("controller")) {
     const Node c = root.Object("controller");
-    const ControllerType type = ParseControllerType(c);
-    if (type.kind != ControllerKind::kBackstepping) {
-      scenario->controller_kind = type.kind;
-      scenario->controller_enabled = true;
-      scenario->baseline =
-          ParseBaselineParams(c.Object("params"), scenario->controller_kind, scenario->model->n());
+    spec.kind = io::ParseControllerKind(c);
+    if (!IsBackstepping(spec.kind) && spec.kind != ControllerKind::kNone) {
+      io::ParseParams(c.Object("params"), scenario->model->n(), scenario->model->r(), &spec);
       return;
     }
-    scenario->controller_kind = ControllerKind::kBackstepping;
-    scenario->observer = type.observer;
   }
-  scenario->gains = root.Has("gains") ? ParseGainsNode(root.Object("gains")) : ParseGainsNode(root);
-}
-
-std::string ControllerToJson(const ControllerSpec& spec, int n) {
-  Json j;
-  j["type"] = spec.Name();
-  const BaselineParams& p = spec.baseline;
-  switch (spec.kind) {
-    case ControllerKind::kBackstepping:
-      j["gains"] = Json::parse(GainsToJson(spec.gains));
-      break;
-    case ControllerKind::kLqr:
-      j["params"] = {{"q_int", p.lqr_q_int},
-                     {"q", std::vector<double>(p.lqr_q.begin(), p.lqr_q.begin() + n)},
-                     {"r", p.lqr_r}};
-      break;
-    case ControllerKind::kPid:
-      j["params"] = {{"kp", p.pid_kp}, {"ki", p.pid_ki}, {"kd", p.pid_kd}};
-      break;
-    case ControllerKind::kSmc:
-      j["params"] = {{"c", std::vector<double>(p.smc_c.begin(), p.smc_c.begin() + (n - 1))},
-                     {"k", p.smc_k},
-                     {"phi", p.smc_phi}};
-      break;
-  }
-  return j.dump(2);
-}
-
-std::string GainsToJson(const Gains& g, int indent) {
-  Json j;
-  j["sigma"] = g.sigma;
-  j["k_s1"] = g.k_s1;
-  j["k_z1"] = g.k_z1;
-  j["k_z2"] = g.k_z2;
-  j["eps1"] = g.eps1;
-  j["eps2"] = g.eps2;
-  Json s;
-  s["source"] = ToString(g.s2d.kind);
-  if (g.s2d.kind == S2dSourceKind::kDifference) s["tau"] = g.s2d.tau;
-  if (g.s2d.kind == S2dSourceKind::kLevant) {
-    s["L"] = g.s2d.L;
-    s["lambda0"] = g.s2d.lambda0;
-    s["lambda1"] = g.s2d.lambda1;
-    s["substeps"] = g.s2d.substeps;
-  }
-  j["s2d"] = s;
-  return j.dump(indent);
+  spec.gains =
+      root.Has("gains") ? io::ParseGainsNode(root.Object("gains")) : io::ParseGainsNode(root);
 }
 
 }  // namespace bstune

@@ -3,7 +3,7 @@
 
 #include <string>
 
-#include "bstune/io/tune_io.h"
+#include "bstune/io/scenario_set_io.h"
 #include "json_config.h"
 
 namespace bstune {

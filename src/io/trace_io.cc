@@ -3,8 +3,8 @@
 #include <cmath>
 #include <cstdio>
 
-#include "bstune/io/output.h"
 #include "bstune/io/scenario_io.h"
+#include "bstune/io/trace_io.h"
 #include "bstune/vehicle/truth_plant.h"
 #include "json_config.h"
 
@@ -120,7 +120,7 @@ std::string SummaryJson(const Simulator& sim, const RunResult& result, uint64_t 
   j["plant_substeps"] = sc.timing.plant_substeps;
   j["plant"] = sc.plant->Describe();
   j["model"] = sc.model->Describe();
-  j["gains"] = json::parse(GainsToJson(sc.gains));
+  j["gains"] = json::parse(GainsToJson(sc.controller.gains));
   const HurwitzResult a2 = sc.model->Assumption2();
   j["assumption2"] = {{"hurwitz", a2.hurwitz}, {"margin", Num(a2.margin)}};
   const Metrics& m = result.metrics;

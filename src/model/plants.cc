@@ -12,12 +12,13 @@ std::unique_ptr<CoupledModel> MakePaperExample81(double a3, double a4) {
 namespace {
 void CopyChecked(const std::vector<double>& from, size_t expected, const char* field, double* to) {
   if (from.size() != expected) {
-    throw ConfigError(std::string(field) + ": needs " + std::to_string(expected) +
-                      " entries (got " + std::to_string(from.size()) + ")");
+    throw ConfigError(
+        "", field,
+        "needs " + std::to_string(expected) + " entries (got " + std::to_string(from.size()) + ")");
   }
   for (size_t i = 0; i < from.size(); ++i) {
     if (!std::isfinite(from[i])) {
-      throw ConfigError(std::string(field) + "[" + std::to_string(i) + "]: not finite");
+      throw ConfigError("", std::string(field) + "[" + std::to_string(i) + "]", "not finite");
     }
     to[i] = from[i];
   }
@@ -42,10 +43,10 @@ std::unique_ptr<CoupledModel> MakeLinearCoupled(int n, int r, int num_w, std::ve
   CopyChecked(c_n, static_cast<size_t>(n), "c_n", f.c_n.data());
   CopyChecked(b_r, static_cast<size_t>(num_w), "b_r", f.b_r.data());
   CopyChecked(b_n, static_cast<size_t>(num_w), "b_n", f.b_n.data());
-  if (!std::isfinite(k_r)) throw ConfigError("k_r: not finite");
-  if (!std::isfinite(k_n)) throw ConfigError("k_n: not finite");
+  if (!std::isfinite(k_r)) throw ConfigError("", "k_r", "not finite");
+  if (!std::isfinite(k_n)) throw ConfigError("", "k_n", "not finite");
   if (!std::isfinite(g0) || g0 == 0.0) {
-    throw ConfigError("g0: the input gain g must be finite and nonzero (eq. (1))");
+    throw ConfigError("", "g0", "the input gain g must be finite and nonzero (eq. (1))");
   }
   f.k_r = k_r;
   f.k_n = k_n;

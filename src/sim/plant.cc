@@ -9,14 +9,16 @@ namespace bstune {
 CoupledTruthPlant::CoupledTruthPlant(std::shared_ptr<const CoupledModel> model, Disturbance d1,
                                      Disturbance d2)
     : model_(std::move(model)), d1_(std::move(d1)), d2_(std::move(d2)) {
-  if (!model_) throw ConfigError("plant: no model");
+  if (!model_) throw ConfigError("", "plant", "no model");
   if (d1_.MaxStateIndex() >= model_->n()) {
-    throw ConfigError("disturbances.d1: refers to x" + std::to_string(d1_.MaxStateIndex() + 1) +
-                      " but the plant has n = " + std::to_string(model_->n()));
+    throw ConfigError("", "disturbances.d1",
+                      "refers to x" + std::to_string(d1_.MaxStateIndex() + 1) +
+                          " but the plant has n = " + std::to_string(model_->n()));
   }
   if (d2_.MaxStateIndex() >= model_->n()) {
-    throw ConfigError("disturbances.d2: refers to x" + std::to_string(d2_.MaxStateIndex() + 1) +
-                      " but the plant has n = " + std::to_string(model_->n()));
+    throw ConfigError("", "disturbances.d2",
+                      "refers to x" + std::to_string(d2_.MaxStateIndex() + 1) +
+                          " but the plant has n = " + std::to_string(model_->n()));
   }
 }
 

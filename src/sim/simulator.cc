@@ -17,117 +17,42 @@ const char* ToString(RunStatus status) {
   return "?";
 }
 
-bool Scenario::HasNoise() const {
-  if (measurement) return measurement->HasNoise();
-  return std::any_of(sensors.noise_std.begin(), sensors.noise_std.end(),
-                     [](double s) { return s > 0.0; });
+namespace {
+
+constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+
+// The DESIGN trace columns that come from the controller, in their order in a row; e2 … e_r
+// follow e0 (see Simulator::TraceColumns).
+enum : int { kDiagD1Hat = 0, kDiagD2Hat, kDiagS1, kDiagS2, kDiagS2d, kDiagZ2, kDiagE0 };
+
+bool AllFiniteWithin(const double* x, int size, double limit) {
+  for (int i = 0; i < size; ++i) {
+    if (!(std::abs(x[i]) <= limit)) return false;  // also catches NaN
+  }
+  return true;
 }
 
-ControllerSpec Scenario::Controller() const {
-  ControllerSpec spec;
-  spec.kind = controller_kind;
-  spec.observer = observer;
-  spec.gains = gains;
-  spec.baseline = baseline;
-  return spec;
-}
+}  // namespace
 
-void Scenario::Validate() const {
-  if (!plant) throw ConfigError("plant: missing");
-  if (!model) throw ConfigError("model: missing");
-  const int n = model->n();
-  if (plant->num_outputs() != n) {
-    throw ConfigError("model: the controller's model has n = " + std::to_string(n) +
-                      " but the plant outputs " + std::to_string(plant->num_outputs()) +
-                      " model coordinates");
-  }
-  if (static_cast<int>(w.size()) != plant->num_w()) {
-    throw ConfigError("w: the plant reads " + std::to_string(plant->num_w()) +
-                      " exogenous signals (got " + std::to_string(w.size()) + ")");
-  }
-  if (measurement) {
-    if (measurement->num_x() != n) {
-      throw ConfigError("sensors: measure " + std::to_string(measurement->num_x()) +
-                        " states but the model has n = " + std::to_string(n));
-    }
-    if (measurement->num_w() != model->num_w()) {
-      throw ConfigError("sensors: measure " + std::to_string(measurement->num_w()) +
-                        " exogenous signals but the model reads " + std::to_string(model->num_w()));
-    }
-  } else if (plant->num_w() != model->num_w()) {
-    throw ConfigError("w: the plant reads " + std::to_string(plant->num_w()) +
-                      " exogenous signals, the model " + std::to_string(model->num_w()));
-  }
-  if (!std::isfinite(controller_start_s) || controller_start_s < 0.0) {
-    throw ConfigError("controller.start_s: must be finite and >= 0");
-  }
-  if (static_cast<int>(x0.size()) != plant->num_states()) {
-    throw ConfigError("initial_state: needs " + std::to_string(plant->num_states()) +
-                      " entries (got " + std::to_string(x0.size()) + ")");
-  }
-  for (size_t i = 0; i < x0.size(); ++i) {
-    if (!std::isfinite(x0[i])) {
-      throw ConfigError("initial_state[" + std::to_string(i) + "]: not finite");
-    }
-  }
-  const TimingConfig& tm = timing;
-  if (!std::isfinite(tm.duration_s) || tm.duration_s <= 0.0) {
-    throw ConfigError("timing.duration_s: must be finite and > 0");
-  }
-  if (!std::isfinite(tm.controller_period_s) || tm.controller_period_s <= 0.0) {
-    throw ConfigError("timing.controller_period_s: must be finite and > 0");
-  }
-  if (tm.controller_period_s > tm.duration_s) {
-    throw ConfigError("timing.controller_period_s: longer than the duration");
-  }
-  if (tm.duration_s / tm.controller_period_s > 5e7) {
-    throw ConfigError("timing.duration_s: more than 5e7 controller samples");
-  }
-  if (tm.plant_substeps < 1 || tm.plant_substeps > 10000) {
-    throw ConfigError("timing.plant_substeps: must be in [1, 10000]");
-  }
-  if (!sensors.noise_std.empty() && static_cast<int>(sensors.noise_std.size()) != n) {
-    throw ConfigError("sensors.noise_std: needs n = " + std::to_string(n) + " entries (got " +
-                      std::to_string(sensors.noise_std.size()) + ")");
-  }
-  for (size_t i = 0; i < sensors.noise_std.size(); ++i) {
-    if (!std::isfinite(sensors.noise_std[i]) || sensors.noise_std[i] < 0.0) {
-      throw ConfigError("sensors.noise_std[" + std::to_string(i) + "]: must be finite and >= 0");
-    }
-  }
-  if (!std::isfinite(sensors.latency_s) || sensors.latency_s < 0.0 || sensors.latency_s > 10.0) {
-    throw ConfigError("sensors.latency_s: must be in [0, 10] s");
-  }
-  if (!std::isfinite(sensors.period_s) || sensors.period_s < 0.0) {
-    throw ConfigError("sensors.period_s: must be finite and >= 0");
-  }
-  if (std::isnan(actuator.u_min) || std::isnan(actuator.u_max) ||
-      !(actuator.u_min < actuator.u_max)) {
-    throw ConfigError("actuator: need u_min < u_max");
-  }
-  if (!std::isfinite(actuator.lag_s) || actuator.lag_s < 0.0) {
-    throw ConfigError("actuator.lag_s: must be finite and >= 0");
-  }
-  if (!(divergence.state_limit > 0.0)) {
-    throw ConfigError("divergence.state_limit: must be > 0");
-  }
-  if (tm.mode == SimulationMode::kContinuous) {
-    if (measurement) throw ConfigError("sensors: a sensor model needs the sampled mode");
-    if (!controller_enabled || controller_start_s > 0.0) {
-      throw ConfigError("controller: continuous mode needs the controller active from t = 0");
-    }
-    if (HasNoise()) throw ConfigError("sensors.noise_std: not available in continuous mode");
-    if (sensors.latency_s > 0.0) {
-      throw ConfigError("sensors.latency_s: not available in continuous mode");
-    }
-    if (actuator.lag_s > 0.0) throw ConfigError("actuator.lag_s: not available in continuous mode");
-    if (gains.s2d.kind == S2dSourceKind::kDifference && !(gains.s2d.tau > 0.0)) {
-      throw ConfigError(
-          "controller.gains.s2d.tau: the difference source needs tau > 0 in continuous mode "
-          "(it becomes the filtered derivative s/(tau s + 1))");
-    }
-  }
-}
+// One controller sample as recorded: true values, what the controller measured, its output.
+struct Simulator::Sample {
+  double t = 0.0;
+  const double* x_true = nullptr;  // model coordinates
+  const double* y_d = nullptr;
+  double u = 0.0;          // the command
+  double u_applied = 0.0;  // the actuator's output
+  double d1 = kNaN, d2 = kNaN;
+  const double* w = nullptr;   // the plant's exogenous signals
+  const double* cw = nullptr;  // the controller's measured w (sensor model only)
+  int num_cw = 0;
+  const double* y_meas = nullptr;
+  const double* extra = nullptr;  // sensor model columns
+  int num_extra = 0;
+  const double* plant_x = nullptr;  // the plant's own states
+  const ControlOutput* out = nullptr;
+  bool active = false;  // the controller acted (else its columns are NaN)
+  double hold_s = 0.0;
+};
 
 Simulator::Simulator(Scenario scenario) : scenario_(std::move(scenario)) {
   scenario_.Validate();
@@ -136,7 +61,7 @@ Simulator::Simulator(Scenario scenario) : scenario_(std::move(scenario)) {
   num_states_ = scenario_.plant->num_states();
   scenario_.metrics.u_min = scenario_.actuator.u_min;
   scenario_.metrics.u_max = scenario_.actuator.u_max;
-  controller_ = MakeController(scenario_.Controller());
+  controller_ = MakeController(scenario_.controller);
   const double T = scenario_.timing.controller_period_s;
   num_samples_ = static_cast<int>(std::llround(scenario_.timing.duration_s / T)) + 1;
   const double h = T / scenario_.timing.plant_substeps;
@@ -151,21 +76,35 @@ Simulator::Simulator(Scenario scenario) : scenario_(std::move(scenario)) {
       scenario_.measurement || has_noise_ || latency_steps_ > 0 || sensor_every_ > 1;
   num_plant_columns_ = static_cast<int>(scenario_.plant->StateNames().size());
   if (num_plant_columns_ != 0 && num_plant_columns_ != num_states_) {
-    throw ConfigError("plant: StateNames() must name every state or none");
+    throw ConfigError("", "plant", "StateNames() must name every state or none");
   }
   num_extra_columns_ =
       scenario_.measurement ? static_cast<int>(scenario_.measurement->TraceColumns().size()) : 0;
+  diagnostic_columns_ = {"d1_hat", "d2_hat", "s1", "s2", "s2d", "z2", "e0"};
+  for (int i = 2; i <= r_; ++i) diagnostic_columns_.push_back("e" + std::to_string(i));
+  for (const char* name : {"s2d_dot", "phi1", "phi2"}) diagnostic_columns_.emplace_back(name);
+  num_fixed_diagnostics_ = static_cast<int>(diagnostic_columns_.size());
+  // The scenario controller's other signals follow at the end of the trace (e1 is the true one).
+  if (controller_) {
+    for (std::string_view name : controller_->DiagnosticNames()) {
+      if (name == "e1" || std::find(diagnostic_columns_.begin(), diagnostic_columns_.end(), name) !=
+                              diagnostic_columns_.end()) {
+        continue;
+      }
+      diagnostic_columns_.emplace_back(name);
+    }
+  }
 }
 
 std::vector<std::string> Simulator::TraceColumns() const {
   std::vector<std::string> c = {"t"};
   for (int i = 1; i <= n_; ++i) c.push_back("x" + std::to_string(i));
-  for (const char* name :
-       {"y_d", "e1", "u", "d1", "d1_hat", "d2", "d2_hat", "s1", "s2", "s2d", "z2", "e0"}) {
-    c.emplace_back(name);
-  }
-  for (int i = 2; i <= r_; ++i) c.push_back("e" + std::to_string(i));
-  for (const char* name : {"s2d_dot", "phi1", "phi2", "u_applied"}) c.emplace_back(name);
+  const auto diag = [&](int i) { return diagnostic_columns_[static_cast<size_t>(i)]; };
+  for (const char* name : {"y_d", "e1", "u", "d1"}) c.emplace_back(name);
+  c.push_back(diag(kDiagD1Hat));
+  c.emplace_back("d2");
+  for (int i = kDiagD2Hat; i < num_fixed_diagnostics_; ++i) c.push_back(diag(i));
+  c.emplace_back("u_applied");
   for (size_t i = 0; i < scenario_.w.size(); ++i) {
     c.push_back(i < scenario_.w_names.size() ? scenario_.w_names[i] : "w" + std::to_string(i + 1));
   }
@@ -180,14 +119,18 @@ std::vector<std::string> Simulator::TraceColumns() const {
     for (const std::string& name : m->TraceColumns()) c.push_back(name);
   }
   for (const std::string& name : scenario_.plant->StateNames()) c.push_back(name);
+  for (size_t i = static_cast<size_t>(num_fixed_diagnostics_); i < diagnostic_columns_.size();
+       ++i) {
+    c.push_back(diagnostic_columns_[i]);
+  }
   return c;
 }
 
 Simulator::Workspace Simulator::MakeWorkspace(bool with_trace) const {
   Workspace ws;
-  const int total = num_states_ + (scenario_.timing.mode == SimulationMode::kContinuous
-                                       ? BacksteppingController::kNumContinuousStates
-                                       : 0);
+  const int total =
+      num_states_ +
+      (scenario_.timing.mode == SimulationMode::kContinuous ? kMaxContinuousControllerStates : 0);
   for (auto* v : {&ws.state, &ws.k1, &ws.k2, &ws.k3, &ws.k4, &ws.tmp}) {
     AssignPadded(v, static_cast<size_t>(total));
   }
@@ -206,13 +149,14 @@ Simulator::Workspace Simulator::MakeWorkspace(bool with_trace) const {
     AssignPadded(&ws.meas_columns, static_cast<size_t>(std::max(1, num_extra_columns_)));
   }
   AssignPadded(&ws.u_samples, static_cast<size_t>(num_samples_));
+  ws.diagnostics.assign(diagnostic_columns_.size(), -1);
   ws.rk4.Resize(num_states_, static_cast<int>(scenario_.w.size()));
   std::vector<std::string> columns = TraceColumns();
   const double bytes = static_cast<double>(num_samples_) * columns.size() * sizeof(double);
   if (with_trace && bytes > 4.0 * (1 << 30)) {
-    throw ConfigError("timing.duration_s: the trace would need " +
-                      std::to_string(bytes / (1 << 30)) +
-                      " GiB; shorten the run or raise controller_period_s");
+    throw ConfigError("", "timing.duration_s",
+                      "the trace would need " + std::to_string(bytes / (1 << 30)) +
+                          " GiB; shorten the run or raise controller_period_s");
   }
   ws.trace.Reset(std::move(columns), with_trace ? num_samples_ : 0);
   return ws;
@@ -231,85 +175,66 @@ void Simulator::EvaluateReference(double t, double* y) const {
   scenario_.reference.Evaluate(t, r_ + 1, y);
 }
 
-namespace {
-
-bool AllFiniteWithin(const double* x, int size, double limit) {
-  for (int i = 0; i < size; ++i) {
-    if (!(std::abs(x[i]) <= limit)) return false;  // also catches NaN
+void Simulator::BindDiagnostics(const ControlLaw* law, Workspace* ws) const {
+  for (size_t i = 0; i < diagnostic_columns_.size(); ++i) {
+    ws->diagnostics[i] = law ? law->DiagnosticIndex(diagnostic_columns_[i]) : -1;
   }
-  return true;
 }
 
-// What one trace row holds besides the controller's output.
-struct RowData {
-  double t;
-  const double* x_true;  // model coordinates
-  int n, r;
-  const double* y_d;
-  double u_applied;
-  double d1, d2;
-  const double* w;  // the plant's exogenous signals
-  int num_w;
-  const double* cw;  // the controller's measured w (sensor model only)
-  int num_cw;
-  const double* y_meas;
-  bool measured;
-  const double* extra;  // sensor model columns
-  int num_extra;
-  const double* plant_x;  // the plant's own states
-  int num_plant;
-};
-
-void WriteRow(double* row, const RowData& d, const BacksteppingController::Output& out) {
-  int c = 0;
-  row[c++] = d.t;
-  for (int i = 0; i < d.n; ++i) row[c++] = d.x_true[i];
-  row[c++] = d.y_d[0];
-  row[c++] = d.x_true[0] - d.y_d[0];
-  row[c++] = out.u;
-  row[c++] = d.d1;
-  row[c++] = out.d1_hat;
-  row[c++] = d.d2;
-  row[c++] = out.d2_hat;
-  row[c++] = out.s1;
-  row[c++] = out.s2;
-  row[c++] = out.s2d;
-  row[c++] = out.z2;
-  row[c++] = out.e[0];
-  for (int i = 2; i <= d.r; ++i) row[c++] = out.e[i];
-  row[c++] = out.s2d_dot;
-  row[c++] = out.phi1;
-  row[c++] = out.phi2;
-  row[c++] = d.u_applied;
-  for (int i = 0; i < d.num_w; ++i) row[c++] = d.w[i];
-  for (int i = 0; i < d.num_cw; ++i) row[c++] = d.cw[i];
-  if (d.measured) {
-    for (int i = 0; i < d.n; ++i) row[c++] = d.y_meas[i];
+void Simulator::Record(const Sample& s, bool record_trace, Workspace* ws,
+                       MetricsAccumulator* metrics) const {
+  const int* index = ws->diagnostics.data();
+  auto diag = [&](int i) {
+    return s.active && index[i] >= 0 ? s.out->diagnostics[static_cast<size_t>(index[i])] : kNaN;
+  };
+  if (record_trace) {
+    if (double* row = ws->trace.AppendRow()) {
+      int c = 0;
+      row[c++] = s.t;
+      for (int i = 0; i < n_; ++i) row[c++] = s.x_true[i];
+      row[c++] = s.y_d[0];
+      row[c++] = s.x_true[0] - s.y_d[0];
+      row[c++] = s.u;
+      row[c++] = s.d1;
+      row[c++] = diag(kDiagD1Hat);
+      row[c++] = s.d2;
+      for (int i = kDiagD2Hat; i < num_fixed_diagnostics_; ++i) row[c++] = diag(i);
+      row[c++] = s.u_applied;
+      for (size_t i = 0; i < scenario_.w.size(); ++i) row[c++] = s.w[i];
+      for (int i = 0; i < s.num_cw; ++i) row[c++] = s.cw[i];
+      if (has_measured_columns_) {
+        for (int i = 0; i < n_; ++i) row[c++] = s.y_meas[i];
+      }
+      for (int i = 0; i < s.num_extra; ++i) row[c++] = s.extra[i];
+      for (int i = 0; i < num_plant_columns_; ++i) row[c++] = s.plant_x[i];
+      for (int i = num_fixed_diagnostics_; i < static_cast<int>(diagnostic_columns_.size()); ++i) {
+        row[c++] = diag(i);
+      }
+    }
   }
-  for (int i = 0; i < d.num_extra; ++i) row[c++] = d.extra[i];
-  for (int i = 0; i < d.num_plant; ++i) row[c++] = d.plant_x[i];
+  MetricsSample m;
+  m.t = s.t;
+  m.e1 = s.x_true[0] - s.y_d[0];
+  m.u = s.u;
+  m.hold_s = s.hold_s;
+  m.z2 = diag(kDiagZ2);
+  m.d1 = s.d1;
+  m.d1_hat = diag(kDiagD1Hat);
+  m.d2 = s.d2;
+  m.d2_hat = diag(kDiagD2Hat);
+  if (n_ >= 3) m.x3 = s.x_true[2];
+  m.speed = scenario_.plant->ForwardSpeed(s.plant_x);
+  metrics->Add(m);
 }
-
-// The controller's output while it is not acting: input from the open-loop signal, the rest NaN.
-void InactiveOutput(double u, int r, BacksteppingController::Output* out) {
-  const double nan = std::numeric_limits<double>::quiet_NaN();
-  *out = BacksteppingController::Output{};
-  for (int i = 0; i <= r; ++i) out->e[i] = nan;
-  out->s1 = out->s2 = out->s2d = out->s2d_dot = out->z2 = nan;
-  out->phi1 = out->phi2 = out->d1_hat = out->d2_hat = nan;
-  out->u = u;
-  out->finite = true;
-}
-
-}  // namespace
 
 std::unique_ptr<ControlLaw> Simulator::MakeController(const Gains& gains) const {
-  ControllerSpec spec = scenario_.Controller();
+  ControllerSpec spec = scenario_.controller;
   spec.gains = gains;
   return MakeController(spec);
 }
 
 std::unique_ptr<ControlLaw> Simulator::MakeController(const ControllerSpec& spec) const {
+  if (spec.kind == ControllerKind::kNone) return nullptr;
   ControllerOptions co;
   co.period_s = scenario_.timing.controller_period_s;
   if (scenario_.actuator.controller_knows_limits) {
@@ -318,22 +243,24 @@ std::unique_ptr<ControlLaw> Simulator::MakeController(const ControllerSpec& spec
   }
   co.d1_hat0 = scenario_.d1_hat0;
   co.d2_hat0 = scenario_.d2_hat0;
-  if (spec.kind != ControllerKind::kBackstepping &&
-      scenario_.timing.mode == SimulationMode::kContinuous) {
-    throw ConfigError("timing.mode: the continuous mode runs only the proposed controller (not " +
-                      spec.Name() + ")");
+  // The period and the limits are the scenario's (validated with it); what remains to check is
+  // the model (its own scope) and the controller block.
+  if (NeedsAssumption2(spec.kind)) {
+    if (auto e = scenario_.model->CheckAssumption2()) throw e->Within("model");
   }
+  std::unique_ptr<ControlLaw> law;
   try {
-    return MakeControlLaw(*scenario_.model, spec, co);
+    law = MakeControlLaw(*scenario_.model, spec, co);
   } catch (const ConfigError& e) {
-    const std::string what = e.what();
-    // Gain errors start with the gain's name; model errors with "a:".
-    if (what.rfind("a:", 0) == 0) throw ConfigError("model." + what);
-    if (what.rfind("period_s", 0) == 0) throw ConfigError("timing.controller_" + what);
-    if (what.rfind("u_min", 0) == 0) throw ConfigError("actuator." + what);
-    if (spec.kind != ControllerKind::kBackstepping) throw ConfigError("controller." + what);
-    throw ConfigError("controller.gains." + what);
+    throw e.Within("controller");
   }
+  if (scenario_.timing.mode == SimulationMode::kContinuous && !law->Continuous()) {
+    throw ConfigError("", "timing.mode",
+                      "the continuous mode needs a controller with a continuous-time form (the "
+                      "proposed controller), not " +
+                          spec.Name());
+  }
+  return law;
 }
 
 RunResult Simulator::Run(Workspace* ws, const RunOptions& options) const {
@@ -344,7 +271,7 @@ RunResult Simulator::Run(Workspace* ws, const RunOptions& options) const {
 RunResult Simulator::RunSampled(Workspace* ws, const RunOptions& options) const {
   const Scenario& sc = scenario_;
   const Plant& plant = *sc.plant;
-  const ControlLaw& ctrl = options.controller ? *options.controller : *controller_;
+  const ControlLaw* ctrl = options.controller ? options.controller : controller_.get();
   const double T = sc.timing.controller_period_s;
   const int substeps = sc.timing.plant_substeps;
   const double h = T / substeps;
@@ -357,6 +284,7 @@ RunResult Simulator::RunSampled(Workspace* ws, const RunOptions& options) const 
   const bool amplification = noisy && !options.u_clean.empty();
   ws->rng.Seed(options.seed != 0 ? options.seed : sc.sensors.seed);
   if (options.record_trace) ws->trace.Clear();
+  BindDiagnostics(ctrl, ws);
 
   double* x = ws->state.data();
   double* w = ws->w.data();
@@ -370,9 +298,8 @@ RunResult Simulator::RunSampled(Workspace* ws, const RunOptions& options) const 
     }
   }
 
-  ControlLawState cstate;
-  ctrl.Reset(&cstate);
-  BacksteppingController::Output out;
+  if (ctrl) ctrl->Reset(&ws->control);
+  ControlOutput out;
   std::array<double, kMaxStates + 2> y_d{};
   MetricsAccumulator metrics(sc.metrics);
   double du_sq = 0.0;
@@ -385,7 +312,6 @@ RunResult Simulator::RunSampled(Workspace* ws, const RunOptions& options) const 
   if (meas) meas->Reset(ws->meas_state.data());
   const int num_cw = meas ? meas->num_w() : 0;
   const int num_extra = num_extra_columns_;
-  const int num_plant_names = num_plant_columns_;
   MeasurementModel::NoiseTally tally;
 
   for (int k = 0; k < num_samples_; ++k) {
@@ -422,17 +348,18 @@ RunResult Simulator::RunSampled(Workspace* ws, const RunOptions& options) const 
 
     // 2. Controller (or the open-loop input while it is not acting).
     EvaluateReference(t, y_d.data());
-    const bool active = sc.controller_enabled && t >= sc.controller_start_s - 1e-9 * T;
+    const bool active = ctrl && t >= sc.controller_start_s - 1e-9 * T;
     if (active) {
-      BacksteppingController::Input in;
+      ControlInput in;
       in.t = t;
       in.x = ws->y_meas.data();
       in.w = meas ? ws->cw.data() : w;
       in.w_dot = meas ? ws->cw_dot.data() : ws->w_dot.data();
       in.y_d = y_d.data();
-      ctrl.Step(in, &cstate, &out);
+      ctrl->Step(in, &ws->control, &out);
     } else {
-      InactiveOutput(sc.open_loop_u.empty() ? 0.0 : sc.open_loop_u.Value(t), r_, &out);
+      out.u = sc.open_loop_u.empty() ? 0.0 : sc.open_loop_u.Value(t);
+      out.finite = true;
     }
     if (!out.finite || !std::isfinite(out.u)) {
       result.status = RunStatus::kDiverged;
@@ -447,44 +374,24 @@ RunResult Simulator::RunSampled(Workspace* ws, const RunOptions& options) const 
     }
 
     // 3. Record.
-    double d1, d2;
-    plant.Disturbances(t, x, &d1, &d2);
-    if (options.record_trace) {
-      if (double* row = ws->trace.AppendRow()) {
-        const RowData rd{t,
-                         ws->y_true.data(),
-                         n,
-                         r_,
-                         y_d.data(),
-                         u_act,
-                         d1,
-                         d2,
-                         w,
-                         num_w,
-                         ws->cw.data(),
-                         num_cw,
-                         ws->y_meas.data(),
-                         has_measured_columns_,
-                         ws->meas_columns.data(),
-                         num_extra,
-                         x,
-                         num_plant_names};
-        WriteRow(row, rd, out);
-      }
-    }
-    MetricsSample sample;
+    Sample sample;
     sample.t = t;
-    sample.e1 = ws->y_true[0] - y_d[0];
+    sample.x_true = ws->y_true.data();
+    sample.y_d = y_d.data();
     sample.u = u_cmd;
+    sample.u_applied = u_act;
+    plant.Disturbances(t, x, &sample.d1, &sample.d2);
+    sample.w = w;
+    sample.cw = ws->cw.data();
+    sample.num_cw = num_cw;
+    sample.y_meas = ws->y_meas.data();
+    sample.extra = ws->meas_columns.data();
+    sample.num_extra = num_extra;
+    sample.plant_x = x;
+    sample.out = &out;
+    sample.active = active;
     sample.hold_s = k + 1 < num_samples_ ? T : 0.0;
-    sample.z2 = out.z2;
-    sample.d1 = d1;
-    sample.d1_hat = out.d1_hat;
-    sample.d2 = d2;
-    sample.d2_hat = out.d2_hat;
-    if (n >= 3) sample.x3 = ws->y_true[2];
-    sample.speed = plant.ForwardSpeed(x);
-    metrics.Add(sample);
+    Record(sample, options.record_trace, ws, &metrics);
     result.samples = k + 1;
     result.t_end = t;
     if (k + 1 == num_samples_) break;
@@ -536,32 +443,36 @@ RunResult Simulator::RunSampled(Workspace* ws, const RunOptions& options) const 
 RunResult Simulator::RunContinuous(Workspace* ws, const RunOptions& options) const {
   const Scenario& sc = scenario_;
   const Plant& plant = *sc.plant;
-  // The continuous mode runs only the proposed controller (MakeController checks it).
-  const BacksteppingController& ctrl =
-      *(options.controller ? *options.controller : *controller_).backstepping();
+  // The continuous mode needs a law with a continuous-time form (MakeController checks it).
+  const ControlLaw* law = options.controller ? options.controller : controller_.get();
+  const ContinuousControlLaw* ctrl = law ? law->Continuous() : nullptr;
+  RunResult result;
+  if (!ctrl) {
+    result.status = RunStatus::kDiverged;
+    result.reason = "the controller has no continuous-time form";
+    return result;
+  }
   const double T = sc.timing.controller_period_s;
   const int substeps = sc.timing.plant_substeps;
   const double h = T / substeps;
   const int N = num_states_;
-  const int M = N + BacksteppingController::kNumContinuousStates;
-  const int n = n_;
-  const int num_w = static_cast<int>(sc.w.size());
+  const int M = N + ctrl->num_states();
   const double limit = sc.divergence.state_limit;
   if (options.record_trace) ws->trace.Clear();
+  BindDiagnostics(law, ws);
 
   double* s = ws->state.data();
-  double* tmp = ws->tmp.data();
   double* w = ws->w.data();
   for (int i = 0; i < N; ++i) s[i] = sc.x0[i];
   std::array<double, kMaxStates + 2> y_d{};
   std::array<double, kMaxStates> y{};
-  BacksteppingController::Output out;
+  ControlOutput out;
 
   auto make_input = [&](double t, const double* state) {
     plant.Output(t, state, y.data());
     EvaluateW(t, ws);
     EvaluateReference(t, y_d.data());
-    BacksteppingController::Input in;
+    ControlInput in;
     in.t = t;
     in.x = y.data();
     in.w = w;
@@ -571,15 +482,14 @@ RunResult Simulator::RunContinuous(Workspace* ws, const RunOptions& options) con
   };
   // Closed-loop right-hand side over [plant; controller].
   auto rhs = [&](double t, const double* state, double* d) {
-    const BacksteppingController::Input in = make_input(t, state);
-    ctrl.ContinuousDerivatives(in, state + N, &out, d + N);
+    const ControlInput in = make_input(t, state);
+    ctrl->Derivatives(in, state + N, &out, d + N);
     const double u = std::clamp(out.u, sc.actuator.u_min, sc.actuator.u_max);
     plant.Derivative(t, state, u, w, d);
   };
 
-  ctrl.ContinuousInitialState(make_input(0.0, s), s + N);
+  ctrl->InitialState(make_input(0.0, s), s + N);
   MetricsAccumulator metrics(sc.metrics);
-  RunResult result;
   for (int k = 0; k < num_samples_; ++k) {
     const double t = k * T;
     // Sample for the record: the controller's algebraic outputs at (t, state).
@@ -589,49 +499,34 @@ RunResult Simulator::RunContinuous(Workspace* ws, const RunOptions& options) con
       result.reason = "controller output not finite";
       break;
     }
-    double d1, d2;
-    plant.Disturbances(t, s, &d1, &d2);
-    const double u_applied = std::clamp(out.u, sc.actuator.u_min, sc.actuator.u_max);
     if (options.store_u) ws->u_samples[static_cast<size_t>(k)] = out.u;
-    if (options.record_trace) {
-      if (double* row = ws->trace.AppendRow()) {
-        const RowData rd{t,        y.data(), n,       r_,    y_d.data(), u_applied,
-                         d1,       d2,       w,       num_w, nullptr,    0,
-                         y.data(), false,    nullptr, 0,     s,          num_plant_columns_};
-        WriteRow(row, rd, out);
-      }
-    }
-    MetricsSample sample;
+    Sample sample;
     sample.t = t;
-    sample.e1 = y[0] - y_d[0];
+    sample.x_true = y.data();
+    sample.y_d = y_d.data();
     sample.u = out.u;
+    sample.u_applied = std::clamp(out.u, sc.actuator.u_min, sc.actuator.u_max);
+    plant.Disturbances(t, s, &sample.d1, &sample.d2);
+    sample.w = w;
+    sample.y_meas = y.data();
+    sample.plant_x = s;
+    sample.out = &out;
+    sample.active = true;
     sample.hold_s = k + 1 < num_samples_ ? T : 0.0;
-    sample.z2 = out.z2;
-    sample.d1 = d1;
-    sample.d1_hat = out.d1_hat;
-    sample.d2 = d2;
-    sample.d2_hat = out.d2_hat;
-    if (n >= 3) sample.x3 = y[2];
-    sample.speed = plant.ForwardSpeed(s);
-    metrics.Add(sample);
+    Record(sample, options.record_trace, ws, &metrics);
     result.samples = k + 1;
     result.t_end = t;
     if (k + 1 == num_samples_) break;
 
     for (int j = 0; j < substeps; ++j) {
       const double ts = t + j * h;
-      double* k1 = ws->k1.data();
-      double* k2 = ws->k2.data();
-      double* k3 = ws->k3.data();
-      double* k4 = ws->k4.data();
-      if (j > 0) rhs(ts, s, k1);  // j = 0 was evaluated for the record
-      for (int i = 0; i < M; ++i) tmp[i] = s[i] + 0.5 * h * k1[i];
-      rhs(ts + 0.5 * h, tmp, k2);
-      for (int i = 0; i < M; ++i) tmp[i] = s[i] + 0.5 * h * k2[i];
-      rhs(ts + 0.5 * h, tmp, k3);
-      for (int i = 0; i < M; ++i) tmp[i] = s[i] + h * k3[i];
-      rhs(ts + h, tmp, k4);
-      for (int i = 0; i < M; ++i) s[i] += (h / 6.0) * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i]);
+      // Stage 0 of the first sub-step was evaluated for the record (k1 holds it).
+      Rk4Step(
+          M, h, s, ws->k1.data(), ws->k2.data(), ws->k3.data(), ws->k4.data(), ws->tmp.data(),
+          [&](int stage, const double* x, double* dx) {
+            rhs(stage == 0 ? ts : (stage == 3 ? ts + h : ts + 0.5 * h), x, dx);
+          },
+          /*k1_ready=*/j == 0);
     }
     if (!AllFiniteWithin(s, M, limit)) {
       result.status = RunStatus::kDiverged;

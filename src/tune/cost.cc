@@ -8,119 +8,60 @@
 
 namespace bstune {
 
-std::vector<std::string> TunableGainNames(int r) {
-  std::vector<std::string> names;
-  for (int i = 0; i < r; ++i) names.push_back("sigma" + std::to_string(i));
-  for (const char* n : {"k_s1", "k_z1", "k_z2", "eps1", "eps2", "tau", "L"}) names.push_back(n);
-  return names;
-}
-
 namespace {
 
-double* GainField(Gains* g, const std::string& name) {
-  if (name.rfind("sigma", 0) == 0 && name.size() > 5) {
-    const std::string index = name.substr(5);
-    if (index.find_first_not_of("0123456789") == std::string::npos) {
-      const size_t i = std::stoul(index);
-      if (i < g->sigma.size()) return &g->sigma[i];
-    }
-    throw ConfigError(name + ": no such sigma (r = " + std::to_string(g->sigma.size()) + ")");
+// A tunable value by name: the gains' σ on r = sigma.size(), a baseline's arrays on kMaxStates.
+ParamRef RefOf(ControllerKind kind, const std::string& name, int r) {
+  const std::optional<ParamRef> ref = FindTunable(kind, name, kMaxStates, r);
+  if (!ref) {
+    throw ConfigError(
+        "", name, std::string("not a tunable parameter of ") + ToString(kind) + " (" + [&] {
+          std::string list;
+          for (const std::string& n : TunableNames(kind, kMaxStates, r)) {
+            list += (list.empty() ? "" : ", ") + n;
+          }
+          return list;
+        }() + ")");
   }
-  if (name == "k_s1") return &g->k_s1;
-  if (name == "k_z1") return &g->k_z1;
-  if (name == "k_z2") return &g->k_z2;
-  if (name == "eps1") return &g->eps1;
-  if (name == "eps2") return &g->eps2;
-  if (name == "tau") return &g->s2d.tau;
-  if (name == "L") return &g->s2d.L;
-  throw ConfigError(name + ": not a tunable gain (sigma0 …, k_s1, k_z1, k_z2, eps1, eps2, tau, L)");
+  return *ref;
+}
+
+// The kind whose table names `name`: the spec's own, for a backstepping name on a baseline spec
+// its gains (a baseline's spec still carries gains).
+ControllerKind KindFor(const ControllerSpec& spec, const std::string& name) {
+  const int r = static_cast<int>(spec.gains.sigma.size());
+  if (FindTunable(spec.kind, name, kMaxStates, r)) return spec.kind;
+  return ControllerKind::kBackstepping;
 }
 
 }  // namespace
 
 double GetGain(const Gains& gains, const std::string& name) {
-  Gains copy = gains;
-  return *GainField(&copy, name);
+  ControllerSpec spec;
+  spec.gains = gains;
+  return GetGain(spec, name);
 }
 
 void SetGain(Gains* gains, const std::string& name, double value) {
-  *GainField(gains, name) = value;
+  ControllerSpec spec;
+  spec.gains = *gains;
+  SetGain(&spec, name, value);
+  *gains = spec.gains;
 }
-
-std::vector<std::string> TunableNames(ControllerKind kind, int n, int r) {
-  std::vector<std::string> names;
-  switch (kind) {
-    case ControllerKind::kBackstepping:
-      return TunableGainNames(r);
-    case ControllerKind::kLqr:
-      names.push_back("lqr_q_int");
-      for (int i = 1; i <= n; ++i) names.push_back("lqr_q" + std::to_string(i));
-      names.push_back("lqr_r");
-      break;
-    case ControllerKind::kPid:
-      names = {"pid_kp", "pid_ki", "pid_kd"};
-      break;
-    case ControllerKind::kSmc:
-      for (int i = 1; i < n; ++i) names.push_back("smc_c" + std::to_string(i));
-      names.push_back("smc_k");
-      names.push_back("smc_phi");
-      break;
-  }
-  return names;
-}
-
-namespace {
-
-// A baseline parameter by name ("lqr_q2" is lqr_q[1]); null if the name is not one.
-double* BaselineField(BaselineParams* p, const std::string& name) {
-  auto indexed = [&](const std::string& prefix, std::array<double, kMaxStates>* a) -> double* {
-    if (name.rfind(prefix, 0) != 0 || name.size() == prefix.size()) return nullptr;
-    const std::string index = name.substr(prefix.size());
-    if (index.find_first_not_of("0123456789") != std::string::npos) return nullptr;
-    const size_t i = std::stoul(index);
-    if (i < 1 || i > a->size()) return nullptr;
-    return &(*a)[i - 1];
-  };
-  if (name == "lqr_q_int") return &p->lqr_q_int;
-  if (name == "lqr_r") return &p->lqr_r;
-  if (name == "pid_kp") return &p->pid_kp;
-  if (name == "pid_ki") return &p->pid_ki;
-  if (name == "pid_kd") return &p->pid_kd;
-  if (name == "smc_k") return &p->smc_k;
-  if (name == "smc_phi") return &p->smc_phi;
-  if (double* v = indexed("lqr_q", &p->lqr_q)) return v;
-  if (double* v = indexed("smc_c", &p->smc_c)) return v;
-  return nullptr;
-}
-
-}  // namespace
 
 double GetGain(const ControllerSpec& spec, const std::string& name) {
-  ControllerSpec copy = spec;
-  if (double* v = BaselineField(&copy.baseline, name)) return *v;
-  return GetGain(spec.gains, name);
+  const int r = static_cast<int>(spec.gains.sigma.size());
+  return RefOf(KindFor(spec, name), name, r).Get(spec);
 }
 
 void SetGain(ControllerSpec* spec, const std::string& name, double value) {
-  if (double* v = BaselineField(&spec->baseline, name)) {
-    *v = value;
-    return;
-  }
-  SetGain(&spec->gains, name, value);
-}
-
-int ScenarioSet::runs() const {
-  int total = 0;
-  for (const TuneCase& c : cases) {
-    total +=
-        c.simulator->scenario().HasNoise() ? std::max<int>(1, static_cast<int>(seeds.size())) : 1;
-  }
-  return total;
+  const int r = static_cast<int>(spec->gains.sigma.size());
+  RefOf(KindFor(*spec, name), name, r).Set(spec, value);
 }
 
 CostEvaluator::CostEvaluator(ScenarioSet set, CostOptions options, int threads)
     : set_(std::move(set)), options_(options), pool_(threads) {
-  if (set_.cases.empty()) throw ConfigError("scenario set: no scenarios");
+  if (set_.cases.empty()) throw ConfigError("", "scenario set", "no scenarios");
   const size_t C = set_.cases.size();
   for (size_t c = 0; c < C; ++c) {
     const Simulator& sim = *set_.cases[c].simulator;
@@ -159,7 +100,7 @@ std::vector<std::string> CostEvaluator::Normalise(
   std::vector<CostBreakdown> evaluated = {Evaluate(start)};
   std::vector<std::string> warnings;
   bool any_noise = false;
-  for (const TuneCase& c : set_.cases) any_noise |= c.simulator->scenario().HasNoise();
+  for (const ScenarioCase& c : set_.cases) any_noise |= c.simulator->scenario().HasNoise();
   auto valid = [](double v) { return std::isfinite(v) && v > 0.0; };
   // Each term from the start, else from the first fallback gains that give it, else from the
   // job's explicit scale, else 1.
@@ -211,7 +152,7 @@ bool CostEvaluator::Feasible(const ControllerSpec& spec, std::string* reason,
   const double T = sc.timing.controller_period_s;
   *violation = 0.0;
   // A baseline's parameters are checked when its controller is built (Evaluate).
-  if (spec.kind != ControllerKind::kBackstepping) return true;
+  if (!IsBackstepping(spec.kind)) return true;
   const Gains& g = spec.gains;
   std::string error;
   if (!g.IsValid(r, &error)) {
@@ -259,7 +200,7 @@ void CostEvaluator::RunTask(int task) {
 }
 
 CostBreakdown CostEvaluator::Evaluate(const Gains& gains) {
-  ControllerSpec spec = set_.cases.front().simulator->scenario().Controller();
+  ControllerSpec spec = set_.cases.front().simulator->scenario().controller;
   spec.gains = gains;
   return Evaluate(spec);
 }
@@ -320,7 +261,7 @@ void CostEvaluator::Combine(CostBreakdown* b) const {
   double wt = 0.0, t = 0.0, e = 0.0, sat = 0.0, traw = 0.0, eraw = 0.0;
   double wn = 0.0, n = 0.0, nraw = 0.0;
   for (CostBreakdown::Run& r : b->runs) {
-    const TuneCase& tc = set_.cases[static_cast<size_t>(r.case_index)];
+    const ScenarioCase& tc = set_.cases[static_cast<size_t>(r.case_index)];
     const double w = tc.weight / per_case[static_cast<size_t>(r.case_index)];
     const double duration = tc.simulator->scenario().timing.duration_s;
     bool finite =

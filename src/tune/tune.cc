@@ -42,9 +42,11 @@ Algorithm AlgorithmFromString(const std::string& name) {
                       Algorithm::kCobyla, Algorithm::kNelderMead}) {
     if (name == ToString(a)) return a;
   }
-  throw ConfigError("\"" + name +
-                    "\" is not an algorithm (global: DIRECT_L, CRS2_LM, MLSL_LDS, ISRES; local: "
-                    "SBPLX, BOBYQA, COBYLA, NELDERMEAD; or none)");
+  throw ConfigError(
+      "", "",
+      "\"" + name +
+          "\" is not an algorithm (global: DIRECT_L, CRS2_LM, MLSL_LDS, ISRES; local: "
+          "SBPLX, BOBYQA, COBYLA, NELDERMEAD; or none)");
 }
 
 bool IsGlobal(Algorithm a) {
@@ -220,7 +222,7 @@ nlopt_result RunPhase(Context* ctx, Algorithm algorithm, int evaluations, double
 ControllerSpec SpecFromUnit(const ControllerSpec& start, const std::vector<TuneVariable>& free,
                             const double* u) {
   ControllerSpec g = start;
-  for (size_t i = 0; i < free.size(); ++i) SetGain(&g, free[i].name, FromUnit(free[i], u[i]));
+  for (size_t i = 0; i < free.size(); ++i) free[i].ref.Set(&g, FromUnit(free[i], u[i]));
   return g;
 }
 
@@ -228,15 +230,38 @@ std::vector<double> UnitFromSpec(const ControllerSpec& gains,
                                  const std::vector<TuneVariable>& free) {
   std::vector<double> u;
   for (const TuneVariable& v : free) {
-    u.push_back(std::clamp(ToUnit(v, GetGain(gains, v.name)), 0.0, 1.0));
+    u.push_back(std::clamp(ToUnit(v, v.ref.Get(gains)), 0.0, 1.0));
   }
   return u;
+}
+
+const char* ToString(Termination termination) {
+  switch (termination) {
+    case Termination::kNotRun:
+      return "not run";
+    case Termination::kBudget:
+      return "budget";
+    case Termination::kConverged:
+      return "converged";
+    case Termination::kStopValue:
+      return "stop_value";
+    case Termination::kInterrupted:
+      return "interrupted";
+    case Termination::kError:
+      return "error";
+  }
+  return "?";
+}
+
+std::string TuneSummary::TerminationText() const {
+  if (termination == Termination::kError) return std::string(ToString(termination)) + ": " + error;
+  return ToString(termination);
 }
 
 std::string TuneSummary::BriefReport() const {
   std::ostringstream o;
   o.precision(4);
-  o << "termination: " << termination << ", " << evaluations << " evaluations in "
+  o << "termination: " << TerminationText() << ", " << evaluations << " evaluations in "
     << time_in_seconds << " s; cost " << start_cost.total << " (start) -> " << best_cost.total;
   if (start_cost.total > 0.0 && std::isfinite(start_cost.total)) {
     const double change = 100.0 * (1.0 - best_cost.total / start_cost.total);
@@ -249,15 +274,15 @@ void Tune(const TuneOptions& options, const std::vector<TuneVariable>& variables
           const ControllerSpec& start, CostEvaluator* evaluator, TuneSummary* summary) {
   *summary = TuneSummary{};
   std::string error;
-  if (!options.IsValid(&error)) throw ConfigError("algorithm." + error);
+  if (!options.IsValid(&error)) throw ConfigError("", "algorithm", error);
   std::vector<TuneVariable> free;
   for (const TuneVariable& v : variables) {
     if (v.fixed) continue;
     if (!(v.min < v.max) || !std::isfinite(v.min) || !std::isfinite(v.max)) {
-      throw ConfigError("variables." + v.name + ": needs finite min < max");
+      throw ConfigError("", "variables." + v.name, "needs finite min < max");
     }
     if (v.log && !(v.min > 0.0)) {
-      throw ConfigError("variables." + v.name + ": a log-scaled variable needs min > 0");
+      throw ConfigError("", "variables." + v.name, "a log-scaled variable needs min > 0");
     }
     free.push_back(v);
     summary->free_names.push_back(v.name);
@@ -297,7 +322,7 @@ void Tune(const TuneOptions& options, const std::vector<TuneVariable>& variables
   }
 
   const double total_evals = std::max(1, options.global_evaluations + options.local_evaluations);
-  std::string termination = "budget";
+  Termination termination = Termination::kBudget;
   auto run = [&](Algorithm a, int evals, const char* phase) {
     if (a == Algorithm::kNone || evals <= 0 || free.empty()) return;
     if (ctx.interrupted || ctx.reached_stop_value || !ctx.error.empty()) return;
@@ -311,8 +336,9 @@ void Tune(const TuneOptions& options, const std::vector<TuneVariable>& variables
     ctx.phase = phase;
     nlopt_srand(options.seed);
     const nlopt_result r = RunPhase(&ctx, a, evals, time_s);
-    if (r == NLOPT_XTOL_REACHED || r == NLOPT_FTOL_REACHED) termination = "converged";
-    if (r == NLOPT_MAXEVAL_REACHED || r == NLOPT_MAXTIME_REACHED) termination = "budget";
+    if (r == NLOPT_XTOL_REACHED || r == NLOPT_FTOL_REACHED) termination = Termination::kConverged;
+    if (r == NLOPT_MAXEVAL_REACHED || r == NLOPT_MAXTIME_REACHED)
+      termination = Termination::kBudget;
     if (r < 0 && r != NLOPT_FORCED_STOP && r != NLOPT_ROUNDOFF_LIMITED) {
       summary->warnings.push_back(std::string(phase) + " phase: NLopt returned " +
                                   nlopt_result_to_string(r));
@@ -320,9 +346,12 @@ void Tune(const TuneOptions& options, const std::vector<TuneVariable>& variables
   };
   run(options.global, options.global_evaluations, "global");
   run(options.local, options.local_evaluations, "local");
-  if (ctx.interrupted) termination = "interrupted";
-  if (ctx.reached_stop_value) termination = "stop_value";
-  if (!ctx.error.empty()) termination = "error: " + ctx.error;
+  if (ctx.interrupted) termination = Termination::kInterrupted;
+  if (ctx.reached_stop_value) termination = Termination::kStopValue;
+  if (!ctx.error.empty()) {
+    termination = Termination::kError;
+    summary->error = ctx.error;
+  }
   summary->termination = termination;
   summary->time_in_seconds = std::chrono::duration<double>(Clock::now() - ctx.t0).count();
 }

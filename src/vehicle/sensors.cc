@@ -40,26 +40,26 @@ uint64_t Mix(uint64_t z) {
 void VehicleSensorConfig::Validate() const {
   auto nonneg = [](double v, const char* field) {
     if (!std::isfinite(v) || v < 0.0) {
-      throw ConfigError(std::string(field) + ": must be finite and >= 0");
+      throw ConfigError("", field, "must be finite and >= 0");
     }
   };
   if (!std::isfinite(camera_rate_hz) || camera_rate_hz <= 0.0) {
-    throw ConfigError("camera.rate_hz: must be finite and > 0");
+    throw ConfigError("", "camera.rate_hz", "must be finite and > 0");
   }
   nonneg(camera_latency_s, "camera.latency_s");
   for (double v : camera_noise_std) nonneg(v, "camera.noise_std");
   if (!(camera_dropout_probability >= 0.0 && camera_dropout_probability < 1.0)) {
-    throw ConfigError("camera.dropout_probability: must be in [0, 1)");
+    throw ConfigError("", "camera.dropout_probability", "must be in [0, 1)");
   }
   nonneg(gyro_noise_std, "gyro_noise_std");
   nonneg(speed_noise_std, "speed_noise_std");
   nonneg(steering_noise_std, "steering_noise_std");
   nonneg(ay_noise_std, "ay_noise_std");
   if (!std::isfinite(observer_bandwidth_rad_s) || observer_bandwidth_rad_s <= 0.0) {
-    throw ConfigError("observer_bandwidth_rad_s: must be finite and > 0");
+    throw ConfigError("", "observer_bandwidth_rad_s", "must be finite and > 0");
   }
   if (!std::isfinite(observer_damping) || observer_damping <= 0.0) {
-    throw ConfigError("observer_damping: must be finite and > 0");
+    throw ConfigError("", "observer_damping", "must be finite and > 0");
   }
 }
 
@@ -79,7 +79,7 @@ std::array<double, 4> LaneCameraCoefficients(double e_y, double e_psi, double ka
 VehicleSensors::VehicleSensors(std::shared_ptr<const VehicleTruthPlant> plant,
                                VehicleSensorConfig config, double controller_period_s)
     : plant_(std::move(plant)), config_(config) {
-  if (!plant_) throw ConfigError("sensors: no vehicle plant");
+  if (!plant_) throw ConfigError("", "sensors", "no vehicle plant");
   config_.Validate();
   const double T = controller_period_s;
   camera_every_ = std::max(1, static_cast<int>(std::lround(1.0 / (config_.camera_rate_hz * T))));

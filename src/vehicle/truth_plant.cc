@@ -14,11 +14,11 @@ VehicleTruthPlant::VehicleTruthPlant(VehicleParams vehicle, RoadConfig road, Dri
   if (!std::isfinite(driver_.k_e1) || !std::isfinite(driver_.k_e3) ||
       !std::isfinite(driver_.target_speed_mps) || driver_.target_speed_mps < 0.0 ||
       !std::isfinite(driver_.speed_gain) || driver_.speed_gain < 0.0) {
-    throw ConfigError("driver: gains and target speed must be finite and >= 0");
+    throw ConfigError("", "driver", "gains and target speed must be finite and >= 0");
   }
   vehicle_.Validate();
   if (!std::isfinite(road_.mu_scale) || road_.mu_scale <= 0.0) {
-    throw ConfigError("road.mu_scale: must be finite and > 0");
+    throw ConfigError("", "road.mu_scale", "must be finite and > 0");
   }
   const VehicleParams& v = vehicle_;
   drive_axle_ = v.drive == "front" ? 0 : v.drive == "rear" ? 1 : -1;

@@ -27,24 +27,12 @@
 #include <limits>
 
 #include "bstune/common.h"
+#include "bstune/control/control_law.h"
 #include "bstune/control/gains.h"
 #include "bstune/control/levant_differentiator.h"
 #include "bstune/model/coupled_model.h"
 
 namespace bstune {
-
-struct ControllerOptions {
-  double period_s = 1e-3;  ///< controller period T [s], > 0
-  /// Known actuator limits; the controller clamps its own output (and its observer uses the
-  /// clamped value). Infinite = none.
-  double u_min = -std::numeric_limits<double>::infinity();
-  double u_max = std::numeric_limits<double>::infinity();
-  /// Initial disturbance estimates d̂₁(0), d̂₂(0).
-  double d1_hat0 = 0.0;
-  double d2_hat0 = 0.0;
-  /// false: the controller without its observer, d̂₁ = d̂₂ = 0 (a baseline for comparisons).
-  bool observer = true;
-};
 
 class BacksteppingController {
  public:
@@ -68,13 +56,9 @@ class BacksteppingController {
     double u_prev = 0.0;
   };
 
-  struct Input {
-    double t = 0.0;
-    const double* x = nullptr;      ///< measured state x₁ … x_n (n entries)
-    const double* w = nullptr;      ///< exogenous signals (num_w entries; may be null if 0)
-    const double* w_dot = nullptr;  ///< their time derivatives (null = 0), used by `model`
-    const double* y_d = nullptr;    ///< y_d, ẏ_d, …, y_d^(r+1) (r + 2 entries)
-  };
+  /// What the controller measures (see ControlInput): t, x₁ … x_n, w, ẇ (for `model`),
+  /// y_d … y_d^(r+1).
+  using Input = ControlInput;
 
   struct Output {
     double u = 0.0;                          ///< the input to apply, eq. (45)
@@ -95,8 +79,9 @@ class BacksteppingController {
   /// [e₀, ξ₁, ξ₂, φ₂, source₀, source₁].
   static constexpr int kNumContinuousStates = 6;
 
-  /// Validates everything (throws ConfigError naming the field): gains for r, Assumption 2 of
-  /// the model, period and limits. The model must outlive the controller.
+  /// Validates everything (throws ConfigError naming the field: "k_s1", "sigma", "s2d.L" of the
+  /// gains, "a" of the model for Assumption 2, "period_s" of the options): gains for r,
+  /// Assumption 2 of the model, period and limits. The model must outlive the controller.
   BacksteppingController(const CoupledModel& model, const Gains& gains,
                          const ControllerOptions& options);
 
@@ -122,7 +107,7 @@ class BacksteppingController {
   void Surfaces(const Input& input, double e0, double d1_hat, Work* work,
                 Output* output) const noexcept;
   double ModelS2dDot(const Input& input, const Work& work, const Output& output) const noexcept;
-  double ControlInput(const Input& input, const Work& work, Output* output) const noexcept;
+  double ComputeInput(const Input& input, const Work& work, Output* output) const noexcept;
 
   const CoupledModel* model_;
   Gains gains_;

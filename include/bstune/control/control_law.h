@@ -1,80 +1,132 @@
-// What the simulator runs at every controller sample: the proposed controller (45) or one of the
-// baselines a user compares it with, behind one interface. Like BacksteppingController, a
-// ControlLaw is a const description; its state is a ControlLawState the caller owns, and Step()
-// is allocation-free and exception-free.
+// The interface between a controller and what runs it (the simulator, a real-time task), for any
+// controller family: the proposed controller (45) and the baselines alike.
 //
-// Baselines, all on the same coupled-normal-form model as the proposed controller (for the
-// vehicle: the lateral error model (83), u = F_bs), with the same measured x, w and limits:
-//  * kLqr — LQR with integral action on e₁: the model linearised at x = 0, w = 0, augmented by
-//    e₀ = ∫e₁, discretised with zero-order hold at the controller period; u = −K [e₀; e]
-//    minimises Σ q_int e₀² + Σ q_i e_i² + r u² (discrete Riccati equation). Feedback only.
-//  * kPid — u = −sgn(a_n g) (k_p e₁ + k_i ∫e₁ + k_d e₂) with e₂ the measured ė₁ (r ≥ 2) or a
-//    difference of e₁ (r = 1); the sign makes positive gains stabilising.
-//  * kSmc — first-order sliding mode with a boundary layer on s = e_n + Σ_{i<n} c_i e_i:
-//    u = (−f_n − Σ_{i<n} c_i ė_i − k sat(s/φ)) / g, ė_i from the model without disturbances.
-//  * the proposed controller without its observer (ControllerOptions::observer = false, d̂ ≡ 0)
-//    and with no DBC at all (controller type "none") need no class of their own.
+// A ControlLaw is a const description (model, parameters, period); everything that changes between
+// samples lives in a ControlLawState the caller owns. Step() is allocation-free and exception-free.
+// A ControlOutput carries the input u and the family's own signals in a fixed-size diagnostics
+// block whose names the law lists (DiagnosticNames): the proposed controller's s₁, s₂, s₂d, z₂,
+// φ₁, φ₂, d̂₁, d̂₂, e₀ … e_r; a baseline's e₀ … e_r (and the SMC's surface s). A caller asks for a
+// signal by name once (DiagnosticIndex), never by the law's type.
 #pragma once
 
 #include <array>
-#include <memory>
-#include <string>
+#include <cstddef>
+#include <limits>
+#include <new>
+#include <span>
+#include <string_view>
+#include <type_traits>
 
-#include "bstune/control/backstepping_controller.h"
+#include "bstune/common.h"
 
 namespace bstune {
 
-enum class ControllerKind { kBackstepping, kLqr, kPid, kSmc };
-const char* ToString(ControllerKind kind);
-/// "backstepping_dob_sta", "lqr", "pid", "smc"; throws ConfigError otherwise.
-ControllerKind ControllerKindFromString(const std::string& name);
-
-/// The parameters of the baselines (only those of the chosen kind are used).
-struct BaselineParams {
-  // LQR: weights of e₀ = ∫e₁, of e₁ … e_n, and of u.
-  double lqr_q_int = 1.0;
-  std::array<double, kMaxStates> lqr_q{};  ///< q_1 … q_n (default: q_1 = 1, others 0)
-  double lqr_r = 1e-6;
-  // PID on e₁.
-  double pid_kp = 1.0, pid_ki = 0.0, pid_kd = 0.0;
-  // SMC: c_1 … c_{n−1}, switching gain k and boundary layer φ.
-  std::array<double, kMaxStates> smc_c{};
-  double smc_k = 1.0;
-  double smc_phi = 1.0;
-
-  BaselineParams() { lqr_q[0] = 1.0; }
+/// What a controller measures at one sample.
+struct ControlInput {
+  double t = 0.0;
+  const double* x = nullptr;      ///< measured state x₁ … x_n (n entries)
+  const double* w = nullptr;      ///< exogenous signals (num_w entries; may be null if 0)
+  const double* w_dot = nullptr;  ///< their time derivatives (null = 0)
+  const double* y_d = nullptr;    ///< y_d, ẏ_d, …, y_d^(r+1) (r + 2 entries)
 };
 
-/// A controller to build: the proposed one (gains, with or without observer) or a baseline.
-struct ControllerSpec {
-  ControllerKind kind = ControllerKind::kBackstepping;
-  bool observer = true;  ///< backstepping: false = without the DOB (d̂ ≡ 0)
-  Gains gains;           ///< backstepping
-  BaselineParams baseline;
-  std::string Name() const;  ///< e.g. "backstepping_dob_sta", "backstepping_no_dob", "lqr"
+/// Capacity of a ControlOutput's diagnostics block.
+inline constexpr int kMaxDiagnostics = 32;
+
+/// What a controller gives at one sample.
+struct ControlOutput {
+  double u = 0.0;      ///< the input to apply
+  bool finite = true;  ///< false if any input or result was not finite (u is then 0)
+  /// The family's own signals, in the order of ControlLaw::DiagnosticNames().
+  std::array<double, kMaxDiagnostics> diagnostics{};
 };
 
-/// Plain data; everything a control law changes between steps.
-struct ControlLawState {
-  BacksteppingController::State bs;
-  bool started = false;
-  double e0 = 0.0;       ///< ∫e₁ (baselines)
-  double e1_prev = 0.0;  ///< previous e₁ (PID with r = 1)
+/// Options a controller gets from where it runs.
+struct ControllerOptions {
+  double period_s = 1e-3;  ///< controller period T [s], > 0
+  /// Known actuator limits; the controller clamps its own output (and an observer uses the
+  /// clamped value). Infinite = none.
+  double u_min = -std::numeric_limits<double>::infinity();
+  double u_max = std::numeric_limits<double>::infinity();
+  /// Initial disturbance estimates d̂₁(0), d̂₂(0) of a controller with a disturbance observer.
+  double d1_hat0 = 0.0;
+  double d2_hat0 = 0.0;
+  /// false: a controller with a disturbance observer runs without it (d̂₁ = d̂₂ = 0).
+  bool observer = true;
 };
+
+/// The mutable data of a control law, owned by the caller: fixed-size, suitably aligned storage in
+/// which the law keeps its own plain-data (trivially copyable) state. Copyable; no heap.
+class ControlLawState {
+ public:
+  static constexpr std::size_t kCapacity = 512;
+
+  /// Starts a fresh T in the storage (what a law's Reset does).
+  template <class T>
+  T* Emplace() noexcept {
+    CheckFits<T>();
+    return ::new (static_cast<void*>(storage_)) T{};
+  }
+  /// The T that Emplace started (a law reads only its own type).
+  template <class T>
+  T* As() noexcept {
+    CheckFits<T>();
+    return std::launder(reinterpret_cast<T*>(storage_));
+  }
+  template <class T>
+  const T* As() const noexcept {
+    CheckFits<T>();
+    return std::launder(reinterpret_cast<const T*>(storage_));
+  }
+
+ private:
+  template <class T>
+  static constexpr void CheckFits() {
+    static_assert(sizeof(T) <= kCapacity, "a control law's state must fit ControlLawState");
+    static_assert(alignof(T) <= alignof(std::max_align_t), "over-aligned control law state");
+    static_assert(std::is_trivially_copyable_v<T> && std::is_trivially_destructible_v<T>,
+                  "a control law's state must be plain data");
+  }
+  alignas(std::max_align_t) unsigned char storage_[kCapacity] = {};
+};
+
+class ContinuousControlLaw;
 
 class ControlLaw {
  public:
   virtual ~ControlLaw() = default;
+
+  /// The names of the signals in ControlOutput::diagnostics, in order (at most kMaxDiagnostics).
+  virtual std::span<const std::string_view> DiagnosticNames() const = 0;
+  /// Index of a diagnostic by name, or −1 when this law has no such signal. For setup, not for
+  /// the step (it compares strings).
+  int DiagnosticIndex(std::string_view name) const;
+
+  /// Starts a fresh state (observer, integrators, differentiators at their initial values).
   virtual void Reset(ControlLawState* state) const noexcept = 0;
-  virtual void Step(const BacksteppingController::Input& input, ControlLawState* state,
-                    BacksteppingController::Output* output) const noexcept = 0;
-  /// The proposed controller, when this is it (the continuous mode needs its derivatives).
-  virtual const BacksteppingController* backstepping() const { return nullptr; }
+  /// One sample. Allocation-free, exception-free.
+  virtual void Step(const ControlInput& input, ControlLawState* state,
+                    ControlOutput* output) const noexcept = 0;
+
+  /// The continuous-time form of this law, for checking the theory; null when it has none.
+  virtual const ContinuousControlLaw* Continuous() const { return nullptr; }
 };
 
-/// Builds the control law for a model, period and limits. Throws ConfigError naming the field
-/// (gains, parameters, an LQR whose Riccati equation has no stabilising solution).
-std::unique_ptr<ControlLaw> MakeControlLaw(const CoupledModel& model, const ControllerSpec& spec,
-                                           const ControllerOptions& options);
+/// The continuous-time form of a control law: its own states z integrate with the plant's, and
+/// u is evaluated at every integrator stage. The diagnostics have the sampled law's names.
+class ContinuousControlLaw {
+ public:
+  virtual ~ContinuousControlLaw() = default;
+  /// Number of controller states z (at most kMaxContinuousControllerStates).
+  virtual int num_states() const = 0;
+  /// z at the first input.
+  virtual void InitialState(const ControlInput& input, double* z) const noexcept = 0;
+  /// u (and the diagnostics) and ż at (input, z).
+  virtual void Derivatives(const ControlInput& input, const double* z, ControlOutput* output,
+                           double* z_dot) const noexcept = 0;
+};
+
+/// Capacity for a continuous-time law's states (workspaces are sized by it).
+inline constexpr int kMaxContinuousControllerStates = 16;
 
 }  // namespace bstune

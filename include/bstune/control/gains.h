@@ -2,8 +2,12 @@
 // and the source of ṡ₂d (ERRATA, "Open point: ṡ₂d").
 #pragma once
 
+#include <optional>
 #include <string>
+#include <string_view>
 #include <vector>
+
+#include "bstune/common.h"
 
 namespace bstune {
 
@@ -19,8 +23,10 @@ enum class S2dSourceKind {
 };
 
 const char* ToString(S2dSourceKind kind);
-/// Parses "model", "difference", "levant"; throws ConfigError otherwise.
-S2dSourceKind S2dSourceFromString(const std::string& name);
+/// Parses "model", "difference", "levant"; std::nullopt otherwise.
+std::optional<S2dSourceKind> S2dSourceFromString(std::string_view name);
+/// "\"model\", \"difference\" or \"levant\"", for messages.
+inline constexpr const char* kS2dSourceNames = "\"model\", \"difference\" or \"levant\"";
 
 struct S2dSource {
   S2dSourceKind kind = S2dSourceKind::kModel;
@@ -47,8 +53,10 @@ struct Gains {
   double eps2 = 0.0;  ///< DOB time constant of d̂₂ [s], eq. (8), > 0
   S2dSource s2d;
 
-  /// Checks the gains for a first subsystem of order r. On failure writes a message that starts
-  /// with the field name (e.g. "k_s1: must be > 0 (got -1)") and returns false.
+  /// Checks the gains for a first subsystem of order r against the parameter table
+  /// (controller_spec.h): the error's field is the gain's ("k_s1", "sigma", "s2d.L").
+  std::optional<ConfigError> Check(int r) const;
+  /// The same as a message that starts with the field ("k_s1: must be finite and > 0 (got -1)").
   bool IsValid(int r, std::string* error) const;
 };
 

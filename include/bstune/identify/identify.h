@@ -12,6 +12,14 @@
 // Modes: `free` estimates the 11 coefficients at one speed; `grey-box` estimates C_f, C_r, I_z
 // with m, l_f, l_r, t_w known, jointly over logs at different speeds (the coefficients follow at
 // any speed).
+//
+// The stages, each in its own file of src/identify/: excitation analysis (excitation.cc), initial
+// guess (initial_guess.cc), residual functors (residuals.h), the multiple-shooting problem
+// (shooting.cc), covariance (covariance.cc) and input-noise replicates (replicates.cc), fit and
+// adequacy (assessment.cc); Identify() (identify.cc) runs them in order.
+//
+// Shape (as Ceres's Solve): IdentifyOptions in, the estimate (IdentifiedModel) and the solver's
+// report (IdentifySummary) out.
 #pragma once
 
 #include <array>
@@ -20,7 +28,7 @@
 #include <string>
 #include <vector>
 
-#include "bstune/identify/log.h"
+#include "bstune/identify/vehicle_log.h"
 #include "bstune/vehicle/vehicle.h"
 
 namespace bstune {
@@ -91,6 +99,7 @@ struct LogFit {
   double mean_speed = 0.0;
 };
 
+/// The estimate: what MODEL.json holds and what a scenario or a tuning job uses.
 struct IdentifiedModel {
   IdentifyMode mode = IdentifyMode::kFree;
   double vx = 0.0;  ///< the speed the coefficients hold at (mean over the estimation logs)
@@ -101,17 +110,18 @@ struct IdentifiedModel {
   /// The standard deviations a white-residual, correct-model analysis gives (s²(JᵀJ)⁻¹); `std`
   /// is the cluster-robust one, never below these. NaN where not identifiable.
   std::array<double, 11> std_white{};
-  std::array<double, 3> physical_std_white{};
-  int uncertainty_clusters = 0;  ///< clusters behind the robust uncertainty
-  /// Input-noise replicates behind the stated covariance (0: δ's noise was negligible) and the
-  /// estimated noise std of δ [rad] they used.
-  int input_noise_replicates = 0;
-  double delta_noise_std = 0.0;
-  double psid_noise_std = 0.0;  ///< the same for an excited ψ̇_des [rad/s] (0: not used)
   // Grey-box: C_f, C_r, I_z with standard deviations and correlation.
   std::array<double, 3> physical{};
   std::array<double, 3> physical_std{};
+  std::array<double, 3> physical_std_white{};
   std::array<std::array<double, 3>, 3> physical_correlation{};
+  /// How `std` was obtained: clusters behind the robust uncertainty (fewer than 4: white), the
+  /// input-noise replicates in it (0: δ's noise was negligible) and the estimated noise std of δ
+  /// [rad] and of an excited ψ̇_des [rad/s] they used.
+  int uncertainty_clusters = 0;
+  int input_noise_replicates = 0;
+  double delta_noise_std = 0.0;
+  double psid_noise_std = 0.0;
   /// RMS of each output's residual after the weighting pass (measurement noise and model
   /// mismatch together): the weights of the final solve. NaN when nothing was estimated.
   std::array<double, 4> noise_std{};
@@ -125,23 +135,39 @@ struct IdentifiedModel {
   double brake_lag_std = std::numeric_limits<double>::quiet_NaN();
   std::string brake_lag_note;  ///< why an estimated lag is 0 (the model without lag was kept)
   std::vector<LogFit> fits;
-  double aic = 0.0;
-  double final_cost = 0.0;
-  int residuals = 0;
-  int parameters = 0;
+  double aic = 0.0;  ///< of the weighted least-squares fit
   bool assumption2_holds = false;
   bool assumption2_confident = false;  ///< a24 − 3 std(a24) > 0
   double assumption2_margin = 0.0;
-  std::vector<std::string> warnings;
-  std::string ceres_report;
-  bool covariance_rank_deficient = false;
-  double time_s = 0.0;
 };
 
+/// The solver's report: what happened, not what was estimated.
+struct IdentifySummary {
+  enum class Termination {
+    kNotRun,
+    kConverged,           ///< the final solve converged (Ceres: a usable solution)
+    kNotConverged,        ///< the final solve did not converge (see `message`)
+    kNothingIdentifiable  ///< no input excited: nothing was estimated
+  };
+  Termination termination = Termination::kNotRun;
+  std::string message;       ///< Ceres's message of the final solve
+  std::string ceres_report;  ///< Ceres's BriefReport of the final solve and the weighting pass
+  double final_cost = 0.0;
+  int residuals = 0;
+  int parameters = 0;
+  bool covariance_rank_deficient = false;
+  std::vector<std::string> warnings;
+  double total_time_in_seconds = 0.0;
+
+  std::string BriefReport() const;
+};
+const char* ToString(IdentifySummary::Termination termination);
+
 /// Identifies eq. (83) from the estimation logs; fit % also on the validation logs. Throws
-/// ConfigError for unusable input (no logs, grey-box without a vehicle, nothing excited …).
-IdentifiedModel Identify(const std::vector<VehicleLog>& logs,
-                         const std::vector<VehicleLog>& validation, const IdentifyOptions& options);
+/// ConfigError for unusable input (no logs, grey-box without a vehicle, logs too short).
+void Identify(const IdentifyOptions& options, const std::vector<VehicleLog>& logs,
+              const std::vector<VehicleLog>& validation, IdentifiedModel* model,
+              IdentifySummary* summary);
 
 /// Pure simulation of eq. (83) over a log from x0 (for fit % and plots), with the logged inputs
 /// entering as `in` says; returns e₁ … e₄ per sample.

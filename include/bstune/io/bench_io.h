@@ -1,16 +1,18 @@
-// `bstune bench`: the proposed controller against the baselines on one scenario swept over
-// plant, road, sensor and seed variations — BENCH.json in, metrics.csv, report.md and plots out.
-// The format is documented in the README ("bstune bench").
+// BENCH.json (what `bstune bench` reads: the proposed controller against the baselines on one
+// scenario swept over plant, road, sensor and seed variations) and its outputs: metrics.csv,
+// report.md and the plots. The formats are documented in docs/bench.md.
 #pragma once
 
 #include <filesystem>
 #include <functional>
 #include <limits>
+#include <optional>
 #include <string>
 #include <vector>
 
-#include "bstune/io/tune_io.h"
+#include "bstune/io/scenario_set_io.h"
 #include "bstune/sim/simulator.h"
+#include "bstune/sim/trace.h"
 
 namespace bstune {
 
@@ -41,6 +43,22 @@ struct BenchJob {
 BenchJob LoadBenchJob(const std::string& path);
 BenchJob ParseBenchJob(const std::string& text, const std::string& origin);
 
+/// One controller of the job, ready to run: its scenario (the job's, with the controller block
+/// patched, and with a tuned baseline's controller block from its GAINS.json) and the gains that
+/// replace the scenario's (from a tuned proposed controller's GAINS.json).
+struct BenchControllerRun {
+  std::string scenario_text;
+  std::optional<Gains> gains;
+};
+/// Resolves a controller with the GAINS.json at `gains_path` (its own or an override; "" =
+/// none). A missing file is a ConfigError naming the field, or std::nullopt for an optional
+/// controller (skipped).
+std::optional<BenchControllerRun> ResolveBenchController(const BenchJob& job,
+                                                         const BenchController& controller,
+                                                         const std::string& gains_path);
+/// A controller's scenario with the job's nominal patch (the nominal plot's run).
+std::string BenchNominalScenario(const BenchJob& job, const std::string& scenario_text);
+
 /// One run: a controller on one case of the sweep with one seed.
 struct BenchRow {
   std::string controller;
@@ -60,14 +78,6 @@ struct BenchMetric {
 };
 const std::vector<BenchMetric>& BenchMetrics();
 
-struct BenchOptions {
-  int threads = 0;  ///< 0 = all cores
-  bool plots = true;
-  /// Replaces a controller's gains_path by name (the pipeline passes its freshly tuned gains).
-  std::vector<std::pair<std::string, std::string>> gains_override;
-  std::function<void(const std::string&)> message;
-};
-
 struct BenchResult {
   std::vector<BenchRow> rows;            ///< controller-major, then case, then seed
   std::vector<std::string> controllers;  ///< those that ran
@@ -75,11 +85,6 @@ struct BenchResult {
   std::vector<std::string> files;        ///< written, metrics.csv and report.md first
   double time_s = 0.0;
 };
-
-/// Runs every controller on every case and seed of the sweep (in parallel, deterministic), and
-/// writes DIR/metrics.csv, DIR/report.md and the plots (each atomically).
-BenchResult RunBench(const BenchJob& job, const std::filesystem::path& dir,
-                     const BenchOptions& options);
 
 /// Mean and maximum of a BenchMetrics() metric (by name) over a controller's runs, non-finite
 /// values left out (NaN when none): what report.md, the CLI and the pipeline report show.
@@ -94,5 +99,12 @@ BenchAggregate AggregateMetric(const BenchResult& result, const std::string& con
 std::string BenchMetricsCsv(const BenchJob& job, const BenchResult& result);
 /// report.md: per controller mean and worst over the sweep, per axis value, and the plots.
 std::string BenchReportMarkdown(const BenchJob& job, const BenchResult& result);
+
+/// nominal.png (e₁ and F_bs of every controller on the nominal scenario, Fig. 8 style, from the
+/// given traces; nominal.csv its data) and distribution.png (the spread of the headline metrics
+/// per controller; distribution.csv). Returns the files written.
+std::vector<std::string> PlotBench(const std::filesystem::path& dir, const BenchJob& job,
+                                   const BenchResult& result,
+                                   const std::vector<std::pair<std::string, Trace>>& nominal);
 
 }  // namespace bstune

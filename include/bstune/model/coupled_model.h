@@ -15,6 +15,7 @@
 #pragma once
 
 #include <array>
+#include <optional>
 #include <span>
 #include <string>
 #include <vector>
@@ -43,6 +44,9 @@ class CoupledModel {
 
   /// Assumption 2: a_n s^{n−r−1} + … + a_{r+1} Hurwitz; with its margin (−max Re root).
   HurwitzResult Assumption2() const { return TestHurwitz(a_); }
+  /// An error (field "a") when Assumption 2 fails: the internal dynamics x_b would not be
+  /// bounded, and the backstepping controller cannot run on the model.
+  std::optional<ConfigError> CheckAssumption2() const;
 
   /// s₂ = Σ_{i=r+1}^{n} a_i x_i, eq. (18). x is 0-based (x[0] = x_1).
   double VirtualInput(const double* x) const;

@@ -49,14 +49,28 @@ struct Rk4Scratch {
   }
 };
 
+/// One classical RK4 step of ẋ = f(x) over h, for any scalar type T (double, ceres::Jet); the
+/// one RK4 of bstune (the simulator's plant and closed loop, identification's model).
+/// rhs(stage, x, dx) evaluates f at stage 0 (the step's start), 1 and 2 (its midpoint, with the
+/// two midpoint states) and 3 (its end); the caller knows what time and inputs each stage
+/// means. k1 … k4 and tmp are scratch of n entries; with `k1_ready` the caller has already put
+/// f at the start into k1. On return x holds the state at the step's end.
+template <class T, class Rhs>
+inline void Rk4Step(int n, double h, T* x, T* k1, T* k2, T* k3, T* k4, T* tmp, Rhs&& rhs,
+                    bool k1_ready = false) {
+  if (!k1_ready) rhs(0, static_cast<const T*>(x), k1);
+  for (int i = 0; i < n; ++i) tmp[i] = x[i] + 0.5 * h * k1[i];
+  rhs(1, static_cast<const T*>(tmp), k2);
+  for (int i = 0; i < n; ++i) tmp[i] = x[i] + 0.5 * h * k2[i];
+  rhs(2, static_cast<const T*>(tmp), k3);
+  for (int i = 0; i < n; ++i) tmp[i] = x[i] + h * k3[i];
+  rhs(3, static_cast<const T*>(tmp), k4);
+  for (int i = 0; i < n; ++i) x[i] += (h / 6.0) * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i]);
+}
+
 /// RK4 over the segment for rhs(t, x, u, w, x_dot); n states. Inlined into each plant type.
 template <class Rhs>
 inline void Rk4Integrate(const Rk4Segment& seg, int n, double* x, Rk4Scratch* s, Rhs&& rhs) {
-  double* k1 = s->k1.data();
-  double* k2 = s->k2.data();
-  double* k3 = s->k3.data();
-  double* k4 = s->k4.data();
-  double* tmp = s->tmp.data();
   double* w = s->w.data();
   const int num_w = seg.w ? static_cast<int>(seg.w->size()) : 0;
   auto eval_w = [&](double t) {
@@ -73,17 +87,25 @@ inline void Rk4Integrate(const Rk4Segment& seg, int n, double* x, Rk4Scratch* s,
     const double ua = seg.input.At(tau);
     const double um = seg.input.At(tau + 0.5 * h);
     const double ub = seg.input.At(tau + h);
-    eval_w(t);
-    rhs(t, x, ua, w, k1);
-    for (int i = 0; i < n; ++i) tmp[i] = x[i] + 0.5 * h * k1[i];
-    eval_w(t_mid);
-    rhs(t_mid, tmp, um, w, k2);
-    for (int i = 0; i < n; ++i) tmp[i] = x[i] + 0.5 * h * k2[i];
-    rhs(t_mid, tmp, um, w, k3);
-    for (int i = 0; i < n; ++i) tmp[i] = x[i] + h * k3[i];
-    eval_w(t_end);
-    rhs(t_end, tmp, ub, w, k4);
-    for (int i = 0; i < n; ++i) x[i] += (h / 6.0) * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i]);
+    Rk4Step(n, h, x, s->k1.data(), s->k2.data(), s->k3.data(), s->k4.data(), s->tmp.data(),
+            [&](int stage, const double* xs, double* dx) {
+              switch (stage) {
+                case 0:
+                  eval_w(t);
+                  rhs(t, xs, ua, w, dx);
+                  break;
+                case 1:
+                  eval_w(t_mid);
+                  rhs(t_mid, xs, um, w, dx);
+                  break;
+                case 2:
+                  rhs(t_mid, xs, um, w, dx);
+                  break;
+                default:
+                  eval_w(t_end);
+                  rhs(t_end, xs, ub, w, dx);
+              }
+            });
   }
 }
 

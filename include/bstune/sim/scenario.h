@@ -8,9 +8,7 @@
 #include <string>
 #include <vector>
 
-#include "bstune/control/backstepping_controller.h"
-#include "bstune/control/control_law.h"
-#include "bstune/control/gains.h"
+#include "bstune/control/controller_spec.h"
 #include "bstune/model/coupled_model.h"
 #include "bstune/sim/measurement.h"
 #include "bstune/sim/metrics.h"
@@ -67,18 +65,14 @@ struct Scenario {
   /// The controller's model (its f_r, f_n, g and a_i); for a coupled truth plant usually the
   /// plant's own model (a consistent model, ERRATA 4).
   std::shared_ptr<const CoupledModel> model;
-  Gains gains;
-  /// Which controller runs: the proposed one (with or without its observer) or a baseline with
-  /// its parameters (see control_law.h).
-  ControllerKind controller_kind = ControllerKind::kBackstepping;
-  bool observer = true;
-  BaselineParams baseline;
+  /// Which controller runs (the proposed one, with or without its observer, a baseline, or none)
+  /// with its parameters.
+  ControllerSpec controller;
   double d1_hat0 = 0.0;
   double d2_hat0 = 0.0;
-  /// Whether the controller acts at all (false: the open-loop input below), and from when: before
-  /// controller_start_s the plant gets the open-loop input and the controller does not run (its
-  /// observer and integrators start fresh at the first active sample).
-  bool controller_enabled = true;
+  /// When the controller starts acting: before controller_start_s the plant gets the open-loop
+  /// input and the controller does not run (its observer and integrators start fresh at the
+  /// first active sample). A controller of kind kNone never acts.
   double controller_start_s = 0.0;
   /// Input while the controller is not acting (zero when empty).
   TimeSignal open_loop_u;
@@ -98,8 +92,7 @@ struct Scenario {
   MetricsOptions metrics;
 
   bool HasNoise() const;
-  /// The controller this scenario runs (kind, observer, gains, baseline parameters).
-  ControllerSpec Controller() const;
+  bool HasController() const { return controller.kind != ControllerKind::kNone; }
   /// Checks consistency (dimensions, timing, continuous-mode restrictions). Throws ConfigError
   /// naming the field.
   void Validate() const;

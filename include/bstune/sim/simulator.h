@@ -20,8 +20,8 @@
 #include <string>
 #include <vector>
 
-#include "bstune/control/backstepping_controller.h"
 #include "bstune/control/control_law.h"
+#include "bstune/control/controller_spec.h"
 #include "bstune/sim/metrics.h"
 #include "bstune/sim/rng.h"
 #include "bstune/sim/scenario.h"
@@ -67,8 +67,7 @@ class Simulator {
   // Cache-line aligned, so workspaces side by side in a vector (one per thread or run) do not
   // share a line that their runs write (the RNG state lives in the struct).
   struct alignas(64) Workspace {
-    // Layout of `state`: plant states [0, N), then in continuous mode the controller's
-    // kNumContinuousStates states.
+    // Layout of `state`: plant states [0, N), then in continuous mode the controller's states.
     std::vector<double> state, k1, k2, k3, k4, tmp;
     std::vector<double> y_true, y_meas, y_sampled, noise;
     std::vector<double> latency_ring;  // (latency_steps + 1) × n model outputs
@@ -76,23 +75,28 @@ class Simulator {
     std::vector<double> cw, cw_dot;    // the controller's measured w (sensor model)
     std::vector<double> meas_state, meas_columns;  // sensor model state and trace values
     std::vector<double> u_samples;
+    /// Per controller column of the trace (Simulator::DiagnosticColumns), the run's index into
+    /// ControlOutput::diagnostics, or −1 when its law has no such signal (set at each run's start).
+    std::vector<int> diagnostics;
     Rk4Scratch rk4;
     Trace trace;
     Rng rng;
+    ControlLawState control;
   };
 
   /// Validates the scenario and builds the controller; throws ConfigError naming the field.
   explicit Simulator(Scenario scenario);
 
   const Scenario& scenario() const { return scenario_; }
-  const ControlLaw& controller() const { return *controller_; }
+  /// The scenario's controller; null when it has none (kind kNone).
+  const ControlLaw* controller() const { return controller_.get(); }
   int num_samples() const { return num_samples_; }
 
   /// A controller for this scenario (model, period, limits, d̂(0)) with other gains. Throws
   /// ConfigError naming the field ("controller.gains.k_s1: …") when they are invalid. Pass it to
   /// Run/Evaluate through RunOptions::controller; the Simulator is not modified.
   std::unique_ptr<ControlLaw> MakeController(const Gains& gains) const;
-  /// Any controller (the proposed one or a baseline) for this scenario.
+  /// Any controller (the proposed one or a baseline) for this scenario; null for kNone.
   std::unique_ptr<ControlLaw> MakeController(const ControllerSpec& spec) const;
 
   /// Allocates a workspace for this simulator (the only allocation). Without `with_trace` no
@@ -111,16 +115,26 @@ class Simulator {
 
   /// Trace column names for this scenario (DESIGN "trace.csv", then extra columns).
   std::vector<std::string> TraceColumns() const;
+  /// The trace's controller columns, asked of the controller's diagnostics by name: d1_hat,
+  /// d2_hat, s1, s2, s2d, z2, e0, e2 … e_r, s2d_dot, phi1, phi2, then the scenario controller's
+  /// other diagnostics (e.g. the SMC's surface s), which follow at the end of the trace.
+  const std::vector<std::string>& DiagnosticColumns() const { return diagnostic_columns_; }
 
  private:
+  struct Sample;
   RunResult RunSampled(Workspace* ws, const RunOptions& options) const;
   RunResult RunContinuous(Workspace* ws, const RunOptions& options) const;
   void EvaluateW(double t, Workspace* ws) const;
   void EvaluateReference(double t, double* y) const;
+  /// Maps the trace's controller columns to the run's law (Workspace::diagnostics).
+  void BindDiagnostics(const ControlLaw* law, Workspace* ws) const;
+  /// One controller sample into the trace (when recorded) and the metrics; both loops use it.
+  void Record(const Sample& sample, bool record_trace, Workspace* ws,
+              MetricsAccumulator* metrics) const;
 
   Scenario scenario_;
-  std::unique_ptr<ControlLaw> controller_;
-  int n_ = 0;  // model dimension
+  std::unique_ptr<ControlLaw> controller_;  // null for a scenario without controller
+  int n_ = 0;                               // model dimension
   int r_ = 0;
   int num_states_ = 0;   // plant states
   int num_samples_ = 0;  // controller samples including t = 0 and t = duration
@@ -130,6 +144,8 @@ class Simulator {
   bool has_measured_columns_ = false;  // x1_meas … in the trace
   int num_plant_columns_ = 0;          // plant state columns in the trace
   int num_extra_columns_ = 0;          // sensor-model columns in the trace
+  std::vector<std::string> diagnostic_columns_;
+  int num_fixed_diagnostics_ = 0;  // the DESIGN columns among them (the rest go last)
 };
 
 }  // namespace bstune

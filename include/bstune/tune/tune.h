@@ -29,17 +29,20 @@
 #include <utility>
 #include <vector>
 
-#include "bstune/control/gains.h"
+#include "bstune/control/controller_spec.h"
+#include "bstune/sim/parallel.h"
+#include "bstune/sim/scenario_set.h"
 #include "bstune/sim/simulator.h"
-#include "bstune/tune/parallel.h"
 
 namespace bstune {
 
-/// One tunable parameter. The proposed controller's: sigma0 … sigma{r−1}, k_s1, k_z1, k_z2, eps1,
-/// eps2, tau (ṡ₂d source `difference`), L (source `levant`); the baselines': lqr_q_int,
-/// lqr_q1 … lqr_q{n}, lqr_r; pid_kp, pid_ki, pid_kd; smc_c1 … smc_c{n−1}, smc_k, smc_phi.
+/// One tunable parameter, by its name in the controller's parameter table (controller_spec.h):
+/// the proposed controller's sigma0 … sigma{r−1}, k_s1, k_z1, k_z2, eps1, eps2, tau (ṡ₂d source
+/// `difference`), L (source `levant`); the baselines' q_int, q1 … q{n}, r (lqr); kp, ki, kd (pid);
+/// c1 … c{n−1}, k, phi (smc).
 struct TuneVariable {
   std::string name;
+  ParamRef ref;        ///< the value it sets (resolved once, when the job is read)
   double start = 0.0;  ///< from the job's starting gains
   double min = 0.0;
   double max = 0.0;
@@ -47,12 +50,8 @@ struct TuneVariable {
   bool fixed = false;
 };
 
-/// The names of the tunable gains of the proposed controller for a first subsystem of order r.
-std::vector<std::string> TunableGainNames(int r);
-/// The tunable parameters of a controller kind on a model with n states, r in the first
-/// subsystem.
-std::vector<std::string> TunableNames(ControllerKind kind, int n, int r);
-/// Reads / writes a tunable parameter by name; throws ConfigError for an unknown name.
+/// Reads / writes a tunable parameter by its name (for outputs and tests; the tuner itself uses
+/// TuneVariable::ref); throws ConfigError for a name the controller does not have.
 double GetGain(const Gains& gains, const std::string& name);
 void SetGain(Gains* gains, const std::string& name, double value);
 double GetGain(const ControllerSpec& spec, const std::string& name);
@@ -83,22 +82,6 @@ struct CostOptions {
   /// Normalise at these "compare" gains of the job instead of the start (by name; "" = the
   /// start): jobs that tune different controllers then share one cost.
   std::string normalise_with;
-};
-
-/// One member of a scenario set: a plant variation, run with every seed of the set.
-struct TuneCase {
-  std::string label;                     ///< e.g. "speed=60 model=+2σ[1]"
-  std::vector<std::string> axis_values;  ///< the value label of each axis ("60", "+2σ[1]")
-  std::shared_ptr<const Simulator> simulator;
-  double weight = 1.0;
-};
-
-struct ScenarioSet {
-  std::vector<TuneCase> cases;
-  /// Noise seeds; each case runs once per seed (its clean run for the noise amplification is
-  /// shared by the seeds). Empty = the scenario's own seed.
-  std::vector<uint64_t> seeds;
-  int runs() const;  ///< cases × max(1, seeds)
 };
 
 /// The value of one cost evaluation, with its breakdown.
@@ -240,11 +223,22 @@ struct TuneHistoryRow {
   bool best_so_far = false;
 };
 
+/// Why a tuning run ended.
+enum class Termination {
+  kNotRun,
+  kBudget,       ///< the evaluations (or the wall-clock budget) were used up
+  kConverged,    ///< the local phase met its x tolerance
+  kStopValue,    ///< the cost reached algorithm.stop_value
+  kInterrupted,  ///< the stop flag (Ctrl-C) was set
+  kError,        ///< an exception in the evaluator (TuneSummary::error)
+};
+/// "not run", "budget", "converged", "stop_value", "interrupted", "error".
+const char* ToString(Termination termination);
+
 struct TuneSummary {
   bool ran = false;
-  /// "budget" (evaluations or time used up), "converged", "stop_value", "interrupted",
-  /// "error: …" (an exception in the evaluator, recorded and re-raised by nobody).
-  std::string termination = "not run";
+  Termination termination = Termination::kNotRun;
+  std::string error;  ///< the exception's message when termination is kError
   int evaluations = 0;
   double time_in_seconds = 0.0;
   ControllerSpec start, best;
@@ -253,6 +247,8 @@ struct TuneSummary {
   std::vector<TuneHistoryRow> history;
   std::vector<std::string> free_names;  ///< the variables searched (history CSV columns)
 
+  /// The termination as written to GAINS.json: ToString(termination), with ": error" for kError.
+  std::string TerminationText() const;
   std::string BriefReport() const;
 };
 

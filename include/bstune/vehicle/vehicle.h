@@ -1,19 +1,5 @@
-// Vehicle parameters (VEHICLE.json) and the lateral error model of eq. (83).
-//
-// Lateral error dynamics (Rajamani, lane keeping), with C_f, C_r the cornering stiffness of a whole
-// axle [N/rad], e₁ the lateral offset of the c.g. from the lane centre (positive left), e₂ = ė₁,
-// e₃ the yaw error ψ − ψ_des, e₄ = ė₃, V_x the speed:
-//   ė₂ = a22 e₂ + a23 e₃ + a24 e₄ + b_d2 δ + b_w2 ψ̇_des (+ d₁)
-//   ė₄ = a42 e₂ + a43 e₃ + a44 e₄ + b_d4 δ + b_w4 ψ̇_des + b_F4 F_bs (+ d₂)
-//   a22 = −(C_f + C_r)/(m V_x)          a23 = (C_f + C_r)/m      a24 = (C_r l_r − C_f l_f)/(m V_x)
-//   a42 = (C_r l_r − C_f l_f)/(I_z V_x)  a43 = (C_f l_f − C_r l_r)/I_z
-//   a44 = −(C_f l_f² + C_r l_r²)/(I_z V_x)
-//   b_d2 = C_f/m   b_d4 = C_f l_f/I_z   b_w2 = (C_r l_r − C_f l_f)/(m V_x) − V_x
-//   b_w4 = −(C_f l_f² + C_r l_r²)/(I_z V_x)   b_F4 = t_w/(2 I_z)
-// (ERRATA's a₂₃ = 2(C_f + C_r)/m is the same with the stiffness of one tyre.) F_bs > 0 brakes the
-// left side and yaws the car to the left. In the coupled normal form: n = 4, r = 2,
-// w = (δ, ψ̇_des), a₃ = a23, a₄ = a24, f_r = a22 e₂ + b_d2 δ + b_w2 ψ̇_des,
-// f_n = a42 e₂ + a43 e₃ + a44 e₄ + b_d4 δ + b_w4 ψ̇_des, g = b_F4.
+// Vehicle parameters (VEHICLE.json; read by io/vehicle_io.h) and the lateral error model of
+// eq. (83) built from them (the coefficients: vehicle/lateral_model.h).
 #pragma once
 
 #include <array>
@@ -21,6 +7,7 @@
 #include <string>
 
 #include "bstune/model/coupled_model.h"
+#include "bstune/vehicle/lateral_model.h"
 
 namespace bstune {
 
@@ -67,23 +54,6 @@ struct VehicleParams {
   double L() const { return lf + lr; }
   /// Checks ranges; throws ConfigError naming the field.
   void Validate() const;
-};
-
-/// Reads VEHICLE.json; errors name file and field.
-VehicleParams LoadVehicle(const std::string& path);
-VehicleParams ParseVehicle(const std::string& text, const std::string& origin);
-
-/// The 11 coefficients of eq. (83) at one speed.
-struct LateralCoefficients {
-  double a22 = 0, a23 = 0, a24 = 0, a42 = 0, a43 = 0, a44 = 0;
-  double b_d2 = 0, b_d4 = 0, b_w2 = 0, b_w4 = 0, b_F4 = 0;
-  double vx = 0;  ///< the speed they hold at [m/s]
-
-  static constexpr std::array<const char*, 11> kNames = {
-      "a22", "a23", "a24", "a42", "a43", "a44", "b_d2", "b_d4", "b_w2", "b_w4", "b_F4"};
-  std::array<double, 11> Values() const {
-    return {a22, a23, a24, a42, a43, a44, b_d2, b_d4, b_w2, b_w4, b_F4};
-  }
 };
 
 /// eq. (83) from physical parameters at speed vx [m/s] (> 0).

@@ -1,4 +1,5 @@
-// A small fixed pool of worker threads for the tuner's cost evaluations: Run(count, fn) calls
+// A small fixed pool of worker threads for many closed-loop runs (the tuner's cost evaluations,
+// the bench's sweep): Run(count, fn) calls
 // fn(task, worker) for every task in [0, count) on the pool and the calling thread, and returns
 // when all are done. Tasks are handed out dynamically, so which worker runs which task varies;
 // callers make the result independent of that by writing each task's result to its own slot

@@ -1,5 +1,5 @@
-// MODEL.json (what `bstune identify` writes; DESIGN "Model and gains"), its markdown report and
-// the plots of measured against simulated e₁ … e₄.
+// MODEL.json (what `bstune identify` writes and scenarios and tuning jobs read; DESIGN "Model and
+// gains"), its markdown report and the plots of measured against simulated e₁ … e₄.
 #pragma once
 
 #include <array>
@@ -8,17 +8,28 @@
 #include <vector>
 
 #include "bstune/identify/identify.h"
+#include "bstune/vehicle/vehicle.h"
 
 namespace bstune {
 
-std::string ModelToJson(const IdentifiedModel& model, const IdentifyOptions& options);
-std::string ModelReportMarkdown(const IdentifiedModel& model, const IdentifyOptions& options,
+/// MODEL.json: the estimate, how its uncertainty was obtained, the fit per log, the warnings and
+/// the solver's report.
+std::string ModelToJson(const IdentifiedModel& model, const IdentifySummary& summary,
+                        const IdentifyOptions& options);
+/// MODEL_report.md, linking `plots`.
+std::string ModelReportMarkdown(const IdentifiedModel& model, const IdentifySummary& summary,
                                 const std::vector<std::string>& plots);
-/// Writes `dir`/STEM_LOG.csv (measured and simulated e₁ … e₄) and draws STEM_LOG.png for each
-/// log; returns the PNG names. Throws std::runtime_error if gnuplot fails.
-std::vector<std::string> PlotModelFits(const std::filesystem::path& dir, const std::string& stem,
-                                       const IdentifiedModel& model,
-                                       const std::vector<const VehicleLog*>& logs);
+
+/// One log's measured e₁ … e₄ against the model's pure simulation over it.
+struct ModelFitData {
+  std::string name;  ///< STEM_LOGSTEM: the file names of the data and the plot
+  const VehicleLog* log = nullptr;
+  std::array<std::vector<double>, 4> simulated;
+};
+/// Writes `dir`/NAME.csv (measured and simulated e₁ … e₄) and draws `dir`/NAME.png for each;
+/// returns the PNG names. Throws std::runtime_error if gnuplot fails.
+std::vector<std::string> PlotModelFits(const std::filesystem::path& dir,
+                                       const std::vector<ModelFitData>& fits);
 
 /// Reads the coefficients of a MODEL.json (null entries are an error).
 LateralCoefficients LoadModelCoefficients(const std::string& path);

@@ -1,29 +1,16 @@
-// Writing a run's results: trace.csv, summary.json and the paper-style figures.
+// Figures with gnuplot: the script runs in the output directory with every name in it quoted
+// by GnuplotQuote, and every figure is written as NAME.png.tmp and renamed into place (as
+// WriteFileAtomic does). The figures of each workflow draw data they are given; none of them
+// simulates.
 #pragma once
 
-#include <cstdint>
 #include <filesystem>
 #include <string>
 #include <vector>
 
-#include "bstune/io/scenario_io.h"
-#include "bstune/sim/simulator.h"
 #include "bstune/sim/trace.h"
 
 namespace bstune {
-
-inline constexpr const char* kVersion = "0.1.0";
-
-/// CSV with a header row; numbers with 17 significant digits (round-trips doubles exactly).
-std::string TraceToCsv(const Trace& trace);
-
-/// A maneuver's trace in the DESIGN log schema (decimated to its log rate): `#` metadata lines,
-/// then t, vx, delta, psi_dot_des, F_bs, e1 … e4 (measured), e1_true … e4_true, yaw_rate, ay,
-/// c0 … c3, bank, steering_wheel.
-std::string ManeuverLogCsv(const Maneuver& maneuver, const Trace& trace);
-
-/// summary.json: status, timing, gains, Assumption 2 and the metrics (NaN written as null).
-std::string SummaryJson(const Simulator& simulator, const RunResult& result, uint64_t seed);
 
 /// Draws Figures 1–5 of the paper from `dir`/trace.csv into `dir` with gnuplot:
 /// fig1_disturbances.png, fig2_s1_s2.png, fig3_tracking.png, fig4_states.png, fig5_input.png.

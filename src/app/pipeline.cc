@@ -1,23 +1,20 @@
 // `bstune pipeline`: logs → identify → tune → bench, and one report.
-#include "bstune/io/pipeline.h"
+#include "bstune/app/pipeline.h"
 
 #include <chrono>
 #include <cmath>
-#include <cstdio>
 #include <sstream>
 
-#include "bstune/identify/identify.h"
-#include "bstune/identify/model_io.h"
+#include "bstune/app/bench.h"
+#include "bstune/app/identify.h"
+#include "bstune/app/log.h"
+#include "bstune/app/tune.h"
+#include "bstune/format.h"
 #include "bstune/io/atomic_file.h"
-#include "bstune/io/bench_io.h"
-#include "bstune/io/output.h"
-#include "bstune/io/scenario_io.h"
-#include "bstune/io/tune_io.h"
-#include "json_config.h"
+#include "bstune/io/pipeline_io.h"
+#include "bstune/io/vehicle_io.h"
 
 namespace bstune {
-
-using io::Json;
 
 namespace {
 
@@ -27,16 +24,11 @@ double Since(Clock::time_point t0) {
   return std::chrono::duration<double>(Clock::now() - t0).count();
 }
 
-std::string Fixed(double v, const char* f = "%.3g") {
-  if (!std::isfinite(v)) return "—";
-  char b[48];
-  std::snprintf(b, sizeof b, f, v);
-  return b;
-}
+std::string Fixed(double v, const char* f = "%.3g") { return FormatNumber(v, f); }
 
 }  // namespace
 
-PipelineResult RunPipeline(const std::filesystem::path& dir, const PipelineOptions& o) {
+PipelineSummary RunPipeline(const std::filesystem::path& dir, const PipelineOptions& o) {
   namespace fs = std::filesystem;
   const auto t0 = Clock::now();
   auto message = [&](const std::string& m) {
@@ -66,15 +58,11 @@ PipelineResult RunPipeline(const std::filesystem::path& dir, const PipelineOptio
   for (const char* speed : {"60", "80", "120"}) {
     const fs::path maneuver_path =
         tuning / "maneuvers" / ("ident_" + std::string(speed) + "kph.json");
-    Maneuver m = LoadManeuver(maneuver_path.string());
-    const Simulator sim(m.scenario);
-    Simulator::Workspace ws = sim.MakeWorkspace();
-    const RunResult r = sim.Run(&ws, RunOptions{});
-    if (r.status != RunStatus::kCompleted) {
-      throw std::runtime_error("pipeline, logs: " + maneuver_path.string() + ": " + r.reason);
-    }
     const fs::path log = out / "logs" / ("ident_" + std::string(speed) + "kph.csv");
-    WriteFileAtomic(log, ManeuverLogCsv(m, ws.trace));
+    LogOptions lo;
+    lo.maneuver = maneuver_path.string();
+    lo.out = log;
+    RunLog(lo);
     log_paths.push_back(log.string());
     message("      " + log.string());
   }
@@ -88,48 +76,44 @@ PipelineResult RunPipeline(const std::filesystem::path& dir, const PipelineOptio
   // 2. Grey-box identification: 60 and 120 km/h to estimate, 80 km/h to validate.
   stage = Clock::now();
   message("[2/4] identify: grey-box, C_f, C_r, I_z from the 60 and 120 km/h logs");
-  IdentifyOptions io;
-  io.mode = IdentifyMode::kGreyBox;
-  io.vehicle = LoadVehicle((tuning / "vehicles" / "c_class_sedan.json").string());
-  io.brake_lag_s = io.vehicle->brake_lag_s;  // the initial guess
-  io.estimate_brake_lag = true;
-  io.num_threads = o.threads > 0 ? o.threads : 1;
-  const std::vector<VehicleLog> logs = {ReadVehicleLog(log_paths[0]), ReadVehicleLog(log_paths[2])};
-  const std::vector<VehicleLog> validation = {ReadVehicleLog(log_paths[1])};
-  const IdentifiedModel model = Identify(logs, validation, io);
+  const VehicleParams vehicle = LoadVehicle((tuning / "vehicles" / "c_class_sedan.json").string());
+  IdentifyRunOptions io;
+  io.identify.mode = IdentifyMode::kGreyBox;
+  io.identify.vehicle = vehicle;
+  io.identify.brake_lag_s = vehicle.brake_lag_s;  // the initial guess
+  io.identify.estimate_brake_lag = true;
+  io.identify.num_threads = o.threads > 0 ? o.threads : 1;
+  io.logs = {log_paths[0], log_paths[2]};
+  io.validation = {log_paths[1]};
   const fs::path model_path = out / "model" / "model.json";
-  WriteFileAtomic(model_path, ModelToJson(model, io));
-  std::vector<std::string> fit_plots;
-  if (o.plots) {
-    try {
-      fit_plots = PlotModelFits(model_path.parent_path(), "model", model, {&validation[0]});
-    } catch (const std::exception& e) {
-      message(std::string("      plots skipped: ") + e.what());
-    }
-  }
-  WriteFileAtomic(out / "model" / "model_report.md", ModelReportMarkdown(model, io, fit_plots));
+  io.out = model_path;
+  io.plots = o.plots;
+  const IdentifyRunSummary identified = RunIdentify(io);
+  for (const std::string& w : identified.warnings) message("      " + w);
+  const IdentifiedModel& model = identified.model;
+  const std::vector<std::string>& fit_plots = identified.plots;
   const double t_identify = Since(stage);
   message("      C_f " + Fixed(model.physical[0], "%.0f") + ", C_r " +
           Fixed(model.physical[1], "%.0f") + ", I_z " + Fixed(model.physical[2], "%.0f") +
-          " (truth " + Fixed(io.vehicle->Cf, "%.0f") + ", " + Fixed(io.vehicle->Cr, "%.0f") + ", " +
-          Fixed(io.vehicle->Iz, "%.0f") + ")");
+          " (truth " + Fixed(vehicle.Cf, "%.0f") + ", " + Fixed(vehicle.Cr, "%.0f") + ", " +
+          Fixed(vehicle.Iz, "%.0f") + ")");
   report << "\n## 2. Identified model (" << Fixed(t_identify) << " s)\n\n"
          << "Grey-box, [model.json](model/model.json), [report](model/model_report.md).\n\n"
          << "| | identified | std | truth (VEHICLE.json) | error |\n|---|---|---|---|---|\n";
-  const double truth[3] = {io.vehicle->Cf, io.vehicle->Cr, io.vehicle->Iz};
+  const double truth[3] = {vehicle.Cf, vehicle.Cr, vehicle.Iz};
   const char* names[3] = {"C_f [N/rad]", "C_r [N/rad]", "I_z [kg m²]"};
   for (int i = 0; i < 3; ++i) {
     report << "| " << names[i] << " | " << Fixed(model.physical[i], "%.6g") << " | "
            << Fixed(model.physical_std[i]) << " | " << Fixed(truth[i], "%.6g") << " | "
            << Fixed(100 * (model.physical[i] / truth[i] - 1), "%+.2f %%") << " |\n";
   }
-  const double lag = model.inputs.brake_lag_s, lag_truth = io.vehicle->brake_lag_s;
+  const double lag = model.inputs.brake_lag_s, lag_truth = vehicle.brake_lag_s;
   report << "| brake lag [ms] | " << Fixed(1e3 * lag, "%.4g") << " | "
          << (model.brake_lag_estimated ? Fixed(1e3 * model.brake_lag_std) : std::string("fixed"))
          << " | " << Fixed(1e3 * lag_truth, "%.4g") << " | "
          << Fixed(100 * (lag / lag_truth - 1), "%+.2f %%") << " |\n";
   for (const std::string& p : fit_plots) report << "\n![" << p << "](model/" << p << ")\n";
-  for (const std::string& w : model.warnings) report << "\n- warning: " << w;
+  for (const std::string& w : identified.summary.warnings) report << "\n- warning: " << w;
   report << "\n";
 
   // 3. Tuning on the identified model, robust over speed and its uncertainty: the proposed
@@ -139,37 +123,14 @@ PipelineResult RunPipeline(const std::filesystem::path& dir, const PipelineOptio
       "[3/4] tune: lane keeping on the identified model, the proposed controller and the "
       "baselines (lane_keeping_tune*.json)");
   std::vector<std::pair<std::string, std::string>> tuned_gains;  // bench name → GAINS.json
-  std::vector<std::pair<std::string, TuneRunResult>> tuned_runs;
+  std::vector<std::pair<std::string, TuneRunSummary>> tuned_runs;
   for (const auto& [suffix, bench_name] :
        std::vector<std::pair<std::string, std::string>>{{"", "proposed_tuned"},
                                                         {"_lqr", "lqr_tuned"},
                                                         {"_pid", "pid_tuned"},
                                                         {"_smc", "smc_tuned"}}) {
     const fs::path job_path = tuning / ("lane_keeping_tune" + suffix + ".json");
-    Json job = io::LoadJsonFile(job_path.string());
-    job["scenario"] = (tuning / job["scenario"].get<std::string>()).string();
-    job["patch"]["plant"]["file"] = model_path.string();
-    job["patch"]["model"]["file"] = model_path.string();
-    for (const char* set : {"set", "validation"}) {
-      for (Json& axis : job[set]["axes"]) {
-        if (axis.contains("model_uncertainty")) {
-          axis["model_uncertainty"]["file"] = model_path.string();
-        }
-      }
-    }
-    if (o.quick) {
-      job["algorithm"]["global_evaluations"] = 40;
-      job["algorithm"]["local_evaluations"] = 20;
-      job["algorithm"]["max_time_s"] = 0;
-      job["s2d_sources"] = {"model"};
-      Json vars = Json::array();
-      for (const Json& v : job["variables"]) {
-        if (v["name"] != "tau") vars.push_back(v);
-      }
-      job["variables"] = vars;
-      job["patch"]["timing"]["duration_s"] = 4.0;
-    }
-    const TuneJob tune_job = ParseTuneJob(job.dump(), job_path.string());
+    const TuneJob tune_job = LoadPipelineTuneJob(job_path, tuning, model_path, o.quick);
     message("      " + tune_job.name);
     TuneRunOptions to;
     to.threads = o.threads;
@@ -207,17 +168,7 @@ PipelineResult RunPipeline(const std::filesystem::path& dir, const PipelineOptio
   // 4. The benchmark on the truth vehicle.
   stage = Clock::now();
   message("[4/4] bench: every controller on the truth vehicle (bench_lane_keeping.json)");
-  Json bench = io::LoadJsonFile((tuning / "bench_lane_keeping.json").string());
-  if (o.quick) {
-    bench["patch"]["timing"]["duration_s"] = 9.0;
-    Json axes = Json::array();
-    axes.push_back({{"name", "speed_kmh"},
-                    {"set", {"plant.speed_kmh", "model.speed_kmh"}},
-                    {"values", {60, 120}}});
-    bench["sweep"]["axes"] = axes;
-  }
-  const BenchJob bench_job =
-      ParseBenchJob(bench.dump(), (tuning / "bench_lane_keeping.json").string());
+  const BenchJob bench_job = LoadPipelineBenchJob(tuning / "bench_lane_keeping.json", o.quick);
   BenchOptions bo;
   bo.threads = o.threads;
   bo.plots = o.plots;
@@ -241,7 +192,7 @@ PipelineResult RunPipeline(const std::filesystem::path& dir, const PipelineOptio
       report << "\n![" << f << "](bench/" << f << ")\n";
     }
   }
-  PipelineResult result;
+  PipelineSummary result;
   result.time_s = Since(t0);
   report << "\nTotal " << Fixed(result.time_s) << " s (logs " << Fixed(t_logs) << ", identify "
          << Fixed(t_identify) << ", tune " << Fixed(t_tune) << ", bench " << Fixed(t_bench)

@@ -1,4 +1,4 @@
-#include "bstune/tune/parallel.h"
+#include "bstune/sim/parallel.h"
 
 #include <algorithm>
 

@@ -20,13 +20,13 @@ struct PipelineOptions {
   std::function<void(const std::string&)> message;  ///< one line per stage and step
 };
 
-struct PipelineResult {
+struct PipelineSummary {
   std::string report;  ///< DIR/report.md
   double time_s = 0.0;
 };
 
 /// Runs the four stages into DIR/logs, DIR/model, DIR/tune, DIR/bench and writes DIR/report.md.
 /// Throws ConfigError / std::runtime_error naming the stage on failure.
-PipelineResult RunPipeline(const std::filesystem::path& dir, const PipelineOptions& options);
+PipelineSummary RunPipeline(const std::filesystem::path& dir, const PipelineOptions& options);
 
 }  // namespace bstune

@@ -1,4 +1,4 @@
-#include "bstune/identify/log.h"
+#include "bstune/io/log_io.h"
 
 #include <charconv>
 #include <cmath>
@@ -9,11 +9,6 @@
 #include "bstune/io/atomic_file.h"
 
 namespace bstune {
-
-double VehicleLog::MeanSpeed() const {
-  if (vx.empty()) return 0.0;
-  return std::accumulate(vx.begin(), vx.end(), 0.0) / static_cast<double>(vx.size());
-}
 
 namespace {
 
@@ -49,10 +44,10 @@ VehicleLog ParseVehicleLog(const std::string& text, const std::string& origin) {
   VehicleLog log;
   log.path = origin;
   auto fail = [&](size_t line, const std::string& message) -> void {
-    throw ConfigError(origin + ":" + std::to_string(line) + ": " + message);
+    throw ConfigError(origin + ":" + std::to_string(line), "", message);
   };
   if (text.find_first_not_of(" \t\r\n") == std::string::npos) {
-    throw ConfigError(origin + ": empty file (expected a header row and data)");
+    throw ConfigError(origin, "", "empty file (expected a header row and data)");
   }
   std::vector<std::string> header;
   std::vector<int> role;  // per column: 0..8 required index, 100 optional, -1 ignored
@@ -146,8 +141,8 @@ VehicleLog ParseVehicleLog(const std::string& text, const std::string& origin) {
     t_prev = t;
     t_prev_line = line_no;
   }
-  if (header.empty()) throw ConfigError(origin + ": no header row (only comments)");
-  if (log.t.empty()) throw ConfigError(origin + ": no data rows after the header");
+  if (header.empty()) throw ConfigError(origin, "", "no header row (only comments)");
+  if (log.t.empty()) throw ConfigError(origin, "", "no data rows after the header");
   return log;
 }
 

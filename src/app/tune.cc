@@ -3,19 +3,40 @@
 #include <cmath>
 #include <exception>
 
+#include "bstune/app/tune.h"
+#include "bstune/format.h"
 #include "bstune/io/atomic_file.h"
-#include "bstune/io/tune_io.h"
 
 namespace bstune {
 
 namespace {
 
 std::string Percent(double better, double worse) {
-  if (!(worse > 0.0) || !std::isfinite(better) || !std::isfinite(worse)) return "n/a";
-  char b[32];
+  if (!(worse > 0.0) || !std::isfinite(better) || !std::isfinite(worse)) {
+    return std::string(kMissingNumber);
+  }
   const double change = 100.0 * (1.0 - better / worse);
-  std::snprintf(b, sizeof b, "%.1f %% %s", std::abs(change), change >= 0.0 ? "lower" : "higher");
-  return b;
+  return FormatNumber(std::abs(change), "%.1f %%") + (change >= 0.0 ? " lower" : " higher");
+}
+
+// The nominal scenario run with each named controller, for the before-and-after plot
+// (infeasible gains have no trace).
+std::vector<std::pair<std::string, Trace>> NominalTraces(
+    const Scenario& nominal, const std::vector<std::pair<std::string, ControllerSpec>>& specs) {
+  const Simulator sim(nominal);
+  std::vector<std::pair<std::string, Trace>> traces;
+  for (const auto& [name, spec] : specs) {
+    Simulator::Workspace ws = sim.MakeWorkspace(true);
+    std::unique_ptr<ControlLaw> ctrl;
+    try {
+      ctrl = sim.MakeController(spec);
+    } catch (const ConfigError&) {
+      continue;
+    }
+    sim.Evaluate(&ws, true, 0, ctrl.get());
+    traces.emplace_back(name, ws.trace);
+  }
+  return traces;
 }
 
 }  // namespace
@@ -34,9 +55,9 @@ std::vector<std::string> TuneOutputFiles(const std::filesystem::path& gains_path
   return files;
 }
 
-TuneRunResult RunTuneJob(const TuneJob& job, const std::filesystem::path& gains_path,
-                         const TuneRunOptions& run) {
-  TuneRunResult result;
+TuneRunSummary RunTuneJob(const TuneJob& job, const std::filesystem::path& gains_path,
+                          const TuneRunOptions& run) {
+  TuneRunSummary result;
   auto message = [&](const std::string& m) {
     if (run.message) run.message(m);
   };
@@ -77,7 +98,7 @@ TuneRunResult RunTuneJob(const TuneJob& job, const std::filesystem::path& gains_
   TuneSummary& s = result.summary;
   for (size_t i = 0; i < job.sources.size(); ++i) {
     const S2dSourceKind kind = job.sources[i];
-    if (i > 0 && ((run.stop && run.stop->load()) || s.termination.rfind("error", 0) == 0)) break;
+    if (i > 0 && ((run.stop && run.stop->load()) || s.termination == Termination::kError)) break;
     ControllerSpec start = job.start;
     start.gains.s2d.kind = kind;
     std::vector<TuneVariable> variables = job.variables;
@@ -117,8 +138,9 @@ TuneRunResult RunTuneJob(const TuneJob& job, const std::filesystem::path& gains_
     s.evaluations += one.evaluations;
     s.time_in_seconds += one.time_in_seconds;
     for (const std::string& w : one.warnings) s.warnings.push_back(w);
-    if (one.termination != "budget" && one.termination != "converged") {
+    if (one.termination != Termination::kBudget && one.termination != Termination::kConverged) {
       s.termination = one.termination;
+      s.error = one.error;
     }
     if (one.best_cost.total < s.best_cost.total) {
       s.best = one.best;
@@ -126,7 +148,7 @@ TuneRunResult RunTuneJob(const TuneJob& job, const std::filesystem::path& gains_
     }
   }
   for (const std::string& w : s.warnings) result.warnings.push_back(w);
-  result.interrupted = s.termination == "interrupted";
+  result.interrupted = s.termination == Termination::kInterrupted;
   message(s.BriefReport());
 
   // The start, the job's reference gains and the tuned gains on the tuning set.
@@ -191,7 +213,7 @@ TuneRunResult RunTuneJob(const TuneJob& job, const std::filesystem::path& gains_
     for (const NamedCost& c : result.compare) {
       result.validation.push_back({c.name, c.spec, v.Evaluate(c.spec)});
     }
-    for (const TuneCase& c : job.validation.cases) validation_labels.push_back(c.label);
+    for (const ScenarioCase& c : job.validation.cases) validation_labels.push_back(c.label);
     const double tuned = result.validation.back().cost.total;
     for (size_t i = 0; i + 1 < result.validation.size(); ++i) {
       message("  validation (" + std::to_string(job.validation.runs()) +
@@ -211,7 +233,9 @@ TuneRunResult RunTuneJob(const TuneJob& job, const std::filesystem::path& gains_
       for (const std::string& f : PlotConvergence(dir, stem, s)) files.push_back(f);
       std::vector<std::pair<std::string, ControllerSpec>> shown;
       for (const NamedCost& c : result.compare) shown.emplace_back(c.name, c.spec);
-      for (const std::string& f : PlotBeforeAfter(dir, stem, NominalScenario(job), shown)) {
+      const Scenario nominal = NominalScenario(job);
+      for (const std::string& f :
+           PlotBeforeAfter(dir, stem, nominal.name, NominalTraces(nominal, shown))) {
         files.push_back(f);
       }
     } catch (const std::exception& e) {

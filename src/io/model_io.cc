@@ -1,4 +1,4 @@
-#include "bstune/identify/model_io.h"
+#include "bstune/io/model_io.h"
 
 #include <nlohmann/json.hpp>
 
@@ -8,25 +8,22 @@
 #include <limits>
 #include <sstream>
 
-#include "../io/json_config.h"
+#include "bstune/format.h"
 #include "bstune/io/atomic_file.h"
-#include "bstune/io/output.h"
+#include "bstune/io/plot.h"
+#include "bstune/version.h"
+#include "json_config.h"
 
 namespace bstune {
 
 namespace {
 using nlohmann::json;
 const auto Num = io::JsonNumber;
-std::string Fmt(double v, const char* f = "%.6g") {
-  if (!std::isfinite(v)) return "—";
-  char b[64];
-  std::snprintf(b, sizeof b, f, v);
-  return b;
-}
-std::string Stem(const std::string& path) { return std::filesystem::path(path).stem().string(); }
+std::string Fmt(double v, const char* f = "%.6g") { return FormatNumber(v, f); }
 }  // namespace
 
-std::string ModelToJson(const IdentifiedModel& m, const IdentifyOptions& o) {
+std::string ModelToJson(const IdentifiedModel& m, const IdentifySummary& summary,
+                        const IdentifyOptions& o) {
   json j;
   j["bstune_version"] = kVersion;
   j["mode"] = m.mode == IdentifyMode::kFree ? "free" : "grey-box";
@@ -113,28 +110,28 @@ std::string ModelToJson(const IdentifiedModel& m, const IdentifyOptions& o) {
   j["assumption2"] = {{"holds", m.assumption2_holds},
                       {"margin", Num(m.assumption2_margin)},
                       {"confident", m.assumption2_confident}};
-  j["warnings"] = m.warnings;
-  j["ceres"] = {{"report", m.ceres_report},
-                {"final_cost", m.final_cost},
-                {"residuals", m.residuals},
-                {"parameters", m.parameters},
-                {"rank_deficient", m.covariance_rank_deficient},
-                {"time_s", m.time_s}};
+  j["warnings"] = summary.warnings;
+  j["ceres"] = {{"report", summary.ceres_report},
+                {"final_cost", summary.final_cost},
+                {"residuals", summary.residuals},
+                {"parameters", summary.parameters},
+                {"rank_deficient", summary.covariance_rank_deficient},
+                {"time_s", summary.total_time_in_seconds}};
   return j.dump(2) + "\n";
 }
 
-std::string ModelReportMarkdown(const IdentifiedModel& m, const IdentifyOptions& /*options*/,
+std::string ModelReportMarkdown(const IdentifiedModel& m, const IdentifySummary& summary,
                                 const std::vector<std::string>& plots) {
   std::ostringstream r;
   r << "# Identified lateral error model (eq. (83))\n\n";
   r << "Mode: "
     << (m.mode == IdentifyMode::kFree ? "free (11 coefficients)" : "grey-box (Cf, Cr, Iz)")
     << "; coefficients at v_x = " << Fmt(m.vx, "%.4g") << " m/s (" << Fmt(m.vx * 3.6, "%.4g")
-    << " km/h); " << m.residuals << " residuals, " << m.parameters << " parameters; "
-    << Fmt(m.time_s, "%.3g") << " s.\n\n";
-  if (!m.warnings.empty()) {
+    << " km/h); " << summary.residuals << " residuals, " << summary.parameters << " parameters; "
+    << Fmt(summary.total_time_in_seconds, "%.3g") << " s.\n\n";
+  if (!summary.warnings.empty()) {
     r << "## Warnings\n\n";
-    for (const std::string& w : m.warnings) r << "- " << w << "\n";
+    for (const std::string& w : summary.warnings) r << "- " << w << "\n";
     r << "\n";
   }
   r << "## Coefficients\n\n"
@@ -196,7 +193,7 @@ std::string ModelReportMarkdown(const IdentifiedModel& m, const IdentifyOptions&
     for (double p : f.fit_percent) r << " | " << Fmt(p, "%.1f %%");
     r << " | " << Fmt(f.mean_fit_percent, "%.1f %%") << " |\n";
   }
-  r << "\nAIC " << Fmt(m.aic) << ". Ceres: " << m.ceres_report << "\n";
+  r << "\nAIC " << Fmt(m.aic) << ". Ceres: " << summary.ceres_report << "\n";
   if (!plots.empty()) {
     r << "\n## Measured against simulated\n\n";
     for (const std::string& p : plots) r << "![" << p << "](" << p << ")\n";
@@ -204,39 +201,21 @@ std::string ModelReportMarkdown(const IdentifiedModel& m, const IdentifyOptions&
   return r.str();
 }
 
-std::vector<std::string> PlotModelFits(const std::filesystem::path& dir, const std::string& stem,
-                                       const IdentifiedModel& m,
-                                       const std::vector<const VehicleLog*>& logs) {
+std::vector<std::string> PlotModelFits(const std::filesystem::path& dir,
+                                       const std::vector<ModelFitData>& fits) {
   std::vector<std::string> pngs;
   std::ostringstream gp;
   gp << "set datafile separator ','\nset terminal pngcairo size 900,800 enhanced font 'DejaVu "
         "Sans,10'\n"
         "set grid\nset key top right opaque box\nset xlabel 'time [s]'\n";
-  for (const VehicleLog* log : logs) {
-    LateralCoefficients c = m.coefficients;
-    std::array<double, 2> off = {0.0, 0.0};
-    std::array<double, 4> x0 = {log->e[0][0], log->e[1][0], log->e[2][0], log->e[3][0]};
-    for (const LogFit& f : m.fits) {
-      if (f.path != log->path) continue;
-      x0 = f.x0;
-      c = f.coefficients;
-      off = f.offsets;
-    }
-    const auto sim = SimulateLateralModel(c, *log, off, x0, m.inputs);
-    const std::string name = stem + "_" + Stem(log->path);
+  for (const ModelFitData& fit : fits) {
+    const VehicleLog& log = *fit.log;
+    const std::string& name = fit.name;
     std::string csv = "t,e1,e2,e3,e4,e1_sim,e2_sim,e3_sim,e4_sim\n";
-    char b[64];
-    for (size_t k = 0; k < log->size(); ++k) {
-      std::snprintf(b, sizeof b, "%.10g", log->t[k]);
-      csv += b;
-      for (int i = 0; i < 4; ++i) {
-        std::snprintf(b, sizeof b, ",%.10g", log->e[i][k]);
-        csv += b;
-      }
-      for (int i = 0; i < 4; ++i) {
-        std::snprintf(b, sizeof b, ",%.10g", sim[i][k]);
-        csv += b;
-      }
+    for (size_t k = 0; k < log.size(); ++k) {
+      csv += CsvNumber(log.t[k]);
+      for (int i = 0; i < 4; ++i) csv += "," + CsvNumber(log.e[i][k]);
+      for (int i = 0; i < 4; ++i) csv += "," + CsvNumber(fit.simulated[i][k]);
       csv += '\n';
     }
     WriteFileAtomic(dir / (name + ".csv"), csv);
@@ -324,9 +303,11 @@ ModelFile LoadModelFile(const std::string& path) {
 LateralCoefficients ModelFile::AtSpeed(double vx) const {
   if (grey_box) return LateralErrorCoefficients(vehicle, vx);
   if (std::abs(vx - coefficients.vx) > 1e-6 * std::max(1.0, coefficients.vx)) {
-    throw ConfigError(path + ": a free model holds at its own speed only (vx = " +
-                      std::to_string(coefficients.vx) + " m/s, asked for " + std::to_string(vx) +
-                      " m/s); identify in grey-box mode to change the speed");
+    throw ConfigError(
+        path, "",
+        "a free model holds at its own speed only (vx = " + std::to_string(coefficients.vx) +
+            " m/s, asked for " + std::to_string(vx) +
+            " m/s); identify in grey-box mode to change the speed");
   }
   return coefficients;
 }

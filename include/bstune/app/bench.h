@@ -1,0 +1,29 @@
+// `bstune bench`: every controller of a BENCH.json on every case and seed of its sweep, in
+// parallel and deterministically; metrics.csv, report.md and the plots.
+#pragma once
+
+#include <filesystem>
+#include <functional>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "bstune/io/bench_io.h"
+
+namespace bstune {
+
+struct BenchOptions {
+  int threads = 0;  ///< 0 = all cores
+  bool plots = true;
+  /// Replaces a controller's gains_path by name (the pipeline passes its freshly tuned gains).
+  std::vector<std::pair<std::string, std::string>> gains_override;
+  std::function<void(const std::string&)> message;
+};
+
+/// Runs every controller on every case and seed of the sweep (in parallel, deterministic), and
+/// writes DIR/metrics.csv, DIR/report.md and the plots (each atomically). Every output location
+/// is checked before the first run.
+BenchResult RunBench(const BenchJob& job, const std::filesystem::path& dir,
+                     const BenchOptions& options);
+
+}  // namespace bstune

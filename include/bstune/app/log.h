@@ -1,0 +1,30 @@
+// `bstune log`: drives the truth vehicle through a maneuver (open loop) and writes what its
+// sensors measured in the DESIGN log schema.
+#pragma once
+
+#include <cstdint>
+#include <filesystem>
+#include <string>
+
+namespace bstune {
+
+struct LogOptions {
+  std::string maneuver;       ///< MANEUVER.json
+  std::filesystem::path out;  ///< LOG.csv
+  uint64_t seed = 0;          ///< sensor-noise seed replacing the maneuver's (0 = keep)
+};
+
+struct LogSummary {
+  std::string maneuver;  ///< its name
+  std::string vehicle;
+  double duration_s = 0.0;
+  double speed_kmh = 0.0;
+  double log_rate_hz = 0.0;
+  long lines = 0;  ///< of the CSV
+};
+
+/// Checks the output, drives the maneuver and writes the log. Throws ConfigError for invalid
+/// input, std::runtime_error when the vehicle leaves the valid range (no log is written).
+LogSummary RunLog(const LogOptions& options);
+
+}  // namespace bstune

@@ -1,0 +1,41 @@
+// `bstune simulate`: one closed-loop run of a scenario, with its trace, summary and figures.
+#pragma once
+
+#include <cstdint>
+#include <filesystem>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "bstune/sim/simulator.h"
+
+namespace bstune {
+
+struct SimulateOptions {
+  std::string scenario;       ///< SCENARIO.json
+  std::filesystem::path out;  ///< output directory
+  /// A GAINS.json replacing the scenario's gains (or its controller, for a tuned baseline).
+  std::string gains;
+  uint64_t seed = 0;  ///< measurement-noise seed replacing the scenario's (0 = keep)
+  std::optional<SimulationMode> mode;  ///< replaces timing.mode
+  bool plots = true;
+};
+
+struct SimulateSummary {
+  std::string scenario;    ///< its name
+  std::string controller;  ///< "backstepping_dob_sta, s2d source model", "lqr", "no controller"
+  SimulationMode mode = SimulationMode::kSampled;
+  double z2_after_s = 0.0;  ///< the window of the max |z₂| metric
+  RunResult result;
+  double run_time_in_seconds = 0.0;  ///< the run itself (with its clean twin for noise)
+  std::vector<std::string> files;    ///< written: trace.csv, summary.json first
+  std::vector<std::string> warnings;
+};
+
+/// Loads the scenario, checks every output location, runs it (with a clean run first when it has
+/// noise), writes DIR/trace.csv and DIR/summary.json, on the vehicle also the run without DBC
+/// (trace_no_dbc.csv), and the figures. A diverged run is a result (its outputs are written), not
+/// an error. Throws ConfigError for invalid input, std::runtime_error for a failed write.
+SimulateSummary RunSimulate(const SimulateOptions& options);
+
+}  // namespace bstune

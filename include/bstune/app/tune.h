@@ -1,0 +1,53 @@
+// `bstune tune`: a tuning job end to end — normalise, tune each ṡ₂d source, compare, validate,
+// sweep the Pareto front, and write GAINS.json, the history and the plots.
+#pragma once
+
+#include <atomic>
+#include <filesystem>
+#include <functional>
+#include <string>
+#include <vector>
+
+#include "bstune/io/tune_io.h"
+
+namespace bstune {
+
+/// What `bstune tune` does beyond the optimisation itself.
+struct TuneRunOptions {
+  int threads = 0;           ///< 0 = all cores
+  uint64_t seed = 0;         ///< replaces algorithm.seed when nonzero
+  int max_evaluations = -1;  ///< caps global + local evaluations when >= 0 (split as in the job)
+  double max_time_s = -1.0;  ///< replaces algorithm.max_time_s when >= 0
+  bool validate = false;     ///< evaluate on the job's validation set afterwards
+  bool pareto = false;       ///< run the job's Pareto sweep afterwards
+  bool plots = true;
+  const std::atomic<bool>* stop = nullptr;
+  std::function<void(const TuneProgress&)> progress;
+  std::function<void(const std::string&)> message;  ///< stage lines ("tuning 21 runs …")
+};
+
+struct TuneRunSummary {
+  TuneSummary summary;  ///< of the winning ṡ₂d source (history: every source's evaluations)
+  /// The best of each ṡ₂d source tuned, in the job's order.
+  std::vector<NamedCost> per_source;
+  std::vector<NamedCost> compare;     ///< start, the job's compare gains, tuned (tuning set)
+  std::vector<NamedCost> validation;  ///< the same on the validation set
+  std::vector<ParetoPoint> pareto;
+  std::vector<std::string> files;  ///< every file written, GAINS.json first
+  std::vector<std::string> warnings;
+  bool interrupted = false;
+};
+
+/// The files RunTuneJob writes beside GAINS.json (history, and with plots the figures and their
+/// data), each checked before the first evaluation.
+std::vector<std::string> TuneOutputFiles(const std::filesystem::path& gains_path,
+                                         const TuneRunOptions& options);
+
+/// Runs a job end to end: normalise at the start, tune, compare, optionally validate and sweep
+/// the Pareto front, and write GAINS.json (atomically; also when interrupted, with the best
+/// gains so far), STEM_history.csv and the plots beside it. Every output location is checked
+/// before the first evaluation (ConfigError naming the path).
+TuneRunSummary RunTuneJob(const TuneJob& job, const std::filesystem::path& gains_path,
+                          const TuneRunOptions& options);
+
+}  // namespace bstune

@@ -1,0 +1,137 @@
+// Which controller runs, with its parameters: the proposed controller (45), with or without its
+// observer, or a baseline a user compares it with (see baselines in control_law.cc), all on the
+// same coupled-normal-form model; and one parameter table per kind.
+//
+// The parameter table is the single place that names a parameter. SCENARIO.json's controller
+// block ("gains" of the proposed controller, "params" of a baseline), GAINS.json, the tuner's
+// variables and the controller's validation all use it, with one spelling of each name:
+//   backstepping:  sigma (σ₀ … σ_{r−1}; tuner: sigma0 …), k_s1, k_z1, k_z2, eps1, eps2,
+//                  s2d.tau (`difference`), s2d.L, s2d.lambda0, s2d.lambda1, s2d.substeps (`levant`)
+//   lqr:           q_int, q (q₁ … q_n; tuner: q1 …), r
+//   pid:           kp, ki, kd
+//   smc:           c (c₁ … c_{n−1}; tuner: c1 …), k, phi
+// Baselines (u is F_bs on the vehicle):
+//  * lqr — LQR with integral action on e₁: the model linearised at x = 0, w = 0, augmented by
+//    e₀ = ∫e₁, discretised with zero-order hold at the controller period; u = −K [e₀; e]
+//    minimises Σ q_int e₀² + Σ q_i e_i² + r u² (discrete Riccati equation). Feedback only.
+//  * pid — u = −sgn(a_n g) (k_p e₁ + k_i ∫e₁ + k_d e₂) with e₂ the measured ė₁ (r ≥ 2) or a
+//    difference of e₁ (r = 1); the sign makes positive gains stabilising.
+//  * smc — first-order sliding mode with a boundary layer on s = e_n + Σ_{i<n} c_i e_i:
+//    u = (−f_n − Σ_{i<n} c_i ė_i − k sat(s/φ)) / g, ė_i from the model without disturbances.
+#pragma once
+
+#include <array>
+#include <memory>
+#include <optional>
+#include <span>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "bstune/common.h"
+#include "bstune/control/control_law.h"
+#include "bstune/control/gains.h"
+#include "bstune/model/coupled_model.h"
+
+namespace bstune {
+
+enum class ControllerKind {
+  kNone,               ///< no controller: the plant gets the open-loop input ("none")
+  kBackstepping,       ///< the proposed controller (45) with its DOB ("backstepping_dob_sta")
+  kBacksteppingNoDob,  ///< the same with d̂₁ = d̂₂ = 0 ("backstepping_no_dob")
+  kLqr,                ///< "lqr"
+  kPid,                ///< "pid"
+  kSmc,                ///< "smc"
+};
+/// The SCENARIO.json name of a kind.
+const char* ToString(ControllerKind kind);
+/// Parses a SCENARIO.json controller type; std::nullopt for an unknown one.
+std::optional<ControllerKind> ControllerKindFromString(std::string_view name);
+/// The names ControllerKindFromString accepts, for messages: "backstepping_dob_sta, …, none".
+std::string ControllerKindNames();
+/// Whether the kind is the proposed controller (with or without its observer): it takes gains.
+bool IsBackstepping(ControllerKind kind);
+/// Whether the kind needs Assumption 2 of its model (bounded internal dynamics x_b).
+bool NeedsAssumption2(ControllerKind kind);
+
+/// The parameters of the baselines (only those of the chosen kind are used).
+struct BaselineParams {
+  // LQR: weights of e₀ = ∫e₁, of e₁ … e_n, and of u.
+  double lqr_q_int = 1.0;
+  std::array<double, kMaxStates> lqr_q{};  ///< q_1 … q_n (default: q_1 = 1, others 0)
+  double lqr_r = 1e-6;
+  // PID on e₁.
+  double pid_kp = 1.0, pid_ki = 0.0, pid_kd = 0.0;
+  // SMC: c_1 … c_{n−1}, switching gain k and boundary layer φ.
+  std::array<double, kMaxStates> smc_c{};
+  double smc_k = 1.0;
+  double smc_phi = 1.0;
+
+  BaselineParams() { lqr_q[0] = 1.0; }
+};
+
+/// A controller to build: its kind and the parameters of that kind.
+struct ControllerSpec {
+  ControllerKind kind = ControllerKind::kBackstepping;
+  Gains gains;              ///< the proposed controller
+  BaselineParams baseline;  ///< lqr, pid, smc
+  std::string Name() const { return ToString(kind); }
+};
+
+/// One entry of a kind's parameter table.
+struct ParamInfo {
+  enum class Shape { kScalar, kInteger, kArray };
+  enum class Length { kOne, kR, kN, kNMinus1 };  ///< an array's length on a model (n, r)
+  /// kHurwitz: finite elements x with s^len + x[len−1] s^(len−1) + … + x[0] Hurwitz (σ, (16)).
+  enum class Bound { kFinite, kPositive, kNonNegative, kSubsteps, kHurwitz };
+  const char* name;   ///< the one spelling (JSON key; the tuner's name of a scalar)
+  const char* group;  ///< the JSON object inside the block that holds it: "" or "s2d"
+  Shape shape;
+  Length length;
+  int index_base;  ///< number of an array's first element in the tuner's names (sigma0, q1)
+  Bound bound;
+  bool tunable;
+  bool required;  ///< the JSON block must give it (else the kind's default holds)
+  /// Only for this ṡ₂d source (validated and written only then); kModel here = always.
+  bool source_specific;
+  S2dSourceKind source;
+  const char* doc;  ///< meaning and unit, for messages and docs
+  /// The value, element i of an array (0-based); null for an integer.
+  double* (*field)(ControllerSpec* spec, int i);
+  /// The value of an integer (Shape::kInteger), else null.
+  int* (*integer)(ControllerSpec* spec);
+};
+
+/// The parameter table of a kind (empty for kNone). The JSON block that holds the parameters:
+/// "gains" for the proposed controller, "params" for a baseline.
+std::span<const ParamInfo> ParameterTable(ControllerKind kind);
+const char* ParameterBlock(ControllerKind kind);
+/// Length of a parameter on a model with n states and r in the first subsystem.
+int ParameterLength(const ParamInfo& p, int n, int r);
+
+/// One tunable value: a table entry and, for an array, the element.
+struct ParamRef {
+  const ParamInfo* info = nullptr;
+  int index = 0;
+  double Get(const ControllerSpec& spec) const;
+  void Set(ControllerSpec* spec, double value) const;
+};
+/// The tuner's names of a kind's tunable values on (n, r): sigma0 …, k_s1, …, tau, L; q_int,
+/// q1 …, r; kp, ki, kd; c1 …, k, phi.
+std::vector<std::string> TunableNames(ControllerKind kind, int n, int r);
+/// A tunable value by the tuner's name; std::nullopt when the kind has no such value on (n, r).
+std::optional<ParamRef> FindTunable(ControllerKind kind, std::string_view name, int n, int r);
+
+/// Checks a spec's parameters against its kind's table (and σ Hurwitz for the proposed
+/// controller). The error's field is relative to the parameter block ("k_s1", "s2d.L", "q[1]").
+std::optional<ConfigError> CheckParameters(const ControllerSpec& spec, int n, int r);
+
+/// Builds the control law for a model, period and limits. Throws ConfigError with the field
+/// relative to the controller block ("gains.k_s1", "params.q", "params" for an LQR whose Riccati
+/// equation has no stabilising solution); a model that violates Assumption 2 for a kind that
+/// needs it throws with the field "a" of the model (check CoupledModel::CheckAssumption2 first to
+/// tell the two apart). The model must outlive the law. kNone has no law (ConfigError).
+std::unique_ptr<ControlLaw> MakeControlLaw(const CoupledModel& model, const ControllerSpec& spec,
+                                           const ControllerOptions& options);
+
+}  // namespace bstune

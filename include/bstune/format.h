@@ -1,0 +1,22 @@
+// The one number formatter: how bstune prints a number for people and in CSV files, and the one
+// spelling of a value that does not exist (a non-finite number) in each medium — "—" in text
+// (reports, the console, messages), an empty cell in CSV, null in JSON (io's JSON writer).
+// (trace.csv keeps 17 significant digits of every double: see io/trace_io.h.)
+#pragma once
+
+#include <string>
+#include <string_view>
+
+namespace bstune {
+
+/// What a non-finite number is in text.
+inline constexpr std::string_view kMissingNumber = "—";
+
+/// v with a printf format for one double (default: 4 significant digits), or kMissingNumber
+/// when v is not finite.
+std::string FormatNumber(double v, const char* printf_format = "%.4g");
+
+/// v as a CSV cell (default: 10 significant digits), empty when v is not finite.
+std::string CsvNumber(double v, const char* printf_format = "%.10g");
+
+}  // namespace bstune

@@ -1,0 +1,33 @@
+// A vehicle log in the DESIGN log schema, as identification uses it (read by io/log_io.h, written
+// by `bstune log`): SI units, angles in rad. Required: t (strictly increasing), vx, delta,
+// psi_dot_des, F_bs, e1, e2, e3, e4. The optional columns of the schema (yaw_rate, ay, c0 … c3,
+// bank, e1_true … e4_true, steering_wheel) are kept by name.
+#pragma once
+
+#include <array>
+#include <map>
+#include <numeric>
+#include <string>
+#include <vector>
+
+namespace bstune {
+
+struct VehicleLog {
+  std::string path;
+  std::vector<std::string> comments;  ///< the `#` lines, without the '#'
+  std::vector<double> t, vx, delta, psi_dot_des, F_bs;
+  std::array<std::vector<double>, 4> e;                 ///< measured e1 … e4
+  std::map<std::string, std::vector<double>> optional;  ///< optional schema columns by name
+
+  size_t size() const { return t.size(); }
+  /// Mean of vx over the log [m/s].
+  double MeanSpeed() const {
+    if (vx.empty()) return 0.0;
+    return std::accumulate(vx.begin(), vx.end(), 0.0) / static_cast<double>(vx.size());
+  }
+};
+
+inline constexpr std::array<const char*, 9> kRequiredLogColumns = {
+    "t", "vx", "delta", "psi_dot_des", "F_bs", "e1", "e2", "e3", "e4"};
+
+}  // namespace bstune

@@ -1,0 +1,38 @@
+// How a scenario set (sim/scenario_set.h) is built from a job's nominal scenario: JSON merge
+// patches per case from the "set" / "validation" / "sweep" object of a tuning or bench job, its
+// axes (values at dotted paths, or a MODEL.json's uncertainty) and its seeds.
+#pragma once
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "bstune/control/gains.h"
+#include "bstune/sim/scenario_set.h"
+
+namespace bstune {
+
+/// How to build a scenario set: the nominal scenario's JSON, patched per case.
+struct ScenarioSetSpec {
+  struct Axis {
+    std::string name;
+    /// One merge patch (RFC 7386) per value, as JSON text, applied at the root of the scenario.
+    std::vector<std::string> patches;
+    std::vector<std::string> labels;
+    bool model_uncertainty = false;  ///< values made from a MODEL.json's covariance
+  };
+  std::vector<Axis> axes;  ///< cases = the Cartesian product of the axes' values
+  std::vector<uint64_t> seeds;
+  /// Instead of every case running every seed: case c runs with the noise seed first_seed + c
+  /// (first_seed = seeds[0], or 1), so a large set sees many noise realisations at the cost of one.
+  bool seed_per_case = false;
+};
+
+/// Builds the scenario set of a spec (one Simulator per case) over a scenario's JSON text (paths
+/// in it relative to `scenario_path`); `job_path` names the source in errors; `gains`, if given,
+/// replace every case's gains. Throws ConfigError naming the job, the case and the field.
+ScenarioSet BuildScenarioSet(const std::string& scenario_text, const std::string& scenario_path,
+                             const std::string& job_path, const ScenarioSetSpec& spec,
+                             const Gains* gains = nullptr);
+
+}  // namespace bstune

@@ -1,0 +1,79 @@
+// The lateral error model of eq. (83): its 11 coefficients, written once on any scalar type
+// (double for the vehicle and the scenarios, ceres::Jet for identification).
+//
+// Lateral error dynamics (Rajamani, lane keeping), with C_f, C_r the cornering stiffness of a whole
+// axle [N/rad], e₁ the lateral offset of the c.g. from the lane centre (positive left), e₂ = ė₁,
+// e₃ the yaw error ψ − ψ_des, e₄ = ė₃, V_x the speed:
+//   ė₂ = a22 e₂ + a23 e₃ + a24 e₄ + b_d2 δ + b_w2 ψ̇_des (+ d₁)
+//   ė₄ = a42 e₂ + a43 e₃ + a44 e₄ + b_d4 δ + b_w4 ψ̇_des + b_F4 F_bs (+ d₂)
+//   a22 = −(C_f + C_r)/(m V_x)          a23 = (C_f + C_r)/m      a24 = (C_r l_r − C_f l_f)/(m V_x)
+//   a42 = (C_r l_r − C_f l_f)/(I_z V_x)  a43 = (C_f l_f − C_r l_r)/I_z
+//   a44 = −(C_f l_f² + C_r l_r²)/(I_z V_x)
+//   b_d2 = C_f/m   b_d4 = C_f l_f/I_z   b_w2 = (C_r l_r − C_f l_f)/(m V_x) − V_x
+//   b_w4 = −(C_f l_f² + C_r l_r²)/(I_z V_x)   b_F4 = t_w/(2 I_z)
+// (ERRATA's a₂₃ = 2(C_f + C_r)/m is the same with the stiffness of one tyre.) F_bs > 0 brakes the
+// left side and yaws the car to the left. In the coupled normal form: n = 4, r = 2,
+// w = (δ, ψ̇_des), a₃ = a23, a₄ = a24, f_r = a22 e₂ + b_d2 δ + b_w2 ψ̇_des,
+// f_n = a42 e₂ + a43 e₃ + a44 e₄ + b_d4 δ + b_w4 ψ̇_des, g = b_F4.
+#pragma once
+
+#include <array>
+
+namespace bstune {
+
+/// The 11 coefficients of eq. (83) at one speed.
+struct LateralCoefficients {
+  double a22 = 0, a23 = 0, a24 = 0, a42 = 0, a43 = 0, a44 = 0;
+  double b_d2 = 0, b_d4 = 0, b_w2 = 0, b_w4 = 0, b_F4 = 0;
+  double vx = 0;  ///< the speed they hold at [m/s]
+
+  /// Index of each coefficient in kNames and Values().
+  enum Index : int { kA22 = 0, kA23, kA24, kA42, kA43, kA44, kBd2, kBd4, kBw2, kBw4, kBF4 };
+  static constexpr int kCount = 11;
+  static constexpr std::array<const char*, kCount> kNames = {
+      "a22", "a23", "a24", "a42", "a43", "a44", "b_d2", "b_d4", "b_w2", "b_w4", "b_F4"};
+  std::array<double, kCount> Values() const {
+    return {a22, a23, a24, a42, a43, a44, b_d2, b_d4, b_w2, b_w4, b_F4};
+  }
+  /// From values in kNames order.
+  static LateralCoefficients FromValues(const double* c, double vx) {
+    LateralCoefficients l;
+    l.a22 = c[kA22], l.a23 = c[kA23], l.a24 = c[kA24], l.a42 = c[kA42], l.a43 = c[kA43];
+    l.a44 = c[kA44], l.b_d2 = c[kBd2], l.b_d4 = c[kBd4], l.b_w2 = c[kBw2], l.b_w4 = c[kBw4];
+    l.b_F4 = c[kBF4];
+    l.vx = vx;
+    return l;
+  }
+};
+
+/// eq. (83): the coefficients in kNames order from C_f, C_r, I_z (any scalar type) with the
+/// known m, l_f, l_r, t_w, at speed vx [m/s].
+template <class T>
+void LateralCoefficientsOf(const T& Cf, const T& Cr, const T& Iz, double m, double lf, double lr,
+                           double tw, double vx, T* c) {
+  using L = LateralCoefficients;
+  c[L::kA22] = -(Cf + Cr) / (m * vx);
+  c[L::kA23] = (Cf + Cr) / m;
+  c[L::kA24] = (Cr * lr - Cf * lf) / (m * vx);
+  c[L::kA42] = (Cr * lr - Cf * lf) / (Iz * vx);
+  c[L::kA43] = (Cf * lf - Cr * lr) / Iz;
+  c[L::kA44] = -(Cf * lf * lf + Cr * lr * lr) / (Iz * vx);
+  c[L::kBd2] = Cf / m;
+  c[L::kBd4] = Cf * lf / Iz;
+  c[L::kBw2] = (Cr * lr - Cf * lf) / (m * vx) - T(vx);
+  c[L::kBw4] = -(Cf * lf * lf + Cr * lr * lr) / (Iz * vx);
+  c[L::kBF4] = T(tw) / (2.0 * Iz);
+}
+
+/// eq. (83)'s dependence on the speed: the coefficients at vx from those `ref` at vx_ref (a22,
+/// a24, a42, a44, b_w4 ∝ 1/vx; b_w2 + vx ∝ 1/vx; a23, a43, b_d2, b_d4, b_F4 do not depend on vx).
+template <class T>
+void LateralCoefficientsAtSpeed(const T* ref, double vx_ref, double vx, T* c) {
+  using L = LateralCoefficients;
+  const double s = vx_ref / vx;
+  for (int i = 0; i < L::kCount; ++i) c[i] = ref[i];
+  for (int i : {L::kA22, L::kA24, L::kA42, L::kA44, L::kBw4}) c[i] = ref[i] * s;
+  c[L::kBw2] = (ref[L::kBw2] + vx_ref) * s - vx;
+}
+
+}  // namespace bstune

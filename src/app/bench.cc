@@ -1,0 +1,106 @@
+#include "bstune/app/bench.h"
+
+#include <atomic>
+#include <chrono>
+#include <filesystem>
+
+#include "bstune/io/atomic_file.h"
+#include "bstune/io/scenario_io.h"
+#include "bstune/sim/parallel.h"
+
+namespace bstune {
+
+BenchResult RunBench(const BenchJob& job, const std::filesystem::path& dir,
+                     const BenchOptions& options) {
+  const auto t0 = std::chrono::steady_clock::now();
+  // Every output location, before the first run.
+  CheckOutputDirectory(dir);
+  for (const char* file : {"metrics.csv", "report.md", "nominal.csv", "nominal.png",
+                           "distribution.csv", "distribution.png"}) {
+    CheckOutputFile(dir / file);
+  }
+  BenchResult result;
+  auto message = [&](const std::string& m) {
+    if (options.message) options.message(m);
+  };
+  // One scenario set per controller.
+  struct Task {
+    size_t set;
+    size_t case_index;
+    uint64_t seed;
+  };
+  std::vector<ScenarioSet> sets;
+  std::vector<std::string> texts;
+  std::vector<Task> tasks;
+  for (const BenchController& c : job.controllers) {
+    std::string gains_path = c.gains_path;
+    for (const auto& [name, path] : options.gains_override) {
+      if (name == c.name) gains_path = path;
+    }
+    const std::optional<BenchControllerRun> resolved = ResolveBenchController(job, c, gains_path);
+    if (!resolved) {
+      result.notes.push_back(c.name + ": skipped, " + gains_path +
+                             " does not exist (run `bstune tune` first)");
+      message("  " + result.notes.back());
+      continue;
+    }
+    const std::string& text = resolved->scenario_text;
+    sets.push_back(BuildScenarioSet(text, job.scenario_path, job.path + " (" + c.name + ")",
+                                    job.sweep, resolved->gains ? &*resolved->gains : nullptr));
+    texts.push_back(text);
+    result.controllers.push_back(c.name);
+    const ScenarioSet& set = sets.back();
+    for (size_t k = 0; k < set.cases.size(); ++k) {
+      const bool noisy = set.cases[k].simulator->scenario().HasNoise();
+      if (set.seeds.empty() || !noisy) {
+        tasks.push_back({sets.size() - 1, k, 0});
+      } else {
+        for (uint64_t s : set.seeds) tasks.push_back({sets.size() - 1, k, s});
+      }
+    }
+  }
+  message("bench " + job.name + ": " + std::to_string(result.controllers.size()) +
+          " controllers x " + std::to_string(sets.empty() ? 0 : sets.front().cases.size()) +
+          " cases = " + std::to_string(tasks.size()) + " runs");
+  result.rows.resize(tasks.size());
+  ParallelFor pool(options.threads);
+  std::atomic<int> done{0};
+  pool.Run(static_cast<int>(tasks.size()), [&](int i, int /*worker*/) {
+    const Task& t = tasks[static_cast<size_t>(i)];
+    const ScenarioCase& c = sets[t.set].cases[t.case_index];
+    Simulator::Workspace ws = c.simulator->MakeWorkspace(false);
+    const RunResult r = c.simulator->Evaluate(&ws, false, t.seed);
+    BenchRow& row = result.rows[static_cast<size_t>(i)];
+    row.controller = result.controllers[t.set];
+    row.case_label = c.label;
+    row.axis_values = c.axis_values;
+    row.seed = t.seed != 0 ? t.seed : c.simulator->scenario().sensors.seed;
+    row.status = r.status;
+    row.t_end = r.t_end;
+    row.metrics = r.metrics;
+    ++done;
+  });
+  message("  " + std::to_string(done.load()) + " runs done");
+
+  WriteFileAtomic(dir / "metrics.csv", BenchMetricsCsv(job, result));
+  result.files = {"metrics.csv", "report.md"};
+  if (options.plots) {
+    std::vector<std::pair<std::string, Trace>> nominal;
+    for (size_t i = 0; i < texts.size(); ++i) {
+      const Simulator sim(ParseScenario(BenchNominalScenario(job, texts[i]), job.scenario_path));
+      Simulator::Workspace ws = sim.MakeWorkspace(true);
+      sim.Evaluate(&ws, true);
+      nominal.emplace_back(result.controllers[i], ws.trace);
+    }
+    try {
+      for (const std::string& f : PlotBench(dir, job, result, nominal)) result.files.push_back(f);
+    } catch (const std::exception& e) {
+      result.notes.push_back(std::string("plots skipped: ") + e.what());
+    }
+  }
+  result.time_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  WriteFileAtomic(dir / "report.md", BenchReportMarkdown(job, result));
+  return result;
+}
+
+}  // namespace bstune

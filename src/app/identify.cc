@@ -1,0 +1,68 @@
+#include "bstune/app/identify.h"
+
+#include "bstune/io/atomic_file.h"
+#include "bstune/io/log_io.h"
+#include "bstune/io/model_io.h"
+
+namespace bstune {
+
+IdentifyRunSummary RunIdentify(const IdentifyRunOptions& o) {
+  std::vector<VehicleLog> logs, validation;
+  for (const std::string& p : o.logs) logs.push_back(ReadVehicleLog(p));
+  for (const std::string& p : o.validation) validation.push_back(ReadVehicleLog(p));
+  const std::filesystem::path& out = o.out;
+  const std::filesystem::path dir = out.has_parent_path() ? out.parent_path() : ".";
+  const std::string stem = out.stem().string();
+  const std::filesystem::path report = dir / (stem + "_report.md");
+  // The logs a fit plot is drawn for, and its name.
+  const std::vector<VehicleLog>& shown = validation.empty() ? logs : validation;
+  auto plot_name = [&](const VehicleLog& l) {
+    return stem + "_" + std::filesystem::path(l.path).stem().string();
+  };
+  // Every output location, before the work.
+  CheckOutputFile(out);
+  CheckOutputFile(report);
+  if (o.plots) {
+    for (const VehicleLog& l : shown) {
+      CheckOutputFile(dir / (plot_name(l) + ".csv"));
+      CheckOutputFile(dir / (plot_name(l) + ".png"));
+    }
+  }
+
+  IdentifyRunSummary s;
+  Identify(o.identify, logs, validation, &s.model, &s.summary);
+  WriteFileAtomic(out, ModelToJson(s.model, s.summary, o.identify));
+  s.files.push_back(out.string());
+  if (o.plots) {
+    // Each log simulated by its own model and initial state (as its fit % was computed).
+    std::vector<ModelFitData> fits;
+    for (const VehicleLog& l : shown) {
+      ModelFitData d;
+      d.name = plot_name(l);
+      d.log = &l;
+      LateralCoefficients c = s.model.coefficients;
+      std::array<double, 2> offsets = {0.0, 0.0};
+      std::array<double, 4> x0 = {l.e[0][0], l.e[1][0], l.e[2][0], l.e[3][0]};
+      for (const LogFit& f : s.model.fits) {
+        if (f.path != l.path) continue;
+        x0 = f.x0;
+        c = f.coefficients;
+        offsets = f.offsets;
+      }
+      d.simulated = SimulateLateralModel(c, l, offsets, x0, s.model.inputs);
+      fits.push_back(std::move(d));
+    }
+    try {
+      s.plots = PlotModelFits(dir, fits);
+      for (const std::string& p : s.plots) s.files.push_back((dir / p).string());
+    } catch (const std::exception& e) {
+      s.warnings.push_back(std::string("plots skipped: ") + e.what());
+    }
+  }
+  WriteFileAtomic(report, ModelReportMarkdown(s.model, s.summary, s.plots));
+  s.report = report.string();
+  s.files.push_back(s.report);
+  return s;
+}
+
+}  // namespace bstune

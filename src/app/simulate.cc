@@ -1,0 +1,78 @@
+#include "bstune/app/simulate.h"
+
+#include <chrono>
+
+#include "bstune/io/atomic_file.h"
+#include "bstune/io/plot.h"
+#include "bstune/io/scenario_io.h"
+#include "bstune/io/trace_io.h"
+#include "bstune/vehicle/truth_plant.h"
+
+namespace bstune {
+
+SimulateSummary RunSimulate(const SimulateOptions& o) {
+  Scenario scenario = LoadScenario(o.scenario);
+  if (!o.gains.empty()) ApplyGainsFile(o.gains, &scenario);
+  if (o.seed != 0) scenario.sensors.seed = o.seed;
+  if (o.mode) scenario.timing.mode = *o.mode;
+  std::unique_ptr<Simulator> sim;
+  try {
+    sim = std::make_unique<Simulator>(scenario);
+  } catch (const ConfigError& e) {
+    throw e.In(o.gains.empty() ? o.scenario : o.gains + " / " + o.scenario);
+  }
+  // Every output location, before the run.
+  const std::filesystem::path& out = o.out;
+  CheckOutputDirectory(out);
+  for (const char* f :
+       {"trace.csv", "summary.json", "trace_no_dbc.csv", "fig1_disturbances.png", "fig2_s1_s2.png",
+        "fig3_tracking.png", "fig4_states.png", "fig5_input.png", "fig7_steering.png",
+        "fig8_offset_and_input.png", "fig9_disturbances.png"}) {
+    CheckOutputFile(out / f);
+  }
+  SimulateSummary s;
+  s.scenario = scenario.name;
+  s.mode = scenario.timing.mode;
+  s.z2_after_s = scenario.metrics.z2_after_s;
+  const ControllerSpec& spec = scenario.controller;
+  s.controller = !scenario.HasController() ? std::string("no controller")
+                 : IsBackstepping(spec.kind)
+                     ? spec.Name() + ", s2d source " + ToString(spec.gains.s2d.kind)
+                     : spec.Name();
+  Simulator::Workspace ws = sim->MakeWorkspace();
+  const auto start = std::chrono::steady_clock::now();
+  s.result = sim->Evaluate(&ws, /*record_trace=*/true);
+  s.run_time_in_seconds =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+
+  WriteFileAtomic(out / "trace.csv", TraceToCsv(ws.trace));
+  WriteFileAtomic(out / "summary.json", SummaryJson(*sim, s.result, scenario.sensors.seed));
+  s.files = {(out / "trace.csv").string(), (out / "summary.json").string()};
+  // On the vehicle, the same run without DBC (the paper's case 2) for Fig. 8.
+  const bool vehicle = dynamic_cast<const VehicleTruthPlant*>(scenario.plant.get()) != nullptr;
+  bool twin = false;
+  if (vehicle && scenario.HasController()) {
+    Scenario open_loop = scenario;
+    open_loop.controller.kind = ControllerKind::kNone;
+    const Simulator twin_sim(open_loop);
+    Simulator::Workspace twin_ws = twin_sim.MakeWorkspace();
+    twin_sim.Run(&twin_ws, RunOptions{});
+    WriteFileAtomic(out / "trace_no_dbc.csv", TraceToCsv(twin_ws.trace));
+    s.files.push_back((out / "trace_no_dbc.csv").string());
+    twin = true;
+  }
+  if (o.plots) {
+    try {
+      const std::vector<std::string> plots =
+          vehicle ? PlotVehicleFigures(out, ws.trace, twin, scenario.name)
+                  : PlotPaperFigures(out, ws.trace, scenario.model->n(), scenario.model->r(),
+                                     scenario.name);
+      for (const std::string& p : plots) s.files.push_back((out / p).string());
+    } catch (const std::exception& e) {
+      s.warnings.push_back(std::string("plots skipped: ") + e.what());
+    }
+  }
+  return s;
+}
+
+}  // namespace bstune

@@ -1,0 +1,47 @@
+// Internal to the `bstune` binary: what its subcommands share. Each subcommand (one file each,
+// as git's builtins) parses its options into the app layer's Options, calls the workflow and
+// prints its Summary; the work itself is in the library (app/).
+#pragma once
+
+#include <CLI/CLI.hpp>
+
+#include <memory>
+#include <string>
+
+namespace bstune::cli {
+
+/// The exit codes of `bstune`.
+enum class ExitCode : int {
+  kSuccess = 0,
+  kFailure = 1,          ///< any other error (a failed write, a maneuver that left the road)
+  kInvalidInput = 2,     ///< invalid input: the message names file, line or field
+  kDiverged = 3,         ///< simulate: the run diverged (its outputs are written)
+  kNotIdentifiable = 4,  ///< identify: no input was excited, nothing was estimated
+  kInterrupted = 130,    ///< tune: stopped by Ctrl-C (the best gains so far are written)
+};
+
+/// A subcommand: its options, registered on the app, and what it does when chosen.
+class Command {
+ public:
+  virtual ~Command() = default;
+  /// Adds the subcommand with its options and help to `app`.
+  virtual CLI::App* Register(CLI::App& app) = 0;
+  /// Runs it; throws ConfigError for invalid input, std::exception for other failures.
+  virtual ExitCode Run() = 0;
+};
+
+std::unique_ptr<Command> MakeSimulateCommand();
+std::unique_ptr<Command> MakeLogCommand();
+std::unique_ptr<Command> MakeIdentifyCommand();
+std::unique_ptr<Command> MakeTuneCommand();
+std::unique_ptr<Command> MakeBenchCommand();
+std::unique_ptr<Command> MakePipelineCommand();
+
+/// A number for the console (4 significant digits; "—" when it does not exist).
+std::string Fmt(double v);
+/// A duration for progress lines: "42 s", "3.5 min".
+std::string Duration(double seconds);
+/// "bstune: warning: MESSAGE" on stderr.
+void Warn(const std::string& message);
+
+}  // namespace bstune::cli

@@ -1,0 +1,138 @@
+// `bstune identify LOG.csv… --out MODEL.json`
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+
+#include "bstune/app/identify.h"
+#include "bstune/io/vehicle_io.h"
+#include "cli.h"
+
+namespace bstune::cli {
+
+namespace {
+
+class IdentifyCommand final : public Command {
+ public:
+  CLI::App* Register(CLI::App& app) override {
+    CLI::App* c = app.add_subcommand(
+        "identify",
+        "Identifies the lateral error model (83) from logs with Ceres (output error, multiple\n"
+        "shooting): MODEL.json with standard deviations, a markdown report and fit plots.\n"
+        "Exit code 4 if nothing is identifiable.");
+    c->add_option("logs", o_.logs, "estimation LOG.csv files")
+        ->required()
+        ->check(CLI::ExistingFile);
+    c->add_option("--out", out_, "MODEL.json")->required();
+    c->add_option("--mode", mode_, "free (11 coefficients at one speed) or grey-box (Cf, Cr, Iz)")
+        ->check(CLI::IsMember({"free", "grey-box"}));
+    c->add_option("--vehicle", vehicle_, "VEHICLE.json (m, lf, lr, tw; grey-box needs it)")
+        ->check(CLI::ExistingFile);
+    c->add_option("--validate", o_.validation, "validation LOG.csv files")
+        ->check(CLI::ExistingFile);
+    c->add_flag("--no-offsets", no_offsets_, "no per-log constant offsets on the e2, e4 rows");
+    c->add_flag("--huber", m_.huber, "Huber loss against outliers (3 sigma)");
+    c->add_option("--segment-s", m_.segment_s, "multiple-shooting segment length [s]");
+    c->add_option("--cluster-s", m_.cluster_s,
+                  "length of the residual clusters of the robust uncertainty [s]");
+    c->add_flag("--ceres-covariance", m_.ceres_covariance,
+                "std_white by ceres::Covariance (sparse QR) instead of the Schur complement");
+    c->add_flag("--constant-coefficients", constant_coefficients_,
+                "free mode: hold the coefficients constant instead of following eq. (83)'s 1/vx "
+                "to the logged speed");
+    c->add_option("--input-noise-replicates", m_.input_noise_replicates,
+                  "re-solve N times with a second realisation of the steering noise for the "
+                  "errors-in-variables share of the std (0 = off; default 16)")
+        ->check(CLI::NonNegativeNumber);
+    c->add_option("--brake-lag", brake_lag_,
+                  "first-order lag between the logged F_bs and the force: 'estimate' (with the "
+                  "coefficients; from the vehicle's brakes.lag_s or 0.1 s), 'vehicle' (the "
+                  "vehicle's, fixed) or seconds (fixed; 0 = none); default: estimate");
+    c->add_option("--threads", m_.num_threads, "threads for Ceres");
+    c->add_flag("--no-plots", no_plots_, "skip the PNG plots");
+    c->add_flag("--quiet,-q", quiet_, "print nothing on success");
+    return c;
+  }
+
+  ExitCode Run() override {
+    m_.mode = mode_ == "grey-box" ? IdentifyMode::kGreyBox : IdentifyMode::kFree;
+    if (!vehicle_.empty()) {
+      m_.vehicle = LoadVehicle(vehicle_);
+      m_.brake_lag_s = m_.vehicle->brake_lag_s;  // the initial guess, or the known lag
+    }
+    if (brake_lag_ == "estimate") {
+      m_.estimate_brake_lag = true;
+    } else if (brake_lag_ == "vehicle") {
+      if (!m_.vehicle) throw ConfigError("", "--brake-lag vehicle", "needs --vehicle");
+    } else {
+      char* end = nullptr;
+      const double lag = std::strtod(brake_lag_.c_str(), &end);
+      if (end == brake_lag_.c_str() || *end != '\0' || !(lag >= 0.0) || !std::isfinite(lag)) {
+        throw ConfigError("", "--brake-lag",
+                          "'" + brake_lag_ +
+                              "' is not 'estimate', 'vehicle' or a lag >= 0 in "
+                              "seconds");
+      }
+      m_.brake_lag_s = lag;
+    }
+    m_.estimate_offsets = !no_offsets_;
+    m_.follow_speed = !constant_coefficients_;
+    o_.identify = m_;
+    o_.out = out_;
+    o_.plots = !no_plots_;
+    if (!quiet_) {
+      std::fprintf(stderr, "identify: %zu estimation log(s), %zu validation log(s), %s mode ...\n",
+                   o_.logs.size(), o_.validation.size(), mode_.c_str());
+    }
+    const IdentifyRunSummary r = RunIdentify(o_);
+    for (const std::string& w : r.warnings) Warn(w);
+    for (const std::string& w : r.summary.warnings) Warn(w);
+    if (!quiet_) Print(r);
+    return r.summary.termination == IdentifySummary::Termination::kNothingIdentifiable
+               ? ExitCode::kNotIdentifiable
+               : ExitCode::kSuccess;
+  }
+
+ private:
+  void Print(const IdentifyRunSummary& r) const {
+    const IdentifiedModel& model = r.model;
+    const auto v = model.coefficients.Values();
+    std::printf("identified at %.4g km/h in %.2f s (%s)\n", model.vx * 3.6,
+                r.summary.total_time_in_seconds, r.summary.ceres_report.c_str());
+    for (int i = 0; i < LateralCoefficients::kCount; ++i) {
+      std::printf("  %-5s %12.6g  +- %s\n", LateralCoefficients::kNames[i], v[i],
+                  model.identifiable[i] ? Fmt(model.std[i]).c_str() : "not identifiable");
+    }
+    const std::string lag_how = model.brake_lag_estimated
+                                    ? "  +- " + Fmt(model.brake_lag_std) + " (estimated)"
+                                : model.brake_lag_note.empty() ? std::string(" (fixed)")
+                                                               : " (" + model.brake_lag_note + ")";
+    std::printf("  brake lag %.4g s%s\n", model.inputs.brake_lag_s, lag_how.c_str());
+    for (const LogFit& f : model.fits) {
+      std::printf("  fit %-11s %s: e1 %.1f%% e2 %.1f%% e3 %.1f%% e4 %.1f%%\n",
+                  f.validation ? "validation" : "estimation", f.path.c_str(), f.fit_percent[0],
+                  f.fit_percent[1], f.fit_percent[2], f.fit_percent[3]);
+    }
+    std::printf("  Assumption 2 %s (margin %.4g 1/s%s)\n  wrote",
+                model.assumption2_holds ? "holds" : "FAILS", model.assumption2_margin,
+                model.assumption2_confident ? ", with confidence" : ", not with confidence");
+    for (const std::string& f : r.files) std::printf(" %s", f.c_str());
+    std::printf("\n");
+  }
+
+  IdentifyRunOptions o_;
+  IdentifyOptions m_;  // the method's options from the flags
+  std::string out_;
+  std::string mode_ = "free";
+  std::string vehicle_;
+  std::string brake_lag_ = "estimate";
+  bool no_offsets_ = false;
+  bool constant_coefficients_ = false;
+  bool no_plots_ = false;
+  bool quiet_ = false;
+};
+
+}  // namespace
+
+std::unique_ptr<Command> MakeIdentifyCommand() { return std::make_unique<IdentifyCommand>(); }
+
+}  // namespace bstune::cli

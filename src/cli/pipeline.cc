@@ -1,0 +1,65 @@
+// `bstune pipeline --out DIR`
+#include <chrono>
+#include <cstdio>
+#include <filesystem>
+
+#include "bstune/app/pipeline.h"
+#include "cli.h"
+
+namespace bstune::cli {
+
+namespace {
+
+class PipelineCommand final : public Command {
+ public:
+  CLI::App* Register(CLI::App& app) override {
+    CLI::App* c = app.add_subcommand(
+        "pipeline",
+        "The whole workflow on the shipped defaults: identification logs from the truth vehicle\n"
+        "(DIR/logs), grey-box identification (DIR/model), robust tuning on the identified model\n"
+        "(DIR/tune), the benchmark against the baselines on the truth vehicle (DIR/bench), and\n"
+        "DIR/report.md linking every table and plot.");
+    c->add_option("--out", out_, "output directory")->required();
+    c->add_option("--tuning", tuning_,
+                  "the shipped tuning/ directory (default: ./tuning, else the installed one)");
+    c->add_option("--threads", o_.threads, "threads (0 = all cores)");
+    c->add_flag("--quick", o_.quick,
+                "a shortened configuration (small tuning budget, 2-case bench)");
+    c->add_flag("--no-plots", no_plots_, "skip the PNG plots");
+    c->add_flag("--quiet,-q", quiet_, "print nothing on success");
+    return c;
+  }
+
+  ExitCode Run() override {
+    if (!tuning_.empty()) {
+      o_.tuning_dir = tuning_;
+    } else if (!std::filesystem::exists("tuning/lane_keeping_tune.json")) {
+      o_.tuning_dir = BSTUNE_INSTALLED_TUNING_DIR;
+    }
+    o_.plots = !no_plots_;
+    const auto t0 = std::chrono::steady_clock::now();
+    if (!quiet_) {
+      o_.message = [t0](const std::string& m) {
+        const double s =
+            std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+        std::fprintf(stderr, "%6.1f s  %s\n", s, m.c_str());
+      };
+    }
+    const PipelineSummary r = RunPipeline(out_, o_);
+    if (!quiet_) std::printf("pipeline done in %.0f s: %s\n", r.time_s, r.report.c_str());
+    return ExitCode::kSuccess;
+  }
+
+ private:
+  PipelineOptions o_;
+  std::string out_;
+  std::string tuning_;
+  bool no_plots_ = false;
+  bool quiet_ = false;
+};
+
+}  // namespace
+
+std::unique_ptr<Command> MakePipelineCommand() { return std::make_unique<PipelineCommand>(); }
+
+}  // namespace bstune::cli

@@ -1,0 +1,83 @@
+// `bstune simulate SCENARIO.json --out DIR`
+#include <cstdio>
+
+#include "bstune/app/simulate.h"
+#include "cli.h"
+
+namespace bstune::cli {
+
+namespace {
+
+class SimulateCommand final : public Command {
+ public:
+  CLI::App* Register(CLI::App& app) override {
+    CLI::App* c = app.add_subcommand(
+        "simulate",
+        "Closed-loop simulation of a scenario: writes DIR/trace.csv, DIR/summary.json and the\n"
+        "paper-style figures (fig1..fig5*.png; on the vehicle fig7..fig9*.png and the same run\n"
+        "without DBC in trace_no_dbc.csv). Exit code 3 if the run diverged.");
+    c->add_option("scenario", o_.scenario, "SCENARIO.json")->required()->check(CLI::ExistingFile);
+    c->add_option("--out", out_, "output directory")->required();
+    c->add_option("--gains", o_.gains,
+                  "GAINS.json replacing the scenario's gains (or its controller, for a tuned "
+                  "baseline)")
+        ->check(CLI::ExistingFile);
+    c->add_option("--seed", o_.seed, "measurement-noise seed replacing the scenario's (> 0)");
+    c->add_option("--mode", mode_, "override timing.mode")
+        ->check(CLI::IsMember({"sampled", "continuous"}));
+    c->add_flag("--no-plots", no_plots_, "skip the PNG figures");
+    c->add_flag("--quiet,-q", quiet_, "print nothing on success");
+    return c;
+  }
+
+  ExitCode Run() override {
+    o_.out = out_;
+    o_.plots = !no_plots_;
+    if (mode_ == "sampled") o_.mode = SimulationMode::kSampled;
+    if (mode_ == "continuous") o_.mode = SimulationMode::kContinuous;
+    const SimulateSummary s = RunSimulate(o_);
+    if (!quiet_) {
+      const Metrics& m = s.result.metrics;
+      std::printf(
+          "%s: %s, %d samples to t = %.4g s in %.1f ms (%s, %s)\n", s.scenario.c_str(),
+          ToString(s.result.status), s.result.samples, s.result.t_end, s.run_time_in_seconds * 1e3,
+          s.mode == SimulationMode::kSampled ? "sampled" : "continuous", s.controller.c_str());
+      std::printf("  e1: max %s, rms %s   u: max %s, rms %s, int u^2 %s, TV %s\n",
+                  Fmt(m.e1_max_abs).c_str(), Fmt(m.e1_rms).c_str(), Fmt(m.u_max_abs).c_str(),
+                  Fmt(m.u_rms).c_str(), Fmt(m.u_integral_sq).c_str(),
+                  Fmt(m.u_total_variation).c_str());
+      std::printf("  max |z2| after %.3g s: %s   DOB error max: d1 %s, d2 %s\n", s.z2_after_s,
+                  Fmt(m.z2_max_abs_after).c_str(), Fmt(m.d1_error_max_abs).c_str(),
+                  Fmt(m.d2_error_max_abs).c_str());
+      if (std::isfinite(m.noise_amplification)) {
+        std::printf("  noise amplification RMS(du)/RMS(noise): %s\n",
+                    Fmt(m.noise_amplification).c_str());
+      }
+      std::printf("  wrote");
+      for (size_t i = 0; i < s.files.size(); ++i) {
+        std::printf("%s %s", i ? "," : "", s.files[i].c_str());
+      }
+      std::printf("\n");
+    }
+    for (const std::string& w : s.warnings) Warn(w);
+    if (s.result.status != RunStatus::kCompleted) {
+      std::fprintf(stderr, "bstune: the run diverged after t = %.6g s: %s\n", s.result.t_end,
+                   s.result.reason);
+      return ExitCode::kDiverged;
+    }
+    return ExitCode::kSuccess;
+  }
+
+ private:
+  SimulateOptions o_;
+  std::string out_;
+  std::string mode_;
+  bool no_plots_ = false;
+  bool quiet_ = false;
+};
+
+}  // namespace
+
+std::unique_ptr<Command> MakeSimulateCommand() { return std::make_unique<SimulateCommand>(); }
+
+}  // namespace bstune::cli

@@ -1,0 +1,150 @@
+// `bstune tune JOB.json --out GAINS.json`
+#include <unistd.h>
+
+#include <atomic>
+#include <csignal>
+#include <cstdio>
+#include <cstdlib>
+#include <ctime>
+
+#include "bstune/app/tune.h"
+#include "cli.h"
+
+namespace bstune::cli {
+
+namespace {
+
+// Ctrl-C during `tune`: the first stops the run cleanly (best gains so far are written), a
+// second one, later than 0.5 s, kills the process.
+std::atomic<bool> g_stop{false};
+std::atomic<long long> g_first_interrupt_ns{0};
+extern "C" void OnInterrupt(int) {
+  // Only async-signal-safe calls here (clock_gettime, _Exit, lock-free atomics).
+  timespec ts;
+  ::clock_gettime(CLOCK_MONOTONIC, &ts);
+  const long long now = ts.tv_sec * 1000000000LL + ts.tv_nsec;
+  if (!g_stop.exchange(true)) {
+    g_first_interrupt_ns.store(now);
+    return;
+  }
+  // A second Ctrl-C kills; one within 0.5 s of the first is the same one delivered twice (as
+  // `timeout` does: to the process, then to its group).
+  if (now - g_first_interrupt_ns.load() > 500000000LL) std::_Exit(130);
+}
+
+class TuneCommand final : public Command {
+ public:
+  CLI::App* Register(CLI::App& app) override {
+    CLI::App* c = app.add_subcommand(
+        "tune",
+        "Tunes the controller's gains with NLopt against tracking, effort and noise\n"
+        "amplification over the job's scenario set: writes GAINS.json (gains, cost breakdown\n"
+        "per term and scenario, what is needed to repeat the run), GAINS_history.csv and plots.\n"
+        "Ctrl-C stops cleanly and writes the best gains so far (exit code 130).");
+    c->add_option("job", job_, "JOB.json")->required()->check(CLI::ExistingFile);
+    c->add_option("--out", out_, "GAINS.json")->required();
+    c->add_option("--threads", o_.threads,
+                  "threads (0 = all cores); any count gives the same result");
+    c->add_option("--seed", o_.seed, "NLopt seed replacing the job's (> 0)");
+    c->add_option("--max-evals", o_.max_evaluations,
+                  "cap on the evaluations (split between the phases as in the job)");
+    c->add_option("--max-time", o_.max_time_s, "wall-clock budget [s] replacing the job's");
+    c->add_flag("--validate", o_.validate,
+                "also evaluate start, compare and tuned gains on the job's validation set");
+    c->add_flag("--pareto", o_.pareto, "also sweep the job's Pareto front");
+    c->add_flag("--no-plots", no_plots_, "skip the PNG plots");
+    c->add_flag("--quiet,-q", quiet_, "print nothing on success");
+    return c;
+  }
+
+  ExitCode Run() override {
+    std::signal(SIGINT, OnInterrupt);  // from the start: a Ctrl-C while loading stops at once
+    const TuneJob job = LoadTuneJob(job_);
+    for (const std::string& w : job.warnings) Warn(w);
+    TuneRunOptions& o = o_;
+    o.plots = !no_plots_;
+    o.stop = &g_stop;
+    const bool tty = ::isatty(STDERR_FILENO) != 0;
+    double last_print = -1e9;
+    bool open_line = false;
+    if (!quiet_) {
+      o.message = [&](const std::string& m) {
+        if (open_line) std::fputc('\n', stderr);
+        open_line = false;
+        std::fprintf(stderr, "%s\n", m.c_str());
+      };
+      // Live progress: a rewritten line on a terminal (5 per second), a line every 5 s otherwise.
+      o.progress = [&](const TuneProgress& p) {
+        const bool last = p.evaluations >= p.budget;
+        if (p.elapsed_s - last_print < (tty ? 0.2 : 5.0) && !last) return;
+        last_print = p.elapsed_s;
+        const CostBreakdown& b = *p.best;
+        std::fprintf(stderr,
+                     "%s[%s] eval %d/%d  best %.4g (track %s effort %s noise %s sat %s)  "
+                     "%s elapsed, ETA %s%s",
+                     tty ? "\r" : "", p.phase, p.evaluations, p.budget, b.total,
+                     Fmt(b.tracking).c_str(), Fmt(b.effort).c_str(), Fmt(b.noise).c_str(),
+                     Fmt(b.saturation).c_str(), Duration(p.elapsed_s).c_str(),
+                     Duration(p.eta_s).c_str(), tty ? "   " : "\n");
+        open_line = tty;
+      };
+    }
+    const TuneRunSummary r = RunTuneJob(job, out_, o);
+    std::signal(SIGINT, SIG_DFL);
+    if (open_line) std::fputc('\n', stderr);
+    for (const std::string& w : r.warnings) Warn(w);
+    if (!quiet_) {
+      std::printf("%s\n", r.summary.BriefReport().c_str());
+      std::printf("  %-10s %10s %10s %10s %10s %10s  %s\n", "gains", "cost", "tracking", "effort",
+                  "noise", "saturation", "diverged runs");
+      for (const NamedCost& c : r.compare) {
+        std::printf("  %-10s %10.4g %10s %10s %10s %10s  %d\n", c.name.c_str(), c.cost.total,
+                    Fmt(c.cost.tracking).c_str(), Fmt(c.cost.effort).c_str(),
+                    Fmt(c.cost.noise).c_str(), Fmt(c.cost.saturation).c_str(), c.cost.diverged);
+      }
+      // Per scenario run, tuned gains (raw metrics, SI units).
+      const auto& runs = r.summary.best_cost.runs;
+      std::printf("  tuned, per scenario run:  %-28s %8s %11s %10s %11s %6s\n", "case", "cost",
+                  "RMS e1", "RMS u", "noise ampl.", "sat.");
+      for (size_t i = 0; i < runs.size() && i < 40; ++i) {
+        const auto& run = runs[i];
+        std::string label = job.set.cases[static_cast<size_t>(run.case_index)].label;
+        if (run.seed != 0) label += " seed=" + std::to_string(run.seed);
+        std::printf("  %-52s %8.4g %11s %10s %11s %6s%s\n", label.c_str(), run.cost,
+                    Fmt(run.tracking).c_str(), Fmt(run.effort).c_str(), Fmt(run.noise).c_str(),
+                    Fmt(run.saturation).c_str(),
+                    run.status == RunStatus::kDiverged ? "  DIVERGED" : "");
+      }
+      if (runs.size() > 40) std::printf("  … %zu more in %s\n", runs.size() - 40, out_.c_str());
+      if (!r.validation.empty()) {
+        std::printf("  validation set:\n");
+        for (const NamedCost& c : r.validation) {
+          std::printf("  %-10s %10.4g %10s %10s %10s %10s  %d\n", c.name.c_str(), c.cost.total,
+                      Fmt(c.cost.tracking).c_str(), Fmt(c.cost.effort).c_str(),
+                      Fmt(c.cost.noise).c_str(), Fmt(c.cost.saturation).c_str(), c.cost.diverged);
+        }
+      }
+      std::printf("  wrote");
+      for (const std::string& f : r.files) std::printf(" %s", f.c_str());
+      std::printf("\n");
+    }
+    if (r.interrupted) {
+      std::fprintf(stderr, "bstune: interrupted; %s holds the best gains so far\n", out_.c_str());
+      return ExitCode::kInterrupted;
+    }
+    return r.summary.termination == Termination::kError ? ExitCode::kFailure : ExitCode::kSuccess;
+  }
+
+ private:
+  TuneRunOptions o_;
+  std::string job_;
+  std::string out_;
+  bool no_plots_ = false;
+  bool quiet_ = false;
+};
+
+}  // namespace
+
+std::unique_ptr<Command> MakeTuneCommand() { return std::make_unique<TuneCommand>(); }
+
+}  // namespace bstune::cli

@@ -1,0 +1,203 @@
+#include "baselines.h"
+
+#include <Eigen/Dense>
+#include <algorithm>
+#include <cmath>
+#include <string>
+#include <unsupported/Eigen/MatrixFunctions>
+
+namespace bstune::internal {
+
+std::string_view ErrorName(int i) {
+  static constexpr std::string_view kNames[kMaxStates + 1] = {
+      "e0", "e1",  "e2",  "e3",  "e4",  "e5",  "e6",  "e7", "e8",
+      "e9", "e10", "e11", "e12", "e13", "e14", "e15", "e16"};
+  return kNames[i];
+}
+
+namespace {
+
+// The errors the baselines feed back: e_i = x_i − y_d^(i−1) for i ≤ r, x_i beyond.
+void Errors(const ControlInput& in, int n, int r, double* e) {
+  for (int i = 0; i < n; ++i) e[i] = in.x[i] - (i < r ? in.y_d[i] : 0.0);
+}
+
+// Everything a baseline changes between steps.
+struct BaselineState {
+  bool started = false;
+  double e0 = 0.0;       ///< ∫e₁
+  double e1_prev = 0.0;  ///< previous e₁ (PID with r = 1)
+};
+
+// Diagnostics: e₀ … e_r, then the SMC's surface s.
+class BaselineLaw final : public ControlLaw {
+ public:
+  BaselineLaw(const CoupledModel& model, const ControllerSpec& spec,
+              const ControllerOptions& options)
+      : model_(&model), spec_(spec), options_(options), n_(model.n()), r_(model.r()) {
+    if (!(options.period_s > 0.0) || !std::isfinite(options.period_s)) {
+      throw ConfigError("", "period_s", "must be finite and > 0");
+    }
+    if (auto e = CheckParameters(spec, n_, r_)) throw *e;
+    double f_r, f_n, g;
+    std::array<double, kMaxStates> zero{};
+    std::array<double, kMaxExogenous> w0{};
+    model.Evaluate(zero.data(), w0.data(), 0.0, &f_r, &f_n, &g);
+    sign_ = (model.a_n() * g) >= 0.0 ? 1.0 : -1.0;
+    if (spec.kind == ControllerKind::kLqr) DesignLqr(spec.baseline);
+    for (int i = 0; i <= r_; ++i) names_[static_cast<size_t>(num_names_++)] = ErrorName(i);
+    if (spec.kind == ControllerKind::kSmc) names_[static_cast<size_t>(num_names_++)] = "s";
+  }
+
+  std::span<const std::string_view> DiagnosticNames() const override {
+    return {names_.data(), static_cast<size_t>(num_names_)};
+  }
+
+  void Reset(ControlLawState* s) const noexcept override { s->Emplace<BaselineState>(); }
+
+  void Step(const ControlInput& in, ControlLawState* state,
+            ControlOutput* out) const noexcept override {
+    BaselineState* s = state->As<BaselineState>();
+    const double T = options_.period_s;
+    std::array<double, kMaxStates> e{};
+    Errors(in, n_, r_, e.data());
+    out->finite = true;
+    for (int i = 0; i < n_; ++i) {
+      if (!std::isfinite(e[i])) out->finite = false;
+    }
+    double* diag = out->diagnostics.data();
+    diag[0] = s->e0;
+    for (int i = 0; i < r_; ++i) diag[i + 1] = e[i];
+    const BaselineParams& p = spec_.baseline;
+    double u = 0.0;
+    switch (spec_.kind) {
+      case ControllerKind::kLqr: {
+        u = -k_[0] * s->e0;
+        for (int i = 0; i < n_; ++i) u -= k_[i + 1] * e[i];
+        break;
+      }
+      case ControllerKind::kPid: {
+        const double e1_dot = r_ >= 2 ? e[1] : (s->started ? (e[0] - s->e1_prev) / T : 0.0);
+        u = -sign_ * (p.pid_kp * e[0] + p.pid_ki * s->e0 + p.pid_kd * e1_dot);
+        break;
+      }
+      case ControllerKind::kSmc: {
+        double f_r, f_n, g;
+        model_->Evaluate(in.x, in.w, in.t, &f_r, &f_n, &g);
+        double s_value = e[n_ - 1];
+        double drift = f_n;  // ė_n without u
+        for (int i = 0; i + 1 < n_; ++i) {
+          double e_dot;
+          if (i + 1 < r_) {
+            e_dot = e[i + 1];
+          } else if (i + 1 == r_) {
+            e_dot = f_r + model_->VirtualInput(in.x) - in.y_d[r_];
+          } else {
+            e_dot = e[i + 1];
+          }
+          s_value += p.smc_c[i] * e[i];
+          drift += p.smc_c[i] * e_dot;
+        }
+        const double sat = std::clamp(s_value / p.smc_phi, -1.0, 1.0);
+        u = (-drift - p.smc_k * sat) / g;
+        diag[r_ + 1] = s_value;
+        break;
+      }
+      case ControllerKind::kNone:
+      case ControllerKind::kBackstepping:
+      case ControllerKind::kBacksteppingNoDob:
+        break;
+    }
+    const double u_clamped = std::clamp(u, options_.u_min, options_.u_max);
+    // Integral of e₁ by the trapezoidal rule, held while the input saturates (anti-windup).
+    if (s->started && u_clamped == u) s->e0 += 0.5 * T * (s->e1_prev + e[0]);
+    s->e1_prev = e[0];
+    s->started = true;
+    out->u = u_clamped;
+    if (!std::isfinite(out->u)) out->finite = false;
+    if (!out->finite) out->u = 0.0;
+  }
+
+ private:
+  // u = −K [e₀; e]: the discrete LQR of the model linearised at 0, with integral action.
+  void DesignLqr(const BaselineParams& p) {
+    const int n = n_;
+    const int m = n + 1;  // [e₀, x₁ … x_n]
+    Eigen::MatrixXd A = Eigen::MatrixXd::Zero(m, m);
+    Eigen::VectorXd B = Eigen::VectorXd::Zero(m);
+    A(0, 1) = 1.0;  // ė₀ = e₁
+    std::array<double, kMaxStates> x{};
+    std::array<double, kMaxExogenous> w{};
+    double f_r0, f_n0, g0;
+    model_->Evaluate(x.data(), w.data(), 0.0, &f_r0, &f_n0, &g0);
+    for (int i = 1; i <= n; ++i) {
+      if (i != r_ && i != n) A(i, i + 1) = 1.0;  // ẋ_i = x_{i+1}
+    }
+    for (int j = 0; j < n; ++j) {  // columns: ∂/∂x_j by central differences
+      const double h = 1e-6;
+      double fp_r, fp_n, gp, fm_r, fm_n, gm;
+      x[j] = h;
+      model_->Evaluate(x.data(), w.data(), 0.0, &fp_r, &fp_n, &gp);
+      x[j] = -h;
+      model_->Evaluate(x.data(), w.data(), 0.0, &fm_r, &fm_n, &gm);
+      x[j] = 0.0;
+      A(r_, j + 1) += (fp_r - fm_r) / (2 * h);
+      A(n, j + 1) += (fp_n - fm_n) / (2 * h);
+    }
+    for (int i = r_ + 1; i <= n; ++i) A(r_, i) += model_->a(i);
+    B(n) = g0;
+    // Zero-order hold at T: exp([[A, B], [0, 0]] T).
+    Eigen::MatrixXd M = Eigen::MatrixXd::Zero(m + 1, m + 1);
+    M.topLeftCorner(m, m) = A * options_.period_s;
+    M.topRightCorner(m, 1) = B * options_.period_s;
+    const Eigen::MatrixXd E = M.exp();
+    const Eigen::MatrixXd Ad = E.topLeftCorner(m, m);
+    const Eigen::VectorXd Bd = E.topRightCorner(m, 1);
+    Eigen::MatrixXd Q = Eigen::MatrixXd::Zero(m, m);
+    Q(0, 0) = p.lqr_q_int;
+    for (int i = 0; i < n; ++i) Q(i + 1, i + 1) = p.lqr_q[i];
+    // Discrete Riccati equation by the structured doubling algorithm (quadratic convergence).
+    Eigen::MatrixXd Ak = Ad, G = Bd * Bd.transpose() / p.lqr_r, H = Q;
+    const Eigen::MatrixXd I = Eigen::MatrixXd::Identity(m, m);
+    for (int k = 0; k < 100; ++k) {
+      const Eigen::MatrixXd W = (I + G * H).partialPivLu().inverse();
+      const Eigen::MatrixXd A1 = Ak * W * Ak;
+      const Eigen::MatrixXd G1 = G + Ak * W * G * Ak.transpose();
+      const Eigen::MatrixXd H1 = H + Ak.transpose() * H * W * Ak;
+      const double change = (H1 - H).norm() / std::max(1.0, H1.norm());
+      Ak = A1;
+      G = G1;
+      H = 0.5 * (H1 + H1.transpose());
+      if (change < 1e-13) break;
+    }
+    const double denom = p.lqr_r + (Bd.transpose() * H * Bd)(0, 0);
+    const Eigen::RowVectorXd K = (Bd.transpose() * H * Ad) / denom;
+    const Eigen::MatrixXd closed = Ad - Bd * K;
+    const double radius = closed.eigenvalues().cwiseAbs().maxCoeff();
+    if (!K.allFinite() || !(radius < 1.0)) {
+      throw ConfigError("", "",
+                        "the LQR's Riccati equation has no stabilising solution for these weights "
+                        "(closed-loop spectral radius " +
+                            std::to_string(radius) + ")");
+    }
+    for (int i = 0; i < m; ++i) k_[i] = K(i);
+  }
+
+  const CoupledModel* model_;
+  ControllerSpec spec_;
+  ControllerOptions options_;
+  int n_, r_;
+  double sign_ = 1.0;
+  std::array<double, kMaxStates + 1> k_{};  // LQR gains on [e₀, e₁ … e_n]
+  std::array<std::string_view, kMaxDiagnostics> names_{};
+  int num_names_ = 0;
+};
+
+}  // namespace
+
+std::unique_ptr<ControlLaw> MakeBaseline(const CoupledModel& model, const ControllerSpec& spec,
+                                         const ControllerOptions& options) {
+  return std::make_unique<BaselineLaw>(model, spec, options);
+}
+
+}  // namespace bstune::internal

@@ -1,0 +1,30 @@
+#include "bstune/format.h"
+
+#include <cmath>
+#include <cstdio>
+
+namespace bstune {
+
+namespace {
+
+std::string Printf(double v, const char* format) {
+  char buffer[64];
+  const int n = std::snprintf(buffer, sizeof buffer, format, v);
+  return n < 0 ? std::string()
+               : std::string(buffer, static_cast<size_t>(n) < sizeof buffer ? static_cast<size_t>(n)
+                                                                            : sizeof buffer - 1);
+}
+
+}  // namespace
+
+std::string FormatNumber(double v, const char* printf_format) {
+  if (!std::isfinite(v)) return std::string(kMissingNumber);
+  return Printf(v, printf_format);
+}
+
+std::string CsvNumber(double v, const char* printf_format) {
+  if (!std::isfinite(v)) return "";
+  return Printf(v, printf_format);
+}
+
+}  // namespace bstune

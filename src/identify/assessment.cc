@@ -1,0 +1,179 @@
+#include <ceres/jet.h>
+
+#include <cmath>
+
+#include <limits>
+#include "bstune/format.h"
+
+#include "covariance.h"
+#include "excitation.h"
+
+namespace bstune::identify_internal {
+
+namespace {
+constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+}  // namespace
+
+void Assess(Shooting* s, const Covariances& covariances, const std::vector<VehicleLog>& validation,
+            IdentifiedModel* model, IdentifySummary* summary) {
+  const IdentifyOptions& opt = *s->options;
+  const std::vector<VehicleLog>& logs = *s->logs;
+  const int P = covariances.P, Pc = s->Pc;
+  const std::vector<double>& cov = covariances.stated;
+  const std::vector<double>& cov_white = covariances.white;
+  // Coefficients at the mean speed, with standard deviations.
+  if (s->grey) {
+    using Jet = ceres::Jet<double, 3>;
+    Jet p[3], c[kNumCoefficients];
+    for (int i = 0; i < 3; ++i) p[i] = Jet(s->theta_grey[i], i);
+    const VehicleParams& v = *opt.vehicle;
+    LateralCoefficientsOf(p[0], p[1], p[2], v.m, v.lf, v.lr, v.tw, model->vx, c);
+    std::array<double, 11> values;
+    for (int i = 0; i < kNumCoefficients; ++i) {
+      values[i] = c[i].a;
+      double var = 0;
+      for (int a = 0; a < 3; ++a) {
+        for (int b = 0; b < 3; ++b) var += c[i].v[a] * cov[a * P + b] * c[i].v[b];
+      }
+      model->std[i] = std::sqrt(std::max(0.0, var));
+      model->identifiable[i] = std::isfinite(model->std[i]);
+      double var_white = 0;
+      for (int a = 0; a < 3; ++a) {
+        for (int b = 0; b < 3; ++b) var_white += c[i].v[a] * cov_white[a * P + b] * c[i].v[b];
+      }
+      model->std_white[i] = std::sqrt(std::max(0.0, var_white));
+      // Never below the white std, for the derived coefficients too.
+      if (model->std_white[i] > model->std[i]) model->std[i] = model->std_white[i];
+    }
+    model->coefficients = LateralCoefficients::FromValues(values.data(), model->vx);
+    for (int i = 0; i < 3; ++i) {
+      model->physical[i] = s->theta_grey[i];
+      model->physical_std[i] = std::sqrt(std::max(0.0, cov[i * P + i]));
+      for (int j = 0; j < 3; ++j) {
+        model->physical_correlation[i][j] =
+            cov[i * P + j] / std::sqrt(cov[i * P + i] * cov[j * P + j]);
+      }
+    }
+    const char* names[] = {"Cf", "Cr", "Iz"};
+    for (int i = 0; i < 3; ++i) {
+      if (!std::isfinite(model->physical_std[i])) {
+        summary->warnings.push_back(std::string(names[i]) + " is not identifiable from these logs");
+      } else if (!(model->physical_std[i] < 0.2 * std::abs(model->physical[i]))) {
+        summary->warnings.push_back(
+            std::string(names[i]) +
+            " is poorly identified (relative standard deviation above 20 %)");
+      }
+    }
+  } else {
+    model->coefficients = LateralCoefficients::FromValues(s->theta_free.data(), model->vx);
+    for (int i = 0; i < kNumCoefficients; ++i) {
+      model->identifiable[i] = !s->fixed[i] && std::isfinite(cov[i * P + i]);
+      model->std[i] = model->identifiable[i] ? std::sqrt(std::max(0.0, cov[i * P + i])) : kNaN;
+      if (!s->fixed[i] && !model->identifiable[i]) {
+        summary->warnings.push_back(std::string(LateralCoefficients::kNames[i]) +
+                                    " is not identifiable from these logs (rank deficiency)");
+      }
+      if (model->identifiable[i] && !(model->std[i] < 0.2 * std::abs(s->theta_free[i]))) {
+        summary->warnings.push_back(
+            std::string(LateralCoefficients::kNames[i]) +
+            " is poorly identified (relative standard deviation above 20 %)");
+      }
+    }
+  }
+  if (model->brake_lag_estimated) {
+    const double var = cov[Pc * P + Pc], lag = model->inputs.brake_lag_s;
+    model->brake_lag_std = std::isfinite(var) ? std::sqrt(std::max(0.0, var)) : kNaN;
+    if (!std::isfinite(model->brake_lag_std)) {
+      summary->warnings.push_back("the brake lag is not identifiable from these logs");
+    } else if (!(model->brake_lag_std < 0.2 * lag)) {
+      summary->warnings.push_back("the brake lag is poorly identified (" +
+                                  FormatNumber(lag, "%.3g") + " +- " +
+                                  FormatNumber(model->brake_lag_std, "%.3g") + " s)");
+    }
+    if (lag >= 0.999 * kMaxBrakeLag) {
+      summary->warnings.push_back("the brake lag is at its upper bound (" +
+                                  FormatNumber(kMaxBrakeLag, "%.3g") +
+                                  " s): F_bs may not be the force the car sees");
+    }
+  }
+  // Model adequacy: residuals far above the measurement's own sample-to-sample noise are
+  // structured error the model leaves (unmodelled dynamics, or filtered sensors).
+  {
+    std::string structured;
+    for (int i = 0; i < 4; ++i) {
+      std::vector<const std::vector<double>*> y;
+      for (const VehicleLog& l : logs) y.push_back(&l.e[i]);
+      const double floor = DistinctNoiseStd(y), spread = StdOf(y);
+      model->residual_to_noise[i] = model->noise_std[i] / floor;
+      if (model->residual_to_noise[i] > 3.0 && model->noise_std[i] > 1e-3 * spread) {
+        structured += std::string(structured.empty() ? "" : ", ") + "e" + std::to_string(i + 1) +
+                      " " + FormatNumber(model->residual_to_noise[i], "%.3g") + "x";
+      }
+    }
+    if (!structured.empty()) {
+      summary->warnings.push_back(
+          "model mismatch: the residuals are well above the measurements' sample-to-sample "
+          "noise (" +
+          structured +
+          "), so the model does not explain everything in these logs (unmodelled dynamics or "
+          "filtered sensors); the stated std covers the part of the mismatch that varies over "
+          "the logs, not a bias common to all of them: check the model with --validate on other "
+          "logs");
+    }
+  }
+  const Assumption2Report a2 = CheckAssumption2(model->coefficients);
+  model->assumption2_holds = a2.holds;
+  model->assumption2_margin = a2.margin;
+  const double a24_std = model->std[kA24];
+  model->assumption2_confident =
+      a2.holds && std::isfinite(a24_std) && model->coefficients.a24 - 3.0 * a24_std > 0.0;
+  if (!a2.holds && std::isfinite(a24_std) && model->coefficients.a24 + 2.0 * a24_std > 0.0) {
+    summary->warnings.push_back(
+        "Assumption 2 is not established: a24 = " + FormatNumber(model->coefficients.a24, "%.3g") +
+        " +- " + FormatNumber(a24_std, "%.3g") + ", its sign is not determined by these logs");
+  } else if (!a2.holds) {
+    summary->warnings.push_back(a2.message);
+  } else if (!model->assumption2_confident) {
+    summary->warnings.push_back(
+        "Assumption 2 (a24 > 0) holds at the estimate but not with "
+        "confidence: a24 - 3 std <= 0");
+  }
+
+  // Fit % by pure simulation, per log (coefficients following the logged speed as in the fit).
+
+  auto fit = [&](const VehicleLog& l, bool is_validation, std::array<double, 2> off) {
+    LogFit f;
+    f.path = l.path;
+    f.validation = is_validation;
+    f.offsets = off;
+    f.mean_speed = l.MeanSpeed();
+    LateralCoefficients c = model->coefficients;
+    if (s->grey) {
+      double values[kNumCoefficients];
+      const VehicleParams& v = *opt.vehicle;
+      LateralCoefficientsOf(s->theta_grey[0], s->theta_grey[1], s->theta_grey[2], v.m, v.lf, v.lr,
+                            v.tw, f.mean_speed, values);
+      c = LateralCoefficients::FromValues(values, f.mean_speed);
+    }
+    f.coefficients = c;
+    // Estimation logs keep their estimated offsets; a validation log's own offsets (its bank,
+    // crosswind) are unknown and fitted with its initial state.
+    const InitialFit start =
+        FitInitialState(c, l, off, model->inputs, is_validation && opt.estimate_offsets);
+    f.x0 = start.x0;
+    f.offsets = start.offsets;
+    const auto sim = SimulateLateralModel(c, l, f.offsets, f.x0, model->inputs);
+    double mean = 0;
+    for (int i = 0; i < 4; ++i) {
+      f.fit_percent[i] = FitPercent(l.e[i], sim[i]);
+      mean += f.fit_percent[i];
+    }
+    f.mean_fit_percent = mean / 4;
+    return f;
+  };
+  for (size_t li = 0; li < logs.size(); ++li)
+    model->fits.push_back(fit(logs[li], false, s->offsets[li]));
+  for (const VehicleLog& l : validation) model->fits.push_back(fit(l, true, {0.0, 0.0}));
+}
+
+}  // namespace bstune::identify_internal

@@ -1,0 +1,77 @@
+// Internal: a log prepared for integrating eq. (83) between its samples, and that integration
+// (one RK4 step on any scalar type; a pure simulation).
+#pragma once
+
+#include <array>
+#include <vector>
+
+#include "bstune/identify/identify.h"
+#include "bstune/sim/rk4.h"
+
+namespace bstune::identify_internal {
+
+constexpr int kNumCoefficients = LateralCoefficients::kCount;
+using Coefficient = LateralCoefficients::Index;
+using enum LateralCoefficients::Index;
+
+// A log prepared for integration: inputs at the samples and at the interval midpoints.
+struct Prepared {
+  const VehicleLog* log;
+  // psid: ψ̇_des as the model sees it (see ModelInputs)
+  std::vector<double> dt, delta_mid, psid, psid_mid, vx_mid;
+  // F_bs as applied: the held command through the brake lag, at each interval's start,
+  // midpoint and end; dF_*: their derivatives with respect to the lag (when it is estimated).
+  std::vector<double> F_start, F_mid, F_end;
+  std::vector<double> dF_start, dF_mid, dF_end;
+};
+
+/// in.psid_average_s > 0: ψ̇_des enters as its moving average over that window, infinite: as the
+/// log's mean. (A straight road's logged ψ̇_des is camera noise; fed to the model as it is, it
+/// would drive e₂ and e₄ through b_w2, b_w4 with an input the vehicle never had — an
+/// errors-in-variables bias.)
+Prepared Prepare(const VehicleLog& log, const ModelInputs& in);
+
+/// The applied brake force for a first-order lag tau [s] (exact for the held command): over half
+/// of step k the force's distance to the command decays by g = exp(−h/(2 tau)). tau = 0: the
+/// held command itself. With `derivative`, also d/d tau of each value.
+void ApplyBrakeLag(Prepared* p, double tau, bool derivative);
+
+/// eq. (83) right-hand side with per-log offsets on rows 2 and 4.
+template <class T, class U>
+void Rhs(const T* c, const T* x, double delta, double psid, const U& F, const T* off, T* dx) {
+  dx[0] = x[1];
+  dx[1] =
+      c[kA22] * x[1] + c[kA23] * x[2] + c[kA24] * x[3] + c[kBd2] * delta + c[kBw2] * psid + off[0];
+  dx[2] = x[3];
+  dx[3] = c[kA42] * x[1] + c[kA43] * x[2] + c[kA44] * x[3] + c[kBd4] * delta + c[kBw4] * psid +
+          c[kBF4] * F + off[1];
+}
+
+/// One RK4 step of eq. (83) from sample k to k + 1; F: the applied brake force at the step's
+/// start, midpoint and end.
+template <class T, class U>
+void Step(const Prepared& p, size_t k, const T* c, const T* off, const U (&F)[3], T* x) {
+  T k1[4], k2[4], k3[4], k4[4], tmp[4];
+  Rk4Step(4, p.dt[k], x, k1, k2, k3, k4, tmp, [&](int stage, const T* xs, T* dx) {
+    switch (stage) {
+      case 0:
+        Rhs(c, xs, p.log->delta[k], p.psid[k], F[0], off, dx);
+        break;
+      case 1:
+      case 2:
+        Rhs(c, xs, p.delta_mid[k], p.psid_mid[k], F[1], off, dx);
+        break;
+      default:
+        Rhs(c, xs, p.log->delta[k + 1], p.psid[k + 1], F[2], off, dx);
+    }
+  });
+}
+
+/// Pure simulation over a prepared log (SimulateLateralModel without preparing the log again).
+std::array<std::vector<double>, 4> SimulatePrepared(const Prepared& p,
+                                                    const LateralCoefficients& lc,
+                                                    std::array<double, 2> offsets,
+                                                    const std::array<double, 4>& x0,
+                                                    bool follow_speed);
+
+}  // namespace bstune::identify_internal

@@ -1,0 +1,126 @@
+// Identification's public helpers: options, summary, the pure simulation and its fit.
+#include <Eigen/Dense>
+#include <cmath>
+#include <limits>
+
+#include "bstune/identify/identify.h"
+#include "excitation.h"
+#include "prepared.h"
+
+namespace bstune {
+
+using identify_internal::Prepare;
+using identify_internal::Prepared;
+using identify_internal::SimulatePrepared;
+using identify_internal::StdOf;
+
+namespace {
+constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+}  // namespace
+
+bool IdentifyOptions::IsValid(std::string* error) const {
+  auto fail = [&](const std::string& m) {
+    if (error) *error = m;
+    return false;
+  };
+  if (mode == IdentifyMode::kGreyBox && !vehicle) {
+    return fail("--vehicle: grey-box mode needs the vehicle's m, lf, lr, tw");
+  }
+  if (!(segment_s > 0.0)) return fail("segment_s: must be > 0");
+  if (!(cluster_s > 0.0)) return fail("cluster_s: must be > 0");
+  if (!(continuity_weight > 0.0)) return fail("continuity_weight: must be > 0");
+  if (huber && !(huber_scale > 0.0)) return fail("huber_scale: must be > 0");
+  if (max_iterations < 1) return fail("max_iterations: must be >= 1");
+  return true;
+}
+
+const char* ToString(IdentifySummary::Termination termination) {
+  switch (termination) {
+    case IdentifySummary::Termination::kNotRun:
+      return "not run";
+    case IdentifySummary::Termination::kConverged:
+      return "converged";
+    case IdentifySummary::Termination::kNotConverged:
+      return "not converged";
+    case IdentifySummary::Termination::kNothingIdentifiable:
+      return "nothing identifiable";
+  }
+  return "?";
+}
+
+std::string IdentifySummary::BriefReport() const {
+  return std::string(ToString(termination)) + ", " + std::to_string(residuals) + " residuals, " +
+         std::to_string(parameters) + " parameters, " + std::to_string(warnings.size()) +
+         " warning(s), " + std::to_string(total_time_in_seconds) + " s; " + ceres_report;
+}
+
+double FitPercent(const std::vector<double>& measured, const std::vector<double>& simulated) {
+  const size_t n = std::min(measured.size(), simulated.size());
+  if (n == 0) return kNaN;
+  double mean = 0;
+  for (size_t k = 0; k < n; ++k) mean += measured[k];
+  mean /= n;
+  double err = 0, var = 0;
+  for (size_t k = 0; k < n; ++k) {
+    err += (measured[k] - simulated[k]) * (measured[k] - simulated[k]);
+    var += (measured[k] - mean) * (measured[k] - mean);
+  }
+  if (var <= 0) return kNaN;
+  return 100.0 * (1.0 - std::sqrt(err / var));
+}
+
+std::array<std::vector<double>, 4> SimulateLateralModel(const LateralCoefficients& lc,
+                                                        const VehicleLog& log,
+                                                        std::array<double, 2> offsets,
+                                                        const std::array<double, 4>& x0,
+                                                        const ModelInputs& in) {
+  return SimulatePrepared(Prepare(log, in), lc, offsets, x0, in.follow_speed);
+}
+
+InitialFit FitInitialState(const LateralCoefficients& c, const VehicleLog& log,
+                           std::array<double, 2> offsets, const ModelInputs& in, bool fit_offsets) {
+  // The simulation is affine in x0 and the offsets: y = y(0) + Σ_j p_j (y(unit_j) − y(0)).
+  // Least squares with each output scaled by its spread (the NRMSE denominators), so every
+  // output counts alike.
+  const int n = fit_offsets ? 6 : 4;
+  const std::array<double, 4> zero = {0.0, 0.0, 0.0, 0.0};
+  const std::array<double, 2> base_offsets =
+      fit_offsets ? std::array<double, 2>{0.0, 0.0} : offsets;
+  const Prepared prepared = Prepare(log, in);  // once for the 1 + n simulations
+  const auto base = SimulatePrepared(prepared, c, base_offsets, zero, in.follow_speed);
+  std::vector<std::array<std::vector<double>, 4>> unit(static_cast<size_t>(n));
+  for (int j = 0; j < n; ++j) {
+    std::array<double, 4> e = zero;
+    std::array<double, 2> o = base_offsets;
+    if (j < 4) {
+      e[j] = 1.0;
+    } else {
+      o[j - 4] += 1.0;
+    }
+    unit[j] = SimulatePrepared(prepared, c, o, e, in.follow_speed);
+  }
+  Eigen::MatrixXd A = Eigen::MatrixXd::Zero(n, n);
+  Eigen::VectorXd b = Eigen::VectorXd::Zero(n), phi(n);
+  for (int i = 0; i < 4; ++i) {
+    const double spread = StdOf({&log.e[i]});
+    if (!(spread > 0.0)) continue;
+    const double w = 1.0 / (spread * spread);
+    for (size_t k = 0; k < log.size(); ++k) {
+      for (int j = 0; j < n; ++j) phi(j) = unit[j][i][k] - base[i][k];
+      A.selfadjointView<Eigen::Lower>().rankUpdate(phi, w);
+      b += w * phi * (log.e[i][k] - base[i][k]);
+    }
+  }
+  A = A.selfadjointView<Eigen::Lower>();
+  const Eigen::VectorXd p = A.completeOrthogonalDecomposition().solve(b);
+  InitialFit out;
+  out.x0 = {log.e[0][0], log.e[1][0], log.e[2][0], log.e[3][0]};
+  out.offsets = offsets;
+  if (p.allFinite()) {
+    for (int j = 0; j < 4; ++j) out.x0[j] = p(j);
+    if (fit_offsets) out.offsets = {p(4), p(5)};
+  }
+  return out;
+}
+
+}  // namespace bstune

@@ -1,0 +1,239 @@
+// BENCH.json, metrics.csv, report.md.
+#include <algorithm>
+#include <cmath>
+#include <filesystem>
+#include <stdexcept>
+
+#include "bstune/format.h"
+#include "bstune/io/bench_io.h"
+#include "bstune/io/scenario_io.h"
+#include "json_config.h"
+#include "set_spec.h"
+
+namespace bstune {
+
+using io::Json;
+using io::Node;
+
+BenchJob ParseBenchJob(const std::string& text, const std::string& origin) {
+  const Json json = io::ParseJson(text, origin);
+  const Node root(json, origin, "");
+  root.RejectUnknownKeys({"name", "scenario", "patch", "nominal", "controllers", "sweep"});
+  BenchJob job;
+  job.path = origin;
+  job.name = root.String("name", std::filesystem::path(origin).stem().string());
+  job.description = root.String("description", "");
+  job.scenario_text = PatchedScenarioText(root, &job.scenario_path);
+  if (root.Has("nominal")) job.nominal_patch = MergePatch(root, "nominal").dump();
+  const size_t count = root.ArraySize("controllers");
+  if (count == 0) root.Fail("controllers", "needs at least one controller");
+  for (size_t i = 0; i < count; ++i) {
+    const Node c = root.Element("controllers", i);
+    c.RejectUnknownKeys({"name", "controller", "gains", "optional"});
+    BenchController bc;
+    bc.name = c.String("name");
+    for (const BenchController& other : job.controllers) {
+      if (other.name == bc.name) c.Fail("name", "\"" + bc.name + "\" is used twice");
+    }
+    bc.controller_patch = c.Has("controller") ? c.Object("controller").json().dump() : "{}";
+    if (c.Has("gains")) bc.gains_path = io::ResolvePath(origin, c.String("gains"));
+    bc.optional = c.Bool("optional", false);
+    job.controllers.push_back(std::move(bc));
+  }
+  if (root.Has("sweep")) job.sweep = ParseSetSpec(root.Object("sweep"), origin);
+  for (const ScenarioSetSpec::Axis& a : job.sweep.axes) job.axis_names.push_back(a.name);
+  return job;
+}
+
+BenchJob LoadBenchJob(const std::string& path) {
+  return ParseBenchJob(io::ReadConfigText(path), path);
+}
+
+const std::vector<BenchMetric>& BenchMetrics() {
+  static const std::vector<BenchMetric> metrics = {
+      {"e1_max", "m", [](const BenchRow& r) { return r.metrics.e1_max_abs; }},
+      {"e1_rms", "m", [](const BenchRow& r) { return r.metrics.e1_rms; }},
+      {"e3_max", "rad", [](const BenchRow& r) { return r.metrics.x3_max_abs; }},
+      {"F_peak", "N", [](const BenchRow& r) { return r.metrics.u_max_abs; }},
+      {"F_rms", "N", [](const BenchRow& r) { return r.metrics.u_rms; }},
+      {"F_int_sq", "N^2 s", [](const BenchRow& r) { return r.metrics.u_integral_sq; }},
+      {"F_total_variation", "N", [](const BenchRow& r) { return r.metrics.u_total_variation; }},
+      {"noise_amplification", "1", [](const BenchRow& r) { return r.metrics.noise_amplification; }},
+      {"speed_lost", "m/s", [](const BenchRow& r) { return r.metrics.speed_lost; }},
+      {"time_beyond_0.5m", "s", [](const BenchRow& r) { return r.metrics.time_beyond_offset_s; }},
+      {"diverged", "1",
+       [](const BenchRow& r) { return r.status == RunStatus::kDiverged ? 1.0 : 0.0; }},
+  };
+  return metrics;
+}
+
+namespace {
+
+// The scenario text of one controller: the nominal scenario with its controller block patched.
+std::string ControllerScenario(const BenchJob& job, const BenchController& c) {
+  Json scenario = Json::parse(job.scenario_text);
+  // Any controller type keeps the scenario's gains (a baseline ignores them).
+  scenario["controller"].merge_patch(Json::parse(c.controller_patch));
+  return scenario.dump();
+}
+
+std::string Num(double v) { return CsvNumber(v); }
+
+std::string Cell(double v) { return FormatNumber(v); }
+
+// Mean and maximum of a metric over rows (non-finite values left out).
+BenchAggregate MeanAndWorst(const std::vector<const BenchRow*>& rows, const BenchMetric& m) {
+  double sum = 0, worst = -std::numeric_limits<double>::infinity();
+  int n = 0;
+  for (const BenchRow* r : rows) {
+    const double v = m.get(*r);
+    if (!std::isfinite(v)) continue;
+    sum += v;
+    worst = std::max(worst, v);
+    ++n;
+  }
+  BenchAggregate a;
+  if (n > 0) {
+    a.mean = sum / n;
+    a.worst = worst;
+  }
+  return a;
+}
+
+}  // namespace
+
+std::optional<BenchControllerRun> ResolveBenchController(const BenchJob& job,
+                                                         const BenchController& c,
+                                                         const std::string& gains_path) {
+  BenchController patched = c;
+  BenchControllerRun run;
+  if (!gains_path.empty()) {
+    if (!std::filesystem::exists(gains_path)) {
+      if (c.optional) return std::nullopt;
+      throw ConfigError(job.path, "controllers." + c.name + ".gains",
+                        gains_path + " does not exist");
+    }
+    // A tuned baseline (GAINS.json from a job that tuned one) carries its whole controller
+    // block; the proposed controller's carries gains.
+    const Json file = io::LoadJsonFile(gains_path);
+    const std::optional<ControllerKind> kind =
+        file.contains("controller") && file["controller"].contains("type") &&
+                file["controller"]["type"].is_string()
+            ? ControllerKindFromString(file["controller"]["type"].get<std::string>())
+            : std::nullopt;
+    if (kind && !IsBackstepping(*kind) && *kind != ControllerKind::kNone) {
+      Json patch = Json::parse(c.controller_patch);
+      patch.merge_patch(file["controller"]);
+      patched.controller_patch = patch.dump();
+    } else {
+      run.gains = LoadGains(gains_path);
+    }
+  }
+  run.scenario_text = ControllerScenario(job, patched);
+  return run;
+}
+
+std::string BenchNominalScenario(const BenchJob& job, const std::string& scenario_text) {
+  Json nominal = Json::parse(scenario_text);
+  nominal.merge_patch(Json::parse(job.nominal_patch));
+  return nominal.dump();
+}
+
+BenchAggregate AggregateMetric(const BenchResult& result, const std::string& controller,
+                               const std::string& metric) {
+  std::vector<const BenchRow*> rows;
+  for (const BenchRow& r : result.rows) {
+    if (r.controller == controller) rows.push_back(&r);
+  }
+  for (const BenchMetric& m : BenchMetrics()) {
+    if (metric == m.name) return MeanAndWorst(rows, m);
+  }
+  throw std::invalid_argument("no bench metric \"" + metric + "\"");
+}
+
+std::string BenchMetricsCsv(const BenchJob& job, const BenchResult& result) {
+  std::ostringstream o;
+  o << "controller,case";
+  for (const std::string& a : job.axis_names) o << "," << a;
+  o << ",seed,status,t_end";
+  for (const BenchMetric& m : BenchMetrics()) o << "," << m.name;
+  o << "\n";
+  for (const BenchRow& r : result.rows) {
+    o << r.controller << ",\"" << r.case_label << "\"";
+    for (const std::string& v : r.axis_values) o << "," << v;
+    o << "," << r.seed << "," << ToString(r.status) << "," << Num(r.t_end);
+    for (const BenchMetric& m : BenchMetrics()) o << "," << Num(m.get(r));
+    o << "\n";
+  }
+  return o.str();
+}
+
+std::string BenchReportMarkdown(const BenchJob& job, const BenchResult& result) {
+  std::ostringstream r;
+  r << "# " << job.name << "\n\n";
+  if (!job.description.empty()) r << job.description << "\n\n";
+  r << "Scenario `" << job.scenario_path << "`, " << result.rows.size() << " runs ("
+    << result.controllers.size() << " controllers";
+  for (const std::string& a : job.axis_names) r << " × " << a;
+  r << " × seeds) in " << Cell(result.time_s) << " s. Every number below is recomputed from "
+    << "`metrics.csv` (one row per controller and run).\n\n";
+  for (const std::string& n : result.notes) r << "- " << n << "\n";
+  if (!result.notes.empty()) r << "\n";
+  auto rows_of = [&](const std::string& controller, int axis, const std::string& value) {
+    std::vector<const BenchRow*> rows;
+    for (const BenchRow& row : result.rows) {
+      if (row.controller != controller) continue;
+      if (axis >= 0 && row.axis_values[static_cast<size_t>(axis)] != value) continue;
+      rows.push_back(&row);
+    }
+    return rows;
+  };
+  for (const char* kind : {"mean", "worst"}) {
+    r << "## " << (kind[0] == 'm' ? "Mean" : "Worst case (maximum)") << " over the sweep\n\n"
+      << "| controller |";
+    for (const BenchMetric& m : BenchMetrics()) r << " " << m.name << " [" << m.unit << "] |";
+    r << "\n|---|";
+    for (size_t i = 0; i < BenchMetrics().size(); ++i) r << "---|";
+    r << "\n";
+    for (const std::string& c : result.controllers) {
+      r << "| " << c << " |";
+      const auto rows = rows_of(c, -1, "");
+      for (const BenchMetric& m : BenchMetrics()) {
+        const BenchAggregate a = MeanAndWorst(rows, m);
+        r << " " << Cell(kind[0] == 'm' ? a.mean : a.worst) << " |";
+      }
+      r << "\n";
+    }
+    r << "\n";
+  }
+  for (size_t a = 0; a < job.axis_names.size(); ++a) {
+    std::vector<std::string> values;
+    for (const BenchRow& row : result.rows) {
+      if (std::find(values.begin(), values.end(), row.axis_values[a]) == values.end()) {
+        values.push_back(row.axis_values[a]);
+      }
+    }
+    r << "## Per " << job.axis_names[a] << ": mean e1_max [m] / mean F_rms [N]\n\n| "
+      << job.axis_names[a] << " |";
+    for (const std::string& c : result.controllers) r << " " << c << " |";
+    r << "\n|---|";
+    for (size_t i = 0; i < result.controllers.size(); ++i) r << "---|";
+    r << "\n";
+    for (const std::string& v : values) {
+      r << "| " << v << " |";
+      for (const std::string& c : result.controllers) {
+        const auto rows = rows_of(c, static_cast<int>(a), v);
+        r << " " << Cell(MeanAndWorst(rows, BenchMetrics()[0]).mean) << " / "
+          << Cell(MeanAndWorst(rows, BenchMetrics()[4]).mean) << " |";
+      }
+      r << "\n";
+    }
+    r << "\n";
+  }
+  for (const std::string& f : result.files) {
+    if (f.size() > 4 && f.substr(f.size() - 4) == ".png") r << "![" << f << "](" << f << ")\n\n";
+  }
+  return r.str();
+}
+
+}  // namespace bstune

@@ -1,0 +1,241 @@
+#include <Eigen/Core>
+#include <Eigen/Eigenvalues>
+#include <cmath>
+#include <sstream>
+
+#include "bstune/format.h"
+#include "bstune/io/model_io.h"
+#include "bstune/io/scenario_io.h"
+#include "bstune/io/scenario_set_io.h"
+#include "json_config.h"
+#include "set_spec.h"
+
+namespace bstune {
+
+using io::Json;
+using io::Node;
+
+namespace {
+
+std::string Short(double v) { return FormatNumber(v, "%g"); }
+
+// Puts `value` at the dotted path ("plant.speed_kmh"; "" = the root) of the merge patch
+// `patch`, keeping its nulls (they delete keys when the patch is applied).
+void SetAt(Json* patch, const std::string& dotted, const Json& value) {
+  if (dotted.empty()) {
+    *patch = value;
+    return;
+  }
+  Json* node = patch;
+  std::stringstream ss(dotted);
+  std::vector<std::string> keys;
+  for (std::string k; std::getline(ss, k, '.');) keys.push_back(k);
+  for (size_t i = 0; i + 1 < keys.size(); ++i) {
+    if (!node->is_object()) *node = Json::object();
+    node = &(*node)[keys[i]];
+  }
+  if (!node->is_object()) *node = Json::object();
+  (*node)[keys.back()] = value;
+}
+
+// The model-uncertainty values of an axis: the nominal model and ±k standard deviations along
+// each principal axis of the (C_f, C_r, I_z) covariance (grey-box), or along each identifiable
+// coefficient (free). Each value is the plant node's patch.
+void ModelUncertaintyValues(const Node& node, const std::string& job_origin,
+                            std::vector<Json>* values, std::vector<std::string>* labels) {
+  node.RejectUnknownKeys({"file", "k_sigma", "nominal"});
+  const ModelFile f = LoadModelFile(io::ResolvePath(job_origin, node.String("file")));
+  const double k = node.Number("k_sigma", 2.0);
+  if (!(k >= 0.0)) node.Fail("k_sigma", "must be >= 0");
+  auto coefficients_json = [](const LateralCoefficients& c) {
+    Json j;
+    const auto v = c.Values();
+    for (int i = 0; i < 11; ++i) j[LateralCoefficients::kNames[i]] = v[i];
+    return j;
+  };
+  auto vehicle_json = [](const VehicleParams& v) {
+    return Json{{"name", v.name}, {"m", v.m},   {"Iz", v.Iz}, {"lf", v.lf},
+                {"lr", v.lr},     {"tw", v.tw}, {"Cf", v.Cf}, {"Cr", v.Cr}};
+  };
+  const std::string ks = Short(k);
+  if (f.grey_box) {
+    auto patch = [&](const VehicleParams& v) {
+      return Json{{"file", nullptr}, {"coefficients", nullptr}, {"vehicle", vehicle_json(v)}};
+    };
+    if (node.Bool("nominal", true)) {
+      values->push_back(patch(f.vehicle));
+      labels->push_back("nominal");
+    }
+    Eigen::Matrix3d cov;
+    for (int i = 0; i < 3; ++i) {
+      for (int j = 0; j < 3; ++j) cov(i, j) = f.physical_covariance[i][j];
+    }
+    if (!cov.allFinite()) node.Fail("file", f.path + ": the covariance is not finite");
+    Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(cov);
+    for (int d = 2; d >= 0; --d) {  // largest variance first
+      const double lambda = eig.eigenvalues()(d);
+      if (!(lambda > 0.0)) continue;
+      const Eigen::Vector3d step = k * std::sqrt(lambda) * eig.eigenvectors().col(d);
+      for (int sign : {+1, -1}) {
+        VehicleParams v = f.vehicle;
+        v.Cf += sign * step(0);
+        v.Cr += sign * step(1);
+        v.Iz += sign * step(2);
+        if (!(v.Cf > 0.0 && v.Cr > 0.0 && v.Iz > 0.0)) {
+          node.Fail("k_sigma", "moves C_f, C_r or I_z of " + f.path + " below zero");
+        }
+        values->push_back(patch(v));
+        labels->push_back((sign > 0 ? "+" : "-") + ks + "σ[" + std::to_string(3 - d) + "]");
+      }
+    }
+    return;
+  }
+  auto patch = [&](const LateralCoefficients& c) {
+    return Json{{"file", nullptr},
+                {"vehicle", nullptr},
+                {"speed_kmh", nullptr},
+                {"coefficients", coefficients_json(c)}};
+  };
+  if (node.Bool("nominal", true)) {
+    values->push_back(patch(f.coefficients));
+    labels->push_back("nominal");
+  }
+  const auto base = f.coefficients.Values();
+  for (int i = 0; i < 11; ++i) {
+    if (!std::isfinite(f.std[i]) || !(f.std[i] > 0.0)) continue;
+    for (int sign : {+1, -1}) {
+      LateralCoefficients c = f.coefficients;
+      double* fields[] = {&c.a22,  &c.a23,  &c.a24,  &c.a42,  &c.a43, &c.a44,
+                          &c.b_d2, &c.b_d4, &c.b_w2, &c.b_w4, &c.b_F4};
+      *fields[i] = base[i] + sign * k * f.std[i];
+      values->push_back(patch(c));
+      labels->push_back(std::string(LateralCoefficients::kNames[i]) + (sign > 0 ? "+" : "-") + ks +
+                        "σ");
+    }
+  }
+}
+
+}  // namespace
+
+Json MergePatch(const Node& root, const std::string& key) {
+  const Json& v = root.json().at(key);
+  if (!v.is_object()) root.Fail(key, "must be an object (a merge patch)");
+  return v;
+}
+
+std::string PatchedScenarioText(const Node& root, std::string* scenario_path) {
+  *scenario_path = io::ResolvePath(root.origin(), root.String("scenario"));
+  Json scenario = io::LoadJsonFile(*scenario_path);
+  if (root.Has("patch")) scenario.merge_patch(MergePatch(root, "patch"));
+  return scenario.dump();
+}
+
+ScenarioSetSpec ParseSetSpec(const Node& node, const std::string& job_origin) {
+  node.RejectUnknownKeys({"seeds", "seed_per_case", "axes"});
+  ScenarioSetSpec spec;
+  spec.seed_per_case = node.Bool("seed_per_case", false);
+  if (node.Has("seeds")) {
+    const size_t count = node.ArraySize("seeds");
+    for (size_t i = 0; i < count; ++i) {
+      const Json& v = node.json().at("seeds").at(i);
+      if (!v.is_number_unsigned() || v.get<uint64_t>() == 0) {
+        node.Fail("seeds[" + std::to_string(i) + "]", "must be an integer > 0");
+      }
+      spec.seeds.push_back(v.get<uint64_t>());
+    }
+  }
+  if (spec.seed_per_case && spec.seeds.size() > 1) {
+    node.Fail("seeds", "with seed_per_case, give at most one (the first case's) seed");
+  }
+  if (node.Has("axes")) {
+    const size_t count = node.ArraySize("axes");
+    for (size_t a = 0; a < count; ++a) {
+      const Node axis = node.Element("axes", a);
+      axis.RejectUnknownKeys({"name", "set", "values", "model_uncertainty"});
+      ScenarioSetSpec::Axis ax;
+      ax.name = axis.String("name", "axis" + std::to_string(a + 1));
+      std::vector<std::string> paths;
+      if (!axis.Has("set")) axis.Fail("set", "missing (the scenario paths this axis sets)");
+      const Json& set = axis.json().at("set");
+      if (set.is_string()) {
+        paths.push_back(set.get<std::string>());
+      } else if (set.is_array()) {
+        for (const Json& p : set) {
+          if (!p.is_string()) axis.Fail("set", "must be a path or an array of paths");
+          paths.push_back(p.get<std::string>());
+        }
+      } else {
+        axis.Fail("set", "must be a path (\"plant.speed_kmh\") or an array of paths");
+      }
+      std::vector<Json> values;
+      std::vector<std::string> labels;
+      if (axis.Has("model_uncertainty")) {
+        if (axis.Has("values")) axis.Fail("values", "not with model_uncertainty");
+        ModelUncertaintyValues(axis.Object("model_uncertainty"), job_origin, &values, &labels);
+        ax.model_uncertainty = true;
+      } else {
+        const size_t nv = axis.ArraySize("values");
+        if (nv == 0) axis.Fail("values", "needs at least one value");
+        for (size_t i = 0; i < nv; ++i) {
+          const Json& v = axis.json().at("values").at(i);
+          values.push_back(v);
+          labels.push_back(
+              v.is_number() ? Short(v.get<double>())
+                            : (v.is_string() ? v.get<std::string>() : "#" + std::to_string(i + 1)));
+        }
+      }
+      for (size_t i = 0; i < values.size(); ++i) {
+        Json patch = Json::object();
+        for (const std::string& p : paths) SetAt(&patch, p, values[i]);
+        ax.patches.push_back(patch.dump());
+        ax.labels.push_back(ax.name + "=" + labels[i]);
+      }
+      spec.axes.push_back(std::move(ax));
+    }
+  }
+  return spec;
+}
+
+ScenarioSet BuildScenarioSet(const std::string& scenario_text, const std::string& scenario_path,
+                             const std::string& job_path, const ScenarioSetSpec& spec,
+                             const Gains* gains) {
+  ScenarioSet set;
+  if (!spec.seed_per_case) set.seeds = spec.seeds;
+  const uint64_t first_seed = spec.seeds.empty() ? 1 : spec.seeds.front();
+  const Json base = Json::parse(scenario_text);
+  // Odometer over the axes' values.
+  std::vector<size_t> index(spec.axes.size(), 0);
+  for (;;) {
+    Json scenario = base;
+    ScenarioCase c;
+    for (size_t a = 0; a < spec.axes.size(); ++a) {
+      scenario.merge_patch(Json::parse(spec.axes[a].patches[index[a]]));
+      const std::string& l = spec.axes[a].labels[index[a]];
+      c.label += (c.label.empty() ? "" : " ") + l;
+      c.axis_values.push_back(l.substr(l.find('=') + 1));
+    }
+    if (c.label.empty()) c.label = "nominal";
+    if (spec.seed_per_case) {
+      const uint64_t seed = first_seed + set.cases.size();
+      scenario.merge_patch(Json{{"sensors", {{"seed", seed}}}});
+      c.label += " seed=" + std::to_string(seed);
+    }
+    try {
+      Scenario sc = ParseScenario(scenario.dump(), scenario_path);
+      if (gains) sc.controller.gains = *gains;
+      c.simulator = std::make_shared<const Simulator>(std::move(sc));
+    } catch (const ConfigError& e) {
+      throw ConfigError(job_path, "", "scenario case \"" + c.label + "\": " + e.what());
+    }
+    set.cases.push_back(std::move(c));
+    size_t a = 0;
+    for (; a < spec.axes.size(); ++a) {
+      if (++index[a] < spec.axes[a].patches.size()) break;
+      index[a] = 0;
+    }
+    if (a == spec.axes.size()) break;
+  }
+  return set;
+}
+
+}  // namespace bstune

@@ -1,0 +1,124 @@
+#include "bstune/sim/scenario.h"
+
+#include <algorithm>
+#include <cmath>
+#include <string>
+
+namespace bstune {
+
+bool Scenario::HasNoise() const {
+  if (measurement) return measurement->HasNoise();
+  return std::any_of(sensors.noise_std.begin(), sensors.noise_std.end(),
+                     [](double s) { return s > 0.0; });
+}
+
+void Scenario::Validate() const {
+  if (!plant) throw ConfigError("", "plant", "missing");
+  if (!model) throw ConfigError("", "model", "missing");
+  const int n = model->n();
+  if (plant->num_outputs() != n) {
+    throw ConfigError("", "model",
+                      "the controller's model has n = " + std::to_string(n) +
+                          " but the plant outputs " + std::to_string(plant->num_outputs()) +
+                          " model coordinates");
+  }
+  if (static_cast<int>(w.size()) != plant->num_w()) {
+    throw ConfigError("", "w",
+                      "the plant reads " + std::to_string(plant->num_w()) +
+                          " exogenous signals (got " + std::to_string(w.size()) + ")");
+  }
+  if (measurement) {
+    if (measurement->num_x() != n) {
+      throw ConfigError("", "sensors",
+                        "measure " + std::to_string(measurement->num_x()) +
+                            " states but the model has n = " + std::to_string(n));
+    }
+    if (measurement->num_w() != model->num_w()) {
+      throw ConfigError("", "sensors",
+                        "measure " + std::to_string(measurement->num_w()) +
+                            " exogenous signals but the model reads " +
+                            std::to_string(model->num_w()));
+    }
+  } else if (plant->num_w() != model->num_w()) {
+    throw ConfigError("", "w",
+                      "the plant reads " + std::to_string(plant->num_w()) +
+                          " exogenous signals, the model " + std::to_string(model->num_w()));
+  }
+  if (!std::isfinite(controller_start_s) || controller_start_s < 0.0) {
+    throw ConfigError("", "controller.start_s", "must be finite and >= 0");
+  }
+  if (static_cast<int>(x0.size()) != plant->num_states()) {
+    throw ConfigError("", "initial_state",
+                      "needs " + std::to_string(plant->num_states()) + " entries (got " +
+                          std::to_string(x0.size()) + ")");
+  }
+  for (size_t i = 0; i < x0.size(); ++i) {
+    if (!std::isfinite(x0[i])) {
+      throw ConfigError("", "initial_state[" + std::to_string(i) + "]", "not finite");
+    }
+  }
+  const TimingConfig& tm = timing;
+  if (!std::isfinite(tm.duration_s) || tm.duration_s <= 0.0) {
+    throw ConfigError("", "timing.duration_s", "must be finite and > 0");
+  }
+  if (!std::isfinite(tm.controller_period_s) || tm.controller_period_s <= 0.0) {
+    throw ConfigError("", "timing.controller_period_s", "must be finite and > 0");
+  }
+  if (tm.controller_period_s > tm.duration_s) {
+    throw ConfigError("", "timing.controller_period_s", "longer than the duration");
+  }
+  if (tm.duration_s / tm.controller_period_s > 5e7) {
+    throw ConfigError("", "timing.duration_s", "more than 5e7 controller samples");
+  }
+  if (tm.plant_substeps < 1 || tm.plant_substeps > 10000) {
+    throw ConfigError("", "timing.plant_substeps", "must be in [1, 10000]");
+  }
+  if (!sensors.noise_std.empty() && static_cast<int>(sensors.noise_std.size()) != n) {
+    throw ConfigError("", "sensors.noise_std",
+                      "needs n = " + std::to_string(n) + " entries (got " +
+                          std::to_string(sensors.noise_std.size()) + ")");
+  }
+  for (size_t i = 0; i < sensors.noise_std.size(); ++i) {
+    if (!std::isfinite(sensors.noise_std[i]) || sensors.noise_std[i] < 0.0) {
+      throw ConfigError("", "sensors.noise_std[" + std::to_string(i) + "]",
+                        "must be finite and >= 0");
+    }
+  }
+  if (!std::isfinite(sensors.latency_s) || sensors.latency_s < 0.0 || sensors.latency_s > 10.0) {
+    throw ConfigError("", "sensors.latency_s", "must be in [0, 10] s");
+  }
+  if (!std::isfinite(sensors.period_s) || sensors.period_s < 0.0) {
+    throw ConfigError("", "sensors.period_s", "must be finite and >= 0");
+  }
+  if (std::isnan(actuator.u_min) || std::isnan(actuator.u_max) ||
+      !(actuator.u_min < actuator.u_max)) {
+    throw ConfigError("", "actuator", "need u_min < u_max");
+  }
+  if (!std::isfinite(actuator.lag_s) || actuator.lag_s < 0.0) {
+    throw ConfigError("", "actuator.lag_s", "must be finite and >= 0");
+  }
+  if (!(divergence.state_limit > 0.0)) {
+    throw ConfigError("", "divergence.state_limit", "must be > 0");
+  }
+  if (tm.mode == SimulationMode::kContinuous) {
+    if (measurement) throw ConfigError("", "sensors", "a sensor model needs the sampled mode");
+    if (!HasController() || controller_start_s > 0.0) {
+      throw ConfigError("", "controller", "continuous mode needs the controller active from t = 0");
+    }
+    if (HasNoise()) throw ConfigError("", "sensors.noise_std", "not available in continuous mode");
+    if (sensors.latency_s > 0.0) {
+      throw ConfigError("", "sensors.latency_s", "not available in continuous mode");
+    }
+    if (actuator.lag_s > 0.0)
+      throw ConfigError("", "actuator.lag_s", "not available in continuous mode");
+    const S2dSource& s2d = controller.gains.s2d;
+    if (IsBackstepping(controller.kind) && s2d.kind == S2dSourceKind::kDifference &&
+        !(s2d.tau > 0.0)) {
+      throw ConfigError(
+          "controller.gains.s2d.tau: the difference source needs tau > 0 in continuous mode "
+          "(it becomes the filtered derivative s/(tau s + 1))");
+    }
+  }
+}
+
+}  // namespace bstune

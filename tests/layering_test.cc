@@ -1,0 +1,137 @@
+// The layers import only downward (README "Layout", docs/architecture.md):
+//   base (common.h, format.h, version.h) → model → control → sim → vehicle → {identify, tune}
+//   → io → app → cli,
+// identify and tune never see each other, a folder's private headers are its own, and the
+// simulator knows controllers only through the family-neutral interface. This test reads every
+// #include of include/ and src/, so that an upward edge (and with it any cycle) fails CI.
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <fstream>
+#include <functional>
+#include <map>
+#include <set>
+#include <sstream>
+#include <string>
+#include <vector>
+
+namespace {
+
+namespace fs = std::filesystem;
+
+const std::map<std::string, int>& Ranks() {
+  static const std::map<std::string, int> ranks = {
+      {"base", 0},     {"model", 1}, {"control", 2}, {"sim", 3}, {"vehicle", 4},
+      {"identify", 5}, {"tune", 5},  {"io", 6},      {"app", 7}, {"cli", 8}};
+  return ranks;
+}
+
+// The layer of a file of the source tree: its folder under include/bstune/ or src/ ("base" for
+// the files directly in them).
+std::string LayerOf(const fs::path& relative) {
+  std::vector<std::string> parts;
+  for (const auto& p : relative) parts.push_back(p.string());
+  // include/bstune/LAYER/x.h, include/bstune/x.h, src/LAYER/x.cc, src/x.cc
+  const size_t first = parts[0] == "include" ? 2 : 1;
+  return parts.size() > first + 1 ? parts[first] : "base";
+}
+
+// The layer an #include "…" names from a file in `from_layer`: bstune/LAYER/… or bstune/x.h
+// (base); a bare "x.h" is a private header of the same folder. Empty when it leaves the folder
+// by a relative path ("../io/…"), which is never allowed.
+std::string TargetOf(const std::string& include, const std::string& from_layer) {
+  if (include.rfind("bstune/", 0) == 0) {
+    const std::string rest = include.substr(7);
+    const size_t slash = rest.find('/');
+    return slash == std::string::npos ? "base" : rest.substr(0, slash);
+  }
+  if (include.find('/') == std::string::npos) return from_layer;
+  return "";
+}
+
+struct Edge {
+  std::string file, include, from, to;
+};
+
+std::vector<Edge> Edges() {
+  const fs::path root = BSTUNE_SOURCE_DIR;
+  std::vector<Edge> edges;
+  for (const char* top : {"include", "src"}) {
+    for (const auto& entry : fs::recursive_directory_iterator(root / top)) {
+      if (!entry.is_regular_file()) continue;
+      const std::string ext = entry.path().extension().string();
+      if (ext != ".h" && ext != ".cc") continue;
+      const fs::path relative = fs::relative(entry.path(), root);
+      const std::string from = LayerOf(relative);
+      std::ifstream in(entry.path());
+      for (std::string line; std::getline(in, line);) {
+        if (line.rfind("#include \"", 0) != 0) continue;
+        const size_t end = line.find('"', 10);
+        const std::string include = line.substr(10, end - 10);
+        edges.push_back({relative.string(), include, from, TargetOf(include, from)});
+      }
+    }
+  }
+  return edges;
+}
+
+TEST(Layering, EveryFileIsInALayer) {
+  const auto edges = Edges();
+  ASSERT_GT(edges.size(), 100u);
+  for (const Edge& e : edges) {
+    EXPECT_TRUE(Ranks().count(e.from)) << e.file << " is in no layer (" << e.from << ")";
+  }
+}
+
+TEST(Layering, IncludesGoOnlyDownward) {
+  for (const Edge& e : Edges()) {
+    if (!Ranks().count(e.from)) continue;
+    ASSERT_FALSE(e.to.empty()) << e.file << " includes \"" << e.include
+                               << "\" by a relative path out of its folder";
+    ASSERT_TRUE(Ranks().count(e.to)) << e.file << " includes \"" << e.include << "\"";
+    const int from = Ranks().at(e.from), to = Ranks().at(e.to);
+    EXPECT_LE(to, from) << e.file << " (" << e.from << ") includes \"" << e.include << "\" ("
+                        << e.to << "), a layer above it";
+    if (to == from) {
+      EXPECT_EQ(e.to, e.from) << e.file << " (" << e.from << ") includes \"" << e.include
+                              << "\": identify and tune never see each other";
+    }
+  }
+}
+
+// Folder-level graph without self-loops: acyclic (checked by a topological sort, so that a
+// future rank table that allowed a cycle would still fail).
+TEST(Layering, TheFolderGraphHasNoCycle) {
+  std::map<std::string, std::set<std::string>> out;
+  for (const Edge& e : Edges()) {
+    if (!e.to.empty() && e.to != e.from) out[e.from].insert(e.to);
+  }
+  std::map<std::string, int> state;  // 0 new, 1 on the stack, 2 done
+  std::function<bool(const std::string&)> visit = [&](const std::string& v) {
+    if (state[v] == 1) return false;
+    if (state[v] == 2) return true;
+    state[v] = 1;
+    for (const std::string& w : out[v]) {
+      if (!visit(w)) {
+        ADD_FAILURE() << "cycle through " << v << " -> " << w;
+        return false;
+      }
+    }
+    state[v] = 2;
+    return true;
+  };
+  for (const auto& [layer, rank] : Ranks()) EXPECT_TRUE(visit(layer)) << layer;
+}
+
+// The simulator (and the scenario it runs) knows a controller only by the neutral interface:
+// no header of a controller family (the proposed controller, its differentiator, the baselines).
+TEST(Layering, TheSimulatorIncludesNoControllerFamily) {
+  const std::set<std::string> neutral = {
+      "bstune/control/control_law.h", "bstune/control/controller_spec.h", "bstune/control/gains.h"};
+  for (const Edge& e : Edges()) {
+    if (e.from != "sim" || e.to != "control") continue;
+    EXPECT_TRUE(neutral.count(e.include)) << e.file << " includes \"" << e.include << "\"";
+  }
+}
+
+}  // namespace
