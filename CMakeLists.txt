@@ -74,6 +74,15 @@ target_compile_options(bstune PRIVATE ${BSTUNE_WARNINGS})
 target_link_libraries(bstune PUBLIC bstune_control Threads::Threads
                              PRIVATE Ceres::ceres nlohmann_json::nlohmann_json NLopt::nlopt)
 
+# The multiple-shooting residuals differentiate eq. (83) on a 17-wide Jet. GCC caps inlining by
+# the growth of the translation unit, and in this (small) file the cap leaves Eigen's kernels of
+# the Jet arithmetic out of line: identification then takes 35 % longer (BM_IdentifyFree, 60 000
+# samples: 4.8 s against 3.6 s; callgrind: 4.9 against 3.1 G instructions).
+if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
+  set_source_files_properties(src/identify/shooting.cc PROPERTIES
+                              COMPILE_OPTIONS "--param=inline-unit-growth=200")
+endif()
+
 file(GLOB BSTUNE_CLI_SOURCES CONFIGURE_DEPENDS src/cli/*.cc)
 add_executable(bstune_cli ${BSTUNE_CLI_SOURCES})
 set_target_properties(bstune_cli PROPERTIES OUTPUT_NAME bstune)

@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Builds bstune and runs the whole test suite:
 #   1. Release build (library, CLI, tests, benchmarks) and every ctest test;
-#   2. an AddressSanitizer + UndefinedBehaviorSanitizer build and the unit tests under it.
+#   2. an AddressSanitizer + UndefinedBehaviorSanitizer build and the unit and statistical tests
+#      (ctest labels fast, statistical) under it.
 # Options: --no-sanitize (skip 2), --sanitize-only (skip 1). Env: JOBS (default: nproc).
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -30,5 +31,5 @@ if ((sanitize)); then
     -DBSTUNE_SANITIZE=ON -DBSTUNE_BUILD_BENCHMARKS=OFF
   cmake --build build-asan -j "$jobs"
   ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1 \
-    ctest --test-dir build-asan --output-on-failure -j "$jobs" -L unit
+    ctest --test-dir build-asan --output-on-failure -j "$jobs" -L 'fast|statistical'
 fi

@@ -25,32 +25,43 @@ set(BSTUNE_UNIT_TESTS
   bench_test
   layering_test
 )
+# Labels (one per test; ctest -L takes a regex):
+#   fast         the unit tests, the edit loop (well under a minute on 2 cores: ctest -L fast)
+#   statistical  Monte Carlo checks of the stated uncertainty on the linear model
+#   coverage     the Monte Carlo coverage on the truth vehicle (Release only)
+#   integration  the command line, the pipeline and the install
+# The sanitizer build runs -L 'fast|statistical'.
+set(BSTUNE_STATISTICAL_TESTS "IdentifyStatistics.*")
 foreach(name IN LISTS BSTUNE_UNIT_TESTS)
   add_executable(${name} ${name}.cc)
   target_link_libraries(${name} PRIVATE bstune_test_support GTest::gtest_main)
   target_compile_options(${name} PRIVATE ${BSTUNE_WARNINGS})
-  gtest_discover_tests(${name} PROPERTIES LABELS unit DISCOVERY_TIMEOUT 60)
+  gtest_discover_tests(${name} TEST_FILTER "-${BSTUNE_STATISTICAL_TESTS}"
+                       PROPERTIES LABELS fast DISCOVERY_TIMEOUT 60)
 endforeach()
+gtest_discover_tests(identify_test TEST_FILTER "${BSTUNE_STATISTICAL_TESTS}"
+                     PROPERTIES LABELS statistical DISCOVERY_TIMEOUT 60)
 
 # Monte Carlo coverage of the stated uncertainty on the truth vehicle: Release only (label
-# `coverage`, not `unit`), the sanitizer run covers the same code through identify_test.
+# `coverage`), the sanitizer run covers the same code through identify_test.
 add_executable(identify_coverage_test identify_coverage_test.cc)
 target_link_libraries(identify_coverage_test PRIVATE bstune_test_support GTest::gtest_main)
 target_compile_options(identify_coverage_test PRIVATE ${BSTUNE_WARNINGS})
-gtest_discover_tests(identify_coverage_test PROPERTIES LABELS coverage DISCOVERY_TIMEOUT 60)
+gtest_discover_tests(identify_coverage_test PROPERTIES LABELS coverage
+                     DISCOVERY_TIMEOUT 60)
 
 # The counting allocator replaces the global operator new of its own binary only.
 add_executable(allocation_test allocation_test.cc)
 target_link_libraries(allocation_test PRIVATE bstune_test_support GTest::gtest_main)
 target_compile_options(allocation_test PRIVATE ${BSTUNE_WARNINGS})
-gtest_discover_tests(allocation_test PROPERTIES LABELS unit DISCOVERY_TIMEOUT 60)
+gtest_discover_tests(allocation_test PROPERTIES LABELS fast DISCOVERY_TIMEOUT 60)
 
 # End-to-end tests of the command line and the repository's own set-up files.
 add_executable(cli_test cli_test.cc)
 target_link_libraries(cli_test PRIVATE bstune_test_support GTest::gtest_main)
 target_compile_options(cli_test PRIVATE ${BSTUNE_WARNINGS})
 add_dependencies(cli_test bstune_cli)
-gtest_discover_tests(cli_test PROPERTIES LABELS cli DISCOVERY_TIMEOUT 60)
+gtest_discover_tests(cli_test PROPERTIES LABELS integration DISCOVERY_TIMEOUT 60)
 
 # find_package(bstune) from an install: install into a scratch prefix, build a consumer of
 # bstune::bstune and one of bstune::control alone (its link line checked), run them.
@@ -62,4 +73,5 @@ add_test(NAME Install.FindPackageFromAnInstall
     -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/install_check
     -DGENERATOR=${CMAKE_GENERATOR}
     -P ${CMAKE_CURRENT_SOURCE_DIR}/install_check.cmake)
-set_tests_properties(Install.FindPackageFromAnInstall PROPERTIES LABELS install TIMEOUT 600)
+set_tests_properties(Install.FindPackageFromAnInstall PROPERTIES LABELS integration
+                     TIMEOUT 600)

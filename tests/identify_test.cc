@@ -275,7 +275,7 @@ TEST(Identify, WhiteCovarianceMatchesCeresCovariance) {
 // cluster-robust std still describes the error. Over 20 logs (30 s, 100 Hz) and 11 coefficients
 // the mean squared z-score (error over stated std; 1 is ideal) is 1.8 for the robust std and 19
 // for the white one.
-TEST(Identify, RobustStdCoversColouredNoise) {
+TEST(IdentifyStatistics, RobustStdCoversColouredNoise) {
   const auto truth = LateralErrorCoefficients(Sedan(), 80 / 3.6).Values();
   MeanSquaredZ robust, white;
   for (uint64_t seed = 11; seed <= 30; ++seed) {
@@ -299,7 +299,7 @@ TEST(Identify, RobustStdCoversColouredNoise) {
 // the solves repeated with a second realisation of that noise widen the stated std to cover it.
 // Over 6 logs of the linear model (20 s, 100 Hz) the mean squared z-score is 0.7 with the
 // (16) replicates and 3.4 without them. The δ noise level is estimated to 10 %.
-TEST(Identify, InputNoiseReplicatesCoverSteeringSensorNoise) {
+TEST(IdentifyStatistics, InputNoiseReplicatesCoverSteeringSensorNoise) {
   const auto truth = LateralErrorCoefficients(Sedan(), 80 / 3.6).Values();
   MeanSquaredZ with_replicates, without_replicates;
   for (uint64_t seed = 41; seed <= 46; ++seed) {

@@ -3,6 +3,7 @@
 #include <cmath>
 #include <cstdio>
 
+#include "bstune/format.h"
 #include "bstune/io/scenario_io.h"
 #include "bstune/io/trace_io.h"
 #include "bstune/vehicle/truth_plant.h"
@@ -38,10 +39,9 @@ std::string ManeuverLogCsv(const Maneuver& m, const Trace& trace) {
   out += "# bstune " + std::string(kVersion) + " log\n";
   out += "# maneuver: " + sc.name + "\n";
   out += "# vehicle: " + m.vehicle_name + "\n";
-  char line[256];
-  std::snprintf(line, sizeof line, "# speed_kmh: %.6g\n# seed: %llu\n# log_rate_hz: %.6g\n",
-                m.speed_kmh, static_cast<unsigned long long>(sc.sensors.seed), m.log_rate_hz);
-  out += line;
+  out += "# speed_kmh: " + FormatNumber(m.speed_kmh, "%.6g") +
+         "\n# seed: " + std::to_string(sc.sensors.seed) +
+         "\n# log_rate_hz: " + FormatNumber(m.log_rate_hz, "%.6g") + "\n";
   out += "# e1..e4 are what the controller measures (camera + inertial sensors, see README);\n";
   out += "# e*_true are the truth plant's lane coordinates.\n";
   struct Col {
@@ -86,14 +86,9 @@ std::string ManeuverLogCsv(const Maneuver& m, const Trace& trace) {
     if (skip) continue;
     for (size_t i = 0; i < index.size(); ++i) {
       if (i) out += ',';
-      const int len = std::snprintf(line, sizeof line, "%.10g", trace(k, index[i]));
-      out.append(line, static_cast<size_t>(len));
+      out += CsvNumber(trace(k, index[i]));
     }
-    if (has_bank) {
-      const int len =
-          std::snprintf(line, sizeof line, ",%.10g", vehicle->road().bank.Value(trace(k, 0)));
-      out.append(line, static_cast<size_t>(len));
-    }
+    if (has_bank) out += "," + CsvNumber(vehicle->road().bank.Value(trace(k, 0)));
     out += '\n';
   }
   return out;

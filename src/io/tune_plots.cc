@@ -73,14 +73,24 @@ std::vector<std::string> PlotBeforeAfter(const std::filesystem::path& dir, const
      << "set multiplot layout 3,1 title " << GnuplotQuote(title + " — before and after tuning")
      << " noenhanced\n";
   const char* ylabels[] = {"e_1", "u", "z_2"};
+  const char* columns[] = {"e1", "u", "z2"};
   for (int panel = 0; panel < 3; ++panel) {
     if (panel == 2) gp << "set xlabel 'time [s]'\n";
     gp << "set ylabel '" << ylabels[panel] << "'\nplot ";
+    // A signal a controller does not have (a baseline's z₂) is left out of its panel.
+    bool any = false;
     for (size_t i = 0; i < names.size(); ++i) {
-      gp << (i ? ", " : "") << GnuplotQuote(csv) << " every ::1 using 1:" << 2 + 3 * i + panel
+      const Trace& t = shown[i].second;
+      const int c = t.Column(columns[panel]);
+      bool finite = false;
+      for (int k = 0; k < rows && !finite; ++k) finite = std::isfinite(t(k, c));
+      if (!finite) continue;
+      gp << (any ? ", " : "") << GnuplotQuote(csv) << " every ::1 using 1:" << 2 + 3 * i + panel
          << " with lines lw " << (i + 1 == names.size() ? 2 : 1) << " title "
          << GnuplotQuote(names[i]) << " noenhanced";
+      any = true;
     }
+    if (!any) gp << "0 title 'none of these controllers has this signal' lc rgb '#bbbbbb'";
     gp << "\n";
   }
   gp << "unset multiplot\n";

@@ -1,10 +1,11 @@
 #include "bstune/model/polynomial.h"
 
+#include "bstune/format.h"
+
 #include <Eigen/Eigenvalues>
 #include <algorithm>
 #include <cmath>
 #include <limits>
-#include <sstream>
 
 namespace bstune {
 
@@ -52,15 +53,14 @@ HurwitzResult TestHurwitz(std::span<const double> c) {
 }
 
 std::string PolynomialToString(std::span<const double> c) {
-  std::ostringstream out;
-  out.precision(6);
+  std::string out;
   for (size_t i = 0; i < c.size(); ++i) {
-    if (i > 0) out << " + ";
-    out << c[i];
-    if (i == 1) out << " s";
-    if (i > 1) out << " s^" << i;
+    if (i > 0) out += " + ";
+    out += FormatNumber(c[i], "%.6g");
+    if (i == 1) out += " s";
+    if (i > 1) out += " s^" + std::to_string(i);
   }
-  return out.str();
+  return out;
 }
 
 }  // namespace bstune

@@ -6,8 +6,8 @@
 #include <chrono>
 #include <cmath>
 #include <exception>
-#include <sstream>
 
+#include "bstune/format.h"
 #include "bstune/tune/tune.h"
 
 namespace bstune {
@@ -259,15 +259,14 @@ std::string TuneSummary::TerminationText() const {
 }
 
 std::string TuneSummary::BriefReport() const {
-  std::ostringstream o;
-  o.precision(4);
-  o << "termination: " << TerminationText() << ", " << evaluations << " evaluations in "
-    << time_in_seconds << " s; cost " << start_cost.total << " (start) -> " << best_cost.total;
+  std::string o = "termination: " + TerminationText() + ", " + std::to_string(evaluations) +
+                  " evaluations in " + FormatNumber(time_in_seconds) + " s; cost " +
+                  FormatNumber(start_cost.total) + " (start) -> " + FormatNumber(best_cost.total);
   if (start_cost.total > 0.0 && std::isfinite(start_cost.total)) {
     const double change = 100.0 * (1.0 - best_cost.total / start_cost.total);
-    o << " (" << std::abs(change) << (change >= 0.0 ? " % lower)" : " % higher)");
+    o += " (" + FormatNumber(std::abs(change)) + (change >= 0.0 ? " % lower)" : " % higher)");
   }
-  return o.str();
+  return o;
 }
 
 void Tune(const TuneOptions& options, const std::vector<TuneVariable>& variables,
