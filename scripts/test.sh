@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
 # Builds bstune and runs the whole test suite:
 #   1. Release build (library, CLI, tests, benchmarks) and every ctest test;
-#   2. an AddressSanitizer + UndefinedBehaviorSanitizer build and the unit and statistical tests
-#      (ctest labels fast, statistical) under it.
+#   2. an AddressSanitizer + UndefinedBehaviorSanitizer build of the unit and statistical tests
+#      (ctest labels fast, statistical; CMake target sanitizer_tests), run under it.
 # Options: --no-sanitize (skip 2), --sanitize-only (skip 1). Env: JOBS (default: nproc).
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -27,9 +27,12 @@ if ((release)); then
   ctest --test-dir build --output-on-failure -j "$jobs"
 fi
 if ((sanitize)); then
+  # -O1 and line tables only (-g1): the sanitizers' reports keep file:line, and the build takes
+  # less than half the time of -O2 -g. Only the tests the sanitizer run executes are built.
   cmake -S . -B build-asan $(generator_for build-asan) -DCMAKE_BUILD_TYPE=RelWithDebInfo \
+    -DCMAKE_CXX_FLAGS_RELWITHDEBINFO="-O1 -g1 -DNDEBUG" \
     -DBSTUNE_SANITIZE=ON -DBSTUNE_BUILD_BENCHMARKS=OFF
-  cmake --build build-asan -j "$jobs"
+  cmake --build build-asan -j "$jobs" --target sanitizer_tests
   ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1 \
     ctest --test-dir build-asan --output-on-failure -j "$jobs" -L 'fast|statistical'
 fi

@@ -56,6 +56,10 @@ target_link_libraries(allocation_test PRIVATE bstune_test_support GTest::gtest_m
 target_compile_options(allocation_test PRIVATE ${BSTUNE_WARNINGS})
 gtest_discover_tests(allocation_test PROPERTIES LABELS fast DISCOVERY_TIMEOUT 60)
 
+# What the sanitizer run (scripts/test.sh, ctest -L 'fast|statistical') executes, so that its
+# build skips the command line and the end-to-end tests.
+add_custom_target(sanitizer_tests DEPENDS ${BSTUNE_UNIT_TESTS} allocation_test)
+
 # End-to-end tests of the command line and the repository's own set-up files.
 add_executable(cli_test cli_test.cc)
 target_link_libraries(cli_test PRIVATE bstune_test_support GTest::gtest_main)
