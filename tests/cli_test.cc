@@ -462,6 +462,90 @@ TEST(Cli, TuneChecksItsOutputsBeforeTheFirstEvaluation) {
   EXPECT_NE(log.find("/proc"), std::string::npos) << log;
 }
 
+// Options out of their bounds are refused before any work, with exit code 2, the same way in
+// every command (threads 0 … 1024, evaluations >= 0, replicates 0 … 1000).
+TEST(Cli, OptionsOutOfBoundsExitWith2BeforeAnyWork) {
+  const fs::path dir = TempDir("options");
+  const fs::path job = WriteSmallJob(dir, 100000, 0);
+  const std::string tune = Cli() + " tune " + job.string() + " --out " + (dir / "g.json").string();
+  const std::string identify =
+      Cli() + " identify " + Source("data/ident_80kph.csv") + " --out " + (dir / "m.json").string();
+  const std::string bench = Cli() + " bench " + Source("tuning/bench_lane_keeping.json") +
+                            " --out " + (dir / "bench").string();
+  for (const std::string& cmd :
+       {identify + " --threads -1", identify + " --threads 1025",
+        identify + " --input-noise-replicates 100000", identify + " --segment-s 0",
+        tune + " --threads 1000000", tune + " --max-evals -5", tune + " --max-time -1",
+        bench + " --threads -2"}) {
+    std::string log;
+    const auto t0 = std::chrono::steady_clock::now();
+    EXPECT_EQ(RunCommand(cmd, &log), 2) << cmd << "\n" << log;
+    EXPECT_LT(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(), 30.0);
+    EXPECT_NE(log.find("--"), std::string::npos) << log;  // names the option
+  }
+  EXPECT_FALSE(fs::exists(dir / "g.json"));
+  EXPECT_FALSE(fs::exists(dir / "m.json"));
+  EXPECT_FALSE(fs::exists(dir / "bench"));
+}
+
+// A log with six rows at standstill: eq. (83) divides by v_x. The error names the line and the
+// column, and no MODEL.json is written (before, the solver failed at its first iteration and the
+// initial guess was written as a confident model).
+TEST(Cli, IdentifyRefusesRowsAtStandstillAndWritesNoModel) {
+  const fs::path dir = TempDir("identify_stop");
+  std::istringstream in(ReadFile(Source("data/ident_80kph.csv")));
+  std::ofstream out(dir / "stop.csv");
+  std::string line;
+  int data_row = 0;  // the first data row is line 10 (8 comment lines and the header)
+  while (std::getline(in, line)) {
+    if (!line.empty() && line[0] != '#' && line[0] != 't' && ++data_row >= 500 && data_row < 506) {
+      const size_t a = line.find(','), b = line.find(',', a + 1);
+      line = line.substr(0, a + 1) + "0" + line.substr(b);
+    }
+    out << line << "\n";
+  }
+  out.close();
+  std::string log;
+  EXPECT_EQ(
+      RunCommand(Cli() + " identify " + (dir / "stop.csv").string() +
+                     " --mode grey-box --vehicle " + Source("tuning/vehicles/c_class_sedan.json") +
+                     " --out " + (dir / "m.json").string(),
+                 &log),
+      2)
+      << log;
+  EXPECT_NE(log.find("stop.csv:509: column 'vx': 0 is outside [1, 100] (6 of"), std::string::npos)
+      << log;
+  EXPECT_FALSE(fs::exists(dir / "m.json"));
+}
+
+// A wall-clock budget is available, but a run it stopped says so: "termination": "time" and
+// "reproducible": false in GAINS.json (shipped jobs budget evaluations only).
+TEST(Cli, TuneStoppedByItsTimeBudgetIsMarkedNotReproducible) {
+  const fs::path dir = TempDir("tune_time");
+  const fs::path job = WriteSmallJob(dir, 100000, 0);
+  std::string log;
+  ASSERT_EQ(RunCommand(Cli() + " tune " + job.string() + " --out " + (dir / "g.json").string() +
+                           " --max-time 0.5 --no-plots -q",
+                       &log),
+            0)
+      << log;
+  const auto g = nlohmann::json::parse(ReadFile(dir / "g.json"));
+  EXPECT_EQ(g["termination"], "time");
+  EXPECT_FALSE(g["reproducible"].get<bool>());
+  EXPECT_EQ(g["algorithm"]["max_time_s"], 0.5);
+  EXPECT_LT(g["evaluations"].get<int>(), 100001);
+  // An evaluation budget alone is reproducible.
+  ASSERT_EQ(RunCommand(Cli() + " tune " + job.string() + " --out " + (dir / "h.json").string() +
+                           " --max-evals 5 --no-plots -q",
+                       &log),
+            0)
+      << log;
+  const auto h = nlohmann::json::parse(ReadFile(dir / "h.json"));
+  EXPECT_EQ(h["termination"], "budget");
+  EXPECT_TRUE(h["reproducible"].get<bool>());
+  EXPECT_EQ(h["evaluations"], 6);  // the start and 5
+}
+
 TEST(Cli, HelpDescribesSimulate) {
   std::string log;
   EXPECT_EQ(RunCommand(Cli() + " --help", &log), 0);

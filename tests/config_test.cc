@@ -1,6 +1,8 @@
 // Invalid configs give errors that name the file and the field.
 #include <gtest/gtest.h>
 
+#include <algorithm>
+
 #include "test_support.h"
 
 namespace bstune {
@@ -116,6 +118,21 @@ TEST(ConfigErrors, NameTheFileAndTheField) {
        "controller.gains.s2d.tau"},
       {"missing controller", [](json& j) { j.erase("controller"); },
        "bad.json: controller: missing"},
+      {"sensor period beyond the run",
+       [](json& j) {
+         j["sensors"] = {{"period_s", 1e9}};
+       },
+       "bad.json: sensors.period_s: must be in [0, timing.duration_s]"},
+      {"metrics window inverted",
+       [](json& j) {
+         j["metrics"] = {{"window_start_s", 5}, {"window_end_s", 2}};
+       },
+       "bad.json: metrics.window_end_s: must be after window_start_s"},
+      {"metrics window past the end",
+       [](json& j) {
+         j["metrics"] = {{"window_start_s", 50}};
+       },
+       "bad.json: metrics.window_start_s: must be in [0, timing.duration_s)"},
   };
   for (const Case& c : cases) {
     json j = ShippedJson("paper_example.json");
@@ -131,6 +148,48 @@ TEST(ConfigErrors, SyntaxErrorNamesLineAndColumn) {
   const std::string error = ErrorOf(text);
   EXPECT_EQ(error.rfind("bad.json:3:", 0), 0u) << error;
   EXPECT_NE(error.find("invalid JSON"), std::string::npos) << error;
+}
+
+TEST(ConfigErrors, NumbersBeyondADoubleNameLineAndField) {
+  json j = ShippedJson("paper_example.json");
+  std::string text = j.dump(2);
+  const std::string key = "\"k_s1\": ";
+  const size_t at = text.find(key);
+  ASSERT_NE(at, std::string::npos);
+  const size_t end = text.find_first_of(",\n}", at + key.size());
+  text.replace(at + key.size(), end - at - key.size(), "1e400");
+  const size_t line = 1 + std::count(text.begin(), text.begin() + at, '\n');
+  const std::string error = ErrorOf(text);
+  EXPECT_EQ(error.rfind("bad.json:" + std::to_string(line) + ":", 0), 0u) << error;
+  EXPECT_NE(error.find("controller.gains.k_s1: 1e400 is beyond the range of a double"),
+            std::string::npos)
+      << error;
+  // As an integer of 400 digits, in an array.
+  json k = ShippedJson("paper_example.json");
+  k["initial_state"] = {0, 0, 12345, 0};
+  std::string arr = k.dump();
+  arr.replace(arr.find("12345"), 5, std::string(400, '9'));
+  EXPECT_NE(ErrorOf(arr).find("initial_state[2]: 9999"), std::string::npos) << ErrorOf(arr);
+}
+
+TEST(ConfigErrors, NestingDepthIsBounded) {
+  const std::string deep =
+      "{\"name\": " + std::string(100000, '[') + std::string(100000, ']') + "}";
+  const std::string error = ErrorOf(deep);
+  EXPECT_NE(error.find("nested deeper than 64 levels"), std::string::npos) << error;
+  EXPECT_EQ(error.rfind("bad.json:1:", 0), 0u) << error;
+}
+
+TEST(ConfigErrors, AnEndlessStreamIsReadOnlyToItsLimit) {
+  // /dev/zero never ends: the read stops at the JSON limit (64 MiB) with a clear error.
+  try {
+    LoadScenario("/dev/zero");
+    FAIL();
+  } catch (const ConfigError& e) {
+    EXPECT_NE(std::string(e.what()).find("/dev/zero: longer than the limit of 64 MiB"),
+              std::string::npos)
+        << e.what();
+  }
 }
 
 TEST(ConfigErrors, MissingFileIsNamed) {

@@ -8,6 +8,7 @@
 #include <cmath>
 #include <cstdio>
 
+#include "bstune/sim/parallel.h"
 #include "bstune/sim/rng.h"
 
 #include "bstune/io/trace_io.h"
@@ -383,6 +384,106 @@ TEST(Identify, OptionsAreValidated) {
   EXPECT_FALSE(o.IsValid(&error));
   EXPECT_NE(error.find("--vehicle"), std::string::npos);
   EXPECT_THROW(RunIdentification({}, {}, IdentifyOptions{}), ConfigError);
+  // Ceres never sees an invalid thread count; the replicates are bounded.
+  for (int threads : {-1, kMaxThreads + 1}) {
+    IdentifyOptions t;
+    t.num_threads = threads;
+    EXPECT_FALSE(t.IsValid(&error)) << threads;
+    EXPECT_NE(error.find("--threads"), std::string::npos);
+  }
+  IdentifyOptions r;
+  r.input_noise_replicates = 100000;
+  EXPECT_FALSE(r.IsValid(&error));
+  EXPECT_NE(error.find("--input-noise-replicates: must be in [0, 1000]"), std::string::npos);
+  IdentifyOptions seg;
+  seg.segment_s = 1e300;
+  EXPECT_FALSE(seg.IsValid(&error));
+}
+
+// The message of the ConfigError that identifying `log` throws ("" if none).
+std::string LogError(const VehicleLog& log, const std::vector<VehicleLog>& more = {}) {
+  std::vector<VehicleLog> logs = {log};
+  logs.insert(logs.end(), more.begin(), more.end());
+  try {
+    RunIdentification(logs, {}, IdentifyOptions{});
+  } catch (const ConfigError& e) {
+    return e.what();
+  }
+  return "";
+}
+
+TEST(Identify, RefusesLogsItCannotUseNamingTheLineAndColumn) {
+  VehicleLog base = LinearModelLog(80, 5, 7);
+  base.line.resize(base.size());
+  for (size_t k = 0; k < base.size(); ++k) base.line[k] = k + 3;  // a header and a comment
+  {
+    // Rows at standstill: eq. (83) divides by v_x.
+    VehicleLog l = base;
+    for (size_t k = 100; k < 106; ++k) l.vx[k] = 0.0;
+    const std::string e = LogError(l);
+    EXPECT_NE(e.find("linear_80kph:103: column 'vx': 0 is outside [1, 100] (6 of 5001 rows)"),
+              std::string::npos)
+        << e;
+  }
+  {
+    VehicleLog l = base;  // all negative: a reversed sign convention
+    for (double& v : l.vx) v = -v;
+    EXPECT_NE(LogError(l).find("column 'vx'"), std::string::npos);
+  }
+  {
+    VehicleLog l = base;
+    l.delta[2000] = 1e300;
+    const std::string e = LogError(l);
+    EXPECT_NE(e.find("linear_80kph:2003: column 'delta': 1e+300 is outside [-1, 1]"),
+              std::string::npos)
+        << e;
+  }
+  {
+    VehicleLog l = base;  // time in ms (of a 100 Hz log)
+    for (double& t : l.t) t *= 1e4;
+    const std::string e = LogError(l);
+    EXPECT_NE(e.find("linear_80kph: column 't': median sample period 10 s: time must be in "
+                     "seconds (is it in ms?)"),
+              std::string::npos)
+        << e;
+  }
+  {
+    VehicleLog l = base;  // a 10 s gap
+    for (size_t k = 3000; k < l.size(); ++k) l.t[k] += 10.0;
+    const std::string e = LogError(l);
+    EXPECT_NE(e.find("linear_80kph:3003: column 't': a gap of 10"), std::string::npos) << e;
+  }
+  // The same log twice would shrink the std as if it were independent data.
+  VehicleLog twice = base;
+  twice.path = "copy.csv";
+  const std::string e = LogError(base, {twice});
+  EXPECT_NE(e.find("copy.csv: the same data as estimation log linear_80kph"), std::string::npos)
+      << e;
+}
+
+TEST(Identify, IrregularSamplingIsAWarning) {
+  VehicleLog l = LinearModelLog(80, 5, 7);
+  for (size_t k = 1; k + 1 < l.size(); k += 2) l.t[k] += 2e-5;  // 2 % jitter on every other
+  const Identification m = RunIdentification({l}, {}, IdentifyOptions{});
+  bool warned = false;
+  for (const std::string& w : m.summary.warnings) {
+    warned = warned || w.find("linear_80kph: irregular sampling") != std::string::npos;
+  }
+  EXPECT_TRUE(warned);
+}
+
+TEST(Identify, ASolveThatDidNotConvergeEstimatesNothing) {
+  const VehicleLog log = LinearModelLog(80, 5, 7);
+  IdentifyOptions o;
+  o.max_iterations = 1;
+  const Identification m = RunIdentification({log}, {}, o);
+  EXPECT_EQ(m.summary.termination, IdentifySummary::Termination::kNotConverged);
+  EXPECT_NE(m.summary.message.find("did not converge in 1 iterations"), std::string::npos)
+      << m.summary.message;
+  for (int i = 0; i < LateralCoefficients::kCount; ++i) {
+    EXPECT_FALSE(m.identifiable[i]);
+    EXPECT_TRUE(std::isnan(m.coefficients.Values()[i]));  // never the initial guess
+  }
 }
 
 }  // namespace

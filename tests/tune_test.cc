@@ -57,6 +57,15 @@ TuneSummary RunTune(const TuneJob& job, int threads, CostEvaluator** keep = null
   return s;
 }
 
+TEST(ParallelFor, ThreadCountsAreBoundedAndZeroMeansAllCores) {
+  EXPECT_GE(ResolveThreads(0), 1);
+  EXPECT_EQ(ResolveThreads(7), 7);
+  EXPECT_EQ(ResolveThreads(kMaxThreads), kMaxThreads);
+  EXPECT_THROW(ResolveThreads(-1), ConfigError);
+  EXPECT_THROW(ResolveThreads(kMaxThreads + 1), ConfigError);
+  EXPECT_THROW(ParallelFor(1000000), ConfigError);  // before a single thread is started
+}
+
 TEST(ParallelFor, RunsEveryTaskExactlyOnceOnAnyThreadCount) {
   for (int threads : {1, 2, 3, 5}) {
     ParallelFor pool(threads);
@@ -347,6 +356,18 @@ TEST(Job, ErrorsNameTheFileAndTheField) {
   j = SmallJob();
   j["colour"] = 1;
   EXPECT_NE(message(j).find("colour"), std::string::npos) << message(j);
+  // A variable named twice would silently override the first.
+  j = SmallJob();
+  j["variables"].push_back(j["variables"][0]);
+  const size_t last = j["variables"].size() - 1;
+  const std::string name = j["variables"][0]["name"];
+  EXPECT_NE(message(j).find("variables[" + std::to_string(last) + "].name: '" + name +
+                            "' is already variables[0]"),
+            std::string::npos)
+      << message(j);
+  j = SmallJob();
+  j["algorithm"]["global_evaluations"] = 2000000;
+  EXPECT_NE(message(j).find("at most 1000000"), std::string::npos) << message(j);
 }
 
 TEST(Job, AxesMakeTheCartesianProductAndSeedsPerCaseDiffer) {

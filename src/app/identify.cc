@@ -1,5 +1,7 @@
 #include "bstune/app/identify.h"
 
+#include <stdexcept>
+
 #include "bstune/io/atomic_file.h"
 #include "bstune/io/log_io.h"
 #include "bstune/io/model_io.h"
@@ -31,6 +33,13 @@ IdentifyRunSummary RunIdentify(const IdentifyRunOptions& o) {
 
   IdentifyRunSummary s;
   Identify(o.identify, logs, validation, &s.model, &s.summary);
+  using T = IdentifySummary::Termination;
+  if (s.summary.termination == T::kFailed || s.summary.termination == T::kNotConverged) {
+    std::string names;
+    for (const std::string& p : o.logs) names += (names.empty() ? "" : ", ") + p;
+    throw std::runtime_error(names + ": identification " + ToString(s.summary.termination) + " (" +
+                             s.summary.message + "); no model written");
+  }
   WriteFileAtomic(out, ModelToJson(s.model, s.summary, o.identify));
   s.files.push_back(out.string());
   if (o.plots) {

@@ -157,6 +157,11 @@ PipelineSummary RunPipeline(const std::filesystem::path& dir, const PipelineOpti
   }
   for (const auto& [name, tuned] : tuned_runs) {
     report << "\n" << name << ": " << tuned.summary.BriefReport() << ".\n";
+    if (!tuned.summary.reproducible()) {
+      report << "\n**Not reproducible:** a wall-clock budget or Ctrl-C stopped " << name
+             << " (termination: " << tuned.summary.TerminationText()
+             << "); how far it got depends on the machine's speed and load.\n";
+    }
     for (const std::string& f : tuned.files) {
       const std::string file = fs::path(f).filename().string();
       if (file.size() > 4 && file.substr(file.size() - 4) == ".png") {

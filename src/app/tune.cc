@@ -1,5 +1,6 @@
 // `bstune tune` as a library call: the job's whole run and its outputs.
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <exception>
 
@@ -67,6 +68,13 @@ TuneRunSummary RunTuneJob(const TuneJob& job, const std::filesystem::path& gains
   TuneOptions options = job.algorithm;
   if (run.seed != 0) options.seed = run.seed;
   if (run.max_time_s >= 0.0) options.max_time_s = run.max_time_s;
+  if (run.max_evaluations < -1) {
+    throw ConfigError("", "--max-evals",
+                      "must be >= 0 (" + std::to_string(run.max_evaluations) + ")");
+  }
+  if (!(run.max_time_s >= 0.0) && run.max_time_s != -1.0) {
+    throw ConfigError("", "--max-time", "must be >= 0 s");
+  }
   if (run.max_evaluations >= 0) {
     const int total = std::max(1, options.global_evaluations + options.local_evaluations);
     const int g = static_cast<int>(std::llround(static_cast<double>(run.max_evaluations) *
@@ -76,6 +84,8 @@ TuneRunSummary RunTuneJob(const TuneJob& job, const std::filesystem::path& gains
   }
   options.stop = run.stop;
   options.progress = run.progress;
+  std::string error;
+  if (!options.IsValid(&error)) throw ConfigError(job.path, "algorithm", error);
 
   CostEvaluator evaluator(job.set, job.cost, run.threads);
   message("tuning " + job.name + ": " + std::to_string(job.set.cases.size()) + " case(s) x " +
@@ -95,10 +105,26 @@ TuneRunSummary RunTuneJob(const TuneJob& job, const std::filesystem::path& gains
   }
 
   // One tuning per ṡ₂d source (the start's first); the lowest cost wins.
+  const TuneOptions as_run = options;  // for GAINS.json
+  // A wall-clock budget holds for the whole run, over every source.
   TuneSummary& s = result.summary;
+  const auto t0 = std::chrono::steady_clock::now();
+  const double max_time_s = options.max_time_s;
   for (size_t i = 0; i < job.sources.size(); ++i) {
     const S2dSourceKind kind = job.sources[i];
-    if (i > 0 && ((run.stop && run.stop->load()) || s.termination == Termination::kError)) break;
+    if (i > 0 && ((run.stop && run.stop->load()) || s.termination == Termination::kError ||
+                  s.termination == Termination::kTime)) {
+      break;
+    }
+    if (max_time_s > 0.0) {
+      const double used =
+          std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+      if (i > 0 && used >= max_time_s) {
+        s.termination = Termination::kTime;
+        break;
+      }
+      options.max_time_s = std::max(1e-3, max_time_s - used);
+    }
     ControllerSpec start = job.start;
     start.gains.s2d.kind = kind;
     std::vector<TuneVariable> variables = job.variables;
@@ -247,6 +273,7 @@ TuneRunSummary RunTuneJob(const TuneJob& job, const std::filesystem::path& gains
   report.job = &job;
   report.summary = &s;
   report.evaluator = &evaluator;
+  report.algorithm = &as_run;
   report.threads = evaluator.threads();
   report.compare = result.compare;
   report.per_source = result.per_source;

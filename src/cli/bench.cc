@@ -20,7 +20,7 @@ class BenchCommand final : public Command {
         "writes\nDIR/metrics.csv (one row per controller and run), DIR/report.md and the plots.");
     c->add_option("bench", bench_, "BENCH.json")->required()->check(CLI::ExistingFile);
     c->add_option("--out", out_, "output directory")->required();
-    c->add_option("--threads", o_.threads, "threads (0 = all cores)");
+    AddThreadsOption(c, &o_.threads, "threads");
     c->add_option("--gains", gains_, "NAME=GAINS.json: replace the gains of the controller NAME");
     c->add_flag("--no-plots", no_plots_, "skip the PNG plots");
     c->add_flag("--quiet,-q", quiet_, "print nothing on success");

@@ -37,6 +37,9 @@ std::unique_ptr<Command> MakeTuneCommand();
 std::unique_ptr<Command> MakeBenchCommand();
 std::unique_ptr<Command> MakePipelineCommand();
 
+/// --threads: 0 (all cores) … kMaxThreads, the same bound in every command.
+CLI::Option* AddThreadsOption(CLI::App* command, int* threads, const std::string& what);
+
 /// A number for the console (4 significant digits; "—" when it does not exist).
 std::string Fmt(double v);
 /// A duration for progress lines: "42 s", "3.5 min".

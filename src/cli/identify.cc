@@ -31,9 +31,11 @@ class IdentifyCommand final : public Command {
         ->check(CLI::ExistingFile);
     c->add_flag("--no-offsets", no_offsets_, "no per-log constant offsets on the e2, e4 rows");
     c->add_flag("--huber", m_.huber, "Huber loss against outliers (3 sigma)");
-    c->add_option("--segment-s", m_.segment_s, "multiple-shooting segment length [s]");
+    c->add_option("--segment-s", m_.segment_s, "multiple-shooting segment length [s]")
+        ->check(CLI::PositiveNumber);
     c->add_option("--cluster-s", m_.cluster_s,
-                  "length of the residual clusters of the robust uncertainty [s]");
+                  "length of the residual clusters of the robust uncertainty [s]")
+        ->check(CLI::PositiveNumber);
     c->add_flag("--ceres-covariance", m_.ceres_covariance,
                 "std_white by ceres::Covariance (sparse QR) instead of the Schur complement");
     c->add_flag("--constant-coefficients", constant_coefficients_,
@@ -41,13 +43,14 @@ class IdentifyCommand final : public Command {
                 "to the logged speed");
     c->add_option("--input-noise-replicates", m_.input_noise_replicates,
                   "re-solve N times with a second realisation of the steering noise for the "
-                  "errors-in-variables share of the std (0 = off; default 16)")
-        ->check(CLI::NonNegativeNumber);
+                  "errors-in-variables share of the std (0 = off; default 16; at most " +
+                      std::to_string(kMaxInputNoiseReplicates) + ")")
+        ->check(CLI::Range(0, kMaxInputNoiseReplicates));
     c->add_option("--brake-lag", brake_lag_,
                   "first-order lag between the logged F_bs and the force: 'estimate' (with the "
                   "coefficients; from the vehicle's brakes.lag_s or 0.1 s), 'vehicle' (the "
                   "vehicle's, fixed) or seconds (fixed; 0 = none); default: estimate");
-    c->add_option("--threads", m_.num_threads, "threads for Ceres");
+    AddThreadsOption(c, &m_.num_threads, "threads for Ceres");
     c->add_flag("--no-plots", no_plots_, "skip the PNG plots");
     c->add_flag("--quiet,-q", quiet_, "print nothing on success");
     return c;

@@ -4,10 +4,18 @@
 
 #include "bstune/common.h"
 #include "bstune/format.h"
+#include "bstune/sim/parallel.h"
 #include "bstune/version.h"
 #include "cli.h"
 
 namespace bstune::cli {
+
+CLI::Option* AddThreadsOption(CLI::App* command, int* threads, const std::string& what) {
+  return command
+      ->add_option("--threads", *threads,
+                   what + " (0 = all cores, at most " + std::to_string(kMaxThreads) + ")")
+      ->check(CLI::Range(0, kMaxThreads));
+}
 
 std::string Fmt(double v) { return FormatNumber(v, "%.4g"); }
 
@@ -40,7 +48,9 @@ int main(int argc, char** argv) {
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
-    return app.exit(e);
+    // --help and --version exit 0; an invalid option is invalid input, as an invalid file is.
+    const int rc = app.exit(e);
+    return rc == 0 ? 0 : static_cast<int>(ExitCode::kInvalidInput);
   }
   ExitCode code = ExitCode::kSuccess;
   try {

@@ -22,7 +22,7 @@ class PipelineCommand final : public Command {
     c->add_option("--out", out_, "output directory")->required();
     c->add_option("--tuning", tuning_,
                   "the shipped tuning/ directory (default: ./tuning, else the installed one)");
-    c->add_option("--threads", o_.threads, "threads (0 = all cores)");
+    AddThreadsOption(c, &o_.threads, "threads");
     c->add_flag("--quick", o_.quick,
                 "a shortened configuration (small tuning budget, 2-case bench)");
     c->add_flag("--no-plots", no_plots_, "skip the PNG plots");

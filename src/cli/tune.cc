@@ -43,12 +43,15 @@ class TuneCommand final : public Command {
         "Ctrl-C stops cleanly and writes the best gains so far (exit code 130).");
     c->add_option("job", job_, "JOB.json")->required()->check(CLI::ExistingFile);
     c->add_option("--out", out_, "GAINS.json")->required();
-    c->add_option("--threads", o_.threads,
-                  "threads (0 = all cores); any count gives the same result");
+    AddThreadsOption(c, &o_.threads, "threads; any count gives the same result");
     c->add_option("--seed", o_.seed, "NLopt seed replacing the job's (> 0)");
     c->add_option("--max-evals", o_.max_evaluations,
-                  "cap on the evaluations (split between the phases as in the job)");
-    c->add_option("--max-time", o_.max_time_s, "wall-clock budget [s] replacing the job's");
+                  "cap on the evaluations (split between the phases as in the job)")
+        ->check(CLI::NonNegativeNumber);
+    c->add_option("--max-time", o_.max_time_s,
+                  "wall-clock budget [s] replacing the job's; a run it stops is marked "
+                  "'termination: time', not reproducible")
+        ->check(CLI::NonNegativeNumber);
     c->add_flag("--validate", o_.validate,
                 "also evaluate start, compare and tuned gains on the job's validation set");
     c->add_flag("--pareto", o_.pareto, "also sweep the job's Pareto front");

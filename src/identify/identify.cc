@@ -7,8 +7,10 @@
 #include <cmath>
 #include <limits>
 
+#include "bstune/sim/parallel.h"
 #include "covariance.h"
 #include "excitation.h"
+#include "log_checks.h"
 #include "shooting.h"
 
 namespace bstune {
@@ -33,18 +35,25 @@ void NothingEstimated(IdentifiedModel* model) {
 
 }  // namespace
 
-void Identify(const IdentifyOptions& opt, const std::vector<VehicleLog>& logs,
+void Identify(const IdentifyOptions& options, const std::vector<VehicleLog>& logs,
               const std::vector<VehicleLog>& validation, IdentifiedModel* model,
               IdentifySummary* summary) {
   const auto start = std::chrono::steady_clock::now();
   *model = IdentifiedModel{};
   *summary = IdentifySummary{};
   std::string error;
-  if (!opt.IsValid(&error)) throw ConfigError(error);
+  if (!options.IsValid(&error)) throw ConfigError(error);
+  IdentifyOptions opt = options;
+  opt.num_threads = ResolveThreads(options.num_threads);
   if (logs.empty()) throw ConfigError("", "identify", "no estimation logs");
-  for (const VehicleLog& l : logs) {
-    if (l.size() < 10) throw ConfigError(l.path, "", "fewer than 10 samples");
+  // 0. What the logs must satisfy.
+  for (const std::vector<VehicleLog>* set : {&logs, &validation}) {
+    for (const VehicleLog& l : *set) {
+      if (l.size() < 10) throw ConfigError(l.path, "", "fewer than 10 samples");
+      CheckLog(l, &summary->warnings);
+    }
   }
+  CheckDistinctLogs(logs, validation, &summary->warnings);
   const bool grey = opt.mode == IdentifyMode::kGreyBox;
   model->mode = opt.mode;
   model->inputs.brake_lag_s = opt.brake_lag_s;
@@ -107,12 +116,21 @@ void Identify(const IdentifyOptions& opt, const std::vector<VehicleLog>& logs,
   summary->final_cost = ceres_summary.final_cost;
   summary->residuals = num_residuals;
   summary->parameters = static_cast<int>(ceres_summary.num_effective_parameters);
-  summary->termination = ceres_summary.IsSolutionUsable()
-                             ? IdentifySummary::Termination::kConverged
-                             : IdentifySummary::Termination::kNotConverged;
-  if (!ceres_summary.IsSolutionUsable()) {
-    summary->warnings.push_back("the solver did not converge: " + ceres_summary.message);
+  if (ceres_summary.termination_type != ceres::CONVERGENCE &&
+      ceres_summary.termination_type != ceres::USER_SUCCESS) {
+    const bool limit = ceres_summary.termination_type == ceres::NO_CONVERGENCE;
+    summary->termination =
+        limit ? IdentifySummary::Termination::kNotConverged : IdentifySummary::Termination::kFailed;
+    summary->message =
+        (limit ? "the solver did not converge in " +
+                     std::to_string(ceres_summary.iterations.size() - 1) + " iterations: "
+               : std::string("the solver failed: ")) +
+        ceres_summary.message;
+    NothingEstimated(model);
+    finish();
+    return;
   }
+  summary->termination = IdentifySummary::Termination::kConverged;
 
   // 4. Covariance, 5. its errors-in-variables share.
   Covariances covariances =
@@ -122,6 +140,26 @@ void Identify(const IdentifyOptions& opt, const std::vector<VehicleLog>& logs,
 
   // 6. The estimate, its adequacy and its fit.
   Assess(&shooting, covariances, validation, model, summary);
+  // An estimate that is not finite (a model whose simulation diverges) is no estimate.
+  const auto values = model->coefficients.Values();
+  for (int i = 0; i < kNumCoefficients; ++i) {
+    if (model->identifiable[i] && !std::isfinite(values[i])) {
+      summary->termination = IdentifySummary::Termination::kFailed;
+      summary->message =
+          std::string("the estimate of ") + LateralCoefficients::kNames[i] + " is not finite";
+    }
+  }
+  for (const LogFit& f : model->fits) {
+    if (!f.validation && !std::isfinite(f.mean_fit_percent)) {
+      summary->termination = IdentifySummary::Termination::kFailed;
+      summary->message = "the identified model's simulation of " + f.path + " is not finite";
+    }
+  }
+  if (summary->termination == IdentifySummary::Termination::kFailed) {
+    NothingEstimated(model);
+    finish();
+    return;
+  }
   // AIC of the weighted least-squares fit.
   model->aic = num_residuals * std::log(2.0 * ceres_summary.final_cost / num_residuals) +
                2.0 * summary->parameters;

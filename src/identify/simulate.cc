@@ -4,6 +4,7 @@
 #include <limits>
 
 #include "bstune/identify/identify.h"
+#include "bstune/sim/parallel.h"
 #include "excitation.h"
 #include "prepared.h"
 
@@ -26,11 +27,20 @@ bool IdentifyOptions::IsValid(std::string* error) const {
   if (mode == IdentifyMode::kGreyBox && !vehicle) {
     return fail("--vehicle: grey-box mode needs the vehicle's m, lf, lr, tw");
   }
-  if (!(segment_s > 0.0)) return fail("segment_s: must be > 0");
-  if (!(cluster_s > 0.0)) return fail("cluster_s: must be > 0");
+  if (!(segment_s > 0.0 && segment_s <= 3600.0)) return fail("--segment-s: must be in (0, 3600]");
+  if (!(cluster_s > 0.0 && cluster_s <= 1e6)) return fail("--cluster-s: must be in (0, 1e6]");
   if (!(continuity_weight > 0.0)) return fail("continuity_weight: must be > 0");
   if (huber && !(huber_scale > 0.0)) return fail("huber_scale: must be > 0");
-  if (max_iterations < 1) return fail("max_iterations: must be >= 1");
+  if (max_iterations < 1 || max_iterations > 10000) {
+    return fail("max_iterations: must be in [1, 10000]");
+  }
+  if (input_noise_replicates < 0 || input_noise_replicates > kMaxInputNoiseReplicates) {
+    return fail("--input-noise-replicates: must be in [0, " +
+                std::to_string(kMaxInputNoiseReplicates) + "]");
+  }
+  if (num_threads < 0 || num_threads > kMaxThreads) {
+    return fail("--threads: must be in [0 (all cores), " + std::to_string(kMaxThreads) + "]");
+  }
   return true;
 }
 
@@ -42,6 +52,8 @@ const char* ToString(IdentifySummary::Termination termination) {
       return "converged";
     case IdentifySummary::Termination::kNotConverged:
       return "not converged";
+    case IdentifySummary::Termination::kFailed:
+      return "failed";
     case IdentifySummary::Termination::kNothingIdentifiable:
       return "nothing identifiable";
   }

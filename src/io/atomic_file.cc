@@ -10,6 +10,7 @@
 #include <fstream>
 #include <sstream>
 #include <stdexcept>
+#include <vector>
 
 #include "bstune/common.h"
 
@@ -193,12 +194,26 @@ void WriteFileAtomic(const fs::path& path, const std::string& contents) {
   }
 }
 
-std::string ReadFile(const fs::path& path) {
+std::string ReadFile(const fs::path& path, size_t max_bytes) {
   std::ifstream in(path, std::ios::binary);
   if (!in) throw std::runtime_error(path.string() + ": cannot open: " + std::strerror(errno));
-  std::ostringstream buffer;
-  buffer << in.rdbuf();
-  return buffer.str();
+  std::string text;
+  std::error_code ec;
+  const auto size = fs::is_regular_file(path, ec) ? fs::file_size(path, ec) : 0;
+  if (!ec && size > 0 && size <= max_bytes) text.reserve(static_cast<size_t>(size));
+  constexpr size_t kChunk = 1 << 20;
+  std::vector<char> chunk(kChunk);
+  while (in) {
+    in.read(chunk.data(), static_cast<std::streamsize>(kChunk));
+    const size_t got = static_cast<size_t>(in.gcount());
+    if (got > max_bytes - text.size()) {
+      throw std::runtime_error(path.string() + ": longer than the limit of " +
+                               std::to_string(max_bytes >> 20) + " MiB for this kind of file");
+    }
+    text.append(chunk.data(), got);
+  }
+  if (in.bad()) throw std::runtime_error(path.string() + ": read error: " + std::strerror(errno));
+  return text;
 }
 
 }  // namespace bstune

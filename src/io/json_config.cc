@@ -2,14 +2,111 @@
 
 #include <filesystem>
 
+#include <cctype>
 #include <cmath>
+#include <cstdlib>
 #include <limits>
 
 #include "bstune/io/atomic_file.h"
 
 namespace bstune::io {
 
+namespace {
+
+// "file:line:column" of byte `offset` of `text`.
+std::string Position(const std::string& text, const std::string& origin, size_t offset) {
+  size_t line = 1, column = 1;
+  for (size_t i = 0; i < offset && i < text.size(); ++i) {
+    if (text[i] == '\n') {
+      ++line;
+      column = 1;
+    } else {
+      ++column;
+    }
+  }
+  return origin + ":" + std::to_string(line) + ":" + std::to_string(column);
+}
+
+// One pass over the text before nlohmann sees it: the nesting depth and numbers beyond a
+// double's range (nlohmann's own message names neither line nor field) are refused with the
+// position and the field. Tolerant of invalid JSON: syntax errors are nlohmann's to report.
+void CheckJsonLimits(const std::string& text, const std::string& origin) {
+  struct Frame {
+    bool object;
+    std::string key;  // object: the current key
+    size_t index;     // array: the current element
+  };
+  std::vector<Frame> stack;
+  bool expect_key = false;
+  auto field = [&] {
+    std::string f;
+    for (const Frame& fr : stack) {
+      if (fr.object) {
+        if (!fr.key.empty()) f += (f.empty() ? "" : ".") + fr.key;
+      } else {
+        f += "[" + std::to_string(fr.index) + "]";
+      }
+    }
+    return f;
+  };
+  const size_t n = text.size();
+  for (size_t i = 0; i < n; ++i) {
+    const char c = text[i];
+    if (c == '"') {
+      std::string value;
+      size_t j = i + 1;
+      for (; j < n && text[j] != '"'; ++j) {
+        if (text[j] == '\\' && j + 1 < n) ++j;
+        if (value.size() < 256) value.push_back(text[j]);
+      }
+      if (!stack.empty() && stack.back().object && expect_key) stack.back().key = value;
+      i = j;
+    } else if (c == '/' && i + 1 < n && (text[i + 1] == '/' || text[i + 1] == '*')) {
+      const bool line = text[i + 1] == '/';
+      const size_t end = line ? text.find('\n', i) : text.find("*/", i + 2);
+      i = end == std::string::npos ? n : end + (line ? 0 : 1);
+    } else if (c == '{' || c == '[') {
+      if (stack.size() >= kMaxJsonDepth) {
+        throw ConfigError(Position(text, origin, i), field(),
+                          "nested deeper than " + std::to_string(kMaxJsonDepth) + " levels");
+      }
+      stack.push_back({c == '{', "", 0});
+      expect_key = c == '{';
+    } else if (c == '}' || c == ']') {
+      if (!stack.empty()) stack.pop_back();
+      expect_key = false;
+    } else if (c == ',') {
+      if (!stack.empty()) {
+        if (stack.back().object) {
+          expect_key = true;
+        } else {
+          ++stack.back().index;
+        }
+      }
+    } else if (c == ':') {
+      expect_key = false;
+    } else if (c == '-' || (c >= '0' && c <= '9')) {
+      size_t j = i + 1;
+      while (j < n && (std::isdigit(static_cast<unsigned char>(text[j])) || text[j] == '.' ||
+                       text[j] == 'e' || text[j] == 'E' || text[j] == '+' || text[j] == '-')) {
+        ++j;
+      }
+      const std::string number = text.substr(i, j - i);
+      const double v = std::strtod(number.c_str(), nullptr);
+      if (std::isinf(v)) {
+        throw ConfigError(Position(text, origin, i), field(),
+                          (number.size() > 40 ? number.substr(0, 40) + "…" : number) +
+                              " is beyond the range of a double (±1.8e308)");
+      }
+      i = j - 1;
+    }
+  }
+}
+
+}  // namespace
+
 Json ParseJson(const std::string& text, const std::string& origin) {
+  CheckJsonLimits(text, origin);
   try {
     return Json::parse(text, nullptr, /*allow_exceptions=*/true, /*ignore_comments=*/true);
   } catch (const Json::parse_error& e) {
@@ -29,12 +126,14 @@ Json ParseJson(const std::string& text, const std::string& origin) {
     if (colon != std::string::npos) what = what.substr(colon);
     throw ConfigError(origin + ":" + std::to_string(line) + ":" + std::to_string(column), "",
                       "invalid JSON: " + what);
+  } catch (const Json::exception& e) {  // anything the scan above did not foresee
+    throw ConfigError(origin, "", std::string("invalid JSON: ") + e.what());
   }
 }
 
 std::string ReadConfigText(const std::string& path) {
   try {
-    return ReadFile(path);
+    return ReadFile(path, kMaxJsonBytes);
   } catch (const std::exception& e) {
     throw ConfigError(e.what());
   }

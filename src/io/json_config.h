@@ -24,7 +24,13 @@ inline Json JsonNumber(double v) { return std::isfinite(v) ? Json(v) : Json(); }
 /// kept).
 std::string ResolvePath(const std::string& origin, const std::string& path);
 
-/// Parses JSON text; a syntax error names file:line:column.
+/// The largest JSON file bstune reads (a GAINS.json of a 10⁴-case job is a few MB).
+inline constexpr size_t kMaxJsonBytes = size_t{64} << 20;
+/// The deepest nesting of objects and arrays in a JSON file (the formats need 6).
+inline constexpr size_t kMaxJsonDepth = 64;
+
+/// Parses JSON text; a syntax error names file:line:column, so do a number beyond a double's
+/// range (1e400) and nesting deeper than kMaxJsonDepth (with the field).
 Json ParseJson(const std::string& text, const std::string& origin);
 /// Reads a file; a failure is a ConfigError naming it.
 std::string ReadConfigText(const std::string& path);

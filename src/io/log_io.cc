@@ -61,6 +61,9 @@ VehicleLog ParseVehicleLog(const std::string& text, const std::string& origin) {
     std::string_view line(text.data() + pos, (end == std::string::npos ? text.size() : end) - pos);
     pos = end == std::string::npos ? text.size() + 1 : end + 1;
     ++line_no;
+    if (line.size() > kMaxLogLineBytes) {
+      fail(line_no, "a line longer than " + std::to_string(kMaxLogLineBytes >> 10) + " KiB");
+    }
     std::string_view trimmed = line;
     while (!trimmed.empty() && (trimmed.back() == '\r' || trimmed.back() == ' '))
       trimmed.remove_suffix(1);
@@ -114,6 +117,10 @@ VehicleLog ParseVehicleLog(const std::string& text, const std::string& origin) {
       }
       continue;
     }
+    if (log.t.size() >= kMaxLogRows) {
+      fail(line_no,
+           "more than " + std::to_string(kMaxLogRows) + " data rows (split the log into drives)");
+    }
     if (fields.size() != header.size()) {
       fail(line_no, std::to_string(fields.size()) + " fields, but the header has " +
                         std::to_string(header.size()));
@@ -133,6 +140,7 @@ VehicleLog ParseVehicleLog(const std::string& text, const std::string& origin) {
       if (!std::isfinite(v)) fail(line_no, where + "not finite");
       target[c]->push_back(v);
     }
+    log.line.push_back(line_no);
     const double t = log.t.back();
     if (log.t.size() > 1 && !(t > t_prev)) {
       fail(line_no, "column 't': time does not increase (" + std::to_string(t) + " after " +
@@ -149,7 +157,7 @@ VehicleLog ParseVehicleLog(const std::string& text, const std::string& origin) {
 VehicleLog ReadVehicleLog(const std::string& path) {
   std::string text;
   try {
-    text = ReadFile(path);
+    text = ReadFile(path, kMaxLogBytes);
   } catch (const std::exception& e) {
     throw ConfigError(e.what());
   }

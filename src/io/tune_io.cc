@@ -144,6 +144,11 @@ TuneJob ParseTuneJob(const std::string& text, const std::string& origin) {
   for (size_t i = 0; i < nv; ++i) {
     const Node v = root.Element("variables", i);
     TuneVariable t = ParseVariable(v, job.start, n, r, job.sources);
+    for (size_t j = 0; j < i; ++j) {
+      if (root.json().at("variables").at(j).value("name", "") == t.name) {
+        v.Fail("name", "'" + t.name + "' is already variables[" + std::to_string(j) + "]");
+      }
+    }
     for (TuneVariable& existing : job.variables) {
       if (existing.name == t.name) existing = t;
     }
@@ -361,14 +366,16 @@ std::string TuneResultJson(const TuneReport& rep) {
   const int n = rep.evaluator->set().cases.front().simulator->scenario().model->n();
   j["controller"] = Json::parse(ControllerToJson(s.best, n));
   j["job"] = {{"path", job.path}, {"name", job.name}, {"scenario", job.scenario_path}};
-  j["seed"] = job.algorithm.seed;
+  const TuneOptions& a = rep.algorithm ? *rep.algorithm : job.algorithm;
+  j["seed"] = a.seed;
   j["threads"] = rep.threads;
-  j["algorithm"] = {{"global", ToString(job.algorithm.global)},
-                    {"local", ToString(job.algorithm.local)},
-                    {"global_evaluations", job.algorithm.global_evaluations},
-                    {"local_evaluations", job.algorithm.local_evaluations},
-                    {"max_time_s", job.algorithm.max_time_s}};
+  j["algorithm"] = {{"global", ToString(a.global)},
+                    {"local", ToString(a.local)},
+                    {"global_evaluations", a.global_evaluations},
+                    {"local_evaluations", a.local_evaluations},
+                    {"max_time_s", a.max_time_s}};
   j["termination"] = s.TerminationText();
+  j["reproducible"] = s.reproducible();
   j["evaluations"] = s.evaluations;
   j["time_s"] = s.time_in_seconds;
   Json free = Json::array();

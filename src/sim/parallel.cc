@@ -1,12 +1,27 @@
 #include "bstune/sim/parallel.h"
 
 #include <algorithm>
+#include <string>
+
+#include "bstune/common.h"
 
 namespace bstune {
 
+int ResolveThreads(int requested) {
+  if (requested < 0 || requested > kMaxThreads) {
+    throw ConfigError(
+        "", "threads",
+        std::to_string(requested) + " is outside 0 (all cores) … " + std::to_string(kMaxThreads));
+  }
+  if (requested == 0) {
+    return static_cast<int>(
+        std::clamp(std::thread::hardware_concurrency(), 1u, static_cast<unsigned>(kMaxThreads)));
+  }
+  return requested;
+}
+
 ParallelFor::ParallelFor(int threads) {
-  if (threads <= 0) threads = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
-  threads_ = threads;
+  threads_ = ResolveThreads(threads);
   for (int w = 1; w < threads_; ++w) pool_.emplace_back([this, w] { WorkerLoop(w); });
 }
 

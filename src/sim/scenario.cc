@@ -87,8 +87,18 @@ void Scenario::Validate() const {
   if (!std::isfinite(sensors.latency_s) || sensors.latency_s < 0.0 || sensors.latency_s > 10.0) {
     throw ConfigError("", "sensors.latency_s", "must be in [0, 10] s");
   }
-  if (!std::isfinite(sensors.period_s) || sensors.period_s < 0.0) {
-    throw ConfigError("", "sensors.period_s", "must be finite and >= 0");
+  if (!(sensors.period_s >= 0.0 && sensors.period_s <= tm.duration_s)) {
+    throw ConfigError("", "sensors.period_s", "must be in [0, timing.duration_s]");
+  }
+  if (!(metrics.window_start_s >= 0.0 && metrics.window_start_s < tm.duration_s)) {
+    throw ConfigError("", "metrics.window_start_s",
+                      "must be in [0, timing.duration_s) (a window with no sample has no metrics)");
+  }
+  if (!(metrics.window_end_s > metrics.window_start_s)) {
+    throw ConfigError("", "metrics.window_end_s", "must be after window_start_s");
+  }
+  if (!(metrics.z2_after_s >= 0.0 && std::isfinite(metrics.z2_after_s))) {
+    throw ConfigError("", "metrics.z2_after_s", "must be finite and >= 0");
   }
   if (std::isnan(actuator.u_min) || std::isnan(actuator.u_max) ||
       !(actuator.u_min < actuator.u_max)) {

@@ -68,6 +68,10 @@ bool TuneOptions::IsValid(std::string* error) const {
   if (global_evaluations < 0 || local_evaluations < 0) {
     return fail("evaluations: must be >= 0");
   }
+  if (global_evaluations > kMaxEvaluations || local_evaluations > kMaxEvaluations) {
+    return fail("evaluations: at most " + std::to_string(kMaxEvaluations) +
+                " per phase (the history keeps a row for each)");
+  }
   if (!(max_time_s >= 0.0)) return fail("max_time_s: must be >= 0");
   if (!(local_step > 0.0 && local_step <= 1.0)) return fail("local_step: must be in (0, 1]");
   return true;
@@ -249,6 +253,8 @@ const char* ToString(Termination termination) {
       return "interrupted";
     case Termination::kError:
       return "error";
+    case Termination::kTime:
+      return "time";
   }
   return "?";
 }
@@ -322,22 +328,26 @@ void Tune(const TuneOptions& options, const std::vector<TuneVariable>& variables
 
   const double total_evals = std::max(1, options.global_evaluations + options.local_evaluations);
   Termination termination = Termination::kBudget;
+  bool out_of_time = false;  // the wall-clock budget stopped a phase (or kept one from running)
   auto run = [&](Algorithm a, int evals, const char* phase) {
     if (a == Algorithm::kNone || evals <= 0 || free.empty()) return;
     if (ctx.interrupted || ctx.reached_stop_value || !ctx.error.empty()) return;
     double time_s = 0.0;
     if (options.max_time_s > 0.0) {
       const double used = std::chrono::duration<double>(Clock::now() - ctx.t0).count();
+      if (used >= options.max_time_s) {
+        out_of_time = true;
+        return;
+      }
       const double share = options.max_time_s * evals / total_evals;
       time_s = std::max(0.05, std::min(share, options.max_time_s - used));
-      if (used >= options.max_time_s) return;
     }
     ctx.phase = phase;
     nlopt_srand(options.seed);
     const nlopt_result r = RunPhase(&ctx, a, evals, time_s);
     if (r == NLOPT_XTOL_REACHED || r == NLOPT_FTOL_REACHED) termination = Termination::kConverged;
-    if (r == NLOPT_MAXEVAL_REACHED || r == NLOPT_MAXTIME_REACHED)
-      termination = Termination::kBudget;
+    if (r == NLOPT_MAXEVAL_REACHED) termination = Termination::kBudget;
+    if (r == NLOPT_MAXTIME_REACHED) out_of_time = true;
     if (r < 0 && r != NLOPT_FORCED_STOP && r != NLOPT_ROUNDOFF_LIMITED) {
       summary->warnings.push_back(std::string(phase) + " phase: NLopt returned " +
                                   nlopt_result_to_string(r));
@@ -345,6 +355,7 @@ void Tune(const TuneOptions& options, const std::vector<TuneVariable>& variables
   };
   run(options.global, options.global_evaluations, "global");
   run(options.local, options.local_evaluations, "local");
+  if (out_of_time) termination = Termination::kTime;
   if (ctx.interrupted) termination = Termination::kInterrupted;
   if (ctx.reached_stop_value) termination = Termination::kStopValue;
   if (!ctx.error.empty()) {

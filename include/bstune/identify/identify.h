@@ -35,6 +35,9 @@ namespace bstune {
 
 enum class IdentifyMode { kFree, kGreyBox };
 
+/// The most input-noise replicates (each is two Gauss–Newton steps over the whole problem).
+inline constexpr int kMaxInputNoiseReplicates = 1000;
+
 struct IdentifyOptions {
   IdentifyMode mode = IdentifyMode::kFree;
   /// Grey-box needs the vehicle's m, lf, lr, tw; free mode uses it (if given) for the value of
@@ -68,9 +71,9 @@ struct IdentifyOptions {
   /// realisation of the steering sensor's noise added to δ (and of the camera's to an excited
   /// ψ̇_des), whose spread (and mean shift) joins the stated covariance when that noise is above
   /// 1 % of the input's spread (errors in variables); 0 or 1 = off.
-  int input_noise_replicates = 16;
+  int input_noise_replicates = 16;  ///< 0 … kMaxInputNoiseReplicates
   int max_iterations = 200;
-  int num_threads = 1;
+  int num_threads = 1;  ///< Ceres's threads: 1 … kMaxThreads, 0 = all cores
   bool IsValid(std::string* error) const;
 };
 
@@ -145,9 +148,10 @@ struct IdentifiedModel {
 struct IdentifySummary {
   enum class Termination {
     kNotRun,
-    kConverged,           ///< the final solve converged (Ceres: a usable solution)
-    kNotConverged,        ///< the final solve did not converge (see `message`)
-    kNothingIdentifiable  ///< no input excited: nothing was estimated
+    kConverged,            ///< the final solve converged
+    kNotConverged,         ///< the iteration limit stopped the final solve (see `message`)
+    kFailed,               ///< the solver failed, or the estimate is not finite (`message`)
+    kNothingIdentifiable,  ///< no input excited: nothing was estimated
   };
   Termination termination = Termination::kNotRun;
   std::string message;       ///< Ceres's message of the final solve
@@ -164,7 +168,10 @@ struct IdentifySummary {
 const char* ToString(IdentifySummary::Termination termination);
 
 /// Identifies eq. (83) from the estimation logs; fit % also on the validation logs. Throws
-/// ConfigError for unusable input (no logs, grey-box without a vehicle, logs too short).
+/// ConfigError for unusable input (no logs, grey-box without a vehicle, logs too short, rows
+/// slower than 1 m/s, values outside the schema's units, gaps, a log given twice). Unless
+/// `summary->termination` is kConverged, nothing was estimated: every coefficient is NaN and
+/// not identifiable (a solve that failed or did not converge never passes for an estimate).
 void Identify(const IdentifyOptions& options, const std::vector<VehicleLog>& logs,
               const std::vector<VehicleLog>& validation, IdentifiedModel* model,
               IdentifySummary* summary);

@@ -18,6 +18,8 @@ struct VehicleLog {
   std::vector<double> t, vx, delta, psi_dot_des, F_bs;
   std::array<std::vector<double>, 4> e;                 ///< measured e1 … e4
   std::map<std::string, std::vector<double>> optional;  ///< optional schema columns by name
+  /// The file line of each row, for messages (empty when the log was not read from a file).
+  std::vector<size_t> line;
 
   size_t size() const { return t.size(); }
   /// Mean of vx over the log [m/s].

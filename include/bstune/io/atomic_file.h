@@ -11,6 +11,7 @@
 #pragma once
 
 #include <filesystem>
+#include <limits>
 #include <string>
 
 namespace bstune {
@@ -35,7 +36,10 @@ std::filesystem::path ResolveOutputPath(const std::filesystem::path& path);
 /// A temporary path beside `path` (same directory, so rename is atomic).
 std::filesystem::path TemporaryPathFor(const std::filesystem::path& path);
 
-/// Reads a whole file; throws std::runtime_error naming the file on failure.
-std::string ReadFile(const std::filesystem::path& path);
+/// Reads a whole file (or stream: a pipe, `<(…)`) of at most `max_bytes`; throws
+/// std::runtime_error naming the file when it cannot be read or is longer (an endless stream
+/// such as /dev/zero stops there).
+std::string ReadFile(const std::filesystem::path& path,
+                     size_t max_bytes = std::numeric_limits<size_t>::max());
 
 }  // namespace bstune

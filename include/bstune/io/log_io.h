@@ -7,14 +7,21 @@
 // and the column.
 #pragma once
 
+#include <cstddef>
 #include <string>
 
 #include "bstune/identify/vehicle_log.h"
 
 namespace bstune {
 
+/// The bounds of a log file: its size, one line, and the rows (5.5 h at 100 Hz).
+inline constexpr size_t kMaxLogBytes = size_t{512} << 20;
+inline constexpr size_t kMaxLogLineBytes = size_t{64} << 10;
+inline constexpr size_t kMaxLogRows = 2000000;
+
 /// Reads a log; throws ConfigError "FILE:LINE: column 'NAME': …" on any defect (missing column,
-/// non-number, NaN or infinity, time not increasing, wrong number of fields, no data).
+/// non-number, NaN or infinity, time not increasing, wrong number of fields, no data, a bound
+/// above exceeded).
 VehicleLog ReadVehicleLog(const std::string& path);
 VehicleLog ParseVehicleLog(const std::string& text, const std::string& origin);
 

@@ -73,6 +73,8 @@ struct TuneReport {
   const TuneJob* job = nullptr;
   const TuneSummary* summary = nullptr;
   const CostEvaluator* evaluator = nullptr;  ///< labels and normalisers
+  /// The algorithm as run: the job's, with the command line's seed and budgets (null: the job's).
+  const TuneOptions* algorithm = nullptr;
   int threads = 1;
   std::vector<NamedCost> compare;     ///< on the tuning set: start, the job's compare, tuned
   std::vector<NamedCost> per_source;  ///< the best of each ṡ₂d source tuned

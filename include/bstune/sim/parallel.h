@@ -15,9 +15,16 @@
 
 namespace bstune {
 
+/// The most threads any command takes (its --threads and a library option alike).
+inline constexpr int kMaxThreads = 1024;
+
+/// A requested thread count: 0 = the hardware's thread count, 1 … kMaxThreads as given. Throws
+/// ConfigError("threads: …") for anything else.
+int ResolveThreads(int requested);
+
 class ParallelFor {
  public:
-  /// `threads` workers in all, the caller included (>= 1; 0 = the hardware's thread count).
+  /// `threads` workers in all, the caller included (ResolveThreads: 0 = the hardware's count).
   explicit ParallelFor(int threads);
   ~ParallelFor();
   ParallelFor(const ParallelFor&) = delete;

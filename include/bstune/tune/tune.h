@@ -181,13 +181,17 @@ const char* ToString(Algorithm a);
 Algorithm AlgorithmFromString(const std::string& name);
 bool IsGlobal(Algorithm a);
 
+/// The most evaluations a phase may be given (the history keeps a row of each, ~0.3 kB).
+inline constexpr int kMaxEvaluations = 1000000;
+
 struct TuneOptions {
   Algorithm global = Algorithm::kDirectL;
   Algorithm local = Algorithm::kSbplx;
   int global_evaluations = 600;
   int local_evaluations = 400;
   /// Wall-clock budget for the whole run [s] (0 = none); split between the phases in
-  /// proportion to their evaluation budgets.
+  /// proportion to their evaluation budgets. A run it stops ends with Termination::kTime and is
+  /// not reproducible: shipped jobs budget evaluations only.
   double max_time_s = 0.0;
   /// Stop as soon as J ≤ stop_value.
   double stop_value = -std::numeric_limits<double>::infinity();
@@ -226,13 +230,14 @@ struct TuneHistoryRow {
 /// Why a tuning run ended.
 enum class Termination {
   kNotRun,
-  kBudget,       ///< the evaluations (or the wall-clock budget) were used up
+  kBudget,       ///< the evaluations were used up
   kConverged,    ///< the local phase met its x tolerance
   kStopValue,    ///< the cost reached algorithm.stop_value
   kInterrupted,  ///< the stop flag (Ctrl-C) was set
   kError,        ///< an exception in the evaluator (TuneSummary::error)
+  kTime,         ///< the wall-clock budget (max_time_s) stopped it: not reproducible
 };
-/// "not run", "budget", "converged", "stop_value", "interrupted", "error".
+/// "not run", "budget", "converged", "stop_value", "interrupted", "error", "time".
 const char* ToString(Termination termination);
 
 struct TuneSummary {
@@ -249,6 +254,11 @@ struct TuneSummary {
 
   /// The termination as written to GAINS.json: ToString(termination), with ": error" for kError.
   std::string TerminationText() const;
+  /// Whether the same job gives the same result on any machine: false when a wall-clock budget
+  /// or Ctrl-C stopped it (how far it got depends on the machine's speed and load).
+  bool reproducible() const {
+    return termination != Termination::kTime && termination != Termination::kInterrupted;
+  }
   std::string BriefReport() const;
 };
 

@@ -1,0 +1,42 @@
+// Internal: what a log must satisfy before identification uses it (stage 0). Each refusal is a
+// ConfigError naming the log, the line and the column; what is only doubtful is a warning.
+#pragma once
+
+#include <string>
+#include <vector>
+
+#include "bstune/identify/vehicle_log.h"
+
+namespace bstune::identify_internal {
+
+/// The bounds of a log that identification accepts (the schema's SI units).
+struct LogLimits {
+  /// Eq. (83) divides by v_x: slower rows are refused [m/s].
+  static constexpr double kMinSpeed = 1.0;
+  static constexpr double kMaxSpeed = 100.0;         ///< 360 km/h [m/s]
+  static constexpr double kMaxSteer = 1.0;           ///< road-wheel angle δ, 57° [rad]
+  static constexpr double kMaxForce = 1e5;           ///< F_bs [N]
+  static constexpr double kMaxYawRate = 5.0;         ///< ψ̇_des and e4 [rad/s]
+  static constexpr double kMaxOffset = 1e3;          ///< e1 [m]
+  static constexpr double kMaxLateralSpeed = 100.0;  ///< e2 = ė₁ [m/s]
+  static constexpr double kMaxHeading = 3.2;         ///< e3, about π [rad]
+  /// A median sample period above this is taken as time in the wrong unit [s].
+  static constexpr double kMaxPeriod = 1.0;
+  /// A step longer than this many median periods is a gap.
+  static constexpr double kGapPeriods = 2.5;
+  /// Sample periods spread wider than this (relative to the median) draw a warning.
+  static constexpr double kIrregularSpread = 0.01;
+};
+
+/// Refuses a log whose rows identification cannot use: speeds below LogLimits::kMinSpeed,
+/// values no car logs in these units, a time column in the wrong unit, gaps. Warns (in
+/// `warnings`) on irregular sampling.
+void CheckLog(const VehicleLog& log, std::vector<std::string>* warnings);
+
+/// Refuses the same data given twice among the estimation logs (it would shrink the stated
+/// std as if it were independent); warns on a validation log equal to an estimation log.
+void CheckDistinctLogs(const std::vector<VehicleLog>& logs,
+                       const std::vector<VehicleLog>& validation,
+                       std::vector<std::string>* warnings);
+
+}  // namespace bstune::identify_internal
