@@ -462,6 +462,85 @@ TEST(Cli, TuneChecksItsOutputsBeforeTheFirstEvaluation) {
   EXPECT_NE(log.find("/proc"), std::string::npos) << log;
 }
 
+// Whether `now` is the complete version `ref` of the output `name`: the same bytes, except the
+// run's own timing (JSON: "time_s"; CSV and reports: the same lines, each complete).
+bool SameVersion(const std::string& now, const std::string& ref, const std::string& name) {
+  if (now == ref) return true;
+  if (name.size() > 5 && name.substr(name.size() - 5) == ".json") {
+    auto strip = [](const std::string& text) {
+      nlohmann::json j = nlohmann::json::parse(text, nullptr, /*allow_exceptions=*/false);
+      if (j.is_object()) j.erase("time_s");
+      if (j.is_object() && j.contains("ceres")) j["ceres"].erase("time_s");
+      return j;
+    };
+    const nlohmann::json a = strip(now);
+    return !a.is_discarded() && a == strip(ref);
+  }
+  auto lines = [](const std::string& t) { return std::count(t.begin(), t.end(), '\n'); };
+  return !now.empty() && now.back() == '\n' && lines(now) == lines(ref) &&
+         now.substr(0, now.find('\n')) == ref.substr(0, ref.find('\n'));
+}
+
+// SIGKILL at any moment leaves each output as the previous complete file or the new complete
+// file, never a truncated one (a temporary beside it, renamed into place). `command` writes the
+// `files` into `out`; `old_dir` holds the previous version of each, `new_dir` the new one (both
+// from complete runs). The kills land from before the first write to after the last.
+void ExpectKillSafe(const std::string& command, const fs::path& out, const fs::path& old_dir,
+                    const fs::path& new_dir, const std::vector<std::string>& files,
+                    const std::vector<double>& delays) {
+  int olds = 0, news = 0;
+  for (double delay : delays) {
+    fs::remove_all(out);
+    fs::create_directories(out);
+    for (const std::string& f : files) fs::copy_file(old_dir / f, out / f);
+    std::string log;
+    RunCommand("timeout -s KILL " + std::to_string(delay) + " " + command, &log);
+    for (const std::string& f : files) {
+      const std::string now = ReadFile(out / f);
+      const bool is_old = now == ReadFile(old_dir / f);
+      const bool is_new = !is_old && SameVersion(now, ReadFile(new_dir / f), f);
+      EXPECT_TRUE(is_old || is_new) << f << " after SIGKILL at " << delay << " s: " << now.size()
+                                    << " bytes, neither version";
+      olds += is_old;
+      news += is_new;
+    }
+  }
+  EXPECT_GT(olds, 0) << command;  // killed before the write
+  EXPECT_GT(news, 0) << command;  // killed after it, or finished
+}
+
+TEST(Cli, KilledWritesLeaveTheOldOrTheNewFileNeverATruncatedOne) {
+  const fs::path dir = TempDir("kill");
+  std::string log;
+  // simulate: trace.csv (8.9 MB, most of the command's time) and summary.json.
+  const std::string simulate =
+      Cli() + " simulate " + Source("tuning/paper_example.json") + " --no-plots -q --out ";
+  ASSERT_EQ(RunCommand(Cli() + " simulate " + Source("tuning/paper_example_difference.json") +
+                           " --no-plots -q --out " + (dir / "sim_old").string(),
+                       &log),
+            0)
+      << log;
+  ASSERT_EQ(RunCommand(simulate + (dir / "sim_new").string(), &log), 0) << log;
+  ExpectKillSafe(simulate + (dir / "sim").string(), dir / "sim", dir / "sim_old", dir / "sim_new",
+                 {"trace.csv", "summary.json"},
+                 {0.01, 0.05, 0.1, 0.15, 0.2, 0.25, 0.3, 0.35, 0.4, 0.5, 30});
+  // identify: MODEL.json and its report.
+  const std::string identify = Cli() + " identify " + Source("data/ident_80kph.csv") +
+                               " --no-plots -q --input-noise-replicates 2 --out ";
+  ASSERT_EQ(RunCommand(identify + (dir / "id_old" / "m.json").string() + " --brake-lag 0", &log), 0)
+      << log;
+  ASSERT_EQ(RunCommand(identify + (dir / "id_new" / "m.json").string(), &log), 0) << log;
+  ExpectKillSafe(identify + (dir / "id" / "m.json").string(), dir / "id", dir / "id_old",
+                 dir / "id_new", {"m.json", "m_report.md"}, {0.01, 0.3, 0.6, 0.9, 1.2, 1.5, 30});
+  // tune: GAINS.json and its history.
+  const fs::path job = WriteSmallJob(dir, 12, 8);
+  const std::string tune = Cli() + " tune " + job.string() + " --no-plots -q --out ";
+  ASSERT_EQ(RunCommand(tune + (dir / "t_old" / "g.json").string() + " --seed 2", &log), 0) << log;
+  ASSERT_EQ(RunCommand(tune + (dir / "t_new" / "g.json").string(), &log), 0) << log;
+  ExpectKillSafe(tune + (dir / "t" / "g.json").string(), dir / "t", dir / "t_old", dir / "t_new",
+                 {"g.json", "g_history.csv"}, {0.01, 0.2, 0.4, 0.6, 0.8, 1.0, 30});
+}
+
 // Options out of their bounds are refused before any work, with exit code 2, the same way in
 // every command (threads 0 … 1024, evaluations >= 0, replicates 0 … 1000).
 TEST(Cli, OptionsOutOfBoundsExitWith2BeforeAnyWork) {
@@ -486,6 +565,21 @@ TEST(Cli, OptionsOutOfBoundsExitWith2BeforeAnyWork) {
   EXPECT_FALSE(fs::exists(dir / "g.json"));
   EXPECT_FALSE(fs::exists(dir / "m.json"));
   EXPECT_FALSE(fs::exists(dir / "bench"));
+  // The work of one run is bounded: 20 s at 1 kHz with 10 000 sub-steps is 2e8 plant steps.
+  nlohmann::json heavy = ShippedJson("paper_example.json");
+  heavy["timing"]["plant_substeps"] = 10000;
+  std::ofstream(dir / "heavy.json") << heavy.dump();
+  std::string log;
+  const auto t0 = std::chrono::steady_clock::now();
+  EXPECT_EQ(RunCommand(Cli() + " simulate " + (dir / "heavy.json").string() + " --out " +
+                           (dir / "heavy").string(),
+                       &log),
+            2)
+      << log;
+  EXPECT_LT(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(), 30.0);
+  EXPECT_NE(log.find("heavy.json: timing: 2e+08 plant steps"), std::string::npos) << log;
+  EXPECT_NE(log.find("--no-limit"), std::string::npos) << log;
+  EXPECT_FALSE(fs::exists(dir / "heavy"));
 }
 
 // A log with six rows at standstill: eq. (83) divides by v_x. The error names the line and the

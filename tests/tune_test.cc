@@ -365,6 +365,20 @@ TEST(Job, ErrorsNameTheFileAndTheField) {
                             "' is already variables[0]"),
             std::string::npos)
       << message(j);
+  // A set is bounded before a single case is built: 3 axes x 100 values are 10^6 cases.
+  j = SmallJob();
+  json values = json::array();
+  for (int i = 0; i < 100; ++i) values.push_back(10 + i);
+  j["set"]["axes"] = {{{"name", "a"}, {"set", "plant.a3"}, {"values", values}},
+                      {{"name", "b"}, {"set", "plant.a4"}, {"values", values}},
+                      {{"name", "c"}, {"set", "controller.gains.k_s1"}, {"values", values}}};
+  EXPECT_NE(message(j).find("set.axes: 1000000 cases (the product of the axes' values): at most "
+                            "100000"),
+            std::string::npos)
+      << message(j);
+  j = SmallJob();
+  j["set"]["axes"] = {{{"name", "a"}, {"set", "plant..a3"}, {"values", {1}}}};
+  EXPECT_NE(message(j).find("has an empty key"), std::string::npos) << message(j);
   j = SmallJob();
   j["algorithm"]["global_evaluations"] = 2000000;
   EXPECT_NE(message(j).find("at most 1000000"), std::string::npos) << message(j);

@@ -59,6 +59,15 @@ BenchResult RunBench(const BenchJob& job, const std::filesystem::path& dir,
       }
     }
   }
+  if (!options.no_limit) {
+    double steps = 0.0;
+    for (const Task& t : tasks) steps += sets[t.set].cases[t.case_index].simulator->plant_steps();
+    try {
+      CheckPlantSteps(steps, "sweep");
+    } catch (const ConfigError& e) {
+      throw ConfigError(job.path, e.field(), "the whole sweep: " + e.message());
+    }
+  }
   message("bench " + job.name + ": " + std::to_string(result.controllers.size()) +
           " controllers x " + std::to_string(sets.empty() ? 0 : sets.front().cases.size()) +
           " cases = " + std::to_string(tasks.size()) + " runs");

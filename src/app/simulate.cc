@@ -18,6 +18,7 @@ SimulateSummary RunSimulate(const SimulateOptions& o) {
   std::unique_ptr<Simulator> sim;
   try {
     sim = std::make_unique<Simulator>(scenario);
+    if (!o.no_limit) CheckPlantSteps(sim->plant_steps(), "timing");
   } catch (const ConfigError& e) {
     throw e.In(o.gains.empty() ? o.scenario : o.gains + " / " + o.scenario);
   }

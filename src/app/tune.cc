@@ -86,6 +86,14 @@ TuneRunSummary RunTuneJob(const TuneJob& job, const std::filesystem::path& gains
   options.progress = run.progress;
   std::string error;
   if (!options.IsValid(&error)) throw ConfigError(job.path, "algorithm", error);
+  if (!run.no_limit) {
+    try {
+      CheckPlantSteps(job.set.plant_steps(), "set");
+      if (job.has_validation) CheckPlantSteps(job.validation.plant_steps(), "validation");
+    } catch (const ConfigError& e) {
+      throw ConfigError(job.path, e.field(), "one evaluation: " + e.message());
+    }
+  }
 
   CostEvaluator evaluator(job.set, job.cost, run.threads);
   message("tuning " + job.name + ": " + std::to_string(job.set.cases.size()) + " case(s) x " +

@@ -40,6 +40,9 @@ std::unique_ptr<Command> MakePipelineCommand();
 /// --threads: 0 (all cores) … kMaxThreads, the same bound in every command.
 CLI::Option* AddThreadsOption(CLI::App* command, int* threads, const std::string& what);
 
+/// --no-limit: run beyond kMaxPlantSteps (`what` is the unit of work: "a run", "an evaluation").
+CLI::Option* AddNoLimitFlag(CLI::App* command, bool* no_limit, const std::string& what);
+
 /// A number for the console (4 significant digits; "—" when it does not exist).
 std::string Fmt(double v);
 /// A duration for progress lines: "42 s", "3.5 min".

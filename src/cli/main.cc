@@ -5,6 +5,7 @@
 #include "bstune/common.h"
 #include "bstune/format.h"
 #include "bstune/sim/parallel.h"
+#include "bstune/sim/simulator.h"
 #include "bstune/version.h"
 #include "cli.h"
 
@@ -15,6 +16,12 @@ CLI::Option* AddThreadsOption(CLI::App* command, int* threads, const std::string
       ->add_option("--threads", *threads,
                    what + " (0 = all cores, at most " + std::to_string(kMaxThreads) + ")")
       ->check(CLI::Range(0, kMaxThreads));
+}
+
+CLI::Option* AddNoLimitFlag(CLI::App* command, bool* no_limit, const std::string& what) {
+  return command->add_flag("--no-limit", *no_limit,
+                           "allow " + what + " beyond " + FormatNumber(kMaxPlantSteps, "%.0e") +
+                               " plant steps (controller samples x sub-steps x runs)");
 }
 
 std::string Fmt(double v) { return FormatNumber(v, "%.4g"); }

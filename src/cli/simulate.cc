@@ -25,6 +25,7 @@ class SimulateCommand final : public Command {
     c->add_option("--seed", o_.seed, "measurement-noise seed replacing the scenario's (> 0)");
     c->add_option("--mode", mode_, "override timing.mode")
         ->check(CLI::IsMember({"sampled", "continuous"}));
+    AddNoLimitFlag(c, &o_.no_limit, "a run");
     c->add_flag("--no-plots", no_plots_, "skip the PNG figures");
     c->add_flag("--quiet,-q", quiet_, "print nothing on success");
     return c;

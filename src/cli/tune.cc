@@ -55,6 +55,7 @@ class TuneCommand final : public Command {
     c->add_flag("--validate", o_.validate,
                 "also evaluate start, compare and tuned gains on the job's validation set");
     c->add_flag("--pareto", o_.pareto, "also sweep the job's Pareto front");
+    AddNoLimitFlag(c, &o_.no_limit, "an evaluation");
     c->add_flag("--no-plots", no_plots_, "skip the PNG plots");
     c->add_flag("--quiet,-q", quiet_, "print nothing on success");
     return c;

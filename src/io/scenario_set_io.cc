@@ -1,6 +1,8 @@
 #include <Eigen/Core>
 #include <Eigen/Eigenvalues>
+#include <algorithm>
 #include <cmath>
+#include <cstdint>
 #include <sstream>
 
 #include "bstune/format.h"
@@ -156,13 +158,22 @@ ScenarioSetSpec ParseSetSpec(const Node& node, const std::string& job_origin) {
       ax.name = axis.String("name", "axis" + std::to_string(a + 1));
       std::vector<std::string> paths;
       if (!axis.Has("set")) axis.Fail("set", "missing (the scenario paths this axis sets)");
+      auto check_path = [&](const std::string& p) {
+        if (p.size() > 256 || std::count(p.begin(), p.end(), '.') >= 16) {
+          axis.Fail("set", "a path of at most 16 keys and 256 characters is expected");
+        }
+        if (!p.empty() && (p.front() == '.' || p.back() == '.' || p.find("..") != p.npos)) {
+          axis.Fail("set", "'" + p + "' has an empty key");
+        }
+        paths.push_back(p);
+      };
       const Json& set = axis.json().at("set");
       if (set.is_string()) {
-        paths.push_back(set.get<std::string>());
+        check_path(set.get<std::string>());
       } else if (set.is_array()) {
         for (const Json& p : set) {
           if (!p.is_string()) axis.Fail("set", "must be a path or an array of paths");
-          paths.push_back(p.get<std::string>());
+          check_path(p.get<std::string>());
         }
       } else {
         axis.Fail("set", "must be a path (\"plant.speed_kmh\") or an array of paths");
@@ -193,12 +204,41 @@ ScenarioSetSpec ParseSetSpec(const Node& node, const std::string& job_origin) {
       spec.axes.push_back(std::move(ax));
     }
   }
+  // Bounded before a single case is built.
+  if (spec.seeds.size() > kMaxSeeds) {
+    node.Fail("seeds", "at most " + std::to_string(kMaxSeeds) + " seeds");
+  }
+  const size_t cases = spec.cases();
+  if (cases > kMaxScenarioCases) {
+    node.Fail("axes", (cases == SIZE_MAX ? std::string("beyond 1.8e19") : std::to_string(cases)) +
+                          " cases (the product of the axes' values): at most " +
+                          std::to_string(kMaxScenarioCases));
+  }
+  if (cases * std::max<size_t>(1, spec.seeds.size()) > kMaxScenarioRuns) {
+    node.Fail("seeds", std::to_string(cases) + " cases x " + std::to_string(spec.seeds.size()) +
+                           " seeds: at most " + std::to_string(kMaxScenarioRuns) +
+                           " runs per evaluation");
+  }
   return spec;
+}
+
+size_t ScenarioSetSpec::cases() const {
+  size_t n = 1;
+  for (const Axis& a : axes) {
+    if (a.patches.empty()) return 0;
+    if (n > SIZE_MAX / a.patches.size()) return SIZE_MAX;
+    n *= a.patches.size();
+  }
+  return n;
 }
 
 ScenarioSet BuildScenarioSet(const std::string& scenario_text, const std::string& scenario_path,
                              const std::string& job_path, const ScenarioSetSpec& spec,
                              const Gains* gains) {
+  if (spec.cases() > kMaxScenarioCases) {
+    throw ConfigError(job_path, "axes",
+                      "more than " + std::to_string(kMaxScenarioCases) + " cases");
+  }
   ScenarioSet set;
   if (!spec.seed_per_case) set.seeds = spec.seeds;
   const uint64_t first_seed = spec.seeds.empty() ? 1 : spec.seeds.front();

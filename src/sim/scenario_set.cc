@@ -13,4 +13,14 @@ int ScenarioSet::runs() const {
   return total;
 }
 
+double ScenarioSet::plant_steps() const {
+  double total = 0.0;
+  for (const ScenarioCase& c : cases) {
+    const bool noisy = c.simulator->scenario().HasNoise();
+    const double runs = noisy ? std::max<double>(1.0, static_cast<double>(seeds.size())) + 1 : 1;
+    total += runs * c.simulator->plant_steps();
+  }
+  return total;
+}
+
 }  // namespace bstune

@@ -1,5 +1,7 @@
 #include "bstune/sim/simulator.h"
 
+#include <cstdio>
+
 #include <algorithm>
 #include <cmath>
 #include <limits>
@@ -53,6 +55,16 @@ struct Simulator::Sample {
   bool active = false;  // the controller acted (else its columns are NaN)
   double hold_s = 0.0;
 };
+
+void CheckPlantSteps(double plant_steps, const std::string& what) {
+  if (!(plant_steps > kMaxPlantSteps)) return;
+  char text[160];
+  std::snprintf(text, sizeof text,
+                "%.3g plant steps (controller samples x plant_substeps, over the runs) is above "
+                "the limit of %.0e; give --no-limit to run it anyway",
+                plant_steps, kMaxPlantSteps);
+  throw ConfigError("", what, text);
+}
 
 Simulator::Simulator(Scenario scenario) : scenario_(std::move(scenario)) {
   scenario_.Validate();

@@ -15,6 +15,7 @@ namespace bstune {
 struct BenchOptions {
   int threads = 0;  ///< 0 = all cores
   bool plots = true;
+  bool no_limit = false;  ///< a sweep beyond kMaxPlantSteps
   /// Replaces a controller's gains_path by name (the pipeline passes its freshly tuned gains).
   std::vector<std::pair<std::string, std::string>> gains_override;
   std::function<void(const std::string&)> message;

@@ -19,6 +19,7 @@ struct SimulateOptions {
   uint64_t seed = 0;  ///< measurement-noise seed replacing the scenario's (0 = keep)
   std::optional<SimulationMode> mode;  ///< replaces timing.mode
   bool plots = true;
+  bool no_limit = false;  ///< run beyond kMaxPlantSteps
 };
 
 struct SimulateSummary {

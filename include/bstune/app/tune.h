@@ -21,6 +21,7 @@ struct TuneRunOptions {
   bool validate = false;     ///< evaluate on the job's validation set afterwards
   bool pareto = false;       ///< run the job's Pareto sweep afterwards
   bool plots = true;
+  bool no_limit = false;  ///< evaluations beyond kMaxPlantSteps each
   const std::atomic<bool>* stop = nullptr;
   std::function<void(const TuneProgress&)> progress;
   std::function<void(const std::string&)> message;  ///< stage lines ("tuning 21 runs …")

@@ -3,6 +3,7 @@
 // axes (values at dotted paths, or a MODEL.json's uncertainty) and its seeds.
 #pragma once
 
+#include <cstddef>
 #include <cstdint>
 #include <string>
 #include <vector>
@@ -11,6 +12,13 @@
 #include "bstune/sim/scenario_set.h"
 
 namespace bstune {
+
+/// The bounds of a scenario set, checked before a case is built: cases (the product of the
+/// axes' values; each case holds a Simulator, a few kB), seeds, and runs (cases × seeds) per
+/// evaluation.
+inline constexpr size_t kMaxScenarioCases = 100000;
+inline constexpr size_t kMaxSeeds = 10000;
+inline constexpr size_t kMaxScenarioRuns = 1000000;
 
 /// How to build a scenario set: the nominal scenario's JSON, patched per case.
 struct ScenarioSetSpec {
@@ -26,6 +34,9 @@ struct ScenarioSetSpec {
   /// Instead of every case running every seed: case c runs with the noise seed first_seed + c
   /// (first_seed = seeds[0], or 1), so a large set sees many noise realisations at the cost of one.
   bool seed_per_case = false;
+
+  /// The number of cases: the product of the axes' sizes (SIZE_MAX if it overflows).
+  size_t cases() const;
 };
 
 /// Builds the scenario set of a spec (one Simulator per case) over a scenario's JSON text (paths

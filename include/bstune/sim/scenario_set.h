@@ -28,6 +28,9 @@ struct ScenarioSet {
   /// Runs of one pass over the set: a noisy case once per seed (at least once), a noise-free one
   /// once.
   int runs() const;
+  /// The plant steps of one pass over the set, the noise-free runs of the noise amplification
+  /// included (Simulator::plant_steps summed).
+  double plant_steps() const;
 };
 
 }  // namespace bstune

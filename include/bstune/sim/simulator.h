@@ -62,6 +62,16 @@ struct RunResult {
   Metrics metrics;
 };
 
+/// The most plant RK4 steps (controller samples × sub-steps, summed over runs) that one unit of
+/// a command's work may take — a `simulate` run, one tuning evaluation, a `bench` sweep — unless
+/// the user gives --no-limit. 1e8 steps take about 25 s of one core of the test machine on the
+/// paper's plant and 3 minutes on the truth vehicle; the pipeline's bench sweep is 5.3e7.
+inline constexpr double kMaxPlantSteps = 1e8;
+
+/// Throws ConfigError(field `what`) naming the work and the limit when `plant_steps` exceeds
+/// kMaxPlantSteps.
+void CheckPlantSteps(double plant_steps, const std::string& what);
+
 class Simulator {
  public:
   // Cache-line aligned, so workspaces side by side in a vector (one per thread or run) do not
@@ -91,6 +101,10 @@ class Simulator {
   /// The scenario's controller; null when it has none (kind kNone).
   const ControlLaw* controller() const { return controller_.get(); }
   int num_samples() const { return num_samples_; }
+  /// The plant's RK4 steps of one run: controller samples × sub-steps (the work bound's unit).
+  double plant_steps() const {
+    return static_cast<double>(num_samples_) * scenario_.timing.plant_substeps;
+  }
 
   /// A controller for this scenario (model, period, limits, d̂(0)) with other gains. Throws
   /// ConfigError naming the field ("controller.gains.k_s1: …") when they are invalid. Pass it to
