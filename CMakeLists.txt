@@ -13,6 +13,7 @@ endif()
 option(BSTUNE_BUILD_TESTS "Build the GoogleTest suite" ON)
 option(BSTUNE_BUILD_BENCHMARKS "Build the Google Benchmark suite" ON)
 option(BSTUNE_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
+option(BSTUNE_FUZZ "Build the libFuzzer targets of the parsers (clang; with BSTUNE_SANITIZE)" OFF)
 
 include(GNUInstallDirs)
 
@@ -35,6 +36,11 @@ if(BSTUNE_SANITIZE)
   # malloc/free directly: mixing the two instantiations frees a pointer malloc never returned.
   # ASan's malloc is 16-byte aligned on x86-64, so keep Eigen on malloc like libceres.a.
   add_compile_definitions(EIGEN_MALLOC_ALREADY_ALIGNED=1)
+endif()
+if(BSTUNE_FUZZ)
+  if(NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
+    message(FATAL_ERROR "BSTUNE_FUZZ needs clang's libFuzzer: configure with CXX=clang++")
+  endif()
 endif()
 
 # The layers, one folder each; imports only downward (tests/layering_test.cc holds the order):
@@ -68,6 +74,15 @@ target_link_libraries(bstune_control PUBLIC Eigen3::Eigen)
 file(GLOB BSTUNE_SOURCES CONFIGURE_DEPENDS
      src/sim/*.cc src/vehicle/*.cc src/identify/*.cc src/tune/*.cc src/io/*.cc src/app/*.cc)
 add_library(bstune ${BSTUNE_SOURCES})
+if(BSTUNE_FUZZ)
+  # libFuzzer's coverage instrumentation on the parsers only (io/ and the error type): it
+  # guides the fuzzer through the formats, and leaves the numerical core, where the unit tests
+  # spend their time under the sanitizers, at full speed (instrumented everywhere, the sanitizer
+  # run of the tests took twice as long).
+  file(GLOB BSTUNE_PARSER_SOURCES CONFIGURE_DEPENDS src/io/*.cc src/common.cc)
+  set_source_files_properties(${BSTUNE_PARSER_SOURCES} PROPERTIES
+                              COMPILE_OPTIONS -fsanitize=fuzzer-no-link)
+endif()
 add_library(bstune::bstune ALIAS bstune)
 set_target_properties(bstune PROPERTIES EXPORT_NAME bstune POSITION_INDEPENDENT_CODE ON)
 target_compile_options(bstune PRIVATE ${BSTUNE_WARNINGS})
@@ -119,4 +134,7 @@ if(BSTUNE_BUILD_TESTS)
 endif()
 if(BSTUNE_BUILD_BENCHMARKS)
   add_subdirectory(benchmarks)
+endif()
+if(BSTUNE_FUZZ)
+  add_subdirectory(fuzz)
 endif()

@@ -1,8 +1,10 @@
 #!/usr/bin/env bash
 # Builds bstune and runs the whole test suite:
 #   1. Release build (library, CLI, tests, benchmarks) and every ctest test;
-#   2. an AddressSanitizer + UndefinedBehaviorSanitizer build of the unit and statistical tests
-#      (ctest labels fast, statistical; CMake target sanitizer_tests), run under it.
+#   2. an AddressSanitizer + UndefinedBehaviorSanitizer build with clang of the unit and
+#      statistical tests and the libFuzzer targets (ctest labels fast, statistical, fuzz; CMake
+#      target sanitizer_tests), run under it: the fuzz targets' smoke run is a fixed number of
+#      executions from the seed corpus (scripts/fuzz.sh is the long campaign).
 # Options: --no-sanitize (skip 2), --sanitize-only (skip 1). Env: JOBS (default: nproc).
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -29,10 +31,10 @@ fi
 if ((sanitize)); then
   # -O1 and line tables only (-g1): the sanitizers' reports keep file:line, and the build takes
   # less than half the time of -O2 -g. Only the tests the sanitizer run executes are built.
-  cmake -S . -B build-asan $(generator_for build-asan) -DCMAKE_BUILD_TYPE=RelWithDebInfo \
-    -DCMAKE_CXX_FLAGS_RELWITHDEBINFO="-O1 -g1 -DNDEBUG" \
-    -DBSTUNE_SANITIZE=ON -DBSTUNE_BUILD_BENCHMARKS=OFF
-  cmake --build build-asan -j "$jobs" --target sanitizer_tests
+  CXX=clang++ cmake -S . -B build-sanitize $(generator_for build-sanitize) \
+    -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCMAKE_CXX_FLAGS_RELWITHDEBINFO="-O1 -g1 -DNDEBUG" \
+    -DBSTUNE_SANITIZE=ON -DBSTUNE_FUZZ=ON -DBSTUNE_BUILD_BENCHMARKS=OFF
+  cmake --build build-sanitize -j "$jobs" --target sanitizer_tests
   ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1 \
-    ctest --test-dir build-asan --output-on-failure -j "$jobs" -L 'fast|statistical'
+    ctest --test-dir build-sanitize --output-on-failure -j "$jobs" -L 'fast|statistical|fuzz'
 fi

@@ -242,7 +242,11 @@ LateralCoefficients LoadModelCoefficients(const std::string& path) {
 }
 
 ModelFile LoadModelFile(const std::string& path) {
-  const io::Json j = io::LoadJsonFile(path);
+  return ParseModelFile(io::ReadConfigText(path), path);
+}
+
+ModelFile ParseModelFile(const std::string& text, const std::string& path) {
+  const io::Json j = io::ParseJson(text, path);
   const io::Node root(j, path, "");
   ModelFile f;
   f.path = path;

@@ -55,5 +55,6 @@ struct ModelFile {
 };
 /// Reads a MODEL.json; errors name the file and field.
 ModelFile LoadModelFile(const std::string& path);
+ModelFile ParseModelFile(const std::string& text, const std::string& origin);
 
 }  // namespace bstune
