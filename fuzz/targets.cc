@@ -7,6 +7,7 @@
 #include <nlohmann/json.hpp>
 
 #include <algorithm>
+#include <cstdio>
 #include <cstdlib>
 #include <string>
 
@@ -124,6 +125,23 @@ void SetSpec(const std::string& text) {
   BuildScenarioSet(scenario, InTuning("paper_example.json"), "fuzz_set.json", spec);
 }
 
+// The journals `--resume` reads: a tuning history (of the variables k_s1, k_z2) and a bench
+// journal (of the sweep its own first line names, so that its rows are reached).
+void Journals(const std::string& text) {
+  try {
+    ParseTuneHistory(text, "fuzz_history.csv", {"k_s1", "k_z2"});
+  } catch (const ConfigError&) {
+  }
+  unsigned long long fingerprint = 0;
+  size_t runs = 64;
+  if (std::sscanf(text.c_str(), "# bstune bench journal: sweep %16llx, %zu runs", &fingerprint,
+                  &runs) != 2 ||
+      runs > 100000) {
+    runs = 64;
+  }
+  ParseBenchJournal(text, "fuzz_journal.csv", fingerprint, runs);
+}
+
 }  // namespace
 
 const std::vector<Target>& Targets() {
@@ -133,6 +151,7 @@ const std::vector<Target>& Targets() {
       {"model", ModelFileText},   {"vehicle", VehicleFile},
       {"maneuver", ManeuverFile}, {"gains", GainsFile},
       {"signals", Signals},       {"set_spec", SetSpec},
+      {"journals", Journals},
   };
   return targets;
 }

@@ -5,6 +5,7 @@
 # work on any machine.
 #
 #   bash scripts/fuzz.sh [RUNS] [TARGET...]
+#   bash scripts/fuzz.sh report [TARGET...]   # only the table, from the last campaign's logs
 #
 # Builds build-sanitize/ as scripts/test.sh does. The corpus grows in build-sanitize/fuzz/
 # campaign/NAME (kept between campaigns), crashes go to build-sanitize/fuzz/artifacts/, and the
@@ -16,6 +17,8 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 runs="${1:-1000000}"
 shift || true
+report_only=0
+if [[ "$runs" == report ]]; then report_only=1; fi
 jobs="${JOBS:-2}"
 max_len="${MAX_LEN:-8192}"
 build="${BUILD:-build-sanitize}"
@@ -29,9 +32,10 @@ if ((${#targets[@]} == 0)); then
   # Every target the build knows (fuzz/CMakeLists.txt), by its smoke test's name.
   targets=($(ctest --test-dir "$build" -N -L fuzz | sed -n 's/.*Test *#[0-9]*: Fuzz\.//p'))
 fi
-cmake --build "$build" -j "$(nproc)" --target $(printf 'fuzz_%s ' "${targets[@]}")
 out="$build/fuzz"
 mkdir -p "$out/artifacts"
+if ((!report_only)); then
+cmake --build "$build" -j "$(nproc)" --target $(printf 'fuzz_%s ' "${targets[@]}")
 
 run_one() {
   local name=$1 dir="$out/campaign/$1" log="$out/campaign/$1.log"
@@ -49,6 +53,7 @@ run_one() {
 export -f run_one
 export out runs max_len
 printf '%s\n' "${targets[@]}" | xargs -P "$jobs" -I{} bash -c 'run_one {}'
+fi
 
 # The figures, one row per target.
 report="$out/campaign.md"

@@ -1,5 +1,6 @@
 #include "bstune/format.h"
 
+#include <charconv>
 #include <cmath>
 #include <cstdio>
 
@@ -25,6 +26,13 @@ std::string FormatNumber(double v, const char* printf_format) {
 std::string CsvNumber(double v, const char* printf_format) {
   if (!std::isfinite(v)) return "";
   return Printf(v, printf_format);
+}
+
+std::string RoundTripNumber(double v) {
+  if (!std::isfinite(v)) return "";
+  char buffer[32];
+  const auto r = std::to_chars(buffer, buffer + sizeof buffer, v);
+  return std::string(buffer, r.ptr);
 }
 
 }  // namespace bstune

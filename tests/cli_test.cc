@@ -4,7 +4,10 @@
 #include <chrono>
 #include <filesystem>
 #include <fstream>
+#include <random>
+#include <regex>
 #include <sstream>
+#include <thread>
 
 #include "bstune/io/atomic_file.h"
 #include "test_support.h"
@@ -509,6 +512,28 @@ void ExpectKillSafe(const std::string& command, const fs::path& out, const fs::p
   EXPECT_GT(news, 0) << command;  // killed after it, or finished
 }
 
+// A two-controller bench of the lane-keeping scenario: 4 speeds × 2 frictions × 2 seeds.
+fs::path WriteSmallBench(const fs::path& dir, double duration_s) {
+  fs::create_directories(dir);
+  const nlohmann::json j = {
+      {"scenario", Source("tuning/lane_keeping_80kph.json")},
+      {"patch", {{"sensors", {{"noise", true}}}, {"timing", {{"duration_s", duration_s}}}}},
+      {"controllers",
+       {{{"name", "none"}, {"controller", {{"type", "none"}}}},
+        {{"name", "pid"},
+         {"controller", {{"type", "pid"}, {"params", {{"kp", 2e4}, {"ki", 0}, {"kd", 3e4}}}}}}}},
+      {"sweep",
+       {{"seeds", {1, 2}},
+        {"axes",
+         {{{"name", "speed_kmh"},
+           {"set", {"plant.speed_kmh", "model.speed_kmh"}},
+           {"values", {60, 80, 100, 120}}},
+          {{"name", "mu"}, {"set", "plant.road.mu_scale"}, {"values", {0.4, 1.0}}}}}}}};
+  const fs::path path = dir / "bench.json";
+  std::ofstream(path) << j.dump(2);
+  return path;
+}
+
 TEST(Cli, KilledWritesLeaveTheOldOrTheNewFileNeverATruncatedOne) {
   const fs::path dir = TempDir("kill");
   std::string log;
@@ -532,13 +557,209 @@ TEST(Cli, KilledWritesLeaveTheOldOrTheNewFileNeverATruncatedOne) {
   ASSERT_EQ(RunCommand(identify + (dir / "id_new" / "m.json").string(), &log), 0) << log;
   ExpectKillSafe(identify + (dir / "id" / "m.json").string(), dir / "id", dir / "id_old",
                  dir / "id_new", {"m.json", "m_report.md"}, {0.01, 0.3, 0.6, 0.9, 1.2, 1.5, 30});
-  // tune: GAINS.json and its history.
+  // tune: GAINS.json. (Its history is a journal, written row by row for --resume: see
+  // TuneAndBenchKilledAtRandomPointsResumeToTheUninterruptedResult.)
   const fs::path job = WriteSmallJob(dir, 12, 8);
   const std::string tune = Cli() + " tune " + job.string() + " --no-plots -q --out ";
   ASSERT_EQ(RunCommand(tune + (dir / "t_old" / "g.json").string() + " --seed 2", &log), 0) << log;
   ASSERT_EQ(RunCommand(tune + (dir / "t_new" / "g.json").string(), &log), 0) << log;
   ExpectKillSafe(tune + (dir / "t" / "g.json").string(), dir / "t", dir / "t_old", dir / "t_new",
-                 {"g.json", "g_history.csv"}, {0.01, 0.2, 0.4, 0.6, 0.8, 1.0, 30});
+                 {"g.json"}, {0.01, 0.2, 0.4, 0.6, 0.8, 1.0, 30});
+  // bench: metrics.csv and report.md (two versions: 8 s and 6 s runs).
+  const std::string bench =
+      Cli() + " bench " + WriteSmallBench(dir / "b8", 8.0).string() + " --no-plots -q --out ";
+  ASSERT_EQ(RunCommand(Cli() + " bench " + WriteSmallBench(dir / "b6", 6.0).string() +
+                           " --no-plots -q --out " + (dir / "b_old").string(),
+                       &log),
+            0)
+      << log;
+  ASSERT_EQ(RunCommand(bench + (dir / "b_new").string(), &log), 0) << log;
+  ExpectKillSafe(bench + (dir / "b").string(), dir / "b", dir / "b_old", dir / "b_new",
+                 {"metrics.csv", "report.md"}, {0.01, 0.2, 0.4, 0.6, 0.8, 1.0, 30});
+}
+
+// An output without the run's own timing: JSON without "time_s", a tuning history without its
+// elapsed_s column, a report with every "N s" written "… s".
+std::string WithoutTiming(const std::string& text, const std::string& name) {
+  auto ends_with = [&](const std::string& suffix) {
+    return name.size() >= suffix.size() &&
+           name.compare(name.size() - suffix.size(), suffix.size(), suffix) == 0;
+  };
+  if (ends_with(".json")) {
+    nlohmann::json j = nlohmann::json::parse(text, nullptr, /*allow_exceptions=*/false);
+    if (j.is_object()) j.erase("time_s");
+    if (j.is_object() && j.contains("ceres")) j["ceres"].erase("time_s");
+    return j.dump(1);
+  }
+  if (ends_with("_history.csv")) {
+    std::string out;
+    std::istringstream in(text);
+    for (std::string line; std::getline(in, line);) {
+      const size_t a = line.find(',', line.find(',') + 1);
+      const size_t b = line.find(',', a + 1);
+      out += line.substr(0, a) + line.substr(b) + "\n";
+    }
+    return out;
+  }
+  if (ends_with(".md")) {
+    static const std::regex seconds("\\b[0-9][0-9.e+-]* s\\b");
+    static const std::regex total("\nTotal [^\n]*");  // the pipeline's stage times
+    return std::regex_replace(std::regex_replace(text, total, "\nTotal …"), seconds, "… s");
+  }
+  return text;
+}
+
+// `text` with every `from` written `to`.
+std::string ReplaceAll(std::string text, const std::string& from, const std::string& to) {
+  for (size_t at = text.find(from); at != std::string::npos; at = text.find(from, at + to.size())) {
+    text.replace(at, from.size(), to);
+  }
+  return text;
+}
+
+// Every file of `ref` (a directory tree) is in `dir` with the same content but for the run's
+// own timing and the name of its directory (outputs name the files they read); `dir` has no
+// other files. PNGs are compared by name only.
+void ExpectSameOutputs(const fs::path& ref, const fs::path& dir, const std::string& context) {
+  size_t files = 0;
+  for (const auto& e : fs::recursive_directory_iterator(ref)) {
+    if (!e.is_regular_file()) continue;
+    const fs::path rel = fs::relative(e.path(), ref);
+    ++files;
+    ASSERT_TRUE(fs::exists(dir / rel)) << rel << " missing; " << context;
+    if (rel.extension() == ".png") continue;
+    EXPECT_EQ(
+        WithoutTiming(ReplaceAll(ReadFile(dir / rel), dir.string(), ref.string()), rel.string()),
+        WithoutTiming(ReadFile(e.path()), rel.string()))
+        << rel << "; " << context;
+  }
+  size_t now = 0;
+  for (const auto& e : fs::recursive_directory_iterator(dir)) now += e.is_regular_file();
+  EXPECT_EQ(now, files) << "other files in " << dir << "; " << context;
+}
+
+// A job slow enough to be killed part-way (about 3 s in a Release build on 2 cores).
+fs::path WriteResumeJob(const fs::path& dir) {
+  const fs::path path = WriteSmallJob(dir, 150, 100);
+  nlohmann::json j = nlohmann::json::parse(ReadFile(path));
+  j["patch"]["timing"] = {{"duration_s", 6.0}, {"plant_substeps", 4}};
+  std::ofstream(path) << j.dump(2);
+  return path;
+}
+
+double Seconds(const std::string& command, std::string* log) {
+  const auto t0 = std::chrono::steady_clock::now();
+  EXPECT_EQ(RunCommand(command, log), 0) << command << "\n" << *log;
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+}
+
+// A SIGKILL at a random moment (three seeds), then the same command with --resume: the outputs
+// are the uninterrupted run's, byte for byte but for the run's own timing.
+TEST(Cli, TuneAndBenchKilledAtRandomPointsResumeToTheUninterruptedResult) {
+  const fs::path dir = TempDir("resume");
+  struct Case {
+    std::string name, command, out;
+  };
+  const std::vector<Case> cases = {
+      {"tune", Cli() + " tune " + WriteResumeJob(dir).string() + " --validate --pareto --out ",
+       "g.json"},
+      {"bench", Cli() + " bench " + WriteSmallBench(dir / "bench", 8.0).string() + " --out ", ""}};
+  for (const Case& c : cases) {
+    std::string log;
+    const fs::path ref = dir / (c.name + "_ref");
+    const double t_ref = Seconds(c.command + (ref / c.out).string() + " --no-plots -q", &log);
+    int replayed_runs = 0;
+    for (unsigned seed : {1u, 2u, 3u}) {
+      std::mt19937 random(seed);
+      const double delay = std::uniform_real_distribution<double>(0.1, 0.9)(random) * t_ref;
+      const fs::path out = dir / (c.name + "_" + std::to_string(seed));
+      const std::string command = c.command + (out / c.out).string() + " --no-plots";
+      const std::string context =
+          c.name + " killed at " + std::to_string(delay) + " s of " + std::to_string(t_ref) + " s";
+      RunCommand("timeout -s KILL " + std::to_string(delay) + " " + command + " -q", &log);
+      ASSERT_EQ(RunCommand(command + " --resume", &log), 0) << context << "\n" << log;
+      replayed_runs += log.find("resum") != std::string::npos &&
+                       log.find("nothing to resume") == std::string::npos;
+      ExpectSameOutputs(ref, out, context);
+    }
+    EXPECT_GT(replayed_runs, 0) << c.name << ": no kill left anything to resume from";
+    // A completed run resumes to itself.
+    ASSERT_EQ(RunCommand(c.command + (ref / c.out).string() + " --no-plots -q --resume", &log), 0)
+        << log;
+  }
+}
+
+// Every core busy with a spinning thread while it lives.
+class CpuHog {
+ public:
+  CpuHog() {
+    for (unsigned i = 0; i < std::max(2u, std::thread::hardware_concurrency()); ++i) {
+      threads_.emplace_back([this] {
+        volatile double x = 1.0;
+        while (!stop_.load(std::memory_order_relaxed)) x = x * 1.0000001 + 1e-9;
+      });
+    }
+  }
+  ~CpuHog() {
+    stop_ = true;
+    for (std::thread& t : threads_) t.join();
+  }
+
+ private:
+  std::atomic<bool> stop_{false};
+  std::vector<std::thread> threads_;
+};
+
+// The shipped jobs stop on evaluation budgets only: a loaded machine takes longer, and gets the
+// same figures.
+TEST(Cli, PipelineGivesTheSameFiguresOnALoadedMachine) {
+  const fs::path dir = TempDir("pipeline_load");
+  const std::string pipeline = "cd " + Source("") + " && " + Cli() + " pipeline --quick -q --out ";
+  std::string log;
+  const double idle = Seconds(pipeline + (dir / "idle").string(), &log);
+  double loaded = 0.0;
+  {
+    const CpuHog hog;
+    loaded = Seconds(pipeline + (dir / "loaded").string(), &log);
+  }
+  ExpectSameOutputs(dir / "idle", dir / "loaded",
+                    "idle " + std::to_string(idle) + " s, loaded " + std::to_string(loaded) + " s");
+}
+
+TEST(Cli, PipelineKilledPartWayResumesToTheSameFigures) {
+  const fs::path dir = TempDir("pipeline_resume");
+  const std::string cd = "cd " + Source("") + " && ";
+  const std::string pipeline = Cli() + " pipeline --quick --out ";
+  std::string log;
+  const double t_ref = Seconds(cd + pipeline + (dir / "ref").string() + " -q", &log);
+  std::mt19937 random(1);
+  const double delay = std::uniform_real_distribution<double>(0.3, 0.9)(random) * t_ref;
+  const std::string command = pipeline + (dir / "run").string();
+  RunCommand(cd + "timeout -s KILL " + std::to_string(delay) + " " + command + " -q", &log);
+  ASSERT_EQ(RunCommand(cd + command + " --resume", &log), 0) << log;
+  EXPECT_NE(log.find("resuming from"), std::string::npos) << "nothing was resumed:\n" << log;
+  ExpectSameOutputs(dir / "ref", dir / "run",
+                    "killed at " + std::to_string(delay) + " s of " + std::to_string(t_ref));
+}
+
+TEST(Cli, TuneResumeRefusesTheHistoryOfAnotherJob) {
+  const fs::path dir = TempDir("resume_other");
+  const fs::path job = WriteSmallJob(dir, 12, 8);
+  const std::string tune =
+      Cli() + " tune " + job.string() + " --no-plots -q --out " + (dir / "g.json").string();
+  std::string log;
+  ASSERT_EQ(RunCommand(tune, &log), 0) << log;
+  nlohmann::json j = nlohmann::json::parse(ReadFile(job));
+  j["cost"]["noise"]["weight"] = 2.0;
+  std::ofstream(job) << j.dump(2);
+  EXPECT_EQ(RunCommand(tune + " --resume", &log), 2) << log;
+  EXPECT_NE(log.find("g_history.csv"), std::string::npos) << log;
+  EXPECT_NE(log.find("another job"), std::string::npos) << log;
+  // Another variable set: the header says so.
+  j["variables"].push_back({{"name", "eps1"}, {"min", 0.01}, {"max", 1.0}});
+  std::ofstream(job) << j.dump(2);
+  EXPECT_EQ(RunCommand(tune + " --resume", &log), 2) << log;
+  EXPECT_NE(log.find("g_history.csv:1"), std::string::npos) << log;
 }
 
 // Options out of their bounds are refused before any work, with exit code 2, the same way in

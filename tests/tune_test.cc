@@ -3,6 +3,7 @@
 
 #include <Eigen/Dense>
 #include <atomic>
+#include <bit>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
@@ -227,6 +228,78 @@ TEST(Tune, TheResultIsIdenticalForAnyThreadCount) {
     for (size_t i = 0; i < one.history.size(); ++i) {
       EXPECT_EQ(many.history[i].cost.total, one.history[i].cost.total);
     }
+  }
+}
+
+// Resume: the history of a run killed part-way, read back from its CSV, replays without
+// simulating and the run goes on to the uninterrupted run's result, bit for bit.
+TEST(Tune, AResumedRunReplaysItsHistoryAndEndsBitIdentical) {
+  const TuneJob job = Job(SmallJob());
+  const TuneSummary full = RunTune(job, 2);
+  std::vector<std::string> names;
+  std::vector<ParamRef> refs;
+  for (const TuneVariable& v : job.variables) {
+    if (!v.fixed) names.push_back(v.name), refs.push_back(v.ref);
+  }
+  ASSERT_EQ(names, full.free_names);
+  // The first 30 of 51 rows, through the CSV (round-trip digits), as a killed run leaves them.
+  const fs::path dir = TempDir("tune_resume");
+  std::string csv = TuneHistoryHeader(names);
+  for (size_t i = 0; i < 30; ++i) csv += TuneHistoryLine(full.history[i], names);
+  WriteFileAtomic(dir / "h.csv", csv + "31,glo");  // and a partial line
+  const std::vector<TuneHistoryRecord> read = ReadTuneHistory((dir / "h.csv").string(), names);
+  ASSERT_EQ(read.size(), 30u);
+  EvaluationCache cache(refs, "h.csv");
+  for (const TuneHistoryRecord& r : read) {
+    cache.Add(job.start.gains.s2d.kind, r.values, {r.cost, r.elapsed_s});
+  }
+  CostEvaluator ev(job.set, job.cost, 2);
+  ev.Normalise(job.start, job.compare);
+  const long long before = ev.evaluations();
+  TuneOptions options = job.algorithm;
+  options.cache = &cache;
+  TuneSummary resumed;
+  Tune(options, job.variables, job.start, &ev, &resumed);
+  // Every recorded row but the start (which is simulated), and the points the run visits twice.
+  EXPECT_GE(resumed.replayed, 29);
+  EXPECT_LT(resumed.replayed, 51);
+  // Simulated: the points not replayed (the start among them), and the best once more if it
+  // was replayed.
+  const long long simulated = ev.evaluations() - before;
+  EXPECT_GE(simulated, resumed.evaluations - resumed.replayed);
+  EXPECT_LE(simulated, resumed.evaluations - resumed.replayed + 1);
+  ASSERT_EQ(resumed.history.size(), full.history.size());
+  for (size_t i = 0; i < full.history.size(); ++i) {
+    EXPECT_EQ(std::bit_cast<uint64_t>(resumed.history[i].cost.total),
+              std::bit_cast<uint64_t>(full.history[i].cost.total))
+        << i;
+    EXPECT_EQ(resumed.history[i].spec.gains.k_s1, full.history[i].spec.gains.k_s1) << i;
+  }
+  EXPECT_EQ(resumed.best_cost.total, full.best_cost.total);
+  EXPECT_EQ(resumed.best_cost.runs.size(), full.best_cost.runs.size());
+  EXPECT_EQ(resumed.best.gains.eps1, full.best.gains.eps1);
+
+  // A cache from another cost (another weight) is refused at the start, naming its origin.
+  TuneJob other_job = Job(SmallJob());
+  CostEvaluator other(other_job.set, other_job.cost, 1);
+  other.mutable_options()->w_noise = 2.0;
+  other.Normalise(other_job.start, other_job.compare);
+  TuneSummary refused;
+  try {
+    Tune(options, other_job.variables, other_job.start, &other, &refused);
+    ADD_FAILURE() << "another job's history was accepted";
+  } catch (const ConfigError& e) {
+    EXPECT_NE(std::string(e.what()).find("h.csv"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("another job"), std::string::npos) << e.what();
+  }
+  // A history written for other variables, or with a malformed cell, names file:line:column.
+  EXPECT_THROW(ReadTuneHistory((dir / "h.csv").string(), {"k_s1", "k_z2"}), ConfigError);
+  WriteFileAtomic(dir / "bad.csv", TuneHistoryHeader(names) + "1,start,0,x,,,,,,,,0,1,1,1,2,3\n");
+  try {
+    ReadTuneHistory((dir / "bad.csv").string(), names);
+    ADD_FAILURE() << "a malformed cell was accepted";
+  } catch (const ConfigError& e) {
+    EXPECT_NE(std::string(e.what()).find("bad.csv:2:4"), std::string::npos) << e.what();
   }
 }
 

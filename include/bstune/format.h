@@ -1,7 +1,7 @@
 // The one number formatter: how bstune prints a number for people and in CSV files, and the one
 // spelling of a value that does not exist (a non-finite number) in each medium — "—" in text
 // (reports, the console, messages), an empty cell in CSV, null in JSON (io's JSON writer).
-// (trace.csv keeps 17 significant digits of every double: see io/trace_io.h.)
+// (trace.csv, the tuning history and the bench journal write round-trip digits: RoundTripNumber.)
 #pragma once
 
 #include <string>
@@ -18,5 +18,9 @@ std::string FormatNumber(double v, const char* printf_format = "%.4g");
 
 /// v as a CSV cell (default: 10 significant digits), empty when v is not finite.
 std::string CsvNumber(double v, const char* printf_format = "%.10g");
+
+/// v as a CSV cell in the shortest digits that read back as exactly v (std::to_chars), empty
+/// when v is not finite: for files that are read back (a tuning history, a bench journal).
+std::string RoundTripNumber(double v);
 
 }  // namespace bstune

@@ -3,10 +3,12 @@
 #include <atomic>
 #include <chrono>
 #include <filesystem>
+#include <mutex>
 
 #include "bstune/io/atomic_file.h"
 #include "bstune/io/scenario_io.h"
 #include "bstune/sim/parallel.h"
+#include "bstune/version.h"
 
 namespace bstune {
 
@@ -16,7 +18,7 @@ BenchResult RunBench(const BenchJob& job, const std::filesystem::path& dir,
   // Every output location, before the first run.
   CheckOutputDirectory(dir);
   for (const char* file : {"metrics.csv", "report.md", "nominal.csv", "nominal.png",
-                           "distribution.csv", "distribution.png"}) {
+                           "distribution.csv", "distribution.png", "metrics.journal.csv"}) {
     CheckOutputFile(dir / file);
   }
   BenchResult result;
@@ -32,6 +34,8 @@ BenchResult RunBench(const BenchJob& job, const std::filesystem::path& dir,
   std::vector<ScenarioSet> sets;
   std::vector<std::string> texts;
   std::vector<Task> tasks;
+  // The sweep's fingerprint, for the journal: every run's scenario, gains, case and seed.
+  uint64_t fingerprint = Fnv1a(kVersion);
   for (const BenchController& c : job.controllers) {
     std::string gains_path = c.gains_path;
     for (const auto& [name, path] : options.gains_override) {
@@ -48,6 +52,8 @@ BenchResult RunBench(const BenchJob& job, const std::filesystem::path& dir,
     sets.push_back(BuildScenarioSet(text, job.scenario_path, job.path + " (" + c.name + ")",
                                     job.sweep, resolved->gains ? &*resolved->gains : nullptr));
     texts.push_back(text);
+    fingerprint = Fnv1a(c.name + "\n" + text + "\n", fingerprint);
+    if (resolved->gains) fingerprint = Fnv1a(GainsToJson(*resolved->gains, -1), fingerprint);
     result.controllers.push_back(c.name);
     const ScenarioSet& set = sets.back();
     for (size_t k = 0; k < set.cases.size(); ++k) {
@@ -72,24 +78,73 @@ BenchResult RunBench(const BenchJob& job, const std::filesystem::path& dir,
           " controllers x " + std::to_string(sets.empty() ? 0 : sets.front().cases.size()) +
           " cases = " + std::to_string(tasks.size()) + " runs");
   result.rows.resize(tasks.size());
-  ParallelFor pool(options.threads);
-  std::atomic<int> done{0};
-  pool.Run(static_cast<int>(tasks.size()), [&](int i, int /*worker*/) {
-    const Task& t = tasks[static_cast<size_t>(i)];
+  for (size_t i = 0; i < tasks.size(); ++i) {
+    const Task& t = tasks[i];
     const ScenarioCase& c = sets[t.set].cases[t.case_index];
-    Simulator::Workspace ws = c.simulator->MakeWorkspace(false);
-    const RunResult r = c.simulator->Evaluate(&ws, false, t.seed);
-    BenchRow& row = result.rows[static_cast<size_t>(i)];
+    fingerprint = Fnv1a(c.label + "\n" + std::to_string(t.seed) + "\n", fingerprint);
+    BenchRow& row = result.rows[i];
     row.controller = result.controllers[t.set];
     row.case_label = c.label;
     row.axis_values = c.axis_values;
     row.seed = t.seed != 0 ? t.seed : c.simulator->scenario().sensors.seed;
+  }
+
+  // The journal: every run as it completes. With --resume, the runs it holds are not run again.
+  const std::filesystem::path journal_path = dir / "metrics.journal.csv";
+  std::vector<char> done_before(tasks.size(), 0);
+  std::string head = BenchJournalHeader(fingerprint, tasks.size());
+  if (options.resume) {
+    if (std::filesystem::exists(journal_path)) {
+      for (const BenchJournalEntry& e :
+           ReadBenchJournal(journal_path.string(), fingerprint, tasks.size())) {
+        BenchRow& row = result.rows[e.index];
+        row.status = e.status;
+        row.t_end = e.t_end;
+        row.metrics = e.metrics;
+        if (!done_before[e.index]) head += e.line;
+        done_before[e.index] = 1;
+      }
+      result.resumed = static_cast<int>(std::count(done_before.begin(), done_before.end(), 1));
+      message("  resuming from " + journal_path.string() + ": " + std::to_string(result.resumed) +
+              " of " + std::to_string(tasks.size()) + " runs done before");
+    } else {
+      message("  nothing to resume (no " + journal_path.string() + "): starting afresh");
+    }
+  }
+  std::vector<int> todo;
+  for (size_t i = 0; i < tasks.size(); ++i) {
+    if (!done_before[i]) todo.push_back(static_cast<int>(i));
+  }
+  JournalFile journal(journal_path, head);
+  std::mutex journal_mutex;
+  std::string journal_error;
+  ParallelFor pool(options.threads);
+  std::atomic<int> done{0};
+  pool.Run(static_cast<int>(todo.size()), [&](int k, int /*worker*/) {
+    const size_t i = static_cast<size_t>(todo[static_cast<size_t>(k)]);
+    const Task& t = tasks[i];
+    const ScenarioCase& c = sets[t.set].cases[t.case_index];
+    Simulator::Workspace ws = c.simulator->MakeWorkspace(false);
+    const RunResult r = c.simulator->Evaluate(&ws, false, t.seed);
+    BenchRow& row = result.rows[i];
     row.status = r.status;
     row.t_end = r.t_end;
     row.metrics = r.metrics;
+    const std::string line = BenchJournalLine(i, row);
+    {
+      const std::lock_guard<std::mutex> lock(journal_mutex);
+      try {
+        if (journal_error.empty()) journal.Append(line);
+      } catch (const std::exception& e) {
+        journal_error = e.what();
+      }
+    }
     ++done;
   });
-  message("  " + std::to_string(done.load()) + " runs done");
+  if (!journal_error.empty()) throw std::runtime_error(journal_error);
+  message("  " + std::to_string(done.load()) + " runs done" +
+          (result.resumed > 0 ? " (" + std::to_string(result.resumed) + " from the journal)"
+                              : std::string()));
 
   WriteFileAtomic(dir / "metrics.csv", BenchMetricsCsv(job, result));
   result.files = {"metrics.csv", "report.md"};
@@ -109,6 +164,10 @@ BenchResult RunBench(const BenchJob& job, const std::filesystem::path& dir,
   }
   result.time_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   WriteFileAtomic(dir / "report.md", BenchReportMarkdown(job, result));
+  // Complete: the journal has served.
+  journal.Close();
+  std::error_code ec;
+  std::filesystem::remove(journal_path, ec);
   return result;
 }
 

@@ -135,6 +135,7 @@ PipelineSummary RunPipeline(const std::filesystem::path& dir, const PipelineOpti
     TuneRunOptions to;
     to.threads = o.threads;
     to.validate = true;
+    to.resume = o.resume;
     to.pareto = !o.quick && suffix.empty();
     to.plots = o.plots;
     to.message = [&](const std::string& m) { message("        " + m); };
@@ -178,6 +179,7 @@ PipelineSummary RunPipeline(const std::filesystem::path& dir, const PipelineOpti
   bo.threads = o.threads;
   bo.plots = o.plots;
   bo.gains_override = tuned_gains;
+  bo.resume = o.resume;
   bo.message = [&](const std::string& m) { message("      " + m); };
   const BenchResult bench_result = RunBench(bench_job, out / "bench", bo);
   const double t_bench = Since(stage);

@@ -40,6 +40,52 @@ std::vector<std::pair<std::string, Trace>> NominalTraces(
   return traces;
 }
 
+// STEM_history.csv as the run goes: every row appended as it is evaluated. When resuming, the
+// rows replayed from the history are already there; the file is rewritten (atomically, with the
+// rows so far) at the first row that is new, then grows again.
+class HistoryJournal {
+ public:
+  HistoryJournal(std::filesystem::path path, std::string header,
+                 std::vector<TuneHistoryRecord> existing)
+      : path_(std::move(path)), header_(std::move(header)), existing_(std::move(existing)) {
+    if (existing_.empty()) file_ = JournalFile(path_, header_);
+  }
+
+  void Add(std::string line) {
+    written_.push_back(std::move(line));
+    if (file_.is_open()) {
+      file_.Append(written_.back());
+      return;
+    }
+    const size_t k = written_.size();
+    if (k <= existing_.size() && existing_[k - 1].line == written_.back()) return;
+    std::string head = header_;
+    for (const std::string& l : written_) head += l;
+    file_ = JournalFile(path_, head);
+    existing_.clear();
+  }
+
+ private:
+  std::filesystem::path path_;
+  std::string header_;
+  std::vector<TuneHistoryRecord> existing_;
+  std::vector<std::string> written_;
+  JournalFile file_;
+};
+
+// The variables a source searches: the job's free ones, with tau only for `difference` and L
+// only for `levant`.
+std::vector<TuneVariable> VariablesFor(const TuneJob& job, S2dSourceKind kind) {
+  std::vector<TuneVariable> variables = job.variables;
+  for (TuneVariable& v : variables) {
+    if ((v.name == "tau" && kind != S2dSourceKind::kDifference) ||
+        (v.name == "L" && kind != S2dSourceKind::kLevant)) {
+      v.fixed = true;
+    }
+  }
+  return variables;
+}
+
 }  // namespace
 
 std::vector<std::string> TuneOutputFiles(const std::filesystem::path& gains_path,
@@ -112,8 +158,51 @@ TuneRunSummary RunTuneJob(const TuneJob& job, const std::filesystem::path& gains
     result.warnings.push_back(w);
   }
 
+  // The history's columns: every variable some source searches, in the job's order of sources.
+  std::vector<std::string> free_names;
+  std::vector<ParamRef> free_refs;
+  for (S2dSourceKind kind : job.sources) {
+    for (const TuneVariable& v : VariablesFor(job, kind)) {
+      if (v.fixed || std::find(free_names.begin(), free_names.end(), v.name) != free_names.end()) {
+        continue;
+      }
+      free_names.push_back(v.name);
+      free_refs.push_back(v.ref);
+    }
+  }
+  const std::filesystem::path history_path =
+      (gains_path.has_parent_path() ? gains_path.parent_path() : std::filesystem::path(".")) /
+      (gains_path.stem().string() + "_history.csv");
+  const std::string history_name = history_path.string();
+  EvaluationCache cache(free_refs, history_name);
+  std::vector<TuneHistoryRecord> recorded;
+  if (run.resume) {
+    if (std::filesystem::exists(history_path)) {
+      recorded = ReadTuneHistory(history_name, free_names);
+      for (const TuneHistoryRecord& r : recorded) {
+        // The phase names the source after the first ("levant:global").
+        S2dSourceKind kind = job.sources.front();
+        if (const size_t colon = r.phase.find(':'); colon != std::string::npos) {
+          const auto parsed = S2dSourceFromString(r.phase.substr(0, colon));
+          if (!parsed) {
+            throw ConfigError(history_name, "phase", "\"" + r.phase + "\" names no ṡ₂d source");
+          }
+          kind = *parsed;
+        }
+        cache.Add(kind, r.values, {r.cost, r.elapsed_s});
+      }
+      message("resuming from " + history_name + ": " + std::to_string(recorded.size()) +
+              " evaluation(s) recorded, replayed without simulating");
+      options.cache = &cache;
+    } else {
+      message("nothing to resume (no " + history_name + "): starting afresh");
+    }
+  }
+  HistoryJournal journal(history_path, TuneHistoryHeader(free_names), std::move(recorded));
+
   // One tuning per ṡ₂d source (the start's first); the lowest cost wins.
-  const TuneOptions as_run = options;  // for GAINS.json
+  TuneOptions as_run = options;  // for GAINS.json
+  as_run.cache = nullptr;
   // A wall-clock budget holds for the whole run, over every source.
   TuneSummary& s = result.summary;
   const auto t0 = std::chrono::steady_clock::now();
@@ -135,13 +224,19 @@ TuneRunSummary RunTuneJob(const TuneJob& job, const std::filesystem::path& gains
     }
     ControllerSpec start = job.start;
     start.gains.s2d.kind = kind;
-    std::vector<TuneVariable> variables = job.variables;
-    for (TuneVariable& v : variables) {
-      if ((v.name == "tau" && kind != S2dSourceKind::kDifference) ||
-          (v.name == "L" && kind != S2dSourceKind::kLevant)) {
-        v.fixed = true;
+    const std::vector<TuneVariable> variables = VariablesFor(job, kind);
+    // Every row to the journal as it is evaluated, numbered as in the merged history below.
+    options.record = [&, i, kind](const TuneHistoryRow& r) {
+      if (i == 0) {
+        journal.Add(TuneHistoryLine(r, free_names));
+        return;
       }
-    }
+      TuneHistoryRow row = r;
+      row.evaluation += s.evaluations;
+      row.phase = std::string(ToString(kind)) + ":" + row.phase;
+      row.best_so_far = row.best_so_far && row.cost.total < s.best_cost.total;
+      journal.Add(TuneHistoryLine(row, free_names));
+    };
     if (job.sources.size() > 1) {
       message(std::string("  s2d source ") + ToString(kind) + " (" + std::to_string(i + 1) + "/" +
               std::to_string(job.sources.size()) + ")");
@@ -170,6 +265,7 @@ TuneRunSummary RunTuneJob(const TuneJob& job, const std::filesystem::path& gains
       }
     }
     s.evaluations += one.evaluations;
+    s.replayed += one.replayed;
     s.time_in_seconds += one.time_in_seconds;
     for (const std::string& w : one.warnings) s.warnings.push_back(w);
     if (one.termination != Termination::kBudget && one.termination != Termination::kConverged) {
@@ -181,8 +277,14 @@ TuneRunSummary RunTuneJob(const TuneJob& job, const std::filesystem::path& gains
       s.best_cost = one.best_cost;
     }
   }
+  s.free_names = free_names;
   for (const std::string& w : s.warnings) result.warnings.push_back(w);
   result.interrupted = s.termination == Termination::kInterrupted;
+  result.replayed = s.replayed;
+  if (run.resume && options.cache) {
+    message("resumed: " + std::to_string(s.replayed) + " of " + std::to_string(s.evaluations) +
+            " evaluation(s) replayed from " + history_name);
+  }
   message(s.BriefReport());
 
   // The start, the job's reference gains and the tuned gains on the tuning set.
@@ -206,6 +308,8 @@ TuneRunSummary RunTuneJob(const TuneJob& job, const std::filesystem::path& gains
     po.local_evaluations = job.pareto.evaluations_per_point;
     po.max_time_s = 0.0;
     po.progress = nullptr;
+    po.record = nullptr;  // the Pareto points are not in the history
+    po.cache = nullptr;   // other weights: another cost
     ControllerSpec from = s.best;
     std::vector<TuneHistoryRow> evaluated = s.history;
     for (double w : job.pareto.weights) {
@@ -260,7 +364,7 @@ TuneRunSummary RunTuneJob(const TuneJob& job, const std::filesystem::path& gains
   const std::filesystem::path dir = gains_path.has_parent_path() ? gains_path.parent_path() : ".";
   const std::string stem = gains_path.stem().string();
   std::vector<std::string> files;
-  WriteFileAtomic(dir / (stem + "_history.csv"), TuneHistoryCsv(s));
+  WriteFileAtomic(history_path, TuneHistoryCsv(s));
   files.push_back(stem + "_history.csv");
   if (run.plots) {
     try {

@@ -22,6 +22,9 @@ class BenchCommand final : public Command {
     c->add_option("--out", out_, "output directory")->required();
     AddThreadsOption(c, &o_.threads, "threads");
     c->add_option("--gains", gains_, "NAME=GAINS.json: replace the gains of the controller NAME");
+    c->add_flag("--resume", o_.resume,
+                "continue a killed run of the same sweep: skip the runs DIR/metrics.journal.csv "
+                "holds (the outputs equal an uninterrupted run's)");
     AddNoLimitFlag(c, &o_.no_limit, "a sweep");
     c->add_flag("--no-plots", no_plots_, "skip the PNG plots");
     c->add_flag("--quiet,-q", quiet_, "print nothing on success");

@@ -25,6 +25,9 @@ class PipelineCommand final : public Command {
     AddThreadsOption(c, &o_.threads, "threads");
     c->add_flag("--quick", o_.quick,
                 "a shortened configuration (small tuning budget, 2-case bench)");
+    c->add_flag("--resume", o_.resume,
+                "continue a killed run in DIR: logs and model are made again, each tuning job "
+                "resumes from its history, the bench from its journal");
     c->add_flag("--no-plots", no_plots_, "skip the PNG plots");
     c->add_flag("--quiet,-q", quiet_, "print nothing on success");
     return c;

@@ -55,6 +55,10 @@ class TuneCommand final : public Command {
     c->add_flag("--validate", o_.validate,
                 "also evaluate start, compare and tuned gains on the job's validation set");
     c->add_flag("--pareto", o_.pareto, "also sweep the job's Pareto front");
+    c->add_flag("--resume", o_.resume,
+                "continue a killed or interrupted run of the same command from GAINS_history.csv "
+                "beside --out: its evaluations are replayed without simulating, and the result "
+                "is bit-identical to an uninterrupted run");
     AddNoLimitFlag(c, &o_.no_limit, "an evaluation");
     c->add_flag("--no-plots", no_plots_, "skip the PNG plots");
     c->add_flag("--quiet,-q", quiet_, "print nothing on success");

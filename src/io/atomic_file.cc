@@ -153,44 +153,107 @@ void CheckOutputDirectory(const fs::path& dir) {
   AsConfigError([&] { CheckOutputDirectoryOrThrow(dir); });
 }
 
-void WriteFileAtomic(const fs::path& path, const std::string& contents) {
-  const fs::path target = ResolveOutputPath(path);
+AtomicFileWriter::AtomicFileWriter(const fs::path& path)
+    : path_(path), target_(ResolveOutputPath(path)) {
   std::error_code ec;
-  const fs::file_status existing = fs::status(target, ec);
-  RequireRegularOrAbsent(path, target, existing);
-  if (target.has_parent_path()) {
-    fs::create_directories(target.parent_path(), ec);
-    if (ec) Fail(target.parent_path(), "cannot create directory: " + ec.message());
+  const fs::file_status existing = fs::status(target_, ec);
+  RequireRegularOrAbsent(path, target_, existing);
+  if (target_.has_parent_path()) {
+    fs::create_directories(target_.parent_path(), ec);
+    if (ec) Fail(target_.parent_path(), "cannot create directory: " + ec.message());
   }
-  const fs::path tmp = TemporaryPathFor(target);
-  const int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_EXCL | O_NOFOLLOW | O_CLOEXEC, 0666);
-  if (fd < 0) Fail(tmp, std::string("cannot open for writing: ") + std::strerror(errno));
+  tmp_ = TemporaryPathFor(target_);
+  fd_ = ::open(tmp_.c_str(), O_WRONLY | O_CREAT | O_EXCL | O_NOFOLLOW | O_CLOEXEC, 0666);
+  if (fd_ < 0) Fail(tmp_, std::string("cannot open for writing: ") + std::strerror(errno));
   if (fs::is_regular_file(existing)) {
     struct stat st;
-    if (::stat(target.c_str(), &st) == 0) ::fchmod(fd, st.st_mode & 07777);
+    if (::stat(target_.c_str(), &st) == 0) ::fchmod(fd_, st.st_mode & 07777);
   }
-  const char* data = contents.data();
-  size_t left = contents.size();
-  while (left > 0) {
-    const ssize_t n = ::write(fd, data, left);
+}
+
+AtomicFileWriter::~AtomicFileWriter() {
+  if (fd_ >= 0) {
+    ::close(fd_);
+    ::unlink(tmp_.c_str());
+  }
+}
+
+void AtomicFileWriter::Append(std::string_view data) {
+  if (fd_ < 0) Fail(path_, "already committed");
+  while (!data.empty()) {
+    const ssize_t n = ::write(fd_, data.data(), data.size());
     if (n < 0 && errno == EINTR) continue;
-    if (n <= 0) {
-      const std::string why = std::strerror(errno);
-      ::close(fd);
-      ::unlink(tmp.c_str());
-      Fail(path, "write failed: " + why);
-    }
+    if (n <= 0) Fail(path_, std::string("write failed: ") + std::strerror(errno));
+    data.remove_prefix(static_cast<size_t>(n));
+  }
+}
+
+void AtomicFileWriter::Commit() {
+  if (fd_ < 0) Fail(path_, "already committed");
+  const int fd = fd_;
+  fd_ = -1;
+  if (::close(fd) != 0) {
+    ::unlink(tmp_.c_str());
+    Fail(path_, std::string("write failed: ") + std::strerror(errno));
+  }
+  std::error_code ec;
+  fs::rename(tmp_, target_, ec);
+  if (ec) {
+    ::unlink(tmp_.c_str());
+    Fail(path_, "cannot rename into place: " + ec.message());
+  }
+}
+
+void WriteFileAtomic(const fs::path& path, const std::string& contents) {
+  AtomicFileWriter writer(path);
+  writer.Append(contents);
+  writer.Commit();
+}
+
+JournalFile::JournalFile(const fs::path& path, const std::string& head) : path_(path) {
+  WriteFileAtomic(path, head);
+  const fs::path target = ResolveOutputPath(path);
+  fd_ = ::open(target.c_str(), O_WRONLY | O_APPEND | O_NOFOLLOW | O_CLOEXEC);
+  if (fd_ < 0) Fail(path, std::string("cannot open for appending: ") + std::strerror(errno));
+  struct stat st;
+  if (::fstat(fd_, &st) != 0 || !S_ISREG(st.st_mode)) {
+    Close();
+    Fail(path, "is not a regular file; bstune writes outputs only to regular files");
+  }
+}
+
+JournalFile::JournalFile(JournalFile&& other) noexcept
+    : path_(std::move(other.path_)), fd_(other.fd_) {
+  other.fd_ = -1;
+}
+
+JournalFile& JournalFile::operator=(JournalFile&& other) noexcept {
+  if (this != &other) {
+    Close();
+    path_ = std::move(other.path_);
+    fd_ = other.fd_;
+    other.fd_ = -1;
+  }
+  return *this;
+}
+
+JournalFile::~JournalFile() { Close(); }
+
+void JournalFile::Close() {
+  if (fd_ >= 0) ::close(fd_);
+  fd_ = -1;
+}
+
+void JournalFile::Append(const std::string& lines) {
+  if (fd_ < 0) Fail(path_, "the journal is not open");
+  const char* data = lines.data();
+  size_t left = lines.size();
+  while (left > 0) {
+    const ssize_t n = ::write(fd_, data, left);
+    if (n < 0 && errno == EINTR) continue;
+    if (n <= 0) Fail(path_, std::string("write failed: ") + std::strerror(errno));
     data += n;
     left -= static_cast<size_t>(n);
-  }
-  if (::close(fd) != 0) {
-    ::unlink(tmp.c_str());
-    Fail(path, std::string("write failed: ") + std::strerror(errno));
-  }
-  fs::rename(tmp, target, ec);
-  if (ec) {
-    ::unlink(tmp.c_str());
-    Fail(path, "cannot rename into place: " + ec.message());
   }
 }
 

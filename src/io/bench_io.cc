@@ -1,12 +1,17 @@
 // BENCH.json, metrics.csv, report.md.
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <filesystem>
+#include <iterator>
+#include <limits>
 #include <stdexcept>
 
 #include "bstune/format.h"
+#include "bstune/io/atomic_file.h"
 #include "bstune/io/bench_io.h"
 #include "bstune/io/scenario_io.h"
+#include "journal_csv.h"
 #include "json_config.h"
 #include "set_spec.h"
 
@@ -149,6 +154,107 @@ BenchAggregate AggregateMetric(const BenchResult& result, const std::string& con
     if (metric == m.name) return MeanAndWorst(rows, m);
   }
   throw std::invalid_argument("no bench metric \"" + metric + "\"");
+}
+
+namespace {
+
+// Every field of Metrics, in the journal's column order.
+struct MetricsField {
+  const char* name;
+  double Metrics::*field;
+};
+constexpr MetricsField kMetricsFields[] = {
+    {"e1_max_abs", &Metrics::e1_max_abs},
+    {"e1_rms", &Metrics::e1_rms},
+    {"u_integral_sq", &Metrics::u_integral_sq},
+    {"u_rms", &Metrics::u_rms},
+    {"u_max_abs", &Metrics::u_max_abs},
+    {"u_total_variation", &Metrics::u_total_variation},
+    {"u_saturated_fraction", &Metrics::u_saturated_fraction},
+    {"x3_max_abs", &Metrics::x3_max_abs},
+    {"time_beyond_offset_s", &Metrics::time_beyond_offset_s},
+    {"speed_lost", &Metrics::speed_lost},
+    {"z2_max_abs_after", &Metrics::z2_max_abs_after},
+    {"d1_error_max_abs", &Metrics::d1_error_max_abs},
+    {"d1_error_rms", &Metrics::d1_error_rms},
+    {"d2_error_max_abs", &Metrics::d2_error_max_abs},
+    {"d2_error_rms", &Metrics::d2_error_rms},
+    {"noise_amplification", &Metrics::noise_amplification},
+    {"noise_rms", &Metrics::noise_rms},
+    {"du_rms", &Metrics::du_rms},
+};
+static_assert(sizeof(Metrics) == sizeof(double) * (1 + std::size(kMetricsFields)),
+              "every field of Metrics needs its column in the journal");
+constexpr size_t kJournalFixed = 4;  // index, status, t_end, samples
+
+std::string JournalColumns() {
+  std::string o = "index,status,t_end,samples";
+  for (const MetricsField& f : kMetricsFields) o += std::string(",") + f.name;
+  return o + "\n";
+}
+
+}  // namespace
+
+uint64_t Fnv1a(std::string_view text, uint64_t hash) {
+  for (unsigned char c : text) {
+    hash ^= c;
+    hash *= 1099511628211ull;
+  }
+  return hash;
+}
+
+std::string BenchJournalHeader(uint64_t fingerprint, size_t runs) {
+  char head[96];
+  std::snprintf(head, sizeof head, "# bstune bench journal: sweep %016llx, %zu runs\n",
+                static_cast<unsigned long long>(fingerprint), runs);
+  return head + JournalColumns();
+}
+
+std::string BenchJournalLine(size_t index, const BenchRow& row) {
+  std::string o = std::to_string(index) + "," + ToString(row.status) + "," +
+                  RoundTripNumber(row.t_end) + "," + std::to_string(row.metrics.samples);
+  for (const MetricsField& f : kMetricsFields) o += "," + RoundTripNumber(row.metrics.*f.field);
+  return o + "\n";
+}
+
+std::vector<BenchJournalEntry> ReadBenchJournal(const std::string& path, uint64_t fingerprint,
+                                                size_t runs) {
+  return ParseBenchJournal(io::ReadJournal(path, kMaxBenchJournalBytes), path, fingerprint, runs);
+}
+
+std::vector<BenchJournalEntry> ParseBenchJournal(const std::string& text, const std::string& path,
+                                                 uint64_t fingerprint, size_t runs) {
+  const std::string header = BenchJournalHeader(fingerprint, runs);
+  auto column_name = [](size_t c) -> std::string {
+    static const char* fixed[] = {"index", "status", "t_end", "samples"};
+    return c < kJournalFixed ? fixed[c] : kMetricsFields[c - kJournalFixed].name;
+  };
+  std::vector<BenchJournalEntry> entries;
+  io::ForEachJournalLine(
+      text, path, header,
+      "the journal of another sweep or version (this one's begins \"" +
+          header.substr(0, header.find('\n')) + "\"); run without --resume to start afresh",
+      [&](int line_no, std::string_view line) {
+        const io::JournalRow row(path + ":" + std::to_string(line_no), line,
+                                 kJournalFixed + std::size(kMetricsFields), column_name);
+        BenchJournalEntry e;
+        e.index = static_cast<size_t>(row.Integer(0, 0, static_cast<long long>(runs) - 1));
+        if (row.cell(1) == ToString(RunStatus::kCompleted)) {
+          e.status = RunStatus::kCompleted;
+        } else if (row.cell(1) == ToString(RunStatus::kDiverged)) {
+          e.status = RunStatus::kDiverged;
+        } else {
+          row.Fail(1, "not a run status");
+        }
+        e.t_end = row.Number(2);
+        e.metrics.samples = static_cast<int>(row.Integer(3, 0, std::numeric_limits<int>::max()));
+        for (size_t k = 0; k < std::size(kMetricsFields); ++k) {
+          e.metrics.*kMetricsFields[k].field = row.Number(kJournalFixed + k);
+        }
+        e.line = std::string(line) + "\n";
+        entries.push_back(std::move(e));
+      });
+  return entries;
 }
 
 std::string BenchMetricsCsv(const BenchJob& job, const BenchResult& result) {

@@ -7,11 +7,15 @@
 #include <algorithm>
 #include <cmath>
 #include <filesystem>
+#include <iterator>
+#include <limits>
 #include <sstream>
 
 #include "bstune/format.h"
+#include "bstune/io/atomic_file.h"
 #include "bstune/io/scenario_io.h"
 #include "bstune/version.h"
+#include "journal_csv.h"
 #include "json_config.h"
 #include "set_spec.h"
 
@@ -24,6 +28,21 @@ using io::Node;
 namespace {
 
 std::string Short(double v) { return FormatNumber(v, "%g"); }
+
+// The history's columns before the free variables.
+constexpr size_t kHistoryFixed = 14;
+
+// The `index`-th comma-separated name of a header line.
+std::string_view Split(const std::string& header, size_t index) {
+  size_t a = 0;
+  for (size_t i = 0; i < index && a != std::string::npos; ++i) {
+    a = header.find(',', a);
+    if (a != std::string::npos) ++a;
+  }
+  if (a == std::string::npos) return {};
+  const size_t b = header.find_first_of(",\n", a);
+  return std::string_view(header).substr(a, b == std::string::npos ? std::string::npos : b - a);
+}
 
 TuneVariable ParseVariable(const Node& v, const ControllerSpec& start, int n, int r,
                            const std::vector<S2dSourceKind>& sources) {
@@ -439,22 +458,70 @@ std::string TuneResultJson(const TuneReport& rep) {
   return j.dump(2) + "\n";
 }
 
-std::string TuneHistoryCsv(const TuneSummary& s) {
-  std::ostringstream o;
-  o << "evaluation,phase,elapsed_s,cost,tracking,effort,noise,saturation,tracking_raw,effort_raw,"
-       "noise_raw,diverged,feasible,best_so_far";
-  for (const std::string& n : s.free_names) o << "," << n;
-  o << "\n";
-  auto num = [](double v) { return "," + CsvNumber(v); };
-  for (const TuneHistoryRow& r : s.history) {
-    o << r.evaluation << "," << r.phase << num(r.elapsed_s) << num(r.cost.total)
-      << num(r.cost.tracking) << num(r.cost.effort) << num(r.cost.noise) << num(r.cost.saturation)
-      << num(r.cost.tracking_raw) << num(r.cost.effort_raw) << num(r.cost.noise_raw) << ","
-      << r.cost.diverged << "," << (r.cost.feasible ? 1 : 0) << "," << (r.best_so_far ? 1 : 0);
-    for (const std::string& n : s.free_names) o << num(GetGain(r.spec, n));
-    o << "\n";
+std::string TuneHistoryHeader(const std::vector<std::string>& free_names) {
+  std::string o =
+      "evaluation,phase,elapsed_s,cost,tracking,effort,noise,saturation,tracking_raw,effort_raw,"
+      "noise_raw,diverged,feasible,best_so_far";
+  for (const std::string& n : free_names) o += "," + n;
+  return o + "\n";
+}
+
+std::string TuneHistoryLine(const TuneHistoryRow& r, const std::vector<std::string>& free_names) {
+  std::string o = std::to_string(r.evaluation) + "," + r.phase;
+  for (double v : {r.elapsed_s, r.cost.total, r.cost.tracking, r.cost.effort, r.cost.noise,
+                   r.cost.saturation, r.cost.tracking_raw, r.cost.effort_raw, r.cost.noise_raw}) {
+    o += "," + RoundTripNumber(v);
   }
-  return o.str();
+  o += "," + std::to_string(r.cost.diverged) + "," + (r.cost.feasible ? "1" : "0") + "," +
+       (r.best_so_far ? "1" : "0");
+  for (const std::string& n : free_names) o += "," + RoundTripNumber(GetGain(r.spec, n));
+  return o + "\n";
+}
+
+std::string TuneHistoryCsv(const TuneSummary& s) {
+  std::string o = TuneHistoryHeader(s.free_names);
+  for (const TuneHistoryRow& r : s.history) o += TuneHistoryLine(r, s.free_names);
+  return o;
+}
+
+std::vector<TuneHistoryRecord> ReadTuneHistory(const std::string& path,
+                                               const std::vector<std::string>& free_names) {
+  return ParseTuneHistory(io::ReadJournal(path, kMaxHistoryBytes), path, free_names);
+}
+
+std::vector<TuneHistoryRecord> ParseTuneHistory(const std::string& text, const std::string& path,
+                                                const std::vector<std::string>& free_names) {
+  const std::string header = TuneHistoryHeader(free_names);
+  auto column_name = [&](size_t c) {
+    return c < kHistoryFixed ? std::string(Split(header, c)) : free_names[c - kHistoryFixed];
+  };
+  std::vector<TuneHistoryRecord> records;
+  io::ForEachJournalLine(
+      text, path, header,
+      "not the history of this job (expected the columns " + header.substr(0, header.size() - 1) +
+          ")",
+      [&](int line_no, std::string_view line) {
+        const io::JournalRow row(path + ":" + std::to_string(line_no), line,
+                                 kHistoryFixed + free_names.size(), column_name);
+        TuneHistoryRecord rec;
+        rec.evaluation = static_cast<int>(row.Integer(0, 1, std::numeric_limits<int>::max()));
+        rec.phase = std::string(row.cell(1));
+        rec.elapsed_s = row.Number(2);
+        rec.cost.total = row.RequiredNumber(3);
+        double* terms[] = {&rec.cost.tracking,   &rec.cost.effort,       &rec.cost.noise,
+                           &rec.cost.saturation, &rec.cost.tracking_raw, &rec.cost.effort_raw,
+                           &rec.cost.noise_raw};
+        for (size_t k = 0; k < std::size(terms); ++k) *terms[k] = row.Number(4 + k);
+        rec.cost.diverged = static_cast<int>(row.Integer(11, 0, std::numeric_limits<int>::max()));
+        rec.cost.feasible = row.Integer(12, 0, 1) == 1;
+        rec.best_so_far = row.Integer(13, 0, 1) == 1;
+        for (size_t k = 0; k < free_names.size(); ++k) {
+          rec.values.push_back(row.RequiredNumber(kHistoryFixed + k));
+        }
+        rec.line = std::string(line) + "\n";
+        records.push_back(std::move(rec));
+      });
+  return records;
 }
 
 }  // namespace bstune

@@ -206,6 +206,7 @@ CostBreakdown CostEvaluator::Evaluate(const Gains& gains) {
 }
 
 CostBreakdown CostEvaluator::Evaluate(const ControllerSpec& spec) {
+  ++evaluations_;
   CostBreakdown b;
   double violation = 0.0;
   if (!Feasible(spec, &b.infeasible_reason, &violation)) {

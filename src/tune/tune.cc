@@ -3,6 +3,7 @@
 #include <nlopt.h>
 
 #include <algorithm>
+#include <bit>
 #include <chrono>
 #include <cmath>
 #include <exception>
@@ -116,6 +117,18 @@ nlopt_algorithm NloptAlgorithm(Algorithm a) {
 using Clock = std::chrono::steady_clock;
 
 struct Context {
+  // Elapsed time of a row: a replayed row keeps its recorded time; the rows after it continue
+  // from there.
+  double Elapsed() const {
+    const Clock::time_point now = Clock::now();
+    if (replayed_any)
+      return replay_elapsed + std::chrono::duration<double>(now - replay_end).count();
+    return std::chrono::duration<double>(now - t0).count();
+  }
+  bool replayed_any = false;
+  double replay_elapsed = 0.0;
+  Clock::time_point replay_end;
+
   const TuneOptions* options = nullptr;
   const std::vector<TuneVariable>* free = nullptr;
   const ControllerSpec* start = nullptr;
@@ -141,14 +154,24 @@ double Objective(unsigned n, const double* u, double* grad, void* data) {
       return ctx->summary->best_cost.total;
     }
     const ControllerSpec g = SpecFromUnit(*ctx->start, *ctx->free, u);
-    CostBreakdown b = ctx->evaluator->Evaluate(g);
+    const EvaluationCache* cache = ctx->options->cache;
+    const EvaluationCache::Entry* hit = cache ? cache->Find(g) : nullptr;
+    CostBreakdown b = hit ? hit->cost : ctx->evaluator->Evaluate(g);
     TuneSummary& s = *ctx->summary;
     ++s.evaluations;
     const bool best = b.total < s.best_cost.total;
     TuneHistoryRow row;
     row.evaluation = s.evaluations;
     row.phase = ctx->phase;
-    row.elapsed_s = std::chrono::duration<double>(Clock::now() - ctx->t0).count();
+    if (hit) {
+      ++s.replayed;
+      row.elapsed_s = hit->elapsed_s;
+      ctx->replayed_any = true;
+      ctx->replay_elapsed = hit->elapsed_s;
+      ctx->replay_end = Clock::now();
+    } else {
+      row.elapsed_s = ctx->Elapsed();
+    }
     row.spec = g;
     row.best_so_far = best;
     if (best) {
@@ -159,6 +182,7 @@ double Objective(unsigned n, const double* u, double* grad, void* data) {
     row.cost = std::move(b);
     row.cost.runs.clear();
     s.history.push_back(std::move(row));
+    if (ctx->options->record) ctx->options->record(s.history.back());
     if (ctx->options->progress) {
       TuneProgress p;
       p.evaluations = s.evaluations;
@@ -323,7 +347,20 @@ void Tune(const TuneOptions& options, const std::vector<TuneVariable>& variables
     row.best_so_far = true;
     row.cost = b;
     row.cost.runs.clear();
+    if (options.cache) {
+      if (const EvaluationCache::Entry* known = options.cache->Find(start)) {
+        if (std::bit_cast<uint64_t>(known->cost.total) != std::bit_cast<uint64_t>(b.total)) {
+          throw ConfigError(options.cache->origin(), "cost",
+                            "its start costs " + RoundTripNumber(known->cost.total) +
+                                ", this job's start " + RoundTripNumber(b.total) +
+                                ": it was written by another job, scenario set, model or "
+                                "version of bstune (run without --resume to start afresh)");
+        }
+        row.elapsed_s = known->elapsed_s;
+      }
+    }
     summary->history.push_back(std::move(row));
+    if (options.record) options.record(summary->history.back());
   }
 
   const double total_evals = std::max(1, options.global_evaluations + options.local_evaluations);
@@ -362,8 +399,48 @@ void Tune(const TuneOptions& options, const std::vector<TuneVariable>& variables
     termination = Termination::kError;
     summary->error = ctx.error;
   }
+  // A best point replayed from the cache has no per-run breakdown: simulate it once more (the
+  // same function, so the same cost to the bit).
+  if (options.cache && summary->best_cost.runs.empty() && summary->best_cost.feasible &&
+      termination != Termination::kError && termination != Termination::kInterrupted) {
+    CostBreakdown b = evaluator->Evaluate(summary->best);
+    if (std::bit_cast<uint64_t>(b.total) != std::bit_cast<uint64_t>(summary->best_cost.total)) {
+      throw ConfigError(options.cache ? options.cache->origin() : "", "cost",
+                        "the best point replayed costs " +
+                            RoundTripNumber(summary->best_cost.total) + " there, " +
+                            RoundTripNumber(b.total) + " now: the history is not this job's");
+    }
+    summary->best_cost = std::move(b);
+  }
   summary->termination = termination;
   summary->time_in_seconds = std::chrono::duration<double>(Clock::now() - ctx.t0).count();
+}
+
+EvaluationCache::EvaluationCache(std::vector<ParamRef> refs, std::string origin)
+    : refs_(std::move(refs)), origin_(std::move(origin)) {}
+
+std::vector<uint64_t> EvaluationCache::Key(S2dSourceKind source, const double* values) const {
+  std::vector<uint64_t> key;
+  key.reserve(refs_.size() + 1);
+  key.push_back(static_cast<uint64_t>(source));
+  for (size_t i = 0; i < refs_.size(); ++i) key.push_back(std::bit_cast<uint64_t>(values[i]));
+  return key;
+}
+
+void EvaluationCache::Add(S2dSourceKind source, const std::vector<double>& values, Entry entry) {
+  if (values.size() != refs_.size()) {
+    throw std::invalid_argument("EvaluationCache::Add: " + std::to_string(values.size()) +
+                                " values for " + std::to_string(refs_.size()) + " parameters");
+  }
+  entry.cost.runs.clear();
+  entries_.insert_or_assign(Key(source, values.data()), std::move(entry));
+}
+
+const EvaluationCache::Entry* EvaluationCache::Find(const ControllerSpec& spec) const {
+  std::vector<double> values(refs_.size());
+  for (size_t i = 0; i < refs_.size(); ++i) values[i] = refs_[i].Get(spec);
+  const auto it = entries_.find(Key(spec.gains.s2d.kind, values.data()));
+  return it == entries_.end() ? nullptr : &it->second;
 }
 
 }  // namespace bstune

@@ -16,6 +16,9 @@ struct BenchOptions {
   int threads = 0;  ///< 0 = all cores
   bool plots = true;
   bool no_limit = false;  ///< a sweep beyond kMaxPlantSteps
+  /// Skip the runs DIR/metrics.journal.csv holds from a killed run of the same sweep: the
+  /// outputs equal an uninterrupted run's. Without a journal, a fresh run (with a message).
+  bool resume = false;
   /// Replaces a controller's gains_path by name (the pipeline passes its freshly tuned gains).
   std::vector<std::pair<std::string, std::string>> gains_override;
   std::function<void(const std::string&)> message;
@@ -23,7 +26,8 @@ struct BenchOptions {
 
 /// Runs every controller on every case and seed of the sweep (in parallel, deterministic), and
 /// writes DIR/metrics.csv, DIR/report.md and the plots (each atomically). Every output location
-/// is checked before the first run.
+/// is checked before the first run. While it runs, DIR/metrics.journal.csv records each run as
+/// it completes (for `resume`); it is removed when the outputs are written.
 BenchResult RunBench(const BenchJob& job, const std::filesystem::path& dir,
                      const BenchOptions& options);
 

@@ -17,6 +17,9 @@ struct PipelineOptions {
   /// and a first look; the full run is the default.
   bool quick = false;
   bool plots = true;
+  /// Continue a killed run in DIR: the logs and the model are made again (seconds, and the same
+  /// files), each tuning job resumes from its history and the bench from its journal.
+  bool resume = false;
   std::function<void(const std::string&)> message;  ///< one line per stage and step
 };
 

@@ -22,6 +22,11 @@ struct TuneRunOptions {
   bool pareto = false;       ///< run the job's Pareto sweep afterwards
   bool plots = true;
   bool no_limit = false;  ///< evaluations beyond kMaxPlantSteps each
+  /// Continue a killed or interrupted run from STEM_history.csv beside GAINS.json: the
+  /// evaluations recorded there are replayed without simulating (EvaluationCache), so the result
+  /// is bit-identical to the uninterrupted run with the same options. Without a history, a
+  /// fresh run (with a message).
+  bool resume = false;
   const std::atomic<bool>* stop = nullptr;
   std::function<void(const TuneProgress&)> progress;
   std::function<void(const std::string&)> message;  ///< stage lines ("tuning 21 runs …")
@@ -37,6 +42,7 @@ struct TuneRunSummary {
   std::vector<std::string> files;  ///< every file written, GAINS.json first
   std::vector<std::string> warnings;
   bool interrupted = false;
+  int replayed = 0;  ///< evaluations replayed from the history (resume)
 };
 
 /// The files RunTuneJob writes beside GAINS.json (history, and with plots the figures and their

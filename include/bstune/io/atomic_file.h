@@ -13,12 +13,31 @@
 #include <filesystem>
 #include <limits>
 #include <string>
+#include <string_view>
 
 namespace bstune {
 
 /// Writes `contents` to `path` atomically, by the rules above. Creates missing parent
 /// directories. Throws std::runtime_error naming the file on failure.
 void WriteFileAtomic(const std::filesystem::path& path, const std::string& contents);
+
+/// WriteFileAtomic for an output written in pieces (a trace larger than one wants to hold as
+/// text): Append fills the temporary beside the target, Commit renames it into place. Destroyed
+/// without Commit (an exception), the temporary is removed and the target is untouched.
+class AtomicFileWriter {
+ public:
+  /// Checks what stands at `path` and opens the temporary. Throws std::runtime_error.
+  explicit AtomicFileWriter(const std::filesystem::path& path);
+  AtomicFileWriter(const AtomicFileWriter&) = delete;
+  AtomicFileWriter& operator=(const AtomicFileWriter&) = delete;
+  ~AtomicFileWriter();
+  void Append(std::string_view data);
+  void Commit();
+
+ private:
+  std::filesystem::path path_, target_, tmp_;
+  int fd_ = -1;
+};
 
 /// Checks, before any work, that `path` can be written by WriteFileAtomic: what stands there is a
 /// regular file, a link to one, or nothing; its directory exists and is writable or can be
@@ -35,6 +54,33 @@ std::filesystem::path ResolveOutputPath(const std::filesystem::path& path);
 
 /// A temporary path beside `path` (same directory, so rename is atomic).
 std::filesystem::path TemporaryPathFor(const std::filesystem::path& path);
+
+/// A journal: a file that grows by whole lines while a long run goes, so that a killed run can be
+/// resumed from it (GAINS_history.csv, bench's metrics.journal.csv). The file is first written
+/// atomically with `head` (by the rules above: a device, FIFO or socket is refused), then every
+/// Append is one write(2) of complete lines: a kill leaves complete lines and at most a partial
+/// last one, which the reader drops. Not fsync'd: it survives the process, not the machine.
+class JournalFile {
+ public:
+  JournalFile() = default;
+  /// Replaces `path` with `head` (complete lines) and opens it for appending. Throws
+  /// std::runtime_error naming the file.
+  JournalFile(const std::filesystem::path& path, const std::string& head);
+  JournalFile(JournalFile&& other) noexcept;
+  JournalFile& operator=(JournalFile&& other) noexcept;
+  JournalFile(const JournalFile&) = delete;
+  JournalFile& operator=(const JournalFile&) = delete;
+  ~JournalFile();
+
+  bool is_open() const { return fd_ >= 0; }
+  /// Appends complete lines (`lines` ends with '\n'). Throws std::runtime_error on failure.
+  void Append(const std::string& lines);
+  void Close();
+
+ private:
+  std::filesystem::path path_;
+  int fd_ = -1;
+};
 
 /// Reads a whole file (or stream: a pipe, `<(…)`) of at most `max_bytes`; throws
 /// std::runtime_error naming the file when it cannot be read or is longer (an endless stream

@@ -70,6 +70,30 @@ struct BenchRow {
   Metrics metrics;
 };
 
+/// bench's journal, DIR/metrics.journal.csv: every run's full result as it completes (round-trip
+/// digits, any order), so that `bench --resume` skips the runs already done. Its first line names
+/// the sweep (a fingerprint of every run's scenario, gains, case and seed) and its size.
+std::string BenchJournalHeader(uint64_t fingerprint, size_t runs);
+std::string BenchJournalLine(size_t index, const BenchRow& row);
+struct BenchJournalEntry {
+  size_t index = 0;
+  RunStatus status = RunStatus::kCompleted;
+  double t_end = 0.0;
+  Metrics metrics;
+  std::string line;  ///< as written, with its '\n'
+};
+/// The largest journal `--resume` reads (about 300 B a run).
+inline constexpr size_t kMaxBenchJournalBytes = size_t{1} << 30;
+/// Reads a journal back: its complete lines (a partial last line, from a killed run, is dropped).
+/// Throws ConfigError naming the file and line if it is another sweep's or malformed.
+std::vector<BenchJournalEntry> ReadBenchJournal(const std::string& path, uint64_t fingerprint,
+                                                size_t runs);
+/// The same from its text (`origin` names it in errors).
+std::vector<BenchJournalEntry> ParseBenchJournal(const std::string& text, const std::string& origin,
+                                                 uint64_t fingerprint, size_t runs);
+/// FNV-1a (64 bit) of `text`, continuing from `hash`: the journal's fingerprint.
+uint64_t Fnv1a(std::string_view text, uint64_t hash = 14695981039346656037ull);
+
 /// The headline metrics of a run, in metrics.csv order: name, unit, value.
 struct BenchMetric {
   const char* name;
@@ -84,6 +108,7 @@ struct BenchResult {
   std::vector<std::string> notes;        ///< skipped controllers
   std::vector<std::string> files;        ///< written, metrics.csv and report.md first
   double time_s = 0.0;
+  int resumed = 0;  ///< runs taken from the journal of a killed run (not run again)
 };
 
 /// Mean and maximum of a BenchMetrics() metric (by name) over a controller's runs, non-finite

@@ -88,8 +88,33 @@ struct TuneReport {
 /// --gains` reads it.
 std::string TuneResultJson(const TuneReport& report);
 
-/// The history as CSV: evaluation, phase, elapsed_s, cost and its terms, the free variables.
+/// The history as CSV: evaluation, phase, elapsed_s, cost and its terms, the free variables,
+/// every number in round-trip digits (it is read back by `--resume`).
 std::string TuneHistoryCsv(const TuneSummary& summary);
+/// Its header line and one row (each with its '\n'), for writing it as the run goes.
+std::string TuneHistoryHeader(const std::vector<std::string>& free_names);
+std::string TuneHistoryLine(const TuneHistoryRow& row, const std::vector<std::string>& free_names);
+
+/// A row of a history read back.
+struct TuneHistoryRecord {
+  int evaluation = 0;
+  std::string phase;
+  double elapsed_s = 0.0;
+  CostBreakdown cost;
+  bool best_so_far = false;
+  std::vector<double> values;  ///< the free variables, in the header's order
+  std::string line;            ///< the row as written (with its '\n')
+};
+/// The largest history `--resume` reads.
+inline constexpr size_t kMaxHistoryBytes = size_t{1} << 30;
+/// Reads STEM_history.csv as a run with these free variables writes it: the complete rows in
+/// order (a partial last line, from a killed run, is dropped). Throws ConfigError naming the
+/// file, line and column for anything else (another job's header, a malformed cell).
+std::vector<TuneHistoryRecord> ReadTuneHistory(const std::string& path,
+                                               const std::vector<std::string>& free_names);
+/// The same from its text (`origin` names it in errors).
+std::vector<TuneHistoryRecord> ParseTuneHistory(const std::string& text, const std::string& origin,
+                                                const std::vector<std::string>& free_names);
 
 /// The library versions (bstune, NLopt, Ceres, Eigen) as "name version" pairs.
 std::vector<std::pair<std::string, std::string>> LibraryVersions();

@@ -24,6 +24,7 @@
 #include <cstdint>
 #include <functional>
 #include <limits>
+#include <map>
 #include <memory>
 #include <string>
 #include <utility>
@@ -139,6 +140,8 @@ class CostEvaluator {
   CostBreakdown Evaluate(const ControllerSpec& spec);
   /// The scenarios' own controller kind with these gains.
   CostBreakdown Evaluate(const Gains& gains);
+  /// How many times Evaluate has run (feasible or not).
+  long long evaluations() const { return evaluations_; }
 
  private:
   void RunTask(int task);
@@ -148,6 +151,7 @@ class CostEvaluator {
   CostOptions options_;
   ParallelFor pool_;
   double s_track_ = 1.0, s_effort_ = 1.0, s_noise_ = 1.0;
+  long long evaluations_ = 0;
   // Tasks of one evaluation: runs_ (case × seed, each with its workspace work_[j] and result
   // results_[j]), then the clean run of every noisy case (workspace clean_[i] of case
   // noisy_cases_[i]). Every task writes only its own slots, so any thread count gives the same
@@ -184,6 +188,33 @@ bool IsGlobal(Algorithm a);
 /// The most evaluations a phase may be given (the history keeps a row of each, ~0.3 kB).
 inline constexpr int kMaxEvaluations = 1000000;
 
+/// Costs already known, from the history of a killed run (`bstune tune --resume`): Tune() takes a
+/// point's cost from here instead of simulating it. NLopt is deterministic for a given seed, so a
+/// resumed run asks for the same points in the same order, replays them from the cache without
+/// simulating, and simulates from the first point the cache does not hold: its result is
+/// bit-identical to the uninterrupted run's. A point is its ṡ₂d source and the exact bits of the
+/// named parameters (the job's free variables).
+class EvaluationCache {
+ public:
+  struct Entry {
+    CostBreakdown cost;  ///< without the per-run breakdown
+    double elapsed_s = 0.0;
+  };
+  /// `origin` names where the costs come from (the history file), for messages.
+  EvaluationCache(std::vector<ParamRef> refs, std::string origin);
+  /// `values` in the order of the refs.
+  void Add(S2dSourceKind source, const std::vector<double>& values, Entry entry);
+  const Entry* Find(const ControllerSpec& spec) const;
+  size_t size() const { return entries_.size(); }
+  const std::string& origin() const { return origin_; }
+
+ private:
+  std::vector<uint64_t> Key(S2dSourceKind source, const double* values) const;
+  std::vector<ParamRef> refs_;
+  std::string origin_;
+  std::map<std::vector<uint64_t>, Entry> entries_;
+};
+
 struct TuneOptions {
   Algorithm global = Algorithm::kDirectL;
   Algorithm local = Algorithm::kSbplx;
@@ -204,6 +235,12 @@ struct TuneOptions {
   const std::atomic<bool>* stop = nullptr;
   /// Called after every evaluation with the latest and the best breakdown (may be empty).
   std::function<void(const struct TuneProgress&)> progress;
+  /// Called with every history row as it is added (the start first): a journal for resuming.
+  std::function<void(const struct TuneHistoryRow&)> record;
+  /// Costs known from a previous run (may be null). The start is always simulated, and must cost
+  /// what the cache says (else ConfigError: the cache is from another job); a best point taken
+  /// from the cache is simulated once more at the end for its per-run breakdown.
+  const EvaluationCache* cache = nullptr;
 
   bool IsValid(std::string* error) const;
 };
@@ -251,6 +288,7 @@ struct TuneSummary {
   std::vector<std::string> warnings;
   std::vector<TuneHistoryRow> history;
   std::vector<std::string> free_names;  ///< the variables searched (history CSV columns)
+  int replayed = 0;  ///< evaluations taken from TuneOptions::cache instead of simulated
 
   /// The termination as written to GAINS.json: ToString(termination), with ": error" for kError.
   std::string TerminationText() const;

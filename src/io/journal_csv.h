@@ -1,0 +1,45 @@
+// Reading back the CSV journals a run writes as it goes (the tuning history, bench's
+// metrics.journal.csv): complete lines after a fixed header, cells split at commas, numbers in
+// round-trip digits. Private to io/.
+#pragma once
+
+#include <cstddef>
+#include <functional>
+#include <string>
+#include <string_view>
+#include <vector>
+
+namespace bstune::io {
+
+/// One row of a journal, its cells, and errors that name path:line:column and the column.
+class JournalRow {
+ public:
+  /// `where` is "path:line"; `column_name(c)` names column c in errors.
+  JournalRow(std::string where, std::string_view line, size_t expected_cells,
+             std::function<std::string(size_t)> column_name);
+
+  std::string_view cell(size_t c) const { return cells_[c]; }
+  /// A finite number, or NaN for an empty cell.
+  double Number(size_t c) const;
+  /// A finite number (not empty).
+  double RequiredNumber(size_t c) const;
+  long long Integer(size_t c, long long lo, long long hi) const;
+  [[noreturn]] void Fail(size_t c, const std::string& what) const;
+
+ private:
+  std::string where_;
+  std::vector<std::string_view> cells_;
+  std::function<std::string(size_t)> column_name_;
+};
+
+/// Reads a file of at most `max_bytes` (ConfigError naming it otherwise).
+std::string ReadJournal(const std::string& path, size_t max_bytes);
+
+/// Checks that `text` (read from `origin`) begins with `header` (else ConfigError at origin:1
+/// with `mismatch`) and calls `row(line_number, line)` for every complete line after it: a
+/// partial last line, from a killed run, is dropped.
+void ForEachJournalLine(std::string_view text, const std::string& origin, const std::string& header,
+                        const std::string& mismatch,
+                        const std::function<void(int, std::string_view)>& row);
+
+}  // namespace bstune::io
