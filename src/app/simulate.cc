@@ -46,7 +46,7 @@ SimulateSummary RunSimulate(const SimulateOptions& o) {
   s.run_time_in_seconds =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
 
-  WriteFileAtomic(out / "trace.csv", TraceToCsv(ws.trace));
+  WriteTraceCsv(out / "trace.csv", ws.trace);
   WriteFileAtomic(out / "summary.json", SummaryJson(*sim, s.result, scenario.sensors.seed));
   s.files = {(out / "trace.csv").string(), (out / "summary.json").string()};
   // On the vehicle, the same run without DBC (the paper's case 2) for Fig. 8.
@@ -58,7 +58,7 @@ SimulateSummary RunSimulate(const SimulateOptions& o) {
     const Simulator twin_sim(open_loop);
     Simulator::Workspace twin_ws = twin_sim.MakeWorkspace();
     twin_sim.Run(&twin_ws, RunOptions{});
-    WriteFileAtomic(out / "trace_no_dbc.csv", TraceToCsv(twin_ws.trace));
+    WriteTraceCsv(out / "trace_no_dbc.csv", twin_ws.trace);
     s.files.push_back((out / "trace_no_dbc.csv").string());
     twin = true;
   }

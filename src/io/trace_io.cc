@@ -1,9 +1,12 @@
 #include <nlohmann/json.hpp>
 
+#include <charconv>
 #include <cmath>
 #include <cstdio>
+#include <vector>
 
 #include "bstune/format.h"
+#include "bstune/io/atomic_file.h"
 #include "bstune/io/scenario_io.h"
 #include "bstune/io/trace_io.h"
 #include "bstune/vehicle/truth_plant.h"
@@ -11,24 +14,51 @@
 
 namespace bstune {
 
-std::string TraceToCsv(const Trace& trace) {
-  std::string out;
-  out.reserve(static_cast<size_t>(trace.rows() + 1) * trace.cols() * 24);
+namespace {
+
+// Formats the trace's header and rows into `out`, handing it to `flush` whenever it holds more
+// than `block` bytes (and at the end).
+template <class Flush>
+void FormatTrace(const Trace& trace, size_t block, std::string* out, Flush&& flush) {
   for (int c = 0; c < trace.cols(); ++c) {
-    if (c) out += ',';
-    out += trace.columns()[static_cast<size_t>(c)];
+    if (c) *out += ',';
+    *out += trace.columns()[static_cast<size_t>(c)];
   }
-  out += '\n';
-  char buffer[32];
+  *out += '\n';
+  // A row: at most 24 characters a number (shortest round trip of a double) and its comma.
+  const size_t row_bytes = static_cast<size_t>(trace.cols()) * 25 + 1;
+  std::vector<char> row(row_bytes);
   for (int k = 0; k < trace.rows(); ++k) {
+    char* p = row.data();
+    char* const end = row.data() + row.size();
     for (int c = 0; c < trace.cols(); ++c) {
-      if (c) out += ',';
-      const int len = std::snprintf(buffer, sizeof buffer, "%.17g", trace(k, c));
-      out.append(buffer, static_cast<size_t>(len));
+      if (c) *p++ = ',';
+      p = std::to_chars(p, end, trace(k, c)).ptr;
     }
-    out += '\n';
+    *p++ = '\n';
+    out->append(row.data(), p);
+    if (out->size() >= block) {
+      flush(*out);
+      out->clear();
+    }
   }
-  return out;
+  if (!out->empty()) flush(*out);
+}
+
+}  // namespace
+
+std::string TraceToCsv(const Trace& trace) {
+  std::string out, all;
+  FormatTrace(trace, size_t{1} << 20, &out, [&](const std::string& b) { all += b; });
+  return all;
+}
+
+void WriteTraceCsv(const std::filesystem::path& path, const Trace& trace) {
+  AtomicFileWriter writer(path);
+  std::string out;
+  out.reserve((size_t{1} << 20) + static_cast<size_t>(trace.cols()) * 25 + 1);
+  FormatTrace(trace, size_t{1} << 20, &out, [&](const std::string& b) { writer.Append(b); });
+  writer.Commit();
 }
 
 std::string ManeuverLogCsv(const Maneuver& m, const Trace& trace) {

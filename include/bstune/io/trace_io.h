@@ -13,8 +13,12 @@
 
 namespace bstune {
 
-/// CSV with a header row; numbers with 17 significant digits (round-trips doubles exactly).
+/// CSV with a header row; every number in the shortest digits that read back as the same double
+/// (std::to_chars), a non-finite one as nan, inf or -inf.
 std::string TraceToCsv(const Trace& trace);
+/// The same CSV written to `path` atomically as it is formatted, a block of rows at a time: the
+/// text is never held whole (a 4 GiB trace needs no 10 GB string).
+void WriteTraceCsv(const std::filesystem::path& path, const Trace& trace);
 
 /// A maneuver's trace in the DESIGN log schema (decimated to its log rate): `#` metadata lines,
 /// then t, vx, delta, psi_dot_des, F_bs, e1 … e4 (measured), e1_true … e4_true, yaw_rate, ay,
