@@ -742,6 +742,28 @@ TEST(Cli, PipelineKilledPartWayResumesToTheSameFigures) {
                     "killed at " + std::to_string(delay) + " s of " + std::to_string(t_ref));
 }
 
+// identify's memory grows with the rows it solves on (about 2.2 kB each): more than 10^6 rows of
+// estimation logs are refused as they are read, before the solve, naming the log that crossed.
+TEST(Cli, IdentifyRefusesMoreRowsThanItsMemoryBound) {
+  const fs::path dir = TempDir("identify_rows");
+  {
+    std::ofstream log(dir / "long.csv");
+    log << "t,vx,delta,psi_dot_des,F_bs,e1,e2,e3,e4\n";
+    for (int k = 0; k < 250000; ++k) log << k * 0.01 << ",20,0.001,0,0,0.01,0,0,0\n";
+  }
+  std::string args;
+  for (int i = 0; i < 5; ++i) args += " " + (dir / "long.csv").string();
+  std::string log;
+  const auto t0 = std::chrono::steady_clock::now();
+  EXPECT_EQ(RunCommand(Cli() + " identify" + args + " --out " + (dir / "m.json").string(), &log), 2)
+      << log;
+  EXPECT_LT(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(), 60.0);
+  EXPECT_NE(log.find("long.csv: the estimation logs hold more than 1000000 rows"),
+            std::string::npos)
+      << log;
+  EXPECT_FALSE(fs::exists(dir / "m.json"));
+}
+
 TEST(Cli, TuneResumeRefusesTheHistoryOfAnotherJob) {
   const fs::path dir = TempDir("resume_other");
   const fs::path job = WriteSmallJob(dir, 12, 8);

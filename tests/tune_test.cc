@@ -446,7 +446,7 @@ TEST(Job, ErrorsNameTheFileAndTheField) {
                       {{"name", "b"}, {"set", "plant.a4"}, {"values", values}},
                       {{"name", "c"}, {"set", "controller.gains.k_s1"}, {"values", values}}};
   EXPECT_NE(message(j).find("set.axes: 1000000 cases (the product of the axes' values): at most "
-                            "100000"),
+                            "20000"),
             std::string::npos)
       << message(j);
   j = SmallJob();

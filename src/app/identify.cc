@@ -10,8 +10,31 @@ namespace bstune {
 
 IdentifyRunSummary RunIdentify(const IdentifyRunOptions& o) {
   std::vector<VehicleLog> logs, validation;
-  for (const std::string& p : o.logs) logs.push_back(ReadVehicleLog(p));
-  for (const std::string& p : o.validation) validation.push_back(ReadVehicleLog(p));
+  size_t rows = 0;
+  auto read = [&](const std::string& p, bool estimation) {
+    VehicleLog log = ReadVehicleLog(p);
+    rows += log.t.size();
+    if (rows > kMaxIdentifyRows) {
+      throw ConfigError(p, "",
+                        "the logs hold more than " + std::to_string(kMaxIdentifyRows) +
+                            " rows in all (identify's memory bound); decimate them or "
+                            "identify from fewer");
+    }
+    if (estimation) {
+      size_t estimation_rows = log.t.size();
+      for (const VehicleLog& l : logs) estimation_rows += l.t.size();
+      if (estimation_rows > kMaxIdentifyEstimationRows) {
+        throw ConfigError(p, "",
+                          "the estimation logs hold more than " +
+                              std::to_string(kMaxIdentifyEstimationRows) +
+                              " rows in all (about 2.2 kB each in the solve); decimate "
+                              "them or estimate from fewer");
+      }
+    }
+    return log;
+  };
+  for (const std::string& p : o.logs) logs.push_back(read(p, true));
+  for (const std::string& p : o.validation) validation.push_back(read(p, false));
   const std::filesystem::path& out = o.out;
   const std::filesystem::path dir = out.has_parent_path() ? out.parent_path() : ".";
   const std::string stem = out.stem().string();

@@ -52,17 +52,19 @@ class HistoryJournal {
   }
 
   void Add(std::string line) {
-    written_.push_back(std::move(line));
     if (file_.is_open()) {
-      file_.Append(written_.back());
+      file_.Append(line);
       return;
     }
+    // Still replaying: the lines so far are kept until the first that the file does not hold.
+    written_.push_back(std::move(line));
     const size_t k = written_.size();
     if (k <= existing_.size() && existing_[k - 1].line == written_.back()) return;
     std::string head = header_;
     for (const std::string& l : written_) head += l;
     file_ = JournalFile(path_, head);
     existing_.clear();
+    written_.clear();
   }
 
  private:

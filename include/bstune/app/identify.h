@@ -10,6 +10,12 @@
 
 namespace bstune {
 
+/// The most samples `identify` takes over all its logs, and over its estimation logs (each
+/// estimation sample costs about 2.2 kB in the solve: 2.2 GB at the bound; a log row about
+/// 0.2 kB as read).
+inline constexpr size_t kMaxIdentifyRows = 2000000;
+inline constexpr size_t kMaxIdentifyEstimationRows = 1000000;
+
 struct IdentifyRunOptions {
   std::vector<std::string> logs;        ///< estimation LOG.csv files
   std::vector<std::string> validation;  ///< validation LOG.csv files

@@ -14,11 +14,12 @@
 namespace bstune {
 
 /// The bounds of a scenario set, checked before a case is built: cases (the product of the
-/// axes' values; each case holds a Simulator, a few kB), seeds, and runs (cases × seeds) per
-/// evaluation.
-inline constexpr size_t kMaxScenarioCases = 100000;
+/// axes' values), seeds, and runs (cases × seeds) per evaluation. They bound a tuning job's
+/// memory (measured: about 28 kB a case, 10 kB a run and 8 B a run per controller sample, so at
+/// most about 0.6 + 1 + 0.8 GB per set with the work limit; docs/architecture.md).
+inline constexpr size_t kMaxScenarioCases = 20000;
 inline constexpr size_t kMaxSeeds = 10000;
-inline constexpr size_t kMaxScenarioRuns = 1000000;
+inline constexpr size_t kMaxScenarioRuns = 100000;
 
 /// How to build a scenario set: the nominal scenario's JSON, patched per case.
 struct ScenarioSetSpec {
