@@ -306,6 +306,37 @@ TEST(Cli, TuneStoppedByCtrlCWritesTheBestGainsSoFar) {
   EXPECT_NE(log.find("best gains so far"), std::string::npos) << log;
 }
 
+// A set at its bound of 2·10^4 cases takes seconds to build: a progress line says so, and one
+// Ctrl-C stops it before anything is written.
+TEST(Cli, TuneShowsProgressWhileBuildingALargeSetAndStopsOnCtrlC) {
+  const fs::path dir = TempDir("tune_build");
+  const fs::path job = WriteSmallJob(dir, 10, 0);
+  nlohmann::json j = nlohmann::json::parse(ReadFile(job));
+  nlohmann::json values = nlohmann::json::array();
+  for (int i = 0; i < 20000; ++i) values.push_back(1.0 + 0.01 * i);
+  // The lane-keeping model: about 2000 cases a second to build here (the paper example's build
+  // four times as fast).
+  j["scenario"] = Source("tuning/lane_keeping_model_80kph.json");
+  j["set"] = {{"axes", {{{"name", "k"}, {"set", "controller.gains.k_z1"}, {"values", values}}}}};
+  j.erase("validation");
+  std::ofstream(job) << j.dump();
+  std::string log;
+  const auto t0 = std::chrono::steady_clock::now();
+  const int rc = RunCommand("timeout --foreground --preserve-status -s INT 2 " + Cli() + " tune " +
+                                job.string() + " --out " + (dir / "g.json").string(),
+                            &log);
+  const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  EXPECT_EQ(rc, 130) << log;
+  EXPECT_LT(s, 30.0);
+  EXPECT_NE(log.find("building the scenario sets: "), std::string::npos) << log;
+  EXPECT_NE(log.find("/20000 cases"), std::string::npos) << log;
+  EXPECT_NE(log.find("interrupted while building the scenario sets; nothing written"),
+            std::string::npos)
+      << log;
+  EXPECT_FALSE(fs::exists(dir / "g.json"));
+  EXPECT_FALSE(fs::exists(dir / "g_history.csv"));
+}
+
 TEST(Cli, TuneRejectsABadJobNamingTheField) {
   const fs::path dir = TempDir("tune_bad");
   std::ofstream(dir / "job.json") << R"({"scenario": ")" << Source("tuning/paper_example.json")

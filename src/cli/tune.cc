@@ -2,10 +2,12 @@
 #include <unistd.h>
 
 #include <atomic>
+#include <chrono>
 #include <csignal>
 #include <cstdio>
 #include <cstdlib>
 #include <ctime>
+#include <optional>
 
 #include "bstune/app/tune.h"
 #include "cli.h"
@@ -67,12 +69,41 @@ class TuneCommand final : public Command {
 
   ExitCode Run() override {
     std::signal(SIGINT, OnInterrupt);  // from the start: a Ctrl-C while loading stops at once
-    const TuneJob job = LoadTuneJob(job_);
+    const bool tty = ::isatty(STDERR_FILENO) != 0;
+    // Building a large scenario set takes seconds: a progress line (after the first second),
+    // and Ctrl-C stops it before anything is written.
+    struct Stopped {};
+    const auto t_load = std::chrono::steady_clock::now();
+    double last_load_print = 0.0;
+    bool load_line = false;
+    auto on_case = [&](size_t built, size_t total) {
+      if (g_stop.load()) throw Stopped{};
+      if (quiet_) return;
+      const double s =
+          std::chrono::duration<double>(std::chrono::steady_clock::now() - t_load).count();
+      const double every = last_load_print == 0.0 ? 1.0 : (tty ? 0.2 : 5.0);
+      if (s - last_load_print < every && built < total) return;
+      if (s < 1.0) return;  // a small set: no line
+      last_load_print = s;
+      std::fprintf(stderr, "%sbuilding the scenario sets: %zu/%zu cases, %s%s", tty ? "\r" : "",
+                   built, total, Duration(s).c_str(), tty && built < total ? "   " : "\n");
+      load_line = tty && built < total;
+    };
+    std::optional<TuneJob> loaded;
+    try {
+      loaded.emplace(LoadTuneJob(job_, on_case));
+    } catch (const Stopped&) {
+      if (load_line) std::fputc('\n', stderr);
+      std::fprintf(stderr,
+                   "bstune: interrupted while building the scenario sets; nothing written\n");
+      return ExitCode::kInterrupted;
+    }
+    if (load_line) std::fputc('\n', stderr);
+    const TuneJob& job = *loaded;
     for (const std::string& w : job.warnings) Warn(w);
     TuneRunOptions& o = o_;
     o.plots = !no_plots_;
     o.stop = &g_stop;
-    const bool tty = ::isatty(STDERR_FILENO) != 0;
     double last_print = -1e9;
     bool open_line = false;
     if (!quiet_) {

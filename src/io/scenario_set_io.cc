@@ -234,7 +234,7 @@ size_t ScenarioSetSpec::cases() const {
 
 ScenarioSet BuildScenarioSet(const std::string& scenario_text, const std::string& scenario_path,
                              const std::string& job_path, const ScenarioSetSpec& spec,
-                             const Gains* gains) {
+                             const Gains* gains, const std::function<void(size_t)>& on_case) {
   if (spec.cases() > kMaxScenarioCases) {
     throw ConfigError(job_path, "axes",
                       "more than " + std::to_string(kMaxScenarioCases) + " cases");
@@ -268,6 +268,7 @@ ScenarioSet BuildScenarioSet(const std::string& scenario_text, const std::string
       throw ConfigError(job_path, "", "scenario case \"" + c.label + "\": " + e.what());
     }
     set.cases.push_back(std::move(c));
+    if (on_case) on_case(set.cases.size());
     size_t a = 0;
     for (; a < spec.axes.size(); ++a) {
       if (++index[a] < spec.axes[a].patches.size()) break;

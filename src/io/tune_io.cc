@@ -97,7 +97,8 @@ Gains ParseGainsValue(const Node& parent, const std::string& key) {
 
 }  // namespace
 
-TuneJob ParseTuneJob(const std::string& text, const std::string& origin) {
+TuneJob ParseTuneJob(const std::string& text, const std::string& origin,
+                     const SetProgress& on_case) {
   const Json json = io::ParseJson(text, origin);
   const Node root(json, origin, "");
   root.RejectUnknownKeys({"name", "scenario", "patch", "start", "compare", "variables",
@@ -312,13 +313,23 @@ TuneJob ParseTuneJob(const std::string& text, const std::string& origin) {
         p.Integer("evaluations_per_point", job.pareto.evaluations_per_point);
     if (job.pareto.evaluations_per_point < 1) p.Fail("evaluations_per_point", "must be >= 1");
   }
-  job.set = BuildScenarioSet(job, job.set_spec);
-  if (job.has_validation) job.validation = BuildScenarioSet(job, job.validation_spec);
+  const size_t total =
+      job.set_spec.cases() + (job.has_validation ? job.validation_spec.cases() : 0);
+  std::function<void(size_t)> progress;
+  size_t before = 0;
+  if (on_case) progress = [&](size_t built) { on_case(before + built, total); };
+  job.set = BuildScenarioSet(job.scenario_text, job.scenario_path, job.path, job.set_spec,
+                             &job.start.gains, progress);
+  before = job.set.cases.size();
+  if (job.has_validation) {
+    job.validation = BuildScenarioSet(job.scenario_text, job.scenario_path, job.path,
+                                      job.validation_spec, &job.start.gains, progress);
+  }
   return job;
 }
 
-TuneJob LoadTuneJob(const std::string& path) {
-  return ParseTuneJob(io::ReadConfigText(path), path);
+TuneJob LoadTuneJob(const std::string& path, const SetProgress& on_case) {
+  return ParseTuneJob(io::ReadConfigText(path), path, on_case);
 }
 
 Scenario NominalScenario(const TuneJob& job) {

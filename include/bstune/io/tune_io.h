@@ -4,6 +4,7 @@
 #pragma once
 
 #include <filesystem>
+#include <functional>
 #include <memory>
 #include <string>
 #include <utility>
@@ -52,8 +53,12 @@ struct TuneJob {
 
 /// Reads JOB.json (paths in it are relative to its directory). Throws ConfigError naming the file
 /// and field.
-TuneJob LoadTuneJob(const std::string& path);
-TuneJob ParseTuneJob(const std::string& text, const std::string& origin);
+/// `on_case(built, total)`, if given, is called as the scenario sets' cases are built (a large
+/// set takes seconds; it may throw to stop).
+using SetProgress = std::function<void(size_t built, size_t total)>;
+TuneJob LoadTuneJob(const std::string& path, const SetProgress& on_case = {});
+TuneJob ParseTuneJob(const std::string& text, const std::string& origin,
+                     const SetProgress& on_case = {});
 
 /// Builds the scenario set of a spec of the job (one Simulator per case) with the job's starting
 /// gains. Throws ConfigError naming the job, the case and the field.
