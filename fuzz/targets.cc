@@ -73,6 +73,13 @@ std::string WithSmallSets(const std::string& text, std::initializer_list<const c
 
 void Log(const std::string& text) { ParseVehicleLog(text, "fuzz.csv"); }
 
+// A user's own CSV: the first line is a column map (--columns), the rest the log it reads.
+void MappedLog(const std::string& text) {
+  const size_t end = text.find('\n');
+  const LogColumnMap map = ParseLogColumnMap(text.substr(0, end), "--columns");
+  ParseVehicleLog(end == std::string::npos ? std::string() : text.substr(end + 1), "fuzz.csv", map);
+}
+
 void ScenarioFile(const std::string& text) { ParseScenario(text, InTuning("fuzz_scenario.json")); }
 
 void TuneJobFile(const std::string& text) {
@@ -151,7 +158,7 @@ const std::vector<Target>& Targets() {
       {"model", ModelFileText},   {"vehicle", VehicleFile},
       {"maneuver", ManeuverFile}, {"gains", GainsFile},
       {"signals", Signals},       {"set_spec", SetSpec},
-      {"journals", Journals},
+      {"journals", Journals},     {"log_csv_mapped", MappedLog},
   };
   return targets;
 }

@@ -39,6 +39,8 @@ foreach(name IN LISTS BSTUNE_UNIT_TESTS)
   gtest_discover_tests(${name} TEST_FILTER "-${BSTUNE_STATISTICAL_TESTS}"
                        PROPERTIES LABELS fast DISCOVERY_TIMEOUT 60)
 endforeach()
+# identify_test drives a bare Ceres problem too (the solver's log is silenced through glog).
+target_link_libraries(identify_test PRIVATE Ceres::ceres)
 gtest_discover_tests(identify_test TEST_FILTER "${BSTUNE_STATISTICAL_TESTS}"
                      PROPERTIES LABELS statistical DISCOVERY_TIMEOUT 60)
 

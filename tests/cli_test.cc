@@ -2,8 +2,11 @@
 #include <gtest/gtest.h>
 
 #include <chrono>
+#include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <map>
+#include <numbers>
 #include <random>
 #include <regex>
 #include <sstream>
@@ -181,6 +184,129 @@ TEST(Cli, IdentifyWritesModelReportAndPlots) {
 
 // The brake lag: estimated by default (the truth vehicle's is 80 ms), fixed with a number, and a
 // value that is neither is an error naming the option.
+// The shipped 80 km/h log rewritten as another tool would write it: its own column names, km/h,
+// degrees, kN, milliseconds of a UNIX clock (1.7e12 ms). Read through --columns (and
+// --log-map), it identifies the model the schema log does.
+TEST(Cli, IdentifyReadsAUsersOwnCsvThroughAColumnMap) {
+  const fs::path dir = TempDir("identify_foreign");
+  std::istringstream in(ReadFile(Source("data/ident_80kph.csv")));
+  std::ofstream out(dir / "drive.csv");
+  std::vector<std::string> names;
+  for (std::string line; std::getline(in, line);) {
+    if (line.empty() || line[0] == '#') continue;
+    std::vector<std::string> cells;
+    std::stringstream row(line);
+    for (std::string c; std::getline(row, c, ',');) cells.push_back(c);
+    if (names.empty()) {
+      names = cells;
+      const std::map<std::string, std::string> foreign = {{"t", "time_ms"},
+                                                          {"vx", "speed_kmh"},
+                                                          {"delta", "steer_angle_deg"},
+                                                          {"F_bs", "brake_diff_kN"},
+                                                          {"e3", "heading_error_deg"}};
+      for (size_t i = 0; i < cells.size(); ++i) {
+        out << (i ? "," : "") << (foreign.count(cells[i]) ? foreign.at(cells[i]) : cells[i]);
+      }
+      out << "\n";
+      continue;
+    }
+    for (size_t i = 0; i < cells.size(); ++i) {
+      const double v = std::stod(cells[i]);
+      const std::string& n = names[i];
+      char buffer[64];
+      if (n == "t") {
+        std::snprintf(buffer, sizeof buffer, "%.3f", 1.7e12 + std::round(v * 1e5) / 100.0);
+      } else if (n == "vx") {
+        std::snprintf(buffer, sizeof buffer, "%.17g", v * 3.6);
+      } else if (n == "delta" || n == "e3") {
+        std::snprintf(buffer, sizeof buffer, "%.17g", v * 180.0 / std::numbers::pi);
+      } else if (n == "F_bs") {
+        std::snprintf(buffer, sizeof buffer, "%.17g", v / 1000.0);
+      } else {
+        std::snprintf(buffer, sizeof buffer, "%s", cells[i].c_str());
+      }
+      out << (i ? "," : "") << buffer;
+    }
+    out << "\n";
+  }
+  out.close();
+  const std::string identify = Cli() + " identify --no-plots -q --input-noise-replicates 2 ";
+  std::string log;
+  ASSERT_EQ(RunCommand(identify + Source("data/ident_80kph.csv") + " --out " +
+                           (dir / "schema.json").string(),
+                       &log),
+            0)
+      << log;
+  const std::string map =
+      "t=time_ms:ms, vx=speed_kmh:km/h, delta=steer_angle_deg:deg, F_bs=brake_diff_kN:kN, "
+      "e3=heading_error_deg:deg";
+  ASSERT_EQ(RunCommand(identify + (dir / "drive.csv").string() + " --columns '" + map + "' --out " +
+                           (dir / "foreign.json").string(),
+                       &log),
+            0)
+      << log;
+  // Without the map: the missing column, and what the file has.
+  EXPECT_EQ(
+      RunCommand(identify + (dir / "drive.csv").string() + " --out " + (dir / "none.json").string(),
+                 &log),
+      2);
+  EXPECT_NE(log.find("drive.csv:1: missing required column 't'; the file has 'time_ms', "
+                     "'speed_kmh'"),
+            std::string::npos)
+      << log;
+  const auto a = nlohmann::json::parse(ReadFile(dir / "schema.json"));
+  const auto b = nlohmann::json::parse(ReadFile(dir / "foreign.json"));
+  for (const auto& [k, v] : a["coefficients"].items()) {
+    if (v.is_null()) continue;
+    const double x = v.get<double>(), y = b["coefficients"][k].get<double>();
+    EXPECT_NEAR(y, x, 1e-6 * std::abs(x) + 1e-9) << k;
+    EXPECT_EQ(b["std"][k].is_null(), a["std"][k].is_null()) << k;
+    if (a["std"][k].is_null() || b["std"][k].is_null()) continue;
+    EXPECT_NEAR(b["std"][k].get<double>(), a["std"][k].get<double>(),
+                1e-4 * a["std"][k].get<double>())
+        << k;
+  }
+}
+
+// Free mode on a straight road: b_w2 and b_w4 are not identifiable. MODEL.json writes them as
+// null (source "none"), or as the vehicle's value (source "vehicle") with --vehicle, never as a
+// bare number; a scenario on the model with a null coefficient is refused, naming it.
+TEST(Cli, IdentifyWritesNoNumberItDidNotIdentify) {
+  const fs::path dir = TempDir("identify_null");
+  const std::string identify = Cli() + " identify " + Source("data/ident_80kph.csv") +
+                               " --no-plots -q --input-noise-replicates 0 --out ";
+  std::string log;
+  ASSERT_EQ(RunCommand(identify + (dir / "free.json").string(), &log), 0) << log;
+  const auto m = nlohmann::json::parse(ReadFile(dir / "free.json"));
+  for (const char* k : {"b_w2", "b_w4"}) {
+    EXPECT_TRUE(m["coefficients"][k].is_null()) << k << ": " << m["coefficients"][k];
+    EXPECT_EQ(m["coefficient_source"][k], "none") << k;
+  }
+  EXPECT_EQ(m["coefficient_source"]["a24"], "estimated");
+  EXPECT_TRUE(m["coefficients"]["a24"].is_number());
+  ASSERT_EQ(RunCommand(identify + (dir / "vehicle.json").string() + " --vehicle " +
+                           Source("tuning/vehicles/c_class_sedan.json"),
+                       &log),
+            0)
+      << log;
+  const auto v = nlohmann::json::parse(ReadFile(dir / "vehicle.json"));
+  EXPECT_EQ(v["coefficient_source"]["b_w2"], "vehicle");
+  EXPECT_LT(v["coefficients"]["b_w2"].get<double>(), 0.0);  // −21.5 at 80 km/h for the sedan
+  // A scenario on the model with nulls: an error naming the coefficient.
+  nlohmann::json sc =
+      nlohmann::json::parse(ReadFile(Source("tuning/lane_keeping_model_80kph.json")));
+  sc["plant"]["file"] = (dir / "free.json").string();
+  sc["model"]["file"] = (dir / "free.json").string();
+  std::ofstream(dir / "scenario.json") << sc.dump(2);
+  EXPECT_EQ(RunCommand(Cli() + " simulate " + (dir / "scenario.json").string() +
+                           " --no-plots --out " + (dir / "sim").string(),
+                       &log),
+            2)
+      << log;
+  EXPECT_NE(log.find("coefficients.b_w2: null: not identified from the logs"), std::string::npos)
+      << log;
+}
+
 TEST(Cli, IdentifyEstimatesTheBrakeLagUnlessGiven) {
   const fs::path dir = TempDir("identify_lag");
   const std::string base = Cli() + " identify " + Source("data/ident_80kph.csv") +

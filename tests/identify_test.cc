@@ -5,8 +5,11 @@
 
 #include <gtest/gtest.h>
 
+#include <ceres/ceres.h>
+
 #include <cmath>
 #include <cstdio>
+#include <limits>
 
 #include "bstune/sim/parallel.h"
 #include "bstune/sim/rng.h"
@@ -333,6 +336,38 @@ TEST(IdentifyStatistics, InputNoiseReplicatesCoverSteeringSensorNoise) {
 
 // Fit % starts the pure simulation from the least-squares initial state and, for a validation
 // log, its own offsets: both are recovered exactly from a log of the model itself.
+// A residual that is not finite beyond x = 2: Levenberg-Marquardt's first trial steps land there,
+// Ceres rejects them, and says so on its log.
+struct WallResidual {
+  template <class T>
+  bool operator()(const T* x, T* r) const {
+    r[0] = x[0] < T(2.0) ? T(10.0) * (x[0] - T(5.0)) : T(std::numeric_limits<double>::infinity());
+    return true;
+  }
+};
+
+std::string SolveAgainstTheWall() {
+  double x = 0.0;
+  ceres::Problem problem;
+  problem.AddResidualBlock(new ceres::AutoDiffCostFunction<WallResidual, 1, 1>(new WallResidual),
+                           nullptr, &x);
+  ceres::Solver::Options options;
+  options.max_num_iterations = 20;
+  ceres::Solver::Summary summary;
+  ::testing::internal::CaptureStderr();
+  ceres::Solve(options, &problem, &summary);
+  return ::testing::internal::GetCapturedStderr();
+}
+
+TEST(Identify, CeresWarningsReachStderrOnlyWhenVerbose) {
+  SetSolverLog(true);
+  EXPECT_NE(SolveAgainstTheWall().find("Error in evaluating the ResidualBlock"), std::string::npos)
+      << "the solver did not hit the wall: this test shows nothing";
+  SetSolverLog(false);
+  const std::string quiet = SolveAgainstTheWall();
+  EXPECT_EQ(quiet.find("Error in evaluating"), std::string::npos) << quiet;
+}
+
 TEST(Identify, FitInitialStateRecoversTheStartAndOffsets) {
   VehicleLog log = LinearModelLog(80, 10, 9, true, true, 0.01);
   const LateralCoefficients c = LateralErrorCoefficients(Sedan(), 80 / 3.6);
@@ -364,6 +399,19 @@ TEST(Identify, StraightRoadLeavesBw2Bw4Unidentifiable) {
   for (const std::string& w : m.summary.warnings)
     warned = warned || w.find("b_w2") != std::string::npos;
   EXPECT_TRUE(warned);
+  // Never a number that was not identified: without a vehicle no value, with one the vehicle's.
+  EXPECT_EQ(m.source[8], CoefficientSource::kNone);
+  EXPECT_EQ(m.source[9], CoefficientSource::kNone);
+  EXPECT_TRUE(std::isnan(m.Value(8)));
+  EXPECT_TRUE(std::isnan(m.Value(9)));
+  EXPECT_EQ(m.source[0], CoefficientSource::kEstimated);
+  EXPECT_TRUE(std::isfinite(m.Value(0)));
+  o.vehicle = Sedan();
+  const Identification v = RunIdentification({log}, {}, o);
+  EXPECT_EQ(v.source[8], CoefficientSource::kVehicle);
+  const auto truth = LateralErrorCoefficients(*o.vehicle, v.vx).Values();
+  EXPECT_NEAR(v.Value(8), truth[8], 1e-9 * std::abs(truth[8]));
+  EXPECT_NEAR(v.Value(9), truth[9], 1e-9 * std::abs(truth[9]));
 }
 
 TEST(Identify, ConstantInputsAreReportedNotIdentifiable) {

@@ -4,6 +4,10 @@
 
 #include <gtest/gtest.h>
 
+#include <filesystem>
+#include <fstream>
+#include <numbers>
+
 #include "bstune/common.h"
 #include "bstune/io/trace_io.h"
 #include "test_support.h"
@@ -97,6 +101,76 @@ TEST(Log, ReadsWhatBstuneLogWrites) {
   EXPECT_NEAR(log.MeanSpeed(), 80 / 3.6, 0.05);
   EXPECT_TRUE(log.optional.count("e1_true"));
   EXPECT_TRUE(log.optional.count("c0"));
+}
+
+// A user's own CSV: other names, units and a UNIX clock, read through a column map.
+TEST(Log, AColumnMapReadsAUsersOwnNamesUnitsAndClock) {
+  const LogColumnMap map = ParseLogColumnMap(
+      "t=time_ms:ms, vx=speed_kmh:km/h, delta=steer_deg:deg, psi_dot_des=:deg/s, "
+      "F_bs=brake_kN:kN, e1=offset_cm:cm, ay=lat_acc:g",
+      "--columns");
+  const std::string text =
+      "time_ms,speed_kmh,steer_deg,psi_dot_des,brake_kN,offset_cm,e2,e3,e4,lat_acc,delta\n"
+      "1700000000123.456,72,1,5.729577951308232,0.5,10,0.2,0.3,0.4,0.1,99\n"
+      "1700000000133.456,72.36,2,0,-1,11,0.21,0.31,0.41,-0.1,99\n";
+  const VehicleLog log = ParseVehicleLog(text, "mine.csv", map);
+  ASSERT_EQ(log.size(), 2u);
+  // The clock's epoch without a lost digit: 10 ms apart to 1e-12 s.
+  EXPECT_EQ(log.t[0], 0.0);
+  EXPECT_NEAR(log.t[1], 0.01, 1e-12);
+  EXPECT_NEAR(log.vx[0], 20.0, 1e-12);
+  EXPECT_NEAR(log.vx[1], 20.1, 1e-12);
+  EXPECT_NEAR(log.delta[0], std::numbers::pi / 180, 1e-15);  // from steer_deg, not 'delta'
+  EXPECT_NEAR(log.psi_dot_des[0], 0.1, 1e-15);
+  EXPECT_NEAR(log.F_bs[1], -1000.0, 1e-9);
+  EXPECT_NEAR(log.e[0][0], 0.1, 1e-15);
+  EXPECT_EQ(log.e[3][1], 0.41);
+  EXPECT_NEAR(log.optional.at("ay")[0], 0.980665, 1e-12);
+  bool noted = false;
+  for (const std::string& c : log.comments) noted |= c.find("epoch") != std::string::npos;
+  EXPECT_TRUE(noted);
+
+  // A missing column names itself, what it was mapped to and the columns the file has.
+  try {
+    ParseVehicleLog("time_ms,speed\n0,1\n", "mine.csv", map);
+    ADD_FAILURE();
+  } catch (const ConfigError& e) {
+    const std::string m = e.what();
+    EXPECT_NE(m.find("mine.csv:1: missing required column 'vx' (mapped to 'speed_kmh'); the file "
+                     "has 'time_ms', 'speed'"),
+              std::string::npos)
+        << m;
+  }
+  // A bad map names its entry.
+  auto error_of = [](const std::string& spec) {
+    try {
+      ParseLogColumnMap(spec, "--columns");
+    } catch (const ConfigError& e) {
+      return std::string(e.what());
+    }
+    return std::string("no error");
+  };
+  EXPECT_NE(error_of("vx=speed:deg").find("deg is not a unit of vx, which is a speed"),
+            std::string::npos);
+  EXPECT_NE(error_of("vx=speed:mph").find("unknown unit \"mph\""), std::string::npos);
+  EXPECT_NE(error_of("speed=vx").find("\"speed\" is not a column of the log schema"),
+            std::string::npos);
+  EXPECT_NE(error_of("vx=a, vx=b").find("column vx is mapped twice"), std::string::npos);
+  EXPECT_NE(error_of("vx").find("entry 1 'vx': expected SCHEMA=COLUMN[:UNIT]"), std::string::npos);
+  EXPECT_NE(error_of(" , ").find("an empty column map"), std::string::npos);
+
+  // LOGMAP.json holds the same.
+  const std::filesystem::path dir = testing::TempDir("logmap");
+  std::ofstream(dir / "map.json") << R"({"t": "time_ms:ms", "vx": {"column": "speed_kmh",
+      "unit": "km/h"}, "delta": "steer_deg:deg", "psi_dot_des": ":deg/s", "F_bs": "brake_kN:kN",
+      "e1": {"column": "offset_cm", "unit": "cm"}, "ay": "lat_acc:g"})";
+  const VehicleLog same =
+      ParseVehicleLog(text, "mine.csv", LoadLogColumnMap((dir / "map.json").string()));
+  EXPECT_EQ(same.t, log.t);
+  EXPECT_EQ(same.vx, log.vx);
+  EXPECT_EQ(same.e[0], log.e[0]);
+  std::ofstream(dir / "bad.json") << R"({"vx": {"column": "speed", "units": "km/h"}})";
+  EXPECT_THROW(LoadLogColumnMap((dir / "bad.json").string()), ConfigError);
 }
 
 TEST(Log, MissingFileIsNamed) {

@@ -12,7 +12,7 @@ IdentifyRunSummary RunIdentify(const IdentifyRunOptions& o) {
   std::vector<VehicleLog> logs, validation;
   size_t rows = 0;
   auto read = [&](const std::string& p, bool estimation) {
-    VehicleLog log = ReadVehicleLog(p);
+    VehicleLog log = ReadVehicleLog(p, o.columns);
     rows += log.t.size();
     if (rows > kMaxIdentifyRows) {
       throw ConfigError(p, "",

@@ -4,6 +4,7 @@
 #include <cstdlib>
 
 #include "bstune/app/identify.h"
+#include "bstune/format.h"
 #include "bstune/io/vehicle_io.h"
 #include "cli.h"
 
@@ -29,6 +30,14 @@ class IdentifyCommand final : public Command {
         ->check(CLI::ExistingFile);
     c->add_option("--validate", o_.validation, "validation LOG.csv files")
         ->check(CLI::ExistingFile);
+    CLI::Option* columns =
+        c->add_option("--columns", columns_,
+                      "where the schema's columns are in your CSV, and their units: "
+                      "'delta=steer_angle_deg:deg, vx=speed_kmh:km/h, t=time_ms:ms' (units s, ms, "
+                      "us, m, cm, rad, deg, m/s, km/h, rad/s, deg/s, N, kN, m/s^2, g)");
+    c->add_option("--log-map", log_map_, "LOGMAP.json: the same as --columns, as a file")
+        ->check(CLI::ExistingFile)
+        ->excludes(columns);
     c->add_flag("--no-offsets", no_offsets_, "no per-log constant offsets on the e2, e4 rows");
     c->add_flag("--huber", m_.huber, "Huber loss against outliers (3 sigma)");
     c->add_option("--segment-s", m_.segment_s, "multiple-shooting segment length [s]")
@@ -53,10 +62,15 @@ class IdentifyCommand final : public Command {
     AddThreadsOption(c, &m_.num_threads, "threads for Ceres");
     c->add_flag("--no-plots", no_plots_, "skip the PNG plots");
     c->add_flag("--quiet,-q", quiet_, "print nothing on success");
+    c->add_flag("--verbose,-v", verbose_,
+                "also print Ceres's own warnings (rejected trial steps, evaluation errors)");
     return c;
   }
 
   ExitCode Run() override {
+    SetSolverLog(verbose_);
+    if (!columns_.empty()) o_.columns = ParseLogColumnMap(columns_, "--columns");
+    if (!log_map_.empty()) o_.columns = LoadLogColumnMap(log_map_);
     m_.mode = mode_ == "grey-box" ? IdentifyMode::kGreyBox : IdentifyMode::kFree;
     if (!vehicle_.empty()) {
       m_.vehicle = LoadVehicle(vehicle_);
@@ -98,12 +112,15 @@ class IdentifyCommand final : public Command {
  private:
   void Print(const IdentifyRunSummary& r) const {
     const IdentifiedModel& model = r.model;
-    const auto v = model.coefficients.Values();
     std::printf("identified at %.4g km/h in %.2f s (%s)\n", model.vx * 3.6,
                 r.summary.total_time_in_seconds, r.summary.ceres_report.c_str());
     for (int i = 0; i < LateralCoefficients::kCount; ++i) {
-      std::printf("  %-5s %12.6g  +- %s\n", LateralCoefficients::kNames[i], v[i],
-                  model.identifiable[i] ? Fmt(model.std[i]).c_str() : "not identifiable");
+      const CoefficientSource from = model.source[static_cast<size_t>(i)];
+      std::printf("  %-5s %12s  %s\n", LateralCoefficients::kNames[i],
+                  FormatNumber(model.Value(i), "%.6g").c_str(),
+                  model.identifiable[i]                 ? ("+- " + Fmt(model.std[i])).c_str()
+                  : from == CoefficientSource::kVehicle ? "not identifiable: the vehicle's value"
+                                                        : "not identifiable: no value");
     }
     const std::string lag_how = model.brake_lag_estimated
                                     ? "  +- " + Fmt(model.brake_lag_std) + " (estimated)"
@@ -129,6 +146,9 @@ class IdentifyCommand final : public Command {
   std::string vehicle_;
   std::string brake_lag_ = "estimate";
   bool no_offsets_ = false;
+  std::string columns_;
+  std::string log_map_;
+  bool verbose_ = false;
   bool constant_coefficients_ = false;
   bool no_plots_ = false;
   bool quiet_ = false;

@@ -4,6 +4,7 @@
 #include <filesystem>
 
 #include "bstune/app/pipeline.h"
+#include "bstune/identify/identify.h"
 #include "cli.h"
 
 namespace bstune::cli {
@@ -40,6 +41,7 @@ class PipelineCommand final : public Command {
       o_.tuning_dir = BSTUNE_INSTALLED_TUNING_DIR;
     }
     o_.plots = !no_plots_;
+    SetSolverLog(false);  // Ceres's warnings are the solver's business
     const auto t0 = std::chrono::steady_clock::now();
     if (!quiet_) {
       o_.message = [t0](const std::string& m) {

@@ -1,10 +1,10 @@
 #include <ceres/jet.h>
 
 #include <cmath>
-
 #include <limits>
-#include "bstune/format.h"
+#include <optional>
 
+#include "bstune/format.h"
 #include "covariance.h"
 #include "excitation.h"
 
@@ -174,6 +174,19 @@ void Assess(Shooting* s, const Covariances& covariances, const std::vector<Vehic
   for (size_t li = 0; li < logs.size(); ++li)
     model->fits.push_back(fit(logs[li], false, s->offsets[li]));
   for (const VehicleLog& l : validation) model->fits.push_back(fit(l, true, {0.0, 0.0}));
+  // Never a number that was not identified: the vehicle's value (eq. (83) at the model's
+  // speed), or none.
+  auto values = model->coefficients.Values();
+  const std::optional<std::array<double, kNumCoefficients>> vehicle =
+      opt.vehicle ? std::optional(LateralErrorCoefficients(*opt.vehicle, model->vx).Values())
+                  : std::nullopt;
+  for (int i = 0; i < kNumCoefficients; ++i) {
+    model->source[i] = model->identifiable[i] ? CoefficientSource::kEstimated
+                       : vehicle              ? CoefficientSource::kVehicle
+                                              : CoefficientSource::kNone;
+    if (model->source[i] == CoefficientSource::kVehicle) values[i] = (*vehicle)[i];
+  }
+  model->coefficients = LateralCoefficients::FromValues(values.data(), model->coefficients.vx);
 }
 
 }  // namespace bstune::identify_internal

@@ -29,6 +29,7 @@ void NothingEstimated(IdentifiedModel* model) {
   model->coefficients = LateralCoefficients::FromValues(nan.data(), model->vx);
   model->std.fill(kNaN);
   model->identifiable.fill(false);
+  model->source.fill(CoefficientSource::kNone);
   model->physical.fill(kNaN);
   model->physical_std.fill(kNaN);
 }
@@ -164,6 +165,25 @@ void Identify(const IdentifyOptions& options, const std::vector<VehicleLog>& log
   model->aic = num_residuals * std::log(2.0 * ceres_summary.final_cost / num_residuals) +
                2.0 * summary->parameters;
   finish();
+}
+
+const char* ToString(CoefficientSource source) {
+  switch (source) {
+    case CoefficientSource::kEstimated:
+      return "estimated";
+    case CoefficientSource::kVehicle:
+      return "vehicle";
+    case CoefficientSource::kNone:
+      return "none";
+  }
+  return "?";
+}
+
+double IdentifiedModel::Value(int i) const {
+  if (source[static_cast<size_t>(i)] == CoefficientSource::kNone) {
+    return std::numeric_limits<double>::quiet_NaN();
+  }
+  return coefficients.Values()[static_cast<size_t>(i)];
 }
 
 }  // namespace bstune

@@ -5,12 +5,18 @@
 #include <numeric>
 #include <string_view>
 
+#include <nlohmann/json.hpp>
+
 #include "bstune/common.h"
 #include "bstune/io/atomic_file.h"
+#include "json_config.h"
 
 namespace bstune {
 
 namespace {
+
+// A first time at or beyond this [s] counts from a clock's epoch (UNIX time), not a drive's start.
+constexpr double kEpochTime = 1e5;
 
 std::vector<std::string_view> SplitFields(std::string_view line) {
   std::vector<std::string_view> fields;
@@ -29,18 +35,234 @@ std::vector<std::string_view> SplitFields(std::string_view line) {
   return fields;
 }
 
-// Optional columns of the schema (read as numbers); anything else is ignored.
-bool IsKnownOptional(const std::string& name) {
-  for (const char* known : {"yaw_rate", "ay", "c0", "c1", "c2", "c3", "bank", "e1_true", "e2_true",
-                            "e3_true", "e4_true", "steering_wheel"}) {
-    if (name == known) return true;
+// What a column measures, for its units.
+enum class Dimension { kTime, kLength, kAngle, kSpeed, kRate, kForce, kAcceleration, kOther };
+
+const char* ToString(Dimension d) {
+  switch (d) {
+    case Dimension::kTime:
+      return "a time (s, ms, us)";
+    case Dimension::kLength:
+      return "a length (m, cm)";
+    case Dimension::kAngle:
+      return "an angle (rad, deg)";
+    case Dimension::kSpeed:
+      return "a speed (m/s, km/h)";
+    case Dimension::kRate:
+      return "an angular rate (rad/s, deg/s)";
+    case Dimension::kForce:
+      return "a force (N, kN)";
+    case Dimension::kAcceleration:
+      return "an acceleration (m/s^2, g)";
+    case Dimension::kOther:
+      break;
   }
-  return false;
+  return "in SI units only";
+}
+
+struct SchemaColumn {
+  const char* name;
+  Dimension dimension;
+  bool required;
+};
+constexpr SchemaColumn kSchema[] = {
+    {"t", Dimension::kTime, true},
+    {"vx", Dimension::kSpeed, true},
+    {"delta", Dimension::kAngle, true},
+    {"psi_dot_des", Dimension::kRate, true},
+    {"F_bs", Dimension::kForce, true},
+    {"e1", Dimension::kLength, true},
+    {"e2", Dimension::kSpeed, true},
+    {"e3", Dimension::kAngle, true},
+    {"e4", Dimension::kRate, true},
+    {"yaw_rate", Dimension::kRate, false},
+    {"ay", Dimension::kAcceleration, false},
+    {"c0", Dimension::kLength, false},
+    {"c1", Dimension::kAngle, false},
+    {"c2", Dimension::kOther, false},
+    {"c3", Dimension::kOther, false},
+    {"bank", Dimension::kAngle, false},
+    {"e1_true", Dimension::kLength, false},
+    {"e2_true", Dimension::kSpeed, false},
+    {"e3_true", Dimension::kAngle, false},
+    {"e4_true", Dimension::kRate, false},
+    {"steering_wheel", Dimension::kAngle, false},
+};
+
+struct Unit {
+  const char* name;
+  Dimension dimension;
+  double scale;  // to SI
+};
+constexpr double kDeg = 3.14159265358979323846 / 180.0;
+constexpr Unit kUnits[] = {
+    {"s", Dimension::kTime, 1.0},
+    {"ms", Dimension::kTime, 1e-3},
+    {"us", Dimension::kTime, 1e-6},
+    {"m", Dimension::kLength, 1.0},
+    {"cm", Dimension::kLength, 1e-2},
+    {"rad", Dimension::kAngle, 1.0},
+    {"deg", Dimension::kAngle, kDeg},
+    {"m/s", Dimension::kSpeed, 1.0},
+    {"km/h", Dimension::kSpeed, 1.0 / 3.6},
+    {"rad/s", Dimension::kRate, 1.0},
+    {"deg/s", Dimension::kRate, kDeg},
+    {"N", Dimension::kForce, 1.0},
+    {"kN", Dimension::kForce, 1e3},
+    {"m/s^2", Dimension::kAcceleration, 1.0},
+    {"g", Dimension::kAcceleration, 9.80665},
+};
+
+const SchemaColumn* FindSchema(std::string_view name) {
+  for (const SchemaColumn& c : kSchema) {
+    if (name == c.name) return &c;
+  }
+  return nullptr;
+}
+
+std::string_view Trim(std::string_view s) {
+  while (!s.empty() && (s.front() == ' ' || s.front() == '\t')) s.remove_prefix(1);
+  while (!s.empty() && (s.back() == ' ' || s.back() == '\t' || s.back() == '\r'))
+    s.remove_suffix(1);
+  return s;
+}
+
+// One entry of a map: SCHEMA, SOURCE and UNIT checked and resolved.
+LogColumn MakeColumn(std::string_view schema, std::string_view source, std::string_view unit,
+                     const std::string& origin, const std::string& field) {
+  const SchemaColumn* c = FindSchema(schema);
+  if (!c) {
+    std::string names;
+    for (const SchemaColumn& k : kSchema)
+      names += (names.empty() ? "" : ", ") + std::string(k.name);
+    throw ConfigError(
+        origin, field,
+        "\"" + std::string(schema) + "\" is not a column of the log schema (" + names + ")");
+  }
+  LogColumn col;
+  col.schema = c->name;
+  col.source = source.empty() ? std::string(c->name) : std::string(source);
+  col.unit = std::string(unit);
+  if (unit.empty()) return col;
+  for (const Unit& u : kUnits) {
+    if (unit != u.name) continue;
+    if (u.dimension != c->dimension) {
+      throw ConfigError(origin, field,
+                        std::string(u.name) + " is not a unit of " + c->name + ", which is " +
+                            ToString(c->dimension));
+    }
+    col.scale = u.scale;
+    return col;
+  }
+  std::string units;
+  for (const Unit& u : kUnits) units += (units.empty() ? "" : ", ") + std::string(u.name);
+  throw ConfigError(origin, field, "unknown unit \"" + std::string(unit) + "\" (" + units + ")");
+}
+
+// "SOURCE[:UNIT]" of a map entry (the unit after the last ':').
+LogColumn ColumnFromText(std::string_view schema, std::string_view text, const std::string& origin,
+                         const std::string& field) {
+  text = Trim(text);
+  const size_t colon = text.rfind(':');
+  if (colon == std::string_view::npos) return MakeColumn(schema, text, "", origin, field);
+  return MakeColumn(schema, Trim(text.substr(0, colon)), Trim(text.substr(colon + 1)), origin,
+                    field);
+}
+
+void AddColumn(LogColumnMap* map, LogColumn column, const std::string& origin,
+               const std::string& field) {
+  if (map->Find(column.schema)) {
+    throw ConfigError(origin, field, "column " + column.schema + " is mapped twice");
+  }
+  map->columns.push_back(std::move(column));
+}
+
+// A time cell as whole and fractional parts, so that a clock's epoch (1.7e9 s) loses no digits
+// when the first row is subtracted. Exponent notation is read as one double (whole = 0).
+bool SplitTime(std::string_view f, long long* whole, double* fraction) {
+  size_t i = 0;
+  const bool negative = !f.empty() && (f[0] == '-' || f[0] == '+') ? (i = 1, f[0] == '-') : false;
+  size_t digits = i;
+  while (digits < f.size() && f[digits] >= '0' && f[digits] <= '9') ++digits;
+  const bool plain =
+      digits > i && digits - i <= 18 &&
+      (digits == f.size() || (f[digits] == '.' && f.find_first_not_of("0123456789", digits + 1) ==
+                                                      std::string_view::npos));
+  if (!plain) return false;
+  long long w = 0;
+  std::from_chars(f.data() + i, f.data() + digits, w);
+  double frac = 0.0;
+  if (digits < f.size() && digits + 1 < f.size()) {
+    const std::string text = "0" + std::string(f.substr(digits));
+    std::from_chars(text.data(), text.data() + text.size(), frac);
+  }
+  *whole = negative ? -w : w;
+  *fraction = negative ? -frac : frac;
+  return true;
 }
 
 }  // namespace
 
-VehicleLog ParseVehicleLog(const std::string& text, const std::string& origin) {
+const LogColumn* LogColumnMap::Find(const std::string& schema) const {
+  for (const LogColumn& c : columns) {
+    if (c.schema == schema) return &c;
+  }
+  return nullptr;
+}
+
+LogColumnMap ParseLogColumnMap(const std::string& spec, const std::string& origin) {
+  LogColumnMap map;
+  std::string_view rest = spec;
+  for (size_t index = 0; !Trim(rest).empty(); ++index) {
+    const size_t comma = rest.find(',');
+    const std::string_view entry = Trim(rest.substr(0, comma));
+    rest = comma == std::string_view::npos ? std::string_view() : rest.substr(comma + 1);
+    if (entry.empty()) continue;  // a trailing or doubled comma
+    const std::string field =
+        "entry " + std::to_string(index + 1) + " '" + std::string(entry) + "'";
+    const size_t eq = entry.find('=');
+    if (eq == std::string_view::npos || eq == 0) {
+      throw ConfigError(origin, field, "expected SCHEMA=COLUMN[:UNIT], e.g. delta=steer_deg:deg");
+    }
+    AddColumn(&map, ColumnFromText(Trim(entry.substr(0, eq)), entry.substr(eq + 1), origin, field),
+              origin, field);
+  }
+  if (map.empty()) throw ConfigError(origin, "", "an empty column map");
+  return map;
+}
+
+LogColumnMap LoadLogColumnMap(const std::string& path) {
+  const nlohmann::json j = io::ParseJson(io::ReadConfigText(path), path);
+  if (!j.is_object()) {
+    throw ConfigError(path, "", "expected an object {\"delta\": \"steer_deg:deg\", …}");
+  }
+  LogColumnMap map;
+  for (const auto& [schema, value] : j.items()) {
+    if (value.is_string()) {
+      AddColumn(&map, ColumnFromText(schema, value.get<std::string>(), path, schema), path, schema);
+    } else if (value.is_object()) {
+      for (const auto& [key, _] : value.items()) {
+        if (key != "column" && key != "unit") {
+          throw ConfigError(path, schema + "." + key, "unknown key (column, unit)");
+        }
+      }
+      auto text = [&](const char* key) {
+        if (!value.contains(key)) return std::string();
+        if (!value[key].is_string())
+          throw ConfigError(path, schema + "." + key, "must be a string");
+        return value[key].get<std::string>();
+      };
+      AddColumn(&map, MakeColumn(schema, text("column"), text("unit"), path, schema), path, schema);
+    } else {
+      throw ConfigError(path, schema, "expected \"COLUMN[:UNIT]\" or {\"column\", \"unit\"}");
+    }
+  }
+  if (map.empty()) throw ConfigError(path, "", "an empty column map");
+  return map;
+}
+
+VehicleLog ParseVehicleLog(const std::string& text, const std::string& origin,
+                           const LogColumnMap& map) {
   VehicleLog log;
   log.path = origin;
   auto fail = [&](size_t line, const std::string& message) -> void {
@@ -50,8 +272,11 @@ VehicleLog ParseVehicleLog(const std::string& text, const std::string& origin) {
     throw ConfigError(origin, "", "empty file (expected a header row and data)");
   }
   std::vector<std::string> header;
-  std::vector<int> role;  // per column: 0..8 required index, 100 optional, -1 ignored
-  std::vector<std::vector<double>*> target;
+  // Per file column: the schema columns it fills, each with its scale to SI.
+  std::vector<std::vector<std::pair<std::vector<double>*, double>>> target;
+  bool epoch = false;  // time from a clock's epoch: read relative to the first row
+  long long whole0 = 0;
+  double fraction0 = 0.0;
   size_t line_no = 0, pos = 0;
   if (text.rfind("\xEF\xBB\xBF", 0) == 0) pos = 3;  // a UTF-8 byte-order mark (spreadsheets)
   double t_prev = 0.0;
@@ -83,37 +308,45 @@ VehicleLog ParseVehicleLog(const std::string& text, const std::string& origin) {
           if (header[c] == header[d]) fail(line_no, "column '" + header[c] + "' appears twice");
         }
       }
-      for (const char* required : kRequiredLogColumns) {
-        bool found = false;
-        for (const std::string& h : header) found = found || h == required;
-        if (!found) {
-          fail(line_no, std::string("missing required column '") + required +
-                            "' (required: t, vx, delta, psi_dot_des, F_bs, e1, e2, e3, e4)");
+      // Every schema column from the file's column the map names (its own name otherwise).
+      target.assign(header.size(), {});
+      for (const SchemaColumn& sc : kSchema) {
+        const LogColumn* mapped = map.Find(sc.name);
+        const std::string source = mapped ? mapped->source : std::string(sc.name);
+        size_t c = 0;
+        while (c < header.size() && header[c] != source) ++c;
+        if (c == header.size()) {
+          if (!sc.required) continue;
+          std::string have;
+          for (const std::string& h : header) have += (have.empty() ? "'" : ", '") + h + "'";
+          fail(line_no, std::string("missing required column '") + sc.name + "'" +
+                            (mapped ? " (mapped to '" + source + "')" : std::string()) +
+                            "; the file has " + have +
+                            " (required: t, vx, delta, psi_dot_des, F_bs, e1, e2, e3, e4; map "
+                            "others with --columns or --log-map)");
         }
-      }
-      for (const std::string& h : header) {
         std::vector<double>* dest = nullptr;
-        if (h == "t")
+        const std::string_view n = sc.name;
+        if (n == "t") {
           dest = &log.t;
-        else if (h == "vx")
+        } else if (n == "vx") {
           dest = &log.vx;
-        else if (h == "delta")
+        } else if (n == "delta") {
           dest = &log.delta;
-        else if (h == "psi_dot_des")
+        } else if (n == "psi_dot_des") {
           dest = &log.psi_dot_des;
-        else if (h == "F_bs")
+        } else if (n == "F_bs") {
           dest = &log.F_bs;
-        else if (h == "e1")
-          dest = &log.e[0];
-        else if (h == "e2")
-          dest = &log.e[1];
-        else if (h == "e3")
-          dest = &log.e[2];
-        else if (h == "e4")
-          dest = &log.e[3];
-        else if (IsKnownOptional(h))
-          dest = &log.optional[h];
-        target.push_back(dest);
+        } else if (n[0] == 'e' && n.size() == 2) {
+          dest = &log.e[static_cast<size_t>(n[1] - '1')];
+        } else {
+          dest = &log.optional[sc.name];
+        }
+        target[c].push_back({dest, mapped ? mapped->scale : 1.0});
+        if (mapped && !mapped->unit.empty()) {
+          log.comments.push_back(" column " + std::string(sc.name) + " from '" + source + "' in " +
+                                 mapped->unit);
+        }
       }
       continue;
     }
@@ -126,7 +359,7 @@ VehicleLog ParseVehicleLog(const std::string& text, const std::string& origin) {
                         std::to_string(header.size()));
     }
     for (size_t c = 0; c < fields.size(); ++c) {
-      if (!target[c]) continue;
+      if (target[c].empty()) continue;
       const std::string_view f = fields[c];
       double v = 0.0;
       const auto [ptr, ec] = std::from_chars(f.data(), f.data() + f.size(), v);
@@ -138,7 +371,29 @@ VehicleLog ParseVehicleLog(const std::string& text, const std::string& origin) {
       }
       if (std::isnan(v)) fail(line_no, where + "NaN");
       if (!std::isfinite(v)) fail(line_no, where + "not finite");
-      target[c]->push_back(v);
+      for (const auto& [dest, scale] : target[c]) {
+        double si = scale == 1.0 ? v : v * scale;
+        if (dest == &log.t) {
+          long long whole = 0;
+          double fraction = 0.0;
+          const bool split = SplitTime(f, &whole, &fraction);
+          if (log.t.empty() && std::abs(si) >= kEpochTime) {
+            epoch = true;
+            whole0 = split ? whole : 0;
+            fraction0 = split ? fraction : v;
+            log.comments.push_back(
+                " time from a clock's epoch: t is read relative to its first "
+                "row, " +
+                std::string(f) + " in the file");
+          }
+          if (epoch) {
+            si = (split ? static_cast<double>(whole - whole0) + (fraction - fraction0)
+                        : v - (static_cast<double>(whole0) + fraction0)) *
+                 scale;
+          }
+        }
+        dest->push_back(si);
+      }
     }
     log.line.push_back(line_no);
     const double t = log.t.back();
@@ -154,14 +409,14 @@ VehicleLog ParseVehicleLog(const std::string& text, const std::string& origin) {
   return log;
 }
 
-VehicleLog ReadVehicleLog(const std::string& path) {
+VehicleLog ReadVehicleLog(const std::string& path, const LogColumnMap& map) {
   std::string text;
   try {
     text = ReadFile(path, kMaxLogBytes);
   } catch (const std::exception& e) {
     throw ConfigError(e.what());
   }
-  return ParseVehicleLog(text, path);
+  return ParseVehicleLog(text, path, map);
 }
 
 }  // namespace bstune

@@ -36,14 +36,15 @@ std::string ModelToJson(const IdentifiedModel& m, const IdentifySummary& summary
                  {"psi_dot_des", m.inputs.psid_average_s == 0.0        ? "logged"
                                  : std::isinf(m.inputs.psid_average_s) ? "log mean"
                                                                        : "moving average"}};
-  const auto values = m.coefficients.Values();
-  json c, s;
+  json c, s, source;
   for (int i = 0; i < 11; ++i) {
-    c[LateralCoefficients::kNames[i]] = Num(values[i]);
+    c[LateralCoefficients::kNames[i]] = Num(m.Value(i));
     s[LateralCoefficients::kNames[i]] = m.identifiable[i] ? Num(m.std[i]) : json();
+    source[LateralCoefficients::kNames[i]] = ToString(m.source[static_cast<size_t>(i)]);
   }
   j["coefficients"] = c;
   j["std"] = s;
+  j["coefficient_source"] = source;
   json sw;
   for (int i = 0; i < 11; ++i) {
     sw[LateralCoefficients::kNames[i]] = m.identifiable[i] ? Num(m.std_white[i]) : json();
@@ -150,10 +151,13 @@ std::string ModelReportMarkdown(const IdentifiedModel& m, const IdentifySummary&
     << "| coefficient | value | std | relative std | std (white) |\n|---|---|---|---|---|\n";
   const auto values = m.coefficients.Values();
   for (int i = 0; i < 11; ++i) {
-    r << "| " << LateralCoefficients::kNames[i] << " | " << Fmt(values[i]) << " | "
-      << (m.identifiable[i] ? Fmt(m.std[i], "%.3g") : "not identifiable") << " | "
-      << (m.identifiable[i] ? Fmt(100 * m.std[i] / std::abs(values[i]), "%.3g %%") : "—") << " | "
-      << (m.identifiable[i] ? Fmt(m.std_white[i], "%.3g") : "—") << " |\n";
+    const CoefficientSource from = m.source[static_cast<size_t>(i)];
+    r << "| " << LateralCoefficients::kNames[i] << " | " << Fmt(m.Value(i)) << " | "
+      << (m.identifiable[i]                     ? Fmt(m.std[i], "%.3g")
+          : from == CoefficientSource::kVehicle ? std::string("not identifiable: the vehicle's")
+                                                : std::string("not identifiable: no value"))
+      << " | " << (m.identifiable[i] ? Fmt(100 * m.std[i] / std::abs(values[i]), "%.3g %%") : "—")
+      << " | " << (m.identifiable[i] ? Fmt(m.std_white[i], "%.3g") : "—") << " |\n";
   }
   if (m.mode == IdentifyMode::kGreyBox) {
     r << "\n## Physical parameters\n\n| | value | std | std (white) |\n|---|---|---|---|\n";
@@ -254,7 +258,15 @@ ModelFile ParseModelFile(const std::string& text, const std::string& path) {
   LateralCoefficients& l = f.coefficients;
   double* fields[] = {&l.a22,  &l.a23,  &l.a24,  &l.a42,  &l.a43, &l.a44,
                       &l.b_d2, &l.b_d4, &l.b_w2, &l.b_w4, &l.b_F4};
-  for (int i = 0; i < 11; ++i) *fields[i] = c.Number(LateralCoefficients::kNames[i]);
+  for (int i = 0; i < 11; ++i) {
+    const char* name = LateralCoefficients::kNames[i];
+    if (j.at("coefficients").contains(name) && j.at("coefficients").at(name).is_null()) {
+      c.Fail(name,
+             "null: not identified from the logs (its input was not excited); identify with "
+             "--vehicle to take the vehicle's value, or from logs that excite it");
+    }
+    *fields[i] = c.Number(name);
+  }
   l.vx = root.Number("vx", 0.0);
   f.std.fill(std::numeric_limits<double>::quiet_NaN());
   if (root.Has("std")) {

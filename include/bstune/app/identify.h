@@ -7,6 +7,7 @@
 #include <vector>
 
 #include "bstune/identify/identify.h"
+#include "bstune/io/log_io.h"
 
 namespace bstune {
 
@@ -19,6 +20,7 @@ inline constexpr size_t kMaxIdentifyEstimationRows = 1000000;
 struct IdentifyRunOptions {
   std::vector<std::string> logs;        ///< estimation LOG.csv files
   std::vector<std::string> validation;  ///< validation LOG.csv files
+  LogColumnMap columns;                 ///< a user's own CSV columns and units (all the logs)
   /// MODEL.json; MODEL_report.md and, per validation log (else per estimation log), the fit plot
   /// MODEL_LOG.png with its data MODEL_LOG.csv beside it.
   std::filesystem::path out;

@@ -102,6 +102,14 @@ struct LogFit {
   double mean_speed = 0.0;
 };
 
+/// Where a coefficient's value comes from.
+enum class CoefficientSource {
+  kNone,       ///< not identifiable and no vehicle: no value (null in MODEL.json)
+  kEstimated,  ///< identified from the logs (with its std)
+  kVehicle,    ///< not identifiable from these logs: the vehicle's value (eq. (83), --vehicle)
+};
+const char* ToString(CoefficientSource source);  ///< "estimated", "vehicle", "none"
+
 /// The estimate: what MODEL.json holds and what a scenario or a tuning job uses.
 struct IdentifiedModel {
   IdentifyMode mode = IdentifyMode::kFree;
@@ -110,6 +118,11 @@ struct IdentifiedModel {
   /// Standard deviations; NaN where the coefficient is not identifiable from the data.
   std::array<double, 11> std{};
   std::array<bool, 11> identifiable{};
+  /// Where each value comes from. A kNone coefficient's value in `coefficients` is only the
+  /// placeholder the fit ran with (its input was not excited): MODEL.json writes it as null.
+  std::array<CoefficientSource, 11> source{};
+  /// The value of coefficient i for consumers: NaN when its source is kNone.
+  double Value(int i) const;
   /// The standard deviations a white-residual, correct-model analysis gives (s²(JᵀJ)⁻¹); `std`
   /// is the cluster-robust one, never below these. NaN where not identifiable.
   std::array<double, 11> std_white{};
@@ -166,6 +179,12 @@ struct IdentifySummary {
   std::string BriefReport() const;
 };
 const char* ToString(IdentifySummary::Termination termination);
+
+/// Ceres's own log (glog): its warnings, such as the "Error in evaluating the ResidualBlock"
+/// that a trial step into a region where the model is not finite gives and that the solver then
+/// rejects, are shown only when `verbose`; its errors always. Process-wide; `bstune identify`
+/// and `pipeline` set it from `--verbose`.
+void SetSolverLog(bool verbose);
 
 /// Identifies eq. (83) from the estimation logs; fit % also on the validation logs. Throws
 /// ConfigError for unusable input (no logs, grey-box without a vehicle, logs too short, rows

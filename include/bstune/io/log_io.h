@@ -9,6 +9,7 @@
 
 #include <cstddef>
 #include <string>
+#include <vector>
 
 #include "bstune/identify/vehicle_log.h"
 
@@ -19,10 +20,36 @@ inline constexpr size_t kMaxLogBytes = size_t{512} << 20;
 inline constexpr size_t kMaxLogLineBytes = size_t{64} << 10;
 inline constexpr size_t kMaxLogRows = 2000000;
 
+/// Where a schema column is in a user's own CSV, and in what unit: `delta=steer_angle_deg:deg`.
+/// A schema column the map does not name is read from the column of its own name, in SI.
+struct LogColumn {
+  std::string schema;  ///< t, vx, delta, psi_dot_des, F_bs, e1 … e4, or an optional column
+  std::string source;  ///< the file's column
+  std::string unit;    ///< as written ("" = SI)
+  double scale = 1.0;  ///< SI value = file value × scale
+};
+struct LogColumnMap {
+  std::vector<LogColumn> columns;
+  bool empty() const { return columns.empty(); }
+  const LogColumn* Find(const std::string& schema) const;
+};
+/// `delta=steer_angle_deg:deg, vx=speed_kmh:km/h, t=time_ms:ms` (SOURCE may be left out:
+/// `delta=:deg`, the column of the schema's name in degrees). Units: s, ms, us (time); m, cm
+/// (length); rad, deg (angle); m/s, km/h (speed); rad/s, deg/s (rate); N, kN (force); m/s^2, g
+/// (acceleration); each checked against what the schema column measures. Throws ConfigError
+/// naming `origin` and the entry.
+LogColumnMap ParseLogColumnMap(const std::string& spec, const std::string& origin);
+/// LOGMAP.json: {"delta": "steer_angle_deg:deg", "t": {"column": "time_ms", "unit": "ms"}, …}.
+LogColumnMap LoadLogColumnMap(const std::string& path);
+
 /// Reads a log; throws ConfigError "FILE:LINE: column 'NAME': …" on any defect (missing column,
 /// non-number, NaN or infinity, time not increasing, wrong number of fields, no data, a bound
-/// above exceeded).
-VehicleLog ReadVehicleLog(const std::string& path);
-VehicleLog ParseVehicleLog(const std::string& text, const std::string& origin);
+/// above exceeded). With a column map, the columns are found and converted by it. A time that
+/// counts from a clock's epoch (|t| ≥ 10⁵ s at the first row, as UNIX time) is read relative to
+/// its first row without losing digits (integer and fraction apart), and a comment records the
+/// offset.
+VehicleLog ReadVehicleLog(const std::string& path, const LogColumnMap& map = {});
+VehicleLog ParseVehicleLog(const std::string& text, const std::string& origin,
+                           const LogColumnMap& map = {});
 
 }  // namespace bstune
