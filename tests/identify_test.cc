@@ -496,10 +496,16 @@ TEST(Identify, RefusesLogsItCannotUseNamingTheLineAndColumn) {
         << e;
   }
   {
-    VehicleLog l = base;  // a 10 s gap
-    for (size_t k = 3000; k < l.size(); ++k) l.t[k] += 10.0;
+    VehicleLog l = base;  // a gap with fewer than 10 samples on either side: nothing to identify
+    l.t.resize(15);
+    l.vx.resize(15), l.delta.resize(15), l.psi_dot_des.resize(15), l.F_bs.resize(15);
+    for (auto& e : l.e) e.resize(15);
+    l.line.resize(std::min<size_t>(l.line.size(), 15));
+    for (size_t k = 8; k < l.size(); ++k) l.t[k] += 10.0;
     const std::string e = LogError(l);
-    EXPECT_NE(e.find("linear_80kph:3003: column 't': a gap of 10"), std::string::npos) << e;
+    EXPECT_NE(e.find("linear_80kph: column 't': no piece between its gaps has 10 samples"),
+              std::string::npos)
+        << e;
   }
   // The same log twice would shrink the std as if it were independent data.
   VehicleLog twice = base;
@@ -507,6 +513,63 @@ TEST(Identify, RefusesLogsItCannotUseNamingTheLineAndColumn) {
   const std::string e = LogError(base, {twice});
   EXPECT_NE(e.find("copy.csv: the same data as estimation log linear_80kph"), std::string::npos)
       << e;
+}
+
+// Rows of `fine` (a 10 kHz log) at 100 Hz: every 100th, moved by up to ±`jitter_rows` rows
+// (±0.1 ms each) at random, without the rows in `dropouts` ([from, to) of the 100 Hz rows).
+VehicleLog Subsample(const VehicleLog& fine, int jitter_rows,
+                     const std::vector<std::pair<size_t, size_t>>& dropouts, uint64_t seed) {
+  Rng rng(seed);
+  VehicleLog out;
+  out.path = fine.path;
+  for (size_t k = 0; 100 * k + 100 < fine.size(); ++k) {
+    bool dropped = false;
+    for (const auto& [a, b] : dropouts) dropped = dropped || (k >= a && k < b);
+    if (dropped) continue;
+    const long shift =
+        jitter_rows > 0 && k > 0
+            ? static_cast<long>(std::floor(rng.Uniform() * (2 * jitter_rows + 1))) - jitter_rows
+            : 0;
+    const size_t r = static_cast<size_t>(static_cast<long>(100 * k) + shift);
+    out.t.push_back(fine.t[r]);
+    out.vx.push_back(fine.vx[r]);
+    out.delta.push_back(fine.delta[r]);
+    out.psi_dot_des.push_back(fine.psi_dot_des[r]);
+    out.F_bs.push_back(fine.F_bs[r]);
+    for (size_t i = 0; i < 4; ++i) out.e[i].push_back(fine.e[i][r]);
+  }
+  return out;
+}
+
+// A log as a data logger gives it: 3 % jitter on the sample times and two dropouts. The gaps
+// split it into three pieces, the jitter is integrated step by step, and the model is the one
+// the evenly sampled log gives.
+TEST(Identify, JitterAndDropoutsGiveTheModelOfTheEvenLog) {
+  const VehicleLog fine = LinearModelLog(80, 20, 5, true, false, 1e-4);
+  const VehicleLog even = Subsample(fine, 0, {}, 1);
+  const VehicleLog rough = Subsample(fine, 3, {{600, 650}, {1300, 1340}}, 2);
+  IdentifyOptions o;
+  o.estimate_offsets = false;
+  o.input_noise_replicates = 0;
+  const Identification a = RunIdentification({even}, {}, o);
+  const Identification b = RunIdentification({rough}, {}, o);
+  ASSERT_EQ(b.summary.termination, IdentifySummary::Termination::kConverged);
+  bool split = false, irregular = false;
+  for (const std::string& w : b.summary.warnings) {
+    split = split || w.find("2 gap(s)") != std::string::npos;
+    irregular = irregular || w.find("irregular sampling") != std::string::npos;
+  }
+  EXPECT_TRUE(split);
+  EXPECT_TRUE(irregular);
+  ASSERT_EQ(b.fits.size(), 3u);
+  EXPECT_NE(b.fits[1].path.find("(piece 2 of 3)"), std::string::npos) << b.fits[1].path;
+  const auto truth = LateralErrorCoefficients(Sedan(), 80 / 3.6).Values();
+  const auto va = a.coefficients.Values(), vb = b.coefficients.Values();
+  // Measured: the even log within 6e-6 of the truth, the rough one within 6e-5.
+  for (int i = 0; i < 10; ++i) {  // b_F4: no braking in this log
+    EXPECT_NEAR(vb[i], va[i], 2e-4 * std::abs(va[i])) << LateralCoefficients::kNames[i];
+    EXPECT_NEAR(vb[i], truth[i], 2e-4 * std::abs(truth[i])) << LateralCoefficients::kNames[i];
+  }
 }
 
 TEST(Identify, IrregularSamplingIsAWarning) {

@@ -39,10 +39,14 @@ IdentifyRunSummary RunIdentify(const IdentifyRunOptions& o) {
   const std::filesystem::path dir = out.has_parent_path() ? out.parent_path() : ".";
   const std::string stem = out.stem().string();
   const std::filesystem::path report = dir / (stem + "_report.md");
-  // The logs a fit plot is drawn for, and its name.
-  const std::vector<VehicleLog>& shown = validation.empty() ? logs : validation;
+  // The logs a fit plot is drawn for (each piece of a log split at its gaps, as Identify sees
+  // them; its warnings are Identify's too), and its name.
+  std::vector<std::string> said_again;
+  const std::vector<VehicleLog> shown =
+      PrepareLogs(validation.empty() ? logs : validation, &said_again);
   auto plot_name = [&](const VehicleLog& l) {
-    return stem + "_" + std::filesystem::path(l.path).stem().string();
+    return stem + "_" + std::filesystem::path(l.path).stem().string() +
+           (l.pieces > 1 ? "_piece" + std::to_string(l.piece) : std::string());
   };
   // Every output location, before the work.
   CheckOutputFile(out);
@@ -76,7 +80,7 @@ IdentifyRunSummary RunIdentify(const IdentifyRunOptions& o) {
       std::array<double, 2> offsets = {0.0, 0.0};
       std::array<double, 4> x0 = {l.e[0][0], l.e[1][0], l.e[2][0], l.e[3][0]};
       for (const LogFit& f : s.model.fits) {
-        if (f.path != l.path) continue;
+        if (f.path != l.Name()) continue;
         x0 = f.x0;
         c = f.coefficients;
         offsets = f.offsets;

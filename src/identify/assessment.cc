@@ -143,7 +143,7 @@ void Assess(Shooting* s, const Covariances& covariances, const std::vector<Vehic
 
   auto fit = [&](const VehicleLog& l, bool is_validation, std::array<double, 2> off) {
     LogFit f;
-    f.path = l.path;
+    f.path = l.Name();
     f.validation = is_validation;
     f.offsets = off;
     f.mean_speed = l.MeanSpeed();

@@ -36,8 +36,21 @@ void NothingEstimated(IdentifiedModel* model) {
 
 }  // namespace
 
-void Identify(const IdentifyOptions& options, const std::vector<VehicleLog>& logs,
-              const std::vector<VehicleLog>& validation, IdentifiedModel* model,
+std::vector<VehicleLog> PrepareLogs(const std::vector<VehicleLog>& logs,
+                                    std::vector<std::string>* warnings) {
+  std::vector<VehicleLog> prepared;
+  for (const VehicleLog& l : logs) {
+    if (l.size() < kMinPieceSamples) {
+      throw ConfigError(l.path, "", "fewer than " + std::to_string(kMinPieceSamples) + " samples");
+    }
+    CheckLog(l);
+    for (VehicleLog& piece : SplitAtGaps(l, warnings)) prepared.push_back(std::move(piece));
+  }
+  return prepared;
+}
+
+void Identify(const IdentifyOptions& options, const std::vector<VehicleLog>& input_logs,
+              const std::vector<VehicleLog>& input_validation, IdentifiedModel* model,
               IdentifySummary* summary) {
   const auto start = std::chrono::steady_clock::now();
   *model = IdentifiedModel{};
@@ -46,14 +59,10 @@ void Identify(const IdentifyOptions& options, const std::vector<VehicleLog>& log
   if (!options.IsValid(&error)) throw ConfigError(error);
   IdentifyOptions opt = options;
   opt.num_threads = ResolveThreads(options.num_threads);
-  if (logs.empty()) throw ConfigError("", "identify", "no estimation logs");
-  // 0. What the logs must satisfy.
-  for (const std::vector<VehicleLog>* set : {&logs, &validation}) {
-    for (const VehicleLog& l : *set) {
-      if (l.size() < 10) throw ConfigError(l.path, "", "fewer than 10 samples");
-      CheckLog(l, &summary->warnings);
-    }
-  }
+  if (input_logs.empty()) throw ConfigError("", "identify", "no estimation logs");
+  // 0. What the logs must satisfy, and the pieces between their gaps.
+  const std::vector<VehicleLog> logs = PrepareLogs(input_logs, &summary->warnings);
+  const std::vector<VehicleLog> validation = PrepareLogs(input_validation, &summary->warnings);
   CheckDistinctLogs(logs, validation, &summary->warnings);
   const bool grey = opt.mode == IdentifyMode::kGreyBox;
   model->mode = opt.mode;

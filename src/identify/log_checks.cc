@@ -2,6 +2,8 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstddef>
+#include <limits>
 
 #include "bstune/common.h"
 #include "bstune/format.h"
@@ -31,9 +33,23 @@ void CheckRange(const VehicleLog& log, const std::vector<double>& v, const char*
                         std::to_string(v.size()) + " rows): " + why);
 }
 
+// The median sample period; a time column in the wrong unit is refused.
+double MedianPeriod(const VehicleLog& log) {
+  std::vector<double> dt(log.size() - 1);
+  for (size_t k = 0; k + 1 < log.size(); ++k) dt[k] = log.t[k + 1] - log.t[k];
+  std::nth_element(dt.begin(), dt.begin() + static_cast<std::ptrdiff_t>(dt.size() / 2), dt.end());
+  const double median = dt[dt.size() / 2];
+  if (!(median > 0.0) || median > LogLimits::kMaxPeriod) {
+    throw ConfigError(log.path, "column 't'",
+                      "median sample period " + FormatNumber(median, "%.6g") +
+                          " s: time must be in seconds (is it in ms?)");
+  }
+  return median;
+}
+
 }  // namespace
 
-void CheckLog(const VehicleLog& log, std::vector<std::string>* warnings) {
+void CheckLog(const VehicleLog& log) {
   using L = LogLimits;
   const std::string units = "not in the schema's SI units?";
   CheckRange(log, log.vx, "vx", L::kMinSpeed, L::kMaxSpeed,
@@ -52,37 +68,92 @@ void CheckLog(const VehicleLog& log, std::vector<std::string>* warnings) {
   CheckRange(log, log.e[3], "e4", -L::kMaxYawRate, L::kMaxYawRate,
              "a yaw-rate error in rad/s is expected");
 
-  // Sample times: the median period, gaps and the spread.
-  if (log.size() < 2) return;
-  std::vector<double> dt(log.size() - 1);
-  for (size_t k = 0; k + 1 < log.size(); ++k) dt[k] = log.t[k + 1] - log.t[k];
-  std::vector<double> sorted = dt;
-  std::nth_element(sorted.begin(), sorted.begin() + sorted.size() / 2, sorted.end());
-  const double median = sorted[sorted.size() / 2];
-  if (!(median > 0.0) || median > L::kMaxPeriod) {
-    throw ConfigError(log.path, "column 't'",
-                      "median sample period " + FormatNumber(median, "%.6g") +
-                          " s: time must be in seconds (is it in ms?)");
-  }
-  double lo = dt[0], hi = dt[0];
-  for (size_t k = 0; k < dt.size(); ++k) {
-    if (dt[k] > L::kGapPeriods * median) {
-      throw ConfigError(Where(log, k + 1), "column 't'",
-                        "a gap of " + FormatNumber(dt[k], "%.6g") +
-                            " s after t = " + FormatNumber(log.t[k], "%.10g") +
-                            " s (median sample period " + FormatNumber(median, "%.6g") +
-                            " s); identification needs evenly sampled rows: split the log at "
-                            "the gap");
+  // The time column's unit, from the median period.
+  if (log.size() >= 2) MedianPeriod(log);
+}
+
+std::vector<VehicleLog> SplitAtGaps(const VehicleLog& log, std::vector<std::string>* warnings) {
+  using L = LogLimits;
+  if (log.size() < 2) return {log};
+  const double median = MedianPeriod(log);
+  // Pieces between the gaps: [begin, end) row ranges.
+  std::vector<std::pair<size_t, size_t>> ranges;
+  std::string gaps;
+  size_t begin = 0, n_gaps = 0;
+  for (size_t k = 0; k + 1 < log.size(); ++k) {
+    const double dt = log.t[k + 1] - log.t[k];
+    if (dt <= L::kGapPeriods * median) continue;
+    ranges.emplace_back(begin, k + 1);
+    begin = k + 1;
+    if (n_gaps++ < 5) {
+      gaps += (gaps.empty() ? "" : ", ") + FormatNumber(dt, "%.4g") + " s before " +
+              (k + 1 < log.line.size() ? "line " + std::to_string(log.line[k + 1])
+                                       : "row " + std::to_string(k + 2));
     }
-    lo = std::min(lo, dt[k]);
-    hi = std::max(hi, dt[k]);
   }
-  if ((hi - lo) > L::kIrregularSpread * median) {
+  ranges.emplace_back(begin, log.size());
+  // Irregular sampling: each step is integrated over its own period (no resampling, which would
+  // interpolate the measurements and correlate their noise).
+  double lo = std::numeric_limits<double>::infinity(), hi = 0.0;
+  for (const auto& [a, b] : ranges) {
+    for (size_t k = a; k + 1 < b; ++k) {
+      lo = std::min(lo, log.t[k + 1] - log.t[k]);
+      hi = std::max(hi, log.t[k + 1] - log.t[k]);
+    }
+  }
+  if (hi > lo && (hi - lo) > L::kIrregularSpread * median) {
     warnings->push_back(log.path + ": irregular sampling: periods " + FormatNumber(lo, "%.4g") +
                         " … " + FormatNumber(hi, "%.4g") + " s around a median of " +
                         FormatNumber(median, "%.4g") +
                         " s; each step is integrated over its own period");
   }
+  if (ranges.size() == 1) return {log};
+  std::vector<VehicleLog> pieces;
+  size_t dropped = 0;
+  for (const auto& [a, b] : ranges) {
+    if (b - a < kMinPieceSamples) {
+      dropped += b - a;
+      continue;
+    }
+    VehicleLog p;
+    p.path = log.path;
+    p.comments = log.comments;
+    auto cut = [&](const std::vector<double>& v) {
+      return std::vector<double>(v.begin() + static_cast<std::ptrdiff_t>(a),
+                                 v.begin() + static_cast<std::ptrdiff_t>(b));
+    };
+    p.t = cut(log.t);
+    p.vx = cut(log.vx);
+    p.delta = cut(log.delta);
+    p.psi_dot_des = cut(log.psi_dot_des);
+    p.F_bs = cut(log.F_bs);
+    for (size_t i = 0; i < 4; ++i) p.e[i] = cut(log.e[i]);
+    for (const auto& [name, v] : log.optional) {
+      if (v.size() == log.size()) p.optional[name] = cut(v);
+    }
+    if (log.line.size() == log.size()) {
+      p.line.assign(log.line.begin() + static_cast<std::ptrdiff_t>(a),
+                    log.line.begin() + static_cast<std::ptrdiff_t>(b));
+    }
+    pieces.push_back(std::move(p));
+  }
+  for (size_t i = 0; i < pieces.size(); ++i) {
+    pieces[i].piece = static_cast<int>(i + 1);
+    pieces[i].pieces = static_cast<int>(pieces.size());
+  }
+  warnings->push_back(
+      log.path + ": " + std::to_string(n_gaps) + " gap(s) (" + gaps + (n_gaps > 5 ? ", …" : "") +
+      "; median sample period " + FormatNumber(median, "%.4g") + " s) split it into " +
+      std::to_string(pieces.size()) + " pieces, identified without continuity across the gaps" +
+      (dropped > 0 ? "; " + std::to_string(dropped) + " rows in pieces of fewer than " +
+                         std::to_string(kMinPieceSamples) + " samples dropped"
+                   : std::string()));
+  if (pieces.empty()) {
+    throw ConfigError(
+        log.path, "column 't'",
+        "no piece between its gaps has " + std::to_string(kMinPieceSamples) + " samples");
+  }
+  return pieces;
 }
 
 void CheckDistinctLogs(const std::vector<VehicleLog>& logs,

@@ -29,9 +29,16 @@ struct LogLimits {
 };
 
 /// Refuses a log whose rows identification cannot use: speeds below LogLimits::kMinSpeed,
-/// values no car logs in these units, a time column in the wrong unit, gaps. Warns (in
-/// `warnings`) on irregular sampling.
-void CheckLog(const VehicleLog& log, std::vector<std::string>* warnings);
+/// values no car logs in these units, a time column in the wrong unit.
+void CheckLog(const VehicleLog& log);
+
+/// A checked log as identification uses it: split at its gaps (a step above
+/// LogLimits::kGapPeriods median periods) into pieces without continuity across them, pieces
+/// of fewer than kMinPieceSamples dropped; periods that spread beyond
+/// LogLimits::kIrregularSpread draw a warning (each step is integrated over its own period).
+/// Each step is said in `warnings`, naming the log and the lines.
+std::vector<VehicleLog> SplitAtGaps(const VehicleLog& log, std::vector<std::string>* warnings);
+inline constexpr size_t kMinPieceSamples = 10;
 
 /// Refuses the same data given twice among the estimation logs (it would shrink the stated
 /// std as if it were independent); warns on a validation log equal to an estimation log.

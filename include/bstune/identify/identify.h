@@ -186,6 +186,14 @@ const char* ToString(IdentifySummary::Termination termination);
 /// and `pipeline` set it from `--verbose`.
 void SetSolverLog(bool verbose);
 
+/// The logs as identification uses them: each checked (what Identify refuses, a ConfigError
+/// naming the log, the line and the column) and split at its gaps (a step above 2.5 median
+/// periods) into pieces, identified without continuity across them (VehicleLog::piece); what
+/// was done is said in `warnings`. Identify() does this itself; a caller that shows per-log
+/// results (the fit plots) calls it to see the same pieces.
+std::vector<VehicleLog> PrepareLogs(const std::vector<VehicleLog>& logs,
+                                    std::vector<std::string>* warnings);
+
 /// Identifies eq. (83) from the estimation logs; fit % also on the validation logs. Throws
 /// ConfigError for unusable input (no logs, grey-box without a vehicle, logs too short, rows
 /// slower than 1 m/s, values outside the schema's units, gaps, a log given twice). Unless

@@ -20,6 +20,16 @@ struct VehicleLog {
   std::map<std::string, std::vector<double>> optional;  ///< optional schema columns by name
   /// The file line of each row, for messages (empty when the log was not read from a file).
   std::vector<size_t> line;
+  /// A log split at its gaps is identified as `pieces` independent pieces; this is piece
+  /// number `piece` (1-based; 0 = the whole log).
+  int piece = 0;
+  int pieces = 1;
+
+  /// The path, and the piece when the log was split: "drive.csv (piece 2 of 3)".
+  std::string Name() const {
+    if (pieces <= 1) return path;
+    return path + " (piece " + std::to_string(piece) + " of " + std::to_string(pieces) + ")";
+  }
 
   size_t size() const { return t.size(); }
   /// Mean of vx over the log [m/s].
