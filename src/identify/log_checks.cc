@@ -110,7 +110,8 @@ std::vector<VehicleLog> SplitAtGaps(const VehicleLog& log, std::vector<std::stri
   if (ranges.size() == 1) return {log};
   std::vector<VehicleLog> pieces;
   size_t dropped = 0;
-  for (const auto& [a, b] : ranges) {
+  for (const std::pair<size_t, size_t>& range : ranges) {
+    const size_t a = range.first, b = range.second;  // (captured below: not a binding)
     if (b - a < kMinPieceSamples) {
       dropped += b - a;
       continue;

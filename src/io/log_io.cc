@@ -237,7 +237,10 @@ LogColumnMap LoadLogColumnMap(const std::string& path) {
     throw ConfigError(path, "", "expected an object {\"delta\": \"steer_deg:deg\", …}");
   }
   LogColumnMap map;
-  for (const auto& [schema, value] : j.items()) {
+  for (const auto& item : j.items()) {
+    // (Named, not structured bindings: clang 14 cannot capture those in the lambda below.)
+    const std::string schema = item.key();
+    const nlohmann::json& value = item.value();
     if (value.is_string()) {
       AddColumn(&map, ColumnFromText(schema, value.get<std::string>(), path, schema), path, schema);
     } else if (value.is_object()) {
