@@ -84,8 +84,35 @@ TEST(Identify, FreeModeRecoversTheLinearModelExactly) {
     EXPECT_TRUE(m.identifiable[i]);
   }
   EXPECT_GT(m.fits[0].mean_fit_percent, 99.9);
+  for (double f : m.fits[0].ahead_fit_percent) EXPECT_GT(f, 99.9);
   EXPECT_TRUE(m.assumption2_holds);
   EXPECT_TRUE(m.assumption2_confident);
+  EXPECT_EQ(m.assumption2_verdict, IdentifiedModel::Verdict::kHolds);
+}
+
+// A model right on the horizon a controller acts on can drift over a whole log: a pure
+// simulation of a log whose e1 wanders (a slow lateral drift the model does not have) fits
+// below 50 %, and the warning says so with the 1 s-ahead fit beside it.
+TEST(Identify, APureSimulationFitBelowFiftyPercentIsSaidWithTheAheadFit) {
+  VehicleLog log = LinearModelLog(80, 20, 3, true, true, 1e-2);
+  Rng rng(4);
+  double walk = 0.0;  // a slow drift the model does not have: a random walk of some 30 m
+  for (size_t k = 0; k < log.size(); ++k) log.e[0][k] += (walk += 0.6 * rng.Normal());
+  IdentifyOptions o;
+  o.estimate_offsets = false;
+  o.input_noise_replicates = 0;
+  const Identification m = RunIdentification({log}, {}, o);
+  ASSERT_EQ(m.summary.termination, IdentifySummary::Termination::kConverged);
+  ASSERT_LT(m.fits[0].fit_percent[0], 50.0)
+      << "the drift did not lower the fit: the test shows nothing";
+  EXPECT_GT(m.fits[0].ahead_fit_percent[0], m.fits[0].fit_percent[0]);
+  bool said = false;
+  for (const std::string& w : m.summary.warnings) {
+    said = said || (w.find("linear_80kph (estimation): pure-simulation fit below 50 % (e1") !=
+                        std::string::npos &&
+                    w.find("1 s-ahead fit: e1") != std::string::npos);
+  }
+  EXPECT_TRUE(said);
 }
 
 // The brake lag estimated with the coefficients: recovered exactly from noise-free logs of the

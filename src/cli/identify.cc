@@ -132,9 +132,16 @@ class IdentifyCommand final : public Command {
                   f.validation ? "validation" : "estimation", f.path.c_str(), f.fit_percent[0],
                   f.fit_percent[1], f.fit_percent[2], f.fit_percent[3]);
     }
-    std::printf("  Assumption 2 %s (margin %.4g 1/s%s)\n  wrote",
-                model.assumption2_holds ? "holds" : "FAILS", model.assumption2_margin,
-                model.assumption2_confident ? ", with confidence" : ", not with confidence");
+    using V = IdentifiedModel::Verdict;
+    const std::string a24 =
+        "a24 = " + Fmt(model.coefficients.a24) + " +- " + Fmt(model.std[2]) +
+        (model.assumption2_verdict == V::kNotEstablished
+             ? ", its sign not determined"
+             : ", margin " + FormatNumber(model.assumption2_margin, "%.4g") + " 1/s");
+    std::printf(
+        "  Assumption 2 %s (%s)\n  wrote",
+        model.assumption2_verdict == V::kFails ? "FAILS" : ToString(model.assumption2_verdict),
+        a24.c_str());
     for (const std::string& f : r.files) std::printf(" %s", f.c_str());
     std::printf("\n");
   }

@@ -121,22 +121,26 @@ void Assess(Shooting* s, const Covariances& covariances, const std::vector<Vehic
           "logs");
     }
   }
+  // Assumption 2: one verdict, from a24 and its std.
   const Assumption2Report a2 = CheckAssumption2(model->coefficients);
   model->assumption2_holds = a2.holds;
   model->assumption2_margin = a2.margin;
-  const double a24_std = model->std[kA24];
-  model->assumption2_confident =
-      a2.holds && std::isfinite(a24_std) && model->coefficients.a24 - 3.0 * a24_std > 0.0;
-  if (!a2.holds && std::isfinite(a24_std) && model->coefficients.a24 + 2.0 * a24_std > 0.0) {
-    summary->warnings.push_back(
-        "Assumption 2 is not established: a24 = " + FormatNumber(model->coefficients.a24, "%.3g") +
-        " +- " + FormatNumber(a24_std, "%.3g") + ", its sign is not determined by these logs");
-  } else if (!a2.holds) {
-    summary->warnings.push_back(a2.message);
-  } else if (!model->assumption2_confident) {
-    summary->warnings.push_back(
-        "Assumption 2 (a24 > 0) holds at the estimate but not with "
-        "confidence: a24 - 3 std <= 0");
+  const double a24 = model->coefficients.a24, a24_std = model->std[kA24];
+  using V = IdentifiedModel::Verdict;
+  model->assumption2_verdict = !std::isfinite(a24_std)     ? V::kNotEstablished
+                               : a24 - 3.0 * a24_std > 0.0 ? V::kHolds
+                               : a24 + 3.0 * a24_std < 0.0 ? V::kFails
+                                                           : V::kNotEstablished;
+  model->assumption2_confident = model->assumption2_verdict == V::kHolds;
+  const std::string a24_text =
+      "a24 = " + FormatNumber(a24, "%.3g") + " +- " + FormatNumber(a24_std, "%.3g");
+  if (model->assumption2_verdict == V::kNotEstablished) {
+    summary->warnings.push_back("Assumption 2 (a24 > 0) is not established: " + a24_text +
+                                ", within 3 std of 0 (or without a std): these logs do not "
+                                "determine its sign");
+  } else if (model->assumption2_verdict == V::kFails) {
+    summary->warnings.push_back("Assumption 2 (a24 > 0) fails: " + a24_text +
+                                ", more than 3 std below 0; " + a2.message);
   }
 
   // Fit % by pure simulation, per log (coefficients following the logged speed as in the fit).
@@ -169,11 +173,31 @@ void Assess(Shooting* s, const Covariances& covariances, const std::vector<Vehic
       mean += f.fit_percent[i];
     }
     f.mean_fit_percent = mean / 4;
+    f.ahead_fit_percent = AheadFitPercent(c, l, f.offsets, model->inputs, opt.ahead_horizon_s);
     return f;
   };
   for (size_t li = 0; li < logs.size(); ++li)
     model->fits.push_back(fit(logs[li], false, s->offsets[li]));
   for (const VehicleLog& l : validation) model->fits.push_back(fit(l, true, {0.0, 0.0}));
+  model->ahead_horizon_s = opt.ahead_horizon_s;
+  // A pure-simulation fit below 50 % is said, with the k-step-ahead fit beside it.
+  for (const LogFit& f : model->fits) {
+    std::string low, ahead;
+    for (int i = 0; i < 4; ++i) {
+      if (!(f.fit_percent[i] < 50.0)) continue;
+      low += (low.empty() ? "" : ", ") + std::string("e") + std::to_string(i + 1) + " " +
+             FormatNumber(f.fit_percent[i], "%.3g") + " %";
+      ahead += (ahead.empty() ? "" : ", ") + std::string("e") + std::to_string(i + 1) + " " +
+               FormatNumber(f.ahead_fit_percent[i], "%.3g") + " %";
+    }
+    if (low.empty()) continue;
+    summary->warnings.push_back(
+        f.path + (f.validation ? " (validation)" : " (estimation)") +
+        ": pure-simulation fit below 50 % (" + low +
+        "): the model drifts from this log over its length (a marginally damped model does, even "
+        "when right); its " +
+        FormatNumber(opt.ahead_horizon_s, "%g") + " s-ahead fit: " + ahead);
+  }
   // Never a number that was not identified: the vehicle's value (eq. (83) at the model's
   // speed), or none.
   auto values = model->coefficients.Values();

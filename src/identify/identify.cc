@@ -195,4 +195,16 @@ double IdentifiedModel::Value(int i) const {
   return coefficients.Values()[static_cast<size_t>(i)];
 }
 
+const char* ToString(IdentifiedModel::Verdict verdict) {
+  switch (verdict) {
+    case IdentifiedModel::Verdict::kHolds:
+      return "holds";
+    case IdentifiedModel::Verdict::kNotEstablished:
+      return "not established";
+    case IdentifiedModel::Verdict::kFails:
+      return "fails";
+  }
+  return "?";
+}
+
 }  // namespace bstune

@@ -111,31 +111,12 @@ std::vector<VehicleLog> SplitAtGaps(const VehicleLog& log, std::vector<std::stri
   std::vector<VehicleLog> pieces;
   size_t dropped = 0;
   for (const std::pair<size_t, size_t>& range : ranges) {
-    const size_t a = range.first, b = range.second;  // (captured below: not a binding)
+    const size_t a = range.first, b = range.second;
     if (b - a < kMinPieceSamples) {
       dropped += b - a;
       continue;
     }
-    VehicleLog p;
-    p.path = log.path;
-    p.comments = log.comments;
-    auto cut = [&](const std::vector<double>& v) {
-      return std::vector<double>(v.begin() + static_cast<std::ptrdiff_t>(a),
-                                 v.begin() + static_cast<std::ptrdiff_t>(b));
-    };
-    p.t = cut(log.t);
-    p.vx = cut(log.vx);
-    p.delta = cut(log.delta);
-    p.psi_dot_des = cut(log.psi_dot_des);
-    p.F_bs = cut(log.F_bs);
-    for (size_t i = 0; i < 4; ++i) p.e[i] = cut(log.e[i]);
-    for (const auto& [name, v] : log.optional) {
-      if (v.size() == log.size()) p.optional[name] = cut(v);
-    }
-    if (log.line.size() == log.size()) {
-      p.line.assign(log.line.begin() + static_cast<std::ptrdiff_t>(a),
-                    log.line.begin() + static_cast<std::ptrdiff_t>(b));
-    }
+    VehicleLog p = log.Rows(a, b);
     pieces.push_back(std::move(p));
   }
   for (size_t i = 0; i < pieces.size(); ++i) {

@@ -38,6 +38,9 @@ bool IdentifyOptions::IsValid(std::string* error) const {
     return fail("--input-noise-replicates: must be in [0, " +
                 std::to_string(kMaxInputNoiseReplicates) + "]");
   }
+  if (!(ahead_horizon_s > 0.0 && ahead_horizon_s <= 3600.0)) {
+    return fail("ahead_horizon_s: must be in (0, 3600]");
+  }
   if (num_threads < 0 || num_threads > kMaxThreads) {
     return fail("--threads: must be in [0 (all cores), " + std::to_string(kMaxThreads) + "]");
   }
@@ -79,6 +82,30 @@ double FitPercent(const std::vector<double>& measured, const std::vector<double>
   }
   if (var <= 0) return kNaN;
   return 100.0 * (1.0 - std::sqrt(err / var));
+}
+
+std::array<double, 4> AheadFitPercent(const LateralCoefficients& c, const VehicleLog& log,
+                                      std::array<double, 2> offsets, const ModelInputs& in,
+                                      double horizon_s, size_t stride) {
+  std::array<double, 4> fit;
+  fit.fill(kNaN);
+  if (log.size() < 3 || !(horizon_s > 0.0) || stride == 0) return fit;
+  std::array<std::vector<double>, 4> measured, predicted;
+  VehicleLog window;
+  for (size_t a = 0; a + 1 < log.size(); a += stride) {
+    size_t b = a + 1;
+    while (b + 1 < log.size() && log.t[b] - log.t[a] < horizon_s) ++b;
+    if (log.t[b] - log.t[a] < horizon_s * (1.0 - 1e-9)) break;  // the log ends first
+    window = log.Rows(a, b + 1);
+    const std::array<double, 4> x0 = {log.e[0][a], log.e[1][a], log.e[2][a], log.e[3][a]};
+    const auto sim = SimulateLateralModel(c, window, offsets, x0, in);
+    for (size_t i = 0; i < 4; ++i) {
+      measured[i].push_back(log.e[i][b]);
+      predicted[i].push_back(sim[i].back());
+    }
+  }
+  for (size_t i = 0; i < 4; ++i) fit[i] = FitPercent(measured[i], predicted[i]);
+  return fit;
 }
 
 std::array<std::vector<double>, 4> SimulateLateralModel(const LateralCoefficients& lc,

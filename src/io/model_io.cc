@@ -102,14 +102,23 @@ std::string ModelToJson(const IdentifiedModel& m, const IdentifySummary& summary
               {"e3", Num(f.fit_percent[2])},
               {"e4", Num(f.fit_percent[3])},
               {"mean", Num(f.mean_fit_percent)}};
+    e["ahead"] = {{"horizon_s", m.ahead_horizon_s},
+                  {"e1", Num(f.ahead_fit_percent[0])},
+                  {"e2", Num(f.ahead_fit_percent[1])},
+                  {"e3", Num(f.ahead_fit_percent[2])},
+                  {"e4", Num(f.ahead_fit_percent[3])}};
     e["offsets"] = {{"e2", f.offsets[0]}, {"e4", f.offsets[1]}};
     e["x0"] = {f.x0[0], f.x0[1], f.x0[2], f.x0[3]};
     fits.push_back(e);
   }
   j["fit_percent"] = fits;
   j["aic"] = Num(m.aic);
-  j["assumption2"] = {{"holds", m.assumption2_holds},
-                      {"margin", Num(m.assumption2_margin)},
+  const bool determined = m.assumption2_verdict != IdentifiedModel::Verdict::kNotEstablished;
+  j["assumption2"] = {{"verdict", ToString(m.assumption2_verdict)},
+                      {"holds", m.assumption2_verdict == IdentifiedModel::Verdict::kHolds},
+                      {"margin", determined ? Num(m.assumption2_margin) : json()},
+                      {"a24", Num(m.coefficients.a24)},
+                      {"a24_std", Num(m.std[2])},
                       {"confident", m.assumption2_confident}};
   j["warnings"] = summary.warnings;
   j["ceres"] = {{"report", summary.ceres_report},
@@ -182,11 +191,18 @@ std::string ModelReportMarkdown(const IdentifiedModel& m, const IdentifySummary&
         : m.brake_lag_note.empty() ? std::string("fixed (not estimated).")
                                    : "the model without lag (" + m.brake_lag_note + ").")
     << "\n";
+  using V = IdentifiedModel::Verdict;
   r << "\n## Assumption 2\n\n"
-    << (m.assumption2_holds ? "Holds" : "**Fails**") << " (a24 s + a23: margin "
-    << Fmt(m.assumption2_margin, "%.4g") << " 1/s)"
-    << (m.assumption2_confident ? ", with confidence (a24 − 3 std > 0)."
-                                : ", **not with confidence**.")
+    << (m.assumption2_verdict == V::kHolds   ? "Holds"
+        : m.assumption2_verdict == V::kFails ? "**Fails**"
+                                             : "**Not established**")
+    << ": a24 = " << Fmt(m.coefficients.a24, "%.4g") << " ± " << Fmt(m.std[2], "%.3g")
+    << (m.assumption2_verdict == V::kHolds   ? ", more than 3 std above 0"
+        : m.assumption2_verdict == V::kFails ? ", more than 3 std below 0"
+                                             : ", within 3 std of 0: its sign is not determined")
+    << (m.assumption2_verdict != V::kNotEstablished
+            ? " (margin a24 s + a23: " + Fmt(m.assumption2_margin, "%.4g") + " 1/s)."
+            : std::string("."))
     << "\n\n## Fit (NRMSE, pure simulation from the least-squares initial state; validation logs "
        "also fit their own e2/e4 offsets)\n\n"
     << "| log | role | speed [km/h] | e1 | e2 | e3 | e4 | mean "
@@ -196,6 +212,15 @@ std::string ModelReportMarkdown(const IdentifiedModel& m, const IdentifySummary&
       << Fmt(f.mean_speed * 3.6, "%.4g");
     for (double p : f.fit_percent) r << " | " << Fmt(p, "%.1f %%");
     r << " | " << Fmt(f.mean_fit_percent, "%.1f %%") << " |\n";
+  }
+  r << "\n"
+    << Fmt(m.ahead_horizon_s, "%g")
+    << " s ahead (from the measured state at every tenth sample, as MATLAB compare's prediction "
+       "horizon):\n\n| log | e1 | e2 | e3 | e4 |\n|---|---|---|---|---|\n";
+  for (const LogFit& f : m.fits) {
+    r << "| " << f.path;
+    for (double p : f.ahead_fit_percent) r << " | " << Fmt(p, "%.1f %%");
+    r << " |\n";
   }
   r << "\nAIC " << Fmt(m.aic) << ". Ceres: " << summary.ceres_report << "\n";
   if (!plots.empty()) {

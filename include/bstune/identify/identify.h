@@ -73,6 +73,8 @@ struct IdentifyOptions {
   /// 1 % of the input's spread (errors in variables); 0 or 1 = off.
   int input_noise_replicates = 16;  ///< 0 … kMaxInputNoiseReplicates
   int max_iterations = 200;
+  /// The prediction horizon of the k-step-ahead fit (LogFit::ahead_fit_percent) [s].
+  double ahead_horizon_s = 1.0;
   int num_threads = 1;  ///< Ceres's threads: 1 … kMaxThreads, 0 = all cores
   bool IsValid(std::string* error) const;
 };
@@ -94,6 +96,11 @@ struct LogFit {
   /// NRMSE fit per output, pure simulation from the least-squares initial state `x0` (as
   /// MATLAB's compare, whose default estimates the initial condition).
   std::array<double, 4> fit_percent{};
+  /// The k-step-ahead fit (MATLAB compare's prediction horizon): from the measured state at
+  /// every start, the model simulated for IdentifyOptions::ahead_horizon_s, compared with the
+  /// measured state there. A marginally damped model drifts in pure simulation; this judges it
+  /// on the horizon a controller acts on.
+  std::array<double, 4> ahead_fit_percent{};
   std::array<double, 4> x0{};
   LateralCoefficients coefficients;  ///< the model simulated (grey-box: at the log's speed)
   double mean_fit_percent = 0.0;
@@ -151,11 +158,19 @@ struct IdentifiedModel {
   double brake_lag_std = std::numeric_limits<double>::quiet_NaN();
   std::string brake_lag_note;  ///< why an estimated lag is 0 (the model without lag was kept)
   std::vector<LogFit> fits;
-  double aic = 0.0;  ///< of the weighted least-squares fit
+  double ahead_horizon_s = 1.0;  ///< of LogFit::ahead_fit_percent [s]
+  double aic = 0.0;              ///< of the weighted least-squares fit
   bool assumption2_holds = false;
   bool assumption2_confident = false;  ///< a24 − 3 std(a24) > 0
   double assumption2_margin = 0.0;
+  /// The one verdict on Assumption 2 (a24 > 0) that the console, MODEL.json and the report give.
+  enum class Verdict { kHolds, kNotEstablished, kFails };
+  /// Holds: a24 more than 3 std above 0; fails: more than 3 std below; else not established
+  /// (also when a24 has no std). The margin a23/a24 means something only when it is determined.
+  Verdict assumption2_verdict = Verdict::kNotEstablished;
 };
+/// "holds", "not established", "fails".
+const char* ToString(IdentifiedModel::Verdict verdict);
 
 /// The solver's report: what happened, not what was estimated.
 struct IdentifySummary {
@@ -225,5 +240,11 @@ InitialFit FitInitialState(const LateralCoefficients& c, const VehicleLog& log,
 
 /// NRMSE fit [%] of `simulated` against `measured` (100 = perfect, as MATLAB's compare).
 double FitPercent(const std::vector<double>& measured, const std::vector<double>& simulated);
+/// The k-step-ahead fit % per output over a log: from the measured state at every start (one
+/// per `stride` samples), eq. (83) simulated for `horizon_s` and compared with the measurement
+/// there (NRMSE over the starts).
+std::array<double, 4> AheadFitPercent(const LateralCoefficients& c, const VehicleLog& log,
+                                      std::array<double, 2> offsets, const ModelInputs& in,
+                                      double horizon_s, size_t stride = 10);
 
 }  // namespace bstune

@@ -5,6 +5,7 @@
 #pragma once
 
 #include <array>
+#include <cstddef>
 #include <map>
 #include <numeric>
 #include <string>
@@ -32,6 +33,32 @@ struct VehicleLog {
   }
 
   size_t size() const { return t.size(); }
+
+  /// Rows [begin, end) as a log of their own (the same path and comments; the optional columns
+  /// and line numbers that cover every row).
+  VehicleLog Rows(size_t begin, size_t end) const {
+    auto cut = [&](const std::vector<double>& v) {
+      return std::vector<double>(v.begin() + static_cast<std::ptrdiff_t>(begin),
+                                 v.begin() + static_cast<std::ptrdiff_t>(end));
+    };
+    VehicleLog r;
+    r.path = path;
+    r.comments = comments;
+    r.t = cut(t);
+    r.vx = cut(vx);
+    r.delta = cut(delta);
+    r.psi_dot_des = cut(psi_dot_des);
+    r.F_bs = cut(F_bs);
+    for (size_t i = 0; i < 4; ++i) r.e[i] = cut(e[i]);
+    for (const auto& [name, v] : optional) {
+      if (v.size() == size()) r.optional[name] = cut(v);
+    }
+    if (line.size() == size()) {
+      r.line.assign(line.begin() + static_cast<std::ptrdiff_t>(begin),
+                    line.begin() + static_cast<std::ptrdiff_t>(end));
+    }
+    return r;
+  }
   /// Mean of vx over the log [m/s].
   double MeanSpeed() const {
     if (vx.empty()) return 0.0;
