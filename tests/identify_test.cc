@@ -592,6 +592,17 @@ TEST(Identify, JitterAndDropoutsGiveTheModelOfTheEvenLog) {
   EXPECT_NE(b.fits[1].path.find("(piece 2 of 3)"), std::string::npos) << b.fits[1].path;
   const auto truth = LateralErrorCoefficients(Sedan(), 80 / 3.6).Values();
   const auto va = a.coefficients.Values(), vb = b.coefficients.Values();
+  // A dropout the reader marked (empty or NaN cells) breaks the log as a gap does.
+  VehicleLog broken = even;
+  broken.breaks = {1000};
+  broken.dropout_rows = 3;
+  const Identification c = RunIdentification({broken}, {}, o);
+  EXPECT_EQ(c.fits.size(), 2u);
+  bool said = false;
+  for (const std::string& w : c.summary.warnings) {
+    said = said || w.find("rows with empty or NaN cells left out") != std::string::npos;
+  }
+  EXPECT_TRUE(said);
   // Measured: the even log within 6e-6 of the truth, the rough one within 6e-5.
   for (int i = 0; i < 10; ++i) {  // b_F4: no braking in this log
     EXPECT_NEAR(vb[i], va[i], 2e-4 * std::abs(va[i])) << LateralCoefficients::kNames[i];

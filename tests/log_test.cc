@@ -69,8 +69,8 @@ TEST(Log, DefectsNameFileLineAndColumn) {
        "run.csv:1: missing required column 'F_bs'"},
       {std::string(kHeader) + "\n" + ok_row + "0.01,22,0,0,0,abc,0,0,0,0,x\n",
        "run.csv:3: column 'e1' (field 6): not a number: 'abc'"},
-      {std::string(kHeader) + "\n" + ok_row + "0.01,22,0,0,0,0,nan,0,0,0,x\n",
-       "run.csv:3: column 'e2' (field 7): NaN"},
+      {std::string(kHeader) + "\n" + ok_row + "0.01,22,0,0,0,0,0,0,0,nan,x\n",
+       "run.csv:3: column 'yaw_rate' (field 10): NaN"},
       {std::string(kHeader) + "\n" + ok_row + "0.01,22,0,0,0,0,0,inf,0,0,x\n",
        "run.csv:3: column 'e3' (field 8): not finite"},
       {std::string(kHeader) + "\n" + "0.02,22,0,0,0,0,0,0,0,0,x\n" + ok_row,
@@ -80,7 +80,7 @@ TEST(Log, DefectsNameFileLineAndColumn) {
       {std::string(kHeader) + "\n" + ok_row + "0.01,22,0,0,0,0,0,0,0\n",
        "run.csv:3: 9 fields, but the header has 11"},
       {std::string(kHeader) + "\n" + "0,22,0,0,,0,0,0,0,0,x\n",
-       "run.csv:2: column 'F_bs' (field 5): empty"},
+       "run.csv: no data rows after the header"},  // its only row is a dropout
       {"t,t,vx,delta,psi_dot_des,F_bs,e1,e2,e3,e4\n", "run.csv:1: column 't' appears twice"},
   };
   for (const Case& c : cases) {
@@ -89,6 +89,28 @@ TEST(Log, DefectsNameFileLineAndColumn) {
   }
   // An unknown column is ignored, whatever it holds.
   EXPECT_EQ(ErrorOf(std::string(kHeader) + "\n" + ok_row), "no error");
+}
+
+// A logger's dropout: an empty or NaN cell in a required column leaves the row out and marks a
+// break there, where identification starts a new piece.
+TEST(Log, EmptyOrNaNCellsInARequiredColumnAreDropouts) {
+  std::string text = std::string(kHeader) + "\n";
+  for (int k = 0; k < 6; ++k) {
+    const std::string t = std::to_string(0.01 * k);
+    if (k == 2)
+      text += t + ",22,0,0,0,0,nan,0,0,0,x\n";
+    else if (k == 3)
+      text += t + ",,0,0,0,0,0,0,0,0,x\n";
+    else
+      text += t + ",22,0,0,0,0,0,0,0,0.5,x\n";
+  }
+  const VehicleLog log = ParseVehicleLog(text, "run.csv");
+  EXPECT_EQ(log.size(), 4u);
+  EXPECT_EQ(log.dropout_rows, 2u);
+  ASSERT_EQ(log.breaks.size(), 1u);
+  EXPECT_EQ(log.breaks[0], 2u);  // the row of t = 0.04 begins a new piece
+  EXPECT_NEAR(log.t[2], 0.04, 1e-12);
+  EXPECT_EQ(log.line[2], 6u);
 }
 
 TEST(Log, ReadsWhatBstuneLogWrites) {

@@ -80,13 +80,17 @@ std::vector<VehicleLog> SplitAtGaps(const VehicleLog& log, std::vector<std::stri
   std::vector<std::pair<size_t, size_t>> ranges;
   std::string gaps;
   size_t begin = 0, n_gaps = 0;
+  size_t next_break = 0;
   for (size_t k = 0; k + 1 < log.size(); ++k) {
     const double dt = log.t[k + 1] - log.t[k];
-    if (dt <= L::kGapPeriods * median) continue;
+    while (next_break < log.breaks.size() && log.breaks[next_break] < k + 1) ++next_break;
+    const bool dropout = next_break < log.breaks.size() && log.breaks[next_break] == k + 1;
+    if (dt <= L::kGapPeriods * median && !dropout) continue;
     ranges.emplace_back(begin, k + 1);
     begin = k + 1;
     if (n_gaps++ < 5) {
-      gaps += (gaps.empty() ? "" : ", ") + FormatNumber(dt, "%.4g") + " s before " +
+      gaps += (gaps.empty() ? "" : ", ") + FormatNumber(dt, "%.4g") + " s" +
+              (dropout ? " (rows with empty or NaN cells left out)" : "") + " before " +
               (k + 1 < log.line.size() ? "line " + std::to_string(log.line[k + 1])
                                        : "row " + std::to_string(k + 2));
     }

@@ -277,7 +277,9 @@ VehicleLog ParseVehicleLog(const std::string& text, const std::string& origin,
   std::vector<std::string> header;
   // Per file column: the schema columns it fills, each with its scale to SI.
   std::vector<std::vector<std::pair<std::vector<double>*, double>>> target;
-  bool epoch = false;  // time from a clock's epoch: read relative to the first row
+  std::vector<char> required_column;  // fills a required schema column
+  bool pending_break = false;         // a dropout since the last row
+  bool epoch = false;                 // time from a clock's epoch: read relative to the first row
   long long whole0 = 0;
   double fraction0 = 0.0;
   size_t line_no = 0, pos = 0;
@@ -313,6 +315,7 @@ VehicleLog ParseVehicleLog(const std::string& text, const std::string& origin,
       }
       // Every schema column from the file's column the map names (its own name otherwise).
       target.assign(header.size(), {});
+      required_column.assign(header.size(), 0);
       for (const SchemaColumn& sc : kSchema) {
         const LogColumn* mapped = map.Find(sc.name);
         const std::string source = mapped ? mapped->source : std::string(sc.name);
@@ -346,6 +349,7 @@ VehicleLog ParseVehicleLog(const std::string& text, const std::string& origin,
           dest = &log.optional[sc.name];
         }
         target[c].push_back({dest, mapped ? mapped->scale : 1.0});
+        if (sc.required) required_column[c] = 1;
         if (mapped && !mapped->unit.empty()) {
           log.comments.push_back(" column " + std::string(sc.name) + " from '" + source + "' in " +
                                  mapped->unit);
@@ -360,6 +364,21 @@ VehicleLog ParseVehicleLog(const std::string& text, const std::string& origin,
     if (fields.size() != header.size()) {
       fail(line_no, std::to_string(fields.size()) + " fields, but the header has " +
                         std::to_string(header.size()));
+    }
+    // A dropout (an empty or NaN cell in a required column) leaves the row out and breaks the
+    // log there, as a gap in time does.
+    bool dropout = false;
+    for (size_t c = 0; c < fields.size() && !dropout; ++c) {
+      if (!required_column[c]) continue;
+      double v = 0.0;
+      const std::string_view f = fields[c];
+      const auto [ptr, ec] = std::from_chars(f.data(), f.data() + f.size(), v);
+      dropout = f.empty() || (ec == std::errc() && ptr == f.data() + f.size() && std::isnan(v));
+    }
+    if (dropout) {
+      ++log.dropout_rows;
+      pending_break = !log.t.empty();
+      continue;
     }
     for (size_t c = 0; c < fields.size(); ++c) {
       if (target[c].empty()) continue;
@@ -399,6 +418,8 @@ VehicleLog ParseVehicleLog(const std::string& text, const std::string& origin,
       }
     }
     log.line.push_back(line_no);
+    if (pending_break) log.breaks.push_back(log.t.size() - 1);
+    pending_break = false;
     const double t = log.t.back();
     if (log.t.size() > 1 && !(t > t_prev)) {
       fail(line_no, "column 't': time does not increase (" + std::to_string(t) + " after " +

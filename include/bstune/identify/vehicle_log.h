@@ -21,6 +21,10 @@ struct VehicleLog {
   std::map<std::string, std::vector<double>> optional;  ///< optional schema columns by name
   /// The file line of each row, for messages (empty when the log was not read from a file).
   std::vector<size_t> line;
+  /// Rows that follow a dropout (a row whose required cell was empty or NaN, left out when the
+  /// log was read): a gap, as a long step in t is, so a new piece begins at each.
+  std::vector<size_t> breaks;
+  size_t dropout_rows = 0;  ///< the rows left out so
   /// A log split at its gaps is identified as `pieces` independent pieces; this is piece
   /// number `piece` (1-based; 0 = the whole log).
   int piece = 0;
