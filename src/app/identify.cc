@@ -10,26 +10,23 @@ namespace bstune {
 
 IdentifyRunSummary RunIdentify(const IdentifyRunOptions& o) {
   std::vector<VehicleLog> logs, validation;
-  size_t rows = 0;
+  size_t rows = 0, estimation_rows = 0;
   auto read = [&](const std::string& p, bool estimation) {
     VehicleLog log = ReadVehicleLog(p, o.columns);
     rows += log.t.size();
+    if (estimation) estimation_rows += log.t.size();
     if (rows > kMaxIdentifyRows) {
       throw ConfigError(p, "",
                         "the logs hold more than " + std::to_string(kMaxIdentifyRows) +
                             " rows in all (identify's memory bound); decimate them or "
                             "identify from fewer");
     }
-    if (estimation) {
-      size_t estimation_rows = log.t.size();
-      for (const VehicleLog& l : logs) estimation_rows += l.t.size();
-      if (estimation_rows > kMaxIdentifyEstimationRows) {
-        throw ConfigError(p, "",
-                          "the estimation logs hold more than " +
-                              std::to_string(kMaxIdentifyEstimationRows) +
-                              " rows in all (about 2.2 kB each in the solve); decimate "
-                              "them or estimate from fewer");
-      }
+    if (estimation_rows > kMaxIdentifyEstimationRows) {
+      throw ConfigError(p, "",
+                        "the estimation logs hold more than " +
+                            std::to_string(kMaxIdentifyEstimationRows) +
+                            " rows in all (about 2.2 kB each in the solve); decimate them or "
+                            "estimate from fewer");
     }
     return log;
   };

@@ -227,17 +227,18 @@ TuneRunSummary RunTuneJob(const TuneJob& job, const std::filesystem::path& gains
     ControllerSpec start = job.start;
     start.gains.s2d.kind = kind;
     const std::vector<TuneVariable> variables = VariablesFor(job, kind);
-    // Every row to the journal as it is evaluated, numbered as in the merged history below.
-    options.record = [&, i, kind](const TuneHistoryRow& r) {
-      if (i == 0) {
-        journal.Add(TuneHistoryLine(r, free_names));
-        return;
-      }
-      TuneHistoryRow row = r;
+    // A row of this source as the merged history holds it: after the first source, numbered on
+    // from the sources before, its phase named ("levant:global"), best only if better than them.
+    auto merged = [&, i, kind](TuneHistoryRow row) {
+      if (i == 0) return row;
       row.evaluation += s.evaluations;
       row.phase = std::string(ToString(kind)) + ":" + row.phase;
       row.best_so_far = row.best_so_far && row.cost.total < s.best_cost.total;
-      journal.Add(TuneHistoryLine(row, free_names));
+      return row;
+    };
+    // Every row to the journal as it is evaluated, as the merged history below will hold it.
+    options.record = [&journal, &free_names, merged](const TuneHistoryRow& r) {
+      journal.Add(TuneHistoryLine(merged(r), free_names));
     };
     if (job.sources.size() > 1) {
       message(std::string("  s2d source ") + ToString(kind) + " (" + std::to_string(i + 1) + "/" +
@@ -255,17 +256,7 @@ TuneRunSummary RunTuneJob(const TuneJob& job, const std::filesystem::path& gains
       continue;
     }
     // Merge: the history continues the numbering; the start stays the job's start.
-    for (TuneHistoryRow& row : one.history) {
-      row.evaluation += s.evaluations;
-      row.phase = std::string(ToString(kind)) + ":" + row.phase;
-      row.best_so_far = row.best_so_far && row.cost.total < s.best_cost.total;
-      s.history.push_back(std::move(row));
-    }
-    for (const std::string& n : one.free_names) {
-      if (std::find(s.free_names.begin(), s.free_names.end(), n) == s.free_names.end()) {
-        s.free_names.push_back(n);
-      }
-    }
+    for (TuneHistoryRow& row : one.history) s.history.push_back(merged(std::move(row)));
     s.evaluations += one.evaluations;
     s.replayed += one.replayed;
     s.time_in_seconds += one.time_in_seconds;
@@ -279,7 +270,7 @@ TuneRunSummary RunTuneJob(const TuneJob& job, const std::filesystem::path& gains
       s.best_cost = one.best_cost;
     }
   }
-  s.free_names = free_names;
+  s.free_names = free_names;  // every source's, in the history's column order
   for (const std::string& w : s.warnings) result.warnings.push_back(w);
   result.interrupted = s.termination == Termination::kInterrupted;
   result.replayed = s.replayed;

@@ -67,9 +67,6 @@ void CheckLog(const VehicleLog& log) {
              "a heading error in rad is expected");
   CheckRange(log, log.e[3], "e4", -L::kMaxYawRate, L::kMaxYawRate,
              "a yaw-rate error in rad/s is expected");
-
-  // The time column's unit, from the median period.
-  if (log.size() >= 2) MedianPeriod(log);
 }
 
 std::vector<VehicleLog> SplitAtGaps(const VehicleLog& log, std::vector<std::string>* warnings) {

@@ -29,10 +29,12 @@ struct LogLimits {
 };
 
 /// Refuses a log whose rows identification cannot use: speeds below LogLimits::kMinSpeed,
-/// values no car logs in these units, a time column in the wrong unit.
+/// values no car logs in these units. (The time column's unit is SplitAtGaps's check, from the
+/// median period it needs anyway.)
 void CheckLog(const VehicleLog& log);
 
-/// A checked log as identification uses it: split at its gaps (a step above
+/// A checked log as identification uses it: a median sample period above LogLimits::kMaxPeriod
+/// refused (time in the wrong unit), then split at its gaps (a step above
 /// LogLimits::kGapPeriods median periods) into pieces without continuity across them, pieces
 /// of fewer than kMinPieceSamples dropped; periods that spread beyond
 /// LogLimits::kIrregularSpread draw a warning (each step is integrated over its own period).

@@ -74,26 +74,37 @@ Prepared Prepare(const VehicleLog& log, const ModelInputs& in) {
   return p;
 }
 
+std::array<double, 4> SimulatePreparedRange(const Prepared& p, const LateralCoefficients& lc,
+                                            std::array<double, 2> offsets,
+                                            const std::array<double, 4>& x0, bool follow_speed,
+                                            size_t begin, size_t end,
+                                            std::array<std::vector<double>, 4>* trajectory) {
+  const std::array<double, 11> ref = lc.Values();
+  std::array<double, 11> c = ref;
+  follow_speed = follow_speed && lc.vx > 0.0;
+  double x[4] = {x0[0], x0[1], x0[2], x0[3]};
+  for (size_t k = begin;; ++k) {
+    if (trajectory) {
+      for (int i = 0; i < 4; ++i) (*trajectory)[i].push_back(x[i]);
+    }
+    if (k >= end) break;
+    if (follow_speed) LateralCoefficientsAtSpeed(ref.data(), lc.vx, p.vx_mid[k], c.data());
+    const double F[3] = {p.F_start[k], p.F_mid[k], p.F_end[k]};
+    Step(p, k, c.data(), offsets.data(), F, x);
+  }
+  return {x[0], x[1], x[2], x[3]};
+}
+
 std::array<std::vector<double>, 4> SimulatePrepared(const Prepared& p,
                                                     const LateralCoefficients& lc,
                                                     std::array<double, 2> offsets,
                                                     const std::array<double, 4>& x0,
                                                     bool follow_speed) {
   const size_t n = p.log->size();
-  const std::array<double, 11> ref = lc.Values();
-  std::array<double, 11> c = ref;
-  follow_speed = follow_speed && lc.vx > 0.0;
   std::array<std::vector<double>, 4> out;
+  if (n == 0) return out;
   for (auto& o : out) o.reserve(n);
-  double x[4] = {x0[0], x0[1], x0[2], x0[3]};
-  for (size_t k = 0; k < n; ++k) {
-    for (int i = 0; i < 4; ++i) out[i].push_back(x[i]);
-    if (k + 1 < n) {
-      if (follow_speed) LateralCoefficientsAtSpeed(ref.data(), lc.vx, p.vx_mid[k], c.data());
-      const double F[3] = {p.F_start[k], p.F_mid[k], p.F_end[k]};
-      Step(p, k, c.data(), offsets.data(), F, x);
-    }
-  }
+  SimulatePreparedRange(p, lc, offsets, x0, follow_speed, 0, n - 1, &out);
   return out;
 }
 

@@ -67,6 +67,14 @@ void Step(const Prepared& p, size_t k, const T* c, const T* off, const U (&F)[3]
   });
 }
 
+/// Pure simulation over samples begin … end of a prepared log from the state x0 at `begin`:
+/// the state at `end`, and (if given) every state from begin to end appended to `trajectory`.
+std::array<double, 4> SimulatePreparedRange(const Prepared& p, const LateralCoefficients& lc,
+                                            std::array<double, 2> offsets,
+                                            const std::array<double, 4>& x0, bool follow_speed,
+                                            size_t begin, size_t end,
+                                            std::array<std::vector<double>, 4>* trajectory);
+
 /// Pure simulation over a prepared log (SimulateLateralModel without preparing the log again).
 std::array<std::vector<double>, 4> SimulatePrepared(const Prepared& p,
                                                     const LateralCoefficients& lc,

@@ -1,5 +1,6 @@
 // Identification's public helpers: options, summary, the pure simulation and its fit.
 #include <Eigen/Dense>
+#include <algorithm>
 #include <cmath>
 #include <limits>
 
@@ -90,18 +91,21 @@ std::array<double, 4> AheadFitPercent(const LateralCoefficients& c, const Vehicl
   std::array<double, 4> fit;
   fit.fill(kNaN);
   if (log.size() < 3 || !(horizon_s > 0.0) || stride == 0) return fit;
+  // The log prepared once, as the whole-log simulation sees its inputs (ψ̇_des as the model
+  // takes it, the brake force through its lag from the log's start).
+  const Prepared prepared = Prepare(log, in);
   std::array<std::vector<double>, 4> measured, predicted;
-  VehicleLog window;
+  size_t b = 0;
   for (size_t a = 0; a + 1 < log.size(); a += stride) {
-    size_t b = a + 1;
+    b = std::max(b, a + 1);
     while (b + 1 < log.size() && log.t[b] - log.t[a] < horizon_s) ++b;
     if (log.t[b] - log.t[a] < horizon_s * (1.0 - 1e-9)) break;  // the log ends first
-    window = log.Rows(a, b + 1);
     const std::array<double, 4> x0 = {log.e[0][a], log.e[1][a], log.e[2][a], log.e[3][a]};
-    const auto sim = SimulateLateralModel(c, window, offsets, x0, in);
+    const std::array<double, 4> x =
+        SimulatePreparedRange(prepared, c, offsets, x0, in.follow_speed, a, b, nullptr);
     for (size_t i = 0; i < 4; ++i) {
       measured[i].push_back(log.e[i][b]);
-      predicted[i].push_back(sim[i].back());
+      predicted[i].push_back(x[i]);
     }
   }
   for (size_t i = 0; i < 4; ++i) fit[i] = FitPercent(measured[i], predicted[i]);

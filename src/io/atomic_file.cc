@@ -24,6 +24,16 @@ namespace {
   throw std::runtime_error(path.string() + ": " + why);
 }
 
+// Writes all of `data` to `fd` (through short writes and EINTR); `path` names it in errors.
+void WriteAll(int fd, std::string_view data, const fs::path& path) {
+  while (!data.empty()) {
+    const ssize_t n = ::write(fd, data.data(), data.size());
+    if (n < 0 && errno == EINTR) continue;
+    if (n <= 0) Fail(path, std::string("write failed: ") + std::strerror(errno));
+    data.remove_prefix(static_cast<size_t>(n));
+  }
+}
+
 // The pre-flight checks report user input (an output path) as such.
 template <class F>
 void AsConfigError(F&& check) {
@@ -180,12 +190,7 @@ AtomicFileWriter::~AtomicFileWriter() {
 
 void AtomicFileWriter::Append(std::string_view data) {
   if (fd_ < 0) Fail(path_, "already committed");
-  while (!data.empty()) {
-    const ssize_t n = ::write(fd_, data.data(), data.size());
-    if (n < 0 && errno == EINTR) continue;
-    if (n <= 0) Fail(path_, std::string("write failed: ") + std::strerror(errno));
-    data.remove_prefix(static_cast<size_t>(n));
-  }
+  WriteAll(fd_, data, path_);
 }
 
 void AtomicFileWriter::Commit() {
@@ -246,15 +251,7 @@ void JournalFile::Close() {
 
 void JournalFile::Append(const std::string& lines) {
   if (fd_ < 0) Fail(path_, "the journal is not open");
-  const char* data = lines.data();
-  size_t left = lines.size();
-  while (left > 0) {
-    const ssize_t n = ::write(fd_, data, left);
-    if (n < 0 && errno == EINTR) continue;
-    if (n <= 0) Fail(path_, std::string("write failed: ") + std::strerror(errno));
-    data += n;
-    left -= static_cast<size_t>(n);
-  }
+  WriteAll(fd_, lines, path_);
 }
 
 std::string ReadFile(const fs::path& path, size_t max_bytes) {

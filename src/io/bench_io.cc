@@ -185,10 +185,13 @@ constexpr MetricsField kMetricsFields[] = {
 };
 static_assert(sizeof(Metrics) == sizeof(double) * (1 + std::size(kMetricsFields)),
               "every field of Metrics needs its column in the journal");
-constexpr size_t kJournalFixed = 4;  // index, status, t_end, samples
+// The journal's columns before the metrics.
+constexpr const char* kJournalRunColumns[] = {"index", "status", "t_end", "samples"};
+constexpr size_t kJournalFixed = std::size(kJournalRunColumns);
 
 std::string JournalColumns() {
-  std::string o = "index,status,t_end,samples";
+  std::string o;
+  for (const char* c : kJournalRunColumns) o += (o.empty() ? "" : ",") + std::string(c);
   for (const MetricsField& f : kMetricsFields) o += std::string(",") + f.name;
   return o + "\n";
 }
@@ -219,15 +222,14 @@ std::string BenchJournalLine(size_t index, const BenchRow& row) {
 
 std::vector<BenchJournalEntry> ReadBenchJournal(const std::string& path, uint64_t fingerprint,
                                                 size_t runs) {
-  return ParseBenchJournal(io::ReadJournal(path, kMaxBenchJournalBytes), path, fingerprint, runs);
+  return ParseBenchJournal(io::ReadInputFile(path, kMaxBenchJournalBytes), path, fingerprint, runs);
 }
 
 std::vector<BenchJournalEntry> ParseBenchJournal(const std::string& text, const std::string& path,
                                                  uint64_t fingerprint, size_t runs) {
   const std::string header = BenchJournalHeader(fingerprint, runs);
   auto column_name = [](size_t c) -> std::string {
-    static const char* fixed[] = {"index", "status", "t_end", "samples"};
-    return c < kJournalFixed ? fixed[c] : kMetricsFields[c - kJournalFixed].name;
+    return c < kJournalFixed ? kJournalRunColumns[c] : kMetricsFields[c - kJournalFixed].name;
   };
   std::vector<BenchJournalEntry> entries;
   io::ForEachJournalLine(

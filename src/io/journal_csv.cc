@@ -3,11 +3,9 @@
 #include <algorithm>
 #include <charconv>
 #include <cmath>
-#include <exception>
 #include <limits>
 
 #include "bstune/common.h"
-#include "bstune/io/atomic_file.h"
 
 namespace bstune::io {
 
@@ -57,14 +55,6 @@ long long JournalRow::Integer(size_t c, long long lo, long long hi) const {
     Fail(c, "not an integer in [" + std::to_string(lo) + ", " + std::to_string(hi) + "]");
   }
   return v;
-}
-
-std::string ReadJournal(const std::string& path, size_t max_bytes) {
-  try {
-    return ReadFile(path, max_bytes);
-  } catch (const std::exception& e) {
-    throw ConfigError(e.what());
-  }
 }
 
 void ForEachJournalLine(std::string_view text, const std::string& origin, const std::string& header,

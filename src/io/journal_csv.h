@@ -32,9 +32,6 @@ class JournalRow {
   std::function<std::string(size_t)> column_name_;
 };
 
-/// Reads a file of at most `max_bytes` (ConfigError naming it otherwise).
-std::string ReadJournal(const std::string& path, size_t max_bytes);
-
 /// Checks that `text` (read from `origin`) begins with `header` (else ConfigError at origin:1
 /// with `mismatch`) and calls `row(line_number, line)` for every complete line after it: a
 /// partial last line, from a killed run, is dropped.

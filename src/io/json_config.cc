@@ -131,13 +131,15 @@ Json ParseJson(const std::string& text, const std::string& origin) {
   }
 }
 
-std::string ReadConfigText(const std::string& path) {
+std::string ReadInputFile(const std::string& path, size_t max_bytes) {
   try {
-    return ReadFile(path, kMaxJsonBytes);
+    return ReadFile(path, max_bytes);
   } catch (const std::exception& e) {
     throw ConfigError(e.what());
   }
 }
+
+std::string ReadConfigText(const std::string& path) { return ReadInputFile(path, kMaxJsonBytes); }
 
 std::string ResolvePath(const std::string& origin, const std::string& path) {
   const std::filesystem::path p(path);

@@ -34,6 +34,9 @@ inline constexpr size_t kMaxJsonDepth = 64;
 Json ParseJson(const std::string& text, const std::string& origin);
 /// Reads a file; a failure is a ConfigError naming it.
 std::string ReadConfigText(const std::string& path);
+/// A user's input file of at most `max_bytes` (ReadFile), its failures as ConfigError naming it
+/// (exit code 2): what every reader of a log, a job or a journal uses.
+std::string ReadInputFile(const std::string& path, size_t max_bytes);
 /// Reads and parses a file.
 Json LoadJsonFile(const std::string& path);
 

@@ -18,17 +18,20 @@ namespace {
 // A first time at or beyond this [s] counts from a clock's epoch (UNIX time), not a drive's start.
 constexpr double kEpochTime = 1e5;
 
+std::string_view Trim(std::string_view s) {
+  while (!s.empty() && (s.front() == ' ' || s.front() == '\t')) s.remove_prefix(1);
+  while (!s.empty() && (s.back() == ' ' || s.back() == '\t' || s.back() == '\r'))
+    s.remove_suffix(1);
+  return s;
+}
+
 std::vector<std::string_view> SplitFields(std::string_view line) {
   std::vector<std::string_view> fields;
   size_t start = 0;
   while (true) {
     const size_t comma = line.find(',', start);
-    std::string_view f =
-        line.substr(start, comma == std::string_view::npos ? line.npos : comma - start);
-    while (!f.empty() && (f.front() == ' ' || f.front() == '\t')) f.remove_prefix(1);
-    while (!f.empty() && (f.back() == ' ' || f.back() == '\t' || f.back() == '\r'))
-      f.remove_suffix(1);
-    fields.push_back(f);
+    fields.push_back(
+        Trim(line.substr(start, comma == std::string_view::npos ? line.npos : comma - start)));
     if (comma == std::string_view::npos) break;
     start = comma + 1;
   }
@@ -118,13 +121,6 @@ const SchemaColumn* FindSchema(std::string_view name) {
     if (name == c.name) return &c;
   }
   return nullptr;
-}
-
-std::string_view Trim(std::string_view s) {
-  while (!s.empty() && (s.front() == ' ' || s.front() == '\t')) s.remove_prefix(1);
-  while (!s.empty() && (s.back() == ' ' || s.back() == '\t' || s.back() == '\r'))
-    s.remove_suffix(1);
-  return s;
 }
 
 // One entry of a map: SCHEMA, SOURCE and UNIT checked and resolved.
@@ -278,6 +274,7 @@ VehicleLog ParseVehicleLog(const std::string& text, const std::string& origin,
   // Per file column: the schema columns it fills, each with its scale to SI.
   std::vector<std::vector<std::pair<std::vector<double>*, double>>> target;
   std::vector<char> required_column;  // fills a required schema column
+  std::vector<double> cells;          // a row's values, per file column
   bool pending_break = false;         // a dropout since the last row
   bool epoch = false;                 // time from a clock's epoch: read relative to the first row
   long long whole0 = 0;
@@ -316,6 +313,7 @@ VehicleLog ParseVehicleLog(const std::string& text, const std::string& origin,
       // Every schema column from the file's column the map names (its own name otherwise).
       target.assign(header.size(), {});
       required_column.assign(header.size(), 0);
+      cells.assign(header.size(), 0.0);
       for (const SchemaColumn& sc : kSchema) {
         const LogColumn* mapped = map.Find(sc.name);
         const std::string source = mapped ? mapped->source : std::string(sc.name);
@@ -323,13 +321,15 @@ VehicleLog ParseVehicleLog(const std::string& text, const std::string& origin,
         while (c < header.size() && header[c] != source) ++c;
         if (c == header.size()) {
           if (!sc.required) continue;
-          std::string have;
+          std::string have, required;
           for (const std::string& h : header) have += (have.empty() ? "'" : ", '") + h + "'";
+          for (const SchemaColumn& r : kSchema) {
+            if (r.required) required += (required.empty() ? "" : ", ") + std::string(r.name);
+          }
           fail(line_no, std::string("missing required column '") + sc.name + "'" +
                             (mapped ? " (mapped to '" + source + "')" : std::string()) +
-                            "; the file has " + have +
-                            " (required: t, vx, delta, psi_dot_des, F_bs, e1, e2, e3, e4; map "
-                            "others with --columns or --log-map)");
+                            "; the file has " + have + " (required: " + required +
+                            "; map others with --columns or --log-map)");
         }
         std::vector<double>* dest = nullptr;
         const std::string_view n = sc.name;
@@ -365,37 +365,40 @@ VehicleLog ParseVehicleLog(const std::string& text, const std::string& origin,
       fail(line_no, std::to_string(fields.size()) + " fields, but the header has " +
                         std::to_string(header.size()));
     }
-    // A dropout (an empty or NaN cell in a required column) leaves the row out and breaks the
-    // log there, as a gap in time does.
+    // Each cell the schema reads, parsed once. A dropout (an empty or NaN cell in a required
+    // column) leaves the row out and breaks the log there, as a gap in time does; any other bad
+    // cell is an error.
     bool dropout = false;
+    std::string error;
     for (size_t c = 0; c < fields.size() && !dropout; ++c) {
-      if (!required_column[c]) continue;
-      double v = 0.0;
+      if (target[c].empty()) continue;
       const std::string_view f = fields[c];
+      double& v = cells[c];
       const auto [ptr, ec] = std::from_chars(f.data(), f.data() + f.size(), v);
-      dropout = f.empty() || (ec == std::errc() && ptr == f.data() + f.size() && std::isnan(v));
+      const bool number = !f.empty() && ec == std::errc() && ptr == f.data() + f.size();
+      if (required_column[c] && (f.empty() || (number && std::isnan(v)))) {
+        dropout = true;
+      } else if (error.empty() && !(number && std::isfinite(v))) {
+        error = "column '" + header[c] + "' (field " + std::to_string(c + 1) + "): " +
+                (f.empty()       ? std::string("empty")
+                 : !number       ? "not a number: '" + std::string(f) + "'"
+                 : std::isnan(v) ? std::string("NaN")
+                                 : std::string("not finite"));
+      }
     }
     if (dropout) {
       ++log.dropout_rows;
       pending_break = !log.t.empty();
       continue;
     }
+    if (!error.empty()) fail(line_no, error);
     for (size_t c = 0; c < fields.size(); ++c) {
       if (target[c].empty()) continue;
       const std::string_view f = fields[c];
-      double v = 0.0;
-      const auto [ptr, ec] = std::from_chars(f.data(), f.data() + f.size(), v);
-      const std::string where =
-          "column '" + header[c] + "' (field " + std::to_string(c + 1) + "): ";
-      if (f.empty()) fail(line_no, where + "empty");
-      if (ec != std::errc() || ptr != f.data() + f.size()) {
-        fail(line_no, where + "not a number: '" + std::string(f) + "'");
-      }
-      if (std::isnan(v)) fail(line_no, where + "NaN");
-      if (!std::isfinite(v)) fail(line_no, where + "not finite");
+      const double v = cells[c];
       for (const auto& [dest, scale] : target[c]) {
         double si = scale == 1.0 ? v : v * scale;
-        if (dest == &log.t) {
+        if (dest == &log.t && (epoch || log.t.empty())) {
           long long whole = 0;
           double fraction = 0.0;
           const bool split = SplitTime(f, &whole, &fraction);
@@ -434,13 +437,7 @@ VehicleLog ParseVehicleLog(const std::string& text, const std::string& origin,
 }
 
 VehicleLog ReadVehicleLog(const std::string& path, const LogColumnMap& map) {
-  std::string text;
-  try {
-    text = ReadFile(path, kMaxLogBytes);
-  } catch (const std::exception& e) {
-    throw ConfigError(e.what());
-  }
-  return ParseVehicleLog(text, path, map);
+  return ParseVehicleLog(io::ReadInputFile(path, kMaxLogBytes), path, map);
 }
 
 }  // namespace bstune

@@ -30,19 +30,10 @@ namespace {
 std::string Short(double v) { return FormatNumber(v, "%g"); }
 
 // The history's columns before the free variables.
-constexpr size_t kHistoryFixed = 14;
-
-// The `index`-th comma-separated name of a header line.
-std::string_view Split(const std::string& header, size_t index) {
-  size_t a = 0;
-  for (size_t i = 0; i < index && a != std::string::npos; ++i) {
-    a = header.find(',', a);
-    if (a != std::string::npos) ++a;
-  }
-  if (a == std::string::npos) return {};
-  const size_t b = header.find_first_of(",\n", a);
-  return std::string_view(header).substr(a, b == std::string::npos ? std::string::npos : b - a);
-}
+constexpr const char* kHistoryColumns[] = {
+    "evaluation", "phase",        "elapsed_s",  "cost",      "tracking", "effort",   "noise",
+    "saturation", "tracking_raw", "effort_raw", "noise_raw", "diverged", "feasible", "best_so_far"};
+constexpr size_t kHistoryFixed = std::size(kHistoryColumns);
 
 TuneVariable ParseVariable(const Node& v, const ControllerSpec& start, int n, int r,
                            const std::vector<S2dSourceKind>& sources) {
@@ -470,9 +461,8 @@ std::string TuneResultJson(const TuneReport& rep) {
 }
 
 std::string TuneHistoryHeader(const std::vector<std::string>& free_names) {
-  std::string o =
-      "evaluation,phase,elapsed_s,cost,tracking,effort,noise,saturation,tracking_raw,effort_raw,"
-      "noise_raw,diverged,feasible,best_so_far";
+  std::string o;
+  for (const char* c : kHistoryColumns) o += (o.empty() ? "" : ",") + std::string(c);
   for (const std::string& n : free_names) o += "," + n;
   return o + "\n";
 }
@@ -497,14 +487,14 @@ std::string TuneHistoryCsv(const TuneSummary& s) {
 
 std::vector<TuneHistoryRecord> ReadTuneHistory(const std::string& path,
                                                const std::vector<std::string>& free_names) {
-  return ParseTuneHistory(io::ReadJournal(path, kMaxHistoryBytes), path, free_names);
+  return ParseTuneHistory(io::ReadInputFile(path, kMaxHistoryBytes), path, free_names);
 }
 
 std::vector<TuneHistoryRecord> ParseTuneHistory(const std::string& text, const std::string& path,
                                                 const std::vector<std::string>& free_names) {
   const std::string header = TuneHistoryHeader(free_names);
   auto column_name = [&](size_t c) {
-    return c < kHistoryFixed ? std::string(Split(header, c)) : free_names[c - kHistoryFixed];
+    return c < kHistoryFixed ? std::string(kHistoryColumns[c]) : free_names[c - kHistoryFixed];
   };
   std::vector<TuneHistoryRecord> records;
   io::ForEachJournalLine(

@@ -117,17 +117,9 @@ nlopt_algorithm NloptAlgorithm(Algorithm a) {
 using Clock = std::chrono::steady_clock;
 
 struct Context {
-  // Elapsed time of a row: a replayed row keeps its recorded time; the rows after it continue
-  // from there.
-  double Elapsed() const {
-    const Clock::time_point now = Clock::now();
-    if (replayed_any)
-      return replay_elapsed + std::chrono::duration<double>(now - replay_end).count();
-    return std::chrono::duration<double>(now - t0).count();
-  }
-  bool replayed_any = false;
-  double replay_elapsed = 0.0;
-  Clock::time_point replay_end;
+  // The origin of the history's elapsed_s: the run's start, moved at each replayed row so that
+  // the rows after it continue from the time it recorded.
+  Clock::time_point elapsed_origin;
 
   const TuneOptions* options = nullptr;
   const std::vector<TuneVariable>* free = nullptr;
@@ -163,15 +155,14 @@ double Objective(unsigned n, const double* u, double* grad, void* data) {
     TuneHistoryRow row;
     row.evaluation = s.evaluations;
     row.phase = ctx->phase;
+    const Clock::time_point now = Clock::now();
     if (hit) {
       ++s.replayed;
-      row.elapsed_s = hit->elapsed_s;
-      ctx->replayed_any = true;
-      ctx->replay_elapsed = hit->elapsed_s;
-      ctx->replay_end = Clock::now();
-    } else {
-      row.elapsed_s = ctx->Elapsed();
+      ctx->elapsed_origin = now - std::chrono::duration_cast<Clock::duration>(
+                                      std::chrono::duration<double>(hit->elapsed_s));
     }
+    row.elapsed_s = hit ? hit->elapsed_s  // exactly as recorded
+                        : std::chrono::duration<double>(now - ctx->elapsed_origin).count();
     row.spec = g;
     row.best_so_far = best;
     if (best) {
@@ -323,6 +314,7 @@ void Tune(const TuneOptions& options, const std::vector<TuneVariable>& variables
   ctx.evaluator = evaluator;
   ctx.summary = summary;
   ctx.t0 = Clock::now();
+  ctx.elapsed_origin = ctx.t0;
   summary->ran = true;
   summary->start = start;
 
@@ -405,7 +397,7 @@ void Tune(const TuneOptions& options, const std::vector<TuneVariable>& variables
       termination != Termination::kError && termination != Termination::kInterrupted) {
     CostBreakdown b = evaluator->Evaluate(summary->best);
     if (std::bit_cast<uint64_t>(b.total) != std::bit_cast<uint64_t>(summary->best_cost.total)) {
-      throw ConfigError(options.cache ? options.cache->origin() : "", "cost",
+      throw ConfigError(options.cache->origin(), "cost",
                         "the best point replayed costs " +
                             RoundTripNumber(summary->best_cost.total) + " there, " +
                             RoundTripNumber(b.total) + " now: the history is not this job's");

@@ -70,7 +70,4 @@ struct VehicleLog {
   }
 };
 
-inline constexpr std::array<const char*, 9> kRequiredLogColumns = {
-    "t", "vx", "delta", "psi_dot_des", "F_bs", "e1", "e2", "e3", "e4"};
-
 }  // namespace bstune
