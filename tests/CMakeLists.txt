@@ -1,7 +1,7 @@
 find_package(GTest REQUIRED)
 include(GoogleTest)
 
-add_library(bstune_test_support STATIC test_support.cc)
+add_library(bstune_test_support STATIC test_support.cc foreign_vehicle.cc)
 target_link_libraries(bstune_test_support PUBLIC bstune GTest::gtest nlohmann_json::nlohmann_json)
 target_compile_definitions(bstune_test_support PUBLIC
   BSTUNE_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
@@ -20,6 +20,7 @@ set(BSTUNE_UNIT_TESTS
   vehicle_loop_test
   log_test
   identify_test
+  identify_foreign_test
   tune_test
   baselines_test
   bench_test

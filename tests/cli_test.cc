@@ -13,6 +13,8 @@
 #include <thread>
 
 #include "bstune/io/atomic_file.h"
+#include "bstune/io/model_io.h"
+#include "foreign_vehicle.h"
 #include "test_support.h"
 
 namespace bstune {
@@ -266,6 +268,76 @@ TEST(Cli, IdentifyReadsAUsersOwnCsvThroughAColumnMap) {
                 1e-4 * a["std"][k].get<double>())
         << k;
   }
+}
+
+// The intersample behaviour from a log's `# intersample:` line, beaten by --intersample, in
+// MODEL.json (value, source, the AIC of each candidate), its report and read back.
+TEST(Cli, IdentifyTakesTheIntersampleBehaviourFromTheLogOrTheCommandLine) {
+  const fs::path dir = TempDir("identify_intersample");
+  ForeignLogOptions lo;
+  lo.duration_s = 20;
+  const VehicleLog drive = ForeignLog(ForeignCar{}, lo);
+  {
+    std::ofstream out(dir / "held.csv");
+    out << "# intersample: delta=zoh\nt,vx,delta,psi_dot_des,F_bs,e1,e2,e3,e4\n";
+    char row[400];
+    for (size_t k = 0; k < drive.size(); ++k) {
+      std::snprintf(row, sizeof row, "%.17g,%.17g,%.17g,%.17g,%.17g,%.17g,%.17g,%.17g,%.17g\n",
+                    drive.t[k], drive.vx[k], drive.delta[k], drive.psi_dot_des[k], drive.F_bs[k],
+                    drive.e[0][k], drive.e[1][k], drive.e[2][k], drive.e[3][k]);
+      out << row;
+    }
+  }
+  const std::string identify =
+      Cli() + " identify --no-plots --input-noise-replicates 0 " + (dir / "held.csv").string();
+  std::string log;
+  ASSERT_EQ(RunCommand(identify + " --out " + (dir / "declared.json").string(), &log), 0) << log;
+  EXPECT_NE(log.find("between samples: delta zoh (declared), psi_dot_des cubic (not excited), "
+                     "F_bs zoh (default)"),
+            std::string::npos)
+      << log;
+  const auto a = nlohmann::json::parse(ReadFile(dir / "declared.json"));
+  EXPECT_EQ(a["inputs"]["intersample"]["delta"]["value"], "zoh");
+  EXPECT_EQ(a["inputs"]["intersample"]["delta"]["source"], "declared");
+  EXPECT_TRUE(a["inputs"]["intersample_candidates"].empty());
+  ASSERT_EQ(
+      RunCommand(identify + " --intersample delta=auto --out " + (dir / "chosen.json").string(),
+                 &log),
+      0)
+      << log;
+  const auto b = nlohmann::json::parse(ReadFile(dir / "chosen.json"));
+  EXPECT_EQ(b["inputs"]["intersample"]["delta"]["source"], "auto");
+  EXPECT_EQ(b["inputs"]["intersample"]["delta"]["value"], "zoh");
+  ASSERT_EQ(b["inputs"]["intersample_candidates"].size(), 3u);
+  const std::string report = ReadFile(dir / "chosen_report.md");
+  EXPECT_NE(report.find("## Inputs between samples"), std::string::npos);
+  EXPECT_NE(report.find("| zoh | cubic | zoh |"), std::string::npos) << report;
+  auto filled = b;  // (a straight road leaves b_w2, b_w4 null: a model file needs them)
+  filled["coefficients"]["b_w2"] = -20.0;
+  filled["coefficients"]["b_w4"] = -10.0;
+  EXPECT_EQ(ParseModelFile(filled.dump(), "chosen.json").intersample[0], Intersample::kZoh);
+  filled["inputs"]["intersample"]["delta"]["value"] = "auto";
+  try {
+    ParseModelFile(filled.dump(), "chosen.json");
+    ADD_FAILURE() << "an intersample value of auto was read";
+  } catch (const ConfigError& e) {
+    EXPECT_NE(std::string(e.what()).find("inputs.intersample.delta.value"), std::string::npos)
+        << e.what();
+  }
+  ASSERT_EQ(
+      RunCommand(identify + " --intersample delta=cubic --out " + (dir / "forced.json").string(),
+                 &log),
+      0);
+  EXPECT_EQ(nlohmann::json::parse(
+                ReadFile(dir / "forced.json"))["inputs"]["intersample"]["delta"]["source"],
+            "option");
+  EXPECT_EQ(
+      RunCommand(identify + " --intersample delta=held --out " + (dir / "x.json").string(), &log),
+      2);
+  EXPECT_NE(log.find("--intersample: 'delta=held': expected zoh, foh, cubic or auto"),
+            std::string::npos)
+      << log;
+  EXPECT_FALSE(fs::exists(dir / "x.json"));
 }
 
 // Free mode on a straight road: b_w2 and b_w4 are not identifiable. MODEL.json writes them as

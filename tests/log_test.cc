@@ -39,6 +39,30 @@ TEST(Log, ReadsRequiredAndOptionalColumns) {
   EXPECT_NEAR(log.MeanSpeed(), 22.05, 1e-12);
 }
 
+// `# intersample:` declares how inputs behaved between samples; a bad entry names the line.
+TEST(Log, AnIntersampleLineDeclaresHowInputsWereHeld) {
+  const std::string rows = std::string(kHeader) + "\n0,22,0.01,0,0,0.1,0.2,0.3,0.4,0.5,1\n" +
+                           "0.01,22.1,0.02,0,10,0.11,0.21,0.31,0.41,0.51,2\n";
+  const VehicleLog log = ParseVehicleLog(
+      "# intersample: delta=zoh, F_bs=foh\n#intersample:psi_dot_des = cubic\n" + rows, "run.csv");
+  ASSERT_TRUE(log.intersample[0] && log.intersample[1] && log.intersample[2]);
+  EXPECT_EQ(*log.intersample[0], Intersample::kZoh);
+  EXPECT_EQ(*log.intersample[1], Intersample::kCubic);
+  EXPECT_EQ(*log.intersample[2], Intersample::kFoh);
+  EXPECT_FALSE(ParseVehicleLog(rows, "run.csv").intersample[0]);
+  EXPECT_EQ(ErrorOf("# vehicle: x\n# intersample: delta=held\n" + rows),
+            "run.csv:2: intersample: 'delta=held': expected zoh, foh or cubic");
+  EXPECT_EQ(ErrorOf("# intersample: delta=auto\n" + rows),
+            "run.csv:1: intersample: 'delta=auto': expected zoh, foh or cubic");
+  EXPECT_EQ(ErrorOf("# intersample: steer=zoh\n" + rows),
+            "run.csv:1: intersample: 'steer=zoh': unknown input (delta, psi_dot_des or F_bs)");
+  EXPECT_EQ(ErrorOf("# intersample:\n" + rows),
+            "run.csv:1: intersample: no INPUT=zoh|foh|cubic entry");
+  IntersampleDeclaration d;
+  EXPECT_EQ(ParseIntersampleDeclaration("F_bs=auto", true, &d), "");
+  EXPECT_EQ(*d[2], Intersample::kAuto);
+}
+
 // What other tools write: a byte-order mark, quoted header names, CRLF line ends, blanks around
 // the fields and the columns in another order.
 TEST(Log, ReadsSpreadsheetStyleCsv) {

@@ -5,6 +5,8 @@
 
 #include "bstune/app/identify.h"
 #include "bstune/format.h"
+#include "bstune/io/log_io.h"
+#include "bstune/io/model_io.h"
 #include "bstune/io/vehicle_io.h"
 #include "cli.h"
 
@@ -59,6 +61,11 @@ class IdentifyCommand final : public Command {
                   "first-order lag between the logged F_bs and the force: 'estimate' (with the "
                   "coefficients; from the vehicle's brakes.lag_s or 0.1 s), 'vehicle' (the "
                   "vehicle's, fixed) or seconds (fixed; 0 = none); default: estimate");
+    c->add_option("--intersample", intersample_,
+                  "how an input behaved between samples, for every log whatever it declares: "
+                  "NAME=zoh|foh|cubic|auto (NAME delta, psi_dot_des, F_bs; repeatable). Default: "
+                  "each log's '# intersample:' line, else delta and psi_dot_des by AIC (auto) and "
+                  "F_bs held (zoh)");
     AddThreadsOption(c, &m_.num_threads, "threads for Ceres");
     c->add_flag("--no-plots", no_plots_, "skip the PNG plots");
     c->add_flag("--quiet,-q", quiet_, "print nothing on success");
@@ -90,6 +97,10 @@ class IdentifyCommand final : public Command {
                               "seconds");
       }
       m_.brake_lag_s = lag;
+    }
+    for (const std::string& spec : intersample_) {
+      const std::string error = ParseIntersampleDeclaration(spec, true, &m_.intersample);
+      if (!error.empty()) throw ConfigError("", "--intersample", error);
     }
     m_.estimate_offsets = !no_offsets_;
     m_.follow_speed = !constant_coefficients_;
@@ -127,6 +138,7 @@ class IdentifyCommand final : public Command {
                                 : model.brake_lag_note.empty() ? std::string(" (fixed)")
                                                                : " (" + model.brake_lag_note + ")";
     std::printf("  brake lag %.4g s%s\n", model.inputs.brake_lag_s, lag_how.c_str());
+    std::printf("  between samples: %s\n", IntersampleSummary(model).c_str());
     for (const LogFit& f : model.fits) {
       std::printf("  fit %-11s %s: e1 %.1f%% e2 %.1f%% e3 %.1f%% e4 %.1f%%\n",
                   f.validation ? "validation" : "estimation", f.path.c_str(), f.fit_percent[0],
@@ -154,6 +166,7 @@ class IdentifyCommand final : public Command {
   std::string brake_lag_ = "estimate";
   bool no_offsets_ = false;
   std::string columns_;
+  std::vector<std::string> intersample_;
   std::string log_map_;
   bool verbose_ = false;
   bool constant_coefficients_ = false;

@@ -37,6 +37,7 @@ void NothingEstimated(IdentifiedModel* model) {
 }  // namespace
 
 std::vector<VehicleLog> PrepareLogs(const std::vector<VehicleLog>& logs,
+                                    const IntersampleDeclaration& intersample,
                                     std::vector<std::string>* warnings) {
   std::vector<VehicleLog> prepared;
   for (const VehicleLog& l : logs) {
@@ -44,7 +45,17 @@ std::vector<VehicleLog> PrepareLogs(const std::vector<VehicleLog>& logs,
       throw ConfigError(l.path, "", "fewer than " + std::to_string(kMinPieceSamples) + " samples");
     }
     CheckLog(l);
-    for (VehicleLog& piece : SplitAtGaps(l, warnings)) prepared.push_back(std::move(piece));
+    for (VehicleLog& piece : SplitAtGaps(l, warnings)) {
+      for (int i = 0; i < kNumLogInputs; ++i) {
+        // Set for every log: a fixed behaviour is its declaration, auto clears it.
+        if (intersample[i]) {
+          piece.intersample[i] = *intersample[i] == Intersample::kAuto
+                                     ? std::nullopt
+                                     : std::optional<Intersample>(*intersample[i]);
+        }
+      }
+      prepared.push_back(std::move(piece));
+    }
   }
   return prepared;
 }
@@ -61,8 +72,9 @@ void Identify(const IdentifyOptions& options, const std::vector<VehicleLog>& inp
   opt.num_threads = ResolveThreads(options.num_threads);
   if (input_logs.empty()) throw ConfigError("", "identify", "no estimation logs");
   // 0. What the logs must satisfy, and the pieces between their gaps.
-  const std::vector<VehicleLog> logs = PrepareLogs(input_logs, &summary->warnings);
-  const std::vector<VehicleLog> validation = PrepareLogs(input_validation, &summary->warnings);
+  const std::vector<VehicleLog> logs = PrepareLogs(input_logs, opt.intersample, &summary->warnings);
+  const std::vector<VehicleLog> validation =
+      PrepareLogs(input_validation, opt.intersample, &summary->warnings);
   CheckDistinctLogs(logs, validation, &summary->warnings);
   const bool grey = opt.mode == IdentifyMode::kGreyBox;
   model->mode = opt.mode;
@@ -96,6 +108,31 @@ void Identify(const IdentifyOptions& options, const std::vector<VehicleLog>& inp
     model->inputs.brake_lag_s = opt.brake_lag_s > 0.0 ? opt.brake_lag_s : kDefaultBrakeLag;
   }
 
+  // How the inputs behave between samples: set, declared by every log, or to be chosen.
+  const std::array<bool, kNumLogInputs> excited = {ex.delta, ex.psid, ex.force};
+  std::array<bool, kNumLogInputs> choose{};
+  for (int i = 0; i < kNumLogInputs; ++i) {
+    const std::optional<Intersample> set = opt.intersample[i];
+    const bool is_auto = set ? *set == Intersample::kAuto : i != static_cast<int>(LogInput::kForce);
+    bool all_declared = true;
+    for (const VehicleLog& l : logs) all_declared = all_declared && l.intersample[i].has_value();
+    std::string& source = model->intersample_source[i];
+    if (set && !is_auto) {
+      model->inputs.intersample[i] = *set;
+      source = "option";
+    } else if (all_declared) {
+      model->inputs.intersample[i] = *logs.front().intersample[i];
+      source = "declared";
+    } else if (!is_auto) {
+      source = "default";  // F_bs held
+    } else if (!excited[i]) {
+      source = "not excited";
+    } else {
+      choose[i] = true;
+      source = "auto";
+    }
+  }
+
   // 2. Initial guess.
   const InitialGuess guess =
       MakeInitialGuess(logs, opt, ex, model->vx, estimate_lag, &model->inputs.brake_lag_s);
@@ -106,7 +143,7 @@ void Identify(const IdentifyOptions& options, const std::vector<VehicleLog>& inp
   model->inputs.psid_average_s = ex.psid ? 0.0 : std::numeric_limits<double>::infinity();
   Shooting shooting(logs, opt, ex, model->vx, estimate_lag, model->inputs, guess);
   const ceres::Solver::Options so = SolverOptions(opt);
-  const int first_iterations = WeightingPass(&shooting, so, model);
+  const int first_iterations = WeightingPass(&shooting, so, choose, model);
   // Pass 2: every segment, linked, with the weights of pass 1.
   ceres::Problem problem(shooting.ProblemOptions());
   std::vector<ceres::ResidualBlockId> block_ids;

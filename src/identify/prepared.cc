@@ -13,6 +13,22 @@ double Midpoint(const std::vector<double>& u, size_t k) {
   return 0.5 * (u[k] + u[k + 1]);
 }
 
+// The input's value at the midpoint and the end of interval k, as `how` says it behaved.
+void Between(const std::vector<double>& u, size_t k, Intersample how, double* mid, double* end) {
+  switch (how) {
+    case Intersample::kZoh:
+      *mid = *end = u[k];
+      return;
+    case Intersample::kFoh:
+      *mid = 0.5 * (u[k] + u[k + 1]);
+      *end = u[k + 1];
+      return;
+    default:
+      *mid = Midpoint(u, k);
+      *end = u[k + 1];
+  }
+}
+
 // Centred moving average over `window_s` (the low-frequency part of a noisy input).
 std::vector<double> MovingAverage(const std::vector<double>& t, const std::vector<double>& u,
                                   double window_s) {
@@ -38,6 +54,38 @@ void ApplyBrakeLag(Prepared* p, double tau, bool derivative) {
   double applied = steps > 0 ? cmd[0] : 0.0, d_applied = 0.0;
   for (size_t k = 0; k < steps; ++k) {
     const double c = cmd[k];
+    if (p->force != Intersample::kZoh) {
+      // The command between samples: u(s) = c + b s + q s² through u(0), u(h/2), u(h).
+      const double h = p->dt[k];
+      double um, ue;
+      Between(cmd, k, p->force, &um, &ue);
+      const double q = 2.0 * (ue - 2.0 * um + c) / (h * h);
+      const double b = (ue - c) / h - q * h;
+      if (!(tau > 0.0)) {
+        p->F_start[k] = c;
+        p->F_mid[k] = um;
+        p->F_end[k] = applied = ue;
+        continue;
+      }
+      // τ ẏ = u − y: y(s) = P(s) + (y(0) − P(0)) e^(−s/τ), P = u − τ u' + τ² u''.
+      auto P = [&](double s) {
+        return c + b * s + q * s * s - tau * (b + 2.0 * q * s) + 2.0 * tau * tau * q;
+      };
+      auto dP = [&](double s) { return -(b + 2.0 * q * s) + 4.0 * tau * q; };
+      const double g = std::exp(-0.5 * h / tau), g2 = g * g;
+      const double e0 = applied - P(0.0), de0 = d_applied - dP(0.0);
+      p->F_start[k] = applied;
+      p->F_mid[k] = P(0.5 * h) + e0 * g;
+      const double next = P(h) + e0 * g2;
+      if (derivative) {
+        p->dF_start[k] = d_applied;
+        p->dF_mid[k] = dP(0.5 * h) + de0 * g + e0 * g * 0.5 * h / (tau * tau);
+        d_applied = dP(h) + de0 * g2 + e0 * g2 * h / (tau * tau);
+        p->dF_end[k] = d_applied;
+      }
+      p->F_end[k] = applied = next;
+      continue;
+    }
     if (!(tau > 0.0)) {
       p->F_start[k] = p->F_mid[k] = p->F_end[k] = applied = c;
       continue;
@@ -64,11 +112,18 @@ Prepared Prepare(const VehicleLog& log, const ModelInputs& in) {
   const size_t n = log.size();
   p.psid = in.psid_average_s > 0.0 ? MovingAverage(log.t, log.psi_dot_des, in.psid_average_s)
                                    : log.psi_dot_des;
-  for (size_t k = 0; k + 1 < n; ++k) {
-    p.dt.push_back(log.t[k + 1] - log.t[k]);
-    p.delta_mid.push_back(Midpoint(log.delta, k));
-    p.psid_mid.push_back(Midpoint(p.psid, k));
-    p.vx_mid.push_back(0.5 * (log.vx[k] + log.vx[k + 1]));
+  const Intersample delta_how = in.For(log, LogInput::kDelta);
+  const Intersample psid_how = in.For(log, LogInput::kPsid);
+  p.force = in.For(log, LogInput::kForce);
+  const size_t steps = n > 0 ? n - 1 : 0;
+  for (auto* v : {&p.dt, &p.vx_mid, &p.delta_mid, &p.delta_end, &p.psid_mid, &p.psid_end}) {
+    v->resize(steps);
+  }
+  for (size_t k = 0; k < steps; ++k) {
+    p.dt[k] = log.t[k + 1] - log.t[k];
+    Between(log.delta, k, delta_how, &p.delta_mid[k], &p.delta_end[k]);
+    Between(p.psid, k, psid_how, &p.psid_mid[k], &p.psid_end[k]);
+    p.vx_mid[k] = 0.5 * (log.vx[k] + log.vx[k + 1]);
   }
   ApplyBrakeLag(&p, in.brake_lag_s, false);
   return p;

@@ -14,13 +14,17 @@ constexpr int kNumCoefficients = LateralCoefficients::kCount;
 using Coefficient = LateralCoefficients::Index;
 using enum LateralCoefficients::Index;
 
-// A log prepared for integration: inputs at the samples and at the interval midpoints.
+// A log prepared for integration: each input at every interval's start, midpoint and end, as
+// its intersample behaviour says (held: the start's value throughout).
 struct Prepared {
   const VehicleLog* log;
-  // psid: ψ̇_des as the model sees it (see ModelInputs)
-  std::vector<double> dt, delta_mid, psid, psid_mid, vx_mid;
-  // F_bs as applied: the held command through the brake lag, at each interval's start,
-  // midpoint and end; dF_*: their derivatives with respect to the lag (when it is estimated).
+  // psid: ψ̇_des as the model sees it (see ModelInputs), at the samples
+  std::vector<double> dt, psid, vx_mid;
+  std::vector<double> delta_mid, delta_end, psid_mid, psid_end;
+  // F_bs as applied: the command (between samples as its intersample behaviour says) through
+  // the brake lag, at each interval's start, midpoint and end; dF_*: their derivatives with
+  // respect to the lag (when it is estimated).
+  Intersample force = Intersample::kZoh;
   std::vector<double> F_start, F_mid, F_end;
   std::vector<double> dF_start, dF_mid, dF_end;
 };
@@ -31,9 +35,11 @@ struct Prepared {
 /// errors-in-variables bias.)
 Prepared Prepare(const VehicleLog& log, const ModelInputs& in);
 
-/// The applied brake force for a first-order lag tau [s] (exact for the held command): over half
-/// of step k the force's distance to the command decays by g = exp(−h/(2 tau)). tau = 0: the
-/// held command itself. With `derivative`, also d/d tau of each value.
+/// The applied brake force for a first-order lag tau [s], exact for the command between samples
+/// as p->force says (held: over half of step k the force's distance to the command decays by
+/// g = exp(−h/(2 tau)); linear or cubic: the command is the polynomial of degree ≤ 2 through
+/// its start, midpoint and end, whose lagged response is exact). tau = 0: the command itself.
+/// With `derivative`, also d/d tau of each value.
 void ApplyBrakeLag(Prepared* p, double tau, bool derivative);
 
 /// eq. (83) right-hand side with per-log offsets on rows 2 and 4.
@@ -62,7 +68,7 @@ void Step(const Prepared& p, size_t k, const T* c, const T* off, const U (&F)[3]
         Rhs(c, xs, p.delta_mid[k], p.psid_mid[k], F[1], off, dx);
         break;
       default:
-        Rhs(c, xs, p.log->delta[k + 1], p.psid[k + 1], F[2], off, dx);
+        Rhs(c, xs, p.delta_end[k], p.psid_end[k], F[2], off, dx);
     }
   });
 }

@@ -54,7 +54,7 @@ void SegmentResiduals(const SegmentSpec& s, const T* theta, const T* x0, const T
                       T* r) {
   const Prepared& p = *s.log;
   const VehicleLog& L = *p.log;
-  T c[kNumCoefficients], ref[kNumCoefficients];
+  T c[kNumCoefficients], ref[kNumCoefficients] = {};  // ref: free mode only
   if (s.mode == IdentifyMode::kFree) {
     for (int i = 0; i < kNumCoefficients; ++i) c[i] = ref[i] = theta[i];
   }

@@ -163,7 +163,8 @@ ceres::Solver::Options SolverOptions(const IdentifyOptions& opt) {
   return so;
 }
 
-int WeightingPass(Shooting* s, const ceres::Solver::Options& so, IdentifiedModel* model) {
+int WeightingPass(Shooting* s, const ceres::Solver::Options& so,
+                  const std::array<bool, kNumLogInputs>& choose, IdentifiedModel* model) {
   ceres::Solver::Summary summary;
   int first_iterations = 0;
   // Pass 1 only has to get the weights right: a looser tolerance, and on long logs a subset of
@@ -211,26 +212,54 @@ int WeightingPass(Shooting* s, const ceres::Solver::Options& so, IdentifiedModel
   }
   if (s->estimate_lag) s->lag_forces->Update();  // the forces at the solution, for the RMS below
 
-  // Per-output residual RMS of the used segments.
-  std::array<double, 4> sq{}, count{};
-  for (const Segment* seg : order) {
-    SegmentSpec one = seg->spec;
-    std::array<double, 4> unit = {1.0, 1.0, 1.0, 1.0};
-    one.inv_sigma = &unit;
-    one.huber = 0.0;
-    one.has_next = false;  // measurement residuals only
-    one.k1 = seg->spec.has_next ? seg->spec.k1 - 1 : seg->spec.k1;
-    std::vector<double> r(static_cast<size_t>(4 * (one.k1 - one.k0 + 1)));
-    SegmentResiduals<double>(one, s->theta(), s->x0s[seg->log][seg->index].data(),
-                             s->offsets[seg->log].data(), nullptr, r.data());
-    for (size_t k = 0; k < r.size(); ++k) {
-      sq[k % 4] += r[k] * r[k];
-      count[k % 4] += 1;
+  // The intersample behaviour: each other candidate of one input at a time, from the best so
+  // far and with the same weights; the best is kept (the first when none is better, so a
+  // choice that stays changes nothing).
+  if (std::find(choose.begin(), choose.end(), true) != choose.end()) {
+    const int parameters = static_cast<int>(summary.num_effective_parameters);
+    std::array<Intersample, kNumLogInputs> best = model->inputs.intersample;
+    double best_aic = IntersampleAic(*s, order, parameters);
+    model->intersample_candidates.push_back({best, best_aic});
+    Solution best_solution = s->Save();
+    ModelInputs inputs = model->inputs;
+    for (int i = 0; i < kNumLogInputs; ++i) {
+      if (!choose[i]) continue;
+      const std::array<Intersample, kNumLogInputs> base = best;
+      for (Intersample how : {Intersample::kZoh, Intersample::kFoh, Intersample::kCubic}) {
+        if (how == base[i]) continue;
+        s->Restore(best_solution);
+        inputs.intersample = base;
+        inputs.intersample[i] = how;
+        inputs.brake_lag_s = s->lag;
+        s->Prepare(*s->logs, inputs);
+        ceres::Problem problem(s->ProblemOptions());
+        order.clear();
+        s->Build(&problem, use, stride == 1, nullptr, &order);
+        ceres::Solver::Summary trial;
+        ceres::Solve(first, &problem, &trial);
+        first_iterations += static_cast<int>(trial.iterations.size());
+        if (s->estimate_lag) s->lag_forces->Update();
+        const double aic = IntersampleAic(*s, order, parameters);
+        model->intersample_candidates.push_back({inputs.intersample, aic});
+        if (aic < best_aic) {
+          best = inputs.intersample;
+          best_aic = aic;
+          best_solution = s->Save();
+        }
+      }
     }
+    s->Restore(best_solution);
+    model->inputs.intersample = best;
+    inputs.intersample = best;
+    inputs.brake_lag_s = s->lag;
+    s->Prepare(*s->logs, inputs);
+    if (s->estimate_lag) s->lag_forces->Update();
   }
+
+  // Per-output residual RMS of the used segments.
+  const std::array<double, 4> rms = ResidualRms(*s, order);
   for (int i = 0; i < 4; ++i) {
-    const double rms = std::sqrt(sq[i] / std::max(1.0, count[i]));
-    model->noise_std[i] = std::max(rms, 1e-6 / s->inv_sigma[i]);
+    model->noise_std[i] = std::max(rms[i], 1e-6 / s->inv_sigma[i]);
     s->inv_sigma[i] = 1.0 / model->noise_std[i];
   }
   return first_iterations;

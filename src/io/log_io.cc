@@ -1,5 +1,6 @@
 #include "bstune/io/log_io.h"
 
+#include <algorithm>
 #include <charconv>
 #include <cmath>
 #include <numeric>
@@ -260,6 +261,40 @@ LogColumnMap LoadLogColumnMap(const std::string& path) {
   return map;
 }
 
+std::string ParseIntersampleDeclaration(std::string_view spec, bool allow_auto,
+                                        IntersampleDeclaration* out) {
+  auto trim = [](std::string_view v) {
+    while (!v.empty() && (v.front() == ' ' || v.front() == '\t')) v.remove_prefix(1);
+    while (!v.empty() && (v.back() == ' ' || v.back() == '\t')) v.remove_suffix(1);
+    return v;
+  };
+  bool any = false;
+  for (size_t pos = 0; pos <= spec.size();) {
+    const size_t comma = std::min(spec.find(',', pos), spec.size());
+    const std::string_view item = trim(spec.substr(pos, comma - pos));
+    pos = comma + 1;
+    if (item.empty()) continue;
+    const size_t eq = item.find('=');
+    const std::string quoted = "'" + std::string(item.substr(0, 64)) + "'";
+    if (eq == std::string_view::npos) return quoted + ": expected INPUT=zoh|foh|cubic";
+    const std::string_view name = trim(item.substr(0, eq)), value = trim(item.substr(eq + 1));
+    int input = -1;
+    for (int i = 0; i < kNumLogInputs; ++i) {
+      if (name == kLogInputNames[i]) input = i;
+    }
+    if (input < 0) return quoted + ": unknown input (delta, psi_dot_des or F_bs)";
+    Intersample how;
+    if (!IntersampleFromString(value, &how) || (!allow_auto && how == Intersample::kAuto)) {
+      return quoted +
+             (allow_auto ? ": expected zoh, foh, cubic or auto" : ": expected zoh, foh or cubic");
+    }
+    (*out)[input] = how;
+    any = true;
+  }
+  if (!any) return "no INPUT=zoh|foh|cubic entry";
+  return "";
+}
+
 VehicleLog ParseVehicleLog(const std::string& text, const std::string& origin,
                            const LogColumnMap& map) {
   VehicleLog log;
@@ -297,6 +332,13 @@ VehicleLog ParseVehicleLog(const std::string& text, const std::string& origin,
     if (trimmed.empty()) continue;
     if (trimmed.front() == '#') {
       log.comments.emplace_back(trimmed.substr(1));
+      std::string_view body = trimmed.substr(1);
+      while (!body.empty() && body.front() == ' ') body.remove_prefix(1);
+      if (body.rfind("intersample:", 0) == 0) {
+        const std::string error = ParseIntersampleDeclaration(
+            body.substr(std::string_view("intersample:").size()), false, &log.intersample);
+        if (!error.empty()) fail(line_no, "intersample: " + error);
+      }
       continue;
     }
     const std::vector<std::string_view> fields = SplitFields(trimmed);

@@ -36,6 +36,19 @@ std::string ModelToJson(const IdentifiedModel& m, const IdentifySummary& summary
                  {"psi_dot_des", m.inputs.psid_average_s == 0.0        ? "logged"
                                  : std::isinf(m.inputs.psid_average_s) ? "log mean"
                                                                        : "moving average"}};
+  json between, tried = json::array();
+  for (int i = 0; i < kNumLogInputs; ++i) {
+    between[kLogInputNames[i]] = {{"value", ToString(m.inputs.intersample[i])},
+                                  {"source", m.intersample_source[i]}};
+  }
+  for (const IntersampleCandidate& c : m.intersample_candidates) {
+    json e;
+    for (int i = 0; i < kNumLogInputs; ++i) e[kLogInputNames[i]] = ToString(c.intersample[i]);
+    e["aic"] = Num(c.aic);
+    tried.push_back(e);
+  }
+  j["inputs"]["intersample"] = between;
+  j["inputs"]["intersample_candidates"] = tried;
   json c, s, source;
   for (int i = 0; i < 11; ++i) {
     c[LateralCoefficients::kNames[i]] = Num(m.Value(i));
@@ -130,6 +143,15 @@ std::string ModelToJson(const IdentifiedModel& m, const IdentifySummary& summary
   return j.dump(2) + "\n";
 }
 
+std::string IntersampleSummary(const IdentifiedModel& m) {
+  std::string out;
+  for (int i = 0; i < kNumLogInputs; ++i) {
+    out += std::string(i > 0 ? ", " : "") + kLogInputNames[i] + " " +
+           ToString(m.inputs.intersample[i]) + " (" + m.intersample_source[i] + ")";
+  }
+  return out;
+}
+
 std::string ModelReportMarkdown(const IdentifiedModel& m, const IdentifySummary& summary,
                                 const std::vector<std::string>& plots) {
   std::ostringstream r;
@@ -191,6 +213,22 @@ std::string ModelReportMarkdown(const IdentifiedModel& m, const IdentifySummary&
         : m.brake_lag_note.empty() ? std::string("fixed (not estimated).")
                                    : "the model without lag (" + m.brake_lag_note + ").")
     << "\n";
+  r << "\n## Inputs between samples\n\n"
+    << IntersampleSummary(m)
+    << " (zoh: held for the sample, as a data-acquisition or by-wire system applies a command; "
+       "foh: linear; cubic: smooth through four samples. auto: the lowest AIC of the weighting "
+       "pass; a log's own `# intersample:` line wins for that log).\n";
+  if (!m.intersample_candidates.empty()) {
+    const double best = m.intersample_candidates.front().aic;
+    double lowest = best;
+    for (const IntersampleCandidate& c : m.intersample_candidates) lowest = std::min(lowest, c.aic);
+    r << "\n| delta | psi_dot_des | F_bs | AIC | ΔAIC |\n|---|---|---|---|---|\n";
+    for (const IntersampleCandidate& c : m.intersample_candidates) {
+      r << "| " << ToString(c.intersample[0]) << " | " << ToString(c.intersample[1]) << " | "
+        << ToString(c.intersample[2]) << " | " << Fmt(c.aic, "%.8g") << " | "
+        << Fmt(c.aic - lowest, "%.4g") << " |\n";
+    }
+  }
   using V = IdentifiedModel::Verdict;
   r << "\n## Assumption 2\n\n"
     << (m.assumption2_verdict == V::kHolds   ? "Holds"
@@ -302,6 +340,16 @@ ModelFile ParseModelFile(const std::string& text, const std::string& path) {
     }
   }
   f.brake_lag_s = root.Number("brake_lag_s", 0.0);
+  if (root.Has("inputs") && j.at("inputs").is_object() && j.at("inputs").contains("intersample")) {
+    const io::Node between = root.Object("inputs").Object("intersample");
+    for (int i = 0; i < kNumLogInputs; ++i) {
+      if (!between.Has(kLogInputNames[i])) continue;
+      const std::string v = between.Object(kLogInputNames[i]).String("value");
+      if (!IntersampleFromString(v, &f.intersample[i]) || f.intersample[i] == Intersample::kAuto) {
+        between.Object(kLogInputNames[i]).Fail("value", "'" + v + "' is not zoh, foh or cubic");
+      }
+    }
+  }
   f.grey_box = root.String("mode", "free") == "grey-box";
   if (f.grey_box) {
     const io::Node known = root.Object("known");

@@ -4,10 +4,10 @@
 // `segment_s`; every segment's initial state is a parameter, the model is integrated between the
 // log's samples by RK4 written on the Ceres scalar type (automatic differentiation), residuals are
 // the weighted differences to the measured e₁ … e₄, and continuity residuals tie each segment's
-// end to the next segment's start. Inputs between samples: δ and ψ̇_des by cubic interpolation,
-// F_bs held (zero-order hold). Optional per-log constant offsets on the e₂ and e₄ rows (bank,
-// crosswind) and a Huber loss against outliers. The initial guess comes from an equation-error
-// least-squares fit, so no user guess is needed.
+// end to the next segment's start. Inputs between samples as each was applied (zero-order hold,
+// linear or cubic; declared, or chosen by AIC), F_bs held by default. Optional per-log constant
+// offsets on the e₂ and e₄ rows (bank, crosswind) and a Huber loss against outliers. The initial
+// guess comes from an equation-error least-squares fit, so no user guess is needed.
 //
 // Modes: `free` estimates the 11 coefficients at one speed; `grey-box` estimates C_f, C_r, I_z
 // with m, l_f, l_r, t_w known, jointly over logs at different speeds (the coefficients follow at
@@ -76,6 +76,12 @@ struct IdentifyOptions {
   /// The prediction horizon of the k-step-ahead fit (LogFit::ahead_fit_percent) [s].
   double ahead_horizon_s = 1.0;
   int num_threads = 1;  ///< Ceres's threads: 1 … kMaxThreads, 0 = all cores
+  /// How each input (LogInput order) behaved between samples, for every log whatever it
+  /// declares (the command line beats the metadata); kAuto: chosen by AIC among zoh, foh and
+  /// cubic when the input is excited (one choice for all logs). Empty: what each log declares
+  /// (`# intersample:`), and for the logs that declare nothing δ and ψ̇_des chosen by AIC, F_bs
+  /// held (a command).
+  IntersampleDeclaration intersample;
   bool IsValid(std::string* error) const;
 };
 
@@ -88,6 +94,22 @@ struct ModelInputs {
   /// > 0: ψ̇_des enters as its moving average over this window [s]; infinite: as each log's
   /// mean (a ψ̇_des that is not excited is camera noise around a constant curvature).
   double psid_average_s = 0.0;
+  /// Between samples (LogInput order; never kAuto): δ and ψ̇_des cubic, F_bs held, unless a
+  /// log declares otherwise (VehicleLog::intersample, which wins for that log).
+  std::array<Intersample, kNumLogInputs> intersample = {Intersample::kCubic, Intersample::kCubic,
+                                                        Intersample::kZoh};
+  /// The behaviour of input `i` in `log`: its declaration, else this.
+  Intersample For(const VehicleLog& log, LogInput i) const {
+    const auto k = static_cast<size_t>(i);
+    return log.intersample[k].value_or(intersample[k]);
+  }
+};
+
+/// One candidate of the intersample choice (IdentifyOptions::intersample kAuto): the inputs'
+/// behaviour tried, and the AIC of the weighting pass's fit with it.
+struct IntersampleCandidate {
+  std::array<Intersample, kNumLogInputs> intersample{};
+  double aic = 0.0;
 };
 
 struct LogFit {
@@ -160,6 +182,13 @@ struct IdentifiedModel {
   std::vector<LogFit> fits;
   double ahead_horizon_s = 1.0;  ///< of LogFit::ahead_fit_percent [s]
   double aic = 0.0;              ///< of the weighted least-squares fit
+  /// How inputs.intersample was set, per input: "auto" (the AIC's choice), "option"
+  /// (IdentifyOptions::intersample, the command line), "declared" (every estimation log declares
+  /// it), "not excited" (the input is constant: the choice cannot matter) or "default" (F_bs
+  /// held).
+  std::array<std::string, kNumLogInputs> intersample_source{};
+  /// The candidates the AIC compared (empty when nothing was chosen), in the order tried.
+  std::vector<IntersampleCandidate> intersample_candidates;
   bool assumption2_holds = false;
   bool assumption2_confident = false;  ///< a24 − 3 std(a24) > 0
   double assumption2_margin = 0.0;
@@ -204,9 +233,11 @@ void SetSolverLog(bool verbose);
 /// The logs as identification uses them: each checked (what Identify refuses, a ConfigError
 /// naming the log, the line and the column) and split at its gaps (a step above 2.5 median
 /// periods) into pieces, identified without continuity across them (VehicleLog::piece); what
-/// was done is said in `warnings`. Identify() does this itself; a caller that shows per-log
-/// results (the fit plots) calls it to see the same pieces.
+/// was done is said in `warnings`. The intersample behaviour `intersample` sets
+/// (IdentifyOptions::intersample) replaces each log's declaration. Identify() does this itself;
+/// a caller that shows per-log results (the fit plots) calls it to see the same pieces.
 std::vector<VehicleLog> PrepareLogs(const std::vector<VehicleLog>& logs,
+                                    const IntersampleDeclaration& intersample,
                                     std::vector<std::string>* warnings);
 
 /// Identifies eq. (83) from the estimation logs; fit % also on the validation logs. Throws

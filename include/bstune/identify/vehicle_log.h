@@ -8,14 +8,36 @@
 #include <cstddef>
 #include <map>
 #include <numeric>
+#include <optional>
 #include <string>
+#include <string_view>
 #include <vector>
 
 namespace bstune {
 
+/// How a logged input behaved between its samples (MATLAB iddata's InterSample): held for the
+/// sample (zero-order hold, as a data-acquisition or by-wire system applies a command), linear
+/// between samples (first-order hold) or smooth (cubic interpolation through four samples).
+/// kAuto is a request only: identify each candidate and keep the one with the lower AIC.
+enum class Intersample { kZoh, kFoh, kCubic, kAuto };
+const char* ToString(Intersample i);  ///< "zoh", "foh", "cubic", "auto"
+/// Parses "zoh", "foh", "cubic" or "auto"; false for anything else.
+bool IntersampleFromString(std::string_view text, Intersample* out);
+
+/// The logged inputs whose intersample behaviour is declared: δ, ψ̇_des and F_bs.
+enum class LogInput { kDelta, kPsid, kForce };
+inline constexpr int kNumLogInputs = 3;
+inline constexpr std::array<const char*, kNumLogInputs> kLogInputNames = {"delta", "psi_dot_des",
+                                                                          "F_bs"};
+/// An intersample behaviour per input (LogInput order); empty: not declared.
+using IntersampleDeclaration = std::array<std::optional<Intersample>, kNumLogInputs>;
+
 struct VehicleLog {
   std::string path;
   std::vector<std::string> comments;  ///< the `#` lines, without the '#'
+  /// What the log's `# intersample: delta=zoh, F_bs=zoh` line declares (never kAuto), or what
+  /// `identify --intersample` declared for it (PrepareLogs).
+  IntersampleDeclaration intersample;
   std::vector<double> t, vx, delta, psi_dot_des, F_bs;
   std::array<std::vector<double>, 4> e;                 ///< measured e1 … e4
   std::map<std::string, std::vector<double>> optional;  ///< optional schema columns by name
@@ -48,6 +70,7 @@ struct VehicleLog {
     VehicleLog r;
     r.path = path;
     r.comments = comments;
+    r.intersample = intersample;
     r.t = cut(t);
     r.vx = cut(vx);
     r.delta = cut(delta);

@@ -3,12 +3,14 @@
 // CSV with a header row; `#` lines are comments (metadata). SI units, angles in rad. Required:
 // t (strictly increasing), vx, delta, psi_dot_des, F_bs, e1, e2, e3, e4. The optional columns
 // of the schema (yaw_rate, ay, c0 … c3, bank, e1_true … e4_true, steering_wheel) are kept by
-// name; unknown columns are ignored, whatever they hold. Every error names the file, the line
+// name; unknown columns are ignored, whatever they hold. A comment `# intersample: delta=zoh,
+// F_bs=zoh` declares how inputs behaved between samples. Every error names the file, the line
 // and the column.
 #pragma once
 
 #include <cstddef>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "bstune/identify/vehicle_log.h"
@@ -41,6 +43,13 @@ struct LogColumnMap {
 LogColumnMap ParseLogColumnMap(const std::string& spec, const std::string& origin);
 /// LOGMAP.json: {"delta": "steer_angle_deg:deg", "t": {"column": "time_ms", "unit": "ms"}, …}.
 LogColumnMap LoadLogColumnMap(const std::string& path);
+
+/// An intersample declaration, `delta=zoh, F_bs=zoh` (inputs delta, psi_dot_des, F_bs; values
+/// zoh, foh, cubic, and with `allow_auto` auto), merged into `*out` (later entries win). A log's
+/// `# intersample:` line is read so (without auto); `identify --intersample` too. Returns ""
+/// or what is wrong, naming the entry.
+std::string ParseIntersampleDeclaration(std::string_view spec, bool allow_auto,
+                                        IntersampleDeclaration* out);
 
 /// Reads a log; throws ConfigError "FILE:LINE: column 'NAME': …" on any defect (missing column,
 /// non-number, NaN or infinity, time not increasing, wrong number of fields, no data, a bound

@@ -16,6 +16,9 @@ namespace bstune {
 /// the solver's report.
 std::string ModelToJson(const IdentifiedModel& model, const IdentifySummary& summary,
                         const IdentifyOptions& options);
+/// How the inputs entered between samples, and why: "delta zoh (auto), psi_dot_des cubic (not
+/// excited), F_bs zoh (default)" — the console's and the report's line.
+std::string IntersampleSummary(const IdentifiedModel& model);
 /// MODEL_report.md, linking `plots`.
 std::string ModelReportMarkdown(const IdentifiedModel& model, const IdentifySummary& summary,
                                 const std::vector<std::string>& plots);
@@ -48,6 +51,9 @@ struct ModelFile {
   std::array<double, 3> physical{};                            ///< C_f, C_r, I_z (grey-box)
   std::array<std::array<double, 3>, 3> physical_covariance{};  ///< of C_f, C_r, I_z
   double brake_lag_s = 0.0;
+  /// How the logged inputs entered between samples (`inputs.intersample`; a MODEL.json
+  /// without it: δ and ψ̇_des cubic, F_bs held).
+  std::array<Intersample, kNumLogInputs> intersample = ModelInputs{}.intersample;
 
   /// The coefficients at speed vx [m/s]: grey-box from the vehicle; a free model only at its
   /// own speed (ConfigError otherwise).
