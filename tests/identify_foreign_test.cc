@@ -177,5 +177,50 @@ TEST(IdentifyForeign, AUsersCsvGivesTheModelOfTheSchemaLog) {
   }
 }
 
+VehicleParams AsVehicle(const ForeignCar& car) {
+  VehicleParams v;
+  v.name = "foreign";
+  v.m = car.m;
+  v.Iz = car.Iz;
+  v.lf = car.lf;
+  v.lr = car.lr;
+  v.Cf = car.Cf;
+  v.Cr = car.Cr;
+  v.tw = car.tw;
+  return v;
+}
+
+// Magic-formula tyres driven to 5 m/s²: the amplitude check says that the logs went beyond the
+// linear range (and by how much); --max-lateral-acceleration leaves those samples out, the log
+// split there, and the secant-stiffness bias shrinks.
+TEST(IdentifyForeign, TyresBeyondTheirLinearRangeAreSaidAndCanBeLeftOut) {
+  ForeignCar car;
+  car.magic_formula = true;
+  ForeignLogOptions lo;
+  lo.duration_s = 40;
+  lo.delta_amplitude = 0.02;
+  lo.delta_held = false;
+  const VehicleLog log = ForeignLog(car, lo);
+  IdentifyOptions o = Free();
+  o.mode = IdentifyMode::kGreyBox;
+  o.vehicle = AsVehicle(car);
+  const Identification all = RunIdentification({log}, {}, o);
+  ASSERT_EQ(all.summary.termination, IdentifySummary::Termination::kConverged);
+  EXPECT_TRUE(Warned(all.summary, "beyond the tyres' linear range"));
+  o.max_lateral_acceleration = 2.5;
+  const Identification linear = RunIdentification({log}, {}, o);
+  ASSERT_EQ(linear.summary.termination, IdentifySummary::Termination::kConverged);
+  EXPECT_TRUE(Warned(linear.summary, "--max-lateral-acceleration 2.5 m/s^2 left out"));
+  EXPECT_FALSE(Warned(linear.summary, "beyond the tyres' linear range"));
+  EXPECT_GT(linear.fits.size(), 1u);
+  const double bias_all = std::abs(all.physical[0] / car.Cf - 1.0);
+  const double bias_linear = std::abs(linear.physical[0] / car.Cf - 1.0);
+  for (const std::string& w : all.summary.warnings) std::printf("%s\n", w.c_str());
+  std::printf("C_f %+.2f %% (all samples), %+.2f %% (|a_y| <= 2.5); C_r %+.2f %%, %+.2f %%\n",
+              100 * (all.physical[0] / car.Cf - 1), 100 * (linear.physical[0] / car.Cf - 1),
+              100 * (all.physical[1] / car.Cr - 1), 100 * (linear.physical[1] / car.Cr - 1));
+  EXPECT_LT(bias_linear, bias_all);
+}
+
 }  // namespace
 }  // namespace bstune

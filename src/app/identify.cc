@@ -40,7 +40,7 @@ IdentifyRunSummary RunIdentify(const IdentifyRunOptions& o) {
   // them; its warnings are Identify's too), and its name.
   std::vector<std::string> said_again;
   const std::vector<VehicleLog> shown =
-      PrepareLogs(validation.empty() ? logs : validation, o.identify.intersample, &said_again);
+      PrepareLogs(validation.empty() ? logs : validation, o.identify, &said_again);
   auto plot_name = [&](const VehicleLog& l) {
     return stem + "_" + std::filesystem::path(l.path).stem().string() +
            (l.pieces > 1 ? "_piece" + std::to_string(l.piece) : std::string());

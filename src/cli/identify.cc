@@ -66,6 +66,11 @@ class IdentifyCommand final : public Command {
                   "NAME=zoh|foh|cubic|auto (NAME delta, psi_dot_des, F_bs; repeatable). Default: "
                   "each log's '# intersample:' line, else delta and psi_dot_des by AIC (auto) and "
                   "F_bs held (zoh)");
+    c->add_option("--max-lateral-acceleration", m_.max_lateral_acceleration,
+                  "leave out the samples whose |a_y| exceeds A [m/s^2] (beyond the tyres' linear "
+                  "range; each log split there, as at a gap); a_y from the log's ay column, else "
+                  "from the slope of e2")
+        ->check(CLI::PositiveNumber);
     AddThreadsOption(c, &m_.num_threads, "threads for Ceres");
     c->add_flag("--no-plots", no_plots_, "skip the PNG plots");
     c->add_flag("--quiet,-q", quiet_, "print nothing on success");

@@ -7,6 +7,7 @@
 #include <cmath>
 #include <limits>
 
+#include "amplitude.h"
 #include "bstune/sim/parallel.h"
 #include "covariance.h"
 #include "excitation.h"
@@ -37,15 +38,18 @@ void NothingEstimated(IdentifiedModel* model) {
 }  // namespace
 
 std::vector<VehicleLog> PrepareLogs(const std::vector<VehicleLog>& logs,
-                                    const IntersampleDeclaration& intersample,
+                                    const IdentifyOptions& options,
                                     std::vector<std::string>* warnings) {
+  const IntersampleDeclaration& intersample = options.intersample;
+  const VehicleParams* vehicle = options.vehicle ? &*options.vehicle : nullptr;
   std::vector<VehicleLog> prepared;
   for (const VehicleLog& l : logs) {
     if (l.size() < kMinPieceSamples) {
       throw ConfigError(l.path, "", "fewer than " + std::to_string(kMinPieceSamples) + " samples");
     }
     CheckLog(l);
-    for (VehicleLog& piece : SplitAtGaps(l, warnings)) {
+    for (VehicleLog& piece : LimitAmplitude(SplitAtGaps(l, warnings), vehicle,
+                                            options.max_lateral_acceleration, warnings)) {
       for (int i = 0; i < kNumLogInputs; ++i) {
         // Set for every log: a fixed behaviour is its declaration, auto clears it.
         if (intersample[i]) {
@@ -72,9 +76,8 @@ void Identify(const IdentifyOptions& options, const std::vector<VehicleLog>& inp
   opt.num_threads = ResolveThreads(options.num_threads);
   if (input_logs.empty()) throw ConfigError("", "identify", "no estimation logs");
   // 0. What the logs must satisfy, and the pieces between their gaps.
-  const std::vector<VehicleLog> logs = PrepareLogs(input_logs, opt.intersample, &summary->warnings);
-  const std::vector<VehicleLog> validation =
-      PrepareLogs(input_validation, opt.intersample, &summary->warnings);
+  const std::vector<VehicleLog> logs = PrepareLogs(input_logs, opt, &summary->warnings);
+  const std::vector<VehicleLog> validation = PrepareLogs(input_validation, opt, &summary->warnings);
   CheckDistinctLogs(logs, validation, &summary->warnings);
   const bool grey = opt.mode == IdentifyMode::kGreyBox;
   model->mode = opt.mode;

@@ -42,6 +42,9 @@ bool IdentifyOptions::IsValid(std::string* error) const {
   if (!(ahead_horizon_s > 0.0 && ahead_horizon_s <= 3600.0)) {
     return fail("ahead_horizon_s: must be in (0, 3600]");
   }
+  if (!(max_lateral_acceleration > 0.0)) {
+    return fail("--max-lateral-acceleration: must be > 0 m/s^2");
+  }
   if (num_threads < 0 || num_threads > kMaxThreads) {
     return fail("--threads: must be in [0 (all cores), " + std::to_string(kMaxThreads) + "]");
   }

@@ -82,6 +82,10 @@ struct IdentifyOptions {
   /// (`# intersample:`), and for the logs that declare nothing δ and ψ̇_des chosen by AIC, F_bs
   /// held (a command).
   IntersampleDeclaration intersample;
+  /// Samples whose lateral acceleration exceeds this [m/s²] are left out, each log split there
+  /// (the tyres' linear range; infinite: none). |a_y| from the log's `ay` column, else from
+  /// the slope of the measured ė₁ (ë₁ + v_x ψ̇_des).
+  double max_lateral_acceleration = std::numeric_limits<double>::infinity();
   bool IsValid(std::string* error) const;
 };
 
@@ -233,11 +237,14 @@ void SetSolverLog(bool verbose);
 /// The logs as identification uses them: each checked (what Identify refuses, a ConfigError
 /// naming the log, the line and the column) and split at its gaps (a step above 2.5 median
 /// periods) into pieces, identified without continuity across them (VehicleLog::piece); what
-/// was done is said in `warnings`. The intersample behaviour `intersample` sets
-/// (IdentifyOptions::intersample) replaces each log's declaration. Identify() does this itself;
-/// a caller that shows per-log results (the fit plots) calls it to see the same pieces.
+/// was done is said in `warnings`. The intersample behaviour options.intersample sets replaces
+/// each log's declaration; the amplitude check warns when more than 5 % of a log's samples are
+/// beyond the tyres' linear range (|a_y| > 4 m/s², or with options.vehicle a slip angle > 3°),
+/// and options.max_lateral_acceleration leaves the samples above it out (splitting the log
+/// there, as at a gap). Identify() does this itself; a caller that shows per-log results (the
+/// fit plots) calls it to see the same pieces.
 std::vector<VehicleLog> PrepareLogs(const std::vector<VehicleLog>& logs,
-                                    const IntersampleDeclaration& intersample,
+                                    const IdentifyOptions& options,
                                     std::vector<std::string>* warnings);
 
 /// Identifies eq. (83) from the estimation logs; fit % also on the validation logs. Throws
