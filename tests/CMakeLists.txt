@@ -53,6 +53,14 @@ target_compile_options(identify_coverage_test PRIVATE ${BSTUNE_WARNINGS})
 gtest_discover_tests(identify_coverage_test PROPERTIES LABELS coverage
                      DISCOVERY_TIMEOUT 60)
 
+# Issue 13's targets on logs the project did not write (another car, another integrator):
+# Release only, as the coverage test above.
+add_executable(identify_foreign_targets_test identify_foreign_targets_test.cc)
+target_link_libraries(identify_foreign_targets_test PRIVATE bstune_test_support GTest::gtest_main)
+target_compile_options(identify_foreign_targets_test PRIVATE ${BSTUNE_WARNINGS})
+gtest_discover_tests(identify_foreign_targets_test PROPERTIES LABELS coverage
+                     DISCOVERY_TIMEOUT 60)
+
 # The counting allocator replaces the global operator new of its own binary only.
 add_executable(allocation_test allocation_test.cc)
 target_link_libraries(allocation_test PRIVATE bstune_test_support GTest::gtest_main)

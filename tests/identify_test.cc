@@ -14,6 +14,7 @@
 #include "bstune/sim/parallel.h"
 #include "bstune/sim/rng.h"
 
+#include "../src/identify/residuals.h"
 #include "bstune/io/trace_io.h"
 #include "test_support.h"
 
@@ -393,6 +394,31 @@ TEST(Identify, CeresWarningsReachStderrOnlyWhenVerbose) {
   SetSolverLog(false);
   const std::string quiet = SolveAgainstTheWall();
   EXPECT_EQ(quiet.find("Error in evaluating"), std::string::npos) << quiet;
+}
+
+// A trial point whose model diverges (a22 = +500 1/s) gives large finite residuals, never inf or
+// NaN: nothing for Ceres to report as an evaluation error, and the step is rejected as any worse
+// one.
+TEST(Identify, ADivergingSegmentHasFiniteResiduals) {
+  using namespace identify_internal;
+  const VehicleLog log = LinearModelLog(80, 4, 3, true, true, 0.01);
+  const Prepared p = Prepare(log, ModelInputs{});
+  const std::array<double, 4> inv_sigma = {1.0, 1.0, 1.0, 1.0};
+  SegmentSpec s{&p, 0, log.size() - 1, false, IdentifyMode::kFree, nullptr, &inv_sigma, 100.0, 0.0};
+  auto theta = LateralErrorCoefficients(Sedan(), 80 / 3.6).Values();
+  const double x0[4] = {0.1, 0.0, 0.0, 0.0}, off[2] = {0.0, 0.0};
+  std::vector<double> r(static_cast<size_t>(NumResiduals(s)));
+  SegmentResiduals<double>(s, theta.data(), x0, off, nullptr, r.data());
+  for (double v : r) ASSERT_LT(std::abs(v), 10.0);  // the model itself: small residuals
+  theta[kA22] = 500.0;
+  SegmentResiduals<double>(s, theta.data(), x0, off, nullptr, r.data());
+  for (double v : r) ASSERT_TRUE(std::isfinite(v));
+  EXPECT_EQ(r.back(), kDivergedState);
+  s.has_next = true;
+  s.k1 = log.size() - 2;
+  r.assign(static_cast<size_t>(NumResiduals(s)), 0.0);
+  SegmentResiduals<double>(s, theta.data(), x0, off, nullptr, r.data());
+  for (double v : r) ASSERT_TRUE(std::isfinite(v));
 }
 
 TEST(Identify, FitInitialStateRecoversTheStartAndOffsets) {

@@ -1,5 +1,5 @@
-// The intersample behaviour of the logged inputs: names, and the choice by AIC among the
-// candidates (run inside the weighting pass, shooting.cc).
+// The intersample behaviour of the logged inputs: names; and the residual RMS the weights and
+// the intersample choice (the weighting pass, shooting.cc) use.
 #include <cmath>
 
 #include "shooting.h"
@@ -57,14 +57,6 @@ std::array<double, 4> ResidualRms(const Shooting& s, const std::vector<const Seg
   for (int i = 0; i < 4; ++i) rms[i] = std::sqrt(sq[i] / std::max(1.0, count[i]));
   if (count_out) *count_out = count[0];
   return rms;
-}
-
-double IntersampleAic(const Shooting& s, const std::vector<const Segment*>& order, int parameters) {
-  double n = 0.0;
-  const std::array<double, 4> rms = ResidualRms(s, order, &n);
-  double aic = 2.0 * parameters;
-  for (double r : rms) aic += n * std::log(std::max(r * r, 1e-300));
-  return aic;
 }
 
 }  // namespace identify_internal

@@ -44,6 +44,18 @@ T Robust(const T& r, double delta) {
   return r > 0.0 ? s : -s;
 }
 
+// A state beyond this (SI: m, m/s, rad, rad/s; a log holds at most 1e3) is a diverging
+// simulation.
+inline constexpr double kDivergedState = 1e8;
+template <class T>
+bool Finite(const T* x) {
+  for (int i = 0; i < 4; ++i) {
+    using std::abs;
+    if (!(abs(Scalar(x[i])) < kDivergedState)) return false;
+  }
+  return true;
+}
+
 // Simulates a segment and writes its residuals: the weighted measurement residuals, then (when
 // the segment has a successor) the weighted end state. The successor's start is subtracted by
 // WithNextStart, so automatic differentiation only carries θ, x0 and the offsets. `lag`: the
@@ -62,6 +74,15 @@ void SegmentResiduals(const SegmentSpec& s, const T* theta, const T* x0, const T
   int j = 0;
   const size_t last = s.has_next ? s.k1 : s.k1 + 1;  // samples with a measurement residual
   for (size_t k = s.k0; k < last; ++k) {
+    if (!Finite(x)) {
+      // The trial point's model diverges: each remaining residual as large as a state at the
+      // bound would give (the step is rejected as any worse one), never inf or NaN for Ceres
+      // to report.
+      for (const int total = 4 * static_cast<int>(s.k1 - s.k0) + 4; j < total; ++j) {
+        r[j] = T(kDivergedState * (*s.inv_sigma)[j % 4]);
+      }
+      return;
+    }
     for (int i = 0; i < 4; ++i) {
       r[j++] = Robust(T((x[i] - L.e[i][k]) * (*s.inv_sigma)[i]), s.huber);
     }
@@ -86,6 +107,10 @@ void SegmentResiduals(const SegmentSpec& s, const T* theta, const T* x0, const T
     }
   }
   if (s.has_next) {
+    if (!Finite(x)) {
+      for (int i = 0; i < 4; ++i) r[j++] = T(kDivergedState * (*s.inv_sigma)[i]);
+      return;
+    }
     for (int i = 0; i < 4; ++i) r[j++] = x[i] * ((*s.inv_sigma)[i] * s.continuity_weight);
   }
 }

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 
 namespace bstune::identify_internal {
 
@@ -163,6 +164,10 @@ ceres::Solver::Options SolverOptions(const IdentifyOptions& opt) {
   return so;
 }
 
+namespace {
+constexpr double kAicTie = 2.0;
+}  // namespace
+
 int WeightingPass(Shooting* s, const ceres::Solver::Options& so,
                   const std::array<bool, kNumLogInputs>& choose, IdentifiedModel* model) {
   ceres::Solver::Summary summary;
@@ -212,55 +217,68 @@ int WeightingPass(Shooting* s, const ceres::Solver::Options& so,
   }
   if (s->estimate_lag) s->lag_forces->Update();  // the forces at the solution, for the RMS below
 
-  // The intersample behaviour: each other candidate of one input at a time, from the best so
-  // far and with the same weights; the best is kept (the first when none is better, so a
-  // choice that stays changes nothing).
+  // Per-output residual RMS of the used segments: the weights.
+  auto set_weights = [&] {
+    const std::array<double, 4> rms = ResidualRms(*s, order);
+    for (int i = 0; i < 4; ++i) {
+      model->noise_std[i] = std::max(rms[i], 1e-6 / s->inv_sigma[i]);
+    }
+    for (int i = 0; i < 4; ++i) s->inv_sigma[i] = 1.0 / model->noise_std[i];
+  };
+  set_weights();
+
+  // The intersample behaviour: every candidate (the start's too) fitted with these weights from
+  // the best so far, one input at a time, and compared by the final pass's AIC. A candidate
+  // replaces the best only when its AIC is lower by more than kAicTie (within it the two are
+  // not told apart: Burnham & Anderson's ΔAIC < 2), so the start is kept when none is clearly
+  // better (its weighting-pass solution: a choice that stays changes nothing); else the weights
+  // are set again from the best's residuals.
   if (std::find(choose.begin(), choose.end(), true) != choose.end()) {
     const int parameters = static_cast<int>(summary.num_effective_parameters);
-    std::array<Intersample, kNumLogInputs> best = model->inputs.intersample;
-    double best_aic = IntersampleAic(*s, order, parameters);
-    model->intersample_candidates.push_back({best, best_aic});
-    Solution best_solution = s->Save();
+    const Solution start = s->Save();
+    const std::array<Intersample, kNumLogInputs> first_choice = model->inputs.intersample;
+    std::array<Intersample, kNumLogInputs> best = first_choice;
+    double best_aic = std::numeric_limits<double>::infinity();
+    Solution best_solution = start;
     ModelInputs inputs = model->inputs;
+    auto fit = [&](const std::array<Intersample, kNumLogInputs>& candidate) {
+      s->Restore(best_solution);
+      inputs.intersample = candidate;
+      inputs.brake_lag_s = s->lag;
+      s->Prepare(*s->logs, inputs);
+      ceres::Problem problem(s->ProblemOptions());
+      order.clear();
+      const int n = s->Build(&problem, use, stride == 1, nullptr, &order);
+      ceres::Solver::Summary trial;
+      ceres::Solve(first, &problem, &trial);
+      first_iterations += static_cast<int>(trial.iterations.size());
+      const double aic = n * std::log(2.0 * trial.final_cost / n) + 2.0 * parameters;
+      model->intersample_candidates.push_back({candidate, aic});
+      if (aic < best_aic - kAicTie) {
+        best = candidate;
+        best_aic = aic;
+        best_solution = s->Save();
+      }
+    };
+    fit(first_choice);
     for (int i = 0; i < kNumLogInputs; ++i) {
       if (!choose[i]) continue;
       const std::array<Intersample, kNumLogInputs> base = best;
       for (Intersample how : {Intersample::kZoh, Intersample::kFoh, Intersample::kCubic}) {
         if (how == base[i]) continue;
-        s->Restore(best_solution);
-        inputs.intersample = base;
-        inputs.intersample[i] = how;
-        inputs.brake_lag_s = s->lag;
-        s->Prepare(*s->logs, inputs);
-        ceres::Problem problem(s->ProblemOptions());
-        order.clear();
-        s->Build(&problem, use, stride == 1, nullptr, &order);
-        ceres::Solver::Summary trial;
-        ceres::Solve(first, &problem, &trial);
-        first_iterations += static_cast<int>(trial.iterations.size());
-        if (s->estimate_lag) s->lag_forces->Update();
-        const double aic = IntersampleAic(*s, order, parameters);
-        model->intersample_candidates.push_back({inputs.intersample, aic});
-        if (aic < best_aic) {
-          best = inputs.intersample;
-          best_aic = aic;
-          best_solution = s->Save();
-        }
+        std::array<Intersample, kNumLogInputs> candidate = base;
+        candidate[i] = how;
+        fit(candidate);
       }
     }
-    s->Restore(best_solution);
+    const bool changed = best != first_choice;
+    s->Restore(changed ? best_solution : start);
     model->inputs.intersample = best;
     inputs.intersample = best;
     inputs.brake_lag_s = s->lag;
     s->Prepare(*s->logs, inputs);
     if (s->estimate_lag) s->lag_forces->Update();
-  }
-
-  // Per-output residual RMS of the used segments.
-  const std::array<double, 4> rms = ResidualRms(*s, order);
-  for (int i = 0; i < 4; ++i) {
-    model->noise_std[i] = std::max(rms[i], 1e-6 / s->inv_sigma[i]);
-    s->inv_sigma[i] = 1.0 / model->noise_std[i];
+    if (changed) set_weights();
   }
   return first_iterations;
 }

@@ -98,12 +98,13 @@ InitialGuess MakeInitialGuess(const std::vector<VehicleLog>& logs, const Identif
 ceres::Solver::Options SolverOptions(const IdentifyOptions& options);
 
 /// Pass 1: the weights. Solves on (at most 12 000 samples of) the logs with a looser tolerance,
-/// compares a lag estimated below the sample period with the model without lag, chooses the
+/// compares a lag estimated below the sample period with the model without lag, sets each
+/// output's weight to 1 / the RMS of its residuals (model->noise_std), and chooses the
 /// intersample behaviour of each input `choose` names (model->inputs.intersample holds the
-/// starting candidates: each other behaviour of one input at a time is fitted from the best so
-/// far, with the same weights, and the lowest IntersampleAic kept; model->
-/// intersample_candidates lists them), and sets each output's weight to 1 / the RMS of its
-/// residuals (model->noise_std). Returns the iterations.
+/// start: it and each other behaviour of one input at a time are fitted with those weights from
+/// the best so far, and the lowest AIC of the weighted fit is kept unless within 2 of the
+/// earlier best; model->intersample_candidates lists them; the weights are set again from the
+/// winner when it is not the start). Returns the iterations.
 int WeightingPass(Shooting* shooting, const ceres::Solver::Options& options,
                   const std::array<bool, kNumLogInputs>& choose, IdentifiedModel* model);
 
@@ -111,8 +112,5 @@ int WeightingPass(Shooting* shooting, const ceres::Solver::Options& options,
 /// `count`: the samples per output.
 std::array<double, 4> ResidualRms(const Shooting& s, const std::vector<const Segment*>& order,
                                   double* count = nullptr);
-/// The AIC of those residuals with an unknown noise variance per output (its maximum
-/// likelihood, the mean square): Σᵢ n ln(rmsᵢ²) + 2 `parameters`.
-double IntersampleAic(const Shooting& s, const std::vector<const Segment*>& order, int parameters);
 
 }  // namespace bstune::identify_internal
