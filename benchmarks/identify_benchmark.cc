@@ -2,10 +2,12 @@
 // (δ sines, F_bs pulses), free mode, one thread; BM_IdentifyFreeBrakeLag also estimates the
 // brake lag (`bstune identify`'s default) on logs whose brakes lag by 80 ms;
 // BM_IdentifyFreeNoisy adds white sensor noise (δ 2e-4 rad, e₁ … e₄ 0.01 m, 0.005 m/s, 0.5 mrad,
-// 1 mrad/s), so the 16 input-noise replicates run too. The log is built outside the timed loop.
+// 1 mrad/s), so the 16 input-noise replicates run too; BM_IdentifyFreeDeclared declares δ cubic
+// (no intersample choice). The log is built outside the timed loop.
 #include <benchmark/benchmark.h>
 
 #include <cmath>
+#include <optional>
 #include <string>
 
 #include "bstune/identify/identify.h"
@@ -52,16 +54,19 @@ VehicleLog SyntheticLog(double duration_s, double brake_lag_s = 0.0) {
 }
 
 // The timed loop: one free-mode identification of `log` (no offsets) per iteration.
-void TimeIdentify(benchmark::State& state, const VehicleLog& log, bool estimate_brake_lag) {
+void TimeIdentify(benchmark::State& state, const VehicleLog& log, bool estimate_brake_lag,
+                  std::optional<Intersample> delta = std::nullopt) {
   IdentifyOptions o;
   o.estimate_offsets = false;
   o.estimate_brake_lag = estimate_brake_lag;
+  o.intersample[0] = delta;
   for (auto _ : state) {
     IdentifiedModel m;
     IdentifySummary summary;
     Identify(o, {log}, {}, &m, &summary);
     benchmark::DoNotOptimize(m.coefficients.a22);
     state.counters["replicates"] = m.input_noise_replicates;
+    state.counters["candidates"] = static_cast<double>(m.intersample_candidates.size());
   }
   state.counters["samples"] = static_cast<double>(log.size());
 }
@@ -76,6 +81,13 @@ BENCHMARK(BM_IdentifyFree)
     ->Arg(600)
     ->Unit(benchmark::kSecond)
     ->Iterations(1);
+
+// The same with δ declared (cubic): what the intersample choice of BM_IdentifyFree costs.
+void BM_IdentifyFreeDeclared(benchmark::State& state) {
+  TimeIdentify(state, SyntheticLog(static_cast<double>(state.range(0))), false,
+               Intersample::kCubic);
+}
+BENCHMARK(BM_IdentifyFreeDeclared)->Arg(60)->Arg(600)->Unit(benchmark::kSecond)->Iterations(3);
 
 void BM_IdentifyFreeBrakeLag(benchmark::State& state) {
   TimeIdentify(state, SyntheticLog(static_cast<double>(state.range(0)), 0.08), true);

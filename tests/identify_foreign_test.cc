@@ -222,5 +222,34 @@ TEST(IdentifyForeign, TyresBeyondTheirLinearRangeAreSaidAndCanBeLeftOut) {
   EXPECT_LT(bias_linear, bias_all);
 }
 
+// A hard case for the solver — magic-formula tyres at 5.8 m/s², held steering fitted as cubic,
+// grey-box over two speeds with the lag estimated — with Ceres's own log on (`identify -v`):
+// stderr holds no evaluation error (a diverging trial step has finite residuals).
+TEST(IdentifyForeign, StderrHoldsNoCeresEvaluationErrors) {
+  ForeignCar car;
+  car.magic_formula = true;
+  std::vector<VehicleLog> logs;
+  for (double kmh : {60.0, 120.0}) {
+    ForeignLogOptions lo;
+    lo.speed_kmh = kmh;
+    lo.delta_amplitude = 0.02;
+    lo.brake_lag_s = 0.08;
+    lo.noise_std = {0.02, 0.05, 0.002, 0.005};
+    logs.push_back(ForeignLog(car, lo, "mf_" + std::to_string(static_cast<int>(kmh)) + ".csv"));
+  }
+  IdentifyOptions o = Free();
+  o.mode = IdentifyMode::kGreyBox;
+  o.vehicle = AsVehicle(car);
+  o.estimate_brake_lag = true;
+  o.intersample[0] = Intersample::kCubic;
+  SetSolverLog(true);
+  ::testing::internal::CaptureStderr();
+  const Identification m = RunIdentification(logs, {}, o);
+  const std::string err = ::testing::internal::GetCapturedStderr();
+  SetSolverLog(false);
+  EXPECT_EQ(m.summary.termination, IdentifySummary::Termination::kConverged);
+  EXPECT_EQ(err.find("Error in evaluating"), std::string::npos) << err.substr(0, 2000);
+}
+
 }  // namespace
 }  // namespace bstune

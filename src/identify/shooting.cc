@@ -166,6 +166,7 @@ ceres::Solver::Options SolverOptions(const IdentifyOptions& opt) {
 
 namespace {
 constexpr double kAicTie = 2.0;
+constexpr int kChoiceIterations = 10;
 }  // namespace
 
 int WeightingPass(Shooting* s, const ceres::Solver::Options& so,
@@ -241,6 +242,12 @@ int WeightingPass(Shooting* s, const ceres::Solver::Options& so,
     double best_aic = std::numeric_limits<double>::infinity();
     Solution best_solution = start;
     ModelInputs inputs = model->inputs;
+    ceres::Solver::Options choice = first;
+    choice.function_tolerance = 1e-6;  // the AIC to 0.1 over 10⁵ residuals: ample for a 2 margin
+    choice.parameter_tolerance = 1e-6;
+    // Each candidate from the same start for the same budget (a fair comparison; the winner's
+    // final pass converges): warm-started, the shipped logs' candidates converge in 2 or 3.
+    choice.max_num_iterations = std::min(so.max_num_iterations, kChoiceIterations);
     auto fit = [&](const std::array<Intersample, kNumLogInputs>& candidate) {
       s->Restore(best_solution);
       inputs.intersample = candidate;
@@ -250,7 +257,7 @@ int WeightingPass(Shooting* s, const ceres::Solver::Options& so,
       order.clear();
       const int n = s->Build(&problem, use, stride == 1, nullptr, &order);
       ceres::Solver::Summary trial;
-      ceres::Solve(first, &problem, &trial);
+      ceres::Solve(choice, &problem, &trial);
       first_iterations += static_cast<int>(trial.iterations.size());
       const double aic = n * std::log(2.0 * trial.final_cost / n) + 2.0 * parameters;
       model->intersample_candidates.push_back({candidate, aic});
