@@ -72,6 +72,17 @@ TEST(ConfigErrors, NameTheFileAndTheField) {
       {"period", [](json& j) { j["timing"]["controller_period_s"] = -1e-3; },
        "timing.controller_period_s"},
       {"substeps", [](json& j) { j["timing"]["plant_substeps"] = 0; }, "timing.plant_substeps"},
+      {"substeps word", [](json& j) { j["timing"]["plant_substeps"] = "fast"; },
+       "bad.json: timing.plant_substeps: expected a number of sub-steps or \"auto\""},
+      {"substeps tolerance without auto",
+       [](json& j) { j["timing"]["plant_substeps_tolerance"] = 1e-4; },
+       "bad.json: timing.plant_substeps_tolerance: only with \"plant_substeps\": \"auto\""},
+      {"substeps tolerance",
+       [](json& j) {
+         j["timing"]["plant_substeps"] = "auto";
+         j["timing"]["plant_substeps_tolerance"] = 2.0;
+       },
+       "timing.plant_substeps_tolerance: must be in (0, 1)"},
       {"initial state",
        [](json& j) {
          j["initial_state"] = {0, 0};

@@ -5,6 +5,11 @@
 
 #include <cmath>
 #include <cstring>
+#include <fstream>
+#include <sstream>
+
+#include "bstune/io/trace_io.h"
+#include "bstune/sim/substeps.h"
 
 #include "test_support.h"
 
@@ -25,6 +30,27 @@ TEST(Trace, HasTheDesignColumnsInOrder) {
   const Simulator noisy(Shipped("paper_example_noise.json"));
   const auto nc = noisy.TraceColumns();
   EXPECT_NE(std::find(nc.begin(), nc.end(), "x4_meas"), nc.end());
+}
+
+// trace.csv is formatted in blocks on several threads: the same bytes as one thread (the paper
+// example's 20 001 rows are ten blocks, more than a batch), each value read back exactly.
+TEST(Trace, TheCsvWrittenInBlocksIsTheCsvOfOneThread) {
+  const SimRun run = Simulate(Shipped("paper_example_noise.json"));
+  const std::filesystem::path dir = TempDir("trace_blocks");
+  WriteTraceCsv(dir / "trace.csv", run.trace());
+  std::ifstream in(dir / "trace.csv", std::ios::binary);
+  const std::string written((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  const std::string serial = TraceToCsv(run.trace());
+  ASSERT_EQ(written.size(), serial.size());
+  EXPECT_TRUE(written == serial);
+  ASSERT_GT(run.trace().rows(), 20000);
+  // The last row's values round-trip.
+  const size_t last = serial.rfind('\n', serial.size() - 2) + 1;
+  std::stringstream row(serial.substr(last));
+  std::string cell;
+  for (int c = 0; std::getline(row, cell, ','); ++c) {
+    EXPECT_EQ(std::stod(cell), run.trace()(run.trace().rows() - 1, c)) << c;
+  }
 }
 
 TEST(Trace, OneRowPerControllerSampleAndTrueErrors) {
@@ -182,6 +208,50 @@ TEST(Simulator, ContinuousAndSampledAgreeAtOneKilohertz) {
               0.02 * continuous.result.metrics.e1_rms);
   EXPECT_NEAR(sampled.result.metrics.d1_error_rms, continuous.result.metrics.d1_error_rms,
               0.01 * continuous.result.metrics.d1_error_rms);
+}
+
+}  // namespace
+}  // namespace bstune
+
+namespace bstune {
+namespace {
+
+using namespace bstune::testing;
+
+// timing.plant_substeps "auto": the fewest sub-steps whose metrics agree with twice as many. On
+// the paper example 1 and 2 sub-steps agree to 8e-10, so 1 is chosen at 1e-6; at a tolerance
+// below what RK4 reaches the search goes further, each step at least as close as the last, and
+// the chosen count's metrics do agree with twice as many.
+TEST(Substeps, AutoChoosesTheFewestThatAgreeWithTwiceAsMany) {
+  Scenario sc = Shipped("paper_example.json");
+  sc.timing.auto_substeps = true;
+  EXPECT_THROW(Simulator{sc}, ConfigError);  // a run needs the choice made
+  const SubstepsChoice loose = ChooseSubsteps(sc, "paper");
+  EXPECT_TRUE(loose.held);
+  EXPECT_EQ(loose.substeps, 1);
+  EXPECT_LT(loose.difference, 1e-6);
+  EXPECT_GT(loose.difference, 0.0);
+  sc.timing.substeps_tolerance = 1e-11;
+  const SubstepsChoice tight = ChooseSubsteps(sc, "paper");
+  EXPECT_GT(tight.substeps, 1);
+  EXPECT_EQ(tight.held, tight.difference <= 1e-11);
+  // The chosen count checked by hand: its metrics and twice as many's.
+  auto metrics = [&](int substeps) {
+    const Simulator sim(WithSubsteps(sc, substeps));
+    Simulator::Workspace ws = sim.MakeWorkspace(false);
+    return sim.Evaluate(&ws, false).metrics;
+  };
+  std::string which;
+  EXPECT_DOUBLE_EQ(MetricsDifference(metrics(tight.substeps), metrics(2 * tight.substeps), &which),
+                   tight.difference);
+  EXPECT_GT(MetricsDifference(metrics(tight.substeps / 2), metrics(tight.substeps), &which), 1e-11);
+  // A work bound below the search's first comparison stops it, and says so.
+  const SubstepsChoice bounded = ChooseSubsteps(sc, "paper", 1e4);
+  EXPECT_FALSE(bounded.held);
+  EXPECT_TRUE(bounded.stopped_by_limit);
+  EXPECT_EQ(SubstepsWarning(bounded),
+            "plant_substeps auto: the search's runs would pass the work bound; the run uses 1 "
+            "sub-step(s), unchecked");
 }
 
 }  // namespace

@@ -498,6 +498,24 @@ TEST(Job, ModelUncertaintyMovesThePlantByKSigmaAlongThePrincipalAxes) {
                         {{"file", Source("data/c_class_sedan_model.json")}, {"k_sigma", 2}}}}}}}}};
   const TuneJob job = Job(j);
   ASSERT_EQ(job.set.cases.size(), 7u);
+  // The scenario's plant_substeps "auto", chosen over the cases at the start gains: 1, as the
+  // scenario had before it said auto, and every case runs exactly as with 1 given.
+  ASSERT_TRUE(job.set.substeps.has_value());
+  EXPECT_EQ(job.set.substeps->substeps, 1);
+  EXPECT_TRUE(job.set.substeps->held);
+  EXPECT_LT(job.set.substeps->difference, 1e-6);
+  json given = j;
+  given["patch"] = {{"timing", {{"plant_substeps", 1}}}};
+  const TuneJob one = Job(given);
+  EXPECT_FALSE(one.set.substeps.has_value());
+  for (size_t c = 0; c < job.set.cases.size(); ++c) {
+    const Simulator& a = *job.set.cases[c].simulator;
+    const Simulator& b = *one.set.cases[c].simulator;
+    EXPECT_EQ(a.scenario().timing.plant_substeps, 1);
+    EXPECT_FALSE(a.scenario().timing.auto_substeps);
+    Simulator::Workspace wa = a.MakeWorkspace(false), wb = b.MakeWorkspace(false);
+    EXPECT_EQ(a.Evaluate(&wa, false).metrics.e1_rms, b.Evaluate(&wb, false).metrics.e1_rms);
+  }
   Eigen::Matrix3d cov;
   for (int a = 0; a < 3; ++a) {
     for (int b = 0; b < 3; ++b) cov(a, b) = f.physical_covariance[a][b];

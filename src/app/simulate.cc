@@ -1,11 +1,14 @@
 #include "bstune/app/simulate.h"
 
 #include <chrono>
+#include <cmath>
+#include <optional>
 
 #include "bstune/io/atomic_file.h"
 #include "bstune/io/plot.h"
 #include "bstune/io/scenario_io.h"
 #include "bstune/io/trace_io.h"
+#include "bstune/sim/substeps.h"
 #include "bstune/vehicle/truth_plant.h"
 
 namespace bstune {
@@ -16,7 +19,12 @@ SimulateSummary RunSimulate(const SimulateOptions& o) {
   if (o.seed != 0) scenario.sensors.seed = o.seed;
   if (o.mode) scenario.timing.mode = *o.mode;
   std::unique_ptr<Simulator> sim;
+  std::optional<SubstepsChoice> substeps;
   try {
+    if (scenario.timing.auto_substeps) {
+      substeps = ChooseSubsteps(scenario, scenario.name, o.no_limit ? HUGE_VAL : kMaxPlantSteps);
+      scenario = WithSubsteps(std::move(scenario), substeps->substeps);
+    }
     sim = std::make_unique<Simulator>(scenario);
     if (!o.no_limit) CheckPlantSteps(sim->plant_steps(), "timing");
   } catch (const ConfigError& e) {
@@ -32,6 +40,8 @@ SimulateSummary RunSimulate(const SimulateOptions& o) {
     CheckOutputFile(out / f);
   }
   SimulateSummary s;
+  s.substeps = substeps;
+  if (substeps && !substeps->held) s.warnings.push_back(SubstepsWarning(*substeps));
   s.scenario = scenario.name;
   s.mode = scenario.timing.mode;
   s.z2_after_s = scenario.metrics.z2_after_s;
@@ -47,7 +57,8 @@ SimulateSummary RunSimulate(const SimulateOptions& o) {
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
 
   WriteTraceCsv(out / "trace.csv", ws.trace);
-  WriteFileAtomic(out / "summary.json", SummaryJson(*sim, s.result, scenario.sensors.seed));
+  WriteFileAtomic(out / "summary.json", SummaryJson(*sim, s.result, scenario.sensors.seed,
+                                                    substeps ? &*substeps : nullptr));
   s.files = {(out / "trace.csv").string(), (out / "summary.json").string()};
   // On the vehicle, the same run without DBC (the paper's case 2) for Fig. 8.
   const bool vehicle = dynamic_cast<const VehicleTruthPlant*>(scenario.plant.get()) != nullptr;

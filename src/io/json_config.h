@@ -12,6 +12,7 @@
 #include <vector>
 
 #include "bstune/common.h"
+#include "bstune/sim/substeps.h"
 
 namespace bstune::io {
 
@@ -19,6 +20,11 @@ using Json = nlohmann::json;
 
 /// A number for output, or null when it is not finite (JSON has no NaN or infinity).
 inline Json JsonNumber(double v) { return std::isfinite(v) ? Json(v) : Json(); }
+
+/// timing.plant_substeps "auto"'s choice as the outputs record it (summary.json, GAINS.json,
+/// the bench's report): substeps, tolerance, held, max_relative_difference, metric, where,
+/// candidates, plant_steps, stopped_by_limit.
+Json SubstepsChoiceJson(const SubstepsChoice& choice);
 
 /// A path in a config, relative to the directory of the config file `origin` (absolute paths are
 /// kept).

@@ -279,10 +279,24 @@ Scenario ParseScenario(const std::string& text, const std::string& origin) {
 
   if (root.Has("timing")) {
     const Node t = root.Object("timing");
-    t.RejectUnknownKeys({"duration_s", "controller_period_s", "plant_substeps", "mode"});
+    t.RejectUnknownKeys({"duration_s", "controller_period_s", "plant_substeps",
+                         "plant_substeps_tolerance", "mode"});
     sc.timing.duration_s = t.Number("duration_s", sc.timing.duration_s);
     sc.timing.controller_period_s = t.Number("controller_period_s", sc.timing.controller_period_s);
-    sc.timing.plant_substeps = t.Integer("plant_substeps", sc.timing.plant_substeps);
+    if (t.Has("plant_substeps") && t.json().at("plant_substeps").is_string()) {
+      if (t.String("plant_substeps") != "auto") {
+        t.Fail("plant_substeps", "expected a number of sub-steps or \"auto\"");
+      }
+      sc.timing.auto_substeps = true;
+      sc.timing.plant_substeps = 1;
+    } else {
+      sc.timing.plant_substeps = t.Integer("plant_substeps", sc.timing.plant_substeps);
+    }
+    sc.timing.substeps_tolerance =
+        t.Number("plant_substeps_tolerance", sc.timing.substeps_tolerance);
+    if (t.Has("plant_substeps_tolerance") && !sc.timing.auto_substeps) {
+      t.Fail("plant_substeps_tolerance", "only with \"plant_substeps\": \"auto\"");
+    }
     const std::string mode = t.String("mode", "sampled");
     if (mode == "sampled") {
       sc.timing.mode = SimulationMode::kSampled;

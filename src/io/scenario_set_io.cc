@@ -240,6 +240,8 @@ ScenarioSet BuildScenarioSet(const std::string& scenario_text, const std::string
                       "more than " + std::to_string(kMaxScenarioCases) + " cases");
   }
   ScenarioSet set;
+  std::vector<Scenario> pending;     // plant_substeps "auto": the cases' scenarios until chosen
+  std::vector<size_t> pending_case;  // and which case each is
   if (!spec.seed_per_case) set.seeds = spec.seeds;
   const uint64_t first_seed = spec.seeds.empty() ? 1 : spec.seeds.front();
   const Json base = Json::parse(scenario_text);
@@ -263,7 +265,12 @@ ScenarioSet BuildScenarioSet(const std::string& scenario_text, const std::string
     try {
       Scenario sc = ParseScenario(scenario.dump(), scenario_path);
       if (gains) sc.controller.gains = *gains;
-      c.simulator = std::make_shared<const Simulator>(std::move(sc));
+      if (sc.timing.auto_substeps) {
+        pending.push_back(std::move(sc));  // its simulator once the sub-steps are chosen
+        pending_case.push_back(set.cases.size());
+      } else {
+        c.simulator = std::make_shared<const Simulator>(std::move(sc));
+      }
     } catch (const ConfigError& e) {
       throw ConfigError(job_path, "", "scenario case \"" + c.label + "\": " + e.what());
     }
@@ -275,6 +282,30 @@ ScenarioSet BuildScenarioSet(const std::string& scenario_text, const std::string
       index[a] = 0;
     }
     if (a == spec.axes.size()) break;
+  }
+  // plant_substeps "auto": one count for every case that asks for it, the most any of them
+  // needs at these gains.
+  if (!pending.empty()) {
+    std::vector<const Scenario*> scenarios;
+    std::vector<std::string> labels;
+    for (size_t i = 0; i < pending.size(); ++i) {
+      scenarios.push_back(&pending[i]);
+      labels.push_back(set.cases[pending_case[i]].label);
+    }
+    try {
+      set.substeps = ChooseSubsteps(scenarios, labels);
+    } catch (const ConfigError& e) {
+      throw ConfigError(job_path, "", std::string("plant_substeps auto: ") + e.what());
+    }
+    for (size_t i = 0; i < pending.size(); ++i) {
+      ScenarioCase& c = set.cases[pending_case[i]];
+      try {
+        c.simulator = std::make_shared<const Simulator>(
+            WithSubsteps(std::move(pending[i]), set.substeps->substeps));
+      } catch (const ConfigError& e) {
+        throw ConfigError(job_path, "", "scenario case \"" + c.label + "\": " + e.what());
+      }
+    }
   }
   return set;
 }

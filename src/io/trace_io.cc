@@ -1,14 +1,17 @@
 #include <nlohmann/json.hpp>
 
+#include <algorithm>
 #include <charconv>
 #include <cmath>
 #include <cstdio>
+#include <exception>
 #include <vector>
 
 #include "bstune/format.h"
 #include "bstune/io/atomic_file.h"
 #include "bstune/io/scenario_io.h"
 #include "bstune/io/trace_io.h"
+#include "bstune/sim/parallel.h"
 #include "bstune/vehicle/truth_plant.h"
 #include "json_config.h"
 
@@ -16,48 +19,78 @@ namespace bstune {
 
 namespace {
 
-// Formats the trace's header and rows into `out`, handing it to `flush` whenever it holds more
-// than `block` bytes (and at the end).
-template <class Flush>
-void FormatTrace(const Trace& trace, size_t block, std::string* out, Flush&& flush) {
+void FormatHeader(const Trace& trace, std::string* out) {
   for (int c = 0; c < trace.cols(); ++c) {
     if (c) *out += ',';
     *out += trace.columns()[static_cast<size_t>(c)];
   }
   *out += '\n';
+}
+
+// Appends rows [begin, end) to `out`: shortest round-trip digits (std::to_chars).
+void FormatRows(const Trace& trace, int begin, int end, std::string* out) {
   // A row: at most 24 characters a number (shortest round trip of a double) and its comma.
   const size_t row_bytes = static_cast<size_t>(trace.cols()) * 25 + 1;
-  std::vector<char> row(row_bytes);
-  for (int k = 0; k < trace.rows(); ++k) {
-    char* p = row.data();
-    char* const end = row.data() + row.size();
+  size_t used = out->size();
+  out->resize(used + row_bytes * static_cast<size_t>(std::max(0, end - begin)));
+  for (int k = begin; k < end; ++k) {
+    char* p = out->data() + used;
+    char* const limit = p + row_bytes;
     for (int c = 0; c < trace.cols(); ++c) {
       if (c) *p++ = ',';
-      p = std::to_chars(p, end, trace(k, c)).ptr;
+      p = std::to_chars(p, limit, trace(k, c)).ptr;
     }
     *p++ = '\n';
-    out->append(row.data(), p);
-    if (out->size() >= block) {
-      flush(*out);
-      out->clear();
-    }
+    used = static_cast<size_t>(p - out->data());
   }
-  if (!out->empty()) flush(*out);
+  out->resize(used);
 }
+
+// Rows per formatted block: about 1.5 MB of a 30-column trace.
+constexpr int kTraceBlockRows = 2048;
+// The most threads the trace writer takes (formatting is what it spends its time on).
+constexpr int kTraceWriterThreads = 4;
 
 }  // namespace
 
 std::string TraceToCsv(const Trace& trace) {
-  std::string out, all;
-  FormatTrace(trace, size_t{1} << 20, &out, [&](const std::string& b) { all += b; });
+  std::string all;
+  FormatHeader(trace, &all);
+  FormatRows(trace, 0, trace.rows(), &all);
   return all;
 }
 
 void WriteTraceCsv(const std::filesystem::path& path, const Trace& trace) {
   AtomicFileWriter writer(path);
-  std::string out;
-  out.reserve((size_t{1} << 20) + static_cast<size_t>(trace.cols()) * 25 + 1);
-  FormatTrace(trace, size_t{1} << 20, &out, [&](const std::string& b) { writer.Append(b); });
+  std::string header;
+  FormatHeader(trace, &header);
+  writer.Append(header);
+  // Blocks of rows formatted on several threads, a batch at a time, and written in order: the
+  // same bytes as one thread, at most 2 × threads blocks in memory.
+  const int blocks = (trace.rows() + kTraceBlockRows - 1) / kTraceBlockRows;
+  const int threads =
+      std::clamp(std::min(ResolveThreads(0), kTraceWriterThreads), 1, std::max(1, blocks));
+  ParallelFor pool(threads);
+  std::vector<std::string> batch(static_cast<size_t>(2 * threads));
+  for (int first = 0; first < blocks; first += static_cast<int>(batch.size())) {
+    const int n = std::min(static_cast<int>(batch.size()), blocks - first);
+    std::vector<std::exception_ptr> failed(static_cast<size_t>(n));
+    pool.Run(n, [&](int task, int /*worker*/) {
+      try {
+        std::string& out = batch[static_cast<size_t>(task)];
+        out.clear();
+        const int begin = (first + task) * kTraceBlockRows;
+        FormatRows(trace, begin, std::min(trace.rows(), begin + kTraceBlockRows), &out);
+      } catch (...) {  // (out of memory) rethrown below: the temporary is removed
+        failed[static_cast<size_t>(task)] = std::current_exception();
+      }
+    });
+    for (int task = 0; task < n; ++task) {
+      if (failed[static_cast<size_t>(task)])
+        std::rethrow_exception(failed[static_cast<size_t>(task)]);
+      writer.Append(batch[static_cast<size_t>(task)]);
+    }
+  }
   writer.Commit();
 }
 
@@ -128,7 +161,20 @@ namespace {
 const auto Num = io::JsonNumber;
 }  // namespace
 
-std::string SummaryJson(const Simulator& sim, const RunResult& result, uint64_t seed) {
+io::Json io::SubstepsChoiceJson(const SubstepsChoice& c) {
+  return {{"substeps", c.substeps},
+          {"tolerance", c.tolerance},
+          {"held", c.held},
+          {"max_relative_difference", io::JsonNumber(c.difference)},
+          {"metric", c.metric},
+          {"where", c.where},
+          {"candidates", c.candidates},
+          {"plant_steps", c.plant_steps},
+          {"stopped_by_limit", c.stopped_by_limit}};
+}
+
+std::string SummaryJson(const Simulator& sim, const RunResult& result, uint64_t seed,
+                        const SubstepsChoice* substeps) {
   const Scenario& sc = sim.scenario();
   using nlohmann::json;
   json j;
@@ -143,6 +189,7 @@ std::string SummaryJson(const Simulator& sim, const RunResult& result, uint64_t 
   j["mode"] = sc.timing.mode == SimulationMode::kSampled ? "sampled" : "continuous";
   j["controller_period_s"] = sc.timing.controller_period_s;
   j["plant_substeps"] = sc.timing.plant_substeps;
+  if (substeps) j["plant_substeps_auto"] = io::SubstepsChoiceJson(*substeps);
   j["plant"] = sc.plant->Describe();
   j["model"] = sc.model->Describe();
   j["gains"] = json::parse(GainsToJson(sc.controller.gains));

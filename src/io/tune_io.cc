@@ -399,6 +399,9 @@ std::string TuneResultJson(const TuneReport& rep) {
   j["reproducible"] = s.reproducible();
   j["evaluations"] = s.evaluations;
   j["time_s"] = s.time_in_seconds;
+  if (const auto& sub = rep.evaluator->set().substeps) {
+    j["plant_substeps_auto"] = io::SubstepsChoiceJson(*sub);
+  }
   Json free = Json::array();
   for (const TuneVariable& v : job.variables) {
     if (v.fixed) continue;

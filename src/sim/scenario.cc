@@ -73,6 +73,9 @@ void Scenario::Validate() const {
   if (tm.plant_substeps < 1 || tm.plant_substeps > 10000) {
     throw ConfigError("", "timing.plant_substeps", "must be in [1, 10000]");
   }
+  if (tm.auto_substeps && !(tm.substeps_tolerance > 0.0 && tm.substeps_tolerance < 1.0)) {
+    throw ConfigError("", "timing.plant_substeps_tolerance", "must be in (0, 1)");
+  }
   if (!sensors.noise_std.empty() && static_cast<int>(sensors.noise_std.size()) != n) {
     throw ConfigError("", "sensors.noise_std",
                       "needs n = " + std::to_string(n) + " entries (got " +

@@ -68,6 +68,11 @@ void CheckPlantSteps(double plant_steps, const std::string& what) {
 
 Simulator::Simulator(Scenario scenario) : scenario_(std::move(scenario)) {
   scenario_.Validate();
+  if (scenario_.timing.auto_substeps) {
+    throw ConfigError("", "timing.plant_substeps",
+                      "\"auto\" is chosen before the runs (ChooseSubsteps; simulate, tune and "
+                      "bench do it)");
+  }
   n_ = scenario_.model->n();
   r_ = scenario_.model->r();
   num_states_ = scenario_.plant->num_states();

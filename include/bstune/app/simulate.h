@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "bstune/sim/simulator.h"
+#include "bstune/sim/substeps.h"
 
 namespace bstune {
 
@@ -28,6 +29,8 @@ struct SimulateSummary {
   SimulationMode mode = SimulationMode::kSampled;
   double z2_after_s = 0.0;  ///< the window of the max |z₂| metric
   RunResult result;
+  /// With timing.plant_substeps "auto": the sub-steps chosen, and how well they agree.
+  std::optional<SubstepsChoice> substeps;
   double run_time_in_seconds = 0.0;  ///< the run itself (with its clean twin for noise)
   std::vector<std::string> files;    ///< written: trace.csv, summary.json first
   std::vector<std::string> warnings;

@@ -8,6 +8,7 @@
 
 #include "bstune/io/scenario_io.h"
 #include "bstune/sim/simulator.h"
+#include "bstune/sim/substeps.h"
 #include "bstune/sim/trace.h"
 #include "bstune/version.h"
 
@@ -26,6 +27,7 @@ void WriteTraceCsv(const std::filesystem::path& path, const Trace& trace);
 std::string ManeuverLogCsv(const Maneuver& maneuver, const Trace& trace);
 
 /// summary.json: status, timing, gains, Assumption 2 and the metrics (NaN written as null).
-std::string SummaryJson(const Simulator& simulator, const RunResult& result, uint64_t seed);
+std::string SummaryJson(const Simulator& simulator, const RunResult& result, uint64_t seed,
+                        const SubstepsChoice* substeps = nullptr);
 
 }  // namespace bstune

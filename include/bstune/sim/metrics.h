@@ -34,7 +34,7 @@ struct MetricsSample {
   double z2 = 0.0;
   double d1 = 0.0, d1_hat = 0.0;
   double d2 = 0.0, d2_hat = 0.0;
-  double x3 = std::numeric_limits<double>::quiet_NaN();     ///< third model state (e₃), if n ≥ 3
+  double x3 = std::numeric_limits<double>::quiet_NaN();  ///< third model state (e₃), if n ≥ 3
   double speed = std::numeric_limits<double>::quiet_NaN();  ///< plant forward speed, if any
 };
 
@@ -48,11 +48,11 @@ struct Metrics {
   double u_max_abs = kNaN;
   double u_total_variation = kNaN;     ///< Σ |u_k − u_{k−1}| over the window
   double u_saturated_fraction = kNaN;  ///< share of window samples with u at a limit
-  double x3_max_abs = kNaN;            ///< max |x₃| over the window (the vehicle's yaw error e₃)
+  double x3_max_abs = kNaN;  ///< max |x₃| over the window (the vehicle's yaw error e₃)
   double time_beyond_offset_s = kNaN;  ///< time with |e₁| > offset_limit in the window [s]
-  double speed_lost = kNaN;  ///< forward speed at the window's start minus at its end [m/s]
-  double z2_max_abs_after = kNaN;      ///< max |z₂| for t ≥ z2_after_s
-  double d1_error_max_abs = kNaN;      ///< max |d₁ − d̂₁| over the window
+  double speed_lost = kNaN;        ///< forward speed at the window's start minus at its end [m/s]
+  double z2_max_abs_after = kNaN;  ///< max |z₂| for t ≥ z2_after_s
+  double d1_error_max_abs = kNaN;  ///< max |d₁ − d̂₁| over the window
   double d1_error_rms = kNaN;
   double d2_error_max_abs = kNaN;
   double d2_error_rms = kNaN;

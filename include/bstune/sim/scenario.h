@@ -30,6 +30,11 @@ struct TimingConfig {
   double controller_period_s = 1e-3;
   int plant_substeps = 10;  ///< RK4 steps per controller period (h = T / substeps)
   SimulationMode mode = SimulationMode::kSampled;
+  /// `plant_substeps: "auto"`: the sub-steps are to be chosen by ChooseSubsteps (substeps.h)
+  /// before the runs that count — the fewest whose metrics agree with twice as many to
+  /// `substeps_tolerance` (relative). Until then plant_substeps holds the first candidate, 1.
+  bool auto_substeps = false;
+  double substeps_tolerance = 1e-6;
 };
 
 struct SensorConfig {

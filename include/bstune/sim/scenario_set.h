@@ -5,10 +5,12 @@
 
 #include <cstdint>
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
 #include "bstune/sim/simulator.h"
+#include "bstune/sim/substeps.h"
 
 namespace bstune {
 
@@ -25,6 +27,9 @@ struct ScenarioSet {
   /// Noise seeds; each noisy case runs once per seed (its clean run for the noise amplification
   /// is shared by the seeds). Empty = the scenario's own seed.
   std::vector<uint64_t> seeds;
+  /// With timing.plant_substeps "auto": the sub-steps every case runs with, chosen over the
+  /// cases at the set's gains (ChooseSubsteps), and how well they agree.
+  std::optional<SubstepsChoice> substeps;
   /// Runs of one pass over the set: a noisy case once per seed (at least once), a noise-free one
   /// once.
   int runs() const;

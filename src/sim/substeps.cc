@@ -1,0 +1,149 @@
+#include "bstune/sim/substeps.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+
+namespace bstune {
+
+double MetricsDifference(const Metrics& a, const Metrics& b, std::string* which) {
+  struct Field {
+    const char* name;
+    double Metrics::*member;
+  };
+  static constexpr Field kFields[] = {
+      {"e1_max_abs", &Metrics::e1_max_abs},
+      {"e1_rms", &Metrics::e1_rms},
+      {"u_integral_sq", &Metrics::u_integral_sq},
+      {"u_rms", &Metrics::u_rms},
+      {"u_max_abs", &Metrics::u_max_abs},
+      {"u_total_variation", &Metrics::u_total_variation},
+      {"x3_max_abs", &Metrics::x3_max_abs},
+      {"z2_max_abs_after", &Metrics::z2_max_abs_after},
+      {"d1_error_max_abs", &Metrics::d1_error_max_abs},
+      {"d1_error_rms", &Metrics::d1_error_rms},
+      {"d2_error_max_abs", &Metrics::d2_error_max_abs},
+      {"d2_error_rms", &Metrics::d2_error_rms},
+      {"speed_lost", &Metrics::speed_lost},
+      {"noise_amplification", &Metrics::noise_amplification},
+  };
+  double worst = 0.0;
+  for (const Field& f : kFields) {
+    const double x = a.*f.member, y = b.*f.member;
+    if (!std::isfinite(x) || !std::isfinite(y)) continue;
+    const double scale = std::max(std::abs(x), std::abs(y));
+    const double d = scale > 0.0 ? std::abs(x - y) / scale : 0.0;
+    if (d > worst || (which && which->empty())) {
+      worst = std::max(worst, d);
+      if (which) *which = f.name;
+    }
+  }
+  return worst;
+}
+
+std::string SubstepsWarning(const SubstepsChoice& c) {
+  char text[320];
+  if (c.candidates == 0) {
+    std::snprintf(text, sizeof text,
+                  "plant_substeps auto: the search's runs would pass the work bound; the run "
+                  "uses %d sub-step(s), unchecked",
+                  c.substeps);
+    return text;
+  }
+  std::snprintf(text, sizeof text,
+                "plant_substeps auto: %d sub-steps and twice as many still differ by %.3g "
+                "(relative, %s%s%s) against the tolerance %.3g%s; the run uses %d",
+                c.substeps / 2 > 0 ? c.substeps / 2 : 1, c.difference, c.metric.c_str(),
+                c.where.empty() ? "" : " in ", c.where.c_str(), c.tolerance,
+                c.stopped_by_limit ? " (the search stopped at the work bound)" : "", c.substeps);
+  return text;
+}
+
+Scenario WithSubsteps(Scenario scenario, int substeps) {
+  scenario.timing.plant_substeps = substeps;
+  scenario.timing.auto_substeps = false;
+  return scenario;
+}
+
+namespace {
+
+Metrics EvaluateAt(const Scenario& scenario, int substeps) {
+  const Simulator sim(WithSubsteps(scenario, substeps));
+  Simulator::Workspace ws = sim.MakeWorkspace(false);
+  const RunResult r = sim.Evaluate(&ws, false);
+  if (r.status != RunStatus::kCompleted) {
+    Metrics diverged;  // every field NaN: compared as not agreeing
+    diverged.samples = -1;
+    return diverged;
+  }
+  return r.metrics;
+}
+
+}  // namespace
+
+SubstepsChoice ChooseSubsteps(const std::vector<const Scenario*>& scenarios,
+                              const std::vector<std::string>& labels, double max_plant_steps) {
+  SubstepsChoice choice;
+  if (scenarios.empty()) return choice;
+  choice.tolerance = scenarios.front()->timing.substeps_tolerance;
+  // One pass at one sub-step: each scenario's samples, twice with a clean run.
+  double samples = 0.0;
+  for (const Scenario* sc : scenarios) {
+    const double n = std::llround(sc->timing.duration_s / sc->timing.controller_period_s) + 1.0;
+    samples += n * (sc->HasNoise() ? 2.0 : 1.0);
+  }
+  // Per scenario: the fewest sub-steps that agree with twice as many.
+  std::vector<Metrics> at(scenarios.size()), twice(scenarios.size());
+  int s = 1;
+  choice.plant_steps = 3.0 * samples;  // the first comparison: 1 and 2 sub-steps
+  if (choice.plant_steps > max_plant_steps) {
+    choice.substeps = 1;
+    choice.stopped_by_limit = true;
+    choice.plant_steps = 0.0;
+    return choice;
+  }
+  for (size_t i = 0; i < scenarios.size(); ++i) at[i] = EvaluateAt(*scenarios[i], s);
+  for (;; s *= 2) {
+    ++choice.candidates;
+    double worst = 0.0;
+    std::string metric, where;
+    bool agree = true;
+    for (size_t i = 0; i < scenarios.size(); ++i) {
+      twice[i] = EvaluateAt(*scenarios[i], 2 * s);
+      std::string which;
+      const bool both_ran = at[i].samples >= 0 && twice[i].samples >= 0;
+      const double d = both_ran ? MetricsDifference(at[i], twice[i], &which) : 1.0;
+      if (!both_ran) which = "the run diverged";
+      if (d > worst || where.empty()) {
+        worst = std::max(worst, d);
+        metric = which;
+        where = i < labels.size() ? labels[i] : "";
+      }
+      agree = agree && d <= choice.tolerance;
+    }
+    choice.substeps = s;
+    choice.difference = worst;
+    choice.metric = metric;
+    choice.where = where;
+    if (agree) {
+      choice.held = true;
+      return choice;
+    }
+    const bool limit = choice.plant_steps + 4.0 * s * samples > max_plant_steps;
+    if (2 * s >= kMaxAutoSubsteps || limit) {
+      choice.substeps = 2 * s;  // the finest tried; `held` says the tolerance was not met
+      choice.stopped_by_limit = limit && 2 * s < kMaxAutoSubsteps;
+      return choice;
+    }
+    choice.plant_steps += 4.0 * s * samples;
+    at.swap(twice);
+  }
+}
+
+SubstepsChoice ChooseSubsteps(const Scenario& scenario, const std::string& label,
+                              double max_plant_steps) {
+  return ChooseSubsteps(std::vector<const Scenario*>{&scenario}, std::vector<std::string>{label},
+                        max_plant_steps);
+}
+
+}  // namespace bstune
