@@ -3,7 +3,11 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <fstream>
+#include <iterator>
 
+#include "bstune/io/scenario_io.h"
+#include "bstune/io/trace_io.h"
 #include "bstune/io/vehicle_io.h"
 #include "bstune/vehicle/truth_plant.h"
 #include "bstune/vehicle/tyre.h"
@@ -173,6 +177,30 @@ void SettleWheels(const VehicleTruthPlant& p, double* x) {
 
 // The truth plant linearised about straight driving (numerical Jacobian, wheel spin quasi-steady)
 // matches eq. (83): within 1 % for a22, a23, a44, b_d2, b_d4, b_F4 and 5 % for a24, a42, a43.
+// The truth vehicle's shortcuts give the same bits: the magic formula without its inner atan
+// where E = 0, tanh as ±1 from |x| = 22; and the shipped identification log regenerates byte for
+// byte (the truth vehicle's arithmetic is pinned: a change at the rounding level shows here, and
+// the shipped logs, model and documented figures are regenerated with it).
+TEST(TruthPlant, ShortcutsGiveTheSameBits) {
+  for (double sigma = -2.0; sigma <= 2.0; sigma += 0.0137) {
+    const double bs = 16.0 * sigma;
+    const double full = std::sin(1.65 * std::atan(bs - 0.0 * (bs - std::atan(bs))));
+    EXPECT_EQ(MagicFormulaTyre::Curve(16.0, 1.65, 0.0, sigma), full) << sigma;
+  }
+  for (double x = 22.0; x < 1e6; x *= 1.37) {
+    EXPECT_EQ(std::tanh(x), 1.0) << x;
+    EXPECT_EQ(std::tanh(-x), -1.0) << x;
+  }
+  Maneuver m = LoadManeuver(Source("tuning/maneuvers/ident_80kph.json"));
+  const Simulator sim(m.scenario);
+  Simulator::Workspace ws = sim.MakeWorkspace();
+  ASSERT_EQ(sim.Run(&ws, RunOptions{}).status, RunStatus::kCompleted);
+  const std::string csv = ManeuverLogCsv(m, ws.trace);
+  std::ifstream in(Source("data/ident_80kph.csv"), std::ios::binary);
+  const std::string shipped((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  EXPECT_TRUE(csv == shipped) << "the truth vehicle no longer reproduces data/ident_80kph.csv";
+}
+
 TEST(TruthPlant, LinearisationMatchesTheLateralErrorModel) {
   for (const VehicleParams& v : {Sedan(), Suv()}) {
     const VehicleTruthPlant plant(v, {});

@@ -61,7 +61,9 @@ void VehicleTruthPlant::Rhs(double t, const double* x, double u, const double* w
   // lagged accelerations.
   const double L = v.L();
   const double ax = x[kAx], ay = x[kAy];
-  const double weight = v.m * kGravity * std::cos(bank);
+  // Without a bank, cos 0 = 1 and sin 0 = 0 exactly: the same values without the calls.
+  const bool banked = !road_.bank.empty();
+  const double weight = banked ? v.m * kGravity * std::cos(bank) : v.m * kGravity;
   const double axle_fz[2] = {weight * v.lr / L - v.m * ax * v.h_cg / L,
                              weight * v.lf / L + v.m * ax * v.h_cg / L};
   const double shift[2] = {v.roll_stiffness_front * v.m * ay * v.h_cg / v.tw,
@@ -83,7 +85,7 @@ void VehicleTruthPlant::Rhs(double t, const double* x, double u, const double* w
   brake_cmd[side] = std::min(v.brake_torque_max, v.brake_front_share * side_torque);
   brake_cmd[2 + side] = std::min(v.brake_torque_max, (1.0 - v.brake_front_share) * side_torque);
 
-  double sum_fx = -drag, sum_fy = -v.m * kGravity * std::sin(bank) + crosswind;
+  double sum_fx = -drag, sum_fy = banked ? -v.m * kGravity * std::sin(bank) + crosswind : crosswind;
   double mz = crosswind * road_.crosswind_arm_m;
   const double cd = std::cos(delta), sd = std::sin(delta);
   for (int i = 0; i < 4; ++i) {
@@ -106,7 +108,9 @@ void VehicleTruthPlant::Rhs(double t, const double* x, double u, const double* w
     sum_fy += fyb;
     mz += px[i] * fyb - py[i] * fxb;
     // Wheel spin: drive, brake and rolling-resistance torques against the tyre's force.
-    const double resist = (x[kBrake0 + i] + v.rolling_resistance * fz * R) * std::tanh(omega);
+    // tanh is ±1 exactly from |ω| = 22 on (glibc's own branch): the call only below.
+    const double spin = std::abs(omega) >= 22.0 ? std::copysign(1.0, omega) : std::tanh(omega);
+    const double resist = (x[kBrake0 + i] + v.rolling_resistance * fz * R) * spin;
     x_dot[kOmega0 + i] = (drive[i] - resist - R * fx) / v.wheel_inertia;
     x_dot[kBrake0 + i] = (brake_cmd[i] - x[kBrake0 + i]) / v.brake_lag_s;
     if constexpr (kWithForces) {

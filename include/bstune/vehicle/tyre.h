@@ -18,6 +18,9 @@ struct MagicFormulaTyre {
 
   static double Curve(double B, double C, double E, double sigma) {
     const double bs = B * sigma;
+    // E = 0 (a longitudinal curve without curvature factor): the same value without the inner
+    // atan (bs − 0·(bs − atan bs) is bs exactly).
+    if (E == 0.0) return std::sin(C * std::atan(bs));
     return std::sin(C * std::atan(bs - E * (bs - std::atan(bs))));
   }
 
