@@ -2,6 +2,8 @@
 // threads (the result is identical for any thread count; tests/tune_test.cc checks that).
 //   BM_CostEvaluation/paper_example_tune/threads:N   1 case × 2 seeds (+1 clean run), 20 s each
 //   BM_CostEvaluation/lane_keeping_tune/threads:N    21 cases (3 speeds × 7 models), 6 s each
+//   BM_CostEvaluation/lane_keeping_tune_lqr/threads:1  the same set, the LQR (a Riccati design per
+//                                                      case and evaluation)
 // items_per_second = cost evaluations per second (wall clock).
 #include <benchmark/benchmark.h>
 
@@ -39,6 +41,11 @@ BENCHMARK_CAPTURE(BM_CostEvaluation, paper_example_tune, std::string("paper_exam
 BENCHMARK_CAPTURE(BM_CostEvaluation, lane_keeping_tune, std::string("lane_keeping_tune"))
     ->Arg(1)
     ->Arg(2)
+    ->ArgName("threads")
+    ->UseRealTime()
+    ->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(BM_CostEvaluation, lane_keeping_tune_lqr, std::string("lane_keeping_tune_lqr"))
+    ->Arg(1)
     ->ArgName("threads")
     ->UseRealTime()
     ->Unit(benchmark::kMillisecond);
