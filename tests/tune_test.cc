@@ -130,6 +130,44 @@ TEST(Cost, NoiseAmplificationEqualsTheSimulatorsOwnEvaluation) {
   }
 }
 
+// The cases of a set read their time-only signals from one shared SignalTable: every shipped
+// job's first evaluation (its start gains) is bit for bit the evaluation of the same cases that
+// evaluate their signals as they go.
+TEST(Cost, SignalTablesGiveTheSameEvaluationBitForBit) {
+  for (const char* name : {"paper_example_tune", "lane_keeping_tune", "lane_keeping_tune_lqr",
+                           "lane_keeping_tune_pid", "lane_keeping_tune_smc"}) {
+    SCOPED_TRACE(name);
+    const TuneJob job = LoadTuneJob(Source(std::string("tuning/") + name + ".json"));
+    ScenarioSet plain = job.set;
+    for (const ScenarioCase& c : job.set.cases) ASSERT_NE(c.simulator->signal_table(), nullptr);
+    for (ScenarioCase& c : plain.cases) {
+      c.simulator = std::make_shared<const Simulator>(c.simulator->scenario());  // no table
+    }
+    CostEvaluator with(job.set, job.cost, 2), without(plain, job.cost, 2);
+    const CostBreakdown a = with.Evaluate(job.start), b = without.Evaluate(job.start);
+    EXPECT_EQ(a.total, b.total);
+    ASSERT_EQ(a.runs.size(), b.runs.size());
+    for (size_t i = 0; i < a.runs.size(); ++i) {
+      EXPECT_EQ(a.runs[i].tracking, b.runs[i].tracking) << i;
+      EXPECT_EQ(a.runs[i].effort, b.runs[i].effort) << i;
+      EXPECT_EQ(a.runs[i].noise, b.runs[i].noise) << i;
+    }
+  }
+  // One table for the whole lane-keeping set (its axes move the plant, not the signals), and a
+  // table of another shape is refused.
+  const TuneJob job = LoadTuneJob(Source("tuning/lane_keeping_tune.json"));
+  for (const ScenarioCase& c : job.set.cases) {
+    EXPECT_EQ(c.simulator->signal_table(), job.set.cases[0].simulator->signal_table());
+  }
+  Simulator probe(job.set.cases[0].simulator->scenario());
+  const auto table = probe.MakeSignalTable();
+  ASSERT_TRUE(table);
+  Scenario longer = job.set.cases[0].simulator->scenario();
+  longer.timing.duration_s *= 2;
+  Simulator other(longer);
+  EXPECT_THROW(other.SetSignalTable(table), std::invalid_argument);
+}
+
 TEST(Cost, DivergedRunsCostAFinitePenaltyThatShrinksTheLongerTheySurvived) {
   json j = SmallJob();
   j["patch"]["timing"]["duration_s"] = 3.0;

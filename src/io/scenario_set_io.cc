@@ -232,6 +232,33 @@ size_t ScenarioSetSpec::cases() const {
   return n;
 }
 
+namespace {
+
+// The signal tables of a set's cases: one per distinct table (most sets have one: their axes
+// move the plant, not the signals), at most kMaxSetSignalBytes in all; a case beyond that
+// evaluates its signals as it goes.
+constexpr size_t kMaxSetSignalBytes = size_t{256} << 20;
+struct SignalTables {
+  std::vector<std::shared_ptr<const SignalTable>> distinct;
+  size_t bytes = 0;
+  void Give(Simulator* sim) {
+    std::shared_ptr<const SignalTable> own = sim->MakeSignalTable();
+    if (!own) return;
+    for (const auto& d : distinct) {
+      if (*d == *own) {
+        sim->SetSignalTable(d);
+        return;
+      }
+    }
+    if (bytes + own->bytes() > kMaxSetSignalBytes) return;
+    bytes += own->bytes();
+    distinct.push_back(own);
+    sim->SetSignalTable(std::move(own));
+  }
+};
+
+}  // namespace
+
 ScenarioSet BuildScenarioSet(const std::string& scenario_text, const std::string& scenario_path,
                              const std::string& job_path, const ScenarioSetSpec& spec,
                              const Gains* gains, const std::function<void(size_t)>& on_case) {
@@ -242,6 +269,7 @@ ScenarioSet BuildScenarioSet(const std::string& scenario_text, const std::string
   ScenarioSet set;
   std::vector<Scenario> pending;     // plant_substeps "auto": the cases' scenarios until chosen
   std::vector<size_t> pending_case;  // and which case each is
+  SignalTables tables;
   if (!spec.seed_per_case) set.seeds = spec.seeds;
   const uint64_t first_seed = spec.seeds.empty() ? 1 : spec.seeds.front();
   const Json base = Json::parse(scenario_text);
@@ -269,7 +297,9 @@ ScenarioSet BuildScenarioSet(const std::string& scenario_text, const std::string
         pending.push_back(std::move(sc));  // its simulator once the sub-steps are chosen
         pending_case.push_back(set.cases.size());
       } else {
-        c.simulator = std::make_shared<const Simulator>(std::move(sc));
+        auto sim = std::make_shared<Simulator>(std::move(sc));
+        tables.Give(sim.get());
+        c.simulator = std::move(sim);
       }
     } catch (const ConfigError& e) {
       throw ConfigError(job_path, "", "scenario case \"" + c.label + "\": " + e.what());
@@ -300,8 +330,10 @@ ScenarioSet BuildScenarioSet(const std::string& scenario_text, const std::string
     for (size_t i = 0; i < pending.size(); ++i) {
       ScenarioCase& c = set.cases[pending_case[i]];
       try {
-        c.simulator = std::make_shared<const Simulator>(
+        auto sim = std::make_shared<Simulator>(
             WithSubsteps(std::move(pending[i]), set.substeps->substeps));
+        tables.Give(sim.get());
+        c.simulator = std::move(sim);
       } catch (const ConfigError& e) {
         throw ConfigError(job_path, "", "scenario case \"" + c.label + "\": " + e.what());
       }

@@ -1,5 +1,7 @@
 #include "bstune/sim/simulator.h"
 
+#include <stdexcept>
+
 #include <cstdio>
 
 #include <algorithm>
@@ -179,6 +181,66 @@ Simulator::Workspace Simulator::MakeWorkspace(bool with_trace) const {
   return ws;
 }
 
+std::shared_ptr<const SignalTable> Simulator::MakeSignalTable() const {
+  const Scenario& sc = scenario_;
+  if (sc.timing.mode != SimulationMode::kSampled) return nullptr;
+  auto table = std::make_shared<SignalTable>();
+  SignalTable& tb = *table;
+  tb.samples = num_samples_;
+  tb.substeps = sc.timing.plant_substeps;
+  tb.num_w = static_cast<int>(sc.w.size());
+  tb.num_reference = r_ + 2;
+  tb.per_substep = latency_steps_ > 0;
+  const double per_sample =
+      2.0 * tb.num_w + tb.num_reference + 3.0 * tb.num_w * static_cast<double>(tb.substeps);
+  if (per_sample * tb.samples * sizeof(double) > static_cast<double>(kMaxSignalTableBytes)) {
+    return nullptr;
+  }
+  const double T = sc.timing.controller_period_s;
+  const double h = T / tb.substeps;
+  tb.w_sample.resize(static_cast<size_t>(2 * tb.num_w) * tb.samples);
+  tb.reference.resize(static_cast<size_t>(tb.num_reference) * tb.samples);
+  tb.w_stage.resize(static_cast<size_t>(3 * tb.num_w) * tb.substeps * tb.samples);
+  for (int k = 0; k < tb.samples; ++k) {
+    const double t = k * T;  // as RunSampled computes it
+    for (int i = 0; i < tb.num_w; ++i) {
+      double v[2];
+      sc.w[static_cast<size_t>(i)].Evaluate(t, 1, v);
+      tb.w_sample[static_cast<size_t>(2 * tb.num_w * k + i)] = v[0];
+      tb.w_sample[static_cast<size_t>(2 * tb.num_w * k + tb.num_w + i)] = v[1];
+    }
+    sc.reference.Evaluate(t, r_ + 1, &tb.reference[static_cast<size_t>(tb.num_reference) * k]);
+    // The stage times of the segments RunSampled integrates after sample k.
+    for (int j = 0; j < tb.substeps; ++j) {
+      Rk4Segment seg;
+      seg.h = h;
+      seg.t0 = tb.per_substep ? t + j * h : t;
+      const int step = tb.per_substep ? 0 : j;
+      double ts[3];
+      Rk4StageTimes(seg, step, &ts[0], &ts[1], &ts[2]);
+      double* out = &tb.w_stage[static_cast<size_t>(3 * tb.num_w) *
+                                (static_cast<size_t>(k) * tb.substeps + j)];
+      for (int stage = 0; stage < 3; ++stage) {
+        for (int i = 0; i < tb.num_w; ++i) {
+          out[stage * tb.num_w + i] = sc.w[static_cast<size_t>(i)].Value(ts[stage]);
+        }
+      }
+    }
+  }
+  return table;
+}
+
+void Simulator::SetSignalTable(std::shared_ptr<const SignalTable> table) {
+  if (table &&
+      (scenario_.timing.mode != SimulationMode::kSampled || table->samples != num_samples_ ||
+       table->substeps != scenario_.timing.plant_substeps ||
+       table->num_w != static_cast<int>(scenario_.w.size()) || table->num_reference != r_ + 2 ||
+       table->per_substep != (latency_steps_ > 0))) {
+    throw std::invalid_argument("SetSignalTable: a table of another shape");
+  }
+  signals_ = std::move(table);
+}
+
 void Simulator::EvaluateW(double t, Workspace* ws) const {
   for (size_t i = 0; i < scenario_.w.size(); ++i) {
     double v[2];
@@ -331,10 +393,19 @@ RunResult Simulator::RunSampled(Workspace* ws, const RunOptions& options) const 
   const int num_extra = num_extra_columns_;
   MeasurementModel::NoiseTally tally;
 
+  const SignalTable* table = signals_.get();
   for (int k = 0; k < num_samples_; ++k) {
     const double t = k * T;
     plant.Output(t, x, ws->y_true.data());
-    EvaluateW(t, ws);  // the plant's exogenous signals at t
+    if (table) {  // the plant's exogenous signals at t
+      const double* v = &table->w_sample[static_cast<size_t>(2 * num_w) * k];
+      for (int i = 0; i < num_w; ++i) {
+        w[i] = v[i];
+        ws->w_dot[i] = v[num_w + i];
+      }
+    } else {
+      EvaluateW(t, ws);
+    }
     // 1. Sensors.
     if (meas) {
       meas->Sample(t, T, x, w, noisy, &ws->rng, ws->meas_state.data(), ws->y_meas.data(),
@@ -364,7 +435,12 @@ RunResult Simulator::RunSampled(Workspace* ws, const RunOptions& options) const 
     }
 
     // 2. Controller (or the open-loop input while it is not acting).
-    EvaluateReference(t, y_d.data());
+    if (table) {
+      const double* v = &table->reference[static_cast<size_t>(table->num_reference) * k];
+      for (int i = 0; i < table->num_reference; ++i) y_d[static_cast<size_t>(i)] = v[i];
+    } else {
+      EvaluateReference(t, y_d.data());
+    }
     const bool active = ctrl && t >= sc.controller_start_s - 1e-9 * T;
     if (active) {
       ControlInput in;
@@ -421,9 +497,14 @@ RunResult Simulator::RunSampled(Workspace* ws, const RunOptions& options) const 
     seg.input.u_start = u_act;
     seg.input.lag_s = lag;
     seg.w = num_w > 0 ? &sc.w : nullptr;
+    const double* stages =
+        table && num_w > 0
+            ? &table->w_stage[static_cast<size_t>(3 * num_w) * (static_cast<size_t>(k) * substeps)]
+            : nullptr;
     if (latency_steps_ == 0) {
       seg.t0 = t;
       seg.steps = substeps;
+      seg.w_table = stages;
       plant.Integrate(seg, x, &ws->rk4);
       substep_index += substeps;
     } else {
@@ -431,6 +512,7 @@ RunResult Simulator::RunSampled(Workspace* ws, const RunOptions& options) const 
       for (int j = 0; j < substeps; ++j) {
         seg.t0 = t + j * h;
         seg.tau0 = j * h;
+        seg.w_table = stages ? stages + 3 * num_w * j : nullptr;
         plant.Integrate(seg, x, &ws->rk4);
         ++substep_index;
         plant.Output(t + (j + 1) * h, x,

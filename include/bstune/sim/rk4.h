@@ -29,7 +29,19 @@ struct Rk4Segment {
   int steps = 1;
   HeldInput input;
   const std::vector<TimeSignal>* w = nullptr;  ///< exogenous signals (may be null or empty)
+  /// The signals' values at this segment's stage times, precomputed (SignalTable): per step j,
+  /// w at its start, midpoint and end (3 × num_w); null: evaluated here.
+  const double* w_table = nullptr;
 };
+
+/// The stage times of step j of a segment: its start, midpoint and end (a step's end is
+/// bitwise the next step's start; plants cache time-only terms on it). The one place they are
+/// computed, so a table of the signals at them (SignalTable) holds the same values.
+inline void Rk4StageTimes(const Rk4Segment& seg, int j, double* t, double* t_mid, double* t_end) {
+  *t = seg.t0 + j * seg.h;
+  *t_end = seg.t0 + (j + 1) * seg.h;
+  *t_mid = *t + 0.5 * seg.h;
+}
 
 /// Scratch vectors, sized once by Resize (no allocation while integrating).
 /// Sets v to n zeros with room for a cache line more: the small scratch buffers of workspaces
@@ -73,16 +85,20 @@ template <class Rhs>
 inline void Rk4Integrate(const Rk4Segment& seg, int n, double* x, Rk4Scratch* s, Rhs&& rhs) {
   double* w = s->w.data();
   const int num_w = seg.w ? static_cast<int>(seg.w->size()) : 0;
-  auto eval_w = [&](double t) {
+  int step = 0;  // for the table: values of step `step`, stage 0 (start), 1 (mid), 2 (end)
+  auto eval_w = [&](double t, int stage) {
+    if (seg.w_table) {
+      const double* v = seg.w_table + (3 * step + stage) * num_w;
+      for (int i = 0; i < num_w; ++i) w[i] = v[i];
+      return;
+    }
     for (int i = 0; i < num_w; ++i) w[i] = (*seg.w)[static_cast<size_t>(i)].Value(t);
   };
   const double h = seg.h;
   for (int j = 0; j < seg.steps; ++j) {
-    // Stage times are computed so that a step's end time is bitwise the next step's start
-    // (plants cache time-only terms on it).
-    const double t = seg.t0 + j * h;
-    const double t_end = seg.t0 + (j + 1) * h;
-    const double t_mid = t + 0.5 * h;
+    step = j;
+    double t, t_mid, t_end;
+    Rk4StageTimes(seg, j, &t, &t_mid, &t_end);
     const double tau = seg.tau0 + j * h;
     const double ua = seg.input.At(tau);
     const double um = seg.input.At(tau + 0.5 * h);
@@ -91,18 +107,18 @@ inline void Rk4Integrate(const Rk4Segment& seg, int n, double* x, Rk4Scratch* s,
             [&](int stage, const double* xs, double* dx) {
               switch (stage) {
                 case 0:
-                  eval_w(t);
+                  eval_w(t, 0);
                   rhs(t, xs, ua, w, dx);
                   break;
                 case 1:
-                  eval_w(t_mid);
+                  eval_w(t_mid, 1);
                   rhs(t_mid, xs, um, w, dx);
                   break;
                 case 2:
                   rhs(t_mid, xs, um, w, dx);
                   break;
                 default:
-                  eval_w(t_end);
+                  eval_w(t_end, 2);
                   rhs(t_end, xs, ub, w, dx);
               }
             });

@@ -72,6 +72,26 @@ inline constexpr double kMaxPlantSteps = 1e8;
 /// kMaxPlantSteps.
 void CheckPlantSteps(double plant_steps, const std::string& what);
 
+/// The time-only signals of a sampled run at every time the run asks for them: the exogenous
+/// signals w (with ẇ) and the reference's derivatives at each controller sample, and w at each
+/// RK4 stage. They depend on neither the gains nor the plant, so the cases of a scenario set
+/// that have the same signals and timing share one table (BuildScenarioSet), and a cost
+/// evaluation reads them instead of evaluating the signals again: the same values, read.
+struct SignalTable {
+  int samples = 0, substeps = 0, num_w = 0, num_reference = 0;
+  bool per_substep = false;       ///< one RK4 segment per sub-step (sensor latency)
+  std::vector<double> w_sample;   ///< per sample: w (num_w), then ẇ (num_w)
+  std::vector<double> reference;  ///< per sample: y_d and its derivatives (num_reference)
+  std::vector<double> w_stage;    ///< per sample and sub-step: w at its 3 stage times
+  size_t bytes() const {
+    return (w_sample.size() + reference.size() + w_stage.size()) * sizeof(double);
+  }
+  bool operator==(const SignalTable& o) const = default;
+};
+
+/// The most bytes one SignalTable takes (a longer run evaluates its signals as it goes).
+inline constexpr size_t kMaxSignalTableBytes = size_t{64} << 20;
+
 class Simulator {
  public:
   // Cache-line aligned, so workspaces side by side in a vector (one per thread or run) do not
@@ -96,6 +116,15 @@ class Simulator {
 
   /// Validates the scenario and builds the controller; throws ConfigError naming the field.
   explicit Simulator(Scenario scenario);
+
+  /// This scenario's SignalTable (sampled mode; null in continuous mode or beyond
+  /// kMaxSignalTableBytes).
+  std::shared_ptr<const SignalTable> MakeSignalTable() const;
+  /// Reads the signals from `table` (one MakeSignalTable gave for a scenario with the same
+  /// signals and timing; null: evaluate them). Throws std::invalid_argument when its shape does
+  /// not fit this simulator.
+  void SetSignalTable(std::shared_ptr<const SignalTable> table);
+  const SignalTable* signal_table() const { return signals_.get(); }
 
   const Scenario& scenario() const { return scenario_; }
   /// The scenario's controller; null when it has none (kind kNone).
@@ -153,6 +182,7 @@ class Simulator {
   int num_states_ = 0;   // plant states
   int num_samples_ = 0;  // controller samples including t = 0 and t = duration
   int latency_steps_ = 0;
+  std::shared_ptr<const SignalTable> signals_;  // null: the signals are evaluated
   int sensor_every_ = 1;
   bool has_noise_ = false;
   bool has_measured_columns_ = false;  // x1_meas … in the trace
