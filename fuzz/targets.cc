@@ -82,8 +82,26 @@ void MappedLog(const std::string& text) {
 
 void ScenarioFile(const std::string& text) { ParseScenario(text, InTuning("fuzz_scenario.json")); }
 
+// A job whose every run is cut to 0.2 s: building its sets simulates each case (the
+// plant_substeps "auto" search) and samples its signals (the signal tables), so a 6 s scenario
+// would make each valid execution seconds long under the sanitizers.
+std::string WithShortRuns(const std::string& text) {
+  nlohmann::json j = nlohmann::json::parse(text, nullptr, false, true);
+  if (j.is_discarded() || !j.is_object()) return text;
+  if (j.contains("patch") && !j["patch"].is_object()) return text;  // the parser reports it
+  nlohmann::json& timing = j["patch"]["timing"];
+  if (timing.is_null()) timing = nlohmann::json::object();
+  if (!timing.is_object()) return text;
+  if (!timing.contains("duration_s") || !timing["duration_s"].is_number() ||
+      timing["duration_s"].get<double>() > 0.2) {
+    timing["duration_s"] = 0.2;
+  }
+  return j.dump();
+}
+
 void TuneJobFile(const std::string& text) {
-  ParseTuneJob(WithSmallSets(text, {"set", "validation"}), InTuning("fuzz_job.json"));
+  ParseTuneJob(WithShortRuns(WithSmallSets(text, {"set", "validation"})),
+               InTuning("fuzz_job.json"));
 }
 
 void BenchJobFile(const std::string& text) {

@@ -211,15 +211,15 @@ std::shared_ptr<const SignalTable> Simulator::MakeSignalTable() const {
     }
     sc.reference.Evaluate(t, r_ + 1, &tb.reference[static_cast<size_t>(tb.num_reference) * k]);
     // The stage times of the segments RunSampled integrates after sample k.
-    for (int j = 0; j < tb.substeps; ++j) {
+    for (int j = 0; j < tb.substeps && tb.num_w > 0; ++j) {
       Rk4Segment seg;
       seg.h = h;
       seg.t0 = tb.per_substep ? t + j * h : t;
       const int step = tb.per_substep ? 0 : j;
       double ts[3];
       Rk4StageTimes(seg, step, &ts[0], &ts[1], &ts[2]);
-      double* out = &tb.w_stage[static_cast<size_t>(3 * tb.num_w) *
-                                (static_cast<size_t>(k) * tb.substeps + j)];
+      double* out = tb.w_stage.data() +
+                    static_cast<size_t>(3 * tb.num_w) * (static_cast<size_t>(k) * tb.substeps + j);
       for (int stage = 0; stage < 3; ++stage) {
         for (int i = 0; i < tb.num_w; ++i) {
           out[stage * tb.num_w + i] = sc.w[static_cast<size_t>(i)].Value(ts[stage]);
@@ -398,10 +398,12 @@ RunResult Simulator::RunSampled(Workspace* ws, const RunOptions& options) const 
     const double t = k * T;
     plant.Output(t, x, ws->y_true.data());
     if (table) {  // the plant's exogenous signals at t
-      const double* v = &table->w_sample[static_cast<size_t>(2 * num_w) * k];
-      for (int i = 0; i < num_w; ++i) {
-        w[i] = v[i];
-        ws->w_dot[i] = v[num_w + i];
+      if (num_w > 0) {
+        const double* v = table->w_sample.data() + static_cast<size_t>(2 * num_w) * k;
+        for (int i = 0; i < num_w; ++i) {
+          w[i] = v[i];
+          ws->w_dot[i] = v[num_w + i];
+        }
       }
     } else {
       EvaluateW(t, ws);
