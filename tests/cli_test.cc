@@ -270,6 +270,37 @@ TEST(Cli, IdentifyReadsAUsersOwnCsvThroughAColumnMap) {
   }
 }
 
+// plant_substeps "auto" from the command line's point of view: chosen before the run, said on
+// the console and recorded in summary.json; a word other than auto names the field.
+TEST(Cli, SimulateChoosesTheSubstepsWhenTheScenarioSaysAuto) {
+  const fs::path dir = TempDir("substeps_auto");
+  nlohmann::json sc = nlohmann::json::parse(ReadFile(Source("tuning/paper_example.json")));
+  sc["timing"]["plant_substeps"] = "auto";
+  sc["timing"]["duration_s"] = 5;
+  std::ofstream(dir / "auto.json") << sc.dump(2);
+  std::string log;
+  ASSERT_EQ(RunCommand(Cli() + " simulate " + (dir / "auto.json").string() + " --no-plots --out " +
+                           (dir / "a").string(),
+                       &log),
+            0)
+      << log;
+  EXPECT_NE(log.find("plant_substeps auto: 1 (metrics within"), std::string::npos) << log;
+  const auto s = nlohmann::json::parse(ReadFile(dir / "a" / "summary.json"));
+  EXPECT_EQ(s["plant_substeps"], 1);
+  EXPECT_EQ(s["plant_substeps_auto"]["substeps"], 1);
+  EXPECT_EQ(s["plant_substeps_auto"]["held"], true);
+  EXPECT_LT(s["plant_substeps_auto"]["max_relative_difference"].get<double>(), 1e-6);
+  sc["timing"]["plant_substeps"] = "fine";
+  std::ofstream(dir / "bad.json") << sc.dump(2);
+  EXPECT_EQ(RunCommand(Cli() + " simulate " + (dir / "bad.json").string() + " --no-plots --out " +
+                           (dir / "b").string(),
+                       &log),
+            2);
+  EXPECT_NE(log.find("timing.plant_substeps: expected a number of sub-steps or \"auto\""),
+            std::string::npos)
+      << log;
+}
+
 // The intersample behaviour from a log's `# intersample:` line, beaten by --intersample, in
 // MODEL.json (value, source, the AIC of each candidate), its report and read back.
 TEST(Cli, IdentifyTakesTheIntersampleBehaviourFromTheLogOrTheCommandLine) {
