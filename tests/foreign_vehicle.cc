@@ -146,6 +146,19 @@ VehicleLog ForeignLog(const ForeignCar& car, const ForeignLogOptions& o, const s
   return log;
 }
 
+VehicleParams AsVehicle(const ForeignCar& car) {
+  VehicleParams v;
+  v.name = "foreign";
+  v.m = car.m;
+  v.Iz = car.Iz;
+  v.lf = car.lf;
+  v.lr = car.lr;
+  v.Cf = car.Cf;
+  v.Cr = car.Cr;
+  v.tw = car.tw;
+  return v;
+}
+
 LateralCoefficients ForeignTruth(const ForeignCar& car, double vx) {
   const Car c(car, vx, 0.0);
   Eigen::Matrix<double, 5, 5> A5;

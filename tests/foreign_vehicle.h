@@ -12,6 +12,7 @@
 
 #include "bstune/identify/vehicle_log.h"
 #include "bstune/vehicle/lateral_model.h"
+#include "bstune/vehicle/vehicle.h"
 
 namespace bstune::testing {
 
@@ -39,6 +40,15 @@ struct ForeignLogOptions {
   uint64_t seed = 1;    ///< of the braking pulses
   uint64_t noise_seed = 1;
 };
+
+/// The car as a VEHICLE.json would give it (grey-box identification's known m, l_f, l_r, t_w).
+VehicleParams AsVehicle(const ForeignCar& car);
+
+/// The coefficients a straight-road log excites (all but b_w2, b_w4).
+inline constexpr int kStraightRoadCoefficients[] = {
+    LateralCoefficients::kA22, LateralCoefficients::kA23, LateralCoefficients::kA24,
+    LateralCoefficients::kA42, LateralCoefficients::kA43, LateralCoefficients::kA44,
+    LateralCoefficients::kBd2, LateralCoefficients::kBd4, LateralCoefficients::kBF4};
 
 /// A straight-road log (ψ̇_des = 0) of the car at a constant speed.
 VehicleLog ForeignLog(const ForeignCar& car, const ForeignLogOptions& options,

@@ -20,23 +20,8 @@ namespace {
 using namespace bstune::testing;
 using L = LateralCoefficients;
 
-constexpr int kExcited[] = {L::kA22, L::kA23, L::kA24, L::kA42, L::kA43,
-                            L::kA44, L::kBd2, L::kBd4, L::kBF4};
 // Sensor noise as a camera and a gyro give it on e1 … e4 (white).
 constexpr std::array<double, 4> kNoise = {0.02, 0.05, 0.002, 0.005};
-
-VehicleParams AsVehicle(const ForeignCar& car) {
-  VehicleParams v;
-  v.name = "foreign";
-  v.m = car.m;
-  v.Iz = car.Iz;
-  v.lf = car.lf;
-  v.lr = car.lr;
-  v.Cf = car.Cf;
-  v.Cr = car.Cr;
-  v.tw = car.tw;
-  return v;
-}
 
 ForeignLogOptions Drive(double kmh, bool noisy, uint64_t noise_seed) {
   ForeignLogOptions lo;
@@ -65,7 +50,7 @@ TEST(IdentifyForeignTargets, FreeModeAt80WithHeldInputs) {
     std::printf("free, 80 km/h, %s (auto chose delta %s; lag %.4g s):\n",
                 noisy ? "noisy" : "noise-free", ToString(m.inputs.intersample[0]),
                 m.inputs.brake_lag_s);
-    for (int i : kExcited) {
+    for (int i : kStraightRoadCoefficients) {
       const double rel = got[i] / want[i] - 1.0, z = (got[i] - want[i]) / m.std[i];
       std::printf("  %-5s %+8.3f %%  %+6.2f std\n", L::kNames[i], 100 * rel, z);
       if (noisy) {

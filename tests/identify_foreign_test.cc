@@ -17,16 +17,11 @@ namespace {
 
 using namespace bstune::testing;
 
-constexpr int kExcited[] = {
-    LateralCoefficients::kA22, LateralCoefficients::kA23, LateralCoefficients::kA24,
-    LateralCoefficients::kA42, LateralCoefficients::kA43, LateralCoefficients::kA44,
-    LateralCoefficients::kBd2, LateralCoefficients::kBd4, LateralCoefficients::kBF4};
-
 // The largest relative error of the excited coefficients (straight road: not b_w2, b_w4).
 double WorstRelativeError(const IdentifiedModel& m, const LateralCoefficients& truth) {
   const auto got = m.coefficients.Values(), want = truth.Values();
   double worst = 0.0;
-  for (int i : kExcited) worst = std::max(worst, std::abs(got[i] / want[i] - 1.0));
+  for (int i : kStraightRoadCoefficients) worst = std::max(worst, std::abs(got[i] / want[i] - 1.0));
   return worst;
 }
 
@@ -171,23 +166,10 @@ TEST(IdentifyForeign, AUsersCsvGivesTheModelOfTheSchemaLog) {
   EXPECT_EQ(a.inputs.intersample[0], Intersample::kZoh);
   EXPECT_EQ(b.inputs.intersample[0], Intersample::kZoh);
   const auto va = a.coefficients.Values(), vb = b.coefficients.Values();
-  for (int i : kExcited) {
+  for (int i : kStraightRoadCoefficients) {
     const double both = std::hypot(a.std[i], b.std[i]);
     EXPECT_LT(std::abs(va[i] - vb[i]), 3.0 * both) << LateralCoefficients::kNames[i];
   }
-}
-
-VehicleParams AsVehicle(const ForeignCar& car) {
-  VehicleParams v;
-  v.name = "foreign";
-  v.m = car.m;
-  v.Iz = car.Iz;
-  v.lf = car.lf;
-  v.lr = car.lr;
-  v.Cf = car.Cf;
-  v.Cr = car.Cr;
-  v.tw = car.tw;
-  return v;
 }
 
 // Magic-formula tyres driven to 5 m/s²: the amplitude check says that the logs went beyond the

@@ -5,7 +5,6 @@
 #include <filesystem>
 #include <mutex>
 
-#include "bstune/format.h"
 #include "bstune/io/atomic_file.h"
 #include "bstune/io/scenario_io.h"
 #include "bstune/sim/parallel.h"
@@ -59,11 +58,8 @@ BenchResult RunBench(const BenchJob& job, const std::filesystem::path& dir,
     const ScenarioSet& set = sets.back();
     if (set.substeps) {
       const SubstepsChoice& sub = *set.substeps;
-      result.notes.push_back(c.name + ": plant_substeps auto: " + std::to_string(sub.substeps) +
-                             " sub-step(s), metrics within " +
-                             FormatNumber(sub.difference, "%.2g") +
-                             " of twice as many (tolerance " + FormatNumber(sub.tolerance, "%.2g") +
-                             ")" + (sub.held ? std::string() : "; " + SubstepsWarning(sub)));
+      result.notes.push_back(c.name + ": " + SubstepsSummary(sub) +
+                             (sub.held ? std::string() : "; " + SubstepsWarning(sub)));
       message("  " + result.notes.back());
     }
     for (size_t k = 0; k < set.cases.size(); ++k) {

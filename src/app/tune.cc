@@ -152,9 +152,7 @@ TuneRunSummary RunTuneJob(const TuneJob& job, const std::filesystem::path& gains
           std::to_string(options.local_evaluations) + ")");
   result.warnings = job.warnings;
   if (const auto& sub = job.set.substeps) {
-    message("plant_substeps auto: " + std::to_string(sub->substeps) +
-            " sub-step(s), metrics within " + FormatNumber(sub->difference, "%.2g") +
-            " of twice as many (tolerance " + FormatNumber(sub->tolerance, "%.2g") + ")");
+    message(SubstepsSummary(*sub));
     if (!sub->held) result.warnings.push_back(SubstepsWarning(*sub));
   }
   // Normalise at the start, or at the job's named compare gains (a shared cost across jobs).

@@ -54,11 +54,7 @@ class SimulateCommand final : public Command {
         std::printf("  noise amplification RMS(du)/RMS(noise): %s\n",
                     Fmt(m.noise_amplification).c_str());
       }
-      if (s.substeps) {
-        std::printf("  plant_substeps auto: %d (metrics within %s of %d sub-steps; tolerance %s)\n",
-                    s.substeps->substeps, Fmt(s.substeps->difference).c_str(),
-                    2 * s.substeps->substeps, Fmt(s.substeps->tolerance).c_str());
-      }
+      if (s.substeps) std::printf("  %s\n", SubstepsSummary(*s.substeps).c_str());
       std::printf("  wrote");
       for (size_t i = 0; i < s.files.size(); ++i) {
         std::printf("%s %s", i ? "," : "", s.files[i].c_str());

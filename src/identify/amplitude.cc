@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <cmath>
 #include <numbers>
+#include <utility>
 
 #include "bstune/format.h"
 
@@ -50,25 +51,32 @@ bool LogAmplitude::Beyond(size_t k) const {
          (std::abs(alpha_f[k]) > kLinearSlipAngle || std::abs(alpha_r[k]) > kLinearSlipAngle);
 }
 
-std::vector<VehicleLog> LimitAmplitude(const std::vector<VehicleLog>& pieces,
-                                       const VehicleParams* vehicle,
+std::vector<VehicleLog> LimitAmplitude(std::vector<VehicleLog> pieces, const VehicleParams* vehicle,
                                        double max_lateral_acceleration,
                                        std::vector<std::string>* warnings) {
   if (pieces.empty()) return pieces;
-  const std::string& path = pieces.front().path;
-  std::vector<VehicleLog> out;
-  size_t total = 0, beyond = 0, left_out = 0, kept = 0;
-  double peak_ay = 0.0, peak_front = 0.0, peak_rear = 0.0;
-  bool accelerometer = false;
+  const std::string path = pieces.front().path;
   const bool limit = std::isfinite(max_lateral_acceleration);
-  for (const VehicleLog& piece : pieces) {
+  std::vector<VehicleLog> out;
+  size_t total = 0, kept = 0, beyond = 0;
+  double peak_ay = 0.0, peak_front = 0.0, peak_rear = 0.0;
+  bool accelerometer = false, split = false;
+  for (VehicleLog& piece : pieces) {
     const LogAmplitude a = EstimateAmplitude(piece, vehicle);
     accelerometer = a.from_accelerometer;
-    total += piece.size();
-    size_t begin = 0;
-    for (size_t k = 0; k <= piece.size(); ++k) {
-      const bool drop = k < piece.size() && limit && std::abs(a.ay[k]) > max_lateral_acceleration;
-      if (k < piece.size() && !drop) {
+    const size_t n = piece.size();
+    total += n;
+    auto over = [&](size_t k) { return limit && std::abs(a.ay[k]) > max_lateral_acceleration; };
+    // The runs of samples within the limit that are long enough to fit: the pieces kept.
+    std::vector<std::pair<size_t, size_t>> runs;
+    for (size_t k = 0; k < n;) {
+      while (k < n && over(k)) ++k;
+      const size_t begin = k;
+      while (k < n && !over(k)) ++k;
+      if (k - begin >= kMinPieceSamples || (!limit && k > begin)) runs.emplace_back(begin, k);
+    }
+    for (const std::pair<size_t, size_t>& run : runs) {
+      for (size_t k = run.first; k < run.second; ++k) {
         ++kept;
         beyond += a.Beyond(k) ? 1 : 0;
         peak_ay = std::max(peak_ay, std::abs(a.ay[k]));
@@ -76,29 +84,25 @@ std::vector<VehicleLog> LimitAmplitude(const std::vector<VehicleLog>& pieces,
           peak_front = std::max(peak_front, std::abs(a.alpha_f[k]));
           peak_rear = std::max(peak_rear, std::abs(a.alpha_r[k]));
         }
-        continue;
       }
-      if (drop) ++left_out;
-      if (!limit) continue;
-      // The run of kept rows before k is a piece of its own (when long enough).
-      if (k > begin && k - begin >= kMinPieceSamples) {
-        out.push_back(piece.Rows(begin, k));
-      } else if (k > begin) {
-        left_out += k - begin;
-        kept -= k - begin;
-      }
-      begin = k + 1;
     }
-    if (!limit) out.push_back(piece);
+    if (runs.size() == 1 && runs.front().first == 0 && runs.front().second == n) {
+      out.push_back(std::move(piece));  // all of it within the limit
+      continue;
+    }
+    split = true;
+    for (const std::pair<size_t, size_t>& run : runs) {
+      out.push_back(piece.Rows(run.first, run.second));
+    }
   }
-  if (limit && left_out > 0) {
+  if (split) {
     for (size_t i = 0; i < out.size(); ++i) {
       out[i].piece = static_cast<int>(i + 1);
       out[i].pieces = static_cast<int>(out.size());
     }
     warnings->push_back(path + ": --max-lateral-acceleration " +
                         FormatNumber(max_lateral_acceleration, "%.4g") + " m/s^2 left out " +
-                        std::to_string(left_out) + " of " + std::to_string(total) +
+                        std::to_string(total - kept) + " of " + std::to_string(total) +
                         " samples (with the runs between them too short to fit); " +
                         std::to_string(out.size()) + " piece(s) remain");
     if (out.empty()) {
@@ -106,8 +110,6 @@ std::vector<VehicleLog> LimitAmplitude(const std::vector<VehicleLog>& pieces,
           path, "--max-lateral-acceleration",
           "no piece of " + std::to_string(kMinPieceSamples) + " samples within the limit remains");
     }
-  } else if (limit) {
-    out = pieces;
   }
   const double share = kept > 0 ? static_cast<double>(beyond) / static_cast<double>(kept) : 0.0;
   if (share > kSaturatedShare) {

@@ -4,6 +4,7 @@
 // leaves out.
 #pragma once
 
+#include <numbers>
 #include <string>
 #include <vector>
 
@@ -14,8 +15,8 @@
 namespace bstune::identify_internal {
 
 /// Beyond these a tyre's force is no longer proportional to its slip (eq. (83)'s C_f, C_r).
-inline constexpr double kLinearLateralAcceleration = 4.0;        // [m/s²]
-inline constexpr double kLinearSlipAngle = 0.05235987755982988;  // 3° [rad]
+inline constexpr double kLinearLateralAcceleration = 4.0;                   // [m/s²]
+inline constexpr double kLinearSlipAngle = 3.0 * std::numbers::pi / 180.0;  // [rad]
 /// A share of samples beyond the linear range above this draws the warning.
 inline constexpr double kSaturatedShare = 0.05;
 
@@ -33,8 +34,7 @@ LogAmplitude EstimateAmplitude(const VehicleLog& log, const VehicleParams* vehic
 /// The pieces of one log with the samples whose |a_y| exceeds `max_lateral_acceleration`
 /// left out (each run between them a piece of its own, as at a gap; infinite: none left out),
 /// and the warning when more than kSaturatedShare of what remains is beyond the linear range.
-std::vector<VehicleLog> LimitAmplitude(const std::vector<VehicleLog>& pieces,
-                                       const VehicleParams* vehicle,
+std::vector<VehicleLog> LimitAmplitude(std::vector<VehicleLog> pieces, const VehicleParams* vehicle,
                                        double max_lateral_acceleration,
                                        std::vector<std::string>* warnings);
 

@@ -1,6 +1,8 @@
-// The intersample behaviour of the logged inputs: names; and the residual RMS the weights and
-// the intersample choice (the weighting pass, shooting.cc) use.
+// The intersample behaviour of the logged inputs: names, and the choice among them by AIC (run
+// inside the weighting pass, shooting.cc).
+#include <algorithm>
 #include <cmath>
+#include <limits>
 
 #include "shooting.h"
 
@@ -33,30 +35,70 @@ bool IntersampleFromString(std::string_view text, Intersample* out) {
 
 namespace identify_internal {
 
-std::array<double, 4> ResidualRms(const Shooting& s, const std::vector<const Segment*>& order,
-                                  double* count_out) {
-  std::array<double, 4> sq{}, count{};
-  const std::array<double, 4> unit = {1.0, 1.0, 1.0, 1.0};
-  std::vector<double> r;
-  for (const Segment* seg : order) {
-    SegmentSpec one = seg->spec;
-    one.inv_sigma = &unit;
-    one.huber = 0.0;
-    one.has_next = false;  // measurement residuals only
-    one.k1 = seg->spec.has_next ? seg->spec.k1 - 1 : seg->spec.k1;
-    r.resize(static_cast<size_t>(4 * (one.k1 - one.k0 + 1)));
-    const double* theta = s.grey ? s.theta_grey.data() : s.theta_free.data();
-    SegmentResiduals<double>(one, theta, s.x0s[seg->log][seg->index].data(),
-                             s.offsets[seg->log].data(), nullptr, r.data());
-    for (size_t k = 0; k < r.size(); ++k) {
-      sq[k % 4] += r[k] * r[k];
-      count[k % 4] += 1;
+namespace {
+constexpr double kAicTie = 2.0;
+constexpr int kChoiceIterations = 10;
+}  // namespace
+
+bool ChooseIntersample(Shooting* s, const ceres::Solver::Options& options,
+                       const std::vector<bool>& use, bool linked,
+                       const std::array<bool, kNumLogInputs>& choose, int parameters,
+                       std::vector<const Segment*>* order, int* iterations,
+                       IdentifiedModel* model) {
+  // Every candidate (the start's too) is fitted with the same weights from the best so far and
+  // compared by the final pass's AIC; within kAicTie (Burnham & Anderson's ΔAIC < 2) two are
+  // not told apart, so the start stays unless another is clearly better, and then its
+  // weighting-pass solution is restored: a choice that stays changes nothing.
+  const Solution start = s->Save();
+  const std::array<Intersample, kNumLogInputs> first_choice = model->inputs.intersample;
+  std::array<Intersample, kNumLogInputs> best = first_choice;
+  double best_aic = std::numeric_limits<double>::infinity();
+  Solution best_solution = start;
+  ModelInputs inputs = model->inputs;
+  ceres::Solver::Options choice = options;
+  choice.function_tolerance = 1e-6;  // the AIC to 0.1 over 10⁵ residuals: ample for a 2 margin
+  choice.parameter_tolerance = 1e-6;
+  // Each candidate from the same start for the same budget (a fair comparison; the winner's
+  // final pass converges): warm-started, the shipped logs' candidates converge in 2 or 3.
+  choice.max_num_iterations = std::min(options.max_num_iterations, kChoiceIterations);
+  auto fit = [&](const std::array<Intersample, kNumLogInputs>& candidate) {
+    s->Restore(best_solution);
+    inputs.intersample = candidate;
+    inputs.brake_lag_s = s->lag;
+    s->Prepare(*s->logs, inputs);
+    ceres::Problem problem(s->ProblemOptions());
+    order->clear();
+    const int n = s->Build(&problem, use, linked, nullptr, order);
+    ceres::Solver::Summary trial;
+    ceres::Solve(choice, &problem, &trial);
+    *iterations += static_cast<int>(trial.iterations.size());
+    const double aic = n * std::log(2.0 * trial.final_cost / n) + 2.0 * parameters;
+    model->intersample_candidates.push_back({candidate, aic});
+    if (aic < best_aic - kAicTie) {
+      best = candidate;
+      best_aic = aic;
+      best_solution = s->Save();
+    }
+  };
+  fit(first_choice);
+  for (int i = 0; i < kNumLogInputs; ++i) {
+    if (!choose[i]) continue;
+    const std::array<Intersample, kNumLogInputs> base = best;
+    for (Intersample how : {Intersample::kZoh, Intersample::kFoh, Intersample::kCubic}) {
+      if (how == base[i]) continue;
+      std::array<Intersample, kNumLogInputs> candidate = base;
+      candidate[i] = how;
+      fit(candidate);
     }
   }
-  std::array<double, 4> rms{};
-  for (int i = 0; i < 4; ++i) rms[i] = std::sqrt(sq[i] / std::max(1.0, count[i]));
-  if (count_out) *count_out = count[0];
-  return rms;
+  const bool changed = best != first_choice;
+  s->Restore(changed ? best_solution : start);
+  model->inputs.intersample = best;
+  inputs.intersample = best;
+  inputs.brake_lag_s = s->lag;
+  s->Prepare(*s->logs, inputs);
+  if (s->estimate_lag) s->lag_forces->Update();
+  return changed;
 }
 
 }  // namespace identify_internal

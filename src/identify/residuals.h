@@ -44,6 +44,9 @@ T Robust(const T& r, double delta) {
   return r > 0.0 ? s : -s;
 }
 
+// The residuals of a segment: 4 per sample, and 4 continuity residuals or the last sample's 4.
+inline int NumResiduals(const SegmentSpec& s) { return 4 * static_cast<int>(s.k1 - s.k0) + 4; }
+
 // A state beyond this (SI: m, m/s, rad, rad/s; a log holds at most 1e3) is a diverging
 // simulation.
 inline constexpr double kDivergedState = 1e8;
@@ -72,17 +75,16 @@ void SegmentResiduals(const SegmentSpec& s, const T* theta, const T* x0, const T
   }
   T x[4] = {x0[0], x0[1], x0[2], x0[3]};
   int j = 0;
+  // The trial point's model diverges: each remaining residual as large as a state at the bound
+  // would give (the step is rejected as any worse one), never inf or NaN for Ceres to report.
+  auto diverged = [&] {
+    for (const int total = NumResiduals(s); j < total; ++j) {
+      r[j] = T(kDivergedState * (*s.inv_sigma)[j % 4]);
+    }
+  };
   const size_t last = s.has_next ? s.k1 : s.k1 + 1;  // samples with a measurement residual
   for (size_t k = s.k0; k < last; ++k) {
-    if (!Finite(x)) {
-      // The trial point's model diverges: each remaining residual as large as a state at the
-      // bound would give (the step is rejected as any worse one), never inf or NaN for Ceres
-      // to report.
-      for (const int total = 4 * static_cast<int>(s.k1 - s.k0) + 4; j < total; ++j) {
-        r[j] = T(kDivergedState * (*s.inv_sigma)[j % 4]);
-      }
-      return;
-    }
+    if (!Finite(x)) return diverged();
     for (int i = 0; i < 4; ++i) {
       r[j++] = Robust(T((x[i] - L.e[i][k]) * (*s.inv_sigma)[i]), s.huber);
     }
@@ -107,10 +109,7 @@ void SegmentResiduals(const SegmentSpec& s, const T* theta, const T* x0, const T
     }
   }
   if (s.has_next) {
-    if (!Finite(x)) {
-      for (int i = 0; i < 4; ++i) r[j++] = T(kDivergedState * (*s.inv_sigma)[i]);
-      return;
-    }
+    if (!Finite(x)) return diverged();
     for (int i = 0; i < 4; ++i) r[j++] = x[i] * ((*s.inv_sigma)[i] * s.continuity_weight);
   }
 }
@@ -236,7 +235,5 @@ ceres::ResidualBlockId AddSegment(ceres::Problem* problem, const SegmentSpec& s,
   }
   return problem->AddResidualBlock(cost, nullptr, blocks);
 }
-
-inline int NumResiduals(const SegmentSpec& s) { return 4 * static_cast<int>(s.k1 - s.k0) + 4; }
 
 }  // namespace bstune::identify_internal

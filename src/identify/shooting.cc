@@ -2,7 +2,6 @@
 
 #include <algorithm>
 #include <cmath>
-#include <limits>
 
 namespace bstune::identify_internal {
 
@@ -164,10 +163,28 @@ ceres::Solver::Options SolverOptions(const IdentifyOptions& opt) {
   return so;
 }
 
-namespace {
-constexpr double kAicTie = 2.0;
-constexpr int kChoiceIterations = 10;
-}  // namespace
+std::array<double, 4> ResidualRms(const Shooting& s, const std::vector<const Segment*>& order) {
+  std::array<double, 4> sq{}, count{};
+  const std::array<double, 4> unit = {1.0, 1.0, 1.0, 1.0};
+  std::vector<double> r;
+  for (const Segment* seg : order) {
+    SegmentSpec one = seg->spec;
+    one.inv_sigma = &unit;
+    one.huber = 0.0;
+    one.has_next = false;  // measurement residuals only
+    one.k1 = seg->spec.has_next ? seg->spec.k1 - 1 : seg->spec.k1;
+    r.resize(static_cast<size_t>(4 * (one.k1 - one.k0 + 1)));
+    SegmentResiduals<double>(one, s.theta(), s.x0s[seg->log][seg->index].data(),
+                             s.offsets[seg->log].data(), nullptr, r.data());
+    for (size_t k = 0; k < r.size(); ++k) {
+      sq[k % 4] += r[k] * r[k];
+      count[k % 4] += 1;
+    }
+  }
+  std::array<double, 4> rms{};
+  for (int i = 0; i < 4; ++i) rms[i] = std::sqrt(sq[i] / std::max(1.0, count[i]));
+  return rms;
+}
 
 int WeightingPass(Shooting* s, const ceres::Solver::Options& so,
                   const std::array<bool, kNumLogInputs>& choose, IdentifiedModel* model) {
@@ -228,64 +245,13 @@ int WeightingPass(Shooting* s, const ceres::Solver::Options& so,
   };
   set_weights();
 
-  // The intersample behaviour: every candidate (the start's too) fitted with these weights from
-  // the best so far, one input at a time, and compared by the final pass's AIC. A candidate
-  // replaces the best only when its AIC is lower by more than kAicTie (within it the two are
-  // not told apart: Burnham & Anderson's ΔAIC < 2), so the start is kept when none is clearly
-  // better (its weighting-pass solution: a choice that stays changes nothing); else the weights
-  // are set again from the best's residuals.
+  // The intersample behaviour, with these weights; set again from a winner that is not the start.
   if (std::find(choose.begin(), choose.end(), true) != choose.end()) {
     const int parameters = static_cast<int>(summary.num_effective_parameters);
-    const Solution start = s->Save();
-    const std::array<Intersample, kNumLogInputs> first_choice = model->inputs.intersample;
-    std::array<Intersample, kNumLogInputs> best = first_choice;
-    double best_aic = std::numeric_limits<double>::infinity();
-    Solution best_solution = start;
-    ModelInputs inputs = model->inputs;
-    ceres::Solver::Options choice = first;
-    choice.function_tolerance = 1e-6;  // the AIC to 0.1 over 10⁵ residuals: ample for a 2 margin
-    choice.parameter_tolerance = 1e-6;
-    // Each candidate from the same start for the same budget (a fair comparison; the winner's
-    // final pass converges): warm-started, the shipped logs' candidates converge in 2 or 3.
-    choice.max_num_iterations = std::min(so.max_num_iterations, kChoiceIterations);
-    auto fit = [&](const std::array<Intersample, kNumLogInputs>& candidate) {
-      s->Restore(best_solution);
-      inputs.intersample = candidate;
-      inputs.brake_lag_s = s->lag;
-      s->Prepare(*s->logs, inputs);
-      ceres::Problem problem(s->ProblemOptions());
-      order.clear();
-      const int n = s->Build(&problem, use, stride == 1, nullptr, &order);
-      ceres::Solver::Summary trial;
-      ceres::Solve(choice, &problem, &trial);
-      first_iterations += static_cast<int>(trial.iterations.size());
-      const double aic = n * std::log(2.0 * trial.final_cost / n) + 2.0 * parameters;
-      model->intersample_candidates.push_back({candidate, aic});
-      if (aic < best_aic - kAicTie) {
-        best = candidate;
-        best_aic = aic;
-        best_solution = s->Save();
-      }
-    };
-    fit(first_choice);
-    for (int i = 0; i < kNumLogInputs; ++i) {
-      if (!choose[i]) continue;
-      const std::array<Intersample, kNumLogInputs> base = best;
-      for (Intersample how : {Intersample::kZoh, Intersample::kFoh, Intersample::kCubic}) {
-        if (how == base[i]) continue;
-        std::array<Intersample, kNumLogInputs> candidate = base;
-        candidate[i] = how;
-        fit(candidate);
-      }
+    if (ChooseIntersample(s, first, use, stride == 1, choose, parameters, &order, &first_iterations,
+                          model)) {
+      set_weights();
     }
-    const bool changed = best != first_choice;
-    s->Restore(changed ? best_solution : start);
-    model->inputs.intersample = best;
-    inputs.intersample = best;
-    inputs.brake_lag_s = s->lag;
-    s->Prepare(*s->logs, inputs);
-    if (s->estimate_lag) s->lag_forces->Update();
-    if (changed) set_weights();
   }
   return first_iterations;
 }

@@ -73,6 +73,7 @@ struct Shooting {
   std::array<bool, kNumCoefficients> fixed{};  ///< free mode: coefficients held (not excited)
 
   double* theta() { return grey ? theta_grey.data() : theta_free.data(); }
+  const double* theta() const { return grey ? theta_grey.data() : theta_free.data(); }
   Solution Save() const { return Solution{theta_free, theta_grey, x0s, offsets, lag}; }
   void Restore(const Solution& s);
   /// With the lag estimated, Ceres updates the forces before each evaluation.
@@ -108,9 +109,20 @@ ceres::Solver::Options SolverOptions(const IdentifyOptions& options);
 int WeightingPass(Shooting* shooting, const ceres::Solver::Options& options,
                   const std::array<bool, kNumLogInputs>& choose, IdentifiedModel* model);
 
-/// Per-output RMS of the measurement residuals of the segments `order` lists, unweighted;
-/// `count`: the samples per output.
-std::array<double, 4> ResidualRms(const Shooting& s, const std::vector<const Segment*>& order,
-                                  double* count = nullptr);
+/// Per-output RMS of the measurement residuals of the segments `order` lists, unweighted.
+std::array<double, 4> ResidualRms(const Shooting& s, const std::vector<const Segment*>& order);
+
+/// The weighting pass's intersample choice (intersample.cc): model->inputs.intersample holds
+/// the start; it and each other behaviour of one input `choose` names are fitted (with
+/// `options`, on the segments `use` selects, `linked` or each on its own) from the best so far
+/// for at most 10 iterations and compared by the weighted fit's AIC (`parameters` in it); a
+/// candidate wins only by more than 2. The winner is left in `s` (its logs prepared, the start's
+/// solution when it stays), in model->inputs.intersample, and every candidate in
+/// model->intersample_candidates; `order` holds the segments built, `iterations` grows by the
+/// solves'. Returns whether the winner is not the start (its weights are then to be set again).
+bool ChooseIntersample(Shooting* s, const ceres::Solver::Options& options,
+                       const std::vector<bool>& use, bool linked,
+                       const std::array<bool, kNumLogInputs>& choose, int parameters,
+                       std::vector<const Segment*>* order, int* iterations, IdentifiedModel* model);
 
 }  // namespace bstune::identify_internal

@@ -158,33 +158,6 @@ BenchAggregate AggregateMetric(const BenchResult& result, const std::string& con
 
 namespace {
 
-// Every field of Metrics, in the journal's column order.
-struct MetricsField {
-  const char* name;
-  double Metrics::*field;
-};
-constexpr MetricsField kMetricsFields[] = {
-    {"e1_max_abs", &Metrics::e1_max_abs},
-    {"e1_rms", &Metrics::e1_rms},
-    {"u_integral_sq", &Metrics::u_integral_sq},
-    {"u_rms", &Metrics::u_rms},
-    {"u_max_abs", &Metrics::u_max_abs},
-    {"u_total_variation", &Metrics::u_total_variation},
-    {"u_saturated_fraction", &Metrics::u_saturated_fraction},
-    {"x3_max_abs", &Metrics::x3_max_abs},
-    {"time_beyond_offset_s", &Metrics::time_beyond_offset_s},
-    {"speed_lost", &Metrics::speed_lost},
-    {"z2_max_abs_after", &Metrics::z2_max_abs_after},
-    {"d1_error_max_abs", &Metrics::d1_error_max_abs},
-    {"d1_error_rms", &Metrics::d1_error_rms},
-    {"d2_error_max_abs", &Metrics::d2_error_max_abs},
-    {"d2_error_rms", &Metrics::d2_error_rms},
-    {"noise_amplification", &Metrics::noise_amplification},
-    {"noise_rms", &Metrics::noise_rms},
-    {"du_rms", &Metrics::du_rms},
-};
-static_assert(sizeof(Metrics) == sizeof(double) * (1 + std::size(kMetricsFields)),
-              "every field of Metrics needs its column in the journal");
 // The journal's columns before the metrics.
 constexpr const char* kJournalRunColumns[] = {"index", "status", "t_end", "samples"};
 constexpr size_t kJournalFixed = std::size(kJournalRunColumns);

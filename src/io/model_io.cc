@@ -219,8 +219,7 @@ std::string ModelReportMarkdown(const IdentifiedModel& m, const IdentifySummary&
        "foh: linear; cubic: smooth through four samples. auto: the lowest AIC of the weighting "
        "pass; a log's own `# intersample:` line wins for that log).\n";
   if (!m.intersample_candidates.empty()) {
-    const double best = m.intersample_candidates.front().aic;
-    double lowest = best;
+    double lowest = m.intersample_candidates.front().aic;
     for (const IntersampleCandidate& c : m.intersample_candidates) lowest = std::min(lowest, c.aic);
     r << "\n| delta | psi_dot_des | F_bs | AIC | ΔAIC |\n|---|---|---|---|---|\n";
     for (const IntersampleCandidate& c : m.intersample_candidates) {

@@ -82,7 +82,7 @@ Simulator::Simulator(Scenario scenario) : scenario_(std::move(scenario)) {
   scenario_.metrics.u_max = scenario_.actuator.u_max;
   controller_ = MakeController(scenario_.controller);
   const double T = scenario_.timing.controller_period_s;
-  num_samples_ = static_cast<int>(std::llround(scenario_.timing.duration_s / T)) + 1;
+  num_samples_ = scenario_.timing.NumSamples();
   const double h = T / scenario_.timing.plant_substeps;
   latency_steps_ = static_cast<int>(std::llround(scenario_.sensors.latency_s / h));
   sensor_every_ = scenario_.sensors.period_s > 0.0
@@ -241,6 +241,25 @@ void Simulator::SetSignalTable(std::shared_ptr<const SignalTable> table) {
   signals_ = std::move(table);
 }
 
+void Simulator::SampleSignals(int k, double t, Workspace* ws, double* y_d) const {
+  const SignalTable* table = signals_.get();
+  if (!table) {
+    EvaluateW(t, ws);
+    EvaluateReference(t, y_d);
+    return;
+  }
+  const int num_w = table->num_w;
+  if (num_w > 0) {
+    const double* v = table->w_sample.data() + static_cast<size_t>(2 * num_w) * k;
+    for (int i = 0; i < num_w; ++i) {
+      ws->w[i] = v[i];
+      ws->w_dot[i] = v[num_w + i];
+    }
+  }
+  const double* ref = table->reference.data() + static_cast<size_t>(table->num_reference) * k;
+  for (int i = 0; i < table->num_reference; ++i) y_d[i] = ref[i];
+}
+
 void Simulator::EvaluateW(double t, Workspace* ws) const {
   for (size_t i = 0; i < scenario_.w.size(); ++i) {
     double v[2];
@@ -397,17 +416,7 @@ RunResult Simulator::RunSampled(Workspace* ws, const RunOptions& options) const 
   for (int k = 0; k < num_samples_; ++k) {
     const double t = k * T;
     plant.Output(t, x, ws->y_true.data());
-    if (table) {  // the plant's exogenous signals at t
-      if (num_w > 0) {
-        const double* v = table->w_sample.data() + static_cast<size_t>(2 * num_w) * k;
-        for (int i = 0; i < num_w; ++i) {
-          w[i] = v[i];
-          ws->w_dot[i] = v[num_w + i];
-        }
-      }
-    } else {
-      EvaluateW(t, ws);
-    }
+    SampleSignals(k, t, ws, y_d.data());  // the exogenous signals and the reference at t
     // 1. Sensors.
     if (meas) {
       meas->Sample(t, T, x, w, noisy, &ws->rng, ws->meas_state.data(), ws->y_meas.data(),
@@ -437,12 +446,6 @@ RunResult Simulator::RunSampled(Workspace* ws, const RunOptions& options) const 
     }
 
     // 2. Controller (or the open-loop input while it is not acting).
-    if (table) {
-      const double* v = &table->reference[static_cast<size_t>(table->num_reference) * k];
-      for (int i = 0; i < table->num_reference; ++i) y_d[static_cast<size_t>(i)] = v[i];
-    } else {
-      EvaluateReference(t, y_d.data());
-    }
     const bool active = ctrl && t >= sc.controller_start_s - 1e-9 * T;
     if (active) {
       ControlInput in;

@@ -3,33 +3,15 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <optional>
 
 namespace bstune {
 
 double MetricsDifference(const Metrics& a, const Metrics& b, std::string* which) {
-  struct Field {
-    const char* name;
-    double Metrics::*member;
-  };
-  static constexpr Field kFields[] = {
-      {"e1_max_abs", &Metrics::e1_max_abs},
-      {"e1_rms", &Metrics::e1_rms},
-      {"u_integral_sq", &Metrics::u_integral_sq},
-      {"u_rms", &Metrics::u_rms},
-      {"u_max_abs", &Metrics::u_max_abs},
-      {"u_total_variation", &Metrics::u_total_variation},
-      {"x3_max_abs", &Metrics::x3_max_abs},
-      {"z2_max_abs_after", &Metrics::z2_max_abs_after},
-      {"d1_error_max_abs", &Metrics::d1_error_max_abs},
-      {"d1_error_rms", &Metrics::d1_error_rms},
-      {"d2_error_max_abs", &Metrics::d2_error_max_abs},
-      {"d2_error_rms", &Metrics::d2_error_rms},
-      {"speed_lost", &Metrics::speed_lost},
-      {"noise_amplification", &Metrics::noise_amplification},
-  };
   double worst = 0.0;
-  for (const Field& f : kFields) {
-    const double x = a.*f.member, y = b.*f.member;
+  for (const MetricsField& f : kMetricsFields) {
+    if (!f.smooth) continue;
+    const double x = a.*f.field, y = b.*f.field;
     if (!std::isfinite(x) || !std::isfinite(y)) continue;
     const double scale = std::max(std::abs(x), std::abs(y));
     const double d = scale > 0.0 ? std::abs(x - y) / scale : 0.0;
@@ -39,6 +21,14 @@ double MetricsDifference(const Metrics& a, const Metrics& b, std::string* which)
     }
   }
   return worst;
+}
+
+std::string SubstepsSummary(const SubstepsChoice& c) {
+  char text[160];
+  std::snprintf(text, sizeof text,
+                "plant_substeps auto: %d (metrics within %.4g of %d sub-steps; tolerance %.4g)",
+                c.substeps, c.difference, 2 * c.substeps, c.tolerance);
+  return text;
 }
 
 std::string SubstepsWarning(const SubstepsChoice& c) {
@@ -67,15 +57,12 @@ Scenario WithSubsteps(Scenario scenario, int substeps) {
 
 namespace {
 
-Metrics EvaluateAt(const Scenario& scenario, int substeps) {
+// The scenario's metrics at `substeps`; empty when the run diverged.
+std::optional<Metrics> EvaluateAt(const Scenario& scenario, int substeps) {
   const Simulator sim(WithSubsteps(scenario, substeps));
   Simulator::Workspace ws = sim.MakeWorkspace(false);
   const RunResult r = sim.Evaluate(&ws, false);
-  if (r.status != RunStatus::kCompleted) {
-    Metrics diverged;  // every field NaN: compared as not agreeing
-    diverged.samples = -1;
-    return diverged;
-  }
+  if (r.status != RunStatus::kCompleted) return std::nullopt;
   return r.metrics;
 }
 
@@ -89,11 +76,10 @@ SubstepsChoice ChooseSubsteps(const std::vector<const Scenario*>& scenarios,
   // One pass at one sub-step: each scenario's samples, twice with a clean run.
   double samples = 0.0;
   for (const Scenario* sc : scenarios) {
-    const double n = std::llround(sc->timing.duration_s / sc->timing.controller_period_s) + 1.0;
-    samples += n * (sc->HasNoise() ? 2.0 : 1.0);
+    samples += sc->timing.NumSamples() * (sc->HasNoise() ? 2.0 : 1.0);
   }
   // Per scenario: the fewest sub-steps that agree with twice as many.
-  std::vector<Metrics> at(scenarios.size()), twice(scenarios.size());
+  std::vector<std::optional<Metrics>> at(scenarios.size()), twice(scenarios.size());
   int s = 1;
   choice.plant_steps = 3.0 * samples;  // the first comparison: 1 and 2 sub-steps
   if (choice.plant_steps > max_plant_steps) {
@@ -111,8 +97,8 @@ SubstepsChoice ChooseSubsteps(const std::vector<const Scenario*>& scenarios,
     for (size_t i = 0; i < scenarios.size(); ++i) {
       twice[i] = EvaluateAt(*scenarios[i], 2 * s);
       std::string which;
-      const bool both_ran = at[i].samples >= 0 && twice[i].samples >= 0;
-      const double d = both_ran ? MetricsDifference(at[i], twice[i], &which) : 1.0;
+      const bool both_ran = at[i] && twice[i];
+      const double d = both_ran ? MetricsDifference(*at[i], *twice[i], &which) : 1.0;
       if (!both_ran) which = "the run diverged";
       if (d > worst || where.empty()) {
         worst = std::max(worst, d);

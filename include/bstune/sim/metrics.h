@@ -3,6 +3,7 @@
 // from a recorded trace: one code path for `simulate`, `tune` and `bench`.
 #pragma once
 
+#include <iterator>
 #include <limits>
 #include <span>
 #include <string>
@@ -62,6 +63,38 @@ struct Metrics {
   double noise_rms = kNaN;  ///< RMS of the injected noise samples (all noisy channels)
   double du_rms = kNaN;     ///< RMS(u_noisy − u_clean)
 };
+
+/// A field of Metrics by name. `smooth`: a continuous function of the run (not a count or a
+/// share of samples, nor the injected noise's own RMS), the metrics whose agreement
+/// plant_substeps "auto" checks (substeps.h).
+struct MetricsField {
+  const char* name;
+  double Metrics::*field;
+  bool smooth;
+};
+/// Every field of Metrics but `samples`, in the order of the bench journal's columns.
+inline constexpr MetricsField kMetricsFields[] = {
+    {"e1_max_abs", &Metrics::e1_max_abs, true},
+    {"e1_rms", &Metrics::e1_rms, true},
+    {"u_integral_sq", &Metrics::u_integral_sq, true},
+    {"u_rms", &Metrics::u_rms, true},
+    {"u_max_abs", &Metrics::u_max_abs, true},
+    {"u_total_variation", &Metrics::u_total_variation, true},
+    {"u_saturated_fraction", &Metrics::u_saturated_fraction, false},
+    {"x3_max_abs", &Metrics::x3_max_abs, true},
+    {"time_beyond_offset_s", &Metrics::time_beyond_offset_s, false},
+    {"speed_lost", &Metrics::speed_lost, true},
+    {"z2_max_abs_after", &Metrics::z2_max_abs_after, true},
+    {"d1_error_max_abs", &Metrics::d1_error_max_abs, true},
+    {"d1_error_rms", &Metrics::d1_error_rms, true},
+    {"d2_error_max_abs", &Metrics::d2_error_max_abs, true},
+    {"d2_error_rms", &Metrics::d2_error_rms, true},
+    {"noise_amplification", &Metrics::noise_amplification, true},
+    {"noise_rms", &Metrics::noise_rms, false},
+    {"du_rms", &Metrics::du_rms, false},
+};
+static_assert(sizeof(Metrics) == sizeof(double) * (1 + std::size(kMetricsFields)),
+              "every field of Metrics needs its entry in kMetricsFields");
 
 class MetricsAccumulator {
  public:

@@ -2,6 +2,8 @@
 // builds its cost evaluations from.
 #pragma once
 
+#include <cmath>
+
 #include <cstdint>
 #include <limits>
 #include <memory>
@@ -35,6 +37,10 @@ struct TimingConfig {
   /// `substeps_tolerance` (relative). Until then plant_substeps holds the first candidate, 1.
   bool auto_substeps = false;
   double substeps_tolerance = 1e-6;
+  /// Controller samples of a run, t = 0 and t = duration included.
+  int NumSamples() const {
+    return static_cast<int>(std::llround(duration_s / controller_period_s)) + 1;
+  }
 };
 
 struct SensorConfig {

@@ -167,6 +167,9 @@ class Simulator {
   struct Sample;
   RunResult RunSampled(Workspace* ws, const RunOptions& options) const;
   RunResult RunContinuous(Workspace* ws, const RunOptions& options) const;
+  /// The time-only signals at sample k (time t): w and ẇ into `ws`, the reference and its
+  /// derivatives into y_d — read from the signal table when there is one, else evaluated.
+  void SampleSignals(int k, double t, Workspace* ws, double* y_d) const;
   void EvaluateW(double t, Workspace* ws) const;
   void EvaluateReference(double t, double* y) const;
   /// Maps the trace's controller columns to the run's law (Workspace::diagnostics).

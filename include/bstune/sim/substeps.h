@@ -47,6 +47,10 @@ SubstepsChoice ChooseSubsteps(const std::vector<const Scenario*>& scenarios,
                               const std::vector<std::string>& labels,
                               double max_plant_steps = kMaxPlantSteps);
 
+/// The choice in one line: "plant_substeps auto: 1 (metrics within 2.4e-10 of 2 sub-steps;
+/// tolerance 1e-06)" — what simulate, tune and bench print.
+std::string SubstepsSummary(const SubstepsChoice& choice);
+
 /// What a choice that did not hold says: "plant_substeps auto: … did not agree …".
 std::string SubstepsWarning(const SubstepsChoice& choice);
 
