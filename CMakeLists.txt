@@ -14,6 +14,15 @@ option(BSTUNE_BUILD_TESTS "Build the GoogleTest suite" ON)
 option(BSTUNE_BUILD_BENCHMARKS "Build the Google Benchmark suite" ON)
 option(BSTUNE_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
 option(BSTUNE_FUZZ "Build the libFuzzer targets of the parsers (clang; with BSTUNE_SANITIZE)" OFF)
+# MPI (bench, tune and pipeline over the ranks of mpirun / srun): on when Open MPI or MPICH is
+# found. Without it everything builds and runs in one process, as with it when started alone.
+set(MPI_CXX_SKIP_MPICXX ON)  # the C API only, no deprecated C++ bindings
+find_package(MPI COMPONENTS CXX QUIET)
+option(BSTUNE_MPI "Build with MPI (default: on when MPI is found)" ${MPI_CXX_FOUND})
+if(BSTUNE_MPI AND NOT MPI_CXX_FOUND)
+  message(FATAL_ERROR "BSTUNE_MPI=ON, but no MPI was found (apt-get install libopenmpi-dev)")
+endif()
+message(STATUS "bstune: MPI ${BSTUNE_MPI}")
 
 include(GNUInstallDirs)
 
@@ -72,7 +81,8 @@ target_link_libraries(bstune_control PUBLIC Eigen3::Eigen)
 # bstune::bstune: simulation, the vehicle, identification (Ceres), tuning (NLopt), file formats
 # (nlohmann-json) and the workflows.
 file(GLOB BSTUNE_SOURCES CONFIGURE_DEPENDS
-     src/sim/*.cc src/vehicle/*.cc src/identify/*.cc src/tune/*.cc src/io/*.cc src/app/*.cc)
+     src/sim/*.cc src/vehicle/*.cc src/identify/*.cc src/tune/*.cc src/io/*.cc src/app/*.cc
+     src/dist/*.cc)
 add_library(bstune ${BSTUNE_SOURCES})
 if(BSTUNE_FUZZ)
   # libFuzzer's coverage instrumentation on the parsers only (io/ and the error type): it
@@ -88,6 +98,12 @@ set_target_properties(bstune PROPERTIES EXPORT_NAME bstune POSITION_INDEPENDENT_
 target_compile_options(bstune PRIVATE ${BSTUNE_WARNINGS})
 target_link_libraries(bstune PUBLIC bstune_control Threads::Threads
                              PRIVATE Ceres::ceres nlohmann_json::nlohmann_json NLopt::nlopt)
+if(BSTUNE_MPI)
+  target_link_libraries(bstune PRIVATE MPI::MPI_CXX)
+  set_source_files_properties(src/dist/mpi_team.cc PROPERTIES COMPILE_DEFINITIONS BSTUNE_HAVE_MPI=1)
+else()
+  set_source_files_properties(src/dist/mpi_team.cc PROPERTIES COMPILE_DEFINITIONS BSTUNE_HAVE_MPI=0)
+endif()
 
 # The multiple-shooting residuals differentiate eq. (83) on a 17-wide Jet. GCC caps inlining by
 # the growth of the translation unit, and in this (small) file the cap leaves Eigen's kernels of

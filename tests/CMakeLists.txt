@@ -76,6 +76,12 @@ add_executable(cli_test cli_test.cc)
 target_link_libraries(cli_test PRIVATE bstune_test_support GTest::gtest_main)
 target_compile_options(cli_test PRIVATE ${BSTUNE_WARNINGS})
 add_dependencies(cli_test bstune_cli)
+# The MPI tests run `mpirun` when the build has MPI, and are skipped (saying so) otherwise.
+if(BSTUNE_MPI)
+  target_compile_definitions(cli_test PRIVATE BSTUNE_MPIEXEC="${MPIEXEC_EXECUTABLE}")
+else()
+  target_compile_definitions(cli_test PRIVATE BSTUNE_MPIEXEC="")
+endif()
 gtest_discover_tests(cli_test PROPERTIES LABELS integration DISCOVERY_TIMEOUT 60)
 
 # find_package(bstune) from an install: install into a scratch prefix, build a consumer of

@@ -1176,5 +1176,128 @@ TEST(Repository, CiRunsTheReadmeTestCommand) {
       << ci;
 }
 
+// --- MPI: bench, tune and their failures over the ranks of `mpirun` (skipped without MPI) ---
+
+// `mpirun -np N` as root in a container: Open MPI asks for its consent to root, for
+// --oversubscribe beyond the cores, and for no single-copy mechanism (CMA needs ptrace rights a
+// container may not grant).
+std::string MpiRun(int ranks) {
+  return std::string(
+             "env OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1 "
+             "OMPI_MCA_btl_vader_single_copy_mechanism=none ") +
+         BSTUNE_MPIEXEC + " --oversubscribe -np " + std::to_string(ranks) + " ";
+}
+
+#define BSTUNE_SKIP_WITHOUT_MPI()                                                \
+  if (std::string(BSTUNE_MPIEXEC).empty()) {                                     \
+    GTEST_SKIP() << "this build has no MPI (configure with Open MPI installed)"; \
+  }
+
+// GAINS.json without what depends on how it ran (time, threads and ranks).
+nlohmann::json GainsWithoutRun(const fs::path& path) {
+  nlohmann::json j = nlohmann::json::parse(ReadFile(path));
+  for (const char* key : {"time_s", "threads", "ranks"}) j.erase(key);
+  return j;
+}
+
+TEST(Mpi, BenchOnTwoRanksWritesTheOneProcessMetricsByteForByte) {
+  BSTUNE_SKIP_WITHOUT_MPI();
+  const fs::path dir = TempDir("mpi_bench");
+  const std::string bench = " bench " + WriteSmallBench(dir, 8.0).string() + " --no-plots -q ";
+  std::string log;
+  ASSERT_EQ(RunCommand(Cli() + bench + "--threads 1 --out " + (dir / "one").string(), &log), 0)
+      << log;
+  for (int ranks : {2, 3}) {
+    const fs::path out = dir / ("np" + std::to_string(ranks));
+    ASSERT_EQ(RunCommand(MpiRun(ranks) + Cli() + bench + "--threads 1 --out " + out.string(), &log),
+              0)
+        << log;
+    EXPECT_EQ(ReadFile(out / "metrics.csv"), ReadFile(dir / "one" / "metrics.csv")) << ranks;
+    EXPECT_EQ(WithoutTiming(ReadFile(out / "report.md"), "report.md"),
+              WithoutTiming(ReadFile(dir / "one" / "report.md"), "report.md"))
+        << ranks;
+    EXPECT_FALSE(fs::exists(out / "metrics.journal.csv"));
+  }
+}
+
+TEST(Mpi, TuneOnOneTwoAndThreeRanksGivesTheOneProcessGainsAndCost) {
+  BSTUNE_SKIP_WITHOUT_MPI();
+  const fs::path dir = TempDir("mpi_tune");
+  const std::string tune =
+      " tune " + WriteSmallJob(dir, 12, 8).string() + " --validate --pareto --no-plots -q ";
+  std::string log;
+  ASSERT_EQ(RunCommand(Cli() + tune + "--out " + (dir / "one" / "g.json").string(), &log), 0)
+      << log;
+  const nlohmann::json one = GainsWithoutRun(dir / "one" / "g.json");
+  for (int ranks : {1, 2, 3}) {
+    const fs::path out = dir / ("np" + std::to_string(ranks));
+    ASSERT_EQ(
+        RunCommand(MpiRun(ranks) + Cli() + tune + "--threads 1 --out " + (out / "g.json").string(),
+                   &log),
+        0)
+        << log;
+    const nlohmann::json j = GainsWithoutRun(out / "g.json");
+    EXPECT_EQ(j["gains"], one["gains"]) << ranks;
+    EXPECT_EQ(j["cost"], one["cost"]) << ranks;  // every term and run, to the bit
+    EXPECT_EQ(j, one) << ranks;
+    EXPECT_EQ(WithoutTiming(ReadFile(out / "g_history.csv"), "g_history.csv"),
+              WithoutTiming(ReadFile(dir / "one" / "g_history.csv"), "g_history.csv"))
+        << ranks;
+  }
+}
+
+TEST(Mpi, ARankThatFailsEndsTheJobWithItsMessageAtOnce) {
+  BSTUNE_SKIP_WITHOUT_MPI();
+  const fs::path dir = TempDir("mpi_fail");
+  std::string log;
+  for (int rank : {0, 1}) {
+    const auto t0 = std::chrono::steady_clock::now();
+    const int rc =
+        RunCommand("timeout 60 env BSTUNE_TEST_FAIL_RANK=" + std::to_string(rank) + " " +
+                       MpiRun(2) + Cli() + " tune " + WriteSmallJob(dir, 12, 8).string() +
+                       " --no-plots -q --out " + (dir / "g.json").string(),
+                   &log);
+    const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    EXPECT_NE(rc, 0) << log;
+    EXPECT_NE(rc, 124) << "the job hung: " << log;
+    EXPECT_LT(s, 30.0) << log;
+    EXPECT_NE(log.find("bstune: error: (rank " + std::to_string(rank) +
+                       ") a failure injected on rank " + std::to_string(rank)),
+              std::string::npos)
+        << log;
+    EXPECT_FALSE(fs::exists(dir / "g.json"));
+  }
+  // An error every rank meets (an invalid job) is reported once, by the leader, with exit 2.
+  std::ofstream(dir / "bad.json") << "{\"name\": \"bad\"}";
+  const int rc = RunCommand(MpiRun(2) + Cli() + " tune " + (dir / "bad.json").string() + " --out " +
+                                (dir / "g.json").string(),
+                            &log);
+  EXPECT_EQ(rc, 2) << log;
+  size_t errors = 0;
+  for (size_t at = log.find("bstune: error:"); at != std::string::npos;
+       at = log.find("bstune: error:", at + 1)) {
+    ++errors;
+  }
+  EXPECT_EQ(errors, 1u) << log;
+}
+
+TEST(Mpi, SigtermUnderMpirunLeavesAValidInterruptedGainsJson) {
+  BSTUNE_SKIP_WITHOUT_MPI();
+  const fs::path dir = TempDir("mpi_term");
+  const fs::path gains = dir / "g.json";
+  std::string log;
+  // mpirun passes SIGTERM on to every rank (as Slurm does before its time limit).
+  RunCommand("(" + MpiRun(2) + Cli() + " tune " + WriteResumeJob(dir).string() +
+                 " --no-plots -q --out " + gains.string() +
+                 " & pid=$!; sleep 1.5; kill -TERM $pid; wait $pid)",
+             &log);
+  ASSERT_TRUE(fs::exists(gains)) << log;
+  const nlohmann::json j = nlohmann::json::parse(ReadFile(gains));
+  EXPECT_EQ(j["termination"], "interrupted") << log;
+  EXPECT_EQ(j["reproducible"], false);
+  EXPECT_TRUE(j["gains"].is_object());
+  EXPECT_LT(j["evaluations"].get<int>(), 251);
+}
+
 }  // namespace
 }  // namespace bstune

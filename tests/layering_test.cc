@@ -21,7 +21,7 @@ namespace fs = std::filesystem;
 
 const std::map<std::string, int>& Ranks() {
   static const std::map<std::string, int> ranks = {
-      {"base", 0},     {"model", 1}, {"control", 2}, {"sim", 3}, {"vehicle", 4},
+      {"base", 0},     {"model", 1}, {"control", 2}, {"sim", 3}, {"vehicle", 4}, {"dist", 4},
       {"identify", 5}, {"tune", 5},  {"io", 6},      {"app", 7}, {"cli", 8}};
   return ranks;
 }

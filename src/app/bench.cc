@@ -8,6 +8,7 @@
 #include "bstune/io/atomic_file.h"
 #include "bstune/io/scenario_io.h"
 #include "bstune/sim/parallel.h"
+#include "bstune/sim/team.h"
 #include "bstune/version.h"
 
 namespace bstune {
@@ -15,15 +16,19 @@ namespace bstune {
 BenchResult RunBench(const BenchJob& job, const std::filesystem::path& dir,
                      const BenchOptions& options) {
   const auto t0 = std::chrono::steady_clock::now();
+  Team& team = options.team ? *options.team : SoloTeam();
+  const bool leader = team.leader();  // the only rank that prints and writes
   // Every output location, before the first run.
-  CheckOutputDirectory(dir);
-  for (const char* file : {"metrics.csv", "report.md", "nominal.csv", "nominal.png",
-                           "distribution.csv", "distribution.png", "metrics.journal.csv"}) {
-    CheckOutputFile(dir / file);
+  if (leader) {
+    CheckOutputDirectory(dir);
+    for (const char* file : {"metrics.csv", "report.md", "nominal.csv", "nominal.png",
+                             "distribution.csv", "distribution.png", "metrics.journal.csv"}) {
+      CheckOutputFile(dir / file);
+    }
   }
   BenchResult result;
   auto message = [&](const std::string& m) {
-    if (options.message) options.message(m);
+    if (options.message && leader) options.message(m);
   };
   // One scenario set per controller.
   struct Task {
@@ -100,9 +105,15 @@ BenchResult RunBench(const BenchJob& job, const std::filesystem::path& dir,
   std::vector<char> done_before(tasks.size(), 0);
   std::string head = BenchJournalHeader(fingerprint, tasks.size());
   if (options.resume) {
-    if (std::filesystem::exists(journal_path)) {
+    // The leader reads the journal, every rank parses the same text (the leader rewrites it).
+    std::string text = "0";
+    if (leader && std::filesystem::exists(journal_path)) {
+      text = "1" + ReadJournalText(journal_path, kMaxBenchJournalBytes);
+    }
+    team.Broadcast(&text);
+    if (text[0] == '1') {
       for (const BenchJournalEntry& e :
-           ReadBenchJournal(journal_path.string(), fingerprint, tasks.size())) {
+           ParseBenchJournal(text.substr(1), journal_path.string(), fingerprint, tasks.size())) {
         BenchRow& row = result.rows[e.index];
         row.status = e.status;
         row.t_end = e.t_end;
@@ -121,34 +132,39 @@ BenchResult RunBench(const BenchJob& job, const std::filesystem::path& dir,
   for (size_t i = 0; i < tasks.size(); ++i) {
     if (!done_before[i]) todo.push_back(static_cast<int>(i));
   }
-  JournalFile journal(journal_path, head);
-  std::mutex journal_mutex;
-  std::string journal_error;
-  ParallelFor pool(options.threads);
-  std::atomic<int> done{0};
-  pool.Run(static_cast<int>(todo.size()), [&](int k, int /*worker*/) {
-    const size_t i = static_cast<size_t>(todo[static_cast<size_t>(k)]);
-    const Task& t = tasks[i];
-    const ScenarioCase& c = sets[t.set].cases[t.case_index];
-    Simulator::Workspace ws = c.simulator->MakeWorkspace(false);
-    const RunResult r = c.simulator->Evaluate(&ws, false, t.seed);
-    BenchRow& row = result.rows[i];
-    row.status = r.status;
-    row.t_end = r.t_end;
-    row.metrics = r.metrics;
-    const std::string line = BenchJournalLine(i, row);
-    {
-      const std::lock_guard<std::mutex> lock(journal_mutex);
-      try {
-        if (journal_error.empty()) journal.Append(line);
-      } catch (const std::exception& e) {
-        journal_error = e.what();
-      }
-    }
-    ++done;
-  });
-  if (!journal_error.empty()) throw std::runtime_error(journal_error);
-  message("  " + std::to_string(done.load()) + " runs done" +
+  JournalFile journal;
+  if (leader) journal = JournalFile(journal_path, head);
+  // Each run where a thread of some rank is free; its journal line (round-trip digits) is what
+  // reaches the leader, which reads its row back from it and appends it to the journal.
+  int done = 0;
+  const std::string journal_header = BenchJournalHeader(fingerprint, tasks.size());
+  team.Map(
+      static_cast<int>(todo.size()), ResolveThreads(options.threads),
+      [&](int k, int /*worker*/, std::string* out) {
+        const size_t i = static_cast<size_t>(todo[static_cast<size_t>(k)]);
+        const Task& t = tasks[i];
+        const ScenarioCase& c = sets[t.set].cases[t.case_index];
+        Simulator::Workspace ws = c.simulator->MakeWorkspace(false);
+        const RunResult r = c.simulator->Evaluate(&ws, false, t.seed);
+        BenchRow row;
+        row.status = r.status;
+        row.t_end = r.t_end;
+        row.metrics = r.metrics;
+        *out = BenchJournalLine(i, row);
+      },
+      [&](int /*k*/, std::string_view line) {
+        for (const BenchJournalEntry& e : ParseBenchJournal(
+                 journal_header + std::string(line), "a run's result", fingerprint, tasks.size())) {
+          BenchRow& row = result.rows[e.index];
+          row.status = e.status;
+          row.t_end = e.t_end;
+          row.metrics = e.metrics;
+        }
+        journal.Append(std::string(line));
+        ++done;
+      });
+  if (!leader) return result;  // the leader writes
+  message("  " + std::to_string(done) + " runs done" +
           (result.resumed > 0 ? " (" + std::to_string(result.resumed) + " from the journal)"
                               : std::string()));
 

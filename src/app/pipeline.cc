@@ -31,8 +31,10 @@ std::string Fixed(double v, const char* f = "%.3g") { return FormatNumber(v, f);
 PipelineSummary RunPipeline(const std::filesystem::path& dir, const PipelineOptions& o) {
   namespace fs = std::filesystem;
   const auto t0 = Clock::now();
+  Team& team = o.team ? *o.team : SoloTeam();
+  const bool leader = team.leader();
   auto message = [&](const std::string& m) {
-    if (o.message) o.message(m);
+    if (o.message && leader) o.message(m);
   };
   const fs::path tuning = fs::absolute(o.tuning_dir);
   if (!fs::exists(tuning / "lane_keeping_tune.json")) {
@@ -40,9 +42,11 @@ PipelineSummary RunPipeline(const std::filesystem::path& dir, const PipelineOpti
                       ": not bstune's tuning directory (no lane_keeping_tune.json); pass "
                       "--tuning DIR");
   }
-  CheckOutputDirectory(dir);
-  CheckOutputFile(dir / "report.md");
-  for (const char* stage : {"logs", "model", "tune", "bench"}) CheckOutputDirectory(dir / stage);
+  if (leader) {
+    CheckOutputDirectory(dir);
+    CheckOutputFile(dir / "report.md");
+    for (const char* stage : {"logs", "model", "tune", "bench"}) CheckOutputDirectory(dir / stage);
+  }
   const fs::path out = fs::absolute(dir);
   std::ostringstream report;
   report << "# bstune pipeline\n\nThe whole workflow on the shipped defaults"
@@ -51,70 +55,77 @@ PipelineSummary RunPipeline(const std::filesystem::path& dir, const PipelineOpti
             "them, gains tuned on that model, and the tuned controller benchmarked against the "
             "baselines on the truth vehicle.\n\n";
 
-  // 1. Identification logs of the truth vehicle.
-  auto stage = Clock::now();
-  message("[1/4] logs: driving the truth vehicle through the identification maneuvers");
-  std::vector<std::string> log_paths;
-  for (const char* speed : {"60", "80", "120"}) {
-    const fs::path maneuver_path =
-        tuning / "maneuvers" / ("ident_" + std::string(speed) + "kph.json");
-    const fs::path log = out / "logs" / ("ident_" + std::string(speed) + "kph.csv");
-    LogOptions lo;
-    lo.maneuver = maneuver_path.string();
-    lo.out = log;
-    RunLog(lo);
-    log_paths.push_back(log.string());
-    message("      " + log.string());
-  }
-  const double t_logs = Since(stage);
-  report << "## 1. Logs (" << Fixed(t_logs) << " s)\n\n";
-  for (const std::string& p : log_paths) {
-    report << "- [" << fs::path(p).filename().string() << "](logs/"
-           << fs::path(p).filename().string() << ")\n";
-  }
-
-  // 2. Grey-box identification: 60 and 120 km/h to estimate, 80 km/h to validate.
-  stage = Clock::now();
-  message("[2/4] identify: grey-box, C_f, C_r, I_z from the 60 and 120 km/h logs");
-  const VehicleParams vehicle = LoadVehicle((tuning / "vehicles" / "c_class_sedan.json").string());
-  IdentifyRunOptions io;
-  io.identify.mode = IdentifyMode::kGreyBox;
-  io.identify.vehicle = vehicle;
-  io.identify.brake_lag_s = vehicle.brake_lag_s;  // the initial guess
-  io.identify.estimate_brake_lag = true;
-  io.identify.num_threads = o.threads > 0 ? o.threads : 1;
-  io.logs = {log_paths[0], log_paths[2]};
-  io.validation = {log_paths[1]};
+  // Stages 1 and 2 run on the leader; the other ranks wait, then read the model it wrote (the
+  // output directory is on a file system every rank sees, as a cluster's is).
   const fs::path model_path = out / "model" / "model.json";
-  io.out = model_path;
-  io.plots = o.plots;
-  const IdentifyRunSummary identified = RunIdentify(io);
-  for (const std::string& w : identified.warnings) message("      " + w);
-  const IdentifiedModel& model = identified.model;
-  const std::vector<std::string>& fit_plots = identified.plots;
-  const double t_identify = Since(stage);
-  message("      C_f " + Fixed(model.physical[0], "%.0f") + ", C_r " +
-          Fixed(model.physical[1], "%.0f") + ", I_z " + Fixed(model.physical[2], "%.0f") +
-          " (truth " + Fixed(vehicle.Cf, "%.0f") + ", " + Fixed(vehicle.Cr, "%.0f") + ", " +
-          Fixed(vehicle.Iz, "%.0f") + ")");
-  report << "\n## 2. Identified model (" << Fixed(t_identify) << " s)\n\n"
-         << "Grey-box, [model.json](model/model.json), [report](model/model_report.md).\n\n"
-         << "| | identified | std | truth (VEHICLE.json) | error |\n|---|---|---|---|---|\n";
-  const double truth[3] = {vehicle.Cf, vehicle.Cr, vehicle.Iz};
-  const char* names[3] = {"C_f [N/rad]", "C_r [N/rad]", "I_z [kg m²]"};
-  for (int i = 0; i < 3; ++i) {
-    report << "| " << names[i] << " | " << Fixed(model.physical[i], "%.6g") << " | "
-           << Fixed(model.physical_std[i]) << " | " << Fixed(truth[i], "%.6g") << " | "
-           << Fixed(100 * (model.physical[i] / truth[i] - 1), "%+.2f %%") << " |\n";
-  }
-  const double lag = model.inputs.brake_lag_s, lag_truth = vehicle.brake_lag_s;
-  report << "| brake lag [ms] | " << Fixed(1e3 * lag, "%.4g") << " | "
-         << (model.brake_lag_estimated ? Fixed(1e3 * model.brake_lag_std) : std::string("fixed"))
-         << " | " << Fixed(1e3 * lag_truth, "%.4g") << " | "
-         << Fixed(100 * (lag / lag_truth - 1), "%+.2f %%") << " |\n";
-  for (const std::string& p : fit_plots) report << "\n![" << p << "](model/" << p << ")\n";
-  for (const std::string& w : identified.summary.warnings) report << "\n- warning: " << w;
-  report << "\n";
+  double t_logs = 0.0, t_identify = 0.0;
+  auto stage = Clock::now();
+  if (leader) {
+    // 1. Identification logs of the truth vehicle.
+    message("[1/4] logs: driving the truth vehicle through the identification maneuvers");
+    std::vector<std::string> log_paths;
+    for (const char* speed : {"60", "80", "120"}) {
+      const fs::path maneuver_path =
+          tuning / "maneuvers" / ("ident_" + std::string(speed) + "kph.json");
+      const fs::path log = out / "logs" / ("ident_" + std::string(speed) + "kph.csv");
+      LogOptions lo;
+      lo.maneuver = maneuver_path.string();
+      lo.out = log;
+      RunLog(lo);
+      log_paths.push_back(log.string());
+      message("      " + log.string());
+    }
+    t_logs = Since(stage);
+    report << "## 1. Logs (" << Fixed(t_logs) << " s)\n\n";
+    for (const std::string& p : log_paths) {
+      report << "- [" << fs::path(p).filename().string() << "](logs/"
+             << fs::path(p).filename().string() << ")\n";
+    }
+
+    // 2. Grey-box identification: 60 and 120 km/h to estimate, 80 km/h to validate.
+    stage = Clock::now();
+    message("[2/4] identify: grey-box, C_f, C_r, I_z from the 60 and 120 km/h logs");
+    const VehicleParams vehicle =
+        LoadVehicle((tuning / "vehicles" / "c_class_sedan.json").string());
+    IdentifyRunOptions io;
+    io.identify.mode = IdentifyMode::kGreyBox;
+    io.identify.vehicle = vehicle;
+    io.identify.brake_lag_s = vehicle.brake_lag_s;  // the initial guess
+    io.identify.estimate_brake_lag = true;
+    io.identify.num_threads = o.threads > 0 ? o.threads : 1;
+    io.logs = {log_paths[0], log_paths[2]};
+    io.validation = {log_paths[1]};
+    io.out = model_path;
+    io.plots = o.plots;
+    const IdentifyRunSummary identified = RunIdentify(io);
+    for (const std::string& w : identified.warnings) message("      " + w);
+    const IdentifiedModel& model = identified.model;
+    const std::vector<std::string>& fit_plots = identified.plots;
+    t_identify = Since(stage);
+    message("      C_f " + Fixed(model.physical[0], "%.0f") + ", C_r " +
+            Fixed(model.physical[1], "%.0f") + ", I_z " + Fixed(model.physical[2], "%.0f") +
+            " (truth " + Fixed(vehicle.Cf, "%.0f") + ", " + Fixed(vehicle.Cr, "%.0f") + ", " +
+            Fixed(vehicle.Iz, "%.0f") + ")");
+    report << "\n## 2. Identified model (" << Fixed(t_identify) << " s)\n\n"
+           << "Grey-box, [model.json](model/model.json), [report](model/model_report.md).\n\n"
+           << "| | identified | std | truth (VEHICLE.json) | error |\n|---|---|---|---|---|\n";
+    const double truth[3] = {vehicle.Cf, vehicle.Cr, vehicle.Iz};
+    const char* names[3] = {"C_f [N/rad]", "C_r [N/rad]", "I_z [kg m²]"};
+    for (int i = 0; i < 3; ++i) {
+      report << "| " << names[i] << " | " << Fixed(model.physical[i], "%.6g") << " | "
+             << Fixed(model.physical_std[i]) << " | " << Fixed(truth[i], "%.6g") << " | "
+             << Fixed(100 * (model.physical[i] / truth[i] - 1), "%+.2f %%") << " |\n";
+    }
+    const double lag = model.inputs.brake_lag_s, lag_truth = vehicle.brake_lag_s;
+    report << "| brake lag [ms] | " << Fixed(1e3 * lag, "%.4g") << " | "
+           << (model.brake_lag_estimated ? Fixed(1e3 * model.brake_lag_std) : std::string("fixed"))
+           << " | " << Fixed(1e3 * lag_truth, "%.4g") << " | "
+           << Fixed(100 * (lag / lag_truth - 1), "%+.2f %%") << " |\n";
+    for (const std::string& p : fit_plots) report << "\n![" << p << "](model/" << p << ")\n";
+    for (const std::string& w : identified.summary.warnings) report << "\n- warning: " << w;
+    report << "\n";
+  }  // the leader's stages
+  team.Barrier();
 
   // 3. Tuning on the identified model, robust over speed and its uncertainty: the proposed
   //    controller, then the baselines with the same cost, set and budget.
@@ -133,6 +144,7 @@ PipelineSummary RunPipeline(const std::filesystem::path& dir, const PipelineOpti
     const TuneJob tune_job = LoadPipelineTuneJob(job_path, tuning, model_path, o.quick);
     message("      " + tune_job.name);
     TuneRunOptions to;
+    to.team = &team;
     to.threads = o.threads;
     to.validate = true;
     to.resume = o.resume;
@@ -176,6 +188,7 @@ PipelineSummary RunPipeline(const std::filesystem::path& dir, const PipelineOpti
   message("[4/4] bench: every controller on the truth vehicle (bench_lane_keeping.json)");
   const BenchJob bench_job = LoadPipelineBenchJob(tuning / "bench_lane_keeping.json", o.quick);
   BenchOptions bo;
+  bo.team = &team;
   bo.threads = o.threads;
   bo.plots = o.plots;
   bo.gains_override = tuned_gains;
@@ -183,6 +196,8 @@ PipelineSummary RunPipeline(const std::filesystem::path& dir, const PipelineOpti
   bo.message = [&](const std::string& m) { message("      " + m); };
   const BenchResult bench_result = RunBench(bench_job, out / "bench", bo);
   const double t_bench = Since(stage);
+  PipelineSummary result;
+  if (!leader) return result;  // the leader writes the report
   report << "\n## 4. Benchmark on the truth vehicle (" << Fixed(t_bench) << " s)\n\n"
          << bench_result.rows.size() << " runs; the full tables are in [bench/report.md]"
          << "(bench/report.md), every run in [bench/metrics.csv](bench/metrics.csv).\n\n"
@@ -199,7 +214,6 @@ PipelineSummary RunPipeline(const std::filesystem::path& dir, const PipelineOpti
       report << "\n![" << f << "](bench/" << f << ")\n";
     }
   }
-  PipelineSummary result;
   result.time_s = Since(t0);
   report << "\nTotal " << Fixed(result.time_s) << " s (logs " << Fixed(t_logs) << ", identify "
          << Fixed(t_identify) << ", tune " << Fixed(t_tune) << ", bench " << Fixed(t_bench)

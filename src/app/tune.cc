@@ -3,6 +3,7 @@
 #include <chrono>
 #include <cmath>
 #include <exception>
+#include <optional>
 
 #include "bstune/app/tune.h"
 #include "bstune/format.h"
@@ -107,12 +108,18 @@ std::vector<std::string> TuneOutputFiles(const std::filesystem::path& gains_path
 TuneRunSummary RunTuneJob(const TuneJob& job, const std::filesystem::path& gains_path,
                           const TuneRunOptions& run) {
   TuneRunSummary result;
+  Team& team = run.team ? *run.team : SoloTeam();
+  const bool leader = team.leader();  // the only rank that prints and writes
   auto message = [&](const std::string& m) {
-    if (run.message) run.message(m);
+    if (run.message && leader) run.message(m);
   };
+  // Ctrl-C (or a scheduler's SIGTERM) as the leader saw it, on every rank.
+  auto stopped = [&] { return team.Agree(run.stop && run.stop->load()); };
   // Every output location, before the first evaluation.
-  CheckOutputFile(gains_path);
-  for (const std::string& file : TuneOutputFiles(gains_path, run)) CheckOutputFile(file);
+  if (leader) {
+    CheckOutputFile(gains_path);
+    for (const std::string& file : TuneOutputFiles(gains_path, run)) CheckOutputFile(file);
+  }
   TuneOptions options = job.algorithm;
   if (run.seed != 0) options.seed = run.seed;
   if (run.max_time_s >= 0.0) options.max_time_s = run.max_time_s;
@@ -131,7 +138,7 @@ TuneRunSummary RunTuneJob(const TuneJob& job, const std::filesystem::path& gains
     options.local_evaluations = std::max(0, run.max_evaluations - g);
   }
   options.stop = run.stop;
-  options.progress = run.progress;
+  if (leader) options.progress = run.progress;
   std::string error;
   if (!options.IsValid(&error)) throw ConfigError(job.path, "algorithm", error);
   if (!run.no_limit) {
@@ -143,10 +150,11 @@ TuneRunSummary RunTuneJob(const TuneJob& job, const std::filesystem::path& gains
     }
   }
 
-  CostEvaluator evaluator(job.set, job.cost, run.threads);
+  CostEvaluator evaluator(job.set, job.cost, run.threads, &team);
   message("tuning " + job.name + ": " + std::to_string(job.set.cases.size()) + " case(s) x " +
           std::to_string(std::max<size_t>(1, job.set.seeds.size())) +
           " seed(s) = " + std::to_string(job.set.runs()) + " run(s) per evaluation on " +
+          (team.size() > 1 ? std::to_string(team.size()) + " ranks x " : std::string()) +
           std::to_string(evaluator.threads()) + " thread(s); " + ToString(options.global) + " (" +
           std::to_string(options.global_evaluations) + ") then " + ToString(options.local) + " (" +
           std::to_string(options.local_evaluations) + ")");
@@ -183,8 +191,15 @@ TuneRunSummary RunTuneJob(const TuneJob& job, const std::filesystem::path& gains
   EvaluationCache cache(free_refs, history_name);
   std::vector<TuneHistoryRecord> recorded;
   if (run.resume) {
-    if (std::filesystem::exists(history_path)) {
-      recorded = ReadTuneHistory(history_name, free_names);
+    // The leader reads the history, every rank parses the same text (the leader rewrites the
+    // file once the run goes on).
+    std::string text = "0";
+    if (leader && std::filesystem::exists(history_path)) {
+      text = "1" + ReadJournalText(history_path, kMaxHistoryBytes);
+    }
+    team.Broadcast(&text);
+    if (text[0] == '1') {
+      recorded = ParseTuneHistory(text.substr(1), history_name, free_names);
       for (const TuneHistoryRecord& r : recorded) {
         // The phase names the source after the first ("levant:global").
         S2dSourceKind kind = job.sources.front();
@@ -204,7 +219,8 @@ TuneRunSummary RunTuneJob(const TuneJob& job, const std::filesystem::path& gains
       message("nothing to resume (no " + history_name + "): starting afresh");
     }
   }
-  HistoryJournal journal(history_path, TuneHistoryHeader(free_names), std::move(recorded));
+  std::optional<HistoryJournal> journal;
+  if (leader) journal.emplace(history_path, TuneHistoryHeader(free_names), std::move(recorded));
 
   // One tuning per ṡ₂d source (the start's first); the lowest cost wins.
   TuneOptions as_run = options;  // for GAINS.json
@@ -215,14 +231,14 @@ TuneRunSummary RunTuneJob(const TuneJob& job, const std::filesystem::path& gains
   const double max_time_s = options.max_time_s;
   for (size_t i = 0; i < job.sources.size(); ++i) {
     const S2dSourceKind kind = job.sources[i];
-    if (i > 0 && ((run.stop && run.stop->load()) || s.termination == Termination::kError ||
+    if (i > 0 && (stopped() || s.termination == Termination::kError ||
                   s.termination == Termination::kTime)) {
       break;
     }
     if (max_time_s > 0.0) {
       const double used =
           std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-      if (i > 0 && used >= max_time_s) {
+      if (i > 0 && team.Agree(used >= max_time_s)) {
         s.termination = Termination::kTime;
         break;
       }
@@ -242,7 +258,7 @@ TuneRunSummary RunTuneJob(const TuneJob& job, const std::filesystem::path& gains
     };
     // Every row to the journal as it is evaluated, as the merged history below will hold it.
     options.record = [&journal, &free_names, merged](const TuneHistoryRow& r) {
-      journal.Add(TuneHistoryLine(merged(r), free_names));
+      if (journal) journal->Add(TuneHistoryLine(merged(r), free_names));
     };
     if (job.sources.size() > 1) {
       message(std::string("  s2d source ") + ToString(kind) + " (" + std::to_string(i + 1) + "/" +
@@ -287,7 +303,7 @@ TuneRunSummary RunTuneJob(const TuneJob& job, const std::filesystem::path& gains
   // The start, the job's reference gains and the tuned gains on the tuning set.
   result.compare.push_back({"start", s.start, s.start_cost});
   for (const auto& [name, g] : job.compare) {
-    if (run.stop && run.stop->load()) break;
+    if (stopped()) break;
     result.compare.push_back({name, g, evaluator.Evaluate(g)});
   }
   result.compare.push_back({"tuned", s.best, s.best_cost});
@@ -310,7 +326,7 @@ TuneRunSummary RunTuneJob(const TuneJob& job, const std::filesystem::path& gains
     ControllerSpec from = s.best;
     std::vector<TuneHistoryRow> evaluated = s.history;
     for (double w : job.pareto.weights) {
-      if (run.stop && run.stop->load()) break;
+      if (stopped()) break;
       CostOptions* co = evaluator.mutable_options();
       const double saved = job.pareto.between == "noise" ? co->w_noise : co->w_effort;
       (job.pareto.between == "noise" ? co->w_noise : co->w_effort) = w;
@@ -325,7 +341,7 @@ TuneRunSummary RunTuneJob(const TuneJob& job, const std::filesystem::path& gains
           std::to_string(ps.best_cost.tracking) + ", " + job.pareto.between + " " +
           std::to_string(job.pareto.between == "noise" ? ps.best_cost.noise : ps.best_cost.effort));
     }
-    if (run.plots) {
+    if (run.plots && leader) {
       const std::vector<NamedCost> marked(result.compare.begin(), result.compare.end());
       try {
         for (const std::string& f :
@@ -342,8 +358,8 @@ TuneRunSummary RunTuneJob(const TuneJob& job, const std::filesystem::path& gains
 
   // Validation on cases and seeds the tuning did not see, normalised as the tuning set.
   std::vector<std::string> validation_labels;
-  if (run.validate && job.has_validation && !(run.stop && run.stop->load())) {
-    CostEvaluator v(job.validation, job.cost, run.threads);
+  if (run.validate && job.has_validation && !stopped()) {
+    CostEvaluator v(job.validation, job.cost, run.threads, &team);
     v.SetScales(evaluator.tracking_scale(), evaluator.effort_scale(), evaluator.noise_scale());
     for (const NamedCost& c : result.compare) {
       result.validation.push_back({c.name, c.spec, v.Evaluate(c.spec)});
@@ -360,6 +376,7 @@ TuneRunSummary RunTuneJob(const TuneJob& job, const std::filesystem::path& gains
 
   const std::filesystem::path dir = gains_path.has_parent_path() ? gains_path.parent_path() : ".";
   const std::string stem = gains_path.stem().string();
+  if (!leader) return result;  // the leader writes
   std::vector<std::string> files;
   WriteFileAtomic(history_path, TuneHistoryCsv(s));
   files.push_back(stem + "_history.csv");
@@ -384,6 +401,7 @@ TuneRunSummary RunTuneJob(const TuneJob& job, const std::filesystem::path& gains
   report.evaluator = &evaluator;
   report.algorithm = &as_run;
   report.threads = evaluator.threads();
+  report.ranks = team.size();
   report.compare = result.compare;
   report.per_source = result.per_source;
   report.validation = result.validation;

@@ -31,9 +31,12 @@ class BenchCommand final : public Command {
     return c;
   }
 
+  bool OnEveryRank() const override { return true; }
+
   ExitCode Run() override {
     const BenchJob job = LoadBenchJob(bench_);
     o_.plots = !no_plots_;
+    o_.team = &CurrentTeam();
     for (const std::string& g : gains_) {
       const size_t eq = g.find('=');
       if (eq == std::string::npos || eq == 0) {

@@ -8,6 +8,8 @@
 #include <memory>
 #include <string>
 
+#include "bstune/sim/team.h"
+
 namespace bstune::cli {
 
 /// The exit codes of `bstune`.
@@ -28,7 +30,13 @@ class Command {
   virtual CLI::App* Register(CLI::App& app) = 0;
   /// Runs it; throws ConfigError for invalid input, std::exception for other failures.
   virtual ExitCode Run() = 0;
+  /// Whether it runs over the ranks of an MPI job (tune, bench, pipeline). The others run on
+  /// the leader alone; the other ranks wait for it.
+  virtual bool OnEveryRank() const { return false; }
 };
+
+/// The team of this process (StartTeam in main: the MPI job's ranks, or this process alone).
+Team& CurrentTeam();
 
 std::unique_ptr<Command> MakeSimulateCommand();
 std::unique_ptr<Command> MakeLogCommand();

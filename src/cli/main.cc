@@ -3,6 +3,7 @@
 #include <vector>
 
 #include "bstune/common.h"
+#include "bstune/dist/mpi_team.h"
 #include "bstune/format.h"
 #include "bstune/sim/parallel.h"
 #include "bstune/sim/simulator.h"
@@ -10,6 +11,12 @@
 #include "cli.h"
 
 namespace bstune::cli {
+
+namespace {
+Team* g_team = &SoloTeam();
+}  // namespace
+
+Team& CurrentTeam() { return *g_team; }
 
 CLI::Option* AddThreadsOption(CLI::App* command, int* threads, const std::string& what) {
   return command
@@ -38,6 +45,15 @@ void Warn(const std::string& message) {
 
 int main(int argc, char** argv) {
   using namespace bstune::cli;
+  try {
+    g_team = &bstune::StartTeam(&argc, &argv);
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "bstune: error: %s\n", e.what());
+    return static_cast<int>(ExitCode::kFailure);
+  }
+  bstune::Team& team = *g_team;
+  const bool job = team.size() > 1;
+  if (job && !team.leader()) bstune::MuteFollower();
   CLI::App app{
       "bstune — sliding-mode backstepping with disturbance observer and super-twisting input:\n"
       "simulate, identify, tune, benchmark and deploy (see README.md)."};
@@ -57,19 +73,25 @@ int main(int argc, char** argv) {
   } catch (const CLI::ParseError& e) {
     // --help and --version exit 0; an invalid option is invalid input, as an invalid file is.
     const int rc = app.exit(e);
+    bstune::FinishTeam();  // every rank parsed the same arguments
     return rc == 0 ? 0 : static_cast<int>(ExitCode::kInvalidInput);
   }
   ExitCode code = ExitCode::kSuccess;
   try {
     for (size_t i = 0; i < commands.size(); ++i) {
-      if (*registered[i]) code = commands[i]->Run();
+      if (!*registered[i]) continue;
+      if (job && !commands[i]->OnEveryRank() && !team.leader()) continue;
+      code = commands[i]->Run();
     }
   } catch (const bstune::ConfigError& e) {
+    if (job) bstune::FailTeam(e.what(), static_cast<int>(ExitCode::kInvalidInput), true);
     std::fprintf(stderr, "bstune: error: %s\n", e.what());
     code = ExitCode::kInvalidInput;
   } catch (const std::exception& e) {
+    if (job) bstune::FailTeam(e.what(), static_cast<int>(ExitCode::kFailure), true);
     std::fprintf(stderr, "bstune: error: %s\n", e.what());
     code = ExitCode::kFailure;
   }
+  bstune::FinishTeam();
   return static_cast<int>(code);
 }

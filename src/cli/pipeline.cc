@@ -34,6 +34,8 @@ class PipelineCommand final : public Command {
     return c;
   }
 
+  bool OnEveryRank() const override { return true; }
+
   ExitCode Run() override {
     if (!tuning_.empty()) {
       o_.tuning_dir = tuning_;
@@ -41,6 +43,7 @@ class PipelineCommand final : public Command {
       o_.tuning_dir = BSTUNE_INSTALLED_TUNING_DIR;
     }
     o_.plots = !no_plots_;
+    o_.team = &CurrentTeam();
     SetSolverLog(false);  // Ceres's warnings are the solver's business
     const auto t0 = std::chrono::steady_clock::now();
     if (!quiet_) {

@@ -67,8 +67,13 @@ class TuneCommand final : public Command {
     return c;
   }
 
+  bool OnEveryRank() const override { return true; }
+
   ExitCode Run() override {
-    std::signal(SIGINT, OnInterrupt);  // from the start: a Ctrl-C while loading stops at once
+    // From the start: a Ctrl-C while loading stops at once. SIGTERM (a scheduler's time limit,
+    // mpirun passing on its own) stops the same way.
+    std::signal(SIGINT, OnInterrupt);
+    std::signal(SIGTERM, OnInterrupt);
     const bool tty = ::isatty(STDERR_FILENO) != 0;
     // Building a large scenario set takes seconds: a progress line (after the first second),
     // and Ctrl-C stops it before anything is written.
@@ -77,7 +82,8 @@ class TuneCommand final : public Command {
     double last_load_print = 0.0;
     bool load_line = false;
     auto on_case = [&](size_t built, size_t total) {
-      if (g_stop.load()) throw Stopped{};
+      // Alone, at once; in an MPI job, below, when every rank has built its sets.
+      if (g_stop.load() && CurrentTeam().size() == 1) throw Stopped{};
       if (quiet_) return;
       const double s =
           std::chrono::duration<double>(std::chrono::steady_clock::now() - t_load).count();
@@ -99,11 +105,17 @@ class TuneCommand final : public Command {
       return ExitCode::kInterrupted;
     }
     if (load_line) std::fputc('\n', stderr);
+    if (CurrentTeam().size() > 1 && CurrentTeam().Agree(g_stop.load())) {
+      std::fprintf(stderr,
+                   "bstune: interrupted while building the scenario sets; nothing written\n");
+      return ExitCode::kInterrupted;
+    }
     const TuneJob& job = *loaded;
     for (const std::string& w : job.warnings) Warn(w);
     TuneRunOptions& o = o_;
     o.plots = !no_plots_;
     o.stop = &g_stop;
+    o.team = &CurrentTeam();
     double last_print = -1e9;
     bool open_line = false;
     if (!quiet_) {
@@ -130,6 +142,7 @@ class TuneCommand final : public Command {
     }
     const TuneRunSummary r = RunTuneJob(job, out_, o);
     std::signal(SIGINT, SIG_DFL);
+    std::signal(SIGTERM, SIG_DFL);
     if (open_line) std::fputc('\n', stderr);
     for (const std::string& w : r.warnings) Warn(w);
     if (!quiet_) {

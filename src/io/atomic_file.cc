@@ -13,6 +13,7 @@
 #include <vector>
 
 #include "bstune/common.h"
+#include "json_config.h"
 
 namespace bstune {
 
@@ -274,6 +275,10 @@ std::string ReadFile(const fs::path& path, size_t max_bytes) {
   }
   if (in.bad()) throw std::runtime_error(path.string() + ": read error: " + std::strerror(errno));
   return text;
+}
+
+std::string ReadJournalText(const std::filesystem::path& path, size_t max_bytes) {
+  return io::ReadInputFile(path.string(), max_bytes);
 }
 
 }  // namespace bstune

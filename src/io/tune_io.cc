@@ -390,6 +390,7 @@ std::string TuneResultJson(const TuneReport& rep) {
   const TuneOptions& a = rep.algorithm ? *rep.algorithm : job.algorithm;
   j["seed"] = a.seed;
   j["threads"] = rep.threads;
+  if (rep.ranks > 1) j["ranks"] = rep.ranks;  // an MPI job: threads per rank
   j["algorithm"] = {{"global", ToString(a.global)},
                     {"local", ToString(a.local)},
                     {"global_evaluations", a.global_evaluations},

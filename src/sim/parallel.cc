@@ -1,11 +1,32 @@
 #include "bstune/sim/parallel.h"
 
+#include <sched.h>
+
 #include <algorithm>
 #include <string>
 
 #include "bstune/common.h"
 
 namespace bstune {
+
+namespace {
+int g_processes_per_node = 1;
+
+// The cores this process may run on: its affinity mask (a launcher's binding, taskset, a
+// cpuset), else the hardware's count.
+int AvailableCores() {
+  const int hardware = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+  cpu_set_t set;
+  CPU_ZERO(&set);
+  if (sched_getaffinity(0, sizeof(set), &set) == 0) {
+    const int n = CPU_COUNT(&set);
+    if (n > 0) return std::min(n, hardware);
+  }
+  return hardware;
+}
+}  // namespace
+
+void SetProcessesPerNode(int processes) { g_processes_per_node = std::max(1, processes); }
 
 int ResolveThreads(int requested) {
   if (requested < 0 || requested > kMaxThreads) {
@@ -14,8 +35,13 @@ int ResolveThreads(int requested) {
         std::to_string(requested) + " is outside 0 (all cores) … " + std::to_string(kMaxThreads));
   }
   if (requested == 0) {
-    return static_cast<int>(
-        std::clamp(std::thread::hardware_concurrency(), 1u, static_cast<unsigned>(kMaxThreads)));
+    int cores = AvailableCores();
+    if (g_processes_per_node > 1) {
+      // Ranks bound to their cores see their share already; unbound ones divide the node.
+      const int hardware = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+      cores = std::min(cores, std::max(1, hardware / g_processes_per_node));
+    }
+    return std::clamp(cores, 1, kMaxThreads);
   }
   return requested;
 }

@@ -1,7 +1,10 @@
 // The tuner's cost evaluator (see tune.h for the cost).
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <exception>
+#include <stdexcept>
+#include <string_view>
 
 #include "bstune/model/polynomial.h"
 #include "bstune/tune/tune.h"
@@ -59,8 +62,8 @@ void SetGain(ControllerSpec* spec, const std::string& name, double value) {
   RefOf(KindFor(*spec, name), name, r).Set(spec, value);
 }
 
-CostEvaluator::CostEvaluator(ScenarioSet set, CostOptions options, int threads)
-    : set_(std::move(set)), options_(options), pool_(threads) {
+CostEvaluator::CostEvaluator(ScenarioSet set, CostOptions options, int threads, Team* team)
+    : set_(std::move(set)), options_(options), pool_(threads), team_(team ? team : &SoloTeam()) {
   if (set_.cases.empty()) throw ConfigError("", "scenario set", "no scenarios");
   const size_t C = set_.cases.size();
   for (size_t c = 0; c < C; ++c) {
@@ -85,6 +88,34 @@ CostEvaluator::CostEvaluator(ScenarioSet set, CostOptions options, int threads)
   clean_samples_.assign(noisy_cases_.size(), 0);
   results_.resize(runs_.size());
   controllers_.resize(C);
+  if (team_->size() > 1) {
+    // About four chunks per compute thread of the job (the leader's count on every rank, so that
+    // every rank makes the same plan): whole cases when there are as many, else pieces of each
+    // case's seeds (a piece of a noisy case runs its own clean run).
+    std::string t = std::to_string(pool_.threads());
+    team_->Broadcast(&t);
+    const size_t desired =
+        4 * static_cast<size_t>(team_->size()) * static_cast<size_t>(std::stoi(t));
+    std::vector<int> first_of_case(C + 1, 0);
+    for (size_t j = 0; j < runs_.size(); ++j) {
+      first_of_case[static_cast<size_t>(runs_[j].case_index) + 1] = static_cast<int>(j) + 1;
+    }
+    if (C >= desired) {
+      for (size_t k = 0; k < desired; ++k) {
+        const size_t c0 = k * C / desired, c1 = (k + 1) * C / desired;
+        if (c1 > c0) chunks_.emplace_back(first_of_case[c0], first_of_case[c1]);
+      }
+    } else {
+      const size_t pieces = (desired + C - 1) / C;
+      for (size_t c = 0; c < C; ++c) {
+        const int a = first_of_case[c], n = first_of_case[c + 1] - a;
+        const int p = static_cast<int>(std::min<size_t>(pieces, static_cast<size_t>(n)));
+        for (int k = 0; k < p; ++k) chunks_.emplace_back(a + k * n / p, a + (k + 1) * n / p);
+      }
+    }
+    team_clean_.resize(static_cast<size_t>(pool_.threads()));
+    for (auto& w : team_clean_) w.resize(noisy_cases_.size());
+  }
 }
 
 void CostEvaluator::SetScales(double tracking, double effort, double noise) {
@@ -199,6 +230,102 @@ void CostEvaluator::RunTask(int task) {
       set_.cases[c].simulator->Run(&work_[static_cast<size_t>(task)], o);
 }
 
+namespace {
+// A run's result as it travels from the rank that ran it to the leader and back.
+struct PackedRun {
+  int32_t run;
+  int32_t status;
+  double t_end, tracking, effort, noise, saturation;
+};
+}  // namespace
+
+void CostEvaluator::FillRun(const RunResult& r, CostBreakdown::Run* run) const {
+  run->status = r.status;
+  run->t_end = r.t_end;
+  const Metrics& m = r.metrics;
+  run->tracking = options_.tracking == TrackingMetric::kE1Rms ? m.e1_rms : m.e1_max_abs;
+  run->effort = options_.effort == EffortMetric::kURms ? m.u_rms : m.u_integral_sq;
+  run->noise = m.noise_amplification;
+  run->saturation = m.u_saturated_fraction;
+}
+
+void CostEvaluator::RunChunk(int chunk, int worker, std::string* out) {
+  const auto [first, end] = chunks_[static_cast<size_t>(chunk)];
+  RunOptions o;
+  o.record_trace = false;
+  o.store_u = true;
+  int clean_case = -1, clean_samples = 0;
+  Simulator::Workspace* clean = nullptr;
+  out->reserve(static_cast<size_t>(end - first) * sizeof(PackedRun));
+  for (int j = first; j < end; ++j) {
+    const CostBreakdown::Run& run = runs_[static_cast<size_t>(j)];
+    const size_t c = static_cast<size_t>(run.case_index);
+    const Simulator& sim = *set_.cases[c].simulator;
+    const int noisy = clean_of_case_[c];
+    if (noisy >= 0 && clean_case != run.case_index) {  // this chunk's clean run of the case
+      std::optional<Simulator::Workspace>& ws =
+          team_clean_[static_cast<size_t>(worker)][static_cast<size_t>(noisy)];
+      if (!ws) ws.emplace(sim.MakeWorkspace(false));
+      RunOptions co = o;
+      co.noise = false;
+      co.controller = controllers_[c].get();
+      clean_samples = sim.Run(&*ws, co).samples;
+      clean = &*ws;
+      clean_case = run.case_index;
+    }
+    o.seed = run.seed;
+    o.controller = controllers_[c].get();
+    RunResult r = sim.Run(&work_[static_cast<size_t>(j)], o);
+    if (noisy >= 0) {
+      SetNoiseAmplification(
+          std::span<const double>(work_[static_cast<size_t>(j)].u_samples.data(),
+                                  static_cast<size_t>(r.samples)),
+          std::span<const double>(clean->u_samples.data(), static_cast<size_t>(clean_samples)),
+          &r.metrics);
+    }
+    CostBreakdown::Run filled;
+    FillRun(r, &filled);
+    const PackedRun p{j,
+                      static_cast<int32_t>(filled.status),
+                      filled.t_end,
+                      filled.tracking,
+                      filled.effort,
+                      filled.noise,
+                      filled.saturation};
+    out->append(reinterpret_cast<const char*>(&p), sizeof(p));
+  }
+}
+
+void CostEvaluator::RunOnTeam(CostBreakdown* b) {
+  std::string all;
+  if (team_->leader()) all.assign(runs_.size() * sizeof(PackedRun), '\0');
+  team_->Map(
+      static_cast<int>(chunks_.size()), pool_.threads(),
+      [this](int chunk, int worker, std::string* out) { RunChunk(chunk, worker, out); },
+      [&all](int /*chunk*/, std::string_view bytes) {
+        for (size_t off = 0; off + sizeof(PackedRun) <= bytes.size(); off += sizeof(PackedRun)) {
+          PackedRun p;
+          std::memcpy(&p, bytes.data() + off, sizeof(p));
+          std::memcpy(all.data() + static_cast<size_t>(p.run) * sizeof(p), &p, sizeof(p));
+        }
+      });
+  team_->Broadcast(&all);
+  if (all.size() != runs_.size() * sizeof(PackedRun)) {
+    throw std::runtime_error("MPI: the leader's run results have the wrong size");
+  }
+  for (size_t j = 0; j < runs_.size(); ++j) {
+    PackedRun p;
+    std::memcpy(&p, all.data() + j * sizeof(p), sizeof(p));
+    CostBreakdown::Run& run = b->runs[j];
+    run.status = static_cast<RunStatus>(p.status);
+    run.t_end = p.t_end;
+    run.tracking = p.tracking;
+    run.effort = p.effort;
+    run.noise = p.noise;
+    run.saturation = p.saturation;
+  }
+}
+
 CostBreakdown CostEvaluator::Evaluate(const Gains& gains) {
   ControllerSpec spec = set_.cases.front().simulator->scenario().controller;
   spec.gains = gains;
@@ -225,6 +352,12 @@ CostBreakdown CostEvaluator::Evaluate(const ControllerSpec& spec) {
       return b;
     }
   }
+  if (team_->size() > 1) {
+    b.runs = runs_;
+    RunOnTeam(&b);
+    Combine(&b);
+    return b;
+  }
   // Every run and, for the noisy cases, the clean run, all at once: each noisy run stores its u
   // and the noise amplification is formed afterwards (common random numbers).
   const int tasks = static_cast<int>(runs_.size() + noisy_cases_.size());
@@ -241,13 +374,7 @@ CostBreakdown CostEvaluator::Evaluate(const ControllerSpec& spec) {
                                   static_cast<size_t>(clean_samples_[static_cast<size_t>(clean)])),
           &r.metrics);
     }
-    run.status = r.status;
-    run.t_end = r.t_end;
-    const Metrics& m = r.metrics;
-    run.tracking = options_.tracking == TrackingMetric::kE1Rms ? m.e1_rms : m.e1_max_abs;
-    run.effort = options_.effort == EffortMetric::kURms ? m.u_rms : m.u_integral_sq;
-    run.noise = m.noise_amplification;
-    run.saturation = m.u_saturated_fraction;
+    FillRun(r, &run);
   }
   Combine(&b);
   return b;

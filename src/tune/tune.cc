@@ -133,6 +133,11 @@ struct Context {
   std::vector<double> best_u;
   bool interrupted = false;
   bool reached_stop_value = false;
+  // Under a team of ranks the wall-clock budget of a phase is checked here, by the leader for
+  // every rank (NLopt's own clock would stop each rank at a different evaluation).
+  Clock::time_point phase_t0;
+  double phase_time_s = 0.0;
+  bool out_of_time = false;
   std::string error;
 };
 
@@ -140,7 +145,22 @@ double Objective(unsigned n, const double* u, double* grad, void* data) {
   auto* ctx = static_cast<Context*>(data);
   if (grad) std::fill(grad, grad + n, 0.0);  // derivative-free algorithms only
   try {
-    if (ctx->options->stop && ctx->options->stop->load()) {
+    bool stop = ctx->options->stop && ctx->options->stop->load();
+    Team& team = ctx->evaluator->team();
+    if (team.size() > 1) {  // the leader's decision, on every rank
+      const bool late =
+          ctx->phase_time_s > 0.0 &&
+          std::chrono::duration<double>(Clock::now() - ctx->phase_t0).count() >= ctx->phase_time_s;
+      std::string b(1, static_cast<char>('0' + (stop ? 1 : 0) + (late ? 2 : 0)));
+      team.Broadcast(&b);
+      stop = (b[0] - '0') & 1;
+      if ((b[0] - '0') & 2) {
+        ctx->out_of_time = true;
+        nlopt_force_stop(ctx->opt);
+        return ctx->summary->best_cost.total;
+      }
+    }
+    if (stop) {
       ctx->interrupted = true;
       nlopt_force_stop(ctx->opt);
       return ctx->summary->best_cost.total;
@@ -211,7 +231,13 @@ nlopt_result RunPhase(Context* ctx, Algorithm algorithm, int evaluations, double
   nlopt_set_upper_bounds(opt, ub.data());
   nlopt_set_min_objective(opt, Objective, ctx);
   nlopt_set_maxeval(opt, evaluations);
-  if (time_s > 0.0) nlopt_set_maxtime(opt, time_s);
+  ctx->phase_time_s = 0.0;
+  if (time_s > 0.0 && ctx->evaluator->team().size() > 1) {
+    ctx->phase_t0 = Clock::now();
+    ctx->phase_time_s = time_s;
+  } else if (time_s > 0.0) {
+    nlopt_set_maxtime(opt, time_s);
+  }
   if (!IsGlobal(algorithm)) {
     nlopt_set_xtol_rel(opt, ctx->options->x_tolerance);
     std::vector<double> step(n, ctx->options->local_step);
@@ -364,7 +390,7 @@ void Tune(const TuneOptions& options, const std::vector<TuneVariable>& variables
     double time_s = 0.0;
     if (options.max_time_s > 0.0) {
       const double used = std::chrono::duration<double>(Clock::now() - ctx.t0).count();
-      if (used >= options.max_time_s) {
+      if (evaluator->team().Agree(used >= options.max_time_s)) {
         out_of_time = true;
         return;
       }
@@ -384,7 +410,7 @@ void Tune(const TuneOptions& options, const std::vector<TuneVariable>& variables
   };
   run(options.global, options.global_evaluations, "global");
   run(options.local, options.local_evaluations, "local");
-  if (out_of_time) termination = Termination::kTime;
+  if (out_of_time || ctx.out_of_time) termination = Termination::kTime;
   if (ctx.interrupted) termination = Termination::kInterrupted;
   if (ctx.reached_stop_value) termination = Termination::kStopValue;
   if (!ctx.error.empty()) {

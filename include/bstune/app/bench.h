@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "bstune/io/bench_io.h"
+#include "bstune/sim/team.h"
 
 namespace bstune {
 
@@ -21,6 +22,9 @@ struct BenchOptions {
   bool resume = false;
   /// Replaces a controller's gains_path by name (the pipeline passes its freshly tuned gains).
   std::vector<std::pair<std::string, std::string>> gains_override;
+  /// The ranks of an MPI job (null: this process alone): every rank calls RunBench alike, the
+  /// runs go where a thread is free, and the leader alone prints and writes.
+  Team* team = nullptr;
   std::function<void(const std::string&)> message;
 };
 

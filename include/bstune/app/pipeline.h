@@ -7,6 +7,8 @@
 #include <functional>
 #include <string>
 
+#include "bstune/sim/team.h"
+
 namespace bstune {
 
 struct PipelineOptions {
@@ -20,6 +22,9 @@ struct PipelineOptions {
   /// Continue a killed run in DIR: the logs and the model are made again (seconds, and the same
   /// files), each tuning job resumes from its history and the bench from its journal.
   bool resume = false;
+  /// The ranks of an MPI job (null: this process alone): the logs and the identification run
+  /// on the leader, the tuning jobs and the bench over every rank; the leader writes.
+  Team* team = nullptr;
   std::function<void(const std::string&)> message;  ///< one line per stage and step
 };
 

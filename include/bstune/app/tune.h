@@ -28,6 +28,10 @@ struct TuneRunOptions {
   /// fresh run (with a message).
   bool resume = false;
   const std::atomic<bool>* stop = nullptr;
+  /// The ranks of an MPI job (null: this process alone). Every rank calls RunTuneJob with the
+  /// same job and options; the evaluations are spread over the ranks, the leader alone prints
+  /// (message, progress) and writes, and Ctrl-C is the leader's.
+  Team* team = nullptr;
   std::function<void(const TuneProgress&)> progress;
   std::function<void(const std::string&)> message;  ///< stage lines ("tuning 21 runs …")
 };

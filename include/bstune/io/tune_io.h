@@ -80,7 +80,8 @@ struct TuneReport {
   const CostEvaluator* evaluator = nullptr;  ///< labels and normalisers
   /// The algorithm as run: the job's, with the command line's seed and budgets (null: the job's).
   const TuneOptions* algorithm = nullptr;
-  int threads = 1;
+  int threads = 1;                    ///< per rank
+  int ranks = 1;                      ///< of an MPI job
   std::vector<NamedCost> compare;     ///< on the tuning set: start, the job's compare, tuned
   std::vector<NamedCost> per_source;  ///< the best of each ṡ₂d source tuned
   std::vector<NamedCost> validation;  ///< on the validation set (empty if not run)

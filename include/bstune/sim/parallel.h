@@ -18,9 +18,14 @@ namespace bstune {
 /// The most threads any command takes (its --threads and a library option alike).
 inline constexpr int kMaxThreads = 1024;
 
-/// A requested thread count: 0 = the hardware's thread count, 1 … kMaxThreads as given. Throws
-/// ConfigError("threads: …") for anything else.
+/// A requested thread count: 0 = the cores this process may run on (its CPU affinity), shared
+/// with the other ranks of an MPI job on the same node (SetProcessesPerNode), at least 1;
+/// 1 … kMaxThreads as given. Throws ConfigError("threads: …") for anything else.
 int ResolveThreads(int requested);
+
+/// How many processes of one job share this node (MPI ranks; 1 by default): threads 0 then
+/// takes this process's share of the node's cores. Set once by StartTeam, before any thread.
+void SetProcessesPerNode(int processes);
 
 class ParallelFor {
  public:

@@ -26,6 +26,7 @@
 #include <limits>
 #include <map>
 #include <memory>
+#include <optional>
 #include <string>
 #include <utility>
 #include <vector>
@@ -34,6 +35,7 @@
 #include "bstune/sim/parallel.h"
 #include "bstune/sim/scenario_set.h"
 #include "bstune/sim/simulator.h"
+#include "bstune/sim/team.h"
 
 namespace bstune {
 
@@ -110,17 +112,24 @@ struct CostBreakdown {
   std::vector<Run> runs;  ///< case-major, then seed
 };
 
-/// Evaluates J(g) over a scenario set on a thread pool. Deterministic: the result does not depend
-/// on the number of threads. Evaluate() never throws and never returns a non-finite total.
+/// Evaluates J(g) over a scenario set on a thread pool, and over the ranks of a Team.
+/// Deterministic: the result does not depend on the number of threads or ranks. Evaluate() never
+/// throws (but for an MPI failure) and never returns a non-finite total.
 class CostEvaluator {
  public:
-  /// Normalisers are set by SetScales or Normalise(); until then S_k = 1.
-  CostEvaluator(ScenarioSet set, CostOptions options, int threads);
+  /// Normalisers are set by SetScales or Normalise(); until then S_k = 1. With a team of more
+  /// than one rank (every rank builds the same evaluator, a collective call), each Evaluate is
+  /// collective: the runs are spread over the ranks in chunks (whole cases where there are
+  /// enough, else a case's seeds in pieces, each piece with its own clean run), the leader
+  /// gathers every run's result and broadcasts them, and every rank combines them in the same
+  /// order: the same bits on every rank and for any rank count.
+  CostEvaluator(ScenarioSet set, CostOptions options, int threads, Team* team = nullptr);
 
   const ScenarioSet& set() const { return set_; }
   const CostOptions& options() const { return options_; }
   CostOptions* mutable_options() { return &options_; }
   int threads() const { return pool_.threads(); }
+  Team& team() const { return *team_; }
 
   /// Sets S_k from the breakdown of the starting gains (mean raw values over completed runs).
   /// A term the start cannot give (all runs diverged, infeasible) comes from the options' scale,
@@ -145,11 +154,21 @@ class CostEvaluator {
 
  private:
   void RunTask(int task);
+  /// The runs of chunk k of the team's plan on one thread (worker), packed for the leader.
+  void RunChunk(int chunk, int worker, std::string* out);
+  void RunOnTeam(CostBreakdown* b);
+  /// A run's terms from its result (after its noise amplification is set).
+  void FillRun(const RunResult& r, CostBreakdown::Run* run) const;
   void Combine(CostBreakdown* b) const;
 
   ScenarioSet set_;
   CostOptions options_;
   ParallelFor pool_;
+  Team* team_ = nullptr;
+  // The team's chunks: ranges [first, end) of runs_ (case-major, so whole cases or a piece of
+  // one case's seeds), and for a chunk's noisy cases each worker's clean-run workspace.
+  std::vector<std::pair<int, int>> chunks_;
+  std::vector<std::vector<std::optional<Simulator::Workspace>>> team_clean_;  // [worker][noisy]
   double s_track_ = 1.0, s_effort_ = 1.0, s_noise_ = 1.0;
   long long evaluations_ = 0;
   // Tasks of one evaluation: runs_ (case × seed, each with its workspace work_[j] and result

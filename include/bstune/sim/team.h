@@ -1,0 +1,56 @@
+// The processes of one job: this process alone (SoloTeam), or the ranks of an MPI job
+// (bstune/dist/mpi_team.h). Every rank runs the same command on the same files; the driver
+// (NLopt, the bench's bookkeeping) runs on every rank alike and sees the same numbers on each,
+// because the closed-loop runs are spread over the ranks by Map and their results reach every
+// rank through the leader (rank 0) by Broadcast. A decision only the leader can make (Ctrl-C, a
+// wall-clock budget) is shared with Agree. Only the leader writes files and prints.
+//
+// Every call here is collective: each rank makes the same calls in the same order. A rank that
+// breaks the order is a bug, found by Map (the chunk counts disagree) and ended with an error.
+#pragma once
+
+#include <functional>
+#include <string>
+#include <string_view>
+
+namespace bstune {
+
+class Team {
+ public:
+  virtual ~Team() = default;
+  virtual int rank() const { return 0; }
+  virtual int size() const { return 1; }
+  bool leader() const { return rank() == 0; }
+
+  using ComputeFn = std::function<void(int chunk, int worker, std::string* out)>;
+  using DeliverFn = std::function<void(int chunk, std::string_view bytes)>;
+
+  /// Computes chunks 0 … chunks−1 over every rank's `threads` compute threads, handed out
+  /// dynamically (a rank asks for the next chunk when one of its threads is free).
+  /// compute(chunk, worker, out) runs on some rank's thread `worker` ∈ [0, threads) and appends
+  /// the chunk's results to *out; deliver(chunk, bytes) runs on the leader alone, on the calling
+  /// thread, once per chunk, in the order the chunks complete. Neither may throw past its own
+  /// rank's Map: an exception is rethrown from Map on that rank (under MPI, the job then ends
+  /// with its message). SoloTeam runs everything here, delivering each chunk as it completes
+  /// (under a lock).
+  virtual void Map(int chunks, int threads, const ComputeFn& compute, const DeliverFn& deliver);
+
+  /// The leader's bytes to every rank (*bytes is replaced on the others).
+  virtual void Broadcast(std::string* bytes) { (void)bytes; }
+
+  /// The leader's flag, on every rank.
+  bool Agree(bool leader_value) {
+    if (size() == 1) return leader_value;
+    std::string b(1, leader_value ? '1' : '0');
+    Broadcast(&b);
+    return b == "1";
+  }
+
+  /// Every rank waits here for every other (without spinning a core while it waits).
+  virtual void Barrier() {}
+};
+
+/// This process alone.
+Team& SoloTeam();
+
+}  // namespace bstune

@@ -1,0 +1,481 @@
+#include "bstune/dist/mpi_team.h"
+
+#include <fcntl.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <cstdio>
+#include <cstdlib>
+#include <stdexcept>
+#include <string>
+#include <thread>
+
+#include "bstune/sim/parallel.h"
+
+#if BSTUNE_HAVE_MPI
+#include <mpi.h>
+
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <condition_variable>
+#include <cstdint>
+#include <cstring>
+#include <deque>
+#include <exception>
+#include <limits>
+#include <mutex>
+#include <thread>
+#include <utility>
+#include <vector>
+#endif
+
+namespace bstune {
+
+namespace {
+
+bool HasEnv(const char* name) {
+  const char* v = std::getenv(name);
+  return v != nullptr && *v != '\0';
+}
+
+int g_error_fd = STDERR_FILENO;
+int g_rank = 0;
+int g_size = 1;
+
+}  // namespace
+
+void MuteFollower() {
+  g_error_fd = ::dup(STDERR_FILENO);
+  const int null = ::open("/dev/null", O_WRONLY);
+  if (null >= 0) {
+    ::dup2(null, STDOUT_FILENO);
+    ::dup2(null, STDERR_FILENO);
+    ::close(null);
+  }
+}
+
+void FailTeam(const std::string& message, int code, bool leader_first) {
+  if (leader_first && g_rank != 0) std::this_thread::sleep_for(std::chrono::seconds(2));
+  const std::string m =
+      "bstune: error: " + (g_size > 1 ? "(rank " + std::to_string(g_rank) + ") " : std::string()) +
+      message + "\n";
+  if (::write(g_error_fd, m.data(), m.size()) < 0) {
+    // nothing more to do: the job ends anyway
+  }
+  AbortTeam(code);
+}
+
+bool LaunchedByMpi() {
+  return HasEnv("OMPI_COMM_WORLD_SIZE") || HasEnv("PMIX_RANK") || HasEnv("PMI_RANK") ||
+         HasEnv("PMI_SIZE");
+}
+
+#if !BSTUNE_HAVE_MPI
+
+bool BuiltWithMpi() { return false; }
+
+Team& StartTeam(int*, char***) {
+  if (LaunchedByMpi() && !HasEnv("BSTUNE_IGNORE_MPI")) {
+    throw std::runtime_error(
+        "started by an MPI launcher, but this bstune was built without MPI (configure with "
+        "-DBSTUNE_MPI=ON and Open MPI installed); every rank would do the whole work");
+  }
+  return SoloTeam();
+}
+
+void FinishTeam() {}
+
+void AbortTeam(int code) { std::exit(code); }
+
+#else  // BSTUNE_HAVE_MPI
+
+bool BuiltWithMpi() { return true; }
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+// Messages of Map, worker → leader on kToLeader, leader → worker on kToWorker. A worker's
+// message is a header of int64 {epoch, type, chunk, chunks} and, for a result, its bytes; the
+// leader's answer is {epoch, chunk}, chunk −1 when there is none left. Messages from one rank
+// arrive in the order it sent them (MPI's non-overtaking rule: one tag, one communicator).
+constexpr int kToLeader = 7101;
+constexpr int kToWorker = 7102;
+enum Type : int64_t { kRequest = 0, kResult = 1, kResultLast = 2, kDone = 3 };
+constexpr int kHeader = 4;
+
+// Polling instead of a blocking call: Open MPI's blocking calls spin a core while they wait,
+// which on a node whose cores all compute would take a core from the runs. Short sleeps that
+// grow while nothing arrives cost a few microseconds of latency and almost no CPU.
+class Backoff {
+ public:
+  explicit Backoff(int max_us) : max_us_(max_us) {}
+  void Reset() { us_ = 1; }
+  void Wait() {
+    std::this_thread::sleep_for(std::chrono::microseconds(us_));
+    us_ = std::min(max_us_, us_ * 2);
+  }
+
+ private:
+  int max_us_;
+  int us_ = 1;
+};
+
+void Check(int rc, const char* what) {
+  if (rc != MPI_SUCCESS) {
+    char text[MPI_MAX_ERROR_STRING];
+    int len = 0;
+    MPI_Error_string(rc, text, &len);
+    throw std::runtime_error(std::string("MPI: ") + what + ": " + std::string(text, len));
+  }
+}
+
+void WaitFor(MPI_Request* request, int max_us) {
+  Backoff backoff(max_us);
+  for (;;) {
+    int done = 0;
+    Check(MPI_Test(request, &done, MPI_STATUS_IGNORE), "MPI_Test");
+    if (done) return;
+    backoff.Wait();
+  }
+}
+
+class MpiTeam final : public Team {
+ public:
+  MpiTeam() {
+    MPI_Comm_rank(MPI_COMM_WORLD, &rank_);
+    MPI_Comm_size(MPI_COMM_WORLD, &size_);
+  }
+  int rank() const override { return rank_; }
+  int size() const override { return size_; }
+
+  void Broadcast(std::string* bytes) override {
+    try {
+      Share(bytes);
+    } catch (const std::exception& e) {
+      FailTeam(e.what(), 1);
+    }
+  }
+
+  void Share(std::string* bytes) {
+    uint64_t n = rank_ == 0 ? bytes->size() : 0;
+    MPI_Request r;
+    Check(MPI_Ibcast(&n, 1, MPI_UINT64_T, 0, MPI_COMM_WORLD, &r), "MPI_Ibcast");
+    WaitFor(&r, 200);
+    if (rank_ != 0) bytes->assign(n, '\0');
+    constexpr uint64_t kPiece = uint64_t{1} << 30;
+    for (uint64_t off = 0; off < n; off += kPiece) {
+      const int len = static_cast<int>(std::min(kPiece, n - off));
+      Check(MPI_Ibcast(bytes->data() + off, len, MPI_BYTE, 0, MPI_COMM_WORLD, &r), "MPI_Ibcast");
+      WaitFor(&r, 200);
+    }
+  }
+
+  void Barrier() override {
+    try {
+      MPI_Request r;
+      Check(MPI_Ibarrier(MPI_COMM_WORLD, &r), "MPI_Ibarrier");
+      WaitFor(&r, 5000);
+    } catch (const std::exception& e) {
+      FailTeam(e.what(), 1);
+    }
+  }
+
+  void Map(int chunks, int threads, const ComputeFn& compute, const DeliverFn& deliver) override {
+    ++epoch_;
+    // A test's way to make one rank fail inside a collective call (tests/cli_test.cc).
+    const char* fail = std::getenv("BSTUNE_TEST_FAIL_RANK");
+    const bool inject = fail != nullptr && *fail != '\0' && std::atoi(fail) == rank_;
+    const ComputeFn failing = [this](int, int, std::string*) {
+      throw std::runtime_error("a failure injected on rank " + std::to_string(rank_) +
+                               " (BSTUNE_TEST_FAIL_RANK)");
+    };
+    try {
+      if (rank_ == 0) {
+        Lead(chunks, threads, inject ? failing : compute, deliver);
+      } else {
+        Follow(chunks, threads, inject ? failing : compute);
+      }
+    } catch (const std::exception& e) {
+      FailTeam(e.what(), 1);
+    } catch (...) {
+      FailTeam("an unknown exception", 1);
+    }
+  }
+
+ private:
+  struct Done {
+    int chunk;
+    std::string bytes;
+  };
+
+  // The leader: its own threads take chunks from the shared counter; this thread answers the
+  // workers' requests from the same counter and delivers every result.
+  void Lead(int chunks, int threads, const ComputeFn& compute, const DeliverFn& deliver) {
+    std::atomic<int> next{0};
+    std::mutex mutex;
+    std::deque<Done> done;
+    std::exception_ptr error;
+    std::atomic<int> running{0};
+    auto work = [&](int worker) {
+      std::string out;
+      for (int c = next.fetch_add(1); c < chunks; c = next.fetch_add(1)) {
+        out.clear();
+        try {
+          compute(c, worker, &out);
+        } catch (...) {
+          const std::lock_guard<std::mutex> lock(mutex);
+          if (!error) error = std::current_exception();
+          break;
+        }
+        const std::lock_guard<std::mutex> lock(mutex);
+        done.push_back({c, std::move(out)});
+        out = std::string();
+      }
+      --running;
+    };
+    const int n = std::max(1, threads);
+    running = n;
+    std::vector<std::thread> pool;
+    for (int w = 0; w < n; ++w) pool.emplace_back(work, w);
+    auto finish = [&] {
+      next.store(chunks);
+      for (std::thread& t : pool) t.join();
+    };
+    try {
+      int delivered = 0, workers_done = 0;
+      Backoff backoff(50);
+      std::vector<int64_t> header(kHeader);
+      std::string payload;
+      while (delivered < chunks || workers_done < size_ - 1) {
+        bool busy = false;
+        std::deque<Done> ready;
+        {
+          const std::lock_guard<std::mutex> lock(mutex);
+          if (error) std::rethrow_exception(error);
+          ready.swap(done);
+        }
+        for (Done& d : ready) {
+          deliver(d.chunk, d.bytes);
+          ++delivered;
+          busy = true;
+        }
+        int flag = 0;
+        MPI_Status status;
+        Check(MPI_Iprobe(MPI_ANY_SOURCE, kToLeader, MPI_COMM_WORLD, &flag, &status), "Iprobe");
+        if (flag) {
+          busy = true;
+          int count = 0;
+          MPI_Get_count(&status, MPI_BYTE, &count);
+          payload.resize(static_cast<size_t>(count));
+          Check(MPI_Recv(payload.data(), count, MPI_BYTE, status.MPI_SOURCE, kToLeader,
+                         MPI_COMM_WORLD, MPI_STATUS_IGNORE),
+                "MPI_Recv");
+          if (count < static_cast<int>(kHeader * sizeof(int64_t))) {
+            throw std::runtime_error("MPI: a short message from rank " +
+                                     std::to_string(status.MPI_SOURCE));
+          }
+          std::memcpy(header.data(), payload.data(), kHeader * sizeof(int64_t));
+          if (header[0] != epoch_ || header[3] != chunks) {
+            throw std::runtime_error("MPI: rank " + std::to_string(status.MPI_SOURCE) +
+                                     " is at step " + std::to_string(header[0]) + " with " +
+                                     std::to_string(header[3]) + " chunks, the leader at step " +
+                                     std::to_string(epoch_) + " with " + std::to_string(chunks) +
+                                     ": the ranks ran different jobs");
+          }
+          const int64_t type = header[1];
+          if (type == kResult || type == kResultLast) {
+            const std::string_view bytes(payload.data() + kHeader * sizeof(int64_t),
+                                         payload.size() - kHeader * sizeof(int64_t));
+            deliver(static_cast<int>(header[2]), bytes);
+            ++delivered;
+          }
+          if (type == kRequest || type == kResult) {
+            const int c = next.fetch_add(1);
+            const int64_t answer[2] = {epoch_, c < chunks ? c : -1};
+            Check(MPI_Send(answer, 2, MPI_INT64_T, status.MPI_SOURCE, kToWorker, MPI_COMM_WORLD),
+                  "MPI_Send");
+          }
+          if (type == kDone) ++workers_done;
+        }
+        if (busy) {
+          backoff.Reset();
+        } else {
+          backoff.Wait();
+        }
+      }
+    } catch (...) {
+      finish();
+      throw;
+    }
+    finish();
+    if (error) std::rethrow_exception(error);
+  }
+
+  // A worker: this thread keeps its compute threads fed (one chunk asked ahead) and sends each
+  // result to the leader as it completes.
+  void Follow(int chunks, int threads, const ComputeFn& compute) {
+    std::mutex mutex;
+    std::condition_variable wake;
+    std::deque<int> queue;
+    std::deque<Done> done;
+    std::exception_ptr error;
+    bool quit = false;
+    int computing = 0;
+    auto work = [&](int worker) {
+      std::string out;
+      for (;;) {
+        int c;
+        {
+          std::unique_lock<std::mutex> lock(mutex);
+          wake.wait(lock, [&] { return quit || !queue.empty(); });
+          if (queue.empty()) return;
+          c = queue.front();
+          queue.pop_front();
+          ++computing;
+        }
+        out.clear();
+        try {
+          compute(c, worker, &out);
+        } catch (...) {
+          const std::lock_guard<std::mutex> lock(mutex);
+          if (!error) error = std::current_exception();
+          --computing;
+          return;
+        }
+        const std::lock_guard<std::mutex> lock(mutex);
+        done.push_back({c, std::move(out)});
+        out = std::string();
+        --computing;
+      }
+    };
+    const int n = std::max(1, threads);
+    std::vector<std::thread> pool;
+    for (int w = 0; w < n; ++w) pool.emplace_back(work, w);
+    auto finish = [&] {
+      {
+        const std::lock_guard<std::mutex> lock(mutex);
+        quit = true;
+        queue.clear();
+      }
+      wake.notify_all();
+      for (std::thread& t : pool) t.join();
+    };
+    auto send = [&](Type type, int chunk, const std::string* bytes) {
+      std::string m(kHeader * sizeof(int64_t), '\0');
+      const int64_t header[kHeader] = {epoch_, type, chunk, chunks};
+      std::memcpy(m.data(), header, sizeof(header));
+      if (bytes) m += *bytes;
+      if (m.size() > static_cast<size_t>(std::numeric_limits<int>::max())) {
+        throw std::runtime_error("MPI: a chunk's results exceed 2 GiB");
+      }
+      Check(MPI_Send(m.data(), static_cast<int>(m.size()), MPI_BYTE, 0, kToLeader, MPI_COMM_WORLD),
+            "MPI_Send");
+    };
+    try {
+      int asked = 0;  // requests not answered yet
+      bool no_more = false;
+      for (; asked < n + 1; ++asked) send(kRequest, -1, nullptr);
+      Backoff backoff(50);
+      for (;;) {
+        bool busy = false;
+        std::deque<Done> ready;
+        bool idle;
+        {
+          const std::lock_guard<std::mutex> lock(mutex);
+          if (error) std::rethrow_exception(error);
+          ready.swap(done);
+          idle = queue.empty() && computing == 0;
+        }
+        for (Done& d : ready) {
+          send(no_more ? kResultLast : kResult, d.chunk, &d.bytes);
+          if (!no_more) ++asked;
+          busy = true;
+        }
+        int flag = 0;
+        Check(MPI_Iprobe(0, kToWorker, MPI_COMM_WORLD, &flag, MPI_STATUS_IGNORE), "Iprobe");
+        if (flag) {
+          int64_t answer[2];
+          Check(MPI_Recv(answer, 2, MPI_INT64_T, 0, kToWorker, MPI_COMM_WORLD, MPI_STATUS_IGNORE),
+                "MPI_Recv");
+          --asked;
+          busy = true;
+          if (answer[1] < 0) {
+            no_more = true;
+          } else {
+            {
+              const std::lock_guard<std::mutex> lock(mutex);
+              queue.push_back(static_cast<int>(answer[1]));
+            }
+            wake.notify_one();
+          }
+        }
+        if (no_more && asked == 0 && idle && ready.empty()) {
+          const std::lock_guard<std::mutex> lock(mutex);
+          if (done.empty() && queue.empty() && computing == 0) break;
+        }
+        if (busy) {
+          backoff.Reset();
+        } else {
+          backoff.Wait();
+        }
+      }
+    } catch (...) {
+      finish();
+      throw;
+    }
+    finish();
+    send(kDone, -1, nullptr);
+  }
+
+  int rank_ = 0, size_ = 1;
+  int64_t epoch_ = 0;
+};
+
+bool g_started = false;
+
+}  // namespace
+
+Team& StartTeam(int* argc, char*** argv) {
+  if (!LaunchedByMpi()) return SoloTeam();
+  int provided = 0;
+  if (MPI_Init_thread(argc, argv, MPI_THREAD_FUNNELED, &provided) != MPI_SUCCESS) {
+    throw std::runtime_error("MPI_Init_thread failed");
+  }
+  g_started = true;
+  // An error ends the job through AbortTeam with its message, not through MPI's own handler.
+  MPI_Comm_set_errhandler(MPI_COMM_WORLD, MPI_ERRORS_RETURN);
+  if (provided < MPI_THREAD_FUNNELED) {
+    std::fprintf(stderr, "bstune: error: this MPI provides no MPI_THREAD_FUNNELED\n");
+    MPI_Abort(MPI_COMM_WORLD, 1);
+  }
+  MPI_Comm node;
+  MPI_Comm_split_type(MPI_COMM_WORLD, MPI_COMM_TYPE_SHARED, 0, MPI_INFO_NULL, &node);
+  int on_node = 1;
+  MPI_Comm_size(node, &on_node);
+  MPI_Comm_free(&node);
+  SetProcessesPerNode(on_node);
+  static MpiTeam team;
+  g_rank = team.rank();
+  g_size = team.size();
+  return team;
+}
+
+void FinishTeam() {
+  if (g_started) {
+    MPI_Finalize();
+    g_started = false;
+  }
+}
+
+void AbortTeam(int code) {
+  std::fflush(stdout);
+  std::fflush(stderr);
+  if (g_started) MPI_Abort(MPI_COMM_WORLD, code);
+  std::exit(code);
+}
+
+#endif  // BSTUNE_HAVE_MPI
+
+}  // namespace bstune
