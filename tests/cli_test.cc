@@ -1220,11 +1220,20 @@ TEST(Mpi, BenchOnTwoRanksWritesTheOneProcessMetricsByteForByte) {
   }
 }
 
+// The small job with three noise seeds: 3 runs an evaluation, so 3 ranks do not outnumber them.
+fs::path WriteThreeSeedJob(const fs::path& dir, int global, int local) {
+  const fs::path path = WriteSmallJob(dir, global, local);
+  nlohmann::json j = nlohmann::json::parse(ReadFile(path));
+  j["set"]["seeds"] = {1, 2, 3};
+  std::ofstream(path) << j.dump(2);
+  return path;
+}
+
 TEST(Mpi, TuneOnOneTwoAndThreeRanksGivesTheOneProcessGainsAndCost) {
   BSTUNE_SKIP_WITHOUT_MPI();
   const fs::path dir = TempDir("mpi_tune");
   const std::string tune =
-      " tune " + WriteSmallJob(dir, 12, 8).string() + " --validate --pareto --no-plots -q ";
+      " tune " + WriteThreeSeedJob(dir, 12, 8).string() + " --validate --pareto --no-plots -q ";
   std::string log;
   ASSERT_EQ(RunCommand(Cli() + tune + "--out " + (dir / "one" / "g.json").string(), &log), 0)
       << log;
@@ -1243,6 +1252,52 @@ TEST(Mpi, TuneOnOneTwoAndThreeRanksGivesTheOneProcessGainsAndCost) {
     EXPECT_EQ(WithoutTiming(ReadFile(out / "g_history.csv"), "g_history.csv"),
               WithoutTiming(ReadFile(dir / "one" / "g_history.csv"), "g_history.csv"))
         << ranks;
+  }
+}
+
+// More ranks than runs: the global phase a batch of points, each evaluated whole on one rank,
+// the local phase one search per group of ranks. Deterministic for a given rank count, never
+// worse than the start, and every evaluation in the history.
+TEST(Mpi, MoreRanksThanRunsTuneInBatchesAndGroupsTheSameWayEveryTime) {
+  BSTUNE_SKIP_WITHOUT_MPI();
+  const fs::path dir = TempDir("mpi_batch");
+  const fs::path job = WriteSmallJob(dir, 12, 8);  // 2 runs an evaluation
+  std::string log;
+  for (int ranks : {3, 4}) {
+    nlohmann::json first;
+    for (int round : {0, 1}) {
+      const fs::path out = dir / ("np" + std::to_string(ranks) + "_" + std::to_string(round));
+      ASSERT_EQ(
+          RunCommand(MpiRun(ranks) + Cli() + " tune " + job.string() +
+                         " --validate --no-plots -q --threads 1 --out " + (out / "g.json").string(),
+                     &log),
+          0)
+          << log;
+      const nlohmann::json j = GainsWithoutRun(out / "g.json");
+      if (round == 0) {
+        first = j;
+        EXPECT_LE(j["cost"]["tuned"]["total"].get<double>(),
+                  j["cost"]["start"]["total"].get<double>());
+        // 1 start + 12 batch points, then 8 local evaluations in each of ranks / 2 groups (each
+        // group as many ranks as an evaluation has runs; one group is the whole team).
+        const int groups = ranks / 2;
+        const std::string history = ReadFile(out / "g_history.csv");
+        EXPECT_NE(history.find(",global,"), std::string::npos);
+        for (int g = 0; g < 3; ++g) {
+          EXPECT_EQ(history.find(",local/" + std::to_string(g) + ",") != std::string::npos,
+                    groups > 1 && g < groups)
+              << ranks << " ranks, group " << g << "\n"
+              << history;
+        }
+        EXPECT_EQ(history.find(",local,") != std::string::npos, groups == 1) << history;
+        const int evaluations = j["evaluations"].get<int>();
+        EXPECT_GT(evaluations, 13 + (groups - 1) * 8);
+        EXPECT_LE(evaluations, 13 + groups * 8);
+        EXPECT_EQ(std::count(history.begin(), history.end(), '\n'), evaluations + 1);
+      } else {
+        EXPECT_EQ(j, first) << ranks << " ranks, twice";
+      }
+    }
   }
 }
 

@@ -96,6 +96,9 @@ namespace {
 
 using Clock = std::chrono::steady_clock;
 
+bool g_started = false;
+bool g_started_here() { return g_started; }
+
 // Messages of Map, worker → leader on kToLeader, leader → worker on kToWorker. A worker's
 // message is a header of int64 {epoch, type, chunk, chunks} and, for a result, its bytes; the
 // leader's answer is {epoch, chunk}, chunk −1 when there is none left. Messages from one rank
@@ -104,6 +107,10 @@ constexpr int kToLeader = 7101;
 constexpr int kToWorker = 7102;
 enum Type : int64_t { kRequest = 0, kResult = 1, kResultLast = 2, kDone = 3 };
 constexpr int kHeader = 4;
+// Map's threads that talk MPI poll at most every millisecond once idle: a thread that woke more
+// often would take measurable time from a compute thread bound to the same core (every 50 us
+// cost a run on one bound core 13 %), and a rank asks one chunk ahead, which hides the wait.
+constexpr int kMapPollMaxUs = 1000;
 
 // Polling instead of a blocking call: Open MPI's blocking calls spin a core while they wait,
 // which on a node whose cores all compute would take a core from the runs. Short sleeps that
@@ -143,9 +150,90 @@ void WaitFor(MPI_Request* request, int max_us) {
 
 class MpiTeam final : public Team {
  public:
-  MpiTeam() {
-    MPI_Comm_rank(MPI_COMM_WORLD, &rank_);
-    MPI_Comm_size(MPI_COMM_WORLD, &size_);
+  explicit MpiTeam(MPI_Comm comm) : comm_(comm) {
+    MPI_Comm_rank(comm_, &rank_);
+    MPI_Comm_size(comm_, &size_);
+  }
+  ~MpiTeam() override {
+    if (comm_ != MPI_COMM_WORLD && g_started_here()) MPI_Comm_free(&comm_);
+  }
+
+  std::string AllGather(const std::string& mine) override {
+    if (Injected()) {
+      FailTeam("a failure injected on rank " + std::to_string(rank_) + " (BSTUNE_TEST_FAIL_RANK)",
+               1);
+    }
+    try {
+      int64_t n = static_cast<int64_t>(mine.size());
+      std::vector<int64_t> sizes(static_cast<size_t>(size_));
+      MPI_Request r;
+      Check(MPI_Iallgather(&n, 1, MPI_INT64_T, sizes.data(), 1, MPI_INT64_T, comm_, &r),
+            "MPI_Iallgather");
+      WaitFor(&r, 200);
+      std::vector<int> counts, offsets;
+      int64_t total = 0;
+      for (int64_t k : sizes) {
+        offsets.push_back(static_cast<int>(total));
+        counts.push_back(static_cast<int>(k));
+        total += k;
+      }
+      if (total > std::numeric_limits<int>::max()) {
+        throw std::runtime_error("MPI: the gathered results exceed 2 GiB");
+      }
+      std::string all(static_cast<size_t>(total), '\0');
+      Check(MPI_Iallgatherv(mine.data(), static_cast<int>(n), MPI_BYTE, all.data(), counts.data(),
+                            offsets.data(), MPI_BYTE, comm_, &r),
+            "MPI_Iallgatherv");
+      WaitFor(&r, 200);
+      return all;
+    } catch (const std::exception& e) {
+      FailTeam(e.what(), 1);
+    }
+  }
+
+  std::vector<std::string> Gather(const std::string& mine) override {
+    try {
+      int64_t n = static_cast<int64_t>(mine.size());
+      std::vector<int64_t> sizes(static_cast<size_t>(rank_ == 0 ? size_ : 0));
+      MPI_Request r;
+      Check(MPI_Igather(&n, 1, MPI_INT64_T, sizes.data(), 1, MPI_INT64_T, 0, comm_, &r),
+            "MPI_Igather");
+      WaitFor(&r, 200);
+      std::vector<int> counts, offsets;
+      std::string all;
+      if (rank_ == 0) {
+        int64_t total = 0;
+        for (int64_t k : sizes) {
+          offsets.push_back(static_cast<int>(total));
+          counts.push_back(static_cast<int>(k));
+          total += k;
+        }
+        if (total > std::numeric_limits<int>::max()) {
+          throw std::runtime_error("MPI: the gathered results exceed 2 GiB");
+        }
+        all.resize(static_cast<size_t>(total));
+      }
+      Check(MPI_Igatherv(mine.data(), static_cast<int>(n), MPI_BYTE, all.data(), counts.data(),
+                         offsets.data(), MPI_BYTE, 0, comm_, &r),
+            "MPI_Igatherv");
+      WaitFor(&r, 200);
+      std::vector<std::string> parts;
+      for (size_t k = 0; k < counts.size(); ++k) {
+        parts.push_back(
+            all.substr(static_cast<size_t>(offsets[k]), static_cast<size_t>(counts[k])));
+      }
+      return parts;
+    } catch (const std::exception& e) {
+      FailTeam(e.what(), 1);
+    }
+  }
+
+  std::unique_ptr<Team> Split(int color) override {
+    MPI_Comm sub;
+    if (MPI_Comm_split(comm_, color, rank_, &sub) != MPI_SUCCESS) {
+      FailTeam("MPI_Comm_split failed", 1);
+    }
+    return std::make_unique<MpiTeam>(sub);
   }
   int rank() const override { return rank_; }
   int size() const override { return size_; }
@@ -161,13 +249,13 @@ class MpiTeam final : public Team {
   void Share(std::string* bytes) {
     uint64_t n = rank_ == 0 ? bytes->size() : 0;
     MPI_Request r;
-    Check(MPI_Ibcast(&n, 1, MPI_UINT64_T, 0, MPI_COMM_WORLD, &r), "MPI_Ibcast");
+    Check(MPI_Ibcast(&n, 1, MPI_UINT64_T, 0, comm_, &r), "MPI_Ibcast");
     WaitFor(&r, 200);
     if (rank_ != 0) bytes->assign(n, '\0');
     constexpr uint64_t kPiece = uint64_t{1} << 30;
     for (uint64_t off = 0; off < n; off += kPiece) {
       const int len = static_cast<int>(std::min(kPiece, n - off));
-      Check(MPI_Ibcast(bytes->data() + off, len, MPI_BYTE, 0, MPI_COMM_WORLD, &r), "MPI_Ibcast");
+      Check(MPI_Ibcast(bytes->data() + off, len, MPI_BYTE, 0, comm_, &r), "MPI_Ibcast");
       WaitFor(&r, 200);
     }
   }
@@ -175,7 +263,7 @@ class MpiTeam final : public Team {
   void Barrier() override {
     try {
       MPI_Request r;
-      Check(MPI_Ibarrier(MPI_COMM_WORLD, &r), "MPI_Ibarrier");
+      Check(MPI_Ibarrier(comm_, &r), "MPI_Ibarrier");
       WaitFor(&r, 5000);
     } catch (const std::exception& e) {
       FailTeam(e.what(), 1);
@@ -183,10 +271,12 @@ class MpiTeam final : public Team {
   }
 
   void Map(int chunks, int threads, const ComputeFn& compute, const DeliverFn& deliver) override {
+    if (size_ == 1) {
+      Team::Map(chunks, threads, compute, deliver);
+      return;
+    }
     ++epoch_;
-    // A test's way to make one rank fail inside a collective call (tests/cli_test.cc).
-    const char* fail = std::getenv("BSTUNE_TEST_FAIL_RANK");
-    const bool inject = fail != nullptr && *fail != '\0' && std::atoi(fail) == rank_;
+    const bool inject = Injected();
     const ComputeFn failing = [this](int, int, std::string*) {
       throw std::runtime_error("a failure injected on rank " + std::to_string(rank_) +
                                " (BSTUNE_TEST_FAIL_RANK)");
@@ -245,7 +335,7 @@ class MpiTeam final : public Team {
     };
     try {
       int delivered = 0, workers_done = 0;
-      Backoff backoff(50);
+      Backoff backoff(kMapPollMaxUs);
       std::vector<int64_t> header(kHeader);
       std::string payload;
       while (delivered < chunks || workers_done < size_ - 1) {
@@ -263,14 +353,14 @@ class MpiTeam final : public Team {
         }
         int flag = 0;
         MPI_Status status;
-        Check(MPI_Iprobe(MPI_ANY_SOURCE, kToLeader, MPI_COMM_WORLD, &flag, &status), "Iprobe");
+        Check(MPI_Iprobe(MPI_ANY_SOURCE, kToLeader, comm_, &flag, &status), "Iprobe");
         if (flag) {
           busy = true;
           int count = 0;
           MPI_Get_count(&status, MPI_BYTE, &count);
           payload.resize(static_cast<size_t>(count));
-          Check(MPI_Recv(payload.data(), count, MPI_BYTE, status.MPI_SOURCE, kToLeader,
-                         MPI_COMM_WORLD, MPI_STATUS_IGNORE),
+          Check(MPI_Recv(payload.data(), count, MPI_BYTE, status.MPI_SOURCE, kToLeader, comm_,
+                         MPI_STATUS_IGNORE),
                 "MPI_Recv");
           if (count < static_cast<int>(kHeader * sizeof(int64_t))) {
             throw std::runtime_error("MPI: a short message from rank " +
@@ -294,7 +384,7 @@ class MpiTeam final : public Team {
           if (type == kRequest || type == kResult) {
             const int c = next.fetch_add(1);
             const int64_t answer[2] = {epoch_, c < chunks ? c : -1};
-            Check(MPI_Send(answer, 2, MPI_INT64_T, status.MPI_SOURCE, kToWorker, MPI_COMM_WORLD),
+            Check(MPI_Send(answer, 2, MPI_INT64_T, status.MPI_SOURCE, kToWorker, comm_),
                   "MPI_Send");
           }
           if (type == kDone) ++workers_done;
@@ -370,14 +460,14 @@ class MpiTeam final : public Team {
       if (m.size() > static_cast<size_t>(std::numeric_limits<int>::max())) {
         throw std::runtime_error("MPI: a chunk's results exceed 2 GiB");
       }
-      Check(MPI_Send(m.data(), static_cast<int>(m.size()), MPI_BYTE, 0, kToLeader, MPI_COMM_WORLD),
+      Check(MPI_Send(m.data(), static_cast<int>(m.size()), MPI_BYTE, 0, kToLeader, comm_),
             "MPI_Send");
     };
     try {
       int asked = 0;  // requests not answered yet
       bool no_more = false;
       for (; asked < n + 1; ++asked) send(kRequest, -1, nullptr);
-      Backoff backoff(50);
+      Backoff backoff(kMapPollMaxUs);
       for (;;) {
         bool busy = false;
         std::deque<Done> ready;
@@ -394,10 +484,10 @@ class MpiTeam final : public Team {
           busy = true;
         }
         int flag = 0;
-        Check(MPI_Iprobe(0, kToWorker, MPI_COMM_WORLD, &flag, MPI_STATUS_IGNORE), "Iprobe");
+        Check(MPI_Iprobe(0, kToWorker, comm_, &flag, MPI_STATUS_IGNORE), "Iprobe");
         if (flag) {
           int64_t answer[2];
-          Check(MPI_Recv(answer, 2, MPI_INT64_T, 0, kToWorker, MPI_COMM_WORLD, MPI_STATUS_IGNORE),
+          Check(MPI_Recv(answer, 2, MPI_INT64_T, 0, kToWorker, comm_, MPI_STATUS_IGNORE),
                 "MPI_Recv");
           --asked;
           busy = true;
@@ -429,11 +519,17 @@ class MpiTeam final : public Team {
     send(kDone, -1, nullptr);
   }
 
+  // A test's way to make one rank fail inside a collective call (tests/cli_test.cc): rank R of
+  // the job's world fails at its first Map or AllGather.
+  bool Injected() const {
+    const char* fail = std::getenv("BSTUNE_TEST_FAIL_RANK");
+    return fail != nullptr && *fail != '\0' && comm_ == MPI_COMM_WORLD && std::atoi(fail) == rank_;
+  }
+
+  MPI_Comm comm_;
   int rank_ = 0, size_ = 1;
   int64_t epoch_ = 0;
 };
-
-bool g_started = false;
 
 }  // namespace
 
@@ -456,7 +552,7 @@ Team& StartTeam(int* argc, char*** argv) {
   MPI_Comm_size(node, &on_node);
   MPI_Comm_free(&node);
   SetProcessesPerNode(on_node);
-  static MpiTeam team;
+  static MpiTeam team(MPI_COMM_WORLD);
   g_rank = team.rank();
   g_size = team.size();
   return team;

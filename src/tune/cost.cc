@@ -297,26 +297,29 @@ void CostEvaluator::RunChunk(int chunk, int worker, std::string* out) {
 }
 
 void CostEvaluator::RunOnTeam(CostBreakdown* b) {
-  std::string all;
-  if (team_->leader()) all.assign(runs_.size() * sizeof(PackedRun), '\0');
-  team_->Map(
-      static_cast<int>(chunks_.size()), pool_.threads(),
-      [this](int chunk, int worker, std::string* out) { RunChunk(chunk, worker, out); },
-      [&all](int /*chunk*/, std::string_view bytes) {
-        for (size_t off = 0; off + sizeof(PackedRun) <= bytes.size(); off += sizeof(PackedRun)) {
-          PackedRun p;
-          std::memcpy(&p, bytes.data() + off, sizeof(p));
-          std::memcpy(all.data() + static_cast<size_t>(p.run) * sizeof(p), &p, sizeof(p));
-        }
-      });
-  team_->Broadcast(&all);
+  // This rank's chunks (every team.size()-th of the plan, from its rank), on its threads; every
+  // rank's results to every rank. A static share: the chunks of one set are alike, and it costs
+  // one exchange per evaluation and no thread that waits for messages while the runs compute.
+  const int P = team_->size(), rank = team_->rank();
+  std::vector<int> mine;
+  for (int k = rank; k < static_cast<int>(chunks_.size()); k += P) mine.push_back(k);
+  std::vector<std::string> outs(mine.size());
+  pool_.Run(static_cast<int>(mine.size()), [&](int t, int worker) {
+    RunChunk(mine[static_cast<size_t>(t)], worker, &outs[static_cast<size_t>(t)]);
+  });
+  std::string packed;
+  for (const std::string& o : outs) packed += o;
+  const std::string all = team_->AllGather(packed);
   if (all.size() != runs_.size() * sizeof(PackedRun)) {
-    throw std::runtime_error("MPI: the leader's run results have the wrong size");
+    throw std::runtime_error("MPI: the ranks' run results have the wrong size");
   }
-  for (size_t j = 0; j < runs_.size(); ++j) {
+  for (size_t off = 0; off < all.size(); off += sizeof(PackedRun)) {
     PackedRun p;
-    std::memcpy(&p, all.data() + j * sizeof(p), sizeof(p));
-    CostBreakdown::Run& run = b->runs[j];
+    std::memcpy(&p, all.data() + off, sizeof(p));
+    if (p.run < 0 || static_cast<size_t>(p.run) >= runs_.size()) {
+      throw std::runtime_error("MPI: a run result for no run of the set");
+    }
+    CostBreakdown::Run& run = b->runs[static_cast<size_t>(p.run)];
     run.status = static_cast<RunStatus>(p.status);
     run.t_end = p.t_end;
     run.tracking = p.tracking;
@@ -333,6 +336,14 @@ CostBreakdown CostEvaluator::Evaluate(const Gains& gains) {
 }
 
 CostBreakdown CostEvaluator::Evaluate(const ControllerSpec& spec) {
+  return EvaluateOn(spec, team_->size() > 1);
+}
+
+CostBreakdown CostEvaluator::EvaluateHere(const ControllerSpec& spec) {
+  return EvaluateOn(spec, false);
+}
+
+CostBreakdown CostEvaluator::EvaluateOn(const ControllerSpec& spec, bool on_team) {
   ++evaluations_;
   CostBreakdown b;
   double violation = 0.0;
@@ -352,7 +363,7 @@ CostBreakdown CostEvaluator::Evaluate(const ControllerSpec& spec) {
       return b;
     }
   }
-  if (team_->size() > 1) {
+  if (on_team) {
     b.runs = runs_;
     RunOnTeam(&b);
     Combine(&b);

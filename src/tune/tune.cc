@@ -6,7 +6,11 @@
 #include <bit>
 #include <chrono>
 #include <cmath>
+#include <cstring>
 #include <exception>
+#include <random>
+#include <stdexcept>
+#include <string_view>
 
 #include "bstune/format.h"
 #include "bstune/tune/tune.h"
@@ -141,27 +145,84 @@ struct Context {
   std::string error;
 };
 
+// Whether to stop before the next evaluation: Ctrl-C (interrupted) or, under a team, the
+// phase's wall-clock budget (out_of_time), both as the leader sees them, on every rank.
+bool StopBeforeEvaluating(Context* ctx) {
+  bool stop = ctx->options->stop && ctx->options->stop->load();
+  Team& team = ctx->evaluator->team();
+  if (team.size() > 1) {  // the leader's decision, on every rank
+    const bool late =
+        ctx->phase_time_s > 0.0 &&
+        std::chrono::duration<double>(Clock::now() - ctx->phase_t0).count() >= ctx->phase_time_s;
+    std::string b(1, static_cast<char>('0' + (stop ? 1 : 0) + (late ? 2 : 0)));
+    team.Broadcast(&b);
+    stop = (b[0] - '0') & 1;
+    if ((b[0] - '0') & 2) {
+      ctx->out_of_time = true;
+      return true;
+    }
+  }
+  if (stop) ctx->interrupted = true;
+  return stop;
+}
+
+// One evaluated point into the summary: its history row (phase, elapsed time; a row replayed
+// from the cache keeps the time it recorded), the best so far, the journal, the progress line and
+// the stop value. Returns the cost.
+double Book(Context* ctx, const double* u, unsigned n, const ControllerSpec& g, CostBreakdown b,
+            const EvaluationCache::Entry* hit, const std::string& phase,
+            const double* elapsed_s = nullptr) {
+  TuneSummary& s = *ctx->summary;
+  ++s.evaluations;
+  const bool best = b.total < s.best_cost.total;
+  TuneHistoryRow row;
+  row.evaluation = s.evaluations;
+  row.phase = phase;
+  const Clock::time_point now = Clock::now();
+  if (hit) {
+    ++s.replayed;
+    ctx->elapsed_origin = now - std::chrono::duration_cast<Clock::duration>(
+                                    std::chrono::duration<double>(hit->elapsed_s));
+  }
+  row.elapsed_s = hit         ? hit->elapsed_s  // exactly as recorded
+                  : elapsed_s ? *elapsed_s
+                              : std::chrono::duration<double>(now - ctx->elapsed_origin).count();
+  row.spec = g;
+  row.best_so_far = best;
+  if (best) {
+    s.best = g;
+    s.best_cost = b;
+    ctx->best_u.assign(u, u + n);
+  }
+  row.cost = std::move(b);
+  row.cost.runs.clear();
+  s.history.push_back(std::move(row));
+  if (ctx->options->record) ctx->options->record(s.history.back());
+  if (ctx->options->progress) {
+    TuneProgress p;
+    p.evaluations = s.evaluations;
+    p.budget = ctx->budget;
+    p.phase = ctx->phase;
+    p.elapsed_s = s.history.back().elapsed_s;
+    p.eta_s = s.evaluations > 0
+                  ? p.elapsed_s / s.evaluations * std::max(0, ctx->budget - s.evaluations)
+                  : 0.0;
+    p.latest = &s.history.back().cost;
+    p.best = &s.best_cost;
+    ctx->options->progress(p);
+  }
+  if (s.best_cost.total <= ctx->options->stop_value) {
+    ctx->reached_stop_value = true;
+    if (ctx->opt) nlopt_force_stop(ctx->opt);
+  }
+  return s.history.back().cost.total;
+}
+
 double Objective(unsigned n, const double* u, double* grad, void* data) {
   auto* ctx = static_cast<Context*>(data);
   if (grad) std::fill(grad, grad + n, 0.0);  // derivative-free algorithms only
   try {
-    bool stop = ctx->options->stop && ctx->options->stop->load();
-    Team& team = ctx->evaluator->team();
-    if (team.size() > 1) {  // the leader's decision, on every rank
-      const bool late =
-          ctx->phase_time_s > 0.0 &&
-          std::chrono::duration<double>(Clock::now() - ctx->phase_t0).count() >= ctx->phase_time_s;
-      std::string b(1, static_cast<char>('0' + (stop ? 1 : 0) + (late ? 2 : 0)));
-      team.Broadcast(&b);
-      stop = (b[0] - '0') & 1;
-      if ((b[0] - '0') & 2) {
-        ctx->out_of_time = true;
-        nlopt_force_stop(ctx->opt);
-        return ctx->summary->best_cost.total;
-      }
-    }
-    if (stop) {
-      ctx->interrupted = true;
+    if (StopBeforeEvaluating(ctx)) {
       nlopt_force_stop(ctx->opt);
       return ctx->summary->best_cost.total;
     }
@@ -169,49 +230,7 @@ double Objective(unsigned n, const double* u, double* grad, void* data) {
     const EvaluationCache* cache = ctx->options->cache;
     const EvaluationCache::Entry* hit = cache ? cache->Find(g) : nullptr;
     CostBreakdown b = hit ? hit->cost : ctx->evaluator->Evaluate(g);
-    TuneSummary& s = *ctx->summary;
-    ++s.evaluations;
-    const bool best = b.total < s.best_cost.total;
-    TuneHistoryRow row;
-    row.evaluation = s.evaluations;
-    row.phase = ctx->phase;
-    const Clock::time_point now = Clock::now();
-    if (hit) {
-      ++s.replayed;
-      ctx->elapsed_origin = now - std::chrono::duration_cast<Clock::duration>(
-                                      std::chrono::duration<double>(hit->elapsed_s));
-    }
-    row.elapsed_s = hit ? hit->elapsed_s  // exactly as recorded
-                        : std::chrono::duration<double>(now - ctx->elapsed_origin).count();
-    row.spec = g;
-    row.best_so_far = best;
-    if (best) {
-      s.best = g;
-      s.best_cost = b;
-      ctx->best_u.assign(u, u + n);
-    }
-    row.cost = std::move(b);
-    row.cost.runs.clear();
-    s.history.push_back(std::move(row));
-    if (ctx->options->record) ctx->options->record(s.history.back());
-    if (ctx->options->progress) {
-      TuneProgress p;
-      p.evaluations = s.evaluations;
-      p.budget = ctx->budget;
-      p.phase = ctx->phase;
-      p.elapsed_s = s.history.back().elapsed_s;
-      p.eta_s = s.evaluations > 0
-                    ? p.elapsed_s / s.evaluations * std::max(0, ctx->budget - s.evaluations)
-                    : 0.0;
-      p.latest = &s.history.back().cost;
-      p.best = &s.best_cost;
-      ctx->options->progress(p);
-    }
-    if (s.best_cost.total <= ctx->options->stop_value) {
-      ctx->reached_stop_value = true;
-      nlopt_force_stop(ctx->opt);
-    }
-    return s.history.back().cost.total;
+    return Book(ctx, u, n, g, std::move(b), hit, ctx->phase);
   } catch (const std::exception& e) {
     ctx->error = e.what();
   } catch (...) {
@@ -260,6 +279,241 @@ nlopt_result RunPhase(Context* ctx, Algorithm algorithm, int evaluations, double
   nlopt_destroy(opt);
   if (local) nlopt_destroy(local);
   return result;
+}
+
+// --- When the ranks outnumber the runs of one evaluation: points evaluated whole, in batches ---
+
+// Plain bytes of a cost breakdown (for the results that ranks share).
+class Packer {
+ public:
+  template <typename T>
+  void Put(const T& v) {
+    out.append(reinterpret_cast<const char*>(&v), sizeof(v));
+  }
+  void Put(const std::string& v) {
+    Put(static_cast<uint64_t>(v.size()));
+    out += v;
+  }
+  void Put(const CostBreakdown& b, bool with_runs) {
+    for (double v : {b.total, b.tracking, b.effort, b.noise, b.saturation, b.tracking_raw,
+                     b.effort_raw, b.noise_raw}) {
+      Put(v);
+    }
+    Put(static_cast<int64_t>(b.diverged));
+    Put(static_cast<int64_t>(b.feasible));
+    Put(b.infeasible_reason);
+    Put(static_cast<uint64_t>(with_runs ? b.runs.size() : 0));
+    if (with_runs) {
+      for (const CostBreakdown::Run& r : b.runs) Put(r);
+    }
+  }
+  std::string out;
+};
+
+class Unpacker {
+ public:
+  explicit Unpacker(std::string_view in) : in_(in) {}
+  template <typename T>
+  T Get() {
+    T v;
+    if (in_.size() < sizeof(T)) throw std::runtime_error("MPI: a short cost record");
+    std::memcpy(&v, in_.data(), sizeof(T));
+    in_.remove_prefix(sizeof(T));
+    return v;
+  }
+  std::string GetString() {
+    const uint64_t n = Get<uint64_t>();
+    if (in_.size() < n) throw std::runtime_error("MPI: a short cost record");
+    std::string v(in_.substr(0, n));
+    in_.remove_prefix(n);
+    return v;
+  }
+  CostBreakdown GetCost() {
+    CostBreakdown b;
+    for (double* v : {&b.total, &b.tracking, &b.effort, &b.noise, &b.saturation, &b.tracking_raw,
+                      &b.effort_raw, &b.noise_raw}) {
+      *v = Get<double>();
+    }
+    b.diverged = static_cast<int>(Get<int64_t>());
+    b.feasible = Get<int64_t>() != 0;
+    b.infeasible_reason = GetString();
+    const uint64_t runs = Get<uint64_t>();
+    if (runs > in_.size() / sizeof(CostBreakdown::Run)) {
+      throw std::runtime_error("MPI: a short cost record");
+    }
+    b.runs.resize(runs);
+    for (CostBreakdown::Run& r : b.runs) r = Get<CostBreakdown::Run>();
+    return b;
+  }
+  bool empty() const { return in_.empty(); }
+
+ private:
+  std::string_view in_;
+};
+
+// The radical inverse of k in base b (van der Corput).
+double RadicalInverse(uint64_t k, uint64_t b) {
+  double inv = 1.0 / static_cast<double>(b), f = inv, r = 0.0;
+  for (; k > 0; k /= b, f *= inv) r += f * static_cast<double>(k % b);
+  return r;
+}
+
+// The global phase as a batch: `evaluations` points of a Halton sequence in the unit box
+// (rotated by a shift drawn from the seed), evaluated 2 per rank at a time, each point whole on
+// one rank (its threads); the leader gathers and broadcasts the costs, and every rank books them
+// in the sequence's order.
+void RunBatchGlobal(Context* ctx, int evaluations) {
+  static constexpr uint64_t kPrimes[] = {2,  3,  5,  7,  11, 13, 17, 19, 23, 29, 31, 37, 41,
+                                         43, 47, 53, 59, 61, 67, 71, 73, 79, 83, 89, 97};
+  const unsigned n = static_cast<unsigned>(ctx->free->size());
+  Team& team = ctx->evaluator->team();
+  std::mt19937_64 random(ctx->options->seed);
+  std::vector<double> shift(n);
+  for (double& v : shift) v = std::uniform_real_distribution<double>(0.0, 1.0)(random);
+  auto point = [&](int k, double* u) {
+    for (unsigned i = 0; i < n; ++i) {
+      // Beyond 25 variables, further dimensions reuse the primes with another rotation.
+      const double h = RadicalInverse(static_cast<uint64_t>(k) + 1, kPrimes[i % 25]);
+      u[i] = std::fmod(h + shift[i] + 0.618033988749895 * static_cast<double>(i / 25), 1.0);
+    }
+  };
+  const int batch = 2 * team.size();
+  std::vector<double> u(static_cast<size_t>(batch) * n);
+  for (int first = 0; first < evaluations; first += batch) {
+    if (StopBeforeEvaluating(ctx)) return;
+    const int count = std::min(batch, evaluations - first);
+    std::vector<ControllerSpec> specs;
+    std::vector<const EvaluationCache::Entry*> hits;
+    std::vector<int> todo;  // the points the cache does not hold
+    for (int k = 0; k < count; ++k) {
+      point(first + k, &u[static_cast<size_t>(k) * n]);
+      specs.push_back(SpecFromUnit(*ctx->start, *ctx->free, &u[static_cast<size_t>(k) * n]));
+      const EvaluationCache* cache = ctx->options->cache;
+      hits.push_back(cache ? cache->Find(specs.back()) : nullptr);
+      if (!hits.back()) todo.push_back(k);
+    }
+    std::vector<std::string> packed(todo.size());
+    team.Map(
+        static_cast<int>(todo.size()), 1,
+        [&](int t, int /*worker*/, std::string* out) {
+          Packer p;
+          p.Put(ctx->evaluator->EvaluateHere(specs[static_cast<size_t>(todo[t])]), true);
+          *out = std::move(p.out);
+        },
+        [&](int t, std::string_view bytes) { packed[static_cast<size_t>(t)] = bytes; });
+    std::string all;
+    if (team.leader()) {
+      for (const std::string& b : packed) all += b;
+    }
+    team.Broadcast(&all);
+    Unpacker in(all);
+    size_t next = 0;
+    for (int k = 0; k < count; ++k) {
+      const bool hit = hits[static_cast<size_t>(k)] != nullptr;
+      CostBreakdown b = hit ? hits[static_cast<size_t>(k)]->cost : in.GetCost();
+      next += !hit;
+      Book(ctx, &u[static_cast<size_t>(k) * n], n, specs[static_cast<size_t>(k)], std::move(b),
+           hits[static_cast<size_t>(k)], ctx->phase);
+      if (ctx->reached_stop_value) return;
+    }
+  }
+}
+
+// The local phase as G parallel searches, G = ranks / runs of an evaluation (at most the
+// distinct points evaluated so far): group g of the ranks (its own team and evaluator, its
+// evaluations spread over its ranks) runs the local algorithm with the phase's budget from the
+// g-th best point so far. Their rows are booked afterwards, group after group, phase "local/g".
+// Returns false when there is one group (the caller runs the phase on the whole team).
+bool RunGroupLocal(Context* ctx, Algorithm algorithm, int evaluations, double time_s,
+                   nlopt_result* result) {
+  Team& team = ctx->evaluator->team();
+  const int runs = std::max(1, ctx->evaluator->runs_per_evaluation());
+  const unsigned n = static_cast<unsigned>(ctx->free->size());
+  // The starts: the best distinct points so far, by cost (ties: the earlier).
+  std::vector<std::pair<double, size_t>> order;
+  for (size_t i = 0; i < ctx->summary->history.size(); ++i) {
+    order.emplace_back(ctx->summary->history[i].cost.total, i);
+  }
+  std::stable_sort(order.begin(), order.end(),
+                   [](const auto& a, const auto& b) { return a.first < b.first; });
+  std::vector<std::vector<double>> starts;
+  for (const auto& [cost, i] : order) {
+    std::vector<double> us = UnitFromSpec(ctx->summary->history[i].spec, *ctx->free);
+    if (std::find(starts.begin(), starts.end(), us) == starts.end()) starts.push_back(us);
+    if (static_cast<int>(starts.size()) >= team.size() / runs) break;
+  }
+  const int groups = static_cast<int>(starts.size());
+  if (groups <= 1) return false;
+  const int color = team.rank() * groups / team.size();
+  std::unique_ptr<Team> sub = team.Split(color);
+  CostEvaluator evaluator(ctx->evaluator->set(), ctx->evaluator->options(),
+                          ctx->evaluator->threads(), sub.get());
+  evaluator.SetScales(ctx->evaluator->tracking_scale(), ctx->evaluator->effort_scale(),
+                      ctx->evaluator->noise_scale());
+  TuneOptions options = *ctx->options;
+  options.record = nullptr;  // booked below, in group order
+  if (color != 0) options.progress = nullptr;
+  TuneSummary mine;
+  mine.best_cost.total = std::numeric_limits<double>::infinity();
+  Context g = *ctx;
+  g.options = &options;
+  g.evaluator = &evaluator;
+  g.summary = &mine;
+  g.best_u = starts[static_cast<size_t>(color)];
+  g.interrupted = g.out_of_time = false;
+  const std::string phase = std::string(ctx->phase) + "/" + std::to_string(color);
+  g.phase = phase.c_str();
+  const nlopt_result r = RunPhase(&g, algorithm, evaluations, time_s);
+  // Every group's rows to every rank: the group leaders' records, gathered in rank order (the
+  // groups' order), broadcast.
+  Packer p;
+  if (sub->leader()) {
+    p.Put(static_cast<int64_t>(r));
+    p.Put(static_cast<int64_t>(g.interrupted));
+    p.Put(static_cast<int64_t>(g.out_of_time));
+    p.Put(static_cast<int64_t>(g.reached_stop_value));
+    p.Put(g.error);
+    p.Put(static_cast<uint64_t>(mine.history.size()));
+    for (const TuneHistoryRow& row : mine.history) {
+      for (double v : UnitFromSpec(row.spec, *ctx->free)) p.Put(v);
+      p.Put(row.elapsed_s);
+      p.Put(row.cost, false);
+    }
+    p.Put(mine.best_cost, true);
+  }
+  std::string all;
+  for (const std::string& part : team.Gather(p.out)) all += part;
+  team.Broadcast(&all);
+  Unpacker in(all);
+  *result = NLOPT_MAXEVAL_REACHED;
+  for (int k = 0; k < groups; ++k) {
+    const auto rk = static_cast<nlopt_result>(in.Get<int64_t>());
+    if (k == 0 || rk == NLOPT_XTOL_REACHED || rk == NLOPT_FTOL_REACHED) *result = rk;
+    ctx->interrupted |= in.Get<int64_t>() != 0;
+    ctx->out_of_time |= in.Get<int64_t>() != 0;
+    const bool reached = in.Get<int64_t>() != 0;
+    const std::string error = in.GetString();
+    if (!error.empty() && ctx->error.empty()) ctx->error = error;
+    const uint64_t rows = in.Get<uint64_t>();
+    const std::string row_phase = std::string(ctx->phase) + "/" + std::to_string(k);
+    std::vector<double> u(n);
+    for (uint64_t i = 0; i < rows; ++i) {
+      for (double& v : u) v = in.Get<double>();
+      const double elapsed = in.Get<double>();
+      CostBreakdown b = in.GetCost();
+      const ControllerSpec spec = SpecFromUnit(*ctx->start, *ctx->free, u.data());
+      const EvaluationCache* cache = ctx->options->cache;
+      const EvaluationCache::Entry* hit = cache ? cache->Find(spec) : nullptr;
+      Book(ctx, u.data(), n, spec, std::move(b), hit, row_phase, &elapsed);
+    }
+    CostBreakdown best = in.GetCost();
+    // The group's best with its per-run breakdown, where it is the best of all.
+    if (best.total == ctx->summary->best_cost.total && ctx->summary->best_cost.runs.empty()) {
+      ctx->summary->best_cost = std::move(best);
+    }
+    ctx->reached_stop_value |= reached;
+  }
+  return true;
 }
 
 }  // namespace
@@ -399,7 +653,15 @@ void Tune(const TuneOptions& options, const std::vector<TuneVariable>& variables
     }
     ctx.phase = phase;
     nlopt_srand(options.seed);
-    const nlopt_result r = RunPhase(&ctx, a, evals, time_s);
+    // More ranks than runs in an evaluation: the global phase as a batch of points evaluated
+    // whole, the local phase as parallel searches on groups of ranks (docs/cluster.md).
+    const bool batch = evaluator->team().size() > evaluator->runs_per_evaluation();
+    nlopt_result r = NLOPT_MAXEVAL_REACHED;
+    if (batch && IsGlobal(a)) {
+      RunBatchGlobal(&ctx, evals);
+    } else if (!(batch && !IsGlobal(a) && RunGroupLocal(&ctx, a, evals, time_s, &r))) {
+      r = RunPhase(&ctx, a, evals, time_s);
+    }
     if (r == NLOPT_XTOL_REACHED || r == NLOPT_FTOL_REACHED) termination = Termination::kConverged;
     if (r == NLOPT_MAXEVAL_REACHED) termination = Termination::kBudget;
     if (r == NLOPT_MAXTIME_REACHED) out_of_time = true;

@@ -10,8 +10,10 @@
 #pragma once
 
 #include <functional>
+#include <memory>
 #include <string>
 #include <string_view>
+#include <vector>
 
 namespace bstune {
 
@@ -48,6 +50,18 @@ class Team {
 
   /// Every rank waits here for every other (without spinning a core while it waits).
   virtual void Barrier() {}
+
+  /// Every rank's bytes, concatenated in rank order, on every rank.
+  virtual std::string AllGather(const std::string& mine) { return mine; }
+
+  /// Every rank's bytes, on the leader in rank order (empty on the others).
+  virtual std::vector<std::string> Gather(const std::string& mine) { return {mine}; }
+
+  /// The ranks of each `color` as a team of their own (ranked as here; the lowest is its leader).
+  virtual std::unique_ptr<Team> Split(int color) {
+    (void)color;
+    return std::make_unique<Team>();
+  }
 };
 
 /// This process alone.

@@ -149,10 +149,16 @@ class CostEvaluator {
   CostBreakdown Evaluate(const ControllerSpec& spec);
   /// The scenarios' own controller kind with these gains.
   CostBreakdown Evaluate(const Gains& gains);
+  /// This rank alone, on its threads (not collective): for a point of a batch that the ranks
+  /// share out whole. Not reentrant.
+  CostBreakdown EvaluateHere(const ControllerSpec& spec);
   /// How many times Evaluate has run (feasible or not).
   long long evaluations() const { return evaluations_; }
+  /// The closed-loop runs of one evaluation (case × seed; the clean runs not counted).
+  int runs_per_evaluation() const { return static_cast<int>(runs_.size()); }
 
  private:
+  CostBreakdown EvaluateOn(const ControllerSpec& spec, bool on_team);
   void RunTask(int task);
   /// The runs of chunk k of the team's plan on one thread (worker), packed for the leader.
   void RunChunk(int chunk, int worker, std::string* out);
