@@ -78,9 +78,14 @@ target_compile_options(cli_test PRIVATE ${BSTUNE_WARNINGS})
 add_dependencies(cli_test bstune_cli)
 # The MPI tests run `mpirun` when the build has MPI, and are skipped (saying so) otherwise.
 if(BSTUNE_MPI)
-  target_compile_definitions(cli_test PRIVATE BSTUNE_MPIEXEC="${MPIEXEC_EXECUTABLE}")
+  add_executable(mpi_team_check mpi_team_check.cc)
+  target_link_libraries(mpi_team_check PRIVATE bstune)
+  target_compile_options(mpi_team_check PRIVATE ${BSTUNE_WARNINGS})
+  add_dependencies(cli_test mpi_team_check)
+  target_compile_definitions(cli_test PRIVATE BSTUNE_MPIEXEC="${MPIEXEC_EXECUTABLE}"
+                             BSTUNE_MPI_TEAM_CHECK="$<TARGET_FILE:mpi_team_check>")
 else()
-  target_compile_definitions(cli_test PRIVATE BSTUNE_MPIEXEC="")
+  target_compile_definitions(cli_test PRIVATE BSTUNE_MPIEXEC="" BSTUNE_MPI_TEAM_CHECK="")
 endif()
 gtest_discover_tests(cli_test PROPERTIES LABELS integration DISCOVERY_TIMEOUT 60)
 

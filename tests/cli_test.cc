@@ -848,6 +848,7 @@ std::string WithoutTiming(const std::string& text, const std::string& name) {
   if (ends_with(".json")) {
     nlohmann::json j = nlohmann::json::parse(text, nullptr, /*allow_exceptions=*/false);
     if (j.is_object()) j.erase("time_s");
+    if (j.is_object()) j.erase("ranks");  // an MPI job's (threads are per rank)
     if (j.is_object() && j.contains("ceres")) j["ceres"].erase("time_s");
     return j.dump(1);
   }
@@ -1200,6 +1201,16 @@ nlohmann::json GainsWithoutRun(const fs::path& path) {
   return j;
 }
 
+TEST(Mpi, TheTeamsCollectiveCallsHoldUnderMpirun) {
+  BSTUNE_SKIP_WITHOUT_MPI();
+  for (int ranks : {2, 3, 4}) {
+    std::string log;
+    EXPECT_EQ(RunCommand("timeout 120 " + MpiRun(ranks) + BSTUNE_MPI_TEAM_CHECK, &log), 0)
+        << ranks << " ranks: " << log;
+    EXPECT_NE(log.find("ok\n"), std::string::npos) << log;
+  }
+}
+
 TEST(Mpi, BenchOnTwoRanksWritesTheOneProcessMetricsByteForByte) {
   BSTUNE_SKIP_WITHOUT_MPI();
   const fs::path dir = TempDir("mpi_bench");
@@ -1299,6 +1310,19 @@ TEST(Mpi, MoreRanksThanRunsTuneInBatchesAndGroupsTheSameWayEveryTime) {
       }
     }
   }
+}
+
+// The pipeline on two ranks: logs and model on the leader, the tuning jobs and the bench over both
+// ranks; every output file is the one process's but for the timing.
+TEST(Mpi, PipelineQuickOnTwoRanksWritesTheOneProcessOutputs) {
+  BSTUNE_SKIP_WITHOUT_MPI();
+  const fs::path dir = TempDir("mpi_pipeline");
+  const std::string pipeline =
+      " pipeline --quick --no-plots -q --threads 1 --tuning " + Source("tuning") + " --out ";
+  std::string log;
+  ASSERT_EQ(RunCommand(Cli() + pipeline + (dir / "one").string(), &log), 0) << log;
+  ASSERT_EQ(RunCommand(MpiRun(2) + Cli() + pipeline + (dir / "two").string(), &log), 0) << log;
+  ExpectSameOutputs(dir / "one", dir / "two", "pipeline --quick on 2 ranks");
 }
 
 TEST(Mpi, ARankThatFailsEndsTheJobWithItsMessageAtOnce) {

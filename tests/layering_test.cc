@@ -1,6 +1,6 @@
 // The layers import only downward (README "Layout", docs/architecture.md):
 //   base (common.h, format.h, version.h) → model → control → sim → vehicle → {identify, tune}
-//   → io → app → cli,
+//   → io → app → cli, and sim → dist → cli (MPI),
 // identify and tune never see each other, a folder's private headers are its own, and the
 // simulator knows controllers only through the family-neutral interface. This test reads every
 // #include of include/ and src/, so that an upward edge (and with it any cycle) fails CI.
@@ -121,6 +121,26 @@ TEST(Layering, TheFolderGraphHasNoCycle) {
     return true;
   };
   for (const auto& [layer, rank] : Ranks()) EXPECT_TRUE(visit(layer)) << layer;
+}
+
+// MPI is one layer's business: no other file includes <mpi.h>, so a build without MPI differs in
+// one translation unit.
+TEST(Layering, OnlyDistIncludesMpi) {
+  const fs::path root = BSTUNE_SOURCE_DIR;
+  int found = 0;
+  for (const char* top : {"include", "src"}) {
+    for (const auto& entry : fs::recursive_directory_iterator(root / top)) {
+      if (!entry.is_regular_file()) continue;
+      std::ifstream in(entry.path());
+      for (std::string line; std::getline(in, line);) {
+        if (line.rfind("#include <mpi.h>", 0) != 0) continue;
+        const fs::path relative = fs::relative(entry.path(), root);
+        EXPECT_EQ(LayerOf(relative), "dist") << relative << " includes <mpi.h>";
+        ++found;
+      }
+    }
+  }
+  EXPECT_EQ(found, 1);
 }
 
 // The simulator (and the scenario it runs) knows a controller only by the neutral interface:

@@ -1,6 +1,7 @@
 #include "bstune/dist/mpi_team.h"
 
 #include <fcntl.h>
+#include <sched.h>
 #include <unistd.h>
 
 #include <chrono>
@@ -99,7 +100,9 @@ using Clock = std::chrono::steady_clock;
 bool g_started = false;
 bool g_started_here() { return g_started; }
 
-// Messages of Map, worker → leader on kToLeader, leader → worker on kToWorker. A worker's
+// Messages of Map, worker → leader on kToLeader, leader → worker on kToWorker, each plus the
+// parity of the step (a follower that has finished one Map can ask for the next one's chunks
+// before the leader has finished the first: on the other tag, they wait for it). A worker's
 // message is a header of int64 {epoch, type, chunk, chunks} and, for a result, its bytes; the
 // leader's answer is {epoch, chunk}, chunk −1 when there is none left. Messages from one rank
 // arrive in the order it sent them (MPI's non-overtaking rule: one tag, one communicator).
@@ -138,13 +141,21 @@ void Check(int rc, const char* what) {
   }
 }
 
+// A collective call's wait: first a spin that yields (for up to 2 ms: the other ranks are usually
+// about to arrive, and every rank must call into MPI for a non-blocking collective to progress,
+// so a rank asleep would hold up every round), then short sleeps growing to max_us.
 void WaitFor(MPI_Request* request, int max_us) {
+  const Clock::time_point t0 = Clock::now();
   Backoff backoff(max_us);
   for (;;) {
     int done = 0;
     Check(MPI_Test(request, &done, MPI_STATUS_IGNORE), "MPI_Test");
     if (done) return;
-    backoff.Wait();
+    if (Clock::now() - t0 < std::chrono::milliseconds(2)) {
+      sched_yield();
+    } else {
+      backoff.Wait();
+    }
   }
 }
 
@@ -276,6 +287,8 @@ class MpiTeam final : public Team {
       return;
     }
     ++epoch_;
+    to_leader_ = kToLeader + 2 * static_cast<int>(epoch_ & 1);
+    to_worker_ = kToWorker + 2 * static_cast<int>(epoch_ & 1);
     const bool inject = Injected();
     const ComputeFn failing = [this](int, int, std::string*) {
       throw std::runtime_error("a failure injected on rank " + std::to_string(rank_) +
@@ -353,13 +366,13 @@ class MpiTeam final : public Team {
         }
         int flag = 0;
         MPI_Status status;
-        Check(MPI_Iprobe(MPI_ANY_SOURCE, kToLeader, comm_, &flag, &status), "Iprobe");
+        Check(MPI_Iprobe(MPI_ANY_SOURCE, to_leader_, comm_, &flag, &status), "Iprobe");
         if (flag) {
           busy = true;
           int count = 0;
           MPI_Get_count(&status, MPI_BYTE, &count);
           payload.resize(static_cast<size_t>(count));
-          Check(MPI_Recv(payload.data(), count, MPI_BYTE, status.MPI_SOURCE, kToLeader, comm_,
+          Check(MPI_Recv(payload.data(), count, MPI_BYTE, status.MPI_SOURCE, to_leader_, comm_,
                          MPI_STATUS_IGNORE),
                 "MPI_Recv");
           if (count < static_cast<int>(kHeader * sizeof(int64_t))) {
@@ -384,7 +397,7 @@ class MpiTeam final : public Team {
           if (type == kRequest || type == kResult) {
             const int c = next.fetch_add(1);
             const int64_t answer[2] = {epoch_, c < chunks ? c : -1};
-            Check(MPI_Send(answer, 2, MPI_INT64_T, status.MPI_SOURCE, kToWorker, comm_),
+            Check(MPI_Send(answer, 2, MPI_INT64_T, status.MPI_SOURCE, to_worker_, comm_),
                   "MPI_Send");
           }
           if (type == kDone) ++workers_done;
@@ -460,7 +473,7 @@ class MpiTeam final : public Team {
       if (m.size() > static_cast<size_t>(std::numeric_limits<int>::max())) {
         throw std::runtime_error("MPI: a chunk's results exceed 2 GiB");
       }
-      Check(MPI_Send(m.data(), static_cast<int>(m.size()), MPI_BYTE, 0, kToLeader, comm_),
+      Check(MPI_Send(m.data(), static_cast<int>(m.size()), MPI_BYTE, 0, to_leader_, comm_),
             "MPI_Send");
     };
     try {
@@ -484,10 +497,10 @@ class MpiTeam final : public Team {
           busy = true;
         }
         int flag = 0;
-        Check(MPI_Iprobe(0, kToWorker, comm_, &flag, MPI_STATUS_IGNORE), "Iprobe");
+        Check(MPI_Iprobe(0, to_worker_, comm_, &flag, MPI_STATUS_IGNORE), "Iprobe");
         if (flag) {
           int64_t answer[2];
-          Check(MPI_Recv(answer, 2, MPI_INT64_T, 0, kToWorker, comm_, MPI_STATUS_IGNORE),
+          Check(MPI_Recv(answer, 2, MPI_INT64_T, 0, to_worker_, comm_, MPI_STATUS_IGNORE),
                 "MPI_Recv");
           --asked;
           busy = true;
@@ -527,6 +540,7 @@ class MpiTeam final : public Team {
   }
 
   MPI_Comm comm_;
+  int to_leader_ = kToLeader, to_worker_ = kToWorker;
   int rank_ = 0, size_ = 1;
   int64_t epoch_ = 0;
 };
