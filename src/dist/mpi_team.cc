@@ -25,6 +25,7 @@
 #include <deque>
 #include <exception>
 #include <limits>
+#include <memory>
 #include <mutex>
 #include <thread>
 #include <utility>
@@ -110,6 +111,7 @@ constexpr int kToLeader = 7101;
 constexpr int kToWorker = 7102;
 enum Type : int64_t { kRequest = 0, kResult = 1, kResultLast = 2, kDone = 3 };
 constexpr int kHeader = 4;
+constexpr int kExchange = 7201;  // Send / Receive
 // Map's threads that talk MPI poll at most every millisecond once idle: a thread that woke more
 // often would take measurable time from a compute thread bound to the same core (every 50 us
 // cost a run on one bound core 13 %), and a rank asks one chunk ahead, which hides the wait.
@@ -167,6 +169,60 @@ class MpiTeam final : public Team {
   }
   ~MpiTeam() override {
     if (comm_ != MPI_COMM_WORLD && g_started_here()) MPI_Comm_free(&comm_);
+  }
+
+  // Pieces of at most 2 KiB go by MPI's eager protocol (Open MPI's shared-memory and network
+  // transports send that much at once, without waiting for the receiver): a sender that then
+  // computes for milliseconds without calling MPI does not hold them up.
+  static constexpr size_t kPiece = 2048;
+
+  void Send(int to, std::string bytes) override {
+    try {
+      pending_.push_back(std::make_unique<std::string>(std::move(bytes)));
+      const std::string& b = *pending_.back();
+      sizes_.push_back(std::make_unique<uint64_t>(b.size()));
+      MPI_Request r;
+      Check(MPI_Isend(sizes_.back().get(), 1, MPI_UINT64_T, to, kExchange, comm_, &r), "MPI_Isend");
+      sends_.push_back(r);
+      for (size_t off = 0; off < b.size(); off += kPiece) {
+        Check(MPI_Isend(b.data() + off, static_cast<int>(std::min(kPiece, b.size() - off)),
+                        MPI_BYTE, to, kExchange, comm_, &r),
+              "MPI_Isend");
+        sends_.push_back(r);
+      }
+    } catch (const std::exception& e) {
+      FailTeam(e.what(), 1);
+    }
+  }
+
+  std::string Receive(int from) override {
+    try {
+      uint64_t n = 0;
+      MPI_Request r;
+      Check(MPI_Irecv(&n, 1, MPI_UINT64_T, from, kExchange, comm_, &r), "MPI_Irecv");
+      WaitFor(&r, 200);
+      std::string b(n, '\0');
+      for (size_t off = 0; off < b.size(); off += kPiece) {
+        Check(MPI_Irecv(b.data() + off, static_cast<int>(std::min(kPiece, b.size() - off)),
+                        MPI_BYTE, from, kExchange, comm_, &r),
+              "MPI_Irecv");
+        WaitFor(&r, 200);
+      }
+      return b;
+    } catch (const std::exception& e) {
+      FailTeam(e.what(), 1);
+    }
+  }
+
+  void FinishSends() override {
+    try {
+      for (MPI_Request& r : sends_) WaitFor(&r, 200);
+    } catch (const std::exception& e) {
+      FailTeam(e.what(), 1);
+    }
+    sends_.clear();
+    pending_.clear();
+    sizes_.clear();
   }
 
   std::string AllGather(const std::string& mine) override {
@@ -539,6 +595,10 @@ class MpiTeam final : public Team {
     return fail != nullptr && *fail != '\0' && comm_ == MPI_COMM_WORLD && std::atoi(fail) == rank_;
   }
 
+  // Send's requests and the buffers they read until FinishSends.
+  std::vector<MPI_Request> sends_;
+  std::vector<std::unique_ptr<std::string>> pending_;
+  std::vector<std::unique_ptr<uint64_t>> sizes_;
   MPI_Comm comm_;
   int to_leader_ = kToLeader, to_worker_ = kToWorker;
   int rank_ = 0, size_ = 1;

@@ -88,34 +88,63 @@ CostEvaluator::CostEvaluator(ScenarioSet set, CostOptions options, int threads, 
   clean_samples_.assign(noisy_cases_.size(), 0);
   results_.resize(runs_.size());
   controllers_.resize(C);
-  if (team_->size() > 1) {
-    // About four chunks per compute thread of the job (the leader's count on every rank, so that
-    // every rank makes the same plan): whole cases when there are as many, else pieces of each
-    // case's seeds (a piece of a noisy case runs its own clean run).
-    std::string t = std::to_string(pool_.threads());
-    team_->Broadcast(&t);
-    const size_t desired =
-        4 * static_cast<size_t>(team_->size()) * static_cast<size_t>(std::stoi(t));
-    std::vector<int> first_of_case(C + 1, 0);
-    for (size_t j = 0; j < runs_.size(); ++j) {
-      first_of_case[static_cast<size_t>(runs_[j].case_index) + 1] = static_cast<int>(j) + 1;
+  if (team_->size() > 1) PlanTeamShare();
+}
+
+void CostEvaluator::PlanTeamShare() {
+  // The tasks in case order: a noisy case's clean run (−1 − its noisy index), then its runs (j).
+  std::vector<int> tasks;
+  std::vector<int> owner_of_clean(noisy_cases_.size(), -1);
+  for (size_t c = 0, j = 0; c < set_.cases.size(); ++c) {
+    if (clean_of_case_[c] >= 0) tasks.push_back(-1 - clean_of_case_[c]);
+    for (; j < runs_.size() && runs_[j].case_index == static_cast<int>(c); ++j) {
+      tasks.push_back(static_cast<int>(j));
     }
-    if (C >= desired) {
-      for (size_t k = 0; k < desired; ++k) {
-        const size_t c0 = k * C / desired, c1 = (k + 1) * C / desired;
-        if (c1 > c0) chunks_.emplace_back(first_of_case[c0], first_of_case[c1]);
-      }
-    } else {
-      const size_t pieces = (desired + C - 1) / C;
-      for (size_t c = 0; c < C; ++c) {
-        const int a = first_of_case[c], n = first_of_case[c + 1] - a;
-        const int p = static_cast<int>(std::min<size_t>(pieces, static_cast<size_t>(n)));
-        for (int k = 0; k < p; ++k) chunks_.emplace_back(a + k * n / p, a + (k + 1) * n / p);
-      }
-    }
-    team_clean_.resize(static_cast<size_t>(pool_.threads()));
-    for (auto& w : team_clean_) w.resize(noisy_cases_.size());
   }
+  const size_t N = tasks.size(), P = static_cast<size_t>(team_->size());
+  std::vector<int> rank_of(N);
+  for (size_t r = 0; r < P; ++r) {
+    for (size_t t = r * N / P; t < (r + 1) * N / P; ++t) rank_of[t] = static_cast<int>(r);
+  }
+  for (size_t t = 0; t < N; ++t) {
+    if (tasks[t] < 0) owner_of_clean[static_cast<size_t>(-1 - tasks[t])] = rank_of[t];
+  }
+  const int me = team_->rank();
+  taken_of_noisy_.assign(noisy_cases_.size(), -1);
+  std::vector<std::vector<int>> give_to(noisy_cases_.size());
+  for (size_t t = 0; t < N; ++t) {
+    if (tasks[t] < 0) continue;
+    const int j = tasks[t];
+    const int i = clean_of_case_[static_cast<size_t>(runs_[static_cast<size_t>(j)].case_index)];
+    if (rank_of[t] == me) my_runs_.push_back(j);
+    if (i < 0) continue;
+    const int from = owner_of_clean[static_cast<size_t>(i)];
+    if (from == rank_of[t]) continue;
+    // A run whose clean run another rank computes.
+    std::vector<int>& dests = give_to[static_cast<size_t>(i)];
+    if (from == me && std::find(dests.begin(), dests.end(), rank_of[t]) == dests.end()) {
+      dests.push_back(rank_of[t]);
+    }
+    if (rank_of[t] == me && taken_of_noisy_[static_cast<size_t>(i)] < 0) {
+      taken_of_noisy_[static_cast<size_t>(i)] = static_cast<int>(take_.size());
+      take_.emplace_back(from, i);
+    }
+  }
+  for (size_t t = 0; t < N; ++t) {
+    if (rank_of[t] != me) continue;
+    if (tasks[t] < 0 && !give_to[static_cast<size_t>(-1 - tasks[t])].empty()) {
+      give_cleans_.push_back(-1 - tasks[t]);
+      give_to_.push_back(give_to[static_cast<size_t>(-1 - tasks[t])]);
+    } else {
+      own_tasks_.push_back(tasks[t]);
+    }
+  }
+  // Receive from each rank in the order it sends (its cases in order).
+  std::stable_sort(take_.begin(), take_.end());
+  for (size_t k = 0; k < take_.size(); ++k) {
+    taken_of_noisy_[static_cast<size_t>(take_[k].second)] = static_cast<int>(k);
+  }
+  taken_u_.resize(take_.size());
 }
 
 void CostEvaluator::SetScales(double tracking, double effort, double noise) {
@@ -249,66 +278,78 @@ void CostEvaluator::FillRun(const RunResult& r, CostBreakdown::Run* run) const {
   run->saturation = m.u_saturated_fraction;
 }
 
-void CostEvaluator::RunChunk(int chunk, int worker, std::string* out) {
-  const auto [first, end] = chunks_[static_cast<size_t>(chunk)];
+void CostEvaluator::RunOnTeam(CostBreakdown* b) {
+  // This rank's contiguous share of the tasks (PlanTeamShare), on its threads: first the clean
+  // runs other ranks need, sent as soon as they are done; then its other tasks; then the clean
+  // runs it needs from others (long arrived), the noise amplifications, and every rank's results
+  // to every rank. A run's result does not depend on where it ran, so neither does the cost.
   RunOptions o;
   o.record_trace = false;
   o.store_u = true;
-  int clean_case = -1, clean_samples = 0;
-  Simulator::Workspace* clean = nullptr;
-  out->reserve(static_cast<size_t>(end - first) * sizeof(PackedRun));
-  for (int j = first; j < end; ++j) {
-    const CostBreakdown::Run& run = runs_[static_cast<size_t>(j)];
-    const size_t c = static_cast<size_t>(run.case_index);
-    const Simulator& sim = *set_.cases[c].simulator;
-    const int noisy = clean_of_case_[c];
-    if (noisy >= 0 && clean_case != run.case_index) {  // this chunk's clean run of the case
-      std::optional<Simulator::Workspace>& ws =
-          team_clean_[static_cast<size_t>(worker)][static_cast<size_t>(noisy)];
-      if (!ws) ws.emplace(sim.MakeWorkspace(false));
+  auto task = [&](int t) {
+    if (t < 0) {
+      const size_t i = static_cast<size_t>(-1 - t);
+      const size_t c = static_cast<size_t>(noisy_cases_[i]);
       RunOptions co = o;
       co.noise = false;
       co.controller = controllers_[c].get();
-      clean_samples = sim.Run(&*ws, co).samples;
-      clean = &*ws;
-      clean_case = run.case_index;
+      clean_samples_[i] = set_.cases[c].simulator->Run(&clean_[i], co).samples;
+      return;
     }
-    o.seed = run.seed;
-    o.controller = controllers_[c].get();
-    RunResult r = sim.Run(&work_[static_cast<size_t>(j)], o);
-    if (noisy >= 0) {
+    const size_t j = static_cast<size_t>(t);
+    const size_t c = static_cast<size_t>(runs_[j].case_index);
+    RunOptions ro = o;
+    ro.seed = runs_[j].seed;
+    ro.controller = controllers_[c].get();
+    results_[j] = set_.cases[c].simulator->Run(&work_[j], ro);
+  };
+  pool_.Run(static_cast<int>(give_cleans_.size()),
+            [&](int k, int /*worker*/) { task(-1 - give_cleans_[static_cast<size_t>(k)]); });
+  for (size_t k = 0; k < give_cleans_.size(); ++k) {
+    const size_t i = static_cast<size_t>(give_cleans_[k]);
+    const std::string bytes(reinterpret_cast<const char*>(clean_[i].u_samples.data()),
+                            static_cast<size_t>(clean_samples_[i]) * sizeof(double));
+    for (int dest : give_to_[k]) team_->Send(dest, bytes);
+  }
+  pool_.Run(static_cast<int>(own_tasks_.size()),
+            [&](int k, int /*worker*/) { task(own_tasks_[static_cast<size_t>(k)]); });
+  for (size_t k = 0; k < take_.size(); ++k) {
+    const std::string bytes = team_->Receive(take_[k].first);
+    if (bytes.size() % sizeof(double) != 0) {
+      throw std::runtime_error("MPI: a clean run's input sequence of the wrong size");
+    }
+    taken_u_[k].resize(bytes.size() / sizeof(double));
+    std::memcpy(taken_u_[k].data(), bytes.data(), bytes.size());
+  }
+  team_->FinishSends();
+  std::string packed;
+  packed.reserve(my_runs_.size() * sizeof(PackedRun));
+  for (int jj : my_runs_) {
+    const size_t j = static_cast<size_t>(jj);
+    RunResult& r = results_[j];
+    const int i = clean_of_case_[static_cast<size_t>(runs_[j].case_index)];
+    if (i >= 0) {
+      const int taken = taken_of_noisy_[static_cast<size_t>(i)];
+      const std::span<const double> clean =
+          taken >= 0 ? std::span<const double>(taken_u_[static_cast<size_t>(taken)])
+                     : std::span<const double>(
+                           clean_[static_cast<size_t>(i)].u_samples.data(),
+                           static_cast<size_t>(clean_samples_[static_cast<size_t>(i)]));
       SetNoiseAmplification(
-          std::span<const double>(work_[static_cast<size_t>(j)].u_samples.data(),
-                                  static_cast<size_t>(r.samples)),
-          std::span<const double>(clean->u_samples.data(), static_cast<size_t>(clean_samples)),
+          std::span<const double>(work_[j].u_samples.data(), static_cast<size_t>(r.samples)), clean,
           &r.metrics);
     }
     CostBreakdown::Run filled;
     FillRun(r, &filled);
-    const PackedRun p{j,
+    const PackedRun p{jj,
                       static_cast<int32_t>(filled.status),
                       filled.t_end,
                       filled.tracking,
                       filled.effort,
                       filled.noise,
                       filled.saturation};
-    out->append(reinterpret_cast<const char*>(&p), sizeof(p));
+    packed.append(reinterpret_cast<const char*>(&p), sizeof(p));
   }
-}
-
-void CostEvaluator::RunOnTeam(CostBreakdown* b) {
-  // This rank's chunks (every team.size()-th of the plan, from its rank), on its threads; every
-  // rank's results to every rank. A static share: the chunks of one set are alike, and it costs
-  // one exchange per evaluation and no thread that waits for messages while the runs compute.
-  const int P = team_->size(), rank = team_->rank();
-  std::vector<int> mine;
-  for (int k = rank; k < static_cast<int>(chunks_.size()); k += P) mine.push_back(k);
-  std::vector<std::string> outs(mine.size());
-  pool_.Run(static_cast<int>(mine.size()), [&](int t, int worker) {
-    RunChunk(mine[static_cast<size_t>(t)], worker, &outs[static_cast<size_t>(t)]);
-  });
-  std::string packed;
-  for (const std::string& o : outs) packed += o;
   const std::string all = team_->AllGather(packed);
   if (all.size() != runs_.size() * sizeof(PackedRun)) {
     throw std::runtime_error("MPI: the ranks' run results have the wrong size");

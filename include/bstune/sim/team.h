@@ -11,6 +11,7 @@
 
 #include <functional>
 #include <memory>
+#include <stdexcept>
 #include <string>
 #include <string_view>
 #include <vector>
@@ -50,6 +51,21 @@ class Team {
 
   /// Every rank waits here for every other (without spinning a core while it waits).
   virtual void Barrier() {}
+
+  /// Point to point, within one collective step that both ranks take: Send queues `bytes` for
+  /// rank `to` and returns at once; Receive(from) returns the next bytes `from` sent this rank,
+  /// in the order it sent them; FinishSends waits until everything sent has left. (Sent in
+  /// small pieces, so that they leave while the sender computes.)
+  virtual void Send(int to, std::string bytes) {
+    (void)to;
+    (void)bytes;
+    throw std::logic_error("a team of one process has no other rank to send to");
+  }
+  virtual std::string Receive(int from) {
+    (void)from;
+    throw std::logic_error("a team of one process has no other rank to receive from");
+  }
+  virtual void FinishSends() {}
 
   /// Every rank's bytes, concatenated in rank order, on every rank.
   virtual std::string AllGather(const std::string& mine) { return mine; }

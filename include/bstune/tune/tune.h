@@ -160,8 +160,8 @@ class CostEvaluator {
  private:
   CostBreakdown EvaluateOn(const ControllerSpec& spec, bool on_team);
   void RunTask(int task);
-  /// The runs of chunk k of the team's plan on one thread (worker), packed for the leader.
-  void RunChunk(int chunk, int worker, std::string* out);
+  /// The team's static share (PlanTeamShare), and its evaluation (RunOnTeam).
+  void PlanTeamShare();
   void RunOnTeam(CostBreakdown* b);
   /// A run's terms from its result (after its noise amplification is set).
   void FillRun(const RunResult& r, CostBreakdown::Run* run) const;
@@ -171,10 +171,18 @@ class CostEvaluator {
   CostOptions options_;
   ParallelFor pool_;
   Team* team_ = nullptr;
-  // The team's chunks: ranges [first, end) of runs_ (case-major, so whole cases or a piece of
-  // one case's seeds), and for a chunk's noisy cases each worker's clean-run workspace.
-  std::vector<std::pair<int, int>> chunks_;
-  std::vector<std::vector<std::optional<Simulator::Workspace>>> team_clean_;  // [worker][noisy]
+  // The team's share: the tasks in case order (a noisy case's clean run, then its runs) cut
+  // into one contiguous range per rank, so that every rank has as many runs as any other, give
+  // or take one. A case cut between two ranks has its clean run on the first, which sends its
+  // input sequence u to the others (give_cleans_, give_to_), who take it (take_: rank and noisy
+  // index, in the order each sends) for their runs' noise amplification.
+  std::vector<int> give_cleans_;           // noisy indices, computed first and sent
+  std::vector<std::vector<int>> give_to_;  // the ranks each of them goes to
+  std::vector<int> own_tasks_;  // this rank's other tasks: −1 − noisy index, or run j
+  std::vector<int> my_runs_;    // the runs this rank computes
+  std::vector<std::pair<int, int>> take_;  // (rank, noisy index) received
+  std::vector<int> taken_of_noisy_;        // index into take_, or −1
+  std::vector<std::vector<double>> taken_u_;
   double s_track_ = 1.0, s_effort_ = 1.0, s_noise_ = 1.0;
   long long evaluations_ = 0;
   // Tasks of one evaluation: runs_ (case × seed, each with its workspace work_[j] and result
