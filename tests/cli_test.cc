@@ -1211,10 +1211,10 @@ TEST(Mpi, TheTeamsCollectiveCallsHoldUnderMpirun) {
   }
 }
 
-TEST(Mpi, BenchOnTwoRanksWritesTheOneProcessMetricsByteForByte) {
+TEST(Mpi, BenchOnTwoAndThreeRanksWritesTheOneProcessFilesByteForByte) {
   BSTUNE_SKIP_WITHOUT_MPI();
   const fs::path dir = TempDir("mpi_bench");
-  const std::string bench = " bench " + WriteSmallBench(dir, 8.0).string() + " --no-plots -q ";
+  const std::string bench = " bench " + WriteSmallBench(dir, 8.0).string() + " -q ";
   std::string log;
   ASSERT_EQ(RunCommand(Cli() + bench + "--threads 1 --out " + (dir / "one").string(), &log), 0)
       << log;
@@ -1223,10 +1223,20 @@ TEST(Mpi, BenchOnTwoRanksWritesTheOneProcessMetricsByteForByte) {
     ASSERT_EQ(RunCommand(MpiRun(ranks) + Cli() + bench + "--threads 1 --out " + out.string(), &log),
               0)
         << log;
-    EXPECT_EQ(ReadFile(out / "metrics.csv"), ReadFile(dir / "one" / "metrics.csv")) << ranks;
-    EXPECT_EQ(WithoutTiming(ReadFile(out / "report.md"), "report.md"),
-              WithoutTiming(ReadFile(dir / "one" / "report.md"), "report.md"))
-        << ranks;
+    // metrics.csv, the plots and their data to the byte; the report but for its seconds.
+    size_t files = 0;
+    for (const auto& e : fs::directory_iterator(dir / "one")) {
+      const std::string name = e.path().filename().string();
+      ++files;
+      ASSERT_TRUE(fs::exists(out / name)) << name;
+      if (name == "report.md") {
+        EXPECT_EQ(WithoutTiming(ReadFile(out / name), name),
+                  WithoutTiming(ReadFile(e.path()), name));
+      } else {
+        EXPECT_EQ(ReadFile(out / name), ReadFile(e.path())) << name << ", " << ranks << " ranks";
+      }
+    }
+    EXPECT_GE(files, 6u);  // metrics.csv, report.md, two plots and their data
     EXPECT_FALSE(fs::exists(out / "metrics.journal.csv"));
   }
 }

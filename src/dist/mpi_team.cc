@@ -376,7 +376,6 @@ class MpiTeam final : public Team {
     std::mutex mutex;
     std::deque<Done> done;
     std::exception_ptr error;
-    std::atomic<int> running{0};
     auto work = [&](int worker) {
       std::string out;
       for (int c = next.fetch_add(1); c < chunks; c = next.fetch_add(1)) {
@@ -392,10 +391,8 @@ class MpiTeam final : public Team {
         done.push_back({c, std::move(out)});
         out = std::string();
       }
-      --running;
     };
     const int n = std::max(1, threads);
-    running = n;
     std::vector<std::thread> pool;
     for (int w = 0; w < n; ++w) pool.emplace_back(work, w);
     auto finish = [&] {

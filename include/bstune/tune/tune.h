@@ -119,9 +119,8 @@ class CostEvaluator {
  public:
   /// Normalisers are set by SetScales or Normalise(); until then S_k = 1. With a team of more
   /// than one rank (every rank builds the same evaluator, a collective call), each Evaluate is
-  /// collective: the runs are spread over the ranks in chunks (whole cases where there are
-  /// enough, else a case's seeds in pieces, each piece with its own clean run), the leader
-  /// gathers every run's result and broadcasts them, and every rank combines them in the same
+  /// collective: the runs are shared out by ranges of the set's tasks (PlanTeamShare), every
+  /// rank's results reach every rank (AllGather), and every rank combines them in the same
   /// order: the same bits on every rank and for any rank count.
   CostEvaluator(ScenarioSet set, CostOptions options, int threads, Team* team = nullptr);
 
