@@ -25,6 +25,7 @@ set(BSTUNE_UNIT_TESTS
   baselines_test
   bench_test
   layering_test
+  team_test
 )
 # Labels (one per test; ctest -L takes a regex):
 #   fast         the unit tests, the edit loop (well under a minute on 2 cores: ctest -L fast)

@@ -407,11 +407,9 @@ void RunBatchGlobal(Context* ctx, int evaluations) {
     }
     team.Broadcast(&all);
     Unpacker in(all);
-    size_t next = 0;
     for (int k = 0; k < count; ++k) {
       const bool hit = hits[static_cast<size_t>(k)] != nullptr;
       CostBreakdown b = hit ? hits[static_cast<size_t>(k)]->cost : in.GetCost();
-      next += !hit;
       Book(ctx, &u[static_cast<size_t>(k) * n], n, specs[static_cast<size_t>(k)], std::move(b),
            hits[static_cast<size_t>(k)], ctx->phase);
       if (ctx->reached_stop_value) return;
