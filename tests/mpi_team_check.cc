@@ -1,8 +1,8 @@
 // A check of the MPI Team's collective calls, run under `mpirun -np N` by tests/cli_test.cc
 // (Mpi.TheTeamsCollectiveCallsHoldUnderMpirun): many Maps back to back (a follower that finishes
 // one asks for the next one's chunks before the leader has finished it), chunks of uneven
-// duration on several threads, every chunk delivered once with its own bytes; AllGather, Gather
-// and Broadcast of uneven sizes; Split into groups that Map on their own. Prints "ok" on the
+// duration on several threads, every chunk delivered once with its own bytes; AllGather and
+// Broadcast of uneven sizes; Split into groups that Map on their own. Prints "ok" on the
 // leader and exits 0, or names the first failure and exits 1.
 #include <atomic>
 #include <chrono>
@@ -21,7 +21,9 @@ void Expect(bool ok, const std::string& what) {
   if (!ok && g_failures++ == 0) std::fprintf(stderr, "mpi_team_check: %s\n", what.c_str());
 }
 
-std::string Payload(int chunk) { return std::string(static_cast<size_t>(chunk % 97), 'a' + chunk % 26); }
+std::string Payload(int chunk) {
+  return std::string(static_cast<size_t>(chunk % 97), 'a' + chunk % 26);
+}
 
 void CheckMap(bstune::Team& team, int round) {
   const int chunks = 1 + (round * 37) % 200;
@@ -39,9 +41,8 @@ void CheckMap(bstune::Team& team, int round) {
         Expect(chunk >= 0 && chunk < chunks, "a chunk out of range");
         if (chunk < 0 || chunk >= chunks) return;
         ++seen[static_cast<size_t>(chunk)];
-        Expect(bytes == Payload(chunk) + "|1",
-               "chunk " + std::to_string(chunk) + " of round " + std::to_string(round) +
-                   ": its bytes");
+        Expect(bytes == Payload(chunk) + "|1", "chunk " + std::to_string(chunk) + " of round " +
+                                                   std::to_string(round) + ": its bytes");
       });
   if (team.leader()) {
     for (int c = 0; c < chunks; ++c) {
@@ -57,18 +58,12 @@ void CheckMap(bstune::Team& team, int round) {
 int main(int argc, char** argv) {
   bstune::Team& team = bstune::StartTeam(&argc, &argv);
   for (int round = 0; round < 200; ++round) CheckMap(team, round);
-  // AllGather and Gather of uneven sizes, in rank order.
+  // AllGather of uneven sizes, in rank order.
   std::string expected;
-  for (int r = 0; r < team.size(); ++r) expected += std::string(static_cast<size_t>(r) * 3 + 1, 'A' + r);
+  for (int r = 0; r < team.size(); ++r)
+    expected += std::string(static_cast<size_t>(r) * 3 + 1, 'A' + r);
   const std::string mine(static_cast<size_t>(team.rank()) * 3 + 1, 'A' + team.rank());
   for (int k = 0; k < 50; ++k) Expect(team.AllGather(mine) == expected, "AllGather");
-  const std::vector<std::string> parts = team.Gather(mine);
-  if (team.leader()) {
-    Expect(static_cast<int>(parts.size()) == team.size(), "Gather: a part per rank");
-    std::string all;
-    for (const std::string& p : parts) all += p;
-    Expect(all == expected, "Gather: in rank order");
-  }
   std::string b = team.leader() ? std::string(100000, 'z') : std::string("other");
   team.Broadcast(&b);
   Expect(b == std::string(100000, 'z'), "Broadcast");

@@ -62,7 +62,6 @@ TEST(Team, SoloCollectivesAreThisProcessAlone) {
   EXPECT_TRUE(t.Agree(true));
   EXPECT_FALSE(t.Agree(false));
   EXPECT_EQ(t.AllGather("x"), "x");
-  EXPECT_EQ(t.Gather("y"), std::vector<std::string>{"y"});
   EXPECT_EQ(t.Split(3)->size(), 1);
   EXPECT_THROW(t.Send(1, "z"), std::logic_error);
   EXPECT_THROW(t.Receive(1), std::logic_error);

@@ -100,24 +100,24 @@ BenchResult RunBench(const BenchJob& job, const std::filesystem::path& dir,
     row.seed = t.seed != 0 ? t.seed : c.simulator->scenario().sensors.seed;
   }
 
+  // A run's row from its journal line (a resumed journal's, or a rank's result).
+  auto take = [&](const BenchJournalEntry& e) {
+    BenchRow& row = result.rows[e.index];
+    row.status = e.status;
+    row.t_end = e.t_end;
+    row.metrics = e.metrics;
+  };
   // The journal: every run as it completes. With --resume, the runs it holds are not run again.
   const std::filesystem::path journal_path = dir / "metrics.journal.csv";
   std::vector<char> done_before(tasks.size(), 0);
   std::string head = BenchJournalHeader(fingerprint, tasks.size());
   if (options.resume) {
     // The leader reads the journal, every rank parses the same text (the leader rewrites it).
-    std::string text = "0";
-    if (leader && std::filesystem::exists(journal_path)) {
-      text = "1" + ReadJournalText(journal_path, kMaxBenchJournalBytes);
-    }
-    team.Broadcast(&text);
-    if (text[0] == '1') {
+    if (const std::optional<std::string> text =
+            ReadJournalOnLeader(team, journal_path, kMaxBenchJournalBytes)) {
       for (const BenchJournalEntry& e :
-           ParseBenchJournal(text.substr(1), journal_path.string(), fingerprint, tasks.size())) {
-        BenchRow& row = result.rows[e.index];
-        row.status = e.status;
-        row.t_end = e.t_end;
-        row.metrics = e.metrics;
+           ParseBenchJournal(*text, journal_path.string(), fingerprint, tasks.size())) {
+        take(e);
         if (!done_before[e.index]) head += e.line;
         done_before[e.index] = 1;
       }
@@ -137,7 +137,6 @@ BenchResult RunBench(const BenchJob& job, const std::filesystem::path& dir,
   // Each run where a thread of some rank is free; its journal line (round-trip digits) is what
   // reaches the leader, which reads its row back from it and appends it to the journal.
   int done = 0;
-  const std::string journal_header = BenchJournalHeader(fingerprint, tasks.size());
   team.Map(
       static_cast<int>(todo.size()), ResolveThreads(options.threads),
       [&](int k, int /*worker*/, std::string* out) {
@@ -153,13 +152,7 @@ BenchResult RunBench(const BenchJob& job, const std::filesystem::path& dir,
         *out = BenchJournalLine(i, row);
       },
       [&](int /*k*/, std::string_view line) {
-        for (const BenchJournalEntry& e : ParseBenchJournal(
-                 journal_header + std::string(line), "a run's result", fingerprint, tasks.size())) {
-          BenchRow& row = result.rows[e.index];
-          row.status = e.status;
-          row.t_end = e.t_end;
-          row.metrics = e.metrics;
-        }
+        take(ParseBenchJournalLine(line, "a run's result", tasks.size()));
         journal.Append(std::string(line));
         ++done;
       });

@@ -193,13 +193,9 @@ TuneRunSummary RunTuneJob(const TuneJob& job, const std::filesystem::path& gains
   if (run.resume) {
     // The leader reads the history, every rank parses the same text (the leader rewrites the
     // file once the run goes on).
-    std::string text = "0";
-    if (leader && std::filesystem::exists(history_path)) {
-      text = "1" + ReadJournalText(history_path, kMaxHistoryBytes);
-    }
-    team.Broadcast(&text);
-    if (text[0] == '1') {
-      recorded = ParseTuneHistory(text.substr(1), history_name, free_names);
+    if (const std::optional<std::string> text =
+            ReadJournalOnLeader(team, history_path, kMaxHistoryBytes)) {
+      recorded = ParseTuneHistory(*text, history_name, free_names);
       for (const TuneHistoryRecord& r : recorded) {
         // The phase names the source after the first ("levant:global").
         S2dSourceKind kind = job.sources.front();

@@ -99,7 +99,6 @@ namespace {
 using Clock = std::chrono::steady_clock;
 
 bool g_started = false;
-bool g_started_here() { return g_started; }
 
 // Messages of Map, worker → leader on kToLeader, leader → worker on kToWorker, each plus the
 // parity of the step (a follower that has finished one Map can ask for the next one's chunks
@@ -127,6 +126,14 @@ class Backoff {
   void Wait() {
     std::this_thread::sleep_for(std::chrono::microseconds(us_));
     us_ = std::min(max_us_, us_ * 2);
+  }
+  /// After one turn of a polling loop: at once again if it did something, else a longer sleep.
+  void After(bool busy) {
+    if (busy) {
+      Reset();
+    } else {
+      Wait();
+    }
   }
 
  private:
@@ -161,6 +168,34 @@ void WaitFor(MPI_Request* request, int max_us) {
   }
 }
 
+// A collective call's body: an error inside it ends the job (FailTeam), so that no caller can
+// catch it and leave the other ranks waiting.
+template <typename F>
+auto Collective(F&& body) -> decltype(body()) {
+  try {
+    return body();
+  } catch (const std::exception& e) {
+    FailTeam(e.what(), 1);
+  } catch (...) {
+    FailTeam("an unknown exception", 1);
+  }
+}
+
+// Runs `f` when it goes out of scope: a Map's threads are joined on every way out of it.
+template <typename F>
+class AtScopeExit {
+ public:
+  explicit AtScopeExit(F f) : f_(std::move(f)) {}
+  ~AtScopeExit() { f_(); }
+  AtScopeExit(const AtScopeExit&) = delete;
+  AtScopeExit& operator=(const AtScopeExit&) = delete;
+
+ private:
+  F f_;
+};
+
+constexpr int kCollectiveWaitUs = 200;  // the longest sleep of a collective call's wait
+
 class MpiTeam final : public Team {
  public:
   explicit MpiTeam(MPI_Comm comm) : comm_(comm) {
@@ -168,7 +203,7 @@ class MpiTeam final : public Team {
     MPI_Comm_size(comm_, &size_);
   }
   ~MpiTeam() override {
-    if (comm_ != MPI_COMM_WORLD && g_started_here()) MPI_Comm_free(&comm_);
+    if (comm_ != MPI_COMM_WORLD && g_started) MPI_Comm_free(&comm_);
   }
 
   // Pieces of at most 2 KiB go by MPI's eager protocol (Open MPI's shared-memory and network
@@ -177,7 +212,7 @@ class MpiTeam final : public Team {
   static constexpr size_t kPiece = 2048;
 
   void Send(int to, std::string bytes) override {
-    try {
+    Collective([&] {
       pending_.push_back(std::make_unique<std::string>(std::move(bytes)));
       const std::string& b = *pending_.back();
       sizes_.push_back(std::make_unique<uint64_t>(b.size()));
@@ -190,53 +225,44 @@ class MpiTeam final : public Team {
               "MPI_Isend");
         sends_.push_back(r);
       }
-    } catch (const std::exception& e) {
-      FailTeam(e.what(), 1);
-    }
+    });
   }
 
   std::string Receive(int from) override {
-    try {
+    return Collective([&] {
       uint64_t n = 0;
       MPI_Request r;
       Check(MPI_Irecv(&n, 1, MPI_UINT64_T, from, kExchange, comm_, &r), "MPI_Irecv");
-      WaitFor(&r, 200);
+      WaitFor(&r, kCollectiveWaitUs);
       std::string b(n, '\0');
       for (size_t off = 0; off < b.size(); off += kPiece) {
         Check(MPI_Irecv(b.data() + off, static_cast<int>(std::min(kPiece, b.size() - off)),
                         MPI_BYTE, from, kExchange, comm_, &r),
               "MPI_Irecv");
-        WaitFor(&r, 200);
+        WaitFor(&r, kCollectiveWaitUs);
       }
       return b;
-    } catch (const std::exception& e) {
-      FailTeam(e.what(), 1);
-    }
+    });
   }
 
   void FinishSends() override {
-    try {
-      for (MPI_Request& r : sends_) WaitFor(&r, 200);
-    } catch (const std::exception& e) {
-      FailTeam(e.what(), 1);
-    }
+    Collective([&] {
+      for (MPI_Request& r : sends_) WaitFor(&r, kCollectiveWaitUs);
+    });
     sends_.clear();
     pending_.clear();
     sizes_.clear();
   }
 
   std::string AllGather(const std::string& mine) override {
-    if (Injected()) {
-      FailTeam("a failure injected on rank " + std::to_string(rank_) + " (BSTUNE_TEST_FAIL_RANK)",
-               1);
-    }
-    try {
+    if (Injected()) FailTeam(InjectedFailure(), 1);
+    return Collective([&] {
       int64_t n = static_cast<int64_t>(mine.size());
       std::vector<int64_t> sizes(static_cast<size_t>(size_));
       MPI_Request r;
       Check(MPI_Iallgather(&n, 1, MPI_INT64_T, sizes.data(), 1, MPI_INT64_T, comm_, &r),
             "MPI_Iallgather");
-      WaitFor(&r, 200);
+      WaitFor(&r, kCollectiveWaitUs);
       std::vector<int> counts, offsets;
       int64_t total = 0;
       for (int64_t k : sizes) {
@@ -251,90 +277,44 @@ class MpiTeam final : public Team {
       Check(MPI_Iallgatherv(mine.data(), static_cast<int>(n), MPI_BYTE, all.data(), counts.data(),
                             offsets.data(), MPI_BYTE, comm_, &r),
             "MPI_Iallgatherv");
-      WaitFor(&r, 200);
+      WaitFor(&r, kCollectiveWaitUs);
       return all;
-    } catch (const std::exception& e) {
-      FailTeam(e.what(), 1);
-    }
-  }
-
-  std::vector<std::string> Gather(const std::string& mine) override {
-    try {
-      int64_t n = static_cast<int64_t>(mine.size());
-      std::vector<int64_t> sizes(static_cast<size_t>(rank_ == 0 ? size_ : 0));
-      MPI_Request r;
-      Check(MPI_Igather(&n, 1, MPI_INT64_T, sizes.data(), 1, MPI_INT64_T, 0, comm_, &r),
-            "MPI_Igather");
-      WaitFor(&r, 200);
-      std::vector<int> counts, offsets;
-      std::string all;
-      if (rank_ == 0) {
-        int64_t total = 0;
-        for (int64_t k : sizes) {
-          offsets.push_back(static_cast<int>(total));
-          counts.push_back(static_cast<int>(k));
-          total += k;
-        }
-        if (total > std::numeric_limits<int>::max()) {
-          throw std::runtime_error("MPI: the gathered results exceed 2 GiB");
-        }
-        all.resize(static_cast<size_t>(total));
-      }
-      Check(MPI_Igatherv(mine.data(), static_cast<int>(n), MPI_BYTE, all.data(), counts.data(),
-                         offsets.data(), MPI_BYTE, 0, comm_, &r),
-            "MPI_Igatherv");
-      WaitFor(&r, 200);
-      std::vector<std::string> parts;
-      for (size_t k = 0; k < counts.size(); ++k) {
-        parts.push_back(
-            all.substr(static_cast<size_t>(offsets[k]), static_cast<size_t>(counts[k])));
-      }
-      return parts;
-    } catch (const std::exception& e) {
-      FailTeam(e.what(), 1);
-    }
+    });
   }
 
   std::unique_ptr<Team> Split(int color) override {
-    MPI_Comm sub;
-    if (MPI_Comm_split(comm_, color, rank_, &sub) != MPI_SUCCESS) {
-      FailTeam("MPI_Comm_split failed", 1);
-    }
-    return std::make_unique<MpiTeam>(sub);
+    return Collective([&] {
+      MPI_Comm sub;
+      Check(MPI_Comm_split(comm_, color, rank_, &sub), "MPI_Comm_split");
+      return std::unique_ptr<Team>(std::make_unique<MpiTeam>(sub));
+    });
   }
+
   int rank() const override { return rank_; }
   int size() const override { return size_; }
 
   void Broadcast(std::string* bytes) override {
-    try {
-      Share(bytes);
-    } catch (const std::exception& e) {
-      FailTeam(e.what(), 1);
-    }
-  }
-
-  void Share(std::string* bytes) {
-    uint64_t n = rank_ == 0 ? bytes->size() : 0;
-    MPI_Request r;
-    Check(MPI_Ibcast(&n, 1, MPI_UINT64_T, 0, comm_, &r), "MPI_Ibcast");
-    WaitFor(&r, 200);
-    if (rank_ != 0) bytes->assign(n, '\0');
-    constexpr uint64_t kPiece = uint64_t{1} << 30;
-    for (uint64_t off = 0; off < n; off += kPiece) {
-      const int len = static_cast<int>(std::min(kPiece, n - off));
-      Check(MPI_Ibcast(bytes->data() + off, len, MPI_BYTE, 0, comm_, &r), "MPI_Ibcast");
-      WaitFor(&r, 200);
-    }
+    Collective([&] {
+      uint64_t n = rank_ == 0 ? bytes->size() : 0;
+      MPI_Request r;
+      Check(MPI_Ibcast(&n, 1, MPI_UINT64_T, 0, comm_, &r), "MPI_Ibcast");
+      WaitFor(&r, kCollectiveWaitUs);
+      if (rank_ != 0) bytes->assign(n, '\0');
+      constexpr uint64_t kBroadcastPiece = uint64_t{1} << 30;
+      for (uint64_t off = 0; off < n; off += kBroadcastPiece) {
+        const int len = static_cast<int>(std::min(kBroadcastPiece, n - off));
+        Check(MPI_Ibcast(bytes->data() + off, len, MPI_BYTE, 0, comm_, &r), "MPI_Ibcast");
+        WaitFor(&r, kCollectiveWaitUs);
+      }
+    });
   }
 
   void Barrier() override {
-    try {
+    Collective([&] {
       MPI_Request r;
       Check(MPI_Ibarrier(comm_, &r), "MPI_Ibarrier");
       WaitFor(&r, 5000);
-    } catch (const std::exception& e) {
-      FailTeam(e.what(), 1);
-    }
+    });
   }
 
   void Map(int chunks, int threads, const ComputeFn& compute, const DeliverFn& deliver) override {
@@ -345,22 +325,17 @@ class MpiTeam final : public Team {
     ++epoch_;
     to_leader_ = kToLeader + 2 * static_cast<int>(epoch_ & 1);
     to_worker_ = kToWorker + 2 * static_cast<int>(epoch_ & 1);
-    const bool inject = Injected();
     const ComputeFn failing = [this](int, int, std::string*) {
-      throw std::runtime_error("a failure injected on rank " + std::to_string(rank_) +
-                               " (BSTUNE_TEST_FAIL_RANK)");
+      throw std::runtime_error(InjectedFailure());
     };
-    try {
+    const ComputeFn& run = Injected() ? failing : compute;
+    Collective([&] {
       if (rank_ == 0) {
-        Lead(chunks, threads, inject ? failing : compute, deliver);
+        Lead(chunks, threads, run, deliver);
       } else {
-        Follow(chunks, threads, inject ? failing : compute);
+        Follow(chunks, threads, run);
       }
-    } catch (const std::exception& e) {
-      FailTeam(e.what(), 1);
-    } catch (...) {
-      FailTeam("an unknown exception", 1);
-    }
+    });
   }
 
  private:
@@ -369,6 +344,16 @@ class MpiTeam final : public Team {
     std::string bytes;
   };
 
+  // The chunks this rank's threads finished since the last call; their first error instead.
+  static std::deque<Done> TakeDone(std::mutex* mutex, std::deque<Done>* done,
+                                   const std::exception_ptr& error) {
+    const std::lock_guard<std::mutex> lock(*mutex);
+    if (error) std::rethrow_exception(error);
+    std::deque<Done> ready;
+    ready.swap(*done);
+    return ready;
+  }
+
   // The leader: its own threads take chunks from the shared counter; this thread answers the
   // workers' requests from the same counter and delivers every result.
   void Lead(int chunks, int threads, const ComputeFn& compute, const DeliverFn& deliver) {
@@ -376,97 +361,69 @@ class MpiTeam final : public Team {
     std::mutex mutex;
     std::deque<Done> done;
     std::exception_ptr error;
-    auto work = [&](int worker) {
-      std::string out;
-      for (int c = next.fetch_add(1); c < chunks; c = next.fetch_add(1)) {
-        out.clear();
-        try {
-          compute(c, worker, &out);
-        } catch (...) {
-          const std::lock_guard<std::mutex> lock(mutex);
-          if (!error) error = std::current_exception();
-          break;
-        }
-        const std::lock_guard<std::mutex> lock(mutex);
-        done.push_back({c, std::move(out)});
-        out = std::string();
-      }
-    };
-    const int n = std::max(1, threads);
     std::vector<std::thread> pool;
-    for (int w = 0; w < n; ++w) pool.emplace_back(work, w);
-    auto finish = [&] {
+    const AtScopeExit join([&] {
       next.store(chunks);
       for (std::thread& t : pool) t.join();
-    };
-    try {
-      int delivered = 0, workers_done = 0;
-      Backoff backoff(kMapPollMaxUs);
-      std::vector<int64_t> header(kHeader);
-      std::string payload;
-      while (delivered < chunks || workers_done < size_ - 1) {
-        bool busy = false;
-        std::deque<Done> ready;
-        {
-          const std::lock_guard<std::mutex> lock(mutex);
-          if (error) std::rethrow_exception(error);
-          ready.swap(done);
-        }
-        for (Done& d : ready) {
-          deliver(d.chunk, d.bytes);
-          ++delivered;
-          busy = true;
-        }
-        int flag = 0;
-        MPI_Status status;
-        Check(MPI_Iprobe(MPI_ANY_SOURCE, to_leader_, comm_, &flag, &status), "Iprobe");
-        if (flag) {
-          busy = true;
-          int count = 0;
-          MPI_Get_count(&status, MPI_BYTE, &count);
-          payload.resize(static_cast<size_t>(count));
-          Check(MPI_Recv(payload.data(), count, MPI_BYTE, status.MPI_SOURCE, to_leader_, comm_,
-                         MPI_STATUS_IGNORE),
-                "MPI_Recv");
-          if (count < static_cast<int>(kHeader * sizeof(int64_t))) {
-            throw std::runtime_error("MPI: a short message from rank " +
-                                     std::to_string(status.MPI_SOURCE));
-          }
-          std::memcpy(header.data(), payload.data(), kHeader * sizeof(int64_t));
-          if (header[0] != epoch_ || header[3] != chunks) {
-            throw std::runtime_error("MPI: rank " + std::to_string(status.MPI_SOURCE) +
-                                     " is at step " + std::to_string(header[0]) + " with " +
-                                     std::to_string(header[3]) + " chunks, the leader at step " +
-                                     std::to_string(epoch_) + " with " + std::to_string(chunks) +
-                                     ": the ranks ran different jobs");
-          }
-          const int64_t type = header[1];
-          if (type == kResult || type == kResultLast) {
-            const std::string_view bytes(payload.data() + kHeader * sizeof(int64_t),
-                                         payload.size() - kHeader * sizeof(int64_t));
-            deliver(static_cast<int>(header[2]), bytes);
-            ++delivered;
-          }
-          if (type == kRequest || type == kResult) {
-            const int c = next.fetch_add(1);
-            const int64_t answer[2] = {epoch_, c < chunks ? c : -1};
-            Check(MPI_Send(answer, 2, MPI_INT64_T, status.MPI_SOURCE, to_worker_, comm_),
-                  "MPI_Send");
-          }
-          if (type == kDone) ++workers_done;
-        }
-        if (busy) {
-          backoff.Reset();
-        } else {
-          backoff.Wait();
-        }
-      }
-    } catch (...) {
-      finish();
-      throw;
+    });
+    for (int w = 0; w < std::max(1, threads); ++w) {
+      pool.emplace_back([&, w] {
+        ComputeChunks(&next, chunks, w, compute, &mutex, &error, [&](int c, std::string&& bytes) {
+          done.push_back({c, std::move(bytes)});
+        });
+      });
     }
-    finish();
-    if (error) std::rethrow_exception(error);
+    int delivered = 0, workers_done = 0;
+    Backoff backoff(kMapPollMaxUs);
+    std::vector<int64_t> header(kHeader);
+    std::string payload;
+    while (delivered < chunks || workers_done < size_ - 1) {
+      bool busy = false;
+      std::deque<Done> ready = TakeDone(&mutex, &done, error);
+      for (Done& d : ready) {
+        deliver(d.chunk, d.bytes);
+        ++delivered;
+        busy = true;
+      }
+      int flag = 0;
+      MPI_Status status;
+      Check(MPI_Iprobe(MPI_ANY_SOURCE, to_leader_, comm_, &flag, &status), "Iprobe");
+      if (flag) {
+        busy = true;
+        int count = 0;
+        MPI_Get_count(&status, MPI_BYTE, &count);
+        payload.resize(static_cast<size_t>(count));
+        Check(MPI_Recv(payload.data(), count, MPI_BYTE, status.MPI_SOURCE, to_leader_, comm_,
+                       MPI_STATUS_IGNORE),
+              "MPI_Recv");
+        if (count < static_cast<int>(kHeader * sizeof(int64_t))) {
+          throw std::runtime_error("MPI: a short message from rank " +
+                                   std::to_string(status.MPI_SOURCE));
+        }
+        std::memcpy(header.data(), payload.data(), kHeader * sizeof(int64_t));
+        if (header[0] != epoch_ || header[3] != chunks) {
+          throw std::runtime_error("MPI: rank " + std::to_string(status.MPI_SOURCE) +
+                                   " is at step " + std::to_string(header[0]) + " with " +
+                                   std::to_string(header[3]) + " chunks, the leader at step " +
+                                   std::to_string(epoch_) + " with " + std::to_string(chunks) +
+                                   ": the ranks ran different jobs");
+        }
+        const int64_t type = header[1];
+        if (type == kResult || type == kResultLast) {
+          const std::string_view bytes(payload.data() + kHeader * sizeof(int64_t),
+                                       payload.size() - kHeader * sizeof(int64_t));
+          deliver(static_cast<int>(header[2]), bytes);
+          ++delivered;
+        }
+        if (type == kRequest || type == kResult) {
+          const int c = next.fetch_add(1);
+          const int64_t answer[2] = {epoch_, c < chunks ? c : -1};
+          Check(MPI_Send(answer, 2, MPI_INT64_T, status.MPI_SOURCE, to_worker_, comm_), "MPI_Send");
+        }
+        if (type == kDone) ++workers_done;
+      }
+      backoff.After(busy);
+    }
   }
 
   // A worker: this thread keeps its compute threads fed (one chunk asked ahead) and sends each
@@ -506,18 +463,6 @@ class MpiTeam final : public Team {
         --computing;
       }
     };
-    const int n = std::max(1, threads);
-    std::vector<std::thread> pool;
-    for (int w = 0; w < n; ++w) pool.emplace_back(work, w);
-    auto finish = [&] {
-      {
-        const std::lock_guard<std::mutex> lock(mutex);
-        quit = true;
-        queue.clear();
-      }
-      wake.notify_all();
-      for (std::thread& t : pool) t.join();
-    };
     auto send = [&](Type type, int chunk, const std::string* bytes) {
       std::string m(kHeader * sizeof(int64_t), '\0');
       const int64_t header[kHeader] = {epoch_, type, chunk, chunks};
@@ -529,21 +474,26 @@ class MpiTeam final : public Team {
       Check(MPI_Send(m.data(), static_cast<int>(m.size()), MPI_BYTE, 0, to_leader_, comm_),
             "MPI_Send");
     };
-    try {
+    const int n = std::max(1, threads);
+    {
+      std::vector<std::thread> pool;
+      const AtScopeExit join([&] {
+        {
+          const std::lock_guard<std::mutex> lock(mutex);
+          quit = true;
+          queue.clear();
+        }
+        wake.notify_all();
+        for (std::thread& t : pool) t.join();
+      });
+      for (int w = 0; w < n; ++w) pool.emplace_back(work, w);
       int asked = 0;  // requests not answered yet
       bool no_more = false;
       for (; asked < n + 1; ++asked) send(kRequest, -1, nullptr);
       Backoff backoff(kMapPollMaxUs);
       for (;;) {
         bool busy = false;
-        std::deque<Done> ready;
-        bool idle;
-        {
-          const std::lock_guard<std::mutex> lock(mutex);
-          if (error) std::rethrow_exception(error);
-          ready.swap(done);
-          idle = queue.empty() && computing == 0;
-        }
+        std::deque<Done> ready = TakeDone(&mutex, &done, error);
         for (Done& d : ready) {
           send(no_more ? kResultLast : kResult, d.chunk, &d.bytes);
           if (!no_more) ++asked;
@@ -567,26 +517,21 @@ class MpiTeam final : public Team {
             wake.notify_one();
           }
         }
-        if (no_more && asked == 0 && idle && ready.empty()) {
+        if (no_more && asked == 0) {  // nothing more comes: done when the threads are
           const std::lock_guard<std::mutex> lock(mutex);
           if (done.empty() && queue.empty() && computing == 0) break;
         }
-        if (busy) {
-          backoff.Reset();
-        } else {
-          backoff.Wait();
-        }
+        backoff.After(busy);
       }
-    } catch (...) {
-      finish();
-      throw;
     }
-    finish();
     send(kDone, -1, nullptr);
   }
 
   // A test's way to make one rank fail inside a collective call (tests/cli_test.cc): rank R of
   // the job's world fails at its first Map or AllGather.
+  std::string InjectedFailure() const {
+    return "a failure injected on rank " + std::to_string(rank_) + " (BSTUNE_TEST_FAIL_RANK)";
+  }
   bool Injected() const {
     const char* fail = std::getenv("BSTUNE_TEST_FAIL_RANK");
     return fail != nullptr && *fail != '\0' && comm_ == MPI_COMM_WORLD && std::atoi(fail) == rank_;

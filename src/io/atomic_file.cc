@@ -277,8 +277,16 @@ std::string ReadFile(const fs::path& path, size_t max_bytes) {
   return text;
 }
 
-std::string ReadJournalText(const std::filesystem::path& path, size_t max_bytes) {
-  return io::ReadInputFile(path.string(), max_bytes);
+std::optional<std::string> ReadJournalOnLeader(Team& team, const std::filesystem::path& path,
+                                               size_t max_bytes) {
+  // A first byte says whether the leader found the file.
+  std::string text = "0";
+  if (team.leader() && std::filesystem::exists(path)) {
+    text = "1" + io::ReadInputFile(path.string(), max_bytes);
+  }
+  team.Broadcast(&text);
+  if (text[0] != '1') return std::nullopt;
+  return text.substr(1);
 }
 
 }  // namespace bstune

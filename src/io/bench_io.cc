@@ -198,36 +198,41 @@ std::vector<BenchJournalEntry> ReadBenchJournal(const std::string& path, uint64_
   return ParseBenchJournal(io::ReadInputFile(path, kMaxBenchJournalBytes), path, fingerprint, runs);
 }
 
-std::vector<BenchJournalEntry> ParseBenchJournal(const std::string& text, const std::string& path,
-                                                 uint64_t fingerprint, size_t runs) {
-  const std::string header = BenchJournalHeader(fingerprint, runs);
+BenchJournalEntry ParseBenchJournalLine(std::string_view line, const std::string& where,
+                                        size_t runs) {
   auto column_name = [](size_t c) -> std::string {
     return c < kJournalFixed ? kJournalRunColumns[c] : kMetricsFields[c - kJournalFixed].name;
   };
+  if (!line.empty() && line.back() == '\n') line.remove_suffix(1);
+  const io::JournalRow row(where, line, kJournalFixed + std::size(kMetricsFields), column_name);
+  BenchJournalEntry e;
+  e.index = static_cast<size_t>(row.Integer(0, 0, static_cast<long long>(runs) - 1));
+  if (row.cell(1) == ToString(RunStatus::kCompleted)) {
+    e.status = RunStatus::kCompleted;
+  } else if (row.cell(1) == ToString(RunStatus::kDiverged)) {
+    e.status = RunStatus::kDiverged;
+  } else {
+    row.Fail(1, "not a run status");
+  }
+  e.t_end = row.Number(2);
+  e.metrics.samples = static_cast<int>(row.Integer(3, 0, std::numeric_limits<int>::max()));
+  for (size_t k = 0; k < std::size(kMetricsFields); ++k) {
+    e.metrics.*kMetricsFields[k].field = row.Number(kJournalFixed + k);
+  }
+  e.line = std::string(line) + "\n";
+  return e;
+}
+
+std::vector<BenchJournalEntry> ParseBenchJournal(const std::string& text, const std::string& path,
+                                                 uint64_t fingerprint, size_t runs) {
+  const std::string header = BenchJournalHeader(fingerprint, runs);
   std::vector<BenchJournalEntry> entries;
   io::ForEachJournalLine(
       text, path, header,
       "the journal of another sweep or version (this one's begins \"" +
           header.substr(0, header.find('\n')) + "\"); run without --resume to start afresh",
       [&](int line_no, std::string_view line) {
-        const io::JournalRow row(path + ":" + std::to_string(line_no), line,
-                                 kJournalFixed + std::size(kMetricsFields), column_name);
-        BenchJournalEntry e;
-        e.index = static_cast<size_t>(row.Integer(0, 0, static_cast<long long>(runs) - 1));
-        if (row.cell(1) == ToString(RunStatus::kCompleted)) {
-          e.status = RunStatus::kCompleted;
-        } else if (row.cell(1) == ToString(RunStatus::kDiverged)) {
-          e.status = RunStatus::kDiverged;
-        } else {
-          row.Fail(1, "not a run status");
-        }
-        e.t_end = row.Number(2);
-        e.metrics.samples = static_cast<int>(row.Integer(3, 0, std::numeric_limits<int>::max()));
-        for (size_t k = 0; k < std::size(kMetricsFields); ++k) {
-          e.metrics.*kMetricsFields[k].field = row.Number(kJournalFixed + k);
-        }
-        e.line = std::string(line) + "\n";
-        entries.push_back(std::move(e));
+        entries.push_back(ParseBenchJournalLine(line, path + ":" + std::to_string(line_no), runs));
       });
   return entries;
 }

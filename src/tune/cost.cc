@@ -238,37 +238,43 @@ bool CostEvaluator::Feasible(const ControllerSpec& spec, std::string* reason,
   return true;
 }
 
-void CostEvaluator::RunTask(int task) {
-  const int num_runs = static_cast<int>(runs_.size());
+namespace {
+// What every run of an evaluation records: no trace, its input sequence (for the noise
+// amplification).
+RunOptions EvaluationRunOptions(const ControlLaw* controller) {
   RunOptions o;
   o.record_trace = false;
   o.store_u = true;
-  if (task >= num_runs) {  // the clean run of a noisy case
-    const size_t i = static_cast<size_t>(task - num_runs);
-    const size_t c = static_cast<size_t>(noisy_cases_[i]);
-    o.noise = false;
-    o.controller = controllers_[c].get();
-    clean_samples_[i] = set_.cases[c].simulator->Run(&clean_[i], o).samples;
-    return;
-  }
-  const CostBreakdown::Run& run = runs_[static_cast<size_t>(task)];
-  const size_t c = static_cast<size_t>(run.case_index);
-  o.seed = run.seed;
-  o.controller = controllers_[c].get();
-  results_[static_cast<size_t>(task)] =
-      set_.cases[c].simulator->Run(&work_[static_cast<size_t>(task)], o);
+  o.controller = controller;
+  return o;
 }
-
-namespace {
-// A run's result as it travels from the rank that ran it to the leader and back.
-struct PackedRun {
-  int32_t run;
-  int32_t status;
-  double t_end, tracking, effort, noise, saturation;
-};
 }  // namespace
 
-void CostEvaluator::FillRun(const RunResult& r, CostBreakdown::Run* run) const {
+void CostEvaluator::RunClean(size_t i) {
+  const size_t c = static_cast<size_t>(noisy_cases_[i]);
+  RunOptions o = EvaluationRunOptions(controllers_[c].get());
+  o.noise = false;
+  clean_samples_[i] = set_.cases[c].simulator->Run(&clean_[i], o).samples;
+}
+
+void CostEvaluator::RunOne(size_t j) {
+  const size_t c = static_cast<size_t>(runs_[j].case_index);
+  RunOptions o = EvaluationRunOptions(controllers_[c].get());
+  o.seed = runs_[j].seed;
+  results_[j] = set_.cases[c].simulator->Run(&work_[j], o);
+}
+
+std::span<const double> CostEvaluator::CleanU(size_t i) const {
+  return {clean_[i].u_samples.data(), static_cast<size_t>(clean_samples_[i])};
+}
+
+void CostEvaluator::FinishRun(size_t j, std::span<const double> clean, CostBreakdown::Run* run) {
+  RunResult& r = results_[j];
+  if (clean_of_case_[static_cast<size_t>(runs_[j].case_index)] >= 0) {
+    SetNoiseAmplification(
+        std::span<const double>(work_[j].u_samples.data(), static_cast<size_t>(r.samples)), clean,
+        &r.metrics);
+  }
   run->status = r.status;
   run->t_end = r.t_end;
   const Metrics& m = r.metrics;
@@ -283,32 +289,15 @@ void CostEvaluator::RunOnTeam(CostBreakdown* b) {
   // runs other ranks need, sent as soon as they are done; then its other tasks; then the clean
   // runs it needs from others (long arrived), the noise amplifications, and every rank's results
   // to every rank. A run's result does not depend on where it ran, so neither does the cost.
-  RunOptions o;
-  o.record_trace = false;
-  o.store_u = true;
+  // A task: the clean run of noisy case i (−1 − i), or run j.
   auto task = [&](int t) {
-    if (t < 0) {
-      const size_t i = static_cast<size_t>(-1 - t);
-      const size_t c = static_cast<size_t>(noisy_cases_[i]);
-      RunOptions co = o;
-      co.noise = false;
-      co.controller = controllers_[c].get();
-      clean_samples_[i] = set_.cases[c].simulator->Run(&clean_[i], co).samples;
-      return;
-    }
-    const size_t j = static_cast<size_t>(t);
-    const size_t c = static_cast<size_t>(runs_[j].case_index);
-    RunOptions ro = o;
-    ro.seed = runs_[j].seed;
-    ro.controller = controllers_[c].get();
-    results_[j] = set_.cases[c].simulator->Run(&work_[j], ro);
+    t < 0 ? RunClean(static_cast<size_t>(-1 - t)) : RunOne(static_cast<size_t>(t));
   };
   pool_.Run(static_cast<int>(give_cleans_.size()),
             [&](int k, int /*worker*/) { task(-1 - give_cleans_[static_cast<size_t>(k)]); });
   for (size_t k = 0; k < give_cleans_.size(); ++k) {
-    const size_t i = static_cast<size_t>(give_cleans_[k]);
-    const std::string bytes(reinterpret_cast<const char*>(clean_[i].u_samples.data()),
-                            static_cast<size_t>(clean_samples_[i]) * sizeof(double));
+    const std::span<const double> u = CleanU(static_cast<size_t>(give_cleans_[k]));
+    const std::string bytes(reinterpret_cast<const char*>(u.data()), u.size_bytes());
     for (int dest : give_to_[k]) team_->Send(dest, bytes);
   }
   pool_.Run(static_cast<int>(own_tasks_.size()),
@@ -322,51 +311,36 @@ void CostEvaluator::RunOnTeam(CostBreakdown* b) {
     std::memcpy(taken_u_[k].data(), bytes.data(), bytes.size());
   }
   team_->FinishSends();
+  // Each run's terms as they travel: its index and its CostBreakdown::Run (plain data).
+  constexpr size_t kPacked = sizeof(int64_t) + sizeof(CostBreakdown::Run);
   std::string packed;
-  packed.reserve(my_runs_.size() * sizeof(PackedRun));
+  packed.reserve(my_runs_.size() * kPacked);
   for (int jj : my_runs_) {
     const size_t j = static_cast<size_t>(jj);
-    RunResult& r = results_[j];
     const int i = clean_of_case_[static_cast<size_t>(runs_[j].case_index)];
-    if (i >= 0) {
-      const int taken = taken_of_noisy_[static_cast<size_t>(i)];
-      const std::span<const double> clean =
-          taken >= 0 ? std::span<const double>(taken_u_[static_cast<size_t>(taken)])
-                     : std::span<const double>(
-                           clean_[static_cast<size_t>(i)].u_samples.data(),
-                           static_cast<size_t>(clean_samples_[static_cast<size_t>(i)]));
-      SetNoiseAmplification(
-          std::span<const double>(work_[j].u_samples.data(), static_cast<size_t>(r.samples)), clean,
-          &r.metrics);
-    }
-    CostBreakdown::Run filled;
-    FillRun(r, &filled);
-    const PackedRun p{jj,
-                      static_cast<int32_t>(filled.status),
-                      filled.t_end,
-                      filled.tracking,
-                      filled.effort,
-                      filled.noise,
-                      filled.saturation};
-    packed.append(reinterpret_cast<const char*>(&p), sizeof(p));
+    const int taken = i >= 0 ? taken_of_noisy_[static_cast<size_t>(i)] : -1;
+    CostBreakdown::Run run = runs_[j];
+    FinishRun(j,
+              taken >= 0 ? std::span<const double>(taken_u_[static_cast<size_t>(taken)])
+              : i >= 0   ? CleanU(static_cast<size_t>(i))
+                         : std::span<const double>(),
+              &run);
+    const int64_t index = jj;
+    packed.append(reinterpret_cast<const char*>(&index), sizeof(index));
+    packed.append(reinterpret_cast<const char*>(&run), sizeof(run));
   }
   const std::string all = team_->AllGather(packed);
-  if (all.size() != runs_.size() * sizeof(PackedRun)) {
+  if (all.size() != runs_.size() * kPacked) {
     throw std::runtime_error("MPI: the ranks' run results have the wrong size");
   }
-  for (size_t off = 0; off < all.size(); off += sizeof(PackedRun)) {
-    PackedRun p;
-    std::memcpy(&p, all.data() + off, sizeof(p));
-    if (p.run < 0 || static_cast<size_t>(p.run) >= runs_.size()) {
+  for (size_t off = 0; off < all.size(); off += kPacked) {
+    int64_t index;
+    std::memcpy(&index, all.data() + off, sizeof(index));
+    if (index < 0 || static_cast<size_t>(index) >= runs_.size()) {
       throw std::runtime_error("MPI: a run result for no run of the set");
     }
-    CostBreakdown::Run& run = b->runs[static_cast<size_t>(p.run)];
-    run.status = static_cast<RunStatus>(p.status);
-    run.t_end = p.t_end;
-    run.tracking = p.tracking;
-    run.effort = p.effort;
-    run.noise = p.noise;
-    run.saturation = p.saturation;
+    std::memcpy(&b->runs[static_cast<size_t>(index)], all.data() + off + sizeof(index),
+                sizeof(CostBreakdown::Run));
   }
 }
 
@@ -413,20 +387,16 @@ CostBreakdown CostEvaluator::EvaluateOn(const ControllerSpec& spec, bool on_team
   // Every run and, for the noisy cases, the clean run, all at once: each noisy run stores its u
   // and the noise amplification is formed afterwards (common random numbers).
   const int tasks = static_cast<int>(runs_.size() + noisy_cases_.size());
-  pool_.Run(tasks, [&](int task, int /*worker*/) { RunTask(task); });
+  const size_t num_runs = runs_.size();
+  pool_.Run(tasks, [&](int task, int /*worker*/) {
+    const size_t t = static_cast<size_t>(task);
+    t < num_runs ? RunOne(t) : RunClean(t - num_runs);
+  });
   b.runs = runs_;
   for (size_t j = 0; j < runs_.size(); ++j) {
-    CostBreakdown::Run& run = b.runs[j];
-    RunResult& r = results_[j];
-    const int clean = clean_of_case_[static_cast<size_t>(run.case_index)];
-    if (clean >= 0) {
-      SetNoiseAmplification(
-          std::span<const double>(work_[j].u_samples.data(), static_cast<size_t>(r.samples)),
-          std::span<const double>(clean_[static_cast<size_t>(clean)].u_samples.data(),
-                                  static_cast<size_t>(clean_samples_[static_cast<size_t>(clean)])),
-          &r.metrics);
-    }
-    FillRun(r, &run);
+    const int clean = clean_of_case_[static_cast<size_t>(runs_[j].case_index)];
+    FinishRun(j, clean >= 0 ? CleanU(static_cast<size_t>(clean)) : std::span<const double>(),
+              &b.runs[j]);
   }
   Combine(&b);
   return b;

@@ -345,7 +345,6 @@ class Unpacker {
     for (CostBreakdown::Run& r : b.runs) r = Get<CostBreakdown::Run>();
     return b;
   }
-  bool empty() const { return in_.empty(); }
 
  private:
   std::string_view in_;
@@ -462,8 +461,8 @@ bool RunGroupLocal(Context* ctx, Algorithm algorithm, int evaluations, double ti
   const std::string phase = std::string(ctx->phase) + "/" + std::to_string(color);
   g.phase = phase.c_str();
   const nlopt_result r = RunPhase(&g, algorithm, evaluations, time_s);
-  // Every group's rows to every rank: the group leaders' records, gathered in rank order (the
-  // groups' order), broadcast.
+  // Every group's rows to every rank: the group leaders' records in rank order (the groups'
+  // order; the other ranks add nothing).
   Packer p;
   if (sub->leader()) {
     p.Put(static_cast<int64_t>(r));
@@ -479,9 +478,7 @@ bool RunGroupLocal(Context* ctx, Algorithm algorithm, int evaluations, double ti
     }
     p.Put(mine.best_cost, true);
   }
-  std::string all;
-  for (const std::string& part : team.Gather(p.out)) all += part;
-  team.Broadcast(&all);
+  const std::string all = team.AllGather(p.out);
   Unpacker in(all);
   *result = NLOPT_MAXEVAL_REACHED;
   for (int k = 0; k < groups; ++k) {

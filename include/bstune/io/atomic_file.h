@@ -12,8 +12,11 @@
 
 #include <filesystem>
 #include <limits>
+#include <optional>
 #include <string>
 #include <string_view>
+
+#include "bstune/sim/team.h"
 
 namespace bstune {
 
@@ -60,9 +63,10 @@ std::filesystem::path TemporaryPathFor(const std::filesystem::path& path);
 /// atomically with `head` (by the rules above: a device, FIFO or socket is refused), then every
 /// Append is one write(2) of complete lines: a kill leaves complete lines and at most a partial
 /// last one, which the reader drops. Not fsync'd: it survives the process, not the machine.
-/// A journal's text as it stands (for a reader that parses it elsewhere: the leader of an MPI
-/// job reads, every rank parses); ConfigError naming the file beyond max_bytes or unreadable.
-std::string ReadJournalText(const std::filesystem::path& path, size_t max_bytes);
+/// A journal's text as the leader of `team` reads it, on every rank (collective); nullopt when
+/// the leader finds no file. ConfigError naming the file beyond max_bytes or unreadable.
+std::optional<std::string> ReadJournalOnLeader(Team& team, const std::filesystem::path& path,
+                                               size_t max_bytes);
 
 class JournalFile {
  public:

@@ -91,6 +91,10 @@ std::vector<BenchJournalEntry> ReadBenchJournal(const std::string& path, uint64_
 /// The same from its text (`origin` names it in errors).
 std::vector<BenchJournalEntry> ParseBenchJournal(const std::string& text, const std::string& origin,
                                                  uint64_t fingerprint, size_t runs);
+/// One line of a journal (BenchJournalLine's, with or without its '\n'); `where` names it in
+/// errors. Also how a run's result reaches the leader of an MPI job.
+BenchJournalEntry ParseBenchJournalLine(std::string_view line, const std::string& where,
+                                        size_t runs);
 /// FNV-1a (64 bit) of `text`, continuing from `hash`: the journal's fingerprint.
 uint64_t Fnv1a(std::string_view text, uint64_t hash = 14695981039346656037ull);
 

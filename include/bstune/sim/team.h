@@ -9,12 +9,14 @@
 // breaks the order is a bug, found by Map (the chunk counts disagree) and ended with an error.
 #pragma once
 
+#include <atomic>
+#include <exception>
 #include <functional>
 #include <memory>
+#include <mutex>
 #include <stdexcept>
 #include <string>
 #include <string_view>
-#include <vector>
 
 namespace bstune {
 
@@ -70,9 +72,6 @@ class Team {
   /// Every rank's bytes, concatenated in rank order, on every rank.
   virtual std::string AllGather(const std::string& mine) { return mine; }
 
-  /// Every rank's bytes, on the leader in rank order (empty on the others).
-  virtual std::vector<std::string> Gather(const std::string& mine) { return {mine}; }
-
   /// The ranks of each `color` as a team of their own (ranked as here; the lowest is its leader).
   virtual std::unique_ptr<Team> Split(int color) {
     (void)color;
@@ -82,5 +81,12 @@ class Team {
 
 /// This process alone.
 Team& SoloTeam();
+
+/// The loop of one compute thread of a Map: takes chunks from *next until `chunks`, computes
+/// each and hands its bytes to done(chunk, bytes) under *mutex. The first exception (of compute
+/// or done) is kept in *error and moves *next past the end, which ends every thread's loop.
+void ComputeChunks(std::atomic<int>* next, int chunks, int worker, const Team::ComputeFn& compute,
+                   std::mutex* mutex, std::exception_ptr* error,
+                   const std::function<void(int chunk, std::string&& bytes)>& done);
 
 }  // namespace bstune

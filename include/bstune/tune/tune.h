@@ -26,7 +26,7 @@
 #include <limits>
 #include <map>
 #include <memory>
-#include <optional>
+#include <span>
 #include <string>
 #include <utility>
 #include <vector>
@@ -158,12 +158,17 @@ class CostEvaluator {
 
  private:
   CostBreakdown EvaluateOn(const ControllerSpec& spec, bool on_team);
-  void RunTask(int task);
+  /// The clean run of noisy case i (into clean_[i]), and run j (into work_[j], results_[j]).
+  void RunClean(size_t i);
+  void RunOne(size_t j);
+  /// Clean run i's input sequence.
+  std::span<const double> CleanU(size_t i) const;
+  /// Run j's terms from its result: its noise amplification against `clean` (for a noisy case),
+  /// then tracking, effort, noise and saturation as the options pick them.
+  void FinishRun(size_t j, std::span<const double> clean, CostBreakdown::Run* run);
   /// The team's static share (PlanTeamShare), and its evaluation (RunOnTeam).
   void PlanTeamShare();
   void RunOnTeam(CostBreakdown* b);
-  /// A run's terms from its result (after its noise amplification is set).
-  void FillRun(const RunResult& r, CostBreakdown::Run* run) const;
   void Combine(CostBreakdown* b) const;
 
   ScenarioSet set_;
