@@ -13,6 +13,7 @@ set(BSTUNE_UNIT_TESTS
   signals_test
   model_test
   controller_test
+  estimator_test
   simulator_test
   theory_test
   config_test

@@ -11,7 +11,7 @@
 #include <string>
 
 #include "bstune/identify/vehicle_log.h"
-#include "bstune/vehicle/lateral_model.h"
+#include "bstune/model/lateral_model.h"
 #include "bstune/vehicle/vehicle.h"
 
 namespace bstune::testing {

@@ -1,5 +1,5 @@
 // Vehicle parameters (VEHICLE.json; read by io/vehicle_io.h) and the lateral error model of
-// eq. (83) built from them (the coefficients: vehicle/lateral_model.h).
+// eq. (83) built from them (the coefficients: model/lateral_model.h).
 #pragma once
 
 #include <array>
@@ -7,7 +7,7 @@
 #include <string>
 
 #include "bstune/model/coupled_model.h"
-#include "bstune/vehicle/lateral_model.h"
+#include "bstune/model/lateral_model.h"
 
 namespace bstune {
 

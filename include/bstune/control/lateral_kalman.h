@@ -1,0 +1,137 @@
+// A Kalman filter on the controller's own lateral model (83), for the lane-keeping loop: it
+// estimates e₁ … e₄ and the applied brake force from the lane camera's frames (with their
+// latency), the yaw-rate gyro, the lateral accelerometer, the steering angle and the commanded
+// F_bs. Deployable: Step() is allocation-free and exception-free, its state plain data.
+//
+// State x = (e₁, e₂, e₃, e₄, F) with F the force the brakes apply: Ḟ = (F_cmd − F)/τ_b (τ_b the
+// brake lag; τ_b = 0: F follows the command at once). Inputs (δ, ψ̇_des, F_cmd), held over a
+// controller period (zero-order hold):
+//   ė₁ = e₂                ė₂ = a22 e₂ + a23 e₃ + a24 e₄ + b_d2 δ + b_w2 ψ̇_des + d₁
+//   ė₃ = e₄                ė₄ = a42 e₂ + a43 e₃ + a44 e₄ + b_d4 δ + b_w4 ψ̇_des + b_F4 F + d₂
+// with d₁, d₂ white accelerations (the process noise: the model's error, bank, wind).
+// Measurements:
+//   every sample   r − ψ̇_des = e₄                         (gyro; ψ̇_des = v_x κ̂ from the camera)
+//                  a_y = ė₂ + v_x ψ̇_des                   (accelerometer: ë₁ = a_y − v_x ψ̇_des)
+//                     = a22 e₂ + a23 e₃ + a24 e₄ + b_d2 δ + (b_w2 + v_x) ψ̇_des
+//   every frame    (e₁, e₃) at the frame's capture time, delivered `frame_latency` samples later.
+// A delayed frame is fused by Larsen's method (Larsen, Andersen, Poulsen, Ravn, "Incorporation of
+// time delayed measurements in a discrete-time Kalman filter", CDC 1998): the estimate and
+// covariance at capture are kept, with M = Π (I − K_j H_j) F_j over the samples since; at
+// delivery K = M P_s Hᵀ S⁻¹, S = H P_s Hᵀ + R, x̂ += K (y − H x̂_s), P −= K S Kᵀ. Exact for the
+// state when the gains between capture and delivery do not depend on the frame (they do not).
+//
+// Speed: the coefficients of (83) scale with 1/v_x (LateralCoefficientsAtSpeed). The discrete
+// model (zero-order hold) and the discrete process noise (Van Loan) are precomputed on a speed
+// grid when the filter is built and interpolated linearly at the measured speed, low-passed
+// (speed_filter_s); with follow_speed false the model holds at its own speed. The covariance is
+// propagated every sample (a time-varying filter), so gains follow the speed and a dropped frame.
+#pragma once
+
+#include <array>
+#include <vector>
+
+#include "bstune/model/lateral_model.h"
+
+namespace bstune {
+
+struct LateralKalmanConfig {
+  LateralCoefficients model;  ///< (83) at model.vx (> 0)
+  double brake_lag_s = 0.0;   ///< τ_b [s], ≥ 0
+  double period_s = 1e-3;     ///< controller period T [s]
+  int frame_every = 50;       ///< controller samples per camera frame, ≥ 1
+  int frame_latency = 50;     ///< samples from a frame's capture to its delivery, ≥ 0
+  // Measurement noise (standard deviations).
+  double yaw_rate_std = 0.002;  ///< gyro and ψ̇_des together [rad/s]
+  double ay_std = 0.05;         ///< [m/s²]
+  double e1_frame_std = 0.02;   ///< [m]
+  double e3_frame_std = 0.002;  ///< [rad]
+  // Process noise: spectral densities as standard deviations per √Hz.
+  double d1_std = 0.3;       ///< on ė₂ [m/s² /√Hz]
+  double d2_std = 0.3;       ///< on ė₄ [rad/s² /√Hz]
+  double force_std = 100.0;  ///< on Ḟ [N/s /√Hz] (the brake's own error)
+  /// Scale factors (tunable): Q × q_scale, R × r_scale.
+  double q_scale = 1.0;
+  double r_scale = 1.0;
+  /// Initial standard deviations of e₁ … e₄, F (large: the first frame decides).
+  std::array<double, 5> initial_std = {1.0, 1.0, 0.1, 0.1, 100.0};
+  bool follow_speed = true;
+  double speed_filter_s = 0.2;  ///< time constant of the speed's low-pass [s]
+  /// The speed grid of the precomputed models [m/s]; outside it the end's model holds.
+  double speed_min = 2.0, speed_max = 70.0, speed_step = 0.25;
+
+  /// Throws ConfigError naming the field (relative to the "estimator" block).
+  void Validate() const;
+};
+
+class LateralKalman {
+ public:
+  static constexpr int kStates = 5;   ///< e₁, e₂, e₃, e₄, F
+  static constexpr int kInputs = 3;   ///< δ, ψ̇_des, F_cmd
+  static constexpr int kPending = 6;  ///< frames in flight at once (latency / frame_every + 2)
+  static constexpr int kMaxGrid = 4096;
+
+  /// What the filter gets at one controller sample.
+  struct Sample {
+    double speed = 0.0;        ///< measured v_x [m/s]
+    double delta = 0.0;        ///< measured road-wheel angle δ [rad]
+    double psi_dot_des = 0.0;  ///< ψ̇_des = v_x κ̂ [rad/s]
+    double yaw_rate = 0.0;     ///< gyro [rad/s]
+    double ay = 0.0;           ///< lateral accelerometer [m/s²]
+    /// The force command applied over the period that ends now (the actuator's clamped input).
+    double force_cmd_prev = 0.0;
+    /// A frame is captured at this sample (the camera's clock; its values come later).
+    bool capture = false;
+    /// A frame captured `frame_latency` samples ago is delivered now (`frame_valid` false: it was
+    /// dropped); its e₁, e₃ at capture.
+    bool deliver = false;
+    bool frame_valid = false;
+    double e1_frame = 0.0, e3_frame = 0.0;
+  };
+
+  /// Plain data, owned by the caller.
+  struct State {
+    std::array<double, kStates> x;
+    std::array<double, kStates * kStates> P;  // row-major
+    std::array<double, 2> u_prev;  // δ, ψ̇_des of the last sample (F_cmd comes in)
+    double speed = 0.0;                       // the filter's speed
+    long k = 0;                               // samples taken
+    struct Pending {
+      long capture = -1;  // −1: free
+      std::array<double, kStates> x;
+      std::array<double, kStates * kStates> P, M;
+    };
+    std::array<Pending, kPending> pending;
+    int updates_skipped = 0;  // updates whose innovation covariance was not positive
+  };
+
+  /// Builds the speed grid; throws ConfigError naming the field.
+  explicit LateralKalman(const LateralKalmanConfig& config);
+
+  const LateralKalmanConfig& config() const { return config_; }
+  void Reset(State* state) const noexcept;
+  /// One sample: prediction from the last one, the gyro and accelerometer, a delivered frame.
+  /// x_hat gets (e₁, e₂, e₃, e₄, F). Allocation-free, exception-free.
+  void Step(const Sample& in, State* state, double* x_hat) const noexcept;
+
+  /// The discrete model at speed v (interpolated on the grid): x⁺ = A x + B u, and Q_d.
+  void ModelAt(double v, double* A, double* B, double* Q) const noexcept;
+  /// The measurement rows: gyro h_r, accelerometer h_a (and the accelerometer's input row d_a at
+  /// v), the frame rows (e₁, e₃).
+  void AccelerometerRows(double v, double* h, double* d) const noexcept;
+  /// R of the gyro, the accelerometer and the frame (e₁, e₃) after r_scale.
+  double gyro_variance() const { return r_gyro_; }
+  double ay_variance() const { return r_ay_; }
+  std::array<double, 2> frame_variance() const { return r_frame_; }
+
+ private:
+  static constexpr int kGridRow = kStates * kStates + kStates * kInputs + kStates * kStates;
+  LateralKalmanConfig config_;
+  int grid_points_ = 0;
+  double speed_alpha_ = 1.0;  // the speed low-pass's step
+  // Per grid speed: A (25), B (15), Q (25).
+  std::vector<double> grid_;
+  double r_gyro_ = 0.0, r_ay_ = 0.0;
+  std::array<double, 2> r_frame_{};
+};
+
+}  // namespace bstune
