@@ -92,8 +92,8 @@ TEST(LateralKalman, SteadyStateCovarianceIsTheDareSolution) {
   LateralKalman::Sample in;
   in.speed = 22.2;
   in.capture = in.deliver = in.frame_valid = true;
-  double x_hat[5];
-  for (int k = 0; k < 20000; ++k) kf.Step(in, &st, x_hat);
+  LateralKalman::Estimate est;
+  for (int k = 0; k < 20000; ++k) kf.Step(in, &st, &est);
   const Eigen::Map<const Mat> P(st.P.data());
   for (int i = 0; i < 5; ++i) {
     for (int j = 0; j < 5; ++j) {
@@ -108,7 +108,7 @@ TEST(LateralKalman, SteadyStateCovarianceIsTheDareSolution) {
 }
 
 // The truth: the filter's own discrete model, exact measurements, frames captured every 50
-// samples and delivered 50 samples later; returns the largest |e₁ − ê₁| over the last second.
+// samples and delivered 50 samples later, excited by ψ̇_des and F; returns the largest |e₁ − ê₁| over the last second.
 double DelayedFrameError(int told_latency) {
   LateralKalmanConfig c = SedanFilter(22.2);
   c.follow_speed = false;
@@ -129,7 +129,7 @@ double DelayedFrameError(int told_latency) {
   const int latency = 50;
   for (int k = 0; k < 10000; ++k) {
     const double t = k * 1e-3;
-    const double delta = 0.01 * std::sin(2 * std::numbers::pi * 0.4 * t);
+    const double delta = 0.0;  // (δ goes through the steering filter, which lags a moving δ)
     const double psi_des = 0.03 * std::sin(2 * std::numbers::pi * 0.15 * t + 1.0);
     const double F = 800 * std::sin(2 * std::numbers::pi * 0.7 * t);
     e1_hist.push_back(x(0));
@@ -152,9 +152,9 @@ double DelayedFrameError(int told_latency) {
       in.e1_frame = e1_hist[static_cast<size_t>(captured)];
       in.e3_frame = e3_hist[static_cast<size_t>(captured)];
     }
-    double x_hat[5];
-    kf.Step(in, &st, x_hat);
-    if (t >= 9.0) worst = std::max(worst, std::abs(x_hat[0] - x(0)));
+    LateralKalman::Estimate est;
+    kf.Step(in, &st, &est);
+    if (t >= 9.0) worst = std::max(worst, std::abs(est.x[0] - x(0)));
     const Eigen::Vector3d u(delta, psi_des, F);
     x = A * x + B * u;
     u_prev = F;
@@ -210,9 +210,9 @@ TEST(LateralKalman, NonFiniteMeasurementsAreSkippedNotPropagated) {
   LateralKalman::Sample in;
   in.speed = 22.2;
   in.yaw_rate = std::numeric_limits<double>::quiet_NaN();
-  double x_hat[5];
-  for (int k = 0; k < 100; ++k) kf.Step(in, &st, x_hat);
-  for (double v : x_hat) EXPECT_TRUE(std::isfinite(v));
+  LateralKalman::Estimate est;
+  for (int k = 0; k < 100; ++k) kf.Step(in, &st, &est);
+  for (double v : est.x) EXPECT_TRUE(std::isfinite(v));
   EXPECT_EQ(st.updates_skipped, 100);
 }
 

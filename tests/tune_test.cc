@@ -116,6 +116,42 @@ TEST(Cost, NormalisedAtTheStartTheTermsAreOneAndTheCostIsTheWeightSum) {
   EXPECT_LT(ev.tracking_scale(), 1e-2);
 }
 
+TEST(Cost, ChatterIsTheInputsTotalVariationPerSecondAndZeroForAConstantInput) {
+  json j = SmallJob();
+  j["cost"]["chatter"] = {{"weight", 0.2}};
+  const TuneJob job = Job(j);
+  EXPECT_EQ(job.cost.w_chatter, 0.2);
+  CostEvaluator ev(job.set, job.cost, 2);
+  ev.Normalise(job.start);
+  const CostBreakdown b = ev.Evaluate(job.start);
+  EXPECT_NEAR(b.chatter, 1.0, 1e-12);  // normalised at the start
+  const Simulator& sim = *job.set.cases[0].simulator;
+  Simulator::Workspace ws = sim.MakeWorkspace(false);
+  const double T = sim.scenario().timing.controller_period_s;
+  for (const CostBreakdown::Run& r : b.runs) {
+    const RunResult ref = sim.Evaluate(&ws, false, r.seed);
+    EXPECT_GT(r.chatter, 0.0);
+    EXPECT_DOUBLE_EQ(r.chatter, ref.metrics.u_total_variation / ((ref.metrics.samples - 1) * T));
+  }
+  EXPECT_NEAR(b.total, 1.0 + 0.1 + 0.5 + 0.2, 1e-9);
+  // A constant input (a PID with every gain 0 gives u = 0 throughout) on a plant stable without
+  // control (the lateral model, the driver's pulse): no chatter at all.
+  json lk = SmallJob();
+  lk["scenario"] = Source("tuning/lane_keeping_model_80kph.json");
+  lk["patch"] = {{"timing", {{"duration_s", 8.0}}}};
+  lk["cost"]["chatter"] = {{"weight", 0.2}};
+  const TuneJob lane = Job(lk);
+  CostEvaluator lane_ev(lane.set, lane.cost, 2);
+  ControllerSpec constant;
+  constant.kind = ControllerKind::kPid;
+  constant.baseline.pid_kp = constant.baseline.pid_ki = constant.baseline.pid_kd = 0.0;
+  const CostBreakdown c = lane_ev.Evaluate(constant);
+  ASSERT_EQ(c.diverged, 0);
+  ASSERT_FALSE(c.runs.empty());
+  for (const CostBreakdown::Run& r : c.runs) EXPECT_EQ(r.chatter, 0.0);
+  EXPECT_EQ(c.chatter, 0.0);
+}
+
 TEST(Cost, NoiseAmplificationEqualsTheSimulatorsOwnEvaluation) {
   const TuneJob job = Job(SmallJob());
   CostEvaluator ev(job.set, job.cost, 2);

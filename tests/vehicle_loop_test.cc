@@ -91,6 +91,119 @@ TEST(LaneKeeping, BankAngleIsEstimatedAndRejected) {
   EXPECT_GT(std::abs(d1.back()) + std::abs(d2.back()), 0.05);
 }
 
+// That f throws a ConfigError whose message names `field`.
+template <class F>
+void ExpectConfigErrorField(F f, const std::string& field) {
+  try {
+    f();
+    ADD_FAILURE() << "no ConfigError for " << field;
+  } catch (const ConfigError& e) {
+    EXPECT_NE(std::string(e.what()).find(field), std::string::npos) << e.what();
+  }
+}
+
+// The lane-keeping scenario with the sensors' default noise, a controller and an estimator.
+nlohmann::json NoisyLaneKeeping(const nlohmann::json& controller, const std::string& estimator,
+                                uint64_t seed) {
+  auto j = ShippedJson("lane_keeping_80kph.json");
+  j["plant"]["vehicle"] = Source("tuning/vehicles/c_class_sedan.json");
+  j["model"]["vehicle"] = Source("tuning/vehicles/c_class_sedan.json");
+  j["sensors"] = {{"type", "vehicle"}, {"noise", true}, {"seed", seed}};
+  j["estimator"] = {{"type", estimator}};
+  j["controller"] = controller;
+  j["timing"]["duration_s"] = 10.0;
+  return j;
+}
+
+// Issue 14: the model-based estimator cuts every controller's noise path, on the same noise.
+TEST(Estimator, KalmanLowersEveryControllersNoiseAmplification) {
+  const nlohmann::json controllers[] = {
+      {{"type", "backstepping_dob_sta"},
+       {"start_s", 5},
+       {"gains",
+        {{"sigma", {4, 2.8}}, {"k_s1", 5}, {"k_z1", 1}, {"k_z2", 0.1}, {"eps1", 0.5},
+         {"eps2", 0.5}, {"s2d", {{"source", "model"}}}}}},
+      {{"type", "backstepping_no_dob"},
+       {"start_s", 5},
+       {"gains",
+        {{"sigma", {4, 2.8}}, {"k_s1", 5}, {"k_z1", 1}, {"k_z2", 0.1}, {"eps1", 0.5},
+         {"eps2", 0.5}, {"s2d", {{"source", "model"}}}}}},
+      {{"type", "lqr"},
+       {"start_s", 5},
+       {"params", {{"q_int", 1000}, {"q", {10000, 0, 10000, 0}}, {"r", 6.25e-8}}}},
+      {{"type", "pid"}, {"start_s", 5}, {"params", {{"kp", 20000}, {"ki", 0}, {"kd", 30000}}}},
+      {{"type", "smc"}, {"start_s", 5}, {"params", {{"c", {1, 2, 3}}, {"k", 1}, {"phi", 0.1}}}},
+  };
+  for (const auto& c : controllers) {
+    double kinematic_sum = 0.0, kalman_sum = 0.0;
+    for (uint64_t seed : {1u, 7u, 13u}) {
+      const SimRun kinematic = Simulate(FromJson(NoisyLaneKeeping(c, "kinematic", seed)));
+      const SimRun kalman = Simulate(FromJson(NoisyLaneKeeping(c, "kalman", seed)));
+      ASSERT_EQ(kinematic.result.status, RunStatus::kCompleted) << c["type"];
+      ASSERT_EQ(kalman.result.status, RunStatus::kCompleted) << c["type"];
+      const Metrics& a = kinematic.result.metrics;
+      const Metrics& b = kalman.result.metrics;
+      // The same sensors and seeds: the same injected noise.
+      EXPECT_DOUBLE_EQ(a.noise_rms, b.noise_rms) << c["type"];
+      kinematic_sum += a.noise_amplification;
+      kalman_sum += b.noise_amplification;
+      if (c["type"] == "backstepping_dob_sta") {
+        // The proposed controller's chatter: the model-based ṡ₂d no longer differentiates the
+        // steering sensor's noise (measured: TV 8e6 → 3e5 N over 10 s).
+        EXPECT_LT(b.u_total_variation, 0.2 * a.u_total_variation) << "seed " << seed;
+        EXPECT_LT(b.noise_amplification, 0.5 * a.noise_amplification) << "seed " << seed;
+      }
+    }
+    // The mean over the seeds: a switching controller's (the SMC's) amplification varies 1.5×
+    // from seed to seed.
+    EXPECT_LT(kalman_sum, kinematic_sum) << c["type"];
+  }
+}
+
+// The filter's estimates against the truth vehicle's (x1 … x4 are the true e₁ … e₄).
+TEST(Estimator, KalmanEstimatesAreCloserToTheTruthThanTheKinematicObserver) {
+  double rms[2][4] = {};
+  int idx = 0;
+  for (const std::string est : {"kinematic", "kalman"}) {
+    auto j = NoisyLaneKeeping(ShippedJson("lane_keeping_80kph.json")["controller"], est, 3);
+    const SimRun run = Simulate(FromJson(j));
+    ASSERT_EQ(run.result.status, RunStatus::kCompleted);
+    const auto t = run.Col("t");
+    for (int i = 0; i < 4; ++i) {
+      const auto truth = run.Col("x" + std::to_string(i + 1));
+      const auto meas = run.Col("x" + std::to_string(i + 1) + "_meas");
+      double sum = 0.0;
+      int count = 0;
+      for (size_t k = 0; k < t.size(); ++k) {
+        if (t[k] < 2.0) continue;
+        sum += (meas[k] - truth[k]) * (meas[k] - truth[k]);
+        ++count;
+      }
+      rms[idx][i] = std::sqrt(sum / count);
+    }
+    ++idx;
+  }
+  // e₁, e₂, e₃ markedly closer; e₄ closer (docs/estimation.md has the measured ratios).
+  for (int i = 0; i < 3; ++i) EXPECT_LT(rms[1][i], 0.7 * rms[0][i]) << "e" << i + 1;
+  EXPECT_LT(rms[1][3], rms[0][3]) << "e4";
+}
+
+TEST(Estimator, InvalidBlocksNameTheField) {
+  auto j = NoisyLaneKeeping(ShippedJson("lane_keeping_80kph.json")["controller"], "kalman", 1);
+  j["estimator"]["q_scale"] = -1;
+  ExpectConfigErrorField([&] { FromJson(j); }, "estimator.q_scale");
+  j["estimator"] = {{"type", "luenberger"}};
+  ExpectConfigErrorField([&] { FromJson(j); }, "estimator.type");
+  j["estimator"] = {{"type", "kalman"}, {"gain", 1}};
+  ExpectConfigErrorField([&] { FromJson(j); }, "estimator.gain");
+  j["estimator"] = {{"type", "kalman"}, {"process_noise", {{"d1", -1}}}};
+  ExpectConfigErrorField([&] { FromJson(j); }, "estimator.process_noise.d1");
+  // Not on a plant without the vehicle's sensors.
+  auto p = ShippedJson("paper_example.json");
+  p["estimator"] = {{"type", "kalman"}};
+  ExpectConfigErrorField([&] { FromJson(p); }, "estimator.type");
+}
+
 TEST(LaneKeeping, ThePrintedVehicleGainsSaturateTheBrakes) {
   // ERRATA 9 and README: σ₀ = 1e6, σ₁ = 200 as printed cannot be what the paper ran.
   const SimRun run = Simulate(Shipped("lane_keeping_80kph_paper_gains.json"));

@@ -356,7 +356,8 @@ TuneRunSummary RunTuneJob(const TuneJob& job, const std::filesystem::path& gains
   std::vector<std::string> validation_labels;
   if (run.validate && job.has_validation && !stopped()) {
     CostEvaluator v(job.validation, job.cost, run.threads, &team);
-    v.SetScales(evaluator.tracking_scale(), evaluator.effort_scale(), evaluator.noise_scale());
+    v.SetScales(evaluator.tracking_scale(), evaluator.effort_scale(), evaluator.noise_scale(),
+                evaluator.chatter_scale());
     for (const NamedCost& c : result.compare) {
       result.validation.push_back({c.name, c.spec, v.Evaluate(c.spec)});
     }

@@ -64,12 +64,14 @@ void LateralKalmanConfig::Validate() const {
   positive(ay_std, "ay_std");
   positive(e1_frame_std, "e1_frame_std");
   positive(e3_frame_std, "e3_frame_std");
+  positive(steering_std, "steering_std");
   auto nonneg = [](double v, const char* field) {
     Require(std::isfinite(v) && v >= 0.0, field, "must be finite and >= 0");
   };
   nonneg(d1_std, "process_noise.d1");
   nonneg(d2_std, "process_noise.d2");
   nonneg(force_std, "process_noise.force");
+  nonneg(steering_accel_std, "process_noise.steering");
   positive(q_scale, "q_scale");
   positive(r_scale, "r_scale");
   for (double v : initial_std) positive(v, "initial_std");
@@ -133,6 +135,7 @@ LateralKalman::LateralKalman(const LateralKalmanConfig& config) : config_(config
   }
   r_gyro_ = c.yaw_rate_std * c.yaw_rate_std * c.r_scale;
   r_ay_ = c.ay_std * c.ay_std * c.r_scale;
+  r_steer_ = c.steering_std * c.steering_std * c.r_scale;
   r_frame_ = {c.e1_frame_std * c.e1_frame_std * c.r_scale,
               c.e3_frame_std * c.e3_frame_std * c.r_scale};
   speed_alpha_ = c.speed_filter_s > 0.0 ? 1.0 - std::exp(-T / c.speed_filter_s) : 1.0;
@@ -148,6 +151,8 @@ void LateralKalman::Reset(State* s) const noexcept {
   s->k = 0;
   for (State::Pending& p : s->pending) p.capture = -1;
   s->updates_skipped = 0;
+  s->steer = {0.0, 0.0};
+  s->steer_P = {0.0, 0.0, 0.0};
 }
 
 void LateralKalman::ModelAt(double v, double* A, double* B, double* Q) const noexcept {
@@ -177,8 +182,42 @@ void LateralKalman::AccelerometerRows(double v, double* h, double* d) const noex
   d[0] = c[L::kBd2], d[1] = c[L::kBw2] + v, d[2] = 0.0;
 }
 
-void LateralKalman::Step(const Sample& in, State* s, double* x_hat) const noexcept {
+void LateralKalman::Step(const Sample& in, State* s, Estimate* out) const noexcept {
   const LateralKalmanConfig& c = config_;
+  const double T = c.period_s;
+  // The steering filter: δ, δ̇ with white δ̈ (density q), δ measured.
+  {
+    double& d = s->steer[0];
+    double& dd = s->steer[1];
+    double& p00 = s->steer_P[0];
+    double& p01 = s->steer_P[1];
+    double& p11 = s->steer_P[2];
+    if (s->k == 0) {
+      d = std::isfinite(in.delta) ? in.delta : 0.0;
+      dd = 0.0;
+      p00 = r_steer_, p01 = 0.0, p11 = 0.01;
+    } else {
+      const double q = c.steering_accel_std * c.steering_accel_std * c.q_scale;
+      d += T * dd;
+      const double n00 = p00 + T * (2.0 * p01 + T * p11) + q * T * T * T / 3.0;
+      const double n01 = p01 + T * p11 + q * T * T / 2.0;
+      const double n11 = p11 + q * T;
+      p00 = n00, p01 = n01, p11 = n11;
+      const double S = p00 + r_steer_;
+      const double nu = in.delta - d;
+      if (S > 0.0 && std::isfinite(S) && std::isfinite(nu)) {
+        const double k0 = p00 / S, k1 = p01 / S;
+        d += k0 * nu;
+        dd += k1 * nu;
+        p11 -= k1 * p01;
+        p01 -= k0 * p01;
+        p00 -= k0 * p00;
+      } else {
+        ++s->updates_skipped;
+      }
+    }
+  }
+  const double delta = s->steer[0];
   Eigen::Map<Vec> x(s->x.data());
   Eigen::Map<Mat> P(s->P.data());
   if (s->k == 0) {
@@ -227,7 +266,7 @@ void LateralKalman::Step(const Sample& in, State* s, double* x_hat) const noexce
   Vec h_a;
   double d_a[U];
   AccelerometerRows(v, h_a.data(), d_a);
-  update(h_a, in.ay - d_a[0] * in.delta - d_a[1] * in.psi_dot_des, r_ay_);
+  update(h_a, in.ay - d_a[0] * delta - d_a[1] * in.psi_dot_des, r_ay_);
 
   auto capture = [&] {
     State::Pending* slot = nullptr;
@@ -280,10 +319,13 @@ void LateralKalman::Step(const Sample& in, State* s, double* x_hat) const noexce
   }
   P = (0.5 * (P + P.transpose())).eval();
 
-  s->u_prev[0] = in.delta;
+  s->u_prev[0] = delta;
   s->u_prev[1] = in.psi_dot_des;
   ++s->k;
-  for (int i = 0; i < N; ++i) x_hat[i] = s->x[i];
+  out->x = s->x;
+  out->delta = delta;
+  out->delta_dot = s->steer[1];
+  out->psi_ddot_des = std::isfinite(in.kappa_rate) ? v * v * in.kappa_rate : 0.0;
 }
 
 }  // namespace bstune

@@ -55,8 +55,18 @@ LateralCoefficients ParseCoefficients(const Node& node) {
   return LateralCoefficients::FromValues(c, 0.0);
 }
 
+// What a lateral_error model block holds beyond its CoupledModel, for the Kalman estimator.
+struct LateralModelInfo {
+  bool lateral = false;
+  LateralCoefficients coefficients;
+  double brake_lag_s = 0.0;
+};
+
 std::shared_ptr<const CoupledModel> ParseModel(const Node& node, double default_speed_mps = 0.0,
-                                               bool is_plant = false) {
+                                               bool is_plant = false,
+                                               LateralModelInfo* info = nullptr) {
+  LateralModelInfo unused;
+  if (!info) info = &unused;
   const std::string type = node.String("type");
   try {
     if (type == "lateral_error") {
@@ -81,19 +91,22 @@ std::shared_ptr<const CoupledModel> ParseModel(const Node& node, double default_
           speed = default_speed_mps;
         }
         try {
-          return MakeLateralErrorModel(file.AtSpeed(speed));
+          *info = {true, file.AtSpeed(speed), file.brake_lag_s};
+          return MakeLateralErrorModel(info->coefficients);
         } catch (const ConfigError& e) {
           node.Fail("speed_kmh", e.what());
         }
       }
       if (node.Has("coefficients")) {
-        return MakeLateralErrorModel(ParseCoefficients(node.Object("coefficients")));
+        *info = {true, ParseCoefficients(node.Object("coefficients")), 0.0};
+        return MakeLateralErrorModel(info->coefficients);
       }
       const double speed =
           node.Has("speed_kmh") ? node.Number("speed_kmh") / 3.6 : default_speed_mps;
       if (!(speed > 0.0)) node.Fail("speed_kmh", "missing (the speed the model holds at)");
-      return MakeLateralErrorModel(
-          LateralErrorCoefficients(ParseVehicleRef(node, "vehicle"), speed));
+      const VehicleParams vehicle = ParseVehicleRef(node, "vehicle");
+      *info = {true, LateralErrorCoefficients(vehicle, speed), vehicle.brake_lag_s};
+      return MakeLateralErrorModel(info->coefficients);
     }
     if (type == "paper_81") {
       node.RejectUnknownKeys({"type", "a3", "a4"});
@@ -192,6 +205,49 @@ VehicleSensorConfig ParseVehicleSensors(const Node& node) {
   return c;
 }
 
+// The "estimator" block: "kinematic" (the camera's α–β observer, the default) or "kalman" (the
+// filter on the controller's model (83); null for the kinematic one).
+std::optional<VehicleEstimatorConfig> ParseEstimator(const Node& node,
+                                                     const LateralModelInfo& model) {
+  const std::string type = node.String("type");
+  if (type == "kinematic") {
+    node.RejectUnknownKeys({"type"});
+    return std::nullopt;
+  }
+  if (type != "kalman") node.Fail("type", "expected \"kinematic\" or \"kalman\"");
+  node.RejectUnknownKeys({"type", "q_scale", "r_scale", "process_noise", "brake_lag_s",
+                          "follow_speed", "speed_filter_s"});
+  if (!model.lateral) {
+    node.Fail("type", "the kalman estimator needs the controller's model to be eq. (83) "
+                      "(model.type \"lateral_error\")");
+  }
+  VehicleEstimatorConfig e;
+  LateralKalmanConfig& k = e.kalman;
+  k.model = model.coefficients;
+  k.brake_lag_s = node.Number("brake_lag_s", model.brake_lag_s);
+  k.q_scale = node.Number("q_scale", k.q_scale);
+  k.r_scale = node.Number("r_scale", k.r_scale);
+  if (node.Has("process_noise")) {
+    const Node q = node.Object("process_noise");
+    q.RejectUnknownKeys({"d1", "d2", "force", "steering"});
+    k.d1_std = q.Number("d1", k.d1_std);
+    k.d2_std = q.Number("d2", k.d2_std);
+    k.force_std = q.Number("force", k.force_std);
+    k.steering_accel_std = q.Number("steering", k.steering_accel_std);
+  }
+  k.follow_speed = node.Bool("follow_speed", k.follow_speed);
+  k.speed_filter_s = node.Number("speed_filter_s", k.speed_filter_s);
+  // The speed grid: around the model's speed (the car slows when it brakes).
+  k.speed_min = std::max(1.0, 0.3 * k.model.vx);
+  k.speed_max = 1.3 * k.model.vx + 1.0;
+  try {
+    k.Validate();
+  } catch (const ConfigError& err) {
+    node.Fail(err.field() == "model speed" ? "" : err.field(), err.message());
+  }
+  return e;
+}
+
 }  // namespace
 
 Scenario ParseScenario(const std::string& text, const std::string& origin) {
@@ -199,7 +255,7 @@ Scenario ParseScenario(const std::string& text, const std::string& origin) {
   const Node root(json, origin, "");
   root.RejectUnknownKeys({"name", "plant", "model", "disturbances", "reference", "w",
                           "initial_state", "controller", "open_loop_input", "timing", "sensors",
-                          "actuator", "divergence", "metrics"});
+                          "actuator", "divergence", "metrics", "estimator"});
   Scenario sc;
   sc.name = root.String("name", "scenario");
   sc.description = root.String("description", "");
@@ -208,6 +264,7 @@ Scenario ParseScenario(const std::string& text, const std::string& origin) {
   const bool is_vehicle = plant_node.String("type") == "vehicle";
   std::shared_ptr<const VehicleTruthPlant> vehicle_plant;
   std::shared_ptr<const CoupledModel> plant_model;
+  LateralModelInfo model_info;  // the controller's model, when it is eq. (83)
   double speed = 0.0;
   if (is_vehicle) {
     plant_node.RejectUnknownKeys({"type", "vehicle", "mass_scale", "speed_kmh", "road", "driver"});
@@ -227,9 +284,12 @@ Scenario ParseScenario(const std::string& text, const std::string& origin) {
     if (root.Has("disturbances")) {
       root.Fail("disturbances", "not for the vehicle plant (use plant.road.bank and crosswind)");
     }
-    sc.model = root.Has("model") ? ParseModel(root.Object("model"), speed)
-                                 : std::shared_ptr<const CoupledModel>(MakeLateralErrorModel(
-                                       LateralErrorCoefficients(vehicle, speed)));
+    if (root.Has("model")) {
+      sc.model = ParseModel(root.Object("model"), speed, false, &model_info);
+    } else {
+      model_info = {true, LateralErrorCoefficients(vehicle, speed), vehicle.brake_lag_s};
+      sc.model = MakeLateralErrorModel(model_info.coefficients);
+    }
   } else {
     plant_model = ParseModel(plant_node, 0.0, /*is_plant=*/true);
     sc.model = root.Has("model") ? ParseModel(root.Object("model")) : plant_model;
@@ -316,9 +376,21 @@ Scenario ParseScenario(const std::string& text, const std::string& origin) {
       config = ParseVehicleSensors(s);
     }
     sc.sensors.seed = config.seed;
-    sc.measurement =
-        std::make_shared<VehicleSensors>(vehicle_plant, config, sc.timing.controller_period_s);
-  } else if (root.Has("sensors")) {
+    std::optional<VehicleEstimatorConfig> estimator;
+    if (root.Has("estimator")) estimator = ParseEstimator(root.Object("estimator"), model_info);
+    try {
+      sc.measurement = std::make_shared<VehicleSensors>(vehicle_plant, config,
+                                                        sc.timing.controller_period_s, estimator);
+    } catch (const ConfigError& e) {
+      root.Fail("estimator", e.what());
+    }
+  } else if (root.Has("estimator")) {
+    const Node e = root.Object("estimator");
+    if (e.String("type", "kinematic") != "kinematic") {
+      e.Fail("type", "the kalman estimator needs the vehicle plant and its sensors");
+    }
+  }
+  if (!vehicle_plant && root.Has("sensors")) {
     const Node s = root.Object("sensors");
     s.RejectUnknownKeys({"noise_std", "latency_s", "period_s", "seed"});
     sc.sensors.noise_std = s.Numbers("noise_std", {});

@@ -32,7 +32,8 @@ std::string Short(double v) { return FormatNumber(v, "%g"); }
 // The history's columns before the free variables.
 constexpr const char* kHistoryColumns[] = {
     "evaluation", "phase",        "elapsed_s",  "cost",      "tracking", "effort",   "noise",
-    "saturation", "tracking_raw", "effort_raw", "noise_raw", "diverged", "feasible", "best_so_far"};
+    "saturation", "tracking_raw", "effort_raw", "noise_raw", "diverged", "feasible", "best_so_far",
+    "chatter",    "chatter_raw"};
 constexpr size_t kHistoryFixed = std::size(kHistoryColumns);
 
 TuneVariable ParseVariable(const Node& v, const ControllerSpec& start, int n, int r,
@@ -192,7 +193,7 @@ TuneJob ParseTuneJob(const std::string& text, const std::string& origin,
 
   if (root.Has("cost")) {
     const Node c = root.Object("cost");
-    c.RejectUnknownKeys({"aggregate", "tracking", "effort", "noise", "saturation",
+    c.RejectUnknownKeys({"aggregate", "tracking", "effort", "noise", "saturation", "chatter",
                          "divergence_penalty", "max_rate_times_period", "normalise_with"});
     CostOptions& o = job.cost;
     const std::string agg = c.String("aggregate", "mean");
@@ -236,6 +237,12 @@ TuneJob ParseTuneJob(const std::string& text, const std::string& origin,
       n.RejectUnknownKeys({"weight", "scale"});
       o.w_noise = n.Number("weight", o.w_noise);
       o.noise_scale = n.Number("scale", o.noise_scale);
+    }
+    if (c.Has("chatter")) {
+      const Node n = c.Object("chatter");
+      n.RejectUnknownKeys({"weight", "scale"});
+      o.w_chatter = n.Number("weight", o.w_chatter);
+      o.chatter_scale = n.Number("scale", o.chatter_scale);
     }
     if (c.Has("saturation")) {
       const Node s = c.Object("saturation");
@@ -352,11 +359,13 @@ Json BreakdownJson(const CostBreakdown& b, const CostEvaluator* evaluator, bool 
              {{"tracking", JsonNumber(b.tracking)},
               {"effort", JsonNumber(b.effort)},
               {"noise", JsonNumber(b.noise)},
+              {"chatter", JsonNumber(b.chatter)},
               {"saturation", JsonNumber(b.saturation)}}},
             {"raw",
              {{"tracking", JsonNumber(b.tracking_raw)},
               {"effort", JsonNumber(b.effort_raw)},
-              {"noise_amplification", JsonNumber(b.noise_raw)}}}};
+              {"noise_amplification", JsonNumber(b.noise_raw)},
+              {"u_total_variation_per_s", JsonNumber(b.chatter_raw)}}}};
   if (!b.feasible) j["infeasible"] = b.infeasible_reason;
   if (per_run && evaluator) {
     Json runs = Json::array();
@@ -369,6 +378,7 @@ Json BreakdownJson(const CostBreakdown& b, const CostEvaluator* evaluator, bool 
                       {"tracking", JsonNumber(r.tracking)},
                       {"effort", JsonNumber(r.effort)},
                       {"noise_amplification", JsonNumber(r.noise)},
+                      {"u_total_variation_per_s", JsonNumber(r.chatter)},
                       {"saturation", JsonNumber(r.saturation)}});
     }
     j["per_scenario"] = runs;
@@ -418,6 +428,7 @@ std::string TuneResultJson(const TuneReport& rep) {
                 {{"tracking", c.w_track},
                  {"effort", c.w_effort},
                  {"noise", c.w_noise},
+                 {"chatter", c.w_chatter},
                  {"saturation", c.w_saturation}}},
                {"metrics",
                 {{"tracking", c.tracking == TrackingMetric::kE1Rms ? "e1_rms" : "e1_max_abs"},
@@ -427,7 +438,8 @@ std::string TuneResultJson(const TuneReport& rep) {
                {"normalisation",
                 {{"tracking", rep.evaluator->tracking_scale()},
                  {"effort", rep.evaluator->effort_scale()},
-                 {"noise", rep.evaluator->noise_scale()}}},
+                 {"noise", rep.evaluator->noise_scale()},
+                 {"chatter", rep.evaluator->chatter_scale()}}},
                {"divergence_penalty", c.divergence_penalty},
                {"start", BreakdownJson(s.start_cost, rep.evaluator, true)},
                {"tuned", BreakdownJson(s.best_cost, rep.evaluator, true)}};
@@ -479,6 +491,7 @@ std::string TuneHistoryLine(const TuneHistoryRow& r, const std::vector<std::stri
   }
   o += "," + std::to_string(r.cost.diverged) + "," + (r.cost.feasible ? "1" : "0") + "," +
        (r.best_so_far ? "1" : "0");
+  for (double v : {r.cost.chatter, r.cost.chatter_raw}) o += "," + RoundTripNumber(v);
   for (const std::string& n : free_names) o += "," + RoundTripNumber(GetGain(r.spec, n));
   return o + "\n";
 }
@@ -520,6 +533,8 @@ std::vector<TuneHistoryRecord> ParseTuneHistory(const std::string& text, const s
         rec.cost.diverged = static_cast<int>(row.Integer(11, 0, std::numeric_limits<int>::max()));
         rec.cost.feasible = row.Integer(12, 0, 1) == 1;
         rec.best_so_far = row.Integer(13, 0, 1) == 1;
+        rec.cost.chatter = row.Number(14);
+        rec.cost.chatter_raw = row.Number(15);
         for (size_t k = 0; k < free_names.size(); ++k) {
           rec.values.push_back(row.RequiredNumber(kHistoryFixed + k));
         }

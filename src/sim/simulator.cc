@@ -403,7 +403,8 @@ RunResult Simulator::RunSampled(Workspace* ws, const RunOptions& options) const 
   double du_sq = 0.0;
 
   RunResult result;
-  double u_act = 0.0;  // actuator output (plant input)
+  double u_act = 0.0;    // actuator output (plant input)
+  double u_given = 0.0;  // the actuator's (clamped) input over the last period
   long substep_index = 0;
 
   const MeasurementModel* meas = sc.measurement.get();
@@ -419,7 +420,7 @@ RunResult Simulator::RunSampled(Workspace* ws, const RunOptions& options) const 
     SampleSignals(k, t, ws, y_d.data());  // the exogenous signals and the reference at t
     // 1. Sensors.
     if (meas) {
-      meas->Sample(t, T, x, w, noisy, &ws->rng, ws->meas_state.data(), ws->y_meas.data(),
+      meas->Sample(t, T, x, w, u_given, noisy, &ws->rng, ws->meas_state.data(), ws->y_meas.data(),
                    ws->cw.data(), ws->cw_dot.data(), &tally);
       if (num_extra > 0) meas->TraceValues(ws->meas_state.data(), ws->meas_columns.data());
     } else {
@@ -525,6 +526,7 @@ RunResult Simulator::RunSampled(Workspace* ws, const RunOptions& options) const 
       }
     }
     u_act = seg.input.At(T);
+    u_given = seg.input.u_target;
 
     // 5. Divergence.
     if (!AllFiniteWithin(x, N, limit)) {

@@ -147,16 +147,17 @@ void CostEvaluator::PlanTeamShare() {
   taken_u_.resize(take_.size());
 }
 
-void CostEvaluator::SetScales(double tracking, double effort, double noise) {
+void CostEvaluator::SetScales(double tracking, double effort, double noise, double chatter) {
   s_track_ = tracking;
   s_effort_ = effort;
   s_noise_ = noise;
+  s_chatter_ = chatter;
 }
 
 std::vector<std::string> CostEvaluator::Normalise(
     const ControllerSpec& start,
     const std::vector<std::pair<std::string, ControllerSpec>>& fallbacks) {
-  SetScales(1.0, 1.0, 1.0);
+  SetScales(1.0, 1.0, 1.0, 1.0);
   std::vector<CostBreakdown> evaluated = {Evaluate(start)};
   std::vector<std::string> warnings;
   bool any_noise = false;
@@ -198,10 +199,12 @@ std::vector<std::string> CostEvaluator::Normalise(
       pick(&CostBreakdown::effort_raw, options_.effort_scale, "effort", options_.w_effort > 0);
   const double sn = pick(&CostBreakdown::noise_raw, options_.noise_scale, "noise",
                          options_.w_noise > 0.0 && any_noise);
+  const double sc = pick(&CostBreakdown::chatter_raw, options_.chatter_scale, "chatter",
+                         options_.w_chatter > 0.0);
   if (options_.w_noise > 0.0 && !any_noise) {
     warnings.push_back("noise: no scenario of the set has measurement noise; the term is 0");
   }
-  SetScales(st, se, sn);
+  SetScales(st, se, sn, sc);
   return warnings;
 }
 
@@ -282,6 +285,11 @@ void CostEvaluator::FinishRun(size_t j, std::span<const double> clean, CostBreak
   run->effort = options_.effort == EffortMetric::kURms ? m.u_rms : m.u_integral_sq;
   run->noise = m.noise_amplification;
   run->saturation = m.u_saturated_fraction;
+  // TV(u) per second of the window (samples − 1 periods).
+  const double T = set_.cases[static_cast<size_t>(runs_[j].case_index)]
+                       .simulator->scenario()
+                       .timing.controller_period_s;
+  run->chatter = m.samples > 1 ? m.u_total_variation / ((m.samples - 1) * T) : 0.0;
 }
 
 void CostEvaluator::RunOnTeam(CostBreakdown* b) {
@@ -409,20 +417,21 @@ void CostEvaluator::Combine(CostBreakdown* b) const {
   for (const CostBreakdown::Run& r : b->runs) ++per_case[static_cast<size_t>(r.case_index)];
   double total_w = 0.0, total = 0.0, worst = 0.0;
   double wt = 0.0, t = 0.0, e = 0.0, sat = 0.0, traw = 0.0, eraw = 0.0;
-  double wn = 0.0, n = 0.0, nraw = 0.0;
+  double wn = 0.0, n = 0.0, nraw = 0.0, ch = 0.0, chraw = 0.0;
   for (CostBreakdown::Run& r : b->runs) {
     const ScenarioCase& tc = set_.cases[static_cast<size_t>(r.case_index)];
     const double w = tc.weight / per_case[static_cast<size_t>(r.case_index)];
     const double duration = tc.simulator->scenario().timing.duration_s;
-    bool finite =
-        std::isfinite(r.tracking) && std::isfinite(r.effort) && std::isfinite(r.saturation);
+    bool finite = std::isfinite(r.tracking) && std::isfinite(r.effort) &&
+                  std::isfinite(r.saturation) && std::isfinite(r.chatter);
     if (r.status == RunStatus::kDiverged || !finite) {
       ++b->diverged;
       const double survived = std::clamp(r.t_end / duration, 0.0, 1.0);
       r.cost = P * (2.0 - (std::isfinite(survived) ? survived : 0.0));
     } else {
       double j = options_.w_track * r.tracking / s_track_ +
-                 options_.w_effort * r.effort / s_effort_ + options_.w_saturation * r.saturation;
+                 options_.w_effort * r.effort / s_effort_ + options_.w_saturation * r.saturation +
+                 options_.w_chatter * r.chatter / s_chatter_;
       if (std::isfinite(r.noise)) j += options_.w_noise * r.noise / s_noise_;
       // Exact up to P/2, then bent smoothly (C¹) towards P: below every diverged run.
       r.cost = j <= 0.5 * P ? j : 0.5 * P * (1.0 + std::tanh((j - 0.5 * P) / (0.5 * P)));
@@ -432,6 +441,8 @@ void CostEvaluator::Combine(CostBreakdown* b) const {
       sat += w * r.saturation;
       traw += w * r.tracking;
       eraw += w * r.effort;
+      ch += w * r.chatter / s_chatter_;
+      chraw += w * r.chatter;
       if (std::isfinite(r.noise)) {
         wn += w;
         n += w * r.noise / s_noise_;
@@ -449,6 +460,8 @@ void CostEvaluator::Combine(CostBreakdown* b) const {
     b->saturation = sat / wt;
     b->tracking_raw = traw / wt;
     b->effort_raw = eraw / wt;
+    b->chatter = ch / wt;
+    b->chatter_raw = chraw / wt;
   }
   if (wn > 0.0) {
     b->noise = n / wn;

@@ -296,7 +296,7 @@ class Packer {
   }
   void Put(const CostBreakdown& b, bool with_runs) {
     for (double v : {b.total, b.tracking, b.effort, b.noise, b.saturation, b.tracking_raw,
-                     b.effort_raw, b.noise_raw}) {
+                     b.effort_raw, b.noise_raw, b.chatter, b.chatter_raw}) {
       Put(v);
     }
     Put(static_cast<int64_t>(b.diverged));
@@ -331,7 +331,7 @@ class Unpacker {
   CostBreakdown GetCost() {
     CostBreakdown b;
     for (double* v : {&b.total, &b.tracking, &b.effort, &b.noise, &b.saturation, &b.tracking_raw,
-                      &b.effort_raw, &b.noise_raw}) {
+                      &b.effort_raw, &b.noise_raw, &b.chatter, &b.chatter_raw}) {
       *v = Get<double>();
     }
     b.diverged = static_cast<int>(Get<int64_t>());
@@ -446,7 +446,7 @@ bool RunGroupLocal(Context* ctx, Algorithm algorithm, int evaluations, double ti
   CostEvaluator evaluator(ctx->evaluator->set(), ctx->evaluator->options(),
                           ctx->evaluator->threads(), sub.get());
   evaluator.SetScales(ctx->evaluator->tracking_scale(), ctx->evaluator->effort_scale(),
-                      ctx->evaluator->noise_scale());
+                      ctx->evaluator->noise_scale(), ctx->evaluator->chatter_scale());
   TuneOptions options = *ctx->options;
   options.record = nullptr;  // booked below, in group order
   if (color != 0) options.progress = nullptr;

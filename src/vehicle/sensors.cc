@@ -2,6 +2,7 @@
 
 #include <cmath>
 #include <limits>
+#include <new>
 
 namespace bstune {
 
@@ -70,6 +71,27 @@ VehicleSensorConfig VehicleSensorConfig::Noiseless() {
   return c;
 }
 
+LateralKalmanConfig KalmanFromSensors(const VehicleSensorConfig& sensors, LateralKalmanConfig k,
+                                      double controller_period_s) {
+  const VehicleSensorConfig nominal;
+  auto stated = [](double v, double fallback) { return v > 0.0 ? v : fallback; };
+  const double T = controller_period_s;
+  k.period_s = T;
+  k.frame_every = std::max(1, static_cast<int>(std::lround(1.0 / (sensors.camera_rate_hz * T))));
+  k.frame_latency = static_cast<int>(std::lround(sensors.camera_latency_s / T));
+  // e₁,cam = −c₀ cos e₃ ≈ −c₀ and e₃,cam = −atan c₁ ≈ −c₁ near the lane centre.
+  k.e1_frame_std = stated(sensors.camera_noise_std[0], nominal.camera_noise_std[0]);
+  k.e3_frame_std = stated(sensors.camera_noise_std[1], nominal.camera_noise_std[1]);
+  // r − ψ̇_des with ψ̇_des = v_x · 2c₂: the gyro's noise and the curvature's.
+  const double gyro = stated(sensors.gyro_noise_std, nominal.gyro_noise_std);
+  const double c2 = stated(sensors.camera_noise_std[2], nominal.camera_noise_std[2]);
+  const double psi = k.model.vx * 2.0 * c2;
+  k.yaw_rate_std = std::sqrt(gyro * gyro + psi * psi);
+  k.ay_std = stated(sensors.ay_noise_std, nominal.ay_noise_std);
+  k.steering_std = stated(sensors.steering_noise_std, nominal.steering_noise_std);
+  return k;
+}
+
 std::array<double, 4> LaneCameraCoefficients(double e_y, double e_psi, double kappa,
                                              double kappa_rate) {
   const double c = std::cos(e_psi);
@@ -77,7 +99,8 @@ std::array<double, 4> LaneCameraCoefficients(double e_y, double e_psi, double ka
 }
 
 VehicleSensors::VehicleSensors(std::shared_ptr<const VehicleTruthPlant> plant,
-                               VehicleSensorConfig config, double controller_period_s)
+                               VehicleSensorConfig config, double controller_period_s,
+                               std::optional<VehicleEstimatorConfig> estimator)
     : plant_(std::move(plant)), config_(config) {
   if (!plant_) throw ConfigError("", "sensors", "no vehicle plant");
   config_.Validate();
@@ -87,6 +110,12 @@ VehicleSensors::VehicleSensors(std::shared_ptr<const VehicleTruthPlant> plant,
   history_ = latency_samples_ + 1;
   queue_ = latency_samples_ / camera_every_ + 2;
   state_size_ = kHistory + 2 * history_ + 4 * queue_;
+  if (estimator) {
+    kalman_.emplace(KalmanFromSensors(config_, estimator->kalman, T));
+    kalman_offset_ = state_size_;
+    state_size_ += static_cast<int>((sizeof(LateralKalman::State) + sizeof(double) - 1) /
+                                    sizeof(double));
+  }
   const double Tc = camera_every_ * T;
   const double w = config_.observer_bandwidth_rad_s, z = config_.observer_damping;
   alpha_ = 1.0 - std::exp(-2.0 * z * w * Tc);
@@ -105,10 +134,11 @@ bool VehicleSensors::HasNoise() const {
 void VehicleSensors::Reset(double* state) const {
   for (int i = 0; i < state_size_; ++i) state[i] = 0.0;
   for (int i = 0; i < 4; ++i) state[kC0 + i] = std::numeric_limits<double>::quiet_NaN();
+  if (kalman_) kalman_->Reset(::new (static_cast<void*>(state + kalman_offset_)) LateralKalman::State);
 }
 
 void VehicleSensors::Sample(double t, double period_s, const double* x, const double* /*w*/,
-                            bool noise, Rng* rng, double* st, double* x_meas, double* w_meas,
+                            double u_applied, bool noise, Rng* rng, double* st, double* x_meas, double* w_meas,
                             double* w_dot_meas, NoiseTally* tally) const {
   using P = VehicleTruthPlant;
   const VehicleSensorConfig& c = config_;
@@ -143,8 +173,8 @@ void VehicleSensors::Sample(double t, double period_s, const double* x, const do
   const double ay_m = noisy(ay_true, c.ay_noise_std);
   const double delta_m = noisy(x[P::kDelta], c.steering_noise_std);
 
-  // Observer prediction from the previous sample.
-  if (k > 0) {
+  // Observer prediction from the previous sample (the kinematic observer's).
+  if (k > 0 && !kalman_) {
     st[kE1] += T * st[kE2];
     st[kE2] += T * (st[kRawAy] - st[kRawVx] * st[kPsiDes]);
     st[kE3] += T * st[kE4];
@@ -152,7 +182,10 @@ void VehicleSensors::Sample(double t, double period_s, const double* x, const do
 
   // Frame delivery and correction against the estimate at its capture time.
   const long captured = k - latency_samples_;
-  if (captured >= 0 && captured % camera_every_ == 0) {
+  LateralKalman::Sample kf;
+  kf.capture = k % camera_every_ == 0;
+  kf.deliver = captured >= 0 && captured % camera_every_ == 0;
+  if (kf.deliver) {
     const long frame = captured / camera_every_;
     const bool dropped =
         c.camera_dropout_probability > 0.0 &&
@@ -164,7 +197,12 @@ void VehicleSensors::Sample(double t, double period_s, const double* x, const do
       const double e3_cam = -std::atan(slot[1]);
       const double e1_cam = -slot[0] * std::cos(e3_cam);
       const double* hist = st + kHistory + 2 * (captured % history_);
-      if (st[kHaveFrame] == 0.0) {  // the first frame: take it
+      if (kalman_) {
+        kf.frame_valid = true;
+        kf.e1_frame = e1_cam;
+        kf.e3_frame = e3_cam;
+        st[kHaveFrame] = 1.0;
+      } else if (st[kHaveFrame] == 0.0) {  // the first frame: take it
         st[kE1] += e1_cam - hist[0];
         st[kE3] += e3_cam - hist[1];
         st[kHaveFrame] = 1.0;
@@ -180,10 +218,30 @@ void VehicleSensors::Sample(double t, double period_s, const double* x, const do
 
   const double kappa_hat = st[kHaveFrame] != 0.0 ? 2.0 * st[kC0 + 2] : 0.0;
   const double psi_des = vx_m * kappa_hat;
-  const double e4 = r_m - psi_des;
+  double e4 = r_m - psi_des;
+  double delta_w = delta_m;  // the controller's w₁
+  if (kalman_) {
+    kf.speed = vx_m;
+    kf.delta = delta_m;
+    kf.psi_dot_des = psi_des;
+    kf.yaw_rate = r_m;
+    kf.ay = ay_m;
+    kf.force_cmd_prev = u_applied;
+    kf.kappa_rate = st[kHaveFrame] != 0.0 ? 6.0 * st[kC0 + 3] : 0.0;
+    LateralKalman::Estimate est;
+    kalman_->Step(kf, std::launder(reinterpret_cast<LateralKalman::State*>(st + kalman_offset_)),
+                  &est);
+    st[kE1] = est.x[0];
+    st[kE2] = est.x[1];
+    st[kE3] = est.x[2];
+    e4 = est.x[3];
+    st[kDeltaDot] = est.delta_dot;
+    st[kPsiDesDot] = est.psi_ddot_des;
+    delta_w = est.delta;
+  }
   // ẇ: filtered differences (20 ms).
   const double a = std::exp(-T / 0.02);
-  if (k > 0) {
+  if (k > 0 && !kalman_) {
     st[kDeltaDot] = a * st[kDeltaDot] + (1 - a) * (delta_m - st[kDeltaPrev]) / T;
     st[kPsiDesDot] = a * st[kPsiDesDot] + (1 - a) * (psi_des - st[kPsiDesPrev]) / T;
   }
@@ -204,7 +262,7 @@ void VehicleSensors::Sample(double t, double period_s, const double* x, const do
   x_meas[1] = st[kE2];
   x_meas[2] = st[kE3];
   x_meas[3] = e4;
-  w_meas[0] = delta_m;
+  w_meas[0] = delta_w;
   w_meas[1] = psi_des;
   w_dot_meas[0] = st[kDeltaDot];
   w_dot_meas[1] = st[kPsiDesDot];

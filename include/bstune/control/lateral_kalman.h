@@ -20,6 +20,10 @@
 // delivery K = M P_s Hᵀ S⁻¹, S = H P_s Hᵀ + R, x̂ += K (y − H x̂_s), P −= K S Kᵀ. Exact for the
 // state when the gains between capture and delivery do not depend on the frame (they do not).
 //
+// Steering: δ is the driver's input, measured with noise; a second, two-state filter (δ, δ̇ with a
+// white δ̈ of density steering_accel_std²) gives the smoothed δ̂ the lateral filter takes as its
+// input and δ̂̇ for the controller's ẇ. ψ̈_des = v_x² dκ/ds from the latest frame (c₃ = κ'/6).
+//
 // Speed: the coefficients of (83) scale with 1/v_x (LateralCoefficientsAtSpeed). The discrete
 // model (zero-order hold) and the discrete process noise (Van Loan) are precomputed on a speed
 // grid when the filter is built and interpolated linearly at the measured speed, low-passed
@@ -45,10 +49,12 @@ struct LateralKalmanConfig {
   double ay_std = 0.05;         ///< [m/s²]
   double e1_frame_std = 0.02;   ///< [m]
   double e3_frame_std = 0.002;  ///< [rad]
+  double steering_std = 2e-4;   ///< road-wheel angle sensor [rad]
   // Process noise: spectral densities as standard deviations per √Hz.
-  double d1_std = 0.3;       ///< on ė₂ [m/s² /√Hz]
-  double d2_std = 0.3;       ///< on ė₄ [rad/s² /√Hz]
+  double d1_std = 0.01;      ///< on ė₂ [m/s² /√Hz]
+  double d2_std = 0.001;     ///< on ė₄ [rad/s² /√Hz]
   double force_std = 100.0;  ///< on Ḟ [N/s /√Hz] (the brake's own error)
+  double steering_accel_std = 0.01;  ///< δ̈ of the steering filter [rad/s² /√Hz]
   /// Scale factors (tunable): Q × q_scale, R × r_scale.
   double q_scale = 1.0;
   double r_scale = 1.0;
@@ -77,6 +83,7 @@ class LateralKalman {
     double psi_dot_des = 0.0;  ///< ψ̇_des = v_x κ̂ [rad/s]
     double yaw_rate = 0.0;     ///< gyro [rad/s]
     double ay = 0.0;           ///< lateral accelerometer [m/s²]
+    double kappa_rate = 0.0;   ///< dκ/ds of the latest frame [1/m²] (6 c₃)
     /// The force command applied over the period that ends now (the actuator's clamped input).
     double force_cmd_prev = 0.0;
     /// A frame is captured at this sample (the camera's clock; its values come later).
@@ -102,6 +109,15 @@ class LateralKalman {
     };
     std::array<Pending, kPending> pending;
     int updates_skipped = 0;  // updates whose innovation covariance was not positive
+    std::array<double, 2> steer;    // δ̂, δ̂̇
+    std::array<double, 3> steer_P;  // its covariance: p00, p01, p11
+  };
+  /// What the filter gives at one sample.
+  struct Estimate {
+    std::array<double, kStates> x;  ///< ê₁ … ê₄, F̂
+    double delta = 0.0;             ///< δ̂ (the controller's w₁)
+    double delta_dot = 0.0;         ///< δ̂̇ (ẇ₁)
+    double psi_ddot_des = 0.0;      ///< v̂_x² dκ/ds (ẇ₂)
   };
 
   /// Builds the speed grid; throws ConfigError naming the field.
@@ -110,8 +126,8 @@ class LateralKalman {
   const LateralKalmanConfig& config() const { return config_; }
   void Reset(State* state) const noexcept;
   /// One sample: prediction from the last one, the gyro and accelerometer, a delivered frame.
-  /// x_hat gets (e₁, e₂, e₃, e₄, F). Allocation-free, exception-free.
-  void Step(const Sample& in, State* state, double* x_hat) const noexcept;
+  /// Allocation-free, exception-free.
+  void Step(const Sample& in, State* state, Estimate* out) const noexcept;
 
   /// The discrete model at speed v (interpolated on the grid): x⁺ = A x + B u, and Q_d.
   void ModelAt(double v, double* A, double* B, double* Q) const noexcept;
@@ -121,6 +137,7 @@ class LateralKalman {
   /// R of the gyro, the accelerometer and the frame (e₁, e₃) after r_scale.
   double gyro_variance() const { return r_gyro_; }
   double ay_variance() const { return r_ay_; }
+  double steering_variance() const { return r_steer_; }
   std::array<double, 2> frame_variance() const { return r_frame_; }
 
  private:
@@ -130,7 +147,7 @@ class LateralKalman {
   double speed_alpha_ = 1.0;  // the speed low-pass's step
   // Per grid speed: A (25), B (15), Q (25).
   std::vector<double> grid_;
-  double r_gyro_ = 0.0, r_ay_ = 0.0;
+  double r_gyro_ = 0.0, r_ay_ = 0.0, r_steer_ = 0.0;
   std::array<double, 2> r_frame_{};
 };
 

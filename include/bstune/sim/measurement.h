@@ -31,10 +31,12 @@ class MeasurementModel {
     double sum_sq = 0.0;  ///< Σ of squared injected noise samples
     long count = 0;
   };
-  /// One controller sample at time t (period T). With `noise` false no noise is injected (the
-  /// clean run of the noise amplification) but every other effect stays. Allocation-free.
+  /// One controller sample at time t (period T). `u_applied`: the input the actuator was given
+  /// over the period that ends now (the clamped command; 0 before the first), which a model-based
+  /// estimator uses. With `noise` false no noise is injected (the clean run of the noise
+  /// amplification) but every other effect stays. Allocation-free.
   virtual void Sample(double t, double period_s, const double* plant_x, const double* plant_w,
-                      bool noise, Rng* rng, double* state, double* x_meas, double* w_meas,
+                      double u_applied, bool noise, Rng* rng, double* state, double* x_meas, double* w_meas,
                       double* w_dot_meas, NoiseTally* tally) const = 0;
 
   /// Extra trace columns (e.g. the raw sensor readings) and their values for the last sample.

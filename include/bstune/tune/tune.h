@@ -6,7 +6,11 @@
 //
 //   J(g) = aggregate over the set's runs j of  J_j(g),
 //   J_j  = w_track · tracking_j / S_track + w_effort · effort_j / S_effort
-//          + w_noise · noise_j / S_noise + w_sat · (share of samples at an actuator limit),
+//          + w_noise · noise_j / S_noise + w_chatter · chatter_j / S_chatter
+//          + w_sat · (share of samples at an actuator limit),
+//
+// with chatter_j the total variation of u per second over the metrics window, Σ|u_k − u_{k−1}| /
+// (window length) [N/s on the vehicle]: zero for a constant input, large for a sawing one,
 //
 // with S_k the mean of term k over the set at the job's starting gains (so the weights are
 // dimensionless and J(start) = w_track + w_effort + w_noise + w_sat · saturation(start) under the
@@ -68,6 +72,7 @@ struct CostOptions {
   double w_track = 1.0;
   double w_effort = 0.0;
   double w_noise = 0.0;
+  double w_chatter = 0.0;     ///< total variation of u per second
   double w_saturation = 1.0;  ///< per unit share of samples at a limit
   TrackingMetric tracking = TrackingMetric::kE1Rms;
   EffortMetric effort = EffortMetric::kURms;
@@ -82,6 +87,7 @@ struct CostOptions {
   double tracking_scale = std::numeric_limits<double>::quiet_NaN();
   double effort_scale = std::numeric_limits<double>::quiet_NaN();
   double noise_scale = std::numeric_limits<double>::quiet_NaN();
+  double chatter_scale = std::numeric_limits<double>::quiet_NaN();
   /// Normalise at these "compare" gains of the job instead of the start (by name; "" = the
   /// start): jobs that tune different controllers then share one cost.
   std::string normalise_with;
@@ -98,6 +104,8 @@ struct CostBreakdown {
   double tracking_raw = std::numeric_limits<double>::quiet_NaN();
   double effort_raw = std::numeric_limits<double>::quiet_NaN();
   double noise_raw = std::numeric_limits<double>::quiet_NaN();
+  double chatter = std::numeric_limits<double>::quiet_NaN();
+  double chatter_raw = std::numeric_limits<double>::quiet_NaN();  ///< TV(u) per second
   int diverged = 0;  ///< runs that diverged
   bool feasible = true;
   std::string infeasible_reason;
@@ -108,6 +116,7 @@ struct CostBreakdown {
     double t_end = 0.0;
     double cost = 0.0;
     double tracking = 0.0, effort = 0.0, noise = 0.0, saturation = 0.0;  ///< raw (SI)
+    double chatter = 0.0;  ///< TV(u) per second (raw)
   };
   std::vector<Run> runs;  ///< case-major, then seed
 };
@@ -136,10 +145,11 @@ class CostEvaluator {
   std::vector<std::string> Normalise(
       const ControllerSpec& start,
       const std::vector<std::pair<std::string, ControllerSpec>>& fallbacks = {});
-  void SetScales(double tracking, double effort, double noise);
+  void SetScales(double tracking, double effort, double noise, double chatter);
   double tracking_scale() const { return s_track_; }
   double effort_scale() const { return s_effort_; }
   double noise_scale() const { return s_noise_; }
+  double chatter_scale() const { return s_chatter_; }
 
   /// Whether the gains are feasible (without simulating); the reason otherwise, and a positive
   /// violation measure.
@@ -187,7 +197,7 @@ class CostEvaluator {
   std::vector<std::pair<int, int>> take_;  // (rank, noisy index) received
   std::vector<int> taken_of_noisy_;        // index into take_, or −1
   std::vector<std::vector<double>> taken_u_;
-  double s_track_ = 1.0, s_effort_ = 1.0, s_noise_ = 1.0;
+  double s_track_ = 1.0, s_effort_ = 1.0, s_noise_ = 1.0, s_chatter_ = 1.0;
   long long evaluations_ = 0;
   // Tasks of one evaluation: runs_ (case × seed, each with its workspace work_[j] and result
   // results_[j]), then the clean run of every noisy case (workspace clean_[i] of case

@@ -13,11 +13,16 @@
 //   e₁,cam = −c₀ cos e₃,cam and e₃,cam = −atan c₁ against the estimate at the frame's capture
 //   time (so the camera's latency adds no lag), with α–β gains for the observer bandwidth.
 //   ẇ for the `model` ṡ₂d source: filtered differences of δ and ψ̇_des (20 ms).
+// Or, with the `kalman` estimator, e₁ … e₄ from the Kalman filter on the controller's lateral model
+// (control/lateral_kalman.h), which fuses the same frames (at their capture time), the gyro, the
+// accelerometer, the steering angle and the applied F_bs; κ̂, ψ̇_des and ẇ as above.
 #pragma once
 
 #include <array>
 #include <memory>
+#include <optional>
 
+#include "bstune/control/lateral_kalman.h"
 #include "bstune/sim/measurement.h"
 #include "bstune/vehicle/truth_plant.h"
 
@@ -42,14 +47,29 @@ struct VehicleSensorConfig {
   static VehicleSensorConfig Noiseless();
 };
 
+/// What the `kalman` estimator takes from the scenario: its own settings (scale factors, process
+/// noise, speed following) and the controller's model; VehicleSensors fills in the timing and the
+/// measurement noise from the sensors (KalmanFromSensors).
+struct VehicleEstimatorConfig {
+  LateralKalmanConfig kalman;  ///< model, brake lag and the filter's own settings
+};
+
+/// The filter's measurement noise and timing from the sensors: R from their stated noise, where a
+/// sensor is noiseless from the default sensors' (a filter must not trust a sensor infinitely;
+/// the noisy and the clean run of a scenario share one filter); frames every 1/rate, latency.
+LateralKalmanConfig KalmanFromSensors(const VehicleSensorConfig& sensors, LateralKalmanConfig kalman,
+                                      double controller_period_s);
+
 /// Camera model: c₀ … c₃ for a pose (e_y, e_ψ) on a lane of curvature κ with dκ/ds.
 std::array<double, 4> LaneCameraCoefficients(double e_y, double e_psi, double kappa,
                                              double kappa_rate);
 
 class VehicleSensors final : public MeasurementModel {
  public:
+  /// With `estimator` the Kalman filter replaces the kinematic observer.
   VehicleSensors(std::shared_ptr<const VehicleTruthPlant> plant, VehicleSensorConfig config,
-                 double controller_period_s);
+                 double controller_period_s,
+                 std::optional<VehicleEstimatorConfig> estimator = std::nullopt);
 
   int num_x() const override { return 4; }
   int num_w() const override { return 2; }
@@ -57,13 +77,15 @@ class VehicleSensors final : public MeasurementModel {
   int state_size() const override { return state_size_; }
   void Reset(double* state) const override;
   bool HasNoise() const override;
-  void Sample(double t, double period_s, const double* plant_x, const double* plant_w, bool noise,
-              Rng* rng, double* state, double* x_meas, double* w_meas, double* w_dot_meas,
+  void Sample(double t, double period_s, const double* plant_x, const double* plant_w,
+              double u_applied, bool noise, Rng* rng, double* state, double* x_meas, double* w_meas, double* w_dot_meas,
               NoiseTally* tally) const override;
   std::vector<std::string> TraceColumns() const override;
   void TraceValues(const double* state, double* out) const override;
 
   const VehicleSensorConfig& config() const { return config_; }
+  /// The Kalman filter, or null with the kinematic observer.
+  const LateralKalman* kalman() const { return kalman_ ? &*kalman_ : nullptr; }
 
  private:
   std::shared_ptr<const VehicleTruthPlant> plant_;
@@ -73,6 +95,8 @@ class VehicleSensors final : public MeasurementModel {
   int history_ = 1;          // observer history length (latency + 1)
   int queue_ = 4;            // frame slots
   int state_size_ = 0;
+  int kalman_offset_ = 0;  // where the filter's state starts (doubles)
+  std::optional<LateralKalman> kalman_;
   double alpha_ = 0.0, beta_ = 0.0, gamma_ = 0.0;  // observer gains per frame
 };
 
