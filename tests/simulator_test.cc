@@ -174,6 +174,61 @@ TEST(Actuator, SaturationAndFirstOrderLag) {
   }
 }
 
+TEST(Actuator, ARateLimitedActuatorNeverExceedsItsRate) {
+  // The response to a held command: a ramp at ±R, then the lag's exponential, continuous, its
+  // slope never beyond R (and without a lag the ramp to the target).
+  // The ramp lasts until the gap is R·lag: (2800 − R·lag)/R s; then the gap R·lag decays.
+  const std::pair<double, double> at_400ms[] = {
+      {0.0, 2500.0}, {0.01, 2500.0 - 100.0 * std::exp(-13.0)}, {0.08, 2500.0 - 800 * std::exp(-2.5)}};
+  for (const auto& [lag, expected] : at_400ms) {
+    HeldInput in;
+    in.u_start = -300.0;
+    in.u_target = 2500.0;
+    in.lag_s = lag;
+    in.rate_max = 1e4;
+    double prev = in.At(0.0);
+    EXPECT_EQ(prev, -300.0);
+    for (int i = 1; i <= 4000; ++i) {
+      const double tau = i * 1e-4;
+      const double v = in.At(tau);
+      EXPECT_LE(v - prev, 1e4 * 1e-4 * (1 + 1e-12)) << lag << " " << tau;
+      EXPECT_GE(v - prev, -1e-9) << lag << " " << tau;  // monotone towards the target
+      prev = v;
+    }
+    EXPECT_NEAR(in.At(0.4), expected, 1e-9 * 2500.0) << lag;
+    EXPECT_NEAR(in.At(0.01), -300.0 + 100.0, 1e-9);  // still on the ramp at 10 ms
+  }
+  // In the loop, whether the controller knows the limit or not: the plant's input moves at most
+  // R·T a period (the vehicle's brakes, a sawing controller).
+  for (bool knows : {false, true}) {
+    auto j = ShippedJson("lane_keeping_80kph.json");
+    j["plant"]["vehicle"] = Source("tuning/vehicles/c_class_sedan.json");
+    j["model"]["vehicle"] = Source("tuning/vehicles/c_class_sedan.json");
+    j["sensors"] = {{"type", "vehicle"}, {"noise", true}};
+    j["actuator"]["rate_max"] = 20000.0;
+    j["actuator"]["controller_knows_limits"] = knows;
+    j["timing"]["duration_s"] = 8.0;
+    const SimRun run = Simulate(FromJson(j));
+    ASSERT_EQ(run.result.status, RunStatus::kCompleted);
+    const auto ua = run.Col("u_applied"), u = run.Col("u");
+    double steepest = 0.0, command = 0.0;
+    for (size_t k = 1; k < ua.size(); ++k) {
+      steepest = std::max(steepest, std::abs(ua[k] - ua[k - 1]) / 1e-3);
+      if (u[k - 1] != 0.0) command = std::max(command, std::abs(u[k] - u[k - 1]) / 1e-3);
+    }
+    EXPECT_LE(steepest, 20000.0 * (1 + 1e-9)) << knows;
+    EXPECT_GT(steepest, 0.9 * 20000.0) << knows;  // the limit is reached (it does bind)
+    if (knows) {
+      EXPECT_LE(command, 20000.0 * (1 + 1e-9));  // the controller's own output obeys it
+    } else {
+      EXPECT_GT(command, 20000.0);  // the sawing command, which the actuator holds back
+    }
+  }
+  auto bad = ShippedJson("paper_example.json");
+  bad["actuator"] = {{"rate_max", -1.0}};
+  EXPECT_THROW(Simulator{FromJson(bad)}, ConfigError);
+}
+
 TEST(Divergence, ADivergingRunEndsAndIsReported) {
   auto j = ShippedJson("paper_example_levant.json");
   j["controller"]["gains"]["s2d"] = {{"source", "levant"}, {"L", 100.0}};

@@ -1,6 +1,8 @@
 #include "bstune/control/backstepping_controller.h"
 
+#include <algorithm>
 #include <cmath>
+#include <limits>
 #include <string>
 
 namespace bstune {
@@ -167,7 +169,12 @@ void BacksteppingController::Step(const Input& in, State* st, Output* out) const
   }
 
   out->phi2 = st->phi2;
-  const double u = ComputeInput(in, work, out);
+  double u = ComputeInput(in, work, out);
+  if (st->started && options_.rate_max < std::numeric_limits<double>::infinity()) {
+    const double du = options_.rate_max * T;
+    u = std::clamp(u, st->u_prev - du, st->u_prev + du);
+    out->u = u;
+  }
   st->phi2 -= T * gains_.k_z2 * Sgn(out->z2);  // φ̇₂ = −k_z2 sgn z₂
 
   st->e1_prev = e1;

@@ -3,6 +3,7 @@
 #include <Eigen/Dense>
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <string>
 #include <unsupported/Eigen/MatrixFunctions>
 
@@ -27,6 +28,7 @@ struct BaselineState {
   bool started = false;
   double e0 = 0.0;       ///< ∫e₁
   double e1_prev = 0.0;  ///< previous e₁ (PID with r = 1)
+  double u_prev = 0.0;   ///< previous output (the rate limit)
 };
 
 // Diagnostics: e₀ … e_r, then the SMC's surface s.
@@ -108,11 +110,16 @@ class BaselineLaw final : public ControlLaw {
       case ControllerKind::kBacksteppingNoDob:
         break;
     }
-    const double u_clamped = std::clamp(u, options_.u_min, options_.u_max);
+    double u_clamped = std::clamp(u, options_.u_min, options_.u_max);
+    if (s->started && options_.rate_max < std::numeric_limits<double>::infinity()) {
+      const double du = options_.rate_max * T;
+      u_clamped = std::clamp(u_clamped, s->u_prev - du, s->u_prev + du);
+    }
     // Integral of e₁ by the trapezoidal rule, held while the input saturates (anti-windup).
     if (s->started && u_clamped == u) s->e0 += 0.5 * T * (s->e1_prev + e[0]);
     s->e1_prev = e[0];
     s->started = true;
+    s->u_prev = u_clamped;
     out->u = u_clamped;
     if (!std::isfinite(out->u)) out->finite = false;
     if (!out->finite) out->u = 0.0;

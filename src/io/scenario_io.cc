@@ -400,10 +400,11 @@ Scenario ParseScenario(const std::string& text, const std::string& origin) {
   }
   if (root.Has("actuator")) {
     const Node a = root.Object("actuator");
-    a.RejectUnknownKeys({"u_min", "u_max", "lag_s", "controller_knows_limits"});
+    a.RejectUnknownKeys({"u_min", "u_max", "lag_s", "rate_max", "controller_knows_limits"});
     sc.actuator.u_min = a.NumberOrInfinity("u_min", -kInf);
     sc.actuator.u_max = a.NumberOrInfinity("u_max", kInf);
     sc.actuator.lag_s = a.Number("lag_s", 0.0);
+    sc.actuator.rate_max = a.NumberOrInfinity("rate_max", kInf);
     sc.actuator.controller_knows_limits = a.Bool("controller_knows_limits", true);
   }
   if (root.Has("divergence")) {

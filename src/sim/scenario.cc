@@ -107,6 +107,9 @@ void Scenario::Validate() const {
       !(actuator.u_min < actuator.u_max)) {
     throw ConfigError("", "actuator", "need u_min < u_max");
   }
+  if (!(actuator.rate_max > 0.0)) {
+    throw ConfigError("", "actuator.rate_max", "must be > 0 (or absent: no rate limit)");
+  }
   if (!std::isfinite(actuator.lag_s) || actuator.lag_s < 0.0) {
     throw ConfigError("", "actuator.lag_s", "must be finite and >= 0");
   }
@@ -124,6 +127,8 @@ void Scenario::Validate() const {
     }
     if (actuator.lag_s > 0.0)
       throw ConfigError("", "actuator.lag_s", "not available in continuous mode");
+    if (actuator.rate_max < std::numeric_limits<double>::infinity())
+      throw ConfigError("", "actuator.rate_max", "not available in continuous mode");
     const S2dSource& s2d = controller.gains.s2d;
     if (IsBackstepping(controller.kind) && s2d.kind == S2dSourceKind::kDifference &&
         !(s2d.tau > 0.0)) {

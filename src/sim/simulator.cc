@@ -338,6 +338,7 @@ std::unique_ptr<ControlLaw> Simulator::MakeController(const ControllerSpec& spec
   if (scenario_.actuator.controller_knows_limits) {
     co.u_min = scenario_.actuator.u_min;
     co.u_max = scenario_.actuator.u_max;
+    co.rate_max = scenario_.actuator.rate_max;
   }
   co.d1_hat0 = scenario_.d1_hat0;
   co.d2_hat0 = scenario_.d2_hat0;
@@ -502,6 +503,7 @@ RunResult Simulator::RunSampled(Workspace* ws, const RunOptions& options) const 
     seg.input.u_target = std::clamp(u_cmd, sc.actuator.u_min, sc.actuator.u_max);
     seg.input.u_start = u_act;
     seg.input.lag_s = lag;
+    seg.input.rate_max = sc.actuator.rate_max;
     seg.w = num_w > 0 ? &sc.w : nullptr;
     const double* stages =
         table && num_w > 0

@@ -48,6 +48,9 @@ struct ControllerOptions {
   /// clamped value). Infinite = none.
   double u_min = -std::numeric_limits<double>::infinity();
   double u_max = std::numeric_limits<double>::infinity();
+  /// Known rate limit of the actuator [u/s]: the output moves at most rate_max · T from the last
+  /// one (the first output is not limited). Infinite = none.
+  double rate_max = std::numeric_limits<double>::infinity();
   /// Initial disturbance estimates d̂₁(0), d̂₂(0) of a controller with a disturbance observer.
   double d1_hat0 = 0.0;
   double d2_hat0 = 0.0;

@@ -3,10 +3,14 @@
 // Contract (as Drake's integrators): on return x holds the state at t0 + steps·h. The plant input
 // over the segment is the actuator's exact first-order lag response to a held command,
 // u(τ) = u_target + (u_start − u_target) e^{−τ/lag} (τ since the period's start; lag = 0: held),
-// and the exogenous signals w are evaluated at each stage time.
+// or with a rate limit R, u̇ = clamp((u_target − u)/lag, −R, R): a ramp at ±R until the lag's own
+// rate falls below R, then the exponential (lag = 0: the ramp up to the target); and the
+// exogenous signals w are evaluated at each stage time.
 #pragma once
 
+#include <algorithm>
 #include <cmath>
+#include <limits>
 #include <vector>
 
 #include "bstune/sim/signals.h"
@@ -17,8 +21,19 @@ struct HeldInput {
   double u_target = 0.0;
   double u_start = 0.0;
   double lag_s = 0.0;
+  double rate_max = std::numeric_limits<double>::infinity();  ///< |u̇| ≤ rate_max [1/s]
   double At(double tau) const {
-    return lag_s > 0.0 ? u_target + (u_start - u_target) * std::exp(-tau / lag_s) : u_target;
+    if (!(rate_max < std::numeric_limits<double>::infinity())) {
+      return lag_s > 0.0 ? u_target + (u_start - u_target) * std::exp(-tau / lag_s) : u_target;
+    }
+    const double gap = u_target - u_start;
+    const double dir = gap >= 0.0 ? 1.0 : -1.0;
+    const double band = rate_max * lag_s;  // below this gap the lag's rate is under R
+    const double ramp = std::abs(gap) > band ? (std::abs(gap) - band) / rate_max : 0.0;
+    if (tau <= ramp) return u_start + dir * rate_max * tau;
+    if (!(lag_s > 0.0)) return u_target;
+    const double left = std::min(std::abs(gap), band);  // the gap when the ramp ends
+    return u_target - dir * left * std::exp(-(tau - ramp) / lag_s);
   }
 };
 

@@ -60,7 +60,10 @@ struct ActuatorConfig {
   double u_max = std::numeric_limits<double>::infinity();
   /// First-order lag time constant [s] between the (saturated) command and the plant input.
   double lag_s = 0.0;
-  /// Whether the controller knows the limits and clamps its own output (anti-windup of the DOB).
+  /// Rate limit of the actuator's output [u/s] (brake pressure builds at a finite rate); infinite
+  /// = none. Sampled mode only.
+  double rate_max = std::numeric_limits<double>::infinity();
+  /// Whether the controller knows the limits (and the rate limit) and clamps its own output (anti-windup of the DOB).
   bool controller_knows_limits = true;
 };
 
