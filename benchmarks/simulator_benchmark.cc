@@ -3,11 +3,16 @@
 //   BM_ControllerStep      one controller sample (DOB update, eq. (45), ṡ₂d source)
 //   BM_PaperExampleRun     a whole 20 s paper-example run, trace off (a cost evaluation)
 //   BM_PaperExampleRunWithTrace  the same, recording the trace
+//   BM_LaneKeepingKalmanAndControllerStep  one lane-keeping sample with the Kalman estimator:
+//                          the filter (prediction, gyro, accelerometer, a frame every 50th
+//                          sample 50 samples late) and the proposed controller on its estimate
 #include <benchmark/benchmark.h>
 
 #include <string>
 
 #include "bstune/control/backstepping_controller.h"
+#include "bstune/control/lateral_kalman.h"
+#include "bstune/vehicle/vehicle.h"
 #include "bstune/io/scenario_io.h"
 #include "bstune/io/vehicle_io.h"
 #include "bstune/sim/simulator.h"
@@ -66,6 +71,55 @@ void BM_ControllerStep(benchmark::State& state, const char* name) {
 BENCHMARK_CAPTURE(BM_ControllerStep, model, "paper_example.json");
 BENCHMARK_CAPTURE(BM_ControllerStep, difference, "paper_example_difference.json");
 BENCHMARK_CAPTURE(BM_ControllerStep, levant, "paper_example_levant_ks30.json");
+
+void BM_LaneKeepingKalmanAndControllerStep(benchmark::State& state, bool with_controller) {
+  const Scenario sc = Load("lane_keeping_80kph.json");
+  const VehicleParams v = LoadVehicle(std::string(BSTUNE_SOURCE_DIR) +
+                                      "/tuning/vehicles/c_class_sedan.json");
+  LateralKalmanConfig kc;
+  kc.model = LateralErrorCoefficients(v, 80 / 3.6);
+  kc.brake_lag_s = v.brake_lag_s;
+  kc.speed_min = 6.0;
+  kc.speed_max = 30.0;
+  const LateralKalman kf(kc);
+  LateralKalman::State ks;
+  kf.Reset(&ks);
+  const BacksteppingController c(*sc.model, sc.controller.gains, {});
+  BacksteppingController::State st;
+  c.Reset(&st);
+  BacksteppingController::Output out;
+  LateralKalman::Estimate est;
+  const double y[4] = {0, 0, 0, 0};
+  long k = 0;
+  double u = 0.0;
+  for (auto _ : state) {
+    const double t = k * 1e-3;
+    LateralKalman::Sample in;
+    in.speed = 22.2 - 1e-4 * (k % 1000);  // the speed moves: the grid is interpolated
+    in.delta = 0.001 * std::sin(t);
+    in.psi_dot_des = 0.01;
+    in.yaw_rate = 0.01 + 1e-3 * std::sin(3 * t);
+    in.ay = 0.2 * std::sin(t);
+    in.force_cmd_prev = u;
+    in.capture = k % 50 == 0;
+    in.deliver = k >= 50 && k % 50 == 0;
+    in.frame_valid = in.deliver;
+    in.e1_frame = 0.01 * std::sin(t);
+    in.e3_frame = 0.001;
+    kf.Step(in, &ks, &est);
+    if (with_controller) {
+      const double w[2] = {est.delta, in.psi_dot_des};
+      const double w_dot[2] = {est.delta_dot, est.psi_ddot_des};
+      c.Step({t, est.x.data(), w, w_dot, y}, &st, &out);
+      u = out.u;
+    }
+    ++k;
+    benchmark::DoNotOptimize(est);
+    benchmark::DoNotOptimize(out);
+  }
+}
+BENCHMARK_CAPTURE(BM_LaneKeepingKalmanAndControllerStep, filter, false);
+BENCHMARK_CAPTURE(BM_LaneKeepingKalmanAndControllerStep, filter_and_controller, true);
 
 void BM_PaperExampleRun(benchmark::State& state, const char* name, bool trace) {
   const Simulator sim(Load(name));

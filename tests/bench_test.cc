@@ -119,6 +119,58 @@ TEST(Bench, ReportNumbersAreRecomputedFromMetricsCsv) {
   for (const auto& row : rows) EXPECT_EQ(row.at("status"), "completed");
 }
 
+// The nominal run (the report's limit-cycle table, the nominal plot) runs a controller's gains
+// file, as the sweep does; its numbers are those of `simulate` with the same gains.
+TEST(Bench, TheNominalRunUsesTheControllersGainsAndMeasuresItsLimitCycle) {
+  const fs::path dir = TempDir("nominal_gains");
+  json gains = {{"gains",
+                 {{"sigma", {2.0, 2.0}}, {"k_s1", 2.0}, {"k_z1", 0.5}, {"k_z2", 0.05},
+                  {"eps1", 0.5}, {"eps2", 0.5}, {"s2d", {{"source", "model"}}}}}};
+  WriteFileAtomic(dir / "gains.json", gains.dump());
+  json bench = SmallBench();
+  bench["controllers"] = {{{"name", "proposed"}, {"controller", {{"type", "backstepping_dob_sta"}}}},
+                          {{"name", "other"},
+                           {"controller", {{"type", "backstepping_dob_sta"}}},
+                           {"gains", (dir / "gains.json").string()}}};
+  bench["limit_cycle_after_s"] = 7.0;
+  const BenchJob job = ParseBenchJob(bench.dump(), Source("tests/small_bench.json"));
+  BenchOptions o;
+  o.threads = 2;
+  o.plots = false;
+  const BenchResult r = RunBench(job, dir / "out", o);
+  ASSERT_EQ(r.nominal.size(), 2u);
+  EXPECT_NE(r.nominal[0].u_rms, r.nominal[1].u_rms);
+  // The same run by hand: the scenario (9 s) with the gains file's gains.
+  json sc = ShippedJson("lane_keeping_80kph.json");
+  sc["plant"]["vehicle"] = sc["model"]["vehicle"] = Source("tuning/vehicles/c_class_sedan.json");
+  sc["timing"]["duration_s"] = 9.0;
+  sc["controller"]["gains"] = gains["gains"];
+  SimRun ref = Simulate(FromJson(sc));
+  EXPECT_DOUBLE_EQ(r.nominal[1].u_rms, ref.result.metrics.u_rms);
+  const LimitCycle c = MeasureLimitCycle(ref.Col("t"), ref.Col("u"), 7.0);
+  EXPECT_DOUBLE_EQ(r.nominal[1].cycle.amplitude, c.amplitude);
+  EXPECT_GT(c.amplitude, 0.0);
+  const std::string report = ReadFile(dir / "out" / "report.md");
+  EXPECT_NE(report.find("limit cycle after 7 s"), std::string::npos);
+}
+
+TEST(LimitCycle, AmplitudeAndFrequencyOfASinusoidAndAConstant) {
+  std::vector<double> t, u, flat;
+  for (int k = 0; k <= 10000; ++k) {
+    t.push_back(k * 1e-3);
+    u.push_back(3.0 + 50.0 * std::sin(2 * M_PI * 5.0 * k * 1e-3) + (k < 2000 ? 900.0 : 0.0));
+    flat.push_back(7.0);
+  }
+  const LimitCycle c = MeasureLimitCycle(t, u, 2.0);  // the transient (first 2 s) left out
+  EXPECT_NEAR(c.amplitude, 50.0, 0.01);
+  EXPECT_NEAR(c.mean, 3.0, 0.01);
+  EXPECT_NEAR(c.frequency_hz, 5.0, 0.1);
+  const LimitCycle f = MeasureLimitCycle(t, flat, 2.0);
+  EXPECT_EQ(f.amplitude, 0.0);
+  EXPECT_EQ(f.frequency_hz, 0.0);
+  EXPECT_TRUE(std::isnan(MeasureLimitCycle(t, u, 11.0).amplitude));
+}
+
 TEST(Bench, TheResultDoesNotDependOnTheThreadCount) {
   const BenchJob job = ParseBenchJob(SmallBench().dump(), Source("tests/small_bench.json"));
   BenchOptions o;

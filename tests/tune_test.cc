@@ -131,7 +131,9 @@ TEST(Cost, ChatterIsTheInputsTotalVariationPerSecondAndZeroForAConstantInput) {
   for (const CostBreakdown::Run& r : b.runs) {
     const RunResult ref = sim.Evaluate(&ws, false, r.seed);
     EXPECT_GT(r.chatter, 0.0);
-    EXPECT_DOUBLE_EQ(r.chatter, ref.metrics.u_total_variation / ((ref.metrics.samples - 1) * T));
+    EXPECT_DOUBLE_EQ(r.chatter, ref.metrics.u_total_variation_per_s);
+    EXPECT_NEAR(r.chatter, ref.metrics.u_total_variation / ((ref.metrics.samples - 1) * T),
+                1e-9 * r.chatter);
   }
   EXPECT_NEAR(b.total, 1.0 + 0.1 + 0.5 + 0.2, 1e-9);
   // A constant input (a PID with every gain 0 gives u = 0 throughout) on a plant stable without
@@ -368,7 +370,7 @@ TEST(Tune, AResumedRunReplaysItsHistoryAndEndsBitIdentical) {
   }
   // A history written for other variables, or with a malformed cell, names file:line:column.
   EXPECT_THROW(ReadTuneHistory((dir / "h.csv").string(), {"k_s1", "k_z2"}), ConfigError);
-  WriteFileAtomic(dir / "bad.csv", TuneHistoryHeader(names) + "1,start,0,x,,,,,,,,0,1,1,1,2,3\n");
+  WriteFileAtomic(dir / "bad.csv", TuneHistoryHeader(names) + "1,start,0,x,,,,,,,,0,1,1,,,1,2,3\n");
   try {
     ReadTuneHistory((dir / "bad.csv").string(), names);
     ADD_FAILURE() << "a malformed cell was accepted";

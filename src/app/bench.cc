@@ -38,6 +38,7 @@ BenchResult RunBench(const BenchJob& job, const std::filesystem::path& dir,
   };
   std::vector<ScenarioSet> sets;
   std::vector<std::string> texts;
+  std::vector<std::optional<Gains>> gains_of;  // a proposed controller's gains file, per set
   std::vector<Task> tasks;
   // The sweep's fingerprint, for the journal: every run's scenario, gains, case and seed.
   uint64_t fingerprint = Fnv1a(kVersion);
@@ -57,6 +58,7 @@ BenchResult RunBench(const BenchJob& job, const std::filesystem::path& dir,
     sets.push_back(BuildScenarioSet(text, job.scenario_path, job.path + " (" + c.name + ")",
                                     job.sweep, resolved->gains ? &*resolved->gains : nullptr));
     texts.push_back(text);
+    gains_of.push_back(resolved->gains);
     fingerprint = Fnv1a(c.name + "\n" + text + "\n", fingerprint);
     if (resolved->gains) fingerprint = Fnv1a(GainsToJson(*resolved->gains, -1), fingerprint);
     result.controllers.push_back(c.name);
@@ -163,14 +165,25 @@ BenchResult RunBench(const BenchJob& job, const std::filesystem::path& dir,
 
   WriteFileAtomic(dir / "metrics.csv", BenchMetricsCsv(job, result));
   result.files = {"metrics.csv", "report.md"};
+  // The nominal runs (one per controller, with their traces): the limit cycle, and the plots.
+  std::vector<std::pair<std::string, Trace>> nominal;
+  for (size_t i = 0; i < texts.size(); ++i) {
+    const Simulator sim(ParseScenario(BenchNominalScenario(job, texts[i]), job.scenario_path));
+    Simulator::Workspace ws = sim.MakeWorkspace(true);
+    // A gains file replaces the scenario's gains here as in the sweep's set.
+    const std::unique_ptr<ControlLaw> law = gains_of[i] ? sim.MakeController(*gains_of[i]) : nullptr;
+    const RunResult run = sim.Evaluate(&ws, true, 0, law.get());
+    BenchNominal n;
+    n.controller = result.controllers[i];
+    n.cycle = MeasureLimitCycle(ws.trace.ColumnValues("t"), ws.trace.ColumnValues("u"),
+                                job.limit_cycle_after_s);
+    n.u_rms = run.metrics.u_rms;
+    n.u_tv_per_s = run.metrics.u_total_variation_per_s;
+    n.u_at_limit = run.metrics.u_saturated_fraction;
+    result.nominal.push_back(n);
+    nominal.emplace_back(result.controllers[i], std::move(ws.trace));
+  }
   if (options.plots) {
-    std::vector<std::pair<std::string, Trace>> nominal;
-    for (size_t i = 0; i < texts.size(); ++i) {
-      const Simulator sim(ParseScenario(BenchNominalScenario(job, texts[i]), job.scenario_path));
-      Simulator::Workspace ws = sim.MakeWorkspace(true);
-      sim.Evaluate(&ws, true);
-      nominal.emplace_back(result.controllers[i], ws.trace);
-    }
     try {
       for (const std::string& f : PlotBench(dir, job, result, nominal)) result.files.push_back(f);
     } catch (const std::exception& e) {

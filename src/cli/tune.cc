@@ -131,11 +131,11 @@ class TuneCommand final : public Command {
         last_print = p.elapsed_s;
         const CostBreakdown& b = *p.best;
         std::fprintf(stderr,
-                     "%s[%s] eval %d/%d  best %.4g (track %s effort %s noise %s sat %s)  "
+                     "%s[%s] eval %d/%d  best %.4g (track %s effort %s noise %s chatter %s sat %s)  "
                      "%s elapsed, ETA %s%s",
                      tty ? "\r" : "", p.phase, p.evaluations, p.budget, b.total,
                      Fmt(b.tracking).c_str(), Fmt(b.effort).c_str(), Fmt(b.noise).c_str(),
-                     Fmt(b.saturation).c_str(), Duration(p.elapsed_s).c_str(),
+                     Fmt(b.chatter).c_str(), Fmt(b.saturation).c_str(), Duration(p.elapsed_s).c_str(),
                      Duration(p.eta_s).c_str(), tty ? "   " : "\n");
         open_line = tty;
       };
@@ -147,34 +147,32 @@ class TuneCommand final : public Command {
     for (const std::string& w : r.warnings) Warn(w);
     if (!quiet_) {
       std::printf("%s\n", r.summary.BriefReport().c_str());
-      std::printf("  %-10s %10s %10s %10s %10s %10s  %s\n", "gains", "cost", "tracking", "effort",
-                  "noise", "saturation", "diverged runs");
-      for (const NamedCost& c : r.compare) {
-        std::printf("  %-10s %10.4g %10s %10s %10s %10s  %d\n", c.name.c_str(), c.cost.total,
+      auto table_row = [](const NamedCost& c) {
+        std::printf("  %-10s %10.4g %10s %10s %10s %10s %10s  %d\n", c.name.c_str(), c.cost.total,
                     Fmt(c.cost.tracking).c_str(), Fmt(c.cost.effort).c_str(),
-                    Fmt(c.cost.noise).c_str(), Fmt(c.cost.saturation).c_str(), c.cost.diverged);
-      }
+                    Fmt(c.cost.noise).c_str(), Fmt(c.cost.chatter).c_str(),
+                    Fmt(c.cost.saturation).c_str(), c.cost.diverged);
+      };
+      std::printf("  %-10s %10s %10s %10s %10s %10s %10s  %s\n", "gains", "cost", "tracking",
+                  "effort", "noise", "chatter", "saturation", "diverged runs");
+      for (const NamedCost& c : r.compare) table_row(c);
       // Per scenario run, tuned gains (raw metrics, SI units).
       const auto& runs = r.summary.best_cost.runs;
-      std::printf("  tuned, per scenario run:  %-28s %8s %11s %10s %11s %6s\n", "case", "cost",
-                  "RMS e1", "RMS u", "noise ampl.", "sat.");
+      std::printf("  tuned, per scenario run:  %-28s %8s %11s %10s %11s %10s %6s\n", "case", "cost",
+                  "RMS e1", "RMS u", "noise ampl.", "TV(u)/s", "sat.");
       for (size_t i = 0; i < runs.size() && i < 40; ++i) {
         const auto& run = runs[i];
         std::string label = job.set.cases[static_cast<size_t>(run.case_index)].label;
         if (run.seed != 0) label += " seed=" + std::to_string(run.seed);
-        std::printf("  %-52s %8.4g %11s %10s %11s %6s%s\n", label.c_str(), run.cost,
+        std::printf("  %-52s %8.4g %11s %10s %11s %10s %6s%s\n", label.c_str(), run.cost,
                     Fmt(run.tracking).c_str(), Fmt(run.effort).c_str(), Fmt(run.noise).c_str(),
-                    Fmt(run.saturation).c_str(),
+                    Fmt(run.chatter).c_str(), Fmt(run.saturation).c_str(),
                     run.status == RunStatus::kDiverged ? "  DIVERGED" : "");
       }
       if (runs.size() > 40) std::printf("  … %zu more in %s\n", runs.size() - 40, out_.c_str());
       if (!r.validation.empty()) {
         std::printf("  validation set:\n");
-        for (const NamedCost& c : r.validation) {
-          std::printf("  %-10s %10.4g %10s %10s %10s %10s  %d\n", c.name.c_str(), c.cost.total,
-                      Fmt(c.cost.tracking).c_str(), Fmt(c.cost.effort).c_str(),
-                      Fmt(c.cost.noise).c_str(), Fmt(c.cost.saturation).c_str(), c.cost.diverged);
-        }
+        for (const NamedCost& c : r.validation) table_row(c);
       }
       std::printf("  wrote");
       for (const std::string& f : r.files) std::printf(" %s", f.c_str());

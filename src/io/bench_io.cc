@@ -23,13 +23,18 @@ using io::Node;
 BenchJob ParseBenchJob(const std::string& text, const std::string& origin) {
   const Json json = io::ParseJson(text, origin);
   const Node root(json, origin, "");
-  root.RejectUnknownKeys({"name", "scenario", "patch", "nominal", "controllers", "sweep"});
+  root.RejectUnknownKeys(
+      {"name", "scenario", "patch", "nominal", "limit_cycle_after_s", "controllers", "sweep"});
   BenchJob job;
   job.path = origin;
   job.name = root.String("name", std::filesystem::path(origin).stem().string());
   job.description = root.String("description", "");
   job.scenario_text = PatchedScenarioText(root, &job.scenario_path);
   if (root.Has("nominal")) job.nominal_patch = MergePatch(root, "nominal").dump();
+  job.limit_cycle_after_s = root.Number("limit_cycle_after_s", job.limit_cycle_after_s);
+  if (!std::isfinite(job.limit_cycle_after_s) || job.limit_cycle_after_s < 0.0) {
+    root.Fail("limit_cycle_after_s", "must be finite and >= 0");
+  }
   const size_t count = root.ArraySize("controllers");
   if (count == 0) root.Fail("controllers", "needs at least one controller");
   for (size_t i = 0; i < count; ++i) {
@@ -63,6 +68,8 @@ const std::vector<BenchMetric>& BenchMetrics() {
       {"F_rms", "N", [](const BenchRow& r) { return r.metrics.u_rms; }},
       {"F_int_sq", "N^2 s", [](const BenchRow& r) { return r.metrics.u_integral_sq; }},
       {"F_total_variation", "N", [](const BenchRow& r) { return r.metrics.u_total_variation; }},
+      {"F_tv_per_s", "N/s", [](const BenchRow& r) { return r.metrics.u_total_variation_per_s; }},
+      {"F_at_limit", "1", [](const BenchRow& r) { return r.metrics.u_saturated_fraction; }},
       {"noise_amplification", "1", [](const BenchRow& r) { return r.metrics.noise_amplification; }},
       {"speed_lost", "m/s", [](const BenchRow& r) { return r.metrics.speed_lost; }},
       {"time_beyond_0.5m", "s", [](const BenchRow& r) { return r.metrics.time_beyond_offset_s; }},
@@ -289,6 +296,18 @@ std::string BenchReportMarkdown(const BenchJob& job, const BenchResult& result) 
         r << " " << Cell(kind[0] == 'm' ? a.mean : a.worst) << " |";
       }
       r << "\n";
+    }
+    r << "\n";
+  }
+  if (!result.nominal.empty()) {
+    r << "## Nominal run (the nominal patch): brake activity and the limit cycle after "
+      << Cell(job.limit_cycle_after_s) << " s\n\n"
+      << "| controller | RMS F_bs [N] | TV(F_bs) per s [N/s] | share at a limit | limit cycle "
+         "amplitude [N] | frequency [Hz] |\n|---|---|---|---|---|---|\n";
+    for (const BenchNominal& n : result.nominal) {
+      r << "| " << n.controller << " | " << Cell(n.u_rms) << " | " << Cell(n.u_tv_per_s) << " | "
+        << Cell(n.u_at_limit) << " | " << Cell(n.cycle.amplitude) << " | "
+        << Cell(n.cycle.frequency_hz) << " |\n";
     }
     r << "\n";
   }

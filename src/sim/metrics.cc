@@ -20,6 +20,8 @@ void MetricsAccumulator::Add(const MetricsSample& s) {
   u_sq_ += s.u * s.u;
   u_max_ = std::max(u_max_, std::abs(s.u));
   if (have_last_) u_tv_ += std::abs(s.u - u_last_);
+  if (!have_last_) t_first_ = s.t;
+  t_last_ = s.t;
   u_last_ = s.u;
   have_last_ = true;
   if (s.u <= options_.u_min || s.u >= options_.u_max) ++n_sat_;
@@ -56,6 +58,7 @@ Metrics MetricsAccumulator::Finish() const {
     m.u_rms = std::sqrt(u_sq_ / n_);
     m.u_max_abs = u_max_;
     m.u_total_variation = u_tv_;
+    m.u_total_variation_per_s = t_last_ > t_first_ ? u_tv_ / (t_last_ - t_first_) : 0.0;
     m.u_saturated_fraction = static_cast<double>(n_sat_) / n_;
     m.time_beyond_offset_s = beyond_s_;
   }
@@ -71,6 +74,35 @@ Metrics MetricsAccumulator::Finish() const {
     m.d2_error_rms = std::sqrt(d2_sq_ / n_d2_);
   }
   return m;
+}
+
+LimitCycle MeasureLimitCycle(std::span<const double> t, std::span<const double> u, double after_s) {
+  LimitCycle c;
+  const size_t n = std::min(t.size(), u.size());
+  size_t first = 0;
+  while (first < n && !(t[first] >= after_s)) ++first;
+  if (first >= n) return c;
+  double lo = u[first], hi = u[first], sum = 0.0;
+  for (size_t k = first; k < n; ++k) {
+    lo = std::min(lo, u[k]);
+    hi = std::max(hi, u[k]);
+    sum += u[k];
+  }
+  c.mean = sum / static_cast<double>(n - first);
+  c.amplitude = 0.5 * (hi - lo);
+  c.frequency_hz = 0.0;
+  const double span = t[n - 1] - t[first];
+  if (!(c.amplitude > 0.0) || !(span > 0.0)) return c;
+  // Crossings of the mean, counted once the signal has left a band of ±amplitude/10 around it.
+  const double band = 0.1 * c.amplitude;
+  int side = 0, crossings = 0;
+  for (size_t k = first; k < n; ++k) {
+    const int now = u[k] > c.mean + band ? 1 : (u[k] < c.mean - band ? -1 : 0);
+    if (now != 0 && side != 0 && now != side) ++crossings;
+    if (now != 0) side = now;
+  }
+  c.frequency_hz = crossings / (2.0 * span);
+  return c;
 }
 
 void SetNoiseAmplification(std::span<const double> u_noisy, std::span<const double> u_clean,

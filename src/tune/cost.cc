@@ -285,11 +285,7 @@ void CostEvaluator::FinishRun(size_t j, std::span<const double> clean, CostBreak
   run->effort = options_.effort == EffortMetric::kURms ? m.u_rms : m.u_integral_sq;
   run->noise = m.noise_amplification;
   run->saturation = m.u_saturated_fraction;
-  // TV(u) per second of the window (samples − 1 periods).
-  const double T = set_.cases[static_cast<size_t>(runs_[j].case_index)]
-                       .simulator->scenario()
-                       .timing.controller_period_s;
-  run->chatter = m.samples > 1 ? m.u_total_variation / ((m.samples - 1) * T) : 0.0;
+  run->chatter = m.u_total_variation_per_s;
 }
 
 void CostEvaluator::RunOnTeam(CostBreakdown* b) {

@@ -34,6 +34,8 @@ struct BenchJob {
   std::string scenario_text;  ///< the scenario after the job's "patch"
   /// A merge patch making the scenario the nominal point of the Fig. 8-style plot ("{}" = none).
   std::string nominal_patch = "{}";
+  /// The nominal run's limit cycle is measured on t ≥ this [s] (after the transient).
+  double limit_cycle_after_s = 8.0;
   std::vector<BenchController> controllers;
   ScenarioSetSpec sweep;
   std::vector<std::string> axis_names;
@@ -106,8 +108,19 @@ struct BenchMetric {
 };
 const std::vector<BenchMetric>& BenchMetrics();
 
+/// A controller's nominal run (the job's nominal patch, noise-free as shipped): its limit cycle
+/// after the transient (BenchJob::limit_cycle_after_s) and its brake activity over the window.
+struct BenchNominal {
+  std::string controller;
+  LimitCycle cycle;
+  double u_rms = std::numeric_limits<double>::quiet_NaN();
+  double u_tv_per_s = std::numeric_limits<double>::quiet_NaN();
+  double u_at_limit = std::numeric_limits<double>::quiet_NaN();
+};
+
 struct BenchResult {
   std::vector<BenchRow> rows;            ///< controller-major, then case, then seed
+  std::vector<BenchNominal> nominal;     ///< one per controller that ran
   std::vector<std::string> controllers;  ///< those that ran
   std::vector<std::string> notes;        ///< skipped controllers
   std::vector<std::string> files;        ///< written, metrics.csv and report.md first

@@ -48,6 +48,8 @@ struct Metrics {
   double u_rms = kNaN;
   double u_max_abs = kNaN;
   double u_total_variation = kNaN;     ///< Σ |u_k − u_{k−1}| over the window
+  /// u_total_variation per second of the window (0 for a single sample): the chatter.
+  double u_total_variation_per_s = kNaN;
   double u_saturated_fraction = kNaN;  ///< share of window samples with u at a limit
   double x3_max_abs = kNaN;  ///< max |x₃| over the window (the vehicle's yaw error e₃)
   double time_beyond_offset_s = kNaN;  ///< time with |e₁| > offset_limit in the window [s]
@@ -80,6 +82,7 @@ inline constexpr MetricsField kMetricsFields[] = {
     {"u_rms", &Metrics::u_rms, true},
     {"u_max_abs", &Metrics::u_max_abs, true},
     {"u_total_variation", &Metrics::u_total_variation, true},
+    {"u_total_variation_per_s", &Metrics::u_total_variation_per_s, true},
     {"u_saturated_fraction", &Metrics::u_saturated_fraction, false},
     {"x3_max_abs", &Metrics::x3_max_abs, true},
     {"time_beyond_offset_s", &Metrics::time_beyond_offset_s, false},
@@ -109,6 +112,7 @@ class MetricsAccumulator {
   double e1_max_ = 0.0, e1_sq_ = 0.0, u_sq_int_ = 0.0, u_sq_ = 0.0, u_max_ = 0.0, u_tv_ = 0.0;
   double u_last_ = 0.0;
   bool have_last_ = false;
+  double t_first_ = 0.0, t_last_ = 0.0;
   int n_sat_ = 0;
   int n_x3_ = 0;
   double x3_max_ = 0.0;
@@ -127,6 +131,16 @@ class MetricsAccumulator {
 /// Needs m->noise_rms (set by every noisy run).
 void SetNoiseAmplification(std::span<const double> u_noisy, std::span<const double> u_clean,
                            Metrics* m);
+
+/// A limit cycle of u after a transient: half its peak-to-peak, and the frequency of its
+/// crossings of the mean (with a hysteresis of a tenth of the amplitude). A constant u has
+/// amplitude and frequency 0; NaN when no sample is at or after `after_s`.
+struct LimitCycle {
+  double amplitude = std::numeric_limits<double>::quiet_NaN();
+  double frequency_hz = std::numeric_limits<double>::quiet_NaN();
+  double mean = std::numeric_limits<double>::quiet_NaN();
+};
+LimitCycle MeasureLimitCycle(std::span<const double> t, std::span<const double> u, double after_s);
 
 /// The same metrics from a recorded trace (columns t, e1, u, z2, d1, d1_hat, d2, d2_hat).
 Metrics ComputeMetrics(const Trace& trace, const MetricsOptions& options, double period_s);
