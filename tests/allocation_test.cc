@@ -107,12 +107,17 @@ TEST(Allocation, VehicleRunWithSensorsAllocatesNothing) {
   j["model"]["vehicle"] = Source("tuning/vehicles/c_class_sedan.json");
   j["sensors"] = {{"type", "vehicle"}, {"seed", 2}, {"camera", {{"dropout_probability", 0.1}}}};
   j["timing"]["duration_s"] = 7;
-  const Simulator sim(FromJson(j));
-  Simulator::Workspace ws = sim.MakeWorkspace();
-  CountAllocations counter;
-  const RunResult r = sim.Evaluate(&ws, /*record_trace=*/true);
-  EXPECT_EQ(counter.count(), 0);
-  EXPECT_EQ(r.status, RunStatus::kCompleted);
+  j["actuator"]["rate_max"] = 30000.0;
+  // Both estimators: the kinematic observer and the Kalman filter (with dropped frames).
+  for (const char* estimator : {"kinematic", "kalman"}) {
+    j["estimator"] = {{"type", estimator}};
+    const Simulator sim(FromJson(j));
+    Simulator::Workspace ws = sim.MakeWorkspace();
+    CountAllocations counter;
+    const RunResult r = sim.Evaluate(&ws, /*record_trace=*/true);
+    EXPECT_EQ(counter.count(), 0) << estimator;
+    EXPECT_EQ(r.status, RunStatus::kCompleted) << estimator;
+  }
 }
 
 TEST(Allocation, DivergingRunAllocatesNothing) {
