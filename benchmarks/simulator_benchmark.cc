@@ -12,11 +12,11 @@
 
 #include "bstune/control/backstepping_controller.h"
 #include "bstune/control/lateral_kalman.h"
-#include "bstune/vehicle/vehicle.h"
 #include "bstune/io/scenario_io.h"
 #include "bstune/io/vehicle_io.h"
 #include "bstune/sim/simulator.h"
 #include "bstune/vehicle/truth_plant.h"
+#include "bstune/vehicle/vehicle.h"
 
 namespace {
 
@@ -74,8 +74,8 @@ BENCHMARK_CAPTURE(BM_ControllerStep, levant, "paper_example_levant_ks30.json");
 
 void BM_LaneKeepingKalmanAndControllerStep(benchmark::State& state, bool with_controller) {
   const Scenario sc = Load("lane_keeping_80kph.json");
-  const VehicleParams v = LoadVehicle(std::string(BSTUNE_SOURCE_DIR) +
-                                      "/tuning/vehicles/c_class_sedan.json");
+  const VehicleParams v =
+      LoadVehicle(std::string(BSTUNE_SOURCE_DIR) + "/tuning/vehicles/c_class_sedan.json");
   LateralKalmanConfig kc;
   kc.model = LateralErrorCoefficients(v, 80 / 3.6);
   kc.brake_lag_s = v.brake_lag_s;

@@ -124,14 +124,20 @@ TEST(Bench, ReportNumbersAreRecomputedFromMetricsCsv) {
 TEST(Bench, TheNominalRunUsesTheControllersGainsAndMeasuresItsLimitCycle) {
   const fs::path dir = TempDir("nominal_gains");
   json gains = {{"gains",
-                 {{"sigma", {2.0, 2.0}}, {"k_s1", 2.0}, {"k_z1", 0.5}, {"k_z2", 0.05},
-                  {"eps1", 0.5}, {"eps2", 0.5}, {"s2d", {{"source", "model"}}}}}};
+                 {{"sigma", {2.0, 2.0}},
+                  {"k_s1", 2.0},
+                  {"k_z1", 0.5},
+                  {"k_z2", 0.05},
+                  {"eps1", 0.5},
+                  {"eps2", 0.5},
+                  {"s2d", {{"source", "model"}}}}}};
   WriteFileAtomic(dir / "gains.json", gains.dump());
   json bench = SmallBench();
-  bench["controllers"] = {{{"name", "proposed"}, {"controller", {{"type", "backstepping_dob_sta"}}}},
-                          {{"name", "other"},
-                           {"controller", {{"type", "backstepping_dob_sta"}}},
-                           {"gains", (dir / "gains.json").string()}}};
+  bench["controllers"] = {
+      {{"name", "proposed"}, {"controller", {{"type", "backstepping_dob_sta"}}}},
+      {{"name", "other"},
+       {"controller", {{"type", "backstepping_dob_sta"}}},
+       {"gains", (dir / "gains.json").string()}}};
   bench["limit_cycle_after_s"] = 7.0;
   const BenchJob job = ParseBenchJob(bench.dump(), Source("tests/small_bench.json"));
   BenchOptions o;

@@ -108,7 +108,8 @@ TEST(LateralKalman, SteadyStateCovarianceIsTheDareSolution) {
 }
 
 // The truth: the filter's own discrete model, exact measurements, frames captured every 50
-// samples and delivered 50 samples later, excited by ψ̇_des and F; returns the largest |e₁ − ê₁| over the last second.
+// samples and delivered 50 samples later, excited by ψ̇_des and F; returns the largest |e₁ − ê₁|
+// over the last second.
 double DelayedFrameError(int told_latency) {
   LateralKalmanConfig c = SedanFilter(22.2);
   c.follow_speed = false;

@@ -178,8 +178,9 @@ TEST(Actuator, ARateLimitedActuatorNeverExceedsItsRate) {
   // The response to a held command: a ramp at ±R, then the lag's exponential, continuous, its
   // slope never beyond R (and without a lag the ramp to the target).
   // The ramp lasts until the gap is R·lag: (2800 − R·lag)/R s; then the gap R·lag decays.
-  const std::pair<double, double> at_400ms[] = {
-      {0.0, 2500.0}, {0.01, 2500.0 - 100.0 * std::exp(-13.0)}, {0.08, 2500.0 - 800 * std::exp(-2.5)}};
+  const std::pair<double, double> at_400ms[] = {{0.0, 2500.0},
+                                                {0.01, 2500.0 - 100.0 * std::exp(-13.0)},
+                                                {0.08, 2500.0 - 800 * std::exp(-2.5)}};
   for (const auto& [lag, expected] : at_400ms) {
     HeldInput in;
     in.u_start = -300.0;

@@ -117,17 +117,11 @@ nlohmann::json NoisyLaneKeeping(const nlohmann::json& controller, const std::str
 
 // Issue 14: the model-based estimator cuts every controller's noise path, on the same noise.
 TEST(Estimator, KalmanLowersEveryControllersNoiseAmplification) {
+  // σ = (4, 2.8) with the paper's other gains (lane_keeping_80kph.json), with and without DOB.
+  const nlohmann::json gains = ShippedJson("lane_keeping_80kph.json")["controller"]["gains"];
   const nlohmann::json controllers[] = {
-      {{"type", "backstepping_dob_sta"},
-       {"start_s", 5},
-       {"gains",
-        {{"sigma", {4, 2.8}}, {"k_s1", 5}, {"k_z1", 1}, {"k_z2", 0.1}, {"eps1", 0.5},
-         {"eps2", 0.5}, {"s2d", {{"source", "model"}}}}}},
-      {{"type", "backstepping_no_dob"},
-       {"start_s", 5},
-       {"gains",
-        {{"sigma", {4, 2.8}}, {"k_s1", 5}, {"k_z1", 1}, {"k_z2", 0.1}, {"eps1", 0.5},
-         {"eps2", 0.5}, {"s2d", {{"source", "model"}}}}}},
+      {{"type", "backstepping_dob_sta"}, {"start_s", 5}, {"gains", gains}},
+      {{"type", "backstepping_no_dob"}, {"start_s", 5}, {"gains", gains}},
       {{"type", "lqr"},
        {"start_s", 5},
        {"params", {{"q_int", 1000}, {"q", {10000, 0, 10000, 0}}, {"r", 6.25e-8}}}},

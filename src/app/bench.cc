@@ -171,7 +171,8 @@ BenchResult RunBench(const BenchJob& job, const std::filesystem::path& dir,
     const Simulator sim(ParseScenario(BenchNominalScenario(job, texts[i]), job.scenario_path));
     Simulator::Workspace ws = sim.MakeWorkspace(true);
     // A gains file replaces the scenario's gains here as in the sweep's set.
-    const std::unique_ptr<ControlLaw> law = gains_of[i] ? sim.MakeController(*gains_of[i]) : nullptr;
+    const std::unique_ptr<ControlLaw> law =
+        gains_of[i] ? sim.MakeController(*gains_of[i]) : nullptr;
     const RunResult run = sim.Evaluate(&ws, true, 0, law.get());
     BenchNominal n;
     n.controller = result.controllers[i];

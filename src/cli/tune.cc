@@ -130,13 +130,14 @@ class TuneCommand final : public Command {
         if (p.elapsed_s - last_print < (tty ? 0.2 : 5.0) && !last) return;
         last_print = p.elapsed_s;
         const CostBreakdown& b = *p.best;
-        std::fprintf(stderr,
-                     "%s[%s] eval %d/%d  best %.4g (track %s effort %s noise %s chatter %s sat %s)  "
-                     "%s elapsed, ETA %s%s",
-                     tty ? "\r" : "", p.phase, p.evaluations, p.budget, b.total,
-                     Fmt(b.tracking).c_str(), Fmt(b.effort).c_str(), Fmt(b.noise).c_str(),
-                     Fmt(b.chatter).c_str(), Fmt(b.saturation).c_str(), Duration(p.elapsed_s).c_str(),
-                     Duration(p.eta_s).c_str(), tty ? "   " : "\n");
+        std::fprintf(
+            stderr,
+            "%s[%s] eval %d/%d  best %.4g (track %s effort %s noise %s chatter %s sat %s)  "
+            "%s elapsed, ETA %s%s",
+            tty ? "\r" : "", p.phase, p.evaluations, p.budget, b.total, Fmt(b.tracking).c_str(),
+            Fmt(b.effort).c_str(), Fmt(b.noise).c_str(), Fmt(b.chatter).c_str(),
+            Fmt(b.saturation).c_str(), Duration(p.elapsed_s).c_str(), Duration(p.eta_s).c_str(),
+            tty ? "   " : "\n");
         open_line = tty;
       };
     }

@@ -126,11 +126,11 @@ LateralKalman::LateralKalman(const LateralKalmanConfig& config) : config_(config
     Qd = 0.5 * (Qd + Qd.transpose()).eval();
     double* row = &grid_[static_cast<size_t>(g) * kGridRow];
     Eigen::Map<Mat>{row} = Ad;
-    Eigen::Map<InMat>{row + N * N} = Bd;
-    Eigen::Map<Mat>{row + N * N + N * U} = Qd;
+    Eigen::Map<InMat>{row + N* N} = Bd;
+    Eigen::Map<Mat>{row + N* N + N* U} = Qd;
     if (!(Ad.allFinite() && Bd.allFinite() && Qd.allFinite())) {
-      throw ConfigError("", "estimator", "the discrete model is not finite at " +
-                                             std::to_string(v) + " m/s");
+      throw ConfigError("", "estimator",
+                        "the discrete model is not finite at " + std::to_string(v) + " m/s");
     }
   }
   r_gyro_ = c.yaw_rate_std * c.yaw_rate_std * c.r_scale;

@@ -218,8 +218,9 @@ std::optional<VehicleEstimatorConfig> ParseEstimator(const Node& node,
   node.RejectUnknownKeys({"type", "q_scale", "r_scale", "process_noise", "brake_lag_s",
                           "follow_speed", "speed_filter_s"});
   if (!model.lateral) {
-    node.Fail("type", "the kalman estimator needs the controller's model to be eq. (83) "
-                      "(model.type \"lateral_error\")");
+    node.Fail("type",
+              "the kalman estimator needs the controller's model to be eq. (83) "
+              "(model.type \"lateral_error\")");
   }
   VehicleEstimatorConfig e;
   LateralKalmanConfig& k = e.kalman;

@@ -31,9 +31,9 @@ std::string Short(double v) { return FormatNumber(v, "%g"); }
 
 // The history's columns before the free variables.
 constexpr const char* kHistoryColumns[] = {
-    "evaluation", "phase",        "elapsed_s",  "cost",      "tracking", "effort",   "noise",
-    "saturation", "tracking_raw", "effort_raw", "noise_raw", "diverged", "feasible", "best_so_far",
-    "chatter",    "chatter_raw"};
+    "evaluation", "phase",       "elapsed_s",    "cost",       "tracking",  "effort",
+    "noise",      "saturation",  "tracking_raw", "effort_raw", "noise_raw", "diverged",
+    "feasible",   "best_so_far", "chatter",      "chatter_raw"};
 constexpr size_t kHistoryFixed = std::size(kHistoryColumns);
 
 TuneVariable ParseVariable(const Node& v, const ControllerSpec& start, int n, int r,

@@ -113,8 +113,8 @@ VehicleSensors::VehicleSensors(std::shared_ptr<const VehicleTruthPlant> plant,
   if (estimator) {
     kalman_.emplace(KalmanFromSensors(config_, estimator->kalman, T));
     kalman_offset_ = state_size_;
-    state_size_ += static_cast<int>((sizeof(LateralKalman::State) + sizeof(double) - 1) /
-                                    sizeof(double));
+    state_size_ +=
+        static_cast<int>((sizeof(LateralKalman::State) + sizeof(double) - 1) / sizeof(double));
   }
   const double Tc = camera_every_ * T;
   const double w = config_.observer_bandwidth_rad_s, z = config_.observer_damping;
@@ -134,12 +134,13 @@ bool VehicleSensors::HasNoise() const {
 void VehicleSensors::Reset(double* state) const {
   for (int i = 0; i < state_size_; ++i) state[i] = 0.0;
   for (int i = 0; i < 4; ++i) state[kC0 + i] = std::numeric_limits<double>::quiet_NaN();
-  if (kalman_) kalman_->Reset(::new (static_cast<void*>(state + kalman_offset_)) LateralKalman::State);
+  if (kalman_)
+    kalman_->Reset(::new (static_cast<void*>(state + kalman_offset_)) LateralKalman::State);
 }
 
 void VehicleSensors::Sample(double t, double period_s, const double* x, const double* /*w*/,
-                            double u_applied, bool noise, Rng* rng, double* st, double* x_meas, double* w_meas,
-                            double* w_dot_meas, NoiseTally* tally) const {
+                            double u_applied, bool noise, Rng* rng, double* st, double* x_meas,
+                            double* w_meas, double* w_dot_meas, NoiseTally* tally) const {
   using P = VehicleTruthPlant;
   const VehicleSensorConfig& c = config_;
   const double T = period_s;

@@ -51,9 +51,9 @@ struct LateralKalmanConfig {
   double e3_frame_std = 0.002;  ///< [rad]
   double steering_std = 2e-4;   ///< road-wheel angle sensor [rad]
   // Process noise: spectral densities as standard deviations per √Hz.
-  double d1_std = 0.01;      ///< on ė₂ [m/s² /√Hz]
-  double d2_std = 0.001;     ///< on ė₄ [rad/s² /√Hz]
-  double force_std = 100.0;  ///< on Ḟ [N/s /√Hz] (the brake's own error)
+  double d1_std = 0.01;              ///< on ė₂ [m/s² /√Hz]
+  double d2_std = 0.001;             ///< on ė₄ [rad/s² /√Hz]
+  double force_std = 100.0;          ///< on Ḟ [N/s /√Hz] (the brake's own error)
   double steering_accel_std = 0.01;  ///< δ̈ of the steering filter [rad/s² /√Hz]
   /// Scale factors (tunable): Q × q_scale, R × r_scale.
   double q_scale = 1.0;
@@ -99,7 +99,7 @@ class LateralKalman {
   struct State {
     std::array<double, kStates> x;
     std::array<double, kStates * kStates> P;  // row-major
-    std::array<double, 2> u_prev;  // δ, ψ̇_des of the last sample (F_cmd comes in)
+    std::array<double, 2> u_prev;             // δ, ψ̇_des of the last sample (F_cmd comes in)
     double speed = 0.0;                       // the filter's speed
     long k = 0;                               // samples taken
     struct Pending {
@@ -108,7 +108,7 @@ class LateralKalman {
       std::array<double, kStates * kStates> P, M;
     };
     std::array<Pending, kPending> pending;
-    int updates_skipped = 0;  // updates whose innovation covariance was not positive
+    int updates_skipped = 0;        // updates whose innovation covariance was not positive
     std::array<double, 2> steer;    // δ̂, δ̂̇
     std::array<double, 3> steer_P;  // its covariance: p00, p01, p11
   };

@@ -36,8 +36,8 @@ class MeasurementModel {
   /// estimator uses. With `noise` false no noise is injected (the clean run of the noise
   /// amplification) but every other effect stays. Allocation-free.
   virtual void Sample(double t, double period_s, const double* plant_x, const double* plant_w,
-                      double u_applied, bool noise, Rng* rng, double* state, double* x_meas, double* w_meas,
-                      double* w_dot_meas, NoiseTally* tally) const = 0;
+                      double u_applied, bool noise, Rng* rng, double* state, double* x_meas,
+                      double* w_meas, double* w_dot_meas, NoiseTally* tally) const = 0;
 
   /// Extra trace columns (e.g. the raw sensor readings) and their values for the last sample.
   virtual std::vector<std::string> TraceColumns() const { return {}; }

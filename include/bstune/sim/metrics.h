@@ -47,7 +47,7 @@ struct Metrics {
   double u_integral_sq = kNaN;  ///< ∫u² dt over the window (zero-order hold)
   double u_rms = kNaN;
   double u_max_abs = kNaN;
-  double u_total_variation = kNaN;     ///< Σ |u_k − u_{k−1}| over the window
+  double u_total_variation = kNaN;  ///< Σ |u_k − u_{k−1}| over the window
   /// u_total_variation per second of the window (0 for a single sample): the chatter.
   double u_total_variation_per_s = kNaN;
   double u_saturated_fraction = kNaN;  ///< share of window samples with u at a limit

@@ -63,7 +63,8 @@ struct ActuatorConfig {
   /// Rate limit of the actuator's output [u/s] (brake pressure builds at a finite rate); infinite
   /// = none. Sampled mode only.
   double rate_max = std::numeric_limits<double>::infinity();
-  /// Whether the controller knows the limits (and the rate limit) and clamps its own output (anti-windup of the DOB).
+  /// Whether the controller knows the limits (and the rate limit) and clamps its own output
+  /// (anti-windup of the DOB).
   bool controller_knows_limits = true;
 };
 

@@ -106,7 +106,7 @@ struct CostBreakdown {
   double noise_raw = std::numeric_limits<double>::quiet_NaN();
   double chatter = std::numeric_limits<double>::quiet_NaN();
   double chatter_raw = std::numeric_limits<double>::quiet_NaN();  ///< TV(u) per second
-  int diverged = 0;  ///< runs that diverged
+  int diverged = 0;                                               ///< runs that diverged
   bool feasible = true;
   std::string infeasible_reason;
   struct Run {
@@ -116,7 +116,7 @@ struct CostBreakdown {
     double t_end = 0.0;
     double cost = 0.0;
     double tracking = 0.0, effort = 0.0, noise = 0.0, saturation = 0.0;  ///< raw (SI)
-    double chatter = 0.0;  ///< TV(u) per second (raw)
+    double chatter = 0.0;                                                ///< TV(u) per second (raw)
   };
   std::vector<Run> runs;  ///< case-major, then seed
 };

@@ -57,8 +57,8 @@ struct VehicleEstimatorConfig {
 /// The filter's measurement noise and timing from the sensors: R from their stated noise, where a
 /// sensor is noiseless from the default sensors' (a filter must not trust a sensor infinitely;
 /// the noisy and the clean run of a scenario share one filter); frames every 1/rate, latency.
-LateralKalmanConfig KalmanFromSensors(const VehicleSensorConfig& sensors, LateralKalmanConfig kalman,
-                                      double controller_period_s);
+LateralKalmanConfig KalmanFromSensors(const VehicleSensorConfig& sensors,
+                                      LateralKalmanConfig kalman, double controller_period_s);
 
 /// Camera model: c₀ … c₃ for a pose (e_y, e_ψ) on a lane of curvature κ with dκ/ds.
 std::array<double, 4> LaneCameraCoefficients(double e_y, double e_psi, double kappa,
@@ -78,8 +78,8 @@ class VehicleSensors final : public MeasurementModel {
   void Reset(double* state) const override;
   bool HasNoise() const override;
   void Sample(double t, double period_s, const double* plant_x, const double* plant_w,
-              double u_applied, bool noise, Rng* rng, double* state, double* x_meas, double* w_meas, double* w_dot_meas,
-              NoiseTally* tally) const override;
+              double u_applied, bool noise, Rng* rng, double* state, double* x_meas, double* w_meas,
+              double* w_dot_meas, NoiseTally* tally) const override;
   std::vector<std::string> TraceColumns() const override;
   void TraceValues(const double* state, double* out) const override;
 
