@@ -167,3 +167,92 @@ TEST(LevantDifferentiator, ExactForARampAfterFiniteTime) {
 
 }  // namespace
 }  // namespace bstune
+
+namespace bstune {
+namespace {
+
+Gains TwoPointSchedule() {
+  Gains g = PaperExampleGains();
+  g.schedule = {{10.0, {50.0, 10.0}, 100.0, 20.0, 10.0, 0.1, 0.05},
+                {30.0, {150.0, 30.0}, 300.0, 40.0, 10.0, 0.3, 0.05}};
+  return g;
+}
+
+TEST(GainSchedule, InterpolatesLinearlyAndClampsAtTheEnds) {
+  const Gains g = TwoPointSchedule();
+  const Gains mid = g.AtSpeed(20.0);
+  EXPECT_DOUBLE_EQ(mid.k_s1, 200.0);
+  EXPECT_DOUBLE_EQ(mid.k_z1, 30.0);
+  EXPECT_DOUBLE_EQ(mid.eps1, 0.2);
+  EXPECT_DOUBLE_EQ(mid.sigma[0], 100.0);
+  EXPECT_DOUBLE_EQ(mid.sigma[1], 20.0);
+  EXPECT_TRUE(mid.schedule.empty());
+  EXPECT_EQ(g.AtSpeed(1.0).k_s1, 100.0);            // clamped below
+  EXPECT_EQ(g.AtSpeed(99.0).k_s1, 300.0);           // and above
+  EXPECT_EQ(g.AtSpeed(std::nan("")).k_s1, g.k_s1);  // no speed: the fixed gains
+  EXPECT_FALSE(g.Check(2).has_value());
+}
+
+TEST(GainSchedule, EveryPointAndEveryInterpolatedPointIsValidated) {
+  Gains g = TwoPointSchedule();
+  g.schedule[1].k_s1 = -1.0;
+  auto e = g.Check(2);
+  ASSERT_TRUE(e.has_value());
+  EXPECT_EQ(e->field(), "schedule.k_s1");
+  EXPECT_NE(e->message().find("at 108 km/h"), std::string::npos) << e->what();
+  g = TwoPointSchedule();
+  g.schedule[1].speed_mps = 10.0;
+  e = g.Check(2);
+  ASSERT_TRUE(e.has_value());
+  EXPECT_EQ(e->field(), "schedule.speed_kmh");
+  // r = 3: s³ + σ₂s² + σ₁s + σ₀ is Hurwitz at both ends (σ₂σ₁ > σ₀) but not in between, where
+  // (1 + 10f)² < 0.5 + 100f: the Hurwitz set is not convex, so the interpolation is checked.
+  Gains h;
+  h.sigma = {0.5, 1.0, 1.0};
+  h.k_s1 = h.k_z1 = h.k_z2 = h.eps1 = h.eps2 = 1.0;
+  h.schedule = {{10.0, {0.5, 1.0, 1.0}, 1, 1, 1, 1, 1}, {20.0, {100.5, 11.0, 11.0}, 1, 1, 1, 1, 1}};
+  e = h.Check(3);
+  ASSERT_TRUE(e.has_value());
+  EXPECT_EQ(e->field(), "schedule.sigma");
+  EXPECT_NE(e->message().find("interpolated at"), std::string::npos) << e->what();
+  // A controller refuses such a schedule as it refuses invalid fixed gains.
+  const auto model = MakePaperExample81(20, 4);
+  Gains bad = TwoPointSchedule();
+  bad.schedule[0].eps2 = 0.0;
+  EXPECT_THROW(BacksteppingController(*model, bad, {}), ConfigError);
+}
+
+TEST(GainSchedule, TheControllerUsesTheGainsAtTheInputsSpeed) {
+  // At a speed between the points the scheduled controller is the fixed one at the interpolated
+  // gains (to rounding); without a speed it is the fixed gains.
+  const auto model = MakePaperExample81(20, 4);
+  const Gains g = TwoPointSchedule();
+  const BacksteppingController scheduled(*model, g, {});
+  const BacksteppingController at20(*model, g.AtSpeed(20.0), {});
+  const BacksteppingController fixed(*model, PaperExampleGains(), {});
+  BacksteppingController::State s1, s2, s3;
+  scheduled.Reset(&s1);
+  at20.Reset(&s2);
+  fixed.Reset(&s3);
+  BacksteppingController::State s4 = s1;
+  const TimeSignal ref = TimeSignal::Constant(0.0);
+  for (int k = 0; k < 500; ++k) {
+    const double t = k * 1e-3;
+    double x[4] = {0.1 * std::sin(t), 0.05 * std::cos(3 * t), 0.02, -0.01};
+    double y[4];
+    ref.Evaluate(t, 3, y);
+    BacksteppingController::Input in{t, x, nullptr, nullptr, y};
+    BacksteppingController::Output a, b, c, d;
+    in.speed = 20.0;
+    scheduled.Step(in, &s1, &a);
+    at20.Step(in, &s2, &b);
+    EXPECT_NEAR(a.u, b.u, 1e-9 * (1 + std::abs(b.u))) << k;
+    in.speed = std::nan("");
+    scheduled.Step(in, &s4, &d);
+    fixed.Step(in, &s3, &c);
+    EXPECT_EQ(d.u, c.u) << k;
+  }
+}
+
+}  // namespace
+}  // namespace bstune

@@ -198,6 +198,71 @@ TEST(Estimator, InvalidBlocksNameTheField) {
   ExpectConfigErrorField([&] { FromJson(p); }, "estimator.type");
 }
 
+// Issue 14: a gain schedule with one point is the fixed gains, bit for bit (the vehicle with its
+// sensors' noise behind the Kalman filter, so the measured speed varies); one that varies with
+// speed changes the run; the JSON round-trips.
+TEST(GainSchedule, OnePointEqualsFixedGainsBitForBit) {
+  auto fixed = NoisyLaneKeeping(ShippedJson("lane_keeping_80kph.json")["controller"], "kalman", 4);
+  fixed["controller"]["gains"]["k_s1"] = 7.0;
+  fixed["controller"]["gains"]["sigma"] = {3.0, 2.5};
+  auto scheduled =
+      NoisyLaneKeeping(ShippedJson("lane_keeping_80kph.json")["controller"], "kalman", 4);
+  scheduled["controller"]["gains"]["schedule"] = {
+      {"speed_kmh", {80}}, {"k_s1", {7.0}}, {"sigma", {{3.0, 2.5}}}};
+  const SimRun a = Simulate(FromJson(fixed));
+  const SimRun b = Simulate(FromJson(scheduled));
+  ASSERT_EQ(a.result.status, RunStatus::kCompleted);
+  const auto ua = a.Col("u"), ub = b.Col("u"), xa = a.Col("x1"), xb = b.Col("x1");
+  ASSERT_EQ(ua.size(), ub.size());
+  for (size_t k = 0; k < ua.size(); ++k) {
+    ASSERT_EQ(ua[k], ub[k]) << k;
+    ASSERT_EQ(xa[k], xb[k]) << k;
+  }
+  // Two points: the gains follow the measured speed, and the run differs.
+  scheduled["controller"]["gains"]["schedule"] = {
+      {"speed_kmh", {60, 100}}, {"k_s1", {3.0, 11.0}}, {"sigma", {{3.0, 2.5}, {3.0, 2.5}}}};
+  const Scenario sc = FromJson(scheduled);
+  ASSERT_EQ(sc.controller.gains.schedule.size(), 2u);
+  EXPECT_NEAR(sc.controller.gains.AtSpeed(80 / 3.6).k_s1, 7.0, 1e-12);
+  const SimRun c = Simulate(FromJson(scheduled));
+  ASSERT_EQ(c.result.status, RunStatus::kCompleted);
+  EXPECT_NE(c.result.metrics.u_rms, a.result.metrics.u_rms);
+  // The car slows as it brakes: below 80 km/h the schedule's k_s1 is below 7, so the run is
+  // not the fixed one but close to it.
+  EXPECT_NEAR(c.result.metrics.e1_max_abs, a.result.metrics.e1_max_abs,
+              0.5 * a.result.metrics.e1_max_abs);
+  const std::string json = GainsToJson(sc.controller.gains, -1);
+  EXPECT_NE(json.find("\"schedule\""), std::string::npos) << json;
+  // Errors name the field.
+  scheduled["controller"]["gains"]["schedule"]["k_s1"] = {3.0};
+  ExpectConfigErrorField([&] { FromJson(scheduled); }, "controller.gains.schedule.k_s1");
+  scheduled["controller"]["gains"]["schedule"]["k_s1"] = {3.0, -1.0};
+  ExpectConfigErrorField([&] { FromJson(scheduled); }, "schedule.k_s1");
+}
+
+// Without a speed sensor (the linear lateral-model plant of the tuning jobs) the schedule holds
+// at the model's speed.
+TEST(GainSchedule, WithoutASpeedSensorTheModelsSpeedHolds) {
+  auto fixed = ShippedJson("lane_keeping_model_80kph.json");
+  fixed["plant"]["file"] = fixed["model"]["file"] = Source("data/c_class_sedan_model.json");
+  fixed["timing"]["plant_substeps"] = 1;
+  auto scheduled = fixed;
+  fixed["controller"]["gains"]["k_s1"] = 5.0;
+  scheduled["controller"]["gains"]["k_s1"] = 1.0;  // only the schedule gives 5 at 80 km/h
+  scheduled["controller"]["gains"]["schedule"] = {{"speed_kmh", {60, 100}}, {"k_s1", {4.0, 6.0}}};
+  const SimRun a = Simulate(FromJson(fixed));
+  const SimRun b = Simulate(FromJson(scheduled));
+  const auto ua = a.Col("u"), ub = b.Col("u");
+  ASSERT_EQ(ua.size(), ub.size());
+  double diff = 0.0, scale = 0.0;
+  for (size_t k = 0; k < ua.size(); ++k) {
+    diff = std::max(diff, std::abs(ua[k] - ub[k]));
+    scale = std::max(scale, std::abs(ua[k]));
+  }
+  EXPECT_LT(diff, 1e-9 * scale);
+  EXPECT_GT(scale, 100.0);
+}
+
 TEST(LaneKeeping, ThePrintedVehicleGainsSaturateTheBrakes) {
   // ERRATA 9 and README: σ₀ = 1e6, σ₁ = 200 as printed cannot be what the paper ran.
   const SimRun run = Simulate(Shipped("lane_keeping_80kph_paper_gains.json"));

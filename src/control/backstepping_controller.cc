@@ -11,9 +11,48 @@ struct BacksteppingController::Work {
   double f_r = 0.0;
   double f_n = 0.0;
   double g = 0.0;
-  double s2 = 0.0;      // eq. (18)
-  double drift1 = 0.0;  // f_r + s₂: the model's ẋ_r without d₁
+  double s2 = 0.0;               // eq. (18)
+  double drift1 = 0.0;           // f_r + s₂: the model's ẋ_r without d₁
+  const Rates* rates = nullptr;  // the gains of this sample
 };
+
+BacksteppingController::Rates BacksteppingController::RatesOf(const double* sigma, double k_s1,
+                                                              double k_z1, double k_z2, double eps1,
+                                                              double eps2) const noexcept {
+  const double T = options_.period_s;
+  Rates r;
+  for (int i = 0; i < r_; ++i) r.sigma[static_cast<size_t>(i)] = sigma[i];
+  r.k_s1 = k_s1;
+  r.k_z1 = k_z1;
+  r.k_z2 = k_z2;
+  r.alpha1 = std::exp(-T / eps1);
+  r.alpha2 = std::exp(-T / eps2);
+  r.beta1 = -std::expm1(-T / eps1) / T;
+  r.beta2 = -std::expm1(-T / eps2) / T;
+  return r;
+}
+
+BacksteppingController::Rates BacksteppingController::ScheduledRates(double v) const noexcept {
+  const std::vector<ScheduledGains>& s = gains_.schedule;
+  size_t i = 0;
+  double f = 0.0;
+  if (v >= s.back().speed_mps) {
+    i = s.size() - 1;
+  } else if (v > s.front().speed_mps) {
+    while (s[i + 1].speed_mps < v) ++i;
+    f = (v - s[i].speed_mps) / (s[i + 1].speed_mps - s[i].speed_mps);
+  }
+  const ScheduledGains& a = s[i];
+  const ScheduledGains& b = f > 0.0 ? s[i + 1] : a;
+  auto lerp = [f](double x, double y) { return f > 0.0 ? x + f * (y - x) : x; };
+  std::array<double, kMaxStates> sigma{};
+  for (int k = 0; k < r_; ++k) {
+    const size_t j = static_cast<size_t>(k);
+    sigma[j] = lerp(a.sigma[j], b.sigma[j]);
+  }
+  return RatesOf(sigma.data(), lerp(a.k_s1, b.k_s1), lerp(a.k_z1, b.k_z1), lerp(a.k_z2, b.k_z2),
+                 lerp(a.eps1, b.eps1), lerp(a.eps2, b.eps2));
+}
 
 void BacksteppingController::EvaluateModel(const Input& in, Work* work) const noexcept {
   model_->Evaluate(in.x, in.w, in.t, &work->f_r, &work->f_n, &work->g);
@@ -35,13 +74,9 @@ BacksteppingController::BacksteppingController(const CoupledModel& model, const 
   if (!std::isfinite(options.d1_hat0) || !std::isfinite(options.d2_hat0)) {
     throw ConfigError("", "d_hat0", "initial disturbance estimates must be finite");
   }
-  for (int i = 0; i < r_; ++i) sigma_[i] = gains.sigma[static_cast<size_t>(i)];
   for (int i = 0; i < n_ - r_; ++i) a_[i] = model.a_coefficients()[static_cast<size_t>(i)];
   const double T = options.period_s;
-  alpha1_ = std::exp(-T / gains.eps1);
-  alpha2_ = std::exp(-T / gains.eps2);
-  beta1_ = -std::expm1(-T / gains.eps1) / T;
-  beta2_ = -std::expm1(-T / gains.eps2) / T;
+  fixed_ = RatesOf(gains.sigma.data(), gains.k_s1, gains.k_z1, gains.k_z2, gains.eps1, gains.eps2);
   alpha_tau_ = gains.s2d.tau > 0.0 ? std::exp(-T / gains.s2d.tau) : 0.0;
 }
 
@@ -55,12 +90,13 @@ void BacksteppingController::Surfaces(const Input& in, double e0, double d1_hat,
   out->e[0] = e0;
   for (int i = 1; i <= r_; ++i) out->e[i] = x[i - 1] - y[i - 1];  // eq. (13)
   double s1 = out->e[r_];
-  for (int i = 0; i < r_; ++i) s1 += sigma_[i] * out->e[i];  // eq. (16)
+  const Rates& g = *work->rates;
+  for (int i = 0; i < r_; ++i) s1 += g.sigma[static_cast<size_t>(i)] * out->e[i];  // eq. (16)
   out->s1 = s1;
   out->s2 = work->s2;
   double sigma_e = 0.0;
-  for (int i = 0; i < r_; ++i) sigma_e += sigma_[i] * out->e[i + 1];
-  out->s2d = -work->f_r + y[r_] - d1_hat - sigma_e - gains_.k_s1 * s1;  // eq. (45)
+  for (int i = 0; i < r_; ++i) sigma_e += g.sigma[static_cast<size_t>(i)] * out->e[i + 1];
+  out->s2d = -work->f_r + y[r_] - d1_hat - sigma_e - g.k_s1 * s1;  // eq. (45)
   out->z2 = out->s2 - out->s2d;
   out->d1_hat = d1_hat;
 }
@@ -82,21 +118,21 @@ double BacksteppingController::ModelS2dDot(const Input& in, const Work& work,
   double sigma_e_dot = 0.0;  // d/dt Σ σ_i e_{i+1}
   double s1_dot = e_dot[r_];
   for (int i = 0; i < r_; ++i) {
-    sigma_e_dot += sigma_[i] * e_dot[i + 1];
-    s1_dot += sigma_[i] * out.e[i + 1];
+    sigma_e_dot += work.rates->sigma[static_cast<size_t>(i)] * e_dot[i + 1];
+    s1_dot += work.rates->sigma[static_cast<size_t>(i)] * out.e[i + 1];
   }
   std::array<double, kMaxExogenous> zero_w{};
   const double* w_dot = in.w_dot ? in.w_dot : zero_w.data();
   double f_r_dot = 0.0;
   model_->f_r_directional(x, in.w, in.t, dx_a.data(), w_dot, 1.0, &f_r_dot);
-  return -f_r_dot + y[r_ + 1] - sigma_e_dot - gains_.k_s1 * s1_dot;
+  return -f_r_dot + y[r_ + 1] - sigma_e_dot - work.rates->k_s1 * s1_dot;
 }
 
 // eq. (45): u from ṡ₂d, φ₁(z₂), φ₂ and d̂₂; clamps to the known limits.
 double BacksteppingController::ComputeInput(const Input& in, const Work& work,
                                             Output* out) const noexcept {
   const double* x = in.x;
-  out->phi1 = gains_.k_z1 * SqrtSgn(out->z2);
+  out->phi1 = work.rates->k_z1 * SqrtSgn(out->z2);
   double chain = 0.0;  // Σ_{i=r+1}^{n−1} a_i x_{i+1}
   for (int i = r_ + 1; i <= n_ - 1; ++i) chain += a_[i - r_ - 1] * x[i];
   const double a_n = a_[n_ - r_ - 1];
@@ -128,21 +164,32 @@ void BacksteppingController::Step(const Input& in, State* st, Output* out) const
 
   Work work;
   EvaluateModel(in, &work);
+  // The gains of this sample: the schedule's at the measured speed, else the fixed ones.
+  Rates scheduled;
+  work.rates = &fixed_;
+  if (!gains_.schedule.empty()) {
+    const double v = std::isfinite(in.speed) ? in.speed : options_.speed_mps;
+    if (std::isfinite(v)) {
+      scheduled = ScheduledRates(v);
+      work.rates = &scheduled;
+    }
+  }
+  const Rates& g = *work.rates;
   const double drift1 = work.drift1;
 
   // DOB with auxiliary states, eqs. (7)–(8), discretised exactly in the error dynamics.
   if (!st->started) {
-    st->xi1 = options_.d1_hat0 - beta1_ * xr;
-    st->xi2 = options_.d2_hat0 - beta2_ * xn;
+    st->xi1 = options_.d1_hat0 - g.beta1 * xr;
+    st->xi2 = options_.d2_hat0 - g.beta2 * xn;
   } else {
     const double drift1_mean = 0.5 * (st->drift1_prev + drift1);
     const double drift2_mean =
         0.5 * (st->fn_prev + work.f_n) + 0.5 * (st->g_prev + work.g) * st->u_prev;
-    st->xi1 = alpha1_ * st->xi1 - (1.0 - alpha1_) * (beta1_ * st->xr_prev + drift1_mean);
-    st->xi2 = alpha2_ * st->xi2 - (1.0 - alpha2_) * (beta2_ * st->xn_prev + drift2_mean);
+    st->xi1 = g.alpha1 * st->xi1 - (1.0 - g.alpha1) * (g.beta1 * st->xr_prev + drift1_mean);
+    st->xi2 = g.alpha2 * st->xi2 - (1.0 - g.alpha2) * (g.beta2 * st->xn_prev + drift2_mean);
   }
-  const double d1_hat = options_.observer ? st->xi1 + beta1_ * xr : 0.0;  // eq. (7)
-  const double d2_hat = options_.observer ? st->xi2 + beta2_ * xn : 0.0;
+  const double d1_hat = options_.observer ? st->xi1 + g.beta1 * xr : 0.0;  // eq. (7)
+  const double d2_hat = options_.observer ? st->xi2 + g.beta2 * xn : 0.0;
 
   Surfaces(in, st->e0, d1_hat, &work, out);
   out->d2_hat = d2_hat;
@@ -175,7 +222,7 @@ void BacksteppingController::Step(const Input& in, State* st, Output* out) const
     u = std::clamp(u, st->u_prev - du, st->u_prev + du);
     out->u = u;
   }
-  st->phi2 -= T * gains_.k_z2 * Sgn(out->z2);  // φ̇₂ = −k_z2 sgn z₂
+  st->phi2 -= T * g.k_z2 * Sgn(out->z2);  // φ̇₂ = −k_z2 sgn z₂
 
   st->e1_prev = e1;
   st->xr_prev = xr;
@@ -198,6 +245,7 @@ void BacksteppingController::ContinuousInitialState(const Input& in, double* z) 
   z[2] = options_.d2_hat0 - in.x[n_ - 1] / gains_.eps2;  // ξ₂
   z[3] = 0.0;                                            // φ₂
   Work work;
+  work.rates = &fixed_;
   Output out;
   EvaluateModel(in, &work);
   Surfaces(in, 0.0, options_.observer ? options_.d1_hat0 : 0.0, &work, &out);
@@ -215,6 +263,7 @@ void BacksteppingController::ContinuousDerivatives(const Input& in, const double
   const double d1_hat = options_.observer ? xi1 + x[r_ - 1] / gains_.eps1 : 0.0;  // eq. (7)
   const double d2_hat = options_.observer ? xi2 + x[n_ - 1] / gains_.eps2 : 0.0;
   Work work;
+  work.rates = &fixed_;  // the continuous form runs the fixed gains (no schedule)
   EvaluateModel(in, &work);
   Surfaces(in, e0, d1_hat, &work, out);
   out->d2_hat = d2_hat;

@@ -92,9 +92,55 @@ ControllerKind ParseControllerKind(const Node& node) {
   return *kind;
 }
 
+// "schedule": {"speed_kmh": [v…], "k_s1": [one per speed], "sigma": [[σ…] per speed], …}: the
+// scheduled gains (the unlisted ones from the fixed gains) at every speed.
+std::vector<ScheduledGains> ParseSchedule(const Node& node, const Gains& base) {
+  node.RejectUnknownKeys({"speed_kmh", "sigma", "k_s1", "k_z1", "k_z2", "eps1", "eps2"});
+  const std::vector<double> speeds = node.Numbers("speed_kmh");
+  if (speeds.empty()) node.Fail("speed_kmh", "needs at least one speed");
+  if (speeds.size() > kMaxSchedulePoints) {
+    node.Fail("speed_kmh", "at most " + std::to_string(kMaxSchedulePoints) + " speeds");
+  }
+  std::vector<ScheduledGains> points(speeds.size());
+  for (size_t i = 0; i < speeds.size(); ++i) {
+    points[i] = {speeds[i] / 3.6, base.sigma, base.k_s1, base.k_z1,
+                 base.k_z2,       base.eps1,  base.eps2};
+  }
+  auto column = [&](const char* name, double ScheduledGains::*field) {
+    if (!node.Has(name)) return;
+    const std::vector<double> v = node.Numbers(name);
+    if (v.size() != speeds.size()) {
+      node.Fail(name, "needs one value per speed (" + std::to_string(speeds.size()) + ")");
+    }
+    for (size_t i = 0; i < v.size(); ++i) points[i].*field = v[i];
+  };
+  column("k_s1", &ScheduledGains::k_s1);
+  column("k_z1", &ScheduledGains::k_z1);
+  column("k_z2", &ScheduledGains::k_z2);
+  column("eps1", &ScheduledGains::eps1);
+  column("eps2", &ScheduledGains::eps2);
+  if (node.Has("sigma")) {
+    const size_t count = node.ArraySize("sigma");
+    if (count != speeds.size()) {
+      node.Fail("sigma", "needs one σ vector per speed (" + std::to_string(speeds.size()) + ")");
+    }
+    for (size_t i = 0; i < count; ++i) {
+      const Json& row = node.json().at("sigma").at(i);
+      if (!row.is_array()) node.Fail("sigma", "needs an array of σ values per speed");
+      points[i].sigma.clear();
+      for (const Json& x : row) {
+        if (!x.is_number()) node.Fail("sigma", "needs numbers");
+        points[i].sigma.push_back(x.get<double>());
+      }
+    }
+  }
+  return points;
+}
+
 Gains ParseGainsNode(const Node& node) {
   std::set<std::string> keys = KeysOf(ControllerKind::kBackstepping, "");
   keys.insert("s2d");
+  keys.insert("schedule");
   node.RejectUnknownKeys(keys);
   ControllerSpec spec;  // the proposed controller: its table holds the gains
   ReadGroup(node, "", 0, 0, &spec);
@@ -111,6 +157,8 @@ Gains ParseGainsNode(const Node& node) {
     spec.gains.s2d.kind = *kind;
     ReadGroup(s, "s2d", 0, 0, &spec);
   }
+  if (node.Has("schedule"))
+    spec.gains.schedule = ParseSchedule(node.Object("schedule"), spec.gains);
   return spec.gains;
 }
 
@@ -172,6 +220,21 @@ Json GainsJson(const Gains& gains) {
   s["source"] = ToString(gains.s2d.kind);
   WriteGroup(spec, "s2d", 0, 0, &s);
   j["s2d"] = s;
+  if (!gains.schedule.empty()) {
+    Json speeds = Json::array(), sigma = Json::array(), k_s1 = Json::array(), k_z1 = Json::array(),
+         k_z2 = Json::array(), eps1 = Json::array(), eps2 = Json::array();
+    for (const ScheduledGains& p : gains.schedule) {
+      speeds.push_back(p.speed_mps * 3.6);
+      sigma.push_back(p.sigma);
+      k_s1.push_back(p.k_s1);
+      k_z1.push_back(p.k_z1);
+      k_z2.push_back(p.k_z2);
+      eps1.push_back(p.eps1);
+      eps2.push_back(p.eps2);
+    }
+    j["schedule"] = {{"speed_kmh", speeds}, {"sigma", sigma}, {"k_s1", k_s1}, {"k_z1", k_z1},
+                     {"k_z2", k_z2},        {"eps1", eps1},   {"eps2", eps2}};
+  }
   return j;
 }
 

@@ -292,8 +292,11 @@ Scenario ParseScenario(const std::string& text, const std::string& origin) {
       sc.model = MakeLateralErrorModel(model_info.coefficients);
     }
   } else {
-    plant_model = ParseModel(plant_node, 0.0, /*is_plant=*/true);
-    sc.model = root.Has("model") ? ParseModel(root.Object("model")) : plant_model;
+    LateralModelInfo plant_info;
+    plant_model = ParseModel(plant_node, 0.0, /*is_plant=*/true, &plant_info);
+    model_info = plant_info;
+    sc.model =
+        root.Has("model") ? ParseModel(root.Object("model"), 0.0, false, &model_info) : plant_model;
     Disturbance d1, d2;
     if (root.Has("disturbances")) {
       const Node d = root.Object("disturbances");
@@ -331,6 +334,9 @@ Scenario ParseScenario(const std::string& text, const std::string& origin) {
                                    std::to_string(sc.x0.size()) + ")");
   }
 
+  if (model_info.lateral && model_info.coefficients.vx > 0.0) {
+    sc.model_speed_mps = model_info.coefficients.vx;
+  }
   const io::ControllerBlock block =
       io::ParseControllerBlock(root.Object("controller"), sc.model->n(), sc.model->r());
   sc.controller = block.spec;

@@ -127,6 +127,8 @@ void Scenario::Validate() const {
     }
     if (actuator.lag_s > 0.0)
       throw ConfigError("", "actuator.lag_s", "not available in continuous mode");
+    if (!controller.gains.schedule.empty() && IsBackstepping(controller.kind))
+      throw ConfigError("", "controller.gains.schedule", "not available in continuous mode");
     if (actuator.rate_max < std::numeric_limits<double>::infinity())
       throw ConfigError("", "actuator.rate_max", "not available in continuous mode");
     const S2dSource& s2d = controller.gains.s2d;

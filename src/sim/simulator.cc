@@ -340,6 +340,7 @@ std::unique_ptr<ControlLaw> Simulator::MakeController(const ControllerSpec& spec
     co.u_max = scenario_.actuator.u_max;
     co.rate_max = scenario_.actuator.rate_max;
   }
+  co.speed_mps = scenario_.model_speed_mps;
   co.d1_hat0 = scenario_.d1_hat0;
   co.d2_hat0 = scenario_.d2_hat0;
   // The period and the limits are the scenario's (validated with it); what remains to check is
@@ -456,6 +457,7 @@ RunResult Simulator::RunSampled(Workspace* ws, const RunOptions& options) const 
       in.w = meas ? ws->cw.data() : w;
       in.w_dot = meas ? ws->cw_dot.data() : ws->w_dot.data();
       in.y_d = y_d.data();
+      if (meas) in.speed = meas->MeasuredSpeed(ws->meas_state.data());
       ctrl->Step(in, &ws->control, &out);
     } else {
       out.u = sc.open_loop_u.empty() ? 0.0 : sc.open_loop_u.Value(t);

@@ -269,6 +269,8 @@ void VehicleSensors::Sample(double t, double period_s, const double* x, const do
   w_dot_meas[1] = st[kPsiDesDot];
 }
 
+double VehicleSensors::MeasuredSpeed(const double* st) const { return st[kRawVx]; }
+
 std::vector<std::string> VehicleSensors::TraceColumns() const {
   return {"c0", "c1", "c2", "c3", "yaw_rate_meas", "vx_meas", "ay_meas", "kappa_meas"};
 }

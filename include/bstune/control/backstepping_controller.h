@@ -21,6 +21,10 @@
 //  * φ₂ of the super-twisting input by forward Euler: φ₂(k+1) = φ₂(k) − T k_z2 sgn z₂(k).
 //  * ṡ₂d: see S2dSource; the Levant differentiator by forward Euler at period T.
 // A continuous-time form (ContinuousDerivatives) exists for checking the theory.
+// Gains with a schedule over speed (Gains::schedule) are interpolated at every sample at the
+// input's measured speed (ControlInput::speed, else ControllerOptions::speed_mps; neither: the
+// fixed gains), with the DOB's discrete poles recomputed from the interpolated ε: a one-point
+// schedule gives the same bits as fixed gains.
 #pragma once
 
 #include <array>
@@ -101,6 +105,16 @@ class BacksteppingController {
                              double* z_dot) const noexcept;
 
  private:
+  // The gains a sample uses, with the DOB's discrete constants.
+  struct Rates {
+    std::array<double, kMaxStates> sigma{};
+    double k_s1 = 0, k_z1 = 0, k_z2 = 0;
+    double alpha1 = 0, alpha2 = 0, beta1 = 0, beta2 = 0;
+  };
+  Rates RatesOf(const double* sigma, double k_s1, double k_z1, double k_z2, double eps1,
+                double eps2) const noexcept;
+  /// The schedule's rates at speed v (allocation-free).
+  Rates ScheduledRates(double v) const noexcept;
   struct Work;
   /// f_r, f_n, g, s₂ and the drift f_r + s₂ at the input, once per evaluation.
   void EvaluateModel(const Input& input, Work* work) const noexcept;
@@ -114,10 +128,9 @@ class BacksteppingController {
   ControllerOptions options_;
   int n_;
   int r_;
-  std::array<double, kMaxStates> sigma_{};
-  std::array<double, kMaxStates> a_{};      // a_{r+1} … a_n
-  double alpha1_, alpha2_, beta1_, beta2_;  // discrete DOB, see the header comment
-  double alpha_tau_;                        // exp(−T/τ) of the difference low-pass
+  Rates fixed_;                         // the fixed gains' rates
+  std::array<double, kMaxStates> a_{};  // a_{r+1} … a_n
+  double alpha_tau_;                    // exp(−T/τ) of the difference low-pass
 };
 
 }  // namespace bstune

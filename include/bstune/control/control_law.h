@@ -28,6 +28,8 @@ struct ControlInput {
   const double* w = nullptr;      ///< exogenous signals (num_w entries; may be null if 0)
   const double* w_dot = nullptr;  ///< their time derivatives (null = 0)
   const double* y_d = nullptr;    ///< y_d, ẏ_d, …, y_d^(r+1) (r + 2 entries)
+  /// The measured forward speed [m/s] for gains scheduled over speed; NaN = not measured.
+  double speed = std::numeric_limits<double>::quiet_NaN();
 };
 
 /// Capacity of a ControlOutput's diagnostics block.
@@ -51,6 +53,9 @@ struct ControllerOptions {
   /// Known rate limit of the actuator [u/s]: the output moves at most rate_max · T from the last
   /// one (the first output is not limited). Infinite = none.
   double rate_max = std::numeric_limits<double>::infinity();
+  /// The speed a schedule of gains holds at when the input carries none [m/s] (the model's
+  /// speed); NaN = none (then the fixed gains).
+  double speed_mps = std::numeric_limits<double>::quiet_NaN();
   /// Initial disturbance estimates d̂₁(0), d̂₂(0) of a controller with a disturbance observer.
   double d1_hat0 = 0.0;
   double d2_hat0 = 0.0;

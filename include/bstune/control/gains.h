@@ -2,6 +2,7 @@
 // and the source of ṡ₂d (ERRATA, "Open point: ṡ₂d").
 #pragma once
 
+#include <cstddef>
 #include <optional>
 #include <string>
 #include <string_view>
@@ -43,6 +44,16 @@ struct S2dSource {
   int substeps = 1;
 };
 
+/// The most speeds a gain schedule holds.
+inline constexpr std::size_t kMaxSchedulePoints = 64;
+
+/// One point of a gain schedule over the forward speed: the gains that vary with it.
+struct ScheduledGains {
+  double speed_mps = 0.0;
+  std::vector<double> sigma;
+  double k_s1 = 0.0, k_z1 = 0.0, k_z2 = 0.0, eps1 = 0.0, eps2 = 0.0;
+};
+
 struct Gains {
   /// σ₀ … σ_{r−1} of s₁ = e_r + Σ σ_i e_i, eq. (16): s^r + σ_{r−1}s^{r−1} + … + σ₀ Hurwitz.
   std::vector<double> sigma;
@@ -52,6 +63,15 @@ struct Gains {
   double eps1 = 0.0;  ///< DOB time constant of d̂₁ [s], eq. (8), > 0
   double eps2 = 0.0;  ///< DOB time constant of d̂₂ [s], eq. (8), > 0
   S2dSource s2d;
+  /// A schedule over the measured forward speed (empty: the fixed gains above), as production
+  /// lateral controllers schedule theirs: points by increasing speed, σ, k_s1, k_z1, k_z2, ε₁, ε₂
+  /// linearly interpolated between them and clamped at the ends; the ṡ₂d source stays fixed.
+  /// Where the controller knows no speed the fixed gains hold.
+  std::vector<ScheduledGains> schedule;
+
+  /// These gains at speed v [m/s]: the schedule's interpolation, or *this without one (the
+  /// returned gains have no schedule).
+  Gains AtSpeed(double v) const;
 
   /// Checks the gains for a first subsystem of order r against the parameter table
   /// (controller_spec.h): the error's field is the gain's ("k_s1", "sigma", "s2d.L").

@@ -6,6 +6,7 @@
 // plant's Output() and pass the scenario's w through.
 #pragma once
 
+#include <limits>
 #include <string>
 #include <vector>
 
@@ -38,6 +39,12 @@ class MeasurementModel {
   virtual void Sample(double t, double period_s, const double* plant_x, const double* plant_w,
                       double u_applied, bool noise, Rng* rng, double* state, double* x_meas,
                       double* w_meas, double* w_dot_meas, NoiseTally* tally) const = 0;
+
+  /// The forward speed it measured at the last sample [m/s] (for gains scheduled over speed);
+  /// NaN when it measures none.
+  virtual double MeasuredSpeed(const double* /*state*/) const {
+    return std::numeric_limits<double>::quiet_NaN();
+  }
 
   /// Extra trace columns (e.g. the raw sensor readings) and their values for the last sample.
   virtual std::vector<std::string> TraceColumns() const { return {}; }

@@ -80,6 +80,9 @@ struct Scenario {
   /// The controller's model (its f_r, f_n, g and a_i); for a coupled truth plant usually the
   /// plant's own model (a consistent model, ERRATA 4).
   std::shared_ptr<const CoupledModel> model;
+  /// The speed the controller's model holds at [m/s] (eq. (83)'s v_x; NaN for other models): what
+  /// gains scheduled over speed use when no sensor measures the speed.
+  double model_speed_mps = std::numeric_limits<double>::quiet_NaN();
   /// Which controller runs (the proposed one, with or without its observer, a baseline, or none)
   /// with its parameters.
   ControllerSpec controller;

@@ -80,6 +80,7 @@ class VehicleSensors final : public MeasurementModel {
   void Sample(double t, double period_s, const double* plant_x, const double* plant_w,
               double u_applied, bool noise, Rng* rng, double* state, double* x_meas, double* w_meas,
               double* w_dot_meas, NoiseTally* tally) const override;
+  double MeasuredSpeed(const double* state) const override;
   std::vector<std::string> TraceColumns() const override;
   void TraceValues(const double* state, double* out) const override;
 
