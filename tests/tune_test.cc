@@ -682,3 +682,57 @@ TEST(Tune, ABaselineIsTunedByTheSameMachineryAndItsControllerIsWritten) {
 
 }  // namespace
 }  // namespace bstune
+
+namespace bstune {
+namespace {
+
+// Issue 14 (2c): the entries of a gain schedule are variables of a job over a speed axis.
+TEST(Tune, ScheduleEntriesAreVariablesTunedOverASpeedAxis) {
+  json j = SmallJob();
+  j["scenario"] = Source("tuning/lane_keeping_model_80kph.json");
+  j["patch"] = {
+      {"timing", {{"duration_s", 4.0}, {"plant_substeps", 1}}},
+      {"controller", {{"gains", {{"schedule", {{"speed_kmh", {60, 120}}, {"k_s1", {5, 5}}}}}}}}};
+  j["variables"] = {{{"name", "k_s1@60"}, {"min", 0.5}, {"max", 50.0}},
+                    {{"name", "k_s1@120"}, {"min", 0.5}, {"max", 50.0}},
+                    {{"name", "sigma0@120"}, {"min", 1.0}, {"max", 20.0}}};
+  j["set"] = {{"seeds", {1}},
+              {"axes",
+               {{{"name", "speed"},
+                 {"set", {"plant.speed_kmh", "model.speed_kmh"}},
+                 {"values", {60, 120}}}}}};
+  j["algorithm"]["global_evaluations"] = 24;
+  j["algorithm"]["local_evaluations"] = 16;
+  const TuneJob job = Job(j);
+  auto variable = [&](const std::string& name) {
+    for (const TuneVariable& v : job.variables) {
+      if (v.name == name) return v;
+    }
+    ADD_FAILURE() << name << " missing";
+    return TuneVariable{};
+  };
+  EXPECT_EQ(variable("k_s1@60").ref.point, 0);
+  EXPECT_EQ(variable("k_s1@120").ref.point, 1);
+  EXPECT_FALSE(variable("k_s1@60").fixed);
+  EXPECT_EQ(variable("k_s1@60").start, 5.0);
+  EXPECT_EQ(variable("sigma0@120").start, 4.0);  // σ₀ from the scenario's fixed gains
+  const TuneSummary s = RunTune(job, 2);
+  EXPECT_LT(s.best_cost.total, s.start_cost.total);
+  // The best point's entries are in its schedule, and the fixed gains are untouched.
+  ASSERT_EQ(s.best.gains.schedule.size(), 2u);
+  EXPECT_EQ(GetGain(s.best, "k_s1@60"), s.best.gains.schedule[0].k_s1);
+  EXPECT_EQ(GetGain(s.best, "k_s1@120"), s.best.gains.schedule[1].k_s1);
+  EXPECT_EQ(s.best.gains.schedule[0].sigma[0], 4.0);
+  EXPECT_EQ(s.best.gains.k_s1, job.start.gains.k_s1);
+  // A name the schedule does not have is refused with the schedule's speeds.
+  j["variables"][0]["name"] = "k_s1@80";
+  try {
+    Job(j);
+    ADD_FAILURE() << "k_s1@80 accepted";
+  } catch (const ConfigError& e) {
+    EXPECT_NE(std::string(e.what()).find("60, 120 km/h"), std::string::npos) << e.what();
+  }
+}
+
+}  // namespace
+}  // namespace bstune

@@ -1,7 +1,11 @@
 // The parameter table of every controller kind (controller_spec.h), and what reads it: the
 // tuner's names, validation.
+#include <algorithm>
 #include <charconv>
 #include <cmath>
+#include <cstdlib>
+#include <limits>
+#include <string>
 #include <vector>
 
 #include "bstune/control/controller_spec.h"
@@ -197,13 +201,43 @@ int ParameterLength(const ParamInfo& p, int n, int r) {
   return 1;
 }
 
+namespace {
+
+// The field of a schedule point that a scheduled gain's entry names (null when it has none).
+double* ScheduledField(ControllerSpec* spec, const ParamInfo& p, int index, int point) {
+  if (point < 0 || static_cast<size_t>(point) >= spec->gains.schedule.size()) return nullptr;
+  ScheduledGains& g = spec->gains.schedule[static_cast<size_t>(point)];
+  const std::string_view name = p.name;
+  if (name == "sigma") {
+    return index >= 0 && static_cast<size_t>(index) < g.sigma.size()
+               ? &g.sigma[static_cast<size_t>(index)]
+               : nullptr;
+  }
+  if (name == "k_s1") return &g.k_s1;
+  if (name == "k_z1") return &g.k_z1;
+  if (name == "k_z2") return &g.k_z2;
+  if (name == "eps1") return &g.eps1;
+  if (name == "eps2") return &g.eps2;
+  return nullptr;
+}
+
+}  // namespace
+
 double ParamRef::Get(const ControllerSpec& spec) const {
   ControllerSpec& mutable_spec = const_cast<ControllerSpec&>(spec);  // the accessors only read here
+  if (point >= 0) {
+    const double* v = ScheduledField(&mutable_spec, *info, index, point);
+    return v ? *v : std::numeric_limits<double>::quiet_NaN();
+  }
   if (info->shape == Shape::kInteger) return *info->integer(&mutable_spec);
   return *info->field(&mutable_spec, index);
 }
 
 void ParamRef::Set(ControllerSpec* spec, double value) const {
+  if (point >= 0) {
+    if (double* v = ScheduledField(spec, *info, index, point)) *v = value;
+    return;
+  }
   if (info->shape == Shape::kInteger) {
     *info->integer(spec) = static_cast<int>(std::lround(value));
   } else {
@@ -240,6 +274,31 @@ std::optional<ParamRef> FindTunable(ControllerKind kind, std::string_view name, 
     if (ec != std::errc() || end != digits.data() + digits.size()) continue;
     const int i = k - p.index_base;
     if (i >= 0 && i < ParameterLength(p, n, r)) return ParamRef{&p, i};
+  }
+  return std::nullopt;
+}
+
+std::optional<ParamRef> FindTunable(const ControllerSpec& spec, std::string_view name, int n,
+                                    int r) {
+  const size_t at = name.find('@');
+  if (at == std::string_view::npos) return FindTunable(spec.kind, name, n, r);
+  if (!IsBackstepping(spec.kind)) return std::nullopt;
+  std::optional<ParamRef> ref = FindTunable(spec.kind, name.substr(0, at), n, r);
+  if (!ref) return std::nullopt;
+  const std::string speed(name.substr(at + 1));
+  char* end = nullptr;
+  const double kmh = std::strtod(speed.c_str(), &end);
+  if (speed.empty() || end != speed.c_str() + speed.size() || !std::isfinite(kmh)) {
+    return std::nullopt;
+  }
+  const std::vector<ScheduledGains>& s = spec.gains.schedule;
+  for (size_t i = 0; i < s.size(); ++i) {
+    if (std::abs(s[i].speed_mps * 3.6 - kmh) <= 1e-9 * std::max(1.0, kmh)) {
+      ref->point = static_cast<int>(i);
+      ControllerSpec probe = spec;
+      if (!ScheduledField(&probe, *ref->info, ref->index, ref->point)) return std::nullopt;
+      return ref;
+    }
   }
   return std::nullopt;
 }

@@ -41,7 +41,18 @@ TuneVariable ParseVariable(const Node& v, const ControllerSpec& start, int n, in
   v.RejectUnknownKeys({"name", "min", "max", "log", "fixed", "value", "start"});
   TuneVariable t;
   t.name = v.String("name");
-  const std::optional<ParamRef> ref = FindTunable(start.kind, t.name, n, r);
+  const std::optional<ParamRef> ref = FindTunable(start, t.name, n, r);
+  if (!ref && t.name.find('@') != std::string::npos) {
+    std::string speeds;
+    for (const ScheduledGains& p : start.gains.schedule) {
+      speeds += (speeds.empty() ? "" : ", ") + Short(p.speed_mps * 3.6);
+    }
+    v.Fail("name", "\"" + t.name +
+                       "\" names no entry of the gains' schedule (NAME@KMH: NAME one of "
+                       "sigma0 …, k_s1, k_z1, k_z2, eps1, eps2; the schedule's speeds: " +
+                       (speeds.empty() ? std::string("none, the gains have no schedule") : speeds) +
+                       " km/h)");
+  }
   if (!ref) {
     const auto names = TunableNames(start.kind, n, r);
     std::string list;
@@ -161,10 +172,12 @@ TuneJob ParseTuneJob(const std::string& text, const std::string& origin,
         v.Fail("name", "'" + t.name + "' is already variables[" + std::to_string(j) + "]");
       }
     }
+    bool listed = false;
     for (TuneVariable& existing : job.variables) {
-      if (existing.name == t.name) existing = t;
+      if (existing.name == t.name) existing = t, listed = true;
     }
-    t.ref.Set(&job.start, t.start);  // a fixed value, or a free variable's "start"
+    if (!listed) job.variables.push_back(t);  // a schedule's entry (NAME@KMH)
+    t.ref.Set(&job.start, t.start);           // a fixed value, or a free variable's "start"
     if (!t.fixed) {
       const double s = t.start;
       if (s < t.min || s > t.max) {

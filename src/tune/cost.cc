@@ -13,9 +13,12 @@ namespace bstune {
 
 namespace {
 
-// A tunable value by name: the gains' σ on r = sigma.size(), a baseline's arrays on kMaxStates.
-ParamRef RefOf(ControllerKind kind, const std::string& name, int r) {
-  const std::optional<ParamRef> ref = FindTunable(kind, name, kMaxStates, r);
+// A tunable value by name: the gains' σ on r = sigma.size(), a baseline's arrays on kMaxStates;
+// "NAME@KMH" an entry of the spec's gain schedule.
+ParamRef RefOf(const ControllerSpec& spec, ControllerKind kind, const std::string& name, int r) {
+  ControllerSpec as = spec;
+  as.kind = kind;
+  const std::optional<ParamRef> ref = FindTunable(as, name, kMaxStates, r);
   if (!ref) {
     throw ConfigError(
         "", name, std::string("not a tunable parameter of ") + ToString(kind) + " (" + [&] {
@@ -33,7 +36,7 @@ ParamRef RefOf(ControllerKind kind, const std::string& name, int r) {
 // its gains (a baseline's spec still carries gains).
 ControllerKind KindFor(const ControllerSpec& spec, const std::string& name) {
   const int r = static_cast<int>(spec.gains.sigma.size());
-  if (FindTunable(spec.kind, name, kMaxStates, r)) return spec.kind;
+  if (FindTunable(spec, name, kMaxStates, r)) return spec.kind;
   return ControllerKind::kBackstepping;
 }
 
@@ -54,12 +57,12 @@ void SetGain(Gains* gains, const std::string& name, double value) {
 
 double GetGain(const ControllerSpec& spec, const std::string& name) {
   const int r = static_cast<int>(spec.gains.sigma.size());
-  return RefOf(KindFor(spec, name), name, r).Get(spec);
+  return RefOf(spec, KindFor(spec, name), name, r).Get(spec);
 }
 
 void SetGain(ControllerSpec* spec, const std::string& name, double value) {
   const int r = static_cast<int>(spec->gains.sigma.size());
-  RefOf(KindFor(*spec, name), name, r).Set(spec, value);
+  RefOf(*spec, KindFor(*spec, name), name, r).Set(spec, value);
 }
 
 CostEvaluator::CostEvaluator(ScenarioSet set, CostOptions options, int threads, Team* team)
