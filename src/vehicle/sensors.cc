@@ -269,7 +269,14 @@ void VehicleSensors::Sample(double t, double period_s, const double* x, const do
   w_dot_meas[1] = st[kPsiDesDot];
 }
 
-double VehicleSensors::MeasuredSpeed(const double* st) const { return st[kRawVx]; }
+double VehicleSensors::MeasuredSpeed(const double* st) const {
+  // Behind the Kalman filter its low-passed speed (a schedule's gains then do not jitter with
+  // the speed sensor's noise); else the sensor's reading.
+  if (kalman_) {
+    return std::launder(reinterpret_cast<const LateralKalman::State*>(st + kalman_offset_))->speed;
+  }
+  return st[kRawVx];
+}
 
 std::vector<std::string> VehicleSensors::TraceColumns() const {
   return {"c0", "c1", "c2", "c3", "yaw_rate_meas", "vx_meas", "ay_meas", "kappa_meas"};

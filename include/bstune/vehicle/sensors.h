@@ -60,6 +60,8 @@ struct VehicleEstimatorConfig {
 LateralKalmanConfig KalmanFromSensors(const VehicleSensorConfig& sensors,
                                       LateralKalmanConfig kalman, double controller_period_s);
 
+/// (The speed the sensors report to a gain schedule, MeasuredSpeed: the speed sensor's reading, or
+/// behind the Kalman filter its low-passed speed.)
 /// Camera model: c₀ … c₃ for a pose (e_y, e_ψ) on a lane of curvature κ with dκ/ds.
 std::array<double, 4> LaneCameraCoefficients(double e_y, double e_psi, double kappa,
                                              double kappa_rate);
