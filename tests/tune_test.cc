@@ -172,8 +172,9 @@ TEST(Cost, NoiseAmplificationEqualsTheSimulatorsOwnEvaluation) {
 // job's first evaluation (its start gains) is bit for bit the evaluation of the same cases that
 // evaluate their signals as they go.
 TEST(Cost, SignalTablesGiveTheSameEvaluationBitForBit) {
-  for (const char* name : {"paper_example_tune", "lane_keeping_tune", "lane_keeping_tune_lqr",
-                           "lane_keeping_tune_pid", "lane_keeping_tune_smc"}) {
+  for (const char* name :
+       {"paper_example_tune", "lane_keeping_tune", "lane_keeping_tune_lqr", "lane_keeping_tune_pid",
+        "lane_keeping_tune_smc", "lane_keeping_tune_truth", "lane_keeping_tune_truth_smc"}) {
     SCOPED_TRACE(name);
     const TuneJob job = LoadTuneJob(Source(std::string("tuning/") + name + ".json"));
     ScenarioSet plain = job.set;
@@ -189,6 +190,7 @@ TEST(Cost, SignalTablesGiveTheSameEvaluationBitForBit) {
       EXPECT_EQ(a.runs[i].tracking, b.runs[i].tracking) << i;
       EXPECT_EQ(a.runs[i].effort, b.runs[i].effort) << i;
       EXPECT_EQ(a.runs[i].noise, b.runs[i].noise) << i;
+      EXPECT_EQ(a.runs[i].chatter, b.runs[i].chatter) << i;
     }
   }
   // One table for the whole lane-keeping set (its axes move the plant, not the signals), and a
