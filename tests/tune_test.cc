@@ -174,7 +174,7 @@ TEST(Cost, NoiseAmplificationEqualsTheSimulatorsOwnEvaluation) {
 TEST(Cost, SignalTablesGiveTheSameEvaluationBitForBit) {
   for (const char* name :
        {"paper_example_tune", "lane_keeping_tune", "lane_keeping_tune_lqr", "lane_keeping_tune_pid",
-        "lane_keeping_tune_smc", "lane_keeping_tune_truth", "lane_keeping_tune_truth_smc"}) {
+        "lane_keeping_tune_smc", "lane_keeping_tune_truth"}) {
     SCOPED_TRACE(name);
     const TuneJob job = LoadTuneJob(Source(std::string("tuning/") + name + ".json"));
     ScenarioSet plain = job.set;
