@@ -7,6 +7,7 @@
 #include <numbers>
 
 #include "bstune/control/lateral_kalman.h"
+#include "bstune/control/riccati.h"
 #include "bstune/io/vehicle_io.h"
 #include "bstune/vehicle/vehicle.h"
 #include "test_support.h"
@@ -20,17 +21,6 @@ VehicleParams SedanParams() {
   return LoadVehicle(testing::Source("tuning/vehicles/c_class_sedan.json"));
 }
 
-// That f throws a ConfigError whose field contains `field`.
-template <class F>
-void ExpectConfigError(F f, const std::string& field) {
-  try {
-    f();
-    ADD_FAILURE() << "no ConfigError for " << field;
-  } catch (const ConfigError& e) {
-    EXPECT_NE(e.field().find(field), std::string::npos) << e.what();
-  }
-}
-
 LateralKalmanConfig SedanFilter(double vx) {
   LateralKalmanConfig c;
   c.model = LateralErrorCoefficients(SedanParams(), vx);
@@ -38,25 +28,11 @@ LateralKalmanConfig SedanFilter(double vx) {
   return c;
 }
 
-// The filter's Riccati equation X = A X Aᵀ − A X Hᵀ (H X Hᵀ + R)⁻¹ H X Aᵀ + Q by the structured
-// doubling algorithm on its dual (A → Aᵀ, B → Hᵀ): not the filter's own recursion.
+// The filter's Riccati equation X = A X Aᵀ − A X Hᵀ (H X Hᵀ + R)⁻¹ H X Aᵀ + Q by structured
+// doubling on its dual (the LQR's solver), not by the filter's own recursion.
 Eigen::MatrixXd SolveFilterDare(const Eigen::MatrixXd& A, const Eigen::MatrixXd& H,
                                 const Eigen::MatrixXd& R, const Eigen::MatrixXd& Q) {
-  const int n = static_cast<int>(A.rows());
-  Eigen::MatrixXd Ak = A.transpose();
-  Eigen::MatrixXd G = H.transpose() * R.inverse() * H;
-  Eigen::MatrixXd X = Q;
-  const Eigen::MatrixXd I = Eigen::MatrixXd::Identity(n, n);
-  for (int k = 0; k < 200; ++k) {
-    const Eigen::MatrixXd W = (I + G * X).partialPivLu().inverse();
-    const Eigen::MatrixXd A1 = Ak * W * Ak;
-    const Eigen::MatrixXd G1 = G + Ak * W * G * Ak.transpose();
-    const Eigen::MatrixXd X1 = X + Ak.transpose() * X * W * Ak;
-    const double change = (X1 - X).norm() / std::max(1.0, X1.norm());
-    Ak = A1, G = G1, X = 0.5 * (X1 + X1.transpose());
-    if (change < 1e-15) break;
-  }
-  return X;
+  return SolveDiscreteRiccati(A.transpose(), H.transpose() * R.inverse() * H, Q);
 }
 
 TEST(LateralKalman, SteadyStateCovarianceIsTheDareSolution) {
@@ -195,13 +171,13 @@ TEST(LateralKalman, TheSpeedGridMatchesTheModelAtThatSpeed) {
 TEST(LateralKalman, InvalidConfigNamesTheField) {
   LateralKalmanConfig c = SedanFilter(22.2);
   c.ay_std = 0.0;
-  ExpectConfigError([&] { LateralKalman kf(c); }, "ay_std");
+  testing::ExpectConfigError([&] { LateralKalman kf(c); }, "ay_std");
   c = SedanFilter(22.2);
   c.frame_latency = 400;
-  ExpectConfigError([&] { LateralKalman kf(c); }, "latency");
+  testing::ExpectConfigError([&] { LateralKalman kf(c); }, "latency");
   c = SedanFilter(22.2);
   c.q_scale = -1;
-  ExpectConfigError([&] { LateralKalman kf(c); }, "q_scale");
+  testing::ExpectConfigError([&] { LateralKalman kf(c); }, "q_scale");
 }
 
 TEST(LateralKalman, NonFiniteMeasurementsAreSkippedNotPropagated) {

@@ -1,6 +1,8 @@
 // Helpers shared by the tests.
 #pragma once
 
+#include <gtest/gtest.h>
+
 #include <filesystem>
 #include <string>
 
@@ -58,4 +60,16 @@ nlohmann::json ShippedJson(const std::string& name);
 Scenario FromJson(const nlohmann::json& j);
 /// Maximum of |v| over indices where t ≥ t_from; NaN if any of those values is NaN.
 double MaxAbsAfter(const std::vector<double>& t, const std::vector<double>& v, double t_from);
+
+/// That f() throws a ConfigError whose message names `field` (the message starts with the
+/// field's full name).
+template <class F>
+void ExpectConfigError(F f, const std::string& field) {
+  try {
+    f();
+    ADD_FAILURE() << "no ConfigError for " << field;
+  } catch (const ConfigError& e) {
+    EXPECT_NE(std::string(e.what()).find(field), std::string::npos) << e.what();
+  }
+}
 }  // namespace bstune::testing

@@ -91,17 +91,6 @@ TEST(LaneKeeping, BankAngleIsEstimatedAndRejected) {
   EXPECT_GT(std::abs(d1.back()) + std::abs(d2.back()), 0.05);
 }
 
-// That f throws a ConfigError whose message names `field`.
-template <class F>
-void ExpectConfigErrorField(F f, const std::string& field) {
-  try {
-    f();
-    ADD_FAILURE() << "no ConfigError for " << field;
-  } catch (const ConfigError& e) {
-    EXPECT_NE(std::string(e.what()).find(field), std::string::npos) << e.what();
-  }
-}
-
 // The lane-keeping scenario with the sensors' default noise, a controller and an estimator.
 nlohmann::json NoisyLaneKeeping(const nlohmann::json& controller, const std::string& estimator,
                                 uint64_t seed) {
@@ -185,17 +174,17 @@ TEST(Estimator, KalmanEstimatesAreCloserToTheTruthThanTheKinematicObserver) {
 TEST(Estimator, InvalidBlocksNameTheField) {
   auto j = NoisyLaneKeeping(ShippedJson("lane_keeping_80kph.json")["controller"], "kalman", 1);
   j["estimator"]["q_scale"] = -1;
-  ExpectConfigErrorField([&] { FromJson(j); }, "estimator.q_scale");
+  ExpectConfigError([&] { FromJson(j); }, "estimator.q_scale");
   j["estimator"] = {{"type", "luenberger"}};
-  ExpectConfigErrorField([&] { FromJson(j); }, "estimator.type");
+  ExpectConfigError([&] { FromJson(j); }, "estimator.type");
   j["estimator"] = {{"type", "kalman"}, {"gain", 1}};
-  ExpectConfigErrorField([&] { FromJson(j); }, "estimator.gain");
+  ExpectConfigError([&] { FromJson(j); }, "estimator.gain");
   j["estimator"] = {{"type", "kalman"}, {"process_noise", {{"d1", -1}}}};
-  ExpectConfigErrorField([&] { FromJson(j); }, "estimator.process_noise.d1");
+  ExpectConfigError([&] { FromJson(j); }, "estimator.process_noise.d1");
   // Not on a plant without the vehicle's sensors.
   auto p = ShippedJson("paper_example.json");
   p["estimator"] = {{"type", "kalman"}};
-  ExpectConfigErrorField([&] { FromJson(p); }, "estimator.type");
+  ExpectConfigError([&] { FromJson(p); }, "estimator.type");
 }
 
 // Issue 14: a gain schedule with one point is the fixed gains, bit for bit (the vehicle with its
@@ -235,9 +224,9 @@ TEST(GainSchedule, OnePointEqualsFixedGainsBitForBit) {
   EXPECT_NE(json.find("\"schedule\""), std::string::npos) << json;
   // Errors name the field.
   scheduled["controller"]["gains"]["schedule"]["k_s1"] = {3.0};
-  ExpectConfigErrorField([&] { FromJson(scheduled); }, "controller.gains.schedule.k_s1");
+  ExpectConfigError([&] { FromJson(scheduled); }, "controller.gains.schedule.k_s1");
   scheduled["controller"]["gains"]["schedule"]["k_s1"] = {3.0, -1.0};
-  ExpectConfigErrorField([&] { FromJson(scheduled); }, "schedule.k_s1");
+  ExpectConfigError([&] { FromJson(scheduled); }, "schedule.k_s1");
 }
 
 // Without a speed sensor (the linear lateral-model plant of the tuning jobs) the schedule holds

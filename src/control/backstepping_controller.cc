@@ -33,25 +33,12 @@ BacksteppingController::Rates BacksteppingController::RatesOf(const double* sigm
 }
 
 BacksteppingController::Rates BacksteppingController::ScheduledRates(double v) const noexcept {
-  const std::vector<ScheduledGains>& s = gains_.schedule;
-  size_t i = 0;
-  double f = 0.0;
-  if (v >= s.back().speed_mps) {
-    i = s.size() - 1;
-  } else if (v > s.front().speed_mps) {
-    while (s[i + 1].speed_mps < v) ++i;
-    f = (v - s[i].speed_mps) / (s[i + 1].speed_mps - s[i].speed_mps);
-  }
-  const ScheduledGains& a = s[i];
-  const ScheduledGains& b = f > 0.0 ? s[i + 1] : a;
-  auto lerp = [f](double x, double y) { return f > 0.0 ? x + f * (y - x) : x; };
+  const ScheduleBracket at = BracketSchedule(gains_.schedule, v);
   std::array<double, kMaxStates> sigma{};
-  for (int k = 0; k < r_; ++k) {
-    const size_t j = static_cast<size_t>(k);
-    sigma[j] = lerp(a.sigma[j], b.sigma[j]);
-  }
-  return RatesOf(sigma.data(), lerp(a.k_s1, b.k_s1), lerp(a.k_z1, b.k_z1), lerp(a.k_z2, b.k_z2),
-                 lerp(a.eps1, b.eps1), lerp(a.eps2, b.eps2));
+  for (int k = 0; k < r_; ++k) sigma[static_cast<size_t>(k)] = at.LerpSigma(static_cast<size_t>(k));
+  return RatesOf(sigma.data(), at.Lerp(&ScheduledGains::k_s1), at.Lerp(&ScheduledGains::k_z1),
+                 at.Lerp(&ScheduledGains::k_z2), at.Lerp(&ScheduledGains::eps1),
+                 at.Lerp(&ScheduledGains::eps2));
 }
 
 void BacksteppingController::EvaluateModel(const Input& in, Work* work) const noexcept {

@@ -1,5 +1,7 @@
 #include "baselines.h"
 
+#include "bstune/control/riccati.h"
+
 #include <Eigen/Dense>
 #include <algorithm>
 #include <cmath>
@@ -163,20 +165,7 @@ class BaselineLaw final : public ControlLaw {
     Eigen::MatrixXd Q = Eigen::MatrixXd::Zero(m, m);
     Q(0, 0) = p.lqr_q_int;
     for (int i = 0; i < n; ++i) Q(i + 1, i + 1) = p.lqr_q[i];
-    // Discrete Riccati equation by the structured doubling algorithm (quadratic convergence).
-    Eigen::MatrixXd Ak = Ad, G = Bd * Bd.transpose() / p.lqr_r, H = Q;
-    const Eigen::MatrixXd I = Eigen::MatrixXd::Identity(m, m);
-    for (int k = 0; k < 100; ++k) {
-      const Eigen::MatrixXd W = (I + G * H).partialPivLu().inverse();
-      const Eigen::MatrixXd A1 = Ak * W * Ak;
-      const Eigen::MatrixXd G1 = G + Ak * W * G * Ak.transpose();
-      const Eigen::MatrixXd H1 = H + Ak.transpose() * H * W * Ak;
-      const double change = (H1 - H).norm() / std::max(1.0, H1.norm());
-      Ak = A1;
-      G = G1;
-      H = 0.5 * (H1 + H1.transpose());
-      if (change < 1e-13) break;
-    }
+    const Eigen::MatrixXd H = SolveDiscreteRiccati(Ad, Bd * Bd.transpose() / p.lqr_r, Q);
     const double denom = p.lqr_r + (Bd.transpose() * H * Bd)(0, 0);
     const Eigen::RowVectorXd K = (Bd.transpose() * H * Ad) / denom;
     const Eigen::MatrixXd closed = Ad - Bd * K;

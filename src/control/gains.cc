@@ -28,30 +28,27 @@ std::optional<S2dSourceKind> S2dSourceFromString(std::string_view name) {
   return std::nullopt;
 }
 
+ScheduleBracket BracketSchedule(const std::vector<ScheduledGains>& s, double v) noexcept {
+  size_t i = 0;
+  double f = 0.0;
+  if (v >= s.back().speed_mps) {
+    i = s.size() - 1;
+  } else if (v > s.front().speed_mps) {
+    while (s[i + 1].speed_mps < v) ++i;
+    f = (v - s[i].speed_mps) / (s[i + 1].speed_mps - s[i].speed_mps);
+  }
+  return {&s[i], f > 0.0 ? &s[i + 1] : &s[i], f};
+}
+
 Gains Gains::AtSpeed(double v) const {
   Gains g = *this;
   g.schedule.clear();
   if (schedule.empty() || !std::isfinite(v)) return g;
-  size_t i = 0;
-  double f = 0.0;
-  if (v >= schedule.back().speed_mps) {
-    i = schedule.size() - 1;
-  } else if (v > schedule.front().speed_mps) {
-    while (schedule[i + 1].speed_mps < v) ++i;
-    f = (v - schedule[i].speed_mps) / (schedule[i + 1].speed_mps - schedule[i].speed_mps);
-  }
-  const ScheduledGains& a = schedule[i];
-  const ScheduledGains& b = f > 0.0 ? schedule[i + 1] : a;
-  auto lerp = [f](double x, double y) { return f > 0.0 ? x + f * (y - x) : x; };
-  g.sigma = a.sigma;
-  for (size_t k = 0; k < g.sigma.size() && k < b.sigma.size(); ++k) {
-    g.sigma[k] = lerp(a.sigma[k], b.sigma[k]);
-  }
-  g.k_s1 = lerp(a.k_s1, b.k_s1);
-  g.k_z1 = lerp(a.k_z1, b.k_z1);
-  g.k_z2 = lerp(a.k_z2, b.k_z2);
-  g.eps1 = lerp(a.eps1, b.eps1);
-  g.eps2 = lerp(a.eps2, b.eps2);
+  const ScheduleBracket at = BracketSchedule(schedule, v);
+  g.sigma = at.a->sigma;
+  for (size_t k = 0; k < g.sigma.size() && k < at.b->sigma.size(); ++k)
+    g.sigma[k] = at.LerpSigma(k);
+  for (const ScheduledScalar& s : kScheduledScalars) g.*s.fixed = at.Lerp(s.point);
   return g;
 }
 

@@ -136,23 +136,19 @@ LateralKalman::LateralKalman(const LateralKalmanConfig& config) : config_(config
   r_gyro_ = c.yaw_rate_std * c.yaw_rate_std * c.r_scale;
   r_ay_ = c.ay_std * c.ay_std * c.r_scale;
   r_steer_ = c.steering_std * c.steering_std * c.r_scale;
+  // The steering filter's discrete process noise: white δ̈ of density q over a period.
+  const double q = c.steering_accel_std * c.steering_accel_std * c.q_scale;
+  steer_q_ = {q * T * T * T / 3.0, q * T * T / 2.0, q * T};
+  reference_ = c.model.Values();
   r_frame_ = {c.e1_frame_std * c.e1_frame_std * c.r_scale,
               c.e3_frame_std * c.e3_frame_std * c.r_scale};
   speed_alpha_ = c.speed_filter_s > 0.0 ? 1.0 - std::exp(-T / c.speed_filter_s) : 1.0;
 }
 
 void LateralKalman::Reset(State* s) const noexcept {
-  *s = State{};
-  s->x.fill(0.0);
-  s->P.fill(0.0);
+  *s = State{};  // zeros, every pending frame slot free
   for (int i = 0; i < N; ++i) s->P[i * N + i] = config_.initial_std[i] * config_.initial_std[i];
-  s->u_prev.fill(0.0);
   s->speed = config_.model.vx;
-  s->k = 0;
-  for (State::Pending& p : s->pending) p.capture = -1;
-  s->updates_skipped = 0;
-  s->steer = {0.0, 0.0};
-  s->steer_P = {0.0, 0.0, 0.0};
 }
 
 void LateralKalman::ModelAt(double v, double* A, double* B, double* Q) const noexcept {
@@ -175,9 +171,8 @@ void LateralKalman::ModelAt(double v, double* A, double* B, double* Q) const noe
 
 void LateralKalman::AccelerometerRows(double v, double* h, double* d) const noexcept {
   using L = LateralCoefficients;
-  const std::array<double, L::kCount> ref = config_.model.Values();
   std::array<double, L::kCount> c{};
-  LateralCoefficientsAtSpeed(ref.data(), config_.model.vx, v, c.data());
+  LateralCoefficientsAtSpeed(reference_.data(), config_.model.vx, v, c.data());
   h[0] = 0.0, h[1] = c[L::kA22], h[2] = c[L::kA23], h[3] = c[L::kA24], h[4] = 0.0;
   d[0] = c[L::kBd2], d[1] = c[L::kBw2] + v, d[2] = 0.0;
 }
@@ -197,11 +192,10 @@ void LateralKalman::Step(const Sample& in, State* s, Estimate* out) const noexce
       dd = 0.0;
       p00 = r_steer_, p01 = 0.0, p11 = 0.01;
     } else {
-      const double q = c.steering_accel_std * c.steering_accel_std * c.q_scale;
       d += T * dd;
-      const double n00 = p00 + T * (2.0 * p01 + T * p11) + q * T * T * T / 3.0;
-      const double n01 = p01 + T * p11 + q * T * T / 2.0;
-      const double n11 = p11 + q * T;
+      const double n00 = p00 + T * (2.0 * p01 + T * p11) + steer_q_[0];
+      const double n01 = p01 + T * p11 + steer_q_[1];
+      const double n11 = p11 + steer_q_[2];
       p00 = n00, p01 = n01, p11 = n11;
       const double S = p00 + r_steer_;
       const double nu = in.delta - d;

@@ -203,22 +203,25 @@ int ParameterLength(const ParamInfo& p, int n, int r) {
 
 namespace {
 
-// The field of a schedule point that a scheduled gain's entry names (null when it has none).
-double* ScheduledField(ControllerSpec* spec, const ParamInfo& p, int index, int point) {
-  if (point < 0 || static_cast<size_t>(point) >= spec->gains.schedule.size()) return nullptr;
-  ScheduledGains& g = spec->gains.schedule[static_cast<size_t>(point)];
+// The field of a schedule point that a gain's table entry (and element) names; null when the
+// schedule holds no such gain.
+double* ScheduledField(ScheduledGains* g, const ParamInfo& p, int index) {
   const std::string_view name = p.name;
   if (name == "sigma") {
-    return index >= 0 && static_cast<size_t>(index) < g.sigma.size()
-               ? &g.sigma[static_cast<size_t>(index)]
+    return index >= 0 && static_cast<size_t>(index) < g->sigma.size()
+               ? &g->sigma[static_cast<size_t>(index)]
                : nullptr;
   }
-  if (name == "k_s1") return &g.k_s1;
-  if (name == "k_z1") return &g.k_z1;
-  if (name == "k_z2") return &g.k_z2;
-  if (name == "eps1") return &g.eps1;
-  if (name == "eps2") return &g.eps2;
+  for (const ScheduledScalar& s : kScheduledScalars) {
+    if (name == s.name) return &(g->*s.point);
+  }
   return nullptr;
+}
+
+double* ScheduledField(ControllerSpec* spec, const ParamRef& ref) {
+  if (static_cast<size_t>(ref.point) >= spec->gains.schedule.size()) return nullptr;
+  return ScheduledField(&spec->gains.schedule[static_cast<size_t>(ref.point)], *ref.info,
+                        ref.index);
 }
 
 }  // namespace
@@ -226,7 +229,7 @@ double* ScheduledField(ControllerSpec* spec, const ParamInfo& p, int index, int 
 double ParamRef::Get(const ControllerSpec& spec) const {
   ControllerSpec& mutable_spec = const_cast<ControllerSpec&>(spec);  // the accessors only read here
   if (point >= 0) {
-    const double* v = ScheduledField(&mutable_spec, *info, index, point);
+    const double* v = ScheduledField(&mutable_spec, *this);
     return v ? *v : std::numeric_limits<double>::quiet_NaN();
   }
   if (info->shape == Shape::kInteger) return *info->integer(&mutable_spec);
@@ -235,7 +238,7 @@ double ParamRef::Get(const ControllerSpec& spec) const {
 
 void ParamRef::Set(ControllerSpec* spec, double value) const {
   if (point >= 0) {
-    if (double* v = ScheduledField(spec, *info, index, point)) *v = value;
+    if (double* v = ScheduledField(spec, *this)) *v = value;
     return;
   }
   if (info->shape == Shape::kInteger) {
@@ -278,12 +281,12 @@ std::optional<ParamRef> FindTunable(ControllerKind kind, std::string_view name, 
   return std::nullopt;
 }
 
-std::optional<ParamRef> FindTunable(const ControllerSpec& spec, std::string_view name, int n,
-                                    int r) {
+std::optional<ParamRef> FindTunable(ControllerKind kind, const Gains& gains, std::string_view name,
+                                    int n, int r) {
   const size_t at = name.find('@');
-  if (at == std::string_view::npos) return FindTunable(spec.kind, name, n, r);
-  if (!IsBackstepping(spec.kind)) return std::nullopt;
-  std::optional<ParamRef> ref = FindTunable(spec.kind, name.substr(0, at), n, r);
+  if (at == std::string_view::npos) return FindTunable(kind, name, n, r);
+  if (!IsBackstepping(kind)) return std::nullopt;
+  std::optional<ParamRef> ref = FindTunable(kind, name.substr(0, at), n, r);
   if (!ref) return std::nullopt;
   const std::string speed(name.substr(at + 1));
   char* end = nullptr;
@@ -291,12 +294,14 @@ std::optional<ParamRef> FindTunable(const ControllerSpec& spec, std::string_view
   if (speed.empty() || end != speed.c_str() + speed.size() || !std::isfinite(kmh)) {
     return std::nullopt;
   }
-  const std::vector<ScheduledGains>& s = spec.gains.schedule;
+  const std::vector<ScheduledGains>& s = gains.schedule;
   for (size_t i = 0; i < s.size(); ++i) {
     if (std::abs(s[i].speed_mps * 3.6 - kmh) <= 1e-9 * std::max(1.0, kmh)) {
       ref->point = static_cast<int>(i);
-      ControllerSpec probe = spec;
-      if (!ScheduledField(&probe, *ref->info, ref->index, ref->point)) return std::nullopt;
+      // Only asks whether the point holds this gain (the field is not written).
+      if (!ScheduledField(const_cast<ScheduledGains*>(&s[i]), *ref->info, ref->index)) {
+        return std::nullopt;
+      }
       return ref;
     }
   }

@@ -95,30 +95,29 @@ ControllerKind ParseControllerKind(const Node& node) {
 // "schedule": {"speed_kmh": [v…], "k_s1": [one per speed], "sigma": [[σ…] per speed], …}: the
 // scheduled gains (the unlisted ones from the fixed gains) at every speed.
 std::vector<ScheduledGains> ParseSchedule(const Node& node, const Gains& base) {
-  node.RejectUnknownKeys({"speed_kmh", "sigma", "k_s1", "k_z1", "k_z2", "eps1", "eps2"});
+  std::set<std::string> keys = {"speed_kmh", "sigma"};
+  for (const ScheduledScalar& s : kScheduledScalars) keys.insert(s.name);
+  node.RejectUnknownKeys(keys);
   const std::vector<double> speeds = node.Numbers("speed_kmh");
   if (speeds.empty()) node.Fail("speed_kmh", "needs at least one speed");
   if (speeds.size() > kMaxSchedulePoints) {
     node.Fail("speed_kmh", "at most " + std::to_string(kMaxSchedulePoints) + " speeds");
   }
+  // Every point starts as the fixed gains; a listed gain gives one value per speed.
   std::vector<ScheduledGains> points(speeds.size());
   for (size_t i = 0; i < speeds.size(); ++i) {
-    points[i] = {speeds[i] / 3.6, base.sigma, base.k_s1, base.k_z1,
-                 base.k_z2,       base.eps1,  base.eps2};
+    points[i].speed_mps = speeds[i] / 3.6;
+    points[i].sigma = base.sigma;
+    for (const ScheduledScalar& s : kScheduledScalars) points[i].*s.point = base.*s.fixed;
   }
-  auto column = [&](const char* name, double ScheduledGains::*field) {
-    if (!node.Has(name)) return;
-    const std::vector<double> v = node.Numbers(name);
+  for (const ScheduledScalar& s : kScheduledScalars) {
+    if (!node.Has(s.name)) continue;
+    const std::vector<double> v = node.Numbers(s.name);
     if (v.size() != speeds.size()) {
-      node.Fail(name, "needs one value per speed (" + std::to_string(speeds.size()) + ")");
+      node.Fail(s.name, "needs one value per speed (" + std::to_string(speeds.size()) + ")");
     }
-    for (size_t i = 0; i < v.size(); ++i) points[i].*field = v[i];
-  };
-  column("k_s1", &ScheduledGains::k_s1);
-  column("k_z1", &ScheduledGains::k_z1);
-  column("k_z2", &ScheduledGains::k_z2);
-  column("eps1", &ScheduledGains::eps1);
-  column("eps2", &ScheduledGains::eps2);
+    for (size_t i = 0; i < v.size(); ++i) points[i].*s.point = v[i];
+  }
   if (node.Has("sigma")) {
     const size_t count = node.ArraySize("sigma");
     if (count != speeds.size()) {
@@ -221,19 +220,13 @@ Json GainsJson(const Gains& gains) {
   WriteGroup(spec, "s2d", 0, 0, &s);
   j["s2d"] = s;
   if (!gains.schedule.empty()) {
-    Json speeds = Json::array(), sigma = Json::array(), k_s1 = Json::array(), k_z1 = Json::array(),
-         k_z2 = Json::array(), eps1 = Json::array(), eps2 = Json::array();
+    Json schedule = {{"speed_kmh", Json::array()}, {"sigma", Json::array()}};
     for (const ScheduledGains& p : gains.schedule) {
-      speeds.push_back(p.speed_mps * 3.6);
-      sigma.push_back(p.sigma);
-      k_s1.push_back(p.k_s1);
-      k_z1.push_back(p.k_z1);
-      k_z2.push_back(p.k_z2);
-      eps1.push_back(p.eps1);
-      eps2.push_back(p.eps2);
+      schedule["speed_kmh"].push_back(p.speed_mps * 3.6);
+      schedule["sigma"].push_back(p.sigma);
+      for (const ScheduledScalar& s : kScheduledScalars) schedule[s.name].push_back(p.*s.point);
     }
-    j["schedule"] = {{"speed_kmh", speeds}, {"sigma", sigma}, {"k_s1", k_s1}, {"k_z1", k_z1},
-                     {"k_z2", k_z2},        {"eps1", eps1},   {"eps2", eps2}};
+    j["schedule"] = schedule;
   }
   return j;
 }

@@ -205,10 +205,9 @@ VehicleSensorConfig ParseVehicleSensors(const Node& node) {
   return c;
 }
 
-// The "estimator" block: "kinematic" (the camera's α–β observer, the default) or "kalman" (the
-// filter on the controller's model (83); null for the kinematic one).
-std::optional<VehicleEstimatorConfig> ParseEstimator(const Node& node,
-                                                     const LateralModelInfo& model) {
+// The "estimator" block: "kinematic" (the camera's α–β observer, the default; null) or "kalman"
+// (the filter on the controller's model (83), validated when VehicleSensors builds it).
+std::optional<LateralKalmanConfig> ParseEstimator(const Node& node, const LateralModelInfo& model) {
   const std::string type = node.String("type");
   if (type == "kinematic") {
     node.RejectUnknownKeys({"type"});
@@ -222,8 +221,12 @@ std::optional<VehicleEstimatorConfig> ParseEstimator(const Node& node,
               "the kalman estimator needs the controller's model to be eq. (83) "
               "(model.type \"lateral_error\")");
   }
-  VehicleEstimatorConfig e;
-  LateralKalmanConfig& k = e.kalman;
+  if (!(model.coefficients.vx > 0.0)) {
+    node.Fail("type",
+              "the kalman estimator needs the speed the controller's model holds at (a "
+              "lateral_error model from a vehicle or a MODEL.json, not bare coefficients)");
+  }
+  LateralKalmanConfig k;
   k.model = model.coefficients;
   k.brake_lag_s = node.Number("brake_lag_s", model.brake_lag_s);
   k.q_scale = node.Number("q_scale", k.q_scale);
@@ -241,12 +244,7 @@ std::optional<VehicleEstimatorConfig> ParseEstimator(const Node& node,
   // The speed grid: around the model's speed (the car slows when it brakes).
   k.speed_min = std::max(1.0, 0.3 * k.model.vx);
   k.speed_max = 1.3 * k.model.vx + 1.0;
-  try {
-    k.Validate();
-  } catch (const ConfigError& err) {
-    node.Fail(err.field() == "model speed" ? "" : err.field(), err.message());
-  }
-  return e;
+  return k;
 }
 
 }  // namespace
@@ -383,13 +381,13 @@ Scenario ParseScenario(const std::string& text, const std::string& origin) {
       config = ParseVehicleSensors(s);
     }
     sc.sensors.seed = config.seed;
-    std::optional<VehicleEstimatorConfig> estimator;
-    if (root.Has("estimator")) estimator = ParseEstimator(root.Object("estimator"), model_info);
+    std::optional<LateralKalmanConfig> kalman;
+    if (root.Has("estimator")) kalman = ParseEstimator(root.Object("estimator"), model_info);
     try {
       sc.measurement = std::make_shared<VehicleSensors>(vehicle_plant, config,
-                                                        sc.timing.controller_period_s, estimator);
-    } catch (const ConfigError& e) {
-      root.Fail("estimator", e.what());
+                                                        sc.timing.controller_period_s, kalman);
+    } catch (const ConfigError& e) {  // the sensors are valid: the filter's settings
+      throw e.Within(root.FieldName("estimator")).In(root.origin());
     }
   } else if (root.Has("estimator")) {
     const Node e = root.Object("estimator");

@@ -41,15 +41,16 @@ TuneVariable ParseVariable(const Node& v, const ControllerSpec& start, int n, in
   v.RejectUnknownKeys({"name", "min", "max", "log", "fixed", "value", "start"});
   TuneVariable t;
   t.name = v.String("name");
-  const std::optional<ParamRef> ref = FindTunable(start, t.name, n, r);
+  const std::optional<ParamRef> ref = FindTunable(start.kind, start.gains, t.name, n, r);
   if (!ref && t.name.find('@') != std::string::npos) {
-    std::string speeds;
+    std::string speeds, names = "sigma0 …";
     for (const ScheduledGains& p : start.gains.schedule) {
       speeds += (speeds.empty() ? "" : ", ") + Short(p.speed_mps * 3.6);
     }
+    for (const ScheduledScalar& s : kScheduledScalars) names += std::string(", ") + s.name;
     v.Fail("name", "\"" + t.name +
-                       "\" names no entry of the gains' schedule (NAME@KMH: NAME one of "
-                       "sigma0 …, k_s1, k_z1, k_z2, eps1, eps2; the schedule's speeds: " +
+                       "\" names no entry of the gains' schedule (NAME@KMH: NAME one of " + names +
+                       "; the schedule's speeds: " +
                        (speeds.empty() ? std::string("none, the gains have no schedule") : speeds) +
                        " km/h)");
   }

@@ -16,9 +16,7 @@ namespace {
 // A tunable value by name: the gains' σ on r = sigma.size(), a baseline's arrays on kMaxStates;
 // "NAME@KMH" an entry of the spec's gain schedule.
 ParamRef RefOf(const ControllerSpec& spec, ControllerKind kind, const std::string& name, int r) {
-  ControllerSpec as = spec;
-  as.kind = kind;
-  const std::optional<ParamRef> ref = FindTunable(as, name, kMaxStates, r);
+  const std::optional<ParamRef> ref = FindTunable(kind, spec.gains, name, kMaxStates, r);
   if (!ref) {
     throw ConfigError(
         "", name, std::string("not a tunable parameter of ") + ToString(kind) + " (" + [&] {
@@ -36,7 +34,7 @@ ParamRef RefOf(const ControllerSpec& spec, ControllerKind kind, const std::strin
 // its gains (a baseline's spec still carries gains).
 ControllerKind KindFor(const ControllerSpec& spec, const std::string& name) {
   const int r = static_cast<int>(spec.gains.sigma.size());
-  if (FindTunable(spec, name, kMaxStates, r)) return spec.kind;
+  if (FindTunable(spec.kind, spec.gains, name, kMaxStates, r)) return spec.kind;
   return ControllerKind::kBackstepping;
 }
 

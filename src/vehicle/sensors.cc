@@ -71,14 +71,9 @@ VehicleSensorConfig VehicleSensorConfig::Noiseless() {
   return c;
 }
 
-LateralKalmanConfig KalmanFromSensors(const VehicleSensorConfig& sensors, LateralKalmanConfig k,
-                                      double controller_period_s) {
+LateralKalmanConfig KalmanFromSensors(const VehicleSensorConfig& sensors, LateralKalmanConfig k) {
   const VehicleSensorConfig nominal;
   auto stated = [](double v, double fallback) { return v > 0.0 ? v : fallback; };
-  const double T = controller_period_s;
-  k.period_s = T;
-  k.frame_every = std::max(1, static_cast<int>(std::lround(1.0 / (sensors.camera_rate_hz * T))));
-  k.frame_latency = static_cast<int>(std::lround(sensors.camera_latency_s / T));
   // e₁,cam = −c₀ cos e₃ ≈ −c₀ and e₃,cam = −atan c₁ ≈ −c₁ near the lane centre.
   k.e1_frame_std = stated(sensors.camera_noise_std[0], nominal.camera_noise_std[0]);
   k.e3_frame_std = stated(sensors.camera_noise_std[1], nominal.camera_noise_std[1]);
@@ -100,7 +95,7 @@ std::array<double, 4> LaneCameraCoefficients(double e_y, double e_psi, double ka
 
 VehicleSensors::VehicleSensors(std::shared_ptr<const VehicleTruthPlant> plant,
                                VehicleSensorConfig config, double controller_period_s,
-                               std::optional<VehicleEstimatorConfig> estimator)
+                               std::optional<LateralKalmanConfig> kalman)
     : plant_(std::move(plant)), config_(config) {
   if (!plant_) throw ConfigError("", "sensors", "no vehicle plant");
   config_.Validate();
@@ -110,8 +105,12 @@ VehicleSensors::VehicleSensors(std::shared_ptr<const VehicleTruthPlant> plant,
   history_ = latency_samples_ + 1;
   queue_ = latency_samples_ / camera_every_ + 2;
   state_size_ = kHistory + 2 * history_ + 4 * queue_;
-  if (estimator) {
-    kalman_.emplace(KalmanFromSensors(config_, estimator->kalman, T));
+  if (kalman) {
+    LateralKalmanConfig k = KalmanFromSensors(config_, *kalman);
+    k.period_s = T;  // the frames as the camera delivers them
+    k.frame_every = camera_every_;
+    k.frame_latency = latency_samples_;
+    kalman_.emplace(k);
     kalman_offset_ = state_size_;
     state_size_ +=
         static_cast<int>((sizeof(LateralKalman::State) + sizeof(double) - 1) / sizeof(double));
@@ -230,8 +229,7 @@ void VehicleSensors::Sample(double t, double period_s, const double* x, const do
     kf.force_cmd_prev = u_applied;
     kf.kappa_rate = st[kHaveFrame] != 0.0 ? 6.0 * st[kC0 + 3] : 0.0;
     LateralKalman::Estimate est;
-    kalman_->Step(kf, std::launder(reinterpret_cast<LateralKalman::State*>(st + kalman_offset_)),
-                  &est);
+    kalman_->Step(kf, KalmanState(st), &est);
     st[kE1] = est.x[0];
     st[kE2] = est.x[1];
     st[kE3] = est.x[2];
@@ -270,10 +268,8 @@ void VehicleSensors::Sample(double t, double period_s, const double* x, const do
 }
 
 double VehicleSensors::MeasuredSpeed(const double* st) const {
-  // Behind the Kalman filter its low-passed speed (a schedule's gains then do not jitter with
-  // the speed sensor's noise); else the sensor's reading.
   if (kalman_) {
-    return std::launder(reinterpret_cast<const LateralKalman::State*>(st + kalman_offset_))->speed;
+    return KalmanState(st)->speed;
   }
   return st[kRawVx];
 }

@@ -125,9 +125,9 @@ std::vector<std::string> TunableNames(ControllerKind kind, int n, int r);
 /// A tunable value by the tuner's name; std::nullopt when the kind has no such value on (n, r).
 std::optional<ParamRef> FindTunable(ControllerKind kind, std::string_view name, int n, int r);
 /// The same, and "NAME@KMH" for the entry of a scheduled gain (sigma0 …, k_s1, k_z1, k_z2, eps1,
-/// eps2) at the point of `spec`'s schedule at KMH km/h.
-std::optional<ParamRef> FindTunable(const ControllerSpec& spec, std::string_view name, int n,
-                                    int r);
+/// eps2) at the point of `gains`' schedule at KMH km/h.
+std::optional<ParamRef> FindTunable(ControllerKind kind, const Gains& gains, std::string_view name,
+                                    int n, int r);
 
 /// Checks a spec's parameters against its kind's table (and σ Hurwitz for the proposed
 /// controller). The error's field is relative to the parameter block ("k_s1", "s2d.L", "q[1]").

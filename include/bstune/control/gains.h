@@ -80,6 +80,37 @@ struct Gains {
   bool IsValid(int r, std::string* error) const;
 };
 
+/// The scalar gains a schedule holds (σ besides), each with its field in a point and in the
+/// fixed gains: the one list the parser, the writer, the tuner's names and the interpolation use.
+struct ScheduledScalar {
+  const char* name;
+  double ScheduledGains::*point;
+  double Gains::*fixed;
+};
+inline constexpr ScheduledScalar kScheduledScalars[] = {
+    {"k_s1", &ScheduledGains::k_s1, &Gains::k_s1},
+    {"k_z1", &ScheduledGains::k_z1, &Gains::k_z1},
+    {"k_z2", &ScheduledGains::k_z2, &Gains::k_z2},
+    {"eps1", &ScheduledGains::eps1, &Gains::eps1},
+    {"eps2", &ScheduledGains::eps2, &Gains::eps2}};
+
+/// Where speed v falls in a schedule (not empty, v finite): the points a and b either side and
+/// the weight f of b; clamped at the ends (a = b, f = 0). Allocation-free: the controller's step
+/// interpolates with it, and Gains::AtSpeed.
+struct ScheduleBracket {
+  const ScheduledGains* a;
+  const ScheduledGains* b;
+  double f;
+  /// a's value when f = 0 (bit for bit), else a + f (b − a).
+  double Lerp(double ScheduledGains::*field) const {
+    return f > 0.0 ? a->*field + f * (b->*field - a->*field) : a->*field;
+  }
+  double LerpSigma(std::size_t i) const {
+    return f > 0.0 ? a->sigma[i] + f * (b->sigma[i] - a->sigma[i]) : a->sigma[i];
+  }
+};
+ScheduleBracket BracketSchedule(const std::vector<ScheduledGains>& schedule, double v) noexcept;
+
 /// The gains of Section 5.1 (k_s1 = 1000, k_z1 = 20, k_z2 = 10, σ = (100, 20), ε = (0.1, 0.05)).
 Gains PaperExampleGains();
 

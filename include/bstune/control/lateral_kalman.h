@@ -97,20 +97,20 @@ class LateralKalman {
 
   /// Plain data, owned by the caller.
   struct State {
-    std::array<double, kStates> x;
-    std::array<double, kStates * kStates> P;  // row-major
-    std::array<double, 2> u_prev;             // δ, ψ̇_des of the last sample (F_cmd comes in)
-    double speed = 0.0;                       // the filter's speed
-    long k = 0;                               // samples taken
+    std::array<double, kStates> x{};
+    std::array<double, kStates * kStates> P{};  // row-major
+    std::array<double, 2> u_prev{};             // δ, ψ̇_des of the last sample (F_cmd comes in)
+    double speed = 0.0;                         // the filter's speed
+    long k = 0;                                 // samples taken
     struct Pending {
       long capture = -1;  // −1: free
-      std::array<double, kStates> x;
-      std::array<double, kStates * kStates> P, M;
+      std::array<double, kStates> x{};
+      std::array<double, kStates * kStates> P{}, M{};
     };
     std::array<Pending, kPending> pending;
-    int updates_skipped = 0;        // updates whose innovation covariance was not positive
-    std::array<double, 2> steer;    // δ̂, δ̂̇
-    std::array<double, 3> steer_P;  // its covariance: p00, p01, p11
+    int updates_skipped = 0;          // updates whose innovation covariance was not positive
+    std::array<double, 2> steer{};    // δ̂, δ̂̇
+    std::array<double, 3> steer_P{};  // its covariance: p00, p01, p11
   };
   /// What the filter gives at one sample.
   struct Estimate {
@@ -148,6 +148,8 @@ class LateralKalman {
   // Per grid speed: A (25), B (15), Q (25).
   std::vector<double> grid_;
   double r_gyro_ = 0.0, r_ay_ = 0.0, r_steer_ = 0.0;
+  std::array<double, 3> steer_q_{};  // the steering filter's Q: T³/3, T²/2, T times q
+  std::array<double, LateralCoefficients::kCount> reference_{};  // (83) at the model's speed
   std::array<double, 2> r_frame_{};
 };
 

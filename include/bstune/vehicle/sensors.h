@@ -20,6 +20,7 @@
 
 #include <array>
 #include <memory>
+#include <new>
 #include <optional>
 
 #include "bstune/control/lateral_kalman.h"
@@ -47,31 +48,24 @@ struct VehicleSensorConfig {
   static VehicleSensorConfig Noiseless();
 };
 
-/// What the `kalman` estimator takes from the scenario: its own settings (scale factors, process
-/// noise, speed following) and the controller's model; VehicleSensors fills in the timing and the
-/// measurement noise from the sensors (KalmanFromSensors).
-struct VehicleEstimatorConfig {
-  LateralKalmanConfig kalman;  ///< model, brake lag and the filter's own settings
-};
-
-/// The filter's measurement noise and timing from the sensors: R from their stated noise, where a
-/// sensor is noiseless from the default sensors' (a filter must not trust a sensor infinitely;
-/// the noisy and the clean run of a scenario share one filter); frames every 1/rate, latency.
+/// The filter's measurement noise from the sensors: R from their stated noise, where a sensor is
+/// noiseless from the default sensors' (a filter must not trust a sensor infinitely; the noisy
+/// and the clean run of a scenario share one filter). VehicleSensors adds the frames' timing.
 LateralKalmanConfig KalmanFromSensors(const VehicleSensorConfig& sensors,
-                                      LateralKalmanConfig kalman, double controller_period_s);
+                                      LateralKalmanConfig kalman);
 
-/// (The speed the sensors report to a gain schedule, MeasuredSpeed: the speed sensor's reading, or
-/// behind the Kalman filter its low-passed speed.)
 /// Camera model: c₀ … c₃ for a pose (e_y, e_ψ) on a lane of curvature κ with dκ/ds.
 std::array<double, 4> LaneCameraCoefficients(double e_y, double e_psi, double kappa,
                                              double kappa_rate);
 
 class VehicleSensors final : public MeasurementModel {
  public:
-  /// With `estimator` the Kalman filter replaces the kinematic observer.
+  /// With `kalman` (the filter's own settings and the controller's model; the timing and the
+  /// measurement noise come from the sensors, KalmanFromSensors) the Kalman filter replaces the
+  /// kinematic observer. Throws ConfigError naming the filter's field.
   VehicleSensors(std::shared_ptr<const VehicleTruthPlant> plant, VehicleSensorConfig config,
                  double controller_period_s,
-                 std::optional<VehicleEstimatorConfig> estimator = std::nullopt);
+                 std::optional<LateralKalmanConfig> kalman = std::nullopt);
 
   int num_x() const override { return 4; }
   int num_w() const override { return 2; }
@@ -82,6 +76,8 @@ class VehicleSensors final : public MeasurementModel {
   void Sample(double t, double period_s, const double* plant_x, const double* plant_w,
               double u_applied, bool noise, Rng* rng, double* state, double* x_meas, double* w_meas,
               double* w_dot_meas, NoiseTally* tally) const override;
+  /// The speed sensor's reading, or behind the Kalman filter its low-passed speed (so a gain
+  /// schedule does not jitter with the sensor's noise).
   double MeasuredSpeed(const double* state) const override;
   std::vector<std::string> TraceColumns() const override;
   void TraceValues(const double* state, double* out) const override;
@@ -99,6 +95,13 @@ class VehicleSensors final : public MeasurementModel {
   int queue_ = 4;            // frame slots
   int state_size_ = 0;
   int kalman_offset_ = 0;  // where the filter's state starts (doubles)
+  // The filter's state in the per-run state (Reset placement-news it there).
+  LateralKalman::State* KalmanState(double* state) const {
+    return std::launder(reinterpret_cast<LateralKalman::State*>(state + kalman_offset_));
+  }
+  const LateralKalman::State* KalmanState(const double* state) const {
+    return std::launder(reinterpret_cast<const LateralKalman::State*>(state + kalman_offset_));
+  }
   std::optional<LateralKalman> kalman_;
   double alpha_ = 0.0, beta_ = 0.0, gamma_ = 0.0;  // observer gains per frame
 };
