@@ -193,5 +193,49 @@ TEST(LateralKalman, NonFiniteMeasurementsAreSkippedNotPropagated) {
   EXPECT_EQ(st.updates_skipped, 100);
 }
 
+// Scales set on a run's state (a tuning candidate's) are the config's scales: the same bits, and
+// only their ratio matters in steady state (K is invariant when Q and R scale together).
+TEST(LateralKalman, ARunsScalesEqualTheConfigsAndOnlyTheirRatioSettles) {
+  LateralKalmanConfig c = SedanFilter(22.2);
+  const LateralKalman base(c);
+  c.q_scale = 4.0;
+  c.r_scale = 0.5;
+  const LateralKalman scaled(c);
+  c.q_scale = 8.0;
+  c.r_scale = 1.0;
+  const LateralKalman doubled(c);
+  LateralKalman::State a, b, d;
+  base.Reset(&a);
+  LateralKalman::SetScales(&a, 4.0, 0.5);
+  scaled.Reset(&b);
+  doubled.Reset(&d);
+  LateralKalman::Estimate ea, eb, ed;
+  for (int k = 0; k < 20000; ++k) {
+    LateralKalman::Sample in;
+    in.speed = 22.2;
+    in.delta = 0.01 * std::sin(1e-3 * k);
+    in.yaw_rate = 0.02 * std::sin(2e-3 * k);
+    in.ay = 0.3 * std::cos(1.5e-3 * k);
+    in.force_cmd_prev = 200.0 * std::sin(3e-3 * k);
+    in.capture = k % 50 == 0;
+    in.deliver = k % 50 == c.frame_latency % 50 && k >= c.frame_latency;
+    in.frame_valid = true;
+    in.e1_frame = 0.1 * std::sin(1e-3 * k);
+    in.e3_frame = 0.01 * std::cos(1e-3 * k);
+    base.Step(in, &a, &ea);
+    scaled.Step(in, &b, &eb);
+    doubled.Step(in, &d, &ed);
+    ASSERT_EQ(ea.x, eb.x) << k;
+  }
+  EXPECT_EQ(a.P, b.P);
+  // Q × 2 and R × 2 against the first: the same estimate once the start's P is forgotten.
+  for (int i = 0; i < 5; ++i) EXPECT_NEAR(ed.x[i], eb.x[i], 1e-6 * (1.0 + std::abs(eb.x[i])));
+  EXPECT_NEAR(d.P[0], 2.0 * b.P[0], 1e-6 * b.P[0]);
+  // NaN keeps the config's.
+  LateralKalman::SetScales(&d, std::numeric_limits<double>::quiet_NaN(), 3.0);
+  EXPECT_EQ(d.q_scale, 8.0);
+  EXPECT_EQ(d.r_scale, 3.0);
+}
+
 }  // namespace
 }  // namespace bstune

@@ -12,6 +12,7 @@
 
 #include "bstune/app/tune.h"
 #include "bstune/io/atomic_file.h"
+#include "bstune/io/bench_io.h"
 #include "bstune/io/model_io.h"
 #include "bstune/sim/parallel.h"
 #include "bstune/tune/tune.h"
@@ -734,6 +735,101 @@ TEST(Tune, ScheduleEntriesAreVariablesTunedOverASpeedAxis) {
   } catch (const ConfigError& e) {
     EXPECT_NE(std::string(e.what()).find("60, 120 km/h"), std::string::npos) << e.what();
   }
+}
+
+}  // namespace
+}  // namespace bstune
+
+namespace bstune {
+namespace {
+
+// Issue 14 (1): the Kalman filter's scale factors are variables of a job, tuned with the gains,
+// written to GAINS.json and taken by `simulate --gains` and `bench` as a patch of the scenario's
+// estimator would be.
+TEST(Tune, TheEstimatorsScalesAreVariablesThatReachTheFilter) {
+  auto truth_job = [](double q_scale) {
+    json j = SmallJob();
+    j["scenario"] = Source("tuning/lane_keeping_80kph.json");
+    j["patch"] = {{"timing", {{"duration_s", 7.0}}},
+                  {"sensors", {{"noise", true}}},
+                  {"estimator", {{"type", "kalman"}, {"q_scale", q_scale}}}};
+    j["variables"] = {{{"name", "estimator.q_scale"}, {"min", 0.01}, {"max", 100.0}},
+                      {{"name", "k_s1"}, {"min", 1.0}, {"max", 30.0}}};
+    j["set"] = {{"seeds", {1}}};
+    j["algorithm"]["global_evaluations"] = 8;
+    j["algorithm"]["local_evaluations"] = 6;
+    return j;
+  };
+  const TuneJob job = Job(truth_job(2.0));
+  const TuneVariable* q = nullptr;
+  for (const TuneVariable& v : job.variables) {
+    if (v.name == "estimator.q_scale") q = &v;
+  }
+  ASSERT_NE(q, nullptr);
+  EXPECT_FALSE(q->fixed);
+  EXPECT_EQ(q->start, 2.0);  // the scenario's own
+  EXPECT_EQ(job.start.estimator.q_scale, 2.0);
+  EXPECT_TRUE(std::isnan(job.start.estimator.r_scale));
+
+  // A candidate's q_scale runs the filter as the scenario's q_scale would: the same bits.
+  CostEvaluator ev(job.set, job.cost, 2);
+  ControllerSpec spec = job.start;
+  q->ref.Set(&spec, 7.0);
+  const CostBreakdown tuned = ev.Evaluate(spec);
+  const TuneJob patched = Job(truth_job(7.0));
+  CostEvaluator ev7(patched.set, patched.cost, 2);
+  ControllerSpec scenario_own = patched.start;
+  scenario_own.estimator = {};
+  const CostBreakdown own = ev7.Evaluate(scenario_own);
+  EXPECT_EQ(tuned.runs.at(0).tracking, own.runs.at(0).tracking);
+  EXPECT_EQ(tuned.runs.at(0).noise, own.runs.at(0).noise);
+  EXPECT_EQ(tuned.runs.at(0).chatter, own.runs.at(0).chatter);
+  const CostBreakdown start = ev.Evaluate(job.start);
+  EXPECT_NE(start.runs.at(0).chatter, tuned.runs.at(0).chatter);  // the scale does something
+
+  // The tuned scale is in GAINS.json, and `simulate --gains` runs it.
+  TuneRunOptions o;
+  o.threads = 2;
+  o.plots = false;
+  const fs::path out = TempDir("estimator_scales") / "gains.json";
+  const TuneRunSummary r = RunTuneJob(job, out, o);
+  const double best = r.summary.best.estimator.q_scale;
+  ASSERT_TRUE(std::isfinite(best));
+  const json g = json::parse(ReadFile(out));
+  EXPECT_EQ(g["estimator"]["q_scale"].get<double>(), best);
+  EXPECT_FALSE(g["estimator"].contains("r_scale"));
+  json sc = json::parse(job.scenario_text);
+  Scenario with_gains = ParseScenario(sc.dump(), job.scenario_path);
+  ApplyGainsFile(out.string(), &with_gains);
+  EXPECT_EQ(with_gains.controller.estimator.q_scale, best);
+  sc["estimator"]["q_scale"] = best;
+  sc["controller"]["gains"] = json::parse(GainsToJson(r.summary.best.gains));
+  const SimRun by_hand = Simulate(ParseScenario(sc.dump(), job.scenario_path));
+  const SimRun by_file = Simulate(std::move(with_gains));
+  EXPECT_EQ(by_file.result.metrics.u_rms, by_hand.result.metrics.u_rms);
+  EXPECT_EQ(by_file.result.metrics.e1_rms, by_hand.result.metrics.e1_rms);
+
+  // bench patches the scenario's estimator with them.
+  json bench = {{"name", "b"},
+                {"scenario", Source("tuning/lane_keeping_80kph.json")},
+                {"patch", {{"estimator", {{"type", "kalman"}}}}},
+                {"controllers", {{{"name", "tuned"}, {"gains", out.string()}}}},
+                {"sweep", {{"axes", json::array()}}}};
+  const BenchJob bj = ParseBenchJob(bench.dump(), Source("tests/b.json"));
+  const auto run = ResolveBenchController(bj, bj.controllers[0], out.string());
+  ASSERT_TRUE(run.has_value());
+  EXPECT_EQ(json::parse(run->scenario_text)["estimator"]["q_scale"].get<double>(), best);
+  // Without a Kalman estimator the scales are refused, naming the field.
+  bench["patch"] = json::object();
+  const BenchJob kinematic = ParseBenchJob(bench.dump(), Source("tests/b.json"));
+  ExpectConfigError(
+      [&] { ResolveBenchController(kinematic, kinematic.controllers[0], out.string()); },
+      "estimator");
+  Scenario plain = LoadScenario(Source("tuning/lane_keeping_80kph.json"));
+  ExpectConfigError([&] { ApplyGainsFile(out.string(), &plain); }, "estimator");
+  json no_filter = truth_job(1.0);
+  no_filter["patch"].erase("estimator");
+  ExpectConfigError([&] { Job(no_filter); }, "variables[0].name");
 }
 
 }  // namespace

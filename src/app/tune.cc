@@ -35,7 +35,7 @@ std::vector<std::pair<std::string, Trace>> NominalTraces(
     } catch (const ConfigError&) {
       continue;
     }
-    sim.Evaluate(&ws, true, 0, ctrl.get());
+    sim.Evaluate(&ws, true, 0, ctrl.get(), spec.estimator);
     traces.emplace_back(name, ws.trace);
   }
   return traces;

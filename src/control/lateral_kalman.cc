@@ -93,9 +93,9 @@ LateralKalman::LateralKalman(const LateralKalmanConfig& config) : config_(config
   grid_.assign(static_cast<size_t>(grid_points_) * kGridRow, 0.0);
   const std::array<double, LateralCoefficients::kCount> ref = c.model.Values();
   Mat Qc = Mat::Zero();
-  Qc(1, 1) = c.d1_std * c.d1_std * c.q_scale;
-  Qc(3, 3) = c.d2_std * c.d2_std * c.q_scale;
-  Qc(4, 4) = c.force_std * c.force_std * c.q_scale;
+  Qc(1, 1) = c.d1_std * c.d1_std;
+  Qc(3, 3) = c.d2_std * c.d2_std;
+  Qc(4, 4) = c.force_std * c.force_std;
   for (int g = 0; g < grid_points_; ++g) {
     const double v = c.follow_speed ? c.speed_min + g * c.speed_step : c.model.vx;
     std::array<double, LateralCoefficients::kCount> coeff{};
@@ -133,15 +133,14 @@ LateralKalman::LateralKalman(const LateralKalmanConfig& config) : config_(config
                         "the discrete model is not finite at " + std::to_string(v) + " m/s");
     }
   }
-  r_gyro_ = c.yaw_rate_std * c.yaw_rate_std * c.r_scale;
-  r_ay_ = c.ay_std * c.ay_std * c.r_scale;
-  r_steer_ = c.steering_std * c.steering_std * c.r_scale;
+  r_gyro_ = c.yaw_rate_std * c.yaw_rate_std;
+  r_ay_ = c.ay_std * c.ay_std;
+  r_steer_ = c.steering_std * c.steering_std;
   // The steering filter's discrete process noise: white δ̈ of density q over a period.
-  const double q = c.steering_accel_std * c.steering_accel_std * c.q_scale;
+  const double q = c.steering_accel_std * c.steering_accel_std;
   steer_q_ = {q * T * T * T / 3.0, q * T * T / 2.0, q * T};
   reference_ = c.model.Values();
-  r_frame_ = {c.e1_frame_std * c.e1_frame_std * c.r_scale,
-              c.e3_frame_std * c.e3_frame_std * c.r_scale};
+  r_frame_ = {c.e1_frame_std * c.e1_frame_std, c.e3_frame_std * c.e3_frame_std};
   speed_alpha_ = c.speed_filter_s > 0.0 ? 1.0 - std::exp(-T / c.speed_filter_s) : 1.0;
 }
 
@@ -149,9 +148,21 @@ void LateralKalman::Reset(State* s) const noexcept {
   *s = State{};  // zeros, every pending frame slot free
   for (int i = 0; i < N; ++i) s->P[i * N + i] = config_.initial_std[i] * config_.initial_std[i];
   s->speed = config_.model.vx;
+  s->q_scale = config_.q_scale;
+  s->r_scale = config_.r_scale;
+}
+
+void LateralKalman::SetScales(State* s, double q_scale, double r_scale) noexcept {
+  if (!std::isnan(q_scale)) s->q_scale = q_scale;
+  if (!std::isnan(r_scale)) s->r_scale = r_scale;
 }
 
 void LateralKalman::ModelAt(double v, double* A, double* B, double* Q) const noexcept {
+  Interpolate(v, A, B, Q);
+  for (int i = 0; i < N * N; ++i) Q[i] *= config_.q_scale;
+}
+
+void LateralKalman::Interpolate(double v, double* A, double* B, double* Q) const noexcept {
   int g0 = 0;
   double f = 0.0;
   if (grid_points_ > 1) {
@@ -180,6 +191,7 @@ void LateralKalman::AccelerometerRows(double v, double* h, double* d) const noex
 void LateralKalman::Step(const Sample& in, State* s, Estimate* out) const noexcept {
   const LateralKalmanConfig& c = config_;
   const double T = c.period_s;
+  const double r_steer = s->r_scale * r_steer_;
   // The steering filter: δ, δ̇ with white δ̈ (density q), δ measured.
   {
     double& d = s->steer[0];
@@ -190,14 +202,14 @@ void LateralKalman::Step(const Sample& in, State* s, Estimate* out) const noexce
     if (s->k == 0) {
       d = std::isfinite(in.delta) ? in.delta : 0.0;
       dd = 0.0;
-      p00 = r_steer_, p01 = 0.0, p11 = 0.01;
+      p00 = r_steer, p01 = 0.0, p11 = 0.01;
     } else {
       d += T * dd;
-      const double n00 = p00 + T * (2.0 * p01 + T * p11) + steer_q_[0];
-      const double n01 = p01 + T * p11 + steer_q_[1];
-      const double n11 = p11 + steer_q_[2];
+      const double n00 = p00 + T * (2.0 * p01 + T * p11) + s->q_scale * steer_q_[0];
+      const double n01 = p01 + T * p11 + s->q_scale * steer_q_[1];
+      const double n11 = p11 + s->q_scale * steer_q_[2];
       p00 = n00, p01 = n01, p11 = n11;
-      const double S = p00 + r_steer_;
+      const double S = p00 + r_steer;
       const double nu = in.delta - d;
       if (S > 0.0 && std::isfinite(S) && std::isfinite(nu)) {
         const double k0 = p00 / S, k1 = p01 / S;
@@ -225,10 +237,10 @@ void LateralKalman::Step(const Sample& in, State* s, Estimate* out) const noexce
   if (s->k > 0) {
     Mat A, Q;
     InMat B;
-    ModelAt(v, A.data(), B.data(), Q.data());
+    Interpolate(v, A.data(), B.data(), Q.data());
     const Eigen::Vector3d u(s->u_prev[0], s->u_prev[1], in.force_cmd_prev);
     x = (A * x + B * u).eval();
-    P = (A * P * A.transpose() + Q).eval();
+    P = (A * P * A.transpose() + s->q_scale * Q).eval();
     for (State::Pending& p : s->pending) {
       if (p.capture < 0) continue;
       Eigen::Map<Mat> M(p.M.data());
@@ -256,11 +268,11 @@ void LateralKalman::Step(const Sample& in, State* s, Estimate* out) const noexce
   };
   Vec h_r = Vec::Zero();
   h_r(3) = 1.0;
-  update(h_r, in.yaw_rate - in.psi_dot_des, r_gyro_);
+  update(h_r, in.yaw_rate - in.psi_dot_des, s->r_scale * r_gyro_);
   Vec h_a;
   double d_a[U];
   AccelerometerRows(v, h_a.data(), d_a);
-  update(h_a, in.ay - d_a[0] * delta - d_a[1] * in.psi_dot_des, r_ay_);
+  update(h_a, in.ay - d_a[0] * delta - d_a[1] * in.psi_dot_des, s->r_scale * r_ay_);
 
   auto capture = [&] {
     State::Pending* slot = nullptr;
@@ -290,7 +302,8 @@ void LateralKalman::Step(const Sample& in, State* s, Estimate* out) const noexce
       PsH.col(0) = Ps.col(0);
       PsH.col(1) = Ps.col(2);
       Eigen::Matrix2d S;
-      S << Ps(0, 0) + r_frame_[0], Ps(0, 2), Ps(2, 0), Ps(2, 2) + r_frame_[1];
+      S << Ps(0, 0) + s->r_scale * r_frame_[0], Ps(0, 2), Ps(2, 0),
+          Ps(2, 2) + s->r_scale * r_frame_[1];
       const double det = S.determinant();
       if (!(det > 0.0) || !std::isfinite(det) || !(S(0, 0) > 0.0)) {
         ++s->updates_skipped;

@@ -59,6 +59,16 @@ constexpr ParamInfo kBacksteppingTable[] = {
      nullptr, [](ControllerSpec* s) { return &s->gains.s2d.substeps; }},
 };
 
+// The Kalman estimator's scales, for any kind (NaN in the spec: the scenario's own).
+constexpr ParamInfo kEstimatorTable[] = {
+    {"q_scale", "estimator", Shape::kScalar, Length::kOne, 0, Bound::kPositive, true, false, false,
+     kAny, "the Kalman filter's process noise Q x q_scale",
+     [](ControllerSpec* s, int) { return &s->estimator.q_scale; }, nullptr},
+    {"r_scale", "estimator", Shape::kScalar, Length::kOne, 0, Bound::kPositive, true, false, false,
+     kAny, "the Kalman filter's measurement noise R x r_scale",
+     [](ControllerSpec* s, int) { return &s->estimator.r_scale; }, nullptr},
+};
+
 constexpr ParamInfo kLqrTable[] = {
     {"q_int", "", Shape::kScalar, Length::kOne, 0, Bound::kNonNegative, true, false, false, kAny,
      "weight of e0 = integral of e1", [](ControllerSpec* s, int) { return &s->baseline.lqr_q_int; },
@@ -166,6 +176,8 @@ bool IsBackstepping(ControllerKind kind) {
 
 bool NeedsAssumption2(ControllerKind kind) { return IsBackstepping(kind); }
 
+std::span<const ParamInfo> EstimatorParameterTable() { return kEstimatorTable; }
+
 std::span<const ParamInfo> ParameterTable(ControllerKind kind) {
   switch (kind) {
     case ControllerKind::kBackstepping:
@@ -263,6 +275,12 @@ std::vector<std::string> TunableNames(ControllerKind kind, int n, int r) {
 }
 
 std::optional<ParamRef> FindTunable(ControllerKind kind, std::string_view name, int n, int r) {
+  if (name.starts_with(kEstimatorPrefix)) {
+    for (const ParamInfo& p : kEstimatorTable) {
+      if (name.substr(kEstimatorPrefix.size()) == p.name) return ParamRef{&p, 0};
+    }
+    return std::nullopt;
+  }
   for (const ParamInfo& p : ParameterTable(kind)) {
     if (!p.tunable) continue;
     if (p.shape != Shape::kArray) {
@@ -310,6 +328,11 @@ std::optional<ParamRef> FindTunable(ControllerKind kind, const Gains& gains, std
 
 std::optional<ConfigError> CheckParameters(const ControllerSpec& spec, int n, int r) {
   ControllerSpec& s = const_cast<ControllerSpec&>(spec);  // the accessors only read here
+  for (const ParamInfo& p : kEstimatorTable) {
+    const double v = *p.field(&s, 0);
+    if (std::isnan(v)) continue;  // the scenario's own
+    if (auto e = CheckValue(p, 0, v)) return e;
+  }
   for (const ParamInfo& p : ParameterTable(spec.kind)) {
     if (p.source_specific && p.source != spec.gains.s2d.kind) continue;
     if (p.shape == Shape::kInteger) {

@@ -11,6 +11,7 @@
 #include "bstune/io/atomic_file.h"
 #include "bstune/io/bench_io.h"
 #include "bstune/io/scenario_io.h"
+#include "controller_io.h"
 #include "journal_csv.h"
 #include "json_config.h"
 #include "set_spec.h"
@@ -119,6 +120,7 @@ std::optional<BenchControllerRun> ResolveBenchController(const BenchJob& job,
                                                          const std::string& gains_path) {
   BenchController patched = c;
   BenchControllerRun run;
+  Json file;
   if (!gains_path.empty()) {
     if (!std::filesystem::exists(gains_path)) {
       if (c.optional) return std::nullopt;
@@ -127,7 +129,7 @@ std::optional<BenchControllerRun> ResolveBenchController(const BenchJob& job,
     }
     // A tuned baseline (GAINS.json from a job that tuned one) carries its whole controller
     // block; the proposed controller's carries gains.
-    const Json file = io::LoadJsonFile(gains_path);
+    file = io::LoadJsonFile(gains_path);
     const std::optional<ControllerKind> kind =
         file.contains("controller") && file["controller"].contains("type") &&
                 file["controller"]["type"].is_string()
@@ -142,6 +144,20 @@ std::optional<BenchControllerRun> ResolveBenchController(const BenchJob& job,
     }
   }
   run.scenario_text = ControllerScenario(job, patched);
+  if (file.is_object() && file.contains("estimator")) {
+    // The scales the gains were tuned with go to the scenario's Kalman estimator.
+    const Node root(file, gains_path, "");
+    const EstimatorScales scales = io::ParseEstimatorScales(root.Object("estimator"));
+    Json scenario = Json::parse(run.scenario_text);
+    if (!scenario.contains("estimator") || !scenario["estimator"].is_object() ||
+        scenario["estimator"].value("type", "kinematic") != "kalman") {
+      root.Fail("estimator",
+                "the gains were tuned with the Kalman estimator's scales, and the bench's "
+                "scenario has no Kalman estimator (\"estimator\": {\"type\": \"kalman\"})");
+    }
+    scenario["estimator"].merge_patch(io::EstimatorScalesJson(scales));
+    run.scenario_text = scenario.dump();
+  }
   return run;
 }
 

@@ -210,6 +210,31 @@ ControllerBlock ParseControllerBlock(const Node& controller, int n, int r) {
   return block;
 }
 
+EstimatorScales ParseEstimatorScales(const Node& node) {
+  std::set<std::string> keys;
+  for (const ParamInfo& p : EstimatorParameterTable()) keys.insert(p.name);
+  node.RejectUnknownKeys(keys);
+  ControllerSpec spec;
+  for (const ParamInfo& p : EstimatorParameterTable()) {
+    if (!node.Has(p.name)) continue;
+    const double v = node.Number(p.name);
+    if (!(v > 0.0) || !std::isfinite(v)) node.Fail(p.name, "must be finite and > 0");
+    *p.field(&spec, 0) = v;
+  }
+  return spec.estimator;
+}
+
+Json EstimatorScalesJson(const EstimatorScales& scales) {
+  ControllerSpec spec;
+  spec.estimator = scales;
+  Json j = Json::object();
+  for (const ParamInfo& p : EstimatorParameterTable()) {
+    const double v = *p.field(&spec, 0);
+    if (!std::isnan(v)) j[p.name] = v;
+  }
+  return j;
+}
+
 Json GainsJson(const Gains& gains) {
   ControllerSpec spec;
   spec.gains = gains;

@@ -28,6 +28,11 @@ void ParseParams(const Node& node, int n, int r, ControllerSpec* spec);
 /// Valid gains for a controller that never uses them (a baseline, "none"): (s + 1)^r, all 1.
 Gains PlaceholderGains(int r);
 
+/// GAINS.json's "estimator" object: {"q_scale", "r_scale"}, each optional, positive.
+EstimatorScales ParseEstimatorScales(const Node& node);
+/// The scales that are set ({} when none).
+Json EstimatorScalesJson(const EstimatorScales& scales);
+
 Json GainsJson(const Gains& gains);
 /// {"type", "gains"} for the proposed controller, {"type", "params"} for a baseline.
 Json ControllerJson(const ControllerSpec& spec, int n);

@@ -509,6 +509,15 @@ void ApplyGainsFile(const std::string& path, Scenario* scenario) {
   const Json json = io::LoadJsonFile(path);
   const Node root(json, path, "");
   ControllerSpec& spec = scenario->controller;
+  if (root.Has("estimator")) {
+    double q = 0.0, r = 0.0;
+    if (!scenario->measurement || !scenario->measurement->EstimatorScales(&q, &r)) {
+      root.Fail("estimator",
+                "the gains were tuned with the Kalman estimator's scales, and the scenario has "
+                "no Kalman estimator (\"estimator\": {\"type\": \"kalman\"})");
+    }
+    spec.estimator = io::ParseEstimatorScales(root.Object("estimator"));
+  }
   if (root.Has("controller")) {
     const Node c = root.Object("controller");
     spec.kind = io::ParseControllerKind(c);

@@ -15,6 +15,7 @@
 #include "bstune/io/atomic_file.h"
 #include "bstune/io/scenario_io.h"
 #include "bstune/version.h"
+#include "controller_io.h"
 #include "journal_csv.h"
 #include "json_config.h"
 #include "set_spec.h"
@@ -37,7 +38,8 @@ constexpr const char* kHistoryColumns[] = {
 constexpr size_t kHistoryFixed = std::size(kHistoryColumns);
 
 TuneVariable ParseVariable(const Node& v, const ControllerSpec& start, int n, int r,
-                           const std::vector<S2dSourceKind>& sources) {
+                           const std::vector<S2dSourceKind>& sources,
+                           const MeasurementModel* measurement) {
   v.RejectUnknownKeys({"name", "min", "max", "log", "fixed", "value", "start"});
   TuneVariable t;
   t.name = v.String("name");
@@ -60,7 +62,16 @@ TuneVariable ParseVariable(const Node& v, const ControllerSpec& start, int n, in
     for (const std::string& name : names) list += (list.empty() ? "" : ", ") + name;
     v.Fail("name", "\"" + t.name + "\" is not a tunable parameter of " + start.Name() +
                        " for n = " + std::to_string(n) + ", r = " + std::to_string(r) + " (" +
-                       list + ")");
+                       list +
+                       "; estimator.q_scale, estimator.r_scale behind the Kalman estimator)");
+  }
+  // The estimator's scales: the scenario's filter must have them; they start at its own.
+  double configured_q = 0.0, configured_r = 0.0;
+  const bool estimator = std::string_view(ref->info->group) == "estimator";
+  if (estimator && !(measurement && measurement->EstimatorScales(&configured_q, &configured_r))) {
+    v.Fail("name", "\"" + t.name +
+                       "\" tunes the Kalman estimator, and the scenario has none (the patch can "
+                       "set \"estimator\": {\"type\": \"kalman\"} on the vehicle)");
   }
   auto uses = [&](S2dSourceKind k) {
     return std::find(sources.begin(), sources.end(), k) != sources.end();
@@ -77,6 +88,9 @@ TuneVariable ParseVariable(const Node& v, const ControllerSpec& start, int n, in
   }
   t.ref = *ref;
   t.start = t.ref.Get(start);
+  if (estimator && std::isnan(t.start)) {
+    t.start = std::string_view(ref->info->name) == "q_scale" ? configured_q : configured_r;
+  }
   t.fixed = v.Bool("fixed", false);
   if (v.Has("value")) {
     if (!t.fixed) v.Fail("value", "only for a fixed variable (use \"start\" for a free one)");
@@ -167,7 +181,7 @@ TuneJob ParseTuneJob(const std::string& text, const std::string& origin,
   const size_t nv = root.ArraySize("variables");
   for (size_t i = 0; i < nv; ++i) {
     const Node v = root.Element("variables", i);
-    TuneVariable t = ParseVariable(v, job.start, n, r, job.sources);
+    TuneVariable t = ParseVariable(v, job.start, n, r, job.sources, nominal.measurement.get());
     for (size_t j = 0; j < i; ++j) {
       if (root.json().at("variables").at(j).value("name", "") == t.name) {
         v.Fail("name", "'" + t.name + "' is already variables[" + std::to_string(j) + "]");
@@ -410,6 +424,7 @@ std::string TuneResultJson(const TuneReport& rep) {
   j["gains"] = Json::parse(GainsToJson(s.best.gains));
   const int n = rep.evaluator->set().cases.front().simulator->scenario().model->n();
   j["controller"] = Json::parse(ControllerToJson(s.best, n));
+  if (s.best.estimator.any()) j["estimator"] = io::EstimatorScalesJson(s.best.estimator);
   j["job"] = {{"path", job.path}, {"name", job.name}, {"scenario", job.scenario_path}};
   const TuneOptions& a = rep.algorithm ? *rep.algorithm : job.algorithm;
   j["seed"] = a.seed;

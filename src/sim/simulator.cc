@@ -410,7 +410,14 @@ RunResult Simulator::RunSampled(Workspace* ws, const RunOptions& options) const 
   long substep_index = 0;
 
   const MeasurementModel* meas = sc.measurement.get();
-  if (meas) meas->Reset(ws->meas_state.data());
+  if (meas) {
+    meas->Reset(ws->meas_state.data());
+    const EstimatorScales& mine = options.estimator;
+    const EstimatorScales& scenario = sc.controller.estimator;
+    meas->SetEstimatorScales(ws->meas_state.data(),
+                             std::isnan(mine.q_scale) ? scenario.q_scale : mine.q_scale,
+                             std::isnan(mine.r_scale) ? scenario.r_scale : mine.r_scale);
+  }
   const int num_cw = meas ? meas->num_w() : 0;
   const int num_extra = num_extra_columns_;
   MeasurementModel::NoiseTally tally;
@@ -649,17 +656,20 @@ RunResult Simulator::RunContinuous(Workspace* ws, const RunOptions& options) con
 }
 
 RunResult Simulator::Evaluate(Workspace* ws, bool record_trace, uint64_t seed,
-                              const ControlLaw* controller) const {
+                              const ControlLaw* controller,
+                              const EstimatorScales& estimator) const {
   RunOptions noisy;
   noisy.record_trace = record_trace;
   noisy.seed = seed;
   noisy.controller = controller;
+  noisy.estimator = estimator;
   if (!has_noise_) return Run(ws, noisy);
   RunOptions clean;
   clean.record_trace = false;
   clean.noise = false;
   clean.store_u = true;
   clean.controller = controller;
+  clean.estimator = estimator;
   const RunResult clean_result = Run(ws, clean);
   noisy.u_clean =
       std::span<const double>(ws->u_samples.data(), static_cast<size_t>(clean_result.samples));

@@ -245,25 +245,26 @@ bool CostEvaluator::Feasible(const ControllerSpec& spec, std::string* reason,
 namespace {
 // What every run of an evaluation records: no trace, its input sequence (for the noise
 // amplification).
-RunOptions EvaluationRunOptions(const ControlLaw* controller) {
+RunOptions EvaluationRunOptions(const ControlLaw* controller, const EstimatorScales& estimator) {
   RunOptions o;
   o.record_trace = false;
   o.store_u = true;
   o.controller = controller;
+  o.estimator = estimator;
   return o;
 }
 }  // namespace
 
 void CostEvaluator::RunClean(size_t i) {
   const size_t c = static_cast<size_t>(noisy_cases_[i]);
-  RunOptions o = EvaluationRunOptions(controllers_[c].get());
+  RunOptions o = EvaluationRunOptions(controllers_[c].get(), estimator_);
   o.noise = false;
   clean_samples_[i] = set_.cases[c].simulator->Run(&clean_[i], o).samples;
 }
 
 void CostEvaluator::RunOne(size_t j) {
   const size_t c = static_cast<size_t>(runs_[j].case_index);
-  RunOptions o = EvaluationRunOptions(controllers_[c].get());
+  RunOptions o = EvaluationRunOptions(controllers_[c].get(), estimator_);
   o.seed = runs_[j].seed;
   results_[j] = set_.cases[c].simulator->Run(&work_[j], o);
 }
@@ -372,6 +373,7 @@ CostBreakdown CostEvaluator::EvaluateOn(const ControllerSpec& spec, bool on_team
     b.total = 3.0 * options_.divergence_penalty + std::min(violation, 1e6);
     return b;
   }
+  estimator_ = spec.estimator;
   // The controller of every case for these gains (cheap; validates against the case's model).
   for (size_t c = 0; c < set_.cases.size(); ++c) {
     try {

@@ -274,6 +274,17 @@ double VehicleSensors::MeasuredSpeed(const double* st) const {
   return st[kRawVx];
 }
 
+bool VehicleSensors::EstimatorScales(double* q_scale, double* r_scale) const {
+  if (!kalman_) return false;
+  *q_scale = kalman_->config().q_scale;
+  *r_scale = kalman_->config().r_scale;
+  return true;
+}
+
+void VehicleSensors::SetEstimatorScales(double* st, double q_scale, double r_scale) const {
+  if (kalman_) LateralKalman::SetScales(KalmanState(st), q_scale, r_scale);
+}
+
 std::vector<std::string> VehicleSensors::TraceColumns() const {
   return {"c0", "c1", "c2", "c3", "yaw_rate_meas", "vx_meas", "ay_meas", "kappa_meas"};
 }

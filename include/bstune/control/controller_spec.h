@@ -21,6 +21,8 @@
 #pragma once
 
 #include <array>
+#include <cmath>
+#include <limits>
 #include <memory>
 #include <optional>
 #include <span>
@@ -70,11 +72,22 @@ struct BaselineParams {
   BaselineParams() { lqr_q[0] = 1.0; }
 };
 
+/// The Kalman estimator's scale factors (control/lateral_kalman.h) carried with a controller, so
+/// that a tuning job tunes them with its gains and GAINS.json hands them to bench and simulate:
+/// the filter runs with Q × q_scale and R × r_scale. NaN: the scenario's own estimator.q_scale
+/// (r_scale). Only a scenario with the `kalman` estimator takes them.
+struct EstimatorScales {
+  double q_scale = std::numeric_limits<double>::quiet_NaN();
+  double r_scale = std::numeric_limits<double>::quiet_NaN();
+  bool any() const { return !std::isnan(q_scale) || !std::isnan(r_scale); }
+};
+
 /// A controller to build: its kind and the parameters of that kind.
 struct ControllerSpec {
   ControllerKind kind = ControllerKind::kBackstepping;
-  Gains gains;              ///< the proposed controller
-  BaselineParams baseline;  ///< lqr, pid, smc
+  Gains gains;                ///< the proposed controller
+  BaselineParams baseline;    ///< lqr, pid, smc
+  EstimatorScales estimator;  ///< any kind, behind the Kalman estimator
   std::string Name() const { return ToString(kind); }
 };
 
@@ -102,6 +115,12 @@ struct ParamInfo {
   int* (*integer)(ControllerSpec* spec);
 };
 
+/// The estimator's table (q_scale, r_scale; group "estimator"), for every kind: the tuner's names
+/// "estimator.q_scale" and "estimator.r_scale".
+std::span<const ParamInfo> EstimatorParameterTable();
+/// The tuner's prefix of the estimator's names.
+inline constexpr std::string_view kEstimatorPrefix = "estimator.";
+
 /// The parameter table of a kind (empty for kNone). The JSON block that holds the parameters:
 /// "gains" for the proposed controller, "params" for a baseline.
 std::span<const ParamInfo> ParameterTable(ControllerKind kind);
@@ -122,7 +141,8 @@ struct ParamRef {
 /// The tuner's names of a kind's tunable values on (n, r): sigma0 …, k_s1, …, tau, L; q_int,
 /// q1 …, r; kp, ki, kd; c1 …, k, phi.
 std::vector<std::string> TunableNames(ControllerKind kind, int n, int r);
-/// A tunable value by the tuner's name; std::nullopt when the kind has no such value on (n, r).
+/// A tunable value by the tuner's name (and "estimator.q_scale", "estimator.r_scale" for any
+/// kind); std::nullopt when the kind has no such value on (n, r).
 std::optional<ParamRef> FindTunable(ControllerKind kind, std::string_view name, int n, int r);
 /// The same, and "NAME@KMH" for the entry of a scheduled gain (sigma0 …, k_s1, k_z1, k_z2, eps1,
 /// eps2) at the point of `gains`' schedule at KMH km/h.
@@ -130,7 +150,8 @@ std::optional<ParamRef> FindTunable(ControllerKind kind, const Gains& gains, std
                                     int n, int r);
 
 /// Checks a spec's parameters against its kind's table (and σ Hurwitz for the proposed
-/// controller). The error's field is relative to the parameter block ("k_s1", "s2d.L", "q[1]").
+/// controller). The error's field is relative to the parameter block ("k_s1", "s2d.L", "q[1]");
+/// a given estimator scale that is not positive and finite fails as "estimator.q_scale".
 std::optional<ConfigError> CheckParameters(const ControllerSpec& spec, int n, int r);
 
 /// Builds the control law for a model, period and limits. Throws ConfigError with the field

@@ -108,9 +108,10 @@ class LateralKalman {
       std::array<double, kStates * kStates> P{}, M{};
     };
     std::array<Pending, kPending> pending;
-    int updates_skipped = 0;          // updates whose innovation covariance was not positive
-    std::array<double, 2> steer{};    // δ̂, δ̂̇
-    std::array<double, 3> steer_P{};  // its covariance: p00, p01, p11
+    int updates_skipped = 0;              // updates whose innovation covariance was not positive
+    std::array<double, 2> steer{};        // δ̂, δ̂̇
+    std::array<double, 3> steer_P{};      // its covariance: p00, p01, p11
+    double q_scale = 1.0, r_scale = 1.0;  // this run's scales (Reset: the config's; SetScales)
   };
   /// What the filter gives at one sample.
   struct Estimate {
@@ -124,7 +125,11 @@ class LateralKalman {
   explicit LateralKalman(const LateralKalmanConfig& config);
 
   const LateralKalmanConfig& config() const { return config_; }
+  /// A fresh run with the config's q_scale and r_scale.
   void Reset(State* state) const noexcept;
+  /// This run's scales instead (after Reset, before the first Step; a NaN keeps the config's).
+  /// Q_d and R are linear in them, so the grid is not rebuilt.
+  static void SetScales(State* state, double q_scale, double r_scale) noexcept;
   /// One sample: prediction from the last one, the gyro and accelerometer, a delivered frame.
   /// Allocation-free, exception-free.
   void Step(const Sample& in, State* state, Estimate* out) const noexcept;
@@ -134,18 +139,22 @@ class LateralKalman {
   /// The measurement rows: gyro h_r, accelerometer h_a (and the accelerometer's input row d_a at
   /// v), the frame rows (e₁, e₃).
   void AccelerometerRows(double v, double* h, double* d) const noexcept;
-  /// R of the gyro, the accelerometer and the frame (e₁, e₃) after r_scale.
-  double gyro_variance() const { return r_gyro_; }
-  double ay_variance() const { return r_ay_; }
-  double steering_variance() const { return r_steer_; }
-  std::array<double, 2> frame_variance() const { return r_frame_; }
+  /// R of the gyro, the accelerometer and the frame (e₁, e₃) after the config's r_scale.
+  double gyro_variance() const { return r_gyro_ * config_.r_scale; }
+  double ay_variance() const { return r_ay_ * config_.r_scale; }
+  double steering_variance() const { return r_steer_ * config_.r_scale; }
+  std::array<double, 2> frame_variance() const {
+    return {r_frame_[0] * config_.r_scale, r_frame_[1] * config_.r_scale};
+  }
 
  private:
+  /// ModelAt at q_scale 1.
+  void Interpolate(double v, double* A, double* B, double* Q) const noexcept;
   static constexpr int kGridRow = kStates * kStates + kStates * kInputs + kStates * kStates;
   LateralKalmanConfig config_;
   int grid_points_ = 0;
   double speed_alpha_ = 1.0;  // the speed low-pass's step
-  // Per grid speed: A (25), B (15), Q (25).
+  // Per grid speed: A (25), B (15), Q (25) at q_scale 1. The variances below at r_scale 1.
   std::vector<double> grid_;
   double r_gyro_ = 0.0, r_ay_ = 0.0, r_steer_ = 0.0;
   std::array<double, 3> steer_q_{};  // the steering filter's Q: T³/3, T²/2, T times q

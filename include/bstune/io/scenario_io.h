@@ -33,7 +33,9 @@ Gains ParseGains(const std::string& text, const std::string& origin);
 
 /// Applies a GAINS.json to a scenario, as `simulate --gains` does: a file whose "controller" block
 /// names a baseline (as `tune` writes for a baseline job) sets that controller and its params;
-/// otherwise its gains replace the scenario's (and a "controller" type picks the observer).
+/// otherwise its gains replace the scenario's (and a "controller" type picks the observer). Its
+/// "estimator" scales (a job that tuned estimator.q_scale) go to the scenario's Kalman estimator
+/// (a scenario without one fails naming the field).
 void ApplyGainsFile(const std::string& path, Scenario* scenario);
 
 /// A controller as SCENARIO.json's "controller" block: {"type", "params" (baselines), "gains"},

@@ -46,6 +46,13 @@ class MeasurementModel {
     return std::numeric_limits<double>::quiet_NaN();
   }
 
+  /// Whether it runs a model-based estimator with scale factors (ControllerSpec::estimator); its
+  /// configured q_scale and r_scale then.
+  virtual bool EstimatorScales(double* /*q_scale*/, double* /*r_scale*/) const { return false; }
+  /// This run's estimator scales (after Reset; a NaN keeps the configured one). Ignored by a
+  /// model without an estimator.
+  virtual void SetEstimatorScales(double* /*state*/, double /*q_scale*/, double /*r_scale*/) const {
+  }
   /// Extra trace columns (e.g. the raw sensor readings) and their values for the last sample.
   virtual std::vector<std::string> TraceColumns() const { return {}; }
   virtual void TraceValues(const double* /*state*/, double* /*out*/) const {}

@@ -49,6 +49,9 @@ struct RunOptions {
   /// Runs this controller instead of the scenario's (from MakeController(), e.g. the tuner's
   /// candidate gains); null = the scenario's. Must have been made by this simulator.
   const ControlLaw* controller = nullptr;
+  /// The run's estimator scales (the candidate's, ControllerSpec::estimator); NaN: those of the
+  /// scenario's controller spec, and where that has none the estimator's own.
+  EstimatorScales estimator;
 };
 
 struct RunResult {
@@ -154,7 +157,8 @@ class Simulator {
   /// The scenario's full evaluation: a run with the scenario's noise and, when the scenario has
   /// noise, a clean run first for the noise amplification (common random numbers).
   RunResult Evaluate(Workspace* ws, bool record_trace, uint64_t seed = 0,
-                     const ControlLaw* controller = nullptr) const;
+                     const ControlLaw* controller = nullptr,
+                     const EstimatorScales& estimator = {}) const;
 
   /// Trace column names for this scenario (DESIGN "trace.csv", then extra columns).
   std::vector<std::string> TraceColumns() const;

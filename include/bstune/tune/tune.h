@@ -211,6 +211,7 @@ class CostEvaluator {
   std::vector<Simulator::Workspace> clean_;
   std::vector<int> clean_samples_;
   std::vector<std::unique_ptr<ControlLaw>> controllers_;  // per case
+  EstimatorScales estimator_;                             // the evaluated spec's
 };
 
 enum class Algorithm {

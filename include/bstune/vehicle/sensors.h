@@ -79,6 +79,8 @@ class VehicleSensors final : public MeasurementModel {
   /// The speed sensor's reading, or behind the Kalman filter its low-passed speed (so a gain
   /// schedule does not jitter with the sensor's noise).
   double MeasuredSpeed(const double* state) const override;
+  bool EstimatorScales(double* q_scale, double* r_scale) const override;
+  void SetEstimatorScales(double* state, double q_scale, double r_scale) const override;
   std::vector<std::string> TraceColumns() const override;
   void TraceValues(const double* state, double* out) const override;
 
