@@ -108,6 +108,7 @@ TEST(Allocation, VehicleRunWithSensorsAllocatesNothing) {
   j["sensors"] = {{"type", "vehicle"}, {"seed", 2}, {"camera", {{"dropout_probability", 0.1}}}};
   j["timing"]["duration_s"] = 7;
   j["actuator"]["rate_max"] = 30000.0;
+  j["model"]["follow_speed"] = true;  // the controller's model at the measured speed
   // Both estimators: the kinematic observer and the Kalman filter (with dropped frames).
   for (const char* estimator : {"kinematic", "kalman"}) {
     j["estimator"] = {{"type", estimator}};

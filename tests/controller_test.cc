@@ -256,3 +256,129 @@ TEST(GainSchedule, TheControllerUsesTheGainsAtTheInputsSpeed) {
 
 }  // namespace
 }  // namespace bstune
+
+#include "bstune/control/controller_spec.h"
+#include "bstune/model/lateral_model.h"
+#include "bstune/model/speed_family.h"
+#include "bstune/vehicle/vehicle.h"
+
+namespace bstune {
+namespace {
+
+// eq. (83) of a sedan-like car held at vx, and its family on 10 … 30 m/s every 0.5 m/s.
+LateralCoefficients SedanAt(double vx) {
+  std::array<double, LateralCoefficients::kCount> c{};
+  LateralCoefficientsOf(80000.0, 90000.0, 2800.0, 1600.0, 1.2, 1.6, 1.6, vx, c.data());
+  return LateralCoefficients::FromValues(c.data(), vx);
+}
+
+SpeedModelFamily SedanFamily(double vx_ref) {
+  const auto ref = SedanAt(vx_ref).Values();
+  std::vector<std::shared_ptr<const CoupledModel>> models;
+  for (int k = 0; k <= 40; ++k) {
+    const double v = 10.0 + 0.5 * k;
+    std::array<double, LateralCoefficients::kCount> at{};
+    LateralCoefficientsAtSpeed(ref.data(), vx_ref, v, at.data());
+    models.push_back(MakeLateralErrorModel(LateralCoefficients::FromValues(at.data(), v)));
+  }
+  return SpeedModelFamily(10.0, 0.5, std::move(models));
+}
+
+// Issue 14 (2a): with a model family the controller runs the model at the measured speed: at a
+// grid speed bit for bit the controller built on that speed's model, between grid points within
+// the interpolation's error, without a measured speed the fixed model. The same for the SMC.
+TEST(ModelFamily, TheControllerRunsTheModelAtTheMeasuredSpeed) {
+  const SpeedModelFamily family = SedanFamily(22.0);
+  const auto held = MakeLateralErrorModel(SedanAt(22.0));  // the scenario's fixed model
+  // The grid's model at 15 m/s, from the 22 m/s one as the family makes it (the same bits).
+  std::array<double, LateralCoefficients::kCount> c15{};
+  LateralCoefficientsAtSpeed(SedanAt(22.0).Values().data(), 22.0, 15.0, c15.data());
+  const auto at15 = MakeLateralErrorModel(LateralCoefficients::FromValues(c15.data(), 15.0));
+  const auto at15_3 = MakeLateralErrorModel(SedanAt(15.3));
+  ControllerSpec proposed;
+  proposed.gains = PaperExampleGains();
+  proposed.gains.sigma = {4.0, 2.8};
+  proposed.gains.k_s1 = 5.0;
+  ControllerSpec smc;
+  smc.kind = ControllerKind::kSmc;
+  smc.gains = proposed.gains;
+  smc.baseline.smc_c = {1.0, 2.0, 3.0};
+  smc.baseline.smc_phi = 0.1;
+  for (const ControllerSpec& spec : {proposed, smc}) {
+    SCOPED_TRACE(spec.Name());
+    ControllerOptions with;
+    with.model_family = &family;
+    const auto following = MakeControlLaw(*held, spec, with);
+    const auto fixed22 = MakeControlLaw(*held, spec, {});
+    const auto fixed15 = MakeControlLaw(*at15, spec, {});
+    const auto fixed15_3 = MakeControlLaw(*at15_3, spec, {});
+    ControlLawState sa, sb, sc, sd, se, sf;
+    following->Reset(&sa);
+    following->Reset(&sb);
+    following->Reset(&sc);
+    fixed15->Reset(&sd);
+    fixed15_3->Reset(&se);
+    fixed22->Reset(&sf);
+    double max_du = 0.0, max_u = 0.0;
+    for (int k = 0; k < 400; ++k) {
+      const double t = k * 1e-3;
+      const double x[4] = {0.2 * std::sin(t), 0.05 * std::cos(3 * t), 0.01 * std::sin(2 * t),
+                           -0.02 * std::cos(t)};
+      const double w[2] = {0.01 * std::sin(5 * t), 0.02};
+      const double w_dot[2] = {0.05 * std::cos(5 * t), 0.0};
+      const double y[4] = {0, 0, 0, 0};
+      ControlInput in{t, x, w, w_dot, y};
+      ControlOutput a, b, c, d, e, f;
+      in.speed = 15.0;
+      following->Step(in, &sa, &a);
+      fixed15->Step(in, &sd, &d);
+      EXPECT_EQ(a.u, d.u) << k;
+      in.speed = 15.3;
+      following->Step(in, &sb, &b);
+      fixed15_3->Step(in, &se, &e);
+      max_du = std::max(max_du, std::abs(b.u - e.u));
+      max_u = std::max(max_u, std::abs(e.u));
+      in.speed = std::nan("");
+      following->Step(in, &sc, &c);
+      fixed22->Step(in, &sf, &f);
+      EXPECT_EQ(c.u, f.u) << k;
+    }
+    // 1/v_x interpolated linearly over 0.5 m/s at 15 m/s is within 3e-4 of the exact 1/v_x.
+    EXPECT_LT(max_du, 1e-3 * max_u);
+    EXPECT_GT(max_du, 0.0);  // interpolated, not the exact model
+  }
+}
+
+TEST(ModelFamily, BracketsClampAndRefusesWhatItCannotInterpolate) {
+  const SpeedModelFamily family = SedanFamily(22.0);
+  EXPECT_EQ(family.size(), 41);
+  EXPECT_DOUBLE_EQ(family.speed_max(), 30.0);
+  SpeedModelFamily::Bracket b = family.At(12.25);
+  EXPECT_EQ(b.lo, &family.model(4));
+  EXPECT_EQ(b.hi, &family.model(5));
+  EXPECT_DOUBLE_EQ(b.f, 0.5);
+  b = family.At(3.0);  // below: the first
+  EXPECT_EQ(b.lo, &family.model(0));
+  EXPECT_EQ(b.f, 0.0);
+  b = family.At(99.0);  // above: the last
+  EXPECT_EQ(b.hi, &family.model(40));
+  EXPECT_EQ(b.f, 1.0);
+  std::shared_ptr<const CoupledModel> lateral = MakeLateralErrorModel(SedanAt(20.0));
+  std::shared_ptr<const CoupledModel> other = MakePaperExample81(20, 4);
+  EXPECT_THROW(SpeedModelFamily(10.0, 0.5, {lateral, other}), ConfigError);  // (n, r, num_w)
+  EXPECT_THROW(SpeedModelFamily(10.0, 0.0, {lateral}), ConfigError);
+  EXPECT_THROW(SpeedModelFamily(10.0, 0.5, {}), ConfigError);
+  EXPECT_THROW(SpeedModelFamily(
+                   10.0, 0.5,
+                   std::vector<std::shared_ptr<const CoupledModel>>(
+                       static_cast<size_t>(SpeedModelFamily::kMaxModels) + 1, lateral)),
+               ConfigError);
+  // An oversteering car (a24 < 0) violates Assumption 2 at every speed.
+  LateralCoefficients over = SedanAt(20.0);
+  over.a24 = -over.a24;
+  std::shared_ptr<const CoupledModel> bad = MakeLateralErrorModel(over);
+  EXPECT_THROW(SpeedModelFamily(10.0, 0.5, {lateral, bad}), ConfigError);
+}
+
+}  // namespace
+}  // namespace bstune

@@ -365,3 +365,49 @@ TEST(Maneuver, BadFileNamesTheField) {
 
 }  // namespace
 }  // namespace bstune
+
+namespace bstune {
+namespace {
+
+using namespace bstune::testing;
+
+// Issue 14 (2a): with follow_speed the controller's model is eq. (83) at the measured speed, so
+// the speed the model block names hardly matters: the car at 120 km/h with the model held at 80
+// or at 120 km/h runs nearly alike when both follow the speed, and apart when neither does.
+TEST(ModelFamily, FollowingTheSpeedMakesTheModelsNominalSpeedMatterLittle) {
+  auto run = [](double model_kmh, bool follow) {
+    auto j = NoisyLaneKeeping(ShippedJson("lane_keeping_80kph.json")["controller"], "kalman", 1);
+    j["sensors"]["noise"] = false;
+    j["plant"]["speed_kmh"] = 120;
+    j["model"]["speed_kmh"] = model_kmh;
+    if (follow) j["model"]["follow_speed"] = true;
+    const SimRun r = Simulate(FromJson(j));
+    EXPECT_EQ(r.result.status, RunStatus::kCompleted);
+    return r.result.metrics;
+  };
+  const Metrics held80 = run(80, false), held120 = run(120, false);
+  const Metrics follow80 = run(80, true), follow120 = run(120, true);
+  EXPECT_GT(std::abs(held80.u_rms - held120.u_rms), 40.0);  // the model's speed matters
+  EXPECT_LT(std::abs(follow80.u_rms - follow120.u_rms),
+            0.2 * std::abs(held80.u_rms - held120.u_rms));
+  EXPECT_LT(std::abs(follow80.e1_rms - follow120.e1_rms),
+            0.5 * std::abs(held80.e1_rms - held120.e1_rms));
+  // Held at the plant's speed, following changes the run only through the speed the car loses.
+  EXPECT_NE(follow120.u_rms, held120.u_rms);
+}
+
+TEST(ModelFamily, FollowSpeedNeedsTheVehicleAndALateralModel) {
+  auto j = NoisyLaneKeeping(ShippedJson("lane_keeping_80kph.json")["controller"], "kalman", 1);
+  j["model"] = {{"follow_speed", true}};  // the plant's vehicle at its speed
+  EXPECT_NE(FromJson(j).model_family, nullptr);
+  j["model"] = {{"follow_speed", true}, {"speed", 3}};
+  ExpectConfigError([&] { FromJson(j); }, "model.speed");
+  auto m = ShippedJson("lane_keeping_model_80kph.json");
+  m["plant"]["file"] = Source("data/c_class_sedan_model.json");
+  m["model"] = m["plant"];
+  m["model"]["follow_speed"] = true;
+  ExpectConfigError([&] { FromJson(m); }, "model.follow_speed");
+}
+
+}  // namespace
+}  // namespace bstune

@@ -5,15 +5,17 @@
 #include <limits>
 #include <string>
 
+#include "bstune/model/speed_family.h"
+
 namespace bstune {
 
 struct BacksteppingController::Work {
-  double f_r = 0.0;
-  double f_n = 0.0;
-  double g = 0.0;
-  double s2 = 0.0;               // eq. (18)
+  ModelSample m;                 // f_r, f_n, g, s₂ (eq. (18)) and a_i at the input
   double drift1 = 0.0;           // f_r + s₂: the model's ẋ_r without d₁
   const Rates* rates = nullptr;  // the gains of this sample
+  // The model of this sample: the family's at the measured speed, else (null) the fixed one.
+  const SpeedModelFamily* family = nullptr;
+  SpeedModelFamily::Bracket bracket;
 };
 
 BacksteppingController::Rates BacksteppingController::RatesOf(const double* sigma, double k_s1,
@@ -42,9 +44,15 @@ BacksteppingController::Rates BacksteppingController::ScheduledRates(double v) c
 }
 
 void BacksteppingController::EvaluateModel(const Input& in, Work* work) const noexcept {
-  model_->Evaluate(in.x, in.w, in.t, &work->f_r, &work->f_n, &work->g);
-  work->s2 = model_->VirtualInput(in.x);
-  work->drift1 = work->f_r + work->s2;
+  const SpeedModelFamily* family = options_.model_family;
+  if (family && std::isfinite(in.speed)) {
+    work->family = family;
+    work->bracket = family->At(in.speed);
+    family->Evaluate(work->bracket, in.x, in.w, in.t, &work->m);
+  } else {
+    bstune::EvaluateModel(*model_, in.x, in.w, in.t, &work->m);
+  }
+  work->drift1 = work->m.f_r + work->m.s2;
 }
 
 BacksteppingController::BacksteppingController(const CoupledModel& model, const Gains& gains,
@@ -61,7 +69,6 @@ BacksteppingController::BacksteppingController(const CoupledModel& model, const 
   if (!std::isfinite(options.d1_hat0) || !std::isfinite(options.d2_hat0)) {
     throw ConfigError("", "d_hat0", "initial disturbance estimates must be finite");
   }
-  for (int i = 0; i < n_ - r_; ++i) a_[i] = model.a_coefficients()[static_cast<size_t>(i)];
   const double T = options.period_s;
   fixed_ = RatesOf(gains.sigma.data(), gains.k_s1, gains.k_z1, gains.k_z2, gains.eps1, gains.eps2);
   alpha_tau_ = gains.s2d.tau > 0.0 ? std::exp(-T / gains.s2d.tau) : 0.0;
@@ -80,10 +87,10 @@ void BacksteppingController::Surfaces(const Input& in, double e0, double d1_hat,
   const Rates& g = *work->rates;
   for (int i = 0; i < r_; ++i) s1 += g.sigma[static_cast<size_t>(i)] * out->e[i];  // eq. (16)
   out->s1 = s1;
-  out->s2 = work->s2;
+  out->s2 = work->m.s2;
   double sigma_e = 0.0;
   for (int i = 0; i < r_; ++i) sigma_e += g.sigma[static_cast<size_t>(i)] * out->e[i + 1];
-  out->s2d = -work->f_r + y[r_] - d1_hat - sigma_e - g.k_s1 * s1;  // eq. (45)
+  out->s2d = -work->m.f_r + y[r_] - d1_hat - sigma_e - g.k_s1 * s1;  // eq. (45)
   out->z2 = out->s2 - out->s2d;
   out->d1_hat = d1_hat;
 }
@@ -111,7 +118,11 @@ double BacksteppingController::ModelS2dDot(const Input& in, const Work& work,
   std::array<double, kMaxExogenous> zero_w{};
   const double* w_dot = in.w_dot ? in.w_dot : zero_w.data();
   double f_r_dot = 0.0;
-  model_->f_r_directional(x, in.w, in.t, dx_a.data(), w_dot, 1.0, &f_r_dot);
+  if (work.family) {
+    f_r_dot = work.family->f_r_directional(work.bracket, x, in.w, in.t, dx_a.data(), w_dot, 1.0);
+  } else {
+    model_->f_r_directional(x, in.w, in.t, dx_a.data(), w_dot, 1.0, &f_r_dot);
+  }
   return -f_r_dot + y[r_ + 1] - sigma_e_dot - work.rates->k_s1 * s1_dot;
 }
 
@@ -121,10 +132,11 @@ double BacksteppingController::ComputeInput(const Input& in, const Work& work,
   const double* x = in.x;
   out->phi1 = work.rates->k_z1 * SqrtSgn(out->z2);
   double chain = 0.0;  // Σ_{i=r+1}^{n−1} a_i x_{i+1}
-  for (int i = r_ + 1; i <= n_ - 1; ++i) chain += a_[i - r_ - 1] * x[i];
-  const double a_n = a_[n_ - r_ - 1];
-  double u = -(chain - out->s2d_dot + out->phi1 - out->phi2) / (a_n * work.g) -
-             (work.f_n + out->d2_hat) / work.g;
+  const std::array<double, kMaxStates>& a = work.m.a;  // a_{r+1} … a_n of this sample
+  for (int i = r_ + 1; i <= n_ - 1; ++i) chain += a[i - r_ - 1] * x[i];
+  const double a_n = a[n_ - r_ - 1];
+  double u = -(chain - out->s2d_dot + out->phi1 - out->phi2) / (a_n * work.m.g) -
+             (work.m.f_n + out->d2_hat) / work.m.g;
   if (!std::isfinite(u)) {
     out->finite = false;
     u = 0.0;
@@ -171,7 +183,7 @@ void BacksteppingController::Step(const Input& in, State* st, Output* out) const
   } else {
     const double drift1_mean = 0.5 * (st->drift1_prev + drift1);
     const double drift2_mean =
-        0.5 * (st->fn_prev + work.f_n) + 0.5 * (st->g_prev + work.g) * st->u_prev;
+        0.5 * (st->fn_prev + work.m.f_n) + 0.5 * (st->g_prev + work.m.g) * st->u_prev;
     st->xi1 = g.alpha1 * st->xi1 - (1.0 - g.alpha1) * (g.beta1 * st->xr_prev + drift1_mean);
     st->xi2 = g.alpha2 * st->xi2 - (1.0 - g.alpha2) * (g.beta2 * st->xn_prev + drift2_mean);
   }
@@ -215,8 +227,8 @@ void BacksteppingController::Step(const Input& in, State* st, Output* out) const
   st->xr_prev = xr;
   st->xn_prev = xn;
   st->drift1_prev = drift1;
-  st->fn_prev = work.f_n;
-  st->g_prev = work.g;
+  st->fn_prev = work.m.f_n;
+  st->g_prev = work.m.g;
   st->u_prev = u;
   st->started = true;
   if (!std::isfinite(out->s2d) || !std::isfinite(out->s2d_dot) || !std::isfinite(d1_hat) ||
@@ -280,7 +292,8 @@ void BacksteppingController::ContinuousDerivatives(const Input& in, const double
   z_dot[0] = x[0] - in.y_d[0];  // ė₀ = e₁
   // eq. (8)
   z_dot[1] = -(xi1 + x[r_ - 1] / gains_.eps1) / gains_.eps1 - work.drift1 / gains_.eps1;
-  z_dot[2] = -(xi2 + x[n_ - 1] / gains_.eps2) / gains_.eps2 - (work.f_n + work.g * u) / gains_.eps2;
+  z_dot[2] =
+      -(xi2 + x[n_ - 1] / gains_.eps2) / gains_.eps2 - (work.m.f_n + work.m.g * u) / gains_.eps2;
   z_dot[3] = -gains_.k_z2 * Sgn(out->z2);
 }
 

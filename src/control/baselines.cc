@@ -1,6 +1,7 @@
 #include "baselines.h"
 
 #include "bstune/control/riccati.h"
+#include "bstune/model/speed_family.h"
 
 #include <Eigen/Dense>
 #include <algorithm>
@@ -86,8 +87,15 @@ class BaselineLaw final : public ControlLaw {
         break;
       }
       case ControllerKind::kSmc: {
-        double f_r, f_n, g;
-        model_->Evaluate(in.x, in.w, in.t, &f_r, &f_n, &g);
+        // The model of this sample: the family's at the measured speed, else the fixed one.
+        ModelSample m;
+        const SpeedModelFamily* family = options_.model_family;
+        if (family && std::isfinite(in.speed)) {
+          family->Evaluate(family->At(in.speed), in.x, in.w, in.t, &m);
+        } else {
+          EvaluateModel(*model_, in.x, in.w, in.t, &m);
+        }
+        const double f_r = m.f_r, f_n = m.f_n, g = m.g;
         double s_value = e[n_ - 1];
         double drift = f_n;  // ė_n without u
         for (int i = 0; i + 1 < n_; ++i) {
@@ -95,7 +103,7 @@ class BaselineLaw final : public ControlLaw {
           if (i + 1 < r_) {
             e_dot = e[i + 1];
           } else if (i + 1 == r_) {
-            e_dot = f_r + model_->VirtualInput(in.x) - in.y_d[r_];
+            e_dot = f_r + m.s2 - in.y_d[r_];
           } else {
             e_dot = e[i + 1];
           }

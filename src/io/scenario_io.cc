@@ -62,6 +62,29 @@ struct LateralModelInfo {
   double brake_lag_s = 0.0;
 };
 
+// The speed grid of what follows the measured speed (the Kalman filter's models, the controller's
+// model family): from 0.3 v (the car slows when it brakes) to 2 v + 1 m/s (a model identified at
+// one speed, the car driven at another), every 0.25 m/s; outside it the end's model holds.
+struct SpeedGrid {
+  double min = 0.0, max = 0.0, step = 0.25;
+};
+SpeedGrid SpeedGridAround(double v) { return {std::max(1.0, 0.3 * v), 2.0 * v + 1.0, 0.25}; }
+
+// eq. (83) on that grid: the controller's model at every speed (LateralCoefficientsAtSpeed).
+std::shared_ptr<const SpeedModelFamily> LateralModelFamily(const LateralCoefficients& c) {
+  const SpeedGrid grid = SpeedGridAround(c.vx);
+  const int count = static_cast<int>(std::floor((grid.max - grid.min) / grid.step)) + 1;
+  const std::array<double, LateralCoefficients::kCount> ref = c.Values();
+  std::vector<std::shared_ptr<const CoupledModel>> models;
+  for (int k = 0; k < count; ++k) {
+    const double v = grid.min + k * grid.step;
+    std::array<double, LateralCoefficients::kCount> at{};
+    LateralCoefficientsAtSpeed(ref.data(), c.vx, v, at.data());
+    models.push_back(MakeLateralErrorModel(LateralCoefficients::FromValues(at.data(), v)));
+  }
+  return std::make_shared<SpeedModelFamily>(grid.min, grid.step, std::move(models));
+}
+
 std::shared_ptr<const CoupledModel> ParseModel(const Node& node, double default_speed_mps = 0.0,
                                                bool is_plant = false,
                                                LateralModelInfo* info = nullptr) {
@@ -71,7 +94,7 @@ std::shared_ptr<const CoupledModel> ParseModel(const Node& node, double default_
   try {
     if (type == "lateral_error") {
       node.RejectUnknownKeys(
-          {"type", "vehicle", "mass_scale", "speed_kmh", "coefficients", "file"});
+          {"type", "vehicle", "mass_scale", "speed_kmh", "coefficients", "file", "follow_speed"});
       if (node.Has("mass_scale") && node.Has("coefficients")) {
         node.Fail("mass_scale", "needs a vehicle or a grey-box MODEL.json, not coefficients");
       }
@@ -241,9 +264,10 @@ std::optional<LateralKalmanConfig> ParseEstimator(const Node& node, const Latera
   }
   k.follow_speed = node.Bool("follow_speed", k.follow_speed);
   k.speed_filter_s = node.Number("speed_filter_s", k.speed_filter_s);
-  // The speed grid: around the model's speed (the car slows when it brakes).
-  k.speed_min = std::max(1.0, 0.3 * k.model.vx);
-  k.speed_max = 1.3 * k.model.vx + 1.0;
+  const SpeedGrid grid = SpeedGridAround(k.model.vx);
+  k.speed_min = grid.min;
+  k.speed_max = grid.max;
+  k.speed_step = grid.step;
   return k;
 }
 
@@ -283,9 +307,11 @@ Scenario ParseScenario(const std::string& text, const std::string& origin) {
     if (root.Has("disturbances")) {
       root.Fail("disturbances", "not for the vehicle plant (use plant.road.bank and crosswind)");
     }
-    if (root.Has("model")) {
+    if (root.Has("model") && root.Object("model").Has("type")) {
       sc.model = ParseModel(root.Object("model"), speed, false, &model_info);
     } else {
+      // No model, or {"follow_speed": …} alone: eq. (83) of the plant's vehicle at its speed.
+      if (root.Has("model")) root.Object("model").RejectUnknownKeys({"type", "follow_speed"});
       model_info = {true, LateralErrorCoefficients(vehicle, speed), vehicle.brake_lag_s};
       sc.model = MakeLateralErrorModel(model_info.coefficients);
     }
@@ -334,6 +360,20 @@ Scenario ParseScenario(const std::string& text, const std::string& origin) {
 
   if (model_info.lateral && model_info.coefficients.vx > 0.0) {
     sc.model_speed_mps = model_info.coefficients.vx;
+  }
+  if (root.Has("model") && root.Object("model").Bool("follow_speed", false)) {
+    const Node m = root.Object("model");
+    if (!model_info.lateral || !(model_info.coefficients.vx > 0.0)) {
+      m.Fail("follow_speed", "needs a lateral_error model held at a speed");
+    }
+    if (!is_vehicle) {
+      m.Fail("follow_speed", "needs the vehicle plant (its speed sensor gives the speed)");
+    }
+    try {
+      sc.model_family = LateralModelFamily(model_info.coefficients);
+    } catch (const ConfigError& e) {
+      m.Fail("follow_speed", e.message());
+    }
   }
   const io::ControllerBlock block =
       io::ParseControllerBlock(root.Object("controller"), sc.model->n(), sc.model->r());

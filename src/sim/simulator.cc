@@ -341,6 +341,7 @@ std::unique_ptr<ControlLaw> Simulator::MakeController(const ControllerSpec& spec
     co.rate_max = scenario_.actuator.rate_max;
   }
   co.speed_mps = scenario_.model_speed_mps;
+  co.model_family = scenario_.model_family.get();
   co.d1_hat0 = scenario_.d1_hat0;
   co.d2_hat0 = scenario_.d2_hat0;
   // The period and the limits are the scenario's (validated with it); what remains to check is

@@ -129,7 +129,6 @@ class BacksteppingController {
   int n_;
   int r_;
   Rates fixed_;                         // the fixed gains' rates
-  std::array<double, kMaxStates> a_{};  // a_{r+1} … a_n
   double alpha_tau_;                    // exp(−T/τ) of the difference low-pass
 };
 

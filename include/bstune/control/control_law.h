@@ -20,6 +20,10 @@
 #include "bstune/common.h"
 
 namespace bstune {
+class SpeedModelFamily;
+}
+
+namespace bstune {
 
 /// What a controller measures at one sample.
 struct ControlInput {
@@ -56,6 +60,10 @@ struct ControllerOptions {
   /// The speed a schedule of gains holds at when the input carries none [m/s] (the model's
   /// speed); NaN = none (then the fixed gains).
   double speed_mps = std::numeric_limits<double>::quiet_NaN();
+  /// The controller's model over the forward speed: with one, the proposed controller and the
+  /// SMC evaluate it at the input's measured speed (ControlInput::speed) every sample, instead of
+  /// the fixed model (which still holds without a measured speed). Must outlive the law.
+  const SpeedModelFamily* model_family = nullptr;
   /// Initial disturbance estimates d̂₁(0), d̂₂(0) of a controller with a disturbance observer.
   double d1_hat0 = 0.0;
   double d2_hat0 = 0.0;

@@ -12,6 +12,7 @@
 
 #include "bstune/control/controller_spec.h"
 #include "bstune/model/coupled_model.h"
+#include "bstune/model/speed_family.h"
 #include "bstune/sim/measurement.h"
 #include "bstune/sim/metrics.h"
 #include "bstune/sim/plant.h"
@@ -83,6 +84,10 @@ struct Scenario {
   /// The speed the controller's model holds at [m/s] (eq. (83)'s v_x; NaN for other models): what
   /// gains scheduled over speed use when no sensor measures the speed.
   double model_speed_mps = std::numeric_limits<double>::quiet_NaN();
+  /// The controller's model over the forward speed (a lateral_error model with follow_speed):
+  /// the proposed controller and the SMC evaluate it at the measured speed; null = the fixed
+  /// model.
+  std::shared_ptr<const SpeedModelFamily> model_family;
   /// Which controller runs (the proposed one, with or without its observer, a baseline, or none)
   /// with its parameters.
   ControllerSpec controller;
