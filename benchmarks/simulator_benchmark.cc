@@ -6,12 +6,15 @@
 //   BM_LaneKeepingKalmanAndControllerStep  one lane-keeping sample with the Kalman estimator:
 //                          the filter (prediction, gyro, accelerometer, a frame every 50th
 //                          sample 50 samples late) and the proposed controller on its estimate
+//                          (with its model fixed, or following the filter's speed)
 #include <benchmark/benchmark.h>
 
+#include <nlohmann/json.hpp>
 #include <string>
 
 #include "bstune/control/backstepping_controller.h"
 #include "bstune/control/lateral_kalman.h"
+#include "bstune/io/atomic_file.h"
 #include "bstune/io/scenario_io.h"
 #include "bstune/io/vehicle_io.h"
 #include "bstune/sim/simulator.h"
@@ -53,7 +56,9 @@ BENCHMARK(BM_Rk4PlantStep);
 
 void BM_ControllerStep(benchmark::State& state, const char* name) {
   const Scenario sc = Load(name);
-  const BacksteppingController c(*sc.model, sc.controller.gains, {});
+  ControllerOptions co;
+  co.model_family = sc.model_family.get();
+  const BacksteppingController c(*sc.model, sc.controller.gains, co);
   BacksteppingController::State st;
   c.Reset(&st);
   BacksteppingController::Output out;
@@ -72,8 +77,12 @@ BENCHMARK_CAPTURE(BM_ControllerStep, model, "paper_example.json");
 BENCHMARK_CAPTURE(BM_ControllerStep, difference, "paper_example_difference.json");
 BENCHMARK_CAPTURE(BM_ControllerStep, levant, "paper_example_levant_ks30.json");
 
-void BM_LaneKeepingKalmanAndControllerStep(benchmark::State& state, bool with_controller) {
-  const Scenario sc = Load("lane_keeping_80kph.json");
+void BM_LaneKeepingKalmanAndControllerStep(benchmark::State& state, bool with_controller,
+                                           bool follow_speed = false) {
+  const std::string path = std::string(BSTUNE_SOURCE_DIR) + "/tuning/lane_keeping_80kph.json";
+  nlohmann::json j = nlohmann::json::parse(ReadFile(path));
+  j["model"]["follow_speed"] = follow_speed;
+  const Scenario sc = ParseScenario(j.dump(), path);
   const VehicleParams v =
       LoadVehicle(std::string(BSTUNE_SOURCE_DIR) + "/tuning/vehicles/c_class_sedan.json");
   LateralKalmanConfig kc;
@@ -84,7 +93,9 @@ void BM_LaneKeepingKalmanAndControllerStep(benchmark::State& state, bool with_co
   const LateralKalman kf(kc);
   LateralKalman::State ks;
   kf.Reset(&ks);
-  const BacksteppingController c(*sc.model, sc.controller.gains, {});
+  ControllerOptions co;
+  co.model_family = sc.model_family.get();
+  const BacksteppingController c(*sc.model, sc.controller.gains, co);
   BacksteppingController::State st;
   c.Reset(&st);
   BacksteppingController::Output out;
@@ -110,7 +121,7 @@ void BM_LaneKeepingKalmanAndControllerStep(benchmark::State& state, bool with_co
     if (with_controller) {
       const double w[2] = {est.delta, in.psi_dot_des};
       const double w_dot[2] = {est.delta_dot, est.psi_ddot_des};
-      c.Step({t, est.x.data(), w, w_dot, y}, &st, &out);
+      c.Step({t, est.x.data(), w, w_dot, y, ks.speed}, &st, &out);
       u = out.u;
     }
     ++k;
@@ -120,6 +131,8 @@ void BM_LaneKeepingKalmanAndControllerStep(benchmark::State& state, bool with_co
 }
 BENCHMARK_CAPTURE(BM_LaneKeepingKalmanAndControllerStep, filter, false);
 BENCHMARK_CAPTURE(BM_LaneKeepingKalmanAndControllerStep, filter_and_controller, true);
+BENCHMARK_CAPTURE(BM_LaneKeepingKalmanAndControllerStep, filter_and_controller_following_speed,
+                  true, true);
 
 void BM_PaperExampleRun(benchmark::State& state, const char* name, bool trace) {
   const Simulator sim(Load(name));

@@ -368,11 +368,11 @@ TEST(ModelFamily, BracketsClampAndRefusesWhatItCannotInterpolate) {
   EXPECT_THROW(SpeedModelFamily(10.0, 0.5, {lateral, other}), ConfigError);  // (n, r, num_w)
   EXPECT_THROW(SpeedModelFamily(10.0, 0.0, {lateral}), ConfigError);
   EXPECT_THROW(SpeedModelFamily(10.0, 0.5, {}), ConfigError);
-  EXPECT_THROW(SpeedModelFamily(
-                   10.0, 0.5,
-                   std::vector<std::shared_ptr<const CoupledModel>>(
-                       static_cast<size_t>(SpeedModelFamily::kMaxModels) + 1, lateral)),
-               ConfigError);
+  EXPECT_THROW(
+      SpeedModelFamily(10.0, 0.5,
+                       std::vector<std::shared_ptr<const CoupledModel>>(
+                           static_cast<size_t>(SpeedModelFamily::kMaxModels) + 1, lateral)),
+      ConfigError);
   // An oversteering car (a24 < 0) violates Assumption 2 at every speed.
   LateralCoefficients over = SedanAt(20.0);
   over.a24 = -over.a24;
