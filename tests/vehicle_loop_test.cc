@@ -411,3 +411,71 @@ TEST(ModelFamily, FollowSpeedNeedsTheVehicleAndALateralModel) {
 
 }  // namespace
 }  // namespace bstune
+
+namespace bstune {
+namespace {
+
+using namespace bstune::testing;
+
+nlohmann::json ModelPlantWithVehicleSensors(const std::string& estimator, bool noise) {
+  auto j = ShippedJson("lane_keeping_model_80kph.json");
+  j["plant"]["file"] = j["model"]["file"] = Source("data/c_class_sedan_model.json");
+  j["timing"]["plant_substeps"] = 1;
+  j["sensors"] = {{"type", "vehicle"}, {"noise", noise}, {"seed", 5}};
+  j["estimator"] = {{"type", estimator}};
+  j["w"][1]["signal"] = 0.02;  // a curve: ψ̇_des = 0.02 rad/s
+  return j;
+}
+
+// Issue 14 (4): a lateral_error plant measured by the vehicle's sensors, as the truth vehicle is:
+// noiseless, every reading is the model's quantity (the camera's pose and curvature, r = e₄ +
+// ψ̇_des, a_y = ė₂ + v ψ̇_des, v_x); with noise, the Kalman filter cuts the controller's noise path
+// against the kinematic observer on the same noise, as it does on the truth vehicle.
+TEST(ModelPlantSensors, TheVehiclesSensorsReadTheLateralModelAndTheFilterRunsOnIt) {
+  const Scenario sc = FromJson(ModelPlantWithVehicleSensors("kinematic", false));
+  ASSERT_NE(sc.measurement, nullptr);
+  const SimRun clean = Simulate(FromJson(ModelPlantWithVehicleSensors("kinematic", false)));
+  ASSERT_EQ(clean.result.status, RunStatus::kCompleted);
+  const auto x1 = clean.Col("x1"), x2 = clean.Col("x2"), x4 = clean.Col("x4");
+  const auto c0 = clean.Col("c0"), c2 = clean.Col("c2"), r = clean.Col("yaw_rate_meas");
+  const auto vx = clean.Col("vx_meas"), ay = clean.Col("ay_meas");
+  const double v = sc.model_speed_mps;
+  ASSERT_GT(v, 20.0);
+  const double T = sc.timing.controller_period_s;
+  for (size_t k = 100; k + 1 < x1.size(); k += 97) {
+    EXPECT_NEAR(r[k], x4[k] + 0.02, 1e-12) << k;
+    EXPECT_EQ(vx[k], v);
+    // ė₂ by a central difference of the plant's e₂ (the trace's rows are controller samples).
+    const double e2_dot = (x2[k + 1] - x2[k - 1]) / (2 * T);
+    EXPECT_NEAR(ay[k], e2_dot + v * 0.02, 2e-3 * (1 + std::abs(ay[k]))) << k;
+  }
+  // The frame delivered last shows the pose at its capture (every 50th sample, 50 samples late)
+  // and κ = ψ̇_des / v.
+  const auto x3 = clean.Col("x3");
+  const size_t last = x1.size() - 1, capture = (last - 50) / 50 * 50;
+  EXPECT_NEAR(c2[last], 0.02 / v / 2.0, 1e-8);
+  EXPECT_NEAR(-c0[last], x1[capture] / std::cos(x3[capture]), 1e-12);
+
+  // With noise: the filter lowers the proposed controller's noise amplification and chatter.
+  const SimRun kinematic = Simulate(FromJson(ModelPlantWithVehicleSensors("kinematic", true)));
+  const SimRun kalman = Simulate(FromJson(ModelPlantWithVehicleSensors("kalman", true)));
+  ASSERT_EQ(kinematic.result.status, RunStatus::kCompleted);
+  ASSERT_EQ(kalman.result.status, RunStatus::kCompleted);
+  EXPECT_DOUBLE_EQ(kinematic.result.metrics.noise_rms, kalman.result.metrics.noise_rms);
+  EXPECT_LT(kalman.result.metrics.noise_amplification,
+            0.5 * kinematic.result.metrics.noise_amplification);
+  EXPECT_LT(kalman.result.metrics.u_total_variation, kinematic.result.metrics.u_total_variation);
+}
+
+TEST(ModelPlantSensors, TheVehiclesSensorsNeedALateralPlant) {
+  auto p = ShippedJson("paper_example.json");
+  p["sensors"] = {{"type", "vehicle"}};
+  ExpectConfigError([&] { FromJson(p); }, "sensors.type");
+  auto j = ModelPlantWithVehicleSensors("kalman", true);
+  j["sensors"].erase("type");  // the model plant's white-noise sensors: no filter
+  j["sensors"].erase("noise");
+  ExpectConfigError([&] { FromJson(j); }, "estimator.type");
+}
+
+}  // namespace
+}  // namespace bstune

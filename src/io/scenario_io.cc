@@ -288,6 +288,7 @@ Scenario ParseScenario(const std::string& text, const std::string& origin) {
   std::shared_ptr<const VehicleTruthPlant> vehicle_plant;
   std::shared_ptr<const CoupledModel> plant_model;
   LateralModelInfo model_info;  // the controller's model, when it is eq. (83)
+  LateralModelInfo plant_info;  // a lateral_error plant's
   double speed = 0.0;
   if (is_vehicle) {
     plant_node.RejectUnknownKeys({"type", "vehicle", "mass_scale", "speed_kmh", "road", "driver"});
@@ -316,7 +317,6 @@ Scenario ParseScenario(const std::string& text, const std::string& origin) {
       sc.model = MakeLateralErrorModel(model_info.coefficients);
     }
   } else {
-    LateralModelInfo plant_info;
     plant_model = ParseModel(plant_node, 0.0, /*is_plant=*/true, &plant_info);
     model_info = plant_info;
     sc.model =
@@ -411,7 +411,13 @@ Scenario ParseScenario(const std::string& text, const std::string& origin) {
       t.Fail("mode", "must be \"sampled\" or \"continuous\" (got \"" + mode + "\")");
     }
   }
-  if (vehicle_plant) {
+  // The vehicle's sensor set: on the truth vehicle, or synthesised from a lateral_error plant's
+  // state ("sensors": {"type": "vehicle", …}), so the model-based jobs see the sensors' noise
+  // path and can run the Kalman filter.
+  const bool vehicle_sensors =
+      vehicle_plant ||
+      (root.Has("sensors") && root.Object("sensors").String("type", "") == "vehicle");
+  if (vehicle_sensors) {
     VehicleSensorConfig config = VehicleSensorConfig::Noiseless();
     if (root.Has("sensors")) {
       const Node s = root.Object("sensors");
@@ -421,21 +427,33 @@ Scenario ParseScenario(const std::string& text, const std::string& origin) {
       config = ParseVehicleSensors(s);
     }
     sc.sensors.seed = config.seed;
+    std::shared_ptr<const SensorTruthSource> truth;
+    if (vehicle_plant) {
+      truth = VehicleTruth(vehicle_plant);
+    } else {
+      if (!plant_info.lateral) {
+        root.Object("sensors").Fail(
+            "type", "the vehicle sensors need the vehicle plant or a lateral_error plant");
+      }
+      truth = LateralPlantTruth(sc.plant, plant_info.coefficients.vx);
+    }
     std::optional<LateralKalmanConfig> kalman;
     if (root.Has("estimator")) kalman = ParseEstimator(root.Object("estimator"), model_info);
     try {
-      sc.measurement = std::make_shared<VehicleSensors>(vehicle_plant, config,
-                                                        sc.timing.controller_period_s, kalman);
+      sc.measurement =
+          std::make_shared<VehicleSensors>(truth, config, sc.timing.controller_period_s, kalman);
     } catch (const ConfigError& e) {  // the sensors are valid: the filter's settings
       throw e.Within(root.FieldName("estimator")).In(root.origin());
     }
   } else if (root.Has("estimator")) {
     const Node e = root.Object("estimator");
     if (e.String("type", "kinematic") != "kinematic") {
-      e.Fail("type", "the kalman estimator needs the vehicle plant and its sensors");
+      e.Fail("type",
+             "the kalman estimator needs the vehicle's sensors (the vehicle plant, or "
+             "\"sensors\": {\"type\": \"vehicle\"} on a lateral_error plant)");
     }
   }
-  if (!vehicle_plant && root.Has("sensors")) {
+  if (!vehicle_sensors && root.Has("sensors")) {
     const Node s = root.Object("sensors");
     s.RejectUnknownKeys({"noise_std", "latency_s", "period_s", "seed"});
     sc.sensors.noise_std = s.Numbers("noise_std", {});

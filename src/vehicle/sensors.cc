@@ -93,11 +93,89 @@ std::array<double, 4> LaneCameraCoefficients(double e_y, double e_psi, double ka
   return {-e_y / c, -std::tan(e_psi), kappa / (2.0 * c * c * c), kappa_rate / 6.0};
 }
 
+namespace {
+
+using P = VehicleTruthPlant;
+
+class VehicleTruthSource final : public SensorTruthSource {
+ public:
+  explicit VehicleTruthSource(std::shared_ptr<const VehicleTruthPlant> plant)
+      : plant_(std::move(plant)) {}
+  void At(double t, const double* x, const double* /*w*/, SensorTruth* out) const override {
+    const RoadConfig& road = plant_->road();
+    double kappa[2] = {0.0, 0.0};
+    if (!road.curvature.empty()) road.curvature.Evaluate(x[P::kS], 1, kappa);
+    VehicleTruthPlant::Forces forces;
+    plant_->EvaluateForces(t, x, &forces);
+    const double bank = road.bank.empty() ? 0.0 : road.bank.Value(t);
+    out->e_y = x[P::kEy];
+    out->e_psi = x[P::kEpsi];
+    out->kappa = kappa[0];
+    out->kappa_rate = kappa[1];
+    out->yaw_rate = x[P::kR];
+    out->vx = x[P::kVx];
+    out->ay = forces.sum_Fy / plant_->vehicle().m + 9.81 * std::sin(bank);
+    out->delta = x[P::kDelta];
+  }
+
+ private:
+  std::shared_ptr<const VehicleTruthPlant> plant_;
+};
+
+class LateralPlantTruthSource final : public SensorTruthSource {
+ public:
+  LateralPlantTruthSource(std::shared_ptr<const Plant> plant, double vx)
+      : plant_(std::move(plant)), vx_(vx) {}
+  void At(double t, const double* x, const double* w, SensorTruth* out) const override {
+    std::array<double, kMaxStates> dx{};
+    plant_->Derivative(t, x, 0.0, w, dx.data());  // ė₂ has no u in (83)
+    out->e_y = x[0];
+    out->e_psi = x[2];
+    out->kappa = w[1] / vx_;
+    out->kappa_rate = 0.0;
+    out->yaw_rate = x[3] + w[1];
+    out->vx = vx_;
+    out->ay = dx[1] + vx_ * w[1];
+    out->delta = w[0];
+  }
+
+ private:
+  std::shared_ptr<const Plant> plant_;
+  double vx_;
+};
+
+}  // namespace
+
+std::shared_ptr<const SensorTruthSource> VehicleTruth(
+    std::shared_ptr<const VehicleTruthPlant> plant) {
+  if (!plant) throw ConfigError("", "sensors", "no vehicle plant");
+  return std::make_shared<VehicleTruthSource>(std::move(plant));
+}
+
+std::shared_ptr<const SensorTruthSource> LateralPlantTruth(std::shared_ptr<const Plant> plant,
+                                                           double vx) {
+  if (!plant || plant->num_states() != 4 || plant->num_w() != 2) {
+    throw ConfigError("", "sensors",
+                      "the vehicle sensors need the truth vehicle or a lateral_error plant "
+                      "(4 states, w = (delta, psi_dot_des))");
+  }
+  if (!(vx > 0.0) || !std::isfinite(vx)) {
+    throw ConfigError("", "sensors", "the lateral_error plant needs a speed > 0");
+  }
+  return std::make_shared<LateralPlantTruthSource>(std::move(plant), vx);
+}
+
 VehicleSensors::VehicleSensors(std::shared_ptr<const VehicleTruthPlant> plant,
                                VehicleSensorConfig config, double controller_period_s,
                                std::optional<LateralKalmanConfig> kalman)
-    : plant_(std::move(plant)), config_(config) {
-  if (!plant_) throw ConfigError("", "sensors", "no vehicle plant");
+    : VehicleSensors(VehicleTruth(std::move(plant)), config, controller_period_s,
+                     std::move(kalman)) {}
+
+VehicleSensors::VehicleSensors(std::shared_ptr<const SensorTruthSource> truth,
+                               VehicleSensorConfig config, double controller_period_s,
+                               std::optional<LateralKalmanConfig> kalman)
+    : truth_(std::move(truth)), config_(config) {
+  if (!truth_) throw ConfigError("", "sensors", "no plant to measure");
   config_.Validate();
   const double T = controller_period_s;
   camera_every_ = std::max(1, static_cast<int>(std::lround(1.0 / (config_.camera_rate_hz * T))));
@@ -137,10 +215,9 @@ void VehicleSensors::Reset(double* state) const {
     kalman_->Reset(::new (static_cast<void*>(state + kalman_offset_)) LateralKalman::State);
 }
 
-void VehicleSensors::Sample(double t, double period_s, const double* x, const double* /*w*/,
+void VehicleSensors::Sample(double t, double period_s, const double* x, const double* w,
                             double u_applied, bool noise, Rng* rng, double* st, double* x_meas,
                             double* w_meas, double* w_dot_meas, NoiseTally* tally) const {
-  using P = VehicleTruthPlant;
   const VehicleSensorConfig& c = config_;
   const double T = period_s;
   const long k = static_cast<long>(st[kCount]);
@@ -152,26 +229,22 @@ void VehicleSensors::Sample(double t, double period_s, const double* x, const do
     return value + sd * n;
   };
 
+  SensorTruth truth;
+  truth_->At(t, x, w, &truth);
+
   // Camera capture.
   if (k % camera_every_ == 0) {
-    const RoadConfig& road = plant_->road();
-    double kappa[2] = {0.0, 0.0};
-    if (!road.curvature.empty()) road.curvature.Evaluate(x[P::kS], 1, kappa);
     const std::array<double, 4> coeffs =
-        LaneCameraCoefficients(x[P::kEy], x[P::kEpsi], kappa[0], kappa[1]);
+        LaneCameraCoefficients(truth.e_y, truth.e_psi, truth.kappa, truth.kappa_rate);
     double* slot = st + kHistory + 2 * history_ + 4 * ((k / camera_every_) % queue_);
     for (int i = 0; i < 4; ++i) slot[i] = noisy(coeffs[i], c.camera_noise_std[i]);
   }
 
   // Inertial sensors.
-  VehicleTruthPlant::Forces forces;
-  plant_->EvaluateForces(t, x, &forces);
-  const double bank = plant_->road().bank.empty() ? 0.0 : plant_->road().bank.Value(t);
-  const double r_m = noisy(x[P::kR], c.gyro_noise_std);
-  const double vx_m = noisy(x[P::kVx], c.speed_noise_std);
-  const double ay_true = forces.sum_Fy / plant_->vehicle().m + 9.81 * std::sin(bank);
-  const double ay_m = noisy(ay_true, c.ay_noise_std);
-  const double delta_m = noisy(x[P::kDelta], c.steering_noise_std);
+  const double r_m = noisy(truth.yaw_rate, c.gyro_noise_std);
+  const double vx_m = noisy(truth.vx, c.speed_noise_std);
+  const double ay_m = noisy(truth.ay, c.ay_noise_std);
+  const double delta_m = noisy(truth.delta, c.steering_noise_std);
 
   // Observer prediction from the previous sample (the kinematic observer's).
   if (k > 0 && !kalman_) {

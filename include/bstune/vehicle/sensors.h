@@ -58,12 +58,45 @@ LateralKalmanConfig KalmanFromSensors(const VehicleSensorConfig& sensors,
 std::array<double, 4> LaneCameraCoefficients(double e_y, double e_psi, double kappa,
                                              double kappa_rate);
 
+/// What the sensors read of the plant at one sample: the pose on the lane, the lane's curvature
+/// and its rate, and the inertial and steering quantities.
+struct SensorTruth {
+  double e_y = 0.0, e_psi = 0.0;         ///< [m], [rad]
+  double kappa = 0.0, kappa_rate = 0.0;  ///< [1/m], [1/m²]
+  double yaw_rate = 0.0, vx = 0.0;       ///< [rad/s], [m/s]
+  double ay = 0.0;                       ///< lateral specific force [m/s²]
+  double delta = 0.0;                    ///< road-wheel angle [rad]
+};
+
+/// Where the sensors' truth comes from: the truth vehicle, or a lateral error model (83) as a
+/// plant (the fast model-based tuning jobs), so both see one sensor set and one estimator.
+class SensorTruthSource {
+ public:
+  virtual ~SensorTruthSource() = default;
+  /// The truth at (t, x, w) of the plant's state and exogenous signals. Allocation-free.
+  virtual void At(double t, const double* x, const double* w, SensorTruth* out) const = 0;
+};
+
+/// The truth vehicle's (its state, its road).
+std::shared_ptr<const SensorTruthSource> VehicleTruth(
+    std::shared_ptr<const VehicleTruthPlant> plant);
+/// A lateral error plant's, x = (e₁, e₂, e₃, e₄) and w = (δ, ψ̇_des) at speed vx: e_y = e₁,
+/// e_ψ = e₃, κ = ψ̇_des / v_x (κ' = 0: the model's w has no derivative), r = e₄ + ψ̇_des,
+/// a_y = ė₂ + v_x ψ̇_des (ė₂ from the plant, its d₁ included), δ = w₁. Throws ConfigError for a
+/// plant that is not of that shape or a speed that is not > 0.
+std::shared_ptr<const SensorTruthSource> LateralPlantTruth(std::shared_ptr<const Plant> plant,
+                                                           double vx);
+
 class VehicleSensors final : public MeasurementModel {
  public:
   /// With `kalman` (the filter's own settings and the controller's model; the timing and the
   /// measurement noise come from the sensors, KalmanFromSensors) the Kalman filter replaces the
   /// kinematic observer. Throws ConfigError naming the filter's field.
   VehicleSensors(std::shared_ptr<const VehicleTruthPlant> plant, VehicleSensorConfig config,
+                 double controller_period_s,
+                 std::optional<LateralKalmanConfig> kalman = std::nullopt);
+  /// The same sensors on another truth (LateralPlantTruth).
+  VehicleSensors(std::shared_ptr<const SensorTruthSource> truth, VehicleSensorConfig config,
                  double controller_period_s,
                  std::optional<LateralKalmanConfig> kalman = std::nullopt);
 
@@ -89,7 +122,7 @@ class VehicleSensors final : public MeasurementModel {
   const LateralKalman* kalman() const { return kalman_ ? &*kalman_ : nullptr; }
 
  private:
-  std::shared_ptr<const VehicleTruthPlant> plant_;
+  std::shared_ptr<const SensorTruthSource> truth_;
   VehicleSensorConfig config_;
   int camera_every_ = 50;    // controller samples per camera frame
   int latency_samples_ = 0;  // camera latency in controller samples
