@@ -248,11 +248,10 @@ void LateralKalman::Step(const Sample& in, State* s, Estimate* out) const noexce
     }
   }
 
-  // A scalar measurement y = hᵀx + noise of variance r.
-  auto update = [&](const Vec& h, double y, double r) {
-    const Vec Ph = P * h;
-    const double S = h.dot(Ph) + r;
-    const double nu = y - h.dot(x);
+  // A scalar measurement y = hᵀx + noise of variance r, with Ph = P h, hᵀx and hᵀM given.
+  auto update = [&](const Vec& Ph, double hP_h, double hx, double y, double r, auto hM) {
+    const double S = hP_h + r;
+    const double nu = y - hx;
     if (!(S > 0.0) || !std::isfinite(S) || !std::isfinite(nu)) {
       ++s->updates_skipped;
       return;
@@ -263,16 +262,25 @@ void LateralKalman::Step(const Sample& in, State* s, Estimate* out) const noexce
     for (State::Pending& p : s->pending) {
       if (p.capture < 0) continue;
       Eigen::Map<Mat> M(p.M.data());
-      M -= K * (h.transpose() * M);
+      M -= K * hM(M);
     }
   };
-  Vec h_r = Vec::Zero();
-  h_r(3) = 1.0;
-  update(h_r, in.yaw_rate - in.psi_dot_des, s->r_scale * r_gyro_);
+  // The gyro measures e₄ alone (h = unit vector 4): P h is P's column, hᵀM M's row.
+  {
+    const Vec Ph = P.col(3);
+    update(Ph, Ph(3), x(3), in.yaw_rate - in.psi_dot_des, s->r_scale * r_gyro_,
+           [](const Eigen::Map<Mat>& M) -> Eigen::Matrix<double, 1, N> { return M.row(3); });
+  }
   Vec h_a;
   double d_a[U];
   AccelerometerRows(v, h_a.data(), d_a);
-  update(h_a, in.ay - d_a[0] * delta - d_a[1] * in.psi_dot_des, s->r_scale * r_ay_);
+  {
+    const Vec Ph = P * h_a;
+    update(Ph, h_a.dot(Ph), h_a.dot(x), in.ay - d_a[0] * delta - d_a[1] * in.psi_dot_des,
+           s->r_scale * r_ay_, [&](const Eigen::Map<Mat>& M) -> Eigen::Matrix<double, 1, N> {
+             return h_a.transpose() * M;
+           });
+  }
 
   auto capture = [&] {
     State::Pending* slot = nullptr;

@@ -193,6 +193,8 @@ VehicleSensors::VehicleSensors(std::shared_ptr<const SensorTruthSource> truth,
     state_size_ +=
         static_cast<int>((sizeof(LateralKalman::State) + sizeof(double) - 1) / sizeof(double));
   }
+  period_s_ = T;
+  difference_alpha_ = std::exp(-T / 0.02);
   const double Tc = camera_every_ * T;
   const double w = config_.observer_bandwidth_rad_s, z = config_.observer_damping;
   alpha_ = 1.0 - std::exp(-2.0 * z * w * Tc);
@@ -222,8 +224,9 @@ void VehicleSensors::Sample(double t, double period_s, const double* x, const do
   const double T = period_s;
   const long k = static_cast<long>(st[kCount]);
   auto noisy = [&](double value, double sd) {
+    if (!noise) return value;  // the clean twin run draws nothing
     const double n = rng->Normal();  // drawn always, so streams stay aligned across configs
-    if (!noise || sd <= 0.0) return value;
+    if (sd <= 0.0) return value;
     tally->sum_sq += sd * sd * n * n;
     ++tally->count;
     return value + sd * n;
@@ -312,8 +315,8 @@ void VehicleSensors::Sample(double t, double period_s, const double* x, const do
     delta_w = est.delta;
   }
   // ẇ: filtered differences (20 ms).
-  const double a = std::exp(-T / 0.02);
   if (k > 0 && !kalman_) {
+    const double a = T == period_s_ ? difference_alpha_ : std::exp(-T / 0.02);
     st[kDeltaDot] = a * st[kDeltaDot] + (1 - a) * (delta_m - st[kDeltaPrev]) / T;
     st[kPsiDesDot] = a * st[kPsiDesDot] + (1 - a) * (psi_des - st[kPsiDesPrev]) / T;
   }

@@ -139,6 +139,7 @@ class VehicleSensors final : public MeasurementModel {
   }
   std::optional<LateralKalman> kalman_;
   double alpha_ = 0.0, beta_ = 0.0, gamma_ = 0.0;  // observer gains per frame
+  double period_s_ = 0.0, difference_alpha_ = 0.0;  // ẇ's 20 ms low-pass at the period
 };
 
 }  // namespace bstune
