@@ -834,3 +834,24 @@ TEST(Tune, TheEstimatorsScalesAreVariablesThatReachTheFilter) {
 
 }  // namespace
 }  // namespace bstune
+
+namespace bstune {
+namespace {
+
+// The shipped truth-vehicle jobs of the baselines (no other test loads them) read, build their
+// sets and free only parameters their controller has, so a job no test runs cannot rot.
+TEST(Job, TheBaselinesTruthVehicleJobsReadAndBuildTheirSets) {
+  for (const char* name : {"lane_keeping_tune_truth_smc", "lane_keeping_tune_truth_lqr",
+                           "lane_keeping_tune_truth_pid"}) {
+    SCOPED_TRACE(name);
+    const TuneJob job = LoadTuneJob(Source(std::string("tuning/") + name + ".json"));
+    EXPECT_EQ(job.set.cases.size(), 16u);
+    EXPECT_NE(job.start.kind, ControllerKind::kBackstepping);
+    int free = 0;
+    for (const TuneVariable& v : job.variables) free += v.fixed ? 0 : 1;
+    EXPECT_GE(free, 3);
+  }
+}
+
+}  // namespace
+}  // namespace bstune
