@@ -13,9 +13,8 @@ struct BacksteppingController::Work {
   ModelSample m;                 // f_r, f_n, g, s₂ (eq. (18)) and a_i at the input
   double drift1 = 0.0;           // f_r + s₂: the model's ẋ_r without d₁
   const Rates* rates = nullptr;  // the gains of this sample
-  // The model of this sample: the family's at the measured speed, else (null) the fixed one.
-  const SpeedModelFamily* family = nullptr;
-  SpeedModelFamily::Bracket bracket;
+  // The model of this sample: the family's at the measured speed, else the fixed one.
+  SpeedModelFamily::Bracket model;
 };
 
 BacksteppingController::Rates BacksteppingController::RatesOf(const double* sigma, double k_s1,
@@ -44,14 +43,8 @@ BacksteppingController::Rates BacksteppingController::ScheduledRates(double v) c
 }
 
 void BacksteppingController::EvaluateModel(const Input& in, Work* work) const noexcept {
-  const SpeedModelFamily* family = options_.model_family;
-  if (family && std::isfinite(in.speed)) {
-    work->family = family;
-    work->bracket = family->At(in.speed);
-    family->Evaluate(work->bracket, in.x, in.w, in.t, &work->m);
-  } else {
-    bstune::EvaluateModel(*model_, in.x, in.w, in.t, &work->m);
-  }
+  work->model = ModelAtSpeed(*model_, options_.model_family, in.speed);
+  bstune::EvaluateModel(work->model, in.x, in.w, in.t, &work->m);
   work->drift1 = work->m.f_r + work->m.s2;
 }
 
@@ -117,12 +110,7 @@ double BacksteppingController::ModelS2dDot(const Input& in, const Work& work,
   }
   std::array<double, kMaxExogenous> zero_w{};
   const double* w_dot = in.w_dot ? in.w_dot : zero_w.data();
-  double f_r_dot = 0.0;
-  if (work.family) {
-    f_r_dot = work.family->f_r_directional(work.bracket, x, in.w, in.t, dx_a.data(), w_dot, 1.0);
-  } else {
-    model_->f_r_directional(x, in.w, in.t, dx_a.data(), w_dot, 1.0, &f_r_dot);
-  }
+  const double f_r_dot = FrDirectional(work.model, x, in.w, in.t, dx_a.data(), w_dot, 1.0);
   return -f_r_dot + y[r_ + 1] - sigma_e_dot - work.rates->k_s1 * s1_dot;
 }
 
@@ -131,7 +119,7 @@ double BacksteppingController::ComputeInput(const Input& in, const Work& work,
                                             Output* out) const noexcept {
   const double* x = in.x;
   out->phi1 = work.rates->k_z1 * SqrtSgn(out->z2);
-  double chain = 0.0;  // Σ_{i=r+1}^{n−1} a_i x_{i+1}
+  double chain = 0.0;                                  // Σ_{i=r+1}^{n−1} a_i x_{i+1}
   const std::array<double, kMaxStates>& a = work.m.a;  // a_{r+1} … a_n of this sample
   for (int i = r_ + 1; i <= n_ - 1; ++i) chain += a[i - r_ - 1] * x[i];
   const double a_n = a[n_ - r_ - 1];

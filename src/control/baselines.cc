@@ -89,12 +89,7 @@ class BaselineLaw final : public ControlLaw {
       case ControllerKind::kSmc: {
         // The model of this sample: the family's at the measured speed, else the fixed one.
         ModelSample m;
-        const SpeedModelFamily* family = options_.model_family;
-        if (family && std::isfinite(in.speed)) {
-          family->Evaluate(family->At(in.speed), in.x, in.w, in.t, &m);
-        } else {
-          EvaluateModel(*model_, in.x, in.w, in.t, &m);
-        }
+        EvaluateModel(ModelAtSpeed(*model_, options_.model_family, in.speed), in.x, in.w, in.t, &m);
         const double f_r = m.f_r, f_n = m.f_n, g = m.g;
         double s_value = e[n_ - 1];
         double drift = f_n;  // ė_n without u

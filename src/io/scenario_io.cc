@@ -568,8 +568,7 @@ void ApplyGainsFile(const std::string& path, Scenario* scenario) {
   const Node root(json, path, "");
   ControllerSpec& spec = scenario->controller;
   if (root.Has("estimator")) {
-    double q = 0.0, r = 0.0;
-    if (!scenario->measurement || !scenario->measurement->EstimatorScales(&q, &r)) {
+    if (!scenario->measurement || !scenario->measurement->ConfiguredEstimatorScales()) {
       root.Fail("estimator",
                 "the gains were tuned with the Kalman estimator's scales, and the scenario has "
                 "no Kalman estimator (\"estimator\": {\"type\": \"kalman\"})");

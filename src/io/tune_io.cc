@@ -66,9 +66,10 @@ TuneVariable ParseVariable(const Node& v, const ControllerSpec& start, int n, in
                        "; estimator.q_scale, estimator.r_scale behind the Kalman estimator)");
   }
   // The estimator's scales: the scenario's filter must have them; they start at its own.
-  double configured_q = 0.0, configured_r = 0.0;
   const bool estimator = std::string_view(ref->info->group) == "estimator";
-  if (estimator && !(measurement && measurement->EstimatorScales(&configured_q, &configured_r))) {
+  const std::optional<EstimatorScales> configured =
+      measurement ? measurement->ConfiguredEstimatorScales() : std::nullopt;
+  if (estimator && !configured) {
     v.Fail("name", "\"" + t.name +
                        "\" tunes the Kalman estimator, and the scenario has none (the patch can "
                        "set \"estimator\": {\"type\": \"kalman\"} on the vehicle)");
@@ -89,7 +90,9 @@ TuneVariable ParseVariable(const Node& v, const ControllerSpec& start, int n, in
   t.ref = *ref;
   t.start = t.ref.Get(start);
   if (estimator && std::isnan(t.start)) {
-    t.start = std::string_view(ref->info->name) == "q_scale" ? configured_q : configured_r;
+    ControllerSpec scenario_own;
+    scenario_own.estimator = *configured;
+    t.start = t.ref.Get(scenario_own);
   }
   t.fixed = v.Bool("fixed", false);
   if (v.Has("value")) {

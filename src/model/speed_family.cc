@@ -56,8 +56,14 @@ void EvaluateModel(const CoupledModel& model, const double* x, const double* w, 
   std::copy(a.begin(), a.end(), out->a.begin());
 }
 
-void SpeedModelFamily::Evaluate(const Bracket& b, const double* x, const double* w, double t,
-                                ModelSample* out) const noexcept {
+SpeedModelFamily::Bracket ModelAtSpeed(const CoupledModel& fixed, const SpeedModelFamily* family,
+                                       double speed) noexcept {
+  if (family && std::isfinite(speed)) return family->At(speed);
+  return {&fixed, &fixed, 0.0};
+}
+
+void EvaluateModel(const SpeedModelFamily::Bracket& b, const double* x, const double* w, double t,
+                   ModelSample* out) noexcept {
   EvaluateModel(*b.lo, x, w, t, out);
   if (b.hi == b.lo || b.f == 0.0) return;
   ModelSample hi;
@@ -71,9 +77,8 @@ void SpeedModelFamily::Evaluate(const Bracket& b, const double* x, const double*
   for (int i = 0; i < m; ++i) out->a[i] += f * (hi.a[i] - out->a[i]);
 }
 
-double SpeedModelFamily::f_r_directional(const Bracket& b, const double* x, const double* w,
-                                         double t, const double* dx_a, const double* dw,
-                                         double dt) const noexcept {
+double FrDirectional(const SpeedModelFamily::Bracket& b, const double* x, const double* w, double t,
+                     const double* dx_a, const double* dw, double dt) noexcept {
   double d_lo = 0.0;
   b.lo->f_r_directional(x, w, t, dx_a, dw, dt, &d_lo);
   if (b.hi == b.lo || b.f == 0.0) return d_lo;

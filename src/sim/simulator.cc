@@ -413,11 +413,8 @@ RunResult Simulator::RunSampled(Workspace* ws, const RunOptions& options) const 
   const MeasurementModel* meas = sc.measurement.get();
   if (meas) {
     meas->Reset(ws->meas_state.data());
-    const EstimatorScales& mine = options.estimator;
-    const EstimatorScales& scenario = sc.controller.estimator;
     meas->SetEstimatorScales(ws->meas_state.data(),
-                             std::isnan(mine.q_scale) ? scenario.q_scale : mine.q_scale,
-                             std::isnan(mine.r_scale) ? scenario.r_scale : mine.r_scale);
+                             options.estimator.Over(sc.controller.estimator));
   }
   const int num_cw = meas ? meas->num_w() : 0;
   const int num_extra = num_extra_columns_;

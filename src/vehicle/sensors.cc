@@ -101,10 +101,11 @@ class VehicleTruthSource final : public SensorTruthSource {
  public:
   explicit VehicleTruthSource(std::shared_ptr<const VehicleTruthPlant> plant)
       : plant_(std::move(plant)) {}
-  void At(double t, const double* x, const double* /*w*/, SensorTruth* out) const override {
+  void At(double t, const double* x, const double* /*w*/, bool frame,
+          SensorTruth* out) const override {
     const RoadConfig& road = plant_->road();
     double kappa[2] = {0.0, 0.0};
-    if (!road.curvature.empty()) road.curvature.Evaluate(x[P::kS], 1, kappa);
+    if (frame && !road.curvature.empty()) road.curvature.Evaluate(x[P::kS], 1, kappa);
     VehicleTruthPlant::Forces forces;
     plant_->EvaluateForces(t, x, &forces);
     const double bank = road.bank.empty() ? 0.0 : road.bank.Value(t);
@@ -126,7 +127,8 @@ class LateralPlantTruthSource final : public SensorTruthSource {
  public:
   LateralPlantTruthSource(std::shared_ptr<const Plant> plant, double vx)
       : plant_(std::move(plant)), vx_(vx) {}
-  void At(double t, const double* x, const double* w, SensorTruth* out) const override {
+  void At(double t, const double* x, const double* w, bool /*frame*/,
+          SensorTruth* out) const override {
     std::array<double, kMaxStates> dx{};
     plant_->Derivative(t, x, 0.0, w, dx.data());  // ė₂ has no u in (83)
     out->e_y = x[0];
@@ -224,7 +226,7 @@ void VehicleSensors::Sample(double t, double period_s, const double* x, const do
   const double T = period_s;
   const long k = static_cast<long>(st[kCount]);
   auto noisy = [&](double value, double sd) {
-    if (!noise) return value;  // the clean twin run draws nothing
+    if (!noise) return value;        // the clean twin run draws nothing
     const double n = rng->Normal();  // drawn always, so streams stay aligned across configs
     if (sd <= 0.0) return value;
     tally->sum_sq += sd * sd * n * n;
@@ -232,11 +234,12 @@ void VehicleSensors::Sample(double t, double period_s, const double* x, const do
     return value + sd * n;
   };
 
+  const bool capture = k % camera_every_ == 0;
   SensorTruth truth;
-  truth_->At(t, x, w, &truth);
+  truth_->At(t, x, w, capture, &truth);
 
   // Camera capture.
-  if (k % camera_every_ == 0) {
+  if (capture) {
     const std::array<double, 4> coeffs =
         LaneCameraCoefficients(truth.e_y, truth.e_psi, truth.kappa, truth.kappa_rate);
     double* slot = st + kHistory + 2 * history_ + 4 * ((k / camera_every_) % queue_);
@@ -259,7 +262,7 @@ void VehicleSensors::Sample(double t, double period_s, const double* x, const do
   // Frame delivery and correction against the estimate at its capture time.
   const long captured = k - latency_samples_;
   LateralKalman::Sample kf;
-  kf.capture = k % camera_every_ == 0;
+  kf.capture = capture;
   kf.deliver = captured >= 0 && captured % camera_every_ == 0;
   if (kf.deliver) {
     const long frame = captured / camera_every_;
@@ -350,15 +353,13 @@ double VehicleSensors::MeasuredSpeed(const double* st) const {
   return st[kRawVx];
 }
 
-bool VehicleSensors::EstimatorScales(double* q_scale, double* r_scale) const {
-  if (!kalman_) return false;
-  *q_scale = kalman_->config().q_scale;
-  *r_scale = kalman_->config().r_scale;
-  return true;
+std::optional<EstimatorScales> VehicleSensors::ConfiguredEstimatorScales() const {
+  if (!kalman_) return std::nullopt;
+  return EstimatorScales{kalman_->config().q_scale, kalman_->config().r_scale};
 }
 
-void VehicleSensors::SetEstimatorScales(double* st, double q_scale, double r_scale) const {
-  if (kalman_) LateralKalman::SetScales(KalmanState(st), q_scale, r_scale);
+void VehicleSensors::SetEstimatorScales(double* st, const EstimatorScales& scales) const {
+  if (kalman_) LateralKalman::SetScales(KalmanState(st), scales.q_scale, scales.r_scale);
 }
 
 std::vector<std::string> VehicleSensors::TraceColumns() const {

@@ -20,10 +20,8 @@
 #include "bstune/common.h"
 
 namespace bstune {
-class SpeedModelFamily;
-}
 
-namespace bstune {
+class SpeedModelFamily;
 
 /// What a controller measures at one sample.
 struct ControlInput {

@@ -80,6 +80,11 @@ struct EstimatorScales {
   double q_scale = std::numeric_limits<double>::quiet_NaN();
   double r_scale = std::numeric_limits<double>::quiet_NaN();
   bool any() const { return !std::isnan(q_scale) || !std::isnan(r_scale); }
+  /// These scales where set, `base`'s where not.
+  EstimatorScales Over(const EstimatorScales& base) const {
+    return {std::isnan(q_scale) ? base.q_scale : q_scale,
+            std::isnan(r_scale) ? base.r_scale : r_scale};
+  }
 };
 
 /// A controller to build: its kind and the parameters of that kind.

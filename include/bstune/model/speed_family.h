@@ -51,21 +51,24 @@ class SpeedModelFamily {
   };
   Bracket At(double v) const noexcept;
 
-  /// f_r, f_n, g, s₂ and a_i at speed v, interpolated.
-  void Evaluate(const Bracket& b, const double* x, const double* w, double t,
-                ModelSample* out) const noexcept;
-  /// f_r's directional derivative (CoupledModel::f_r_directional), interpolated.
-  double f_r_directional(const Bracket& b, const double* x, const double* w, double t,
-                         const double* dx_a, const double* dw, double dt) const noexcept;
-
  private:
   double speed_min_ = 0.0;
   double speed_step_ = 1.0;
   std::vector<std::shared_ptr<const CoupledModel>> models_;
 };
 
-/// One model's outputs (the fixed model of a controller without a family).
+/// The model of one controller sample: `family`'s bracket at a measured `speed`, else the
+/// `fixed` model alone (lo = hi = fixed, f = 0), so a controller evaluates both the same way.
+SpeedModelFamily::Bracket ModelAtSpeed(const CoupledModel& fixed, const SpeedModelFamily* family,
+                                       double speed) noexcept;
+/// One model's outputs.
 void EvaluateModel(const CoupledModel& model, const double* x, const double* w, double t,
                    ModelSample* out) noexcept;
+/// f_r, f_n, g, s₂ and a_i of a bracket, interpolated (one evaluation when lo = hi).
+void EvaluateModel(const SpeedModelFamily::Bracket& b, const double* x, const double* w, double t,
+                   ModelSample* out) noexcept;
+/// f_r's directional derivative (CoupledModel::f_r_directional) of a bracket, interpolated.
+double FrDirectional(const SpeedModelFamily::Bracket& b, const double* x, const double* w, double t,
+                     const double* dx_a, const double* dw, double dt) noexcept;
 
 }  // namespace bstune

@@ -7,9 +7,11 @@
 #pragma once
 
 #include <limits>
+#include <optional>
 #include <string>
 #include <vector>
 
+#include "bstune/control/controller_spec.h"
 #include "bstune/sim/rng.h"
 
 namespace bstune {
@@ -46,13 +48,12 @@ class MeasurementModel {
     return std::numeric_limits<double>::quiet_NaN();
   }
 
-  /// Whether it runs a model-based estimator with scale factors (ControllerSpec::estimator); its
-  /// configured q_scale and r_scale then.
-  virtual bool EstimatorScales(double* /*q_scale*/, double* /*r_scale*/) const { return false; }
+  /// The configured scales of its model-based estimator (ControllerSpec::estimator); nullopt
+  /// when it runs none.
+  virtual std::optional<EstimatorScales> ConfiguredEstimatorScales() const { return std::nullopt; }
   /// This run's estimator scales (after Reset; a NaN keeps the configured one). Ignored by a
   /// model without an estimator.
-  virtual void SetEstimatorScales(double* /*state*/, double /*q_scale*/, double /*r_scale*/) const {
-  }
+  virtual void SetEstimatorScales(double* /*state*/, const EstimatorScales& /*scales*/) const {}
   /// Extra trace columns (e.g. the raw sensor readings) and their values for the last sample.
   virtual std::vector<std::string> TraceColumns() const { return {}; }
   virtual void TraceValues(const double* /*state*/, double* /*out*/) const {}

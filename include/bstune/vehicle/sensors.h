@@ -73,8 +73,10 @@ struct SensorTruth {
 class SensorTruthSource {
  public:
   virtual ~SensorTruthSource() = default;
-  /// The truth at (t, x, w) of the plant's state and exogenous signals. Allocation-free.
-  virtual void At(double t, const double* x, const double* w, SensorTruth* out) const = 0;
+  /// The truth at (t, x, w) of the plant's state and exogenous signals; the lane's curvature
+  /// only with `frame` (a camera capture; else κ, κ' are left 0). Allocation-free.
+  virtual void At(double t, const double* x, const double* w, bool frame,
+                  SensorTruth* out) const = 0;
 };
 
 /// The truth vehicle's (its state, its road).
@@ -112,8 +114,8 @@ class VehicleSensors final : public MeasurementModel {
   /// The speed sensor's reading, or behind the Kalman filter its low-passed speed (so a gain
   /// schedule does not jitter with the sensor's noise).
   double MeasuredSpeed(const double* state) const override;
-  bool EstimatorScales(double* q_scale, double* r_scale) const override;
-  void SetEstimatorScales(double* state, double q_scale, double r_scale) const override;
+  std::optional<EstimatorScales> ConfiguredEstimatorScales() const override;
+  void SetEstimatorScales(double* state, const EstimatorScales& scales) const override;
   std::vector<std::string> TraceColumns() const override;
   void TraceValues(const double* state, double* out) const override;
 
@@ -138,7 +140,7 @@ class VehicleSensors final : public MeasurementModel {
     return std::launder(reinterpret_cast<const LateralKalman::State*>(state + kalman_offset_));
   }
   std::optional<LateralKalman> kalman_;
-  double alpha_ = 0.0, beta_ = 0.0, gamma_ = 0.0;  // observer gains per frame
+  double alpha_ = 0.0, beta_ = 0.0, gamma_ = 0.0;   // observer gains per frame
   double period_s_ = 0.0, difference_alpha_ = 0.0;  // ẇ's 20 ms low-pass at the period
 };
 
