@@ -114,6 +114,13 @@ if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
                               COMPILE_OPTIONS "--param=inline-unit-growth=200")
 endif()
 
+# The lock-step kernel must round as the scalar path does: no fused multiply-adds (GCC contracts
+# a*b + c by default in GNU mode, Clang within an expression, wherever the target has FMA), and
+# its 8-double vector types cross no function boundary it does not inline (-Wno-psabi: the
+# warning about their calling convention on targets without AVX-512 concerns no call made).
+set_source_files_properties(src/tune/lockstep.cc PROPERTIES
+                            COMPILE_OPTIONS "-ffp-contract=off;-fno-math-errno;-Wno-psabi")
+
 file(GLOB BSTUNE_CLI_SOURCES CONFIGURE_DEPENDS src/cli/*.cc)
 add_executable(bstune_cli ${BSTUNE_CLI_SOURCES})
 set_target_properties(bstune_cli PROPERTIES OUTPUT_NAME bstune)

@@ -1,23 +1,31 @@
 // Speed of the tuner's cost evaluation over the shipped jobs' scenario sets, and its speed-up with
 // threads (the result is identical for any thread count; tests/tune_test.cc checks that).
 //   BM_CostEvaluation/paper_example_tune/threads:N   1 case × 2 seeds (+1 clean run), 20 s each
-//   BM_CostEvaluation/lane_keeping_tune/threads:N    21 cases (3 speeds × 7 models), 6 s each
+//   BM_CostEvaluation/lane_keeping_tune/threads:N    21 cases (3 speeds × 7 models), 6 s each, in
+//                                                    lock-step (6 batches of 8 lanes)
+//   BM_CostEvaluationScalar/lane_keeping_tune/threads:N  the same on the scalar path, one run at a
+//                                                    time (the reference)
 //   BM_CostEvaluation/lane_keeping_tune_lqr/threads:1  the same set, the LQR (a Riccati design per
 //                                                      case and evaluation)
+//   BM_LockstepBatch/isa:K                           one batch of 8 lane-keeping runs (4 cases, a
+//                                                    clean and a noisy run each) on the K-th
+//                                                    instruction set of LockstepInstructionSets()
 // items_per_second = cost evaluations per second (wall clock).
 #include <benchmark/benchmark.h>
 
 #include <string>
 
 #include "bstune/io/tune_io.h"
+#include "bstune/tune/lockstep.h"
 
 namespace {
 
 using namespace bstune;
 
-void BM_CostEvaluation(benchmark::State& state, const std::string& job_name) {
+void Evaluations(benchmark::State& state, const std::string& job_name, bool lockstep) {
   const TuneJob job = LoadTuneJob(std::string(BSTUNE_SOURCE_DIR) + "/tuning/" + job_name + ".json");
   CostEvaluator ev(job.set, job.cost, static_cast<int>(state.range(0)));
+  ev.SetLockstep(lockstep);
   ev.Normalise(job.start);
   // Alternate two gains sets so nothing is cached between evaluations.
   ControllerSpec a = job.start, b = job.start;
@@ -30,7 +38,40 @@ void BM_CostEvaluation(benchmark::State& state, const std::string& job_name) {
   }
   state.SetItemsProcessed(state.iterations());
   state.counters["runs_per_evaluation"] = job.set.runs();
+  state.counters["lockstep"] = ev.last_lockstep();
 }
+
+void BM_CostEvaluation(benchmark::State& state, const std::string& job_name) {
+  Evaluations(state, job_name, true);
+}
+void BM_CostEvaluationScalar(benchmark::State& state, const std::string& job_name) {
+  Evaluations(state, job_name, false);
+}
+
+void BM_LockstepBatch(benchmark::State& state) {
+  const TuneJob job =
+      LoadTuneJob(std::string(BSTUNE_SOURCE_DIR) + "/tuning/lane_keeping_tune.json");
+  const std::span<const char* const> isas = LockstepInstructionSets();
+  if (static_cast<size_t>(state.range(0)) >= isas.size()) {
+    state.SkipWithError("this machine has no such instruction set");
+    return;
+  }
+  const char* isa = isas[static_cast<size_t>(state.range(0))];
+  std::vector<LockstepLane> lanes;
+  for (size_t c = 0; c < 4; ++c) {
+    const Simulator* sim = job.set.cases[c].simulator.get();
+    lanes.push_back({sim, false, 0, -1});
+    lanes.push_back({sim, true, c + 1, static_cast<int>(lanes.size()) - 1});
+  }
+  std::vector<RunResult> results(lanes.size());
+  for (auto _ : state) {
+    RunLockstep(lanes, job.start, results, isa);
+    benchmark::DoNotOptimize(results[1].metrics.e1_rms);
+  }
+  state.SetLabel(isa);
+  state.SetItemsProcessed(state.iterations() * static_cast<int64_t>(lanes.size()));
+}
+BENCHMARK(BM_LockstepBatch)->DenseRange(0, 2)->ArgName("isa")->Unit(benchmark::kMillisecond);
 
 BENCHMARK_CAPTURE(BM_CostEvaluation, paper_example_tune, std::string("paper_example_tune"))
     ->Arg(1)
@@ -39,6 +80,12 @@ BENCHMARK_CAPTURE(BM_CostEvaluation, paper_example_tune, std::string("paper_exam
     ->UseRealTime()
     ->Unit(benchmark::kMillisecond);
 BENCHMARK_CAPTURE(BM_CostEvaluation, lane_keeping_tune, std::string("lane_keeping_tune"))
+    ->Arg(1)
+    ->Arg(2)
+    ->ArgName("threads")
+    ->UseRealTime()
+    ->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(BM_CostEvaluationScalar, lane_keeping_tune, std::string("lane_keeping_tune"))
     ->Arg(1)
     ->Arg(2)
     ->ArgName("threads")

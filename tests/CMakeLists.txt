@@ -23,6 +23,7 @@ set(BSTUNE_UNIT_TESTS
   identify_test
   identify_foreign_test
   tune_test
+  lockstep_test
   baselines_test
   bench_test
   layering_test

@@ -331,8 +331,7 @@ std::unique_ptr<ControlLaw> Simulator::MakeController(const Gains& gains) const 
   return MakeController(spec);
 }
 
-std::unique_ptr<ControlLaw> Simulator::MakeController(const ControllerSpec& spec) const {
-  if (spec.kind == ControllerKind::kNone) return nullptr;
+ControllerOptions Simulator::ControllerOptionsFor() const {
   ControllerOptions co;
   co.period_s = scenario_.timing.controller_period_s;
   if (scenario_.actuator.controller_knows_limits) {
@@ -344,6 +343,12 @@ std::unique_ptr<ControlLaw> Simulator::MakeController(const ControllerSpec& spec
   co.model_family = scenario_.model_family.get();
   co.d1_hat0 = scenario_.d1_hat0;
   co.d2_hat0 = scenario_.d2_hat0;
+  return co;
+}
+
+std::unique_ptr<ControlLaw> Simulator::MakeController(const ControllerSpec& spec) const {
+  if (spec.kind == ControllerKind::kNone) return nullptr;
+  const ControllerOptions co = ControllerOptionsFor();
   // The period and the limits are the scenario's (validated with it); what remains to check is
   // the model (its own scope) and the controller block.
   if (NeedsAssumption2(spec.kind)) {

@@ -90,6 +90,55 @@ CostEvaluator::CostEvaluator(ScenarioSet set, CostOptions options, int threads, 
   results_.resize(runs_.size());
   controllers_.resize(C);
   if (team_->size() > 1) PlanTeamShare();
+  PlanLockstep();
+}
+
+void CostEvaluator::PlanLockstep() {
+  // A case's lanes side by side: its clean run (a noisy case), then its runs, which compare with
+  // it as the batch goes. Cases fill a batch in order while they fit and are compatible.
+  for (const ScenarioCase& c : set_.cases) {
+    if (std::string why = LockstepUnsupported(*c.simulator); !why.empty()) {
+      lockstep_why_ = c.label + ": " + why;
+      return;
+    }
+  }
+  std::vector<std::vector<LockstepLane>> batches;
+  std::vector<std::vector<int>> tasks;
+  for (size_t c = 0, j = 0; c < set_.cases.size(); ++c) {
+    const Simulator* sim = set_.cases[c].simulator.get();
+    std::vector<LockstepLane> lanes;
+    std::vector<int> lane_tasks;
+    const int clean = clean_of_case_[c];
+    if (clean >= 0) {
+      lanes.push_back({sim, false, 0, -1});
+      lane_tasks.push_back(-1 - clean);
+    }
+    for (; j < runs_.size() && runs_[j].case_index == static_cast<int>(c); ++j) {
+      lanes.push_back({sim, true, runs_[j].seed, clean >= 0 ? 0 : -1});
+      lane_tasks.push_back(static_cast<int>(j));
+    }
+    if (lanes.size() > static_cast<size_t>(kLockstepLanes)) {
+      lockstep_why_ = set_.cases[c].label + ": more runs than a batch has lanes";
+      return;
+    }
+    const bool fits = !batches.empty() &&
+                      batches.back().size() + lanes.size() <= static_cast<size_t>(kLockstepLanes) &&
+                      LockstepCompatible(*batches.back().front().simulator, *sim);
+    if (!fits) {
+      batches.emplace_back();
+      tasks.emplace_back();
+    }
+    const int offset = static_cast<int>(batches.back().size());
+    for (LockstepLane& lane : lanes) {
+      if (lane.clean_lane >= 0) lane.clean_lane += offset;
+      batches.back().push_back(lane);
+    }
+    tasks.back().insert(tasks.back().end(), lane_tasks.begin(), lane_tasks.end());
+  }
+  batches_ = std::move(batches);
+  batch_tasks_ = std::move(tasks);
+  batch_results_.resize(batches_.size());
+  for (size_t b = 0; b < batches_.size(); ++b) batch_results_[b].resize(batches_[b].size());
 }
 
 void CostEvaluator::PlanTeamShare() {
@@ -275,7 +324,8 @@ std::span<const double> CostEvaluator::CleanU(size_t i) const {
 
 void CostEvaluator::FinishRun(size_t j, std::span<const double> clean, CostBreakdown::Run* run) {
   RunResult& r = results_[j];
-  if (clean_of_case_[static_cast<size_t>(runs_[j].case_index)] >= 0) {
+  // A lock-step run has formed its noise amplification as it went.
+  if (!last_lockstep_ && clean_of_case_[static_cast<size_t>(runs_[j].case_index)] >= 0) {
     SetNoiseAmplification(
         std::span<const double>(work_[j].u_samples.data(), static_cast<size_t>(r.samples)), clean,
         &r.metrics);
@@ -385,9 +435,25 @@ CostBreakdown CostEvaluator::EvaluateOn(const ControllerSpec& spec, bool on_team
       return b;
     }
   }
+  last_lockstep_ = false;
   if (on_team) {
     b.runs = runs_;
     RunOnTeam(&b);
+    Combine(&b);
+    return b;
+  }
+  if (lockstep_ && !batches_.empty() && LockstepUnsupported(spec).empty()) {
+    last_lockstep_ = true;
+    pool_.Run(static_cast<int>(batches_.size()), [&](int batch, int /*worker*/) {
+      const size_t k = static_cast<size_t>(batch);
+      RunLockstep(batches_[k], spec, batch_results_[k]);
+      for (size_t l = 0; l < batches_[k].size(); ++l) {
+        const int task = batch_tasks_[k][l];
+        if (task >= 0) results_[static_cast<size_t>(task)] = batch_results_[k][l];
+      }
+    });
+    b.runs = runs_;
+    for (size_t j = 0; j < runs_.size(); ++j) FinishRun(j, {}, &b.runs[j]);
     Combine(&b);
     return b;
   }

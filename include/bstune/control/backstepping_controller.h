@@ -93,6 +93,18 @@ class BacksteppingController {
   const Gains& gains() const { return gains_; }
   const ControllerOptions& options() const { return options_; }
 
+  /// The gains a sample uses, with the DOB's discrete constants α_i = exp(−T/ε_i) and
+  /// β_i = (1 − α_i)/T.
+  struct Rates {
+    std::array<double, kMaxStates> sigma{};
+    double k_s1 = 0, k_z1 = 0, k_z2 = 0;
+    double alpha1 = 0, alpha2 = 0, beta1 = 0, beta2 = 0;
+  };
+  /// The fixed gains' rates (what every sample uses without a schedule).
+  const Rates& fixed_rates() const { return fixed_; }
+  /// exp(−T/τ) of the `difference` source's low-pass (0 without one).
+  double alpha_tau() const { return alpha_tau_; }
+
   void Reset(State* state) const;
 
   /// One sample: observer update, then eq. (45). Allocation-free, exception-free.
@@ -105,12 +117,6 @@ class BacksteppingController {
                              double* z_dot) const noexcept;
 
  private:
-  // The gains a sample uses, with the DOB's discrete constants.
-  struct Rates {
-    std::array<double, kMaxStates> sigma{};
-    double k_s1 = 0, k_z1 = 0, k_z2 = 0;
-    double alpha1 = 0, alpha2 = 0, beta1 = 0, beta2 = 0;
-  };
   Rates RatesOf(const double* sigma, double k_s1, double k_z1, double k_z2, double eps1,
                 double eps2) const noexcept;
   /// The schedule's rates at speed v (allocation-free).
@@ -128,8 +134,8 @@ class BacksteppingController {
   ControllerOptions options_;
   int n_;
   int r_;
-  Rates fixed_;                         // the fixed gains' rates
-  double alpha_tau_;                    // exp(−T/τ) of the difference low-pass
+  Rates fixed_;       // the fixed gains' rates
+  double alpha_tau_;  // exp(−T/τ) of the difference low-pass
 };
 
 }  // namespace bstune

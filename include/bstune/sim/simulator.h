@@ -144,6 +144,13 @@ class Simulator {
   std::unique_ptr<ControlLaw> MakeController(const Gains& gains) const;
   /// Any controller (the proposed one or a baseline) for this scenario; null for kNone.
   std::unique_ptr<ControlLaw> MakeController(const ControllerSpec& spec) const;
+  /// What this scenario tells its controller (period, known limits, model speed and family,
+  /// d̂(0)); the observer flag is the controller kind's (MakeControlLaw sets it).
+  ControllerOptions ControllerOptionsFor() const;
+  /// Controller samples between two sensor samples (sample-and-hold), and the sensors' latency
+  /// in plant sub-steps.
+  int sensor_every() const { return sensor_every_; }
+  int latency_steps() const { return latency_steps_; }
 
   /// Allocates a workspace for this simulator (the only allocation). Without `with_trace` no
   /// room is made for a trace (a cost evaluation), and runs then record no rows. Throws

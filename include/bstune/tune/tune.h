@@ -36,6 +36,7 @@
 #include <vector>
 
 #include "bstune/control/controller_spec.h"
+#include "bstune/tune/lockstep.h"
 #include "bstune/sim/parallel.h"
 #include "bstune/sim/scenario_set.h"
 #include "bstune/sim/simulator.h"
@@ -166,6 +167,17 @@ class CostEvaluator {
   /// The closed-loop runs of one evaluation (case × seed; the clean runs not counted).
   int runs_per_evaluation() const { return static_cast<int>(runs_.size()); }
 
+  /// Lock-step evaluation (lockstep.h): on by default where the set allows it (every case
+  /// supported, at most kLockstepLanes − 1 seeds a case), for the controllers it supports, on
+  /// one rank (a team shares runs, not batches). Off: every run on Simulator::Run, the
+  /// reference; the results are the same bits.
+  void SetLockstep(bool on) { lockstep_ = on; }
+  /// The batches an evaluation runs in lock-step (0: none; why_not_lockstep() says why).
+  int lockstep_batches() const { return static_cast<int>(batches_.size()); }
+  const std::string& why_not_lockstep() const { return lockstep_why_; }
+  /// Whether the last evaluation ran in lock-step.
+  bool last_lockstep() const { return last_lockstep_; }
+
  private:
   CostBreakdown EvaluateOn(const ControllerSpec& spec, bool on_team);
   /// The clean run of noisy case i (into clean_[i]), and run j (into work_[j], results_[j]).
@@ -176,6 +188,8 @@ class CostEvaluator {
   /// Run j's terms from its result: its noise amplification against `clean` (for a noisy case),
   /// then tracking, effort, noise and saturation as the options pick them.
   void FinishRun(size_t j, std::span<const double> clean, CostBreakdown::Run* run);
+  /// The batches of a lock-step evaluation (or why there are none).
+  void PlanLockstep();
   /// The team's static share (PlanTeamShare), and its evaluation (RunOnTeam).
   void PlanTeamShare();
   void RunOnTeam(CostBreakdown* b);
@@ -212,6 +226,13 @@ class CostEvaluator {
   std::vector<int> clean_samples_;
   std::vector<std::unique_ptr<ControlLaw>> controllers_;  // per case
   EstimatorScales estimator_;                             // the evaluated spec's
+  // Lock-step: the batches' lanes, each lane's task (run j, or −1 − i: the clean run of noisy
+  // case i) and each batch's results.
+  bool lockstep_ = true, last_lockstep_ = false;
+  std::string lockstep_why_;
+  std::vector<std::vector<LockstepLane>> batches_;
+  std::vector<std::vector<int>> batch_tasks_;
+  std::vector<std::vector<RunResult>> batch_results_;
 };
 
 enum class Algorithm {

@@ -1,0 +1,655 @@
+// The lock-step kernel (lockstep.h): Simulator::RunSampled, the linear coupled plant's inlined
+// RK4 (plant.cc), the actuator's lag (rk4.h), BacksteppingController::Step and the metrics the
+// cost reads (metrics.cc), statement for statement, on kLockstepLanes lanes at once.
+//
+// This file is compiled with -ffp-contract=off (CMakeLists.txt): a fused multiply-add would round
+// once where the scalar path rounds twice. Each statement below names the scalar one it mirrors;
+// a change to either side must be made to both (tests/lockstep_test.cc compares them bit for bit
+// on every shipped job's first evaluation).
+#include "bstune/tune/lockstep.h"
+
+#include <algorithm>
+#include <array>
+#include <cfloat>
+#include <cmath>
+#include <limits>
+#include <stdexcept>
+#include <vector>
+
+#include "bstune/control/backstepping_controller.h"
+#include "bstune/model/coupled_model_t.h"
+#include "bstune/model/plants.h"
+#include "bstune/sim/rng.h"
+
+namespace bstune {
+
+namespace {
+
+constexpr int W = kLockstepLanes;
+static_assert(W == 8, "Splat below lists 8 lanes");
+
+// GCC / Clang vector types: element-wise IEEE arithmetic on W doubles; comparisons give masks of
+// all-ones / all-zeros lanes.
+typedef double V __attribute__((vector_size(W * sizeof(double))));
+typedef int64_t M __attribute__((vector_size(W * sizeof(double))));
+
+#define BSTUNE_LANES inline __attribute__((always_inline))
+
+BSTUNE_LANES V Splat(double s) {
+  const V v = {s, s, s, s, s, s, s, s};
+  return v;
+}
+BSTUNE_LANES M SplatMask(int64_t s) {
+  const M m = {s, s, s, s, s, s, s, s};
+  return m;
+}
+BSTUNE_LANES V Select(M m, V a, V b) { return (V)(((M)a & m) | ((M)b & ~m)); }
+BSTUNE_LANES V Abs(V a) { return (V)((M)a & SplatMask(INT64_MAX)); }
+BSTUNE_LANES M Finite(V a) { return Abs(a) <= DBL_MAX; }  // std::isfinite
+BSTUNE_LANES bool Any(M m) {
+  bool any = false;
+  for (int l = 0; l < W; ++l) any |= m[l] != 0;
+  return any;
+}
+// Sgn(v) = (v > 0) − (v < 0) (common.h).
+BSTUNE_LANES V Sgn(V a) {
+  return Select(a > 0.0, Splat(1.0), Splat(0.0)) - Select(a < 0.0, Splat(1.0), Splat(0.0));
+}
+BSTUNE_LANES V Sqrt(V a) {
+  V r = a;
+  for (int l = 0; l < W; ++l) r[l] = std::sqrt(a[l]);
+  return r;
+}
+// SqrtSgn(v) = √|v| sgn v (common.h).
+BSTUNE_LANES V SqrtSgn(V a) { return Sqrt(Abs(a)) * Sgn(a); }
+// std::clamp(v, lo, hi) = v < lo ? lo : hi < v ? hi : v.
+BSTUNE_LANES V Clamp(V v, V lo, V hi) { return Select(v < lo, lo, Select(hi < v, hi, v)); }
+
+// A linear coupled model's coefficients, lane by lane (LinearCoupledFunctions, plants.h).
+template <int N, int R, int NW>
+struct LinearLanes {
+  static constexpr int kW = NW > 0 ? NW : 1;
+  V c_r[R], c_n[N], b_r[kW], b_n[kW], k_r, k_n, g0, a[N - R];
+
+  void Set(int l, const LinearCoupledFunctions& f, std::span<const double> a_coefficients) {
+    for (int j = 0; j < R; ++j) c_r[j][l] = f.c_r[static_cast<size_t>(j)];
+    for (int j = 0; j < N; ++j) c_n[j][l] = f.c_n[static_cast<size_t>(j)];
+    for (int k = 0; k < NW; ++k) {
+      b_r[k][l] = f.b_r[static_cast<size_t>(k)];
+      b_n[k][l] = f.b_n[static_cast<size_t>(k)];
+    }
+    k_r[l] = f.k_r;
+    k_n[l] = f.k_n;
+    g0[l] = f.g0;
+    for (int i = 0; i < N - R; ++i) a[i][l] = a_coefficients[static_cast<size_t>(i)];
+  }
+  // LinearCoupledFunctions::f_r, f_n: v = k; v += c_j x_j; v += b_k w_k.
+  BSTUNE_LANES V f_r(const V* x, const double* w) const {
+    V v = k_r;
+    for (int j = 0; j < R; ++j) v += c_r[j] * x[j];
+    for (int k = 0; k < NW; ++k) v += b_r[k] * w[k];
+    return v;
+  }
+  BSTUNE_LANES V f_n(const V* x, const double* w) const {
+    V v = k_n;
+    for (int j = 0; j < N; ++j) v += c_n[j] * x[j];
+    for (int k = 0; k < NW; ++k) v += b_n[k] * w[k];
+    return v;
+  }
+  // CoupledModel::VirtualInput, eq. (18).
+  BSTUNE_LANES V s2(const V* x) const {
+    V s = Splat(0.0);
+    for (int i = R; i < N; ++i) s += a[i - R] * x[i];
+    return s;
+  }
+  // CoupledModelT::f_r_directional's tangent: a Jet with zero tangent at k_r, then + c_j ẋ_j and
+  // + b_k ẇ_k (f_r does not read t).
+  BSTUNE_LANES V f_r_dot(const V* dx_a, const double* w_dot) const {
+    V d = Splat(0.0);
+    for (int j = 0; j < R; ++j) d = d + dx_a[j] * c_r[j];
+    for (int k = 0; k < NW; ++k) d = d + w_dot[k] * b_r[k];
+    return d;
+  }
+};
+
+// Everything a batch reads: per lane (V, one lane each) or shared by the lanes.
+template <int N, int R, int NW>
+struct Batch {
+  LinearLanes<N, R, NW> plant, model;
+  // The controller's rates (BacksteppingController::Rates) and limits.
+  V sigma[R], k_s1, k_z1, k_z2, alpha1, alpha2, beta1, beta2, alpha_tau;
+  V ctl_u_min, ctl_u_max, d1_hat0, d2_hat0;
+  // The actuator: limits, and the lag's decay e^{−τ/lag} at each sub-step's three stage offsets
+  // (decay[3j + stage]) and at T.
+  V act_u_min, act_u_max, decay_T;
+  M lagged;
+  std::vector<V> decay;
+  V state_limit, met_u_min, met_u_max;
+  V x0[N];
+  std::array<std::array<double, N>, W> noise_std{};
+  std::array<bool, W> noisy{};
+  std::array<int, W> clean_lane{};
+  std::array<uint64_t, W> seed{};
+  std::array<const TimeSignal*, W> open_loop{};
+  M used;
+  // Shared.
+  double T = 0.0, h = 0.0, controller_start = 0.0, window_start = 0.0, window_end = 0.0;
+  int substeps = 1, samples = 0, sensor_every = 1;
+  bool observer = true;
+  S2dSourceKind s2d = S2dSourceKind::kModel;
+  const SignalTable* table = nullptr;
+};
+
+// What a lane ends with.
+struct LaneEnd {
+  RunStatus status = RunStatus::kCompleted;
+  const char* reason = "";
+  int samples = 0;
+  double t_end = 0.0;
+};
+
+template <int N, int R, int NW>
+BSTUNE_LANES void RunBatch(const Batch<N, R, NW>& b, std::span<RunResult> results) {
+  const SignalTable& table = *b.table;
+  const double T = b.T, h = b.h;
+  const int S = b.substeps;
+  std::array<Rng, W> rng;
+  for (int l = 0; l < W; ++l) rng[static_cast<size_t>(l)].Seed(b.seed[static_cast<size_t>(l)]);
+  std::array<LaneEnd, W> end{};
+  std::array<double, W> tally_sq{};
+  std::array<long, W> tally_n{};
+
+  M alive = b.used;
+  V x[N], y[N];
+  for (int i = 0; i < N; ++i) {
+    x[i] = b.x0[i];
+    y[i] = Splat(0.0);
+  }
+  // BacksteppingController::State.
+  bool started = false;
+  V e0 = Splat(0.0), xi1 = e0, xi2 = e0, phi2 = e0, s2d_prev = e0, s2d_dot_filtered = e0;
+  V e1_prev = e0, xr_prev = e0, xn_prev = e0, drift1_prev = e0, fn_prev = e0, g_prev = e0;
+  V u_prev = e0;
+  V u_act = e0;  // the actuator's output
+  // MetricsAccumulator (the fields the cost reads), and Σ(u − u_clean)².
+  V n = e0, n_sat = e0, e1_max = e0, e1_sq = e0, u_sq_int = e0, u_sq = e0, u_tv = e0;
+  V u_last = e0, t_first = e0, t_last = e0, du_sq = e0;
+  M have_last = SplatMask(0);
+  const int num_ref = table.num_reference;
+
+  for (int k = 0; k < b.samples; ++k) {
+    const double t = k * T;
+    // SampleSignals: w, ẇ and the reference at sample k.
+    std::array<double, (NW > 0 ? NW : 1)> w{}, w_dot{};
+    for (int i = 0; i < NW; ++i) {
+      w[static_cast<size_t>(i)] = table.w_sample[static_cast<size_t>(2 * NW) * k + i];
+      w_dot[static_cast<size_t>(i)] = table.w_sample[static_cast<size_t>(2 * NW) * k + NW + i];
+    }
+    const double* y_d = table.reference.data() + static_cast<size_t>(num_ref) * k;
+
+    // 1. Sensors: sample-and-hold of the plant's output, plus seeded noise.
+    if (k % b.sensor_every == 0) {
+      for (int i = 0; i < N; ++i) y[i] = x[i];
+      for (int l = 0; l < W; ++l) {
+        const size_t L = static_cast<size_t>(l);
+        if (!b.noisy[L] || !alive[l]) continue;
+        for (int i = 0; i < N; ++i) {
+          const double sd = b.noise_std[L][static_cast<size_t>(i)];
+          const double v = sd * rng[L].Normal();
+          y[i][l] += v;
+          if (sd > 0.0) {
+            tally_sq[L] += v * v;
+            ++tally_n[L];
+          }
+        }
+      }
+    }
+
+    // 2. The controller (BacksteppingController::Step), or the open-loop input.
+    V u;
+    M finite = SplatMask(-1);
+    if (t >= b.controller_start - 1e-9 * T) {
+      for (int i = 0; i < N; ++i) finite &= Finite(y[i]);
+      const V xr = y[R - 1], xn = y[N - 1];
+      const V e1 = y[0] - y_d[0];
+      if (started) e0 += 0.5 * T * (e1_prev + e1);
+      const V f_r = b.model.f_r(y, w.data());
+      const V f_n = b.model.f_n(y, w.data());
+      const V g = b.model.g0;
+      const V s2 = b.model.s2(y);
+      const V drift1 = f_r + s2;
+      if (!started) {
+        xi1 = b.d1_hat0 - b.beta1 * xr;
+        xi2 = b.d2_hat0 - b.beta2 * xn;
+      } else {
+        const V drift1_mean = 0.5 * (drift1_prev + drift1);
+        const V drift2_mean = 0.5 * (fn_prev + f_n) + 0.5 * (g_prev + g) * u_prev;
+        xi1 = b.alpha1 * xi1 - (1.0 - b.alpha1) * (b.beta1 * xr_prev + drift1_mean);
+        xi2 = b.alpha2 * xi2 - (1.0 - b.alpha2) * (b.beta2 * xn_prev + drift2_mean);
+      }
+      const V d1_hat = b.observer ? xi1 + b.beta1 * xr : Splat(0.0);  // eq. (7)
+      const V d2_hat = b.observer ? xi2 + b.beta2 * xn : Splat(0.0);
+      // Surfaces, eqs. (13), (16), (45).
+      V e[R + 1];
+      e[0] = e0;
+      for (int i = 1; i <= R; ++i) e[i] = y[i - 1] - y_d[i - 1];
+      V s1 = e[R];
+      for (int i = 0; i < R; ++i) s1 += b.sigma[i] * e[i];
+      V sigma_e = Splat(0.0);
+      for (int i = 0; i < R; ++i) sigma_e += b.sigma[i] * e[i + 1];
+      const V s2d = -f_r + y_d[R] - d1_hat - sigma_e - b.k_s1 * s1;
+      const V z2 = s2 - s2d;
+      V s2d_dot;
+      if (b.s2d == S2dSourceKind::kModel) {  // ModelS2dDot
+        V dx_a[R];
+        for (int i = 0; i < R - 1; ++i) dx_a[i] = y[i + 1];
+        const V xr_dot = drift1 + d1_hat;
+        dx_a[R - 1] = xr_dot;
+        V e_dot[R + 1];
+        for (int j = 1; j < R; ++j) e_dot[j] = e[j + 1];
+        e_dot[R] = xr_dot - y_d[R];
+        V sigma_e_dot = Splat(0.0);
+        V s1_dot = e_dot[R];
+        for (int i = 0; i < R; ++i) {
+          sigma_e_dot += b.sigma[i] * e_dot[i + 1];
+          s1_dot += b.sigma[i] * e[i + 1];
+        }
+        const V f_r_dot = b.model.f_r_dot(dx_a, w_dot.data());
+        s2d_dot = -f_r_dot + y_d[R + 1] - sigma_e_dot - b.k_s1 * s1_dot;
+      } else {  // kDifference
+        const V raw = started ? (s2d - s2d_prev) / T : Splat(0.0);
+        s2d_dot_filtered =
+            started ? b.alpha_tau * s2d_dot_filtered + (1.0 - b.alpha_tau) * raw : Splat(0.0);
+        s2d_prev = s2d;
+        s2d_dot = s2d_dot_filtered;
+      }
+      // ComputeInput, eq. (45).
+      const V phi1 = b.k_z1 * SqrtSgn(z2);
+      V chain = Splat(0.0);
+      for (int i = R + 1; i <= N - 1; ++i) chain += b.model.a[i - R - 1] * y[i];
+      const V a_n = b.model.a[N - R - 1];
+      u = -(chain - s2d_dot + phi1 - phi2) / (a_n * g) - (f_n + d2_hat) / g;
+      const M u_finite = Finite(u);
+      finite &= u_finite;
+      u = Select(u_finite, u, Splat(0.0));
+      u = Select(u < b.ctl_u_min, b.ctl_u_min, u);
+      u = Select(u > b.ctl_u_max, b.ctl_u_max, u);
+      phi2 -= T * b.k_z2 * Sgn(z2);
+      e1_prev = e1;
+      xr_prev = xr;
+      xn_prev = xn;
+      drift1_prev = drift1;
+      fn_prev = f_n;
+      g_prev = g;
+      u_prev = u;
+      started = true;
+      finite &= Finite(s2d) & Finite(s2d_dot) & Finite(d1_hat) & Finite(d2_hat);
+      u = Select(finite, u, Splat(0.0));
+    } else {
+      u = Splat(0.0);
+      for (int l = 0; l < W; ++l) {
+        const TimeSignal* open = b.open_loop[static_cast<size_t>(l)];
+        u[l] = open->empty() ? 0.0 : open->Value(t);
+      }
+    }
+    const M failed = alive & ~(finite & Finite(u));
+    for (int l = 0; l < W; ++l) {
+      if (!failed[l]) continue;
+      end[static_cast<size_t>(l)].status = RunStatus::kDiverged;
+      end[static_cast<size_t>(l)].reason = "controller output not finite";
+    }
+    alive &= ~failed;
+    if (!Any(alive)) break;
+    // The noise amplification's Σ(u − u_clean)² over the samples both runs have (the noisy run's
+    // and its clean run's u_samples, SetNoiseAmplification).
+    for (int l = 0; l < W; ++l) {
+      const int c = b.clean_lane[static_cast<size_t>(l)];
+      if (c < 0 || !alive[l] || !alive[c]) continue;
+      const double du = u[l] - u[c];
+      du_sq[l] += du * du;
+    }
+
+    // 3. Record: MetricsAccumulator::Add with the true e₁.
+    if (!(t < b.window_start || t > b.window_end)) {
+      const V e1 = x[0] - y_d[0];
+      const double hold = k + 1 < b.samples ? T : 0.0;
+      n = Select(alive, n + 1.0, n);
+      const V abs_e1 = Abs(e1);
+      e1_max = Select(alive & (e1_max < abs_e1), abs_e1, e1_max);
+      e1_sq = Select(alive, e1_sq + e1 * e1, e1_sq);
+      u_sq_int = Select(alive, u_sq_int + u * u * hold, u_sq_int);
+      u_sq = Select(alive, u_sq + u * u, u_sq);
+      u_tv = Select(alive & have_last, u_tv + Abs(u - u_last), u_tv);
+      t_first = Select(alive & ~have_last, Splat(t), t_first);
+      t_last = Select(alive, Splat(t), t_last);
+      u_last = Select(alive, u, u_last);
+      have_last |= alive;
+      n_sat = Select(alive & ((u <= b.met_u_min) | (u >= b.met_u_max)), n_sat + 1.0, n_sat);
+    }
+    for (int l = 0; l < W; ++l) {
+      if (!alive[l]) continue;
+      end[static_cast<size_t>(l)].samples = k + 1;
+      end[static_cast<size_t>(l)].t_end = t;
+    }
+    if (k + 1 == b.samples) break;
+
+    // 4. Actuator and plant: RK4 sub-steps (Rk4Integrate, CoupledTruthPlantT::Integrate) with
+    //    the lag's exact response to the clamped command.
+    const V u_target = Clamp(u, b.act_u_min, b.act_u_max);
+    const V u_start = u_act;
+    const double* stages = table.w_stage.data() + static_cast<size_t>(3 * NW) * (k * S);
+    for (int j = 0; j < S; ++j) {
+      const V* decay = &b.decay[static_cast<size_t>(3 * j)];
+      const V ua = Select(b.lagged, u_target + (u_start - u_target) * decay[0], u_target);
+      const V um = Select(b.lagged, u_target + (u_start - u_target) * decay[1], u_target);
+      const V ub = Select(b.lagged, u_target + (u_start - u_target) * decay[2], u_target);
+      const double* w_a = stages + (3 * j + 0) * NW;
+      const double* w_m = stages + (3 * j + 1) * NW;
+      const double* w_b = stages + (3 * j + 2) * NW;
+      auto rhs = [&](const V* xs, V us, const double* ws, V* dx) {
+        for (int i = 0; i < N - 1; ++i) dx[i] = xs[i + 1];
+        const V s2 = b.plant.s2(xs);
+        // f_r + s₂ + d₁'s time part (0) + its state part (0), as the plant adds them.
+        dx[R - 1] = b.plant.f_r(xs, ws) + s2 + 0.0 + 0.0;
+        dx[N - 1] = b.plant.f_n(xs, ws) + b.plant.g0 * us + 0.0 + 0.0;
+      };
+      V k1[N], k2[N], k3[N], k4[N], tmp[N];
+      rhs(x, ua, w_a, k1);
+      for (int i = 0; i < N; ++i) tmp[i] = x[i] + 0.5 * h * k1[i];
+      rhs(tmp, um, w_m, k2);
+      for (int i = 0; i < N; ++i) tmp[i] = x[i] + 0.5 * h * k2[i];
+      rhs(tmp, um, w_m, k3);
+      for (int i = 0; i < N; ++i) tmp[i] = x[i] + h * k3[i];
+      rhs(tmp, ub, w_b, k4);
+      for (int i = 0; i < N; ++i) x[i] += (h / 6.0) * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i]);
+    }
+    u_act = Select(b.lagged, u_target + (u_start - u_target) * b.decay_T, u_target);
+
+    // 5. Divergence.
+    M within = SplatMask(-1);
+    for (int i = 0; i < N; ++i) within &= Abs(x[i]) <= b.state_limit;  // also catches NaN
+    const M diverged = alive & ~within;
+    for (int l = 0; l < W; ++l) {
+      if (!diverged[l]) continue;
+      end[static_cast<size_t>(l)].status = RunStatus::kDiverged;
+      end[static_cast<size_t>(l)].reason = "state not finite or beyond divergence.state_limit";
+    }
+    alive &= within;
+    if (!Any(alive)) break;
+  }
+
+  // MetricsAccumulator::Finish, the noise tally and SetNoiseAmplification.
+  for (size_t l = 0; l < results.size(); ++l) {
+    const int L = static_cast<int>(l);
+    RunResult& r = results[l];
+    r = RunResult{};
+    r.status = end[l].status;
+    r.reason = end[l].reason;
+    r.samples = end[l].samples;
+    r.t_end = end[l].t_end;
+    Metrics& m = r.metrics;
+    const int count = static_cast<int>(n[L]);
+    m.samples = count;
+    if (count > 0) {
+      m.e1_max_abs = e1_max[L];
+      m.e1_rms = std::sqrt(e1_sq[L] / count);
+      m.u_integral_sq = u_sq_int[L];
+      m.u_rms = std::sqrt(u_sq[L] / count);
+      m.u_total_variation = u_tv[L];
+      m.u_total_variation_per_s = t_last[L] > t_first[L] ? u_tv[L] / (t_last[L] - t_first[L]) : 0.0;
+      m.u_saturated_fraction = static_cast<double>(static_cast<int>(n_sat[L])) / count;
+    }
+    if (b.noisy[l] && tally_n[l] > 0) {
+      m.noise_rms = std::sqrt(tally_sq[l] / static_cast<double>(tally_n[l]));
+    }
+    const int c = b.clean_lane[l];
+    if (c >= 0 && r.samples > 0 && m.noise_rms > 0.0) {
+      m.du_rms = std::sqrt(du_sq[L] / static_cast<double>(r.samples));
+      m.noise_amplification = m.du_rms / m.noise_rms;
+    }
+  }
+}
+
+// One entry point per instruction set: the kernel inlined into a function compiled for that
+// target, chosen at run time (no function of another target is ever called on a CPU without it;
+// the inline helpers above are inlined into each).
+template <int N, int R, int NW>
+void KernelSse2(const Batch<N, R, NW>& b, std::span<RunResult> results) {
+  RunBatch<N, R, NW>(b, results);
+}
+#if defined(__x86_64__)
+template <int N, int R, int NW>
+__attribute__((target("avx2"))) void KernelAvx2(const Batch<N, R, NW>& b,
+                                                std::span<RunResult> results) {
+  RunBatch<N, R, NW>(b, results);
+}
+template <int N, int R, int NW>
+__attribute__((target("avx512f"))) void KernelAvx512(const Batch<N, R, NW>& b,
+                                                     std::span<RunResult> results) {
+  RunBatch<N, R, NW>(b, results);
+}
+#endif
+
+enum class Isa { kSse2, kAvx2, kAvx512 };
+
+std::vector<const char*> AvailableIsas() {
+#if defined(__x86_64__)
+  std::vector<const char*> isas = {"sse2"};
+  __builtin_cpu_init();
+  if (__builtin_cpu_supports("avx2")) isas.push_back("avx2");
+  if (__builtin_cpu_supports("avx512f")) isas.push_back("avx512f");
+  return isas;
+#else
+  return {"scalar"};
+#endif
+}
+
+const LinearCoupledFunctions* LinearFunctionsOf(const CoupledModel& model) {
+  const auto* typed = dynamic_cast<const CoupledModelT<LinearCoupledFunctions>*>(&model);
+  return typed ? &typed->functions() : nullptr;
+}
+
+const CoupledTruthPlant* CoupledPlantOf(const Simulator& sim) {
+  return dynamic_cast<const CoupledTruthPlant*>(sim.scenario().plant.get());
+}
+
+template <int N, int R, int NW>
+void SetUpAndRun(std::span<const LockstepLane> lanes, const ControllerSpec& spec,
+                 std::span<RunResult> results, Isa isa) {
+  Batch<N, R, NW> b;
+  const Simulator& first = *lanes[0].simulator;
+  const Scenario& sc0 = first.scenario();
+  b.T = sc0.timing.controller_period_s;
+  b.substeps = sc0.timing.plant_substeps;
+  b.h = b.T / b.substeps;
+  b.samples = first.num_samples();
+  b.sensor_every = first.sensor_every();
+  b.controller_start = sc0.controller_start_s;
+  b.window_start = sc0.metrics.window_start_s;
+  b.window_end = sc0.metrics.window_end_s;
+  b.observer = spec.kind == ControllerKind::kBackstepping;
+  b.s2d = spec.gains.s2d.kind;
+  b.table = first.signal_table();
+  b.decay.assign(static_cast<size_t>(3 * b.substeps), Splat(0.0));
+  b.used = SplatMask(0);
+  b.lagged = SplatMask(0);
+  for (int l = 0; l < W; ++l) {
+    // Unused lanes run lane 0's case, unrecorded.
+    const size_t L = static_cast<size_t>(l);
+    const bool used = L < lanes.size();
+    const LockstepLane& lane = lanes[used ? L : 0];
+    const Simulator& sim = *lane.simulator;
+    const Scenario& sc = sim.scenario();
+    b.used[l] = used ? -1 : 0;
+    const CoupledTruthPlant& plant = *CoupledPlantOf(sim);
+    b.plant.Set(l, *LinearFunctionsOf(plant.model()), plant.model().a_coefficients());
+    b.model.Set(l, *LinearFunctionsOf(*sc.model), sc.model->a_coefficients());
+    ControllerOptions co = sim.ControllerOptionsFor();
+    co.observer = b.observer;
+    const BacksteppingController controller(*sc.model, spec.gains, co);
+    const BacksteppingController::Rates& rates = controller.fixed_rates();
+    for (int i = 0; i < R; ++i) b.sigma[i][l] = rates.sigma[static_cast<size_t>(i)];
+    b.k_s1[l] = rates.k_s1;
+    b.k_z1[l] = rates.k_z1;
+    b.k_z2[l] = rates.k_z2;
+    b.alpha1[l] = rates.alpha1;
+    b.alpha2[l] = rates.alpha2;
+    b.beta1[l] = rates.beta1;
+    b.beta2[l] = rates.beta2;
+    b.alpha_tau[l] = controller.alpha_tau();
+    b.ctl_u_min[l] = co.u_min;
+    b.ctl_u_max[l] = co.u_max;
+    b.d1_hat0[l] = co.d1_hat0;
+    b.d2_hat0[l] = co.d2_hat0;
+    b.act_u_min[l] = sc.actuator.u_min;
+    b.act_u_max[l] = sc.actuator.u_max;
+    // HeldInput::At: u_target + (u_start − u_target) e^{−τ/lag} at τ = j h, j h + h/2, j h + h.
+    const double lag = sc.actuator.lag_s;
+    b.lagged[l] = lag > 0.0 ? -1 : 0;
+    if (lag > 0.0) {
+      for (int j = 0; j < b.substeps; ++j) {
+        const double tau = 0.0 + j * b.h;
+        const size_t at = static_cast<size_t>(3 * j);
+        b.decay[at][l] = std::exp(-tau / lag);
+        b.decay[at + 1][l] = std::exp(-(tau + 0.5 * b.h) / lag);
+        b.decay[at + 2][l] = std::exp(-(tau + b.h) / lag);
+      }
+      b.decay_T[l] = std::exp(-b.T / lag);
+    } else {
+      b.decay_T[l] = 0.0;
+    }
+    b.state_limit[l] = sc.divergence.state_limit;
+    b.met_u_min[l] = sc.metrics.u_min;
+    b.met_u_max[l] = sc.metrics.u_max;
+    for (int i = 0; i < N; ++i) b.x0[i][l] = sc.x0[static_cast<size_t>(i)];
+    b.noisy[L] = used && lane.noise && sc.HasNoise();
+    if (b.noisy[L]) {
+      for (int i = 0; i < N; ++i)
+        b.noise_std[L][static_cast<size_t>(i)] = sc.sensors.noise_std[static_cast<size_t>(i)];
+    }
+    b.clean_lane[L] = used ? lane.clean_lane : -1;
+    b.seed[L] = lane.seed != 0 ? lane.seed : sc.sensors.seed;
+    b.open_loop[L] = &sc.open_loop_u;
+  }
+  std::array<RunResult, W> all;
+  switch (isa) {
+#if defined(__x86_64__)
+    case Isa::kAvx512:
+      KernelAvx512<N, R, NW>(b, all);
+      break;
+    case Isa::kAvx2:
+      KernelAvx2<N, R, NW>(b, all);
+      break;
+#endif
+    default:
+      KernelSse2<N, R, NW>(b, all);
+  }
+  std::copy(all.begin(), all.begin() + static_cast<long>(results.size()), results.begin());
+}
+
+// The shapes built: the lateral error model (83) (n = 4, r = 2, w = (δ, ψ̇_des)), and two small
+// linear plants the tests use.
+constexpr std::array<std::array<int, 3>, 3> kShapes = {{{4, 2, 2}, {3, 1, 1}, {2, 1, 0}}};
+
+}  // namespace
+
+std::span<const char* const> LockstepInstructionSets() {
+  static const std::vector<const char*> isas = AvailableIsas();
+  return isas;
+}
+
+std::string LockstepUnsupported(const Simulator& sim) {
+  const Scenario& sc = sim.scenario();
+  if (sc.timing.mode != SimulationMode::kSampled) return "the continuous mode";
+  const CoupledTruthPlant* plant = CoupledPlantOf(sim);
+  if (!plant || !LinearFunctionsOf(plant->model())) {
+    return "the plant is not a linear coupled model (lateral_error or linear)";
+  }
+  if (!plant->d1().empty() || !plant->d2().empty()) return "the plant has disturbances";
+  if (!LinearFunctionsOf(*sc.model)) {
+    return "the controller's model is not a linear coupled model (lateral_error or linear)";
+  }
+  if (sc.model_family) return "the controller's model follows the speed";
+  const int n = sc.model->n(), r = sc.model->r(), num_w = sc.model->num_w();
+  if (plant->model().n() != n || plant->model().r() != r || plant->model().num_w() != num_w) {
+    return "the plant and the controller's model differ in shape";
+  }
+  bool shape = false;
+  for (const auto& s : kShapes) shape |= s[0] == n && s[1] == r && s[2] == num_w;
+  if (!shape) {
+    return "no kernel for n = " + std::to_string(n) + ", r = " + std::to_string(r) + ", " +
+           std::to_string(num_w) + " exogenous signals";
+  }
+  if (sc.measurement) return "a sensor model (sensors.type)";
+  if (sim.latency_steps() > 0) return "sensor latency";
+  if (sc.actuator.rate_max < std::numeric_limits<double>::infinity()) {
+    return "an actuator rate limit";
+  }
+  if (!sim.signal_table()) return "no signal table (the signals are evaluated as the run goes)";
+  return "";
+}
+
+std::string LockstepUnsupported(const ControllerSpec& spec) {
+  if (!IsBackstepping(spec.kind)) return std::string("the controller ") + spec.Name();
+  if (!spec.gains.schedule.empty()) return "a gain schedule";
+  if (spec.gains.s2d.kind == S2dSourceKind::kLevant) return "the levant s2d source";
+  return "";
+}
+
+bool LockstepCompatible(const Simulator& a, const Simulator& b) {
+  const Scenario& x = a.scenario();
+  const Scenario& y = b.scenario();
+  return x.model->n() == y.model->n() && x.model->r() == y.model->r() &&
+         x.model->num_w() == y.model->num_w() &&
+         x.timing.controller_period_s == y.timing.controller_period_s &&
+         x.timing.plant_substeps == y.timing.plant_substeps && a.num_samples() == b.num_samples() &&
+         a.sensor_every() == b.sensor_every() && x.controller_start_s == y.controller_start_s &&
+         x.metrics.window_start_s == y.metrics.window_start_s &&
+         x.metrics.window_end_s == y.metrics.window_end_s && a.signal_table() == b.signal_table();
+}
+
+void RunLockstep(std::span<const LockstepLane> lanes, const ControllerSpec& spec,
+                 std::span<RunResult> results, const char* isa) {
+  if (lanes.empty() || lanes.size() > static_cast<size_t>(W) || results.size() != lanes.size()) {
+    throw std::invalid_argument("RunLockstep: 1 to 8 lanes, and a result for each");
+  }
+  if (const std::string why = LockstepUnsupported(spec); !why.empty()) {
+    throw std::invalid_argument("RunLockstep: " + why);
+  }
+  for (size_t l = 0; l < lanes.size(); ++l) {
+    const LockstepLane& lane = lanes[l];
+    if (!lane.simulator) throw std::invalid_argument("RunLockstep: a lane without a simulator");
+    if (const std::string why = LockstepUnsupported(*lane.simulator); !why.empty()) {
+      throw std::invalid_argument("RunLockstep: " + why);
+    }
+    if (!LockstepCompatible(*lanes[0].simulator, *lane.simulator)) {
+      throw std::invalid_argument("RunLockstep: lanes of different timing or shape");
+    }
+    const int c = lane.clean_lane;
+    if (c >= 0 && (static_cast<size_t>(c) >= lanes.size() || lanes[static_cast<size_t>(c)].noise ||
+                   lanes[static_cast<size_t>(c)].simulator != lane.simulator)) {
+      throw std::invalid_argument(
+          "RunLockstep: a clean lane must be a run of the same simulator without noise");
+    }
+  }
+  Isa chosen = Isa::kSse2;
+  const std::span<const char* const> isas = LockstepInstructionSets();
+  // The default: AVX-512 where the CPU has it, else SSE2 (the AVX2 build, with half the
+  // registers for the 8-lane vectors, measured slower than SSE2: docs/performance.md).
+  const std::string want =
+      isa ? isa : (std::string(isas.back()) == "avx512f" ? "avx512f" : isas[0]);
+  bool known = false;
+  for (const char* name : isas) known |= want == name;
+  if (!known)
+    throw std::invalid_argument("RunLockstep: instruction set " + want + " not available");
+  if (want == "avx2") chosen = Isa::kAvx2;
+  if (want == "avx512f") chosen = Isa::kAvx512;
+  const CoupledModel& m = *lanes[0].simulator->scenario().model;
+  const int n = m.n(), r = m.r(), num_w = m.num_w();
+  if (n == 4 && r == 2 && num_w == 2) return SetUpAndRun<4, 2, 2>(lanes, spec, results, chosen);
+  if (n == 3 && r == 1 && num_w == 1) return SetUpAndRun<3, 1, 1>(lanes, spec, results, chosen);
+  if (n == 2 && r == 1 && num_w == 0) return SetUpAndRun<2, 1, 0>(lanes, spec, results, chosen);
+  throw std::invalid_argument("RunLockstep: no kernel for this shape");
+}
+
+}  // namespace bstune
