@@ -1,7 +1,7 @@
 // The lock-step kernel (tune/lockstep.h) against the scalar path (Simulator::Run), the reference:
 // every lane bit for bit, on every instruction set this machine has, on the shipped jobs and on
-// lanes that diverge, another shape, the other ṡ₂d source, no observer, held sensors and an
-// open-loop start.
+// lanes that diverge, another shape, the other ṡ₂d source, no observer, the baselines, held
+// sensors and an open-loop start.
 #include "bstune/tune/lockstep.h"
 
 #include <gtest/gtest.h>
@@ -110,8 +110,8 @@ TEST(Lockstep, EveryShippedJobsFirstEvaluationIsTheScalarPathsBitForBit) {
     bool lockstep;  // whether its start runs in lock-step
   };
   for (const Expect& e :
-       {Expect{"lane_keeping_tune", true}, Expect{"lane_keeping_tune_smc", false},
-        Expect{"lane_keeping_tune_lqr", false}, Expect{"lane_keeping_tune_pid", false},
+       {Expect{"lane_keeping_tune", true}, Expect{"lane_keeping_tune_smc", true},
+        Expect{"lane_keeping_tune_lqr", true}, Expect{"lane_keeping_tune_pid", true},
         Expect{"paper_example_tune", false}, Expect{"lane_keeping_tune_truth", false}}) {
     SCOPED_TRACE(e.job);
     const TuneJob job = LoadTuneJob(Source(std::string("tuning/") + e.job + ".json"));
@@ -198,7 +198,7 @@ TEST(Lockstep, DivergingLanesStopWhereTheScalarRunsStopAndTheOthersGoOn) {
   ExpectOnEveryInstructionSet(lanes, spec);
 }
 
-TEST(Lockstep, AnotherShapeTheDifferenceSourceNoObserverHeldSensorsAndAnOpenLoopStart) {
+TEST(Lockstep, AnotherShapeTheDifferenceSourceNoObserverTheBaselinesHeldSensorsAndAnOpenLoopStart) {
   // A linear plant of n = 3, r = 1 with one exogenous signal, its controller on a model with
   // other coefficients; sensors held over 5 samples, noise, the controller from t = 0.3 s with a
   // ramp before, a metrics window from 0.5 s.
@@ -261,6 +261,22 @@ TEST(Lockstep, AnotherShapeTheDifferenceSourceNoObserverHeldSensorsAndAnOpenLoop
   spec.kind = ControllerKind::kBackstepping;
   spec.gains.s2d.kind = S2dSourceKind::kModel;
   ExpectOnEveryInstructionSet(lanes, spec);
+  // The baselines: the LQR, a PID with r = 1 (its derivative by differences), the SMC.
+  spec.kind = ControllerKind::kLqr;
+  spec.baseline.lqr_q_int = 4.0;
+  spec.baseline.lqr_r = 0.1;
+  ExpectOnEveryInstructionSet(lanes, spec);
+  spec.kind = ControllerKind::kPid;
+  spec.baseline.pid_kp = 5.0;
+  spec.baseline.pid_ki = 2.0;
+  spec.baseline.pid_kd = 0.5;
+  ExpectOnEveryInstructionSet(lanes, spec);
+  spec.kind = ControllerKind::kSmc;
+  spec.baseline.smc_c[0] = 3.0;
+  spec.baseline.smc_c[1] = 2.0;
+  spec.baseline.smc_k = 2.0;
+  spec.baseline.smc_phi = 0.05;
+  ExpectOnEveryInstructionSet(lanes, spec);
 }
 
 TEST(Lockstep, SaysWhatItCannotRun) {
@@ -290,7 +306,9 @@ TEST(Lockstep, SaysWhatItCannotRun) {
   spec.gains.s2d.kind = S2dSourceKind::kLevant;
   EXPECT_EQ(LockstepUnsupported(spec), "the levant s2d source");
   spec.gains.s2d.kind = S2dSourceKind::kModel;
-  spec.kind = ControllerKind::kLqr;
+  spec.gains.schedule.resize(1);
+  EXPECT_EQ(LockstepUnsupported(spec), "a gain schedule");
+  spec.kind = ControllerKind::kNone;
   EXPECT_NE(LockstepUnsupported(spec), "");
   // Lanes it cannot take.
   const auto sims = Sims(base, {json::object()});

@@ -26,6 +26,61 @@ void Errors(const ControlInput& in, int n, int r, double* e) {
   for (int i = 0; i < n; ++i) e[i] = in.x[i] - (i < r ? in.y_d[i] : 0.0);
 }
 
+// u = −K [e₀; e]: the discrete LQR of the model linearised at 0, with integral action.
+std::array<double, kMaxStates + 1> DesignLqrGains(const CoupledModel& model,
+                                                  const BaselineParams& p, double period_s) {
+  const int n = model.n();
+  const int r = model.r();
+  const int m = n + 1;  // [e₀, x₁ … x_n]
+  Eigen::MatrixXd A = Eigen::MatrixXd::Zero(m, m);
+  Eigen::VectorXd B = Eigen::VectorXd::Zero(m);
+  A(0, 1) = 1.0;  // ė₀ = e₁
+  std::array<double, kMaxStates> x{};
+  std::array<double, kMaxExogenous> w{};
+  double f_r0, f_n0, g0;
+  model.Evaluate(x.data(), w.data(), 0.0, &f_r0, &f_n0, &g0);
+  for (int i = 1; i <= n; ++i) {
+    if (i != r && i != n) A(i, i + 1) = 1.0;  // ẋ_i = x_{i+1}
+  }
+  for (int j = 0; j < n; ++j) {  // columns: ∂/∂x_j by central differences
+    const double h = 1e-6;
+    double fp_r, fp_n, gp, fm_r, fm_n, gm;
+    x[j] = h;
+    model.Evaluate(x.data(), w.data(), 0.0, &fp_r, &fp_n, &gp);
+    x[j] = -h;
+    model.Evaluate(x.data(), w.data(), 0.0, &fm_r, &fm_n, &gm);
+    x[j] = 0.0;
+    A(r, j + 1) += (fp_r - fm_r) / (2 * h);
+    A(n, j + 1) += (fp_n - fm_n) / (2 * h);
+  }
+  for (int i = r + 1; i <= n; ++i) A(r, i) += model.a(i);
+  B(n) = g0;
+  // Zero-order hold at T: exp([[A, B], [0, 0]] T).
+  Eigen::MatrixXd M = Eigen::MatrixXd::Zero(m + 1, m + 1);
+  M.topLeftCorner(m, m) = A * period_s;
+  M.topRightCorner(m, 1) = B * period_s;
+  const Eigen::MatrixXd E = M.exp();
+  const Eigen::MatrixXd Ad = E.topLeftCorner(m, m);
+  const Eigen::VectorXd Bd = E.topRightCorner(m, 1);
+  Eigen::MatrixXd Q = Eigen::MatrixXd::Zero(m, m);
+  Q(0, 0) = p.lqr_q_int;
+  for (int i = 0; i < n; ++i) Q(i + 1, i + 1) = p.lqr_q[i];
+  const Eigen::MatrixXd H = SolveDiscreteRiccati(Ad, Bd * Bd.transpose() / p.lqr_r, Q);
+  const double denom = p.lqr_r + (Bd.transpose() * H * Bd)(0, 0);
+  const Eigen::RowVectorXd K = (Bd.transpose() * H * Ad) / denom;
+  const Eigen::MatrixXd closed = Ad - Bd * K;
+  const double radius = closed.eigenvalues().cwiseAbs().maxCoeff();
+  if (!K.allFinite() || !(radius < 1.0)) {
+    throw ConfigError("", "",
+                      "the LQR's Riccati equation has no stabilising solution for these weights "
+                      "(closed-loop spectral radius " +
+                          std::to_string(radius) + ")");
+  }
+  std::array<double, kMaxStates + 1> k{};
+  for (int i = 0; i < m; ++i) k[i] = K(i);
+  return k;
+}
+
 // Everything a baseline changes between steps.
 struct BaselineState {
   bool started = false;
@@ -131,56 +186,7 @@ class BaselineLaw final : public ControlLaw {
   }
 
  private:
-  // u = −K [e₀; e]: the discrete LQR of the model linearised at 0, with integral action.
-  void DesignLqr(const BaselineParams& p) {
-    const int n = n_;
-    const int m = n + 1;  // [e₀, x₁ … x_n]
-    Eigen::MatrixXd A = Eigen::MatrixXd::Zero(m, m);
-    Eigen::VectorXd B = Eigen::VectorXd::Zero(m);
-    A(0, 1) = 1.0;  // ė₀ = e₁
-    std::array<double, kMaxStates> x{};
-    std::array<double, kMaxExogenous> w{};
-    double f_r0, f_n0, g0;
-    model_->Evaluate(x.data(), w.data(), 0.0, &f_r0, &f_n0, &g0);
-    for (int i = 1; i <= n; ++i) {
-      if (i != r_ && i != n) A(i, i + 1) = 1.0;  // ẋ_i = x_{i+1}
-    }
-    for (int j = 0; j < n; ++j) {  // columns: ∂/∂x_j by central differences
-      const double h = 1e-6;
-      double fp_r, fp_n, gp, fm_r, fm_n, gm;
-      x[j] = h;
-      model_->Evaluate(x.data(), w.data(), 0.0, &fp_r, &fp_n, &gp);
-      x[j] = -h;
-      model_->Evaluate(x.data(), w.data(), 0.0, &fm_r, &fm_n, &gm);
-      x[j] = 0.0;
-      A(r_, j + 1) += (fp_r - fm_r) / (2 * h);
-      A(n, j + 1) += (fp_n - fm_n) / (2 * h);
-    }
-    for (int i = r_ + 1; i <= n; ++i) A(r_, i) += model_->a(i);
-    B(n) = g0;
-    // Zero-order hold at T: exp([[A, B], [0, 0]] T).
-    Eigen::MatrixXd M = Eigen::MatrixXd::Zero(m + 1, m + 1);
-    M.topLeftCorner(m, m) = A * options_.period_s;
-    M.topRightCorner(m, 1) = B * options_.period_s;
-    const Eigen::MatrixXd E = M.exp();
-    const Eigen::MatrixXd Ad = E.topLeftCorner(m, m);
-    const Eigen::VectorXd Bd = E.topRightCorner(m, 1);
-    Eigen::MatrixXd Q = Eigen::MatrixXd::Zero(m, m);
-    Q(0, 0) = p.lqr_q_int;
-    for (int i = 0; i < n; ++i) Q(i + 1, i + 1) = p.lqr_q[i];
-    const Eigen::MatrixXd H = SolveDiscreteRiccati(Ad, Bd * Bd.transpose() / p.lqr_r, Q);
-    const double denom = p.lqr_r + (Bd.transpose() * H * Bd)(0, 0);
-    const Eigen::RowVectorXd K = (Bd.transpose() * H * Ad) / denom;
-    const Eigen::MatrixXd closed = Ad - Bd * K;
-    const double radius = closed.eigenvalues().cwiseAbs().maxCoeff();
-    if (!K.allFinite() || !(radius < 1.0)) {
-      throw ConfigError("", "",
-                        "the LQR's Riccati equation has no stabilising solution for these weights "
-                        "(closed-loop spectral radius " +
-                            std::to_string(radius) + ")");
-    }
-    for (int i = 0; i < m; ++i) k_[i] = K(i);
-  }
+  void DesignLqr(const BaselineParams& p) { k_ = DesignLqrGains(*model_, p, options_.period_s); }
 
   const CoupledModel* model_;
   ControllerSpec spec_;
@@ -200,3 +206,16 @@ std::unique_ptr<ControlLaw> MakeBaseline(const CoupledModel& model, const Contro
 }
 
 }  // namespace bstune::internal
+
+namespace bstune {
+
+std::array<double, kMaxStates + 1> LqrGains(const CoupledModel& model, const ControllerSpec& spec,
+                                            const ControllerOptions& options) {
+  try {
+    return internal::DesignLqrGains(model, spec.baseline, options.period_s);
+  } catch (const ConfigError& e) {
+    throw e.Within("params");
+  }
+}
+
+}  // namespace bstune

@@ -135,6 +135,10 @@ struct Batch {
   // Shared.
   double T = 0.0, h = 0.0, controller_start = 0.0, window_start = 0.0, window_end = 0.0;
   int substeps = 1, samples = 0, sensor_every = 1;
+  // The baselines (BaselineLaw): the LQR's K on [e₀, e], the PID's gains and sign, the SMC's.
+  V lqr_k[N + 1], pid_sign, smc_c[N];
+  double pid_kp = 0.0, pid_ki = 0.0, pid_kd = 0.0, smc_k = 0.0, smc_phi = 1.0;
+  ControllerKind kind = ControllerKind::kBackstepping;
   bool observer = true;
   S2dSourceKind s2d = S2dSourceKind::kModel;
   const SignalTable* table = nullptr;
@@ -208,7 +212,42 @@ BSTUNE_LANES void RunBatch(const Batch<N, R, NW>& b, std::span<RunResult> result
     // 2. The controller (BacksteppingController::Step), or the open-loop input.
     V u;
     M finite = SplatMask(-1);
-    if (t >= b.controller_start - 1e-9 * T) {
+    const bool active = t >= b.controller_start - 1e-9 * T;
+    if (active && !IsBackstepping(b.kind)) {
+      // BaselineLaw::Step: e_i = x_i − y_d^(i−1) for i ≤ r, x_i beyond.
+      V e[N];
+      for (int i = 0; i < N; ++i) e[i] = i < R ? y[i] - y_d[i] : y[i] - 0.0;
+      for (int i = 0; i < N; ++i) finite &= Finite(e[i]);
+      V raw = Splat(0.0);
+      if (b.kind == ControllerKind::kLqr) {
+        raw = -b.lqr_k[0] * e0;
+        for (int i = 0; i < N; ++i) raw -= b.lqr_k[i + 1] * e[i];
+      } else if (b.kind == ControllerKind::kPid) {
+        const V e1_dot = R >= 2 ? e[1] : (started ? (e[0] - e1_prev) / T : Splat(0.0));
+        raw = -b.pid_sign * (b.pid_kp * e[0] + b.pid_ki * e0 + b.pid_kd * e1_dot);
+      } else {  // kSmc
+        const V f_r = b.model.f_r(y, w.data());
+        const V f_n = b.model.f_n(y, w.data());
+        const V g = b.model.g0;
+        const V s2 = b.model.s2(y);
+        V s_value = e[N - 1];
+        V drift = f_n;  // ė_n without u
+        for (int i = 0; i + 1 < N; ++i) {
+          const V e_dot = i + 1 == R ? f_r + s2 - y_d[R] : e[i + 1];
+          s_value += b.smc_c[i] * e[i];
+          drift += b.smc_c[i] * e_dot;
+        }
+        const V sat = Clamp(s_value / b.smc_phi, Splat(-1.0), Splat(1.0));
+        raw = (-drift - b.smc_k * sat) / g;
+      }
+      u = Clamp(raw, b.ctl_u_min, b.ctl_u_max);
+      // The integral of e₁, held while the input saturates (anti-windup).
+      if (started) e0 = Select(u == raw, e0 + 0.5 * T * (e1_prev + e[0]), e0);
+      e1_prev = e[0];
+      started = true;
+      finite &= Finite(u);
+      u = Select(finite, u, Splat(0.0));
+    } else if (active) {
       for (int i = 0; i < N; ++i) finite &= Finite(y[i]);
       const V xr = y[R - 1], xn = y[N - 1];
       const V e1 = y[0] - y_d[0];
@@ -467,7 +506,13 @@ void SetUpAndRun(std::span<const LockstepLane> lanes, const ControllerSpec& spec
   b.controller_start = sc0.controller_start_s;
   b.window_start = sc0.metrics.window_start_s;
   b.window_end = sc0.metrics.window_end_s;
+  b.kind = spec.kind;
   b.observer = spec.kind == ControllerKind::kBackstepping;
+  b.pid_kp = spec.baseline.pid_kp;
+  b.pid_ki = spec.baseline.pid_ki;
+  b.pid_kd = spec.baseline.pid_kd;
+  b.smc_k = spec.baseline.smc_k;
+  b.smc_phi = spec.baseline.smc_phi;
   b.s2d = spec.gains.s2d.kind;
   b.table = first.signal_table();
   b.decay.assign(static_cast<size_t>(3 * b.substeps), Splat(0.0));
@@ -486,17 +531,27 @@ void SetUpAndRun(std::span<const LockstepLane> lanes, const ControllerSpec& spec
     b.model.Set(l, *LinearFunctionsOf(*sc.model), sc.model->a_coefficients());
     ControllerOptions co = sim.ControllerOptionsFor();
     co.observer = b.observer;
-    const BacksteppingController controller(*sc.model, spec.gains, co);
-    const BacksteppingController::Rates& rates = controller.fixed_rates();
-    for (int i = 0; i < R; ++i) b.sigma[i][l] = rates.sigma[static_cast<size_t>(i)];
-    b.k_s1[l] = rates.k_s1;
-    b.k_z1[l] = rates.k_z1;
-    b.k_z2[l] = rates.k_z2;
-    b.alpha1[l] = rates.alpha1;
-    b.alpha2[l] = rates.alpha2;
-    b.beta1[l] = rates.beta1;
-    b.beta2[l] = rates.beta2;
-    b.alpha_tau[l] = controller.alpha_tau();
+    if (IsBackstepping(spec.kind)) {
+      const BacksteppingController controller(*sc.model, spec.gains, co);
+      const BacksteppingController::Rates& rates = controller.fixed_rates();
+      for (int i = 0; i < R; ++i) b.sigma[i][l] = rates.sigma[static_cast<size_t>(i)];
+      b.k_s1[l] = rates.k_s1;
+      b.k_z1[l] = rates.k_z1;
+      b.k_z2[l] = rates.k_z2;
+      b.alpha1[l] = rates.alpha1;
+      b.alpha2[l] = rates.alpha2;
+      b.beta1[l] = rates.beta1;
+      b.beta2[l] = rates.beta2;
+      b.alpha_tau[l] = controller.alpha_tau();
+    } else {
+      const std::array<double, kMaxStates + 1> k = spec.kind == ControllerKind::kLqr
+                                                       ? LqrGains(*sc.model, spec, co)
+                                                       : std::array<double, kMaxStates + 1>{};
+      for (int i = 0; i <= N; ++i) b.lqr_k[i][l] = k[static_cast<size_t>(i)];
+      // BaselineLaw's sign of the input's effect, a_n g at x = 0.
+      b.pid_sign[l] = sc.model->a_n() * LinearFunctionsOf(*sc.model)->g0 >= 0.0 ? 1.0 : -1.0;
+      for (int i = 0; i < N; ++i) b.smc_c[i][l] = spec.baseline.smc_c[static_cast<size_t>(i)];
+    }
     b.ctl_u_min[l] = co.u_min;
     b.ctl_u_max[l] = co.u_max;
     b.d1_hat0[l] = co.d1_hat0;
@@ -590,7 +645,8 @@ std::string LockstepUnsupported(const Simulator& sim) {
 }
 
 std::string LockstepUnsupported(const ControllerSpec& spec) {
-  if (!IsBackstepping(spec.kind)) return std::string("the controller ") + spec.Name();
+  if (spec.kind == ControllerKind::kNone) return "no controller";
+  if (!IsBackstepping(spec.kind)) return "";  // the LQR, the PID, the SMC
   if (!spec.gains.schedule.empty()) return "a gain schedule";
   if (spec.gains.s2d.kind == S2dSourceKind::kLevant) return "the levant s2d source";
   return "";

@@ -167,4 +167,10 @@ std::optional<ConfigError> CheckParameters(const ControllerSpec& spec, int n, in
 std::unique_ptr<ControlLaw> MakeControlLaw(const CoupledModel& model, const ControllerSpec& spec,
                                            const ControllerOptions& options);
 
+/// The LQR's state feedback on [e₀, e₁ … e_n] (u = −K [e₀; e] before the limits), as the LQR
+/// law MakeControlLaw builds for this model, parameters and period has it. Throws ConfigError
+/// (field under "params") when the Riccati equation has no stabilising solution.
+std::array<double, kMaxStates + 1> LqrGains(const CoupledModel& model, const ControllerSpec& spec,
+                                            const ControllerOptions& options);
+
 }  // namespace bstune
