@@ -163,6 +163,15 @@ TuneRunSummary RunTuneJob(const TuneJob& job, const std::filesystem::path& gains
     message(SubstepsSummary(*sub));
     if (!sub->held) result.warnings.push_back(SubstepsWarning(*sub));
   }
+  if (team.size() > 1) {
+    message("evaluation: one run at a time (the ranks share the runs)");
+  } else if (evaluator.lockstep_batches() > 0) {
+    message("evaluation: lock-step, " + std::to_string(evaluator.lockstep_batches()) +
+            " batch(es) of up to " + std::to_string(kLockstepLanes) + " runs (" +
+            LockstepDefaultInstructionSet() + "; the same bits as one run at a time)");
+  } else {
+    message("evaluation: one run at a time (" + evaluator.why_not_lockstep() + ")");
+  }
   // Normalise at the start, or at the job's named compare gains (a shared cost across jobs).
   ControllerSpec normaliser = job.start;
   for (const auto& [name, spec] : job.compare) {

@@ -613,6 +613,13 @@ std::span<const char* const> LockstepInstructionSets() {
   return isas;
 }
 
+const char* LockstepDefaultInstructionSet() {
+  // AVX-512 where the CPU has it, else SSE2 (the AVX2 build, with half the registers for the
+  // 8-lane vectors, measured slower than SSE2: docs/performance.md).
+  const std::span<const char* const> isas = LockstepInstructionSets();
+  return std::string(isas.back()) == "avx512f" ? isas.back() : isas.front();
+}
+
 std::string LockstepUnsupported(const Simulator& sim) {
   const Scenario& sc = sim.scenario();
   if (sc.timing.mode != SimulationMode::kSampled) return "the continuous mode";
@@ -690,10 +697,7 @@ void RunLockstep(std::span<const LockstepLane> lanes, const ControllerSpec& spec
   }
   Isa chosen = Isa::kSse2;
   const std::span<const char* const> isas = LockstepInstructionSets();
-  // The default: AVX-512 where the CPU has it, else SSE2 (the AVX2 build, with half the
-  // registers for the 8-lane vectors, measured slower than SSE2: docs/performance.md).
-  const std::string want =
-      isa ? isa : (std::string(isas.back()) == "avx512f" ? "avx512f" : isas[0]);
+  const std::string want = isa ? isa : LockstepDefaultInstructionSet();
   bool known = false;
   for (const char* name : isas) known |= want == name;
   if (!known)

@@ -53,6 +53,8 @@ bool LockstepCompatible(const Simulator& a, const Simulator& b);
 /// "avx512f"; "scalar" off x86-64). RunLockstep uses avx512f where there is one, else the first
 /// (AVX2 measured slower than SSE2 here: docs/performance.md).
 std::span<const char* const> LockstepInstructionSets();
+/// The one RunLockstep uses unless told.
+const char* LockstepDefaultInstructionSet();
 
 /// Runs 1 … kLockstepLanes lanes in lock-step with the controller `spec` (MakeController of each
 /// lane's simulator must accept it; the lanes pairwise LockstepCompatible, none unsupported).
