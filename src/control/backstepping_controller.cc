@@ -135,6 +135,8 @@ double BacksteppingController::ComputeInput(const Input& in, const Work& work,
   return u;
 }
 
+// The tuner's lock-step kernel (src/tune/lockstep.cc) mirrors this step statement for statement;
+// a change here must be made there too (tests/lockstep_test.cc compares the two bit for bit).
 void BacksteppingController::Step(const Input& in, State* st, Output* out) const noexcept {
   const double T = options_.period_s;
   const double* x = in.x;

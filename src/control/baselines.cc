@@ -115,6 +115,7 @@ class BaselineLaw final : public ControlLaw {
 
   void Reset(ControlLawState* s) const noexcept override { s->Emplace<BaselineState>(); }
 
+  // Mirrored by the tuner's lock-step kernel (src/tune/lockstep.cc): change both together.
   void Step(const ControlInput& in, ControlLawState* state,
             ControlOutput* out) const noexcept override {
     BaselineState* s = state->As<BaselineState>();

@@ -51,7 +51,8 @@ void Plant::Integrate(const Rk4Segment& segment, double* x, Rk4Scratch* scratch)
 
 namespace {
 
-// The coupled plant with the model's functions known at compile time.
+// The coupled plant with the model's functions known at compile time. Its Integrate for the
+// linear model is mirrored by the tuner's lock-step kernel (src/tune/lockstep.cc).
 template <class Functions>
 class CoupledTruthPlantT final : public CoupledTruthPlant {
  public:

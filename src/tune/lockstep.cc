@@ -1,6 +1,7 @@
 // The lock-step kernel (lockstep.h): Simulator::RunSampled, the linear coupled plant's inlined
-// RK4 (plant.cc), the actuator's lag (rk4.h), BacksteppingController::Step and the metrics the
-// cost reads (metrics.cc), statement for statement, on kLockstepLanes lanes at once.
+// RK4 (plant.cc), the actuator's lag (rk4.h), BacksteppingController::Step, BaselineLaw::Step
+// (baselines.cc) and the metrics the cost reads (metrics.cc), statement for statement, on
+// kLockstepLanes lanes at once.
 //
 // This file is compiled with -ffp-contract=off (CMakeLists.txt): a fused multiply-add would round
 // once where the scalar path rounds twice. Each statement below names the scalar one it mirrors;
