@@ -73,24 +73,16 @@ void BM_LockstepBatch(benchmark::State& state) {
 }
 BENCHMARK(BM_LockstepBatch)->DenseRange(0, 2)->ArgName("isa")->Unit(benchmark::kMillisecond);
 
+// On 1 and 2 threads, wall clock.
+void OneAndTwoThreads(benchmark::internal::Benchmark* b) {
+  b->Arg(1)->Arg(2)->ArgName("threads")->UseRealTime()->Unit(benchmark::kMillisecond);
+}
 BENCHMARK_CAPTURE(BM_CostEvaluation, paper_example_tune, std::string("paper_example_tune"))
-    ->Arg(1)
-    ->Arg(2)
-    ->ArgName("threads")
-    ->UseRealTime()
-    ->Unit(benchmark::kMillisecond);
+    ->Apply(OneAndTwoThreads);
 BENCHMARK_CAPTURE(BM_CostEvaluation, lane_keeping_tune, std::string("lane_keeping_tune"))
-    ->Arg(1)
-    ->Arg(2)
-    ->ArgName("threads")
-    ->UseRealTime()
-    ->Unit(benchmark::kMillisecond);
+    ->Apply(OneAndTwoThreads);
 BENCHMARK_CAPTURE(BM_CostEvaluationScalar, lane_keeping_tune, std::string("lane_keeping_tune"))
-    ->Arg(1)
-    ->Arg(2)
-    ->ArgName("threads")
-    ->UseRealTime()
-    ->Unit(benchmark::kMillisecond);
+    ->Apply(OneAndTwoThreads);
 BENCHMARK_CAPTURE(BM_CostEvaluation, lane_keeping_tune_lqr, std::string("lane_keeping_tune_lqr"))
     ->Arg(1)
     ->ArgName("threads")

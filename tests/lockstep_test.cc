@@ -202,29 +202,14 @@ TEST(Lockstep, AnotherShapeTheDifferenceSourceNoObserverTheBaselinesHeldSensorsA
   // A linear plant of n = 3, r = 1 with one exogenous signal, its controller on a model with
   // other coefficients; sensors held over 5 samples, noise, the controller from t = 0.3 s with a
   // ramp before, a metrics window from 0.5 s.
+  auto linear = [](std::vector<double> a, double c_r, std::vector<double> c_n, double b_r,
+                   double b_n, double g0) {
+    return json{{"type", "linear"}, {"n", 3},     {"r", 1},       {"num_w", 1},   {"a", a},
+                {"c_r", {c_r}},     {"c_n", c_n}, {"b_r", {b_r}}, {"b_n", {b_n}}, {"g0", g0}};
+  };
   const json base = {
-      {"plant",
-       {{"type", "linear"},
-        {"n", 3},
-        {"r", 1},
-        {"num_w", 1},
-        {"a", {1.0, 0.5}},
-        {"c_r", {-1.0}},
-        {"c_n", {-0.5, -1.0, -2.0}},
-        {"b_r", {1.0}},
-        {"b_n", {0.2}},
-        {"g0", 2.0}}},
-      {"model",
-       {{"type", "linear"},
-        {"n", 3},
-        {"r", 1},
-        {"num_w", 1},
-        {"a", {1.1, 0.5}},
-        {"c_r", {-0.8}},
-        {"c_n", {-0.5, -1.2, -2.0}},
-        {"b_r", {0.9}},
-        {"b_n", {0.0}},
-        {"g0", 1.8}}},
+      {"plant", linear({1.0, 0.5}, -1.0, {-0.5, -1.0, -2.0}, 1.0, 0.2, 2.0)},
+      {"model", linear({1.1, 0.5}, -0.8, {-0.5, -1.2, -2.0}, 0.9, 0.0, 1.8)},
       {"w",
        {{{"name", "w1"},
          {"signal",

@@ -1,5 +1,6 @@
 // The tuner's cost evaluator (see tune.h for the cost).
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <cstring>
 #include <exception>
@@ -137,8 +138,6 @@ void CostEvaluator::PlanLockstep() {
   }
   batches_ = std::move(batches);
   batch_tasks_ = std::move(tasks);
-  batch_results_.resize(batches_.size());
-  for (size_t b = 0; b < batches_.size(); ++b) batch_results_[b].resize(batches_[b].size());
 }
 
 void CostEvaluator::PlanTeamShare() {
@@ -446,10 +445,11 @@ CostBreakdown CostEvaluator::EvaluateOn(const ControllerSpec& spec, bool on_team
     last_lockstep_ = true;
     pool_.Run(static_cast<int>(batches_.size()), [&](int batch, int /*worker*/) {
       const size_t k = static_cast<size_t>(batch);
-      RunLockstep(batches_[k], spec, batch_results_[k]);
+      std::array<RunResult, kLockstepLanes> lanes;
+      RunLockstep(batches_[k], spec, std::span(lanes).first(batches_[k].size()));
       for (size_t l = 0; l < batches_[k].size(); ++l) {
         const int task = batch_tasks_[k][l];
-        if (task >= 0) results_[static_cast<size_t>(task)] = batch_results_[k][l];
+        if (task >= 0) results_[static_cast<size_t>(task)] = lanes[l];
       }
     });
     b.runs = runs_;

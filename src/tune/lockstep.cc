@@ -519,36 +519,55 @@ void SetUpAndRun(std::span<const LockstepLane> lanes, const ControllerSpec& spec
   b.decay.assign(static_cast<size_t>(3 * b.substeps), Splat(0.0));
   b.used = SplatMask(0);
   b.lagged = SplatMask(0);
+  // The controller's discrete constants (the proposed one's rates, the LQR's design), once per
+  // simulator: a case's clean and noisy lanes, and the unused lanes (lane 0's), share them.
+  struct Constants {
+    BacksteppingController::Rates rates;
+    double alpha_tau = 0.0;
+    std::array<double, kMaxStates + 1> lqr_k{};
+  };
+  std::array<Constants, W> constants;
+  for (size_t l = 0; l < lanes.size(); ++l) {
+    if (l > 0 && lanes[l].simulator == lanes[l - 1].simulator) {
+      constants[l] = constants[l - 1];
+      continue;
+    }
+    const Simulator& sim = *lanes[l].simulator;
+    ControllerOptions co = sim.ControllerOptionsFor();
+    co.observer = b.observer;
+    if (IsBackstepping(spec.kind)) {
+      const BacksteppingController controller(*sim.scenario().model, spec.gains, co);
+      constants[l].rates = controller.fixed_rates();
+      constants[l].alpha_tau = controller.alpha_tau();
+    } else if (spec.kind == ControllerKind::kLqr) {
+      constants[l].lqr_k = LqrGains(*sim.scenario().model, spec, co);
+    }
+  }
   for (int l = 0; l < W; ++l) {
     // Unused lanes run lane 0's case, unrecorded.
     const size_t L = static_cast<size_t>(l);
     const bool used = L < lanes.size();
     const LockstepLane& lane = lanes[used ? L : 0];
+    const Constants& c = constants[used ? L : 0];
     const Simulator& sim = *lane.simulator;
     const Scenario& sc = sim.scenario();
     b.used[l] = used ? -1 : 0;
     const CoupledTruthPlant& plant = *CoupledPlantOf(sim);
     b.plant.Set(l, *LinearFunctionsOf(plant.model()), plant.model().a_coefficients());
     b.model.Set(l, *LinearFunctionsOf(*sc.model), sc.model->a_coefficients());
-    ControllerOptions co = sim.ControllerOptionsFor();
-    co.observer = b.observer;
+    const ControllerOptions co = sim.ControllerOptionsFor();
     if (IsBackstepping(spec.kind)) {
-      const BacksteppingController controller(*sc.model, spec.gains, co);
-      const BacksteppingController::Rates& rates = controller.fixed_rates();
-      for (int i = 0; i < R; ++i) b.sigma[i][l] = rates.sigma[static_cast<size_t>(i)];
-      b.k_s1[l] = rates.k_s1;
-      b.k_z1[l] = rates.k_z1;
-      b.k_z2[l] = rates.k_z2;
-      b.alpha1[l] = rates.alpha1;
-      b.alpha2[l] = rates.alpha2;
-      b.beta1[l] = rates.beta1;
-      b.beta2[l] = rates.beta2;
-      b.alpha_tau[l] = controller.alpha_tau();
+      for (int i = 0; i < R; ++i) b.sigma[i][l] = c.rates.sigma[static_cast<size_t>(i)];
+      b.k_s1[l] = c.rates.k_s1;
+      b.k_z1[l] = c.rates.k_z1;
+      b.k_z2[l] = c.rates.k_z2;
+      b.alpha1[l] = c.rates.alpha1;
+      b.alpha2[l] = c.rates.alpha2;
+      b.beta1[l] = c.rates.beta1;
+      b.beta2[l] = c.rates.beta2;
+      b.alpha_tau[l] = c.alpha_tau;
     } else {
-      const std::array<double, kMaxStates + 1> k = spec.kind == ControllerKind::kLqr
-                                                       ? LqrGains(*sc.model, spec, co)
-                                                       : std::array<double, kMaxStates + 1>{};
-      for (int i = 0; i <= N; ++i) b.lqr_k[i][l] = k[static_cast<size_t>(i)];
+      for (int i = 0; i <= N; ++i) b.lqr_k[i][l] = c.lqr_k[static_cast<size_t>(i)];
       // BaselineLaw's sign of the input's effect, a_n g at x = 0.
       b.pid_sign[l] = sc.model->a_n() * LinearFunctionsOf(*sc.model)->g0 >= 0.0 ? 1.0 : -1.0;
       for (int i = 0; i < N; ++i) b.smc_c[i][l] = spec.baseline.smc_c[static_cast<size_t>(i)];
@@ -605,7 +624,19 @@ void SetUpAndRun(std::span<const LockstepLane> lanes, const ControllerSpec& spec
 
 // The shapes built: the lateral error model (83) (n = 4, r = 2, w = (δ, ψ̇_des)), and two small
 // linear plants the tests use.
-constexpr std::array<std::array<int, 3>, 3> kShapes = {{{4, 2, 2}, {3, 1, 1}, {2, 1, 0}}};
+struct Shape {
+  int n, r, num_w;
+  void (*run)(std::span<const LockstepLane>, const ControllerSpec&, std::span<RunResult>, Isa);
+};
+constexpr Shape kShapes[] = {{4, 2, 2, &SetUpAndRun<4, 2, 2>},
+                             {3, 1, 1, &SetUpAndRun<3, 1, 1>},
+                             {2, 1, 0, &SetUpAndRun<2, 1, 0>}};
+const Shape* ShapeOf(const CoupledModel& m) {
+  for (const Shape& s : kShapes) {
+    if (s.n == m.n() && s.r == m.r() && s.num_w == m.num_w()) return &s;
+  }
+  return nullptr;
+}
 
 }  // namespace
 
@@ -637,9 +668,7 @@ std::string LockstepUnsupported(const Simulator& sim) {
   if (plant->model().n() != n || plant->model().r() != r || plant->model().num_w() != num_w) {
     return "the plant and the controller's model differ in shape";
   }
-  bool shape = false;
-  for (const auto& s : kShapes) shape |= s[0] == n && s[1] == r && s[2] == num_w;
-  if (!shape) {
+  if (!ShapeOf(*sc.model)) {
     return "no kernel for n = " + std::to_string(n) + ", r = " + std::to_string(r) + ", " +
            std::to_string(num_w) + " exogenous signals";
   }
@@ -705,12 +734,8 @@ void RunLockstep(std::span<const LockstepLane> lanes, const ControllerSpec& spec
     throw std::invalid_argument("RunLockstep: instruction set " + want + " not available");
   if (want == "avx2") chosen = Isa::kAvx2;
   if (want == "avx512f") chosen = Isa::kAvx512;
-  const CoupledModel& m = *lanes[0].simulator->scenario().model;
-  const int n = m.n(), r = m.r(), num_w = m.num_w();
-  if (n == 4 && r == 2 && num_w == 2) return SetUpAndRun<4, 2, 2>(lanes, spec, results, chosen);
-  if (n == 3 && r == 1 && num_w == 1) return SetUpAndRun<3, 1, 1>(lanes, spec, results, chosen);
-  if (n == 2 && r == 1 && num_w == 0) return SetUpAndRun<2, 1, 0>(lanes, spec, results, chosen);
-  throw std::invalid_argument("RunLockstep: no kernel for this shape");
+  // Every lane has a shape with a kernel (LockstepUnsupported), the same (LockstepCompatible).
+  ShapeOf(*lanes[0].simulator->scenario().model)->run(lanes, spec, results, chosen);
 }
 
 }  // namespace bstune

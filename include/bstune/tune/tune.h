@@ -36,11 +36,11 @@
 #include <vector>
 
 #include "bstune/control/controller_spec.h"
-#include "bstune/tune/lockstep.h"
 #include "bstune/sim/parallel.h"
 #include "bstune/sim/scenario_set.h"
 #include "bstune/sim/simulator.h"
 #include "bstune/sim/team.h"
+#include "bstune/tune/lockstep.h"
 
 namespace bstune {
 
@@ -226,13 +226,12 @@ class CostEvaluator {
   std::vector<int> clean_samples_;
   std::vector<std::unique_ptr<ControlLaw>> controllers_;  // per case
   EstimatorScales estimator_;                             // the evaluated spec's
-  // Lock-step: the batches' lanes, each lane's task (run j, or −1 − i: the clean run of noisy
-  // case i) and each batch's results.
+  // Lock-step: the batches' lanes and each lane's task (run j, or −1 − i: the clean run of noisy
+  // case i).
   bool lockstep_ = true, last_lockstep_ = false;
   std::string lockstep_why_;
   std::vector<std::vector<LockstepLane>> batches_;
   std::vector<std::vector<int>> batch_tasks_;
-  std::vector<std::vector<RunResult>> batch_results_;
 };
 
 enum class Algorithm {
