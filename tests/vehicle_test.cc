@@ -5,6 +5,7 @@
 #include <cmath>
 #include <fstream>
 #include <iterator>
+#include <limits>
 
 #include "bstune/io/scenario_io.h"
 #include "bstune/io/trace_io.h"
@@ -130,6 +131,47 @@ TEST(Tyre, ForceNeverExceedsFrictionAndSmallSlipStiffness) {
   EXPECT_NEAR(fx / 1e-6, t.B_x * t.C_x * t.mu * fz, 1e-3 * t.B_x * t.C_x * t.mu * fz);
 }
 
+// The vehicle forms tan α as a ratio of the wheel's velocities (one correctly rounded division):
+// it agrees with tan∘atan2 to that pair's own rounding, a few ε relative where |tan α| ≲ 1 and
+// growing as |tan α| where tan amplifies atan2's last bit; the same value where the wheel moves
+// sideways only or is at rest; and a NaN stays one (the simulator's divergence check reads it).
+TEST(Tyre, SlipAngleTanIsTanOfAtan2ToRounding) {
+  constexpr double kEps = std::numeric_limits<double>::epsilon();
+  double worst = 0.0;  // |difference| / (ε (1 + |tan α|) |tan α|)
+  for (double v_lat = -40.0; v_lat <= 40.0; v_lat += 0.173) {
+    for (double v_long : {1e-9, 1e-3, 0.07, 0.5, 1.0, 3.3, 22.2, 40.0, 1e3}) {
+      const double reference = std::tan(-std::atan2(v_lat, v_long));
+      const double ratio = MagicFormulaTyre::TanSlipAngle(v_lat, v_long);
+      ASSERT_EQ(ratio, -v_lat / v_long);
+      const double scale = kEps * (1.0 + std::abs(ratio)) * std::abs(ratio);
+      if (scale > 0.0) worst = std::max(worst, std::abs(ratio - reference) / scale);
+    }
+  }
+  EXPECT_LE(worst, 4.0);
+  EXPECT_GT(worst, 0.0);  // the two differ: this is a change at the rounding level
+  for (double v_lat : {-3.0, -1e-300, 1e-300, 5.0}) {
+    EXPECT_EQ(MagicFormulaTyre::TanSlipAngle(v_lat, 0.0), std::tan(-std::atan2(v_lat, 0.0)));
+  }
+  for (double v_lat : {0.0, -0.0}) {
+    const double t = MagicFormulaTyre::TanSlipAngle(v_lat, 0.0);
+    EXPECT_EQ(t, 0.0);
+    EXPECT_EQ(std::signbit(t), std::signbit(std::tan(-std::atan2(v_lat, 0.0))));
+  }
+  EXPECT_TRUE(std::isnan(MagicFormulaTyre::TanSlipAngle(NAN, 1.0)));
+  EXPECT_TRUE(std::isnan(MagicFormulaTyre::TanSlipAngle(1.0, NAN)));
+  EXPECT_TRUE(std::isnan(MagicFormulaTyre::TanSlipAngle(NAN, 0.0)));
+  // And the forces from it are those from α to rounding.
+  MagicFormulaTyre tyre;
+  for (double alpha = -1.5; alpha <= 1.5; alpha += 0.031) {
+    double fx_a, fy_a, fx_t, fy_t;
+    tyre.Forces(0.02, alpha, 4000.0, &fx_a, &fy_a);
+    tyre.ForcesFromTan(0.02, MagicFormulaTyre::TanSlipAngle(-std::sin(alpha), std::cos(alpha)),
+                       4000.0, &fx_t, &fy_t);
+    EXPECT_NEAR(fy_t, fy_a, 1e-11 * 4000.0) << alpha;
+    EXPECT_NEAR(fx_t, fx_a, 1e-11 * 4000.0) << alpha;
+  }
+}
+
 // Runs the plant with a constant steering-wheel angle and brake command for `duration`.
 void Drive(const VehicleTruthPlant& p, double* x, double sw, double u, double duration,
            double t0 = 0.0) {
@@ -191,14 +233,17 @@ TEST(TruthPlant, ShortcutsGiveTheSameBits) {
     EXPECT_EQ(std::tanh(x), 1.0) << x;
     EXPECT_EQ(std::tanh(-x), -1.0) << x;
   }
-  Maneuver m = LoadManeuver(Source("tuning/maneuvers/ident_80kph.json"));
-  const Simulator sim(m.scenario);
-  Simulator::Workspace ws = sim.MakeWorkspace();
-  ASSERT_EQ(sim.Run(&ws, RunOptions{}).status, RunStatus::kCompleted);
-  const std::string csv = ManeuverLogCsv(m, ws.trace);
-  std::ifstream in(Source("data/ident_80kph.csv"), std::ios::binary);
-  const std::string shipped((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-  EXPECT_TRUE(csv == shipped) << "the truth vehicle no longer reproduces data/ident_80kph.csv";
+  for (const char* name : {"ident_60kph", "ident_80kph", "ident_120kph"}) {
+    Maneuver m = LoadManeuver(Source(std::string("tuning/maneuvers/") + name + ".json"));
+    const Simulator sim(m.scenario);
+    Simulator::Workspace ws = sim.MakeWorkspace();
+    ASSERT_EQ(sim.Run(&ws, RunOptions{}).status, RunStatus::kCompleted);
+    const std::string csv = ManeuverLogCsv(m, ws.trace);
+    std::ifstream in(Source(std::string("data/") + name + ".csv"), std::ios::binary);
+    const std::string shipped((std::istreambuf_iterator<char>(in)),
+                              std::istreambuf_iterator<char>());
+    EXPECT_TRUE(csv == shipped) << "the truth vehicle no longer reproduces data/" << name << ".csv";
+  }
 }
 
 TEST(TruthPlant, LinearisationMatchesTheLateralErrorModel) {

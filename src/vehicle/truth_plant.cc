@@ -97,11 +97,12 @@ void VehicleTruthPlant::Rhs(double t, const double* x, double u, const double* w
     const double vwy = vy + r * px[i];
     const double v_long = vwx * c + vwy * s;
     const double v_lat = -vwx * s + vwy * c;
-    const double alpha = -std::atan2(v_lat, std::abs(v_long));
+    const double abs_long = std::abs(v_long);
+    const double tan_alpha = MagicFormulaTyre::TanSlipAngle(v_lat, abs_long);
     const double omega = x[kOmega0 + i];
-    const double kappa = (omega * R - v_long) / std::max(std::abs(v_long), 0.5);
+    const double kappa = (omega * R - v_long) / std::max(abs_long, 0.5);
     double fx, fy;
-    tyres_[axle].Forces(kappa, alpha, fz, &fx, &fy);
+    tyres_[axle].ForcesFromTan(kappa, tan_alpha, fz, &fx, &fy);
     const double fxb = fx * c - fy * s;
     const double fyb = fx * s + fy * c;
     sum_fx += fxb;
@@ -118,7 +119,7 @@ void VehicleTruthPlant::Rhs(double t, const double* x, double u, const double* w
       f->Fx[i] = fx;
       f->Fy[i] = fy;
       f->kappa[i] = kappa;
-      f->alpha[i] = alpha;
+      f->alpha[i] = -std::atan2(v_lat, abs_long);
     }
   }
   if constexpr (kWithForces) {

@@ -24,13 +24,31 @@ struct MagicFormulaTyre {
     return std::sin(C * std::atan(bs - E * (bs - std::atan(bs))));
   }
 
+  /// tan α for the wheel's lateral and (non-negative) longitudinal velocities, α =
+  /// −atan2(v_lat, |v_long|), as their ratio, without the two calls (within a few ulp of
+  /// tan∘atan2). Held at ∓tan of the double nearest π/2 (1.633e16), as tan∘atan2 is, where the
+  /// wheel moves sideways only; ∓0 at rest; a NaN stays one.
+  static double TanSlipAngle(double v_lat, double abs_long) {
+    constexpr double kTanHalfPi = 16331239353195370.0;  // tan(atan2(1, 0)) in double
+    const double t = -v_lat / abs_long;
+    if (std::abs(t) > kTanHalfPi) return std::copysign(kTanHalfPi, t);
+    if (std::isnan(t) && v_lat == 0.0 && abs_long == 0.0) return -v_lat;
+    return t;
+  }
+
   /// Forces in the wheel frame for longitudinal slip κ, slip angle α [rad] and load F_z ≥ 0.
   void Forces(double kappa, double alpha, double Fz, double* Fx, double* Fy) const {
+    ForcesFromTan(kappa, std::tan(alpha), Fz, Fx, Fy);
+  }
+
+  /// The same from tan α, which the vehicle forms as the ratio of the wheel's velocities.
+  void ForcesFromTan(double kappa, double tan_alpha, double Fz, double* Fx, double* Fy) const {
     const double D = mu * (Fz > 0.0 ? Fz : 0.0);
     const double denom = 1.0 + (kappa > -0.99 ? kappa : -0.99);
     const double sx = kappa / denom;
-    const double sy = std::tan(alpha) / denom;
-    const double s = std::hypot(sx, sy);
+    const double sy = tan_alpha / denom;
+    // |σ| without hypot's scaling: |σ_x| ≤ 99 and |σ_y| ≤ 1.7e18, far from overflow.
+    const double s = std::sqrt(sx * sx + sy * sy);
     if (s < 1e-12) {  // the linear limit
       *Fx = B_x * C_x * D * sx;
       *Fy = B_y * C_y * D * sy;
