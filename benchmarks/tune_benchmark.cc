@@ -6,13 +6,14 @@
 //   BM_CostEvaluationScalar/lane_keeping_tune/threads:N  the same on the scalar path, one run at a
 //                                                    time (the reference)
 //   BM_CostEvaluation/lane_keeping_tune_lqr/threads:1  the same set, the LQR (a Riccati design per
-//                                                      case and evaluation)
+//                                                      controller model and evaluation)
 //   BM_LockstepBatch/isa:K                           one batch of 8 lane-keeping runs (4 cases, a
 //                                                    clean and a noisy run each) on the K-th
 //                                                    instruction set of LockstepInstructionSets()
 // items_per_second = cost evaluations per second (wall clock).
 #include <benchmark/benchmark.h>
 
+#include <cstdint>
 #include <string>
 
 #include "bstune/io/tune_io.h"
@@ -27,14 +28,17 @@ void Evaluations(benchmark::State& state, const std::string& job_name, bool lock
   CostEvaluator ev(job.set, job.cost, static_cast<int>(state.range(0)));
   ev.SetLockstep(lockstep);
   ev.Normalise(job.start);
-  // Alternate two gains sets so nothing is cached between evaluations.
-  ControllerSpec a = job.start, b = job.start;
-  b.gains.k_s1 *= 0.5;
-  bool flip = false;
+  // New gains and LQR weights at every evaluation, as in a tuning run, so that no evaluation
+  // takes another's LQR design from the cache.
+  ControllerSpec spec = job.start;
+  int64_t i = 0;
   for (auto _ : state) {
-    const CostBreakdown c = ev.Evaluate(flip ? a : b);
+    const double f = (i % 2 == 0 ? 0.5 : 1.0) + 1e-9 * static_cast<double>(i);
+    ++i;
+    spec.gains.k_s1 = job.start.gains.k_s1 * f;
+    spec.baseline.lqr_q_int = job.start.baseline.lqr_q_int * f;
+    const CostBreakdown c = ev.Evaluate(spec);
     benchmark::DoNotOptimize(c.total);
-    flip = !flip;
   }
   state.SetItemsProcessed(state.iterations());
   state.counters["runs_per_evaluation"] = job.set.runs();

@@ -5,6 +5,7 @@
 #include <atomic>
 #include <bit>
 #include <cmath>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <set>
@@ -14,6 +15,7 @@
 #include "bstune/io/atomic_file.h"
 #include "bstune/io/bench_io.h"
 #include "bstune/io/model_io.h"
+#include "bstune/io/tune_io.h"
 #include "bstune/sim/parallel.h"
 #include "bstune/tune/tune.h"
 #include "test_support.h"
@@ -115,6 +117,53 @@ TEST(Cost, NormalisedAtTheStartTheTermsAreOneAndTheCostIsTheWeightSum) {
   EXPECT_GT(ev.noise_scale(), 1e3);
   EXPECT_GT(ev.tracking_scale(), 1e-4);
   EXPECT_LT(ev.tracking_scale(), 1e-2);
+}
+
+// An evaluation designs the LQR once per controller model and weights (the 21 cases of the
+// lane-keeping set share 3 speeds' models; the lock-step batches take the validating laws'
+// designs), and each case gets the design a fresh solve gives, bit for bit: a cache keyed wrongly
+// would hand one speed's gains to another, or the last weights' to these.
+TEST(Cost, TheLqrIsDesignedOncePerControllerModelAndWeights) {
+  const TuneJob job = LoadTuneJob(Source("tuning/lane_keeping_tune_lqr.json"));
+  CostEvaluator ev(job.set, job.cost, 2);
+  const ControllerSpec first = job.start;
+  ControllerSpec second = first;
+  second.baseline.lqr_q[0] *= 3.0;
+  second.baseline.lqr_r *= 0.5;
+  auto same_as_fresh = [&](const ControllerSpec& spec) {
+    std::set<std::vector<double>> distinct;
+    for (const ScenarioCase& c : job.set.cases) {
+      ControllerOptions co = c.simulator->ControllerOptionsFor();
+      const auto fresh = LqrGains(*c.simulator->scenario().model, spec, co);
+      co.lqr_cache = const_cast<LqrDesignCache*>(&ev.lqr_cache());
+      const auto cached = LqrGains(*c.simulator->scenario().model, spec, co);
+      EXPECT_EQ(0, std::memcmp(fresh.data(), cached.data(), sizeof(fresh))) << c.label;
+      distinct.insert(std::vector<double>(fresh.begin(), fresh.end()));
+    }
+    return distinct.size();
+  };
+  ASSERT_TRUE(ev.Normalise(first).empty());  // one evaluation
+  EXPECT_EQ(ev.lqr_cache().solves(), 3u);
+  const CostBreakdown a = ev.Evaluate(first);
+  ASSERT_TRUE(a.feasible) << a.infeasible_reason;
+  EXPECT_TRUE(ev.last_lockstep());
+  EXPECT_EQ(ev.lqr_cache().solves(), 3u);
+  EXPECT_GE(ev.lqr_cache().hits(), job.set.cases.size() - 3);
+  EXPECT_EQ(same_as_fresh(first), 3u);
+  const CostBreakdown b = ev.Evaluate(second);
+  EXPECT_EQ(ev.lqr_cache().solves(), 6u);
+  EXPECT_NE(a.total, b.total);
+  EXPECT_EQ(same_as_fresh(second), 3u);
+  const CostBreakdown again = ev.Evaluate(first);  // every design from the cache
+  EXPECT_EQ(ev.lqr_cache().solves(), 6u);
+  EXPECT_EQ(std::bit_cast<uint64_t>(again.total), std::bit_cast<uint64_t>(a.total));
+  // And on the scalar path (the reference), the same cost.
+  CostEvaluator scalar(job.set, job.cost, 2);
+  scalar.SetLockstep(false);
+  ASSERT_TRUE(scalar.Normalise(first).empty());
+  EXPECT_EQ(std::bit_cast<uint64_t>(scalar.Evaluate(first).total),
+            std::bit_cast<uint64_t>(a.total));
+  EXPECT_EQ(scalar.lqr_cache().solves(), 3u);
 }
 
 TEST(Cost, ChatterIsTheInputsTotalVariationPerSecondAndZeroForAConstantInput) {

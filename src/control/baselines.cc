@@ -6,6 +6,7 @@
 #include <Eigen/Dense>
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <limits>
 #include <string>
 #include <unsupported/Eigen/MatrixFunctions>
@@ -26,9 +27,12 @@ void Errors(const ControlInput& in, int n, int r, double* e) {
   for (int i = 0; i < n; ++i) e[i] = in.x[i] - (i < r ? in.y_d[i] : 0.0);
 }
 
-// u = −K [e₀; e]: the discrete LQR of the model linearised at 0, with integral action.
+// u = −K [e₀; e]: the discrete LQR of the model linearised at 0, with integral action. The
+// linearisation is cheap (2n + 1 model evaluations); the design (matrix exponential, Riccati
+// doubling) is looked up in `cache` by it, the weights and the period when there is one.
 std::array<double, kMaxStates + 1> DesignLqrGains(const CoupledModel& model,
-                                                  const BaselineParams& p, double period_s) {
+                                                  const BaselineParams& p, double period_s,
+                                                  LqrDesignCache* cache) {
   const int n = model.n();
   const int r = model.r();
   const int m = n + 1;  // [e₀, x₁ … x_n]
@@ -55,6 +59,18 @@ std::array<double, kMaxStates + 1> DesignLqrGains(const CoupledModel& model,
   }
   for (int i = r + 1; i <= n; ++i) A(r, i) += model.a(i);
   B(n) = g0;
+  LqrDesignCache::Key key;
+  if (cache) {
+    key.values.reserve(static_cast<size_t>(m * m + 2 * m + 3));
+    key.values.assign(A.data(), A.data() + A.size());
+    key.values.insert(key.values.end(), B.data(), B.data() + B.size());
+    key.values.push_back(p.lqr_q_int);
+    key.values.insert(key.values.end(), p.lqr_q.begin(), p.lqr_q.begin() + n);
+    key.values.push_back(p.lqr_r);
+    key.values.push_back(period_s);
+    key.values.push_back(static_cast<double>(r));
+    if (auto hit = cache->Find(key)) return *hit;
+  }
   // Zero-order hold at T: exp([[A, B], [0, 0]] T).
   Eigen::MatrixXd M = Eigen::MatrixXd::Zero(m + 1, m + 1);
   M.topLeftCorner(m, m) = A * period_s;
@@ -78,6 +94,7 @@ std::array<double, kMaxStates + 1> DesignLqrGains(const CoupledModel& model,
   }
   std::array<double, kMaxStates + 1> k{};
   for (int i = 0; i < m; ++i) k[i] = K(i);
+  if (cache) cache->Insert(std::move(key), k);
   return k;
 }
 
@@ -187,7 +204,10 @@ class BaselineLaw final : public ControlLaw {
   }
 
  private:
-  void DesignLqr(const BaselineParams& p) { k_ = DesignLqrGains(*model_, p, options_.period_s); }
+  void DesignLqr(const BaselineParams& p) {
+    k_ = DesignLqrGains(*model_, p, options_.period_s, options_.lqr_cache);
+    options_.lqr_cache = nullptr;  // used while the law is built only
+  }
 
   const CoupledModel* model_;
   ControllerSpec spec_;
@@ -213,10 +233,47 @@ namespace bstune {
 std::array<double, kMaxStates + 1> LqrGains(const CoupledModel& model, const ControllerSpec& spec,
                                             const ControllerOptions& options) {
   try {
-    return internal::DesignLqrGains(model, spec.baseline, options.period_s);
+    return internal::DesignLqrGains(model, spec.baseline, options.period_s, options.lqr_cache);
   } catch (const ConfigError& e) {
     throw e.Within("params");
   }
+}
+
+bool LqrDesignCache::Key::operator==(const Key& other) const {
+  // Bit for bit (a NaN weight never gets here: the parameters are checked first).
+  return values.size() == other.values.size() &&
+         std::memcmp(values.data(), other.values.data(), values.size() * sizeof(double)) == 0;
+}
+
+std::optional<std::array<double, kMaxStates + 1>> LqrDesignCache::Find(const Key& key) const {
+  const std::lock_guard<std::mutex> lock(mutex_);
+  for (const auto& [k, gains] : entries_) {
+    if (k == key) {
+      ++hits_;
+      return gains;
+    }
+  }
+  return std::nullopt;
+}
+
+void LqrDesignCache::Insert(Key key, const std::array<double, kMaxStates + 1>& gains) {
+  const std::lock_guard<std::mutex> lock(mutex_);
+  ++solves_;
+  for (const auto& entry : entries_) {
+    if (entry.first == key) return;  // another thread designed it meanwhile
+  }
+  if (entries_.size() >= kCapacity) entries_.clear();
+  entries_.emplace_back(std::move(key), gains);
+}
+
+std::size_t LqrDesignCache::hits() const {
+  const std::lock_guard<std::mutex> lock(mutex_);
+  return hits_;
+}
+
+std::size_t LqrDesignCache::solves() const {
+  const std::lock_guard<std::mutex> lock(mutex_);
+  return solves_;
 }
 
 }  // namespace bstune

@@ -346,9 +346,11 @@ ControllerOptions Simulator::ControllerOptionsFor() const {
   return co;
 }
 
-std::unique_ptr<ControlLaw> Simulator::MakeController(const ControllerSpec& spec) const {
+std::unique_ptr<ControlLaw> Simulator::MakeController(const ControllerSpec& spec,
+                                                      LqrDesignCache* lqr_cache) const {
   if (spec.kind == ControllerKind::kNone) return nullptr;
-  const ControllerOptions co = ControllerOptionsFor();
+  ControllerOptions co = ControllerOptionsFor();
+  co.lqr_cache = lqr_cache;
   // The period and the limits are the scenario's (validated with it); what remains to check is
   // the model (its own scope) and the controller block.
   if (NeedsAssumption2(spec.kind)) {

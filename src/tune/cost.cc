@@ -321,10 +321,10 @@ std::span<const double> CostEvaluator::CleanU(size_t i) const {
   return {clean_[i].u_samples.data(), static_cast<size_t>(clean_samples_[i])};
 }
 
-void CostEvaluator::FinishRun(size_t j, std::span<const double> clean, CostBreakdown::Run* run) {
+void CostEvaluator::FinishRun(size_t j, std::span<const double> clean, bool amplification_formed,
+                              CostBreakdown::Run* run) {
   RunResult& r = results_[j];
-  // A lock-step run has formed its noise amplification as it went.
-  if (!last_lockstep_ && clean_of_case_[static_cast<size_t>(runs_[j].case_index)] >= 0) {
+  if (!amplification_formed && clean_of_case_[static_cast<size_t>(runs_[j].case_index)] >= 0) {
     SetNoiseAmplification(
         std::span<const double>(work_[j].u_samples.data(), static_cast<size_t>(r.samples)), clean,
         &r.metrics);
@@ -379,7 +379,7 @@ void CostEvaluator::RunOnTeam(CostBreakdown* b) {
               taken >= 0 ? std::span<const double>(taken_u_[static_cast<size_t>(taken)])
               : i >= 0   ? CleanU(static_cast<size_t>(i))
                          : std::span<const double>(),
-              &run);
+              /*amplification_formed=*/false, &run);
     const int64_t index = jj;
     packed.append(reinterpret_cast<const char*>(&index), sizeof(index));
     packed.append(reinterpret_cast<const char*>(&run), sizeof(run));
@@ -424,9 +424,11 @@ CostBreakdown CostEvaluator::EvaluateOn(const ControllerSpec& spec, bool on_team
   }
   estimator_ = spec.estimator;
   // The controller of every case for these gains (cheap; validates against the case's model).
+  // An LQR is designed once per controller model and weights: the cases sharing a model, and the
+  // lock-step batches below, take the design from the cache.
   for (size_t c = 0; c < set_.cases.size(); ++c) {
     try {
-      controllers_[c] = set_.cases[c].simulator->MakeController(spec);
+      controllers_[c] = set_.cases[c].simulator->MakeController(spec, &lqr_cache_);
     } catch (const std::exception& e) {
       b.feasible = false;
       b.infeasible_reason = set_.cases[c].label + ": " + e.what();
@@ -446,14 +448,18 @@ CostBreakdown CostEvaluator::EvaluateOn(const ControllerSpec& spec, bool on_team
     pool_.Run(static_cast<int>(batches_.size()), [&](int batch, int /*worker*/) {
       const size_t k = static_cast<size_t>(batch);
       std::array<RunResult, kLockstepLanes> lanes;
-      RunLockstep(batches_[k], spec, std::span(lanes).first(batches_[k].size()));
+      RunLockstep(batches_[k], spec, std::span(lanes).first(batches_[k].size()), nullptr,
+                  &lqr_cache_);
       for (size_t l = 0; l < batches_[k].size(); ++l) {
         const int task = batch_tasks_[k][l];
         if (task >= 0) results_[static_cast<size_t>(task)] = lanes[l];
       }
     });
     b.runs = runs_;
-    for (size_t j = 0; j < runs_.size(); ++j) FinishRun(j, {}, &b.runs[j]);
+    // A lock-step run has formed its noise amplification as it went.
+    for (size_t j = 0; j < runs_.size(); ++j) {
+      FinishRun(j, {}, /*amplification_formed=*/true, &b.runs[j]);
+    }
     Combine(&b);
     return b;
   }
@@ -469,7 +475,7 @@ CostBreakdown CostEvaluator::EvaluateOn(const ControllerSpec& spec, bool on_team
   for (size_t j = 0; j < runs_.size(); ++j) {
     const int clean = clean_of_case_[static_cast<size_t>(runs_[j].case_index)];
     FinishRun(j, clean >= 0 ? CleanU(static_cast<size_t>(clean)) : std::span<const double>(),
-              &b.runs[j]);
+              /*amplification_formed=*/false, &b.runs[j]);
   }
   Combine(&b);
   return b;

@@ -495,7 +495,7 @@ const CoupledTruthPlant* CoupledPlantOf(const Simulator& sim) {
 
 template <int N, int R, int NW>
 void SetUpAndRun(std::span<const LockstepLane> lanes, const ControllerSpec& spec,
-                 std::span<RunResult> results, Isa isa) {
+                 std::span<RunResult> results, Isa isa, LqrDesignCache* lqr_cache) {
   Batch<N, R, NW> b;
   const Simulator& first = *lanes[0].simulator;
   const Scenario& sc0 = first.scenario();
@@ -540,6 +540,7 @@ void SetUpAndRun(std::span<const LockstepLane> lanes, const ControllerSpec& spec
       constants[l].rates = controller.fixed_rates();
       constants[l].alpha_tau = controller.alpha_tau();
     } else if (spec.kind == ControllerKind::kLqr) {
+      co.lqr_cache = lqr_cache;
       constants[l].lqr_k = LqrGains(*sim.scenario().model, spec, co);
     }
   }
@@ -626,7 +627,8 @@ void SetUpAndRun(std::span<const LockstepLane> lanes, const ControllerSpec& spec
 // linear plants the tests use.
 struct Shape {
   int n, r, num_w;
-  void (*run)(std::span<const LockstepLane>, const ControllerSpec&, std::span<RunResult>, Isa);
+  void (*run)(std::span<const LockstepLane>, const ControllerSpec&, std::span<RunResult>, Isa,
+              LqrDesignCache*);
 };
 constexpr Shape kShapes[] = {{4, 2, 2, &SetUpAndRun<4, 2, 2>},
                              {3, 1, 1, &SetUpAndRun<3, 1, 1>},
@@ -702,7 +704,7 @@ bool LockstepCompatible(const Simulator& a, const Simulator& b) {
 }
 
 void RunLockstep(std::span<const LockstepLane> lanes, const ControllerSpec& spec,
-                 std::span<RunResult> results, const char* isa) {
+                 std::span<RunResult> results, const char* isa, LqrDesignCache* lqr_cache) {
   if (lanes.empty() || lanes.size() > static_cast<size_t>(W) || results.size() != lanes.size()) {
     throw std::invalid_argument("RunLockstep: 1 to 8 lanes, and a result for each");
   }
@@ -735,7 +737,7 @@ void RunLockstep(std::span<const LockstepLane> lanes, const ControllerSpec& spec
   if (want == "avx2") chosen = Isa::kAvx2;
   if (want == "avx512f") chosen = Isa::kAvx512;
   // Every lane has a shape with a kernel (LockstepUnsupported), the same (LockstepCompatible).
-  ShapeOf(*lanes[0].simulator->scenario().model)->run(lanes, spec, results, chosen);
+  ShapeOf(*lanes[0].simulator->scenario().model)->run(lanes, spec, results, chosen, lqr_cache);
 }
 
 }  // namespace bstune

@@ -22,6 +22,7 @@
 namespace bstune {
 
 class SpeedModelFamily;
+class LqrDesignCache;
 
 /// What a controller measures at one sample.
 struct ControlInput {
@@ -67,6 +68,9 @@ struct ControllerOptions {
   double d2_hat0 = 0.0;
   /// false: a controller with a disturbance observer runs without it (d̂₁ = d̂₂ = 0).
   bool observer = true;
+  /// Where an LQR looks up and keeps its design while it is built (the law holds no reference to
+  /// it afterwards); nullptr = solved every time.
+  LqrDesignCache* lqr_cache = nullptr;
 };
 
 /// The mutable data of a control law, owned by the caller: fixed-size, suitably aligned storage in

@@ -24,10 +24,12 @@
 #include <cmath>
 #include <limits>
 #include <memory>
+#include <mutex>
 #include <optional>
 #include <span>
 #include <string>
 #include <string_view>
+#include <utility>
 #include <vector>
 
 #include "bstune/common.h"
@@ -172,5 +174,33 @@ std::unique_ptr<ControlLaw> MakeControlLaw(const CoupledModel& model, const Cont
 /// (field under "params") when the Riccati equation has no stabilising solution.
 std::array<double, kMaxStates + 1> LqrGains(const CoupledModel& model, const ControllerSpec& spec,
                                             const ControllerOptions& options);
+
+/// LQR designs by what they are designed from: the model's linearisation at 0 (A, B), the weights
+/// and the period, compared bit for bit. Cases that share a controller model, and a lock-step
+/// batch after the laws that validated the same gains, then solve the Riccati equation once (the
+/// same gains, bit for bit, as a fresh design). Thread-safe. It holds at most kCapacity designs
+/// and forgets them all when full, so its memory is bounded whatever the number of evaluations.
+class LqrDesignCache {
+ public:
+  static constexpr std::size_t kCapacity = 256;
+
+  /// A design's inputs, as the cache compares them.
+  struct Key {
+    std::vector<double> values;
+    bool operator==(const Key& other) const;
+  };
+  /// The gains for `key`, or nothing.
+  std::optional<std::array<double, kMaxStates + 1>> Find(const Key& key) const;
+  void Insert(Key key, const std::array<double, kMaxStates + 1>& gains);
+  /// Riccati solves avoided / done since construction.
+  std::size_t hits() const;
+  std::size_t solves() const;
+
+ private:
+  mutable std::mutex mutex_;
+  std::vector<std::pair<Key, std::array<double, kMaxStates + 1>>> entries_;
+  mutable std::size_t hits_ = 0;
+  std::size_t solves_ = 0;
+};
 
 }  // namespace bstune

@@ -142,8 +142,10 @@ class Simulator {
   /// ConfigError naming the field ("controller.gains.k_s1: …") when they are invalid. Pass it to
   /// Run/Evaluate through RunOptions::controller; the Simulator is not modified.
   std::unique_ptr<ControlLaw> MakeController(const Gains& gains) const;
-  /// Any controller (the proposed one or a baseline) for this scenario; null for kNone.
-  std::unique_ptr<ControlLaw> MakeController(const ControllerSpec& spec) const;
+  /// Any controller (the proposed one or a baseline) for this scenario; null for kNone. An LQR
+  /// takes its design from `lqr_cache` when it has it, and leaves it there.
+  std::unique_ptr<ControlLaw> MakeController(const ControllerSpec& spec,
+                                             LqrDesignCache* lqr_cache = nullptr) const;
   /// What this scenario tells its controller (period, known limits, model speed and family,
   /// d̂(0)); the observer flag is the controller kind's (MakeControlLaw sets it).
   ControllerOptions ControllerOptionsFor() const;

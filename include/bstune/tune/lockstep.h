@@ -62,9 +62,10 @@ const char* LockstepDefaultInstructionSet();
 /// e1_rms, u_integral_sq, u_rms, u_total_variation(_per_s), u_saturated_fraction, samples and,
 /// for a noisy lane, noise_rms and (with a clean lane) du_rms and noise_amplification as
 /// SetNoiseAmplification forms them; the other metrics are NaN. `isa` names one of
-/// LockstepInstructionSets() (null: the widest). Throws std::invalid_argument on lanes it cannot
-/// run.
+/// LockstepInstructionSets() (null: the widest). An LQR's design comes from `lqr_cache` when it
+/// has it. Throws std::invalid_argument on lanes it cannot run.
 void RunLockstep(std::span<const LockstepLane> lanes, const ControllerSpec& spec,
-                 std::span<RunResult> results, const char* isa = nullptr);
+                 std::span<RunResult> results, const char* isa = nullptr,
+                 LqrDesignCache* lqr_cache = nullptr);
 
 }  // namespace bstune

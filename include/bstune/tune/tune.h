@@ -177,6 +177,8 @@ class CostEvaluator {
   const std::string& why_not_lockstep() const { return lockstep_why_; }
   /// Whether the last evaluation ran in lock-step.
   bool last_lockstep() const { return last_lockstep_; }
+  /// The LQR designs this evaluator solved, and those it took from its cache.
+  const LqrDesignCache& lqr_cache() const { return lqr_cache_; }
 
  private:
   CostBreakdown EvaluateOn(const ControllerSpec& spec, bool on_team);
@@ -187,7 +189,9 @@ class CostEvaluator {
   std::span<const double> CleanU(size_t i) const;
   /// Run j's terms from its result: its noise amplification against `clean` (for a noisy case),
   /// then tracking, effort, noise and saturation as the options pick them.
-  void FinishRun(size_t j, std::span<const double> clean, CostBreakdown::Run* run);
+  /// Run j's terms; its noise amplification from `clean` unless the run has formed it.
+  void FinishRun(size_t j, std::span<const double> clean, bool amplification_formed,
+                 CostBreakdown::Run* run);
   /// The batches of a lock-step evaluation (or why there are none).
   void PlanLockstep();
   /// The team's static share (PlanTeamShare), and its evaluation (RunOnTeam).
@@ -225,7 +229,8 @@ class CostEvaluator {
   std::vector<Simulator::Workspace> clean_;
   std::vector<int> clean_samples_;
   std::vector<std::unique_ptr<ControlLaw>> controllers_;  // per case
-  EstimatorScales estimator_;                             // the evaluated spec's
+  LqrDesignCache lqr_cache_;
+  EstimatorScales estimator_;  // the evaluated spec's
   // Lock-step: the batches' lanes and each lane's task (run j, or −1 − i: the clean run of noisy
   // case i).
   bool lockstep_ = true, last_lockstep_ = false;
