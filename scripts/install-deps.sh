@@ -10,6 +10,7 @@ packages=(
   nlohmann-json3-dev libcli11-dev gnuplot-nox
   clang libclang-rt-14-dev libfuzzer-14-dev
   libopenmpi-dev openmpi-bin
+  libhdf5-dev
 )
 missing=()
 for p in "${packages[@]}"; do

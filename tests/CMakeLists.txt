@@ -43,6 +43,13 @@ foreach(name IN LISTS BSTUNE_UNIT_TESTS)
   gtest_discover_tests(${name} TEST_FILTER "-${BSTUNE_STATISTICAL_TESTS}"
                        PROPERTIES LABELS fast DISCOVERY_TIMEOUT 60)
 endforeach()
+# simulator_test reads trace.h5 back through HDF5's own API.
+if(BSTUNE_HDF5)
+  target_include_directories(simulator_test PRIVATE ${HDF5_INCLUDE_DIRS})
+  target_compile_definitions(simulator_test PRIVATE BSTUNE_HAVE_HDF5=1)
+else()
+  target_compile_definitions(simulator_test PRIVATE BSTUNE_HAVE_HDF5=0)
+endif()
 # identify_test drives a bare Ceres problem too (the solver's log is silenced through glog).
 target_link_libraries(identify_test PRIVATE Ceres::ceres)
 gtest_discover_tests(identify_test TEST_FILTER "${BSTUNE_STATISTICAL_TESTS}"

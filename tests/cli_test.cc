@@ -14,6 +14,7 @@
 
 #include "bstune/io/atomic_file.h"
 #include "bstune/io/model_io.h"
+#include "bstune/io/trace_io.h"
 #include "foreign_vehicle.h"
 #include "test_support.h"
 
@@ -51,6 +52,44 @@ TEST(Cli, SimulateWritesTraceSummaryAndFigures) {
   for (const auto& entry : fs::directory_iterator(out)) {
     EXPECT_EQ(entry.path().string().find(".tmp"), std::string::npos) << entry.path();
   }
+}
+
+// --trace hdf5: trace.h5 (and trace_no_dbc.h5 on the vehicle) instead of the CSVs, the figures
+// skipped with a warning (they read trace.csv); --trace csv,hdf5 writes both; without HDF5 in the
+// build, exit code 2 and the reason, before the run.
+TEST(Cli, SimulateWritesTheHdf5TraceWhenAsked) {
+  const fs::path out = TempDir("simulate_h5");
+  std::string log;
+  const std::string scenario = Source("tuning/lane_keeping_80kph.json");
+  int rc = RunCommand(
+      Cli() + " simulate " + scenario + " --trace hdf5 --out " + (out / "h5").string(), &log);
+  if (!TraceHdf5Available()) {
+    EXPECT_EQ(rc, 2) << log;
+    EXPECT_NE(log.find("built without HDF5"), std::string::npos) << log;
+    EXPECT_FALSE(fs::exists(out / "h5" / "summary.json"));
+    return;
+  }
+  ASSERT_EQ(rc, 0) << log;
+  EXPECT_NE(log.find("plots skipped: the figures read trace.csv"), std::string::npos) << log;
+  for (const char* f : {"trace.h5", "trace_no_dbc.h5", "summary.json"}) {
+    EXPECT_TRUE(fs::is_regular_file(out / "h5" / f)) << f;
+  }
+  EXPECT_FALSE(fs::exists(out / "h5" / "trace.csv"));
+  EXPECT_FALSE(fs::exists(out / "h5" / "fig8_offset_and_input.png"));
+  // HDF5's signature at the start of the file.
+  const std::string h5 = ReadFile(out / "h5" / "trace.h5");
+  EXPECT_EQ(h5.substr(0, 8), std::string("\x89HDF\r\n\x1a\n", 8));
+  rc = RunCommand(Cli() + " simulate " + scenario + " --trace csv,hdf5 --no-plots -q --out " +
+                      (out / "both").string(),
+                  &log);
+  ASSERT_EQ(rc, 0) << log;
+  for (const char* f : {"trace.h5", "trace.csv", "trace_no_dbc.csv", "trace_no_dbc.h5"}) {
+    EXPECT_TRUE(fs::is_regular_file(out / "both" / f)) << f;
+  }
+  EXPECT_TRUE(ReadFile(out / "both" / "trace.h5") == h5);  // the same run, the same bytes
+  rc = RunCommand(Cli() + " simulate " + scenario + " --trace json --out " + (out / "x").string(),
+                  &log);
+  EXPECT_NE(rc, 0);
 }
 
 TEST(Cli, GainsAndSeedOverrideTheScenario) {

@@ -13,6 +13,10 @@
 
 #include "test_support.h"
 
+#if BSTUNE_HAVE_HDF5
+#include <hdf5.h>
+#endif
+
 namespace bstune {
 namespace {
 
@@ -51,6 +55,93 @@ TEST(Trace, TheCsvWrittenInBlocksIsTheCsvOfOneThread) {
   for (int c = 0; std::getline(row, cell, ','); ++c) {
     EXPECT_EQ(std::stod(cell), run.trace()(run.trace().rows() - 1, c)) << c;
   }
+}
+
+// trace.h5, read back through HDF5's own API: a dataset per column named as in the CSV (a name
+// with '/' escaped), every value the trace's bit for bit, NaN included, the units by column, the
+// columns' order in an attribute; a failed write leaves what stood there; and without HDF5 in
+// the build, a clear refusal naming the file.
+TEST(Trace, TheHdf5TraceHoldsEveryColumnBitForBitWithItsUnits) {
+  EXPECT_EQ(Hdf5DatasetName("e1"), "e1");
+  EXPECT_EQ(Hdf5DatasetName("a/b%c"), "a%2Fb%25c");
+  EXPECT_EQ(Hdf5DatasetName("."), "%2E");
+  EXPECT_EQ(TraceColumnUnit("t", TraceUnits::kModel), "s");
+  EXPECT_EQ(TraceColumnUnit("x1", TraceUnits::kModel), "");
+  EXPECT_EQ(TraceColumnUnit("x2_meas", TraceUnits::kLateral), "m/s");
+  EXPECT_EQ(TraceColumnUnit("u", TraceUnits::kLateral), "N");
+  EXPECT_EQ(TraceColumnUnit("Tb_rr", TraceUnits::kLateral), "N m");
+  EXPECT_EQ(TraceColumnUnit("phi1", TraceUnits::kLateral), "");
+  Trace trace;
+  trace.Reset({"t", "x1", "u", "odd/name", "phi1"}, 4);
+  for (int i = 0; i < 3; ++i) {
+    double* row = trace.AppendRow();
+    row[0] = 0.1 * i;
+    row[1] = std::nextafter(1.0, 2.0) * (i + 1);
+    row[2] = i == 1 ? std::nan("") : -3e300 * i;
+    row[3] = 1e-310 * i;  // subnormal
+    row[4] = -0.0;
+  }
+  const std::filesystem::path dir = TempDir("trace_h5");
+  if (!TraceHdf5Available()) {
+    try {
+      WriteTraceHdf5(dir / "trace.h5", trace, {});
+      FAIL() << "wrote HDF5 without it";
+    } catch (const std::runtime_error& e) {
+      EXPECT_NE(std::string(e.what()).find("trace.h5: this bstune was built without HDF5"),
+                std::string::npos);
+    }
+    EXPECT_FALSE(std::filesystem::exists(dir / "trace.h5"));
+    return;
+  }
+#if BSTUNE_HAVE_HDF5
+  WriteTraceHdf5(dir / "trace.h5", trace, {"my scenario", TraceUnits::kLateral});
+  const hid_t file = H5Fopen((dir / "trace.h5").c_str(), H5F_ACC_RDONLY, H5P_DEFAULT);
+  ASSERT_GE(file, 0);
+  auto string_attribute = [](hid_t object, const char* name) {
+    const hid_t attr = H5Aopen(object, name, H5P_DEFAULT);
+    EXPECT_GE(attr, 0) << name;
+    const hid_t type = H5Aget_type(attr);
+    std::string value(H5Tget_size(type), '\0');
+    EXPECT_GE(H5Aread(attr, type, value.data()), 0);
+    H5Tclose(type);
+    H5Aclose(attr);
+    return std::string(value.c_str());
+  };
+  EXPECT_EQ(string_attribute(file, "scenario"), "my scenario");
+  EXPECT_EQ(string_attribute(file, "columns"), "t\nx1\nu\nodd/name\nphi1\n");
+  EXPECT_EQ(string_attribute(file, "creator").rfind("bstune ", 0), 0u);
+  const char* units[] = {"s", "m", "N", "", ""};
+  for (int c = 0; c < trace.cols(); ++c) {
+    const std::string& name = trace.columns()[static_cast<size_t>(c)];
+    const hid_t set = H5Dopen2(file, Hdf5DatasetName(name).c_str(), H5P_DEFAULT);
+    ASSERT_GE(set, 0) << name;
+    const hid_t space = H5Dget_space(set);
+    hsize_t dims[1] = {0};
+    ASSERT_EQ(H5Sget_simple_extent_ndims(space), 1);
+    H5Sget_simple_extent_dims(space, dims, nullptr);
+    EXPECT_EQ(dims[0], 3u);
+    double values[3];
+    ASSERT_GE(H5Dread(set, H5T_NATIVE_DOUBLE, H5S_ALL, H5S_ALL, H5P_DEFAULT, values), 0);
+    for (int i = 0; i < 3; ++i) {
+      const double want = trace(i, c);
+      EXPECT_EQ(0, std::memcmp(&values[i], &want, sizeof(double))) << name << " row " << i;
+    }
+    EXPECT_EQ(string_attribute(set, "units"), units[c]) << name;
+    H5Sclose(space);
+    H5Dclose(set);
+  }
+  H5Fclose(file);
+  // A write that cannot happen (a directory where the file should be) throws naming the file,
+  // and leaves the directory as it was.
+  std::filesystem::create_directories(dir / "taken.h5");
+  try {
+    WriteTraceHdf5(dir / "taken.h5", trace, {});
+    FAIL() << "wrote over a directory";
+  } catch (const std::runtime_error& e) {
+    EXPECT_NE(std::string(e.what()).find("taken.h5"), std::string::npos) << e.what();
+  }
+  EXPECT_TRUE(std::filesystem::is_directory(dir / "taken.h5"));
+#endif
 }
 
 TEST(Trace, OneRowPerControllerSampleAndTrueErrors) {

@@ -30,13 +30,21 @@ SimulateSummary RunSimulate(const SimulateOptions& o) {
   } catch (const ConfigError& e) {
     throw e.In(o.gains.empty() ? o.scenario : o.gains + " / " + o.scenario);
   }
+  if (!o.trace_csv && !o.trace_hdf5)
+    throw ConfigError("", "trace", "write trace.csv, trace.h5 or both");
+  if (o.trace_hdf5 && !TraceHdf5Available()) {
+    throw ConfigError("", "trace",
+                      "trace.h5: this bstune was built without HDF5 (apt-get install "
+                      "libhdf5-dev, then configure and build again)");
+  }
   // Every output location, before the run.
   const std::filesystem::path& out = o.out;
   CheckOutputDirectory(out);
   for (const char* f :
-       {"trace.csv", "summary.json", "trace_no_dbc.csv", "fig1_disturbances.png", "fig2_s1_s2.png",
-        "fig3_tracking.png", "fig4_states.png", "fig5_input.png", "fig7_steering.png",
-        "fig8_offset_and_input.png", "fig9_disturbances.png"}) {
+       {"trace.csv", "summary.json", "trace_no_dbc.csv", "trace.h5", "trace_no_dbc.h5",
+        "fig1_disturbances.png", "fig2_s1_s2.png", "fig3_tracking.png", "fig4_states.png",
+        "fig5_input.png", "fig7_steering.png", "fig8_offset_and_input.png",
+        "fig9_disturbances.png"}) {
     CheckOutputFile(out / f);
   }
   SimulateSummary s;
@@ -56,12 +64,27 @@ SimulateSummary RunSimulate(const SimulateOptions& o) {
   s.run_time_in_seconds =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
 
-  WriteTraceCsv(out / "trace.csv", ws.trace);
-  WriteFileAtomic(out / "summary.json", SummaryJson(*sim, s.result, scenario.sensors.seed,
-                                                    substeps ? &*substeps : nullptr));
-  s.files = {(out / "trace.csv").string(), (out / "summary.json").string()};
   // On the vehicle, the same run without DBC (the paper's case 2) for Fig. 8.
   const bool vehicle = dynamic_cast<const VehicleTruthPlant*>(scenario.plant.get()) != nullptr;
+  TraceHdf5Info h5;
+  h5.scenario = scenario.name;
+  // The lateral error model (83) (its speed is known) or the vehicle: SI units by column.
+  h5.units = vehicle || std::isfinite(scenario.model_speed_mps) ? TraceUnits::kLateral
+                                                                : TraceUnits::kModel;
+  auto write_trace = [&](const char* stem, const Trace& trace) {
+    if (o.trace_csv) {
+      WriteTraceCsv(out / (std::string(stem) + ".csv"), trace);
+      s.files.push_back((out / (std::string(stem) + ".csv")).string());
+    }
+    if (o.trace_hdf5) {
+      WriteTraceHdf5(out / (std::string(stem) + ".h5"), trace, h5);
+      s.files.push_back((out / (std::string(stem) + ".h5")).string());
+    }
+  };
+  write_trace("trace", ws.trace);
+  WriteFileAtomic(out / "summary.json", SummaryJson(*sim, s.result, scenario.sensors.seed,
+                                                    substeps ? &*substeps : nullptr));
+  s.files.push_back((out / "summary.json").string());
   bool twin = false;
   if (vehicle && scenario.HasController()) {
     Scenario open_loop = scenario;
@@ -69,11 +92,13 @@ SimulateSummary RunSimulate(const SimulateOptions& o) {
     const Simulator twin_sim(open_loop);
     Simulator::Workspace twin_ws = twin_sim.MakeWorkspace();
     twin_sim.Run(&twin_ws, RunOptions{});
-    WriteTraceCsv(out / "trace_no_dbc.csv", twin_ws.trace);
-    s.files.push_back((out / "trace_no_dbc.csv").string());
+    write_trace("trace_no_dbc", twin_ws.trace);
     twin = true;
   }
-  if (o.plots) {
+  if (o.plots && !o.trace_csv) {
+    s.warnings.push_back(
+        "plots skipped: the figures read trace.csv (--trace csv,hdf5 writes both)");
+  } else if (o.plots) {
     try {
       const std::vector<std::string> plots =
           vehicle ? PlotVehicleFigures(out, ws.trace, twin, scenario.name)

@@ -1,5 +1,6 @@
 // `bstune simulate SCENARIO.json --out DIR`
 #include <cstdio>
+#include <string>
 
 #include "bstune/app/simulate.h"
 #include "cli.h"
@@ -25,6 +26,12 @@ class SimulateCommand final : public Command {
     c->add_option("--seed", o_.seed, "measurement-noise seed replacing the scenario's (> 0)");
     c->add_option("--mode", mode_, "override timing.mode")
         ->check(CLI::IsMember({"sampled", "continuous"}));
+    c->add_option("--trace", trace_,
+                  "trace format(s), comma-separated: csv (trace.csv), hdf5 (trace.h5: one "
+                  "dataset per column with its units; for long runs and MATLAB/Python/Julia) or "
+                  "csv,hdf5")
+        ->default_str("csv")
+        ->check(CLI::IsMember({"csv", "hdf5", "csv,hdf5", "hdf5,csv"}));
     AddNoLimitFlag(c, &o_.no_limit, "a run");
     c->add_flag("--no-plots", no_plots_, "skip the PNG figures");
     c->add_flag("--quiet,-q", quiet_, "print nothing on success");
@@ -34,6 +41,8 @@ class SimulateCommand final : public Command {
   ExitCode Run() override {
     o_.out = out_;
     o_.plots = !no_plots_;
+    o_.trace_csv = trace_.find("csv") != std::string::npos;
+    o_.trace_hdf5 = trace_.find("hdf5") != std::string::npos;
     if (mode_ == "sampled") o_.mode = SimulationMode::kSampled;
     if (mode_ == "continuous") o_.mode = SimulationMode::kContinuous;
     const SimulateSummary s = RunSimulate(o_);
@@ -74,6 +83,7 @@ class SimulateCommand final : public Command {
   SimulateOptions o_;
   std::string out_;
   std::string mode_;
+  std::string trace_ = "csv";
   bool no_plots_ = false;
   bool quiet_ = false;
 };

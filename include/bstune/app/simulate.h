@@ -21,6 +21,10 @@ struct SimulateOptions {
   std::optional<SimulationMode> mode;  ///< replaces timing.mode
   bool plots = true;
   bool no_limit = false;  ///< run beyond kMaxPlantSteps
+  /// trace.csv, trace.h5 (HDF5: TraceHdf5Available()) or both. The figures read trace.csv, so
+  /// they are skipped, with a warning, without it.
+  bool trace_csv = true;
+  bool trace_hdf5 = false;
 };
 
 struct SimulateSummary {
@@ -37,9 +41,10 @@ struct SimulateSummary {
 };
 
 /// Loads the scenario, checks every output location, runs it (with a clean run first when it has
-/// noise), writes DIR/trace.csv and DIR/summary.json, on the vehicle also the run without DBC
-/// (trace_no_dbc.csv), and the figures. A diverged run is a result (its outputs are written), not
-/// an error. Throws ConfigError for invalid input, std::runtime_error for a failed write.
+/// noise), writes DIR/trace.csv (and/or DIR/trace.h5) and DIR/summary.json, on the vehicle also the
+/// run without DBC (trace_no_dbc.csv), and the figures. A diverged run is a result (its outputs are
+/// written), not an error. Throws ConfigError for invalid input, std::runtime_error for a failed
+/// write.
 SimulateSummary RunSimulate(const SimulateOptions& options);
 
 }  // namespace bstune
