@@ -58,7 +58,7 @@ void MuteFollower() {
 }
 
 void FailTeam(const std::string& message, int code, bool leader_first) {
-  if (leader_first && g_rank != 0) std::this_thread::sleep_for(std::chrono::seconds(2));
+  if (leader_first && g_rank != 0) std::this_thread::sleep_for(std::chrono::seconds(5));
   const std::string m =
       "bstune: error: " + (g_size > 1 ? "(rank " + std::to_string(g_rank) + ") " : std::string()) +
       message + "\n";

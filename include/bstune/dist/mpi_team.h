@@ -36,8 +36,9 @@ void MuteFollower();
 /// "bstune: error: (rank R) MESSAGE" on this rank's stderr (muted or not), then AbortTeam. A
 /// failure inside a collective call (Map, Broadcast) ends the job this way at once, so that no
 /// caller can catch it and leave the other ranks waiting. With `leader_first`, a follower waits
-/// two seconds before it speaks: an error that every rank meets (an invalid file) is then
-/// reported once, by the leader, whose abort ends the followers.
+/// five seconds before it speaks: an error that every rank meets (an invalid file) is then
+/// reported once, by the leader, whose abort ends the followers (on a loaded machine Open MPI
+/// took more than the two seconds this was once).
 [[noreturn]] void FailTeam(const std::string& message, int code, bool leader_first = false);
 
 }  // namespace bstune
