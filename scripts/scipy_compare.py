@@ -12,7 +12,8 @@ Accuracy is the largest |e1 - e1_ref| over the 1 kHz grid, against bstune's run 
 1e-5 s. SciPy's solve_ivp (RK45, rtol = atol = 1e-6, the tolerance the issue names) is timed
 around the call; bstune's own figure is the run's time it prints ("in N ms"), without the
 process's start or the trace's writing. bstune is then run at the coarsest step whose error is at
-most SciPy's, and the ratio of the two times is reported.
+most SciPy's, once with its fixed-step RK4 and once with its own Dormand-Prince pair
+(timing.integrator "dopri5", the method of SciPy's RK45), and the ratios of the times are reported.
 
 Needs Debian's python3-scipy (apt-get install python3-scipy; not a bstune dependency) and a
 built bstune. Usage: python3 scripts/scipy_compare.py [--bstune build/bstune] [--repeat 3]
@@ -88,22 +89,28 @@ def closed_loop(t, s):
     ]
 
 
-def run_bstune(bstune, substeps, work):
-    """bstune's continuous run at RK4 steps of 1 ms / substeps: (run time [s], t, e1)."""
+def run_bstune(bstune, work, substeps=1, tol=None):
+    """bstune's continuous run at RK4 steps of 1 ms / substeps, or with its Dormand-Prince pair
+    at rtol = atol = tol: (run time [s], t, e1, right-hand sides)."""
     with open(SCENARIO) as f:
         scenario = json.load(f)
     scenario["timing"]["mode"] = "continuous"
     scenario["timing"]["plant_substeps"] = substeps
-    path = os.path.join(work, f"continuous_{substeps}.json")
+    if tol is not None:
+        scenario["timing"].update({"integrator": "dopri5", "rtol": tol, "atol": tol})
+    name = f"continuous_{substeps}" if tol is None else f"dopri5_{tol:g}"
+    path = os.path.join(work, name + ".json")
     with open(path, "w") as f:
         json.dump(scenario, f)
-    out = os.path.join(work, f"run_{substeps}")
+    out = os.path.join(work, "run_" + name)
     printed = subprocess.run(
         [bstune, "simulate", path, "--out", out, "--no-plots", "--no-limit"],
         check=True, capture_output=True, text=True).stdout
     ms = float(re.search(r" in ([0-9.]+) ms", printed).group(1))
     data = np.genfromtxt(os.path.join(out, "trace.csv"), delimiter=",", names=True)
-    return ms * 1e-3, data["t"], data["e1"]
+    with open(os.path.join(out, "summary.json")) as f:
+        evaluations = json.load(f)["rhs_evaluations"]
+    return ms * 1e-3, data["t"], data["e1"], evaluations
 
 
 def main():
@@ -114,7 +121,7 @@ def main():
     grid = np.arange(20001) * 1e-3
 
     with tempfile.TemporaryDirectory() as work:
-        _, t_ref, e1_ref = run_bstune(args.bstune, 100, work)  # RK4 at 1e-5 s
+        _, t_ref, e1_ref, _ = run_bstune(args.bstune, work, substeps=100)  # RK4 at 1e-5 s
         assert np.allclose(t_ref, grid)
 
         # The port against bstune: a tight SciPy solution.
@@ -139,24 +146,27 @@ def main():
         print(f"SciPy solve_ivp RK45, rtol = atol = 1e-6: {best * 1e3:.0f} ms, "
               f"{sol.nfev} right-hand sides, max |e1 error| {scipy_error:.3g} m")
 
-        chosen = None
-        for substeps in (1, 2, 5, 10, 20, 50):
-            times, error = [], None
-            for _ in range(args.repeat):
-                seconds, t, e1 = run_bstune(args.bstune, substeps, work)
-                times.append(seconds)
-                error = np.max(np.abs(e1 - e1_ref))
-            print(f"bstune continuous, RK4 at {1e-3 / substeps:.2g} s: {min(times) * 1e3:.2f} ms, "
-                  f"max |e1 error| {error:.3g} m")
-            if error <= scipy_error:
-                chosen = (substeps, min(times), error)
-                break
-        if chosen is None:
-            sys.exit("no bstune step reached SciPy's accuracy")
-        substeps, seconds, error = chosen
-        print(f"at equal accuracy (bstune's error {error:.3g} <= SciPy's {scipy_error:.3g} m): "
-              f"bstune {seconds * 1e3:.2f} ms, SciPy {best * 1e3:.0f} ms, "
-              f"{best / seconds:.0f}x")
+        def at_equal_accuracy(label, runs):
+            """The first of `runs` (description, arguments) whose error is at most SciPy's."""
+            for description, run_args in runs:
+                times, error, evaluations = [], None, 0
+                for _ in range(args.repeat):
+                    seconds, _, e1, evaluations = run_bstune(args.bstune, work, **run_args)
+                    times.append(seconds)
+                    error = np.max(np.abs(e1 - e1_ref))
+                print(f"bstune continuous, {description}: {min(times) * 1e3:.2f} ms, "
+                      f"{evaluations} right-hand sides, max |e1 error| {error:.3g} m")
+                if error <= scipy_error:
+                    print(f"  {label} at equal accuracy ({error:.3g} <= {scipy_error:.3g} m): "
+                          f"bstune {min(times) * 1e3:.2f} ms, SciPy {best * 1e3:.0f} ms, "
+                          f"{best / min(times):.0f}x")
+                    return
+            print(f"  {label}: no run reached SciPy's accuracy")
+
+        at_equal_accuracy("fixed-step RK4", [(f"RK4 at {1e-3 / k:.2g} s", {"substeps": k})
+                                             for k in (1, 2, 5, 10, 20, 50)])
+        at_equal_accuracy("Dormand-Prince", [(f"dopri5 at rtol = atol = {tol:g}", {"tol": tol})
+                                             for tol in (1e-6, 3e-7, 1e-7, 3e-8, 1e-8)])
 
 
 if __name__ == "__main__":

@@ -90,15 +90,18 @@ TEST(Allocation, SimulatorRunAllocatesNothingAfterSetup) {
     }
     EXPECT_EQ(result.status, RunStatus::kCompleted) << name;
   }
-  // Continuous mode too.
-  auto j = ShippedJson("paper_example.json");
-  j["timing"]["mode"] = "continuous";
-  j["timing"]["duration_s"] = 1;
-  const Simulator sim(FromJson(j));
-  Simulator::Workspace ws = sim.MakeWorkspace();
-  CountAllocations counter;
-  sim.Run(&ws, {});
-  EXPECT_EQ(counter.count(), 0) << "continuous";
+  // Continuous mode too, with RK4 and with the Dormand–Prince pair.
+  for (const char* integrator : {"rk4", "dopri5"}) {
+    auto j = ShippedJson("paper_example.json");
+    j["timing"]["mode"] = "continuous";
+    j["timing"]["integrator"] = integrator;
+    j["timing"]["duration_s"] = 1;
+    const Simulator sim(FromJson(j));
+    Simulator::Workspace ws = sim.MakeWorkspace();
+    CountAllocations counter;
+    EXPECT_EQ(sim.Run(&ws, {}).status, RunStatus::kCompleted) << integrator;
+    EXPECT_EQ(counter.count(), 0) << "continuous, " << integrator;
+  }
 }
 
 TEST(Allocation, VehicleRunWithSensorsAllocatesNothing) {

@@ -345,6 +345,102 @@ TEST(Divergence, NonFiniteControllerOutputStopsTheRun) {
   EXPECT_EQ(run.result.status, RunStatus::kDiverged);
 }
 
+// The continuous mode's Dormand–Prince pair (timing.integrator "dopri5"): on the paper's loop
+// (5 s) its error against RK4 at 10 µs falls with the tolerance, it meets at 1e-6 what RK4 needs
+// 0.2 ms steps for with a fifth of the right-hand sides, its record samples (read off the dense
+// output between steps) are on the 1 kHz grid, and a tolerance it cannot meet at the
+// super-twisting term's switch ends the run with a reason instead of hanging.
+TEST(Simulator, Dopri5ConvergesWithItsToleranceOnFewerEvaluations) {
+  auto run = [](const std::string& integrator, double tol, int substeps) {
+    auto j = ShippedJson("paper_example.json");
+    j["timing"]["mode"] = "continuous";
+    j["timing"]["duration_s"] = 5;
+    j["timing"]["plant_substeps"] = substeps;
+    if (integrator == "dopri5") {
+      j["timing"]["integrator"] = "dopri5";
+      j["timing"]["rtol"] = tol;
+      j["timing"]["atol"] = tol;
+    }
+    const Simulator sim(FromJson(j));
+    Simulator::Workspace ws = sim.MakeWorkspace();
+    const RunResult r = sim.Run(&ws, RunOptions{});
+    EXPECT_EQ(r.status, RunStatus::kCompleted) << integrator << " " << tol << ": " << r.reason;
+    return std::make_pair(r, ws.trace);
+  };
+  const auto [ref, ref_trace] = run("rk4", 0.0, 100);
+  EXPECT_EQ(ref.rhs_evaluations, 5001 + 5000 * (3 + 99 * 4));
+  auto error = [&](const Trace& trace) {
+    double worst = 0.0;
+    const int e1 = trace.Column("e1"), t = trace.Column("t");
+    EXPECT_EQ(trace.rows(), ref_trace.rows());
+    for (int i = 0; i < trace.rows(); ++i) {
+      EXPECT_EQ(trace(i, t), ref_trace(i, t));
+      worst = std::max(worst, std::abs(trace(i, e1) - ref_trace(i, e1)));
+    }
+    return worst;
+  };
+  const auto [loose, loose_trace] = run("dopri5", 1e-6, 1);
+  const auto [tight, tight_trace] = run("dopri5", 1e-9, 1);
+  const auto [rk4, rk4_trace] = run("rk4", 0.0, 5);  // 0.2 ms
+  const double e_loose = error(loose_trace), e_tight = error(tight_trace), e_rk4 = error(rk4_trace);
+  EXPECT_LT(e_loose, 3e-8);  // max |e1| is 2.2 mm
+  // 1e-9 against 1e-6: the error falls to the reference's own (about 1e-10 over these 5 s).
+  EXPECT_LT(e_tight, 0.2 * e_loose) << e_loose;
+  EXPECT_LT(e_tight, 5e-10);
+  EXPECT_LT(e_loose, 2.0 * e_rk4);
+  EXPECT_LT(loose.rhs_evaluations, rk4.rhs_evaluations / 4);
+  EXPECT_GT(tight.rhs_evaluations, loose.rhs_evaluations);
+  EXPECT_NEAR(loose.metrics.e1_max_abs, ref.metrics.e1_max_abs, 1e-7);
+  // The samples between steps come from the 4th-order dense output: the fast states hold the
+  // tolerance there too (without its θ⁴ terms d̂₂'s error is 3.7e-8 and x₄'s 4.9e-7 at 1e-9).
+  auto worst = [&](const Trace& trace, const char* column) {
+    const int c = ref_trace.Column(column);
+    double w = 0.0;
+    for (int i = 0; i < ref_trace.rows(); ++i) {
+      w = std::max(w, std::abs(trace(i, c) - ref_trace(i, c)));
+    }
+    return w;
+  };
+  EXPECT_LT(worst(loose_trace, "d2_hat"), 1.5e-8);
+  EXPECT_LT(worst(tight_trace, "x4"), 3e-7);
+  // A tolerance the switch of sgn z₂ does not allow: a reason, quickly.
+  auto j = ShippedJson("paper_example.json");
+  j["timing"]["mode"] = "continuous";
+  j["timing"]["integrator"] = "dopri5";
+  j["timing"]["rtol"] = 1e-13;
+  j["timing"]["atol"] = 1e-15;
+  const Simulator sim(FromJson(j));
+  Simulator::Workspace ws = sim.MakeWorkspace();
+  const RunResult r = sim.Run(&ws, RunOptions{});
+  EXPECT_EQ(r.status, RunStatus::kDiverged);
+  EXPECT_NE(std::string(r.reason).find("timing.rtol and atol cannot be met"), std::string::npos)
+      << r.reason;
+  EXPECT_LT(r.rhs_evaluations, 100 * 6 * 20001);
+  // Its configuration: named fields.
+  auto bad = [](auto edit) {
+    auto b = ShippedJson("paper_example.json");
+    edit(b["timing"]);
+    try {
+      FromJson(b);
+    } catch (const ConfigError& e) {
+      return std::string(e.what());
+    }
+    return std::string("accepted");
+  };
+  EXPECT_NE(bad([](auto& t) { t["integrator"] = "euler"; }).find("timing.integrator"),
+            std::string::npos);
+  EXPECT_NE(bad([](auto& t) { t["integrator"] = "dopri5"; }).find("\"mode\": \"continuous\""),
+            std::string::npos);
+  EXPECT_NE(bad([](auto& t) { t["rtol"] = 1e-6; }).find("only with \"integrator\": \"dopri5\""),
+            std::string::npos);
+  EXPECT_NE(bad([](auto& t) {
+              t["mode"] = "continuous";
+              t["integrator"] = "dopri5";
+              t["atol"] = 0;
+            }).find("timing.atol"),
+            std::string::npos);
+}
+
 TEST(Simulator, ContinuousAndSampledAgreeAtOneKilohertz) {
   // Sampling at 1 kHz changes the paper example's tracking by far less than its size.
   const SimRun sampled = Simulate(Shipped("paper_example.json"));

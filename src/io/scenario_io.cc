@@ -385,7 +385,7 @@ Scenario ParseScenario(const std::string& text, const std::string& origin) {
   if (root.Has("timing")) {
     const Node t = root.Object("timing");
     t.RejectUnknownKeys({"duration_s", "controller_period_s", "plant_substeps",
-                         "plant_substeps_tolerance", "mode"});
+                         "plant_substeps_tolerance", "mode", "integrator", "rtol", "atol"});
     sc.timing.duration_s = t.Number("duration_s", sc.timing.duration_s);
     sc.timing.controller_period_s = t.Number("controller_period_s", sc.timing.controller_period_s);
     if (t.Has("plant_substeps") && t.json().at("plant_substeps").is_string()) {
@@ -410,6 +410,19 @@ Scenario ParseScenario(const std::string& text, const std::string& origin) {
     } else {
       t.Fail("mode", "must be \"sampled\" or \"continuous\" (got \"" + mode + "\")");
     }
+    const std::string integrator = t.String("integrator", "rk4");
+    if (integrator != "rk4" && integrator != "dopri5") {
+      t.Fail("integrator", "must be \"rk4\" or \"dopri5\" (got \"" + integrator + "\")");
+    }
+    sc.timing.dopri5 = integrator == "dopri5";
+    if (sc.timing.dopri5 && sc.timing.mode != SimulationMode::kContinuous) {
+      t.Fail("integrator", "\"dopri5\" integrates the continuous mode (\"mode\": \"continuous\")");
+    }
+    for (const char* key : {"rtol", "atol"}) {
+      if (t.Has(key) && !sc.timing.dopri5) t.Fail(key, "only with \"integrator\": \"dopri5\"");
+    }
+    sc.timing.rtol = t.Number("rtol", sc.timing.rtol);
+    sc.timing.atol = t.Number("atol", sc.timing.atol);
   }
   // The vehicle's sensor set: on the truth vehicle, or synthesised from a lateral_error plant's
   // state ("sensors": {"type": "vehicle", …}), so the model-based jobs see the sensors' noise

@@ -188,8 +188,15 @@ std::string SummaryJson(const Simulator& sim, const RunResult& result, uint64_t 
   j["seed"] = seed;
   j["mode"] = sc.timing.mode == SimulationMode::kSampled ? "sampled" : "continuous";
   j["controller_period_s"] = sc.timing.controller_period_s;
-  j["plant_substeps"] = sc.timing.plant_substeps;
-  if (substeps) j["plant_substeps_auto"] = io::SubstepsChoiceJson(*substeps);
+  if (sc.timing.mode == SimulationMode::kContinuous && sc.timing.dopri5) {
+    j["integrator"] = {{"type", "dopri5"}, {"rtol", sc.timing.rtol}, {"atol", sc.timing.atol}};
+  } else {
+    j["plant_substeps"] = sc.timing.plant_substeps;
+    if (substeps) j["plant_substeps_auto"] = io::SubstepsChoiceJson(*substeps);
+  }
+  if (sc.timing.mode == SimulationMode::kContinuous) {
+    j["rhs_evaluations"] = result.rhs_evaluations;
+  }
   j["plant"] = sc.plant->Describe();
   j["model"] = sc.model->Describe();
   j["gains"] = json::parse(GainsToJson(sc.controller.gains));

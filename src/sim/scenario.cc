@@ -73,6 +73,14 @@ void Scenario::Validate() const {
   if (tm.plant_substeps < 1 || tm.plant_substeps > 10000) {
     throw ConfigError("", "timing.plant_substeps", "must be in [1, 10000]");
   }
+  if (tm.dopri5) {
+    if (!(tm.rtol >= 1e-13 && tm.rtol <= 0.1)) {
+      throw ConfigError("", "timing.rtol", "must be in [1e-13, 0.1]");
+    }
+    if (!(tm.atol >= 1e-15 && tm.atol <= 1.0)) {
+      throw ConfigError("", "timing.atol", "must be in [1e-15, 1]");
+    }
+  }
   if (tm.auto_substeps && !(tm.substeps_tolerance > 0.0 && tm.substeps_tolerance < 1.0)) {
     throw ConfigError("", "timing.plant_substeps_tolerance", "must be in (0, 1)");
   }

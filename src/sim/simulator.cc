@@ -153,6 +153,9 @@ Simulator::Workspace Simulator::MakeWorkspace(bool with_trace) const {
   for (auto* v : {&ws.state, &ws.k1, &ws.k2, &ws.k3, &ws.k4, &ws.tmp}) {
     AssignPadded(v, static_cast<size_t>(total));
   }
+  if (scenario_.timing.mode == SimulationMode::kContinuous && scenario_.timing.dopri5) {
+    AssignPadded(&ws.dopri5, static_cast<size_t>(10 * total));
+  }
   for (auto* v : {&ws.y_true, &ws.y_meas, &ws.y_sampled, &ws.noise}) {
     AssignPadded(v, static_cast<size_t>(n_));
   }
@@ -614,14 +617,16 @@ RunResult Simulator::RunContinuous(Workspace* ws, const RunOptions& options) con
 
   ctrl->InitialState(make_input(0.0, s), s + N);
   MetricsAccumulator metrics(sc.metrics);
-  for (int k = 0; k < num_samples_; ++k) {
+  // Sample k for the record, at (t, state): the controller's algebraic outputs. The right-hand
+  // side it evaluates lands in `d`. False when the controller's output is not finite.
+  auto record = [&](int k, const double* state, double* d) {
     const double t = k * T;
-    // Sample for the record: the controller's algebraic outputs at (t, state).
-    rhs(t, s, ws->k1.data());
+    rhs(t, state, d);
+    ++result.rhs_evaluations;
     if (!out.finite) {
       result.status = RunStatus::kDiverged;
       result.reason = "controller output not finite";
-      break;
+      return false;
     }
     if (options.store_u) ws->u_samples[static_cast<size_t>(k)] = out.u;
     Sample sample;
@@ -630,16 +635,26 @@ RunResult Simulator::RunContinuous(Workspace* ws, const RunOptions& options) con
     sample.y_d = y_d.data();
     sample.u = out.u;
     sample.u_applied = std::clamp(out.u, sc.actuator.u_min, sc.actuator.u_max);
-    plant.Disturbances(t, s, &sample.d1, &sample.d2);
+    plant.Disturbances(t, state, &sample.d1, &sample.d2);
     sample.w = w;
     sample.y_meas = y.data();
-    sample.plant_x = s;
+    sample.plant_x = state;
     sample.out = &out;
     sample.active = true;
     sample.hold_s = k + 1 < num_samples_ ? T : 0.0;
     Record(sample, options.record_trace, ws, &metrics);
     result.samples = k + 1;
     result.t_end = t;
+    return true;
+  };
+  if (sc.timing.dopri5) {
+    RunDopri5(M, limit, rhs, record, ws, &result);
+    result.metrics = metrics.Finish();
+    return result;
+  }
+  for (int k = 0; k < num_samples_; ++k) {
+    const double t = k * T;
+    if (!record(k, s, ws->k1.data())) break;
     if (k + 1 == num_samples_) break;
 
     for (int j = 0; j < substeps; ++j) {
@@ -651,6 +666,7 @@ RunResult Simulator::RunContinuous(Workspace* ws, const RunOptions& options) con
             rhs(stage == 0 ? ts : (stage == 3 ? ts + h : ts + 0.5 * h), x, dx);
           },
           /*k1_ready=*/j == 0);
+      result.rhs_evaluations += j == 0 ? 3 : 4;
     }
     if (!AllFiniteWithin(s, M, limit)) {
       result.status = RunStatus::kDiverged;
@@ -660,6 +676,147 @@ RunResult Simulator::RunContinuous(Workspace* ws, const RunOptions& options) con
   }
   result.metrics = metrics.Finish();
   return result;
+}
+
+// The Dormand–Prince 5(4) pair with its free 4th-order dense output (Hairer, Nørsett & Wanner,
+// Solving ODEs I, II.5 and II.6; the coefficients SciPy's RK45 uses), FSAL, the error of a step
+// held to RMS(err_i / (atol + rtol max(|x_i|, |x_i,new|))) ≤ 1, the first step chosen as
+// Hairer's, the next as 0.9 err^(−1/5) × h within [0.2, 10] × h. The record samples k T are read
+// off the dense output; a step may span many of them. Bounded: at most 100 steps (accepted and
+// rejected) per controller period on average, and a step no shorter than 1e-12 of the time.
+template <class Rhs, class RecordFn>
+void Simulator::RunDopri5(int M, double limit, const Rhs& rhs, const RecordFn& record,
+                          Workspace* ws, RunResult* result) const {
+  static constexpr double kC[7] = {0.0, 1.0 / 5, 3.0 / 10, 4.0 / 5, 8.0 / 9, 1.0, 1.0};
+  static constexpr double kA[7][6] = {
+      {},
+      {1.0 / 5},
+      {3.0 / 40, 9.0 / 40},
+      {44.0 / 45, -56.0 / 15, 32.0 / 9},
+      {19372.0 / 6561, -25360.0 / 2187, 64448.0 / 6561, -212.0 / 729},
+      {9017.0 / 3168, -355.0 / 33, 46732.0 / 5247, 49.0 / 176, -5103.0 / 18656},
+      {35.0 / 384, 0.0, 500.0 / 1113, 125.0 / 192, -2187.0 / 6784, 11.0 / 84}};
+  // The 5th-order solution minus the embedded 4th-order one.
+  static constexpr double kE[7] = {71.0 / 57600,      0.0,        -71.0 / 16695, 71.0 / 1920,
+                                   -17253.0 / 339200, 22.0 / 525, -1.0 / 40};
+  // Dense output: x(t0 + θh) = x0 + h Σ_i k_i Σ_j P[i][j] θ^(j+1).
+  static constexpr double kP[7][4] = {
+      {1.0, -8048581381.0 / 2820520608, 8663915743.0 / 2820520608, -12715105075.0 / 11282082432},
+      {0.0, 0.0, 0.0, 0.0},
+      {0.0, 131558114200.0 / 32700410799, -68118460800.0 / 10900136933,
+       87487479700.0 / 32700410799},
+      {0.0, -1754552775.0 / 470086768, 14199869525.0 / 1410260304, -10690763975.0 / 1880347072},
+      {0.0, 127303824393.0 / 49829197408, -318862633887.0 / 49829197408,
+       701980252875.0 / 199316789632},
+      {0.0, -282668133.0 / 205662961, 2019193451.0 / 616988883, -1453857185.0 / 822651844},
+      {0.0, 40617522.0 / 29380423, -110615467.0 / 29380423, 69997945.0 / 29380423}};
+  const TimingConfig& tm = scenario_.timing;
+  const double T = tm.controller_period_s;
+  const double t_final = (num_samples_ - 1) * T;
+  const size_t m = static_cast<size_t>(M);
+  double* x = ws->state.data();
+  double* K[7];
+  for (size_t i = 0; i < 7; ++i) K[i] = ws->dopri5.data() + i * m;
+  double* x_new = ws->dopri5.data() + 7 * m;
+  double* stage = ws->dopri5.data() + 8 * m;
+  double* scratch = ws->dopri5.data() + 9 * m;
+  auto rms_scaled = [&](const double* v, const double* a, const double* b) {
+    double sum = 0.0;
+    for (size_t i = 0; i < m; ++i) {
+      const double scale = tm.atol + tm.rtol * std::max(std::abs(a[i]), std::abs(b[i]));
+      sum += (v[i] / scale) * (v[i] / scale);
+    }
+    return std::sqrt(sum / static_cast<double>(m));
+  };
+  auto diverged = [&](const char* why) {
+    result->status = RunStatus::kDiverged;
+    result->reason = why;
+  };
+
+  // Sample 0 gives f(0, x₀) (K[0]); then Hairer's first step.
+  if (!record(0, x, K[0])) return;
+  if (num_samples_ == 1) return;
+  double h;
+  {
+    const double d0 = rms_scaled(x, x, x);
+    const double d1 = rms_scaled(K[0], x, x);
+    double h0 = (d0 < 1e-5 || d1 < 1e-5) ? 1e-6 : 0.01 * d0 / d1;
+    h0 = std::min(h0, t_final);
+    for (size_t i = 0; i < m; ++i) stage[i] = x[i] + h0 * K[0][i];
+    rhs(h0, stage, K[1]);
+    ++result->rhs_evaluations;
+    for (size_t i = 0; i < m; ++i) scratch[i] = (K[1][i] - K[0][i]) / h0;
+    const double d2 = rms_scaled(scratch, x, x);
+    const double h1 = std::max(d1, d2) <= 1e-15 ? std::max(1e-6, h0 * 1e-3)
+                                                : std::pow(0.01 / std::max(d1, d2), 1.0 / 5);
+    h = std::min(100 * h0, h1);
+  }
+  const double max_steps = 100.0 * num_samples_;
+  double steps = 0.0;
+  double t = 0.0;
+  int next = 1;  // the next sample to record
+  bool rejected = false;
+  while (next < num_samples_) {
+    if (++steps > max_steps) {
+      return diverged("the adaptive integrator needed more than 100 steps per controller period");
+    }
+    if (!(h >= 1e-12 * std::max(1.0, std::abs(t)))) {
+      return diverged(
+          "the adaptive step fell below 1e-12 s (1e-12 of t beyond 1 s): timing.rtol and atol "
+          "cannot be met here");
+    }
+    h = std::min(h, t_final - t);
+    for (int st = 1; st < 7; ++st) {
+      for (size_t i = 0; i < m; ++i) {
+        double sum = 0.0;
+        for (int j = 0; j < st; ++j) sum += kA[st][j] * K[j][i];
+        (st == 6 ? x_new : stage)[i] = x[i] + h * sum;
+      }
+      rhs(t + kC[st] * h, st == 6 ? x_new : stage, K[st]);
+      ++result->rhs_evaluations;
+    }
+    for (size_t i = 0; i < m; ++i) {
+      double e = 0.0;
+      for (int j = 0; j < 7; ++j) e += kE[j] * K[j][i];
+      scratch[i] = h * e;
+    }
+    const double err = rms_scaled(scratch, x, x_new);
+    if (!std::isfinite(err) || err > 1.0) {
+      const double factor = std::isfinite(err) ? std::max(0.2, 0.9 * std::pow(err, -1.0 / 5)) : 0.2;
+      h *= rejected ? std::min(factor, 0.5) : factor;
+      rejected = true;
+      continue;
+    }
+    // Accepted: the samples inside (t, t + h] from the dense output, then advance.
+    const double t_new = t + h;
+    while (next < num_samples_ && next * T <= t_new * (1.0 + 1e-15)) {
+      const double theta = next + 1 == num_samples_ && t_new == t_final
+                               ? 1.0
+                               : std::clamp((next * T - t) / h, 0.0, 1.0);
+      for (size_t i = 0; i < m; ++i) {
+        double q = 0.0;
+        for (int j = 0; j < 7; ++j) {
+          q += K[j][i] *
+               (theta * (kP[j][0] + theta * (kP[j][1] + theta * (kP[j][2] + theta * kP[j][3]))));
+        }
+        stage[i] = x[i] + h * q;
+      }
+      if (!AllFiniteWithin(stage, M, limit)) {
+        return diverged("state not finite or beyond divergence.state_limit");
+      }
+      if (!record(next, stage, scratch)) return;
+      ++next;
+    }
+    for (size_t i = 0; i < m; ++i) x[i] = x_new[i];
+    std::swap(K[0], K[6]);  // FSAL: f(t + h, x_new)
+    t = t_new;
+    if (!AllFiniteWithin(x, M, limit)) {
+      return diverged("state not finite or beyond divergence.state_limit");
+    }
+    const double factor = err == 0.0 ? 10.0 : std::min(10.0, 0.9 * std::pow(err, -1.0 / 5));
+    h *= rejected ? std::min(1.0, factor) : factor;
+    rejected = false;
+  }
 }
 
 RunResult Simulator::Evaluate(Workspace* ws, bool record_trace, uint64_t seed,

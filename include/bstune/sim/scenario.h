@@ -38,6 +38,12 @@ struct TimingConfig {
   /// `substeps_tolerance` (relative). Until then plant_substeps holds the first candidate, 1.
   bool auto_substeps = false;
   double substeps_tolerance = 1e-6;
+  /// The continuous mode's integrator: fixed-step RK4 at h = T / plant_substeps, or the adaptive
+  /// Dormand–Prince 5(4) pair (`"integrator": "dopri5"`) with the error per step held to
+  /// atol + rtol |x| in every state, its steps free of the controller period (the record
+  /// samples are read off its dense output).
+  bool dopri5 = false;
+  double rtol = 1e-6, atol = 1e-6;
   /// Controller samples of a run, t = 0 and t = duration included.
   int NumSamples() const {
     return static_cast<int>(std::llround(duration_s / controller_period_s)) + 1;

@@ -63,6 +63,9 @@ struct RunResult {
   /// t_end and t_end + T.
   const char* reason = "";
   Metrics metrics;
+  /// The continuous mode's closed-loop right-hand sides evaluated (the integrator's and the
+  /// record's); 0 in the sampled mode.
+  long rhs_evaluations = 0;
 };
 
 /// The most plant RK4 steps (controller samples × sub-steps, summed over runs) that one unit of
@@ -102,6 +105,7 @@ class Simulator {
   struct alignas(64) Workspace {
     // Layout of `state`: plant states [0, N), then in continuous mode the controller's states.
     std::vector<double> state, k1, k2, k3, k4, tmp;
+    std::vector<double> dopri5;  // the Dormand–Prince stages and states, 10 × states (continuous)
     std::vector<double> y_true, y_meas, y_sampled, noise;
     std::vector<double> latency_ring;  // (latency_steps + 1) × n model outputs
     std::vector<double> w, w_dot;      // the plant's exogenous signals (and derivatives)
@@ -180,6 +184,10 @@ class Simulator {
   struct Sample;
   RunResult RunSampled(Workspace* ws, const RunOptions& options) const;
   RunResult RunContinuous(Workspace* ws, const RunOptions& options) const;
+  /// The continuous mode with the Dormand–Prince pair (timing.integrator "dopri5").
+  template <class Rhs, class RecordFn>
+  void RunDopri5(int M, double limit, const Rhs& rhs, const RecordFn& record, Workspace* ws,
+                 RunResult* result) const;
   /// The time-only signals at sample k (time t): w and ẇ into `ws`, the reference and its
   /// derivatives into y_d — read from the signal table when there is one, else evaluated.
   void SampleSignals(int k, double t, Workspace* ws, double* y_d) const;
