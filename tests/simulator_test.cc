@@ -367,7 +367,9 @@ TEST(Simulator, Dopri5ConvergesWithItsToleranceOnFewerEvaluations) {
     EXPECT_EQ(r.status, RunStatus::kCompleted) << integrator << " " << tol << ": " << r.reason;
     return std::make_pair(r, ws.trace);
   };
-  const auto [ref, ref_trace] = run("rk4", 0.0, 100);
+  const auto ref_run = run("rk4", 0.0, 100);
+  const RunResult& ref = ref_run.first;
+  const Trace& ref_trace = ref_run.second;
   EXPECT_EQ(ref.rhs_evaluations, 5001 + 5000 * (3 + 99 * 4));
   auto error = [&](const Trace& trace) {
     double worst = 0.0;
@@ -379,9 +381,15 @@ TEST(Simulator, Dopri5ConvergesWithItsToleranceOnFewerEvaluations) {
     }
     return worst;
   };
-  const auto [loose, loose_trace] = run("dopri5", 1e-6, 1);
-  const auto [tight, tight_trace] = run("dopri5", 1e-9, 1);
-  const auto [rk4, rk4_trace] = run("rk4", 0.0, 5);  // 0.2 ms
+  const auto loose_run = run("dopri5", 1e-6, 1);
+  const RunResult& loose = loose_run.first;
+  const Trace& loose_trace = loose_run.second;
+  const auto tight_run = run("dopri5", 1e-9, 1);
+  const RunResult& tight = tight_run.first;
+  const Trace& tight_trace = tight_run.second;
+  const auto rk4_run = run("rk4", 0.0, 5);  // 0.2 ms
+  const RunResult& rk4 = rk4_run.first;
+  const Trace& rk4_trace = rk4_run.second;
   const double e_loose = error(loose_trace), e_tight = error(tight_trace), e_rk4 = error(rk4_trace);
   EXPECT_LT(e_loose, 3e-8);  // max |e1| is 2.2 mm
   // 1e-9 against 1e-6: the error falls to the reference's own (about 1e-10 over these 5 s).
