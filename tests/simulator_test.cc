@@ -37,7 +37,7 @@ TEST(Trace, HasTheDesignColumnsInOrder) {
 }
 
 // trace.csv is formatted in blocks on several threads: the same bytes as one thread (the paper
-// example's 20 001 rows are ten blocks, more than a batch), each value read back exactly.
+// example's 20 001 rows are 79 blocks, several batches), each value read back exactly.
 TEST(Trace, TheCsvWrittenInBlocksIsTheCsvOfOneThread) {
   const SimRun run = Simulate(Shipped("paper_example_noise.json"));
   const std::filesystem::path dir = TempDir("trace_blocks");

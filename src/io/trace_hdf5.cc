@@ -1,5 +1,6 @@
 // trace.h5: the trace as HDF5 (Debian's libhdf5, serial), for long runs and for MATLAB, Python
 // (h5py) and Julia, which read it directly. Built when CMake finds HDF5 (BSTUNE_HAVE_HDF5).
+#include <algorithm>
 #include <stdexcept>
 #include <string>
 #include <string_view>

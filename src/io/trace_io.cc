@@ -46,8 +46,9 @@ void FormatRows(const Trace& trace, int begin, int end, std::string* out) {
   out->resize(used);
 }
 
-// Rows per formatted block: about 1.5 MB of a 30-column trace.
-constexpr int kTraceBlockRows = 2048;
+// Rows per formatted block: about 190 kB of a 30-column trace (larger blocks cost more page
+// faults on their first touch than they save in batches: docs/performance.md).
+constexpr int kTraceBlockRows = 256;
 // The most threads the trace writer takes (formatting is what it spends its time on).
 constexpr int kTraceWriterThreads = 4;
 
