@@ -71,14 +71,14 @@ SimulateSummary RunSimulate(const SimulateOptions& o) {
   // The lateral error model (83) (its speed is known) or the vehicle: SI units by column.
   h5.units = vehicle || std::isfinite(scenario.model_speed_mps) ? TraceUnits::kLateral
                                                                 : TraceUnits::kModel;
-  auto write_trace = [&](const char* stem, const Trace& trace) {
+  auto write_trace = [&](const std::string& stem, const Trace& trace) {
     if (o.trace_csv) {
-      WriteTraceCsv(out / (std::string(stem) + ".csv"), trace);
-      s.files.push_back((out / (std::string(stem) + ".csv")).string());
+      WriteTraceCsv(out / (stem + ".csv"), trace);
+      s.files.push_back((out / (stem + ".csv")).string());
     }
     if (o.trace_hdf5) {
-      WriteTraceHdf5(out / (std::string(stem) + ".h5"), trace, h5);
-      s.files.push_back((out / (std::string(stem) + ".h5")).string());
+      WriteTraceHdf5(out / (stem + ".h5"), trace, h5);
+      s.files.push_back((out / (stem + ".h5")).string());
     }
   };
   write_trace("trace", ws.trace);

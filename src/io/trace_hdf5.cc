@@ -46,16 +46,13 @@ constexpr std::pair<std::string_view, std::string_view> kLateralUnits[] = {
     {"delta", "rad"},
     {"psi_dot_des", "rad/s"},
     {"steering_wheel", "rad"},
-    {"delta_meas", "rad"},
-    {"psi_dot_des_meas", "rad/s"},
     {"c0", "m"},
     {"c1", "rad"},
     {"c2", "1/m"},
     {"c3", "1/m^2"},
-    {"yaw_rate_meas", "rad/s"},
-    {"vx_meas", "m/s"},
-    {"ay_meas", "m/s^2"},
-    {"kappa_meas", "1/m"},
+    {"yaw_rate", "rad/s"},
+    {"ay", "m/s^2"},
+    {"kappa", "1/m"},
     {"X", "m"},
     {"Y", "m"},
     {"psi", "rad"},
@@ -82,14 +79,17 @@ constexpr std::pair<std::string_view, std::string_view> kLateralUnits[] = {
 std::string TraceColumnUnit(std::string_view column, TraceUnits units) {
   if (column == "t") return "s";
   if (units != TraceUnits::kLateral) return "";
-  std::string_view base = column;
-  if (base.size() > 5 && base.substr(base.size() - 5) == "_meas" && base.front() == 'x') {
-    base = base.substr(0, base.size() - 5);  // x1_meas … x4_meas: their state's unit
-  }
-  for (const auto& [name, unit] : kLateralUnits) {
-    if (name == base) return std::string(unit);
-  }
-  return "";
+  auto find = [](std::string_view name) -> std::string_view {
+    for (const auto& [key, unit] : kLateralUnits) {
+      if (key == name) return unit;
+    }
+    return {};
+  };
+  std::string_view unit = find(column);
+  // A measured column (x1_meas, vx_meas, …) has its quantity's unit.
+  constexpr std::string_view kMeas = "_meas";
+  if (unit.empty() && column.ends_with(kMeas)) unit = find(column.substr(0, column.size() - 5));
+  return std::string(unit);
 }
 
 std::string Hdf5DatasetName(std::string_view column) {
@@ -104,7 +104,8 @@ std::string Hdf5DatasetName(std::string_view column) {
       out += ch;
     }
   }
-  if (out.empty() || out == ".") out = out.empty() ? "%00" : "%2E";
+  if (out.empty()) return "%00";
+  if (out == ".") return "%2E";
   return out;
 }
 

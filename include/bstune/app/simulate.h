@@ -36,7 +36,7 @@ struct SimulateSummary {
   /// With timing.plant_substeps "auto": the sub-steps chosen, and how well they agree.
   std::optional<SubstepsChoice> substeps;
   double run_time_in_seconds = 0.0;  ///< the run itself (with its clean twin for noise)
-  std::vector<std::string> files;    ///< written: trace.csv, summary.json first
+  std::vector<std::string> files;    ///< written: the trace(s), summary.json, then the rest
   std::vector<std::string> warnings;
 };
 
