@@ -7,6 +7,9 @@
 //                                                    time (the reference)
 //   BM_CostEvaluation/lane_keeping_tune_lqr/threads:1  the same set, the LQR (a Riccati design per
 //                                                      controller model and evaluation)
+//   BM_CostEvaluationTruth/{resumed,from_zero}/threads:2  lane_keeping_tune_truth's 16 truth-
+//                                                    vehicle cases, runs resumed at the
+//                                                    controller's start or run from t = 0
 //   BM_LockstepBatch/isa:K                           one batch of 8 lane-keeping runs (4 cases, a
 //                                                    clean and a noisy run each) on the K-th
 //                                                    instruction set of LockstepInstructionSets()
@@ -23,10 +26,12 @@ namespace {
 
 using namespace bstune;
 
-void Evaluations(benchmark::State& state, const std::string& job_name, bool lockstep) {
+void Evaluations(benchmark::State& state, const std::string& job_name, bool lockstep,
+                 bool reuse_prefix = true) {
   const TuneJob job = LoadTuneJob(std::string(BSTUNE_SOURCE_DIR) + "/tuning/" + job_name + ".json");
   CostEvaluator ev(job.set, job.cost, static_cast<int>(state.range(0)));
   ev.SetLockstep(lockstep);
+  ev.SetReusePrefix(reuse_prefix);
   ev.Normalise(job.start);
   // New gains and LQR weights at every evaluation, as in a tuning run, so that no evaluation
   // takes another's LQR design from the cache.
@@ -50,6 +55,12 @@ void BM_CostEvaluation(benchmark::State& state, const std::string& job_name) {
 }
 void BM_CostEvaluationScalar(benchmark::State& state, const std::string& job_name) {
   Evaluations(state, job_name, false);
+}
+
+// The truth-vehicle job (16 cases of 12 s behind the Kalman filter, a clean and a noisy run
+// each, the controller from 5 s): each run resumed from its state at 5 s / every run from 0.
+void BM_CostEvaluationTruth(benchmark::State& state, bool reuse_prefix) {
+  Evaluations(state, "lane_keeping_tune_truth", false, reuse_prefix);
 }
 
 void BM_LockstepBatch(benchmark::State& state) {
@@ -87,6 +98,18 @@ BENCHMARK_CAPTURE(BM_CostEvaluation, lane_keeping_tune, std::string("lane_keepin
     ->Apply(OneAndTwoThreads);
 BENCHMARK_CAPTURE(BM_CostEvaluationScalar, lane_keeping_tune, std::string("lane_keeping_tune"))
     ->Apply(OneAndTwoThreads);
+BENCHMARK_CAPTURE(BM_CostEvaluationTruth, resumed, true)
+    ->Arg(2)
+    ->ArgName("threads")
+    ->Iterations(8)
+    ->UseRealTime()
+    ->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(BM_CostEvaluationTruth, from_zero, false)
+    ->Arg(2)
+    ->ArgName("threads")
+    ->Iterations(8)
+    ->UseRealTime()
+    ->Unit(benchmark::kMillisecond);
 BENCHMARK_CAPTURE(BM_CostEvaluation, lane_keeping_tune_lqr, std::string("lane_keeping_tune_lqr"))
     ->Arg(1)
     ->ArgName("threads")

@@ -121,6 +121,18 @@ TEST(Allocation, VehicleRunWithSensorsAllocatesNothing) {
     const RunResult r = sim.Evaluate(&ws, /*record_trace=*/true);
     EXPECT_EQ(counter.count(), 0) << estimator;
     EXPECT_EQ(r.status, RunStatus::kCompleted) << estimator;
+    // A cost evaluation's runs: the first keeps its prefix (the controller starts at 5 s), the
+    // second resumes from it.
+    RunOptions o;
+    o.record_trace = false;
+    o.store_u = true;
+    o.reuse_prefix = true;
+    for (int run = 0; run < 2; ++run) {
+      CountAllocations counting;
+      EXPECT_EQ(sim.Run(&ws, o).status, RunStatus::kCompleted) << estimator;
+      EXPECT_EQ(counting.count(), 0) << estimator << " run " << run;
+      EXPECT_TRUE(ws.prefix.valid);
+    }
   }
 }
 

@@ -258,6 +258,35 @@ TEST(Cost, SignalTablesGiveTheSameEvaluationBitForBit) {
   EXPECT_THROW(other.SetSignalTable(table), std::invalid_argument);
 }
 
+// Issue 17 (4): the truth-vehicle job's runs resumed at the controller's start (5 s of 12) cost
+// what runs from t = 0 cost, bit for bit, evaluation after evaluation: other gains, then another
+// scale of the filter's noise (which takes the prefix again), then the start again.
+TEST(Cost, RunsResumedAtTheControllersStartGiveTheSameEvaluationBitForBit) {
+  const TuneJob job = LoadTuneJob(Source("tuning/lane_keeping_tune_truth.json"));
+  CostEvaluator resumed(job.set, job.cost, 2), whole(job.set, job.cost, 2);
+  whole.SetReusePrefix(false);
+  ControllerSpec other = job.start;
+  other.gains.sigma = {6.0, 3.1};
+  other.gains.k_s1 = 1.8;
+  ControllerSpec scaled = other;
+  scaled.estimator.q_scale = 0.5;
+  int n = 0;
+  for (const ControllerSpec& spec : {job.start, other, scaled, job.start}) {
+    SCOPED_TRACE(n++);
+    const CostBreakdown a = resumed.Evaluate(spec), b = whole.Evaluate(spec);
+    EXPECT_EQ(a.total, b.total);
+    ASSERT_EQ(a.runs.size(), b.runs.size());
+    for (size_t i = 0; i < a.runs.size(); ++i) {
+      EXPECT_EQ(a.runs[i].tracking, b.runs[i].tracking) << i;
+      EXPECT_EQ(a.runs[i].effort, b.runs[i].effort) << i;
+      EXPECT_EQ(a.runs[i].noise, b.runs[i].noise) << i;
+      EXPECT_EQ(a.runs[i].chatter, b.runs[i].chatter) << i;
+      EXPECT_EQ(a.runs[i].saturation, b.runs[i].saturation) << i;
+      EXPECT_EQ(a.runs[i].t_end, b.runs[i].t_end) << i;
+    }
+  }
+}
+
 TEST(Cost, DivergedRunsCostAFinitePenaltyThatShrinksTheLongerTheySurvived) {
   json j = SmallJob();
   j["patch"]["timing"]["duration_s"] = 3.0;

@@ -3,7 +3,9 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstring>
 #include <numbers>
+#include <tuple>
 
 #include "bstune/io/trace_io.h"
 #include "bstune/vehicle/sensors.h"
@@ -465,6 +467,93 @@ TEST(ModelPlantSensors, TheVehiclesSensorsReadTheLateralModelAndTheFilterRunsOnI
   EXPECT_LT(kalman.result.metrics.noise_amplification,
             0.5 * kinematic.result.metrics.noise_amplification);
   EXPECT_LT(kalman.result.metrics.u_total_variation, kinematic.result.metrics.u_total_variation);
+}
+
+// Issue 17 (4): a run resumed from the state its workspace kept where the controller starts
+// (RunOptions::reuse_prefix) gives the bits of a run from t = 0, for other gains, seeds and
+// estimator scales, on the truth vehicle behind the Kalman filter and on the model plant behind
+// plain sensors with latency and sample-and-hold; the prefix is taken again when what it depends
+// on changes.
+TEST(Simulator, ARunResumedAtTheControllersStartGivesTheBitsOfAWholeRun) {
+  auto truth = NoisyLaneKeeping(ShippedJson("lane_keeping_80kph.json")["controller"], "kalman", 3);
+  truth["sensors"]["camera"] = {{"dropout_probability", 0.05}};
+  auto model = ShippedJson("lane_keeping_model_80kph.json");
+  model["plant"]["file"] = model["model"]["file"] = Source("data/c_class_sedan_model.json");
+  model["controller"]["start_s"] = 2.0;
+  model["sensors"]["latency_s"] = 0.0025;
+  model["timing"]["plant_substeps"] = 2;
+  const nlohmann::json scenarios[] = {truth, model};
+  for (const nlohmann::json& j : scenarios) {
+    const Simulator sim(FromJson(j));
+    const int start = static_cast<int>(std::lround(j["controller"]["start_s"].get<double>() /
+                                                   sim.scenario().timing.controller_period_s));
+    Gains other = sim.scenario().controller.gains;
+    other.sigma = {6.0, 3.1};
+    other.k_s1 = 1.8;
+    other.eps1 = 0.07;
+    const auto g1 = sim.MakeController(sim.scenario().controller.gains);
+    const auto g2 = sim.MakeController(other);
+    struct Case {
+      const ControlLaw* law;
+      uint64_t seed;
+      double q_scale;
+    };
+    // In order: takes the prefix, resumes, resumes with other gains, takes it again (another
+    // seed), resumes, takes it again (another scale of the filter's noise; the model plant has
+    // no filter and keeps it), resumes.
+    const Case cases[] = {{g1.get(), 0, NAN}, {g1.get(), 0, NAN}, {g2.get(), 0, NAN},
+                          {g2.get(), 9, NAN}, {g1.get(), 9, NAN}, {g1.get(), 9, 2.0},
+                          {g2.get(), 9, 2.0}};
+    auto clean_fresh = sim.MakeWorkspace(false), noisy_fresh = sim.MakeWorkspace(false);
+    auto clean_kept = sim.MakeWorkspace(false), noisy_kept = sim.MakeWorkspace(false);
+    int n = 0;
+    for (const Case& c : cases) {
+      RunOptions o;
+      o.record_trace = false;
+      o.store_u = true;
+      o.controller = c.law;
+      o.seed = c.seed;
+      o.estimator.q_scale = c.q_scale;
+      RunOptions clean = o;
+      clean.noise = false;
+      const RunResult a = sim.Run(&clean_fresh, clean);
+      clean.reuse_prefix = true;
+      const RunResult b = sim.Run(&clean_kept, clean);
+      RunOptions noisy = o;
+      noisy.u_clean = {clean_fresh.u_samples.data(), static_cast<size_t>(a.samples)};
+      const RunResult c_fresh = sim.Run(&noisy_fresh, noisy);
+      noisy.reuse_prefix = true;
+      const RunResult c_kept = sim.Run(&noisy_kept, noisy);
+      ASSERT_EQ(a.status, RunStatus::kCompleted);
+      ASSERT_EQ(c_fresh.status, RunStatus::kCompleted);
+      for (const auto& [fresh, kept, ws] :
+           {std::tuple{&a, &b, &clean_kept}, std::tuple{&c_fresh, &c_kept, &noisy_kept}}) {
+        EXPECT_EQ(fresh->status, kept->status);
+        EXPECT_EQ(fresh->samples, kept->samples);
+        EXPECT_EQ(fresh->t_end, kept->t_end);
+        for (const auto& f : kMetricsFields) {
+          const double x = fresh->metrics.*f.field, y = kept->metrics.*f.field;
+          EXPECT_TRUE(std::memcmp(&x, &y, sizeof x) == 0)
+              << j["name"] << " case " << n << " " << f.name << ": " << x << " vs " << y;
+        }
+        EXPECT_TRUE(ws->prefix.valid);
+        EXPECT_EQ(ws->prefix.k, start);
+      }
+      EXPECT_TRUE(std::equal(clean_fresh.u_samples.begin(), clean_fresh.u_samples.end(),
+                             clean_kept.u_samples.begin()));
+      EXPECT_TRUE(std::equal(noisy_fresh.u_samples.begin(), noisy_fresh.u_samples.end(),
+                             noisy_kept.u_samples.begin()));
+      ++n;
+    }
+    // The noisy run's noise is in the prefix: without the random state restored the resumed
+    // runs above would draw other noise. A workspace that ran another way keeps no prefix.
+    RunOptions traced;
+    traced.reuse_prefix = true;
+    traced.controller = g1.get();
+    auto ws = sim.MakeWorkspace(true);
+    sim.Run(&ws, traced);
+    EXPECT_FALSE(ws.prefix.valid);
+  }
 }
 
 TEST(ModelPlantSensors, TheVehiclesSensorsNeedALateralPlant) {

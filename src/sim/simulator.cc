@@ -5,7 +5,9 @@
 #include <cstdio>
 
 #include <algorithm>
+#include <bit>
 #include <cmath>
+#include <cstdint>
 #include <limits>
 #include <string>
 
@@ -34,6 +36,11 @@ bool AllFiniteWithin(const double* x, int size, double limit) {
     if (!(std::abs(x[i]) <= limit)) return false;  // also catches NaN
   }
   return true;
+}
+
+// Bitwise equality (a NaN scale, "the estimator's own", equals itself).
+bool SameBits(double a, double b) {
+  return std::bit_cast<uint64_t>(a) == std::bit_cast<uint64_t>(b);
 }
 
 }  // namespace
@@ -171,6 +178,12 @@ Simulator::Workspace Simulator::MakeWorkspace(bool with_trace) const {
     AssignPadded(&ws.meas_columns, static_cast<size_t>(std::max(1, num_extra_columns_)));
   }
   AssignPadded(&ws.u_samples, static_cast<size_t>(num_samples_));
+  if (scenario_.timing.mode == SimulationMode::kSampled) {
+    ws.prefix.state.assign(static_cast<size_t>(num_states_), 0.0);
+    ws.prefix.latency_ring.assign(ws.latency_ring.size(), 0.0);
+    ws.prefix.y_sampled.assign(ws.y_sampled.size(), 0.0);
+    ws.prefix.meas_state.assign(ws.meas_state.size(), 0.0);
+  }
   ws.diagnostics.assign(diagnostic_columns_.size(), -1);
   ws.rk4.Resize(num_states_, static_cast<int>(scenario_.w.size()));
   std::vector<std::string> columns = TraceColumns();
@@ -395,9 +408,21 @@ RunResult Simulator::RunSampled(Workspace* ws, const RunOptions& options) const 
   const double lag = sc.actuator.lag_s;
   const bool noisy = options.noise && has_noise_;
   const bool amplification = noisy && !options.u_clean.empty();
-  ws->rng.Seed(options.seed != 0 ? options.seed : sc.sensors.seed);
+  const uint64_t seed = options.seed != 0 ? options.seed : sc.sensors.seed;
+  const EstimatorScales scales = options.estimator.Over(sc.controller.estimator);
+  ws->rng.Seed(seed);
   if (options.record_trace) ws->trace.Clear();
   BindDiagnostics(ctrl, ws);
+
+  // The prefix before the controller's start: taken by this run, or resumed from.
+  Workspace::Prefix& pre = ws->prefix;
+  const bool reuse = options.reuse_prefix && !options.record_trace && ctrl;
+  const bool resume = reuse && pre.valid && pre.seed == seed && pre.noisy == noisy &&
+                      pre.amplification == amplification && pre.store_u == options.store_u &&
+                      SameBits(pre.estimator.q_scale, scales.q_scale) &&
+                      SameBits(pre.estimator.r_scale, scales.r_scale);
+  bool take_prefix = reuse && !resume;
+  if (take_prefix) pre.valid = false;
 
   double* x = ws->state.data();
   double* w = ws->w.data();
@@ -425,16 +450,58 @@ RunResult Simulator::RunSampled(Workspace* ws, const RunOptions& options) const 
   const MeasurementModel* meas = sc.measurement.get();
   if (meas) {
     meas->Reset(ws->meas_state.data());
-    meas->SetEstimatorScales(ws->meas_state.data(),
-                             options.estimator.Over(sc.controller.estimator));
+    meas->SetEstimatorScales(ws->meas_state.data(), scales);
   }
   const int num_cw = meas ? meas->num_w() : 0;
   const int num_extra = num_extra_columns_;
   MeasurementModel::NoiseTally tally;
 
+  int k0 = 0;
+  if (resume) {
+    k0 = pre.k;
+    std::copy(pre.state.begin(), pre.state.end(), x);
+    std::copy(pre.latency_ring.begin(), pre.latency_ring.end(), ws->latency_ring.begin());
+    std::copy(pre.y_sampled.begin(), pre.y_sampled.end(), ws->y_sampled.begin());
+    std::copy(pre.meas_state.begin(), pre.meas_state.end(), ws->meas_state.begin());
+    u_act = pre.u_act;
+    u_given = pre.u_given;
+    du_sq = pre.du_sq;
+    substep_index = pre.substep_index;
+    ws->rng = pre.rng;
+    tally = pre.tally;
+    metrics = pre.metrics;
+    result.samples = pre.k;
+    result.t_end = (pre.k - 1) * T;
+  }
+
   const SignalTable* table = signals_.get();
-  for (int k = 0; k < num_samples_; ++k) {
+  for (int k = k0; k < num_samples_; ++k) {
     const double t = k * T;
+    const bool active = ctrl && t >= sc.controller_start_s - 1e-9 * T;
+    if (take_prefix && active) {
+      // Everything the loop carries into sample k, before any of it is touched.
+      take_prefix = false;
+      if (k > 0) {
+        pre.seed = seed;
+        pre.noisy = noisy;
+        pre.amplification = amplification;
+        pre.store_u = options.store_u;
+        pre.estimator = scales;
+        pre.k = k;
+        std::copy(x, x + N, pre.state.begin());
+        std::copy(ws->latency_ring.begin(), ws->latency_ring.end(), pre.latency_ring.begin());
+        std::copy(ws->y_sampled.begin(), ws->y_sampled.end(), pre.y_sampled.begin());
+        std::copy(ws->meas_state.begin(), ws->meas_state.end(), pre.meas_state.begin());
+        pre.u_act = u_act;
+        pre.u_given = u_given;
+        pre.du_sq = du_sq;
+        pre.substep_index = substep_index;
+        pre.rng = ws->rng;
+        pre.tally = tally;
+        pre.metrics = metrics;
+        pre.valid = true;
+      }
+    }
     plant.Output(t, x, ws->y_true.data());
     SampleSignals(k, t, ws, y_d.data());  // the exogenous signals and the reference at t
     // 1. Sensors.
@@ -466,7 +533,6 @@ RunResult Simulator::RunSampled(Workspace* ws, const RunOptions& options) const 
     }
 
     // 2. Controller (or the open-loop input while it is not acting).
-    const bool active = ctrl && t >= sc.controller_start_s - 1e-9 * T;
     if (active) {
       ControlInput in;
       in.t = t;

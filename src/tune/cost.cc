@@ -293,9 +293,11 @@ bool CostEvaluator::Feasible(const ControllerSpec& spec, std::string* reason,
 namespace {
 // What every run of an evaluation records: no trace, its input sequence (for the noise
 // amplification).
-RunOptions EvaluationRunOptions(const ControlLaw* controller, const EstimatorScales& estimator) {
+RunOptions EvaluationRunOptions(const ControlLaw* controller, const EstimatorScales& estimator,
+                                bool reuse_prefix) {
   RunOptions o;
   o.record_trace = false;
+  o.reuse_prefix = reuse_prefix;
   o.store_u = true;
   o.controller = controller;
   o.estimator = estimator;
@@ -305,14 +307,14 @@ RunOptions EvaluationRunOptions(const ControlLaw* controller, const EstimatorSca
 
 void CostEvaluator::RunClean(size_t i) {
   const size_t c = static_cast<size_t>(noisy_cases_[i]);
-  RunOptions o = EvaluationRunOptions(controllers_[c].get(), estimator_);
+  RunOptions o = EvaluationRunOptions(controllers_[c].get(), estimator_, reuse_prefix_);
   o.noise = false;
   clean_samples_[i] = set_.cases[c].simulator->Run(&clean_[i], o).samples;
 }
 
 void CostEvaluator::RunOne(size_t j) {
   const size_t c = static_cast<size_t>(runs_[j].case_index);
-  RunOptions o = EvaluationRunOptions(controllers_[c].get(), estimator_);
+  RunOptions o = EvaluationRunOptions(controllers_[c].get(), estimator_, reuse_prefix_);
   o.seed = runs_[j].seed;
   results_[j] = set_.cases[c].simulator->Run(&work_[j], o);
 }

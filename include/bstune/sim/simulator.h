@@ -52,6 +52,12 @@ struct RunOptions {
   /// The run's estimator scales (the candidate's, ControllerSpec::estimator); NaN: those of the
   /// scenario's controller spec, and where that has none the estimator's own.
   EstimatorScales estimator;
+  /// Start at the sample where the controller switches on, from the state a run of this
+  /// workspace left there (Workspace::Prefix), when that run had the same seed, noise, scales
+  /// and recording; otherwise run from t = 0 and keep that state for the next run. Before its
+  /// start no controller is stepped, so the prefix depends on none: the results are the same
+  /// bits. Sampled mode without a trace only (ignored otherwise).
+  bool reuse_prefix = false;
 };
 
 struct RunResult {
@@ -119,6 +125,22 @@ class Simulator {
     Trace trace;
     Rng rng;
     ControlLawState control;
+    /// What a sampled run carries from one sample to the next, taken at the sample where its
+    /// controller starts (RunOptions::reuse_prefix). Its vectors are sized by MakeWorkspace.
+    struct Prefix {
+      bool valid = false;
+      // What the prefix depends on besides the simulator.
+      uint64_t seed = 0;
+      bool noisy = false, amplification = false, store_u = false;
+      EstimatorScales estimator;
+      int k = 0;  ///< the controller's first sample
+      std::vector<double> state, latency_ring, y_sampled, meas_state;
+      double u_act = 0.0, u_given = 0.0, du_sq = 0.0;
+      long substep_index = 0;
+      Rng rng;
+      MeasurementModel::NoiseTally tally;
+      MetricsAccumulator metrics;
+    } prefix;
   };
 
   /// Validates the scenario and builds the controller; throws ConfigError naming the field.

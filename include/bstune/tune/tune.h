@@ -172,6 +172,10 @@ class CostEvaluator {
   /// one rank (a team shares runs, not batches). Off: every run on Simulator::Run, the
   /// reference; the results are the same bits.
   void SetLockstep(bool on) { lockstep_ = on; }
+  /// Runs on Simulator::Run start where the controller switches on, from the state the case's
+  /// first run left there (RunOptions::reuse_prefix): before that sample nothing depends on the
+  /// candidate. On by default; off: every run from t = 0. The results are the same bits.
+  void SetReusePrefix(bool on) { reuse_prefix_ = on; }
   /// The batches an evaluation runs in lock-step (0: none; why_not_lockstep() says why).
   int lockstep_batches() const { return static_cast<int>(batches_.size()); }
   const std::string& why_not_lockstep() const { return lockstep_why_; }
@@ -234,6 +238,7 @@ class CostEvaluator {
   // Lock-step: the batches' lanes and each lane's task (run j, or −1 − i: the clean run of noisy
   // case i).
   bool lockstep_ = true, last_lockstep_ = false;
+  bool reuse_prefix_ = true;
   std::string lockstep_why_;
   std::vector<std::vector<LockstepLane>> batches_;
   std::vector<std::vector<int>> batch_tasks_;
