@@ -98,18 +98,12 @@ BENCHMARK_CAPTURE(BM_CostEvaluation, lane_keeping_tune, std::string("lane_keepin
     ->Apply(OneAndTwoThreads);
 BENCHMARK_CAPTURE(BM_CostEvaluationScalar, lane_keeping_tune, std::string("lane_keeping_tune"))
     ->Apply(OneAndTwoThreads);
-BENCHMARK_CAPTURE(BM_CostEvaluationTruth, resumed, true)
-    ->Arg(2)
-    ->ArgName("threads")
-    ->Iterations(8)
-    ->UseRealTime()
-    ->Unit(benchmark::kMillisecond);
-BENCHMARK_CAPTURE(BM_CostEvaluationTruth, from_zero, false)
-    ->Arg(2)
-    ->ArgName("threads")
-    ->Iterations(8)
-    ->UseRealTime()
-    ->Unit(benchmark::kMillisecond);
+// Two threads, 8 evaluations: the first takes the runs' prefixes, the next 7 resume.
+void TwoThreadsEightEvaluations(benchmark::internal::Benchmark* b) {
+  b->Arg(2)->ArgName("threads")->Iterations(8)->UseRealTime()->Unit(benchmark::kMillisecond);
+}
+BENCHMARK_CAPTURE(BM_CostEvaluationTruth, resumed, true)->Apply(TwoThreadsEightEvaluations);
+BENCHMARK_CAPTURE(BM_CostEvaluationTruth, from_zero, false)->Apply(TwoThreadsEightEvaluations);
 BENCHMARK_CAPTURE(BM_CostEvaluation, lane_keeping_tune_lqr, std::string("lane_keeping_tune_lqr"))
     ->Arg(1)
     ->ArgName("threads")

@@ -221,6 +221,20 @@ TEST(Cost, NoiseAmplificationEqualsTheSimulatorsOwnEvaluation) {
 // The cases of a set read their time-only signals from one shared SignalTable: every shipped
 // job's first evaluation (its start gains) is bit for bit the evaluation of the same cases that
 // evaluate their signals as they go.
+// Every term of every run of two evaluations, bit for bit.
+void ExpectSameRuns(const CostBreakdown& a, const CostBreakdown& b) {
+  EXPECT_EQ(a.total, b.total);
+  ASSERT_EQ(a.runs.size(), b.runs.size());
+  for (size_t i = 0; i < a.runs.size(); ++i) {
+    EXPECT_EQ(a.runs[i].tracking, b.runs[i].tracking) << i;
+    EXPECT_EQ(a.runs[i].effort, b.runs[i].effort) << i;
+    EXPECT_EQ(a.runs[i].noise, b.runs[i].noise) << i;
+    EXPECT_EQ(a.runs[i].chatter, b.runs[i].chatter) << i;
+    EXPECT_EQ(a.runs[i].saturation, b.runs[i].saturation) << i;
+    EXPECT_EQ(a.runs[i].t_end, b.runs[i].t_end) << i;
+  }
+}
+
 TEST(Cost, SignalTablesGiveTheSameEvaluationBitForBit) {
   for (const char* name :
        {"paper_example_tune", "lane_keeping_tune", "lane_keeping_tune_lqr", "lane_keeping_tune_pid",
@@ -233,15 +247,7 @@ TEST(Cost, SignalTablesGiveTheSameEvaluationBitForBit) {
       c.simulator = std::make_shared<const Simulator>(c.simulator->scenario());  // no table
     }
     CostEvaluator with(job.set, job.cost, 2), without(plain, job.cost, 2);
-    const CostBreakdown a = with.Evaluate(job.start), b = without.Evaluate(job.start);
-    EXPECT_EQ(a.total, b.total);
-    ASSERT_EQ(a.runs.size(), b.runs.size());
-    for (size_t i = 0; i < a.runs.size(); ++i) {
-      EXPECT_EQ(a.runs[i].tracking, b.runs[i].tracking) << i;
-      EXPECT_EQ(a.runs[i].effort, b.runs[i].effort) << i;
-      EXPECT_EQ(a.runs[i].noise, b.runs[i].noise) << i;
-      EXPECT_EQ(a.runs[i].chatter, b.runs[i].chatter) << i;
-    }
+    ExpectSameRuns(with.Evaluate(job.start), without.Evaluate(job.start));
   }
   // One table for the whole lane-keeping set (its axes move the plant, not the signals), and a
   // table of another shape is refused.
@@ -273,17 +279,7 @@ TEST(Cost, RunsResumedAtTheControllersStartGiveTheSameEvaluationBitForBit) {
   int n = 0;
   for (const ControllerSpec& spec : {job.start, other, scaled, job.start}) {
     SCOPED_TRACE(n++);
-    const CostBreakdown a = resumed.Evaluate(spec), b = whole.Evaluate(spec);
-    EXPECT_EQ(a.total, b.total);
-    ASSERT_EQ(a.runs.size(), b.runs.size());
-    for (size_t i = 0; i < a.runs.size(); ++i) {
-      EXPECT_EQ(a.runs[i].tracking, b.runs[i].tracking) << i;
-      EXPECT_EQ(a.runs[i].effort, b.runs[i].effort) << i;
-      EXPECT_EQ(a.runs[i].noise, b.runs[i].noise) << i;
-      EXPECT_EQ(a.runs[i].chatter, b.runs[i].chatter) << i;
-      EXPECT_EQ(a.runs[i].saturation, b.runs[i].saturation) << i;
-      EXPECT_EQ(a.runs[i].t_end, b.runs[i].t_end) << i;
-    }
+    ExpectSameRuns(resumed.Evaluate(spec), whole.Evaluate(spec));
   }
 }
 

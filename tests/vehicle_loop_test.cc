@@ -499,8 +499,8 @@ TEST(Simulator, ARunResumedAtTheControllersStartGivesTheBitsOfAWholeRun) {
       double q_scale;
     };
     // In order: takes the prefix, resumes, resumes with other gains, takes it again (another
-    // seed), resumes, takes it again (another scale of the filter's noise; the model plant has
-    // no filter and keeps it), resumes.
+    // seed), resumes, takes it again (another scale of the filter's noise; the key holds the
+    // scales also where no filter reads them), resumes.
     const Case cases[] = {{g1.get(), 0, NAN}, {g1.get(), 0, NAN}, {g2.get(), 0, NAN},
                           {g2.get(), 9, NAN}, {g1.get(), 9, NAN}, {g1.get(), 9, 2.0},
                           {g2.get(), 9, 2.0}};
@@ -545,14 +545,20 @@ TEST(Simulator, ARunResumedAtTheControllersStartGivesTheBitsOfAWholeRun) {
                              noisy_kept.u_samples.begin()));
       ++n;
     }
-    // The noisy run's noise is in the prefix: without the random state restored the resumed
-    // runs above would draw other noise. A workspace that ran another way keeps no prefix.
-    RunOptions traced;
-    traced.reuse_prefix = true;
-    traced.controller = g1.get();
-    auto ws = sim.MakeWorkspace(true);
-    sim.Run(&ws, traced);
-    EXPECT_FALSE(ws.prefix.valid);
+    // A traced run is run whole, from a workspace that holds a prefix too: every row, and the
+    // metrics of a run from a fresh workspace.
+    RunOptions kept;
+    kept.record_trace = false;
+    kept.reuse_prefix = true;
+    kept.controller = g1.get();
+    auto ws = sim.MakeWorkspace(true), fresh = sim.MakeWorkspace(true);
+    sim.Run(&ws, kept);
+    ASSERT_TRUE(ws.prefix.valid);
+    RunOptions traced = kept;
+    traced.record_trace = true;
+    const RunResult whole = sim.Run(&ws, traced);
+    EXPECT_EQ(ws.trace.rows(), sim.num_samples());
+    EXPECT_EQ(whole.metrics.e1_rms, sim.Run(&fresh, traced).metrics.e1_rms);
   }
 }
 

@@ -8,6 +8,7 @@
 #include <bit>
 #include <cmath>
 #include <cstdint>
+#include <iterator>
 #include <limits>
 #include <string>
 
@@ -38,9 +39,18 @@ bool AllFiniteWithin(const double* x, int size, double limit) {
   return true;
 }
 
-// Bitwise equality (a NaN scale, "the estimator's own", equals itself).
-bool SameBits(double a, double b) {
-  return std::bit_cast<uint64_t>(a) == std::bit_cast<uint64_t>(b);
+// Copies the vectors a sampled run carries into the prefix's (to_prefix) or back. The prefix's
+// have the sizes MakeWorkspace gave them; the loop's state may be longer (padding).
+void CopyPrefixVectors(Simulator::Workspace* ws, bool to_prefix) {
+  Simulator::Workspace::Prefix& p = ws->prefix;
+  std::vector<double>* const loop[] = {&ws->state, &ws->latency_ring, &ws->y_sampled,
+                                       &ws->meas_state};
+  std::vector<double>* const kept[] = {&p.state, &p.latency_ring, &p.y_sampled, &p.meas_state};
+  for (size_t i = 0; i < std::size(kept); ++i) {
+    const std::vector<double>& from = to_prefix ? *loop[i] : *kept[i];
+    std::vector<double>& to = to_prefix ? *kept[i] : *loop[i];
+    std::copy_n(from.begin(), kept[i]->size(), to.begin());
+  }
 }
 
 }  // namespace
@@ -410,69 +420,65 @@ RunResult Simulator::RunSampled(Workspace* ws, const RunOptions& options) const 
   const bool amplification = noisy && !options.u_clean.empty();
   const uint64_t seed = options.seed != 0 ? options.seed : sc.sensors.seed;
   const EstimatorScales scales = options.estimator.Over(sc.controller.estimator);
-  ws->rng.Seed(seed);
   if (options.record_trace) ws->trace.Clear();
   BindDiagnostics(ctrl, ws);
 
-  // The prefix before the controller's start: taken by this run, or resumed from.
+  // The prefix before the controller's start: resumed from, or taken by this run.
   Workspace::Prefix& pre = ws->prefix;
+  const Workspace::Prefix::Key key{seed,
+                                   noisy,
+                                   amplification,
+                                   options.store_u,
+                                   std::bit_cast<uint64_t>(scales.q_scale),
+                                   std::bit_cast<uint64_t>(scales.r_scale)};
   const bool reuse = options.reuse_prefix && !options.record_trace && ctrl;
-  const bool resume = reuse && pre.valid && pre.seed == seed && pre.noisy == noisy &&
-                      pre.amplification == amplification && pre.store_u == options.store_u &&
-                      SameBits(pre.estimator.q_scale, scales.q_scale) &&
-                      SameBits(pre.estimator.r_scale, scales.r_scale);
+  const bool resume = reuse && pre.valid && pre.key == key;
   bool take_prefix = reuse && !resume;
   if (take_prefix) pre.valid = false;
 
   double* x = ws->state.data();
   double* w = ws->w.data();
-  for (int i = 0; i < N; ++i) x[i] = sc.x0[i];
-
   const int ring = latency_steps_ + 1;
-  plant.Output(0.0, x, ws->y_true.data());
-  if (latency_steps_ > 0) {
-    for (int j = 0; j < ring; ++j) {
-      for (int i = 0; i < n; ++i) ws->latency_ring[static_cast<size_t>(j) * n + i] = ws->y_true[i];
+  const MeasurementModel* meas = sc.measurement.get();
+  Workspace::Carried carried;
+  carried.metrics = MetricsAccumulator(sc.metrics);
+  RunResult result;
+  int k0 = 0;
+  if (resume) {
+    k0 = pre.k;
+    CopyPrefixVectors(ws, /*to_prefix=*/false);
+    ws->rng = pre.rng;
+    carried = pre.carried;
+    result.samples = pre.k;
+    result.t_end = (pre.k - 1) * T;
+  } else {
+    ws->rng.Seed(seed);
+    for (int i = 0; i < N; ++i) x[i] = sc.x0[i];
+    plant.Output(0.0, x, ws->y_true.data());
+    if (latency_steps_ > 0) {
+      for (int j = 0; j < ring; ++j) {
+        for (int i = 0; i < n; ++i) {
+          ws->latency_ring[static_cast<size_t>(j) * n + i] = ws->y_true[i];
+        }
+      }
+    }
+    if (meas) {
+      meas->Reset(ws->meas_state.data());
+      meas->SetEstimatorScales(ws->meas_state.data(), scales);
     }
   }
+  double& u_act = carried.u_act;
+  double& u_given = carried.u_given;
+  double& du_sq = carried.du_sq;
+  long& substep_index = carried.substep_index;
+  MeasurementModel::NoiseTally& tally = carried.tally;
+  MetricsAccumulator& metrics = carried.metrics;
 
   if (ctrl) ctrl->Reset(&ws->control);
   ControlOutput out;
   std::array<double, kMaxStates + 2> y_d{};
-  MetricsAccumulator metrics(sc.metrics);
-  double du_sq = 0.0;
-
-  RunResult result;
-  double u_act = 0.0;    // actuator output (plant input)
-  double u_given = 0.0;  // the actuator's (clamped) input over the last period
-  long substep_index = 0;
-
-  const MeasurementModel* meas = sc.measurement.get();
-  if (meas) {
-    meas->Reset(ws->meas_state.data());
-    meas->SetEstimatorScales(ws->meas_state.data(), scales);
-  }
   const int num_cw = meas ? meas->num_w() : 0;
   const int num_extra = num_extra_columns_;
-  MeasurementModel::NoiseTally tally;
-
-  int k0 = 0;
-  if (resume) {
-    k0 = pre.k;
-    std::copy(pre.state.begin(), pre.state.end(), x);
-    std::copy(pre.latency_ring.begin(), pre.latency_ring.end(), ws->latency_ring.begin());
-    std::copy(pre.y_sampled.begin(), pre.y_sampled.end(), ws->y_sampled.begin());
-    std::copy(pre.meas_state.begin(), pre.meas_state.end(), ws->meas_state.begin());
-    u_act = pre.u_act;
-    u_given = pre.u_given;
-    du_sq = pre.du_sq;
-    substep_index = pre.substep_index;
-    ws->rng = pre.rng;
-    tally = pre.tally;
-    metrics = pre.metrics;
-    result.samples = pre.k;
-    result.t_end = (pre.k - 1) * T;
-  }
 
   const SignalTable* table = signals_.get();
   for (int k = k0; k < num_samples_; ++k) {
@@ -482,23 +488,11 @@ RunResult Simulator::RunSampled(Workspace* ws, const RunOptions& options) const 
       // Everything the loop carries into sample k, before any of it is touched.
       take_prefix = false;
       if (k > 0) {
-        pre.seed = seed;
-        pre.noisy = noisy;
-        pre.amplification = amplification;
-        pre.store_u = options.store_u;
-        pre.estimator = scales;
+        pre.key = key;
         pre.k = k;
-        std::copy(x, x + N, pre.state.begin());
-        std::copy(ws->latency_ring.begin(), ws->latency_ring.end(), pre.latency_ring.begin());
-        std::copy(ws->y_sampled.begin(), ws->y_sampled.end(), pre.y_sampled.begin());
-        std::copy(ws->meas_state.begin(), ws->meas_state.end(), pre.meas_state.begin());
-        pre.u_act = u_act;
-        pre.u_given = u_given;
-        pre.du_sq = du_sq;
-        pre.substep_index = substep_index;
+        CopyPrefixVectors(ws, /*to_prefix=*/true);
         pre.rng = ws->rng;
-        pre.tally = tally;
-        pre.metrics = metrics;
+        pre.carried = carried;
         pre.valid = true;
       }
     }

@@ -125,21 +125,32 @@ class Simulator {
     Trace trace;
     Rng rng;
     ControlLawState control;
-    /// What a sampled run carries from one sample to the next, taken at the sample where its
-    /// controller starts (RunOptions::reuse_prefix). Its vectors are sized by MakeWorkspace.
-    struct Prefix {
-      bool valid = false;
-      // What the prefix depends on besides the simulator.
-      uint64_t seed = 0;
-      bool noisy = false, amplification = false, store_u = false;
-      EstimatorScales estimator;
-      int k = 0;  ///< the controller's first sample
-      std::vector<double> state, latency_ring, y_sampled, meas_state;
-      double u_act = 0.0, u_given = 0.0, du_sq = 0.0;
+    /// What the sampled loop carries from one sample to the next besides the vectors above and
+    /// the random generator.
+    struct Carried {
+      double u_act = 0.0;    ///< the actuator's output (the plant's input)
+      double u_given = 0.0;  ///< the actuator's (clamped) input over the last period
+      double du_sq = 0.0;    ///< Σ (u − u_clean)², for the noise amplification
       long substep_index = 0;
-      Rng rng;
       MeasurementModel::NoiseTally tally;
       MetricsAccumulator metrics;
+    };
+    /// A sampled run's state at the sample where its controller starts
+    /// (RunOptions::reuse_prefix). Its vectors are sized by MakeWorkspace.
+    struct Prefix {
+      /// What the prefix depends on besides the simulator.
+      struct Key {
+        uint64_t seed = 0;
+        bool noisy = false, amplification = false, store_u = false;
+        uint64_t q_scale_bits = 0, r_scale_bits = 0;  ///< the estimator's scales, bit for bit
+        bool operator==(const Key&) const = default;
+      };
+      bool valid = false;
+      Key key;
+      int k = 0;  ///< the controller's first sample
+      std::vector<double> state, latency_ring, y_sampled, meas_state;
+      Rng rng;
+      Carried carried;
     } prefix;
   };
 
