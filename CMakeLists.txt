@@ -14,6 +14,13 @@ option(BSTUNE_BUILD_TESTS "Build the GoogleTest suite" ON)
 option(BSTUNE_BUILD_BENCHMARKS "Build the Google Benchmark suite" ON)
 option(BSTUNE_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
 option(BSTUNE_FUZZ "Build the libFuzzer targets of the parsers (clang; with BSTUNE_SANITIZE)" OFF)
+# Unity build of the libraries and the command line: their sources compiled 8 to a translation
+# unit, so that Eigen's, Ceres's and nlohmann-json's headers and templates are compiled once per
+# batch instead of once per file (a build from scratch: ~40 % less compile time). A source with
+# its own compile options or definitions is compiled alone (CMake leaves it out of the batches).
+# Off for the edit loop, where a changed file then recompiles alone.
+option(BSTUNE_UNITY_BUILD "Compile the library sources in batches (faster builds from scratch)" ON)
+set(BSTUNE_UNITY_BATCH_SIZE 8 CACHE STRING "Sources per batch of the unity build (0: one batch)")
 # MPI (bench, tune and pipeline over the ranks of mpirun / srun): on when Open MPI or MPICH is
 # found. Without it everything builds and runs in one process, as with it when started alone.
 set(MPI_CXX_SKIP_MPICXX ON)  # the C API only, no deprecated C++ bindings
@@ -109,15 +116,27 @@ target_link_libraries(bstune_control PUBLIC Eigen3::Eigen)
 file(GLOB BSTUNE_SOURCES CONFIGURE_DEPENDS
      src/sim/*.cc src/vehicle/*.cc src/identify/*.cc src/tune/*.cc src/io/*.cc src/app/*.cc
      src/dist/*.cc)
-add_library(bstune ${BSTUNE_SOURCES})
 if(BSTUNE_FUZZ)
   # libFuzzer's coverage instrumentation on the parsers only (io/ and the error type): it
   # guides the fuzzer through the formats, and leaves the numerical core, where the unit tests
   # spend their time under the sanitizers, at full speed (instrumented everywhere, the sanitizer
-  # run of the tests took twice as long).
-  file(GLOB BSTUNE_PARSER_SOURCES CONFIGURE_DEPENDS src/io/*.cc src/common.cc)
-  set_source_files_properties(${BSTUNE_PARSER_SOURCES} PROPERTIES
-                              COMPILE_OPTIONS -fsanitize=fuzzer-no-link)
+  # run of the tests took twice as long). The parsers are compiled as a target of their own, so
+  # that they are batched as the rest (CMake compiles a source with options of its own alone).
+  file(GLOB BSTUNE_PARSER_SOURCES CONFIGURE_DEPENDS src/io/*.cc)
+  list(REMOVE_ITEM BSTUNE_SOURCES ${BSTUNE_PARSER_SOURCES})
+  add_library(bstune_parsers OBJECT ${BSTUNE_PARSER_SOURCES})
+  set_target_properties(bstune_parsers PROPERTIES POSITION_INDEPENDENT_CODE ON)
+  target_compile_options(bstune_parsers PRIVATE ${BSTUNE_WARNINGS} -fsanitize=fuzzer-no-link)
+  target_link_libraries(bstune_parsers PRIVATE bstune_control Ceres::ceres
+                                               nlohmann_json::nlohmann_json NLopt::nlopt)
+  if(BSTUNE_HDF5)
+    target_include_directories(bstune_parsers PRIVATE ${HDF5_INCLUDE_DIRS})
+  endif()
+  set_source_files_properties(src/common.cc PROPERTIES COMPILE_OPTIONS -fsanitize=fuzzer-no-link)
+endif()
+add_library(bstune ${BSTUNE_SOURCES})
+if(BSTUNE_FUZZ)
+  target_sources(bstune PRIVATE $<TARGET_OBJECTS:bstune_parsers>)
 endif()
 add_library(bstune::bstune ALIAS bstune)
 set_target_properties(bstune PROPERTIES EXPORT_NAME bstune POSITION_INDEPENDENT_CODE ON)
@@ -163,6 +182,12 @@ target_compile_options(bstune_cli PRIVATE ${BSTUNE_WARNINGS})
 target_compile_definitions(bstune_cli PRIVATE
   BSTUNE_INSTALLED_TUNING_DIR="${CMAKE_INSTALL_FULL_DATADIR}/bstune/tuning")
 target_link_libraries(bstune_cli PRIVATE bstune CLI11::CLI11)
+set_target_properties(bstune_control bstune bstune_cli PROPERTIES
+                      UNITY_BUILD ${BSTUNE_UNITY_BUILD} UNITY_BUILD_BATCH_SIZE ${BSTUNE_UNITY_BATCH_SIZE})
+if(BSTUNE_FUZZ)
+  set_target_properties(bstune_parsers PROPERTIES
+                        UNITY_BUILD ${BSTUNE_UNITY_BUILD} UNITY_BUILD_BATCH_SIZE ${BSTUNE_UNITY_BATCH_SIZE})
+endif()
 
 # Installation and package config: find_package(bstune), then link bstune::control (the
 # controllers alone) or bstune::bstune (everything).

@@ -25,7 +25,7 @@ build="${BUILD:-build-sanitize}"
 generator=()
 if [[ ! -f "$build/CMakeCache.txt" ]] && command -v ninja >/dev/null; then generator=(-GNinja); fi
 CXX=clang++ cmake -S . -B "$build" "${generator[@]}" \
-  -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCMAKE_CXX_FLAGS_RELWITHDEBINFO="-O1 -g1 -DNDEBUG" \
+  -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCMAKE_CXX_FLAGS_RELWITHDEBINFO="-O2 -g1 -DNDEBUG" \
   -DBSTUNE_SANITIZE=ON -DBSTUNE_FUZZ=ON -DBSTUNE_BUILD_BENCHMARKS=OFF >/dev/null
 targets=("$@")
 if ((${#targets[@]} == 0)); then

@@ -1,11 +1,12 @@
 #!/usr/bin/env bash
 # Builds bstune and runs the whole test suite:
 #   1. Release build (library, CLI, tests, benchmarks) and every ctest test;
-#   2. an AddressSanitizer + UndefinedBehaviorSanitizer build with clang of the unit and
-#      statistical tests and the libFuzzer targets (ctest labels fast, statistical, fuzz; CMake
-#      target sanitizer_tests), run under it: the fuzz targets' smoke run is a fixed number of
-#      executions from the seed corpus (scripts/fuzz.sh is the long campaign); this build has
-#      no MPI, the Release build has it (its MPI tests run mpirun).
+#   2. an AddressSanitizer + UndefinedBehaviorSanitizer build with clang of the unit tests and
+#      the libFuzzer targets (ctest labels fast and fuzz; CMake target sanitizer_tests), run
+#      under it: the fuzz targets' smoke run is a fixed number of executions from the seed
+#      corpus (scripts/fuzz.sh is the long campaign); the statistical and shipped-job tests run
+#      in 1 only (tests/CMakeLists.txt says why); this build has no MPI, the Release build has
+#      it (its MPI tests run mpirun).
 # Options: --no-sanitize (skip 2), --sanitize-only (skip 1). Env: JOBS (default: nproc).
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -30,13 +31,14 @@ if ((release)); then
   ctest --test-dir build --output-on-failure -j "$jobs"
 fi
 if ((sanitize)); then
-  # -O1 and line tables only (-g1): the sanitizers' reports keep file:line, and the build takes
-  # less than half the time of -O2 -g. Only the tests the sanitizer run executes are built.
+  # -O2 and line tables only (-g1): the sanitizers' reports keep file:line; full debug
+  # information (-g) would double the build, and -O2 runs the tests in half the time of -O1 for
+  # the same build time. Only the tests the sanitizer run executes are built.
   # Without MPI: the Release build has it, so both ways build and pass.
   CXX=clang++ cmake -S . -B build-sanitize $(generator_for build-sanitize) \
-    -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCMAKE_CXX_FLAGS_RELWITHDEBINFO="-O1 -g1 -DNDEBUG" \
+    -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCMAKE_CXX_FLAGS_RELWITHDEBINFO="-O2 -g1 -DNDEBUG" \
     -DBSTUNE_SANITIZE=ON -DBSTUNE_FUZZ=ON -DBSTUNE_BUILD_BENCHMARKS=OFF -DBSTUNE_MPI=OFF
   cmake --build build-sanitize -j "$jobs" --target sanitizer_tests
   ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1 \
-    ctest --test-dir build-sanitize --output-on-failure -j "$jobs" -L 'fast|statistical|fuzz'
+    ctest --test-dir build-sanitize --output-on-failure -j "$jobs" -L 'fast|fuzz'
 fi

@@ -7,6 +7,12 @@ target_compile_definitions(bstune_test_support PUBLIC
   BSTUNE_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
   BSTUNE_CLI="$<TARGET_FILE:bstune_cli>")
 target_compile_options(bstune_test_support PRIVATE ${BSTUNE_WARNINGS})
+# The test files themselves at -O1 in the Release build: they set up cases and compare results,
+# the work is in the libraries (and test_support's foreign vehicle), which keep -O3. GCC compiles
+# a test file in two thirds of the time (tune_test.cc: 17 against 26 s). Not allocation_test:
+# it counts what the optimised code allocates (at -O1 GCC elides its own check's new[]).
+set(BSTUNE_TEST_OPTIONS ${BSTUNE_WARNINGS}
+    $<$<AND:$<CONFIG:Release>,$<CXX_COMPILER_ID:GNU>>:-O1>)
 
 set(BSTUNE_UNIT_TESTS
   polynomial_test
@@ -31,17 +37,32 @@ set(BSTUNE_UNIT_TESTS
 )
 # Labels (one per test; ctest -L takes a regex):
 #   fast         the unit tests, the edit loop (well under a minute on 2 cores: ctest -L fast)
-#   statistical  Monte Carlo checks of the stated uncertainty on the linear model
+#   statistical  Monte Carlo checks of the stated uncertainty on the linear model (Release only)
+#   shipped      whole shipped tuning jobs evaluated two ways and compared bit for bit (Release
+#                only)
 #   coverage     the Monte Carlo coverage on the truth vehicle (Release only)
 #   integration  the command line, the pipeline and the install
-# The sanitizer build runs -L 'fast|statistical'.
+# The sanitizer build runs -L 'fast|fuzz': the statistical and shipped tests repeat, hundreds of
+# times over, code the fast tests run under it (identify_test; the lock-step, signal-table and
+# resumed-run tests on smaller sets), and take 20x their Release time there (at -O1 they took
+# 670 of its 1225 test-seconds).
 set(BSTUNE_STATISTICAL_TESTS "IdentifyStatistics.*")
+set(BSTUNE_SHIPPED_TESTS
+    "Cost.SignalTablesGiveTheSameEvaluationBitForBit"
+    "Cost.RunsResumedAtTheControllersStartGiveTheSameEvaluationBitForBit"
+    "Lockstep.EveryShippedJobsFirstEvaluationIsTheScalarPathsBitForBit")
+list(JOIN BSTUNE_SHIPPED_TESTS ":" BSTUNE_SHIPPED_FILTER)
 foreach(name IN LISTS BSTUNE_UNIT_TESTS)
   add_executable(${name} ${name}.cc)
   target_link_libraries(${name} PRIVATE bstune_test_support GTest::gtest_main)
-  target_compile_options(${name} PRIVATE ${BSTUNE_WARNINGS})
-  gtest_discover_tests(${name} TEST_FILTER "-${BSTUNE_STATISTICAL_TESTS}"
+  target_compile_options(${name} PRIVATE ${BSTUNE_TEST_OPTIONS})
+  gtest_discover_tests(${name}
+                       TEST_FILTER "-${BSTUNE_STATISTICAL_TESTS}:${BSTUNE_SHIPPED_FILTER}"
                        PROPERTIES LABELS fast DISCOVERY_TIMEOUT 60)
+endforeach()
+foreach(name IN ITEMS tune_test lockstep_test)
+  gtest_discover_tests(${name} TEST_FILTER "${BSTUNE_SHIPPED_FILTER}"
+                       PROPERTIES LABELS shipped DISCOVERY_TIMEOUT 60)
 endforeach()
 # simulator_test reads trace.h5 back through HDF5's own API.
 if(BSTUNE_HDF5)
@@ -59,7 +80,7 @@ gtest_discover_tests(identify_test TEST_FILTER "${BSTUNE_STATISTICAL_TESTS}"
 # `coverage`), the sanitizer run covers the same code through identify_test.
 add_executable(identify_coverage_test identify_coverage_test.cc)
 target_link_libraries(identify_coverage_test PRIVATE bstune_test_support GTest::gtest_main)
-target_compile_options(identify_coverage_test PRIVATE ${BSTUNE_WARNINGS})
+target_compile_options(identify_coverage_test PRIVATE ${BSTUNE_TEST_OPTIONS})
 gtest_discover_tests(identify_coverage_test PROPERTIES LABELS coverage
                      DISCOVERY_TIMEOUT 60)
 
@@ -67,7 +88,7 @@ gtest_discover_tests(identify_coverage_test PROPERTIES LABELS coverage
 # Release only, as the coverage test above.
 add_executable(identify_foreign_targets_test identify_foreign_targets_test.cc)
 target_link_libraries(identify_foreign_targets_test PRIVATE bstune_test_support GTest::gtest_main)
-target_compile_options(identify_foreign_targets_test PRIVATE ${BSTUNE_WARNINGS})
+target_compile_options(identify_foreign_targets_test PRIVATE ${BSTUNE_TEST_OPTIONS})
 gtest_discover_tests(identify_foreign_targets_test PROPERTIES LABELS coverage
                      DISCOVERY_TIMEOUT 60)
 
@@ -77,14 +98,14 @@ target_link_libraries(allocation_test PRIVATE bstune_test_support GTest::gtest_m
 target_compile_options(allocation_test PRIVATE ${BSTUNE_WARNINGS})
 gtest_discover_tests(allocation_test PROPERTIES LABELS fast DISCOVERY_TIMEOUT 60)
 
-# What the sanitizer run (scripts/test.sh, ctest -L 'fast|statistical') executes, so that its
+# What the sanitizer run (scripts/test.sh, ctest -L 'fast|fuzz') executes, so that its
 # build skips the command line and the end-to-end tests.
 add_custom_target(sanitizer_tests DEPENDS ${BSTUNE_UNIT_TESTS} allocation_test)
 
 # End-to-end tests of the command line and the repository's own set-up files.
 add_executable(cli_test cli_test.cc)
 target_link_libraries(cli_test PRIVATE bstune_test_support GTest::gtest_main)
-target_compile_options(cli_test PRIVATE ${BSTUNE_WARNINGS})
+target_compile_options(cli_test PRIVATE ${BSTUNE_TEST_OPTIONS})
 add_dependencies(cli_test bstune_cli)
 # The MPI tests run `mpirun` when the build has MPI, and are skipped (saying so) otherwise.
 if(BSTUNE_MPI)

@@ -2,6 +2,7 @@
 #pragma once
 
 #include <cmath>
+#include <limits>
 #include <stdexcept>
 #include <string>
 #include <string_view>
@@ -13,6 +14,9 @@ namespace bstune {
 /// heap), which is what a real-time task needs.
 inline constexpr int kMaxStates = 16;
 inline constexpr int kMaxExogenous = 8;
+
+/// A number not known (a metric with no window, a parameter not identified).
+inline constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 
 /// Thrown for invalid user input (configs, gains, models, options, output paths). It carries the
 /// file (`origin`), the dotted path of the field inside it (`field`, e.g. "controller.gains.k_s1";

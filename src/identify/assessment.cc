@@ -10,10 +10,6 @@
 
 namespace bstune::identify_internal {
 
-namespace {
-constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
-}  // namespace
-
 void Assess(Shooting* s, const Covariances& covariances, const std::vector<VehicleLog>& validation,
             IdentifiedModel* model, IdentifySummary* summary) {
   const IdentifyOptions& opt = *s->options;

@@ -14,8 +14,6 @@ namespace bstune::identify_internal {
 
 namespace {
 
-constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
-
 // Covariance of θ (in its tangent coordinates) with the segment initial states and offsets
 // (`locals`) marginalised: the Schur complement S = H_θθ − H_θL H_LL⁻¹ H_Lθ of H = JᵀJ, whose
 // inverse is the θ block of H⁻¹. H_LL is block-banded (each segment's start couples to its

@@ -20,7 +20,6 @@ using namespace identify_internal;
 
 namespace {
 
-constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 constexpr double kDefaultBrakeLag = 0.1;  // initial guess of an estimated brake lag [s]
 
 // A model with nothing estimated: every coefficient NaN and not identifiable.

@@ -16,10 +16,6 @@ using identify_internal::Prepared;
 using identify_internal::SimulatePrepared;
 using identify_internal::StdOf;
 
-namespace {
-constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
-}  // namespace
-
 bool IdentifyOptions::IsValid(std::string* error) const {
   auto fail = [&](const std::string& m) {
     if (error) *error = m;

@@ -90,8 +90,6 @@ std::string ControllerScenario(const BenchJob& job, const BenchController& c) {
   return scenario.dump();
 }
 
-std::string Num(double v) { return CsvNumber(v); }
-
 std::string Cell(double v) { return FormatNumber(v); }
 
 // Mean and maximum of a metric over rows (non-finite values left out).
@@ -270,8 +268,8 @@ std::string BenchMetricsCsv(const BenchJob& job, const BenchResult& result) {
   for (const BenchRow& r : result.rows) {
     o << r.controller << ",\"" << r.case_label << "\"";
     for (const std::string& v : r.axis_values) o << "," << v;
-    o << "," << r.seed << "," << ToString(r.status) << "," << Num(r.t_end);
-    for (const BenchMetric& m : BenchMetrics()) o << "," << Num(m.get(r));
+    o << "," << r.seed << "," << ToString(r.status) << "," << CsvNumber(r.t_end);
+    for (const BenchMetric& m : BenchMetrics()) o << "," << CsvNumber(m.get(r));
     o << "\n";
   }
   return o.str();

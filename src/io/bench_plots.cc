@@ -11,10 +11,6 @@
 
 namespace bstune {
 
-namespace {
-std::string Num(double v) { return CsvNumber(v); }
-}  // namespace
-
 std::vector<std::string> PlotBench(const std::filesystem::path& dir, const BenchJob& job,
                                    const BenchResult& result,
                                    const std::vector<std::pair<std::string, Trace>>& nominal) {
@@ -29,9 +25,9 @@ std::vector<std::string> PlotBench(const std::filesystem::path& dir, const Bench
     for (const auto& [name, tr] : nominal) rows = std::min(rows, tr.rows());
     const int step = std::max(1, rows / 4000);
     for (int k = 0; k < rows; k += step) {
-      csv << Num(nominal.front().second(k, 0));
+      csv << CsvNumber(nominal.front().second(k, 0));
       for (const auto& [name, tr] : nominal) {
-        csv << "," << Num(tr(k, tr.Column("e1"))) << "," << Num(tr(k, tr.Column("u")));
+        csv << "," << CsvNumber(tr(k, tr.Column("e1"))) << "," << CsvNumber(tr(k, tr.Column("u")));
       }
       csv << "\n";
     }
@@ -81,9 +77,9 @@ std::vector<std::string> PlotBench(const std::filesystem::path& dir, const Bench
       if (!positive_metric.count(m.name)) positive_metric[m.name] = true;
       if (!(v.front() > 0.0)) positive_metric[m.name] = false;
       auto q = [&](double p) { return v[static_cast<size_t>(std::lround(p * (v.size() - 1)))]; };
-      csv << ci << "," << result.controllers[ci] << "," << m.name << "," << Num(v.front()) << ","
-          << Num(q(0.25)) << "," << Num(q(0.5)) << "," << Num(q(0.75)) << "," << Num(v.back())
-          << "\n";
+      csv << ci << "," << result.controllers[ci] << "," << m.name << "," << CsvNumber(v.front())
+          << "," << CsvNumber(q(0.25)) << "," << CsvNumber(q(0.5)) << "," << CsvNumber(q(0.75))
+          << "," << CsvNumber(v.back()) << "\n";
     }
   }
   WriteFileAtomic(dir / "distribution.csv", csv.str());

@@ -17,8 +17,8 @@
 namespace bstune {
 
 namespace {
+using io::JsonNumber;
 using nlohmann::json;
-const auto Num = io::JsonNumber;
 std::string Fmt(double v, const char* f = "%.6g") { return FormatNumber(v, f); }
 }  // namespace
 
@@ -30,7 +30,7 @@ std::string ModelToJson(const IdentifiedModel& m, const IdentifySummary& summary
   j["vx"] = m.vx;
   j["brake_lag_s"] = m.inputs.brake_lag_s;
   j["brake_lag"] = {{"estimated", m.brake_lag_estimated},
-                    {"std", m.brake_lag_estimated ? Num(m.brake_lag_std) : json()}};
+                    {"std", m.brake_lag_estimated ? JsonNumber(m.brake_lag_std) : json()}};
   if (!m.brake_lag_note.empty()) j["brake_lag"]["note"] = m.brake_lag_note;
   j["inputs"] = {{"follow_speed", m.inputs.follow_speed},
                  {"psi_dot_des", m.inputs.psid_average_s == 0.0        ? "logged"
@@ -44,15 +44,15 @@ std::string ModelToJson(const IdentifiedModel& m, const IdentifySummary& summary
   for (const IntersampleCandidate& c : m.intersample_candidates) {
     json e;
     for (int i = 0; i < kNumLogInputs; ++i) e[kLogInputNames[i]] = ToString(c.intersample[i]);
-    e["aic"] = Num(c.aic);
+    e["aic"] = JsonNumber(c.aic);
     tried.push_back(e);
   }
   j["inputs"]["intersample"] = between;
   j["inputs"]["intersample_candidates"] = tried;
   json c, s, source;
   for (int i = 0; i < 11; ++i) {
-    c[LateralCoefficients::kNames[i]] = Num(m.Value(i));
-    s[LateralCoefficients::kNames[i]] = m.identifiable[i] ? Num(m.std[i]) : json();
+    c[LateralCoefficients::kNames[i]] = JsonNumber(m.Value(i));
+    s[LateralCoefficients::kNames[i]] = m.identifiable[i] ? JsonNumber(m.std[i]) : json();
     source[LateralCoefficients::kNames[i]] = ToString(m.source[static_cast<size_t>(i)]);
   }
   j["coefficients"] = c;
@@ -60,7 +60,7 @@ std::string ModelToJson(const IdentifiedModel& m, const IdentifySummary& summary
   j["coefficient_source"] = source;
   json sw;
   for (int i = 0; i < 11; ++i) {
-    sw[LateralCoefficients::kNames[i]] = m.identifiable[i] ? Num(m.std_white[i]) : json();
+    sw[LateralCoefficients::kNames[i]] = m.identifiable[i] ? JsonNumber(m.std_white[i]) : json();
   }
   j["std_white"] = sw;
   j["uncertainty"] = {
@@ -79,18 +79,18 @@ std::string ModelToJson(const IdentifiedModel& m, const IdentifySummary& summary
     const char* names[] = {"Cf", "Cr", "Iz"};
     json p, ps;
     for (int i = 0; i < 3; ++i) {
-      p[names[i]] = Num(m.physical[i]);
-      ps[names[i]] = Num(m.physical_std[i]);
+      p[names[i]] = JsonNumber(m.physical[i]);
+      ps[names[i]] = JsonNumber(m.physical_std[i]);
     }
     j["physical"] = p;
     j["physical_std"] = ps;
     json pw;
-    for (int i = 0; i < 3; ++i) pw[names[i]] = Num(m.physical_std_white[i]);
+    for (int i = 0; i < 3; ++i) pw[names[i]] = JsonNumber(m.physical_std_white[i]);
     j["physical_std_white"] = pw;
     json corr = json::array();
     for (int i = 0; i < 3; ++i) {
       json row = json::array();
-      for (int k = 0; k < 3; ++k) row.push_back(Num(m.physical_correlation[i][k]));
+      for (int k = 0; k < 3; ++k) row.push_back(JsonNumber(m.physical_correlation[i][k]));
       corr.push_back(row);
     }
     j["correlation"] = {{"order", {"Cf", "Cr", "Iz"}}, {"matrix", corr}};
@@ -103,35 +103,35 @@ std::string ModelToJson(const IdentifiedModel& m, const IdentifySummary& summary
     }
   }
   j["noise_std"] = {m.noise_std[0], m.noise_std[1], m.noise_std[2], m.noise_std[3]};
-  j["residual_to_noise"] = {Num(m.residual_to_noise[0]), Num(m.residual_to_noise[1]),
-                            Num(m.residual_to_noise[2]), Num(m.residual_to_noise[3])};
+  j["residual_to_noise"] = {JsonNumber(m.residual_to_noise[0]), JsonNumber(m.residual_to_noise[1]),
+                            JsonNumber(m.residual_to_noise[2]), JsonNumber(m.residual_to_noise[3])};
   json fits = json::array();
   for (const LogFit& f : m.fits) {
     json e = {{"log", f.path},
               {"role", f.validation ? "validation" : "estimation"},
               {"mean_speed", f.mean_speed},
-              {"e1", Num(f.fit_percent[0])},
-              {"e2", Num(f.fit_percent[1])},
-              {"e3", Num(f.fit_percent[2])},
-              {"e4", Num(f.fit_percent[3])},
-              {"mean", Num(f.mean_fit_percent)}};
+              {"e1", JsonNumber(f.fit_percent[0])},
+              {"e2", JsonNumber(f.fit_percent[1])},
+              {"e3", JsonNumber(f.fit_percent[2])},
+              {"e4", JsonNumber(f.fit_percent[3])},
+              {"mean", JsonNumber(f.mean_fit_percent)}};
     e["ahead"] = {{"horizon_s", m.ahead_horizon_s},
-                  {"e1", Num(f.ahead_fit_percent[0])},
-                  {"e2", Num(f.ahead_fit_percent[1])},
-                  {"e3", Num(f.ahead_fit_percent[2])},
-                  {"e4", Num(f.ahead_fit_percent[3])}};
+                  {"e1", JsonNumber(f.ahead_fit_percent[0])},
+                  {"e2", JsonNumber(f.ahead_fit_percent[1])},
+                  {"e3", JsonNumber(f.ahead_fit_percent[2])},
+                  {"e4", JsonNumber(f.ahead_fit_percent[3])}};
     e["offsets"] = {{"e2", f.offsets[0]}, {"e4", f.offsets[1]}};
     e["x0"] = {f.x0[0], f.x0[1], f.x0[2], f.x0[3]};
     fits.push_back(e);
   }
   j["fit_percent"] = fits;
-  j["aic"] = Num(m.aic);
+  j["aic"] = JsonNumber(m.aic);
   const bool determined = m.assumption2_verdict != IdentifiedModel::Verdict::kNotEstablished;
   j["assumption2"] = {{"verdict", ToString(m.assumption2_verdict)},
                       {"holds", m.assumption2_verdict == IdentifiedModel::Verdict::kHolds},
-                      {"margin", determined ? Num(m.assumption2_margin) : json()},
-                      {"a24", Num(m.coefficients.a24)},
-                      {"a24_std", Num(m.std[2])},
+                      {"margin", determined ? JsonNumber(m.assumption2_margin) : json()},
+                      {"a24", JsonNumber(m.coefficients.a24)},
+                      {"a24_std", JsonNumber(m.std[2])},
                       {"confident", m.assumption2_confident}};
   j["warnings"] = summary.warnings;
   j["ceres"] = {{"report", summary.ceres_report},

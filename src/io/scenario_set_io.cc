@@ -19,8 +19,6 @@ using io::Node;
 
 namespace {
 
-std::string Short(double v) { return FormatNumber(v, "%g"); }
-
 // Puts `value` at the dotted path ("plant.speed_kmh"; "" = the root) of the merge patch
 // `patch`, keeping its nulls (they delete keys when the patch is applied).
 void SetAt(Json* patch, const std::string& dotted, const Json& value) {
@@ -59,7 +57,7 @@ void ModelUncertaintyValues(const Node& node, const std::string& job_origin,
     return Json{{"name", v.name}, {"m", v.m},   {"Iz", v.Iz}, {"lf", v.lf},
                 {"lr", v.lr},     {"tw", v.tw}, {"Cf", v.Cf}, {"Cr", v.Cr}};
   };
-  const std::string ks = Short(k);
+  const std::string ks = FormatNumber(k, "%g");
   if (f.grey_box) {
     auto patch = [&](const VehicleParams& v) {
       return Json{{"file", nullptr}, {"coefficients", nullptr}, {"vehicle", vehicle_json(v)}};
@@ -191,7 +189,7 @@ ScenarioSetSpec ParseSetSpec(const Node& node, const std::string& job_origin) {
           const Json& v = axis.json().at("values").at(i);
           values.push_back(v);
           labels.push_back(
-              v.is_number() ? Short(v.get<double>())
+              v.is_number() ? FormatNumber(v.get<double>(), "%g")
                             : (v.is_string() ? v.get<std::string>() : "#" + std::to_string(i + 1)));
         }
       }

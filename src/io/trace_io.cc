@@ -159,7 +159,7 @@ std::string ManeuverLogCsv(const Maneuver& m, const Trace& trace) {
 }
 
 namespace {
-const auto Num = io::JsonNumber;
+using io::JsonNumber;
 }  // namespace
 
 io::Json io::SubstepsChoiceJson(const SubstepsChoice& c) {
@@ -202,32 +202,32 @@ std::string SummaryJson(const Simulator& sim, const RunResult& result, uint64_t 
   j["model"] = sc.model->Describe();
   j["gains"] = json::parse(GainsToJson(sc.controller.gains));
   const HurwitzResult a2 = sc.model->Assumption2();
-  j["assumption2"] = {{"hurwitz", a2.hurwitz}, {"margin", Num(a2.margin)}};
+  j["assumption2"] = {{"hurwitz", a2.hurwitz}, {"margin", JsonNumber(a2.margin)}};
   const Metrics& m = result.metrics;
   j["metrics"] = {
       {"window_start_s", sc.metrics.window_start_s},
-      {"window_end_s", Num(sc.metrics.window_end_s)},
+      {"window_end_s", JsonNumber(sc.metrics.window_end_s)},
       {"samples_in_window", m.samples},
-      {"e1_max_abs", Num(m.e1_max_abs)},
-      {"e1_rms", Num(m.e1_rms)},
-      {"u_integral_sq", Num(m.u_integral_sq)},
-      {"u_rms", Num(m.u_rms)},
-      {"u_max_abs", Num(m.u_max_abs)},
-      {"u_total_variation", Num(m.u_total_variation)},
-      {"u_saturated_fraction", Num(m.u_saturated_fraction)},
-      {"x3_max_abs", Num(m.x3_max_abs)},
+      {"e1_max_abs", JsonNumber(m.e1_max_abs)},
+      {"e1_rms", JsonNumber(m.e1_rms)},
+      {"u_integral_sq", JsonNumber(m.u_integral_sq)},
+      {"u_rms", JsonNumber(m.u_rms)},
+      {"u_max_abs", JsonNumber(m.u_max_abs)},
+      {"u_total_variation", JsonNumber(m.u_total_variation)},
+      {"u_saturated_fraction", JsonNumber(m.u_saturated_fraction)},
+      {"x3_max_abs", JsonNumber(m.x3_max_abs)},
       {"offset_limit", sc.metrics.offset_limit},
-      {"time_beyond_offset_s", Num(m.time_beyond_offset_s)},
-      {"speed_lost", Num(m.speed_lost)},
+      {"time_beyond_offset_s", JsonNumber(m.time_beyond_offset_s)},
+      {"speed_lost", JsonNumber(m.speed_lost)},
       {"z2_after_s", sc.metrics.z2_after_s},
-      {"z2_max_abs_after", Num(m.z2_max_abs_after)},
-      {"d1_error_max_abs", Num(m.d1_error_max_abs)},
-      {"d1_error_rms", Num(m.d1_error_rms)},
-      {"d2_error_max_abs", Num(m.d2_error_max_abs)},
-      {"d2_error_rms", Num(m.d2_error_rms)},
-      {"noise_amplification", Num(m.noise_amplification)},
-      {"noise_rms", Num(m.noise_rms)},
-      {"du_rms", Num(m.du_rms)},
+      {"z2_max_abs_after", JsonNumber(m.z2_max_abs_after)},
+      {"d1_error_max_abs", JsonNumber(m.d1_error_max_abs)},
+      {"d1_error_rms", JsonNumber(m.d1_error_rms)},
+      {"d2_error_max_abs", JsonNumber(m.d2_error_max_abs)},
+      {"d2_error_rms", JsonNumber(m.d2_error_rms)},
+      {"noise_amplification", JsonNumber(m.noise_amplification)},
+      {"noise_rms", JsonNumber(m.noise_rms)},
+      {"du_rms", JsonNumber(m.du_rms)},
   };
   return j.dump(2) + "\n";
 }

@@ -28,8 +28,6 @@ using io::Node;
 
 namespace {
 
-std::string Short(double v) { return FormatNumber(v, "%g"); }
-
 // The history's columns before the free variables.
 constexpr const char* kHistoryColumns[] = {
     "evaluation", "phase",       "elapsed_s",    "cost",       "tracking",  "effort",
@@ -47,7 +45,7 @@ TuneVariable ParseVariable(const Node& v, const ControllerSpec& start, int n, in
   if (!ref && t.name.find('@') != std::string::npos) {
     std::string speeds, names = "sigma0 …";
     for (const ScheduledGains& p : start.gains.schedule) {
-      speeds += (speeds.empty() ? "" : ", ") + Short(p.speed_mps * 3.6);
+      speeds += (speeds.empty() ? "" : ", ") + FormatNumber(p.speed_mps * 3.6, "%g");
     }
     for (const ScheduledScalar& s : kScheduledScalars) names += std::string(", ") + s.name;
     v.Fail("name", "\"" + t.name +
@@ -199,8 +197,8 @@ TuneJob ParseTuneJob(const std::string& text, const std::string& origin,
     if (!t.fixed) {
       const double s = t.start;
       if (s < t.min || s > t.max) {
-        job.warnings.push_back(t.name + ": the start " + Short(s) + " is outside [" + Short(t.min) +
-                               ", " + Short(t.max) +
+        job.warnings.push_back(t.name + ": the start " + FormatNumber(s, "%g") + " is outside [" +
+                               FormatNumber(t.min, "%g") + ", " + FormatNumber(t.max, "%g") +
                                "]; the search starts from the nearest bound, the start is still "
                                "evaluated as it is");
       }

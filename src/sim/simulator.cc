@@ -26,8 +26,6 @@ const char* ToString(RunStatus status) {
 
 namespace {
 
-constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
-
 // The DESIGN trace columns that come from the controller, in their order in a row; e2 … e_r
 // follow e0 (see Simulator::TraceColumns).
 enum : int { kDiagD1Hat = 0, kDiagD2Hat, kDiagS1, kDiagS2, kDiagS2d, kDiagZ2, kDiagE0 };
