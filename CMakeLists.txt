@@ -182,12 +182,12 @@ target_compile_options(bstune_cli PRIVATE ${BSTUNE_WARNINGS})
 target_compile_definitions(bstune_cli PRIVATE
   BSTUNE_INSTALLED_TUNING_DIR="${CMAKE_INSTALL_FULL_DATADIR}/bstune/tuning")
 target_link_libraries(bstune_cli PRIVATE bstune CLI11::CLI11)
-set_target_properties(bstune_control bstune bstune_cli PROPERTIES
-                      UNITY_BUILD ${BSTUNE_UNITY_BUILD} UNITY_BUILD_BATCH_SIZE ${BSTUNE_UNITY_BATCH_SIZE})
+set(BSTUNE_BATCHED_TARGETS bstune_control bstune bstune_cli)
 if(BSTUNE_FUZZ)
-  set_target_properties(bstune_parsers PROPERTIES
-                        UNITY_BUILD ${BSTUNE_UNITY_BUILD} UNITY_BUILD_BATCH_SIZE ${BSTUNE_UNITY_BATCH_SIZE})
+  list(APPEND BSTUNE_BATCHED_TARGETS bstune_parsers)
 endif()
+set_target_properties(${BSTUNE_BATCHED_TARGETS} PROPERTIES UNITY_BUILD ${BSTUNE_UNITY_BUILD}
+                      UNITY_BUILD_BATCH_SIZE ${BSTUNE_UNITY_BATCH_SIZE})
 
 # Installation and package config: find_package(bstune), then link bstune::control (the
 # controllers alone) or bstune::bstune (everything).

@@ -59,8 +59,6 @@ foreach(name IN LISTS BSTUNE_UNIT_TESTS)
   gtest_discover_tests(${name}
                        TEST_FILTER "-${BSTUNE_STATISTICAL_TESTS}:${BSTUNE_SHIPPED_FILTER}"
                        PROPERTIES LABELS fast DISCOVERY_TIMEOUT 60)
-endforeach()
-foreach(name IN ITEMS tune_test lockstep_test)
   gtest_discover_tests(${name} TEST_FILTER "${BSTUNE_SHIPPED_FILTER}"
                        PROPERTIES LABELS shipped DISCOVERY_TIMEOUT 60)
 endforeach()

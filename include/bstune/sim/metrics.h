@@ -8,6 +8,8 @@
 #include <span>
 #include <string>
 
+#include "bstune/common.h"
+
 namespace bstune {
 
 class Trace;
@@ -35,12 +37,11 @@ struct MetricsSample {
   double z2 = 0.0;
   double d1 = 0.0, d1_hat = 0.0;
   double d2 = 0.0, d2_hat = 0.0;
-  double x3 = std::numeric_limits<double>::quiet_NaN();  ///< third model state (e₃), if n ≥ 3
-  double speed = std::numeric_limits<double>::quiet_NaN();  ///< plant forward speed, if any
+  double x3 = kNaN;     ///< third model state (e₃), if n ≥ 3
+  double speed = kNaN;  ///< plant forward speed, if any
 };
 
 struct Metrics {
-  static constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
   int samples = 0;              ///< samples in the window
   double e1_max_abs = kNaN;     ///< max |e₁| over the window
   double e1_rms = kNaN;         ///< RMS e₁ over the window
@@ -117,8 +118,8 @@ class MetricsAccumulator {
   int n_x3_ = 0;
   double x3_max_ = 0.0;
   double beyond_s_ = 0.0;
-  double speed_first_ = std::numeric_limits<double>::quiet_NaN();
-  double speed_last_ = std::numeric_limits<double>::quiet_NaN();
+  double speed_first_ = kNaN;
+  double speed_last_ = kNaN;
   int n_z2_ = 0;
   double z2_max_ = 0.0;
   int n_d1_ = 0, n_d2_ = 0;
@@ -136,7 +137,7 @@ void SetNoiseAmplification(std::span<const double> u_noisy, std::span<const doub
 /// crossings of the mean (with a hysteresis of a tenth of the amplitude). A constant u has
 /// amplitude and frequency 0; NaN when no sample is at or after `after_s`.
 struct LimitCycle {
-  double amplitude = std::numeric_limits<double>::quiet_NaN();
+  double amplitude = kNaN;
   double frequency_hz = std::numeric_limits<double>::quiet_NaN();
   double mean = std::numeric_limits<double>::quiet_NaN();
 };
