@@ -7,6 +7,11 @@
 //                                                    time (the reference)
 //   BM_CostEvaluation/lane_keeping_tune_lqr/threads:1  the same set, the LQR (a Riccati design per
 //                                                      controller model and evaluation)
+//   BM_CostEvaluationSensorsKalman/{lockstep,scalar}/threads:N  lane_keeping_tune's set
+//                                                    measured by the vehicle's sensors behind the
+//                                                    Kalman filter, chatter in the cost: in
+//                                                    lock-step (the sensors and the filter lane
+//                                                    by lane) / one run at a time
 //   BM_CostEvaluationTruth/{resumed,from_zero}/threads:2  lane_keeping_tune_truth's 16 truth-
 //                                                    vehicle cases, runs resumed at the
 //                                                    controller's start or run from t = 0
@@ -17,6 +22,9 @@
 #include <benchmark/benchmark.h>
 
 #include <cstdint>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <sstream>
 #include <string>
 
 #include "bstune/io/tune_io.h"
@@ -26,9 +34,8 @@ namespace {
 
 using namespace bstune;
 
-void Evaluations(benchmark::State& state, const std::string& job_name, bool lockstep,
+void Evaluations(benchmark::State& state, const TuneJob& job, bool lockstep,
                  bool reuse_prefix = true) {
-  const TuneJob job = LoadTuneJob(std::string(BSTUNE_SOURCE_DIR) + "/tuning/" + job_name + ".json");
   CostEvaluator ev(job.set, job.cost, static_cast<int>(state.range(0)));
   ev.SetLockstep(lockstep);
   ev.SetReusePrefix(reuse_prefix);
@@ -50,17 +57,37 @@ void Evaluations(benchmark::State& state, const std::string& job_name, bool lock
   state.counters["lockstep"] = ev.last_lockstep();
 }
 
+TuneJob ShippedJob(const std::string& job_name) {
+  return LoadTuneJob(std::string(BSTUNE_SOURCE_DIR) + "/tuning/" + job_name + ".json");
+}
+
 void BM_CostEvaluation(benchmark::State& state, const std::string& job_name) {
-  Evaluations(state, job_name, true);
+  Evaluations(state, ShippedJob(job_name), true);
 }
 void BM_CostEvaluationScalar(benchmark::State& state, const std::string& job_name) {
-  Evaluations(state, job_name, false);
+  Evaluations(state, ShippedJob(job_name), false);
+}
+
+// lane_keeping_tune with the patch of tuning.md's "model-based job behind the vehicle's sensors":
+// the model plant measured by the vehicle's sensors (their default noise), the Kalman filter,
+// chatter 0.3 in the cost.
+void BM_CostEvaluationSensorsKalman(benchmark::State& state, bool lockstep) {
+  const std::string path = std::string(BSTUNE_SOURCE_DIR) + "/tuning/lane_keeping_tune.json";
+  std::ifstream in(path);
+  std::stringstream text;
+  text << in.rdbuf();
+  nlohmann::json j = nlohmann::json::parse(text.str());
+  j["patch"] = nlohmann::json::parse(
+      R"({"sensors": {"type": "vehicle", "noise": true, "noise_std": null, "period_s": null},
+          "estimator": {"type": "kalman"}})");
+  j["cost"]["chatter"] = {{"weight", 0.3}};
+  Evaluations(state, ParseTuneJob(j.dump(), path), lockstep);
 }
 
 // The truth-vehicle job (16 cases of 12 s behind the Kalman filter, a clean and a noisy run
 // each, the controller from 5 s): each run resumed from its state at 5 s / every run from 0.
 void BM_CostEvaluationTruth(benchmark::State& state, bool reuse_prefix) {
-  Evaluations(state, "lane_keeping_tune_truth", false, reuse_prefix);
+  Evaluations(state, ShippedJob("lane_keeping_tune_truth"), false, reuse_prefix);
 }
 
 void BM_LockstepBatch(benchmark::State& state) {
@@ -98,6 +125,8 @@ BENCHMARK_CAPTURE(BM_CostEvaluation, lane_keeping_tune, std::string("lane_keepin
     ->Apply(OneAndTwoThreads);
 BENCHMARK_CAPTURE(BM_CostEvaluationScalar, lane_keeping_tune, std::string("lane_keeping_tune"))
     ->Apply(OneAndTwoThreads);
+BENCHMARK_CAPTURE(BM_CostEvaluationSensorsKalman, lockstep, true)->Apply(OneAndTwoThreads);
+BENCHMARK_CAPTURE(BM_CostEvaluationSensorsKalman, scalar, false)->Apply(OneAndTwoThreads);
 // Two threads, 8 evaluations: the first takes the runs' prefixes, the next 7 resume.
 void TwoThreadsEightEvaluations(benchmark::internal::Benchmark* b) {
   b->Arg(2)->ArgName("threads")->Iterations(8)->UseRealTime()->Unit(benchmark::kMillisecond);

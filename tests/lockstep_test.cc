@@ -1,7 +1,7 @@
 // The lock-step kernel (tune/lockstep.h) against the scalar path (Simulator::Run), the reference:
 // every lane bit for bit, on every instruction set this machine has, on the shipped jobs and on
 // lanes that diverge, another shape, the other ṡ₂d source, no observer, the baselines, held
-// sensors and an open-loop start.
+// sensors, an open-loop start, and the vehicle's sensors behind either estimator.
 #include "bstune/tune/lockstep.h"
 
 #include <gtest/gtest.h>
@@ -40,6 +40,7 @@ Reference RunScalar(const Simulator& sim, const ControllerSpec& spec, const Lock
   o.controller = law.get();
   o.noise = lane.noise;
   o.seed = lane.seed;
+  o.estimator = spec.estimator;  // as the cost evaluator passes them
   Reference ref;
   ref.result = sim.Run(&ws, o);
   ref.u.assign(ws.u_samples.begin(), ws.u_samples.begin() + ref.result.samples);
@@ -262,6 +263,47 @@ TEST(Lockstep, AnotherShapeTheDifferenceSourceNoObserverTheBaselinesHeldSensorsA
   spec.baseline.smc_k = 2.0;
   spec.baseline.smc_phi = 0.05;
   ExpectOnEveryInstructionSet(lanes, spec);
+}
+
+// The model plant measured by the vehicle's sensors (camera frames with latency and dropped
+// frames, gyro, accelerometer, speed and steering sensors, their noise) behind the Kalman filter
+// or the kinematic observer: the measurement model runs lane by lane, the rest in lock-step.
+TEST(Lockstep, TheVehiclesSensorsAndEitherEstimatorGiveTheScalarRunsBitForBit) {
+  json base = LaneKeeping(2.0);
+  base["sensors"] = {{"type", "vehicle"},
+                     {"noise", true},
+                     {"seed", 5},
+                     {"camera", {{"dropout_probability", 0.05}}}};
+  base["w"][1]["signal"] = 0.02;  // a curve, so that the camera's curvature reaches ψ̇_des
+  base["estimator"] = {{"type", "kalman"}};
+  const auto sims = Sims(base, {json::object(),
+                                {{"plant", {{"speed_kmh", 100}}}},
+                                {{"estimator", {{"type", "kinematic"}}}},
+                                {{"sensors", {{"gyro_noise_std", 0.01}}}}});
+  for (const auto& sim : sims) ASSERT_EQ(LockstepUnsupported(*sim), "");
+  std::vector<LockstepLane> lanes;
+  for (size_t c = 0; c < 4; ++c) {
+    lanes.push_back({sims[c].get(), false, 0, -1});
+    lanes.push_back({sims[c].get(), true, 40 + c, static_cast<int>(lanes.size()) - 1});
+  }
+  ControllerSpec spec = sims[0]->scenario().controller;
+  ExpectOnEveryInstructionSet(lanes, spec);
+  // The filter's scales as a candidate's (a tuning variable), and the other ṡ₂d source.
+  spec.estimator.q_scale = 3.0;
+  spec.gains.s2d.kind = S2dSourceKind::kDifference;
+  spec.gains.s2d.tau = 0.02;
+  ExpectOnEveryInstructionSet(lanes, spec);
+  // The noise reaches the input: the noisy lanes differ from their clean ones.
+  std::vector<RunResult> got(lanes.size());
+  RunLockstep(lanes, spec, got);
+  for (size_t l = 1; l < lanes.size(); l += 2) {
+    EXPECT_GT(got[l].metrics.noise_rms, 0.0) << l;
+    EXPECT_GT(got[l].metrics.noise_amplification, 0.0) << l;
+    EXPECT_NE(got[l].metrics.u_rms, got[l - 1].metrics.u_rms) << l;
+  }
+  // A batch cannot mix lanes with and without a measurement model.
+  const auto plain = Sims(LaneKeeping(2.0), {json::object()});
+  EXPECT_FALSE(LockstepCompatible(*sims[0], *plain[0]));
 }
 
 TEST(Lockstep, SaysWhatItCannotRun) {

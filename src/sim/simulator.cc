@@ -400,8 +400,9 @@ RunResult Simulator::Run(Workspace* ws, const RunOptions& options) const {
   return RunSampled(ws, options);
 }
 
-// The tuner's lock-step kernel (src/tune/lockstep.cc) mirrors this loop for the linear plant
-// with plain sensors; a change here must be made there too (tests/lockstep_test.cc).
+// The tuner's lock-step kernel (src/tune/lockstep.cc) mirrors this loop for the linear plant,
+// with plain sensors or a sensor model; a change here must be made there too
+// (tests/lockstep_test.cc).
 RunResult Simulator::RunSampled(Workspace* ws, const RunOptions& options) const {
   const Scenario& sc = scenario_;
   const Plant& plant = *sc.plant;

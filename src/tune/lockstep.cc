@@ -1,7 +1,8 @@
 // The lock-step kernel (lockstep.h): Simulator::RunSampled, the linear coupled plant's inlined
 // RK4 (plant.cc), the actuator's lag (rk4.h), BacksteppingController::Step, BaselineLaw::Step
 // (baselines.cc) and the metrics the cost reads (metrics.cc), statement for statement, on
-// kLockstepLanes lanes at once.
+// kLockstepLanes lanes at once. A measurement model (the vehicle's sensors and their estimator)
+// runs lane by lane: its own scalar code, called as RunSampled calls it.
 //
 // This file is compiled with -ffp-contract=off (CMakeLists.txt): a fused multiply-add would round
 // once where the scalar path rounds twice. Each statement below names the scalar one it mirrors;
@@ -20,6 +21,7 @@
 #include "bstune/control/backstepping_controller.h"
 #include "bstune/model/coupled_model_t.h"
 #include "bstune/model/plants.h"
+#include "bstune/sim/measurement.h"
 #include "bstune/sim/rng.h"
 
 namespace bstune {
@@ -84,14 +86,17 @@ struct LinearLanes {
     g0[l] = f.g0;
     for (int i = 0; i < N - R; ++i) a[i][l] = a_coefficients[static_cast<size_t>(i)];
   }
-  // LinearCoupledFunctions::f_r, f_n: v = k; v += c_j x_j; v += b_k w_k.
-  BSTUNE_LANES V f_r(const V* x, const double* w) const {
+  // LinearCoupledFunctions::f_r, f_n: v = k; v += c_j x_j; v += b_k w_k. The signals w are
+  // the lanes' shared ones (double) or each lane's measured ones (V).
+  template <class Wt>
+  BSTUNE_LANES V f_r(const V* x, const Wt* w) const {
     V v = k_r;
     for (int j = 0; j < R; ++j) v += c_r[j] * x[j];
     for (int k = 0; k < NW; ++k) v += b_r[k] * w[k];
     return v;
   }
-  BSTUNE_LANES V f_n(const V* x, const double* w) const {
+  template <class Wt>
+  BSTUNE_LANES V f_n(const V* x, const Wt* w) const {
     V v = k_n;
     for (int j = 0; j < N; ++j) v += c_n[j] * x[j];
     for (int k = 0; k < NW; ++k) v += b_n[k] * w[k];
@@ -105,7 +110,8 @@ struct LinearLanes {
   }
   // CoupledModelT::f_r_directional's tangent: a Jet with zero tangent at k_r, then + c_j ẋ_j and
   // + b_k ẇ_k (f_r does not read t).
-  BSTUNE_LANES V f_r_dot(const V* dx_a, const double* w_dot) const {
+  template <class Wt>
+  BSTUNE_LANES V f_r_dot(const V* dx_a, const Wt* w_dot) const {
     V d = Splat(0.0);
     for (int j = 0; j < R; ++j) d = d + dx_a[j] * c_r[j];
     for (int k = 0; k < NW; ++k) d = d + w_dot[k] * b_r[k];
@@ -132,6 +138,10 @@ struct Batch {
   std::array<int, W> clean_lane{};
   std::array<uint64_t, W> seed{};
   std::array<const TimeSignal*, W> open_loop{};
+  // The lanes' measurement models (every lane has one, or none has) and their estimator scales.
+  bool measured = false;
+  std::array<const MeasurementModel*, W> meas{};
+  std::array<EstimatorScales, W> scales{};
   M used;
   // Shared.
   double T = 0.0, h = 0.0, controller_start = 0.0, window_start = 0.0, window_end = 0.0;
@@ -163,6 +173,20 @@ BSTUNE_LANES void RunBatch(const Batch<N, R, NW>& b, std::span<RunResult> result
   std::array<LaneEnd, W> end{};
   std::array<double, W> tally_sq{};
   std::array<long, W> tally_n{};
+  // Each lane's measurement state (RunSampled: Reset, then SetEstimatorScales) and noise tally.
+  std::array<MeasurementModel::NoiseTally, W> tally{};
+  std::vector<double> meas_state;
+  size_t stride = 0;
+  if (b.measured) {
+    for (const MeasurementModel* m : b.meas) {
+      stride = std::max(stride, static_cast<size_t>(std::max(1, m->state_size())));
+    }
+    meas_state.assign(stride * W, 0.0);
+    for (size_t l = 0; l < W; ++l) {
+      b.meas[l]->Reset(&meas_state[stride * l]);
+      b.meas[l]->SetEstimatorScales(&meas_state[stride * l], b.scales[l]);
+    }
+  }
 
   M alive = b.used;
   V x[N], y[N];
@@ -175,7 +199,8 @@ BSTUNE_LANES void RunBatch(const Batch<N, R, NW>& b, std::span<RunResult> result
   V e0 = Splat(0.0), xi1 = e0, xi2 = e0, phi2 = e0, s2d_prev = e0, s2d_dot_filtered = e0;
   V e1_prev = e0, xr_prev = e0, xn_prev = e0, drift1_prev = e0, fn_prev = e0, g_prev = e0;
   V u_prev = e0;
-  V u_act = e0;  // the actuator's output
+  V u_act = e0;    // the actuator's output
+  V u_given = e0;  // the clamped command of the period that ends now (RunSampled's u_given)
   // MetricsAccumulator (the fields the cost reads), and Σ(u − u_clean)².
   V n = e0, n_sat = e0, e1_max = e0, e1_sq = e0, u_sq_int = e0, u_sq = e0, u_tv = e0;
   V u_last = e0, t_first = e0, t_last = e0, du_sq = e0;
@@ -191,9 +216,30 @@ BSTUNE_LANES void RunBatch(const Batch<N, R, NW>& b, std::span<RunResult> result
       w_dot[static_cast<size_t>(i)] = table.w_sample[static_cast<size_t>(2 * NW) * k + NW + i];
     }
     const double* y_d = table.reference.data() + static_cast<size_t>(num_ref) * k;
+    // The controller's exogenous signals: the shared ones, or each lane's measured ones.
+    V wc[NW > 0 ? NW : 1], wc_dot[NW > 0 ? NW : 1];
+    for (int i = 0; i < NW; ++i) {
+      wc[i] = Splat(w[static_cast<size_t>(i)]);
+      wc_dot[i] = Splat(w_dot[static_cast<size_t>(i)]);
+    }
 
-    // 1. Sensors: sample-and-hold of the plant's output, plus seeded noise.
-    if (k % b.sensor_every == 0) {
+    // 1. Sensors: a measurement model lane by lane (MeasurementModel::Sample), or sample-and-hold
+    //    of the plant's output plus seeded noise.
+    if (b.measured) {
+      for (int l = 0; l < W; ++l) {
+        if (!alive[l]) continue;
+        const size_t L = static_cast<size_t>(l);
+        double xs[N], ym[N], cw[NW > 0 ? NW : 1], cw_dot[NW > 0 ? NW : 1];
+        for (int i = 0; i < N; ++i) xs[i] = x[i][l];
+        b.meas[L]->Sample(t, T, xs, w.data(), u_given[l], b.noisy[L], &rng[L],
+                          &meas_state[stride * L], ym, cw, cw_dot, &tally[L]);
+        for (int i = 0; i < N; ++i) y[i][l] = ym[i];
+        for (int i = 0; i < NW; ++i) {
+          wc[i][l] = cw[i];
+          wc_dot[i][l] = cw_dot[i];
+        }
+      }
+    } else if (k % b.sensor_every == 0) {
       for (int i = 0; i < N; ++i) y[i] = x[i];
       for (int l = 0; l < W; ++l) {
         const size_t L = static_cast<size_t>(l);
@@ -227,8 +273,8 @@ BSTUNE_LANES void RunBatch(const Batch<N, R, NW>& b, std::span<RunResult> result
         const V e1_dot = R >= 2 ? e[1] : (started ? (e[0] - e1_prev) / T : Splat(0.0));
         raw = -b.pid_sign * (b.pid_kp * e[0] + b.pid_ki * e0 + b.pid_kd * e1_dot);
       } else {  // kSmc
-        const V f_r = b.model.f_r(y, w.data());
-        const V f_n = b.model.f_n(y, w.data());
+        const V f_r = b.model.f_r(y, wc);
+        const V f_n = b.model.f_n(y, wc);
         const V g = b.model.g0;
         const V s2 = b.model.s2(y);
         V s_value = e[N - 1];
@@ -253,8 +299,8 @@ BSTUNE_LANES void RunBatch(const Batch<N, R, NW>& b, std::span<RunResult> result
       const V xr = y[R - 1], xn = y[N - 1];
       const V e1 = y[0] - y_d[0];
       if (started) e0 += 0.5 * T * (e1_prev + e1);
-      const V f_r = b.model.f_r(y, w.data());
-      const V f_n = b.model.f_n(y, w.data());
+      const V f_r = b.model.f_r(y, wc);
+      const V f_n = b.model.f_n(y, wc);
       const V g = b.model.g0;
       const V s2 = b.model.s2(y);
       const V drift1 = f_r + s2;
@@ -294,7 +340,7 @@ BSTUNE_LANES void RunBatch(const Batch<N, R, NW>& b, std::span<RunResult> result
           sigma_e_dot += b.sigma[i] * e_dot[i + 1];
           s1_dot += b.sigma[i] * e[i + 1];
         }
-        const V f_r_dot = b.model.f_r_dot(dx_a, w_dot.data());
+        const V f_r_dot = b.model.f_r_dot(dx_a, wc_dot);
         s2d_dot = -f_r_dot + y_d[R + 1] - sigma_e_dot - b.k_s1 * s1_dot;
       } else {  // kDifference
         const V raw = started ? (s2d - s2d_prev) / T : Splat(0.0);
@@ -404,6 +450,7 @@ BSTUNE_LANES void RunBatch(const Batch<N, R, NW>& b, std::span<RunResult> result
       for (int i = 0; i < N; ++i) x[i] += (h / 6.0) * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i]);
     }
     u_act = Select(b.lagged, u_target + (u_start - u_target) * b.decay_T, u_target);
+    u_given = u_target;
 
     // 5. Divergence.
     M within = SplatMask(-1);
@@ -438,6 +485,10 @@ BSTUNE_LANES void RunBatch(const Batch<N, R, NW>& b, std::span<RunResult> result
       m.u_total_variation = u_tv[L];
       m.u_total_variation_per_s = t_last[L] > t_first[L] ? u_tv[L] / (t_last[L] - t_first[L]) : 0.0;
       m.u_saturated_fraction = static_cast<double>(static_cast<int>(n_sat[L])) / count;
+    }
+    if (b.measured) {
+      tally_sq[l] = tally[l].sum_sq;
+      tally_n[l] = tally[l].count;
     }
     if (b.noisy[l] && tally_n[l] > 0) {
       m.noise_rms = std::sqrt(tally_sq[l] / static_cast<double>(tally_n[l]));
@@ -599,14 +650,17 @@ void SetUpAndRun(std::span<const LockstepLane> lanes, const ControllerSpec& spec
     b.met_u_max[l] = sc.metrics.u_max;
     for (int i = 0; i < N; ++i) b.x0[i][l] = sc.x0[static_cast<size_t>(i)];
     b.noisy[L] = used && lane.noise && sc.HasNoise();
-    if (b.noisy[L]) {
+    if (b.noisy[L] && !sc.measurement) {  // plain sensors (a measurement model has its own)
       for (int i = 0; i < N; ++i)
         b.noise_std[L][static_cast<size_t>(i)] = sc.sensors.noise_std[static_cast<size_t>(i)];
     }
     b.clean_lane[L] = used ? lane.clean_lane : -1;
     b.seed[L] = lane.seed != 0 ? lane.seed : sc.sensors.seed;
     b.open_loop[L] = &sc.open_loop_u;
+    b.meas[L] = sc.measurement.get();
+    b.scales[L] = spec.estimator.Over(sc.controller.estimator);
   }
+  b.measured = b.meas[0] != nullptr;
   std::array<RunResult, W> all;
   switch (isa) {
 #if defined(__x86_64__)
@@ -674,7 +728,10 @@ std::string LockstepUnsupported(const Simulator& sim) {
     return "no kernel for n = " + std::to_string(n) + ", r = " + std::to_string(r) + ", " +
            std::to_string(num_w) + " exogenous signals";
   }
-  if (sc.measurement) return "a sensor model (sensors.type)";
+  if (sc.measurement &&
+      (sc.measurement->num_x() != sc.model->n() || sc.measurement->num_w() != sc.model->num_w())) {
+    return "a sensor model of another shape than the controller's model";
+  }
   if (sim.latency_steps() > 0) return "sensor latency";
   if (sc.actuator.rate_max < std::numeric_limits<double>::infinity()) {
     return "an actuator rate limit";
@@ -700,7 +757,8 @@ bool LockstepCompatible(const Simulator& a, const Simulator& b) {
          x.timing.plant_substeps == y.timing.plant_substeps && a.num_samples() == b.num_samples() &&
          a.sensor_every() == b.sensor_every() && x.controller_start_s == y.controller_start_s &&
          x.metrics.window_start_s == y.metrics.window_start_s &&
-         x.metrics.window_end_s == y.metrics.window_end_s && a.signal_table() == b.signal_table();
+         x.metrics.window_end_s == y.metrics.window_end_s && a.signal_table() == b.signal_table() &&
+         (x.measurement != nullptr) == (y.measurement != nullptr);
 }
 
 void RunLockstep(std::span<const LockstepLane> lanes, const ControllerSpec& spec,

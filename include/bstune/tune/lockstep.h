@@ -2,12 +2,14 @@
 //
 // For the structure a tuner evaluates millions of times: a linear coupled-normal-form plant (the
 // identified lateral error model (83), `lateral_error`, or `linear`) sampled by plain sensors
-// (noise, sample-and-hold) under the proposed controller (eq. (45), with or without its DOB,
-// ṡ₂d from `model` or `difference`, fixed gains). The lanes of a batch share the timing, the
-// time-only signals (one SignalTable) and the candidate's gains; each has its own plant, its own
-// controller model, its own noise seed, and may be a clean run whose noise-free input the batch's
-// noisy runs of the same case compare with (the noise amplification, formed as the batch goes,
-// with no input sequence stored).
+// (noise, sample-and-hold) or measured by a sensor model (the vehicle's sensors behind the
+// kinematic observer or the Kalman filter: MeasurementModel::Sample, called lane by lane with each
+// lane's own state and noise stream) under the proposed controller (eq. (45), with or without its
+// DOB, ṡ₂d from `model` or `difference`, fixed gains) or a baseline. The lanes of a batch share the
+// timing, the time-only signals (one SignalTable) and the candidate's gains; each has its own
+// plant, its own controller model, its own noise seed, and may be a clean run whose noise-free
+// input the batch's noisy runs of the same case compare with (the noise amplification, formed as
+// the batch goes, with no input sequence stored).
 //
 // Branches become masks (sgn, the saturations, the finiteness checks); a lane that diverges stops
 // recording and the others go on. Every operation is the scalar path's, in its order, on IEEE
