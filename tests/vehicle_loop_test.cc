@@ -469,6 +469,105 @@ TEST(ModelPlantSensors, TheVehiclesSensorsReadTheLateralModelAndTheFilterRunsOnI
   EXPECT_LT(kalman.result.metrics.u_total_variation, kinematic.result.metrics.u_total_variation);
 }
 
+// Issue 14 (4): the lateral error plant that the brakes slow down. At its model's speed it is the
+// fixed-speed plant; at another speed its coefficients are the grey-box model's there (the 1/v_x
+// law is exact for a vehicle's coefficients); its speed falls by the applied brake impulse over
+// the mass; the vehicle's sensors read that speed; unbraked, a run is the fixed-speed plant's.
+TEST(BrakingLateralPlant, IsTheLateralModelAtItsSpeedAndTheBrakesSlowIt) {
+  auto j = ModelPlantWithVehicleSensors("kalman", false);
+  j["plant"]["slows_under_braking"] = true;
+  const Scenario sc = FromJson(j);
+  const auto* plant = dynamic_cast<const BrakingLateralPlant*>(sc.plant.get());
+  ASSERT_NE(plant, nullptr);
+  ASSERT_EQ(plant->num_states(), 5);
+  const double v0 = 80.0 / 3.6;
+  EXPECT_DOUBLE_EQ(sc.x0[4], v0);
+  const double m = plant->mass_kg();
+  EXPECT_GT(m, 1000.0);
+  auto fixed_at = [&](double kmh) {
+    auto f = ModelPlantWithVehicleSensors("kalman", false);
+    f["plant"]["speed_kmh"] = kmh;
+    return FromJson(f);
+  };
+  const Scenario at80 = fixed_at(80.0), at40 = fixed_at(40.0);
+  const double x[5] = {0.3, -0.2, 0.01, 0.05, v0};
+  const double w[2] = {0.004, 0.02};
+  for (double u : {0.0, 1500.0, -3000.0}) {
+    SCOPED_TRACE(u);
+    double a[5], b[5];
+    plant->Derivative(0.0, x, u, w, a);
+    at80.plant->Derivative(0.0, x, u, w, b);
+    for (int i = 0; i < 4; ++i) EXPECT_NEAR(a[i], b[i], 1e-12 * (1.0 + std::abs(b[i]))) << i;
+    EXPECT_DOUBLE_EQ(a[4], -std::abs(u) / m);
+    double half[5] = {x[0], x[1], x[2], x[3], v0 / 2.0};
+    plant->Derivative(0.0, half, u, w, a);
+    at40.plant->Derivative(0.0, half, u, w, b);
+    for (int i = 0; i < 4; ++i) EXPECT_NEAR(a[i], b[i], 1e-12 * (1.0 + std::abs(b[i]))) << i;
+    half[4] = 0.0;  // stopped: no more deceleration, the coefficients held at kMinSpeed
+    plant->Derivative(0.0, half, u, w, a);
+    EXPECT_EQ(a[4], 0.0);
+    EXPECT_TRUE(std::isfinite(a[1]) && std::isfinite(a[3]));
+  }
+
+  // Braked: a 2 s pulse of 2 kN through the actuator's lag, no controller.
+  auto braked = j;
+  braked["controller"] = {{"type", "none"}};
+  braked["open_loop_input"] = {{{"type", "step"}, {"time", 1.0}, {"value", 2000}},
+                               {{"type", "step"}, {"time", 3.0}, {"value", -2000}}};
+  const SimRun run = Simulate(FromJson(braked), false);
+  ASSERT_EQ(run.result.status, RunStatus::kCompleted);
+  const auto vx = run.Col("plant_vx"), vx_meas = run.Col("vx_meas"), ua = run.Col("u_applied");
+  const double T = sc.timing.controller_period_s;
+  double impulse = 0.0;  // ∫|F| dt of the applied force, trapezoidal on the samples
+  for (size_t k = 0; k + 1 < ua.size(); ++k) impulse += 0.5 * T * (ua[k] + ua[k + 1]);
+  EXPECT_NEAR(v0 - vx.back(), impulse / m, 2e-3 * impulse / m);
+  EXPECT_NEAR(impulse, 4000.0, 10.0);
+  for (size_t k = 0; k < vx.size(); k += 211) EXPECT_EQ(vx_meas[k], vx[k]) << k;
+  EXPECT_LT(vx.back(), v0 - 2.0);
+
+  // Unbraked it is the fixed-speed plant, to rounding.
+  auto coast = j;
+  coast["controller"] = {{"type", "none"}};
+  auto coast_fixed = coast;
+  coast_fixed["plant"].erase("slows_under_braking");
+  const SimRun a = Simulate(FromJson(coast), false), b = Simulate(FromJson(coast_fixed), false);
+  const auto e1a = a.Col("x1"), e1b = b.Col("x1");
+  ASSERT_EQ(e1a.size(), e1b.size());
+  double peak = 0.0;
+  for (size_t k = 0; k < e1a.size(); ++k) {
+    EXPECT_NEAR(e1a[k], e1b[k], 1e-12) << k;
+    peak = std::max(peak, std::abs(e1b[k]));
+  }
+  EXPECT_GT(peak, 0.01);  // the driver's pulse moved the car
+
+  // Errors: no mass to slow; not on the controller's model.
+  auto coefficients = j;
+  coefficients["plant"] = {{"type", "lateral_error"},
+                           {"slows_under_braking", true},
+                           {"coefficients",
+                            {{"a22", -5.0},
+                             {"a23", 100.0},
+                             {"a24", 0.5},
+                             {"a42", 0.5},
+                             {"a43", 5.0},
+                             {"a44", -5.0},
+                             {"b_d2", 50.0},
+                             {"b_d4", 40.0},
+                             {"b_w2", -22.0},
+                             {"b_w4", -5.0},
+                             {"b_F4", 5e-4}}}};
+  ExpectConfigError([&] { FromJson(coefficients); }, "plant.slows_under_braking");
+  auto on_model = j;
+  on_model["model"]["slows_under_braking"] = true;
+  ExpectConfigError([&] { FromJson(on_model); }, "model");
+  // e₁ … e₄ given: the speed is the model's; all five given: taken.
+  auto offset = j;
+  offset["initial_state"] = {1.5, 0, 0, 0};
+  EXPECT_EQ(FromJson(offset).x0, (std::vector<double>{1.5, 0, 0, 0, v0}));
+  offset["initial_state"] = {1.5, 0, 0, 0, 15.0};
+  EXPECT_EQ(FromJson(offset).x0[4], 15.0);
+}
+
 // Issue 17 (4): a run resumed from the state its workspace kept where the controller starts
 // (RunOptions::reuse_prefix) gives the bits of a run from t = 0, for other gains, seeds and
 // estimator scales, on the truth vehicle behind the Kalman filter and on the model plant behind

@@ -60,6 +60,7 @@ struct LateralModelInfo {
   bool lateral = false;
   LateralCoefficients coefficients;
   double brake_lag_s = 0.0;
+  double mass_kg = kNaN;  // the car's, where the model names it (a vehicle, a grey-box MODEL.json)
 };
 
 // The speed grid of what follows the measured speed (the Kalman filter's models, the controller's
@@ -93,8 +94,13 @@ std::shared_ptr<const CoupledModel> ParseModel(const Node& node, double default_
   const std::string type = node.String("type");
   try {
     if (type == "lateral_error") {
-      node.RejectUnknownKeys(
-          {"type", "vehicle", "mass_scale", "speed_kmh", "coefficients", "file", "follow_speed"});
+      if (is_plant) {
+        node.RejectUnknownKeys({"type", "vehicle", "mass_scale", "speed_kmh", "coefficients",
+                                "file", "follow_speed", "slows_under_braking"});
+      } else {
+        node.RejectUnknownKeys(
+            {"type", "vehicle", "mass_scale", "speed_kmh", "coefficients", "file", "follow_speed"});
+      }
       if (node.Has("mass_scale") && node.Has("coefficients")) {
         node.Fail("mass_scale", "needs a vehicle or a grey-box MODEL.json, not coefficients");
       }
@@ -114,7 +120,8 @@ std::shared_ptr<const CoupledModel> ParseModel(const Node& node, double default_
           speed = default_speed_mps;
         }
         try {
-          *info = {true, file.AtSpeed(speed), file.brake_lag_s};
+          *info = {true, file.AtSpeed(speed), file.brake_lag_s,
+                   file.grey_box ? file.vehicle.m : kNaN};
           return MakeLateralErrorModel(info->coefficients);
         } catch (const ConfigError& e) {
           node.Fail("speed_kmh", e.what());
@@ -128,7 +135,7 @@ std::shared_ptr<const CoupledModel> ParseModel(const Node& node, double default_
           node.Has("speed_kmh") ? node.Number("speed_kmh") / 3.6 : default_speed_mps;
       if (!(speed > 0.0)) node.Fail("speed_kmh", "missing (the speed the model holds at)");
       const VehicleParams vehicle = ParseVehicleRef(node, "vehicle");
-      *info = {true, LateralErrorCoefficients(vehicle, speed), vehicle.brake_lag_s};
+      *info = {true, LateralErrorCoefficients(vehicle, speed), vehicle.brake_lag_s, vehicle.m};
       return MakeLateralErrorModel(info->coefficients);
     }
     if (type == "paper_81") {
@@ -328,7 +335,24 @@ Scenario ParseScenario(const std::string& text, const std::string& origin) {
       d1 = ParseDisturbance(d, "d1", plant_model->n());
       d2 = ParseDisturbance(d, "d2", plant_model->n());
     }
-    sc.plant = MakeCoupledTruthPlant(plant_model, std::move(d1), std::move(d2));
+    if (plant_node.Bool("slows_under_braking", false)) {
+      if (!std::isfinite(plant_info.mass_kg)) {
+        plant_node.Fail("slows_under_braking",
+                        "needs the car's mass: a vehicle or a grey-box MODEL.json, not "
+                        "coefficients or a free model");
+      }
+      if (root.Has("disturbances")) {
+        root.Fail("disturbances", "not with plant.slows_under_braking");
+      }
+      try {
+        sc.plant =
+            std::make_shared<BrakingLateralPlant>(plant_info.coefficients, plant_info.mass_kg);
+      } catch (const ConfigError& e) {
+        plant_node.Fail("slows_under_braking", e.what());
+      }
+    } else {
+      sc.plant = MakeCoupledTruthPlant(plant_model, std::move(d1), std::move(d2));
+    }
   }
   const int n = sc.plant->num_states();
 
@@ -352,7 +376,11 @@ Scenario ParseScenario(const std::string& text, const std::string& origin) {
 
   std::vector<double> x0_default(static_cast<size_t>(n), 0.0);
   if (vehicle_plant) vehicle_plant->InitialState(speed, x0_default.data());
+  const auto* braking = dynamic_cast<const BrakingLateralPlant*>(sc.plant.get());
+  if (braking) x0_default[4] = braking->reference().vx;
   sc.x0 = root.Numbers("initial_state", x0_default);
+  // A plant the brakes slow down: e₁ … e₄ given, the speed its model's.
+  if (braking && sc.x0.size() == 4) sc.x0.push_back(braking->reference().vx);
   if (static_cast<int>(sc.x0.size()) != n) {
     root.Fail("initial_state", "needs n = " + std::to_string(n) + " entries (got " +
                                    std::to_string(sc.x0.size()) + ")");

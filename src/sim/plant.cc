@@ -1,7 +1,11 @@
 #include "bstune/sim/plant.h"
 
+#include <algorithm>
+#include <cmath>
 #include <limits>
+#include <string>
 
+#include "bstune/common.h"
 #include "bstune/model/plants.h"
 
 namespace bstune {
@@ -108,6 +112,47 @@ std::shared_ptr<const CoupledTruthPlant> MakeCoupledTruthPlant(
   if (auto p = TryInlined<PaperExample81Functions>(model, &d1, &d2)) return p;
   if (auto p = TryInlined<LinearCoupledFunctions>(model, &d1, &d2)) return p;
   return std::make_shared<CoupledTruthPlant>(std::move(model), std::move(d1), std::move(d2));
+}
+
+BrakingLateralPlant::BrakingLateralPlant(const LateralCoefficients& reference, double mass_kg)
+    : reference_(reference), values_(reference.Values()), mass_kg_(mass_kg) {
+  if (!(mass_kg > 0.0) || !std::isfinite(mass_kg)) {
+    throw ConfigError("", "slows_under_braking", "needs the car's mass (> 0)");
+  }
+  if (!(reference.vx > 0.0) || !std::isfinite(reference.vx)) {
+    throw ConfigError("", "speed_kmh", "the model's speed must be > 0");
+  }
+  for (double v : values_) {
+    if (!std::isfinite(v)) throw ConfigError("", "plant", "a coefficient is not finite");
+  }
+}
+
+void BrakingLateralPlant::Derivative(double /*t*/, const double* x, double u, const double* w,
+                                     double* x_dot) const {
+  using L = LateralCoefficients;
+  std::array<double, L::kCount> c;
+  LateralCoefficientsAtSpeed(values_.data(), reference_.vx, std::max(x[4], kMinSpeed), c.data());
+  x_dot[0] = x[1];
+  x_dot[1] = c[L::kA22] * x[1] + c[L::kA23] * x[2] + c[L::kA24] * x[3] + c[L::kBd2] * w[0] +
+             c[L::kBw2] * w[1];
+  x_dot[2] = x[3];
+  x_dot[3] = c[L::kA42] * x[1] + c[L::kA43] * x[2] + c[L::kA44] * x[3] + c[L::kBd4] * w[0] +
+             c[L::kBw4] * w[1] + c[L::kBF4] * u;
+  x_dot[4] = x[4] > 0.0 ? -std::abs(u) / mass_kg_ : 0.0;  // eq. (83)'s F_bs on one side
+}
+
+void BrakingLateralPlant::Output(double /*t*/, const double* x, double* y) const {
+  for (int i = 0; i < 4; ++i) y[i] = x[i];
+}
+
+void BrakingLateralPlant::Disturbances(double /*t*/, const double* /*x*/, double* d1,
+                                       double* d2) const {
+  *d1 = *d2 = std::numeric_limits<double>::quiet_NaN();
+}
+
+std::string BrakingLateralPlant::Describe() const {
+  return "lateral error model (83) from " + std::to_string(reference_.vx) +
+         " m/s, slowed by the brakes (m = " + std::to_string(mass_kg_) + " kg)";
 }
 
 }  // namespace bstune

@@ -131,13 +131,16 @@ class LateralPlantTruthSource final : public SensorTruthSource {
           SensorTruth* out) const override {
     std::array<double, kMaxStates> dx{};
     plant_->Derivative(t, x, 0.0, w, dx.data());  // ė₂ has no u in (83)
+    // The plant's own speed where it has one (BrakingLateralPlant), else the model's.
+    const double s = plant_->ForwardSpeed(x);
+    const double vx = std::isfinite(s) ? s : vx_;
     out->e_y = x[0];
     out->e_psi = x[2];
-    out->kappa = w[1] / vx_;
+    out->kappa = w[1] / vx;
     out->kappa_rate = 0.0;
     out->yaw_rate = x[3] + w[1];
-    out->vx = vx_;
-    out->ay = dx[1] + vx_ * w[1];
+    out->vx = vx;
+    out->ay = dx[1] + vx * w[1];
     out->delta = w[0];
   }
 
@@ -156,10 +159,10 @@ std::shared_ptr<const SensorTruthSource> VehicleTruth(
 
 std::shared_ptr<const SensorTruthSource> LateralPlantTruth(std::shared_ptr<const Plant> plant,
                                                            double vx) {
-  if (!plant || plant->num_states() != 4 || plant->num_w() != 2) {
+  if (!plant || plant->num_outputs() != 4 || plant->num_w() != 2) {
     throw ConfigError("", "sensors",
                       "the vehicle sensors need the truth vehicle or a lateral_error plant "
-                      "(4 states, w = (delta, psi_dot_des))");
+                      "(e1 ... e4, w = (delta, psi_dot_des))");
   }
   if (!(vx > 0.0) || !std::isfinite(vx)) {
     throw ConfigError("", "sensors", "the lateral_error plant needs a speed > 0");

@@ -3,12 +3,14 @@
 // system (the vehicle truth plant) whose Output() maps its state to the model's coordinates.
 #pragma once
 
+#include <array>
 #include <limits>
 #include <memory>
 #include <string>
 #include <vector>
 
 #include "bstune/model/coupled_model.h"
+#include "bstune/model/lateral_model.h"
 #include "bstune/sim/rk4.h"
 #include "bstune/sim/signals.h"
 
@@ -75,5 +77,41 @@ class CoupledTruthPlant : public Plant {
 /// Integrate() inlines f_r, f_n and g.
 std::shared_ptr<const CoupledTruthPlant> MakeCoupledTruthPlant(
     std::shared_ptr<const CoupledModel> model, Disturbance d1, Disturbance d2);
+
+/// The lateral error model (83) as a plant that the brakes slow down: the forward speed is a fifth
+/// state, v̇_x = −|F_bs| / m (the differential brake force acts on one side of the car; no drive
+/// force, no drag), and the coefficients follow it at every evaluation by eq. (83)'s 1/v_x law
+/// (LateralCoefficientsAtSpeed, the one identify fits). Below kMinSpeed the coefficients hold at
+/// their value there and the car stops decelerating at 0. The truth vehicle slows the same way
+/// when it brakes (22.2 → 18.8 m/s in the pipeline's bench at 80 km/h); the fixed-speed model
+/// does not. State (e₁, e₂, e₃, e₄, v_x); Output() gives e₁ … e₄; w = (δ, ψ̇_des) as a time
+/// signal (κ = ψ̇_des / v_x where sensors read it).
+class BrakingLateralPlant final : public Plant {
+ public:
+  static constexpr double kMinSpeed = 1.0;  ///< [m/s]
+  /// `reference`: the coefficients at reference.vx; `mass_kg` > 0. Throws ConfigError.
+  BrakingLateralPlant(const LateralCoefficients& reference, double mass_kg);
+
+  int num_states() const override { return 5; }
+  int num_outputs() const override { return 4; }
+  int num_w() const override { return 2; }
+  void Derivative(double t, const double* x, double u, const double* w,
+                  double* x_dot) const override;
+  void Output(double t, const double* x, double* y) const override;
+  void Disturbances(double t, const double* x, double* d1, double* d2) const override;
+  std::string Describe() const override;
+  std::vector<std::string> StateNames() const override {
+    return {"plant_e1", "plant_e2", "plant_e3", "plant_e4", "plant_vx"};
+  }
+  double ForwardSpeed(const double* x) const override { return x[4]; }
+
+  const LateralCoefficients& reference() const { return reference_; }
+  double mass_kg() const { return mass_kg_; }
+
+ private:
+  LateralCoefficients reference_;
+  std::array<double, LateralCoefficients::kCount> values_{};
+  double mass_kg_;
+};
 
 }  // namespace bstune

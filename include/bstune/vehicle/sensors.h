@@ -82,8 +82,9 @@ class SensorTruthSource {
 /// The truth vehicle's (its state, its road).
 std::shared_ptr<const SensorTruthSource> VehicleTruth(
     std::shared_ptr<const VehicleTruthPlant> plant);
-/// A lateral error plant's, x = (e₁, e₂, e₃, e₄) and w = (δ, ψ̇_des) at speed vx: e_y = e₁,
-/// e_ψ = e₃, κ = ψ̇_des / v_x (κ' = 0: the model's w has no derivative), r = e₄ + ψ̇_des,
+/// A lateral error plant's, x = (e₁, e₂, e₃, e₄) and w = (δ, ψ̇_des) at speed vx (or at the
+/// plant's own ForwardSpeed where it has one, BrakingLateralPlant): e_y = e₁, e_ψ = e₃,
+/// κ = ψ̇_des / v_x (κ' = 0: the model's w has no derivative), r = e₄ + ψ̇_des,
 /// a_y = ė₂ + v_x ψ̇_des (ė₂ from the plant, its d₁ included), δ = w₁. Throws ConfigError for a
 /// plant that is not of that shape or a speed that is not > 0.
 std::shared_ptr<const SensorTruthSource> LateralPlantTruth(std::shared_ptr<const Plant> plant,
