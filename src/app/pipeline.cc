@@ -37,10 +37,10 @@ PipelineSummary RunPipeline(const std::filesystem::path& dir, const PipelineOpti
     if (o.message && leader) o.message(m);
   };
   const fs::path tuning = fs::absolute(o.tuning_dir);
-  if (!fs::exists(tuning / "lane_keeping_tune.json")) {
-    throw ConfigError(tuning.string() +
-                      ": not bstune's tuning directory (no lane_keeping_tune.json); pass "
-                      "--tuning DIR");
+  const std::string family = o.sensors ? "lane_keeping_tune_sensors" : "lane_keeping_tune";
+  if (!fs::exists(tuning / (family + ".json"))) {
+    throw ConfigError(tuning.string() + ": not bstune's tuning directory (no " + family +
+                      ".json); pass --tuning DIR");
   }
   if (leader) {
     CheckOutputDirectory(dir);
@@ -53,7 +53,12 @@ PipelineSummary RunPipeline(const std::filesystem::path& dir, const PipelineOpti
          << (o.quick ? " (shortened with `--quick`)" : "")
          << ": identification logs from the truth vehicle, the lateral model identified from "
             "them, gains tuned on that model, and the tuned controller benchmarked against the "
-            "baselines on the truth vehicle.\n\n";
+            "baselines on the truth vehicle"
+         << (o.sensors ? " (`--sensors`: tuned on the model as the vehicle's sensors read it, "
+                         "behind the Kalman filter, the brakes slowing it; every controller "
+                         "benchmarked behind the filter)"
+                       : "")
+         << ".\n\n";
 
   // Stages 1 and 2 run on the leader; the other ranks wait, then read the model it wrote (the
   // output directory is on a file system every rank sees, as a cluster's is).
@@ -132,7 +137,8 @@ PipelineSummary RunPipeline(const std::filesystem::path& dir, const PipelineOpti
   stage = Clock::now();
   message(
       "[3/4] tune: lane keeping on the identified model, the proposed controller and the "
-      "baselines (lane_keeping_tune*.json)");
+      "baselines (" +
+      family + "*.json)");
   std::vector<std::pair<std::string, std::string>> tuned_gains;  // bench name → GAINS.json
   std::vector<std::pair<std::string, TuneRunSummary>> tuned_runs;
   for (const auto& [suffix, bench_name] :
@@ -140,7 +146,7 @@ PipelineSummary RunPipeline(const std::filesystem::path& dir, const PipelineOpti
                                                         {"_lqr", "lqr_tuned"},
                                                         {"_pid", "pid_tuned"},
                                                         {"_smc", "smc_tuned"}}) {
-    const fs::path job_path = tuning / ("lane_keeping_tune" + suffix + ".json");
+    const fs::path job_path = tuning / (family + suffix + ".json");
     const TuneJob tune_job = LoadPipelineTuneJob(job_path, tuning, model_path, o.quick);
     message("      " + tune_job.name);
     TuneRunOptions to;
@@ -148,7 +154,7 @@ PipelineSummary RunPipeline(const std::filesystem::path& dir, const PipelineOpti
     to.threads = o.threads;
     to.validate = true;
     to.resume = o.resume;
-    to.pareto = !o.quick && suffix.empty();
+    to.pareto = !o.quick && suffix.empty() && !o.sensors;  // the sensors job has no front
     to.plots = o.plots;
     to.message = [&](const std::string& m) { message("        " + m); };
     const fs::path gains_path = out / "tune" / ("lane_keeping" + suffix + "_gains.json");
@@ -185,8 +191,10 @@ PipelineSummary RunPipeline(const std::filesystem::path& dir, const PipelineOpti
 
   // 4. The benchmark on the truth vehicle.
   stage = Clock::now();
-  message("[4/4] bench: every controller on the truth vehicle (bench_lane_keeping.json)");
-  const BenchJob bench_job = LoadPipelineBenchJob(tuning / "bench_lane_keeping.json", o.quick);
+  message(std::string("[4/4] bench: every controller on the truth vehicle") +
+          (o.sensors ? " behind the Kalman filter" : "") + " (bench_lane_keeping.json)");
+  const BenchJob bench_job =
+      LoadPipelineBenchJob(tuning / "bench_lane_keeping.json", o.quick, o.sensors);
   BenchOptions bo;
   bo.team = &team;
   bo.threads = o.threads;
@@ -198,7 +206,8 @@ PipelineSummary RunPipeline(const std::filesystem::path& dir, const PipelineOpti
   const double t_bench = Since(stage);
   PipelineSummary result;
   if (!leader) return result;  // the leader writes the report
-  report << "\n## 4. Benchmark on the truth vehicle (" << Fixed(t_bench) << " s)\n\n"
+  report << "\n## 4. Benchmark on the truth vehicle"
+         << (o.sensors ? ", behind the Kalman filter" : "") << " (" << Fixed(t_bench) << " s)\n\n"
          << bench_result.rows.size() << " runs; the full tables are in [bench/report.md]"
          << "(bench/report.md), every run in [bench/metrics.csv](bench/metrics.csv).\n\n"
          << "| controller | mean e1_max [m] | worst e1_max [m] | mean F_rms [N] | mean speed lost "

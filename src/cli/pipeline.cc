@@ -26,6 +26,11 @@ class PipelineCommand final : public Command {
     AddThreadsOption(c, &o_.threads, "threads");
     c->add_flag("--quick", o_.quick,
                 "a shortened configuration (small tuning budget, 2-case bench)");
+    c->add_flag(
+        "--sensors", o_.sensors,
+        "tune on the identified model as the vehicle's sensors read it, behind the Kalman "
+        "filter, the brakes slowing it (lane_keeping_tune_sensors*.json), and bench every "
+        "controller behind the filter (about 15 minutes on 2 cores, against 2 for the default)");
     c->add_flag("--resume", o_.resume,
                 "continue a killed run in DIR: logs and model are made again, each tuning job "
                 "resumes from its history, the bench from its journal");

@@ -35,8 +35,10 @@ TuneJob LoadPipelineTuneJob(const std::filesystem::path& job_path,
   return ParseTuneJob(job.dump(), job_path.string());
 }
 
-BenchJob LoadPipelineBenchJob(const std::filesystem::path& bench_path, bool quick) {
+BenchJob LoadPipelineBenchJob(const std::filesystem::path& bench_path, bool quick,
+                              bool behind_filter) {
   Json bench = io::LoadJsonFile(bench_path.string());
+  if (behind_filter) bench["patch"]["estimator"] = {{"type", "kalman"}};
   if (quick) {
     bench["patch"]["timing"]["duration_s"] = 9.0;
     Json axes = Json::array();

@@ -18,6 +18,11 @@ struct PipelineOptions {
   /// A shortened configuration (a small tuning budget on 4 s runs, a two-case bench): for tests
   /// and a first look; the full run is the default.
   bool quick = false;
+  /// Tune on the identified model as the car's sensors see it (lane_keeping_tune_sensors*.json:
+  /// the model read by the vehicle's sensors behind the Kalman filter, the brakes slowing it) and
+  /// bench every controller behind the Kalman filter, instead of the white-noise jobs behind the
+  /// kinematic observer.
+  bool sensors = false;
   bool plots = true;
   /// Continue a killed run in DIR: the logs and the model are made again (seconds, and the same
   /// files), each tuning job resumes from its history and the bench from its journal.

@@ -17,6 +17,9 @@ TuneJob LoadPipelineTuneJob(const std::filesystem::path& job_path,
                             const std::filesystem::path& model_path, bool quick);
 
 /// The shipped bench job. `quick`: 9 s runs on a two-case sweep (60 and 120 km/h).
-BenchJob LoadPipelineBenchJob(const std::filesystem::path& bench_path, bool quick);
+/// `behind_filter`: every controller behind the Kalman filter (`"estimator": {"type":
+/// "kalman"}` in the patch) instead of the camera's kinematic observer.
+BenchJob LoadPipelineBenchJob(const std::filesystem::path& bench_path, bool quick,
+                              bool behind_filter = false);
 
 }  // namespace bstune
