@@ -566,6 +566,21 @@ TEST(BrakingLateralPlant, IsTheLateralModelAtItsSpeedAndTheBrakesSlowIt) {
   EXPECT_EQ(FromJson(offset).x0, (std::vector<double>{1.5, 0, 0, 0, v0}));
   offset["initial_state"] = {1.5, 0, 0, 0, 15.0};
   EXPECT_EQ(FromJson(offset).x0[4], 15.0);
+  offset["initial_state"] = {1.5, 0, 0, 0, 0.0};
+  ExpectConfigError([&] { FromJson(offset); }, "initial_state");
+  // Braked to a standstill (4 kN for 12 s): the run completes, every reading finite.
+  auto stop = braked;
+  stop["timing"]["duration_s"] = 14.0;
+  stop["open_loop_input"] = {{{"type", "step"}, {"time", 0.5}, {"value", 4000}}};
+  stop["w"][1]["signal"] = 0.0;
+  const SimRun stopped = Simulate(FromJson(stop), false);
+  ASSERT_EQ(stopped.result.status, RunStatus::kCompleted) << stopped.result.reason;
+  EXPECT_EQ(stopped.Col("plant_vx").back(), 0.0);
+  for (const char* column : {"x1_meas", "x2_meas", "x4_meas", "ay_meas", "vx_meas", "u"}) {
+    const auto values = stopped.Col(column);
+    for (size_t k = 0; k < values.size(); ++k)
+      ASSERT_TRUE(std::isfinite(values[k])) << column << " " << k;
+  }
 }
 
 // Issue 17 (4): a run resumed from the state its workspace kept where the controller starts

@@ -381,6 +381,9 @@ Scenario ParseScenario(const std::string& text, const std::string& origin) {
   sc.x0 = root.Numbers("initial_state", x0_default);
   // A plant the brakes slow down: e₁ … e₄ given, the speed its model's.
   if (braking && sc.x0.size() == 4) sc.x0.push_back(braking->reference().vx);
+  if (braking && sc.x0.size() == 5 && !(sc.x0[4] > 0.0)) {
+    root.Fail("initial_state", "the speed (its 5th entry) must be > 0");
+  }
   if (static_cast<int>(sc.x0.size()) != n) {
     root.Fail("initial_state", "needs n = " + std::to_string(n) + " entries (got " +
                                    std::to_string(sc.x0.size()) + ")");

@@ -141,6 +141,12 @@ void BrakingLateralPlant::Derivative(double /*t*/, const double* x, double u, co
   x_dot[4] = x[4] > 0.0 ? -std::abs(u) / mass_kg_ : 0.0;  // eq. (83)'s F_bs on one side
 }
 
+void BrakingLateralPlant::Integrate(const Rk4Segment& segment, double* x,
+                                    Rk4Scratch* scratch) const {
+  Plant::Integrate(segment, x, scratch);
+  x[4] = std::max(x[4], 0.0);
+}
+
 void BrakingLateralPlant::Output(double /*t*/, const double* x, double* y) const {
   for (int i = 0; i < 4; ++i) y[i] = x[i];
 }

@@ -136,7 +136,8 @@ class LateralPlantTruthSource final : public SensorTruthSource {
     const double vx = std::isfinite(s) ? s : vx_;
     out->e_y = x[0];
     out->e_psi = x[2];
-    out->kappa = w[1] / vx;
+    // A stopped car (the braked plant at v_x = 0) sees the curvature at the plant's lowest speed.
+    out->kappa = w[1] / std::max(vx, BrakingLateralPlant::kMinSpeed);
     out->kappa_rate = 0.0;
     out->yaw_rate = x[3] + w[1];
     out->vx = vx;

@@ -104,6 +104,9 @@ class BrakingLateralPlant final : public Plant {
     return {"plant_e1", "plant_e2", "plant_e3", "plant_e4", "plant_vx"};
   }
   double ForwardSpeed(const double* x) const override { return x[4]; }
+  /// RK4 (the default), then the speed held at 0 where a step would take it below (the car
+  /// stops; it does not reverse).
+  void Integrate(const Rk4Segment& segment, double* x, Rk4Scratch* scratch) const override;
 
   const LateralCoefficients& reference() const { return reference_; }
   double mass_kg() const { return mass_kg_; }
