@@ -934,36 +934,33 @@ TEST(Job, TheBaselinesTruthVehicleJobsReadAndBuildTheirSets) {
 namespace bstune {
 namespace {
 
-// The shipped model-based jobs behind the vehicle's sensors (issue 14 (4)): each reads and builds
-// its 56 cases and 14 validation cases on the model plant that the brakes slow down, measured by
-// the vehicle's sensors behind the Kalman filter, half of them starting 1.5 m off the lane
-// centre, with chatter in the cost; one run at a time (the plant is not in the lock-step kernel).
-TEST(Job, TheSensorsJobsBuildTheBrakedModelPlantBehindTheFilter) {
-  for (const char* name : {"lane_keeping_tune_sensors", "lane_keeping_tune_sensors_smc",
-                           "lane_keeping_tune_sensors_lqr", "lane_keeping_tune_sensors_pid"}) {
-    SCOPED_TRACE(name);
-    const TuneJob job = LoadTuneJob(Source(std::string("tuning/") + name + ".json"));
-    ASSERT_EQ(job.set.cases.size(), 56u);
-    EXPECT_EQ(job.validation.cases.size(), 14u);
-    EXPECT_EQ(job.cost.w_chatter, 0.3);
-    EXPECT_EQ(IsBackstepping(job.start.kind), std::string(name) == "lane_keeping_tune_sensors");
-    int offset = 0;
-    for (const ScenarioCase& c : job.set.cases) {
-      const Scenario& sc = c.simulator->scenario();
-      const auto* plant = dynamic_cast<const BrakingLateralPlant*>(sc.plant.get());
-      ASSERT_NE(plant, nullptr) << c.label;
-      ASSERT_EQ(sc.x0.size(), 5u);
-      EXPECT_EQ(sc.x0[4], plant->reference().vx);
-      offset += sc.x0[0] == 1.5;
-      const auto* sensors = dynamic_cast<const VehicleSensors*>(sc.measurement.get());
-      ASSERT_NE(sensors, nullptr) << c.label;
-      EXPECT_NE(sensors->kalman(), nullptr);
-      EXPECT_TRUE(sc.HasNoise());
-    }
-    EXPECT_EQ(offset, 28);
-    const CostEvaluator ev(job.set, job.cost, 1);
-    EXPECT_NE(ev.why_not_lockstep().find("not a linear coupled model"), std::string::npos);
+// The shipped model-based job behind the vehicle's sensors (issue 14 (4)) reads and builds its 56
+// cases and 14 validation cases on the model plant that the brakes slow down, measured by the
+// vehicle's sensors behind the Kalman filter, half of them starting 1.5 m off the lane centre,
+// with chatter in the cost; one run at a time (the plant is not in the lock-step kernel). Its
+// baselines' jobs share the set; `pipeline --sensors` (cli_test) loads and runs all four.
+TEST(Job, TheSensorsJobBuildsTheBrakedModelPlantBehindTheFilter) {
+  const TuneJob job = LoadTuneJob(Source("tuning/lane_keeping_tune_sensors.json"));
+  ASSERT_EQ(job.set.cases.size(), 56u);
+  EXPECT_EQ(job.validation.cases.size(), 14u);
+  EXPECT_EQ(job.cost.w_chatter, 0.3);
+  EXPECT_TRUE(IsBackstepping(job.start.kind));
+  int offset = 0;
+  for (const ScenarioCase& c : job.set.cases) {
+    const Scenario& sc = c.simulator->scenario();
+    const auto* plant = dynamic_cast<const BrakingLateralPlant*>(sc.plant.get());
+    ASSERT_NE(plant, nullptr) << c.label;
+    ASSERT_EQ(sc.x0.size(), 5u);
+    EXPECT_EQ(sc.x0[4], plant->reference().vx);
+    offset += sc.x0[0] == 1.5;
+    const auto* sensors = dynamic_cast<const VehicleSensors*>(sc.measurement.get());
+    ASSERT_NE(sensors, nullptr) << c.label;
+    EXPECT_NE(sensors->kalman(), nullptr);
+    EXPECT_TRUE(sc.HasNoise());
   }
+  EXPECT_EQ(offset, 28);
+  const CostEvaluator ev(job.set, job.cost, 1);
+  EXPECT_NE(ev.why_not_lockstep().find("not a linear coupled model"), std::string::npos);
 }
 
 }  // namespace
