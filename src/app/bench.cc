@@ -9,6 +9,7 @@
 #include "bstune/io/scenario_io.h"
 #include "bstune/sim/parallel.h"
 #include "bstune/sim/team.h"
+#include "bstune/vehicle/sensors.h"
 #include "bstune/version.h"
 
 namespace bstune {
@@ -169,6 +170,11 @@ BenchResult RunBench(const BenchJob& job, const std::filesystem::path& dir,
   std::vector<std::pair<std::string, Trace>> nominal;
   for (size_t i = 0; i < texts.size(); ++i) {
     const Simulator sim(ParseScenario(BenchNominalScenario(job, texts[i]), job.scenario_path));
+    if (i == 0) {  // the sweep's patch, so every controller's
+      if (const auto* s = dynamic_cast<const VehicleSensors*>(sim.scenario().measurement.get())) {
+        result.estimator = s->kalman() ? "kalman" : "kinematic";
+      }
+    }
     Simulator::Workspace ws = sim.MakeWorkspace(true);
     // A gains file replaces the scenario's gains here as in the sweep's set.
     const std::unique_ptr<ControlLaw> law =

@@ -284,21 +284,10 @@ std::string BenchReportMarkdown(const BenchJob& job, const BenchResult& result) 
   for (const std::string& a : job.axis_names) r << " × " << a;
   r << " × seeds) in " << Cell(result.time_s) << " s. Every number below is recomputed from "
     << "`metrics.csv` (one row per controller and run).\n\n";
-  // Which estimator every controller ran behind, where the vehicle's sensors measure the plant.
-  const Json scenario = io::ParseJson(job.scenario_text, job.scenario_path);
-  auto type_of = [&](const char* key) {
-    return scenario.contains(key) && scenario[key].is_object()
-               ? scenario[key].value("type", std::string())
-               : std::string();
-  };
-  if (type_of("plant") == "vehicle" || type_of("sensors") == "vehicle") {
-    const std::string estimator =
-        scenario.contains("estimator") && scenario["estimator"].is_object()
-            ? scenario["estimator"].value("type", std::string("kinematic"))
-            : std::string("kinematic");
+  if (!result.estimator.empty()) {
     r << "Every controller runs behind the "
-      << (estimator == "kalman" ? "Kalman filter" : "kinematic observer") << " (`estimator.type`: `"
-      << estimator << "`).\n\n";
+      << (result.estimator == "kalman" ? "Kalman filter" : "kinematic observer")
+      << " (`estimator.type`: `" << result.estimator << "`).\n\n";
   }
   for (const std::string& n : result.notes) r << "- " << n << "\n";
   if (!result.notes.empty()) r << "\n";

@@ -171,9 +171,8 @@ BSTUNE_LANES void RunBatch(const Batch<N, R, NW>& b, std::span<RunResult> result
   std::array<Rng, W> rng;
   for (int l = 0; l < W; ++l) rng[static_cast<size_t>(l)].Seed(b.seed[static_cast<size_t>(l)]);
   std::array<LaneEnd, W> end{};
-  std::array<double, W> tally_sq{};
-  std::array<long, W> tally_n{};
-  // Each lane's measurement state (RunSampled: Reset, then SetEstimatorScales) and noise tally.
+  // Each lane's noise tally (either sensors') and measurement state (RunSampled: Reset, then
+  // SetEstimatorScales).
   std::array<MeasurementModel::NoiseTally, W> tally{};
   std::vector<double> meas_state;
   size_t stride = 0;
@@ -249,8 +248,8 @@ BSTUNE_LANES void RunBatch(const Batch<N, R, NW>& b, std::span<RunResult> result
           const double v = sd * rng[L].Normal();
           y[i][l] += v;
           if (sd > 0.0) {
-            tally_sq[L] += v * v;
-            ++tally_n[L];
+            tally[L].sum_sq += v * v;
+            ++tally[L].count;
           }
         }
       }
@@ -486,12 +485,8 @@ BSTUNE_LANES void RunBatch(const Batch<N, R, NW>& b, std::span<RunResult> result
       m.u_total_variation_per_s = t_last[L] > t_first[L] ? u_tv[L] / (t_last[L] - t_first[L]) : 0.0;
       m.u_saturated_fraction = static_cast<double>(static_cast<int>(n_sat[L])) / count;
     }
-    if (b.measured) {
-      tally_sq[l] = tally[l].sum_sq;
-      tally_n[l] = tally[l].count;
-    }
-    if (b.noisy[l] && tally_n[l] > 0) {
-      m.noise_rms = std::sqrt(tally_sq[l] / static_cast<double>(tally_n[l]));
+    if (b.noisy[l] && tally[l].count > 0) {
+      m.noise_rms = std::sqrt(tally[l].sum_sq / static_cast<double>(tally[l].count));
     }
     const int c = b.clean_lane[l];
     if (c >= 0 && r.samples > 0 && m.noise_rms > 0.0) {

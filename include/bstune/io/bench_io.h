@@ -126,6 +126,9 @@ struct BenchResult {
   std::vector<std::string> files;        ///< written, metrics.csv and report.md first
   double time_s = 0.0;
   int resumed = 0;  ///< runs taken from the journal of a killed run (not run again)
+  /// The estimator every controller ran behind where the vehicle's sensors measure the plant:
+  /// "kalman" or "kinematic"; empty without the vehicle's sensors.
+  std::string estimator;
 };
 
 /// Mean and maximum of a BenchMetrics() metric (by name) over a controller's runs, non-finite
