@@ -12,6 +12,10 @@
 //                                                    Kalman filter, chatter in the cost: in
 //                                                    lock-step (the sensors and the filter lane
 //                                                    by lane) / one run at a time
+//   BM_CostEvaluation{,Scalar}/lane_keeping_tune_sensors/threads:2  the shipped job behind the
+//                                                    vehicle's sensors (56 cases on the plant the
+//                                                    brakes slow, the Kalman filter): in lock-step
+//                                                    / one run at a time
 //   BM_CostEvaluationTruth/{resumed,from_zero}/threads:2  lane_keeping_tune_truth's 16 truth-
 //                                                    vehicle cases, runs resumed at the
 //                                                    controller's start or run from t = 0
@@ -127,6 +131,18 @@ BENCHMARK_CAPTURE(BM_CostEvaluationScalar, lane_keeping_tune, std::string("lane_
     ->Apply(OneAndTwoThreads);
 BENCHMARK_CAPTURE(BM_CostEvaluationSensorsKalman, lockstep, true)->Apply(OneAndTwoThreads);
 BENCHMARK_CAPTURE(BM_CostEvaluationSensorsKalman, scalar, false)->Apply(OneAndTwoThreads);
+BENCHMARK_CAPTURE(BM_CostEvaluation, lane_keeping_tune_sensors,
+                  std::string("lane_keeping_tune_sensors"))
+    ->Arg(2)
+    ->ArgName("threads")
+    ->UseRealTime()
+    ->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(BM_CostEvaluationScalar, lane_keeping_tune_sensors,
+                  std::string("lane_keeping_tune_sensors"))
+    ->Arg(2)
+    ->ArgName("threads")
+    ->UseRealTime()
+    ->Unit(benchmark::kMillisecond);
 // Two threads, 8 evaluations: the first takes the runs' prefixes, the next 7 resume.
 void TwoThreadsEightEvaluations(benchmark::internal::Benchmark* b) {
   b->Arg(2)->ArgName("threads")->Iterations(8)->UseRealTime()->Unit(benchmark::kMillisecond);

@@ -113,7 +113,10 @@ TEST(Lockstep, EveryShippedJobsFirstEvaluationIsTheScalarPathsBitForBit) {
   for (const Expect& e :
        {Expect{"lane_keeping_tune", true}, Expect{"lane_keeping_tune_smc", true},
         Expect{"lane_keeping_tune_lqr", true}, Expect{"lane_keeping_tune_pid", true},
-        Expect{"paper_example_tune", false}, Expect{"lane_keeping_tune_truth", false}}) {
+        Expect{"lane_keeping_tune_sensors", true}, Expect{"lane_keeping_tune_sensors_smc", true},
+        Expect{"lane_keeping_tune_sensors_lqr", true},
+        Expect{"lane_keeping_tune_sensors_pid", true}, Expect{"paper_example_tune", false},
+        Expect{"lane_keeping_tune_truth", false}}) {
     SCOPED_TRACE(e.job);
     const TuneJob job = LoadTuneJob(Source(std::string("tuning/") + e.job + ".json"));
     std::vector<ControllerSpec> specs = {job.start};
@@ -304,6 +307,63 @@ TEST(Lockstep, TheVehiclesSensorsAndEitherEstimatorGiveTheScalarRunsBitForBit) {
   // A batch cannot mix lanes with and without a measurement model.
   const auto plain = Sims(LaneKeeping(2.0), {json::object()});
   EXPECT_FALSE(LockstepCompatible(*sims[0], *plain[0]));
+}
+
+TEST(Lockstep, ThePlantTheBrakesSlowGivesTheScalarRunsBitForBit) {
+  // BrakingLateralPlant: v_x a fifth state that −|F_bs|/m takes down, the coefficients at it.
+  json base = LaneKeeping(3.0);
+  base["plant"]["slows_under_braking"] = true;
+  base["w"][1]["signal"] = 0.02;
+  const std::vector<json> patches = {
+      json::object(),
+      {{"initial_state", {1.5, 0, 0, 0}}},
+      // 10 km/h, 1.5 m off: the brakes saturate and stop the car (v_x held at 0, the
+      // coefficients at the plant's lowest speed).
+      {{"plant", {{"speed_kmh", 10}}},
+       {"model", {{"speed_kmh", 10}}},
+       {"initial_state", {1.5, 0, 0, 0}}},
+      // Nearly stopped (all five states given): the car stops early and the input leaves its
+      // limit after, so the sensors' speed reading reaches the input.
+      {{"initial_state", {0.3, 0, 0, 0, 0.3}}}};
+  ControllerSpec spec;
+  for (bool measured : {false, true}) {
+    SCOPED_TRACE(measured ? "the vehicle's sensors and the Kalman filter" : "plain sensors");
+    json j = base;
+    if (measured) {
+      j["sensors"] = {{"type", "vehicle"}, {"noise", true}, {"seed", 5}};
+      j["estimator"] = {{"type", "kalman"}};
+    }  // else the plain sensors' white noise (noise_std)
+    const auto sims = Sims(j, patches);
+    for (const auto& sim : sims) ASSERT_EQ(LockstepUnsupported(*sim), "");
+    std::vector<LockstepLane> lanes;
+    for (size_t c = 0; c < sims.size(); ++c) {
+      lanes.push_back({sims[c].get(), false, 0, -1});
+      lanes.push_back({sims[c].get(), true, 60 + c, static_cast<int>(lanes.size()) - 1});
+    }
+    spec = sims[0]->scenario().controller;
+    ExpectOnEveryInstructionSet(lanes, spec);
+    // The slow cars stop within the run (what the clamp at 0 is for; without it the lanes
+    // differ).
+    for (size_t c : {2, 3}) {
+      Simulator::Workspace ws = sims[c]->MakeWorkspace(/*with_trace=*/true);
+      const RunResult stopped = sims[c]->Run(&ws, RunOptions{});
+      ASSERT_EQ(stopped.status, RunStatus::kCompleted);
+      EXPECT_EQ(ws.trace.ColumnValues("plant_vx").back(), 0.0) << c;
+    }
+  }
+  // The baselines on it too.
+  const auto sims = Sims(base, patches);
+  std::vector<LockstepLane> lanes;
+  for (size_t c = 0; c < sims.size(); ++c) lanes.push_back({sims[c].get(), false, 0, -1});
+  ControllerSpec smc;
+  smc.kind = ControllerKind::kSmc;
+  smc.baseline.smc_c = {1, 2, 3};
+  smc.baseline.smc_k = 1;
+  smc.baseline.smc_phi = 0.1;
+  ExpectOnEveryInstructionSet(lanes, smc);
+  // A batch cannot mix it with the fixed-speed plant.
+  const auto fixed = Sims(LaneKeeping(3.0), {json::object()});
+  EXPECT_FALSE(LockstepCompatible(*sims[0], *fixed[0]));
 }
 
 TEST(Lockstep, SaysWhatItCannotRun) {

@@ -1,8 +1,9 @@
 // The lock-step kernel (lockstep.h): Simulator::RunSampled, the linear coupled plant's inlined
-// RK4 (plant.cc), the actuator's lag (rk4.h), BacksteppingController::Step, BaselineLaw::Step
-// (baselines.cc) and the metrics the cost reads (metrics.cc), statement for statement, on
-// kLockstepLanes lanes at once. A measurement model (the vehicle's sensors and their estimator)
-// runs lane by lane: its own scalar code, called as RunSampled calls it.
+// RK4 (plant.cc) or BrakingLateralPlant's (Rk4Integrate on its Derivative), the actuator's lag
+// (rk4.h), BacksteppingController::Step, BaselineLaw::Step (baselines.cc) and the metrics the cost
+// reads (metrics.cc), statement for statement, on kLockstepLanes lanes at once. A measurement model
+// (the vehicle's sensors and their estimator) runs lane by lane: its own scalar code, called as
+// RunSampled calls it.
 //
 // This file is compiled with -ffp-contract=off (CMakeLists.txt): a fused multiply-add would round
 // once where the scalar path rounds twice. Each statement below names the scalar one it mirrors;
@@ -22,6 +23,7 @@
 #include "bstune/model/coupled_model_t.h"
 #include "bstune/model/plants.h"
 #include "bstune/sim/measurement.h"
+#include "bstune/sim/plant.h"
 #include "bstune/sim/rng.h"
 
 namespace bstune {
@@ -123,6 +125,10 @@ struct LinearLanes {
 template <int N, int R, int NW>
 struct Batch {
   LinearLanes<N, R, NW> plant, model;
+  // A plant the brakes slow (BrakingLateralPlant, n = 4 with v_x a fifth state): its reference
+  // coefficients (kNames order) at br_vx_ref, the car's mass and the initial speed.
+  bool braked = false;
+  V br_ref[LateralCoefficients::kCount], br_vx_ref, br_mass, vx0;
   // The controller's rates (BacksteppingController::Rates) and limits.
   V sigma[R], k_s1, k_z1, k_z2, alpha1, alpha2, beta1, beta2, alpha_tau;
   V ctl_u_min, ctl_u_max, d1_hat0, d2_hat0;
@@ -193,6 +199,7 @@ BSTUNE_LANES void RunBatch(const Batch<N, R, NW>& b, std::span<RunResult> result
     x[i] = b.x0[i];
     y[i] = Splat(0.0);
   }
+  V vx = b.vx0;  // the braked plant's speed (x[4] of BrakingLateralPlant)
   // BacksteppingController::State.
   bool started = false;
   V e0 = Splat(0.0), xi1 = e0, xi2 = e0, phi2 = e0, s2d_prev = e0, s2d_dot_filtered = e0;
@@ -228,8 +235,9 @@ BSTUNE_LANES void RunBatch(const Batch<N, R, NW>& b, std::span<RunResult> result
       for (int l = 0; l < W; ++l) {
         if (!alive[l]) continue;
         const size_t L = static_cast<size_t>(l);
-        double xs[N], ym[N], cw[NW > 0 ? NW : 1], cw_dot[NW > 0 ? NW : 1];
+        double xs[N + 1], ym[N], cw[NW > 0 ? NW : 1], cw_dot[NW > 0 ? NW : 1];
         for (int i = 0; i < N; ++i) xs[i] = x[i][l];
+        xs[N] = vx[l];
         b.meas[L]->Sample(t, T, xs, w.data(), u_given[l], b.noisy[L], &rng[L],
                           &meas_state[stride * L], ym, cw, cw_dot, &tally[L]);
         for (int i = 0; i < N; ++i) y[i][l] = ym[i];
@@ -438,6 +446,44 @@ BSTUNE_LANES void RunBatch(const Batch<N, R, NW>& b, std::span<RunResult> result
         dx[R - 1] = b.plant.f_r(xs, ws) + s2 + 0.0 + 0.0;
         dx[N - 1] = b.plant.f_n(xs, ws) + b.plant.g0 * us + 0.0 + 0.0;
       };
+      if constexpr (N == 4 && R == 2 && NW == 2) {
+        if (b.braked) {
+          // BrakingLateralPlant::Derivative on (e₁ … e₄, v_x), in Rk4Step's order, and after
+          // the segment its Integrate's v_x = max(v_x, 0).
+          using L = LateralCoefficients;
+          auto braked_rhs = [&](const V* xs, V us, const double* ws, V* dx) {
+            // LateralCoefficientsAtSpeed at max(v_x, kMinSpeed).
+            const V v = Select(xs[4] < BrakingLateralPlant::kMinSpeed,
+                               Splat(BrakingLateralPlant::kMinSpeed), xs[4]);
+            const V s = b.br_vx_ref / v;
+            const V c22 = b.br_ref[L::kA22] * s, c24 = b.br_ref[L::kA24] * s;
+            const V c42 = b.br_ref[L::kA42] * s, c44 = b.br_ref[L::kA44] * s;
+            const V cw4 = b.br_ref[L::kBw4] * s;
+            const V cw2 = (b.br_ref[L::kBw2] + b.br_vx_ref) * s - v;
+            dx[0] = xs[1];
+            dx[1] = c22 * xs[1] + b.br_ref[L::kA23] * xs[2] + c24 * xs[3] +
+                    b.br_ref[L::kBd2] * ws[0] + cw2 * ws[1];
+            dx[2] = xs[3];
+            dx[3] = c42 * xs[1] + b.br_ref[L::kA43] * xs[2] + c44 * xs[3] +
+                    b.br_ref[L::kBd4] * ws[0] + cw4 * ws[1] + b.br_ref[L::kBF4] * us;
+            dx[4] = Select(xs[4] > 0.0, -Abs(us) / b.br_mass, Splat(0.0));
+          };
+          V z[5] = {x[0], x[1], x[2], x[3], vx};
+          V k1[5], k2[5], k3[5], k4[5], tmp[5];
+          braked_rhs(z, ua, w_a, k1);
+          for (int i = 0; i < 5; ++i) tmp[i] = z[i] + 0.5 * h * k1[i];
+          braked_rhs(tmp, um, w_m, k2);
+          for (int i = 0; i < 5; ++i) tmp[i] = z[i] + 0.5 * h * k2[i];
+          braked_rhs(tmp, um, w_m, k3);
+          for (int i = 0; i < 5; ++i) tmp[i] = z[i] + h * k3[i];
+          braked_rhs(tmp, ub, w_b, k4);
+          for (int i = 0; i < 5; ++i) z[i] += (h / 6.0) * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i]);
+          for (int i = 0; i < 4; ++i) x[i] = z[i];
+          vx = z[4];
+          if (j + 1 == S) vx = Select(vx < 0.0, Splat(0.0), vx);
+          continue;
+        }
+      }
       V k1[N], k2[N], k3[N], k4[N], tmp[N];
       rhs(x, ua, w_a, k1);
       for (int i = 0; i < N; ++i) tmp[i] = x[i] + 0.5 * h * k1[i];
@@ -454,6 +500,7 @@ BSTUNE_LANES void RunBatch(const Batch<N, R, NW>& b, std::span<RunResult> result
     // 5. Divergence.
     M within = SplatMask(-1);
     for (int i = 0; i < N; ++i) within &= Abs(x[i]) <= b.state_limit;  // also catches NaN
+    if (b.braked) within &= Abs(vx) <= b.state_limit;
     const M diverged = alive & ~within;
     for (int l = 0; l < W; ++l) {
       if (!diverged[l]) continue;
@@ -539,6 +586,10 @@ const CoupledTruthPlant* CoupledPlantOf(const Simulator& sim) {
   return dynamic_cast<const CoupledTruthPlant*>(sim.scenario().plant.get());
 }
 
+const BrakingLateralPlant* BrakedPlantOf(const Simulator& sim) {
+  return dynamic_cast<const BrakingLateralPlant*>(sim.scenario().plant.get());
+}
+
 template <int N, int R, int NW>
 void SetUpAndRun(std::span<const LockstepLane> lanes, const ControllerSpec& spec,
                  std::span<RunResult> results, Isa isa, LqrDesignCache* lqr_cache) {
@@ -565,6 +616,8 @@ void SetUpAndRun(std::span<const LockstepLane> lanes, const ControllerSpec& spec
   b.decay.assign(static_cast<size_t>(3 * b.substeps), Splat(0.0));
   b.used = SplatMask(0);
   b.lagged = SplatMask(0);
+  b.br_vx_ref = b.br_mass = b.vx0 = Splat(0.0);
+  for (V& c : b.br_ref) c = Splat(0.0);
   // The controller's discrete constants (the proposed one's rates, the LQR's design), once per
   // simulator: a case's clean and noisy lanes, and the unused lanes (lane 0's), share them.
   struct Constants {
@@ -599,8 +652,18 @@ void SetUpAndRun(std::span<const LockstepLane> lanes, const ControllerSpec& spec
     const Simulator& sim = *lane.simulator;
     const Scenario& sc = sim.scenario();
     b.used[l] = used ? -1 : 0;
-    const CoupledTruthPlant& plant = *CoupledPlantOf(sim);
-    b.plant.Set(l, *LinearFunctionsOf(plant.model()), plant.model().a_coefficients());
+    if (const BrakingLateralPlant* braked = BrakedPlantOf(sim)) {
+      b.braked = true;
+      const std::array<double, LateralCoefficients::kCount> ref = braked->reference().Values();
+      for (int i = 0; i < LateralCoefficients::kCount; ++i)
+        b.br_ref[i][l] = ref[static_cast<size_t>(i)];
+      b.br_vx_ref[l] = braked->reference().vx;
+      b.br_mass[l] = braked->mass_kg();
+      b.vx0[l] = sc.x0[4];
+    } else {
+      const CoupledTruthPlant& plant = *CoupledPlantOf(sim);
+      b.plant.Set(l, *LinearFunctionsOf(plant.model()), plant.model().a_coefficients());
+    }
     b.model.Set(l, *LinearFunctionsOf(*sc.model), sc.model->a_coefficients());
     const ControllerOptions co = sim.ControllerOptionsFor();
     if (IsBackstepping(spec.kind)) {
@@ -706,18 +769,24 @@ const char* LockstepDefaultInstructionSet() {
 std::string LockstepUnsupported(const Simulator& sim) {
   const Scenario& sc = sim.scenario();
   if (sc.timing.mode != SimulationMode::kSampled) return "the continuous mode";
-  const CoupledTruthPlant* plant = CoupledPlantOf(sim);
-  if (!plant || !LinearFunctionsOf(plant->model())) {
-    return "the plant is not a linear coupled model (lateral_error or linear)";
-  }
-  if (!plant->d1().empty() || !plant->d2().empty()) return "the plant has disturbances";
   if (!LinearFunctionsOf(*sc.model)) {
     return "the controller's model is not a linear coupled model (lateral_error or linear)";
   }
   if (sc.model_family) return "the controller's model follows the speed";
   const int n = sc.model->n(), r = sc.model->r(), num_w = sc.model->num_w();
-  if (plant->model().n() != n || plant->model().r() != r || plant->model().num_w() != num_w) {
-    return "the plant and the controller's model differ in shape";
+  if (BrakedPlantOf(sim)) {  // the lateral error model (83) the brakes slow
+    if (n != 4 || r != 2 || num_w != 2) {
+      return "the plant and the controller's model differ in shape";
+    }
+  } else {
+    const CoupledTruthPlant* plant = CoupledPlantOf(sim);
+    if (!plant || !LinearFunctionsOf(plant->model())) {
+      return "the plant is not a linear coupled model (lateral_error or linear)";
+    }
+    if (!plant->d1().empty() || !plant->d2().empty()) return "the plant has disturbances";
+    if (plant->model().n() != n || plant->model().r() != r || plant->model().num_w() != num_w) {
+      return "the plant and the controller's model differ in shape";
+    }
   }
   if (!ShapeOf(*sc.model)) {
     return "no kernel for n = " + std::to_string(n) + ", r = " + std::to_string(r) + ", " +
@@ -753,7 +822,8 @@ bool LockstepCompatible(const Simulator& a, const Simulator& b) {
          a.sensor_every() == b.sensor_every() && x.controller_start_s == y.controller_start_s &&
          x.metrics.window_start_s == y.metrics.window_start_s &&
          x.metrics.window_end_s == y.metrics.window_end_s && a.signal_table() == b.signal_table() &&
-         (x.measurement != nullptr) == (y.measurement != nullptr);
+         (x.measurement != nullptr) == (y.measurement != nullptr) &&
+         (BrakedPlantOf(a) != nullptr) == (BrakedPlantOf(b) != nullptr);
 }
 
 void RunLockstep(std::span<const LockstepLane> lanes, const ControllerSpec& spec,

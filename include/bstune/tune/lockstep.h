@@ -1,7 +1,8 @@
 // Lock-step runs: up to kLockstepLanes runs of a scenario set side by side, one SIMD lane each.
 //
 // For the structure a tuner evaluates millions of times: a linear coupled-normal-form plant (the
-// identified lateral error model (83), `lateral_error`, or `linear`) sampled by plain sensors
+// identified lateral error model (83), `lateral_error`, or `linear`; or (83) with the speed a fifth
+// state that the brakes slow, BrakingLateralPlant, `slows_under_braking`) sampled by plain sensors
 // (noise, sample-and-hold) or measured by a sensor model (the vehicle's sensors behind the
 // kinematic observer or the Kalman filter: MeasurementModel::Sample, called lane by lane with each
 // lane's own state and noise stream) under the proposed controller (eq. (45), with or without its
