@@ -959,8 +959,10 @@ TEST(Job, TheSensorsJobBuildsTheBrakedModelPlantBehindTheFilter) {
     EXPECT_TRUE(sc.HasNoise());
   }
   EXPECT_EQ(offset, 28);
+  // In lock-step: 56 cases of a clean and a noisy run, 4 cases a batch.
   const CostEvaluator ev(job.set, job.cost, 1);
-  EXPECT_NE(ev.why_not_lockstep().find("not a linear coupled model"), std::string::npos);
+  EXPECT_EQ(ev.why_not_lockstep(), "");
+  EXPECT_EQ(ev.lockstep_batches(), 14);
 }
 
 }  // namespace
