@@ -398,7 +398,7 @@ TEST(ModelFamily, FollowingTheSpeedMakesTheModelsNominalSpeedMatterLittle) {
   EXPECT_NE(follow120.u_rms, held120.u_rms);
 }
 
-TEST(ModelFamily, FollowSpeedNeedsTheVehicleAndALateralModel) {
+TEST(ModelFamily, FollowSpeedNeedsAMeasuredSpeedAndALateralModel) {
   auto j = NoisyLaneKeeping(ShippedJson("lane_keeping_80kph.json")["controller"], "kalman", 1);
   j["model"] = {{"follow_speed", true}};  // the plant's vehicle at its speed
   EXPECT_NE(FromJson(j).model_family, nullptr);
@@ -408,7 +408,11 @@ TEST(ModelFamily, FollowSpeedNeedsTheVehicleAndALateralModel) {
   m["plant"]["file"] = Source("data/c_class_sedan_model.json");
   m["model"] = m["plant"];
   m["model"]["follow_speed"] = true;
-  ExpectConfigError([&] { FromJson(m); }, "model.follow_speed");
+  ExpectConfigError([&] { FromJson(m); }, "model.follow_speed");  // plain sensors: no speed
+  // The model plant read by the vehicle's sensors has a speed sensor (the braked plant's speed).
+  m["sensors"] = {{"type", "vehicle"}};
+  m["plant"]["slows_under_braking"] = true;
+  EXPECT_NE(FromJson(m).model_family, nullptr);
 }
 
 }  // namespace

@@ -397,8 +397,15 @@ Scenario ParseScenario(const std::string& text, const std::string& origin) {
     if (!model_info.lateral || !(model_info.coefficients.vx > 0.0)) {
       m.Fail("follow_speed", "needs a lateral_error model held at a speed");
     }
-    if (!is_vehicle) {
-      m.Fail("follow_speed", "needs the vehicle plant (its speed sensor gives the speed)");
+    // The speed comes from the vehicle's speed sensor: on the truth vehicle, or on a
+    // lateral_error plant measured by the vehicle's sensors (the braked plant's own speed, or the
+    // model's).
+    const bool measured_speed = is_vehicle || (root.Has("sensors") && root.Object("sensors").String(
+                                                                          "type", "") == "vehicle");
+    if (!measured_speed) {
+      m.Fail("follow_speed",
+             "needs a measured speed: the vehicle plant, or \"sensors\": {\"type\": "
+             "\"vehicle\"} on a lateral_error plant");
     }
     try {
       sc.model_family = LateralModelFamily(model_info.coefficients);
