@@ -3,8 +3,12 @@
 #include <gtest/gtest.h>
 
 #include <Eigen/Dense>
+#include <bit>
 #include <cmath>
+#include <cstdint>
+#include <limits>
 #include <numbers>
+#include <random>
 
 #include "bstune/control/lateral_kalman.h"
 #include "bstune/control/riccati.h"
@@ -33,6 +37,267 @@ LateralKalmanConfig SedanFilter(double vx) {
 Eigen::MatrixXd SolveFilterDare(const Eigen::MatrixXd& A, const Eigen::MatrixXd& H,
                                 const Eigen::MatrixXd& R, const Eigen::MatrixXd& Q) {
   return SolveDiscreteRiccati(A.transpose(), H.transpose() * R.inverse() * H, Q);
+}
+
+// The filter's step as it was first written, on Eigen's fixed-size products (the order of every
+// sum is Eigen 3.4's), kept as the reference its lane form (lateral_kalman_step.h) must match bit
+// for bit.
+void EigenReferenceStep(const LateralKalman& kf, const LateralKalman::Sample& in,
+                        LateralKalman::State* s, LateralKalman::Estimate* out) {
+  constexpr int N = LateralKalman::kStates;
+  constexpr int U = LateralKalman::kInputs;
+  using Mat = Eigen::Matrix<double, N, N, Eigen::RowMajor>;
+  using InMat = Eigen::Matrix<double, N, U, Eigen::RowMajor>;
+  using Vec = Eigen::Matrix<double, N, 1>;
+  using State = LateralKalman::State;
+  const LateralKalmanConfig& c = kf.config();
+  const LateralKalmanConstantsT<double>& k = kf.constants();
+  const double T = c.period_s;
+  const double r_steer = s->r_scale * k.r_steer;
+  // The steering filter: δ, δ̇ with white δ̈ (density q), δ measured.
+  {
+    double& d = s->steer[0];
+    double& dd = s->steer[1];
+    double& p00 = s->steer_P[0];
+    double& p01 = s->steer_P[1];
+    double& p11 = s->steer_P[2];
+    if (s->k == 0) {
+      d = std::isfinite(in.delta) ? in.delta : 0.0;
+      dd = 0.0;
+      p00 = r_steer, p01 = 0.0, p11 = 0.01;
+    } else {
+      d += T * dd;
+      const double n00 = p00 + T * (2.0 * p01 + T * p11) + s->q_scale * k.steer_q[0];
+      const double n01 = p01 + T * p11 + s->q_scale * k.steer_q[1];
+      const double n11 = p11 + s->q_scale * k.steer_q[2];
+      p00 = n00, p01 = n01, p11 = n11;
+      const double S = p00 + r_steer;
+      const double nu = in.delta - d;
+      if (S > 0.0 && std::isfinite(S) && std::isfinite(nu)) {
+        const double k0 = p00 / S, k1 = p01 / S;
+        d += k0 * nu;
+        dd += k1 * nu;
+        p11 -= k1 * p01;
+        p01 -= k0 * p01;
+        p00 -= k0 * p00;
+      } else {
+        s->updates_skipped += 1.0;
+      }
+    }
+  }
+  const double delta = s->steer[0];
+  Eigen::Map<Vec> x(s->x.data());
+  Eigen::Map<Mat> P(s->P.data());
+  if (s->k == 0) {
+    if (std::isfinite(in.speed) && in.speed > 0.0) s->speed = in.speed;
+  } else if (std::isfinite(in.speed)) {
+    s->speed += k.speed_alpha * (in.speed - s->speed);
+  }
+  const double v = c.follow_speed ? std::clamp(s->speed, c.speed_min, c.speed_max) : c.model.vx;
+
+  // Prediction over the period that ends now, with its held inputs.
+  if (s->k > 0) {
+    Mat A, Q;
+    InMat B;
+    kf.Interpolate(v, A.data(), B.data(), Q.data());
+    const Eigen::Vector3d u(s->u_prev[0], s->u_prev[1], in.force_cmd_prev);
+    x = (A * x + B * u).eval();
+    P = (A * P * A.transpose() + s->q_scale * Q).eval();
+    for (State::Pending& p : s->pending) {
+      if (p.capture < 0) continue;
+      Eigen::Map<Mat> M(p.M.data());
+      M = (A * M).eval();
+    }
+  }
+
+  // A scalar measurement y = hᵀx + noise of variance r, with Ph = P h, hᵀx and hᵀM given.
+  auto update = [&](const Vec& Ph, double hP_h, double hx, double y, double r, auto hM) {
+    const double S = hP_h + r;
+    const double nu = y - hx;
+    if (!(S > 0.0) || !std::isfinite(S) || !std::isfinite(nu)) {
+      s->updates_skipped += 1.0;
+      return;
+    }
+    const Vec K = Ph / S;
+    x += K * nu;
+    P -= K * Ph.transpose();
+    for (State::Pending& p : s->pending) {
+      if (p.capture < 0) continue;
+      Eigen::Map<Mat> M(p.M.data());
+      M -= K * hM(M);
+    }
+  };
+  // The gyro measures e₄ alone (h = unit vector 4): P h is P's column, hᵀM M's row.
+  {
+    const Vec Ph = P.col(3);
+    update(Ph, Ph(3), x(3), in.yaw_rate - in.psi_dot_des, s->r_scale * k.r_gyro,
+           [](const Eigen::Map<Mat>& M) -> Eigen::Matrix<double, 1, N> { return M.row(3); });
+  }
+  Vec h_a;
+  double d_a[U];
+  kf.AccelerometerRows(v, h_a.data(), d_a);
+  {
+    const Vec Ph = P * h_a;
+    update(Ph, h_a.dot(Ph), h_a.dot(x), in.ay - d_a[0] * delta - d_a[1] * in.psi_dot_des,
+           s->r_scale * k.r_ay, [&](const Eigen::Map<Mat>& M) -> Eigen::Matrix<double, 1, N> {
+             return h_a.transpose() * M;
+           });
+  }
+
+  auto capture = [&] {
+    State::Pending* slot = nullptr;
+    for (State::Pending& p : s->pending) {
+      if (p.capture < 0 && !slot) slot = &p;
+    }
+    if (!slot) {  // every slot in flight (cannot happen within Validate's bound): the oldest
+      slot = &s->pending[0];
+      for (State::Pending& p : s->pending) {
+        if (p.capture < slot->capture) slot = &p;
+      }
+    }
+    slot->capture = s->k;
+    slot->x = s->x;
+    slot->P = s->P;
+    Eigen::Map<Mat>{slot->M.data()}.setIdentity();
+  };
+  auto deliver = [&] {
+    const long captured = s->k - c.frame_latency;
+    for (State::Pending& p : s->pending) {
+      if (p.capture != captured) continue;
+      p.capture = -1;
+      if (!in.frame_valid || !std::isfinite(in.e1_frame) || !std::isfinite(in.e3_frame)) return;
+      const Eigen::Map<const Mat> Ps(p.P.data());
+      const Eigen::Map<const Mat> M(p.M.data());
+      Eigen::Matrix<double, N, 2> PsH;
+      PsH.col(0) = Ps.col(0);
+      PsH.col(1) = Ps.col(2);
+      Eigen::Matrix2d S;
+      S << Ps(0, 0) + s->r_scale * k.r_frame[0], Ps(0, 2), Ps(2, 0),
+          Ps(2, 2) + s->r_scale * k.r_frame[1];
+      const double det = S.determinant();
+      if (!(det > 0.0) || !std::isfinite(det) || !(S(0, 0) > 0.0)) {
+        s->updates_skipped += 1.0;
+        return;
+      }
+      const Eigen::Vector2d nu(in.e1_frame - p.x[0], in.e3_frame - p.x[2]);
+      const Eigen::Matrix<double, N, 2> MPsH = M * PsH;
+      const Eigen::Matrix<double, N, 2> K = MPsH * S.inverse();
+      x += K * nu;
+      P -= K * MPsH.transpose();
+      return;
+    }
+  };
+  if (c.frame_latency == 0) {
+    if (in.capture) capture();
+    if (in.deliver) deliver();
+  } else {
+    if (in.deliver) deliver();
+    if (in.capture) capture();
+  }
+  P = (0.5 * (P + P.transpose())).eval();
+
+  s->u_prev[0] = delta;
+  s->u_prev[1] = in.psi_dot_des;
+  ++s->k;
+  out->x = s->x;
+  out->delta = delta;
+  out->delta_dot = s->steer[1];
+  out->psi_ddot_des = std::isfinite(in.kappa_rate) ? v * v * in.kappa_rate : 0.0;
+}
+
+// Both forms from the same state, sample by sample, every field compared bit for bit.
+void ExpectSameState(const LateralKalman::State& a, const LateralKalman::State& b, long k) {
+  auto same = [&](double x, double y, const char* what, size_t i) {
+    if (std::isnan(x) && std::isnan(y)) return;
+    ASSERT_EQ(std::bit_cast<uint64_t>(x), std::bit_cast<uint64_t>(y))
+        << what << "[" << i << "] at sample " << k << ": " << x << " against " << y;
+  };
+  for (size_t i = 0; i < 5; ++i) same(a.x[i], b.x[i], "x", i);
+  for (size_t i = 0; i < 25; ++i) same(a.P[i], b.P[i], "P", i);
+  same(a.speed, b.speed, "speed", 0);
+  for (size_t i = 0; i < 2; ++i) same(a.steer[i], b.steer[i], "steer", i);
+  for (size_t i = 0; i < 3; ++i) same(a.steer_P[i], b.steer_P[i], "steer_P", i);
+  same(a.updates_skipped, b.updates_skipped, "updates_skipped", 0);
+  ASSERT_EQ(a.k, b.k);
+  for (size_t j = 0; j < a.pending.size(); ++j) {
+    ASSERT_EQ(a.pending[j].capture, b.pending[j].capture) << j;
+    if (a.pending[j].capture < 0) continue;
+    for (size_t i = 0; i < 25; ++i) {
+      same(a.pending[j].M[i], b.pending[j].M[i], "M", i);
+      same(a.pending[j].P[i], b.pending[j].P[i], "P_s", i);
+    }
+  }
+}
+
+TEST(LateralKalman, TheLaneFormIsTheEigenFormBitForBit) {
+  struct Case {
+    bool follow;
+    int frame_every, latency;
+    double lag;
+  };
+  std::mt19937_64 gen(7);
+  std::uniform_real_distribution<double> unit(0.0, 1.0);
+  for (const Case& cs :
+       {Case{true, 50, 50, 0.08}, Case{false, 50, 50, 0.08}, Case{true, 20, 45, 0.0},
+        Case{true, 1, 0, 0.08}, Case{true, 10, 0, 0.05}}) {
+    SCOPED_TRACE(std::to_string(cs.frame_every) + " / " + std::to_string(cs.latency));
+    LateralKalmanConfig c = SedanFilter(22.2);
+    c.follow_speed = cs.follow;
+    c.frame_every = cs.frame_every;
+    c.frame_latency = cs.latency;
+    c.brake_lag_s = cs.lag;
+    const LateralKalman kf(c);
+    LateralKalman::State a, b;
+    kf.Reset(&a);
+    LateralKalman::SetScales(&a, 0.3 + 3 * unit(gen), 0.3 + 3 * unit(gen));
+    b = a;
+    double speed = 22.2, e1 = 0.5, e3 = 0.01;
+    for (long k = 0; k < 4000; ++k) {
+      LateralKalman::Sample in;
+      speed += 0.05 * (unit(gen) - 0.5) - 0.002;
+      in.speed = speed + 0.05 * (unit(gen) - 0.5);
+      in.delta = 0.02 * std::sin(0.003 * k) + 2e-4 * (unit(gen) - 0.5);
+      in.psi_dot_des = 0.02 * (unit(gen) - 0.5);
+      in.yaw_rate = in.psi_dot_des + 0.05 * std::sin(0.002 * k) + 0.002 * (unit(gen) - 0.5);
+      in.ay = 2.0 * std::sin(0.002 * k) + 0.05 * (unit(gen) - 0.5);
+      in.kappa_rate = 1e-5 * (unit(gen) - 0.5);
+      in.force_cmd_prev = 4000.0 * (unit(gen) - 0.5);
+      e1 += 0.001 * (unit(gen) - 0.5);
+      e3 += 1e-4 * (unit(gen) - 0.5);
+      in.capture = k % cs.frame_every == 0;
+      in.deliver = k >= cs.latency && (k - cs.latency) % cs.frame_every == 0;
+      in.frame_valid = unit(gen) > 0.1;
+      in.e1_frame = e1 + 0.02 * (unit(gen) - 0.5);
+      in.e3_frame = e3 + 0.002 * (unit(gen) - 0.5);
+      // Readings a sensor can give: a lost one (NaN), an overflow (inf).
+      const double r = unit(gen);
+      if (r < 0.01) {
+        in.speed = kNaN;
+      } else if (r < 0.02) {
+        in.yaw_rate = std::numeric_limits<double>::infinity();
+      } else if (r < 0.03) {
+        in.ay = kNaN;
+      } else if (r < 0.04) {
+        in.delta = kNaN;
+      } else if (r < 0.05) {
+        in.e1_frame = kNaN;
+      } else if (r < 0.06) {
+        in.kappa_rate = kNaN;
+      }
+      LateralKalman::Estimate ea, eb;
+      EigenReferenceStep(kf, in, &a, &ea);
+      kf.Step(in, &b, &eb);
+      ExpectSameState(a, b, k);
+      if (::testing::Test::HasFatalFailure()) return;
+      for (size_t i = 0; i < 5; ++i) {
+        ASSERT_EQ(std::bit_cast<uint64_t>(ea.x[i]), std::bit_cast<uint64_t>(eb.x[i])) << k;
+      }
+      ASSERT_EQ(std::bit_cast<uint64_t>(ea.delta), std::bit_cast<uint64_t>(eb.delta));
+      ASSERT_EQ(std::bit_cast<uint64_t>(ea.delta_dot), std::bit_cast<uint64_t>(eb.delta_dot));
+      ASSERT_EQ(std::bit_cast<uint64_t>(ea.psi_ddot_des), std::bit_cast<uint64_t>(eb.psi_ddot_des));
+    }
+    EXPECT_GT(b.updates_skipped, 0.0);  // the skipped updates were reached
+  }
 }
 
 TEST(LateralKalman, SteadyStateCovarianceIsTheDareSolution) {

@@ -142,6 +142,20 @@ LateralKalman::LateralKalman(const LateralKalmanConfig& config) : config_(config
   reference_ = c.model.Values();
   r_frame_ = {c.e1_frame_std * c.e1_frame_std, c.e3_frame_std * c.e3_frame_std};
   speed_alpha_ = c.speed_filter_s > 0.0 ? 1.0 - std::exp(-T / c.speed_filter_s) : 1.0;
+  LateralKalmanConstantsT<double>& k = constants_;
+  k.speed_min = c.speed_min;
+  k.speed_max = c.speed_max;
+  k.model_vx = c.model.vx;
+  k.speed_alpha = speed_alpha_;
+  k.r_gyro = r_gyro_;
+  k.r_ay = r_ay_;
+  k.r_steer = r_steer_;
+  k.r_frame = r_frame_;
+  k.steer_q = steer_q_;
+  k.reference = reference_;
+  k.period_s = T;
+  k.frame_latency = c.frame_latency;
+  k.follow_speed = c.follow_speed;
 }
 
 void LateralKalman::Reset(State* s) const noexcept {
@@ -189,158 +203,27 @@ void LateralKalman::AccelerometerRows(double v, double* h, double* d) const noex
 }
 
 void LateralKalman::Step(const Sample& in, State* s, Estimate* out) const noexcept {
-  const LateralKalmanConfig& c = config_;
-  const double T = c.period_s;
-  const double r_steer = s->r_scale * r_steer_;
-  // The steering filter: δ, δ̇ with white δ̈ (density q), δ measured.
-  {
-    double& d = s->steer[0];
-    double& dd = s->steer[1];
-    double& p00 = s->steer_P[0];
-    double& p01 = s->steer_P[1];
-    double& p11 = s->steer_P[2];
-    if (s->k == 0) {
-      d = std::isfinite(in.delta) ? in.delta : 0.0;
-      dd = 0.0;
-      p00 = r_steer, p01 = 0.0, p11 = 0.01;
-    } else {
-      d += T * dd;
-      const double n00 = p00 + T * (2.0 * p01 + T * p11) + s->q_scale * steer_q_[0];
-      const double n01 = p01 + T * p11 + s->q_scale * steer_q_[1];
-      const double n11 = p11 + s->q_scale * steer_q_[2];
-      p00 = n00, p01 = n01, p11 = n11;
-      const double S = p00 + r_steer;
-      const double nu = in.delta - d;
-      if (S > 0.0 && std::isfinite(S) && std::isfinite(nu)) {
-        const double k0 = p00 / S, k1 = p01 / S;
-        d += k0 * nu;
-        dd += k1 * nu;
-        p11 -= k1 * p01;
-        p01 -= k0 * p01;
-        p00 -= k0 * p00;
-      } else {
-        ++s->updates_skipped;
-      }
-    }
-  }
-  const double delta = s->steer[0];
-  Eigen::Map<Vec> x(s->x.data());
-  Eigen::Map<Mat> P(s->P.data());
-  if (s->k == 0) {
-    if (std::isfinite(in.speed) && in.speed > 0.0) s->speed = in.speed;
-  } else if (std::isfinite(in.speed)) {
-    s->speed += speed_alpha_ * (in.speed - s->speed);
-  }
-  const double v = c.follow_speed ? std::clamp(s->speed, c.speed_min, c.speed_max) : c.model.vx;
-
-  // Prediction over the period that ends now, with its held inputs.
-  if (s->k > 0) {
-    Mat A, Q;
-    InMat B;
-    Interpolate(v, A.data(), B.data(), Q.data());
-    const Eigen::Vector3d u(s->u_prev[0], s->u_prev[1], in.force_cmd_prev);
-    x = (A * x + B * u).eval();
-    P = (A * P * A.transpose() + s->q_scale * Q).eval();
-    for (State::Pending& p : s->pending) {
-      if (p.capture < 0) continue;
-      Eigen::Map<Mat> M(p.M.data());
-      M = (A * M).eval();
-    }
-  }
-
-  // A scalar measurement y = hᵀx + noise of variance r, with Ph = P h, hᵀx and hᵀM given.
-  auto update = [&](const Vec& Ph, double hP_h, double hx, double y, double r, auto hM) {
-    const double S = hP_h + r;
-    const double nu = y - hx;
-    if (!(S > 0.0) || !std::isfinite(S) || !std::isfinite(nu)) {
-      ++s->updates_skipped;
-      return;
-    }
-    const Vec K = Ph / S;
-    x += K * nu;
-    P -= K * Ph.transpose();
-    for (State::Pending& p : s->pending) {
-      if (p.capture < 0) continue;
-      Eigen::Map<Mat> M(p.M.data());
-      M -= K * hM(M);
-    }
-  };
-  // The gyro measures e₄ alone (h = unit vector 4): P h is P's column, hᵀM M's row.
-  {
-    const Vec Ph = P.col(3);
-    update(Ph, Ph(3), x(3), in.yaw_rate - in.psi_dot_des, s->r_scale * r_gyro_,
-           [](const Eigen::Map<Mat>& M) -> Eigen::Matrix<double, 1, N> { return M.row(3); });
-  }
-  Vec h_a;
-  double d_a[U];
-  AccelerometerRows(v, h_a.data(), d_a);
-  {
-    const Vec Ph = P * h_a;
-    update(Ph, h_a.dot(Ph), h_a.dot(x), in.ay - d_a[0] * delta - d_a[1] * in.psi_dot_des,
-           s->r_scale * r_ay_, [&](const Eigen::Map<Mat>& M) -> Eigen::Matrix<double, 1, N> {
-             return h_a.transpose() * M;
-           });
-  }
-
-  auto capture = [&] {
-    State::Pending* slot = nullptr;
-    for (State::Pending& p : s->pending) {
-      if (p.capture < 0 && !slot) slot = &p;
-    }
-    if (!slot) {  // every slot in flight (cannot happen within Validate's bound): the oldest
-      slot = &s->pending[0];
-      for (State::Pending& p : s->pending) {
-        if (p.capture < slot->capture) slot = &p;
-      }
-    }
-    slot->capture = s->k;
-    slot->x = s->x;
-    slot->P = s->P;
-    Eigen::Map<Mat>{slot->M.data()}.setIdentity();
-  };
-  auto deliver = [&] {
-    const long captured = s->k - c.frame_latency;
-    for (State::Pending& p : s->pending) {
-      if (p.capture != captured) continue;
-      p.capture = -1;
-      if (!in.frame_valid || !std::isfinite(in.e1_frame) || !std::isfinite(in.e3_frame)) return;
-      const Eigen::Map<const Mat> Ps(p.P.data());
-      const Eigen::Map<const Mat> M(p.M.data());
-      Eigen::Matrix<double, N, 2> PsH;
-      PsH.col(0) = Ps.col(0);
-      PsH.col(1) = Ps.col(2);
-      Eigen::Matrix2d S;
-      S << Ps(0, 0) + s->r_scale * r_frame_[0], Ps(0, 2), Ps(2, 0),
-          Ps(2, 2) + s->r_scale * r_frame_[1];
-      const double det = S.determinant();
-      if (!(det > 0.0) || !std::isfinite(det) || !(S(0, 0) > 0.0)) {
-        ++s->updates_skipped;
-        return;
-      }
-      const Eigen::Vector2d nu(in.e1_frame - p.x[0], in.e3_frame - p.x[2]);
-      const Eigen::Matrix<double, N, 2> MPsH = M * PsH;
-      const Eigen::Matrix<double, N, 2> K = MPsH * S.inverse();
-      x += K * nu;
-      P -= K * MPsH.transpose();
-      return;
-    }
-  };
-  if (c.frame_latency == 0) {
-    if (in.capture) capture();
-    if (in.deliver) deliver();
-  } else {
-    if (in.deliver) deliver();
-    if (in.capture) capture();
-  }
-  P = (0.5 * (P + P.transpose())).eval();
-
-  s->u_prev[0] = delta;
-  s->u_prev[1] = in.psi_dot_des;
-  ++s->k;
-  out->x = s->x;
-  out->delta = delta;
-  out->delta_dot = s->steer[1];
-  out->psi_ddot_des = std::isfinite(in.kappa_rate) ? v * v * in.kappa_rate : 0.0;
+  LateralKalmanInputT<double, bool> k;
+  k.speed = in.speed;
+  k.delta = in.delta;
+  k.psi_dot_des = in.psi_dot_des;
+  k.yaw_rate = in.yaw_rate;
+  k.ay = in.ay;
+  k.kappa_rate = in.kappa_rate;
+  k.force_cmd_prev = in.force_cmd_prev;
+  k.e1_frame = in.e1_frame;
+  k.e3_frame = in.e3_frame;
+  k.capture = in.capture;
+  k.deliver = in.deliver;
+  k.frame_valid = in.frame_valid;
+  LateralKalmanOutputT<double> o;
+  LateralKalmanStep<ScalarLaneOps>(
+      constants_, [this](double v, double* A, double* B, double* Q) { Interpolate(v, A, B, Q); }, k,
+      s, &o);
+  out->x = o.x;
+  out->delta = o.delta;
+  out->delta_dot = o.delta_dot;
+  out->psi_ddot_des = o.psi_ddot_des;
 }
 
 }  // namespace bstune

@@ -226,6 +226,20 @@ void VehicleSensors::Reset(double* state) const {
 void VehicleSensors::Sample(double t, double period_s, const double* x, const double* w,
                             double u_applied, bool noise, Rng* rng, double* st, double* x_meas,
                             double* w_meas, double* w_dot_meas, NoiseTally* tally) const {
+  Front front;
+  SampleFront(t, period_s, x, w, u_applied, noise, rng, st, tally, &front);
+  if (kalman_) {
+    LateralKalman::Estimate est;
+    kalman_->Step(front.kf, KalmanState(st), &est);
+    SampleBack(front, &est, period_s, st, x_meas, w_meas, w_dot_meas);
+  } else {
+    SampleBack(front, nullptr, period_s, st, x_meas, w_meas, w_dot_meas);
+  }
+}
+
+void VehicleSensors::SampleFront(double t, double period_s, const double* x, const double* w,
+                                 double u_applied, bool noise, Rng* rng, double* st,
+                                 NoiseTally* tally, Front* front) const {
   const VehicleSensorConfig& c = config_;
   const double T = period_s;
   const long k = static_cast<long>(st[kCount]);
@@ -265,7 +279,8 @@ void VehicleSensors::Sample(double t, double period_s, const double* x, const do
 
   // Frame delivery and correction against the estimate at its capture time.
   const long captured = k - latency_samples_;
-  LateralKalman::Sample kf;
+  LateralKalman::Sample& kf = front->kf;
+  kf = LateralKalman::Sample{};
   kf.capture = capture;
   kf.deliver = captured >= 0 && captured % camera_every_ == 0;
   if (kf.deliver) {
@@ -301,8 +316,6 @@ void VehicleSensors::Sample(double t, double period_s, const double* x, const do
 
   const double kappa_hat = st[kHaveFrame] != 0.0 ? 2.0 * st[kC0 + 2] : 0.0;
   const double psi_des = vx_m * kappa_hat;
-  double e4 = r_m - psi_des;
-  double delta_w = delta_m;  // the controller's w₁
   if (kalman_) {
     kf.speed = vx_m;
     kf.delta = delta_m;
@@ -311,15 +324,31 @@ void VehicleSensors::Sample(double t, double period_s, const double* x, const do
     kf.ay = ay_m;
     kf.force_cmd_prev = u_applied;
     kf.kappa_rate = st[kHaveFrame] != 0.0 ? 6.0 * st[kC0 + 3] : 0.0;
-    LateralKalman::Estimate est;
-    kalman_->Step(kf, KalmanState(st), &est);
-    st[kE1] = est.x[0];
-    st[kE2] = est.x[1];
-    st[kE3] = est.x[2];
-    e4 = est.x[3];
-    st[kDeltaDot] = est.delta_dot;
-    st[kPsiDesDot] = est.psi_ddot_des;
-    delta_w = est.delta;
+  }
+  front->delta_m = delta_m;
+  front->psi_des = psi_des;
+  front->r_m = r_m;
+  front->vx_m = vx_m;
+  front->ay_m = ay_m;
+  front->kappa_hat = kappa_hat;
+}
+
+void VehicleSensors::SampleBack(const Front& front, const LateralKalman::Estimate* est,
+                                double period_s, double* st, double* x_meas, double* w_meas,
+                                double* w_dot_meas) const {
+  const double T = period_s;
+  const long k = static_cast<long>(st[kCount]);
+  const double delta_m = front.delta_m, psi_des = front.psi_des;
+  double e4 = front.r_m - psi_des;
+  double delta_w = delta_m;  // the controller's w₁
+  if (est) {
+    st[kE1] = est->x[0];
+    st[kE2] = est->x[1];
+    st[kE3] = est->x[2];
+    e4 = est->x[3];
+    st[kDeltaDot] = est->delta_dot;
+    st[kPsiDesDot] = est->psi_ddot_des;
+    delta_w = est->delta;
   }
   // ẇ: filtered differences (20 ms).
   if (k > 0 && !kalman_) {
@@ -329,10 +358,10 @@ void VehicleSensors::Sample(double t, double period_s, const double* x, const do
   }
   st[kDeltaPrev] = delta_m;
   st[kPsiDesPrev] = psi_des;
-  st[kRawR] = r_m;
-  st[kRawVx] = vx_m;
-  st[kRawAy] = ay_m;
-  st[kKappa] = kappa_hat;
+  st[kRawR] = front.r_m;
+  st[kRawVx] = front.vx_m;
+  st[kRawAy] = front.ay_m;
+  st[kKappa] = front.kappa_hat;
   st[kPsiDes] = psi_des;
   st[kE4] = e4;
   double* hist = st + kHistory + 2 * (k % history_);

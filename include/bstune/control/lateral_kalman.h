@@ -34,6 +34,7 @@
 #include <array>
 #include <vector>
 
+#include "bstune/control/lateral_kalman_step.h"
 #include "bstune/model/lateral_model.h"
 
 namespace bstune {
@@ -71,9 +72,9 @@ struct LateralKalmanConfig {
 
 class LateralKalman {
  public:
-  static constexpr int kStates = 5;   ///< e₁, e₂, e₃, e₄, F
-  static constexpr int kInputs = 3;   ///< δ, ψ̇_des, F_cmd
-  static constexpr int kPending = 6;  ///< frames in flight at once (latency / frame_every + 2)
+  static constexpr int kStates = kLateralKalmanStates;    ///< e₁, e₂, e₃, e₄, F
+  static constexpr int kInputs = kLateralKalmanInputs;    ///< δ, ψ̇_des, F_cmd
+  static constexpr int kPending = kLateralKalmanPending;  ///< frames in flight at once
   static constexpr int kMaxGrid = 4096;
 
   /// What the filter gets at one controller sample.
@@ -95,24 +96,8 @@ class LateralKalman {
     double e1_frame = 0.0, e3_frame = 0.0;
   };
 
-  /// Plain data, owned by the caller.
-  struct State {
-    std::array<double, kStates> x{};
-    std::array<double, kStates * kStates> P{};  // row-major
-    std::array<double, 2> u_prev{};             // δ, ψ̇_des of the last sample (F_cmd comes in)
-    double speed = 0.0;                         // the filter's speed
-    long k = 0;                                 // samples taken
-    struct Pending {
-      long capture = -1;  // −1: free
-      std::array<double, kStates> x{};
-      std::array<double, kStates * kStates> P{}, M{};
-    };
-    std::array<Pending, kPending> pending;
-    int updates_skipped = 0;              // updates whose innovation covariance was not positive
-    std::array<double, 2> steer{};        // δ̂, δ̂̇
-    std::array<double, 3> steer_P{};      // its covariance: p00, p01, p11
-    double q_scale = 1.0, r_scale = 1.0;  // this run's scales (Reset: the config's; SetScales)
-  };
+  /// Plain data, owned by the caller (lateral_kalman_step.h).
+  using State = LateralKalmanStateT<double>;
   /// What the filter gives at one sample.
   struct Estimate {
     std::array<double, kStates> x;  ///< ê₁ … ê₄, F̂
@@ -136,6 +121,10 @@ class LateralKalman {
 
   /// The discrete model at speed v (interpolated on the grid): x⁺ = A x + B u, and Q_d.
   void ModelAt(double v, double* A, double* B, double* Q) const noexcept;
+  /// The discrete model at speed v at q_scale 1 (what Step interpolates).
+  void Interpolate(double v, double* A, double* B, double* Q) const noexcept;
+  /// What Step reads besides the grid (the lane step's constants, at q_scale = r_scale = 1).
+  const LateralKalmanConstantsT<double>& constants() const { return constants_; }
   /// The measurement rows: gyro h_r, accelerometer h_a (and the accelerometer's input row d_a at
   /// v), the frame rows (e₁, e₃).
   void AccelerometerRows(double v, double* h, double* d) const noexcept;
@@ -148,8 +137,6 @@ class LateralKalman {
   }
 
  private:
-  /// ModelAt at q_scale 1.
-  void Interpolate(double v, double* A, double* B, double* Q) const noexcept;
   static constexpr int kGridRow = kStates * kStates + kStates * kInputs + kStates * kStates;
   LateralKalmanConfig config_;
   int grid_points_ = 0;
@@ -160,6 +147,7 @@ class LateralKalman {
   std::array<double, 3> steer_q_{};  // the steering filter's Q: T³/3, T²/2, T times q
   std::array<double, LateralCoefficients::kCount> reference_{};  // (83) at the model's speed
   std::array<double, 2> r_frame_{};
+  LateralKalmanConstantsT<double> constants_;
 };
 
 }  // namespace bstune

@@ -112,6 +112,22 @@ class VehicleSensors final : public MeasurementModel {
   void Sample(double t, double period_s, const double* plant_x, const double* plant_w,
               double u_applied, bool noise, Rng* rng, double* state, double* x_meas, double* w_meas,
               double* w_dot_meas, NoiseTally* tally) const override;
+  /// Sample in two halves around the Kalman filter's step, for a caller that steps the filters
+  /// of several runs at once (the lock-step kernel): SampleFront reads the sensors and fills the
+  /// filter's input; SampleBack takes the filter's estimate (null with the kinematic observer)
+  /// and gives the measurement. Sample is SampleFront, LateralKalman::Step on KalmanState, then
+  /// SampleBack. Allocation-free.
+  struct Front {
+    LateralKalman::Sample kf;  ///< the filter's input (with the filter)
+    double delta_m = 0.0, psi_des = 0.0, r_m = 0.0, vx_m = 0.0, ay_m = 0.0, kappa_hat = 0.0;
+  };
+  void SampleFront(double t, double period_s, const double* plant_x, const double* plant_w,
+                   double u_applied, bool noise, Rng* rng, double* state, NoiseTally* tally,
+                   Front* front) const;
+  void SampleBack(const Front& front, const LateralKalman::Estimate* estimate, double period_s,
+                  double* state, double* x_meas, double* w_meas, double* w_dot_meas) const;
+  /// The filter's state within a run's state (with the filter).
+  const LateralKalman::State* kalman_state(const double* state) const { return KalmanState(state); }
   /// The speed sensor's reading, or behind the Kalman filter its low-passed speed (so a gain
   /// schedule does not jitter with the sensor's noise).
   double MeasuredSpeed(const double* state) const override;
