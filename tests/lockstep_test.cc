@@ -309,6 +309,33 @@ TEST(Lockstep, TheVehiclesSensorsAndEitherEstimatorGiveTheScalarRunsBitForBit) {
   EXPECT_FALSE(LockstepCompatible(*sims[0], *plain[0]));
 }
 
+TEST(Lockstep, KalmanFiltersSteppedSideBySideGiveTheScalarRunsBitForBit) {
+  // Every lane behind a Kalman filter of one timing: the kernel steps the filters on the lanes
+  // (LateralKalmanStep), with each lane's own model grid, speed, scales, noise and dropped frames.
+  json base = LaneKeeping(3.0);
+  base["sensors"] = {{"type", "vehicle"},
+                     {"noise", true},
+                     {"seed", 5},
+                     {"camera", {{"dropout_probability", 0.2}}}};
+  base["w"][1]["signal"] = 0.02;
+  base["estimator"] = {{"type", "kalman"}};
+  const auto sims =
+      Sims(base, {json::object(),
+                  {{"plant", {{"speed_kmh", 100}}}, {"model", {{"speed_kmh", 100}}}},
+                  {{"sensors", {{"gyro_noise_std", 0.01}, {"seed", 9}}}},
+                  {{"initial_state", {1.5, 0, 0, 0}}, {"estimator", {{"r_scale", 3.0}}}}});
+  std::vector<LockstepLane> lanes;
+  for (size_t c = 0; c < 4; ++c) {
+    lanes.push_back({sims[c].get(), false, 0, -1});
+    lanes.push_back({sims[c].get(), true, 70 + c, static_cast<int>(lanes.size()) - 1});
+  }
+  ControllerSpec spec = sims[0]->scenario().controller;
+  ExpectOnEveryInstructionSet(lanes, spec);
+  spec.estimator.q_scale = 0.4;
+  ExpectOnEveryInstructionSet(lanes, spec);
+  ExpectOnEveryInstructionSet(std::span(lanes).first(5), spec);  // a partial batch
+}
+
 TEST(Lockstep, ThePlantTheBrakesSlowGivesTheScalarRunsBitForBit) {
   // BrakingLateralPlant: v_x a fifth state that −|F_bs|/m takes down, the coefficients at it.
   json base = LaneKeeping(3.0);

@@ -176,6 +176,22 @@ void LateralKalman::ModelAt(double v, double* A, double* B, double* Q) const noe
   for (int i = 0; i < N * N; ++i) Q[i] *= config_.q_scale;
 }
 
+void LateralKalman::InterpolationRows(double v, const double** r0, const double** r1,
+                                      double* f_out) const noexcept {
+  int g0 = 0;
+  double f = 0.0;
+  if (grid_points_ > 1) {
+    const double pos = std::clamp((v - config_.speed_min) / config_.speed_step, 0.0,
+                                  static_cast<double>(grid_points_ - 1));
+    g0 = std::min(static_cast<int>(pos), grid_points_ - 2);
+    f = pos - g0;
+    if (!std::isfinite(f)) g0 = 0, f = 0.0;
+  }
+  *r0 = &grid_[static_cast<size_t>(g0) * kGridRow];
+  *r1 = grid_points_ > 1 ? *r0 + kGridRow : *r0;
+  *f_out = f;
+}
+
 void LateralKalman::Interpolate(double v, double* A, double* B, double* Q) const noexcept {
   int g0 = 0;
   double f = 0.0;

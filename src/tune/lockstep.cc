@@ -20,11 +20,13 @@
 #include <vector>
 
 #include "bstune/control/backstepping_controller.h"
+#include "bstune/control/lateral_kalman_step.h"
 #include "bstune/model/coupled_model_t.h"
 #include "bstune/model/plants.h"
 #include "bstune/sim/measurement.h"
 #include "bstune/sim/plant.h"
 #include "bstune/sim/rng.h"
+#include "bstune/vehicle/sensors.h"
 
 namespace bstune {
 
@@ -69,6 +71,17 @@ BSTUNE_LANES V Sqrt(V a) {
 BSTUNE_LANES V SqrtSgn(V a) { return Sqrt(Abs(a)) * Sgn(a); }
 // std::clamp(v, lo, hi) = v < lo ? lo : hi < v ? hi : v.
 BSTUNE_LANES V Clamp(V v, V lo, V hi) { return Select(v < lo, lo, Select(hi < v, hi, v)); }
+
+// The lanes for LateralKalmanStep (lateral_kalman_step.h).
+struct KalmanLaneOps {
+  using T = V;
+  using Mask = M;
+  static BSTUNE_LANES V Splat(double s) { return bstune::Splat(s); }
+  static BSTUNE_LANES V Select(M m, V a, V b) { return bstune::Select(m, a, b); }
+  static BSTUNE_LANES M Finite(V a) { return bstune::Finite(a); }
+  static BSTUNE_LANES M And(M a, M b) { return a & b; }
+  static BSTUNE_LANES M Not(M a) { return ~a; }
+};
 
 // A linear coupled model's coefficients, lane by lane (LinearCoupledFunctions, plants.h).
 template <int N, int R, int NW>
@@ -147,6 +160,11 @@ struct Batch {
   // The lanes' measurement models (every lane has one, or none has) and their estimator scales.
   bool measured = false;
   std::array<const MeasurementModel*, W> meas{};
+  // Every lane's sensors are the vehicle's behind a Kalman filter of one timing: the filters
+  // step side by side (LateralKalmanStep on the lanes), the sensors lane by lane around them.
+  bool kalman_lanes = false;
+  std::array<const VehicleSensors*, W> vehicle_sensors{};
+  LateralKalmanConstantsT<V> kalman;
   std::array<EstimatorScales, W> scales{};
   M used;
   // Shared.
@@ -192,7 +210,55 @@ BSTUNE_LANES void RunBatch(const Batch<N, R, NW>& b, std::span<RunResult> result
       b.meas[l]->SetEstimatorScales(&meas_state[stride * l], b.scales[l]);
     }
   }
-
+  // The filters' states side by side, from each lane's after Reset and SetEstimatorScales.
+  LateralKalmanStateT<V> ks;
+  if (b.kalman_lanes) {
+    for (int l = 0; l < W; ++l) {
+      const LateralKalman::State& s0 =
+          *b.vehicle_sensors[static_cast<size_t>(l)]->kalman_state(&meas_state[stride * l]);
+      for (size_t i = 0; i < s0.x.size(); ++i) ks.x[i][l] = s0.x[i];
+      for (size_t i = 0; i < s0.P.size(); ++i) ks.P[i][l] = s0.P[i];
+      for (size_t i = 0; i < 2; ++i) ks.u_prev[i][l] = s0.u_prev[i];
+      ks.speed[l] = s0.speed;
+      ks.k = s0.k;
+      for (size_t j = 0; j < s0.pending.size(); ++j) {
+        ks.pending[j].capture = s0.pending[j].capture;
+        for (size_t i = 0; i < s0.pending[j].x.size(); ++i)
+          ks.pending[j].x[i][l] = s0.pending[j].x[i];
+        for (size_t i = 0; i < s0.pending[j].P.size(); ++i) {
+          ks.pending[j].P[i][l] = s0.pending[j].P[i];
+          ks.pending[j].M[i][l] = s0.pending[j].M[i];
+        }
+      }
+      ks.updates_skipped[l] = s0.updates_skipped;
+      for (size_t i = 0; i < 2; ++i) ks.steer[i][l] = s0.steer[i];
+      for (size_t i = 0; i < 3; ++i) ks.steer_P[i][l] = s0.steer_P[i];
+      ks.q_scale[l] = s0.q_scale;
+      ks.r_scale[l] = s0.r_scale;
+    }
+  }
+  // Each lane's discrete model at its speed: LateralKalman::Interpolate's rows and weight lane by
+  // lane, the rows gathered into vectors, its r0 + f (r1 − r0) on the lanes.
+  auto interpolate = [&](const V& v, V* A, V* B, V* Q) __attribute__((always_inline)) {
+    constexpr int NA = kLateralKalmanStates * kLateralKalmanStates;
+    constexpr int NB = kLateralKalmanStates * kLateralKalmanInputs;
+    const double* r0[W];
+    const double* r1[W];
+    double f[W];
+    for (int l = 0; l < W; ++l) {
+      b.vehicle_sensors[static_cast<size_t>(l)]->kalman()->InterpolationRows(v[l], &r0[l], &r1[l],
+                                                                             &f[l]);
+    }
+    const V fv = {f[0], f[1], f[2], f[3], f[4], f[5], f[6], f[7]};
+    auto row = [&](int i) __attribute__((always_inline)) {
+      const V a = {r0[0][i], r0[1][i], r0[2][i], r0[3][i], r0[4][i], r0[5][i], r0[6][i], r0[7][i]};
+      const V c = {r1[0][i], r1[1][i], r1[2][i], r1[3][i], r1[4][i], r1[5][i], r1[6][i], r1[7][i]};
+      return a + fv * (c - a);
+    };
+    for (int i = 0; i < NA; ++i) A[i] = row(i);
+    for (int i = 0; i < NB; ++i) B[i] = row(NA + i);
+    for (int i = 0; i < NA; ++i) Q[i] = row(NA + NB + i);
+  };
   M alive = b.used;
   V x[N], y[N];
   for (int i = 0; i < N; ++i) {
@@ -231,7 +297,57 @@ BSTUNE_LANES void RunBatch(const Batch<N, R, NW>& b, std::span<RunResult> result
 
     // 1. Sensors: a measurement model lane by lane (MeasurementModel::Sample), or sample-and-hold
     //    of the plant's output plus seeded noise.
-    if (b.measured) {
+    if (b.kalman_lanes) {
+      // VehicleSensors::Sample: its front lane by lane, the filters' steps on the lanes, its back
+      // lane by lane.
+      std::array<VehicleSensors::Front, W> front;
+      LateralKalmanInputT<V, M> kin;
+      bool flags = false;
+      for (int l = 0; l < W; ++l) {
+        if (!alive[l]) continue;
+        const size_t L = static_cast<size_t>(l);
+        double xs[N + 1];
+        for (int i = 0; i < N; ++i) xs[i] = x[i][l];
+        xs[N] = vx[l];
+        VehicleSensors::Front& f = front[L];
+        b.vehicle_sensors[L]->SampleFront(t, T, xs, w.data(), u_given[l], b.noisy[L], &rng[L],
+                                          &meas_state[stride * L], &tally[L], &f);
+        kin.speed[l] = f.kf.speed;
+        kin.delta[l] = f.kf.delta;
+        kin.psi_dot_des[l] = f.kf.psi_dot_des;
+        kin.yaw_rate[l] = f.kf.yaw_rate;
+        kin.ay[l] = f.kf.ay;
+        kin.kappa_rate[l] = f.kf.kappa_rate;
+        kin.force_cmd_prev[l] = f.kf.force_cmd_prev;
+        kin.e1_frame[l] = f.kf.e1_frame;
+        kin.e3_frame[l] = f.kf.e3_frame;
+        kin.frame_valid[l] = f.kf.frame_valid ? -1 : 0;
+        if (!flags) {  // the same at every lane (one camera clock, one filter timing)
+          kin.capture = f.kf.capture;
+          kin.deliver = f.kf.deliver;
+          flags = true;
+        }
+      }
+      LateralKalmanOutputT<V> kout;
+      LateralKalmanStep<KalmanLaneOps>(b.kalman, interpolate, kin, &ks, &kout);
+      for (int l = 0; l < W; ++l) {
+        if (!alive[l]) continue;
+        const size_t L = static_cast<size_t>(l);
+        LateralKalman::Estimate est;
+        for (size_t i = 0; i < est.x.size(); ++i) est.x[i] = kout.x[i][l];
+        est.delta = kout.delta[l];
+        est.delta_dot = kout.delta_dot[l];
+        est.psi_ddot_des = kout.psi_ddot_des[l];
+        double ym[N], cw[NW > 0 ? NW : 1], cw_dot[NW > 0 ? NW : 1];
+        b.vehicle_sensors[L]->SampleBack(front[L], &est, T, &meas_state[stride * L], ym, cw,
+                                         cw_dot);
+        for (int i = 0; i < N; ++i) y[i][l] = ym[i];
+        for (int i = 0; i < NW; ++i) {
+          wc[i][l] = cw[i];
+          wc_dot[i][l] = cw_dot[i];
+        }
+      }
+    } else if (b.measured) {
       for (int l = 0; l < W; ++l) {
         if (!alive[l]) continue;
         const size_t L = static_cast<size_t>(l);
@@ -719,6 +835,43 @@ void SetUpAndRun(std::span<const LockstepLane> lanes, const ControllerSpec& spec
     b.scales[L] = spec.estimator.Over(sc.controller.estimator);
   }
   b.measured = b.meas[0] != nullptr;
+  // The filters side by side: every lane's the vehicle's sensors behind a Kalman filter (n = 4,
+  // w = (δ, ψ̇_des)), all of one timing.
+  if constexpr (N == 4 && NW == 2) {
+    b.kalman_lanes = b.measured;
+    for (size_t l = 0; l < W; ++l) {
+      b.vehicle_sensors[l] = dynamic_cast<const VehicleSensors*>(b.meas[l]);
+      const VehicleSensors* vs = b.vehicle_sensors[l];
+      const LateralKalman* kf = vs ? vs->kalman() : nullptr;
+      const LateralKalman* kf0 = b.vehicle_sensors[0] ? b.vehicle_sensors[0]->kalman() : nullptr;
+      if (!kf || !kf0 || kf->config().frame_every != kf0->config().frame_every ||
+          kf->config().frame_latency != kf0->config().frame_latency ||
+          kf->config().period_s != kf0->config().period_s ||
+          kf->config().follow_speed != kf0->config().follow_speed) {
+        b.kalman_lanes = false;
+      }
+    }
+    if (b.kalman_lanes) {
+      for (int l = 0; l < W; ++l) {
+        const LateralKalmanConstantsT<double>& c =
+            b.vehicle_sensors[static_cast<size_t>(l)]->kalman()->constants();
+        LateralKalmanConstantsT<V>& k = b.kalman;
+        k.speed_min[l] = c.speed_min;
+        k.speed_max[l] = c.speed_max;
+        k.model_vx[l] = c.model_vx;
+        k.speed_alpha[l] = c.speed_alpha;
+        k.r_gyro[l] = c.r_gyro;
+        k.r_ay[l] = c.r_ay;
+        k.r_steer[l] = c.r_steer;
+        for (size_t i = 0; i < 2; ++i) k.r_frame[i][l] = c.r_frame[i];
+        for (size_t i = 0; i < 3; ++i) k.steer_q[i][l] = c.steer_q[i];
+        for (size_t i = 0; i < c.reference.size(); ++i) k.reference[i][l] = c.reference[i];
+        k.period_s = c.period_s;
+        k.frame_latency = c.frame_latency;
+        k.follow_speed = c.follow_speed;
+      }
+    }
+  }
   std::array<RunResult, W> all;
   switch (isa) {
 #if defined(__x86_64__)

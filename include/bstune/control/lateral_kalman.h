@@ -123,6 +123,10 @@ class LateralKalman {
   void ModelAt(double v, double* A, double* B, double* Q) const noexcept;
   /// The discrete model at speed v at q_scale 1 (what Step interpolates).
   void Interpolate(double v, double* A, double* B, double* Q) const noexcept;
+  /// Interpolate's grid rows at v and its weight: row r (A, B, Q in kGridRow doubles) is
+  /// r0[r] + f (r1[r] − r0[r]).
+  void InterpolationRows(double v, const double** r0, const double** r1, double* f) const noexcept;
+  static constexpr int kGridRow = kStates * kStates + kStates * kInputs + kStates * kStates;
   /// What Step reads besides the grid (the lane step's constants, at q_scale = r_scale = 1).
   const LateralKalmanConstantsT<double>& constants() const { return constants_; }
   /// The measurement rows: gyro h_r, accelerometer h_a (and the accelerometer's input row d_a at
@@ -137,7 +141,6 @@ class LateralKalman {
   }
 
  private:
-  static constexpr int kGridRow = kStates * kStates + kStates * kInputs + kStates * kStates;
   LateralKalmanConfig config_;
   int grid_points_ = 0;
   double speed_alpha_ = 1.0;  // the speed low-pass's step

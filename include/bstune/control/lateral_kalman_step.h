@@ -20,6 +20,10 @@
 #include <array>
 #include <cmath>
 
+// Inlined into its caller, so that a caller compiled for a wider instruction set (the lock-step
+// kernel's AVX-512 entry point) runs the step in it.
+#define BSTUNE_KALMAN_INLINE inline __attribute__((always_inline))
+
 namespace bstune {
 
 inline constexpr int kLateralKalmanStates = 5;   ///< e₁, e₂, e₃, e₄, F
@@ -95,12 +99,12 @@ constexpr int N = kLateralKalmanStates;
 
 // a·b over 5 contiguous entries, as Eigen's vectorised reduction orders it.
 template <class T>
-inline T Dot5(const T* a, const T* b) {
+BSTUNE_KALMAN_INLINE T Dot5(const T* a, const T* b) {
   return ((a[0] * b[0] + a[2] * b[2]) + (a[1] * b[1] + a[3] * b[3])) + a[4] * b[4];
 }
 // Σ_k a[k] b[k·stride], left to right (Eigen's packet path of a product).
 template <class T>
-inline T Sum5Strided(const T* a, const T* b, int stride) {
+BSTUNE_KALMAN_INLINE T Sum5Strided(const T* a, const T* b, int stride) {
   T s = a[0] * b[0];
   for (int k = 1; k < N; ++k) s = s + a[k] * b[k * stride];
   return s;
@@ -108,7 +112,7 @@ inline T Sum5Strided(const T* a, const T* b, int stride) {
 // The same sum as Eigen's unrolled scalar reduction orders it (its coefficient path):
 // (t₀ + t₁) + (t₂ + (t₃ + t₄)).
 template <class T>
-inline T Halves5Strided(const T* a, const T* b, int stride) {
+BSTUNE_KALMAN_INLINE T Halves5Strided(const T* a, const T* b, int stride) {
   return (a[0] * b[0] + a[1] * b[stride]) +
          (a[2] * b[2 * stride] + (a[3] * b[3 * stride] + a[4] * b[4 * stride]));
 }
@@ -119,11 +123,10 @@ inline T Halves5Strided(const T* a, const T* b, int stride) {
 /// each lane's speed, q_scale 1), the gyro and accelerometer updates, a frame captured or
 /// delivered. Allocation-free, exception-free.
 template <class Ops, class Interpolate>
-inline void LateralKalmanStep(const LateralKalmanConstantsT<typename Ops::T>& c,
-                              Interpolate&& interpolate,
-                              const LateralKalmanInputT<typename Ops::T, typename Ops::Mask>& in,
-                              LateralKalmanStateT<typename Ops::T>* s,
-                              LateralKalmanOutputT<typename Ops::T>* out) {
+BSTUNE_KALMAN_INLINE void LateralKalmanStep(
+    const LateralKalmanConstantsT<typename Ops::T>& c, Interpolate&& interpolate,
+    const LateralKalmanInputT<typename Ops::T, typename Ops::Mask>& in,
+    LateralKalmanStateT<typename Ops::T>* s, LateralKalmanOutputT<typename Ops::T>* out) {
   using T = typename Ops::T;
   using Mk = typename Ops::Mask;
   using kalman_detail::Dot5;
@@ -213,7 +216,8 @@ inline void LateralKalmanStep(const LateralKalmanConstantsT<typename Ops::T>& c,
 
   // A scalar measurement y = hᵀx + noise of variance r, with Ph = P h, hᵀPh, hᵀx and each
   // pending frame's hᵀM given (hM(M, row) fills the row).
-  auto update = [&](const T* Ph, T hP_h, T hx, T y, T r, auto&& hM) {
+  auto update = [&](const T* Ph, const T& hP_h, const T& hx, const T& y, const T& r, auto&& hM)
+      __attribute__((always_inline)) {
     const T S = hP_h + r;
     const T nu = y - hx;
     const Mk ok = Ops::And(Ops::And(S > 0.0, Ops::Finite(S)), Ops::Finite(nu));
@@ -241,10 +245,11 @@ inline void LateralKalmanStep(const LateralKalmanConstantsT<typename Ops::T>& c,
   {
     T Ph[N];
     for (int i = 0; i < N; ++i) Ph[i] = P[N * i + 3];
-    update(Ph, Ph[3], x[3], in.yaw_rate - in.psi_dot_des, s->r_scale * c.r_gyro,
-           [](const T* M, T* row) {
-             for (int j = 0; j < N; ++j) row[j] = M[N * 3 + j];
-           });
+    update(
+        Ph, Ph[3], x[3], in.yaw_rate - in.psi_dot_des, s->r_scale * c.r_gyro,
+        [](const T* M, T* row) __attribute__((always_inline)) {
+          for (int j = 0; j < N; ++j) row[j] = M[N * 3 + j];
+        });
   }
   // The accelerometer: h = (0, a22, a23, a24, 0) and its input row (b_d2, b_w2 + v, 0) at v
   // (LateralCoefficientsAtSpeed).
@@ -255,15 +260,16 @@ inline void LateralKalmanStep(const LateralKalmanConstantsT<typename Ops::T>& c,
     const T d1 = ((c.reference[8] + c.model_vx) * sv - v) + v;
     T Ph[N];
     for (int i = 0; i < N; ++i) Ph[i] = Dot5(P + N * i, h);
-    update(Ph, Dot5(h, Ph), Dot5(h, x), in.ay - d0 * delta - d1 * in.psi_dot_des,
-           s->r_scale * c.r_ay, [&](const T* M, T* row) {
-             // hᵀM: columns 0 … 3 on the packet path, column 4 by the reduction.
-             for (int j = 0; j < N - 1; ++j) row[j] = Sum5Strided(h, M + j, N);
-             row[N - 1] = Halves5Strided(h, M + N - 1, N);
-           });
+    update(
+        Ph, Dot5(h, Ph), Dot5(h, x), in.ay - d0 * delta - d1 * in.psi_dot_des,
+        s->r_scale * c.r_ay, [&](const T* M, T* row) __attribute__((always_inline)) {
+          // hᵀM: columns 0 … 3 on the packet path, column 4 by the reduction.
+          for (int j = 0; j < N - 1; ++j) row[j] = Sum5Strided(h, M + j, N);
+          row[N - 1] = Halves5Strided(h, M + N - 1, N);
+        });
   }
 
-  auto capture = [&] {
+  auto capture = [&]() __attribute__((always_inline)) {
     typename State::Pending* slot = nullptr;
     for (typename State::Pending& p : s->pending) {
       if (p.capture < 0 && !slot) slot = &p;
@@ -279,7 +285,7 @@ inline void LateralKalmanStep(const LateralKalmanConstantsT<typename Ops::T>& c,
     slot->P = s->P;
     for (int i = 0; i < N * N; ++i) slot->M[i] = i % (N + 1) == 0 ? one : zero;
   };
-  auto deliver = [&] {
+  auto deliver = [&]() __attribute__((always_inline)) {
     const long captured = s->k - c.frame_latency;
     for (typename State::Pending& p : s->pending) {
       if (p.capture != captured) continue;
@@ -299,9 +305,9 @@ inline void LateralKalmanStep(const LateralKalmanConstantsT<typename Ops::T>& c,
       const T nu0 = in.e1_frame - p.x[0], nu1 = in.e3_frame - p.x[2];
       // M P_s Hᵀ (5 × 2), then K = (M P_s Hᵀ) S⁻¹ (Eigen's 2 × 2 inverse).
       T MPsH[N][2];
+      const T col0[N] = {Ps[0], Ps[N], Ps[2 * N], Ps[3 * N], Ps[4 * N]};
+      const T col2[N] = {Ps[2], Ps[N + 2], Ps[2 * N + 2], Ps[3 * N + 2], Ps[4 * N + 2]};
       for (int i = 0; i < N; ++i) {
-        const T col0[N] = {Ps[0], Ps[N], Ps[2 * N], Ps[3 * N], Ps[4 * N]};
-        const T col2[N] = {Ps[2], Ps[N + 2], Ps[2 * N + 2], Ps[3 * N + 2], Ps[4 * N + 2]};
         MPsH[i][0] = Dot5(M + N * i, col0);
         MPsH[i][1] = Dot5(M + N * i, col2);
       }
