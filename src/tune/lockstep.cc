@@ -298,53 +298,55 @@ BSTUNE_LANES void RunBatch(const Batch<N, R, NW>& b, std::span<RunResult> result
     // 1. Sensors: a measurement model lane by lane (MeasurementModel::Sample), or sample-and-hold
     //    of the plant's output plus seeded noise.
     if (b.kalman_lanes) {
-      // VehicleSensors::Sample: its front lane by lane, the filters' steps on the lanes, its back
-      // lane by lane.
-      std::array<VehicleSensors::Front, W> front;
-      LateralKalmanInputT<V, M> kin;
-      bool flags = false;
-      for (int l = 0; l < W; ++l) {
-        if (!alive[l]) continue;
-        const size_t L = static_cast<size_t>(l);
-        double xs[N + 1];
-        for (int i = 0; i < N; ++i) xs[i] = x[i][l];
-        xs[N] = vx[l];
-        VehicleSensors::Front& f = front[L];
-        b.vehicle_sensors[L]->SampleFront(t, T, xs, w.data(), u_given[l], b.noisy[L], &rng[L],
-                                          &meas_state[stride * L], &tally[L], &f);
-        kin.speed[l] = f.kf.speed;
-        kin.delta[l] = f.kf.delta;
-        kin.psi_dot_des[l] = f.kf.psi_dot_des;
-        kin.yaw_rate[l] = f.kf.yaw_rate;
-        kin.ay[l] = f.kf.ay;
-        kin.kappa_rate[l] = f.kf.kappa_rate;
-        kin.force_cmd_prev[l] = f.kf.force_cmd_prev;
-        kin.e1_frame[l] = f.kf.e1_frame;
-        kin.e3_frame[l] = f.kf.e3_frame;
-        kin.frame_valid[l] = f.kf.frame_valid ? -1 : 0;
-        if (!flags) {  // the same at every lane (one camera clock, one filter timing)
-          kin.capture = f.kf.capture;
-          kin.deliver = f.kf.deliver;
-          flags = true;
+      if constexpr (N == 4 && NW == 2) {  // the only shape a filter runs on (SetUpAndRun)
+        // VehicleSensors::Sample: its front lane by lane, the filters' steps on the lanes, its back
+        // lane by lane.
+        std::array<VehicleSensors::Front, W> front;
+        LateralKalmanInputT<V, M> kin;
+        bool flags = false;
+        for (int l = 0; l < W; ++l) {
+          if (!alive[l]) continue;
+          const size_t L = static_cast<size_t>(l);
+          double xs[N + 1];
+          for (int i = 0; i < N; ++i) xs[i] = x[i][l];
+          xs[N] = vx[l];
+          VehicleSensors::Front& f = front[L];
+          b.vehicle_sensors[L]->SampleFront(t, T, xs, w.data(), u_given[l], b.noisy[L], &rng[L],
+                                            &meas_state[stride * L], &tally[L], &f);
+          kin.speed[l] = f.kf.speed;
+          kin.delta[l] = f.kf.delta;
+          kin.psi_dot_des[l] = f.kf.psi_dot_des;
+          kin.yaw_rate[l] = f.kf.yaw_rate;
+          kin.ay[l] = f.kf.ay;
+          kin.kappa_rate[l] = f.kf.kappa_rate;
+          kin.force_cmd_prev[l] = f.kf.force_cmd_prev;
+          kin.e1_frame[l] = f.kf.e1_frame;
+          kin.e3_frame[l] = f.kf.e3_frame;
+          kin.frame_valid[l] = f.kf.frame_valid ? -1 : 0;
+          if (!flags) {  // the same at every lane (one camera clock, one filter timing)
+            kin.capture = f.kf.capture;
+            kin.deliver = f.kf.deliver;
+            flags = true;
+          }
         }
-      }
-      LateralKalmanOutputT<V> kout;
-      LateralKalmanStep<KalmanLaneOps>(b.kalman, interpolate, kin, &ks, &kout);
-      for (int l = 0; l < W; ++l) {
-        if (!alive[l]) continue;
-        const size_t L = static_cast<size_t>(l);
-        LateralKalman::Estimate est;
-        for (size_t i = 0; i < est.x.size(); ++i) est.x[i] = kout.x[i][l];
-        est.delta = kout.delta[l];
-        est.delta_dot = kout.delta_dot[l];
-        est.psi_ddot_des = kout.psi_ddot_des[l];
-        double ym[N], cw[NW > 0 ? NW : 1], cw_dot[NW > 0 ? NW : 1];
-        b.vehicle_sensors[L]->SampleBack(front[L], &est, T, &meas_state[stride * L], ym, cw,
-                                         cw_dot);
-        for (int i = 0; i < N; ++i) y[i][l] = ym[i];
-        for (int i = 0; i < NW; ++i) {
-          wc[i][l] = cw[i];
-          wc_dot[i][l] = cw_dot[i];
+        LateralKalmanOutputT<V> kout;
+        LateralKalmanStep<KalmanLaneOps>(b.kalman, interpolate, kin, &ks, &kout);
+        for (int l = 0; l < W; ++l) {
+          if (!alive[l]) continue;
+          const size_t L = static_cast<size_t>(l);
+          LateralKalman::Estimate est;
+          for (size_t i = 0; i < est.x.size(); ++i) est.x[i] = kout.x[i][l];
+          est.delta = kout.delta[l];
+          est.delta_dot = kout.delta_dot[l];
+          est.psi_ddot_des = kout.psi_ddot_des[l];
+          double ym[N], cw[NW > 0 ? NW : 1], cw_dot[NW > 0 ? NW : 1];
+          b.vehicle_sensors[L]->SampleBack(front[L], &est, T, &meas_state[stride * L], ym, cw,
+                                           cw_dot);
+          for (int i = 0; i < N; ++i) y[i][l] = ym[i];
+          for (int i = 0; i < NW; ++i) {
+            wc[i][l] = cw[i];
+            wc_dot[i][l] = cw_dot[i];
+          }
         }
       }
     } else if (b.measured) {
