@@ -193,17 +193,9 @@ void LateralKalman::InterpolationRows(double v, const double** r0, const double*
 }
 
 void LateralKalman::Interpolate(double v, double* A, double* B, double* Q) const noexcept {
-  int g0 = 0;
+  const double *r0 = nullptr, *r1 = nullptr;
   double f = 0.0;
-  if (grid_points_ > 1) {
-    const double pos = std::clamp((v - config_.speed_min) / config_.speed_step, 0.0,
-                                  static_cast<double>(grid_points_ - 1));
-    g0 = std::min(static_cast<int>(pos), grid_points_ - 2);
-    f = pos - g0;
-    if (!std::isfinite(f)) g0 = 0, f = 0.0;
-  }
-  const double* r0 = &grid_[static_cast<size_t>(g0) * kGridRow];
-  const double* r1 = grid_points_ > 1 ? r0 + kGridRow : r0;
+  InterpolationRows(v, &r0, &r1, &f);
   for (int i = 0; i < N * N; ++i) A[i] = r0[i] + f * (r1[i] - r0[i]);
   for (int i = 0; i < N * U; ++i) B[i] = r0[N * N + i] + f * (r1[N * N + i] - r0[N * N + i]);
   const int q = N * N + N * U;
