@@ -159,7 +159,8 @@ LateralKalman::LateralKalman(const LateralKalmanConfig& config) : config_(config
 }
 
 void LateralKalman::Reset(State* s) const noexcept {
-  *s = State{};  // zeros, every pending frame slot free
+  *s = State{};                                         // zeros
+  for (State::Pending& p : s->pending) p.capture = -1;  // every pending frame slot free
   for (int i = 0; i < N; ++i) s->P[i * N + i] = config_.initial_std[i] * config_.initial_std[i];
   s->speed = config_.model.vx;
   s->q_scale = config_.q_scale;
@@ -211,7 +212,7 @@ void LateralKalman::AccelerometerRows(double v, double* h, double* d) const noex
 }
 
 void LateralKalman::Step(const Sample& in, State* s, Estimate* out) const noexcept {
-  LateralKalmanInputT<double, bool> k;
+  LateralKalmanInputT<double, bool> k{};
   k.speed = in.speed;
   k.delta = in.delta;
   k.psi_dot_des = in.psi_dot_des;
@@ -224,7 +225,7 @@ void LateralKalman::Step(const Sample& in, State* s, Estimate* out) const noexce
   k.capture = in.capture;
   k.deliver = in.deliver;
   k.frame_valid = in.frame_valid;
-  LateralKalmanOutputT<double> o;
+  LateralKalmanOutputT<double> o{};
   LateralKalmanStep<ScalarLaneOps>(
       constants_, [this](double v, double* A, double* B, double* Q) { Interpolate(v, A, B, Q); }, k,
       s, &o);

@@ -150,7 +150,7 @@ class LateralKalman {
   std::array<double, 3> steer_q_{};  // the steering filter's Q: T³/3, T²/2, T times q
   std::array<double, LateralCoefficients::kCount> reference_{};  // (83) at the model's speed
   std::array<double, 2> r_frame_{};
-  LateralKalmanConstantsT<double> constants_;
+  LateralKalmanConstantsT<double> constants_{};
 };
 
 }  // namespace bstune
