@@ -30,7 +30,7 @@ class PipelineCommand final : public Command {
         "--sensors", o_.sensors,
         "tune on the identified model as the vehicle's sensors read it, behind the Kalman "
         "filter, the brakes slowing it (lane_keeping_tune_sensors*.json), and bench every "
-        "controller behind the filter (about 6.5 minutes on 2 cores, against 2 for the default)");
+        "controller behind the filter (about 4 minutes on 2 cores, against 1.5 for the default)");
     c->add_flag("--resume", o_.resume,
                 "continue a killed run in DIR: logs and model are made again, each tuning job "
                 "resumes from its history, the bench from its journal");

@@ -126,7 +126,7 @@ std::span<const char* const> LockstepInstructionSets() {
 
 const char* LockstepDefaultInstructionSet() {
   // AVX-512 where the CPU has it, else SSE2 (the AVX2 build, with half the registers for the
-  // 8-lane vectors, measured slower than SSE2: docs/performance.md).
+  // 8-lane vectors, measured no faster than SSE2: docs/performance.md).
   const std::span<const char* const> isas = LockstepInstructionSets();
   return std::string(isas.back()) == "avx512f" ? isas.back() : isas.front();
 }

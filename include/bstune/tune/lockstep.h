@@ -54,7 +54,7 @@ bool LockstepCompatible(const Simulator& a, const Simulator& b);
 
 /// The instruction sets the kernel is built for and this CPU has, widest last ("sse2", "avx2",
 /// "avx512f"; "scalar" off x86-64). RunLockstep uses avx512f where there is one, else the first
-/// (AVX2 measured slower than SSE2 here: docs/performance.md).
+/// (AVX2 measured no faster than SSE2 here: docs/performance.md).
 std::span<const char* const> LockstepInstructionSets();
 /// The one RunLockstep uses unless told.
 const char* LockstepDefaultInstructionSet();
