@@ -12,6 +12,9 @@
 // the filter out of Eigen changed no result. tests/estimator_test.cc checks the step against a copy
 // of that Eigen form; tests/lockstep_test.cc checks the lanes against one run.
 //
+// The state, input and output structures have no member initialisers: LateralKalman::Reset sets
+// a state (every caller must call it before the first step).
+//
 // Ops supplies the lane type T, its mask type Mask and Select(mask, a, b), Finite(a) (per lane
 // std::isfinite), And(a, b), Not(a), Splat(double); T has + − × ÷ with T and double, and < >
 // giving a Mask. ScalarLaneOps below is the one-run set.
@@ -20,8 +23,8 @@
 #include <array>
 #include <cmath>
 
-// Inlined into its caller, so that a caller compiled for a wider instruction set (the lock-step
-// kernel's AVX-512 entry point) runs the step in it.
+// Inlined into its caller. The lock-step kernel includes lateral_kalman_step.inc again inside
+// each of its instruction-set regions, so that its copy is compiled for that set from the start.
 #define BSTUNE_KALMAN_INLINE inline __attribute__((always_inline))
 
 namespace bstune {
