@@ -557,6 +557,44 @@ TEST(Cli, TuneWritesGainsHistoryAndPlotsThatSimulateReads) {
   EXPECT_DOUBLE_EQ(summary["gains"]["k_s1"].get<double>(), g["gains"]["k_s1"].get<double>());
 }
 
+// What `tune` says about the path its evaluations take: lock-step for the lane-keeping set, one
+// run at a time, and why, when its controller has a gain schedule (the kernel has fixed gains).
+TEST(Cli, TuneSaysWhichPathItsEvaluationsTake) {
+  const fs::path dir = TempDir("tune_path");
+  nlohmann::json j;
+  j["name"] = "path";
+  j["scenario"] = Source("tuning/lane_keeping_model_80kph.json");
+  j["patch"] = {{"plant", {{"file", Source("data/c_class_sedan_model.json")}}},
+                {"model", {{"file", Source("data/c_class_sedan_model.json")}}},
+                {"timing", {{"duration_s", 2.0}, {"plant_substeps", 1}}}};
+  j["variables"] = {{{"name", "k_s1"}, {"min", 0.5}, {"max", 50.0}}};
+  j["set"] = {{"seeds", {1}},
+              {"axes",
+               {{{"name", "speed"},
+                 {"set", {"plant.speed_kmh", "model.speed_kmh"}},
+                 {"values", {60, 120}}}}}};
+  j["algorithm"] = {{"global", "DIRECT_L"}, {"global_evaluations", 4}, {"local", "none"}};
+  auto run = [&](const nlohmann::json& job, const char* name) {
+    std::ofstream(dir / name) << job.dump(2);
+    std::string log;
+    EXPECT_EQ(RunCommand(Cli() + " tune " + (dir / name).string() + " --out " +
+                             (dir / (std::string(name) + ".out.json")).string() + " --no-plots",
+                         &log),
+              0)
+        << log;
+    return log;
+  };
+  const std::string fixed = run(j, "fixed.json");
+  EXPECT_NE(fixed.find("evaluation: lock-step, 1 batch(es)"), std::string::npos) << fixed;
+  j["patch"]["controller"] = {
+      {"gains", {{"schedule", {{"speed_kmh", {60, 120}}, {"k_s1", {5, 5}}}}}}};
+  j["variables"] = {{{"name", "k_s1@60"}, {"min", 0.5}, {"max", 50.0}}};
+  const std::string scheduled = run(j, "scheduled.json");
+  EXPECT_NE(scheduled.find("evaluation: one run at a time (the controller: a gain schedule)"),
+            std::string::npos)
+      << scheduled;
+}
+
 TEST(Cli, TuneStoppedByCtrlCWritesTheBestGainsSoFar) {
   const fs::path dir = TempDir("tune_int");
   const fs::path job = WriteSmallJob(dir, 100000, 0);

@@ -163,8 +163,12 @@ TuneRunSummary RunTuneJob(const TuneJob& job, const std::filesystem::path& gains
     message(SubstepsSummary(*sub));
     if (!sub->held) result.warnings.push_back(SubstepsWarning(*sub));
   }
+  const std::string controller_why = LockstepUnsupported(job.start);
   if (team.size() > 1) {
     message("evaluation: one run at a time (the ranks share the runs)");
+  } else if (evaluator.lockstep_batches() > 0 && !controller_why.empty()) {
+    // The set could run in lock-step, the controller cannot (a gain schedule, `levant`).
+    message("evaluation: one run at a time (the controller: " + controller_why + ")");
   } else if (evaluator.lockstep_batches() > 0) {
     message("evaluation: lock-step, " + std::to_string(evaluator.lockstep_batches()) +
             " batch(es) of up to " + std::to_string(kLockstepLanes) + " runs (" +
