@@ -133,26 +133,20 @@ LateralKalman::LateralKalman(const LateralKalmanConfig& config) : config_(config
                         "the discrete model is not finite at " + std::to_string(v) + " m/s");
     }
   }
-  r_gyro_ = c.yaw_rate_std * c.yaw_rate_std;
-  r_ay_ = c.ay_std * c.ay_std;
-  r_steer_ = c.steering_std * c.steering_std;
-  // The steering filter's discrete process noise: white δ̈ of density q over a period.
-  const double q = c.steering_accel_std * c.steering_accel_std;
-  steer_q_ = {q * T * T * T / 3.0, q * T * T / 2.0, q * T};
-  reference_ = c.model.Values();
-  r_frame_ = {c.e1_frame_std * c.e1_frame_std, c.e3_frame_std * c.e3_frame_std};
-  speed_alpha_ = c.speed_filter_s > 0.0 ? 1.0 - std::exp(-T / c.speed_filter_s) : 1.0;
+  // What Step reads besides the grid, at q_scale = r_scale = 1.
   LateralKalmanConstantsT<double>& k = constants_;
   k.speed_min = c.speed_min;
   k.speed_max = c.speed_max;
   k.model_vx = c.model.vx;
-  k.speed_alpha = speed_alpha_;
-  k.r_gyro = r_gyro_;
-  k.r_ay = r_ay_;
-  k.r_steer = r_steer_;
-  k.r_frame = r_frame_;
-  k.steer_q = steer_q_;
-  k.reference = reference_;
+  k.speed_alpha = c.speed_filter_s > 0.0 ? 1.0 - std::exp(-T / c.speed_filter_s) : 1.0;
+  k.r_gyro = c.yaw_rate_std * c.yaw_rate_std;
+  k.r_ay = c.ay_std * c.ay_std;
+  k.r_steer = c.steering_std * c.steering_std;
+  k.r_frame = {c.e1_frame_std * c.e1_frame_std, c.e3_frame_std * c.e3_frame_std};
+  // The steering filter's discrete process noise: white δ̈ of density q over a period.
+  const double q = c.steering_accel_std * c.steering_accel_std;
+  k.steer_q = {q * T * T * T / 3.0, q * T * T / 2.0, q * T};
+  k.reference = c.model.Values();
   k.period_s = T;
   k.frame_latency = c.frame_latency;
   k.follow_speed = c.follow_speed;
@@ -206,33 +200,15 @@ void LateralKalman::Interpolate(double v, double* A, double* B, double* Q) const
 void LateralKalman::AccelerometerRows(double v, double* h, double* d) const noexcept {
   using L = LateralCoefficients;
   std::array<double, L::kCount> c{};
-  LateralCoefficientsAtSpeed(reference_.data(), config_.model.vx, v, c.data());
+  LateralCoefficientsAtSpeed(constants_.reference.data(), config_.model.vx, v, c.data());
   h[0] = 0.0, h[1] = c[L::kA22], h[2] = c[L::kA23], h[3] = c[L::kA24], h[4] = 0.0;
   d[0] = c[L::kBd2], d[1] = c[L::kBw2] + v, d[2] = 0.0;
 }
 
 void LateralKalman::Step(const Sample& in, State* s, Estimate* out) const noexcept {
-  LateralKalmanInputT<double, bool> k{};
-  k.speed = in.speed;
-  k.delta = in.delta;
-  k.psi_dot_des = in.psi_dot_des;
-  k.yaw_rate = in.yaw_rate;
-  k.ay = in.ay;
-  k.kappa_rate = in.kappa_rate;
-  k.force_cmd_prev = in.force_cmd_prev;
-  k.e1_frame = in.e1_frame;
-  k.e3_frame = in.e3_frame;
-  k.capture = in.capture;
-  k.deliver = in.deliver;
-  k.frame_valid = in.frame_valid;
-  LateralKalmanOutputT<double> o{};
   LateralKalmanStep<ScalarLaneOps>(
-      constants_, [this](double v, double* A, double* B, double* Q) { Interpolate(v, A, B, Q); }, k,
-      s, &o);
-  out->x = o.x;
-  out->delta = o.delta;
-  out->delta_dot = o.delta_dot;
-  out->psi_ddot_des = o.psi_ddot_des;
+      constants_, [this](double v, double* A, double* B, double* Q) { Interpolate(v, A, B, Q); },
+      in, s, out);
 }
 
 }  // namespace bstune

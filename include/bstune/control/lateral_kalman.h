@@ -77,33 +77,16 @@ class LateralKalman {
   static constexpr int kPending = kLateralKalmanPending;  ///< frames in flight at once
   static constexpr int kMaxGrid = 4096;
 
-  /// What the filter gets at one controller sample.
-  struct Sample {
-    double speed = 0.0;        ///< measured v_x [m/s]
-    double delta = 0.0;        ///< measured road-wheel angle δ [rad]
-    double psi_dot_des = 0.0;  ///< ψ̇_des = v_x κ̂ [rad/s]
-    double yaw_rate = 0.0;     ///< gyro [rad/s]
-    double ay = 0.0;           ///< lateral accelerometer [m/s²]
-    double kappa_rate = 0.0;   ///< dκ/ds of the latest frame [1/m²] (6 c₃)
-    /// The force command applied over the period that ends now (the actuator's clamped input).
-    double force_cmd_prev = 0.0;
-    /// A frame is captured at this sample (the camera's clock; its values come later).
-    bool capture = false;
-    /// A frame captured `frame_latency` samples ago is delivered now (`frame_valid` false: it was
-    /// dropped); its e₁, e₃ at capture.
-    bool deliver = false;
-    bool frame_valid = false;
-    double e1_frame = 0.0, e3_frame = 0.0;
+  /// What the filter gets at one controller sample (the fields: lateral_kalman_step.h), zeros
+  /// and false unless set.
+  struct Sample : LateralKalmanInputT<double, bool> {
+    Sample() : LateralKalmanInputT<double, bool>{} {}
   };
-
   /// Plain data, owned by the caller (lateral_kalman_step.h).
   using State = LateralKalmanStateT<double>;
-  /// What the filter gives at one sample.
-  struct Estimate {
-    std::array<double, kStates> x;  ///< ê₁ … ê₄, F̂
-    double delta = 0.0;             ///< δ̂ (the controller's w₁)
-    double delta_dot = 0.0;         ///< δ̂̇ (ẇ₁)
-    double psi_ddot_des = 0.0;      ///< v̂_x² dκ/ds (ẇ₂)
+  /// What the filter gives at one sample (lateral_kalman_step.h), zeros until a step.
+  struct Estimate : LateralKalmanOutputT<double> {
+    Estimate() : LateralKalmanOutputT<double>{} {}
   };
 
   /// Builds the speed grid; throws ConfigError naming the field.
@@ -133,23 +116,20 @@ class LateralKalman {
   /// v), the frame rows (e₁, e₃).
   void AccelerometerRows(double v, double* h, double* d) const noexcept;
   /// R of the gyro, the accelerometer and the frame (e₁, e₃) after the config's r_scale.
-  double gyro_variance() const { return r_gyro_ * config_.r_scale; }
-  double ay_variance() const { return r_ay_ * config_.r_scale; }
-  double steering_variance() const { return r_steer_ * config_.r_scale; }
+  double gyro_variance() const { return constants_.r_gyro * config_.r_scale; }
+  double ay_variance() const { return constants_.r_ay * config_.r_scale; }
+  double steering_variance() const { return constants_.r_steer * config_.r_scale; }
   std::array<double, 2> frame_variance() const {
-    return {r_frame_[0] * config_.r_scale, r_frame_[1] * config_.r_scale};
+    return {constants_.r_frame[0] * config_.r_scale, constants_.r_frame[1] * config_.r_scale};
   }
 
  private:
   LateralKalmanConfig config_;
   int grid_points_ = 0;
-  double speed_alpha_ = 1.0;  // the speed low-pass's step
-  // Per grid speed: A (25), B (15), Q (25) at q_scale 1. The variances below at r_scale 1.
+  // Per grid speed: A (25), B (15), Q (25) at q_scale 1.
   std::vector<double> grid_;
-  double r_gyro_ = 0.0, r_ay_ = 0.0, r_steer_ = 0.0;
-  std::array<double, 3> steer_q_{};  // the steering filter's Q: T³/3, T²/2, T times q
-  std::array<double, LateralCoefficients::kCount> reference_{};  // (83) at the model's speed
-  std::array<double, 2> r_frame_{};
+  // The rest of what Step reads (variances at r_scale 1, the steering filter's Q, (83) at the
+  // model's speed, the speed low-pass's step).
   LateralKalmanConstantsT<double> constants_{};
 };
 

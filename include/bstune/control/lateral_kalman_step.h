@@ -61,17 +61,29 @@ struct LateralKalmanStateT {
 /// What the filter gets at one sample, on lane type T (mask type Mk).
 template <class T, class Mk>
 struct LateralKalmanInputT {
-  T speed, delta, psi_dot_des, yaw_rate, ay, kappa_rate, force_cmd_prev;
-  T e1_frame, e3_frame;
-  bool capture, deliver;  // shared
-  Mk frame_valid;
+  T speed;        ///< measured v_x [m/s]
+  T delta;        ///< measured road-wheel angle δ [rad]
+  T psi_dot_des;  ///< ψ̇_des = v_x κ̂ [rad/s]
+  T yaw_rate;     ///< gyro [rad/s]
+  T ay;           ///< lateral accelerometer [m/s²]
+  T kappa_rate;   ///< dκ/ds of the latest frame [1/m²] (6 c₃)
+  /// The force command applied over the period that ends now (the actuator's clamped input).
+  T force_cmd_prev;
+  T e1_frame, e3_frame;  ///< a delivered frame's e₁, e₃ at its capture
+  /// A frame is captured at this sample (the camera's clock; its values come later). Shared.
+  bool capture;
+  /// A frame captured `frame_latency` samples ago is delivered now. Shared.
+  bool deliver;
+  Mk frame_valid;  ///< false: the delivered frame was dropped
 };
 
 /// What it gives.
 template <class T>
 struct LateralKalmanOutputT {
-  std::array<T, kLateralKalmanStates> x;
-  T delta, delta_dot, psi_ddot_des;
+  std::array<T, kLateralKalmanStates> x;  ///< ê₁ … ê₄, F̂
+  T delta;                                ///< δ̂ (the controller's w₁)
+  T delta_dot;                            ///< δ̂̇ (ẇ₁)
+  T psi_ddot_des;                         ///< v̂_x² dκ/ds (ẇ₂)
 };
 
 /// The constants the step reads (LateralKalman's, at r_scale = q_scale = 1), per lane.
