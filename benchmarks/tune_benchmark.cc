@@ -131,18 +131,16 @@ BENCHMARK_CAPTURE(BM_CostEvaluationScalar, lane_keeping_tune, std::string("lane_
     ->Apply(OneAndTwoThreads);
 BENCHMARK_CAPTURE(BM_CostEvaluationSensorsKalman, lockstep, true)->Apply(OneAndTwoThreads);
 BENCHMARK_CAPTURE(BM_CostEvaluationSensorsKalman, scalar, false)->Apply(OneAndTwoThreads);
+// On 2 threads, wall clock.
+void TwoThreads(benchmark::internal::Benchmark* b) {
+  b->Arg(2)->ArgName("threads")->UseRealTime()->Unit(benchmark::kMillisecond);
+}
 BENCHMARK_CAPTURE(BM_CostEvaluation, lane_keeping_tune_sensors,
                   std::string("lane_keeping_tune_sensors"))
-    ->Arg(2)
-    ->ArgName("threads")
-    ->UseRealTime()
-    ->Unit(benchmark::kMillisecond);
+    ->Apply(TwoThreads);
 BENCHMARK_CAPTURE(BM_CostEvaluationScalar, lane_keeping_tune_sensors,
                   std::string("lane_keeping_tune_sensors"))
-    ->Arg(2)
-    ->ArgName("threads")
-    ->UseRealTime()
-    ->Unit(benchmark::kMillisecond);
+    ->Apply(TwoThreads);
 // Two threads, 8 evaluations: the first takes the runs' prefixes, the next 7 resume.
 void TwoThreadsEightEvaluations(benchmark::internal::Benchmark* b) {
   b->Arg(2)->ArgName("threads")->Iterations(8)->UseRealTime()->Unit(benchmark::kMillisecond);

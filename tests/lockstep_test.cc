@@ -105,6 +105,31 @@ json LaneKeeping(double duration_s = 2.0) {
   return j;
 }
 
+// A clean lane and a noisy lane (seed seed0 + case) for each simulator, the noisy one compared
+// with its clean one.
+std::vector<LockstepLane> CleanAndNoisy(const std::vector<std::shared_ptr<Simulator>>& sims,
+                                        uint64_t seed0) {
+  std::vector<LockstepLane> lanes;
+  for (size_t c = 0; c < sims.size(); ++c) {
+    lanes.push_back({sims[c].get(), false, 0, -1});
+    lanes.push_back({sims[c].get(), true, seed0 + c, static_cast<int>(lanes.size()) - 1});
+  }
+  return lanes;
+}
+
+// The lane-keeping model plant read by the vehicle's sensors (noise, `dropout` of the frames
+// dropped) on a curve, so that the camera's curvature reaches ψ̇_des, behind the Kalman filter.
+json BehindTheFilter(double duration_s, double dropout) {
+  json j = LaneKeeping(duration_s);
+  j["sensors"] = {{"type", "vehicle"},
+                  {"noise", true},
+                  {"seed", 5},
+                  {"camera", {{"dropout_probability", dropout}}}};
+  j["w"][1]["signal"] = 0.02;
+  j["estimator"] = {{"type", "kalman"}};
+  return j;
+}
+
 TEST(Lockstep, EveryShippedJobsFirstEvaluationIsTheScalarPathsBitForBit) {
   struct Expect {
     const char* job;
@@ -272,23 +297,12 @@ TEST(Lockstep, AnotherShapeTheDifferenceSourceNoObserverTheBaselinesHeldSensorsA
 // frames, gyro, accelerometer, speed and steering sensors, their noise) behind the Kalman filter
 // or the kinematic observer: the measurement model runs lane by lane, the rest in lock-step.
 TEST(Lockstep, TheVehiclesSensorsAndEitherEstimatorGiveTheScalarRunsBitForBit) {
-  json base = LaneKeeping(2.0);
-  base["sensors"] = {{"type", "vehicle"},
-                     {"noise", true},
-                     {"seed", 5},
-                     {"camera", {{"dropout_probability", 0.05}}}};
-  base["w"][1]["signal"] = 0.02;  // a curve, so that the camera's curvature reaches ψ̇_des
-  base["estimator"] = {{"type", "kalman"}};
-  const auto sims = Sims(base, {json::object(),
-                                {{"plant", {{"speed_kmh", 100}}}},
-                                {{"estimator", {{"type", "kinematic"}}}},
-                                {{"sensors", {{"gyro_noise_std", 0.01}}}}});
+  const auto sims = Sims(BehindTheFilter(2.0, 0.05), {json::object(),
+                                                      {{"plant", {{"speed_kmh", 100}}}},
+                                                      {{"estimator", {{"type", "kinematic"}}}},
+                                                      {{"sensors", {{"gyro_noise_std", 0.01}}}}});
   for (const auto& sim : sims) ASSERT_EQ(LockstepUnsupported(*sim), "");
-  std::vector<LockstepLane> lanes;
-  for (size_t c = 0; c < 4; ++c) {
-    lanes.push_back({sims[c].get(), false, 0, -1});
-    lanes.push_back({sims[c].get(), true, 40 + c, static_cast<int>(lanes.size()) - 1});
-  }
+  const std::vector<LockstepLane> lanes = CleanAndNoisy(sims, 40);
   ControllerSpec spec = sims[0]->scenario().controller;
   ExpectOnEveryInstructionSet(lanes, spec);
   // The filter's scales as a candidate's (a tuning variable), and the other ṡ₂d source.
@@ -312,23 +326,12 @@ TEST(Lockstep, TheVehiclesSensorsAndEitherEstimatorGiveTheScalarRunsBitForBit) {
 TEST(Lockstep, KalmanFiltersSteppedSideBySideGiveTheScalarRunsBitForBit) {
   // Every lane behind a Kalman filter of one timing: the kernel steps the filters on the lanes
   // (LateralKalmanStep), with each lane's own model grid, speed, scales, noise and dropped frames.
-  json base = LaneKeeping(3.0);
-  base["sensors"] = {{"type", "vehicle"},
-                     {"noise", true},
-                     {"seed", 5},
-                     {"camera", {{"dropout_probability", 0.2}}}};
-  base["w"][1]["signal"] = 0.02;
-  base["estimator"] = {{"type", "kalman"}};
-  const auto sims =
-      Sims(base, {json::object(),
-                  {{"plant", {{"speed_kmh", 100}}}, {"model", {{"speed_kmh", 100}}}},
-                  {{"sensors", {{"gyro_noise_std", 0.01}, {"seed", 9}}}},
-                  {{"initial_state", {1.5, 0, 0, 0}}, {"estimator", {{"r_scale", 3.0}}}}});
-  std::vector<LockstepLane> lanes;
-  for (size_t c = 0; c < 4; ++c) {
-    lanes.push_back({sims[c].get(), false, 0, -1});
-    lanes.push_back({sims[c].get(), true, 70 + c, static_cast<int>(lanes.size()) - 1});
-  }
+  const auto sims = Sims(BehindTheFilter(3.0, 0.2),
+                         {json::object(),
+                          {{"plant", {{"speed_kmh", 100}}}, {"model", {{"speed_kmh", 100}}}},
+                          {{"sensors", {{"gyro_noise_std", 0.01}, {"seed", 9}}}},
+                          {{"initial_state", {1.5, 0, 0, 0}}, {"estimator", {{"r_scale", 3.0}}}}});
+  const std::vector<LockstepLane> lanes = CleanAndNoisy(sims, 70);
   ControllerSpec spec = sims[0]->scenario().controller;
   ExpectOnEveryInstructionSet(lanes, spec);
   spec.estimator.q_scale = 0.4;
@@ -362,11 +365,7 @@ TEST(Lockstep, ThePlantTheBrakesSlowGivesTheScalarRunsBitForBit) {
     }  // else the plain sensors' white noise (noise_std)
     const auto sims = Sims(j, patches);
     for (const auto& sim : sims) ASSERT_EQ(LockstepUnsupported(*sim), "");
-    std::vector<LockstepLane> lanes;
-    for (size_t c = 0; c < sims.size(); ++c) {
-      lanes.push_back({sims[c].get(), false, 0, -1});
-      lanes.push_back({sims[c].get(), true, 60 + c, static_cast<int>(lanes.size()) - 1});
-    }
+    const std::vector<LockstepLane> lanes = CleanAndNoisy(sims, 60);
     spec = sims[0]->scenario().controller;
     ExpectOnEveryInstructionSet(lanes, spec);
     // The slow cars stop within the run (what the clamp at 0 is for; without it the lanes
