@@ -775,13 +775,15 @@ void SetUpAndRun(std::span<const LockstepLane> lanes, const ControllerSpec& spec
   // The filters side by side: every lane's the vehicle's sensors behind a Kalman filter (n = 4,
   // w = (δ, ψ̇_des)), all of one timing.
   if constexpr (N == 4 && NW == 2) {
-    b.kalman_lanes = b.measured;
     for (size_t l = 0; l < W; ++l) {
       b.vehicle_sensors[l] = dynamic_cast<const VehicleSensors*>(b.meas[l]);
-      const VehicleSensors* vs = b.vehicle_sensors[l];
+    }
+    const LateralKalman* kf0 = b.vehicle_sensors[0] ? b.vehicle_sensors[0]->kalman() : nullptr;
+    b.kalman_lanes = b.measured && kf0;
+    for (const VehicleSensors* vs : b.vehicle_sensors) {
+      if (!b.kalman_lanes) break;
       const LateralKalman* kf = vs ? vs->kalman() : nullptr;
-      const LateralKalman* kf0 = b.vehicle_sensors[0] ? b.vehicle_sensors[0]->kalman() : nullptr;
-      if (!kf || !kf0 || kf->config().frame_every != kf0->config().frame_every ||
+      if (!kf || kf->config().frame_every != kf0->config().frame_every ||
           kf->config().frame_latency != kf0->config().frame_latency ||
           kf->config().period_s != kf0->config().period_s ||
           kf->config().follow_speed != kf0->config().follow_speed) {
