@@ -339,6 +339,29 @@ TEST(Lockstep, KalmanFiltersSteppedSideBySideGiveTheScalarRunsBitForBit) {
   ExpectOnEveryInstructionSet(std::span(lanes).first(5), spec);  // a partial batch
 }
 
+TEST(Lockstep, NoiseDrawnAheadIsReplayedBitForBit) {
+  // The cost evaluator draws each noisy lane's normals once (DrawnNormals) and the kernel replays
+  // them at every evaluation: all of a run's, part of them (the run goes on drawing), or more.
+  // Behind the filter (the vehicle's sensors) and with plain sensors.
+  for (const json& base : {BehindTheFilter(2.0, 0.05), LaneKeeping(2.0)}) {
+    const auto sims = Sims(base, {json::object(), {{"plant", {{"speed_kmh", 100}}}}});
+    std::vector<LockstepLane> lanes = CleanAndNoisy(sims, 40);
+    const size_t count = sims[0]->NormalsPerRun();
+    ASSERT_GT(count, 0u);
+    const DrawnNormals all(40, count), part(41, count / 3), more(41, count + 17);
+    lanes[1].normals = &all;
+    lanes[3].normals = &part;
+    const ControllerSpec spec = sims[0]->scenario().controller;
+    ExpectOnEveryInstructionSet(lanes, spec);
+    lanes[3].normals = &more;
+    ExpectOnEveryInstructionSet(lanes, spec);
+    // Another seed's normals are refused.
+    std::vector<RunResult> got(lanes.size());
+    lanes[3].normals = &all;
+    EXPECT_THROW(RunLockstep(lanes, spec, got), std::invalid_argument);
+  }
+}
+
 TEST(Lockstep, ThePlantTheBrakesSlowGivesTheScalarRunsBitForBit) {
   // BrakingLateralPlant: v_x a fifth state that −|F_bs|/m takes down, the coefficients at it.
   json base = LaneKeeping(3.0);

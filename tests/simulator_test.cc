@@ -155,6 +155,35 @@ TEST(Trace, OneRowPerControllerSampleAndTrueErrors) {
   }
 }
 
+TEST(Rng, ReplayedNormalsAreTheSeedsAndGoOnAsItWouldPastThem) {
+  // Odd and even counts (the generator after them holds a Box–Muller spare, or none), none, and
+  // a replay drawn past its end: every draw is Rng(seed)'s, bit for bit.
+  for (size_t count : {size_t{0}, size_t{1}, size_t{6}, size_t{7}}) {
+    SCOPED_TRACE(count);
+    const DrawnNormals drawn(42, count);
+    EXPECT_EQ(drawn.seed(), 42u);
+    EXPECT_EQ(drawn.size(), count);
+    Rng live(42), replayed(7);
+    replayed.Replay(drawn);
+    for (size_t i = 0; i < 2 * count + 5; ++i) {
+      const double a = live.Normal(), b = replayed.Normal();
+      EXPECT_EQ(std::memcmp(&a, &b, sizeof a), 0) << i;
+    }
+    // Seeding ends a replay.
+    replayed.Replay(drawn);
+    replayed.Seed(3);
+    Rng three(3);
+    const double c = three.Normal(), d = replayed.Normal();
+    EXPECT_EQ(std::memcmp(&c, &d, sizeof c), 0);
+  }
+  // Another seed's stream is another stream.
+  Rng other(43);
+  const DrawnNormals drawn(42, 1);
+  Rng replayed;
+  replayed.Replay(drawn);
+  EXPECT_NE(replayed.Normal(), other.Normal());
+}
+
 TEST(Determinism, SameSeedSameTraceBitForBit) {
   const Simulator sim(Shipped("paper_example_noise.json"));
   auto a = sim.MakeWorkspace();

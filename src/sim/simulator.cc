@@ -349,6 +349,15 @@ void Simulator::Record(const Sample& s, bool record_trace, Workspace* ws,
   metrics->Add(m);
 }
 
+size_t Simulator::NormalsPerRun() const {
+  if (const MeasurementModel* meas = scenario_.measurement.get()) {
+    return meas->NormalsPerRun(num_samples_);
+  }
+  const size_t sensor_samples =
+      static_cast<size_t>(num_samples_ + sensor_every_ - 1) / static_cast<size_t>(sensor_every_);
+  return sensor_samples * static_cast<size_t>(n_);
+}
+
 std::unique_ptr<ControlLaw> Simulator::MakeController(const Gains& gains) const {
   ControllerSpec spec = scenario_.controller;
   spec.gains = gains;

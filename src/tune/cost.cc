@@ -4,6 +4,8 @@
 #include <cmath>
 #include <cstring>
 #include <exception>
+#include <map>
+#include <memory>
 #include <stdexcept>
 #include <string_view>
 
@@ -138,6 +140,32 @@ void CostEvaluator::PlanLockstep() {
   }
   batches_ = std::move(batches);
   batch_tasks_ = std::move(tasks);
+}
+
+void CostEvaluator::DrawNormalsAhead() {
+  // One stream per seed and length (the cases of a set without seed_per_case share their seeds'),
+  // until kMaxDrawnNormals; the lanes past that draw as they go.
+  normals_drawn_ = true;
+  std::map<std::pair<uint64_t, size_t>, const DrawnNormals*> streams;
+  size_t total = 0;
+  for (std::vector<LockstepLane>& lanes : batches_) {
+    for (LockstepLane& lane : lanes) {
+      const Simulator& sim = *lane.simulator;
+      if (!lane.noise || !sim.scenario().HasNoise()) continue;
+      const uint64_t seed = lane.seed != 0 ? lane.seed : sim.scenario().sensors.seed;
+      const size_t count = sim.NormalsPerRun();
+      if (count == 0) continue;
+      const auto key = std::make_pair(seed, count);
+      if (const auto it = streams.find(key); it != streams.end()) {
+        lane.normals = it->second;
+        continue;
+      }
+      if (count > kMaxDrawnNormals - total) continue;
+      total += count;
+      drawn_.push_back(std::make_unique<const DrawnNormals>(seed, count));
+      lane.normals = streams[key] = drawn_.back().get();
+    }
+  }
 }
 
 void CostEvaluator::PlanTeamShare() {
@@ -447,6 +475,7 @@ CostBreakdown CostEvaluator::EvaluateOn(const ControllerSpec& spec, bool on_team
   }
   if (lockstep_ && !batches_.empty() && LockstepUnsupported(spec).empty()) {
     last_lockstep_ = true;
+    if (!normals_drawn_) DrawNormalsAhead();
     pool_.Run(static_cast<int>(batches_.size()), [&](int batch, int /*worker*/) {
       const size_t k = static_cast<size_t>(batch);
       std::array<RunResult, kLockstepLanes> lanes;

@@ -127,6 +127,7 @@ struct Batch {
   std::array<bool, W> noisy{};
   std::array<int, W> clean_lane{};
   std::array<uint64_t, W> seed{};
+  std::array<const DrawnNormals*, W> normals{};  // a lane's noise drawn ahead (or null)
   std::array<const TimeSignal*, W> open_loop{};
   // The lanes' measurement models (every lane has one, or none has) and their estimator scales.
   bool measured = false;
@@ -136,6 +137,10 @@ struct Batch {
   bool kalman_lanes = false;
   std::array<const VehicleSensors*, W> vehicle_sensors{};
   LateralKalmanConstantsT<V> kalman;
+  // And each lane's sensors read its own plant (LateralPlantTruth): their truth is formed on the
+  // lanes, at truth_vx where the plant has no speed of its own.
+  bool truth_on_lanes = false;
+  V truth_vx;
   std::array<EstimatorScales, W> scales{};
   M used;
   // Shared.
@@ -164,7 +169,13 @@ BSTUNE_LANES void RunBatch(const Batch<N, R, NW>& b, std::span<RunResult> result
   const double T = b.T, h = b.h;
   const int S = b.substeps;
   std::array<Rng, W> rng;
-  for (int l = 0; l < W; ++l) rng[static_cast<size_t>(l)].Seed(b.seed[static_cast<size_t>(l)]);
+  for (size_t l = 0; l < W; ++l) {
+    if (b.normals[l]) {
+      rng[l].Replay(*b.normals[l]);
+    } else {
+      rng[l].Seed(b.seed[l]);
+    }
+  }
   std::array<LaneEnd, W> end{};
   // Each lane's noise tally (either sensors') and measurement state (RunSampled: Reset, then
   // SetEstimatorScales).
@@ -209,26 +220,58 @@ BSTUNE_LANES void RunBatch(const Batch<N, R, NW>& b, std::span<RunResult> result
     }
   }
   // Each lane's discrete model at its speed: LateralKalman::Interpolate's rows and weight lane by
-  // lane, the rows gathered into vectors, its r0 + f (r1 − r0) on the lanes.
+  // lane, its r0 + f (r1 − r0) on the lanes. A lane's r0 and r1 − r0 are gathered into vectors
+  // when its grid cell changes (rarely: the filter's speed is low-passed), not at every sample.
+  constexpr int kRowSize = LateralKalman::kGridRow;
+  std::array<const double*, W> cell{};  // each lane's r0 in the gathered vectors (null: none yet)
+  V gathered[2 * kRowSize];             // r0's row, then r1 − r0
   auto interpolate = [&](const V& v, V* A, V* B, V* Q) __attribute__((always_inline)) {
     constexpr int NA = kLateralKalmanStates * kLateralKalmanStates;
     constexpr int NB = kLateralKalmanStates * kLateralKalmanInputs;
-    const double* r0[W];
-    const double* r1[W];
     double f[W];
     for (int l = 0; l < W; ++l) {
-      b.vehicle_sensors[static_cast<size_t>(l)]->kalman()->InterpolationRows(v[l], &r0[l], &r1[l],
-                                                                             &f[l]);
+      const double *r0 = nullptr, *r1 = nullptr;
+      b.vehicle_sensors[static_cast<size_t>(l)]->kalman()->InterpolationRows(v[l], &r0, &r1, &f[l]);
+      if (r0 == cell[static_cast<size_t>(l)]) continue;  // r1 follows from r0 (the next row)
+      cell[static_cast<size_t>(l)] = r0;
+      for (int i = 0; i < kRowSize; ++i) {
+        gathered[i][l] = r0[i];
+        gathered[kRowSize + i][l] = r1[i] - r0[i];
+      }
     }
     const V fv = {f[0], f[1], f[2], f[3], f[4], f[5], f[6], f[7]};
-    auto row = [&](int i) __attribute__((always_inline)) {
-      const V a = {r0[0][i], r0[1][i], r0[2][i], r0[3][i], r0[4][i], r0[5][i], r0[6][i], r0[7][i]};
-      const V c = {r1[0][i], r1[1][i], r1[2][i], r1[3][i], r1[4][i], r1[5][i], r1[6][i], r1[7][i]};
-      return a + fv * (c - a);
-    };
-    for (int i = 0; i < NA; ++i) A[i] = row(i);
-    for (int i = 0; i < NB; ++i) B[i] = row(NA + i);
-    for (int i = 0; i < NA; ++i) Q[i] = row(NA + NB + i);
+    const V* a = gathered;
+    const V* d = a + kRowSize;
+    for (int i = 0; i < NA; ++i) A[i] = a[i] + fv * d[i];
+    for (int i = 0; i < NB; ++i) B[i] = a[NA + i] + fv * d[NA + i];
+    for (int i = 0; i < NA; ++i) Q[i] = a[NA + NB + i] + fv * d[NA + NB + i];
+  };
+  // The plant's right-hand side (CoupledTruthPlantT::Derivative), and BrakingLateralPlant's on
+  // (e₁ … e₄, v_x).
+  auto rhs = [&](const V* xs, V us, const double* ws, V* dx) {
+    for (int i = 0; i < N - 1; ++i) dx[i] = xs[i + 1];
+    const V s2 = b.plant.s2(xs);
+    // f_r + s₂ + d₁'s time part (0) + its state part (0), as the plant adds them.
+    dx[R - 1] = b.plant.f_r(xs, ws) + s2 + 0.0 + 0.0;
+    dx[N - 1] = b.plant.f_n(xs, ws) + b.plant.g0 * us + 0.0 + 0.0;
+  };
+  using L = LateralCoefficients;
+  auto braked_rhs = [&](const V* xs, V us, const double* ws, V* dx) {
+    // LateralCoefficientsAtSpeed at max(v_x, kMinSpeed).
+    const V v = Select(xs[4] < BrakingLateralPlant::kMinSpeed,
+                       Splat(BrakingLateralPlant::kMinSpeed), xs[4]);
+    const V s = b.br_vx_ref / v;
+    const V c22 = b.br_ref[L::kA22] * s, c24 = b.br_ref[L::kA24] * s;
+    const V c42 = b.br_ref[L::kA42] * s, c44 = b.br_ref[L::kA44] * s;
+    const V cw4 = b.br_ref[L::kBw4] * s;
+    const V cw2 = (b.br_ref[L::kBw2] + b.br_vx_ref) * s - v;
+    dx[0] = xs[1];
+    dx[1] = c22 * xs[1] + b.br_ref[L::kA23] * xs[2] + c24 * xs[3] +
+            b.br_ref[L::kBd2] * ws[0] + cw2 * ws[1];
+    dx[2] = xs[3];
+    dx[3] = c42 * xs[1] + b.br_ref[L::kA43] * xs[2] + c44 * xs[3] +
+            b.br_ref[L::kBd4] * ws[0] + cw4 * ws[1] + b.br_ref[L::kBF4] * us;
+    dx[4] = Select(xs[4] > 0.0, -Abs(us) / b.br_mass, Splat(0.0));
   };
   M alive = b.used;
   V x[N], y[N];
@@ -279,15 +322,48 @@ BSTUNE_LANES void RunBatch(const Batch<N, R, NW>& b, std::span<RunResult> result
         kin.capture = kin.deliver = false;
         kin.frame_valid = SplatMask(0);
         bool flags = false;
+        // LateralPlantTruthSource::At on the lanes: ė₂ from the plant's right-hand side at u = 0,
+        // the plant's speed where it has one.
+        V ay_t, kappa_t, yaw_t, vx_t;
+        if (b.truth_on_lanes) {
+          V dx[5];
+          if (b.braked) {
+            const V z[5] = {x[0], x[1], x[2], x[3], vx};
+            braked_rhs(z, Splat(0.0), w.data(), dx);
+            vx_t = Select(Finite(vx), vx, b.truth_vx);
+          } else {
+            rhs(x, Splat(0.0), w.data(), dx);
+            vx_t = b.truth_vx;
+          }
+          const V w1 = Splat(w[1]);
+          kappa_t = w1 / Select(vx_t < BrakingLateralPlant::kMinSpeed,
+                                Splat(BrakingLateralPlant::kMinSpeed), vx_t);
+          yaw_t = x[3] + w1;
+          ay_t = dx[1] + vx_t * w1;
+        }
         for (int l = 0; l < W; ++l) {
           if (!alive[l]) continue;
           const size_t L = static_cast<size_t>(l);
-          double xs[N + 1];
-          for (int i = 0; i < N; ++i) xs[i] = x[i][l];
-          xs[N] = vx[l];
           VehicleSensors::Front& f = front[L];
-          b.vehicle_sensors[L]->SampleFront(t, T, xs, w.data(), u_given[l], b.noisy[L], &rng[L],
-                                            &meas_state[stride * L], &tally[L], &f);
+          if (b.truth_on_lanes) {
+            SensorTruth truth;
+            truth.e_y = x[0][l];
+            truth.e_psi = x[2][l];
+            truth.kappa = kappa_t[l];
+            truth.kappa_rate = 0.0;
+            truth.yaw_rate = yaw_t[l];
+            truth.vx = vx_t[l];
+            truth.ay = ay_t[l];
+            truth.delta = w[0];
+            b.vehicle_sensors[L]->SampleFrontGiven(truth, T, u_given[l], b.noisy[L], &rng[L],
+                                                   &meas_state[stride * L], &tally[L], &f);
+          } else {
+            double xs[N + 1];
+            for (int i = 0; i < N; ++i) xs[i] = x[i][l];
+            xs[N] = vx[l];
+            b.vehicle_sensors[L]->SampleFront(t, T, xs, w.data(), u_given[l], b.noisy[L],
+                                              &rng[L], &meas_state[stride * L], &tally[L], &f);
+          }
           kin.speed[l] = f.kf.speed;
           kin.delta[l] = f.kf.delta;
           kin.psi_dot_des[l] = f.kf.psi_dot_des;
@@ -533,35 +609,10 @@ BSTUNE_LANES void RunBatch(const Batch<N, R, NW>& b, std::span<RunResult> result
       const double* w_a = stages + (3 * j + 0) * NW;
       const double* w_m = stages + (3 * j + 1) * NW;
       const double* w_b = stages + (3 * j + 2) * NW;
-      auto rhs = [&](const V* xs, V us, const double* ws, V* dx) {
-        for (int i = 0; i < N - 1; ++i) dx[i] = xs[i + 1];
-        const V s2 = b.plant.s2(xs);
-        // f_r + s₂ + d₁'s time part (0) + its state part (0), as the plant adds them.
-        dx[R - 1] = b.plant.f_r(xs, ws) + s2 + 0.0 + 0.0;
-        dx[N - 1] = b.plant.f_n(xs, ws) + b.plant.g0 * us + 0.0 + 0.0;
-      };
       if constexpr (N == 4 && R == 2 && NW == 2) {
         if (b.braked) {
           // BrakingLateralPlant::Derivative on (e₁ … e₄, v_x), in Rk4Step's order, and after
           // the segment its Integrate's v_x = max(v_x, 0).
-          using L = LateralCoefficients;
-          auto braked_rhs = [&](const V* xs, V us, const double* ws, V* dx) {
-            // LateralCoefficientsAtSpeed at max(v_x, kMinSpeed).
-            const V v = Select(xs[4] < BrakingLateralPlant::kMinSpeed,
-                               Splat(BrakingLateralPlant::kMinSpeed), xs[4]);
-            const V s = b.br_vx_ref / v;
-            const V c22 = b.br_ref[L::kA22] * s, c24 = b.br_ref[L::kA24] * s;
-            const V c42 = b.br_ref[L::kA42] * s, c44 = b.br_ref[L::kA44] * s;
-            const V cw4 = b.br_ref[L::kBw4] * s;
-            const V cw2 = (b.br_ref[L::kBw2] + b.br_vx_ref) * s - v;
-            dx[0] = xs[1];
-            dx[1] = c22 * xs[1] + b.br_ref[L::kA23] * xs[2] + c24 * xs[3] +
-                    b.br_ref[L::kBd2] * ws[0] + cw2 * ws[1];
-            dx[2] = xs[3];
-            dx[3] = c42 * xs[1] + b.br_ref[L::kA43] * xs[2] + c44 * xs[3] +
-                    b.br_ref[L::kBd4] * ws[0] + cw4 * ws[1] + b.br_ref[L::kBF4] * us;
-            dx[4] = Select(xs[4] > 0.0, -Abs(us) / b.br_mass, Splat(0.0));
-          };
           V z[5] = {x[0], x[1], x[2], x[3], vx};
           V k1[5], k2[5], k3[5], k4[5], tmp[5];
           braked_rhs(z, ua, w_a, k1);
@@ -767,6 +818,12 @@ void SetUpAndRun(std::span<const LockstepLane> lanes, const ControllerSpec& spec
     }
     b.clean_lane[L] = used ? lane.clean_lane : -1;
     b.seed[L] = lane.seed != 0 ? lane.seed : sc.sensors.seed;
+    if (used && lane.normals) {
+      if (lane.normals->seed() != b.seed[L]) {
+        throw std::invalid_argument("RunLockstep: a lane's drawn normals are another seed's");
+      }
+      b.normals[L] = lane.normals;
+    }
     b.open_loop[L] = &sc.open_loop_u;
     b.meas[L] = sc.measurement.get();
     b.scales[L] = spec.estimator.Over(sc.controller.estimator);
@@ -809,6 +866,14 @@ void SetUpAndRun(std::span<const LockstepLane> lanes, const ControllerSpec& spec
         k.frame_latency = c.frame_latency;
         k.follow_speed = c.follow_speed;
       }
+    }
+    b.truth_on_lanes = b.kalman_lanes;
+    for (size_t l = 0; l < W && b.truth_on_lanes; ++l) {
+      const SensorTruthSource& truth = b.vehicle_sensors[l]->truth();
+      b.truth_on_lanes = truth.lateral_plant() == lanes[l < lanes.size() ? l : 0]
+                                                      .simulator->scenario()
+                                                      .plant.get();
+      b.truth_vx[static_cast<int>(l)] = truth.lateral_speed();
     }
   }
   std::array<RunResult, W> all;

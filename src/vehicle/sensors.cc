@@ -144,6 +144,8 @@ class LateralPlantTruthSource final : public SensorTruthSource {
     out->ay = dx[1] + vx * w[1];
     out->delta = w[0];
   }
+  const Plant* lateral_plant() const override { return plant_.get(); }
+  double lateral_speed() const override { return vx_; }
 
  private:
   std::shared_ptr<const Plant> plant_;
@@ -216,6 +218,13 @@ bool VehicleSensors::HasNoise() const {
   return any;
 }
 
+size_t VehicleSensors::NormalsPerRun(int samples) const {
+  const size_t k = static_cast<size_t>(std::max(0, samples));
+  const size_t frames =
+      (k + static_cast<size_t>(camera_every_) - 1) / static_cast<size_t>(camera_every_);
+  return 4 * k + 4 * frames;
+}
+
 void VehicleSensors::Reset(double* state) const {
   for (int i = 0; i < state_size_; ++i) state[i] = 0.0;
   for (int i = 0; i < 4; ++i) state[kC0 + i] = std::numeric_limits<double>::quiet_NaN();
@@ -240,6 +249,15 @@ void VehicleSensors::Sample(double t, double period_s, const double* x, const do
 void VehicleSensors::SampleFront(double t, double period_s, const double* x, const double* w,
                                  double u_applied, bool noise, Rng* rng, double* st,
                                  NoiseTally* tally, Front* front) const {
+  const long k = static_cast<long>(st[kCount]);
+  SensorTruth truth;
+  truth_->At(t, x, w, k % camera_every_ == 0, &truth);
+  SampleFrontGiven(truth, period_s, u_applied, noise, rng, st, tally, front);
+}
+
+void VehicleSensors::SampleFrontGiven(const SensorTruth& truth, double period_s, double u_applied,
+                                      bool noise, Rng* rng, double* st, NoiseTally* tally,
+                                      Front* front) const {
   const VehicleSensorConfig& c = config_;
   const double T = period_s;
   const long k = static_cast<long>(st[kCount]);
@@ -253,8 +271,6 @@ void VehicleSensors::SampleFront(double t, double period_s, const double* x, con
   };
 
   const bool capture = k % camera_every_ == 0;
-  SensorTruth truth;
-  truth_->At(t, x, w, capture, &truth);
 
   // Camera capture.
   if (capture) {

@@ -6,6 +6,7 @@
 // plant's Output() and pass the scenario's w through.
 #pragma once
 
+#include <cstddef>
 #include <limits>
 #include <optional>
 #include <string>
@@ -41,6 +42,10 @@ class MeasurementModel {
   virtual void Sample(double t, double period_s, const double* plant_x, const double* plant_w,
                       double u_applied, bool noise, Rng* rng, double* state, double* x_meas,
                       double* w_meas, double* w_dot_meas, NoiseTally* tally) const = 0;
+
+  /// The normals a noisy run of `samples` samples draws from its generator, at most (a hint for
+  /// drawing them ahead, DrawnNormals: a wrong one costs time, never bits); 0 when unknown.
+  virtual size_t NormalsPerRun(int /*samples*/) const { return 0; }
 
   /// The forward speed it measured at the last sample [m/s] (for gains scheduled over speed);
   /// NaN when it measures none.

@@ -6,8 +6,11 @@
 #include <cmath>
 #include <cstdint>
 #include <numbers>
+#include <vector>
 
 namespace bstune {
+
+class DrawnNormals;
 
 class Rng {
  public:
@@ -17,6 +20,7 @@ class Rng {
     uint64_t z = seed;
     for (uint64_t& s : s_) s = SplitMix64(&z);
     has_spare_ = false;
+    replay_ = replay_end_ = nullptr;
   }
 
   uint64_t NextU64() {
@@ -31,11 +35,17 @@ class Rng {
     return result;
   }
 
+  /// Gives `drawn`'s normals, then goes on as its generator after them (DrawnNormals). Only
+  /// Normal() replays: Uniform() and NextU64() while the normals last are not the seed's.
+  /// `drawn` must outlive the replay.
+  inline void Replay(const DrawnNormals& drawn);
+
   /// Uniform in (0, 1).
   double Uniform() { return (static_cast<double>(NextU64() >> 11) + 0.5) * 0x1.0p-53; }
 
   /// Standard normal.
   double Normal() {
+    if (replay_ != replay_end_) return *replay_++;
     if (has_spare_) {
       has_spare_ = false;
       return spare_;
@@ -58,6 +68,34 @@ class Rng {
   uint64_t s_[4];
   double spare_ = 0.0;
   bool has_spare_ = false;
+  const double* replay_ = nullptr;  // the replayed normals left: [replay_, replay_end_)
+  const double* replay_end_ = nullptr;
 };
+
+/// The first `count` normals of Rng(seed), drawn once for the many runs that replay them
+/// (Rng::Replay): the noise of a tuning case is the same at every evaluation, so it need not be
+/// drawn again. A replaying run draws what Rng(seed) would, bit for bit, however many it draws:
+/// past the kept ones its generator is Rng(seed) after them. 8 bytes a normal.
+class DrawnNormals {
+ public:
+  DrawnNormals(uint64_t seed, size_t count) : seed_(seed), after_(seed) {
+    values_.resize(count);
+    for (double& v : values_) v = after_.Normal();
+  }
+  uint64_t seed() const { return seed_; }
+  size_t size() const { return values_.size(); }
+
+ private:
+  friend class Rng;
+  uint64_t seed_;
+  Rng after_;
+  std::vector<double> values_;
+};
+
+void Rng::Replay(const DrawnNormals& drawn) {
+  *this = drawn.after_;
+  replay_ = drawn.values_.data();
+  replay_end_ = replay_ + drawn.values_.size();
+}
 
 }  // namespace bstune

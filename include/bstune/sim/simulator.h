@@ -175,6 +175,10 @@ class Simulator {
     return static_cast<double>(num_samples_) * scenario_.timing.plant_substeps;
   }
 
+  /// The normals a noisy run draws, at most (MeasurementModel::NormalsPerRun, or the built-in
+  /// sensors' n per sensor sample): a hint for drawing them ahead (DrawnNormals).
+  size_t NormalsPerRun() const;
+
   /// A controller for this scenario (model, period, limits, d̂(0)) with other gains. Throws
   /// ConfigError naming the field ("controller.gains.k_s1: …") when they are invalid. Pass it to
   /// Run/Evaluate through RunOptions::controller; the Simulator is not modified.

@@ -41,6 +41,9 @@ struct LockstepLane {
   /// A noisy run's clean run: the index of a lane of the same batch (the same case without
   /// noise) whose input its noise amplification compares with; −1: none.
   int clean_lane = -1;
+  /// A noisy run's noise drawn ahead (DrawnNormals of its seed, which it replays, bit for bit);
+  /// null: drawn as the run goes.
+  const DrawnNormals* normals = nullptr;
 };
 
 /// Why this simulator's runs cannot be lanes (empty when they can): its plant, controller model,

@@ -198,6 +198,8 @@ class CostEvaluator {
                  CostBreakdown::Run* run);
   /// The batches of a lock-step evaluation (or why there are none).
   void PlanLockstep();
+  /// The noisy lanes' normals drawn ahead (at the first lock-step evaluation).
+  void DrawNormalsAhead();
   /// The team's static share (PlanTeamShare), and its evaluation (RunOnTeam).
   void PlanTeamShare();
   void RunOnTeam(CostBreakdown* b);
@@ -242,7 +244,15 @@ class CostEvaluator {
   std::string lockstep_why_;
   std::vector<std::vector<LockstepLane>> batches_;
   std::vector<std::vector<int>> batch_tasks_;
+  // The noise of the lock-step lanes, drawn once and replayed at every evaluation (the lanes'
+  // LockstepLane::normals point here).
+  bool normals_drawn_ = false;
+  std::vector<std::unique_ptr<const DrawnNormals>> drawn_;
 };
+
+/// The most normals one CostEvaluator draws ahead for its lock-step lanes (8 bytes each: 64 MiB);
+/// the lanes past it draw theirs as they run.
+inline constexpr size_t kMaxDrawnNormals = size_t{1} << 23;
 
 enum class Algorithm {
   kNone,

@@ -19,6 +19,7 @@
 #pragma once
 
 #include <array>
+#include <limits>
 #include <memory>
 #include <new>
 #include <optional>
@@ -77,6 +78,11 @@ class SensorTruthSource {
   /// only with `frame` (a camera capture; else κ, κ' are left 0). Allocation-free.
   virtual void At(double t, const double* x, const double* w, bool frame,
                   SensorTruth* out) const = 0;
+  /// For a caller that computes the same truth itself (the lock-step kernel, on its lanes): the
+  /// plant a LateralPlantTruth reads, and the speed it takes where that plant has none. Null and
+  /// NaN for another source.
+  virtual const Plant* lateral_plant() const { return nullptr; }
+  virtual double lateral_speed() const { return std::numeric_limits<double>::quiet_NaN(); }
 };
 
 /// The truth vehicle's (its state, its road).
@@ -109,6 +115,8 @@ class VehicleSensors final : public MeasurementModel {
   int state_size() const override { return state_size_; }
   void Reset(double* state) const override;
   bool HasNoise() const override;
+  /// Four a sample (gyro, speed, accelerometer, steering) and four a camera frame.
+  size_t NormalsPerRun(int samples) const override;
   void Sample(double t, double period_s, const double* plant_x, const double* plant_w,
               double u_applied, bool noise, Rng* rng, double* state, double* x_meas, double* w_meas,
               double* w_dot_meas, NoiseTally* tally) const override;
@@ -124,6 +132,9 @@ class VehicleSensors final : public MeasurementModel {
   void SampleFront(double t, double period_s, const double* plant_x, const double* plant_w,
                    double u_applied, bool noise, Rng* rng, double* state, NoiseTally* tally,
                    Front* front) const;
+  /// SampleFront with the truth given (what truth().At gives at this sample) rather than read.
+  void SampleFrontGiven(const SensorTruth& truth, double period_s, double u_applied, bool noise,
+                        Rng* rng, double* state, NoiseTally* tally, Front* front) const;
   void SampleBack(const Front& front, const LateralKalman::Estimate* estimate, double period_s,
                   double* state, double* x_meas, double* w_meas, double* w_dot_meas) const;
   /// The filter's state within a run's state (with the filter).
@@ -137,6 +148,7 @@ class VehicleSensors final : public MeasurementModel {
   void TraceValues(const double* state, double* out) const override;
 
   const VehicleSensorConfig& config() const { return config_; }
+  const SensorTruthSource& truth() const { return *truth_; }
   /// The Kalman filter, or null with the kinematic observer.
   const LateralKalman* kalman() const { return kalman_ ? &*kalman_ : nullptr; }
 
