@@ -189,6 +189,44 @@ TEST(Bench, TheResultDoesNotDependOnTheThreadCount) {
   EXPECT_EQ(ReadFile(a / "metrics.csv"), ReadFile(b / "metrics.csv"));
 }
 
+TEST(Bench, ControllersShareTheirCasesRunUpToTheirStartWithTheSameBits) {
+  // Noise (a clean and a noisy run each), behind the Kalman filter, and a controller whose
+  // estimator scales differ (another scenario: it shares with nobody).
+  json bench = SmallBench();
+  bench["patch"]["sensors"] = {{"noise", true}};
+  bench["patch"]["estimator"] = {{"type", "kalman"}};
+  const fs::path gains = TempDir("q3") / "gains.json";
+  WriteFileAtomic(gains, json{{"gains",
+                               {{"sigma", {4, 2.8}},
+                                {"k_s1", 5},
+                                {"k_z1", 1},
+                                {"k_z2", 0.1},
+                                {"eps1", 0.5},
+                                {"eps2", 0.5},
+                                {"s2d", {{"source", "model"}}}}},
+                              {"estimator", {{"q_scale", 3.0}}}}
+                             .dump());
+  bench["controllers"].push_back({{"name", "proposed_q3"},
+                                  {"controller", {{"type", "backstepping_dob_sta"}}},
+                                  {"gains", gains.string()}});
+  const BenchJob job = ParseBenchJob(bench.dump(), Source("tests/small_bench.json"));
+  BenchOptions o;
+  o.plots = false;
+  o.threads = 2;
+  const fs::path a = TempDir("shared"), b = TempDir("alone");
+  const BenchResult shared = RunBench(job, a, o);
+  o.share_prefixes = false;
+  const BenchResult alone = RunBench(job, b, o);
+  EXPECT_EQ(ReadFile(a / "metrics.csv"), ReadFile(b / "metrics.csv"));
+  // 2 cases x (a clean and a noisy run) for each of the 5 controllers; no_dbc has no start to
+  // share, the first controller's run of a case starts from 0, proposed_q3 shares with nobody:
+  // lqr's or no_dob's runs, whichever came first, start from 0, the other two resume.
+  EXPECT_EQ(shared.runs_made, 2 * 2 * 5);
+  EXPECT_EQ(shared.prefixes_shared, 2 * 2 * 2);
+  EXPECT_EQ(alone.runs_made, 0);
+  EXPECT_EQ(alone.prefixes_shared, 0);
+}
+
 TEST(Bench, MissingGainsAreAnErrorUnlessOptional) {
   json j = SmallBench();
   j["controllers"][4]["optional"] = false;

@@ -1,9 +1,12 @@
 #include "bstune/app/bench.h"
 
+#include <algorithm>
 #include <atomic>
 #include <chrono>
 #include <filesystem>
+#include <map>
 #include <mutex>
+#include <tuple>
 
 #include "bstune/io/atomic_file.h"
 #include "bstune/io/scenario_io.h"
@@ -131,6 +134,29 @@ BenchResult RunBench(const BenchJob& job, const std::filesystem::path& dir,
       message("  nothing to resume (no " + journal_path.string() + "): starting afresh");
     }
   }
+  // The runs of one case and seed share what comes before their controller's start (PrefixShare)
+  // among the controllers whose scenarios differ in their controller block alone (the sweep's
+  // own case, sub-steps and length too).
+  std::vector<int> scenario_class(sets.size());
+  {
+    std::vector<std::string> seen;
+    for (size_t i = 0; i < sets.size(); ++i) {
+      const std::string rest = ScenarioWithoutController(texts[i]);
+      const auto it = std::find(seen.begin(), seen.end(), rest);
+      scenario_class[i] = static_cast<int>(it - seen.begin());
+      if (it == seen.end()) seen.push_back(rest);
+    }
+  }
+  std::map<std::tuple<int, size_t, uint64_t, int, int>, PrefixShare> shares;
+  std::vector<PrefixShare*> share_of(tasks.size(), nullptr);
+  if (options.share_prefixes) {
+    for (size_t i = 0; i < tasks.size(); ++i) {
+      const Task& t = tasks[i];
+      const Simulator& sim = *sets[t.set].cases[t.case_index].simulator;
+      share_of[i] = &shares[{scenario_class[t.set], t.case_index, t.seed,
+                             sim.scenario().timing.plant_substeps, sim.num_samples()}];
+    }
+  }
   std::vector<int> todo;
   for (size_t i = 0; i < tasks.size(); ++i) {
     if (!done_before[i]) todo.push_back(static_cast<int>(i));
@@ -147,7 +173,7 @@ BenchResult RunBench(const BenchJob& job, const std::filesystem::path& dir,
         const Task& t = tasks[i];
         const ScenarioCase& c = sets[t.set].cases[t.case_index];
         Simulator::Workspace ws = c.simulator->MakeWorkspace(false);
-        const RunResult r = c.simulator->Evaluate(&ws, false, t.seed);
+        const RunResult r = c.simulator->Evaluate(&ws, false, t.seed, nullptr, {}, share_of[i]);
         BenchRow row;
         row.status = r.status;
         row.t_end = r.t_end;
@@ -159,10 +185,20 @@ BenchResult RunBench(const BenchJob& job, const std::filesystem::path& dir,
         journal.Append(std::string(line));
         ++done;
       });
+  for (const auto& [key, share] : shares) {
+    result.prefixes_shared += share.resumed();
+    result.runs_made += share.runs();
+  }
   if (!leader) return result;  // the leader writes
   message("  " + std::to_string(done) + " runs done" +
           (result.resumed > 0 ? " (" + std::to_string(result.resumed) + " from the journal)"
                               : std::string()));
+  if (result.runs_made > 0) {
+    message("  " + std::to_string(result.prefixes_shared) + " of " +
+            std::to_string(result.runs_made) +
+            " clean and noisy runs started at the controller's start from another controller's "
+            "run of the case");
+  }
 
   WriteFileAtomic(dir / "metrics.csv", BenchMetricsCsv(job, result));
   result.files = {"metrics.csv", "report.md"};

@@ -113,6 +113,12 @@ BenchAggregate MeanAndWorst(const std::vector<const BenchRow*>& rows, const Benc
 
 }  // namespace
 
+std::string ScenarioWithoutController(const std::string& scenario_text) {
+  Json j = Json::parse(scenario_text);
+  j.erase("controller");
+  return j.dump();
+}
+
 std::optional<BenchControllerRun> ResolveBenchController(const BenchJob& job,
                                                          const BenchController& c,
                                                          const std::string& gains_path) {

@@ -457,6 +457,7 @@ RunResult Simulator::RunSampled(Workspace* ws, const RunOptions& options) const 
     CopyPrefixVectors(ws, /*to_prefix=*/false);
     ws->rng = pre.rng;
     carried = pre.carried;
+    result.resumed = true;
     result.samples = pre.k;
     result.t_end = (pre.k - 1) * T;
   } else {
@@ -888,24 +889,66 @@ void Simulator::RunDopri5(int M, double limit, const Rhs& rhs, const RecordFn& r
 }
 
 RunResult Simulator::Evaluate(Workspace* ws, bool record_trace, uint64_t seed,
-                              const ControlLaw* controller,
-                              const EstimatorScales& estimator) const {
+                              const ControlLaw* controller, const EstimatorScales& estimator,
+                              PrefixShare* share) const {
+  // A run from the shared prefix of its kind when there is one; else from t = 0, leaving its own.
+  auto run = [&](RunOptions o) {
+    if (!share || o.record_trace) return Run(ws, o);
+    o.reuse_prefix = true;
+    const bool adopted = share->Get(o.noise, &ws->prefix);
+    if (!adopted) ws->prefix.valid = false;
+    const RunResult result = Run(ws, o);
+    if (!result.resumed && ws->prefix.valid) share->Put(o.noise, ws->prefix);
+    const std::lock_guard<std::mutex> lock(share->mutex_);
+    ++share->runs_;
+    if (result.resumed) ++share->resumed_;
+    return result;
+  };
   RunOptions noisy;
   noisy.record_trace = record_trace;
   noisy.seed = seed;
   noisy.controller = controller;
   noisy.estimator = estimator;
-  if (!has_noise_) return Run(ws, noisy);
+  if (!has_noise_) return run(noisy);
   RunOptions clean;
   clean.record_trace = false;
   clean.noise = false;
   clean.store_u = true;
   clean.controller = controller;
   clean.estimator = estimator;
-  const RunResult clean_result = Run(ws, clean);
+  const RunResult clean_result = run(clean);
   noisy.u_clean =
       std::span<const double>(ws->u_samples.data(), static_cast<size_t>(clean_result.samples));
-  return Run(ws, noisy);
+  return run(noisy);
+}
+
+bool PrefixShare::Get(bool noisy, Simulator::Workspace::Prefix* into) const {
+  const std::lock_guard<std::mutex> lock(mutex_);
+  const std::optional<Simulator::Workspace::Prefix>& kept = kept_[noisy ? 1 : 0];
+  if (!kept || kept->state.size() != into->state.size() ||
+      kept->latency_ring.size() != into->latency_ring.size() ||
+      kept->y_sampled.size() != into->y_sampled.size() ||
+      kept->meas_state.size() != into->meas_state.size()) {
+    return false;
+  }
+  *into = *kept;
+  return true;
+}
+
+long PrefixShare::resumed() const {
+  const std::lock_guard<std::mutex> lock(mutex_);
+  return resumed_;
+}
+
+long PrefixShare::runs() const {
+  const std::lock_guard<std::mutex> lock(mutex_);
+  return runs_;
+}
+
+void PrefixShare::Put(bool noisy, const Simulator::Workspace::Prefix& prefix) {
+  const std::lock_guard<std::mutex> lock(mutex_);
+  std::optional<Simulator::Workspace::Prefix>& kept = kept_[noisy ? 1 : 0];
+  if (!kept) kept = prefix;
 }
 
 }  // namespace bstune

@@ -20,6 +20,9 @@ struct BenchOptions {
   /// Skip the runs DIR/metrics.journal.csv holds from a killed run of the same sweep: the
   /// outputs equal an uninterrupted run's. Without a journal, a fresh run (with a message).
   bool resume = false;
+  /// The controllers' runs of one case and seed start at the controller's start from the state
+  /// the first of them reached there (PrefixShare; the same bits). Off: every run from t = 0.
+  bool share_prefixes = true;
   /// Replaces a controller's gains_path by name (the pipeline passes its freshly tuned gains).
   std::vector<std::pair<std::string, std::string>> gains_override;
   /// The ranks of an MPI job (null: this process alone): every rank calls RunBench alike, the

@@ -52,6 +52,9 @@ struct BenchControllerRun {
   std::string scenario_text;
   std::optional<Gains> gains;
 };
+/// A controller's scenario text without its controller block: two controllers with equal ones
+/// run one scenario but for the controller (RunBench shares their runs' prefixes).
+std::string ScenarioWithoutController(const std::string& scenario_text);
 /// Resolves a controller with the GAINS.json at `gains_path` (its own or an override; "" =
 /// none). A missing file is a ConfigError naming the field, or std::nullopt for an optional
 /// controller (skipped).
@@ -126,6 +129,9 @@ struct BenchResult {
   std::vector<std::string> files;        ///< written, metrics.csv and report.md first
   double time_s = 0.0;
   int resumed = 0;  ///< runs taken from the journal of a killed run (not run again)
+  /// Runs (clean and noisy) this rank started at their controller's start from a prefix another
+  /// controller's run left (BenchOptions::share_prefixes), of all the runs it made.
+  long prefixes_shared = 0, runs_made = 0;
   /// The estimator every controller ran behind where the vehicle's sensors measure the plant:
   /// "kalman" or "kinematic"; empty without the vehicle's sensors.
   std::string estimator;

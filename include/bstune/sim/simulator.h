@@ -16,6 +16,8 @@
 #pragma once
 
 #include <memory>
+#include <mutex>
+#include <optional>
 #include <span>
 #include <string>
 #include <vector>
@@ -28,6 +30,8 @@
 #include "bstune/sim/trace.h"
 
 namespace bstune {
+
+class PrefixShare;
 
 enum class RunStatus {
   kCompleted,
@@ -72,6 +76,9 @@ struct RunResult {
   /// The continuous mode's closed-loop right-hand sides evaluated (the integrator's and the
   /// record's); 0 in the sampled mode.
   long rhs_evaluations = 0;
+  /// Whether it started at its controller's start from the workspace's prefix
+  /// (RunOptions::reuse_prefix).
+  bool resumed = false;
 };
 
 /// The most plant RK4 steps (controller samples × sub-steps, summed over runs) that one unit of
@@ -205,10 +212,12 @@ class Simulator {
   RunResult Run(Workspace* ws, const RunOptions& options = {}) const;
 
   /// The scenario's full evaluation: a run with the scenario's noise and, when the scenario has
-  /// noise, a clean run first for the noise amplification (common random numbers).
+  /// noise, a clean run first for the noise amplification (common random numbers). With `share`
+  /// (the runs of simulators whose scenarios differ only in their controller), each run starts at
+  /// its controller's start from the prefix another run left in `share`, or leaves its own there.
   RunResult Evaluate(Workspace* ws, bool record_trace, uint64_t seed = 0,
-                     const ControlLaw* controller = nullptr,
-                     const EstimatorScales& estimator = {}) const;
+                     const ControlLaw* controller = nullptr, const EstimatorScales& estimator = {},
+                     PrefixShare* share = nullptr) const;
 
   /// Trace column names for this scenario (DESIGN "trace.csv", then extra columns).
   std::vector<std::string> TraceColumns() const;
@@ -251,6 +260,29 @@ class Simulator {
   int num_extra_columns_ = 0;          // sensor-model columns in the trace
   std::vector<std::string> diagnostic_columns_;
   int num_fixed_diagnostics_ = 0;  // the DESIGN columns among them (the rest go last)
+};
+
+/// What Simulator::Evaluate's clean and noisy runs carry into their controller's start
+/// (Workspace::Prefix), shared by the simulators of scenarios that differ only in their
+/// controller: before the start no controller is stepped, so one's prefix is the others', bit for
+/// bit (the bench's controllers on one case and seed). The caller vouches for the scenarios; a
+/// run still checks the seed, noise, scales and sizes (RunOptions::reuse_prefix). Thread-safe.
+class PrefixShare {
+ public:
+  /// Copies the kept prefix of the clean (noisy false) or noisy run into `into` when there is one
+  /// of its sizes.
+  bool Get(bool noisy, Simulator::Workspace::Prefix* into) const;
+  /// Keeps `prefix` unless one is kept.
+  void Put(bool noisy, const Simulator::Workspace::Prefix& prefix);
+  /// The runs that started from a kept prefix, and all the runs Evaluate made with this share.
+  long resumed() const;
+  long runs() const;
+
+ private:
+  friend class Simulator;
+  mutable std::mutex mutex_;
+  std::optional<Simulator::Workspace::Prefix> kept_[2];
+  long resumed_ = 0, runs_ = 0;
 };
 
 }  // namespace bstune
