@@ -212,15 +212,18 @@ TEST(Bench, ControllersShareTheirCasesRunUpToTheirStartWithTheSameBits) {
   const BenchJob job = ParseBenchJob(bench.dump(), Source("tests/small_bench.json"));
   BenchOptions o;
   o.plots = false;
-  o.threads = 2;
-  const fs::path a = TempDir("shared"), b = TempDir("alone");
+  o.threads = 1;  // in order: which runs resume is then fixed
+  const fs::path a = TempDir("shared"), b = TempDir("alone"), c = TempDir("shared3");
   const BenchResult shared = RunBench(job, a, o);
+  o.threads = 3;  // runs of one case side by side: some find no prefix yet, the same bits
+  RunBench(job, c, o);
   o.share_prefixes = false;
   const BenchResult alone = RunBench(job, b, o);
   EXPECT_EQ(ReadFile(a / "metrics.csv"), ReadFile(b / "metrics.csv"));
-  // 2 cases x (a clean and a noisy run) for each of the 5 controllers; no_dbc has no start to
-  // share, the first controller's run of a case starts from 0, proposed_q3 shares with nobody:
-  // lqr's or no_dob's runs, whichever came first, start from 0, the other two resume.
+  EXPECT_EQ(ReadFile(c / "metrics.csv"), ReadFile(b / "metrics.csv"));
+  // 2 cases x (a clean and a noisy run) for each of the 5 controllers: no_dbc has no start to
+  // share, lqr's runs start from 0 and leave their prefixes, no_dob's and proposed's resume,
+  // proposed_q3 (another scenario) shares with nobody.
   EXPECT_EQ(shared.runs_made, 2 * 2 * 5);
   EXPECT_EQ(shared.prefixes_shared, 2 * 2 * 2);
   EXPECT_EQ(alone.runs_made, 0);
