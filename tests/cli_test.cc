@@ -682,20 +682,8 @@ TEST(Cli, PipelineRunsEndToEndOnTheShortenedConfiguration) {
   EXPECT_TRUE(model["brake_lag"]["estimated"].get<bool>());
   EXPECT_NEAR(model["brake_lag_s"].get<double>(), 0.08, 0.016);
   EXPECT_NE(report.find("| brake lag [ms] |"), std::string::npos) << report;
-  EXPECT_NE(ReadFile(out / "bench" / "report.md")
-                .find("Every controller runs behind the kinematic observer"),
-            std::string::npos);
-}
-
-// `pipeline --sensors`: the model-based jobs behind the vehicle's sensors and the Kalman filter
-// (lane_keeping_tune_sensors*.json) on the model it identified, and the bench behind the filter.
-TEST(Cli, PipelineWithTheSensorsJobsTunesOnTheBrakedModelAndBenchesBehindTheFilter) {
-  const fs::path out = TempDir("pipeline_sensors") / "run";
-  std::string log;
-  const int rc = RunCommand("cd " + Source("") + " && " + Cli() +
-                                " pipeline --quick --sensors --no-plots --out " + out.string(),
-                            &log);
-  ASSERT_EQ(rc, 0) << log;
+  // The default: the model-based jobs behind the vehicle's sensors and the Kalman filter
+  // (lane_keeping_tune_sensors*.json) on the model it identified, and the bench behind the filter.
   for (const char* job : {"lane_keeping_tune_sensors", "lane_keeping_tune_sensors_lqr",
                           "lane_keeping_tune_sensors_pid", "lane_keeping_tune_sensors_smc"}) {
     EXPECT_NE(log.find(std::string("tuning ") + job + ": 56 case(s)"), std::string::npos)
@@ -703,18 +691,46 @@ TEST(Cli, PipelineWithTheSensorsJobsTunesOnTheBrakedModelAndBenchesBehindTheFilt
         << log;
   }
   EXPECT_NE(log.find("behind the Kalman filter (bench_lane_keeping.json)"), std::string::npos);
-  const std::string report = ReadFile(out / "report.md");
   EXPECT_NE(report.find("## 4. Benchmark on the truth vehicle, behind the Kalman filter"),
             std::string::npos)
       << report;
   const auto gains = nlohmann::json::parse(ReadFile(out / "tune" / "lane_keeping_gains.json"));
   EXPECT_EQ(gains["job"]["name"], "lane_keeping_tune_sensors");
-  EXPECT_NE(ReadFile(out / "bench" / "metrics.csv").find("proposed_tuned,"), std::string::npos);
-  // The bench ran behind the filter, and its report says so; the default pipeline's did not.
   EXPECT_NE(
       ReadFile(out / "bench" / "report.md")
           .find("Every controller runs behind the Kalman filter (`estimator.type`: `kalman`)"),
       std::string::npos);
+}
+
+// `pipeline --white-noise`: the jobs with white noise on e1 ... e4 (lane_keeping_tune*.json), and
+// the bench behind the kinematic observer. With --sensors too it is refused.
+TEST(Cli, PipelineWithTheWhiteNoiseJobsBenchesBehindTheKinematicObserver) {
+  const fs::path out = TempDir("pipeline_white") / "run";
+  std::string log;
+  const int rc = RunCommand("cd " + Source("") + " && " + Cli() +
+                                " pipeline --quick --white-noise --no-plots --out " + out.string(),
+                            &log);
+  ASSERT_EQ(rc, 0) << log;
+  for (const char* job : {"lane_keeping_tune", "lane_keeping_tune_lqr", "lane_keeping_tune_pid",
+                          "lane_keeping_tune_smc"}) {
+    EXPECT_NE(log.find(std::string("tuning ") + job + ": 21 case(s)"), std::string::npos)
+        << job << "\n"
+        << log;
+  }
+  const std::string report = ReadFile(out / "report.md");
+  EXPECT_NE(report.find("`--white-noise`"), std::string::npos) << report;
+  EXPECT_EQ(report.find("behind the Kalman filter ("), std::string::npos) << report;
+  const auto gains = nlohmann::json::parse(ReadFile(out / "tune" / "lane_keeping_gains.json"));
+  EXPECT_EQ(gains["job"]["name"], "lane_keeping_tune");
+  EXPECT_NE(ReadFile(out / "bench" / "metrics.csv").find("proposed_tuned,"), std::string::npos);
+  EXPECT_NE(ReadFile(out / "bench" / "report.md")
+                .find("Every controller runs behind the kinematic observer"),
+            std::string::npos);
+  EXPECT_NE(RunCommand(Cli() + " pipeline --quick --white-noise --sensors --out " +
+                           (TempDir("pipeline_both") / "run").string(),
+                       &log),
+            0);
+  EXPECT_NE(log.find("excludes"), std::string::npos) << log;
 }
 
 TEST(Cli, BenchWritesMetricsReportAndPlots) {

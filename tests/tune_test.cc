@@ -938,7 +938,7 @@ namespace {
 // cases and 14 validation cases on the model plant that the brakes slow down, measured by the
 // vehicle's sensors behind the Kalman filter, half of them starting 1.5 m off the lane centre,
 // with chatter in the cost; one run at a time (the plant is not in the lock-step kernel). Its
-// baselines' jobs share the set; `pipeline --sensors` (cli_test) loads and runs all four.
+// baselines' jobs share the set; the pipeline (cli_test) loads and runs all four.
 TEST(Job, TheSensorsJobBuildsTheBrakedModelPlantBehindTheFilter) {
   const TuneJob job = LoadTuneJob(Source("tuning/lane_keeping_tune_sensors.json"));
   ASSERT_EQ(job.set.cases.size(), 56u);

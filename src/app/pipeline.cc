@@ -54,10 +54,11 @@ PipelineSummary RunPipeline(const std::filesystem::path& dir, const PipelineOpti
          << ": identification logs from the truth vehicle, the lateral model identified from "
             "them, gains tuned on that model, and the tuned controller benchmarked against the "
             "baselines on the truth vehicle"
-         << (o.sensors ? " (`--sensors`: tuned on the model as the vehicle's sensors read it, "
-                         "behind the Kalman filter, the brakes slowing it; every controller "
-                         "benchmarked behind the filter)"
-                       : "")
+         << (o.sensors ? " (tuned on the model as the vehicle's sensors read it, behind the "
+                         "Kalman filter, the brakes slowing it; every controller benchmarked "
+                         "behind the filter)"
+                       : " (`--white-noise`: tuned with white noise on e₁ … e₄ behind the "
+                         "kinematic observer, and benchmarked behind that observer)")
          << ".\n\n";
 
   // Stages 1 and 2 run on the leader; the other ranks wait, then read the model it wrote (the
@@ -154,7 +155,7 @@ PipelineSummary RunPipeline(const std::filesystem::path& dir, const PipelineOpti
     to.threads = o.threads;
     to.validate = true;
     to.resume = o.resume;
-    to.pareto = !o.quick && suffix.empty() && !o.sensors;  // the sensors job has no front
+    to.pareto = !o.quick && suffix.empty() && !o.sensors;  // the sensors job has no front (cost)
     to.plots = o.plots;
     to.message = [&](const std::string& m) { message("        " + m); };
     const fs::path gains_path = out / "tune" / ("lane_keeping" + suffix + "_gains.json");

@@ -26,11 +26,17 @@ class PipelineCommand final : public Command {
     AddThreadsOption(c, &o_.threads, "threads");
     c->add_flag("--quick", o_.quick,
                 "a shortened configuration (small tuning budget, 2-case bench)");
-    c->add_flag(
-        "--sensors", o_.sensors,
-        "tune on the identified model as the vehicle's sensors read it, behind the Kalman "
-        "filter, the brakes slowing it (lane_keeping_tune_sensors*.json), and bench every "
-        "controller behind the filter (about 4 minutes on 2 cores, against 1.5 for the default)");
+    CLI::Option* sensors =
+        c->add_flag("--sensors", o_.sensors,
+                    "the default: tune on the identified model as the vehicle's sensors read it, "
+                    "behind the Kalman filter, the brakes slowing it "
+                    "(lane_keeping_tune_sensors*.json), and bench every controller behind the "
+                    "filter (about 2.5 minutes on 2 cores)");
+    c->add_flag("--white-noise", white_noise_,
+                "tune with white noise on e1 ... e4 behind the kinematic observer "
+                "(lane_keeping_tune*.json, with the proposed controller's Pareto front over the "
+                "noise weight), and bench behind that observer (about 1 minute)")
+        ->excludes(sensors);
     c->add_flag("--resume", o_.resume,
                 "continue a killed run in DIR: logs and model are made again, each tuning job "
                 "resumes from its history, the bench from its journal");
@@ -48,6 +54,7 @@ class PipelineCommand final : public Command {
       o_.tuning_dir = BSTUNE_INSTALLED_TUNING_DIR;
     }
     o_.plots = !no_plots_;
+    o_.sensors = !white_noise_;
     o_.team = &CurrentTeam();
     SetSolverLog(false);  // Ceres's warnings are the solver's business
     const auto t0 = std::chrono::steady_clock::now();
@@ -68,6 +75,7 @@ class PipelineCommand final : public Command {
   std::string out_;
   std::string tuning_;
   bool no_plots_ = false;
+  bool white_noise_ = false;
   bool quiet_ = false;
 };
 

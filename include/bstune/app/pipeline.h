@@ -20,9 +20,10 @@ struct PipelineOptions {
   bool quick = false;
   /// Tune on the identified model as the car's sensors see it (lane_keeping_tune_sensors*.json:
   /// the model read by the vehicle's sensors behind the Kalman filter, the brakes slowing it) and
-  /// bench every controller behind the Kalman filter, instead of the white-noise jobs behind the
-  /// kinematic observer.
-  bool sensors = false;
+  /// bench every controller behind the Kalman filter: the default. False (`--white-noise`): the
+  /// white-noise jobs behind the kinematic observer (lane_keeping_tune*.json, with the proposed
+  /// controller's Pareto front), and the bench behind that observer.
+  bool sensors = true;
   bool plots = true;
   /// Continue a killed run in DIR: the logs and the model are made again (seconds, and the same
   /// files), each tuning job resumes from its history and the bench from its journal.
