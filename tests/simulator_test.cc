@@ -3,10 +3,12 @@
 
 #include <gtest/gtest.h>
 
+#include <chrono>
 #include <cmath>
 #include <cstring>
 #include <fstream>
 #include <sstream>
+#include <thread>
 
 #include "bstune/io/trace_io.h"
 #include "bstune/sim/substeps.h"
@@ -55,6 +57,57 @@ TEST(Trace, TheCsvWrittenInBlocksIsTheCsvOfOneThread) {
   for (int c = 0; std::getline(row, cell, ','); ++c) {
     EXPECT_EQ(std::stod(cell), run.trace()(run.trace().rows() - 1, c)) << c;
   }
+}
+
+// trace.csv written while the run records it (simulate): the same bytes as written after. The
+// run on a thread publishing its rows (RunOptions::trace_progress, the noisy scenario: a clean
+// run first, then the traced one), and a slow writer of rows published in uneven steps.
+TEST(Trace, TheCsvWrittenWhileTheRunGoesIsTheCsvWrittenAfter) {
+  const Scenario scenario = Shipped("paper_example_noise.json");
+  const Simulator sim(scenario);
+  Simulator::Workspace ws = sim.MakeWorkspace();
+  const std::filesystem::path dir = TempDir("trace_progress");
+  TraceProgress progress;
+  RunResult result;
+  {
+    std::jthread runner(
+        [&] { result = sim.Evaluate(&ws, true, 0, nullptr, {}, nullptr, &progress); });
+    WriteTraceCsv(dir / "trace.csv", ws.trace, progress);
+  }
+  EXPECT_TRUE(progress.done);
+  EXPECT_EQ(progress.rows, ws.trace.rows());
+  EXPECT_EQ(result.samples, ws.trace.rows());
+  std::ifstream in(dir / "trace.csv", std::ios::binary);
+  const std::string written((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  EXPECT_TRUE(written == TraceToCsv(ws.trace));
+  ASSERT_GT(ws.trace.rows(), 20000);
+
+  // Rows published 1, 300, 555, … at a time, with pauses, then done.
+  Trace copy = ws.trace;
+  TraceProgress slow;
+  {
+    std::jthread publisher([&] {
+      for (int r = 0; r < copy.rows(); r += 1 + (r * 37) % 700) {
+        slow.rows.store(r, std::memory_order_release);
+        std::this_thread::sleep_for(std::chrono::microseconds(50));
+      }
+      slow.rows.store(copy.rows(), std::memory_order_release);
+      slow.done.store(true, std::memory_order_release);
+    });
+    WriteTraceCsv(dir / "slow.csv", copy, slow);
+  }
+  std::ifstream in2(dir / "slow.csv", std::ios::binary);
+  const std::string slow_written((std::istreambuf_iterator<char>(in2)),
+                                 std::istreambuf_iterator<char>());
+  EXPECT_TRUE(slow_written == written);
+  // A run without a trace publishes none, and is done.
+  TraceProgress none;
+  RunOptions o;
+  o.record_trace = false;
+  o.trace_progress = &none;
+  sim.Run(&ws, o);
+  EXPECT_TRUE(none.done);
+  EXPECT_EQ(none.rows, 0);
 }
 
 // trace.h5, read back through HDF5's own API: a dataset per column named as in the CSV (a name

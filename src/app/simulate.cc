@@ -3,6 +3,8 @@
 #include <chrono>
 #include <cmath>
 #include <optional>
+#include <system_error>
+#include <thread>
 
 #include "bstune/io/atomic_file.h"
 #include "bstune/io/plot.h"
@@ -59,10 +61,27 @@ SimulateSummary RunSimulate(const SimulateOptions& o) {
                      ? spec.Name() + ", s2d source " + ToString(spec.gains.s2d.kind)
                      : spec.Name();
   Simulator::Workspace ws = sim->MakeWorkspace();
-  const auto start = std::chrono::steady_clock::now();
-  s.result = sim->Evaluate(&ws, /*record_trace=*/true);
-  s.run_time_in_seconds =
-      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  TraceProgress progress;
+  auto run = [&] {
+    const auto start = std::chrono::steady_clock::now();
+    s.result = sim->Evaluate(&ws, /*record_trace=*/true, 0, nullptr, {}, nullptr,
+                             o.trace_csv ? &progress : nullptr);
+    s.run_time_in_seconds =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  };
+  if (o.trace_csv) {
+    // The run on a thread of its own while this one writes trace.csv from the rows it has
+    // recorded (the same bytes as after it); a failed write waits for the run to end.
+    std::optional<std::jthread> runner;
+    try {
+      runner.emplace(run);
+    } catch (const std::system_error&) {  // no thread to be had: the run first
+      run();
+    }
+    WriteTraceCsv(out / "trace.csv", ws.trace, progress);
+  } else {
+    run();
+  }
 
   // On the vehicle, the same run without DBC (the paper's case 2) for Fig. 8.
   const bool vehicle = dynamic_cast<const VehicleTruthPlant*>(scenario.plant.get()) != nullptr;
@@ -71,9 +90,9 @@ SimulateSummary RunSimulate(const SimulateOptions& o) {
   // The lateral error model (83) (its speed is known) or the vehicle: SI units by column.
   h5.units = vehicle || std::isfinite(scenario.model_speed_mps) ? TraceUnits::kLateral
                                                                 : TraceUnits::kModel;
-  auto write_trace = [&](const std::string& stem, const Trace& trace) {
+  auto write_trace = [&](const std::string& stem, const Trace& trace, bool csv_written = false) {
     if (o.trace_csv) {
-      WriteTraceCsv(out / (stem + ".csv"), trace);
+      if (!csv_written) WriteTraceCsv(out / (stem + ".csv"), trace);
       s.files.push_back((out / (stem + ".csv")).string());
     }
     if (o.trace_hdf5) {
@@ -81,7 +100,7 @@ SimulateSummary RunSimulate(const SimulateOptions& o) {
       s.files.push_back((out / (stem + ".h5")).string());
     }
   };
-  write_trace("trace", ws.trace);
+  write_trace("trace", ws.trace, /*csv_written=*/true);
   WriteFileAtomic(out / "summary.json", SummaryJson(*sim, s.result, scenario.sensors.seed,
                                                     substeps ? &*substeps : nullptr));
   s.files.push_back((out / "summary.json").string());

@@ -2,9 +2,12 @@
 
 #include <algorithm>
 #include <charconv>
+#include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <exception>
+#include <thread>
+#include <utility>
 #include <vector>
 
 #include "bstune/format.h"
@@ -61,27 +64,41 @@ std::string TraceToCsv(const Trace& trace) {
   return all;
 }
 
-void WriteTraceCsv(const std::filesystem::path& path, const Trace& trace) {
+namespace {
+
+// WriteTraceCsv's loop: `available()` gives the rows that may be read and whether they are all of
+// them; a batch of blocks is formatted once whole blocks are there (or the last, once all are),
+// on one thread while the trace grows and on the pool after.
+template <class Available>
+void WriteBlocks(const std::filesystem::path& path, const Trace& trace, int threads,
+                 Available available) {
   AtomicFileWriter writer(path);
   std::string header;
   FormatHeader(trace, &header);
   writer.Append(header);
   // Blocks of rows formatted on several threads, a batch at a time, and written in order: the
   // same bytes as one thread, at most 2 × threads blocks in memory.
-  const int blocks = (trace.rows() + kTraceBlockRows - 1) / kTraceBlockRows;
-  const int threads =
-      std::clamp(std::min(ResolveThreads(0), kTraceWriterThreads), 1, std::max(1, blocks));
   ParallelFor pool(threads);
   std::vector<std::string> batch(static_cast<size_t>(2 * threads));
-  for (int first = 0; first < blocks; first += static_cast<int>(batch.size())) {
-    const int n = std::min(static_cast<int>(batch.size()), blocks - first);
+  int next = 0;  // the first row not written
+  for (;;) {
+    const auto [rows, all] = available();
+    const int whole = all ? rows : rows - rows % kTraceBlockRows;  // rows ready in whole blocks
+    if (next >= whole) {
+      if (all) break;
+      // A block takes the run about half a millisecond on the paper example.
+      std::this_thread::sleep_for(std::chrono::microseconds(200));
+      continue;
+    }
+    const int blocks = (whole - next + kTraceBlockRows - 1) / kTraceBlockRows;
+    const int n = std::min(all ? static_cast<int>(batch.size()) : 1, blocks);
     std::vector<std::exception_ptr> failed(static_cast<size_t>(n));
     pool.Run(n, [&](int task, int /*worker*/) {
       try {
         std::string& out = batch[static_cast<size_t>(task)];
         out.clear();
-        const int begin = (first + task) * kTraceBlockRows;
-        FormatRows(trace, begin, std::min(trace.rows(), begin + kTraceBlockRows), &out);
+        const int begin = next + task * kTraceBlockRows;
+        FormatRows(trace, begin, std::min(whole, begin + kTraceBlockRows), &out);
       } catch (...) {  // (out of memory) rethrown below: the temporary is removed
         failed[static_cast<size_t>(task)] = std::current_exception();
       }
@@ -91,8 +108,30 @@ void WriteTraceCsv(const std::filesystem::path& path, const Trace& trace) {
         std::rethrow_exception(failed[static_cast<size_t>(task)]);
       writer.Append(batch[static_cast<size_t>(task)]);
     }
+    next = std::min(whole, next + n * kTraceBlockRows);
   }
   writer.Commit();
+}
+
+// The writer's threads: the cores up to kTraceWriterThreads, and no more than there are blocks.
+int WriterThreads(int rows) {
+  const int blocks = (rows + kTraceBlockRows - 1) / kTraceBlockRows;
+  return std::clamp(std::min(ResolveThreads(0), kTraceWriterThreads), 1, std::max(1, blocks));
+}
+
+}  // namespace
+
+void WriteTraceCsv(const std::filesystem::path& path, const Trace& trace) {
+  WriteBlocks(path, trace, WriterThreads(trace.rows()),
+              [&] { return std::pair<int, bool>(trace.rows(), true); });
+}
+
+void WriteTraceCsv(const std::filesystem::path& path, const Trace& trace,
+                   const TraceProgress& progress) {
+  WriteBlocks(path, trace, WriterThreads(trace.capacity()), [&] {
+    const bool done = progress.done.load(std::memory_order_acquire);
+    return std::pair<int, bool>(progress.rows.load(std::memory_order_acquire), done);
+  });
 }
 
 std::string ManeuverLogCsv(const Maneuver& m, const Trace& trace) {

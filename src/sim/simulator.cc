@@ -304,7 +304,7 @@ void Simulator::BindDiagnostics(const ControlLaw* law, Workspace* ws) const {
 }
 
 void Simulator::Record(const Sample& s, bool record_trace, Workspace* ws,
-                       MetricsAccumulator* metrics) const {
+                       MetricsAccumulator* metrics, TraceProgress* progress) const {
   const int* index = ws->diagnostics.data();
   auto diag = [&](int i) {
     return s.active && index[i] >= 0 ? s.out->diagnostics[static_cast<size_t>(index[i])] : kNaN;
@@ -332,6 +332,7 @@ void Simulator::Record(const Sample& s, bool record_trace, Workspace* ws,
       for (int i = num_fixed_diagnostics_; i < static_cast<int>(diagnostic_columns_.size()); ++i) {
         row[c++] = diag(i);
       }
+      if (progress) progress->rows.store(ws->trace.rows(), std::memory_order_release);
     }
   }
   MetricsSample m;
@@ -405,8 +406,14 @@ std::unique_ptr<ControlLaw> Simulator::MakeController(const ControllerSpec& spec
 }
 
 RunResult Simulator::Run(Workspace* ws, const RunOptions& options) const {
-  if (scenario_.timing.mode == SimulationMode::kContinuous) return RunContinuous(ws, options);
-  return RunSampled(ws, options);
+  const RunResult result = scenario_.timing.mode == SimulationMode::kContinuous
+                               ? RunContinuous(ws, options)
+                               : RunSampled(ws, options);
+  if (TraceProgress* progress = options.trace_progress) {
+    progress->rows.store(options.record_trace ? ws->trace.rows() : 0, std::memory_order_release);
+    progress->done.store(true, std::memory_order_release);
+  }
+  return result;
 }
 
 // The tuner's lock-step kernel (src/tune/lockstep.cc) mirrors this loop for the linear plant,
@@ -579,7 +586,7 @@ RunResult Simulator::RunSampled(Workspace* ws, const RunOptions& options) const 
     sample.out = &out;
     sample.active = active;
     sample.hold_s = k + 1 < num_samples_ ? T : 0.0;
-    Record(sample, options.record_trace, ws, &metrics);
+    Record(sample, options.record_trace, ws, &metrics, options.trace_progress);
     result.samples = k + 1;
     result.t_end = t;
     if (k + 1 == num_samples_) break;
@@ -711,7 +718,7 @@ RunResult Simulator::RunContinuous(Workspace* ws, const RunOptions& options) con
     sample.out = &out;
     sample.active = true;
     sample.hold_s = k + 1 < num_samples_ ? T : 0.0;
-    Record(sample, options.record_trace, ws, &metrics);
+    Record(sample, options.record_trace, ws, &metrics, options.trace_progress);
     result.samples = k + 1;
     result.t_end = t;
     return true;
@@ -890,7 +897,7 @@ void Simulator::RunDopri5(int M, double limit, const Rhs& rhs, const RecordFn& r
 
 RunResult Simulator::Evaluate(Workspace* ws, bool record_trace, uint64_t seed,
                               const ControlLaw* controller, const EstimatorScales& estimator,
-                              PrefixShare* share) const {
+                              PrefixShare* share, TraceProgress* trace_progress) const {
   // A run from the shared prefix of its kind when there is one; else from t = 0, leaving its own.
   auto run = [&](RunOptions o) {
     if (!share || o.record_trace) return Run(ws, o);
@@ -906,6 +913,7 @@ RunResult Simulator::Evaluate(Workspace* ws, bool record_trace, uint64_t seed,
   };
   RunOptions noisy;
   noisy.record_trace = record_trace;
+  noisy.trace_progress = trace_progress;
   noisy.seed = seed;
   noisy.controller = controller;
   noisy.estimator = estimator;

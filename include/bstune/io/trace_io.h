@@ -21,6 +21,12 @@ std::string TraceToCsv(const Trace& trace);
 /// The same CSV written to `path` atomically as it is formatted, a block of rows at a time: the
 /// text is never held whole (a 4 GiB trace needs no 10 GB string).
 void WriteTraceCsv(const std::filesystem::path& path, const Trace& trace);
+/// The same while another thread's run records `trace` (RunOptions::trace_progress = `progress`):
+/// each block of rows is formatted as soon as the run has recorded it, on this thread, and the
+/// rest on several once the run is done; the same bytes. Returns when the run is done and the
+/// file written. Reads only the rows `progress` has published.
+void WriteTraceCsv(const std::filesystem::path& path, const Trace& trace,
+                   const TraceProgress& progress);
 
 /// Whose units a trace's columns carry in trace.h5: the lateral-error scenarios' (the model (83)
 /// and the truth vehicle: SI units by column), or a model's own (only t in s; the others "").

@@ -62,6 +62,9 @@ struct RunOptions {
   /// start no controller is stepped, so the prefix depends on none: the results are the same
   /// bits. Sampled mode without a trace only (ignored otherwise).
   bool reuse_prefix = false;
+  /// With record_trace: the rows recorded so far, published after each and marked done when the
+  /// run ends (null: none). The caller resets it before the run.
+  TraceProgress* trace_progress = nullptr;
 };
 
 struct RunResult {
@@ -217,7 +220,7 @@ class Simulator {
   /// its controller's start from the prefix another run left in `share`, or leaves its own there.
   RunResult Evaluate(Workspace* ws, bool record_trace, uint64_t seed = 0,
                      const ControlLaw* controller = nullptr, const EstimatorScales& estimator = {},
-                     PrefixShare* share = nullptr) const;
+                     PrefixShare* share = nullptr, TraceProgress* trace_progress = nullptr) const;
 
   /// Trace column names for this scenario (DESIGN "trace.csv", then extra columns).
   std::vector<std::string> TraceColumns() const;
@@ -242,8 +245,8 @@ class Simulator {
   /// Maps the trace's controller columns to the run's law (Workspace::diagnostics).
   void BindDiagnostics(const ControlLaw* law, Workspace* ws) const;
   /// One controller sample into the trace (when recorded) and the metrics; both loops use it.
-  void Record(const Sample& sample, bool record_trace, Workspace* ws,
-              MetricsAccumulator* metrics) const;
+  void Record(const Sample& sample, bool record_trace, Workspace* ws, MetricsAccumulator* metrics,
+              TraceProgress* progress) const;
 
   Scenario scenario_;
   std::unique_ptr<ControlLaw> controller_;  // null for a scenario without controller

@@ -2,10 +2,19 @@
 // buffer that is allocated once (Reserve) so recording never allocates inside a run.
 #pragma once
 
+#include <atomic>
 #include <string>
 #include <vector>
 
 namespace bstune {
+
+/// How far a run has recorded its trace, for a writer that formats the rows while the run goes
+/// on (RunOptions::trace_progress, WriteTraceCsv): `rows` complete rows, published after each
+/// (release), and `done` once the run has ended (the last `rows` stored before it).
+struct TraceProgress {
+  std::atomic<int> rows{0};
+  std::atomic<bool> done{false};
+};
 
 class Trace {
  public:
