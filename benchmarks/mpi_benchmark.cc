@@ -44,7 +44,7 @@ void BM_TeamMapOverheadPerChunk(benchmark::State& state) {
 }
 BENCHMARK(BM_TeamMapOverheadPerChunk)->Arg(64)->Arg(512)->Iterations(20)->UseRealTime();
 
-// AllGather of one evaluation's run results (48 bytes a run): 21 runs (lane_keeping_tune) and
+// AllGather of one evaluation's run results (48 bytes a run): 21 runs (lane_keeping_tune_white) and
 // 980 (lane_keeping_tune_980), split evenly over the ranks.
 void BM_TeamAllGather(benchmark::State& state) {
   const size_t runs = static_cast<size_t>(state.range(0));

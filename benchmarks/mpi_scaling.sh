@@ -35,7 +35,7 @@ for c in "${configs[@]}"; do
   threads="${spec##*--threads }"
   tb=$(run "${launcher[@]}" "$bstune" bench tuning/bench_lane_keeping.json --out "$out/bench_$name" \
        --threads "$threads" --no-plots -q)
-  tt=$(run "${launcher[@]}" "$bstune" tune tuning/lane_keeping_tune.json --out "$out/tune_$name/g.json" \
+  tt=$(run "${launcher[@]}" "$bstune" tune tuning/lane_keeping_tune_white.json --out "$out/tune_$name/g.json" \
        --max-evals 100 --threads "$threads" --no-plots -q)
   per=$(python3 -c "import json;g=json.load(open('$out/tune_$name/g.json'));print('%.1f'%(1e3*g['time_s']/g['evaluations']))")
   printf "%-8s %10.1f %12.1f %14s\n" "$name" "$tb" "$tt" "$per"

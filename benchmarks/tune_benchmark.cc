@@ -1,18 +1,21 @@
 // Speed of the tuner's cost evaluation over the shipped jobs' scenario sets, and its speed-up with
 // threads (the result is identical for any thread count; tests/tune_test.cc checks that).
 //   BM_CostEvaluation/paper_example_tune/threads:N   1 case × 2 seeds (+1 clean run), 20 s each
-//   BM_CostEvaluation/lane_keeping_tune/threads:N    21 cases (3 speeds × 7 models), 6 s each, in
+//   BM_CostEvaluation/lane_keeping_tune_white/threads:N    21 cases (3 speeds × 7 models), 6 s
+//   each, in
 //                                                    lock-step (6 batches of 8 lanes)
-//   BM_CostEvaluationScalar/lane_keeping_tune/threads:N  the same on the scalar path, one run at a
+//   BM_CostEvaluationScalar/lane_keeping_tune_white/threads:N  the same on the scalar path, one run
+//   at a
 //                                                    time (the reference)
-//   BM_CostEvaluation/lane_keeping_tune_lqr/threads:1  the same set, the LQR (a Riccati design per
+//   BM_CostEvaluation/lane_keeping_tune_white_lqr/threads:1  the same set, the LQR (a Riccati
+//   design per
 //                                                      controller model and evaluation)
-//   BM_CostEvaluationSensorsKalman/{lockstep,scalar}/threads:N  lane_keeping_tune's set
+//   BM_CostEvaluationSensorsKalman/{lockstep,scalar}/threads:N  lane_keeping_tune_white's set
 //                                                    measured by the vehicle's sensors behind the
 //                                                    Kalman filter, chatter in the cost: in
 //                                                    lock-step (the sensors and the filter lane
 //                                                    by lane) / one run at a time
-//   BM_CostEvaluation{,Scalar}/lane_keeping_tune_sensors/threads:2  the shipped job behind the
+//   BM_CostEvaluation{,Scalar}/lane_keeping_tune/threads:2  the shipped job behind the
 //                                                    vehicle's sensors (56 cases on the plant the
 //                                                    brakes slow, the Kalman filter): in lock-step
 //                                                    / one run at a time
@@ -72,11 +75,11 @@ void BM_CostEvaluationScalar(benchmark::State& state, const std::string& job_nam
   Evaluations(state, ShippedJob(job_name), false);
 }
 
-// lane_keeping_tune with the patch of tuning.md's "model-based job behind the vehicle's sensors":
-// the model plant measured by the vehicle's sensors (their default noise), the Kalman filter,
-// chatter 0.3 in the cost.
+// lane_keeping_tune_white with the patch of tuning.md's "model-based job behind the vehicle's
+// sensors": the model plant measured by the vehicle's sensors (their default noise), the Kalman
+// filter, chatter 0.3 in the cost.
 void BM_CostEvaluationSensorsKalman(benchmark::State& state, bool lockstep) {
-  const std::string path = std::string(BSTUNE_SOURCE_DIR) + "/tuning/lane_keeping_tune.json";
+  const std::string path = std::string(BSTUNE_SOURCE_DIR) + "/tuning/lane_keeping_tune_white.json";
   std::ifstream in(path);
   std::stringstream text;
   text << in.rdbuf();
@@ -96,7 +99,7 @@ void BM_CostEvaluationTruth(benchmark::State& state, bool reuse_prefix) {
 
 void BM_LockstepBatch(benchmark::State& state) {
   const TuneJob job =
-      LoadTuneJob(std::string(BSTUNE_SOURCE_DIR) + "/tuning/lane_keeping_tune.json");
+      LoadTuneJob(std::string(BSTUNE_SOURCE_DIR) + "/tuning/lane_keeping_tune_white.json");
   const std::span<const char* const> isas = LockstepInstructionSets();
   if (static_cast<size_t>(state.range(0)) >= isas.size()) {
     state.SkipWithError("this machine has no such instruction set");
@@ -125,9 +128,11 @@ void OneAndTwoThreads(benchmark::internal::Benchmark* b) {
 }
 BENCHMARK_CAPTURE(BM_CostEvaluation, paper_example_tune, std::string("paper_example_tune"))
     ->Apply(OneAndTwoThreads);
-BENCHMARK_CAPTURE(BM_CostEvaluation, lane_keeping_tune, std::string("lane_keeping_tune"))
+BENCHMARK_CAPTURE(BM_CostEvaluation, lane_keeping_tune_white,
+                  std::string("lane_keeping_tune_white"))
     ->Apply(OneAndTwoThreads);
-BENCHMARK_CAPTURE(BM_CostEvaluationScalar, lane_keeping_tune, std::string("lane_keeping_tune"))
+BENCHMARK_CAPTURE(BM_CostEvaluationScalar, lane_keeping_tune_white,
+                  std::string("lane_keeping_tune_white"))
     ->Apply(OneAndTwoThreads);
 BENCHMARK_CAPTURE(BM_CostEvaluationSensorsKalman, lockstep, true)->Apply(OneAndTwoThreads);
 BENCHMARK_CAPTURE(BM_CostEvaluationSensorsKalman, scalar, false)->Apply(OneAndTwoThreads);
@@ -135,11 +140,9 @@ BENCHMARK_CAPTURE(BM_CostEvaluationSensorsKalman, scalar, false)->Apply(OneAndTw
 void TwoThreads(benchmark::internal::Benchmark* b) {
   b->Arg(2)->ArgName("threads")->UseRealTime()->Unit(benchmark::kMillisecond);
 }
-BENCHMARK_CAPTURE(BM_CostEvaluation, lane_keeping_tune_sensors,
-                  std::string("lane_keeping_tune_sensors"))
+BENCHMARK_CAPTURE(BM_CostEvaluation, lane_keeping_tune, std::string("lane_keeping_tune"))
     ->Apply(TwoThreads);
-BENCHMARK_CAPTURE(BM_CostEvaluationScalar, lane_keeping_tune_sensors,
-                  std::string("lane_keeping_tune_sensors"))
+BENCHMARK_CAPTURE(BM_CostEvaluationScalar, lane_keeping_tune, std::string("lane_keeping_tune"))
     ->Apply(TwoThreads);
 // Two threads, 8 evaluations: the first takes the runs' prefixes, the next 7 resume.
 void TwoThreadsEightEvaluations(benchmark::internal::Benchmark* b) {
@@ -147,7 +150,8 @@ void TwoThreadsEightEvaluations(benchmark::internal::Benchmark* b) {
 }
 BENCHMARK_CAPTURE(BM_CostEvaluationTruth, resumed, true)->Apply(TwoThreadsEightEvaluations);
 BENCHMARK_CAPTURE(BM_CostEvaluationTruth, from_zero, false)->Apply(TwoThreadsEightEvaluations);
-BENCHMARK_CAPTURE(BM_CostEvaluation, lane_keeping_tune_lqr, std::string("lane_keeping_tune_lqr"))
+BENCHMARK_CAPTURE(BM_CostEvaluation, lane_keeping_tune_white_lqr,
+                  std::string("lane_keeping_tune_white_lqr"))
     ->Arg(1)
     ->ArgName("threads")
     ->UseRealTime()

@@ -14,7 +14,7 @@ set(BSTUNE_FUZZ_SEEDS_log_csv data/ident_80kph.csv)
 set(BSTUNE_FUZZ_SEEDS_scenario tuning/paper_example.json tuning/paper_example_levant.json
     tuning/paper_example_noise.json tuning/lane_keeping_80kph.json
     tuning/lane_keeping_model_80kph.json)
-set(BSTUNE_FUZZ_SEEDS_tune_job tuning/paper_example_tune.json tuning/lane_keeping_tune_smc.json)
+set(BSTUNE_FUZZ_SEEDS_tune_job tuning/paper_example_tune.json tuning/lane_keeping_tune_white_smc.json)
 set(BSTUNE_FUZZ_SEEDS_bench_job tuning/bench_lane_keeping.json)
 set(BSTUNE_FUZZ_SEEDS_model data/c_class_sedan_model.json)
 set(BSTUNE_FUZZ_SEEDS_vehicle tuning/vehicles/c_class_sedan.json tuning/vehicles/suv.json)

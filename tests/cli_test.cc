@@ -683,9 +683,10 @@ TEST(Cli, PipelineRunsEndToEndOnTheShortenedConfiguration) {
   EXPECT_NEAR(model["brake_lag_s"].get<double>(), 0.08, 0.016);
   EXPECT_NE(report.find("| brake lag [ms] |"), std::string::npos) << report;
   // The default: the model-based jobs behind the vehicle's sensors and the Kalman filter
-  // (lane_keeping_tune_sensors*.json) on the model it identified, and the bench behind the filter.
-  for (const char* job : {"lane_keeping_tune_sensors", "lane_keeping_tune_sensors_lqr",
-                          "lane_keeping_tune_sensors_pid", "lane_keeping_tune_sensors_smc"}) {
+  // (lane_keeping_tune{,_lqr,_pid,_smc}.json) on the model it identified, and the bench behind the
+  // filter.
+  for (const char* job : {"lane_keeping_tune", "lane_keeping_tune_lqr", "lane_keeping_tune_pid",
+                          "lane_keeping_tune_smc"}) {
     EXPECT_NE(log.find(std::string("tuning ") + job + ": 56 case(s)"), std::string::npos)
         << job << "\n"
         << log;
@@ -695,15 +696,15 @@ TEST(Cli, PipelineRunsEndToEndOnTheShortenedConfiguration) {
             std::string::npos)
       << report;
   const auto gains = nlohmann::json::parse(ReadFile(out / "tune" / "lane_keeping_gains.json"));
-  EXPECT_EQ(gains["job"]["name"], "lane_keeping_tune_sensors");
+  EXPECT_EQ(gains["job"]["name"], "lane_keeping_tune");
   EXPECT_NE(
       ReadFile(out / "bench" / "report.md")
           .find("Every controller runs behind the Kalman filter (`estimator.type`: `kalman`)"),
       std::string::npos);
 }
 
-// `pipeline --white-noise`: the jobs with white noise on e1 ... e4 (lane_keeping_tune*.json), and
-// the bench behind the kinematic observer. With --sensors too it is refused.
+// `pipeline --white-noise`: the jobs with white noise on e1 ... e4 (lane_keeping_tune_white*.json),
+// and the bench behind the kinematic observer. With --sensors too it is refused.
 TEST(Cli, PipelineWithTheWhiteNoiseJobsBenchesBehindTheKinematicObserver) {
   const fs::path out = TempDir("pipeline_white") / "run";
   std::string log;
@@ -711,8 +712,8 @@ TEST(Cli, PipelineWithTheWhiteNoiseJobsBenchesBehindTheKinematicObserver) {
                                 " pipeline --quick --white-noise --no-plots --out " + out.string(),
                             &log);
   ASSERT_EQ(rc, 0) << log;
-  for (const char* job : {"lane_keeping_tune", "lane_keeping_tune_lqr", "lane_keeping_tune_pid",
-                          "lane_keeping_tune_smc"}) {
+  for (const char* job : {"lane_keeping_tune_white", "lane_keeping_tune_white_lqr",
+                          "lane_keeping_tune_white_pid", "lane_keeping_tune_white_smc"}) {
     EXPECT_NE(log.find(std::string("tuning ") + job + ": 21 case(s)"), std::string::npos)
         << job << "\n"
         << log;
@@ -721,7 +722,7 @@ TEST(Cli, PipelineWithTheWhiteNoiseJobsBenchesBehindTheKinematicObserver) {
   EXPECT_NE(report.find("`--white-noise`"), std::string::npos) << report;
   EXPECT_EQ(report.find("behind the Kalman filter ("), std::string::npos) << report;
   const auto gains = nlohmann::json::parse(ReadFile(out / "tune" / "lane_keeping_gains.json"));
-  EXPECT_EQ(gains["job"]["name"], "lane_keeping_tune");
+  EXPECT_EQ(gains["job"]["name"], "lane_keeping_tune_white");
   EXPECT_NE(ReadFile(out / "bench" / "metrics.csv").find("proposed_tuned,"), std::string::npos);
   EXPECT_NE(ReadFile(out / "bench" / "report.md")
                 .find("Every controller runs behind the kinematic observer"),

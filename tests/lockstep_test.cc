@@ -136,12 +136,11 @@ TEST(Lockstep, EveryShippedJobsFirstEvaluationIsTheScalarPathsBitForBit) {
     bool lockstep;  // whether its start runs in lock-step
   };
   for (const Expect& e :
-       {Expect{"lane_keeping_tune", true}, Expect{"lane_keeping_tune_smc", true},
+       {Expect{"lane_keeping_tune_white", true}, Expect{"lane_keeping_tune_white_smc", true},
+        Expect{"lane_keeping_tune_white_lqr", true}, Expect{"lane_keeping_tune_white_pid", true},
+        Expect{"lane_keeping_tune", true}, Expect{"lane_keeping_tune_smc", true},
         Expect{"lane_keeping_tune_lqr", true}, Expect{"lane_keeping_tune_pid", true},
-        Expect{"lane_keeping_tune_sensors", true}, Expect{"lane_keeping_tune_sensors_smc", true},
-        Expect{"lane_keeping_tune_sensors_lqr", true},
-        Expect{"lane_keeping_tune_sensors_pid", true}, Expect{"paper_example_tune", false},
-        Expect{"lane_keeping_tune_truth", false}}) {
+        Expect{"paper_example_tune", false}, Expect{"lane_keeping_tune_truth", false}}) {
     SCOPED_TRACE(e.job);
     const TuneJob job = LoadTuneJob(Source(std::string("tuning/") + e.job + ".json"));
     std::vector<ControllerSpec> specs = {job.start};
@@ -171,7 +170,7 @@ TEST(Lockstep, EveryShippedJobsFirstEvaluationIsTheScalarPathsBitForBit) {
     }
   }
   // The lane-keeping set: 21 cases of a clean and a noisy run, 4 cases a batch.
-  const TuneJob job = LoadTuneJob(Source("tuning/lane_keeping_tune.json"));
+  const TuneJob job = LoadTuneJob(Source("tuning/lane_keeping_tune_white.json"));
   CostEvaluator ev(job.set, job.cost, 1);
   EXPECT_EQ(ev.lockstep_batches(), 6);
   EXPECT_EQ(ev.why_not_lockstep(), "");
@@ -184,7 +183,7 @@ TEST(Lockstep, EveryShippedJobsFirstEvaluationIsTheScalarPathsBitForBit) {
 }
 
 TEST(Lockstep, ThePairedCleanAndNoisyLanesOfTheLaneKeepingSetOnEveryInstructionSet) {
-  const TuneJob job = LoadTuneJob(Source("tuning/lane_keeping_tune.json"));
+  const TuneJob job = LoadTuneJob(Source("tuning/lane_keeping_tune_white.json"));
   std::vector<LockstepLane> lanes;
   for (size_t c = 0; c < 4; ++c) {  // cases at 60 km/h, moved models
     const Simulator* sim = job.set.cases[c * 5].simulator.get();

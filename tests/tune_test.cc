@@ -125,7 +125,7 @@ TEST(Cost, NormalisedAtTheStartTheTermsAreOneAndTheCostIsTheWeightSum) {
 // designs), and each case gets the design a fresh solve gives, bit for bit: a cache keyed wrongly
 // would hand one speed's gains to another, or the last weights' to these.
 TEST(Cost, TheLqrIsDesignedOncePerControllerModelAndWeights) {
-  const TuneJob job = LoadTuneJob(Source("tuning/lane_keeping_tune_lqr.json"));
+  const TuneJob job = LoadTuneJob(Source("tuning/lane_keeping_tune_white_lqr.json"));
   CostEvaluator ev(job.set, job.cost, 2);
   const ControllerSpec first = job.start;
   ControllerSpec second = first;
@@ -238,8 +238,8 @@ void ExpectSameRuns(const CostBreakdown& a, const CostBreakdown& b) {
 
 TEST(Cost, SignalTablesGiveTheSameEvaluationBitForBit) {
   for (const char* name :
-       {"paper_example_tune", "lane_keeping_tune", "lane_keeping_tune_lqr", "lane_keeping_tune_pid",
-        "lane_keeping_tune_smc", "lane_keeping_tune_truth"}) {
+       {"paper_example_tune", "lane_keeping_tune_white", "lane_keeping_tune_white_lqr",
+        "lane_keeping_tune_white_pid", "lane_keeping_tune_white_smc", "lane_keeping_tune_truth"}) {
     SCOPED_TRACE(name);
     const TuneJob job = LoadTuneJob(Source(std::string("tuning/") + name + ".json"));
     ScenarioSet plain = job.set;
@@ -252,7 +252,7 @@ TEST(Cost, SignalTablesGiveTheSameEvaluationBitForBit) {
   }
   // One table for the whole lane-keeping set (its axes move the plant, not the signals), and a
   // table of another shape is refused.
-  const TuneJob job = LoadTuneJob(Source("tuning/lane_keeping_tune.json"));
+  const TuneJob job = LoadTuneJob(Source("tuning/lane_keeping_tune_white.json"));
   for (const ScenarioCase& c : job.set.cases) {
     EXPECT_EQ(c.simulator->signal_table(), job.set.cases[0].simulator->signal_table());
   }
@@ -940,7 +940,7 @@ namespace {
 // with chatter in the cost; one run at a time (the plant is not in the lock-step kernel). Its
 // baselines' jobs share the set; the pipeline (cli_test) loads and runs all four.
 TEST(Job, TheSensorsJobBuildsTheBrakedModelPlantBehindTheFilter) {
-  const TuneJob job = LoadTuneJob(Source("tuning/lane_keeping_tune_sensors.json"));
+  const TuneJob job = LoadTuneJob(Source("tuning/lane_keeping_tune.json"));
   ASSERT_EQ(job.set.cases.size(), 56u);
   EXPECT_EQ(job.validation.cases.size(), 14u);
   EXPECT_EQ(job.cost.w_chatter, 0.3);

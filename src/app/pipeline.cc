@@ -37,7 +37,7 @@ PipelineSummary RunPipeline(const std::filesystem::path& dir, const PipelineOpti
     if (o.message && leader) o.message(m);
   };
   const fs::path tuning = fs::absolute(o.tuning_dir);
-  const std::string family = o.sensors ? "lane_keeping_tune_sensors" : "lane_keeping_tune";
+  const std::string family = o.sensors ? "lane_keeping_tune" : "lane_keeping_tune_white";
   if (!fs::exists(tuning / (family + ".json"))) {
     throw ConfigError(tuning.string() + ": not bstune's tuning directory (no " + family +
                       ".json); pass --tuning DIR");
@@ -139,7 +139,7 @@ PipelineSummary RunPipeline(const std::filesystem::path& dir, const PipelineOpti
   message(
       "[3/4] tune: lane keeping on the identified model, the proposed controller and the "
       "baselines (" +
-      family + "*.json)");
+      family + "{,_lqr,_pid,_smc}.json)");
   std::vector<std::pair<std::string, std::string>> tuned_gains;  // bench name → GAINS.json
   std::vector<std::pair<std::string, TuneRunSummary>> tuned_runs;
   for (const auto& [suffix, bench_name] :

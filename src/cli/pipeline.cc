@@ -26,16 +26,17 @@ class PipelineCommand final : public Command {
     AddThreadsOption(c, &o_.threads, "threads");
     c->add_flag("--quick", o_.quick,
                 "a shortened configuration (small tuning budget, 2-case bench)");
-    CLI::Option* sensors =
-        c->add_flag("--sensors", o_.sensors,
-                    "the default: tune on the identified model as the vehicle's sensors read it, "
-                    "behind the Kalman filter, the brakes slowing it "
-                    "(lane_keeping_tune_sensors*.json), and bench every controller behind the "
-                    "filter (about 2.5 minutes on 2 cores)");
-    c->add_flag("--white-noise", white_noise_,
-                "tune with white noise on e1 ... e4 behind the kinematic observer "
-                "(lane_keeping_tune*.json, with the proposed controller's Pareto front over the "
-                "noise weight), and bench behind that observer (about 1 minute)")
+    CLI::Option* sensors = c->add_flag(
+        "--sensors", o_.sensors,
+        "the default: tune on the identified model as the vehicle's sensors read it, "
+        "behind the Kalman filter, the brakes slowing it "
+        "(lane_keeping_tune{,_lqr,_pid,_smc}.json), and bench every controller behind the "
+        "filter (about 2.5 minutes on 2 cores)");
+    c->add_flag(
+         "--white-noise", white_noise_,
+         "tune with white noise on e1 ... e4 behind the kinematic observer "
+         "(lane_keeping_tune_white*.json, with the proposed controller's Pareto front over the "
+         "noise weight), and bench behind that observer (about 1 minute)")
         ->excludes(sensors);
     c->add_flag("--resume", o_.resume,
                 "continue a killed run in DIR: logs and model are made again, each tuning job "

@@ -12,17 +12,18 @@
 namespace bstune {
 
 struct PipelineOptions {
-  /// The shipped defaults: maneuvers/, vehicles/, lane_keeping_tune.json, bench_lane_keeping.json.
+  /// The shipped defaults: maneuvers/, vehicles/, lane_keeping_tune*.json, bench_lane_keeping.json.
   std::filesystem::path tuning_dir = "tuning";
   int threads = 0;  ///< 0 = all cores
   /// A shortened configuration (a small tuning budget on 4 s runs, a two-case bench): for tests
   /// and a first look; the full run is the default.
   bool quick = false;
-  /// Tune on the identified model as the car's sensors see it (lane_keeping_tune_sensors*.json:
-  /// the model read by the vehicle's sensors behind the Kalman filter, the brakes slowing it) and
-  /// bench every controller behind the Kalman filter: the default. False (`--white-noise`): the
-  /// white-noise jobs behind the kinematic observer (lane_keeping_tune*.json, with the proposed
-  /// controller's Pareto front), and the bench behind that observer.
+  /// Tune on the identified model as the car's sensors see it
+  /// (lane_keeping_tune{,_lqr,_pid,_smc}.json: the model read by the vehicle's sensors behind the
+  /// Kalman filter, the brakes slowing it) and bench every controller behind the Kalman filter: the
+  /// default. False (`--white-noise`): the white-noise jobs behind the kinematic observer
+  /// (lane_keeping_tune_white*.json, with the proposed controller's Pareto front), and the bench
+  /// behind that observer.
   bool sensors = true;
   bool plots = true;
   /// Continue a killed run in DIR: the logs and the model are made again (seconds, and the same
