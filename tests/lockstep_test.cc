@@ -361,6 +361,34 @@ TEST(Lockstep, NoiseDrawnAheadIsReplayedBitForBit) {
   }
 }
 
+TEST(Lockstep, TheEvaluatorsNormalsDrawnAheadStopAtTheirBoundAndGiveTheSameBits) {
+  // The white-noise lane-keeping set: 21 noisy runs, each its own seed. With the bound the
+  // evaluator draws every stream, one stream, or none; the lanes past it draw as they run. Every
+  // evaluation is the scalar path's bit for bit.
+  const TuneJob job = LoadTuneJob(Source("tuning/lane_keeping_tune_white.json"));
+  CostEvaluator scalar(job.set, job.cost, 2);
+  scalar.SetLockstep(false);
+  const CostBreakdown want = scalar.Evaluate(job.start);
+  const size_t one = job.set.cases.front().simulator->NormalsPerRun();
+  ASSERT_GT(one, 0u);
+  for (const size_t bound : {kMaxDrawnNormals, one, one - 1, size_t{0}}) {
+    SCOPED_TRACE(bound);
+    CostEvaluator ev(job.set, job.cost, 2);
+    ev.SetMaxDrawnNormals(bound);
+    for (int k = 0; k < 2; ++k) {  // the first evaluation draws, the second replays
+      const CostBreakdown got = ev.Evaluate(job.start);
+      EXPECT_TRUE(ev.last_lockstep());
+      EXPECT_SAME(got.total, want.total);
+      ASSERT_EQ(got.runs.size(), want.runs.size());
+      for (size_t i = 0; i < got.runs.size(); ++i) {
+        EXPECT_SAME(got.runs[i].noise, want.runs[i].noise);
+        EXPECT_SAME(got.runs[i].effort, want.runs[i].effort);
+      }
+    }
+    EXPECT_EQ(ev.drawn_normals(), bound >= kMaxDrawnNormals ? 21 * one : bound >= one ? one : 0);
+  }
+}
+
 TEST(Lockstep, ThePlantTheBrakesSlowGivesTheScalarRunsBitForBit) {
   // BrakingLateralPlant: v_x a fifth state that −|F_bs|/m takes down, the coefficients at it.
   json base = LaneKeeping(3.0);

@@ -144,7 +144,7 @@ void CostEvaluator::PlanLockstep() {
 
 void CostEvaluator::DrawNormalsAhead() {
   // One stream per seed and length (the cases of a set without seed_per_case share their seeds'),
-  // until kMaxDrawnNormals; the lanes past that draw as they go.
+  // until max_drawn_normals_; the lanes past that draw as they go.
   normals_drawn_ = true;
   std::map<std::pair<uint64_t, size_t>, const DrawnNormals*> streams;
   size_t total = 0;
@@ -160,12 +160,13 @@ void CostEvaluator::DrawNormalsAhead() {
         lane.normals = it->second;
         continue;
       }
-      if (count > kMaxDrawnNormals - total) continue;
+      if (count > max_drawn_normals_ - total) continue;
       total += count;
       drawn_.push_back(std::make_unique<const DrawnNormals>(seed, count));
       lane.normals = streams[key] = drawn_.back().get();
     }
   }
+  drawn_total_ = total;
 }
 
 void CostEvaluator::PlanTeamShare() {

@@ -122,6 +122,10 @@ struct CostBreakdown {
   std::vector<Run> runs;  ///< case-major, then seed
 };
 
+/// The most normals one CostEvaluator draws ahead for its lock-step lanes (8 bytes each: 64 MiB);
+/// the lanes past it draw theirs as they run.
+inline constexpr size_t kMaxDrawnNormals = size_t{1} << 23;
+
 /// Evaluates J(g) over a scenario set on a thread pool, and over the ranks of a Team.
 /// Deterministic: the result does not depend on the number of threads or ranks. Evaluate() never
 /// throws (but for an MPI failure) and never returns a non-finite total.
@@ -176,6 +180,10 @@ class CostEvaluator {
   /// first run left there (RunOptions::reuse_prefix): before that sample nothing depends on the
   /// candidate. On by default; off: every run from t = 0. The results are the same bits.
   void SetReusePrefix(bool on) { reuse_prefix_ = on; }
+  /// The most normals this evaluator draws ahead for its lock-step lanes (kMaxDrawnNormals; set
+  /// before the first evaluation), and how many it drew (after it).
+  void SetMaxDrawnNormals(size_t max) { max_drawn_normals_ = max; }
+  size_t drawn_normals() const { return drawn_total_; }
   /// The batches an evaluation runs in lock-step (0: none; why_not_lockstep() says why).
   int lockstep_batches() const { return static_cast<int>(batches_.size()); }
   const std::string& why_not_lockstep() const { return lockstep_why_; }
@@ -247,12 +255,9 @@ class CostEvaluator {
   // The noise of the lock-step lanes, drawn once and replayed at every evaluation (the lanes'
   // LockstepLane::normals point here).
   bool normals_drawn_ = false;
+  size_t max_drawn_normals_ = kMaxDrawnNormals, drawn_total_ = 0;
   std::vector<std::unique_ptr<const DrawnNormals>> drawn_;
 };
-
-/// The most normals one CostEvaluator draws ahead for its lock-step lanes (8 bytes each: 64 MiB);
-/// the lanes past it draw theirs as they run.
-inline constexpr size_t kMaxDrawnNormals = size_t{1} << 23;
 
 enum class Algorithm {
   kNone,
