@@ -103,7 +103,7 @@ BenchResult RunBench(const BenchJob& job, const std::filesystem::path& dir,
     row.controller = result.controllers[t.set];
     row.case_label = c.label;
     row.axis_values = c.axis_values;
-    row.seed = t.seed != 0 ? t.seed : c.simulator->scenario().sensors.seed;
+    row.seed = c.simulator->NoiseSeed(t.seed);
   }
 
   // A run's row from its journal line (a resumed journal's, or a rank's result).

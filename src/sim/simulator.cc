@@ -433,7 +433,7 @@ RunResult Simulator::RunSampled(Workspace* ws, const RunOptions& options) const 
   const double lag = sc.actuator.lag_s;
   const bool noisy = options.noise && has_noise_;
   const bool amplification = noisy && !options.u_clean.empty();
-  const uint64_t seed = options.seed != 0 ? options.seed : sc.sensors.seed;
+  const uint64_t seed = NoiseSeed(options.seed);
   const EstimatorScales scales = options.estimator.Over(sc.controller.estimator);
   if (options.record_trace) ws->trace.Clear();
   BindDiagnostics(ctrl, ws);
@@ -906,9 +906,7 @@ RunResult Simulator::Evaluate(Workspace* ws, bool record_trace, uint64_t seed,
     if (!adopted) ws->prefix.valid = false;
     const RunResult result = Run(ws, o);
     if (!result.resumed && ws->prefix.valid) share->Put(o.noise, ws->prefix);
-    const std::lock_guard<std::mutex> lock(share->mutex_);
-    ++share->runs_;
-    if (result.resumed) ++share->resumed_;
+    share->Count(result.resumed);
     return result;
   };
   RunOptions noisy;
@@ -951,6 +949,12 @@ long PrefixShare::resumed() const {
 long PrefixShare::runs() const {
   const std::lock_guard<std::mutex> lock(mutex_);
   return runs_;
+}
+
+void PrefixShare::Count(bool resumed) {
+  const std::lock_guard<std::mutex> lock(mutex_);
+  ++runs_;
+  if (resumed) ++resumed_;
 }
 
 void PrefixShare::Put(bool noisy, const Simulator::Workspace::Prefix& prefix) {

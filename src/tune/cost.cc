@@ -152,7 +152,7 @@ void CostEvaluator::DrawNormalsAhead() {
     for (LockstepLane& lane : lanes) {
       const Simulator& sim = *lane.simulator;
       if (!lane.noise || !sim.scenario().HasNoise()) continue;
-      const uint64_t seed = lane.seed != 0 ? lane.seed : sim.scenario().sensors.seed;
+      const uint64_t seed = sim.NoiseSeed(lane.seed);
       const size_t count = sim.NormalsPerRun();
       if (count == 0) continue;
       const auto key = std::make_pair(seed, count);

@@ -817,7 +817,7 @@ void SetUpAndRun(std::span<const LockstepLane> lanes, const ControllerSpec& spec
         b.noise_std[L][static_cast<size_t>(i)] = sc.sensors.noise_std[static_cast<size_t>(i)];
     }
     b.clean_lane[L] = used ? lane.clean_lane : -1;
-    b.seed[L] = lane.seed != 0 ? lane.seed : sc.sensors.seed;
+    b.seed[L] = sim.NoiseSeed(lane.seed);
     if (used && lane.normals) {
       if (lane.normals->seed() != b.seed[L]) {
         throw std::invalid_argument("RunLockstep: a lane's drawn normals are another seed's");

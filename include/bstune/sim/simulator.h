@@ -185,6 +185,10 @@ class Simulator {
     return static_cast<double>(num_samples_) * scenario_.timing.plant_substeps;
   }
 
+  /// The noise seed of a run given `seed` (RunOptions::seed, LockstepLane::seed): it, or the
+  /// scenario's when it is 0.
+  uint64_t NoiseSeed(uint64_t seed) const { return seed != 0 ? seed : scenario_.sensors.seed; }
+
   /// The normals a noisy run draws, at most (MeasurementModel::NormalsPerRun, or the built-in
   /// sensors' n per sensor sample): a hint for drawing them ahead (DrawnNormals).
   size_t NormalsPerRun() const;
@@ -283,6 +287,8 @@ class PrefixShare {
 
  private:
   friend class Simulator;
+  /// Counts a run Evaluate made with this share.
+  void Count(bool resumed);
   mutable std::mutex mutex_;
   std::optional<Simulator::Workspace::Prefix> kept_[2];
   long resumed_ = 0, runs_ = 0;
