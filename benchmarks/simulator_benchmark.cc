@@ -3,6 +3,8 @@
 //   BM_ControllerStep      one controller sample (DOB update, eq. (45), ṡ₂d source)
 //   BM_PaperExampleRun     a whole 20 s paper-example run, trace off (a cost evaluation)
 //   BM_PaperExampleRunWithTrace  the same, recording the trace
+//   BM_PaperExampleContinuous  the paper example in continuous time (RK4, Dormand–Prince), as
+//                          scripts/scipy_compare.py runs it against SciPy's solve_ivp
 //   BM_LaneKeepingKalmanAndControllerStep  one lane-keeping sample with the Kalman estimator:
 //                          the filter (prediction, gyro, accelerometer, a frame every 50th
 //                          sample 50 samples late) and the proposed controller on its estimate
@@ -151,6 +153,44 @@ BENCHMARK_CAPTURE(BM_PaperExampleRun, model, "paper_example.json", false)
 BENCHMARK_CAPTURE(BM_PaperExampleRun, difference, "paper_example_difference.json", false)
     ->Unit(benchmark::kMillisecond);
 BENCHMARK_CAPTURE(BM_PaperExampleRun, model_with_trace, "paper_example.json", true)
+    ->Unit(benchmark::kMillisecond);
+
+void BM_PaperExampleContinuous(benchmark::State& state, ContinuousIntegrator integrator, double tol,
+                               bool trace, double period = 1e-3) {
+  // The paper example as a continuous-time closed loop (timing.mode "continuous"), as
+  // scripts/scipy_compare.py runs it against SciPy: RK4 at 1 ms, the Dormand–Prince pair or the
+  // Radau IIA method at rtol = atol = tol; 20 001 samples recorded.
+  Scenario sc = Load("paper_example.json");
+  sc.timing.mode = SimulationMode::kContinuous;
+  sc.timing.plant_substeps = 1;
+  sc.timing.integrator = integrator;
+  sc.timing.rtol = sc.timing.atol = tol;
+  sc.timing.controller_period_s = period;
+  const Simulator sim(sc);
+  Simulator::Workspace ws = sim.MakeWorkspace();
+  RunOptions o;
+  o.record_trace = trace;
+  double rhs = 0.0;
+  for (auto _ : state) {
+    const RunResult r = sim.Run(&ws, o);
+    rhs = static_cast<double>(r.rhs_evaluations);
+    benchmark::DoNotOptimize(r.metrics.e1_rms);
+  }
+  state.counters["rhs"] = rhs;
+  state.counters["ns/rhs"] =
+      benchmark::Counter(rhs * static_cast<double>(state.iterations()),
+                         benchmark::Counter::kIsRate | benchmark::Counter::kInvert);
+}
+BENCHMARK_CAPTURE(BM_PaperExampleContinuous, rk4, ContinuousIntegrator::kRk4, 0.0, false)
+    ->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(BM_PaperExampleContinuous, dopri5_1e - 6, ContinuousIntegrator::kDopri5, 1e-6,
+                  true)
+    ->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(BM_PaperExampleContinuous, radau5_2e - 6, ContinuousIntegrator::kRadau5, 2e-6,
+                  true)
+    ->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(BM_PaperExampleContinuous, radau5_2e - 6_sampled_at_50Hz,
+                  ContinuousIntegrator::kRadau5, 2e-6, true, 0.02)
     ->Unit(benchmark::kMillisecond);
 
 void BM_PaperExampleNoiseEvaluation(benchmark::State& state) {

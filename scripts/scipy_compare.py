@@ -89,16 +89,16 @@ def closed_loop(t, s):
     ]
 
 
-def run_bstune(bstune, work, substeps=1, tol=None):
-    """bstune's continuous run at RK4 steps of 1 ms / substeps, or with its Dormand-Prince pair
-    at rtol = atol = tol: (run time [s], t, e1, right-hand sides)."""
+def run_bstune(bstune, work, substeps=1, tol=None, integrator="dopri5"):
+    """bstune's continuous run at RK4 steps of 1 ms / substeps, or with one of its adaptive
+    integrators (dopri5, radau5) at rtol = atol = tol: (run time [s], t, e1, right-hand sides)."""
     with open(SCENARIO) as f:
         scenario = json.load(f)
     scenario["timing"]["mode"] = "continuous"
     scenario["timing"]["plant_substeps"] = substeps
     if tol is not None:
-        scenario["timing"].update({"integrator": "dopri5", "rtol": tol, "atol": tol})
-    name = f"continuous_{substeps}" if tol is None else f"dopri5_{tol:g}"
+        scenario["timing"].update({"integrator": integrator, "rtol": tol, "atol": tol})
+    name = f"continuous_{substeps}" if tol is None else f"{integrator}_{tol:g}"
     path = os.path.join(work, name + ".json")
     with open(path, "w") as f:
         json.dump(scenario, f)
@@ -167,6 +167,9 @@ def main():
                                              for k in (1, 2, 5, 10, 20, 50)])
         at_equal_accuracy("Dormand-Prince", [(f"dopri5 at rtol = atol = {tol:g}", {"tol": tol})
                                              for tol in (1e-6, 3e-7, 1e-7, 3e-8, 1e-8)])
+        at_equal_accuracy("Radau IIA", [(f"radau5 at rtol = atol = {tol:g}",
+                                         {"tol": tol, "integrator": "radau5"})
+                                        for tol in (1e-5, 6e-6, 3e-6, 2e-6, 1e-6, 3e-7, 1e-7)])
 
 
 if __name__ == "__main__":

@@ -90,8 +90,8 @@ TEST(Allocation, SimulatorRunAllocatesNothingAfterSetup) {
     }
     EXPECT_EQ(result.status, RunStatus::kCompleted) << name;
   }
-  // Continuous mode too, with RK4 and with the Dormand–Prince pair.
-  for (const char* integrator : {"rk4", "dopri5"}) {
+  // Continuous mode too, with RK4, the Dormand–Prince pair and the Radau IIA method.
+  for (const char* integrator : {"rk4", "dopri5", "radau5"}) {
     auto j = ShippedJson("paper_example.json");
     j["timing"]["mode"] = "continuous";
     j["timing"]["integrator"] = integrator;

@@ -11,6 +11,8 @@
 #include <thread>
 
 #include "bstune/io/trace_io.h"
+#include "bstune/sim/radau5.h"
+#include "bstune/sim/rng.h"
 #include "bstune/sim/substeps.h"
 
 #include "test_support.h"
@@ -429,7 +431,7 @@ TEST(Divergence, NonFiniteControllerOutputStopsTheRun) {
 
 // The continuous mode's Dormand–Prince pair (timing.integrator "dopri5"): on the paper's loop
 // (5 s) its error against RK4 at 10 µs falls with the tolerance, it meets at 1e-6 what RK4 needs
-// 0.2 ms steps for with a fifth of the right-hand sides, its record samples (read off the dense
+// 0.25 ms steps for with a quarter of the right-hand sides, its record samples (read off the dense
 // output between steps) are on the 1 kHz grid, and a tolerance it cannot meet at the
 // super-twisting term's switch ends the run with a reason instead of hanging.
 TEST(Simulator, Dopri5ConvergesWithItsToleranceOnFewerEvaluations) {
@@ -469,7 +471,7 @@ TEST(Simulator, Dopri5ConvergesWithItsToleranceOnFewerEvaluations) {
   const auto tight_run = run("dopri5", 1e-9, 1);
   const RunResult& tight = tight_run.first;
   const Trace& tight_trace = tight_run.second;
-  const auto rk4_run = run("rk4", 0.0, 5);  // 0.2 ms
+  const auto rk4_run = run("rk4", 0.0, 4);  // 0.25 ms
   const RunResult& rk4 = rk4_run.first;
   const Trace& rk4_trace = rk4_run.second;
   const double e_loose = error(loose_trace), e_tight = error(tight_trace), e_rk4 = error(rk4_trace);
@@ -481,8 +483,9 @@ TEST(Simulator, Dopri5ConvergesWithItsToleranceOnFewerEvaluations) {
   EXPECT_LT(loose.rhs_evaluations, rk4.rhs_evaluations / 4);
   EXPECT_GT(tight.rhs_evaluations, loose.rhs_evaluations);
   EXPECT_NEAR(loose.metrics.e1_max_abs, ref.metrics.e1_max_abs, 1e-7);
-  // The samples between steps come from the 4th-order dense output: the fast states hold the
-  // tolerance there too (without its θ⁴ terms d̂₂'s error is 3.7e-8 and x₄'s 4.9e-7 at 1e-9).
+  // The samples between steps come from the 4th-order dense output: the fast states and the
+  // estimates hold the tolerance there too (without its θ⁴ terms d̂₁'s error is 5.6e-10, x₄'s
+  // 3.4e-5 and u's 0.027 at 1e-6).
   auto worst = [&](const Trace& trace, const char* column) {
     const int c = ref_trace.Column(column);
     double w = 0.0;
@@ -491,7 +494,9 @@ TEST(Simulator, Dopri5ConvergesWithItsToleranceOnFewerEvaluations) {
     }
     return w;
   };
-  EXPECT_LT(worst(loose_trace, "d2_hat"), 1.5e-8);
+  EXPECT_LT(worst(loose_trace, "d1_hat"), 2e-11);
+  EXPECT_LT(worst(loose_trace, "x4"), 2e-5);
+  EXPECT_LT(worst(loose_trace, "u"), 0.01);
   EXPECT_LT(worst(tight_trace, "x4"), 3e-7);
   // A tolerance the switch of sgn z₂ does not allow: a reason, quickly.
   auto j = ShippedJson("paper_example.json");
@@ -521,7 +526,9 @@ TEST(Simulator, Dopri5ConvergesWithItsToleranceOnFewerEvaluations) {
             std::string::npos);
   EXPECT_NE(bad([](auto& t) { t["integrator"] = "dopri5"; }).find("\"mode\": \"continuous\""),
             std::string::npos);
-  EXPECT_NE(bad([](auto& t) { t["rtol"] = 1e-6; }).find("only with \"integrator\": \"dopri5\""),
+  EXPECT_NE(bad([](auto& t) {
+              t["rtol"] = 1e-6;
+            }).find("only with \"integrator\": \"dopri5\" or \"radau5\""),
             std::string::npos);
   EXPECT_NE(bad([](auto& t) {
               t["mode"] = "continuous";
@@ -529,6 +536,176 @@ TEST(Simulator, Dopri5ConvergesWithItsToleranceOnFewerEvaluations) {
               t["atol"] = 0;
             }).find("timing.atol"),
             std::string::npos);
+}
+
+// The Radau IIA tableau, computed from its nodes: collocation (C(3): Σⱼ aᵢⱼ cⱼ^(k−1) = cᵢ^k / k),
+// order 5 of its weights (the last row), T's columns spanning A⁻¹'s eigenvectors (A T Λ = T),
+// Hairer's error weights in closed form, and a dense output through the stages.
+TEST(Radau5, TheTableauIsRadauIIAOfOrderFive) {
+  const radau5::Tableau& tb = radau5::GetTableau();
+  for (int i = 0; i < 3; ++i) {
+    for (int k = 1; k <= 3; ++k) {
+      double sum = 0.0;
+      for (int j = 0; j < 3; ++j) sum += tb.a[i][j] * std::pow(tb.c[j], k - 1);
+      EXPECT_NEAR(sum, std::pow(tb.c[i], k) / k, 1e-15) << i << " " << k;
+    }
+  }
+  for (int k = 1; k <= 5; ++k) {
+    double sum = 0.0;
+    for (int j = 0; j < 3; ++j) sum += tb.a[2][j] * std::pow(tb.c[j], k - 1);
+    EXPECT_NEAR(sum, 1.0 / k, 1e-15) << k;
+  }
+  double sum6 = 0.0;  // and not order 6
+  for (int j = 0; j < 3; ++j) sum6 += tb.a[2][j] * std::pow(tb.c[j], 5);
+  EXPECT_GT(std::abs(sum6 - 1.0 / 6), 1e-4);
+  const double lambda[3][3] = {{tb.gamma, 0, 0}, {0, tb.alpha, tb.beta}, {0, -tb.beta, tb.alpha}};
+  for (int i = 0; i < 3; ++i) {
+    for (int j = 0; j < 3; ++j) {
+      double atl = 0.0, tit = 0.0;
+      for (int k = 0; k < 3; ++k) {
+        for (int l = 0; l < 3; ++l) atl += tb.a[i][k] * tb.t[k][l] * lambda[l][j];
+        tit += tb.ti[i][k] * tb.t[k][j];
+      }
+      EXPECT_NEAR(atl, tb.t[i][j], 1e-13) << i << j;
+      EXPECT_NEAR(tit, i == j ? 1.0 : 0.0, 1e-13) << i << j;
+    }
+  }
+  EXPECT_NEAR(tb.gamma, 3.637834252744496, 1e-14);
+  EXPECT_NEAR(tb.alpha, 2.681082873627752, 1e-14);
+  EXPECT_NEAR(tb.beta, 3.050430199247411, 1e-14);
+  const double s6 = std::sqrt(6.0);
+  EXPECT_NEAR(tb.e[0], (-13.0 - 7.0 * s6) / 3.0, 1e-12);
+  EXPECT_NEAR(tb.e[1], (-13.0 + 7.0 * s6) / 3.0, 1e-12);
+  EXPECT_NEAR(tb.e[2], -1.0 / 3.0, 1e-12);
+  for (int i = 0; i < 3; ++i) {
+    for (int k = 0; k < 3; ++k) {
+      double p = 0.0;
+      for (int j = 0; j < 3; ++j) p += tb.p[i][j] * std::pow(tb.c[k], j + 1);
+      EXPECT_NEAR(p, i == k ? 1.0 : 0.0, 1e-13) << i << k;
+    }
+  }
+}
+
+// The Newton matrices' LU: systems whose first pivot is zero, real and complex, solved to
+// rounding; a singular matrix refused.
+TEST(Radau5, LuSolvesRealAndComplexSystemsThatNeedPivoting) {
+  constexpr int m = 7;
+  Rng rng(3);
+  double a[m * m], lu[m * m], x[m], b[m];
+  std::complex<double> ac[m * m], luc[m * m], xc[m], bc[m];
+  for (int i = 0; i < m * m; ++i) {
+    a[i] = rng.Normal();
+    ac[i] = {rng.Normal(), rng.Normal()};
+  }
+  a[0] = 0.0;  // the first column's pivot must come from another row
+  ac[0] = 0.0;
+  for (int i = 0; i < m; ++i) {
+    x[i] = rng.Normal();
+    xc[i] = {rng.Normal(), rng.Normal()};
+  }
+  for (int i = 0; i < m; ++i) {
+    b[i] = 0.0;
+    bc[i] = 0.0;
+    for (int j = 0; j < m; ++j) {
+      b[i] += a[i * m + j] * x[j];
+      bc[i] += ac[i * m + j] * xc[j];
+    }
+  }
+  std::copy(a, a + m * m, lu);
+  std::copy(ac, ac + m * m, luc);
+  int piv[m], pivc[m];
+  ASSERT_TRUE(radau5::LuFactor(m, lu, piv));
+  ASSERT_TRUE(radau5::LuFactor(m, luc, pivc));
+  EXPECT_NE(piv[0], 0);
+  radau5::LuSolve(m, lu, piv, b);
+  radau5::LuSolve(m, luc, pivc, bc);
+  for (int i = 0; i < m; ++i) {
+    EXPECT_NEAR(b[i], x[i], 1e-12) << i;
+    EXPECT_NEAR(std::abs(bc[i] - xc[i]), 0.0, 1e-12) << i;
+  }
+  for (int j = 0; j < m; ++j) a[3 * m + j] = 2.0 * a[5 * m + j];  // rows 3 and 5 dependent
+  for (int j = 0; j < m; ++j) a[j * m + 0] = 0.0;                 // and a zero column
+  EXPECT_FALSE(radau5::LuFactor(m, a, piv));
+}
+
+// The continuous mode's Radau IIA method (timing.integrator "radau5") on the paper's loop (5 s),
+// against RK4 at 10 µs. The loop has a pole near −1000 /s (k_s1), so an explicit method's step
+// is held to its stability bound (about 3.3 ms for Dormand–Prince) whatever the tolerance; the
+// implicit method's steps follow the accuracy alone. At the tolerance where it is as accurate as
+// Dormand–Prince at 1e-6 it takes under a third of its right-hand sides; its error falls with
+// the tolerance; the record samples between its steps (off the collocation polynomial) hold the
+// tolerance in the fast states; a tolerance it cannot meet ends the run with a reason.
+TEST(Simulator, Radau5TakesTheStepsTheLoopsFastPoleDeniesAnExplicitMethod) {
+  auto run = [](const std::string& integrator, double tol, int substeps) {
+    auto j = ShippedJson("paper_example.json");
+    j["timing"]["mode"] = "continuous";
+    j["timing"]["duration_s"] = 5;
+    j["timing"]["plant_substeps"] = substeps;
+    if (integrator != "rk4") {
+      j["timing"]["integrator"] = integrator;
+      j["timing"]["rtol"] = tol;
+      j["timing"]["atol"] = tol;
+    }
+    const Simulator sim(FromJson(j));
+    Simulator::Workspace ws = sim.MakeWorkspace();
+    const RunResult r = sim.Run(&ws, RunOptions{});
+    EXPECT_EQ(r.status, RunStatus::kCompleted) << integrator << " " << tol << ": " << r.reason;
+    return std::make_pair(r, ws.trace);
+  };
+  const auto ref = run("rk4", 0.0, 100);
+  auto worst = [&](const Trace& trace, const char* column) {
+    const int c = ref.second.Column(column), t = ref.second.Column("t");
+    EXPECT_EQ(trace.rows(), ref.second.rows());
+    double w = 0.0;
+    for (int i = 0; i < ref.second.rows(); ++i) {
+      EXPECT_EQ(trace(i, t), ref.second(i, t));
+      w = std::max(w, std::abs(trace(i, c) - ref.second(i, c)));
+    }
+    return w;
+  };
+  const auto dopri5 = run("dopri5", 1e-6, 1);
+  const auto loose = run("radau5", 2e-6, 1);
+  const auto tight = run("radau5", 1e-9, 1);
+  const double e_dopri5 = worst(dopri5.second, "e1"), e_loose = worst(loose.second, "e1"),
+               e_tight = worst(tight.second, "e1");
+  EXPECT_LT(e_loose, 3e-8);  // max |e1| is 2.2 mm
+  EXPECT_LT(e_dopri5, 3e-8);
+  EXPECT_LT(3 * loose.first.rhs_evaluations, dopri5.first.rhs_evaluations);
+  EXPECT_LT(e_tight, 0.1 * e_loose) << e_loose;
+  EXPECT_LT(e_tight, 2e-9);
+  EXPECT_GT(tight.first.rhs_evaluations, loose.first.rhs_evaluations);
+  EXPECT_NEAR(loose.first.metrics.e1_max_abs, ref.first.metrics.e1_max_abs, 1e-7);
+  // Between its steps the record reads the collocation cubic: the fast states and the estimates
+  // hold the tolerance there as Dormand–Prince's do (x₄ 9.4e-6 against its 7.6e-6 at the loose
+  // tolerances, |x₄| ≤ 0.2; d̂₁ and d̂₂ within rtol of their size).
+  EXPECT_LT(worst(loose.second, "x4"), 2e-5);
+  EXPECT_LT(worst(loose.second, "d1_hat"), 1e-5);
+  EXPECT_LT(worst(loose.second, "d2_hat"), 1e-5);
+  EXPECT_LT(worst(tight.second, "x4"), 3e-7);
+  EXPECT_LT(worst(tight.second, "d2_hat"), 1e-8);
+  // A tolerance the switch of sgn z₂ does not allow: a reason, with its work bounded.
+  auto j = ShippedJson("paper_example.json");
+  j["timing"]["mode"] = "continuous";
+  j["timing"]["integrator"] = "radau5";
+  j["timing"]["rtol"] = 1e-13;
+  j["timing"]["atol"] = 1e-15;
+  const Simulator sim(FromJson(j));
+  Simulator::Workspace ws = sim.MakeWorkspace();
+  const RunResult r = sim.Run(&ws, RunOptions{});
+  EXPECT_EQ(r.status, RunStatus::kDiverged);
+  EXPECT_NE(std::string(r.reason).find("adaptive"), std::string::npos) << r.reason;
+  EXPECT_LT(r.rhs_evaluations, 100 * (3 * 6 + 12) * 20001);
+  // Its configuration: named fields.
+  auto b = ShippedJson("paper_example.json");
+  b["timing"]["integrator"] = "radau5";
+  try {
+    FromJson(b);
+    ADD_FAILURE() << "radau5 accepted in the sampled mode";
+  } catch (const ConfigError& e) {
+    EXPECT_NE(std::string(e.what()).find("\"radau5\" integrates the continuous mode"),
+              std::string::npos)
+        << e.what();
+  }
 }
 
 TEST(Simulator, ContinuousAndSampledAgreeAtOneKilohertz) {

@@ -238,8 +238,8 @@ void BacksteppingController::ContinuousInitialState(const Input& in, double* z) 
   Output out;
   EvaluateModel(in, &work);
   Surfaces(in, 0.0, options_.observer ? options_.d1_hat0 : 0.0, &work, &out);
-  z[4] = out.s2d;  // difference: filter state; levant: z₀
-  z[5] = 0.0;      // levant: z₁
+  if (gains_.s2d.kind != S2dSourceKind::kModel) z[4] = out.s2d;  // difference: filter; levant: z₀
+  if (gains_.s2d.kind == S2dSourceKind::kLevant) z[5] = 0.0;     // levant: z₁
 }
 
 void BacksteppingController::ContinuousDerivatives(const Input& in, const double* z, Output* out,
@@ -257,8 +257,6 @@ void BacksteppingController::ContinuousDerivatives(const Input& in, const double
   Surfaces(in, e0, d1_hat, &work, out);
   out->d2_hat = d2_hat;
   out->phi2 = z[3];
-  z_dot[4] = 0.0;
-  z_dot[5] = 0.0;
   switch (gains_.s2d.kind) {
     case S2dSourceKind::kModel:
       out->s2d_dot = ModelS2dDot(in, work, *out);

@@ -49,7 +49,7 @@ class BacksteppingLaw final : public ControlLaw, public ContinuousControlLaw {
   }
   const ContinuousControlLaw* Continuous() const override { return this; }
 
-  int num_states() const override { return BacksteppingController::kNumContinuousStates; }
+  int num_states() const override { return controller_.num_continuous_states(); }
   void InitialState(const ControlInput& in, double* z) const noexcept override {
     controller_.ContinuousInitialState(in, z);
   }

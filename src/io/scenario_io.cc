@@ -449,15 +449,24 @@ Scenario ParseScenario(const std::string& text, const std::string& origin) {
       t.Fail("mode", "must be \"sampled\" or \"continuous\" (got \"" + mode + "\")");
     }
     const std::string integrator = t.String("integrator", "rk4");
-    if (integrator != "rk4" && integrator != "dopri5") {
-      t.Fail("integrator", "must be \"rk4\" or \"dopri5\" (got \"" + integrator + "\")");
+    if (integrator == "rk4") {
+      sc.timing.integrator = ContinuousIntegrator::kRk4;
+    } else if (integrator == "dopri5") {
+      sc.timing.integrator = ContinuousIntegrator::kDopri5;
+    } else if (integrator == "radau5") {
+      sc.timing.integrator = ContinuousIntegrator::kRadau5;
+    } else {
+      t.Fail("integrator",
+             "must be \"rk4\", \"dopri5\" or \"radau5\" (got \"" + integrator + "\")");
     }
-    sc.timing.dopri5 = integrator == "dopri5";
-    if (sc.timing.dopri5 && sc.timing.mode != SimulationMode::kContinuous) {
-      t.Fail("integrator", "\"dopri5\" integrates the continuous mode (\"mode\": \"continuous\")");
+    if (sc.timing.adaptive() && sc.timing.mode != SimulationMode::kContinuous) {
+      t.Fail("integrator",
+             "\"" + integrator + "\" integrates the continuous mode (\"mode\": \"continuous\")");
     }
     for (const char* key : {"rtol", "atol"}) {
-      if (t.Has(key) && !sc.timing.dopri5) t.Fail(key, "only with \"integrator\": \"dopri5\"");
+      if (t.Has(key) && !sc.timing.adaptive()) {
+        t.Fail(key, "only with \"integrator\": \"dopri5\" or \"radau5\"");
+      }
     }
     sc.timing.rtol = t.Number("rtol", sc.timing.rtol);
     sc.timing.atol = t.Number("atol", sc.timing.atol);

@@ -73,7 +73,7 @@ void Scenario::Validate() const {
   if (tm.plant_substeps < 1 || tm.plant_substeps > 10000) {
     throw ConfigError("", "timing.plant_substeps", "must be in [1, 10000]");
   }
-  if (tm.dopri5) {
+  if (tm.adaptive()) {
     if (!(tm.rtol >= 1e-13 && tm.rtol <= 0.1)) {
       throw ConfigError("", "timing.rtol", "must be in [1e-13, 0.1]");
     }

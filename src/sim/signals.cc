@@ -37,16 +37,8 @@ void TimeTerm::Evaluate(double t, int order, double* out) const {
       out[0] = t >= t0 ? value : 0.0;
       return;
     case Kind::kExpSin: {
-      // d^k/dt^k e^{λt} sin(ωt + φ) = e^{λt} Im( e^{i(ωt + φ)} (λ + iω)^k ): rotate by λ + iω.
-      const double envelope = amplitude * (lambda == 0.0 ? 1.0 : std::exp(lambda * t));
-      double re = std::cos(omega * t + phase) * envelope;
-      double im = std::sin(omega * t + phase) * envelope;
-      for (int k = 0; k <= order; ++k) {
-        out[k] = im;
-        const double next_re = re * lambda - im * omega;
-        im = re * omega + im * lambda;
-        re = next_re;
-      }
+      const double angle = omega * t + phase;
+      ExpSinDerivatives(t, order, std::cos(angle), std::sin(angle), out);
       return;
     }
     case Kind::kPolynomial: {
@@ -83,6 +75,20 @@ void TimeTerm::Evaluate(double t, int order, double* out) const {
       }
       return;
     }
+  }
+}
+
+void TimeTerm::ExpSinDerivatives(double t, int order, double cos_angle, double sin_angle,
+                                 double* out) const {
+  // d^k/dt^k e^{λt} sin(ωt + φ) = e^{λt} Im( e^{i(ωt + φ)} (λ + iω)^k ): rotate by λ + iω.
+  const double envelope = amplitude * (lambda == 0.0 ? 1.0 : std::exp(lambda * t));
+  double re = cos_angle * envelope;
+  double im = sin_angle * envelope;
+  for (int k = 0; k <= order; ++k) {
+    out[k] = im;
+    const double next_re = re * lambda - im * omega;
+    im = re * omega + im * lambda;
+    re = next_re;
   }
 }
 
@@ -169,8 +175,23 @@ void TimeSignal::Evaluate(double t, int order, double* out) const {
   double buffer[kMaxOrder + 1];
   order = std::min(order, kMaxOrder);
   for (int k = 0; k <= order; ++k) out[k] = 0.0;
+  // Terms e^{λt} sin(ωt + φ) at the same angle (the paper's reference: sin ωt − e^{−at} sin ωt)
+  // share its cosine and sine: the same values, computed once.
+  bool have_angle = false;
+  double angle = 0.0, cos_angle = 0.0, sin_angle = 0.0;
   for (const TimeTerm& term : terms_) {
-    term.Evaluate(t, order, buffer);
+    if (term.kind == TimeTerm::Kind::kExpSin) {
+      const double a = term.omega * t + term.phase;
+      if (!have_angle || a != angle) {
+        angle = a;
+        cos_angle = std::cos(a);
+        sin_angle = std::sin(a);
+        have_angle = true;
+      }
+      term.ExpSinDerivatives(t, order, cos_angle, sin_angle, buffer);
+    } else {
+      term.Evaluate(t, order, buffer);
+    }
     for (int k = 0; k <= order; ++k) out[k] += buffer[k];
   }
 }

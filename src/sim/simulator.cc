@@ -12,6 +12,8 @@
 #include <limits>
 #include <string>
 
+#include "bstune/sim/radau5.h"
+
 namespace bstune {
 
 const char* ToString(RunStatus status) {
@@ -168,8 +170,15 @@ Simulator::Workspace Simulator::MakeWorkspace(bool with_trace) const {
   for (auto* v : {&ws.state, &ws.k1, &ws.k2, &ws.k3, &ws.k4, &ws.tmp}) {
     AssignPadded(v, static_cast<size_t>(total));
   }
-  if (scenario_.timing.mode == SimulationMode::kContinuous && scenario_.timing.dopri5) {
-    AssignPadded(&ws.dopri5, static_cast<size_t>(10 * total));
+  if (scenario_.timing.mode == SimulationMode::kContinuous) {
+    const size_t m = static_cast<size_t>(total);
+    if (scenario_.timing.integrator == ContinuousIntegrator::kDopri5) {
+      AssignPadded(&ws.dopri5, 10 * m);
+    } else if (scenario_.timing.integrator == ContinuousIntegrator::kRadau5) {
+      AssignPadded(&ws.radau5, 2 * m * m + 4 * 3 * m + 8 * m);
+      ws.radau5_complex.assign(m * m + m, 0.0);
+      ws.radau5_pivots.assign(2 * m, 0);
+    }
   }
   for (auto* v : {&ws.y_true, &ws.y_meas, &ws.y_sampled, &ws.noise}) {
     AssignPadded(v, static_cast<size_t>(n_));
@@ -693,12 +702,19 @@ RunResult Simulator::RunContinuous(Workspace* ws, const RunOptions& options) con
 
   ctrl->InitialState(make_input(0.0, s), s + N);
   MetricsAccumulator metrics(sc.metrics);
-  // Sample k for the record, at (t, state): the controller's algebraic outputs. The right-hand
-  // side it evaluates lands in `d`. False when the controller's output is not finite.
+  // Sample k for the record, at (t, state): the controller's algebraic outputs. With `d`, the
+  // whole right-hand side, which lands there (and counts); without it, the controller's part
+  // alone (the adaptive integrators read the later samples off their dense output and need no
+  // derivative there). False when the controller's output is not finite.
+  std::array<double, kMaxContinuousControllerStates> z_dot_unused{};
   auto record = [&](int k, const double* state, double* d) {
     const double t = k * T;
-    rhs(t, state, d);
-    ++result.rhs_evaluations;
+    if (d) {
+      rhs(t, state, d);
+      ++result.rhs_evaluations;
+    } else {
+      ctrl->Derivatives(make_input(t, state), state + N, &out, z_dot_unused.data());
+    }
     if (!out.finite) {
       result.status = RunStatus::kDiverged;
       result.reason = "controller output not finite";
@@ -723,8 +739,13 @@ RunResult Simulator::RunContinuous(Workspace* ws, const RunOptions& options) con
     result.t_end = t;
     return true;
   };
-  if (sc.timing.dopri5) {
+  if (sc.timing.integrator == ContinuousIntegrator::kDopri5) {
     RunDopri5(M, limit, rhs, record, ws, &result);
+    result.metrics = metrics.Finish();
+    return result;
+  }
+  if (sc.timing.integrator == ContinuousIntegrator::kRadau5) {
+    RunRadau5(M, limit, rhs, record, ws, &result);
     result.metrics = metrics.Finish();
     return result;
   }
@@ -753,6 +774,30 @@ RunResult Simulator::RunContinuous(Workspace* ws, const RunOptions& options) con
   result.metrics = metrics.Finish();
   return result;
 }
+
+namespace {
+
+// Hairer's first step (Solving ODEs I, II.4) for a method whose error estimate has order
+// `order`, from x₀ and f₀ = f(0, x₀) with one more right-hand side (into f1).
+template <class Rhs, class Norm>
+double FirstStep(size_t m, const double* x, const double* f0, double t_final, int order,
+                 const Rhs& rhs, const Norm& rms_scaled, double* stage, double* f1,
+                 double* scratch) {
+  const double d0 = rms_scaled(x, x, x);
+  const double d1 = rms_scaled(f0, x, x);
+  double h0 = (d0 < 1e-5 || d1 < 1e-5) ? 1e-6 : 0.01 * d0 / d1;
+  h0 = std::min(h0, t_final);
+  for (size_t i = 0; i < m; ++i) stage[i] = x[i] + h0 * f0[i];
+  rhs(h0, stage, f1);
+  for (size_t i = 0; i < m; ++i) scratch[i] = (f1[i] - f0[i]) / h0;
+  const double d2 = rms_scaled(scratch, x, x);
+  const double h1 = std::max(d1, d2) <= 1e-15
+                        ? std::max(1e-6, h0 * 1e-3)
+                        : std::pow(0.01 / std::max(d1, d2), 1.0 / (order + 1));
+  return std::min(100 * h0, h1);
+}
+
+}  // namespace
 
 // The Dormand–Prince 5(4) pair with its free 4th-order dense output (Hairer, Nørsett & Wanner,
 // Solving ODEs I, II.5 and II.6; the coefficients SciPy's RK45 uses), FSAL, the error of a step
@@ -812,21 +857,8 @@ void Simulator::RunDopri5(int M, double limit, const Rhs& rhs, const RecordFn& r
   // Sample 0 gives f(0, x₀) (K[0]); then Hairer's first step.
   if (!record(0, x, K[0])) return;
   if (num_samples_ == 1) return;
-  double h;
-  {
-    const double d0 = rms_scaled(x, x, x);
-    const double d1 = rms_scaled(K[0], x, x);
-    double h0 = (d0 < 1e-5 || d1 < 1e-5) ? 1e-6 : 0.01 * d0 / d1;
-    h0 = std::min(h0, t_final);
-    for (size_t i = 0; i < m; ++i) stage[i] = x[i] + h0 * K[0][i];
-    rhs(h0, stage, K[1]);
-    ++result->rhs_evaluations;
-    for (size_t i = 0; i < m; ++i) scratch[i] = (K[1][i] - K[0][i]) / h0;
-    const double d2 = rms_scaled(scratch, x, x);
-    const double h1 = std::max(d1, d2) <= 1e-15 ? std::max(1e-6, h0 * 1e-3)
-                                                : std::pow(0.01 / std::max(d1, d2), 1.0 / 5);
-    h = std::min(100 * h0, h1);
-  }
+  double h = FirstStep(m, x, K[0], t_final, 4, rhs, rms_scaled, stage, K[1], scratch);
+  ++result->rhs_evaluations;
   const double max_steps = 100.0 * num_samples_;
   double steps = 0.0;
   double t = 0.0;
@@ -880,7 +912,7 @@ void Simulator::RunDopri5(int M, double limit, const Rhs& rhs, const RecordFn& r
       if (!AllFiniteWithin(stage, M, limit)) {
         return diverged("state not finite or beyond divergence.state_limit");
       }
-      if (!record(next, stage, scratch)) return;
+      if (!record(next, stage, nullptr)) return;
       ++next;
     }
     for (size_t i = 0; i < m; ++i) x[i] = x_new[i];
@@ -892,6 +924,303 @@ void Simulator::RunDopri5(int M, double limit, const Rhs& rhs, const RecordFn& r
     const double factor = err == 0.0 ? 10.0 : std::min(10.0, 0.9 * std::pow(err, -1.0 / 5));
     h *= rejected ? std::min(1.0, factor) : factor;
     rejected = false;
+  }
+}
+
+// The Radau IIA method of order 5 with the simplified Newton iterations, error estimate and step
+// control of Hairer & Wanner's RADAU5 (Solving ODEs II, IV.8), as SciPy's Radau has them: the
+// Newton matrices (γ/h I − J) and ((α − iβ)/h I − J) factored once per step size and Jacobian;
+// the Jacobian by forward differences, formed again when Newton converges slowly; the stages
+// started from the previous step's collocation polynomial; the error held to
+// RMS(err_i / (atol + rtol max(|x_i|, |x_i,new|))) ≤ 1; Gustafsson's predictive step control.
+// The record samples are read off the collocation polynomial. Bounded as RunDopri5: at most 100
+// step attempts per controller period on average, at most 6 Newton iterations per attempt, and a
+// step no shorter than 1e-12 of the time.
+template <class Rhs, class RecordFn>
+void Simulator::RunRadau5(int M, double limit, const Rhs& rhs, const RecordFn& record,
+                          Workspace* ws, RunResult* result) const {
+  using Complex = std::complex<double>;
+  static constexpr int kNewtonMaxIterations = 6;
+  const radau5::Tableau& tb = radau5::GetTableau();
+  const TimingConfig& tm = scenario_.timing;
+  const double T = tm.controller_period_s;
+  const double t_final = (num_samples_ - 1) * T;
+  const size_t m = static_cast<size_t>(M);
+  const double newton_tol = std::max(10 * std::numeric_limits<double>::epsilon() / tm.rtol,
+                                     std::min(0.03, std::sqrt(tm.rtol)));
+  double* x = ws->state.data();
+  double* jac = ws->radau5.data();  // row-major, ∂f_i/∂x_j at jac[i m + j]
+  double* lu_real = jac + m * m;
+  double* Z = lu_real + m * m;  // stage increments z_i = X_i − x, stage-major (3 × m)
+  double* W = Z + 3 * m;        // T⁻¹ Z
+  double* F = W + 3 * m;        // f at the stages
+  double* Z_prev = F + 3 * m;   // the previous step's stages
+  double* x_new = Z_prev + 3 * m;
+  double* f0 = x_new + m;  // f(t, x)
+  double* f_new = f0 + m;
+  double* scale = f_new + m;
+  double* err = scale + m;
+  double* stage = err + m;
+  double* col = stage + m;
+  double* scratch = col + m;
+  Complex* lu_complex = ws->radau5_complex.data();
+  Complex* dw_complex = lu_complex + m * m;
+  int* piv_real = ws->radau5_pivots.data();
+  int* piv_complex = piv_real + m;
+  auto rms = [&](const double* v) {
+    double sum = 0.0;
+    for (size_t i = 0; i < m; ++i) sum += (v[i] / scale[i]) * (v[i] / scale[i]);
+    return std::sqrt(sum / static_cast<double>(m));
+  };
+  auto rms_scaled = [&](const double* v, const double* a, const double* b) {
+    for (size_t i = 0; i < m; ++i)
+      scale[i] = tm.atol + tm.rtol * std::max(std::abs(a[i]), std::abs(b[i]));
+    return rms(v);
+  };
+  auto f = [&](double t, const double* state, double* d) {
+    rhs(t, state, d);
+    ++result->rhs_evaluations;
+  };
+  auto diverged = [&](const char* why) {
+    result->status = RunStatus::kDiverged;
+    result->reason = why;
+  };
+  // Forward differences about (t, x) with f(t, x) = fx, Hairer's increments.
+  auto jacobian = [&](double t, const double* fx) {
+    for (size_t i = 0; i < m; ++i) stage[i] = x[i];
+    for (size_t j = 0; j < m; ++j) {
+      const double delta =
+          std::sqrt(std::numeric_limits<double>::epsilon() * std::max(1e-5, std::abs(x[j])));
+      stage[j] = x[j] + delta;
+      f(t, stage, col);
+      stage[j] = x[j];
+      for (size_t i = 0; i < m; ++i) jac[i * m + j] = (col[i] - fx[i]) / delta;
+    }
+  };
+  auto factor = [&](double h) {
+    const Complex mu_complex(tb.alpha / h, -tb.beta / h);
+    for (size_t i = 0; i < m; ++i) {
+      for (size_t j = 0; j < m; ++j) {
+        const double d = i == j ? 1.0 : 0.0;
+        lu_real[i * m + j] = tb.gamma / h * d - jac[i * m + j];
+        lu_complex[i * m + j] = mu_complex * d - jac[i * m + j];
+      }
+    }
+    return radau5::LuFactor(M, lu_real, piv_real) && radau5::LuFactor(M, lu_complex, piv_complex);
+  };
+  auto solve_real = [&](double* b) { radau5::LuSolve(M, lu_real, piv_real, b); };
+  auto solve_complex = [&](Complex* b) { radau5::LuSolve(M, lu_complex, piv_complex, b); };
+  // The simplified Newton iterations on the collocation system at (t, x) with step h, from the
+  // stages in Z: whether they converged, in how many iterations, at what rate (−1: unknown).
+  struct Newton {
+    bool converged = false;
+    int iterations = 0;
+    double rate = -1.0;
+  };
+  auto solve_collocation = [&](double t, double h) {
+    Newton nw;
+    for (int s = 0; s < 3; ++s) {
+      for (size_t i = 0; i < m; ++i) {
+        double w = 0.0;
+        for (int k = 0; k < 3; ++k) w += tb.ti[s][k] * Z[k * m + i];
+        W[s * m + i] = w;
+      }
+    }
+    double dw_norm_old = -1.0;
+    for (int k = 0; k < kNewtonMaxIterations; ++k) {
+      nw.iterations = k + 1;
+      bool finite = true;
+      for (int s = 0; s < 3; ++s) {
+        for (size_t i = 0; i < m; ++i) stage[i] = x[i] + Z[s * m + i];
+        f(t + tb.c[s] * h, stage, F + s * m);
+        for (size_t i = 0; i < m; ++i) finite = finite && std::isfinite(F[s * m + i]);
+      }
+      if (!finite) return nw;
+      // Right-hand sides of the transformed Newton equations (T⁻¹ F − Λ W / h).
+      for (size_t i = 0; i < m; ++i) {
+        double g[3];
+        for (int s = 0; s < 3; ++s) {
+          g[s] = tb.ti[s][0] * F[i] + tb.ti[s][1] * F[m + i] + tb.ti[s][2] * F[2 * m + i];
+        }
+        col[i] = g[0] - tb.gamma / h * W[i];
+        dw_complex[i] = Complex(g[1], g[2]) -
+                        Complex(tb.alpha / h, -tb.beta / h) * Complex(W[m + i], W[2 * m + i]);
+      }
+      solve_real(col);
+      solve_complex(dw_complex);
+      double sum = 0.0;
+      for (size_t i = 0; i < m; ++i) {
+        const double d[3] = {col[i], dw_complex[i].real(), dw_complex[i].imag()};
+        for (int s = 0; s < 3; ++s) sum += (d[s] / scale[i]) * (d[s] / scale[i]);
+      }
+      const double dw_norm = std::sqrt(sum / static_cast<double>(3 * m));
+      if (!std::isfinite(dw_norm)) return nw;
+      if (dw_norm_old >= 0.0) nw.rate = dw_norm / dw_norm_old;
+      if (nw.rate >= 0.0 &&
+          (nw.rate >= 1.0 ||
+           std::pow(nw.rate, kNewtonMaxIterations - k) / (1.0 - nw.rate) * dw_norm > newton_tol)) {
+        return nw;
+      }
+      for (size_t i = 0; i < m; ++i) {
+        W[i] += col[i];
+        W[m + i] += dw_complex[i].real();
+        W[2 * m + i] += dw_complex[i].imag();
+      }
+      for (int s = 0; s < 3; ++s) {
+        for (size_t i = 0; i < m; ++i) {
+          Z[s * m + i] = tb.t[s][0] * W[i] + tb.t[s][1] * W[m + i] + tb.t[s][2] * W[2 * m + i];
+        }
+      }
+      if (dw_norm == 0.0 || (nw.rate >= 0.0 && nw.rate / (1.0 - nw.rate) * dw_norm < newton_tol)) {
+        nw.converged = true;
+        return nw;
+      }
+      dw_norm_old = dw_norm;
+    }
+    return nw;
+  };
+  // Gustafsson's predictive controller (IV.8 (8.25)).
+  auto predict = [](double h, double h_old, double e, double e_old) {
+    const double multiplier =
+        (h_old > 0.0 && e_old >= 0.0 && e > 0.0) ? h / h_old * std::pow(e_old / e, 0.25) : 1.0;
+    return e == 0.0 ? 10.0 : std::min(1.0, multiplier) * std::pow(e, -0.25);
+  };
+  // The step's collocation polynomial at θ (from its stages `z`), less `minus`, plus `base`.
+  auto dense = [&](const double* z, double theta, const double* base, const double* minus,
+                   double* out) {
+    double q[3];
+    for (int i = 0; i < 3; ++i) {
+      q[i] = theta * (tb.p[i][0] + theta * (tb.p[i][1] + theta * tb.p[i][2]));
+    }
+    for (size_t j = 0; j < m; ++j) {
+      const double v = q[0] * z[j] + q[1] * z[m + j] + q[2] * z[2 * m + j];
+      out[j] = (base ? base[j] : 0.0) + (minus ? v - minus[j] : v);
+    }
+  };
+
+  // Sample 0 gives f(0, x₀); then Hairer's first step for an order-3 error estimate.
+  if (!record(0, x, f0)) return;
+  if (num_samples_ == 1) return;
+  double h = FirstStep(m, x, f0, t_final, 3, rhs, rms_scaled, stage, col, scratch);
+  ++result->rhs_evaluations;
+  jacobian(0.0, f0);
+  bool current_jac = true;
+  bool factored = false;
+  bool have_prev = false;  // Z_prev holds the previous step's stages
+  double h_prev = 0.0;     // its length
+  double h_old = -1.0, err_old = -1.0;
+  const double max_attempts = 100.0 * num_samples_;
+  double attempts = 0.0;
+  double t = 0.0;
+  int next = 1;
+  while (next < num_samples_) {
+    bool rejected = false;
+    Newton nw;
+    double err_norm = 0.0;
+    double t_new = t;
+    for (;;) {
+      if (++attempts > max_attempts) {
+        return diverged("the adaptive integrator needed more than 100 steps per controller period");
+      }
+      if (!(h >= 1e-12 * std::max(1.0, std::abs(t)))) {
+        return diverged(
+            "the adaptive step fell below 1e-12 s (1e-12 of t beyond 1 s): timing.rtol and atol "
+            "cannot be met here");
+      }
+      t_new = t + h;
+      if (t_new >= t_final) t_new = t_final;
+      const double h_step = t_new - t;
+      if (h_step != h) factored = false;
+      h = h_step;
+      // The stages start from the previous step's polynomial, extrapolated.
+      // The previous step went from x − z₃,prev to x, so z_s = p_prev(θ_s) − z₃,prev.
+      if (have_prev) {
+        for (int s = 0; s < 3; ++s) {
+          dense(Z_prev, 1.0 + tb.c[s] * h / h_prev, nullptr, Z_prev + 2 * m, Z + s * m);
+        }
+      } else {
+        std::fill(Z, Z + 3 * m, 0.0);
+      }
+      for (size_t i = 0; i < m; ++i) scale[i] = tm.atol + tm.rtol * std::abs(x[i]);
+      for (;;) {
+        if (!factored) factored = factor(h);
+        nw = factored ? solve_collocation(t, h) : Newton{};
+        if (nw.converged || current_jac) break;
+        jacobian(t, f0);
+        current_jac = true;
+        factored = false;
+      }
+      if (!nw.converged) {
+        h *= 0.5;
+        factored = false;
+        continue;
+      }
+      for (size_t i = 0; i < m; ++i) {
+        x_new[i] = x[i] + Z[2 * m + i];
+        err[i] = f0[i] + (tb.e[0] * Z[i] + tb.e[1] * Z[m + i] + tb.e[2] * Z[2 * m + i]) / h;
+      }
+      for (size_t i = 0; i < m; ++i) col[i] = err[i];
+      solve_real(err);
+      err_norm = rms_scaled(err, x, x_new);
+      if (rejected && !(err_norm <= 1.0)) {
+        // Hairer's second estimate after a rejection: err = (γ/h − J)⁻¹ (f(t, x + err) + …).
+        for (size_t i = 0; i < m; ++i) stage[i] = x[i] + err[i];
+        f(t, stage, scratch);
+        for (size_t i = 0; i < m; ++i) err[i] = scratch[i] + col[i] - f0[i];
+        solve_real(err);
+        err_norm = rms(err);
+      }
+      if (err_norm <= 1.0) break;
+      const double safety =
+          0.9 * (2 * kNewtonMaxIterations + 1) / (2 * kNewtonMaxIterations + nw.iterations);
+      const double shrink = std::isfinite(err_norm)
+                                ? std::max(0.2, safety * predict(h, h_old, err_norm, err_old))
+                                : 0.2;
+      h *= shrink;
+      factored = false;
+      rejected = true;
+    }
+    // Accepted: the samples inside (t, t_new] off the collocation polynomial, then advance.
+    while (next < num_samples_ && next * T <= t_new * (1.0 + 1e-15)) {
+      const double theta = next + 1 == num_samples_ && t_new == t_final
+                               ? 1.0
+                               : std::clamp((next * T - t) / h, 0.0, 1.0);
+      dense(Z, theta, x, nullptr, stage);
+      if (!AllFiniteWithin(stage, M, limit)) {
+        return diverged("state not finite or beyond divergence.state_limit");
+      }
+      if (!record(next, stage, nullptr)) return;
+      ++next;
+    }
+    if (!AllFiniteWithin(x_new, M, limit)) {
+      return diverged("state not finite or beyond divergence.state_limit");
+    }
+    const double safety =
+        0.9 * (2 * kNewtonMaxIterations + 1) / (2 * kNewtonMaxIterations + nw.iterations);
+    const bool recompute_jac = nw.iterations > 2 && nw.rate > 1e-3;
+    double grow = std::min(10.0, safety * predict(h, h_old, err_norm, err_old));
+    if (!recompute_jac && grow < 1.2) {
+      grow = 1.0;
+    } else {
+      factored = false;
+    }
+    std::copy(Z, Z + 3 * m, Z_prev);
+    have_prev = true;
+    h_prev = h;
+    for (size_t i = 0; i < m; ++i) x[i] = x_new[i];
+    t = t_new;
+    if (next >= num_samples_) break;
+    f(t, x, f_new);
+    std::copy(f_new, f_new + m, f0);
+    if (recompute_jac) {
+      jacobian(t, f0);
+      current_jac = true;
+    } else {
+      current_jac = false;
+    }
+    h_old = h;
+    err_old = err_norm;
+    h *= grow;
   }
 }
 

@@ -79,9 +79,16 @@ class BacksteppingController {
     bool finite = true;  ///< false if any input or result was not finite (u is then 0)
   };
 
-  /// Number of controller states in the continuous-time form:
+  /// Number of controller states in the continuous-time form, at most:
   /// [e₀, ξ₁, ξ₂, φ₂, source₀, source₁].
   static constexpr int kNumContinuousStates = 6;
+  /// The continuous-time form's states for this ṡ₂d source: the first four, then the difference
+  /// filter's state or the Levant differentiator's two (none for the model source).
+  int num_continuous_states() const noexcept {
+    return 4 + (gains_.s2d.kind == S2dSourceKind::kDifference ? 1
+                : gains_.s2d.kind == S2dSourceKind::kLevant   ? 2
+                                                              : 0);
+  }
 
   /// Validates everything (throws ConfigError naming the field: "k_s1", "sigma", "s2d.L" of the
   /// gains, "a" of the model for Assumption 2, "period_s" of the options): gains for r,
@@ -111,7 +118,8 @@ class BacksteppingController {
   void Step(const Input& input, State* state, Output* output) const noexcept;
 
   /// Continuous-time form for checking the theory: initial controller state for the first
-  /// input, then u and the controller state derivative at (input, z).
+  /// input, then u and the controller state derivative at (input, z); z and z_dot hold
+  /// num_continuous_states() values.
   void ContinuousInitialState(const Input& input, double* z) const noexcept;
   void ContinuousDerivatives(const Input& input, const double* z, Output* output,
                              double* z_dot) const noexcept;

@@ -28,6 +28,9 @@ enum class SimulationMode {
   kContinuous,
 };
 
+/// The continuous mode's integrators (TimingConfig::integrator).
+enum class ContinuousIntegrator { kRk4, kDopri5, kRadau5 };
+
 struct TimingConfig {
   double duration_s = 20.0;
   double controller_period_s = 1e-3;
@@ -38,11 +41,13 @@ struct TimingConfig {
   /// `substeps_tolerance` (relative). Until then plant_substeps holds the first candidate, 1.
   bool auto_substeps = false;
   double substeps_tolerance = 1e-6;
-  /// The continuous mode's integrator: fixed-step RK4 at h = T / plant_substeps, or the adaptive
-  /// Dormand–Prince 5(4) pair (`"integrator": "dopri5"`) with the error per step held to
-  /// atol + rtol |x| in every state, its steps free of the controller period (the record
-  /// samples are read off its dense output).
-  bool dopri5 = false;
+  /// The continuous mode's integrator: fixed-step RK4 at h = T / plant_substeps, or one of two
+  /// adaptive ones with the error per step held to atol + rtol |x| in every state, their steps
+  /// free of the controller period (the record samples are read off their dense output): the
+  /// Dormand–Prince 5(4) pair (`"integrator": "dopri5"`), or the implicit Radau IIA method of
+  /// order 5 (`"radau5"`), whose steps are not bound by the loop's fast poles.
+  ContinuousIntegrator integrator = ContinuousIntegrator::kRk4;
+  bool adaptive() const { return integrator != ContinuousIntegrator::kRk4; }
   double rtol = 1e-6, atol = 1e-6;
   /// Controller samples of a run, t = 0 and t = duration included.
   int NumSamples() const {

@@ -44,6 +44,9 @@ struct TimeTerm {
 
   /// Value and derivatives 0..order at t into out[0..order].
   void Evaluate(double t, int order, double* out) const;
+  /// kExpSin: Evaluate's derivatives with cos(ωt + φ) and sin(ωt + φ) given.
+  void ExpSinDerivatives(double t, int order, double cos_angle, double sin_angle,
+                         double* out) const;
   /// Value only (fast path for the integrator).
   double Value(double t) const;
 };

@@ -15,6 +15,7 @@
 //   5. divergence (non-finite or |x_i| > state_limit) stops the run.
 #pragma once
 
+#include <complex>
 #include <memory>
 #include <mutex>
 #include <optional>
@@ -122,6 +123,12 @@ class Simulator {
     // Layout of `state`: plant states [0, N), then in continuous mode the controller's states.
     std::vector<double> state, k1, k2, k3, k4, tmp;
     std::vector<double> dopri5;  // the Dormand–Prince stages and states, 10 × states (continuous)
+    // Radau IIA (continuous): the Jacobian and the real LU (states²), the stages, their
+    // transform, right-hand sides and the previous step's stages (3 × states each), 8 vectors
+    // of states; the complex LU and right-hand side; the two LUs' pivots.
+    std::vector<double> radau5;
+    std::vector<std::complex<double>> radau5_complex;
+    std::vector<int> radau5_pivots;
     std::vector<double> y_true, y_meas, y_sampled, noise;
     std::vector<double> latency_ring;  // (latency_steps + 1) × n model outputs
     std::vector<double> w, w_dot;      // the plant's exogenous signals (and derivatives)
@@ -240,6 +247,10 @@ class Simulator {
   /// The continuous mode with the Dormand–Prince pair (timing.integrator "dopri5").
   template <class Rhs, class RecordFn>
   void RunDopri5(int M, double limit, const Rhs& rhs, const RecordFn& record, Workspace* ws,
+                 RunResult* result) const;
+  /// The continuous mode with the Radau IIA method (timing.integrator "radau5").
+  template <class Rhs, class RecordFn>
+  void RunRadau5(int M, double limit, const Rhs& rhs, const RecordFn& record, Workspace* ws,
                  RunResult* result) const;
   /// The time-only signals at sample k (time t): w and ẇ into `ws`, the reference and its
   /// derivatives into y_d — read from the signal table when there is one, else evaluated.
