@@ -11,6 +11,7 @@
 //                          (with its model fixed, or following the filter's speed)
 #include <benchmark/benchmark.h>
 
+#include <cstdio>
 #include <nlohmann/json.hpp>
 #include <string>
 
@@ -176,6 +177,9 @@ void BM_PaperExampleContinuous(benchmark::State& state, ContinuousIntegrator int
     rhs = static_cast<double>(r.rhs_evaluations);
     benchmark::DoNotOptimize(r.metrics.e1_rms);
   }
+  char label[64];
+  std::snprintf(label, sizeof label, "rtol = atol = %g, %d samples", tol, sim.num_samples());
+  state.SetLabel(integrator == ContinuousIntegrator::kRk4 ? "1 ms steps" : label);
   state.counters["rhs"] = rhs;
   state.counters["ns/rhs"] =
       benchmark::Counter(rhs * static_cast<double>(state.iterations()),
@@ -183,14 +187,12 @@ void BM_PaperExampleContinuous(benchmark::State& state, ContinuousIntegrator int
 }
 BENCHMARK_CAPTURE(BM_PaperExampleContinuous, rk4, ContinuousIntegrator::kRk4, 0.0, false)
     ->Unit(benchmark::kMillisecond);
-BENCHMARK_CAPTURE(BM_PaperExampleContinuous, dopri5_1e - 6, ContinuousIntegrator::kDopri5, 1e-6,
-                  true)
+BENCHMARK_CAPTURE(BM_PaperExampleContinuous, dopri5, ContinuousIntegrator::kDopri5, 1e-6, true)
     ->Unit(benchmark::kMillisecond);
-BENCHMARK_CAPTURE(BM_PaperExampleContinuous, radau5_2e - 6, ContinuousIntegrator::kRadau5, 2e-6,
-                  true)
+BENCHMARK_CAPTURE(BM_PaperExampleContinuous, radau5, ContinuousIntegrator::kRadau5, 2e-6, true)
     ->Unit(benchmark::kMillisecond);
-BENCHMARK_CAPTURE(BM_PaperExampleContinuous, radau5_2e - 6_sampled_at_50Hz,
-                  ContinuousIntegrator::kRadau5, 2e-6, true, 0.02)
+BENCHMARK_CAPTURE(BM_PaperExampleContinuous, radau5_sampled_at_50Hz, ContinuousIntegrator::kRadau5,
+                  2e-6, true, 0.02)
     ->Unit(benchmark::kMillisecond);
 
 void BM_PaperExampleNoiseEvaluation(benchmark::State& state) {

@@ -11,12 +11,17 @@ agree, or the comparison is of different systems).
 Accuracy is the largest |e1 - e1_ref| over the 1 kHz grid, against bstune's run at RK4 steps of
 1e-5 s. SciPy's solve_ivp (RK45, rtol = atol = 1e-6, the tolerance the issue names) is timed
 around the call; bstune's own figure is the run's time it prints ("in N ms"), without the
-process's start or the trace's writing. bstune is then run at the coarsest step whose error is at
-most SciPy's, once with its fixed-step RK4 and once with its own Dormand-Prince pair
-(timing.integrator "dopri5", the method of SciPy's RK45), and the ratios of the times are reported.
+process's start or the trace's writing (the trace is written as HDF5 after the run when h5py is
+there, so that the CSV writer, which works alongside the run, does not share its core). bstune is
+then run at the coarsest step or tolerance whose error is at most SciPy's: with its fixed-step
+RK4, its Dormand-Prince pair (timing.integrator "dopri5", the method of SciPy's RK45) and its
+Radau IIA method ("radau5", the method of SciPy's Radau). SciPy's own stiff solvers (Radau,
+LSODA) are timed the same way, at their coarsest tolerance with SciPy's RK45's accuracy, and the
+ratios of the times are reported against both.
 
 Needs Debian's python3-scipy (apt-get install python3-scipy; not a bstune dependency) and a
-built bstune. Usage: python3 scripts/scipy_compare.py [--bstune build/bstune] [--repeat 3]
+built bstune; python3-h5py is used when it is there. Usage:
+python3 scripts/scipy_compare.py [--bstune build/bstune] [--repeat 3]
 """
 import argparse
 import json
@@ -30,6 +35,11 @@ import time
 
 import numpy as np
 from scipy.integrate import solve_ivp
+
+try:
+    import h5py
+except ImportError:  # the CSV trace instead
+    h5py = None
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 SCENARIO = os.path.join(ROOT, "tuning", "paper_example.json")
@@ -104,13 +114,19 @@ def run_bstune(bstune, work, substeps=1, tol=None, integrator="dopri5"):
         json.dump(scenario, f)
     out = os.path.join(work, "run_" + name)
     printed = subprocess.run(
-        [bstune, "simulate", path, "--out", out, "--no-plots", "--no-limit"],
+        [bstune, "simulate", path, "--out", out, "--no-plots", "--no-limit", "--trace",
+         "hdf5" if h5py else "csv"],
         check=True, capture_output=True, text=True).stdout
     ms = float(re.search(r" in ([0-9.]+) ms", printed).group(1))
-    data = np.genfromtxt(os.path.join(out, "trace.csv"), delimiter=",", names=True)
+    if h5py:
+        with h5py.File(os.path.join(out, "trace.h5")) as f:
+            t, e1 = f["t"][:], f["e1"][:]
+    else:
+        data = np.genfromtxt(os.path.join(out, "trace.csv"), delimiter=",", names=True)
+        t, e1 = data["t"], data["e1"]
     with open(os.path.join(out, "summary.json")) as f:
         evaluations = json.load(f)["rhs_evaluations"]
-    return ms * 1e-3, data["t"], data["e1"], evaluations
+    return ms * 1e-3, t, e1, evaluations
 
 
 def main():
@@ -135,16 +151,43 @@ def main():
         if not port < 1e-7:
             sys.exit("the port and bstune disagree: not the same closed loop")
 
-        best = math.inf
+        def scipy_run(method, tol):
+            """SciPy's solve_ivp: (best time [s], right-hand sides, max |e1 error|)."""
+            best = math.inf
+            for _ in range(args.repeat):
+                start = time.perf_counter()
+                sol = solve_ivp(closed_loop, (0.0, DURATION), s0, method=method, rtol=tol,
+                                atol=tol, t_eval=grid)
+                best = min(best, time.perf_counter() - start)
+            e1 = sol.y[0] - np.array([reference(t)[0] for t in grid])
+            return best, sol.nfev, np.max(np.abs(e1 - e1_ref))
+
+        best, nfev, scipy_error = scipy_run("RK45", 1e-6)
+        print(f"SciPy solve_ivp RK45, rtol = atol = 1e-6: {best * 1e3:.0f} ms, "
+              f"{nfev} right-hand sides, max |e1 error| {scipy_error:.3g} m")
+        # What bstune's run gives beyond the states: the controller's outputs at every sample
+        # (u, s2d, the estimates), one evaluation of the loop at each. In Python, after the call:
+        sol = solve_ivp(closed_loop, (0.0, DURATION), s0, method="RK45", rtol=1e-6, atol=1e-6,
+                        t_eval=grid)
+        outputs = math.inf
         for _ in range(args.repeat):
             start = time.perf_counter()
-            sol = solve_ivp(closed_loop, (0.0, DURATION), s0, method="RK45", rtol=1e-6,
-                            atol=1e-6, t_eval=grid)
-            best = min(best, time.perf_counter() - start)
-        e1_scipy = sol.y[0] - np.array([reference(t)[0] for t in grid])
-        scipy_error = np.max(np.abs(e1_scipy - e1_ref))
-        print(f"SciPy solve_ivp RK45, rtol = atol = 1e-6: {best * 1e3:.0f} ms, "
-              f"{sol.nfev} right-hand sides, max |e1 error| {scipy_error:.3g} m")
+            for k, t in enumerate(grid):
+                closed_loop(t, sol.y[:, k])
+            outputs = min(outputs, time.perf_counter() - start)
+        print(f"  and the loop at its {len(grid)} samples, as bstune's record evaluates it: "
+              f"{outputs * 1e3:.0f} ms more")
+        # SciPy's stiff solvers at RK45's accuracy: the fastest is SciPy at its best here.
+        scipy_best = best
+        for method in ("Radau", "LSODA"):
+            for tol in (1e-5, 6e-6, 3e-6, 2e-6, 1e-6, 3e-7, 1e-7, 3e-8):
+                seconds, nfev, error = scipy_run(method, tol)
+                if error <= scipy_error:
+                    print(f"SciPy solve_ivp {method} at equal accuracy, rtol = atol = {tol:g}: "
+                          f"{seconds * 1e3:.0f} ms, {nfev} right-hand sides (Jacobians' "
+                          f"included), max |e1 error| {error:.3g} m")
+                    scipy_best = min(scipy_best, seconds)
+                    break
 
         def at_equal_accuracy(label, runs):
             """The first of `runs` (description, arguments) whose error is at most SciPy's."""
@@ -158,8 +201,9 @@ def main():
                       f"{evaluations} right-hand sides, max |e1 error| {error:.3g} m")
                 if error <= scipy_error:
                     print(f"  {label} at equal accuracy ({error:.3g} <= {scipy_error:.3g} m): "
-                          f"bstune {min(times) * 1e3:.2f} ms, SciPy {best * 1e3:.0f} ms, "
-                          f"{best / min(times):.0f}x")
+                          f"bstune {min(times) * 1e3:.2f} ms: {best / min(times):.0f}x SciPy's "
+                          f"RK45 ({(best + outputs) / min(times):.0f}x with the outputs), "
+                          f"{scipy_best / min(times):.0f}x SciPy's fastest")
                     return
             print(f"  {label}: no run reached SciPy's accuracy")
 
@@ -170,7 +214,6 @@ def main():
         at_equal_accuracy("Radau IIA", [(f"radau5 at rtol = atol = {tol:g}",
                                          {"tol": tol, "integrator": "radau5"})
                                         for tol in (1e-5, 6e-6, 3e-6, 2e-6, 1e-6, 3e-7, 1e-7)])
-
 
 if __name__ == "__main__":
     main()

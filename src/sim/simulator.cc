@@ -797,6 +797,12 @@ double FirstStep(size_t m, const double* x, const double* f0, double t_final, in
   return std::min(100 * h0, h1);
 }
 
+double IntegerPower(double x, int n) {
+  double p = 1.0;
+  for (int i = 0; i < n; ++i) p *= x;
+  return p;
+}
+
 }  // namespace
 
 // The Dormand–Prince 5(4) pair with its free 4th-order dense output (Hairer, Nørsett & Wanner,
@@ -1056,9 +1062,9 @@ void Simulator::RunRadau5(int M, double limit, const Rhs& rhs, const RecordFn& r
       const double dw_norm = std::sqrt(sum / static_cast<double>(3 * m));
       if (!std::isfinite(dw_norm)) return nw;
       if (dw_norm_old >= 0.0) nw.rate = dw_norm / dw_norm_old;
-      if (nw.rate >= 0.0 &&
-          (nw.rate >= 1.0 ||
-           std::pow(nw.rate, kNewtonMaxIterations - k) / (1.0 - nw.rate) * dw_norm > newton_tol)) {
+      if (nw.rate >= 0.0 && (nw.rate >= 1.0 || IntegerPower(nw.rate, kNewtonMaxIterations - k) /
+                                                       (1.0 - nw.rate) * dw_norm >
+                                                   newton_tol)) {
         return nw;
       }
       for (size_t i = 0; i < m; ++i) {
@@ -1081,9 +1087,10 @@ void Simulator::RunRadau5(int M, double limit, const Rhs& rhs, const RecordFn& r
   };
   // Gustafsson's predictive controller (IV.8 (8.25)).
   auto predict = [](double h, double h_old, double e, double e_old) {
-    const double multiplier =
-        (h_old > 0.0 && e_old >= 0.0 && e > 0.0) ? h / h_old * std::pow(e_old / e, 0.25) : 1.0;
-    return e == 0.0 ? 10.0 : std::min(1.0, multiplier) * std::pow(e, -0.25);
+    const double multiplier = (h_old > 0.0 && e_old >= 0.0 && e > 0.0)
+                                  ? h / h_old * std::sqrt(std::sqrt(e_old / e))
+                                  : 1.0;
+    return e == 0.0 ? 10.0 : std::min(1.0, multiplier) / std::sqrt(std::sqrt(e));
   };
   // The step's collocation polynomial at θ (from its stages `z`), less `minus`, plus `base`.
   auto dense = [&](const double* z, double theta, const double* base, const double* minus,
