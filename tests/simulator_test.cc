@@ -708,6 +708,30 @@ TEST(Simulator, Radau5TakesTheStepsTheLoopsFastPoleDeniesAnExplicitMethod) {
   }
 }
 
+// The adaptive integrators' step budget is counted from the start up to each sample: the Levant
+// differentiator's sliding mode in continuous time, at a tolerance its switching does not allow,
+// ends the run at 0.1 s with a reason after about 10 000 attempts, where a budget for the whole
+// run (100 per period over 20 s) let it go on for 2 million (8 s of Radau, 2.4 s of
+// Dormand–Prince, to the same sample).
+TEST(Simulator, AnAdaptiveIntegratorThatCannotMeetItsToleranceStopsWhereItFails) {
+  for (const char* integrator : {"dopri5", "radau5"}) {
+    auto j = ShippedJson("paper_example_levant_ks30.json");
+    j["timing"]["mode"] = "continuous";
+    j["timing"]["integrator"] = integrator;
+    j["timing"]["rtol"] = 1e-7;
+    j["timing"]["atol"] = 1e-7;
+    const Simulator sim(FromJson(j));
+    Simulator::Workspace ws = sim.MakeWorkspace();
+    const RunResult r = sim.Run(&ws, RunOptions{});
+    EXPECT_EQ(r.status, RunStatus::kDiverged) << integrator;
+    EXPECT_NE(std::string(r.reason).find("100 steps per controller period"), std::string::npos)
+        << integrator << ": " << r.reason;
+    EXPECT_LT(r.t_end, 0.2) << integrator;
+    // At most 10 000 attempts, each at most 6 Newton iterations of 3 stages and a Jacobian.
+    EXPECT_LT(r.rhs_evaluations, 10000 * (3 * 6 + 10 + 2)) << integrator;
+  }
+}
+
 TEST(Simulator, ContinuousAndSampledAgreeAtOneKilohertz) {
   // Sampling at 1 kHz changes the paper example's tracking by far less than its size.
   const SimRun sampled = Simulate(Shipped("paper_example.json"));

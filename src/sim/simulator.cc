@@ -797,6 +797,14 @@ double FirstStep(size_t m, const double* x, const double* f0, double t_final, in
   return std::min(100 * h0, h1);
 }
 
+// The adaptive integrators' bound on their step attempts before sample `next` of a run of
+// `num_samples`: 100 per controller period on average from the start (the first 100 periods'
+// 10 000 as a floor), so a tolerance that cannot be met stops the run where it starts to fail,
+// not after the whole run's budget; 100 per period over the whole run at the end.
+double AdaptiveStepBudget(int num_samples, int next) {
+  return 100.0 * std::min(num_samples, std::max(next, 100));
+}
+
 double IntegerPower(double x, int n) {
   double p = 1.0;
   for (int i = 0; i < n; ++i) p *= x;
@@ -865,13 +873,12 @@ void Simulator::RunDopri5(int M, double limit, const Rhs& rhs, const RecordFn& r
   if (num_samples_ == 1) return;
   double h = FirstStep(m, x, K[0], t_final, 4, rhs, rms_scaled, stage, K[1], scratch);
   ++result->rhs_evaluations;
-  const double max_steps = 100.0 * num_samples_;
   double steps = 0.0;
   double t = 0.0;
   int next = 1;  // the next sample to record
   bool rejected = false;
   while (next < num_samples_) {
-    if (++steps > max_steps) {
+    if (++steps > AdaptiveStepBudget(num_samples_, next)) {
       return diverged("the adaptive integrator needed more than 100 steps per controller period");
     }
     if (!(h >= 1e-12 * std::max(1.0, std::abs(t)))) {
@@ -1116,7 +1123,6 @@ void Simulator::RunRadau5(int M, double limit, const Rhs& rhs, const RecordFn& r
   bool have_prev = false;  // Z_prev holds the previous step's stages
   double h_prev = 0.0;     // its length
   double h_old = -1.0, err_old = -1.0;
-  const double max_attempts = 100.0 * num_samples_;
   double attempts = 0.0;
   double t = 0.0;
   int next = 1;
@@ -1126,7 +1132,7 @@ void Simulator::RunRadau5(int M, double limit, const Rhs& rhs, const RecordFn& r
     double err_norm = 0.0;
     double t_new = t;
     for (;;) {
-      if (++attempts > max_attempts) {
+      if (++attempts > AdaptiveStepBudget(num_samples_, next)) {
         return diverged("the adaptive integrator needed more than 100 steps per controller period");
       }
       if (!(h >= 1e-12 * std::max(1.0, std::abs(t)))) {
