@@ -126,6 +126,12 @@ class Handle {
   }
   hid_t get() const { return id_; }
   bool ok() const { return id_ >= 0; }
+  /// Closes it now (a file's last metadata is written here): the close function's result.
+  herr_t Close() {
+    const herr_t result = id_ >= 0 ? close_(id_) : 0;
+    id_ = -1;
+    return result;
+  }
 
  private:
   hid_t id_;
@@ -157,20 +163,16 @@ void StringAttribute(const std::filesystem::path& path, hid_t object, const char
 
 void WriteTraceHdf5(const std::filesystem::path& path, const Trace& trace,
                     const TraceHdf5Info& info) {
-  // Built in memory (the core driver, no file of its own), then written atomically as one
-  // image: a failed or killed write leaves the target as it was. The image is about the trace's
-  // own size (rows × columns × 8 bytes, which the run's plant-step bound bounds).
+  // Written by HDF5 into the temporary beside the target, then renamed into place: a failed or
+  // killed write leaves the target as it was. HDF5's default driver writes each column with one
+  // write(2), so the trace is not copied into an image in memory first (that copy's page faults
+  // were a third of the process's time).
   H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr);  // errors are reported by the returns
   AtomicFileWriter writer(path);
-  const Handle fapl(H5Pcreate(H5P_FILE_ACCESS), H5Pclose);
   const size_t rows = static_cast<size_t>(trace.rows());
-  const size_t bytes = rows * static_cast<size_t>(trace.cols()) * sizeof(double);
-  if (!fapl.ok() || H5Pset_fapl_core(fapl.get(), std::max<size_t>(bytes / 4, 1 << 20), 0) < 0) {
-    Fail(path, "the in-memory driver");
-  }
-  std::vector<unsigned char> image;
   {
-    const Handle file(H5Fcreate("trace.h5", H5F_ACC_TRUNC, H5P_DEFAULT, fapl.get()), H5Fclose);
+    Handle file(H5Fcreate(writer.temporary().c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT),
+                H5Fclose);
     if (!file.ok()) Fail(path, "create");
     StringAttribute(path, file.get(), "creator", std::string("bstune ") + kVersion);
     StringAttribute(path, file.get(), "scenario", info.scenario);
@@ -197,15 +199,8 @@ void WriteTraceHdf5(const std::filesystem::path& path, const Trace& trace,
       }
       StringAttribute(path, set.get(), "units", TraceColumnUnit(name, info.units));
     }
-    if (H5Fflush(file.get(), H5F_SCOPE_GLOBAL) < 0) Fail(path, "flush");
-    const ssize_t size = H5Fget_file_image(file.get(), nullptr, 0);
-    if (size <= 0) Fail(path, "file image");
-    image.resize(static_cast<size_t>(size));
-    if (H5Fget_file_image(file.get(), image.data(), image.size()) != size) {
-      Fail(path, "file image");
-    }
+    if (file.Close() < 0) Fail(path, "close");
   }
-  writer.Append(std::string_view(reinterpret_cast<const char*>(image.data()), image.size()));
   writer.Commit();
 }
 

@@ -35,6 +35,9 @@ class AtomicFileWriter {
   AtomicFileWriter& operator=(const AtomicFileWriter&) = delete;
   ~AtomicFileWriter();
   void Append(std::string_view data);
+  /// The temporary beside the target, for a writer that writes its file by name (HDF5); Commit
+  /// renames what stands there into place.
+  const std::filesystem::path& temporary() const { return tmp_; }
   void Commit();
 
  private:
