@@ -5,6 +5,7 @@
 //   BM_PaperExampleRunWithTrace  the same, recording the trace
 //   BM_PaperExampleContinuous  the paper example in continuous time (RK4, Dormand–Prince), as
 //                          scripts/scipy_compare.py runs it against SciPy's solve_ivp
+//   BM_LateralKalmanBuild  building the Kalman filter: its speed grid built / shared
 //   BM_LaneKeepingKalmanAndControllerStep  one lane-keeping sample with the Kalman estimator:
 //                          the filter (prediction, gyro, accelerometer, a frame every 50th
 //                          sample 50 samples late) and the proposed controller on its estimate
@@ -13,6 +14,7 @@
 
 #include <cstdio>
 #include <nlohmann/json.hpp>
+#include <optional>
 #include <string>
 
 #include "bstune/control/backstepping_controller.h"
@@ -132,6 +134,26 @@ void BM_LaneKeepingKalmanAndControllerStep(benchmark::State& state, bool with_co
     benchmark::DoNotOptimize(out);
   }
 }
+
+void BM_LateralKalmanBuild(benchmark::State& state) {
+  // Building the Kalman filter: its discrete model and process noise on the speed grid
+  // (2 to 70 m/s by 0.25: 273 speeds, two matrix exponentials each), as each bench run's
+  // simulator does.
+  const VehicleParams v =
+      LoadVehicle(std::string(BSTUNE_SOURCE_DIR) + "/tuning/vehicles/c_class_sedan.json");
+  LateralKalmanConfig kc;
+  kc.model = LateralErrorCoefficients(v, 80 / 3.6);
+  kc.brake_lag_s = v.brake_lag_s;
+  // `shared`: another filter of the same grid is alive, so the grid is shared, not built.
+  std::optional<LateralKalman> alive;
+  if (state.range(0)) alive.emplace(kc);
+  for (auto _ : state) {
+    const LateralKalman kf(kc);
+    benchmark::DoNotOptimize(&kf);
+  }
+  state.SetLabel(state.range(0) ? "grid shared" : "grid built");
+}
+BENCHMARK(BM_LateralKalmanBuild)->Arg(0)->Arg(1)->Unit(benchmark::kMicrosecond);
 BENCHMARK_CAPTURE(BM_LaneKeepingKalmanAndControllerStep, filter, false);
 BENCHMARK_CAPTURE(BM_LaneKeepingKalmanAndControllerStep, filter_and_controller, true);
 BENCHMARK_CAPTURE(BM_LaneKeepingKalmanAndControllerStep, filter_and_controller_following_speed,

@@ -6,9 +6,13 @@
 #include <bit>
 #include <cmath>
 #include <cstdint>
+#include <cstring>
+#include <functional>
 #include <limits>
 #include <numbers>
 #include <random>
+#include <tuple>
+#include <vector>
 
 #include "bstune/control/lateral_kalman.h"
 #include "bstune/control/riccati.h"
@@ -431,6 +435,53 @@ TEST(LateralKalman, TheSpeedGridMatchesTheModelAtThatSpeed) {
     EXPECT_LT((B1 - B2).norm(), 1e-5 * B2.norm()) << v;
     EXPECT_LT((Q1 - Q2).norm(), 1e-3 * Q2.norm()) << v;
   }
+}
+
+// Filters whose grids have the same inputs share one grid (a bench builds a filter per run);
+// a filter of another model, brake lag or grid has its own; a grid is rebuilt once no filter
+// holds it, with the same bits; the scales and measurement noise do not enter it.
+TEST(LateralKalman, FiltersOfOneModelShareTheirGridAndOthersDoNot) {
+  auto rows = [](const LateralKalman& kf) {
+    const double *r0 = nullptr, *r1 = nullptr;
+    double f = 0.0;
+    kf.InterpolationRows(20.0, &r0, &r1, &f);
+    return r0;
+  };
+  auto values = [](const LateralKalman& kf) {
+    Mat A, Q;
+    Eigen::Matrix<double, 5, 3, Eigen::RowMajor> B;
+    kf.ModelAt(20.0, A.data(), B.data(), Q.data());
+    return std::make_tuple(A, B, Q);
+  };
+  LateralKalmanConfig c = SedanFilter(22.2);
+  std::tuple<Mat, Eigen::Matrix<double, 5, 3, Eigen::RowMajor>, Mat> first_values;
+  {
+    const LateralKalman a(c);
+    LateralKalmanConfig noise = c;
+    noise.q_scale = 3.0;
+    noise.ay_std = 0.1;
+    noise.initial_std[0] = 2.0;
+    const LateralKalman b(noise);
+    EXPECT_EQ(rows(a), rows(b));
+    first_values = values(a);
+    for (auto edit : std::vector<std::function<void(LateralKalmanConfig*)>>{
+             [](LateralKalmanConfig* k) { k->brake_lag_s = 0.1; },
+             [](LateralKalmanConfig* k) { k->model = LateralErrorCoefficients(SedanParams(), 30); },
+             [](LateralKalmanConfig* k) { k->speed_step = 0.5; },
+             [](LateralKalmanConfig* k) { k->d1_std = 0.02; },
+             [](LateralKalmanConfig* k) { k->follow_speed = false; }}) {
+      LateralKalmanConfig other = c;
+      edit(&other);
+      const LateralKalman o(other);
+      EXPECT_NE(rows(o), rows(a));
+    }
+  }
+  const LateralKalman again(c);  // the first grid expired with its filters
+  const auto [A, B, Q] = values(again);
+  const auto& [A0, B0, Q0] = first_values;
+  EXPECT_EQ(std::memcmp(A.data(), A0.data(), sizeof(double) * 25), 0);
+  EXPECT_EQ(std::memcmp(B.data(), B0.data(), sizeof(double) * 15), 0);
+  EXPECT_EQ(std::memcmp(Q.data(), Q0.data(), sizeof(double) * 25), 0);
 }
 
 TEST(LateralKalman, InvalidConfigNamesTheField) {

@@ -3,6 +3,8 @@
 #include <Eigen/Dense>
 #include <algorithm>
 #include <cmath>
+#include <memory>
+#include <mutex>
 #include <string>
 #include <unsupported/Eigen/MatrixFunctions>
 
@@ -84,19 +86,21 @@ void LateralKalmanConfig::Validate() const {
           "speed_step", "must be > 0, with at most 4096 grid speeds");
 }
 
-LateralKalman::LateralKalman(const LateralKalmanConfig& config) : config_(config) {
-  config_.Validate();
-  const LateralKalmanConfig& c = config_;
+namespace {
+
+// The discrete model and process noise on the speed grid (kGridRow doubles a speed).
+std::shared_ptr<const std::vector<double>> BuildGrid(const LateralKalmanConfig& c,
+                                                     int grid_points) {
+  constexpr int kGridRow = LateralKalman::kGridRow;
   const double T = c.period_s;
-  grid_points_ = static_cast<int>(std::floor((c.speed_max - c.speed_min) / c.speed_step)) + 1;
-  if (!c.follow_speed) grid_points_ = 1;
-  grid_.assign(static_cast<size_t>(grid_points_) * kGridRow, 0.0);
+  auto grid =
+      std::make_shared<std::vector<double>>(static_cast<size_t>(grid_points) * kGridRow, 0.0);
   const std::array<double, LateralCoefficients::kCount> ref = c.model.Values();
   Mat Qc = Mat::Zero();
   Qc(1, 1) = c.d1_std * c.d1_std;
   Qc(3, 3) = c.d2_std * c.d2_std;
   Qc(4, 4) = c.force_std * c.force_std;
-  for (int g = 0; g < grid_points_; ++g) {
+  for (int g = 0; g < grid_points; ++g) {
     const double v = c.follow_speed ? c.speed_min + g * c.speed_step : c.model.vx;
     std::array<double, LateralCoefficients::kCount> coeff{};
     LateralCoefficientsAtSpeed(ref.data(), c.model.vx, v, coeff.data());
@@ -124,13 +128,64 @@ LateralKalman::LateralKalman(const LateralKalmanConfig& config) : config_(config
     const Eigen::MatrixXd Phi_t = W.bottomRightCorner(N, N);
     Mat Qd = Phi_t.transpose() * W.topRightCorner(N, N);
     Qd = 0.5 * (Qd + Qd.transpose()).eval();
-    double* row = &grid_[static_cast<size_t>(g) * kGridRow];
+    double* row = &(*grid)[static_cast<size_t>(g) * kGridRow];
     Eigen::Map<Mat>{row} = Ad;
     Eigen::Map<InMat>{row + N* N} = Bd;
     Eigen::Map<Mat>{row + N* N + N* U} = Qd;
     if (!(Ad.allFinite() && Bd.allFinite() && Qd.allFinite())) {
       throw ConfigError("", "estimator",
                         "the discrete model is not finite at " + std::to_string(v) + " m/s");
+    }
+  }
+  return grid;
+}
+
+// What BuildGrid reads of the config, bit for bit.
+std::string GridKey(const LateralKalmanConfig& c) {
+  std::string key;
+  auto add = [&](double v) { key.append(reinterpret_cast<const char*>(&v), sizeof v); };
+  for (double v : c.model.Values()) add(v);
+  for (double v : {c.model.vx, c.brake_lag_s, c.period_s, c.d1_std, c.d2_std, c.force_std,
+                   c.speed_min, c.speed_max, c.speed_step}) {
+    add(v);
+  }
+  key.push_back(c.follow_speed ? '1' : '0');
+  return key;
+}
+
+// The grids alive, by GridKey (expired ones dropped at the next build: as many as there are
+// distinct filters alive).
+struct GridCache {
+  std::mutex mutex;
+  std::vector<std::pair<std::string, std::weak_ptr<const std::vector<double>>>> entries;
+};
+
+GridCache& Grids() {
+  static GridCache cache;
+  return cache;
+}
+
+}  // namespace
+
+LateralKalman::LateralKalman(const LateralKalmanConfig& config) : config_(config) {
+  config_.Validate();
+  const LateralKalmanConfig& c = config_;
+  const double T = c.period_s;
+  grid_points_ = static_cast<int>(std::floor((c.speed_max - c.speed_min) / c.speed_step)) + 1;
+  if (!c.follow_speed) grid_points_ = 1;
+  // The filters of one model, period and process noise share one grid (a bench builds one
+  // filter per run; 131 kB and 1.3 ms a grid on the 2–70 m/s default).
+  {
+    const std::string key = GridKey(c);
+    GridCache& cache = Grids();
+    const std::lock_guard<std::mutex> lock(cache.mutex);
+    std::erase_if(cache.entries, [](const auto& e) { return e.second.expired(); });
+    for (const auto& [k, weak] : cache.entries) {
+      if (k == key) grid_ = weak.lock();
+    }
+    if (!grid_) {
+      grid_ = BuildGrid(c, grid_points_);
+      cache.entries.emplace_back(key, grid_);
     }
   }
   // What Step reads besides the grid, at q_scale = r_scale = 1.
@@ -182,7 +237,7 @@ void LateralKalman::InterpolationRows(double v, const double** r0, const double*
     f = pos - g0;
     if (!std::isfinite(f)) g0 = 0, f = 0.0;
   }
-  *r0 = &grid_[static_cast<size_t>(g0) * kGridRow];
+  *r0 = grid_->data() + static_cast<size_t>(g0) * kGridRow;
   *r1 = grid_points_ > 1 ? *r0 + kGridRow : *r0;
   *f_out = f;
 }

@@ -234,23 +234,35 @@ namespace {
 
 // The signal tables of a set's cases: one per distinct table (most sets have one: their axes
 // move the plant, not the signals), at most kMaxSetSignalBytes in all; a case beyond that
-// evaluates its signals as it goes.
+// evaluates its signals as it goes. A case whose SignalTableKey was seen takes that key's table
+// without building its own (the same inputs make the same table); another builds its own and
+// takes an equal one already there.
 constexpr size_t kMaxSetSignalBytes = size_t{256} << 20;
 struct SignalTables {
   std::vector<std::shared_ptr<const SignalTable>> distinct;
+  std::vector<std::pair<std::string, std::shared_ptr<const SignalTable>>> by_key;
   size_t bytes = 0;
   void Give(Simulator* sim) {
+    std::string key = sim->SignalTableKey();
+    for (const auto& [k, table] : by_key) {
+      if (k == key) {
+        sim->SetSignalTable(table);
+        return;
+      }
+    }
     std::shared_ptr<const SignalTable> own = sim->MakeSignalTable();
     if (!own) return;
     for (const auto& d : distinct) {
       if (*d == *own) {
         sim->SetSignalTable(d);
+        by_key.emplace_back(std::move(key), d);
         return;
       }
     }
     if (bytes + own->bytes() > kMaxSetSignalBytes) return;
     bytes += own->bytes();
     distinct.push_back(own);
+    by_key.emplace_back(std::move(key), own);
     sim->SetSignalTable(std::move(own));
   }
 };

@@ -11,6 +11,7 @@
 #include <iterator>
 #include <limits>
 #include <string>
+#include <type_traits>
 
 #include "bstune/sim/radau5.h"
 
@@ -261,6 +262,53 @@ std::shared_ptr<const SignalTable> Simulator::MakeSignalTable() const {
     }
   }
   return table;
+}
+
+namespace {
+
+template <class T>
+void AppendBytes(std::string* key, const T& value) {
+  static_assert(std::is_trivially_copyable_v<T>);
+  key->append(reinterpret_cast<const char*>(&value), sizeof value);
+}
+
+template <class T>
+void AppendVector(std::string* key, const std::vector<T>& values) {
+  AppendBytes(key, values.size());
+  for (const T& v : values) AppendBytes(key, v);
+}
+
+void AppendSignal(std::string* key, const TimeSignal& signal) {
+  // Every member of TimeTerm that its Evaluate and Value read (all of them).
+  static_assert(sizeof(TimeTerm) == 8 + 9 * sizeof(double) + 2 * sizeof(std::vector<double>),
+                "a new TimeTerm member: add it to the signal table's key");
+  AppendBytes(key, signal.terms().size());
+  for (const TimeTerm& term : signal.terms()) {
+    AppendBytes(key, term.kind);
+    for (double v : {term.value, term.amplitude, term.lambda, term.omega, term.phase, term.t0,
+                     term.t1, term.f0, term.f1}) {
+      AppendBytes(key, v);
+    }
+    AppendVector(key, term.coefficients);
+    AppendVector(key, term.table);
+  }
+}
+
+}  // namespace
+
+std::string Simulator::SignalTableKey() const {
+  const Scenario& sc = scenario_;
+  std::string key;
+  AppendBytes(&key, sc.timing.mode);
+  AppendBytes(&key, num_samples_);
+  AppendBytes(&key, sc.timing.controller_period_s);
+  AppendBytes(&key, sc.timing.plant_substeps);
+  AppendBytes(&key, r_);
+  AppendBytes(&key, latency_steps_ > 0);
+  AppendSignal(&key, sc.reference);
+  AppendBytes(&key, sc.w.size());
+  for (const TimeSignal& w : sc.w) AppendSignal(&key, w);
+  return key;
 }
 
 void Simulator::SetSignalTable(std::shared_ptr<const SignalTable> table) {

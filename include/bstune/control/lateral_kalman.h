@@ -32,6 +32,7 @@
 #pragma once
 
 #include <array>
+#include <memory>
 #include <vector>
 
 #include "bstune/control/lateral_kalman_step.h"
@@ -126,8 +127,9 @@ class LateralKalman {
  private:
   LateralKalmanConfig config_;
   int grid_points_ = 0;
-  // Per grid speed: A (25), B (15), Q (25) at q_scale 1.
-  std::vector<double> grid_;
+  // Per grid speed: A (25), B (15), Q (25) at q_scale 1; shared by the filters whose grid has
+  // the same inputs.
+  std::shared_ptr<const std::vector<double>> grid_;
   // The rest of what Step reads (variances at r_scale 1, the steering filter's Q, (83) at the
   // model's speed, the speed low-pass's step).
   LateralKalmanConstantsT<double> constants_{};

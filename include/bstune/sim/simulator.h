@@ -182,6 +182,10 @@ class Simulator {
   /// not fit this simulator.
   void SetSignalTable(std::shared_ptr<const SignalTable> table);
   const SignalTable* signal_table() const { return signals_.get(); }
+  /// Everything MakeSignalTable reads (the time signals' terms bit for bit, the timing, the
+  /// reference's order, whether the sensors lag), as bytes: two simulators with the same key make
+  /// the same table, so a set builds one per key (BuildScenarioSet).
+  std::string SignalTableKey() const;
 
   const Scenario& scenario() const { return scenario_; }
   /// The scenario's controller; null when it has none (kind kNone).
