@@ -676,9 +676,9 @@ TEST(Simulator, Radau5TakesTheStepsTheLoopsFastPoleDeniesAnExplicitMethod) {
   EXPECT_GT(tight.first.rhs_evaluations, loose.first.rhs_evaluations);
   EXPECT_NEAR(loose.first.metrics.e1_max_abs, ref.first.metrics.e1_max_abs, 1e-7);
   // Between its steps the record reads the collocation cubic: the fast states and the estimates
-  // hold the tolerance there as Dormand–Prince's do (x₄ 9.4e-6 against its 7.6e-6 at the loose
-  // tolerances, |x₄| ≤ 0.2; d̂₁ and d̂₂ within rtol of their size).
-  EXPECT_LT(worst(loose.second, "x4"), 2e-5);
+  // hold the tolerance there (x₄ 1.0e-6 against Dormand–Prince's 1.3e-5 at the loose tolerances,
+  // |x₄| ≤ 0.2; d̂₁ 1.5e-6 and d̂₂ 3.9e-6, within rtol of their size).
+  EXPECT_LT(worst(loose.second, "x4"), 5e-6);
   EXPECT_LT(worst(loose.second, "d1_hat"), 1e-5);
   EXPECT_LT(worst(loose.second, "d2_hat"), 1e-5);
   EXPECT_LT(worst(tight.second, "x4"), 3e-7);
