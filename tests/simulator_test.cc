@@ -726,6 +726,11 @@ TEST(Simulator, AnAdaptiveIntegratorThatCannotMeetItsToleranceStopsWhereItFails)
     EXPECT_EQ(r.status, RunStatus::kDiverged) << integrator;
     EXPECT_NE(std::string(r.reason).find("100 steps per controller period"), std::string::npos)
         << integrator << ": " << r.reason;
+    // What to do instead: the explicit pair for Radau, RK4 for the explicit pair.
+    EXPECT_NE(std::string(r.reason).find(std::string(integrator) == "radau5" ? "take \"dopri5\""
+                                                                             : "take \"rk4\""),
+              std::string::npos)
+        << r.reason;
     EXPECT_LT(r.t_end, 0.2) << integrator;
     // At most 10 000 attempts, each at most 6 Newton iterations of 3 stages and a Jacobian.
     EXPECT_LT(r.rhs_evaluations, 10000 * (3 * 6 + 10 + 2)) << integrator;

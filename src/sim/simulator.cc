@@ -927,7 +927,9 @@ void Simulator::RunDopri5(int M, double limit, const Rhs& rhs, const RecordFn& r
   bool rejected = false;
   while (next < num_samples_) {
     if (++steps > AdaptiveStepBudget(num_samples_, next)) {
-      return diverged("the adaptive integrator needed more than 100 steps per controller period");
+      return diverged(
+          "the adaptive integrator needed more than 100 steps per controller period: loosen "
+          "timing.rtol and atol, or take \"rk4\"");
     }
     if (!(h >= 1e-12 * std::max(1.0, std::abs(t)))) {
       return diverged(
@@ -1181,7 +1183,10 @@ void Simulator::RunRadau5(int M, double limit, const Rhs& rhs, const RecordFn& r
     double t_new = t;
     for (;;) {
       if (++attempts > AdaptiveStepBudget(num_samples_, next)) {
-        return diverged("the adaptive integrator needed more than 100 steps per controller period");
+        return diverged(
+            "the adaptive integrator needed more than 100 steps per controller period: loosen "
+            "timing.rtol and atol, or take \"dopri5\" (an implicit step cannot follow a loop "
+            "that slides on sgn z2)");
       }
       if (!(h >= 1e-12 * std::max(1.0, std::abs(t)))) {
         return diverged(
