@@ -429,49 +429,75 @@ TEST(Divergence, NonFiniteControllerOutputStopsTheRun) {
   EXPECT_EQ(run.result.status, RunStatus::kDiverged);
 }
 
+// The paper's loop in the continuous mode, run to its end over 5 s: RK4 at 1 ms / substeps, or
+// the adaptive `integrator` at rtol = atol = tol.
+std::pair<RunResult, Trace> ContinuousPaperRun(const std::string& integrator, double tol,
+                                               int substeps) {
+  auto j = ShippedJson("paper_example.json");
+  j["timing"]["mode"] = "continuous";
+  j["timing"]["duration_s"] = 5;
+  j["timing"]["plant_substeps"] = substeps;
+  if (integrator != "rk4") {
+    j["timing"]["integrator"] = integrator;
+    j["timing"]["rtol"] = tol;
+    j["timing"]["atol"] = tol;
+  }
+  const Simulator sim(FromJson(j));
+  Simulator::Workspace ws = sim.MakeWorkspace();
+  const RunResult r = sim.Run(&ws, RunOptions{});
+  EXPECT_EQ(r.status, RunStatus::kCompleted) << integrator << " " << tol << ": " << r.reason;
+  return std::make_pair(r, ws.trace);
+}
+
+// The largest |trace − ref| in `column`, the two on the same 1 kHz grid.
+double WorstDifference(const Trace& trace, const Trace& ref, const char* column) {
+  const int c = ref.Column(column), t = ref.Column("t");
+  EXPECT_EQ(trace.rows(), ref.rows());
+  double w = 0.0;
+  for (int i = 0; i < std::min(trace.rows(), ref.rows()); ++i) {
+    EXPECT_EQ(trace(i, t), ref(i, t));
+    w = std::max(w, std::abs(trace(i, c) - ref(i, c)));
+  }
+  return w;
+}
+
+// The shipped scenario `file` in the continuous mode with the adaptive `integrator` at rtol,
+// atol: its run (no trace kept).
+RunResult AdaptiveRun(const char* file, const char* integrator, double rtol, double atol) {
+  auto j = ShippedJson(file);
+  j["timing"]["mode"] = "continuous";
+  j["timing"]["integrator"] = integrator;
+  j["timing"]["rtol"] = rtol;
+  j["timing"]["atol"] = atol;
+  const Simulator sim(FromJson(j));
+  Simulator::Workspace ws = sim.MakeWorkspace();
+  return sim.Run(&ws, RunOptions{});
+}
+
+// The paper's 20 s loop with the adaptive `integrator` at rtol = 1e-13, atol = 1e-15, which the
+// switch of sgn z₂ does not allow.
+RunResult UnmeetableToleranceRun(const char* integrator) {
+  return AdaptiveRun("paper_example.json", integrator, 1e-13, 1e-15);
+}
+
 // The continuous mode's Dormand–Prince pair (timing.integrator "dopri5"): on the paper's loop
 // (5 s) its error against RK4 at 10 µs falls with the tolerance, it meets at 1e-6 what RK4 needs
 // 0.25 ms steps for with a quarter of the right-hand sides, its record samples (read off the dense
 // output between steps) are on the 1 kHz grid, and a tolerance it cannot meet at the
 // super-twisting term's switch ends the run with a reason instead of hanging.
 TEST(Simulator, Dopri5ConvergesWithItsToleranceOnFewerEvaluations) {
-  auto run = [](const std::string& integrator, double tol, int substeps) {
-    auto j = ShippedJson("paper_example.json");
-    j["timing"]["mode"] = "continuous";
-    j["timing"]["duration_s"] = 5;
-    j["timing"]["plant_substeps"] = substeps;
-    if (integrator == "dopri5") {
-      j["timing"]["integrator"] = "dopri5";
-      j["timing"]["rtol"] = tol;
-      j["timing"]["atol"] = tol;
-    }
-    const Simulator sim(FromJson(j));
-    Simulator::Workspace ws = sim.MakeWorkspace();
-    const RunResult r = sim.Run(&ws, RunOptions{});
-    EXPECT_EQ(r.status, RunStatus::kCompleted) << integrator << " " << tol << ": " << r.reason;
-    return std::make_pair(r, ws.trace);
-  };
-  const auto ref_run = run("rk4", 0.0, 100);
+  const auto ref_run = ContinuousPaperRun("rk4", 0.0, 100);
   const RunResult& ref = ref_run.first;
   const Trace& ref_trace = ref_run.second;
   EXPECT_EQ(ref.rhs_evaluations, 5001 + 5000 * (3 + 99 * 4));
-  auto error = [&](const Trace& trace) {
-    double worst = 0.0;
-    const int e1 = trace.Column("e1"), t = trace.Column("t");
-    EXPECT_EQ(trace.rows(), ref_trace.rows());
-    for (int i = 0; i < trace.rows(); ++i) {
-      EXPECT_EQ(trace(i, t), ref_trace(i, t));
-      worst = std::max(worst, std::abs(trace(i, e1) - ref_trace(i, e1)));
-    }
-    return worst;
-  };
-  const auto loose_run = run("dopri5", 1e-6, 1);
+  auto error = [&](const Trace& trace) { return WorstDifference(trace, ref_trace, "e1"); };
+  const auto loose_run = ContinuousPaperRun("dopri5", 1e-6, 1);
   const RunResult& loose = loose_run.first;
   const Trace& loose_trace = loose_run.second;
-  const auto tight_run = run("dopri5", 1e-9, 1);
+  const auto tight_run = ContinuousPaperRun("dopri5", 1e-9, 1);
   const RunResult& tight = tight_run.first;
   const Trace& tight_trace = tight_run.second;
-  const auto rk4_run = run("rk4", 0.0, 4);  // 0.25 ms
+  const auto rk4_run = ContinuousPaperRun("rk4", 0.0, 4);  // 0.25 ms
   const RunResult& rk4 = rk4_run.first;
   const Trace& rk4_trace = rk4_run.second;
   const double e_loose = error(loose_trace), e_tight = error(tight_trace), e_rk4 = error(rk4_trace);
@@ -487,26 +513,14 @@ TEST(Simulator, Dopri5ConvergesWithItsToleranceOnFewerEvaluations) {
   // estimates hold the tolerance there too (without its θ⁴ terms d̂₁'s error is 5.6e-10, x₄'s
   // 3.4e-5 and u's 0.027 at 1e-6).
   auto worst = [&](const Trace& trace, const char* column) {
-    const int c = ref_trace.Column(column);
-    double w = 0.0;
-    for (int i = 0; i < ref_trace.rows(); ++i) {
-      w = std::max(w, std::abs(trace(i, c) - ref_trace(i, c)));
-    }
-    return w;
+    return WorstDifference(trace, ref_trace, column);
   };
   EXPECT_LT(worst(loose_trace, "d1_hat"), 2e-11);
   EXPECT_LT(worst(loose_trace, "x4"), 2e-5);
   EXPECT_LT(worst(loose_trace, "u"), 0.01);
   EXPECT_LT(worst(tight_trace, "x4"), 3e-7);
   // A tolerance the switch of sgn z₂ does not allow: a reason, quickly.
-  auto j = ShippedJson("paper_example.json");
-  j["timing"]["mode"] = "continuous";
-  j["timing"]["integrator"] = "dopri5";
-  j["timing"]["rtol"] = 1e-13;
-  j["timing"]["atol"] = 1e-15;
-  const Simulator sim(FromJson(j));
-  Simulator::Workspace ws = sim.MakeWorkspace();
-  const RunResult r = sim.Run(&ws, RunOptions{});
+  const RunResult r = UnmeetableToleranceRun("dopri5");
   EXPECT_EQ(r.status, RunStatus::kDiverged);
   EXPECT_NE(std::string(r.reason).find("timing.rtol and atol cannot be met"), std::string::npos)
       << r.reason;
@@ -636,36 +650,13 @@ TEST(Radau5, LuSolvesRealAndComplexSystemsThatNeedPivoting) {
 // the tolerance; the record samples between its steps (off the collocation polynomial) hold the
 // tolerance in the fast states; a tolerance it cannot meet ends the run with a reason.
 TEST(Simulator, Radau5TakesTheStepsTheLoopsFastPoleDeniesAnExplicitMethod) {
-  auto run = [](const std::string& integrator, double tol, int substeps) {
-    auto j = ShippedJson("paper_example.json");
-    j["timing"]["mode"] = "continuous";
-    j["timing"]["duration_s"] = 5;
-    j["timing"]["plant_substeps"] = substeps;
-    if (integrator != "rk4") {
-      j["timing"]["integrator"] = integrator;
-      j["timing"]["rtol"] = tol;
-      j["timing"]["atol"] = tol;
-    }
-    const Simulator sim(FromJson(j));
-    Simulator::Workspace ws = sim.MakeWorkspace();
-    const RunResult r = sim.Run(&ws, RunOptions{});
-    EXPECT_EQ(r.status, RunStatus::kCompleted) << integrator << " " << tol << ": " << r.reason;
-    return std::make_pair(r, ws.trace);
-  };
-  const auto ref = run("rk4", 0.0, 100);
+  const auto ref = ContinuousPaperRun("rk4", 0.0, 100);
   auto worst = [&](const Trace& trace, const char* column) {
-    const int c = ref.second.Column(column), t = ref.second.Column("t");
-    EXPECT_EQ(trace.rows(), ref.second.rows());
-    double w = 0.0;
-    for (int i = 0; i < ref.second.rows(); ++i) {
-      EXPECT_EQ(trace(i, t), ref.second(i, t));
-      w = std::max(w, std::abs(trace(i, c) - ref.second(i, c)));
-    }
-    return w;
+    return WorstDifference(trace, ref.second, column);
   };
-  const auto dopri5 = run("dopri5", 1e-6, 1);
-  const auto loose = run("radau5", 2e-6, 1);
-  const auto tight = run("radau5", 1e-9, 1);
+  const auto dopri5 = ContinuousPaperRun("dopri5", 1e-6, 1);
+  const auto loose = ContinuousPaperRun("radau5", 2e-6, 1);
+  const auto tight = ContinuousPaperRun("radau5", 1e-9, 1);
   const double e_dopri5 = worst(dopri5.second, "e1"), e_loose = worst(loose.second, "e1"),
                e_tight = worst(tight.second, "e1");
   EXPECT_LT(e_loose, 3e-8);  // max |e1| is 2.2 mm
@@ -684,14 +675,7 @@ TEST(Simulator, Radau5TakesTheStepsTheLoopsFastPoleDeniesAnExplicitMethod) {
   EXPECT_LT(worst(tight.second, "x4"), 3e-7);
   EXPECT_LT(worst(tight.second, "d2_hat"), 1e-8);
   // A tolerance the switch of sgn z₂ does not allow: a reason, with its work bounded.
-  auto j = ShippedJson("paper_example.json");
-  j["timing"]["mode"] = "continuous";
-  j["timing"]["integrator"] = "radau5";
-  j["timing"]["rtol"] = 1e-13;
-  j["timing"]["atol"] = 1e-15;
-  const Simulator sim(FromJson(j));
-  Simulator::Workspace ws = sim.MakeWorkspace();
-  const RunResult r = sim.Run(&ws, RunOptions{});
+  const RunResult r = UnmeetableToleranceRun("radau5");
   EXPECT_EQ(r.status, RunStatus::kDiverged);
   EXPECT_NE(std::string(r.reason).find("adaptive"), std::string::npos) << r.reason;
   EXPECT_LT(r.rhs_evaluations, 100 * (3 * 6 + 12) * 20001);
@@ -715,14 +699,7 @@ TEST(Simulator, Radau5TakesTheStepsTheLoopsFastPoleDeniesAnExplicitMethod) {
 // Dormand–Prince, to the same sample).
 TEST(Simulator, AnAdaptiveIntegratorThatCannotMeetItsToleranceStopsWhereItFails) {
   for (const char* integrator : {"dopri5", "radau5"}) {
-    auto j = ShippedJson("paper_example_levant_ks30.json");
-    j["timing"]["mode"] = "continuous";
-    j["timing"]["integrator"] = integrator;
-    j["timing"]["rtol"] = 1e-7;
-    j["timing"]["atol"] = 1e-7;
-    const Simulator sim(FromJson(j));
-    Simulator::Workspace ws = sim.MakeWorkspace();
-    const RunResult r = sim.Run(&ws, RunOptions{});
+    const RunResult r = AdaptiveRun("paper_example_levant_ks30.json", integrator, 1e-7, 1e-7);
     EXPECT_EQ(r.status, RunStatus::kDiverged) << integrator;
     EXPECT_NE(std::string(r.reason).find("100 steps per controller period"), std::string::npos)
         << integrator << ": " << r.reason;

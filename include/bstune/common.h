@@ -6,6 +6,7 @@
 #include <stdexcept>
 #include <string>
 #include <string_view>
+#include <type_traits>
 
 namespace bstune {
 
@@ -45,6 +46,14 @@ class ConfigError : public std::runtime_error {
   std::string field_;
   std::string message_;
 };
+
+/// Appends the bytes of a plain value to `key`: a cache key that is equal when the values are
+/// equal bit for bit (so −0 and 0, or two NaNs of other payloads, give other keys).
+template <class T>
+void AppendKeyBytes(std::string* key, const T& value) {
+  static_assert(std::is_trivially_copyable_v<T>);
+  key->append(reinterpret_cast<const char*>(&value), sizeof value);
+}
 
 /// sgn with sgn(0) = 0 (ERRATA 10).
 inline double Sgn(double v) { return (v > 0.0) - (v < 0.0); }

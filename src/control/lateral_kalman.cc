@@ -143,13 +143,12 @@ std::shared_ptr<const std::vector<double>> BuildGrid(const LateralKalmanConfig& 
 // What BuildGrid reads of the config, bit for bit.
 std::string GridKey(const LateralKalmanConfig& c) {
   std::string key;
-  auto add = [&](double v) { key.append(reinterpret_cast<const char*>(&v), sizeof v); };
-  for (double v : c.model.Values()) add(v);
+  for (double v : c.model.Values()) AppendKeyBytes(&key, v);
   for (double v : {c.model.vx, c.brake_lag_s, c.period_s, c.d1_std, c.d2_std, c.force_std,
                    c.speed_min, c.speed_max, c.speed_step}) {
-    add(v);
+    AppendKeyBytes(&key, v);
   }
-  key.push_back(c.follow_speed ? '1' : '0');
+  AppendKeyBytes(&key, c.follow_speed);
   return key;
 }
 
@@ -181,7 +180,10 @@ LateralKalman::LateralKalman(const LateralKalmanConfig& config) : config_(config
     const std::lock_guard<std::mutex> lock(cache.mutex);
     std::erase_if(cache.entries, [](const auto& e) { return e.second.expired(); });
     for (const auto& [k, weak] : cache.entries) {
-      if (k == key) grid_ = weak.lock();
+      if (k == key) {
+        grid_ = weak.lock();
+        break;
+      }
     }
     if (!grid_) {
       grid_ = BuildGrid(c, grid_points_);

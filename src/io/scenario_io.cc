@@ -1,7 +1,9 @@
 #include "bstune/io/scenario_io.h"
 
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
+#include <iterator>
 #include <limits>
 #include <set>
 
@@ -449,16 +451,14 @@ Scenario ParseScenario(const std::string& text, const std::string& origin) {
       t.Fail("mode", "must be \"sampled\" or \"continuous\" (got \"" + mode + "\")");
     }
     const std::string integrator = t.String("integrator", "rk4");
-    if (integrator == "rk4") {
-      sc.timing.integrator = ContinuousIntegrator::kRk4;
-    } else if (integrator == "dopri5") {
-      sc.timing.integrator = ContinuousIntegrator::kDopri5;
-    } else if (integrator == "radau5") {
-      sc.timing.integrator = ContinuousIntegrator::kRadau5;
-    } else {
+    const auto* known =
+        std::find_if(std::begin(kContinuousIntegrators), std::end(kContinuousIntegrators),
+                     [&](ContinuousIntegrator i) { return integrator == ToString(i); });
+    if (known == std::end(kContinuousIntegrators)) {
       t.Fail("integrator",
              "must be \"rk4\", \"dopri5\" or \"radau5\" (got \"" + integrator + "\")");
     }
+    sc.timing.integrator = *known;
     if (sc.timing.adaptive() && sc.timing.mode != SimulationMode::kContinuous) {
       t.Fail("integrator",
              "\"" + integrator + "\" integrates the continuous mode (\"mode\": \"continuous\")");

@@ -229,10 +229,9 @@ std::string SummaryJson(const Simulator& sim, const RunResult& result, uint64_t 
   j["mode"] = sc.timing.mode == SimulationMode::kSampled ? "sampled" : "continuous";
   j["controller_period_s"] = sc.timing.controller_period_s;
   if (sc.timing.mode == SimulationMode::kContinuous && sc.timing.adaptive()) {
-    j["integrator"] = {
-        {"type", sc.timing.integrator == ContinuousIntegrator::kDopri5 ? "dopri5" : "radau5"},
-        {"rtol", sc.timing.rtol},
-        {"atol", sc.timing.atol}};
+    j["integrator"] = {{"type", ToString(sc.timing.integrator)},
+                       {"rtol", sc.timing.rtol},
+                       {"atol", sc.timing.atol}};
   } else {
     j["plant_substeps"] = sc.timing.plant_substeps;
     if (substeps) j["plant_substeps_auto"] = io::SubstepsChoiceJson(*substeps);

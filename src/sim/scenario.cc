@@ -6,6 +6,18 @@
 
 namespace bstune {
 
+const char* ToString(ContinuousIntegrator integrator) {
+  switch (integrator) {
+    case ContinuousIntegrator::kRk4:
+      return "rk4";
+    case ContinuousIntegrator::kDopri5:
+      return "dopri5";
+    case ContinuousIntegrator::kRadau5:
+      return "radau5";
+  }
+  return "?";
+}
+
 bool Scenario::HasNoise() const {
   if (measurement) return measurement->HasNoise();
   return std::any_of(sensors.noise_std.begin(), sensors.noise_std.end(),

@@ -11,7 +11,6 @@
 #include <iterator>
 #include <limits>
 #include <string>
-#include <type_traits>
 
 #include "bstune/sim/radau5.h"
 
@@ -176,7 +175,7 @@ Simulator::Workspace Simulator::MakeWorkspace(bool with_trace) const {
     if (scenario_.timing.integrator == ContinuousIntegrator::kDopri5) {
       AssignPadded(&ws.dopri5, 10 * m);
     } else if (scenario_.timing.integrator == ContinuousIntegrator::kRadau5) {
-      AssignPadded(&ws.radau5, 2 * m * m + 4 * 3 * m + 8 * m);
+      AssignPadded(&ws.radau5, 2 * m * m + 4 * 3 * m + 7 * m);
       ws.radau5_complex.assign(m * m + m, 0.0);
       ws.radau5_pivots.assign(2 * m, 0);
     }
@@ -267,27 +266,21 @@ std::shared_ptr<const SignalTable> Simulator::MakeSignalTable() const {
 namespace {
 
 template <class T>
-void AppendBytes(std::string* key, const T& value) {
-  static_assert(std::is_trivially_copyable_v<T>);
-  key->append(reinterpret_cast<const char*>(&value), sizeof value);
-}
-
-template <class T>
 void AppendVector(std::string* key, const std::vector<T>& values) {
-  AppendBytes(key, values.size());
-  for (const T& v : values) AppendBytes(key, v);
+  AppendKeyBytes(key, values.size());
+  for (const T& v : values) AppendKeyBytes(key, v);
 }
 
 void AppendSignal(std::string* key, const TimeSignal& signal) {
   // Every member of TimeTerm that its Evaluate and Value read (all of them).
   static_assert(sizeof(TimeTerm) == 8 + 9 * sizeof(double) + 2 * sizeof(std::vector<double>),
                 "a new TimeTerm member: add it to the signal table's key");
-  AppendBytes(key, signal.terms().size());
+  AppendKeyBytes(key, signal.terms().size());
   for (const TimeTerm& term : signal.terms()) {
-    AppendBytes(key, term.kind);
+    AppendKeyBytes(key, term.kind);
     for (double v : {term.value, term.amplitude, term.lambda, term.omega, term.phase, term.t0,
                      term.t1, term.f0, term.f1}) {
-      AppendBytes(key, v);
+      AppendKeyBytes(key, v);
     }
     AppendVector(key, term.coefficients);
     AppendVector(key, term.table);
@@ -299,14 +292,14 @@ void AppendSignal(std::string* key, const TimeSignal& signal) {
 std::string Simulator::SignalTableKey() const {
   const Scenario& sc = scenario_;
   std::string key;
-  AppendBytes(&key, sc.timing.mode);
-  AppendBytes(&key, num_samples_);
-  AppendBytes(&key, sc.timing.controller_period_s);
-  AppendBytes(&key, sc.timing.plant_substeps);
-  AppendBytes(&key, r_);
-  AppendBytes(&key, latency_steps_ > 0);
+  AppendKeyBytes(&key, sc.timing.mode);
+  AppendKeyBytes(&key, num_samples_);
+  AppendKeyBytes(&key, sc.timing.controller_period_s);
+  AppendKeyBytes(&key, sc.timing.plant_substeps);
+  AppendKeyBytes(&key, r_);
+  AppendKeyBytes(&key, latency_steps_ > 0);
   AppendSignal(&key, sc.reference);
-  AppendBytes(&key, sc.w.size());
+  AppendKeyBytes(&key, sc.w.size());
   for (const TimeSignal& w : sc.w) AppendSignal(&key, w);
   return key;
 }
@@ -845,12 +838,20 @@ double FirstStep(size_t m, const double* x, const double* f0, double t_final, in
   return std::min(100 * h0, h1);
 }
 
-// The adaptive integrators' bound on their step attempts before sample `next` of a run of
-// `num_samples`: 100 per controller period on average from the start (the first 100 periods'
-// 10 000 as a floor), so a tolerance that cannot be met stops the run where it starts to fail,
-// not after the whole run's budget; 100 per period over the whole run at the end.
-double AdaptiveStepBudget(int num_samples, int next) {
-  return 100.0 * std::min(num_samples, std::max(next, 100));
+// Why an adaptive integrator stops before its step attempt number `attempts` of step length h at
+// t, or null. Its bounds: at most 100 attempts per controller period on average from the start up
+// to sample `next` of a run of `num_samples` (the first 100 periods' 10 000 as a floor), so a
+// tolerance that cannot be met stops the run where it starts to fail, not after the whole run's
+// budget; and no step below 1e-12 s (1e-12 of t beyond 1 s). `over_budget` is the integrator's
+// own reason for the first (it says what to take instead).
+const char* AdaptiveStepRefusal(double attempts, int num_samples, int next, double h, double t,
+                                const char* over_budget) {
+  if (attempts > 100.0 * std::min(num_samples, std::max(next, 100))) return over_budget;
+  if (!(h >= 1e-12 * std::max(1.0, std::abs(t)))) {
+    return "the adaptive step fell below 1e-12 s (1e-12 of t beyond 1 s): timing.rtol and atol "
+           "cannot be met here";
+  }
+  return nullptr;
 }
 
 double IntegerPower(double x, int n) {
@@ -926,15 +927,11 @@ void Simulator::RunDopri5(int M, double limit, const Rhs& rhs, const RecordFn& r
   int next = 1;  // the next sample to record
   bool rejected = false;
   while (next < num_samples_) {
-    if (++steps > AdaptiveStepBudget(num_samples_, next)) {
-      return diverged(
-          "the adaptive integrator needed more than 100 steps per controller period: loosen "
-          "timing.rtol and atol, or take \"rk4\"");
-    }
-    if (!(h >= 1e-12 * std::max(1.0, std::abs(t)))) {
-      return diverged(
-          "the adaptive step fell below 1e-12 s (1e-12 of t beyond 1 s): timing.rtol and atol "
-          "cannot be met here");
+    if (const char* why = AdaptiveStepRefusal(
+            ++steps, num_samples_, next, h, t,
+            "the adaptive integrator needed more than 100 steps per controller period: loosen "
+            "timing.rtol and atol, or take \"rk4\"")) {
+      return diverged(why);
     }
     h = std::min(h, t_final - t);
     for (int st = 1; st < 7; ++st) {
@@ -1020,8 +1017,7 @@ void Simulator::RunRadau5(int M, double limit, const Rhs& rhs, const RecordFn& r
   double* Z_prev = F + 3 * m;   // the previous step's stages
   double* x_new = Z_prev + 3 * m;
   double* f0 = x_new + m;  // f(t, x)
-  double* f_new = f0 + m;
-  double* scale = f_new + m;
+  double* scale = f0 + m;
   double* err = scale + m;
   double* stage = err + m;
   double* col = stage + m;
@@ -1142,6 +1138,10 @@ void Simulator::RunRadau5(int M, double limit, const Rhs& rhs, const RecordFn& r
     }
     return nw;
   };
+  // The step controller's safety factor, lower the more Newton iterations the step took.
+  auto safety = [](const Newton& nw) {
+    return 0.9 * (2 * kNewtonMaxIterations + 1) / (2 * kNewtonMaxIterations + nw.iterations);
+  };
   // Gustafsson's predictive controller (IV.8 (8.25)).
   auto predict = [](double h, double h_old, double e, double e_old) {
     const double multiplier = (h_old > 0.0 && e_old >= 0.0 && e > 0.0)
@@ -1182,16 +1182,12 @@ void Simulator::RunRadau5(int M, double limit, const Rhs& rhs, const RecordFn& r
     double err_norm = 0.0;
     double t_new = t;
     for (;;) {
-      if (++attempts > AdaptiveStepBudget(num_samples_, next)) {
-        return diverged(
-            "the adaptive integrator needed more than 100 steps per controller period: loosen "
-            "timing.rtol and atol, or take \"dopri5\" (an implicit step cannot follow a loop "
-            "that slides on sgn z2)");
-      }
-      if (!(h >= 1e-12 * std::max(1.0, std::abs(t)))) {
-        return diverged(
-            "the adaptive step fell below 1e-12 s (1e-12 of t beyond 1 s): timing.rtol and atol "
-            "cannot be met here");
+      if (const char* why = AdaptiveStepRefusal(
+              ++attempts, num_samples_, next, h, t,
+              "the adaptive integrator needed more than 100 steps per controller period: loosen "
+              "timing.rtol and atol, or take \"dopri5\" (an implicit step cannot follow a loop "
+              "that slides on sgn z2)")) {
+        return diverged(why);
       }
       t_new = t + h;
       if (t_new >= t_final) t_new = t_final;
@@ -1224,8 +1220,8 @@ void Simulator::RunRadau5(int M, double limit, const Rhs& rhs, const RecordFn& r
       for (size_t i = 0; i < m; ++i) {
         x_new[i] = x[i] + Z[2 * m + i];
         err[i] = f0[i] + (tb.e[0] * Z[i] + tb.e[1] * Z[m + i] + tb.e[2] * Z[2 * m + i]) / h;
+        col[i] = err[i];  // kept for a second estimate
       }
-      for (size_t i = 0; i < m; ++i) col[i] = err[i];
       solve_real(err);
       err_norm = rms_scaled(err, x, x_new);
       if (rejected && !(err_norm <= 1.0)) {
@@ -1237,10 +1233,8 @@ void Simulator::RunRadau5(int M, double limit, const Rhs& rhs, const RecordFn& r
         err_norm = rms(err);
       }
       if (err_norm <= 1.0) break;
-      const double safety =
-          0.9 * (2 * kNewtonMaxIterations + 1) / (2 * kNewtonMaxIterations + nw.iterations);
       const double shrink = std::isfinite(err_norm)
-                                ? std::max(0.2, safety * predict(h, h_old, err_norm, err_old))
+                                ? std::max(0.2, safety(nw) * predict(h, h_old, err_norm, err_old))
                                 : 0.2;
       h *= shrink;
       factored = false;
@@ -1261,10 +1255,8 @@ void Simulator::RunRadau5(int M, double limit, const Rhs& rhs, const RecordFn& r
     if (!AllFiniteWithin(x_new, M, limit)) {
       return diverged("state not finite or beyond divergence.state_limit");
     }
-    const double safety =
-        0.9 * (2 * kNewtonMaxIterations + 1) / (2 * kNewtonMaxIterations + nw.iterations);
     const bool recompute_jac = nw.iterations > 2 && nw.rate > 1e-3;
-    double grow = std::min(10.0, safety * predict(h, h_old, err_norm, err_old));
+    double grow = std::min(10.0, safety(nw) * predict(h, h_old, err_norm, err_old));
     if (!recompute_jac && grow < 1.2) {
       grow = 1.0;
     } else {
@@ -1276,8 +1268,7 @@ void Simulator::RunRadau5(int M, double limit, const Rhs& rhs, const RecordFn& r
     for (size_t i = 0; i < m; ++i) x[i] = x_new[i];
     t = t_new;
     if (next >= num_samples_) break;
-    f(t, x, f_new);
-    std::copy(f_new, f_new + m, f0);
+    f(t, x, f0);
     if (recompute_jac) {
       jacobian(t, f0);
       current_jac = true;

@@ -30,6 +30,10 @@ enum class SimulationMode {
 
 /// The continuous mode's integrators (TimingConfig::integrator).
 enum class ContinuousIntegrator { kRk4, kDopri5, kRadau5 };
+inline constexpr ContinuousIntegrator kContinuousIntegrators[] = {
+    ContinuousIntegrator::kRk4, ContinuousIntegrator::kDopri5, ContinuousIntegrator::kRadau5};
+/// Its name in a scenario's timing.integrator and in summary.json: "rk4", "dopri5", "radau5".
+const char* ToString(ContinuousIntegrator integrator);
 
 struct TimingConfig {
   double duration_s = 20.0;

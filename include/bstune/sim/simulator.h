@@ -124,7 +124,7 @@ class Simulator {
     std::vector<double> state, k1, k2, k3, k4, tmp;
     std::vector<double> dopri5;  // the Dormand–Prince stages and states, 10 × states (continuous)
     // Radau IIA (continuous): the Jacobian and the real LU (states²), the stages, their
-    // transform, right-hand sides and the previous step's stages (3 × states each), 8 vectors
+    // transform, right-hand sides and the previous step's stages (3 × states each), 7 vectors
     // of states; the complex LU and right-hand side; the two LUs' pivots.
     std::vector<double> radau5;
     std::vector<std::complex<double>> radau5_complex;
