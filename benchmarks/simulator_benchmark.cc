@@ -3,8 +3,9 @@
 //   BM_ControllerStep      one controller sample (DOB update, eq. (45), ṡ₂d source)
 //   BM_PaperExampleRun     a whole 20 s paper-example run, trace off (a cost evaluation)
 //   BM_PaperExampleRunWithTrace  the same, recording the trace
-//   BM_PaperExampleContinuous  the paper example in continuous time (RK4, Dormand–Prince), as
-//                          scripts/scipy_compare.py runs it against SciPy's solve_ivp
+//   BM_PaperExampleContinuous  the paper example in continuous time (RK4, Dormand–Prince, Radau
+//                          IIA), as scripts/scipy_compare.py runs it against SciPy's solve_ivp;
+//                          *_recorded_beside: the record on a second thread (wall time)
 //   BM_LateralKalmanBuild  building the Kalman filter: its speed grid built / shared
 //   BM_LaneKeepingKalmanAndControllerStep  one lane-keeping sample with the Kalman estimator:
 //                          the filter (prediction, gyro, accelerometer, a frame every 50th
@@ -179,7 +180,7 @@ BENCHMARK_CAPTURE(BM_PaperExampleRun, model_with_trace, "paper_example.json", tr
     ->Unit(benchmark::kMillisecond);
 
 void BM_PaperExampleContinuous(benchmark::State& state, ContinuousIntegrator integrator, double tol,
-                               bool trace, double period = 1e-3) {
+                               bool trace, double period = 1e-3, bool beside = false) {
   // The paper example as a continuous-time closed loop (timing.mode "continuous"), as
   // scripts/scipy_compare.py runs it against SciPy: RK4 at 1 ms, the Dormand–Prince pair or the
   // Radau IIA method at rtol = atol = tol; 20 001 samples recorded.
@@ -193,6 +194,7 @@ void BM_PaperExampleContinuous(benchmark::State& state, ContinuousIntegrator int
   Simulator::Workspace ws = sim.MakeWorkspace();
   RunOptions o;
   o.record_trace = trace;
+  o.record_beside = beside;
   double rhs = 0.0;
   for (auto _ : state) {
     const RunResult r = sim.Run(&ws, o);
@@ -216,6 +218,15 @@ BENCHMARK_CAPTURE(BM_PaperExampleContinuous, radau5, ContinuousIntegrator::kRada
 BENCHMARK_CAPTURE(BM_PaperExampleContinuous, radau5_sampled_at_50Hz, ContinuousIntegrator::kRadau5,
                   2e-6, true, 0.02)
     ->Unit(benchmark::kMillisecond);
+// The record on a second thread beside the integration (RunOptions::record_beside): wall time.
+BENCHMARK_CAPTURE(BM_PaperExampleContinuous, dopri5_recorded_beside, ContinuousIntegrator::kDopri5,
+                  1e-6, true, 1e-3, true)
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime();
+BENCHMARK_CAPTURE(BM_PaperExampleContinuous, radau5_recorded_beside, ContinuousIntegrator::kRadau5,
+                  2e-6, true, 1e-3, true)
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime();
 
 void BM_PaperExampleNoiseEvaluation(benchmark::State& state) {
   // Clean + noisy run (noise amplification with common random numbers).

@@ -17,7 +17,10 @@ then run at the coarsest step or tolerance whose error is at most SciPy's: with 
 RK4, its Dormand-Prince pair (timing.integrator "dopri5", the method of SciPy's RK45) and its
 Radau IIA method ("radau5", the method of SciPy's Radau). SciPy's own stiff solvers (Radau,
 LSODA) are timed the same way, at their coarsest tolerance with SciPy's RK45's accuracy, and the
-ratios of the times are reported against both.
+ratios of the times are reported against both. bstune runs on one thread (--threads 1), as SciPy
+does; an adaptive run is timed again on all cores, where it records its samples on a second
+thread beside the integration (the same results; with trace.h5 on 2 cores, with the CSV trace on
+3, since the CSV writer takes one).
 
 Needs Debian's python3-scipy (apt-get install python3-scipy; not a bstune dependency) and a
 built bstune; python3-h5py is used when it is there. Usage:
@@ -99,9 +102,10 @@ def closed_loop(t, s):
     ]
 
 
-def run_bstune(bstune, work, substeps=1, tol=None, integrator="dopri5"):
+def run_bstune(bstune, work, substeps=1, tol=None, integrator="dopri5", threads=0):
     """bstune's continuous run at RK4 steps of 1 ms / substeps, or with one of its adaptive
-    integrators (dopri5, radau5) at rtol = atol = tol: (run time [s], t, e1, right-hand sides)."""
+    integrators (dopri5, radau5) at rtol = atol = tol, on `threads` (0: all cores; an adaptive
+    run then records beside its integration): (run time [s], t, e1, right-hand sides)."""
     with open(SCENARIO) as f:
         scenario = json.load(f)
     scenario["timing"]["mode"] = "continuous"
@@ -115,7 +119,7 @@ def run_bstune(bstune, work, substeps=1, tol=None, integrator="dopri5"):
     out = os.path.join(work, "run_" + name)
     printed = subprocess.run(
         [bstune, "simulate", path, "--out", out, "--no-plots", "--no-limit", "--trace",
-         "hdf5" if h5py else "csv"],
+         "hdf5" if h5py else "csv", "--threads", str(threads)],
         check=True, capture_output=True, text=True).stdout
     ms = float(re.search(r" in ([0-9.]+) ms", printed).group(1))
     if h5py:
@@ -189,31 +193,47 @@ def main():
                     scipy_best = min(scipy_best, seconds)
                     break
 
-        def at_equal_accuracy(label, runs):
-            """The first of `runs` (description, arguments) whose error is at most SciPy's."""
+        def at_equal_accuracy(label, runs, adaptive=False):
+            """The first of `runs` (description, arguments) whose error is at most SciPy's; an
+            adaptive one on one thread and with its record beside (the same results)."""
             for description, run_args in runs:
-                times, error, evaluations = [], None, 0
+                one, beside, error, evaluations = [], [], None, 0
                 for _ in range(args.repeat):
-                    seconds, _, e1, evaluations = run_bstune(args.bstune, work, **run_args)
-                    times.append(seconds)
+                    seconds, _, e1, evaluations = run_bstune(args.bstune, work, **run_args,
+                                                             threads=1)
+                    one.append(seconds)
                     error = np.max(np.abs(e1 - e1_ref))
-                print(f"bstune continuous, {description}: {min(times) * 1e3:.2f} ms, "
+                    if adaptive:
+                        beside.append(run_bstune(args.bstune, work, **run_args)[0])
+                times = min(one)
+                also = ""
+                if adaptive:
+                    also = f" ({min(beside) * 1e3:.2f} ms with the record beside)"
+                print(f"bstune continuous, {description}: {times * 1e3:.2f} ms{also}, "
                       f"{evaluations} right-hand sides, max |e1 error| {error:.3g} m")
                 if error <= scipy_error:
-                    print(f"  {label} at equal accuracy ({error:.3g} <= {scipy_error:.3g} m): "
-                          f"bstune {min(times) * 1e3:.2f} ms: {best / min(times):.0f}x SciPy's "
-                          f"RK45 ({(best + outputs) / min(times):.0f}x with the outputs), "
-                          f"{scipy_best / min(times):.0f}x SciPy's fastest")
+                    print(f"  {label} at equal accuracy ({error:.3g} <= {scipy_error:.3g} m), on "
+                          f"one thread: bstune {times * 1e3:.2f} ms: {best / times:.0f}x SciPy's "
+                          f"RK45 ({(best + outputs) / times:.0f}x with the outputs), "
+                          f"{scipy_best / times:.0f}x SciPy's fastest")
+                    if adaptive:
+                        times = min(beside)
+                        print(f"  and with the record on a second core: bstune "
+                              f"{times * 1e3:.2f} ms: {best / times:.0f}x SciPy's RK45 "
+                              f"({(best + outputs) / times:.0f}x with the outputs), "
+                              f"{scipy_best / times:.0f}x SciPy's fastest")
                     return
             print(f"  {label}: no run reached SciPy's accuracy")
 
         at_equal_accuracy("fixed-step RK4", [(f"RK4 at {1e-3 / k:.2g} s", {"substeps": k})
                                              for k in (1, 2, 5, 10, 20, 50)])
         at_equal_accuracy("Dormand-Prince", [(f"dopri5 at rtol = atol = {tol:g}", {"tol": tol})
-                                             for tol in (1e-6, 3e-7, 1e-7, 3e-8, 1e-8)])
+                                             for tol in (1e-6, 3e-7, 1e-7, 3e-8, 1e-8)],
+                          adaptive=True)
         at_equal_accuracy("Radau IIA", [(f"radau5 at rtol = atol = {tol:g}",
                                          {"tol": tol, "integrator": "radau5"})
-                                        for tol in (1e-5, 6e-6, 3e-6, 2e-6, 1e-6, 3e-7, 1e-7)])
+                                        for tol in (1e-5, 6e-6, 3e-6, 2e-6, 1e-6, 3e-7, 1e-7)],
+                          adaptive=True)
 
 if __name__ == "__main__":
     main()

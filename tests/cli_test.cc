@@ -92,6 +92,39 @@ TEST(Cli, SimulateWritesTheHdf5TraceWhenAsked) {
   EXPECT_NE(rc, 0);
 }
 
+// --threads: a continuous run with an adaptive integrator records beside its integration on 2
+// threads (3 with trace.csv) and in line on 1: the same trace.h5 and summary.json, byte for byte.
+TEST(Cli, SimulateOnOneThreadOrTwoWritesTheSameRun) {
+  if (!TraceHdf5Available()) GTEST_SKIP() << "built without HDF5";
+  const fs::path dir = TempDir("simulate_threads");
+  auto j = nlohmann::json::parse(ReadFile(Source("tuning/paper_example.json")));
+  j["timing"]["mode"] = "continuous";
+  j["timing"]["duration_s"] = 5;
+  j["timing"]["integrator"] = "radau5";
+  j["timing"]["rtol"] = 2e-6;
+  j["timing"]["atol"] = 2e-6;
+  {
+    std::ofstream f(dir / "radau.json");
+    f << j.dump();
+  }
+  std::string files[2][2];
+  for (int threads : {1, 2}) {
+    const fs::path out = dir / ("t" + std::to_string(threads));
+    std::string log;
+    ASSERT_EQ(RunCommand(Cli() + " simulate " + (dir / "radau.json").string() +
+                             " --trace hdf5 --no-plots -q --threads " + std::to_string(threads) +
+                             " --out " + out.string(),
+                         &log),
+              0)
+        << log;
+    files[threads - 1][0] = ReadFile(out / "trace.h5");
+    files[threads - 1][1] = ReadFile(out / "summary.json");
+  }
+  EXPECT_FALSE(files[0][0].empty());
+  EXPECT_TRUE(files[0][0] == files[1][0]);
+  EXPECT_EQ(files[0][1], files[1][1]);
+}
+
 TEST(Cli, GainsAndSeedOverrideTheScenario) {
   const fs::path dir = TempDir("override");
   {

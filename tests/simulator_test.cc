@@ -15,6 +15,7 @@
 #include "bstune/sim/rng.h"
 #include "bstune/sim/substeps.h"
 
+#include "../src/sim/record_beside.h"
 #include "test_support.h"
 
 #if BSTUNE_HAVE_HDF5
@@ -711,6 +712,133 @@ TEST(Simulator, AnAdaptiveIntegratorThatCannotMeetItsToleranceStopsWhereItFails)
     EXPECT_LT(r.t_end, 0.2) << integrator;
     // At most 10 000 attempts, each at most 6 Newton iterations of 3 stages and a Jacobian.
     EXPECT_LT(r.rhs_evaluations, 10000 * (3 * 6 + 10 + 2)) << integrator;
+  }
+}
+
+// The hand-over itself, on a ring of 2 × kBatch slots that the samples go round many times: the
+// recorder sees every sample once, in order, with its values; the first it refuses stops the
+// integrator within a ring's length, and Finish() gives it with the count handed over with it.
+// Either side is made the slower one for a while (the other then sleeps on the atomic).
+TEST(RecordBeside, HandsEverySampleOverInOrderAndStopsAtTheFirstRefused) {
+  constexpr int kSlots = 2 * internal::RecordBeside::kBatch;
+  constexpr size_t m = 11;  // a slot of two cache lines, the second part full
+  for (int refuse_at : {-1, 1, 777, 2990}) {
+    SCOPED_TRACE(refuse_at);
+    std::vector<double> storage(internal::RecordBeside::RingDoubles(m, kSlots));
+    internal::RecordBeside pipe(m, kSlots, storage.data());
+    std::vector<int> seen;
+    bool values_right = true;
+    ASSERT_TRUE(pipe.Start([&](int k, const double* state) {
+      for (size_t i = 0; i < m; ++i) values_right = values_right && state[i] == k * 100.0 + i;
+      seen.push_back(k);
+      if (k > 2000 && k < 2100) std::this_thread::sleep_for(std::chrono::microseconds(300));
+      return k != refuse_at;
+    }));
+    constexpr int kSamples = 3000;
+    int stopped_at = -1;
+    double state[m];
+    for (int k = 1; k < kSamples; ++k) {
+      if (k > 1000 && k < 1050) std::this_thread::sleep_for(std::chrono::microseconds(300));
+      for (size_t i = 0; i < m; ++i) state[i] = k * 100.0 + i;
+      if (!pipe.Push(k, state, 10L * k + 3)) {
+        stopped_at = k;
+        break;
+      }
+    }
+    long rhs = -1;
+    const int refused = pipe.Finish(&rhs);
+    EXPECT_TRUE(values_right);
+    EXPECT_EQ(refused, refuse_at);
+    const int last = refuse_at < 0 ? kSamples - 1 : refuse_at;
+    ASSERT_EQ(seen.size(), static_cast<size_t>(last));
+    for (int k = 1; k <= last; ++k) ASSERT_EQ(seen[static_cast<size_t>(k - 1)], k);
+    if (refuse_at < 0) {
+      EXPECT_EQ(stopped_at, -1);
+      EXPECT_EQ(rhs, 0);
+    } else {
+      EXPECT_EQ(rhs, 10L * refuse_at + 3);
+      // Told at a hand-over within a ring's length (near the end, perhaps not at all).
+      if (refuse_at + kSlots + 1 < kSamples) {
+        EXPECT_NE(stopped_at, -1);
+      }
+      if (stopped_at != -1) {
+        EXPECT_GT(stopped_at, refuse_at);
+        EXPECT_LE(stopped_at, refuse_at + kSlots + 1);
+      }
+    }
+  }
+}
+
+// Whether two runs are the same bits: status, reason, counts, every metric and every trace cell.
+void ExpectSameRun(const RunResult& a, const Trace& ta, const RunResult& b, const Trace& tb) {
+  EXPECT_EQ(a.status, b.status);
+  EXPECT_STREQ(a.reason, b.reason);
+  EXPECT_EQ(a.samples, b.samples);
+  EXPECT_EQ(std::memcmp(&a.t_end, &b.t_end, sizeof(double)), 0) << a.t_end << " " << b.t_end;
+  EXPECT_EQ(a.rhs_evaluations, b.rhs_evaluations);
+  EXPECT_EQ(a.metrics.samples, b.metrics.samples);
+  for (const MetricsField& f : kMetricsFields) {
+    const double va = a.metrics.*f.field, vb = b.metrics.*f.field;
+    EXPECT_EQ(std::memcmp(&va, &vb, sizeof va), 0) << f.name << " " << va << " " << vb;
+  }
+  ASSERT_EQ(ta.rows(), tb.rows());
+  ASSERT_EQ(ta.cols(), tb.cols());
+  for (int k = 0; k < ta.rows(); ++k) {
+    for (int c = 0; c < ta.cols(); ++c) {
+      const double va = ta(k, c), vb = tb(k, c);
+      ASSERT_EQ(std::memcmp(&va, &vb, sizeof va), 0) << "row " << k << " col " << c;
+    }
+  }
+}
+
+// RunOptions::record_beside: the record of an adaptive run on a second thread is the record in
+// line, bit for bit, for both adaptive integrators: on the paper's loop through to its end, on
+// one that a step of 1000 in d₁ takes beyond the state limit at 2.9 s, and on one whose step
+// budget runs out at 0.1 s (the integrator's own reason): each stops where the record in line
+// stops it.
+TEST(Simulator, TheRecordBesideAnAdaptiveIntegrationIsTheRecordInLine) {
+  struct Case {
+    const char* file;
+    double duration_s, kick, tol;
+    RunStatus status;
+  };
+  const Case cases[] = {{"paper_example.json", 5.0, 0.0, 2e-6, RunStatus::kCompleted},
+                        {"paper_example.json", 5.0, 1e3, 2e-6, RunStatus::kDiverged},
+                        {"paper_example_levant_ks30.json", 2.0, 0.0, 1e-7, RunStatus::kDiverged}};
+  for (const Case& c : cases) {
+    for (const char* integrator : {"dopri5", "radau5"}) {
+      SCOPED_TRACE(std::string(c.file) + " " + integrator + " kick " + std::to_string(c.kick));
+      auto j = ShippedJson(c.file);
+      j["timing"]["mode"] = "continuous";
+      j["timing"]["duration_s"] = c.duration_s;
+      j["timing"]["integrator"] = integrator;
+      j["timing"]["rtol"] = c.tol;
+      j["timing"]["atol"] = c.tol;
+      j["divergence"] = {{"state_limit", 30}};
+      if (c.kick != 0.0) {
+        j["disturbances"]["d1"].push_back({{"type", "step"}, {"value", c.kick}, {"time", 2.9}});
+      }
+      const Simulator sim(FromJson(j));
+      ASSERT_GE(sim.num_samples(), kMinSamplesRecordedBeside);
+      Simulator::Workspace in_line = sim.MakeWorkspace(), beside = sim.MakeWorkspace();
+      RunOptions o;
+      const RunResult a = sim.Run(&in_line, o);
+      o.record_beside = true;
+      const RunResult b = sim.Run(&beside, o);
+      EXPECT_EQ(a.status, c.status) << a.reason;
+      if (c.status == RunStatus::kDiverged) {
+        EXPECT_LT(a.samples, sim.num_samples());
+        EXPECT_GT(a.samples, 50);
+      }
+      ExpectSameRun(a, in_line.trace, b, beside.trace);
+      // Again in the same workspace, and with the metrics alone (no room for a hand-over).
+      ExpectSameRun(a, in_line.trace, sim.Run(&beside, o), beside.trace);
+      Simulator::Workspace no_trace = sim.MakeWorkspace(/*with_trace=*/false);
+      o.record_trace = false;
+      const RunResult m = sim.Run(&no_trace, o);
+      EXPECT_EQ(m.rhs_evaluations, a.rhs_evaluations);
+      EXPECT_EQ(m.metrics.e1_rms, a.metrics.e1_rms);
+    }
   }
 }
 

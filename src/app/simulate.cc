@@ -10,6 +10,7 @@
 #include "bstune/io/plot.h"
 #include "bstune/io/scenario_io.h"
 #include "bstune/io/trace_io.h"
+#include "bstune/sim/parallel.h"
 #include "bstune/sim/substeps.h"
 #include "bstune/vehicle/truth_plant.h"
 
@@ -62,10 +63,14 @@ SimulateSummary RunSimulate(const SimulateOptions& o) {
                      : spec.Name();
   Simulator::Workspace ws = sim->MakeWorkspace();
   TraceProgress progress;
+  // The record beside the integration takes a core of its own; so does the CSV writer, which
+  // works beside the run (on 2 cores the three together are no faster than two).
+  const bool record_beside = ResolveThreads(o.threads) >= (o.trace_csv ? 3 : 2);
   auto run = [&] {
     const auto start = std::chrono::steady_clock::now();
     s.result = sim->Evaluate(&ws, /*record_trace=*/true, 0, nullptr, {}, nullptr,
-                             o.trace_csv ? &progress : nullptr);
+                             o.trace_csv ? &progress : nullptr,
+                             /*record_beside=*/record_beside);
     s.run_time_in_seconds =
         std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   };

@@ -32,6 +32,10 @@ class SimulateCommand final : public Command {
                   "csv,hdf5")
         ->default_str("csv")
         ->check(CLI::IsMember({"csv", "hdf5", "csv,hdf5", "hdf5,csv"}));
+    AddThreadsOption(c, &o_.threads,
+                     "threads for the run: with 2 or more (3 with trace.csv, which is written "
+                     "beside the run), a continuous run with an adaptive integrator records its "
+                     "samples on a thread of its own (the same results)");
     AddNoLimitFlag(c, &o_.no_limit, "a run");
     c->add_flag("--no-plots", no_plots_, "skip the PNG figures");
     c->add_flag("--quiet,-q", quiet_, "print nothing on success");

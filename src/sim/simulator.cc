@@ -13,6 +13,7 @@
 #include <string>
 
 #include "bstune/sim/radau5.h"
+#include "record_beside.h"
 
 namespace bstune {
 
@@ -179,6 +180,11 @@ Simulator::Workspace Simulator::MakeWorkspace(bool with_trace) const {
       ws.radau5_complex.assign(m * m + m, 0.0);
       ws.radau5_pivots.assign(2 * m, 0);
     }
+    if (scenario_.timing.adaptive() && with_trace) {  // RunOptions::record_beside
+      AssignPadded(&ws.beside, internal::RecordBeside::RingDoubles(m, kRecordBesideSlots));
+      AssignPadded(&ws.beside_w, std::max<size_t>(1, scenario_.w.size()));
+      AssignPadded(&ws.beside_w_dot, std::max<size_t>(1, scenario_.w.size()));
+    }
   }
   for (auto* v : {&ws.y_true, &ws.y_meas, &ws.y_sampled, &ws.noise}) {
     AssignPadded(v, static_cast<size_t>(n_));
@@ -335,11 +341,15 @@ void Simulator::SampleSignals(int k, double t, Workspace* ws, double* y_d) const
 }
 
 void Simulator::EvaluateW(double t, Workspace* ws) const {
+  EvaluateW(t, ws->w.data(), ws->w_dot.data());
+}
+
+void Simulator::EvaluateW(double t, double* w, double* w_dot) const {
   for (size_t i = 0; i < scenario_.w.size(); ++i) {
     double v[2];
     scenario_.w[i].Evaluate(t, 1, v);
-    ws->w[i] = v[0];
-    ws->w_dot[i] = v[1];
+    w[i] = v[0];
+    w_dot[i] = v[1];
   }
 }
 
@@ -715,78 +725,151 @@ RunResult Simulator::RunContinuous(Workspace* ws, const RunOptions& options) con
   BindDiagnostics(law, ws);
 
   double* s = ws->state.data();
-  double* w = ws->w.data();
   for (int i = 0; i < N; ++i) s[i] = sc.x0[i];
-  std::array<double, kMaxStates + 2> y_d{};
-  std::array<double, kMaxStates> y{};
-  ControlOutput out;
-
-  auto make_input = [&](double t, const double* state) {
-    plant.Output(t, state, y.data());
-    EvaluateW(t, ws);
-    EvaluateReference(t, y_d.data());
+  // What the controller is given at (t, state), and what it gives: the integrator's, and the
+  // record's own when the record runs beside the integration.
+  // Each on cache lines of its own: the record beside the integration writes its probe, result
+  // and metrics as the integrator writes its probe and result.
+  struct alignas(64) Probe {
+    // The reference at the last times asked: an implicit step evaluates the loop at its three
+    // stage times in every Newton iteration, and its Jacobian at one time (the same values).
+    struct Reference {
+      uint64_t t_bits = ~uint64_t{0};  // a NaN's: no time
+      std::array<double, kMaxStates + 2> y_d{};
+    };
+    std::array<Reference, 4> reference;
+    int next = 0;
+    const double* y_d = nullptr;  // at the last time asked
+    std::array<double, kMaxStates> y{};
+    ControlOutput out;
+    double* w = nullptr;
+    double* w_dot = nullptr;
+  };
+  Probe probe;
+  probe.w = ws->w.data();
+  probe.w_dot = ws->w_dot.data();
+  // The record beside the integration reads its own copies of these closures and of what they
+  // hold, not the integrator's stack.
+  auto make_input = [this, &plant](double t, const double* state, Probe* p) {
+    plant.Output(t, state, p->y.data());
+    EvaluateW(t, p->w, p->w_dot);
+    const uint64_t bits = std::bit_cast<uint64_t>(t);
+    Probe::Reference* at = nullptr;
+    for (Probe::Reference& r : p->reference) {
+      if (r.t_bits == bits) at = &r;
+    }
+    if (!at) {
+      at = &p->reference[static_cast<size_t>(p->next)];
+      p->next = (p->next + 1) % static_cast<int>(p->reference.size());
+      at->t_bits = bits;
+      EvaluateReference(t, at->y_d.data());
+    }
+    p->y_d = at->y_d.data();
     ControlInput in;
     in.t = t;
-    in.x = y.data();
-    in.w = w;
-    in.w_dot = ws->w_dot.data();
-    in.y_d = y_d.data();
+    in.x = p->y.data();
+    in.w = p->w;
+    in.w_dot = p->w_dot;
+    in.y_d = p->y_d;
     return in;
   };
   // Closed-loop right-hand side over [plant; controller].
   auto rhs = [&](double t, const double* state, double* d) {
-    const ControlInput in = make_input(t, state);
-    ctrl->Derivatives(in, state + N, &out, d + N);
-    const double u = std::clamp(out.u, sc.actuator.u_min, sc.actuator.u_max);
-    plant.Derivative(t, state, u, w, d);
+    const ControlInput in = make_input(t, state, &probe);
+    ctrl->Derivatives(in, state + N, &probe.out, d + N);
+    const double u = std::clamp(probe.out.u, sc.actuator.u_min, sc.actuator.u_max);
+    plant.Derivative(t, state, u, probe.w, d);
   };
 
-  ctrl->InitialState(make_input(0.0, s), s + N);
-  MetricsAccumulator metrics(sc.metrics);
-  // Sample k for the record, at (t, state): the controller's algebraic outputs. With `d`, the
-  // whole right-hand side, which lands there (and counts); without it, the controller's part
-  // alone (the adaptive integrators read the later samples off their dense output and need no
-  // derivative there). False when the controller's output is not finite.
-  std::array<double, kMaxContinuousControllerStates> z_dot_unused{};
-  auto record = [&](int k, const double* state, double* d) {
+  ctrl->InitialState(make_input(0.0, s, &probe), s + N);
+  struct alignas(64) AlignedMetrics {
+    MetricsAccumulator m;
+  } recorded{MetricsAccumulator(sc.metrics)};
+  MetricsAccumulator& metrics = recorded.m;
+  // Sample k for the record, at (t, state), with `p`'s buffers, into `res`: the controller's
+  // algebraic outputs. With `d`, the whole right-hand side, which lands there (and counts);
+  // without it, the controller's part alone (the adaptive integrators read the later samples off
+  // their dense output and need no derivative there). False when the controller's output is not
+  // finite.
+  auto record_with = [this, T, N, &plant, ctrl, ws, &metrics, &options, make_input, rhs](
+                         Probe* p, RunResult* res, int k, const double* state, double* d) {
+    const Scenario& sc = scenario_;
     const double t = k * T;
     if (d) {
       rhs(t, state, d);
-      ++result.rhs_evaluations;
+      ++res->rhs_evaluations;
     } else {
-      ctrl->Derivatives(make_input(t, state), state + N, &out, z_dot_unused.data());
+      std::array<double, kMaxContinuousControllerStates> z_dot_unused;
+      ctrl->Derivatives(make_input(t, state, p), state + N, &p->out, z_dot_unused.data());
     }
+    const ControlOutput& out = p->out;
     if (!out.finite) {
-      result.status = RunStatus::kDiverged;
-      result.reason = "controller output not finite";
+      res->status = RunStatus::kDiverged;
+      res->reason = "controller output not finite";
       return false;
     }
     if (options.store_u) ws->u_samples[static_cast<size_t>(k)] = out.u;
-    Sample sample;
+    Sample sample;  // as RunSampled's
     sample.t = t;
-    sample.x_true = y.data();
-    sample.y_d = y_d.data();
+    sample.x_true = p->y.data();
+    sample.y_d = p->y_d;
     sample.u = out.u;
     sample.u_applied = std::clamp(out.u, sc.actuator.u_min, sc.actuator.u_max);
     plant.Disturbances(t, state, &sample.d1, &sample.d2);
-    sample.w = w;
-    sample.y_meas = y.data();
+    sample.w = p->w;
+    sample.y_meas = p->y.data();
     sample.plant_x = state;
     sample.out = &out;
     sample.active = true;
     sample.hold_s = k + 1 < num_samples_ ? T : 0.0;
     Record(sample, options.record_trace, ws, &metrics, options.trace_progress);
-    result.samples = k + 1;
-    result.t_end = t;
+    res->samples = k + 1;
+    res->t_end = t;
     return true;
   };
-  if (sc.timing.integrator == ContinuousIntegrator::kDopri5) {
-    RunDopri5(M, limit, rhs, record, ws, &result);
-    result.metrics = metrics.Finish();
-    return result;
-  }
-  if (sc.timing.integrator == ContinuousIntegrator::kRadau5) {
-    RunRadau5(M, limit, rhs, record, ws, &result);
+  auto record = [&](int k, const double* state, double* d) {
+    return record_with(&probe, &result, k, state, d);
+  };
+  if (sc.timing.adaptive()) {
+    // The record beside the integration: from sample 1 (sample 0 gives the integrator f(0, x₀)),
+    // with its own buffers and result, merged below.
+    Probe beside_probe;
+    beside_probe.w = ws->beside_w.data();
+    beside_probe.w_dot = ws->beside_w_dot.data();
+    struct alignas(64) AlignedResult {
+      RunResult r;
+    } beside_aligned;
+    RunResult& beside_result = beside_aligned.r;
+    internal::RecordBeside pipe(static_cast<size_t>(M), kRecordBesideSlots, ws->beside.data());
+    const bool beside = options.record_beside && num_samples_ >= kMinSamplesRecordedBeside &&
+                        num_samples_ <= internal::RecordBeside::kMaxSamples &&
+                        !ws->beside.empty() &&
+                        pipe.Start([record_with, p = &beside_probe, res = &beside_result](
+                                       int k, const double* state) {
+                          return record_with(p, res, k, state, nullptr);
+                        });
+    auto hand_over = [&](int k, const double* state, double* d) {
+      if (!beside || d) return record(k, state, d);
+      return pipe.Push(k, state, result.rhs_evaluations);
+    };
+    if (sc.timing.integrator == ContinuousIntegrator::kDopri5) {
+      RunDopri5(M, limit, rhs, hand_over, ws, &result);
+    } else {
+      RunRadau5(M, limit, rhs, hand_over, ws, &result);
+    }
+    if (beside) {
+      long rhs_at_refusal = 0;
+      if (pipe.Finish(&rhs_at_refusal) >= 0) {
+        // As the record in line: the run stops at the refused sample.
+        result.status = beside_result.status;
+        result.reason = beside_result.reason;
+        result.rhs_evaluations = rhs_at_refusal;
+      }
+      if (beside_result.samples > 0) {
+        result.samples = beside_result.samples;
+        result.t_end = beside_result.t_end;
+      }
+    }
     result.metrics = metrics.Finish();
     return result;
   }
@@ -1283,7 +1366,8 @@ void Simulator::RunRadau5(int M, double limit, const Rhs& rhs, const RecordFn& r
 
 RunResult Simulator::Evaluate(Workspace* ws, bool record_trace, uint64_t seed,
                               const ControlLaw* controller, const EstimatorScales& estimator,
-                              PrefixShare* share, TraceProgress* trace_progress) const {
+                              PrefixShare* share, TraceProgress* trace_progress,
+                              bool record_beside) const {
   // A run from the shared prefix of its kind when there is one; else from t = 0, leaving its own.
   auto run = [&](RunOptions o) {
     if (!share || o.record_trace) return Run(ws, o);
@@ -1298,6 +1382,7 @@ RunResult Simulator::Evaluate(Workspace* ws, bool record_trace, uint64_t seed,
   RunOptions noisy;
   noisy.record_trace = record_trace;
   noisy.trace_progress = trace_progress;
+  noisy.record_beside = record_beside;
   noisy.seed = seed;
   noisy.controller = controller;
   noisy.estimator = estimator;

@@ -25,6 +25,10 @@ struct SimulateOptions {
   /// they are skipped, with a warning, without it.
   bool trace_csv = true;
   bool trace_hdf5 = false;
+  /// Threads for the run (0 = all cores): with 2 or more (3 with trace.csv, whose writer has one
+  /// of its own), a continuous run with an adaptive integrator records beside its integration
+  /// (RunOptions::record_beside; the same results).
+  int threads = 0;
 };
 
 struct SimulateSummary {

@@ -66,7 +66,19 @@ struct RunOptions {
   /// With record_trace: the rows recorded so far, published after each and marked done when the
   /// run ends (null: none). The caller resets it before the run.
   TraceProgress* trace_progress = nullptr;
+  /// Continuous mode with an adaptive integrator (dopri5, radau5): the record (the controller's
+  /// outputs at each sample, the trace row, the metrics) on a second thread, which the run
+  /// starts, beside the integration, which hands it each sample's state. The same results, bit
+  /// for bit. This run then allocates (its thread); where no thread can be had it records in
+  /// line. Ignored otherwise, for runs of fewer than kMinSamplesRecordedBeside samples, and in a
+  /// workspace made without a trace (which has no room for the hand-over).
+  bool record_beside = false;
 };
+
+/// The shortest run whose record RunOptions::record_beside takes to a second thread.
+inline constexpr int kMinSamplesRecordedBeside = 1000;
+/// The samples the integration may run ahead of the record beside it.
+inline constexpr int kRecordBesideSlots = 4096;
 
 struct RunResult {
   RunStatus status = RunStatus::kCompleted;
@@ -129,6 +141,9 @@ class Simulator {
     std::vector<double> radau5;
     std::vector<std::complex<double>> radau5_complex;
     std::vector<int> radau5_pivots;
+    /// The record beside an adaptive integration (RunOptions::record_beside; with a trace): the
+    /// states handed over (kRecordBesideSlots of them), and the record's own w and ẇ.
+    std::vector<double> beside, beside_w, beside_w_dot;
     std::vector<double> y_true, y_meas, y_sampled, noise;
     std::vector<double> latency_ring;  // (latency_steps + 1) × n model outputs
     std::vector<double> w, w_dot;      // the plant's exogenous signals (and derivatives)
@@ -226,16 +241,18 @@ class Simulator {
   Workspace MakeWorkspace(bool with_trace = true) const;
 
   /// One closed-loop run. Allocation-free and exception-free given a workspace from
-  /// MakeWorkspace().
+  /// MakeWorkspace() (but for RunOptions::record_beside's thread).
   RunResult Run(Workspace* ws, const RunOptions& options = {}) const;
 
   /// The scenario's full evaluation: a run with the scenario's noise and, when the scenario has
   /// noise, a clean run first for the noise amplification (common random numbers). With `share`
   /// (the runs of simulators whose scenarios differ only in their controller), each run starts at
   /// its controller's start from the prefix another run left in `share`, or leaves its own there.
+  /// `record_beside`: the recorded run's RunOptions::record_beside.
   RunResult Evaluate(Workspace* ws, bool record_trace, uint64_t seed = 0,
                      const ControlLaw* controller = nullptr, const EstimatorScales& estimator = {},
-                     PrefixShare* share = nullptr, TraceProgress* trace_progress = nullptr) const;
+                     PrefixShare* share = nullptr, TraceProgress* trace_progress = nullptr,
+                     bool record_beside = false) const;
 
   /// Trace column names for this scenario (DESIGN "trace.csv", then extra columns).
   std::vector<std::string> TraceColumns() const;
@@ -260,6 +277,7 @@ class Simulator {
   /// derivatives into y_d — read from the signal table when there is one, else evaluated.
   void SampleSignals(int k, double t, Workspace* ws, double* y_d) const;
   void EvaluateW(double t, Workspace* ws) const;
+  void EvaluateW(double t, double* w, double* w_dot) const;
   void EvaluateReference(double t, double* y) const;
   /// Maps the trace's controller columns to the run's law (Workspace::diagnostics).
   void BindDiagnostics(const ControlLaw* law, Workspace* ws) const;
