@@ -715,17 +715,18 @@ TEST(Simulator, AnAdaptiveIntegratorThatCannotMeetItsToleranceStopsWhereItFails)
   }
 }
 
-// The hand-over itself, on a ring of 2 × kBatch slots that the samples go round many times: the
-// recorder sees every sample once, in order, with its values; the first it refuses stops the
+// The hand-over itself, on a ring of 2 × kBatch slots that the items go round many times: the
+// recorder sees every item once, in order, with its values; the first it refuses stops the
 // integrator within a ring's length, and Finish() gives it with the count handed over with it.
 // Either side is made the slower one for a while (the other then sleeps on the atomic).
-TEST(RecordBeside, HandsEverySampleOverInOrderAndStopsAtTheFirstRefused) {
+TEST(RecordBeside, HandsEveryItemOverInOrderAndStopsAtTheFirstRefused) {
   constexpr int kSlots = 2 * internal::RecordBeside::kBatch;
   constexpr size_t m = 11;  // a slot of two cache lines, the second part full
   for (int refuse_at : {-1, 1, 777, 2990}) {
     SCOPED_TRACE(refuse_at);
     std::vector<double> storage(internal::RecordBeside::RingDoubles(m, kSlots));
-    internal::RecordBeside pipe(m, kSlots, storage.data());
+    internal::RecordBeside pipe(m, storage.data(), storage.size());
+    ASSERT_EQ(pipe.slots(), kSlots);
     std::vector<int> seen;
     bool values_right = true;
     ASSERT_TRUE(pipe.Start([&](int k, const double* state) {
@@ -740,7 +741,7 @@ TEST(RecordBeside, HandsEverySampleOverInOrderAndStopsAtTheFirstRefused) {
     for (int k = 1; k < kSamples; ++k) {
       if (k > 1000 && k < 1050) std::this_thread::sleep_for(std::chrono::microseconds(300));
       for (size_t i = 0; i < m; ++i) state[i] = k * 100.0 + i;
-      if (!pipe.Push(k, state, 10L * k + 3)) {
+      if (!pipe.Push(k, state, m, 10L * k + 3)) {
         stopped_at = k;
         break;
       }

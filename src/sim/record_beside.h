@@ -1,22 +1,24 @@
 // The record of an adaptive continuous run on a second thread (RunOptions::record_beside).
 //
-// The integrator hands each sample's state over through a ring of slots and steps on; the
-// recorder takes them in order and records them as the record in line would (the same functions
-// of the same values, so the same bits). What one side writes lies on cache lines that the other
-// does not read but at the hand-over: a slot is whole lines, the integrator's right-hand-side
-// counts at the hand-overs lie apart from the slots, each side publishes its count every kBatch
-// samples and reads the other's only when it has run out, and each side's own data is apart. A side
-// that has run out spins for up to kSpin, then sleeps on the atomic (a futex: the counts are ints,
-// and every store that may have a sleeper is sequentially consistent, so that the waker's check
-// for sleepers cannot pass the store, as a release store lets it on x86, and the sleeper miss
-// it). The first sample the recorder
-// refuses stops the integrator at its next hand-over; Finish() says which one, and the count at its
-// hand-over, so that the run can end as the record in line would have ended it.
+// The integrator hands items over (the simulator's: each accepted step that has samples, with
+// its dense output) through a ring of slots and steps on; the recorder takes them in order and
+// records their samples as the record in line would (the same functions of the same values, so
+// the same bits). What one side writes lies on cache lines that the other does not read but at
+// the hand-over: a slot is whole lines, the integrator's right-hand-side counts at the hand-overs
+// lie apart from the slots, each side publishes its count every kBatch items and reads the
+// other's only when it has run out, and each side's own data is apart. A side that has run out
+// spins for up to kSpin, then sleeps on the atomic: a futex, for the counts are ints, and every
+// store that may have a sleeper is sequentially consistent, so that the waker's check for
+// sleepers cannot pass the store (as it may pass a release store on x86) while the sleeper
+// misses it. The first item the recorder refuses stops the integrator at its next hand-over;
+// Finish() says which one, and the count at its hand-over, so that the run can end as the record
+// in line would have ended it.
 #pragma once
 
 #include <pthread.h>
 #include <sched.h>
 
+#include <algorithm>
 #include <atomic>
 #include <chrono>
 #include <cstddef>
@@ -29,15 +31,22 @@ namespace bstune::internal {
 
 class RecordBeside {
  public:
-  /// The doubles a ring of `slots` states of size m takes (with room to align it).
+  static constexpr int kBatch = 4;
+  /// The items a run may hand over (the counts' done flag is bit 30).
+  static constexpr int kMaxItems = (1 << 30) - 1;
+
+  /// The doubles a ring of `slots` items of at most m doubles takes (with room to align it).
   static size_t RingDoubles(size_t m, int slots) {
     return static_cast<size_t>(slots) * (Stride(m) + 1) + 8;
   }
 
-  /// A ring of `slots` ≥ 2 × kBatch states of size m in `storage` (RingDoubles(m, slots)).
-  RecordBeside(size_t m, int slots, double* storage) {
+  /// A ring of items of at most m doubles in the `size` doubles at `storage`: as many as fit,
+  /// which must be at least 2 × kBatch (RingDoubles(m, 2 × kBatch) ≤ size).
+  RecordBeside(size_t m, double* storage, size_t size) {
     double* aligned = storage;
     while (reinterpret_cast<uintptr_t>(aligned) % 64 != 0) ++aligned;
+    const size_t fit = size > 8 ? (size - 8) / (Stride(m) + 1) : 0;
+    const int slots = static_cast<int>(std::min<size_t>(fit, kMaxItems));
     for (Own* own : {&producer_, &consumer_}) {
       own->m = m;
       own->stride = Stride(m);
@@ -55,7 +64,9 @@ class RecordBeside {
     }
   }
 
-  /// Starts the recorder, which calls record(k, state) for k = 1, 2, … in order (false: refused;
+  int slots() const { return producer_.slots; }
+
+  /// Starts the recorder, which calls record(k, item) for k = 1, 2, … in order (false: refused;
   /// it records no more). False when no thread can be had.
   template <class Record>
   bool Start(Record record) {
@@ -71,44 +82,39 @@ class RecordBeside {
     return true;
   }
 
-  /// Hands sample k (1 at the first call, then the next) over, with the integrator's count of
-  /// right-hand sides so far; false once the recorder has refused one.
-  bool Push(int k, const double* state, long rhs_evaluations) {
+  /// Hands item k (1 at the first call, then the next), its first n ≤ m doubles, over with the
+  /// integrator's count of right-hand sides so far; false once the recorder has refused one.
+  bool Push(int k, const double* item, size_t n, long rhs_evaluations) {
     Own& own = producer_;
     if (k - own.known >= own.slots) {
       Publish(k);  // what the recorder waits for
       own.known = SpinThenWait(consumed_.count, [&](int c) { return k - c < own.slots; });
     }
-    if (refused_.sample.load(std::memory_order_relaxed) >= 0) return false;
+    if (refused_.item.load(std::memory_order_relaxed) >= 0) return false;
     double* to = own.Slot(k);
     size_t i = 0;
-    for (; i + 8 <= own.m; i += 8) std::memcpy(to + i, state + i, 64);  // whole lines, inlined
-    for (; i < own.m; ++i) to[i] = state[i];
+    for (; i + 8 <= n; i += 8) std::memcpy(to + i, item + i, 64);  // whole lines, inlined
+    for (; i < n; ++i) to[i] = item[i];
     own.counts[k % own.slots] = static_cast<double>(rhs_evaluations);  // exact below 2⁵³
     own.handed = k + 1;
     if (own.handed % kBatch == 0) Publish(own.handed);
     return true;
   }
 
-  /// No more samples: waits for the recorder. The sample it refused (−1: none) and, for it, the
-  /// count handed over with it.
+  /// No more items: waits for the recorder. The item it refused (−1: none) and, for it, the count
+  /// handed over with it.
   int Finish(long* rhs_at_refusal) {
     Publish(producer_.handed | kDone);
     thread_.join();
-    const int refused = refused_.sample.load(std::memory_order_acquire);
+    const int refused = refused_.item.load(std::memory_order_acquire);
     // The integrator stops writing slots below refused + slots, so this one is still its own.
     *rhs_at_refusal =
         refused >= 0 ? static_cast<long>(producer_.counts[refused % producer_.slots]) : 0;
     return refused;
   }
 
-  static constexpr int kBatch = 16;
-  /// The samples a run may have (the counts' done flag is bit 30).
-  static constexpr int kMaxSamples = (1 << 30) - 1;
-
  private:
   static constexpr int kDone = 1 << 30;
-  static constexpr int kAhead = 4;
   static constexpr std::chrono::microseconds kSpin{2000};
   static size_t Stride(size_t m) { return (m + 7) / 8 * 8; }  // whole cache lines
   struct alignas(64) Count {
@@ -120,12 +126,12 @@ class RecordBeside {
     int slots = 0;
     double* ring = nullptr;
     double* counts = nullptr;  // the integrator's: its count at each slot's hand-over
-    int handed = 1;            // the integrator's: samples handed over
-    int known = 1;             // the integrator's: its last look at the samples recorded
+    int handed = 1;            // the integrator's: items handed over
+    int known = 1;             // the integrator's: its last look at the items recorded
     double* Slot(int k) const { return ring + static_cast<size_t>(k % slots) * stride; }
   };
   struct alignas(64) Refused {
-    std::atomic<int> sample{-1};
+    std::atomic<int> item{-1};
   };
 
   // A new thread may wait for this one's time slice on this core, milliseconds in some VMs,
@@ -144,8 +150,8 @@ class RecordBeside {
     produced_.count.notify_one();
   }
 
-  // Until ready(a): spinning for up to kSpin (a step of the integrator is some µs away, and
-  // waking a sleeper takes as long), then asleep on the atomic.
+  // Until ready(a): spinning for up to kSpin (an item is some µs away, and waking a sleeper takes
+  // as long or, in a VM, longer), then asleep on the atomic.
   template <class Ready>
   static int SpinThenWait(const std::atomic<int>& a, const Ready& ready) {
     int v = a.load(std::memory_order_acquire);
@@ -170,7 +176,7 @@ class RecordBeside {
     bool done = false;
     for (int k = 1;; ++k) {
       if (k >= available) {
-        if (done) return;  // every sample handed over is recorded
+        if (done) return;  // every item handed over is recorded
         consumed_.count.store(k, std::memory_order_seq_cst);
         consumed_.count.notify_one();
         const int p = SpinThenWait(produced_.count,
@@ -180,9 +186,9 @@ class RecordBeside {
         if (k >= available) return;
       }
       // The lines come from the other core's cache: asked for early.
-      if (k + kAhead < available) __builtin_prefetch(own.Slot(k + kAhead));
+      if (k + 1 < available) __builtin_prefetch(own.Slot(k + 1));
       if (!record(k, static_cast<const double*>(own.Slot(k)))) {
-        refused_.sample.store(k, std::memory_order_release);
+        refused_.item.store(k, std::memory_order_release);
         consumed_.count.store(kDone, std::memory_order_seq_cst);  // the integrator waits no more
         consumed_.count.notify_one();
         return;
@@ -196,8 +202,8 @@ class RecordBeside {
 
   Own producer_;
   Own consumer_;
-  Count produced_;  // samples handed over (k < count), | kDone at the end
-  Count consumed_;  // samples recorded; kDone once one is refused
+  Count produced_;  // items handed over (k < count), | kDone at the end
+  Count consumed_;  // items recorded; kDone once one is refused
   Refused refused_;
   std::thread thread_;
 };

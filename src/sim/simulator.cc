@@ -29,6 +29,54 @@ const char* ToString(RunStatus status) {
 
 namespace {
 
+// The samples first … first + count − 1 of an accepted step that ends at t_new, from sample
+// `next`: those with kT ≤ t_new (to 1e-15 of it), the last at θ = 1 where the step ends the run.
+// An adaptive integrator hands them to its record (in line, or beside it) as one item.
+struct StepSamples {
+  int first = 0, count = 0;
+  bool last_at_end = false;
+};
+StepSamples SamplesOfStep(int next, int num_samples, double T, double t_new, double t_final) {
+  StepSamples s;
+  s.first = next;
+  while (next + s.count < num_samples && (next + s.count) * T <= t_new * (1.0 + 1e-15)) {
+    ++s.count;
+  }
+  s.last_at_end = s.first + s.count == num_samples && t_new == t_final;
+  return s;
+}
+
+// The item: kDenseHeader values (t, h, the first sample, their count, whether the last is at
+// θ = 1, the degree d), then the dense output's coefficients c₀ … c_d, m values each:
+// x(t + θh) = c₀ + θ (c₁ + θ (… + θ c_d)).
+constexpr size_t kDenseHeader = 6;
+void SetDenseHeader(double* item, double t, double h, const StepSamples& s, int degree) {
+  item[0] = t;
+  item[1] = h;
+  item[2] = s.first;
+  item[3] = s.count;
+  item[4] = s.last_at_end ? 1.0 : 0.0;
+  item[5] = degree;
+}
+size_t DenseItemSize(size_t m, int degree) {
+  return kDenseHeader + static_cast<size_t>(degree + 1) * m;
+}
+
+// Sample k's state off a dense item (SetDenseHeader), the controller period T, into out.
+void DenseSample(const double* item, size_t m, int k, double T, double* out) {
+  const double t = item[0], h = item[1];
+  const int first = static_cast<int>(item[2]), count = static_cast<int>(item[3]);
+  const int degree = static_cast<int>(item[5]);
+  const bool at_end = item[4] != 0.0 && k == first + count - 1;
+  const double theta = at_end ? 1.0 : std::clamp((k * T - t) / h, 0.0, 1.0);
+  const double* c = item + kDenseHeader;
+  for (size_t i = 0; i < m; ++i) {
+    double v = c[static_cast<size_t>(degree) * m + i];
+    for (int d = degree - 1; d >= 1; --d) v = c[static_cast<size_t>(d) * m + i] + theta * v;
+    out[i] = c[i] + theta * v;
+  }
+}
+
 // The DESIGN trace columns that come from the controller, in their order in a row; e2 … e_r
 // follow e0 (see Simulator::TraceColumns).
 enum : int { kDiagD1Hat = 0, kDiagD2Hat, kDiagS1, kDiagS2, kDiagS2d, kDiagZ2, kDiagE0 };
@@ -174,14 +222,15 @@ Simulator::Workspace Simulator::MakeWorkspace(bool with_trace) const {
   if (scenario_.timing.mode == SimulationMode::kContinuous) {
     const size_t m = static_cast<size_t>(total);
     if (scenario_.timing.integrator == ContinuousIntegrator::kDopri5) {
-      AssignPadded(&ws.dopri5, 10 * m);
+      AssignPadded(&ws.dopri5, 10 * m + DenseItemSize(m, 4));
     } else if (scenario_.timing.integrator == ContinuousIntegrator::kRadau5) {
-      AssignPadded(&ws.radau5, 2 * m * m + 4 * 3 * m + 7 * m);
+      AssignPadded(&ws.radau5, 2 * m * m + 4 * 3 * m + 7 * m + DenseItemSize(m, 3));
       ws.radau5_complex.assign(m * m + m, 0.0);
       ws.radau5_pivots.assign(2 * m, 0);
     }
     if (scenario_.timing.adaptive() && with_trace) {  // RunOptions::record_beside
-      AssignPadded(&ws.beside, internal::RecordBeside::RingDoubles(m, kRecordBesideSlots));
+      AssignPadded(&ws.beside,
+                   internal::RecordBeside::RingDoubles(DenseItemSize(m, 4), kRecordBesideSteps));
       AssignPadded(&ws.beside_w, std::max<size_t>(1, scenario_.w.size()));
       AssignPadded(&ws.beside_w_dot, std::max<size_t>(1, scenario_.w.size()));
     }
@@ -831,8 +880,25 @@ RunResult Simulator::RunContinuous(Workspace* ws, const RunOptions& options) con
     return record_with(&probe, &result, k, state, d);
   };
   if (sc.timing.adaptive()) {
+    // The samples of an accepted step (a dense item), their states in `x` (checked), with `p`'s
+    // buffers into `res`; false where the run stops.
+    auto record_step = [record_with, M, T, limit](Probe* p, RunResult* res, double* x,
+                                                  const double* item) {
+      const int first = static_cast<int>(item[2]), count = static_cast<int>(item[3]);
+      for (int k = first; k < first + count; ++k) {
+        DenseSample(item, static_cast<size_t>(M), k, T, x);
+        if (!AllFiniteWithin(x, M, limit)) {
+          res->status = RunStatus::kDiverged;
+          res->reason = "state not finite or beyond divergence.state_limit";
+          return false;
+        }
+        if (!record_with(p, res, k, x, nullptr)) return false;
+      }
+      return true;
+    };
     // The record beside the integration: from sample 1 (sample 0 gives the integrator f(0, x₀)),
-    // with its own buffers and result, merged below.
+    // a step at a time, with its own buffers (the RK4 scratch k4 for its states, which an
+    // adaptive run does not use) and result, merged below.
     Probe beside_probe;
     beside_probe.w = ws->beside_w.data();
     beside_probe.w_dot = ws->beside_w_dot.data();
@@ -840,22 +906,24 @@ RunResult Simulator::RunContinuous(Workspace* ws, const RunOptions& options) con
       RunResult r;
     } beside_aligned;
     RunResult& beside_result = beside_aligned.r;
-    internal::RecordBeside pipe(static_cast<size_t>(M), kRecordBesideSlots, ws->beside.data());
-    const bool beside = options.record_beside && num_samples_ >= kMinSamplesRecordedBeside &&
-                        num_samples_ <= internal::RecordBeside::kMaxSamples &&
-                        !ws->beside.empty() &&
-                        pipe.Start([record_with, p = &beside_probe, res = &beside_result](
-                                       int k, const double* state) {
-                          return record_with(p, res, k, state, nullptr);
-                        });
-    auto hand_over = [&](int k, const double* state, double* d) {
-      if (!beside || d) return record(k, state, d);
-      return pipe.Push(k, state, result.rhs_evaluations);
+    const size_t item_size = DenseItemSize(static_cast<size_t>(M), 4);
+    const bool room =
+        ws->beside.size() >= internal::RecordBeside::RingDoubles(item_size, kRecordBesideSteps);
+    internal::RecordBeside pipe(item_size, ws->beside.data(), ws->beside.size());
+    const bool beside =
+        options.record_beside && num_samples_ >= kMinSamplesRecordedBeside &&
+        num_samples_ <= internal::RecordBeside::kMaxItems && room &&
+        pipe.Start([record_step, p = &beside_probe, res = &beside_result, x = ws->k4.data()](
+                       int, const double* item) { return record_step(p, res, x, item); });
+    int handed = 0;
+    auto samples = [&](const double* item, size_t n) {
+      if (beside) return pipe.Push(++handed, item, n, result.rhs_evaluations);
+      return record_step(&probe, &result, ws->tmp.data(), item);
     };
     if (sc.timing.integrator == ContinuousIntegrator::kDopri5) {
-      RunDopri5(M, limit, rhs, hand_over, ws, &result);
+      RunDopri5(M, limit, rhs, record, samples, ws, &result);
     } else {
-      RunRadau5(M, limit, rhs, hand_over, ws, &result);
+      RunRadau5(M, limit, rhs, record, samples, ws, &result);
     }
     if (beside) {
       long rhs_at_refusal = 0;
@@ -951,9 +1019,9 @@ double IntegerPower(double x, int n) {
 // Hairer's, the next as 0.9 err^(−1/5) × h within [0.2, 10] × h. The record samples k T are read
 // off the dense output; a step may span many of them. Bounded: at most 100 steps (accepted and
 // rejected) per controller period on average, and a step no shorter than 1e-12 of the time.
-template <class Rhs, class RecordFn>
+template <class Rhs, class RecordFn, class SamplesFn>
 void Simulator::RunDopri5(int M, double limit, const Rhs& rhs, const RecordFn& record,
-                          Workspace* ws, RunResult* result) const {
+                          const SamplesFn& samples, Workspace* ws, RunResult* result) const {
   static constexpr double kC[7] = {0.0, 1.0 / 5, 3.0 / 10, 4.0 / 5, 8.0 / 9, 1.0, 1.0};
   static constexpr double kA[7][6] = {
       {},
@@ -987,6 +1055,7 @@ void Simulator::RunDopri5(int M, double limit, const Rhs& rhs, const RecordFn& r
   double* x_new = ws->dopri5.data() + 7 * m;
   double* stage = ws->dopri5.data() + 8 * m;
   double* scratch = ws->dopri5.data() + 9 * m;
+  double* item = ws->dopri5.data() + 10 * m;  // the samples of a step (SetDenseHeader)
   auto rms_scaled = [&](const double* v, const double* a, const double* b) {
     double sum = 0.0;
     for (size_t i = 0; i < m; ++i) {
@@ -1038,25 +1107,23 @@ void Simulator::RunDopri5(int M, double limit, const Rhs& rhs, const RecordFn& r
       rejected = true;
       continue;
     }
-    // Accepted: the samples inside (t, t + h] from the dense output, then advance.
+    // Accepted: the samples inside (t, t + h], off the dense output as a quartic in θ, then
+    // advance.
     const double t_new = t + h;
-    while (next < num_samples_ && next * T <= t_new * (1.0 + 1e-15)) {
-      const double theta = next + 1 == num_samples_ && t_new == t_final
-                               ? 1.0
-                               : std::clamp((next * T - t) / h, 0.0, 1.0);
+    const StepSamples in_step = SamplesOfStep(next, num_samples_, T, t_new, t_final);
+    if (in_step.count > 0) {
+      double* c = item + kDenseHeader;
       for (size_t i = 0; i < m; ++i) {
-        double q = 0.0;
-        for (int j = 0; j < 7; ++j) {
-          q += K[j][i] *
-               (theta * (kP[j][0] + theta * (kP[j][1] + theta * (kP[j][2] + theta * kP[j][3]))));
+        c[i] = x[i];
+        for (int d = 0; d < 4; ++d) {
+          double sum = 0.0;
+          for (int j = 0; j < 7; ++j) sum += K[j][i] * kP[j][d];
+          c[static_cast<size_t>(d + 1) * m + i] = h * sum;
         }
-        stage[i] = x[i] + h * q;
       }
-      if (!AllFiniteWithin(stage, M, limit)) {
-        return diverged("state not finite or beyond divergence.state_limit");
-      }
-      if (!record(next, stage, nullptr)) return;
-      ++next;
+      SetDenseHeader(item, t, h, in_step, 4);
+      if (!samples(item, DenseItemSize(m, 4))) return;
+      next += in_step.count;
     }
     for (size_t i = 0; i < m; ++i) x[i] = x_new[i];
     std::swap(K[0], K[6]);  // FSAL: f(t + h, x_new)
@@ -1079,9 +1146,9 @@ void Simulator::RunDopri5(int M, double limit, const Rhs& rhs, const RecordFn& r
 // The record samples are read off the collocation polynomial. Bounded as RunDopri5: at most 100
 // step attempts per controller period on average, at most 6 Newton iterations per attempt, and a
 // step no shorter than 1e-12 of the time.
-template <class Rhs, class RecordFn>
+template <class Rhs, class RecordFn, class SamplesFn>
 void Simulator::RunRadau5(int M, double limit, const Rhs& rhs, const RecordFn& record,
-                          Workspace* ws, RunResult* result) const {
+                          const SamplesFn& samples, Workspace* ws, RunResult* result) const {
   using Complex = std::complex<double>;
   static constexpr int kNewtonMaxIterations = 6;
   const radau5::Tableau& tb = radau5::GetTableau();
@@ -1105,6 +1172,7 @@ void Simulator::RunRadau5(int M, double limit, const Rhs& rhs, const RecordFn& r
   double* stage = err + m;
   double* col = stage + m;
   double* scratch = col + m;
+  double* item = scratch + m;  // the samples of a step (SetDenseHeader)
   Complex* lu_complex = ws->radau5_complex.data();
   Complex* dw_complex = lu_complex + m * m;
   int* piv_real = ws->radau5_pivots.data();
@@ -1323,23 +1391,28 @@ void Simulator::RunRadau5(int M, double limit, const Rhs& rhs, const RecordFn& r
       factored = false;
       rejected = true;
     }
-    // Accepted: the samples inside (t, t_new] off the collocation polynomial, then advance.
-    while (next < num_samples_ && next * T <= t_new * (1.0 + 1e-15)) {
-      const double theta = next + 1 == num_samples_ && t_new == t_final
-                               ? 1.0
-                               : std::clamp((next * T - t) / h, 0.0, 1.0);
-      dense(Z, theta, x, nullptr, stage);
-      if (!AllFiniteWithin(stage, M, limit)) {
-        return diverged("state not finite or beyond divergence.state_limit");
+    // Accepted: the samples inside (t, t_new] off the collocation polynomial, a cubic in θ,
+    // then advance.
+    const StepSamples in_step = SamplesOfStep(next, num_samples_, T, t_new, t_final);
+    if (in_step.count > 0) {
+      double* c = item + kDenseHeader;
+      for (size_t i = 0; i < m; ++i) {
+        c[i] = x[i];
+        for (int d = 0; d < 3; ++d) {
+          c[static_cast<size_t>(d + 1) * m + i] =
+              tb.p[0][d] * Z[i] + tb.p[1][d] * Z[m + i] + tb.p[2][d] * Z[2 * m + i];
+        }
       }
-      if (!record(next, stage, nullptr)) return;
-      ++next;
+      SetDenseHeader(item, t, h, in_step, 3);
+      if (!samples(item, DenseItemSize(m, 3))) return;
+      next += in_step.count;
     }
     if (!AllFiniteWithin(x_new, M, limit)) {
       return diverged("state not finite or beyond divergence.state_limit");
     }
     const bool recompute_jac = nw.iterations > 2 && nw.rate > 1e-3;
     double grow = std::min(10.0, safety(nw) * predict(h, h_old, err_norm, err_old));
+    if (rejected) grow = std::min(grow, 1.0);  // RADAU5: no longer a step after a rejected one
     if (!recompute_jac && grow < 1.2) {
       grow = 1.0;
     } else {

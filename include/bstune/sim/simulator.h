@@ -77,8 +77,8 @@ struct RunOptions {
 
 /// The shortest run whose record RunOptions::record_beside takes to a second thread.
 inline constexpr int kMinSamplesRecordedBeside = 1000;
-/// The samples the integration may run ahead of the record beside it.
-inline constexpr int kRecordBesideSlots = 4096;
+/// The steps with samples that the integration may run ahead of the record beside it, at least.
+inline constexpr int kRecordBesideSteps = 1024;
 
 struct RunResult {
   RunStatus status = RunStatus::kCompleted;
@@ -142,7 +142,7 @@ class Simulator {
     std::vector<std::complex<double>> radau5_complex;
     std::vector<int> radau5_pivots;
     /// The record beside an adaptive integration (RunOptions::record_beside; with a trace): the
-    /// states handed over (kRecordBesideSlots of them), and the record's own w and ẇ.
+    /// steps handed over (kRecordBesideSteps of them at least), and the record's own w and ẇ.
     std::vector<double> beside, beside_w, beside_w_dot;
     std::vector<double> y_true, y_meas, y_sampled, noise;
     std::vector<double> latency_ring;  // (latency_steps + 1) × n model outputs
@@ -265,14 +265,16 @@ class Simulator {
   struct Sample;
   RunResult RunSampled(Workspace* ws, const RunOptions& options) const;
   RunResult RunContinuous(Workspace* ws, const RunOptions& options) const;
-  /// The continuous mode with the Dormand–Prince pair (timing.integrator "dopri5").
-  template <class Rhs, class RecordFn>
-  void RunDopri5(int M, double limit, const Rhs& rhs, const RecordFn& record, Workspace* ws,
-                 RunResult* result) const;
-  /// The continuous mode with the Radau IIA method (timing.integrator "radau5").
-  template <class Rhs, class RecordFn>
-  void RunRadau5(int M, double limit, const Rhs& rhs, const RecordFn& record, Workspace* ws,
-                 RunResult* result) const;
+  /// The continuous mode with the Dormand–Prince pair (timing.integrator "dopri5"): sample 0
+  /// through `record` (which gives f(0, x₀)), the others through `samples` (each accepted step's
+  /// as one item of its dense output).
+  template <class Rhs, class RecordFn, class SamplesFn>
+  void RunDopri5(int M, double limit, const Rhs& rhs, const RecordFn& record,
+                 const SamplesFn& samples, Workspace* ws, RunResult* result) const;
+  /// The continuous mode with the Radau IIA method (timing.integrator "radau5"), as RunDopri5.
+  template <class Rhs, class RecordFn, class SamplesFn>
+  void RunRadau5(int M, double limit, const Rhs& rhs, const RecordFn& record,
+                 const SamplesFn& samples, Workspace* ws, RunResult* result) const;
   /// The time-only signals at sample k (time t): w and ẇ into `ws`, the reference and its
   /// derivatives into y_d — read from the signal table when there is one, else evaluated.
   void SampleSignals(int k, double t, Workspace* ws, double* y_d) const;
