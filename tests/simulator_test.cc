@@ -725,8 +725,7 @@ TEST(RecordBeside, HandsEveryItemOverInOrderAndStopsAtTheFirstRefused) {
   for (int refuse_at : {-1, 1, 777, 2990}) {
     SCOPED_TRACE(refuse_at);
     std::vector<double> storage(internal::RecordBeside::RingDoubles(m, kSlots));
-    internal::RecordBeside pipe(m, storage.data(), storage.size());
-    ASSERT_EQ(pipe.slots(), kSlots);
+    internal::RecordBeside pipe(m, kSlots, storage.data());
     std::vector<int> seen;
     bool values_right = true;
     ASSERT_TRUE(pipe.Start([&](int k, const double* state) {

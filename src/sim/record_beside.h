@@ -18,7 +18,6 @@
 #include <pthread.h>
 #include <sched.h>
 
-#include <algorithm>
 #include <atomic>
 #include <chrono>
 #include <cstddef>
@@ -40,13 +39,12 @@ class RecordBeside {
     return static_cast<size_t>(slots) * (Stride(m) + 1) + 8;
   }
 
-  /// A ring of items of at most m doubles in the `size` doubles at `storage`: as many as fit,
-  /// which must be at least 2 × kBatch (RingDoubles(m, 2 × kBatch) ≤ size).
-  RecordBeside(size_t m, double* storage, size_t size) {
+  /// A ring of `slots` ≥ 2 × kBatch items of at most m doubles in `storage`, which has
+  /// RingDoubles(m, slots) doubles. (A ring that the caches hold is faster than a longer one: the
+  /// integrator's writes to a slot then find its line near.)
+  RecordBeside(size_t m, int slots, double* storage) {
     double* aligned = storage;
     while (reinterpret_cast<uintptr_t>(aligned) % 64 != 0) ++aligned;
-    const size_t fit = size > 8 ? (size - 8) / (Stride(m) + 1) : 0;
-    const int slots = static_cast<int>(std::min<size_t>(fit, kMaxItems));
     for (Own* own : {&producer_, &consumer_}) {
       own->m = m;
       own->stride = Stride(m);
@@ -63,8 +61,6 @@ class RecordBeside {
       Finish(&unused);
     }
   }
-
-  int slots() const { return producer_.slots; }
 
   /// Starts the recorder, which calls record(k, item) for k = 1, 2, … in order (false: refused;
   /// it records no more). False when no thread can be had.

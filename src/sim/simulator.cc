@@ -909,7 +909,7 @@ RunResult Simulator::RunContinuous(Workspace* ws, const RunOptions& options) con
     const size_t item_size = DenseItemSize(static_cast<size_t>(M), 4);
     const bool room =
         ws->beside.size() >= internal::RecordBeside::RingDoubles(item_size, kRecordBesideSteps);
-    internal::RecordBeside pipe(item_size, ws->beside.data(), ws->beside.size());
+    internal::RecordBeside pipe(item_size, kRecordBesideSteps, ws->beside.data());
     const bool beside =
         options.record_beside && num_samples_ >= kMinSamplesRecordedBeside &&
         num_samples_ <= internal::RecordBeside::kMaxItems && room &&
@@ -1167,7 +1167,7 @@ void Simulator::RunRadau5(int M, double limit, const Rhs& rhs, const RecordFn& r
   double* Z_prev = F + 3 * m;   // the previous step's stages
   double* x_new = Z_prev + 3 * m;
   double* f0 = x_new + m;  // f(t, x)
-  double* scale = f0 + m;
+  double* scale = f0 + m;  // the error norm's weights, 1 / (atol + rtol |x_i|)
   double* err = scale + m;
   double* stage = err + m;
   double* col = stage + m;
@@ -1179,12 +1179,12 @@ void Simulator::RunRadau5(int M, double limit, const Rhs& rhs, const RecordFn& r
   int* piv_complex = piv_real + m;
   auto rms = [&](const double* v) {
     double sum = 0.0;
-    for (size_t i = 0; i < m; ++i) sum += (v[i] / scale[i]) * (v[i] / scale[i]);
+    for (size_t i = 0; i < m; ++i) sum += (v[i] * scale[i]) * (v[i] * scale[i]);
     return std::sqrt(sum / static_cast<double>(m));
   };
   auto rms_scaled = [&](const double* v, const double* a, const double* b) {
     for (size_t i = 0; i < m; ++i)
-      scale[i] = tm.atol + tm.rtol * std::max(std::abs(a[i]), std::abs(b[i]));
+      scale[i] = 1.0 / (tm.atol + tm.rtol * std::max(std::abs(a[i]), std::abs(b[i])));
     return rms(v);
   };
   auto f = [&](double t, const double* state, double* d) {
@@ -1261,7 +1261,7 @@ void Simulator::RunRadau5(int M, double limit, const Rhs& rhs, const RecordFn& r
       double sum = 0.0;
       for (size_t i = 0; i < m; ++i) {
         const double d[3] = {col[i], dw_complex[i].real(), dw_complex[i].imag()};
-        for (int s = 0; s < 3; ++s) sum += (d[s] / scale[i]) * (d[s] / scale[i]);
+        for (int s = 0; s < 3; ++s) sum += (d[s] * scale[i]) * (d[s] * scale[i]);
       }
       const double dw_norm = std::sqrt(sum / static_cast<double>(3 * m));
       if (!std::isfinite(dw_norm)) return nw;
@@ -1354,7 +1354,7 @@ void Simulator::RunRadau5(int M, double limit, const Rhs& rhs, const RecordFn& r
       } else {
         std::fill(Z, Z + 3 * m, 0.0);
       }
-      for (size_t i = 0; i < m; ++i) scale[i] = tm.atol + tm.rtol * std::abs(x[i]);
+      for (size_t i = 0; i < m; ++i) scale[i] = 1.0 / (tm.atol + tm.rtol * std::abs(x[i]));
       for (;;) {
         if (!factored) factored = factor(h);
         nw = factored ? solve_collocation(t, h) : Newton{};

@@ -77,7 +77,7 @@ struct RunOptions {
 
 /// The shortest run whose record RunOptions::record_beside takes to a second thread.
 inline constexpr int kMinSamplesRecordedBeside = 1000;
-/// The steps with samples that the integration may run ahead of the record beside it, at least.
+/// The steps with samples that the integration may run ahead of the record beside it.
 inline constexpr int kRecordBesideSteps = 1024;
 
 struct RunResult {
@@ -142,7 +142,7 @@ class Simulator {
     std::vector<std::complex<double>> radau5_complex;
     std::vector<int> radau5_pivots;
     /// The record beside an adaptive integration (RunOptions::record_beside; with a trace): the
-    /// steps handed over (kRecordBesideSteps of them at least), and the record's own w and ẇ.
+    /// steps handed over (kRecordBesideSteps of them), and the record's own w and ẇ.
     std::vector<double> beside, beside_w, beside_w_dot;
     std::vector<double> y_true, y_meas, y_sampled, noise;
     std::vector<double> latency_ring;  // (latency_steps + 1) × n model outputs
