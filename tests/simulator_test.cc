@@ -842,6 +842,53 @@ TEST(Simulator, TheRecordBesideAnAdaptiveIntegrationIsTheRecordInLine) {
   }
 }
 
+// The continuous mode's right-hand side reads a coupled plant's f_r, f_n, g and s₂ from the
+// controller's output when the controller has just evaluated the plant's own model object there
+// (the paper's example: no "model" key, so the controller's model is the plant's). The same run
+// with the model given again, as another object with the same constants, evaluates the plant's
+// model itself: the two are the same bits, with RK4 and with Radau. And DerivativeGiven is
+// Derivative given the model's values.
+TEST(Simulator, AContinuousPlantOnTheControllersModelReadsItsValuesFromTheController) {
+  for (const char* integrator : {"rk4", "radau5"}) {
+    SCOPED_TRACE(integrator);
+    Trace traces[2];
+    RunResult results[2];
+    for (int separate : {0, 1}) {
+      auto j = ShippedJson("paper_example.json");
+      j["timing"]["mode"] = "continuous";
+      j["timing"]["duration_s"] = 3;
+      j["timing"]["plant_substeps"] = 1;
+      if (std::string(integrator) != "rk4") {
+        j["timing"]["integrator"] = integrator;
+        j["timing"]["rtol"] = 2e-6;
+        j["timing"]["atol"] = 2e-6;
+      }
+      if (separate) j["model"] = j["plant"];
+      const Simulator sim(FromJson(j));
+      const auto* plant = dynamic_cast<const CoupledTruthPlant*>(sim.scenario().plant.get());
+      ASSERT_NE(plant, nullptr);
+      EXPECT_EQ(&plant->model() == sim.scenario().model.get(), separate == 0);
+      Simulator::Workspace ws = sim.MakeWorkspace();
+      results[separate] = sim.Run(&ws, RunOptions{});
+      traces[separate] = ws.trace;
+    }
+    EXPECT_EQ(results[0].status, RunStatus::kCompleted);
+    ExpectSameRun(results[0], traces[0], results[1], traces[1]);
+  }
+  const Scenario sc = Shipped("paper_example.json");
+  const auto& plant = dynamic_cast<const CoupledTruthPlant&>(*sc.plant);
+  Rng rng(11);
+  for (int i = 0; i < 50; ++i) {
+    double x[4], a[4], b[4], f_r, f_n, g;
+    for (double& v : x) v = rng.Normal();
+    const double t = 0.37 * i, u = rng.Normal();
+    plant.Derivative(t, x, u, nullptr, a);
+    plant.model().Evaluate(x, nullptr, t, &f_r, &f_n, &g);
+    plant.DerivativeGiven(t, x, u, f_r, f_n, g, plant.model().VirtualInput(x), b);
+    EXPECT_EQ(std::memcmp(a, b, sizeof a), 0) << i;
+  }
+}
+
 TEST(Simulator, ContinuousAndSampledAgreeAtOneKilohertz) {
   // Sampling at 1 kHz changes the paper example's tracking by far less than its size.
   const SimRun sampled = Simulate(Shipped("paper_example.json"));

@@ -254,6 +254,12 @@ void BacksteppingController::ContinuousDerivatives(const Input& in, const double
   Work work;
   work.rates = &fixed_;  // the continuous form runs the fixed gains (no schedule)
   EvaluateModel(in, &work);
+  const SpeedModelFamily::Bracket& b = work.model;
+  out->model = b.hi == b.lo || b.f == 0.0 ? b.lo : nullptr;  // EvaluateModel's lo alone
+  out->model_f_r = work.m.f_r;
+  out->model_f_n = work.m.f_n;
+  out->model_g = work.m.g;
+  out->model_s2 = work.m.s2;
   Surfaces(in, e0, d1_hat, &work, out);
   out->d2_hat = d2_hat;
   out->phi2 = z[3];

@@ -64,6 +64,11 @@ class BacksteppingLaw final : public ControlLaw, public ContinuousControlLaw {
   void Publish(const BacksteppingController::Output& typed, ControlOutput* out) const noexcept {
     out->u = typed.u;
     out->finite = typed.finite;
+    out->model = typed.model;
+    out->model_f_r = typed.model_f_r;
+    out->model_f_n = typed.model_f_n;
+    out->model_g = typed.model_g;
+    out->model_s2 = typed.model_s2;
     double* d = out->diagnostics.data();
     d[kS1] = typed.s1;
     d[kS2] = typed.s2;

@@ -28,12 +28,17 @@ CoupledTruthPlant::CoupledTruthPlant(std::shared_ptr<const CoupledModel> model, 
 
 void CoupledTruthPlant::Derivative(double t, const double* x, double u, const double* w,
                                    double* x_dot) const {
-  const int n = model_->n();
-  const int r = model_->r();
   double f_r, f_n, g;
   model_->Evaluate(x, w, t, &f_r, &f_n, &g);
+  DerivativeGiven(t, x, u, f_r, f_n, g, model_->VirtualInput(x), x_dot);
+}
+
+void CoupledTruthPlant::DerivativeGiven(double t, const double* x, double u, double f_r, double f_n,
+                                        double g, double s2, double* x_dot) const {
+  const int n = model_->n();
+  const int r = model_->r();
   for (int i = 0; i < n - 1; ++i) x_dot[i] = x[i + 1];  // chains of integrators, eq. (1)
-  x_dot[r - 1] = f_r + model_->VirtualInput(x) + d1_.Value(t, x);
+  x_dot[r - 1] = f_r + s2 + d1_.Value(t, x);
   x_dot[n - 1] = f_n + g * u + d2_.Value(t, x);
 }
 

@@ -822,12 +822,21 @@ RunResult Simulator::RunContinuous(Workspace* ws, const RunOptions& options) con
     in.y_d = p->y_d;
     return in;
   };
-  // Closed-loop right-hand side over [plant; controller].
+  // Closed-loop right-hand side over [plant; controller]. A coupled plant whose model the
+  // controller has just evaluated at this (x, w, t) (its outputs are its states) takes the
+  // model's values from the controller's output: the same bits, evaluated once.
+  const auto* coupled = dynamic_cast<const CoupledTruthPlant*>(&plant);
   auto rhs = [&](double t, const double* state, double* d) {
     const ControlInput in = make_input(t, state, &probe);
-    ctrl->Derivatives(in, state + N, &probe.out, d + N);
-    const double u = std::clamp(probe.out.u, sc.actuator.u_min, sc.actuator.u_max);
-    plant.Derivative(t, state, u, probe.w, d);
+    ControlOutput& out = probe.out;
+    ctrl->Derivatives(in, state + N, &out, d + N);
+    const double u = std::clamp(out.u, sc.actuator.u_min, sc.actuator.u_max);
+    if (coupled && out.model == &coupled->model()) {
+      coupled->DerivativeGiven(t, state, u, out.model_f_r, out.model_f_n, out.model_g, out.model_s2,
+                               d);
+    } else {
+      plant.Derivative(t, state, u, probe.w, d);
+    }
   };
 
   ctrl->InitialState(make_input(0.0, s, &probe), s + N);

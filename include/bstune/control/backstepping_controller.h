@@ -77,6 +77,9 @@ class BacksteppingController {
     double d1_hat = 0.0;
     double d2_hat = 0.0;
     bool finite = true;  ///< false if any input or result was not finite (u is then 0)
+    /// The continuous form's model at the input, as ControlOutput::model (null in Step).
+    const CoupledModel* model = nullptr;
+    double model_f_r = 0.0, model_f_n = 0.0, model_g = 0.0, model_s2 = 0.0;
   };
 
   /// Number of controller states in the continuous-time form, at most:

@@ -23,6 +23,7 @@ namespace bstune {
 
 class SpeedModelFamily;
 class LqrDesignCache;
+class CoupledModel;
 
 /// What a controller measures at one sample.
 struct ControlInput {
@@ -44,6 +45,11 @@ struct ControlOutput {
   bool finite = true;  ///< false if any input or result was not finite (u is then 0)
   /// The family's own signals, in the order of ControlLaw::DiagnosticNames().
   std::array<double, kMaxDiagnostics> diagnostics{};
+  /// A continuous-time law's model at its input (x, w, t), where it evaluated one model there
+  /// (not two interpolated): f_r, f_n, g and s₂. A plant of the same model needs them at the same
+  /// (x, w, t), and reads them here instead (the simulator's continuous mode); null: none.
+  const CoupledModel* model = nullptr;
+  double model_f_r = 0.0, model_f_n = 0.0, model_g = 0.0, model_s2 = 0.0;
 };
 
 /// Options a controller gets from where it runs.

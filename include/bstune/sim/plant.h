@@ -57,9 +57,12 @@ class CoupledTruthPlant : public Plant {
   int num_states() const override { return model_->n(); }
   int num_outputs() const override { return model_->n(); }
   int num_w() const override { return model_->num_w(); }
-  void Derivative(double t, const double* x, double u, const double* w,
-                  double* x_dot) const override;
-  void Output(double t, const double* x, double* y) const override;
+  void Derivative(double t, const double* x, double u, const double* w, double* x_dot) const final;
+  /// Derivative with the model's f_r, f_n, g and s₂ at (x, w, t) given (the same bits when they
+  /// are model()'s there).
+  void DerivativeGiven(double t, const double* x, double u, double f_r, double f_n, double g,
+                       double s2, double* x_dot) const;
+  void Output(double t, const double* x, double* y) const final;
   void Disturbances(double t, const double* x, double* d1, double* d2) const override;
   std::string Describe() const override { return model_->Describe(); }
 
