@@ -10,6 +10,7 @@
 #include <cstdint>
 #include <iterator>
 #include <limits>
+#include <optional>
 #include <string>
 
 #include "bstune/sim/radau5.h"
@@ -776,9 +777,8 @@ RunResult Simulator::RunContinuous(Workspace* ws, const RunOptions& options) con
   double* s = ws->state.data();
   for (int i = 0; i < N; ++i) s[i] = sc.x0[i];
   // What the controller is given at (t, state), and what it gives: the integrator's, and the
-  // record's own when the record runs beside the integration.
-  // Each on cache lines of its own: the record beside the integration writes its probe, result
-  // and metrics as the integrator writes its probe and result.
+  // record's own when the record runs beside the integration. On cache lines of their own (as
+  // the record's result and metrics are below): each side writes its own as the other runs.
   struct alignas(64) Probe {
     // The reference at the last times asked: an implicit step evaluates the loop at its three
     // stage times in every Newton iteration, and its Jacobian at one time (the same values).
@@ -916,17 +916,19 @@ RunResult Simulator::RunContinuous(Workspace* ws, const RunOptions& options) con
     } beside_aligned;
     RunResult& beside_result = beside_aligned.r;
     const size_t item_size = DenseItemSize(static_cast<size_t>(M), 4);
-    const bool room =
-        ws->beside.size() >= internal::RecordBeside::RingDoubles(item_size, kRecordBesideSteps);
-    internal::RecordBeside pipe(item_size, kRecordBesideSteps, ws->beside.data());
-    const bool beside =
-        options.record_beside && num_samples_ >= kMinSamplesRecordedBeside &&
-        num_samples_ <= internal::RecordBeside::kMaxItems && room &&
-        pipe.Start([record_step, p = &beside_probe, res = &beside_result, x = ws->k4.data()](
-                       int, const double* item) { return record_step(p, res, x, item); });
+    std::optional<internal::RecordBeside> pipe;  // where the workspace has room for its ring
+    if (options.record_beside && num_samples_ >= kMinSamplesRecordedBeside &&
+        num_samples_ <= internal::RecordBeside::kMaxItems &&
+        ws->beside.size() >= internal::RecordBeside::RingDoubles(item_size, kRecordBesideSteps)) {
+      pipe.emplace(item_size, kRecordBesideSteps, ws->beside.data());
+    }
+    const bool beside = pipe && pipe->Start([record_step, p = &beside_probe, res = &beside_result,
+                                             x = ws->k4.data()](int, const double* item) {
+      return record_step(p, res, x, item);
+    });
     int handed = 0;
     auto samples = [&](const double* item, size_t n) {
-      if (beside) return pipe.Push(++handed, item, n, result.rhs_evaluations);
+      if (beside) return pipe->Push(++handed, item, n, result.rhs_evaluations);
       return record_step(&probe, &result, ws->tmp.data(), item);
     };
     if (sc.timing.integrator == ContinuousIntegrator::kDopri5) {
@@ -936,7 +938,7 @@ RunResult Simulator::RunContinuous(Workspace* ws, const RunOptions& options) con
     }
     if (beside) {
       long rhs_at_refusal = 0;
-      if (pipe.Finish(&rhs_at_refusal) >= 0) {
+      if (pipe->Finish(&rhs_at_refusal) >= 0) {
         // As the record in line: the run stops at the refused sample.
         result.status = beside_result.status;
         result.reason = beside_result.reason;
