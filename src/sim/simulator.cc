@@ -30,40 +30,49 @@ const char* ToString(RunStatus status) {
 
 namespace {
 
-// The samples first … first + count − 1 of an accepted step that ends at t_new, from sample
-// `next`: those with kT ≤ t_new (to 1e-15 of it), the last at θ = 1 where the step ends the run.
-// An adaptive integrator hands them to its record (in line, or beside it) as one item.
-struct StepSamples {
-  int first = 0, count = 0;
-  bool last_at_end = false;
-};
-StepSamples SamplesOfStep(int next, int num_samples, double T, double t_new, double t_final) {
-  StepSamples s;
-  s.first = next;
-  while (next + s.count < num_samples && (next + s.count) * T <= t_new * (1.0 + 1e-15)) {
-    ++s.count;
-  }
-  s.last_at_end = s.first + s.count == num_samples && t_new == t_final;
-  return s;
-}
-
-// The item: kDenseHeader values (t, h, the first sample, their count, whether the last is at
-// θ = 1, the degree d), then the dense output's coefficients c₀ … c_d, m values each:
-// x(t + θh) = c₀ + θ (c₁ + θ (… + θ c_d)).
+// An accepted step's samples as an adaptive integrator hands them to its record (in line, or
+// beside it), one item a step that has any: kDenseHeader values (t, h, the first sample, their
+// count, whether the last is the run's end at θ = 1, the degree d), then the dense output's
+// coefficients c₀ … c_d, m values each: x(t + θh) = c₀ + θ (c₁ + θ (… + θ c_d)).
 constexpr size_t kDenseHeader = 6;
-void SetDenseHeader(double* item, double t, double h, const StepSamples& s, int degree) {
-  item[0] = t;
-  item[1] = h;
-  item[2] = s.first;
-  item[3] = s.count;
-  item[4] = s.last_at_end ? 1.0 : 0.0;
-  item[5] = degree;
-}
 size_t DenseItemSize(size_t m, int degree) {
   return kDenseHeader + static_cast<size_t>(degree + 1) * m;
 }
 
-// Sample k's state off a dense item (SetDenseHeader), the controller period T, into out.
+// Builds and hands over those items for a run of `num_samples` samples T apart to t_final, in
+// `item` (DenseItemSize(m, degree) doubles).
+struct StepHandOver {
+  int num_samples;
+  double T, t_final;
+  size_t m;
+  double* item;
+
+  // The step from (t, x) of length h that ends at t_new, with the samples from *next: those
+  // with kT ≤ t_new (to 1e-15 of it). c₀ = x; fill(i, c) writes state i's c₁ … c_d (c[j m + i]).
+  // Advances *next; false where the run stops (`samples`' answer).
+  template <class Fill, class SamplesFn>
+  bool Hand(int* next, double t, double h, double t_new, const double* x, int degree,
+            const Fill& fill, const SamplesFn& samples) const {
+    int count = 0;
+    while (*next + count < num_samples && (*next + count) * T <= t_new * (1.0 + 1e-15)) ++count;
+    if (count == 0) return true;
+    item[0] = t;
+    item[1] = h;
+    item[2] = *next;
+    item[3] = count;
+    item[4] = *next + count == num_samples && t_new == t_final ? 1.0 : 0.0;
+    item[5] = degree;
+    double* c = item + kDenseHeader;
+    for (size_t i = 0; i < m; ++i) {
+      c[i] = x[i];
+      fill(i, c);
+    }
+    *next += count;
+    return samples(item, DenseItemSize(m, degree));
+  }
+};
+
+// Sample k's state off a dense item (StepHandOver), the controller period T, into out.
 void DenseSample(const double* item, size_t m, int k, double T, double* out) {
   const double t = item[0], h = item[1];
   const int first = static_cast<int>(item[2]), count = static_cast<int>(item[3]);
@@ -1066,7 +1075,7 @@ void Simulator::RunDopri5(int M, double limit, const Rhs& rhs, const RecordFn& r
   double* x_new = ws->dopri5.data() + 7 * m;
   double* stage = ws->dopri5.data() + 8 * m;
   double* scratch = ws->dopri5.data() + 9 * m;
-  double* item = ws->dopri5.data() + 10 * m;  // the samples of a step (SetDenseHeader)
+  const StepHandOver hand{num_samples_, T, t_final, m, ws->dopri5.data() + 10 * m};
   auto rms_scaled = [&](const double* v, const double* a, const double* b) {
     double sum = 0.0;
     for (size_t i = 0; i < m; ++i) {
@@ -1121,21 +1130,14 @@ void Simulator::RunDopri5(int M, double limit, const Rhs& rhs, const RecordFn& r
     // Accepted: the samples inside (t, t + h], off the dense output as a quartic in θ, then
     // advance.
     const double t_new = t + h;
-    const StepSamples in_step = SamplesOfStep(next, num_samples_, T, t_new, t_final);
-    if (in_step.count > 0) {
-      double* c = item + kDenseHeader;
-      for (size_t i = 0; i < m; ++i) {
-        c[i] = x[i];
-        for (int d = 0; d < 4; ++d) {
-          double sum = 0.0;
-          for (int j = 0; j < 7; ++j) sum += K[j][i] * kP[j][d];
-          c[static_cast<size_t>(d + 1) * m + i] = h * sum;
-        }
+    const auto quartic = [&](size_t i, double* c) {
+      for (int d = 0; d < 4; ++d) {
+        double sum = 0.0;
+        for (int j = 0; j < 7; ++j) sum += K[j][i] * kP[j][d];
+        c[static_cast<size_t>(d + 1) * m + i] = h * sum;
       }
-      SetDenseHeader(item, t, h, in_step, 4);
-      if (!samples(item, DenseItemSize(m, 4))) return;
-      next += in_step.count;
-    }
+    };
+    if (!hand.Hand(&next, t, h, t_new, x, 4, quartic, samples)) return;
     for (size_t i = 0; i < m; ++i) x[i] = x_new[i];
     std::swap(K[0], K[6]);  // FSAL: f(t + h, x_new)
     t = t_new;
@@ -1183,7 +1185,7 @@ void Simulator::RunRadau5(int M, double limit, const Rhs& rhs, const RecordFn& r
   double* stage = err + m;
   double* col = stage + m;
   double* scratch = col + m;
-  double* item = scratch + m;  // the samples of a step (SetDenseHeader)
+  const StepHandOver hand{num_samples_, T, t_final, m, scratch + m};
   Complex* lu_complex = ws->radau5_complex.data();
   Complex* dw_complex = lu_complex + m * m;
   int* piv_real = ws->radau5_pivots.data();
@@ -1311,16 +1313,16 @@ void Simulator::RunRadau5(int M, double limit, const Rhs& rhs, const RecordFn& r
                                   : 1.0;
     return e == 0.0 ? 10.0 : std::min(1.0, multiplier) / std::sqrt(std::sqrt(e));
   };
-  // The step's collocation polynomial at θ (from its stages `z`), less `minus`, plus `base`.
-  auto dense = [&](const double* z, double theta, const double* base, const double* minus,
-                   double* out) {
+  // The previous step's collocation polynomial at θ less its end, z₃,prev: a stage's increment
+  // from x extrapolated (the previous step went from x − z₃,prev to x).
+  auto extrapolate = [&](double theta, double* out) {
     double q[3];
     for (int i = 0; i < 3; ++i) {
       q[i] = theta * (tb.p[i][0] + theta * (tb.p[i][1] + theta * tb.p[i][2]));
     }
     for (size_t j = 0; j < m; ++j) {
-      const double v = q[0] * z[j] + q[1] * z[m + j] + q[2] * z[2 * m + j];
-      out[j] = (base ? base[j] : 0.0) + (minus ? v - minus[j] : v);
+      out[j] =
+          q[0] * Z_prev[j] + q[1] * Z_prev[m + j] + q[2] * Z_prev[2 * m + j] - Z_prev[2 * m + j];
     }
   };
 
@@ -1356,12 +1358,10 @@ void Simulator::RunRadau5(int M, double limit, const Rhs& rhs, const RecordFn& r
       const double h_step = t_new - t;
       if (h_step != h) factored = false;
       h = h_step;
-      // The stages start from the previous step's polynomial, extrapolated.
-      // The previous step went from x − z₃,prev to x, so z_s = p_prev(θ_s) − z₃,prev.
+      // The stages start from the previous step's polynomial, extrapolated:
+      // z_s = p_prev(θ_s) − z₃,prev.
       if (have_prev) {
-        for (int s = 0; s < 3; ++s) {
-          dense(Z_prev, 1.0 + tb.c[s] * h / h_prev, nullptr, Z_prev + 2 * m, Z + s * m);
-        }
+        for (int s = 0; s < 3; ++s) extrapolate(1.0 + tb.c[s] * h / h_prev, Z + s * m);
       } else {
         std::fill(Z, Z + 3 * m, 0.0);
       }
@@ -1404,20 +1404,13 @@ void Simulator::RunRadau5(int M, double limit, const Rhs& rhs, const RecordFn& r
     }
     // Accepted: the samples inside (t, t_new] off the collocation polynomial, a cubic in θ,
     // then advance.
-    const StepSamples in_step = SamplesOfStep(next, num_samples_, T, t_new, t_final);
-    if (in_step.count > 0) {
-      double* c = item + kDenseHeader;
-      for (size_t i = 0; i < m; ++i) {
-        c[i] = x[i];
-        for (int d = 0; d < 3; ++d) {
-          c[static_cast<size_t>(d + 1) * m + i] =
-              tb.p[0][d] * Z[i] + tb.p[1][d] * Z[m + i] + tb.p[2][d] * Z[2 * m + i];
-        }
+    const auto cubic = [&](size_t i, double* c) {
+      for (int d = 0; d < 3; ++d) {
+        c[static_cast<size_t>(d + 1) * m + i] =
+            tb.p[0][d] * Z[i] + tb.p[1][d] * Z[m + i] + tb.p[2][d] * Z[2 * m + i];
       }
-      SetDenseHeader(item, t, h, in_step, 3);
-      if (!samples(item, DenseItemSize(m, 3))) return;
-      next += in_step.count;
-    }
+    };
+    if (!hand.Hand(&next, t, h, t_new, x, 3, cubic, samples)) return;
     if (!AllFiniteWithin(x_new, M, limit)) {
       return diverged("state not finite or beyond divergence.state_limit");
     }

@@ -68,10 +68,11 @@ struct RunOptions {
   TraceProgress* trace_progress = nullptr;
   /// Continuous mode with an adaptive integrator (dopri5, radau5): the record (the controller's
   /// outputs at each sample, the trace row, the metrics) on a second thread, which the run
-  /// starts, beside the integration, which hands it each sample's state. The same results, bit
-  /// for bit. This run then allocates (its thread); where no thread can be had it records in
-  /// line. Ignored otherwise, for runs of fewer than kMinSamplesRecordedBeside samples, and in a
-  /// workspace made without a trace (which has no room for the hand-over).
+  /// starts, beside the integration, which hands it each step's dense output with the samples
+  /// in it. The same results, bit for bit. This run then allocates (its thread); where no thread
+  /// can be had it records in line. Ignored otherwise, for runs of fewer than
+  /// kMinSamplesRecordedBeside samples, and in a workspace made without a trace (which has no room
+  /// for the hand-over).
   bool record_beside = false;
 };
 
@@ -134,10 +135,12 @@ class Simulator {
   struct alignas(64) Workspace {
     // Layout of `state`: plant states [0, N), then in continuous mode the controller's states.
     std::vector<double> state, k1, k2, k3, k4, tmp;
-    std::vector<double> dopri5;  // the Dormand–Prince stages and states, 10 × states (continuous)
+    // The Dormand–Prince stages and states, 10 × states, and a step's dense item (continuous).
+    std::vector<double> dopri5;
     // Radau IIA (continuous): the Jacobian and the real LU (states²), the stages, their
     // transform, right-hand sides and the previous step's stages (3 × states each), 7 vectors
-    // of states; the complex LU and right-hand side; the two LUs' pivots.
+    // of states and a step's dense item; the complex LU and right-hand side; the two LUs'
+    // pivots.
     std::vector<double> radau5;
     std::vector<std::complex<double>> radau5_complex;
     std::vector<int> radau5_pivots;
