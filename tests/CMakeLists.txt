@@ -118,6 +118,13 @@ else()
 endif()
 gtest_discover_tests(cli_test PROPERTIES LABELS integration DISCOVERY_TIMEOUT 60)
 
+# What bstune writes and resumes, against planted links and changed files (issue 39).
+add_executable(integrity_test integrity_test.cc)
+target_link_libraries(integrity_test PRIVATE bstune_test_support GTest::gtest_main)
+target_compile_options(integrity_test PRIVATE ${BSTUNE_TEST_OPTIONS})
+add_dependencies(integrity_test bstune_cli)
+gtest_discover_tests(integrity_test PROPERTIES LABELS integration DISCOVERY_TIMEOUT 60)
+
 # find_package(bstune) from an install: install into a scratch prefix, build a consumer of
 # bstune::bstune and one of bstune::control alone (its link line checked), run them.
 add_test(NAME Install.FindPackageFromAnInstall

@@ -173,8 +173,14 @@ AtomicFileWriter::AtomicFileWriter(const fs::path& path)
     fs::create_directories(target_.parent_path(), ec);
     if (ec) Fail(target_.parent_path(), "cannot create directory: " + ec.message());
   }
-  tmp_ = TemporaryPathFor(target_);
-  fd_ = ::open(tmp_.c_str(), O_WRONLY | O_CREAT | O_EXCL | O_NOFOLLOW | O_CLOEXEC, 0666);
+  // A fresh name, never an existing one (O_EXCL, and O_NOFOLLOW for a link planted there): a
+  // name that something else holds is passed over, at most kAttempts times.
+  constexpr int kAttempts = 64;
+  for (int attempt = 0; attempt < kAttempts && fd_ < 0; ++attempt) {
+    tmp_ = TemporaryPathFor(target_);
+    fd_ = ::open(tmp_.c_str(), O_WRONLY | O_CREAT | O_EXCL | O_NOFOLLOW | O_CLOEXEC, 0666);
+    if (fd_ < 0 && errno != EEXIST && errno != ELOOP) break;
+  }
   if (fd_ < 0) Fail(tmp_, std::string("cannot open for writing: ") + std::strerror(errno));
   if (fs::is_regular_file(existing)) {
     struct stat st;

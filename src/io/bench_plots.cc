@@ -35,8 +35,8 @@ std::vector<std::string> PlotBench(const std::filesystem::path& dir, const Bench
     files.push_back("nominal.csv");
     std::ostringstream gp;
     gp << "set datafile separator ','\nset terminal pngcairo size 1000,750 enhanced font "
-          "'DejaVu Sans,10'\nset grid\nset key outside right top\nset output 'nominal.png.tmp'\n"
-          "set multiplot layout 2,1 title "
+          "'DejaVu Sans,10'\nset grid\nset key outside right top\n"
+       << GnuplotOutput(0) << "set multiplot layout 2,1 title "
        << GnuplotQuote(job.name + " — every controller on the nominal scenario") << " noenhanced\n"
        << "set ylabel 'e_1 [m]'\nplot ";
     for (size_t i = 0; i < nominal.size(); ++i) {
@@ -86,7 +86,9 @@ std::vector<std::string> PlotBench(const std::filesystem::path& dir, const Bench
   files.push_back("distribution.csv");
   std::ostringstream gp;
   gp << "set datafile separator ','\nset terminal pngcairo size 1000,900 enhanced font "
-        "'DejaVu Sans,10'\nset grid y\nset output 'distribution.png.tmp'\nset boxwidth 0.5\n"
+        "'DejaVu Sans,10'\nset grid y\n"
+     << GnuplotOutput(0)
+     << "set boxwidth 0.5\n"
         "set style fill solid 0.3\nunset key\nset xtics rotate by -30 noenhanced (";
   for (size_t ci = 0; ci < result.controllers.size(); ++ci) {
     gp << (ci ? ", " : "") << GnuplotQuote(result.controllers[ci]) << " " << ci;

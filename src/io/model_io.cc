@@ -286,7 +286,7 @@ std::vector<std::string> PlotModelFits(const std::filesystem::path& dir,
     }
     WriteFileAtomic(dir / (name + ".csv"), csv);
     const std::string png = name + ".png";
-    gp << "set output " << GnuplotQuote(png + ".tmp") << "\nset multiplot layout 4,1 title "
+    gp << GnuplotOutput(pngs.size()) << "set multiplot layout 4,1 title "
        << GnuplotQuote(name + ": measured against simulated") << " noenhanced\n";
     const char* units[] = {"e_1 [m]", "e_2 [m/s]", "e_3 [rad]", "e_4 [rad/s]"};
     for (int i = 0; i < 4; ++i) {

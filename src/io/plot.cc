@@ -1,8 +1,13 @@
+#include <fcntl.h>
+#include <sys/mman.h>
+#include <sys/stat.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <cerrno>
 #include <cstdio>
 #include <filesystem>
+#include <memory>
 #include <sstream>
 #include <stdexcept>
 
@@ -13,33 +18,69 @@ namespace bstune {
 
 void RunGnuplot(const std::filesystem::path& dir, const std::string& script,
                 const std::vector<std::string>& outputs) {
-  // Every figure goes where WriteFileAtomic would write it: a regular file (or a link's target).
-  for (const std::string& o : outputs) CheckOutputFile(dir / o);
-  const std::filesystem::path script_path = dir / ".plot.gp";
-  WriteFileAtomic(script_path, script);
+  // Every figure is a temporary that bstune opened itself (AtomicFileWriter: O_EXCL |
+  // O_NOFOLLOW beside the figure, or beside a link's target), handed to gnuplot as descriptor
+  // 3 + i (the script's GnuplotOutput(i)); the script reaches gnuplot as its standard input from
+  // an anonymous file. gnuplot opens no name in the directory for writing, so no link planted
+  // there can redirect a write.
+  std::vector<std::unique_ptr<AtomicFileWriter>> figures;
+  for (const std::string& o : outputs) {
+    figures.push_back(std::make_unique<AtomicFileWriter>(dir / o));
+  }
+  const int script_fd = ::memfd_create("bstune-plot", MFD_CLOEXEC);
+  if (script_fd < 0) throw std::runtime_error("gnuplot: cannot hold the script in memory");
+  struct Closer {
+    int fd;
+    ~Closer() { ::close(fd); }
+  } closer{script_fd};
+  for (size_t done = 0; done < script.size();) {
+    const ssize_t n = ::write(script_fd, script.data() + done, script.size() - done);
+    if (n < 0 && errno == EINTR) continue;
+    if (n <= 0) throw std::runtime_error("gnuplot: cannot hold the script in memory");
+    done += static_cast<size_t>(n);
+  }
+  if (::lseek(script_fd, 0, SEEK_SET) != 0) throw std::runtime_error("gnuplot: lseek failed");
+  std::vector<int> fds;
+  for (const auto& f : figures) fds.push_back(f->descriptor());
+  const int first_free = 3 + static_cast<int>(fds.size());
   const pid_t pid = ::fork();
   if (pid < 0) throw std::runtime_error("gnuplot: fork failed");
   if (pid == 0) {
+    // Only async-signal-safe calls here. Each figure's descriptor is first moved above the
+    // numbers 3 … 3 + n − 1, so that no dup2 below closes one still to be placed.
+    if (::dup2(script_fd, 0) != 0) ::_exit(126);
+    for (int& fd : fds) {
+      fd = ::fcntl(fd, F_DUPFD, first_free);
+      if (fd < 0) ::_exit(126);
+    }
+    for (size_t i = 0; i < fds.size(); ++i) {
+      if (::dup2(fds[i], 3 + static_cast<int>(i)) < 0) ::_exit(126);
+    }
     if (::chdir(dir.c_str()) != 0) ::_exit(126);
-    const char* argv[] = {"gnuplot", ".plot.gp", nullptr};
+    const char* argv[] = {"gnuplot", "/dev/fd/0", nullptr};  // a file: its errors name the line
     ::execvp("gnuplot", const_cast<char* const*>(argv));
     ::_exit(127);
   }
   int status = 0;
-  ::waitpid(pid, &status, 0);
-  std::filesystem::remove(script_path);
+  while (::waitpid(pid, &status, 0) < 0 && errno == EINTR) {
+  }
   if (!WIFEXITED(status) || WEXITSTATUS(status) != 0) {
-    for (const std::string& o : outputs) std::filesystem::remove(dir / (o + ".tmp"));
     if (WIFEXITED(status) && WEXITSTATUS(status) == 127) {
       throw std::runtime_error("gnuplot not found (install the Debian package gnuplot-nox)");
     }
     throw std::runtime_error("gnuplot failed while drawing into " + dir.string());
   }
-  for (const std::string& o : outputs) {
-    std::error_code ec;
-    std::filesystem::rename(dir / (o + ".tmp"), ResolveOutputPath(dir / o), ec);
-    if (ec) throw std::runtime_error((dir / o).string() + ": gnuplot did not write it");
+  for (size_t i = 0; i < figures.size(); ++i) {
+    struct stat st;
+    if (::fstat(figures[i]->descriptor(), &st) != 0 || st.st_size == 0) {
+      throw std::runtime_error((dir / outputs[i]).string() + ": gnuplot did not write it");
+    }
   }
+  for (const auto& f : figures) f->Commit();
+}
+
+std::string GnuplotOutput(size_t index) {
+  return "set output '/dev/fd/" + std::to_string(3 + index) + "'\n";
 }
 
 std::string GnuplotQuote(const std::string& s) {
@@ -67,7 +108,7 @@ std::string GnuplotQuote(const std::string& s) {
 namespace {
 
 // A gnuplot script of multi-panel PNG figures over trace.csv: the common prelude, and one
-// `Begin` per figure (its file is written as NAME.png.tmp and renamed by RunGnuplot).
+// `Begin` per figure (gnuplot draws it into descriptor GnuplotOutput(i); RunGnuplot renames it).
 struct FigureScript {
   explicit FigureScript(const std::string& title) : title(title) {
     gp << "set datafile separator ','\n"
@@ -76,10 +117,9 @@ struct FigureScript {
           "f = 'trace.csv'\n";
   }
   void Begin(const std::string& file, int panels, const std::string& caption) {
+    gp << GnuplotOutput(files.size()) << "set multiplot layout " << panels << ",1 title "
+       << GnuplotQuote(title + " — " + caption) << " noenhanced\n";
     files.push_back(file);
-    gp << "set output " << GnuplotQuote(file + ".tmp") << "\n"
-       << "set multiplot layout " << panels << ",1 title " << GnuplotQuote(title + " — " + caption)
-       << " noenhanced\n";
   }
   std::string title;
   std::ostringstream gp;

@@ -29,8 +29,7 @@ std::vector<std::string> PlotConvergence(const std::filesystem::path& dir, const
         "set terminal pngcairo size 900,500 enhanced font 'DejaVu Sans,10'\n"
         "set grid\nset logscale y\nset key top right opaque box\n"
         "set xlabel 'evaluation'\nset ylabel 'cost J (normalised)'\n"
-     << "set output " << GnuplotQuote(png + ".tmp") << "\n"
-     << "set title "
+     << GnuplotOutput(0) << "set title "
      << GnuplotQuote("tuning: cost per evaluation and best so far (" + s.TerminationText() + ")")
      << " noenhanced\n"
      << "plot " << GnuplotQuote(csv)
@@ -69,9 +68,8 @@ std::vector<std::string> PlotBeforeAfter(const std::filesystem::path& dir, const
   gp << "set datafile separator ','\n"
         "set terminal pngcairo size 900,800 enhanced font 'DejaVu Sans,10'\n"
         "set grid\nset key top right opaque box\n"
-     << "set output " << GnuplotQuote(png + ".tmp") << "\n"
-     << "set multiplot layout 3,1 title " << GnuplotQuote(title + " — before and after tuning")
-     << " noenhanced\n";
+     << GnuplotOutput(0) << "set multiplot layout 3,1 title "
+     << GnuplotQuote(title + " — before and after tuning") << " noenhanced\n";
   const char* ylabels[] = {"e_1", "u", "z_2"};
   const char* columns[] = {"e1", "u", "z2"};
   for (int panel = 0; panel < 3; ++panel) {
@@ -142,8 +140,7 @@ std::vector<std::string> WritePareto(const std::filesystem::path& dir, const std
         "set grid\nset logscale xy\nset key top right opaque box\n"
      << "set xlabel 'tracking (normalised by the start)'\n"
      << "set ylabel '" << between << " (normalised by the start)'\n"
-     << "set output " << GnuplotQuote(png + ".tmp") << "\n"
-     << "set title 'Pareto front: tracking against " << between << "'\n"
+     << GnuplotOutput(0) << "set title 'Pareto front: tracking against " << between << "'\n"
      << "plot " << GnuplotQuote(csv)
      << " using (strcol(1) eq 'evaluated' ? $3 : 1/0):4 with points pt 7 "
         "ps 0.3 lc rgb '#bbbbbb' title 'evaluated', '' using (strcol(1) eq 'front' ? $3 : 1/0):4 "

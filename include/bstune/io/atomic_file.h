@@ -38,6 +38,8 @@ class AtomicFileWriter {
   /// The temporary beside the target, for a writer that writes its file by name (HDF5); Commit
   /// renames what stands there into place.
   const std::filesystem::path& temporary() const { return tmp_; }
+  /// The temporary's descriptor, for a writer in another process (gnuplot); −1 once committed.
+  int descriptor() const { return fd_; }
   void Commit();
 
  private:

@@ -1,7 +1,7 @@
 // Figures with gnuplot: the script runs in the output directory with every name in it quoted
-// by GnuplotQuote, and every figure is written as NAME.png.tmp and renamed into place (as
-// WriteFileAtomic does). The figures of each workflow draw data they are given; none of them
-// simulates.
+// by GnuplotQuote; gnuplot draws each figure into a temporary that bstune opened (the atomic
+// writer's) and that is renamed into place. The figures of each workflow draw data they are
+// given; none of them simulates.
 #pragma once
 
 #include <filesystem>
@@ -29,8 +29,14 @@ std::vector<std::string> PlotVehicleFigures(const std::filesystem::path& dir, co
 /// (gnuplot runs `...` even inside double quotes). Every name in a script goes through it.
 std::string GnuplotQuote(const std::string& s);
 
-/// Runs gnuplot on `script` with `dir` as the working directory, then renames every
-/// "NAME.png.tmp" it produced to "NAME.png" (atomic outputs). Throws on failure.
+/// The line of a script that sends what follows to figure `index` of RunGnuplot's `outputs`
+/// (a descriptor bstune opened: a script names no output file).
+std::string GnuplotOutput(size_t index);
+
+/// Runs gnuplot on `script` (given on its standard input, never as a file) with `dir` as the
+/// working directory. Figure i of `outputs` is a temporary opened by AtomicFileWriter and given
+/// to gnuplot as a descriptor (GnuplotOutput(i)); it is renamed into place when gnuplot succeeds
+/// and removed otherwise. Throws on failure.
 void RunGnuplot(const std::filesystem::path& dir, const std::string& script,
                 const std::vector<std::string>& outputs);
 
