@@ -107,6 +107,9 @@ if(BSTUNE_CERES_INCLUDES)
     target_include_directories(bstune_control SYSTEM PUBLIC ${BSTUNE_CERES_INCLUDES})
   endif()
 endif()
+# The libraries' internal headers (src/LAYER/x.h, included as "LAYER/x.h"; src/x.h as "x.h"):
+# the laws' bodies that a layer above instantiates on its lanes (docs/architecture.md).
+target_include_directories(bstune_control PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
 target_compile_features(bstune_control PUBLIC cxx_std_20)
 target_compile_options(bstune_control PRIVATE ${BSTUNE_WARNINGS})
 target_link_libraries(bstune_control PUBLIC Eigen3::Eigen)
@@ -129,6 +132,7 @@ if(BSTUNE_FUZZ)
   target_compile_options(bstune_parsers PRIVATE ${BSTUNE_WARNINGS} -fsanitize=fuzzer-no-link)
   target_link_libraries(bstune_parsers PRIVATE bstune_control Ceres::ceres
                                                nlohmann_json::nlohmann_json NLopt::nlopt)
+  target_include_directories(bstune_parsers PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
   if(BSTUNE_HDF5)
     target_include_directories(bstune_parsers PRIVATE ${HDF5_INCLUDE_DIRS})
   endif()
@@ -141,6 +145,7 @@ endif()
 add_library(bstune::bstune ALIAS bstune)
 set_target_properties(bstune PROPERTIES EXPORT_NAME bstune POSITION_INDEPENDENT_CODE ON)
 target_compile_options(bstune PRIVATE ${BSTUNE_WARNINGS})
+target_include_directories(bstune PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
 target_link_libraries(bstune PUBLIC bstune_control Threads::Threads
                              PRIVATE Ceres::ceres nlohmann_json::nlohmann_json NLopt::nlopt)
 if(BSTUNE_HDF5)
@@ -171,7 +176,7 @@ endif()
 # a*b + c by default in GNU mode, Clang within an expression, wherever the target has FMA), and
 # its 8-double vector types cross no function boundary it does not inline (-Wno-psabi: the
 # warning about their calling convention on targets without AVX-512 concerns no call made).
-set_source_files_properties(src/tune/lockstep.cc PROPERTIES
+set_source_files_properties(src/tune/lockstep.cc src/tune/lockstep_kernel.cc PROPERTIES
                             COMPILE_OPTIONS "-ffp-contract=off;-fno-math-errno;-Wno-psabi")
 
 file(GLOB BSTUNE_CLI_SOURCES CONFIGURE_DEPENDS src/cli/*.cc)

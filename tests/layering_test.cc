@@ -6,10 +6,12 @@
 // #include of include/ and src/, so that an upward edge (and with it any cycle) fails CI.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <filesystem>
 #include <fstream>
 #include <functional>
 #include <map>
+#include <regex>
 #include <set>
 #include <sstream>
 #include <string>
@@ -36,16 +38,26 @@ std::string LayerOf(const fs::path& relative) {
   return parts.size() > first + 1 ? parts[first] : "base";
 }
 
-// The layer an #include "…" names from a file in `from_layer`: bstune/LAYER/… or bstune/x.h
-// (base); a bare "x.h" is a private header of the same folder. Empty when it leaves the folder
-// by a relative path ("../io/…"), which is never allowed.
-std::string TargetOf(const std::string& include, const std::string& from_layer) {
+// The layer an #include "…" names from the file `from` (relative to the source root) in
+// `from_layer`: bstune/LAYER/… or bstune/x.h (base, public headers); LAYER/… (an internal header
+// of src/LAYER/, such as a law's body that a layer above instantiates on its lanes); a bare "x.h"
+// is a private header of the same folder, or of src/ itself (base). Empty when it leaves the
+// folder by a relative path ("../io/…"), which is never allowed.
+std::string TargetOf(const std::string& include, const fs::path& from,
+                     const std::string& from_layer) {
+  const fs::path root = BSTUNE_SOURCE_DIR;
   if (include.rfind("bstune/", 0) == 0) {
     const std::string rest = include.substr(7);
     const size_t slash = rest.find('/');
     return slash == std::string::npos ? "base" : rest.substr(0, slash);
   }
-  if (include.find('/') == std::string::npos) return from_layer;
+  if (include.find('/') == std::string::npos) {
+    if (fs::exists(root / from.parent_path() / include)) return from_layer;
+    return fs::exists(root / "src" / include) ? "base" : from_layer;
+  }
+  if (include.find("..") != std::string::npos) return "";
+  const std::string layer = include.substr(0, include.find('/'));
+  if (layer != "base" && fs::exists(root / "src" / include)) return layer;
   return "";
 }
 
@@ -60,7 +72,7 @@ std::vector<Edge> Edges() {
     for (const auto& entry : fs::recursive_directory_iterator(root / top)) {
       if (!entry.is_regular_file()) continue;
       const std::string ext = entry.path().extension().string();
-      if (ext != ".h" && ext != ".cc") continue;
+      if (ext != ".h" && ext != ".cc" && ext != ".inc") continue;
       const fs::path relative = fs::relative(entry.path(), root);
       const std::string from = LayerOf(relative);
       std::ifstream in(entry.path());
@@ -68,7 +80,7 @@ std::vector<Edge> Edges() {
         if (line.rfind("#include \"", 0) != 0) continue;
         const size_t end = line.find('"', 10);
         const std::string include = line.substr(10, end - 10);
-        edges.push_back({relative.string(), include, from, TargetOf(include, from)});
+        edges.push_back({relative.string(), include, from, TargetOf(include, relative, from)});
       }
     }
   }
@@ -152,6 +164,63 @@ TEST(Layering, TheSimulatorIncludesNoControllerFamily) {
     if (e.from != "sim" || e.to != "control") continue;
     EXPECT_TRUE(neutral.count(e.include)) << e.file << " includes \"" << e.include << "\"";
   }
+}
+
+std::string Slurp(const fs::path& path) {
+  std::ifstream in(path);
+  std::stringstream text;
+  text << in.rdbuf();
+  return text.str();
+}
+
+// Each law is one body (docs/architecture.md): the lock-step kernel instantiates on its lanes the
+// very file the one-run path instantiates on double, and writes no law of its own. Every body its
+// regions include (lockstep_region.inc) is included by its host header in namespace one_run, and
+// the kernel's own files hold none of the laws' arithmetic: no surfaces, observer, super-twisting
+// terms, ṡ₂d, metric sums, eq. (83) rows or exponentials of a rate.
+TEST(Layering, TheLockstepKernelInstantiatesTheLawsBodiesAndWritesNoneOfItsOwn) {
+  const fs::path src = fs::path(BSTUNE_SOURCE_DIR) / "src";
+  const std::string region = Slurp(src / "tune/lockstep_region.inc");
+  const std::regex include("#include \"([a-z_/]+)\\.inc\"");
+  int bodies = 0;
+  for (auto it = std::sregex_iterator(region.begin(), region.end(), include);
+       it != std::sregex_iterator(); ++it) {
+    const std::string body = (*it)[1];
+    if (body == "lockstep_kernel" || body == "vector_lane_ops") continue;
+    ++bodies;
+    // The host: the header of the same folder that includes it for one run.
+    const fs::path inc = src / (body + ".inc");
+    bool hosted = false;
+    for (const auto& entry : fs::directory_iterator(inc.parent_path())) {
+      if (entry.path().extension() != ".h") continue;
+      const std::string text = Slurp(entry.path());
+      const size_t at = text.find("#include \"" + inc.filename().string() + "\"");
+      hosted |= at != std::string::npos &&
+                text.rfind("namespace bstune::one_run {", at) != std::string::npos;
+    }
+    EXPECT_TRUE(hosted) << body << ".inc has no one-run host";
+  }
+  EXPECT_GE(bodies, 6);
+  // What a law's arithmetic looks like: its quantities on either side of an operator.
+  const std::regex law(
+      "(SqrtSgn|Sgn\\(|expm1|std::exp|sigma_e|drift|phi[12]\\s*[-+*/]|[-+*/]=?\\s*phi[12]|"
+      "s2d\\s*[-+*/]|k_s1\\s*\\*|beta[12]\\s*\\*|\\be1_sq\\b|\\bu_sq\\b|u_tv\\s*\\+|\\w+ \\* "
+      "\\w+;|kA2[234]\\]\\s*\\*|"
+      "kA4[234]\\]\\s*\\*|\\.f_r\\s*\\+|\\* *hold)");
+  for (const char* file : {"tune/lockstep_kernel.inc", "tune/lockstep_kernel.cc",
+                           "tune/lockstep.cc", "tune/lockstep_batch.h", "tune/lanes.h"}) {
+    std::istringstream lines(Slurp(src / file));
+    int n = 0;
+    for (std::string line; std::getline(lines, line);) {
+      ++n;
+      if (line.find("//") != std::string::npos) line = line.substr(0, line.find("//"));
+      EXPECT_FALSE(std::regex_search(line, law)) << file << ":" << n << ": " << line;
+    }
+  }
+  // And its size: what batching needs only.
+  EXPECT_LT(std::count(region.begin(), region.end(), '\n'), 30);
+  const std::string kernel = Slurp(src / "tune/lockstep_kernel.inc");
+  EXPECT_LT(std::count(kernel.begin(), kernel.end(), '\n'), 300);
 }
 
 }  // namespace

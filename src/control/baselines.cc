@@ -1,5 +1,7 @@
 #include "baselines.h"
 
+#include "baseline_step.h"
+
 #include "bstune/control/riccati.h"
 #include "bstune/model/speed_family.h"
 
@@ -21,11 +23,6 @@ std::string_view ErrorName(int i) {
 }
 
 namespace {
-
-// The errors the baselines feed back: e_i = x_i − y_d^(i−1) for i ≤ r, x_i beyond.
-void Errors(const ControlInput& in, int n, int r, double* e) {
-  for (int i = 0; i < n; ++i) e[i] = in.x[i] - (i < r ? in.y_d[i] : 0.0);
-}
 
 // u = −K [e₀; e]: the discrete LQR of the model linearised at 0, with integral action. The
 // linearisation is cheap (2n + 1 model evaluations); the design (matrix exponential, Riccati
@@ -98,14 +95,6 @@ std::array<double, kMaxStates + 1> DesignLqrGains(const CoupledModel& model,
   return k;
 }
 
-// Everything a baseline changes between steps.
-struct BaselineState {
-  bool started = false;
-  double e0 = 0.0;       ///< ∫e₁
-  double e1_prev = 0.0;  ///< previous e₁ (PID with r = 1)
-  double u_prev = 0.0;   ///< previous output (the rate limit)
-};
-
 // Diagnostics: e₀ … e_r, then the SMC's surface s.
 class BaselineLaw final : public ControlLaw {
  public:
@@ -116,11 +105,7 @@ class BaselineLaw final : public ControlLaw {
       throw ConfigError("", "period_s", "must be finite and > 0");
     }
     if (auto e = CheckParameters(spec, n_, r_)) throw *e;
-    double f_r, f_n, g;
-    std::array<double, kMaxStates> zero{};
-    std::array<double, kMaxExogenous> w0{};
-    model.Evaluate(zero.data(), w0.data(), 0.0, &f_r, &f_n, &g);
-    sign_ = (model.a_n() * g) >= 0.0 ? 1.0 : -1.0;
+    sign_ = control_internal::InputSign(model);
     if (spec.kind == ControllerKind::kLqr) DesignLqr(spec.baseline);
     for (int i = 0; i <= r_; ++i) names_[static_cast<size_t>(num_names_++)] = ErrorName(i);
     if (spec.kind == ControllerKind::kSmc) names_[static_cast<size_t>(num_names_++)] = "s";
@@ -130,77 +115,36 @@ class BaselineLaw final : public ControlLaw {
     return {names_.data(), static_cast<size_t>(num_names_)};
   }
 
-  void Reset(ControlLawState* s) const noexcept override { s->Emplace<BaselineState>(); }
+  void Reset(ControlLawState* s) const noexcept override {
+    s->Emplace<control_internal::BaselineStateT<double>>();
+  }
 
-  // Mirrored by the tuner's lock-step kernel (src/tune/lockstep.cc): change both together.
+  // The step is the body of baseline_step.h on double; the SMC's model is this sample's (the
+  // family's at the measured speed, else the fixed one).
   void Step(const ControlInput& in, ControlLawState* state,
             ControlOutput* out) const noexcept override {
-    BaselineState* s = state->As<BaselineState>();
-    const double T = options_.period_s;
-    std::array<double, kMaxStates> e{};
-    Errors(in, n_, r_, e.data());
-    out->finite = true;
-    for (int i = 0; i < n_; ++i) {
-      if (!std::isfinite(e[i])) out->finite = false;
-    }
-    double* diag = out->diagnostics.data();
-    diag[0] = s->e0;
-    for (int i = 0; i < r_; ++i) diag[i + 1] = e[i];
     const BaselineParams& p = spec_.baseline;
-    double u = 0.0;
-    switch (spec_.kind) {
-      case ControllerKind::kLqr: {
-        u = -k_[0] * s->e0;
-        for (int i = 0; i < n_; ++i) u -= k_[i + 1] * e[i];
-        break;
-      }
-      case ControllerKind::kPid: {
-        const double e1_dot = r_ >= 2 ? e[1] : (s->started ? (e[0] - s->e1_prev) / T : 0.0);
-        u = -sign_ * (p.pid_kp * e[0] + p.pid_ki * s->e0 + p.pid_kd * e1_dot);
-        break;
-      }
-      case ControllerKind::kSmc: {
-        // The model of this sample: the family's at the measured speed, else the fixed one.
-        ModelSample m;
-        EvaluateModel(ModelAtSpeed(*model_, options_.model_family, in.speed), in.x, in.w, in.t, &m);
-        const double f_r = m.f_r, f_n = m.f_n, g = m.g;
-        double s_value = e[n_ - 1];
-        double drift = f_n;  // ė_n without u
-        for (int i = 0; i + 1 < n_; ++i) {
-          double e_dot;
-          if (i + 1 < r_) {
-            e_dot = e[i + 1];
-          } else if (i + 1 == r_) {
-            e_dot = f_r + m.s2 - in.y_d[r_];
-          } else {
-            e_dot = e[i + 1];
-          }
-          s_value += p.smc_c[i] * e[i];
-          drift += p.smc_c[i] * e_dot;
-        }
-        const double sat = std::clamp(s_value / p.smc_phi, -1.0, 1.0);
-        u = (-drift - p.smc_k * sat) / g;
-        diag[r_ + 1] = s_value;
-        break;
-      }
-      case ControllerKind::kNone:
-      case ControllerKind::kBackstepping:
-      case ControllerKind::kBacksteppingNoDob:
-        break;
-    }
-    double u_clamped = std::clamp(u, options_.u_min, options_.u_max);
-    if (s->started && options_.rate_max < std::numeric_limits<double>::infinity()) {
-      const double du = options_.rate_max * T;
-      u_clamped = std::clamp(u_clamped, s->u_prev - du, s->u_prev + du);
-    }
-    // Integral of e₁ by the trapezoidal rule, held while the input saturates (anti-windup).
-    if (s->started && u_clamped == u) s->e0 += 0.5 * T * (s->e1_prev + e[0]);
-    s->e1_prev = e[0];
-    s->started = true;
-    s->u_prev = u_clamped;
-    out->u = u_clamped;
-    if (!std::isfinite(out->u)) out->finite = false;
-    if (!out->finite) out->u = 0.0;
+    control_internal::BaselineConstantsT<double> k;
+    k.lqr_k = k_.data();
+    k.pid_sign = sign_;
+    k.smc_c = p.smc_c.data();
+    k.u_min = options_.u_min;
+    k.u_max = options_.u_max;
+    k.kind = spec_.kind;
+    k.pid_kp = p.pid_kp, k.pid_ki = p.pid_ki, k.pid_kd = p.pid_kd;
+    k.smc_k = p.smc_k, k.smc_phi = p.smc_phi;
+    k.period_s = options_.period_s;
+    k.rate_max = options_.rate_max;
+    const auto model = [&] {
+      ModelSample m;
+      EvaluateModel(ModelAtSpeed(*model_, options_.model_family, in.speed), in.x, in.w, in.t, &m);
+      return m;
+    };
+    bool finite = true;
+    out->u = one_run::BaselineStep<ScalarLaneOps, kMaxStates>(
+        n_, r_, k, in.x, in.y_d, model, state->As<control_internal::BaselineStateT<double>>(),
+        out->diagnostics.data(), &finite);
+    out->finite = finite;
   }
 
  private:

@@ -9,6 +9,7 @@
 #include <unsupported/Eigen/MatrixFunctions>
 
 #include "bstune/common.h"
+#include "lateral_kalman_body.h"
 
 namespace bstune {
 
@@ -24,23 +25,22 @@ void Require(bool ok, const char* field, const char* what) {
   if (!ok) throw ConfigError("", field, what);
 }
 
-// The continuous model at coefficients c (kNames order) and brake lag tau.
+// The continuous model at coefficients c (kNames order) and brake lag tau: eq. (83)'s matrices
+// (LateralErrorMatrices), with F the fifth state (Ḟ = (F_cmd − F)/τ) where there is a lag.
 void Continuous(const double* c, double tau, Mat* A, InMat* B) {
-  using L = LateralCoefficients;
+  double A4[16], B4[12];
+  LateralErrorMatrices(c, A4, B4);
   A->setZero();
   B->setZero();
-  (*A)(0, 1) = 1.0;
-  (*A)(1, 1) = c[L::kA22], (*A)(1, 2) = c[L::kA23], (*A)(1, 3) = c[L::kA24];
-  (*A)(2, 3) = 1.0;
-  (*A)(3, 1) = c[L::kA42], (*A)(3, 2) = c[L::kA43], (*A)(3, 3) = c[L::kA44];
-  (*B)(1, 0) = c[L::kBd2], (*B)(1, 1) = c[L::kBw2];
-  (*B)(3, 0) = c[L::kBd4], (*B)(3, 1) = c[L::kBw4];
+  for (int i = 0; i < 4; ++i) {
+    for (int j = 0; j < 4; ++j) (*A)(i, j) = A4[4 * i + j];
+    for (int j = 0; j < U; ++j) (*B)(i, j) = B4[3 * i + j];
+  }
   if (tau > 0.0) {
-    (*A)(3, 4) = c[L::kBF4];
+    (*A)(3, 4) = (*B)(3, 2);  // b_F4 acts through F
+    (*B)(3, 2) = 0.0;
     (*A)(4, 4) = -1.0 / tau;
     (*B)(4, 2) = 1.0 / tau;
-  } else {
-    (*B)(3, 2) = c[L::kBF4];  // F is the command itself
   }
 }
 
@@ -248,10 +248,8 @@ void LateralKalman::Interpolate(double v, double* A, double* B, double* Q) const
   const double *r0 = nullptr, *r1 = nullptr;
   double f = 0.0;
   InterpolationRows(v, &r0, &r1, &f);
-  for (int i = 0; i < N * N; ++i) A[i] = r0[i] + f * (r1[i] - r0[i]);
-  for (int i = 0; i < N * U; ++i) B[i] = r0[N * N + i] + f * (r1[N * N + i] - r0[N * N + i]);
-  const int q = N * N + N * U;
-  for (int i = 0; i < N * N; ++i) Q[i] = r0[q + i] + f * (r1[q + i] - r0[q + i]);
+  one_run::InterpolateGrid(
+      r0, f, [&](int i) { return r1[i] - r0[i]; }, A, B, Q);
 }
 
 void LateralKalman::AccelerometerRows(double v, double* h, double* d) const noexcept {
@@ -263,7 +261,7 @@ void LateralKalman::AccelerometerRows(double v, double* h, double* d) const noex
 }
 
 void LateralKalman::Step(const Sample& in, State* s, Estimate* out) const noexcept {
-  LateralKalmanStep<ScalarLaneOps>(
+  one_run::LateralKalmanStep<ScalarLaneOps>(
       constants_, [this](double v, double* A, double* B, double* Q) { Interpolate(v, A, B, Q); },
       in, s, out);
 }

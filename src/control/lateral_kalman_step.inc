@@ -1,21 +1,30 @@
-// LateralKalmanStep's definition, without an include guard: lateral_kalman_step.h includes it in
-// namespace bstune (one run, and any caller's lanes), and the lock-step kernel includes it again
-// inside each of its instruction-set namespaces (tune/lockstep.cc), so that GCC compiles each
-// copy for that instruction set from the start (a vector comparison in a function compiled for
-// SSE2 is split into scalar ones before it is inlined into an AVX-512 caller). Include it only
-// after lateral_kalman_step.h.
+// LateralKalman's step on any lane type (lateral_kalman_body.h), without an include guard or a
+// namespace: lateral_kalman_body.h includes it for one run, the lock-step kernel once in each
+// instruction-set region.
+
+/// The discrete model at a speed from its grid rows: r0 + f (r1 − r0) for each entry of A, B and
+/// Q (kGridRow: A, then B, then Q), with diff(i) = r1[i] − r0[i].
+template <class T, class F, class Diff>
+BSTUNE_LANES void InterpolateGrid(const T* r0, const F& f, Diff&& diff, T* A, T* B, T* Q) {
+  constexpr int NA = kLateralKalmanStates * kLateralKalmanStates;
+  constexpr int NB = kLateralKalmanStates * kLateralKalmanInputs;
+  for (int i = 0; i < NA; ++i) A[i] = r0[i] + f * diff(i);
+  for (int i = 0; i < NB; ++i) B[i] = r0[NA + i] + f * diff(NA + i);
+  for (int i = 0; i < NA; ++i) Q[i] = r0[NA + NB + i] + f * diff(NA + NB + i);
+}
+
 namespace kalman_detail {
 
 constexpr int N = kLateralKalmanStates;
 
 // a·b over 5 contiguous entries, as Eigen's vectorised reduction orders it.
 template <class T>
-BSTUNE_KALMAN_INLINE T Dot5(const T* a, const T* b) {
+BSTUNE_LANES T Dot5(const T* a, const T* b) {
   return ((a[0] * b[0] + a[2] * b[2]) + (a[1] * b[1] + a[3] * b[3])) + a[4] * b[4];
 }
 // Σ_k a[k] b[k·stride], left to right (Eigen's packet path of a product).
 template <class T>
-BSTUNE_KALMAN_INLINE T Sum5Strided(const T* a, const T* b, int stride) {
+BSTUNE_LANES T Sum5Strided(const T* a, const T* b, int stride) {
   T s = a[0] * b[0];
   for (int k = 1; k < N; ++k) s = s + a[k] * b[k * stride];
   return s;
@@ -23,7 +32,7 @@ BSTUNE_KALMAN_INLINE T Sum5Strided(const T* a, const T* b, int stride) {
 // The same sum as Eigen's unrolled scalar reduction orders it (its coefficient path):
 // (t₀ + t₁) + (t₂ + (t₃ + t₄)).
 template <class T>
-BSTUNE_KALMAN_INLINE T Halves5Strided(const T* a, const T* b, int stride) {
+BSTUNE_LANES T Halves5Strided(const T* a, const T* b, int stride) {
   return (a[0] * b[0] + a[1] * b[stride]) +
          (a[2] * b[2 * stride] + (a[3] * b[3 * stride] + a[4] * b[4 * stride]));
 }
@@ -34,7 +43,7 @@ BSTUNE_KALMAN_INLINE T Halves5Strided(const T* a, const T* b, int stride) {
 /// each lane's speed, q_scale 1), the gyro and accelerometer updates, a frame captured or
 /// delivered. Allocation-free, exception-free.
 template <class Ops, class Interpolate>
-BSTUNE_KALMAN_INLINE void LateralKalmanStep(
+BSTUNE_LANES void LateralKalmanStep(
     const LateralKalmanConstantsT<typename Ops::T>& c, Interpolate&& interpolate,
     const LateralKalmanInputT<typename Ops::T, typename Ops::Mask>& in,
     LateralKalmanStateT<typename Ops::T>* s, LateralKalmanOutputT<typename Ops::T>* out) {

@@ -42,33 +42,22 @@ Prepared Prepare(const VehicleLog& log, const ModelInputs& in);
 /// With `derivative`, also d/d tau of each value.
 void ApplyBrakeLag(Prepared* p, double tau, bool derivative);
 
-/// eq. (83) right-hand side with per-log offsets on rows 2 and 4.
-template <class T, class U>
-void Rhs(const T* c, const T* x, double delta, double psid, const U& F, const T* off, T* dx) {
-  dx[0] = x[1];
-  dx[1] =
-      c[kA22] * x[1] + c[kA23] * x[2] + c[kA24] * x[3] + c[kBd2] * delta + c[kBw2] * psid + off[0];
-  dx[2] = x[3];
-  dx[3] = c[kA42] * x[1] + c[kA43] * x[2] + c[kA44] * x[3] + c[kBd4] * delta + c[kBw4] * psid +
-          c[kBF4] * F + off[1];
-}
-
-/// One RK4 step of eq. (83) from sample k to k + 1; F: the applied brake force at the step's
-/// start, midpoint and end.
+/// One RK4 step of eq. (83) (LateralErrorRhs, with the per-log offsets on rows 2 and 4) from
+/// sample k to k + 1; F: the applied brake force at the step's start, midpoint and end.
 template <class T, class U>
 void Step(const Prepared& p, size_t k, const T* c, const T* off, const U (&F)[3], T* x) {
   T k1[4], k2[4], k3[4], k4[4], tmp[4];
   Rk4Step(4, p.dt[k], x, k1, k2, k3, k4, tmp, [&](int stage, const T* xs, T* dx) {
     switch (stage) {
       case 0:
-        Rhs(c, xs, p.log->delta[k], p.psid[k], F[0], off, dx);
+        LateralErrorRhs(c, xs, p.log->delta[k], p.psid[k], F[0], dx, off[0], off[1]);
         break;
       case 1:
       case 2:
-        Rhs(c, xs, p.delta_mid[k], p.psid_mid[k], F[1], off, dx);
+        LateralErrorRhs(c, xs, p.delta_mid[k], p.psid_mid[k], F[1], dx, off[0], off[1]);
         break;
       default:
-        Rhs(c, xs, p.delta_end[k], p.psid_end[k], F[2], off, dx);
+        LateralErrorRhs(c, xs, p.delta_end[k], p.psid_end[k], F[2], dx, off[0], off[1]);
     }
   });
 }

@@ -49,9 +49,7 @@ std::optional<ConfigError> CoupledModel::CheckAssumption2() const {
 }
 
 double CoupledModel::VirtualInput(const double* x) const {
-  double s2 = 0.0;
-  for (int i = r_; i < n_; ++i) s2 += a_[static_cast<size_t>(i - r_)] * x[i];  // eq. (18)
-  return s2;
+  return VirtualInputOf(n_, r_, a_, x);  // eq. (18)
 }
 
 }  // namespace bstune

@@ -4,77 +4,20 @@
 #include <cmath>
 
 #include "bstune/sim/trace.h"
+#include "metrics_body.h"
 
 namespace bstune {
 
-void MetricsAccumulator::Add(const MetricsSample& s) {
-  if (s.t >= options_.z2_after_s && std::isfinite(s.z2)) {
-    ++n_z2_;
-    z2_max_ = std::max(z2_max_, std::abs(s.z2));
-  }
-  if (s.t < options_.window_start_s || s.t > options_.window_end_s) return;
-  ++n_;
-  e1_max_ = std::max(e1_max_, std::abs(s.e1));
-  e1_sq_ += s.e1 * s.e1;
-  u_sq_int_ += s.u * s.u * s.hold_s;
-  u_sq_ += s.u * s.u;
-  u_max_ = std::max(u_max_, std::abs(s.u));
-  if (have_last_) u_tv_ += std::abs(s.u - u_last_);
-  if (!have_last_) t_first_ = s.t;
-  t_last_ = s.t;
-  u_last_ = s.u;
-  have_last_ = true;
-  if (s.u <= options_.u_min || s.u >= options_.u_max) ++n_sat_;
-  if (std::isfinite(s.x3)) {
-    ++n_x3_;
-    x3_max_ = std::max(x3_max_, std::abs(s.x3));
-  }
-  if (std::abs(s.e1) > options_.offset_limit) beyond_s_ += s.hold_s;
-  if (std::isfinite(s.speed)) {
-    if (!std::isfinite(speed_first_)) speed_first_ = s.speed;
-    speed_last_ = s.speed;
-  }
-  if (std::isfinite(s.d1) && std::isfinite(s.d1_hat)) {
-    const double e = s.d1 - s.d1_hat;
-    ++n_d1_;
-    d1_max_ = std::max(d1_max_, std::abs(e));
-    d1_sq_ += e * e;
-  }
-  if (std::isfinite(s.d2) && std::isfinite(s.d2_hat)) {
-    const double e = s.d2 - s.d2_hat;
-    ++n_d2_;
-    d2_max_ = std::max(d2_max_, std::abs(e));
-    d2_sq_ += e * e;
-  }
+MetricsAccumulator::MetricsAccumulator(const MetricsOptions& options) : options_(options) {
+  sim_internal::ResetTally(&tally_, 0.0, false);
 }
 
-Metrics MetricsAccumulator::Finish() const {
-  Metrics m;
-  m.samples = n_;
-  if (n_ > 0) {
-    m.e1_max_abs = e1_max_;
-    m.e1_rms = std::sqrt(e1_sq_ / n_);
-    m.u_integral_sq = u_sq_int_;
-    m.u_rms = std::sqrt(u_sq_ / n_);
-    m.u_max_abs = u_max_;
-    m.u_total_variation = u_tv_;
-    m.u_total_variation_per_s = t_last_ > t_first_ ? u_tv_ / (t_last_ - t_first_) : 0.0;
-    m.u_saturated_fraction = static_cast<double>(n_sat_) / n_;
-    m.time_beyond_offset_s = beyond_s_;
-  }
-  if (n_x3_ > 0) m.x3_max_abs = x3_max_;
-  m.speed_lost = speed_first_ - speed_last_;
-  if (n_z2_ > 0) m.z2_max_abs_after = z2_max_;
-  if (n_d1_ > 0) {
-    m.d1_error_max_abs = d1_max_;
-    m.d1_error_rms = std::sqrt(d1_sq_ / n_d1_);
-  }
-  if (n_d2_ > 0) {
-    m.d2_error_max_abs = d2_max_;
-    m.d2_error_rms = std::sqrt(d2_sq_ / n_d2_);
-  }
-  return m;
+void MetricsAccumulator::Add(const MetricsSample& s) {
+  one_run::AddMetricsSample<ScalarLaneOps, false>(options_, options_.u_min, options_.u_max, s, true,
+                                                  &tally_);
 }
+
+Metrics MetricsAccumulator::Finish() const { return sim_internal::FinishMetrics<false>(tally_); }
 
 LimitCycle MeasureLimitCycle(std::span<const double> t, std::span<const double> u, double after_s) {
   LimitCycle c;

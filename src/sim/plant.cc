@@ -7,6 +7,7 @@
 
 #include "bstune/common.h"
 #include "bstune/model/plants.h"
+#include "plant_rhs.h"
 
 namespace bstune {
 
@@ -35,11 +36,8 @@ void CoupledTruthPlant::Derivative(double t, const double* x, double u, const do
 
 void CoupledTruthPlant::DerivativeGiven(double t, const double* x, double u, double f_r, double f_n,
                                         double g, double s2, double* x_dot) const {
-  const int n = model_->n();
-  const int r = model_->r();
-  for (int i = 0; i < n - 1; ++i) x_dot[i] = x[i + 1];  // chains of integrators, eq. (1)
-  x_dot[r - 1] = f_r + s2 + d1_.Value(t, x);
-  x_dot[n - 1] = f_n + g * u + d2_.Value(t, x);
+  sim_internal::CoupledRhs(model_->n(), model_->r(), x, f_r, s2, f_n, g, u, d1_.Value(t, x),
+                           d2_.Value(t, x), x_dot);
 }
 
 void CoupledTruthPlant::Output(double /*t*/, const double* x, double* y) const {
@@ -60,8 +58,8 @@ void Plant::Integrate(const Rk4Segment& segment, double* x, Rk4Scratch* scratch)
 
 namespace {
 
-// The coupled plant with the model's functions known at compile time. Its Integrate for the
-// linear model is mirrored by the tuner's lock-step kernel (src/tune/lockstep.cc).
+// The coupled plant with the model's functions known at compile time (its right-hand side is
+// plant_rhs.h's, as the lock-step lanes have it).
 template <class Functions>
 class CoupledTruthPlantT final : public CoupledTruthPlant {
  public:
@@ -86,12 +84,11 @@ class CoupledTruthPlantT final : public CoupledTruthPlant {
                      d1_time = d1_.time_part().Value(t);
                      d2_time = d2_.time_part().Value(t);
                    }
-                   for (int i = 0; i < n - 1; ++i) x_dot[i] = xs[i + 1];
-                   double s2 = 0.0;  // eq. (18)
-                   for (int i = r; i < n; ++i) s2 += a_[i - r] * xs[i];
-                   x_dot[r - 1] = functions_.f_r(xs, w, t) + s2 + d1_time + d1_.StateValue(xs);
-                   x_dot[n - 1] = functions_.f_n(xs, w, t) + functions_.g(xs, w, t) * u + d2_time +
-                                  d2_.StateValue(xs);
+                   sim_internal::CoupledRhs(
+                       n, r, xs, functions_.f_r(xs, w, t), VirtualInputOf(n, r, a_, xs),
+                       functions_.f_n(xs, w, t), functions_.g(xs, w, t), u,
+                       sim_internal::DisturbanceParts{d1_time, d1_.StateValue(xs)},
+                       sim_internal::DisturbanceParts{d2_time, d2_.StateValue(xs)}, x_dot);
                  });
   }
 
@@ -134,16 +131,8 @@ BrakingLateralPlant::BrakingLateralPlant(const LateralCoefficients& reference, d
 
 void BrakingLateralPlant::Derivative(double /*t*/, const double* x, double u, const double* w,
                                      double* x_dot) const {
-  using L = LateralCoefficients;
-  std::array<double, L::kCount> c;
-  LateralCoefficientsAtSpeed(values_.data(), reference_.vx, std::max(x[4], kMinSpeed), c.data());
-  x_dot[0] = x[1];
-  x_dot[1] = c[L::kA22] * x[1] + c[L::kA23] * x[2] + c[L::kA24] * x[3] + c[L::kBd2] * w[0] +
-             c[L::kBw2] * w[1];
-  x_dot[2] = x[3];
-  x_dot[3] = c[L::kA42] * x[1] + c[L::kA43] * x[2] + c[L::kA44] * x[3] + c[L::kBd4] * w[0] +
-             c[L::kBw4] * w[1] + c[L::kBF4] * u;
-  x_dot[4] = x[4] > 0.0 ? -std::abs(u) / mass_kg_ : 0.0;  // eq. (83)'s F_bs on one side
+  one_run::BrakingLateralRhs<ScalarLaneOps>(values_.data(), reference_.vx, mass_kg_, x, u, w,
+                                            x_dot);
 }
 
 void BrakingLateralPlant::Integrate(const Rk4Segment& segment, double* x,

@@ -14,7 +14,10 @@
 #include <string>
 
 #include "bstune/sim/radau5.h"
+#include "metrics_body.h"
 #include "record_beside.h"
+#include "sample_clock.h"
+#include "sensor_noise.h"
 
 namespace bstune {
 
@@ -300,7 +303,7 @@ std::shared_ptr<const SignalTable> Simulator::MakeSignalTable() const {
   tb.reference.resize(static_cast<size_t>(tb.num_reference) * tb.samples);
   tb.w_stage.resize(static_cast<size_t>(3 * tb.num_w) * tb.substeps * tb.samples);
   for (int k = 0; k < tb.samples; ++k) {
-    const double t = k * T;  // as RunSampled computes it
+    const double t = sim_internal::SampleTime(k, T);
     for (int i = 0; i < tb.num_w; ++i) {
       double v[2];
       sc.w[static_cast<size_t>(i)].Evaluate(t, 1, v);
@@ -617,8 +620,8 @@ RunResult Simulator::RunSampled(Workspace* ws, const RunOptions& options) const 
 
   const SignalTable* table = signals_.get();
   for (int k = k0; k < num_samples_; ++k) {
-    const double t = k * T;
-    const bool active = ctrl && t >= sc.controller_start_s - 1e-9 * T;
+    const double t = sim_internal::SampleTime(k, T);
+    const bool active = ctrl && sim_internal::ControllerActive(t, sc.controller_start_s, T);
     if (take_prefix && active) {
       // Everything the loop carries into sample k, before any of it is touched.
       take_prefix = false;
@@ -647,15 +650,8 @@ RunResult Simulator::RunSampled(Workspace* ws, const RunOptions& options) const 
         }
         for (int i = 0; i < n; ++i) ws->y_sampled[i] = source[i];
         if (noisy) {
-          for (int i = 0; i < n; ++i) {
-            const double sd = sc.sensors.noise_std[i];
-            const double v = sd * ws->rng.Normal();
-            ws->y_sampled[i] += v;
-            if (sd > 0.0) {
-              tally.sum_sq += v * v;
-              ++tally.count;
-            }
-          }
+          sim_internal::AddSensorNoise(n, sc.sensors.noise_std.data(), &ws->rng,
+                                       ws->y_sampled.data(), &tally);
         }
       }
       for (int i = 0; i < n; ++i) ws->y_meas[i] = ws->y_sampled[i];
@@ -683,8 +679,7 @@ RunResult Simulator::RunSampled(Workspace* ws, const RunOptions& options) const 
     const double u_cmd = out.u;
     if (options.store_u) ws->u_samples[static_cast<size_t>(k)] = u_cmd;
     if (amplification && k < static_cast<int>(options.u_clean.size())) {
-      const double du = u_cmd - options.u_clean[static_cast<size_t>(k)];
-      du_sq += du * du;
+      sim_internal::AddInputDifference(u_cmd, options.u_clean[static_cast<size_t>(k)], &du_sq);
     }
 
     // 3. Record.
@@ -752,13 +747,8 @@ RunResult Simulator::RunSampled(Workspace* ws, const RunOptions& options) const 
     }
   }
   result.metrics = metrics.Finish();
-  if (noisy && tally.count > 0) {
-    result.metrics.noise_rms = std::sqrt(tally.sum_sq / static_cast<double>(tally.count));
-  }
-  if (amplification && tally.count > 0 && result.samples > 0) {
-    result.metrics.du_rms = std::sqrt(du_sq / result.samples);
-    result.metrics.noise_amplification = result.metrics.du_rms / result.metrics.noise_rms;
-  }
+  sim_internal::FinishNoiseMetrics(noisy, tally.sum_sq, tally.count, amplification, du_sq,
+                                   result.samples, &result.metrics);
   return result;
 }
 

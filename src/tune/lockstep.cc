@@ -1,41 +1,28 @@
-// The lock-step kernel (lockstep.h): Simulator::RunSampled, the linear coupled plant's inlined
-// RK4 (plant.cc) or BrakingLateralPlant's (Rk4Integrate on its Derivative), the actuator's lag
-// (rk4.h), BacksteppingController::Step, BaselineLaw::Step (baselines.cc) and the metrics the cost
-// reads (metrics.cc), statement for statement, on kLockstepLanes lanes at once. A measurement model
-// (the vehicle's sensors and their estimator) runs lane by lane: its own scalar code, called as
-// RunSampled calls it.
-//
-// The kernel's body is lockstep_kernel.inc, compiled here once per instruction set (below).
-//
-// This file is compiled with -ffp-contract=off (CMakeLists.txt): a fused multiply-add would round
-// once where the scalar path rounds twice. Each statement below names the scalar one it mirrors;
-// a change to either side must be made to both (tests/lockstep_test.cc compares them bit for bit
-// on every shipped job's first evaluation).
+// The lock-step runs' interface (lockstep.h): which runs can be lanes, the instruction sets,
+// and the set-up of a batch (SetUpBatch: each lane's constants gathered from its simulator);
+// lockstep_kernel.cc runs it.
 #include "bstune/tune/lockstep.h"
 
 #include <algorithm>
 #include <array>
-#include <cfloat>
 #include <cmath>
-#include <cstring>
 #include <limits>
 #include <stdexcept>
 #include <vector>
 
-#include "bstune/control/backstepping_controller.h"
-#include "bstune/control/lateral_kalman_step.h"
 #include "bstune/model/coupled_model_t.h"
 #include "bstune/model/plants.h"
-#include "bstune/sim/measurement.h"
 #include "bstune/sim/plant.h"
-#include "bstune/sim/rng.h"
-#include "bstune/vehicle/sensors.h"
+#include "bstune/sim/rk4.h"
+#include "control/backstepping_step.h"
+#include "control/baseline_step.h"
+#include "lockstep_batch.h"
 
 namespace bstune {
 
-namespace {
+namespace tune_internal {
 
-#define BSTUNE_LANES inline __attribute__((always_inline))
+namespace {
 
 const LinearCoupledFunctions* LinearFunctionsOf(const CoupledModel& model) {
   const auto* typed = dynamic_cast<const CoupledModelT<LinearCoupledFunctions>*>(&model);
@@ -64,7 +51,209 @@ int ShapeOf(const CoupledModel& m) {
   return -1;
 }
 
-enum class Isa { kSse2, kAvx2, kAvx512 };
+}  // namespace
+
+// Lane l of the batch from its run (an unused lane: lane 0's, `used` false).
+template <int N, int R, int NW>
+void SetUpLane(const LockstepLane& lane, bool used, const BacksteppingRatesT<double>& rates,
+               double alpha_tau, const std::array<double, kMaxStates + 1>& lqr_k,
+               const ControllerSpec& spec, int l, Batch<N, R, NW>* out) {
+  Batch<N, R, NW>& b = *out;
+  const size_t L = static_cast<size_t>(l);
+  const Simulator& sim = *lane.simulator;
+  const Scenario& sc = sim.scenario();
+  b.used[l] = used ? -1 : 0;
+  if (const BrakingLateralPlant* braked = BrakedPlantOf(sim)) {
+    b.braked = true;
+    const std::array<double, LateralCoefficients::kCount> ref = braked->reference().Values();
+    for (int i = 0; i < LateralCoefficients::kCount; ++i)
+      b.br_ref[i][l] = ref[static_cast<size_t>(i)];
+    b.br_vx_ref[l] = braked->reference().vx;
+    b.br_mass[l] = braked->mass_kg();
+    b.vx0[l] = sc.x0[4];
+  } else {
+    const CoupledTruthPlant& plant = *CoupledPlantOf(sim);
+    b.plant.Set(l, *LinearFunctionsOf(plant.model()), plant.model().a_coefficients());
+  }
+  b.model.Set(l, *LinearFunctionsOf(*sc.model), sc.model->a_coefficients());
+  const ControllerOptions co = sim.ControllerOptionsFor();
+  if (IsBackstepping(spec.kind)) {
+    for (int i = 0; i < R; ++i)
+      b.rates.sigma[static_cast<size_t>(i)][l] = rates.sigma[static_cast<size_t>(i)];
+    b.rates.k_s1[l] = rates.k_s1;
+    b.rates.k_z1[l] = rates.k_z1;
+    b.rates.k_z2[l] = rates.k_z2;
+    b.rates.alpha1[l] = rates.alpha1;
+    b.rates.alpha2[l] = rates.alpha2;
+    b.rates.beta1[l] = rates.beta1;
+    b.rates.beta2[l] = rates.beta2;
+    b.alpha_tau[l] = alpha_tau;
+  } else {
+    for (int i = 0; i <= N; ++i) b.lqr_k[i][l] = lqr_k[static_cast<size_t>(i)];
+    b.pid_sign[l] = control_internal::InputSign(*sc.model);
+    for (int i = 0; i < N; ++i) b.smc_c[i][l] = spec.baseline.smc_c[static_cast<size_t>(i)];
+  }
+  b.ctl_u_min[l] = co.u_min;
+  b.ctl_u_max[l] = co.u_max;
+  b.d1_hat0[l] = co.d1_hat0;
+  b.d2_hat0[l] = co.d2_hat0;
+  b.act_u_min[l] = sc.actuator.u_min;
+  b.act_u_max[l] = sc.actuator.u_max;
+  // HeldInput::At's e^{−τ/lag} at τ = j h, j h + h/2, j h + h.
+  const double lag = sc.actuator.lag_s;
+  b.lagged[l] = lag > 0.0 ? -1 : 0;
+  if (lag > 0.0) {
+    for (int j = 0; j < b.substeps; ++j) {
+      const double tau = 0.0 + j * b.h;
+      const size_t at = static_cast<size_t>(3 * j);
+      b.decay[at * W + L] = LagDecay(tau, lag);
+      b.decay[(at + 1) * W + L] = LagDecay(tau + 0.5 * b.h, lag);
+      b.decay[(at + 2) * W + L] = LagDecay(tau + b.h, lag);
+    }
+    b.decay_T[l] = LagDecay(b.T, lag);
+  } else {
+    b.decay_T[l] = 0.0;
+  }
+  b.state_limit[l] = sc.divergence.state_limit;
+  b.met_u_min[l] = sc.metrics.u_min;
+  b.met_u_max[l] = sc.metrics.u_max;
+  for (int i = 0; i < N; ++i) b.x0[i][l] = sc.x0[static_cast<size_t>(i)];
+  b.noisy[L] = used && lane.noise && sc.HasNoise();
+  if (b.noisy[L] && !sc.measurement) {  // plain sensors (a measurement model has its own)
+    for (int i = 0; i < N; ++i)
+      b.noise_std[L][static_cast<size_t>(i)] = sc.sensors.noise_std[static_cast<size_t>(i)];
+  }
+  b.clean_lane[L] = used ? lane.clean_lane : -1;
+  b.seed[L] = sim.NoiseSeed(lane.seed);
+  if (used && lane.normals) {
+    if (lane.normals->seed() != b.seed[L]) {
+      throw std::invalid_argument("RunLockstep: a lane's drawn normals are another seed's");
+    }
+    b.normals[L] = lane.normals;
+  }
+  b.open_loop[L] = &sc.open_loop_u;
+  b.meas[L] = sc.measurement.get();
+  b.scales[L] = spec.estimator.Over(sc.controller.estimator);
+}
+
+// The filters side by side where every lane's sensors are the vehicle's behind a Kalman filter
+// (n = 4, w = (δ, ψ̇_des)) of one timing, and their truth on the lanes where each reads its own
+// lateral plant.
+template <int N, int R, int NW>
+void SetUpFilters(std::span<const LockstepLane> lanes, Batch<N, R, NW>* out) {
+  Batch<N, R, NW>& b = *out;
+  for (size_t l = 0; l < W; ++l)
+    b.vehicle_sensors[l] = dynamic_cast<const VehicleSensors*>(b.meas[l]);
+  const LateralKalman* kf0 = b.vehicle_sensors[0] ? b.vehicle_sensors[0]->kalman() : nullptr;
+  b.kalman_lanes = b.measured && kf0;
+  for (const VehicleSensors* vs : b.vehicle_sensors) {
+    if (!b.kalman_lanes) break;
+    const LateralKalman* kf = vs ? vs->kalman() : nullptr;
+    if (!kf || kf->config().frame_every != kf0->config().frame_every ||
+        kf->config().frame_latency != kf0->config().frame_latency ||
+        kf->config().period_s != kf0->config().period_s ||
+        kf->config().follow_speed != kf0->config().follow_speed) {
+      b.kalman_lanes = false;
+    }
+  }
+  if (b.kalman_lanes) {
+    for (int l = 0; l < W; ++l) {
+      const LateralKalmanConstantsT<double>& c =
+          b.vehicle_sensors[static_cast<size_t>(l)]->kalman()->constants();
+      LateralKalmanConstantsT<V>& k = b.kalman;
+      k.speed_min[l] = c.speed_min;
+      k.speed_max[l] = c.speed_max;
+      k.model_vx[l] = c.model_vx;
+      k.speed_alpha[l] = c.speed_alpha;
+      k.r_gyro[l] = c.r_gyro;
+      k.r_ay[l] = c.r_ay;
+      k.r_steer[l] = c.r_steer;
+      for (size_t i = 0; i < 2; ++i) k.r_frame[i][l] = c.r_frame[i];
+      for (size_t i = 0; i < 3; ++i) k.steer_q[i][l] = c.steer_q[i];
+      for (size_t i = 0; i < c.reference.size(); ++i) k.reference[i][l] = c.reference[i];
+      k.period_s = c.period_s;
+      k.frame_latency = c.frame_latency;
+      k.follow_speed = c.follow_speed;
+    }
+  }
+  b.truth_on_lanes = b.kalman_lanes;
+  for (size_t l = 0; l < W && b.truth_on_lanes; ++l) {
+    const SensorTruthSource& truth = b.vehicle_sensors[l]->truth();
+    b.truth_on_lanes =
+        truth.lateral_plant() == lanes[l < lanes.size() ? l : 0].simulator->scenario().plant.get();
+    b.truth_vx[static_cast<int>(l)] = truth.lateral_speed();
+  }
+}
+
+template <int N, int R, int NW>
+void SetUpBatch(std::span<const LockstepLane> lanes, const ControllerSpec& spec,
+                LqrDesignCache* lqr_cache, Batch<N, R, NW>* out) {
+  Batch<N, R, NW>& b = *out;
+  const Simulator& first = *lanes[0].simulator;
+  const Scenario& sc0 = first.scenario();
+  b.T = sc0.timing.controller_period_s;
+  b.substeps = sc0.timing.plant_substeps;
+  b.h = b.T / b.substeps;
+  b.samples = first.num_samples();
+  b.sensor_every = first.sensor_every();
+  b.controller_start = sc0.controller_start_s;
+  b.metrics.window_start_s = sc0.metrics.window_start_s;
+  b.metrics.window_end_s = sc0.metrics.window_end_s;
+  b.kind = spec.kind;
+  b.observer = spec.kind == ControllerKind::kBackstepping;
+  b.pid_kp = spec.baseline.pid_kp;
+  b.pid_ki = spec.baseline.pid_ki;
+  b.pid_kd = spec.baseline.pid_kd;
+  b.smc_k = spec.baseline.smc_k;
+  b.smc_phi = spec.baseline.smc_phi;
+  b.s2d = spec.gains.s2d.kind;
+  b.table = first.signal_table();
+  b.decay.assign(static_cast<size_t>(3 * b.substeps * W), 0.0);
+  b.used = M{};
+  b.lagged = M{};
+  b.br_vx_ref = b.br_mass = b.vx0 = V{};
+  for (V& c : b.br_ref) c = V{};
+  // The controller's discrete constants (the proposed one's rates, the LQR's design), once per
+  // simulator: a case's clean and noisy lanes, and the unused lanes (lane 0's), share them.
+  struct Constants {
+    BacksteppingRatesT<double> rates{};
+    double alpha_tau = 0.0;
+    std::array<double, kMaxStates + 1> lqr_k{};
+  };
+  std::array<Constants, W> constants;
+  for (size_t l = 0; l < lanes.size(); ++l) {
+    if (l > 0 && lanes[l].simulator == lanes[l - 1].simulator) {
+      constants[l] = constants[l - 1];
+      continue;
+    }
+    const Simulator& sim = *lanes[l].simulator;
+    ControllerOptions co = sim.ControllerOptionsFor();
+    if (IsBackstepping(spec.kind)) {
+      const CoupledModel& model = *sim.scenario().model;
+      if (auto e = spec.gains.Check(model.r())) throw *e;
+      if (auto e = model.CheckAssumption2()) throw *e;
+      const Gains& g = spec.gains;
+      constants[l].rates = control_internal::MakeRates(co.period_s, model.r(), g.sigma.data(),
+                                                       g.k_s1, g.k_z1, g.k_z2, g.eps1, g.eps2);
+      constants[l].alpha_tau = control_internal::DifferenceAlpha(co.period_s, g.s2d.tau);
+    } else if (spec.kind == ControllerKind::kLqr) {
+      co.lqr_cache = lqr_cache;
+      constants[l].lqr_k = LqrGains(*sim.scenario().model, spec, co);
+    }
+  }
+  for (int l = 0; l < W; ++l) {
+    // Unused lanes run lane 0's case, unrecorded.
+    const size_t L = static_cast<size_t>(l);
+    const bool used = L < lanes.size();
+    const LockstepLane& lane = lanes[used ? L : 0];
+    SetUpLane(lane, used, constants[used ? L : 0].rates, constants[used ? L : 0].alpha_tau,
+              constants[used ? L : 0].lqr_k, spec, l, &b);
+  }
+  b.measured = b.meas[0] != nullptr;
+  if constexpr (N == 4 && NW == 2) SetUpFilters(lanes, &b);
+}
+
+namespace {
 
 std::vector<const char*> AvailableIsas() {
 #if defined(__x86_64__)
@@ -78,50 +267,27 @@ std::vector<const char*> AvailableIsas() {
 #endif
 }
 
-// One copy of the kernel per instruction set, chosen at run time (no function of another target
-// is ever called on a CPU without it).
-namespace isa_sse2 {
-#define BSTUNE_ISA_NS isa_sse2
-#define BSTUNE_ISA_TARGET
-#include "bstune/control/lateral_kalman_step.inc"
-#include "lockstep_kernel.inc"
-#undef BSTUNE_ISA_TARGET
-#undef BSTUNE_ISA_NS
-}  // namespace isa_sse2
-#if defined(__x86_64__)
-#if defined(__GNUC__) && !defined(__clang__)
-#pragma GCC push_options
-#pragma GCC target("avx2")
-#endif
-namespace isa_avx2 {
-#define BSTUNE_ISA_NS isa_avx2
-#define BSTUNE_ISA_TARGET __attribute__((target("avx2")))
-#include "bstune/control/lateral_kalman_step.inc"
-#include "lockstep_kernel.inc"
-#undef BSTUNE_ISA_TARGET
-#undef BSTUNE_ISA_NS
-}  // namespace isa_avx2
-#if defined(__GNUC__) && !defined(__clang__)
-#pragma GCC pop_options
-#pragma GCC push_options
-#pragma GCC target("avx512f")
-#endif
-namespace isa_avx512 {
-#define BSTUNE_ISA_NS isa_avx512
-#define BSTUNE_ISA_TARGET __attribute__((target("avx512f")))
-#include "bstune/control/lateral_kalman_step.inc"
-#include "lockstep_kernel.inc"
-#undef BSTUNE_ISA_TARGET
-#undef BSTUNE_ISA_NS
-}  // namespace isa_avx512
-#if defined(__GNUC__) && !defined(__clang__)
-#pragma GCC pop_options
-#endif
-#endif
 }  // namespace
 
+template <int N, int R, int NW>
+void SetUpAndRun(std::span<const LockstepLane> lanes, const ControllerSpec& spec,
+                 std::span<RunResult> results, LqrDesignCache* lqr_cache, Isa isa) {
+  Batch<N, R, NW> b;
+  SetUpBatch(lanes, spec, lqr_cache, &b);
+  std::array<RunResult, W> all;
+  RunKernel(isa, b, all);
+  std::copy(all.begin(), all.begin() + static_cast<long>(results.size()), results.begin());
+}
+
+}  // namespace tune_internal
+
+using tune_internal::BrakedPlantOf;
+using tune_internal::CoupledPlantOf;
+using tune_internal::LinearFunctionsOf;
+using tune_internal::ShapeOf;
+
 std::span<const char* const> LockstepInstructionSets() {
-  static const std::vector<const char*> isas = AvailableIsas();
+  static const std::vector<const char*> isas = tune_internal::AvailableIsas();
   return isas;
 }
 
@@ -217,6 +383,7 @@ void RunLockstep(std::span<const LockstepLane> lanes, const ControllerSpec& spec
           "RunLockstep: a clean lane must be a run of the same simulator without noise");
     }
   }
+  using tune_internal::Isa;
   Isa chosen = Isa::kSse2;
   const std::span<const char* const> isas = LockstepInstructionSets();
   const std::string want = isa ? isa : LockstepDefaultInstructionSet();
@@ -227,18 +394,15 @@ void RunLockstep(std::span<const LockstepLane> lanes, const ControllerSpec& spec
   if (want == "avx2") chosen = Isa::kAvx2;
   if (want == "avx512f") chosen = Isa::kAvx512;
   // Every lane has a shape with a kernel (LockstepUnsupported), the same (LockstepCompatible).
-  const size_t shape = static_cast<size_t>(ShapeOf(*lanes[0].simulator->scenario().model));
-  switch (chosen) {
-#if defined(__x86_64__)
-    case Isa::kAvx512:
-      isa_avx512::kRuns[shape](lanes, spec, results, lqr_cache);
+  switch (tune_internal::ShapeOf(*lanes[0].simulator->scenario().model)) {
+    case 0:
+      tune_internal::SetUpAndRun<4, 2, 2>(lanes, spec, results, lqr_cache, chosen);
       break;
-    case Isa::kAvx2:
-      isa_avx2::kRuns[shape](lanes, spec, results, lqr_cache);
+    case 1:
+      tune_internal::SetUpAndRun<3, 1, 1>(lanes, spec, results, lqr_cache, chosen);
       break;
-#endif
     default:
-      isa_sse2::kRuns[shape](lanes, spec, results, lqr_cache);
+      tune_internal::SetUpAndRun<2, 1, 0>(lanes, spec, results, lqr_cache, chosen);
   }
 }
 

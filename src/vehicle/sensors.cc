@@ -4,6 +4,8 @@
 #include <limits>
 #include <new>
 
+#include "lateral_truth.h"
+
 namespace bstune {
 
 namespace {
@@ -134,15 +136,7 @@ class LateralPlantTruthSource final : public SensorTruthSource {
     // The plant's own speed where it has one (BrakingLateralPlant), else the model's.
     const double s = plant_->ForwardSpeed(x);
     const double vx = std::isfinite(s) ? s : vx_;
-    out->e_y = x[0];
-    out->e_psi = x[2];
-    // A stopped car (the braked plant at v_x = 0) sees the curvature at the plant's lowest speed.
-    out->kappa = w[1] / std::max(vx, BrakingLateralPlant::kMinSpeed);
-    out->kappa_rate = 0.0;
-    out->yaw_rate = x[3] + w[1];
-    out->vx = vx;
-    out->ay = dx[1] + vx * w[1];
-    out->delta = w[0];
+    one_run::LateralTruth<ScalarLaneOps>(x, w, dx[1], vx, out);
   }
   const Plant* lateral_plant() const override { return plant_.get(); }
   double lateral_speed() const override { return vx_; }

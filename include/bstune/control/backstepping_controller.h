@@ -38,26 +38,37 @@
 
 namespace bstune {
 
+/// The controller's state on a lane type T (double for one run; the tuner's lock-step kernel
+/// runs several side by side). Plain data without initialisers: State below zeroes it.
+template <class T>
+struct BacksteppingStateT {
+  bool started;
+  T e0;                ///< ∫e₁, eq. (14)
+  T xi1, xi2;          ///< auxiliary DOB states ξ₁, ξ₂, eq. (7)
+  T phi2;              ///< integral state of the super-twisting input, φ̇₂ = −k_z2 sgn z₂
+  T s2d_prev;          ///< `difference`: s₂d of the previous sample
+  T s2d_dot_filtered;  ///< `difference`: the low-passed difference
+  // Values of the previous sample, for the trapezoidal integrals.
+  T e1_prev, xr_prev, xn_prev;
+  T drift1_prev;  ///< f_r + Σ a_i x_i at the previous sample
+  T fn_prev, g_prev, u_prev;
+};
+
+/// The gains a sample uses on a lane type T, with the DOB's discrete constants α_i = exp(−T/ε_i)
+/// and β_i = (1 − α_i)/T.
+template <class T>
+struct BacksteppingRatesT {
+  std::array<T, kMaxStates> sigma;
+  T k_s1, k_z1, k_z2;
+  T alpha1, alpha2, beta1, beta2;
+};
+
 class BacksteppingController {
  public:
-  /// Everything that changes between steps. Plain data; copyable.
-  struct State {
-    bool started = false;
-    double e0 = 0.0;    ///< ∫e₁, eq. (14)
-    double xi1 = 0.0;   ///< auxiliary DOB state ξ₁, eq. (7)
-    double xi2 = 0.0;   ///< auxiliary DOB state ξ₂, eq. (7)
-    double phi2 = 0.0;  ///< integral state of the super-twisting input, φ̇₂ = −k_z2 sgn z₂
-    double s2d_prev = 0.0;               ///< `difference`: s₂d of the previous sample
-    double s2d_dot_filtered = 0.0;       ///< `difference`: the low-passed difference
+  /// Everything that changes between steps. Plain data; copyable; zeros when built.
+  struct State : BacksteppingStateT<double> {
+    State() : BacksteppingStateT<double>{} {}
     LevantDifferentiator::State levant;  ///< `levant`
-    // Values of the previous sample, for the trapezoidal integrals.
-    double e1_prev = 0.0;
-    double xr_prev = 0.0;
-    double xn_prev = 0.0;
-    double drift1_prev = 0.0;  ///< f_r + Σ a_i x_i at the previous sample
-    double fn_prev = 0.0;
-    double g_prev = 0.0;
-    double u_prev = 0.0;
   };
 
   /// What the controller measures (see ControlInput): t, x₁ … x_n, w, ẇ (for `model`),
@@ -103,18 +114,6 @@ class BacksteppingController {
   const Gains& gains() const { return gains_; }
   const ControllerOptions& options() const { return options_; }
 
-  /// The gains a sample uses, with the DOB's discrete constants α_i = exp(−T/ε_i) and
-  /// β_i = (1 − α_i)/T.
-  struct Rates {
-    std::array<double, kMaxStates> sigma{};
-    double k_s1 = 0, k_z1 = 0, k_z2 = 0;
-    double alpha1 = 0, alpha2 = 0, beta1 = 0, beta2 = 0;
-  };
-  /// The fixed gains' rates (what every sample uses without a schedule).
-  const Rates& fixed_rates() const { return fixed_; }
-  /// exp(−T/τ) of the `difference` source's low-pass (0 without one).
-  double alpha_tau() const { return alpha_tau_; }
-
   void Reset(State* state) const;
 
   /// One sample: observer update, then eq. (45). Allocation-free, exception-free.
@@ -128,17 +127,9 @@ class BacksteppingController {
                              double* z_dot) const noexcept;
 
  private:
-  Rates RatesOf(const double* sigma, double k_s1, double k_z1, double k_z2, double eps1,
-                double eps2) const noexcept;
+  using Rates = BacksteppingRatesT<double>;
   /// The schedule's rates at speed v (allocation-free).
   Rates ScheduledRates(double v) const noexcept;
-  struct Work;
-  /// f_r, f_n, g, s₂ and the drift f_r + s₂ at the input, once per evaluation.
-  void EvaluateModel(const Input& input, Work* work) const noexcept;
-  void Surfaces(const Input& input, double e0, double d1_hat, Work* work,
-                Output* output) const noexcept;
-  double ModelS2dDot(const Input& input, const Work& work, const Output& output) const noexcept;
-  double ComputeInput(const Input& input, const Work& work, Output* output) const noexcept;
 
   const CoupledModel* model_;
   Gains gains_;

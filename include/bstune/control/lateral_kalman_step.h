@@ -1,41 +1,17 @@
-// LateralKalman's step (lateral_kalman.h) written once on any lane type: `double` for one run
-// (LateralKalman::Step), or a SIMD vector of doubles for several runs side by side (the
-// lock-step kernel, tune/lockstep.cc). Each lane does the same IEEE operations in the same order,
-// so a lane's estimate equals the one-run filter's bit for bit: the branches on the data (an
-// innovation covariance that is not positive, a dropped frame, a non-finite reading) are masks;
-// the branches on time (the first sample, a frame captured or delivered) are shared.
-//
-// The order of every sum is the order Eigen 3.4 gave it in the filter's first form, found by
-// experiment on its fixed-size products (SSE2 packets of 2): a 5-term dot product of two
-// contiguous rows is reduced pairwise, ((t₀ + t₂) + (t₁ + t₃)) + t₄; a product's packet path sums
-// left to right; its coefficient path reduces (t₀ + t₁) + (t₂ + (t₃ + t₄))) — so that rewriting
-// the filter out of Eigen changed no result. tests/estimator_test.cc checks the step against a copy
-// of that Eigen form; tests/lockstep_test.cc checks the lanes against one run.
-//
-// The state, input and output structures have no member initialisers: LateralKalman::Reset sets
-// a state (every caller must call it before the first step).
-//
-// Ops supplies the lane type T, its mask type Mask and Select(mask, a, b), Finite(a) (per lane
-// std::isfinite), And(a, b), Not(a), Splat(double); T has + − × ÷ with T and double, and < >
-// giving a Mask. ScalarLaneOps below is the one-run set.
+// The lateral Kalman filter's state, input, output and constants on a lane type T (double for
+// one run; a vector of doubles in the tuner's lock-step kernel), for LateralKalman
+// (lateral_kalman.h). The step itself is one body for both (src/control/lateral_kalman_step.inc;
+// docs/estimation.md has its summation order). The structures have no member initialisers:
+// LateralKalman::Reset sets a state, and on a vector lane type they have no constructor code.
 #pragma once
 
 #include <array>
-#include <cmath>
-
-// Inlined into its caller. The lock-step kernel includes lateral_kalman_step.inc again inside
-// each of its instruction-set regions, so that its copy is compiled for that set from the start.
-#define BSTUNE_KALMAN_INLINE inline __attribute__((always_inline))
 
 namespace bstune {
 
 inline constexpr int kLateralKalmanStates = 5;   ///< e₁, e₂, e₃, e₄, F
 inline constexpr int kLateralKalmanInputs = 3;   ///< δ, ψ̇_des, F_cmd
 inline constexpr int kLateralKalmanPending = 6;  ///< frames in flight (latency / frame_every + 2)
-
-// The structures below leave their members uninitialised (LateralKalman::Reset sets a state), so
-// that on a vector lane type they have no constructor code: that code would be one function for
-// every instruction set the lock-step kernel is compiled for.
 
 /// The filter's per-run state on lane type T. Plain data, owned by the caller.
 template <class T>
@@ -101,19 +77,4 @@ struct LateralKalmanConstantsT {
   bool follow_speed;
 };
 
-/// The one-run lane set.
-struct ScalarLaneOps {
-  using T = double;
-  using Mask = bool;
-  static T Splat(double v) { return v; }
-  static T Select(Mask m, T a, T b) { return m ? a : b; }
-  static Mask Finite(T a) { return std::isfinite(a); }
-  static Mask And(Mask a, Mask b) { return a && b; }
-  static Mask Not(Mask a) { return !a; }
-};
-
-}  // namespace bstune
-
-namespace bstune {
-#include "bstune/control/lateral_kalman_step.inc"
 }  // namespace bstune

@@ -25,6 +25,15 @@
 
 namespace bstune {
 
+/// s₂ = Σ_{i=r+1}^{n} a_i x_i, eq. (18), summed from 0 in i's order, for any number types (a:
+/// a_{r+1} … a_n); the one definition (the model, the plants, the controller's lanes).
+template <class T, class A>
+inline __attribute__((always_inline)) T VirtualInputOf(int n, int r, const A& a, const T* x) {
+  T s2{};  // 0
+  for (int i = r; i < n; ++i) s2 += a[i - r] * x[i];
+  return s2;
+}
+
 class CoupledModel {
  public:
   /// n: state dimension; r: dimension of the first subsystem (n > r ≥ 1); num_w: number of

@@ -67,13 +67,59 @@ void LateralCoefficientsOf(const T& Cf, const T& Cr, const T& Iz, double m, doub
 
 /// eq. (83)'s dependence on the speed: the coefficients at vx from those `ref` at vx_ref (a22,
 /// a24, a42, a44, b_w4 ∝ 1/vx; b_w2 + vx ∝ 1/vx; a23, a43, b_d2, b_d4, b_F4 do not depend on vx).
-template <class T>
-void LateralCoefficientsAtSpeed(const T* ref, double vx_ref, double vx, T* c) {
+/// T: the coefficients' type (double, ceres::Jet, a lane vector), S: the speeds'.
+template <class T, class S>
+void LateralCoefficientsAtSpeed(const T* ref, const S& vx_ref, const S& vx, T* c) {
   using L = LateralCoefficients;
-  const double s = vx_ref / vx;
+  const S s = vx_ref / vx;
   for (int i = 0; i < L::kCount; ++i) c[i] = ref[i];
   for (int i : {L::kA22, L::kA24, L::kA42, L::kA44, L::kBw4}) c[i] = ref[i] * s;
   c[L::kBw2] = (ref[L::kBw2] + vx_ref) * s - vx;
+}
+
+/// No offset on a row of LateralErrorRhs.
+struct NoOffset {};
+template <class T>
+const T& WithOffset(const T& v, NoOffset) {
+  return v;
+}
+template <class T, class O>
+auto WithOffset(const T& v, const O& offset) {
+  return v + offset;
+}
+
+/// eq. (83)'s right-hand side, the one definition: ė from the coefficients c (kNames order), the
+/// state e = (e₁ … e₄), δ, ψ̇_des and the brake force F, on any number types (the braked plant,
+/// identification's model with its per-log offsets added last to rows 2 and 4, the lock-step
+/// lanes). Each row sums left to right in the order of the equation above.
+template <class C, class T, class D, class P, class F, class O = NoOffset>
+inline __attribute__((always_inline)) void LateralErrorRhs(const C* c, const T* e, const D& delta,
+                                                           const P& psi_dot_des, const F& force,
+                                                           T* e_dot, const O& offset2 = {},
+                                                           const O& offset4 = {}) {
+  using L = LateralCoefficients;
+  e_dot[0] = e[1];
+  e_dot[1] = WithOffset(c[L::kA22] * e[1] + c[L::kA23] * e[2] + c[L::kA24] * e[3] +
+                            c[L::kBd2] * delta + c[L::kBw2] * psi_dot_des,
+                        offset2);
+  e_dot[2] = e[3];
+  e_dot[3] = WithOffset(c[L::kA42] * e[1] + c[L::kA43] * e[2] + c[L::kA44] * e[3] +
+                            c[L::kBd4] * delta + c[L::kBw4] * psi_dot_des + c[L::kBF4] * force,
+                        offset4);
+}
+
+/// eq. (83) as matrices: ė = A e + B (δ, ψ̇_des, F), A 4×4 and B 4×3 row-major, from the
+/// coefficients c (kNames order); what LateralErrorRhs evaluates.
+inline void LateralErrorMatrices(const double* c, double* A, double* B) {
+  using L = LateralCoefficients;
+  for (int i = 0; i < 16; ++i) A[i] = 0.0;
+  for (int i = 0; i < 12; ++i) B[i] = 0.0;
+  A[0 * 4 + 1] = 1.0;
+  A[1 * 4 + 1] = c[L::kA22], A[1 * 4 + 2] = c[L::kA23], A[1 * 4 + 3] = c[L::kA24];
+  A[2 * 4 + 3] = 1.0;
+  A[3 * 4 + 1] = c[L::kA42], A[3 * 4 + 2] = c[L::kA43], A[3 * 4 + 3] = c[L::kA44];
+  B[1 * 3 + 0] = c[L::kBd2], B[1 * 3 + 1] = c[L::kBw2];
+  B[3 * 3 + 0] = c[L::kBd4], B[3 * 3 + 1] = c[L::kBw4], B[3 * 3 + 2] = c[L::kBF4];
 }
 
 }  // namespace bstune

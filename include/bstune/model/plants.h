@@ -34,6 +34,28 @@ struct PaperExample81Functions {
   std::string Describe() const { return "paper_81 (eq. (81))"; }
 };
 
+/// k + Σ_{j<nx} c_j x_j + Σ_{k<nw} b_k w_k, summed in that order, for any number types: the
+/// coefficients C (double, or a lane vector of the lock-step batch), the states T (double,
+/// ceres::Jet, a lane vector), the signals Wt.
+template <class C, class T, class Wt>
+inline __attribute__((always_inline)) T AffineSum(const C& k, const C* c, int nx, const C* b,
+                                                  int nw, const T* x, const Wt* w) {
+  T v(k);
+  for (int j = 0; j < nx; ++j) v += c[j] * x[j];
+  for (int i = 0; i < nw; ++i) v += b[i] * w[i];
+  return v;
+}
+/// The affine f_r (over x_1 … x_r) and f_n (over x_1 … x_n) of LinearCoupledFunctions, or of any
+/// `f` with its fields (c_r, c_n, b_r, b_n, k_r, k_n, n, r, num_w) on another coefficient type.
+template <class F, class T, class Wt>
+inline __attribute__((always_inline)) T AffineFr(const F& f, const T* x, const Wt* w) {
+  return AffineSum(f.k_r, &f.c_r[0], f.r, &f.b_r[0], f.num_w, x, w);
+}
+template <class F, class T, class Wt>
+inline __attribute__((always_inline)) T AffineFn(const F& f, const T* x, const Wt* w) {
+  return AffineSum(f.k_n, &f.c_n[0], f.n, &f.b_n[0], f.num_w, x, w);
+}
+
 /// A coupled-normal-form model whose nonlinearities are affine:
 ///   f_r = Σ_{j≤r} c_r[j] x_j + Σ_k b_r[k] w_k + k_r
 ///   f_n = Σ_{j≤n} c_n[j] x_j + Σ_k b_n[k] w_k + k_n
@@ -53,17 +75,11 @@ struct LinearCoupledFunctions {
 
   template <class T>
   T f_r(const T* x, const T* w, const T& /*t*/) const {
-    T v(k_r);
-    for (int j = 0; j < r; ++j) v += c_r[j] * x[j];
-    for (int k = 0; k < num_w; ++k) v += b_r[k] * w[k];
-    return v;
+    return AffineFr(*this, x, w);
   }
   template <class T>
   T f_n(const T* x, const T* w, const T& /*t*/) const {
-    T v(k_n);
-    for (int j = 0; j < n; ++j) v += c_n[j] * x[j];
-    for (int k = 0; k < num_w; ++k) v += b_n[k] * w[k];
-    return v;
+    return AffineFn(*this, x, w);
   }
   template <class T>
   T g(const T* /*x*/, const T* /*w*/, const T& /*t*/) const {

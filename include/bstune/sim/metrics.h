@@ -100,30 +100,26 @@ inline constexpr MetricsField kMetricsFields[] = {
 static_assert(sizeof(Metrics) == sizeof(double) * (1 + std::size(kMetricsFields)),
               "every field of Metrics needs its entry in kMetricsFields");
 
+/// What a MetricsAccumulator sums, on a lane type T with mask type Mk (double and bool for one
+/// run; the tuner's lock-step lanes accumulate side by side). Plain data: counts are T.
+template <class T, class Mk>
+struct MetricsTallyT {
+  T n, e1_max, e1_sq, u_sq_int, u_sq, u_max, u_tv, u_last, t_first, t_last, n_sat;
+  Mk have_last;
+  T n_x3, x3_max, beyond_s, speed_first, speed_last, n_z2, z2_max;
+  T n_d1, n_d2, d1_max, d1_sq, d2_max, d2_sq;
+};
+
 class MetricsAccumulator {
  public:
-  explicit MetricsAccumulator(const MetricsOptions& options = {}) : options_(options) {}
+  explicit MetricsAccumulator(const MetricsOptions& options = {});
   void Add(const MetricsSample& s);
   /// Metrics of the samples added so far (the noise fields are left NaN).
   Metrics Finish() const;
 
  private:
   MetricsOptions options_;
-  int n_ = 0;
-  double e1_max_ = 0.0, e1_sq_ = 0.0, u_sq_int_ = 0.0, u_sq_ = 0.0, u_max_ = 0.0, u_tv_ = 0.0;
-  double u_last_ = 0.0;
-  bool have_last_ = false;
-  double t_first_ = 0.0, t_last_ = 0.0;
-  int n_sat_ = 0;
-  int n_x3_ = 0;
-  double x3_max_ = 0.0;
-  double beyond_s_ = 0.0;
-  double speed_first_ = kNaN;
-  double speed_last_ = kNaN;
-  int n_z2_ = 0;
-  double z2_max_ = 0.0;
-  int n_d1_ = 0, n_d2_ = 0;
-  double d1_max_ = 0.0, d1_sq_ = 0.0, d2_max_ = 0.0, d2_sq_ = 0.0;
+  MetricsTallyT<double, bool> tally_;
 };
 
 /// The noise amplification of a noisy run from its u samples and those of the clean run of the

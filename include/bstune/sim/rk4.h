@@ -17,6 +17,17 @@
 
 namespace bstune {
 
+/// The actuator's first-order lag from u_start toward a held u_target, with decay = e^{−τ/lag} at
+/// the time τ since the period's start, on any number types (the lock-step lanes too).
+template <class T, class D>
+inline __attribute__((always_inline)) T LaggedInput(const T& u_target, const T& u_start,
+                                                    const D& decay) {
+  return u_target + (u_start - u_target) * decay;
+}
+
+/// e^{−τ/lag}: how much of the gap to the target is left τ after the period's start.
+inline double LagDecay(double tau, double lag_s) { return std::exp(-tau / lag_s); }
+
 struct HeldInput {
   double u_target = 0.0;
   double u_start = 0.0;
@@ -24,7 +35,7 @@ struct HeldInput {
   double rate_max = std::numeric_limits<double>::infinity();  ///< |u̇| ≤ rate_max [1/s]
   double At(double tau) const {
     if (!(rate_max < std::numeric_limits<double>::infinity())) {
-      return lag_s > 0.0 ? u_target + (u_start - u_target) * std::exp(-tau / lag_s) : u_target;
+      return lag_s > 0.0 ? LaggedInput(u_target, u_start, LagDecay(tau, lag_s)) : u_target;
     }
     const double gap = u_target - u_start;
     const double dir = gap >= 0.0 ? 1.0 : -1.0;
@@ -83,8 +94,9 @@ struct Rk4Scratch {
 /// means. k1 … k4 and tmp are scratch of n entries; with `k1_ready` the caller has already put
 /// f at the start into k1. On return x holds the state at the step's end.
 template <class T, class Rhs>
-inline void Rk4Step(int n, double h, T* x, T* k1, T* k2, T* k3, T* k4, T* tmp, Rhs&& rhs,
-                    bool k1_ready = false) {
+inline __attribute__((always_inline)) void Rk4Step(int n, double h, T* x, T* k1, T* k2, T* k3,
+                                                   T* k4, T* tmp, Rhs&& rhs,
+                                                   bool k1_ready = false) {
   if (!k1_ready) rhs(0, static_cast<const T*>(x), k1);
   for (int i = 0; i < n; ++i) tmp[i] = x[i] + 0.5 * h * k1[i];
   rhs(1, static_cast<const T*>(tmp), k2);
