@@ -117,7 +117,7 @@ target_link_libraries(bstune_control PUBLIC Eigen3::Eigen)
 # bstune::bstune: simulation, the vehicle, identification (Ceres), tuning (NLopt), file formats
 # (nlohmann-json) and the workflows.
 file(GLOB BSTUNE_SOURCES CONFIGURE_DEPENDS
-     src/sim/*.cc src/vehicle/*.cc src/identify/*.cc src/tune/*.cc src/io/*.cc src/app/*.cc
+     src/sim/*.cc src/sim/integrators/*.cc src/vehicle/*.cc src/identify/*.cc src/tune/*.cc src/io/*.cc src/app/*.cc
      src/dist/*.cc)
 if(BSTUNE_FUZZ)
   # libFuzzer's coverage instrumentation on the parsers only (io/ and the error type): it

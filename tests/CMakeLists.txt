@@ -3,6 +3,8 @@ include(GoogleTest)
 
 add_library(bstune_test_support STATIC test_support.cc foreign_vehicle.cc)
 target_link_libraries(bstune_test_support PUBLIC bstune GTest::gtest nlohmann_json::nlohmann_json)
+# Tests may read the libraries' internal headers too (src/LAYER/x.h as "LAYER/x.h").
+target_include_directories(bstune_test_support PUBLIC ${PROJECT_SOURCE_DIR}/src)
 target_compile_definitions(bstune_test_support PUBLIC
   BSTUNE_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
   BSTUNE_CLI="$<TARGET_FILE:bstune_cli>")

@@ -11,7 +11,7 @@
 #include <thread>
 
 #include "bstune/io/trace_io.h"
-#include "bstune/sim/radau5.h"
+#include "sim/integrators/radau5_tableau.h"
 #include "bstune/sim/rng.h"
 #include "bstune/sim/substeps.h"
 

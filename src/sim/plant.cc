@@ -36,8 +36,9 @@ void CoupledTruthPlant::Derivative(double t, const double* x, double u, const do
 
 void CoupledTruthPlant::DerivativeGiven(double t, const double* x, double u, double f_r, double f_n,
                                         double g, double s2, double* x_dot) const {
-  sim_internal::CoupledRhs(model_->n(), model_->r(), x, f_r, s2, f_n, g, u, d1_.Value(t, x),
-                           d2_.Value(t, x), x_dot);
+  sim_internal::CoupledRhs(
+      model_->n(), model_->r(), x, s2, [f_r] { return f_r; }, [f_n] { return f_n; },
+      [g] { return g; }, u, d1_.Value(t, x), d2_.Value(t, x), x_dot);
 }
 
 void CoupledTruthPlant::Output(double /*t*/, const double* x, double* y) const {
@@ -77,19 +78,20 @@ class CoupledTruthPlantT final : public CoupledTruthPlant {
     // share one, and a step's end is the next step's start, so cache the last time.
     double cached_t = std::numeric_limits<double>::quiet_NaN();
     double d1_time = 0.0, d2_time = 0.0;
-    Rk4Integrate(segment, n, x, scratch,
-                 [&](double t, const double* xs, double u, const double* w, double* x_dot) {
-                   if (t != cached_t) {
-                     cached_t = t;
-                     d1_time = d1_.time_part().Value(t);
-                     d2_time = d2_.time_part().Value(t);
-                   }
-                   sim_internal::CoupledRhs(
-                       n, r, xs, functions_.f_r(xs, w, t), VirtualInputOf(n, r, a_, xs),
-                       functions_.f_n(xs, w, t), functions_.g(xs, w, t), u,
-                       sim_internal::DisturbanceParts{d1_time, d1_.StateValue(xs)},
-                       sim_internal::DisturbanceParts{d2_time, d2_.StateValue(xs)}, x_dot);
-                 });
+    Rk4Integrate(
+        segment, n, x, scratch,
+        [&](double t, const double* xs, double u, const double* w, double* x_dot) {
+          if (t != cached_t) {
+            cached_t = t;
+            d1_time = d1_.time_part().Value(t);
+            d2_time = d2_.time_part().Value(t);
+          }
+          sim_internal::CoupledRhs(
+              n, r, xs, VirtualInputOf(n, r, a_, xs), [&] { return functions_.f_r(xs, w, t); },
+              [&] { return functions_.f_n(xs, w, t); }, [&] { return functions_.g(xs, w, t); }, u,
+              sim_internal::DisturbanceParts{d1_time, [&] { return d1_.StateValue(xs); }},
+              sim_internal::DisturbanceParts{d2_time, [&] { return d2_.StateValue(xs); }}, x_dot);
+        });
   }
 
  private:

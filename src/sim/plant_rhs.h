@@ -9,28 +9,33 @@
 
 namespace bstune::sim_internal {
 
-/// A disturbance's time part and state part, added to a row in that order (the inlined plants:
-/// the time part cached over a step's stages); a plain double is added as one value.
+/// A disturbance's time part and state part (state(): called when the row adds it), added to a
+/// row in that order (the inlined plants: the time part cached over a step's stages); a plain
+/// value is added as one.
+template <class StateFn>
 struct DisturbanceParts {
-  double time, state;
+  double time;
+  StateFn state;
 };
 template <class T>
 BSTUNE_LANES T WithDisturbance(const T& v, double d) {
   return v + d;
 }
-template <class T>
-BSTUNE_LANES T WithDisturbance(const T& v, const DisturbanceParts& d) {
-  return v + d.time + d.state;
+template <class T, class StateFn>
+BSTUNE_LANES T WithDisturbance(const T& v, const DisturbanceParts<StateFn>& d) {
+  return v + d.time + d.state();
 }
+/// No disturbance, as the inlined plants add one without terms (+ 0 + 0).
+inline constexpr auto kNoDisturbance = DisturbanceParts{0.0, [] { return 0.0; }};
 
-/// eq. (1): ẋ_i = x_{i+1}, ẋ_r = f_r + s₂ + d₁, ẋ_n = f_n + g u + d₂, with the model's f_r, s₂
-/// (eq. (18)), f_n and g at (x, w, t) given.
-template <class T, class G, class U, class D1, class D2>
-BSTUNE_LANES void CoupledRhs(int n, int r, const T* x, const T& f_r, const T& s2, const T& f_n,
+/// eq. (1): ẋ_i = x_{i+1}, ẋ_r = f_r + s₂ + d₁, ẋ_n = f_n + g u + d₂, with s₂ (eq. (18)) given and
+/// the model's f_r(), f_n(), g() at (x, w, t) called as the rows need them.
+template <class T, class Fr, class Fn, class G, class U, class D1, class D2>
+BSTUNE_LANES void CoupledRhs(int n, int r, const T* x, const T& s2, const Fr& f_r, const Fn& f_n,
                              const G& g, const U& u, const D1& d1, const D2& d2, T* x_dot) {
   for (int i = 0; i < n - 1; ++i) x_dot[i] = x[i + 1];  // chains of integrators
-  x_dot[r - 1] = WithDisturbance(f_r + s2, d1);
-  x_dot[n - 1] = WithDisturbance(f_n + g * u, d2);
+  x_dot[r - 1] = WithDisturbance(f_r() + s2, d1);
+  x_dot[n - 1] = WithDisturbance(f_n() + g() * u, d2);
 }
 
 }  // namespace bstune::sim_internal

@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <array>
 #include <cstring>
+#include <limits>
 #include <span>
 #include <vector>
 
@@ -22,6 +23,9 @@
 #include "sim/metrics_body.h"
 
 namespace bstune::tune_internal {
+
+/// No rate limit (LockstepUnsupported refuses one).
+inline constexpr double kNoRateLimit = std::numeric_limits<double>::infinity();
 
 /// Per lane (V, one lane each) or shared by the lanes.
 template <int N, int R, int NW>

@@ -33,8 +33,10 @@ BSTUNE_LANES void SenseBehindFilters(const Batch<N, R, NW>& b, double t, const d
         vx_t = Ops::Select(Ops::Finite(vx), vx, b.truth_vx);
       } else {
         const LinearLanes<N, R, NW>& p = b.plant;
-        CoupledRhs(N, R, x, AffineFr(p, x, w), VirtualInputOf(N, R, p.a, x), AffineFn(p, x, w),
-                   p.g0, Ops::Splat(0.0), 0.0, 0.0, dx);
+        CoupledRhs(
+            N, R, x, VirtualInputOf(N, R, p.a, x), [&] { return AffineFr(p, x, w); },
+            [&] { return AffineFn(p, x, w); }, [&] { return p.g0; }, Ops::Splat(0.0), 0.0, 0.0,
+            dx);
       }
       LateralTruth<Ops>(x, ws, dx[1], vx_t, &truth);
     }
@@ -96,45 +98,136 @@ BSTUNE_LANES void SenseBehindFilters(const Batch<N, R, NW>& b, double t, const d
   }
 }
 
+// 1. Sensors at sample k: a measurement model lane by lane (the vehicle's behind the filters on
+//    the lanes), or sample-and-hold of the plant's output plus seeded noise (sensor_noise.h).
+template <int N, int R, int NW>
+BSTUNE_LANES void SenseLanes(const Batch<N, R, NW>& b, int k, double t, const double* w, M alive,
+                             const V* x, const V& vx, const V& u_given, LaneRuns<N, R, NW>* s, V* y,
+                             V* wc, V* wc_dot) {
+  constexpr int kW = NW > 0 ? NW : 1;
+  if (b.kalman_lanes) {
+    SenseBehindFilters(b, t, w, alive, x, vx, u_given, s, y, wc, wc_dot);
+  } else if (b.measured) {
+    for (int l = 0; l < W; ++l) {
+      if (!alive[l]) continue;
+      const size_t L = static_cast<size_t>(l);
+      double xs[N + 1], ym[N], cw[kW], cw_dot[kW];
+      for (int i = 0; i < N; ++i) xs[i] = x[i][l];
+      xs[N] = vx[l];
+      b.meas[L]->Sample(t, b.T, xs, w, u_given[l], b.noisy[L], &s->rng[L],
+                        &s->meas_state[s->stride * L], ym, cw, cw_dot, &s->tally[L]);
+      SetLanes<N, NW>(l, ym, cw, cw_dot, y, wc, wc_dot);
+    }
+  } else if (k % b.sensor_every == 0) {
+    for (int i = 0; i < N; ++i) y[i] = x[i];
+    for (int l = 0; l < W; ++l) {
+      const size_t L = static_cast<size_t>(l);
+      if (!b.noisy[L] || !alive[l]) continue;
+      double yl[N];
+      for (int i = 0; i < N; ++i) yl[i] = y[i][l];
+      AddSensorNoise(N, b.noise_std[L].data(), &s->rng[L], yl, &s->tally[L]);
+      for (int i = 0; i < N; ++i) y[i][l] = yl[i];
+    }
+  }
+}
+
+// 2. The controller (the proposed one or a baseline) once it is active, else the open-loop input;
+//    *finite: the lanes whose output is finite.
+template <int N, int R, int NW>
+BSTUNE_LANES V ControlLanes(const Batch<N, R, NW>& b, const LaneModel<N, R, NW>& model, double t,
+                            const double* y_d, const V* y, const V* wc, const V* wc_dot,
+                            BacksteppingStateT<V>* ctl, BaselineStateT<V>* base, M* finite) {
+  *finite = Ops::SplatMask(-1);
+  if (!ControllerActive(t, b.controller_start, b.T)) {
+    V u = Ops::Splat(0.0);
+    for (int l = 0; l < W; ++l) {
+      const TimeSignal* open = b.open_loop[static_cast<size_t>(l)];
+      u[l] = open->empty() ? 0.0 : open->Value(t);
+    }
+    return u;
+  }
+  if (IsBackstepping(b.kind)) {
+    const StepConstantsT<V> k{&b.rates,    b.ctl_u_min, b.ctl_u_max,  b.d1_hat0,  b.d2_hat0,
+                              b.alpha_tau, b.T,         kNoRateLimit, b.observer, b.s2d};
+    StepOutputT<V, M, R> out;
+    Step<Ops>(model, k, {t, y, wc, wc_dot, y_d}, ctl, &out,
+              [](const V&) { return Ops::Splat(0.0); });  // no levant source on lanes
+    *finite = out.finite;
+    return out.u;
+  }
+  const BaselineConstantsT<V> k{b.lqr_k,   b.pid_sign, b.smc_c,     b.ctl_u_min, b.ctl_u_max,
+                                b.kind,    b.pid_kp,   b.pid_ki,    b.pid_kd,    b.smc_k,
+                                b.smc_phi, b.T,        kNoRateLimit};
+  V diag[N + 2];
+  return BaselineStep<Ops, N>(
+      N, R, k, y, y_d, [&] { return model.Sample(y, wc, t); }, base, diag, finite);
+}
+
+// 4. The actuator and the plant over sample k's period: RK4 sub-steps (rk4.h) with the lag's exact
+//    response to the command (the braked plant's speed ≥ 0 after the period, as its Integrate).
+template <int N, int R, int NW>
+BSTUNE_LANES void AdvanceLanes(const Batch<N, R, NW>& b, int k, const V& u_target, const V& u_start,
+                               V* x, V* vx) {
+  const double* stages = b.table->w_stage.data() + static_cast<size_t>(3 * NW) * (k * b.substeps);
+  for (int j = 0; j < b.substeps; ++j) {
+    V ua[3];  // the input at the sub-step's start, midpoint and end
+    for (int st = 0; st < 3; ++st) {
+      V decay;
+      std::memcpy(&decay, &b.decay[static_cast<size_t>((3 * j + st) * W)], sizeof decay);
+      ua[st] = Ops::Select(b.lagged, LaggedInput(u_target, u_start, decay), u_target);
+    }
+    const double* w_at[3] = {stages + (3 * j) * NW, stages + (3 * j + 1) * NW,
+                             stages + (3 * j + 2) * NW};
+    const int at[4] = {0, 1, 1, 2};  // Rk4Step's stages: start, midpoint twice, end
+    V k1[5], k2[5], k3[5], k4[5], tmp[5];
+    if constexpr (N == 4 && R == 2 && NW == 2) {
+      if (b.braked) {
+        V z[5] = {x[0], x[1], x[2], x[3], *vx};
+        Rk4Step(5, b.h, z, k1, k2, k3, k4, tmp, [&](int stage, const V* xs, V* dx) {
+          BrakingLateralRhs<Ops>(b.br_ref, b.br_vx_ref, b.br_mass, xs, ua[at[stage]],
+                                 w_at[at[stage]], dx);
+        });
+        for (int i = 0; i < 4; ++i) x[i] = z[i];
+        *vx = j + 1 == b.substeps ? Ops::Select(z[4] < 0.0, Ops::Splat(0.0), z[4]) : z[4];
+        continue;
+      }
+    }
+    const LinearLanes<N, R, NW>& p = b.plant;
+    Rk4Step(N, b.h, x, k1, k2, k3, k4, tmp, [&](int stage, const V* xs, V* dx) {
+      const double* ws = w_at[at[stage]];
+      CoupledRhs(
+          N, R, xs, VirtualInputOf(N, R, p.a, xs), [&] { return AffineFr(p, xs, ws); },
+          [&] { return AffineFn(p, xs, ws); }, [&] { return p.g0; }, ua[at[stage]],
+          kNoDisturbance, kNoDisturbance, dx);  // none: LockstepUnsupported
+    });
+  }
+}
+
 template <int N, int R, int NW>
 BSTUNE_LANES void RunBatch(const Batch<N, R, NW>& b, std::span<RunResult> results) {
   constexpr int kW = NW > 0 ? NW : 1;
   const SignalTable& table = *b.table;
-  const double T = b.T, h = b.h;
-  const int S = b.substeps;
+  const double T = b.T;
   const V zero = Ops::Splat(0.0);
   LaneRuns<N, R, NW> s;
   StartLanes(b, &s);
   // The plant (vx: the braked plant's fifth state), what the controller measures, the controllers'
   // states, the actuator (its output, and the clamped command of the period that ends now), the
-  // metrics and Σ(u − u_clean)² of a noisy lane.
+  // metrics and Σ(u − u_clean)² of a noisy lane: the loop's own, in registers.
   V x[N], vx = b.vx0, y[N], wc[kW], wc_dot[kW];
   for (int i = 0; i < N; ++i) x[i] = b.x0[i], y[i] = zero;
-  BacksteppingStateT<V> ctl;
-  std::memset(&ctl, 0, sizeof ctl);  // zeros, not started
+  BacksteppingStateT<V> ctl;  // zeros, not started (field by field: the loop keeps it in
+  ctl.started = false;         // registers, which a memset of it would prevent)
+  ctl.e0 = ctl.xi1 = ctl.xi2 = ctl.phi2 = ctl.s2d_prev = ctl.s2d_dot_filtered = zero;
+  ctl.e1_prev = ctl.xr_prev = ctl.xn_prev = ctl.drift1_prev = ctl.fn_prev = ctl.g_prev = zero;
+  ctl.u_prev = zero;
   BaselineStateT<V> base;
-  std::memset(&base, 0, sizeof base);
+  base.started = false;
+  base.e0 = base.e1_prev = base.u_prev = zero;
   V u_act = zero, u_given = zero, du_sq = zero;
   MetricsTallyT<V, M> metrics;
   ResetTally(&metrics, zero, Ops::SplatMask(0));
   const LaneModel<N, R, NW> model{b.model};
-  const StepConstantsT<V> ctl_k{
-      &b.rates,   b.ctl_u_min, b.ctl_u_max, b.d1_hat0,
-      b.d2_hat0,  b.alpha_tau, T,           std::numeric_limits<double>::infinity(),
-      b.observer, b.s2d};
-  const BaselineConstantsT<V> base_k{b.lqr_k,
-                                     b.pid_sign,
-                                     b.smc_c,
-                                     b.ctl_u_min,
-                                     b.ctl_u_max,
-                                     b.kind,
-                                     b.pid_kp,
-                                     b.pid_ki,
-                                     b.pid_kd,
-                                     b.smc_k,
-                                     b.smc_phi,
-                                     T,
-                                     std::numeric_limits<double>::infinity()};
   M alive = b.used;
   for (int k = 0; k < b.samples; ++k) {
     const double t = SampleTime(k, T);
@@ -144,54 +237,9 @@ BSTUNE_LANES void RunBatch(const Batch<N, R, NW>& b, std::span<RunResult> result
       wc[i] = Ops::Splat(w[i]);
       wc_dot[i] = Ops::Splat(w[NW + i]);
     }
-    // 1. Sensors: a measurement model lane by lane, or sample-and-hold of the plant's output plus
-    //    seeded noise (sensor_noise.h).
-    if (b.kalman_lanes) {
-      SenseBehindFilters(b, t, w, alive, x, vx, u_given, &s, y, wc, wc_dot);
-    } else if (b.measured) {
-      for (int l = 0; l < W; ++l) {
-        if (!alive[l]) continue;
-        const size_t L = static_cast<size_t>(l);
-        double xs[N + 1], ym[N], cw[kW], cw_dot[kW];
-        for (int i = 0; i < N; ++i) xs[i] = x[i][l];
-        xs[N] = vx[l];
-        b.meas[L]->Sample(t, T, xs, w, u_given[l], b.noisy[L], &s.rng[L],
-                          &s.meas_state[s.stride * L], ym, cw, cw_dot, &s.tally[L]);
-        SetLanes<N, NW>(l, ym, cw, cw_dot, y, wc, wc_dot);
-      }
-    } else if (k % b.sensor_every == 0) {
-      for (int i = 0; i < N; ++i) y[i] = x[i];
-      for (int l = 0; l < W; ++l) {
-        const size_t L = static_cast<size_t>(l);
-        if (!b.noisy[L] || !alive[l]) continue;
-        double yl[N];
-        for (int i = 0; i < N; ++i) yl[i] = y[i][l];
-        AddSensorNoise(N, b.noise_std[L].data(), &s.rng[L], yl, &s.tally[L]);
-        for (int i = 0; i < N; ++i) y[i][l] = yl[i];
-      }
-    }
-
-    // 2. The controller, or the open-loop input.
-    V u;
-    M finite = Ops::SplatMask(-1);
-    const bool active = ControllerActive(t, b.controller_start, T);
-    if (active && IsBackstepping(b.kind)) {
-      StepOutputT<V, M, R> out;
-      Step<Ops>(model, ctl_k, {t, y, wc, wc_dot, y_d}, &ctl, &out,
-                [](const V&) { return Ops::Splat(0.0); });  // no levant source on lanes
-      u = out.u;
-      finite = out.finite;
-    } else if (active) {
-      V diag[N + 2];
-      u = BaselineStep<Ops, N>(
-          N, R, base_k, y, y_d, [&] { return model.Sample(y, wc, t); }, &base, diag, &finite);
-    } else {
-      u = zero;
-      for (int l = 0; l < W; ++l) {
-        const TimeSignal* open = b.open_loop[static_cast<size_t>(l)];
-        u[l] = open->empty() ? 0.0 : open->Value(t);
-      }
-    }
+    SenseLanes(b, k, t, w, alive, x, vx, u_given, &s, y, wc, wc_dot);  // 1.
+    M finite;
+    const V u = ControlLanes(b, model, t, y_d, y, wc, wc_dot, &ctl, &base, &finite);  // 2.
     const M failed = alive & ~(finite & Ops::Finite(u));
     EndLanes(failed, "controller output not finite", &s);
     alive &= ~failed;
@@ -204,7 +252,6 @@ BSTUNE_LANES void RunBatch(const Batch<N, R, NW>& b, std::span<RunResult> result
       AddInputDifference(u[l], u[c], &d);
       du_sq[l] = d;
     }
-
     // 3. Record: the metrics with the true e₁.
     struct {
       double t;
@@ -218,45 +265,11 @@ BSTUNE_LANES void RunBatch(const Batch<N, R, NW>& b, std::span<RunResult> result
       s.end[static_cast<size_t>(l)].t_end = t;
     }
     if (k + 1 == b.samples) break;
-
-    // 4. Actuator and plant: RK4 sub-steps (rk4.h) with the lag's exact response to the command.
+    // 4. Actuator and plant.
     const V u_target = Ops::Clamp(u, b.act_u_min, b.act_u_max);
-    const V u_start = u_act;
-    const double* stages = table.w_stage.data() + static_cast<size_t>(3 * NW) * (k * S);
-    for (int j = 0; j < S; ++j) {
-      V ua[3];  // the input at the sub-step's start, midpoint and end
-      for (int st = 0; st < 3; ++st) {
-        V decay;
-        std::memcpy(&decay, &b.decay[static_cast<size_t>((3 * j + st) * W)], sizeof decay);
-        ua[st] = Ops::Select(b.lagged, LaggedInput(u_target, u_start, decay), u_target);
-      }
-      const double* w_at[3] = {stages + (3 * j) * NW, stages + (3 * j + 1) * NW,
-                               stages + (3 * j + 2) * NW};
-      const int at[4] = {0, 1, 1, 2};  // Rk4Step's stages: start, midpoint twice, end
-      V k1[5], k2[5], k3[5], k4[5], tmp[5];
-      if constexpr (N == 4 && R == 2 && NW == 2) {
-        if (b.braked) {  // and after the segment, BrakingLateralPlant::Integrate's v_x ≥ 0
-          V z[5] = {x[0], x[1], x[2], x[3], vx};
-          Rk4Step(5, h, z, k1, k2, k3, k4, tmp, [&](int stage, const V* xs, V* dx) {
-            BrakingLateralRhs<Ops>(b.br_ref, b.br_vx_ref, b.br_mass, xs, ua[at[stage]],
-                                   w_at[at[stage]], dx);
-          });
-          for (int i = 0; i < 4; ++i) x[i] = z[i];
-          vx = j + 1 == S ? Ops::Select(z[4] < 0.0, zero, z[4]) : z[4];
-          continue;
-        }
-      }
-      const LinearLanes<N, R, NW>& p = b.plant;
-      const DisturbanceParts none{0.0, 0.0};  // no disturbances (LockstepUnsupported)
-      Rk4Step(N, h, x, k1, k2, k3, k4, tmp, [&](int stage, const V* xs, V* dx) {
-        const double* ws = w_at[at[stage]];
-        CoupledRhs(N, R, xs, AffineFr(p, xs, ws), VirtualInputOf(N, R, p.a, xs),
-                   AffineFn(p, xs, ws), p.g0, ua[at[stage]], none, none, dx);
-      });
-    }
-    u_act = Ops::Select(b.lagged, LaggedInput(u_target, u_start, b.decay_T), u_target);
+    AdvanceLanes(b, k, u_target, u_act, x, &vx);
+    u_act = Ops::Select(b.lagged, LaggedInput(u_target, u_act, b.decay_T), u_target);
     u_given = u_target;
-
     // 5. Divergence.
     M within = Ops::SplatMask(-1);
     for (int i = 0; i < N; ++i) within &= Ops::Abs(x[i]) <= b.state_limit;  // also NaN

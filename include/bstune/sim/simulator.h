@@ -15,7 +15,6 @@
 //   5. divergence (non-finite or |x_i| > state_limit) stops the run.
 #pragma once
 
-#include <complex>
 #include <memory>
 #include <mutex>
 #include <optional>
@@ -33,6 +32,30 @@
 namespace bstune {
 
 class PrefixShare;
+
+namespace sim_internal {
+struct ContinuousScratch;
+class ContinuousRun;
+class SampledRun;
+/// Owns a workspace's continuous-mode scratch (the integrators' and the record's, internal):
+/// copied deep, null in the sampled mode.
+class ContinuousScratchPtr {
+ public:
+  ContinuousScratchPtr();
+  ~ContinuousScratchPtr();
+  ContinuousScratchPtr(const ContinuousScratchPtr& other);
+  ContinuousScratchPtr& operator=(const ContinuousScratchPtr& other);
+  ContinuousScratchPtr(ContinuousScratchPtr&& other) noexcept;
+  ContinuousScratchPtr& operator=(ContinuousScratchPtr&& other) noexcept;
+  ContinuousScratch* get() const { return p_.get(); }
+  ContinuousScratch& operator*() const { return *p_; }
+  ContinuousScratch* operator->() const { return p_.get(); }
+  void Reset(std::unique_ptr<ContinuousScratch> p);
+
+ private:
+  std::unique_ptr<ContinuousScratch> p_;
+};
+}  // namespace sim_internal
 
 enum class RunStatus {
   kCompleted,
@@ -134,19 +157,9 @@ class Simulator {
   // share a line that their runs write (the RNG state lives in the struct).
   struct alignas(64) Workspace {
     // Layout of `state`: plant states [0, N), then in continuous mode the controller's states.
-    std::vector<double> state, k1, k2, k3, k4, tmp;
-    // The Dormand–Prince stages and states, 10 × states, and a step's dense item (continuous).
-    std::vector<double> dopri5;
-    // Radau IIA (continuous): the Jacobian and the real LU (states²), the stages, their
-    // transform, right-hand sides and the previous step's stages (3 × states each), 7 vectors
-    // of states and a step's dense item; the complex LU and right-hand side; the two LUs'
-    // pivots.
-    std::vector<double> radau5;
-    std::vector<std::complex<double>> radau5_complex;
-    std::vector<int> radau5_pivots;
-    /// The record beside an adaptive integration (RunOptions::record_beside; with a trace): the
-    /// steps handed over (kRecordBesideSteps of them), and the record's own w and ẇ.
-    std::vector<double> beside, beside_w, beside_w_dot;
+    std::vector<double> state;
+    /// The continuous mode's integrator and record (internal).
+    sim_internal::ContinuousScratchPtr continuous;
     std::vector<double> y_true, y_meas, y_sampled, noise;
     std::vector<double> latency_ring;  // (latency_steps + 1) × n model outputs
     std::vector<double> w, w_dot;      // the plant's exogenous signals (and derivatives)
@@ -265,19 +278,11 @@ class Simulator {
   const std::vector<std::string>& DiagnosticColumns() const { return diagnostic_columns_; }
 
  private:
+  friend class sim_internal::ContinuousRun;
+  friend class sim_internal::SampledRun;
   struct Sample;
   RunResult RunSampled(Workspace* ws, const RunOptions& options) const;
   RunResult RunContinuous(Workspace* ws, const RunOptions& options) const;
-  /// The continuous mode with the Dormand–Prince pair (timing.integrator "dopri5"): sample 0
-  /// through `record` (which gives f(0, x₀)), the others through `samples` (each accepted step's
-  /// as one item of its dense output).
-  template <class Rhs, class RecordFn, class SamplesFn>
-  void RunDopri5(int M, double limit, const Rhs& rhs, const RecordFn& record,
-                 const SamplesFn& samples, Workspace* ws, RunResult* result) const;
-  /// The continuous mode with the Radau IIA method (timing.integrator "radau5"), as RunDopri5.
-  template <class Rhs, class RecordFn, class SamplesFn>
-  void RunRadau5(int M, double limit, const Rhs& rhs, const RecordFn& record,
-                 const SamplesFn& samples, Workspace* ws, RunResult* result) const;
   /// The time-only signals at sample k (time t): w and ẇ into `ws`, the reference and its
   /// derivatives into y_d — read from the signal table when there is one, else evaluated.
   void SampleSignals(int k, double t, Workspace* ws, double* y_d) const;

@@ -1,9 +1,9 @@
+// Internal: the 3-stage Radau IIA method of order 5 (Hairer & Wanner, Solving ODEs II, IV.5 and
+// IV.8): the continuous mode's integrator for stiff loops (timing.integrator "radau5"). Its
+// constants are computed once from the nodes c = ((4 − √6)/10, (4 + √6)/10, 1), not tabled, and the
+// small dense LU that its simplified Newton iterations need works on real and complex matrices.
 #pragma once
 
-// The 3-stage Radau IIA method of order 5 (Hairer & Wanner, Solving ODEs II, IV.5 and IV.8): the
-// continuous mode's integrator for stiff loops (timing.integrator "radau5"). Its constants are
-// computed once from the nodes c = ((4 − √6)/10, (4 + √6)/10, 1), not tabled, and the small
-// dense LU that its simplified Newton iterations need works on real and complex matrices.
 #include <algorithm>
 #include <cmath>
 #include <complex>

@@ -1,4 +1,4 @@
-#include "bstune/sim/radau5.h"
+#include "radau5_tableau.h"
 
 #include <array>
 #include <cmath>

@@ -1,0 +1,298 @@
+// The continuous mode (Simulator::Run with timing.mode "continuous"): the plant and the
+// controller's continuous-time form as one closed loop, integrated by RK4, Dormand–Prince or
+// Radau IIA (integrators/), and its record at the controller's samples — in line, or beside an
+// adaptive integration on a second thread (RunOptions::record_beside; record_beside.h).
+#include <algorithm>
+#include <array>
+#include <bit>
+#include <cstdint>
+#include <optional>
+
+#include "bstune/sim/simulator.h"
+#include "integrators/adaptive.h"
+#include "integrators/closed_loop.h"
+#include "record.h"
+#include "record_beside.h"
+
+namespace bstune::sim_internal {
+
+ContinuousScratchPtr::ContinuousScratchPtr() = default;
+ContinuousScratchPtr::~ContinuousScratchPtr() = default;
+ContinuousScratchPtr::ContinuousScratchPtr(const ContinuousScratchPtr& other)
+    : p_(other.p_ ? std::make_unique<ContinuousScratch>(*other.p_) : nullptr) {}
+ContinuousScratchPtr& ContinuousScratchPtr::operator=(const ContinuousScratchPtr& other) {
+  if (this != &other) p_ = other.p_ ? std::make_unique<ContinuousScratch>(*other.p_) : nullptr;
+  return *this;
+}
+ContinuousScratchPtr::ContinuousScratchPtr(ContinuousScratchPtr&& other) noexcept = default;
+ContinuousScratchPtr& ContinuousScratchPtr::operator=(ContinuousScratchPtr&& other) noexcept =
+    default;
+void ContinuousScratchPtr::Reset(std::unique_ptr<ContinuousScratch> p) { p_ = std::move(p); }
+
+void ResizeContinuousScratch(ContinuousIntegrator integrator, size_t m, bool with_beside,
+                             size_t num_w, ContinuousScratch* s) {
+  for (auto* v : {&s->k1, &s->k2, &s->k3, &s->k4, &s->tmp, &s->record_x}) AssignPadded(v, m);
+  if (integrator == ContinuousIntegrator::kDopri5) {
+    AssignPadded(&s->dopri5, 10 * m + DenseItemSize(m, 4));
+  } else if (integrator == ContinuousIntegrator::kRadau5) {
+    AssignPadded(&s->radau5, 2 * m * m + 4 * 3 * m + 7 * m + DenseItemSize(m, 3));
+    s->radau5_complex.assign(m * m + m, 0.0);
+    s->radau5_pivots.assign(2 * m, 0);
+  }
+  if (with_beside) {  // RunOptions::record_beside
+    AssignPadded(&s->beside,
+                 internal::RecordBeside::RingDoubles(DenseItemSize(m, 4), kRecordBesideSteps));
+    AssignPadded(&s->beside_w, std::max<size_t>(1, num_w));
+    AssignPadded(&s->beside_w_dot, std::max<size_t>(1, num_w));
+    AssignPadded(&s->beside_x, m);
+  }
+}
+
+// What the controller is given at (t, state), and what it gives: the integrator's, and the
+// record's own when the record runs beside the integration. On cache lines of their own (as the
+// record's result and metrics are): each side writes its own as the other runs.
+struct alignas(64) Probe {
+  // The reference at the last times asked: an implicit step evaluates the loop at its three
+  // stage times in every Newton iteration, and its Jacobian at one time (the same values).
+  struct Reference {
+    uint64_t t_bits = ~uint64_t{0};  // a NaN's: no time
+    std::array<double, kMaxStates + 2> y_d{};
+  };
+  std::array<Reference, 4> reference;
+  int next = 0;
+  const double* y_d = nullptr;  // at the last time asked
+  std::array<double, kMaxStates> y{};
+  ControlOutput out;
+  double* w = nullptr;
+  double* w_dot = nullptr;
+};
+
+class ContinuousRun {
+ public:
+  ContinuousRun(const Simulator& sim, const ContinuousControlLaw& ctrl, Simulator::Workspace* ws,
+                const RunOptions& options)
+      : sim_(sim),
+        sc_(sim.scenario_),
+        plant_(*sc_.plant),
+        ctrl_(ctrl),
+        ws_(ws),
+        options_(options),
+        T_(sc_.timing.controller_period_s),
+        N_(sim.num_states_),
+        M_(N_ + ctrl.num_states()),
+        coupled_(dynamic_cast<const CoupledTruthPlant*>(&plant_)),
+        metrics_{MetricsAccumulator(sc_.metrics)} {
+    probe_.w = ws->w.data();
+    probe_.w_dot = ws->w_dot.data();
+  }
+
+  RunResult Run();
+
+ private:
+  // The controller's input at (t, state), with p's buffers.
+  ControlInput Input(double t, const double* state, Probe* p) const {
+    plant_.Output(t, state, p->y.data());
+    sim_.EvaluateW(t, p->w, p->w_dot);
+    const uint64_t bits = std::bit_cast<uint64_t>(t);
+    Probe::Reference* at = nullptr;
+    for (Probe::Reference& r : p->reference) {
+      if (r.t_bits == bits) at = &r;
+    }
+    if (!at) {
+      at = &p->reference[static_cast<size_t>(p->next)];
+      p->next = (p->next + 1) % static_cast<int>(p->reference.size());
+      at->t_bits = bits;
+      sim_.EvaluateReference(t, at->y_d.data());
+    }
+    p->y_d = at->y_d.data();
+    ControlInput in;
+    in.t = t;
+    in.x = p->y.data();
+    in.w = p->w;
+    in.w_dot = p->w_dot;
+    in.y_d = p->y_d;
+    return in;
+  }
+  // Closed-loop right-hand side over [plant; controller]. A coupled plant whose model the
+  // controller has just evaluated at this (x, w, t) (its outputs are its states) takes the
+  // model's values from the controller's output: the same bits, evaluated once.
+  void Rhs(double t, const double* state, double* d) {
+    const ControlInput in = Input(t, state, &probe_);
+    ControlOutput& out = probe_.out;
+    ctrl_.Derivatives(in, state + N_, &out, d + N_);
+    const double u = std::clamp(out.u, sc_.actuator.u_min, sc_.actuator.u_max);
+    if (coupled_ && out.model == &coupled_->model()) {
+      coupled_->DerivativeGiven(t, state, u, out.model_f_r, out.model_f_n, out.model_g,
+                                out.model_s2, d);
+    } else {
+      plant_.Derivative(t, state, u, probe_.w, d);
+    }
+  }
+  bool RecordWith(Probe* p, RunResult* res, int k, const double* state, double* d);
+  bool RecordStep(Probe* p, RunResult* res, double* x, const double* item);
+  void RunAdaptive(double* s, RunResult* result);
+
+  const Simulator& sim_;
+  const Scenario& sc_;
+  const Plant& plant_;
+  const ContinuousControlLaw& ctrl_;
+  Simulator::Workspace* ws_;
+  const RunOptions& options_;
+  const double T_;
+  const int N_, M_;
+  const CoupledTruthPlant* coupled_;
+  Probe probe_;
+  struct alignas(64) AlignedMetrics {
+    MetricsAccumulator m;
+  } metrics_;
+};
+
+// Sample k for the record, at (t, state), with p's buffers, into res: the controller's algebraic
+// outputs. With d, the whole right-hand side, which lands there (and counts); without it, the
+// controller's part alone (the adaptive integrators read the later samples off their dense output
+// and need no derivative there). False when the controller's output is not finite.
+bool ContinuousRun::RecordWith(Probe* p, RunResult* res, int k, const double* state, double* d) {
+  const double t = k * T_;
+  if (d) {
+    Rhs(t, state, d);
+    ++res->rhs_evaluations;
+  } else {
+    std::array<double, kMaxContinuousControllerStates> z_dot_unused;
+    ctrl_.Derivatives(Input(t, state, p), state + N_, &p->out, z_dot_unused.data());
+  }
+  const ControlOutput& out = p->out;
+  if (!out.finite) {
+    res->status = RunStatus::kDiverged;
+    res->reason = "controller output not finite";
+    return false;
+  }
+  if (options_.store_u) ws_->u_samples[static_cast<size_t>(k)] = out.u;
+  Simulator::Sample sample;  // as the sampled loop's
+  sample.t = t;
+  sample.x_true = p->y.data();
+  sample.y_d = p->y_d;
+  sample.u = out.u;
+  sample.u_applied = std::clamp(out.u, sc_.actuator.u_min, sc_.actuator.u_max);
+  plant_.Disturbances(t, state, &sample.d1, &sample.d2);
+  sample.w = p->w;
+  sample.y_meas = p->y.data();
+  sample.plant_x = state;
+  sample.out = &out;
+  sample.active = true;
+  sample.hold_s = k + 1 < sim_.num_samples_ ? T_ : 0.0;
+  sim_.Record(sample, options_.record_trace, ws_, &metrics_.m, options_.trace_progress);
+  res->samples = k + 1;
+  res->t_end = t;
+  return true;
+}
+
+// The samples of an accepted step (a dense item), their states in x (checked), with p's buffers
+// into res; false where the run stops.
+bool ContinuousRun::RecordStep(Probe* p, RunResult* res, double* x, const double* item) {
+  const int first = static_cast<int>(item[2]), count = static_cast<int>(item[3]);
+  for (int k = first; k < first + count; ++k) {
+    DenseSample(item, static_cast<size_t>(M_), k, T_, x);
+    if (!AllFiniteWithin(x, M_, sc_.divergence.state_limit)) {
+      res->status = RunStatus::kDiverged;
+      res->reason = "state not finite or beyond divergence.state_limit";
+      return false;
+    }
+    if (!RecordWith(p, res, k, x, nullptr)) return false;
+  }
+  return true;
+}
+
+// An adaptive integrator, with the record in line or beside it: from sample 1 (sample 0 gives the
+// integrator f(0, x₀)), a step at a time, with its own buffers and result, merged here.
+void ContinuousRun::RunAdaptive(double* s, RunResult* result) {
+  sim_internal::ContinuousScratch& scratch = *ws_->continuous;
+  Probe beside_probe;
+  beside_probe.w = scratch.beside_w.data();
+  beside_probe.w_dot = scratch.beside_w_dot.data();
+  struct alignas(64) AlignedResult {
+    RunResult r;
+  } beside_aligned;
+  RunResult& beside_result = beside_aligned.r;
+  const size_t item_size = DenseItemSize(static_cast<size_t>(M_), 4);
+  const int num_samples = sim_.num_samples_;
+  std::optional<internal::RecordBeside> pipe;  // where the workspace has room for its ring
+  if (options_.record_beside && num_samples >= kMinSamplesRecordedBeside &&
+      num_samples <= internal::RecordBeside::kMaxItems &&
+      scratch.beside.size() >= internal::RecordBeside::RingDoubles(item_size, kRecordBesideSteps)) {
+    pipe.emplace(item_size, kRecordBesideSteps, scratch.beside.data());
+  }
+  const bool beside = pipe && pipe->Start([this, p = &beside_probe, res = &beside_result,
+                                           x = scratch.beside_x.data()](int, const double* item) {
+    return RecordStep(p, res, x, item);
+  });
+  int handed = 0;
+  auto samples = [&](const double* item, size_t n) {
+    if (beside) return pipe->Push(++handed, item, n, result->rhs_evaluations);
+    return RecordStep(&probe_, result, scratch.record_x.data(), item);
+  };
+  auto rhs = [this](double t, const double* state, double* d) { Rhs(t, state, d); };
+  auto record = [&](int k, const double* state, double* d) {
+    return RecordWith(&probe_, result, k, state, d);
+  };
+  const ClosedLoop loop{M_, num_samples, T_, sc_.divergence.state_limit, rhs, record, samples};
+  if (sc_.timing.integrator == ContinuousIntegrator::kDopri5) {
+    IntegrateDopri5(loop, sc_.timing.rtol, sc_.timing.atol, s, &scratch, result);
+  } else {
+    IntegrateRadau5(loop, sc_.timing.rtol, sc_.timing.atol, s, &scratch, result);
+  }
+  if (beside) {
+    long rhs_at_refusal = 0;
+    if (pipe->Finish(&rhs_at_refusal) >= 0) {
+      // As the record in line: the run stops at the refused sample.
+      result->status = beside_result.status;
+      result->reason = beside_result.reason;
+      result->rhs_evaluations = rhs_at_refusal;
+    }
+    if (beside_result.samples > 0) {
+      result->samples = beside_result.samples;
+      result->t_end = beside_result.t_end;
+    }
+  }
+}
+
+RunResult ContinuousRun::Run() {
+  RunResult result;
+  double* s = ws_->state.data();
+  for (int i = 0; i < N_; ++i) s[i] = sc_.x0[i];
+  ctrl_.InitialState(Input(0.0, s, &probe_), s + N_);
+  if (sc_.timing.adaptive()) {
+    RunAdaptive(s, &result);
+  } else {
+    auto rhs = [this](double t, const double* state, double* d) { Rhs(t, state, d); };
+    auto record = [&](int k, const double* state, double* d) {
+      return RecordWith(&probe_, &result, k, state, d);
+    };
+    auto no_samples = [](const double*, size_t) { return true; };
+    const ClosedLoop loop{M_,     sim_.num_samples_, T_, sc_.divergence.state_limit, rhs,
+                          record, no_samples};
+    IntegrateRk4(loop, sc_.timing.plant_substeps, s, ws_->continuous.get(), &result);
+  }
+  result.metrics = metrics_.m.Finish();
+  return result;
+}
+
+}  // namespace bstune::sim_internal
+
+namespace bstune {
+
+RunResult Simulator::RunContinuous(Workspace* ws, const RunOptions& options) const {
+  // The continuous mode needs a law with a continuous-time form (MakeController checks it).
+  const ControlLaw* law = options.controller ? options.controller : controller_.get();
+  const ContinuousControlLaw* ctrl = law ? law->Continuous() : nullptr;
+  if (!ctrl) {
+    RunResult result;
+    result.status = RunStatus::kDiverged;
+    result.reason = "the controller has no continuous-time form";
+    return result;
+  }
+  if (options.record_trace) ws->trace.Clear();
+  BindDiagnostics(law, ws);
+  return sim_internal::ContinuousRun(*this, *ctrl, ws, options).Run();
+}
+
+}  // namespace bstune
