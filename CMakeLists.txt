@@ -86,7 +86,7 @@ if(BSTUNE_FUZZ)
 endif()
 
 # The layers, one folder each; imports only downward (tests/layering_test.cc holds the order):
-#   model -> control -> sim -> vehicle -> {identify, tune} -> io -> app -> cli
+#   model -> control -> sim -> vehicle -> {identify, tune, bench} -> io -> app -> cli
 # bstune::control is what an embedded user links: the model and the controllers, with Eigen and
 # the header-only ceres/jet.h, and no solver library, JSON or threads.
 configure_file(cmake/version.h.in ${CMAKE_CURRENT_BINARY_DIR}/include/bstune/version.h @ONLY)
@@ -117,7 +117,7 @@ target_link_libraries(bstune_control PUBLIC Eigen3::Eigen)
 # bstune::bstune: simulation, the vehicle, identification (Ceres), tuning (NLopt), file formats
 # (nlohmann-json) and the workflows.
 file(GLOB BSTUNE_SOURCES CONFIGURE_DEPENDS
-     src/sim/*.cc src/sim/integrators/*.cc src/vehicle/*.cc src/identify/*.cc src/tune/*.cc src/io/*.cc src/app/*.cc
+     src/sim/*.cc src/sim/integrators/*.cc src/vehicle/*.cc src/bench/*.cc src/identify/*.cc src/tune/*.cc src/io/*.cc src/app/*.cc
      src/dist/*.cc)
 if(BSTUNE_FUZZ)
   # libFuzzer's coverage instrumentation on the parsers only (io/ and the error type): it

@@ -1,7 +1,7 @@
 // The layers import only downward (README "Layout", docs/architecture.md):
-//   base (common.h, format.h, version.h) → model → control → sim → vehicle → {identify, tune}
-//   → io → app → cli, and sim → dist → cli (MPI),
-// identify and tune never see each other, a folder's private headers are its own, and the
+//   base (common.h, format.h, version.h) → model → control → sim → vehicle → {identify, tune,
+//   bench} → io → app → cli, and sim → dist → cli (MPI),
+// identify, tune and bench never see each other, a folder's private headers are its own, and the
 // simulator knows controllers only through the family-neutral interface. This test reads every
 // #include of include/ and src/, so that an upward edge (and with it any cycle) fails CI.
 #include <gtest/gtest.h>
@@ -24,7 +24,7 @@ namespace fs = std::filesystem;
 const std::map<std::string, int>& Ranks() {
   static const std::map<std::string, int> ranks = {
       {"base", 0},     {"model", 1}, {"control", 2}, {"sim", 3}, {"vehicle", 4}, {"dist", 4},
-      {"identify", 5}, {"tune", 5},  {"io", 6},      {"app", 7}, {"cli", 8}};
+      {"identify", 5}, {"tune", 5},  {"bench", 5},   {"io", 6},  {"app", 7},     {"cli", 8}};
   return ranks;
 }
 
@@ -40,9 +40,9 @@ std::string LayerOf(const fs::path& relative) {
 
 // The layer an #include "…" names from the file `from` (relative to the source root) in
 // `from_layer`: bstune/LAYER/… or bstune/x.h (base, public headers); LAYER/… (an internal header
-// of src/LAYER/, such as a law's body that a layer above instantiates on its lanes); a bare "x.h"
-// is a private header of the same folder, or of src/ itself (base). Empty when it leaves the
-// folder by a relative path ("../io/…"), which is never allowed.
+// of src/LAYER/, such as a law's body that a layer above instantiates on its lanes); "x.h" or
+// "sub/x.h" a private header of the same folder (or its subfolder), else of src/ itself (base).
+// Empty when it leaves the folder by a relative path ("../io/…"), which is never allowed.
 std::string TargetOf(const std::string& include, const fs::path& from,
                      const std::string& from_layer) {
   const fs::path root = BSTUNE_SOURCE_DIR;
@@ -56,6 +56,7 @@ std::string TargetOf(const std::string& include, const fs::path& from,
     return fs::exists(root / "src" / include) ? "base" : from_layer;
   }
   if (include.find("..") != std::string::npos) return "";
+  if (fs::exists(root / from.parent_path() / include)) return from_layer;  // a subfolder's
   const std::string layer = include.substr(0, include.find('/'));
   if (layer != "base" && fs::exists(root / "src" / include)) return layer;
   return "";
@@ -106,7 +107,7 @@ TEST(Layering, IncludesGoOnlyDownward) {
                         << e.to << "), a layer above it";
     if (to == from) {
       EXPECT_EQ(e.to, e.from) << e.file << " (" << e.from << ") includes \"" << e.include
-                              << "\": identify and tune never see each other";
+                              << "\": identify, tune and bench never see each other";
     }
   }
 }
@@ -203,7 +204,8 @@ TEST(Layering, TheLockstepKernelInstantiatesTheLawsBodiesAndWritesNoneOfItsOwn) 
   EXPECT_GE(bodies, 6);
   // What a law's arithmetic looks like: its quantities on either side of an operator.
   const std::regex law(
-      "(SqrtSgn|Sgn\\(|expm1|std::exp|sigma_e|drift|phi[12]\\s*[-+*/]|[-+*/]=?\\s*phi[12]|"
+      "(SqrtSgn|Sgn\\(|expm1|std::exp|sigma_e|drift\\w*\\s*[-+*/]|phi[12]\\s*[-+*/]|[-+*/"
+      "]=?\\s*phi[12]|"
       "s2d\\s*[-+*/]|k_s1\\s*\\*|beta[12]\\s*\\*|\\be1_sq\\b|\\bu_sq\\b|u_tv\\s*\\+|\\w+ \\* "
       "\\w+;|kA2[234]\\]\\s*\\*|"
       "kA4[234]\\]\\s*\\*|\\.f_r\\s*\\+|\\* *hold)");

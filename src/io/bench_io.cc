@@ -60,26 +60,6 @@ BenchJob LoadBenchJob(const std::string& path) {
   return ParseBenchJob(io::ReadConfigText(path), path);
 }
 
-const std::vector<BenchMetric>& BenchMetrics() {
-  static const std::vector<BenchMetric> metrics = {
-      {"e1_max", "m", [](const BenchRow& r) { return r.metrics.e1_max_abs; }},
-      {"e1_rms", "m", [](const BenchRow& r) { return r.metrics.e1_rms; }},
-      {"e3_max", "rad", [](const BenchRow& r) { return r.metrics.x3_max_abs; }},
-      {"F_peak", "N", [](const BenchRow& r) { return r.metrics.u_max_abs; }},
-      {"F_rms", "N", [](const BenchRow& r) { return r.metrics.u_rms; }},
-      {"F_int_sq", "N^2 s", [](const BenchRow& r) { return r.metrics.u_integral_sq; }},
-      {"F_total_variation", "N", [](const BenchRow& r) { return r.metrics.u_total_variation; }},
-      {"F_tv_per_s", "N/s", [](const BenchRow& r) { return r.metrics.u_total_variation_per_s; }},
-      {"F_at_limit", "1", [](const BenchRow& r) { return r.metrics.u_saturated_fraction; }},
-      {"noise_amplification", "1", [](const BenchRow& r) { return r.metrics.noise_amplification; }},
-      {"speed_lost", "m/s", [](const BenchRow& r) { return r.metrics.speed_lost; }},
-      {"time_beyond_0.5m", "s", [](const BenchRow& r) { return r.metrics.time_beyond_offset_s; }},
-      {"diverged", "1",
-       [](const BenchRow& r) { return r.status == RunStatus::kDiverged ? 1.0 : 0.0; }},
-  };
-  return metrics;
-}
-
 namespace {
 
 // The scenario text of one controller: the nominal scenario with its controller block patched.
@@ -91,25 +71,6 @@ std::string ControllerScenario(const BenchJob& job, const BenchController& c) {
 }
 
 std::string Cell(double v) { return FormatNumber(v); }
-
-// Mean and maximum of a metric over rows (non-finite values left out).
-BenchAggregate MeanAndWorst(const std::vector<const BenchRow*>& rows, const BenchMetric& m) {
-  double sum = 0, worst = -std::numeric_limits<double>::infinity();
-  int n = 0;
-  for (const BenchRow* r : rows) {
-    const double v = m.get(*r);
-    if (!std::isfinite(v)) continue;
-    sum += v;
-    worst = std::max(worst, v);
-    ++n;
-  }
-  BenchAggregate a;
-  if (n > 0) {
-    a.mean = sum / n;
-    a.worst = worst;
-  }
-  return a;
-}
 
 }  // namespace
 
@@ -169,18 +130,6 @@ std::string BenchNominalScenario(const BenchJob& job, const std::string& scenari
   Json nominal = Json::parse(scenario_text);
   nominal.merge_patch(Json::parse(job.nominal_patch));
   return nominal.dump();
-}
-
-BenchAggregate AggregateMetric(const BenchResult& result, const std::string& controller,
-                               const std::string& metric) {
-  std::vector<const BenchRow*> rows;
-  for (const BenchRow& r : result.rows) {
-    if (r.controller == controller) rows.push_back(&r);
-  }
-  for (const BenchMetric& m : BenchMetrics()) {
-    if (metric == m.name) return MeanAndWorst(rows, m);
-  }
-  throw std::invalid_argument("no bench metric \"" + metric + "\"");
 }
 
 namespace {
@@ -317,7 +266,7 @@ std::string BenchReportMarkdown(const BenchJob& job, const BenchResult& result) 
       r << "| " << c << " |";
       const auto rows = rows_of(c, -1, "");
       for (const BenchMetric& m : BenchMetrics()) {
-        const BenchAggregate a = MeanAndWorst(rows, m);
+        const BenchAggregate a = AggregateRows(rows, m);
         r << " " << Cell(kind[0] == 'm' ? a.mean : a.worst) << " |";
       }
       r << "\n";
@@ -353,8 +302,8 @@ std::string BenchReportMarkdown(const BenchJob& job, const BenchResult& result) 
       r << "| " << v << " |";
       for (const std::string& c : result.controllers) {
         const auto rows = rows_of(c, static_cast<int>(a), v);
-        r << " " << Cell(MeanAndWorst(rows, BenchMetrics()[0]).mean) << " / "
-          << Cell(MeanAndWorst(rows, BenchMetrics()[4]).mean) << " |";
+        r << " " << Cell(AggregateRows(rows, BenchMetrics()[0]).mean) << " / "
+          << Cell(AggregateRows(rows, BenchMetrics()[4]).mean) << " |";
       }
       r << "\n";
     }

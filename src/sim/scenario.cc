@@ -24,7 +24,16 @@ bool Scenario::HasNoise() const {
                      [](double s) { return s > 0.0; });
 }
 
-void Scenario::Validate() const {
+namespace {
+
+// The shapes of the plant, the model, the sensors and the initial state.
+void CheckStructure(const Scenario& sc) {
+  const auto& plant = sc.plant;
+  const auto& model = sc.model;
+  const auto& w = sc.w;
+  const auto& measurement = sc.measurement;
+  const double controller_start_s = sc.controller_start_s;
+  const auto& x0 = sc.x0;
   if (!plant) throw ConfigError("", "plant", "missing");
   if (!model) throw ConfigError("", "model", "missing");
   const int n = model->n();
@@ -69,7 +78,9 @@ void Scenario::Validate() const {
       throw ConfigError("", "initial_state[" + std::to_string(i) + "]", "not finite");
     }
   }
-  const TimingConfig& tm = timing;
+}
+
+void CheckTiming(const TimingConfig& tm) {
   if (!std::isfinite(tm.duration_s) || tm.duration_s <= 0.0) {
     throw ConfigError("", "timing.duration_s", "must be finite and > 0");
   }
@@ -96,6 +107,15 @@ void Scenario::Validate() const {
   if (tm.auto_substeps && !(tm.substeps_tolerance > 0.0 && tm.substeps_tolerance < 1.0)) {
     throw ConfigError("", "timing.plant_substeps_tolerance", "must be in (0, 1)");
   }
+}
+
+// The sensors, the metrics' window, the actuator and the divergence bound.
+void CheckLimits(const Scenario& sc, int n) {
+  const TimingConfig& tm = sc.timing;
+  const auto& sensors = sc.sensors;
+  const auto& metrics = sc.metrics;
+  const auto& actuator = sc.actuator;
+  const auto& divergence = sc.divergence;
   if (!sensors.noise_std.empty() && static_cast<int>(sensors.noise_std.size()) != n) {
     throw ConfigError("", "sensors.noise_std",
                       "needs n = " + std::to_string(n) + " entries (got " +
@@ -136,29 +156,45 @@ void Scenario::Validate() const {
   if (!(divergence.state_limit > 0.0)) {
     throw ConfigError("", "divergence.state_limit", "must be > 0");
   }
-  if (tm.mode == SimulationMode::kContinuous) {
-    if (measurement) throw ConfigError("", "sensors", "a sensor model needs the sampled mode");
-    if (!HasController() || controller_start_s > 0.0) {
-      throw ConfigError("", "controller", "continuous mode needs the controller active from t = 0");
-    }
-    if (HasNoise()) throw ConfigError("", "sensors.noise_std", "not available in continuous mode");
-    if (sensors.latency_s > 0.0) {
-      throw ConfigError("", "sensors.latency_s", "not available in continuous mode");
-    }
-    if (actuator.lag_s > 0.0)
-      throw ConfigError("", "actuator.lag_s", "not available in continuous mode");
-    if (!controller.gains.schedule.empty() && IsBackstepping(controller.kind))
-      throw ConfigError("", "controller.gains.schedule", "not available in continuous mode");
-    if (actuator.rate_max < std::numeric_limits<double>::infinity())
-      throw ConfigError("", "actuator.rate_max", "not available in continuous mode");
-    const S2dSource& s2d = controller.gains.s2d;
-    if (IsBackstepping(controller.kind) && s2d.kind == S2dSourceKind::kDifference &&
-        !(s2d.tau > 0.0)) {
-      throw ConfigError(
-          "controller.gains.s2d.tau: the difference source needs tau > 0 in continuous mode "
-          "(it becomes the filtered derivative s/(tau s + 1))");
-    }
+}
+
+// What the continuous mode cannot run.
+void CheckContinuous(const Scenario& sc) {
+  const auto& measurement = sc.measurement;
+  const auto& sensors = sc.sensors;
+  const auto& actuator = sc.actuator;
+  const auto& controller = sc.controller;
+  const double controller_start_s = sc.controller_start_s;
+  if (measurement) throw ConfigError("", "sensors", "a sensor model needs the sampled mode");
+  if (!sc.HasController() || controller_start_s > 0.0) {
+    throw ConfigError("", "controller", "continuous mode needs the controller active from t = 0");
   }
+  if (sc.HasNoise()) throw ConfigError("", "sensors.noise_std", "not available in continuous mode");
+  if (sensors.latency_s > 0.0) {
+    throw ConfigError("", "sensors.latency_s", "not available in continuous mode");
+  }
+  if (actuator.lag_s > 0.0)
+    throw ConfigError("", "actuator.lag_s", "not available in continuous mode");
+  if (!controller.gains.schedule.empty() && IsBackstepping(controller.kind))
+    throw ConfigError("", "controller.gains.schedule", "not available in continuous mode");
+  if (actuator.rate_max < std::numeric_limits<double>::infinity())
+    throw ConfigError("", "actuator.rate_max", "not available in continuous mode");
+  const S2dSource& s2d = controller.gains.s2d;
+  if (IsBackstepping(controller.kind) && s2d.kind == S2dSourceKind::kDifference &&
+      !(s2d.tau > 0.0)) {
+    throw ConfigError(
+        "controller.gains.s2d.tau: the difference source needs tau > 0 in continuous mode "
+        "(it becomes the filtered derivative s/(tau s + 1))");
+  }
+}
+
+}  // namespace
+
+void Scenario::Validate() const {
+  CheckStructure(*this);
+  CheckTiming(timing);
+  CheckLimits(*this, model->n());
+  if (timing.mode == SimulationMode::kContinuous) CheckContinuous(*this);
 }
 
 }  // namespace bstune

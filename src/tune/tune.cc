@@ -14,6 +14,7 @@
 
 #include "bstune/format.h"
 #include "bstune/tune/tune.h"
+#include "search.h"
 
 namespace bstune {
 
@@ -84,6 +85,9 @@ bool TuneOptions::IsValid(std::string* error) const {
 
 namespace {
 
+using tune_internal::Clock;
+using tune_internal::Context;
+
 double ToUnit(const TuneVariable& v, double value) {
   if (v.log) return (std::log(value) - std::log(v.min)) / (std::log(v.max) - std::log(v.min));
   return (value - v.min) / (v.max - v.min);
@@ -118,32 +122,31 @@ nlopt_algorithm NloptAlgorithm(Algorithm a) {
   return NLOPT_LN_NELDERMEAD;
 }
 
-using Clock = std::chrono::steady_clock;
+double Objective(unsigned n, const double* u, double* grad, void* data) {
+  auto* ctx = static_cast<Context*>(data);
+  if (grad) std::fill(grad, grad + n, 0.0);  // derivative-free algorithms only
+  try {
+    if (StopBeforeEvaluating(ctx)) {
+      nlopt_force_stop(ctx->opt);
+      return ctx->summary->best_cost.total;
+    }
+    const ControllerSpec g = SpecFromUnit(*ctx->start, *ctx->free, u);
+    const EvaluationCache* cache = ctx->options->cache;
+    const EvaluationCache::Entry* hit = cache ? cache->Find(g) : nullptr;
+    CostBreakdown b = hit ? hit->cost : ctx->evaluator->Evaluate(g);
+    return Book(ctx, u, n, g, std::move(b), hit, ctx->phase);
+  } catch (const std::exception& e) {
+    ctx->error = e.what();
+  } catch (...) {
+    ctx->error = "unknown exception";
+  }
+  nlopt_force_stop(ctx->opt);
+  return 1e300;
+}
 
-struct Context {
-  // The origin of the history's elapsed_s: the run's start, moved at each replayed row so that
-  // the rows after it continue from the time it recorded.
-  Clock::time_point elapsed_origin;
+}  // namespace
 
-  const TuneOptions* options = nullptr;
-  const std::vector<TuneVariable>* free = nullptr;
-  const ControllerSpec* start = nullptr;
-  CostEvaluator* evaluator = nullptr;
-  TuneSummary* summary = nullptr;
-  nlopt_opt opt = nullptr;
-  Clock::time_point t0;
-  const char* phase = "";
-  int budget = 0;
-  std::vector<double> best_u;
-  bool interrupted = false;
-  bool reached_stop_value = false;
-  // Under a team of ranks the wall-clock budget of a phase is checked here, by the leader for
-  // every rank (NLopt's own clock would stop each rank at a different evaluation).
-  Clock::time_point phase_t0;
-  double phase_time_s = 0.0;
-  bool out_of_time = false;
-  std::string error;
-};
+namespace tune_internal {
 
 // Whether to stop before the next evaluation: Ctrl-C (interrupted) or, under a team, the
 // phase's wall-clock budget (out_of_time), both as the leader sees them, on every rank.
@@ -170,8 +173,7 @@ bool StopBeforeEvaluating(Context* ctx) {
 // from the cache keeps the time it recorded), the best so far, the journal, the progress line and
 // the stop value. Returns the cost.
 double Book(Context* ctx, const double* u, unsigned n, const ControllerSpec& g, CostBreakdown b,
-            const EvaluationCache::Entry* hit, const std::string& phase,
-            const double* elapsed_s = nullptr) {
+            const EvaluationCache::Entry* hit, const std::string& phase, const double* elapsed_s) {
   TuneSummary& s = *ctx->summary;
   ++s.evaluations;
   const bool best = b.total < s.best_cost.total;
@@ -218,28 +220,6 @@ double Book(Context* ctx, const double* u, unsigned n, const ControllerSpec& g, 
   return s.history.back().cost.total;
 }
 
-double Objective(unsigned n, const double* u, double* grad, void* data) {
-  auto* ctx = static_cast<Context*>(data);
-  if (grad) std::fill(grad, grad + n, 0.0);  // derivative-free algorithms only
-  try {
-    if (StopBeforeEvaluating(ctx)) {
-      nlopt_force_stop(ctx->opt);
-      return ctx->summary->best_cost.total;
-    }
-    const ControllerSpec g = SpecFromUnit(*ctx->start, *ctx->free, u);
-    const EvaluationCache* cache = ctx->options->cache;
-    const EvaluationCache::Entry* hit = cache ? cache->Find(g) : nullptr;
-    CostBreakdown b = hit ? hit->cost : ctx->evaluator->Evaluate(g);
-    return Book(ctx, u, n, g, std::move(b), hit, ctx->phase);
-  } catch (const std::exception& e) {
-    ctx->error = e.what();
-  } catch (...) {
-    ctx->error = "unknown exception";
-  }
-  nlopt_force_stop(ctx->opt);
-  return 1e300;
-}
-
 // One NLopt phase from ctx->best_u; returns the NLopt result.
 nlopt_result RunPhase(Context* ctx, Algorithm algorithm, int evaluations, double time_s) {
   const unsigned n = static_cast<unsigned>(ctx->free->size());
@@ -281,237 +261,7 @@ nlopt_result RunPhase(Context* ctx, Algorithm algorithm, int evaluations, double
   return result;
 }
 
-// --- When the ranks outnumber the runs of one evaluation: points evaluated whole, in batches ---
-
-// Plain bytes of a cost breakdown (for the results that ranks share).
-class Packer {
- public:
-  template <typename T>
-  void Put(const T& v) {
-    out.append(reinterpret_cast<const char*>(&v), sizeof(v));
-  }
-  void Put(const std::string& v) {
-    Put(static_cast<uint64_t>(v.size()));
-    out += v;
-  }
-  void Put(const CostBreakdown& b, bool with_runs) {
-    for (double v : {b.total, b.tracking, b.effort, b.noise, b.saturation, b.tracking_raw,
-                     b.effort_raw, b.noise_raw, b.chatter, b.chatter_raw}) {
-      Put(v);
-    }
-    Put(static_cast<int64_t>(b.diverged));
-    Put(static_cast<int64_t>(b.feasible));
-    Put(b.infeasible_reason);
-    Put(static_cast<uint64_t>(with_runs ? b.runs.size() : 0));
-    if (with_runs) {
-      for (const CostBreakdown::Run& r : b.runs) Put(r);
-    }
-  }
-  std::string out;
-};
-
-class Unpacker {
- public:
-  explicit Unpacker(std::string_view in) : in_(in) {}
-  template <typename T>
-  T Get() {
-    T v;
-    if (in_.size() < sizeof(T)) throw std::runtime_error("MPI: a short cost record");
-    std::memcpy(&v, in_.data(), sizeof(T));
-    in_.remove_prefix(sizeof(T));
-    return v;
-  }
-  std::string GetString() {
-    const uint64_t n = Get<uint64_t>();
-    if (in_.size() < n) throw std::runtime_error("MPI: a short cost record");
-    std::string v(in_.substr(0, n));
-    in_.remove_prefix(n);
-    return v;
-  }
-  CostBreakdown GetCost() {
-    CostBreakdown b;
-    for (double* v : {&b.total, &b.tracking, &b.effort, &b.noise, &b.saturation, &b.tracking_raw,
-                      &b.effort_raw, &b.noise_raw, &b.chatter, &b.chatter_raw}) {
-      *v = Get<double>();
-    }
-    b.diverged = static_cast<int>(Get<int64_t>());
-    b.feasible = Get<int64_t>() != 0;
-    b.infeasible_reason = GetString();
-    const uint64_t runs = Get<uint64_t>();
-    if (runs > in_.size() / sizeof(CostBreakdown::Run)) {
-      throw std::runtime_error("MPI: a short cost record");
-    }
-    b.runs.resize(runs);
-    for (CostBreakdown::Run& r : b.runs) r = Get<CostBreakdown::Run>();
-    return b;
-  }
-
- private:
-  std::string_view in_;
-};
-
-// The radical inverse of k in base b (van der Corput).
-double RadicalInverse(uint64_t k, uint64_t b) {
-  double inv = 1.0 / static_cast<double>(b), f = inv, r = 0.0;
-  for (; k > 0; k /= b, f *= inv) r += f * static_cast<double>(k % b);
-  return r;
-}
-
-// The global phase as a batch: `evaluations` points of a Halton sequence in the unit box
-// (rotated by a shift drawn from the seed), evaluated 2 per rank at a time, each point whole on
-// one rank (its threads); the leader gathers and broadcasts the costs, and every rank books them
-// in the sequence's order.
-void RunBatchGlobal(Context* ctx, int evaluations) {
-  static constexpr uint64_t kPrimes[] = {2,  3,  5,  7,  11, 13, 17, 19, 23, 29, 31, 37, 41,
-                                         43, 47, 53, 59, 61, 67, 71, 73, 79, 83, 89, 97};
-  const unsigned n = static_cast<unsigned>(ctx->free->size());
-  Team& team = ctx->evaluator->team();
-  std::mt19937_64 random(ctx->options->seed);
-  std::vector<double> shift(n);
-  for (double& v : shift) v = std::uniform_real_distribution<double>(0.0, 1.0)(random);
-  auto point = [&](int k, double* u) {
-    for (unsigned i = 0; i < n; ++i) {
-      // Beyond 25 variables, further dimensions reuse the primes with another rotation.
-      const double h = RadicalInverse(static_cast<uint64_t>(k) + 1, kPrimes[i % 25]);
-      u[i] = std::fmod(h + shift[i] + 0.618033988749895 * static_cast<double>(i / 25), 1.0);
-    }
-  };
-  const int batch = 2 * team.size();
-  std::vector<double> u(static_cast<size_t>(batch) * n);
-  for (int first = 0; first < evaluations; first += batch) {
-    if (StopBeforeEvaluating(ctx)) return;
-    const int count = std::min(batch, evaluations - first);
-    std::vector<ControllerSpec> specs;
-    std::vector<const EvaluationCache::Entry*> hits;
-    std::vector<int> todo;  // the points the cache does not hold
-    for (int k = 0; k < count; ++k) {
-      point(first + k, &u[static_cast<size_t>(k) * n]);
-      specs.push_back(SpecFromUnit(*ctx->start, *ctx->free, &u[static_cast<size_t>(k) * n]));
-      const EvaluationCache* cache = ctx->options->cache;
-      hits.push_back(cache ? cache->Find(specs.back()) : nullptr);
-      if (!hits.back()) todo.push_back(k);
-    }
-    std::vector<std::string> packed(todo.size());
-    team.Map(
-        static_cast<int>(todo.size()), 1,
-        [&](int t, int /*worker*/, std::string* out) {
-          Packer p;
-          p.Put(ctx->evaluator->EvaluateHere(specs[static_cast<size_t>(todo[t])]), true);
-          *out = std::move(p.out);
-        },
-        [&](int t, std::string_view bytes) { packed[static_cast<size_t>(t)] = bytes; });
-    std::string all;
-    if (team.leader()) {
-      for (const std::string& b : packed) all += b;
-    }
-    team.Broadcast(&all);
-    Unpacker in(all);
-    for (int k = 0; k < count; ++k) {
-      const bool hit = hits[static_cast<size_t>(k)] != nullptr;
-      CostBreakdown b = hit ? hits[static_cast<size_t>(k)]->cost : in.GetCost();
-      Book(ctx, &u[static_cast<size_t>(k) * n], n, specs[static_cast<size_t>(k)], std::move(b),
-           hits[static_cast<size_t>(k)], ctx->phase);
-      if (ctx->reached_stop_value) return;
-    }
-  }
-}
-
-// The local phase as G parallel searches, G = ranks / runs of an evaluation (at most the
-// distinct points evaluated so far): group g of the ranks (its own team and evaluator, its
-// evaluations spread over its ranks) runs the local algorithm with the phase's budget from the
-// g-th best point so far. Their rows are booked afterwards, group after group, phase "local/g".
-// Returns false when there is one group (the caller runs the phase on the whole team).
-bool RunGroupLocal(Context* ctx, Algorithm algorithm, int evaluations, double time_s,
-                   nlopt_result* result) {
-  Team& team = ctx->evaluator->team();
-  const int runs = std::max(1, ctx->evaluator->runs_per_evaluation());
-  const unsigned n = static_cast<unsigned>(ctx->free->size());
-  // The starts: the best distinct points so far, by cost (ties: the earlier).
-  std::vector<std::pair<double, size_t>> order;
-  for (size_t i = 0; i < ctx->summary->history.size(); ++i) {
-    order.emplace_back(ctx->summary->history[i].cost.total, i);
-  }
-  std::stable_sort(order.begin(), order.end(),
-                   [](const auto& a, const auto& b) { return a.first < b.first; });
-  std::vector<std::vector<double>> starts;
-  for (const auto& [cost, i] : order) {
-    std::vector<double> us = UnitFromSpec(ctx->summary->history[i].spec, *ctx->free);
-    if (std::find(starts.begin(), starts.end(), us) == starts.end()) starts.push_back(us);
-    if (static_cast<int>(starts.size()) >= team.size() / runs) break;
-  }
-  const int groups = static_cast<int>(starts.size());
-  if (groups <= 1) return false;
-  const int color = team.rank() * groups / team.size();
-  std::unique_ptr<Team> sub = team.Split(color);
-  CostEvaluator evaluator(ctx->evaluator->set(), ctx->evaluator->options(),
-                          ctx->evaluator->threads(), sub.get());
-  evaluator.SetScales(ctx->evaluator->tracking_scale(), ctx->evaluator->effort_scale(),
-                      ctx->evaluator->noise_scale(), ctx->evaluator->chatter_scale());
-  TuneOptions options = *ctx->options;
-  options.record = nullptr;  // booked below, in group order
-  if (color != 0) options.progress = nullptr;
-  TuneSummary mine;
-  mine.best_cost.total = std::numeric_limits<double>::infinity();
-  Context g = *ctx;
-  g.options = &options;
-  g.evaluator = &evaluator;
-  g.summary = &mine;
-  g.best_u = starts[static_cast<size_t>(color)];
-  g.interrupted = g.out_of_time = false;
-  const std::string phase = std::string(ctx->phase) + "/" + std::to_string(color);
-  g.phase = phase.c_str();
-  const nlopt_result r = RunPhase(&g, algorithm, evaluations, time_s);
-  // Every group's rows to every rank: the group leaders' records in rank order (the groups'
-  // order; the other ranks add nothing).
-  Packer p;
-  if (sub->leader()) {
-    p.Put(static_cast<int64_t>(r));
-    p.Put(static_cast<int64_t>(g.interrupted));
-    p.Put(static_cast<int64_t>(g.out_of_time));
-    p.Put(static_cast<int64_t>(g.reached_stop_value));
-    p.Put(g.error);
-    p.Put(static_cast<uint64_t>(mine.history.size()));
-    for (const TuneHistoryRow& row : mine.history) {
-      for (double v : UnitFromSpec(row.spec, *ctx->free)) p.Put(v);
-      p.Put(row.elapsed_s);
-      p.Put(row.cost, false);
-    }
-    p.Put(mine.best_cost, true);
-  }
-  const std::string all = team.AllGather(p.out);
-  Unpacker in(all);
-  *result = NLOPT_MAXEVAL_REACHED;
-  for (int k = 0; k < groups; ++k) {
-    const auto rk = static_cast<nlopt_result>(in.Get<int64_t>());
-    if (k == 0 || rk == NLOPT_XTOL_REACHED || rk == NLOPT_FTOL_REACHED) *result = rk;
-    ctx->interrupted |= in.Get<int64_t>() != 0;
-    ctx->out_of_time |= in.Get<int64_t>() != 0;
-    const bool reached = in.Get<int64_t>() != 0;
-    const std::string error = in.GetString();
-    if (!error.empty() && ctx->error.empty()) ctx->error = error;
-    const uint64_t rows = in.Get<uint64_t>();
-    const std::string row_phase = std::string(ctx->phase) + "/" + std::to_string(k);
-    std::vector<double> u(n);
-    for (uint64_t i = 0; i < rows; ++i) {
-      for (double& v : u) v = in.Get<double>();
-      const double elapsed = in.Get<double>();
-      CostBreakdown b = in.GetCost();
-      const ControllerSpec spec = SpecFromUnit(*ctx->start, *ctx->free, u.data());
-      const EvaluationCache* cache = ctx->options->cache;
-      const EvaluationCache::Entry* hit = cache ? cache->Find(spec) : nullptr;
-      Book(ctx, u.data(), n, spec, std::move(b), hit, row_phase, &elapsed);
-    }
-    CostBreakdown best = in.GetCost();
-    // The group's best with its per-run breakdown, where it is the best of all.
-    if (best.total == ctx->summary->best_cost.total && ctx->summary->best_cost.runs.empty()) {
-      ctx->summary->best_cost = std::move(best);
-    }
-    ctx->reached_stop_value |= reached;
-  }
-  return true;
-}
-
-}  // namespace
+}  // namespace tune_internal
 
 ControllerSpec SpecFromUnit(const ControllerSpec& start, const std::vector<TuneVariable>& free,
                             const double* u) {
@@ -565,11 +315,11 @@ std::string TuneSummary::BriefReport() const {
   return o;
 }
 
-void Tune(const TuneOptions& options, const std::vector<TuneVariable>& variables,
-          const ControllerSpec& start, CostEvaluator* evaluator, TuneSummary* summary) {
-  *summary = TuneSummary{};
-  std::string error;
-  if (!options.IsValid(&error)) throw ConfigError("", "algorithm", error);
+namespace {
+
+// The free variables of the job (checked), their names into the summary.
+std::vector<TuneVariable> FreeVariables(const std::vector<TuneVariable>& variables,
+                                        TuneSummary* summary) {
   std::vector<TuneVariable> free;
   for (const TuneVariable& v : variables) {
     if (v.fixed) continue;
@@ -582,6 +332,85 @@ void Tune(const TuneOptions& options, const std::vector<TuneVariable>& variables
     free.push_back(v);
     summary->free_names.push_back(v.name);
   }
+  return free;
+}
+
+// The start itself is the first evaluation, exact (not its projection onto the bounds): the
+// result can never be worse. A resumed history must cost the same there, to the bit.
+void EvaluateStart(const TuneOptions& options, const ControllerSpec& start,
+                   CostEvaluator* evaluator, TuneSummary* summary) {
+  CostBreakdown b = evaluator->Evaluate(start);
+  ++summary->evaluations;
+  summary->start_cost = b;
+  summary->best_cost = b;
+  summary->best = start;
+  TuneHistoryRow row;
+  row.evaluation = 1;
+  row.phase = "start";
+  row.spec = start;
+  row.best_so_far = true;
+  row.cost = b;
+  row.cost.runs.clear();
+  if (options.cache) {
+    if (const EvaluationCache::Entry* known = options.cache->Find(start)) {
+      if (std::bit_cast<uint64_t>(known->cost.total) != std::bit_cast<uint64_t>(b.total)) {
+        throw ConfigError(options.cache->origin(), "cost",
+                          "its start costs " + RoundTripNumber(known->cost.total) +
+                              ", this job's start " + RoundTripNumber(b.total) +
+                              ": it was written by another job, scenario set, model or "
+                              "version of bstune (run without --resume to start afresh)");
+      }
+      row.elapsed_s = known->elapsed_s;
+    }
+  }
+  summary->history.push_back(std::move(row));
+  if (options.record) options.record(summary->history.back());
+}
+
+// One phase of the search (global or local) within what is left of the wall-clock budget: on
+// NLopt, or over more ranks than an evaluation's runs as a batch or as groups (docs/cluster.md).
+void RunSearchPhase(Context* ctx, Algorithm a, int evals, const char* phase, double total_evals,
+                    Termination* termination, bool* out_of_time) {
+  const TuneOptions& options = *ctx->options;
+  CostEvaluator* evaluator = ctx->evaluator;
+  if (a == Algorithm::kNone || evals <= 0 || ctx->free->empty()) return;
+  if (ctx->interrupted || ctx->reached_stop_value || !ctx->error.empty()) return;
+  double time_s = 0.0;
+  if (options.max_time_s > 0.0) {
+    const double used = std::chrono::duration<double>(Clock::now() - ctx->t0).count();
+    if (evaluator->team().Agree(used >= options.max_time_s)) {
+      *out_of_time = true;
+      return;
+    }
+    const double share = options.max_time_s * evals / total_evals;
+    time_s = std::max(0.05, std::min(share, options.max_time_s - used));
+  }
+  ctx->phase = phase;
+  nlopt_srand(options.seed);
+  const bool batch = evaluator->team().size() > evaluator->runs_per_evaluation();
+  nlopt_result r = NLOPT_MAXEVAL_REACHED;
+  if (batch && IsGlobal(a)) {
+    RunBatchGlobal(ctx, evals);
+  } else if (!(batch && !IsGlobal(a) && RunGroupLocal(ctx, a, evals, time_s, &r))) {
+    r = RunPhase(ctx, a, evals, time_s);
+  }
+  if (r == NLOPT_XTOL_REACHED || r == NLOPT_FTOL_REACHED) *termination = Termination::kConverged;
+  if (r == NLOPT_MAXEVAL_REACHED) *termination = Termination::kBudget;
+  if (r == NLOPT_MAXTIME_REACHED) *out_of_time = true;
+  if (r < 0 && r != NLOPT_FORCED_STOP && r != NLOPT_ROUNDOFF_LIMITED) {
+    ctx->summary->warnings.push_back(std::string(phase) + " phase: NLopt returned " +
+                                     nlopt_result_to_string(r));
+  }
+}
+
+}  // namespace
+
+void Tune(const TuneOptions& options, const std::vector<TuneVariable>& variables,
+          const ControllerSpec& start, CostEvaluator* evaluator, TuneSummary* summary) {
+  *summary = TuneSummary{};
+  std::string error;
+  if (!options.IsValid(&error)) throw ConfigError("", "algorithm", error);
+  std::vector<TuneVariable> free = FreeVariables(variables, summary);
   Context ctx;
   ctx.options = &options;
   ctx.free = &free;
@@ -592,81 +421,20 @@ void Tune(const TuneOptions& options, const std::vector<TuneVariable>& variables
   ctx.elapsed_origin = ctx.t0;
   summary->ran = true;
   summary->start = start;
-
-  // The start itself is the first evaluation: the result can never be worse.
   summary->best_cost.total = std::numeric_limits<double>::infinity();
   ctx.best_u = UnitFromSpec(start, free);
   ctx.phase = "start";
-  const int budget = 1 + (options.global != Algorithm::kNone ? options.global_evaluations : 0) +
-                     (options.local != Algorithm::kNone ? options.local_evaluations : 0);
-  ctx.budget = budget;
-  {
-    // Evaluate the start exactly (not its projection onto the bounds).
-    CostBreakdown b = evaluator->Evaluate(start);
-    ++summary->evaluations;
-    summary->start_cost = b;
-    summary->best_cost = b;
-    summary->best = start;
-    TuneHistoryRow row;
-    row.evaluation = 1;
-    row.phase = "start";
-    row.spec = start;
-    row.best_so_far = true;
-    row.cost = b;
-    row.cost.runs.clear();
-    if (options.cache) {
-      if (const EvaluationCache::Entry* known = options.cache->Find(start)) {
-        if (std::bit_cast<uint64_t>(known->cost.total) != std::bit_cast<uint64_t>(b.total)) {
-          throw ConfigError(options.cache->origin(), "cost",
-                            "its start costs " + RoundTripNumber(known->cost.total) +
-                                ", this job's start " + RoundTripNumber(b.total) +
-                                ": it was written by another job, scenario set, model or "
-                                "version of bstune (run without --resume to start afresh)");
-        }
-        row.elapsed_s = known->elapsed_s;
-      }
-    }
-    summary->history.push_back(std::move(row));
-    if (options.record) options.record(summary->history.back());
-  }
+  ctx.budget = 1 + (options.global != Algorithm::kNone ? options.global_evaluations : 0) +
+               (options.local != Algorithm::kNone ? options.local_evaluations : 0);
+  EvaluateStart(options, start, evaluator, summary);
 
   const double total_evals = std::max(1, options.global_evaluations + options.local_evaluations);
   Termination termination = Termination::kBudget;
   bool out_of_time = false;  // the wall-clock budget stopped a phase (or kept one from running)
-  auto run = [&](Algorithm a, int evals, const char* phase) {
-    if (a == Algorithm::kNone || evals <= 0 || free.empty()) return;
-    if (ctx.interrupted || ctx.reached_stop_value || !ctx.error.empty()) return;
-    double time_s = 0.0;
-    if (options.max_time_s > 0.0) {
-      const double used = std::chrono::duration<double>(Clock::now() - ctx.t0).count();
-      if (evaluator->team().Agree(used >= options.max_time_s)) {
-        out_of_time = true;
-        return;
-      }
-      const double share = options.max_time_s * evals / total_evals;
-      time_s = std::max(0.05, std::min(share, options.max_time_s - used));
-    }
-    ctx.phase = phase;
-    nlopt_srand(options.seed);
-    // More ranks than runs in an evaluation: the global phase as a batch of points evaluated
-    // whole, the local phase as parallel searches on groups of ranks (docs/cluster.md).
-    const bool batch = evaluator->team().size() > evaluator->runs_per_evaluation();
-    nlopt_result r = NLOPT_MAXEVAL_REACHED;
-    if (batch && IsGlobal(a)) {
-      RunBatchGlobal(&ctx, evals);
-    } else if (!(batch && !IsGlobal(a) && RunGroupLocal(&ctx, a, evals, time_s, &r))) {
-      r = RunPhase(&ctx, a, evals, time_s);
-    }
-    if (r == NLOPT_XTOL_REACHED || r == NLOPT_FTOL_REACHED) termination = Termination::kConverged;
-    if (r == NLOPT_MAXEVAL_REACHED) termination = Termination::kBudget;
-    if (r == NLOPT_MAXTIME_REACHED) out_of_time = true;
-    if (r < 0 && r != NLOPT_FORCED_STOP && r != NLOPT_ROUNDOFF_LIMITED) {
-      summary->warnings.push_back(std::string(phase) + " phase: NLopt returned " +
-                                  nlopt_result_to_string(r));
-    }
-  };
-  run(options.global, options.global_evaluations, "global");
-  run(options.local, options.local_evaluations, "local");
+  RunSearchPhase(&ctx, options.global, options.global_evaluations, "global", total_evals,
+                 &termination, &out_of_time);
+  RunSearchPhase(&ctx, options.local, options.local_evaluations, "local", total_evals, &termination,
+                 &out_of_time);
   if (out_of_time || ctx.out_of_time) termination = Termination::kTime;
   if (ctx.interrupted) termination = Termination::kInterrupted;
   if (ctx.reached_stop_value) termination = Termination::kStopValue;
@@ -689,33 +457,6 @@ void Tune(const TuneOptions& options, const std::vector<TuneVariable>& variables
   }
   summary->termination = termination;
   summary->time_in_seconds = std::chrono::duration<double>(Clock::now() - ctx.t0).count();
-}
-
-EvaluationCache::EvaluationCache(std::vector<ParamRef> refs, std::string origin)
-    : refs_(std::move(refs)), origin_(std::move(origin)) {}
-
-std::vector<uint64_t> EvaluationCache::Key(S2dSourceKind source, const double* values) const {
-  std::vector<uint64_t> key;
-  key.reserve(refs_.size() + 1);
-  key.push_back(static_cast<uint64_t>(source));
-  for (size_t i = 0; i < refs_.size(); ++i) key.push_back(std::bit_cast<uint64_t>(values[i]));
-  return key;
-}
-
-void EvaluationCache::Add(S2dSourceKind source, const std::vector<double>& values, Entry entry) {
-  if (values.size() != refs_.size()) {
-    throw std::invalid_argument("EvaluationCache::Add: " + std::to_string(values.size()) +
-                                " values for " + std::to_string(refs_.size()) + " parameters");
-  }
-  entry.cost.runs.clear();
-  entries_.insert_or_assign(Key(source, values.data()), std::move(entry));
-}
-
-const EvaluationCache::Entry* EvaluationCache::Find(const ControllerSpec& spec) const {
-  std::vector<double> values(refs_.size());
-  for (size_t i = 0; i < refs_.size(); ++i) values[i] = refs_[i].Get(spec);
-  const auto it = entries_.find(Key(spec.gains.s2d.kind, values.data()));
-  return it == entries_.end() ? nullptr : &it->second;
 }
 
 }  // namespace bstune

@@ -1,6 +1,7 @@
 // BENCH.json (what `bstune bench` reads: the proposed controller against the baselines on one
 // scenario swept over plant, road, sensor and seed variations) and its outputs: metrics.csv,
-// report.md and the plots. The formats are documented in docs/bench.md.
+// report.md, the journal and the plots; the runs themselves are bench/bench.h's. The formats are
+// documented in docs/bench.md.
 #pragma once
 
 #include <filesystem>
@@ -10,6 +11,7 @@
 #include <string>
 #include <vector>
 
+#include "bstune/bench/bench.h"
 #include "bstune/io/scenario_set_io.h"
 #include "bstune/sim/simulator.h"
 #include "bstune/sim/trace.h"
@@ -64,17 +66,6 @@ std::optional<BenchControllerRun> ResolveBenchController(const BenchJob& job,
 /// A controller's scenario with the job's nominal patch (the nominal plot's run).
 std::string BenchNominalScenario(const BenchJob& job, const std::string& scenario_text);
 
-/// One run: a controller on one case of the sweep with one seed.
-struct BenchRow {
-  std::string controller;
-  std::string case_label;
-  std::vector<std::string> axis_values;
-  uint64_t seed = 0;
-  RunStatus status = RunStatus::kCompleted;
-  double t_end = 0.0;
-  Metrics metrics;
-};
-
 /// bench's journal, DIR/metrics.journal.csv: every run's full result as it completes (round-trip
 /// digits, any order), so that `bench --resume` skips the runs already done. Its first line names
 /// the sweep (a fingerprint of every run's scenario, gains, case and seed) and its size.
@@ -102,49 +93,6 @@ BenchJournalEntry ParseBenchJournalLine(std::string_view line, const std::string
                                         size_t runs);
 /// FNV-1a (64 bit) of `text`, continuing from `hash`: the journal's fingerprint.
 uint64_t Fnv1a(std::string_view text, uint64_t hash = 14695981039346656037ull);
-
-/// The headline metrics of a run, in metrics.csv order: name, unit, value.
-struct BenchMetric {
-  const char* name;
-  const char* unit;
-  double (*get)(const BenchRow&);
-};
-const std::vector<BenchMetric>& BenchMetrics();
-
-/// A controller's nominal run (the job's nominal patch, noise-free as shipped): its limit cycle
-/// after the transient (BenchJob::limit_cycle_after_s) and its brake activity over the window.
-struct BenchNominal {
-  std::string controller;
-  LimitCycle cycle;
-  double u_rms = std::numeric_limits<double>::quiet_NaN();
-  double u_tv_per_s = std::numeric_limits<double>::quiet_NaN();
-  double u_at_limit = std::numeric_limits<double>::quiet_NaN();
-};
-
-struct BenchResult {
-  std::vector<BenchRow> rows;            ///< controller-major, then case, then seed
-  std::vector<BenchNominal> nominal;     ///< one per controller that ran
-  std::vector<std::string> controllers;  ///< those that ran
-  std::vector<std::string> notes;        ///< skipped controllers
-  std::vector<std::string> files;        ///< written, metrics.csv and report.md first
-  double time_s = 0.0;
-  int resumed = 0;  ///< runs taken from the journal of a killed run (not run again)
-  /// Runs (clean and noisy) this rank started at their controller's start from a prefix another
-  /// controller's run left (BenchOptions::share_prefixes), of all the runs it made.
-  long prefixes_shared = 0, runs_made = 0;
-  /// The estimator every controller ran behind where the vehicle's sensors measure the plant:
-  /// "kalman" or "kinematic"; empty without the vehicle's sensors.
-  std::string estimator;
-};
-
-/// Mean and maximum of a BenchMetrics() metric (by name) over a controller's runs, non-finite
-/// values left out (NaN when none): what report.md, the CLI and the pipeline report show.
-struct BenchAggregate {
-  double mean = std::numeric_limits<double>::quiet_NaN();
-  double worst = std::numeric_limits<double>::quiet_NaN();
-};
-BenchAggregate AggregateMetric(const BenchResult& result, const std::string& controller,
-                               const std::string& metric);
 
 /// metrics.csv: controller, case, the axes, seed, status, t_end, then BenchMetrics().
 std::string BenchMetricsCsv(const BenchJob& job, const BenchResult& result);
