@@ -8,7 +8,7 @@
 #include <map>
 #include <sstream>
 
-#include "bstune/app/bench.h"
+#include "bstune/app/bench_job.h"
 #include "bstune/io/atomic_file.h"
 #include "test_support.h"
 

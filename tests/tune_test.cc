@@ -11,7 +11,7 @@
 #include <set>
 #include <sstream>
 
-#include "bstune/app/tune.h"
+#include "bstune/app/tune_job.h"
 #include "bstune/io/atomic_file.h"
 #include "bstune/io/bench_io.h"
 #include "bstune/io/model_io.h"

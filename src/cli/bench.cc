@@ -3,7 +3,7 @@
 #include <cstdio>
 #include <filesystem>
 
-#include "bstune/app/bench.h"
+#include "bstune/app/bench_job.h"
 #include "cli.h"
 
 namespace bstune::cli {

@@ -3,7 +3,7 @@
 #include <cstdio>
 #include <cstdlib>
 
-#include "bstune/app/identify.h"
+#include "bstune/app/identify_job.h"
 #include "bstune/format.h"
 #include "bstune/io/log_io.h"
 #include "bstune/io/model_io.h"

@@ -1,7 +1,7 @@
 // `bstune log MANEUVER.json --out LOG.csv`
 #include <cstdio>
 
-#include "bstune/app/log.h"
+#include "bstune/app/log_job.h"
 #include "cli.h"
 
 namespace bstune::cli {

@@ -3,7 +3,7 @@
 #include <cstdio>
 #include <filesystem>
 
-#include "bstune/app/pipeline.h"
+#include "bstune/app/pipeline_job.h"
 #include "bstune/identify/identify.h"
 #include "cli.h"
 

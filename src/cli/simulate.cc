@@ -2,7 +2,7 @@
 #include <cstdio>
 #include <string>
 
-#include "bstune/app/simulate.h"
+#include "bstune/app/simulate_job.h"
 #include "cli.h"
 
 namespace bstune::cli {

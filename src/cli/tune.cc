@@ -9,7 +9,7 @@
 #include <ctime>
 #include <optional>
 
-#include "bstune/app/tune.h"
+#include "bstune/app/tune_job.h"
 #include "cli.h"
 
 namespace bstune::cli {

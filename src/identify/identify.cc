@@ -63,8 +63,27 @@ std::vector<VehicleLog> PrepareLogs(const std::vector<VehicleLog>& logs,
   return prepared;
 }
 
+PreparedLogs PrepareIdentificationLogs(const IdentifyOptions& options,
+                                       const std::vector<VehicleLog>& logs,
+                                       const std::vector<VehicleLog>& validation) {
+  PreparedLogs p;
+  p.logs = PrepareLogs(logs, options, &p.warnings);
+  p.validation = PrepareLogs(validation, options, &p.warnings);
+  return p;
+}
+
 void Identify(const IdentifyOptions& options, const std::vector<VehicleLog>& input_logs,
               const std::vector<VehicleLog>& input_validation, IdentifiedModel* model,
+              IdentifySummary* summary) {
+  std::string error;
+  if (!options.IsValid(&error)) throw ConfigError(error);
+  if (input_logs.empty()) throw ConfigError("", "identify", "no estimation logs");
+  // 0. What the logs must satisfy, and the pieces between their gaps.
+  Identify(options, PrepareIdentificationLogs(options, input_logs, input_validation), model,
+           summary);
+}
+
+void Identify(const IdentifyOptions& options, const PreparedLogs& prepared, IdentifiedModel* model,
               IdentifySummary* summary) {
   const auto start = std::chrono::steady_clock::now();
   *model = IdentifiedModel{};
@@ -73,10 +92,10 @@ void Identify(const IdentifyOptions& options, const std::vector<VehicleLog>& inp
   if (!options.IsValid(&error)) throw ConfigError(error);
   IdentifyOptions opt = options;
   opt.num_threads = ResolveThreads(options.num_threads);
-  if (input_logs.empty()) throw ConfigError("", "identify", "no estimation logs");
-  // 0. What the logs must satisfy, and the pieces between their gaps.
-  const std::vector<VehicleLog> logs = PrepareLogs(input_logs, opt, &summary->warnings);
-  const std::vector<VehicleLog> validation = PrepareLogs(input_validation, opt, &summary->warnings);
+  if (prepared.logs.empty()) throw ConfigError("", "identify", "no estimation logs");
+  summary->warnings = prepared.warnings;
+  const std::vector<VehicleLog>& logs = prepared.logs;
+  const std::vector<VehicleLog>& validation = prepared.validation;
   CheckDistinctLogs(logs, validation, &summary->warnings);
   const bool grey = opt.mode == IdentifyMode::kGreyBox;
   model->mode = opt.mode;

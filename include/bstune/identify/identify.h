@@ -241,11 +241,20 @@ void SetSolverLog(bool verbose);
 /// each log's declaration; the amplitude check warns when more than 5 % of a log's samples are
 /// beyond the tyres' linear range (|a_y| > 4 m/s², or with options.vehicle a slip angle > 3°),
 /// and options.max_lateral_acceleration leaves the samples above it out (splitting the log
-/// there, as at a gap). Identify() does this itself; a caller that shows per-log results (the
-/// fit plots) calls it to see the same pieces.
+/// there, as at a gap). Identify() does this itself, or takes it done (PreparedLogs).
 std::vector<VehicleLog> PrepareLogs(const std::vector<VehicleLog>& logs,
                                     const IdentifyOptions& options,
                                     std::vector<std::string>* warnings);
+
+/// The estimation and validation logs as PrepareLogs makes them, with its warnings in that order:
+/// what Identify works on, prepared once where a caller needs the pieces too (the fit plots).
+struct PreparedLogs {
+  std::vector<VehicleLog> logs, validation;
+  std::vector<std::string> warnings;
+};
+PreparedLogs PrepareIdentificationLogs(const IdentifyOptions& options,
+                                       const std::vector<VehicleLog>& logs,
+                                       const std::vector<VehicleLog>& validation);
 
 /// Identifies eq. (83) from the estimation logs; fit % also on the validation logs. Throws
 /// ConfigError for unusable input (no logs, grey-box without a vehicle, logs too short, rows
@@ -254,6 +263,9 @@ std::vector<VehicleLog> PrepareLogs(const std::vector<VehicleLog>& logs,
 /// not identifiable (a solve that failed or did not converge never passes for an estimate).
 void Identify(const IdentifyOptions& options, const std::vector<VehicleLog>& logs,
               const std::vector<VehicleLog>& validation, IdentifiedModel* model,
+              IdentifySummary* summary);
+/// The same from logs PrepareIdentificationLogs prepared with these options (its warnings first).
+void Identify(const IdentifyOptions& options, const PreparedLogs& prepared, IdentifiedModel* model,
               IdentifySummary* summary);
 
 /// Pure simulation of eq. (83) over a log from x0 (for fit % and plots), with the logged inputs

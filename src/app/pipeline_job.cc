@@ -1,14 +1,14 @@
 // `bstune pipeline`: logs → identify → tune → bench, and one report.
-#include "bstune/app/pipeline.h"
+#include "bstune/app/pipeline_job.h"
 
 #include <chrono>
 #include <cmath>
 #include <sstream>
 
-#include "bstune/app/bench.h"
-#include "bstune/app/identify.h"
-#include "bstune/app/log.h"
-#include "bstune/app/tune.h"
+#include "bstune/app/bench_job.h"
+#include "bstune/app/identify_job.h"
+#include "bstune/app/log_job.h"
+#include "bstune/app/tune_job.h"
 #include "bstune/format.h"
 #include "bstune/io/atomic_file.h"
 #include "bstune/io/pipeline_io.h"

@@ -1,4 +1,4 @@
-#include "bstune/app/identify.h"
+#include "bstune/app/identify_job.h"
 
 #include <stdexcept>
 
@@ -36,11 +36,10 @@ IdentifyRunSummary RunIdentify(const IdentifyRunOptions& o) {
   const std::filesystem::path dir = out.has_parent_path() ? out.parent_path() : ".";
   const std::string stem = out.stem().string();
   const std::filesystem::path report = dir / (stem + "_report.md");
-  // The logs a fit plot is drawn for (each piece of a log split at its gaps, as Identify sees
-  // them; its warnings are Identify's too), and its name.
-  std::vector<std::string> said_again;
-  const std::vector<VehicleLog> shown =
-      PrepareLogs(validation.empty() ? logs : validation, o.identify, &said_again);
+  // The logs as Identify works on them (each split at its gaps), prepared once; a fit plot is
+  // drawn for each piece of the validation logs (else the estimation logs).
+  const PreparedLogs prepared = PrepareIdentificationLogs(o.identify, logs, validation);
+  const std::vector<VehicleLog>& shown = validation.empty() ? prepared.logs : prepared.validation;
   auto plot_name = [&](const VehicleLog& l) {
     return stem + "_" + std::filesystem::path(l.path).stem().string() +
            (l.pieces > 1 ? "_piece" + std::to_string(l.piece) : std::string());
@@ -56,7 +55,7 @@ IdentifyRunSummary RunIdentify(const IdentifyRunOptions& o) {
   }
 
   IdentifyRunSummary s;
-  Identify(o.identify, logs, validation, &s.model, &s.summary);
+  Identify(o.identify, prepared, &s.model, &s.summary);
   using T = IdentifySummary::Termination;
   if (s.summary.termination == T::kFailed || s.summary.termination == T::kNotConverged) {
     std::string names;

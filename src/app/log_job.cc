@@ -1,4 +1,4 @@
-#include "bstune/app/log.h"
+#include "bstune/app/log_job.h"
 
 #include <algorithm>
 #include <stdexcept>

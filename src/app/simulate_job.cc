@@ -1,4 +1,4 @@
-#include "bstune/app/simulate.h"
+#include "bstune/app/simulate_job.h"
 
 #include <chrono>
 #include <cmath>

@@ -1,4 +1,4 @@
-#include "bstune/app/bench.h"
+#include "bstune/app/bench_job.h"
 
 #include <algorithm>
 #include <atomic>
