@@ -24,6 +24,7 @@
 #include "bstune/io/scenario_io.h"
 #include "bstune/io/vehicle_io.h"
 #include "bstune/sim/simulator.h"
+#include "bstune/vehicle/sensors.h"
 #include "bstune/vehicle/truth_plant.h"
 #include "bstune/vehicle/vehicle.h"
 
@@ -147,9 +148,9 @@ void BM_LateralKalmanBuild(benchmark::State& state) {
   kc.brake_lag_s = v.brake_lag_s;
   // `shared`: another filter of the same grid is alive, so the grid is shared, not built.
   std::optional<LateralKalman> alive;
-  if (state.range(0)) alive.emplace(kc);
+  if (state.range(0)) alive.emplace(kc, &SharedKalmanGrids());
   for (auto _ : state) {
-    const LateralKalman kf(kc);
+    const LateralKalman kf(kc, &SharedKalmanGrids());
     benchmark::DoNotOptimize(&kf);
   }
   state.SetLabel(state.range(0) ? "grid shared" : "grid built");

@@ -17,6 +17,7 @@
 #include "bstune/control/lateral_kalman.h"
 #include "bstune/control/riccati.h"
 #include "bstune/io/vehicle_io.h"
+#include "bstune/vehicle/sensors.h"
 #include "bstune/vehicle/vehicle.h"
 #include "test_support.h"
 
@@ -437,9 +438,10 @@ TEST(LateralKalman, TheSpeedGridMatchesTheModelAtThatSpeed) {
   }
 }
 
-// Filters whose grids have the same inputs share one grid (a bench builds a filter per run);
-// a filter of another model, brake lag or grid has its own; a grid is rebuilt once no filter
-// holds it, with the same bits; the scales and measurement noise do not enter it.
+// Filters whose grids have the same inputs share one grid through a store (the vehicle's
+// sensors': a bench builds a filter per run); a filter of another model, brake lag or grid has its
+// own; a grid is rebuilt once no filter holds it, with the same bits; the scales and measurement
+// noise do not enter it. Without a store (bstune::control keeps none) each filter has its own.
 TEST(LateralKalman, FiltersOfOneModelShareTheirGridAndOthersDoNot) {
   auto rows = [](const LateralKalman& kf) {
     const double *r0 = nullptr, *r1 = nullptr;
@@ -455,14 +457,18 @@ TEST(LateralKalman, FiltersOfOneModelShareTheirGridAndOthersDoNot) {
   };
   LateralKalmanConfig c = SedanFilter(22.2);
   std::tuple<Mat, Eigen::Matrix<double, 5, 3, Eigen::RowMajor>, Mat> first_values;
+  LateralKalmanGridStore* store = &SharedKalmanGrids();
   {
-    const LateralKalman a(c);
+    const LateralKalman a(c, store);
     LateralKalmanConfig noise = c;
     noise.q_scale = 3.0;
     noise.ay_std = 0.1;
     noise.initial_std[0] = 2.0;
-    const LateralKalman b(noise);
+    const LateralKalman b(noise, store);
     EXPECT_EQ(rows(a), rows(b));
+    const LateralKalman alone(c);
+    EXPECT_NE(rows(alone), rows(a));
+    EXPECT_EQ(std::memcmp(rows(alone), rows(a), sizeof(double) * LateralKalman::kGridRow), 0);
     first_values = values(a);
     for (auto edit : std::vector<std::function<void(LateralKalmanConfig*)>>{
              [](LateralKalmanConfig* k) { k->brake_lag_s = 0.1; },
@@ -472,11 +478,11 @@ TEST(LateralKalman, FiltersOfOneModelShareTheirGridAndOthersDoNot) {
              [](LateralKalmanConfig* k) { k->follow_speed = false; }}) {
       LateralKalmanConfig other = c;
       edit(&other);
-      const LateralKalman o(other);
+      const LateralKalman o(other, store);
       EXPECT_NE(rows(o), rows(a));
     }
   }
-  const LateralKalman again(c);  // the first grid expired with its filters
+  const LateralKalman again(c, store);  // the first grid expired with its filters
   const auto [A, B, Q] = values(again);
   const auto& [A0, B0, Q0] = first_values;
   EXPECT_EQ(std::memcmp(A.data(), A0.data(), sizeof(double) * 25), 0);

@@ -225,4 +225,28 @@ TEST(Layering, TheLockstepKernelInstantiatesTheLawsBodiesAndWritesNoneOfItsOwn) 
   EXPECT_LT(std::count(kernel.begin(), kernel.end(), '\n'), 300);
 }
 
+// bstune::control (model and control, and the base files) is what a real-time task links: it
+// holds no mutex and starts no thread (docs/architecture.md, "Two libraries").
+TEST(Layering, TheControlLibraryHoldsNoMutexAndStartsNoThread) {
+  const fs::path root = BSTUNE_SOURCE_DIR;
+  const std::regex threads(
+      "#include <(mutex|thread|atomic|condition_variable|future|shared_mutex)>|std::(mutex|thread|"
+      "jthread|async|atomic)\\b");
+  int files = 0;
+  for (const char* dir :
+       {"include/bstune/model", "include/bstune/control", "src/model", "src/control"}) {
+    for (const auto& entry : fs::recursive_directory_iterator(root / dir)) {
+      if (!entry.is_regular_file()) continue;
+      ++files;
+      std::istringstream lines(Slurp(entry.path()));
+      int n = 0;
+      for (std::string line; std::getline(lines, line);) {
+        ++n;
+        EXPECT_FALSE(std::regex_search(line, threads)) << entry.path() << ":" << n << ": " << line;
+      }
+    }
+  }
+  EXPECT_GT(files, 20);
+}
+
 }  // namespace

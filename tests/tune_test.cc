@@ -136,7 +136,7 @@ TEST(Cost, TheLqrIsDesignedOncePerControllerModelAndWeights) {
     for (const ScenarioCase& c : job.set.cases) {
       ControllerOptions co = c.simulator->ControllerOptionsFor();
       const auto fresh = LqrGains(*c.simulator->scenario().model, spec, co);
-      co.lqr_cache = const_cast<LqrDesignCache*>(&ev.lqr_cache());
+      co.lqr_designs = const_cast<LqrDesignCache*>(&ev.lqr_cache());
       const auto cached = LqrGains(*c.simulator->scenario().model, spec, co);
       EXPECT_EQ(0, std::memcmp(fresh.data(), cached.data(), sizeof(fresh))) << c.label;
       distinct.insert(std::vector<double>(fresh.begin(), fresh.end()));

@@ -29,7 +29,7 @@ namespace {
 // doubling) is looked up in `cache` by it, the weights and the period when there is one.
 std::array<double, kMaxStates + 1> DesignLqrGains(const CoupledModel& model,
                                                   const BaselineParams& p, double period_s,
-                                                  LqrDesignCache* cache) {
+                                                  LqrDesignStore* cache) {
   const int n = model.n();
   const int r = model.r();
   const int m = n + 1;  // [e₀, x₁ … x_n]
@@ -56,7 +56,7 @@ std::array<double, kMaxStates + 1> DesignLqrGains(const CoupledModel& model,
   }
   for (int i = r + 1; i <= n; ++i) A(r, i) += model.a(i);
   B(n) = g0;
-  LqrDesignCache::Key key;
+  LqrDesignStore::Key key;
   if (cache) {
     key.values.reserve(static_cast<size_t>(m * m + 2 * m + 3));
     key.values.assign(A.data(), A.data() + A.size());
@@ -149,8 +149,8 @@ class BaselineLaw final : public ControlLaw {
 
  private:
   void DesignLqr(const BaselineParams& p) {
-    k_ = DesignLqrGains(*model_, p, options_.period_s, options_.lqr_cache);
-    options_.lqr_cache = nullptr;  // used while the law is built only
+    k_ = DesignLqrGains(*model_, p, options_.period_s, options_.lqr_designs);
+    options_.lqr_designs = nullptr;  // used while the law is built only
   }
 
   const CoupledModel* model_;
@@ -177,47 +177,16 @@ namespace bstune {
 std::array<double, kMaxStates + 1> LqrGains(const CoupledModel& model, const ControllerSpec& spec,
                                             const ControllerOptions& options) {
   try {
-    return internal::DesignLqrGains(model, spec.baseline, options.period_s, options.lqr_cache);
+    return internal::DesignLqrGains(model, spec.baseline, options.period_s, options.lqr_designs);
   } catch (const ConfigError& e) {
     throw e.Within("params");
   }
 }
 
-bool LqrDesignCache::Key::operator==(const Key& other) const {
+bool LqrDesignStore::Key::operator==(const Key& other) const {
   // Bit for bit (a NaN weight never gets here: the parameters are checked first).
   return values.size() == other.values.size() &&
          std::memcmp(values.data(), other.values.data(), values.size() * sizeof(double)) == 0;
-}
-
-std::optional<std::array<double, kMaxStates + 1>> LqrDesignCache::Find(const Key& key) const {
-  const std::lock_guard<std::mutex> lock(mutex_);
-  for (const auto& [k, gains] : entries_) {
-    if (k == key) {
-      ++hits_;
-      return gains;
-    }
-  }
-  return std::nullopt;
-}
-
-void LqrDesignCache::Insert(Key key, const std::array<double, kMaxStates + 1>& gains) {
-  const std::lock_guard<std::mutex> lock(mutex_);
-  ++solves_;
-  for (const auto& entry : entries_) {
-    if (entry.first == key) return;  // another thread designed it meanwhile
-  }
-  if (entries_.size() >= kCapacity) entries_.clear();
-  entries_.emplace_back(std::move(key), gains);
-}
-
-std::size_t LqrDesignCache::hits() const {
-  const std::lock_guard<std::mutex> lock(mutex_);
-  return hits_;
-}
-
-std::size_t LqrDesignCache::solves() const {
-  const std::lock_guard<std::mutex> lock(mutex_);
-  return solves_;
 }
 
 }  // namespace bstune

@@ -4,7 +4,6 @@
 #include <algorithm>
 #include <cmath>
 #include <memory>
-#include <mutex>
 #include <string>
 #include <unsupported/Eigen/MatrixFunctions>
 
@@ -140,7 +139,7 @@ std::shared_ptr<const std::vector<double>> BuildGrid(const LateralKalmanConfig& 
   return grid;
 }
 
-// What BuildGrid reads of the config, bit for bit.
+// What BuildGrid reads of the config, bit for bit: a grid store's key.
 std::string GridKey(const LateralKalmanConfig& c) {
   std::string key;
   for (double v : c.model.Values()) AppendKeyBytes(&key, v);
@@ -152,44 +151,17 @@ std::string GridKey(const LateralKalmanConfig& c) {
   return key;
 }
 
-// The grids alive, by GridKey (expired ones dropped at the next build: as many as there are
-// distinct filters alive).
-struct GridCache {
-  std::mutex mutex;
-  std::vector<std::pair<std::string, std::weak_ptr<const std::vector<double>>>> entries;
-};
-
-GridCache& Grids() {
-  static GridCache cache;
-  return cache;
-}
-
 }  // namespace
 
-LateralKalman::LateralKalman(const LateralKalmanConfig& config) : config_(config) {
+LateralKalman::LateralKalman(const LateralKalmanConfig& config, LateralKalmanGridStore* grids)
+    : config_(config) {
   config_.Validate();
   const LateralKalmanConfig& c = config_;
   const double T = c.period_s;
   grid_points_ = static_cast<int>(std::floor((c.speed_max - c.speed_min) / c.speed_step)) + 1;
   if (!c.follow_speed) grid_points_ = 1;
-  // The filters of one model, period and process noise share one grid (a bench builds one
-  // filter per run; 131 kB and 1.3 ms a grid on the 2–70 m/s default).
-  {
-    const std::string key = GridKey(c);
-    GridCache& cache = Grids();
-    const std::lock_guard<std::mutex> lock(cache.mutex);
-    std::erase_if(cache.entries, [](const auto& e) { return e.second.expired(); });
-    for (const auto& [k, weak] : cache.entries) {
-      if (k == key) {
-        grid_ = weak.lock();
-        break;
-      }
-    }
-    if (!grid_) {
-      grid_ = BuildGrid(c, grid_points_);
-      cache.entries.emplace_back(key, grid_);
-    }
-  }
+  grid_ = grids ? grids->Get(GridKey(c), [&] { return BuildGrid(c, grid_points_); })
+                : BuildGrid(c, grid_points_);
   // What Step reads besides the grid, at q_scale = r_scale = 1.
   LateralKalmanConstantsT<double>& k = constants_;
   k.speed_min = c.speed_min;

@@ -272,10 +272,10 @@ ControllerOptions Simulator::ControllerOptionsFor() const {
 }
 
 std::unique_ptr<ControlLaw> Simulator::MakeController(const ControllerSpec& spec,
-                                                      LqrDesignCache* lqr_cache) const {
+                                                      LqrDesignStore* lqr_designs) const {
   if (spec.kind == ControllerKind::kNone) return nullptr;
   ControllerOptions co = ControllerOptionsFor();
-  co.lqr_cache = lqr_cache;
+  co.lqr_designs = lqr_designs;
   // The period and the limits are the scenario's (validated with it); what remains to check is
   // the model (its own scope) and the controller block.
   if (NeedsAssumption2(spec.kind)) {

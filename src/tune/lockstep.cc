@@ -187,7 +187,7 @@ void SetUpFilters(std::span<const LockstepLane> lanes, Batch<N, R, NW>* out) {
 
 template <int N, int R, int NW>
 void SetUpBatch(std::span<const LockstepLane> lanes, const ControllerSpec& spec,
-                LqrDesignCache* lqr_cache, Batch<N, R, NW>* out) {
+                LqrDesignStore* lqr_designs, Batch<N, R, NW>* out) {
   Batch<N, R, NW>& b = *out;
   const Simulator& first = *lanes[0].simulator;
   const Scenario& sc0 = first.scenario();
@@ -237,7 +237,7 @@ void SetUpBatch(std::span<const LockstepLane> lanes, const ControllerSpec& spec,
                                                        g.k_s1, g.k_z1, g.k_z2, g.eps1, g.eps2);
       constants[l].alpha_tau = control_internal::DifferenceAlpha(co.period_s, g.s2d.tau);
     } else if (spec.kind == ControllerKind::kLqr) {
-      co.lqr_cache = lqr_cache;
+      co.lqr_designs = lqr_designs;
       constants[l].lqr_k = LqrGains(*sim.scenario().model, spec, co);
     }
   }
@@ -271,9 +271,9 @@ std::vector<const char*> AvailableIsas() {
 
 template <int N, int R, int NW>
 void SetUpAndRun(std::span<const LockstepLane> lanes, const ControllerSpec& spec,
-                 std::span<RunResult> results, LqrDesignCache* lqr_cache, Isa isa) {
+                 std::span<RunResult> results, LqrDesignStore* lqr_designs, Isa isa) {
   Batch<N, R, NW> b;
-  SetUpBatch(lanes, spec, lqr_cache, &b);
+  SetUpBatch(lanes, spec, lqr_designs, &b);
   std::array<RunResult, W> all;
   RunKernel(isa, b, all);
   std::copy(all.begin(), all.begin() + static_cast<long>(results.size()), results.begin());
@@ -359,7 +359,7 @@ bool LockstepCompatible(const Simulator& a, const Simulator& b) {
 }
 
 void RunLockstep(std::span<const LockstepLane> lanes, const ControllerSpec& spec,
-                 std::span<RunResult> results, const char* isa, LqrDesignCache* lqr_cache) {
+                 std::span<RunResult> results, const char* isa, LqrDesignStore* lqr_designs) {
   if (lanes.empty() || lanes.size() > static_cast<size_t>(kLockstepLanes) ||
       results.size() != lanes.size()) {
     throw std::invalid_argument("RunLockstep: 1 to 8 lanes, and a result for each");
@@ -396,13 +396,13 @@ void RunLockstep(std::span<const LockstepLane> lanes, const ControllerSpec& spec
   // Every lane has a shape with a kernel (LockstepUnsupported), the same (LockstepCompatible).
   switch (tune_internal::ShapeOf(*lanes[0].simulator->scenario().model)) {
     case 0:
-      tune_internal::SetUpAndRun<4, 2, 2>(lanes, spec, results, lqr_cache, chosen);
+      tune_internal::SetUpAndRun<4, 2, 2>(lanes, spec, results, lqr_designs, chosen);
       break;
     case 1:
-      tune_internal::SetUpAndRun<3, 1, 1>(lanes, spec, results, lqr_cache, chosen);
+      tune_internal::SetUpAndRun<3, 1, 1>(lanes, spec, results, lqr_designs, chosen);
       break;
     default:
-      tune_internal::SetUpAndRun<2, 1, 0>(lanes, spec, results, lqr_cache, chosen);
+      tune_internal::SetUpAndRun<2, 1, 0>(lanes, spec, results, lqr_designs, chosen);
   }
 }
 

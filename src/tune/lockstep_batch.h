@@ -21,6 +21,7 @@
 #include "control/baseline_step.h"
 #include "lanes.h"
 #include "sim/metrics_body.h"
+#include "vehicle/sensor_halves.h"
 
 namespace bstune::tune_internal {
 
@@ -181,7 +182,9 @@ BSTUNE_LANES void StartLanes(const Batch<N, R, NW>& b, LaneRuns<N, R, NW>* s) {
   if (b.kalman_lanes) {
     for (int l = 0; l < W; ++l) {
       const size_t L = static_cast<size_t>(l);
-      SetLane(&s->ks, l, *b.vehicle_sensors[L]->kalman_state(&s->meas_state[s->stride * L]));
+      SetLane(&s->ks, l,
+              *vehicle_internal::SensorHalves::KalmanState(*b.vehicle_sensors[L],
+                                                           &s->meas_state[s->stride * L]));
     }
   }
 }
@@ -219,7 +222,7 @@ BSTUNE_LANES void FinishLanes(const Batch<N, R, NW>& b, const LaneRuns<N, R, NW>
 /// unrecorded.
 template <int N, int R, int NW>
 void SetUpBatch(std::span<const LockstepLane> lanes, const ControllerSpec& spec,
-                LqrDesignCache* lqr_cache, Batch<N, R, NW>* b);
+                LqrDesignStore* lqr_designs, Batch<N, R, NW>* b);
 
 enum class Isa { kSse2, kAvx2, kAvx512 };
 

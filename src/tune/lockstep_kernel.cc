@@ -23,6 +23,7 @@
 #include "sim/sample_clock.h"
 #include "sim/sensor_noise.h"
 #include "vehicle/lateral_truth.h"
+#include "vehicle/sensor_halves.h"
 
 namespace bstune::tune_internal {
 

@@ -16,7 +16,7 @@ BSTUNE_LANES void SenseBehindFilters(const Batch<N, R, NW>& b, double t, const d
                                      const V* x, const V& vx, const V& u_given,
                                      LaneRuns<N, R, NW>* s, V* y, V* wc, V* wc_dot) {
   if constexpr (N == 4 && NW == 2) {  // the only shape a filter runs on (SetUpBatch)
-    std::array<VehicleSensors::Front, W> front;
+    std::array<SensorHalves::Front, W> front;
     LateralKalmanInputT<V, M> kin;  // the lanes not running read zeros
     kin.speed = kin.delta = kin.psi_dot_des = kin.yaw_rate = kin.ay = Ops::Splat(0.0);
     kin.kappa_rate = kin.force_cmd_prev = kin.e1_frame = kin.e3_frame = Ops::Splat(0.0);
@@ -35,8 +35,7 @@ BSTUNE_LANES void SenseBehindFilters(const Batch<N, R, NW>& b, double t, const d
         const LinearLanes<N, R, NW>& p = b.plant;
         CoupledRhs(
             N, R, x, VirtualInputOf(N, R, p.a, x), [&] { return AffineFr(p, x, w); },
-            [&] { return AffineFn(p, x, w); }, [&] { return p.g0; }, Ops::Splat(0.0), 0.0, 0.0,
-            dx);
+            [&] { return AffineFn(p, x, w); }, [&] { return p.g0; }, Ops::Splat(0.0), 0.0, 0.0, dx);
       }
       LateralTruth<Ops>(x, ws, dx[1], vx_t, &truth);
     }
@@ -44,17 +43,17 @@ BSTUNE_LANES void SenseBehindFilters(const Batch<N, R, NW>& b, double t, const d
     for (int l = 0; l < W; ++l) {
       if (!alive[l]) continue;
       const size_t L = static_cast<size_t>(l);
-      VehicleSensors::Front& f = front[L];
+      SensorHalves::Front& f = front[L];
       double* state = &s->meas_state[s->stride * L];
       if (b.truth_on_lanes) {
-        b.vehicle_sensors[L]->SampleFrontGiven(LaneOf(truth, l), b.T, u_given[l], b.noisy[L],
-                                               &s->rng[L], state, &s->tally[L], &f);
+        SensorHalves::SampleFrontGiven(*b.vehicle_sensors[L], LaneOf(truth, l), b.T, u_given[l],
+                                       b.noisy[L], &s->rng[L], state, &s->tally[L], &f);
       } else {
         double xs[N + 1];
         for (int i = 0; i < N; ++i) xs[i] = x[i][l];
         xs[N] = vx[l];
-        b.vehicle_sensors[L]->SampleFront(t, b.T, xs, w, u_given[l], b.noisy[L], &s->rng[L], state,
-                                          &s->tally[L], &f);
+        SensorHalves::SampleFront(*b.vehicle_sensors[L], t, b.T, xs, w, u_given[l], b.noisy[L],
+                                  &s->rng[L], state, &s->tally[L], &f);
       }
       SetLane(&kin, l, f.kf);
       if (!flags) {  // the same at every lane (one camera clock, one filter timing)
@@ -91,8 +90,8 @@ BSTUNE_LANES void SenseBehindFilters(const Batch<N, R, NW>& b, double t, const d
       const size_t L = static_cast<size_t>(l);
       const LateralKalman::Estimate est = LaneOf(kout, l);
       double ym[N], cw[NW], cw_dot[NW];
-      b.vehicle_sensors[L]->SampleBack(front[L], &est, b.T, &s->meas_state[s->stride * L], ym, cw,
-                                       cw_dot);
+      SensorHalves::SampleBack(*b.vehicle_sensors[L], front[L], &est, b.T,
+                               &s->meas_state[s->stride * L], ym, cw, cw_dot);
       SetLanes<N, NW>(l, ym, cw, cw_dot, y, wc, wc_dot);
     }
   }
@@ -197,8 +196,8 @@ BSTUNE_LANES void AdvanceLanes(const Batch<N, R, NW>& b, int k, const V& u_targe
       const double* ws = w_at[at[stage]];
       CoupledRhs(
           N, R, xs, VirtualInputOf(N, R, p.a, xs), [&] { return AffineFr(p, xs, ws); },
-          [&] { return AffineFn(p, xs, ws); }, [&] { return p.g0; }, ua[at[stage]],
-          kNoDisturbance, kNoDisturbance, dx);  // none: LockstepUnsupported
+          [&] { return AffineFn(p, xs, ws); }, [&] { return p.g0; }, ua[at[stage]], kNoDisturbance,
+          kNoDisturbance, dx);  // none: LockstepUnsupported
     });
   }
 }
@@ -217,7 +216,7 @@ BSTUNE_LANES void RunBatch(const Batch<N, R, NW>& b, std::span<RunResult> result
   V x[N], vx = b.vx0, y[N], wc[kW], wc_dot[kW];
   for (int i = 0; i < N; ++i) x[i] = b.x0[i], y[i] = zero;
   BacksteppingStateT<V> ctl;  // zeros, not started (field by field: the loop keeps it in
-  ctl.started = false;         // registers, which a memset of it would prevent)
+  ctl.started = false;        // registers, which a memset of it would prevent)
   ctl.e0 = ctl.xi1 = ctl.xi2 = ctl.phi2 = ctl.s2d_prev = ctl.s2d_dot_filtered = zero;
   ctl.e1_prev = ctl.xr_prev = ctl.xn_prev = ctl.drift1_prev = ctl.fn_prev = ctl.g_prev = zero;
   ctl.u_prev = zero;

@@ -2,6 +2,7 @@
 
 #include <cmath>
 #include <limits>
+#include <mutex>
 #include <new>
 
 #include "lateral_truth.h"
@@ -148,6 +149,37 @@ class LateralPlantTruthSource final : public SensorTruthSource {
 
 }  // namespace
 
+namespace {
+
+// The grids alive, by their key (expired ones dropped at the next Get: as many as there are
+// distinct filters alive).
+class SharedGrids final : public LateralKalmanGridStore {
+ public:
+  Grid Get(const std::string& key, const std::function<Grid()>& build) override {
+    const std::lock_guard<std::mutex> lock(mutex_);
+    std::erase_if(entries_, [](const auto& e) { return e.second.expired(); });
+    for (const auto& [k, weak] : entries_) {
+      if (k == key) {
+        if (Grid grid = weak.lock()) return grid;
+      }
+    }
+    Grid grid = build();
+    entries_.emplace_back(key, grid);
+    return grid;
+  }
+
+ private:
+  std::mutex mutex_;
+  std::vector<std::pair<std::string, std::weak_ptr<const std::vector<double>>>> entries_;
+};
+
+}  // namespace
+
+LateralKalmanGridStore& SharedKalmanGrids() {
+  static SharedGrids grids;
+  return grids;
+}
+
 std::shared_ptr<const SensorTruthSource> VehicleTruth(
     std::shared_ptr<const VehicleTruthPlant> plant) {
   if (!plant) throw ConfigError("", "sensors", "no vehicle plant");
@@ -190,7 +222,7 @@ VehicleSensors::VehicleSensors(std::shared_ptr<const SensorTruthSource> truth,
     k.period_s = T;  // the frames as the camera delivers them
     k.frame_every = camera_every_;
     k.frame_latency = latency_samples_;
-    kalman_.emplace(k);
+    kalman_.emplace(k, &SharedKalmanGrids());
     kalman_offset_ = state_size_;
     state_size_ +=
         static_cast<int>((sizeof(LateralKalman::State) + sizeof(double) - 1) / sizeof(double));

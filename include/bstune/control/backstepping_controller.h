@@ -1,30 +1,10 @@
 // Sliding-mode backstepping controller with disturbance observer and super-twisting input,
-// eqs. (7)–(8), (13)–(20) and (45), for a coupled-normal-form model of any n > r ≥ 1.
-//
-// This is the deployable part of bstune. The controller object is a const description (model,
-// gains, period); everything that changes lives in a ControllerState the caller owns. Step() is
-// allocation-free, exception-free and runs on fixed-size storage, so a real-time task can call it
-// at its sample rate:
-//
-//   bstune::BacksteppingController controller(model, gains, {.period_s = 1e-3});
-//   bstune::BacksteppingController::State state;
-//   controller.Reset(&state);
-//   ...every period:  controller.Step(input, &state, &output);  apply output.u
-//
-// Discretisation (sampled-data, period T; see README "Discretisation"):
-//  * e₀ = ∫e₁ by the trapezoidal rule.
-//  * DOB, eqs. (7)–(8), in auxiliary-state form ξ_i = d̂_i − β_i x_j with β_i = (1 − α_i)/T and
-//    α_i = exp(−T/ε_i) (β_i → 1/ε_i as T → 0). Over one period the model drift is integrated by
-//    the trapezoidal rule with u held (zero-order hold), giving
-//      d̂_i(k) = α_i d̂_i(k−1) + (1 − α_i) [ (x_j(k) − x_j(k−1))/T − F̄_i ],
-//    i.e. the exact discrete pole exp(−T/ε_i) of the error dynamics (10), stable for any ε_i, T.
-//  * φ₂ of the super-twisting input by forward Euler: φ₂(k+1) = φ₂(k) − T k_z2 sgn z₂(k).
-//  * ṡ₂d: see S2dSource; the Levant differentiator by forward Euler at period T.
-// A continuous-time form (ContinuousDerivatives) exists for checking the theory.
-// Gains with a schedule over speed (Gains::schedule) are interpolated at every sample at the
-// input's measured speed (ControlInput::speed, else ControllerOptions::speed_mps; neither: the
-// fixed gains), with the DOB's discrete poles recomputed from the interpolated ε: a one-point
-// schedule gives the same bits as fixed gains.
+// eqs. (7)–(8), (13)–(20) and (45), for a coupled-normal-form model of any n > r ≥ 1: the
+// deployable part of bstune. The controller is a const description (model, gains, period);
+// everything that changes lives in a State the caller owns. Step() is allocation-free,
+// exception-free and on fixed-size storage, so a real-time task calls it at its sample rate
+// (README, "Using the controller in your own code"). Its discretisation and gain schedule:
+// docs/equations.md#the-proposed-controller-in-sampled-time.
 #pragma once
 
 #include <array>

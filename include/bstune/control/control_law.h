@@ -1,12 +1,8 @@
 // The interface between a controller and what runs it (the simulator, a real-time task), for any
-// controller family: the proposed controller (45) and the baselines alike.
-//
-// A ControlLaw is a const description (model, parameters, period); everything that changes between
-// samples lives in a ControlLawState the caller owns. Step() is allocation-free and exception-free.
-// A ControlOutput carries the input u and the family's own signals in a fixed-size diagnostics
-// block whose names the law lists (DiagnosticNames): the proposed controller's s₁, s₂, s₂d, z₂,
-// φ₁, φ₂, d̂₁, d̂₂, e₀ … e_r; a baseline's e₀ … e_r (and the SMC's surface s). A caller asks for a
-// signal by name once (DiagnosticIndex), never by the law's type.
+// controller family: a const ControlLaw, its state in a ControlLawState the caller owns, Step()
+// allocation-free and exception-free; a ControlOutput with u and the family's own signals in a
+// fixed-size diagnostics block, named by DiagnosticNames() and asked for by name once
+// (DiagnosticIndex), never by the law's type (docs/architecture.md).
 #pragma once
 
 #include <array>
@@ -22,7 +18,7 @@
 namespace bstune {
 
 class SpeedModelFamily;
-class LqrDesignCache;
+class LqrDesignStore;
 class CoupledModel;
 
 /// What a controller measures at one sample.
@@ -76,7 +72,7 @@ struct ControllerOptions {
   bool observer = true;
   /// Where an LQR looks up and keeps its design while it is built (the law holds no reference to
   /// it afterwards); nullptr = solved every time.
-  LqrDesignCache* lqr_cache = nullptr;
+  LqrDesignStore* lqr_designs = nullptr;
 };
 
 /// The mutable data of a control law, owned by the caller: fixed-size, suitably aligned storage in

@@ -1,30 +1,14 @@
 // Which controller runs, with its parameters: the proposed controller (45), with or without its
-// observer, or a baseline a user compares it with (see baselines in control_law.cc), all on the
-// same coupled-normal-form model; and one parameter table per kind.
-//
-// The parameter table is the single place that names a parameter. SCENARIO.json's controller
-// block ("gains" of the proposed controller, "params" of a baseline), GAINS.json, the tuner's
-// variables and the controller's validation all use it, with one spelling of each name:
-//   backstepping:  sigma (σ₀ … σ_{r−1}; tuner: sigma0 …), k_s1, k_z1, k_z2, eps1, eps2,
-//                  s2d.tau (`difference`), s2d.L, s2d.lambda0, s2d.lambda1, s2d.substeps (`levant`)
-//   lqr:           q_int, q (q₁ … q_n; tuner: q1 …), r
-//   pid:           kp, ki, kd
-//   smc:           c (c₁ … c_{n−1}; tuner: c1 …), k, phi
-// Baselines (u is F_bs on the vehicle):
-//  * lqr — LQR with integral action on e₁: the model linearised at x = 0, w = 0, augmented by
-//    e₀ = ∫e₁, discretised with zero-order hold at the controller period; u = −K [e₀; e]
-//    minimises Σ q_int e₀² + Σ q_i e_i² + r u² (discrete Riccati equation). Feedback only.
-//  * pid — u = −sgn(a_n g) (k_p e₁ + k_i ∫e₁ + k_d e₂) with e₂ the measured ė₁ (r ≥ 2) or a
-//    difference of e₁ (r = 1); the sign makes positive gains stabilising.
-//  * smc — first-order sliding mode with a boundary layer on s = e_n + Σ_{i<n} c_i e_i:
-//    u = (−f_n − Σ_{i<n} c_i ė_i − k sat(s/φ)) / g, ė_i from the model without disturbances.
+// observer, or a baseline (LQR with integral action, PID, first-order SMC) on the same
+// coupled-normal-form model; and one parameter table per kind, the single place that names a
+// parameter (SCENARIO.json, GAINS.json, the tuner and the validation all read it). The names and
+// the baselines' laws: docs/equations.md#the-controllers-and-their-parameters.
 #pragma once
 
 #include <array>
 #include <cmath>
 #include <limits>
 #include <memory>
-#include <mutex>
 #include <optional>
 #include <span>
 #include <string>
@@ -175,32 +159,22 @@ std::unique_ptr<ControlLaw> MakeControlLaw(const CoupledModel& model, const Cont
 std::array<double, kMaxStates + 1> LqrGains(const CoupledModel& model, const ControllerSpec& spec,
                                             const ControllerOptions& options);
 
-/// LQR designs by what they are designed from: the model's linearisation at 0 (A, B), the weights
-/// and the period, compared bit for bit. Cases that share a controller model, and a lock-step
-/// batch after the laws that validated the same gains, then solve the Riccati equation once (the
-/// same gains, bit for bit, as a fresh design). Thread-safe. It holds at most kCapacity designs
-/// and forgets them all when full, so its memory is bounded whatever the number of evaluations.
-class LqrDesignCache {
+/// Where an LQR looks up and keeps its design while it is built (ControllerOptions::lqr_designs):
+/// designs by what they are designed from (the model's linearisation at 0, the weights and the
+/// period), compared bit for bit, so that a design found is the same gains as a fresh one.
+/// bstune::control has no store of its own (it holds no mutex and starts no thread); the tuner's
+/// thread-safe one is LqrDesignCache (tune/tune.h).
+class LqrDesignStore {
  public:
-  static constexpr std::size_t kCapacity = 256;
-
-  /// A design's inputs, as the cache compares them.
+  /// A design's inputs, as a store compares them.
   struct Key {
     std::vector<double> values;
     bool operator==(const Key& other) const;
   };
+  virtual ~LqrDesignStore() = default;
   /// The gains for `key`, or nothing.
-  std::optional<std::array<double, kMaxStates + 1>> Find(const Key& key) const;
-  void Insert(Key key, const std::array<double, kMaxStates + 1>& gains);
-  /// Riccati solves avoided / done since construction.
-  std::size_t hits() const;
-  std::size_t solves() const;
-
- private:
-  mutable std::mutex mutex_;
-  std::vector<std::pair<Key, std::array<double, kMaxStates + 1>>> entries_;
-  mutable std::size_t hits_ = 0;
-  std::size_t solves_ = 0;
+  virtual std::optional<std::array<double, kMaxStates + 1>> Find(const Key& key) const = 0;
+  virtual void Insert(Key key, const std::array<double, kMaxStates + 1>& gains) = 0;
 };
 
 }  // namespace bstune

@@ -1,38 +1,14 @@
 // A Kalman filter on the controller's own lateral model (83), for the lane-keeping loop: it
-// estimates e₁ … e₄ and the applied brake force from the lane camera's frames (with their
-// latency), the yaw-rate gyro, the lateral accelerometer, the steering angle and the commanded
-// F_bs. Deployable: Step() is allocation-free and exception-free, its state plain data.
-//
-// State x = (e₁, e₂, e₃, e₄, F) with F the force the brakes apply: Ḟ = (F_cmd − F)/τ_b (τ_b the
-// brake lag; τ_b = 0: F follows the command at once). Inputs (δ, ψ̇_des, F_cmd), held over a
-// controller period (zero-order hold):
-//   ė₁ = e₂                ė₂ = a22 e₂ + a23 e₃ + a24 e₄ + b_d2 δ + b_w2 ψ̇_des + d₁
-//   ė₃ = e₄                ė₄ = a42 e₂ + a43 e₃ + a44 e₄ + b_d4 δ + b_w4 ψ̇_des + b_F4 F + d₂
-// with d₁, d₂ white accelerations (the process noise: the model's error, bank, wind).
-// Measurements:
-//   every sample   r − ψ̇_des = e₄                         (gyro; ψ̇_des = v_x κ̂ from the camera)
-//                  a_y = ė₂ + v_x ψ̇_des                   (accelerometer: ë₁ = a_y − v_x ψ̇_des)
-//                     = a22 e₂ + a23 e₃ + a24 e₄ + b_d2 δ + (b_w2 + v_x) ψ̇_des
-//   every frame    (e₁, e₃) at the frame's capture time, delivered `frame_latency` samples later.
-// A delayed frame is fused by Larsen's method (Larsen, Andersen, Poulsen, Ravn, "Incorporation of
-// time delayed measurements in a discrete-time Kalman filter", CDC 1998): the estimate and
-// covariance at capture are kept, with M = Π (I − K_j H_j) F_j over the samples since; at
-// delivery K = M P_s Hᵀ S⁻¹, S = H P_s Hᵀ + R, x̂ += K (y − H x̂_s), P −= K S Kᵀ. Exact for the
-// state when the gains between capture and delivery do not depend on the frame (they do not).
-//
-// Steering: δ is the driver's input, measured with noise; a second, two-state filter (δ, δ̇ with a
-// white δ̈ of density steering_accel_std²) gives the smoothed δ̂ the lateral filter takes as its
-// input and δ̂̇ for the controller's ẇ. ψ̈_des = v_x² dκ/ds from the latest frame (c₃ = κ'/6).
-//
-// Speed: the coefficients of (83) scale with 1/v_x (LateralCoefficientsAtSpeed). The discrete
-// model (zero-order hold) and the discrete process noise (Van Loan) are precomputed on a speed
-// grid when the filter is built and interpolated linearly at the measured speed, low-passed
-// (speed_filter_s); with follow_speed false the model holds at its own speed. The covariance is
-// propagated every sample (a time-varying filter), so gains follow the speed and a dropped frame.
+// estimates e₁ … e₄ and the applied brake force from the lane camera's delayed frames, the gyro,
+// the accelerometer, the steering angle and the commanded F_bs. Deployable: Step() is
+// allocation-free and exception-free, its state plain data. The model, the measurements, the
+// fusion of delayed frames and the speed grid: docs/equations.md#the-lateral-kalman-filter.
 #pragma once
 
 #include <array>
+#include <functional>
 #include <memory>
+#include <string>
 #include <vector>
 
 #include "bstune/control/lateral_kalman_step.h"
@@ -71,6 +47,17 @@ struct LateralKalmanConfig {
   void Validate() const;
 };
 
+/// Where filters whose speed grids have the same inputs share one (a bench builds a filter per
+/// run; 131 kB and 1.3 ms a grid on the default): bstune::control keeps none (it holds no mutex);
+/// the vehicle's sensors share theirs through SharedKalmanGrids() (vehicle/sensors.h).
+class LateralKalmanGridStore {
+ public:
+  using Grid = std::shared_ptr<const std::vector<double>>;
+  virtual ~LateralKalmanGridStore() = default;
+  /// The grid of `key` (the bytes it is built from), made by `build` where the store holds none.
+  virtual Grid Get(const std::string& key, const std::function<Grid()>& build) = 0;
+};
+
 class LateralKalman {
  public:
   static constexpr int kStates = kLateralKalmanStates;    ///< e₁, e₂, e₃, e₄, F
@@ -90,8 +77,10 @@ class LateralKalman {
     Estimate() : LateralKalmanOutputT<double>{} {}
   };
 
-  /// Builds the speed grid; throws ConfigError naming the field.
-  explicit LateralKalman(const LateralKalmanConfig& config);
+  /// Builds the speed grid (or takes it from `grids`, which must outlive the filter's build
+  /// only); throws ConfigError naming the field.
+  explicit LateralKalman(const LateralKalmanConfig& config,
+                         LateralKalmanGridStore* grids = nullptr);
 
   const LateralKalmanConfig& config() const { return config_; }
   /// A fresh run with the config's q_scale and r_scale.

@@ -1,25 +1,8 @@
-// Identification of the lateral error model, eq. (83), from logs (Ceres).
-//
-// Method: simulation (output) error with multiple shooting. Each log is cut into segments of
-// `segment_s`; every segment's initial state is a parameter, the model is integrated between the
-// log's samples by RK4 written on the Ceres scalar type (automatic differentiation), residuals are
-// the weighted differences to the measured e₁ … e₄, and continuity residuals tie each segment's
-// end to the next segment's start. Inputs between samples as each was applied (zero-order hold,
-// linear or cubic; declared, or chosen by AIC), F_bs held by default. Optional per-log constant
-// offsets on the e₂ and e₄ rows (bank, crosswind) and a Huber loss against outliers. The initial
-// guess comes from an equation-error least-squares fit, so no user guess is needed.
-//
-// Modes: `free` estimates the 11 coefficients at one speed; `grey-box` estimates C_f, C_r, I_z
-// with m, l_f, l_r, t_w known, jointly over logs at different speeds (the coefficients follow at
-// any speed).
-//
-// The stages, each in its own file of src/identify/: excitation analysis (excitation.cc), initial
-// guess (initial_guess.cc), residual functors (residuals.h), the multiple-shooting problem
-// (shooting.cc), covariance (covariance.cc) and input-noise replicates (replicates.cc), fit and
-// adequacy (assessment.cc); Identify() (identify.cc) runs them in order.
-//
-// Shape (as Ceres's Solve): IdentifyOptions in, the estimate (IdentifiedModel) and the solver's
-// report (IdentifySummary) out.
+// Identification of the lateral error model, eq. (83), from logs (Ceres): output error with
+// multiple shooting, in `free` mode (the 11 coefficients at one speed) or `grey-box` (C_f, C_r,
+// I_z jointly over logs at several speeds). In the shape of Ceres's Solve: IdentifyOptions in,
+// the estimate (IdentifiedModel) and the solver's report (IdentifySummary) out. The method and its
+// stages (src/identify/): docs/equations.md#identification and docs/identification.md.
 #pragma once
 
 #include <array>

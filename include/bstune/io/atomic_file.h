@@ -1,13 +1,8 @@
 // Output files: written atomically (a temporary file beside the target, then rename, so a reader
-// never sees a half-written file) and only ever to regular files.
-//
-// Rules for a path that already exists:
-//  * a regular file is replaced atomically (its permission bits are kept);
-//  * a symbolic link is followed: the file it points to is replaced atomically and the link stays
-//    (a dangling link creates its target);
-//  * anything else (a directory, a character or block device such as /dev/null, a FIFO, a socket)
-//    is refused with an error that names the path and what stands there, before anything is
-//    written.
+// never sees a half-written file) and only ever to regular files: a regular file is replaced
+// (its permission bits kept), a symbolic link is followed (its target replaced, the link kept),
+// anything else (a directory, a device such as /dev/null, a FIFO, a socket) is refused before
+// anything is written, with an error naming the path and what stands there.
 #pragma once
 
 #include <filesystem>

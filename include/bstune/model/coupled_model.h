@@ -1,17 +1,8 @@
-// The coupled normal form of eq. (1), as a const description.
-//
-//   ẋ_i = x_{i+1}                               i = 1 … r−1
-//   ẋ_r = f_r(x_a, w, t) + Σ_{i=r+1}^{n} a_i x_i  (+ d₁)
-//   ẋ_i = x_{i+1}                               i = r+1 … n−1
-//   ẋ_n = f_n(x, w, t) + g(x, w, t) u            (+ d₂)
-//   y   = x_1
-//
-// x_a = (x_1 … x_r), w are known exogenous signals (e.g. steering angle and desired yaw rate of
-// the vehicle, eq. (83)). The disturbances d₁, d₂ are not part of the model; the simulator adds
-// them to the truth plant.
-//
-// f_r, f_n and g are written once, templated on the scalar type (see CoupledModelT), so that the
-// same code is evaluated in double and in ceres::Jet for automatic differentiation.
+// The coupled normal form of eq. (1), as a const description: a chain of r integrators into
+// ẋ_r = f_r(x_a, w, t) + Σ a_i x_i (+ d₁), a chain of n − r into ẋ_n = f_n(x, w, t) + g u (+ d₂),
+// with known exogenous signals w; the disturbances are the plant's, not the model's. f_r, f_n
+// and g are written once, templated on the scalar type (CoupledModelT), so the same code runs in
+// double and in ceres::Jet (docs/equations.md#the-coupled-normal-form-1).
 #pragma once
 
 #include <array>

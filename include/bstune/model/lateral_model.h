@@ -1,20 +1,8 @@
-// The lateral error model of eq. (83): its 11 coefficients, written once on any scalar type
-// (double for the vehicle and the scenarios, ceres::Jet for identification).
-//
-// Lateral error dynamics (Rajamani, lane keeping), with C_f, C_r the cornering stiffness of a whole
-// axle [N/rad], e₁ the lateral offset of the c.g. from the lane centre (positive left), e₂ = ė₁,
-// e₃ the yaw error ψ − ψ_des, e₄ = ė₃, V_x the speed:
-//   ė₂ = a22 e₂ + a23 e₃ + a24 e₄ + b_d2 δ + b_w2 ψ̇_des (+ d₁)
-//   ė₄ = a42 e₂ + a43 e₃ + a44 e₄ + b_d4 δ + b_w4 ψ̇_des + b_F4 F_bs (+ d₂)
-//   a22 = −(C_f + C_r)/(m V_x)          a23 = (C_f + C_r)/m      a24 = (C_r l_r − C_f l_f)/(m V_x)
-//   a42 = (C_r l_r − C_f l_f)/(I_z V_x)  a43 = (C_f l_f − C_r l_r)/I_z
-//   a44 = −(C_f l_f² + C_r l_r²)/(I_z V_x)
-//   b_d2 = C_f/m   b_d4 = C_f l_f/I_z   b_w2 = (C_r l_r − C_f l_f)/(m V_x) − V_x
-//   b_w4 = −(C_f l_f² + C_r l_r²)/(I_z V_x)   b_F4 = t_w/(2 I_z)
-// (ERRATA's a₂₃ = 2(C_f + C_r)/m is the same with the stiffness of one tyre.) F_bs > 0 brakes the
-// left side and yaws the car to the left. In the coupled normal form: n = 4, r = 2,
-// w = (δ, ψ̇_des), a₃ = a23, a₄ = a24, f_r = a22 e₂ + b_d2 δ + b_w2 ψ̇_des,
-// f_n = a42 e₂ + a43 e₃ + a44 e₄ + b_d4 δ + b_w4 ψ̇_des, g = b_F4.
+// The lateral error model of eq. (83): its 11 coefficients from a vehicle's parameters, their
+// dependence on the speed, its right-hand side and its matrices, each written once on any scalar
+// type (double for the vehicle and the scenarios, ceres::Jet for identification, the lock-step
+// lanes). The equations and their mapping onto the coupled normal form:
+// docs/equations.md#the-lateral-error-model-83.
 #pragma once
 
 #include <array>

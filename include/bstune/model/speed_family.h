@@ -1,14 +1,8 @@
-// The controller's model over the forward speed (issue 14, 2a): copies of one model on a uniform
-// grid of speeds, evaluated at the two that bracket the measured v_x and interpolated linearly.
-//
-// eq. (83)'s coefficients scale with 1/v_x (a22, a24, a42, a44, b_w4; b_w2 + v_x), so a model held
-// at one speed is wrong once braking slows the car. The coupled normal form (1) has constant a_i;
-// a family freezes them at each sample (a₄ = a24 ∝ 1/v_x divides (45)), and the controller
-// neglects ȧ_i x_i in ṡ₂ (|ȧ₄/a₄| = |v̇_x|/v_x, 7 %/s for 1.5 m/s² at 80 km/h).
-//
-// The outputs f_r, f_n, g, s₂ and a_i are linear in a linear model's coefficients, so
-// interpolating the two models' outputs is interpolating their coefficients. Built once, const;
-// evaluation allocates nothing.
+// The controller's model over the forward speed: copies of one model on a uniform grid of speeds,
+// evaluated at the two that bracket the measured v_x and interpolated linearly (eq. (83)'s
+// coefficients scale with 1/v_x, so a model held at one speed is wrong once braking slows the
+// car). Built once, const; evaluation allocates nothing
+// (docs/equations.md#a-model-over-speed).
 #pragma once
 
 #include <array>

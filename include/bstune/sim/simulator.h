@@ -1,18 +1,8 @@
-// The closed-loop simulator: plant, sensors, controller with DOB, actuator; the cost evaluator
-// of the tuner.
-//
-// A Simulator is a const description built once from a Scenario (validated, controller
-// constructed). All mutable data lives in a Workspace (MakeWorkspace allocates it, once); Run()
-// allocates nothing, so many threads can run one Simulator with a Workspace each.
-//
-// Sampled-data loop (TimingConfig::mode = kSampled), at every controller sample t_k = kT:
-//   1. the sensors sample the model coordinates (latency, sample-and-hold, seeded noise);
-//   2. the controller steps (observer update, eq. (45)) → u_k;
-//   3. the sample is recorded (trace row, metrics) with the true state;
-//   4. the actuator saturates u_k and, with a first-order lag, drives the plant input; the
-//      plant is integrated to t_{k+1} by `plant_substeps` classical RK4 steps (the lag is
-//      solved exactly inside the stages);
-//   5. divergence (non-finite or |x_i| > state_limit) stops the run.
+// The closed-loop simulator: plant, sensors, controller with DOB, actuator; the cost evaluator of
+// the tuner. A Simulator is a const description built once from a Scenario; all mutable data
+// lives in a Workspace (MakeWorkspace allocates it, once) and Run() allocates nothing, so many
+// threads run one Simulator with a Workspace each. The sampled-data loop's steps:
+// docs/equations.md#the-sampled-data-loop.
 #pragma once
 
 #include <memory>
@@ -240,9 +230,9 @@ class Simulator {
   /// Run/Evaluate through RunOptions::controller; the Simulator is not modified.
   std::unique_ptr<ControlLaw> MakeController(const Gains& gains) const;
   /// Any controller (the proposed one or a baseline) for this scenario; null for kNone. An LQR
-  /// takes its design from `lqr_cache` when it has it, and leaves it there.
+  /// takes its design from `lqr_designs` when it has it, and leaves it there.
   std::unique_ptr<ControlLaw> MakeController(const ControllerSpec& spec,
-                                             LqrDesignCache* lqr_cache = nullptr) const;
+                                             LqrDesignStore* lqr_designs = nullptr) const;
   /// What this scenario tells its controller (period, known limits, model speed and family,
   /// d̂(0)); the observer flag is the controller kind's (MakeControlLaw sets it).
   ControllerOptions ControllerOptionsFor() const;

@@ -1,12 +1,8 @@
 // The processes of one job: this process alone (SoloTeam), or the ranks of an MPI job
-// (bstune/dist/mpi_team.h). Every rank runs the same command on the same files; the driver
-// (NLopt, the bench's bookkeeping) runs on every rank alike and sees the same numbers on each,
-// because the closed-loop runs are spread over the ranks by Map and their results reach every
-// rank through the leader (rank 0) by Broadcast. A decision only the leader can make (Ctrl-C, a
-// wall-clock budget) is shared with Agree. Only the leader writes files and prints.
-//
-// Every call here is collective: each rank makes the same calls in the same order. A rank that
-// breaks the order is a bug, found by Map (the chunk counts disagree) and ended with an error.
+// (dist/mpi_team.h). Every rank runs the same command on the same files; the runs are spread by
+// Map and their results reach every rank through the leader (rank 0), so the driver (NLopt, the
+// bench's bookkeeping) sees the same numbers on each. Only the leader writes and prints. Every
+// call is collective: each rank makes the same calls in the same order (docs/cluster.md).
 #pragma once
 
 #include <atomic>

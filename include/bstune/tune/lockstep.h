@@ -1,23 +1,8 @@
-// Lock-step runs: up to kLockstepLanes runs of a scenario set side by side, one SIMD lane each.
-//
-// For the structure a tuner evaluates millions of times: a linear coupled-normal-form plant (the
-// identified lateral error model (83), `lateral_error`, or `linear`; or (83) with the speed a fifth
-// state that the brakes slow, BrakingLateralPlant, `slows_under_braking`) sampled by plain sensors
-// (noise, sample-and-hold) or measured by a sensor model (the vehicle's sensors behind the
-// kinematic observer or the Kalman filter: MeasurementModel::Sample, called lane by lane with each
-// lane's own state and noise stream) under the proposed controller (eq. (45), with or without its
-// DOB, ṡ₂d from `model` or `difference`, fixed gains) or a baseline. The lanes of a batch share the
-// timing, the time-only signals (one SignalTable) and the candidate's gains; each has its own
-// plant, its own controller model, its own noise seed, and may be a clean run whose noise-free
-// input the batch's noisy runs of the same case compare with (the noise amplification, formed as
-// the batch goes, with no input sequence stored).
-//
-// Branches become masks (sgn, the saturations, the finiteness checks); a lane that diverges stops
-// recording and the others go on. Every operation is the scalar path's, in its order, on IEEE
-// doubles and without contraction into fused multiply-adds, so a lane's result equals
-// Simulator::Run's bit for bit — on any instruction set (GCC/Clang vector types compiled for
-// SSE2, AVX2 and AVX-512, chosen at run time by what the CPU has). Simulator::Run stays the
-// reference.
+// Lock-step runs: up to kLockstepLanes runs of a scenario set side by side, one SIMD lane each,
+// for the linear and braked lateral plants behind plain sensors or the vehicle's sensors and
+// either estimator, under the proposed controller or a baseline. Each law is its one body
+// instantiated on the lanes, so a lane's result equals Simulator::Run's bit for bit, on every
+// instruction set (docs/equations.md#lock-step-runs, docs/architecture.md).
 #pragma once
 
 #include <cstdint>
@@ -68,10 +53,10 @@ const char* LockstepDefaultInstructionSet();
 /// e1_rms, u_integral_sq, u_rms, u_total_variation(_per_s), u_saturated_fraction, samples and,
 /// for a noisy lane, noise_rms and (with a clean lane) du_rms and noise_amplification as
 /// SetNoiseAmplification forms them; the other metrics are NaN. `isa` names one of
-/// LockstepInstructionSets() (null: the widest). An LQR's design comes from `lqr_cache` when it
+/// LockstepInstructionSets() (null: the widest). An LQR's design comes from `lqr_designs` when it
 /// has it. Throws std::invalid_argument on lanes it cannot run.
 void RunLockstep(std::span<const LockstepLane> lanes, const ControllerSpec& spec,
                  std::span<RunResult> results, const char* isa = nullptr,
-                 LqrDesignCache* lqr_cache = nullptr);
+                 LqrDesignStore* lqr_designs = nullptr);
 
 }  // namespace bstune

@@ -1,27 +1,8 @@
-// Gain tuning: the closed-loop simulator as the cost evaluator of NLopt, over a scenario set.
-//
-// A TuneJob (JOB.json, read by LoadTuneJob in bstune/io/tune_io.h) names a nominal scenario, the
-// free gains with their bounds, a scenario set (plant variations × noise seeds), the cost weights
-// and the algorithm. The cost of gains g is
-//
-//   J(g) = aggregate over the set's runs j of  J_j(g),
-//   J_j  = w_track · tracking_j / S_track + w_effort · effort_j / S_effort
-//          + w_noise · noise_j / S_noise + w_chatter · chatter_j / S_chatter
-//          + w_sat · (share of samples at an actuator limit),
-//
-// with chatter_j the total variation of u per second over the metrics window, Σ|u_k − u_{k−1}| /
-// (window length) [N/s on the vehicle]: zero for a constant input, large for a sawing one,
-//
-// with S_k the mean of term k over the set at the job's starting gains (so the weights are
-// dimensionless and J(start) = w_track + w_effort + w_noise + w_sat · saturation(start) under the
-// mean). A run that diverges costs P (2 − t_end / duration) — finite, above every completed run,
-// and lower the longer the run survived; a completed run's J_j is kept up to P/2 and bent
-// smoothly below P beyond (P/2 (1 + tanh((J_j − P/2) / (P/2))). Gains that are infeasible (σ
-// polynomial not Hurwitz, a rate beyond the sample period, invalid for the controller) cost 3P plus
-// their violation, without simulating.
-//
-// The free variables are searched in normalised coordinates ∈ [0, 1], linear or logarithmic
-// between their bounds, so every algorithm sees a unit box.
+// Gain tuning: the closed-loop simulator as the cost evaluator of NLopt over a scenario set. A
+// TuneJob (JOB.json, io/tune_io.h) names a nominal scenario, the free gains and their bounds, the
+// set (plant variations × noise seeds), the cost's weights and the algorithm; the free variables
+// are searched in a unit box (linear or logarithmic between their bounds). The cost's terms, its
+// normalisation and its penalties: docs/equations.md#the-tuning-cost.
 #pragma once
 
 #include <atomic>
@@ -30,6 +11,8 @@
 #include <limits>
 #include <map>
 #include <memory>
+#include <mutex>
+#include <optional>
 #include <span>
 #include <string>
 #include <utility>
@@ -125,6 +108,26 @@ struct CostBreakdown {
 /// The most normals one CostEvaluator draws ahead for its lock-step lanes (8 bytes each: 64 MiB);
 /// the lanes past it draw theirs as they run.
 inline constexpr size_t kMaxDrawnNormals = size_t{1} << 23;
+
+/// The tuner's LQR designs (LqrDesignStore): cases that share a controller model, and a lock-step
+/// batch after the laws that validated the same gains, solve the Riccati equation once.
+/// Thread-safe. It holds at most kCapacity designs and forgets them all when full, so its memory
+/// is bounded whatever the number of evaluations.
+class LqrDesignCache final : public LqrDesignStore {
+ public:
+  static constexpr std::size_t kCapacity = 256;
+  std::optional<std::array<double, kMaxStates + 1>> Find(const Key& key) const override;
+  void Insert(Key key, const std::array<double, kMaxStates + 1>& gains) override;
+  /// Riccati solves avoided / done since construction.
+  std::size_t hits() const;
+  std::size_t solves() const;
+
+ private:
+  mutable std::mutex mutex_;
+  std::vector<std::pair<Key, std::array<double, kMaxStates + 1>>> entries_;
+  mutable std::size_t hits_ = 0;
+  std::size_t solves_ = 0;
+};
 
 /// Evaluates J(g) over a scenario set on a thread pool, and over the ranks of a Team.
 /// Deterministic: the result does not depend on the number of threads or ranks. Evaluate() never

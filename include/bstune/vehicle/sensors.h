@@ -1,21 +1,8 @@
 // Vehicle sensors: a lane camera (c₀ … c₃ at its own rate, with latency, noise and dropouts), a
 // yaw-rate gyro, a speed sensor, a steering-angle sensor and a lateral accelerometer, and how the
-// controller's measured e₁ … e₄ and w = (δ, ψ̇_des) are derived from them.
-//
-// Camera: the lane centre in the vehicle frame as y(x) = c₀ + c₁x + c₂x² + c₃x³ (x forward, y
-// left, at the c.g.): c₀ = −e_y / cos e_ψ, c₁ = −tan e_ψ, c₂ = κ / (2 cos³ e_ψ),
-// c₃ = κ'(s) / 6 (to first order in e_y κ).
-//
-// Derivation of the measurements, at every controller sample:
-//   κ̂ = 2 c₂ (latest frame), ψ̇_des = v̂_x κ̂, e₄ = r̂ − ψ̇_des, δ = the steering sensor;
-//   e₁, e₂, e₃ from a kinematic observer: prediction ê₁' = ê₂, ê₂' = â_y − v̂_x ψ̇_des, ê₃' = e₄
-//   (forward Euler at the controller period), corrected when a frame arrives with
-//   e₁,cam = −c₀ cos e₃,cam and e₃,cam = −atan c₁ against the estimate at the frame's capture
-//   time (so the camera's latency adds no lag), with α–β gains for the observer bandwidth.
-//   ẇ for the `model` ṡ₂d source: filtered differences of δ and ψ̇_des (20 ms).
-// Or, with the `kalman` estimator, e₁ … e₄ from the Kalman filter on the controller's lateral model
-// (control/lateral_kalman.h), which fuses the same frames (at their capture time), the gyro, the
-// accelerometer, the steering angle and the applied F_bs; κ̂, ψ̇_des and ẇ as above.
+// controller's measured e₁ … e₄ and w = (δ, ψ̇_des) follow from them (the kinematic observer, or
+// the Kalman filter of control/lateral_kalman.h). The camera model and the derivation:
+// docs/equations.md#the-vehicles-sensors.
 #pragma once
 
 #include <array>
@@ -96,6 +83,14 @@ std::shared_ptr<const SensorTruthSource> VehicleTruth(
 std::shared_ptr<const SensorTruthSource> LateralPlantTruth(std::shared_ptr<const Plant> plant,
                                                            double vx);
 
+/// The filters' speed grids shared by every VehicleSensors of the process (thread-safe): the
+/// filters whose grids have the same inputs hold one, rebuilt once none holds it.
+LateralKalmanGridStore& SharedKalmanGrids();
+
+namespace vehicle_internal {
+struct SensorHalves;
+}
+
 class VehicleSensors final : public MeasurementModel {
  public:
   /// With `kalman` (the filter's own settings and the controller's model; the timing and the
@@ -120,25 +115,6 @@ class VehicleSensors final : public MeasurementModel {
   void Sample(double t, double period_s, const double* plant_x, const double* plant_w,
               double u_applied, bool noise, Rng* rng, double* state, double* x_meas, double* w_meas,
               double* w_dot_meas, NoiseTally* tally) const override;
-  /// Sample in two halves around the Kalman filter's step, for a caller that steps the filters
-  /// of several runs at once (the lock-step kernel): SampleFront reads the sensors and fills the
-  /// filter's input; SampleBack takes the filter's estimate (null with the kinematic observer)
-  /// and gives the measurement. Sample is SampleFront, LateralKalman::Step on KalmanState, then
-  /// SampleBack. Allocation-free.
-  struct Front {
-    LateralKalman::Sample kf;  ///< the filter's input (with the filter)
-    double delta_m = 0.0, psi_des = 0.0, r_m = 0.0, vx_m = 0.0, ay_m = 0.0, kappa_hat = 0.0;
-  };
-  void SampleFront(double t, double period_s, const double* plant_x, const double* plant_w,
-                   double u_applied, bool noise, Rng* rng, double* state, NoiseTally* tally,
-                   Front* front) const;
-  /// SampleFront with the truth given (what truth().At gives at this sample) rather than read.
-  void SampleFrontGiven(const SensorTruth& truth, double period_s, double u_applied, bool noise,
-                        Rng* rng, double* state, NoiseTally* tally, Front* front) const;
-  void SampleBack(const Front& front, const LateralKalman::Estimate* estimate, double period_s,
-                  double* state, double* x_meas, double* w_meas, double* w_dot_meas) const;
-  /// The filter's state within a run's state (with the filter).
-  const LateralKalman::State* kalman_state(const double* state) const { return KalmanState(state); }
   /// The speed sensor's reading, or behind the Kalman filter its low-passed speed (so a gain
   /// schedule does not jitter with the sensor's noise).
   double MeasuredSpeed(const double* state) const override;
@@ -153,6 +129,27 @@ class VehicleSensors final : public MeasurementModel {
   const LateralKalman* kalman() const { return kalman_ ? &*kalman_ : nullptr; }
 
  private:
+  // Sample in two halves around the Kalman filter's step, for the tuner's lock-step kernel, which
+  // steps the filters of several runs at once (vehicle_internal::SensorHalves): SampleFront reads
+  // the sensors and fills the filter's input; SampleBack takes the filter's estimate (null with the
+  // kinematic observer) and gives the measurement. Sample is SampleFront, LateralKalman::Step on
+  // KalmanState, then SampleBack. Allocation-free.
+  struct Front {
+    LateralKalman::Sample kf;  // the filter's input (with the filter)
+    double delta_m = 0.0, psi_des = 0.0, r_m = 0.0, vx_m = 0.0, ay_m = 0.0, kappa_hat = 0.0;
+  };
+  void SampleFront(double t, double period_s, const double* plant_x, const double* plant_w,
+                   double u_applied, bool noise, Rng* rng, double* state, NoiseTally* tally,
+                   Front* front) const;
+  // SampleFront with the truth given (what truth().At gives at this sample) rather than read.
+  void SampleFrontGiven(const SensorTruth& truth, double period_s, double u_applied, bool noise,
+                        Rng* rng, double* state, NoiseTally* tally, Front* front) const;
+  void SampleBack(const Front& front, const LateralKalman::Estimate* estimate, double period_s,
+                  double* state, double* x_meas, double* w_meas, double* w_dot_meas) const;
+  // The filter's state within a run's state (with the filter).
+  const LateralKalman::State* kalman_state(const double* state) const { return KalmanState(state); }
+  friend struct vehicle_internal::SensorHalves;
+
   std::shared_ptr<const SensorTruthSource> truth_;
   VehicleSensorConfig config_;
   int camera_every_ = 50;    // controller samples per camera frame

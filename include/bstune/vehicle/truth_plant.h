@@ -1,23 +1,8 @@
 // The nonlinear "truth" vehicle: a double-track model with magic-formula tyres (combined slip),
-// static and dynamic load transfer, per-wheel brake torques with first-order lag, steering
-// through a ratio with lag, drag and rolling resistance, driving on a lane whose centreline has a
-// curvature profile κ(s), with bank angle and crosswind.
-//
-// Frames: ISO 8855 (x forward, y left, z up). Wheels 0..3 = front-left, front-right, rear-left,
-// rear-right at (l_f, ±t_w/2), (−l_r, ±t_w/2).
-//
-// State layout (kNumStates = 20):
-//   0 X, 1 Y, 2 ψ            global pose [m, m, rad]
-//   3 v_x, 4 v_y, 5 r        body velocities [m/s] and yaw rate [rad/s]
-//   6..9 ω_i                 wheel speeds [rad/s]
-//   10..13 T_b,i             actual brake torques [N m] (first-order lag on the commands)
-//   14 δ                     actual road-wheel angle [rad] (first-order lag)
-//   15 a_x,f, 16 a_y,f       accelerations seen by the load transfer (suspension lag) [m/s²]
-//   17 s, 18 e_y, 19 e_ψ     lane coordinates: arc length, lateral offset, heading error
-// Input u = F_bs [N]: > 0 brakes the left wheels, < 0 the right (brake torque |F_bs| R split by
-// brake_front_share). Exogenous w[0] = steering-wheel angle [rad] (road-wheel command
-// δ_cmd = w[0]/steering_ratio). Output: e₁ … e₄ of eq. (83), e₁ = e_y, e₂ = ė_y, e₃ = e_ψ,
-// e₄ = ė_ψ = r − κ ṡ.
+// load transfer, per-wheel brake torques and steering through lags, drag, rolling resistance, on a
+// lane with curvature, bank and crosswind. Input u = F_bs (> 0 brakes the left wheels), w[0] the
+// steering-wheel angle; Output() gives e₁ … e₄ of eq. (83). Its frames and state layout:
+// docs/equations.md#the-truth-vehicle.
 #pragma once
 
 #include <memory>
