@@ -25,6 +25,7 @@ set(BSTUNE_UNIT_TESTS
   simulator_test
   theory_test
   config_test
+  config_fields_test
   vehicle_test
   vehicle_loop_test
   log_test

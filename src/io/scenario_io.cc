@@ -13,6 +13,7 @@
 #include "bstune/vehicle/sensors.h"
 #include "bstune/vehicle/truth_plant.h"
 #include "bstune/vehicle/vehicle.h"
+#include "config_tables.h"
 #include "controller_io.h"
 #include "json_config.h"
 #include "signals_io.h"
@@ -26,8 +27,6 @@ using io::ParseTimeSignal;
 using io::ResolvePath;
 
 namespace {
-
-constexpr double kInf = std::numeric_limits<double>::infinity();
 
 // A vehicle: a VEHICLE.json path, or the same object inline (as a tuning job's model
 // variations write it); an optional "mass_scale" beside it scales the mass and the yaw inertia
@@ -172,50 +171,24 @@ std::shared_ptr<const CoupledModel> ParseModel(const Node& node, double default_
 }
 
 RoadConfig ParseRoad(const Node& node) {
-  node.RejectUnknownKeys({"curvature", "bank", "crosswind", "crosswind_arm_m", "mu_scale"});
   RoadConfig road;
+  io::ReadFields(node, io::RoadFields(), &road, {"curvature", "bank", "crosswind"});
   road.curvature = ParseTimeSignal(node, "curvature");  // the terms' argument is s [m]
   road.bank = ParseTimeSignal(node, "bank", /*input=*/true);
   road.crosswind = ParseTimeSignal(node, "crosswind", /*input=*/true);
-  road.crosswind_arm_m = node.Number("crosswind_arm_m", road.crosswind_arm_m);
-  road.mu_scale = node.Number("mu_scale", road.mu_scale);
   return road;
 }
 
 DriverConfig ParseDriver(const Node& node, double speed_mps) {
-  node.RejectUnknownKeys({"k_e1", "k_e3", "hold_speed", "speed_gain"});
   DriverConfig d;
-  d.k_e1 = node.Number("k_e1", 0.0);
-  d.k_e3 = node.Number("k_e3", 0.0);
+  io::ReadFields(node, io::DriverFields(), &d, {"hold_speed"});
   if (node.Bool("hold_speed", false)) d.target_speed_mps = speed_mps;
-  d.speed_gain = node.Number("speed_gain", d.speed_gain);
   return d;
 }
 
 VehicleSensorConfig ParseVehicleSensors(const Node& node) {
-  node.RejectUnknownKeys({"type", "camera", "gyro_noise_std", "speed_noise_std",
-                          "steering_noise_std", "ay_noise_std", "observer_bandwidth_rad_s",
-                          "observer_damping", "seed", "noise", "noise_scale"});
   VehicleSensorConfig c;
-  if (node.Has("camera")) {
-    const Node cam = node.Object("camera");
-    cam.RejectUnknownKeys({"rate_hz", "latency_s", "noise_std", "dropout_probability"});
-    c.camera_rate_hz = cam.Number("rate_hz", c.camera_rate_hz);
-    c.camera_latency_s = cam.Number("latency_s", c.camera_latency_s);
-    if (cam.Has("noise_std")) {
-      const std::vector<double> v = cam.Numbers("noise_std");
-      if (v.size() != 4) cam.Fail("noise_std", "needs 4 entries (c0, c1, c2, c3)");
-      for (int i = 0; i < 4; ++i) c.camera_noise_std[i] = v[i];
-    }
-    c.camera_dropout_probability = cam.Number("dropout_probability", c.camera_dropout_probability);
-  }
-  c.gyro_noise_std = node.Number("gyro_noise_std", c.gyro_noise_std);
-  c.speed_noise_std = node.Number("speed_noise_std", c.speed_noise_std);
-  c.steering_noise_std = node.Number("steering_noise_std", c.steering_noise_std);
-  c.ay_noise_std = node.Number("ay_noise_std", c.ay_noise_std);
-  c.observer_bandwidth_rad_s = node.Number("observer_bandwidth_rad_s", c.observer_bandwidth_rad_s);
-  c.observer_damping = node.Number("observer_damping", c.observer_damping);
-  c.seed = node.Unsigned("seed", c.seed);
+  io::ReadFields(node, io::VehicleSensorFields(), &c, {"type", "noise", "noise_scale"});
   // noise_scale multiplies every noise standard deviation (a sweep axis: × 0.5 … × 2).
   const double scale = node.Number("noise_scale", 1.0);
   if (!(scale >= 0.0) || !std::isfinite(scale)) node.Fail("noise_scale", "must be >= 0");
@@ -246,8 +219,10 @@ std::optional<LateralKalmanConfig> ParseEstimator(const Node& node, const Latera
     return std::nullopt;
   }
   if (type != "kalman") node.Fail("type", "expected \"kinematic\" or \"kalman\"");
-  node.RejectUnknownKeys({"type", "q_scale", "r_scale", "process_noise", "brake_lag_s",
-                          "follow_speed", "speed_filter_s"});
+  LateralKalmanConfig k;
+  k.model = model.coefficients;
+  k.brake_lag_s = model.brake_lag_s;
+  io::ReadFields(node, io::KalmanFields(), &k, {"type"});
   if (!model.lateral) {
     node.Fail("type",
               "the kalman estimator needs the controller's model to be eq. (83) "
@@ -258,26 +233,37 @@ std::optional<LateralKalmanConfig> ParseEstimator(const Node& node, const Latera
               "the kalman estimator needs the speed the controller's model holds at (a "
               "lateral_error model from a vehicle or a MODEL.json, not bare coefficients)");
   }
-  LateralKalmanConfig k;
-  k.model = model.coefficients;
-  k.brake_lag_s = node.Number("brake_lag_s", model.brake_lag_s);
-  k.q_scale = node.Number("q_scale", k.q_scale);
-  k.r_scale = node.Number("r_scale", k.r_scale);
-  if (node.Has("process_noise")) {
-    const Node q = node.Object("process_noise");
-    q.RejectUnknownKeys({"d1", "d2", "force", "steering"});
-    k.d1_std = q.Number("d1", k.d1_std);
-    k.d2_std = q.Number("d2", k.d2_std);
-    k.force_std = q.Number("force", k.force_std);
-    k.steering_accel_std = q.Number("steering", k.steering_accel_std);
-  }
-  k.follow_speed = node.Bool("follow_speed", k.follow_speed);
-  k.speed_filter_s = node.Number("speed_filter_s", k.speed_filter_s);
   const SpeedGrid grid = SpeedGridAround(k.model.vx);
   k.speed_min = grid.min;
   k.speed_max = grid.max;
   k.speed_step = grid.step;
   return k;
+}
+
+// timing: the table's fields, "plant_substeps": "auto", and the keys that go only with others.
+void ParseTiming(const Node& t, TimingConfig* timing) {
+  const bool auto_substeps = t.Has("plant_substeps") && t.json().at("plant_substeps").is_string();
+  if (auto_substeps) {
+    if (t.String("plant_substeps") != "auto") {
+      t.Fail("plant_substeps", "expected a number of sub-steps or \"auto\"");
+    }
+    timing->auto_substeps = true;
+    timing->plant_substeps = 1;
+  }
+  io::ReadFields(t, io::TimingFields(), timing, {},
+                 auto_substeps ? std::set<std::string>{"plant_substeps"} : std::set<std::string>{});
+  if (t.Has("plant_substeps_tolerance") && !timing->auto_substeps) {
+    t.Fail("plant_substeps_tolerance", "only with \"plant_substeps\": \"auto\"");
+  }
+  if (timing->adaptive() && timing->mode != SimulationMode::kContinuous) {
+    t.Fail("integrator", std::string("\"") + ToString(timing->integrator) +
+                             "\" integrates the continuous mode (\"mode\": \"continuous\")");
+  }
+  for (const char* key : {"rtol", "atol"}) {
+    if (t.Has(key) && !timing->adaptive()) {
+      t.Fail(key, "only with \"integrator\": \"dopri5\" or \"radau5\"");
+    }
+  }
 }
 
 }  // namespace
@@ -422,55 +408,7 @@ Scenario ParseScenario(const std::string& text, const std::string& origin) {
   sc.d1_hat0 = block.d1_hat0;
   sc.d2_hat0 = block.d2_hat0;
 
-  if (root.Has("timing")) {
-    const Node t = root.Object("timing");
-    t.RejectUnknownKeys({"duration_s", "controller_period_s", "plant_substeps",
-                         "plant_substeps_tolerance", "mode", "integrator", "rtol", "atol"});
-    sc.timing.duration_s = t.Number("duration_s", sc.timing.duration_s);
-    sc.timing.controller_period_s = t.Number("controller_period_s", sc.timing.controller_period_s);
-    if (t.Has("plant_substeps") && t.json().at("plant_substeps").is_string()) {
-      if (t.String("plant_substeps") != "auto") {
-        t.Fail("plant_substeps", "expected a number of sub-steps or \"auto\"");
-      }
-      sc.timing.auto_substeps = true;
-      sc.timing.plant_substeps = 1;
-    } else {
-      sc.timing.plant_substeps = t.Integer("plant_substeps", sc.timing.plant_substeps);
-    }
-    sc.timing.substeps_tolerance =
-        t.Number("plant_substeps_tolerance", sc.timing.substeps_tolerance);
-    if (t.Has("plant_substeps_tolerance") && !sc.timing.auto_substeps) {
-      t.Fail("plant_substeps_tolerance", "only with \"plant_substeps\": \"auto\"");
-    }
-    const std::string mode = t.String("mode", "sampled");
-    if (mode == "sampled") {
-      sc.timing.mode = SimulationMode::kSampled;
-    } else if (mode == "continuous") {
-      sc.timing.mode = SimulationMode::kContinuous;
-    } else {
-      t.Fail("mode", "must be \"sampled\" or \"continuous\" (got \"" + mode + "\")");
-    }
-    const std::string integrator = t.String("integrator", "rk4");
-    const auto* known =
-        std::find_if(std::begin(kContinuousIntegrators), std::end(kContinuousIntegrators),
-                     [&](ContinuousIntegrator i) { return integrator == ToString(i); });
-    if (known == std::end(kContinuousIntegrators)) {
-      t.Fail("integrator",
-             "must be \"rk4\", \"dopri5\" or \"radau5\" (got \"" + integrator + "\")");
-    }
-    sc.timing.integrator = *known;
-    if (sc.timing.adaptive() && sc.timing.mode != SimulationMode::kContinuous) {
-      t.Fail("integrator",
-             "\"" + integrator + "\" integrates the continuous mode (\"mode\": \"continuous\")");
-    }
-    for (const char* key : {"rtol", "atol"}) {
-      if (t.Has(key) && !sc.timing.adaptive()) {
-        t.Fail(key, "only with \"integrator\": \"dopri5\" or \"radau5\"");
-      }
-    }
-    sc.timing.rtol = t.Number("rtol", sc.timing.rtol);
-    sc.timing.atol = t.Number("atol", sc.timing.atol);
-  }
+  if (root.Has("timing")) ParseTiming(root.Object("timing"), &sc.timing);
   // The vehicle's sensor set: on the truth vehicle, or synthesised from a lateral_error plant's
   // state ("sensors": {"type": "vehicle", …}), so the model-based jobs see the sensors' noise
   // path and can run the Kalman filter.
@@ -515,33 +453,14 @@ Scenario ParseScenario(const std::string& text, const std::string& origin) {
   }
   if (!vehicle_sensors && root.Has("sensors")) {
     const Node s = root.Object("sensors");
-    s.RejectUnknownKeys({"noise_std", "latency_s", "period_s", "seed"});
-    sc.sensors.noise_std = s.Numbers("noise_std", {});
-    sc.sensors.latency_s = s.Number("latency_s", 0.0);
-    sc.sensors.period_s = s.Number("period_s", 0.0);
-    sc.sensors.seed = s.Unsigned("seed", 1);
+    io::ReadFields(s, io::SensorFields(), &sc.sensors);
   }
-  if (root.Has("actuator")) {
-    const Node a = root.Object("actuator");
-    a.RejectUnknownKeys({"u_min", "u_max", "lag_s", "rate_max", "controller_knows_limits"});
-    sc.actuator.u_min = a.NumberOrInfinity("u_min", -kInf);
-    sc.actuator.u_max = a.NumberOrInfinity("u_max", kInf);
-    sc.actuator.lag_s = a.Number("lag_s", 0.0);
-    sc.actuator.rate_max = a.NumberOrInfinity("rate_max", kInf);
-    sc.actuator.controller_knows_limits = a.Bool("controller_knows_limits", true);
-  }
+  if (root.Has("actuator"))
+    io::ReadFields(root.Object("actuator"), io::ActuatorFields(), &sc.actuator);
   if (root.Has("divergence")) {
-    const Node d = root.Object("divergence");
-    d.RejectUnknownKeys({"state_limit"});
-    sc.divergence.state_limit = d.Number("state_limit", sc.divergence.state_limit);
+    io::ReadFields(root.Object("divergence"), io::DivergenceFields(), &sc.divergence);
   }
-  if (root.Has("metrics")) {
-    const Node m = root.Object("metrics");
-    m.RejectUnknownKeys({"window_start_s", "window_end_s", "z2_after_s"});
-    sc.metrics.window_start_s = m.Number("window_start_s", 0.0);
-    sc.metrics.window_end_s = m.NumberOrInfinity("window_end_s", kInf);
-    sc.metrics.z2_after_s = m.Number("z2_after_s", sc.metrics.z2_after_s);
-  }
+  if (root.Has("metrics")) io::ReadFields(root.Object("metrics"), io::MetricsFields(), &sc.metrics);
   try {
     sc.Validate();
   } catch (const ConfigError& e) {
@@ -553,16 +472,15 @@ Scenario ParseScenario(const std::string& text, const std::string& origin) {
 Maneuver ParseManeuver(const std::string& text, const std::string& origin) {
   const Json json = io::ParseJson(text, origin);
   const Node root(json, origin, "");
-  root.RejectUnknownKeys({"name", "vehicle", "speed_kmh", "road", "driver", "duration_s",
-                          "steering_wheel", "brake_force", "sensors", "log_rate_hz", "timing"});
   Maneuver m;
   Scenario& sc = m.scenario;
+  sc.timing.plant_substeps = 2;
+  io::ReadFields(root, io::ManeuverFields(), &m,
+                 {"name", "vehicle", "road", "driver", "steering_wheel", "brake_force", "sensors"});
   sc.name = root.String("name", "maneuver");
   sc.description = root.String("description", "");
   const VehicleParams vehicle = ParseVehicleRef(root, "vehicle");
   m.vehicle_name = vehicle.name;
-  m.speed_kmh = root.Number("speed_kmh");
-  if (!(m.speed_kmh > 0.0)) root.Fail("speed_kmh", "must be > 0");
   RoadConfig road;
   if (root.Has("road")) road = ParseRoad(root.Object("road"));
   DriverConfig driver;
@@ -579,16 +497,6 @@ Maneuver ParseManeuver(const std::string& text, const std::string& origin) {
   sc.w = {ParseTimeSignal(root, "steering_wheel", /*input=*/true)};
   sc.w_names = {"steering_wheel"};
   sc.open_loop_u = ParseTimeSignal(root, "brake_force", /*input=*/true);
-  sc.timing.duration_s = root.Number("duration_s");
-  sc.timing.controller_period_s = 1e-3;
-  sc.timing.plant_substeps = 2;
-  if (root.Has("timing")) {
-    const Node t = root.Object("timing");
-    t.RejectUnknownKeys({"controller_period_s", "plant_substeps"});
-    sc.timing.controller_period_s = t.Number("controller_period_s", sc.timing.controller_period_s);
-    sc.timing.plant_substeps = t.Integer("plant_substeps", sc.timing.plant_substeps);
-  }
-  m.log_rate_hz = root.Number("log_rate_hz", m.log_rate_hz);
   if (!(m.log_rate_hz > 0.0) || m.log_rate_hz > 1.0 / sc.timing.controller_period_s) {
     root.Fail("log_rate_hz", "must be in (0, 1/controller_period_s]");
   }

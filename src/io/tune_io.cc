@@ -15,6 +15,7 @@
 #include "bstune/io/atomic_file.h"
 #include "bstune/io/scenario_io.h"
 #include "bstune/version.h"
+#include "config_tables.h"
 #include "controller_io.h"
 #include "journal_csv.h"
 #include "json_config.h"
@@ -222,86 +223,20 @@ TuneJob ParseTuneJob(const std::string& text, const std::string& origin,
 
   if (root.Has("cost")) {
     const Node c = root.Object("cost");
-    c.RejectUnknownKeys({"aggregate", "tracking", "effort", "noise", "saturation", "chatter",
-                         "divergence_penalty", "max_rate_times_period", "normalise_with"});
     CostOptions& o = job.cost;
-    const std::string agg = c.String("aggregate", "mean");
-    if (agg == "mean") {
-      o.aggregate = Aggregate::kMean;
-    } else if (agg == "worst") {
-      o.aggregate = Aggregate::kWorst;
-    } else {
-      c.Fail("aggregate", "must be \"mean\" or \"worst\" (got \"" + agg + "\")");
-    }
-    if (c.Has("tracking")) {
-      const Node t = c.Object("tracking");
-      t.RejectUnknownKeys({"weight", "metric", "scale"});
-      o.w_track = t.Number("weight", o.w_track);
-      const std::string m = t.String("metric", "e1_rms");
-      if (m == "e1_rms") {
-        o.tracking = TrackingMetric::kE1Rms;
-      } else if (m == "e1_max_abs") {
-        o.tracking = TrackingMetric::kE1MaxAbs;
-      } else {
-        t.Fail("metric", "must be \"e1_rms\" or \"e1_max_abs\"");
-      }
-      o.tracking_scale = t.Number("scale", o.tracking_scale);
-    }
-    if (c.Has("effort")) {
-      const Node e = c.Object("effort");
-      e.RejectUnknownKeys({"weight", "metric", "scale"});
-      o.w_effort = e.Number("weight", o.w_effort);
-      const std::string m = e.String("metric", "u_rms");
-      if (m == "u_rms") {
-        o.effort = EffortMetric::kURms;
-      } else if (m == "u_integral_sq") {
-        o.effort = EffortMetric::kUIntegralSq;
-      } else {
-        e.Fail("metric", "must be \"u_rms\" or \"u_integral_sq\"");
-      }
-      o.effort_scale = e.Number("scale", o.effort_scale);
-    }
-    if (c.Has("noise")) {
-      const Node n = c.Object("noise");
-      n.RejectUnknownKeys({"weight", "scale"});
-      o.w_noise = n.Number("weight", o.w_noise);
-      o.noise_scale = n.Number("scale", o.noise_scale);
-    }
-    if (c.Has("chatter")) {
-      const Node n = c.Object("chatter");
-      n.RejectUnknownKeys({"weight", "scale"});
-      o.w_chatter = n.Number("weight", o.w_chatter);
-      o.chatter_scale = n.Number("scale", o.chatter_scale);
-    }
-    if (c.Has("saturation")) {
-      const Node s = c.Object("saturation");
-      s.RejectUnknownKeys({"weight"});
-      o.w_saturation = s.Number("weight", o.w_saturation);
-    }
-    o.normalise_with = c.String("normalise_with", "");
+    io::ReadFields(c, io::CostFields(), &o);
     if (!o.normalise_with.empty()) {
       bool found = false;
       for (const auto& [name, spec] : job.compare) found = found || name == o.normalise_with;
       if (!found) c.Fail("normalise_with", "\"" + o.normalise_with + "\" is not a compare entry");
     }
-    o.divergence_penalty = c.Number("divergence_penalty", o.divergence_penalty);
-    o.max_rate_times_period = c.Number("max_rate_times_period", o.max_rate_times_period);
-    for (const auto& [key, value] : {std::pair<const char*, double>{"tracking.weight", o.w_track},
-                                     {"effort.weight", o.w_effort},
-                                     {"noise.weight", o.w_noise},
-                                     {"saturation.weight", o.w_saturation}}) {
-      if (!(value >= 0.0)) c.Fail(key, "must be >= 0");
-    }
-    if (!(o.divergence_penalty > 0.0)) c.Fail("divergence_penalty", "must be > 0");
-    if (!(o.max_rate_times_period > 0.0)) c.Fail("max_rate_times_period", "must be > 0");
     if (o.w_track + o.w_effort + o.w_noise <= 0.0) c.Fail("", "all weights are zero");
   }
 
   if (root.Has("algorithm")) {
     const Node a = root.Object("algorithm");
-    a.RejectUnknownKeys({"global", "local", "global_evaluations", "local_evaluations", "max_time_s",
-                         "stop_value", "seed", "x_tolerance", "local_step"});
     TuneOptions& t = job.algorithm;
+    io::ReadFields(a, io::AlgorithmFields(), &t, {"global", "local"});
     try {
       t.global = AlgorithmFromString(a.String("global", ToString(t.global)));
     } catch (const ConfigError& e) {
@@ -312,33 +247,15 @@ TuneJob ParseTuneJob(const std::string& text, const std::string& origin,
     } catch (const ConfigError& e) {
       a.Fail("local", e.what());
     }
-    t.global_evaluations = a.Integer("global_evaluations", t.global_evaluations);
-    t.local_evaluations = a.Integer("local_evaluations", t.local_evaluations);
-    t.max_time_s = a.Number("max_time_s", t.max_time_s);
-    t.stop_value = a.Number("stop_value", t.stop_value);
-    t.seed = a.Unsigned("seed", t.seed);
-    t.x_tolerance = a.Number("x_tolerance", t.x_tolerance);
-    t.local_step = a.Number("local_step", t.local_step);
     std::string error;
     if (!t.IsValid(&error)) root.Fail("algorithm", error);
   }
 
   if (root.Has("pareto")) {
     const Node p = root.Object("pareto");
-    p.RejectUnknownKeys({"between", "weights", "evaluations_per_point"});
     job.pareto.enabled = true;
-    job.pareto.between = p.String("between", "noise");
-    if (job.pareto.between != "noise" && job.pareto.between != "effort") {
-      p.Fail("between", "must be \"noise\" or \"effort\"");
-    }
-    job.pareto.weights = p.Numbers("weights");
+    io::ReadFields(p, io::ParetoFields(), &job.pareto);
     if (job.pareto.weights.empty()) p.Fail("weights", "needs at least one weight");
-    for (double w : job.pareto.weights) {
-      if (!(w >= 0.0)) p.Fail("weights", "must be >= 0");
-    }
-    job.pareto.evaluations_per_point =
-        p.Integer("evaluations_per_point", job.pareto.evaluations_per_point);
-    if (job.pareto.evaluations_per_point < 1) p.Fail("evaluations_per_point", "must be >= 1");
   }
   const size_t total =
       job.set_spec.cases() + (job.has_validation ? job.validation_spec.cases() : 0);

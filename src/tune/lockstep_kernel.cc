@@ -1,6 +1,7 @@
 // The lock-step kernel's copies, one per instruction set, chosen at run time (RunKernel): no
 // function of another set is ever called on a CPU without it. Each entry point inlines the loop
-// (lockstep_loop.h) and the laws' bodies, and compiles them for its own set.
+// (lockstep_kernel.inc, through lockstep_region.inc) and the laws' bodies, and compiles them for
+// its own set.
 //
 // This file is compiled with -ffp-contract=off (CMakeLists.txt): a fused multiply-add would round
 // once where the scalar path rounds twice; tests/lockstep_test.cc compares every lane with the
