@@ -266,6 +266,129 @@ void ParseTiming(const Node& t, TimingConfig* timing) {
   }
 }
 
+// The plant block, and the controller's model beside it.
+struct PlantBlock {
+  bool is_vehicle = false;
+  std::shared_ptr<const VehicleTruthPlant> vehicle_plant;
+  LateralModelInfo model_info;  // the controller's model, when it is eq. (83)
+  LateralModelInfo plant_info;  // a lateral_error plant's
+  double speed = 0.0;           // the truth vehicle's [m/s]
+};
+
+PlantBlock ParsePlant(const Node& root, Scenario* scenario) {
+  Scenario& sc = *scenario;
+  PlantBlock p;
+  const Node plant_node = root.Object("plant");
+  p.is_vehicle = plant_node.String("type") == "vehicle";
+  std::shared_ptr<const CoupledModel> plant_model;
+  if (p.is_vehicle) {
+    plant_node.RejectUnknownKeys({"type", "vehicle", "mass_scale", "speed_kmh", "road", "driver"});
+    const VehicleParams vehicle = ParseVehicleRef(plant_node, "vehicle");
+    p.speed = plant_node.Number("speed_kmh") / 3.6;
+    if (!(p.speed > 0.0)) plant_node.Fail("speed_kmh", "must be > 0");
+    RoadConfig road;
+    if (plant_node.Has("road")) road = ParseRoad(plant_node.Object("road"));
+    DriverConfig driver;
+    if (plant_node.Has("driver")) driver = ParseDriver(plant_node.Object("driver"), p.speed);
+    try {
+      p.vehicle_plant = std::make_shared<VehicleTruthPlant>(vehicle, std::move(road), driver);
+    } catch (const ConfigError& e) {
+      plant_node.Fail("", e.what());
+    }
+    sc.plant = p.vehicle_plant;
+    if (root.Has("disturbances")) {
+      root.Fail("disturbances", "not for the vehicle plant (use plant.road.bank and crosswind)");
+    }
+    if (root.Has("model") && root.Object("model").Has("type")) {
+      sc.model = ParseModel(root.Object("model"), p.speed, false, &p.model_info);
+    } else {
+      // No model, or {"follow_speed": …} alone: eq. (83) of the plant's vehicle at its speed.
+      if (root.Has("model")) root.Object("model").RejectUnknownKeys({"type", "follow_speed"});
+      p.model_info = {true, LateralErrorCoefficients(vehicle, p.speed), vehicle.brake_lag_s};
+      sc.model = MakeLateralErrorModel(p.model_info.coefficients);
+    }
+  } else {
+    plant_model = ParseModel(plant_node, 0.0, /*is_plant=*/true, &p.plant_info);
+    p.model_info = p.plant_info;
+    sc.model = root.Has("model") ? ParseModel(root.Object("model"), 0.0, false, &p.model_info)
+                                 : plant_model;
+    Disturbance d1, d2;
+    if (root.Has("disturbances")) {
+      const Node d = root.Object("disturbances");
+      d.RejectUnknownKeys({"d1", "d2"});
+      d1 = ParseDisturbance(d, "d1", plant_model->n());
+      d2 = ParseDisturbance(d, "d2", plant_model->n());
+    }
+    if (plant_node.Bool("slows_under_braking", false)) {
+      if (!std::isfinite(p.plant_info.mass_kg)) {
+        plant_node.Fail("slows_under_braking",
+                        "needs the car's mass: a vehicle or a grey-box MODEL.json, not "
+                        "coefficients or a free model");
+      }
+      if (root.Has("disturbances")) {
+        root.Fail("disturbances", "not with plant.slows_under_braking");
+      }
+      try {
+        sc.plant =
+            std::make_shared<BrakingLateralPlant>(p.plant_info.coefficients, p.plant_info.mass_kg);
+      } catch (const ConfigError& e) {
+        plant_node.Fail("slows_under_braking", e.what());
+      }
+    } else {
+      sc.plant = MakeCoupledTruthPlant(plant_model, std::move(d1), std::move(d2));
+    }
+  }
+  return p;
+}
+
+// The vehicle's sensor set and its estimator; false when the scenario has none.
+bool ParseVehicleMeasurement(const Node& root, const PlantBlock& p, Scenario* scenario) {
+  Scenario& sc = *scenario;
+  // The vehicle's sensor set: on the truth vehicle, or synthesised from a lateral_error plant's
+  // state ("sensors": {"type": "vehicle", …}), so the model-based jobs see the sensors' noise
+  // path and can run the Kalman filter.
+  const bool vehicle_sensors =
+      p.vehicle_plant ||
+      (root.Has("sensors") && root.Object("sensors").String("type", "") == "vehicle");
+  if (vehicle_sensors) {
+    VehicleSensorConfig config = VehicleSensorConfig::Noiseless();
+    if (root.Has("sensors")) {
+      const Node s = root.Object("sensors");
+      if (s.String("type", "vehicle") != "vehicle") {
+        s.Fail("type", "the vehicle plant is measured by the \"vehicle\" sensors");
+      }
+      config = ParseVehicleSensors(s);
+    }
+    sc.sensors.seed = config.seed;
+    std::shared_ptr<const SensorTruthSource> truth;
+    if (p.vehicle_plant) {
+      truth = VehicleTruth(p.vehicle_plant);
+    } else {
+      if (!p.plant_info.lateral) {
+        root.Object("sensors").Fail(
+            "type", "the vehicle sensors need the vehicle plant or a lateral_error plant");
+      }
+      truth = LateralPlantTruth(sc.plant, p.plant_info.coefficients.vx);
+    }
+    std::optional<LateralKalmanConfig> kalman;
+    if (root.Has("estimator")) kalman = ParseEstimator(root.Object("estimator"), p.model_info);
+    try {
+      sc.measurement =
+          std::make_shared<VehicleSensors>(truth, config, sc.timing.controller_period_s, kalman);
+    } catch (const ConfigError& e) {  // the sensors are valid: the filter's settings
+      throw e.Within(root.FieldName("estimator")).In(root.origin());
+    }
+  } else if (root.Has("estimator")) {
+    const Node e = root.Object("estimator");
+    if (e.String("type", "kinematic") != "kinematic") {
+      e.Fail("type",
+             "the kalman estimator needs the vehicle's sensors (the vehicle plant, or "
+             "\"sensors\": {\"type\": \"vehicle\"} on a lateral_error plant)");
+    }
+  }
+  return vehicle_sensors;
+}
+
 }  // namespace
 
 Scenario ParseScenario(const std::string& text, const std::string& origin) {
@@ -278,70 +401,10 @@ Scenario ParseScenario(const std::string& text, const std::string& origin) {
   sc.name = root.String("name", "scenario");
   sc.description = root.String("description", "");
 
-  const Node plant_node = root.Object("plant");
-  const bool is_vehicle = plant_node.String("type") == "vehicle";
-  std::shared_ptr<const VehicleTruthPlant> vehicle_plant;
-  std::shared_ptr<const CoupledModel> plant_model;
-  LateralModelInfo model_info;  // the controller's model, when it is eq. (83)
-  LateralModelInfo plant_info;  // a lateral_error plant's
-  double speed = 0.0;
-  if (is_vehicle) {
-    plant_node.RejectUnknownKeys({"type", "vehicle", "mass_scale", "speed_kmh", "road", "driver"});
-    const VehicleParams vehicle = ParseVehicleRef(plant_node, "vehicle");
-    speed = plant_node.Number("speed_kmh") / 3.6;
-    if (!(speed > 0.0)) plant_node.Fail("speed_kmh", "must be > 0");
-    RoadConfig road;
-    if (plant_node.Has("road")) road = ParseRoad(plant_node.Object("road"));
-    DriverConfig driver;
-    if (plant_node.Has("driver")) driver = ParseDriver(plant_node.Object("driver"), speed);
-    try {
-      vehicle_plant = std::make_shared<VehicleTruthPlant>(vehicle, std::move(road), driver);
-    } catch (const ConfigError& e) {
-      plant_node.Fail("", e.what());
-    }
-    sc.plant = vehicle_plant;
-    if (root.Has("disturbances")) {
-      root.Fail("disturbances", "not for the vehicle plant (use plant.road.bank and crosswind)");
-    }
-    if (root.Has("model") && root.Object("model").Has("type")) {
-      sc.model = ParseModel(root.Object("model"), speed, false, &model_info);
-    } else {
-      // No model, or {"follow_speed": …} alone: eq. (83) of the plant's vehicle at its speed.
-      if (root.Has("model")) root.Object("model").RejectUnknownKeys({"type", "follow_speed"});
-      model_info = {true, LateralErrorCoefficients(vehicle, speed), vehicle.brake_lag_s};
-      sc.model = MakeLateralErrorModel(model_info.coefficients);
-    }
-  } else {
-    plant_model = ParseModel(plant_node, 0.0, /*is_plant=*/true, &plant_info);
-    model_info = plant_info;
-    sc.model =
-        root.Has("model") ? ParseModel(root.Object("model"), 0.0, false, &model_info) : plant_model;
-    Disturbance d1, d2;
-    if (root.Has("disturbances")) {
-      const Node d = root.Object("disturbances");
-      d.RejectUnknownKeys({"d1", "d2"});
-      d1 = ParseDisturbance(d, "d1", plant_model->n());
-      d2 = ParseDisturbance(d, "d2", plant_model->n());
-    }
-    if (plant_node.Bool("slows_under_braking", false)) {
-      if (!std::isfinite(plant_info.mass_kg)) {
-        plant_node.Fail("slows_under_braking",
-                        "needs the car's mass: a vehicle or a grey-box MODEL.json, not "
-                        "coefficients or a free model");
-      }
-      if (root.Has("disturbances")) {
-        root.Fail("disturbances", "not with plant.slows_under_braking");
-      }
-      try {
-        sc.plant =
-            std::make_shared<BrakingLateralPlant>(plant_info.coefficients, plant_info.mass_kg);
-      } catch (const ConfigError& e) {
-        plant_node.Fail("slows_under_braking", e.what());
-      }
-    } else {
-      sc.plant = MakeCoupledTruthPlant(plant_model, std::move(d1), std::move(d2));
-    }
-  }
+  const PlantBlock p = ParsePlant(root, &sc);
+  const bool is_vehicle = p.is_vehicle;
+  const std::shared_ptr<const VehicleTruthPlant>& vehicle_plant = p.vehicle_plant;
+  const LateralModelInfo& model_info = p.model_info;
   const int n = sc.plant->num_states();
 
   sc.reference = ParseTimeSignal(root, "reference");
@@ -363,7 +426,7 @@ Scenario ParseScenario(const std::string& text, const std::string& origin) {
   sc.open_loop_u = ParseTimeSignal(root, "open_loop_input", /*input=*/true);
 
   std::vector<double> x0_default(static_cast<size_t>(n), 0.0);
-  if (vehicle_plant) vehicle_plant->InitialState(speed, x0_default.data());
+  if (vehicle_plant) vehicle_plant->InitialState(p.speed, x0_default.data());
   const auto* braking = dynamic_cast<const BrakingLateralPlant*>(sc.plant.get());
   if (braking) x0_default[4] = braking->reference().vx;
   sc.x0 = root.Numbers("initial_state", x0_default);
@@ -409,48 +472,7 @@ Scenario ParseScenario(const std::string& text, const std::string& origin) {
   sc.d2_hat0 = block.d2_hat0;
 
   if (root.Has("timing")) ParseTiming(root.Object("timing"), &sc.timing);
-  // The vehicle's sensor set: on the truth vehicle, or synthesised from a lateral_error plant's
-  // state ("sensors": {"type": "vehicle", …}), so the model-based jobs see the sensors' noise
-  // path and can run the Kalman filter.
-  const bool vehicle_sensors =
-      vehicle_plant ||
-      (root.Has("sensors") && root.Object("sensors").String("type", "") == "vehicle");
-  if (vehicle_sensors) {
-    VehicleSensorConfig config = VehicleSensorConfig::Noiseless();
-    if (root.Has("sensors")) {
-      const Node s = root.Object("sensors");
-      if (s.String("type", "vehicle") != "vehicle") {
-        s.Fail("type", "the vehicle plant is measured by the \"vehicle\" sensors");
-      }
-      config = ParseVehicleSensors(s);
-    }
-    sc.sensors.seed = config.seed;
-    std::shared_ptr<const SensorTruthSource> truth;
-    if (vehicle_plant) {
-      truth = VehicleTruth(vehicle_plant);
-    } else {
-      if (!plant_info.lateral) {
-        root.Object("sensors").Fail(
-            "type", "the vehicle sensors need the vehicle plant or a lateral_error plant");
-      }
-      truth = LateralPlantTruth(sc.plant, plant_info.coefficients.vx);
-    }
-    std::optional<LateralKalmanConfig> kalman;
-    if (root.Has("estimator")) kalman = ParseEstimator(root.Object("estimator"), model_info);
-    try {
-      sc.measurement =
-          std::make_shared<VehicleSensors>(truth, config, sc.timing.controller_period_s, kalman);
-    } catch (const ConfigError& e) {  // the sensors are valid: the filter's settings
-      throw e.Within(root.FieldName("estimator")).In(root.origin());
-    }
-  } else if (root.Has("estimator")) {
-    const Node e = root.Object("estimator");
-    if (e.String("type", "kinematic") != "kinematic") {
-      e.Fail("type",
-             "the kalman estimator needs the vehicle's sensors (the vehicle plant, or "
-             "\"sensors\": {\"type\": \"vehicle\"} on a lateral_error plant)");
-    }
-  }
+  const bool vehicle_sensors = ParseVehicleMeasurement(root, p, &sc);
   if (!vehicle_sensors && root.Has("sensors")) {
     const Node s = root.Object("sensors");
     io::ReadFields(s, io::SensorFields(), &sc.sensors);
