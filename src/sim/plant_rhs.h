@@ -17,6 +17,8 @@ struct DisturbanceParts {
   double time;
   StateFn state;
 };
+template <class StateFn>
+DisturbanceParts(double, StateFn) -> DisturbanceParts<StateFn>;  // clang 14: no aggregate CTAD
 template <class T>
 BSTUNE_LANES T WithDisturbance(const T& v, double d) {
   return v + d;
