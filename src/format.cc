@@ -35,4 +35,16 @@ std::string RoundTripNumber(double v) {
   return std::string(buffer, r.ptr);
 }
 
+std::string CsvText(std::string_view text, bool quote) {
+  if (!quote && text.find_first_of(",\"\r\n") == std::string_view::npos) {
+    return std::string(text);
+  }
+  std::string o = "\"";
+  for (char c : text) {
+    if (c == '"') o += '"';
+    o += c;
+  }
+  return o + "\"";
+}
+
 }  // namespace bstune

@@ -26,6 +26,7 @@ set(BSTUNE_UNIT_TESTS
   theory_test
   config_test
   config_fields_test
+  input_integrity_test
   vehicle_test
   vehicle_loop_test
   log_test

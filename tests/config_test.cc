@@ -1,8 +1,14 @@
 // Invalid configs give errors that name the file and the field.
 #include <gtest/gtest.h>
 
-#include <algorithm>
+#include <unistd.h>
 
+#include <algorithm>
+#include <csignal>
+#include <stdexcept>
+#include <thread>
+
+#include "bstune/io/atomic_file.h"
 #include "test_support.h"
 
 namespace bstune {
@@ -191,16 +197,35 @@ TEST(ConfigErrors, NestingDepthIsBounded) {
   EXPECT_EQ(error.rfind("bad.json:1:", 0), 0u) << error;
 }
 
-TEST(ConfigErrors, AnEndlessStreamIsReadOnlyToItsLimit) {
-  // /dev/zero never ends: the read stops at the JSON limit (64 MiB) with a clear error.
+TEST(ConfigErrors, ADeviceIsRefusedAndAnEndlessPipeIsReadOnlyToItsLimit) {
+  // /dev/zero is a character device: refused at once (issue 39: no input is a device).
   try {
     LoadScenario("/dev/zero");
     FAIL();
   } catch (const ConfigError& e) {
-    EXPECT_NE(std::string(e.what()).find("/dev/zero: longer than the limit of 64 MiB"),
-              std::string::npos)
+    EXPECT_NE(std::string(e.what()).find("/dev/zero: is a character device"), std::string::npos)
         << e.what();
   }
+  // A pipe that never ends (`<(yes)`): the read stops at the limit with a clear error.
+  int fds[2];
+  ASSERT_EQ(::pipe(fds), 0);
+  std::signal(SIGPIPE, SIG_IGN);
+  std::thread writer([w = fds[1]] {
+    const std::string block(4096, 'x');
+    while (::write(w, block.data(), block.size()) > 0) {
+    }
+    ::close(w);
+  });
+  const std::string path = "/proc/self/fd/" + std::to_string(fds[0]);
+  try {
+    ReadFile(path, size_t{1} << 20);
+    ADD_FAILURE() << "an endless pipe was read";
+  } catch (const std::runtime_error& e) {
+    EXPECT_NE(std::string(e.what()).find("longer than the limit of 1 MiB"), std::string::npos)
+        << e.what();
+  }
+  ::close(fds[0]);  // the writer's next write fails (EPIPE) and it ends
+  writer.join();
 }
 
 TEST(ConfigErrors, MissingFileIsNamed) {

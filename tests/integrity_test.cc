@@ -113,5 +113,60 @@ TEST(Integrity, SimulateAndIdentifyPlotsNeverFollowAPlantedLink) {
   });
 }
 
+// A signal named like another trace column (it would give trace.csv two columns of one name) is
+// refused before the run, and nothing is written.
+TEST(Integrity, ASignalNamedLikeATraceColumnIsRefusedBeforeTheRun) {
+  const fs::path dir = TempDir("signal_name");
+  std::string text = Slurp(Source("tuning/lane_keeping_model_80kph.json"));
+  const std::string model = "\"../data/c_class_sedan_model.json\"";
+  for (size_t at; (at = text.find(model)) != std::string::npos;) {
+    text.replace(at, model.size(), "\"" + Source("data/c_class_sedan_model.json") + "\"");
+  }
+  for (const char* clash : {"e1", "t", "x1", "u_applied"}) {
+    SCOPED_TRACE(clash);
+    std::string named = text;
+    named.replace(named.find("\"delta\""), 7, std::string("\"") + clash + "\"");
+    const fs::path scenario = dir / (std::string(clash) + ".json");
+    std::ofstream(scenario) << named;
+    std::string log;
+    EXPECT_EQ(RunCommand(Cli() + " simulate " + scenario.string() + " -q --no-plots --out " +
+                             (dir / clash).string(),
+                         &log),
+              2)
+        << log;
+    EXPECT_NE(
+        log.find("w[0].name: \"" + std::string(clash) + "\" is already a column of trace.csv"),
+        std::string::npos)
+        << log;
+    EXPECT_FALSE(fs::exists(dir / clash / "trace.csv"));
+    EXPECT_FALSE(fs::exists(dir / clash / "summary.json"));
+  }
+}
+
+// `bench --gains` names a controller of the job, once, and a file that exists: a typo was a run
+// with the job's own gains and exit 0.
+TEST(Integrity, BenchGainsMustNameAControllerOfTheJobAndAFile) {
+  const fs::path dir = TempDir("bench_gains");
+  const fs::path gains = dir / "g.json";
+  std::ofstream(gains) << "{}";
+  const std::string bench = Cli() + " bench " + Source("tuning/bench_lane_keeping.json") +
+                            " -q --out " + (dir / "out").string() + " --gains ";
+  std::string log;
+  EXPECT_EQ(RunCommand(bench + "proposed_sigma_4_2.88=" + gains.string(), &log), 2) << log;
+  EXPECT_NE(log.find("'proposed_sigma_4_2.88' is not a controller of the job (no_dbc, lqr"),
+            std::string::npos)
+      << log;
+  EXPECT_EQ(RunCommand(bench + "lqr_tuned=" + (dir / "missing.json").string(), &log), 2) << log;
+  EXPECT_NE(log.find("missing.json: --gains lqr_tuned="), std::string::npos) << log;
+  EXPECT_NE(log.find("no such file"), std::string::npos) << log;
+  EXPECT_EQ(
+      RunCommand(bench + "lqr_tuned=" + gains.string() + " --gains lqr_tuned=" + gains.string(),
+                 &log),
+      2)
+      << log;
+  EXPECT_NE(log.find("the gains of 'lqr_tuned' are already given"), std::string::npos) << log;
+  EXPECT_FALSE(fs::exists(dir / "out" / "metrics.csv"));
+}
+
 }  // namespace
 }  // namespace bstune

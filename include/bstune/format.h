@@ -19,6 +19,10 @@ std::string FormatNumber(double v, const char* printf_format = "%.4g");
 /// v as a CSV cell (default: 10 significant digits), empty when v is not finite.
 std::string CsvNumber(double v, const char* printf_format = "%.10g");
 
+/// Text as a CSV cell (RFC 4180): as it is, or in double quotes with each quote doubled when it
+/// holds a comma, a quote, a CR or an LF (or always, with `quote`).
+std::string CsvText(std::string_view text, bool quote = false);
+
 /// v as a CSV cell in the shortest digits that read back as exactly v (std::to_chars), empty
 /// when v is not finite: for files that are read back (a tuning history, a bench journal).
 std::string RoundTripNumber(double v);

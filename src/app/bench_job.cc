@@ -30,11 +30,43 @@ struct Sweep {
   uint64_t fingerprint = 0;
 };
 
+// Each `--gains NAME=PATH` names a controller of the job, once, and a file that exists: a typo
+// would otherwise run the job's own gains and say nothing.
+void CheckGainsOverrides(const BenchJob& job,
+                         const std::vector<std::pair<std::string, std::string>>& overrides) {
+  for (size_t i = 0; i < overrides.size(); ++i) {
+    const auto& [name, path] = overrides[i];
+    const std::string field = "--gains " + name + "=" + path;
+    bool known = false;
+    std::string names;
+    for (const BenchController& c : job.controllers) {
+      known = known || c.name == name;
+      names += (names.empty() ? "" : ", ") + c.name;
+    }
+    if (!known) {
+      throw ConfigError(job.path, field,
+                        "'" + name + "' is not a controller of the job (" + names + ")");
+    }
+    for (size_t k = 0; k < i; ++k) {
+      if (overrides[k].first == name) {
+        throw ConfigError(job.path, field,
+                          "the gains of '" + name + "' are already given (--gains " + name + "=" +
+                              overrides[k].second + ")");
+      }
+    }
+    std::error_code ec;
+    if (!std::filesystem::is_regular_file(path, ec)) {
+      throw ConfigError(path, field, "no such file (or not a regular file)");
+    }
+  }
+}
+
 Sweep BuildSweep(const BenchJob& job, const BenchOptions& options, BenchResult* result,
                  const std::function<void(const std::string&)>& message) {
   Sweep sweep;
   sweep.fingerprint = Fnv1a(kVersion);
   std::vector<std::string> classes;  // the scenarios without their controller block, by class
+  CheckGainsOverrides(job, options.gains_override);
   for (const BenchController& c : job.controllers) {
     std::string gains_path = c.gains_path;
     for (const auto& [name, path] : options.gains_override) {

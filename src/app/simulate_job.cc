@@ -1,5 +1,6 @@
 #include "bstune/app/simulate_job.h"
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <optional>
@@ -16,6 +17,22 @@
 
 namespace bstune {
 
+namespace {
+
+// A signal named like another column of trace.csv (t, e1, x1, a sensor's column) would give the
+// trace two columns of one name: refused before the run.
+void CheckSignalNames(const Scenario& scenario, const std::vector<std::string>& columns) {
+  for (size_t i = 0; i < scenario.w_names.size(); ++i) {
+    const std::string& name = scenario.w_names[i];
+    if (std::count(columns.begin(), columns.end(), name) > 1) {
+      throw ConfigError("", "w[" + std::to_string(i) + "].name",
+                        "\"" + name + "\" is already a column of trace.csv; name it otherwise");
+    }
+  }
+}
+
+}  // namespace
+
 SimulateSummary RunSimulate(const SimulateOptions& o) {
   Scenario scenario = LoadScenario(o.scenario);
   if (!o.gains.empty()) ApplyGainsFile(o.gains, &scenario);
@@ -29,6 +46,7 @@ SimulateSummary RunSimulate(const SimulateOptions& o) {
       scenario = WithSubsteps(std::move(scenario), substeps->substeps);
     }
     sim = std::make_unique<Simulator>(scenario);
+    CheckSignalNames(scenario, sim->TraceColumns());
     if (!o.no_limit) CheckPlantSteps(sim->plant_steps(), "timing");
   } catch (const ConfigError& e) {
     throw e.In(o.gains.empty() ? o.scenario : o.gains + " / " + o.scenario);

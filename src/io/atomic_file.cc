@@ -1,6 +1,7 @@
 #include "bstune/io/atomic_file.h"
 
 #include <fcntl.h>
+#include <poll.h>
 #include <sys/stat.h>
 #include <unistd.h>
 
@@ -262,24 +263,59 @@ void JournalFile::Append(const std::string& lines) {
 }
 
 std::string ReadFile(const fs::path& path, size_t max_bytes) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw std::runtime_error(path.string() + ": cannot open: " + std::strerror(errno));
+  // Opened without blocking: a FIFO with no writer opens at once (and reads as empty) instead of
+  // waiting for ever; a pipe's writer gets kPipeWait between its chunks.
+  const int fd = ::open(path.c_str(), O_RDONLY | O_NONBLOCK | O_CLOEXEC);
+  if (fd < 0) throw std::runtime_error(path.string() + ": cannot open: " + std::strerror(errno));
+  struct Closer {
+    int fd;
+    ~Closer() { ::close(fd); }
+  } closer{fd};
+  struct stat st {};
+  if (::fstat(fd, &st) != 0) {
+    throw std::runtime_error(path.string() + ": cannot stat: " + std::strerror(errno));
+  }
+  if (S_ISCHR(st.st_mode) || S_ISBLK(st.st_mode) || S_ISSOCK(st.st_mode)) {
+    throw std::runtime_error(path.string() + ": is a " +
+                             (S_ISCHR(st.st_mode)   ? "character device"
+                              : S_ISBLK(st.st_mode) ? "block device"
+                                                    : "socket") +
+                             ", not a file (read a regular file or a pipe)");
+  }
+  if (S_ISDIR(st.st_mode)) throw std::runtime_error(path.string() + ": is a directory");
+  const bool pipe = S_ISFIFO(st.st_mode);
   std::string text;
-  std::error_code ec;
-  const auto size = fs::is_regular_file(path, ec) ? fs::file_size(path, ec) : 0;
-  if (!ec && size > 0 && size <= max_bytes) text.reserve(static_cast<size_t>(size));
+  if (S_ISREG(st.st_mode) && st.st_size > 0 && static_cast<uintmax_t>(st.st_size) <= max_bytes) {
+    text.reserve(static_cast<size_t>(st.st_size));
+  }
   constexpr size_t kChunk = 1 << 20;
   std::vector<char> chunk(kChunk);
-  while (in) {
-    in.read(chunk.data(), static_cast<std::streamsize>(kChunk));
-    const size_t got = static_cast<size_t>(in.gcount());
-    if (got > max_bytes - text.size()) {
+  for (;;) {
+    const ssize_t got = ::read(fd, chunk.data(), kChunk);
+    if (got < 0 && errno == EINTR) continue;
+    if (got < 0 && (errno == EAGAIN || errno == EWOULDBLOCK) && pipe) {
+      pollfd p{fd, POLLIN, 0};
+      const int ready = ::poll(&p, 1, kPipeWaitMs);
+      if (ready < 0 && errno == EINTR) continue;
+      if (ready == 0) {
+        throw std::runtime_error(path.string() + ": a pipe that sent nothing for " +
+                                 std::to_string(kPipeWaitMs / 1000) + " s");
+      }
+      continue;
+    }
+    if (got < 0) throw std::runtime_error(path.string() + ": read error: " + std::strerror(errno));
+    if (got == 0) break;
+    if (static_cast<size_t>(got) > max_bytes - text.size()) {
       throw std::runtime_error(path.string() + ": longer than the limit of " +
                                std::to_string(max_bytes >> 20) + " MiB for this kind of file");
     }
-    text.append(chunk.data(), got);
+    text.append(chunk.data(), static_cast<size_t>(got));
   }
-  if (in.bad()) throw std::runtime_error(path.string() + ": read error: " + std::strerror(errno));
+  if (pipe && text.empty()) {
+    throw std::runtime_error(path.string() +
+                             ": a FIFO or pipe with no writer, or one that sent "
+                             "nothing");
+  }
   return text;
 }
 

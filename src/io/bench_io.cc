@@ -43,6 +43,9 @@ BenchJob ParseBenchJob(const std::string& text, const std::string& origin) {
     c.RejectUnknownKeys({"name", "controller", "gains", "optional"});
     BenchController bc;
     bc.name = c.String("name");
+    if (const std::string problem = io::NameProblem(bc.name); !problem.empty()) {
+      c.Fail("name", problem);
+    }
     for (const BenchController& other : job.controllers) {
       if (other.name == bc.name) c.Fail("name", "\"" + bc.name + "\" is used twice");
     }
@@ -52,7 +55,18 @@ BenchJob ParseBenchJob(const std::string& text, const std::string& origin) {
     job.controllers.push_back(std::move(bc));
   }
   if (root.Has("sweep")) job.sweep = ParseSetSpec(root.Object("sweep"), origin);
-  for (const ScenarioSetSpec::Axis& a : job.sweep.axes) job.axis_names.push_back(a.name);
+  for (size_t a = 0; a < job.sweep.axes.size(); ++a) {
+    // An axis is a column of metrics.csv: no second column of its name.
+    const std::string& name = job.sweep.axes[a].name;
+    std::vector<std::string> taken = {"controller", "case", "seed", "status", "t_end"};
+    for (const BenchMetric& m : BenchMetrics()) taken.emplace_back(m.name);
+    taken.insert(taken.end(), job.axis_names.begin(), job.axis_names.end());
+    if (std::find(taken.begin(), taken.end(), name) != taken.end()) {
+      root.Fail("sweep.axes[" + std::to_string(a) + "].name",
+                "\"" + name + "\" is already a column of metrics.csv");
+    }
+    job.axis_names.push_back(name);
+  }
   return job;
 }
 
@@ -221,8 +235,8 @@ std::string BenchMetricsCsv(const BenchJob& job, const BenchResult& result) {
   for (const BenchMetric& m : BenchMetrics()) o << "," << m.name;
   o << "\n";
   for (const BenchRow& r : result.rows) {
-    o << r.controller << ",\"" << r.case_label << "\"";
-    for (const std::string& v : r.axis_values) o << "," << v;
+    o << CsvText(r.controller) << "," << CsvText(r.case_label, /*quote=*/true);
+    for (const std::string& v : r.axis_values) o << "," << CsvText(v);
     o << "," << r.seed << "," << ToString(r.status) << "," << CsvNumber(r.t_end);
     for (const BenchMetric& m : BenchMetrics()) o << "," << CsvNumber(m.get(r));
     o << "\n";

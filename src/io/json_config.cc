@@ -6,6 +6,7 @@
 #include <cmath>
 #include <cstdlib>
 #include <limits>
+#include <map>
 
 #include "bstune/io/atomic_file.h"
 
@@ -33,8 +34,9 @@ std::string Position(const std::string& text, const std::string& origin, size_t 
 void CheckJsonLimits(const std::string& text, const std::string& origin) {
   struct Frame {
     bool object;
-    std::string key;  // object: the current key
-    size_t index;     // array: the current element
+    std::string key;                     // object: the current key
+    size_t index;                        // array: the current element
+    std::map<std::string, size_t> keys;  // object: each key's offset (bounded by the text)
   };
   std::vector<Frame> stack;
   bool expect_key = false;
@@ -53,13 +55,28 @@ void CheckJsonLimits(const std::string& text, const std::string& origin) {
   for (size_t i = 0; i < n; ++i) {
     const char c = text[i];
     if (c == '"') {
-      std::string value;
+      const bool key = !stack.empty() && stack.back().object && expect_key;
+      std::string value;  // a key whole (with its escapes as written), a value's first 256 bytes
       size_t j = i + 1;
       for (; j < n && text[j] != '"'; ++j) {
-        if (text[j] == '\\' && j + 1 < n) ++j;
-        if (value.size() < 256) value.push_back(text[j]);
+        if (text[j] == '\\' && j + 1 < n) {
+          if (key) value.push_back('\\');
+          ++j;
+        }
+        if (key || value.size() < 256) value.push_back(text[j]);
       }
-      if (!stack.empty() && stack.back().object && expect_key) stack.back().key = value;
+      if (key) {
+        // nlohmann keeps the last of two equal keys: a duplicate is refused, naming both.
+        Frame& object = stack.back();
+        const auto [it, fresh] = object.keys.emplace(value, i);
+        const std::string shown = value.size() > 64 ? value.substr(0, 64) + "…" : value;
+        object.key = shown;
+        if (!fresh) {
+          throw ConfigError(Position(text, origin, i), field(),
+                            "duplicate key \"" + shown + "\" (first at " +
+                                Position(text, origin, it->second) + ")");
+        }
+      }
       i = j;
     } else if (c == '/' && i + 1 < n && (text[i + 1] == '/' || text[i + 1] == '*')) {
       const bool line = text[i + 1] == '/';
@@ -70,7 +87,7 @@ void CheckJsonLimits(const std::string& text, const std::string& origin) {
         throw ConfigError(Position(text, origin, i), field(),
                           "nested deeper than " + std::to_string(kMaxJsonDepth) + " levels");
       }
-      stack.push_back({c == '{', "", 0});
+      stack.push_back({c == '{', "", 0, {}});
       expect_key = c == '{';
     } else if (c == '}' || c == ']') {
       if (!stack.empty()) stack.pop_back();
@@ -129,6 +146,25 @@ Json ParseJson(const std::string& text, const std::string& origin) {
   } catch (const Json::exception& e) {  // anything the scan above did not foresee
     throw ConfigError(origin, "", std::string("invalid JSON: ") + e.what());
   }
+}
+
+std::string NameProblem(std::string_view name) {
+  if (name.empty()) return "an empty name";
+  if (name.size() > kMaxNameBytes) {
+    return "a name of " + std::to_string(name.size()) + " bytes (at most " +
+           std::to_string(kMaxNameBytes) + ")";
+  }
+  for (const char c : name) {
+    const auto u = static_cast<unsigned char>(c);
+    if (c == ',' || c == '"' || u < 0x20 || u == 0x7f) {
+      return "a name holding " +
+             std::string(c == ','   ? "a comma"
+                         : c == '"' ? "a quote"
+                                    : "a control character") +
+             " (it names a CSV column)";
+    }
+  }
+  return "";
 }
 
 std::string ReadInputFile(const std::string& path, size_t max_bytes) {

@@ -9,6 +9,7 @@
 #include <optional>
 #include <set>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "bstune/common.h"
@@ -36,8 +37,15 @@ inline constexpr size_t kMaxJsonBytes = size_t{64} << 20;
 inline constexpr size_t kMaxJsonDepth = 64;
 
 /// Parses JSON text; a syntax error names file:line:column, so do a number beyond a double's
-/// range (1e400) and nesting deeper than kMaxJsonDepth (with the field).
+/// range (1e400), nesting deeper than kMaxJsonDepth (with the field) and a key written twice in
+/// one object (with both places; keys compared as written, escapes and all).
 Json ParseJson(const std::string& text, const std::string& origin);
+/// The longest name a user gives a signal, a controller or an axis (a column of a CSV file).
+inline constexpr size_t kMaxNameBytes = 256;
+/// What is wrong with a name that becomes a column or a cell of a CSV file ("" if nothing): empty,
+/// longer than kMaxNameBytes, or holding a comma, a quote or a control character (a newline).
+std::string NameProblem(std::string_view name);
+
 /// Reads a file; a failure is a ConfigError naming it.
 std::string ReadConfigText(const std::string& path);
 /// A user's input file of at most `max_bytes` (ReadFile), its failures as ConfigError naming it

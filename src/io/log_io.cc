@@ -171,6 +171,14 @@ void AddColumn(LogColumnMap* map, LogColumn column, const std::string& origin,
   if (map->Find(column.schema)) {
     throw ConfigError(origin, field, "column " + column.schema + " is mapped twice");
   }
+  for (const LogColumn& c : map->columns) {
+    if (c.source == column.source) {
+      throw ConfigError(origin, field,
+                        "the file's column '" + column.source + "' is already mapped to " +
+                            c.schema + " (one column cannot fill both " + c.schema + " and " +
+                            column.schema + ")");
+    }
+  }
   map->columns.push_back(std::move(column));
 }
 
@@ -288,6 +296,10 @@ std::string ParseIntersampleDeclaration(std::string_view spec, bool allow_auto,
       return quoted +
              (allow_auto ? ": expected zoh, foh, cubic or auto" : ": expected zoh, foh or cubic");
     }
+    if ((*out)[input]) {
+      return quoted + ": " + std::string(name) + "'s intersample is declared twice (was " +
+             ToString(*(*out)[input]) + ")";
+    }
     (*out)[input] = how;
     any = true;
   }
@@ -308,16 +320,18 @@ VehicleLog ParseVehicleLog(const std::string& text, const std::string& origin,
   std::vector<std::string> header;
   // Per file column: the schema columns it fills, each with its scale to SI.
   std::vector<std::vector<std::pair<std::vector<double>*, double>>> target;
-  std::vector<char> required_column;  // fills a required schema column
-  std::vector<double> cells;          // a row's values, per file column
-  bool pending_break = false;         // a dropout since the last row
-  bool epoch = false;                 // time from a clock's epoch: read relative to the first row
+  std::vector<char> required_column;       // fills a required schema column
+  std::vector<std::string> required_name;  // which
+  std::vector<double> cells;               // a row's values, per file column
+  bool pending_break = false;              // a dropout since the last row
+  bool epoch = false;  // time from a clock's epoch: read relative to the first row
   long long whole0 = 0;
   double fraction0 = 0.0;
   size_t line_no = 0, pos = 0;
   if (text.rfind("\xEF\xBB\xBF", 0) == 0) pos = 3;  // a UTF-8 byte-order mark (spreadsheets)
   double t_prev = 0.0;
   size_t t_prev_line = 0;
+  size_t intersample_line = 0;  // the first `# intersample:` line
   while (pos <= text.size()) {
     const size_t end = text.find('\n', pos);
     std::string_view line(text.data() + pos, (end == std::string::npos ? text.size() : end) - pos);
@@ -335,9 +349,13 @@ VehicleLog ParseVehicleLog(const std::string& text, const std::string& origin,
       std::string_view body = trimmed.substr(1);
       while (!body.empty() && body.front() == ' ') body.remove_prefix(1);
       if (body.rfind("intersample:", 0) == 0) {
-        const std::string error = ParseIntersampleDeclaration(
+        std::string error = ParseIntersampleDeclaration(
             body.substr(std::string_view("intersample:").size()), false, &log.intersample);
+        if (intersample_line != 0 && error.find("declared twice") != std::string::npos) {
+          error += " (first declared at line " + std::to_string(intersample_line) + ")";
+        }
         if (!error.empty()) fail(line_no, "intersample: " + error);
+        if (intersample_line == 0) intersample_line = line_no;
       }
       continue;
     }
@@ -355,6 +373,7 @@ VehicleLog ParseVehicleLog(const std::string& text, const std::string& origin,
       // Every schema column from the file's column the map names (its own name otherwise).
       target.assign(header.size(), {});
       required_column.assign(header.size(), 0);
+      required_name.assign(header.size(), "");
       cells.assign(header.size(), 0.0);
       for (const SchemaColumn& sc : kSchema) {
         const LogColumn* mapped = map.Find(sc.name);
@@ -390,8 +409,15 @@ VehicleLog ParseVehicleLog(const std::string& text, const std::string& origin,
         } else {
           dest = &log.optional[sc.name];
         }
+        if (sc.required && required_column[c]) {  // `delta=F_bs` while F_bs reads its own
+          fail(line_no, "column '" + source + "' would fill both " + required_name[c] + " and " +
+                            sc.name + " (map one of them to another column)");
+        }
         target[c].push_back({dest, mapped ? mapped->scale : 1.0});
-        if (sc.required) required_column[c] = 1;
+        if (sc.required) {
+          required_column[c] = 1;
+          required_name[c] = sc.name;
+        }
         if (mapped && !mapped->unit.empty()) {
           log.comments.push_back(" column " + std::string(sc.name) + " from '" + source + "' in " +
                                  mapped->unit);

@@ -415,6 +415,9 @@ Scenario ParseScenario(const std::string& text, const std::string& origin) {
       const Node w = root.Element("w", i);
       w.RejectUnknownKeys({"name", "signal"});
       sc.w_names.push_back(w.String("name", "w" + std::to_string(i + 1)));
+      if (const std::string problem = io::NameProblem(sc.w_names.back()); !problem.empty()) {
+        w.Fail("name", problem);
+      }
       sc.w.push_back(ParseTimeSignal(w, "signal", /*input=*/is_vehicle));
     }
   }

@@ -154,6 +154,9 @@ ScenarioSetSpec ParseSetSpec(const Node& node, const std::string& job_origin) {
       axis.RejectUnknownKeys({"name", "set", "values", "model_uncertainty"});
       ScenarioSetSpec::Axis ax;
       ax.name = axis.String("name", "axis" + std::to_string(a + 1));
+      if (const std::string problem = io::NameProblem(ax.name); !problem.empty()) {
+        axis.Fail("name", problem);
+      }
       std::vector<std::string> paths;
       if (!axis.Has("set")) axis.Fail("set", "missing (the scenario paths this axis sets)");
       auto check_path = [&](const std::string& p) {

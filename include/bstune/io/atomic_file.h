@@ -90,9 +90,11 @@ class JournalFile {
   int fd_ = -1;
 };
 
-/// Reads a whole file (or stream: a pipe, `<(…)`) of at most `max_bytes`; throws
-/// std::runtime_error naming the file when it cannot be read or is longer (an endless stream
-/// such as /dev/zero stops there).
+/// How long a pipe's writer may be silent before ReadFile gives up on it.
+inline constexpr int kPipeWaitMs = 30000;
+/// Reads a whole file (or a pipe: `<(…)`, a FIFO with its writer) of at most `max_bytes`;
+/// throws std::runtime_error naming the file when it cannot be read, is longer, is a device or
+/// a socket, or is a FIFO with no writer (never blocks: a pipe silent for kPipeWaitMs fails).
 std::string ReadFile(const std::filesystem::path& path,
                      size_t max_bytes = std::numeric_limits<size_t>::max());
 

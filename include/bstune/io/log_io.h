@@ -45,9 +45,9 @@ LogColumnMap ParseLogColumnMap(const std::string& spec, const std::string& origi
 LogColumnMap LoadLogColumnMap(const std::string& path);
 
 /// An intersample declaration, `delta=zoh, F_bs=zoh` (inputs delta, psi_dot_des, F_bs; values
-/// zoh, foh, cubic, and with `allow_auto` auto), merged into `*out` (later entries win). A log's
-/// `# intersample:` line is read so (without auto); `identify --intersample` too. Returns ""
-/// or what is wrong, naming the entry.
+/// zoh, foh, cubic, and with `allow_auto` auto), merged into `*out`; an input already declared
+/// there is an error, not an override. A log's `# intersample:` lines are read so (without
+/// auto); `identify --intersample` too. Returns "" or what is wrong, naming the entry.
 std::string ParseIntersampleDeclaration(std::string_view spec, bool allow_auto,
                                         IntersampleDeclaration* out);
 
