@@ -19,6 +19,7 @@
 #include "bstune/io/scenario_set_io.h"
 #include "bstune/io/tune_io.h"
 #include "bstune/io/vehicle_io.h"
+#include "io/journal_csv.h"
 #include "io/json_config.h"
 #include "io/set_spec.h"
 #include "io/signals_io.h"
@@ -78,6 +79,25 @@ void MappedLog(const std::string& text) {
   const size_t end = text.find('\n');
   const LogColumnMap map = ParseLogColumnMap(text.substr(0, end), "--columns");
   ParseVehicleLog(end == std::string::npos ? std::string() : text.substr(end + 1), "fuzz.csv", map);
+}
+
+// A user's declarations together with a log: the first line a column map (--columns), the second
+// an intersample declaration (--intersample, given once and then again: the second must merge
+// or be refused, never override), the rest the log with its own `# intersample:` lines.
+void LogDeclarations(const std::string& text) {
+  const size_t first = text.find('\n');
+  if (first == std::string::npos) return;
+  const size_t second = text.find('\n', first + 1);
+  const LogColumnMap map = ParseLogColumnMap(text.substr(0, first), "--columns");
+  const std::string declaration = text.substr(first + 1, second - first - 1);
+  IntersampleDeclaration cli;
+  if (ParseIntersampleDeclaration(declaration, true, &cli).empty()) {
+    const IntersampleDeclaration once = cli;
+    if (ParseIntersampleDeclaration(declaration, true, &cli).empty()) std::abort();  // overrode
+    if (cli != once) std::abort();  // a refused declaration changed what was declared
+  }
+  ParseVehicleLog(second == std::string::npos ? std::string() : text.substr(second + 1),
+                  "fuzz.csv", map);
 }
 
 void ScenarioFile(const std::string& text) { ParseScenario(text, InTuning("fuzz_scenario.json")); }
@@ -150,21 +170,53 @@ void SetSpec(const std::string& text) {
   BuildScenarioSet(scenario, InTuning("paper_example.json"), "fuzz_set.json", spec);
 }
 
-// The journals `--resume` reads: a tuning history (of the variables k_s1, k_z2) and a bench
-// journal (of the sweep its own first line names, so that its rows are reached).
-void Journals(const std::string& text) {
-  try {
-    ParseTuneHistory(text, "fuzz_history.csv", {"k_s1", "k_z2"});
-  } catch (const ConfigError&) {
+// The rows of a journal's text after its header lines, each with its check made right for `salt`
+// (what a forger could do): the parsers behind the check are reached too.
+std::string Resigned(const std::string& text, uint64_t salt) {
+  std::string out;
+  size_t pos = 0;
+  bool header = true;
+  while (pos < text.size()) {
+    const size_t end = std::min(text.find('\n', pos), text.size());
+    std::string line = text.substr(pos, end - pos);
+    pos = end + 1;
+    if (header && (line.empty() || line[0] == '#' || line.rfind("evaluation,", 0) == 0 ||
+                   line.rfind("index,", 0) == 0)) {
+      continue;
+    }
+    header = false;
+    const size_t comma = line.rfind(',');
+    out += comma == std::string::npos ? line + "\n" : io::WithRowCheck(line.substr(0, comma), salt);
   }
-  unsigned long long fingerprint = 0;
+  return out;
+}
+
+// The journals `--resume` reads, each as it is and re-signed: a tuning history (of the variables
+// k_s1, k_z2) and a bench journal (of the sweep its own first line names).
+void Journals(const std::string& text) {
+  const std::vector<std::string> names = {"k_s1", "k_z2"};
+  const TuneFingerprint fingerprint;  // this bstune's, of no job
+  for (const std::string& history :
+       {text, TuneHistoryHeader(names, fingerprint) + Resigned(text, fingerprint.salt())}) {
+    try {
+      ParseTuneHistory(history, "fuzz_history.csv", names, fingerprint);
+    } catch (const ConfigError&) {
+    }
+  }
+  unsigned long long sweep = 0;
   size_t runs = 64;
-  if (std::sscanf(text.c_str(), "# bstune bench journal: sweep %16llx, %zu runs", &fingerprint,
-                  &runs) != 2 ||
+  if (std::sscanf(text.c_str(), "# bstune bench journal: sweep %16llx, %zu runs", &sweep, &runs) !=
+          2 ||
       runs > 100000) {
     runs = 64;
   }
-  ParseBenchJournal(text, "fuzz_journal.csv", fingerprint, runs);
+  for (const std::string& journal :
+       {text, BenchJournalHeader(sweep, runs) + Resigned(text, sweep)}) {
+    try {
+      ParseBenchJournal(journal, "fuzz_journal.csv", sweep, runs);
+    } catch (const ConfigError&) {
+    }
+  }
 }
 
 }  // namespace
@@ -177,6 +229,7 @@ const std::vector<Target>& Targets() {
       {"maneuver", ManeuverFile}, {"gains", GainsFile},
       {"signals", Signals},       {"set_spec", SetSpec},
       {"journals", Journals},     {"log_csv_mapped", MappedLog},
+      {"log_declarations", LogDeclarations},
   };
   return targets;
 }

@@ -573,8 +573,9 @@ TEST(Cli, TuneWritesGainsHistoryAndPlotsThatSimulateReads) {
   EXPECT_EQ(g["validation"]["results"].size(), 2u);  // start, tuned
   EXPECT_EQ(g["seed"], 1);
   const std::string history = ReadFile(dir / "g_history.csv");
-  EXPECT_EQ(std::count(history.begin(), history.end(), '\n'), 22);
-  EXPECT_EQ(history.rfind("evaluation,phase,elapsed_s,cost,", 0), 0u);
+  EXPECT_EQ(std::count(history.begin(), history.end(), '\n'), 23);  // fingerprints, columns, 21
+  EXPECT_EQ(history.rfind("# bstune tune history: bstune ", 0), 0u);
+  EXPECT_NE(history.find("\nevaluation,phase,elapsed_s,cost,"), std::string::npos);
   for (const char* png : {"g_convergence.png", "g_before_after.png", "g_pareto.png"}) {
     EXPECT_GT(fs::exists(dir / png) ? fs::file_size(dir / png) : 0u, 5000u) << png << log;
   }
@@ -1016,9 +1017,14 @@ std::string WithoutTiming(const std::string& text, const std::string& name) {
     std::string out;
     std::istringstream in(text);
     for (std::string line; std::getline(in, line);) {
+      if (line.rfind("#", 0) == 0) {
+        out += line + "\n";
+        continue;
+      }
+      // Without elapsed_s, and without the row's check (of elapsed_s too).
       const size_t a = line.find(',', line.find(',') + 1);
       const size_t b = line.find(',', a + 1);
-      out += line.substr(0, a) + line.substr(b) + "\n";
+      out += line.substr(0, a) + line.substr(b, line.rfind(',') - b) + "\n";
     }
     return out;
   }
@@ -1474,7 +1480,7 @@ TEST(Mpi, MoreRanksThanRunsTuneInBatchesAndGroupsTheSameWayEveryTime) {
         const int evaluations = j["evaluations"].get<int>();
         EXPECT_GT(evaluations, 13 + (groups - 1) * 8);
         EXPECT_LE(evaluations, 13 + groups * 8);
-        EXPECT_EQ(std::count(history.begin(), history.end(), '\n'), evaluations + 1);
+        EXPECT_EQ(std::count(history.begin(), history.end(), '\n'), evaluations + 2);
       } else {
         EXPECT_EQ(j, first) << ranks << " ranks, twice";
       }

@@ -4,11 +4,16 @@
 
 #include <filesystem>
 #include <fstream>
+#include <sstream>
 #include <string>
 #include <vector>
 
+#include <nlohmann/json.hpp>
+
 #include "bstune/io/atomic_file.h"
+#include "bstune/io/bench_io.h"
 #include "bstune/io/plot.h"
+#include "io/journal_csv.h"
 #include "test_support.h"
 
 namespace bstune {
@@ -166,6 +171,193 @@ TEST(Integrity, BenchGainsMustNameAControllerOfTheJobAndAFile) {
       << log;
   EXPECT_NE(log.find("the gains of 'lqr_tuned' are already given"), std::string::npos) << log;
   EXPECT_FALSE(fs::exists(dir / "out" / "metrics.csv"));
+}
+
+// The lines of a file, and the file again from them.
+std::vector<std::string> Lines(const fs::path& p) {
+  std::vector<std::string> lines;
+  std::istringstream in(Slurp(p));
+  for (std::string l; std::getline(in, l);) lines.push_back(l);
+  return lines;
+}
+void WriteLines(const fs::path& p, const std::vector<std::string>& lines) {
+  std::string text;
+  for (const std::string& l : lines) text += l + "\n";
+  std::ofstream(p, std::ios::binary | std::ios::trunc) << text;
+}
+// Cell `c` of a CSV line replaced; with `salt`, the row's check made right again (a forger's).
+std::string WithCell(const std::string& line, size_t c, const std::string& value,
+                     const uint64_t* salt = nullptr) {
+  std::vector<std::string> cells;
+  std::istringstream in(line);
+  for (std::string cell; std::getline(in, cell, ',');) cells.push_back(cell);
+  cells.at(c) = value;
+  std::string row;
+  for (size_t i = 0; i + 1 < cells.size(); ++i) row += (i ? "," : "") + cells[i];
+  if (salt) return io::WithRowCheck(row, *salt).substr(0, row.size() + 17);
+  return row + "," + cells.back();
+}
+
+std::string Cell(const std::string& line, size_t c) {
+  std::istringstream in(line);
+  std::string cell;
+  for (size_t i = 0; i <= c; ++i) std::getline(in, cell, ',');
+  return cell;
+}
+
+// A small tuning job on the paper example (2 s runs).
+fs::path WriteTuneJob(const fs::path& dir, const std::vector<int>& seeds) {
+  const nlohmann::json j = {
+      {"name", "small"},
+      {"scenario", Source("tuning/paper_example_noise.json")},
+      {"patch", {{"timing", {{"duration_s", 2.0}, {"plant_substeps", 1}}}}},
+      {"variables",
+       {{{"name", "k_s1"}, {"min", 1.0}, {"max", 1500.0}},
+        {{"name", "k_z2"}, {"min", 0.1}, {"max", 1000.0}}}},
+      {"set", {{"seeds", seeds}}},
+      {"cost", {{"tracking", {{"weight", 1.0}}}, {"noise", {{"weight", 0.5}}}}},
+      {"algorithm",
+       {{"global", "DIRECT_L"},
+        {"local", "SBPLX"},
+        {"global_evaluations", 12},
+        {"local_evaluations", 8}}}};
+  const fs::path path = dir / "job.json";
+  std::ofstream(path) << j.dump(2);
+  return path;
+}
+
+// tune --resume verifies what it replays: a digit changed in a row, another job's history (other
+// seeds), a reordered column, a row whose check was forged: each is exit 2, naming the file, the
+// line and what differs. The history unchanged resumes.
+TEST(Integrity, TuneResumeRefusesAHistoryThatIsNotThisJobsAsWritten) {
+  const fs::path dir = TempDir("resume_verify");
+  const fs::path job = WriteTuneJob(dir, {1, 2});
+  const std::string tune = Cli() + " tune " + job.string() + " --no-plots --out ";
+  std::string log;
+  ASSERT_EQ(RunCommand(tune + (dir / "ref" / "g.json").string() + " -q", &log), 0) << log;
+  const std::vector<std::string> history = Lines(dir / "ref" / "g_history.csv");
+  ASSERT_GT(history.size(), 12u);
+  ASSERT_EQ(history[0].rfind("# bstune tune history: bstune ", 0), 0u) << history[0];
+  const uint64_t salt = Fnv1a(history[0] + "\n");
+  // The best row, and another (the cost is cell 3).
+  size_t best = 2;
+  for (size_t i = 2; i < history.size(); ++i) {
+    if (std::stod(Cell(history[i], 3)) < std::stod(Cell(history[best], 3))) best = i;
+  }
+  const size_t other = best == 5 ? 6 : 5;
+  auto resume = [&](const std::string& name, std::vector<std::string> lines) {
+    fs::create_directories(dir / name);
+    WriteLines(dir / name / "g_history.csv", lines);
+    return RunCommand(tune + (dir / name / "g.json").string() + " --resume", &log);
+  };
+  {
+    std::vector<std::string> edited = history;  // one digit of a cost that is not the best
+    std::string cost = Cell(edited[other], 3);
+    cost.back() = cost.back() == '7' ? '8' : '7';
+    edited[other] = WithCell(edited[other], 3, cost);
+    EXPECT_EQ(resume("digit", edited), 2) << log;
+    EXPECT_NE(log.find("g_history.csv:" + std::to_string(other + 1) + ":"), std::string::npos)
+        << log;
+    EXPECT_NE(log.find("does not match its check"), std::string::npos) << log;
+  }
+  {
+    std::vector<std::string> reordered = history;
+    reordered[1] = WithCell(reordered[1], 4, "effort");
+    reordered[1] = WithCell(reordered[1], 5, "tracking");
+    EXPECT_EQ(resume("columns", reordered), 2) << log;
+    EXPECT_NE(log.find("g_history.csv:2: the columns differ"), std::string::npos) << log;
+  }
+  {
+    std::vector<std::string> forged = history;
+    forged[2] = WithCell(forged[2], 3, "1.25", &salt);  // the start's cost, its check made right
+    EXPECT_EQ(resume("forged", forged), 2) << log;
+    EXPECT_NE(log.find("g_history.csv:3: cost: evaluation 1 simulated again costs"),
+              std::string::npos)
+        << log;
+  }
+  {
+    // The same job with other seeds: another job, whatever its costs.
+    const fs::path other_dir = dir / "seeds";
+    fs::create_directories(other_dir);
+    const fs::path other_job = WriteTuneJob(other_dir, {3, 4});
+    WriteLines(other_dir / "g_history.csv", history);
+    EXPECT_EQ(RunCommand(Cli() + " tune " + other_job.string() + " --no-plots --out " +
+                             (other_dir / "g.json").string() + " --resume",
+                         &log),
+              2)
+        << log;
+    EXPECT_NE(log.find("g_history.csv:1: the job differs"), std::string::npos) << log;
+    EXPECT_FALSE(fs::exists(other_dir / "g.json"));
+  }
+  EXPECT_EQ(resume("same", history), 0) << log;
+  EXPECT_NE(log.find("verifying the history: "), std::string::npos) << log;
+  EXPECT_EQ(nlohmann::json::parse(Slurp(dir / "same" / "g.json"))["gains"],
+            nlohmann::json::parse(Slurp(dir / "ref" / "g.json"))["gains"]);
+}
+
+// bench --resume verifies its journal the same way: one metric's digit or one status changed, a
+// row whose check was forged (caught by running it again).
+TEST(Integrity, BenchResumeRefusesAJournalThatIsNotThisSweepsAsWritten) {
+  const fs::path dir = TempDir("bench_verify");
+  fs::create_directories(dir / "run");
+  const nlohmann::json j = {
+      {"scenario", Source("tuning/lane_keeping_80kph.json")},
+      {"patch", {{"timing", {{"duration_s", 8.0}}}}},
+      {"controllers",
+       {{{"name", "none"}, {"controller", {{"type", "none"}}}},
+        {{"name", "pid"},
+         {"controller", {{"type", "pid"}, {"params", {{"kp", 2e4}, {"ki", 0}, {"kd", 3e4}}}}}}}},
+      {"sweep",
+       {{"seeds", {1, 2, 3, 4}},
+        {"axes",
+         {{{"name", "speed_kmh"},
+           {"set", {"plant.speed_kmh", "model.speed_kmh"}},
+           {"values", {60, 80, 100, 120}}}}}}}};
+  const fs::path job = dir / "bench.json";
+  std::ofstream(job) << j.dump(2);
+  const std::string bench = Cli() + " bench " + job.string() + " --threads 1 --no-plots --out ";
+  // Killed once the journal holds a few runs.
+  const fs::path journal = dir / "run" / "metrics.journal.csv";
+  std::string log;
+  RunCommand("sh -c '" + bench + (dir / "run").string() +
+                 " -q & p=$!; while kill -0 $p 2>/dev/null " + "&& [ \"$(wc -l < " +
+                 journal.string() + " 2>/dev/null || echo 0)\" -lt 6 ]; do " +
+                 "sleep 0.01; done; kill -9 $p; wait $p'",
+             &log);
+  ASSERT_TRUE(fs::exists(journal)) << "the bench ended before it was killed: " << log;
+  const std::vector<std::string> lines = Lines(journal);
+  ASSERT_GE(lines.size(), 4u);
+  const uint64_t salt = std::stoull(lines[0].substr(lines[0].find("sweep ") + 6, 16), nullptr, 16);
+  auto resume = [&](const std::string& name, const std::vector<std::string>& edited) {
+    fs::create_directories(dir / name);
+    WriteLines(dir / name / "metrics.journal.csv", edited);
+    return RunCommand(bench + (dir / name).string() + " --resume", &log);
+  };
+  {
+    std::vector<std::string> edited = lines;
+    edited[3] = WithCell(edited[3], 4, "0.123");  // e1_max_abs
+    EXPECT_EQ(resume("digit", edited), 2) << log;
+    EXPECT_NE(log.find("metrics.journal.csv:4:"), std::string::npos) << log;
+    EXPECT_NE(log.find("does not match its check"), std::string::npos) << log;
+  }
+  {
+    std::vector<std::string> edited = lines;
+    edited[2] =
+        WithCell(edited[2], 1,
+                 edited[2].find(",completed,") != std::string::npos ? "diverged" : "completed");
+    EXPECT_EQ(resume("status", edited), 2) << log;
+    EXPECT_NE(log.find("does not match its check"), std::string::npos) << log;
+  }
+  {
+    std::vector<std::string> forged = lines;
+    forged[2] = WithCell(forged[2], 4, "0.123", &salt);  // the first run: always run again
+    EXPECT_EQ(resume("forged", forged), 2) << log;
+    EXPECT_NE(log.find("run again does not give the journal's result"), std::string::npos) << log;
+    EXPECT_FALSE(fs::exists(dir / "forged" / "metrics.csv"));
+  }
+  EXPECT_EQ(resume("same", lines), 0) << log;
+  EXPECT_NE(log.find("verifying the journal: "), std::string::npos) << log;
+  EXPECT_TRUE(fs::exists(dir / "same" / "metrics.csv"));
 }
 
 }  // namespace

@@ -19,6 +19,7 @@
 #include "bstune/sim/parallel.h"
 #include "bstune/tune/tune.h"
 #include "bstune/vehicle/sensors.h"
+#include "io/journal_csv.h"
 #include "test_support.h"
 
 namespace bstune {
@@ -398,10 +399,13 @@ TEST(Tune, AResumedRunReplaysItsHistoryAndEndsBitIdentical) {
   ASSERT_EQ(names, full.free_names);
   // The first 30 of 51 rows, through the CSV (round-trip digits), as a killed run leaves them.
   const fs::path dir = TempDir("tune_resume");
-  std::string csv = TuneHistoryHeader(names);
-  for (size_t i = 0; i < 30; ++i) csv += TuneHistoryLine(full.history[i], names);
+  std::string csv = TuneHistoryHeader(names, job.fingerprint);
+  for (size_t i = 0; i < 30; ++i) {
+    csv += TuneHistoryLine(full.history[i], names, job.fingerprint.salt());
+  }
   WriteFileAtomic(dir / "h.csv", csv + "31,glo");  // and a partial line
-  const std::vector<TuneHistoryRecord> read = ReadTuneHistory((dir / "h.csv").string(), names);
+  const std::vector<TuneHistoryRecord> read =
+      ReadTuneHistory((dir / "h.csv").string(), names, job.fingerprint);
   ASSERT_EQ(read.size(), 30u);
   EvaluationCache cache(refs, "h.csv");
   for (const TuneHistoryRecord& r : read) {
@@ -447,13 +451,16 @@ TEST(Tune, AResumedRunReplaysItsHistoryAndEndsBitIdentical) {
     EXPECT_NE(std::string(e.what()).find("another job"), std::string::npos) << e.what();
   }
   // A history written for other variables, or with a malformed cell, names file:line:column.
-  EXPECT_THROW(ReadTuneHistory((dir / "h.csv").string(), {"k_s1", "k_z2"}), ConfigError);
-  WriteFileAtomic(dir / "bad.csv", TuneHistoryHeader(names) + "1,start,0,x,,,,,,,,0,1,1,,,1,2,3\n");
+  EXPECT_THROW(ReadTuneHistory((dir / "h.csv").string(), {"k_s1", "k_z2"}, job.fingerprint),
+               ConfigError);
+  WriteFileAtomic(dir / "bad.csv",
+                  TuneHistoryHeader(names, job.fingerprint) +
+                      io::WithRowCheck("1,start,0,x,,,,,,,,0,1,1,,,1,2,3", job.fingerprint.salt()));
   try {
-    ReadTuneHistory((dir / "bad.csv").string(), names);
+    ReadTuneHistory((dir / "bad.csv").string(), names, job.fingerprint);
     ADD_FAILURE() << "a malformed cell was accepted";
   } catch (const ConfigError& e) {
-    EXPECT_NE(std::string(e.what()).find("bad.csv:2:4"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("bad.csv:3:4"), std::string::npos) << e.what();
   }
 }
 

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <atomic>
+#include <charconv>
 #include <chrono>
 #include <filesystem>
 #include <map>
@@ -89,7 +90,8 @@ Sweep BuildSweep(const BenchJob& job, const BenchOptions& options, BenchResult* 
     const auto it = std::find(classes.begin(), classes.end(), rest);
     entry.share_class = static_cast<int>(it - classes.begin());
     if (it == classes.end()) classes.push_back(rest);
-    sweep.fingerprint = Fnv1a(c.name + "\n" + text + "\n", sweep.fingerprint);
+    sweep.fingerprint = Fnv1a(c.name + "\n" + ConfigForFingerprint(text) + "\n", sweep.fingerprint);
+    sweep.fingerprint = FingerprintReferencedFiles(text, job.scenario_path, sweep.fingerprint);
     if (entry.gains) sweep.fingerprint = Fnv1a(GainsToJson(*entry.gains, -1), sweep.fingerprint);
     result->controllers.push_back(c.name);
     if (entry.set.substeps) {
@@ -115,8 +117,10 @@ Sweep BuildSweep(const BenchJob& job, const BenchOptions& options, BenchResult* 
 // journal's new head.
 std::vector<char> ResumeFromJournal(Team& team, const std::filesystem::path& journal_path,
                                     const Sweep& sweep, BenchResult* result, std::string* head,
+                                    std::vector<std::string>* lines,
                                     const std::function<void(const std::string&)>& message) {
   const size_t runs = sweep.tasks.size();
+  lines->assign(runs, "");
   std::vector<char> done_before(runs, 0);
   // The leader reads the journal, every rank parses the same text (the leader rewrites it).
   const std::optional<std::string> text =
@@ -131,13 +135,58 @@ std::vector<char> ResumeFromJournal(Team& team, const std::filesystem::path& jou
     row.status = e.status;
     row.t_end = e.t_end;
     row.metrics = e.metrics;
-    if (!done_before[e.index]) *head += e.line;
+    if (!done_before[e.index]) {
+      *head += e.line;
+      (*lines)[e.index] = e.line;
+    }
     done_before[e.index] = 1;
   }
   result->resumed = static_cast<int>(std::count(done_before.begin(), done_before.end(), 1));
   message("  resuming from " + journal_path.string() + ": " + std::to_string(result->resumed) +
           " of " + std::to_string(runs) + " runs done before");
   return done_before;
+}
+
+// A replay re-runs a seeded sample of the runs it took from the journal — the first, and one in
+// kReplayCheckEvery chosen by the sweep's fingerprint — and compares their lines bit for bit: a
+// journal whose checks were forged, or a changed file the fingerprint does not see, is caught.
+void VerifyReplayedRuns(const Sweep& sweep, const std::vector<char>& done_before,
+                        const std::vector<std::string>& replayed, BenchRunOptions run,
+                        const std::filesystem::path& journal_path, const BenchResult& result,
+                        const std::function<void(const std::string&)>& message) {
+  const size_t runs = sweep.tasks.size();
+  std::vector<char> skip(runs, 1);
+  size_t sampled = 0;
+  bool first = true;
+  for (size_t i = 0; i < runs; ++i) {
+    if (!done_before[i]) continue;
+    if (first || ReplayChecked(sweep.fingerprint, i)) skip[i] = 0, ++sampled;
+    first = false;
+  }
+  if (sampled == 0) return;
+  message("  verifying the journal: " + std::to_string(sampled) + " of " +
+          std::to_string(result.resumed) + " runs done before run again");
+  std::vector<std::string> lines(runs);
+  run.on_result = [&](std::string_view line) {
+    const size_t comma = line.find(',');
+    size_t index = 0;
+    std::from_chars(line.data(), line.data() + comma, index);
+    if (index < runs) lines[index] = std::string(line);
+  };
+  RunBenchTasks(sweep.entries, sweep.tasks, skip, run);
+  std::string differs;  // (on the leader; the other ranks get no lines)
+  for (size_t i = 0; i < runs && differs.empty(); ++i) {
+    if (skip[i] || lines[i].empty() || lines[i] == replayed[i]) continue;
+    differs = "run " + std::to_string(i) +
+              " run again does not give the journal's result (journal: \"" +
+              replayed[i].substr(0, 60) + "…\", now: \"" + lines[i].substr(0, 60) + "…\")";
+  }
+  if (run.team->Agree(!differs.empty())) {
+    throw ConfigError(
+        journal_path.string(), "",
+        (differs.empty() ? std::string("a run again differs on the leader") : differs) +
+            ": the journal is not this sweep's; run without --resume");
+  }
 }
 
 // The leader's outputs: metrics.csv, the nominal runs (one per controller, with their traces:
@@ -204,11 +253,11 @@ BenchResult RunBench(const BenchJob& job, const std::filesystem::path& dir,
   // The journal: every run as it completes. With --resume, the runs it holds are not run again.
   const std::filesystem::path journal_path = dir / "metrics.journal.csv";
   std::string head = BenchJournalHeader(sweep.fingerprint, runs);
+  std::vector<std::string> replayed;  // the journal's line of each run done before
   const std::vector<char> done_before =
-      options.resume ? ResumeFromJournal(team, journal_path, sweep, &result, &head, message)
-                     : std::vector<char>(runs, 0);
-  JournalFile journal;
-  if (leader) journal = JournalFile(journal_path, head);
+      options.resume
+          ? ResumeFromJournal(team, journal_path, sweep, &result, &head, &replayed, message)
+          : std::vector<char>(runs, 0);
   // A run's journal line (round-trip digits) is what reaches the leader, which reads its row back
   // from it and appends it to the journal.
   int done = 0;
@@ -216,9 +265,17 @@ BenchResult RunBench(const BenchJob& job, const std::filesystem::path& dir,
   run.threads = options.threads;
   run.share_prefixes = options.share_prefixes;
   run.team = &team;
-  run.encode = [](size_t index, const BenchRow& row) { return BenchJournalLine(index, row); };
+  run.encode = [&sweep](size_t index, const BenchRow& row) {
+    return BenchJournalLine(index, row, sweep.fingerprint);
+  };
+  if (result.resumed > 0) {
+    VerifyReplayedRuns(sweep, done_before, replayed, run, journal_path, result, message);
+  }
+  JournalFile journal;
+  if (leader) journal = JournalFile(journal_path, head);
   run.on_result = [&](std::string_view line) {
-    const BenchJournalEntry e = ParseBenchJournalLine(line, "a run's result", runs);
+    const BenchJournalEntry e =
+        ParseBenchJournalLine(line, "a run's result", runs, sweep.fingerprint);
     BenchRow& row = result.rows[e.index];
     row.status = e.status;
     row.t_end = e.t_end;

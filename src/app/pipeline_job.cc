@@ -190,7 +190,9 @@ PipelineSummary RunPipeline(const std::filesystem::path& dir, const PipelineOpti
     }
   }
 
-  // 4. The benchmark on the truth vehicle.
+  // 4. The benchmark on the truth vehicle. Every rank reads the tuned GAINS.json files the
+  // leader wrote: none before the last is written.
+  team.Barrier();
   stage = Clock::now();
   message(std::string("[4/4] bench: every controller on the truth vehicle") +
           (o.sensors ? " behind the Kalman filter" : "") + " (bench_lane_keeping.json)");

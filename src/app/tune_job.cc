@@ -8,6 +8,7 @@
 #include "bstune/app/tune_job.h"
 #include "bstune/format.h"
 #include "bstune/io/atomic_file.h"
+#include "bstune/io/bench_io.h"
 
 namespace bstune {
 
@@ -171,6 +172,8 @@ class TuneJobRun {
   // Ctrl-C (or a scheduler's SIGTERM) as the leader saw it, on every rank.
   bool Stopped() const { return team_.Agree(run_.stop && run_.stop->load()); }
   void ReadHistory(EvaluationCache* cache, std::vector<TuneHistoryRecord>* recorded);
+  void VerifyReplayed(const std::vector<TuneHistoryRecord>& recorded,
+                      const std::vector<ParamRef>& free_refs, CostEvaluator* evaluator);
   void TuneEverySource(CostEvaluator* evaluator, std::optional<HistoryJournal>* journal);
   void ComparePareto(CostEvaluator* evaluator);
   std::vector<std::string> Validate(const CostEvaluator& evaluator);
@@ -200,7 +203,7 @@ void TuneJobRun::ReadHistory(EvaluationCache* cache, std::vector<TuneHistoryReco
     Message("nothing to resume (no " + history_name + "): starting afresh");
     return;
   }
-  *recorded = ParseTuneHistory(*text, history_name, free_names_);
+  *recorded = ParseTuneHistory(*text, history_name, free_names_, job_.fingerprint);
   for (const TuneHistoryRecord& r : *recorded) {
     // The phase names the source after the first ("levant:global").
     S2dSourceKind kind = job_.sources.front();
@@ -216,6 +219,48 @@ void TuneJobRun::ReadHistory(EvaluationCache* cache, std::vector<TuneHistoryReco
   Message("resuming from " + history_name + ": " + std::to_string(recorded->size()) +
           " evaluation(s) recorded, replayed without simulating");
   options_.cache = cache;
+}
+
+// A replay simulates again the start, the best and about one in kReplayCheckEvery of the rows it
+// took (chosen by the job's fingerprint), and each must give its row bit for bit: a history whose
+// checks were forged, or a changed input the fingerprint does not see, is refused.
+void TuneJobRun::VerifyReplayed(const std::vector<TuneHistoryRecord>& recorded,
+                                const std::vector<ParamRef>& free_refs, CostEvaluator* evaluator) {
+  if (recorded.empty()) return;
+  const uint64_t salt = job_.fingerprint.salt();
+  size_t best = 0;
+  for (size_t i = 1; i < recorded.size(); ++i) {
+    if (recorded[i].cost.total < recorded[best].cost.total) best = i;
+  }
+  std::vector<size_t> sample;
+  for (size_t i = 0; i < recorded.size(); ++i) {
+    if (i == 0 || i == best || ReplayChecked(salt, i)) sample.push_back(i);
+  }
+  Message("verifying the history: " + std::to_string(sample.size()) + " of " +
+          std::to_string(recorded.size()) + " evaluation(s) simulated again");
+  for (size_t i : sample) {
+    const TuneHistoryRecord& r = recorded[i];
+    TuneHistoryRow row;
+    row.evaluation = r.evaluation;
+    row.phase = r.phase;
+    row.elapsed_s = r.elapsed_s;
+    row.best_so_far = r.best_so_far;
+    row.spec = job_.start;
+    if (const size_t colon = r.phase.find(':'); colon != std::string::npos) {
+      row.spec.gains.s2d.kind = *S2dSourceFromString(r.phase.substr(0, colon));
+    }
+    for (size_t k = 0; k < free_refs.size(); ++k) free_refs[k].Set(&row.spec, r.values[k]);
+    row.cost = evaluator->Evaluate(row.spec);
+    const std::string again = TuneHistoryLine(row, free_names_, salt);
+    if (again != r.line) {
+      throw ConfigError(history_path_.string() + ":" + std::to_string(r.line_number), "cost",
+                        "evaluation " + std::to_string(r.evaluation) + " simulated again costs " +
+                            RoundTripNumber(row.cost.total) + ", the history says " +
+                            RoundTripNumber(r.cost.total) +
+                            ": not this job's history (or an input changed); run without "
+                            "--resume to start afresh");
+    }
+  }
 }
 
 // One tuning per ṡ₂d source (the start's first), merged into one history; the lowest cost wins.
@@ -252,8 +297,9 @@ void TuneJobRun::TuneEverySource(CostEvaluator* evaluator, std::optional<History
       return row;
     };
     // Every row to the journal as it is evaluated, as the merged history below will hold it.
-    options_.record = [journal, this, merged](const TuneHistoryRow& r) {
-      if (*journal) (*journal)->Add(TuneHistoryLine(merged(r), free_names_));
+    const uint64_t salt = job_.fingerprint.salt();
+    options_.record = [journal, this, merged, salt](const TuneHistoryRow& r) {
+      if (*journal) (*journal)->Add(TuneHistoryLine(merged(r), free_names_, salt));
     };
     if (job_.sources.size() > 1) {
       Message(std::string("  s2d source ") + ToString(kind) + " (" + std::to_string(i + 1) + "/" +
@@ -355,7 +401,7 @@ void TuneJobRun::WriteOutputs(const CostEvaluator& evaluator,
                               const std::vector<std::string>& validation_labels) {
   TuneSummary& s = result_.summary;
   std::vector<std::string> files;
-  WriteFileAtomic(history_path_, TuneHistoryCsv(s));
+  WriteFileAtomic(history_path_, TuneHistoryCsv(s, job_.fingerprint));
   files.push_back(stem_ + "_history.csv");
   if (run_.plots) {
     try {
@@ -440,10 +486,14 @@ TuneRunSummary TuneJobRun::Run() {
   }
   EvaluationCache cache(free_refs, history_path_.string());
   std::vector<TuneHistoryRecord> recorded;
-  if (run_.resume) ReadHistory(&cache, &recorded);
+  if (run_.resume) {
+    ReadHistory(&cache, &recorded);
+    VerifyReplayed(recorded, free_refs, &evaluator);
+  }
   std::optional<HistoryJournal> journal;
   if (leader_) {
-    journal.emplace(history_path_, TuneHistoryHeader(free_names_), std::move(recorded));
+    journal.emplace(history_path_, TuneHistoryHeader(free_names_, job_.fingerprint),
+                    std::move(recorded));
   }
   as_run_ = options_;  // for GAINS.json
   as_run_.cache = nullptr;

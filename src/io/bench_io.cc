@@ -156,7 +156,7 @@ std::string JournalColumns() {
   std::string o;
   for (const char* c : kJournalRunColumns) o += (o.empty() ? "" : ",") + std::string(c);
   for (const MetricsField& f : kMetricsFields) o += std::string(",") + f.name;
-  return o + "\n";
+  return o + ",check\n";
 }
 
 }  // namespace
@@ -169,6 +169,78 @@ uint64_t Fnv1a(std::string_view text, uint64_t hash) {
   return hash;
 }
 
+bool ReplayChecked(uint64_t salt, size_t index) {
+  uint64_t z = salt + 0x9e3779b97f4a7c15ull * (index + 1);  // SplitMix64's finaliser
+  z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ull;
+  z = (z ^ (z >> 27)) * 0x94d049bb133111ebull;
+  return (z ^ (z >> 31)) % kReplayCheckEvery == 0;
+}
+
+namespace {
+
+// A read file's JSON without what depends on when and where it was made: the times a fit took
+// and the paths of the logs it was fitted to (MODEL.json's ceres.time_s, fit_percent[].log).
+void EraseTimesAndPlaces(Json* j, int depth) {
+  if (depth > static_cast<int>(io::kMaxJsonDepth) || !(j->is_object() || j->is_array())) return;
+  if (j->is_object()) {
+    for (const char* key : {"time_s", "elapsed_s", "log"}) j->erase(key);
+  }
+  for (Json& e : *j) EraseTimesAndPlaces(&e, depth + 1);
+}
+
+void ErasePathsAndDescriptions(Json* j, int depth) {
+  if (depth > static_cast<int>(io::kMaxJsonDepth) || !(j->is_object() || j->is_array())) return;
+  if (j->is_object()) {
+    j->erase("description");
+    for (const char* key : {"scenario", "file", "vehicle"}) {
+      if (j->contains(key) && (*j)[key].is_string()) (*j)[key] = "";
+    }
+  }
+  for (Json& e : *j) ErasePathsAndDescriptions(&e, depth + 1);
+}
+
+void HashReferencedFiles(const Json& j, const std::string& origin, uint64_t* hash, int depth) {
+  if (depth > static_cast<int>(io::kMaxJsonDepth)) return;
+  if (j.is_array()) {
+    for (const Json& e : j) HashReferencedFiles(e, origin, hash, depth + 1);
+    return;
+  }
+  if (!j.is_object()) return;
+  for (const auto& [key, value] : j.items()) {
+    if ((key == "file" || key == "vehicle") && value.is_string()) {
+      const std::string path = io::ResolvePath(origin, value.get<std::string>());
+      *hash = Fnv1a(key + "\n", *hash);
+      try {
+        // (The time a fit took and the logs' paths decide no cost.)
+        Json file = Json::parse(ReadFile(path, io::kMaxJsonBytes), nullptr,
+                                /*allow_exceptions=*/false, /*ignore_comments=*/true);
+        EraseTimesAndPlaces(&file, 0);
+        *hash = Fnv1a(file.dump(), *hash);
+      } catch (const std::exception&) {
+        *hash = Fnv1a(path, *hash);
+      }
+    } else {
+      HashReferencedFiles(value, origin, hash, depth + 1);
+    }
+  }
+}
+
+}  // namespace
+
+std::string ConfigForFingerprint(const std::string& json_text) {
+  Json j = Json::parse(json_text, nullptr, /*allow_exceptions=*/false, /*ignore_comments=*/true);
+  ErasePathsAndDescriptions(&j, 0);
+  return j.dump();
+}
+
+uint64_t FingerprintReferencedFiles(const std::string& json_text, const std::string& origin,
+                                    uint64_t hash) {
+  const Json j = Json::parse(json_text, nullptr, /*allow_exceptions=*/false,
+                             /*ignore_comments=*/true);
+  HashReferencedFiles(j, origin, &hash, 0);
+  return hash;
+}
+
 std::string BenchJournalHeader(uint64_t fingerprint, size_t runs) {
   char head[96];
   std::snprintf(head, sizeof head, "# bstune bench journal: sweep %016llx, %zu runs\n",
@@ -176,11 +248,11 @@ std::string BenchJournalHeader(uint64_t fingerprint, size_t runs) {
   return head + JournalColumns();
 }
 
-std::string BenchJournalLine(size_t index, const BenchRow& row) {
+std::string BenchJournalLine(size_t index, const BenchRow& row, uint64_t fingerprint) {
   std::string o = std::to_string(index) + "," + ToString(row.status) + "," +
                   RoundTripNumber(row.t_end) + "," + std::to_string(row.metrics.samples);
   for (const MetricsField& f : kMetricsFields) o += "," + RoundTripNumber(row.metrics.*f.field);
-  return o + "\n";
+  return io::WithRowCheck(std::move(o), fingerprint);
 }
 
 std::vector<BenchJournalEntry> ReadBenchJournal(const std::string& path, uint64_t fingerprint,
@@ -189,12 +261,15 @@ std::vector<BenchJournalEntry> ReadBenchJournal(const std::string& path, uint64_
 }
 
 BenchJournalEntry ParseBenchJournalLine(std::string_view line, const std::string& where,
-                                        size_t runs) {
+                                        size_t runs, uint64_t fingerprint) {
   auto column_name = [](size_t c) -> std::string {
-    return c < kJournalFixed ? kJournalRunColumns[c] : kMetricsFields[c - kJournalFixed].name;
+    return c < kJournalFixed                               ? std::string(kJournalRunColumns[c])
+           : c < kJournalFixed + std::size(kMetricsFields) ? kMetricsFields[c - kJournalFixed].name
+                                                           : "check";
   };
   if (!line.empty() && line.back() == '\n') line.remove_suffix(1);
-  const io::JournalRow row(where, line, kJournalFixed + std::size(kMetricsFields), column_name);
+  const io::JournalRow row(where, line, kJournalFixed + std::size(kMetricsFields) + 1, column_name,
+                           fingerprint);
   BenchJournalEntry e;
   e.index = static_cast<size_t>(row.Integer(0, 0, static_cast<long long>(runs) - 1));
   if (row.cell(1) == ToString(RunStatus::kCompleted)) {
@@ -217,13 +292,14 @@ std::vector<BenchJournalEntry> ParseBenchJournal(const std::string& text, const 
                                                  uint64_t fingerprint, size_t runs) {
   const std::string header = BenchJournalHeader(fingerprint, runs);
   std::vector<BenchJournalEntry> entries;
-  io::ForEachJournalLine(
-      text, path, header,
-      "the journal of another sweep or version (this one's begins \"" +
-          header.substr(0, header.find('\n')) + "\"); run without --resume to start afresh",
-      [&](int line_no, std::string_view line) {
-        entries.push_back(ParseBenchJournalLine(line, path + ":" + std::to_string(line_no), runs));
-      });
+  io::ForEachJournalLine(text, path, header,
+                         "the journal of another sweep or version (this one's begins \"" +
+                             header.substr(0, header.find('\n')) +
+                             "\"); run without --resume to start afresh",
+                         [&](int line_no, std::string_view line) {
+                           entries.push_back(ParseBenchJournalLine(
+                               line, path + ":" + std::to_string(line_no), runs, fingerprint));
+                         });
   return entries;
 }
 

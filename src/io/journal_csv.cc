@@ -3,14 +3,16 @@
 #include <algorithm>
 #include <charconv>
 #include <cmath>
+#include <cstdio>
 #include <limits>
 
 #include "bstune/common.h"
+#include "bstune/io/bench_io.h"
 
 namespace bstune::io {
 
 JournalRow::JournalRow(std::string where, std::string_view line, size_t expected_cells,
-                       std::function<std::string(size_t)> column_name)
+                       std::function<std::string(size_t)> column_name, std::optional<uint64_t> salt)
     : where_(std::move(where)), column_name_(std::move(column_name)) {
   for (size_t a = 0;;) {
     const size_t b = line.find(',', a);
@@ -23,6 +25,27 @@ JournalRow::JournalRow(std::string where, std::string_view line, size_t expected
         where_, "",
         std::to_string(cells_.size()) + " cells, the header has " + std::to_string(expected_cells));
   }
+  if (salt) {
+    const std::string_view check = cells_.back();
+    const std::string_view before = line.substr(0, line.size() - check.size());
+    if (check != RowCheck(before, *salt)) {
+      Fail(cells_.size() - 1,
+           "the row does not match its check: a cell was edited, or the row is another job's");
+    }
+  }
+}
+
+std::string RowCheck(std::string_view row_through_comma, uint64_t salt) {
+  char hex[17];
+  std::snprintf(hex, sizeof hex, "%016llx",
+                static_cast<unsigned long long>(Fnv1a(row_through_comma, salt)));
+  return hex;
+}
+
+std::string WithRowCheck(std::string row, uint64_t salt) {
+  row += ',';
+  row += RowCheck(row, salt);
+  return row + "\n";
 }
 
 void JournalRow::Fail(size_t c, const std::string& what) const {

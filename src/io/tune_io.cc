@@ -13,6 +13,7 @@
 
 #include "bstune/format.h"
 #include "bstune/io/atomic_file.h"
+#include "bstune/io/bench_io.h"
 #include "bstune/io/scenario_io.h"
 #include "bstune/version.h"
 #include "config_tables.h"
@@ -28,13 +29,6 @@ using io::JsonNumber;
 using io::Node;
 
 namespace {
-
-// The history's columns before the free variables.
-constexpr const char* kHistoryColumns[] = {
-    "evaluation", "phase",       "elapsed_s",    "cost",       "tracking",  "effort",
-    "noise",      "saturation",  "tracking_raw", "effort_raw", "noise_raw", "diverged",
-    "feasible",   "best_so_far", "chatter",      "chatter_raw"};
-constexpr size_t kHistoryFixed = std::size(kHistoryColumns);
 
 TuneVariable ParseVariable(const Node& v, const ControllerSpec& start, int n, int r,
                            const std::vector<S2dSourceKind>& sources,
@@ -269,6 +263,11 @@ TuneJob ParseTuneJob(const std::string& text, const std::string& origin,
     job.validation = BuildScenarioSet(job.scenario_text, job.scenario_path, job.path,
                                       job.validation_spec, &job.start.gains, progress);
   }
+  // What decides a cost, for the history's first line (the description decides none).
+  job.fingerprint.job = Fnv1a(ConfigForFingerprint(text));
+  job.fingerprint.scenario = Fnv1a(ConfigForFingerprint(job.scenario_text));
+  job.fingerprint.files = FingerprintReferencedFiles(
+      job.scenario_text, job.scenario_path, FingerprintReferencedFiles(text, origin, Fnv1a("")));
   return job;
 }
 
@@ -421,74 +420,6 @@ std::string TuneResultJson(const TuneReport& rep) {
   j["warnings"] = s.warnings;
   j["files"] = rep.files;
   return j.dump(2) + "\n";
-}
-
-std::string TuneHistoryHeader(const std::vector<std::string>& free_names) {
-  std::string o;
-  for (const char* c : kHistoryColumns) o += (o.empty() ? "" : ",") + std::string(c);
-  for (const std::string& n : free_names) o += "," + n;
-  return o + "\n";
-}
-
-std::string TuneHistoryLine(const TuneHistoryRow& r, const std::vector<std::string>& free_names) {
-  std::string o = std::to_string(r.evaluation) + "," + r.phase;
-  for (double v : {r.elapsed_s, r.cost.total, r.cost.tracking, r.cost.effort, r.cost.noise,
-                   r.cost.saturation, r.cost.tracking_raw, r.cost.effort_raw, r.cost.noise_raw}) {
-    o += "," + RoundTripNumber(v);
-  }
-  o += "," + std::to_string(r.cost.diverged) + "," + (r.cost.feasible ? "1" : "0") + "," +
-       (r.best_so_far ? "1" : "0");
-  for (double v : {r.cost.chatter, r.cost.chatter_raw}) o += "," + RoundTripNumber(v);
-  for (const std::string& n : free_names) o += "," + RoundTripNumber(GetGain(r.spec, n));
-  return o + "\n";
-}
-
-std::string TuneHistoryCsv(const TuneSummary& s) {
-  std::string o = TuneHistoryHeader(s.free_names);
-  for (const TuneHistoryRow& r : s.history) o += TuneHistoryLine(r, s.free_names);
-  return o;
-}
-
-std::vector<TuneHistoryRecord> ReadTuneHistory(const std::string& path,
-                                               const std::vector<std::string>& free_names) {
-  return ParseTuneHistory(io::ReadInputFile(path, kMaxHistoryBytes), path, free_names);
-}
-
-std::vector<TuneHistoryRecord> ParseTuneHistory(const std::string& text, const std::string& path,
-                                                const std::vector<std::string>& free_names) {
-  const std::string header = TuneHistoryHeader(free_names);
-  auto column_name = [&](size_t c) {
-    return c < kHistoryFixed ? std::string(kHistoryColumns[c]) : free_names[c - kHistoryFixed];
-  };
-  std::vector<TuneHistoryRecord> records;
-  io::ForEachJournalLine(
-      text, path, header,
-      "not the history of this job (expected the columns " + header.substr(0, header.size() - 1) +
-          ")",
-      [&](int line_no, std::string_view line) {
-        const io::JournalRow row(path + ":" + std::to_string(line_no), line,
-                                 kHistoryFixed + free_names.size(), column_name);
-        TuneHistoryRecord rec;
-        rec.evaluation = static_cast<int>(row.Integer(0, 1, std::numeric_limits<int>::max()));
-        rec.phase = std::string(row.cell(1));
-        rec.elapsed_s = row.Number(2);
-        rec.cost.total = row.RequiredNumber(3);
-        double* terms[] = {&rec.cost.tracking,   &rec.cost.effort,       &rec.cost.noise,
-                           &rec.cost.saturation, &rec.cost.tracking_raw, &rec.cost.effort_raw,
-                           &rec.cost.noise_raw};
-        for (size_t k = 0; k < std::size(terms); ++k) *terms[k] = row.Number(4 + k);
-        rec.cost.diverged = static_cast<int>(row.Integer(11, 0, std::numeric_limits<int>::max()));
-        rec.cost.feasible = row.Integer(12, 0, 1) == 1;
-        rec.best_so_far = row.Integer(13, 0, 1) == 1;
-        rec.cost.chatter = row.Number(14);
-        rec.cost.chatter_raw = row.Number(15);
-        for (size_t k = 0; k < free_names.size(); ++k) {
-          rec.values.push_back(row.RequiredNumber(kHistoryFixed + k));
-        }
-        rec.line = std::string(line) + "\n";
-        records.push_back(std::move(rec));
-      });
-  return records;
 }
 
 }  // namespace bstune

@@ -68,9 +68,11 @@ std::string BenchNominalScenario(const BenchJob& job, const std::string& scenari
 
 /// bench's journal, DIR/metrics.journal.csv: every run's full result as it completes (round-trip
 /// digits, any order), so that `bench --resume` skips the runs already done. Its first line names
-/// the sweep (a fingerprint of every run's scenario, gains, case and seed) and its size.
+/// the sweep (a fingerprint of every run's scenario, gains, case and seed, the files they read,
+/// and bstune's version) and its size; each row ends in a check of its cells from the
+/// fingerprint, so that an edited row or another sweep's is refused.
 std::string BenchJournalHeader(uint64_t fingerprint, size_t runs);
-std::string BenchJournalLine(size_t index, const BenchRow& row);
+std::string BenchJournalLine(size_t index, const BenchRow& row, uint64_t fingerprint);
 struct BenchJournalEntry {
   size_t index = 0;
   RunStatus status = RunStatus::kCompleted;
@@ -90,9 +92,24 @@ std::vector<BenchJournalEntry> ParseBenchJournal(const std::string& text, const 
 /// One line of a journal (BenchJournalLine's, with or without its '\n'); `where` names it in
 /// errors. Also how a run's result reaches the leader of an MPI job.
 BenchJournalEntry ParseBenchJournalLine(std::string_view line, const std::string& where,
-                                        size_t runs);
+                                        size_t runs, uint64_t fingerprint);
 /// FNV-1a (64 bit) of `text`, continuing from `hash`: the journal's fingerprint.
 uint64_t Fnv1a(std::string_view text, uint64_t hash = 14695981039346656037ull);
+/// A replay (`tune --resume`, `bench --resume`) simulates again the first of the rows it took and
+/// about one in kReplayCheckEvery more, chosen by the job's fingerprint (`salt`): row `index` is
+/// checked when ReplayChecked is true. Each must give its row bit for bit.
+inline constexpr uint64_t kReplayCheckEvery = 50;
+bool ReplayChecked(uint64_t salt, size_t index);
+/// A config's JSON text as it decides a result, for a fingerprint: without its descriptions and
+/// without the paths it names ("scenario", "file", "vehicle": FingerprintReferencedFiles covers
+/// what they hold), so that a job moved to another directory is the same job.
+std::string ConfigForFingerprint(const std::string& json_text);
+/// Continues `hash` with the bytes of every file a config's JSON text names by a "file" or a
+/// "vehicle" key (a model, a vehicle; resolved from `origin`'s directory): what a scenario reads
+/// besides its own text, as JSON without its `time_s`, `elapsed_s` and `log` (the time a fit took
+/// and where its logs lay decide no cost). A file that cannot be read adds its name only.
+uint64_t FingerprintReferencedFiles(const std::string& json_text, const std::string& origin,
+                                    uint64_t hash);
 
 /// metrics.csv: controller, case, the axes, seed, status, t_end, then BenchMetrics().
 std::string BenchMetricsCsv(const BenchJob& job, const BenchResult& result);

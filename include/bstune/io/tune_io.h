@@ -3,6 +3,7 @@
 // are documented in docs/tuning.md.
 #pragma once
 
+#include <cstdint>
 #include <filesystem>
 #include <functional>
 #include <memory>
@@ -13,6 +14,7 @@
 #include "bstune/io/scenario_set_io.h"
 #include "bstune/sim/trace.h"
 #include "bstune/tune/tune.h"
+#include "bstune/version.h"
 
 namespace bstune {
 
@@ -23,6 +25,17 @@ struct ParetoSpec {
   /// Weights of that term (tracking keeps its weight) to tune for, in order.
   std::vector<double> weights;
   int evaluations_per_point = 200;
+};
+
+/// What decides a tuning run's costs, by part: bstune's version, the job (its JSON without the
+/// description: patch, variables and bounds, sets with their seeds, cost, algorithm), the nominal
+/// scenario's text after the patch, and the bytes of the files they read (a model, a vehicle).
+/// The history's first line; `tune --resume` refuses a history whose line differs.
+struct TuneFingerprint {
+  std::string version = kVersion;
+  uint64_t job = 0, scenario = 0, files = 0;
+  /// All of it in one number: where each row's check starts from.
+  uint64_t salt() const;
 };
 
 struct TuneJob {
@@ -49,6 +62,7 @@ struct TuneJob {
   TuneOptions algorithm;  ///< without stop flag and progress callback
   ParetoSpec pareto;
   std::vector<std::string> warnings;
+  TuneFingerprint fingerprint;
 };
 
 /// Reads JOB.json (paths in it are relative to its directory). Throws ConfigError naming the file
@@ -94,12 +108,15 @@ struct TuneReport {
 /// --gains` reads it.
 std::string TuneResultJson(const TuneReport& report);
 
-/// The history as CSV: evaluation, phase, elapsed_s, cost and its terms, the free variables,
+/// The history as CSV: a line of the job's fingerprints, then evaluation, phase, elapsed_s, cost
+/// and its terms, the free variables and each row's check (RowCheck from fingerprint.salt()),
 /// every number in round-trip digits (it is read back by `--resume`).
-std::string TuneHistoryCsv(const TuneSummary& summary);
-/// Its header line and one row (each with its '\n'), for writing it as the run goes.
-std::string TuneHistoryHeader(const std::vector<std::string>& free_names);
-std::string TuneHistoryLine(const TuneHistoryRow& row, const std::vector<std::string>& free_names);
+std::string TuneHistoryCsv(const TuneSummary& summary, const TuneFingerprint& fingerprint);
+/// Its two header lines and one row (each with its '\n'), for writing it as the run goes.
+std::string TuneHistoryHeader(const std::vector<std::string>& free_names,
+                              const TuneFingerprint& fingerprint);
+std::string TuneHistoryLine(const TuneHistoryRow& row, const std::vector<std::string>& free_names,
+                            uint64_t salt);
 
 /// A row of a history read back.
 struct TuneHistoryRecord {
@@ -110,17 +127,22 @@ struct TuneHistoryRecord {
   bool best_so_far = false;
   std::vector<double> values;  ///< the free variables, in the header's order
   std::string line;            ///< the row as written (with its '\n')
+  int line_number = 0;         ///< in the file
 };
 /// The largest history `--resume` reads.
 inline constexpr size_t kMaxHistoryBytes = size_t{1} << 30;
-/// Reads STEM_history.csv as a run with these free variables writes it: the complete rows in
-/// order (a partial last line, from a killed run, is dropped). Throws ConfigError naming the
-/// file, line and column for anything else (another job's header, a malformed cell).
+/// Reads STEM_history.csv as this job's run with these free variables writes it: the complete
+/// rows in order (a partial last line, from a killed run, is dropped). Throws ConfigError naming
+/// the file, line and column, and what differs, for anything else: another fingerprint (another
+/// job, version, scenario or input file), other columns, a row that fails its check, a
+/// malformed cell.
 std::vector<TuneHistoryRecord> ReadTuneHistory(const std::string& path,
-                                               const std::vector<std::string>& free_names);
+                                               const std::vector<std::string>& free_names,
+                                               const TuneFingerprint& fingerprint);
 /// The same from its text (`origin` names it in errors).
 std::vector<TuneHistoryRecord> ParseTuneHistory(const std::string& text, const std::string& origin,
-                                                const std::vector<std::string>& free_names);
+                                                const std::vector<std::string>& free_names,
+                                                const TuneFingerprint& fingerprint);
 
 /// The library versions (bstune, NLopt, Ceres, Eigen) as "name version" pairs.
 std::vector<std::pair<std::string, std::string>> LibraryVersions();
