@@ -2,6 +2,7 @@
 // draws go into temporaries bstune opened itself, and no script or temporary is left behind.
 #include <gtest/gtest.h>
 
+#include <chrono>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
@@ -358,6 +359,109 @@ TEST(Integrity, BenchResumeRefusesAJournalThatIsNotThisSweepsAsWritten) {
   EXPECT_EQ(resume("same", lines), 0) << log;
   EXPECT_NE(log.find("verifying the journal: "), std::string::npos) << log;
   EXPECT_TRUE(fs::exists(dir / "same" / "metrics.csv"));
+}
+
+// The exit code of `command` started in a process group of its own (as a terminal starts it),
+// sent SIGINT as a group (as Ctrl-C is) after `delay_s`; its stderr into *log.
+int InterruptedAfter(const std::string& command, double delay_s, std::string* log,
+                     const std::string& more_signals = "") {
+  return RunCommand("bash -c 'setsid " + command + " & p=$!; sleep " + std::to_string(delay_s) +
+                        "; kill -INT -- -$p; " + more_signals + "wait $p'",
+                    log);
+}
+
+bool WholePng(const fs::path& p) {
+  const std::string png = Slurp(p);
+  return png.size() > 12 && png.substr(0, 4) == "\x89PNG" &&
+         png.substr(png.size() - 8, 4) == "IEND";
+}
+
+// Ctrl-C at spread moments of `simulate` (the run, the trace, the five figures gnuplot draws):
+// every time the command ends with 0 or 130, leaves no temporary, and every figure that stands is
+// a whole PNG.
+TEST(Integrity, ACtrlCAtAnyMomentLeavesNoTemporaryAndNoHalfFile) {
+  const fs::path root = TempDir("sigint");
+  const std::string simulate =
+      Cli() + " simulate " + Source("tuning/paper_example.json") + " -q --out ";
+  std::string log;
+  const auto t0 = std::chrono::steady_clock::now();
+  ASSERT_EQ(RunCommand(simulate + (root / "ref").string(), &log), 0) << log;
+  const double t_ref = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  int interrupted = 0;
+  for (int k = 1; k <= 8; ++k) {
+    const fs::path dir = root / std::to_string(k);
+    const double delay = t_ref * (0.1 + 0.12 * k);
+    const int rc = InterruptedAfter(simulate + dir.string(), delay, &log);
+    SCOPED_TRACE("SIGINT at " + std::to_string(delay) + " s of " + std::to_string(t_ref) + " s");
+    EXPECT_TRUE(rc == 0 || rc == 130) << rc << "\n" << log;
+    if (rc == 130) {
+      ++interrupted;
+      EXPECT_NE(log.find("bstune: interrupted; "), std::string::npos) << log;
+    }
+    if (!fs::exists(dir)) continue;
+    for (const auto& e : fs::directory_iterator(dir)) {
+      const std::string name = e.path().filename().string();
+      EXPECT_EQ(name.find(".tmp"), std::string::npos) << name;
+      EXPECT_NE(name, ".plot.gp");
+      if (e.path().extension() == ".png") EXPECT_TRUE(WholePng(e.path())) << name;
+    }
+  }
+  EXPECT_GT(interrupted, 0) << "no SIGINT came before the end";
+}
+
+// tune: a second Ctrl-C stops at once, and no GAINS.json of an earlier job is left beside this
+// job's history (it was removed when the run began); the history resumes. bench: Ctrl-C says
+// what was kept and how to go on.
+TEST(Integrity, ASecondCtrlCLeavesNoOtherJobsGainsAndBenchSaysHowToResume) {
+  const fs::path dir = TempDir("second_ctrl_c");
+  std::string log;
+  fs::create_directories(dir / "first");
+  fs::create_directories(dir / "second");
+  const fs::path first = WriteTuneJob(dir / "first", {1, 2});
+  ASSERT_EQ(RunCommand(Cli() + " tune " + first.string() + " -q --no-plots --out " +
+                           (dir / "g.json").string(),
+                       &log),
+            0)
+      << log;
+  ASSERT_TRUE(fs::exists(dir / "g.json"));
+  // Another job at the same output whose every evaluation takes seconds (60 runs of 20 s).
+  const fs::path second = WriteTuneJob(dir / "second", {3, 4});
+  nlohmann::json j = nlohmann::json::parse(Slurp(second));
+  std::vector<int> seeds(60);
+  for (int i = 0; i < 60; ++i) seeds[static_cast<size_t>(i)] = 100 + i;
+  j["set"]["seeds"] = seeds;
+  j["patch"]["timing"] = {{"duration_s", 20.0}, {"plant_substeps", 10}};
+  std::ofstream(second) << j.dump(2);
+  // Ctrl-C once its history has begun (the start is being evaluated), and again 0.7 s later.
+  const std::string history = (dir / "g_history.csv").string();
+  const std::string tune = Cli() + " tune " + second.string() + " --threads 1 --no-plots --out " +
+                           (dir / "g.json").string();
+  const int rc = RunCommand(
+      "bash -c 'old=$(head -1 " + history + "); setsid " + tune + " & p=$!; while [ \"$(head -1 " +
+          history + " 2>/dev/null)\" = \"$old\" ]; do sleep 0.02; done; kill -INT -- -$p; " +
+          "sleep 0.7; kill -INT -- -$p; wait $p'",
+      &log);
+  EXPECT_EQ(rc, 1) << log;
+  EXPECT_NE(log.find("stopped at once by a second Ctrl-C: no "), std::string::npos) << log;
+  EXPECT_FALSE(fs::exists(dir / "g.json")) << "another job's gains beside this job's history";
+  ASSERT_TRUE(fs::exists(dir / "g_history.csv"));
+  EXPECT_NE(Slurp(dir / "g_history.csv").find("\nevaluation,phase"), std::string::npos);
+  for (const auto& e : fs::directory_iterator(dir)) {
+    EXPECT_EQ(e.path().filename().string().find(".tmp"), std::string::npos) << e.path();
+  }
+  // bench: one Ctrl-C ends it, naming its journal and --resume.
+  const fs::path bench_dir = dir / "bench";
+  const std::string bench = Cli() + " bench " + Source("tuning/bench_lane_keeping.json") +
+                            " --threads 1 --no-plots -q --out " + bench_dir.string();
+  EXPECT_EQ(InterruptedAfter(bench, 3.0, &log), 130) << log;
+  EXPECT_NE(log.find("bstune: interrupted; " + (bench_dir / "metrics.journal.csv").string() +
+                     " keeps every run completed"),
+            std::string::npos)
+      << log;
+  EXPECT_NE(log.find("--resume"), std::string::npos) << log;
+  for (const auto& e : fs::directory_iterator(bench_dir)) {
+    EXPECT_EQ(e.path().filename().string().find(".tmp"), std::string::npos) << e.path();
+  }
 }
 
 }  // namespace

@@ -172,6 +172,7 @@ class TuneJobRun {
   // Ctrl-C (or a scheduler's SIGTERM) as the leader saw it, on every rank.
   bool Stopped() const { return team_.Agree(run_.stop && run_.stop->load()); }
   void ReadHistory(EvaluationCache* cache, std::vector<TuneHistoryRecord>* recorded);
+  void RemoveStaleOutputs() const;
   void VerifyReplayed(const std::vector<TuneHistoryRecord>& recorded,
                       const std::vector<ParamRef>& free_refs, CostEvaluator* evaluator);
   void TuneEverySource(CostEvaluator* evaluator, std::optional<HistoryJournal>* journal);
@@ -219,6 +220,23 @@ void TuneJobRun::ReadHistory(EvaluationCache* cache, std::vector<TuneHistoryReco
   Message("resuming from " + history_name + ": " + std::to_string(recorded->size()) +
           " evaluation(s) recorded, replayed without simulating");
   options_.cache = cache;
+}
+
+// The outputs of an earlier run at this path (GAINS.json and the plots) are removed as this run
+// begins its history: a run stopped at once (a second Ctrl-C, a kill) must not leave another
+// job's GAINS.json beside this job's history. (Through a link, its target goes; the link stays.)
+void TuneJobRun::RemoveStaleOutputs() const {
+  TuneRunOptions with_plots = run_;
+  with_plots.plots = true;
+  std::vector<std::string> files = TuneOutputFiles(gains_path_, with_plots);
+  files.front() = gains_path_.string();  // (the first is the history: kept for the replay)
+  for (const std::string& f : files) {
+    std::error_code ec;
+    const std::filesystem::path target = ResolveOutputPath(f);
+    if (std::filesystem::is_regular_file(std::filesystem::symlink_status(target, ec))) {
+      std::filesystem::remove(target, ec);
+    }
+  }
 }
 
 // A replay simulates again the start, the best and about one in kReplayCheckEvery of the rows it
@@ -492,6 +510,7 @@ TuneRunSummary TuneJobRun::Run() {
   }
   std::optional<HistoryJournal> journal;
   if (leader_) {
+    RemoveStaleOutputs();
     journal.emplace(history_path_, TuneHistoryHeader(free_names_, job_.fingerprint),
                     std::move(recorded));
   }

@@ -34,6 +34,10 @@ class BenchCommand final : public Command {
   bool OnEveryRank() const override { return true; }
 
   ExitCode Run() override {
+    InterruptAtOnce(
+        (std::filesystem::path(out_) / "metrics.journal.csv").string() +
+        " keeps every run completed (once the sweep has begun): the same command with --resume "
+        "goes on from there");
     const BenchJob job = LoadBenchJob(bench_);
     o_.plots = !no_plots_;
     o_.team = &CurrentTeam();

@@ -19,7 +19,8 @@ enum class ExitCode : int {
   kInvalidInput = 2,     ///< invalid input: the message names file, line or field
   kDiverged = 3,         ///< simulate: the run diverged (its outputs are written)
   kNotIdentifiable = 4,  ///< identify: no input was excited, nothing was estimated
-  kInterrupted = 130,    ///< tune: stopped by Ctrl-C (the best gains so far are written)
+  kInterrupted = 130,    ///< Ctrl-C: tune stopped cleanly (the best gains so far written), or
+                         ///< another command ended at once (its journal kept for --resume)
 };
 
 /// A subcommand: its options, registered on the app, and what it does when chosen.
@@ -57,5 +58,15 @@ std::string Fmt(double v);
 std::string Duration(double seconds);
 /// "bstune: warning: MESSAGE" on stderr.
 void Warn(const std::string& message);
+
+/// From now on, Ctrl-C (SIGINT) or SIGTERM ends the command at once with exit code 130: every
+/// temporary an output writer holds is removed (the outputs are the old files or the new ones,
+/// whole) and "bstune: interrupted; MESSAGE" is printed (what was kept, how to go on). Every
+/// command but tune, which stops cleanly at the first Ctrl-C.
+void InterruptAtOnce(const std::string& message);
+/// The message for the same, as a command goes on to another stage.
+void SetInterruptMessage(const std::string& message);
+/// For a signal handler: removes the live temporaries, prints `message` and exits with code 1.
+void EndAtOnceWith(const char* message) noexcept;
 
 }  // namespace bstune::cli

@@ -80,6 +80,9 @@ class IdentifyCommand final : public Command {
   }
 
   ExitCode Run() override {
+    InterruptAtOnce(
+        "the files written so far are whole (the old ones or the new), no "
+        "temporary is left");
     SetSolverLog(verbose_);
     if (!columns_.empty()) o_.columns = ParseLogColumnMap(columns_, "--columns");
     if (!log_map_.empty()) o_.columns = LoadLogColumnMap(log_map_);

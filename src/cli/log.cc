@@ -23,6 +23,9 @@ class LogCommand final : public Command {
   }
 
   ExitCode Run() override {
+    InterruptAtOnce(
+        "the files written so far are whole (the old ones or the new), no "
+        "temporary is left");
     o_.out = out_;
     const LogSummary s = RunLog(o_);
     if (!quiet_) {

@@ -57,6 +57,12 @@ class PipelineCommand final : public Command {
     o_.plots = !no_plots_;
     o_.sensors = !white_noise_;
     o_.team = &CurrentTeam();
+    const std::filesystem::path out(out_);
+    InterruptAtOnce("the tuning histories (" + (out / "tune" / "*_history.csv").string() +
+                    ") and the bench's journal (" +
+                    (out / "bench" / "metrics.journal.csv").string() +
+                    ") keep the work done: `bstune pipeline --out " + out_ +
+                    " --resume` (with the same options) goes on from there");
     SetSolverLog(false);  // Ceres's warnings are the solver's business
     const auto t0 = std::chrono::steady_clock::now();
     if (!quiet_) {

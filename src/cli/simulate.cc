@@ -43,6 +43,9 @@ class SimulateCommand final : public Command {
   }
 
   ExitCode Run() override {
+    InterruptAtOnce(
+        "the files written so far are whole (the old ones or the new), no "
+        "temporary is left");
     o_.out = out_;
     o_.plots = !no_plots_;
     o_.trace_csv = trace_.find("csv") != std::string::npos;

@@ -7,7 +7,9 @@
 #include <cstdio>
 #include <cstdlib>
 #include <ctime>
+#include <filesystem>
 #include <optional>
+#include <string>
 
 #include "bstune/app/tune_job.h"
 #include "cli.h"
@@ -20,6 +22,8 @@ namespace {
 // second one, later than 0.5 s, kills the process.
 std::atomic<bool> g_stop{false};
 std::atomic<long long> g_first_interrupt_ns{0};
+// What a second Ctrl-C prints (set before the handler is installed, never changed after).
+std::string g_second_message = "\nbstune: stopped at once by a second Ctrl-C\n";
 extern "C" void OnInterrupt(int) {
   // Only async-signal-safe calls here (clock_gettime, _Exit, lock-free atomics).
   timespec ts;
@@ -31,7 +35,7 @@ extern "C" void OnInterrupt(int) {
   }
   // A second Ctrl-C kills; one within 0.5 s of the first is the same one delivered twice (as
   // `timeout` does: to the process, then to its group).
-  if (now - g_first_interrupt_ns.load() > 500000000LL) std::_Exit(130);
+  if (now - g_first_interrupt_ns.load() > 500000000LL) EndAtOnceWith(g_second_message.c_str());
 }
 
 class TuneCommand final : public Command {
@@ -72,6 +76,16 @@ class TuneCommand final : public Command {
   ExitCode Run() override {
     // From the start: a Ctrl-C while loading stops at once. SIGTERM (a scheduler's time limit,
     // mpirun passing on its own) stops the same way.
+    {
+      const std::filesystem::path out(out_);
+      const std::string history = ((out.has_parent_path() ? out.parent_path() : ".") /
+                                   (out.stem().string() + "_history.csv"))
+                                      .string();
+      g_second_message = "\nbstune: stopped at once by a second Ctrl-C: no " + out_ +
+                         " written (an older one was removed when the run began); " + history +
+                         " holds the evaluations so far: the same command with --resume goes on "
+                         "from there\n";
+    }
     std::signal(SIGINT, OnInterrupt);
     std::signal(SIGTERM, OnInterrupt);
     const bool tty = ::isatty(STDERR_FILENO) != 0;

@@ -157,6 +157,42 @@ void CheckOutputDirectoryOrThrow(const fs::path& dir) {
 
 }  // namespace
 
+namespace {
+
+// The temporaries open now, for RemoveLiveTemporaries: a slot is 0 (free), 1 (being filled) or
+// 2 (live, its path written). Lock-free atomics only, so a signal handler can read it.
+struct LiveTemporary {
+  std::atomic<int> state{0};
+  char path[4096];
+};
+LiveTemporary g_live[kMaxLiveTemporaries];
+
+int AddLiveTemporary(const fs::path& path) {
+  const std::string& p = path.native();
+  if (p.size() >= sizeof g_live[0].path) return -1;
+  for (int i = 0; i < kMaxLiveTemporaries; ++i) {
+    int expected = 0;
+    if (!g_live[i].state.compare_exchange_strong(expected, 1)) continue;
+    std::memcpy(g_live[i].path, p.c_str(), p.size() + 1);
+    g_live[i].state.store(2);
+    return i;
+  }
+  return -1;
+}
+
+void DropLiveTemporary(int* slot) {
+  if (*slot >= 0) g_live[*slot].state.store(0);
+  *slot = -1;
+}
+
+}  // namespace
+
+void RemoveLiveTemporaries() noexcept {
+  for (LiveTemporary& t : g_live) {
+    if (t.state.load() == 2) ::unlink(t.path);
+  }
+}
+
 void CheckOutputFile(const fs::path& path) {
   AsConfigError([&] { CheckOutputFileOrThrow(path); });
 }
@@ -183,6 +219,7 @@ AtomicFileWriter::AtomicFileWriter(const fs::path& path)
     if (fd_ < 0 && errno != EEXIST && errno != ELOOP) break;
   }
   if (fd_ < 0) Fail(tmp_, std::string("cannot open for writing: ") + std::strerror(errno));
+  live_ = AddLiveTemporary(tmp_);
   if (fs::is_regular_file(existing)) {
     struct stat st;
     if (::stat(target_.c_str(), &st) == 0) ::fchmod(fd_, st.st_mode & 07777);
@@ -194,6 +231,7 @@ AtomicFileWriter::~AtomicFileWriter() {
     ::close(fd_);
     ::unlink(tmp_.c_str());
   }
+  DropLiveTemporary(&live_);
 }
 
 void AtomicFileWriter::Append(std::string_view data) {
@@ -207,10 +245,12 @@ void AtomicFileWriter::Commit() {
   fd_ = -1;
   if (::close(fd) != 0) {
     ::unlink(tmp_.c_str());
+    DropLiveTemporary(&live_);
     Fail(path_, std::string("write failed: ") + std::strerror(errno));
   }
   std::error_code ec;
   fs::rename(tmp_, target_, ec);
+  DropLiveTemporary(&live_);  // (a signal between the two finds no file at the old name)
   if (ec) {
     ::unlink(tmp_.c_str());
     Fail(path_, "cannot rename into place: " + ec.message());

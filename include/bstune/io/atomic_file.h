@@ -40,7 +40,14 @@ class AtomicFileWriter {
  private:
   std::filesystem::path path_, target_, tmp_;
   int fd_ = -1;
+  int live_ = -1;  // the temporary's slot for RemoveLiveTemporaries
 };
+
+/// Removes every temporary an AtomicFileWriter holds open at this moment (unlink(2) only: safe in
+/// a signal handler), so that a command ended by a signal leaves no NAME.tmp.PID.N. At most
+/// kMaxLiveTemporaries are tracked at once (a writer beyond them is left to its destructor).
+inline constexpr int kMaxLiveTemporaries = 64;
+void RemoveLiveTemporaries() noexcept;
 
 /// Checks, before any work, that `path` can be written by WriteFileAtomic: what stands there is a
 /// regular file, a link to one, or nothing; its directory exists and is writable or can be
