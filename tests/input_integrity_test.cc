@@ -11,6 +11,7 @@
 #include <string>
 
 #include "bstune/format.h"
+#include "bstune/identify/identify.h"
 #include "bstune/io/atomic_file.h"
 #include "bstune/io/bench_io.h"
 #include "bstune/io/log_io.h"
@@ -175,6 +176,52 @@ TEST(Inputs, AFifoWithNoWriterOrADeviceIsRefusedWithoutBlocking) {
   std::ofstream(file) << "abc";
   EXPECT_EQ(ReadFile(file), "abc");
   EXPECT_THROW(ReadFile(fifo.parent_path()), std::runtime_error);  // a directory
+}
+
+TEST(SmallOnes, ACrOnlyFileIsNamedSoAndALongCellIsNotEchoedWhole) {
+  std::string cr = std::string(kLogHeader) + kLogRows;
+  for (char& c : cr) {
+    if (c == '\n') c = '\r';
+  }
+  const std::string e = ErrorOf([&] { ParseVehicleLog(cr, "mac.csv"); });
+  EXPECT_TRUE(Has(e, "mac.csv:1")) << e;
+  EXPECT_TRUE(Has(e, "lines that end in CR alone")) << e;
+  EXPECT_FALSE(Has(e, "longer than")) << e;
+  // CRLF stays read.
+  std::string crlf;
+  for (char c : std::string(kLogHeader) + kLogRows)
+    crlf += c == '\n' ? std::string("\r\n") : std::string(1, c);
+  EXPECT_EQ(ParseVehicleLog(crlf, "dos.csv").t.size(), 3u);
+  // A 60 kB cell: the error shows its first 64 bytes and its size.
+  const std::string cell(60000, 'x');
+  const std::string l = ErrorOf([&] {
+    ParseVehicleLog(std::string(kLogHeader) + "0,20," + cell + ",0,0,0,0,0,0\n", "big.csv");
+  });
+  EXPECT_TRUE(Has(l, "not a number: '" + std::string(64, 'x') + "… (60000 bytes)'"))
+      << l.substr(0, 300);
+  EXPECT_LT(l.size(), 400u);
+}
+
+// A free-mode fit of a log whose steering angle counts to the right (delta negated): b_d2 and
+// b_d4 both come out below 0, which is said.
+TEST(SmallOnes, AFlippedSteeringSignIsWarnedAbout) {
+  VehicleLog log = TruthVehicleLog("ident_80kph", 3, /*noise=*/false);
+  IdentifyOptions o;
+  o.input_noise_replicates = 0;
+  const Identification right = RunIdentification({log}, {}, o);
+  auto flipped_warning = [](const Identification& id) {
+    for (const std::string& w : id.summary.warnings) {
+      if (Has(w, "the steering's sign looks flipped")) return true;
+    }
+    return false;
+  };
+  EXPECT_GT(right.coefficients.b_d2, 0.0);
+  EXPECT_FALSE(flipped_warning(right));
+  for (double& d : log.delta) d = -d;
+  const Identification flipped = RunIdentification({log}, {}, o);
+  EXPECT_LT(flipped.coefficients.b_d2, 0.0);
+  EXPECT_LT(flipped.coefficients.b_d4, 0.0);
+  EXPECT_TRUE(flipped_warning(flipped));
 }
 
 }  // namespace

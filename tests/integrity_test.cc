@@ -464,5 +464,75 @@ TEST(Integrity, ASecondCtrlCLeavesNoOtherJobsGainsAndBenchSaysHowToResume) {
   }
 }
 
+// The small ones of issue 39 through the command line: option errors in a few words, an
+// identification with nothing to identify said plainly, a tuning with nothing to search warned
+// about, an immutable output found before the run.
+TEST(Integrity, SmallMessagesSayWhatIsWrongInAFewWords) {
+  const fs::path dir = TempDir("small_ones");
+  std::string log;
+  const std::string paper = Source("tuning/paper_example.json");
+  EXPECT_EQ(RunCommand(Cli() + " identify " + Source("data/ident_80kph.csv") +
+                           " --segment-s -1e308 --out " + (dir / "m.json").string(),
+                       &log),
+            2);
+  EXPECT_NE(log.find("--segment-s: '-1e308' must be > 0"), std::string::npos) << log;
+  EXPECT_EQ(log.find("179769313486"), std::string::npos) << log;
+  EXPECT_EQ(RunCommand(Cli() + " tune " + WriteTuneJob(dir, {1}).string() +
+                           " --max-time 1e999 --out " + (dir / "g.json").string(),
+                       &log),
+            2);
+  EXPECT_NE(log.find("'1e999' is not a finite number"), std::string::npos) << log;
+  EXPECT_EQ(
+      RunCommand(Cli() + " simulate " + paper + " --trace csv,xml --out " + (dir / "s").string(),
+                 &log),
+      2);
+  EXPECT_NE(log.find("--trace: 'csv,xml': expected csv, hdf5 or csv,hdf5"), std::string::npos)
+      << log;
+  // Nothing identifiable: no "in 0.00 s ()", no table of dashes.
+  {
+    std::ofstream flat(dir / "flat.csv");
+    flat << "t,vx,delta,psi_dot_des,F_bs,e1,e2,e3,e4\n";
+    for (int k = 0; k < 300; ++k) flat << k * 0.01 << ",20,0,0,0,0,0,0,0\n";
+  }
+  EXPECT_EQ(RunCommand(Cli() + " identify " + (dir / "flat.csv").string() + " --no-plots --out " +
+                           (dir / "flat_model.json").string(),
+                       &log),
+            4);
+  EXPECT_NE(log.find("nothing identified at 72 km/h: no input was excited"), std::string::npos)
+      << log;
+  EXPECT_EQ(log.find("0.00 s ()"), std::string::npos) << log;
+  // A tuning with nothing to search.
+  EXPECT_EQ(RunCommand(Cli() + " tune " + WriteTuneJob(dir, {1}).string() +
+                           " --max-evals 0 --no-plots --out " + (dir / "g0.json").string(),
+                       &log),
+            0)
+      << log;
+  EXPECT_NE(log.find("warning: an evaluation budget of 0"), std::string::npos) << log;
+  EXPECT_NE(Slurp(dir / "g0.json").find("an evaluation budget of 0"), std::string::npos);
+  nlohmann::json fixed = nlohmann::json::parse(Slurp(WriteTuneJob(dir, {1})));
+  for (auto& v : fixed["variables"]) v["fixed"] = true;
+  std::ofstream(dir / "fixed.json") << fixed.dump(2);
+  EXPECT_EQ(RunCommand(Cli() + " tune " + (dir / "fixed.json").string() + " --no-plots --out " +
+                           (dir / "gf.json").string(),
+                       &log),
+            0)
+      << log;
+  EXPECT_NE(log.find("warning: no variable is free"), std::string::npos) << log;
+  // An immutable trace.h5 from before: refused before the run, and no new trace.csv beside it.
+  fs::create_directories(dir / "imm");
+  std::ofstream(dir / "imm" / "trace.h5") << "old";
+  if (RunCommand("chattr +i " + (dir / "imm" / "trace.h5").string(), &log) != 0) {
+    GTEST_SKIP() << "chattr +i is not available here: " << log;
+  }
+  const int rc = RunCommand(
+      Cli() + " simulate " + paper + " --trace csv,hdf5 --no-plots --out " + (dir / "imm").string(),
+      &log);
+  std::string ignored;
+  RunCommand("chattr -i " + (dir / "imm" / "trace.h5").string(), &ignored);
+  EXPECT_EQ(rc, 2) << log;
+  EXPECT_NE(log.find("trace.h5: is immutable (chattr)"), std::string::npos) << log;
+  EXPECT_FALSE(fs::exists(dir / "imm" / "trace.csv"));
+}
+
 }  // namespace
 }  // namespace bstune

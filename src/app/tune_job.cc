@@ -502,6 +502,19 @@ TuneRunSummary TuneJobRun::Run() {
       free_refs.push_back(v.ref);
     }
   }
+  // Nothing to search is not an error (a job that evaluates its start only), but it is said.
+  const int search_budget =
+      (options_.global != Algorithm::kNone ? options_.global_evaluations : 0) +
+      (options_.local != Algorithm::kNone ? options_.local_evaluations : 0);
+  if (free_names_.empty()) {
+    result_.warnings.push_back(
+        "no variable is free (the job fixes every one it names): only the start is evaluated, "
+        "and the gains written are the start's");
+  } else if (search_budget == 0) {
+    result_.warnings.push_back(
+        "an evaluation budget of 0 (--max-evals 0, or no phase with evaluations): only the "
+        "start is evaluated, and the gains written are the start's");
+  }
   EvaluationCache cache(free_refs, history_path_.string());
   std::vector<TuneHistoryRecord> recorded;
   if (run_.resume) {

@@ -52,6 +52,11 @@ CLI::Option* AddThreadsOption(CLI::App* command, int* threads, const std::string
 /// --no-limit: run beyond kMaxPlantSteps (`what` is the unit of work: "a run", "an evaluation").
 CLI::Option* AddNoLimitFlag(CLI::App* command, bool* no_limit, const std::string& what);
 
+/// A finite number > 0 (Positive) or >= 0 (NonNegative): CLI11's own checks print the bound as
+/// 309 digits ("not in range 0.000000 to 1797693…").
+CLI::Validator Positive();
+CLI::Validator NonNegative();
+
 /// A number for the console (4 significant digits; "—" when it does not exist).
 std::string Fmt(double v);
 /// A duration for progress lines: "42 s", "3.5 min".

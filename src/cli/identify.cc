@@ -43,10 +43,10 @@ class IdentifyCommand final : public Command {
     c->add_flag("--no-offsets", no_offsets_, "no per-log constant offsets on the e2, e4 rows");
     c->add_flag("--huber", m_.huber, "Huber loss against outliers (3 sigma)");
     c->add_option("--segment-s", m_.segment_s, "multiple-shooting segment length [s]")
-        ->check(CLI::PositiveNumber);
+        ->check(Positive());
     c->add_option("--cluster-s", m_.cluster_s,
                   "length of the residual clusters of the robust uncertainty [s]")
-        ->check(CLI::PositiveNumber);
+        ->check(Positive());
     c->add_flag("--ceres-covariance", m_.ceres_covariance,
                 "std_white by ceres::Covariance (sparse QR) instead of the Schur complement");
     c->add_flag("--constant-coefficients", constant_coefficients_,
@@ -70,7 +70,7 @@ class IdentifyCommand final : public Command {
                   "leave out the samples whose |a_y| exceeds A [m/s^2] (beyond the tyres' linear "
                   "range; each log split there, as at a gap); a_y from the log's ay column, else "
                   "from the slope of e2")
-        ->check(CLI::PositiveNumber);
+        ->check(Positive());
     AddThreadsOption(c, &m_.num_threads, "threads for Ceres");
     c->add_flag("--no-plots", no_plots_, "skip the PNG plots");
     c->add_flag("--quiet,-q", quiet_, "print nothing on success");
@@ -131,6 +131,15 @@ class IdentifyCommand final : public Command {
  private:
   void Print(const IdentifyRunSummary& r) const {
     const IdentifiedModel& model = r.model;
+    if (r.summary.termination == IdentifySummary::Termination::kNothingIdentifiable) {
+      // No solve ran: no time or solver report to give, no coefficient to list.
+      std::printf("nothing identified at %.4g km/h: no input was excited (the warning names what "
+                  "was constant); every coefficient is null in\n  ",
+                  model.vx * 3.6);
+      for (const std::string& f : r.files) std::printf(" %s", f.c_str());
+      std::printf("\n");
+      return;
+    }
     std::printf("identified at %.4g km/h in %.2f s (%s)\n", model.vx * 3.6,
                 r.summary.total_time_in_seconds, r.summary.ceres_report.c_str());
     for (int i = 0; i < LateralCoefficients::kCount; ++i) {

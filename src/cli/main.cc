@@ -1,5 +1,7 @@
 // bstune — command-line entry point. One binary, git-style subcommands, one file each.
+#include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <vector>
 
 #include "bstune/common.h"
@@ -30,6 +32,29 @@ CLI::Option* AddNoLimitFlag(CLI::App* command, bool* no_limit, const std::string
                            "allow " + what + " beyond " + FormatNumber(kMaxPlantSteps, "%.0e") +
                                " plant steps (controller samples x sub-steps x runs)");
 }
+
+namespace {
+
+CLI::Validator NumberAbove(double bound, bool strict, const char* name) {
+  return CLI::Validator(
+      [bound, strict](std::string& text) -> std::string {
+        char* end = nullptr;
+        const double v = std::strtod(text.c_str(), &end);
+        const std::string shown = text.size() > 40 ? text.substr(0, 40) + "…" : text;
+        if (end == text.c_str() || *end != '\0') return "'" + shown + "' is not a number";
+        if (!std::isfinite(v)) return "'" + shown + "' is not a finite number";
+        if (strict ? !(v > bound) : !(v >= bound)) {
+          return "'" + shown + "' must be " + (strict ? "> " : ">= ") + FormatNumber(bound, "%g");
+        }
+        return "";
+      },
+      name);
+}
+
+}  // namespace
+
+CLI::Validator Positive() { return NumberAbove(0.0, true, "POSITIVE"); }
+CLI::Validator NonNegative() { return NumberAbove(0.0, false, "NON-NEGATIVE"); }
 
 std::string Fmt(double v) { return FormatNumber(v, "%.4g"); }
 

@@ -31,7 +31,13 @@ class SimulateCommand final : public Command {
                   "dataset per column with its units; for long runs and MATLAB/Python/Julia) or "
                   "csv,hdf5")
         ->default_str("csv")
-        ->check(CLI::IsMember({"csv", "hdf5", "csv,hdf5", "hdf5,csv"}));
+        ->check(CLI::Validator(
+            [](std::string& v) -> std::string {
+              if (v == "csv" || v == "hdf5" || v == "csv,hdf5" || v == "hdf5,csv") return "";
+              return "'" + (v.size() > 40 ? v.substr(0, 40) + "…" : v) +
+                     "': expected csv, hdf5 or csv,hdf5";
+            },
+            "csv|hdf5|csv,hdf5"));
     AddThreadsOption(c, &o_.threads,
                      "threads for the run: with 2 or more (3 with trace.csv, which is written "
                      "beside the run), a continuous run with an adaptive integrator records its "

@@ -53,11 +53,11 @@ class TuneCommand final : public Command {
     c->add_option("--seed", o_.seed, "NLopt seed replacing the job's (> 0)");
     c->add_option("--max-evals", o_.max_evaluations,
                   "cap on the evaluations (split between the phases as in the job)")
-        ->check(CLI::NonNegativeNumber);
+        ->check(NonNegative());
     c->add_option("--max-time", o_.max_time_s,
                   "wall-clock budget [s] replacing the job's; a run it stops is marked "
                   "'termination: time', not reproducible")
-        ->check(CLI::NonNegativeNumber);
+        ->check(NonNegative());
     c->add_flag("--validate", o_.validate,
                 "also evaluate start, compare and tuned gains on the job's validation set");
     c->add_flag("--pareto", o_.pareto, "also sweep the job's Pareto front");

@@ -117,6 +117,23 @@ void Assess(Shooting* s, const Covariances& covariances, const std::vector<Vehic
           "logs");
     }
   }
+  // The steering's sign: a road-wheel angle to the left pushes the car left and yaws it left
+  // (b_d2 = C_f/m > 0, b_d4 = l_f C_f/I_z > 0 in eq. (83)). Both below 0 by more than 3 std is a
+  // log whose angle counts the other way (grey-box mode cannot fit it: C_f > 0 there).
+  {
+    const LateralCoefficients& c = model->coefficients;
+    const double sd2 = model->std[LateralCoefficients::kBd2],
+                 sd4 = model->std[LateralCoefficients::kBd4];
+    if (c.b_d2 + 3.0 * sd2 < 0.0 && c.b_d4 + 3.0 * sd4 < 0.0) {
+      summary->warnings.push_back(
+          "the steering's sign looks flipped: b_d2 = " + FormatNumber(c.b_d2, "%.3g") + " +- " +
+          FormatNumber(sd2, "%.3g") + " and b_d4 = " + FormatNumber(c.b_d4, "%.3g") + " +- " +
+          FormatNumber(sd4, "%.3g") +
+          " are both below 0 (a road-wheel angle to the left moves and yaws the car left, "
+          "b_d2, b_d4 > 0): the log's delta likely counts to the right; negate it (ISO 8855: "
+          "left positive) before identifying, or the controller's model is mirrored");
+    }
+  }
   // Assumption 2: one verdict, from a24 and its std.
   const Assumption2Report a2 = CheckAssumption2(model->coefficients);
   model->assumption2_holds = a2.holds;

@@ -1,6 +1,8 @@
 #include "bstune/io/atomic_file.h"
 
 #include <fcntl.h>
+#include <linux/fs.h>
+#include <sys/ioctl.h>
 #include <poll.h>
 #include <sys/stat.h>
 #include <unistd.h>
@@ -128,11 +130,28 @@ fs::path ResolveOutputPath(const fs::path& path) {
 
 namespace {
 
+// An existing file that chattr made immutable or append-only cannot be replaced by a rename
+// (EPERM): found before the work, not after it. (A file system without these flags has none.)
+void RequireReplaceable(const fs::path& path, const fs::path& target) {
+  const int fd = ::open(target.c_str(), O_RDONLY | O_NONBLOCK | O_CLOEXEC | O_NOFOLLOW);
+  if (fd < 0) return;
+  int flags = 0;
+  const bool known = ::ioctl(fd, FS_IOC_GETFLAGS, &flags) == 0;
+  ::close(fd);
+  if (known && (flags & (FS_IMMUTABLE_FL | FS_APPEND_FL)) != 0) {
+    Fail(path, std::string("is ") +
+                   ((flags & FS_IMMUTABLE_FL) != 0 ? "immutable" : "append-only") +
+                   " (chattr): it cannot be replaced; lsattr shows it, chattr -i or -a lifts it");
+  }
+}
+
 void CheckOutputFileOrThrow(const fs::path& path) {
   if (path.empty()) throw std::runtime_error("an output path is empty");
   const fs::path target = ResolveOutputPath(path);
   std::error_code ec;
-  RequireRegularOrAbsent(path, target, fs::status(target, ec));
+  const fs::file_status existing = fs::status(target, ec);
+  RequireRegularOrAbsent(path, target, existing);
+  if (fs::is_regular_file(existing)) RequireReplaceable(path, target);
   const fs::path dir = target.has_parent_path() ? target.parent_path() : fs::path(".");
   if (fs::is_directory(dir, ec)) {
     ProbeWritable(dir);

@@ -124,6 +124,12 @@ const SchemaColumn* FindSchema(std::string_view name) {
   return nullptr;
 }
 
+// Text from a file as an error shows it: its first 64 bytes (a 60 KB cell is not echoed whole).
+std::string Shown(std::string_view text) {
+  return text.size() <= 64 ? std::string(text) : std::string(text.substr(0, 64)) + "… (" +
+                                                    std::to_string(text.size()) + " bytes)";
+}
+
 // One entry of a map: SCHEMA, SOURCE and UNIT checked and resolved.
 LogColumn MakeColumn(std::string_view schema, std::string_view source, std::string_view unit,
                      const std::string& origin, const std::string& field) {
@@ -337,6 +343,11 @@ VehicleLog ParseVehicleLog(const std::string& text, const std::string& origin,
     std::string_view line(text.data() + pos, (end == std::string::npos ? text.size() : end) - pos);
     pos = end == std::string::npos ? text.size() + 1 : end + 1;
     ++line_no;
+    if (const size_t cr = line.find('\r'); cr != std::string_view::npos && cr + 1 < line.size()) {
+      fail(line_no, "a carriage return inside the line (byte " + std::to_string(cr + 1) +
+                        "): lines that end in CR alone (classic Mac OS) are not read; convert "
+                        "the file to LF or CRLF line ends");
+    }
     if (line.size() > kMaxLogLineBytes) {
       fail(line_no, "a line longer than " + std::to_string(kMaxLogLineBytes >> 10) + " KiB");
     }
@@ -367,7 +378,7 @@ VehicleLog ParseVehicleLog(const std::string& text, const std::string& origin,
       }
       for (size_t c = 0; c < header.size(); ++c) {
         for (size_t d = 0; d < c; ++d) {
-          if (header[c] == header[d]) fail(line_no, "column '" + header[c] + "' appears twice");
+          if (header[c] == header[d]) fail(line_no, "column '" + Shown(header[c]) + "' appears twice");
         }
       }
       // Every schema column from the file's column the map names (its own name otherwise).
@@ -383,7 +394,7 @@ VehicleLog ParseVehicleLog(const std::string& text, const std::string& origin,
         if (c == header.size()) {
           if (!sc.required) continue;
           std::string have, required;
-          for (const std::string& h : header) have += (have.empty() ? "'" : ", '") + h + "'";
+          for (const std::string& h : header) have += (have.empty() ? "'" : ", '") + Shown(h) + "'";
           for (const SchemaColumn& r : kSchema) {
             if (r.required) required += (required.empty() ? "" : ", ") + std::string(r.name);
           }
@@ -447,9 +458,9 @@ VehicleLog ParseVehicleLog(const std::string& text, const std::string& origin,
       if (required_column[c] && (f.empty() || (number && std::isnan(v)))) {
         dropout = true;
       } else if (error.empty() && !(number && std::isfinite(v))) {
-        error = "column '" + header[c] + "' (field " + std::to_string(c + 1) + "): " +
+        error = "column '" + Shown(header[c]) + "' (field " + std::to_string(c + 1) + "): " +
                 (f.empty()       ? std::string("empty")
-                 : !number       ? "not a number: '" + std::string(f) + "'"
+                 : !number       ? "not a number: '" + Shown(f) + "'"
                  : std::isnan(v) ? std::string("NaN")
                                  : std::string("not finite"));
       }
