@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 #include <sys/stat.h>
 
+#include <cmath>
 #include <filesystem>
 #include <fstream>
 #include <stdexcept>
@@ -16,6 +17,7 @@
 #include "bstune/io/bench_io.h"
 #include "bstune/io/log_io.h"
 #include "bstune/io/scenario_io.h"
+#include "identify/log_checks.h"
 #include "io/json_config.h"
 #include "test_support.h"
 
@@ -222,6 +224,57 @@ TEST(SmallOnes, AFlippedSteeringSignIsWarnedAbout) {
   EXPECT_LT(flipped.coefficients.b_d2, 0.0);
   EXPECT_LT(flipped.coefficients.b_d4, 0.0);
   EXPECT_TRUE(flipped_warning(flipped));
+}
+
+// One drive given twice, not as an exact copy (issue 39, item 4): rounded to 6 digits, one cell
+// off by 1e-12, or cropped by a few samples, it is found; two drives of one maneuver with their
+// own noise are two. Then, through Identify: the copy is warned about and left out, so the stated
+// std is one drive's.
+TEST(NearDuplicates, OneDriveGivenTwiceIsFoundAndCountedOnce) {
+  const VehicleLog one = TruthVehicleLog("ident_80kph", 1);
+  auto round6 = [](double v) { return std::stod(FormatNumber(v, "%.6g")); };
+  VehicleLog rounded = one, nudged = one, cropped = one.Rows(5, one.size());
+  rounded.path = "rounded.csv";
+  nudged.path = "nudged.csv";
+  cropped.path = "cropped.csv";
+  for (auto* v : {&rounded.t, &rounded.vx, &rounded.delta, &rounded.psi_dot_des, &rounded.F_bs,
+                  &rounded.e[0], &rounded.e[1], &rounded.e[2], &rounded.e[3]}) {
+    for (double& x : *v) x = round6(x);
+  }
+  nudged.e[0][100] += 1e-12;
+  for (const VehicleLog* copy : {&rounded, &nudged, &cropped}) {
+    std::vector<std::string> warnings;
+    EXPECT_EQ(identify_internal::NearDuplicateLogs({one, *copy}, {}, &warnings),
+              std::vector<size_t>{1})
+        << copy->path;
+    ASSERT_EQ(warnings.size(), 1u);
+    EXPECT_TRUE(Has(warnings[0], copy->path + " holds the drive of ")) << warnings[0];
+  }
+  std::vector<std::string> warnings;
+  identify_internal::NearDuplicateLogs({one}, {cropped}, &warnings);
+  ASSERT_EQ(warnings.size(), 1u);
+  EXPECT_TRUE(Has(warnings[0], "after a shift of 5 sample(s)): its fit is not a validation"))
+      << warnings[0];
+  // Two drives of the maneuver, each with its own sensor noise: independent.
+  warnings.clear();
+  EXPECT_TRUE(
+      identify_internal::NearDuplicateLogs({one, TruthVehicleLog("ident_80kph", 2)}, {}, &warnings)
+          .empty());
+  EXPECT_TRUE(warnings.empty());
+  // Through Identify: the std of the drive given twice is the single drive's, bit for bit.
+  IdentifyOptions o;
+  o.input_noise_replicates = 0;
+  const Identification single = RunIdentification({one}, {}, o);
+  const Identification both = RunIdentification({one, rounded}, {}, o);
+  bool said = false;
+  for (const std::string& w : both.summary.warnings) said = said || Has(w, "one drive given twice");
+  EXPECT_TRUE(said);
+  for (int i = 0; i < LateralCoefficients::kCount; ++i) {
+    // (NaN: a coefficient these logs do not identify, in both.)
+    EXPECT_TRUE(both.std[i] == single.std[i] ||
+                (std::isnan(both.std[i]) && std::isnan(single.std[i])))
+        << LateralCoefficients::kNames[i] << ": " << both.std[i] << " vs " << single.std[i];
+  }
 }
 
 }  // namespace

@@ -94,9 +94,17 @@ void Identify(const IdentifyOptions& options, const PreparedLogs& prepared, Iden
   opt.num_threads = ResolveThreads(options.num_threads);
   if (prepared.logs.empty()) throw ConfigError("", "identify", "no estimation logs");
   summary->warnings = prepared.warnings;
-  const std::vector<VehicleLog>& logs = prepared.logs;
   const std::vector<VehicleLog>& validation = prepared.validation;
-  CheckDistinctLogs(logs, validation, &summary->warnings);
+  CheckDistinctLogs(prepared.logs, validation, &summary->warnings);
+  // One drive given twice (not an exact copy): the later left out.
+  std::vector<VehicleLog> distinct;
+  const std::vector<size_t> twice =
+      NearDuplicateLogs(prepared.logs, validation, &summary->warnings);
+  for (size_t i = 0; i < prepared.logs.size() && !twice.empty(); ++i) {
+    if (std::find(twice.begin(), twice.end(), i) == twice.end())
+      distinct.push_back(prepared.logs[i]);
+  }
+  const std::vector<VehicleLog>& logs = twice.empty() ? prepared.logs : distinct;
   const bool grey = opt.mode == IdentifyMode::kGreyBox;
   model->mode = opt.mode;
   model->inputs.brake_lag_s = opt.brake_lag_s;

@@ -1,12 +1,14 @@
 #include "log_checks.h"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <cstddef>
 #include <limits>
 
 #include "bstune/common.h"
 #include "bstune/format.h"
+#include "excitation.h"
 
 namespace bstune::identify_internal {
 
@@ -162,6 +164,128 @@ void CheckDistinctLogs(const std::vector<VehicleLog>& logs,
                           l.path + ": its fit is not a validation");
     }
   }
+}
+
+namespace {
+
+// The signals two drives are compared on: the inputs that excite and the measured states.
+std::array<const std::vector<double>*, 6> DriveSignals(const VehicleLog& l) {
+  return {&l.delta, &l.F_bs, &l.e[0], &l.e[1], &l.e[2], &l.e[3]};
+}
+
+double MedianStep(const VehicleLog& l) {
+  std::vector<double> dt;
+  for (size_t k = 1; k < l.t.size(); ++k) dt.push_back(l.t[k] - l.t[k - 1]);
+  if (dt.empty()) return 0.0;
+  std::nth_element(dt.begin(), dt.begin() + dt.size() / 2, dt.end());
+  return dt[dt.size() / 2];
+}
+
+// Whether b is a's drive: b[j] = a[j + shift] within each signal's tolerance over the overlap.
+// *work counts the sample comparisons.
+bool SameDrive(const VehicleLog& a, const VehicleLog& b, long* shift_out, double* work) {
+  const size_t na = a.size(), nb = b.size(), n = std::min(na, nb);
+  if (n < kMinPieceSamples) return false;
+  const double dta = MedianStep(a), dtb = MedianStep(b);
+  if (!(std::abs(dta - dtb) <= 0.01 * std::max(dta, dtb))) return false;
+  const auto sa = DriveSignals(a), sb = DriveSignals(b);
+  std::array<double, 6> tol{};
+  for (size_t i = 0; i < tol.size(); ++i) {
+    const double noise = std::min(DistinctNoiseStd({sa[i]}), DistinctNoiseStd({sb[i]}));
+    const double spread = std::max(StdOf({sa[i]}), StdOf({sb[i]}));
+    tol[i] = std::max(kDuplicateTolerance * noise, 1e-5 * spread);
+  }
+  const long max_shift = static_cast<long>(std::min(kMaxDuplicateShift, n / 10));
+  const size_t min_overlap = (9 * n + 9) / 10;
+  const size_t stride = std::max<size_t>(1, n / 2000);
+  auto range = [&](long s) {  // b's rows j with a's row j + s
+    const long lo = std::max(0L, -s);
+    const long hi = std::min(static_cast<long>(nb), static_cast<long>(na) - s);
+    return std::pair<long, long>(lo, std::max(lo, hi));
+  };
+  long best = 0;
+  double best_score = std::numeric_limits<double>::infinity();
+  for (long s = -max_shift; s <= max_shift; ++s) {
+    const auto [lo, hi] = range(s);
+    if (static_cast<size_t>(hi - lo) < min_overlap) continue;
+    double score = 0.0;
+    size_t count = 0;
+    for (long j = lo; j < hi; j += static_cast<long>(stride), ++count) {
+      for (size_t i = 0; i < tol.size(); ++i) {
+        const double d = ((*sa[i])[static_cast<size_t>(j + s)] - (*sb[i])[static_cast<size_t>(j)]) /
+                         std::max(tol[i], 1e-300);
+        score += d * d;
+      }
+    }
+    *work += static_cast<double>(count * tol.size());
+    if (count > 0 && score / static_cast<double>(count) < best_score) {
+      best_score = score / static_cast<double>(count);
+      best = s;
+    }
+  }
+  if (!std::isfinite(best_score)) return false;
+  const auto [lo, hi] = range(best);
+  *work += static_cast<double>(static_cast<size_t>(hi - lo) * tol.size());
+  for (size_t i = 0; i < tol.size(); ++i) {
+    double sum = 0.0;
+    for (long j = lo; j < hi; ++j) {
+      const double d = (*sa[i])[static_cast<size_t>(j + best)] - (*sb[i])[static_cast<size_t>(j)];
+      sum += d * d;
+    }
+    if (!(std::sqrt(sum / static_cast<double>(hi - lo)) <= tol[i])) return false;
+  }
+  *shift_out = best;
+  return true;
+}
+
+std::string ShiftText(long shift) {
+  return shift == 0 ? std::string("sample for sample")
+                    : "after a shift of " + std::to_string(std::abs(shift)) + " sample(s)";
+}
+
+}  // namespace
+
+std::vector<size_t> NearDuplicateLogs(const std::vector<VehicleLog>& logs,
+                                      const std::vector<VehicleLog>& validation,
+                                      std::vector<std::string>* warnings) {
+  std::vector<size_t> drop;
+  double work = 0.0;
+  bool stopped = false;
+  auto within_bound = [&] {
+    if (work <= kMaxDuplicateWork) return true;
+    if (!stopped) {
+      warnings->push_back("the check for one drive given twice stopped at its bound (" +
+                          FormatNumber(kMaxDuplicateWork, "%.0e") +
+                          " sample comparisons): the remaining pairs of logs were not compared");
+    }
+    stopped = true;
+    return false;
+  };
+  for (size_t i = 0; i < logs.size(); ++i) {
+    for (size_t j = 0; j < i && within_bound(); ++j) {
+      if (std::find(drop.begin(), drop.end(), j) != drop.end()) continue;
+      long shift = 0;
+      if (!SameDrive(logs[j], logs[i], &shift, &work)) continue;
+      warnings->push_back(
+          logs[i].Name() + " holds the drive of " + logs[j].Name() +
+          " (δ, F_bs and e1 … e4 agree to within a third of their noise, " + ShiftText(shift) +
+          "): one drive given twice, left out of the estimation so that the stated std is one "
+          "drive's, not as if two were independent");
+      drop.push_back(i);
+      break;
+    }
+  }
+  for (const VehicleLog& v : validation) {
+    for (size_t j = 0; j < logs.size() && within_bound(); ++j) {
+      long shift = 0;
+      if (!SameDrive(logs[j], v, &shift, &work)) continue;
+      warnings->push_back(v.Name() + ": this validation log holds the drive of estimation log " +
+                          logs[j].Name() + " (" + ShiftText(shift) +
+                          "): its fit is not a validation");
+      break;
+    }
+  }
+  return drop;
 }
 
 }  // namespace bstune::identify_internal

@@ -48,4 +48,19 @@ void CheckDistinctLogs(const std::vector<VehicleLog>& logs,
                        const std::vector<VehicleLog>& validation,
                        std::vector<std::string>* warnings);
 
+/// One drive given twice but not as an exact copy (rounded, a cell changed, cropped by a few
+/// samples): two logs of one sample period whose δ, F_bs and e1 … e4 agree, at the shift of at
+/// most kMaxDuplicateShift samples that fits best, over 90 % of the shorter, to within
+/// kDuplicateTolerance of each signal's noise (NoiseStd; at least 1e-5 of its spread, for
+/// noise-free logs). Independent drives of one maneuver differ by √2 noise and are not one. The
+/// indices of the estimation logs to leave out (the later of each pair; the std is then one
+/// drive's), with a warning each; a validation log that is an estimation log's drive is warned
+/// about. At most kMaxDuplicateWork sample comparisons in all (the rest is said, not checked).
+inline constexpr size_t kMaxDuplicateShift = 200;
+inline constexpr double kDuplicateTolerance = 0.3;
+inline constexpr double kMaxDuplicateWork = 5e8;
+std::vector<size_t> NearDuplicateLogs(const std::vector<VehicleLog>& logs,
+                                      const std::vector<VehicleLog>& validation,
+                                      std::vector<std::string>* warnings);
+
 }  // namespace bstune::identify_internal
