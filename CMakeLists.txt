@@ -31,31 +31,21 @@ if(BSTUNE_MPI AND NOT MPI_CXX_FOUND)
 endif()
 message(STATUS "bstune: MPI ${BSTUNE_MPI}")
 
-# HDF5 (simulate --trace hdf5): on when Debian's libhdf5-dev is found, through its pkg-config
-# file (CMake's FindHDF5 needs the C language enabled, here and in every project that links
-# bstune). Its static archive is linked: the shared libhdf5 brings libcurl, OpenSSL and Kerberos
-# (its S3 driver), whose loading adds 10 ms to the start of every bstune command; the archive
-# needs only libsz, zlib and libdl. Without HDF5, trace.h5 is refused with a message and
-# everything else is the same.
-find_package(PkgConfig QUIET)
-set(BSTUNE_HDF5_FOUND OFF)
-if(PkgConfig_FOUND)
-  pkg_check_modules(HDF5 QUIET hdf5)
-  if(HDF5_FOUND)
-    find_library(BSTUNE_HDF5_ARCHIVE NAMES libhdf5.a PATHS ${HDF5_LIBRARY_DIRS} NO_DEFAULT_PATH)
-    find_library(BSTUNE_SZ_LIBRARY NAMES sz)
-    find_package(ZLIB QUIET)
-    if(BSTUNE_HDF5_ARCHIVE AND BSTUNE_SZ_LIBRARY AND ZLIB_FOUND)
-      set(BSTUNE_HDF5_FOUND ON)
-    endif()
-  endif()
-endif()
+# HDF5 (simulate --trace hdf5): on when Debian's libhdf5-dev is found, the serial flavour
+# whatever hdf5.pc points to (cmake/BstuneHdf5.cmake). Without it, trace.h5 is refused with a
+# message and everything else is the same.
+include(${CMAKE_CURRENT_SOURCE_DIR}/cmake/BstuneHdf5.cmake)
+bstune_find_hdf5(${BSTUNE_MPI})
 option(BSTUNE_HDF5 "Build the HDF5 trace writer (default: on when HDF5 is found)"
        ${BSTUNE_HDF5_FOUND})
 if(BSTUNE_HDF5 AND NOT BSTUNE_HDF5_FOUND)
-  message(FATAL_ERROR "BSTUNE_HDF5=ON, but no HDF5 was found (apt-get install libhdf5-dev)")
+  message(FATAL_ERROR "BSTUNE_HDF5=ON, but no usable HDF5 was found: ${BSTUNE_HDF5_NOTE}")
 endif()
-message(STATUS "bstune: HDF5 ${BSTUNE_HDF5}")
+if(BSTUNE_HDF5)
+  message(STATUS "bstune: HDF5 ON (${BSTUNE_HDF5_FLAVOUR}: ${BSTUNE_HDF5_INCLUDE_DIRS})")
+else()
+  message(STATUS "bstune: HDF5 OFF (${BSTUNE_HDF5_NOTE})")
+endif()
 
 include(GNUInstallDirs)
 
@@ -134,7 +124,7 @@ if(BSTUNE_FUZZ)
                                                nlohmann_json::nlohmann_json NLopt::nlopt)
   target_include_directories(bstune_parsers PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
   if(BSTUNE_HDF5)
-    target_include_directories(bstune_parsers PRIVATE ${HDF5_INCLUDE_DIRS})
+    target_include_directories(bstune_parsers PRIVATE ${BSTUNE_HDF5_INCLUDE_DIRS})
   endif()
   set_source_files_properties(src/common.cc PROPERTIES COMPILE_OPTIONS -fsanitize=fuzzer-no-link)
 endif()
@@ -149,9 +139,8 @@ target_include_directories(bstune PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
 target_link_libraries(bstune PUBLIC bstune_control Threads::Threads
                              PRIVATE Ceres::ceres nlohmann_json::nlohmann_json NLopt::nlopt)
 if(BSTUNE_HDF5)
-  target_include_directories(bstune PRIVATE ${HDF5_INCLUDE_DIRS})
-  target_link_libraries(bstune PRIVATE ${BSTUNE_HDF5_ARCHIVE} ${BSTUNE_SZ_LIBRARY}
-                                       ${ZLIB_LIBRARIES} ${CMAKE_DL_LIBS} m)
+  target_include_directories(bstune PRIVATE ${BSTUNE_HDF5_INCLUDE_DIRS})
+  target_link_libraries(bstune PRIVATE ${BSTUNE_HDF5_LIBRARIES})
   set_source_files_properties(src/io/trace_hdf5.cc PROPERTIES COMPILE_DEFINITIONS BSTUNE_HAVE_HDF5=1)
 else()
   set_source_files_properties(src/io/trace_hdf5.cc PROPERTIES COMPILE_DEFINITIONS BSTUNE_HAVE_HDF5=0)

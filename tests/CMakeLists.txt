@@ -129,6 +129,20 @@ target_compile_options(integrity_test PRIVATE ${BSTUNE_TEST_OPTIONS})
 add_dependencies(integrity_test bstune_cli)
 gtest_discover_tests(integrity_test PROPERTIES LABELS integration DISCOVERY_TIMEOUT 60)
 
+# The HDF5 flavour picked whatever hdf5.pc points to (issue 40, item 4): configures a probe of
+# cmake/BstuneHdf5.cmake against scratch pkg-config files.
+if(EXISTS /usr/lib/x86_64-linux-gnu/pkgconfig/hdf5-serial.pc)
+  add_test(NAME Build.Hdf5IsTheSerialFlavourWhateverHdf5PcPointsTo
+    COMMAND ${CMAKE_COMMAND}
+      -DSOURCE_DIR=${PROJECT_SOURCE_DIR}
+      -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/hdf5_flavour_check
+      -DGENERATOR=${CMAKE_GENERATOR}
+      -DSERIAL_PC=/usr/lib/x86_64-linux-gnu/pkgconfig/hdf5-serial.pc
+      -P ${CMAKE_CURRENT_SOURCE_DIR}/hdf5_flavour_check.cmake)
+  set_tests_properties(Build.Hdf5IsTheSerialFlavourWhateverHdf5PcPointsTo PROPERTIES
+                       LABELS integration TIMEOUT 120)
+endif()
+
 # find_package(bstune) from an install: install into a scratch prefix, build a consumer of
 # bstune::bstune and one of bstune::control alone (its link line checked), run them.
 add_test(NAME Install.FindPackageFromAnInstall
