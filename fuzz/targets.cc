@@ -96,8 +96,8 @@ void LogDeclarations(const std::string& text) {
     if (ParseIntersampleDeclaration(declaration, true, &cli).empty()) std::abort();  // overrode
     if (cli != once) std::abort();  // a refused declaration changed what was declared
   }
-  ParseVehicleLog(second == std::string::npos ? std::string() : text.substr(second + 1),
-                  "fuzz.csv", map);
+  ParseVehicleLog(second == std::string::npos ? std::string() : text.substr(second + 1), "fuzz.csv",
+                  map);
 }
 
 void ScenarioFile(const std::string& text) { ParseScenario(text, InTuning("fuzz_scenario.json")); }
@@ -223,12 +223,18 @@ void Journals(const std::string& text) {
 
 const std::vector<Target>& Targets() {
   static const std::vector<Target> targets = {
-      {"log_csv", Log},           {"scenario", ScenarioFile},
-      {"tune_job", TuneJobFile},  {"bench_job", BenchJobFile},
-      {"model", ModelFileText},   {"vehicle", VehicleFile},
-      {"maneuver", ManeuverFile}, {"gains", GainsFile},
-      {"signals", Signals},       {"set_spec", SetSpec},
-      {"journals", Journals},     {"log_csv_mapped", MappedLog},
+      {"log_csv", Log},
+      {"scenario", ScenarioFile},
+      {"tune_job", TuneJobFile},
+      {"bench_job", BenchJobFile},
+      {"model", ModelFileText},
+      {"vehicle", VehicleFile},
+      {"maneuver", ManeuverFile},
+      {"gains", GainsFile},
+      {"signals", Signals},
+      {"set_spec", SetSpec},
+      {"journals", Journals},
+      {"log_csv_mapped", MappedLog},
       {"log_declarations", LogDeclarations},
   };
   return targets;

@@ -133,9 +133,10 @@ class IdentifyCommand final : public Command {
     const IdentifiedModel& model = r.model;
     if (r.summary.termination == IdentifySummary::Termination::kNothingIdentifiable) {
       // No solve ran: no time or solver report to give, no coefficient to list.
-      std::printf("nothing identified at %.4g km/h: no input was excited (the warning names what "
-                  "was constant); every coefficient is null in\n  ",
-                  model.vx * 3.6);
+      std::printf(
+          "nothing identified at %.4g km/h: no input was excited (the warning names what "
+          "was constant); every coefficient is null in\n  ",
+          model.vx * 3.6);
       for (const std::string& f : r.files) std::printf(" %s", f.c_str());
       std::printf("\n");
       return;

@@ -2,8 +2,8 @@
 
 #include <fcntl.h>
 #include <linux/fs.h>
-#include <sys/ioctl.h>
 #include <poll.h>
+#include <sys/ioctl.h>
 #include <sys/stat.h>
 #include <unistd.h>
 
@@ -139,8 +139,7 @@ void RequireReplaceable(const fs::path& path, const fs::path& target) {
   const bool known = ::ioctl(fd, FS_IOC_GETFLAGS, &flags) == 0;
   ::close(fd);
   if (known && (flags & (FS_IMMUTABLE_FL | FS_APPEND_FL)) != 0) {
-    Fail(path, std::string("is ") +
-                   ((flags & FS_IMMUTABLE_FL) != 0 ? "immutable" : "append-only") +
+    Fail(path, std::string("is ") + ((flags & FS_IMMUTABLE_FL) != 0 ? "immutable" : "append-only") +
                    " (chattr): it cannot be replaced; lsattr shows it, chattr -i or -a lifts it");
   }
 }

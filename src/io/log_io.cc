@@ -126,8 +126,9 @@ const SchemaColumn* FindSchema(std::string_view name) {
 
 // Text from a file as an error shows it: its first 64 bytes (a 60 KB cell is not echoed whole).
 std::string Shown(std::string_view text) {
-  return text.size() <= 64 ? std::string(text) : std::string(text.substr(0, 64)) + "… (" +
-                                                    std::to_string(text.size()) + " bytes)";
+  return text.size() <= 64
+             ? std::string(text)
+             : std::string(text.substr(0, 64)) + "… (" + std::to_string(text.size()) + " bytes)";
 }
 
 // One entry of a map: SCHEMA, SOURCE and UNIT checked and resolved.
@@ -378,7 +379,8 @@ VehicleLog ParseVehicleLog(const std::string& text, const std::string& origin,
       }
       for (size_t c = 0; c < header.size(); ++c) {
         for (size_t d = 0; d < c; ++d) {
-          if (header[c] == header[d]) fail(line_no, "column '" + Shown(header[c]) + "' appears twice");
+          if (header[c] == header[d])
+            fail(line_no, "column '" + Shown(header[c]) + "' appears twice");
         }
       }
       // Every schema column from the file's column the map names (its own name otherwise).
