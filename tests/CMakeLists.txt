@@ -68,7 +68,7 @@ foreach(name IN LISTS BSTUNE_UNIT_TESTS)
 endforeach()
 # simulator_test reads trace.h5 back through HDF5's own API.
 if(BSTUNE_HDF5)
-  target_include_directories(simulator_test PRIVATE ${HDF5_INCLUDE_DIRS})
+  target_include_directories(simulator_test PRIVATE ${BSTUNE_HDF5_INCLUDE_DIRS})
   target_compile_definitions(simulator_test PRIVATE BSTUNE_HAVE_HDF5=1)
 else()
   target_compile_definitions(simulator_test PRIVATE BSTUNE_HAVE_HDF5=0)
