@@ -534,29 +534,6 @@ TEST(Cli, IdentifyReportsConstantInputsAsNotIdentifiable) {
   EXPECT_FALSE(fs::exists(dir / "b.json"));
 }
 
-// A small tuning job on the paper example (2 s runs) in `dir`.
-fs::path WriteSmallJob(const fs::path& dir, int global, int local) {
-  const nlohmann::json j = {
-      {"name", "small"},
-      {"scenario", Source("tuning/paper_example_noise.json")},
-      {"patch", {{"timing", {{"duration_s", 2.0}, {"plant_substeps", 1}}}}},
-      {"variables",
-       {{{"name", "k_s1"}, {"min", 1.0}, {"max", 1500.0}},
-        {{"name", "k_z2"}, {"min", 0.1}, {"max", 1000.0}}}},
-      {"set", {{"seeds", {1, 2}}}},
-      {"validation", {{"seeds", {7}}}},
-      {"cost", {{"tracking", {{"weight", 1.0}}}, {"noise", {{"weight", 0.5}}}}},
-      {"algorithm",
-       {{"global", "DIRECT_L"},
-        {"local", "SBPLX"},
-        {"global_evaluations", global},
-        {"local_evaluations", local}}},
-      {"pareto", {{"weights", {0.1, 1.0}}, {"evaluations_per_point", 5}}}};
-  const fs::path path = dir / "job.json";
-  std::ofstream(path) << j.dump(2);
-  return path;
-}
-
 TEST(Cli, TuneWritesGainsHistoryAndPlotsThatSimulateReads) {
   const fs::path dir = TempDir("tune");
   const fs::path job = WriteSmallJob(dir, 12, 8);

@@ -25,11 +25,6 @@ namespace fs = std::filesystem;
 
 std::string Cli() { return BSTUNE_CLI; }
 
-std::string Slurp(const fs::path& p) {
-  std::ifstream in(p, std::ios::binary);
-  return std::string(std::istreambuf_iterator<char>(in), {});
-}
-
 // The names a figure's writer used or could be expected to use beside it: the old NAME.tmp that
 // gnuplot wrote by name, the script, and a spread of the atomic writer's NAME.tmp.PID.N.
 std::vector<std::string> PlantedNames(const std::vector<std::string>& figures) {
@@ -54,7 +49,7 @@ void ExpectNoWriteThroughPlantedLinks(const fs::path& dir, const std::vector<std
   const std::vector<std::string> names = PlantedNames(figures);
   for (const std::string& name : names) fs::create_symlink(victim, dir / name);
   run();
-  EXPECT_EQ(Slurp(victim), "precious\n");
+  EXPECT_EQ(ReadFile(victim), "precious\n");
   for (const std::string& name : names) {
     EXPECT_TRUE(fs::is_symlink(dir / name)) << name;
     EXPECT_EQ(fs::read_symlink(dir / name), victim) << name;
@@ -62,7 +57,7 @@ void ExpectNoWriteThroughPlantedLinks(const fs::path& dir, const std::vector<std
   for (const std::string& f : figures) {
     SCOPED_TRACE(f);
     EXPECT_TRUE(fs::is_regular_file(fs::symlink_status(dir / f)));
-    EXPECT_EQ(Slurp(dir / f).substr(0, 4), "\x89PNG");
+    EXPECT_EQ(ReadFile(dir / f).substr(0, 4), "\x89PNG");
   }
   for (const auto& entry : fs::directory_iterator(dir)) {
     const std::string name = entry.path().filename().string();
@@ -123,7 +118,7 @@ TEST(Integrity, SimulateAndIdentifyPlotsNeverFollowAPlantedLink) {
 // refused before the run, and nothing is written.
 TEST(Integrity, ASignalNamedLikeATraceColumnIsRefusedBeforeTheRun) {
   const fs::path dir = TempDir("signal_name");
-  std::string text = Slurp(Source("tuning/lane_keeping_model_80kph.json"));
+  std::string text = ReadFile(Source("tuning/lane_keeping_model_80kph.json"));
   const std::string model = "\"../data/c_class_sedan_model.json\"";
   for (size_t at; (at = text.find(model)) != std::string::npos;) {
     text.replace(at, model.size(), "\"" + Source("data/c_class_sedan_model.json") + "\"");
@@ -177,7 +172,7 @@ TEST(Integrity, BenchGainsMustNameAControllerOfTheJobAndAFile) {
 // The lines of a file, and the file again from them.
 std::vector<std::string> Lines(const fs::path& p) {
   std::vector<std::string> lines;
-  std::istringstream in(Slurp(p));
+  std::istringstream in(ReadFile(p));
   for (std::string l; std::getline(in, l);) lines.push_back(l);
   return lines;
 }
@@ -206,33 +201,12 @@ std::string Cell(const std::string& line, size_t c) {
   return cell;
 }
 
-// A small tuning job on the paper example (2 s runs).
-fs::path WriteTuneJob(const fs::path& dir, const std::vector<int>& seeds) {
-  const nlohmann::json j = {
-      {"name", "small"},
-      {"scenario", Source("tuning/paper_example_noise.json")},
-      {"patch", {{"timing", {{"duration_s", 2.0}, {"plant_substeps", 1}}}}},
-      {"variables",
-       {{{"name", "k_s1"}, {"min", 1.0}, {"max", 1500.0}},
-        {{"name", "k_z2"}, {"min", 0.1}, {"max", 1000.0}}}},
-      {"set", {{"seeds", seeds}}},
-      {"cost", {{"tracking", {{"weight", 1.0}}}, {"noise", {{"weight", 0.5}}}}},
-      {"algorithm",
-       {{"global", "DIRECT_L"},
-        {"local", "SBPLX"},
-        {"global_evaluations", 12},
-        {"local_evaluations", 8}}}};
-  const fs::path path = dir / "job.json";
-  std::ofstream(path) << j.dump(2);
-  return path;
-}
-
 // tune --resume verifies what it replays: a digit changed in a row, another job's history (other
 // seeds), a reordered column, a row whose check was forged: each is exit 2, naming the file, the
 // line and what differs. The history unchanged resumes.
 TEST(Integrity, TuneResumeRefusesAHistoryThatIsNotThisJobsAsWritten) {
   const fs::path dir = TempDir("resume_verify");
-  const fs::path job = WriteTuneJob(dir, {1, 2});
+  const fs::path job = WriteSmallJob(dir, 12, 8);
   const std::string tune = Cli() + " tune " + job.string() + " --no-plots --out ";
   std::string log;
   ASSERT_EQ(RunCommand(tune + (dir / "ref" / "g.json").string() + " -q", &log), 0) << log;
@@ -280,7 +254,7 @@ TEST(Integrity, TuneResumeRefusesAHistoryThatIsNotThisJobsAsWritten) {
     // The same job with other seeds: another job, whatever its costs.
     const fs::path other_dir = dir / "seeds";
     fs::create_directories(other_dir);
-    const fs::path other_job = WriteTuneJob(other_dir, {3, 4});
+    const fs::path other_job = WriteSmallJob(other_dir, 12, 8, {3, 4});
     WriteLines(other_dir / "g_history.csv", history);
     EXPECT_EQ(RunCommand(Cli() + " tune " + other_job.string() + " --no-plots --out " +
                              (other_dir / "g.json").string() + " --resume",
@@ -292,8 +266,8 @@ TEST(Integrity, TuneResumeRefusesAHistoryThatIsNotThisJobsAsWritten) {
   }
   EXPECT_EQ(resume("same", history), 0) << log;
   EXPECT_NE(log.find("verifying the history: "), std::string::npos) << log;
-  EXPECT_EQ(nlohmann::json::parse(Slurp(dir / "same" / "g.json"))["gains"],
-            nlohmann::json::parse(Slurp(dir / "ref" / "g.json"))["gains"]);
+  EXPECT_EQ(nlohmann::json::parse(ReadFile(dir / "same" / "g.json"))["gains"],
+            nlohmann::json::parse(ReadFile(dir / "ref" / "g.json"))["gains"]);
 }
 
 // bench --resume verifies its journal the same way: one metric's digit or one status changed, a
@@ -371,7 +345,7 @@ int InterruptedAfter(const std::string& command, double delay_s, std::string* lo
 }
 
 bool WholePng(const fs::path& p) {
-  const std::string png = Slurp(p);
+  const std::string png = ReadFile(p);
   return png.size() > 12 && png.substr(0, 4) == "\x89PNG" &&
          png.substr(png.size() - 8, 4) == "IEND";
 }
@@ -403,7 +377,9 @@ TEST(Integrity, ACtrlCAtAnyMomentLeavesNoTemporaryAndNoHalfFile) {
       const std::string name = e.path().filename().string();
       EXPECT_EQ(name.find(".tmp"), std::string::npos) << name;
       EXPECT_NE(name, ".plot.gp");
-      if (e.path().extension() == ".png") EXPECT_TRUE(WholePng(e.path())) << name;
+      if (e.path().extension() == ".png") {
+        EXPECT_TRUE(WholePng(e.path())) << name;
+      }
     }
   }
   EXPECT_GT(interrupted, 0) << "no SIGINT came before the end";
@@ -417,7 +393,7 @@ TEST(Integrity, ASecondCtrlCLeavesNoOtherJobsGainsAndBenchSaysHowToResume) {
   std::string log;
   fs::create_directories(dir / "first");
   fs::create_directories(dir / "second");
-  const fs::path first = WriteTuneJob(dir / "first", {1, 2});
+  const fs::path first = WriteSmallJob(dir / "first", 12, 8);
   ASSERT_EQ(RunCommand(Cli() + " tune " + first.string() + " -q --no-plots --out " +
                            (dir / "g.json").string(),
                        &log),
@@ -425,8 +401,8 @@ TEST(Integrity, ASecondCtrlCLeavesNoOtherJobsGainsAndBenchSaysHowToResume) {
       << log;
   ASSERT_TRUE(fs::exists(dir / "g.json"));
   // Another job at the same output whose every evaluation takes seconds (60 runs of 20 s).
-  const fs::path second = WriteTuneJob(dir / "second", {3, 4});
-  nlohmann::json j = nlohmann::json::parse(Slurp(second));
+  const fs::path second = WriteSmallJob(dir / "second", 12, 8, {3, 4});
+  nlohmann::json j = nlohmann::json::parse(ReadFile(second));
   std::vector<int> seeds(60);
   for (int i = 0; i < 60; ++i) seeds[static_cast<size_t>(i)] = 100 + i;
   j["set"]["seeds"] = seeds;
@@ -445,7 +421,7 @@ TEST(Integrity, ASecondCtrlCLeavesNoOtherJobsGainsAndBenchSaysHowToResume) {
   EXPECT_NE(log.find("stopped at once by a second Ctrl-C: no "), std::string::npos) << log;
   EXPECT_FALSE(fs::exists(dir / "g.json")) << "another job's gains beside this job's history";
   ASSERT_TRUE(fs::exists(dir / "g_history.csv"));
-  EXPECT_NE(Slurp(dir / "g_history.csv").find("\nevaluation,phase"), std::string::npos);
+  EXPECT_NE(ReadFile(dir / "g_history.csv").find("\nevaluation,phase"), std::string::npos);
   for (const auto& e : fs::directory_iterator(dir)) {
     EXPECT_EQ(e.path().filename().string().find(".tmp"), std::string::npos) << e.path();
   }
@@ -477,7 +453,7 @@ TEST(Integrity, SmallMessagesSayWhatIsWrongInAFewWords) {
             2);
   EXPECT_NE(log.find("--segment-s: '-1e308' must be > 0"), std::string::npos) << log;
   EXPECT_EQ(log.find("179769313486"), std::string::npos) << log;
-  EXPECT_EQ(RunCommand(Cli() + " tune " + WriteTuneJob(dir, {1}).string() +
+  EXPECT_EQ(RunCommand(Cli() + " tune " + WriteSmallJob(dir, 12, 8, {1}).string() +
                            " --max-time 1e999 --out " + (dir / "g.json").string(),
                        &log),
             2);
@@ -502,14 +478,14 @@ TEST(Integrity, SmallMessagesSayWhatIsWrongInAFewWords) {
       << log;
   EXPECT_EQ(log.find("0.00 s ()"), std::string::npos) << log;
   // A tuning with nothing to search.
-  EXPECT_EQ(RunCommand(Cli() + " tune " + WriteTuneJob(dir, {1}).string() +
+  EXPECT_EQ(RunCommand(Cli() + " tune " + WriteSmallJob(dir, 12, 8, {1}).string() +
                            " --max-evals 0 --no-plots --out " + (dir / "g0.json").string(),
                        &log),
             0)
       << log;
   EXPECT_NE(log.find("warning: an evaluation budget of 0"), std::string::npos) << log;
-  EXPECT_NE(Slurp(dir / "g0.json").find("an evaluation budget of 0"), std::string::npos);
-  nlohmann::json fixed = nlohmann::json::parse(Slurp(WriteTuneJob(dir, {1})));
+  EXPECT_NE(ReadFile(dir / "g0.json").find("an evaluation budget of 0"), std::string::npos);
+  nlohmann::json fixed = nlohmann::json::parse(ReadFile(WriteSmallJob(dir, 12, 8, {1})));
   for (auto& v : fixed["variables"]) v["fixed"] = true;
   std::ofstream(dir / "fixed.json") << fixed.dump(2);
   EXPECT_EQ(RunCommand(Cli() + " tune " + (dir / "fixed.json").string() + " --no-plots --out " +

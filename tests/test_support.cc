@@ -9,6 +9,7 @@
 
 #include <array>
 #include <cstdio>
+#include <fstream>
 #include <stdexcept>
 
 namespace bstune::testing {
@@ -97,6 +98,29 @@ double MaxAbsAfter(const std::vector<double>& t, const std::vector<double>& v, d
     m = std::max(m, std::abs(v[i]));
   }
   return m;
+}
+
+std::filesystem::path WriteSmallJob(const std::filesystem::path& dir, int global, int local,
+                                    const std::vector<int>& seeds) {
+  const nlohmann::json j = {
+      {"name", "small"},
+      {"scenario", Source("tuning/paper_example_noise.json")},
+      {"patch", {{"timing", {{"duration_s", 2.0}, {"plant_substeps", 1}}}}},
+      {"variables",
+       {{{"name", "k_s1"}, {"min", 1.0}, {"max", 1500.0}},
+        {{"name", "k_z2"}, {"min", 0.1}, {"max", 1000.0}}}},
+      {"set", {{"seeds", seeds}}},
+      {"validation", {{"seeds", {7}}}},
+      {"cost", {{"tracking", {{"weight", 1.0}}}, {"noise", {{"weight", 0.5}}}}},
+      {"algorithm",
+       {{"global", "DIRECT_L"},
+        {"local", "SBPLX"},
+        {"global_evaluations", global},
+        {"local_evaluations", local}}},
+      {"pareto", {{"weights", {0.1, 1.0}}, {"evaluations_per_point", 5}}}};
+  const std::filesystem::path path = dir / "job.json";
+  std::ofstream(path) << j.dump(2);
+  return path;
 }
 
 }  // namespace bstune::testing

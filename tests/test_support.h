@@ -5,6 +5,7 @@
 
 #include <filesystem>
 #include <string>
+#include <vector>
 
 #include "bstune/identify/identify.h"
 #include "bstune/io/log_io.h"
@@ -48,6 +49,12 @@ std::filesystem::path TempDir(const std::string& name);
 
 /// Runs a shell command, returns its exit status; stdout+stderr into *output.
 int RunCommand(const std::string& command, std::string* output);
+
+/// A small tuning job on the paper example (2 s runs) as `dir`/job.json: k_s1 and k_z2 free, the
+/// scenario set's `seeds`, a validation seed, a two-point Pareto sweep, DIRECT_L then SBPLX with
+/// `global` and `local` evaluations.
+std::filesystem::path WriteSmallJob(const std::filesystem::path& dir, int global, int local,
+                                    const std::vector<int>& seeds = {1, 2});
 
 }  // namespace bstune::testing
 

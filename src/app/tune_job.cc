@@ -3,6 +3,7 @@
 #include <chrono>
 #include <cmath>
 #include <exception>
+#include <fstream>
 #include <optional>
 
 #include "bstune/app/tune_job.h"
@@ -173,6 +174,7 @@ class TuneJobRun {
   bool Stopped() const { return team_.Agree(run_.stop && run_.stop->load()); }
   void ReadHistory(EvaluationCache* cache, std::vector<TuneHistoryRecord>* recorded);
   void RemoveStaleOutputs() const;
+  S2dSourceKind SourceOf(const TuneHistoryRecord& r) const;
   void VerifyReplayed(const std::vector<TuneHistoryRecord>& recorded,
                       const std::vector<ParamRef>& free_refs, CostEvaluator* evaluator);
   void TuneEverySource(CostEvaluator* evaluator, std::optional<HistoryJournal>* journal);
@@ -194,6 +196,19 @@ class TuneJobRun {
   TuneRunSummary result_;
 };
 
+// The ṡ₂d source of a history row: its phase names the sources after the first
+// ("levant:global").
+S2dSourceKind TuneJobRun::SourceOf(const TuneHistoryRecord& r) const {
+  const size_t colon = r.phase.find(':');
+  if (colon == std::string::npos) return job_.sources.front();
+  const auto parsed = S2dSourceFromString(r.phase.substr(0, colon));
+  if (!parsed) {
+    throw ConfigError(history_path_.string() + ":" + std::to_string(r.line_number), "phase",
+                      "\"" + r.phase + "\" names no ṡ₂d source");
+  }
+  return *parsed;
+}
+
 // --resume: the history a killed run left, into the cache (every rank parses the leader's text;
 // the leader rewrites the file once the run goes on).
 void TuneJobRun::ReadHistory(EvaluationCache* cache, std::vector<TuneHistoryRecord>* recorded) {
@@ -205,31 +220,32 @@ void TuneJobRun::ReadHistory(EvaluationCache* cache, std::vector<TuneHistoryReco
     return;
   }
   *recorded = ParseTuneHistory(*text, history_name, free_names_, job_.fingerprint);
-  for (const TuneHistoryRecord& r : *recorded) {
-    // The phase names the source after the first ("levant:global").
-    S2dSourceKind kind = job_.sources.front();
-    if (const size_t colon = r.phase.find(':'); colon != std::string::npos) {
-      const auto parsed = S2dSourceFromString(r.phase.substr(0, colon));
-      if (!parsed) {
-        throw ConfigError(history_name, "phase", "\"" + r.phase + "\" names no ṡ₂d source");
-      }
-      kind = *parsed;
-    }
-    cache->Add(kind, r.values, {r.cost, r.elapsed_s});
-  }
+  for (const TuneHistoryRecord& r : *recorded)
+    cache->Add(SourceOf(r), r.values, {r.cost, r.elapsed_s});
   Message("resuming from " + history_name + ": " + std::to_string(recorded->size()) +
           " evaluation(s) recorded, replayed without simulating");
   options_.cache = cache;
 }
 
-// The outputs of an earlier run at this path (GAINS.json and the plots) are removed as this run
-// begins its history: a run stopped at once (a second Ctrl-C, a kill) must not leave another
-// job's GAINS.json beside this job's history. (Through a link, its target goes; the link stays.)
+// The outputs of an earlier run of another job at this path (GAINS.json and the plots: the
+// history beside them has another fingerprint line) are removed as this run begins its history:
+// a run stopped at once (a second Ctrl-C, a kill) must not leave another job's GAINS.json beside
+// this job's history. An earlier run of this job keeps them until they are replaced (a kill
+// leaves the old file or the new one). (Through a link, its target goes; the link stays.)
 void TuneJobRun::RemoveStaleOutputs() const {
+  std::string first_line;
+  {
+    std::ifstream history(history_path_);
+    if (!history || !std::getline(history, first_line)) return;  // no earlier run's history
+  }
+  const std::string ours = TuneHistoryHeader(free_names_, job_.fingerprint);
+  if (first_line == ours.substr(0, ours.find('\n'))) return;  // an earlier run of this job
   TuneRunOptions with_plots = run_;
   with_plots.plots = true;
-  std::vector<std::string> files = TuneOutputFiles(gains_path_, with_plots);
-  files.front() = gains_path_.string();  // (the first is the history: kept for the replay)
+  std::vector<std::string> files = {gains_path_.string()};
+  for (const std::string& f : TuneOutputFiles(gains_path_, with_plots)) {
+    if (f != history_path_.string()) files.push_back(f);  // (the history: kept for the replay)
+  }
   for (const std::string& f : files) {
     std::error_code ec;
     const std::filesystem::path target = ResolveOutputPath(f);
@@ -264,9 +280,7 @@ void TuneJobRun::VerifyReplayed(const std::vector<TuneHistoryRecord>& recorded,
     row.elapsed_s = r.elapsed_s;
     row.best_so_far = r.best_so_far;
     row.spec = job_.start;
-    if (const size_t colon = r.phase.find(':'); colon != std::string::npos) {
-      row.spec.gains.s2d.kind = *S2dSourceFromString(r.phase.substr(0, colon));
-    }
+    row.spec.gains.s2d.kind = SourceOf(r);
     for (size_t k = 0; k < free_refs.size(); ++k) free_refs[k].Set(&row.spec, r.values[k]);
     row.cost = evaluator->Evaluate(row.spec);
     const std::string again = TuneHistoryLine(row, free_names_, salt);

@@ -64,14 +64,12 @@ std::string Duration(double seconds);
 /// "bstune: warning: MESSAGE" on stderr.
 void Warn(const std::string& message);
 
-/// From now on, Ctrl-C (SIGINT) or SIGTERM ends the command at once with exit code 130: every
-/// temporary an output writer holds is removed (the outputs are the old files or the new ones,
-/// whole) and "bstune: interrupted; MESSAGE" is printed (what was kept, how to go on). Every
-/// command but tune, which stops cleanly at the first Ctrl-C.
+/// From now on, Ctrl-C (SIGINT) or SIGTERM ends the command at once with exit code 130 (EndAtOnce
+/// with "bstune: interrupted; MESSAGE": what was kept, how to go on). Every command but tune, which
+/// stops cleanly at the first Ctrl-C. Called once per command, before its work.
 void InterruptAtOnce(const std::string& message);
-/// The message for the same, as a command goes on to another stage.
-void SetInterruptMessage(const std::string& message);
-/// For a signal handler: removes the live temporaries, prints `message` and exits with code 1.
-void EndAtOnceWith(const char* message) noexcept;
+/// For a signal handler: removes the live temporaries (the outputs are the old files or the new
+/// ones, whole), prints `message` and exits with `exit_code`. Async-signal-safe.
+[[noreturn]] void EndAtOnce(const char* message, int exit_code) noexcept;
 
 }  // namespace bstune::cli

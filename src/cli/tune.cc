@@ -35,7 +35,8 @@ extern "C" void OnInterrupt(int) {
   }
   // A second Ctrl-C kills; one within 0.5 s of the first is the same one delivered twice (as
   // `timeout` does: to the process, then to its group).
-  if (now - g_first_interrupt_ns.load() > 500000000LL) EndAtOnceWith(g_second_message.c_str());
+  if (now - g_first_interrupt_ns.load() > 500000000LL)
+    EndAtOnce(g_second_message.c_str(), static_cast<int>(ExitCode::kFailure));
 }
 
 class TuneCommand final : public Command {

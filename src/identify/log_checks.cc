@@ -183,17 +183,33 @@ double MedianStep(const VehicleLog& l) {
 
 // Whether b is a's drive: b[j] = a[j + shift] within each signal's tolerance over the overlap.
 // *work counts the sample comparisons.
-bool SameDrive(const VehicleLog& a, const VehicleLog& b, long* shift_out, double* work) {
+// What a log is compared by, computed once per log: its sample period, and each drive signal's
+// noise and spread.
+struct DriveStats {
+  double dt = 0.0;
+  std::array<double, 6> noise{}, spread{};
+};
+DriveStats StatsOf(const VehicleLog& l) {
+  DriveStats s;
+  s.dt = MedianStep(l);
+  const auto signals = DriveSignals(l);
+  for (size_t i = 0; i < signals.size(); ++i) {
+    s.noise[i] = DistinctNoiseStd({signals[i]});
+    s.spread[i] = StdOf({signals[i]});
+  }
+  return s;
+}
+
+bool SameDrive(const VehicleLog& a, const DriveStats& ka, const VehicleLog& b, const DriveStats& kb,
+               long* shift_out, double* work) {
   const size_t na = a.size(), nb = b.size(), n = std::min(na, nb);
   if (n < kMinPieceSamples) return false;
-  const double dta = MedianStep(a), dtb = MedianStep(b);
-  if (!(std::abs(dta - dtb) <= 0.01 * std::max(dta, dtb))) return false;
+  if (!(std::abs(ka.dt - kb.dt) <= 0.01 * std::max(ka.dt, kb.dt))) return false;
   const auto sa = DriveSignals(a), sb = DriveSignals(b);
   std::array<double, 6> tol{};
   for (size_t i = 0; i < tol.size(); ++i) {
-    const double noise = std::min(DistinctNoiseStd({sa[i]}), DistinctNoiseStd({sb[i]}));
-    const double spread = std::max(StdOf({sa[i]}), StdOf({sb[i]}));
-    tol[i] = std::max(kDuplicateTolerance * noise, 1e-5 * spread);
+    tol[i] = std::max(kDuplicateTolerance * std::min(ka.noise[i], kb.noise[i]),
+                      1e-5 * std::max(ka.spread[i], kb.spread[i]));
   }
   const long max_shift = static_cast<long>(std::min(kMaxDuplicateShift, n / 10));
   const size_t min_overlap = (9 * n + 9) / 10;
@@ -261,11 +277,13 @@ std::vector<size_t> NearDuplicateLogs(const std::vector<VehicleLog>& logs,
     stopped = true;
     return false;
   };
+  std::vector<DriveStats> stats;
+  for (const VehicleLog& l : logs) stats.push_back(StatsOf(l));
   for (size_t i = 0; i < logs.size(); ++i) {
     for (size_t j = 0; j < i && within_bound(); ++j) {
       if (std::find(drop.begin(), drop.end(), j) != drop.end()) continue;
       long shift = 0;
-      if (!SameDrive(logs[j], logs[i], &shift, &work)) continue;
+      if (!SameDrive(logs[j], stats[j], logs[i], stats[i], &shift, &work)) continue;
       warnings->push_back(
           logs[i].Name() + " holds the drive of " + logs[j].Name() +
           " (δ, F_bs and e1 … e4 agree to within a third of their noise, " + ShiftText(shift) +
@@ -276,9 +294,10 @@ std::vector<size_t> NearDuplicateLogs(const std::vector<VehicleLog>& logs,
     }
   }
   for (const VehicleLog& v : validation) {
+    const DriveStats validation_stats = StatsOf(v);
     for (size_t j = 0; j < logs.size() && within_bound(); ++j) {
       long shift = 0;
-      if (!SameDrive(logs[j], v, &shift, &work)) continue;
+      if (!SameDrive(logs[j], stats[j], v, validation_stats, &shift, &work)) continue;
       warnings->push_back(v.Name() + ": this validation log holds the drive of estimation log " +
                           logs[j].Name() + " (" + ShiftText(shift) +
                           "): its fit is not a validation");

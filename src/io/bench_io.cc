@@ -178,25 +178,13 @@ bool ReplayChecked(uint64_t salt, size_t index) {
 
 namespace {
 
-// A read file's JSON without what depends on when and where it was made: the times a fit took
-// and the paths of the logs it was fitted to (MODEL.json's ceres.time_s, fit_percent[].log).
-void EraseTimesAndPlaces(Json* j, int depth) {
+// `j` without `keys` in any object, at any depth: what a fingerprint leaves out.
+void EraseKeys(Json* j, std::initializer_list<const char*> keys, int depth = 0) {
   if (depth > static_cast<int>(io::kMaxJsonDepth) || !(j->is_object() || j->is_array())) return;
   if (j->is_object()) {
-    for (const char* key : {"time_s", "elapsed_s", "log"}) j->erase(key);
+    for (const char* key : keys) j->erase(key);
   }
-  for (Json& e : *j) EraseTimesAndPlaces(&e, depth + 1);
-}
-
-void ErasePathsAndDescriptions(Json* j, int depth) {
-  if (depth > static_cast<int>(io::kMaxJsonDepth) || !(j->is_object() || j->is_array())) return;
-  if (j->is_object()) {
-    j->erase("description");
-    for (const char* key : {"scenario", "file", "vehicle"}) {
-      if (j->contains(key) && (*j)[key].is_string()) (*j)[key] = "";
-    }
-  }
-  for (Json& e : *j) ErasePathsAndDescriptions(&e, depth + 1);
+  for (Json& e : *j) EraseKeys(&e, keys, depth + 1);
 }
 
 void HashReferencedFiles(const Json& j, const std::string& origin, uint64_t* hash, int depth) {
@@ -211,10 +199,11 @@ void HashReferencedFiles(const Json& j, const std::string& origin, uint64_t* has
       const std::string path = io::ResolvePath(origin, value.get<std::string>());
       *hash = Fnv1a(key + "\n", *hash);
       try {
-        // (The time a fit took and the logs' paths decide no cost.)
         Json file = Json::parse(ReadFile(path, io::kMaxJsonBytes), nullptr,
                                 /*allow_exceptions=*/false, /*ignore_comments=*/true);
-        EraseTimesAndPlaces(&file, 0);
+        // (When and where it was made decides no cost: the time a fit took, MODEL.json's
+        // ceres.time_s, and the paths of its logs, fit_percent[].log.)
+        EraseKeys(&file, {"time_s", "elapsed_s", "log"});
         *hash = Fnv1a(file.dump(), *hash);
       } catch (const std::exception&) {
         *hash = Fnv1a(path, *hash);
@@ -229,7 +218,7 @@ void HashReferencedFiles(const Json& j, const std::string& origin, uint64_t* has
 
 std::string ConfigForFingerprint(const std::string& json_text) {
   Json j = Json::parse(json_text, nullptr, /*allow_exceptions=*/false, /*ignore_comments=*/true);
-  ErasePathsAndDescriptions(&j, 0);
+  EraseKeys(&j, {"description", "scenario", "file", "vehicle"});
   return j.dump();
 }
 

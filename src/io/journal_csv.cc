@@ -35,11 +35,14 @@ JournalRow::JournalRow(std::string where, std::string_view line, size_t expected
   }
 }
 
-std::string RowCheck(std::string_view row_through_comma, uint64_t salt) {
+std::string Hex16(uint64_t v) {
   char hex[17];
-  std::snprintf(hex, sizeof hex, "%016llx",
-                static_cast<unsigned long long>(Fnv1a(row_through_comma, salt)));
+  std::snprintf(hex, sizeof hex, "%016llx", static_cast<unsigned long long>(v));
   return hex;
+}
+
+std::string RowCheck(std::string_view row_through_comma, uint64_t salt) {
+  return Hex16(Fnv1a(row_through_comma, salt));
 }
 
 std::string WithRowCheck(std::string row, uint64_t salt) {

@@ -36,6 +36,8 @@ class JournalRow {
   std::function<std::string(size_t)> column_name_;
 };
 
+/// A fingerprint or check as the journals write it: 16 hex digits.
+std::string Hex16(uint64_t v);
 /// The check that ends a journal row: FNV-1a of the row before it (through its last comma),
 /// from `salt` (the fingerprint of the job that wrote it), in 16 hex digits. One digit edited in
 /// a row, or a row of another job, fails it.

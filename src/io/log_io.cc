@@ -327,11 +327,10 @@ VehicleLog ParseVehicleLog(const std::string& text, const std::string& origin,
   std::vector<std::string> header;
   // Per file column: the schema columns it fills, each with its scale to SI.
   std::vector<std::vector<std::pair<std::vector<double>*, double>>> target;
-  std::vector<char> required_column;       // fills a required schema column
-  std::vector<std::string> required_name;  // which
-  std::vector<double> cells;               // a row's values, per file column
-  bool pending_break = false;              // a dropout since the last row
-  bool epoch = false;  // time from a clock's epoch: read relative to the first row
+  std::vector<std::string> required;  // per file column: the required schema column it fills, or ""
+  std::vector<double> cells;          // a row's values, per file column
+  bool pending_break = false;         // a dropout since the last row
+  bool epoch = false;                 // time from a clock's epoch: read relative to the first row
   long long whole0 = 0;
   double fraction0 = 0.0;
   size_t line_no = 0, pos = 0;
@@ -385,8 +384,7 @@ VehicleLog ParseVehicleLog(const std::string& text, const std::string& origin,
       }
       // Every schema column from the file's column the map names (its own name otherwise).
       target.assign(header.size(), {});
-      required_column.assign(header.size(), 0);
-      required_name.assign(header.size(), "");
+      required.assign(header.size(), "");
       cells.assign(header.size(), 0.0);
       for (const SchemaColumn& sc : kSchema) {
         const LogColumn* mapped = map.Find(sc.name);
@@ -422,14 +420,13 @@ VehicleLog ParseVehicleLog(const std::string& text, const std::string& origin,
         } else {
           dest = &log.optional[sc.name];
         }
-        if (sc.required && required_column[c]) {  // `delta=F_bs` while F_bs reads its own
-          fail(line_no, "column '" + source + "' would fill both " + required_name[c] + " and " +
+        if (sc.required && !required[c].empty()) {  // `delta=F_bs` while F_bs reads its own
+          fail(line_no, "column '" + source + "' would fill both " + required[c] + " and " +
                             sc.name + " (map one of them to another column)");
         }
         target[c].push_back({dest, mapped ? mapped->scale : 1.0});
         if (sc.required) {
-          required_column[c] = 1;
-          required_name[c] = sc.name;
+          required[c] = sc.name;
         }
         if (mapped && !mapped->unit.empty()) {
           log.comments.push_back(" column " + std::string(sc.name) + " from '" + source + "' in " +
@@ -457,7 +454,7 @@ VehicleLog ParseVehicleLog(const std::string& text, const std::string& origin,
       double& v = cells[c];
       const auto [ptr, ec] = std::from_chars(f.data(), f.data() + f.size(), v);
       const bool number = !f.empty() && ec == std::errc() && ptr == f.data() + f.size();
-      if (required_column[c] && (f.empty() || (number && std::isnan(v)))) {
+      if (!required[c].empty() && (f.empty() || (number && std::isnan(v)))) {
         dropout = true;
       } else if (error.empty() && !(number && std::isfinite(v))) {
         error = "column '" + Shown(header[c]) + "' (field " + std::to_string(c + 1) + "): " +

@@ -1,6 +1,5 @@
 // The tuning history, STEM_history.csv: what `tune --resume` replays. Its first line holds the
 // fingerprints of what decides a cost, each row ends in a check of its own cells.
-#include <cstdio>
 #include <iterator>
 #include <limits>
 
@@ -23,15 +22,9 @@ constexpr const char* kHistoryColumns[] = {
 constexpr size_t kHistoryFixed = std::size(kHistoryColumns);
 constexpr std::string_view kHistoryMark = "# bstune tune history: ";
 
-std::string Hex(uint64_t v) {
-  char hex[17];
-  std::snprintf(hex, sizeof hex, "%016llx", static_cast<unsigned long long>(v));
-  return hex;
-}
-
 std::string FingerprintLine(const TuneFingerprint& f) {
-  return std::string(kHistoryMark) + "bstune " + f.version + ", job " + Hex(f.job) + ", scenario " +
-         Hex(f.scenario) + ", files " + Hex(f.files) + "\n";
+  return std::string(kHistoryMark) + "bstune " + f.version + ", job " + io::Hex16(f.job) +
+         ", scenario " + io::Hex16(f.scenario) + ", files " + io::Hex16(f.files) + "\n";
 }
 
 std::string ColumnsLine(const std::vector<std::string>& free_names) {
