@@ -7,10 +7,14 @@
 #      corpus (scripts/fuzz.sh is the long campaign); the statistical and shipped-job tests run
 #      in 1 only (tests/CMakeLists.txt says why); this build has no MPI, the Release build has
 #      it (its MPI tests run mpirun).
-# Options: --no-sanitize (skip 2), --sanitize-only (skip 1). Env: JOBS (default: nproc).
+# Options: --no-sanitize (skip 2), --sanitize-only (skip 1). Env: JOBS (default: nproc),
+# TEST_TIMEOUT (seconds per test, default 600).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 jobs="${JOBS:-$(nproc)}"
+# A test that hangs fails after this many seconds (unless it states a TIMEOUT of its own)
+# instead of holding the run: the longest test takes about a minute on a 2-core machine.
+timeout="${TEST_TIMEOUT:-600}"
 release=1
 sanitize=1
 for arg in "$@"; do
@@ -28,7 +32,7 @@ generator_for() {
 if ((release)); then
   cmake -S . -B build $(generator_for build) -DCMAKE_BUILD_TYPE=Release
   cmake --build build -j "$jobs"
-  ctest --test-dir build --output-on-failure -j "$jobs"
+  ctest --test-dir build --output-on-failure -j "$jobs" --timeout "$timeout"
 fi
 if ((sanitize)); then
   # -O2 and line tables only (-g1): the sanitizers' reports keep file:line; full debug
@@ -40,5 +44,5 @@ if ((sanitize)); then
     -DBSTUNE_SANITIZE=ON -DBSTUNE_FUZZ=ON -DBSTUNE_BUILD_BENCHMARKS=OFF -DBSTUNE_MPI=OFF
   cmake --build build-sanitize -j "$jobs" --target sanitizer_tests
   ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1 \
-    ctest --test-dir build-sanitize --output-on-failure -j "$jobs" -L 'fast|fuzz'
+    ctest --test-dir build-sanitize --output-on-failure -j "$jobs" -L 'fast|fuzz' --timeout "$timeout"
 fi

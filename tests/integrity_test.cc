@@ -1,12 +1,14 @@
 // What bstune writes never follows a link planted beside it (issue 39): the figures gnuplot
 // draws go into temporaries bstune opened itself, and no script or temporary is left behind.
 #include <gtest/gtest.h>
+#include <unistd.h>
 
 #include <chrono>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include <nlohmann/json.hpp>
@@ -86,6 +88,51 @@ TEST(Integrity, AFailedPlotLeavesNoTemporaryAndNoFigure) {
       RunGnuplot(dir, "set terminal pngcairo\n" + GnuplotOutput(0) + "plot nonsense(\n", {"f.png"}),
       std::runtime_error);
   EXPECT_FALSE(fs::exists(dir / "f.png"));
+  EXPECT_TRUE(fs::is_empty(dir));
+}
+
+// The pid of this process's child named gnuplot, waiting at most 20 s for it to appear; 0 if none.
+pid_t GnuplotChild() {
+  for (int attempt = 0; attempt < 2000; ++attempt) {
+    for (const auto& e : fs::directory_iterator("/proc")) {
+      const std::string name = e.path().filename().string();
+      if (name.find_first_not_of("0123456789") != std::string::npos) continue;
+      std::ifstream stat(e.path() / "stat");
+      std::string pid, comm, state;
+      pid_t ppid = 0;
+      if (stat >> pid >> comm >> state >> ppid && ppid == ::getpid() && comm == "(gnuplot)")
+        return static_cast<pid_t>(std::stoi(pid));
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  return 0;
+}
+
+// gnuplot's own SIGINT handler can hang it for ever (it jumps out of malloc's lock), holding the
+// caller's stdout and stderr: it runs in a process group of its own, where a Ctrl-C to bstune's
+// group never reaches it, and StopLivePlots (what an interrupted command calls) kills it.
+TEST(Integrity, GnuplotRunsOutsideTheGroupACtrlCReachesAndStopLivePlotsEndsIt) {
+  const fs::path dir = TempDir("plot_group");
+  std::string error;
+  std::thread plot([&] {
+    try {
+      RunGnuplot(dir, "pause 30\nset terminal pngcairo\n" + GnuplotOutput(0) + "plot x\n",
+                 {"f.png"});
+    } catch (const std::runtime_error& e) {
+      error = e.what();
+    }
+  });
+  const pid_t child = GnuplotChild();
+  EXPECT_GT(child, 0);
+  if (child > 0) {
+    EXPECT_EQ(::getpgid(child), child);
+    EXPECT_NE(::getpgid(child), ::getpgrp());
+  }
+  const auto t0 = std::chrono::steady_clock::now();
+  StopLivePlots();
+  plot.join();
+  EXPECT_LT(std::chrono::steady_clock::now() - t0, std::chrono::seconds(25)) << "not killed";
+  EXPECT_NE(error.find("gnuplot failed"), std::string::npos) << error;
   EXPECT_TRUE(fs::is_empty(dir));
 }
 

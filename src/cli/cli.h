@@ -68,8 +68,9 @@ void Warn(const std::string& message);
 /// with "bstune: interrupted; MESSAGE": what was kept, how to go on). Every command but tune, which
 /// stops cleanly at the first Ctrl-C. Called once per command, before its work.
 void InterruptAtOnce(const std::string& message);
-/// For a signal handler: removes the live temporaries (the outputs are the old files or the new
-/// ones, whole), prints `message` and exits with `exit_code`. Async-signal-safe.
+/// For a signal handler: kills the gnuplot drawing (StopLivePlots), removes the live temporaries
+/// (the outputs are the old files or the new ones, whole), prints `message` and exits with
+/// `exit_code`. Async-signal-safe.
 [[noreturn]] void EndAtOnce(const char* message, int exit_code) noexcept;
 
 }  // namespace bstune::cli

@@ -10,6 +10,7 @@
 #include <string>
 
 #include "bstune/io/atomic_file.h"
+#include "bstune/io/plot.h"
 #include "cli.h"
 
 namespace bstune::cli {
@@ -35,6 +36,7 @@ void InterruptAtOnce(const std::string& message) {
 }
 
 void EndAtOnce(const char* message, int exit_code) noexcept {
+  StopLivePlots();
   RemoveLiveTemporaries();
   ssize_t ignored = ::write(STDERR_FILENO, message, std::strlen(message));
   (void)ignored;

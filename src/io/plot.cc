@@ -1,10 +1,13 @@
 #include <fcntl.h>
 #include <sys/mman.h>
+#include <sys/prctl.h>
 #include <sys/stat.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <atomic>
 #include <cerrno>
+#include <csignal>
 #include <cstdio>
 #include <filesystem>
 #include <memory>
@@ -15,6 +18,31 @@
 #include "bstune/io/plot.h"
 
 namespace bstune {
+
+namespace {
+
+// The gnuplot processes drawing now, for StopLivePlots (0: a free slot). Lock-free atomics only,
+// so a signal handler can read them. More plots at once than slots are not killed by
+// StopLivePlots; the parent-death signal still ends them when bstune ends.
+constexpr int kMaxLivePlots = 16;
+std::atomic<pid_t> g_live_plots[kMaxLivePlots];
+
+int AddLivePlot(pid_t pid) {
+  for (int i = 0; i < kMaxLivePlots; ++i) {
+    pid_t expected = 0;
+    if (g_live_plots[i].compare_exchange_strong(expected, pid)) return i;
+  }
+  return -1;
+}
+
+}  // namespace
+
+void StopLivePlots() noexcept {
+  for (std::atomic<pid_t>& p : g_live_plots) {
+    const pid_t pid = p.load();
+    if (pid > 0) ::kill(pid, SIGKILL);
+  }
+}
 
 void RunGnuplot(const std::filesystem::path& dir, const std::string& script,
                 const std::vector<std::string>& outputs) {
@@ -43,14 +71,22 @@ void RunGnuplot(const std::filesystem::path& dir, const std::string& script,
   std::vector<int> fds;
   for (const auto& f : figures) fds.push_back(f->descriptor());
   const int first_free = 3 + static_cast<int>(fds.size());
+  const pid_t parent = ::getpid();
   const pid_t pid = ::fork();
   if (pid < 0) throw std::runtime_error("gnuplot: fork failed");
   if (pid == 0) {
-    // Only async-signal-safe calls here. Each figure's descriptor is first moved above the
-    // numbers 3 … 3 + n − 1, so that no dup2 below closes one still to be placed.
+    // Only async-signal-safe calls here. gnuplot gets a process group of its own: a Ctrl-C (sent
+    // to the terminal's foreground group) or a group's SIGTERM never reaches it. gnuplot's own
+    // SIGINT handler jumps out of whatever it was doing, a lock held in malloc included, and can
+    // hang for ever holding bstune's stdout and stderr. bstune kills it instead (StopLivePlots),
+    // and the kernel does when bstune ends in any other way (the parent-death signal).
+    ::setpgid(0, 0);
+    if (::prctl(PR_SET_PDEATHSIG, SIGKILL) != 0 || ::getppid() != parent) ::_exit(126);
+    // Each figure's descriptor is first moved above the numbers 3 … 3 + n − 1, so that no dup2
+    // below closes one still to be placed; the moved copies close at exec.
     if (::dup2(script_fd, 0) != 0) ::_exit(126);
     for (int& fd : fds) {
-      fd = ::fcntl(fd, F_DUPFD, first_free);
+      fd = ::fcntl(fd, F_DUPFD_CLOEXEC, first_free);
       if (fd < 0) ::_exit(126);
     }
     for (size_t i = 0; i < fds.size(); ++i) {
@@ -61,9 +97,12 @@ void RunGnuplot(const std::filesystem::path& dir, const std::string& script,
     ::execvp("gnuplot", const_cast<char* const*>(argv));
     ::_exit(127);
   }
+  ::setpgid(pid, pid);  // as the child does: whichever runs first, the group is there
+  const int slot = AddLivePlot(pid);
   int status = 0;
   while (::waitpid(pid, &status, 0) < 0 && errno == EINTR) {
   }
+  if (slot >= 0) g_live_plots[slot].store(0);
   if (!WIFEXITED(status) || WEXITSTATUS(status) != 0) {
     if (WIFEXITED(status) && WEXITSTATUS(status) == 127) {
       throw std::runtime_error("gnuplot not found (install the Debian package gnuplot-nox)");

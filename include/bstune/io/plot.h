@@ -33,6 +33,11 @@ std::string GnuplotQuote(const std::string& s);
 /// (a descriptor bstune opened: a script names no output file).
 std::string GnuplotOutput(size_t index);
 
+/// For a signal handler: kills (SIGKILL) every gnuplot that RunGnuplot is waiting for. gnuplot
+/// runs in a process group of its own, so a Ctrl-C does not reach it; a command that ends at once
+/// calls this first. Async-signal-safe.
+void StopLivePlots() noexcept;
+
 /// Runs gnuplot on `script` (given on its standard input, never as a file) with `dir` as the
 /// working directory. Figure i of `outputs` is a temporary opened by AtomicFileWriter and given
 /// to gnuplot as a descriptor (GnuplotOutput(i)); it is renamed into place when gnuplot succeeds
