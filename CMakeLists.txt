@@ -204,6 +204,29 @@ install(FILES ${CMAKE_CURRENT_BINARY_DIR}/bstuneConfig.cmake
         DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/bstune)
 install(DIRECTORY tuning/ DESTINATION ${CMAKE_INSTALL_DATADIR}/bstune/tuning)
 
+# The Python module (python/): on when pybind11 and Python's headers are found (Debian's
+# pybind11-dev and python3-dev), off in the sanitizer build (an instrumented module needs the
+# sanitizer's runtime preloaded into python3).
+set(BSTUNE_PYTHON_DEFAULT OFF)
+if(NOT BSTUNE_SANITIZE)
+  # Debian's python3, where python3-numpy and python3-pytest install, before another on PATH.
+  if(NOT DEFINED Python3_EXECUTABLE AND EXISTS /usr/bin/python3)
+    set(Python3_EXECUTABLE /usr/bin/python3)
+  endif()
+  find_package(Python3 3.9 COMPONENTS Interpreter Development.Module QUIET)
+  find_package(pybind11 2.6 CONFIG QUIET)
+  if(Python3_FOUND AND pybind11_FOUND)
+    set(BSTUNE_PYTHON_DEFAULT ON)
+  endif()
+endif()
+option(BSTUNE_PYTHON "Build the Python module (default: on when pybind11 and Python are found)"
+       ${BSTUNE_PYTHON_DEFAULT})
+if(BSTUNE_PYTHON AND (NOT Python3_FOUND OR NOT pybind11_FOUND))
+  message(FATAL_ERROR "BSTUNE_PYTHON=ON, but pybind11 or Python's headers were not found "
+                      "(apt-get install pybind11-dev python3-dev)")
+endif()
+message(STATUS "bstune: Python ${BSTUNE_PYTHON}")
+
 if(BSTUNE_BUILD_TESTS)
   enable_testing()
   add_subdirectory(tests)
@@ -213,4 +236,8 @@ if(BSTUNE_BUILD_BENCHMARKS)
 endif()
 if(BSTUNE_FUZZ)
   add_subdirectory(fuzz)
+endif()
+
+if(BSTUNE_PYTHON)
+  add_subdirectory(python)
 endif()

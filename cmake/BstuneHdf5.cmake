@@ -1,6 +1,7 @@
 # bstune_find_hdf5(WITH_MPI): the HDF5 that simulate --trace hdf5 links, through Debian's
 # pkg-config files. Sets BSTUNE_HDF5_FOUND, BSTUNE_HDF5_FLAVOUR ("serial" or "mpi"),
-# BSTUNE_HDF5_INCLUDE_DIRS, BSTUNE_HDF5_LIBRARIES and BSTUNE_HDF5_NOTE (why none, if none).
+# BSTUNE_HDF5_INCLUDE_DIRS, BSTUNE_HDF5_LIBRARIES, BSTUNE_HDF5_SHARED_LIBRARY (the same flavour's
+# libhdf5.so, for shared objects) and BSTUNE_HDF5_NOTE (why none, if none).
 #
 # The serial flavour is asked for by name (hdf5-serial.pc) before hdf5.pc: hdf5.pc is a Debian
 # alternative that installing libsundials-dev, PETSc or Trilinos switches to the Open MPI build,
@@ -44,6 +45,10 @@ function(bstune_find_hdf5 with_mpi)
       # One cache entry per flavour: a flavour found before is not taken for another.
       find_library(BSTUNE_HDF5_ARCHIVE_${flavour} NAMES libhdf5.a PATHS ${libdirs}
                    NO_DEFAULT_PATH)
+      # The shared library, for a shared object that links bstune (the Python module): the
+      # archive is not position-independent code.
+      find_library(BSTUNE_HDF5_SHARED_${flavour} NAMES libhdf5.so PATHS ${libdirs}
+                   NO_DEFAULT_PATH)
       find_library(BSTUNE_SZ_LIBRARY NAMES sz)
       find_package(ZLIB QUIET)
       if(BSTUNE_HDF5_ARCHIVE_${flavour} AND BSTUNE_SZ_LIBRARY AND ZLIB_FOUND)
@@ -72,5 +77,10 @@ function(bstune_find_hdf5 with_mpi)
   set(BSTUNE_HDF5_FLAVOUR "${flavour}" PARENT_SCOPE)
   set(BSTUNE_HDF5_INCLUDE_DIRS "${includes}" PARENT_SCOPE)
   set(BSTUNE_HDF5_LIBRARIES "${libraries}" PARENT_SCOPE)
+  if(found AND BSTUNE_HDF5_SHARED_${flavour})
+    set(BSTUNE_HDF5_SHARED_LIBRARY "${BSTUNE_HDF5_SHARED_${flavour}}" PARENT_SCOPE)
+  else()
+    set(BSTUNE_HDF5_SHARED_LIBRARY "" PARENT_SCOPE)
+  endif()
   set(BSTUNE_HDF5_NOTE "${note}" PARENT_SCOPE)
 endfunction()

@@ -11,6 +11,7 @@ packages=(
   clang libclang-rt-14-dev libfuzzer-14-dev
   libopenmpi-dev openmpi-bin
   libhdf5-dev
+  pybind11-dev python3-dev python3-numpy python3-pytest
 )
 missing=()
 for p in "${packages[@]}"; do

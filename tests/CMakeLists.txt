@@ -152,6 +152,8 @@ add_test(NAME Install.FindPackageFromAnInstall
     -DCONTROL_SOURCE_DIR=${CMAKE_CURRENT_SOURCE_DIR}/install_consumer_control
     -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/install_check
     -DGENERATOR=${CMAKE_GENERATOR}
+    "-DPYTHON=$<$<BOOL:${BSTUNE_PYTHON}>:${Python3_EXECUTABLE}>"
+    -DSCENARIO=${PROJECT_SOURCE_DIR}/tuning/paper_example.json
     -P ${CMAKE_CURRENT_SOURCE_DIR}/install_check.cmake)
 set_tests_properties(Install.FindPackageFromAnInstall PROPERTIES LABELS integration
                      TIMEOUT 600)

@@ -52,3 +52,20 @@ foreach(f IN LISTS link_files)
   endforeach()
 endforeach()
 message(STATUS "bstune::control links alone: ${link_files}")
+# The Python package, where the build has it: installed under the prefix, imported from there
+# (not from the build tree) by the interpreter the build found, and it runs a scenario.
+if(PYTHON)
+  file(GLOB init LIST_DIRECTORIES false ${WORK_DIR}/prefix/lib/*/*/bstune/__init__.py)
+  if(NOT init)
+    message(FATAL_ERROR "cmake --install put no Python package bstune under ${WORK_DIR}/prefix/lib")
+  endif()
+  get_filename_component(package ${init} DIRECTORY)
+  get_filename_component(site ${package} DIRECTORY)
+  execute_process(COMMAND ${CMAKE_COMMAND} -E env PYTHONPATH=${site} ${PYTHON} -c
+      "import bstune, os; assert bstune.__file__.startswith(os.environ['PYTHONPATH']); r = bstune.simulate('${SCENARIO}', trace=False); assert r.status == 'completed'; print(r.metrics['e1_max_abs'])"
+    RESULT_VARIABLE rc OUTPUT_VARIABLE printed)
+  if(rc)
+    message(FATAL_ERROR "the installed Python package did not import and run (${site})")
+  endif()
+  message(STATUS "the installed Python package runs from ${site}: e1_max_abs ${printed}")
+endif()

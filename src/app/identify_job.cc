@@ -1,18 +1,54 @@
 #include "bstune/app/identify_job.h"
 
+#include <cmath>
+#include <cstdlib>
 #include <stdexcept>
 
 #include "bstune/io/atomic_file.h"
 #include "bstune/io/log_io.h"
 #include "bstune/io/model_io.h"
+#include "bstune/io/vehicle_io.h"
 
 namespace bstune {
+
+IdentifyOptions ResolveIdentifyOptions(const IdentifyArgs& a, IdentifyOptions m) {
+  if (a.mode != "free" && a.mode != "grey-box")
+    throw ConfigError("", "--mode", "'" + a.mode + "' is not free or grey-box");
+  m.mode = a.mode == "grey-box" ? IdentifyMode::kGreyBox : IdentifyMode::kFree;
+  if (!a.vehicle.empty()) {
+    m.vehicle = LoadVehicle(a.vehicle);
+    m.brake_lag_s = m.vehicle->brake_lag_s;  // the initial guess, or the known lag
+  }
+  if (a.brake_lag == "estimate") {
+    m.estimate_brake_lag = true;
+  } else if (a.brake_lag == "vehicle") {
+    if (!m.vehicle) throw ConfigError("", "--brake-lag vehicle", "needs --vehicle");
+  } else {
+    char* end = nullptr;
+    const double lag = std::strtod(a.brake_lag.c_str(), &end);
+    if (end == a.brake_lag.c_str() || *end != '\0' || !(lag >= 0.0) || !std::isfinite(lag)) {
+      throw ConfigError(
+          "", "--brake-lag",
+          "'" + a.brake_lag + "' is not 'estimate', 'vehicle' or a lag >= 0 in seconds");
+    }
+    m.brake_lag_s = lag;
+  }
+  for (const std::string& spec : a.intersample) {
+    const std::string error = ParseIntersampleDeclaration(spec, true, &m.intersample);
+    if (!error.empty()) throw ConfigError("", "--intersample", error);
+  }
+  m.estimate_offsets = !a.no_offsets;
+  m.follow_speed = !a.constant_coefficients;
+  return m;
+}
 
 IdentifyRunSummary RunIdentify(const IdentifyRunOptions& o) {
   std::vector<VehicleLog> logs, validation;
   size_t rows = 0, estimation_rows = 0;
   auto read = [&](const std::string& p, bool estimation) {
-    VehicleLog log = ReadVehicleLog(p, o.columns);
+    const auto given = o.texts.find(p);
+    VehicleLog log = given != o.texts.end() ? ParseVehicleLog(given->second, p, o.columns)
+                                            : ReadVehicleLog(p, o.columns);
     rows += log.t.size();
     if (estimation) estimation_rows += log.t.size();
     if (rows > kMaxIdentifyRows) {
@@ -45,9 +81,10 @@ IdentifyRunSummary RunIdentify(const IdentifyRunOptions& o) {
            (l.pieces > 1 ? "_piece" + std::to_string(l.piece) : std::string());
   };
   // Every output location, before the work.
-  CheckOutputFile(out);
-  CheckOutputFile(report);
-  if (o.plots) {
+  const bool write = !out.empty();
+  if (write) CheckOutputFile(out);
+  if (write) CheckOutputFile(report);
+  if (write && o.plots) {
     for (const VehicleLog& l : shown) {
       CheckOutputFile(dir / (plot_name(l) + ".csv"));
       CheckOutputFile(dir / (plot_name(l) + ".png"));
@@ -63,7 +100,12 @@ IdentifyRunSummary RunIdentify(const IdentifyRunOptions& o) {
     throw std::runtime_error(names + ": identification " + ToString(s.summary.termination) + " (" +
                              s.summary.message + "); no model written");
   }
-  WriteFileAtomic(out, ModelToJson(s.model, s.summary, o.identify));
+  s.model_json = ModelToJson(s.model, s.summary, o.identify);
+  if (!write) {
+    s.report_markdown = ModelReportMarkdown(s.model, s.summary, {});
+    return s;
+  }
+  WriteFileAtomic(out, s.model_json);
   s.files.push_back(out.string());
   if (o.plots) {
     // Each log simulated by its own model and initial state (as its fit % was computed).
@@ -91,7 +133,8 @@ IdentifyRunSummary RunIdentify(const IdentifyRunOptions& o) {
       s.warnings.push_back(std::string("plots skipped: ") + e.what());
     }
   }
-  WriteFileAtomic(report, ModelReportMarkdown(s.model, s.summary, s.plots));
+  s.report_markdown = ModelReportMarkdown(s.model, s.summary, s.plots);
+  WriteFileAtomic(report, s.report_markdown);
   s.report = report.string();
   s.files.push_back(s.report);
   return s;

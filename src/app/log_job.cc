@@ -10,9 +10,10 @@
 namespace bstune {
 
 LogSummary RunLog(const LogOptions& o) {
-  Maneuver maneuver = LoadManeuver(o.maneuver);
+  Maneuver maneuver = o.maneuver_text.empty() ? LoadManeuver(o.maneuver)
+                                              : ParseManeuver(o.maneuver_text, o.maneuver);
   if (o.seed != 0) maneuver.scenario.sensors.seed = o.seed;
-  CheckOutputFile(o.out);
+  if (!o.out.empty()) CheckOutputFile(o.out);
   const Simulator sim(maneuver.scenario);
   Simulator::Workspace ws = sim.MakeWorkspace();
   const RunResult result = sim.Run(&ws, RunOptions{});
@@ -21,9 +22,10 @@ LogSummary RunLog(const LogOptions& o) {
         o.maneuver + ": the vehicle left the valid range at t = " + std::to_string(result.t_end) +
         " s (" + result.reason + "); no log written");
   }
-  const std::string csv = ManeuverLogCsv(maneuver, ws.trace);
-  WriteFileAtomic(o.out, csv);
   LogSummary s;
+  s.csv = ManeuverLogCsv(maneuver, ws.trace);
+  const std::string& csv = s.csv;
+  if (!o.out.empty()) WriteFileAtomic(o.out, csv);
   s.maneuver = maneuver.scenario.name;
   s.vehicle = maneuver.vehicle_name;
   s.duration_s = maneuver.scenario.timing.duration_s;

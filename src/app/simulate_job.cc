@@ -34,7 +34,8 @@ void CheckSignalNames(const Scenario& scenario, const std::vector<std::string>& 
 }  // namespace
 
 SimulateSummary RunSimulate(const SimulateOptions& o) {
-  Scenario scenario = LoadScenario(o.scenario);
+  Scenario scenario = o.scenario_text.empty() ? LoadScenario(o.scenario)
+                                              : ParseScenario(o.scenario_text, o.scenario);
   if (!o.gains.empty()) ApplyGainsFile(o.gains, &scenario);
   if (o.seed != 0) scenario.sensors.seed = o.seed;
   if (o.mode) scenario.timing.mode = *o.mode;
@@ -51,7 +52,7 @@ SimulateSummary RunSimulate(const SimulateOptions& o) {
   } catch (const ConfigError& e) {
     throw e.In(o.gains.empty() ? o.scenario : o.gains + " / " + o.scenario);
   }
-  if (!o.trace_csv && !o.trace_hdf5)
+  if (!o.out.empty() && !o.trace_csv && !o.trace_hdf5)
     throw ConfigError("", "trace", "write trace.csv, trace.h5 or both");
   if (o.trace_hdf5 && !TraceHdf5Available()) {
     throw ConfigError("", "trace",
@@ -60,13 +61,14 @@ SimulateSummary RunSimulate(const SimulateOptions& o) {
   }
   // Every output location, before the run.
   const std::filesystem::path& out = o.out;
-  CheckOutputDirectory(out);
+  const bool write = !out.empty();
+  if (write) CheckOutputDirectory(out);
   for (const char* f :
        {"trace.csv", "summary.json", "trace_no_dbc.csv", "trace.h5", "trace_no_dbc.h5",
         "fig1_disturbances.png", "fig2_s1_s2.png", "fig3_tracking.png", "fig4_states.png",
         "fig5_input.png", "fig7_steering.png", "fig8_offset_and_input.png",
         "fig9_disturbances.png"}) {
-    CheckOutputFile(out / f);
+    if (write) CheckOutputFile(out / f);
   }
   SimulateSummary s;
   s.substeps = substeps;
@@ -86,13 +88,15 @@ SimulateSummary RunSimulate(const SimulateOptions& o) {
   const bool record_beside = ResolveThreads(o.threads) >= (o.trace_csv ? 3 : 2);
   auto run = [&] {
     const auto start = std::chrono::steady_clock::now();
-    s.result = sim->Evaluate(&ws, /*record_trace=*/true, 0, nullptr, {}, nullptr,
-                             o.trace_csv ? &progress : nullptr,
+    s.result = sim->Evaluate(&ws, /*record_trace=*/!o.out.empty() || o.trace_csv, 0, nullptr, {},
+                             nullptr, o.trace_csv ? &progress : nullptr,
                              /*record_beside=*/record_beside);
     s.run_time_in_seconds =
         std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   };
-  if (o.trace_csv) {
+  if (!write) {
+    run();
+  } else if (o.trace_csv) {
     // The run on a thread of its own while this one writes trace.csv from the rows it has
     // recorded (the same bytes as after it); a failed write waits for the run to end.
     std::optional<std::jthread> runner;
@@ -123,9 +127,14 @@ SimulateSummary RunSimulate(const SimulateOptions& o) {
       s.files.push_back((out / (stem + ".h5")).string());
     }
   };
+  s.summary_json =
+      SummaryJson(*sim, s.result, scenario.sensors.seed, substeps ? &*substeps : nullptr);
+  if (!write) {
+    s.trace = std::move(ws.trace);
+    return s;
+  }
   write_trace("trace", ws.trace, /*csv_written=*/true);
-  WriteFileAtomic(out / "summary.json", SummaryJson(*sim, s.result, scenario.sensors.seed,
-                                                    substeps ? &*substeps : nullptr));
+  WriteFileAtomic(out / "summary.json", s.summary_json);
   s.files.push_back((out / "summary.json").string());
   bool twin = false;
   if (vehicle && scenario.HasController()) {
@@ -151,6 +160,7 @@ SimulateSummary RunSimulate(const SimulateOptions& o) {
       s.warnings.push_back(std::string("plots skipped: ") + e.what());
     }
   }
+  s.trace = std::move(ws.trace);
   return s;
 }
 

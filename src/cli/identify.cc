@@ -1,13 +1,10 @@
 // `bstune identify LOG.csv… --out MODEL.json`
-#include <cmath>
 #include <cstdio>
-#include <cstdlib>
 
 #include "bstune/app/identify_job.h"
 #include "bstune/format.h"
 #include "bstune/io/log_io.h"
 #include "bstune/io/model_io.h"
-#include "bstune/io/vehicle_io.h"
 #include "cli.h"
 
 namespace bstune::cli {
@@ -86,32 +83,14 @@ class IdentifyCommand final : public Command {
     SetSolverLog(verbose_);
     if (!columns_.empty()) o_.columns = ParseLogColumnMap(columns_, "--columns");
     if (!log_map_.empty()) o_.columns = LoadLogColumnMap(log_map_);
-    m_.mode = mode_ == "grey-box" ? IdentifyMode::kGreyBox : IdentifyMode::kFree;
-    if (!vehicle_.empty()) {
-      m_.vehicle = LoadVehicle(vehicle_);
-      m_.brake_lag_s = m_.vehicle->brake_lag_s;  // the initial guess, or the known lag
-    }
-    if (brake_lag_ == "estimate") {
-      m_.estimate_brake_lag = true;
-    } else if (brake_lag_ == "vehicle") {
-      if (!m_.vehicle) throw ConfigError("", "--brake-lag vehicle", "needs --vehicle");
-    } else {
-      char* end = nullptr;
-      const double lag = std::strtod(brake_lag_.c_str(), &end);
-      if (end == brake_lag_.c_str() || *end != '\0' || !(lag >= 0.0) || !std::isfinite(lag)) {
-        throw ConfigError("", "--brake-lag",
-                          "'" + brake_lag_ +
-                              "' is not 'estimate', 'vehicle' or a lag >= 0 in "
-                              "seconds");
-      }
-      m_.brake_lag_s = lag;
-    }
-    for (const std::string& spec : intersample_) {
-      const std::string error = ParseIntersampleDeclaration(spec, true, &m_.intersample);
-      if (!error.empty()) throw ConfigError("", "--intersample", error);
-    }
-    m_.estimate_offsets = !no_offsets_;
-    m_.follow_speed = !constant_coefficients_;
+    IdentifyArgs args;
+    args.mode = mode_;
+    args.vehicle = vehicle_;
+    args.brake_lag = brake_lag_;
+    args.intersample = intersample_;
+    args.no_offsets = no_offsets_;
+    args.constant_coefficients = constant_coefficients_;
+    m_ = ResolveIdentifyOptions(args, m_);
     o_.identify = m_;
     o_.out = out_;
     o_.plots = !no_plots_;

@@ -9,8 +9,9 @@
 namespace bstune {
 
 struct LogOptions {
-  std::string maneuver;       ///< MANEUVER.json
-  std::filesystem::path out;  ///< LOG.csv
+  std::string maneuver;       ///< MANEUVER.json (with maneuver_text: the name its messages give)
+  std::string maneuver_text;  ///< the maneuver's JSON itself, read instead of the file
+  std::filesystem::path out;  ///< LOG.csv; empty: not written (the text is returned)
   uint64_t seed = 0;          ///< sensor-noise seed replacing the maneuver's (0 = keep)
 };
 
@@ -20,7 +21,8 @@ struct LogSummary {
   double duration_s = 0.0;
   double speed_kmh = 0.0;
   double log_rate_hz = 0.0;
-  long lines = 0;  ///< of the CSV
+  long lines = 0;   ///< of the CSV
+  std::string csv;  ///< the log's text
 };
 
 /// Checks the output, drives the maneuver and writes the log. Throws ConfigError for invalid

@@ -13,8 +13,13 @@
 namespace bstune {
 
 struct SimulateOptions {
-  std::string scenario;       ///< SCENARIO.json
-  std::filesystem::path out;  ///< output directory
+  std::string scenario;  ///< SCENARIO.json (with scenario_text: the name its messages give)
+  /// The scenario's JSON itself, read instead of the file `scenario` when not empty (the Python
+  /// module's dicts); relative paths in it are relative to the working directory.
+  std::string scenario_text;
+  /// The output directory. Empty: nothing is written (no figures either); the trace (when
+  /// trace_csv) and summary.json's text are returned in the summary.
+  std::filesystem::path out;
   /// A GAINS.json replacing the scenario's gains (or its controller, for a tuned baseline).
   std::string gains;
   uint64_t seed = 0;  ///< measurement-noise seed replacing the scenario's (0 = keep)
@@ -42,13 +47,15 @@ struct SimulateSummary {
   double run_time_in_seconds = 0.0;  ///< the run itself (with its clean twin for noise)
   std::vector<std::string> files;    ///< written: the trace(s), summary.json, then the rest
   std::vector<std::string> warnings;
+  Trace trace;               ///< the run's (trace.csv's columns and rows)
+  std::string summary_json;  ///< summary.json's text
 };
 
-/// Loads the scenario, checks every output location, runs it (with a clean run first when it has
-/// noise), writes DIR/trace.csv (and/or DIR/trace.h5) and DIR/summary.json, on the vehicle also the
-/// run without DBC (trace_no_dbc.csv), and the figures. A diverged run is a result (its outputs are
-/// written), not an error. Throws ConfigError for invalid input, std::runtime_error for a failed
-/// write.
+/// Loads the scenario, checks every output location (none with `out` empty), runs it (with a clean
+/// run first when it has noise), writes DIR/trace.csv (and/or DIR/trace.h5) and DIR/summary.json,
+/// on the vehicle also the run without DBC (trace_no_dbc.csv), and the figures. A diverged run is a
+/// result (its outputs are written), not an error. Throws ConfigError for invalid input,
+/// std::runtime_error for a failed write.
 SimulateSummary RunSimulate(const SimulateOptions& options);
 
 }  // namespace bstune

@@ -39,6 +39,8 @@ class Trace {
     if (rows_ >= capacity_) return nullptr;
     return &data_[static_cast<size_t>(rows_++) * cols()];
   }
+  /// The rows, row after row (rows() × cols() doubles): column c of row r at r·cols() + c.
+  const double* data() const { return data_.data(); }
   /// Column as a vector (allocates; for tests and output).
   std::vector<double> ColumnValues(const std::string& name) const;
 

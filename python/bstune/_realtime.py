@@ -1,0 +1,62 @@
+"""The real-time objects: the controller's models and the paper's controller, stepped by the
+caller's own loop (a Python simulation, python-control's NonlinearIOSystem)."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from typing import Any, Mapping, Optional, Union
+
+from . import _bstune
+
+
+def PaperExample81(a3: float = 20.0, a4: float = 4.0) -> "_bstune.Model":
+    """The paper's example, eq. (81) (n = 4, r = 2), with its a₃, a₄."""
+    return _bstune._paper_example_81(float(a3), float(a4))
+
+
+def LateralModel(model: Union[str, os.PathLike, Mapping[str, float]], vx: Optional[float] = None) -> "_bstune.Model":
+    """The lateral error model (83) in the coupled normal form (n = 4, r = 2, w = (δ, ψ̇_des)):
+    from a MODEL.json (at its own speed, or a grey-box model at ``vx`` [m/s]) or from the 11
+    coefficients by name (a22 … b_F4) at ``vx``."""
+    if isinstance(model, Mapping):
+        if vx is None:
+            raise ValueError("LateralModel: coefficients need their speed vx [m/s]")
+        return _bstune._lateral_model(dict(model), float(vx))
+    return _bstune._lateral_model_file(os.fspath(model), math.nan if vx is None else float(vx))
+
+
+class Controller:
+    """The paper's controller (eq. (45): backstepping with the disturbance observer and the
+    super-twisting input) on ``model``, with ``gains`` (a GAINS.json path, its gains as a dict,
+    or None for the paper's), sampled every ``period_s`` [s], its output clamped to
+    [u_min, u_max] and moved at most ``rate_max`` per second.
+
+    ``step(t, x, w=None, w_dot=None, y_d=None)`` takes one sample: x the n measured states, w
+    and w_dot the model's exogenous signals and their derivatives (zeros when None), y_d the
+    reference and its r + 1 derivatives (zeros when None); it returns a dict with u (the input
+    to apply), s1, s2, s2d, s2d_dot, z2, phi1, phi2, d1_hat, d2_hat, e (e₀ … e_r) and finite.
+    ``reset()`` starts again from the initial state. Each step runs the same C++ ``Step`` as a
+    real-time task."""
+
+    def __init__(self, model, gains: Any = None, period_s: float = 1e-3,
+                 u_min: float = -math.inf, u_max: float = math.inf, rate_max: float = math.inf):
+        if gains is None:
+            text = ""
+        elif isinstance(gains, Mapping):
+            text = json.dumps(dict(gains))
+        else:
+            with open(os.fspath(gains)) as f:
+                text = f.read()
+        self.model = model
+        self._c = _bstune._Controller(model, text, float(period_s), float(u_min), float(u_max),
+                                      float(rate_max))
+
+    def reset(self) -> None:
+        """The state after construction (the observer's and the filter's at zero)."""
+        self._c.reset()
+
+    def step(self, t: float, x, w=None, w_dot=None, y_d=None) -> dict:
+        """One controller sample at time t [s]; see the class's documentation."""
+        return self._c.step(float(t), x, w, w_dot, y_d)

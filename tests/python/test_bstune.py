@@ -1,0 +1,256 @@
+"""The Python module against the command's files on the same input (bit for bit where the
+arithmetic is the same), its errors, its arrays and its real-time controller. Run by ctest
+(Python.Pytest) with PYTHONPATH=build/python and BSTUNE_CLI set to the bstune binary."""
+
+import csv
+import json
+import math
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import bstune
+
+ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+CLI = os.environ.get("BSTUNE_CLI", os.path.join(ROOT, "build", "bstune"))
+PAPER = os.path.join(ROOT, "tuning", "paper_example.json")
+SEDAN = os.path.join(ROOT, "tuning", "vehicles", "c_class_sedan.json")
+LOG80 = os.path.join(ROOT, "data", "ident_80kph.csv")
+
+
+def run(*args):
+    p = subprocess.run([CLI, *args], capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr
+    return p
+
+
+def read_csv(path):
+    with open(path, newline="") as f:
+        rows = list(csv.reader(l for l in f if not l.startswith("#")))
+    header, body = rows[0], rows[1:]
+    return {name: np.array([float(r[i]) for r in body]) for i, name in enumerate(header)}
+
+
+# --------------------------------------------------------------------------------- simulate
+
+
+def test_simulate_gives_the_commands_summary_and_trace_bit_for_bit(tmp_path):
+    run("simulate", PAPER, "-q", "--no-plots", "--out", str(tmp_path))
+    with open(tmp_path / "summary.json") as f:
+        summary = json.load(f)
+    r = bstune.simulate(PAPER)
+    assert r.status == summary["status"] == "completed"
+    assert r.metrics == summary["metrics"]  # every metric, to the bit (round-trip digits)
+    assert r.summary == summary
+    trace = read_csv(tmp_path / "trace.csv")
+    assert list(r.trace) == list(trace)
+    for name, column in trace.items():
+        assert np.array_equal(r.trace[name], column), name
+    assert r.trace["e1"].shape == (20001,)
+
+
+def test_trace_arrays_are_views_of_the_runs_rows_not_copies():
+    r = bstune.simulate(PAPER)
+    e1, u = r.trace["e1"], r.trace["u"]
+    assert not e1.flags["OWNDATA"] and e1.base is not None
+    assert e1.dtype == np.float64 and not e1.flags["WRITEABLE"]
+    cols = len(r.trace)
+    assert e1.strides == (8 * cols,)
+    # All the columns share one buffer of rows × cols doubles: no Python float per cell.
+    start = e1.__array_interface__["data"][0] - 8 * list(r.trace).index("e1")
+    assert u.__array_interface__["data"][0] == start + 8 * list(r.trace).index("u")
+    del r
+    assert math.isfinite(float(e1[-1]))  # the arrays keep the trace alive
+
+
+def test_a_scenario_dict_is_the_same_run_as_its_file():
+    with open(PAPER) as f:
+        config = json.load(f)
+    config["timing"]["duration_s"] = 2.0
+    a = bstune.simulate(config, trace=False)
+    assert a.trace is None and a.status == "completed"
+    b = bstune.simulate(config)
+    assert a.metrics == b.metrics
+
+
+def test_the_seed_and_the_gains_override_the_scenario(tmp_path):
+    noisy = os.path.join(ROOT, "tuning", "paper_example_noise.json")
+    run("simulate", noisy, "--seed", "7", "-q", "--no-plots", "--out", str(tmp_path))
+    with open(tmp_path / "summary.json") as f:
+        assert bstune.simulate(noisy, seed=7, trace=False).metrics == json.load(f)["metrics"]
+    assert bstune.simulate(noisy, seed=8, trace=False).metrics != bstune.simulate(noisy, seed=7, trace=False).metrics
+
+
+# ------------------------------------------------------------------------------------ errors
+
+
+def test_an_invalid_field_is_a_config_error_naming_it():
+    with open(PAPER) as f:
+        config = json.load(f)
+    config["controller"]["gains"]["k_s1"] = -1
+    with pytest.raises(bstune.ConfigError) as e:
+        bstune.simulate(config)
+    assert "k_s1" in str(e.value) and "<scenario dict>" in str(e.value)
+    assert issubclass(bstune.ConfigError, ValueError)
+    with pytest.raises(bstune.ConfigError, match="no_such.json"):
+        bstune.simulate("no_such.json")
+
+
+def test_a_bad_argument_is_a_value_error():
+    with pytest.raises(ValueError, match="mode"):
+        bstune.simulate(PAPER, mode="fast")
+    with pytest.raises(ValueError, match="a path or a dict"):
+        bstune.simulate(42)
+    c = bstune.Controller(bstune.PaperExample81())
+    with pytest.raises(ValueError, match="x: expected 4 numbers"):
+        c.step(0.0, [0.0, 0.0])
+
+
+def test_a_log_that_cannot_be_read_is_a_data_error_with_line_and_column():
+    log = {"t": [0.0, 0.01, 0.02], "vx": [22.0, 22.0, 22.0]}  # no delta, e1 …
+    with pytest.raises(bstune.DataError, match="missing required column"):
+        bstune.identify(log, vehicle=SEDAN)
+    assert issubclass(bstune.DataError, bstune.ConfigError)
+    table = bstune.log(os.path.join(ROOT, "tuning", "maneuvers", "ident_80kph.json"))
+    table["e1"] = table["e1"].copy()
+    table["e1"][10] = float("inf")
+    with pytest.raises(bstune.DataError, match="log_1"):
+        bstune.identify(table, vehicle=SEDAN)
+
+
+# ------------------------------------------------------------------------- log and identify
+
+
+def test_log_gives_the_commands_log(tmp_path):
+    maneuver = os.path.join(ROOT, "tuning", "maneuvers", "ident_80kph.json")
+    run("log", maneuver, "-q", "--out", str(tmp_path / "log.csv"))
+    expected = read_csv(tmp_path / "log.csv")
+    got = bstune.log(maneuver)
+    assert list(got) == list(expected)
+    for name in expected:
+        assert np.array_equal(got[name], expected[name]), name
+
+
+def test_identify_gives_the_commands_model_and_a_table_the_same_as_its_csv(tmp_path):
+    out = tmp_path / "m.json"
+    run("identify", LOG80, "--mode", "grey-box", "--vehicle", SEDAN, "--input-noise-replicates",
+        "0", "--no-plots", "-q", "--out", str(out))
+    with open(out) as f:
+        expected = json.load(f)
+    with pytest.warns(UserWarning, match="not excited"):
+        m = bstune.identify(LOG80, vehicle=SEDAN, input_noise_replicates=0)
+    nan_is_none = lambda d: {k: (None if isinstance(v, float) and math.isnan(v) else v) for k, v in d.items()}
+    assert nan_is_none(m.coefficients) == expected["coefficients"]
+    assert nan_is_none(m.std) == expected["std"]
+    assert m.physical == expected["physical"] and m.physical_std == expected["physical_std"]
+    assert m.fit_percent[LOG80] == [expected["fit_percent"][0][k] for k in ("e1", "e2", "e3", "e4")]
+    # The same log as a dict of arrays (read from its CSV): the same model to the bit.
+    table = read_csv(LOG80)
+    with pytest.warns(UserWarning):
+        t = bstune.identify(table, vehicle=SEDAN, input_noise_replicates=0)
+    assert t.coefficients == m.coefficients and t.physical == m.physical
+    m.save(tmp_path / "again.json")
+    with open(tmp_path / "again.json") as f:
+        assert json.load(f)["coefficients"] == expected["coefficients"]
+    assert json.loads(m.to_json())["physical"] == expected["physical"]
+    assert not [p for p in os.listdir(tmp_path) if p.endswith(".tmp")]
+
+
+def test_identify_reads_foreign_columns_and_units_through_the_column_map():
+    table = read_csv(LOG80)
+    foreign = {("speed_kmh" if k == "vx" else k): (v * 3.6 if k == "vx" else v) for k, v in table.items()}
+    with pytest.warns(UserWarning):
+        a = bstune.identify(foreign, vehicle=SEDAN, input_noise_replicates=0,
+                            columns={"vx": "speed_kmh:km/h"})
+    with pytest.warns(UserWarning):
+        b = bstune.identify(table, vehicle=SEDAN, input_noise_replicates=0)
+    for k in a.physical:
+        assert a.physical[k] == pytest.approx(b.physical[k], rel=1e-9)
+    with pytest.raises(bstune.ConfigError, match="brake-lag"):
+        bstune.identify(table, vehicle=SEDAN, brake_lag="soon")
+
+
+# ------------------------------------------------------------------------------ tune, bench
+
+
+def test_tune_gives_the_commands_gains_and_calls_progress_per_evaluation(tmp_path):
+    job = os.path.join(ROOT, "tuning", "paper_example_tune.json")
+    run("tune", job, "--max-evals", "12", "--threads", "2", "--no-plots", "-q", "--out",
+        str(tmp_path / "g.json"))
+    with open(tmp_path / "g.json") as f:
+        expected = json.load(f)
+    rows = []
+    r = bstune.tune(job, max_evals=12, threads=2, progress=rows.append)
+    assert r.gains == expected["gains"]
+    assert r.cost == expected["cost"]["tuned"]["total"]
+    assert not r.interrupted and r.files is None
+    # One row per evaluation of each ṡ₂d source the job tunes (each source counts from 1).
+    assert len(rows) >= 12 and all(1 <= row["evaluation"] <= row["budget"] for row in rows)
+    assert all(set(row["best"]) >= {"total", "tracking", "effort", "noise"} for row in rows)
+    history = r.history
+    assert len(history["evaluation"]) >= 12 and np.all(np.isfinite(history["cost"]))
+    assert history["cost"].min() <= r.cost + 1e-12
+
+
+def test_an_exception_in_progress_stops_the_tuning_and_is_raised():
+    job = os.path.join(ROOT, "tuning", "paper_example_tune.json")
+
+    def stop(row):
+        if row["evaluation"] >= 3:
+            raise RuntimeError("enough")
+
+    with pytest.raises(RuntimeError, match="enough"):
+        bstune.tune(job, max_evals=400, threads=1, progress=stop)
+
+
+# ----------------------------------------------------------------------------- the controller
+
+
+def test_the_controller_closes_a_loop_written_in_python():
+    model = bstune.PaperExample81(a3=20, a4=4)
+    assert (model.n, model.r, model.num_w) == (4, 2, 0)
+    c = bstune.Controller(model, period_s=1e-3, u_min=-200, u_max=200)
+    x = np.array([0.5, 0.0, 0.0, 0.0])
+    dt, sub = 1e-3, 10
+    us = []
+    for k in range(3000):  # 3 s of the plant (81) by explicit Euler at 0.1 ms, no disturbance
+        out = c.step(k * dt, x, y_d=[0.0, 0.0, 0.0, 0.0])
+        assert out["finite"] and -200 <= out["u"] <= 200
+        us.append(out["u"])
+        for _ in range(sub):
+            f_r, f_n, g = model.evaluate(x)
+            x = x + (dt / sub) * np.array([x[1], f_r + 20 * x[2] + 4 * x[3], x[3], f_n + g * out["u"]])
+    assert abs(x[0]) < 0.02  # from 0.5: the tracking error driven to the boundary layer
+    c.reset()
+    again = c.step(0.0, [0.5, 0.0, 0.0, 0.0], y_d=[0.0, 0.0, 0.0, 0.0])
+    assert again["u"] == us[0]
+
+
+def test_ctrl_c_stops_a_long_tune_with_the_best_gains_so_far():
+    import signal
+    import time
+
+    script = (
+        "import sys, bstune\n"
+        "job = sys.argv[1]\n"
+        "def progress(row):\n"
+        "    if row['evaluation'] == 2: print('started', flush=True)\n"
+        "try:\n"
+        "    bstune.tune(job, max_evals=100000, threads=1, progress=progress)\n"
+        "    print('finished')\n"
+        "except KeyboardInterrupt as e:\n"
+        "    r = e.result\n"
+        "    print('interrupted', r.interrupted, sorted(r.gains), len(r.history['cost']), flush=True)\n"
+    )
+    job = os.path.join(ROOT, "tuning", "paper_example_tune.json")
+    p = subprocess.Popen([sys.executable, "-c", script, job], stdout=subprocess.PIPE, text=True)
+    assert p.stdout.readline().strip() == "started"
+    time.sleep(0.3)
+    p.send_signal(signal.SIGINT)
+    out, _ = p.communicate(timeout=120)
+    words = out.split()
+    assert words[:2] == ["interrupted", "True"], out
+    assert "k_s1" in out and int(words[-1]) >= 2
