@@ -254,3 +254,37 @@ def test_ctrl_c_stops_a_long_tune_with_the_best_gains_so_far():
     words = out.split()
     assert words[:2] == ["interrupted", "True"], out
     assert "k_s1" in out and int(words[-1]) >= 2
+
+
+def test_bench_gives_the_commands_metrics_table(tmp_path):
+    with open(os.path.join(ROOT, "tuning", "bench_lane_keeping.json")) as f:
+        job = json.load(f)
+    job["scenario"] = os.path.join(ROOT, "tuning", job["scenario"])
+    job["controllers"] = [c for c in job["controllers"] if c["name"] in ("no_dbc", "lqr", "proposed_paper")]
+    job["sweep"]["axes"] = [{"name": "mu", "set": "plant.road.mu_scale", "values": [0.7, 1.0]}]
+    job["patch"]["timing"] = {"duration_s": 8.0}
+    path = tmp_path / "bench.json"
+    path.write_text(json.dumps(job))
+    run("bench", str(path), "--threads", "2", "--no-plots", "-q", "--out", str(tmp_path / "cli"))
+    expected = read_csv_cells(tmp_path / "cli" / "metrics.csv")
+    r = bstune.bench(path, threads=2)
+    assert r.controllers == ["no_dbc", "lqr", "proposed_paper"] and r.files is None
+    assert list(r.metrics) == list(expected)
+    for name, cells in expected.items():
+        got = r.metrics[name]
+        if isinstance(got, list):
+            assert got == cells, name
+        else:
+            want = np.array([float(c) if c not in ("", "null") else np.nan for c in cells])
+            assert np.array_equal(got, want, equal_nan=True), name
+    assert "proposed_paper" in r.report
+    kept = bstune.bench(path, out=tmp_path / "py", threads=1)
+    assert kept.files and os.path.exists(tmp_path / "py" / "metrics.csv")
+    with open(tmp_path / "py" / "metrics.csv") as a, open(tmp_path / "cli" / "metrics.csv") as b:
+        assert a.read() == b.read()  # any thread count: the same file
+
+
+def read_csv_cells(path):
+    with open(path, newline="") as f:
+        rows = list(csv.reader(l for l in f if not l.startswith("#")))
+    return {name: [r[i] for r in rows[1:]] for i, name in enumerate(rows[0])}
