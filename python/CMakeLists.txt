@@ -3,7 +3,8 @@
 #   PYTHONPATH=build/python python3 -c 'import bstune'
 # The package is build/python/bstune: __init__.py (the Python side: logs from DataFrames, results
 # as objects) and the compiled _bstune module beside it.
-pybind11_add_module(bstune_python MODULE src/module.cc src/workflows.cc src/realtime.cc)
+pybind11_add_module(bstune_python MODULE src/module.cc src/workflows.cc src/realtime.cc
+                    src/pymodel.cc)
 set_target_properties(bstune_python PROPERTIES
   OUTPUT_NAME _bstune
   LIBRARY_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/python/bstune)

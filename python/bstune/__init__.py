@@ -35,7 +35,7 @@ Model = _bstune.Model
 
 __all__ = [
     "simulate", "log", "identify", "tune", "bench", "Controller", "PaperExample81",
-    "LateralModel", "SimulateResult", "IdentifiedModel", "TuneResult", "BenchResult",
+    "LateralModel", "PythonModel", "SimulateResult", "IdentifiedModel", "TuneResult", "BenchResult",
     "ConfigError", "DataError", "Model", "__version__",
 ]
 
@@ -85,9 +85,16 @@ class SimulateResult:
         return "<bstune.SimulateResult %s, e1_max_abs=%r>" % (self.status, self.metrics.get("e1_max_abs"))
 
 
+def _raise_model_error() -> None:
+    """Raises the first error a PythonModel's callable raised during the last workflow."""
+    error = _bstune._take_model_error()
+    if error is not None:
+        raise RuntimeError(error)
+
+
 def simulate(scenario: Union[PathLike, Mapping[str, Any]], gains: Optional[PathLike] = None,
              trace: bool = True, seed: int = 0, mode: Optional[str] = None,
-             no_limit: bool = False, threads: int = 0) -> SimulateResult:
+             no_limit: bool = False, threads: int = 0, plant: Any = None) -> SimulateResult:
     """Runs a SCENARIO.json (a path, or the same configuration as a dict) as ``bstune simulate``
     does, and returns a SimulateResult instead of writing files.
 
@@ -96,18 +103,33 @@ def simulate(scenario: Union[PathLike, Mapping[str, Any]], gains: Optional[PathL
     seed: the measurement-noise seed replacing the scenario's (0 keeps it).
     mode: "sampled" or "continuous", replacing timing.mode (None keeps it).
     no_limit: allow more than 1e8 plant steps. threads: for the run (0 = all cores).
+    plant: a PythonModel replacing the scenario's plant (and, where the scenario gives no model
+    of its own, the controller's model).
     Relative paths inside a dict are relative to the working directory.
     Raises ConfigError naming the file or dict and the field.
     """
     if mode not in (None, "sampled", "continuous"):
         raise ValueError("mode: expected 'sampled' or 'continuous', got %r" % (mode,))
     name, text = _config(scenario, "scenario")
+    if plant is not None:
+        config = json.loads(text) if text else json.load(open(name))
+        config["plant"] = {"type": "python", "name": _registered_name(plant)}
+        text = json.dumps(config)
+    _bstune._take_model_error()
     summary, columns, warns, seconds = _bstune._simulate(
         name, text, os.fspath(gains) if gains is not None else "", int(seed), mode or "",
         bool(trace), bool(no_limit), int(threads))
+    _raise_model_error()
     for w in warns:
         _warnings.warn(w, stacklevel=2)
     return SimulateResult(json.loads(summary), columns, warns, seconds)
+
+
+def _registered_name(model) -> str:
+    d = model.describe()
+    if not d.startswith('python "'):
+        raise ValueError("plant: expected a bstune.PythonModel, got %s" % d)
+    return d[len('python "'):-1]
 
 
 # ---------------------------------------------------------------------------------------------
@@ -269,4 +291,4 @@ def identify(logs: Any, validate: Any = None, mode: str = "grey-box",
 # tune and bench: the command's own function, into the directory given (or a temporary one)
 
 from ._jobs import tune, bench, TuneResult, BenchResult  # noqa: E402
-from ._realtime import Controller, PaperExample81, LateralModel  # noqa: E402
+from ._realtime import Controller, PaperExample81, LateralModel, PythonModel  # noqa: E402

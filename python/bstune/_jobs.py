@@ -79,6 +79,7 @@ def tune(job: PathLike, out: Optional[PathLike] = None, threads: int = 0,
     """
     tmp = None if out is not None else tempfile.mkdtemp(prefix="bstune-tune-")
     gains_path = os.fspath(out) if out is not None else os.path.join(tmp, "GAINS.json")
+    _bstune._take_model_error()
     try:
         info = _bstune._tune(os.fspath(job), gains_path, int(threads), int(seed),
                              -1 if max_evals is None else int(max_evals),
@@ -92,6 +93,9 @@ def tune(job: PathLike, out: Optional[PathLike] = None, threads: int = 0,
     finally:
         if tmp:
             shutil.rmtree(tmp, ignore_errors=True)
+    error = _bstune._take_model_error()
+    if error is not None:
+        raise RuntimeError(error)
     if info.get("keyboard_interrupt"):
         e = KeyboardInterrupt("tune stopped by Ctrl-C; the best gains so far are on .result")
         e.result = result

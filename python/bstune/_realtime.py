@@ -60,3 +60,22 @@ class Controller:
     def step(self, t: float, x, w=None, w_dot=None, y_d=None) -> dict:
         """One controller sample at time t [s]; see the class's documentation."""
         return self._c.step(float(t), x, w, w_dot, y_d)
+
+
+def PythonModel(name: str, n: int, r: int, a, f_r, f_n, g, num_w: int = 0, jacobian=None) -> "_bstune.Model":
+    """A plant (and controller's model) written in Python, in the paper's coupled normal form:
+
+        ẋ_i = x_{i+1} (i < r),  ẋ_r = f_r(x, w, t) + Σ a_i x_i (i = r+1 … n) + d₁,
+        ẋ_i = x_{i+1} (r < i < n),  ẋ_n = f_n(x, w, t) + g(x, w, t) u + d₂.
+
+    f_r, f_n, g: callables (x [n], w [num_w], t) -> float. a: a_{r+1} … a_n. jacobian: an
+    optional callable (x, w, t) -> (∂f_r/∂x [n], ∂f_r/∂w [num_w], ∂f_r/∂t) for the controller's
+    ṡ₂d (model source); without it, central differences.
+
+    The model is registered under ``name``: a scenario or job uses it as its plant or model with
+    {"type": "python", "name": NAME}, in simulate, tune and bench (``simulate(..., plant=m)``
+    patches that in). Each call takes the GIL, so runs that use it go one at a time. An exception
+    a callable raises makes that run diverge (a NaN), and is raised as a RuntimeError when the
+    workflow returns."""
+    return _bstune._register_model(str(name), int(n), int(r), int(num_w), [float(v) for v in a],
+                                   f_r, f_n, g, jacobian)

@@ -16,5 +16,6 @@ class DataErrorOf : public std::runtime_error {
 
 void RegisterWorkflows(pybind11::module_& m);
 void RegisterRealtime(pybind11::module_& m);
+void RegisterPythonModels(pybind11::module_& m);
 
 }  // namespace bstune::python

@@ -34,4 +34,7 @@ PYBIND11_MODULE(_bstune, m) {
   });
   bstune::python::RegisterWorkflows(m);
   bstune::python::RegisterRealtime(m);
+  bstune::python::RegisterPythonModels(m);
+  // The Python plants registered are released while the interpreter still runs.
+  py::module_::import("atexit").attr("register")(m.attr("_unregister_models"));
 }

@@ -1,4 +1,5 @@
 #include "bstune/io/scenario_io.h"
+#include "bstune/sim/model_registry.h"
 
 #include <algorithm>
 #include <cmath>
@@ -139,6 +140,10 @@ std::shared_ptr<const CoupledModel> ParseModel(const Node& node, double default_
       *info = {true, LateralErrorCoefficients(vehicle, speed), vehicle.brake_lag_s, vehicle.m};
       return MakeLateralErrorModel(info->coefficients);
     }
+    if (type == "python") {  // registered by name (bstune.PythonModel)
+      node.RejectUnknownKeys({"type", "name"});
+      return RegisteredModel(node.String("name"));
+    }
     if (type == "paper_81") {
       node.RejectUnknownKeys({"type", "a3", "a4"});
       return MakePaperExample81(node.Number("a3", 20.0), node.Number("a4", 4.0));
@@ -164,10 +169,10 @@ std::shared_ptr<const CoupledModel> ParseModel(const Node& node, double default_
     if (!e.origin().empty()) throw;
     throw e.Within(node.path()).In(node.origin());
   }
-  node.Fail("type",
-            is_plant ? "unknown plant type \"" + type + "\" (expected paper_81, linear or vehicle)"
-                     : "unknown model type \"" + type +
-                           "\" (expected paper_81, linear or lateral_error)");
+  node.Fail("type", is_plant ? "unknown plant type \"" + type +
+                                   "\" (expected paper_81, linear, python or vehicle)"
+                             : "unknown model type \"" + type +
+                                   "\" (expected paper_81, linear, python or lateral_error)");
 }
 
 RoadConfig ParseRoad(const Node& node) {

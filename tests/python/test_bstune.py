@@ -288,3 +288,89 @@ def read_csv_cells(path):
     with open(path, newline="") as f:
         rows = list(csv.reader(l for l in f if not l.startswith("#")))
     return {name: [r[i] for r in rows[1:]] for i, name in enumerate(rows[0])}
+
+
+# ------------------------------------------------------------------- a plant written in Python
+
+
+def paper_81_in_python(name, with_jacobian):
+    def f_r(x, w, t):
+        return 3.0 * x[0] * x[1] + math.sin(x[1])
+
+    def f_n(x, w, t):
+        return x[0] * x[0] + 2.0 * x[1] + 3.0 * math.sin(2.0 * x[2]) + x[3]
+
+    def g(x, w, t):
+        return 1.0 + 0.5 * math.cos(0.1 * x[0])
+
+    def jacobian(x, w, t):
+        return [3.0 * x[1], 3.0 * x[0] + math.cos(x[1]), 0.0, 0.0], [], 0.0
+
+    return bstune.PythonModel(name, n=4, r=2, a=[20.0, 4.0], f_r=f_r, f_n=f_n, g=g,
+                              jacobian=jacobian if with_jacobian else None)
+
+
+def short_paper_example(seconds=5.0):
+    with open(PAPER) as f:
+        config = json.load(f)
+    config["timing"]["duration_s"] = seconds
+    return config
+
+
+@pytest.mark.parametrize("with_jacobian", [True, False])
+def test_the_paper_example_written_in_python_gives_the_cpp_plants_metrics(with_jacobian):
+    config = short_paper_example()
+    model = paper_81_in_python("py81_%s" % with_jacobian, with_jacobian)
+    expected = bstune.simulate(config, trace=False).metrics
+    got = bstune.simulate(config, plant=model, trace=False).metrics
+    assert got.keys() == expected.keys()
+    for k, v in expected.items():
+        if isinstance(v, float) and v != 0.0:
+            assert abs(got[k] - v) <= 1e-9 * abs(v), k  # jacobian: ~1e-16; differences: ~1e-13
+
+
+def test_a_python_plants_exception_ends_the_run_and_is_raised():
+    def f_n(x, w, t):
+        if t > 0.5:
+            raise ZeroDivisionError("boom")
+        return 0.0
+
+    bad = bstune.PythonModel("raises", n=4, r=2, a=[20.0, 4.0], f_r=lambda x, w, t: 0.0,
+                             f_n=f_n, g=lambda x, w, t: 1.0)
+    with pytest.raises(RuntimeError, match='PythonModel "raises": f_n raised: ZeroDivisionError'):
+        bstune.simulate(short_paper_example(), plant=bad)
+    assert bstune.simulate(short_paper_example(1.0), trace=False).status == "completed"  # cleared
+    config = short_paper_example()
+    config["plant"] = {"type": "python", "name": "not_registered"}
+    with pytest.raises(bstune.ConfigError, match='no model registered as "not_registered"'):
+        bstune.simulate(config)
+    with pytest.raises(ValueError, match="a needs n - r = 2 entries"):
+        bstune.PythonModel("x", n=4, r=2, a=[1.0], f_r=abs, f_n=abs, g=abs)
+
+
+def test_tune_runs_on_a_python_plant_as_on_the_same_plant_in_cpp(tmp_path):
+    model = paper_81_in_python("py81_tune", True)
+    with open(os.path.join(ROOT, "tuning", "paper_example_tune.json")) as f:
+        job = json.load(f)
+    job["scenario"] = os.path.join(ROOT, "tuning", job["scenario"])
+    job["patch"]["timing"]["duration_s"] = 2.0
+    job["s2d_sources"] = ["model"]
+    job["variables"] = [v for v in job["variables"] if v["name"] not in ("tau", "L")]
+    del job["validation"]  # (its axis varies the C++ plant's a3)
+    cpp = tmp_path / "cpp.json"
+    cpp.write_text(json.dumps(job))
+    # The same job on the scenario with the plant in Python (a patch merges into the plant's
+    # object, so the scenario names it itself).
+    with open(job["scenario"]) as f:
+        scenario = json.load(f)
+    scenario["plant"] = {"type": "python", "name": "py81_tune"}
+    (tmp_path / "scenario.json").write_text(json.dumps(scenario))
+    job["scenario"] = str(tmp_path / "scenario.json")
+    del job["patch"]["model"]
+    py = tmp_path / "py.json"
+    py.write_text(json.dumps(job))
+    a = bstune.tune(cpp, max_evals=6, threads=2)
+    b = bstune.tune(py, max_evals=6, threads=2)
+    n = min(len(a.history["cost"]), len(b.history["cost"]))
+    assert n >= 6
+    np.testing.assert_allclose(b.history["cost"][:n], a.history["cost"][:n], rtol=1e-9)

@@ -1,0 +1,171 @@
+// A plant written in Python: f_r, f_n and g as Python callables behind bstune's CoupledModel,
+// registered by name (RegisterModel) so that a scenario's {"type": "python", "name": NAME}
+// plant or model runs it in simulate, tune and bench. Each call takes the GIL: the runs that
+// use it go one at a time.
+#include <pybind11/numpy.h>
+#include <pybind11/pybind11.h>
+#include <pybind11/stl.h>
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <memory>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#include "bindings.h"
+#include "bstune/model/coupled_model.h"
+#include "bstune/sim/model_registry.h"
+
+namespace py = pybind11;
+
+namespace bstune::python {
+
+namespace {
+
+// The first error a Python plant's callable raised since the last TakeModelError (guarded by the
+// GIL): the call gives NaN instead (the run then diverges, a finite result), and the workflow
+// raises this error when it returns. A C++ exception cannot cross the controller's noexcept step.
+std::string g_model_error;
+
+class PyCoupledModel final : public CoupledModel {
+ public:
+  PyCoupledModel(std::string name, int n, int r, int num_w, std::vector<double> a, py::object f_r,
+                 py::object f_n, py::object g, py::object jacobian)
+      : CoupledModel(n, r, num_w, std::move(a)),
+        name_(std::move(name)),
+        f_r_(std::move(f_r)),
+        f_n_(std::move(f_n)),
+        g_(std::move(g)),
+        jacobian_(std::move(jacobian)) {}
+
+  ~PyCoupledModel() override {
+    if (!Py_IsInitialized()) {  // the interpreter is gone: its objects with it
+      f_r_.release(), f_n_.release(), g_.release(), jacobian_.release();
+      return;
+    }
+    py::gil_scoped_acquire gil;
+    f_r_ = py::object(), f_n_ = py::object(), g_ = py::object(), jacobian_ = py::object();
+  }
+
+  void Evaluate(const double* x, const double* w, double t, double* f_r, double* f_n,
+                double* g) const override {
+    py::gil_scoped_acquire gil;
+    const py::array xa = Array(x, n()), wa = Array(w, num_w());
+    *f_r = Call(f_r_, xa, wa, t, "f_r");
+    *f_n = Call(f_n_, xa, wa, t, "f_n");
+    *g = Call(g_, xa, wa, t, "g");
+  }
+
+  double f_r(const double* x, const double* w, double t) const override {
+    py::gil_scoped_acquire gil;
+    return Call(f_r_, Array(x, n()), Array(w, num_w()), t, "f_r");
+  }
+
+  // d/dτ f_r(x_a + τ dx_a, w + τ dw, t + τ dt) at τ = 0: from the user's jacobian(x, w, t) →
+  // (∂f_r/∂x [n], ∂f_r/∂w [num_w], ∂f_r/∂t) where given, else by central differences.
+  double f_r_directional(const double* x, const double* w, double t, const double* dx_a,
+                         const double* dw, double dt, double* derivative) const override {
+    py::gil_scoped_acquire gil;
+    const double value = Call(f_r_, Array(x, n()), Array(w, num_w()), t, "f_r");
+    if (!jacobian_.is_none()) {
+      try {
+        *derivative = FromJacobian(x, w, t, dx_a, dw, dt);
+      } catch (const std::exception& e) {
+        Remember("jacobian", e.what());
+        *derivative = std::numeric_limits<double>::quiet_NaN();
+      }
+      return value;
+    }
+    double scale = std::abs(t);
+    for (int i = 0; i < n(); ++i) scale = std::max(scale, std::abs(x[i]));
+    for (int i = 0; i < num_w(); ++i) scale = std::max(scale, std::abs(w[i]));
+    const double h = std::cbrt(std::numeric_limits<double>::epsilon()) * std::max(1.0, scale);
+    auto at = [&](double tau) {
+      std::vector<double> xs(x, x + n()), ws(w, w + num_w());
+      for (int i = 0; i < r(); ++i) xs[static_cast<size_t>(i)] += tau * dx_a[i];
+      for (int i = 0; i < num_w(); ++i) ws[static_cast<size_t>(i)] += tau * (dw ? dw[i] : 0.0);
+      return Call(f_r_, Array(xs.data(), n()), Array(ws.data(), num_w()), t + tau * dt, "f_r");
+    };
+    *derivative = (at(h) - at(-h)) / (2.0 * h);
+    return value;
+  }
+
+  std::string Describe() const override { return "python \"" + name_ + "\""; }
+
+ private:
+  static py::array Array(const double* v, int count) {
+    return py::array_t<double>(count, count > 0 ? v : nullptr);  // a copy: the callee may keep it
+  }
+
+  double Call(const py::object& f, const py::array& x, const py::array& w, double t,
+              const char* what) const {
+    try {
+      return f(x, w, t).cast<double>();
+    } catch (const std::exception& e) {  // py::error_already_set, py::cast_error
+      Remember(what, e.what());
+      return std::numeric_limits<double>::quiet_NaN();
+    }
+  }
+
+  void Remember(const char* what, const char* message) const {
+    if (g_model_error.empty())
+      g_model_error = "PythonModel \"" + name_ + "\": " + what + " raised: " + message;
+  }
+
+  double FromJacobian(const double* x, const double* w, double t, const double* dx_a,
+                      const double* dw, double dt) const {
+    const py::tuple j = jacobian_(Array(x, n()), Array(w, num_w()), t);
+    if (j.size() != 3) throw std::runtime_error("must return (df_dx, df_dw, df_dt)");
+    const auto jx = py::array_t<double, py::array::forcecast>::ensure(j[0]);
+    const auto jw = py::array_t<double, py::array::forcecast>::ensure(j[1]);
+    if (!jx || jx.size() != n() || !jw || jw.size() != num_w())
+      throw std::runtime_error("df_dx needs n entries, df_dw num_w");
+    double d = j[2].cast<double>() * dt;
+    for (int i = 0; i < r(); ++i) d += jx.data()[i] * dx_a[i];
+    for (int i = 0; i < num_w(); ++i) d += jw.data()[i] * (dw ? dw[i] : 0.0);
+    return d;
+  }
+
+  std::string name_;
+  py::object f_r_, f_n_, g_, jacobian_;
+};
+
+}  // namespace
+
+void RegisterPythonModels(py::module_& m) {
+  m.def(
+      "_register_model",
+      [](const std::string& name, int n, int r, int num_w, std::vector<double> a, py::object f_r,
+         py::object f_n, py::object g, py::object jacobian) {
+        if (!(n > r && r >= 1)) throw py::value_error("PythonModel: needs n > r >= 1");
+        if (num_w < 0) throw py::value_error("PythonModel: num_w must be >= 0");
+        if (static_cast<int>(a.size()) != n - r)
+          throw py::value_error("PythonModel: a needs n - r = " + std::to_string(n - r) +
+                                " entries (a_{r+1} … a_n)");
+        for (const py::object* f : {&f_r, &f_n, &g})
+          if (!PyCallable_Check(f->ptr()))
+            throw py::value_error("PythonModel: f_r, f_n, g must be callables");
+        auto model =
+            std::make_shared<PyCoupledModel>(name, n, r, num_w, std::move(a), std::move(f_r),
+                                             std::move(f_n), std::move(g), std::move(jacobian));
+        RegisterModel(name, std::shared_ptr<const CoupledModel>(model));
+        return std::shared_ptr<CoupledModel>(model);
+      },
+      py::arg("name"), py::arg("n"), py::arg("r"), py::arg("num_w"), py::arg("a"), py::arg("f_r"),
+      py::arg("f_n"), py::arg("g"), py::arg("jacobian"));
+  m.def("_unregister_models", [] { UnregisterModel(""); });
+  m.def(
+      "_take_model_error",
+      []() -> py::object {
+        if (g_model_error.empty()) return py::none();
+        std::string e;
+        e.swap(g_model_error);
+        return py::str(e);
+      },
+      "The first error a Python plant raised since the last call (None: none).");
+  m.def("_registered_models", &RegisteredModelNames);
+}
+
+}  // namespace bstune::python
