@@ -35,7 +35,7 @@ Model = _bstune.Model
 
 __all__ = [
     "simulate", "log", "identify", "tune", "bench", "Controller", "PaperExample81",
-    "LateralModel", "PythonModel", "SimulateResult", "IdentifiedModel", "TuneResult", "BenchResult",
+    "LateralModel", "LateralKalman", "PythonModel", "SimulateResult", "IdentifiedModel", "TuneResult", "BenchResult",
     "ConfigError", "DataError", "Model", "__version__",
 ]
 
@@ -291,4 +291,4 @@ def identify(logs: Any, validate: Any = None, mode: str = "grey-box",
 # tune and bench: the command's own function, into the directory given (or a temporary one)
 
 from ._jobs import tune, bench, TuneResult, BenchResult  # noqa: E402
-from ._realtime import Controller, PaperExample81, LateralModel, PythonModel  # noqa: E402
+from ._realtime import Controller, LateralKalman, LateralModel, PaperExample81, PythonModel  # noqa: E402

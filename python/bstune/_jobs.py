@@ -73,6 +73,8 @@ def tune(job: PathLike, out: Optional[PathLike] = None, threads: int = 0,
       from 1); an exception it raises stops the run and is raised.
     The keyword options are the command's flags of the same names: seed, max_evals,
     max_time [s], validate, pareto, plots, no_limit, resume.
+    The stage lines the command prints ("tuning 21 runs …") go to the logger "bstune" (INFO);
+    the job's and the run's warnings to warnings.warn.
     Ctrl-C (KeyboardInterrupt) stops the run as the command's first Ctrl-C does: GAINS.json
     holds the best gains so far, and the KeyboardInterrupt raised carries that TuneResult as
     its ``result``. The GIL is released while the run works.
@@ -96,6 +98,10 @@ def tune(job: PathLike, out: Optional[PathLike] = None, threads: int = 0,
     error = _bstune._take_model_error()
     if error is not None:
         raise RuntimeError(error)
+    import warnings
+
+    for w in list(info.get("job_warnings", [])) + list(info.get("warnings", [])):
+        warnings.warn(w, stacklevel=2)
     if info.get("keyboard_interrupt"):
         e = KeyboardInterrupt("tune stopped by Ctrl-C; the best gains so far are on .result")
         e.result = result

@@ -62,6 +62,37 @@ class Controller:
         return self._c.step(float(t), x, w, w_dot, y_d)
 
 
+class LateralKalman:
+    """The lane-keeping Kalman filter on eq. (83) (docs/estimation.md), as a real-time object:
+    from a MODEL.json (at its own speed, or a grey-box model at ``vx``) or from the 11
+    coefficients by name at ``vx`` [m/s]. The keyword options are the scenario's "estimator"
+    fields: brake_lag_s, period_s, frame_every, frame_latency (samples), yaw_rate_std, ay_std,
+    e1_frame_std, e3_frame_std, steering_std, d1_std, d2_std, force_std, steering_accel_std,
+    q_scale, r_scale, follow_speed, speed_filter_s.
+
+    ``step(speed=, delta=, psi_dot_des=, yaw_rate=, ay=, force_cmd_prev=, e1_frame=, e3_frame=,
+    capture=, deliver=, frame_valid=, kappa_rate=)`` takes one controller sample (the inputs not
+    given are 0 or False) and returns {"x": [ê₁, ê₂, ê₃, ê₄, F̂], "delta", "delta_dot",
+    "psi_ddot_des"}: the controller's x and w. ``reset()`` starts again."""
+
+    def __init__(self, model, vx: Optional[float] = None, **options):
+        if isinstance(model, Mapping):
+            if vx is None:
+                raise ValueError("LateralKalman: coefficients need their speed vx [m/s]")
+            self._k = _bstune._LateralKalman(dict(model), float(vx), "", options)
+        else:
+            self._k = _bstune._LateralKalman({}, math.nan if vx is None else float(vx),
+                                             os.fspath(model), options)
+
+    def reset(self) -> None:
+        """The state after construction."""
+        self._k.reset()
+
+    def step(self, **sample) -> dict:
+        """One controller sample; see the class's documentation."""
+        return self._k.step(sample)
+
+
 def PythonModel(name: str, n: int, r: int, a, f_r, f_n, g, num_w: int = 0, jacobian=None) -> "_bstune.Model":
     """A plant (and controller's model) written in Python, in the paper's coupled normal form:
 

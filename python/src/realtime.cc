@@ -15,6 +15,7 @@
 #include "bindings.h"
 #include "bstune/control/backstepping_controller.h"
 #include "bstune/control/gains.h"
+#include "bstune/control/lateral_kalman.h"
 #include "bstune/io/model_io.h"
 #include "bstune/io/scenario_io.h"
 #include "bstune/model/plants.h"
@@ -106,6 +107,83 @@ LateralCoefficients CoefficientsFrom(const py::dict& c, double vx) {
   return l;
 }
 
+// The filter with its plain state beside it.
+class PyKalman {
+ public:
+  explicit PyKalman(const LateralKalmanConfig& c) : filter_(c) { filter_.Reset(&state_); }
+  void Reset() { filter_.Reset(&state_); }
+  py::dict Step(const py::dict& in) {
+    LateralKalman::Sample s;
+    for (const auto& [key, value] : in) {
+      const std::string k = py::str(key);
+      if (k == "speed")
+        s.speed = value.cast<double>();
+      else if (k == "delta")
+        s.delta = value.cast<double>();
+      else if (k == "psi_dot_des")
+        s.psi_dot_des = value.cast<double>();
+      else if (k == "yaw_rate")
+        s.yaw_rate = value.cast<double>();
+      else if (k == "ay")
+        s.ay = value.cast<double>();
+      else if (k == "kappa_rate")
+        s.kappa_rate = value.cast<double>();
+      else if (k == "force_cmd_prev")
+        s.force_cmd_prev = value.cast<double>();
+      else if (k == "e1_frame")
+        s.e1_frame = value.cast<double>();
+      else if (k == "e3_frame")
+        s.e3_frame = value.cast<double>();
+      else if (k == "capture")
+        s.capture = value.cast<bool>();
+      else if (k == "deliver")
+        s.deliver = value.cast<bool>();
+      else if (k == "frame_valid")
+        s.frame_valid = value.cast<bool>();
+      else
+        throw py::value_error("LateralKalman.step: no input '" + k + "'");
+    }
+    LateralKalman::Estimate e;
+    filter_.Step(s, &state_, &e);
+    py::dict d;
+    d["x"] = std::vector<double>(e.x.begin(), e.x.end());
+    d["delta"] = e.delta;
+    d["delta_dot"] = e.delta_dot;
+    d["psi_ddot_des"] = e.psi_ddot_des;
+    return d;
+  }
+
+ private:
+  LateralKalman filter_;
+  LateralKalman::State state_;
+};
+
+LateralKalmanConfig KalmanConfig(const LateralCoefficients& c, const py::dict& options) {
+  LateralKalmanConfig k;
+  k.model = c;
+  for (const auto& [key, value] : options) {
+    const std::string n = py::str(key);
+    double* fields[] = {&k.brake_lag_s,  &k.period_s,      &k.yaw_rate_std,       &k.ay_std,
+                        &k.e1_frame_std, &k.e3_frame_std,  &k.steering_std,       &k.d1_std,
+                        &k.d2_std,       &k.force_std,     &k.steering_accel_std, &k.q_scale,
+                        &k.r_scale,      &k.speed_filter_s};
+    const char* names[] = {"brake_lag_s",  "period_s",      "yaw_rate_std",       "ay_std",
+                           "e1_frame_std", "e3_frame_std",  "steering_std",       "d1_std",
+                           "d2_std",       "force_std",     "steering_accel_std", "q_scale",
+                           "r_scale",      "speed_filter_s"};
+    bool known = false;
+    for (size_t i = 0; i < std::size(names); ++i) {
+      if (n == names[i]) *fields[i] = value.cast<double>(), known = true;
+    }
+    if (n == "frame_every") k.frame_every = value.cast<int>(), known = true;
+    if (n == "frame_latency") k.frame_latency = value.cast<int>(), known = true;
+    if (n == "follow_speed") k.follow_speed = value.cast<bool>(), known = true;
+    if (!known) throw py::value_error("LateralKalman: no option '" + n + "'");
+  }
+  k.Validate();
+  return k;
+}
+
 }  // namespace
 
 void RegisterRealtime(py::module_& m) {
@@ -156,6 +234,20 @@ void RegisterRealtime(py::module_& m) {
         return GainsToJson(text.empty() ? PaperExampleGains() : ParseGains(text, origin));
       },
       "GAINS.json's gains block as checked JSON text (empty text: the paper's gains).");
+  py::class_<PyKalman>(m, "_LateralKalman")
+      .def(py::init([](const py::dict& c, double vx, const std::string& path, const py::dict& o) {
+             LateralCoefficients coefficients;
+             if (!path.empty()) {
+               const ModelFile f = LoadModelFile(path);
+               coefficients = std::isfinite(vx) ? f.AtSpeed(vx) : f.coefficients;
+             } else {
+               coefficients = CoefficientsFrom(c, vx);
+             }
+             return std::make_unique<PyKalman>(KalmanConfig(coefficients, o));
+           }),
+           py::arg("coefficients"), py::arg("vx"), py::arg("path"), py::arg("options"))
+      .def("reset", &PyKalman::Reset)
+      .def("step", &PyKalman::Step, py::arg("sample"));
   py::class_<PyController>(m, "_Controller")
       .def(py::init([](std::shared_ptr<CoupledModel> model, const std::string& gains_text,
                        double period_s, double u_min, double u_max, double rate_max) {

@@ -206,6 +206,7 @@ Result RunStoppable(const std::function<Result(std::atomic<bool>*, std::function
 }
 
 struct TuneRow {
+  std::string message;  ///< a stage line ("tuning 21 runs …"): to Python's logging, not progress
   int evaluations = 0, budget = 0;
   std::string phase;
   double elapsed_s = 0.0, eta_s = 0.0;
@@ -231,9 +232,14 @@ py::dict Tune(const std::string& job_path, const std::string& out, int threads, 
     py::gil_scoped_release release;
     job.emplace(LoadTuneJob(job_path));
   }
-  std::function<void(const TuneRow&)> on_row;
-  if (!progress.is_none()) {
-    on_row = [&](const TuneRow& r) {
+  const py::object logger = py::module_::import("logging").attr("getLogger")("bstune");
+  std::function<void(const TuneRow&)> on_row = [&](const TuneRow& r) {
+    if (!r.message.empty()) {
+      logger.attr("info")(r.message);
+      return;
+    }
+    if (progress.is_none()) return;
+    {
       py::dict d;
       d["evaluation"] = r.evaluations;
       d["budget"] = r.budget;
@@ -243,8 +249,8 @@ py::dict Tune(const std::string& job_path, const std::string& out, int threads, 
       d["cost"] = CostDict(r.latest);
       d["best"] = CostDict(r.best);
       progress(d);
-    };
-  }
+    }
+  };
   bool interrupted = false;
   const TuneRunSummary s = RunStoppable<TuneRunSummary, TuneRow>(
       [&](std::atomic<bool>* stop, std::function<void(TuneRow)> push) {
@@ -260,9 +266,14 @@ py::dict Tune(const std::string& job_path, const std::string& out, int threads, 
         o.resume = resume;
         o.stop = stop;
         o.progress = [&](const TuneProgress& p) {
-          TuneRow r{p.evaluations, p.budget, p.phase, p.elapsed_s, p.eta_s, {}, {}};
+          TuneRow r{"", p.evaluations, p.budget, p.phase, p.elapsed_s, p.eta_s, {}, {}};
           if (p.latest) r.latest = *p.latest;
           if (p.best) r.best = *p.best;
+          push(std::move(r));
+        };
+        o.message = [&](const std::string& line) {
+          TuneRow r;
+          r.message = line.empty() ? std::string(" ") : line;
           push(std::move(r));
         };
         return RunTuneJob(*job, out, o);

@@ -374,3 +374,73 @@ def test_tune_runs_on_a_python_plant_as_on_the_same_plant_in_cpp(tmp_path):
     n = min(len(a.history["cost"]), len(b.history["cost"]))
     assert n >= 6
     np.testing.assert_allclose(b.history["cost"][:n], a.history["cost"][:n], rtol=1e-9)
+
+
+def test_the_kalman_filter_settles_on_the_cameras_offset():
+    kf = bstune.LateralKalman(os.path.join(ROOT, "data", "c_class_sedan_model.json"),
+                              frame_every=50, frame_latency=50)
+    frames = {}
+    for k in range(3000):  # 3 s at 1 kHz, parked 0.3 m off the lane centre at 80 km/h's model
+        sample = dict(speed=22.2, capture=k % 50 == 0)
+        if k - 50 in frames:  # the frame captured 50 samples ago arrives
+            sample.update(deliver=True, frame_valid=True, e1_frame=0.3, e3_frame=0.0)
+        if sample["capture"]:
+            frames[k] = True
+        out = kf.step(**sample)
+    assert len(out["x"]) == 5
+    assert abs(out["x"][0] - 0.3) < 0.02 and abs(out["x"][2]) < 0.01
+    kf.reset()
+    assert kf.step(speed=22.2)["x"][0] == 0.0
+    with pytest.raises(ValueError, match="no input 'speeed'"):
+        kf.step(speeed=1.0)
+    with pytest.raises(bstune.ConfigError, match="frame_every"):
+        bstune.LateralKalman(os.path.join(ROOT, "data", "c_class_sedan_model.json"), frame_every=0)
+
+
+def test_tunes_stage_lines_go_to_the_logger(caplog):
+    import logging
+
+    job = os.path.join(ROOT, "tuning", "paper_example_tune.json")
+    with caplog.at_level(logging.INFO, logger="bstune"):
+        bstune.tune(job, max_evals=3, threads=2)
+    lines = [r.getMessage() for r in caplog.records if r.name == "bstune"]
+    assert any("tuning" in l for l in lines), lines
+
+
+class FrameLike:
+    """What identify reads of a pandas DataFrame: .columns, frame[c].to_numpy(dtype=float)."""
+
+    class Column:
+        def __init__(self, values):
+            self.values = values
+
+        def to_numpy(self, dtype=float):
+            return np.asarray(self.values, dtype=dtype)
+
+    def __init__(self, table):
+        self.table = table
+        self.columns = list(table)
+
+    def __getitem__(self, name):
+        return FrameLike.Column(self.table[name])
+
+    def to_numpy(self):
+        return np.column_stack([self.table[c] for c in self.columns])
+
+
+@pytest.mark.parametrize("kind", ["frame_like", "pandas"])
+def test_a_dataframe_log_gives_the_model_of_its_csv(kind):
+    table = read_csv(LOG80)
+    if kind == "pandas":
+        pandas = pytest.importorskip("pandas")
+        frame = pandas.read_csv(LOG80, comment="#")
+    else:
+        frame = FrameLike(table)
+    with pytest.warns(UserWarning):
+        from_csv = bstune.identify(LOG80, vehicle=SEDAN, input_noise_replicates=0)
+    with pytest.warns(UserWarning):
+        from_frame = bstune.identify(frame, vehicle=SEDAN, input_noise_replicates=0)
+    assert from_frame.coefficients == from_csv.coefficients
+    assert from_frame.std == from_csv.std or all(
+        (math.isnan(a) and math.isnan(b)) or a == b
+        for a, b in zip(from_frame.std.values(), from_csv.std.values()))
