@@ -35,7 +35,7 @@ Model = _bstune.Model
 
 __all__ = [
     "simulate", "log", "identify", "tune", "bench", "Controller", "PaperExample81",
-    "LateralModel", "LateralKalman", "PythonModel", "SimulateResult", "IdentifiedModel", "TuneResult", "BenchResult",
+    "LateralModel", "LateralKalman", "PythonModel", "PythonPlant", "SimulateResult", "IdentifiedModel", "TuneResult", "BenchResult",
     "ConfigError", "DataError", "Model", "__version__",
 ]
 
@@ -104,7 +104,9 @@ def simulate(scenario: Union[PathLike, Mapping[str, Any]], gains: Optional[PathL
     mode: "sampled" or "continuous", replacing timing.mode (None keeps it).
     no_limit: allow more than 1e8 plant steps. threads: for the run (0 = all cores).
     plant: a PythonModel replacing the scenario's plant (and, where the scenario gives no model
-    of its own, the controller's model).
+    of its own, the controller's model), or the name of a PythonPlant (whose dxdt holds the
+    disturbances: the scenario's plant block becomes the controller's model where it gives none,
+    and its "disturbances" are dropped).
     Relative paths inside a dict are relative to the working directory.
     Raises ConfigError naming the file or dict and the field.
     """
@@ -113,6 +115,9 @@ def simulate(scenario: Union[PathLike, Mapping[str, Any]], gains: Optional[PathL
     name, text = _config(scenario, "scenario")
     if plant is not None:
         config = json.loads(text) if text else json.load(open(name))
+        if isinstance(plant, str):  # a PythonPlant: the scenario's plant becomes the model
+            config.setdefault("model", config.get("plant"))
+            config.pop("disturbances", None)  # (inside its dxdt)
         config["plant"] = {"type": "python", "name": _registered_name(plant)}
         text = json.dumps(config)
     _bstune._take_model_error()
@@ -126,6 +131,8 @@ def simulate(scenario: Union[PathLike, Mapping[str, Any]], gains: Optional[PathL
 
 
 def _registered_name(model) -> str:
+    if isinstance(model, str):
+        return model
     d = model.describe()
     if not d.startswith('python "'):
         raise ValueError("plant: expected a bstune.PythonModel, got %s" % d)
@@ -291,4 +298,5 @@ def identify(logs: Any, validate: Any = None, mode: str = "grey-box",
 # tune and bench: the command's own function, into the directory given (or a temporary one)
 
 from ._jobs import tune, bench, TuneResult, BenchResult  # noqa: E402
-from ._realtime import Controller, LateralKalman, LateralModel, PaperExample81, PythonModel  # noqa: E402
+from ._realtime import (  # noqa: E402
+    Controller, LateralKalman, LateralModel, PaperExample81, PythonModel, PythonPlant)

@@ -62,7 +62,7 @@ class BenchResult:
 
 def simulate(scenario: Config, gains: Optional[PathLike] = ..., trace: bool = ..., seed: int = ...,
              mode: Optional[str] = ..., no_limit: bool = ..., threads: int = ...,
-             plant: Optional[Model] = ...) -> SimulateResult: ...
+             plant: Union[None, Model, str] = ...) -> SimulateResult: ...
 def log(maneuver: Config, seed: int = ...) -> Dict[str, np.ndarray]: ...
 def identify(logs: Union[Table, Sequence[Table]], validate: Optional[Union[Table, Sequence[Table]]] = ...,
              mode: str = ..., vehicle: Optional[PathLike] = ..., columns: Union[None, str, Mapping[str, str]] = ...,
@@ -82,6 +82,10 @@ def LateralModel(model: Union[PathLike, Mapping[str, float]], vx: Optional[float
 def PythonModel(name: str, n: int, r: int, a: Sequence[float], f_r: Callable[..., float],
                 f_n: Callable[..., float], g: Callable[..., float], num_w: int = ...,
                 jacobian: Optional[Callable[..., tuple]] = ...) -> Model: ...
+
+def PythonPlant(name: str, num_states: int, dxdt: Callable[..., Sequence[float]],
+                num_outputs: Optional[int] = ..., output: Optional[Callable[..., Sequence[float]]] = ...,
+                num_w: int = ..., state_names: Optional[Sequence[str]] = ...) -> None: ...
 
 class Controller:
     model: Model

@@ -110,3 +110,19 @@ def PythonModel(name: str, n: int, r: int, a, f_r, f_n, g, num_w: int = 0, jacob
     workflow returns."""
     return _bstune._register_model(str(name), int(n), int(r), int(num_w), [float(v) for v in a],
                                    f_r, f_n, g, jacobian)
+
+
+def PythonPlant(name: str, num_states: int, dxdt, num_outputs: Optional[int] = None, output=None,
+                num_w: int = 0, state_names=None) -> None:
+    """A whole plant written in Python: ẋ = dxdt(x [num_states], u, w [num_w], t), with
+    output(x, t) -> the num_outputs model coordinates the controller reads (default: the first
+    num_outputs states; num_outputs defaults to num_states). Disturbances, if any, are inside
+    dxdt. state_names: names for the trace's plant columns (every state, or None).
+
+    Registered under ``name``: a scenario uses it with "plant": {"type": "python", "name": NAME}
+    and must give the controller's model ("model": {...}; a PythonModel or bstune's own). Each
+    call takes the GIL; an exception a callable raises makes that run diverge and is raised as a
+    RuntimeError when the workflow returns."""
+    _bstune._register_plant(str(name), int(num_states),
+                            int(num_states if num_outputs is None else num_outputs), int(num_w),
+                            dxdt, output, list(state_names or []))

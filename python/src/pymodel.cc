@@ -132,9 +132,101 @@ class PyCoupledModel final : public CoupledModel {
   py::object f_r_, f_n_, g_, jacobian_;
 };
 
+// A whole plant written in Python: ẋ = dxdt(x, u, w, t), and the model coordinates the controller
+// reads from output(x, t) (default: the first num_outputs states).
+class PyPlant final : public Plant {
+ public:
+  PyPlant(std::string name, int num_states, int num_outputs, int num_w, py::object dxdt,
+          py::object output, std::vector<std::string> state_names)
+      : name_(std::move(name)),
+        num_states_(num_states),
+        num_outputs_(num_outputs),
+        num_w_(num_w),
+        dxdt_(std::move(dxdt)),
+        output_(std::move(output)),
+        state_names_(std::move(state_names)) {}
+
+  ~PyPlant() override {
+    if (!Py_IsInitialized()) {
+      dxdt_.release(), output_.release();
+      return;
+    }
+    py::gil_scoped_acquire gil;
+    dxdt_ = py::object(), output_ = py::object();
+  }
+
+  int num_states() const override { return num_states_; }
+  int num_outputs() const override { return num_outputs_; }
+  int num_w() const override { return num_w_; }
+
+  void Derivative(double t, const double* x, double u, const double* w,
+                  double* x_dot) const override {
+    py::gil_scoped_acquire gil;
+    Fill(
+        [&] {
+          return dxdt_(py::array_t<double>(num_states_, x), u,
+                       py::array_t<double>(num_w_, num_w_ > 0 ? w : nullptr), t);
+        },
+        "dxdt", num_states_, x_dot);
+  }
+
+  void Output(double t, const double* x, double* y) const override {
+    if (output_.is_none()) {
+      for (int i = 0; i < num_outputs_; ++i) y[i] = x[i];
+      return;
+    }
+    py::gil_scoped_acquire gil;
+    Fill([&] { return output_(py::array_t<double>(num_states_, x), t); }, "output", num_outputs_,
+         y);
+  }
+
+  void Disturbances(double, const double*, double* d1, double* d2) const override {
+    *d1 = *d2 = std::numeric_limits<double>::quiet_NaN();  // inside dxdt: not known apart
+  }
+  std::string Describe() const override { return "python plant \"" + name_ + "\""; }
+  std::vector<std::string> StateNames() const override { return state_names_; }
+
+ private:
+  template <class F>
+  void Fill(const F& call, const char* what, int count, double* out) const {
+    try {
+      const auto v = py::array_t<double, py::array::forcecast>::ensure(call());
+      if (!v || v.size() != count)
+        throw std::runtime_error("must return " + std::to_string(count) + " numbers");
+      for (int i = 0; i < count; ++i) out[i] = v.data()[i];
+    } catch (const std::exception& e) {
+      if (g_model_error.empty())
+        g_model_error = "PythonPlant \"" + name_ + "\": " + what + " raised: " + e.what();
+      for (int i = 0; i < count; ++i) out[i] = std::numeric_limits<double>::quiet_NaN();
+    }
+  }
+
+  std::string name_;
+  int num_states_, num_outputs_, num_w_;
+  py::object dxdt_, output_;
+  std::vector<std::string> state_names_;
+};
+
 }  // namespace
 
 void RegisterPythonModels(py::module_& m) {
+  m.def(
+      "_register_plant",
+      [](const std::string& name, int num_states, int num_outputs, int num_w, py::object dxdt,
+         py::object output, std::vector<std::string> state_names) {
+        if (!(num_states >= 1 && num_outputs >= 1 && num_outputs <= num_states))
+          throw py::value_error("PythonPlant: needs 1 <= num_outputs <= num_states");
+        if (!state_names.empty() && static_cast<int>(state_names.size()) != num_states)
+          throw py::value_error("PythonPlant: state_names names every state or none");
+        if (num_w < 0) throw py::value_error("PythonPlant: num_w must be >= 0");
+        if (!PyCallable_Check(dxdt.ptr()))
+          throw py::value_error("PythonPlant: dxdt must be callable");
+        RegisterPlant(
+            name, std::make_shared<PyPlant>(name, num_states, num_outputs, num_w, std::move(dxdt),
+                                            std::move(output), std::move(state_names)));
+      },
+      py::arg("name"), py::arg("num_states"), py::arg("num_outputs"), py::arg("num_w"),
+      py::arg("dxdt"), py::arg("output"), py::arg("state_names"));
   m.def(
       "_register_model",
       [](const std::string& name, int n, int r, int num_w, std::vector<double> a, py::object f_r,

@@ -312,6 +312,18 @@ PlantBlock ParsePlant(const Node& root, Scenario* scenario) {
       p.model_info = {true, LateralErrorCoefficients(vehicle, p.speed), vehicle.brake_lag_s};
       sc.model = MakeLateralErrorModel(p.model_info.coefficients);
     }
+  } else if (std::shared_ptr<const Plant> own =
+                 plant_node.String("type", "") == "python"
+                     ? FindRegisteredPlant(plant_node.String("name", ""))
+                     : nullptr) {
+    // A whole plant from outside (bstune.PythonPlant): the scenario gives the controller's model.
+    plant_node.RejectUnknownKeys({"type", "name"});
+    if (!root.Has("model"))
+      root.Fail("model", "missing: a python plant needs the controller's model");
+    if (root.Has("disturbances"))
+      root.Fail("disturbances", "not for a python plant (its dxdt holds them)");
+    sc.model = ParseModel(root.Object("model"), 0.0, false, &p.model_info);
+    sc.plant = own;
   } else {
     plant_model = ParseModel(plant_node, 0.0, /*is_plant=*/true, &p.plant_info);
     p.model_info = p.plant_info;

@@ -444,3 +444,26 @@ def test_a_dataframe_log_gives_the_model_of_its_csv(kind):
     assert from_frame.std == from_csv.std or all(
         (math.isnan(a) and math.isnan(b)) or a == b
         for a, b in zip(from_frame.std.values(), from_csv.std.values()))
+
+
+def test_a_whole_plant_as_dxdt_in_python_gives_the_cpp_plants_metrics():
+    def dxdt(x, u, w, t):  # eq. (81) with the scenario's d1 = sin(pi t), d2 = 2 + cos(5 x1)
+        return [x[1],
+                3.0 * x[0] * x[1] + math.sin(x[1]) + 20.0 * x[2] + 4.0 * x[3] + math.sin(math.pi * t),
+                x[3],
+                x[0] * x[0] + 2.0 * x[1] + 3.0 * math.sin(2.0 * x[2]) + x[3]
+                + (1.0 + 0.5 * math.cos(0.1 * x[0])) * u + 2.0 + math.cos(5.0 * x[0])]
+
+    bstune.PythonPlant("dxdt81", num_states=4, dxdt=dxdt)
+    config = short_paper_example()
+    expected = bstune.simulate(config, trace=False).metrics
+    got = bstune.simulate(config, plant="dxdt81", trace=False).metrics
+    for k, v in expected.items():
+        if isinstance(v, float) and v != 0.0 and "d1" not in k and "d2" not in k:
+            assert abs(got[k] - v) <= 1e-9 * abs(v), k
+    config["plant"] = {"type": "python", "name": "dxdt81"}
+    with pytest.raises(bstune.ConfigError, match="needs the controller's model"):
+        bstune.simulate(config)
+    bstune.PythonPlant("short", num_states=4, dxdt=lambda x, u, w, t: [0.0, 0.0])
+    with pytest.raises(RuntimeError, match='PythonPlant "short": dxdt raised: must return 4 numbers'):
+        bstune.simulate(short_paper_example(1.0), plant="short")

@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "bstune/model/coupled_model.h"
+#include "bstune/sim/plant.h"
 
 namespace bstune {
 
@@ -16,10 +17,17 @@ namespace bstune {
 void RegisterModel(const std::string& name, std::shared_ptr<const CoupledModel> model);
 /// The model registered under `name`; ConfigError (field "name", the names registered) if none.
 std::shared_ptr<const CoupledModel> RegisteredModel(const std::string& name);
-/// Removes `name` (nothing if absent); with an empty name, every model. Thread-safe.
+/// Removes the model or plant `name` (nothing if absent); with an empty name, every one.
 void UnregisterModel(const std::string& name);
 /// The names registered, sorted.
 std::vector<std::string> RegisteredModelNames();
+
+/// A whole plant registered under `name` (bstune.PythonPlant: ẋ = dxdt(x, u, w, t) with an output
+/// map), for a scenario's {"type": "python", "name": NAME} plant; a name is a model or a plant,
+/// not both (registering one removes the other). The same bound and thread safety.
+void RegisterPlant(const std::string& name, std::shared_ptr<const Plant> plant);
+/// The plant registered under `name`, or null.
+std::shared_ptr<const Plant> FindRegisteredPlant(const std::string& name);
 
 inline constexpr size_t kMaxRegisteredModels = 1024;
 
