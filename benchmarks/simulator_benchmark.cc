@@ -18,6 +18,7 @@
 #include <optional>
 #include <string>
 
+#include "bstune/app/simulate_job.h"
 #include "bstune/control/backstepping_controller.h"
 #include "bstune/control/lateral_kalman.h"
 #include "bstune/io/atomic_file.h"
@@ -239,6 +240,20 @@ void BM_PaperExampleNoiseEvaluation(benchmark::State& state) {
   }
 }
 BENCHMARK(BM_PaperExampleNoiseEvaluation)->Unit(benchmark::kMillisecond);
+
+void BM_RunSimulateInMemory(benchmark::State& state) {
+  // What bstune.simulate (Python) calls: the app layer's RunSimulate with nothing written, the
+  // trace returned (benchmarks/python_simulate.py times the Python call beside it).
+  SimulateOptions o;
+  o.scenario = std::string(BSTUNE_SOURCE_DIR) + "/tuning/paper_example.json";
+  o.plots = false;
+  o.threads = 1;
+  for (auto _ : state) {
+    const SimulateSummary s = RunSimulate(o);
+    benchmark::DoNotOptimize(s.trace.rows());
+  }
+}
+BENCHMARK(BM_RunSimulateInMemory)->Unit(benchmark::kMillisecond)->UseRealTime();
 
 void BM_VehicleTruthPlantRk4Step(benchmark::State& state) {
   // The nonlinear double-track vehicle (20 states, 4 magic-formula tyres with combined slip):
