@@ -6,9 +6,11 @@
 #include <filesystem>
 #include <fstream>
 #include <map>
+#include <random>
 #include <sstream>
 
 #include "bstune/app/bench_job.h"
+#include "bstune/bench/paired.h"
 #include "bstune/io/atomic_file.h"
 #include "test_support.h"
 
@@ -244,6 +246,90 @@ TEST(Bench, MissingGainsAreAnErrorUnlessOptional) {
   }
   j["controllers"][1]["name"] = "no_dbc";
   EXPECT_THROW(ParseBenchJob(j.dump(), Source("tests/small_bench.json")), ConfigError);
+}
+
+}  // namespace
+}  // namespace bstune
+
+namespace bstune {
+namespace {
+
+// Wilcoxon's signed-rank p-value against hand-computed values: ten positive differences
+// (W+ = 55, z = 27 / √96.25), and a sample with ties and negatives (W+ = 24, the variance less
+// (2³ − 2 + 3³ − 3) / 48).
+TEST(Paired, WilcoxonSignedRankMatchesTheNormalApproximationByHand) {
+  EXPECT_NEAR(WilcoxonSignedRankP({1, 2, 3, 4, 5, 6, 7, 8, 9, 10}), 0.005921537024148713, 1e-15);
+  EXPECT_NEAR(WilcoxonSignedRankP({1, 1, 2, -3, 4, 4, 4, -5, 0}), 0.4383887362031066, 1e-15);
+  EXPECT_DOUBLE_EQ(WilcoxonSignedRankP({-1, 1}), 1.0);  // symmetric
+  EXPECT_TRUE(std::isnan(WilcoxonSignedRankP({0, 0})));
+}
+
+// The bootstrap CI of a mean: seeded (the same twice, another seed another one), a point for a
+// constant sample, and 95 % coverage of a normal mean over 400 samples of 50 (within 3.5 σ of
+// the binomial spread around the percentile bootstrap's ≈ 94 %).
+TEST(Paired, TheBootstrapCiIsSeededAndCoversTheMean) {
+  std::mt19937_64 rng(7);
+  std::normal_distribution<double> normal(1.0, 2.0);
+  std::vector<double> d(50);
+  for (double& v : d) v = normal(rng);
+  double m, lo, hi, m2, lo2, hi2;
+  BootstrapMeanCi(d, 2000, 1, &m, &lo, &hi);
+  BootstrapMeanCi(d, 2000, 1, &m2, &lo2, &hi2);
+  EXPECT_EQ(lo, lo2);
+  EXPECT_EQ(hi, hi2);
+  BootstrapMeanCi(d, 2000, 2, &m2, &lo2, &hi2);
+  EXPECT_NE(lo, lo2);
+  EXPECT_LT(lo, m);
+  EXPECT_GT(hi, m);
+  BootstrapMeanCi({0.5, 0.5, 0.5}, 100, 1, &m, &lo, &hi);
+  EXPECT_EQ(lo, 0.5);
+  EXPECT_EQ(hi, 0.5);
+  int covered = 0;
+  for (int trial = 0; trial < 400; ++trial) {
+    for (double& v : d) v = normal(rng);
+    BootstrapMeanCi(d, 2000, 100 + trial, &m, &lo, &hi);
+    covered += lo <= 1.0 && 1.0 <= hi;
+  }
+  EXPECT_GE(covered, 360);  // 90 %
+  EXPECT_LE(covered, 392);  // 98 %
+}
+
+// Paired by case and seed: a controller that is 0.1 m better on every run is "better" with a
+// point CI and a win rate of 1; one that is the reference plus symmetric noise is "no difference".
+TEST(Paired, ControllersArePairedByCaseAndSeedAndJudgedByTheirCi) {
+  BenchResult r;
+  r.controllers = {"ref", "better", "same"};
+  std::mt19937_64 rng(3);
+  std::normal_distribution<double> noise(0.0, 0.05);
+  for (int k = 0; k < 40; ++k) {
+    for (const char* c : {"ref", "better", "same"}) {
+      BenchRow row;
+      row.controller = c;
+      row.case_label = "case" + std::to_string(k % 20);
+      row.seed = static_cast<uint64_t>(k / 20 + 1);
+      const double base = 1.0 + 0.01 * k;
+      row.metrics.e1_max_abs = c[0] == 'r' ? base : c[0] == 'b' ? base - 0.1 : base + noise(rng);
+      r.rows.push_back(row);
+    }
+  }
+  const std::vector<PairedStat> stats = PairedStatistics(r, "ref", "pulse", 2000, 1);
+  ASSERT_EQ(stats.size(), 2 * BenchMetrics().size());
+  const PairedStat* better = nullptr;
+  const PairedStat* same = nullptr;
+  for (const PairedStat& s : stats) {
+    if (s.metric != std::string("e1_max")) continue;
+    (s.controller == "better" ? better : same) = &s;
+  }
+  ASSERT_TRUE(better && same);
+  EXPECT_EQ(better->n, 40);
+  EXPECT_NEAR(better->mean_diff, -0.1, 1e-12);
+  EXPECT_NEAR(better->ci_high, -0.1, 1e-12);
+  EXPECT_EQ(better->win_rate, 1.0);
+  EXPECT_LT(better->p_wilcoxon, 1e-6);
+  EXPECT_STREQ(PairedVerdict(*better), "better");
+  EXPECT_STREQ(PairedVerdict(*same), "no difference at 95 %");
+  EXPECT_EQ(same->maneuver, "pulse");
+  EXPECT_TRUE(PairedStatistics(r, "absent", "pulse").empty());
 }
 
 }  // namespace

@@ -54,6 +54,7 @@ class TuneResult:
 
 class BenchResult:
     metrics: Dict[str, Any]
+    paired: Dict[str, Any]
     frame: Any
     report: str
     controllers: List[str]

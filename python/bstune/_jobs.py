@@ -111,6 +111,7 @@ def tune(job: PathLike, out: Optional[PathLike] = None, threads: int = 0,
 
 class BenchResult:
     """A bench sweep: ``metrics`` (metrics.csv's columns: numbers as arrays, names as lists),
+    ``paired`` (paired.csv's: each controller against the job's reference, per metric),
     ``frame`` (the same as a pandas DataFrame where pandas is installed, else None), ``report``
     (report.md's text), ``controllers``, ``notes``, ``files`` (kept when ``out`` was given)."""
 
@@ -147,9 +148,11 @@ def bench(job: PathLike, out: Optional[PathLike] = None, gains: Optional[Mapping
         info = _bstune._bench(os.fspath(job), directory, int(threads), pairs, bool(plots),
                               bool(no_limit), bool(resume))
         metrics = _table(os.path.join(directory, "metrics.csv"))
+        paired = _table(os.path.join(directory, "paired.csv"))
         with open(os.path.join(directory, "report.md")) as f:
             report = f.read()
         result = BenchResult(metrics, report, info, None if tmp else info["files"])
+        result.paired = paired
     finally:
         if tmp:
             shutil.rmtree(tmp, ignore_errors=True)

@@ -194,7 +194,9 @@ void VerifyReplayedRuns(const Sweep& sweep, const std::vector<char>& done_before
 void WriteBenchOutputs(const BenchJob& job, const std::filesystem::path& dir,
                        const BenchOptions& options, const Sweep& sweep, BenchResult* result) {
   WriteFileAtomic(dir / "metrics.csv", BenchMetricsCsv(job, *result));
-  result->files = {"metrics.csv", "report.md"};
+  WriteFileAtomic(dir / "paired.csv",
+                  BenchPairedCsv(PairedStatistics(*result, job.reference, job.name)));
+  result->files = {"metrics.csv", "report.md", "paired.csv"};
   std::vector<std::pair<std::string, Trace>> nominal;
   for (size_t i = 0; i < sweep.texts.size(); ++i) {
     const Simulator sim(
@@ -228,7 +230,7 @@ BenchResult RunBench(const BenchJob& job, const std::filesystem::path& dir,
   // Every output location, before the first run.
   if (leader) {
     CheckOutputDirectory(dir);
-    for (const char* file : {"metrics.csv", "report.md", "nominal.csv", "nominal.png",
+    for (const char* file : {"metrics.csv", "report.md", "paired.csv", "nominal.csv", "nominal.png",
                              "distribution.csv", "distribution.png", "metrics.journal.csv"}) {
       CheckOutputFile(dir / file);
     }
@@ -298,7 +300,9 @@ BenchResult RunBench(const BenchJob& job, const std::filesystem::path& dir,
   }
   WriteBenchOutputs(job, dir, options, sweep, &result);
   result.time_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-  WriteFileAtomic(dir / "report.md", BenchReportMarkdown(job, result));
+  WriteFileAtomic(dir / "report.md",
+                  BenchReportMarkdown(job, result) +
+                      BenchPairedMarkdown(PairedStatistics(result, job.reference, job.name)));
   // Complete: the journal has served.
   journal.Close();
   std::error_code ec;

@@ -25,7 +25,8 @@ BenchJob ParseBenchJob(const std::string& text, const std::string& origin) {
   const Json json = io::ParseJson(text, origin);
   const Node root(json, origin, "");
   root.RejectUnknownKeys(
-      {"name", "scenario", "patch", "nominal", "limit_cycle_after_s", "controllers", "sweep"});
+      {"name", "scenario", "patch", "nominal", "limit_cycle_after_s", "controllers", "reference",
+       "sweep"});
   BenchJob job;
   job.path = origin;
   job.name = root.String("name", std::filesystem::path(origin).stem().string());
@@ -53,6 +54,11 @@ BenchJob ParseBenchJob(const std::string& text, const std::string& origin) {
     if (c.Has("gains")) bc.gains_path = io::ResolvePath(origin, c.String("gains"));
     bc.optional = c.Bool("optional", false);
     job.controllers.push_back(std::move(bc));
+  }
+  job.reference = root.String("reference", job.controllers.back().name);
+  if (std::none_of(job.controllers.begin(), job.controllers.end(),
+                   [&](const BenchController& c) { return c.name == job.reference; })) {
+    root.Fail("reference", "\"" + job.reference + "\" is not a controller of the job");
   }
   if (root.Has("sweep")) job.sweep = ParseSetSpec(root.Object("sweep"), origin);
   for (size_t a = 0; a < job.sweep.axes.size(); ++a) {

@@ -277,7 +277,15 @@ def test_bench_gives_the_commands_metrics_table(tmp_path):
         else:
             want = np.array([float(c) if c not in ("", "null") else np.nan for c in cells])
             assert np.array_equal(got, want, equal_nan=True), name
-    assert "proposed_paper" in r.report
+    assert "proposed_paper" in r.report and "## Paired against proposed_paper" in r.report
+    with open(tmp_path / "cli" / "paired.csv") as f:
+        header = f.readline().strip().split(",")
+    assert header[:11] == ["controller", "reference", "maneuver", "metric", "n", "mean_diff",
+                           "ci_low", "ci_high", "median_diff", "win_rate", "p_wilcoxon"]
+    assert set(r.paired["controller"]) == {"no_dbc", "lqr"}
+    assert set(r.paired["reference"]) == {"proposed_paper"}
+    assert set(r.paired["verdict"]) <= {"better", "worse", "no difference at 95 %"}
+    assert np.all(r.paired["ci_low"] <= r.paired["ci_high"])
     kept = bstune.bench(path, out=tmp_path / "py", threads=1)
     assert kept.files and os.path.exists(tmp_path / "py" / "metrics.csv")
     with open(tmp_path / "py" / "metrics.csv") as a, open(tmp_path / "cli" / "metrics.csv") as b:

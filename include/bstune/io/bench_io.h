@@ -12,6 +12,7 @@
 #include <vector>
 
 #include "bstune/bench/bench.h"
+#include "bstune/bench/paired.h"
 #include "bstune/io/scenario_set_io.h"
 #include "bstune/sim/simulator.h"
 #include "bstune/sim/trace.h"
@@ -39,6 +40,9 @@ struct BenchJob {
   /// The nominal run's limit cycle is measured on t ≥ this [s] (after the transient).
   double limit_cycle_after_s = 8.0;
   std::vector<BenchController> controllers;
+  /// The controller the others are compared with in paired.csv ("reference"; default: the last
+  /// controller, the tuned proposed one in the shipped jobs).
+  std::string reference;
   ScenarioSetSpec sweep;
   std::vector<std::string> axis_names;
 };
@@ -115,6 +119,14 @@ uint64_t FingerprintReferencedFiles(const std::string& json_text, const std::str
 std::string BenchMetricsCsv(const BenchJob& job, const BenchResult& result);
 /// report.md: per controller mean and worst over the sweep, per axis value, and the plots.
 std::string BenchReportMarkdown(const BenchJob& job, const BenchResult& result);
+/// paired.csv of PairedStatistics (every controller against the job's reference; the maneuver is
+/// the job's name), one row per controller and metric: controller, reference, maneuver, metric,
+/// n, mean_diff, ci_low, ci_high, median_diff, win_rate, p_wilcoxon, verdict.
+std::string BenchPairedCsv(const std::vector<PairedStat>& stats);
+/// report.md's section of them: the headline metrics' mean differences with their CIs, win
+/// rates, p-values and verdicts, and one sentence per controller that says only what the CI
+/// supports.
+std::string BenchPairedMarkdown(const std::vector<PairedStat>& stats);
 
 /// nominal.png (e₁ and F_bs of every controller on the nominal scenario, Fig. 8 style, from the
 /// given traces; nominal.csv its data) and distribution.png (the spread of the headline metrics

@@ -1,0 +1,48 @@
+// Paired statistics of a bench (issue 38): each controller against a reference on the same cases
+// and seeds, per metric — the differences' mean with a seeded bootstrap 95 % confidence interval,
+// their median, the win rate and a Wilcoxon signed-rank p-value; and the verdict a report may
+// state from them ("better", "worse" or "no difference at 95 %"). Every bench metric is better
+// lower, so a negative difference (controller − reference) is the controller's gain.
+#pragma once
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "bstune/bench/bench.h"
+
+namespace bstune {
+
+struct PairedStat {
+  std::string controller, reference, maneuver, metric;
+  int n = 0;  ///< pairs where both runs gave a finite value
+  double mean_diff, ci_low, ci_high;  ///< mean of controller − reference, its 95 % CI
+  double median_diff;
+  double win_rate;    ///< share of pairs where the controller is lower (a tie counts a half)
+  double p_wilcoxon;  ///< two-sided, normal approximation with ties and continuity corrected
+};
+
+/// The bootstrap's resamples (paired.csv) and its seed.
+inline constexpr int kPairedResamples = 10000;
+inline constexpr uint64_t kPairedSeed = 20261224;
+
+/// The mean of `d`, and the 2.5 % and 97.5 % percentiles of the means of `resamples` seeded
+/// resamples with replacement (percentile bootstrap); NaN for an empty `d`.
+void BootstrapMeanCi(const std::vector<double>& d, int resamples, uint64_t seed, double* mean,
+                     double* low, double* high);
+/// The two-sided p-value of the Wilcoxon signed-rank test of `d` (zeros dropped, average ranks
+/// for ties, normal approximation with the tie and continuity corrections); NaN with no nonzero
+/// difference.
+double WilcoxonSignedRankP(const std::vector<double>& d);
+
+/// Every controller but `reference` against it, for every bench metric: the pairs are the rows
+/// of equal case and seed. Empty if `reference` did not run.
+std::vector<PairedStat> PairedStatistics(const BenchResult& result, const std::string& reference,
+                                         const std::string& maneuver,
+                                         int resamples = kPairedResamples,
+                                         uint64_t seed = kPairedSeed);
+
+/// "better" (the CI below 0), "worse" (above 0) or "no difference at 95 %" (it holds 0, or no pair).
+const char* PairedVerdict(const PairedStat& s);
+
+}  // namespace bstune
