@@ -1137,9 +1137,17 @@ TEST(Cli, PipelineKilledPartWayResumesToTheSameFigures) {
   std::string log;
   const double t_ref = Seconds(cd + pipeline + (dir / "ref").string() + " -q", &log);
   std::mt19937 random(1);
-  const double delay = std::uniform_real_distribution<double>(0.3, 0.9)(random) * t_ref;
+  double delay = std::uniform_real_distribution<double>(0.3, 0.9)(random) * t_ref;
   const std::string command = pipeline + (dir / "run").string();
-  RunCommand(cd + "timeout -s KILL " + std::to_string(delay) + " " + command + " -q", &log);
+  // t_ref is one run's time on this machine's load: a run that the load let finish before its
+  // kill is killed again, sooner, from scratch (it tests nothing otherwise).
+  for (int attempt = 0; attempt < 4; ++attempt) {
+    fs::remove_all(dir / "run");
+    if (RunCommand(cd + "timeout -s KILL " + std::to_string(delay) + " " + command + " -q",
+                   &log) != 0)
+      break;
+    delay *= 0.5;
+  }
   ASSERT_EQ(RunCommand(cd + command + " --resume", &log), 0) << log;
   EXPECT_NE(log.find("resuming from"), std::string::npos) << "nothing was resumed:\n" << log;
   ExpectSameOutputs(dir / "ref", dir / "run",

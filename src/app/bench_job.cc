@@ -192,10 +192,10 @@ void VerifyReplayedRuns(const Sweep& sweep, const std::vector<char>& done_before
 // The leader's outputs: metrics.csv, the nominal runs (one per controller, with their traces:
 // the limit cycle, and the plots) and report.md.
 void WriteBenchOutputs(const BenchJob& job, const std::filesystem::path& dir,
-                       const BenchOptions& options, const Sweep& sweep, BenchResult* result) {
+                       const BenchOptions& options, const Sweep& sweep,
+                       const std::vector<PairedStat>& paired, BenchResult* result) {
   WriteFileAtomic(dir / "metrics.csv", BenchMetricsCsv(job, *result));
-  WriteFileAtomic(dir / "paired.csv",
-                  BenchPairedCsv(PairedStatistics(*result, job.reference, job.name)));
+  WriteFileAtomic(dir / "paired.csv", BenchPairedCsv(paired));
   result->files = {"metrics.csv", "report.md", "paired.csv"};
   std::vector<std::pair<std::string, Trace>> nominal;
   for (size_t i = 0; i < sweep.texts.size(); ++i) {
@@ -298,11 +298,15 @@ BenchResult RunBench(const BenchJob& job, const std::filesystem::path& dir,
             " clean and noisy runs started at the controller's start from another controller's "
             "run of the case");
   }
-  WriteBenchOutputs(job, dir, options, sweep, &result);
+  const std::vector<PairedStat> paired = PairedStatistics(result, job.reference, job.name);
+  WriteBenchOutputs(job, dir, options, sweep, paired, &result);
   result.time_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  const std::string no_pairs = paired.empty()
+                                   ? "The reference `" + job.reference +
+                                         "` did not run (skipped above): no paired comparison.\n\n"
+                                   : std::string();
   WriteFileAtomic(dir / "report.md",
-                  BenchReportMarkdown(job, result) +
-                      BenchPairedMarkdown(PairedStatistics(result, job.reference, job.name)));
+                  BenchReportMarkdown(job, result) + BenchPairedMarkdown(paired) + no_pairs);
   // Complete: the journal has served.
   journal.Close();
   std::error_code ec;

@@ -104,8 +104,16 @@ std::vector<PairedStat> PairedStatistics(const BenchResult& result, const std::s
         d.push_back(a - b);
         wins += a < b ? 1.0 : a == b ? 0.5 : 0.0;
       }
-      PairedStat s{c, reference, maneuver, m.name, static_cast<int>(d.size()), kNoPair, kNoPair, kNoPair,
-                   PairMedian(d), d.empty() ? kNoPair : wins / static_cast<double>(d.size()),
+      PairedStat s{c,
+                   reference,
+                   maneuver,
+                   m.name,
+                   static_cast<int>(d.size()),
+                   kNoPair,
+                   kNoPair,
+                   kNoPair,
+                   PairMedian(d),
+                   d.empty() ? kNoPair : wins / static_cast<double>(d.size()),
                    WilcoxonSignedRankP(d)};
       BootstrapMeanCi(d, resamples, seed, &s.mean_diff, &s.ci_low, &s.ci_high);
       out.push_back(std::move(s));

@@ -24,9 +24,8 @@ using io::Node;
 BenchJob ParseBenchJob(const std::string& text, const std::string& origin) {
   const Json json = io::ParseJson(text, origin);
   const Node root(json, origin, "");
-  root.RejectUnknownKeys(
-      {"name", "scenario", "patch", "nominal", "limit_cycle_after_s", "controllers", "reference",
-       "sweep"});
+  root.RejectUnknownKeys({"name", "scenario", "patch", "nominal", "limit_cycle_after_s",
+                          "controllers", "reference", "sweep"});
   BenchJob job;
   job.path = origin;
   job.name = root.String("name", std::filesystem::path(origin).stem().string());

@@ -26,8 +26,7 @@ std::string BenchPairedCsv(const std::vector<PairedStat>& stats) {
     o << CsvText(s.controller) << "," << CsvText(s.reference) << "," << CsvText(s.maneuver) << ","
       << s.metric << "," << s.n << "," << CsvNumber(s.mean_diff) << "," << CsvNumber(s.ci_low)
       << "," << CsvNumber(s.ci_high) << "," << CsvNumber(s.median_diff) << ","
-      << CsvNumber(s.win_rate) << "," << CsvNumber(s.p_wilcoxon) << "," << PairedVerdict(s)
-      << "\n";
+      << CsvNumber(s.win_rate) << "," << CsvNumber(s.p_wilcoxon) << "," << PairedVerdict(s) << "\n";
   }
   return o.str();
 }
@@ -55,8 +54,9 @@ std::string BenchPairedMarkdown(const std::vector<PairedStat>& stats) {
     for (const char* m : kHeadline) {
       for (const PairedStat& t : stats) {
         if (t.controller != controller || t.metric != m) continue;
-        r << " " << PairedNum(t.mean_diff) << " [" << PairedNum(t.ci_low) << ", " << PairedNum(t.ci_high)
-          << "], win " << PairedNum(t.win_rate) << ", p " << PairedNum(t.p_wilcoxon) << " |";
+        r << " " << PairedNum(t.mean_diff) << " [" << PairedNum(t.ci_low) << ", "
+          << PairedNum(t.ci_high) << "], win " << PairedNum(t.win_rate) << ", p "
+          << PairedNum(t.p_wilcoxon) << " |";
       }
     }
     r << "\n";
@@ -68,11 +68,11 @@ std::string BenchPairedMarkdown(const std::vector<PairedStat>& stats) {
     controller = s.controller;
     const std::string v = PairedVerdict(s);
     r << "- On max |e1|, " << s.controller << " is "
-      << (v == "better" ? "better than " + s.reference
+      << (v == "better"  ? "better than " + s.reference
           : v == "worse" ? "worse than " + s.reference
                          : "not different from " + s.reference + " at 95 %")
-      << " (" << PairedNum(s.mean_diff) << " m, CI [" << PairedNum(s.ci_low) << ", " << PairedNum(s.ci_high)
-      << "], n = " << s.n << ").\n";
+      << " (" << PairedNum(s.mean_diff) << " m, CI [" << PairedNum(s.ci_low) << ", "
+      << PairedNum(s.ci_high) << "], n = " << s.n << ").\n";
   }
   return r.str() + "\n";
 }

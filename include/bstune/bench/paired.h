@@ -15,7 +15,7 @@ namespace bstune {
 
 struct PairedStat {
   std::string controller, reference, maneuver, metric;
-  int n = 0;  ///< pairs where both runs gave a finite value
+  int n = 0;                          ///< pairs where both runs gave a finite value
   double mean_diff, ci_low, ci_high;  ///< mean of controller − reference, its 95 % CI
   double median_diff;
   double win_rate;    ///< share of pairs where the controller is lower (a tie counts a half)
@@ -42,7 +42,8 @@ std::vector<PairedStat> PairedStatistics(const BenchResult& result, const std::s
                                          int resamples = kPairedResamples,
                                          uint64_t seed = kPairedSeed);
 
-/// "better" (the CI below 0), "worse" (above 0) or "no difference at 95 %" (it holds 0, or no pair).
+/// "better" (the CI below 0), "worse" (above 0) or "no difference at 95 %" (it holds 0, or no
+/// pair).
 const char* PairedVerdict(const PairedStat& s);
 
 }  // namespace bstune
