@@ -3,7 +3,8 @@
 #   PYTHONPATH=build/python python3 -c 'import bstune'
 # The package is build/python/bstune: __init__.py (the Python side: logs from DataFrames, results
 # as objects) and the compiled _bstune module beside it.
-pybind11_add_module(bstune_python MODULE src/module.cc src/workflows.cc src/realtime.cc
+# NO_EXTRAS: no link-time optimisation (the binding is thin; LTO doubled its build time).
+pybind11_add_module(bstune_python MODULE NO_EXTRAS src/module.cc src/workflows.cc src/realtime.cc
                     src/pymodel.cc)
 set_target_properties(bstune_python PROPERTIES
   OUTPUT_NAME _bstune
