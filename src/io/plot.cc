@@ -82,6 +82,11 @@ void RunGnuplot(const std::filesystem::path& dir, const std::string& script,
     // and the kernel does when bstune ends in any other way (the parent-death signal).
     ::setpgid(0, 0);
     if (::prctl(PR_SET_PDEATHSIG, SIGKILL) != 0 || ::getppid() != parent) ::_exit(126);
+    // Outside the terminal's foreground group, a write to the terminal under `stty tostop` would
+    // stop gnuplot (SIGTTOU) and bstune with it: ignored (kept across exec), the write goes on.
+    struct sigaction ignore {};
+    ignore.sa_handler = SIG_IGN;
+    ::sigaction(SIGTTOU, &ignore, nullptr);
     // Each figure's descriptor is first moved above the numbers 3 … 3 + n − 1, so that no dup2
     // below closes one still to be placed; the moved copies close at exec.
     if (::dup2(script_fd, 0) != 0) ::_exit(126);

@@ -234,7 +234,8 @@ def test_ctrl_c_stops_a_long_tune_with_the_best_gains_so_far():
     import time
 
     script = (
-        "import sys, bstune\n"
+        "import signal, sys, bstune\n"
+        "signal.signal(signal.SIGINT, signal.default_int_handler)  # as in a terminal\n"
         "job = sys.argv[1]\n"
         "def progress(row):\n"
         "    if row['evaluation'] == 2: print('started', flush=True)\n"
