@@ -17,14 +17,13 @@ SI units throughout (docs/formats.md). Guide: docs/python.md.
 
 from __future__ import annotations
 
-import csv
 import io
 import json
 import math
 import os
 import tempfile
 import warnings as _warnings
-from typing import Any, Callable, Dict, Iterable, List, Mapping, Optional, Sequence, Union
+from typing import Any, Dict, List, Mapping, Optional, Union
 
 from . import _bstune
 
@@ -49,18 +48,6 @@ def _config(value: Union[PathLike, Mapping[str, Any]], what: str):
     if isinstance(value, (str, os.PathLike)):
         return os.fspath(value), ""
     raise ValueError("%s: expected a path or a dict, got %s" % (what, type(value).__name__))
-
-
-def _numbers_of_csv(text: str) -> Dict[str, Any]:
-    """A CSV's columns (after its '#' lines) as float64 arrays."""
-    import numpy as np
-
-    lines = [l for l in text.splitlines() if l and not l.startswith("#")]
-    reader = csv.reader(lines)
-    header = next(reader)
-    rows = list(reader)
-    data = np.array([[float(v) for v in r] for r in rows], dtype=float).reshape(len(rows), len(header))
-    return {name: np.ascontiguousarray(data[:, i]) for i, name in enumerate(header)}
 
 
 # ---------------------------------------------------------------------------------------------
@@ -114,7 +101,11 @@ def simulate(scenario: Union[PathLike, Mapping[str, Any]], gains: Optional[PathL
         raise ValueError("mode: expected 'sampled' or 'continuous', got %r" % (mode,))
     name, text = _config(scenario, "scenario")
     if plant is not None:
-        config = json.loads(text) if text else json.load(open(name))
+        if text:
+            config = json.loads(text)
+        else:
+            with open(name) as f:
+                config = json.load(f)
         if isinstance(plant, str):  # a PythonPlant: the scenario's plant becomes the model
             config.setdefault("model", config.get("plant"))
             config.pop("disturbances", None)  # (inside its dxdt)
@@ -150,7 +141,7 @@ def log(maneuver: Union[PathLike, Mapping[str, Any]], seed: int = 0) -> Dict[str
     seed: the sensor-noise seed replacing the maneuver's (0 keeps it)."""
     name, text = _config(maneuver, "maneuver")
     csv_text, _, _ = _bstune._log(name, text, int(seed))
-    return _numbers_of_csv(csv_text)
+    return _table_of_text(csv_text)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -297,6 +288,6 @@ def identify(logs: Any, validate: Any = None, mode: str = "grey-box",
 # ---------------------------------------------------------------------------------------------
 # tune and bench: the command's own function, into the directory given (or a temporary one)
 
-from ._jobs import tune, bench, TuneResult, BenchResult  # noqa: E402
+from ._jobs import tune, bench, TuneResult, BenchResult, _table_of_text  # noqa: E402
 from ._realtime import (  # noqa: E402
     Controller, LateralKalman, LateralModel, PaperExample81, PythonModel, PythonPlant)

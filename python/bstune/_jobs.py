@@ -14,16 +14,14 @@ from . import _bstune
 PathLike = Union[str, os.PathLike]
 
 
-def _table(path: str) -> Dict[str, Any]:
+def _table_of_text(text: str) -> Dict[str, Any]:
     """A CSV's columns (after its '#' lines): float64 arrays where every cell is a number (or
     empty / nan), else lists of strings."""
     import csv
 
     import numpy as np
 
-    with open(path, newline="") as f:
-        lines = [l for l in f if l.strip() and not l.startswith("#")]
-    rows = list(csv.reader(lines))
+    rows = list(csv.reader(l for l in text.splitlines() if l.strip() and not l.startswith("#")))
     header, body = rows[0], rows[1:]
     out: Dict[str, Any] = {}
     for i, name in enumerate(header):
@@ -33,6 +31,12 @@ def _table(path: str) -> Dict[str, Any]:
         except ValueError:
             out[name] = cells
     return out
+
+
+def _table(path: str) -> Dict[str, Any]:
+    """_table_of_text of the file at `path`."""
+    with open(path, newline="") as f:
+        return _table_of_text(f.read())
 
 
 class TuneResult:

@@ -10,6 +10,7 @@
 #include <memory>
 #include <optional>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "bindings.h"
@@ -161,19 +162,26 @@ class PyKalman {
 LateralKalmanConfig KalmanConfig(const LateralCoefficients& c, const py::dict& options) {
   LateralKalmanConfig k;
   k.model = c;
+  // The "estimator" block's numbers by name (the int and bool ones below).
+  const std::pair<const char*, double*> numbers[] = {{"brake_lag_s", &k.brake_lag_s},
+                                                     {"period_s", &k.period_s},
+                                                     {"yaw_rate_std", &k.yaw_rate_std},
+                                                     {"ay_std", &k.ay_std},
+                                                     {"e1_frame_std", &k.e1_frame_std},
+                                                     {"e3_frame_std", &k.e3_frame_std},
+                                                     {"steering_std", &k.steering_std},
+                                                     {"d1_std", &k.d1_std},
+                                                     {"d2_std", &k.d2_std},
+                                                     {"force_std", &k.force_std},
+                                                     {"steering_accel_std", &k.steering_accel_std},
+                                                     {"q_scale", &k.q_scale},
+                                                     {"r_scale", &k.r_scale},
+                                                     {"speed_filter_s", &k.speed_filter_s}};
   for (const auto& [key, value] : options) {
     const std::string n = py::str(key);
-    double* fields[] = {&k.brake_lag_s,  &k.period_s,      &k.yaw_rate_std,       &k.ay_std,
-                        &k.e1_frame_std, &k.e3_frame_std,  &k.steering_std,       &k.d1_std,
-                        &k.d2_std,       &k.force_std,     &k.steering_accel_std, &k.q_scale,
-                        &k.r_scale,      &k.speed_filter_s};
-    const char* names[] = {"brake_lag_s",  "period_s",      "yaw_rate_std",       "ay_std",
-                           "e1_frame_std", "e3_frame_std",  "steering_std",       "d1_std",
-                           "d2_std",       "force_std",     "steering_accel_std", "q_scale",
-                           "r_scale",      "speed_filter_s"};
     bool known = false;
-    for (size_t i = 0; i < std::size(names); ++i) {
-      if (n == names[i]) *fields[i] = value.cast<double>(), known = true;
+    for (const auto& [name, field] : numbers) {
+      if (n == name) *field = value.cast<double>(), known = true;
     }
     if (n == "frame_every") k.frame_every = value.cast<int>(), known = true;
     if (n == "frame_latency") k.frame_latency = value.cast<int>(), known = true;

@@ -285,7 +285,7 @@ py::dict Tune(const std::string& job_path, const std::string& out, int threads, 
   d["interrupted"] = s.interrupted || interrupted;
   d["keyboard_interrupt"] = interrupted;
   d["replayed"] = s.replayed;
-  for (const char* key : {"job_warnings"}) d[key] = job->warnings;
+  d["job_warnings"] = job->warnings;
   return d;
 }
 
