@@ -63,6 +63,10 @@ if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU" AND CMAKE_CXX_COMPILER_VERSION VERSION_L
 endif()
 if(BSTUNE_SANITIZE)
   add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
+  if(CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
+    # cmake/ubsan_ignorelist.txt says why.
+    add_compile_options(-fsanitize-ignorelist=${CMAKE_CURRENT_SOURCE_DIR}/cmake/ubsan_ignorelist.txt)
+  endif()
   add_link_options(-fsanitize=address,undefined)
   # Eigen switches to its own aligned allocator under ASan, while Debian's prebuilt libceres.a uses
   # malloc/free directly: mixing the two instantiations frees a pointer malloc never returned.
