@@ -66,6 +66,17 @@ foreach(name IN LISTS BSTUNE_UNIT_TESTS)
   gtest_discover_tests(${name} TEST_FILTER "${BSTUNE_SHIPPED_FILTER}"
                        PROPERTIES LABELS shipped DISCOVERY_TIMEOUT 60)
 endforeach()
+# The headers every test file includes (gtest, nlohmann/json, Eigen and the API through
+# test_support.h: about 3 s of each test file's compile) precompiled once, by the first unit test,
+# and reused by the test targets that compile with the same flags and definitions.
+set(BSTUNE_TEST_PCH_TARGETS ${BSTUNE_UNIT_TESTS})
+list(REMOVE_ITEM BSTUNE_TEST_PCH_TARGETS simulator_test identify_test)
+list(POP_FRONT BSTUNE_TEST_PCH_TARGETS BSTUNE_TEST_PCH_FIRST)
+target_precompile_headers(${BSTUNE_TEST_PCH_FIRST} PRIVATE
+                          <gtest/gtest.h> <nlohmann/json.hpp> "${CMAKE_CURRENT_SOURCE_DIR}/test_support.h")
+foreach(name IN LISTS BSTUNE_TEST_PCH_TARGETS)
+  target_precompile_headers(${name} REUSE_FROM ${BSTUNE_TEST_PCH_FIRST})
+endforeach()
 # The restarts' tests in tune_test's binary (one link less in each build).
 target_sources(tune_test PRIVATE tune_restarts_test.cc)
 target_sources(vehicle_loop_test PRIVATE field_test.cc)
@@ -120,10 +131,28 @@ if(BSTUNE_MPI)
   add_dependencies(cli_test mpi_team_check)
   target_compile_definitions(cli_test PRIVATE BSTUNE_MPIEXEC="${MPIEXEC_EXECUTABLE}"
                              BSTUNE_MPI_TEAM_CHECK="$<TARGET_FILE:mpi_team_check>")
+  set(BSTUNE_TEST_MPIEXEC "${MPIEXEC_EXECUTABLE}")
 else()
   target_compile_definitions(cli_test PRIVATE BSTUNE_MPIEXEC="" BSTUNE_MPI_TEAM_CHECK="")
+  set(BSTUNE_TEST_MPIEXEC "")
 endif()
 gtest_discover_tests(cli_test PROPERTIES LABELS integration DISCOVERY_TIMEOUT 60)
+
+# `pipeline --quick` end to end: its first test writes the reference run (the ctest fixture
+# pipeline_quick), the others run it another way and compare with it, so that the reference is
+# run once rather than once per test.
+add_executable(pipeline_test pipeline_test.cc)
+target_link_libraries(pipeline_test PRIVATE bstune_test_support GTest::gtest_main)
+target_compile_options(pipeline_test PRIVATE ${BSTUNE_TEST_OPTIONS})
+add_dependencies(pipeline_test bstune_cli)
+target_compile_definitions(pipeline_test PRIVATE BSTUNE_MPIEXEC="${BSTUNE_TEST_MPIEXEC}"
+  BSTUNE_PIPELINE_REFERENCE="${CMAKE_CURRENT_BINARY_DIR}/pipeline_quick_reference")
+gtest_discover_tests(pipeline_test TEST_FILTER "PipelineQuick.*"
+                     PROPERTIES LABELS integration FIXTURES_SETUP pipeline_quick
+                     DISCOVERY_TIMEOUT 60)
+gtest_discover_tests(pipeline_test TEST_FILTER "PipelineQuickAgain.*"
+                     PROPERTIES LABELS integration FIXTURES_REQUIRED pipeline_quick
+                     DISCOVERY_TIMEOUT 60)
 
 # What bstune writes and resumes, against planted links and changed files (issue 39).
 add_executable(integrity_test integrity_test.cc)

@@ -10,11 +10,11 @@
 #include <random>
 #include <regex>
 #include <sstream>
-#include <thread>
 
 #include "bstune/io/atomic_file.h"
 #include "bstune/io/model_io.h"
 #include "bstune/io/trace_io.h"
+#include "cli_support.h"
 #include "foreign_vehicle.h"
 #include "test_support.h"
 
@@ -23,8 +23,6 @@ namespace {
 
 using namespace bstune::testing;
 namespace fs = std::filesystem;
-
-std::string Cli() { return BSTUNE_CLI; }
 
 TEST(Cli, SimulateWritesTraceSummaryAndFigures) {
   const fs::path out = TempDir("simulate") / "paper";
@@ -667,54 +665,6 @@ TEST(Cli, TuneRejectsABadJobNamingTheField) {
   EXPECT_FALSE(fs::exists(dir / "g.json"));
 }
 
-TEST(Cli, PipelineRunsEndToEndOnTheShortenedConfiguration) {
-  const fs::path out = TempDir("pipeline") / "run";
-  std::string log;
-  const int rc = RunCommand(
-      "cd " + Source("") + " && " + Cli() + " pipeline --quick --out " + out.string(), &log);
-  ASSERT_EQ(rc, 0) << log;
-  for (const char* stage :
-       {"[1/5] logs", "[2/5] identify", "[3/5] tune", "[4/5] bench", "[5/5] field"}) {
-    EXPECT_NE(log.find(stage), std::string::npos) << stage << "\n" << log;
-  }
-  for (const char* f : {"logs/ident_60kph.csv", "model/model.json", "model/model_report.md",
-                        "tune/lane_keeping_gains.json", "bench/metrics.csv", "bench/report.md",
-                        "bench/nominal.png", "report.md"}) {
-    EXPECT_TRUE(fs::exists(out / f)) << f;
-  }
-  const std::string report = ReadFile(out / "report.md");
-  EXPECT_NE(report.find("## 4. Benchmark on the truth vehicle"), std::string::npos);
-  EXPECT_NE(report.find("| proposed_tuned |"), std::string::npos) << report;
-  // The tuned gains of stage 3 are the ones the bench ran.
-  const std::string metrics = ReadFile(out / "bench" / "metrics.csv");
-  EXPECT_NE(metrics.find("proposed_tuned,"), std::string::npos);
-  const auto model = nlohmann::json::parse(ReadFile(out / "model" / "model.json"));
-  EXPECT_NEAR(model["physical"]["Cf"].get<double>(), 160000.0, 0.05 * 160000.0);
-  // The pipeline estimates the brake lag (the truth vehicle's is 80 ms) and reports it.
-  EXPECT_TRUE(model["brake_lag"]["estimated"].get<bool>());
-  EXPECT_NEAR(model["brake_lag_s"].get<double>(), 0.08, 0.016);
-  EXPECT_NE(report.find("| brake lag [ms] |"), std::string::npos) << report;
-  // The default: the model-based jobs behind the vehicle's sensors and the Kalman filter
-  // (lane_keeping_tune{,_lqr,_pid,_smc}.json) on the model it identified, and the bench behind the
-  // filter.
-  for (const char* job : {"lane_keeping_tune", "lane_keeping_tune_lqr", "lane_keeping_tune_pid",
-                          "lane_keeping_tune_smc"}) {
-    EXPECT_NE(log.find(std::string("tuning ") + job + ": 56 case(s)"), std::string::npos)
-        << job << "\n"
-        << log;
-  }
-  EXPECT_NE(log.find("behind the Kalman filter (bench_lane_keeping.json)"), std::string::npos);
-  EXPECT_NE(report.find("## 4. Benchmark on the truth vehicle, behind the Kalman filter"),
-            std::string::npos)
-      << report;
-  const auto gains = nlohmann::json::parse(ReadFile(out / "tune" / "lane_keeping_gains.json"));
-  EXPECT_EQ(gains["job"]["name"], "lane_keeping_tune");
-  EXPECT_NE(
-      ReadFile(out / "bench" / "report.md")
-          .find("Every controller runs behind the Kalman filter (`estimator.type`: `kalman`)"),
-      std::string::npos);
-}
-
 // `pipeline --white-noise`: the jobs with white noise on e1 ... e4 (lane_keeping_tune_white*.json),
 // and the bench behind the kinematic observer. With --sensors too it is refused. With
 // `--restarts 2`: each job tuned twice, the other restart's gains benched as NAME_rK, and the
@@ -1018,72 +968,6 @@ TEST(Cli, KilledWritesLeaveTheOldOrTheNewFileNeverATruncatedOne) {
                  {"metrics.csv", "report.md"}, {0.01, 0.2, 0.4, 0.6, 0.8, 1.0, 30});
 }
 
-// An output without the run's own timing: JSON without "time_s", a tuning history without its
-// elapsed_s column, a report with every "N s" written "… s".
-std::string WithoutTiming(const std::string& text, const std::string& name) {
-  auto ends_with = [&](const std::string& suffix) {
-    return name.size() >= suffix.size() &&
-           name.compare(name.size() - suffix.size(), suffix.size(), suffix) == 0;
-  };
-  if (ends_with(".json")) {
-    nlohmann::json j = nlohmann::json::parse(text, nullptr, /*allow_exceptions=*/false);
-    if (j.is_object()) j.erase("time_s");
-    if (j.is_object()) j.erase("ranks");  // an MPI job's (threads are per rank)
-    if (j.is_object() && j.contains("ceres")) j["ceres"].erase("time_s");
-    return j.dump(1);
-  }
-  if (ends_with("_history.csv")) {
-    std::string out;
-    std::istringstream in(text);
-    for (std::string line; std::getline(in, line);) {
-      if (line.rfind("#", 0) == 0) {
-        out += line + "\n";
-        continue;
-      }
-      // Without elapsed_s, and without the row's check (of elapsed_s too).
-      const size_t a = line.find(',', line.find(',') + 1);
-      const size_t b = line.find(',', a + 1);
-      out += line.substr(0, a) + line.substr(b, line.rfind(',') - b) + "\n";
-    }
-    return out;
-  }
-  if (ends_with(".md")) {
-    static const std::regex seconds("\\b[0-9][0-9.e+-]* s\\b");
-    static const std::regex total("\nTotal [^\n]*");  // the pipeline's stage times
-    return std::regex_replace(std::regex_replace(text, total, "\nTotal …"), seconds, "… s");
-  }
-  return text;
-}
-
-// `text` with every `from` written `to`.
-std::string ReplaceAll(std::string text, const std::string& from, const std::string& to) {
-  for (size_t at = text.find(from); at != std::string::npos; at = text.find(from, at + to.size())) {
-    text.replace(at, from.size(), to);
-  }
-  return text;
-}
-
-// Every file of `ref` (a directory tree) is in `dir` with the same content but for the run's
-// own timing and the name of its directory (outputs name the files they read); `dir` has no
-// other files. PNGs are compared by name only.
-void ExpectSameOutputs(const fs::path& ref, const fs::path& dir, const std::string& context) {
-  size_t files = 0;
-  for (const auto& e : fs::recursive_directory_iterator(ref)) {
-    if (!e.is_regular_file()) continue;
-    const fs::path rel = fs::relative(e.path(), ref);
-    ++files;
-    ASSERT_TRUE(fs::exists(dir / rel)) << rel << " missing; " << context;
-    if (rel.extension() == ".png") continue;
-    EXPECT_EQ(
-        WithoutTiming(ReplaceAll(ReadFile(dir / rel), dir.string(), ref.string()), rel.string()),
-        WithoutTiming(ReadFile(e.path()), rel.string()))
-        << rel << "; " << context;
-  }
-  size_t now = 0;
-  for (const auto& e : fs::recursive_directory_iterator(dir)) now += e.is_regular_file();
-  EXPECT_EQ(now, files) << "other files in " << dir << "; " << context;
-}
-
 // A job slow enough to be killed part-way (about 3 s in a Release build on 2 cores).
 fs::path WriteResumeJob(const fs::path& dir) {
   const fs::path path = WriteSmallJob(dir, 150, 100);
@@ -1091,12 +975,6 @@ fs::path WriteResumeJob(const fs::path& dir) {
   j["patch"]["timing"] = {{"duration_s", 6.0}, {"plant_substeps", 4}};
   std::ofstream(path) << j.dump(2);
   return path;
-}
-
-double Seconds(const std::string& command, std::string* log) {
-  const auto t0 = std::chrono::steady_clock::now();
-  EXPECT_EQ(RunCommand(command, log), 0) << command << "\n" << *log;
-  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
 }
 
 // A SIGKILL at a random moment (three seeds), then the same command with --resume: the outputs
@@ -1133,67 +1011,6 @@ TEST(Cli, TuneAndBenchKilledAtRandomPointsResumeToTheUninterruptedResult) {
     ASSERT_EQ(RunCommand(c.command + (ref / c.out).string() + " --no-plots -q --resume", &log), 0)
         << log;
   }
-}
-
-// Every core busy with a spinning thread while it lives.
-class CpuHog {
- public:
-  CpuHog() {
-    for (unsigned i = 0; i < std::max(2u, std::thread::hardware_concurrency()); ++i) {
-      threads_.emplace_back([this] {
-        volatile double x = 1.0;
-        while (!stop_.load(std::memory_order_relaxed)) x = x * 1.0000001 + 1e-9;
-      });
-    }
-  }
-  ~CpuHog() {
-    stop_ = true;
-    for (std::thread& t : threads_) t.join();
-  }
-
- private:
-  std::atomic<bool> stop_{false};
-  std::vector<std::thread> threads_;
-};
-
-// The shipped jobs stop on evaluation budgets only: a loaded machine takes longer, and gets the
-// same figures.
-TEST(Cli, PipelineGivesTheSameFiguresOnALoadedMachine) {
-  const fs::path dir = TempDir("pipeline_load");
-  const std::string pipeline = "cd " + Source("") + " && " + Cli() + " pipeline --quick -q --out ";
-  std::string log;
-  const double idle = Seconds(pipeline + (dir / "idle").string(), &log);
-  double loaded = 0.0;
-  {
-    const CpuHog hog;
-    loaded = Seconds(pipeline + (dir / "loaded").string(), &log);
-  }
-  ExpectSameOutputs(dir / "idle", dir / "loaded",
-                    "idle " + std::to_string(idle) + " s, loaded " + std::to_string(loaded) + " s");
-}
-
-TEST(Cli, PipelineKilledPartWayResumesToTheSameFigures) {
-  const fs::path dir = TempDir("pipeline_resume");
-  const std::string cd = "cd " + Source("") + " && ";
-  const std::string pipeline = Cli() + " pipeline --quick --out ";
-  std::string log;
-  const double t_ref = Seconds(cd + pipeline + (dir / "ref").string() + " -q", &log);
-  std::mt19937 random(1);
-  double delay = std::uniform_real_distribution<double>(0.3, 0.9)(random) * t_ref;
-  const std::string command = pipeline + (dir / "run").string();
-  // t_ref is one run's time on this machine's load: a run that the load let finish before its
-  // kill is killed again, sooner, from scratch (it tests nothing otherwise).
-  for (int attempt = 0; attempt < 4; ++attempt) {
-    fs::remove_all(dir / "run");
-    if (RunCommand(cd + "timeout -s KILL " + std::to_string(delay) + " " + command + " -q", &log) !=
-        0)
-      break;
-    delay *= 0.5;
-  }
-  ASSERT_EQ(RunCommand(cd + command + " --resume", &log), 0) << log;
-  EXPECT_NE(log.find("resuming from"), std::string::npos) << "nothing was resumed:\n" << log;
-  ExpectSameOutputs(dir / "ref", dir / "run",
-                    "killed at " + std::to_string(delay) + " s of " + std::to_string(t_ref));
 }
 
 // identify's memory grows with the rows it solves on (about 2.2 kB each): more than 10^6 rows of
@@ -1372,21 +1189,6 @@ TEST(Repository, CiRunsTheReadmeTestCommand) {
 
 // --- MPI: bench, tune and their failures over the ranks of `mpirun` (skipped without MPI) ---
 
-// `mpirun -np N` as root in a container: Open MPI asks for its consent to root, for
-// --oversubscribe beyond the cores, and for no single-copy mechanism (CMA needs ptrace rights a
-// container may not grant).
-std::string MpiRun(int ranks) {
-  return std::string(
-             "env OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1 "
-             "OMPI_MCA_btl_vader_single_copy_mechanism=none ") +
-         BSTUNE_MPIEXEC + " --oversubscribe -np " + std::to_string(ranks) + " ";
-}
-
-#define BSTUNE_SKIP_WITHOUT_MPI()                                                \
-  if (std::string(BSTUNE_MPIEXEC).empty()) {                                     \
-    GTEST_SKIP() << "this build has no MPI (configure with Open MPI installed)"; \
-  }
-
 // GAINS.json without what depends on how it ran (time, threads and ranks).
 nlohmann::json GainsWithoutRun(const fs::path& path) {
   nlohmann::json j = nlohmann::json::parse(ReadFile(path));
@@ -1530,19 +1332,6 @@ TEST(Mpi, MoreRanksThanRunsTuneInBatchesAndGroupsTheSameWayEveryTime) {
       EXPECT_NE(history.find(phase), std::string::npos) << phase << "\n" << history;
     }
   }
-}
-
-// The pipeline on two ranks: logs and model on the leader, the tuning jobs and the bench over both
-// ranks; every output file is the one process's but for the timing.
-TEST(Mpi, PipelineQuickOnTwoRanksWritesTheOneProcessOutputs) {
-  BSTUNE_SKIP_WITHOUT_MPI();
-  const fs::path dir = TempDir("mpi_pipeline");
-  const std::string pipeline =
-      " pipeline --quick --no-plots -q --threads 1 --tuning " + Source("tuning") + " --out ";
-  std::string log;
-  ASSERT_EQ(RunCommand(Cli() + pipeline + (dir / "one").string(), &log), 0) << log;
-  ASSERT_EQ(RunCommand(MpiRun(2) + Cli() + pipeline + (dir / "two").string(), &log), 0) << log;
-  ExpectSameOutputs(dir / "one", dir / "two", "pipeline --quick on 2 ranks");
 }
 
 TEST(Mpi, ARankThatFailsEndsTheJobWithItsMessageAtOnce) {

@@ -382,7 +382,9 @@ def test_tune_runs_on_a_python_plant_as_on_the_same_plant_in_cpp(tmp_path):
     with open(os.path.join(ROOT, "tuning", "paper_example_tune.json")) as f:
         job = json.load(f)
     job["scenario"] = os.path.join(ROOT, "tuning", job["scenario"])
-    job["patch"]["timing"]["duration_s"] = 2.0
+    # One noise seed over 1 s: each evaluation is 2000 sampling periods of the plant in Python.
+    job["patch"]["timing"]["duration_s"] = 1.0
+    job["set"] = {"seeds": [1]}
     job["s2d_sources"] = ["model"]
     job["variables"] = [v for v in job["variables"] if v["name"] not in ("tau", "L")]
     del job["validation"]  # (its axis varies the C++ plant's a3)
