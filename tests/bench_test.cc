@@ -119,6 +119,49 @@ TEST(Bench, ReportNumbersAreRecomputedFromMetricsCsv) {
   EXPECT_LT(e1_max("lqr", "1"), 0.2 * e1_max("no_dbc", "1"));
   EXPECT_LT(e1_max("proposed", "1"), 0.05 * e1_max("no_dbc", "1"));
   for (const auto& row : rows) EXPECT_EQ(row.at("status"), "completed");
+  // Without an axis of their names, the maneuver and the vehicle columns are the scenario's name
+  // and its car's.
+  for (const auto& row : rows) {
+    EXPECT_EQ(row.at("maneuver"), "lane_keeping_80kph");
+    EXPECT_EQ(row.at("vehicle"), "c_class_sedan");
+  }
+}
+
+// An axis named `maneuver` or `vehicle` is that column (not a second one), in its place after
+// `case`; the other axes follow in their order. A plant that is not a car has no vehicle.
+TEST(Bench, MetricsCsvHasItsManeuverAndVehicleColumnsAlways) {
+  BenchJob job;
+  job.axis_names = {"mu", "maneuver"};
+  BenchResult result;
+  BenchRow row;
+  row.controller = "pid";
+  row.case_label = "mu=0.7 maneuver=gust";
+  row.axis_values = {"0.7", "gust"};
+  row.maneuver = "lane_keeping_80kph";  // the scenario's name: the axis wins
+  result.rows.push_back(row);
+  const std::string csv = BenchMetricsCsv(job, result);
+  EXPECT_EQ(csv.rfind("controller,case,maneuver,vehicle,mu,seed,status,t_end,e1_max,", 0), 0u)
+      << csv;
+  const auto rows = ReadCsv(csv);
+  ASSERT_EQ(rows.size(), 1u);
+  EXPECT_EQ(rows[0].at("maneuver"), "gust");
+  EXPECT_EQ(rows[0].at("vehicle"), "");
+  EXPECT_EQ(rows[0].at("mu"), "0.7");
+  EXPECT_EQ(rows[0].at("status"), "completed");
+  // The paper's plant (eq. (81)): no car; its scenario's name is the maneuver.
+  const Scenario paper = Shipped("paper_example.json");
+  const BenchJob one =
+      ParseBenchJob(json{{"name", "paper"},
+                         {"scenario", Source("tuning/paper_example.json")},
+                         {"controllers", {{{"name", "none"}, {"controller", {{"type", "none"}}}}}}}
+                        .dump(),
+                    Source("tests/paper_bench.json"));
+  BenchOptions o;
+  o.plots = false;
+  const BenchResult r = RunBench(one, TempDir("paper_bench"), o);
+  ASSERT_EQ(r.rows.size(), 1u);
+  EXPECT_EQ(r.rows[0].maneuver, paper.name);
+  EXPECT_EQ(r.rows[0].vehicle, "");
 }
 
 // The nominal run (the report's limit-cycle table, the nominal plot) runs a controller's gains

@@ -745,7 +745,7 @@ TEST(Cli, BenchWritesMetricsReportAndPlots) {
       << log;
   const std::string csv = ReadFile(dir / "out" / "metrics.csv");
   EXPECT_EQ(std::count(csv.begin(), csv.end(), '\n'), 3);
-  EXPECT_EQ(csv.rfind("controller,case,seed,status,t_end,e1_max,", 0), 0u) << csv;
+  EXPECT_EQ(csv.rfind("controller,case,maneuver,vehicle,seed,status,t_end,e1_max,", 0), 0u) << csv;
   for (const char* f :
        {"report.md", "nominal.png", "nominal_input.png", "paired.png", "distribution.png"}) {
     EXPECT_TRUE(fs::exists(dir / "out" / f)) << f << log;

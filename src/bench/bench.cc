@@ -10,6 +10,7 @@
 #include <tuple>
 
 #include "bstune/sim/parallel.h"
+#include "bstune/vehicle/truth_plant.h"
 
 namespace bstune {
 
@@ -91,6 +92,11 @@ std::vector<BenchRow> BenchRows(const std::vector<BenchEntry>& entries,
     row.controller = entries[t.entry].name;
     row.case_label = c.label;
     row.axis_values = c.axis_values;
+    const Scenario& scenario = c.simulator->scenario();
+    row.maneuver = scenario.name;
+    if (const auto* car = dynamic_cast<const VehicleTruthPlant*>(scenario.plant.get())) {
+      row.vehicle = car->vehicle().name;
+    }
     row.seed = c.simulator->NoiseSeed(t.seed);
   }
   return rows;

@@ -63,6 +63,7 @@ BenchJob ParseBenchJob(const std::string& text, const std::string& origin) {
   for (size_t a = 0; a < job.sweep.axes.size(); ++a) {
     // An axis is a column of metrics.csv: no second column of its name.
     const std::string& name = job.sweep.axes[a].name;
+    // (`maneuver` and `vehicle` are columns always: an axis of that name gives their values.)
     std::vector<std::string> taken = {"controller", "case", "seed", "status", "t_end"};
     for (const BenchMetric& m : BenchMetrics()) taken.emplace_back(m.name);
     taken.insert(taken.end(), job.axis_names.begin(), job.axis_names.end());
@@ -300,15 +301,31 @@ std::vector<BenchJournalEntry> ParseBenchJournal(const std::string& text, const 
 }
 
 std::string BenchMetricsCsv(const BenchJob& job, const BenchResult& result) {
+  // `maneuver` and `vehicle` are always columns: a sweep axis of that name, or else the case's
+  // scenario name and its car.
+  const auto axis = [&](const char* name) {
+    const auto at = std::find(job.axis_names.begin(), job.axis_names.end(), name);
+    return at == job.axis_names.end() ? job.axis_names.size()
+                                      : static_cast<size_t>(at - job.axis_names.begin());
+  };
+  const size_t maneuver = axis("maneuver"), vehicle = axis("vehicle");
   std::ostringstream o;
-  o << "controller,case";
-  for (const std::string& a : job.axis_names) o << "," << a;
+  o << "controller,case,maneuver,vehicle";
+  for (size_t a = 0; a < job.axis_names.size(); ++a) {
+    if (a != maneuver && a != vehicle) o << "," << job.axis_names[a];
+  }
   o << ",seed,status,t_end";
   for (const BenchMetric& m : BenchMetrics()) o << "," << m.name;
   o << "\n";
   for (const BenchRow& r : result.rows) {
-    o << CsvText(r.controller) << "," << CsvText(r.case_label, /*quote=*/true);
-    for (const std::string& v : r.axis_values) o << "," << CsvText(v);
+    auto value = [&](size_t a, const std::string& otherwise) {
+      return a < r.axis_values.size() ? r.axis_values[a] : otherwise;
+    };
+    o << CsvText(r.controller) << "," << CsvText(r.case_label, /*quote=*/true) << ","
+      << CsvText(value(maneuver, r.maneuver)) << "," << CsvText(value(vehicle, r.vehicle));
+    for (size_t a = 0; a < r.axis_values.size(); ++a) {
+      if (a != maneuver && a != vehicle) o << "," << CsvText(r.axis_values[a]);
+    }
     o << "," << r.seed << "," << ToString(r.status) << "," << CsvNumber(r.t_end);
     for (const BenchMetric& m : BenchMetrics()) o << "," << CsvNumber(m.get(r));
     o << "\n";

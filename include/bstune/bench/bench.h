@@ -26,6 +26,9 @@ struct BenchRow {
   std::string controller;
   std::string case_label;
   std::vector<std::string> axis_values;
+  /// The case's scenario name (metrics.csv's `maneuver` where no sweep axis is named so) and its
+  /// car: VEHICLE.json's name on the truth vehicle, empty on another plant (`vehicle`, the same).
+  std::string maneuver, vehicle;
   uint64_t seed = 0;
   RunStatus status = RunStatus::kCompleted;
   double t_end = 0.0;
