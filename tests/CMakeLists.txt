@@ -80,6 +80,7 @@ endforeach()
 # The restarts' tests in tune_test's binary (one link less in each build).
 target_sources(tune_test PRIVATE tune_restarts_test.cc)
 target_sources(vehicle_loop_test PRIVATE field_test.cc)
+target_sources(identify_foreign_test PRIVATE identify_residuals_test.cc)
 # simulator_test reads trace.h5 back through HDF5's own API.
 if(BSTUNE_HDF5)
   target_include_directories(simulator_test PRIVATE ${BSTUNE_HDF5_INCLUDE_DIRS})

@@ -122,6 +122,7 @@ IdentifyRunSummary RunIdentify(const IdentifyRunOptions& o) {
         x0 = f.x0;
         c = f.coefficients;
         offsets = f.offsets;
+        d.residuals = &f.residual_tests;
       }
       d.simulated = SimulateLateralModel(c, l, offsets, x0, s.model.inputs);
       fits.push_back(std::move(d));

@@ -141,6 +141,18 @@ class IdentifyCommand final : public Command {
                   f.validation ? "validation" : "estimation", f.path.c_str(), f.fit_percent[0],
                   f.fit_percent[1], f.fit_percent[2], f.fit_percent[3]);
     }
+    for (const LogFit& f : model.fits) {  // the residual tests' verdicts (the report has lags)
+      std::string verdicts;
+      for (int i = 0; i < 4; ++i) {
+        const ResidualTest& t = f.residual_tests[static_cast<size_t>(i)];
+        verdicts += " e" + std::to_string(i + 1) + " " +
+                    (t.white    ? "white"
+                     : t.tested ? "correlated"
+                                : "not tested");
+      }
+      std::printf("  residuals %-11s %s:%s\n", f.validation ? "validation" : "estimation",
+                  f.path.c_str(), verdicts.c_str());
+    }
     using V = IdentifiedModel::Verdict;
     const std::string a24 =
         "a24 = " + Fmt(model.coefficients.a24) + " +- " + Fmt(model.std[2]) +

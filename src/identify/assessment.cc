@@ -186,6 +186,20 @@ void Assess(Shooting* s, const Covariances& covariances, const std::vector<Vehic
       mean += f.fit_percent[i];
     }
     f.mean_fit_percent = mean / 4;
+    const std::array<const std::vector<double>*, 3> inputs = {&l.delta, &l.psi_dot_des, &l.F_bs};
+    for (int i = 0; i < 4; ++i) {
+      std::vector<double> residual(l.e[i].size());
+      bool finite = sim[i].size() == residual.size();
+      for (size_t k = 0; finite && k < residual.size(); ++k) {
+        residual[k] = l.e[i][k] - sim[i][k];
+        finite = std::isfinite(residual[k]);
+      }
+      if (finite) {
+        f.residual_tests[i] = TestResiduals(residual, inputs);
+      } else {
+        f.residual_tests[i].verdict = "not tested (the simulation is not finite)";
+      }
+    }
     f.ahead_fit_percent = AheadFitPercent(c, l, f.offsets, model->inputs, opt.ahead_horizon_s);
     return f;
   };

@@ -20,6 +20,42 @@ namespace {
 using io::JsonNumber;
 using nlohmann::json;
 std::string Fmt(double v, const char* f = "%.6g") { return FormatNumber(v, f); }
+
+json Numbers(const std::vector<double>& v) {
+  json a = json::array();
+  for (double x : v) a.push_back(JsonNumber(x));
+  return a;
+}
+
+// A log's residual tests (residual_test.h) per output.
+json ResidualTestsJson(const std::array<ResidualTest, 4>& tests) {
+  json j = {{"lags", kResidualLags}, {"ljung_box_limit", 44.314}};
+  for (int i = 0; i < 4; ++i) {
+    const ResidualTest& t = tests[static_cast<size_t>(i)];
+    json o = {{"verdict", t.verdict}, {"white", t.white}, {"samples", t.samples}};
+    if (t.tested) {
+      o["ljung_box_q"] = JsonNumber(t.ljung_box_q);
+      o["auto_bound"] = JsonNumber(t.auto_bound);
+      o["autocorrelation"] = Numbers(t.autocorrelation);
+      o["auto_outside"] = t.auto_outside;
+      json cross = json::object();
+      for (int u = 0; u < 3; ++u) {
+        const size_t U = static_cast<size_t>(u);
+        if (t.cross[U].empty()) {
+          cross[ResidualInputName(u)] = nullptr;  // a constant input
+          continue;
+        }
+        cross[ResidualInputName(u)] = {{"bound", JsonNumber(t.cross_bound[U])},
+                                       {"correlated", t.cross_correlated[U]},
+                                       {"outside", t.cross_outside[U]},
+                                       {"values", Numbers(t.cross[U])}};
+      }
+      o["cross"] = cross;
+    }
+    j["e" + std::to_string(i + 1)] = o;
+  }
+  return j;
+}
 }  // namespace
 
 std::string ModelToJson(const IdentifiedModel& m, const IdentifySummary& summary,
@@ -122,6 +158,7 @@ std::string ModelToJson(const IdentifiedModel& m, const IdentifySummary& summary
                   {"e4", JsonNumber(f.ahead_fit_percent[3])}};
     e["offsets"] = {{"e2", f.offsets[0]}, {"e4", f.offsets[1]}};
     e["x0"] = {f.x0[0], f.x0[1], f.x0[2], f.x0[3]};
+    e["residuals"] = ResidualTestsJson(f.residual_tests);
     fits.push_back(e);
   }
   j["fit_percent"] = fits;
@@ -259,6 +296,23 @@ std::string ModelReportMarkdown(const IdentifiedModel& m, const IdentifySummary&
     for (double p : f.ahead_fit_percent) r << " | " << Fmt(p, "%.1f %%");
     r << " |\n";
   }
+  r << "\n## Residual tests (as MATLAB's resid)\n\n"
+    << "Per output, the residual (measured minus the pure simulation above, its mean removed): "
+       "white when its Ljung-Box Q over lags 1 to "
+    << kResidualLags
+    << " stays within chi-square(25)'s 1 % limit (44.3) and no input correlates with it at more "
+       "of the lags -25 to 25 than a 1 % binomial tail allows (3 of 51) beyond the 99 % bound. "
+       "Lags are in samples of the log. Correlated residuals say the model leaves a dynamic "
+       "unexplained (or the noise is coloured, as a camera's held frames make it).\n\n"
+    << "| log | output | Ljung-Box Q | verdict |\n|---|---|---|---|\n";
+  for (const LogFit& f : m.fits) {
+    for (int i = 0; i < 4; ++i) {
+      const ResidualTest& t = f.residual_tests[static_cast<size_t>(i)];
+      r << "| " << f.path << " | e" << i + 1 << " | "
+        << (t.tested ? Fmt(t.ljung_box_q, "%.4g") : std::string("-")) << " | " << t.verdict
+        << " |\n";
+    }
+  }
   r << "\nAIC " << Fmt(m.aic) << ". Ceres: " << summary.ceres_report << "\n";
   if (!plots.empty()) {
     r << "\n## Measured against simulated\n\n";
@@ -266,6 +320,55 @@ std::string ModelReportMarkdown(const IdentifiedModel& m, const IdentifySummary&
   }
   return r.str();
 }
+
+namespace {
+
+// NAME_resid.csv and the script of NAME_resid.png: per output, the autocorrelation (lags 0 … 25)
+// and the cross-correlation with F_bs (δ where F_bs is constant) over τ = −25 … 25, with bounds.
+void AddResidualPlot(const std::filesystem::path& dir, const std::string& name,
+                     const std::array<ResidualTest, 4>& tests, std::ostringstream* gp,
+                     std::vector<std::string>* pngs) {
+  const int input = tests[0].cross[2].empty() ? 0 : 2;
+  std::string csv = "lag,e1,e2,e3,e4,e1_x,e2_x,e3_x,e4_x\n";
+  auto cell = [](const std::vector<double>& v, int k) {
+    return k >= 0 && static_cast<size_t>(k) < v.size() ? "," + CsvNumber(v[static_cast<size_t>(k)])
+                                                       : std::string(",NaN");
+  };
+  for (int lag = -kResidualLags; lag <= kResidualLags; ++lag) {
+    csv += std::to_string(lag);
+    for (const ResidualTest& t : tests) csv += cell(t.autocorrelation, lag);
+    for (const ResidualTest& t : tests) {
+      csv += cell(t.cross[static_cast<size_t>(input)], lag + kResidualLags);
+    }
+    csv += '\n';
+  }
+  WriteFileAtomic(dir / (name + "_resid.csv"), csv);
+  std::ostringstream& g = *gp;
+  g << GnuplotOutput(pngs->size())
+    << "set datafile missing 'NaN'\nunset key\nset multiplot layout 4,2 title "
+    << GnuplotQuote(name + ": residual tests (99 % bounds)") << " noenhanced\nset xlabel 'lag'\n";
+  for (int i = 0; i < 4; ++i) {
+    const ResidualTest& t = tests[static_cast<size_t>(i)];
+    const double auto_bound = t.tested ? t.auto_bound : 0.0;
+    const double cross_bound = t.tested ? t.cross_bound[static_cast<size_t>(input)] : 0.0;
+    g << "set ylabel 'e_" << i + 1 << "'\nset title 'autocorrelation'\nplot [0:" << kResidualLags
+      << "] " << GnuplotQuote(name + "_resid.csv") << " every ::1 using 1:" << i + 2
+      << " with impulses lw 2 notitle, " << CsvNumber(auto_bound)
+      << " with lines dt 2 lc 'red' notitle, " << CsvNumber(-auto_bound)
+      << " with lines dt 2 lc 'red' notitle\n"
+      << "set title "
+      << GnuplotQuote(std::string("cross-correlation with ") + ResidualInputName(input))
+      << " noenhanced\nplot [" << -kResidualLags << ":" << kResidualLags << "] "
+      << GnuplotQuote(name + "_resid.csv") << " every ::1 using 1:" << i + 6
+      << " with impulses lw 2 notitle, " << CsvNumber(cross_bound)
+      << " with lines dt 2 lc 'red' notitle, " << CsvNumber(-cross_bound)
+      << " with lines dt 2 lc 'red' notitle\n";
+  }
+  g << "unset multiplot\nunset title\nset key\nset xlabel 'time [s]'\n";
+  pngs->push_back(name + "_resid.png");
+}
+
+}  // namespace
 
 std::vector<std::string> PlotModelFits(const std::filesystem::path& dir,
                                        const std::vector<ModelFitData>& fits) {
@@ -297,6 +400,7 @@ std::vector<std::string> PlotModelFits(const std::filesystem::path& dir,
     }
     gp << "unset multiplot\n";
     pngs.push_back(png);
+    if (fit.residuals != nullptr) AddResidualPlot(dir, name, *fit.residuals, &gp, &pngs);
   }
   gp << "unset output\n";
   RunGnuplot(dir, gp.str(), pngs);

@@ -11,6 +11,7 @@
 #include <string>
 #include <vector>
 
+#include "bstune/identify/residual_test.h"
 #include "bstune/identify/vehicle_log.h"
 #include "bstune/vehicle/vehicle.h"
 
@@ -116,6 +117,9 @@ struct LogFit {
   /// e₂, e₄ offsets: estimated with the model (estimation logs) or fitted with x0 (validation)
   std::array<double, 2> offsets{};
   double mean_speed = 0.0;
+  /// Per output e1 … e4: the residual test of measured minus simulated (the simulation of
+  /// fit_percent), as MATLAB's resid.
+  std::array<ResidualTest, 4> residual_tests;
 };
 
 /// Where a coefficient's value comes from.

@@ -28,9 +28,13 @@ struct ModelFitData {
   std::string name;  ///< STEM_LOGSTEM: the file names of the data and the plot
   const VehicleLog* log = nullptr;
   std::array<std::vector<double>, 4> simulated;
+  /// The log's residual tests (LogFit::residual_tests), or null: no residual plot.
+  const std::array<ResidualTest, 4>* residuals = nullptr;
 };
 /// Writes `dir`/NAME.csv (measured and simulated e₁ … e₄) and draws `dir`/NAME.png for each;
-/// returns the PNG names. Throws std::runtime_error if gnuplot fails.
+/// with its residual tests also `dir`/NAME_resid.csv and NAME_resid.png (each output's
+/// autocorrelation, and its cross-correlation with F_bs, or δ where F_bs is constant, with their
+/// 99 % bounds). Returns the PNG names. Throws std::runtime_error if gnuplot fails.
 std::vector<std::string> PlotModelFits(const std::filesystem::path& dir,
                                        const std::vector<ModelFitData>& fits);
 
