@@ -259,6 +259,79 @@ TEST(Cli, IdentifyWritesModelReportAndPlots) {
 // The shipped 80 km/h log rewritten as another tool would write it: its own column names, km/h,
 // degrees, kN, milliseconds of a UNIX clock (1.7e12 ms). Read through --columns (and
 // --log-map), it identifies the model the schema log does.
+// A car's logger records the steering wheel, not the road wheel: the identification logs without
+// their delta column and with the wheel in degrees under another name identify the car through
+// the vehicle's steering ratio (16); without a ratio the log is refused, naming the column.
+TEST(Cli, IdentifyTakesTheSteeringWheelThroughTheSteeringRatio) {
+  const fs::path dir = TempDir("identify_wheel");
+  std::vector<std::string> logs;
+  for (const char* name : {"ident_60kph", "ident_120kph"}) {
+    // Logged afresh: the log's steering_wheel is the wheel's angle, the driver's lane holding in
+    // it.
+    const fs::path logged = dir / (std::string(name) + "_logged.csv");
+    std::string out_log;
+    ASSERT_EQ(
+        RunCommand(Cli() + " log " + Source(std::string("tuning/maneuvers/") + name + ".json") +
+                       " -q --out " + logged.string(),
+                   &out_log),
+        0)
+        << out_log;
+    std::istringstream in(ReadFile(logged));
+    const fs::path path = dir / (std::string(name) + ".csv");
+    std::ofstream out(path);
+    std::vector<std::string> names;
+    for (std::string line; std::getline(in, line);) {
+      if (line.empty() || line[0] == '#') continue;
+      std::vector<std::string> cells;
+      std::stringstream row(line);
+      for (std::string c; std::getline(row, c, ',');) cells.push_back(c);
+      const bool header = names.empty();
+      if (header) names = cells;
+      std::string written;
+      for (size_t i = 0; i < cells.size(); ++i) {
+        if (names[i] == "delta") continue;
+        std::string cell = cells[i];
+        if (names[i] == "steering_wheel" && header) {
+          cell = "swa_deg";
+        } else if (names[i] == "steering_wheel") {
+          char buffer[40];
+          std::snprintf(buffer, sizeof buffer, "%.17g",
+                        std::stod(cells[i]) * 180.0 / std::numbers::pi);
+          cell = buffer;
+        }
+        written += (written.empty() ? "" : ",") + cell;
+      }
+      out << written << "\n";
+    }
+    logs.push_back(path.string());
+  }
+  const std::string identify = Cli() + " identify " + logs[0] + " " + logs[1] +
+                               " --columns 'steering_wheel=swa_deg:deg' --no-plots --out ";
+  std::string log;
+  ASSERT_EQ(RunCommand(identify + (dir / "m.json").string() + " --mode grey-box --vehicle " +
+                           Source("tuning/vehicles/c_class_sedan.json"),
+                       &log),
+            0)
+      << log;
+  const auto model = nlohmann::json::parse(ReadFile(dir / "m.json"));
+  EXPECT_EQ(model["inputs"]["delta"]["from"], "steering_wheel") << model["inputs"].dump();
+  EXPECT_EQ(model["inputs"]["delta"]["steering_ratio"], 16.0);
+  EXPECT_EQ(model["inputs"]["delta"]["source"], "vehicle");
+  // C_f and C_r within 1 %; I_z is some 50 % high: the road wheels follow the steering wheel
+  // through a 50 ms lag (the sedan's steering.lag_s) that eq. (83) fed with wheel / ratio lacks.
+  EXPECT_NEAR(model["physical"]["Cf"].get<double>(), 160000.0, 0.02 * 160000.0);
+  EXPECT_NEAR(model["physical"]["Cr"].get<double>(), 160000.0, 0.02 * 160000.0);
+  EXPECT_EQ(RunCommand(identify + (dir / "free.json").string(), &log), 2) << log;
+  EXPECT_NE(log.find("ident_60kph.csv: column 'steering_wheel': the log has no delta column"),
+            std::string::npos)
+      << log;
+  EXPECT_FALSE(fs::exists(dir / "free.json"));
+  ASSERT_EQ(RunCommand(identify + (dir / "free.json").string() + " --steering-ratio 16", &log), 0)
+      << log;
+  EXPECT_EQ(nlohmann::json::parse(ReadFile(dir / "free.json"))["inputs"]["delta"]["source"],
+            "option");
+}
+
 TEST(Cli, IdentifyReadsAUsersOwnCsvThroughAColumnMap) {
   const fs::path dir = TempDir("identify_foreign");
   std::istringstream in(ReadFile(Source("data/ident_80kph.csv")));

@@ -233,5 +233,56 @@ TEST(IdentifyForeign, StderrHoldsNoCeresEvaluationErrors) {
   EXPECT_EQ(err.find("Error in evaluating"), std::string::npos) << err.substr(0, 2000);
 }
 
+// A log with the steering wheel's angle and no delta column (the other car's δ times 15.5, as a
+// car's logger records it): identify divides it by the steering ratio and gets the coefficients
+// of the log with δ; without a ratio it is refused, naming the column. The wheel's angle mapped as
+// delta is warned about.
+TEST(IdentifyForeign, TheSteeringWheelIsDividedByTheSteeringRatio) {
+  ForeignLogOptions lo;
+  lo.duration_s = 20;
+  lo.delta_amplitude = 0.015;
+  const VehicleLog with_delta = ForeignLog(ForeignCar{}, lo);
+  VehicleLog wheel = with_delta;
+  wheel.optional["steering_wheel"] = with_delta.delta;
+  for (double& v : wheel.optional["steering_wheel"]) v *= 15.5;
+  wheel.delta.clear();
+  wheel.delta_from_steering_wheel = true;
+  IdentifyOptions o = Free();
+  const Identification reference = RunIdentification({with_delta}, {}, o);
+  ASSERT_EQ(reference.summary.termination, IdentifySummary::Termination::kConverged);
+  EXPECT_EQ(reference.inputs.steering_ratio, 0.0);
+  o.steering_ratio = 15.5;
+  const Identification from_wheel = RunIdentification({wheel}, {}, o);
+  ASSERT_EQ(from_wheel.summary.termination, IdentifySummary::Termination::kConverged);
+  EXPECT_EQ(from_wheel.inputs.steering_ratio, 15.5);
+  const auto a = reference.coefficients.Values(), b = from_wheel.coefficients.Values();
+  for (int i : kStraightRoadCoefficients) {
+    EXPECT_NEAR(b[i], a[i], 1e-8 * std::abs(a[i])) << LateralCoefficients::kNames[i];
+  }
+  EXPECT_FALSE(Warned(from_wheel.summary, "steering-wheel angle"));
+  // The vehicle's ratio where no option gives one (grey-box: the car's file).
+  VehicleParams car = AsVehicle(ForeignCar{});
+  car.steering_ratio = 15.5;
+  IdentifyOptions grey = Free();
+  grey.mode = IdentifyMode::kGreyBox;
+  grey.vehicle = car;
+  EXPECT_EQ(RunIdentification({wheel}, {}, grey).inputs.steering_ratio, 15.5);
+  // No ratio at all: refused, naming the log and the column.
+  try {
+    RunIdentification({wheel}, {}, Free());
+    ADD_FAILURE() << "a steering wheel without a ratio was taken";
+  } catch (const ConfigError& e) {
+    EXPECT_NE(std::string(e.what()).find("foreign.csv: column 'steering_wheel'"), std::string::npos)
+        << e.what();
+    EXPECT_NE(std::string(e.what()).find("--steering-ratio"), std::string::npos) << e.what();
+  }
+  // The wheel's angle taken as δ: up to 0.5 rad at 80 km/h, warned about.
+  VehicleLog as_delta = with_delta;
+  as_delta.delta = wheel.optional["steering_wheel"];
+  const Identification wrong = RunIdentification({as_delta}, {}, Free());
+  EXPECT_TRUE(Warned(wrong.summary, "foreign.csv: delta reaches 0.5"));
+  EXPECT_TRUE(Warned(wrong.summary, "is it the steering-wheel angle?"));
+}
+
 }  // namespace
 }  // namespace bstune

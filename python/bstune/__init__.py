@@ -245,7 +245,7 @@ def identify(logs: Any, validate: Any = None, mode: str = "grey-box",
              no_offsets: bool = False, constant_coefficients: bool = False, huber: bool = False,
              ceres_covariance: bool = False, segment_s: float = 2.0, cluster_s: float = 5.0,
              input_noise_replicates: int = 16, max_lateral_acceleration: float = math.inf,
-             threads: int = 1) -> IdentifiedModel:
+             steering_ratio: float = 0.0, threads: int = 1) -> IdentifiedModel:
     """Identifies eq. (83) from logs as ``bstune identify`` does, and returns the model.
 
     logs, validate: estimation and validation logs, each a LOG.csv path, a pandas DataFrame or
@@ -257,7 +257,8 @@ def identify(logs: Any, validate: Any = None, mode: str = "grey-box",
     The keyword options are the command's flags of the same names (``bstune identify --help``):
     brake_lag ("estimate", "vehicle" or seconds), intersample ({"delta": "zoh"} or a list of
     "NAME=KIND"), no_offsets, constant_coefficients, huber, ceres_covariance, segment_s [s],
-    cluster_s [s], input_noise_replicates, max_lateral_acceleration [m/s²], threads.
+    cluster_s [s], input_noise_replicates, max_lateral_acceleration [m/s²], steering_ratio
+    (for a log with a steering_wheel column and no delta; 0: the vehicle's), threads.
     The method's warnings are also issued with warnings.warn. Raises DataError for a log that
     cannot be read, ConfigError for an invalid option or vehicle.
     """
@@ -274,7 +275,7 @@ def identify(logs: Any, validate: Any = None, mode: str = "grey-box",
     numbers = {"segment_s": float(segment_s), "cluster_s": float(cluster_s),
                "input_noise_replicates": int(input_noise_replicates),
                "max_lateral_acceleration": float(max_lateral_acceleration),
-               "threads": int(threads)}
+               "steering_ratio": float(steering_ratio), "threads": int(threads)}
     model_json, report, warns, nothing = _bstune._identify(
         _log_items(logs, "log"), _log_items(validate, "validation"), _columns_spec(columns),
         args, numbers, bool(huber), bool(ceres_covariance))

@@ -71,7 +71,8 @@ def identify(logs: Union[Table, Sequence[Table]], validate: Optional[Union[Table
              *, brake_lag: Union[str, float] = ..., intersample: Any = ..., no_offsets: bool = ...,
              constant_coefficients: bool = ..., huber: bool = ..., ceres_covariance: bool = ...,
              segment_s: float = ..., cluster_s: float = ..., input_noise_replicates: int = ...,
-             max_lateral_acceleration: float = ..., threads: int = ...) -> IdentifiedModel: ...
+             max_lateral_acceleration: float = ..., steering_ratio: float = ...,
+             threads: int = ...) -> IdentifiedModel: ...
 def tune(job: PathLike, out: Optional[PathLike] = ..., threads: int = ...,
          progress: Optional[Callable[[Dict[str, Any]], Any]] = ..., *, seed: int = ...,
          restarts: Optional[int] = ..., max_evals: Optional[int] = ..., max_time: Optional[float] = ..., validate: bool = ...,

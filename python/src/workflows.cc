@@ -107,6 +107,8 @@ py::tuple Identify(
       m.cluster_s = value.cast<double>();
     else if (k == "max_lateral_acceleration")
       m.max_lateral_acceleration = value.cast<double>();
+    else if (k == "steering_ratio")
+      m.steering_ratio = value.cast<double>();
     else if (k == "input_noise_replicates")
       m.input_noise_replicates = value.cast<int>();
     else if (k == "threads")

@@ -47,8 +47,11 @@ IdentifyRunSummary RunIdentify(const IdentifyRunOptions& o) {
   size_t rows = 0, estimation_rows = 0;
   auto read = [&](const std::string& p, bool estimation) {
     const auto given = o.texts.find(p);
-    VehicleLog log = given != o.texts.end() ? ParseVehicleLog(given->second, p, o.columns)
-                                            : ReadVehicleLog(p, o.columns);
+    // δ from the steering wheel where the log has no delta column (its plots simulate it too).
+    VehicleLog log =
+        WithRoadWheelAngle(given != o.texts.end() ? ParseVehicleLog(given->second, p, o.columns)
+                                                  : ReadVehicleLog(p, o.columns),
+                           o.identify);
     rows += log.t.size();
     if (estimation) estimation_rows += log.t.size();
     if (rows > kMaxIdentifyRows) {

@@ -68,6 +68,11 @@ class IdentifyCommand final : public Command {
                   "range; each log split there, as at a gap); a_y from the log's ay column, else "
                   "from the slope of e2")
         ->check(Positive());
+    c->add_option("--steering-ratio", m_.steering_ratio,
+                  "steering-wheel angle over road-wheel angle, for logs whose delta is their "
+                  "steering_wheel column (no delta column; map it as steering_wheel=NAME): "
+                  "delta = steering_wheel / R. Default: the vehicle's steering.ratio")
+        ->check(CLI::Range(1.0, 100.0));
     AddThreadsOption(c, &m_.num_threads, "threads for Ceres");
     c->add_flag("--no-plots", no_plots_, "skip the PNG plots");
     c->add_flag("--quiet,-q", quiet_, "print nothing on success");

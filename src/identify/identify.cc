@@ -42,11 +42,14 @@ std::vector<VehicleLog> PrepareLogs(const std::vector<VehicleLog>& logs,
   const IntersampleDeclaration& intersample = options.intersample;
   const VehicleParams* vehicle = options.vehicle ? &*options.vehicle : nullptr;
   std::vector<VehicleLog> prepared;
-  for (const VehicleLog& l : logs) {
-    if (l.size() < kMinPieceSamples) {
-      throw ConfigError(l.path, "", "fewer than " + std::to_string(kMinPieceSamples) + " samples");
+  for (const VehicleLog& given : logs) {
+    if (given.size() < kMinPieceSamples) {
+      throw ConfigError(given.path, "",
+                        "fewer than " + std::to_string(kMinPieceSamples) + " samples");
     }
+    const VehicleLog l = WithRoadWheelAngle(given, options);
     CheckLog(l);
+    WarnOfASteeringWheelAngle(l, vehicle, warnings);
     for (VehicleLog& piece : LimitAmplitude(SplitAtGaps(l, warnings), vehicle,
                                             options.max_lateral_acceleration, warnings)) {
       for (int i = 0; i < kNumLogInputs; ++i) {
@@ -109,6 +112,9 @@ void Identify(const IdentifyOptions& options, const PreparedLogs& prepared, Iden
   model->mode = opt.mode;
   model->inputs.brake_lag_s = opt.brake_lag_s;
   model->inputs.follow_speed = grey || opt.follow_speed;
+  for (const VehicleLog& l : logs) {
+    if (l.delta_from_steering_wheel) model->inputs.steering_ratio = SteeringRatio(opt);
+  }
   double vx_sum = 0;
   for (const VehicleLog& l : logs) vx_sum += l.MeanSpeed();
   model->vx = vx_sum / logs.size();

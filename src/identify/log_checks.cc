@@ -71,6 +71,62 @@ void CheckLog(const VehicleLog& log) {
              "a yaw-rate error in rad/s is expected");
 }
 
+}  // namespace bstune::identify_internal
+
+namespace bstune {
+
+double SteeringRatio(const IdentifyOptions& options) {
+  return options.steering_ratio > 0.0 ? options.steering_ratio
+         : options.vehicle            ? options.vehicle->steering_ratio
+                                      : 0.0;
+}
+
+VehicleLog WithRoadWheelAngle(const VehicleLog& log, const IdentifyOptions& options) {
+  if (!log.delta_from_steering_wheel || !log.delta.empty()) return log;
+  const double ratio = SteeringRatio(options);
+  if (!(ratio > 0.0)) {
+    throw ConfigError(log.path, "column 'steering_wheel'",
+                      "the log has no delta column: the road-wheel angle is the steering wheel's "
+                      "divided by the steering ratio; give --steering-ratio R or --vehicle "
+                      "VEHICLE.json (its steering.ratio)");
+  }
+  VehicleLog r = log;
+  const auto wheel = log.optional.find("steering_wheel");
+  if (wheel == log.optional.end() || wheel->second.size() != log.size()) {
+    throw ConfigError(log.path, "column 'steering_wheel'", "not read with the log's rows");
+  }
+  r.delta.resize(log.size());
+  for (size_t k = 0; k < log.size(); ++k) r.delta[k] = wheel->second[k] / ratio;
+  return r;
+}
+
+}  // namespace bstune
+
+namespace bstune::identify_internal {
+
+void WarnOfASteeringWheelAngle(const VehicleLog& log, const VehicleParams* vehicle,
+                               std::vector<std::string>* warnings) {
+  if (log.delta_from_steering_wheel) return;
+  constexpr double kWheelAngle = 0.3, kAtSpeed = 10.0;  // rad, m/s
+  double peak = 0.0, at = 0.0;
+  for (size_t k = 0; k < log.size(); ++k) {
+    if (log.vx[k] > kAtSpeed && std::abs(log.delta[k]) > peak) {
+      peak = std::abs(log.delta[k]);
+      at = log.vx[k];
+    }
+  }
+  if (!(peak > kWheelAngle)) return;
+  warnings->push_back(
+      log.path + ": delta reaches " + FormatNumber(peak, "%.3g") + " rad at " +
+      FormatNumber(at * 3.6, "%.3g") +
+      " km/h, more than a road wheel steers at speed: is it the steering-wheel angle? Map it "
+      "as steering_wheel (--columns 'steering_wheel=NAME'); identify divides it by the "
+      "steering ratio (" +
+      (vehicle ? FormatNumber(vehicle->steering_ratio, "%g") + " in the vehicle's file"
+               : std::string("--steering-ratio R or the vehicle's")) +
+      "). Fitted as it is, the factor goes into C_f and b_d2, b_d4");
+}
+
 std::vector<VehicleLog> SplitAtGaps(const VehicleLog& log, std::vector<std::string>* warnings) {
   using L = LogLimits;
   if (log.size() < 2) return {log};

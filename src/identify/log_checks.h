@@ -5,6 +5,7 @@
 #include <string>
 #include <vector>
 
+#include "bstune/identify/identify.h"
 #include "bstune/identify/vehicle_log.h"
 
 namespace bstune::identify_internal {
@@ -32,6 +33,11 @@ struct LogLimits {
 /// values no car logs in these units. (The time column's unit is SplitAtGaps's check, from the
 /// median period it needs anyway.)
 void CheckLog(const VehicleLog& log);
+
+/// A δ beyond 0.3 rad (17°) above 10 m/s is a steering-wheel angle more likely than a road wheel's
+/// (at 15.5:1, 0.3 rad of wheel is 0.02 rad at the road): warned about, naming the column to map.
+void WarnOfASteeringWheelAngle(const VehicleLog& log, const VehicleParams* vehicle,
+                               std::vector<std::string>* warnings);
 
 /// A checked log as identification uses it: a median sample period above LogLimits::kMaxPeriod
 /// refused (time in the wrong unit), then split at its gaps (a step above

@@ -41,6 +41,9 @@ bool IdentifyOptions::IsValid(std::string* error) const {
   if (!(max_lateral_acceleration > 0.0)) {
     return fail("--max-lateral-acceleration: must be > 0 m/s^2");
   }
+  if (!(steering_ratio == 0.0 || (steering_ratio >= 1.0 && steering_ratio <= 100.0))) {
+    return fail("--steering-ratio: must be in [1, 100] (0: the vehicle's)");
+  }
   if (num_threads < 0 || num_threads > kMaxThreads) {
     return fail("--threads: must be in [0 (all cores), " + std::to_string(kMaxThreads) + "]");
   }

@@ -386,13 +386,26 @@ VehicleLog ParseVehicleLog(const std::string& text, const std::string& origin,
       target.assign(header.size(), {});
       required.assign(header.size(), "");
       cells.assign(header.size(), 0.0);
+      auto in_file = [&](const char* name) {
+        const LogColumn* mapped = map.Find(name);
+        const std::string source = mapped ? mapped->source : std::string(name);
+        return std::find(header.begin(), header.end(), source) != header.end();
+      };
+      // Without a delta column, the steering wheel's stands in for it (required in its place;
+      // identify divides it by the steering ratio: VehicleLog::delta_from_steering_wheel).
+      log.delta_from_steering_wheel = !in_file("delta") && in_file("steering_wheel");
       for (const SchemaColumn& sc : kSchema) {
         const LogColumn* mapped = map.Find(sc.name);
         const std::string source = mapped ? mapped->source : std::string(sc.name);
+        const std::string_view n = sc.name;
+        const bool is_required =
+            n == "delta"            ? sc.required && !log.delta_from_steering_wheel
+            : n == "steering_wheel" ? log.delta_from_steering_wheel
+                                    : sc.required;
         size_t c = 0;
         while (c < header.size() && header[c] != source) ++c;
         if (c == header.size()) {
-          if (!sc.required) continue;
+          if (!is_required) continue;
           std::string have, required;
           for (const std::string& h : header) have += (have.empty() ? "'" : ", '") + Shown(h) + "'";
           for (const SchemaColumn& r : kSchema) {
@@ -401,10 +414,11 @@ VehicleLog ParseVehicleLog(const std::string& text, const std::string& origin,
           fail(line_no, std::string("missing required column '") + sc.name + "'" +
                             (mapped ? " (mapped to '" + source + "')" : std::string()) +
                             "; the file has " + have + " (required: " + required +
+                            (n == "delta" ? "; or steering_wheel, divided by the steering ratio"
+                                          : "") +
                             "; map others with --columns or --log-map)");
         }
         std::vector<double>* dest = nullptr;
-        const std::string_view n = sc.name;
         if (n == "t") {
           dest = &log.t;
         } else if (n == "vx") {
@@ -420,14 +434,12 @@ VehicleLog ParseVehicleLog(const std::string& text, const std::string& origin,
         } else {
           dest = &log.optional[sc.name];
         }
-        if (sc.required && !required[c].empty()) {  // `delta=F_bs` while F_bs reads its own
+        if (is_required && !required[c].empty()) {  // `delta=F_bs` while F_bs reads its own
           fail(line_no, "column '" + source + "' would fill both " + required[c] + " and " +
                             sc.name + " (map one of them to another column)");
         }
         target[c].push_back({dest, mapped ? mapped->scale : 1.0});
-        if (sc.required) {
-          required[c] = sc.name;
-        }
+        if (is_required) required[c] = sc.name;
         if (mapped && !mapped->unit.empty()) {
           log.comments.push_back(" column " + std::string(sc.name) + " from '" + source + "' in " +
                                  mapped->unit);

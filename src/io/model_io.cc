@@ -83,6 +83,11 @@ std::string ModelToJson(const IdentifiedModel& m, const IdentifySummary& summary
     e["aic"] = JsonNumber(c.aic);
     tried.push_back(e);
   }
+  if (m.inputs.steering_ratio > 0.0) {
+    j["inputs"]["delta"] = {{"from", "steering_wheel"},
+                            {"steering_ratio", m.inputs.steering_ratio},
+                            {"source", o.steering_ratio > 0.0 ? "option" : "vehicle"}};
+  }
   j["inputs"]["intersample"] = between;
   j["inputs"]["intersample_candidates"] = tried;
   json c, s, source;

@@ -170,7 +170,7 @@ std::string ManeuverLogCsv(const Maneuver& m, const Trace& trace) {
                       {"c1", "c1"},
                       {"c2", "c2"},
                       {"c3", "c3"},
-                      {"steering_wheel", "steering_wheel"}};
+                      {"steering_wheel", "steering_wheel"}};  // the wheel's angle (below)
   std::vector<int> index;
   for (const Col& c : cols) {
     if (&c != &cols[0]) out += ',';
@@ -179,6 +179,10 @@ std::string ManeuverLogCsv(const Maneuver& m, const Trace& trace) {
   }
   const auto* vehicle = dynamic_cast<const VehicleTruthPlant*>(sc.plant.get());
   const bool has_bank = vehicle && !vehicle->road().bank.empty();
+  // The trace's steering_wheel is the driver's input; the log's is the wheel's angle, with the
+  // driver's lane holding on the truth's e_y (x1) and e_ψ (x3), as a wheel-angle sensor reads it.
+  const size_t wheel = index.size() - 1;
+  const int ey = trace.Column("x1"), epsi = trace.Column("x3");
   if (has_bank) out += ",bank";
   out += '\n';
   for (int k = 0; k < trace.rows(); k += every) {
@@ -189,7 +193,9 @@ std::string ManeuverLogCsv(const Maneuver& m, const Trace& trace) {
     if (skip) continue;
     for (size_t i = 0; i < index.size(); ++i) {
       if (i) out += ',';
-      out += CsvNumber(trace(k, index[i]));
+      const double v = trace(k, index[i]);
+      out += CsvNumber(
+          i == wheel && vehicle ? vehicle->SteeringWheelAngle(v, trace(k, ey), trace(k, epsi)) : v);
     }
     if (has_bank) out += "," + CsvNumber(vehicle->road().bank.Value(trace(k, 0)));
     out += '\n';

@@ -153,7 +153,7 @@ void VehicleTruthPlant::Rhs(double t, const double* x, double u, const double* w
   x_dot[kVx] = sum_fx / v.m + r * vy;
   x_dot[kVy] = sum_fy / v.m - r * vx;
   x_dot[kR] = mz / v.Iz;
-  const double steering_wheel = w[0] - driver_.k_e1 * x[kEy] - driver_.k_e3 * x[kEpsi];
+  const double steering_wheel = SteeringWheelAngle(w[0], x[kEy], x[kEpsi]);
   x_dot[kDelta] = t >= driver_.steering_fails_s
                       ? 0.0  // the failed steering holds its angle
                       : (steering_wheel / v.steering_ratio - delta) / v.steering_lag_s;

@@ -70,8 +70,19 @@ struct IdentifyOptions {
   /// (the tyres' linear range; infinite: none). |a_y| from the log's `ay` column, else from
   /// the slope of the measured ė₁ (ë₁ + v_x ψ̇_des).
   double max_lateral_acceleration = std::numeric_limits<double>::infinity();
+  /// Steering-wheel angle over road-wheel angle, for a log whose δ is its steering_wheel column
+  /// (VehicleLog::delta_from_steering_wheel): 0 takes the vehicle's `steering.ratio`.
+  double steering_ratio = 0.0;
   bool IsValid(std::string* error) const;
 };
+
+/// The ratio that turns a log's steering_wheel into δ: options.steering_ratio, else the vehicle's
+/// steering.ratio, else 0 (none).
+double SteeringRatio(const IdentifyOptions& options);
+/// The log with δ = steering_wheel / SteeringRatio(options) where it has no delta column
+/// (VehicleLog::delta_from_steering_wheel, δ not yet filled); the log itself otherwise. Without a
+/// ratio, a ConfigError naming the log. Identification calls it; so do those who simulate a log.
+VehicleLog WithRoadWheelAngle(const VehicleLog& log, const IdentifyOptions& options);
 
 /// How the logged inputs enter eq. (83): the identification's choices, reused to simulate.
 struct ModelInputs {
@@ -82,6 +93,8 @@ struct ModelInputs {
   /// > 0: ψ̇_des enters as its moving average over this window [s]; infinite: as each log's
   /// mean (a ψ̇_des that is not excited is camera noise around a constant curvature).
   double psid_average_s = 0.0;
+  /// > 0: the logs' δ was their steering_wheel column divided by this (WithRoadWheelAngle).
+  double steering_ratio = 0.0;
   /// Between samples (LogInput order; never kAuto): δ and ψ̇_des cubic, F_bs held, unless a
   /// log declares otherwise (VehicleLog::intersample, which wins for that log).
   std::array<Intersample, kNumLogInputs> intersample = {Intersample::kCubic, Intersample::kCubic,

@@ -47,6 +47,9 @@ struct VehicleLog {
   /// log was read): a gap, as a long step in t is, so a new piece begins at each.
   std::vector<size_t> breaks;
   size_t dropout_rows = 0;  ///< the rows left out so
+  /// The file had no delta column but a steering_wheel one: `delta` is empty as read, and
+  /// SetDeltaFromSteeringWheel fills it (identify does, with the steering ratio).
+  bool delta_from_steering_wheel = false;
   /// A log split at its gaps is identified as `pieces` independent pieces; this is piece
   /// number `piece` (1-based; 0 = the whole log).
   int piece = 0;
@@ -71,6 +74,7 @@ struct VehicleLog {
     r.path = path;
     r.comments = comments;
     r.intersample = intersample;
+    r.delta_from_steering_wheel = delta_from_steering_wheel;
     r.t = cut(t);
     r.vx = cut(vx);
     r.delta = cut(delta);

@@ -87,6 +87,12 @@ class VehicleTruthPlant final : public Plant {
   const VehicleParams& vehicle() const { return vehicle_; }
   const RoadConfig& road() const { return road_; }
   const DriverConfig& driver() const { return driver_; }
+  /// The steering wheel's angle [rad]: the driver's input `w0` (the scenario's steering_wheel
+  /// signal) with the driver's lane holding, −k_e1 e_y − k_e3 e_ψ (what a wheel-angle sensor
+  /// reads).
+  double SteeringWheelAngle(double w0, double ey, double epsi) const {
+    return w0 - driver_.k_e1 * ey - driver_.k_e3 * epsi;
+  }
   /// The tyre of a wheel (0 front left, 1 front right, 2 rear left, 3 rear right).
   const MagicFormulaTyre& tyre(int wheel) const { return tyres_[wheel]; }
 
