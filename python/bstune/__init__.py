@@ -197,7 +197,9 @@ def _columns_spec(columns: Any) -> str:
 class IdentifiedModel:
     """An identified model (83): ``coefficients`` (11, by name), ``std`` (their standard
     deviations; NaN where not identifiable), ``physical`` and ``physical_std`` (C_f, C_r, I_z in
-    grey-box mode, else empty), ``fit_percent`` (by log: e1 … e4 [%]), ``warnings``, ``vx`` [m/s],
+    grey-box mode, else empty), ``fit_percent`` (by log: e1 … e4 [%]), ``residuals`` (by log and
+    output: the residual test's verdict, e.g. ``residuals[log]["e1"] == "white"``; MODEL.json's
+    ``fit_percent[].residuals`` in ``data`` holds the correlations), ``warnings``, ``vx`` [m/s],
     ``data`` (all of MODEL.json as a dict),
     ``report`` (MODEL_report.md's text), ``to_json()`` (MODEL.json's text) and ``save(path)``."""
 
@@ -216,6 +218,8 @@ class IdentifiedModel:
         self.vx = j.get("vx")
         self.fit_percent = {f["log"]: [nan if f.get(k) is None else f[k] for k in ("e1", "e2", "e3", "e4")]
                             for f in j.get("fit_percent", [])}
+        self.residuals = {f["log"]: {k: f["residuals"][k]["verdict"] for k in ("e1", "e2", "e3", "e4")}
+                          for f in j.get("fit_percent", []) if "residuals" in f}
 
     def to_json(self) -> str:
         """MODEL.json's text, as `bstune identify` writes it."""

@@ -35,6 +35,7 @@ class IdentifiedModel:
     physical: Dict[str, float]
     physical_std: Dict[str, float]
     fit_percent: Dict[str, List[float]]
+    residuals: Dict[str, Dict[str, str]]
     warnings: List[str]
     vx: float
     report: str

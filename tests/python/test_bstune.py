@@ -147,6 +147,9 @@ def test_identify_gives_the_commands_model_and_a_table_the_same_as_its_csv(tmp_p
     assert nan_is_none(m.std) == expected["std"]
     assert m.physical == expected["physical"] and m.physical_std == expected["physical_std"]
     assert m.fit_percent[LOG80] == [expected["fit_percent"][0][k] for k in ("e1", "e2", "e3", "e4")]
+    assert m.residuals[LOG80] == {k: expected["fit_percent"][0]["residuals"][k]["verdict"]
+                                  for k in ("e1", "e2", "e3", "e4")}
+    assert m.residuals[LOG80]["e1"].startswith("correlated at lags 1")
     # The same log as a dict of arrays (read from its CSV): the same model to the bit.
     table = read_csv(LOG80)
     with pytest.warns(UserWarning):
@@ -157,6 +160,21 @@ def test_identify_gives_the_commands_model_and_a_table_the_same_as_its_csv(tmp_p
         assert json.load(f)["coefficients"] == expected["coefficients"]
     assert json.loads(m.to_json())["physical"] == expected["physical"]
     assert not [p for p in os.listdir(tmp_path) if p.endswith(".tmp")]
+
+
+def test_identify_takes_the_steering_wheel_through_the_steering_ratio():
+    table = read_csv(LOG80)
+    del table["delta"]
+    with pytest.warns(UserWarning):
+        m = bstune.identify(table, vehicle=SEDAN, input_noise_replicates=0)
+    assert m.data["inputs"]["delta"] == {"from": "steering_wheel", "steering_ratio": 16,
+                                         "source": "vehicle"}
+    assert abs(m.physical["Cf"] / 160000 - 1) < 0.02
+    with pytest.raises(bstune.DataError, match="steering_wheel.*--steering-ratio"):
+        bstune.identify(table, mode="free", input_noise_replicates=0)
+    with pytest.warns(UserWarning):
+        f = bstune.identify(table, mode="free", steering_ratio=16, input_noise_replicates=0)
+    assert f.data["inputs"]["delta"]["source"] == "option"
 
 
 def test_identify_reads_foreign_columns_and_units_through_the_column_map():
