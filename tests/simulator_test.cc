@@ -945,5 +945,37 @@ TEST(Substeps, AutoChoosesTheFewestThatAgreeWithTwiceAsMany) {
             "sub-step(s), unchecked");
 }
 
+// Over several scenarios the search's runs are spread over threads: the same choice, the case
+// that needs most named, on 1 thread and on 3 (each result in its own slot, compared in order).
+TEST(Substeps, SeveralScenariosGiveTheSameChoiceOnAnyNumberOfThreads) {
+  std::vector<Scenario> scenarios;
+  for (double a3 : {16.0, 20.0, 24.0, 28.0, 32.0}) {
+    nlohmann::json j = ShippedJson("paper_example.json");
+    j["plant"]["a3"] = a3;
+    j["timing"]["duration_s"] = 4.0;
+    j["timing"]["plant_substeps"] = "auto";
+    j["timing"]["plant_substeps_tolerance"] = 1e-10;
+    scenarios.push_back(FromJson(j));
+  }
+  std::vector<const Scenario*> pointers;
+  std::vector<std::string> labels;
+  for (const Scenario& sc : scenarios) {
+    pointers.push_back(&sc);
+    labels.push_back("a3=" + std::to_string(labels.size()));
+  }
+  const SubstepsChoice one = ChooseSubsteps(pointers, labels, kMaxPlantSteps, 1);
+  const SubstepsChoice three = ChooseSubsteps(pointers, labels, kMaxPlantSteps, 3);
+  EXPECT_GT(one.substeps, 1);  // the tolerance asks for more than one: the search went on
+  EXPECT_EQ(three.substeps, one.substeps);
+  EXPECT_EQ(three.difference, one.difference);
+  EXPECT_EQ(three.where, one.where);
+  EXPECT_EQ(three.metric, one.metric);
+  EXPECT_EQ(three.candidates, one.candidates);
+  // The largest need wins: no single scenario needs more than the set's choice.
+  for (size_t i = 0; i < pointers.size(); ++i) {
+    EXPECT_LE(ChooseSubsteps(*pointers[i], labels[i]).substeps, one.substeps) << labels[i];
+  }
+}
+
 }  // namespace
 }  // namespace bstune

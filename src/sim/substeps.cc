@@ -3,7 +3,10 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <exception>
 #include <optional>
+
+#include "bstune/sim/parallel.h"
 
 namespace bstune {
 
@@ -66,10 +69,29 @@ std::optional<Metrics> EvaluateAt(const Scenario& scenario, int substeps) {
   return r.metrics;
 }
 
+// Every scenario's metrics at `substeps` into out[i], on the pool (a run's ConfigError is
+// rethrown here, the first in the scenarios' order).
+void EvaluateAll(ParallelFor* pool, const std::vector<const Scenario*>& scenarios, int substeps,
+                 std::vector<std::optional<Metrics>>* out) {
+  std::vector<std::exception_ptr> failed(scenarios.size());
+  pool->Run(static_cast<int>(scenarios.size()), [&](int i, int) {
+    const size_t k = static_cast<size_t>(i);
+    try {
+      (*out)[k] = EvaluateAt(*scenarios[k], substeps);
+    } catch (...) {
+      failed[k] = std::current_exception();
+    }
+  });
+  for (const std::exception_ptr& e : failed) {
+    if (e) std::rethrow_exception(e);
+  }
+}
+
 }  // namespace
 
 SubstepsChoice ChooseSubsteps(const std::vector<const Scenario*>& scenarios,
-                              const std::vector<std::string>& labels, double max_plant_steps) {
+                              const std::vector<std::string>& labels, double max_plant_steps,
+                              int threads) {
   SubstepsChoice choice;
   if (scenarios.empty()) return choice;
   choice.tolerance = scenarios.front()->timing.substeps_tolerance;
@@ -88,14 +110,17 @@ SubstepsChoice ChooseSubsteps(const std::vector<const Scenario*>& scenarios,
     choice.plant_steps = 0.0;
     return choice;
   }
-  for (size_t i = 0; i < scenarios.size(); ++i) at[i] = EvaluateAt(*scenarios[i], s);
+  ParallelFor pool(scenarios.size() > 1 ? std::min<int>(ResolveThreads(threads),
+                                                         static_cast<int>(scenarios.size()))
+                                         : 1);
+  EvaluateAll(&pool, scenarios, s, &at);
   for (;; s *= 2) {
     ++choice.candidates;
     double worst = 0.0;
     std::string metric, where;
     bool agree = true;
+    EvaluateAll(&pool, scenarios, 2 * s, &twice);
     for (size_t i = 0; i < scenarios.size(); ++i) {
-      twice[i] = EvaluateAt(*scenarios[i], 2 * s);
       std::string which;
       const bool both_ran = at[i] && twice[i];
       const double d = both_ran ? MetricsDifference(*at[i], *twice[i], &which) : 1.0;

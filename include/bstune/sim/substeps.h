@@ -42,10 +42,13 @@ SubstepsChoice ChooseSubsteps(const Scenario& scenario, const std::string& label
                               double max_plant_steps = kMaxPlantSteps);
 
 /// The choice for several scenarios (a scenario set's cases): the largest any of them needs,
-/// each checked as above; `difference` is the largest at the chosen count.
+/// each checked as above; `difference` is the largest at the chosen count. The scenarios' runs
+/// are spread over `threads` (ResolveThreads: 0 = this process's share of the cores); each
+/// result has its own slot and the comparison runs in the scenarios' order, so the choice is the
+/// same on any number.
 SubstepsChoice ChooseSubsteps(const std::vector<const Scenario*>& scenarios,
                               const std::vector<std::string>& labels,
-                              double max_plant_steps = kMaxPlantSteps);
+                              double max_plant_steps = kMaxPlantSteps, int threads = 0);
 
 /// The choice in one line: "plant_substeps auto: 1 (metrics within 2.4e-10 of 2 sub-steps;
 /// tolerance 1e-06)" — what simulate, tune and bench print.
