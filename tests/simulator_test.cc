@@ -11,9 +11,9 @@
 #include <thread>
 
 #include "bstune/io/trace_io.h"
-#include "sim/integrators/radau5_tableau.h"
 #include "bstune/sim/rng.h"
 #include "bstune/sim/substeps.h"
+#include "sim/integrators/radau5_tableau.h"
 
 #include "../src/sim/record_beside.h"
 #include "test_support.h"

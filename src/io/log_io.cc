@@ -398,10 +398,9 @@ VehicleLog ParseVehicleLog(const std::string& text, const std::string& origin,
         const LogColumn* mapped = map.Find(sc.name);
         const std::string source = mapped ? mapped->source : std::string(sc.name);
         const std::string_view n = sc.name;
-        const bool is_required =
-            n == "delta"            ? sc.required && !log.delta_from_steering_wheel
-            : n == "steering_wheel" ? log.delta_from_steering_wheel
-                                    : sc.required;
+        const bool is_required = n == "delta" ? sc.required && !log.delta_from_steering_wheel
+                                 : n == "steering_wheel" ? log.delta_from_steering_wheel
+                                                         : sc.required;
         size_t c = 0;
         while (c < header.size() && header[c] != source) ++c;
         if (c == header.size()) {
@@ -411,12 +410,12 @@ VehicleLog ParseVehicleLog(const std::string& text, const std::string& origin,
           for (const SchemaColumn& r : kSchema) {
             if (r.required) required += (required.empty() ? "" : ", ") + std::string(r.name);
           }
-          fail(line_no, std::string("missing required column '") + sc.name + "'" +
-                            (mapped ? " (mapped to '" + source + "')" : std::string()) +
-                            "; the file has " + have + " (required: " + required +
-                            (n == "delta" ? "; or steering_wheel, divided by the steering ratio"
-                                          : "") +
-                            "; map others with --columns or --log-map)");
+          fail(line_no,
+               std::string("missing required column '") + sc.name + "'" +
+                   (mapped ? " (mapped to '" + source + "')" : std::string()) + "; the file has " +
+                   have + " (required: " + required +
+                   (n == "delta" ? "; or steering_wheel, divided by the steering ratio" : "") +
+                   "; map others with --columns or --log-map)");
         }
         std::vector<double>* dest = nullptr;
         if (n == "t") {

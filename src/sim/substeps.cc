@@ -110,9 +110,9 @@ SubstepsChoice ChooseSubsteps(const std::vector<const Scenario*>& scenarios,
     choice.plant_steps = 0.0;
     return choice;
   }
-  ParallelFor pool(scenarios.size() > 1 ? std::min<int>(ResolveThreads(threads),
-                                                         static_cast<int>(scenarios.size()))
-                                         : 1);
+  ParallelFor pool(scenarios.size() > 1
+                       ? std::min<int>(ResolveThreads(threads), static_cast<int>(scenarios.size()))
+                       : 1);
   EvaluateAll(&pool, scenarios, s, &at);
   for (;; s *= 2) {
     ++choice.candidates;
