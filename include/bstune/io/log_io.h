@@ -56,7 +56,9 @@ std::string ParseIntersampleDeclaration(std::string_view spec, bool allow_auto,
 /// above exceeded). With a column map, the columns are found and converted by it. A time that
 /// counts from a clock's epoch (|t| ≥ 10⁵ s at the first row, as UNIX time) is read relative to
 /// its first row without losing digits (integer and fraction apart), and a comment records the
-/// offset.
+/// offset. A log without a delta column but with a steering_wheel one is read with the wheel
+/// required in delta's place and `delta` empty (VehicleLog::delta_from_steering_wheel):
+/// WithRoadWheelAngle (identify.h) fills it with the steering ratio, as identify does.
 VehicleLog ReadVehicleLog(const std::string& path, const LogColumnMap& map = {});
 VehicleLog ParseVehicleLog(const std::string& text, const std::string& origin,
                            const LogColumnMap& map = {});
