@@ -725,6 +725,25 @@ TEST(Cli, TuneShowsProgressWhileBuildingALargeSetAndStopsOnCtrlC) {
   EXPECT_FALSE(fs::exists(dir / "g_history.csv"));
 }
 
+// A Ctrl-C while plant_substeps "auto" is chosen for a large set (the 980-case job: its cases in
+// about 2 s, then some 13 s of the search's runs on 2 cores) stops it at the search's next round:
+// nothing written, as while the cases are built. (It used to be seen only after the search, and
+// the tuning's first evaluation wrote an interrupted GAINS.json.)
+TEST(Cli, TuneStopsOnCtrlCWhileChoosingTheSubsteps) {
+  const fs::path dir = TempDir("tune_substeps_int");
+  std::string log;
+  const int rc = RunCommand("timeout --foreground --preserve-status -s INT 4 " + Cli() + " tune " +
+                                Source("tuning/lane_keeping_tune_980.json") + " --no-plots --out " +
+                                (dir / "g.json").string(),
+                            &log);
+  EXPECT_EQ(rc, 130) << log;
+  EXPECT_NE(log.find("interrupted while building the scenario sets; nothing written"),
+            std::string::npos)
+      << log;
+  EXPECT_FALSE(fs::exists(dir / "g.json")) << log;
+  EXPECT_FALSE(fs::exists(dir / "g_history.csv"));
+}
+
 TEST(Cli, TuneRejectsABadJobNamingTheField) {
   const fs::path dir = TempDir("tune_bad");
   std::ofstream(dir / "job.json") << R"({"scenario": ")" << Source("tuning/paper_example.json")

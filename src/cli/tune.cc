@@ -99,20 +99,25 @@ class TuneCommand final : public Command {
     struct Stopped {};
     const auto t_load = std::chrono::steady_clock::now();
     double last_load_print = 0.0;
-    bool load_line = false;
+    bool load_line = false, all_built = false;
     auto on_case = [&](size_t built, size_t total) {
       // Alone, at once; in an MPI job, below, when every rank has built its sets.
       if (g_stop.load() && CurrentTeam().size() == 1) throw Stopped{};
       if (quiet_) return;
+      // Called again once every case is built: between the plant_substeps "auto" search's rounds.
+      const bool searching = built == total && all_built;
+      all_built = all_built || built == total;
       const double s =
           std::chrono::duration<double>(std::chrono::steady_clock::now() - t_load).count();
       const double every = last_load_print == 0.0 ? 1.0 : (tty ? 0.2 : 5.0);
-      if (s - last_load_print < every && built < total) return;
+      if (s - last_load_print < every && (built < total || searching)) return;
       if (s < 1.0) return;  // a small set: no line
       last_load_print = s;
-      std::fprintf(stderr, "%sbuilding the scenario sets: %zu/%zu cases, %s%s", tty ? "\r" : "",
-                   built, total, Duration(s).c_str(), tty && built < total ? "   " : "\n");
-      load_line = tty && built < total;
+      const bool more = built < total || searching;
+      std::fprintf(stderr, "%sbuilding the scenario sets: %zu/%zu cases%s, %s%s", tty ? "\r" : "",
+                   built, total, searching ? ", choosing plant_substeps" : "", Duration(s).c_str(),
+                   tty && more ? "   " : "\n");
+      load_line = tty && more;
     };
     std::optional<TuneJob> loaded;
     try {

@@ -396,7 +396,10 @@ ScenarioSet BuildScenarioSet(const std::string& scenario_text, const std::string
       labels.push_back(set.cases[pending_case[i]].label);
     }
     try {
-      set.substeps = ChooseSubsteps(scenarios, labels);
+      // Between its rounds the progress callback runs again (its line, and a Ctrl-C's stop).
+      set.substeps = ChooseSubsteps(scenarios, labels, kMaxPlantSteps, 0, [&] {
+        if (on_case) on_case(set.cases.size());
+      });
     } catch (const ConfigError& e) {
       throw ConfigError(job_path, "", std::string("plant_substeps auto: ") + e.what());
     }

@@ -91,7 +91,7 @@ void EvaluateAll(ParallelFor* pool, const std::vector<const Scenario*>& scenario
 
 SubstepsChoice ChooseSubsteps(const std::vector<const Scenario*>& scenarios,
                               const std::vector<std::string>& labels, double max_plant_steps,
-                              int threads) {
+                              int threads, const std::function<void()>& between_rounds) {
   SubstepsChoice choice;
   if (scenarios.empty()) return choice;
   choice.tolerance = scenarios.front()->timing.substeps_tolerance;
@@ -113,12 +113,14 @@ SubstepsChoice ChooseSubsteps(const std::vector<const Scenario*>& scenarios,
   ParallelFor pool(scenarios.size() > 1
                        ? std::min<int>(ResolveThreads(threads), static_cast<int>(scenarios.size()))
                        : 1);
+  if (between_rounds) between_rounds();
   EvaluateAll(&pool, scenarios, s, &at);
   for (;; s *= 2) {
     ++choice.candidates;
     double worst = 0.0;
     std::string metric, where;
     bool agree = true;
+    if (between_rounds) between_rounds();
     EvaluateAll(&pool, scenarios, 2 * s, &twice);
     for (size_t i = 0; i < scenarios.size(); ++i) {
       std::string which;

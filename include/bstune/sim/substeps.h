@@ -2,6 +2,7 @@
 // metrics agree with twice as many, to a stated relative tolerance.
 #pragma once
 
+#include <functional>
 #include <string>
 
 #include "bstune/sim/scenario.h"
@@ -45,10 +46,13 @@ SubstepsChoice ChooseSubsteps(const Scenario& scenario, const std::string& label
 /// each checked as above; `difference` is the largest at the chosen count. The scenarios' runs
 /// are spread over `threads` (ResolveThreads: 0 = this process's share of the cores); each
 /// result has its own slot and the comparison runs in the scenarios' order, so the choice is the
-/// same on any number.
+/// same on any number. `between_rounds`, if given, is called on the calling thread before each
+/// round of runs (one sub-step count over every scenario): a progress line, or a stop that
+/// throws and ends the search there.
 SubstepsChoice ChooseSubsteps(const std::vector<const Scenario*>& scenarios,
                               const std::vector<std::string>& labels,
-                              double max_plant_steps = kMaxPlantSteps, int threads = 0);
+                              double max_plant_steps = kMaxPlantSteps, int threads = 0,
+                              const std::function<void()>& between_rounds = {});
 
 /// The choice in one line: "plant_substeps auto: 1 (metrics within 2.4e-10 of 2 sub-steps;
 /// tolerance 1e-06)" — what simulate, tune and bench print.
