@@ -259,6 +259,19 @@ TEST(Cli, IdentifyWritesModelReportAndPlots) {
 // The shipped 80 km/h log rewritten as another tool would write it: its own column names, km/h,
 // degrees, kN, milliseconds of a UNIX clock (1.7e12 ms). Read through --columns (and
 // --log-map), it identifies the model the schema log does.
+// A CSV log's rows, the header first, as cells: without its `#` comments and empty lines.
+std::vector<std::vector<std::string>> CsvRows(const std::string& text) {
+  std::vector<std::vector<std::string>> rows;
+  std::istringstream in(text);
+  for (std::string line; std::getline(in, line);) {
+    if (line.empty() || line[0] == '#') continue;
+    std::vector<std::string>& cells = rows.emplace_back();
+    std::stringstream row(line);
+    for (std::string c; std::getline(row, c, ',');) cells.push_back(c);
+  }
+  return rows;
+}
+
 // A car's logger records the steering wheel, not the road wheel: the identification logs without
 // their delta column and with the wheel in degrees under another name identify the car through
 // the vehicle's steering ratio (16); without a ratio the log is refused, naming the column.
@@ -276,17 +289,12 @@ TEST(Cli, IdentifyTakesTheSteeringWheelThroughTheSteeringRatio) {
                    &out_log),
         0)
         << out_log;
-    std::istringstream in(ReadFile(logged));
     const fs::path path = dir / (std::string(name) + ".csv");
     std::ofstream out(path);
-    std::vector<std::string> names;
-    for (std::string line; std::getline(in, line);) {
-      if (line.empty() || line[0] == '#') continue;
-      std::vector<std::string> cells;
-      std::stringstream row(line);
-      for (std::string c; std::getline(row, c, ',');) cells.push_back(c);
-      const bool header = names.empty();
-      if (header) names = cells;
+    const std::vector<std::vector<std::string>> rows = CsvRows(ReadFile(logged));
+    const std::vector<std::string>& names = rows.front();
+    for (const std::vector<std::string>& cells : rows) {
+      const bool header = &cells == &rows.front();
       std::string written;
       for (size_t i = 0; i < cells.size(); ++i) {
         if (names[i] == "delta") continue;
@@ -334,16 +342,12 @@ TEST(Cli, IdentifyTakesTheSteeringWheelThroughTheSteeringRatio) {
 
 TEST(Cli, IdentifyReadsAUsersOwnCsvThroughAColumnMap) {
   const fs::path dir = TempDir("identify_foreign");
-  std::istringstream in(ReadFile(Source("data/ident_80kph.csv")));
   std::ofstream out(dir / "drive.csv");
-  std::vector<std::string> names;
-  for (std::string line; std::getline(in, line);) {
-    if (line.empty() || line[0] == '#') continue;
-    std::vector<std::string> cells;
-    std::stringstream row(line);
-    for (std::string c; std::getline(row, c, ',');) cells.push_back(c);
-    if (names.empty()) {
-      names = cells;
+  const std::vector<std::vector<std::string>> rows =
+      CsvRows(ReadFile(Source("data/ident_80kph.csv")));
+  const std::vector<std::string>& names = rows.front();
+  for (const std::vector<std::string>& cells : rows) {
+    if (&cells == &rows.front()) {
       const std::map<std::string, std::string> foreign = {{"t", "time_ms"},
                                                           {"vx", "speed_kmh"},
                                                           {"delta", "steer_angle_deg"},

@@ -6,6 +6,7 @@
 #include <chrono>
 #include <cmath>
 #include <limits>
+#include <optional>
 
 #include "amplitude.h"
 #include "bstune/sim/parallel.h"
@@ -47,7 +48,12 @@ std::vector<VehicleLog> PrepareLogs(const std::vector<VehicleLog>& logs,
       throw ConfigError(given.path, "",
                         "fewer than " + std::to_string(kMinPieceSamples) + " samples");
     }
-    const VehicleLog l = WithRoadWheelAngle(given, options);
+    // Copied only where δ is to be formed from the steering wheel.
+    std::optional<VehicleLog> converted;
+    if (given.delta_from_steering_wheel && given.delta.empty()) {
+      converted = WithRoadWheelAngle(given, options);
+    }
+    const VehicleLog& l = converted ? *converted : given;
     CheckLog(l);
     WarnOfASteeringWheelAngle(l, vehicle, warnings);
     for (VehicleLog& piece : LimitAmplitude(SplitAtGaps(l, warnings), vehicle,

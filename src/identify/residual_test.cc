@@ -11,12 +11,10 @@ namespace bstune {
 namespace {
 
 constexpr double kZ99 = 2.5758293035489004;  // the standard normal's 99.5 % quantile
-// χ²(25)'s 99 % quantile: the Ljung–Box statistic's critical value at kResidualLags.
-constexpr double kLjungBox99 = 44.314;
 // The standard normal's quantile at 1 − 0.005 / 51: one of 51 lags beyond this many standard
 // deviations is a 1 % event (Bonferroni).
 constexpr double kZ99Of51 = 3.7240160766083434;
-static_assert(kResidualLags == 25, "kLjungBox99 and kZ99Of51 are for 25 lags");
+static_assert(kResidualLags == 25, "kLjungBoxLimit and kZ99Of51 are for 25 lags");
 
 // The samples minus their mean.
 std::vector<double> Centred(const std::vector<double>& v) {
@@ -97,7 +95,7 @@ ResidualTest TestResiduals(const std::vector<double>& residual,
     if (std::abs(rk) > r.auto_bound) r.auto_outside.push_back(k);
   }
   r.ljung_box_q *= N * (N + 2.0);
-  const bool auto_white = r.ljung_box_q <= kLjungBox99;
+  const bool auto_white = r.ljung_box_q <= kLjungBoxLimit;
   std::string verdict = auto_white ? "" : "correlated at lags " + Ranges(r.auto_outside);
   if (!auto_white && r.auto_outside.empty()) verdict = "correlated (Ljung-Box)";
   bool cross_white = true;

@@ -29,7 +29,7 @@ json Numbers(const std::vector<double>& v) {
 
 // A log's residual tests (residual_test.h) per output.
 json ResidualTestsJson(const std::array<ResidualTest, 4>& tests) {
-  json j = {{"lags", kResidualLags}, {"ljung_box_limit", 44.314}};
+  json j = {{"lags", kResidualLags}, {"ljung_box_limit", kLjungBoxLimit}};
   for (int i = 0; i < 4; ++i) {
     const ResidualTest& t = tests[static_cast<size_t>(i)];
     json o = {{"verdict", t.verdict}, {"white", t.white}, {"samples", t.samples}};
@@ -304,10 +304,11 @@ std::string ModelReportMarkdown(const IdentifiedModel& m, const IdentifySummary&
   r << "\n## Residual tests (as MATLAB's resid)\n\n"
     << "Per output, the residual (measured minus the pure simulation above, its mean removed): "
        "white when its Ljung-Box Q over lags 1 to "
-    << kResidualLags
-    << " stays within chi-square(25)'s 1 % limit (44.3) and no input correlates with it at more "
-       "of the lags -25 to 25 than a 1 % binomial tail allows (3 of 51) beyond the 99 % bound. "
-       "Lags are in samples of the log. Correlated residuals say the model leaves a dynamic "
+    << kResidualLags << " stays within chi-square(25)'s 1 % limit (" << Fmt(kLjungBoxLimit, "%.3g")
+    << ") and no input correlates with it: at most 3 of the lags -25 to 25 beyond the 99 % bound "
+       "(a 1 % binomial tail) and none beyond 3.72 / 2.576 times it (1 % over the 51 lags, "
+       "Bonferroni). Lags are in samples of the log. Correlated residuals say the model leaves a "
+       "dynamic "
        "unexplained (or the noise is coloured, as a camera's held frames make it).\n\n"
     << "| log | output | Ljung-Box Q | verdict |\n|---|---|---|---|\n";
   for (const LogFit& f : m.fits) {

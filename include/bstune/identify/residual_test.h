@@ -10,6 +10,8 @@ namespace bstune {
 
 /// Lags of the test (MATLAB resid's default), in samples of the log.
 inline constexpr int kResidualLags = 25;
+/// The Ljung–Box statistic's 1 % critical value at kResidualLags: χ²(25)'s 99 % quantile.
+inline constexpr double kLjungBoxLimit = 44.314;
 
 /// One output's residual test. The residual is the measured output minus the model's
 /// pure simulation from its least-squares initial state (an output-error model's prediction
