@@ -85,8 +85,9 @@ class SimulateCommand final : public Command {
     }
     for (const std::string& w : s.warnings) Warn(w);
     if (s.result.status != RunStatus::kCompleted) {
-      std::fprintf(stderr, "bstune: the run diverged after t = %.6g s: %s\n", s.result.t_end,
-                   s.result.reason);
+      std::fprintf(stderr, "bstune: the run diverged after t = %.6g s: %s%s%s\n", s.result.t_end,
+                   s.result.reason, s.result.plant_failure.empty() ? "" : ": ",
+                   s.result.plant_failure.c_str());
       return ExitCode::kDiverged;
     }
     return ExitCode::kSuccess;

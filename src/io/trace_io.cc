@@ -229,6 +229,7 @@ std::string SummaryJson(const Simulator& sim, const RunResult& result, uint64_t 
   if (!sc.description.empty()) j["description"] = sc.description;
   j["status"] = ToString(result.status);
   if (result.status != RunStatus::kCompleted) j["reason"] = result.reason;
+  if (!result.plant_failure.empty()) j["plant_failure"] = result.plant_failure;
   j["t_end_s"] = result.t_end;
   j["samples"] = result.samples;
   j["seed"] = seed;

@@ -363,6 +363,7 @@ class SampledRun {
   const EstimatorScales scales_;
   const Simulator::Workspace::Prefix::Key key_;
   Simulator::Workspace::Carried carried_;
+  std::unique_ptr<Plant::RunSession> session_;  // an FMU plant's, for this run
   ControlOutput out_;
   std::array<double, kMaxStates + 2> y_d_{};
 };
@@ -373,7 +374,8 @@ int SampledRun::Start(RunResult* result) {
   Simulator::Workspace* ws = ws_;
   Simulator::Workspace::Prefix& pre = ws->prefix;
   carried_.metrics = MetricsAccumulator(sc_.metrics);
-  const bool reuse = options_.reuse_prefix && !options_.record_trace && ctrl_;
+  const bool reuse =
+      options_.reuse_prefix && !options_.record_trace && ctrl_ && !plant_.HidesState();
   if (reuse && pre.valid && pre.key == key_) {
     CopyPrefixVectors(ws, /*to_prefix=*/false);
     ws->rng = pre.rng;
@@ -387,6 +389,7 @@ int SampledRun::Start(RunResult* result) {
   double* x = ws->state.data();
   ws->rng.Seed(key_.seed);
   for (int i = 0; i < sim_.num_states_; ++i) x[i] = sc_.x0[i];
+  session_ = plant_.BeginRun(x);
   plant_.Output(0.0, x, ws->y_true.data());
   if (sim_.latency_steps_ > 0) {
     for (int j = 0; j < ring_; ++j) {
@@ -528,9 +531,16 @@ RunResult SampledRun::Run() {
   Simulator::Workspace* ws = ws_;
   RunResult result;
   const int k0 = Start(&result);
-  bool take_prefix = options_.reuse_prefix && !options_.record_trace && ctrl_ && !result.resumed;
+  bool take_prefix = options_.reuse_prefix && !options_.record_trace && ctrl_ && !result.resumed &&
+                     !plant_.HidesState();
   if (ctrl_) ctrl_->Reset(&ws->control);
-  for (int k = k0; k < sim_.num_samples_; ++k) {
+  int k_first = k0;
+  if (session_ && !(result.plant_failure = session_->Failure()).empty()) {
+    result.status = RunStatus::kDiverged;  // the plant could not start
+    result.reason = "the plant failed";
+    k_first = sim_.num_samples_;
+  }
+  for (int k = k_first; k < sim_.num_samples_; ++k) {
     const double t = SampleTime(k, T_);
     const bool active = ctrl_ && ControllerActive(t, sc_.controller_start_s, T_);
     if (take_prefix && active) {
@@ -544,6 +554,8 @@ RunResult SampledRun::Run() {
     if (!out_.finite || !std::isfinite(out_.u)) {
       result.status = RunStatus::kDiverged;
       result.reason = "controller output not finite";
+      if (session_) result.plant_failure = session_->Failure();
+      if (!result.plant_failure.empty()) result.reason = "the plant failed";
       break;
     }
     if (options_.store_u) ws->u_samples[static_cast<size_t>(k)] = out_.u;
@@ -557,6 +569,8 @@ RunResult SampledRun::Run() {
     if (!AllFiniteWithin(ws->state.data(), sim_.num_states_, sc_.divergence.state_limit)) {
       result.status = RunStatus::kDiverged;
       result.reason = "state not finite or beyond divergence.state_limit";
+      if (session_) result.plant_failure = session_->Failure();
+      if (!result.plant_failure.empty()) result.reason = "the plant failed";
       break;
     }
   }

@@ -45,6 +45,28 @@ class Plant {
   /// RK4 over a segment (see rk4.h). The default calls Derivative() at every stage; plant types
   /// override it to inline their right-hand side, which is where the simulator spends its time.
   virtual void Integrate(const Rk4Segment& segment, double* x, Rk4Scratch* scratch) const;
+
+  /// A run's hold on a plant that lives outside bstune (an FMU): begun by BeginRun at the run's
+  /// start on the thread that runs it, let go by its destructor when the run ends. Between the
+  /// two, that thread's calls of Derivative, Output, Integrate and ForwardSpeed act on it.
+  class RunSession {
+   public:
+    virtual ~RunSession() = default;
+    /// Why the plant failed in this run (for an FMU: the call, its status and the FMU's own log
+    /// messages); empty while it has not. A failed plant's state is NaN, so the run ends as
+    /// diverged.
+    virtual std::string Failure() const = 0;
+  };
+  /// Begins a run at t = 0 and sets x (num_states()) to the plant's initial state. Null, the
+  /// default: the plant needs no session, and x holds the scenario's initial state.
+  virtual std::unique_ptr<RunSession> BeginRun(double* /*x*/) const { return nullptr; }
+  /// Whether part of the plant's state lives outside x (a co-simulation FMU steps its own): a
+  /// run then never resumes from a saved x (RunOptions::reuse_prefix), and the continuous mode,
+  /// whose integrators step x back and forth, refuses the plant.
+  virtual bool HidesState() const { return false; }
+  /// Whether it takes a RunSession (BeginRun is not the default): the continuous mode refuses
+  /// such plants for now.
+  virtual bool External() const { return false; }
 };
 
 /// eq. (1) with the disturbances d₁(t, x), d₂(t, x) added to rows r and n. Use

@@ -102,6 +102,9 @@ struct RunResult {
   /// Why the run stopped early (a static string; empty if completed). The run diverged between
   /// t_end and t_end + T.
   const char* reason = "";
+  /// The plant's own account of why it failed (Plant::RunSession::Failure: an FMU's status and
+  /// log), empty otherwise.
+  std::string plant_failure;
   Metrics metrics;
   /// The continuous mode's closed-loop right-hand sides evaluated (the integrator's and the
   /// record's); 0 in the sampled mode.
