@@ -55,6 +55,12 @@ find_package(nlohmann_json 3.10 REQUIRED)
 find_package(CLI11 REQUIRED)
 find_package(NLopt 2.7 REQUIRED)
 find_package(Threads REQUIRED)
+# FMUs (plants from the user's simulator): libzip unpacks the archive, expat reads its
+# modelDescription.xml (Debian's libzip-dev and libexpat1-dev). libzip through pkg-config: its
+# CMake package names the zipcmp and zipmerge tools, which Debian ships in another package.
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(LIBZIP REQUIRED IMPORTED_TARGET libzip>=1.7)
+find_package(EXPAT 2.2 REQUIRED)
 
 set(BSTUNE_WARNINGS -Wall -Wextra -Wpedantic)
 if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU" AND CMAKE_CXX_COMPILER_VERSION VERSION_LESS 13)
@@ -62,12 +68,14 @@ if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU" AND CMAKE_CXX_COMPILER_VERSION VERSION_L
   list(APPEND BSTUNE_WARNINGS -Wno-restrict)
 endif()
 if(BSTUNE_SANITIZE)
-  add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
+  # C++ only: the C sources are the test FMUs (tests/fmu/), built as a user's FMU is, by the C
+  # compiler (GCC) without a sanitizer runtime of their own, and loaded into the sanitized process.
+  add_compile_options("$<$<COMPILE_LANGUAGE:CXX>:-fsanitize=address,undefined;-fno-omit-frame-pointer;-fno-sanitize-recover=undefined>")
   if(CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
     # cmake/ubsan_ignorelist.txt says why.
-    add_compile_options(-fsanitize-ignorelist=${CMAKE_CURRENT_SOURCE_DIR}/cmake/ubsan_ignorelist.txt)
+    add_compile_options("$<$<COMPILE_LANGUAGE:CXX>:-fsanitize-ignorelist=${CMAKE_CURRENT_SOURCE_DIR}/cmake/ubsan_ignorelist.txt>")
   endif()
-  add_link_options(-fsanitize=address,undefined)
+  add_link_options("$<$<LINK_LANGUAGE:CXX>:-fsanitize=address,undefined>")
   # Eigen switches to its own aligned allocator under ASan, while Debian's prebuilt libceres.a uses
   # malloc/free directly: mixing the two instantiations frees a pointer malloc never returned.
   # ASan's malloc is 16-byte aligned on x86-64, so keep Eigen on malloc like libceres.a.
@@ -111,7 +119,7 @@ target_link_libraries(bstune_control PUBLIC Eigen3::Eigen)
 # bstune::bstune: simulation, the vehicle, identification (Ceres), tuning (NLopt), file formats
 # (nlohmann-json) and the workflows.
 file(GLOB BSTUNE_SOURCES CONFIGURE_DEPENDS
-     src/sim/*.cc src/sim/integrators/*.cc src/vehicle/*.cc src/bench/*.cc src/identify/*.cc src/tune/*.cc src/io/*.cc src/app/*.cc
+     src/sim/*.cc src/sim/integrators/*.cc src/vehicle/*.cc src/fmi/*.cc src/bench/*.cc src/identify/*.cc src/tune/*.cc src/io/*.cc src/app/*.cc
      src/dist/*.cc)
 if(BSTUNE_FUZZ)
   # libFuzzer's coverage instrumentation on the parsers only (io/ and the error type): it
@@ -119,7 +127,7 @@ if(BSTUNE_FUZZ)
   # spend their time under the sanitizers, at full speed (instrumented everywhere, the sanitizer
   # run of the tests took twice as long). The parsers are compiled as a target of their own, so
   # that they are batched as the rest (CMake compiles a source with options of its own alone).
-  file(GLOB BSTUNE_PARSER_SOURCES CONFIGURE_DEPENDS src/io/*.cc)
+  file(GLOB BSTUNE_PARSER_SOURCES CONFIGURE_DEPENDS src/io/*.cc src/fmi/model_description.cc)
   list(REMOVE_ITEM BSTUNE_SOURCES ${BSTUNE_PARSER_SOURCES})
   add_library(bstune_parsers OBJECT ${BSTUNE_PARSER_SOURCES})
   set_target_properties(bstune_parsers PROPERTIES POSITION_INDEPENDENT_CODE ON)
@@ -141,7 +149,8 @@ set_target_properties(bstune PROPERTIES EXPORT_NAME bstune POSITION_INDEPENDENT_
 target_compile_options(bstune PRIVATE ${BSTUNE_WARNINGS})
 target_include_directories(bstune PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
 target_link_libraries(bstune PUBLIC bstune_control Threads::Threads
-                             PRIVATE Ceres::ceres nlohmann_json::nlohmann_json NLopt::nlopt)
+                             PRIVATE Ceres::ceres nlohmann_json::nlohmann_json NLopt::nlopt
+                                     PkgConfig::LIBZIP EXPAT::EXPAT ${CMAKE_DL_LIBS})
 if(BSTUNE_HDF5)
   target_include_directories(bstune PRIVATE ${BSTUNE_HDF5_INCLUDE_DIRS})
   target_link_libraries(bstune PRIVATE ${BSTUNE_HDF5_LIBRARIES})

@@ -12,6 +12,7 @@ packages=(
   libopenmpi-dev openmpi-bin
   libhdf5-dev
   pybind11-dev python3-dev python3-numpy python3-pytest
+  libzip-dev libexpat1-dev
 )
 missing=()
 for p in "${packages[@]}"; do

@@ -1,6 +1,6 @@
 // The layers import only downward (README "Layout", docs/architecture.md):
 //   base (common.h, format.h, version.h) → model → control → sim → vehicle → {identify, tune,
-//   bench} → io → app → cli, and sim → dist → cli (MPI),
+//   bench} → io → app → cli, sim → dist → cli (MPI), and sim → fmi → io (FMU plants),
 // identify, tune and bench never see each other, a folder's private headers are its own, and the
 // simulator knows controllers only through the family-neutral interface. This test reads every
 // #include of include/ and src/, so that an upward edge (and with it any cycle) fails CI.
@@ -23,8 +23,9 @@ namespace fs = std::filesystem;
 
 const std::map<std::string, int>& Ranks() {
   static const std::map<std::string, int> ranks = {
-      {"base", 0},     {"model", 1}, {"control", 2}, {"sim", 3}, {"vehicle", 4}, {"dist", 4},
-      {"identify", 5}, {"tune", 5},  {"bench", 5},   {"io", 6},  {"app", 7},     {"cli", 8}};
+      {"base", 0}, {"model", 1}, {"control", 2},  {"sim", 3},  {"vehicle", 4},
+      {"dist", 4}, {"fmi", 4},   {"identify", 5}, {"tune", 5}, {"bench", 5},
+      {"io", 6},   {"app", 7},   {"cli", 8}};
   return ranks;
 }
 

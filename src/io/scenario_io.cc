@@ -16,6 +16,7 @@
 #include "bstune/vehicle/vehicle.h"
 #include "config_tables.h"
 #include "controller_io.h"
+#include "fmu_block.h"
 #include "json_config.h"
 #include "signals_io.h"
 #include "vehicle_blocks.h"
@@ -157,10 +158,11 @@ std::shared_ptr<const CoupledModel> ParseModel(const Node& node, double default_
     if (!e.origin().empty()) throw;
     throw e.Within(node.path()).In(node.origin());
   }
-  node.Fail("type", is_plant ? "unknown plant type \"" + type +
-                                   "\" (expected paper_81, linear, python or vehicle)"
-                             : "unknown model type \"" + type +
-                                   "\" (expected paper_81, linear, python or lateral_error)");
+  node.Fail("type",
+            is_plant ? "unknown plant type \"" + type +
+                           "\" (expected paper_81, linear, lateral_error, python, vehicle or fmu)"
+                     : "unknown model type \"" + type +
+                           "\" (expected paper_81, linear, python or lateral_error)");
 }
 
 // The "estimator" block: "kinematic" (the camera's α–β observer, the default; null) or "kalman"
@@ -260,6 +262,14 @@ PlantBlock ParsePlant(const Node& root, Scenario* scenario) {
       p.model_info = {true, LateralErrorCoefficients(vehicle, p.speed), vehicle.brake_lag_s};
       sc.model = MakeLateralErrorModel(p.model_info.coefficients);
     }
+  } else if (plant_node.String("type", "") == "fmu") {
+    // The user's own simulator's plant: the scenario gives the controller's model.
+    if (!root.Has("model"))
+      root.Fail("model", "missing: an FMU plant needs the controller's model");
+    if (root.Has("disturbances"))
+      root.Fail("disturbances", "not for an FMU plant (the FMU holds them)");
+    sc.model = ParseModel(root.Object("model"), 0.0, false, &p.model_info);
+    sc.plant = io::ParseFmuPlant(plant_node, root, *sc.model, p.model_info.lateral);
   } else if (std::shared_ptr<const Plant> own =
                  plant_node.String("type", "") == "python"
                      ? FindRegisteredPlant(plant_node.String("name", ""))
@@ -397,6 +407,9 @@ Scenario ParseScenario(const std::string& text, const std::string& origin) {
   if (vehicle_plant) vehicle_plant->InitialState(p.speed, x0_default.data());
   const auto* braking = dynamic_cast<const BrakingLateralPlant*>(sc.plant.get());
   if (braking) x0_default[4] = braking->reference().vx;
+  if (sc.plant->External() && root.Has("initial_state")) {
+    root.Fail("initial_state", "not for an FMU plant: its start values (plant.parameters) set it");
+  }
   sc.x0 = root.Numbers("initial_state", x0_default);
   // A plant the brakes slow down: e₁ … e₄ given, the speed its model's.
   if (braking && sc.x0.size() == 4) sc.x0.push_back(braking->reference().vx);

@@ -1,0 +1,103 @@
+// One FMU, unpacked and loaded: its model description, its binary for this platform bound
+// through the FMI 2.0 functions of one kind (co-simulation or model exchange), and its
+// instances: a run takes one for its duration and gives it back, so there are at most as many
+// as runs at once (one, where the model description says the FMU can be instantiated only once
+// per process: its runs then wait for each other).
+#pragma once
+
+#include <condition_variable>
+#include <cstdint>
+#include <memory>
+#include <mutex>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "fmi/fmi2_api.h"
+#include "fmi/model_description.h"
+
+namespace bstune::fmi {
+
+enum class Kind { kCoSimulation, kModelExchange };
+const char* ToString(Kind kind);  // "co-simulation", "model-exchange"
+
+/// The most entries and uncompressed bytes an FMU archive may hold.
+inline constexpr long long kMaxArchiveEntries = 100000;
+inline constexpr long long kMaxArchiveBytes = 4LL << 30;
+/// The most characters of an FMU's log messages kept per instance (the latest).
+inline constexpr size_t kMaxLogChars = 2000;
+
+struct Api {
+  fmi2InstantiateTYPE* Instantiate = nullptr;
+  fmi2FreeInstanceTYPE* FreeInstance = nullptr;
+  fmi2SetupExperimentTYPE* SetupExperiment = nullptr;
+  fmi2EnterInitializationModeTYPE* EnterInitializationMode = nullptr;
+  fmi2ExitInitializationModeTYPE* ExitInitializationMode = nullptr;
+  fmi2TerminateTYPE* Terminate = nullptr;
+  fmi2ResetTYPE* Reset = nullptr;
+  fmi2GetRealTYPE* GetReal = nullptr;
+  fmi2SetRealTYPE* SetReal = nullptr;
+  // model exchange
+  fmi2EnterEventModeTYPE* EnterEventMode = nullptr;
+  fmi2NewDiscreteStatesTYPE* NewDiscreteStates = nullptr;
+  fmi2EnterContinuousTimeModeTYPE* EnterContinuousTimeMode = nullptr;
+  fmi2CompletedIntegratorStepTYPE* CompletedIntegratorStep = nullptr;
+  fmi2SetTimeTYPE* SetTime = nullptr;
+  fmi2SetContinuousStatesTYPE* SetContinuousStates = nullptr;
+  fmi2GetDerivativesTYPE* GetDerivatives = nullptr;
+  fmi2GetContinuousStatesTYPE* GetContinuousStates = nullptr;
+  // co-simulation
+  fmi2DoStepTYPE* DoStep = nullptr;
+};
+
+/// An instance of the FMU and what its logger wrote.
+struct Instance {
+  fmi2Component component = nullptr;
+  fmi2CallbackFunctions callbacks{};
+  std::string log;      ///< its latest messages (at most kMaxLogChars)
+  bool usable = false;  ///< set up and not failed fatally since
+  bool initialized = false;
+};
+
+class Fmu {
+ public:
+  /// Unpacks `path` into a private temporary folder (removed when the last user lets go), reads
+  /// its model description and loads its binary for `kind` (none: co-simulation where the FMU
+  /// has it, else model exchange). The same file and kind opened again while one is alive gives
+  /// the same object. Throws ConfigError naming the FMU and the field.
+  static std::shared_ptr<Fmu> Open(const std::string& path, std::optional<Kind> kind);
+  ~Fmu();
+  Fmu(const Fmu&) = delete;
+  Fmu& operator=(const Fmu&) = delete;
+
+  const ModelDescription& description() const { return md_; }
+  const std::string& path() const { return path_; }
+  Kind kind() const { return kind_; }
+  const Api& api() const { return api_; }
+  bool once_per_process() const;
+
+  /// An idle instance for a run, instantiated where none is idle (a once-per-process FMU: its
+  /// one instance, waiting until the run that holds it gives it back); null with `error` set
+  /// when the FMU refuses to instantiate.
+  Instance* Acquire(std::string* error);
+  /// Gives the instance back. `broken` (after an error or a fatal status): its component is
+  /// freed, and the next Acquire instantiates anew.
+  void Release(Instance* instance, bool broken);
+
+ private:
+  Fmu() = default;
+  std::string path_, folder_;
+  Kind kind_ = Kind::kCoSimulation;
+  ModelDescription md_;
+  void* library_ = nullptr;
+  Api api_;
+  std::mutex mutex_;  // guards instances_ and idle_
+  std::condition_variable released_;
+  std::vector<std::unique_ptr<Instance>> instances_;
+  std::vector<Instance*> idle_;
+};
+
+/// The FMI status's name ("OK", "Warning", "Discard", "Error", "Fatal", "Pending").
+const char* StatusName(fmi2Status status);
+
+}  // namespace bstune::fmi

@@ -1,0 +1,398 @@
+// The FMU plant: a run's session holds an instance of the FMU, set up with the scenario's
+// parameters; a co-simulation FMU is stepped by fmi2DoStep at the plant sub-step with the inputs
+// at the sub-step's midpoint, a model-exchange FMU's derivatives feed bstune's RK4.
+#include "bstune/fmi/fmu_plant.h"
+
+#include <array>
+#include <cctype>
+#include <cmath>
+#include <limits>
+
+#include "bstune/common.h"
+#include "fmi/fmu.h"
+#include "fmi/fmu_units.h"
+#include "fmi/printf.h"
+
+namespace bstune {
+
+namespace {
+
+using fmi::Conversion;
+using fmi::Fmu;
+using fmi::Format;
+using fmi::Instance;
+using fmi::Kind;
+
+constexpr int kMaxEventIterations = 100;
+
+class FmuPlant;
+
+// The calling thread's run of an FMU plant (set by BeginRun, restored when its session ends).
+struct CurrentRun {
+  const FmuPlant* plant = nullptr;
+  Instance* instance = nullptr;
+  std::string* failure = nullptr;
+  bool* broken = nullptr;
+};
+thread_local CurrentRun tl_run;
+
+class FmuSession final : public Plant::RunSession {
+ public:
+  FmuSession(std::shared_ptr<Fmu> fmu, const FmuPlant* plant) : fmu_(std::move(fmu)) {
+    previous_ = tl_run;
+    tl_run = {plant, nullptr, &failure_, &broken_};
+  }
+  ~FmuSession() override {
+    tl_run = previous_;
+    if (instance_) fmu_->Release(instance_, broken_);
+  }
+  std::string Failure() const override { return failure_; }
+  void Hold(Instance* instance) {
+    instance_ = instance;
+    tl_run.instance = instance;
+  }
+
+ private:
+  std::shared_ptr<Fmu> fmu_;
+  Instance* instance_ = nullptr;
+  std::string failure_;
+  bool broken_ = false;
+  CurrentRun previous_;
+};
+
+struct Mapped {
+  std::array<fmi2ValueReference, kMaxFmuSignals> vr{};
+  std::array<Conversion, kMaxFmuSignals> conv{};
+  size_t count = 0;
+};
+
+class FmuPlant final : public Plant {
+ public:
+  FmuPlant(std::shared_ptr<Fmu> fmu, const FmuPlantConfig& config);
+
+  int num_states() const override { return num_states_; }
+  int num_outputs() const override { return static_cast<int>(outputs_.count) - has_speed_; }
+  int num_w() const override { return static_cast<int>(inputs_.count) - 1; }
+  void Derivative(double t, const double* x, double u, const double* w,
+                  double* x_dot) const override;
+  void Output(double t, const double* x, double* y) const override;
+  void Disturbances(double, const double*, double* d1, double* d2) const override {
+    *d1 = *d2 = kNaN;
+  }
+  std::string Describe() const override {
+    return Format("FMU %s (%s, %s)", fmu_->description().model_name.c_str(),
+                  fmi::ToString(fmu_->kind()), fmu_->path().c_str());
+  }
+  std::vector<std::string> StateNames() const override { return state_names_; }
+  double ForwardSpeed(const double* x) const override;
+  void Integrate(const Rk4Segment& segment, double* x, Rk4Scratch* scratch) const override;
+  std::unique_ptr<RunSession> BeginRun(double* x) const override;
+  bool HidesState() const override { return co_simulation(); }
+  bool External() const override { return true; }
+
+ private:
+  bool co_simulation() const { return fmu_->kind() == Kind::kCoSimulation; }
+  // The run's instance on this thread, or null (outside a run, or after a failure).
+  Instance* Held() const {
+    return tl_run.plant == this && tl_run.failure->empty() ? tl_run.instance : nullptr;
+  }
+  // Records the first failure of the run: the call, its status and the FMU's log.
+  bool Check(fmi2Status status, const char* call, double t) const;
+  void Fill(double* v, int n) const {
+    for (int i = 0; i < n; ++i) v[i] = kNaN;
+  }
+  bool SetInputs(Instance* in, double t, double u, const double* w) const;
+  bool ReadOutputs(Instance* in, double t, double* y) const;
+  bool Initialise(Instance* in, double* x) const;
+
+  std::shared_ptr<Fmu> fmu_;
+  const fmi::Api& api_;
+  Mapped inputs_;   // u, then w
+  Mapped outputs_;  // x₁ … x_n, then the speed
+  bool has_speed_ = false;
+  std::vector<fmi2ValueReference> parameter_vr_;
+  std::vector<double> parameter_values_;
+  int num_states_ = 0;
+  std::vector<std::string> state_names_;
+  bool completed_step_needed_ = true;
+};
+
+const fmi::Variable& Lookup(const Fmu& fmu, const std::string& name, const std::string& field) {
+  const fmi::Variable* v = fmu.description().Find(name);
+  if (!v) throw ConfigError(fmu.path(), field, "\"" + name + "\" is not a variable of the FMU");
+  if (v->type != "Real") {
+    throw ConfigError(fmu.path(), field,
+                      "\"" + name + "\" is " + v->type + "; bstune maps Real variables only");
+  }
+  return *v;
+}
+
+void Map(const Fmu& fmu, const FmuSignal& s, const std::string& block, bool is_input, Mapped* m) {
+  const std::string field = block + "." + s.loop_name;
+  if (m->count >= kMaxFmuSignals) {
+    throw ConfigError(fmu.path(), field, Format("more than %zu signals", kMaxFmuSignals));
+  }
+  const fmi::Variable& v = Lookup(fmu, s.variable, field);
+  if (is_input && v.causality != "input") {
+    throw ConfigError(fmu.path(), field,
+                      "\"" + v.name + "\" has causality \"" + v.causality + "\", not \"input\"");
+  }
+  if (!is_input && (v.causality == "parameter" || v.causality == "calculatedParameter")) {
+    throw ConfigError(fmu.path(), field, "\"" + v.name + "\" is a parameter, not an output");
+  }
+  m->vr[m->count] = v.value_reference;
+  m->conv[m->count] = fmi::CheckUnit(fmu.description(), v, s.si_unit, fmu.path(), field);
+  ++m->count;
+}
+
+// A trace column's name for an FMU variable: its characters outside [A-Za-z0-9_] as '_'.
+std::string ColumnName(const std::string& name) {
+  std::string c = "fmu_";
+  for (char ch : name) c += std::isalnum(static_cast<unsigned char>(ch)) ? ch : '_';
+  return c;
+}
+
+FmuPlant::FmuPlant(std::shared_ptr<Fmu> fmu, const FmuPlantConfig& config)
+    : fmu_(std::move(fmu)), api_(fmu_->api()) {
+  const fmi::ModelDescription& md = fmu_->description();
+  if (config.w.size() + 1 > kMaxFmuSignals || config.outputs.size() + 1 > kMaxFmuSignals) {
+    throw ConfigError(fmu_->path(), "inputs", Format("more than %zu signals", kMaxFmuSignals));
+  }
+  Map(*fmu_, config.u, "inputs", true, &inputs_);
+  for (const FmuSignal& s : config.w) Map(*fmu_, s, "inputs", true, &inputs_);
+  if (config.outputs.empty()) throw ConfigError(fmu_->path(), "outputs", "none mapped");
+  for (const FmuSignal& s : config.outputs) Map(*fmu_, s, "outputs", false, &outputs_);
+  if (config.speed) {
+    Map(*fmu_, *config.speed, "outputs", false, &outputs_);
+    has_speed_ = true;
+  }
+  if (config.parameters.size() > kMaxFmuParameters) {
+    throw ConfigError(fmu_->path(), "parameters", Format("more than %zu", kMaxFmuParameters));
+  }
+  for (const auto& [name, value] : config.parameters) {
+    const fmi::Variable& v = Lookup(*fmu_, name, "parameters." + name);
+    if (v.causality != "parameter" || v.variability == "constant") {
+      throw ConfigError(fmu_->path(), "parameters." + name,
+                        "\"" + name + "\" is not a settable parameter (causality \"" + v.causality +
+                            "\", variability \"" + v.variability + "\")");
+    }
+    if (!std::isfinite(value)) {
+      throw ConfigError(fmu_->path(), "parameters." + name, "must be finite");
+    }
+    parameter_vr_.push_back(v.value_reference);
+    parameter_values_.push_back(value);
+  }
+  if (co_simulation()) {
+    num_states_ = static_cast<int>(outputs_.count);  // x₁ … x_n (and the speed), as it read them
+    if (has_speed_) {
+      for (const FmuSignal& s : config.outputs) state_names_.push_back(ColumnName(s.variable));
+      state_names_.push_back(ColumnName(config.speed->variable));
+    }
+  } else {
+    num_states_ = static_cast<int>(md.derivatives.size());
+    if (num_states_ == 0) {
+      throw ConfigError(fmu_->path(), "ModelStructure.Derivatives",
+                        "the model-exchange FMU has no continuous states");
+    }
+    if (num_states_ > 64) {
+      throw ConfigError(fmu_->path(), "ModelStructure.Derivatives", "more than 64 states");
+    }
+    for (int index : md.derivatives) {
+      const fmi::Variable& d = md.variables[static_cast<size_t>(index - 1)];
+      state_names_.push_back(ColumnName(
+          d.derivative_of > 0 ? md.variables[static_cast<size_t>(d.derivative_of - 1)].name
+                              : d.name));
+    }
+    completed_step_needed_ = !md.model_exchange.completed_integrator_step_not_needed;
+  }
+}
+
+bool FmuPlant::Check(fmi2Status status, const char* call, double t) const {
+  if (status == fmi2OK || status == fmi2Warning) return true;
+  if (tl_run.failure && tl_run.failure->empty()) {
+    const Instance* in = tl_run.instance;
+    *tl_run.failure = Format("%s at t = %.6g s returned %s", call, t, fmi::StatusName(status));
+    if (in && !in->log.empty()) *tl_run.failure += " (the FMU's log: " + in->log + ")";
+  }
+  if (tl_run.broken && status != fmi2Discard) *tl_run.broken = true;
+  return false;
+}
+
+bool FmuPlant::SetInputs(Instance* in, double t, double u, const double* w) const {
+  std::array<double, kMaxFmuSignals> v{};
+  v[0] = inputs_.conv[0].ToFmu(u);
+  for (size_t i = 1; i < inputs_.count; ++i) v[i] = inputs_.conv[i].ToFmu(w[i - 1]);
+  return Check(api_.SetReal(in->component, inputs_.vr.data(), inputs_.count, v.data()),
+               "fmi2SetReal (inputs)", t);
+}
+
+bool FmuPlant::ReadOutputs(Instance* in, double t, double* y) const {
+  std::array<double, kMaxFmuSignals> v{};
+  if (!Check(api_.GetReal(in->component, outputs_.vr.data(), outputs_.count, v.data()),
+             "fmi2GetReal (outputs)", t)) {
+    return false;
+  }
+  for (size_t i = 0; i < outputs_.count; ++i) y[i] = outputs_.conv[i].FromFmu(v[i]);
+  return true;
+}
+
+void FmuPlant::Derivative(double t, const double* x, double u, const double* w,
+                          double* x_dot) const {
+  Instance* in = Held();
+  if (!in || co_simulation() || !Check(api_.SetTime(in->component, t), "fmi2SetTime", t) ||
+      !Check(api_.SetContinuousStates(in->component, x, static_cast<size_t>(num_states_)),
+             "fmi2SetContinuousStates", t) ||
+      !SetInputs(in, t, u, w) ||
+      !Check(api_.GetDerivatives(in->component, x_dot, static_cast<size_t>(num_states_)),
+             "fmi2GetDerivatives", t)) {
+    Fill(x_dot, num_states_);
+  }
+}
+
+void FmuPlant::Output(double t, const double* x, double* y) const {
+  const int n = num_outputs();
+  if (co_simulation()) {
+    for (int i = 0; i < n; ++i) y[i] = x[i];
+    return;
+  }
+  std::array<double, kMaxFmuSignals> all{};
+  Instance* in = Held();
+  if (!in || !Check(api_.SetTime(in->component, t), "fmi2SetTime", t) ||
+      !Check(api_.SetContinuousStates(in->component, x, static_cast<size_t>(num_states_)),
+             "fmi2SetContinuousStates", t) ||
+      !ReadOutputs(in, t, all.data())) {
+    Fill(y, n);
+    return;
+  }
+  for (int i = 0; i < n; ++i) y[i] = all[static_cast<size_t>(i)];
+}
+
+double FmuPlant::ForwardSpeed(const double* x) const {
+  if (!has_speed_) return kNaN;
+  if (co_simulation()) return x[outputs_.count - 1];
+  std::array<double, kMaxFmuSignals> all{};
+  Instance* in = Held();
+  if (!in ||
+      !Check(api_.SetContinuousStates(in->component, x, static_cast<size_t>(num_states_)),
+             "fmi2SetContinuousStates", kNaN) ||
+      !ReadOutputs(in, kNaN, all.data())) {
+    return kNaN;
+  }
+  return all[outputs_.count - 1];
+}
+
+void FmuPlant::Integrate(const Rk4Segment& seg, double* x, Rk4Scratch* scratch) const {
+  if (!co_simulation()) {
+    Plant::Integrate(seg, x, scratch);  // RK4 on fmi2GetDerivatives
+    Instance* in = Held();
+    if (!in || !completed_step_needed_) return;
+    const double t_end = seg.t0 + seg.steps * seg.h;
+    fmi2Boolean event = fmi2False, terminate = fmi2False;
+    if (!Check(api_.CompletedIntegratorStep(in->component, fmi2True, &event, &terminate),
+               "fmi2CompletedIntegratorStep", t_end)) {
+      Fill(x, num_states_);
+    } else if (event || terminate) {
+      *tl_run.failure = Format("at t = %.6g s the FMU asks %s, which bstune does not handle", t_end,
+                               terminate ? "to terminate" : "for an event");
+      Fill(x, num_states_);
+    }
+    return;
+  }
+  Instance* in = Held();
+  if (!in) return Fill(x, num_states_);
+  const int count_w = num_w();
+  std::array<double, kMaxFmuSignals> w{};
+  for (int j = 0; j < seg.steps; ++j) {
+    double t, t_mid, t_end;
+    Rk4StageTimes(seg, j, &t, &t_mid, &t_end);
+    const double u = seg.input.At(seg.tau0 + j * seg.h + 0.5 * seg.h);
+    for (int i = 0; i < count_w; ++i) {
+      w[static_cast<size_t>(i)] = seg.w_table ? seg.w_table[(3 * j + 1) * count_w + i]
+                                              : (*seg.w)[static_cast<size_t>(i)].Value(t_mid);
+    }
+    if (!SetInputs(in, t, u, w.data()) ||
+        !Check(api_.DoStep(in->component, t, seg.h, fmi2True), "fmi2DoStep", t)) {
+      return Fill(x, num_states_);
+    }
+  }
+  if (!ReadOutputs(in, seg.t0 + seg.steps * seg.h, x)) Fill(x, num_states_);
+}
+
+// Parameters, the experiment, initialisation; a model-exchange FMU's event iteration and its
+// continuous states into x, a co-simulation FMU's outputs.
+bool FmuPlant::Initialise(Instance* in, double* x) const {
+  fmi2Component c = in->component;
+  if (in->initialized) {
+    in->initialized = false;
+    if (!Check(api_.Reset(c), "fmi2Reset", 0.0)) return false;
+  }
+  if (!parameter_vr_.empty() &&
+      !Check(api_.SetReal(c, parameter_vr_.data(), parameter_vr_.size(), parameter_values_.data()),
+             "fmi2SetReal (parameters)", 0.0)) {
+    return false;
+  }
+  if (!Check(api_.SetupExperiment(c, fmi2False, 0.0, 0.0, fmi2False, 0.0), "fmi2SetupExperiment",
+             0.0) ||
+      !Check(api_.EnterInitializationMode(c), "fmi2EnterInitializationMode", 0.0) ||
+      !Check(api_.ExitInitializationMode(c), "fmi2ExitInitializationMode", 0.0)) {
+    return false;
+  }
+  in->initialized = true;
+  if (co_simulation()) return ReadOutputs(in, 0.0, x);
+  fmi2EventInfo info{};
+  info.newDiscreteStatesNeeded = fmi2True;
+  for (int i = 0; info.newDiscreteStatesNeeded; ++i) {
+    if (i == kMaxEventIterations) {
+      *tl_run.failure = Format("the FMU's event iteration at t = 0 did not settle in %d rounds",
+                               kMaxEventIterations);
+      return false;
+    }
+    if (!Check(api_.NewDiscreteStates(c, &info), "fmi2NewDiscreteStates", 0.0)) return false;
+    if (info.terminateSimulation) {
+      *tl_run.failure = "the FMU asks to terminate at t = 0";
+      return false;
+    }
+  }
+  return Check(api_.EnterContinuousTimeMode(c), "fmi2EnterContinuousTimeMode", 0.0) &&
+         Check(api_.GetContinuousStates(c, x, static_cast<size_t>(num_states_)),
+               "fmi2GetContinuousStates", 0.0);
+}
+
+std::unique_ptr<Plant::RunSession> FmuPlant::BeginRun(double* x) const {
+  auto session = std::make_unique<FmuSession>(fmu_, this);
+  std::string error;
+  Instance* in = fmu_->Acquire(&error);
+  if (!in) {
+    *tl_run.failure = error;
+    Fill(x, num_states_);
+    return session;
+  }
+  session->Hold(in);
+  if (!Initialise(in, x)) Fill(x, num_states_);
+  return session;
+}
+
+}  // namespace
+
+std::shared_ptr<const Plant> MakeFmuPlant(const FmuPlantConfig& config) {
+  std::optional<Kind> kind;
+  if (config.kind == "model-exchange") {
+    kind = Kind::kModelExchange;
+  } else if (config.kind == "co-simulation") {
+    kind = Kind::kCoSimulation;
+  } else if (!config.kind.empty()) {
+    throw ConfigError(
+        "", "interface",
+        "expected \"co-simulation\" or \"model-exchange\" (got \"" + config.kind + "\")");
+  }
+  auto plant = std::make_shared<FmuPlant>(Fmu::Open(config.path, kind), config);
+  // One initialisation now, so that an FMU that cannot start fails at load with its message.
+  std::vector<double> x(static_cast<size_t>(plant->num_states()));
+  const std::unique_ptr<Plant::RunSession> probe = plant->BeginRun(x.data());
+  if (const std::string failure = probe->Failure(); !failure.empty()) {
+    throw ConfigError(config.path, "", "the FMU does not start: " + failure);
+  }
+  return plant;
+}
+
+}  // namespace bstune
