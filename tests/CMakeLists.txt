@@ -38,6 +38,7 @@ set(BSTUNE_UNIT_TESTS
   bench_test
   layering_test
   team_test
+  fmi_test
 )
 # Labels (one per test; ctest -L takes a regex):
 #   fast         the unit tests, the edit loop (well under a minute on 2 cores: ctest -L fast)
@@ -115,15 +116,51 @@ target_link_libraries(allocation_test PRIVATE bstune_test_support GTest::gtest_m
 target_compile_options(allocation_test PRIVATE ${BSTUNE_WARNINGS})
 gtest_discover_tests(allocation_test PROPERTIES LABELS fast DISCOVERY_TIMEOUT 60)
 
+# The test FMUs (FMI 2.0, tests/fmu/lateral_fmu.c): built as a module each, with the model
+# description configured for it, and zipped as NAME.fmu in fmu/ of the build tree.
+enable_language(C)
+set(BSTUNE_TEST_FMU_DIR ${CMAKE_CURRENT_BINARY_DIR}/fmu)
+set(BSTUNE_TEST_FMU_FILES)
+foreach(variant IN ITEMS lateral lateral_once lateral_nodostep)
+  set(FMU_ID bstune_test_${variant})
+  set(FMU_ONCE false)
+  set(root ${BSTUNE_TEST_FMU_DIR}/${variant})
+  add_library(${FMU_ID} MODULE fmu/lateral_fmu.c)
+  target_include_directories(${FMU_ID} PRIVATE ${PROJECT_SOURCE_DIR}/src)
+  target_link_libraries(${FMU_ID} PRIVATE m)
+  target_compile_options(${FMU_ID} PRIVATE -Wall -Wextra -Wpedantic)
+  if(variant STREQUAL "lateral_once")
+    set(FMU_ONCE true)
+    target_compile_definitions(${FMU_ID} PRIVATE BSTUNE_TEST_FMU_ONCE=1)
+  elseif(variant STREQUAL "lateral_nodostep")
+    target_compile_definitions(${FMU_ID} PRIVATE BSTUNE_TEST_FMU_NO_DOSTEP=1)
+  endif()
+  set_target_properties(${FMU_ID} PROPERTIES PREFIX "" C_VISIBILITY_PRESET hidden
+                        LIBRARY_OUTPUT_DIRECTORY ${root}/binaries/linux64)
+  configure_file(fmu/modelDescription.xml.in ${root}/modelDescription.xml @ONLY)
+  add_custom_command(OUTPUT ${BSTUNE_TEST_FMU_DIR}/${variant}.fmu
+    COMMAND ${CMAKE_COMMAND} -E tar cf ${BSTUNE_TEST_FMU_DIR}/${variant}.fmu --format=zip
+            modelDescription.xml binaries
+    WORKING_DIRECTORY ${root}
+    DEPENDS ${FMU_ID} ${root}/modelDescription.xml
+    COMMENT "Zipping the test FMU ${variant}.fmu")
+  list(APPEND BSTUNE_TEST_FMU_FILES ${BSTUNE_TEST_FMU_DIR}/${variant}.fmu)
+endforeach()
+add_custom_target(test_fmus DEPENDS ${BSTUNE_TEST_FMU_FILES})
+add_dependencies(fmi_test test_fmus)
+target_compile_definitions(fmi_test PRIVATE BSTUNE_TEST_FMU_DIR="${BSTUNE_TEST_FMU_DIR}")
+target_link_libraries(fmi_test PRIVATE PkgConfig::LIBZIP)
+
 # What the sanitizer run (scripts/test.sh, ctest -L 'fast|fuzz') executes, so that its
 # build skips the command line and the end-to-end tests.
 add_custom_target(sanitizer_tests DEPENDS ${BSTUNE_UNIT_TESTS} allocation_test)
 
 # End-to-end tests of the command line and the repository's own set-up files.
-add_executable(cli_test cli_test.cc)
+add_executable(cli_test cli_test.cc fmi_cli_test.cc)
 target_link_libraries(cli_test PRIVATE bstune_test_support GTest::gtest_main)
 target_compile_options(cli_test PRIVATE ${BSTUNE_TEST_OPTIONS})
-add_dependencies(cli_test bstune_cli)
+add_dependencies(cli_test bstune_cli test_fmus)
+target_compile_definitions(cli_test PRIVATE BSTUNE_TEST_FMU_DIR="${BSTUNE_TEST_FMU_DIR}")
 # The MPI tests run `mpirun` when the build has MPI, and are skipped (saying so) otherwise.
 if(BSTUNE_MPI)
   add_executable(mpi_team_check mpi_team_check.cc)

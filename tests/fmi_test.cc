@@ -1,0 +1,369 @@
+// FMU plants (issue 37): the test FMUs of tests/fmu/ (C, written apart from bstune's plants)
+// against the built-in lateral error plant, their units, their failures, their model
+// descriptions, broken archives, and one instance per process on many threads.
+#include <gtest/gtest.h>
+#include <zip.h>
+
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "bstune/common.h"
+#include "fmi/model_description.h"
+#include "test_support.h"
+
+namespace bstune {
+namespace {
+
+using nlohmann::json;
+using testing::FromJson;
+using testing::Simulate;
+using testing::Source;
+
+std::string TestFmu(const std::string& variant) {
+  return std::string(BSTUNE_TEST_FMU_DIR) + "/" + variant + ".fmu";
+}
+
+// The identified model's lane-keeping case, on the sedan's eq. (83) at 80 km/h, without noise:
+// plant `plant`.
+json Case(const json& plant) {
+  json j = testing::ShippedJson("lane_keeping_model_80kph.json");
+  j["model"] = {{"type", "lateral_error"},
+                {"vehicle", Source("tuning/vehicles/c_class_sedan.json")},
+                {"speed_kmh", 80}};
+  j["plant"] = plant;
+  j["sensors"].erase("noise_std");
+  j["timing"]["plant_substeps"] = 2;
+  j["timing"]["duration_s"] = 4;
+  return j;
+}
+
+json FmuPlant(const std::string& interface, const std::string& variant = "lateral") {
+  return {{"type", "fmu"},
+          {"path", TestFmu(variant)},
+          {"interface", interface},
+          {"inputs", {{"F_bs", "F_bs"}, {"delta", "delta"}, {"psi_dot_des", "psi_dot_des"}}},
+          {"outputs", {{"e1", "e1"}, {"e2", "e2"}, {"e3", "e3"}, {"e4", "e4"}, {"vx", "vx_out"}}}};
+}
+
+json BuiltInPlant() {
+  return {{"type", "lateral_error"},
+          {"vehicle", Source("tuning/vehicles/c_class_sedan.json")},
+          {"speed_kmh", 80}};
+}
+
+double MaxDifference(const std::vector<double>& a, const std::vector<double>& b) {
+  EXPECT_EQ(a.size(), b.size());
+  double d = 0.0;
+  for (size_t i = 0; i < a.size() && i < b.size(); ++i) d = std::max(d, std::abs(a[i] - b[i]));
+  return d;
+}
+
+double MaxAbs(const std::vector<double>& a) {
+  double m = 0.0;
+  for (double v : a) m = std::max(m, std::abs(v));
+  return m;
+}
+
+TEST(Fmu, ModelExchangeOnTheLinearCarIsTheBuiltInEq83) {
+  const testing::SimRun fmu = Simulate(FromJson(Case(FmuPlant("model-exchange"))));
+  const testing::SimRun ref = Simulate(FromJson(Case(BuiltInPlant())));
+  ASSERT_EQ(fmu.result.status, RunStatus::kCompleted) << fmu.result.plant_failure;
+  ASSERT_EQ(ref.result.status, RunStatus::kCompleted);
+  // Both RK4 on the same ODE at the same sub-steps; only the summation order differs.
+  const double e1_peak = MaxAbs(ref.Col("e1"));
+  EXPECT_GT(e1_peak, 1e-3);
+  for (const char* c : {"x1", "x2", "x3", "x4"}) {
+    EXPECT_LE(MaxDifference(fmu.Col(c), ref.Col(c)), 1e-9 * std::max(1.0, MaxAbs(ref.Col(c)))) << c;
+  }
+  EXPECT_LE(MaxDifference(fmu.Col("u"), ref.Col("u")), 1e-6);
+  EXPECT_NEAR(fmu.result.metrics.e1_max_abs, ref.result.metrics.e1_max_abs, 1e-9);
+  // The FMU's own states in the trace: here e1 … e4 again.
+  EXPECT_LE(MaxDifference(fmu.Col("fmu_x_1_"), ref.Col("x1")), 1e-9 * e1_peak);
+}
+
+TEST(Fmu, CoSimulationStepsTheSameCarWithinItsHeldInputsError) {
+  json plant = FmuPlant("co-simulation");
+  plant["parameters"] = {{"cs_substeps", 4}};
+  const testing::SimRun cs = Simulate(FromJson(Case(plant)));
+  const testing::SimRun ref = Simulate(FromJson(Case(BuiltInPlant())));
+  ASSERT_EQ(cs.result.status, RunStatus::kCompleted) << cs.result.plant_failure;
+  // The FMU holds δ, ψ̇_des and F over each 0.5 ms step at their midpoint values; RK4 on the
+  // built-in plant samples them at its stages. The difference is second order in the step.
+  const double e1_peak = MaxAbs(ref.Col("e1"));
+  EXPECT_LE(MaxDifference(cs.Col("e1"), ref.Col("e1")), 1e-4 * e1_peak);
+  EXPECT_NEAR(cs.result.metrics.e1_max_abs, ref.result.metrics.e1_max_abs, 1e-4 * e1_peak);
+}
+
+TEST(Fmu, UnitsOfTheModelDescriptionAreConverted) {
+  json kn = FmuPlant("model-exchange");
+  kn["inputs"]["F_bs"] = "F_bs_kN";  // kN: factor 1000
+  kn["outputs"]["e1"] = "e1_mm";     // mm: factor 0.001
+  const testing::SimRun a = Simulate(FromJson(Case(kn)));
+  const testing::SimRun b = Simulate(FromJson(Case(FmuPlant("model-exchange"))));
+  ASSERT_EQ(a.result.status, RunStatus::kCompleted) << a.result.plant_failure;
+  EXPECT_LE(MaxDifference(a.Col("e1"), b.Col("e1")), 1e-12 * MaxAbs(b.Col("e1")));
+  EXPECT_LE(MaxDifference(a.Col("u"), b.Col("u")), 1e-8);
+}
+
+TEST(Fmu, TheNonlinearCarIsNearTheLinearOneInASmallManeuver) {
+  // Another car than eq. (83): exact slip angles and magic-formula tyres. The sedan's lane-keeping
+  // pulse keeps the tyres in their linear range, so the lane errors agree to a few percent.
+  json plant = FmuPlant("model-exchange");
+  plant["parameters"] = {{"linear", 0}};
+  const testing::SimRun nl = Simulate(FromJson(Case(plant)));
+  const testing::SimRun ref = Simulate(FromJson(Case(BuiltInPlant())));
+  ASSERT_EQ(nl.result.status, RunStatus::kCompleted) << nl.result.plant_failure;
+  const double e1_peak = MaxAbs(ref.Col("e1"));
+  const double d = MaxDifference(nl.Col("e1"), ref.Col("e1"));
+  EXPECT_GT(d, 1e-6 * e1_peak);  // it is another model
+  EXPECT_LT(d, 0.05 * e1_peak);
+}
+
+TEST(Fmu, RepeatedRunsOnOnePlantAreTheSame) {
+  const Scenario s = FromJson(Case(FmuPlant("co-simulation")));
+  const testing::SimRun a = Simulate(s), b = Simulate(s);
+  EXPECT_EQ(a.Col("e1"), b.Col("e1"));
+  EXPECT_EQ(a.Col("u"), b.Col("u"));
+}
+
+TEST(Fmu, AFailingFmuEndsTheRunWithItsStatusAndLog) {
+  for (const char* kind : {"model-exchange", "co-simulation"}) {
+    json plant = FmuPlant(kind);
+    plant["parameters"] = {{"fail_time", 1.0}};
+    const testing::SimRun run = Simulate(FromJson(Case(plant)));
+    EXPECT_EQ(run.result.status, RunStatus::kDiverged) << kind;
+    EXPECT_NEAR(run.result.t_end, 1.0, 0.002) << kind;
+    const std::string& f = run.result.plant_failure;
+    EXPECT_NE(f.find(std::string(kind) == "co-simulation" ? "fmi2DoStep" : "fmi2GetDerivatives"),
+              std::string::npos)
+        << f;
+    EXPECT_NE(f.find("returned Error"), std::string::npos) << f;
+    EXPECT_NE(f.find("the test FMU fails from t = 1 s on"), std::string::npos) << f;
+    // The broken instance was freed: the next run on a good plant of the same FMU completes.
+    const testing::SimRun next = Simulate(FromJson(Case(FmuPlant(kind))));
+    EXPECT_EQ(next.result.status, RunStatus::kCompleted) << next.result.plant_failure;
+  }
+}
+
+void ExpectCaseError(const json& plant, const std::string& field, const std::string& words) {
+  try {
+    FromJson(Case(plant));
+    ADD_FAILURE() << "no error for " << field;
+  } catch (const ConfigError& e) {
+    const std::string what = e.what();
+    EXPECT_NE(what.find(field), std::string::npos) << what;
+    EXPECT_NE(what.find(words), std::string::npos) << what;
+  }
+}
+
+TEST(Fmu, AMappingTheFmuDoesNotHaveIsRefusedNamingTheField) {
+  json p = FmuPlant("model-exchange");
+  p["inputs"]["delta"] = "steer";
+  ExpectCaseError(p, "plant.inputs.delta", "\"steer\" is not a variable of the FMU");
+  p = FmuPlant("model-exchange");
+  p["outputs"]["e1"] = "time_out";
+  ExpectCaseError(p, "plant.outputs.e1", "\"time_out\" has the unit \"s\"");
+  p = FmuPlant("model-exchange");
+  p["inputs"]["delta"] = "e3";
+  ExpectCaseError(p, "plant.inputs.delta", "causality \"output\", not \"input\"");
+  p = FmuPlant("model-exchange");
+  p["outputs"]["e2"] = "vx";
+  ExpectCaseError(p, "plant.outputs.e2", "is a parameter, not an output");
+  p = FmuPlant("model-exchange");
+  p["parameters"] = {{"e1", 1.0}};
+  ExpectCaseError(p, "plant.parameters.e1", "not a settable parameter");
+  p = FmuPlant("model-exchange");
+  p["inputs"].erase("psi_dot_des");
+  ExpectCaseError(p, "plant.inputs", "\"psi_dot_des\" is not mapped");
+  p = FmuPlant("model-exchange");
+  p["outputs"].erase("e4");
+  ExpectCaseError(p, "plant.outputs", "missing e4");
+  p = FmuPlant("model-exchange");
+  p["interface"] = "both";
+  ExpectCaseError(p, "plant.interface", "\"co-simulation\" or \"model-exchange\"");
+  p = FmuPlant("model-exchange");
+  p["parameters"] = {{"vx", 0.0}};
+  ExpectCaseError(p, "plant.path",
+                  "the FMU does not start: fmi2EnterInitializationMode at t = 0 s returned "
+                  "Error (the FMU's log: [Error logStatusError] vx, m and Iz must be > 0)");
+  p = FmuPlant("co-simulation", "lateral_nodostep");
+  ExpectCaseError(p, "plant.path", "fmi2DoStep");
+  EXPECT_NO_THROW(FromJson(Case(FmuPlant("model-exchange", "lateral_nodostep"))));
+}
+
+TEST(Fmu, ContinuousModeAndAnInitialStateAreRefused) {
+  json j = Case(FmuPlant("co-simulation"));
+  j["initial_state"] = {0.1, 0, 0, 0};
+  EXPECT_THROW(FromJson(j), ConfigError);
+  j = Case(FmuPlant("co-simulation"));
+  j["timing"]["mode"] = "continuous";
+  try {
+    FromJson(j);
+    ADD_FAILURE() << "continuous mode accepted";
+  } catch (const ConfigError& e) {
+    EXPECT_NE(std::string(e.what()).find("not available for an FMU plant"), std::string::npos)
+        << e.what();
+  }
+}
+
+TEST(Fmu, OneInstancePerProcessIsSharedByThreadsInTurn) {
+  for (const char* variant : {"lateral", "lateral_once"}) {
+    const Scenario s = FromJson(Case(FmuPlant("co-simulation", variant)));
+    const testing::SimRun ref = Simulate(s);
+    ASSERT_EQ(ref.result.status, RunStatus::kCompleted) << ref.result.plant_failure;
+    std::vector<std::vector<double>> e1(4);
+    std::vector<std::thread> threads;
+    for (size_t i = 0; i < e1.size(); ++i) {
+      threads.emplace_back([&s, &e1, i] { e1[i] = Simulate(s).Col("e1"); });
+    }
+    for (std::thread& t : threads) t.join();
+    for (const std::vector<double>& v : e1) EXPECT_EQ(v, ref.Col("e1")) << variant;
+  }
+}
+
+// --- Archives and model descriptions the importer refuses ---------------------------------
+
+std::string ReadText(const std::string& path) {
+  std::ifstream f(path, std::ios::binary);
+  return std::string(std::istreambuf_iterator<char>(f), {});
+}
+
+// An FMU archive of `entries` (name → contents) at `path`.
+void WriteZip(const std::filesystem::path& path,
+              const std::vector<std::pair<std::string, std::string>>& entries) {
+  int error = 0;
+  zip_t* z = zip_open(path.c_str(), ZIP_CREATE | ZIP_TRUNCATE, &error);
+  ASSERT_NE(z, nullptr);
+  for (const auto& [name, text] : entries) {
+    zip_source_t* src = zip_source_buffer(z, text.data(), text.size(), 0);
+    ASSERT_NE(src, nullptr);
+    ASSERT_GE(zip_file_add(z, name.c_str(), src, ZIP_FL_OVERWRITE), 0);
+  }
+  ASSERT_EQ(zip_close(z), 0);
+}
+
+class BrokenFmu : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    dir_ = testing::TempDir("fmi_broken");
+    md_ = ReadText(std::string(BSTUNE_TEST_FMU_DIR) + "/lateral/modelDescription.xml");
+    so_ = ReadText(std::string(BSTUNE_TEST_FMU_DIR) +
+                   "/lateral/binaries/linux64/bstune_test_lateral.so");
+    ASSERT_FALSE(md_.empty());
+    ASSERT_FALSE(so_.empty());
+  }
+  // The plant block of an FMU made of these entries.
+  json Plant(const std::vector<std::pair<std::string, std::string>>& entries) {
+    const std::filesystem::path p = dir_ / ("case" + std::to_string(++count_) + ".fmu");
+    WriteZip(p, entries);
+    json plant = FmuPlant("");
+    plant["path"] = p.string();
+    return plant;
+  }
+  std::string Replaced(const std::string& from, const std::string& to) const {
+    std::string s = md_;
+    const size_t at = s.find(from);
+    EXPECT_NE(at, std::string::npos) << from;
+    if (at != std::string::npos) s.replace(at, from.size(), to);
+    return s;
+  }
+  static constexpr const char* kSo = "binaries/linux64/bstune_test_lateral.so";
+  std::filesystem::path dir_;
+  std::string md_, so_;
+  int count_ = 0;
+};
+
+TEST_F(BrokenFmu, TheGoodArchiveRebuiltLoads) {
+  EXPECT_NO_THROW(FromJson(Case(Plant({{"modelDescription.xml", md_}, {kSo, so_}}))));
+}
+
+TEST_F(BrokenFmu, EachFaultIsNamed) {
+  ExpectCaseError(Plant({{kSo, so_}}), "plant.path", "modelDescription.xml");
+  ExpectCaseError(Plant({{"modelDescription.xml", md_}}), "plant.path",
+                  "binaries/linux64/bstune_test_lateral.so");
+  ExpectCaseError(Plant({{"modelDescription.xml", md_.substr(0, md_.size() / 2)}, {kSo, so_}}),
+                  "plant.path", "not a model description: line");
+  ExpectCaseError(
+      Plant({{"modelDescription.xml", Replaced("fmiVersion=\"2.0\"", "fmiVersion=\"3.0\"")},
+             {kSo, so_}}),
+      "plant.path", "FMI 3.0");
+  ExpectCaseError(Plant({{"modelDescription.xml",
+                          Replaced("<Real derivative=\"24\"/>", "<Real derivative=\"400\"/>")},
+                         {kSo, so_}}),
+                  "plant.path", "derivative");
+  ExpectCaseError(Plant({{"modelDescription.xml", md_}, {"../escape.txt", "x"}, {kSo, so_}}),
+                  "plant.path", "../escape.txt");
+  // The binary is not a shared object.
+  ExpectCaseError(Plant({{"modelDescription.xml", md_}, {kSo, "not an ELF file"}}), "plant.path",
+                  "bstune_test_lateral.so");
+  // Not a zip at all.
+  const std::filesystem::path text = dir_ / "text.fmu";
+  std::ofstream(text) << "hello";
+  json plant = FmuPlant("");
+  plant["path"] = text.string();
+  ExpectCaseError(plant, "plant.path", "text.fmu");
+  plant["path"] = (dir_ / "missing.fmu").string();
+  ExpectCaseError(plant, "plant.path", "missing.fmu");
+  // The GUID the binary checks: its fmi2Instantiate refuses another.
+  ExpectCaseError(
+      Plant({{"modelDescription.xml", Replaced("{bstune-test-lateral-fmu-1}", "{another}")},
+             {kSo, so_}}),
+      "plant.path", "fmi2Instantiate failed");
+}
+
+TEST(ModelDescription, ReadsUnitsTypesAndStates) {
+  const fmi::ModelDescription md = fmi::ParseModelDescription(
+      ReadText(std::string(BSTUNE_TEST_FMU_DIR) + "/lateral/modelDescription.xml"), "md.xml");
+  EXPECT_EQ(md.fmi_version, "2.0");
+  EXPECT_EQ(md.guid, "{bstune-test-lateral-fmu-1}");
+  EXPECT_TRUE(md.co_simulation.present);
+  EXPECT_TRUE(md.model_exchange.present);
+  EXPECT_TRUE(md.model_exchange.completed_integrator_step_not_needed);
+  EXPECT_EQ(md.model_exchange.model_identifier, "bstune_test_lateral");
+  ASSERT_EQ(md.derivatives.size(), 4u);
+  EXPECT_EQ(md.variables[static_cast<size_t>(md.derivatives[0] - 1)].derivative_of, 24);
+  const fmi::Variable* e3 = md.Find("e3");
+  ASSERT_NE(e3, nullptr);
+  EXPECT_EQ(e3->unit, "rad");  // from its declared type
+  EXPECT_EQ(e3->causality, "output");
+  const fmi::Variable* vx = md.Find("vx");
+  ASSERT_NE(vx, nullptr);
+  EXPECT_TRUE(vx->has_start);
+  EXPECT_NEAR(vx->start, 80.0 / 3.6, 1e-12);
+  EXPECT_DOUBLE_EQ(md.units.at("kN").factor, 1000.0);
+  EXPECT_EQ(md.units.at("kN").exponents[2], -2);
+}
+
+TEST(ModelDescription, MalformedTextIsRefusedWithItsLine) {
+  const auto error = [](const std::string& text) {
+    try {
+      fmi::ParseModelDescription(text, "md.xml");
+    } catch (const ConfigError& e) {
+      return std::string(e.what());
+    }
+    return std::string("no error");
+  };
+  EXPECT_NE(
+      error("<fmiModelDescription fmiVersion=\"2.0\">\n<ModelVariables>\n</Model").find("line 3"),
+      std::string::npos);
+  EXPECT_NE(error("<fmiModelDescription modelName=\"a\" guid=\"g\"/>").find("fmiVersion"),
+            std::string::npos);
+  EXPECT_NE(error("<other/>").find("fmiModelDescription"), std::string::npos);
+  EXPECT_NE(error("").find("md.xml"), std::string::npos);
+  std::string deep = "<fmiModelDescription fmiVersion=\"2.0\" modelName=\"a\" guid=\"g\">";
+  for (int i = 0; i < 100; ++i) deep += "<a>";
+  EXPECT_NE(error(deep).find("deep"), std::string::npos) << error(deep);
+  EXPECT_NE(error("<fmiModelDescription fmiVersion=\"2.0\" modelName=\"a\" guid=\"g\">"
+                  "<ModelVariables><ScalarVariable name=\"x\" valueReference=\"-1\">"
+                  "<Real/></ScalarVariable></ModelVariables></fmiModelDescription>")
+                .find("valueReference"),
+            std::string::npos);
+}
+
+}  // namespace
+}  // namespace bstune
