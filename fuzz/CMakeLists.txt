@@ -2,7 +2,8 @@
 # executions from its seed corpus (label `fuzz`, the smoke run of scripts/test.sh);
 # scripts/fuzz.sh is the long campaign (docs/fuzzing.md).
 set(BSTUNE_FUZZ_TARGETS log_csv scenario tune_job bench_job model vehicle maneuver gains
-                        signals set_spec journals log_csv_mapped log_declarations)
+                        signals set_spec journals log_csv_mapped log_declarations
+                        model_description)
 # Executions per target in the smoke run (a fixed count, not a time: the same work on any
 # machine), and the input size libFuzzer grows to.
 set(BSTUNE_FUZZ_SMOKE_RUNS 20000 CACHE STRING "libFuzzer executions per target under ctest")

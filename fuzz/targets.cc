@@ -19,6 +19,7 @@
 #include "bstune/io/scenario_set_io.h"
 #include "bstune/io/tune_io.h"
 #include "bstune/io/vehicle_io.h"
+#include "fmi/model_description.h"
 #include "io/journal_csv.h"
 #include "io/json_config.h"
 #include "io/set_spec.h"
@@ -219,6 +220,11 @@ void Journals(const std::string& text) {
   }
 }
 
+// An FMU's modelDescription.xml (expat under the reader's own bounds).
+void ModelDescriptionXml(const std::string& text) {
+  fmi::ParseModelDescription(text, "fuzz_modelDescription.xml");
+}
+
 }  // namespace
 
 const std::vector<Target>& Targets() {
@@ -236,6 +242,7 @@ const std::vector<Target>& Targets() {
       {"journals", Journals},
       {"log_csv_mapped", MappedLog},
       {"log_declarations", LogDeclarations},
+      {"model_description", ModelDescriptionXml},
   };
   return targets;
 }
