@@ -3,6 +3,13 @@ add_executable(bstune_benchmarks simulator_benchmark.cc identify_benchmark.cc tu
 target_link_libraries(bstune_benchmarks PRIVATE bstune benchmark::benchmark)
 target_compile_options(bstune_benchmarks PRIVATE ${BSTUNE_WARNINGS})
 target_compile_definitions(bstune_benchmarks PRIVATE BSTUNE_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+# The FMU plant's benchmark runs the test FMU (tests/fmu/), where the tests are built.
+if(TARGET test_fmus)
+  target_sources(bstune_benchmarks PRIVATE fmi_benchmark.cc)
+  add_dependencies(bstune_benchmarks test_fmus)
+  target_compile_definitions(bstune_benchmarks PRIVATE
+                             BSTUNE_TEST_FMU_DIR="${PROJECT_BINARY_DIR}/tests/fmu")
+endif()
 
 # The Team's collective calls over MPI ranks (run under mpirun; docs/performance.md).
 add_executable(bstune_mpi_benchmarks mpi_benchmark.cc)
