@@ -7,6 +7,7 @@
 #include <unistd.h>
 #include <zip.h>
 
+#include <cctype>
 #include <cerrno>
 #include <cstdarg>
 #include <cstdio>
@@ -143,6 +144,20 @@ void Bind(void* library, const std::string& origin, const char* name, F** out) {
 }
 
 // Each function the kind needs, by its standard name (fmi2 + the Api member's name).
+// A "file://" URI of an absolute path, its characters outside RFC 3986's unreserved set and '/'
+// percent-encoded.
+std::string FileUri(const std::string& path) {
+  std::string uri = "file://";
+  for (unsigned char c : path) {
+    if (std::isalnum(c) || c == '/' || c == '-' || c == '.' || c == '_' || c == '~') {
+      uri += static_cast<char>(c);
+    } else {
+      uri += Format("%%%02X", c);
+    }
+  }
+  return uri;
+}
+
 void BindApi(void* lib, const std::string& origin, Kind kind, Api* a) {
 #define BSTUNE_FMI2_BIND(name) Bind(lib, origin, "fmi2" #name, &a->name)
   BSTUNE_FMI2_BIND(Instantiate), BSTUNE_FMI2_BIND(FreeInstance);
@@ -288,7 +303,7 @@ Instance* Fmu::Acquire(std::string* error) {
   if (instance->component) return instance;
   instance->callbacks = {Logger, Allocate, std::free, nullptr, instance};
   instance->log.clear();
-  const std::string resources = "file://" + folder_ + "/resources";
+  const std::string resources = FileUri(folder_ + "/resources");
   instance->component = api_.Instantiate(
       md_.model_name.c_str(), kind_ == Kind::kCoSimulation ? fmi2CoSimulation : fmi2ModelExchange,
       md_.guid.c_str(), resources.c_str(), &instance->callbacks, fmi2False, fmi2False);
