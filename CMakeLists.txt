@@ -189,6 +189,26 @@ target_compile_options(bstune_cli PRIVATE ${BSTUNE_WARNINGS})
 target_compile_definitions(bstune_cli PRIVATE
   BSTUNE_INSTALLED_TUNING_DIR="${CMAKE_INSTALL_FULL_DATADIR}/bstune/tuning")
 target_link_libraries(bstune_cli PRIVATE bstune CLI11::CLI11)
+
+# The generic controller binary of every FMU `bstune export-fmu` writes: bstune::control (static,
+# position-independent) and the FMI 2.0 functions, nothing else exported.
+add_library(bstune_controller_fmu MODULE src/fmi/controller_fmu/controller_fmu.cc
+                                         src/fmi/controller_fmu_config.cc)
+set_target_properties(bstune_controller_fmu PROPERTIES OUTPUT_NAME bstune_controller PREFIX ""
+                      CXX_VISIBILITY_PRESET hidden VISIBILITY_INLINES_HIDDEN ON
+                      LIBRARY_OUTPUT_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}/lib/bstune)
+target_include_directories(bstune_controller_fmu PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
+target_compile_options(bstune_controller_fmu PRIVATE ${BSTUNE_WARNINGS})
+target_link_libraries(bstune_controller_fmu PRIVATE bstune_control)
+target_link_options(bstune_controller_fmu PRIVATE -Wl,--exclude-libs,ALL
+                    $<$<NOT:$<BOOL:${BSTUNE_SANITIZE}>>:-Wl,--no-undefined>)
+add_dependencies(bstune_cli bstune_controller_fmu)
+install(TARGETS bstune_controller_fmu LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR}/bstune)
+file(RELATIVE_PATH BSTUNE_CONTROLLER_FMU_INSTALLED ${CMAKE_INSTALL_FULL_BINDIR}
+     ${CMAKE_INSTALL_FULL_LIBDIR}/bstune/bstune_controller.so)
+target_compile_definitions(bstune_cli PRIVATE
+  BSTUNE_CONTROLLER_FMU_BUILD="$<TARGET_FILE:bstune_controller_fmu>"
+  BSTUNE_CONTROLLER_FMU_INSTALLED="${BSTUNE_CONTROLLER_FMU_INSTALLED}")
 set(BSTUNE_BATCHED_TARGETS bstune_control bstune bstune_cli)
 if(BSTUNE_FUZZ)
   list(APPEND BSTUNE_BATCHED_TARGETS bstune_parsers)

@@ -1,0 +1,212 @@
+#include "bstune/fmi/controller_export.h"
+
+#include <zip.h>
+
+#include <cmath>
+#include <cstdint>
+#include <cstdio>
+#include <vector>
+
+#include "bstune/common.h"
+#include "bstune/model/plants.h"
+#include "bstune/sim/simulator.h"
+#include "bstune/version.h"
+#include "fmi/controller_fmu_config.h"
+#include "fmi/printf.h"
+
+namespace bstune::fmi {
+
+namespace {
+
+using Role = ControllerFmuVariable::Role;
+
+std::string Xml(std::string_view text) {
+  std::string out;
+  for (char c : text) {
+    switch (c) {
+      case '&':
+        out += "&amp;";
+        break;
+      case '<':
+        out += "&lt;";
+        break;
+      case '>':
+        out += "&gt;";
+        break;
+      case '"':
+        out += "&quot;";
+        break;
+      default:
+        out += c;
+    }
+  }
+  return out;
+}
+
+// xs:double: INF and -INF for the infinite limits.
+std::string XmlNumber(double v) {
+  if (std::isinf(v)) return v > 0 ? "INF" : "-INF";
+  return Format("%.17g", v);
+}
+
+// A GUID from the configuration's text (FNV-1a, 64 bits twice): the same export, the same GUID.
+std::string Guid(const std::string& text) {
+  uint64_t a = 1469598103934665603ull, b = 0x9e3779b97f4a7c15ull;
+  for (unsigned char c : text) {
+    a = (a ^ c) * 1099511628211ull;
+    b = (b ^ c) * 0x100000001b3ull + 0x7f4a7c15ull;
+  }
+  return Format("{%08llx-%04llx-%04llx-%04llx-%012llx}", static_cast<unsigned long long>(a >> 32),
+                static_cast<unsigned long long>((a >> 16) & 0xffff),
+                static_cast<unsigned long long>(a & 0xffff),
+                static_cast<unsigned long long>(b >> 48),
+                static_cast<unsigned long long>(b & 0xffffffffffffull));
+}
+
+struct ZipCloser {
+  zip_t* z;
+  ~ZipCloser() {
+    if (z) zip_discard(z);
+  }
+};
+
+void Add(zip_t* z, const char* name, const std::string& bytes) {
+  zip_source_t* s = zip_source_buffer(z, bytes.data(), bytes.size(), 0);
+  if (!s || zip_file_add(z, name, s, ZIP_FL_OVERWRITE) < 0) {
+    if (s) zip_source_free(s);
+    throw ConfigError("", "out", std::string("cannot build the FMU archive: ") + zip_strerror(z));
+  }
+}
+
+std::string ControllerModelDescription(const ControllerFmuConfig& config,
+                                       std::span<const std::string_view> diagnostics,
+                                       const std::string& description) {
+  const std::vector<ControllerFmuVariable> vars = ControllerFmuVariables(config, diagnostics);
+  std::string x = "<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n";
+  x += Format(
+      "<fmiModelDescription fmiVersion=\"2.0\" modelName=\"%s\" guid=\"%s\"\n"
+      "    description=\"%s\" generationTool=\"bstune %s\" variableNamingConvention=\"flat\"\n"
+      "    numberOfEventIndicators=\"0\">\n",
+      Xml(config.model_name.empty() ? "bstune_controller" : config.model_name).c_str(),
+      Guid(WriteControllerFmuConfig(config)).c_str(), Xml(description).c_str(), kVersion);
+  x += Format(
+      "  <CoSimulation modelIdentifier=\"%s\" canHandleVariableCommunicationStepSize=\"true\"\n"
+      "      canBeInstantiatedOnlyOncePerProcess=\"false\" "
+      "canNotUseMemoryManagementFunctions=\"true\"/>\n",
+      kControllerModelIdentifier);
+  x += Format("  <DefaultExperiment startTime=\"0\" stepSize=\"%s\"/>\n",
+              XmlNumber(config.Get("period_s")).c_str());
+  x += "  <ModelVariables>\n";
+  std::string outputs;
+  for (size_t i = 0; i < vars.size(); ++i) {
+    const ControllerFmuVariable& v = vars[i];
+    const bool input =
+        v.role == Role::kX || v.role == Role::kW || v.role == Role::kWDot || v.role == Role::kYd;
+    const bool output = v.role == Role::kOutput || v.role == Role::kDiagnostic;
+    const char* causality = input ? "input" : output ? "output" : "parameter";
+    const char* variability = input || output ? "continuous" : "fixed";
+    std::string real = "<Real";
+    if (!v.unit.empty()) real += " unit=\"" + Xml(v.unit) + "\"";
+    if (input || !output) real += " start=\"" + XmlNumber(v.start) + "\"";
+    real += "/>";
+    x += Format(
+        "    <ScalarVariable name=\"%s\" valueReference=\"%zu\" causality=\"%s\" "
+        "variability=\"%s\">%s</ScalarVariable>\n",
+        Xml(v.name).c_str(), i, causality, variability, real.c_str());
+    if (output) outputs += Format("      <Unknown index=\"%zu\"/>\n", i + 1);
+  }
+  x += "  </ModelVariables>\n  <ModelStructure>\n    <Outputs>\n" + outputs +
+       "    </Outputs>\n    <InitialUnknowns>\n" + outputs +
+       "    </InitialUnknowns>\n  </ModelStructure>\n"
+       "</fmiModelDescription>\n";
+  return x;
+}
+
+std::string ControllerFmuArchive(const ControllerFmuConfig& config, const std::string& binary,
+                                 const std::string& md) {
+  const std::string text = WriteControllerFmuConfig(config);
+  zip_error_t error;
+  zip_error_init(&error);
+  zip_source_t* buffer = zip_source_buffer_create(nullptr, 0, 0, &error);
+  if (!buffer) throw ConfigError("", "out", "cannot build the FMU archive (libzip)");
+  zip_source_keep(buffer);
+  struct SourceFree {
+    zip_source_t* s;
+    ~SourceFree() { zip_source_free(s); }
+  } keep{buffer};
+  zip_t* z = zip_open_from_source(buffer, ZIP_TRUNCATE, &error);
+  if (!z) throw ConfigError("", "out", "cannot build the FMU archive (libzip)");
+  ZipCloser closer{z};
+  Add(z, "modelDescription.xml", md);
+  Add(z, (std::string("binaries/linux64/") + kControllerModelIdentifier + ".so").c_str(), binary);
+  Add(z, (std::string("resources/") + kControllerConfigFile).c_str(), text);
+  if (zip_close(z) < 0) {
+    throw ConfigError("", "out", std::string("cannot build the FMU archive: ") + zip_strerror(z));
+  }
+  closer.z = nullptr;
+  // The archive's bytes, from the buffer source.
+  std::string bytes;
+  if (zip_source_open(buffer) < 0) throw ConfigError("", "out", "cannot read the FMU archive back");
+  char chunk[1 << 15];
+  for (zip_int64_t got; (got = zip_source_read(buffer, chunk, sizeof chunk)) > 0;) {
+    bytes.append(chunk, static_cast<size_t>(got));
+  }
+  zip_source_close(buffer);
+  return bytes;
+}
+
+}  // namespace
+
+}  // namespace bstune::fmi
+
+namespace bstune {
+
+ControllerFmu ExportControllerFmu(const Scenario& scenario, const std::string& binary,
+                                  const std::string& description) {
+  if (!scenario.HasController()) {
+    throw ConfigError("", "controller.type", "\"none\" has no controller to export");
+  }
+  const auto* typed =
+      dynamic_cast<const CoupledModelT<LinearCoupledFunctions>*>(scenario.model.get());
+  if (!typed) {
+    throw ConfigError("", "model",
+                      "export-fmu takes a linear coupled model (lateral_error or linear), not " +
+                          scenario.model->Describe());
+  }
+  if (scenario.model_family) {
+    throw ConfigError("", "model.follow_speed",
+                      "a model that follows the speed is not exported (the FMU holds the model "
+                      "at one speed)");
+  }
+  const LinearCoupledFunctions& f = typed->functions();
+  const CoupledModel& m = *scenario.model;
+  Scenario for_options = scenario;  // the sub-steps do not change what the controller is told
+  for_options.timing.auto_substeps = false;
+  const ControllerOptions options = Simulator(for_options).ControllerOptionsFor();
+  fmi::ControllerFmuConfig config =
+      fmi::MakeControllerFmuConfig(scenario.controller, m.n(), m.r(), m.num_w(), m.a_coefficients(),
+                                   f.c_r, f.c_n, f.b_r, f.b_n, f.k_r, f.k_n, f.g0, options);
+  const bool names = scenario.w_names.size() == static_cast<size_t>(m.num_w());
+  for (int i = 0; i < m.num_w(); ++i) {
+    config.w_names.push_back(names ? scenario.w_names[static_cast<size_t>(i)]
+                                   : "w" + std::to_string(i + 1));
+  }
+  const bool lateral = m.n() == 4 && m.r() == 2 &&
+                       config.w_names == std::vector<std::string>{"delta", "psi_dot_des"};
+  config.coordinate_prefix = lateral ? "e" : "x";
+  config.output_name = lateral ? "F_bs" : "u";
+  config.model_name = "bstune_" + scenario.controller.Name();
+  const fmi::BuiltController probe = fmi::BuildController(config);
+  ControllerFmu out;
+  out.model_description =
+      fmi::ControllerModelDescription(config, probe.law->DiagnosticNames(), description);
+  out.archive = fmi::ControllerFmuArchive(config, binary, out.model_description);
+  out.controller = scenario.controller.Name();
+  out.inputs = m.n() + 2 * m.num_w() + m.r() + 2;
+  out.outputs =
+      (config.output_name == "u" ? 1 : 2) + static_cast<int>(probe.law->DiagnosticNames().size());
+  out.parameters = static_cast<int>(config.numbers.size());
+  return out;
+}
+
+}  // namespace bstune
