@@ -45,6 +45,7 @@ std::unique_ptr<Command> MakeIdentifyCommand();
 std::unique_ptr<Command> MakeTuneCommand();
 std::unique_ptr<Command> MakeBenchCommand();
 std::unique_ptr<Command> MakePipelineCommand();
+std::unique_ptr<Command> MakeExportFmuCommand();
 
 /// --threads: 0 (all cores) … kMaxThreads, the same bound in every command.
 CLI::Option* AddThreadsOption(CLI::App* command, int* threads, const std::string& what);

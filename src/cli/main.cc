@@ -91,6 +91,7 @@ int main(int argc, char** argv) {
   commands.push_back(MakeTuneCommand());
   commands.push_back(MakeBenchCommand());
   commands.push_back(MakePipelineCommand());
+  commands.push_back(MakeExportFmuCommand());
   std::vector<CLI::App*> registered;
   for (const auto& c : commands) registered.push_back(c->Register(app));
   try {

@@ -1,0 +1,26 @@
+// `bstune export-fmu`: the scenario's controller with tuned gains as an FMI 2.0 co-simulation
+// FMU (docs/fmi.md#exporting-the-controller).
+#pragma once
+
+#include <filesystem>
+#include <string>
+
+namespace bstune {
+
+struct ExportFmuOptions {
+  std::string gains;             ///< GAINS.json replacing the scenario's gains; empty: its own
+  std::string scenario;          ///< SCENARIO.json
+  std::filesystem::path out;     ///< the .fmu
+  std::filesystem::path binary;  ///< bstune_controller.so, the generic controller binary
+};
+
+struct ExportFmuSummary {
+  std::string controller;
+  int inputs = 0, outputs = 0, parameters = 0;
+  long bytes = 0;
+};
+
+/// Checks the output, reads the scenario (and the gains), writes the FMU. Throws ConfigError.
+ExportFmuSummary RunExportFmu(const ExportFmuOptions& options);
+
+}  // namespace bstune
