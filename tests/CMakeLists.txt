@@ -147,8 +147,11 @@ foreach(variant IN ITEMS lateral lateral_once lateral_nodostep)
   list(APPEND BSTUNE_TEST_FMU_FILES ${BSTUNE_TEST_FMU_DIR}/${variant}.fmu)
 endforeach()
 add_custom_target(test_fmus DEPENDS ${BSTUNE_TEST_FMU_FILES})
-add_dependencies(fmi_test test_fmus)
-target_compile_definitions(fmi_test PRIVATE BSTUNE_TEST_FMU_DIR="${BSTUNE_TEST_FMU_DIR}")
+# The exported controller FMU's tests run in the same binary, on the generic controller binary.
+target_sources(fmi_test PRIVATE fmi_export_test.cc)
+add_dependencies(fmi_test test_fmus bstune_controller_fmu)
+target_compile_definitions(fmi_test PRIVATE BSTUNE_TEST_FMU_DIR="${BSTUNE_TEST_FMU_DIR}"
+                           BSTUNE_CONTROLLER_FMU_BUILD="$<TARGET_FILE:bstune_controller_fmu>")
 target_link_libraries(fmi_test PRIVATE PkgConfig::LIBZIP)
 
 # What the sanitizer run (scripts/test.sh, ctest -L 'fast|fuzz') executes, so that its

@@ -13,6 +13,7 @@
 #include <vector>
 
 #include "cli_support.h"
+#include "fmi/fmu.h"
 #include "test_support.h"
 
 namespace bstune::testing {
@@ -239,6 +240,46 @@ TEST(CliFmu, TuneOnTheFmuEvaluatesAsOnTheBuiltInCar) {
             1e-9);
   EXPECT_TRUE(std::isfinite(a["cost"]["tuned"]["total"].get<double>()));
   EXPECT_LE(a["cost"]["tuned"]["total"].get<double>(), a["cost"]["start"]["total"].get<double>());
+}
+
+TEST(CliFmu, ExportFmuWritesTheTunedControllerAsAnFmuAndRefusesWhatItCannotExport) {
+  const fs::path dir = TempDir("fmu_export");
+  std::ofstream(dir / "gains.json") << R"({"sigma": [4, 2.8], "k_s1": 7, "k_z1": 1, "k_z2": 0.1,
+      "eps1": 0.5, "eps2": 0.5, "s2d": {"source": "difference", "tau": 0.01}})";
+  std::string log;
+  const std::string scenario = Source("tuning/lane_keeping_model_80kph.json");
+  ASSERT_EQ(RunCommand(Cli() + " export-fmu " + (dir / "gains.json").string() + " --scenario " +
+                           scenario + " --out " + (dir / "c.fmu").string(),
+                       &log),
+            0)
+      << log;
+  EXPECT_NE(log.find("backstepping_dob_sta controller"), std::string::npos) << log;
+  const auto fmu = fmi::Fmu::Open((dir / "c.fmu").string(), fmi::Kind::kCoSimulation);
+  const fmi::ModelDescription& md = fmu->description();
+  EXPECT_EQ(md.co_simulation.model_identifier, "bstune_controller");
+  ASSERT_NE(md.Find("k_s1"), nullptr);
+  EXPECT_EQ(md.Find("k_s1")->start, 7.0);  // the GAINS.json's, not the scenario's 5
+  ASSERT_NE(md.Find("s2d.tau"), nullptr);
+  EXPECT_EQ(md.Find("s2d.tau")->start, 0.01);
+  std::string error;
+  fmi::Instance* in = fmu->Acquire(&error);
+  EXPECT_NE(in, nullptr) << error;
+  if (in) fmu->Release(in, false);
+  // Refused, with nothing written: a nonlinear model, and an output that is a directory.
+  EXPECT_EQ(RunCommand(Cli() + " export-fmu --scenario " + Source("tuning/paper_example.json") +
+                           " --out " + (dir / "p.fmu").string(),
+                       &log),
+            2);
+  EXPECT_NE(log.find("paper_example.json: model: export-fmu takes a linear coupled model"),
+            std::string::npos)
+      << log;
+  EXPECT_FALSE(fs::exists(dir / "p.fmu"));
+  fs::create_directories(dir / "d.fmu");
+  EXPECT_EQ(RunCommand(
+                Cli() + " export-fmu --scenario " + scenario + " --out " + (dir / "d.fmu").string(),
+                &log),
+            2)
+      << log;
 }
 
 }  // namespace
