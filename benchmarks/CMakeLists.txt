@@ -6,8 +6,10 @@ target_compile_definitions(bstune_benchmarks PRIVATE BSTUNE_SOURCE_DIR="${PROJEC
 # The FMU plant's benchmark runs the test FMU (tests/fmu/), where the tests are built.
 if(TARGET test_fmus)
   target_sources(bstune_benchmarks PRIVATE fmi_benchmark.cc)
-  add_dependencies(bstune_benchmarks test_fmus)
+  add_dependencies(bstune_benchmarks test_fmus bstune_controller_fmu)
+  target_include_directories(bstune_benchmarks PRIVATE ${PROJECT_SOURCE_DIR}/src)
   target_compile_definitions(bstune_benchmarks PRIVATE
+                             BSTUNE_CONTROLLER_FMU_BUILD="$<TARGET_FILE:bstune_controller_fmu>"
                              BSTUNE_TEST_FMU_DIR="${PROJECT_BINARY_DIR}/tests/fmu")
 endif()
 

@@ -4,12 +4,17 @@
 // The difference is the FMI calls' cost (docs/performance.md).
 #include <benchmark/benchmark.h>
 
+#include <cmath>
+#include <fstream>
+#include <iterator>
 #include <nlohmann/json.hpp>
 #include <string>
 #include <vector>
 
+#include "bstune/fmi/controller_export.h"
 #include "bstune/io/scenario_io.h"
 #include "bstune/sim/simulator.h"
+#include "fmi/fmu.h"
 
 namespace bstune {
 namespace {
@@ -91,6 +96,41 @@ void BM_PlantRk4Step(benchmark::State& state, const char* plant) {
 BENCHMARK_CAPTURE(BM_PlantRk4Step, builtin, "builtin");
 BENCHMARK_CAPTURE(BM_PlantRk4Step, fmu_co_simulation, "co-simulation");
 BENCHMARK_CAPTURE(BM_PlantRk4Step, fmu_model_exchange, "model-exchange");
+
+// The exported controller FMU (bstune export-fmu) of the lane-keeping case: one sample per
+// iteration through the FMI calls a master makes (fmi2SetReal of the 12 inputs, fmi2DoStep,
+// fmi2GetReal of F_bs), against BM_ControllerStep's native step.
+void BM_ExportedControllerFmuStep(benchmark::State& state) {
+  const Scenario s = LaneKeeping("builtin");
+  std::ifstream binary(BSTUNE_CONTROLLER_FMU_BUILD, std::ios::binary);
+  const ControllerFmu fmu =
+      ExportControllerFmu(s, std::string(std::istreambuf_iterator<char>(binary), {}), "benchmark");
+  const std::string path = std::string(BSTUNE_TEST_FMU_DIR) + "/benchmark_controller.fmu";
+  std::ofstream(path, std::ios::binary) << fmu.archive;
+  const auto lib = fmi::Fmu::Open(path, fmi::Kind::kCoSimulation);
+  std::string error;
+  fmi::Instance* in = lib->Acquire(&error);
+  const fmi::Api& api = lib->api();
+  fmi2Component c = in->component;
+  api.SetupExperiment(c, fmi2False, 0, 0, fmi2False, 0);
+  api.EnterInitializationMode(c);
+  api.ExitInitializationMode(c);
+  std::vector<fmi2ValueReference> vr(12);
+  for (size_t i = 0; i < vr.size(); ++i) vr[i] = static_cast<fmi2ValueReference>(i);
+  const fmi2ValueReference out = lib->description().Find("F_bs")->value_reference;
+  double v[12] = {0.1, 0.01, 0.002, 0.001, 0.01, 0, 0, 0, 0, 0, 0, 0};
+  double t = 0.0, u = 0.0;
+  for (auto _ : state) {
+    v[0] = 0.1 * std::sin(t);
+    api.SetReal(c, vr.data(), vr.size(), v);
+    api.DoStep(c, t, 1e-3, fmi2True);
+    api.GetReal(c, &out, 1, &u);
+    t += 1e-3;
+    benchmark::DoNotOptimize(u);
+  }
+  lib->Release(in, false);
+}
+BENCHMARK(BM_ExportedControllerFmuStep);
 
 }  // namespace
 }  // namespace bstune
