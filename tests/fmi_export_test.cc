@@ -2,6 +2,7 @@
 // fed, sample by sample, what the native controller measured in a closed-loop run, it gives the
 // native controller's input bit for bit; its parameters change the law; its model description
 // and its bad calls.
+#include <dlfcn.h>
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -191,6 +192,53 @@ TEST(ControllerFmu, BadCallsAndScenariosAreRefused) {
   j["controller"] = {{"type", "none"}};
   testing::ExpectConfigError([&] { ExportControllerFmu(FromJson(j), Binary(), ""); },
                              "controller.type");
+}
+
+TEST(ControllerFmu, TheBinaryExportsEveryFmi2CoSimulationFunction) {
+  // What an importer that binds the whole interface at load (FMPy, FMI Library) looks up.
+  void* lib = dlopen(BSTUNE_CONTROLLER_FMU_BUILD, RTLD_NOW | RTLD_LOCAL);
+  ASSERT_NE(lib, nullptr) << dlerror();
+  for (const char* name : {"GetTypesPlatform",
+                           "GetVersion",
+                           "SetDebugLogging",
+                           "Instantiate",
+                           "FreeInstance",
+                           "SetupExperiment",
+                           "EnterInitializationMode",
+                           "ExitInitializationMode",
+                           "Terminate",
+                           "Reset",
+                           "GetReal",
+                           "GetInteger",
+                           "GetBoolean",
+                           "GetString",
+                           "SetReal",
+                           "SetInteger",
+                           "SetBoolean",
+                           "SetString",
+                           "GetFMUstate",
+                           "SetFMUstate",
+                           "FreeFMUstate",
+                           "SerializedFMUstateSize",
+                           "SerializeFMUstate",
+                           "DeSerializeFMUstate",
+                           "GetDirectionalDerivative",
+                           "SetRealInputDerivatives",
+                           "GetRealOutputDerivatives",
+                           "DoStep",
+                           "CancelStep",
+                           "GetStatus",
+                           "GetRealStatus",
+                           "GetIntegerStatus",
+                           "GetBooleanStatus",
+                           "GetStringStatus"}) {
+    EXPECT_NE(dlsym(lib, (std::string("fmi2") + name).c_str()), nullptr) << name;
+  }
+  EXPECT_EQ(dlsym(lib,
+                  "_ZN6bstune15MakeControlLawERKNS_12CoupledModelERKNS_14ControllerSpecERKNS_"
+                  "17ControllerOptionsE"),
+            nullptr);  // bstune's own symbols stay inside
+  dlclose(lib);
 }
 
 }  // namespace

@@ -270,30 +270,18 @@ BSTUNE_EXPORT fmi2Status fmi2SetDebugLogging(fmi2Component, fmi2Boolean, size_t,
 
 // The rest of the FMI 2.0 co-simulation interface, which this FMU does not use: no Integer,
 // Boolean or String variables, no saved states, no input derivatives, no asynchronous steps.
-BSTUNE_EXPORT fmi2Status fmi2GetInteger(fmi2Component, const fmi2ValueReference[], size_t nvr,
-                                        fmi2Integer[]) {
-  return nvr == 0 ? fmi2OK : fmi2Error;
-}
-BSTUNE_EXPORT fmi2Status fmi2SetInteger(fmi2Component, const fmi2ValueReference[], size_t nvr,
-                                        const fmi2Integer[]) {
-  return nvr == 0 ? fmi2OK : fmi2Error;
-}
-BSTUNE_EXPORT fmi2Status fmi2GetBoolean(fmi2Component, const fmi2ValueReference[], size_t nvr,
-                                        fmi2Boolean[]) {
-  return nvr == 0 ? fmi2OK : fmi2Error;
-}
-BSTUNE_EXPORT fmi2Status fmi2SetBoolean(fmi2Component, const fmi2ValueReference[], size_t nvr,
-                                        const fmi2Boolean[]) {
-  return nvr == 0 ? fmi2OK : fmi2Error;
-}
-BSTUNE_EXPORT fmi2Status fmi2GetString(fmi2Component, const fmi2ValueReference[], size_t nvr,
-                                       fmi2String[]) {
-  return nvr == 0 ? fmi2OK : fmi2Error;
-}
-BSTUNE_EXPORT fmi2Status fmi2SetString(fmi2Component, const fmi2ValueReference[], size_t nvr,
-                                       const fmi2String[]) {
-  return nvr == 0 ? fmi2OK : fmi2Error;
-}
+#define BSTUNE_NO_VARIABLES(function, values)                                              \
+  BSTUNE_EXPORT fmi2Status function(fmi2Component, const fmi2ValueReference[], size_t nvr, \
+                                    values) {                                              \
+    return nvr == 0 ? fmi2OK : fmi2Error;                                                  \
+  }
+BSTUNE_NO_VARIABLES(fmi2GetInteger, fmi2Integer[])
+BSTUNE_NO_VARIABLES(fmi2SetInteger, const fmi2Integer[])
+BSTUNE_NO_VARIABLES(fmi2GetBoolean, fmi2Boolean[])
+BSTUNE_NO_VARIABLES(fmi2SetBoolean, const fmi2Boolean[])
+BSTUNE_NO_VARIABLES(fmi2GetString, fmi2String[])
+BSTUNE_NO_VARIABLES(fmi2SetString, const fmi2String[])
+#undef BSTUNE_NO_VARIABLES
 BSTUNE_EXPORT fmi2Status fmi2GetFMUstate(fmi2Component, fmi2FMUstate*) { return fmi2Error; }
 BSTUNE_EXPORT fmi2Status fmi2SetFMUstate(fmi2Component, fmi2FMUstate) { return fmi2Error; }
 BSTUNE_EXPORT fmi2Status fmi2FreeFMUstate(fmi2Component, fmi2FMUstate*) { return fmi2Error; }
