@@ -40,9 +40,10 @@ json LaneCase(const json& plant) {
 }
 
 // The FMU (copied next to the scenario: a relative path) on model exchange, and the built-in car.
-fs::path WriteCases(const fs::path& dir, const json& parameters = json::object()) {
+fs::path WriteCases(const fs::path& dir, const json& parameters = json::object(),
+                    const std::string& variant = "lateral") {
   fs::create_directories(dir);
-  fs::copy_file(std::string(BSTUNE_TEST_FMU_DIR) + "/lateral.fmu", dir / "car.fmu",
+  fs::copy_file(std::string(BSTUNE_TEST_FMU_DIR) + "/" + variant + ".fmu", dir / "car.fmu",
                 fs::copy_options::overwrite_existing);
   const json fmu = {
       {"type", "fmu"},
@@ -206,12 +207,9 @@ TEST(CliFmu, BenchOnTheFmuGivesTheBuiltInCarsMetricsAndSweepsItsParameters) {
   EXPECT_EQ(compared, 4) << mu;
 }
 
-TEST(CliFmu, TuneOnTheFmuEvaluatesAsOnTheBuiltInCar) {
-  const fs::path dir = TempDir("fmu_tune");
-  WriteCases(dir);
-  std::string log;
-  for (const char* name : {"fmu", "builtin"}) {
-    const json job = {{"name", name},
+// A small tune job on DIR/NAME.json (6 + 4 evaluations over two seeds) run on `threads`.
+void Tune(const fs::path& dir, const std::string& name, int threads, const std::string& out) {
+  const json job = {{"name", name},
                       {"scenario", std::string(name) + ".json"},
                       {"patch", {{"timing", {{"duration_s", 2.0}}}}},
                       {"variables",
@@ -224,14 +222,20 @@ TEST(CliFmu, TuneOnTheFmuEvaluatesAsOnTheBuiltInCar) {
                         {"local", "SBPLX"},
                         {"global_evaluations", 6},
                         {"local_evaluations", 4}}}};
-    std::ofstream(dir / (std::string(name) + "_job.json")) << job.dump(2);
-    ASSERT_EQ(RunCommand(Cli() + " tune " + (dir / (std::string(name) + "_job.json")).string() +
-                             " --threads 2 --no-plots -q --out " +
-                             (dir / (std::string(name) + "_gains.json")).string(),
-                         &log),
-              0)
-        << log;
-  }
+  std::ofstream(dir / (name + "_job.json")) << job.dump(2);
+  std::string log;
+  ASSERT_EQ(RunCommand(Cli() + " tune " + (dir / (name + "_job.json")).string() + " --threads " +
+                           std::to_string(threads) + " --no-plots -q --out " + (dir / out).string(),
+                       &log),
+            0)
+      << log;
+}
+
+TEST(CliFmu, TuneOnTheFmuEvaluatesAsOnTheBuiltInCar) {
+  const fs::path dir = TempDir("fmu_tune");
+  WriteCases(dir);
+  Tune(dir, "fmu", 2, "fmu_gains.json");
+  Tune(dir, "builtin", 2, "builtin_gains.json");
   const json a = json::parse(Read(dir / "fmu_gains.json"));
   const json b = json::parse(Read(dir / "builtin_gains.json"));
   EXPECT_EQ(a["evaluations"], 11);  // the start, 6 global, 4 local
@@ -240,6 +244,52 @@ TEST(CliFmu, TuneOnTheFmuEvaluatesAsOnTheBuiltInCar) {
             1e-9);
   EXPECT_TRUE(std::isfinite(a["cost"]["tuned"]["total"].get<double>()));
   EXPECT_LE(a["cost"]["tuned"]["total"].get<double>(), a["cost"]["start"]["total"].get<double>());
+}
+
+TEST(CliFmu, TheOneInstanceFmuTunesAndBenchesOnThreadsAsTheOtherOnOne) {
+  // The FMU that refuses a second instance per process: its runs take turns on 2 threads, and
+  // give what the normal FMU gives on one.
+  const fs::path one = TempDir("fmu_once_a"), other = TempDir("fmu_once_b");
+  WriteCases(one, json::object(), "lateral_once");
+  WriteCases(other);
+  Tune(one, "fmu", 2, "gains.json");
+  Tune(other, "fmu", 1, "gains.json");
+  json a = json::parse(Read(one / "gains.json")), b = json::parse(Read(other / "gains.json"));
+  EXPECT_EQ(a["cost"], b["cost"]);
+  EXPECT_EQ(a["gains"], b["gains"]);
+  std::string log;
+  for (const fs::path& dir : {one, other}) {
+    std::ofstream(dir / "bench.json") << Bench("fmu.json").dump(2);
+    ASSERT_EQ(RunCommand(Cli() + " bench " + (dir / "bench.json").string() +
+                             " --threads 2 --no-plots -q --out " + (dir / "b").string(),
+                         &log),
+              0)
+        << log;
+  }
+  EXPECT_EQ(Rows(Read(one / "b" / "metrics.csv")), Rows(Read(other / "b" / "metrics.csv")));
+}
+
+TEST(CliFmu, AFailingFmuIsAPenaltyInTheTuneAndADivergenceInTheBench) {
+  const fs::path dir = TempDir("fmu_fail_tune");
+  WriteCases(dir, {{"fail_time", 1.0}});
+  Tune(dir, "fmu", 2, "gains.json");
+  const json g = json::parse(Read(dir / "gains.json"));
+  const double cost = g["cost"]["tuned"]["total"].get<double>();
+  EXPECT_TRUE(std::isfinite(cost));
+  EXPECT_GE(cost, 1000.0) << g["cost"].dump();  // the divergence penalty, every run
+  std::ofstream(dir / "bench.json") << Bench("fmu.json").dump(2);
+  std::string log;
+  ASSERT_EQ(RunCommand(Cli() + " bench " + (dir / "bench.json").string() +
+                           " --no-plots -q --out " + (dir / "b").string(),
+                       &log),
+            0)
+      << log;
+  const auto rows = Rows(Read(dir / "b" / "metrics.csv"));
+  ASSERT_EQ(rows.size(), 4u);
+  for (const auto& row : rows) {
+    EXPECT_EQ(row.at("status"), "diverged");
+    EXPECT_NEAR(std::stod(row.at("t_end")), 1.0, 0.002);
+  }
 }
 
 TEST(CliFmu, ExportFmuWritesTheTunedControllerAsAnFmuAndRefusesWhatItCannotExport) {
