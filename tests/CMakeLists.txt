@@ -116,16 +116,26 @@ target_link_libraries(allocation_test PRIVATE bstune_test_support GTest::gtest_m
 target_compile_options(allocation_test PRIVATE ${BSTUNE_WARNINGS})
 gtest_discover_tests(allocation_test PROPERTIES LABELS fast DISCOVERY_TIMEOUT 60)
 
-# The test FMUs (FMI 2.0, tests/fmu/lateral_fmu.c): built as a module each, with the model
-# description configured for it, and zipped as NAME.fmu in fmu/ of the build tree.
+# The test FMUs (tests/fmu/: the car of lateral_model.h with the FMI 2.0 glue of lateral_fmu.c
+# and the FMI 3.0 glue of lateral_fmu3.c): built as a module each, with the model description
+# configured for it, and zipped as NAME.fmu in fmu/ of the build tree.
 enable_language(C)
 set(BSTUNE_TEST_FMU_DIR ${CMAKE_CURRENT_BINARY_DIR}/fmu)
 set(BSTUNE_TEST_FMU_FILES)
-foreach(variant IN ITEMS lateral lateral_once lateral_nodostep)
+foreach(variant IN ITEMS lateral lateral_once lateral_nodostep lateral3)
   set(FMU_ID bstune_test_${variant})
   set(FMU_ONCE false)
   set(root ${BSTUNE_TEST_FMU_DIR}/${variant})
-  add_library(${FMU_ID} MODULE fmu/lateral_fmu.c)
+  if(variant STREQUAL "lateral3")
+    set(source fmu/lateral_fmu3.c)
+    set(description fmu/modelDescription3.xml.in)
+    set(platform x86_64-linux)
+  else()
+    set(source fmu/lateral_fmu.c)
+    set(description fmu/modelDescription.xml.in)
+    set(platform linux64)
+  endif()
+  add_library(${FMU_ID} MODULE ${source})
   target_include_directories(${FMU_ID} PRIVATE ${PROJECT_SOURCE_DIR}/src)
   target_link_libraries(${FMU_ID} PRIVATE m)
   target_compile_options(${FMU_ID} PRIVATE -Wall -Wextra -Wpedantic)
@@ -136,8 +146,8 @@ foreach(variant IN ITEMS lateral lateral_once lateral_nodostep)
     target_compile_definitions(${FMU_ID} PRIVATE BSTUNE_TEST_FMU_NO_DOSTEP=1)
   endif()
   set_target_properties(${FMU_ID} PROPERTIES PREFIX "" C_VISIBILITY_PRESET hidden
-                        LIBRARY_OUTPUT_DIRECTORY ${root}/binaries/linux64)
-  configure_file(fmu/modelDescription.xml.in ${root}/modelDescription.xml @ONLY)
+                        LIBRARY_OUTPUT_DIRECTORY ${root}/binaries/${platform})
+  configure_file(${description} ${root}/modelDescription.xml @ONLY)
   add_custom_command(OUTPUT ${BSTUNE_TEST_FMU_DIR}/${variant}.fmu
     COMMAND ${CMAKE_COMMAND} -E tar cf ${BSTUNE_TEST_FMU_DIR}/${variant}.fmu --format=zip
             modelDescription.xml binaries

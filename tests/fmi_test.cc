@@ -150,6 +150,27 @@ TEST(Fmu, AFailingFmuEndsTheRunWithItsStatusAndLog) {
   }
 }
 
+TEST(Fmu, AnFmi3FmuRunsAsItsFmi2Twin) {
+  // The same car and glue over the FMI 3.0 API (lateral_fmu3.c): the same runs to the bit.
+  for (const char* kind : {"model-exchange", "co-simulation"}) {
+    json p2 = FmuPlant(kind), p3 = FmuPlant(kind, "lateral3");
+    p2["parameters"] = p3["parameters"] = {{"linear", 0}, {"cs_substeps", 2}};
+    p3["inputs"]["F_bs"] = "F_bs_kN";  // and its units converted
+    const testing::SimRun a = Simulate(FromJson(Case(p2))), b = Simulate(FromJson(Case(p3)));
+    ASSERT_EQ(b.result.status, RunStatus::kCompleted) << b.result.plant_failure;
+    EXPECT_LE(MaxDifference(a.Col("x1"), b.Col("x1")), 1e-15) << kind;
+    EXPECT_GT(MaxAbs(b.Col("x1")), 1e-3);
+    // A failure names FMI 3.0's call.
+    p3["parameters"]["fail_time"] = 1.0;
+    const testing::SimRun f = Simulate(FromJson(Case(p3)));
+    EXPECT_EQ(f.result.status, RunStatus::kDiverged);
+    const std::string call = std::string(kind) == "co-simulation"
+                                 ? "fmi3DoStep at t = 1 s returned Error"
+                                 : "fmi3GetContinuousStateDerivatives at t = 1 s returned Error";
+    EXPECT_NE(f.result.plant_failure.find(call), std::string::npos) << f.result.plant_failure;
+  }
+}
+
 void ExpectCaseError(const json& plant, const std::string& field, const std::string& words) {
   try {
     FromJson(Case(plant));
@@ -291,7 +312,11 @@ TEST_F(BrokenFmu, EachFaultIsNamed) {
   ExpectCaseError(
       Plant({{"modelDescription.xml", Replaced("fmiVersion=\"2.0\"", "fmiVersion=\"3.0\"")},
              {kSo, so_}}),
-      "plant.path", "FMI 3.0");
+      "plant.path", "ScalarVariable: an FMI 2.0 element in an FMI 3.0 model description");
+  ExpectCaseError(
+      Plant({{"modelDescription.xml", Replaced("fmiVersion=\"2.0\"", "fmiVersion=\"4.0\"")},
+             {kSo, so_}}),
+      "plant.path", "\"4.0\": bstune imports FMI 2.0 and 3.0 FMUs");
   ExpectCaseError(Plant({{"modelDescription.xml",
                           Replaced("<Real derivative=\"24\"/>", "<Real derivative=\"400\"/>")},
                          {kSo, so_}}),
@@ -337,6 +362,29 @@ TEST(ModelDescription, ReadsUnitsTypesAndStates) {
   EXPECT_NEAR(vx->start, 80.0 / 3.6, 1e-12);
   EXPECT_DOUBLE_EQ(md.units.at("kN").factor, 1000.0);
   EXPECT_EQ(md.units.at("kN").exponents[2], -2);
+}
+
+TEST(ModelDescription, ReadsFmi3FloatsTypesAndStatesByValueReference) {
+  const fmi::ModelDescription md = fmi::ParseModelDescription(
+      ReadText(std::string(BSTUNE_TEST_FMU_DIR) + "/lateral3/modelDescription.xml"), "md3.xml");
+  EXPECT_EQ(md.fmi_version, "3.0");
+  EXPECT_EQ(md.guid, "{bstune-test-lateral-fmu-1}");  // the instantiation token
+  EXPECT_TRUE(md.model_exchange.completed_integrator_step_not_needed);
+  ASSERT_EQ(md.derivatives.size(), 4u);
+  const fmi::Variable& d = md.variables[static_cast<size_t>(md.derivatives[0] - 1)];
+  EXPECT_EQ(d.name, "der(x[1])");
+  ASSERT_GT(d.derivative_of, 0);
+  EXPECT_EQ(md.variables[static_cast<size_t>(d.derivative_of - 1)].name, "x[1]");
+  EXPECT_EQ(md.Find("e3")->unit, "rad");  // from its Float64Type
+  EXPECT_EQ(md.Find("e3")->type, "Float64");
+  EXPECT_DOUBLE_EQ(md.Find("vx")->start, 80.0 / 3.6);
+  // An array is read and marked: it is not mapped.
+  const fmi::ModelDescription a = fmi::ParseModelDescription(
+      "<fmiModelDescription fmiVersion=\"3.0\" modelName=\"a\" instantiationToken=\"t\">"
+      "<ModelVariables><Float64 name=\"v\" valueReference=\"1\" start=\"0 0\">"
+      "<Dimension start=\"2\"/></Float64></ModelVariables></fmiModelDescription>",
+      "a.xml");
+  EXPECT_EQ(a.Find("v")->type, "Float64[]");
 }
 
 TEST(ModelDescription, MalformedTextIsRefusedWithItsLine) {

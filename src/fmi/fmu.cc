@@ -175,6 +175,23 @@ void BindApi(void* lib, const std::string& origin, Kind kind, Api* a) {
 #undef BSTUNE_FMI2_BIND
 }
 
+void BindApi3(void* lib, const std::string& origin, Kind kind, Api3* a) {
+#define BSTUNE_FMI3_BIND(name) Bind(lib, origin, "fmi3" #name, &a->name)
+  BSTUNE_FMI3_BIND(FreeInstance), BSTUNE_FMI3_BIND(EnterInitializationMode);
+  BSTUNE_FMI3_BIND(ExitInitializationMode), BSTUNE_FMI3_BIND(Terminate);
+  BSTUNE_FMI3_BIND(Reset), BSTUNE_FMI3_BIND(GetFloat64), BSTUNE_FMI3_BIND(SetFloat64);
+  if (kind == Kind::kCoSimulation) {
+    BSTUNE_FMI3_BIND(InstantiateCoSimulation), BSTUNE_FMI3_BIND(DoStep);
+  } else {
+    BSTUNE_FMI3_BIND(InstantiateModelExchange), BSTUNE_FMI3_BIND(EnterEventMode);
+    BSTUNE_FMI3_BIND(UpdateDiscreteStates), BSTUNE_FMI3_BIND(EnterContinuousTimeMode);
+    BSTUNE_FMI3_BIND(CompletedIntegratorStep), BSTUNE_FMI3_BIND(SetTime);
+    BSTUNE_FMI3_BIND(SetContinuousStates), BSTUNE_FMI3_BIND(GetContinuousStateDerivatives);
+    BSTUNE_FMI3_BIND(GetContinuousStates);
+  }
+#undef BSTUNE_FMI3_BIND
+}
+
 // The FMU's logger: its messages, formatted, kept on the instance (the latest kMaxLogChars).
 void Logger(fmi2ComponentEnvironment env, fmi2String /*instance*/, fmi2Status status,
             fmi2String category, fmi2String message, ...) {
@@ -191,6 +208,12 @@ void Logger(fmi2ComponentEnvironment env, fmi2String /*instance*/, fmi2Status st
   if (!log.empty()) log += "; ";
   log += line;
   if (log.size() > kMaxLogChars) log.erase(0, log.size() - kMaxLogChars);
+}
+
+// FMI 3.0's logger: the message already formatted.
+void Logger3(fmi3InstanceEnvironment env, fmi3Status status, fmi3String category,
+             fmi3String message) {
+  if (message) Logger(env, nullptr, static_cast<fmi2Status>(status), category, "%s", message);
 }
 
 void* Allocate(size_t count, size_t size) { return std::calloc(count, size); }
@@ -238,9 +261,13 @@ std::shared_ptr<Fmu> Fmu::Open(const std::string& path, std::optional<Kind> want
   fmu->md_ = ParseModelDescription(ReadSmallFile(fs::path(folder) / "modelDescription.xml", path),
                                    path + ":modelDescription.xml");
   const ModelDescription& md = fmu->md_;
-  if (md.fmi_version.rfind("2.", 0) != 0) {
+  if (md.fmi_version.rfind("2.", 0) == 0) {
+    fmu->version_ = 2;
+  } else if (md.fmi_version.rfind("3.", 0) == 0) {
+    fmu->version_ = 3;
+  } else {
     throw ConfigError(path + ":modelDescription.xml", "fmiModelDescription.fmiVersion",
-                      "\"" + md.fmi_version + "\": bstune imports FMI 2.0 FMUs (FMI 3.0 not yet)");
+                      "\"" + md.fmi_version + "\": bstune imports FMI 2.0 and 3.0 FMUs");
   }
   const Kind kind = wanted                     ? *wanted
                     : md.co_simulation.present ? Kind::kCoSimulation
@@ -253,7 +280,11 @@ std::shared_ptr<Fmu> Fmu::Open(const std::string& path, std::optional<Kind> want
                       std::string("the FMU is not for ") + ToString(kind));
   }
   fs::path binary;
-  for (const char* platform : {"linux64", "x86_64-linux"}) {
+  // FMI 2.0 names the platform linux64, FMI 3.0 x86_64-linux (each tried second for the other).
+  const std::vector<const char*> platforms =
+      fmu->version_ == 3 ? std::vector<const char*>{"x86_64-linux", "linux64"}
+                         : std::vector<const char*>{"linux64", "x86_64-linux"};
+  for (const char* platform : platforms) {
     const fs::path p = fs::path(folder) / "binaries" / platform / (face.model_identifier + ".so");
     if (fs::exists(p)) {
       binary = p;
@@ -261,7 +292,8 @@ std::shared_ptr<Fmu> Fmu::Open(const std::string& path, std::optional<Kind> want
     }
   }
   if (binary.empty()) {
-    throw ConfigError(path, "binaries/linux64/" + face.model_identifier + ".so",
+    throw ConfigError(path,
+                      std::string("binaries/") + platforms[0] + "/" + face.model_identifier + ".so",
                       "missing: the FMU has no binary for this platform (x86_64 Linux)");
   }
   fmu->library_ = dlopen(binary.c_str(), RTLD_NOW | RTLD_LOCAL);
@@ -270,15 +302,17 @@ std::shared_ptr<Fmu> Fmu::Open(const std::string& path, std::optional<Kind> want
     throw ConfigError(path, binary.lexically_relative(folder).string(),
                       std::string("cannot load: ") + (why ? why : "dlopen failed"));
   }
-  BindApi(fmu->library_, path, kind, &fmu->api_);
+  if (fmu->version_ == 3) {
+    BindApi3(fmu->library_, path, kind, &fmu->api3_);
+  } else {
+    BindApi(fmu->library_, path, kind, &fmu->api_);
+  }
   Cache()[key] = fmu;
   return fmu;
 }
 
 Fmu::~Fmu() {
-  for (const auto& instance : instances_) {
-    if (instance->component) api_.FreeInstance(instance->component);
-  }
+  for (const auto& instance : instances_) Free(instance.get());
   instances_.clear();
   if (library_) dlclose(library_);
   if (!folder_.empty()) {
@@ -303,12 +337,13 @@ Instance* Fmu::Acquire(std::string* error) {
   if (instance->component) return instance;
   instance->callbacks = {Logger, Allocate, std::free, nullptr, instance};
   instance->log.clear();
-  const std::string resources = FileUri(folder_ + "/resources");
-  instance->component = api_.Instantiate(
-      md_.model_name.c_str(), kind_ == Kind::kCoSimulation ? fmi2CoSimulation : fmi2ModelExchange,
-      md_.guid.c_str(), resources.c_str(), &instance->callbacks, fmi2False, fmi2False);
+  Instantiate(instance, folder_ + "/resources");
   if (!instance->component) {
-    *error = "fmi2Instantiate failed" + (instance->log.empty() ? "" : ": " + instance->log);
+    *error = Call("Instantiate") +
+             (kind_ == Kind::kCoSimulation && version_ == 3 ? "CoSimulation"
+              : version_ == 3                               ? "ModelExchange"
+                                                            : "") +
+             " failed" + (instance->log.empty() ? "" : ": " + instance->log);
     idle_.push_back(instance);
     released_.notify_one();
     return nullptr;
@@ -318,12 +353,39 @@ Instance* Fmu::Acquire(std::string* error) {
   return instance;
 }
 
+// FMI 2.0 takes the resources as a file URI, FMI 3.0 as a path ending in '/'.
+void Fmu::Instantiate(Instance* in, const std::string& resources) {
+  const char* name = md_.model_name.c_str();
+  if (version_ == 3) {
+    const std::string dir = resources + "/";
+    in->component =
+        kind_ == Kind::kCoSimulation
+            ? api3_.InstantiateCoSimulation(name, md_.guid.c_str(), dir.c_str(), false, false,
+                                            false, false, nullptr, 0, in, Logger3, nullptr)
+            : api3_.InstantiateModelExchange(name, md_.guid.c_str(), dir.c_str(), false, false, in,
+                                             Logger3);
+    return;
+  }
+  in->component = api_.Instantiate(
+      name, kind_ == Kind::kCoSimulation ? fmi2CoSimulation : fmi2ModelExchange, md_.guid.c_str(),
+      FileUri(resources).c_str(), &in->callbacks, fmi2False, fmi2False);
+}
+
+void Fmu::Free(Instance* in) {
+  if (!in->component) return;
+  if (version_ == 3) {
+    api3_.FreeInstance(in->component);
+  } else {
+    api_.FreeInstance(in->component);
+  }
+  in->component = nullptr;
+}
+
 void Fmu::Release(Instance* instance, bool broken) {
   {
     std::lock_guard<std::mutex> lock(mutex_);
     if (broken && instance->component) {
-      api_.FreeInstance(instance->component);
-      instance->component = nullptr;
+      Free(instance);
       instance->usable = false;
       instance->initialized = false;
     }

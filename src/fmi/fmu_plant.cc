@@ -106,7 +106,6 @@ class FmuPlant final : public Plant {
   bool Initialise(Instance* in, double* x) const;
 
   std::shared_ptr<Fmu> fmu_;
-  const fmi::Api& api_;
   Mapped inputs_;   // u, then w
   Mapped outputs_;  // x₁ … x_n, then the speed
   bool has_speed_ = false;
@@ -120,9 +119,10 @@ class FmuPlant final : public Plant {
 const fmi::Variable& Lookup(const Fmu& fmu, const std::string& name, const std::string& field) {
   const fmi::Variable* v = fmu.description().Find(name);
   if (!v) throw ConfigError(fmu.path(), field, "\"" + name + "\" is not a variable of the FMU");
-  if (v->type != "Real") {
+  if (v->type != "Real" && v->type != "Float64") {
     throw ConfigError(fmu.path(), field,
-                      "\"" + name + "\" is " + v->type + "; bstune maps Real variables only");
+                      "\"" + name + "\" is " + v->type +
+                          "; bstune maps Real (FMI 3.0: scalar Float64) variables only");
   }
   return *v;
 }
@@ -152,8 +152,7 @@ std::string ColumnName(const std::string& name) {
   return c;
 }
 
-FmuPlant::FmuPlant(std::shared_ptr<Fmu> fmu, const FmuPlantConfig& config)
-    : fmu_(std::move(fmu)), api_(fmu_->api()) {
+FmuPlant::FmuPlant(std::shared_ptr<Fmu> fmu, const FmuPlantConfig& config) : fmu_(std::move(fmu)) {
   const fmi::ModelDescription& md = fmu_->description();
   if (config.w.size() + 1 > kMaxFmuSignals || config.outputs.size() + 1 > kMaxFmuSignals) {
     throw ConfigError(fmu_->path(), "inputs", Format("more than %zu signals", kMaxFmuSignals));
@@ -211,7 +210,8 @@ bool FmuPlant::Check(fmi2Status status, const char* call, double t) const {
   if (status == fmi2OK || status == fmi2Warning) return true;
   if (tl_run.failure && tl_run.failure->empty()) {
     const Instance* in = tl_run.instance;
-    *tl_run.failure = Format("%s at t = %.6g s returned %s", call, t, fmi::StatusName(status));
+    *tl_run.failure = Format("%s at t = %.6g s returned %s", fmu_->Call(call).c_str(), t,
+                             fmi::StatusName(status));
     if (in && !in->log.empty()) *tl_run.failure += " (the FMU's log: " + in->log + ")";
   }
   if (tl_run.broken && status != fmi2Discard) *tl_run.broken = true;
@@ -222,14 +222,14 @@ bool FmuPlant::SetInputs(Instance* in, double t, double u, const double* w) cons
   std::array<double, kMaxFmuSignals> v{};
   v[0] = inputs_.conv[0].ToFmu(u);
   for (size_t i = 1; i < inputs_.count; ++i) v[i] = inputs_.conv[i].ToFmu(w[i - 1]);
-  return Check(api_.SetReal(in->component, inputs_.vr.data(), inputs_.count, v.data()),
-               "fmi2SetReal (inputs)", t);
+  return Check(fmu_->SetReal(in, inputs_.vr.data(), inputs_.count, v.data()), "SetReal (inputs)",
+               t);
 }
 
 bool FmuPlant::ReadOutputs(Instance* in, double t, double* y) const {
   std::array<double, kMaxFmuSignals> v{};
-  if (!Check(api_.GetReal(in->component, outputs_.vr.data(), outputs_.count, v.data()),
-             "fmi2GetReal (outputs)", t)) {
+  if (!Check(fmu_->GetReal(in, outputs_.vr.data(), outputs_.count, v.data()), "GetReal (outputs)",
+             t)) {
     return false;
   }
   for (size_t i = 0; i < outputs_.count; ++i) y[i] = outputs_.conv[i].FromFmu(v[i]);
@@ -239,12 +239,12 @@ bool FmuPlant::ReadOutputs(Instance* in, double t, double* y) const {
 void FmuPlant::Derivative(double t, const double* x, double u, const double* w,
                           double* x_dot) const {
   Instance* in = Held();
-  if (!in || co_simulation() || !Check(api_.SetTime(in->component, t), "fmi2SetTime", t) ||
-      !Check(api_.SetContinuousStates(in->component, x, static_cast<size_t>(num_states_)),
-             "fmi2SetContinuousStates", t) ||
+  if (!in || co_simulation() || !Check(fmu_->SetTime(in, t), "SetTime", t) ||
+      !Check(fmu_->SetContinuousStates(in, x, static_cast<size_t>(num_states_)),
+             "SetContinuousStates", t) ||
       !SetInputs(in, t, u, w) ||
-      !Check(api_.GetDerivatives(in->component, x_dot, static_cast<size_t>(num_states_)),
-             "fmi2GetDerivatives", t)) {
+      !Check(fmu_->GetDerivatives(in, x_dot, static_cast<size_t>(num_states_)), "GetDerivatives",
+             t)) {
     Fill(x_dot, num_states_);
   }
 }
@@ -257,9 +257,9 @@ void FmuPlant::Output(double t, const double* x, double* y) const {
   }
   std::array<double, kMaxFmuSignals> all{};
   Instance* in = Held();
-  if (!in || !Check(api_.SetTime(in->component, t), "fmi2SetTime", t) ||
-      !Check(api_.SetContinuousStates(in->component, x, static_cast<size_t>(num_states_)),
-             "fmi2SetContinuousStates", t) ||
+  if (!in || !Check(fmu_->SetTime(in, t), "SetTime", t) ||
+      !Check(fmu_->SetContinuousStates(in, x, static_cast<size_t>(num_states_)),
+             "SetContinuousStates", t) ||
       !ReadOutputs(in, t, all.data())) {
     Fill(y, n);
     return;
@@ -273,8 +273,8 @@ double FmuPlant::ForwardSpeed(const double* x) const {
   std::array<double, kMaxFmuSignals> all{};
   Instance* in = Held();
   if (!in ||
-      !Check(api_.SetContinuousStates(in->component, x, static_cast<size_t>(num_states_)),
-             "fmi2SetContinuousStates", kNaN) ||
+      !Check(fmu_->SetContinuousStates(in, x, static_cast<size_t>(num_states_)),
+             "SetContinuousStates", kNaN) ||
       !ReadOutputs(in, kNaN, all.data())) {
     return kNaN;
   }
@@ -283,13 +283,13 @@ double FmuPlant::ForwardSpeed(const double* x) const {
 
 void FmuPlant::Integrate(const Rk4Segment& seg, double* x, Rk4Scratch* scratch) const {
   if (!co_simulation()) {
-    Plant::Integrate(seg, x, scratch);  // RK4 on fmi2GetDerivatives
+    Plant::Integrate(seg, x, scratch);  // RK4 on the FMU's derivatives
     Instance* in = Held();
     if (!in || !completed_step_needed_) return;
     const double t_end = seg.t0 + seg.steps * seg.h;
-    fmi2Boolean event = fmi2False, terminate = fmi2False;
-    if (!Check(api_.CompletedIntegratorStep(in->component, fmi2True, &event, &terminate),
-               "fmi2CompletedIntegratorStep", t_end)) {
+    bool event = false, terminate = false;
+    if (!Check(fmu_->CompletedIntegratorStep(in, &event, &terminate), "CompletedIntegratorStep",
+               t_end)) {
       Fill(x, num_states_);
     } else if (event || terminate) {
       *tl_run.failure = Format("at t = %.6g s the FMU asks %s, which bstune does not handle", t_end,
@@ -310,8 +310,16 @@ void FmuPlant::Integrate(const Rk4Segment& seg, double* x, Rk4Scratch* scratch) 
       w[static_cast<size_t>(i)] = seg.w_table ? seg.w_table[(3 * j + 1) * count_w + i]
                                               : (*seg.w)[static_cast<size_t>(i)].Value(t_mid);
     }
+    bool terminate = false;
     if (!SetInputs(in, t, u, w.data()) ||
-        !Check(api_.DoStep(in->component, t, seg.h, fmi2True), "fmi2DoStep", t)) {
+        !Check(fmu_->DoStep(in, t, seg.h, &terminate), "DoStep", t)) {
+      return Fill(x, num_states_);
+    }
+    if (terminate) {
+      *tl_run.failure = Format(
+          "at t = %.6g s the FMU ends its step early or asks to terminate, "
+          "which bstune does not handle",
+          t);
       return Fill(x, num_states_);
     }
   }
@@ -321,41 +329,41 @@ void FmuPlant::Integrate(const Rk4Segment& seg, double* x, Rk4Scratch* scratch) 
 // Parameters, the experiment, initialisation; a model-exchange FMU's event iteration and its
 // continuous states into x, a co-simulation FMU's outputs.
 bool FmuPlant::Initialise(Instance* in, double* x) const {
-  fmi2Component c = in->component;
   if (in->initialized) {
     in->initialized = false;
-    if (!Check(api_.Reset(c), "fmi2Reset", 0.0)) return false;
+    if (!Check(fmu_->Reset(in), "Reset", 0.0)) return false;
   }
-  if (!parameter_vr_.empty() &&
-      !Check(api_.SetReal(c, parameter_vr_.data(), parameter_vr_.size(), parameter_values_.data()),
-             "fmi2SetReal (parameters)", 0.0)) {
+  if (!parameter_vr_.empty() && !Check(fmu_->SetReal(in, parameter_vr_.data(), parameter_vr_.size(),
+                                                     parameter_values_.data()),
+                                       "SetReal (parameters)", 0.0)) {
     return false;
   }
-  if (!Check(api_.SetupExperiment(c, fmi2False, 0.0, 0.0, fmi2False, 0.0), "fmi2SetupExperiment",
-             0.0) ||
-      !Check(api_.EnterInitializationMode(c), "fmi2EnterInitializationMode", 0.0) ||
-      !Check(api_.ExitInitializationMode(c), "fmi2ExitInitializationMode", 0.0)) {
+  if (!Check(fmu_->SetupExperiment(in), "SetupExperiment", 0.0) ||
+      !Check(fmu_->EnterInitializationMode(in), "EnterInitializationMode", 0.0) ||
+      !Check(fmu_->ExitInitializationMode(in), "ExitInitializationMode", 0.0)) {
     return false;
   }
   in->initialized = true;
   if (co_simulation()) return ReadOutputs(in, 0.0, x);
-  fmi2EventInfo info{};
-  info.newDiscreteStatesNeeded = fmi2True;
-  for (int i = 0; info.newDiscreteStatesNeeded; ++i) {
+  bool again = true;
+  for (int i = 0; again; ++i) {
     if (i == kMaxEventIterations) {
       *tl_run.failure = Format("the FMU's event iteration at t = 0 did not settle in %d rounds",
                                kMaxEventIterations);
       return false;
     }
-    if (!Check(api_.NewDiscreteStates(c, &info), "fmi2NewDiscreteStates", 0.0)) return false;
-    if (info.terminateSimulation) {
+    bool terminate = false;
+    if (!Check(fmu_->UpdateDiscreteStates(in, &again, &terminate), "UpdateDiscreteStates", 0.0)) {
+      return false;
+    }
+    if (terminate) {
       *tl_run.failure = "the FMU asks to terminate at t = 0";
       return false;
     }
   }
-  return Check(api_.EnterContinuousTimeMode(c), "fmi2EnterContinuousTimeMode", 0.0) &&
-         Check(api_.GetContinuousStates(c, x, static_cast<size_t>(num_states_)),
-               "fmi2GetContinuousStates", 0.0);
+  return Check(fmu_->EnterContinuousTimeMode(in), "EnterContinuousTimeMode", 0.0) &&
+         Check(fmu_->GetContinuousStates(in, x, static_cast<size_t>(num_states_)),
+               "GetContinuousStates", 0.0);
 }
 
 std::unique_ptr<Plant::RunSession> FmuPlant::BeginRun(double* x) const {

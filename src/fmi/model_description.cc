@@ -9,6 +9,7 @@
 #include <charconv>
 #include <cmath>
 #include <cstring>
+#include <map>
 #include <optional>
 
 #include "bstune/common.h"
@@ -37,6 +38,9 @@ struct Reader {
   std::string open_unit, open_type;               // the Unit / SimpleType being read
   std::string error;
   bool seen_root = false;
+  bool v3 = false;                              // FMI 3.0: variables by type element
+  std::vector<long long> derivative_vrs;        // FMI 3.0: a variable's `derivative` (a VR), or -1
+  std::vector<long long> state_derivative_vrs;  // FMI 3.0: ContinuousStateDerivative VRs
 
   int Line() const { return static_cast<int>(XML_GetCurrentLineNumber(parser)); }
   void Fail(const std::string& field, const std::string& message) {
@@ -84,6 +88,7 @@ void ReadRoot(Reader* r, const char** attrs) {
   const auto version = Attr(attrs, "fmiVersion");
   if (!version) return r->Fail("fmiModelDescription.fmiVersion", "missing");
   r->md.fmi_version = std::string(*version);
+  r->v3 = r->md.fmi_version.rfind("3.", 0) == 0;
   r->md.model_name = std::string(Attr(attrs, "modelName").value_or(""));
   const auto guid = Attr(attrs, "guid");
   const auto token = Attr(attrs, "instantiationToken");  // FMI 3.0's name for it
@@ -110,9 +115,11 @@ void ReadInterface(Reader* r, const char* element, const char** attrs, Interface
   out->present = true;
   out->model_identifier = std::string(*id);
   out->once_per_process = BoolAttr(r, attrs, "canBeInstantiatedOnlyOncePerProcess", false);
-  out->provides_directional_derivative = BoolAttr(r, attrs, "providesDirectionalDerivative", false);
+  out->provides_directional_derivative = BoolAttr(
+      r, attrs, r->v3 ? "providesDirectionalDerivatives" : "providesDirectionalDerivative", false);
   out->completed_integrator_step_not_needed =
-      BoolAttr(r, attrs, "completedIntegratorStepNotNeeded", false);
+      r->v3 ? !BoolAttr(r, attrs, "needsCompletedIntegratorStep", false)
+            : BoolAttr(r, attrs, "completedIntegratorStepNotNeeded", false);
 }
 
 void ReadBaseUnit(Reader* r, const char** attrs) {
@@ -141,6 +148,7 @@ void ReadBaseUnit(Reader* r, const char** attrs) {
 }
 
 void ReadScalarVariable(Reader* r, const char** attrs) {
+  r->derivative_vrs.push_back(-1);
   if (r->md.variables.size() >= kMaxVariables) {
     return r->Fail("ModelVariables", Format("more than %zu variables", kMaxVariables));
   }
@@ -170,10 +178,17 @@ void ReadVariableType(Reader* r, const char* element, const char** attrs) {
   r->declared_types.back() = std::string(Attr(attrs, "declaredType").value_or(""));
   if (const auto d = Attr(attrs, "derivative")) {
     long long i = 0;
-    if (!ParseInt(*d, 1, static_cast<long long>(kMaxVariables), &i)) {
-      return r->Fail("ScalarVariable \"" + v.name + "\".Real.derivative", "expected an index");
+    // FMI 2.0: the state's 1-based index; FMI 3.0: its value reference.
+    if (r->v3 ? !ParseInt(*d, 0, 0xffffffffLL, &i)
+              : !ParseInt(*d, 1, static_cast<long long>(kMaxVariables), &i)) {
+      return r->Fail("\"" + v.name + "\"." + element + ".derivative",
+                     r->v3 ? "expected a value reference" : "expected an index");
     }
-    v.derivative_of = static_cast<int>(i);
+    if (r->v3) {
+      r->derivative_vrs.back() = i;
+    } else {
+      v.derivative_of = static_cast<int>(i);
+    }
   }
   if (const auto start = Attr(attrs, "start"); start && v.type != "String") {
     v.has_start = true;
@@ -182,6 +197,10 @@ void ReadVariableType(Reader* r, const char* element, const char** attrs) {
     } else if (*start == "false") {
       v.start = 0.0;
     } else if (!ParseNumber(*start, &v.start)) {
+      if (r->v3) {  // an array's starts ("0 0 0"): the array is not mapped
+        v.has_start = false;
+        return;
+      }
       return r->Fail("ScalarVariable \"" + v.name + "\"." + element + ".start",
                      "expected a number (got \"" + std::string(*start) + "\")");
     }
@@ -223,6 +242,30 @@ void XMLCALL Start(void* data, const char* element, const char** attrs) {
   } else if ((el == "Real" || el == "Float64") && r->Parent("SimpleType")) {
     if (r->type_units.size() >= kMaxUnits) return r->Fail("TypeDefinitions", "too many types");
     r->type_units[r->open_type] = std::string(Attr(attrs, "unit").value_or(""));
+  } else if (r->v3 && r->Parent("TypeDefinitions") && el.size() > 4 &&
+             el.compare(el.size() - 4, 4, "Type") == 0) {  // Float64Type name="…" unit="…"
+    if (r->type_units.size() >= kMaxUnits) return r->Fail("TypeDefinitions", "too many types");
+    r->type_units[std::string(Attr(attrs, "name").value_or(""))] =
+        std::string(Attr(attrs, "unit").value_or(""));
+  } else if (r->v3 && el == "ScalarVariable") {
+    return r->Fail(el, "an FMI 2.0 element in an FMI 3.0 model description (fmiVersion \"" +
+                           r->md.fmi_version + "\")");
+  } else if (r->v3 && r->Parent("ModelVariables")) {  // <Float64 name=… valueReference=… …/>
+    ReadScalarVariable(r, attrs);
+    if (r->error.empty()) ReadVariableType(r, element, attrs);
+  } else if (r->v3 && el == "Dimension" && r->path.size() >= 2 &&
+             r->path[r->path.size() - 2] == "ModelVariables" && !r->md.variables.empty()) {
+    Variable& v = r->md.variables.back();
+    if (v.type.find('[') == std::string::npos) v.type += "[]";  // an array: not mapped
+  } else if (r->v3 && el == "ContinuousStateDerivative" && r->Parent("ModelStructure")) {
+    long long vr = 0;
+    const auto a = Attr(attrs, "valueReference");
+    if (!a || !ParseInt(*a, 0, 0xffffffffLL, &vr)) {
+      return r->Fail("ModelStructure.ContinuousStateDerivative.valueReference",
+                     "missing or not a value reference");
+    }
+    if (r->state_derivative_vrs.size() >= kMaxVariables) return r->Fail(el, "too many");
+    r->state_derivative_vrs.push_back(vr);
   } else if (el == "ScalarVariable" && r->Parent("ModelVariables")) {
     ReadScalarVariable(r, attrs);
   } else if (r->Parent("ScalarVariable") && (el == "Real" || el == "Integer" || el == "Boolean" ||
@@ -238,6 +281,35 @@ void XMLCALL Start(void* data, const char* element, const char** attrs) {
 void XMLCALL End(void* data, const char* /*element*/) {
   auto* r = static_cast<Reader*>(data);
   if (!r->path.empty()) r->path.pop_back();
+}
+
+// FMI 3.0 names states and derivatives by value reference: as FMI 2.0's 1-based indices.
+void ResolveValueReferences(Reader* r) {
+  ModelDescription& md = r->md;
+  std::map<long long, int> index;  // value reference → 1-based index of its first variable
+  for (size_t i = 0; i < md.variables.size(); ++i) {
+    index.emplace(md.variables[i].value_reference, static_cast<int>(i + 1));
+  }
+  for (size_t i = 0; i < md.variables.size(); ++i) {
+    const long long vr = r->derivative_vrs[i];
+    if (vr < 0) continue;
+    const auto it = index.find(vr);
+    if (it == index.end()) {
+      throw ConfigError(
+          r->origin,
+          Format("line %d: \"%s\".derivative", md.variables[i].line, md.variables[i].name.c_str()),
+          Format("value reference %lld names no variable", vr));
+    }
+    md.variables[i].derivative_of = it->second;
+  }
+  for (long long vr : r->state_derivative_vrs) {
+    const auto it = index.find(vr);
+    if (it == index.end()) {
+      throw ConfigError(r->origin, "ModelStructure.ContinuousStateDerivative",
+                        Format("value reference %lld names no variable", vr));
+    }
+    md.derivatives.push_back(it->second);
+  }
 }
 
 // After the document: declared types' units, every variable typed, the derivatives' indices.
@@ -262,8 +334,10 @@ void Finish(Reader* r) {
     }
   }
   const int count = static_cast<int>(md.variables.size());
+  if (r->v3) ResolveValueReferences(r);
   for (int index : md.derivatives) {
-    if (index > count || md.variables[static_cast<size_t>(index - 1)].type != "Real") {
+    if (index > count || (md.variables[static_cast<size_t>(index - 1)].type != "Real" &&
+                          md.variables[static_cast<size_t>(index - 1)].type != "Float64")) {
       throw ConfigError(r->origin, Format("ModelStructure.Derivatives.Unknown.index %d", index),
                         "names no Real variable");
     }
