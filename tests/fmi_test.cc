@@ -217,17 +217,61 @@ TEST(Fmu, AMappingTheFmuDoesNotHaveIsRefusedNamingTheField) {
   EXPECT_NO_THROW(FromJson(Case(FmuPlant("model-exchange", "lateral_nodostep"))));
 }
 
-TEST(Fmu, ContinuousModeAndAnInitialStateAreRefused) {
+// The lane-keeping case in the continuous mode (no actuator lag, no sensor model, no noise).
+json ContinuousCase(const json& plant, const std::string& integrator) {
+  json j = Case(plant);
+  j.erase("sensors");
+  j["actuator"].erase("lag_s");
+  j["timing"]["mode"] = "continuous";
+  j["timing"]["integrator"] = integrator;
+  if (integrator != "rk4") {
+    j["timing"]["rtol"] = 1e-8;
+    j["timing"]["atol"] = 1e-10;
+  }
+  return j;
+}
+
+TEST(Fmu, ModelExchangeRunsInTheContinuousModeAsTheBuiltInPlant) {
+  // RK4 on the continuous-time controller, and the adaptive pairs: in this case (the super-
+  // twisting input saturating at 4000 N) Dormand-Prince and Radau IIA give up at the first
+  // sliding, on both plants at the same time, as the same right-hand side to rounding must.
+  for (const char* integrator : {"rk4", "dopri5", "radau5"}) {
+    for (const char* variant : {"lateral", "lateral3"}) {
+      const testing::SimRun fmu =
+          Simulate(FromJson(ContinuousCase(FmuPlant("model-exchange", variant), integrator)));
+      const testing::SimRun ref = Simulate(FromJson(ContinuousCase(BuiltInPlant(), integrator)));
+      EXPECT_EQ(fmu.result.status, ref.result.status) << integrator << " " << variant;
+      EXPECT_EQ(fmu.result.t_end, ref.result.t_end) << integrator << " " << variant;
+      if (std::string(integrator) == "rk4") {
+        EXPECT_EQ(ref.result.status, RunStatus::kCompleted);
+      }
+      const double peak = MaxAbs(ref.Col("x1"));
+      EXPECT_GT(peak, 1e-5);
+      EXPECT_LE(MaxDifference(fmu.Col("x1"), ref.Col("x1")), 1e-9 * peak)
+          << integrator << " " << variant;
+      EXPECT_GT(fmu.result.rhs_evaluations, 0);
+    }
+  }
+  // A failure there is a divergence with the FMU's message, not a hang.
+  json p = FmuPlant("model-exchange");
+  p["parameters"] = {{"fail_time", 1.0}};
+  const testing::SimRun f = Simulate(FromJson(ContinuousCase(p, "rk4")));
+  EXPECT_EQ(f.result.status, RunStatus::kDiverged);
+  EXPECT_NE(f.result.plant_failure.find("fmi2GetDerivatives"), std::string::npos)
+      << f.result.plant_failure;
+  EXPECT_LT(f.result.t_end, 1.01);
+}
+
+TEST(Fmu, CoSimulationInTheContinuousModeAndAnInitialStateAreRefused) {
   json j = Case(FmuPlant("co-simulation"));
   j["initial_state"] = {0.1, 0, 0, 0};
   EXPECT_THROW(FromJson(j), ConfigError);
-  j = Case(FmuPlant("co-simulation"));
-  j["timing"]["mode"] = "continuous";
+  j = ContinuousCase(FmuPlant("co-simulation"), "dopri5");
   try {
     FromJson(j);
     ADD_FAILURE() << "continuous mode accepted";
   } catch (const ConfigError& e) {
-    EXPECT_NE(std::string(e.what()).find("not available for an FMU plant"), std::string::npos)
+    EXPECT_NE(std::string(e.what()).find("a co-simulation FMU steps itself"), std::string::npos)
         << e.what();
   }
 }

@@ -216,7 +216,8 @@ void ContinuousRun::RunAdaptive(double* s, RunResult* result) {
   const size_t item_size = DenseItemSize(static_cast<size_t>(M_), 4);
   const int num_samples = sim_.num_samples_;
   std::optional<internal::RecordBeside> pipe;  // where the workspace has room for its ring
-  if (options_.record_beside && num_samples >= kMinSamplesRecordedBeside &&
+  // Not for an external plant: its instance (an FMU's) answers one thread, the run's.
+  if (options_.record_beside && !plant_.External() && num_samples >= kMinSamplesRecordedBeside &&
       num_samples <= internal::RecordBeside::kMaxItems &&
       scratch.beside.size() >= internal::RecordBeside::RingDoubles(item_size, kRecordBesideSteps)) {
     pipe.emplace(item_size, kRecordBesideSteps, scratch.beside.data());
@@ -259,6 +260,14 @@ RunResult ContinuousRun::Run() {
   RunResult result;
   double* s = ws_->state.data();
   for (int i = 0; i < N_; ++i) s[i] = sc_.x0[i];
+  // The plant's run (an FMU's instance, its initial state), for this thread.
+  const std::unique_ptr<Plant::RunSession> session = plant_.BeginRun(s);
+  if (session && !session->Failure().empty()) {
+    result.status = RunStatus::kDiverged;
+    result.reason = "the plant failed";
+    result.plant_failure = session->Failure();
+    return result;
+  }
   ctrl_.InitialState(Input(0.0, s, &probe_), s + N_);
   if (sc_.timing.adaptive()) {
     RunAdaptive(s, &result);
@@ -273,6 +282,7 @@ RunResult ContinuousRun::Run() {
     IntegrateRk4(loop, sc_.timing.plant_substeps, s, ws_->continuous.get(), &result);
   }
   result.metrics = metrics_.m.Finish();
+  if (session) result.plant_failure = session->Failure();
   return result;
 }
 

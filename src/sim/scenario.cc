@@ -166,9 +166,11 @@ void CheckContinuous(const Scenario& sc) {
   const auto& controller = sc.controller;
   const double controller_start_s = sc.controller_start_s;
   if (measurement) throw ConfigError("", "sensors", "a sensor model needs the sampled mode");
-  if (sc.plant && sc.plant->External()) {
-    throw ConfigError("", "timing.mode",
-                      "continuous mode is not available for an FMU plant (use the sampled mode)");
+  if (sc.plant && sc.plant->HidesState()) {
+    throw ConfigError(
+        "", "timing.mode",
+        "the continuous mode needs the plant's derivatives: a co-simulation FMU steps "
+        "itself (use its model-exchange interface, or the sampled mode)");
   }
   if (!sc.HasController() || controller_start_s > 0.0) {
     throw ConfigError("", "controller", "continuous mode needs the controller active from t = 0");
