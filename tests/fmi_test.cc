@@ -171,6 +171,63 @@ TEST(Fmu, AnFmi3FmuRunsAsItsFmi2Twin) {
   }
 }
 
+void ExpectConfigErrorWords(const json& scenario, const std::string& field,
+                            const std::string& words) {
+  try {
+    FromJson(scenario);
+    ADD_FAILURE() << "no error for " << field;
+  } catch (const ConfigError& e) {
+    const std::string what = e.what();
+    EXPECT_NE(what.find(field), std::string::npos) << what;
+    EXPECT_NE(what.find(words), std::string::npos) << what;
+  }
+}
+
+// The case read by the vehicle's sensors (camera frames with their latency, gyro, accelerometer,
+// speed, steering; with noise) behind the Kalman filter on the controller's model.
+json SensorsCase(const json& plant) {
+  json j = Case(plant);
+  j["sensors"] = {{"type", "vehicle"}, {"noise", true}};
+  j["estimator"] = {{"type", "kalman"}};
+  return j;
+}
+
+json WithVehicleSignals(json plant) {
+  plant["outputs"]["e_y"] = "e1";
+  plant["outputs"]["e_psi"] = "e3";
+  plant["outputs"]["yaw_rate"] = "yaw_rate";
+  plant["outputs"]["ay"] = "ay";
+  return plant;
+}
+
+TEST(Fmu, TheVehiclesSensorsAndTheKalmanFilterReadTheFmusSignals) {
+  const testing::SimRun ref = Simulate(FromJson(SensorsCase(BuiltInPlant())));
+  ASSERT_EQ(ref.result.status, RunStatus::kCompleted);
+  const double peak = MaxAbs(ref.Col("x1"));
+  EXPECT_GT(peak, 1e-3);
+  for (const char* variant : {"lateral", "lateral3"}) {
+    // Model exchange: the signals at the sample, as the built-in plant's truth gives them.
+    const testing::SimRun me =
+        Simulate(FromJson(SensorsCase(WithVehicleSignals(FmuPlant("model-exchange", variant)))));
+    ASSERT_EQ(me.result.status, RunStatus::kCompleted) << me.result.plant_failure;
+    EXPECT_LE(MaxDifference(me.Col("x1"), ref.Col("x1")), 1e-9 * peak) << variant;
+    EXPECT_LE(MaxDifference(me.Col("u"), ref.Col("u")), 1e-6) << variant;
+    // Co-simulation: the FMU's outputs after its step, with the inputs set at the step's end
+    // (a_y depends on δ): the RK4 steps on inputs held at their midpoints, second order in the
+    // step (1.5e-7 m here at 0.5 ms, 3.7e-8 m at a quarter of it).
+    const testing::SimRun cs =
+        Simulate(FromJson(SensorsCase(WithVehicleSignals(FmuPlant("co-simulation", variant)))));
+    ASSERT_EQ(cs.result.status, RunStatus::kCompleted) << cs.result.plant_failure;
+    EXPECT_LE(MaxDifference(cs.Col("x1"), ref.Col("x1")), 1e-4 * peak) << variant;
+  }
+  // Without the signals mapped, the sensors are refused naming what they need.
+  ExpectConfigErrorWords(SensorsCase(FmuPlant("co-simulation")), "sensors.type",
+                         "an FMU that maps e_y, e_psi, yaw_rate, ay and vx");
+  json p = WithVehicleSignals(FmuPlant("co-simulation"));
+  p["outputs"].erase("ay");
+  ExpectConfigErrorWords(SensorsCase(p), "plant.outputs", "missing ay");
+}
+
 void ExpectCaseError(const json& plant, const std::string& field, const std::string& words) {
   try {
     FromJson(Case(plant));

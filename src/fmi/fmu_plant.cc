@@ -71,7 +71,7 @@ class FmuPlant final : public Plant {
   FmuPlant(std::shared_ptr<Fmu> fmu, const FmuPlantConfig& config);
 
   int num_states() const override { return num_states_; }
-  int num_outputs() const override { return static_cast<int>(outputs_.count) - has_speed_; }
+  int num_outputs() const override { return n_; }
   int num_w() const override { return static_cast<int>(inputs_.count) - 1; }
   void Derivative(double t, const double* x, double u, const double* w,
                   double* x_dot) const override;
@@ -89,6 +89,8 @@ class FmuPlant final : public Plant {
   std::unique_ptr<RunSession> BeginRun(double* x) const override;
   bool HidesState() const override { return co_simulation(); }
   bool External() const override { return true; }
+  bool HasVehicleSignals() const override { return vehicle_first_ >= 0; }
+  void VehicleSignals(double t, const double* x, const double* w, double* out) const override;
 
  private:
   bool co_simulation() const { return fmu_->kind() == Kind::kCoSimulation; }
@@ -104,11 +106,15 @@ class FmuPlant final : public Plant {
   bool SetInputs(Instance* in, double t, double u, const double* w) const;
   bool ReadOutputs(Instance* in, double t, double* y) const;
   bool Initialise(Instance* in, double* x) const;
+  void MapVehicleSignals(const FmuPlantConfig& config);
 
   std::shared_ptr<Fmu> fmu_;
   Mapped inputs_;   // u, then w
   Mapped outputs_;  // x₁ … x_n, then the speed
   bool has_speed_ = false;
+  int n_ = 0;               // x₁ … x_n are outputs_ 0 … n − 1, then the speed, then:
+  int vehicle_first_ = -1;  // the vehicle's signals, from this output on (-1: none)
+  std::array<int, Plant::kNumVehicleSignals> vehicle_slot_{};  // each one's output, or -1
   std::vector<fmi2ValueReference> parameter_vr_;
   std::vector<double> parameter_values_;
   int num_states_ = 0;
@@ -161,10 +167,12 @@ FmuPlant::FmuPlant(std::shared_ptr<Fmu> fmu, const FmuPlantConfig& config) : fmu
   for (const FmuSignal& s : config.w) Map(*fmu_, s, "inputs", true, &inputs_);
   if (config.outputs.empty()) throw ConfigError(fmu_->path(), "outputs", "none mapped");
   for (const FmuSignal& s : config.outputs) Map(*fmu_, s, "outputs", false, &outputs_);
+  n_ = static_cast<int>(config.outputs.size());
   if (config.speed) {
     Map(*fmu_, *config.speed, "outputs", false, &outputs_);
     has_speed_ = true;
   }
+  MapVehicleSignals(config);
   if (config.parameters.size() > kMaxFmuParameters) {
     throw ConfigError(fmu_->path(), "parameters", Format("more than %zu", kMaxFmuParameters));
   }
@@ -182,10 +190,12 @@ FmuPlant::FmuPlant(std::shared_ptr<Fmu> fmu, const FmuPlantConfig& config) : fmu
     parameter_values_.push_back(value);
   }
   if (co_simulation()) {
-    num_states_ = static_cast<int>(outputs_.count);  // x₁ … x_n (and the speed), as it read them
-    if (has_speed_) {
+    // x₁ … x_n (and the speed and the vehicle's signals), as it read them.
+    num_states_ = static_cast<int>(outputs_.count);
+    if (num_states_ > n_) {
       for (const FmuSignal& s : config.outputs) state_names_.push_back(ColumnName(s.variable));
-      state_names_.push_back(ColumnName(config.speed->variable));
+      if (has_speed_) state_names_.push_back(ColumnName(config.speed->variable));
+      for (const FmuSignal& s : config.vehicle) state_names_.push_back(ColumnName(s.variable));
     }
   } else {
     num_states_ = static_cast<int>(md.derivatives.size());
@@ -269,7 +279,7 @@ void FmuPlant::Output(double t, const double* x, double* y) const {
 
 double FmuPlant::ForwardSpeed(const double* x) const {
   if (!has_speed_) return kNaN;
-  if (co_simulation()) return x[outputs_.count - 1];
+  if (co_simulation()) return x[n_];
   std::array<double, kMaxFmuSignals> all{};
   Instance* in = Held();
   if (!in ||
@@ -278,7 +288,65 @@ double FmuPlant::ForwardSpeed(const double* x) const {
       !ReadOutputs(in, kNaN, all.data())) {
     return kNaN;
   }
-  return all[outputs_.count - 1];
+  return all[static_cast<size_t>(n_)];
+}
+
+// The names of Plant::VehicleSignals' order, and which of them the sensors need.
+constexpr const char* kVehicleSignalNames[Plant::kNumVehicleSignals] = {
+    "e_y", "e_psi", "yaw_rate", "ay", "vx", "delta", "kappa"};
+constexpr const char* kVehicleSignalUnits[Plant::kNumVehicleSignals] = {
+    "m", "rad", "rad/s", "m/s2", "m/s", "rad", "1/m"};
+
+void FmuPlant::MapVehicleSignals(const FmuPlantConfig& config) {
+  vehicle_slot_.fill(-1);
+  if (config.vehicle.empty()) return;
+  if (config.vehicle.size() + outputs_.count > kMaxFmuSignals) {
+    throw ConfigError(fmu_->path(), "outputs", Format("more than %zu signals", kMaxFmuSignals));
+  }
+  vehicle_first_ = static_cast<int>(outputs_.count);
+  if (has_speed_) vehicle_slot_[4] = n_;
+  for (const FmuSignal& s : config.vehicle) {
+    int k = 0;
+    while (k < Plant::kNumVehicleSignals && s.loop_name != kVehicleSignalNames[k]) ++k;
+    if (k == Plant::kNumVehicleSignals || k == 4) {
+      throw ConfigError(fmu_->path(), "outputs." + s.loop_name, "not a signal of the vehicle");
+    }
+    vehicle_slot_[static_cast<size_t>(k)] = static_cast<int>(outputs_.count);
+    FmuSignal si = s;
+    si.si_unit = kVehicleSignalUnits[k];
+    Map(*fmu_, si, "outputs", false, &outputs_);
+  }
+  for (int k = 0; k < 5; ++k) {
+    if (vehicle_slot_[static_cast<size_t>(k)] < 0) {
+      throw ConfigError(fmu_->path(), "outputs",
+                        std::string("missing ") + kVehicleSignalNames[k] +
+                            ": the vehicle's sensors read e_y, e_psi, yaw_rate, ay and vx");
+    }
+  }
+}
+
+void FmuPlant::VehicleSignals(double t, const double* x, const double* w, double* out) const {
+  std::array<double, kMaxFmuSignals> all{};
+  const double* y = x;  // a co-simulation FMU's state holds its outputs of the last step
+  if (!co_simulation()) {
+    Instance* in = Held();
+    std::array<double, kMaxFmuSignals> wv{};
+    for (size_t i = 1; i < inputs_.count; ++i) wv[i - 1] = inputs_.conv[i].ToFmu(w[i - 1]);
+    if (!in || !Check(fmu_->SetTime(in, t), "SetTime", t) ||
+        !Check(fmu_->SetContinuousStates(in, x, static_cast<size_t>(num_states_)),
+               "SetContinuousStates", t) ||
+        !Check(fmu_->SetReal(in, inputs_.vr.data() + 1, inputs_.count - 1, wv.data()),
+               "SetReal (inputs)", t) ||
+        !ReadOutputs(in, t, all.data())) {
+      Fill(out, Plant::kNumVehicleSignals);
+      return;
+    }
+    y = all.data();
+  }
+  for (int k = 0; k < Plant::kNumVehicleSignals; ++k) {
+    const int slot = vehicle_slot_[static_cast<size_t>(k)];
+    out[k] = slot >= 0 ? y[slot] : kNaN;
+  }
 }
 
 void FmuPlant::Integrate(const Rk4Segment& seg, double* x, Rk4Scratch* scratch) const {
@@ -323,7 +391,15 @@ void FmuPlant::Integrate(const Rk4Segment& seg, double* x, Rk4Scratch* scratch) 
       return Fill(x, num_states_);
     }
   }
-  if (!ReadOutputs(in, seg.t0 + seg.steps * seg.h, x)) Fill(x, num_states_);
+  // The inputs at the segment's end before the outputs are read, so that an output that depends
+  // on them (e4 = r − ψ̇_des, a_y) is the one at that time, not at the last sub-step's midpoint.
+  const double t_end = seg.t0 + seg.steps * seg.h;
+  const double u_end = seg.input.At(seg.tau0 + seg.steps * seg.h);
+  for (int i = 0; i < count_w; ++i) {
+    w[static_cast<size_t>(i)] = seg.w_table ? seg.w_table[(3 * (seg.steps - 1) + 2) * count_w + i]
+                                            : (*seg.w)[static_cast<size_t>(i)].Value(t_end);
+  }
+  if (!SetInputs(in, t_end, u_end, w.data()) || !ReadOutputs(in, t_end, x)) Fill(x, num_states_);
 }
 
 // Parameters, the experiment, initialisation; a model-exchange FMU's event iteration and its

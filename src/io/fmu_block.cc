@@ -82,6 +82,11 @@ void ParseOutputs(const Node& outputs, int n, bool lateral, FmuPlantConfig* c) {
       c->speed = FmuSignal{key, variable, "m/s"};
       continue;
     }
+    if (key == "e_y" || key == "e_psi" || key == "yaw_rate" || key == "ay" || key == "delta" ||
+        key == "kappa") {
+      c->vehicle.push_back({key, variable, ""});  // their SI units: MakeFmuPlant's
+      continue;
+    }
     int i = 0;
     if (key.size() >= 2 && (key[0] == 'x' || (lateral && key[0] == 'e'))) {
       i = std::atoi(key.c_str() + 1);
@@ -89,7 +94,8 @@ void ParseOutputs(const Node& outputs, int n, bool lateral, FmuPlantConfig* c) {
     }
     if (i < 1 || i > n) {
       outputs.Fail(key, "not a model coordinate (" + std::string(lateral ? "e1 … e4" : "x1 … xn") +
-                            " of the controller's model, or vx)");
+                            " of the controller's model), vx, or a signal of the vehicle's "
+                            "sensors (e_y, e_psi, yaw_rate, ay, delta, kappa)");
     }
     if (mapped[static_cast<size_t>(i - 1)]) outputs.Fail(key, "the coordinate is mapped twice");
     mapped[static_cast<size_t>(i - 1)] = true;
@@ -123,8 +129,9 @@ std::shared_ptr<const Plant> ParseFmuPlant(const Node& plant, const Node& root,
     return MakeFmuPlant(c);
   } catch (const ConfigError& e) {
     const std::string& f = e.field();
-    const bool ours = f == "interface" || f.rfind("inputs.", 0) == 0 ||
-                      f.rfind("outputs.", 0) == 0 || f.rfind("parameters.", 0) == 0;
+    const bool ours = f == "interface" || f == "inputs" || f == "outputs" ||
+                      f.rfind("inputs.", 0) == 0 || f.rfind("outputs.", 0) == 0 ||
+                      f.rfind("parameters.", 0) == 0;
     if (ours) plant.Fail(f, "FMU " + c.path + ": " + e.message());
     plant.Fail("path", e.what());
   }

@@ -338,10 +338,14 @@ bool ParseVehicleMeasurement(const Node& root, const PlantBlock& p, Scenario* sc
     std::shared_ptr<const SensorTruthSource> truth;
     if (p.vehicle_plant) {
       truth = VehicleTruth(p.vehicle_plant);
+    } else if (sc.plant->HasVehicleSignals()) {  // an FMU that maps the car's signals
+      truth = PlantSignalsTruth(sc.plant);
     } else {
       if (!p.plant_info.lateral) {
         root.Object("sensors").Fail(
-            "type", "the vehicle sensors need the vehicle plant or a lateral_error plant");
+            "type",
+            "the vehicle sensors need the vehicle plant, a lateral_error plant or an FMU that "
+            "maps e_y, e_psi, yaw_rate, ay and vx");
       }
       truth = LateralPlantTruth(sc.plant, p.plant_info.coefficients.vx);
     }

@@ -147,6 +147,23 @@ class LateralPlantTruthSource final : public SensorTruthSource {
   double vx_;
 };
 
+class PlantSignalsTruthSource final : public SensorTruthSource {
+ public:
+  explicit PlantSignalsTruthSource(std::shared_ptr<const Plant> plant) : plant_(std::move(plant)) {}
+  void At(double t, const double* x, const double* w, bool /*frame*/,
+          SensorTruth* out) const override {
+    std::array<double, Plant::kNumVehicleSignals> v{};
+    plant_->VehicleSignals(t, x, w, v.data());
+    out->e_y = v[0], out->e_psi = v[1], out->yaw_rate = v[2], out->ay = v[3], out->vx = v[4];
+    out->delta = std::isnan(v[5]) ? w[0] : v[5];
+    out->kappa = std::isnan(v[6]) ? w[1] / v[4] : v[6];
+    out->kappa_rate = 0.0;
+  }
+
+ private:
+  std::shared_ptr<const Plant> plant_;
+};
+
 }  // namespace
 
 namespace {
@@ -184,6 +201,15 @@ std::shared_ptr<const SensorTruthSource> VehicleTruth(
     std::shared_ptr<const VehicleTruthPlant> plant) {
   if (!plant) throw ConfigError("", "sensors", "no vehicle plant");
   return std::make_shared<VehicleTruthSource>(std::move(plant));
+}
+
+std::shared_ptr<const SensorTruthSource> PlantSignalsTruth(std::shared_ptr<const Plant> plant) {
+  if (!plant || !plant->HasVehicleSignals() || plant->num_w() != 2) {
+    throw ConfigError("", "sensors",
+                      "the vehicle sensors need the plant's e_y, e_psi, yaw_rate, ay and vx, and "
+                      "w = (delta, psi_dot_des)");
+  }
+  return std::make_shared<PlantSignalsTruthSource>(std::move(plant));
 }
 
 std::shared_ptr<const SensorTruthSource> LateralPlantTruth(std::shared_ptr<const Plant> plant,

@@ -18,6 +18,7 @@ enum {
   kM, kIz, kLf, kLr, kTw, kCf, kCr, kVx, kMu, kLinear, kFailTime, kCsSubsteps,   /* parameters */
   kX0, kX1, kX2, kX3,                                                 /* continuous states */
   kDx0, kDx1, kDx2, kDx3,                                             /* their derivatives */
+  kYawRate, kAy,                                      /* outputs for the vehicle's sensors */
   kNumVariables
 };
 /* clang-format on */
@@ -95,6 +96,14 @@ static void Outputs(Model* m) {
   v[kE1mm] = 1000.0 * v[kE1];
   v[kTimeOut] = m->time;
   Rhs(m, x, v + kDx0);
+  /* What a gyro and an accelerometer read: r, and a_y = v̇_y + v_x r (linear: ė₂ + v_x ψ̇_des). */
+  if (v[kLinear] != 0.0) {
+    v[kYawRate] = x[3] + v[kPsiDotDes];
+    v[kAy] = v[kDx1] + v[kVx] * v[kPsiDotDes];
+  } else {
+    v[kYawRate] = x[3];
+    v[kAy] = v[kDx0 + 2] + v[kVx] * x[3];
+  }
 }
 
 static int Failed(Model* m, const char* call) {
@@ -153,7 +162,7 @@ static int GetValues(Model* m, const unsigned vr[], size_t n, double value[]) {
 
 static int SetValues(Model* m, const unsigned vr[], size_t n, const double value[]) {
   for (size_t i = 0; i < n; ++i) {
-    if (vr[i] >= kNumVariables || (vr[i] >= kE1 && vr[i] <= kTimeOut)) {
+    if (vr[i] >= kNumVariables || (vr[i] >= kE1 && vr[i] <= kTimeOut) || vr[i] >= kYawRate) {
       Log(m, "set: not an input or a parameter");
       return 1;
     }

@@ -38,6 +38,10 @@ struct FmuPlantConfig {
   std::vector<FmuSignal> w;        ///< the scenario's exogenous signals, in its order
   std::vector<FmuSignal> outputs;  ///< x₁ … x_n
   std::optional<FmuSignal> speed;  ///< the forward speed [m/s], where the FMU has one
+  /// The signals the vehicle's sensors read ("e_y", "e_psi", "yaw_rate", "ay", and optionally
+  /// "delta", "kappa"; the speed is `speed`): with them the scenario's "sensors": {"type":
+  /// "vehicle"} (and the Kalman filter) run on the FMU. Empty: none.
+  std::vector<FmuSignal> vehicle;
   /// Real parameters set before each run's initialisation, in the FMU's own units.
   std::vector<std::pair<std::string, double>> parameters;
 };

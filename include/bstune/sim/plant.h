@@ -64,9 +64,20 @@ class Plant {
   /// run then never resumes from a saved x (RunOptions::reuse_prefix), and the continuous mode,
   /// whose integrators step x back and forth, refuses the plant.
   virtual bool HidesState() const { return false; }
-  /// Whether it takes a RunSession (BeginRun is not the default): the continuous mode refuses
-  /// such plants for now.
+  /// Whether it takes a RunSession (BeginRun is not the default): its instance answers the run's
+  /// thread only.
   virtual bool External() const { return false; }
+
+  /// The signals a car's sensors read, where the plant gives them itself (an FMU that maps
+  /// them): e_y [m], e_ψ [rad], yaw rate [rad/s], a_y [m/s²], v_x [m/s], δ [rad], κ [1/m], in
+  /// that order. δ and κ may be NaN (not mapped). w: the plant's exogenous signals at t.
+  static constexpr int kNumVehicleSignals = 7;
+  virtual bool HasVehicleSignals() const { return false; }
+  /// Into out (kNumVehicleSignals values) at (t, x, w); NaN where it fails.
+  virtual void VehicleSignals(double /*t*/, const double* /*x*/, const double* /*w*/,
+                              double* out) const {
+    for (int i = 0; i < kNumVehicleSignals; ++i) out[i] = std::numeric_limits<double>::quiet_NaN();
+  }
 };
 
 /// eq. (1) with the disturbances d₁(t, x), d₂(t, x) added to rows r and n. Use

@@ -83,6 +83,11 @@ std::shared_ptr<const SensorTruthSource> VehicleTruth(
 std::shared_ptr<const SensorTruthSource> LateralPlantTruth(std::shared_ptr<const Plant> plant,
                                                            double vx);
 
+/// A plant's own signals (Plant::VehicleSignals: an FMU that maps e_y, e_ψ, the yaw rate, a_y and
+/// v_x): κ = ψ̇_des / v_x and δ = w₁ where it maps none (κ' = 0). Throws ConfigError for a plant
+/// that gives none or whose w is not (δ, ψ̇_des).
+std::shared_ptr<const SensorTruthSource> PlantSignalsTruth(std::shared_ptr<const Plant> plant);
+
 /// The filters' speed grids shared by every VehicleSensors of the process (thread-safe): the
 /// filters whose grids have the same inputs hold one, rebuilt once none holds it.
 LateralKalmanGridStore& SharedKalmanGrids();
