@@ -171,6 +171,7 @@ void ReadScalarVariable(Reader* r, const char** attrs) {
 }
 
 void ReadVariableType(Reader* r, const char* element, const char** attrs) {
+  if (r->md.variables.empty()) return r->Fail(element, "outside a variable");
   Variable& v = r->md.variables.back();
   if (!v.type.empty()) return r->Fail("ScalarVariable \"" + v.name + "\"", "has two types");
   v.type = element;
@@ -219,6 +220,8 @@ void ReadDerivative(Reader* r, const char** attrs) {
 void XMLCALL Start(void* data, const char* element, const char** attrs) {
   auto* r = static_cast<Reader*>(data);
   const std::string el = element;
+  // After an error expat may still deliver the callbacks of the buffer's rest: nothing is read.
+  if (!r->error.empty()) return;
   if (r->path.empty()) {
     if (el != "fmiModelDescription") {
       r->Fail(el, "the root element must be fmiModelDescription");
@@ -280,7 +283,7 @@ void XMLCALL Start(void* data, const char* element, const char** attrs) {
 
 void XMLCALL End(void* data, const char* /*element*/) {
   auto* r = static_cast<Reader*>(data);
-  if (!r->path.empty()) r->path.pop_back();
+  if (r->error.empty() && !r->path.empty()) r->path.pop_back();
 }
 
 // FMI 3.0 names states and derivatives by value reference: as FMI 2.0's 1-based indices.
