@@ -193,7 +193,8 @@ target_link_libraries(bstune_cli PRIVATE bstune CLI11::CLI11)
 # The generic controller binary of every FMU `bstune export-fmu` writes: bstune::control (static,
 # position-independent) and the FMI 2.0 functions, nothing else exported.
 add_library(bstune_controller_fmu MODULE src/fmi/controller_fmu/controller_fmu.cc
-                                         src/fmi/controller_fmu_config.cc)
+            src/fmi/controller_fmu/controller_fmu2.cc src/fmi/controller_fmu/controller_fmu3.cc
+            src/fmi/controller_fmu_config.cc)
 set_target_properties(bstune_controller_fmu PROPERTIES OUTPUT_NAME bstune_controller PREFIX ""
                       CXX_VISIBILITY_PRESET hidden VISIBILITY_INLINES_HIDDEN ON
                       LIBRARY_OUTPUT_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}/lib/bstune)

@@ -315,6 +315,20 @@ TEST(CliFmu, ExportFmuWritesTheTunedControllerAsAnFmuAndRefusesWhatItCannotExpor
   fmi::Instance* in = fmu->Acquire(&error);
   EXPECT_NE(in, nullptr) << error;
   if (in) fmu->Release(in, false);
+  // FMI 3.0 on request: its description and its binary's folder.
+  ASSERT_EQ(RunCommand(Cli() + " export-fmu " + (dir / "gains.json").string() + " --scenario " +
+                           scenario + " --fmi-version 3 -q --out " + (dir / "c3.fmu").string(),
+                       &log),
+            0)
+      << log;
+  const auto fmu3 = fmi::Fmu::Open((dir / "c3.fmu").string(), fmi::Kind::kCoSimulation);
+  EXPECT_EQ(fmu3->version(), 3);
+  EXPECT_EQ(fmu3->description().Find("k_s1")->start, 7.0);
+  EXPECT_NE(RunCommand(Cli() + " export-fmu --scenario " + scenario + " --fmi-version 4 --out " +
+                           (dir / "c4.fmu").string(),
+                       &log),
+            0);
+  EXPECT_FALSE(fs::exists(dir / "c4.fmu"));
   // Refused, with nothing written: a nonlinear model, and an output that is a directory.
   EXPECT_EQ(RunCommand(Cli() + " export-fmu --scenario " + Source("tuning/paper_example.json") +
                            " --out " + (dir / "p.fmu").string(),

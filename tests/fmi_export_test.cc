@@ -49,9 +49,9 @@ struct Exported {
   }
 };
 
-std::unique_ptr<Exported> Export(const Scenario& s, const std::string& name) {
+std::unique_ptr<Exported> Export(const Scenario& s, const std::string& name, int version = 2) {
   auto e = std::make_unique<Exported>();
-  e->fmu = ExportControllerFmu(s, Binary(), "a test");
+  e->fmu = ExportControllerFmu(s, Binary(), "a test", version);
   const std::filesystem::path path = testing::TempDir("fmi_export") / (name + ".fmu");
   std::ofstream(path, std::ios::binary) << e->fmu.archive;
   e->library = fmi::Fmu::Open(path.string(), fmi::Kind::kCoSimulation);
@@ -66,15 +66,15 @@ std::unique_ptr<Exported> Export(const Scenario& s, const std::string& name) {
 // samples whose input differs from the native controller's by a bit. Parameters set first.
 int Replay(const Scenario& s, Exported* e, const std::vector<std::pair<std::string, double>>& set,
            const std::string& output, double* max_difference) {
-  const fmi::Api& api = e->library->api();
-  fmi2Component c = e->instance->component;
+  const fmi::Fmu& f = *e->library;
+  fmi::Instance* c = e->instance;
   for (const auto& [name, value] : set) {
     const fmi2ValueReference vr = e->Vr(name);
-    EXPECT_EQ(api.SetReal(c, &vr, 1, &value), fmi2OK) << name;
+    EXPECT_EQ(f.SetReal(c, &vr, 1, &value), fmi2OK) << name;
   }
-  EXPECT_EQ(api.SetupExperiment(c, fmi2False, 0, 0, fmi2False, 0), fmi2OK);
-  EXPECT_EQ(api.EnterInitializationMode(c), fmi2OK);
-  EXPECT_EQ(api.ExitInitializationMode(c), fmi2OK) << e->instance->log;
+  EXPECT_EQ(f.SetupExperiment(c), fmi2OK);
+  EXPECT_EQ(f.EnterInitializationMode(c), fmi2OK);
+  EXPECT_EQ(f.ExitInitializationMode(c), fmi2OK) << c->log;
   Scenario fixed = s;  // the native run at 2 plant sub-steps (the controller does not see them)
   fixed.timing.auto_substeps = false;
   fixed.timing.plant_substeps = 2;
@@ -110,15 +110,34 @@ int Replay(const Scenario& s, Exported* e, const std::vector<std::pair<std::stri
     std::vector<double> yd(static_cast<size_t>(r + 2), 0.0);
     if (!s.reference.empty()) s.reference.Evaluate(t[k], r + 1, yd.data());
     v.insert(v.end(), yd.begin(), yd.end());
-    EXPECT_EQ(api.SetReal(c, in_vr.data(), in_vr.size(), v.data()), fmi2OK);
-    EXPECT_EQ(api.DoStep(c, t[k], T, fmi2True), fmi2OK) << e->instance->log;
+    EXPECT_EQ(f.SetReal(c, in_vr.data(), in_vr.size(), v.data()), fmi2OK);
+    bool terminate = false;
+    EXPECT_EQ(f.DoStep(c, t[k], T, &terminate), fmi2OK) << c->log;
+    EXPECT_FALSE(terminate);
     double got = 0.0;
-    EXPECT_EQ(api.GetReal(c, &out_vr, 1, &got), fmi2OK);
+    EXPECT_EQ(f.GetReal(c, &out_vr, 1, &got), fmi2OK);
     if (got != u[k]) ++mismatches;
     *max_difference = std::max(*max_difference, std::abs(got - u[k]));
   }
   EXPECT_GT(t.size(), 1000u);
   return mismatches;
+}
+
+TEST(ControllerFmu, AnFmi3ExportIsTheNativeControllerBitForBitToo) {
+  // The same binary through its FMI 3.0 functions, opened by the FMI 3.0 importer; a parameter
+  // set there changes the law as it does over FMI 2.0.
+  json j = testing::ShippedJson("lane_keeping_model_80kph.json");
+  const Scenario exported = FromJson(j);
+  j["controller"]["gains"]["k_s1"] = 9.0;
+  const Scenario other = FromJson(j);
+  const auto e = Export(exported, "proposed3", 3);
+  EXPECT_EQ(e->library->version(), 3);
+  EXPECT_EQ(e->md.fmi_version, "3.0");
+  EXPECT_EQ(e->md.Find("e1")->type, "Float64");
+  EXPECT_EQ(e->md.Find("e1")->unit, "m");
+  EXPECT_EQ(e->md.units.at("N").exponents[0], 1);  // its units defined
+  double d = 0.0;
+  EXPECT_EQ(Replay(other, e.get(), {{"k_s1", 9.0}}, "F_bs", &d), 0) << d;
 }
 
 TEST(ControllerFmu, TheProposedControllerIsTheNativeOneBitForBit) {
@@ -194,7 +213,7 @@ TEST(ControllerFmu, BadCallsAndScenariosAreRefused) {
                              "controller.type");
 }
 
-TEST(ControllerFmu, TheBinaryExportsEveryFmi2CoSimulationFunction) {
+TEST(ControllerFmu, TheBinaryExportsEveryFmi2AndFmi3Function) {
   // What an importer that binds the whole interface at load (FMPy, FMI Library) looks up.
   void* lib = dlopen(BSTUNE_CONTROLLER_FMU_BUILD, RTLD_NOW | RTLD_LOCAL);
   ASSERT_NE(lib, nullptr) << dlerror();

@@ -20,7 +20,7 @@ ExportFmuSummary RunExportFmu(const ExportFmuOptions& o) {
       ", exported by bstune";
   ControllerFmu fmu;
   try {
-    fmu = ExportControllerFmu(scenario, binary, description);
+    fmu = ExportControllerFmu(scenario, binary, description, o.fmi_version);
   } catch (const ConfigError& e) {
     if (!e.origin().empty()) throw;
     throw e.In(o.scenario);

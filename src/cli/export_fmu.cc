@@ -27,7 +27,8 @@ class ExportFmuCommand final : public Command {
     CLI::App* c = app.add_subcommand(
         "export-fmu",
         "Writes the scenario's controller (with the tuned gains of GAINS.json) as an FMI 2.0\n"
-        "co-simulation FMU: inputs the measured model coordinates (e1..e4), the exogenous\n"
+        "(--fmi-version 3: 3.0) co-simulation FMU: inputs the measured model coordinates (e1..e4), "
+        "the exogenous\n"
         "signals and their derivatives, y_d; output F_bs (or u) and the diagnostics;\n"
         "parameters the gains, the model's coefficients and the limits.");
     c->add_option("gains", o_.gains, "GAINS.json (default: the scenario's own gains)")
@@ -40,6 +41,9 @@ class ExportFmuCommand final : public Command {
                   "the generic controller binary (default: bstune_controller.so of this build "
                   "or installation)")
         ->check(CLI::ExistingFile);
+    c->add_option("--fmi-version", o_.fmi_version, "the FMI version of the FMU: 2 or 3")
+        ->default_val(2)
+        ->check(CLI::IsMember({2, 3}));
     c->add_flag("--quiet,-q", quiet_, "print nothing on success");
     return c;
   }

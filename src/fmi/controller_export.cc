@@ -78,26 +78,51 @@ void Add(zip_t* z, const char* name, const std::string& bytes) {
   }
 }
 
+// The units the variables use, defined as the standard asks (a `unit` names a Unit of
+// UnitDefinitions): kg m s and rad exponents.
+std::string UnitDefinitions(const std::vector<ControllerFmuVariable>& vars) {
+  struct Def {
+    const char* name;
+    const char* base;
+  };
+  static constexpr Def kDefs[] = {{"m", "m=\"1\""},
+                                  {"m/s", "m=\"1\" s=\"-1\""},
+                                  {"rad", "rad=\"1\""},
+                                  {"rad/s", "s=\"-1\" rad=\"1\""},
+                                  {"N", "kg=\"1\" m=\"1\" s=\"-2\""}};
+  std::string out;
+  for (const Def& d : kDefs) {
+    bool used = false;
+    for (const ControllerFmuVariable& v : vars) used = used || v.unit == d.name;
+    if (used) out += Format("    <Unit name=\"%s\"><BaseUnit %s/></Unit>\n", d.name, d.base);
+  }
+  return out.empty() ? "" : "  <UnitDefinitions>\n" + out + "  </UnitDefinitions>\n";
+}
+
+// modelDescription.xml of FMI `version` (2 or 3) for the variables of ControllerFmuVariables.
 std::string ControllerModelDescription(const ControllerFmuConfig& config,
                                        std::span<const std::string_view> diagnostics,
-                                       const std::string& description) {
+                                       const std::string& description, int version) {
   const std::vector<ControllerFmuVariable> vars = ControllerFmuVariables(config, diagnostics);
+  const bool v3 = version == 3;
   std::string x = "<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n";
   x += Format(
-      "<fmiModelDescription fmiVersion=\"2.0\" modelName=\"%s\" guid=\"%s\"\n"
-      "    description=\"%s\" generationTool=\"bstune %s\" variableNamingConvention=\"flat\"\n"
-      "    numberOfEventIndicators=\"0\">\n",
+      "<fmiModelDescription fmiVersion=\"%s\" modelName=\"%s\" %s=\"%s\"\n"
+      "    description=\"%s\" generationTool=\"bstune %s\" variableNamingConvention=\"flat\"%s>\n",
+      v3 ? "3.0" : "2.0",
       Xml(config.model_name.empty() ? "bstune_controller" : config.model_name).c_str(),
-      Guid(WriteControllerFmuConfig(config)).c_str(), Xml(description).c_str(), kVersion);
+      v3 ? "instantiationToken" : "guid", Guid(WriteControllerFmuConfig(config)).c_str(),
+      Xml(description).c_str(), kVersion, v3 ? "" : " numberOfEventIndicators=\"0\"");
   x += Format(
       "  <CoSimulation modelIdentifier=\"%s\" canHandleVariableCommunicationStepSize=\"true\"\n"
-      "      canBeInstantiatedOnlyOncePerProcess=\"false\" "
-      "canNotUseMemoryManagementFunctions=\"true\"/>\n",
-      kControllerModelIdentifier);
+      "      canBeInstantiatedOnlyOncePerProcess=\"false\" %s/>\n",
+      kControllerModelIdentifier,
+      v3 ? "hasEventMode=\"false\"" : "canNotUseMemoryManagementFunctions=\"true\"");
+  x += UnitDefinitions(vars);
   x += Format("  <DefaultExperiment startTime=\"0\" stepSize=\"%s\"/>\n",
               XmlNumber(config.Get("period_s")).c_str());
   x += "  <ModelVariables>\n";
-  std::string outputs;
+  std::string outputs, unknowns;
   for (size_t i = 0; i < vars.size(); ++i) {
     const ControllerFmuVariable& v = vars[i];
     const bool input =
@@ -105,25 +130,36 @@ std::string ControllerModelDescription(const ControllerFmuConfig& config,
     const bool output = v.role == Role::kOutput || v.role == Role::kDiagnostic;
     const char* causality = input ? "input" : output ? "output" : "parameter";
     const char* variability = input || output ? "continuous" : "fixed";
-    std::string real = "<Real";
-    if (!v.unit.empty()) real += " unit=\"" + Xml(v.unit) + "\"";
-    if (input || !output) real += " start=\"" + XmlNumber(v.start) + "\"";
-    real += "/>";
+    std::string attrs;
+    if (!v.unit.empty()) attrs += " unit=\"" + Xml(v.unit) + "\"";
+    if (input || !output) attrs += " start=\"" + XmlNumber(v.start) + "\"";
+    if (v3) {
+      x += Format(
+          "    <Float64 name=\"%s\" valueReference=\"%zu\" causality=\"%s\" "
+          "variability=\"%s\"%s/>\n",
+          Xml(v.name).c_str(), i, causality, variability, attrs.c_str());
+      if (output) {
+        outputs += Format("    <Output valueReference=\"%zu\"/>\n", i);
+        unknowns += Format("    <InitialUnknown valueReference=\"%zu\"/>\n", i);
+      }
+      continue;
+    }
     x += Format(
         "    <ScalarVariable name=\"%s\" valueReference=\"%zu\" causality=\"%s\" "
-        "variability=\"%s\">%s</ScalarVariable>\n",
-        Xml(v.name).c_str(), i, causality, variability, real.c_str());
+        "variability=\"%s\"><Real%s/></ScalarVariable>\n",
+        Xml(v.name).c_str(), i, causality, variability, attrs.c_str());
     if (output) outputs += Format("      <Unknown index=\"%zu\"/>\n", i + 1);
   }
-  x += "  </ModelVariables>\n  <ModelStructure>\n    <Outputs>\n" + outputs +
-       "    </Outputs>\n    <InitialUnknowns>\n" + outputs +
-       "    </InitialUnknowns>\n  </ModelStructure>\n"
-       "</fmiModelDescription>\n";
+  x += "  </ModelVariables>\n  <ModelStructure>\n";
+  x += v3 ? outputs + unknowns
+          : "    <Outputs>\n" + outputs + "    </Outputs>\n    <InitialUnknowns>\n" + outputs +
+                "    </InitialUnknowns>\n";
+  x += "  </ModelStructure>\n</fmiModelDescription>\n";
   return x;
 }
 
 std::string ControllerFmuArchive(const ControllerFmuConfig& config, const std::string& binary,
-                                 const std::string& md) {
+                                 const std::string& md, int version) {
   const std::string text = WriteControllerFmuConfig(config);
   zip_error_t error;
   zip_error_init(&error);
@@ -138,7 +174,12 @@ std::string ControllerFmuArchive(const ControllerFmuConfig& config, const std::s
   if (!z) throw ConfigError("", "out", "cannot build the FMU archive (libzip)");
   ZipCloser closer{z};
   Add(z, "modelDescription.xml", md);
-  Add(z, (std::string("binaries/linux64/") + kControllerModelIdentifier + ".so").c_str(), binary);
+  // The platform's folder: FMI 2.0's linux64, FMI 3.0's x86_64-linux.
+  Add(z,
+      (std::string("binaries/") + (version == 3 ? "x86_64-linux/" : "linux64/") +
+       kControllerModelIdentifier + ".so")
+          .c_str(),
+      binary);
   Add(z, (std::string("resources/") + kControllerConfigFile).c_str(), text);
   if (zip_close(z) < 0) {
     throw ConfigError("", "out", std::string("cannot build the FMU archive: ") + zip_strerror(z));
@@ -162,7 +203,10 @@ std::string ControllerFmuArchive(const ControllerFmuConfig& config, const std::s
 namespace bstune {
 
 ControllerFmu ExportControllerFmu(const Scenario& scenario, const std::string& binary,
-                                  const std::string& description) {
+                                  const std::string& description, int fmi_version) {
+  if (fmi_version != 2 && fmi_version != 3) {
+    throw ConfigError("", "fmi-version", "expected 2 or 3");
+  }
   if (!scenario.HasController()) {
     throw ConfigError("", "controller.type", "\"none\" has no controller to export");
   }
@@ -198,9 +242,9 @@ ControllerFmu ExportControllerFmu(const Scenario& scenario, const std::string& b
   config.model_name = "bstune_" + scenario.controller.Name();
   const fmi::BuiltController probe = fmi::BuildController(config);
   ControllerFmu out;
-  out.model_description =
-      fmi::ControllerModelDescription(config, probe.law->DiagnosticNames(), description);
-  out.archive = fmi::ControllerFmuArchive(config, binary, out.model_description);
+  out.model_description = fmi::ControllerModelDescription(config, probe.law->DiagnosticNames(),
+                                                          description, fmi_version);
+  out.archive = fmi::ControllerFmuArchive(config, binary, out.model_description, fmi_version);
   out.controller = scenario.controller.Name();
   out.inputs = m.n() + 2 * m.num_w() + m.r() + 2;
   out.outputs =

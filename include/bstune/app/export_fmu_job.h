@@ -12,6 +12,7 @@ struct ExportFmuOptions {
   std::string scenario;          ///< SCENARIO.json
   std::filesystem::path out;     ///< the .fmu
   std::filesystem::path binary;  ///< bstune_controller.so, the generic controller binary
+  int fmi_version = 2;           ///< 2 or 3
 };
 
 struct ExportFmuSummary {

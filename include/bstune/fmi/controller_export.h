@@ -16,10 +16,11 @@ struct ControllerFmu {
   int inputs = 0, outputs = 0, parameters = 0;
 };
 
-/// The FMU of the scenario's controller, with `binary` (the bytes of bstune_controller.so) and a
+/// The FMU of the scenario's controller, FMI 2.0 or 3.0 co-simulation (`fmi_version`), with
+/// `binary` (the bytes of bstune_controller.so, which has both versions' functions) and a
 /// description. Throws ConfigError naming the field: no controller, a model that is not linear
 /// coupled (lateral_error, linear), a model that follows the speed, a gain schedule.
 ControllerFmu ExportControllerFmu(const Scenario& scenario, const std::string& binary,
-                                  const std::string& description);
+                                  const std::string& description, int fmi_version = 2);
 
 }  // namespace bstune
