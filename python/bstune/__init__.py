@@ -8,6 +8,7 @@ Every function calls the C++ libraries that the ``bstune`` command calls (one im
 - ``identify(logs, ...)``: the lateral model (83) from paths, pandas DataFrames or dicts of arrays.
 - ``tune(job, ...)``: a tuning job; its gains, cost, breakdown and history.
 - ``bench(job, ...)``: a benchmark sweep; its metrics table.
+- ``export_fmu(gains, scenario=..., out=...)``: the controller as an FMI 2.0 or 3.0 FMU.
 - ``Controller``: the paper's controller as a real-time object, stepped by your own loop.
 
 Errors are exceptions with the command's message: ``ConfigError`` (a file, dict or option, with
@@ -33,7 +34,7 @@ DataError = _bstune.DataError
 Model = _bstune.Model
 
 __all__ = [
-    "simulate", "log", "identify", "tune", "bench", "Controller", "PaperExample81",
+    "simulate", "log", "identify", "tune", "bench", "export_fmu", "Controller", "PaperExample81",
     "LateralModel", "LateralKalman", "PythonModel", "PythonPlant", "SimulateResult", "IdentifiedModel", "TuneResult", "BenchResult",
     "ConfigError", "DataError", "Model", "__version__",
 ]
@@ -293,6 +294,6 @@ def identify(logs: Any, validate: Any = None, mode: str = "grey-box",
 # ---------------------------------------------------------------------------------------------
 # tune and bench: the command's own function, into the directory given (or a temporary one)
 
-from ._jobs import tune, bench, TuneResult, BenchResult, _table_of_text  # noqa: E402
+from ._jobs import tune, bench, export_fmu, TuneResult, BenchResult, _table_of_text  # noqa: E402
 from ._realtime import (  # noqa: E402
     Controller, LateralKalman, LateralModel, PaperExample81, PythonModel, PythonPlant)

@@ -166,3 +166,19 @@ def bench(job: PathLike, out: Optional[PathLike] = None, gains: Optional[Mapping
         if tmp:
             shutil.rmtree(tmp, ignore_errors=True)
     return result
+
+
+def export_fmu(gains: Optional[PathLike] = None, *, scenario: PathLike, out: PathLike,
+               fmi_version: int = 2, binary: Optional[PathLike] = None) -> dict:
+    """Writes the scenario's controller (with the gains of a GAINS.json) as an FMI 2.0 or 3.0
+    co-simulation FMU, as ``bstune export-fmu GAINS --scenario S --out FMU`` does; returns the
+    controller's kind and its numbers of inputs, outputs and parameters (docs/fmi.md).
+
+    binary: the generic controller binary (default: this build's or the installed one).
+    Raises ConfigError naming the file and the field.
+    """
+    if fmi_version not in (2, 3):
+        raise ValueError("fmi_version: expected 2 or 3, got %r" % (fmi_version,))
+    return _bstune._export_fmu(os.fspath(scenario), os.fspath(gains) if gains else "",
+                               os.fspath(out), int(fmi_version),
+                               os.fspath(binary) if binary else "")

@@ -12,6 +12,7 @@
 #include <condition_variable>
 #include <deque>
 #include <exception>
+#include <filesystem>
 #include <mutex>
 #include <optional>
 #include <string>
@@ -21,6 +22,7 @@
 
 #include "bindings.h"
 #include "bstune/app/bench_job.h"
+#include "bstune/app/export_fmu_job.h"
 #include "bstune/app/identify_job.h"
 #include "bstune/app/log_job.h"
 #include "bstune/app/simulate_job.h"
@@ -215,6 +217,34 @@ struct TuneRow {
   CostBreakdown latest, best;
 };
 
+// `bstune export-fmu`: the controller binary of this build, else of the installation.
+py::dict ExportFmu(const std::string& scenario, const std::string& gains, const std::string& out,
+                   int fmi_version, const std::string& binary) {
+  ExportFmuOptions o;
+  o.scenario = scenario;
+  o.gains = gains;
+  o.out = out;
+  o.fmi_version = fmi_version;
+  std::error_code ec;
+  o.binary = !binary.empty() ? std::filesystem::path(binary)
+             : std::filesystem::is_regular_file(BSTUNE_CONTROLLER_FMU_BUILD, ec)
+                 ? std::filesystem::path(BSTUNE_CONTROLLER_FMU_BUILD)
+                 : std::filesystem::path(BSTUNE_CONTROLLER_FMU_INSTALLED);
+  ExportFmuSummary s;
+  {
+    py::gil_scoped_release release;
+    s = RunExportFmu(o);
+  }
+  py::dict d;
+  d["controller"] = s.controller;
+  d["inputs"] = s.inputs;
+  d["outputs"] = s.outputs;
+  d["parameters"] = s.parameters;
+  d["bytes"] = s.bytes;
+  d["path"] = out;
+  return d;
+}
+
 py::dict CostDict(const CostBreakdown& c) {
   py::dict d;
   d["total"] = c.total;
@@ -336,6 +366,7 @@ void RegisterWorkflows(py::module_& m) {
         "RunIdentify in memory: (MODEL.json text, report, warnings, nothing identifiable)");
   m.def("_tune", &Tune, "RunTuneJob into `out` (GAINS.json and its history)");
   m.def("_bench", &Bench, "RunBench into the directory `out`");
+  m.def("_export_fmu", &ExportFmu, "RunExportFmu into the file `out`");
 }
 
 }  // namespace bstune::python

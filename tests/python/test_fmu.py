@@ -53,3 +53,23 @@ def test_a_bad_fmu_mapping_is_a_config_error_naming_the_field():
     s["plant"]["inputs"]["delta"] = "steering"
     with pytest.raises(bstune.ConfigError, match=r"plant\.inputs\.delta.*\"steering\" is not a variable"):
         bstune.simulate(s)
+
+
+@pytest.mark.parametrize("version", [2, 3])
+def test_export_fmu_writes_the_commands_fmu(tmp_path, version):
+    import zipfile
+    scenario = os.path.join(ROOT, "tuning", "lane_keeping_model_80kph.json")
+    p = subprocess.run([CLI, "export-fmu", "--scenario", scenario, "--fmi-version", str(version),
+                        "-q", "--out", str(tmp_path / "cli.fmu")], capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr
+    info = bstune.export_fmu(scenario=scenario, out=tmp_path / "py.fmu", fmi_version=version)
+    assert info["controller"] == "backstepping_dob_sta"
+    assert info["inputs"] == 12 and info["outputs"] == 14 and info["parameters"] == 28
+    with zipfile.ZipFile(tmp_path / "cli.fmu") as a, zipfile.ZipFile(tmp_path / "py.fmu") as b:
+        assert sorted(a.namelist()) == sorted(b.namelist())
+        for name in a.namelist():  # the same files (the archive's dates aside)
+            assert a.read(name) == b.read(name), name
+    with pytest.raises(bstune.ConfigError, match="model"):
+        bstune.export_fmu(scenario=os.path.join(ROOT, "tuning", "paper_example.json"),
+                          out=tmp_path / "p.fmu")
+    assert not (tmp_path / "p.fmu").exists()
