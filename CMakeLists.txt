@@ -191,7 +191,7 @@ target_compile_definitions(bstune_cli PRIVATE
 target_link_libraries(bstune_cli PRIVATE bstune CLI11::CLI11)
 
 # The generic controller binary of every FMU `bstune export-fmu` writes: bstune::control (static,
-# position-independent) and the FMI 2.0 functions, nothing else exported.
+# position-independent) and the FMI 2.0 and 3.0 functions, nothing else exported.
 add_library(bstune_controller_fmu MODULE src/fmi/controller_fmu/controller_fmu.cc
             src/fmi/controller_fmu/controller_fmu2.cc src/fmi/controller_fmu/controller_fmu3.cc
             src/fmi/controller_fmu_config.cc)
@@ -205,11 +205,14 @@ target_link_options(bstune_controller_fmu PRIVATE -Wl,--exclude-libs,ALL
                     $<$<NOT:$<BOOL:${BSTUNE_SANITIZE}>>:-Wl,--no-undefined>)
 add_dependencies(bstune_cli bstune_controller_fmu)
 install(TARGETS bstune_controller_fmu LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR}/bstune)
-file(RELATIVE_PATH BSTUNE_CONTROLLER_FMU_INSTALLED ${CMAKE_INSTALL_FULL_BINDIR}
+# Where DefaultControllerBinary (app/export_fmu_job.h) looks: this build, then the installation
+# beside the running executable (relative to its bin/), then the configured prefix.
+file(RELATIVE_PATH BSTUNE_CONTROLLER_FMU_FROM_BIN ${CMAKE_INSTALL_FULL_BINDIR}
      ${CMAKE_INSTALL_FULL_LIBDIR}/bstune/bstune_controller.so)
-target_compile_definitions(bstune_cli PRIVATE
+target_compile_definitions(bstune PRIVATE
   BSTUNE_CONTROLLER_FMU_BUILD="$<TARGET_FILE:bstune_controller_fmu>"
-  BSTUNE_CONTROLLER_FMU_INSTALLED="${BSTUNE_CONTROLLER_FMU_INSTALLED}")
+  BSTUNE_CONTROLLER_FMU_FROM_BIN="${BSTUNE_CONTROLLER_FMU_FROM_BIN}"
+  BSTUNE_CONTROLLER_FMU_INSTALLED="${CMAKE_INSTALL_FULL_LIBDIR}/bstune/bstune_controller.so")
 set(BSTUNE_BATCHED_TARGETS bstune_control bstune bstune_cli)
 if(BSTUNE_FUZZ)
   list(APPEND BSTUNE_BATCHED_TARGETS bstune_parsers)

@@ -11,11 +11,7 @@ set_target_properties(bstune_python PROPERTIES
   LIBRARY_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/python/bstune)
 target_compile_options(bstune_python PRIVATE ${BSTUNE_WARNINGS})
 target_include_directories(bstune_python PRIVATE ${PROJECT_SOURCE_DIR}/src)
-# export_fmu's controller binary: this build's, else the installed one.
-target_compile_definitions(bstune_python PRIVATE
-  BSTUNE_CONTROLLER_FMU_BUILD="$<TARGET_FILE:bstune_controller_fmu>"
-  BSTUNE_CONTROLLER_FMU_INSTALLED="${CMAKE_INSTALL_FULL_LIBDIR}/bstune/bstune_controller.so")
-add_dependencies(bstune_python bstune_controller_fmu)
+add_dependencies(bstune_python bstune_controller_fmu)  # export_fmu's controller binary
 # HDF5's shared library right after bstune: it resolves bstune's HDF5 symbols before the
 # static archive (not position-independent code) that bstune's own link line names.
 if(BSTUNE_HDF5 AND NOT BSTUNE_HDF5_SHARED_LIBRARY)

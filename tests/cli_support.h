@@ -9,6 +9,7 @@
 #include <regex>
 #include <sstream>
 #include <string>
+#include <vector>
 
 #include <nlohmann/json.hpp>
 
@@ -115,6 +116,19 @@ inline double Seconds(const std::string& command, std::string* log) {
   const auto t0 = std::chrono::steady_clock::now();
   EXPECT_EQ(RunCommand(command, log), 0) << command << "\n" << *log;
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+}
+
+// A CSV log's rows, the header first, as cells: without its `#` comments and empty lines.
+inline std::vector<std::vector<std::string>> CsvRows(const std::string& text) {
+  std::vector<std::vector<std::string>> rows;
+  std::istringstream in(text);
+  for (std::string line; std::getline(in, line);) {
+    if (line.empty() || line[0] == '#') continue;
+    std::vector<std::string>& cells = rows.emplace_back();
+    std::stringstream row(line);
+    for (std::string c; std::getline(row, c, ',');) cells.push_back(c);
+  }
+  return rows;
 }
 
 }  // namespace bstune::testing

@@ -254,24 +254,6 @@ TEST(Cli, IdentifyWritesModelReportAndPlots) {
   EXPECT_NE(out.find("F_bs is not excited"), std::string::npos) << out;
 }
 
-// The brake lag: estimated by default (the truth vehicle's is 80 ms), fixed with a number, and a
-// value that is neither is an error naming the option.
-// The shipped 80 km/h log rewritten as another tool would write it: its own column names, km/h,
-// degrees, kN, milliseconds of a UNIX clock (1.7e12 ms). Read through --columns (and
-// --log-map), it identifies the model the schema log does.
-// A CSV log's rows, the header first, as cells: without its `#` comments and empty lines.
-std::vector<std::vector<std::string>> CsvRows(const std::string& text) {
-  std::vector<std::vector<std::string>> rows;
-  std::istringstream in(text);
-  for (std::string line; std::getline(in, line);) {
-    if (line.empty() || line[0] == '#') continue;
-    std::vector<std::string>& cells = rows.emplace_back();
-    std::stringstream row(line);
-    for (std::string c; std::getline(row, c, ',');) cells.push_back(c);
-  }
-  return rows;
-}
-
 // A car's logger records the steering wheel, not the road wheel: the identification logs without
 // their delta column and with the wheel in degrees under another name identify the car through
 // the vehicle's steering ratio (16); without a ratio the log is refused, naming the column.
@@ -340,6 +322,9 @@ TEST(Cli, IdentifyTakesTheSteeringWheelThroughTheSteeringRatio) {
             "option");
 }
 
+// The shipped 80 km/h log rewritten as another tool would write it: its own column names, km/h,
+// degrees, kN, milliseconds of a UNIX clock (1.7e12 ms). Read through --columns (and
+// --log-map), it identifies the model the schema log does.
 TEST(Cli, IdentifyReadsAUsersOwnCsvThroughAColumnMap) {
   const fs::path dir = TempDir("identify_foreign");
   std::ofstream out(dir / "drive.csv");
@@ -557,6 +542,8 @@ TEST(Cli, IdentifyWritesNoNumberItDidNotIdentify) {
       << log;
 }
 
+// The brake lag: estimated by default (the truth vehicle's is 80 ms), fixed with a number, and a
+// value that is neither is an error naming the option.
 TEST(Cli, IdentifyEstimatesTheBrakeLagUnlessGiven) {
   const fs::path dir = TempDir("identify_lag");
   const std::string base = Cli() + " identify " + Source("data/ident_80kph.csv") +

@@ -22,11 +22,6 @@ namespace {
 namespace fs = std::filesystem;
 using nlohmann::json;
 
-std::string Read(const fs::path& p) {
-  std::ifstream f(p);
-  return std::string(std::istreambuf_iterator<char>(f), {});
-}
-
 // The identified model's lane-keeping case on the sedan at 80 km/h, 3 s, noise on e1 … e4.
 json LaneCase(const json& plant) {
   json j = ShippedJson("lane_keeping_model_80kph.json");
@@ -73,15 +68,15 @@ TEST(CliFmu, SimulateRunsTheFmuAsTheBuiltInCar) {
               0)
         << log;
   }
-  const json a = json::parse(Read(dir / "fmu" / "summary.json"));
-  const json b = json::parse(Read(dir / "builtin" / "summary.json"));
+  const json a = json::parse(ReadFile(dir / "fmu" / "summary.json"));
+  const json b = json::parse(ReadFile(dir / "builtin" / "summary.json"));
   EXPECT_EQ(a["status"], "completed");
   for (const char* m : {"e1_max_abs", "e1_rms", "u_rms", "noise_amplification"}) {
     ASSERT_TRUE(b["metrics"].contains(m)) << m;
     EXPECT_LE(Relative(a["metrics"][m].get<double>(), b["metrics"][m].get<double>()), 1e-9) << m;
   }
   // The FMU's own states are columns of the trace.
-  EXPECT_NE(Read(dir / "fmu" / "trace.csv").find(",fmu_x_1_,"), std::string::npos);
+  EXPECT_NE(ReadFile(dir / "fmu" / "trace.csv").find(",fmu_x_1_,"), std::string::npos);
 }
 
 TEST(CliFmu, AFailingFmuIsADivergenceWithItsMessage) {
@@ -94,7 +89,7 @@ TEST(CliFmu, AFailingFmuIsADivergenceWithItsMessage) {
             3)
       << log;
   EXPECT_NE(log.find("fmi2GetDerivatives at t = 1.5"), std::string::npos) << log;
-  const json s = json::parse(Read(dir / "out" / "summary.json"));
+  const json s = json::parse(ReadFile(dir / "out" / "summary.json"));
   EXPECT_EQ(s["status"], "diverged");
   EXPECT_NE(s["plant_failure"].get<std::string>().find("the test FMU fails from t = 1.5 s on"),
             std::string::npos)
@@ -104,7 +99,7 @@ TEST(CliFmu, AFailingFmuIsADivergenceWithItsMessage) {
 TEST(CliFmu, ABadMappingIsAnErrorNamingTheFieldAndWritesNothing) {
   const fs::path dir = TempDir("fmu_bad");
   WriteCases(dir);
-  json j = json::parse(Read(dir / "fmu.json"));
+  json j = json::parse(ReadFile(dir / "fmu.json"));
   j["plant"]["outputs"]["e2"] = "e2_typo";
   std::ofstream(dir / "bad.json") << j.dump(2);
   std::string log;
@@ -128,22 +123,13 @@ json Bench(const std::string& scenario, const json& axes = json::array()) {
 
 // metrics.csv's rows, each as column → cell.
 std::vector<std::map<std::string, std::string>> Rows(const std::string& csv) {
-  std::istringstream in(csv);
-  std::string line;
-  std::vector<std::string> header;
+  const std::vector<std::vector<std::string>> cells = CsvRows(csv);
   std::vector<std::map<std::string, std::string>> rows;
-  while (std::getline(in, line)) {
-    if (line.empty() || line[0] == '#') continue;
-    std::vector<std::string> cells;
-    std::stringstream ss(line);
-    for (std::string c; std::getline(ss, c, ',');) cells.push_back(c);
-    if (header.empty()) {
-      header = cells;
-      continue;
+  for (size_t r = 1; r < cells.size(); ++r) {
+    std::map<std::string, std::string>& row = rows.emplace_back();
+    for (size_t i = 0; i < cells[0].size() && i < cells[r].size(); ++i) {
+      row[cells[0][i]] = cells[r][i];
     }
-    rows.emplace_back();
-    for (size_t i = 0; i < header.size() && i < cells.size(); ++i)
-      rows.back()[header[i]] = cells[i];
   }
   return rows;
 }
@@ -161,8 +147,8 @@ TEST(CliFmu, BenchOnTheFmuGivesTheBuiltInCarsMetricsAndSweepsItsParameters) {
               0)
         << log;
   }
-  const std::string a = Read(dir / "fmu_b" / "metrics.csv"),
-                    b = Read(dir / "builtin_b" / "metrics.csv");
+  const std::string a = ReadFile(dir / "fmu_b" / "metrics.csv"),
+                    b = ReadFile(dir / "builtin_b" / "metrics.csv");
   const auto ra = Rows(a), rb = Rows(b);
   ASSERT_EQ(ra.size(), 4u) << a;
   ASSERT_EQ(rb.size(), 4u) << b;
@@ -175,7 +161,7 @@ TEST(CliFmu, BenchOnTheFmuGivesTheBuiltInCarsMetricsAndSweepsItsParameters) {
     }
   }
   // An FMU parameter as a sweep axis: the magic-formula car on two friction values.
-  json j = json::parse(Read(dir / "fmu.json"));
+  json j = json::parse(ReadFile(dir / "fmu.json"));
   j["plant"]["parameters"] = {{"linear", 0}};
   j["w"][0]["signal"][0]["amplitude"] = 0.05;
   std::ofstream(dir / "nonlinear.json") << j.dump(2);
@@ -188,7 +174,7 @@ TEST(CliFmu, BenchOnTheFmuGivesTheBuiltInCarsMetricsAndSweepsItsParameters) {
                        &log),
             0)
       << log;
-  const std::string mu = Read(dir / "mu_b" / "metrics.csv");
+  const std::string mu = ReadFile(dir / "mu_b" / "metrics.csv");
   const auto rows = Rows(mu);
   ASSERT_EQ(rows.size(), 8u) << mu;
   // Rows with the same controller and seed differ only in mu. At mu = 0.3 the front tyres
@@ -210,18 +196,18 @@ TEST(CliFmu, BenchOnTheFmuGivesTheBuiltInCarsMetricsAndSweepsItsParameters) {
 // A small tune job on DIR/NAME.json (6 + 4 evaluations over two seeds) run on `threads`.
 void Tune(const fs::path& dir, const std::string& name, int threads, const std::string& out) {
   const json job = {{"name", name},
-                      {"scenario", std::string(name) + ".json"},
-                      {"patch", {{"timing", {{"duration_s", 2.0}}}}},
-                      {"variables",
-                       {{{"name", "k_s1"}, {"min", 1.0}, {"max", 20.0}},
-                        {{"name", "k_z2"}, {"min", 0.01}, {"max", 1.0}}}},
-                      {"set", {{"seeds", {1, 2}}}},
-                      {"cost", {{"tracking", {{"weight", 1.0}}}, {"noise", {{"weight", 0.5}}}}},
-                      {"algorithm",
-                       {{"global", "DIRECT_L"},
-                        {"local", "SBPLX"},
-                        {"global_evaluations", 6},
-                        {"local_evaluations", 4}}}};
+                    {"scenario", std::string(name) + ".json"},
+                    {"patch", {{"timing", {{"duration_s", 2.0}}}}},
+                    {"variables",
+                     {{{"name", "k_s1"}, {"min", 1.0}, {"max", 20.0}},
+                      {{"name", "k_z2"}, {"min", 0.01}, {"max", 1.0}}}},
+                    {"set", {{"seeds", {1, 2}}}},
+                    {"cost", {{"tracking", {{"weight", 1.0}}}, {"noise", {{"weight", 0.5}}}}},
+                    {"algorithm",
+                     {{"global", "DIRECT_L"},
+                      {"local", "SBPLX"},
+                      {"global_evaluations", 6},
+                      {"local_evaluations", 4}}}};
   std::ofstream(dir / (name + "_job.json")) << job.dump(2);
   std::string log;
   ASSERT_EQ(RunCommand(Cli() + " tune " + (dir / (name + "_job.json")).string() + " --threads " +
@@ -236,8 +222,8 @@ TEST(CliFmu, TuneOnTheFmuEvaluatesAsOnTheBuiltInCar) {
   WriteCases(dir);
   Tune(dir, "fmu", 2, "fmu_gains.json");
   Tune(dir, "builtin", 2, "builtin_gains.json");
-  const json a = json::parse(Read(dir / "fmu_gains.json"));
-  const json b = json::parse(Read(dir / "builtin_gains.json"));
+  const json a = json::parse(ReadFile(dir / "fmu_gains.json"));
+  const json b = json::parse(ReadFile(dir / "builtin_gains.json"));
   EXPECT_EQ(a["evaluations"], 11);  // the start, 6 global, 4 local
   EXPECT_LE(Relative(a["cost"]["start"]["total"].get<double>(),
                      b["cost"]["start"]["total"].get<double>()),
@@ -254,7 +240,8 @@ TEST(CliFmu, TheOneInstanceFmuTunesAndBenchesOnThreadsAsTheOtherOnOne) {
   WriteCases(other);
   Tune(one, "fmu", 2, "gains.json");
   Tune(other, "fmu", 1, "gains.json");
-  json a = json::parse(Read(one / "gains.json")), b = json::parse(Read(other / "gains.json"));
+  json a = json::parse(ReadFile(one / "gains.json")),
+       b = json::parse(ReadFile(other / "gains.json"));
   EXPECT_EQ(a["cost"], b["cost"]);
   EXPECT_EQ(a["gains"], b["gains"]);
   std::string log;
@@ -266,25 +253,25 @@ TEST(CliFmu, TheOneInstanceFmuTunesAndBenchesOnThreadsAsTheOtherOnOne) {
               0)
         << log;
   }
-  EXPECT_EQ(Rows(Read(one / "b" / "metrics.csv")), Rows(Read(other / "b" / "metrics.csv")));
+  EXPECT_EQ(Rows(ReadFile(one / "b" / "metrics.csv")), Rows(ReadFile(other / "b" / "metrics.csv")));
 }
 
 TEST(CliFmu, AFailingFmuIsAPenaltyInTheTuneAndADivergenceInTheBench) {
   const fs::path dir = TempDir("fmu_fail_tune");
   WriteCases(dir, {{"fail_time", 1.0}});
   Tune(dir, "fmu", 2, "gains.json");
-  const json g = json::parse(Read(dir / "gains.json"));
+  const json g = json::parse(ReadFile(dir / "gains.json"));
   const double cost = g["cost"]["tuned"]["total"].get<double>();
   EXPECT_TRUE(std::isfinite(cost));
   EXPECT_GE(cost, 1000.0) << g["cost"].dump();  // the divergence penalty, every run
   std::ofstream(dir / "bench.json") << Bench("fmu.json").dump(2);
   std::string log;
-  ASSERT_EQ(RunCommand(Cli() + " bench " + (dir / "bench.json").string() +
-                           " --no-plots -q --out " + (dir / "b").string(),
+  ASSERT_EQ(RunCommand(Cli() + " bench " + (dir / "bench.json").string() + " --no-plots -q --out " +
+                           (dir / "b").string(),
                        &log),
             0)
       << log;
-  const auto rows = Rows(Read(dir / "b" / "metrics.csv"));
+  const auto rows = Rows(ReadFile(dir / "b" / "metrics.csv"));
   ASSERT_EQ(rows.size(), 4u);
   for (const auto& row : rows) {
     EXPECT_EQ(row.at("status"), "diverged");

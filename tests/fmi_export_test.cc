@@ -14,6 +14,7 @@
 
 #include "bstune/common.h"
 #include "bstune/fmi/controller_export.h"
+#include "bstune/io/atomic_file.h"
 #include "fmi/fmu.h"
 #include "fmi/model_description.h"
 #include "test_support.h"
@@ -28,10 +29,7 @@ Scenario FromJson(const json& j) {
   return ParseScenario(j.dump(), testing::Source("tuning/lane_keeping_model_80kph.json"));
 }
 
-std::string Binary() {
-  std::ifstream f(BSTUNE_CONTROLLER_FMU_BUILD, std::ios::binary);
-  return std::string(std::istreambuf_iterator<char>(f), {});
-}
+std::string Binary() { return ReadFile(BSTUNE_CONTROLLER_FMU_BUILD); }
 
 // The scenario's controller exported and opened.
 struct Exported {

@@ -13,6 +13,7 @@
 #include <vector>
 
 #include "bstune/common.h"
+#include "bstune/io/atomic_file.h"
 #include "fmi/model_description.h"
 #include "test_support.h"
 
@@ -228,15 +229,9 @@ TEST(Fmu, TheVehiclesSensorsAndTheKalmanFilterReadTheFmusSignals) {
   ExpectConfigErrorWords(SensorsCase(p), "plant.outputs", "missing ay");
 }
 
+// The lane-keeping case on `plant` refused, naming `field` with `words`.
 void ExpectCaseError(const json& plant, const std::string& field, const std::string& words) {
-  try {
-    FromJson(Case(plant));
-    ADD_FAILURE() << "no error for " << field;
-  } catch (const ConfigError& e) {
-    const std::string what = e.what();
-    EXPECT_NE(what.find(field), std::string::npos) << what;
-    EXPECT_NE(what.find(words), std::string::npos) << what;
-  }
+  ExpectConfigErrorWords(Case(plant), field, words);
 }
 
 TEST(Fmu, AMappingTheFmuDoesNotHaveIsRefusedNamingTheField) {
@@ -323,14 +318,8 @@ TEST(Fmu, CoSimulationInTheContinuousModeAndAnInitialStateAreRefused) {
   json j = Case(FmuPlant("co-simulation"));
   j["initial_state"] = {0.1, 0, 0, 0};
   EXPECT_THROW(FromJson(j), ConfigError);
-  j = ContinuousCase(FmuPlant("co-simulation"), "dopri5");
-  try {
-    FromJson(j);
-    ADD_FAILURE() << "continuous mode accepted";
-  } catch (const ConfigError& e) {
-    EXPECT_NE(std::string(e.what()).find("a co-simulation FMU steps itself"), std::string::npos)
-        << e.what();
-  }
+  ExpectConfigErrorWords(ContinuousCase(FmuPlant("co-simulation"), "dopri5"), "timing.mode",
+                         "a co-simulation FMU steps itself");
 }
 
 TEST(Fmu, OneInstancePerProcessIsSharedByThreadsInTurn) {
@@ -350,11 +339,6 @@ TEST(Fmu, OneInstancePerProcessIsSharedByThreadsInTurn) {
 
 // --- Archives and model descriptions the importer refuses ---------------------------------
 
-std::string ReadText(const std::string& path) {
-  std::ifstream f(path, std::ios::binary);
-  return std::string(std::istreambuf_iterator<char>(f), {});
-}
-
 // An FMU archive of `entries` (name → contents) at `path`.
 void WriteZip(const std::filesystem::path& path,
               const std::vector<std::pair<std::string, std::string>>& entries) {
@@ -373,8 +357,8 @@ class BrokenFmu : public ::testing::Test {
  protected:
   void SetUp() override {
     dir_ = testing::TempDir("fmi_broken");
-    md_ = ReadText(std::string(BSTUNE_TEST_FMU_DIR) + "/lateral/modelDescription.xml");
-    so_ = ReadText(std::string(BSTUNE_TEST_FMU_DIR) +
+    md_ = ReadFile(std::string(BSTUNE_TEST_FMU_DIR) + "/lateral/modelDescription.xml");
+    so_ = ReadFile(std::string(BSTUNE_TEST_FMU_DIR) +
                    "/lateral/binaries/linux64/bstune_test_lateral.so");
     ASSERT_FALSE(md_.empty());
     ASSERT_FALSE(so_.empty());
@@ -444,7 +428,7 @@ TEST_F(BrokenFmu, EachFaultIsNamed) {
 
 TEST(ModelDescription, ReadsUnitsTypesAndStates) {
   const fmi::ModelDescription md = fmi::ParseModelDescription(
-      ReadText(std::string(BSTUNE_TEST_FMU_DIR) + "/lateral/modelDescription.xml"), "md.xml");
+      ReadFile(std::string(BSTUNE_TEST_FMU_DIR) + "/lateral/modelDescription.xml"), "md.xml");
   EXPECT_EQ(md.fmi_version, "2.0");
   EXPECT_EQ(md.guid, "{bstune-test-lateral-fmu-1}");
   EXPECT_TRUE(md.co_simulation.present);
@@ -467,7 +451,7 @@ TEST(ModelDescription, ReadsUnitsTypesAndStates) {
 
 TEST(ModelDescription, ReadsFmi3FloatsTypesAndStatesByValueReference) {
   const fmi::ModelDescription md = fmi::ParseModelDescription(
-      ReadText(std::string(BSTUNE_TEST_FMU_DIR) + "/lateral3/modelDescription.xml"), "md3.xml");
+      ReadFile(std::string(BSTUNE_TEST_FMU_DIR) + "/lateral3/modelDescription.xml"), "md3.xml");
   EXPECT_EQ(md.fmi_version, "3.0");
   EXPECT_EQ(md.guid, "{bstune-test-lateral-fmu-1}");  // the instantiation token
   EXPECT_TRUE(md.model_exchange.completed_integrator_step_not_needed);

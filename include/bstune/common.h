@@ -2,6 +2,7 @@
 #pragma once
 
 #include <cmath>
+#include <cstdint>
 #include <limits>
 #include <stdexcept>
 #include <string>
@@ -18,6 +19,16 @@ inline constexpr int kMaxExogenous = 8;
 
 /// A number not known (a metric with no window, a parameter not identified).
 inline constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+
+/// FNV-1a (64 bit) of `text`, continuing from `hash`: the journals' and jobs' fingerprints, an
+/// exported FMU's GUID.
+inline uint64_t Fnv1a(std::string_view text, uint64_t hash = 14695981039346656037ull) {
+  for (unsigned char c : text) {
+    hash ^= c;
+    hash *= 1099511628211ull;
+  }
+  return hash;
+}
 
 /// Thrown for invalid user input (configs, gains, models, options, output paths). It carries the
 /// file (`origin`), the dotted path of the field inside it (`field`, e.g. "controller.gains.k_s1";

@@ -217,7 +217,7 @@ struct TuneRow {
   CostBreakdown latest, best;
 };
 
-// `bstune export-fmu`: the controller binary of this build, else of the installation.
+// `bstune export-fmu`.
 py::dict ExportFmu(const std::string& scenario, const std::string& gains, const std::string& out,
                    int fmi_version, const std::string& binary) {
   ExportFmuOptions o;
@@ -225,11 +225,7 @@ py::dict ExportFmu(const std::string& scenario, const std::string& gains, const 
   o.gains = gains;
   o.out = out;
   o.fmi_version = fmi_version;
-  std::error_code ec;
-  o.binary = !binary.empty() ? std::filesystem::path(binary)
-             : std::filesystem::is_regular_file(BSTUNE_CONTROLLER_FMU_BUILD, ec)
-                 ? std::filesystem::path(BSTUNE_CONTROLLER_FMU_BUILD)
-                 : std::filesystem::path(BSTUNE_CONTROLLER_FMU_INSTALLED);
+  o.binary = binary;  // empty: DefaultControllerBinary()
   ExportFmuSummary s;
   {
     py::gil_scoped_release release;

@@ -1,5 +1,8 @@
 #include "bstune/app/export_fmu_job.h"
 
+#include <filesystem>
+#include <system_error>
+
 #include "bstune/common.h"
 #include "bstune/fmi/controller_export.h"
 #include "bstune/io/atomic_file.h"
@@ -7,11 +10,24 @@
 
 namespace bstune {
 
+std::filesystem::path DefaultControllerBinary() {
+  std::error_code ec;
+  const std::filesystem::path exe = std::filesystem::read_symlink("/proc/self/exe", ec);
+  for (const std::filesystem::path& p :
+       {std::filesystem::path(BSTUNE_CONTROLLER_FMU_BUILD),
+        exe.parent_path() / BSTUNE_CONTROLLER_FMU_FROM_BIN,
+        std::filesystem::path(BSTUNE_CONTROLLER_FMU_INSTALLED)}) {
+    if (std::filesystem::is_regular_file(p, ec)) return p;
+  }
+  return BSTUNE_CONTROLLER_FMU_INSTALLED;  // the error then names where it should be
+}
+
 ExportFmuSummary RunExportFmu(const ExportFmuOptions& o) {
   if (!o.out.empty()) CheckOutputFile(o.out);
   Scenario scenario = LoadScenario(o.scenario);
   if (!o.gains.empty()) ApplyGainsFile(o.gains, &scenario);
-  const std::string binary = ReadFile(o.binary, size_t{256} << 20);
+  const std::string binary =
+      ReadFile(o.binary.empty() ? DefaultControllerBinary() : o.binary, size_t{256} << 20);
   const std::string description =
       "The " + scenario.controller.Name() + " controller of scenario " + scenario.name +
       (o.gains.empty()

@@ -2,7 +2,6 @@
 #include <cstdio>
 #include <filesystem>
 #include <string>
-#include <system_error>
 
 #include "bstune/app/export_fmu_job.h"
 #include "cli.h"
@@ -10,16 +9,6 @@
 namespace bstune::cli {
 
 namespace {
-
-// The controller binary: the build tree's, else the one installed beside this executable
-// (PREFIX/bin/bstune and PREFIX/LIBDIR/bstune/bstune_controller.so).
-std::filesystem::path DefaultBinary() {
-  const std::filesystem::path built = BSTUNE_CONTROLLER_FMU_BUILD;
-  std::error_code ec;
-  if (std::filesystem::is_regular_file(built, ec)) return built;
-  const std::filesystem::path exe = std::filesystem::read_symlink("/proc/self/exe", ec);
-  return exe.parent_path() / BSTUNE_CONTROLLER_FMU_INSTALLED;
-}
 
 class ExportFmuCommand final : public Command {
  public:
@@ -51,7 +40,7 @@ class ExportFmuCommand final : public Command {
   ExitCode Run() override {
     InterruptAtOnce("the FMU is written whole or not at all");
     o_.out = out_;
-    o_.binary = binary_.empty() ? DefaultBinary() : std::filesystem::path(binary_);
+    o_.binary = binary_;  // empty: DefaultControllerBinary()
     const ExportFmuSummary s = RunExportFmu(o_);
     if (!quiet_) {
       std::printf("%s: %s controller, %d inputs, %d outputs, %d parameters (%ld bytes)\n",

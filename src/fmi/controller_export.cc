@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "bstune/common.h"
+#include "bstune/format.h"
 #include "bstune/model/plants.h"
 #include "bstune/sim/simulator.h"
 #include "bstune/version.h"
@@ -17,8 +18,6 @@
 namespace bstune::fmi {
 
 namespace {
-
-using Role = ControllerFmuVariable::Role;
 
 std::string Xml(std::string_view text) {
   std::string out;
@@ -46,16 +45,13 @@ std::string Xml(std::string_view text) {
 // xs:double: INF and -INF for the infinite limits.
 std::string XmlNumber(double v) {
   if (std::isinf(v)) return v > 0 ? "INF" : "-INF";
-  return Format("%.17g", v);
+  return RoundTripNumber(v);
 }
 
-// A GUID from the configuration's text (FNV-1a, 64 bits twice): the same export, the same GUID.
+// A GUID from the configuration's text (its FNV-1a, and the same continued over the text once
+// more): the same export, the same GUID.
 std::string Guid(const std::string& text) {
-  uint64_t a = 1469598103934665603ull, b = 0x9e3779b97f4a7c15ull;
-  for (unsigned char c : text) {
-    a = (a ^ c) * 1099511628211ull;
-    b = (b ^ c) * 0x100000001b3ull + 0x7f4a7c15ull;
-  }
+  const uint64_t a = Fnv1a(text), b = Fnv1a(text, a);
   return Format("{%08llx-%04llx-%04llx-%04llx-%012llx}", static_cast<unsigned long long>(a >> 32),
                 static_cast<unsigned long long>((a >> 16) & 0xffff),
                 static_cast<unsigned long long>(a & 0xffff),
@@ -101,9 +97,8 @@ std::string UnitDefinitions(const std::vector<ControllerFmuVariable>& vars) {
 
 // modelDescription.xml of FMI `version` (2 or 3) for the variables of ControllerFmuVariables.
 std::string ControllerModelDescription(const ControllerFmuConfig& config,
-                                       std::span<const std::string_view> diagnostics,
+                                       const std::vector<ControllerFmuVariable>& vars,
                                        const std::string& description, int version) {
-  const std::vector<ControllerFmuVariable> vars = ControllerFmuVariables(config, diagnostics);
   const bool v3 = version == 3;
   std::string x = "<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n";
   x += Format(
@@ -125,9 +120,7 @@ std::string ControllerModelDescription(const ControllerFmuConfig& config,
   std::string outputs, unknowns;
   for (size_t i = 0; i < vars.size(); ++i) {
     const ControllerFmuVariable& v = vars[i];
-    const bool input =
-        v.role == Role::kX || v.role == Role::kW || v.role == Role::kWDot || v.role == Role::kYd;
-    const bool output = v.role == Role::kOutput || v.role == Role::kDiagnostic;
+    const bool input = v.input(), output = v.output();
     const char* causality = input ? "input" : output ? "output" : "parameter";
     const char* variability = input || output ? "continuous" : "fixed";
     std::string attrs;
@@ -224,9 +217,7 @@ ControllerFmu ExportControllerFmu(const Scenario& scenario, const std::string& b
   }
   const LinearCoupledFunctions& f = typed->functions();
   const CoupledModel& m = *scenario.model;
-  Scenario for_options = scenario;  // the sub-steps do not change what the controller is told
-  for_options.timing.auto_substeps = false;
-  const ControllerOptions options = Simulator(for_options).ControllerOptionsFor();
+  const ControllerOptions options = ControllerOptionsOf(scenario);
   fmi::ControllerFmuConfig config =
       fmi::MakeControllerFmuConfig(scenario.controller, m.n(), m.r(), m.num_w(), m.a_coefficients(),
                                    f.c_r, f.c_n, f.b_r, f.b_n, f.k_r, f.k_n, f.g0, options);
@@ -241,15 +232,15 @@ ControllerFmu ExportControllerFmu(const Scenario& scenario, const std::string& b
   config.output_name = lateral ? "F_bs" : "u";
   config.model_name = "bstune_" + scenario.controller.Name();
   const fmi::BuiltController probe = fmi::BuildController(config);
+  const std::vector<fmi::ControllerFmuVariable> vars =
+      fmi::ControllerFmuVariables(config, probe.law->DiagnosticNames());
   ControllerFmu out;
-  out.model_description = fmi::ControllerModelDescription(config, probe.law->DiagnosticNames(),
-                                                          description, fmi_version);
+  out.model_description = fmi::ControllerModelDescription(config, vars, description, fmi_version);
   out.archive = fmi::ControllerFmuArchive(config, binary, out.model_description, fmi_version);
   out.controller = scenario.controller.Name();
-  out.inputs = m.n() + 2 * m.num_w() + m.r() + 2;
-  out.outputs =
-      (config.output_name == "u" ? 1 : 2) + static_cast<int>(probe.law->DiagnosticNames().size());
-  out.parameters = static_cast<int>(config.numbers.size());
+  for (const fmi::ControllerFmuVariable& v : vars) {
+    ++(v.input() ? out.inputs : v.output() ? out.outputs : out.parameters);
+  }
   return out;
 }
 

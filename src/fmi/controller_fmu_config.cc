@@ -7,6 +7,7 @@
 #include <limits>
 
 #include "bstune/common.h"
+#include "bstune/format.h"
 #include "bstune/model/plants.h"
 
 namespace bstune::fmi {
@@ -17,17 +18,16 @@ constexpr const char* kOrigin = "bstune_controller.txt";
 // The most lines and states a configuration holds (the binary reads what the exporter wrote).
 constexpr size_t kMaxConfigLines = 10000;
 
+// The shortest digits that read back to the bit (RoundTripNumber), and the infinite limits.
 std::string Number(double v) {
   if (std::isinf(v)) return v > 0 ? "inf" : "-inf";
-  char buffer[32];
-  std::snprintf(buffer, sizeof buffer, "%.17g", v);
-  return buffer;
+  return RoundTripNumber(v);
 }
 
 // The parameter table's name of element i of p ("k_s1", "sigma[1]", "s2d.tau").
-std::string TableName(const ParamInfo& p, int i, int length) {
+std::string TableName(const ParamInfo& p, int i) {
   std::string name = std::string(p.group).empty() ? p.name : std::string(p.group) + "." + p.name;
-  if (p.shape == ParamInfo::Shape::kArray || length > 1) name += "[" + std::to_string(i) + "]";
+  if (p.shape == ParamInfo::Shape::kArray) name += "[" + std::to_string(i) + "]";
   return name;
 }
 
@@ -40,9 +40,9 @@ void ForEachParameter(ControllerSpec* spec, int n, int r, F f) {
     const int length = ParameterLength(p, n, r);
     for (int i = 0; i < length; ++i) {
       if (p.shape == ParamInfo::Shape::kInteger) {
-        f(TableName(p, i, length), nullptr, p.integer(spec));
+        f(TableName(p, i), nullptr, p.integer(spec));
       } else {
-        f(TableName(p, i, length), p.field(spec, i), nullptr);
+        f(TableName(p, i), p.field(spec, i), nullptr);
       }
     }
   }
@@ -66,13 +66,6 @@ std::vector<double> Array(const ControllerFmuConfig& c, const char* name, int le
 }
 
 }  // namespace
-
-double* ControllerFmuConfig::Find(std::string_view name) {
-  for (auto& [key, value] : numbers) {
-    if (key == name) return &value;
-  }
-  return nullptr;
-}
 
 double ControllerFmuConfig::Get(std::string_view name) const {
   for (const auto& [key, value] : numbers) {

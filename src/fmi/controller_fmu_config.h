@@ -37,7 +37,7 @@ struct ControllerFmuConfig {
   /// d2_hat0; the kind's parameter table (sigma[0], k_s1, s2d.tau, …).
   std::vector<std::pair<std::string, double>> numbers;
 
-  double* Find(std::string_view name);
+  /// The number of that name; throws ConfigError when it has none.
   double Get(std::string_view name) const;
 };
 
@@ -50,7 +50,7 @@ ControllerFmuConfig MakeControllerFmuConfig(const ControllerSpec& spec, int n, i
                                             std::span<const double> b_n, double k_r, double k_n,
                                             double g0, const ControllerOptions& options);
 
-/// The resources text (numbers with 17 significant digits: they read back to the bit).
+/// The resources text (numbers in the shortest digits that read back to the bit).
 std::string WriteControllerFmuConfig(const ControllerFmuConfig& config);
 /// Reads it back; throws ConfigError naming the line.
 ControllerFmuConfig ReadControllerFmuConfig(std::string_view text);
@@ -71,6 +71,10 @@ struct ControllerFmuVariable {
   std::string name;
   std::string unit;
   double start = 0.0;
+  bool input() const {
+    return role == Role::kX || role == Role::kW || role == Role::kWDot || role == Role::kYd;
+  }
+  bool output() const { return role == Role::kOutput || role == Role::kDiagnostic; }
 };
 /// The variables: inputs x₁ … x_n, w, their derivatives (NAME_dot), y_d and its derivatives;
 /// outputs the law's input (F_bs, with u as its alias; or u) and its diagnostics; parameters

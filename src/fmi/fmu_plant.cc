@@ -89,7 +89,7 @@ class FmuPlant final : public Plant {
   std::unique_ptr<RunSession> BeginRun(double* x) const override;
   bool HidesState() const override { return co_simulation(); }
   bool External() const override { return true; }
-  bool HasVehicleSignals() const override { return vehicle_first_ >= 0; }
+  bool HasVehicleSignals() const override { return vehicle_slot_[0] >= 0; }
   void VehicleSignals(double t, const double* x, const double* w, double* out) const override;
 
  private:
@@ -103,6 +103,8 @@ class FmuPlant final : public Plant {
   void Fill(double* v, int n) const {
     for (int i = 0; i < n; ++i) v[i] = kNaN;
   }
+  // A model-exchange FMU at (t, x): fmi2SetTime and fmi2SetContinuousStates.
+  bool StatesAt(Instance* in, double t, const double* x) const;
   bool SetInputs(Instance* in, double t, double u, const double* w) const;
   bool ReadOutputs(Instance* in, double t, double* y) const;
   bool Initialise(Instance* in, double* x) const;
@@ -110,11 +112,11 @@ class FmuPlant final : public Plant {
 
   std::shared_ptr<Fmu> fmu_;
   Mapped inputs_;   // u, then w
-  Mapped outputs_;  // x₁ … x_n, then the speed
+  Mapped outputs_;  // x₁ … x_n (outputs 0 … n − 1), the speed, the vehicle's signals
   bool has_speed_ = false;
-  int n_ = 0;               // x₁ … x_n are outputs_ 0 … n − 1, then the speed, then:
-  int vehicle_first_ = -1;  // the vehicle's signals, from this output on (-1: none)
-  std::array<int, Plant::kNumVehicleSignals> vehicle_slot_{};  // each one's output, or -1
+  int n_ = 0;
+  // Each of Plant::VehicleSignals' output in outputs_, or -1 (none mapped: all -1).
+  std::array<int, Plant::kNumVehicleSignals> vehicle_slot_{-1, -1, -1, -1, -1, -1, -1};
   std::vector<fmi2ValueReference> parameter_vr_;
   std::vector<double> parameter_values_;
   int num_states_ = 0;
@@ -160,9 +162,6 @@ std::string ColumnName(const std::string& name) {
 
 FmuPlant::FmuPlant(std::shared_ptr<Fmu> fmu, const FmuPlantConfig& config) : fmu_(std::move(fmu)) {
   const fmi::ModelDescription& md = fmu_->description();
-  if (config.w.size() + 1 > kMaxFmuSignals || config.outputs.size() + 1 > kMaxFmuSignals) {
-    throw ConfigError(fmu_->path(), "inputs", Format("more than %zu signals", kMaxFmuSignals));
-  }
   Map(*fmu_, config.u, "inputs", true, &inputs_);
   for (const FmuSignal& s : config.w) Map(*fmu_, s, "inputs", true, &inputs_);
   if (config.outputs.empty()) throw ConfigError(fmu_->path(), "outputs", "none mapped");
@@ -228,6 +227,12 @@ bool FmuPlant::Check(fmi2Status status, const char* call, double t) const {
   return false;
 }
 
+bool FmuPlant::StatesAt(Instance* in, double t, const double* x) const {
+  return Check(fmu_->SetTime(in, t), "SetTime", t) &&
+         Check(fmu_->SetContinuousStates(in, x, static_cast<size_t>(num_states_)),
+               "SetContinuousStates", t);
+}
+
 bool FmuPlant::SetInputs(Instance* in, double t, double u, const double* w) const {
   std::array<double, kMaxFmuSignals> v{};
   v[0] = inputs_.conv[0].ToFmu(u);
@@ -249,10 +254,7 @@ bool FmuPlant::ReadOutputs(Instance* in, double t, double* y) const {
 void FmuPlant::Derivative(double t, const double* x, double u, const double* w,
                           double* x_dot) const {
   Instance* in = Held();
-  if (!in || co_simulation() || !Check(fmu_->SetTime(in, t), "SetTime", t) ||
-      !Check(fmu_->SetContinuousStates(in, x, static_cast<size_t>(num_states_)),
-             "SetContinuousStates", t) ||
-      !SetInputs(in, t, u, w) ||
+  if (!in || co_simulation() || !StatesAt(in, t, x) || !SetInputs(in, t, u, w) ||
       !Check(fmu_->GetDerivatives(in, x_dot, static_cast<size_t>(num_states_)), "GetDerivatives",
              t)) {
     Fill(x_dot, num_states_);
@@ -267,10 +269,7 @@ void FmuPlant::Output(double t, const double* x, double* y) const {
   }
   std::array<double, kMaxFmuSignals> all{};
   Instance* in = Held();
-  if (!in || !Check(fmu_->SetTime(in, t), "SetTime", t) ||
-      !Check(fmu_->SetContinuousStates(in, x, static_cast<size_t>(num_states_)),
-             "SetContinuousStates", t) ||
-      !ReadOutputs(in, t, all.data())) {
+  if (!in || !StatesAt(in, t, x) || !ReadOutputs(in, t, all.data())) {
     Fill(y, n);
     return;
   }
@@ -298,12 +297,7 @@ constexpr const char* kVehicleSignalUnits[Plant::kNumVehicleSignals] = {
     "m", "rad", "rad/s", "m/s2", "m/s", "rad", "1/m"};
 
 void FmuPlant::MapVehicleSignals(const FmuPlantConfig& config) {
-  vehicle_slot_.fill(-1);
   if (config.vehicle.empty()) return;
-  if (config.vehicle.size() + outputs_.count > kMaxFmuSignals) {
-    throw ConfigError(fmu_->path(), "outputs", Format("more than %zu signals", kMaxFmuSignals));
-  }
-  vehicle_first_ = static_cast<int>(outputs_.count);
   if (has_speed_) vehicle_slot_[4] = n_;
   for (const FmuSignal& s : config.vehicle) {
     int k = 0;
@@ -332,9 +326,7 @@ void FmuPlant::VehicleSignals(double t, const double* x, const double* w, double
     Instance* in = Held();
     std::array<double, kMaxFmuSignals> wv{};
     for (size_t i = 1; i < inputs_.count; ++i) wv[i - 1] = inputs_.conv[i].ToFmu(w[i - 1]);
-    if (!in || !Check(fmu_->SetTime(in, t), "SetTime", t) ||
-        !Check(fmu_->SetContinuousStates(in, x, static_cast<size_t>(num_states_)),
-               "SetContinuousStates", t) ||
+    if (!in || !StatesAt(in, t, x) ||
         !Check(fmu_->SetReal(in, inputs_.vr.data() + 1, inputs_.count - 1, wv.data()),
                "SetReal (inputs)", t) ||
         !ReadOutputs(in, t, all.data())) {
@@ -374,10 +366,7 @@ void FmuPlant::Integrate(const Rk4Segment& seg, double* x, Rk4Scratch* scratch) 
     double t, t_mid, t_end;
     Rk4StageTimes(seg, j, &t, &t_mid, &t_end);
     const double u = seg.input.At(seg.tau0 + j * seg.h + 0.5 * seg.h);
-    for (int i = 0; i < count_w; ++i) {
-      w[static_cast<size_t>(i)] = seg.w_table ? seg.w_table[(3 * j + 1) * count_w + i]
-                                              : (*seg.w)[static_cast<size_t>(i)].Value(t_mid);
-    }
+    SegmentW(seg, count_w, j, 1, t_mid, w.data());
     bool terminate = false;
     if (!SetInputs(in, t, u, w.data()) ||
         !Check(fmu_->DoStep(in, t, seg.h, &terminate), "DoStep", t)) {
@@ -395,10 +384,7 @@ void FmuPlant::Integrate(const Rk4Segment& seg, double* x, Rk4Scratch* scratch) 
   // on them (e4 = r − ψ̇_des, a_y) is the one at that time, not at the last sub-step's midpoint.
   const double t_end = seg.t0 + seg.steps * seg.h;
   const double u_end = seg.input.At(seg.tau0 + seg.steps * seg.h);
-  for (int i = 0; i < count_w; ++i) {
-    w[static_cast<size_t>(i)] = seg.w_table ? seg.w_table[(3 * (seg.steps - 1) + 2) * count_w + i]
-                                            : (*seg.w)[static_cast<size_t>(i)].Value(t_end);
-  }
+  SegmentW(seg, count_w, seg.steps - 1, 2, t_end, w.data());
   if (!SetInputs(in, t_end, u_end, w.data()) || !ReadOutputs(in, t_end, x)) Fill(x, num_states_);
 }
 

@@ -167,14 +167,6 @@ std::string JournalColumns() {
 
 }  // namespace
 
-uint64_t Fnv1a(std::string_view text, uint64_t hash) {
-  for (unsigned char c : text) {
-    hash ^= c;
-    hash *= 1099511628211ull;
-  }
-  return hash;
-}
-
 bool ReplayChecked(uint64_t salt, size_t index) {
   uint64_t z = salt + 0x9e3779b97f4a7c15ull * (index + 1);  // SplitMix64's finaliser
   z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ull;

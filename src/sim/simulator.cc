@@ -257,20 +257,22 @@ std::unique_ptr<ControlLaw> Simulator::MakeController(const Gains& gains) const 
   return MakeController(spec);
 }
 
-ControllerOptions Simulator::ControllerOptionsFor() const {
+ControllerOptions ControllerOptionsOf(const Scenario& sc) {
   ControllerOptions co;
-  co.period_s = scenario_.timing.controller_period_s;
-  if (scenario_.actuator.controller_knows_limits) {
-    co.u_min = scenario_.actuator.u_min;
-    co.u_max = scenario_.actuator.u_max;
-    co.rate_max = scenario_.actuator.rate_max;
+  co.period_s = sc.timing.controller_period_s;
+  if (sc.actuator.controller_knows_limits) {
+    co.u_min = sc.actuator.u_min;
+    co.u_max = sc.actuator.u_max;
+    co.rate_max = sc.actuator.rate_max;
   }
-  co.speed_mps = scenario_.model_speed_mps;
-  co.model_family = scenario_.model_family.get();
-  co.d1_hat0 = scenario_.d1_hat0;
-  co.d2_hat0 = scenario_.d2_hat0;
+  co.speed_mps = sc.model_speed_mps;
+  co.model_family = sc.model_family.get();
+  co.d1_hat0 = sc.d1_hat0;
+  co.d2_hat0 = sc.d2_hat0;
   return co;
 }
+
+ControllerOptions Simulator::ControllerOptionsFor() const { return ControllerOptionsOf(scenario_); }
 
 std::unique_ptr<ControlLaw> Simulator::MakeController(const ControllerSpec& spec,
                                                       LqrDesignStore* lqr_designs) const {
@@ -336,12 +338,16 @@ class SampledRun {
              amplification_,
              options.store_u,
              std::bit_cast<uint64_t>(scales_.q_scale),
-             std::bit_cast<uint64_t>(scales_.r_scale)} {}
+             std::bit_cast<uint64_t>(scales_.r_scale)},
+        // A prefix is shared only where x is the whole state (not a co-simulation FMU's).
+        prefix_(options.reuse_prefix && !options.record_trace && ctrl && !plant_.HidesState()) {}
 
   RunResult Run();
 
  private:
   int Start(RunResult* result);
+  // Ends the run as diverged: `reason`, or the plant's own account where it failed.
+  void Diverged(const char* reason, RunResult* result) const;
   void TakePrefix(int k);
   void Sense(int k, double t);
   void Control(double t, bool active);
@@ -363,6 +369,7 @@ class SampledRun {
   const EstimatorScales scales_;
   const Simulator::Workspace::Prefix::Key key_;
   Simulator::Workspace::Carried carried_;
+  const bool prefix_;                           // reuse or take the workspace's prefix
   std::unique_ptr<Plant::RunSession> session_;  // an FMU plant's, for this run
   ControlOutput out_;
   std::array<double, kMaxStates + 2> y_d_{};
@@ -374,9 +381,7 @@ int SampledRun::Start(RunResult* result) {
   Simulator::Workspace* ws = ws_;
   Simulator::Workspace::Prefix& pre = ws->prefix;
   carried_.metrics = MetricsAccumulator(sc_.metrics);
-  const bool reuse =
-      options_.reuse_prefix && !options_.record_trace && ctrl_ && !plant_.HidesState();
-  if (reuse && pre.valid && pre.key == key_) {
+  if (prefix_ && pre.valid && pre.key == key_) {
     CopyPrefixVectors(ws, /*to_prefix=*/false);
     ws->rng = pre.rng;
     carried_ = pre.carried;
@@ -385,7 +390,7 @@ int SampledRun::Start(RunResult* result) {
     result->t_end = (pre.k - 1) * T_;
     return pre.k;
   }
-  if (reuse) pre.valid = false;  // this run takes it (TakePrefix)
+  if (prefix_) pre.valid = false;  // this run takes it (TakePrefix)
   double* x = ws->state.data();
   ws->rng.Seed(key_.seed);
   for (int i = 0; i < sim_.num_states_; ++i) x[i] = sc_.x0[i];
@@ -527,17 +532,22 @@ void SampledRun::Advance(int k, double t) {
   carried_.u_given = seg.input.u_target;
 }
 
+void SampledRun::Diverged(const char* reason, RunResult* result) const {
+  result->status = RunStatus::kDiverged;
+  result->reason = reason;
+  if (session_) result->plant_failure = session_->Failure();
+  if (!result->plant_failure.empty()) result->reason = "the plant failed";
+}
+
 RunResult SampledRun::Run() {
   Simulator::Workspace* ws = ws_;
   RunResult result;
   const int k0 = Start(&result);
-  bool take_prefix = options_.reuse_prefix && !options_.record_trace && ctrl_ && !result.resumed &&
-                     !plant_.HidesState();
+  bool take_prefix = prefix_ && !result.resumed;
   if (ctrl_) ctrl_->Reset(&ws->control);
   int k_first = k0;
-  if (session_ && !(result.plant_failure = session_->Failure()).empty()) {
-    result.status = RunStatus::kDiverged;  // the plant could not start
-    result.reason = "the plant failed";
+  if (session_ && !session_->Failure().empty()) {  // the plant could not start
+    Diverged("", &result);
     k_first = sim_.num_samples_;
   }
   for (int k = k_first; k < sim_.num_samples_; ++k) {
@@ -552,10 +562,7 @@ RunResult SampledRun::Run() {
     Sense(k, t);
     Control(t, active);
     if (!out_.finite || !std::isfinite(out_.u)) {
-      result.status = RunStatus::kDiverged;
-      result.reason = "controller output not finite";
-      if (session_) result.plant_failure = session_->Failure();
-      if (!result.plant_failure.empty()) result.reason = "the plant failed";
+      Diverged("controller output not finite", &result);
       break;
     }
     if (options_.store_u) ws->u_samples[static_cast<size_t>(k)] = out_.u;
@@ -567,10 +574,7 @@ RunResult SampledRun::Run() {
     Advance(k, t);
     // 5. Divergence.
     if (!AllFiniteWithin(ws->state.data(), sim_.num_states_, sc_.divergence.state_limit)) {
-      result.status = RunStatus::kDiverged;
-      result.reason = "state not finite or beyond divergence.state_limit";
-      if (session_) result.plant_failure = session_->Failure();
-      if (!result.plant_failure.empty()) result.reason = "the plant failed";
+      Diverged("state not finite or beyond divergence.state_limit", &result);
       break;
     }
   }

@@ -11,7 +11,8 @@ struct ExportFmuOptions {
   std::string gains;             ///< GAINS.json replacing the scenario's gains; empty: its own
   std::string scenario;          ///< SCENARIO.json
   std::filesystem::path out;     ///< the .fmu
-  std::filesystem::path binary;  ///< bstune_controller.so, the generic controller binary
+  /// bstune_controller.so, the generic controller binary; empty: DefaultControllerBinary()
+  std::filesystem::path binary;
   int fmi_version = 2;           ///< 2 or 3
 };
 
@@ -20,6 +21,10 @@ struct ExportFmuSummary {
   int inputs = 0, outputs = 0, parameters = 0;
   long bytes = 0;
 };
+
+/// The controller binary of this build, else of the installation beside the running executable
+/// (PREFIX/bin/… and PREFIX/LIBDIR/bstune/bstune_controller.so), else of the configured prefix.
+std::filesystem::path DefaultControllerBinary();
 
 /// Checks the output, reads the scenario (and the gains), writes the FMU. Throws ConfigError.
 ExportFmuSummary RunExportFmu(const ExportFmuOptions& options);

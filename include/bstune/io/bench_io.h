@@ -97,8 +97,6 @@ std::vector<BenchJournalEntry> ParseBenchJournal(const std::string& text, const 
 /// errors. Also how a run's result reaches the leader of an MPI job.
 BenchJournalEntry ParseBenchJournalLine(std::string_view line, const std::string& where,
                                         size_t runs, uint64_t fingerprint);
-/// FNV-1a (64 bit) of `text`, continuing from `hash`: the journal's fingerprint.
-uint64_t Fnv1a(std::string_view text, uint64_t hash = 14695981039346656037ull);
 /// A replay (`tune --resume`, `bench --resume`) simulates again the first of the rows it took and
 /// about one in kReplayCheckEvery more, chosen by the job's fingerprint (`salt`): row `index` is
 /// checked when ReplayChecked is true. Each must give its row bit for bit.

@@ -107,20 +107,24 @@ inline __attribute__((always_inline)) void Rk4Step(int n, double h, T* x, T* k1,
   for (int i = 0; i < n; ++i) x[i] += (h / 6.0) * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i]);
 }
 
+/// The segment's num_w exogenous signals into w at step `step`'s stage `stage` (0 its start,
+/// 1 its midpoint, 2 its end), time t: from the segment's table, or evaluated.
+inline void SegmentW(const Rk4Segment& seg, int num_w, int step, int stage, double t, double* w) {
+  if (seg.w_table) {
+    const double* v = seg.w_table + (3 * step + stage) * num_w;
+    for (int i = 0; i < num_w; ++i) w[i] = v[i];
+    return;
+  }
+  for (int i = 0; i < num_w; ++i) w[i] = (*seg.w)[static_cast<size_t>(i)].Value(t);
+}
+
 /// RK4 over the segment for rhs(t, x, u, w, x_dot); n states. Inlined into each plant type.
 template <class Rhs>
 inline void Rk4Integrate(const Rk4Segment& seg, int n, double* x, Rk4Scratch* s, Rhs&& rhs) {
   double* w = s->w.data();
   const int num_w = seg.w ? static_cast<int>(seg.w->size()) : 0;
-  int step = 0;  // for the table: values of step `step`, stage 0 (start), 1 (mid), 2 (end)
-  auto eval_w = [&](double t, int stage) {
-    if (seg.w_table) {
-      const double* v = seg.w_table + (3 * step + stage) * num_w;
-      for (int i = 0; i < num_w; ++i) w[i] = v[i];
-      return;
-    }
-    for (int i = 0; i < num_w; ++i) w[i] = (*seg.w)[static_cast<size_t>(i)].Value(t);
-  };
+  int step = 0;  // the step the stages below belong to
+  auto eval_w = [&](double t, int stage) { SegmentW(seg, num_w, step, stage, t, w); };
   const double h = seg.h;
   for (int j = 0; j < seg.steps; ++j) {
     step = j;

@@ -144,6 +144,10 @@ struct SignalTable {
 /// The most bytes one SignalTable takes (a longer run evaluates its signals as it goes).
 inline constexpr size_t kMaxSignalTableBytes = size_t{64} << 20;
 
+/// What a scenario tells its controller (period, known limits, model speed and family, d̂(0));
+/// the observer flag is the controller kind's (MakeControlLaw sets it).
+ControllerOptions ControllerOptionsOf(const Scenario& scenario);
+
 class Simulator {
  public:
   // Cache-line aligned, so workspaces side by side in a vector (one per thread or run) do not
@@ -236,8 +240,7 @@ class Simulator {
   /// takes its design from `lqr_designs` when it has it, and leaves it there.
   std::unique_ptr<ControlLaw> MakeController(const ControllerSpec& spec,
                                              LqrDesignStore* lqr_designs = nullptr) const;
-  /// What this scenario tells its controller (period, known limits, model speed and family,
-  /// d̂(0)); the observer flag is the controller kind's (MakeControlLaw sets it).
+  /// What this scenario tells its controller: ControllerOptionsOf(scenario()).
   ControllerOptions ControllerOptionsFor() const;
   /// Controller samples between two sensor samples (sample-and-hold), and the sensors' latency
   /// in plant sub-steps.

@@ -38,6 +38,7 @@ struct Controller {
   BuiltController built;
   ControlLawState state;
   bool initialised = false;
+  double period_s = 0.0;  // the built law's, read once from the parameters
   double time = 0.0;
 };
 
@@ -143,6 +144,7 @@ double LastTime(const Controller* c) { return c->time; }
 int ExitInitialization(Controller* c) {
   return Guard(c, [&] {
     c->built = BuildController(c->config);  // the parameters as set
+    c->period_s = c->config.Get("period_s");
     c->built.law->Reset(&c->state);
     c->initialised = true;
     return kOK;
@@ -181,7 +183,7 @@ int SetReals(Controller* c, const unsigned vr[], size_t n, const double value[])
     for (size_t i = 0; i < n; ++i) {
       if (vr[i] >= c->variables.size()) return kError;
       const ControllerFmuVariable& v = c->variables[vr[i]];
-      if (v.role == Role::kOutput || v.role == Role::kDiagnostic) {
+      if (v.output()) {
         Log(c, kError, v.name + " is an output");
         return kError;
       }
@@ -198,7 +200,7 @@ int SetReals(Controller* c, const unsigned vr[], size_t n, const double value[])
 int StepController(Controller* c, double t, double h) {
   return Guard(c, [&] {
     if (!c->initialised) return kError;
-    const double period = c->config.Get("period_s");
+    const double period = c->period_s;
     const double samples = std::round(h / period);
     if (!(samples >= 1.0) || std::abs(samples * period - h) > 1e-9 * period || samples > 1e9) {
       Log(c, kError,
